@@ -1,0 +1,176 @@
+#!/usr/bin/env python3
+"""Silhouette Bake: the one entry point.
+
+    python3 build.py demo         set up, build, generate the default scene and bake it (the main job)
+    python3 build.py test         set up, build and run the test suite
+    python3 build.py setup        create .venv with the pinned requirements (done by every command)
+    python3 build.py build        build native/ (CMake, Release) and put the library into addon/
+    python3 build.py bench [accuracy]   benchmarks: core speed, or error against time beside Cycles/Embree
+    python3 build.py package      write dist/silhouette_bake-<version>.zip, the installable extension
+    python3 build.py scenes       (re)generate the scenes in blend_scenes/
+    python3 build.py references   bake the Cycles reference images into blend_scenes/references/
+    python3 build.py blender      provision a real Blender (Debian trixie chroot) outside the repository
+
+Every command bootstraps what it needs, so a fresh clone needs only Python 3.11, CMake and a C++17
+compiler.  This file uses the standard library only: it runs before the virtual environment exists.
+"""
+from __future__ import annotations
+
+import argparse
+import hashlib
+import os
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent
+VENV = ROOT / ".venv"
+REQUIREMENTS = ROOT / "requirements.txt"
+NATIVE = ROOT / "native"
+BUILD_DIR = ROOT / "build" / "native"
+ADDON = ROOT / "addon"
+LIB_DIR = ADDON / "lib"
+LIB_NAME = {"win32": "silhouette_core.dll", "darwin": "libsilhouette_core.dylib"}.get(
+    sys.platform, "libsilhouette_core.so")
+PYTHON_VERSION = (3, 11)  # the bpy 5.0.1 wheel exists for CPython 3.11 only
+
+
+class BuildError(RuntimeError):
+    """A step failed; the message says what to do about it."""
+
+
+def log(message: str) -> None:
+    print(f"[build.py] {message}", flush=True)
+
+
+def run(cmd: list[str], **kwargs) -> None:
+    log("$ " + " ".join(str(c) for c in cmd))
+    result = subprocess.run(cmd, **kwargs)
+    if result.returncode != 0:
+        raise BuildError(f"command failed with exit code {result.returncode}: {' '.join(map(str, cmd))}")
+
+
+def require_tool(name: str, hint: str) -> str:
+    path = shutil.which(name)
+    if path is None:
+        raise BuildError(f"'{name}' was not found on PATH. {hint}")
+    return path
+
+
+# --------------------------------------------------------------------------- environment
+
+def venv_python() -> Path:
+    return VENV / ("Scripts/python.exe" if os.name == "nt" else "bin/python")
+
+
+def find_base_python() -> str:
+    """A CPython 3.11 interpreter to create the venv with."""
+    if sys.version_info[:2] == PYTHON_VERSION:
+        return sys.executable
+    wanted = "python%d.%d" % PYTHON_VERSION
+    path = shutil.which(wanted)
+    if path is None:
+        raise BuildError(
+            f"Python {PYTHON_VERSION[0]}.{PYTHON_VERSION[1]} is needed (the bpy 5.0.1 wheel is built for it), "
+            f"but this is Python {sys.version.split()[0]} and '{wanted}' is not on PATH. "
+            f"Install Python 3.11 (e.g. 'apt-get install python3.11-venv' or pyenv) and run build.py again.")
+    return path
+
+
+def requirements_stamp() -> str:
+    return hashlib.sha256(REQUIREMENTS.read_bytes()).hexdigest()
+
+
+def ensure_venv() -> Path:
+    """Create .venv with the pinned requirements unless it is already up to date."""
+    stamp_file = VENV / ".requirements.sha256"
+    python = venv_python()
+    if python.exists() and stamp_file.exists() and stamp_file.read_text().strip() == requirements_stamp():
+        return python
+    started = time.time()
+    if not python.exists():
+        base = find_base_python()
+        log(f"creating {VENV} with {base}")
+        run([base, "-m", "venv", str(VENV)])
+    run([str(python), "-m", "pip", "install", "--disable-pip-version-check", "-q", "-r", str(REQUIREMENTS)])
+    stamp_file.write_text(requirements_stamp())
+    log(f"virtual environment ready in {time.time() - started:.0f} s")
+    return python
+
+
+# --------------------------------------------------------------------------- native build
+
+def build_native() -> Path:
+    """Configure and build native/ in Release, then copy the library into addon/lib/."""
+    require_tool("cmake", "Install CMake 3.16 or newer (e.g. 'apt-get install cmake').")
+    if not (shutil.which("c++") or shutil.which("g++") or shutil.which("clang++")):
+        raise BuildError("No C++17 compiler found (c++, g++ or clang++). Install one, e.g. 'apt-get install g++'.")
+    generator = ["-G", "Ninja"] if shutil.which("ninja") else []
+    if not (BUILD_DIR / "CMakeCache.txt").exists():
+        BUILD_DIR.mkdir(parents=True, exist_ok=True)
+        run(["cmake", "-S", str(NATIVE), "-B", str(BUILD_DIR), "-DCMAKE_BUILD_TYPE=Release", *generator])
+    run(["cmake", "--build", str(BUILD_DIR), "--config", "Release", "--parallel", str(os.cpu_count() or 2)])
+    built = next((p for p in BUILD_DIR.rglob(LIB_NAME) if p.is_file()), None)
+    if built is None:
+        raise BuildError(f"the build finished but {LIB_NAME} was not found under {BUILD_DIR}")
+    LIB_DIR.mkdir(exist_ok=True)
+    target = LIB_DIR / LIB_NAME
+    # Copy to a temporary name and rename, so a running process never loads half a file.
+    tmp = target.with_suffix(target.suffix + ".tmp")
+    shutil.copy2(built, tmp)
+    os.replace(tmp, target)
+    log(f"native library: {target}")
+    return target
+
+
+def prepare() -> Path:
+    python = ensure_venv()
+    build_native()
+    return python
+
+
+# --------------------------------------------------------------------------- commands
+
+def cmd_setup(args) -> None:
+    ensure_venv()
+
+
+def cmd_build(args) -> None:
+    prepare()
+
+
+def cmd_test(args) -> None:
+    python = prepare()
+    run([str(python), "-m", "pytest", "-q", *args.pytest_args], cwd=ROOT)
+
+
+COMMANDS = {
+    "setup": cmd_setup,
+    "build": cmd_build,
+    "test": cmd_test,
+}
+
+
+def main(argv: list[str]) -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = parser.add_subparsers(dest="command", required=True)
+    sub.add_parser("setup", help="create .venv with the pinned requirements")
+    sub.add_parser("build", help="build native/ and copy the library into addon/lib")
+    p_test = sub.add_parser("test", help="build and run the test suite")
+    p_test.add_argument("pytest_args", nargs=argparse.REMAINDER, help="extra arguments for pytest")
+    args = parser.parse_args(argv)
+    try:
+        COMMANDS[args.command](args)
+    except BuildError as error:
+        print(f"build.py {args.command}: error: {error}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print(f"build.py {args.command}: interrupted", file=sys.stderr)
+        return 130
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
