@@ -1,0 +1,461 @@
+"""Python API of the Silhouette Bake core (numpy and ctypes only: importable without bpy).
+
+    from addon.core import Scene
+    scene = Scene(vertices, triangles)           # world-space float (N, 3), int (M, 3)
+    res = scene.integrate(points, normals, outputs=("ao", "irradiance"), resolution=256,
+                          environment=None, threads=None, progress=None)
+
+Outputs (Q shade points):
+    ao                 (Q,)      (1/pi) * integral of V H cos over the sphere, in [0, 1]
+    bent_normal        (Q, 3)    unit direction of the integral of V H omega
+    irradiance         (Q, 3)    E/pi per RGB channel (Cycles' Diffuse bake, pass_filter {'DIRECT'})
+    vector_irradiance  (Q, 3, 3) [channel, xyz] = integral of L V H omega
+    sh1                (Q, 3, 4) [channel, (L00, L1-1, L10, L11)] of L V H, real SH in Sloan's order
+
+`environment` is None (uniform white), an RGB triple (uniform colour) or an (H, W, 3) float array of
+equirectangular radiance: row 0 looks up (+Z), the centre column looks along +X, and the column index
+grows with decreasing azimuth atan2(y, x), which is how Blender's Environment Texture reads an image
+file (row 0 of the file at the top).
+
+Visibility V is binary and unbounded in distance; H is the hemisphere of the (normalised) normal.
+Bad input raises ValueError naming the argument; a progress callback that returns False raises
+Cancelled. Results are identical for any thread count.
+"""
+from __future__ import annotations
+
+import ctypes
+import math
+import os
+import sys
+import time
+from pathlib import Path
+from typing import Callable, Iterable, Optional
+
+import numpy as np
+
+__all__ = ["Scene", "Cancelled", "CoreLibraryError", "OUTPUTS", "library_version", "SH_Y00", "SH_Y1"]
+
+OUTPUTS = ("ao", "bent_normal", "irradiance", "vector_irradiance", "sh1")
+RADIANCE_OUTPUTS = frozenset({"irradiance", "vector_irradiance", "sh1"})
+
+SH_Y00 = 0.5 / math.sqrt(math.pi)           # 0.2820948
+SH_Y1 = math.sqrt(3.0 / (4.0 * math.pi))    # 0.4886025: Y1-1 = -SH_Y1 y, Y10 = SH_Y1 z, Y11 = -SH_Y1 x
+
+_POINT_STATS_FIELDS = 6
+_RADIANCE_MOMENTS = 12
+_STATS_NAMES = ("contour_edges", "nodes_visited", "edges_tested", "crossings", "anchor_attempts", "inconsistent")
+_MAX_RESOLUTION = 8192
+
+
+class Cancelled(RuntimeError):
+    """The progress callback asked to stop; no result was produced."""
+
+
+class CoreLibraryError(ImportError):
+    """The native library could not be found or loaded."""
+
+
+# --------------------------------------------------------------------------- the C library
+
+class _Status(ctypes.Structure):
+    _fields_ = [("code", ctypes.c_int32), ("message", ctypes.c_char * 1024)]
+
+
+class _SceneInfo(ctypes.Structure):
+    _fields_ = [(name, ctypes.c_int64) for name in (
+        "input_vertices", "input_faces", "welded_vertices", "faces", "degenerate_faces", "edges",
+        "dual_edges", "boundary_edges", "nonmanifold_edges", "miswound_edges", "dual_bvh_nodes",
+        "ray_bvh_nodes")] + [("centre", ctypes.c_double * 3), ("scale", ctypes.c_double)]
+
+
+_LIBRARY_NAMES = {"win32": "silhouette_core.dll", "darwin": "libsilhouette_core.dylib"}
+_LIBRARY_NAME = _LIBRARY_NAMES.get(sys.platform, "libsilhouette_core.so")
+_library = None
+
+
+def _library_candidates() -> list[Path]:
+    candidates = []
+    override = os.environ.get("SILHOUETTE_CORE_LIBRARY")
+    if override:
+        candidates.append(Path(override))
+    here = Path(__file__).resolve().parent
+    candidates.append(here / "lib" / _LIBRARY_NAME)
+    candidates.append(here.parent / "build" / "native" / _LIBRARY_NAME)
+    return candidates
+
+
+def _declare(lib) -> None:
+    """argtypes and restype for every function, before the first call."""
+    c_double_p = ctypes.POINTER(ctypes.c_double)
+    c_int64_p = ctypes.POINTER(ctypes.c_int64)
+    c_int32_p = ctypes.POINTER(ctypes.c_int32)
+    c_float_p = ctypes.POINTER(ctypes.c_float)
+    status_p = ctypes.POINTER(_Status)
+    vp = ctypes.c_void_p
+    signatures = {
+        "sb_version": ([], ctypes.c_char_p),
+        "sb_scene_create": ([c_double_p, ctypes.c_int64, c_int64_p, ctypes.c_int64, status_p], vp),
+        "sb_scene_destroy": ([vp], None),
+        "sb_scene_get_info": ([vp, ctypes.POINTER(_SceneInfo), status_p], ctypes.c_int32),
+        "sb_scene_contour_edges": ([vp, c_double_p, c_double_p, ctypes.c_int32, c_int64_p, c_int32_p,
+                                    ctypes.c_int64, status_p], ctypes.c_int64),
+        "sb_scene_count_ray_crossings": ([vp, c_double_p, c_double_p, c_int32_p, status_p], ctypes.c_int64),
+        "sb_pool_create": ([ctypes.c_int32, status_p], vp),
+        "sb_pool_destroy": ([vp], None),
+        "sb_pool_size": ([vp], ctypes.c_int32),
+        "sb_integrator_create": ([vp, ctypes.c_int32, c_float_p, ctypes.c_int32, ctypes.c_int32, ctypes.c_int32,
+                                  vp, status_p], vp),
+        "sb_integrator_destroy": ([vp], None),
+        "sb_integrate": ([vp, vp, ctypes.c_int64, c_double_p, c_double_p, c_double_p, c_double_p, c_int32_p,
+                          status_p], ctypes.c_int32),
+    }
+    for name, (argtypes, restype) in signatures.items():
+        function = getattr(lib, name)
+        function.argtypes = argtypes
+        function.restype = restype
+
+
+def _load_library():
+    """Loads the native library once; the error lists every path tried and how to build it."""
+    global _library
+    if _library is not None:
+        return _library
+    tried = []
+    for path in _library_candidates():
+        if not path.is_file():
+            tried.append(f"{path} (not found)")
+            continue
+        try:
+            lib = ctypes.CDLL(str(path))
+            _declare(lib)
+        except (OSError, AttributeError) as error:
+            tried.append(f"{path} ({error})")
+            continue
+        _library = lib
+        return lib
+    raise CoreLibraryError(
+        "the Silhouette Bake core library is not built. Tried:\n  " + "\n  ".join(tried)
+        + "\nBuild it with 'python3 build.py build' from the project root.")
+
+
+def library_version() -> str:
+    """Version of the loaded native library."""
+    return _load_library().sb_version().decode()
+
+
+def _check(status: _Status, what: str) -> None:
+    if status.code == 0:
+        return
+    message = status.message.decode(errors="replace")
+    if status.code == 1:
+        raise ValueError(f"{what}: {message}")
+    if status.code == 2:
+        raise MemoryError(f"{what}: {message}")
+    raise RuntimeError(f"{what}: {message}")
+
+
+def _ptr(array: np.ndarray, ctype):
+    return array.ctypes.data_as(ctypes.POINTER(ctype))
+
+
+# --------------------------------------------------------------------------- validation
+
+def _float_array(value, name: str, columns: int) -> np.ndarray:
+    try:
+        array = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as error:
+        raise ValueError(f"{name} must be a numeric array of shape (N, {columns}): {error}") from None
+    if array.ndim != 2 or array.shape[1] != columns:
+        raise ValueError(f"{name} must have shape (N, {columns}), got {array.shape}")
+    if not np.all(np.isfinite(array)):
+        bad = int(np.argwhere(~np.isfinite(array))[0][0])
+        raise ValueError(f"{name} contains NaN or Inf (row {bad})")
+    return np.ascontiguousarray(array)
+
+
+def _index_array(value, name: str, vertex_count: int) -> np.ndarray:
+    array = np.asarray(value)
+    if array.ndim != 2 or array.shape[1] != 3:
+        raise ValueError(f"{name} must have shape (M, 3), got {array.shape}")
+    if array.size and not np.issubdtype(array.dtype, np.integer):
+        if not (np.issubdtype(array.dtype, np.floating) and np.all(np.isfinite(array))
+                and np.all(array == np.round(array))):
+            raise ValueError(f"{name} must hold integer vertex indices, got dtype {array.dtype}")
+    array = np.ascontiguousarray(array, dtype=np.int64)
+    if array.size:
+        low, high = int(array.min()), int(array.max())
+        if low < 0 or high >= vertex_count:
+            bad = low if low < 0 else high
+            raise ValueError(f"{name} holds index {bad}, outside [0, {vertex_count}) of the vertices")
+    return array
+
+
+def _normalise_outputs(outputs) -> tuple[str, ...]:
+    if isinstance(outputs, str):
+        outputs = (outputs,)
+    try:
+        names = tuple(outputs)
+    except TypeError:
+        raise ValueError(f"outputs must be a name or a sequence of names from {OUTPUTS}") from None
+    if not names:
+        raise ValueError(f"outputs is empty: ask for at least one of {OUTPUTS}")
+    for name in names:
+        if name not in OUTPUTS:
+            raise ValueError(f"outputs: unknown output {name!r}; choose from {OUTPUTS}")
+    return tuple(dict.fromkeys(names))  # keep order, drop repeats
+
+
+def _environment(environment):
+    """Returns (kind, value): ('uniform', rgb (3,)) or ('map', float32 (H, W, 3))."""
+    if environment is None:
+        return "uniform", np.ones(3)
+    array = np.asarray(environment, dtype=np.float64) if not isinstance(environment, np.ndarray) else environment
+    if array.ndim == 1 or array.ndim == 0:
+        array = np.asarray(array, dtype=np.float64).reshape(-1)
+        if array.shape != (3,):
+            raise ValueError(f"environment must be None, an RGB triple or an (H, W, 3) array, got shape {array.shape}")
+        if not np.all(np.isfinite(array)) or np.any(array < 0):
+            raise ValueError(f"environment colour must be finite and non-negative, got {array.tolist()}")
+        return "uniform", array
+    if array.ndim != 3 or array.shape[2] != 3 or array.shape[0] < 1 or array.shape[1] < 1:
+        raise ValueError(f"environment must be None, an RGB triple or an (H, W, 3) array, got shape {array.shape}")
+    pixels = np.ascontiguousarray(array, dtype=np.float32)
+    if not np.all(np.isfinite(pixels)):
+        raise ValueError("environment contains NaN or Inf")
+    if np.any(pixels < 0):
+        raise ValueError("environment contains negative radiance")
+    return "map", pixels
+
+
+def _resolution(resolution) -> int:
+    if isinstance(resolution, bool) or not isinstance(resolution, (int, np.integer)):
+        raise ValueError(f"resolution must be an integer, got {resolution!r}")
+    if not 2 <= int(resolution) <= _MAX_RESOLUTION:
+        raise ValueError(f"resolution must be in [2, {_MAX_RESOLUTION}], got {resolution}")
+    return int(resolution)
+
+
+def _threads(threads) -> int:
+    if threads is None:
+        return 0
+    if isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or not 1 <= int(threads) <= 1024:
+        raise ValueError(f"threads must be None or an integer in [1, 1024], got {threads!r}")
+    return int(threads)
+
+
+# --------------------------------------------------------------------------- the scene
+
+class Scene:
+    """Occluder geometry (several meshes = one triangle soup), ready for integration."""
+
+    def __init__(self, vertices, triangles):
+        lib = _load_library()
+        vertices = _float_array(vertices, "vertices", 3)
+        if vertices.shape[0] == 0:
+            raise ValueError("vertices is empty: the scene needs at least one triangle")
+        triangles = _index_array(triangles, "triangles", vertices.shape[0])
+        if triangles.shape[0] == 0:
+            raise ValueError("triangles is empty: the scene needs at least one triangle")
+        status = _Status()
+        handle = lib.sb_scene_create(_ptr(vertices, ctypes.c_double), vertices.shape[0],
+                                     _ptr(triangles, ctypes.c_int64), triangles.shape[0], ctypes.byref(status))
+        _check(status, "Scene")
+        self._lib = lib
+        self._handle = handle
+        info = _SceneInfo()
+        status = _Status()
+        lib.sb_scene_get_info(handle, ctypes.byref(info), ctypes.byref(status))
+        _check(status, "Scene")
+        self.info = {name: getattr(info, name) for name, _ in _SceneInfo._fields_[:-2]}
+        self.info["centre"] = tuple(info.centre)
+        self.info["scale"] = info.scale
+        #: Timings and work counters of the last integrate() call.
+        self.last_integration: dict = {}
+
+    def close(self) -> None:
+        """Frees the native scene now (it is also freed when the object is collected)."""
+        if getattr(self, "_handle", None):
+            self._lib.sb_scene_destroy(self._handle)
+            self._handle = None
+
+    def __del__(self):
+        self.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def _require_open(self):
+        if not self._handle:
+            raise ValueError("this Scene has been closed")
+
+    # ----------------------------------------------------------------------- queries for tests
+
+    def contour_edges(self, point, normal=None, brute_force: bool = False):
+        """Contour edges seen from `point`: (pairs of input vertex indices (C, 2), depth changes (C,)).
+        With `normal`, edges entirely below the tangent plane may be left out."""
+        self._require_open()
+        p = _float_array(np.reshape(point, (1, 3)), "point", 3)[0].copy()
+        n = None if normal is None else _float_array(np.reshape(normal, (1, 3)), "normal", 3)[0].copy()
+        capacity = 256
+        while True:
+            pairs = np.zeros((capacity, 2), np.int64)
+            changes = np.zeros(capacity, np.int32)
+            status = _Status()
+            total = self._lib.sb_scene_contour_edges(
+                self._handle, _ptr(p, ctypes.c_double), None if n is None else _ptr(n, ctypes.c_double),
+                int(bool(brute_force)), _ptr(pairs, ctypes.c_int64), _ptr(changes, ctypes.c_int32), capacity,
+                ctypes.byref(status))
+            _check(status, "contour_edges")
+            if total <= capacity:
+                return pairs[:total], changes[:total]
+            capacity = int(total)
+
+    def count_ray_crossings(self, origin, direction):
+        """Faces crossed by the ray origin + t direction, t > 0: (count, ambiguous)."""
+        self._require_open()
+        o = _float_array(np.reshape(origin, (1, 3)), "origin", 3)[0].copy()
+        d = _float_array(np.reshape(direction, (1, 3)), "direction", 3)[0].copy()
+        ambiguous = ctypes.c_int32(0)
+        status = _Status()
+        count = self._lib.sb_scene_count_ray_crossings(self._handle, _ptr(o, ctypes.c_double),
+                                                       _ptr(d, ctypes.c_double), ctypes.byref(ambiguous),
+                                                       ctypes.byref(status))
+        _check(status, "count_ray_crossings")
+        return int(count), bool(ambiguous.value)
+
+    # ----------------------------------------------------------------------- integration
+
+    def integrate(self, points, normals, outputs=("ao",), resolution: int = 256, environment=None,
+                  threads: Optional[int] = None, progress: Optional[Callable[[int, int], bool]] = None,
+                  contour_search: str = "bvh", return_stats: bool = False) -> dict:
+        """Integrates the requested outputs at each shade point (see the module docstring).
+
+        `contour_search` is "bvh" or "brute_force" (every edge tested; for benchmarks and tests).
+        With `return_stats`, the result also has "stats": per-point work counters (dict of arrays).
+        """
+        self._require_open()
+        points = _float_array(points, "points", 3)
+        normals = _float_array(normals, "normals", 3)
+        if normals.shape[0] != points.shape[0]:
+            raise ValueError(f"normals has {normals.shape[0]} rows but points has {points.shape[0]}")
+        lengths = np.linalg.norm(normals, axis=1)
+        if np.any(lengths == 0):
+            raise ValueError(f"normals contains a zero vector (row {int(np.argmax(lengths == 0))})")
+        wanted = _normalise_outputs(outputs)
+        K = _resolution(resolution)
+        thread_count = _threads(threads)
+        if contour_search not in ("bvh", "brute_force"):
+            raise ValueError(f"contour_search must be 'bvh' or 'brute_force', got {contour_search!r}")
+        if progress is not None and not callable(progress):
+            raise ValueError("progress must be callable (done, total) -> bool, or None")
+        kind, env = _environment(environment)
+
+        # Plan: the textured (world-frame) path only when a radiance output needs the map.
+        textured = kind == "map" and bool(RADIANCE_OUTPUTS.intersection(wanted))
+        count = points.shape[0]
+        unit_normals = normals / lengths[:, None]
+
+        geometry = np.zeros((count, 4), np.float64)
+        radiance = np.zeros((count, _RADIANCE_MOMENTS), np.float64) if textured else None
+        stats = np.zeros((count, _POINT_STATS_FIELDS), np.int32) if return_stats else None
+        started = time.perf_counter()
+        self._run(points, normals, K, env if textured else None, thread_count, contour_search == "brute_force",
+                  geometry, radiance, stats, progress)
+        elapsed = time.perf_counter() - started
+
+        result = self._derive(wanted, unit_normals, geometry, radiance, env if kind == "uniform" else None)
+        self.last_integration = {
+            "points": count, "resolution": K, "path": "world-frame tables" if textured else "tangent-frame closed form",
+            "seconds": elapsed, "outputs": wanted,
+        }
+        if stats is not None:
+            result["stats"] = {name: stats[:, i].copy() for i, name in enumerate(_STATS_NAMES)}
+        return result
+
+    def _run(self, points, normals, K, env_map, thread_count, brute_force, geometry, radiance, stats, progress):
+        lib = self._lib
+        status = _Status()
+        pool = lib.sb_pool_create(thread_count, ctypes.byref(status))
+        _check(status, "threads")
+        integrator = None
+        try:
+            status = _Status()
+            if env_map is not None:
+                integrator = lib.sb_integrator_create(self._handle, K, _ptr(env_map, ctypes.c_float),
+                                                      env_map.shape[0], env_map.shape[1], int(brute_force), pool,
+                                                      ctypes.byref(status))
+            else:
+                integrator = lib.sb_integrator_create(self._handle, K, None, 0, 0, int(brute_force), pool,
+                                                      ctypes.byref(status))
+            _check(status, "integrate")
+            count = points.shape[0]
+            done = 0
+            chunk = 64
+            target_seconds = 0.15  # progress reports (and cancellation) at least this often
+            if progress is not None and _cancelled(progress(0, count)):
+                raise Cancelled("cancelled before the first point")
+            while done < count:
+                end = min(count, done + chunk)
+                t0 = time.perf_counter()
+                status = _Status()
+                lib.sb_integrate(integrator, pool, end - done,
+                                 _ptr(points[done:end], ctypes.c_double), _ptr(normals[done:end], ctypes.c_double),
+                                 _ptr(geometry[done:end], ctypes.c_double),
+                                 None if radiance is None else _ptr(radiance[done:end], ctypes.c_double),
+                                 None if stats is None else _ptr(stats[done:end], ctypes.c_int32),
+                                 ctypes.byref(status))
+                _check(status, "integrate")
+                seconds = time.perf_counter() - t0
+                done = end
+                # Chunks only change how often we report; results do not depend on them.
+                chunk = int(np.clip(chunk * target_seconds / max(seconds, 1e-6), 16, 1 << 20))
+                if progress is not None and _cancelled(progress(done, count)):
+                    raise Cancelled(f"cancelled after {done} of {count} points")
+        finally:
+            if integrator:
+                lib.sb_integrator_destroy(integrator)
+            lib.sb_pool_destroy(pool)
+
+    @staticmethod
+    def _derive(wanted, n, geometry, radiance, colour):
+        """Turns the moments (integral of V H, of V H omega; and per channel with L) into outputs."""
+        solid_angle = geometry[:, 0]
+        first_moment = geometry[:, 1:4]
+        result = {}
+        if "ao" in wanted:
+            result["ao"] = np.clip(np.einsum("ij,ij->i", n, first_moment) / math.pi, 0.0, 1.0)
+        if "bent_normal" in wanted:
+            length = np.linalg.norm(first_moment, axis=1)
+            # A fully occluded point has no bent direction; its normal is the defined fallback.
+            safe = length > 1e-300
+            bent = n.copy()
+            bent[safe] = first_moment[safe] / length[safe, None]
+            result["bent_normal"] = bent
+        if not RADIANCE_OUTPUTS.intersection(wanted):
+            return result
+        if radiance is not None:
+            moment0 = radiance[:, 0::4]                                   # (Q, 3)
+            moment1 = np.stack([radiance[:, 4 * c + 1:4 * c + 4] for c in range(3)], axis=1)  # (Q, 3, 3)
+        else:
+            moment0 = solid_angle[:, None] * colour[None, :]
+            moment1 = colour[None, :, None] * first_moment[:, None, :]
+        if "irradiance" in wanted:
+            result["irradiance"] = np.maximum(np.einsum("qcj,qj->qc", moment1, n) / math.pi, 0.0)
+        if "vector_irradiance" in wanted:
+            result["vector_irradiance"] = moment1
+        if "sh1" in wanted:
+            sh = np.empty(moment1.shape[:2] + (4,))
+            sh[..., 0] = SH_Y00 * moment0
+            sh[..., 1] = -SH_Y1 * moment1[..., 1]
+            sh[..., 2] = SH_Y1 * moment1[..., 2]
+            sh[..., 3] = -SH_Y1 * moment1[..., 0]
+            result["sh1"] = sh
+        return result
+
+
+def _cancelled(answer) -> bool:
+    """A callback cancels by returning False (None, e.g. a callback without return, continues)."""
+    return answer is not None and not answer

@@ -1,0 +1,36 @@
+cmake_minimum_required(VERSION 3.16)
+project(silhouette_core VERSION 0.1.0 LANGUAGES CXX)
+
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_CXX_VISIBILITY_PRESET hidden)
+set(CMAKE_VISIBILITY_INLINES_HIDDEN ON)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release)
+endif()
+
+find_package(Threads REQUIRED)
+
+add_library(silhouette_core SHARED
+  src/c_api.cpp
+  src/environment.cpp
+  src/dual_bvh.cpp
+  src/integrator.cpp
+  src/isolines.cpp
+  src/mesh.cpp
+  src/ray_bvh.cpp
+  src/scene.cpp
+  src/thread_pool.cpp
+)
+target_include_directories(silhouette_core PUBLIC include PRIVATE src)
+target_compile_definitions(silhouette_core PRIVATE SB_VERSION_STRING="${PROJECT_VERSION}")
+target_link_libraries(silhouette_core PRIVATE Threads::Threads)
+if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
+  # No -ffast-math: the predicates and the closed forms rely on IEEE semantics.
+  target_compile_options(silhouette_core PRIVATE -Wall -Wextra -Wno-unused-parameter -fno-math-errno)
+  if(NOT APPLE)
+    # Keep the C++ runtime inside the library so it loads in any Blender/Python process.
+    target_link_options(silhouette_core PRIVATE -static-libstdc++ -static-libgcc)
+  endif()
+endif()

@@ -1,0 +1,104 @@
+/* Silhouette Bake core: C ABI.
+ *
+ * Opaque handles with create/destroy pairs. No function throws: each reports failure through its
+ * sb_status out-parameter (code != SB_OK, message set) and returns NULL / a negative value. Handles
+ * carry no hidden global state; a scene and an integrator are immutable after creation and may be
+ * used from several threads at once. A pool runs one call at a time.
+ */
+#ifndef SILHOUETTE_H
+#define SILHOUETTE_H
+
+#include <stdint.h>
+
+#if defined(_WIN32)
+#define SB_API __declspec(dllexport)
+#else
+#define SB_API __attribute__((visibility("default")))
+#endif
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+/// Result codes of sb_status.code.
+enum { SB_OK = 0, SB_INVALID_ARGUMENT = 1, SB_OUT_OF_MEMORY = 2, SB_INTERNAL_ERROR = 3 };
+
+/// Outcome of a call: code and a message for the user.
+typedef struct sb_status {
+    int32_t code;
+    char message[1024];
+} sb_status;
+
+typedef struct sb_scene sb_scene;             ///< occluder mesh with its BVHs
+typedef struct sb_pool sb_pool;               ///< worker threads
+typedef struct sb_integrator sb_integrator;   ///< per-resolution (and per-environment) tables
+
+/// What a scene build kept and dropped.
+typedef struct sb_scene_info {
+    int64_t input_vertices, input_faces;
+    int64_t welded_vertices, faces, degenerate_faces;
+    int64_t edges, dual_edges, boundary_edges, nonmanifold_edges, miswound_edges;
+    int64_t dual_bvh_nodes, ray_bvh_nodes;
+    double centre[3];
+    double scale;
+} sb_scene_info;
+
+/// Number of int32 work counters per point written by sb_integrate (see integrator.h PointStats).
+#define SB_POINT_STATS_FIELDS 6
+/// Number of radiance moments per point (3 channels x (integral of L, of L omega)).
+#define SB_RADIANCE_MOMENTS 12
+
+/// Version string of the library.
+SB_API const char* sb_version(void);
+
+/// Builds a scene from world-space vertices (vertex_count x 3) and triangles (triangle_count x 3).
+SB_API sb_scene* sb_scene_create(const double* vertices, int64_t vertex_count, const int64_t* triangles,
+                                 int64_t triangle_count, sb_status* status);
+/// Frees a scene (NULL is allowed). Integrators made from it must be destroyed first.
+SB_API void sb_scene_destroy(sb_scene* scene);
+/// Fills `info`; returns 0 or -1.
+SB_API int32_t sb_scene_get_info(const sb_scene* scene, sb_scene_info* info, sb_status* status);
+
+/// Contour edges of `point` (world space). With a non-NULL `normal`, edges entirely below the
+/// tangent plane may be left out. Writes up to `capacity` edges as pairs of input vertex indices
+/// (the lowest index at each welded position) and their depth changes; returns the total count
+/// (call again with a larger capacity if it exceeds it), or -1.
+SB_API int64_t sb_scene_contour_edges(const sb_scene* scene, const double point[3], const double normal[3],
+                                      int32_t brute_force, int64_t* edge_vertices, int32_t* depth_changes,
+                                      int64_t capacity, sb_status* status);
+
+/// Number of faces crossed by the ray origin + t * direction, t > 0 (world space); sets *ambiguous
+/// when the ray passes within rounding of an edge or vertex. Returns -1 on error.
+SB_API int64_t sb_scene_count_ray_crossings(const sb_scene* scene, const double origin[3], const double direction[3],
+                                            int32_t* ambiguous, sb_status* status);
+
+/// Starts a pool of `threads` threads (<= 0: one per core).
+SB_API sb_pool* sb_pool_create(int32_t threads, sb_status* status);
+/// Stops and frees a pool (NULL is allowed).
+SB_API void sb_pool_destroy(sb_pool* pool);
+/// Number of threads of a pool.
+SB_API int32_t sb_pool_size(const sb_pool* pool);
+
+/// Prepares integration at `resolution` isolines (2 .. 8192). `environment` is NULL (uniform world)
+/// or an equirectangular RGB float map, env_height x env_width x 3, row 0 up (+Z), centre column
+/// along +X, column index growing with decreasing azimuth (Blender's Environment Texture layout);
+/// its tables are built here, on `pool`, so the map may be freed afterwards.
+SB_API sb_integrator* sb_integrator_create(const sb_scene* scene, int32_t resolution, const float* environment,
+                                           int32_t env_height, int32_t env_width, int32_t brute_force_contours,
+                                           sb_pool* pool, sb_status* status);
+/// Frees an integrator (NULL is allowed).
+SB_API void sb_integrator_destroy(sb_integrator* integrator);
+
+/// Integrates at `count` points with normals (world space, count x 3 each). Writes geometry_out
+/// (count x 4: integral of V H d omega, integral of V H omega d omega in world axes), radiance_out
+/// (count x 12, textured integrators only; may be NULL) and stats_out (count x SB_POINT_STATS_FIELDS;
+/// may be NULL). Returns 0 or -1.
+SB_API int32_t sb_integrate(const sb_integrator* integrator, sb_pool* pool, int64_t count, const double* points,
+                            const double* normals, double* geometry_out, double* radiance_out, int32_t* stats_out,
+                            sb_status* status);
+
+#ifdef __cplusplus
+}
+#endif
+
+#endif /* SILHOUETTE_H */

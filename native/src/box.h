@@ -1,0 +1,43 @@
+#pragma once
+/// \file box.h
+/// Axis-aligned boxes in any dimension (3D for primal geometry, 4D for the dual planes).
+
+#include <algorithm>
+#include <array>
+#include <limits>
+
+namespace sb {
+
+/// An axis-aligned box in Dim dimensions; starts empty.
+template <int Dim>
+struct Box {
+    std::array<double, Dim> lo, hi;
+
+    Box() {
+        lo.fill(std::numeric_limits<double>::infinity());
+        hi.fill(-std::numeric_limits<double>::infinity());
+    }
+
+    /// Grows the box to contain point p (anything indexable by 0..Dim-1).
+    template <class P>
+    void extend_point(const P& p) {
+        for (int i = 0; i < Dim; ++i) {
+            lo[i] = std::min(lo[i], double(p[i]));
+            hi[i] = std::max(hi[i], double(p[i]));
+        }
+    }
+
+    /// Grows the box to contain another box.
+    void extend(const Box& b) {
+        for (int i = 0; i < Dim; ++i) {
+            lo[i] = std::min(lo[i], b.lo[i]);
+            hi[i] = std::max(hi[i], b.hi[i]);
+        }
+    }
+
+    bool empty() const { return lo[0] > hi[0]; }
+    double center(int axis) const { return 0.5 * (lo[axis] + hi[axis]); }
+    double extent(int axis) const { return hi[axis] - lo[axis]; }
+};
+
+}  // namespace sb

@@ -1,0 +1,220 @@
+// The C ABI: converts between handles and the C++ objects, validates arguments, and turns every
+// exception into an sb_status so that nothing propagates across the boundary.
+
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <memory>
+#include <new>
+#include <string>
+
+#include "integrator.h"
+#include "scene.h"
+#include "silhouette/silhouette.h"
+#include "thread_pool.h"
+
+#ifndef SB_VERSION_STRING
+#define SB_VERSION_STRING "0.0.0"
+#endif
+
+struct sb_scene {
+    std::unique_ptr<sb::Scene> scene;
+};
+struct sb_pool {
+    std::unique_ptr<sb::ThreadPool> pool;
+};
+struct sb_integrator {
+    const sb_scene* scene;
+    std::unique_ptr<sb::Integrator> integrator;
+};
+
+namespace {
+
+void set_status(sb_status* status, int32_t code, const std::string& message) {
+    if (!status) return;
+    status->code = code;
+    std::snprintf(status->message, sizeof(status->message), "%s", message.c_str());
+}
+
+void clear_status(sb_status* status) { set_status(status, SB_OK, ""); }
+
+// Runs `body`, mapping exceptions to status codes; returns whether it succeeded.
+template <class Body>
+bool guarded(sb_status* status, Body&& body) {
+    try {
+        clear_status(status);
+        body();
+        return status == nullptr || status->code == SB_OK;
+    } catch (const std::bad_alloc&) {
+        set_status(status, SB_OUT_OF_MEMORY, "out of memory");
+    } catch (const std::exception& e) {
+        set_status(status, SB_INTERNAL_ERROR, std::string("internal error: ") + e.what());
+    } catch (...) {
+        set_status(status, SB_INTERNAL_ERROR, "internal error");
+    }
+    return false;
+}
+
+bool require(bool condition, sb_status* status, const char* message) {
+    if (!condition) set_status(status, SB_INVALID_ARGUMENT, message);
+    return condition;
+}
+
+bool finite3(const double* v) { return std::isfinite(v[0]) && std::isfinite(v[1]) && std::isfinite(v[2]); }
+
+}  // namespace
+
+extern "C" {
+
+const char* sb_version(void) { return SB_VERSION_STRING; }
+
+sb_scene* sb_scene_create(const double* vertices, int64_t vertex_count, const int64_t* triangles,
+                          int64_t triangle_count, sb_status* status) {
+    sb_scene* handle = nullptr;
+    guarded(status, [&] {
+        if (!require(vertex_count >= 0 && triangle_count >= 0, status, "negative vertex or triangle count")) return;
+        if (!require(vertex_count == 0 || vertices, status, "vertices is NULL")) return;
+        if (!require(triangle_count == 0 || triangles, status, "triangles is NULL")) return;
+        std::string error;
+        auto scene = sb::Scene::create(vertices, vertex_count, triangles, triangle_count, error);
+        if (!scene) {
+            set_status(status, SB_INVALID_ARGUMENT, error);
+            return;
+        }
+        handle = new sb_scene{std::move(scene)};
+    });
+    return handle;
+}
+
+void sb_scene_destroy(sb_scene* scene) { delete scene; }
+
+int32_t sb_scene_get_info(const sb_scene* scene, sb_scene_info* info, sb_status* status) {
+    const bool ok = guarded(status, [&] {
+        if (!require(scene && info, status, "scene or info is NULL")) return;
+        const sb::Mesh& mesh = scene->scene->mesh();
+        const sb::MeshStats& s = mesh.stats;
+        *info = sb_scene_info{};
+        info->input_vertices = s.input_vertices;
+        info->input_faces = s.input_faces;
+        info->welded_vertices = s.welded_vertices;
+        info->faces = s.faces;
+        info->degenerate_faces = s.degenerate_faces;
+        info->edges = s.edges;
+        info->dual_edges = s.dual_edges;
+        info->boundary_edges = s.boundary_edges;
+        info->nonmanifold_edges = s.nonmanifold_edges;
+        info->miswound_edges = s.miswound_edges;
+        info->dual_bvh_nodes = int64_t(scene->scene->dual_bvh().node_count());
+        info->ray_bvh_nodes = int64_t(scene->scene->ray_bvh().node_count());
+        info->centre[0] = mesh.centre.x;
+        info->centre[1] = mesh.centre.y;
+        info->centre[2] = mesh.centre.z;
+        info->scale = mesh.scale;
+    });
+    return ok ? 0 : -1;
+}
+
+int64_t sb_scene_contour_edges(const sb_scene* scene, const double point[3], const double normal[3],
+                               int32_t brute_force, int64_t* edge_vertices, int32_t* depth_changes,
+                               int64_t capacity, sb_status* status) {
+    int64_t total = -1;
+    guarded(status, [&] {
+        if (!require(scene && point, status, "scene or point is NULL")) return;
+        if (!require(finite3(point) && (!normal || finite3(normal)), status, "point or normal is not finite")) return;
+        if (!require(capacity <= 0 || (edge_vertices && depth_changes), status, "output arrays are NULL")) return;
+        const sb::Mesh& mesh = scene->scene->mesh();
+        const sb::Vec3 p = mesh.to_local({point[0], point[1], point[2]});
+        sb::Vec3 n;
+        if (normal) {
+            n = {normal[0], normal[1], normal[2]};
+            if (!require(sb::length(n) > 0, status, "normal has zero length")) return;
+            n = sb::normalize(n);
+        }
+        std::vector<sb::ContourEdge> contours;
+        sb::ContourSearchStats stats;
+        if (brute_force) scene->scene->dual_bvh().find_contours_brute_force(p, normal ? &n : nullptr, contours, stats);
+        else scene->scene->dual_bvh().find_contours(p, normal ? &n : nullptr, contours, stats);
+        for (int64_t i = 0; i < int64_t(contours.size()) && i < capacity; ++i) {
+            const auto& e = mesh.edges[contours[size_t(i)].edge];
+            edge_vertices[2 * i] = mesh.representative[e[0]];
+            edge_vertices[2 * i + 1] = mesh.representative[e[1]];
+            depth_changes[i] = contours[size_t(i)].depth_change;
+        }
+        total = int64_t(contours.size());
+    });
+    return total;
+}
+
+int64_t sb_scene_count_ray_crossings(const sb_scene* scene, const double origin[3], const double direction[3],
+                                     int32_t* ambiguous, sb_status* status) {
+    int64_t count = -1;
+    guarded(status, [&] {
+        if (!require(scene && origin && direction, status, "scene, origin or direction is NULL")) return;
+        if (!require(finite3(origin) && finite3(direction), status, "origin or direction is not finite")) return;
+        const sb::Vec3 d = {direction[0], direction[1], direction[2]};
+        if (!require(sb::length(d) > 0, status, "direction has zero length")) return;
+        const sb::Mesh& mesh = scene->scene->mesh();
+        const sb::RayCount r = scene->scene->ray_bvh().count_crossings(mesh.to_local({origin[0], origin[1], origin[2]}), d);
+        if (ambiguous) *ambiguous = r.ambiguous ? 1 : 0;
+        count = r.crossings;
+    });
+    return count;
+}
+
+sb_pool* sb_pool_create(int32_t threads, sb_status* status) {
+    sb_pool* handle = nullptr;
+    guarded(status, [&] {
+        if (!require(threads <= 1024, status, "threads must be at most 1024")) return;
+        handle = new sb_pool{std::make_unique<sb::ThreadPool>(threads)};
+    });
+    return handle;
+}
+
+void sb_pool_destroy(sb_pool* pool) { delete pool; }
+
+int32_t sb_pool_size(const sb_pool* pool) { return pool ? pool->pool->size() : 0; }
+
+sb_integrator* sb_integrator_create(const sb_scene* scene, int32_t resolution, const float* environment,
+                                    int32_t env_height, int32_t env_width, int32_t brute_force_contours,
+                                    sb_pool* pool, sb_status* status) {
+    sb_integrator* handle = nullptr;
+    guarded(status, [&] {
+        if (!require(scene && pool, status, "scene or pool is NULL")) return;
+        if (!require(resolution >= 2 && resolution <= 8192, status, "resolution must be in [2, 8192]")) return;
+        if (environment) {
+            if (!require(env_height >= 1 && env_width >= 1, status, "environment must be at least 1 x 1")) return;
+            const int64_t values = int64_t(env_height) * env_width * 3;
+            for (int64_t i = 0; i < values; ++i)
+                if (!require(std::isfinite(environment[i]), status, "environment contains NaN or Inf")) return;
+        }
+        sb::IntegratorSettings settings;
+        settings.resolution = resolution;
+        settings.brute_force_contours = brute_force_contours != 0;
+        handle = new sb_integrator{scene, std::make_unique<sb::Integrator>(*scene->scene, settings, *pool->pool,
+                                                                           environment, env_height, env_width)};
+    });
+    return handle;
+}
+
+void sb_integrator_destroy(sb_integrator* integrator) { delete integrator; }
+
+int32_t sb_integrate(const sb_integrator* integrator, sb_pool* pool, int64_t count, const double* points,
+                     const double* normals, double* geometry_out, double* radiance_out, int32_t* stats_out,
+                     sb_status* status) {
+    const bool ok = guarded(status, [&] {
+        if (!require(integrator && pool, status, "integrator or pool is NULL")) return;
+        if (!require(count >= 0, status, "negative point count")) return;
+        if (count == 0) return;
+        if (!require(points && normals && geometry_out, status, "points, normals or geometry_out is NULL")) return;
+        for (int64_t i = 0; i < count; ++i) {
+            if (!require(finite3(points + 3 * i), status, "points contain NaN or Inf")) return;
+            if (!require(finite3(normals + 3 * i), status, "normals contain NaN or Inf")) return;
+            const double* n = normals + 3 * i;
+            if (!require(n[0] != 0 || n[1] != 0 || n[2] != 0, status, "normals contain a zero vector")) return;
+        }
+        integrator->integrator->integrate(*pool->pool, count, points, normals, geometry_out, radiance_out, stats_out);
+    });
+    return ok ? 0 : -1;
+}
+
+}  // extern "C"

@@ -1,0 +1,347 @@
+#include "integrator.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include "octahedral.h"
+
+namespace sb {
+namespace {
+
+// Anchor candidates: u on the line v = 0, away from the pole and from simple fractions. Each is
+// tried in turn until the anchoring ray is unambiguous and no contour crosses v = 0 next to it.
+constexpr double kAnchorCandidates[] = {0.0123456789, -0.0234567891, 0.0345678912, -0.0456789123,
+                                        0.1234567891, -0.2345678912, 0.3456789123, -0.4567891234};
+constexpr double kAnchorClearance = 1e-9;
+
+// A crossing of a contour piece with an isoline, at loop parameter s (see sweep below).
+struct Entry {
+    double s;
+    int32_t line;
+    int32_t change;
+};
+
+// A crossing of a contour piece with the line v = 0 of the +z diamond. `side` breaks ties with an
+// isoline at the same u: -1 when the piece leaves v = 0 towards smaller u (or straight up).
+struct LineCrossing {
+    double u;
+    int32_t side;
+    int32_t change;  // change of W when moving along v = 0 towards +u
+};
+
+inline bool crossing_before(const LineCrossing& c, double u) { return c.u < u || (c.u == u && c.side < 0); }
+
+// Octant index used by the environment tables: (sy < 0) + 2 (sz < 0).
+inline int octant_index(int sy, int sz) { return (sy < 0 ? 1 : 0) + (sz < 0 ? 2 : 0); }
+
+}  // namespace
+
+Frame tangent_frame(Vec3 n) {
+    // Duff et al. 2017, "Building an orthonormal basis, revisited".
+    const double sign = std::copysign(1.0, n.z);
+    const double a = -1.0 / (sign + n.z);
+    const double b = n.x * n.y * a;
+    const Vec3 t = {1.0 + sign * n.x * n.x * a, sign * b, -sign * n.x};
+    const Vec3 bt = {b, sign + n.y * n.y * a, -n.y};
+    constexpr double kAngle = 0.5772156649015329;  // Euler-Mascheroni constant, in radians
+    const double c = std::cos(kAngle), s = std::sin(kAngle);
+    return {c * t + s * bt, c * bt - s * t, n};
+}
+
+Frame generic_world_frame() {
+    // Rotations about x, y and z by irrational angles.
+    const double ax = 0.2718281828459045, ay = 0.5772156649015329, az = 0.9159655941772190;
+    const double cx = std::cos(ax), sx = std::sin(ax), cy = std::cos(ay), sy = std::sin(ay);
+    const double cz = std::cos(az), sz = std::sin(az);
+    // R = Rz * Ry * Rx; rows of R map world vectors to frame coordinates.
+    return {{cz * cy, cz * sy * sx - sz * cx, cz * sy * cx + sz * sx},
+            {sz * cy, sz * sy * sx + cz * cx, sz * sy * cx - cz * sx},
+            {-sy, cy * sx, cy * cx}};
+}
+
+struct Integrator::Scratch {
+    std::vector<ContourEdge> contours;
+    std::vector<Entry> entries, sorted;
+    std::vector<int32_t> line_begin;
+    std::vector<LineCrossing> crossings;
+    std::vector<int32_t> start_depth;
+    std::vector<int32_t> fill;
+};
+
+Integrator::Integrator(const Scene& scene, const IntegratorSettings& settings, ThreadPool& pool,
+                       const float* environment_rgb, int environment_height, int environment_width)
+    : scene_(scene), settings_(settings), isolines_(settings.resolution), world_frame_(generic_world_frame()) {
+    prim_at_zero_.resize(size_t(isolines_.K));
+    prim_at_end_.resize(size_t(isolines_.K));
+    for (int i = 0; i < isolines_.K; ++i) {
+        prim_at_zero_[i] = line_primitives(isolines_.lines[i], 0.0);
+        prim_at_end_[i] = line_primitives(isolines_.lines[i], isolines_.lines[i].w);
+    }
+    if (environment_rgb) {
+        const EquirectMap map(environment_rgb, environment_height, environment_width);
+        environment_ = std::make_unique<EnvironmentTable>(isolines_, world_frame_, map, environment_width, pool);
+    }
+}
+
+Integrator::~Integrator() = default;
+
+void Integrator::integrate(ThreadPool& pool, int64_t count, const double* points, const double* normals,
+                           double* geometry_out, double* radiance_out, int32_t* stats_out) const {
+    std::vector<Scratch> scratch(size_t(pool.size()));
+    pool.parallel_for(0, count, 16, [&](int64_t begin, int64_t end, int worker) {
+        for (int64_t i = begin; i < end; ++i) {
+            PointStats stats;
+            const Vec3 p = {points[3 * i], points[3 * i + 1], points[3 * i + 2]};
+            const Vec3 n = {normals[3 * i], normals[3 * i + 1], normals[3 * i + 2]};
+            integrate_point(p, n, scratch[size_t(worker)], geometry_out + 4 * i,
+                            radiance_out && environment_ ? radiance_out + kRadianceMoments * i : nullptr, stats);
+            if (stats_out) {
+                int32_t* s = stats_out + kPointStatsFields * i;
+                s[0] = stats.contour_edges;
+                s[1] = stats.nodes_visited;
+                s[2] = stats.edges_tested;
+                s[3] = stats.crossings;
+                s[4] = stats.anchor_attempts;
+                s[5] = stats.inconsistent;
+            }
+        }
+    });
+}
+
+void Integrator::integrate_point(Vec3 point, Vec3 normal, Scratch& scratch, double geometry[4], double* radiance,
+                                 PointStats& stats) const {
+    const Mesh& mesh = scene_.mesh();
+    const Vec3 p = mesh.to_local(point);
+    const Vec3 n = normalize(normal);
+    const bool tangent = environment_ == nullptr;
+    const Frame frame = tangent ? tangent_frame(n) : world_frame_;
+    const Vec3 n_frame = frame.to_local(n);
+    const int K = isolines_.K;
+
+    // 1. Contour edges.
+    scratch.contours.clear();
+    ContourSearchStats search;
+    if (settings_.brute_force_contours)
+        scene_.dual_bvh().find_contours_brute_force(p, tangent ? &n : nullptr, scratch.contours, search);
+    else
+        scene_.dual_bvh().find_contours(p, tangent ? &n : nullptr, scratch.contours, search);
+    stats.contour_edges = int32_t(scratch.contours.size());
+    stats.nodes_visited = int32_t(search.nodes_visited);
+    stats.edges_tested = int32_t(search.edges_tested);
+
+    // 2. Project them, octant by octant, and bucket their crossings with the isolines.
+    scratch.entries.clear();
+    scratch.crossings.clear();
+    for (const ContourEdge& contour : scratch.contours) {
+        const auto& edge = mesh.edges[contour.edge];
+        Vec3 a = frame.to_local(mesh.positions[edge[0]] - p);
+        Vec3 b = frame.to_local(mesh.positions[edge[1]] - p);
+        if (tangent) {
+            // Clip to the visible hemisphere; the arc keeps its orientation from a to b.
+            if (a.z <= 0.0 && b.z <= 0.0) continue;
+            if (a.z < 0.0) {
+                a = a + (a.z / (a.z - b.z)) * (b - a);
+                a.z = 0.0;
+            } else if (b.z < 0.0) {
+                b = b + (b.z / (b.z - a.z)) * (a - b);
+                b.z = 0.0;
+            }
+        }
+        // An edge whose line passes through the point (or that has shrunk to it) has no arc.
+        const Vec3 m = cross(a, b);
+        if (!(dot(m, m) > 1e-28 * dot(a, a) * dot(b, b))) continue;
+
+        OctantPiece pieces[4];
+        const int piece_count = split_into_octant_pieces(a, b, !tangent, pieces);
+        for (int k = 0; k < piece_count; ++k) {
+            const OctantPiece& piece = pieces[k];
+            const double du = piece.u1 - piece.u0;
+            if (du != 0.0) {
+                // Isolines with umin <= u_i < umax: a half-open rule, so a vertex that lands exactly on
+                // an isoline is counted once along a chain of pieces.
+                const int direction = du > 0 ? 1 : -1;
+                const int change = contour.depth_change * direction;
+                const double umin = std::fmin(piece.u0, piece.u1), umax = std::fmax(piece.u0, piece.u1);
+                const double vmin = std::fmin(piece.v0, piece.v1), vmax = std::fmax(piece.v0, piece.v1);
+                const double slope = (piece.v1 - piece.v0) / du;
+                const int i_end = isolines_.lower_bound(umax);
+                for (int i = isolines_.lower_bound(umin); i < i_end; ++i) {
+                    const double v = std::clamp(piece.v0 + (isolines_.u[i] - piece.u0) * slope, vmin, vmax);
+                    const double w = isolines_.lines[i].w;
+                    // Loop parameter: +z diamond v in (0, w] -> s = v; -z diamond -> s = 2w - v;
+                    // +z diamond v in [-w, 0] -> s = 4w + v. Crossings at v = 0 count as below the
+                    // isoline's start, which sits just above v = 0.
+                    const double s = piece.diamond > 0 ? (v > 0.0 ? v : 4.0 * w + v) : 2.0 * w - v;
+                    scratch.entries.push_back({s, int32_t(i), int32_t(change)});
+                }
+            }
+            if (piece.diamond > 0) {
+                const double vmin = std::fmin(piece.v0, piece.v1), vmax = std::fmax(piece.v0, piece.v1);
+                if (vmin <= 0.0 && 0.0 < vmax) {
+                    const bool rising = piece.v1 > piece.v0;
+                    const double u_low = rising ? piece.u0 : piece.u1, v_low = rising ? piece.v0 : piece.v1;
+                    const double u_high = rising ? piece.u1 : piece.u0, v_high = rising ? piece.v1 : piece.v0;
+                    const double uc = v_low == 0.0 ? u_low : u_low + (0.0 - v_low) * (u_high - u_low) / (v_high - v_low);
+                    const int32_t side = u_high > uc ? 1 : -1;
+                    scratch.crossings.push_back({uc, side, int32_t(rising ? -contour.depth_change : contour.depth_change)});
+                }
+            }
+        }
+    }
+    stats.crossings = int32_t(scratch.entries.size());
+
+    // 3. Anchor: W along one generic direction on v = 0, by a watertight ray.
+    std::sort(scratch.crossings.begin(), scratch.crossings.end(), [](const LineCrossing& x, const LineCrossing& y) {
+        return x.u != y.u ? x.u < y.u : x.side < y.side;
+    });
+    double anchor_u = kAnchorCandidates[0];
+    int anchor_depth = 0;
+    bool anchored = false;
+    for (double candidate : kAnchorCandidates) {
+        auto next = std::lower_bound(scratch.crossings.begin(), scratch.crossings.end(), candidate,
+                                     [](const LineCrossing& c, double u) { return c.u < u; });
+        const bool clear_after = next == scratch.crossings.end() || next->u - candidate > kAnchorClearance;
+        const bool clear_before = next == scratch.crossings.begin() || candidate - (next - 1)->u > kAnchorClearance;
+        if (!clear_after || !clear_before) continue;
+        ++stats.anchor_attempts;
+        const Vec3 direction = frame.to_world({candidate, 0.0, 1.0 - std::fabs(candidate)});
+        const RayCount count = scene_.ray_bvh().count_crossings(p, direction);
+        anchor_u = candidate;
+        anchor_depth = count.crossings;
+        if (!count.ambiguous) {
+            anchored = true;
+            break;
+        }
+    }
+    if (!anchored) stats.inconsistent = 1;
+
+    // W at the start of each isoline (u_i, 0+): the anchor plus the crossings of v = 0 between.
+    scratch.start_depth.resize(size_t(K));
+    {
+        int before_anchor = 0;
+        for (const LineCrossing& c : scratch.crossings)
+            if (crossing_before(c, anchor_u)) before_anchor += c.change;
+        size_t j = 0;
+        int accumulated = 0;
+        for (int i = 0; i < K; ++i) {
+            while (j < scratch.crossings.size() && crossing_before(scratch.crossings[j], isolines_.u[i]))
+                accumulated += scratch.crossings[j++].change;
+            scratch.start_depth[i] = anchor_depth + accumulated - before_anchor;
+        }
+    }
+
+    // 4. Bucket the entries by isoline (counting sort), then sort each bucket along the loop.
+    scratch.line_begin.assign(size_t(K) + 1, 0);
+    for (const Entry& e : scratch.entries) ++scratch.line_begin[e.line + 1];
+    for (int i = 0; i < K; ++i) scratch.line_begin[i + 1] += scratch.line_begin[i];
+    scratch.sorted.resize(scratch.entries.size());
+    scratch.fill.assign(scratch.line_begin.begin(), scratch.line_begin.end() - 1);
+    for (const Entry& e : scratch.entries) scratch.sorted[size_t(scratch.fill[e.line]++)] = e;
+
+    // 5. Sweep every isoline and integrate where W == 0 (and, in the world frame, above the horizon).
+    const double du = isolines_.du;
+    Moments moments;
+    double radiance_frame[kRadianceMoments] = {};
+    auto integrate_octant = [&](int line, int sy, int sz, double t0, double t1) {
+        const Isoline& iso = isolines_.lines[line];
+        if (!tangent) {
+            // Hemisphere clip: n . (u, sy t, sz (w - t)) > 0 is linear in t inside the octant.
+            const double alpha = n_frame.x * iso.u + n_frame.z * sz * iso.w;
+            const double beta = n_frame.y * sy - n_frame.z * sz;
+            if (beta == 0.0) {
+                if (!(alpha > 0.0)) return;
+            } else if (beta > 0.0) {
+                t0 = std::fmax(t0, -alpha / beta);
+            } else {
+                t1 = std::fmin(t1, -alpha / beta);
+            }
+        }
+        t0 = std::fmax(t0, 0.0);
+        t1 = std::fmin(t1, iso.w);
+        if (!(t1 > t0)) return;
+        const LinePrimitives at0 = t0 == 0.0 ? prim_at_zero_[line] : line_primitives(iso, t0);
+        const LinePrimitives at1 = t1 == iso.w ? prim_at_end_[line] : line_primitives(iso, t1);
+        add_octant_moments(iso, at0, at1, sy, sz, du, moments);
+        if (environment_)
+            environment_->add_octant_radiance(line, octant_index(sy, sz), t0, at0, t1, at1, du, radiance_frame);
+    };
+    // A visible stretch [s0, s1] of the world-frame loop, split into its octants.
+    auto integrate_loop = [&](int line, double s0, double s1) {
+        const double w = isolines_.lines[line].w;
+        if (s0 < w) integrate_octant(line, +1, +1, s0, std::fmin(s1, w));
+        if (s1 > w && s0 < 2 * w) integrate_octant(line, +1, -1, 2 * w - std::fmin(s1, 2 * w), 2 * w - std::fmax(s0, w));
+        if (s1 > 2 * w && s0 < 3 * w) integrate_octant(line, -1, -1, std::fmax(s0, 2 * w) - 2 * w, std::fmin(s1, 3 * w) - 2 * w);
+        if (s1 > 3 * w) integrate_octant(line, -1, +1, 4 * w - s1, 4 * w - std::fmax(s0, 3 * w));
+    };
+
+    for (int i = 0; i < K; ++i) {
+        Entry* first = scratch.sorted.data() + scratch.line_begin[i];
+        Entry* last = scratch.sorted.data() + scratch.line_begin[i + 1];
+        const int start = scratch.start_depth[i];
+        const double w = isolines_.lines[i].w;
+        if (first == last) {
+            if (start != 0) continue;
+            if (tangent) {
+                // A whole unoccluded strip: its exact integral, so open sky is exact, not O(1/K^2).
+                const Moments& strip = isolines_.upper_strip[i];
+                moments.solid_angle += strip.solid_angle;
+                moments.x += strip.x;
+                moments.y += strip.y;
+                moments.z += strip.z;
+            } else {
+                integrate_loop(i, 0.0, 4.0 * w);
+            }
+            continue;
+        }
+        std::sort(first, last, [](const Entry& x, const Entry& y) { return x.s < y.s; });
+        if (tangent) {
+            // Up from v = 0+ to the horizon at v = w, then down from v = 0 to v = -w.
+            Entry* split = first;
+            int depth = start;
+            double t = 0.0;
+            for (; split != last && split->s <= 2.0 * w; ++split) {
+                if (depth == 0) integrate_octant(i, +1, +1, t, split->s);
+                t = split->s;
+                depth += split->change;
+            }
+            if (depth == 0) integrate_octant(i, +1, +1, t, w);
+            depth = start;
+            t = 0.0;
+            for (Entry* e = last; e != split;) {
+                --e;
+                const double te = 4.0 * w - e->s;
+                if (depth == 0) integrate_octant(i, -1, +1, t, te);
+                t = te;
+                depth -= e->change;
+            }
+            if (depth == 0) integrate_octant(i, -1, +1, t, w);
+        } else {
+            int depth = start;
+            double s = 0.0;
+            for (Entry* e = first; e != last; ++e) {
+                if (depth == 0) integrate_loop(i, s, e->s);
+                s = e->s;
+                depth += e->change;
+            }
+            if (depth == 0) integrate_loop(i, s, 4.0 * w);
+            if (depth != start) stats.inconsistent = 1;  // W must come back to itself around a loop
+        }
+    }
+
+    const Vec3 first_moment = frame.to_world({moments.x, moments.y, moments.z});
+    geometry[0] = moments.solid_angle;
+    geometry[1] = first_moment.x;
+    geometry[2] = first_moment.y;
+    geometry[3] = first_moment.z;
+    if (radiance) {
+        for (int c = 0; c < 3; ++c) {
+            const Vec3 e = frame.to_world({radiance_frame[4 * c + 1], radiance_frame[4 * c + 2], radiance_frame[4 * c + 3]});
+            radiance[4 * c] = radiance_frame[4 * c];
+            radiance[4 * c + 1] = e.x;
+            radiance[4 * c + 2] = e.y;
+            radiance[4 * c + 3] = e.z;
+        }
+    }
+}
+
+}  // namespace sb

@@ -1,0 +1,84 @@
+#pragma once
+/// \file integrator.h
+/// Per-point visibility integration (Sections 3.2-3.3): contour edges -> octant pieces ->
+/// per-isoline buckets of (position along the isoline, depth change) -> sort -> sweep of the depth
+/// complexity W from an exact anchor -> closed-form (or summed-area-table) integrals where W == 0.
+///
+/// Two frames are used:
+/// - tangent frame (uniform worlds): z is the normal, the visible hemisphere is the +z diamond, edges
+///   below the tangent plane are pruned and the rest clipped to it;
+/// - world frame (textured environments, whose tables live in one fixed frame): both diamonds, W is
+///   tracked around each closed isoline loop with every contour edge, and the hemisphere is applied
+///   analytically, octant by octant.
+/// Both anchor W absolutely with one watertight ray along a direction on the line v = 0 (never the
+/// pole, where axis-aligned geometry would put edges), and sweep W along v = 0 to each isoline.
+
+#include <cstdint>
+#include <memory>
+#include <vector>
+
+#include "environment.h"
+#include "isolines.h"
+#include "scene.h"
+#include "thread_pool.h"
+
+namespace sb {
+
+/// How to integrate.
+struct IntegratorSettings {
+    int resolution = 256;               ///< K: number of u-isolines
+    bool brute_force_contours = false;  ///< test every edge instead of searching the BVH (benchmarks)
+};
+
+/// Work counters for one point, in the order they are written out.
+struct PointStats {
+    int32_t contour_edges = 0;    ///< contour edges found (before clipping)
+    int32_t nodes_visited = 0;    ///< dual BVH nodes visited
+    int32_t edges_tested = 0;     ///< edges whose contour test ran
+    int32_t crossings = 0;        ///< isoline crossings bucketed
+    int32_t anchor_attempts = 0;  ///< anchoring rays cast (more than 1 when a ray was ambiguous)
+    int32_t inconsistent = 0;     ///< 1 when no safe anchor was found or a loop did not close
+};
+constexpr int kPointStatsFields = 6;
+
+/// Integrates visibility-masked functions at shade points of one scene, for one resolution and
+/// environment. Immutable after construction; one object serves any number of calls and threads.
+class Integrator {
+public:
+    /// `environment_rgb` (height x width x 3, see EquirectMap) selects the world-frame path and may be
+    /// null; its tables are built here (on `pool`), so the map need not outlive the constructor.
+    Integrator(const Scene& scene, const IntegratorSettings& settings, ThreadPool& pool,
+               const float* environment_rgb, int environment_height, int environment_width);
+    ~Integrator();
+
+    /// Whether radiance moments come from an environment map.
+    bool textured() const { return environment_ != nullptr; }
+
+    /// For each point (world space) and normal (any length > 0):
+    /// geometry_out[4i..4i+3] = (integral of V H, integral of V H omega) in world axes;
+    /// radiance_out[12i..] (textured only, may be null) = per channel (integral of L V H, of L V H omega);
+    /// stats_out[6i..] (may be null) = PointStats fields.
+    void integrate(ThreadPool& pool, int64_t count, const double* points, const double* normals,
+                   double* geometry_out, double* radiance_out, int32_t* stats_out) const;
+
+private:
+    struct Scratch;
+    void integrate_point(Vec3 point, Vec3 normal, Scratch& scratch, double geometry[4], double* radiance,
+                         PointStats& stats) const;
+
+    const Scene& scene_;
+    IntegratorSettings settings_;
+    IsolineTable isolines_;
+    std::vector<LinePrimitives> prim_at_zero_, prim_at_end_;  // per isoline, at t = 0 and t = w
+    Frame world_frame_;
+    std::unique_ptr<EnvironmentTable> environment_;
+};
+
+/// A right-handed orthonormal frame with row2 = n, rotated about n by a fixed irrational angle so
+/// that axis-aligned geometry does not line up with the octant planes x = 0 and y = 0.
+Frame tangent_frame(Vec3 n);
+
+/// The fixed, generically oriented world frame of the textured path.
+Frame generic_world_frame();
+
+}  // namespace sb

@@ -1,0 +1,79 @@
+#include "isolines.h"
+
+#include <algorithm>
+
+namespace sb {
+namespace {
+
+Isoline make_isoline(double u) {
+    Isoline line;
+    line.u = u;
+    line.w = 1.0 - std::fabs(u);
+    line.c = u * u + line.w * line.w;
+    line.delta = 8.0 * u * u + 4.0 * line.w * line.w;
+    line.sqrt_delta = std::sqrt(line.delta);
+    return line;
+}
+
+// Integral over the whole isoline in the +z diamond (both octants, v in [-w, w]).
+Moments upper_isoline_moments(double u) {
+    const Isoline line = make_isoline(u);
+    const LinePrimitives at0 = line_primitives(line, 0.0), atw = line_primitives(line, line.w);
+    Moments m;
+    add_octant_moments(line, at0, atw, +1, +1, 1.0, m);
+    add_octant_moments(line, at0, atw, -1, +1, 1.0, m);
+    return m;
+}
+
+// 8-point Gauss-Legendre rule on [-1, 1].
+constexpr double kGaussNodes[8] = {-0.9602898564975363, -0.7966664774136267, -0.5255324099163290,
+                                   -0.1834346424956498, 0.1834346424956498,  0.5255324099163290,
+                                   0.7966664774136267,  0.9602898564975363};
+constexpr double kGaussWeights[8] = {0.1012285362903763, 0.2223810344533745, 0.3137066458778873,
+                                     0.3626837833783620, 0.3626837833783620, 0.3137066458778873,
+                                     0.2223810344533745, 0.1012285362903763};
+
+// Integral of upper_isoline_moments over u in [a, b], where it is smooth (|u| has no kink inside).
+Moments integrate_strip_piece(double a, double b) {
+    Moments total;
+    const double half = 0.5 * (b - a), mid = 0.5 * (a + b);
+    for (int k = 0; k < 8; ++k) {
+        const Moments m = upper_isoline_moments(mid + half * kGaussNodes[k]);
+        const double wgt = half * kGaussWeights[k];
+        total.solid_angle += wgt * m.solid_angle;
+        total.x += wgt * m.x;
+        total.y += wgt * m.y;
+        total.z += wgt * m.z;
+    }
+    return total;
+}
+
+}  // namespace
+
+IsolineTable::IsolineTable(int resolution) : K(resolution), du(2.0 / resolution) {
+    lines.resize(size_t(K));
+    u.resize(size_t(K));
+    upper_strip.resize(size_t(K));
+    for (int i = 0; i < K; ++i) {
+        u[i] = -1.0 + (i + 0.5) * du;
+        lines[i] = make_isoline(u[i]);
+        // The strip integral is smooth in u except for the kink of |u| at 0: split there. Each
+        // piece is a polynomial-like smooth function, so 8 Gauss points give full precision.
+        const double a = -1.0 + i * du, b = -1.0 + (i + 1) * du;
+        Moments m = (a < 0.0 && b > 0.0) ? integrate_strip_piece(a, 0.0) : integrate_strip_piece(a, b);
+        if (a < 0.0 && b > 0.0) {
+            const Moments right = integrate_strip_piece(0.0, b);
+            m.solid_angle += right.solid_angle;
+            m.x += right.x;
+            m.y += right.y;
+            m.z += right.z;
+        }
+        upper_strip[i] = m;
+    }
+}
+
+int IsolineTable::lower_bound(double value) const {
+    return int(std::lower_bound(u.begin(), u.end(), value) - u.begin());
+}
+
+}  // namespace sb

@@ -1,0 +1,69 @@
+#pragma once
+/// \file isolines.h
+/// The discretisation of Eq. (5) on the octahedral map: K u-isolines at the strip centres
+/// u_i = -1 + (i + 1/2) * 2/K, and the closed-form integrals along them.
+///
+/// On a u-isoline inside one octant, write t = |v| and w = 1 - |u|; the direction is
+/// (u, +-t, +-(w - t)) / r with r^2 = Q(t) = 2t^2 - 2wt + u^2 + w^2, and the solid-angle element is
+/// du dv / r^3 (the paper prints the reciprocal). The integrands 1 and omega then become
+/// Q^(-3/2), u / Q^2, t / Q^2 and (w - t) / Q^2, all of which have elementary antiderivatives.
+
+#include <cmath>
+#include <vector>
+
+namespace sb {
+
+/// Constants of one isoline.
+struct Isoline {
+    double u, w;                         ///< strip centre and half-length of the isoline in one diamond
+    double c, delta, sqrt_delta;         ///< Q = 2t^2 - 2wt + c, delta = 4ac - b^2 = 8u^2 + 4w^2
+};
+
+/// The antiderivatives at t: P = int Q^(-3/2), A = int Q^(-2), B = int t Q^(-2).
+struct LinePrimitives {
+    double P, A, B;
+};
+
+/// Evaluates the antiderivatives of an isoline's integrands at t (0 <= t <= w).
+inline LinePrimitives line_primitives(const Isoline& line, double t) {
+    const double q = (2.0 * t - 2.0 * line.w) * t + line.c;
+    const double g = 4.0 * t - 2.0 * line.w;  // dQ/dt
+    const double f = (2.0 / line.sqrt_delta) * std::atan(g / line.sqrt_delta);  // int 1/Q
+    LinePrimitives r;
+    r.P = 2.0 * g / (line.delta * std::sqrt(q));
+    r.A = g / (line.delta * q) + (4.0 / line.delta) * f;
+    r.B = -0.25 / q + 0.5 * line.w * r.A;
+    return r;
+}
+
+/// Moments of visibility over a region: solid angle and the integral of the direction.
+struct Moments {
+    double solid_angle = 0, x = 0, y = 0, z = 0;
+};
+
+/// Adds the integrals of (1, omega) d omega over t in [t0, t1] of an isoline's octant; sy and sz
+/// are the signs of the octant's v and z (the sign of u is the isoline's own).
+inline void add_octant_moments(const Isoline& line, const LinePrimitives& at0, const LinePrimitives& at1,
+                               int sy, int sz, double weight, Moments& m) {
+    const double dP = at1.P - at0.P, dA = at1.A - at0.A, dB = at1.B - at0.B;
+    m.solid_angle += weight * dP;
+    m.x += weight * line.u * dA;
+    m.y += weight * sy * dB;
+    m.z += weight * sz * (line.w * dA - dB);
+}
+
+/// The isolines for resolution K, with the exact integrals of whole strips of the upper diamond.
+struct IsolineTable {
+    int K = 0;
+    double du = 0;                        ///< strip width 2/K
+    std::vector<Isoline> lines;
+    std::vector<double> u;                ///< u of each isoline (the values every crossing test uses)
+    std::vector<Moments> upper_strip;     ///< exact integral over strip i of the +z diamond (frame coordinates)
+
+    explicit IsolineTable(int resolution);
+
+    /// First isoline with u >= value.
+    int lower_bound(double value) const;
+};
+
+}  // namespace sb

@@ -1,0 +1,166 @@
+#include "mesh.h"
+
+#include <algorithm>
+#include <cmath>
+#include <numeric>
+
+#include "box.h"
+
+namespace sb {
+namespace {
+
+// Welds vertices that sit at exactly the same position; returns input index -> welded index.
+std::vector<uint32_t> weld(const double* v, int64_t n, std::vector<uint32_t>& representative) {
+    std::vector<uint32_t> order(static_cast<size_t>(n));
+    std::iota(order.begin(), order.end(), 0u);
+    auto less = [v](uint32_t a, uint32_t b) {
+        for (int k = 0; k < 3; ++k) {
+            if (v[3 * a + k] < v[3 * b + k]) return true;
+            if (v[3 * a + k] > v[3 * b + k]) return false;
+        }
+        return a < b;
+    };
+    auto same = [v](uint32_t a, uint32_t b) {
+        return v[3 * a] == v[3 * b] && v[3 * a + 1] == v[3 * b + 1] && v[3 * a + 2] == v[3 * b + 2];
+    };
+    std::sort(order.begin(), order.end(), less);
+    // Groups of equal positions; the smallest input index (first in each sorted group) represents it.
+    std::vector<uint32_t> group_of(static_cast<size_t>(n));
+    std::vector<uint32_t> group_rep;
+    for (size_t i = 0; i < order.size(); ++i) {
+        if (i == 0 || !same(order[i - 1], order[i])) group_rep.push_back(order[i]);
+        group_of[order[i]] = uint32_t(group_rep.size() - 1);
+    }
+    // Number groups by their representative so the welded order follows the input order.
+    std::vector<uint32_t> by_rep(group_rep.size());
+    std::iota(by_rep.begin(), by_rep.end(), 0u);
+    std::sort(by_rep.begin(), by_rep.end(), [&](uint32_t a, uint32_t b) { return group_rep[a] < group_rep[b]; });
+    std::vector<uint32_t> rank(group_rep.size());
+    representative.resize(group_rep.size());
+    for (size_t r = 0; r < by_rep.size(); ++r) {
+        rank[by_rep[r]] = uint32_t(r);
+        representative[r] = group_rep[by_rep[r]];
+    }
+    std::vector<uint32_t> welded(static_cast<size_t>(n));
+    for (int64_t i = 0; i < n; ++i) welded[size_t(i)] = rank[group_of[size_t(i)]];
+    return welded;
+}
+
+struct EdgeRecord {
+    uint64_t key;  // (lower << 32) | higher
+    uint32_t face;
+    int32_t sigma;
+};
+
+}  // namespace
+
+bool build_mesh(const double* vertices, int64_t vertex_count, const int64_t* triangles,
+                int64_t triangle_count, Mesh& mesh, std::string& error) {
+    mesh = Mesh{};
+    mesh.stats.input_vertices = vertex_count;
+    mesh.stats.input_faces = triangle_count;
+    if (vertex_count > int64_t(UINT32_MAX) / 2 || triangle_count > int64_t(UINT32_MAX) / 4) {
+        error = "mesh too large: at most 2^31 vertices and 2^30 triangles";
+        return false;
+    }
+    for (int64_t i = 0; i < 3 * vertex_count; ++i) {
+        if (!std::isfinite(vertices[i])) {
+            error = "vertices contain NaN or Inf (vertex " + std::to_string(i / 3) + ")";
+            return false;
+        }
+    }
+    for (int64_t i = 0; i < 3 * triangle_count; ++i) {
+        if (triangles[i] < 0 || triangles[i] >= vertex_count) {
+            error = "triangles: index " + std::to_string(triangles[i]) + " out of range [0, " +
+                    std::to_string(vertex_count) + ") in triangle " + std::to_string(i / 3);
+            return false;
+        }
+    }
+
+    // Normalise with the bounds of the referenced vertices only: a stray unused vertex must not
+    // cost the scene its precision.
+    Box<3> bounds;
+    for (int64_t i = 0; i < 3 * triangle_count; ++i) {
+        const double* p = vertices + 3 * triangles[i];
+        bounds.extend_point(std::array<double, 3>{p[0], p[1], p[2]});
+    }
+    if (!bounds.empty()) {
+        mesh.centre = {bounds.center(0), bounds.center(1), bounds.center(2)};
+        const double half = 0.5 * std::max({bounds.extent(0), bounds.extent(1), bounds.extent(2)});
+        mesh.scale = half > 0.0 ? half : 1.0;
+    }
+
+    const std::vector<uint32_t> welded = weld(vertices, vertex_count, mesh.representative);
+    mesh.positions.resize(mesh.representative.size());
+    for (size_t w = 0; w < mesh.representative.size(); ++w) {
+        const double* p = vertices + 3 * size_t(mesh.representative[w]);
+        mesh.positions[w] = mesh.to_local({p[0], p[1], p[2]});
+    }
+
+    // Keep faces with three distinct welded vertices and a normal that is not lost to rounding.
+    std::vector<char> referenced(mesh.positions.size(), 0);
+    for (int64_t t = 0; t < triangle_count; ++t) {
+        const uint32_t i0 = welded[size_t(triangles[3 * t])];
+        const uint32_t i1 = welded[size_t(triangles[3 * t + 1])];
+        const uint32_t i2 = welded[size_t(triangles[3 * t + 2])];
+        for (uint32_t i : {i0, i1, i2}) referenced[i] = 1;
+        if (i0 == i1 || i1 == i2 || i2 == i0) {
+            ++mesh.stats.degenerate_faces;
+            continue;
+        }
+        const Vec3 e1 = mesh.positions[i1] - mesh.positions[i0];
+        const Vec3 e2 = mesh.positions[i2] - mesh.positions[i0];
+        const Vec3 n = cross(e1, e2);
+        const double n2 = dot(n, n);
+        // sin(angle) below 1e-15: the three points are collinear up to rounding.
+        if (!(n2 > 1e-30 * dot(e1, e1) * dot(e2, e2))) {
+            ++mesh.stats.degenerate_faces;
+            continue;
+        }
+        const Vec3 unit = n / std::sqrt(n2);
+        mesh.faces.push_back({i0, i1, i2});
+        mesh.face_input_index.push_back(uint32_t(t));
+        mesh.planes.push_back({unit.x, unit.y, unit.z, -dot(unit, mesh.positions[i0])});
+    }
+    mesh.stats.welded_vertices = std::count(referenced.begin(), referenced.end(), char(1));
+    mesh.stats.faces = int64_t(mesh.faces.size());
+
+    // Edge adjacency: sort (edge, face) records by the canonical edge key.
+    std::vector<EdgeRecord> records;
+    records.reserve(mesh.faces.size() * 3);
+    for (uint32_t f = 0; f < mesh.faces.size(); ++f) {
+        for (int k = 0; k < 3; ++k) {
+            const uint32_t from = mesh.faces[f][k], to = mesh.faces[f][(k + 1) % 3];
+            const uint32_t lo = std::min(from, to), hi = std::max(from, to);
+            records.push_back({(uint64_t(lo) << 32) | hi, f, from == lo ? 1 : -1});
+        }
+    }
+    std::sort(records.begin(), records.end(), [](const EdgeRecord& a, const EdgeRecord& b) {
+        return a.key != b.key ? a.key < b.key : a.face < b.face;
+    });
+    mesh.special_offsets.push_back(0);
+    for (size_t i = 0; i < records.size();) {
+        size_t j = i;
+        while (j < records.size() && records[j].key == records[i].key) ++j;
+        const uint32_t edge = uint32_t(mesh.edges.size());
+        mesh.edges.push_back({uint32_t(records[i].key >> 32), uint32_t(records[i].key & 0xffffffffu)});
+        const size_t count = j - i;
+        if (count == 2 && records[i].sigma == -records[i + 1].sigma) {
+            mesh.dual_edges.push_back({edge, {records[i].face, records[i].sigma},
+                                       {records[i + 1].face, records[i + 1].sigma}});
+        } else {
+            if (count == 1) ++mesh.stats.boundary_edges;
+            else if (count == 2) ++mesh.stats.miswound_edges;
+            else ++mesh.stats.nonmanifold_edges;
+            mesh.special_edges.push_back(edge);
+            for (size_t r = i; r < j; ++r) mesh.special_faces.push_back({records[r].face, records[r].sigma});
+            mesh.special_offsets.push_back(uint32_t(mesh.special_faces.size()));
+        }
+        i = j;
+    }
+    mesh.stats.edges = int64_t(mesh.edges.size());
+    mesh.stats.dual_edges = int64_t(mesh.dual_edges.size());
+    return true;
+}
+
+}  // namespace sb

@@ -1,0 +1,87 @@
+#pragma once
+/// \file mesh.h
+/// The occluder mesh as the visibility core needs it: welded, normalised, degenerate faces dropped,
+/// unit face planes, and every edge with its incident faces and their orientation along the edge.
+///
+/// Consistency rule: whether a face is front- or back-facing from a point p is decided once, by the
+/// sign of plane_value(face plane, p) (zero counts as front). Every edge's contour test and depth-
+/// complexity change is derived from those per-face signs, so the contour set seen from p is always
+/// the boundary of some assignment of facings, and the depth complexity swept along any path is
+/// path-independent even when p lies (nearly) in the plane of a face.
+
+#include <array>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "vec.h"
+
+namespace sb {
+
+/// A face incident to an edge: sigma is +1 when the face's winding runs along the edge's
+/// canonical direction (from its lower to its higher vertex index), -1 when it runs against it.
+struct EdgeFace {
+    uint32_t face;
+    int32_t sigma;
+};
+
+/// An edge with exactly two incident faces: the edges the dual-space BVH holds.
+struct DualEdge {
+    uint32_t edge;      ///< index into Mesh::edges
+    EdgeFace f1, f2;
+};
+
+/// Facing of face `face` seen from p: +1 front (or in the plane), -1 back.
+inline int face_sign(const std::vector<Vec4>& planes, uint32_t face, Vec3 p) {
+    return plane_value(planes[face], p) >= 0.0 ? 1 : -1;
+}
+
+/// Change of depth complexity when a direction crosses the edge's great-circle arc towards the
+/// positive side of the plane through p with normal cross(a - p, b - p) (a, b in canonical order):
+/// each incident face adds or removes itself. Zero means the edge is not a contour edge.
+inline int depth_change(const std::vector<Vec4>& planes, const EdgeFace* faces, int count, Vec3 p) {
+    int change = 0;
+    for (int i = 0; i < count; ++i) change -= faces[i].sigma * face_sign(planes, faces[i].face, p);
+    return change;
+}
+
+/// Counts that describe what the mesh build kept and dropped.
+struct MeshStats {
+    int64_t input_vertices = 0, input_faces = 0;
+    int64_t welded_vertices = 0;     ///< distinct positions among referenced vertices
+    int64_t faces = 0;               ///< faces kept
+    int64_t degenerate_faces = 0;    ///< zero-area or repeated-index faces dropped
+    int64_t edges = 0;
+    int64_t dual_edges = 0;          ///< two faces, consistent winding: searched through the BVH
+    int64_t boundary_edges = 0, nonmanifold_edges = 0, miswound_edges = 0;  ///< always tested
+};
+
+/// The preprocessed occluder mesh, in normalised coordinates (world = centre + scale * local).
+struct Mesh {
+    Vec3 centre;
+    double scale = 1.0;
+
+    std::vector<Vec3> positions;                 ///< welded vertices, normalised coordinates
+    std::vector<uint32_t> representative;        ///< welded vertex -> smallest input index at that position
+    std::vector<std::array<uint32_t, 3>> faces;  ///< kept faces, welded indices, input winding
+    std::vector<uint32_t> face_input_index;      ///< kept face -> input triangle index
+    std::vector<Vec4> planes;                    ///< unit-normal plane of each kept face (its winding)
+    std::vector<std::array<uint32_t, 2>> edges;  ///< canonical (lower, higher) welded vertex indices
+
+    std::vector<DualEdge> dual_edges;            ///< manifold, consistently wound edges
+    std::vector<uint32_t> special_edges;         ///< boundary, non-manifold and mis-wound edges
+    std::vector<uint32_t> special_offsets;       ///< CSR offsets into special_faces (size + 1)
+    std::vector<EdgeFace> special_faces;
+
+    MeshStats stats;
+
+    /// Maps a world-space point into normalised coordinates.
+    Vec3 to_local(Vec3 world) const { return (world - centre) / scale; }
+};
+
+/// Builds the mesh from world-space vertices (n x 3) and triangles (m x 3, indices into vertices).
+/// Returns false with a message when the input is unusable (indices out of range, non-finite).
+bool build_mesh(const double* vertices, int64_t vertex_count, const int64_t* triangles,
+                int64_t triangle_count, Mesh& mesh, std::string& error);
+
+}  // namespace sb

@@ -1,0 +1,73 @@
+#pragma once
+/// \file octahedral.h
+/// The octahedral parameterisation of Section 3.3: a direction (x, y, z) maps to
+/// (u, v) = (x, y) / (|x| + |y| + |z|), one diamond per sign of z. Within an octant great-circle
+/// arcs map to straight segments, so an edge seen from the shade point is split where it crosses
+/// the planes x = 0, y = 0 (and z = 0 when both diamonds are used) and each piece is projected.
+
+#include <algorithm>
+#include <cmath>
+
+#include "vec.h"
+
+namespace sb {
+
+/// A projected piece of an edge inside one octant, oriented like the edge (from its a to its b end).
+struct OctantPiece {
+    double u0, v0, u1, v1;
+    int diamond;  ///< +1 for z >= 0, -1 for z < 0
+};
+
+/// Octahedral coordinates of a direction (not necessarily unit).
+inline void octahedral_uv(Vec3 d, double& u, double& v) {
+    const double norm1 = std::fabs(d.x) + std::fabs(d.y) + std::fabs(d.z);
+    u = d.x / norm1;
+    v = d.y / norm1;
+}
+
+/// Splits the segment from a to b (points relative to the shade point, frame coordinates) at the
+/// coordinate planes and writes the projected pieces; returns their number (at most 4). The split
+/// points get their zero coordinate exactly, so neighbouring pieces share exact end points.
+inline int split_into_octant_pieces(Vec3 a, Vec3 b, bool split_at_equator, OctantPiece pieces[4]) {
+    double t[4];
+    int axis_of[4];
+    int splits = 0;
+    t[splits] = 0.0;
+    axis_of[splits++] = -1;
+    for (int k = 0; k < (split_at_equator ? 3 : 2); ++k) {
+        if ((a[k] > 0 && b[k] < 0) || (a[k] < 0 && b[k] > 0)) {
+            t[splits] = a[k] / (a[k] - b[k]);
+            axis_of[splits++] = k;
+        }
+    }
+    // Sort the split parameters (at most three) together with their axes.
+    for (int i = 1; i < splits; ++i)
+        for (int j = i; j > 0 && t[j] < t[j - 1]; --j) {
+            std::swap(t[j], t[j - 1]);
+            std::swap(axis_of[j], axis_of[j - 1]);
+        }
+    Vec3 points[5];
+    for (int i = 0; i < splits; ++i) {
+        if (axis_of[i] < 0) {
+            points[i] = a;
+            continue;
+        }
+        points[i] = a + t[i] * (b - a);
+        points[i][axis_of[i]] = 0.0;
+    }
+    points[splits] = b;
+
+    int count = 0;
+    for (int i = 0; i < splits; ++i) {
+        const Vec3 p0 = points[i], p1 = points[i + 1];
+        OctantPiece& piece = pieces[count];
+        octahedral_uv(p0, piece.u0, piece.v0);
+        octahedral_uv(p1, piece.u1, piece.v1);
+        if (piece.u0 == piece.u1 && piece.v0 == piece.v1) continue;  // empty piece
+        piece.diamond = (p0.z + p1.z) >= 0.0 ? 1 : -1;
+        ++count;
+    }
+    return count;
+}
+
+}  // namespace sb

@@ -1,0 +1,110 @@
+#include "ray_bvh.h"
+
+#include <cmath>
+#include <utility>
+
+#include "bvh_builder.h"
+
+namespace sb {
+
+RayBvh::RayBvh(const Mesh& mesh) : mesh_(mesh) {
+    std::vector<Box<3>> boxes(mesh.faces.size());
+    for (size_t f = 0; f < mesh.faces.size(); ++f)
+        for (uint32_t v : mesh.faces[f]) boxes[f].extend_point(mesh.positions[v]);
+    auto surface_area = [](const Box<3>& b) {
+        const double x = b.extent(0), y = b.extent(1), z = b.extent(2);
+        return x * y + y * z + z * x + 1e-12;
+    };
+    const auto built = build_bvh<3>(boxes, leaf_faces_, 4, surface_area);
+    nodes_.resize(built.size());
+    for (size_t n = 0; n < built.size(); ++n) {
+        // Inflate slightly so that the slab test can only err on the side of visiting a node.
+        for (int k = 0; k < 3; ++k) {
+            const double pad = 1e-12 * (1.0 + std::fabs(built[n].box.lo[k]) + std::fabs(built[n].box.hi[k]));
+            nodes_[n].lo[k] = built[n].box.lo[k] - pad;
+            nodes_[n].hi[k] = built[n].box.hi[k] + pad;
+        }
+        nodes_[n].index = built[n].index;
+        nodes_[n].count = built[n].count;
+    }
+}
+
+RayCount RayBvh::count_crossings(Vec3 origin, Vec3 direction) const {
+    RayCount result;
+    if (nodes_.empty()) return result;
+
+    // Watertight ray/triangle set-up (Woop, Benthin and Wald 2013): shear so the ray runs along +z.
+    int kz = 0;
+    if (std::fabs(direction.y) > std::fabs(direction[kz])) kz = 1;
+    if (std::fabs(direction.z) > std::fabs(direction[kz])) kz = 2;
+    int kx = (kz + 1) % 3, ky = (kx + 1) % 3;
+    if (direction[kz] < 0) std::swap(kx, ky);
+    const double sx = direction[kx] / direction[kz], sy = direction[ky] / direction[kz], sz = 1.0 / direction[kz];
+    const Vec3 inv = {1.0 / direction.x, 1.0 / direction.y, 1.0 / direction.z};
+
+    uint32_t stack[128];
+    int top = 0;
+    stack[top++] = 0;
+    while (top > 0) {
+        const Node& node = nodes_[stack[--top]];
+        double t_near = 0.0, t_far = INFINITY;
+        bool miss = false;
+        for (int k = 0; k < 3 && !miss; ++k) {
+            if (direction[k] == 0.0) {
+                miss = origin[k] < node.lo[k] || origin[k] > node.hi[k];
+                continue;
+            }
+            double t0 = (node.lo[k] - origin[k]) * inv[k], t1 = (node.hi[k] - origin[k]) * inv[k];
+            if (t0 > t1) std::swap(t0, t1);
+            t_near = std::fmax(t_near, t0);
+            t_far = std::fmin(t_far, t1 * (1 + 4e-16));
+            miss = t_near > t_far;
+        }
+        if (miss) continue;
+        if (!node.count) {
+            stack[top++] = node.index + 1;
+            stack[top++] = node.index;
+            continue;
+        }
+        for (uint32_t i = node.index; i < node.index + node.count; ++i) {
+            const uint32_t f = leaf_faces_[i];
+            const Vec3 a = mesh_.positions[mesh_.faces[f][0]] - origin;
+            const Vec3 b = mesh_.positions[mesh_.faces[f][1]] - origin;
+            const Vec3 c = mesh_.positions[mesh_.faces[f][2]] - origin;
+            const double ax = a[kx] - sx * a[kz], ay = a[ky] - sy * a[kz];
+            const double bx = b[kx] - sx * b[kz], by = b[ky] - sy * b[kz];
+            const double cx = c[kx] - sx * c[kz], cy = c[ky] - sy * c[kz];
+            const double e[3] = {cx * by - cy * bx, ax * cy - ay * cx, bx * ay - by * ax};
+            const double total = std::fabs(e[0]) + std::fabs(e[1]) + std::fabs(e[2]);
+            // Classify each edge function as clearly positive, clearly negative, or within rounding.
+            bool positive = false, negative = false, near_zero = false;
+            for (double v : e) {
+                if (std::fabs(v) <= 1e-12 * total) near_zero = true;
+                else if (v > 0) positive = true;
+                else negative = true;
+            }
+            if (positive && negative) continue;  // clearly outside
+            const double det = e[0] + e[1] + e[2];
+            const double t_scaled = sz * (e[0] * a[kz] + e[1] * b[kz] + e[2] * c[kz]);
+            const double t_magnitude = std::fabs(sz) * (std::fabs(e[0] * a[kz]) + std::fabs(e[1] * b[kz]) + std::fabs(e[2] * c[kz]));
+            if (total == 0.0 || near_zero) {
+                // Through an edge or vertex, or in the face's plane: unless clearly behind, ambiguous.
+                if (!(t_scaled * det < 0 && std::fabs(t_scaled) > 1e-12 * t_magnitude)) result.ambiguous = true;
+                continue;
+            }
+            if (std::fabs(t_scaled) <= 1e-12 * t_magnitude) {
+                result.ambiguous = true;  // the face passes through the origin
+                continue;
+            }
+            if ((t_scaled > 0) != (det > 0)) continue;  // behind the origin
+            // A ray almost in the face's plane sees it as a sliver whose facing is a rounding matter.
+            const Vec4& plane = mesh_.planes[f];
+            if (std::fabs(plane.x * direction.x + plane.y * direction.y + plane.z * direction.z) < 1e-9 * length(direction))
+                result.ambiguous = true;
+            ++result.crossings;
+        }
+    }
+    return result;
+}
+
+}  // namespace sb

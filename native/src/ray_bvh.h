@@ -1,0 +1,41 @@
+#pragma once
+/// \file ray_bvh.h
+/// A 3D BVH over the mesh's faces for the one anchoring ray per shade point: it counts how many
+/// faces a ray crosses (the absolute depth complexity in one direction), with a watertight test.
+
+#include <cstdint>
+#include <vector>
+
+#include "mesh.h"
+
+namespace sb {
+
+/// Result of counting ray crossings.
+struct RayCount {
+    int crossings = 0;       ///< faces hit at t > 0
+    bool ambiguous = false;  ///< the ray passes within rounding of an edge, a vertex, its origin or a face's plane
+};
+
+/// Counts ray-face crossings.
+class RayBvh {
+public:
+    /// Builds the tree over mesh.faces. The mesh must outlive this object.
+    explicit RayBvh(const Mesh& mesh);
+
+    /// Counts the faces crossed by the ray origin + t * direction, t > 0 (normalised coordinates).
+    RayCount count_crossings(Vec3 origin, Vec3 direction) const;
+
+    /// Number of tree nodes.
+    size_t node_count() const { return nodes_.size(); }
+
+private:
+    struct Node {
+        double lo[3], hi[3];
+        uint32_t index, count;
+    };
+    const Mesh& mesh_;
+    std::vector<Node> nodes_;
+    std::vector<uint32_t> leaf_faces_;
+};
+
+}  // namespace sb
