@@ -82,10 +82,11 @@ bool DualBvh::below_half_space(const double lo[3], const double hi[3], Vec3 p, V
 }
 
 bool DualBvh::edge_below(uint32_t edge, Vec3 p, Vec3 n) const {
-    const Vec3 a = mesh_.positions[mesh_.edges[edge][0]], b = mesh_.positions[mesh_.edges[edge][1]];
-    const double lo[3] = {std::fmin(a.x, b.x), std::fmin(a.y, b.y), std::fmin(a.z, b.z)};
-    const double hi[3] = {std::fmax(a.x, b.x), std::fmax(a.y, b.y), std::fmax(a.z, b.z)};
-    return below_half_space(lo, hi, p, n);
+    // Both end points strictly below the plane (by more than rounding): the whole edge is.
+    const Vec3 a = mesh_.positions[mesh_.edges[edge][0]] - p, b = mesh_.positions[mesh_.edges[edge][1]] - p;
+    const double slack_a = kSlack * (std::fabs(n.x * a.x) + std::fabs(n.y * a.y) + std::fabs(n.z * a.z));
+    const double slack_b = kSlack * (std::fabs(n.x * b.x) + std::fabs(n.y * b.y) + std::fabs(n.z * b.z));
+    return dot(n, a) < -slack_a && dot(n, b) < -slack_b;
 }
 
 void DualBvh::test_special_edges(Vec3 p, const Vec3* half_space_normal, std::vector<ContourEdge>& out,
