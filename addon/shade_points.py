@@ -1,0 +1,335 @@
+"""Shade points on a triangle mesh: where the visibility core is asked to integrate.
+
+Pure numpy (no ``bpy``), so pytest exercises it alone.  Data flows one way:
+
+    bpy layer (foreach_get, world space) -> SurfaceMesh -> texels.py / vertex_samples.py
+        -> ShadePoints -> core.Scene.integrate(points.position, points.normal)
+        -> per-point results -> texels.texel_image / vertex_samples.corners_to_vertices
+
+A shade point lies on a loop triangle at barycentric coordinates ``barycentric`` (the weights of
+the triangle's corners 0, 1, 2, Blender's order).  Its ``position`` is moved off the surface along
+the geometric normal by :func:`surface_offset` so that the core never sees the point on (or behind)
+its own face; see that function for the rule and why.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+# Offset rule constants, see surface_offset().
+COORDINATE_OFFSET = 2.0**-40
+EDGE_OFFSET = 2.0**-20
+# The tangential nudge toward the triangle centroid, as a multiple of the normal offset.
+INTERIOR_NUDGE = 4.0
+
+
+def _as_float_array(name: str, value, shape_tail: tuple[int, ...]) -> np.ndarray:
+    array = np.asarray(value, dtype=np.float64)
+    if array.ndim != 1 + len(shape_tail) or array.shape[1:] != shape_tail:
+        raise ValueError(f"{name} must have shape (n, {', '.join(map(str, shape_tail))}), got {array.shape}")
+    if not np.all(np.isfinite(array)):
+        raise ValueError(f"{name} contains NaN or infinite values")
+    return array
+
+
+def _as_index_array(name: str, value, shape_tail: tuple[int, ...], bound: int) -> np.ndarray:
+    array = np.asarray(value)
+    if array.size == 0:
+        array = array.astype(np.int64)
+    if not np.issubdtype(array.dtype, np.integer):
+        raise ValueError(f"{name} must hold integers, got dtype {array.dtype}")
+    if array.ndim != 1 + len(shape_tail) or array.shape[1:] != shape_tail:
+        tail = "".join(f", {s}" for s in shape_tail)
+        raise ValueError(f"{name} must have shape (n{tail}), got {array.shape}")
+    array = array.astype(np.int64, copy=False)
+    if array.size and (array.min() < 0 or array.max() >= bound):
+        raise ValueError(f"{name} has indices outside [0, {bound})")
+    return array
+
+
+@dataclass(frozen=True)
+class SurfaceMesh:
+    """One mesh object as the bake sees it, in world space.
+
+    The arrays are what a bpy layer reads with ``foreach_get`` from an evaluated mesh, after
+    ``mesh.calc_loop_triangles()`` (corner normals already hold flat, smooth and custom split
+    normals), transformed to world space (see :meth:`from_object_space`):
+
+    - ``positions`` (N, 3) float64: vertex positions.
+    - ``triangle_vertices`` (T, 3) int64: ``loop_triangles[...].vertices``.
+    - ``triangle_loops`` (T, 3) int64: ``loop_triangles[...].loops`` (corner indices).
+    - ``loop_normals`` (L, 3) float64: corner (shading) normals, any length > 0.
+    - ``loop_uvs`` (L, 2) float64 or None: the UV map the bake rasterises.
+    - ``triangle_polygons`` (T,) int64 or None: ``loop_triangles[...].polygon_index``.
+    - ``triangle_flat`` (T,) bool or None: triangles shaded with their own geometric normal
+      instead of interpolated ``loop_normals`` (see :func:`cycles_shading_normals`).
+    - ``mirrored``: the object matrix has a negative determinant, so the world-space winding is
+      reversed relative to the normals (Blender's normals stay on the physical side).
+    """
+
+    positions: np.ndarray
+    triangle_vertices: np.ndarray
+    triangle_loops: np.ndarray
+    loop_normals: np.ndarray
+    loop_uvs: np.ndarray | None = None
+    triangle_polygons: np.ndarray | None = None
+    triangle_flat: np.ndarray | None = None
+    mirrored: bool = False
+
+    def __post_init__(self):
+        positions = _as_float_array("positions", self.positions, (3,))
+        loop_normals = _as_float_array("loop_normals", self.loop_normals, (3,))
+        n_vertices, n_loops = len(positions), len(loop_normals)
+        triangle_vertices = _as_index_array("triangle_vertices", self.triangle_vertices, (3,), n_vertices)
+        triangle_loops = _as_index_array("triangle_loops", self.triangle_loops, (3,), n_loops)
+        if len(triangle_loops) != len(triangle_vertices):
+            raise ValueError(
+                f"triangle_loops has {len(triangle_loops)} rows but triangle_vertices has {len(triangle_vertices)}")
+        object.__setattr__(self, "positions", positions)
+        object.__setattr__(self, "loop_normals", loop_normals)
+        object.__setattr__(self, "triangle_vertices", triangle_vertices)
+        object.__setattr__(self, "triangle_loops", triangle_loops)
+        if self.loop_uvs is not None:
+            loop_uvs = _as_float_array("loop_uvs", self.loop_uvs, (2,))
+            if len(loop_uvs) != n_loops:
+                raise ValueError(f"loop_uvs has {len(loop_uvs)} rows but loop_normals has {n_loops}")
+            object.__setattr__(self, "loop_uvs", loop_uvs)
+        if self.triangle_polygons is not None:
+            polygons = np.asarray(self.triangle_polygons)
+            if polygons.shape != (len(triangle_vertices),) or not np.issubdtype(polygons.dtype, np.integer):
+                raise ValueError(f"triangle_polygons must be integers of shape ({len(triangle_vertices)},)")
+            object.__setattr__(self, "triangle_polygons", polygons.astype(np.int64, copy=False))
+        if self.triangle_flat is not None:
+            flat = np.asarray(self.triangle_flat)
+            if flat.shape != (len(triangle_vertices),) or flat.dtype != bool:
+                raise ValueError(f"triangle_flat must be booleans of shape ({len(triangle_vertices)},)")
+            object.__setattr__(self, "triangle_flat", flat)
+        object.__setattr__(self, "mirrored", bool(self.mirrored))
+
+    @classmethod
+    def from_object_space(cls, positions, triangle_vertices, triangle_loops, loop_normals, matrix_world,
+                          loop_uvs=None, triangle_polygons=None, triangle_flat=None) -> SurfaceMesh:
+        """Build from object-space arrays and the 4x4 ``object.matrix_world``.
+
+        Positions get the affine map; normals the inverse transpose (then unit length), which keeps
+        them on the same physical side under non-uniform and negative scale.
+        """
+        matrix = np.asarray(matrix_world, dtype=np.float64)
+        if matrix.shape != (4, 4) or not np.all(np.isfinite(matrix)):
+            raise ValueError(f"matrix_world must be a finite 4x4 matrix, got shape {matrix.shape}")
+        linear = matrix[:3, :3]
+        determinant = np.linalg.det(linear)
+        if determinant == 0.0:
+            raise ValueError("matrix_world is singular (zero scale on some axis)")
+        world_positions = _as_float_array("positions", positions, (3,)) @ linear.T + matrix[:3, 3]
+        # n_world = inverse(linear)^T n, written for row vectors.
+        world_normals = _as_float_array("loop_normals", loop_normals, (3,)) @ np.linalg.inv(linear)
+        return cls(world_positions, triangle_vertices, triangle_loops, world_normals, loop_uvs,
+                   triangle_polygons, triangle_flat, mirrored=determinant < 0.0)
+
+    @property
+    def triangle_count(self) -> int:
+        return len(self.triangle_vertices)
+
+    @property
+    def loop_count(self) -> int:
+        return len(self.loop_normals)
+
+    def triangle_positions(self) -> np.ndarray:
+        """(T, 3, 3) float64: the world positions of each loop triangle's corners."""
+        return self.positions[self.triangle_vertices]
+
+    def triangle_uvs(self) -> np.ndarray:
+        """(T, 3, 2) float64: the UVs of each loop triangle's corners."""
+        if self.loop_uvs is None:
+            raise ValueError("loop_uvs is None: this mesh has no UV map to bake into")
+        return self.loop_uvs[self.triangle_loops]
+
+
+def cycles_normal_domain(custom_normal_domain: str | None = None, sharp_faces=None, sharp_edges=None) -> str:
+    """Which normals Cycles shades a mesh with: 'POINT', 'FACE' or 'CORNER'.
+
+    Blender's ``Mesh::normals_domain(support_sharp_face=true)``, which Cycles (Blender 5.0) calls:
+    a ``custom_normal`` attribute decides by its domain; all faces or all edges sharp give FACE;
+    no sharp edge gives POINT even with some sharp faces (Cycles shades those flat itself);
+    anything else CORNER.  Note that ``bpy``'s ``Mesh.normals_domain`` answers without sharp-face
+    support, so it says CORNER for a mix of flat and smooth faces where Cycles uses POINT
+    (verified: Cycles' NORMAL bake then interpolates vertex normals, not corner normals).
+    ``sharp_faces`` (F,) and ``sharp_edges`` (E,) are the boolean attributes (None = all False).
+    """
+    if custom_normal_domain in ("POINT", "FACE", "CORNER"):
+        return custom_normal_domain
+    faces = np.zeros(0, bool) if sharp_faces is None else np.asarray(sharp_faces, dtype=bool)
+    edges = np.zeros(0, bool) if sharp_edges is None else np.asarray(sharp_edges, dtype=bool)
+    if (faces.size and faces.all()) or (edges.size and edges.all()):
+        return "FACE"
+    if not edges.any():
+        return "POINT"
+    return "CORNER"
+
+
+def cycles_shading_normals(domain: str, loop_vertices, vertex_normals, corner_normals,
+                           triangle_polygons, sharp_faces=None) -> tuple[np.ndarray, np.ndarray | None]:
+    """``(loop_normals, triangle_flat)`` for :class:`SurfaceMesh` so that shading normals are the
+    ones Cycles renders and bakes with (each case verified with a Cycles NORMAL bake):
+
+    - POINT: vertex normals, interpolated; triangles of sharp faces shade with their triangle's
+      geometric normal.
+    - FACE: every triangle shades with its own geometric normal (not the polygon's normal, which
+      differs on a non-planar quad).
+    - CORNER: corner normals (``Mesh.corner_normals``), interpolated; a flat face's corners hold
+      its polygon normal.
+
+    ``loop_vertices`` (L,), ``vertex_normals`` (N, 3) (``Mesh.vertex_normals``), ``corner_normals``
+    (L, 3), ``triangle_polygons`` (T,), ``sharp_faces`` (F,) bool or None.
+    """
+    loop_vertices = np.asarray(loop_vertices, dtype=np.int64)
+    triangle_polygons = np.asarray(triangle_polygons, dtype=np.int64)
+    if domain == "CORNER":
+        return np.asarray(corner_normals, dtype=np.float64), None
+    if domain == "FACE":
+        return np.asarray(corner_normals, dtype=np.float64), np.ones(len(triangle_polygons), bool)
+    if domain == "POINT":
+        loop_normals = np.asarray(vertex_normals, dtype=np.float64)[loop_vertices]
+        if sharp_faces is None:
+            return loop_normals, None
+        return loop_normals, np.asarray(sharp_faces, dtype=bool)[triangle_polygons]
+    raise ValueError(f"domain must be 'POINT', 'FACE' or 'CORNER', got {domain!r}")
+
+
+@dataclass(frozen=True)
+class ShadePoints:
+    """Q points to integrate at, with what is needed to write results back.
+
+    - ``position`` (Q, 3) float64: offset off the surface; pass as ``points`` to the core.
+    - ``normal`` (Q, 3) float64: unit shading normal (interpolated corner normals); pass as
+      ``normals``.
+    - ``surface_position`` (Q, 3) float64: the point on its triangle, before the offset.
+    - ``geometric_normal`` (Q, 3) float64: unit face normal of the loop triangle by its winding
+      (mirrored objects accounted for); zero for a zero-area triangle.
+    - ``triangle`` (Q,) int64: loop-triangle index.
+    - ``barycentric`` (Q, 3) float64: weights of the triangle's corners 0, 1, 2 (sum 1).
+    - ``target`` (Q,) int64: where the result goes: a flat pixel index ``j * width + i`` (texels)
+      or a loop index (colour attributes).
+    """
+
+    position: np.ndarray
+    normal: np.ndarray
+    surface_position: np.ndarray
+    geometric_normal: np.ndarray
+    triangle: np.ndarray
+    barycentric: np.ndarray
+    target: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.triangle)
+
+
+def face_normals(triangle_positions: np.ndarray, mirrored: bool = False) -> np.ndarray:
+    """(T, 3) unit normals of (T, 3, 3) triangles by winding (zero rows for zero area)."""
+    p = np.asarray(triangle_positions, dtype=np.float64)
+    normal = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+    length = np.linalg.norm(normal, axis=1, keepdims=True)
+    normal = np.divide(normal, length, out=np.zeros_like(normal), where=length > 0.0)
+    return -normal if mirrored else normal
+
+
+def surface_offset(triangle_positions: np.ndarray) -> np.ndarray:
+    """(T,) distance to move a shade point off each of the (T, 3, 3) triangles.
+
+    delta = max(2^-40 * max|vertex coordinate|, 2^-20 * longest edge).
+
+    Why two terms (Woop/Waechter-Binder and pbrt-v4's offsetRayOrigin bound the same two error
+    sources, for float32; our pipeline is float64 end to end: Blender's float32 coordinates are
+    exact in float64 and the core's contract takes float64):
+    - The coordinate term covers rounding of the position itself and of evaluating a face plane
+      f.(p, 1) at p: both are a few ulps of the largest coordinate, about 8 * 2^-53 * |p|_inf.
+      2^-40 leaves a factor of about 1000 over that, and still moves a point 1e4 units from the
+      origin by only 9e-9, i.e. 1e-5 of a 1 mm triangle there.
+    - The edge term covers the error of the plane itself: a normal computed from edge vectors is
+      off by about eps * (l^2 / area), which at distance l from the reference vertex is an error
+      in f.(p, 1) proportional to l.  1e-6 of the longest edge is far above that (unless the
+      triangle is a sliver with aspect ratio beyond 1e9), and far below anything that could skip an
+      occluder: an occluder would have to be closer than 1e-6 of the triangle's size.
+    The core must evaluate plane signs in float64 (after centring and scaling in float64).
+    """
+    p = np.asarray(triangle_positions, dtype=np.float64)
+    magnitude = np.abs(p).max(axis=(1, 2))
+    edges = np.stack([p[:, 1] - p[:, 0], p[:, 2] - p[:, 1], p[:, 0] - p[:, 2]], axis=1)
+    longest = np.linalg.norm(edges, axis=2).max(axis=1)
+    return np.maximum(COORDINATE_OFFSET * magnitude, EDGE_OFFSET * longest)
+
+
+def _row_lengths(v: np.ndarray) -> np.ndarray:
+    return np.sqrt(np.einsum("ij,ij->i", v, v))
+
+
+def _blend(barycentric: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """Rows of barycentric (Q, 3) applied to corner values a, b, c (Q, k)."""
+    return barycentric[:, 0:1] * a + barycentric[:, 1:2] * b + barycentric[:, 2:3] * c
+
+
+def nudge_toward_centroid(barycentric: np.ndarray, point: np.ndarray, centroid: np.ndarray,
+                          distance: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Move points along the straight line to their triangle's centroid by ``distance``.
+
+    ``barycentric`` (Q, 3) of ``point`` (Q, 3) in triangles with ``centroid`` (Q, 3); ``distance``
+    (Q,).  A point closer to the centroid than ``distance`` lands on it.  Returns the new (Q, 3)
+    barycentrics and points: p is linear in the barycentrics, so p' = p + a (c - p) and
+    b' = b + a (1/3 - b) with a = min(1, distance / |c - p|).
+    """
+    b = np.asarray(barycentric, dtype=np.float64)
+    toward = centroid - point
+    gap = _row_lengths(toward)
+    alpha = np.divide(distance, gap, out=np.zeros_like(gap), where=gap > 0.0)
+    alpha = np.minimum(alpha, 1.0)[:, None]
+    return b + alpha * (1.0 / 3.0 - b), point + alpha * toward
+
+
+def build_shade_points(mesh: SurfaceMesh, triangle: np.ndarray, barycentric: np.ndarray,
+                       target: np.ndarray, *, interior_nudge: bool = True) -> ShadePoints:
+    """Evaluate points at (triangle, barycentric) and offset them off the surface.
+
+    Positions and shading normals are interpolated with the barycentrics; corner normals are made
+    unit length first, so their lengths do not weight the blend.  Triangles marked
+    ``triangle_flat`` take their geometric normal.  With ``interior_nudge`` the
+    point first moves ``INTERIOR_NUDGE`` offsets toward its centroid, so a point exactly on an
+    edge or vertex (a texel centre on a shared UV edge) has the same plane signs as the interior
+    points nearby: at a 90-degree edge of a box it is then strictly behind the other face instead
+    of exactly in its plane.  Then it moves :func:`surface_offset` along the geometric normal,
+    flipped to the shading normal's side (the hemisphere the core integrates over).
+    """
+    triangle = np.asarray(triangle, dtype=np.int64)
+    barycentric = np.asarray(barycentric, dtype=np.float64)
+    all_positions = mesh.triangle_positions()
+    geometric = face_normals(all_positions, mesh.mirrored)[triangle]
+    offset = surface_offset(all_positions)[triangle]
+    vertices = mesh.triangle_vertices[triangle]
+    corners = [mesh.positions[vertices[:, k]] for k in range(3)]
+    surface_position = _blend(barycentric, *corners)
+    if interior_nudge:
+        centroid = all_positions.mean(axis=1)[triangle]
+        barycentric, surface_position = nudge_toward_centroid(barycentric, surface_position, centroid,
+                                                              INTERIOR_NUDGE * offset)
+
+    lengths = _row_lengths(mesh.loop_normals)[:, None]
+    unit_loop_normals = np.divide(mesh.loop_normals, lengths, out=np.zeros_like(mesh.loop_normals),
+                                  where=lengths > 0)
+    loops = mesh.triangle_loops[triangle]
+    normal = _blend(barycentric, *(unit_loop_normals[loops[:, k]] for k in range(3)))
+    length = _row_lengths(normal)
+    degenerate = length <= 1e-12
+    normal = np.divide(normal, length[:, None], out=np.zeros_like(normal), where=~degenerate[:, None])
+    if mesh.triangle_flat is not None:
+        degenerate |= mesh.triangle_flat[triangle]
+    normal[degenerate] = geometric[degenerate]
+
+    side = np.where(np.einsum("qj,qj->q", geometric, normal) < 0.0, -offset, offset)
+    position = surface_position + side[:, None] * geometric
+    # A zero-area triangle has no plane; step along the shading normal instead.
+    flat = (geometric[:, 0] == 0.0) & (geometric[:, 1] == 0.0) & (geometric[:, 2] == 0.0)
+    position[flat] = surface_position[flat] + offset[flat, None] * normal[flat]
+    return ShadePoints(position=position, normal=normal, surface_position=surface_position,
+                       geometric_normal=geometric, triangle=triangle, barycentric=barycentric,
+                       target=np.asarray(target, dtype=np.int64))
