@@ -1,0 +1,381 @@
+"""Texel shade points: rasterise loop triangles in UV space, and write results back into images.
+
+Pure numpy (no ``bpy``).  Conventions (each verified against a real Cycles bake with the pip
+``bpy`` 5.0.1 module, see tests/test_shade_points.py):
+
+- Pixel (i, j) of a W x H image is ``pixels[j * W + i]`` in Blender's buffer, row j = 0 at the
+  bottom (v = 0).  Its sample lies at UV ((i + 0.5) / W, (j + 0.5) / H).  Cycles itself samples at
+  ((i + 0.501) / W, (j + 0.502) / H): Blender's bake rasteriser shifts the UVs by that much to
+  keep texel centres off pixel-aligned edges (``CYCLES_SAMPLE_POSITION`` reproduces it).
+- A sample exactly on an edge belongs to the triangle that a displacement by an infinitesimal
+  (+1, +2) texel step moves it into, the same side Cycles' finite shift chooses, so on a shared
+  edge (or vertex) exactly one triangle covers it.
+- Where UV triangles overlap, the last loop triangle (highest index) wins, as in Cycles; the
+  number of overlapping samples is reported.
+- Image files are stored top-down; :func:`to_top_down` flips Blender's bottom-up buffer into file
+  order (what ``Image.save_render`` writes).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .shade_points import ShadePoints, SurfaceMesh, build_shade_points
+
+# Where Cycles samples inside a texel, in texel units (bake.cc shifts UVs by 0.501, 0.502).
+CYCLES_SAMPLE_POSITION = (0.501, 0.502)
+# Direction of the infinitesimal displacement that decides ties, and the fallback direction for
+# edges parallel to it.
+_TIE_DIRECTION = (1.0, 2.0)
+_TIE_FALLBACK = (1.0, 0.0)
+# Work per vectorised step (candidate samples), to bound temporary memory.
+_CANDIDATE_BUDGET = 1 << 20
+_ROW_BUDGET = 1 << 18
+
+
+@dataclass(frozen=True)
+class TexelSamples:
+    """The sample positions of a W x H image that a UV layout covers.
+
+    Each image texel holds ``samples_per_axis``^2 stratified sample positions; the arrays list the
+    covered ones (S of them), in order of triangle, then row, then column:
+
+    - ``pixel`` (S,) int64: flat index ``j * width + i`` of the texel (row 0 at the bottom).
+    - ``triangle`` (S,) int64: the loop triangle covering the sample (the last one if several).
+    - ``barycentric`` (S, 3) float64: weights of that triangle's corners 0, 1, 2 at the sample.
+    - ``coverage`` (height, width) float32: fraction of each texel's samples that are covered.
+    - ``overlapping_samples``: how many sample positions more than one triangle covers.
+    """
+
+    width: int
+    height: int
+    samples_per_axis: int
+    pixel: np.ndarray
+    triangle: np.ndarray
+    barycentric: np.ndarray
+    coverage: np.ndarray
+    overlapping_samples: int
+
+    def __len__(self) -> int:
+        return len(self.pixel)
+
+    @property
+    def mask(self) -> np.ndarray:
+        """(height, width) bool: texels with at least one covered sample."""
+        return self.coverage > 0.0
+
+
+def _edge_planes(q: np.ndarray, orient: np.ndarray):
+    """Per triangle and edge (the edge opposite corner 0, 1, 2): the canonical edge terms.
+
+    Each edge a->b is written from its lexicographically smaller endpoint o with direction d, and
+    its function at sample p is  sign * (d.x * (p.y - o.y) - d.y * (p.x - o.x)),  positive inside.
+    Two triangles sharing an edge then evaluate bit-identical products and differ only in the
+    (exact) sign, so a sample is inside exactly one of them whatever the rounding.  ``tie`` says
+    whether a sample exactly on the edge is inside: whether the tie direction points inward.
+    Returns (ox, oy, dx, dy, sign, tie), each (t, 3).
+    """
+    a = q[:, [1, 2, 0]]
+    b = q[:, [2, 0, 1]]
+    ax, ay, bx, by = a[..., 0], a[..., 1], b[..., 0], b[..., 1]
+    swap = (ax > bx) | ((ax == bx) & (ay > by))
+    ox = np.where(swap, bx, ax)
+    oy = np.where(swap, by, ay)
+    dx = np.where(swap, ax - bx, bx - ax)
+    dy = np.where(swap, ay - by, by - ay)
+    sign = np.where(swap, -1.0, 1.0) * orient[:, None]
+    # The gradient of the oriented edge function is sign * (-dy, dx).
+    toward = sign * (-dy * _TIE_DIRECTION[0] + dx * _TIE_DIRECTION[1])
+    fallback = sign * (-dy * _TIE_FALLBACK[0] + dx * _TIE_FALLBACK[1])
+    tie = (toward > 0.0) | ((toward == 0.0) & (fallback > 0.0))
+    return ox, oy, dx, dy, sign, tie
+
+
+def _rows_of(q: np.ndarray, rows: int):
+    """Sample rows m (integers) each triangle can touch: ceil(min y) .. floor(max y)."""
+    y = q[:, :, 1]
+    first = np.maximum(np.ceil(y.min(axis=1)), 0.0)
+    last = np.minimum(np.floor(y.max(axis=1)), rows - 1.0)
+    count = np.where(last >= first, last - first + 1.0, 0.0).astype(np.int64)
+    return first.astype(np.int64), count
+
+
+def _row_spans(q: np.ndarray, row_y: np.ndarray, columns: int):
+    """Columns to test on each (triangle, row): the triangle's extent on the row's line y, widened
+    by one sample on each side against rounding (the exact test decides)."""
+    lo = np.full(len(row_y), np.inf)
+    hi = np.full(len(row_y), -np.inf)
+    for a, b in ((0, 1), (1, 2), (2, 0)):
+        ax, ay, bx, by = q[:, a, 0], q[:, a, 1], q[:, b, 0], q[:, b, 1]
+        crosses = (np.minimum(ay, by) <= row_y) & (row_y <= np.maximum(ay, by))
+        dy = by - ay
+        t = np.divide(row_y - ay, dy, out=np.zeros_like(dy), where=dy != 0.0)
+        x = ax + np.clip(t, 0.0, 1.0) * (bx - ax)
+        flat = dy == 0.0  # a horizontal edge on the row contributes both endpoints
+        x_lo = np.where(flat, np.minimum(ax, bx), x)
+        x_hi = np.where(flat, np.maximum(ax, bx), x)
+        lo = np.where(crosses, np.minimum(lo, x_lo), lo)
+        hi = np.where(crosses, np.maximum(hi, x_hi), hi)
+    valid = hi >= lo
+    first = np.maximum(np.ceil(np.where(valid, lo, 0.0)) - 1.0, 0.0)
+    last = np.minimum(np.floor(np.where(valid, hi, -1.0)) + 1.0, columns - 1.0)
+    count = np.where(valid & (last >= first), last - first + 1.0, 0.0).astype(np.int64)
+    return first.astype(np.int64), count
+
+
+def _row_coefficients(planes, owner: np.ndarray, row: np.ndarray):
+    """Each edge function restricted to a (triangle, row) pair, as  offset - slope * x.
+
+    With m the row, the canonical edge function is  sign * ((d.x * (m - o.y) + d.y * o.x) - d.y * x).
+    Both triangles sharing an edge compute the same canonical terms in the same order, so their
+    values stay exact negatives of each other.  Returns (offset, slope, tie), each (pairs, 3).
+    """
+    ox, oy, dx, dy, sign, tie = planes
+    m = row.astype(np.float64)[:, None]
+    offset = sign[owner] * (dx[owner] * (m - oy[owner]) + dy[owner] * ox[owner])
+    return offset, (sign * dy)[owner], tie[owner]
+
+
+def _cover_row_runs(offset, slope, tie, counts: np.ndarray, x: np.ndarray):
+    """Inside test and edge values of the samples at columns ``x`` of consecutive runs of
+    ``counts`` samples, one run per (triangle, row) pair.  Returns (inside, (w0, w1, w2))."""
+    inside = np.ones(len(x), dtype=bool)
+    weights = []
+    for e in range(3):
+        value = np.repeat(offset[:, e], counts) - np.repeat(slope[:, e], counts) * x
+        inside &= (value > 0.0) | ((value == 0.0) & np.repeat(tie[:, e], counts))
+        weights.append(value)
+    return inside, weights
+
+
+def _chunks(counts: np.ndarray, budget: int):
+    """Split consecutive items into runs whose counts sum to at most ``budget`` (at least one)."""
+    ends = np.cumsum(counts)
+    start = 0
+    while start < len(counts):
+        base = ends[start - 1] if start else 0
+        stop = int(np.searchsorted(ends, base + budget, side="right"))
+        stop = max(stop, start + 1)
+        yield start, stop
+        start = stop
+
+
+def _expand(counts: np.ndarray):
+    """For items with ``counts``, the owning item and the rank within it of each expanded entry."""
+    owner = np.repeat(np.arange(len(counts)), counts)
+    starts = np.cumsum(counts) - counts
+    return owner, np.arange(len(owner)) - starts[owner]
+
+
+def rasterize_uv(triangle_uvs, width: int, height: int, *, triangles=None, samples_per_axis: int = 1,
+                 sample_position=(0.5, 0.5), uv_origin=(0.0, 0.0)) -> TexelSamples:
+    """Find the sample positions of a ``width`` x ``height`` image covered by UV triangles.
+
+    - ``triangle_uvs`` (T, 3, 2): UVs of each loop triangle's corners (``SurfaceMesh.triangle_uvs``).
+    - ``triangles``: indices of the loop triangles that bake into this image (for an image used by
+      some materials only); default all.  A higher index wins where they overlap.
+    - ``samples_per_axis`` n: n x n stratified samples per texel, at offsets ((a + 0.5) / n - 0.5)
+      texels around ``sample_position``; n = 1 samples at ``sample_position`` only.
+    - ``sample_position``: where in a texel its single sample lies, in texel units; (0.5, 0.5) is
+      the centre, ``CYCLES_SAMPLE_POSITION`` reproduces Cycles exactly.
+    - ``uv_origin``: UV of the image's lower-left corner, (k, l) for UDIM tile 1001 + k + 10 l.
+    """
+    if int(width) != width or int(height) != height or width <= 0 or height <= 0:
+        raise ValueError(f"width and height must be positive integers, got {width} x {height}")
+    if int(samples_per_axis) != samples_per_axis or samples_per_axis < 1:
+        raise ValueError(f"samples_per_axis must be a positive integer, got {samples_per_axis}")
+    width, height, n = int(width), int(height), int(samples_per_axis)
+    uvs = np.asarray(triangle_uvs, dtype=np.float64)
+    if uvs.ndim != 3 or uvs.shape[1:] != (3, 2):
+        raise ValueError(f"triangle_uvs must have shape (T, 3, 2), got {uvs.shape}")
+    if not np.all(np.isfinite(uvs)):
+        raise ValueError("triangle_uvs contains NaN or infinite values")
+    if triangles is None:
+        order = np.arange(len(uvs), dtype=np.int64)
+    else:
+        order = np.unique(np.asarray(triangles, dtype=np.int64))
+        if order.size and (order[0] < 0 or order[-1] >= len(uvs)):
+            raise ValueError(f"triangles has indices outside [0, {len(uvs)})")
+
+    columns, rows = width * n, height * n
+    # Sample (k, m) of the fine grid lies at texel-unit position k / n + s - 0.5 + 0.5 / n;
+    # shift the triangles so that the samples are the integer lattice points.
+    shift = 0.5 + n * (np.asarray(sample_position, dtype=np.float64) - 0.5)
+    q_all = (uvs[order] - np.asarray(uv_origin, dtype=np.float64)) * (columns, rows) - shift
+    area = ((q_all[:, 1, 0] - q_all[:, 0, 0]) * (q_all[:, 2, 1] - q_all[:, 0, 1])
+            - (q_all[:, 2, 0] - q_all[:, 0, 0]) * (q_all[:, 1, 1] - q_all[:, 0, 1]))
+    keep = area != 0.0  # zero-area UV triangles cover nothing (Cycles skips them too)
+    order, q_all, orient_all = order[keep], q_all[keep], np.sign(area[keep])
+
+    # The winning (highest) triangle per fine sample; int32 keeps it at 4 bytes per sample.
+    winner = np.full(columns * rows, -1, dtype=np.int32)
+    found_sample, found_triangle, found_weights = [], [], []
+    first_row, row_count = _rows_of(q_all, rows)
+    for t0, t1 in _chunks(row_count, _ROW_BUDGET):
+        q_tri = q_all[t0:t1]
+        planes = _edge_planes(q_tri, orient_all[t0:t1])
+        owner, rank = _expand(row_count[t0:t1])
+        row = first_row[t0:t1][owner] + rank
+        first_col, col_count = _row_spans(q_tri[owner], row.astype(np.float64), columns)
+        offset, slope, tie = _row_coefficients(planes, owner, row)
+        for r0, r1 in _chunks(col_count, _CANDIDATE_BUDGET):
+            counts = col_count[r0:r1]
+            starts = np.cumsum(counts) - counts
+            column = np.arange(int(counts.sum())) + np.repeat(first_col[r0:r1] - starts, counts)
+            inside, weights = _cover_row_runs(offset[r0:r1], slope[r0:r1], tie[r0:r1], counts,
+                                              column.astype(np.float64))
+            sample = (np.repeat(row[r0:r1] * columns, counts) + column)[inside]
+            tri = np.repeat(order[t0 + owner[r0:r1]], counts)[inside]
+            # Chunks and the entries inside them ascend in triangle index; maximum makes the
+            # highest index win within a chunk too, whatever the order of duplicate writes.
+            np.maximum.at(winner, sample, tri.astype(np.int32))
+            found_sample.append(sample)
+            found_triangle.append(tri)
+            found_weights.append(np.stack([w[inside] for w in weights], axis=1))
+
+    if found_sample:
+        sample = np.concatenate(found_sample)
+        tri = np.concatenate(found_triangle)
+        weights = np.concatenate(found_weights)
+        last = np.take(winner, sample) == tri
+        # Every sample position covered more than once has at least one losing entry.
+        overlapping = int(np.unique(sample[~last]).size)
+        if overlapping:
+            sample, tri, weights = sample[last], tri[last], weights[last]
+    else:
+        sample = np.zeros(0, np.int64)
+        tri = np.zeros(0, np.int64)
+        weights = np.zeros((0, 3))
+        overlapping = 0
+    # The three oriented edge functions are 2 * area * barycentric; normalise by their sum.
+    barycentric = weights / (weights[:, 0] + weights[:, 1] + weights[:, 2])[:, None]
+    if n == 1:
+        pixel = sample
+    else:
+        m, k = np.divmod(sample, columns)
+        pixel = (m // n) * width + k // n
+    coverage = (np.bincount(pixel, minlength=width * height) / float(n * n)).astype(np.float32)
+    return TexelSamples(width=width, height=height, samples_per_axis=n, pixel=pixel, triangle=tri,
+                        barycentric=barycentric, coverage=coverage.reshape(height, width),
+                        overlapping_samples=overlapping)
+
+
+def texel_shade_points(mesh: SurfaceMesh, width: int, height: int, *, triangles=None,
+                       samples_per_axis: int = 1, sample_position=(0.5, 0.5),
+                       uv_origin=(0.0, 0.0)) -> tuple[ShadePoints, TexelSamples]:
+    """Shade points for baking ``mesh`` into a ``width`` x ``height`` image through its UV map.
+
+    Returns (points, samples): one shade point per covered sample, ``points.target`` is the flat
+    pixel index; pass the core's per-point results and ``samples`` to :func:`texel_image`.
+    Arguments as for :func:`rasterize_uv`.
+    """
+    samples = rasterize_uv(mesh.triangle_uvs(), width, height, triangles=triangles,
+                           samples_per_axis=samples_per_axis, sample_position=sample_position,
+                           uv_origin=uv_origin)
+    points = build_shade_points(mesh, samples.triangle, samples.barycentric, samples.pixel)
+    return points, samples
+
+
+def extend_margin(image: np.ndarray, mask: np.ndarray, margin: int) -> tuple[np.ndarray, np.ndarray]:
+    """Fill ``margin`` texels around the islands like Blender's bake margin of type 'EXTEND'.
+
+    ``image`` (H, W, C), ``mask`` (H, W) bool of texels that hold values.  Each pass fills every
+    empty texel that has a filled 4-neighbour with the weighted mean of its filled 8-neighbours
+    (weight 2 for edge neighbours, 1 for diagonal ones), all from the previous pass's state: the
+    rule of Blender's IMB_filter_extend, so margins match Cycles' texel for texel.  Dilation by
+    averaging (rather than copying the nearest texel) keeps the margin smooth along an island's
+    edge, so mipmaps and bilinear lookups near seams do not pick up stair-steps.  Returns
+    (image, filled mask) as new arrays.  Only the frontier is visited, so a pass costs what the
+    island outline costs, not the whole image.
+    """
+    image = np.asarray(image)
+    if image.ndim != 3:
+        raise ValueError(f"image must have shape (H, W, C), got {image.shape}")
+    height, width, channels = image.shape
+    mask = np.asarray(mask, dtype=bool)
+    if mask.shape != (height, width):
+        raise ValueError(f"mask must have shape {(height, width)}, got {mask.shape}")
+    if int(margin) != margin or margin < 0:
+        raise ValueError(f"margin must be a non-negative integer, got {margin}")
+    # Padded by one texel that is never filled, so neighbour offsets need no bounds checks.
+    stride = width + 2
+    filled = np.zeros((height + 2, stride), dtype=bool)
+    filled[1:-1, 1:-1] = mask
+    filled = filled.ravel()
+    values = np.zeros(((height + 2) * stride, channels), dtype=np.float64)
+    values.reshape(height + 2, stride, channels)[1:-1, 1:-1] = image
+    inner = np.zeros((height + 2, stride), dtype=bool)
+    inner[1:-1, 1:-1] = True
+    inner = inner.ravel()
+    edge_offsets = np.array([-1, 1, -stride, stride])
+    all_offsets = np.array([-1, 1, -stride, stride, -stride - 1, -stride + 1, stride - 1, stride + 1])
+    all_weights = np.array([2.0, 2.0, 2.0, 2.0, 1.0, 1.0, 1.0, 1.0])
+
+    newest = np.flatnonzero(filled)
+    for _ in range(int(margin)):
+        candidates = np.unique((newest[:, None] + edge_offsets).ravel())
+        candidates = candidates[inner[candidates] & ~filled[candidates]]
+        if candidates.size == 0:
+            break
+        neighbours = candidates[:, None] + all_offsets
+        weight = filled[neighbours] * all_weights
+        total = weight.sum(axis=1)
+        mean = np.einsum("qk,qkc->qc", weight, values[neighbours]) / total[:, None]
+        values[candidates] = mean
+        filled[candidates] = True
+        newest = candidates
+    out = values.reshape(height + 2, stride, channels)[1:-1, 1:-1]
+    return (out.astype(np.result_type(image.dtype, np.float32)),
+            filled.reshape(height + 2, stride)[1:-1, 1:-1].copy())
+
+
+def texel_image(values, samples: TexelSamples, *, margin: int = 0, fill=0.0) -> tuple[np.ndarray, np.ndarray]:
+    """Write per-sample results into an image in Blender's pixel order (row 0 at the bottom).
+
+    ``values`` (S,) or (S, C), one row per entry of ``samples`` (i.e. per shade point).  Texels
+    average their covered samples; then ``margin`` texels around the islands are filled by
+    :func:`extend_margin`; texels still empty get ``fill``.  Returns ``(image, coverage)``:
+    (H, W, C) float32 and the (H, W) float32 fraction of covered samples (0 in the margin).
+    """
+    values = np.asarray(values, dtype=np.float64)
+    if values.ndim == 1:
+        values = values[:, None]
+    if values.ndim != 2 or len(values) != len(samples):
+        raise ValueError(f"values must have shape ({len(samples)},) or ({len(samples)}, C), got {values.shape}")
+    size = samples.width * samples.height
+    count = np.bincount(samples.pixel, minlength=size).astype(np.float64)
+    sums = np.stack([np.bincount(samples.pixel, weights=values[:, c], minlength=size)
+                     for c in range(values.shape[1])], axis=1)
+    covered = count > 0
+    image = np.zeros((size, values.shape[1]))
+    image[covered] = sums[covered] / count[covered, None]
+    image = image.reshape(samples.height, samples.width, -1)
+    mask = covered.reshape(samples.height, samples.width)
+    if margin:
+        image, mask = extend_margin(image, mask, margin)
+    image = np.where(mask[..., None], image, np.broadcast_to(np.asarray(fill, dtype=np.float64), image.shape))
+    return image.astype(np.float32), samples.coverage.copy()
+
+
+def to_rgba(image: np.ndarray, alpha=None) -> np.ndarray:
+    """(H, W, 4) float32 from (H, W, C), as Blender fills RGBA from a bake of C channels:
+    one channel goes to R, G and B; three channels to RGB; alpha is 1 unless given ((H, W))."""
+    image = np.asarray(image, dtype=np.float32)
+    if image.ndim == 2:
+        image = image[..., None]
+    channels = image.shape[-1]
+    if channels == 4 and alpha is None:
+        return image.copy()
+    if channels not in (1, 3, 4):
+        raise ValueError(f"image must have 1, 3 or 4 channels, got {channels}")
+    rgba = np.empty(image.shape[:-1] + (4,), dtype=np.float32)
+    rgba[..., :3] = image[..., :3] if channels >= 3 else image[..., :1]
+    rgba[..., 3] = 1.0 if alpha is None else alpha
+    return rgba
+
+
+def to_top_down(image: np.ndarray) -> np.ndarray:
+    """Blender's bottom-up pixel buffer (H, W, C) -> file scanline order (row 0 at the top), as
+    OpenImageIO writes it and ``Image.save_render`` stores it.  Its own inverse."""
+    return np.ascontiguousarray(np.asarray(image)[::-1])
