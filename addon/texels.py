@@ -30,7 +30,7 @@ CYCLES_SAMPLE_POSITION = (0.501, 0.502)
 _TIE_DIRECTION = (1.0, 2.0)
 _TIE_FALLBACK = (1.0, 0.0)
 # Work per vectorised step (candidate samples), to bound temporary memory.
-_CANDIDATE_BUDGET = 1 << 20
+_CANDIDATE_BUDGET = 1 << 17
 _ROW_BUDGET = 1 << 18
 
 
@@ -101,40 +101,50 @@ def _rows_of(q: np.ndarray, rows: int):
     return first.astype(np.int64), count
 
 
-def _row_spans(q: np.ndarray, row_y: np.ndarray, columns: int):
+def _span_slack(q: np.ndarray, rows: int) -> np.ndarray:
+    """Per triangle, a bound on the rounding error of :func:`_row_spans`' x values.
+
+    x = a.x + (m - a.y) / d.y * d.x with |d.y| >= 1 is off by at most about 4 ulp * S * (1 + S),
+    S bounding the coordinates' magnitudes; four times that, plus a floor, keeps every sample the
+    exact test would accept inside the span."""
+    magnitude = 4.0 * np.abs(q).max(axis=(1, 2)) + rows
+    return 1e-9 + 4e-15 * (1.0 + magnitude) ** 2
+
+
+def _row_spans(q: np.ndarray, row_y: np.ndarray, slack: np.ndarray, columns: int):
     """Columns to test on each (triangle, row): the triangle's extent on the row's line y, widened
-    by one sample on each side against rounding (the exact test decides)."""
+    by ``slack`` against rounding (the exact test then decides).  An edge flatter than one sample
+    per row contributes its whole x extent, where interpolating would be ill-conditioned."""
     lo = np.full(len(row_y), np.inf)
     hi = np.full(len(row_y), -np.inf)
     for a, b in ((0, 1), (1, 2), (2, 0)):
         ax, ay, bx, by = q[:, a, 0], q[:, a, 1], q[:, b, 0], q[:, b, 1]
         crosses = (np.minimum(ay, by) <= row_y) & (row_y <= np.maximum(ay, by))
         dy = by - ay
-        t = np.divide(row_y - ay, dy, out=np.zeros_like(dy), where=dy != 0.0)
-        x = ax + np.clip(t, 0.0, 1.0) * (bx - ax)
-        flat = dy == 0.0  # a horizontal edge on the row contributes both endpoints
-        x_lo = np.where(flat, np.minimum(ax, bx), x)
-        x_hi = np.where(flat, np.maximum(ax, bx), x)
+        steep = np.abs(dy) >= 1.0
+        x = ax + (row_y - ay) / np.where(steep, dy, 1.0) * (bx - ax)
+        x_lo = np.where(steep, x, np.minimum(ax, bx))
+        x_hi = np.where(steep, x, np.maximum(ax, bx))
         lo = np.where(crosses, np.minimum(lo, x_lo), lo)
         hi = np.where(crosses, np.maximum(hi, x_hi), hi)
     valid = hi >= lo
-    first = np.maximum(np.ceil(np.where(valid, lo, 0.0)) - 1.0, 0.0)
-    last = np.minimum(np.floor(np.where(valid, hi, -1.0)) + 1.0, columns - 1.0)
+    first = np.maximum(np.ceil(np.where(valid, lo - slack, 0.0)), 0.0)
+    last = np.minimum(np.floor(np.where(valid, hi + slack, -1.0)), columns - 1.0)
     count = np.where(valid & (last >= first), last - first + 1.0, 0.0).astype(np.int64)
     return first.astype(np.int64), count
 
 
-def _row_coefficients(planes, owner: np.ndarray, row: np.ndarray):
+def _row_coefficients(planes, rows_per_triangle: np.ndarray, row: np.ndarray):
     """Each edge function restricted to a (triangle, row) pair, as  offset - slope * x.
 
     With m the row, the canonical edge function is  sign * ((d.x * (m - o.y) + d.y * o.x) - d.y * x).
     Both triangles sharing an edge compute the same canonical terms in the same order, so their
-    values stay exact negatives of each other.  Returns (offset, slope, tie), each (pairs, 3).
+    values stay exact negatives of each other.  ``planes`` per triangle, expanded to the pairs by
+    ``rows_per_triangle``.  Returns (offset, slope, tie), each (pairs, 3).
     """
-    ox, oy, dx, dy, sign, tie = planes
+    ox, oy, dx, dy, sign, tie = (np.repeat(a, rows_per_triangle, axis=0) for a in planes)
     m = row.astype(np.float64)[:, None]
-    offset = sign[owner] * (dx[owner] * (m - oy[owner]) + dy[owner] * ox[owner])
-    return offset, (sign * dy)[owner], tie[owner]
+    return sign * (dx * (m - oy) + dy * ox), sign * dy, tie
 
 
 def _cover_row_runs(offset, slope, tie, counts: np.ndarray, x: np.ndarray):
@@ -216,9 +226,10 @@ def rasterize_uv(triangle_uvs, width: int, height: int, *, triangles=None, sampl
         q_tri = q_all[t0:t1]
         planes = _edge_planes(q_tri, orient_all[t0:t1])
         owner, rank = _expand(row_count[t0:t1])
-        row = first_row[t0:t1][owner] + rank
-        first_col, col_count = _row_spans(q_tri[owner], row.astype(np.float64), columns)
-        offset, slope, tie = _row_coefficients(planes, owner, row)
+        row = np.repeat(first_row[t0:t1], row_count[t0:t1]) + rank
+        first_col, col_count = _row_spans(np.repeat(q_tri, row_count[t0:t1], axis=0), row.astype(np.float64),
+                                          np.repeat(_span_slack(q_tri, rows), row_count[t0:t1]), columns)
+        offset, slope, tie = _row_coefficients(planes, row_count[t0:t1], row)
         for r0, r1 in _chunks(col_count, _CANDIDATE_BUDGET):
             counts = col_count[r0:r1]
             starts = np.cumsum(counts) - counts

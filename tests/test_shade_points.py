@@ -60,17 +60,20 @@ def exact_barycentric(p, a, b, c):
 
 
 def brute_force_raster(triangle_uvs, width, height, n=1, offset=(0.5, 0.5)):
-    """{(pixel, sub-sample): [covering triangles]} by testing every sample against every triangle.
-    Sample positions in pixel units: (i + offset + (a + 0.5)/n - 0.5)."""
+    """{(pixel, sub-sample): [covering triangles]} by testing every sample against every triangle
+    whose bounding box (padded) holds it.  Sample positions in pixel units:
+    (i + offset + (a + 0.5)/n - 0.5)."""
     result = {}
+    scaled = np.asarray(triangle_uvs, dtype=np.float64) * (width, height)
+    box_lo, box_hi = scaled.min(axis=1) - 1e-6, scaled.max(axis=1) + 1e-6
     for j in range(height):
         for i in range(width):
             for b in range(n):
                 for a in range(n):
                     x = i + offset[0] + (a + 0.5) / n - 0.5
                     y = j + offset[1] + (b + 0.5) / n - 0.5
-                    hits = [t for t, tri in enumerate(triangle_uvs)
-                            if exact_inside((x, y), *(tri * (width, height)))]
+                    near = np.flatnonzero(np.all((box_lo <= (x, y)) & ((x, y) <= box_hi), axis=1))
+                    hits = [int(t) for t in near if exact_inside((x, y), *scaled[t])]
                     if hits:
                         result[(j * width + i, b * n + a)] = (hits, (x, y))
     return result
@@ -136,6 +139,46 @@ def test_raster_matches_brute_force(n):
     for pixel, _ in reference:
         coverage[pixel] += 1.0 / (n * n)
     np.testing.assert_allclose(samples.coverage.ravel(), coverage, atol=1e-7)
+
+
+def test_slivers_and_flat_edges_match_brute_force():
+    # Long thin triangles, edges flatter than one texel per row, and UVs far from the unit square
+    # (seen through uv_origin), where the span estimate is least well conditioned.
+    rng = np.random.default_rng(13)
+    width, height = 20, 14
+    start = rng.uniform(0, 1, (40, 2))
+    direction = rng.normal(size=(40, 2))
+    direction[::3, 1] *= 1e-3  # nearly horizontal
+    direction[1::3, 0] *= 1e-3  # nearly vertical
+    sliver = np.stack([start, start + direction, start + direction * 1.0001 + rng.normal(size=(40, 2)) * 0.002], 1)
+    for origin in ((0.0, 0.0), (1000.0, -3.0)):
+        samples = rasterize_uv(sliver + origin, width, height, uv_origin=origin)
+        reference = brute_force_raster(sliver, width, height)
+        got = sorted(zip(samples.pixel.tolist(), samples.triangle.tolist()))
+        assert got == sorted((pixel, hits[-1]) for (pixel, _), (hits, _) in reference.items())
+
+
+def test_jittered_layout_is_watertight():
+    # A jittered (fold-free) grid of triangles with arbitrary float coordinates tiles the unit
+    # square: every texel centre is covered exactly once.
+    rng = np.random.default_rng(17)
+    cells, size = 48, 256
+    g = np.linspace(0, 1, cells + 1)
+    u, v = np.meshgrid(g, g)
+    jitter = rng.uniform(-0.2, 0.2, (2,) + u.shape) / cells
+    jitter[:, [0, -1], :] = 0
+    jitter[:, :, [0, -1]] = 0
+    points = np.stack([u + jitter[0], v + jitter[1]], -1)
+    a, b, c, d = points[:-1, :-1], points[:-1, 1:], points[1:, 1:], points[1:, :-1]
+    flip = rng.uniform(size=a.shape[:2]) < 0.5  # both diagonals, both windings
+    t1 = np.where(flip[..., None, None], np.stack([a, b, c], -2), np.stack([a, d, b], -2))
+    t2 = np.where(flip[..., None, None], np.stack([a, c, d], -2), np.stack([b, c, d], -2))
+    uvs = np.concatenate([t1.reshape(-1, 3, 2), t2.reshape(-1, 3, 2)[::-1]])
+    samples = rasterize_uv(uvs, size, size)
+    assert samples.overlapping_samples == 0
+    assert len(samples) == size * size
+    np.testing.assert_array_equal(np.sort(samples.pixel), np.arange(size * size))
+    assert len(rasterize_uv(np.zeros((0, 3, 2)), 4, 4)) == 0
 
 
 def test_shared_edges_and_vertices_cover_once():
