@@ -4,12 +4,14 @@ Pure numpy (no ``bpy``).  Conventions (each verified against a real Cycles bake 
 ``bpy`` 5.0.1 module, see tests/test_shade_points.py):
 
 - Pixel (i, j) of a W x H image is ``pixels[j * W + i]`` in Blender's buffer, row j = 0 at the
-  bottom (v = 0).  Its sample lies at UV ((i + 0.5) / W, (j + 0.5) / H).  Cycles itself samples at
-  ((i + 0.501) / W, (j + 0.502) / H): Blender's bake rasteriser shifts the UVs by that much to
-  keep texel centres off pixel-aligned edges (``CYCLES_SAMPLE_POSITION`` reproduces it).
+  bottom (v = 0); its centre is UV ((i + 0.5) / W, (j + 0.5) / H).  Cycles samples a texel not at
+  its centre but at ((i + 0.501) / W, (j + 0.502) / H): Blender's bake rasteriser shifts the UVs by
+  that much to keep samples off pixel-aligned edges.  The default ``sample_position`` is that
+  point (``CYCLES_SAMPLE_POSITION``), so coverage masks match Cycles' texel for texel;
+  ``TEXEL_CENTRE`` samples the exact centres.
 - A sample exactly on an edge belongs to the triangle that a displacement by an infinitesimal
-  (+1, +2) texel step moves it into, the same side Cycles' finite shift chooses, so on a shared
-  edge (or vertex) exactly one triangle covers it.
+  (+1, +2) texel step moves it into (the side Cycles' finite shift picks), so on a shared edge
+  or vertex exactly one triangle covers it.
 - Where UV triangles overlap, the last loop triangle (highest index) wins, as in Cycles; the
   number of overlapping samples is reported.
 - Image files are stored top-down; :func:`to_top_down` flips Blender's bottom-up buffer into file
@@ -25,6 +27,7 @@ from .shade_points import ShadePoints, SurfaceMesh, build_shade_points
 
 # Where Cycles samples inside a texel, in texel units (bake.cc shifts UVs by 0.501, 0.502).
 CYCLES_SAMPLE_POSITION = (0.501, 0.502)
+TEXEL_CENTRE = (0.5, 0.5)
 # Direction of the infinitesimal displacement that decides ties, and the fallback direction for
 # edges parallel to it.
 _TIE_DIRECTION = (1.0, 2.0)
@@ -179,7 +182,7 @@ def _expand(counts: np.ndarray):
 
 
 def rasterize_uv(triangle_uvs, width: int, height: int, *, triangles=None, samples_per_axis: int = 1,
-                 sample_position=(0.5, 0.5), uv_origin=(0.0, 0.0)) -> TexelSamples:
+                 sample_position=CYCLES_SAMPLE_POSITION, uv_origin=(0.0, 0.0)) -> TexelSamples:
     """Find the sample positions of a ``width`` x ``height`` image covered by UV triangles.
 
     - ``triangle_uvs`` (T, 3, 2): UVs of each loop triangle's corners (``SurfaceMesh.triangle_uvs``).
@@ -187,8 +190,8 @@ def rasterize_uv(triangle_uvs, width: int, height: int, *, triangles=None, sampl
       some materials only); default all.  A higher index wins where they overlap.
     - ``samples_per_axis`` n: n x n stratified samples per texel, at offsets ((a + 0.5) / n - 0.5)
       texels around ``sample_position``; n = 1 samples at ``sample_position`` only.
-    - ``sample_position``: where in a texel its single sample lies, in texel units; (0.5, 0.5) is
-      the centre, ``CYCLES_SAMPLE_POSITION`` reproduces Cycles exactly.
+    - ``sample_position``: where in a texel its single sample lies, in texel units: by default
+      where Cycles samples (``CYCLES_SAMPLE_POSITION``), or ``TEXEL_CENTRE``.
     - ``uv_origin``: UV of the image's lower-left corner, (k, l) for UDIM tile 1001 + k + 10 l.
     """
     if int(width) != width or int(height) != height or width <= 0 or height <= 0:
@@ -273,7 +276,7 @@ def rasterize_uv(triangle_uvs, width: int, height: int, *, triangles=None, sampl
 
 
 def texel_shade_points(mesh: SurfaceMesh, width: int, height: int, *, triangles=None,
-                       samples_per_axis: int = 1, sample_position=(0.5, 0.5),
+                       samples_per_axis: int = 1, sample_position=CYCLES_SAMPLE_POSITION,
                        uv_origin=(0.0, 0.0)) -> tuple[ShadePoints, TexelSamples]:
     """Shade points for baking ``mesh`` into a ``width`` x ``height`` image through its UV map.
 

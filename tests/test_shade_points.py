@@ -19,7 +19,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from addon.shade_points import (  # noqa: E402
     SurfaceMesh, cycles_normal_domain, cycles_shading_normals, face_normals, surface_offset)
 from addon.texels import (  # noqa: E402
-    CYCLES_SAMPLE_POSITION, extend_margin, rasterize_uv, texel_image, texel_shade_points, to_rgba,
+    CYCLES_SAMPLE_POSITION, TEXEL_CENTRE, extend_margin, rasterize_uv, texel_image, texel_shade_points, to_rgba,
     to_top_down)
 from addon.vertex_samples import (  # noqa: E402
     corner_shade_points, corner_triangles, corners_to_vertices, loop_vertices, samples_to_corners)
@@ -121,7 +121,7 @@ def test_raster_matches_brute_force(n):
     uvs[3] = uvs[3][::-1]  # clockwise and counter-clockwise triangles
     uvs = np.concatenate([uvs, rng.uniform(0.3, 0.6, (3, 3, 2))])  # small ones, overlapping
     width, height = 13, 9
-    samples = rasterize_uv(uvs, width, height, samples_per_axis=n)
+    samples = rasterize_uv(uvs, width, height, samples_per_axis=n, sample_position=TEXEL_CENTRE)
     reference = brute_force_raster(uvs, width, height, n)
 
     assert len(samples) == len(reference)
@@ -153,7 +153,7 @@ def test_slivers_and_flat_edges_match_brute_force():
     sliver = np.stack([start, start + direction, start + direction * 1.0001 + rng.normal(size=(40, 2)) * 0.002], 1)
     for origin in ((0.0, 0.0), (1000.0, -3.0)):
         samples = rasterize_uv(sliver + origin, width, height, uv_origin=origin)
-        reference = brute_force_raster(sliver, width, height)
+        reference = brute_force_raster(sliver, width, height, offset=CYCLES_SAMPLE_POSITION)
         got = sorted(zip(samples.pixel.tolist(), samples.triangle.tolist()))
         assert got == sorted((pixel, hits[-1]) for (pixel, _), (hits, _) in reference.items())
 
@@ -186,7 +186,7 @@ def test_shared_edges_and_vertices_cover_once():
     # every grid vertex is a centre, the worst case for ties.
     width = height = 16
     uvs = quad_grid_uvs(5, 0.5 / width, 15.5 / width)
-    samples = rasterize_uv(uvs, width, height)
+    samples = rasterize_uv(uvs, width, height, sample_position=TEXEL_CENTRE)
     assert samples.overlapping_samples == 0
     counts = np.bincount(samples.pixel, minlength=width * height).reshape(height, width)
     assert counts.max() == 1
@@ -203,19 +203,19 @@ def test_coverage_counts_equal_texel_area():
     # Pixel-aligned rectangle [3, 11) x [2, 7) texels as two triangles: 8 * 5 texels.
     u0, u1, v0, v1 = 3 / width, 11 / width, 2 / height, 7 / height
     rect = np.array([[[u0, v0], [u1, v0], [u1, v1]], [[u0, v0], [u1, v1], [u0, v1]]])
-    assert len(rasterize_uv(rect, width, height)) == 8 * 5
+    assert len(rasterize_uv(rect, width, height, sample_position=TEXEL_CENTRE)) == 8 * 5
     # One pixel-aligned k x k square's halves: the diagonal through k centres goes to the half the
     # (1, 2) displacement enters (the upper-left one), so k(k-1)/2 and k(k+1)/2.
     k = 8
     lower = np.array([[[0, 0], [k / width, 0], [k / width, k / height]]])
     upper = np.array([[[0, 0], [k / width, k / height], [0, k / height]]])
-    assert len(rasterize_uv(lower, width, height)) == k * (k - 1) // 2
-    assert len(rasterize_uv(upper, width, height)) == k * (k + 1) // 2
+    assert len(rasterize_uv(lower, width, height, sample_position=TEXEL_CENTRE)) == k * (k - 1) // 2
+    assert len(rasterize_uv(upper, width, height, sample_position=TEXEL_CENTRE)) == k * (k + 1) // 2
     # Half a texel column: u in [0, 0.5/W] puts the centre on the right edge (out); 2x2 sampling
     # covers the left half of each texel in the column.
     column = np.array([[[0, 0], [0.5 / width, 0], [0.5 / width, 1]], [[0, 0], [0.5 / width, 1], [0, 1]]])
-    assert len(rasterize_uv(column, width, height)) == 0
-    half = rasterize_uv(column, width, height, samples_per_axis=2)
+    assert len(rasterize_uv(column, width, height, sample_position=TEXEL_CENTRE)) == 0
+    half = rasterize_uv(column, width, height, samples_per_axis=2, sample_position=TEXEL_CENTRE)
     expected = np.zeros((height, width), np.float32)
     expected[:, 0] = 0.5
     np.testing.assert_array_equal(half.coverage, expected)
@@ -224,7 +224,7 @@ def test_coverage_counts_equal_texel_area():
 def test_supersample_positions_are_stratified():
     width, height, n = 4, 2, 3
     uvs = np.array([[[-1, -1], [3, -1], [-1, 3]]], float)  # covers the whole image
-    samples = rasterize_uv(uvs, width, height, samples_per_axis=n)
+    samples = rasterize_uv(uvs, width, height, samples_per_axis=n, sample_position=TEXEL_CENTRE)
     assert len(samples) == width * height * n * n
     uv = np.einsum("si,ij->sj", samples.barycentric, uvs[0]) * (width, height)
     i, j = samples.pixel % width, samples.pixel // width
@@ -268,7 +268,7 @@ def test_texel_points_hand_computed():
     positions = np.array([[0, 0, 0], [2, 0, 0], [0, 0, 4]], float)
     normals = np.array([[0, -1, 0], [1, -1, 0], [0, -1, 1]], float)
     mesh = SurfaceMesh(positions, [[0, 1, 2]], [[0, 1, 2]], normals, [[0, 0], [1, 0], [0, 1]])
-    points, samples = texel_shade_points(mesh, 4, 4)
+    points, samples = texel_shade_points(mesh, 4, 4, sample_position=TEXEL_CENTRE)
     # centres (i + .5)/4 with u + v < 1, or == 1 and left out by the tie rule: 6 texels
     assert sorted(points.target.tolist()) == [0, 1, 2, 4, 5, 8]
     row = points.target.tolist().index(5)  # texel (1, 1): uv (0.375, 0.375)
@@ -304,7 +304,7 @@ def test_offset_points_are_strictly_in_front(scale, translation):
 
     for t in range(len(tris)):
         mesh = soup_mesh(tris[t][None], uv[None])
-        points, _ = texel_shade_points(mesh, width, width)
+        points, _ = texel_shade_points(mesh, width, width, sample_position=TEXEL_CENTRE)
         i, j = points.target % width, points.target // width
         assert np.any((i == 0) & (j == 0)) and np.any((i == 3) & (j == 0))  # a vertex, an edge point
         corners = corner_shade_points(mesh)
@@ -333,7 +333,7 @@ def test_offset_at_box_edges_and_concave_creases():
     uv = np.array([[3.5, 0.5], [0.5, 0.5], [0.5, 3.5]]) / 4
     for face, neighbour, expected in ((top, side, -1), (floor, wall, +1)):
         mesh = soup_mesh(face[None], uv[None])
-        points, _ = texel_shade_points(mesh, 4, 4)
+        points, _ = texel_shade_points(mesh, 4, 4, sample_position=TEXEL_CENTRE)
         on_edge = points.surface_position[:, 0] > 1 - 1e-3
         assert on_edge.sum() == 3
         for p in np.concatenate([points.position, corner_shade_points(mesh).position]):
@@ -579,7 +579,7 @@ def test_cycles_coverage_and_overlap_rule(blender):
     cycles_winner = np.where(position[..., 2] > 0.5, np.round(position[..., 2]) - 1, -1).astype(int)
 
     mesh = read_surface_mesh(blender, ob)
-    exact = rasterize_uv(mesh.triangle_uvs(), width, height, sample_position=CYCLES_SAMPLE_POSITION)
+    exact = rasterize_uv(mesh.triangle_uvs(), width, height)  # the default is Cycles' position
     winner = np.full(width * height, -1)
     winner[exact.pixel] = exact.triangle
     np.testing.assert_array_equal(winner.reshape(height, width), cycles_winner)
@@ -587,7 +587,7 @@ def test_cycles_coverage_and_overlap_rule(blender):
 
     # At true texel centres the coverage may differ only where an edge passes within the
     # (0.001, 0.002) texel shift of a centre.
-    centred = rasterize_uv(mesh.triangle_uvs(), width, height)
+    centred = rasterize_uv(mesh.triangle_uvs(), width, height, sample_position=TEXEL_CENTRE)
     differ = np.flatnonzero(np.bincount(centred.pixel, minlength=width * height)
                             != np.bincount(exact.pixel, minlength=width * height))
     for pixel in differ:
