@@ -189,7 +189,11 @@ def rasterize_uv(triangle_uvs, width: int, height: int, *, triangles=None, sampl
     - ``triangles``: indices of the loop triangles that bake into this image (for an image used by
       some materials only); default all.  A higher index wins where they overlap.
     - ``samples_per_axis`` n: n x n stratified samples per texel, at offsets ((a + 0.5) / n - 0.5)
-      texels around ``sample_position``; n = 1 samples at ``sample_position`` only.
+      texels around ``sample_position``; n = 1 samples at ``sample_position`` only.  Each sample
+      finds its own triangle, so :func:`texel_image` averages a texel over all the surface it
+      covers (anti-aliased island edges, partial-coverage alpha).  Cycles' multi-sample bakes
+      differ (read from bake.cc and init_from_bake.h): they jitter within +-0.25 texel and stay
+      on the centre sample's triangle.
     - ``sample_position``: where in a texel its single sample lies, in texel units: by default
       where Cycles samples (``CYCLES_SAMPLE_POSITION``), or ``TEXEL_CENTRE``.
     - ``uv_origin``: UV of the image's lower-left corner, (k, l) for UDIM tile 1001 + k + 10 l.
