@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import sys
 import time
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -17,7 +18,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from addon.shade_points import SurfaceMesh  # noqa: E402
 from addon.texels import rasterize_uv, texel_image, texel_shade_points  # noqa: E402
-from addon.vertex_samples import corner_shade_points, corners_to_vertices, loop_vertices, samples_to_corners  # noqa: E402
+from addon.vertex_samples import (  # noqa: E402
+    corner_shade_points, corners_to_vertices, loop_vertices, samples_to_corners)
 
 
 def jittered_grid(cells: int, seed: int = 0) -> SurfaceMesh:
@@ -56,19 +58,21 @@ def main() -> None:
         mesh = jittered_grid(cells)
         print(f"{mesh.triangle_count} triangles, {size}^2 texels, {n}x{n} samples per texel:")
         uvs = mesh.triangle_uvs()
-        samples = timed("rasterize_uv", lambda: rasterize_uv(uvs, size, size, samples_per_axis=n), len)
+        timed("rasterize_uv", partial(rasterize_uv, uvs, size, size, samples_per_axis=n), len)
         points, samples = timed("texel_shade_points (raster + points)",
-                                lambda: texel_shade_points(mesh, size, size, samples_per_axis=n), lambda r: len(r[0]))
-        values = points.normal
-        timed("texel_image, 3 channels, no margin", lambda: texel_image(values, samples), lambda r: len(samples))
-        timed("texel_image, 1 channel, margin 16", lambda: texel_image(values[:, :1], samples, margin=16),
-              lambda r: len(samples))
+                                partial(texel_shade_points, mesh, size, size, samples_per_axis=n),
+                                lambda result: len(result[0]))
+        count = len(samples)
+        timed("texel_image, 3 channels, no margin", partial(texel_image, points.normal, samples),
+              lambda _, count=count: count)
+        timed("texel_image, 1 channel, margin 16", partial(texel_image, points.normal[:, :1], samples, margin=16),
+              lambda _, count=count: count)
     mesh = jittered_grid(600)
     print(f"{mesh.loop_count} corners:")
-    corners = timed("corner_shade_points", lambda: corner_shade_points(mesh), len)
+    corners = timed("corner_shade_points", partial(corner_shade_points, mesh), len)
     values, _ = samples_to_corners(corners.normal, corners, mesh.loop_count)
-    timed("corners_to_vertices", lambda: corners_to_vertices(values, loop_vertices(mesh), len(mesh.positions)),
-          lambda r: mesh.loop_count)
+    timed("corners_to_vertices", partial(corners_to_vertices, values, loop_vertices(mesh), len(mesh.positions)),
+          lambda _: mesh.loop_count)
 
 
 if __name__ == "__main__":

@@ -131,8 +131,7 @@ def test_raster_matches_brute_force(n):
     for pixel, tri, bary in zip(samples.pixel, samples.triangle, samples.barycentric):
         got.setdefault(int(pixel), []).append((int(tri), bary))
     for (pixel, _), (hits, (x, y)) in reference.items():
-        entries = dict((t, b) for t, b in got[pixel])
-        assert hits[-1] in entries  # the last (highest) triangle wins
+        assert hits[-1] in {t for t, _ in got[pixel]}  # the last (highest) triangle wins
         expected = exact_barycentric((x, y), *(uvs[hits[-1]] * (width, height)))
         assert any(np.allclose(b, expected, atol=1e-12) for t, b in got[pixel] if t == hits[-1])
     coverage = np.zeros(width * height)
@@ -268,7 +267,7 @@ def test_texel_points_hand_computed():
     positions = np.array([[0, 0, 0], [2, 0, 0], [0, 0, 4]], float)
     normals = np.array([[0, -1, 0], [1, -1, 0], [0, -1, 1]], float)
     mesh = SurfaceMesh(positions, [[0, 1, 2]], [[0, 1, 2]], normals, [[0, 0], [1, 0], [0, 1]])
-    points, samples = texel_shade_points(mesh, 4, 4, sample_position=TEXEL_CENTRE)
+    points, _ = texel_shade_points(mesh, 4, 4, sample_position=TEXEL_CENTRE)
     # centres (i + .5)/4 with u + v < 1, or == 1 and left out by the tie rule: 6 texels
     assert sorted(points.target.tolist()) == [0, 1, 2, 4, 5, 8]
     row = points.target.tolist().index(5)  # texel (1, 1): uv (0.375, 0.375)
