@@ -28,9 +28,13 @@ target_compile_definitions(silhouette_core PRIVATE SB_VERSION_STRING="${PROJECT_
 target_link_libraries(silhouette_core PRIVATE Threads::Threads)
 if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
   # No -ffast-math: the predicates and the closed forms rely on IEEE semantics.
-  target_compile_options(silhouette_core PRIVATE -Wall -Wextra -Wno-unused-parameter -fno-math-errno)
+  target_compile_options(silhouette_core PRIVATE -Wall -Wextra -Wno-unused-parameter -fno-math-errno -ffp-contract=off)
   if(NOT APPLE)
     # Keep the C++ runtime inside the library so it loads in any Blender/Python process.
     target_link_options(silhouette_core PRIVATE -static-libstdc++ -static-libgcc)
   endif()
 endif()
+
+# Developer benchmark (not installed): see native/bench/core_bench.cpp.
+add_executable(core_bench EXCLUDE_FROM_ALL bench/core_bench.cpp)
+target_link_libraries(core_bench PRIVATE silhouette_core)

@@ -132,8 +132,9 @@ int64_t sb_scene_contour_edges(const sb_scene* scene, const double point[3], con
         }
         std::vector<sb::ContourEdge> contours;
         sb::ContourSearchStats stats;
-        if (brute_force) scene->scene->dual_bvh().find_contours_brute_force(p, normal ? &n : nullptr, contours, stats);
-        else scene->scene->dual_bvh().find_contours(p, normal ? &n : nullptr, contours, stats);
+        const sb::HalfSpaceFilter filter = normal ? sb::HalfSpaceFilter::Exact : sb::HalfSpaceFilter::None;
+        if (brute_force) scene->scene->dual_bvh().find_contours_brute_force(p, n, filter, contours, stats);
+        else scene->scene->dual_bvh().find_contours(p, n, filter, contours, stats);
         for (int64_t i = 0; i < int64_t(contours.size()) && i < capacity; ++i) {
             const auto& e = mesh.edges[contours[size_t(i)].edge];
             edge_vertices[2 * i] = mesh.representative[e[0]];

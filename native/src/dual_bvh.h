@@ -2,9 +2,11 @@
 /// \file dual_bvh.h
 /// The 4D dual-space BVH of Section 3.1: every manifold edge is the segment between its two
 /// (edge-oriented) face planes, and the edge is a contour edge for p exactly when the segment
-/// crosses the hyperplane {f : f . (p, 1) = 0}. Each node also keeps the primal 3D bounds of its
-/// edges, so whole nodes below the tangent plane of p are skipped (the visible half-space filter).
+/// crosses the hyperplane {f : f . (p, 1) = 0}. Each node keeps its dual bounds in a frame centred
+/// on the node (which keeps them thin), and a primal bounding sphere, so whole nodes below the
+/// tangent plane of p are skipped (the visible half-space filter).
 
+#include <array>
 #include <cstdint>
 #include <vector>
 
@@ -13,16 +15,24 @@
 namespace sb {
 
 /// A contour edge seen from a point, with the change of depth complexity across it (see
-/// depth_change in mesh.h).
+/// depth_change in mesh.h) and its end points (canonical order, normalised coordinates).
 struct ContourEdge {
     uint32_t edge;
     int32_t depth_change;
+    Vec3 a, b;
 };
 
 /// Work counters of contour searches (summed over points).
 struct ContourSearchStats {
     int64_t nodes_visited = 0;
     int64_t edges_tested = 0;
+};
+
+/// How strictly the half-space filter applies.
+enum class HalfSpaceFilter {
+    None,        ///< every contour edge
+    Nodes,       ///< whole nodes below the plane are skipped; a caller that clips does the rest
+    Exact,       ///< additionally every edge with both end points below the plane is left out
 };
 
 /// Finds the contour edges of a mesh seen from a point.
@@ -32,33 +42,48 @@ public:
     explicit DualBvh(const Mesh& mesh);
 
     /// Appends every contour edge of p (normalised coordinates): the manifold ones from the tree and
-    /// the always-tested ones. With `half_space_normal`, edges whose endpoints both lie strictly
-    /// below the plane through p with that normal may be left out (they cannot be seen above it).
-    void find_contours(Vec3 p, const Vec3* half_space_normal, std::vector<ContourEdge>& out,
+    /// the always-tested ones. `normal` is the half-space normal (unit length) unless filter is None.
+    void find_contours(Vec3 p, Vec3 normal, HalfSpaceFilter filter, std::vector<ContourEdge>& out,
                        ContourSearchStats& stats) const;
 
     /// The same result by testing every edge: the reference for tests and benchmarks.
-    void find_contours_brute_force(Vec3 p, const Vec3* half_space_normal, std::vector<ContourEdge>& out,
+    void find_contours_brute_force(Vec3 p, Vec3 normal, HalfSpaceFilter filter, std::vector<ContourEdge>& out,
                                    ContourSearchStats& stats) const;
 
     /// Number of tree nodes.
     size_t node_count() const { return nodes_.size(); }
 
 private:
-    struct Node {
-        double center[4], half_extent[4];  // dual (plane-space) bounds
-        double lo[3], hi[3];               // primal bounds of the edges' endpoints
-        uint32_t index, count;             // as BvhNode: children at index, index+1, or leaf range
+    // One cache line: dual bounds in float, rounded outwards, relative to a float origin.
+    struct alignas(64) Node {
+        float origin[3];       // frame origin (about the centre of the node's edges)
+        float radius;          // primal bounding sphere about origin
+        float center[4];       // dual box centre in the node frame
+        float half_extent[4];  // dual box half extents, rounded up to contain the exact box
+        uint32_t index;        // inner: first child (second at index + 1); leaf: first edge
+        uint32_t count;        // 0 for inner nodes
+    };
+    // A manifold edge with copies of its face planes (bit-identical to Mesh::planes, so a face gets
+    // the same sign here as anywhere else).
+    struct LeafEdge {
+        Vec4 plane1, plane2;
+        uint32_t edge;
+        int16_t sigma1, sigma2;
     };
 
-    bool below_half_space(const double lo[3], const double hi[3], Vec3 p, Vec3 n) const;
-    void test_special_edges(Vec3 p, const Vec3* half_space_normal, std::vector<ContourEdge>& out,
+    bool node_may_hold_contours(const Node& node, Vec3 p) const;
+    static bool node_below(const Node& node, Vec3 p, Vec3 n);
+    void test_special_edges(Vec3 p, Vec3 normal, HalfSpaceFilter filter, std::vector<ContourEdge>& out,
                             ContourSearchStats& stats) const;
     bool edge_below(uint32_t edge, Vec3 p, Vec3 n) const;
+    void test_leaf_edge(uint32_t leaf_edge, Vec3 p, Vec3 normal, HalfSpaceFilter filter,
+                        std::vector<ContourEdge>& out) const;
+    ContourEdge contour(uint32_t edge, int change) const;
 
     const Mesh& mesh_;
     std::vector<Node> nodes_;
-    std::vector<DualEdge> leaf_edges_;  // dual edges in leaf order
+    std::vector<LeafEdge> leaf_edges_;                  // in leaf order
+    std::vector<std::array<Vec3, 2>> leaf_endpoints_;   // end points of leaf_edges_, read only for contours
 };
 
 }  // namespace sb

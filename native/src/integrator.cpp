@@ -121,10 +121,12 @@ void Integrator::integrate_point(Vec3 point, Vec3 normal, Scratch& scratch, doub
     // 1. Contour edges.
     scratch.contours.clear();
     ContourSearchStats search;
+    // The tangent frame clips every edge to the hemisphere below, so whole-node culling suffices.
+    const HalfSpaceFilter filter = tangent ? HalfSpaceFilter::Nodes : HalfSpaceFilter::None;
     if (settings_.brute_force_contours)
-        scene_.dual_bvh().find_contours_brute_force(p, tangent ? &n : nullptr, scratch.contours, search);
+        scene_.dual_bvh().find_contours_brute_force(p, n, filter, scratch.contours, search);
     else
-        scene_.dual_bvh().find_contours(p, tangent ? &n : nullptr, scratch.contours, search);
+        scene_.dual_bvh().find_contours(p, n, filter, scratch.contours, search);
     stats.contour_edges = int32_t(scratch.contours.size());
     stats.nodes_visited = int32_t(search.nodes_visited);
     stats.edges_tested = int32_t(search.edges_tested);
@@ -133,9 +135,8 @@ void Integrator::integrate_point(Vec3 point, Vec3 normal, Scratch& scratch, doub
     scratch.entries.clear();
     scratch.crossings.clear();
     for (const ContourEdge& contour : scratch.contours) {
-        const auto& edge = mesh.edges[contour.edge];
-        Vec3 a = frame.to_local(mesh.positions[edge[0]] - p);
-        Vec3 b = frame.to_local(mesh.positions[edge[1]] - p);
+        Vec3 a = frame.to_local(contour.a - p);
+        Vec3 b = frame.to_local(contour.b - p);
         if (tangent) {
             // Clip to the visible hemisphere; the arc keeps its orientation from a to b.
             if (a.z <= 0.0 && b.z <= 0.0) continue;
@@ -161,8 +162,8 @@ void Integrator::integrate_point(Vec3 point, Vec3 normal, Scratch& scratch, doub
                 // an isoline is counted once along a chain of pieces.
                 const int direction = du > 0 ? 1 : -1;
                 const int change = contour.depth_change * direction;
-                const double umin = std::fmin(piece.u0, piece.u1), umax = std::fmax(piece.u0, piece.u1);
-                const double vmin = std::fmin(piece.v0, piece.v1), vmax = std::fmax(piece.v0, piece.v1);
+                const double umin = min_of(piece.u0, piece.u1), umax = max_of(piece.u0, piece.u1);
+                const double vmin = min_of(piece.v0, piece.v1), vmax = max_of(piece.v0, piece.v1);
                 const double slope = (piece.v1 - piece.v0) / du;
                 const int i_end = isolines_.lower_bound(umax);
                 for (int i = isolines_.lower_bound(umin); i < i_end; ++i) {
@@ -176,7 +177,7 @@ void Integrator::integrate_point(Vec3 point, Vec3 normal, Scratch& scratch, doub
                 }
             }
             if (piece.diamond > 0) {
-                const double vmin = std::fmin(piece.v0, piece.v1), vmax = std::fmax(piece.v0, piece.v1);
+                const double vmin = min_of(piece.v0, piece.v1), vmax = max_of(piece.v0, piece.v1);
                 if (vmin <= 0.0 && 0.0 < vmax) {
                     const bool rising = piece.v1 > piece.v0;
                     const double u_low = rising ? piece.u0 : piece.u1, v_low = rising ? piece.v0 : piece.v1;
@@ -251,13 +252,13 @@ void Integrator::integrate_point(Vec3 point, Vec3 normal, Scratch& scratch, doub
             if (beta == 0.0) {
                 if (!(alpha > 0.0)) return;
             } else if (beta > 0.0) {
-                t0 = std::fmax(t0, -alpha / beta);
+                t0 = max_of(t0, -alpha / beta);
             } else {
-                t1 = std::fmin(t1, -alpha / beta);
+                t1 = min_of(t1, -alpha / beta);
             }
         }
-        t0 = std::fmax(t0, 0.0);
-        t1 = std::fmin(t1, iso.w);
+        t0 = max_of(t0, 0.0);
+        t1 = min_of(t1, iso.w);
         if (!(t1 > t0)) return;
         const LinePrimitives at0 = t0 == 0.0 ? prim_at_zero_[line] : line_primitives(iso, t0);
         const LinePrimitives at1 = t1 == iso.w ? prim_at_end_[line] : line_primitives(iso, t1);
@@ -268,10 +269,10 @@ void Integrator::integrate_point(Vec3 point, Vec3 normal, Scratch& scratch, doub
     // A visible stretch [s0, s1] of the world-frame loop, split into its octants.
     auto integrate_loop = [&](int line, double s0, double s1) {
         const double w = isolines_.lines[line].w;
-        if (s0 < w) integrate_octant(line, +1, +1, s0, std::fmin(s1, w));
-        if (s1 > w && s0 < 2 * w) integrate_octant(line, +1, -1, 2 * w - std::fmin(s1, 2 * w), 2 * w - std::fmax(s0, w));
-        if (s1 > 2 * w && s0 < 3 * w) integrate_octant(line, -1, -1, std::fmax(s0, 2 * w) - 2 * w, std::fmin(s1, 3 * w) - 2 * w);
-        if (s1 > 3 * w) integrate_octant(line, -1, +1, 4 * w - s1, 4 * w - std::fmax(s0, 3 * w));
+        if (s0 < w) integrate_octant(line, +1, +1, s0, min_of(s1, w));
+        if (s1 > w && s0 < 2 * w) integrate_octant(line, +1, -1, 2 * w - min_of(s1, 2 * w), 2 * w - max_of(s0, w));
+        if (s1 > 2 * w && s0 < 3 * w) integrate_octant(line, -1, -1, max_of(s0, 2 * w) - 2 * w, min_of(s1, 3 * w) - 2 * w);
+        if (s1 > 3 * w) integrate_octant(line, -1, +1, 4 * w - s1, 4 * w - max_of(s0, 3 * w));
     };
 
     for (int i = 0; i < K; ++i) {

@@ -56,8 +56,8 @@ RayCount RayBvh::count_crossings(Vec3 origin, Vec3 direction) const {
             }
             double t0 = (node.lo[k] - origin[k]) * inv[k], t1 = (node.hi[k] - origin[k]) * inv[k];
             if (t0 > t1) std::swap(t0, t1);
-            t_near = std::fmax(t_near, t0);
-            t_far = std::fmin(t_far, t1 * (1 + 4e-16));
+            t_near = max_of(t_near, t0);
+            t_far = min_of(t_far, t1 * (1 + 4e-16));
             miss = t_near > t_far;
         }
         if (miss) continue;

@@ -6,6 +6,11 @@
 
 namespace sb {
 
+/// Minimum and maximum of two non-NaN values. Note: std::fmin/fmax handle NaN and compile to
+/// library calls unless NaNs are ruled out for the whole build; these compile to minsd/maxsd.
+constexpr double min_of(double a, double b) { return b < a ? b : a; }
+constexpr double max_of(double a, double b) { return a < b ? b : a; }
+
 /// A 3D vector or point in double precision.
 struct Vec3 {
     double x = 0, y = 0, z = 0;
@@ -32,7 +37,7 @@ constexpr Vec3 cross(Vec3 a, Vec3 b) {
 inline double length(Vec3 a) { return std::sqrt(dot(a, a)); }
 inline Vec3 normalize(Vec3 a) { return a / length(a); }
 inline Vec3 abs(Vec3 a) { return {std::fabs(a.x), std::fabs(a.y), std::fabs(a.z)}; }
-inline double max_abs_component(Vec3 a) { return std::fmax(std::fabs(a.x), std::fmax(std::fabs(a.y), std::fabs(a.z))); }
+inline double max_abs_component(Vec3 a) { return max_of(std::fabs(a.x), max_of(std::fabs(a.y), std::fabs(a.z))); }
 inline bool is_finite(Vec3 a) { return std::isfinite(a.x) && std::isfinite(a.y) && std::isfinite(a.z); }
 
 /// A plane (or any homogeneous 4-vector): points q with dot(plane, (q, 1)) = 0.
