@@ -1,0 +1,1 @@
+"""Developer tools for build.py and the tests (standard library only)."""
