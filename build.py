@@ -146,10 +146,25 @@ def cmd_test(args) -> None:
     run([str(python), "-m", "pytest", "-q", *args.pytest_args], cwd=ROOT)
 
 
+def cmd_blender(args) -> None:
+    sys.path.insert(0, str(ROOT))
+    from tools import real_blender  # stdlib only, like this file
+    try:
+        root = real_blender.provision()
+        info = real_blender.provision_info(root)
+    except real_blender.RealBlenderError as error:
+        raise BuildError(str(error)) from None
+    log(f"Blender {info['blender_version']} (Python {info['python_version']}, numpy {info['numpy_version']}) "
+        f"in {root}")
+    log(f"provisioned {info['provisioned_at']} in {info['seconds']:.0f} s, {info['disk_bytes'] / 2**30:.2f} GiB; "
+        f"run the tests that need it with: python3 build.py test tests -m real_blender")
+
+
 COMMANDS = {
     "setup": cmd_setup,
     "build": cmd_build,
     "test": cmd_test,
+    "blender": cmd_blender,
 }
 
 
@@ -160,6 +175,8 @@ def main(argv: list[str]) -> int:
     sub.add_parser("build", help="build native/ and copy the library into addon/lib")
     p_test = sub.add_parser("test", help="build and run the test suite")
     p_test.add_argument("pytest_args", nargs=argparse.REMAINDER, help="extra arguments for pytest")
+    sub.add_parser("blender", help="provision a real Blender (Debian trixie chroot) outside the repository; "
+                                   "set $SILHOUETTE_BAKE_BLENDER_ROOT to choose where")
     args = parser.parse_args(argv)
     try:
         COMMANDS[args.command](args)
