@@ -21,6 +21,26 @@ is ever unmounted by hand, nested and parallel calls share no mount, and a kille
 takes its Blender and Xvfb with it.  UI sessions also get their own network namespace, so their
 X server (always display :99) is invisible to every other one.
 
+Found on this machine (2 cores, Blender 4.3.2, Mesa 25.0 llvmpipe, OpenGL 4.5 core):
+- The default OpenGL backend works as is; no LIBGL_ALWAYS_SOFTWARE or GPU flags are needed.  The
+  UI is up in 9 to 15 s.  Solid shading draws at once; Material Preview (EEVEE) spends many
+  seconds compiling shaders, so keep tests in Solid mode.
+- The window is named "(Unsaved) - Blender 4.3.2" or "NAME [PATH] - Blender 4.3.2".
+- Factory settings show the Quick Setup splash, which swallows the first click: it is turned off
+  unless show_splash=True.  HOME is on the private /tmp, so every run starts from factory settings;
+  install an extension in the startup script with bpy.ops.extensions.package_install_files(
+  filepath=ZIP, repo="user_default", enable_on_install=True) (works offline).
+- Without a window manager, keys go to the window under the pointer, and to the area under it:
+  move() over the area first.  F3, type_text(label), key("Return") runs any operator (set
+  preferences.view.show_developer_ui = True for operators that are in no menu).
+- Modal operators need several motion events: move(..., steps=8) or drag().
+- On llvmpipe a redraw of the window takes about 0.15 s, and every pointer motion over a button
+  redraws; an idle Blender picks up an exec_python() request within 0.2 to 0.5 s.  Poll for the
+  effect of an input (a property, an image) instead of sleeping a fixed time.
+- Blender ignores PYTHONUNBUFFERED; the bootstrap line-buffers stdout so log_text() is live.
+- Xvfb's abstract socket is per network namespace, not per mount namespace: without --net a
+  second session's clients silently talk to the first session's X server.
+
 Needs root, Linux, util-linux (unshare, nsenter, setpriv, mount) and debootstrap.  Standard library
 only: build.py imports it before any virtual environment exists.
 """
@@ -849,9 +869,30 @@ class BlenderUI:
         """Run xdotool with these arguments on the session's display; return its output."""
         return self.run(["xdotool", *map(str, args)]).stdout
 
-    def move(self, x: int, y: int) -> None:
-        """Move the pointer to screen pixel (x, y), top-left origin."""
+    def pointer(self) -> tuple[int, int]:
+        """Where the pointer is, in screen pixels."""
+        fields = dict(line.split("=", 1) for line in self.xdotool("getmouselocation", "--shell").split())
+        return int(fields["X"]), int(fields["Y"])
+
+    def move(self, x: int, y: int, *, steps: int = 1) -> None:
+        """Move the pointer to screen pixel (x, y), top-left origin, in `steps` motion events.
+
+        Note: modal operators (grab, sliders, box select) ignore one big jump; use steps >= 5.
+        """
+        if steps > 1:
+            x0, y0 = self.pointer()
+            for i in range(1, steps):
+                self.xdotool("mousemove", "--sync", round(x0 + (x - x0) * i / steps),
+                             round(y0 + (y - y0) * i / steps))
+                time.sleep(0.02)
         self.xdotool("mousemove", "--sync", x, y)
+
+    def drag(self, x0: int, y0: int, x1: int, y1: int, button: int = 1, *, steps: int = 10) -> None:
+        """Press `button` at (x0, y0), move to (x1, y1) in steps, release."""
+        self.move(x0, y0)
+        self.xdotool("mousedown", button)
+        self.move(x1, y1, steps=steps)
+        self.xdotool("mouseup", button)
 
     def click(self, x: int, y: int, button: int = 1, *, repeat: int = 1) -> None:
         """Move to (x, y) and click (button 1 left, 2 middle, 3 right; repeat=2 double-clicks)."""
