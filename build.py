@@ -173,11 +173,15 @@ def main(argv: list[str]) -> int:
     sub = parser.add_subparsers(dest="command", required=True)
     sub.add_parser("setup", help="create .venv with the pinned requirements")
     sub.add_parser("build", help="build native/ and copy the library into addon/lib")
-    p_test = sub.add_parser("test", help="build and run the test suite")
-    p_test.add_argument("pytest_args", nargs=argparse.REMAINDER, help="extra arguments for pytest")
+    sub.add_parser("test", help="build and run the test suite; further arguments go to pytest")
     sub.add_parser("blender", help="provision a real Blender (Debian trixie chroot) outside the repository; "
                                    "set $SILHOUETTE_BAKE_BLENDER_ROOT to choose where")
+    # Everything after 'test' belongs to pytest (options included), so it is split off first.
+    passthrough = []
+    if argv and argv[0] == "test":
+        argv, passthrough = argv[:1], argv[1:]
     args = parser.parse_args(argv)
+    args.pytest_args = passthrough
     try:
         COMMANDS[args.command](args)
     except BuildError as error:
