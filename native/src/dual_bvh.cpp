@@ -1,6 +1,7 @@
 #include "dual_bvh.h"
 
 #include <cmath>
+#include <cstring>
 
 #include "bvh_builder.h"
 
@@ -40,7 +41,7 @@ DualBvh::DualBvh(const Mesh& mesh) : mesh_(mesh) {
         return b.extent(0) + b.extent(1) + b.extent(2) + kPositionWeight * (b.extent(3) + b.extent(4) + b.extent(5)) + 1e-9;
     };
     std::vector<uint32_t> order;
-    const auto built = build_bvh<6>(keys, order, 4, cost);
+    const auto binary = build_bvh<6>(keys, order, 4, cost);
 
     leaf_edges_.resize(count);
     leaf_endpoints_.resize(count);
@@ -49,70 +50,95 @@ DualBvh::DualBvh(const Mesh& mesh) : mesh_(mesh) {
         leaf_edges_[i] = {mesh.planes[e.f1.face], mesh.planes[e.f2.face], e.edge, int16_t(e.f1.sigma), int16_t(e.f2.sigma)};
         leaf_endpoints_[i] = {mesh.positions[mesh.edges[e.edge][0]], mesh.positions[mesh.edges[e.edge][1]]};
     }
+    if (binary.empty()) return;
 
-    // Leaf ranges of every node (children follow their parents, so walk backwards).
-    nodes_.resize(built.size());
-    std::vector<uint32_t> first(built.size()), last(built.size());
-    for (size_t n = built.size(); n-- > 0;) {
-        nodes_[n].index = built[n].index;
-        nodes_[n].count = built[n].count;
-        if (built[n].count) {
-            first[n] = built[n].index;
-            last[n] = built[n].index + built[n].count;
+    // Leaf range of every binary node (children follow their parents, so walk backwards).
+    std::vector<uint32_t> first(binary.size()), last(binary.size());
+    for (size_t n = binary.size(); n-- > 0;) {
+        if (binary[n].count) {
+            first[n] = binary[n].index;
+            last[n] = binary[n].index + binary[n].count;
         } else {
-            first[n] = first[built[n].index];
-            last[n] = last[built[n].index + 1];
+            first[n] = first[binary[n].index];
+            last[n] = last[binary[n].index + 1];
         }
     }
-    for (size_t n = 0; n < built.size(); ++n) {
-        Node& node = nodes_[n];
+
+    // Bounds of binary node b in slot `slot` of a 4-wide node.
+    auto fill_child = [&](Node4& node, int slot, uint32_t b) {
         Box<3> primal;
-        for (uint32_t i = first[n]; i < last[n]; ++i)
+        for (uint32_t i = first[b]; i < last[b]; ++i)
             for (uint32_t v : mesh.edges[leaf_edges_[i].edge]) primal.extend_point(mesh.positions[v]);
-        for (int k = 0; k < 3; ++k) node.origin[k] = float(primal.center(k));
-        const Vec3 o = {node.origin[0], node.origin[1], node.origin[2]};
-        // Dual bounds seen from o: the plane (n, d) becomes (n, d + n . o), and
-        // f . (p, 1) = (n, d + n . o) . (p - o, 1). Centring removes the spread of d that comes from
-        // the node's distance to the scene origin.
+        for (int k = 0; k < 3; ++k) node.origin[k][slot] = float(primal.center(k));
+        const Vec3 o = {node.origin[0][slot], node.origin[1][slot], node.origin[2][slot]};
         Box<4> local;
         double radius = 0;
-        for (uint32_t i = first[n]; i < last[n]; ++i) {
+        for (uint32_t i = first[b]; i < last[b]; ++i) {
             const LeafEdge& e = leaf_edges_[i];
             for (const Vec4& d : {double(e.sigma1) * e.plane1, double(-e.sigma2) * e.plane2})
                 local.extend_point(Vec4{d.x, d.y, d.z, d.w + d.x * o.x + d.y * o.y + d.z * o.z});
             for (uint32_t v : mesh.edges[e.edge]) radius = std::fmax(radius, length(mesh.positions[v] - o));
         }
-        node.radius = round_up(radius * (1 + 1e-12));
+        node.radius[slot] = round_up(radius * (1 + 1e-12));
+        double scale = 0;
         for (int k = 0; k < 4; ++k) {
-            node.center[k] = float(local.center(k));
+            node.center[k][slot] = float(local.center(k));
             // Half extent about the rounded centre, covering both ends of the exact interval.
-            const double reach = std::fmax(local.hi[k] - double(node.center[k]), double(node.center[k]) - local.lo[k]);
-            node.half_extent[k] = round_up(reach * (1 + 1e-12));
+            const double reach = std::fmax(local.hi[k] - double(node.center[k][slot]),
+                                           double(node.center[k][slot]) - local.lo[k]);
+            node.half_extent[k][slot] = round_up(reach * (1 + 1e-12));
+            scale = std::fmax(scale, std::fabs(double(node.center[k][slot])) + double(node.half_extent[k][slot]));
         }
-    }
-}
+        node.scale[slot] = round_up(scale);
+    };
 
-bool DualBvh::node_may_hold_contours(const Node& node, Vec3 p) const {
-    // The hyperplane misses the box when the box centre is farther from it than the box's support
-    // in the direction q (the slack covers rounding in this test and in the leaf test).
-    const double q[3] = {p.x - node.origin[0], p.y - node.origin[1], p.z - node.origin[2]};
-    double at_center = node.center[3], support = node.half_extent[3];
-    double magnitude = std::fabs(node.center[3]) + node.half_extent[3];
-    for (int k = 0; k < 3; ++k) {
-        const double qa = std::fabs(q[k]);
-        at_center += q[k] * node.center[k];
-        support += qa * node.half_extent[k];
-        magnitude += qa * (std::fabs(node.center[k]) + node.half_extent[k]);
+    // Collapse the binary tree into a 4-wide one: a node takes its children's children until it
+    // has four, opening the child with the most edges first.
+    struct Pending { uint32_t binary_node, parent, slot; };
+    std::vector<Pending> pending;
+    auto make_node = [&](uint32_t b) {
+        std::vector<uint32_t> children;
+        if (binary[b].is_leaf()) {
+            children.push_back(b);  // a tree of a single leaf: one node with one child
+        } else {
+            children = {binary[b].index, binary[b].index + 1};
+            while (children.size() < 4) {
+                int widest = -1;
+                for (int c = 0; c < int(children.size()); ++c)
+                    if (!binary[children[c]].is_leaf() &&
+                        (widest < 0 || last[children[c]] - first[children[c]] > last[children[widest]] - first[children[widest]]))
+                        widest = c;
+                if (widest < 0) break;
+                const uint32_t open = children[widest];
+                children[widest] = binary[open].index;
+                children.push_back(binary[open].index + 1);
+            }
+        }
+        const uint32_t index = uint32_t(nodes_.size());
+        nodes_.emplace_back();
+        Node4& node = nodes_[index];
+        std::memset(&node, 0, sizeof(Node4));
+        for (int slot = 0; slot < 4; ++slot) node.count[slot] = kEmpty;
+        for (int slot = 0; slot < int(children.size()); ++slot) {
+            const uint32_t child = children[size_t(slot)];
+            fill_child(node, slot, child);
+            if (binary[child].is_leaf()) {
+                node.index[slot] = binary[child].index;
+                node.count[slot] = binary[child].count;
+            } else {
+                node.count[slot] = 0;
+                pending.push_back({child, index, uint32_t(slot)});
+            }
+        }
+        return index;
+    };
+    make_node(0);
+    while (!pending.empty()) {
+        const Pending task = pending.back();
+        pending.pop_back();
+        const uint32_t child = make_node(task.binary_node);
+        nodes_[task.parent].index[task.slot] = child;
     }
-    return std::fabs(at_center) <= support + kSlack * magnitude;
-}
-
-bool DualBvh::node_below(const Node& node, Vec3 p, Vec3 n) {
-    // Bounding sphere strictly below the plane through p with unit normal n.
-    const double height = n.x * (node.origin[0] - p.x) + n.y * (node.origin[1] - p.y) + n.z * (node.origin[2] - p.z);
-    const double magnitude = std::fabs(node.origin[0] - p.x) + std::fabs(node.origin[1] - p.y) +
-                             std::fabs(node.origin[2] - p.z) + node.radius;
-    return height + node.radius < -kSlack * magnitude;
 }
 
 bool DualBvh::edge_below(uint32_t edge, Vec3 p, Vec3 n) const {
@@ -157,24 +183,42 @@ void DualBvh::find_contours(Vec3 p, Vec3 normal, HalfSpaceFilter filter, std::ve
     test_special_edges(p, normal, filter, out, stats);
     if (nodes_.empty()) return;
     const bool cull = filter != HalfSpaceFilter::None;
-    // Children are tested when their parent is visited, so a rejected child is never popped.
-    uint32_t stack[128];
+    const float px = float(p.x), py = float(p.y), pz = float(p.z);
+    const float nx = cull ? float(normal.x) : 0.f, ny = cull ? float(normal.y) : 0.f, nz = cull ? float(normal.z) : 0.f;
+    // Float rounding of p and of the tests: relative errors of a few 1e-8, covered by a slack of
+    // 1e-5 of the terms' magnitude, so no node that holds a contour edge is ever rejected.
+    const float p_magnitude = std::fabs(px) + std::fabs(py) + std::fabs(pz) + 1.0f;
+    constexpr float kFloatSlack = 1e-5f;
+    uint32_t stack[256];
     int top = 0;
-    ++stats.nodes_visited;
-    if (!node_may_hold_contours(nodes_[0], p) || (cull && node_below(nodes_[0], p, normal))) return;
     stack[top++] = 0;
     while (top > 0) {
-        const Node& node = nodes_[stack[--top]];
-        if (node.count) {
-            stats.edges_tested += node.count;
-            for (uint32_t i = node.index; i < node.index + node.count; ++i)
-                test_leaf_edge(i, p, normal, filter, out);
-            continue;
+        const Node4& node = nodes_[stack[--top]];
+        stats.nodes_visited += 4;
+        // All four children at once (a branch-free loop the compiler vectorises). The hyperplane
+        // misses a box when the box centre is farther from it than the box's support along q.
+        int pass[4];
+        for (int c = 0; c < 4; ++c) {
+            const float qx = px - node.origin[0][c], qy = py - node.origin[1][c], qz = pz - node.origin[2][c];
+            const float ax = std::fabs(qx), ay = std::fabs(qy), az = std::fabs(qz);
+            const float at_center = node.center[3][c] + qx * node.center[0][c] + qy * node.center[1][c] + qz * node.center[2][c];
+            const float support = node.half_extent[3][c] + ax * node.half_extent[0][c] + ay * node.half_extent[1][c] +
+                                  az * node.half_extent[2][c];
+            const float slack = kFloatSlack * (ax + ay + az + p_magnitude) * node.scale[c];
+            // The bounding sphere wholly below the tangent plane through p: nothing in it is seen.
+            const float depth = nx * qx + ny * qy + nz * qz;  // minus the origin's height above the plane
+            const float depth_slack = kFloatSlack * (ax + ay + az + p_magnitude + node.radius[c]);
+            pass[c] = (std::fabs(at_center) <= support + slack) & (depth <= node.radius[c] + depth_slack);
         }
-        stats.nodes_visited += 2;
-        for (uint32_t child : {node.index + 1, node.index}) {
-            const Node& c = nodes_[child];
-            if (node_may_hold_contours(c, p) && !(cull && node_below(c, p, normal))) stack[top++] = child;
+        for (int c = 0; c < 4; ++c) {
+            if (!pass[c] || node.count[c] == kEmpty) continue;
+            if (node.count[c] == 0) {
+                stack[top++] = node.index[c];
+                continue;
+            }
+            stats.edges_tested += node.count[c];
+            for (uint32_t i = node.index[c]; i < node.index[c] + node.count[c]; ++i)
+                test_leaf_edge(i, p, normal, filter, out);
         }
     }
 }

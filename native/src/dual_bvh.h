@@ -50,19 +50,23 @@ public:
     void find_contours_brute_force(Vec3 p, Vec3 normal, HalfSpaceFilter filter, std::vector<ContourEdge>& out,
                                    ContourSearchStats& stats) const;
 
-    /// Number of tree nodes.
+    /// Number of (4-wide) tree nodes.
     size_t node_count() const { return nodes_.size(); }
 
 private:
-    // One cache line: dual bounds in float, rounded outwards, relative to a float origin.
-    struct alignas(64) Node {
-        float origin[3];       // frame origin (about the centre of the node's edges)
-        float radius;          // primal bounding sphere about origin
-        float center[4];       // dual box centre in the node frame
-        float half_extent[4];  // dual box half extents, rounded up to contain the exact box
-        uint32_t index;        // inner: first child (second at index + 1); leaf: first edge
-        uint32_t count;        // 0 for inner nodes
+    // A 4-wide node: the bounds of up to four children, structure of arrays, in float rounded
+    // outwards. Each child has its own frame origin (about the centre of its edges): its dual box
+    // holds the planes (n, d + n . origin), and f . (p, 1) = (n, d + n . o) . (p - o, 1).
+    struct alignas(64) Node4 {
+        float origin[3][4];       // frame origin per child
+        float radius[4];          // primal bounding sphere about the origin
+        float center[4][4];       // dual box centre [axis][child]
+        float half_extent[4][4];  // dual box half extents [axis][child]
+        float scale[4];           // max over axes of |centre| + half extent (bounds rounding in the test)
+        uint32_t index[4];        // inner child: its Node4; leaf child: its first edge
+        uint32_t count[4];        // leaf child: number of edges; inner child: 0; empty slot: kEmpty
     };
+    static constexpr uint32_t kEmpty = 0xffffffffu;
     // A manifold edge with copies of its face planes (bit-identical to Mesh::planes, so a face gets
     // the same sign here as anywhere else).
     struct LeafEdge {
@@ -71,8 +75,6 @@ private:
         int16_t sigma1, sigma2;
     };
 
-    bool node_may_hold_contours(const Node& node, Vec3 p) const;
-    static bool node_below(const Node& node, Vec3 p, Vec3 n);
     void test_special_edges(Vec3 p, Vec3 normal, HalfSpaceFilter filter, std::vector<ContourEdge>& out,
                             ContourSearchStats& stats) const;
     bool edge_below(uint32_t edge, Vec3 p, Vec3 n) const;
@@ -81,7 +83,7 @@ private:
     ContourEdge contour(uint32_t edge, int change) const;
 
     const Mesh& mesh_;
-    std::vector<Node> nodes_;
+    std::vector<Node4> nodes_;
     std::vector<LeafEdge> leaf_edges_;                  // in leaf order
     std::vector<std::array<Vec3, 2>> leaf_endpoints_;   // end points of leaf_edges_, read only for contours
 };

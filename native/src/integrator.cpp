@@ -108,6 +108,42 @@ void Integrator::integrate(ThreadPool& pool, int64_t count, const double* points
     });
 }
 
+void Integrator::bucket_piece(const OctantPiece& piece, int depth_change, Scratch& scratch) const {
+    const double du = piece.u1 - piece.u0;
+    if (du != 0.0) {
+        // Isolines with umin <= u_i < umax: a half-open rule, so a vertex that lands exactly on an
+        // isoline is counted once along a chain of pieces.
+        const double umin = min_of(piece.u0, piece.u1), umax = max_of(piece.u0, piece.u1);
+        const int i_begin = isolines_.lower_bound(umin), i_end = isolines_.lower_bound(umax);
+        if (i_begin < i_end) {
+            const int change = du > 0 ? depth_change : -depth_change;
+            const double vmin = min_of(piece.v0, piece.v1), vmax = max_of(piece.v0, piece.v1);
+            const double slope = (piece.v1 - piece.v0) / du;
+            for (int i = i_begin; i < i_end; ++i) {
+                const double v = min_of(vmax, max_of(vmin, piece.v0 + (isolines_.u[i] - piece.u0) * slope));
+                const double w = isolines_.lines[i].w;
+                // Loop parameter: +z diamond v in (0, w] -> s = v; -z diamond -> s = 2w - v;
+                // +z diamond v in [-w, 0] -> s = 4w + v. Crossings at v = 0 count as below the
+                // isoline's start, which sits just above v = 0.
+                const double s = piece.diamond > 0 ? (v > 0.0 ? v : 4.0 * w + v) : 2.0 * w - v;
+                scratch.entries.push_back({s, int32_t(i), int32_t(change)});
+            }
+        }
+    }
+    if (piece.diamond > 0) {
+        const double vmin = min_of(piece.v0, piece.v1), vmax = max_of(piece.v0, piece.v1);
+        if (vmin <= 0.0 && 0.0 < vmax) {
+            // The piece leaves the line v = 0 (into v > 0): a crossing of the anchor's path.
+            const bool rising = piece.v1 > piece.v0;
+            const double u_low = rising ? piece.u0 : piece.u1, v_low = rising ? piece.v0 : piece.v1;
+            const double u_high = rising ? piece.u1 : piece.u0, v_high = rising ? piece.v1 : piece.v0;
+            const double uc = v_low == 0.0 ? u_low : u_low + (0.0 - v_low) * (u_high - u_low) / (v_high - v_low);
+            const int32_t side = u_high > uc ? 1 : -1;
+            scratch.crossings.push_back({uc, side, int32_t(rising ? -depth_change : depth_change)});
+        }
+    }
+}
+
 void Integrator::integrate_point(Vec3 point, Vec3 normal, Scratch& scratch, double geometry[4], double* radiance,
                                  PointStats& stats) const {
     const Mesh& mesh = scene_.mesh();
@@ -148,46 +184,22 @@ void Integrator::integrate_point(Vec3 point, Vec3 normal, Scratch& scratch, doub
                 b.z = 0.0;
             }
         }
-        // An edge whose line passes through the point (or that has shrunk to it) has no arc.
+        if (!crosses_octant_plane(a, b, !tangent)) {
+            // The common case, a short edge inside one octant: one piece, no splitting. (An edge
+            // inside one octant cannot pass through the point, only end at it.)
+            const double norm_a = std::fabs(a.x) + std::fabs(a.y) + std::fabs(a.z);
+            const double norm_b = std::fabs(b.x) + std::fabs(b.y) + std::fabs(b.z);
+            if (!(norm_a > 0.0 && norm_b > 0.0)) continue;
+            const OctantPiece piece = {a.x / norm_a, a.y / norm_a, b.x / norm_b, b.y / norm_b, a.z + b.z >= 0.0 ? 1 : -1};
+            bucket_piece(piece, contour.depth_change, scratch);
+            continue;
+        }
+        // An edge whose line passes through the point has no arc.
         const Vec3 m = cross(a, b);
         if (!(dot(m, m) > 1e-28 * dot(a, a) * dot(b, b))) continue;
-
         OctantPiece pieces[4];
         const int piece_count = split_into_octant_pieces(a, b, !tangent, pieces);
-        for (int k = 0; k < piece_count; ++k) {
-            const OctantPiece& piece = pieces[k];
-            const double du = piece.u1 - piece.u0;
-            if (du != 0.0) {
-                // Isolines with umin <= u_i < umax: a half-open rule, so a vertex that lands exactly on
-                // an isoline is counted once along a chain of pieces.
-                const int direction = du > 0 ? 1 : -1;
-                const int change = contour.depth_change * direction;
-                const double umin = min_of(piece.u0, piece.u1), umax = max_of(piece.u0, piece.u1);
-                const double vmin = min_of(piece.v0, piece.v1), vmax = max_of(piece.v0, piece.v1);
-                const double slope = (piece.v1 - piece.v0) / du;
-                const int i_end = isolines_.lower_bound(umax);
-                for (int i = isolines_.lower_bound(umin); i < i_end; ++i) {
-                    const double v = std::clamp(piece.v0 + (isolines_.u[i] - piece.u0) * slope, vmin, vmax);
-                    const double w = isolines_.lines[i].w;
-                    // Loop parameter: +z diamond v in (0, w] -> s = v; -z diamond -> s = 2w - v;
-                    // +z diamond v in [-w, 0] -> s = 4w + v. Crossings at v = 0 count as below the
-                    // isoline's start, which sits just above v = 0.
-                    const double s = piece.diamond > 0 ? (v > 0.0 ? v : 4.0 * w + v) : 2.0 * w - v;
-                    scratch.entries.push_back({s, int32_t(i), int32_t(change)});
-                }
-            }
-            if (piece.diamond > 0) {
-                const double vmin = min_of(piece.v0, piece.v1), vmax = max_of(piece.v0, piece.v1);
-                if (vmin <= 0.0 && 0.0 < vmax) {
-                    const bool rising = piece.v1 > piece.v0;
-                    const double u_low = rising ? piece.u0 : piece.u1, v_low = rising ? piece.v0 : piece.v1;
-                    const double u_high = rising ? piece.u1 : piece.u0, v_high = rising ? piece.v1 : piece.v0;
-                    const double uc = v_low == 0.0 ? u_low : u_low + (0.0 - v_low) * (u_high - u_low) / (v_high - v_low);
-                    const int32_t side = u_high > uc ? 1 : -1;
-                    scratch.crossings.push_back({uc, side, int32_t(rising ? -contour.depth_change : contour.depth_change)});
-                }
-            }
-        }
+        for (int k = 0; k < piece_count; ++k) bucket_piece(pieces[k], contour.depth_change, scratch);
     }
     stats.crossings = int32_t(scratch.entries.size());
 

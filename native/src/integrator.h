@@ -19,6 +19,7 @@
 
 #include "environment.h"
 #include "isolines.h"
+#include "octahedral.h"
 #include "scene.h"
 #include "thread_pool.h"
 
@@ -63,6 +64,7 @@ public:
 
 private:
     struct Scratch;
+    void bucket_piece(const OctantPiece& piece, int depth_change, Scratch& scratch) const;
     void integrate_point(Vec3 point, Vec3 normal, Scratch& scratch, double geometry[4], double* radiance,
                          PointStats& stats) const;
 

@@ -72,14 +72,4 @@ IsolineTable::IsolineTable(int resolution) : K(resolution), du(2.0 / resolution)
     }
 }
 
-int IsolineTable::lower_bound(double value) const {
-    // Direct estimate from u_i = -1 + (i + 1/2) du, then corrected against the stored values so
-    // the answer is exactly that of a search over u (rounding in the estimate cannot leak out).
-    const double estimate = std::ceil((value + 1.0) / du - 0.5);
-    int i = estimate <= 0.0 ? 0 : (estimate >= K ? K : int(estimate));
-    while (i > 0 && u[i - 1] >= value) --i;
-    while (i < K && u[i] < value) ++i;
-    return i;
-}
-
 }  // namespace sb

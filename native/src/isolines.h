@@ -62,8 +62,15 @@ struct IsolineTable {
 
     explicit IsolineTable(int resolution);
 
-    /// First isoline with u >= value.
-    int lower_bound(double value) const;
+    /// First isoline with u >= value: a direct estimate from u_i = -1 + (i + 1/2) du, corrected
+    /// against the stored values so the answer is exactly that of a search over u.
+    int lower_bound(double value) const {
+        const double estimate = (value + 1.0) * (0.5 * K) + 0.5;  // about i + 1 where u_i is nearest
+        int i = estimate <= 0.0 ? 0 : (estimate >= K ? K : int(estimate));
+        while (i > 0 && u[i - 1] >= value) --i;
+        while (i < K && u[i] < value) ++i;
+        return i;
+    }
 };
 
 }  // namespace sb

@@ -25,6 +25,13 @@ inline void octahedral_uv(Vec3 d, double& u, double& v) {
     v = d.y / norm1;
 }
 
+/// Whether the segment from a to b has end points strictly on both sides of x = 0 or y = 0 (or
+/// z = 0 when both diamonds are used), i.e. whether split_into_octant_pieces would split it.
+inline bool crosses_octant_plane(Vec3 a, Vec3 b, bool split_at_equator) {
+    auto opposite = [](double s, double t) { return (s > 0 && t < 0) || (s < 0 && t > 0); };
+    return opposite(a.x, b.x) || opposite(a.y, b.y) || (split_at_equator && opposite(a.z, b.z));
+}
+
 /// Splits the segment from a to b (points relative to the shade point, frame coordinates) at the
 /// coordinate planes and writes the projected pieces; returns their number (at most 4). The split
 /// points get their zero coordinate exactly, so neighbouring pieces share exact end points.
