@@ -160,10 +160,25 @@ def cmd_blender(args) -> None:
         f"run the tests that need it with: python3 build.py test tests -m real_blender")
 
 
+BENCHMARKS = {
+    "speed": ROOT / "tests" / "benchmarks" / "core_speed.py",
+    "shade-points": ROOT / "tests" / "benchmarks" / "shade_points.py",
+}
+
+
+def cmd_bench(args) -> None:
+    python = prepare()
+    script = BENCHMARKS.get(args.which)
+    if script is None:
+        raise BuildError(f"unknown benchmark {args.which!r}; choose from {', '.join(BENCHMARKS)}")
+    run([str(python), str(script), *args.bench_args], cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT)})
+
+
 COMMANDS = {
     "setup": cmd_setup,
     "build": cmd_build,
     "test": cmd_test,
+    "bench": cmd_bench,
     "blender": cmd_blender,
 }
 
@@ -174,6 +189,9 @@ def main(argv: list[str]) -> int:
     sub.add_parser("setup", help="create .venv with the pinned requirements")
     sub.add_parser("build", help="build native/ and copy the library into addon/lib")
     sub.add_parser("test", help="build and run the test suite; further arguments go to pytest")
+    p_bench = sub.add_parser("bench", help="benchmarks that print figures: speed (default), shade-points")
+    p_bench.add_argument("which", nargs="?", default="speed", help="which benchmark")
+    p_bench.add_argument("bench_args", nargs=argparse.REMAINDER, help="arguments for the benchmark script")
     sub.add_parser("blender", help="provision a real Blender (Debian trixie chroot) outside the repository; "
                                    "set $SILHOUETTE_BAKE_BLENDER_ROOT to choose where")
     # Everything after 'test' belongs to pytest (options included), so it is split off first.

@@ -1,6 +1,6 @@
 """Speed of the shade-point layer (not collected by pytest; prints figures).
 
-    .venv/bin/python tests/bench_shade_points.py
+    .venv/bin/python tests/benchmarks/shade_points.py
 
 Meshes: a jittered grid of triangles whose UVs fill the image (many small triangles, no texel
 alignment), and the same with few large triangles; figures are covered texels per second.
@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
 from addon.shade_points import SurfaceMesh  # noqa: E402
 from addon.texels import rasterize_uv, texel_image, texel_shade_points  # noqa: E402
