@@ -17,7 +17,7 @@
 
 int main(int argc, char** argv) {
     if (argc < 2) {
-        std::fprintf(stderr, "usage: %s model.obj [resolution=256] [points=1000] [brute_force=0]\n", argv[0]);
+        std::fprintf(stderr, "usage: %s model.obj [resolution=256] [points=1000] [brute_force=0] [coherent=0]\n", argv[0]);
         return 2;
     }
     const int resolution = argc > 2 ? std::atoi(argv[2]) : 256;
@@ -75,6 +75,24 @@ int main(int argc, char** argv) {
             points.push_back((1 - r1) * a[k] + r1 * (1 - r2) * b[k] + r1 * r2 * c[k] + 1e-6 * ext * n[k]);
             normals.push_back(n[k]);
         }
+    }
+    if (argc > 5 && std::atoi(argv[5])) {
+        // Coherent order, as texels of a bake come: sort the points along a Morton curve.
+        std::vector<std::pair<uint64_t, int>> keyed(static_cast<size_t>(count));
+        for (int i = 0; i < count; ++i) {
+            uint64_t key = 0;
+            for (int k = 0; k < 3; ++k) {
+                const uint64_t cell = uint64_t(std::clamp((points[3 * i + k] - lo[k]) / ext, 0.0, 0.999999) * 1024);
+                for (int bit = 0; bit < 10; ++bit) key |= ((cell >> bit) & 1) << (3 * bit + k);
+            }
+            keyed[size_t(i)] = {key, i};
+        }
+        std::sort(keyed.begin(), keyed.end());
+        std::vector<double> p2, n2;
+        for (auto& [key, i] : keyed)
+            for (int k = 0; k < 3; ++k) p2.push_back(points[3 * i + k]), n2.push_back(normals[3 * i + k]);
+        points.swap(p2);
+        normals.swap(n2);
     }
     std::vector<double> geometry(size_t(count) * 4);
     std::vector<int32_t> stats(size_t(count) * SB_POINT_STATS_FIELDS);
