@@ -41,9 +41,11 @@ RADIANCE_OUTPUTS = frozenset({"irradiance", "vector_irradiance", "sh1"})
 SH_Y00 = 0.5 / math.sqrt(math.pi)           # 0.2820948
 SH_Y1 = math.sqrt(3.0 / (4.0 * math.pi))    # 0.4886025: Y1-1 = -SH_Y1 y, Y10 = SH_Y1 z, Y11 = -SH_Y1 x
 
-_POINT_STATS_FIELDS = 6
+_ABI_VERSION = 2  # SB_ABI_VERSION of native/include/silhouette/silhouette.h this binding speaks
+_POINT_STATS_FIELDS = 7
 _RADIANCE_MOMENTS = 12
-_STATS_NAMES = ("contour_edges", "nodes_visited", "edges_tested", "crossings", "anchor_attempts", "inconsistent")
+_STATS_NAMES = ("contour_edges", "nodes_visited", "edges_tested", "crossings", "anchor_attempts", "inconsistent",
+                "moved_off_face")
 _MAX_RESOLUTION = 8192
 
 
@@ -94,6 +96,7 @@ def _declare(lib) -> None:
     vp = ctypes.c_void_p
     signatures = {
         "sb_version": ([], ctypes.c_char_p),
+        "sb_abi_version": ([], ctypes.c_int32),
         "sb_scene_create": ([c_double_p, ctypes.c_int64, c_int64_p, ctypes.c_int64, status_p], vp),
         "sb_scene_destroy": ([vp], None),
         "sb_scene_get_info": ([vp, ctypes.POINTER(_SceneInfo), status_p], ctypes.c_int32),
@@ -130,6 +133,10 @@ def _load_library():
             _declare(lib)
         except (OSError, AttributeError) as error:
             tried.append(f"{path} ({error})")
+            continue
+        if lib.sb_abi_version() != _ABI_VERSION:
+            tried.append(f"{path} (built from other sources: interface version {lib.sb_abi_version()}, "
+                         f"this binding needs {_ABI_VERSION})")
             continue
         _library = lib
         return lib

@@ -68,6 +68,8 @@ extern "C" {
 
 const char* sb_version(void) { return SB_VERSION_STRING; }
 
+int32_t sb_abi_version(void) { return SB_ABI_VERSION; }
+
 sb_scene* sb_scene_create(const double* vertices, int64_t vertex_count, const int64_t* triangles,
                           int64_t triangle_count, sb_status* status) {
     sb_scene* handle = nullptr;

@@ -14,6 +14,10 @@ constexpr double kAnchorCandidates[] = {0.0123456789, -0.0234567891, 0.034567891
                                         0.1234567891, -0.2345678912, 0.3456789123, -0.4567891234};
 constexpr double kAnchorClearance = 1e-9;
 
+// A point closer than this to a face's plane (in normalised coordinates, where the scene spans
+// [-1, 1]) is taken to lie on the face. Shade points offset by the add-on sit farther off.
+constexpr double kOnFaceTolerance = 1e-13;
+
 // A crossing of a contour piece with an isoline, at loop parameter s (see sweep below).
 struct Entry {
     double s;
@@ -66,6 +70,7 @@ struct Integrator::Scratch {
     std::vector<LineCrossing> crossings;
     std::vector<int32_t> start_depth;
     std::vector<int32_t> fill;
+    std::vector<uint32_t> near_faces;
 };
 
 Integrator::Integrator(const Scene& scene, const IntegratorSettings& settings, ThreadPool& pool,
@@ -103,6 +108,7 @@ void Integrator::integrate(ThreadPool& pool, int64_t count, const double* points
                 s[3] = stats.crossings;
                 s[4] = stats.anchor_attempts;
                 s[5] = stats.inconsistent;
+                s[6] = stats.moved_off_face;
             }
         }
     });
@@ -147,8 +153,26 @@ void Integrator::bucket_piece(const OctantPiece& piece, int depth_change, Scratc
 void Integrator::integrate_point(Vec3 point, Vec3 normal, Scratch& scratch, double geometry[4], double* radiance,
                                  PointStats& stats) const {
     const Mesh& mesh = scene_.mesh();
-    const Vec3 p = mesh.to_local(point);
     const Vec3 n = normalize(normal);
+    // A point in the plane of a face (a raw vertex-bake point, a point on a floor) sees that face
+    // edge-on, and whether the face then hides the back half of the sphere depends on which side
+    // of it the point is taken to be. Take it on the side its normal points to, and in front of
+    // faces parallel to the normal (as face_sign() counts zero as front): move it off by a distance
+    // far above rounding (1e-16) and far below any geometry, growing the step only if needed.
+    const Vec3 surface_point = mesh.to_local(point);
+    Vec3 p = surface_point;
+    scratch.near_faces.clear();
+    if (scene_.ray_bvh().faces_near(p, kOnFaceTolerance, scratch.near_faces)) {
+        Vec3 front;
+        for (uint32_t f : scratch.near_faces) front += Vec3{mesh.planes[f].x, mesh.planes[f].y, mesh.planes[f].z};
+        const Vec3 away = length(front) > 0 ? n + 1e-2 * normalize(front) : n;
+        for (double step = 1e-11; step < 1e-7; step *= 16.0) {
+            p = surface_point + step * away;
+            scratch.near_faces.clear();
+            if (!scene_.ray_bvh().faces_near(p, kOnFaceTolerance, scratch.near_faces)) break;
+        }
+        stats.moved_off_face = 1;
+    }
     const bool tangent = environment_ == nullptr;
     const Frame frame = tangent ? tangent_frame(n) : world_frame_;
     const Vec3 n_frame = frame.to_local(n);

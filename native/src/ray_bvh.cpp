@@ -108,3 +108,29 @@ RayCount RayBvh::count_crossings(Vec3 origin, Vec3 direction) const {
 }
 
 }  // namespace sb
+
+namespace sb {
+
+bool RayBvh::faces_near(Vec3 p, double tolerance, std::vector<uint32_t>& out) const {
+    const size_t before = out.size();
+    if (nodes_.empty()) return false;
+    uint32_t stack[128];
+    int top = 0;
+    stack[top++] = 0;
+    while (top > 0) {
+        const Node& node = nodes_[stack[--top]];
+        bool inside = true;
+        for (int k = 0; k < 3; ++k) inside &= p[k] >= node.lo[k] - tolerance && p[k] <= node.hi[k] + tolerance;
+        if (!inside) continue;
+        if (!node.count) {
+            stack[top++] = node.index + 1;
+            stack[top++] = node.index;
+            continue;
+        }
+        for (uint32_t i = node.index; i < node.index + node.count; ++i)
+            if (std::fabs(plane_value(mesh_.planes[leaf_faces_[i]], p)) <= tolerance) out.push_back(leaf_faces_[i]);
+    }
+    return out.size() > before;
+}
+
+}  // namespace sb

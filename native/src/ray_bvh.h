@@ -25,6 +25,10 @@ public:
     /// Counts the faces crossed by the ray origin + t * direction, t > 0 (normalised coordinates).
     RayCount count_crossings(Vec3 origin, Vec3 direction) const;
 
+    /// Appends the faces that pass within `tolerance` of p (their plane, inside their bounding
+    /// box) to `out`; returns whether there were any.
+    bool faces_near(Vec3 p, double tolerance, std::vector<uint32_t>& out) const;
+
     /// Number of tree nodes.
     size_t node_count() const { return nodes_.size(); }
 

@@ -44,12 +44,18 @@ typedef struct sb_scene_info {
 } sb_scene_info;
 
 /// Number of int32 work counters per point written by sb_integrate (see integrator.h PointStats).
-#define SB_POINT_STATS_FIELDS 6
+#define SB_POINT_STATS_FIELDS 7
 /// Number of radiance moments per point (3 channels x (integral of L, of L omega)).
 #define SB_RADIANCE_MOMENTS 12
 
+/// Version of this binary interface: raised whenever a function, struct or array layout changes,
+/// so a binding can refuse a library built from other sources.
+#define SB_ABI_VERSION 2
+
 /// Version string of the library.
 SB_API const char* sb_version(void);
+/// SB_ABI_VERSION of the library.
+SB_API int32_t sb_abi_version(void);
 
 /// Builds a scene from world-space vertices (vertex_count x 3) and triangles (triangle_count x 3).
 SB_API sb_scene* sb_scene_create(const double* vertices, int64_t vertex_count, const int64_t* triangles,
