@@ -1,0 +1,110 @@
+"""Ray-sampling baseline on Embree (the `embreex` package): AO and irradiance by Monte Carlo.
+
+The comparison the paper makes (its QMC column), on the same shade points as our core:
+- AO: cosine-weighted directions about the normal, AO = fraction of unoccluded rays;
+- irradiance E/pi: cosine-weighted directions, E/pi = mean of L(w) over unoccluded rays (L = 1 or a
+  uniform colour for a uniform world, the equirectangular map otherwise, nearest texel).
+Directions per point are a stratified sqrt(N) x sqrt(N) grid on the unit disk (concentric map,
+lifted to the hemisphere), randomly rotated per point (Cranley-Patterson), so error falls like a
+stratified estimator's. Embree works in float32: the scene is centred first, and rays start a
+relative 1e-5 of the scene size off the surface along the normal (their own offset, as any ray
+tracer needs).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+def _concentric_disk(u1, u2):
+    """Shirley-Chiu concentric map from [0, 1)^2 to the unit disk."""
+    a, b = 2 * u1 - 1, 2 * u2 - 1
+    r = np.where(np.abs(a) > np.abs(b), a, b)
+    phi = np.where(np.abs(a) > np.abs(b), (math.pi / 4) * b / np.where(a == 0, 1, a),
+                   math.pi / 2 - (math.pi / 4) * a / np.where(b == 0, 1, b))
+    phi = np.where((a == 0) & (b == 0), 0.0, phi)
+    return r * np.cos(phi), r * np.sin(phi)
+
+
+class EmbreeSampler:
+    """Occlusion rays against a triangle soup with Embree."""
+
+    def __init__(self, vertices, triangles):
+        from embreex import rtcore_scene
+        from embreex.mesh_construction import TriangleMesh
+
+        vertices = np.asarray(vertices, np.float64)
+        self.centre = 0.5 * (vertices.min(axis=0) + vertices.max(axis=0))
+        self.size = float(np.max(vertices.max(axis=0) - vertices.min(axis=0))) or 1.0
+        self._scene = rtcore_scene.EmbreeScene()
+        self._mesh = TriangleMesh(self._scene, (vertices - self.centre).astype(np.float32),
+                                  np.asarray(triangles, np.int32))
+
+    def _directions(self, normals, samples: int, rng):
+        """(Q, S, 3) cosine-weighted directions about each normal."""
+        side = max(1, int(round(math.sqrt(samples))))
+        i, j = np.meshgrid(np.arange(side), np.arange(side), indexing="ij")
+        base_u = (i.ravel() + 0.5) / side
+        base_v = (j.ravel() + 0.5) / side
+        shift = rng.random((len(normals), 2))
+        u1 = (base_u[None, :] + shift[:, :1]) % 1.0
+        u2 = (base_v[None, :] + shift[:, 1:]) % 1.0
+        x, y = _concentric_disk(u1, u2)
+        z = np.sqrt(np.maximum(0.0, 1 - x * x - y * y))
+        n = normals / np.linalg.norm(normals, axis=1, keepdims=True)
+        helper = np.where(np.abs(n[:, :1]) < 0.9, [[1.0, 0, 0]], [[0, 1.0, 0]])
+        t = np.cross(helper, n)
+        t /= np.linalg.norm(t, axis=1, keepdims=True)
+        b = np.cross(n, t)
+        return x[..., None] * t[:, None, :] + y[..., None] * b[:, None, :] + z[..., None] * n[:, None, :]
+
+    def _visible(self, points, normals, dirs):
+        """(Q, S) bool: ray unoccluded."""
+        q, s, _ = dirs.shape
+        n = normals / np.linalg.norm(normals, axis=1, keepdims=True)
+        origins = points - self.centre + 1e-5 * self.size * n
+        origins = np.repeat(origins, s, axis=0).astype(np.float32)
+        hit = self._scene.run(origins, dirs.reshape(-1, 3).astype(np.float32), query="OCCLUDED")
+        return (np.asarray(hit) < 0).reshape(q, s)
+
+    def ao(self, points, normals, samples: int, seed: int = 0, chunk: int = 4096):
+        """AO per point from `samples` cosine-weighted rays."""
+        rng = np.random.default_rng(seed)
+        out = np.empty(len(points))
+        step = max(1, chunk * 64 // max(1, samples))
+        for start in range(0, len(points), step):
+            p, n = points[start:start + step], normals[start:start + step]
+            out[start:start + step] = self._visible(p, n, self._directions(n, samples, rng)).mean(axis=1)
+        return out
+
+    def irradiance(self, points, normals, samples: int, environment=None, seed: int = 0, chunk: int = 4096):
+        """E/pi per point and channel (Q, 3); environment None (white), an RGB triple, or an
+        equirectangular (H, W, 3) map in addon.core's layout."""
+        rng = np.random.default_rng(seed)
+        out = np.empty((len(points), 3))
+        step = max(1, chunk * 64 // max(1, samples))
+        colour = None
+        if environment is None or np.ndim(environment) == 1:
+            colour = np.ones(3) if environment is None else np.asarray(environment, float)
+        for start in range(0, len(points), step):
+            p, n = points[start:start + step], normals[start:start + step]
+            dirs = self._directions(n, samples, rng)
+            visible = self._visible(p, n, dirs)
+            if colour is not None:
+                out[start:start + step] = visible.mean(axis=1)[:, None] * colour
+            else:
+                radiance = equirect_nearest(environment, dirs.reshape(-1, 3)).reshape(dirs.shape[0], dirs.shape[1], 3)
+                out[start:start + step] = (radiance * visible[..., None]).mean(axis=1)
+        return out
+
+
+def equirect_nearest(image, dirs):
+    """Nearest texel of an equirectangular map (row 0 = +Z, centre column = +X, columns grow with
+    decreasing azimuth)."""
+    height, width, _ = image.shape
+    azimuth = np.arctan2(dirs[:, 1], dirs[:, 0])
+    polar = np.arccos(np.clip(dirs[:, 2] / np.linalg.norm(dirs, axis=1), -1, 1))
+    col = np.floor((0.5 - azimuth / (2 * math.pi)) * width).astype(int) % width
+    row = np.clip(np.floor(polar / math.pi * height).astype(int), 0, height - 1)
+    return image[row, col]

@@ -1,0 +1,22 @@
+"""The Embree sampling baseline of the accuracy benchmark is itself correct (closed forms)."""
+import numpy as np
+import pytest
+
+pytest.importorskip("embreex")
+
+from tests import reference as ref  # noqa: E402
+from tests.benchmarks.embree_sampler import EmbreeSampler  # noqa: E402
+
+
+def test_open_sky_and_sphere_over_plane():
+    vertices, faces = ref.merge(ref.uv_sphere(1.0, [0, 0, 2], 128, 64), ref.quad([-9, -9, -1], [18, 0, 0], [0, 18, 0]))
+    sampler = EmbreeSampler(vertices, faces)
+    x = np.linspace(0, 3, 7)
+    points = np.stack([x, np.zeros_like(x), np.zeros_like(x)], 1)
+    normals = np.tile([0.0, 0, 1], (len(x), 1))
+    ao = sampler.ao(points, normals, samples=4096)
+    np.testing.assert_allclose(ao, ref.sphere_over_plane_ao(1.0, 2.0, x), atol=0.01)
+    irradiance = sampler.irradiance(points, normals, samples=1024, environment=(0.5, 1.0, 2.0))
+    np.testing.assert_allclose(irradiance[:, 2] / 2.0, ref.sphere_over_plane_ao(1.0, 2.0, x), atol=0.02)
+    up = sampler.ao(np.array([[0.0, 0, 3.5]]), np.array([[0.0, 0, 1]]), samples=256)
+    assert up[0] == 1.0
