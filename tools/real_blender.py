@@ -154,6 +154,18 @@ def _host_tool(name: str, hint: str) -> str:
     return path
 
 
+def _install_debootstrap_if_missing() -> None:
+    """On a Debian-like host without debootstrap, install it (a fresh CI machine has none)."""
+    if shutil.which("debootstrap") or os.access("/usr/sbin/debootstrap", os.X_OK) or not shutil.which("apt-get"):
+        return
+    print("[real_blender] debootstrap is missing: apt-get install debootstrap", flush=True)
+    env = {**os.environ, "DEBIAN_FRONTEND": "noninteractive"}
+    for argv in (["apt-get", "update", "-q"], ["apt-get", "install", "-y", "-q", "--no-install-recommends", "debootstrap"]):
+        result = subprocess.run(argv, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        if result.returncode != 0:
+            raise RealBlenderError(f"could not install debootstrap ({' '.join(argv)} failed):\n{result.stdout[-2000:]}")
+
+
 def _check_host(need_debootstrap: bool = False) -> None:
     if not sys.platform.startswith("linux"):
         raise RealBlenderError("the real-Blender chroot needs Linux (namespaces, chroot, bind mounts)")
@@ -164,6 +176,7 @@ def _check_host(need_debootstrap: bool = False) -> None:
     for tool in ("unshare", "nsenter", "setpriv", "mount", "chroot"):
         _host_tool(tool, "Install util-linux and coreutils (e.g. 'apt-get install util-linux coreutils').")
     if need_debootstrap:
+        _install_debootstrap_if_missing()
         debootstrap = _host_tool("debootstrap", "Install it, e.g. 'apt-get install debootstrap' "
                                                 "(or 'dnf install debootstrap' on Fedora).")
         scripts = Path(os.environ.get("DEBOOTSTRAP_DIR", "/usr/share/debootstrap")) / "scripts"
