@@ -1,0 +1,755 @@
+"""Generate the test and demo scenes from Blender primitives, deterministically.
+
+    python -m blend_scenes.generate [--only NAME ...] [--out DIR] [--missing]
+    blender -b --python blend_scenes/generate.py -- [--only NAME ...] [--out DIR]
+
+From code: ``generate(names=None, out_dir=None) -> list[Path]`` writes ``<out_dir>/<name>.blend``
+(default: this folder); ``ensure_scenes()`` writes only the ones that are missing.
+
+Every scene is built from primitives, bmesh operations and the HDRIs that ship with Blender
+(packed into the .blend, so the file does not depend on where Blender is installed). Random
+placement uses ``random.Random`` with fixed seeds; nothing depends on time. Generation is
+deterministic in the mesh data (see ``scene_checksums``), not in file bytes: a .blend stores
+pointers and a thumbnail-free header that differ between runs.
+
+Conventions shared by all scenes:
+- every object meant to be baked ("target") has a UV map named "UVMap" with non-overlapping
+  islands (Smart UV Project, margin 1 % of UV space, or a primitive's own unwrap for planes);
+  the scene's custom property ``sb_targets`` lists them;
+- modifiers are applied (Suzanne's Subdivision Surface level 2 included), except the geometry
+  nodes scatter in ``instanced_cluster``, which is the point of that scene;
+- ``world.light_settings.distance`` is set to ``AO_DISTANCE``, far beyond every scene (the default
+  of 10 m would cut AO rays short);
+- materials are Principled BSDFs; neither Cycles' AO bake nor its Diffuse-direct bake without the
+  COLOR pass depends on them.
+
+This file imports only ``bpy``, ``bmesh``, ``mathutils`` and the standard library, and no other
+module of this package, so that a real Blender can run it as a script.
+"""
+from __future__ import annotations
+
+import argparse
+import hashlib
+import math
+import random
+import sys
+from pathlib import Path
+
+import bpy  # isort: skip  (the pip bpy module provides bmesh and mathutils only after this)
+import bmesh
+from mathutils import Matrix, Vector
+
+HERE = Path(__file__).resolve().parent
+AO_DISTANCE = 1000.0  # metres; every scene fits in a 30 m box
+UV_MARGIN = 0.01  # Smart UV Project island margin, as a fraction of UV space
+UV_ANGLE_LIMIT = math.radians(45.0)  # 66 (the default) folds islands on Suzanne
+SUN_HDRI = "sunset.exr"
+
+
+# --------------------------------------------------------------------------- small helpers
+
+
+def _reset() -> bpy.types.Scene:
+    """An empty file with Cycles (CPU) as the render engine."""
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    scene = bpy.context.scene
+    scene.render.engine = "CYCLES"
+    scene.cycles.device = "CPU"
+    scene.cycles.use_adaptive_sampling = False
+    scene.cycles.use_denoising = False
+    return scene
+
+
+def _ensure_nodes(idblock) -> None:
+    # Blender 5.0 always uses nodes and deprecates the flag; 4.x needs it switched on.
+    if bpy.app.version < (5, 0, 0) and not idblock.use_nodes:
+        idblock.use_nodes = True
+
+
+def _world_uniform(scene, color=(1.0, 1.0, 1.0), strength: float = 1.0) -> bpy.types.World:
+    world = bpy.data.worlds.new("World")
+    _ensure_nodes(world)
+    nt = world.node_tree
+    nt.nodes.clear()
+    bg = nt.nodes.new("ShaderNodeBackground")
+    bg.inputs["Color"].default_value = (*color, 1.0)
+    bg.inputs["Strength"].default_value = strength
+    out = nt.nodes.new("ShaderNodeOutputWorld")
+    nt.links.new(bg.outputs["Background"], out.inputs["Surface"])
+    world.color = color  # what the viewport shows without nodes
+    world.light_settings.distance = AO_DISTANCE
+    scene.world = world
+    return world
+
+
+def bundled_hdri(name: str) -> Path:
+    """Path of an HDRI that ships with Blender (studiolights/world/<name>)."""
+    path = Path(bpy.utils.system_resource("DATAFILES")) / "studiolights" / "world" / name
+    if not path.is_file():
+        raise FileNotFoundError(f"bundled HDRI not found: {path}")
+    return path
+
+
+def _world_hdri(scene, name: str, strength: float = 1.0) -> bpy.types.World:
+    """World = Environment Texture (equirectangular, default orientation) with a packed HDRI."""
+    world = bpy.data.worlds.new("World")
+    _ensure_nodes(world)
+    image = bpy.data.images.load(str(bundled_hdri(name)), check_existing=False)
+    image.name = name
+    image.pack()
+    nt = world.node_tree
+    nt.nodes.clear()
+    env = nt.nodes.new("ShaderNodeTexEnvironment")
+    env.image = image
+    env.interpolation = "Linear"
+    env.projection = "EQUIRECTANGULAR"
+    bg = nt.nodes.new("ShaderNodeBackground")
+    bg.inputs["Strength"].default_value = strength
+    out = nt.nodes.new("ShaderNodeOutputWorld")
+    nt.links.new(env.outputs["Color"], bg.inputs["Color"])
+    nt.links.new(bg.outputs["Background"], out.inputs["Surface"])
+    world.light_settings.distance = AO_DISTANCE
+    scene.world = world
+    return world
+
+
+def _material(name: str, color) -> bpy.types.Material:
+    mat = bpy.data.materials.new(name)
+    _ensure_nodes(mat)
+    bsdf = next(n for n in mat.node_tree.nodes if n.type == "BSDF_PRINCIPLED")
+    bsdf.inputs["Base Color"].default_value = (*color, 1.0)
+    bsdf.inputs["Roughness"].default_value = 0.6
+    mat.diffuse_color = (*color, 1.0)
+    return mat
+
+
+def _assign(obj, mat) -> None:
+    obj.data.materials.clear()
+    obj.data.materials.append(mat)
+
+
+def _active(obj) -> None:
+    for o in bpy.context.view_layer.objects:
+        o.select_set(False)
+    obj.select_set(True)
+    bpy.context.view_layer.objects.active = obj
+
+
+def _from_bmesh(name: str, bm: bmesh.types.BMesh, collection=None) -> bpy.types.Object:
+    mesh = bpy.data.meshes.new(name)
+    bm.to_mesh(mesh)
+    bm.free()
+    obj = bpy.data.objects.new(name, mesh)
+    (collection or bpy.context.scene.collection).objects.link(obj)
+    return obj
+
+
+def _add(op, name: str, **kwargs) -> bpy.types.Object:
+    """Run a primitive operator and name the new object and its mesh."""
+    op(**kwargs)
+    obj = bpy.context.active_object
+    obj.name = name
+    obj.data.name = name
+    return obj
+
+
+def _apply_modifiers(obj) -> None:
+    _active(obj)
+    for mod in list(obj.modifiers):
+        bpy.ops.object.modifier_apply(modifier=mod.name)
+
+
+def _bake_transform(obj) -> None:
+    """Apply location/rotation/scale to the mesh so object space = world space."""
+    obj.data.transform(obj.matrix_basis)
+    obj.matrix_basis = Matrix.Identity(4)
+
+
+def _smart_uv(obj) -> None:
+    """Smart UV Project into a layer named "UVMap" (replacing any other UV layers)."""
+    mesh = obj.data
+    while mesh.uv_layers:
+        mesh.uv_layers.remove(mesh.uv_layers[0])
+    mesh.uv_layers.new(name="UVMap")
+    _active(obj)
+    bpy.ops.object.mode_set(mode="EDIT")
+    bpy.ops.mesh.select_all(action="SELECT")
+    bpy.ops.uv.smart_project(
+        angle_limit=UV_ANGLE_LIMIT,
+        margin_method="FRACTION",
+        island_margin=UV_MARGIN,
+        area_weight=0.0,
+        correct_aspect=True,
+        scale_to_bounds=False,
+    )
+    bpy.ops.object.mode_set(mode="OBJECT")
+
+
+def _plane(name: str, size: float, location=(0.0, 0.0, 0.0)) -> bpy.types.Object:
+    """A square ground plane; its primitive UVs cover the unit square (one island)."""
+    obj = _add(bpy.ops.mesh.primitive_plane_add, name, size=size, location=location)
+    obj.data.uv_layers[0].name = "UVMap"
+    return obj
+
+
+def _suzanne(name: str, levels: int = 2) -> bpy.types.Object:
+    """Suzanne with a Subdivision Surface modifier applied (level 2: 15,744 triangles)."""
+    obj = _add(bpy.ops.mesh.primitive_monkey_add, name, size=2.0)
+    mod = obj.modifiers.new("Subdivision", "SUBSURF")
+    mod.levels = levels
+    mod.render_levels = levels
+    mod.quality = 3
+    _apply_modifiers(obj)
+    obj.data.shade_smooth()
+    return obj
+
+
+def _rest_on(obj, z: float = 0.0, gap: float = 0.0) -> None:
+    """Move obj (with its transform applied) so that its lowest vertex is at z + gap."""
+    zmin = min((obj.matrix_world @ v.co).z for v in obj.data.vertices)
+    obj.location.z += z + gap - zmin
+
+
+def _set_targets(scene, names: list[str]) -> None:
+    scene["sb_targets"] = names
+
+
+def _camera(scene, location, look_at, lens: float = 50.0) -> bpy.types.Object:
+    cam = bpy.data.objects.new("Camera", bpy.data.cameras.new("Camera"))
+    cam.data.lens = lens
+    scene.collection.objects.link(cam)
+    cam.location = location
+    direction = Vector(look_at) - Vector(location)
+    cam.rotation_euler = direction.to_track_quat("-Z", "Y").to_euler()
+    scene.camera = cam
+    return cam
+
+
+# --------------------------------------------------------------------------- the scenes
+
+
+def build_sphere_plane(scene) -> None:
+    """A UV sphere (radius R, centre at height d) over a 16 m plane, uniform white world.
+
+    Closed forms (white world, unbounded AO, d >= R): on the plane at distance D from the
+    sphere's centre, AO = 1 - (R/D)^2 * (d/D); on the sphere with unit normal n,
+    AO = (1 + n_z) / 2 for an infinite plane (the 16 m plane misses directions below the horizon
+    steeper than atan(d/8), about 0.5 % at the equator).
+    """
+    radius, height, ground_size = 1.0, 1.5, 16.0
+    scene["sphere_radius"] = radius
+    scene["sphere_centre_height"] = height
+    scene["ground_size"] = ground_size
+    _world_uniform(scene, (1.0, 1.0, 1.0))
+    ground = _plane("Ground", ground_size)
+    _assign(ground, _material("GroundMaterial", (0.8, 0.8, 0.8)))
+    sphere = _add(
+        bpy.ops.mesh.primitive_uv_sphere_add,
+        "Sphere",
+        segments=128,
+        ring_count=64,
+        radius=radius,
+        location=(0.0, 0.0, height),
+    )
+    _bake_transform(sphere)
+    sphere.data.shade_smooth()
+    _smart_uv(sphere)
+    _assign(sphere, _material("SphereMaterial", (0.8, 0.8, 0.8)))
+    _set_targets(scene, ["Ground", "Sphere"])
+    _active(ground)
+
+
+def build_suzanne_sunset(scene) -> None:
+    """Suzanne (Subdivision level 2 applied, 15,744 triangles, smooth) 5 cm above a 6 m plane,
+    lit by the bundled sunset.exr (packed) as an Environment Texture."""
+    _world_hdri(scene, SUN_HDRI)
+    ground = _plane("Ground", 6.0)
+    _assign(ground, _material("GroundMaterial", (0.8, 0.8, 0.8)))
+    suzanne = _suzanne("Suzanne")
+    suzanne.rotation_euler = (math.radians(-20.0), 0.0, math.radians(15.0))
+    _bake_transform(suzanne)
+    _rest_on(suzanne, 0.0, gap=0.05)
+    _bake_transform(suzanne)
+    _smart_uv(suzanne)
+    _assign(suzanne, _material("SuzanneMaterial", (0.8, 0.8, 0.8)))
+    _set_targets(scene, ["Suzanne", "Ground"])
+    _active(suzanne)
+
+
+def _room_shell(name: str, size=(6.0, 5.0, 2.8), thickness: float = 0.2,
+                window=(-1.0, 1.0, 0.9, 2.1)) -> bpy.types.Object:
+    """A closed room: six walls of the given thickness, one window hole in the -Y wall.
+
+    The inner surface is a box gridded at the window's x and z lines on every face (so the mesh
+    is conforming, without T-junctions), minus the window cell, with normals facing into the
+    room. Solidify (applied) then grows the walls outwards and closes the window reveal with rim
+    faces: the result is one closed manifold whose normals face into the room on the inside and
+    away from it on the outside.
+    """
+    sx, sy, sz = size[0] / 2.0, size[1] / 2.0, size[2]
+    wx0, wx1, wz0, wz1 = window
+    xs, ys, zs = (-sx, wx0, wx1, sx), (-sy, sy), (0.0, wz0, wz1, sz)
+    centre = Vector((0.0, 0.0, sz / 2.0))
+    bm = bmesh.new()
+    verts: dict[tuple, bmesh.types.BMVert] = {}
+
+    def vert(p):
+        key = tuple(round(c, 6) for c in p)
+        if key not in verts:
+            verts[key] = bm.verts.new(key)
+        return verts[key]
+
+    def cells(axis_u, us, axis_v, vs, axis_w, w):
+        """Quads of the plane coordinate[axis_w] = w over the grid us x vs."""
+        for i in range(len(us) - 1):
+            for k in range(len(vs) - 1):
+                quad = []
+                for du, dv in ((0, 0), (1, 0), (1, 1), (0, 1)):
+                    p = [0.0, 0.0, 0.0]
+                    p[axis_u], p[axis_v], p[axis_w] = us[i + du], vs[k + dv], w
+                    quad.append(p)
+                yield (i, k), quad
+
+    for z in (0.0, sz):  # floor and ceiling
+        for _, quad in cells(0, xs, 1, ys, 2, z):
+            bm.faces.new([vert(p) for p in quad])
+    for x in (-sx, sx):  # side walls
+        for _, quad in cells(1, ys, 2, zs, 0, x):
+            bm.faces.new([vert(p) for p in quad])
+    for y in (-sy, sy):  # front wall with the window, back wall
+        for (i, k), quad in cells(0, xs, 2, zs, 1, y):
+            if y == -sy and (i, k) == (1, 1):
+                continue
+            bm.faces.new([vert(p) for p in quad])
+    bm.normal_update()
+    for f in bm.faces:
+        if f.normal.dot(centre - f.calc_center_median()) < 0.0:
+            f.normal_flip()
+    obj = _from_bmesh(name, bm)
+    mod = obj.modifiers.new("Solidify", "SOLIDIFY")
+    mod.thickness = thickness
+    mod.offset = -1.0  # the shell grows behind the inward normals, i.e. outwards
+    mod.use_even_offset = True
+    mod.use_rim = True
+    _apply_modifiers(obj)
+    return obj
+
+
+def _box(bm, centre, size, yaw: float = 0.0) -> None:
+    """Add an axis-aligned (then yawed) box to a bmesh."""
+    m = Matrix.Translation(centre) @ Matrix.Rotation(yaw, 4, "Z") @ Matrix.Diagonal((*size, 1.0))
+    bmesh.ops.create_cube(bm, size=1.0, matrix=m)
+
+
+def build_room_window(scene) -> None:
+    """A closed 6 x 5 x 2.8 m room with 20 cm walls, one 2 x 1.2 m window in the -Y wall, a table,
+    a box and a shelf; uniform pale-blue world (0.8, 0.9, 1.0), no ground outside."""
+    _world_uniform(scene, (0.8, 0.9, 1.0))
+    room = _room_shell("Room")
+    room.data.shade_flat()
+    _smart_uv(room)
+    _assign(room, _material("WallMaterial", (0.85, 0.85, 0.8)))
+
+    bm = bmesh.new()  # table: top 1.4 x 0.8 x 0.05 at 0.75 m, legs standing on the floor
+    _box(bm, (0.3, 0.4, 0.75), (1.4, 0.8, 0.05))
+    for lx in (-0.62, 0.62):
+        for ly in (-0.32, 0.32):
+            _box(bm, (0.3 + lx, 0.4 + ly, 0.3625), (0.06, 0.06, 0.725))
+    table = _from_bmesh("Table", bm)
+    bm = bmesh.new()
+    _box(bm, (2.0, 1.4, 0.25), (0.5, 0.5, 0.5), yaw=math.radians(20.0))
+    box = _from_bmesh("Box", bm)
+    bm = bmesh.new()  # shelf: two sides, a back and four boards, 2 cm off the +Y wall
+    x0, x1, depth, height, t = -2.6, -1.0, 0.35, 2.0, 0.03
+    yb = 2.5 - 0.02
+    _box(bm, (x0 + t / 2, yb - depth / 2, height / 2), (t, depth, height))
+    _box(bm, (x1 - t / 2, yb - depth / 2, height / 2), (t, depth, height))
+    _box(bm, ((x0 + x1) / 2, yb - t / 2, height / 2), (x1 - x0 - 2 * t, t, height))
+    for k in range(4):
+        z = 0.1 + k * 0.6
+        _box(bm, ((x0 + x1) / 2, yb - depth / 2 - t / 2, z), (x1 - x0 - 2 * t, depth - t, t))
+    shelf = _from_bmesh("Shelf", bm)
+    wood = _material("WoodMaterial", (0.55, 0.4, 0.25))
+    for obj in (table, box, shelf):
+        obj.data.shade_flat()
+        _smart_uv(obj)
+        _assign(obj, wood)
+    _set_targets(scene, ["Room", "Table", "Box", "Shelf"])
+    _active(room)
+
+
+def _rock_mesh(name: str, seed: int) -> bpy.types.Mesh:
+    """An icosphere (bmesh subdivisions=4: 1,280 triangles) with deterministic radial noise."""
+    bm = bmesh.new()
+    bmesh.ops.create_icosphere(bm, subdivisions=4, radius=0.4)
+    rng = random.Random(seed)
+    for v in bm.verts:  # verts come in a fixed order, so the noise is reproducible
+        v.co *= 1.0 + 0.12 * (rng.random() - 0.5)
+    mesh = bpy.data.meshes.new(name)
+    bm.to_mesh(mesh)
+    bm.free()
+    mesh.shade_smooth()
+    return mesh
+
+
+def _scatter_node_group(instance_object) -> bpy.types.NodeTree:
+    """Geometry nodes: instance `instance_object` on the points of the modified mesh, with the
+    point attributes "rot" (Euler, radians) and "scale" (uniform). Instances stay instances."""
+    ng = bpy.data.node_groups.new("ScatterRings", "GeometryNodeTree")
+    ng.interface.new_socket(name="Geometry", in_out="INPUT", socket_type="NodeSocketGeometry")
+    ng.interface.new_socket(name="Geometry", in_out="OUTPUT", socket_type="NodeSocketGeometry")
+    nodes, links = ng.nodes, ng.links
+    gin = nodes.new("NodeGroupInput")
+    gout = nodes.new("NodeGroupOutput")
+    info = nodes.new("GeometryNodeObjectInfo")
+    info.inputs["Object"].default_value = instance_object
+    info.inputs["As Instance"].default_value = True
+    rot = nodes.new("GeometryNodeInputNamedAttribute")
+    rot.data_type = "FLOAT_VECTOR"
+    rot.inputs["Name"].default_value = "rot"
+    scale = nodes.new("GeometryNodeInputNamedAttribute")
+    scale.data_type = "FLOAT"
+    scale.inputs["Name"].default_value = "scale"
+    to_points = nodes.new("GeometryNodeMeshToPoints")
+    iop = nodes.new("GeometryNodeInstanceOnPoints")
+    links.new(gin.outputs[0], to_points.inputs["Mesh"])
+    links.new(to_points.outputs["Points"], iop.inputs["Points"])
+    links.new(info.outputs["Geometry"], iop.inputs["Instance"])
+    links.new(rot.outputs["Attribute"], iop.inputs["Rotation"])
+    links.new(scale.outputs["Attribute"], iop.inputs["Scale"])
+    links.new(iop.outputs["Instances"], gout.inputs[0])
+    return ng
+
+
+def build_instanced_cluster(scene) -> None:
+    """About 100k triangles of instances on a 12 m ground plane, uniform white world:
+    40 collection instances of a 1,280-triangle rock and 32 geometry-nodes instances of a
+    1,536-triangle torus. The source objects live in an excluded collection."""
+    _world_uniform(scene, (1.0, 1.0, 1.0))
+    ground = _plane("Ground", 12.0)
+    _assign(ground, _material("GroundMaterial", (0.8, 0.8, 0.8)))
+
+    sources = bpy.data.collections.new("ClusterSources")
+    scene.collection.children.link(sources)
+    stone = _material("StoneMaterial", (0.5, 0.48, 0.45))
+    rock = bpy.data.objects.new("Rock", _rock_mesh("Rock", seed=11))
+    rock.data.materials.append(stone)
+    rock_collection = bpy.data.collections.new("RockCollection")
+    sources.children.link(rock_collection)
+    rock_collection.objects.link(rock)
+    bpy.ops.mesh.primitive_torus_add(major_segments=48, minor_segments=16, major_radius=0.35,
+                                     minor_radius=0.1)
+    ring = bpy.context.active_object
+    ring.name = ring.data.name = "Ring"
+    ring.data.shade_smooth()
+    ring.data.materials.append(_material("RingMaterial", (0.7, 0.55, 0.3)))
+    for c in list(ring.users_collection):
+        c.objects.unlink(ring)
+    sources.objects.link(ring)
+    bpy.context.view_layer.layer_collection.children["ClusterSources"].exclude = True
+
+    rng = random.Random(2014)
+
+    def spot(radius: float) -> tuple[float, float]:
+        r = radius * math.sqrt(rng.random())
+        a = 2.0 * math.pi * rng.random()
+        return r * math.cos(a), r * math.sin(a)
+
+    rock_verts = [v.co.copy() for v in rock.data.vertices]
+    for i in range(40):
+        x, y = spot(4.0)
+        s = 0.6 + 0.8 * rng.random()
+        rotation = (rng.uniform(0, 2 * math.pi), rng.uniform(0, 2 * math.pi),
+                    rng.uniform(0, 2 * math.pi))
+        empty = bpy.data.objects.new(f"RockInstance.{i:03d}", None)
+        empty.instance_type = "COLLECTION"
+        empty.instance_collection = rock_collection
+        empty.rotation_euler = rotation
+        empty.scale = (s, s, s)
+        rot = empty.rotation_euler.to_matrix()
+        zmin = min((rot @ co).z for co in rock_verts) * s
+        empty.location = (x, y, 0.005 - zmin)  # resting 5 mm above the ground
+        empty.empty_display_size = 0.4
+        scene.collection.objects.link(empty)
+
+    coords, rots, scales = [], [], []
+    for _ in range(32):
+        x, y = spot(4.5)
+        s = 0.7 + 0.6 * rng.random()
+        coords.append((x, y, 0.1 * s + 0.005))  # lying flat, 5 mm above the ground
+        rots.append((0.0, 0.0, rng.uniform(0, 2 * math.pi)))
+        scales.append(s)
+    points = bpy.data.meshes.new("ScatterPoints")
+    points.from_pydata(coords, [], [])
+    points.attributes.new("rot", "FLOAT_VECTOR", "POINT")
+    points.attributes.new("scale", "FLOAT", "POINT")
+    # Note: adding an attribute invalidates Python references to the others; look them up anew.
+    points.attributes["rot"].data.foreach_set("vector", [c for r in rots for c in r])
+    points.attributes["scale"].data.foreach_set("value", scales)
+    scatter = bpy.data.objects.new("RingScatter", points)
+    scene.collection.objects.link(scatter)
+    mod = scatter.modifiers.new("ScatterRings", "NODES")
+    mod.node_group = _scatter_node_group(ring)
+    _set_targets(scene, ["Ground"])
+    _active(ground)
+
+
+def _circle(bm, centre, radius: float, segments: int, phase: float = 0.0):
+    cx, cy = centre
+    verts = [bm.verts.new((cx + radius * math.cos(phase + 2 * math.pi * i / segments),
+                           cy + radius * math.sin(phase + 2 * math.pi * i / segments), 0.0))
+             for i in range(segments)]
+    edges = [bm.edges.new((verts[i], verts[(i + 1) % segments])) for i in range(segments)]
+    return verts, edges
+
+
+def _rounded_rectangle(bm, half_w: float, half_d: float, corner: float, arc_segments: int):
+    verts = []
+    corners = ((half_w - corner, half_d - corner, 0.0), (-half_w + corner, half_d - corner, 0.5),
+               (-half_w + corner, -half_d + corner, 1.0), (half_w - corner, -half_d + corner, 1.5))
+    for cx, cy, quarter in corners:
+        for i in range(arc_segments + 1):
+            a = math.pi * (quarter + 0.5 * i / arc_segments)
+            verts.append(bm.verts.new((cx + corner * math.cos(a), cy + corner * math.sin(a), 0.0)))
+    edges = [bm.edges.new((verts[i], verts[(i + 1) % len(verts)])) for i in range(len(verts))]
+    return verts, edges
+
+
+def build_cad_part(scene) -> None:
+    """A flanged tube: a 2 x 1.2 x 0.08 m rounded plate with four bolt holes and a through bore,
+    carrying a 3 cm-walled tube (0.6 m tall) with bevelled lips. Built by filling and extruding
+    profiles (no booleans); smooth shading with edges sharper than 30 degrees marked sharp.
+    Floats alone in a uniform white world."""
+    _world_uniform(scene, (1.0, 1.0, 1.0))
+    plate_t, tube_h, r_in, r_out, segs = 0.08, 0.6, 0.30, 0.33, 64
+    bm = bmesh.new()
+    _, outer_edges = _rounded_rectangle(bm, 1.0, 0.6, 0.15, 8)
+    hole_edges = []
+    for hx in (-0.8, 0.8):
+        for hy in (-0.42, 0.42):
+            hole_edges += _circle(bm, (hx, hy), 0.07, 24)[1]
+    tube_outer_verts, tube_outer_edges = _circle(bm, (0.0, 0.0), r_out, segs)
+    fill = bmesh.ops.triangle_fill(bm, use_beauty=True, use_dissolve=False,
+                                   edges=outer_edges + hole_edges + tube_outer_edges,
+                                   normal=Vector((0.0, 0.0, 1.0)))
+    plate_faces = [g for g in fill["geom"] if isinstance(g, bmesh.types.BMFace)]
+    tube_inner_verts, _ = _circle(bm, (0.0, 0.0), r_in, segs)
+    annulus = []
+    for i in range(segs):
+        j = (i + 1) % segs
+        annulus.append(bm.faces.new((tube_inner_verts[i], tube_inner_verts[j],
+                                     tube_outer_verts[j], tube_outer_verts[i])))
+    bm.normal_update()
+    for f in plate_faces + annulus:
+        if f.normal.z < 0.0:
+            f.normal_flip()
+    # The profile becomes the underside; its extruded copy the top of the plate.
+    ext = bmesh.ops.extrude_face_region(bm, geom=plate_faces + annulus, use_keep_orig=True)
+    top_verts = [g for g in ext["geom"] if isinstance(g, bmesh.types.BMVert)]
+    bmesh.ops.translate(bm, vec=(0.0, 0.0, plate_t), verts=top_verts)
+    top_faces = [g for g in ext["geom"] if isinstance(g, bmesh.types.BMFace)]
+    ring_top = [f for f in top_faces
+                if r_in - 1e-6 < f.calc_center_median().to_2d().length < r_out + 1e-6
+                and abs(f.calc_center_median().z - plate_t) < 1e-6]
+    ext = bmesh.ops.extrude_face_region(bm, geom=ring_top)
+    lip_verts = [g for g in ext["geom"] if isinstance(g, bmesh.types.BMVert)]
+    bmesh.ops.translate(bm, vec=(0.0, 0.0, tube_h), verts=lip_verts)
+    bmesh.ops.delete(bm, geom=ring_top, context="FACES")
+    bmesh.ops.recalc_face_normals(bm, faces=bm.faces[:])
+    lip_z = plate_t + tube_h
+    lip_edges = [e for e in bm.edges
+                 if all(abs(v.co.z - lip_z) < 1e-6 for v in e.verts)
+                 and abs(e.verts[0].co.to_2d().length - e.verts[1].co.to_2d().length) < 1e-6]
+    bmesh.ops.bevel(bm, geom=lip_edges, offset=0.008, offset_type="OFFSET",
+                    profile_type="SUPERELLIPSE", segments=2, profile=0.5, affect="EDGES",
+                    clamp_overlap=True)
+    bmesh.ops.triangulate(bm, faces=[f for f in bm.faces if len(f.verts) > 4])
+    part = _from_bmesh("Part", bm)
+    part.data.shade_smooth()
+    part.data.set_sharp_from_angle(angle=math.radians(30.0))
+    _smart_uv(part)
+    _assign(part, _material("MetalMaterial", (0.7, 0.7, 0.72)))
+    _set_targets(scene, ["Part"])
+    _active(part)
+
+
+def build_vertex_scene(scene) -> None:
+    """Suzanne (Subdivision level 2 applied, 7,958 vertices) above a 6 m plane, uniform white
+    world, with colour attributes for vertex baking: "AO" (point domain, FLOAT_COLOR, active)
+    and "AO_corner" (corner domain, FLOAT_COLOR)."""
+    _world_uniform(scene, (1.0, 1.0, 1.0))
+    ground = _plane("Ground", 6.0)
+    _assign(ground, _material("GroundMaterial", (0.8, 0.8, 0.8)))
+    target = _suzanne("Target")
+    target.rotation_euler = (math.radians(-35.0), 0.0, math.radians(-30.0))
+    _bake_transform(target)
+    _rest_on(target, 0.0, gap=0.02)
+    _bake_transform(target)
+    _smart_uv(target)
+    _assign(target, _material("TargetMaterial", (0.8, 0.8, 0.8)))
+    mesh = target.data
+    point = mesh.color_attributes.new("AO", "FLOAT_COLOR", "POINT")
+    mesh.color_attributes.new("AO_corner", "FLOAT_COLOR", "CORNER")
+    mesh.color_attributes.active_color = point
+    mesh.color_attributes.render_color_index = mesh.color_attributes.active_color_index
+    _set_targets(scene, ["Target"])
+    _active(target)
+
+
+def build_demo(scene) -> None:
+    """The README's demo: Suzanne (target, selected and active) with a sphere, a cube, a torus
+    and a cylinder on an 8 m ground plane, uniform light-grey world (0.8), a camera."""
+    _world_uniform(scene, (0.8, 0.8, 0.8))
+    ground = _plane("Ground", 8.0)
+    _assign(ground, _material("GroundMaterial", (0.8, 0.8, 0.8)))
+    suzanne = _suzanne("Suzanne")
+    suzanne.rotation_euler = (math.radians(-20.0), 0.0, math.radians(-20.0))
+    _bake_transform(suzanne)
+    _rest_on(suzanne, 0.0, gap=0.02)
+    _bake_transform(suzanne)
+    _smart_uv(suzanne)
+    _assign(suzanne, _material("SuzanneMaterial", (0.8, 0.45, 0.2)))
+    props = [
+        _add(bpy.ops.mesh.primitive_uv_sphere_add, "Sphere", segments=48, ring_count=24,
+             radius=0.5, location=(1.8, 0.7, 0.5)),
+        _add(bpy.ops.mesh.primitive_cube_add, "Cube", size=0.8, location=(-1.9, 0.1, 0.4),
+             rotation=(0.0, 0.0, math.radians(30.0))),
+        _add(bpy.ops.mesh.primitive_torus_add, "Torus", major_radius=0.45, minor_radius=0.15,
+             major_segments=48, minor_segments=16, location=(1.3, -1.5, 0.15)),
+        _add(bpy.ops.mesh.primitive_cylinder_add, "Cylinder", vertices=32, radius=0.3, depth=1.4,
+             location=(-0.5, -1.8, 0.7)),
+    ]
+    colours = [(0.2, 0.4, 0.8), (0.3, 0.7, 0.35), (0.85, 0.75, 0.2), (0.75, 0.2, 0.25)]
+    for obj, colour in zip(props, colours):
+        _bake_transform(obj)
+        if obj.name in {"Sphere", "Torus"}:
+            obj.data.shade_smooth()
+        elif obj.name == "Cylinder":
+            obj.data.shade_smooth()
+            obj.data.set_sharp_from_angle(angle=math.radians(30.0))
+        _smart_uv(obj)
+        _assign(obj, _material(obj.name + "Material", colour))
+    _camera(scene, (5.5, -6.5, 4.0), (0.0, 0.0, 0.7))
+    scene.render.resolution_x, scene.render.resolution_y = 960, 720
+    _set_targets(scene, ["Suzanne", "Ground", "Sphere", "Cube", "Torus", "Cylinder"])
+    _active(suzanne)
+
+
+SCENES = {
+    "sphere_plane": build_sphere_plane,
+    "suzanne_sunset": build_suzanne_sunset,
+    "room_window": build_room_window,
+    "instanced_cluster": build_instanced_cluster,
+    "cad_part": build_cad_part,
+    "vertex_scene": build_vertex_scene,
+    "demo": build_demo,
+}
+
+
+# --------------------------------------------------------------------------- entry points
+
+
+def scene_path(name: str, out_dir: str | Path | None = None) -> Path:
+    return Path(out_dir or HERE) / f"{name}.blend"
+
+
+def generate(names=None, out_dir=None) -> list[Path]:
+    """Build the named scenes (default: all) and save them as <out_dir>/<name>.blend."""
+    names = list(SCENES) if names is None else list(names)
+    unknown = [n for n in names if n not in SCENES]
+    if unknown:
+        raise ValueError(f"unknown scene(s) {unknown}; known: {sorted(SCENES)}")
+    out = Path(out_dir or HERE)
+    out.mkdir(parents=True, exist_ok=True)
+    written = []
+    for name in names:
+        scene = _reset()
+        scene.name = name
+        SCENES[name](scene)
+        scene["sb_generator"] = "blend_scenes/generate.py"
+        path = scene_path(name, out)
+        bpy.ops.wm.save_as_mainfile(filepath=str(path), check_existing=False, compress=True)
+        written.append(path)
+    bpy.ops.wm.read_factory_settings(use_empty=True)  # leave no scene open on our files
+    return written
+
+
+def ensure_scenes(names=None, out_dir=None) -> list[Path]:
+    """Generate only the scenes whose .blend is missing; returns the paths of all of them."""
+    names = list(SCENES) if names is None else list(names)
+    missing = [n for n in names if not scene_path(n, out_dir).is_file()]
+    if missing:
+        generate(missing, out_dir)
+    return [scene_path(n, out_dir) for n in names]
+
+
+def mesh_checksum(mesh) -> str:
+    """SHA-256 of a mesh's geometry, UVs and attributes (values, not pointers)."""
+    import numpy as np  # numpy ships with Blender; imported late so the script needs no venv
+
+    h = hashlib.sha256()
+
+    def add(seq, attr, dtype, width):
+        a = np.empty(len(seq) * width, dtype=dtype)
+        seq.foreach_get(attr, a)
+        h.update(a.tobytes())
+
+    add(mesh.vertices, "co", np.float32, 3)
+    add(mesh.loops, "vertex_index", np.int32, 1)
+    add(mesh.polygons, "loop_start", np.int32, 1)
+    for uv in sorted(mesh.uv_layers, key=lambda u: u.name):
+        h.update(uv.name.encode())
+        add(uv.data, "uv", np.float32, 2)
+    for attr in sorted(mesh.attributes, key=lambda a: a.name):
+        h.update(f"{attr.name}:{attr.domain}:{attr.data_type}".encode())
+    return h.hexdigest()
+
+
+def scene_checksums() -> dict[str, str]:
+    """Checksums of the open file: every evaluated mesh instance (name, transform, geometry)."""
+    depsgraph = bpy.context.evaluated_depsgraph_get()
+    out: dict[str, str] = {}
+    per_mesh: dict[str, str] = {}
+    for inst in depsgraph.object_instances:
+        ob = inst.object
+        if ob.type != "MESH":
+            continue
+        mesh = ob.data
+        key = mesh.name
+        if key not in per_mesh:
+            per_mesh[key] = mesh_checksum(mesh)
+        m = [round(x, 5) for row in inst.matrix_world for x in row]
+        name = ob.name if not inst.is_instance else f"{inst.parent.name}/{ob.name}#{len(out)}"
+        out[name] = hashlib.sha256(f"{per_mesh[key]}{m}".encode()).hexdigest()
+    for ob in bpy.context.scene.objects:
+        if ob.type == "MESH" and ob.name not in out:
+            out[ob.name] = mesh_checksum(ob.data)
+    return out
+
+
+def _script_argv(argv: list[str]) -> list[str]:
+    # Under `blender -b --python generate.py -- ...` our arguments follow the "--"; everything
+    # before it is Blender's. The pip module has no binary, and its argv is all ours.
+    if "--" in argv:
+        return argv[argv.index("--") + 1:]
+    return [] if bpy.app.binary_path else argv
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--only", nargs="+", metavar="NAME", choices=sorted(SCENES),
+                        help="generate only these scenes")
+    parser.add_argument("--out", type=Path, default=None, help=f"output folder (default {HERE})")
+    parser.add_argument("--missing", action="store_true", help="only scenes whose .blend is missing")
+    args = parser.parse_args(_script_argv(sys.argv[1:] if argv is None else argv))
+    if args.missing:
+        paths = ensure_scenes(args.only, args.out)
+    else:
+        paths = generate(args.only, args.out)
+    for p in paths:
+        print(p)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
