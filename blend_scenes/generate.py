@@ -14,7 +14,8 @@ pointers and a thumbnail-free header that differ between runs.
 
 Conventions shared by all scenes:
 - every object meant to be baked ("target") has a UV map named "UVMap" with non-overlapping
-  islands (Smart UV Project, margin 1 % of UV space, or a primitive's own unwrap for planes);
+  islands (``_unwrap``: angle-limited charts, deterministic packing, 1 % margin; planes keep the
+  primitive's own unwrap, one island over the unit square);
   the scene's custom property ``sb_targets`` lists them;
 - modifiers are applied (Suzanne's Subdivision Surface level 2 included), except the geometry
   nodes scatter in ``instanced_cluster``, which is the point of that scene;
@@ -23,8 +24,9 @@ Conventions shared by all scenes:
 - materials are Principled BSDFs; neither Cycles' AO bake nor its Diffuse-direct bake without the
   COLOR pass depends on them.
 
-This file imports only ``bpy``, ``bmesh``, ``mathutils`` and the standard library, and no other
-module of this package, so that a real Blender can run it as a script.
+This file imports only ``bpy``, ``bmesh``, ``mathutils``, numpy (which ships with Blender) and the
+standard library, and no other module of this package, so that a real Blender can run it as a
+script.
 """
 from __future__ import annotations
 
@@ -33,16 +35,18 @@ import hashlib
 import math
 import random
 import sys
+from collections import deque
 from pathlib import Path
 
 import bpy  # isort: skip  (the pip bpy module provides bmesh and mathutils only after this)
 import bmesh
+import numpy as np
 from mathutils import Matrix, Vector
 
 HERE = Path(__file__).resolve().parent
 AO_DISTANCE = 1000.0  # metres; every scene fits in a 30 m box
-UV_MARGIN = 0.01  # Smart UV Project island margin, as a fraction of UV space
-UV_ANGLE_LIMIT = math.radians(45.0)  # 66 (the default) folds islands on Suzanne
+UV_MARGIN = 0.01  # space around and between UV charts, as a fraction of UV space
+UV_ANGLE_LIMIT = math.radians(45.0)  # faces of a chart stay within this of its seed face
 SUN_HDRI = "sunset.exr"
 
 
@@ -165,24 +169,195 @@ def _bake_transform(obj) -> None:
     obj.matrix_basis = Matrix.Identity(4)
 
 
-def _smart_uv(obj) -> None:
-    """Smart UV Project into a layer named "UVMap" (replacing any other UV layers)."""
+def _unwrap(obj, angle_limit: float = UV_ANGLE_LIMIT, margin: float = UV_MARGIN) -> None:
+    """Unwrap into a UV layer "UVMap" (replacing any others), deterministically.
+
+    Charts grow breadth-first from the largest unassigned face over edge neighbours whose
+    normal is within angle_limit of the seed's, and are projected onto the seed's plane (so no
+    triangle flips), turned to their principal axes, scaled by one common factor and packed on
+    shelves with `margin` (a fraction of UV space) around and between them. A chart that still
+    overlaps itself (a patch that curls around a hole can) is regrown with half the angle, until
+    a 1024^2 rasterisation finds no texel covered twice.
+
+    Note: this replaces Smart UV Project, whose packer in bpy 5.0.1 returns different UVs on
+    every run for meshes with many congruent islands (a UV sphere, the CAD part), even on one
+    CPU; Suzanne happened to be stable.
+    """
     mesh = obj.data
+    _canonical_order(mesh)  # chart seeds and ties follow face order
+    n_poly = len(mesh.polygons)
+    normals = _get(mesh.polygons, "normal", np.float64, 3)
+    areas = _get(mesh.polygons, "area", np.float64)
+    loop_start = _get(mesh.polygons, "loop_start", np.int64)
+    loop_total = _get(mesh.polygons, "loop_total", np.int64)
+    loop_vert = _get(mesh.loops, "vertex_index", np.int64)
+    loop_edge = _get(mesh.loops, "edge_index", np.int64)
+    co = _get(mesh.vertices, "co", np.float64, 3)
+    mesh.calc_loop_triangles()
+    tri_loops = _get(mesh.loop_triangles, "loops", np.int64, 3)
+    tri_poly = _get(mesh.loop_triangles, "polygon_index", np.int64)
+
+    faces_of_edge: dict[int, list[int]] = {}
+    for e, f in zip(loop_edge.tolist(), np.repeat(np.arange(n_poly), loop_total).tolist()):
+        faces_of_edge.setdefault(e, []).append(f)
+    neighbours: list[list[int]] = [[] for _ in range(n_poly)]
+    for faces in faces_of_edge.values():
+        for f in faces:
+            neighbours[f].extend(g for g in faces if g != f)
+
+    def grow(faces: list[int], limit: float) -> list[tuple[np.ndarray, list[int]]]:
+        allowed = np.zeros(n_poly, dtype=bool)
+        allowed[faces] = True
+        cos_limit = math.cos(limit)
+        charts = []
+        for seed in sorted(faces, key=lambda f: (-areas[f], f)):
+            if not allowed[seed]:
+                continue
+            axis = normals[seed]
+            members, queue = [seed], deque([seed])
+            allowed[seed] = False
+            while queue:
+                for g in neighbours[queue.popleft()]:
+                    if allowed[g] and normals[g] @ axis >= cos_limit:
+                        allowed[g] = False
+                        members.append(g)
+                        queue.append(g)
+            charts.append((axis, sorted(members)))
+        return charts
+
+    charts = [(c, angle_limit) for c in grow(list(range(n_poly)), angle_limit)]
+    for _ in range(6):
+        uv, chart_of = _project_and_pack([c for c, _ in charts], co, loop_vert, loop_start,
+                                         loop_total, n_poly, margin)
+        bad = _overlapping_charts(uv[tri_loops], chart_of[tri_poly])
+        if not bad:
+            break
+        regrown = []
+        for i, (chart, limit) in enumerate(charts):
+            if i in bad:
+                regrown += [(c, limit / 2) for c in grow(chart[1], limit / 2)]
+            else:
+                regrown.append((chart, limit))
+        charts = regrown
+    else:
+        raise RuntimeError(f"{obj.name}: UV charts still overlap after regrowing them")
+
     while mesh.uv_layers:
         mesh.uv_layers.remove(mesh.uv_layers[0])
-    mesh.uv_layers.new(name="UVMap")
-    _active(obj)
-    bpy.ops.object.mode_set(mode="EDIT")
-    bpy.ops.mesh.select_all(action="SELECT")
-    bpy.ops.uv.smart_project(
-        angle_limit=UV_ANGLE_LIMIT,
-        margin_method="FRACTION",
-        island_margin=UV_MARGIN,
-        area_weight=0.0,
-        correct_aspect=True,
-        scale_to_bounds=False,
-    )
-    bpy.ops.object.mode_set(mode="OBJECT")
+    mesh.uv_layers.new(name="UVMap").data.foreach_set("uv", uv.astype(np.float32).ravel())
+
+
+def _project_and_pack(charts, co, loop_vert, loop_start, loop_total, n_poly, margin):
+    """Per-loop UVs of the charts, packed into the unit square; and each face's chart index."""
+    uv = np.zeros((len(loop_vert), 2))
+    chart_of = np.empty(n_poly, dtype=np.int64)
+    boxes, loops_of_chart = [], []
+    for index, (axis, members) in enumerate(charts):
+        chart_of[members] = index
+        helper = np.eye(3)[int(np.argmin(np.abs(axis)))]
+        u = np.cross(helper, axis)
+        u /= np.linalg.norm(u)
+        v = np.cross(axis, u)
+        loops = np.concatenate([np.arange(loop_start[f], loop_start[f] + loop_total[f])
+                                for f in members])
+        p = co[loop_vert[loops]]
+        flat = np.stack([p @ u, p @ v], axis=1)
+        flat -= flat.mean(axis=0)
+        cxx, cyy = (flat[:, 0] ** 2).sum(), (flat[:, 1] ** 2).sum()
+        cxy = (flat[:, 0] * flat[:, 1]).sum()
+        t = 0.5 * math.atan2(2.0 * cxy, cxx - cyy)  # principal axis -> u
+        rot = np.array([[math.cos(t), math.sin(t)], [-math.sin(t), math.cos(t)]])
+        flat = flat @ rot.T
+        flat -= flat.min(axis=0)
+        uv[loops] = flat
+        boxes.append(flat.max(axis=0))
+        loops_of_chart.append(loops)
+
+    order = sorted(range(len(charts)), key=lambda c: (-boxes[c][1], -boxes[c][0], c))
+
+    def shelves(scale):
+        """Offsets of each chart at this scale, or None if they do not fit in the unit square."""
+        x, y, shelf, offsets, limit = margin, margin, 0.0, {}, 1.0 - margin
+        for c in order:
+            w, h = boxes[c] * scale
+            if x + w > limit:
+                x, y, shelf = margin, y + shelf + margin, 0.0
+            if x + w > limit or y + h > limit:
+                return None
+            offsets[c] = (x, y)
+            x += w + margin
+            shelf = max(shelf, h)
+        return offsets
+
+    lo, hi = 0.0, 1.0 / max(float(np.max(boxes)), 1e-12)
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if shelves(mid) is not None else (lo, mid)
+    offsets = shelves(lo)
+    for c, loops in enumerate(loops_of_chart):
+        uv[loops] = uv[loops] * lo + np.array(offsets[c])
+    return uv, chart_of
+
+
+def _overlapping_charts(tri_uv: np.ndarray, tri_chart: np.ndarray, res: int = 1024) -> set[int]:
+    """Charts with a sample point (off-centre, so never on a shared edge) in two triangles."""
+    lo = np.clip(np.floor(tri_uv.min(axis=1) * res).astype(np.int64), 0, res - 1)
+    hi = np.clip(np.ceil(tri_uv.max(axis=1) * res).astype(np.int64), 0, res - 1)
+    extent = (hi - lo).max(axis=1) + 1
+    stencil = 2 ** np.ceil(np.log2(extent)).astype(np.int64)  # batch triangles by bbox size
+    cells, owners = [], []
+    for size in np.unique(stencil):
+        idx = np.nonzero(stencil == size)[0]
+        for batch in np.array_split(idx, max(1, len(idx) * size * size // 2_000_000)):
+            g = np.arange(size)
+            xs = lo[batch, 0, None, None] + g[None, None, :]
+            ys = lo[batch, 1, None, None] + g[None, :, None]
+            px, py = (xs + 0.6234567) / res, (ys + 0.2654322) / res
+            (ax, ay), (bx, by), (cx, cy) = (
+                (tri_uv[batch, k, 0, None, None], tri_uv[batch, k, 1, None, None]) for k in range(3))
+            d1 = (bx - ax) * (py - ay) - (by - ay) * (px - ax)
+            d2 = (cx - bx) * (py - by) - (cy - by) * (px - bx)
+            d3 = (ax - cx) * (py - cy) - (ay - cy) * (px - cx)
+            inside = ((d1 > 0) & (d2 > 0) & (d3 > 0)) | ((d1 < 0) & (d2 < 0) & (d3 < 0))
+            inside &= (xs < res) & (ys < res)
+            cells.append((ys * res + xs)[inside])
+            owners.append(np.broadcast_to(batch[:, None, None], inside.shape)[inside])
+    cells, owners = np.concatenate(cells), np.concatenate(owners)
+    twice = np.bincount(cells, minlength=res * res)[cells] > 1
+    return {int(c) for c in np.unique(tri_chart[owners[twice]])}
+
+
+def _canonical_order(mesh) -> None:
+    """Sort faces and edges by their vertex indices, keeping all their data.
+
+    Note: bpy 5.0.1's UV sphere primitive (and the bmesh operations behind the CAD part) emit
+    the same faces in a different order on every run; vertex order is stable.
+    """
+    bm = bmesh.new()
+    bm.from_mesh(mesh)
+
+    def face_key(f):
+        idx = [v.index for v in f.verts]
+        k = idx.index(min(idx))
+        return idx[k:] + idx[:k]  # rotated to start at the smallest index, winding kept
+
+    for seq, key in ((bm.faces, face_key), (bm.edges, lambda e: sorted(v.index for v in e.verts))):
+        seq.index_update()
+        # BMElemSeq.sort wants a number per element: sort the tuples here and pass ranks.
+        elems = list(seq)
+        rank = [0] * len(elems)
+        for r, i in enumerate(sorted(range(len(elems)), key=lambda i: key(elems[i]))):
+            rank[i] = r
+        seq.sort(key=lambda e: rank[e.index])
+    bm.to_mesh(mesh)
+    bm.free()
+    mesh.update()
+
+
+def _get(seq, attr: str, dtype, width: int = 1) -> np.ndarray:
+    out = np.empty(len(seq) * width, dtype=dtype)
+    seq.foreach_get(attr, out)
+    return out.reshape(-1, width) if width > 1 else out
 
 
 def _plane(name: str, size: float, location=(0.0, 0.0, 0.0)) -> bpy.types.Object:
@@ -253,7 +428,7 @@ def build_sphere_plane(scene) -> None:
     )
     _bake_transform(sphere)
     sphere.data.shade_smooth()
-    _smart_uv(sphere)
+    _unwrap(sphere)
     _assign(sphere, _material("SphereMaterial", (0.8, 0.8, 0.8)))
     _set_targets(scene, ["Ground", "Sphere"])
     _active(ground)
@@ -270,7 +445,7 @@ def build_suzanne_sunset(scene) -> None:
     _bake_transform(suzanne)
     _rest_on(suzanne, 0.0, gap=0.05)
     _bake_transform(suzanne)
-    _smart_uv(suzanne)
+    _unwrap(suzanne)
     _assign(suzanne, _material("SuzanneMaterial", (0.8, 0.8, 0.8)))
     _set_targets(scene, ["Suzanne", "Ground"])
     _active(suzanne)
@@ -347,7 +522,7 @@ def build_room_window(scene) -> None:
     _world_uniform(scene, (0.8, 0.9, 1.0))
     room = _room_shell("Room")
     room.data.shade_flat()
-    _smart_uv(room)
+    _unwrap(room)
     _assign(room, _material("WallMaterial", (0.85, 0.85, 0.8)))
 
     bm = bmesh.new()  # table: top 1.4 x 0.8 x 0.05 at 0.75 m, legs standing on the floor
@@ -372,7 +547,7 @@ def build_room_window(scene) -> None:
     wood = _material("WoodMaterial", (0.55, 0.4, 0.25))
     for obj in (table, box, shelf):
         obj.data.shade_flat()
-        _smart_uv(obj)
+        _unwrap(obj)
         _assign(obj, wood)
     _set_targets(scene, ["Room", "Table", "Box", "Shelf"])
     _active(room)
@@ -567,7 +742,7 @@ def build_cad_part(scene) -> None:
     part = _from_bmesh("Part", bm)
     part.data.shade_smooth()
     part.data.set_sharp_from_angle(angle=math.radians(30.0))
-    _smart_uv(part)
+    _unwrap(part)
     _assign(part, _material("MetalMaterial", (0.7, 0.7, 0.72)))
     _set_targets(scene, ["Part"])
     _active(part)
@@ -585,7 +760,7 @@ def build_vertex_scene(scene) -> None:
     _bake_transform(target)
     _rest_on(target, 0.0, gap=0.02)
     _bake_transform(target)
-    _smart_uv(target)
+    _unwrap(target)
     _assign(target, _material("TargetMaterial", (0.8, 0.8, 0.8)))
     mesh = target.data
     point = mesh.color_attributes.new("AO", "FLOAT_COLOR", "POINT")
@@ -607,7 +782,7 @@ def build_demo(scene) -> None:
     _bake_transform(suzanne)
     _rest_on(suzanne, 0.0, gap=0.02)
     _bake_transform(suzanne)
-    _smart_uv(suzanne)
+    _unwrap(suzanne)
     _assign(suzanne, _material("SuzanneMaterial", (0.8, 0.45, 0.2)))
     props = [
         _add(bpy.ops.mesh.primitive_uv_sphere_add, "Sphere", segments=48, ring_count=24,
@@ -627,7 +802,7 @@ def build_demo(scene) -> None:
         elif obj.name == "Cylinder":
             obj.data.shade_smooth()
             obj.data.set_sharp_from_angle(angle=math.radians(30.0))
-        _smart_uv(obj)
+        _unwrap(obj)
         _assign(obj, _material(obj.name + "Material", colour))
     _camera(scene, (5.5, -6.5, 4.0), (0.0, 0.0, 0.7))
     scene.render.resolution_x, scene.render.resolution_y = 960, 720
@@ -666,6 +841,8 @@ def generate(names=None, out_dir=None) -> list[Path]:
         scene = _reset()
         scene.name = name
         SCENES[name](scene)
+        for mesh in bpy.data.meshes:
+            _canonical_order(mesh)
         scene["sb_generator"] = "blend_scenes/generate.py"
         path = scene_path(name, out)
         bpy.ops.wm.save_as_mainfile(filepath=str(path), check_existing=False, compress=True)
@@ -685,8 +862,6 @@ def ensure_scenes(names=None, out_dir=None) -> list[Path]:
 
 def mesh_checksum(mesh) -> str:
     """SHA-256 of a mesh's geometry, UVs and attributes (values, not pointers)."""
-    import numpy as np  # numpy ships with Blender; imported late so the script needs no venv
-
     h = hashlib.sha256()
 
     def add(seq, attr, dtype, width):

@@ -1,0 +1,225 @@
+"""Cycles reference bakes of the scenes, stored under blend_scenes/references/.
+
+    python -m blend_scenes.references [--only NAME ...] [--samples N] [--out DIR]
+
+From code: ``bake_references(names=None, samples=None) -> list[Path]`` (the JSON files written)
+and ``load_reference(scene, obj, kind, attribute=None) -> (array, record)``.
+
+For each scene, ``SPECS`` names the objects to bake, the image size (or the colour attributes,
+for vertex references) and the sample counts. Each reference is the mean of two independent
+Cycles bakes with half the samples each (seeds 1 and 2), so the remaining Monte Carlo noise is
+measured for free: with a and b the two halves, the per-texel standard error of the mean is
+estimated by RMSE(a - b) / 2 over the baked texels (the difference of two independent
+half-sample estimates has twice the variance of one half, which has twice that of the mean).
+
+Files, per scene:
+- ``<scene>.<object>.<ao|irradiance>.exr``: float32 RGBA, ZIP-compressed, written top row first
+  as image files are (``load_reference`` flips it back to Blender's bottom-row-first order).
+  RGB is the bake (AO in all three channels; irradiance = E/pi per channel, what Cycles' DIFFUSE
+  bake with pass_filter {'DIRECT'} writes); alpha is 1 on baked texels and 0 on the others
+  (margin 0, so alpha is the coverage mask).
+- ``<scene>.<object>.<ao|irradiance>.<attribute>.npy``: vertex references, float32 (N, 4), one
+  row per vertex or per face corner of the colour attribute's domain.
+- ``<scene>.json``: the settings (samples, seeds, size, margin, UV map, AO distance, Blender
+  version, wall time of each bake, noise estimates) and checksums of the scene's geometry, so a
+  regenerated scene can be checked against the one the references were baked from.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+import bpy  # isort: skip  (bmesh/mathutils, used by generate, exist only after bpy)
+import numpy as np
+
+from . import cycles_bake, generate
+
+HERE = Path(__file__).resolve().parent
+REFERENCES = HERE / "references"
+KINDS = {"ao": "AO", "irradiance": "DIFFUSE_DIRECT"}
+SEEDS = (1, 2)
+
+# scene -> list of (object, image size or ("VERTEX", attribute), samples for ao, for irradiance)
+SPECS = {
+    "sphere_plane": [("Ground", 256, 1024, 1024), ("Sphere", 128, 1024, 1024)],
+    "suzanne_sunset": [("Suzanne", 128, 2048, 2048), ("Ground", 128, 1024, 2048)],
+    "room_window": [("Room", 256, 1024, 1024), ("Table", 128, 1024, 1024)],
+    "instanced_cluster": [("Ground", 256, 1024, 1024)],
+    "cad_part": [("Part", 256, 1024, 1024)],
+    "vertex_scene": [("Target", ("VERTEX", "AO"), 1024, 1024),
+                     ("Target", ("VERTEX", "AO_corner"), 2048, 2048)],
+    "demo": [("Suzanne", 256, 1024, 1024), ("Ground", 128, 1024, 1024)],
+}
+
+
+def reference_path(scene: str, obj: str, kind: str, attribute: str | None = None,
+                   out_dir: Path | None = None) -> Path:
+    name = f"{scene}.{obj}.{kind}." + (f"{attribute}.npy" if attribute else "exr")
+    return Path(out_dir or REFERENCES) / name
+
+
+def write_exr(path: Path, pixels: np.ndarray) -> None:
+    """float32 RGBA EXR, top row first (pixels are in Blender's bottom-first order)."""
+    import OpenImageIO as oiio
+
+    height, width, channels = pixels.shape
+    spec = oiio.ImageSpec(width, height, channels, "float")
+    spec.channelnames = ("R", "G", "B", "A")[:channels]
+    spec.attribute("compression", "zip")
+    out = oiio.ImageOutput.create(str(path))
+    if out is None or not out.open(str(path), spec):
+        raise OSError(f"cannot write {path}: {oiio.geterror()}")
+    ok = out.write_image(np.ascontiguousarray(pixels[::-1], dtype=np.float32))
+    out.close()
+    if not ok:
+        raise OSError(f"cannot write {path}: {oiio.geterror()}")
+
+
+def read_exr(path: Path) -> np.ndarray:
+    """The inverse of write_exr: float32 (H, W, C) with row 0 at the bottom."""
+    import OpenImageIO as oiio
+
+    inp = oiio.ImageInput.open(str(path))
+    if inp is None:
+        raise OSError(f"cannot read {path}: {oiio.geterror()}")
+    pixels = inp.read_image("float")
+    inp.close()
+    return np.ascontiguousarray(pixels[::-1])
+
+
+def _noise(a: np.ndarray, b: np.ndarray, mask: np.ndarray) -> dict:
+    """Noise of mean((a, b)) from the difference of two independent half-sample bakes."""
+    d = (a[mask][:, :3] - b[mask][:, :3]) / 2.0
+    mean = ((a[mask][:, :3] + b[mask][:, :3]) / 2.0).mean(axis=0)
+    rmse = np.sqrt((d**2).mean(axis=0))
+    return {
+        "rmse": float(np.sqrt((d**2).mean())),
+        "rmse_rgb": [float(x) for x in rmse],
+        "relative_rmse_rgb": [float(r / m) if m > 0 else None for r, m in zip(rmse, mean)],
+        "p99_abs": float(np.percentile(np.abs(d), 99.0)),
+        "mean_rgb": [float(x) for x in mean],
+        "method": "|a - b| / 2 of two independent half-sample bakes (seeds 1, 2)",
+    }
+
+
+def _bake_halves(obj: str, kind: str, target, samples: int):
+    bake_type = KINDS[kind]
+    halves, seconds, distance, domain = [], 0.0, None, None
+    for seed in SEEDS:
+        if isinstance(target, tuple):
+            values, sec, distance, domain = cycles_bake.bake_vertex_colors(
+                obj, bake_type, attribute=target[1], samples=samples // 2, seed=seed)
+        else:
+            values, sec, distance = cycles_bake.bake_image(
+                obj, bake_type, size=target, samples=samples // 2, seed=seed, margin=0)
+        halves.append(values)
+        seconds += sec
+    return halves, seconds, distance, domain
+
+
+def bake_scene_references(scene_name: str, samples: int | None = None,
+                          out_dir: Path | None = None, scenes_dir: Path | None = None) -> Path:
+    out = Path(out_dir or REFERENCES)
+    out.mkdir(parents=True, exist_ok=True)
+    (blend,) = generate.ensure_scenes([scene_name], scenes_dir)
+    cycles_bake.open_blend(blend)
+    checksums = generate.scene_checksums()
+    scene = bpy.context.scene
+    record = {
+        "scene": scene_name,
+        "blend": blend.name,
+        "blender_version": bpy.app.version_string,
+        "platform": f"{platform.system()} {platform.machine()}, {os.cpu_count()} CPU threads",
+        "cycles": {
+            "device": "CPU",
+            "adaptive_sampling": False,
+            "denoising": False,
+            "sample_clamp": 0.0,
+            "sampling_pattern": scene.cycles.sampling_pattern,
+            "seeds": list(SEEDS),
+        },
+        "geometry_checksums": checksums,
+        "bakes": [],
+    }
+    started = time.perf_counter()
+    for obj, target, ao_samples, irr_samples in SPECS[scene_name]:
+        for kind, n in (("ao", ao_samples), ("irradiance", irr_samples)):
+            n = samples or n
+            n += n % 2
+            (a, b), seconds, distance, domain = _bake_halves(obj, kind, target, n)
+            mean = (a + b) / 2.0
+            entry = {"object": obj, "kind": kind, "bake_type": KINDS[kind], "samples": n,
+                     "samples_per_half": n // 2, "ao_distance": distance,
+                     "seconds": round(seconds, 2)}
+            if isinstance(target, tuple):
+                path = reference_path(scene_name, obj, kind, target[1], out)
+                np.save(path, mean.astype(np.float32))
+                mask = np.ones(len(mean), dtype=bool)
+                entry.update(target="VERTEX_COLORS", attribute=target[1], domain=domain,
+                             count=len(mean))
+            else:
+                path = reference_path(scene_name, obj, kind, None, out)
+                mask = (a[..., 3] > 0.5) & (b[..., 3] > 0.5)
+                if not np.array_equal(a[..., 3] > 0.5, b[..., 3] > 0.5):
+                    raise RuntimeError(f"{scene_name}/{obj}: the two halves baked different texels")
+                write_exr(path, mean)
+                entry.update(target="IMAGE", size=[target, target], uv_map="UVMap", margin=0,
+                             covered_texels=int(mask.sum()))
+            entry.update(file=path.name, noise=_noise(a, b, mask))
+            record["bakes"].append(entry)
+            print(f"[references] {scene_name}/{obj} {kind}: {n} spp, {seconds:.1f} s, "
+                  f"noise rmse {entry['noise']['rmse']:.5f}", flush=True)
+    record["seconds_total"] = round(time.perf_counter() - started, 2)
+    path = out / f"{scene_name}.json"
+    path.write_text(json.dumps(record, indent=1) + "\n")
+    return path
+
+
+def bake_references(names=None, samples: int | None = None, out_dir=None, scenes_dir=None) -> list[Path]:
+    """Bake the references of the named scenes (default: all); returns the JSON paths written.
+
+    samples=None uses the counts in SPECS (the stored references); an int overrides them all
+    (for quick trial runs into another out_dir).
+    """
+    names = list(SPECS) if names is None else list(names)
+    unknown = [n for n in names if n not in SPECS]
+    if unknown:
+        raise ValueError(f"no reference spec for {unknown}; known: {sorted(SPECS)}")
+    return [bake_scene_references(n, samples, out_dir, scenes_dir) for n in names]
+
+
+def load_reference(scene: str, obj: str, kind: str, attribute: str | None = None,
+                   ref_dir: Path | None = None):
+    """(array, record): the stored reference and its JSON entry. Images come back as float32
+    (H, W, 4) with row 0 at the bottom, as Blender's Image.pixels and bake_cycles use."""
+    ref_dir = Path(ref_dir or REFERENCES)
+    record = json.loads((ref_dir / f"{scene}.json").read_text())
+    entry = next((b for b in record["bakes"] if b["object"] == obj and b["kind"] == kind
+                  and b.get("attribute") == attribute), None)
+    if entry is None:
+        raise KeyError(f"no {kind} reference for {scene}/{obj} attribute={attribute}")
+    path = ref_dir / entry["file"]
+    array = np.load(path) if path.suffix == ".npy" else read_exr(path)
+    return array, entry
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description="Bake the Cycles references of the scenes.")
+    parser.add_argument("--only", nargs="+", metavar="NAME", choices=sorted(SPECS))
+    parser.add_argument("--samples", type=int, default=None,
+                        help="override every sample count (trial runs)")
+    parser.add_argument("--out", type=Path, default=None, help=f"output folder (default {REFERENCES})")
+    parser.add_argument("--scenes", type=Path, default=None, help="folder of the .blend files")
+    args = parser.parse_args(argv)
+    for path in bake_references(args.only, args.samples, args.out, args.scenes):
+        print(path)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,215 @@
+"""What Cycles' bakes mean, checked on tiny scenes: the facts blend_scenes/cycles_bake.py documents.
+
+Every comparison in this project is against these bakes, so the conventions are tested rather
+than assumed. Each scene is built in memory; each bake is at most 16 x 16 texels.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+bpy = pytest.importorskip("bpy")
+
+from blend_scenes import cycles_bake  # noqa: E402
+
+
+@pytest.fixture(autouse=True)
+def empty_file():
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    yield
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+
+
+def _world(color=(1.0, 1.0, 1.0)):
+    world = bpy.data.worlds.new("World")
+    cycles_bake._ensure_nodes(world)
+    bg = next(n for n in world.node_tree.nodes if n.type == "BACKGROUND")
+    bg.inputs["Color"].default_value = (*color, 1.0)
+    bpy.context.scene.world = world
+
+
+def _plane(name, size=2.0, location=(0.0, 0.0, 0.0), rotation=(0.0, 0.0, 0.0)):
+    bpy.ops.mesh.primitive_plane_add(size=size, location=location, rotation=rotation)
+    obj = bpy.context.active_object
+    obj.name = name
+    return obj
+
+
+def _tilted_normals(obj, degrees):
+    """Custom normals leaning towards +x by `degrees` on every corner."""
+    t = math.radians(degrees)
+    obj.data.shade_smooth()
+    obj.data.normals_split_custom_set([(math.sin(t), 0.0, math.cos(t))] * len(obj.data.loops))
+
+
+def _bake(name, bake_type, size=8, samples=16, **kwargs):
+    pixels, _, _ = cycles_bake.bake_image(name, bake_type, size=size, samples=samples, **kwargs)
+    return pixels
+
+
+def test_values_are_linear_and_independent_of_the_material():
+    colour = (0.25, 0.5, 0.75)
+    _world(colour)
+    plane = _plane("Plane")
+    mat = bpy.data.materials.new("Dark")
+    cycles_bake._ensure_nodes(mat)
+    bsdf = next(n for n in mat.node_tree.nodes if n.type == "BSDF_PRINCIPLED")
+    bsdf.inputs["Base Color"].default_value = (0.2, 0.1, 0.05, 1.0)
+    plane.data.materials.append(mat)
+    diffuse = _bake("Plane", "DIFFUSE_DIRECT", samples=4)
+    assert np.abs(diffuse[..., :3] - np.array(colour)).max() < 1e-6
+    assert np.all(_bake("Plane", "AO", samples=4)[..., :3] == 1.0)
+    assert len(mat.node_tree.nodes) == 2, "bake_image must remove its image node"
+
+
+def test_texel_centres_and_row_order():
+    _world()
+    _plane("Plane")  # UVs [0, 1]^2 -> x, y in [-1, 1]
+    size = 16
+    pos = _bake("Plane", "POSITION", size=size, samples=1)
+    centres = -1.0 + 2.0 * (np.arange(size) + 0.5) / size
+    texel = 2.0 / size
+    assert np.abs(pos[..., 0] - centres[None, :]).max() < 0.01 * texel  # column i -> x
+    assert np.abs(pos[..., 1] - centres[:, None]).max() < 0.01 * texel  # row j (0 = bottom) -> y
+
+
+def test_position_pass_sums_instead_of_averaging():
+    _world()
+    _plane("Plane")
+    one = _bake("Plane", "POSITION", samples=1)
+    four = _bake("Plane", "POSITION", samples=4)
+    # Jittered samples average to the centre, but the pass is not divided by the count.
+    assert np.abs(four[..., 0] / 4.0 - one[..., 0]).max() < 0.05
+
+
+def test_samples_are_box_filtered_over_the_texel():
+    _world()
+    plane = _plane("Plane")
+    mat = bpy.data.materials.new("Step")
+    cycles_bake._ensure_nodes(mat)
+    nt = mat.node_tree
+    out = next(n for n in nt.nodes if n.type == "OUTPUT_MATERIAL")
+    geo, sep = nt.nodes.new("ShaderNodeNewGeometry"), nt.nodes.new("ShaderNodeSeparateXYZ")
+    step, emit = nt.nodes.new("ShaderNodeMath"), nt.nodes.new("ShaderNodeEmission")
+    step.operation = "GREATER_THAN"
+    step.inputs[1].default_value = 0.125  # x of texel 4's centre at 8 texels over [-1, 1]
+    nt.links.new(geo.outputs["Position"], sep.inputs[0])
+    nt.links.new(sep.outputs["X"], step.inputs[0])
+    nt.links.new(step.outputs[0], emit.inputs["Strength"])
+    nt.links.new(emit.outputs[0], out.inputs["Surface"])
+    plane.data.materials.append(mat)
+    point = _bake("Plane", "EMIT", samples=1)[..., 0]
+    assert np.all(point[:, :4] == 0.0) and np.all(point[:, 4:] == 1.0)  # 1 spp: the centre
+    box = _bake("Plane", "EMIT", samples=256)[..., 0]
+    assert np.all(box[:, :4] == 0.0) and np.all(box[:, 5:] == 1.0)
+    # Half of texel column 4 is lit. Row 4 is the exception: the plane's diagonal (y = x)
+    # runs through that texel's centre, and samples that leave the triangle owning the centre
+    # are mirrored back into it, so only that triangle's half of the texel is averaged
+    # (lit fraction 1/4 or 3/4, depending on which triangle owns it).
+    rows = np.arange(8) != 4
+    assert np.all(np.abs(box[rows, 4] - 0.5) < 0.06), box[:, 4]
+    assert min(abs(box[4, 4] - 0.25), abs(box[4, 4] - 0.75)) < 0.06, box[4, 4]
+
+
+def _shrink_uvs(obj, factor=0.5):
+    uv = obj.data.uv_layers["UVMap"].data
+    co = np.empty(len(uv) * 2, dtype=np.float32)
+    uv.foreach_get("uv", co)
+    uv.foreach_set("uv", (co - 0.5) * factor + 0.5)
+
+
+def test_coverage_mask_margin_and_the_use_clear_default():
+    _world()
+    plane = _plane("Plane")
+    _shrink_uvs(plane)  # island [0.25, 0.75]^2: texel centres 2..5 of 8 are inside
+    inside = np.zeros((8, 8), dtype=bool)
+    inside[2:6, 2:6] = True
+    baked = _bake("Plane", "AO", samples=4, margin=0)
+    assert np.array_equal(baked[..., 3] == 1.0, inside) and np.all(baked[~inside] == 0.0)
+    filled = _bake("Plane", "AO", samples=4, margin=2)
+    grown = filled[..., 3] == 1.0
+    assert grown.sum() > inside.sum() and np.all(filled[grown, 0] == 1.0)
+    # Without use_clear=False the operator inherits scene.render.bake.use_clear (True), which
+    # clears the image to opaque black: alpha no longer marks coverage.
+    assert bpy.context.scene.render.bake.use_clear
+    image = bpy.data.images.new("Probe", 8, 8, alpha=True, float_buffer=True, is_data=True)
+    image.generated_color = (0.0, 0.0, 0.0, 0.0)
+    mat = bpy.data.materials.new("M")
+    cycles_bake._ensure_nodes(mat)
+    node = mat.node_tree.nodes.new("ShaderNodeTexImage")
+    node.image = image
+    mat.node_tree.nodes.active = node
+    plane.data.materials.append(mat)
+    cycles_bake._select_only(plane)
+    bpy.ops.object.bake(type="AO", width=8, height=8, margin=0, target="IMAGE_TEXTURES")
+    pixels = np.empty(8 * 8 * 4, dtype=np.float32)
+    image.pixels.foreach_get(pixels)
+    pixels = pixels.reshape(8, 8, 4)
+    assert np.all(pixels[..., 3] == 1.0) and np.all(pixels[~inside, :3] == 0.0)
+
+
+def test_ao_uses_the_shading_normal_and_diffuse_drops_light_from_below():
+    _world()
+    quad = _plane("Quad", size=0.2)
+    _tilted_normals(quad, 45.0)
+    lobe_above_surface = (1.0 + math.cos(math.radians(45.0))) / 2.0  # 0.854
+    ao = _bake("Quad", "AO", size=4, samples=256)[..., 0]
+    diffuse = _bake("Quad", "DIFFUSE_DIRECT", size=4, samples=256)[..., 0]
+    assert np.all(ao == 1.0), "rays below the geometric surface escape, so they count as open"
+    assert abs(diffuse.mean() - lobe_above_surface) < 0.02
+    _plane("Floor", size=50.0, location=(0.0, 0.0, -0.1))
+    ao_over_floor = _bake("Quad", "AO", size=4, samples=256)[..., 0]
+    assert abs(ao_over_floor.mean() - lobe_above_surface) < 0.02  # the lower part hits the floor
+    # A wall on the side the normal leans to blocks (1 + sin 45)/2 of the shading lobe.
+    bpy.data.objects.remove(bpy.data.objects["Floor"])
+    _plane("Wall", size=50.0, location=(0.3, 0.0, 0.0), rotation=(0.0, math.pi / 2, 0.0))
+    walled = _bake("Quad", "AO", size=4, samples=256)[..., 0]
+    assert abs(walled.mean() - (1.0 - math.sin(math.radians(45.0))) / 2.0) < 0.02
+
+
+def _square_view_factor(side, height):
+    """View factor from a point to a parallel square of the given side centred above it."""
+    a = (side / 2.0) / height
+    corner = (a / math.sqrt(1 + a * a) * math.atan(a / math.sqrt(1 + a * a))) / math.pi
+    return 4.0 * corner
+
+
+def test_ao_distance_is_a_ray_length_and_diffuse_ignores_it():
+    _world()
+    _plane("Quad", size=0.02)
+    _plane("Occluder", size=0.5, location=(0.0, 0.0, 0.5))
+    results = {}
+    for distance in (0.4, 0.55, 1.0e4):
+        ao = _bake("Quad", "AO", size=4, samples=256, ao_distance=distance)[..., 0].mean()
+        diffuse = _bake("Quad", "DIFFUSE_DIRECT", size=4, samples=256, ao_distance=distance)
+        results[distance] = (ao, diffuse[..., 0].mean())
+    assert results[0.4][0] == 1.0  # nothing within 0.4
+    closed = 1.0 - _square_view_factor(0.5, 0.5)  # 0.7605
+    assert abs(results[1.0e4][0] - closed) < 0.02
+    assert results[0.55][0] > results[1.0e4][0] + 0.02  # the outer part is farther than 0.55
+    for distance in results:
+        assert abs(results[distance][1] - closed) < 0.02
+
+
+def test_point_domain_vertex_bake_is_the_mean_of_the_corners():
+    _world()
+    _plane("Floor", size=200.0)
+    bpy.ops.mesh.primitive_cube_add(size=1.0, location=(0.0, 0.0, 1.0))
+    cube = bpy.context.active_object
+    cube.name = "Cube"
+    colors = cube.data.color_attributes
+    colors.new("P", "FLOAT_COLOR", "POINT")
+    colors.new("C", "FLOAT_COLOR", "CORNER")
+    corners, _, _, domain_c = cycles_bake.bake_vertex_colors("Cube", "AO", "C", samples=512)
+    points, _, _, domain_p = cycles_bake.bake_vertex_colors("Cube", "AO", "P", samples=512)
+    assert (domain_c, domain_p) == ("CORNER", "POINT")
+    assert corners.shape == (24, 4) and points.shape == (8, 4)
+    vertex_of_corner = np.array([loop.vertex_index for loop in cube.data.loops])
+    mean = np.array([corners[vertex_of_corner == v, 0].mean() for v in range(8)])
+    assert np.abs(points[:, 0] - mean).max() < 0.02
+    # Bottom corners: the face looking down sees the floor only (0), the sides half the sky.
+    z = np.array([v.co.z for v in cube.data.vertices])
+    assert np.all(np.abs(points[z < 0, 0] - 1.0 / 3.0) < 0.03)
+    assert np.all(np.abs(points[z > 0, 0] - 2.0 / 3.0) < 0.03)

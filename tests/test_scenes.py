@@ -1,0 +1,277 @@
+"""The generated scenes and the stored Cycles references (blend_scenes/)."""
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+bpy = pytest.importorskip("bpy")
+
+from blend_scenes import cycles_bake, generate, references  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+
+# name -> {object: (triangles, extra checks)}; triangle counts are of the object's own mesh
+# (Suzanne: 468 quads and 32 triangles, Subdivision level 2 -> 7,872 quads = 15,744 triangles).
+EXPECTED = {
+    "sphere_plane": {"Ground": 2, "Sphere": 128 * 62 * 2 + 2 * 128},
+    "suzanne_sunset": {"Suzanne": 15744, "Ground": 2},
+    "room_window": {"Room": 124, "Table": 60, "Box": 12, "Shelf": 84},
+    "instanced_cluster": {"Ground": 2},
+    "cad_part": {"Part": 1824},
+    "vertex_scene": {"Target": 15744, "Ground": 2},
+    "demo": {"Suzanne": 15744, "Ground": 2, "Sphere": 2208, "Cube": 12, "Torus": 1536,
+             "Cylinder": 124},
+}
+# Everything Cycles renders, instances included.
+RENDERED_TRIANGLES = {"instanced_cluster": 40 * 1280 + 32 * 1536 + 2}
+
+
+@pytest.fixture(scope="module")
+def scenes(tmp_path_factory):
+    return generate.generate(out_dir=tmp_path_factory.mktemp("scenes_a"))
+
+
+def _open(path):
+    bpy.ops.wm.open_mainfile(filepath=str(path), load_ui=False)
+    return bpy.context.scene
+
+
+def _checksums(paths):
+    out = {}
+    for path in paths:
+        _open(path)
+        out[path.stem] = generate.scene_checksums()
+    return out
+
+
+def test_generation_is_deterministic(scenes, tmp_path):
+    again = generate.generate(out_dir=tmp_path)
+    assert [p.name for p in again] == [p.name for p in scenes]
+    first, second = _checksums(scenes), _checksums(again)
+    for name in first:
+        assert first[name] == second[name], f"{name} differs between two generations"
+
+
+def _rendered_triangles():
+    depsgraph = bpy.context.evaluated_depsgraph_get()
+    total = 0
+    for inst in depsgraph.object_instances:
+        if inst.object.type == "MESH":
+            mesh = inst.object.data
+            mesh.calc_loop_triangles()
+            total += len(mesh.loop_triangles)
+    return total
+
+
+@pytest.mark.parametrize("name", sorted(EXPECTED))
+def test_scene_contents(scenes, name):
+    path = next(p for p in scenes if p.stem == name)
+    scene = _open(path)
+    assert list(scene["sb_targets"])[0] in EXPECTED[name]
+    for obj_name, triangles in EXPECTED[name].items():
+        obj = bpy.data.objects[obj_name]
+        mesh = obj.data
+        mesh.calc_loop_triangles()
+        assert len(mesh.loop_triangles) == triangles, obj_name
+        assert [uv.name for uv in mesh.uv_layers] == ["UVMap"], obj_name
+        assert not obj.modifiers, f"{obj_name}: modifiers should be applied"
+    for target in scene["sb_targets"]:
+        assert target in EXPECTED[name]
+    if name in RENDERED_TRIANGLES:
+        assert _rendered_triangles() == RENDERED_TRIANGLES[name]
+    diagonal = cycles_bake.scene_diagonal(scene)
+    assert scene.world.light_settings.distance >= 20 * diagonal, "AO distance must exceed the scene"
+
+
+def test_scene_specifics(scenes):
+    paths = {p.stem: p for p in scenes}
+    scene = _open(paths["sphere_plane"])
+    assert (scene["sphere_radius"], scene["sphere_centre_height"]) == (1.0, 1.5)
+    zs = [v.co.z for v in bpy.data.objects["Sphere"].data.vertices]
+    assert math.isclose(min(zs), 0.5, abs_tol=1e-5) and math.isclose(max(zs), 2.5, abs_tol=1e-5)
+
+    _open(paths["suzanne_sunset"])
+    env = [n for n in bpy.context.scene.world.node_tree.nodes if n.type == "TEX_ENVIRONMENT"]
+    assert len(env) == 1 and env[0].image.packed_file is not None
+    assert env[0].image.name == "sunset.exr"
+
+    _open(paths["vertex_scene"])
+    colors = bpy.data.objects["Target"].data.color_attributes
+    assert [(a.name, a.domain, a.data_type) for a in colors] == [
+        ("AO", "POINT", "FLOAT_COLOR"), ("AO_corner", "CORNER", "FLOAT_COLOR")]
+    assert colors.active_color.name == "AO"
+
+    _open(paths["demo"])
+    active = bpy.context.view_layer.objects.active
+    assert active.name == "Suzanne" and active.select_get()
+    assert [o.name for o in bpy.context.selected_objects] == ["Suzanne"]
+
+    _open(paths["room_window"])
+    import bmesh
+
+    bm = bmesh.new()
+    bm.from_mesh(bpy.data.objects["Room"].data)
+    assert all(e.is_manifold for e in bm.edges), "the room shell must be closed"
+    bm.free()
+
+    _open(paths["cad_part"])
+    part = bpy.data.objects["Part"].data
+    assert any(e.use_edge_sharp for e in part.edges) and any(p.use_smooth for p in part.polygons)
+
+
+def _uv_overlap_texels(mesh, res=256):
+    """Texels whose (slightly offset) centre lies inside two or more UV triangles."""
+    mesh.calc_loop_triangles()
+    uv = np.empty(len(mesh.loops) * 2)
+    mesh.uv_layers["UVMap"].data.foreach_get("uv", uv)
+    uv = uv.reshape(-1, 2)
+    tris = np.array([t.loops[:] for t in mesh.loop_triangles])
+    count = np.zeros((res, res), dtype=np.int32)
+    # An irrational offset keeps sample points off the edges shared by neighbouring triangles.
+    off = np.array([0.6234567, 0.2654322])
+    for a, b, c in uv[tris]:
+        lo = np.clip(np.floor(np.minimum(np.minimum(a, b), c) * res).astype(int), 0, res - 1)
+        hi = np.clip(np.ceil(np.maximum(np.maximum(a, b), c) * res).astype(int), 0, res - 1)
+        ys, xs = np.mgrid[lo[1]:hi[1] + 1, lo[0]:hi[0] + 1]
+        px, py = (xs + off[0]) / res, (ys + off[1]) / res
+
+        def edge(p, q):
+            return (q[0] - p[0]) * (py - p[1]) - (q[1] - p[1]) * (px - p[0])
+
+        d1, d2, d3 = edge(a, b), edge(b, c), edge(c, a)
+        inside = ((d1 > 0) & (d2 > 0) & (d3 > 0)) | ((d1 < 0) & (d2 < 0) & (d3 < 0))
+        count[lo[1]:hi[1] + 1, lo[0]:hi[0] + 1] += inside
+    return int((count > 1).sum()), float((count > 0).mean()), uv.min(), uv.max()
+
+
+def test_uv_islands_do_not_overlap(scenes):
+    for path in scenes:
+        scene = _open(path)
+        for name in scene["sb_targets"]:
+            overlap, coverage, lo, hi = _uv_overlap_texels(bpy.data.objects[name].data)
+            assert overlap == 0, f"{path.stem}/{name}: {overlap} texels covered twice"
+            assert 0.0 <= lo and hi <= 1.0, f"{path.stem}/{name}: UVs outside [0, 1]"
+            assert coverage > 0.25, f"{path.stem}/{name}: only {coverage:.0%} of the image used"
+
+
+def test_command_lines_and_ensure_scenes(tmp_path):
+    # As `blender -b --python generate.py -- ...` passes it: our arguments after "--".
+    script = ROOT / "blend_scenes" / "generate.py"
+    run = subprocess.run([sys.executable, str(script), "--", "--only", "cad_part", "--out",
+                          str(tmp_path)], capture_output=True, text=True, timeout=120)
+    assert run.returncode == 0, run.stderr
+    made = tmp_path / "cad_part.blend"
+    assert made.is_file()
+    stamp = made.stat().st_mtime_ns
+    paths = generate.ensure_scenes(["cad_part", "room_window"], tmp_path)
+    assert [p.name for p in paths] == ["cad_part.blend", "room_window.blend"]
+    assert made.stat().st_mtime_ns == stamp, "ensure_scenes must not rewrite existing scenes"
+    assert (tmp_path / "room_window.blend").is_file()
+
+
+# --------------------------------------------------------------------------- sphere over plane
+
+
+def sphere_plane_ao(distance_to_foot, height, radius):
+    """Closed-form AO at a point of the plane under a sphere (white world, unbounded, h >= R).
+
+    The sphere subtends a cap of half-angle asin(R/D) around the direction to its centre, at
+    angle theta from the normal with cos(theta) = h/D. While the cap is entirely above the
+    horizon (h >= R), its cosine-weighted solid angle is pi sin^2(alpha) cos(theta), so
+    AO = 1 - (R/D)^2 (h/D).
+    """
+    d = np.sqrt(np.square(distance_to_foot) + height**2)
+    return 1.0 - radius**2 * height / d**3
+
+
+def _numerical_sphere_plane_ao(x, height, radius, n=600):
+    """Independent check: midpoint quadrature of the cosine-weighted hemisphere (Malley:
+    uniform disk -> cosine-distributed directions), each direction ray-cast against the sphere."""
+    u = (np.arange(n) + 0.5) / n
+    r, phi = np.sqrt(u)[:, None], 2 * np.pi * u[None, :]
+    d = np.stack([r * np.cos(phi), r * np.sin(phi), np.sqrt(1 - r**2) + 0 * phi], -1).reshape(-1, 3)
+    oc = np.array([0.0, 0.0, height]) - np.array([x, 0.0, 0.0])
+    b = d @ oc
+    hit = (b > 0) & (b * b - (oc @ oc - radius**2) > 0)
+    return 1.0 - hit.mean()
+
+
+def test_sphere_plane_closed_form_against_quadrature():
+    for x in (0.0, 0.7, 1.5, 3.0, 6.0):
+        closed = sphere_plane_ao(x, 1.5, 1.0)
+        assert abs(closed - _numerical_sphere_plane_ao(x, 1.5, 1.0)) < 2e-3, x
+
+
+def test_live_cycles_bake_sphere_plane(scenes):
+    path = next(p for p in scenes if p.stem == "sphere_plane")
+    size, spp = 32, 16
+    pixels, seconds = cycles_bake.bake_cycles(path, "Ground", "AO", size=size, samples=spp)
+    assert pixels.shape == (size, size, 4) and pixels.dtype == np.float32
+    assert np.all(np.isfinite(pixels)) and seconds > 0
+    assert np.all(pixels[..., 3] == 1.0), "the plane's UVs cover the whole image"
+    ao = pixels[..., 0]
+    assert ao.min() >= 0.0 and ao.max() <= 1.0
+    assert np.array_equal(ao, pixels[..., 1]) and np.array_equal(ao, pixels[..., 2])
+    # Ground: 16 m plane, UVs [0, 1]^2 -> x, y in [-8, 8]; texel centres at (i + 0.5) / size.
+    centres = -8.0 + 16.0 * (np.arange(size) + 0.5) / size
+    x, y = np.meshgrid(centres, centres)  # row j is y, column i is x
+    expected = sphere_plane_ao(np.hypot(x, y), 1.5, 1.0)
+    for ring_lo, ring_hi in ((0.0, 0.8), (1.5, 2.5), (5.0, 8.0)):
+        ring = (np.hypot(x, y) >= ring_lo) & (np.hypot(x, y) < ring_hi)
+        err = (ao[ring] - expected[ring]).mean()
+        sigma = 0.5 / math.sqrt(spp * ring.sum())  # worst-case binomial standard error
+        assert abs(err) < 4 * sigma + 2e-3, (ring_lo, err)
+
+
+# --------------------------------------------------------------------------- stored references
+
+
+def _reference_records():
+    return sorted(references.REFERENCES.glob("*.json"))
+
+
+@pytest.mark.skipif(not _reference_records(), reason="no stored references")
+def test_references_are_complete_small_and_converged():
+    total = 0
+    for name, specs in references.SPECS.items():
+        record = json.loads((references.REFERENCES / f"{name}.json").read_text())
+        assert record["scene"] == name
+        assert len(record["bakes"]) == 2 * len(specs)
+        for bake in record["bakes"]:
+            file = references.REFERENCES / bake["file"]
+            assert file.is_file(), file
+            total += file.stat().st_size
+            assert bake["samples"] >= 1024
+            noise = bake["noise"]["rmse"]
+            if bake["kind"] == "ao":
+                assert noise < 0.005, (name, bake["object"], noise)
+            else:  # irradiance: relative to its level
+                assert max(r for r in bake["noise"]["relative_rmse_rgb"] if r) < 0.02
+    assert total < 20 * 2**20, f"references take {total / 2**20:.1f} MB"
+
+
+@pytest.mark.skipif(not _reference_records(), reason="no stored references")
+def test_references_match_the_generated_scenes(scenes):
+    ours = _checksums(scenes)
+    for name in references.SPECS:
+        record = json.loads((references.REFERENCES / f"{name}.json").read_text())
+        assert record["geometry_checksums"] == ours[name], (
+            f"{name}: the scene generator changed since its references were baked; "
+            f"rebake with python -m blend_scenes.references --only {name}")
+
+
+@pytest.mark.skipif(not _reference_records(), reason="no stored references")
+def test_sphere_plane_reference_against_closed_form():
+    pixels, entry = references.load_reference("sphere_plane", "Ground", "ao")
+    size = pixels.shape[0]
+    centres = -8.0 + 16.0 * (np.arange(size) + 0.5) / size
+    x, y = np.meshgrid(centres, centres)
+    err = pixels[..., 0] - sphere_plane_ao(np.hypot(x, y), 1.5, 1.0)
+    rmse = float(np.sqrt(np.mean(err**2)))
+    assert rmse < 2.0 * entry["noise"]["rmse"] + 5e-4, (rmse, entry["noise"]["rmse"])
