@@ -26,9 +26,12 @@ re-checks each of them on tiny scenes:
   whose UVs span [0, 1]^2 lands within 0.002 texel of that point. With more than one sample,
   Cycles jitters each sample uniformly over the texel's footprint (its UV-space pixel square,
   mapped through the triangle): an emission step edge through a texel's centre bakes to 0.5
-  (0.504 at 256 spp), not 0 or 1. A reference texel is therefore the box-filtered mean over
-  the texel, not a point sample at its centre; the two differ where the signal bends within a
-  texel (shadow edges, creases).
+  (0.504 at 256 spp), not 0 or 1. The footprint is clipped to the triangle that owns the
+  texel's centre: samples that leave it are mirrored back in, so a texel cut by a triangle edge
+  averages only its owner's part (the plane's diagonal through that texel: 0.266 at 256 spp
+  where a full-footprint mean is 0.5 and the owner's half gives 0.25).
+  A reference texel is therefore a box-filtered mean, not a point sample at its centre; the two
+  differ where the signal bends within a texel (contact shadows, creases).
 - **Which texels are baked.** A texel is baked iff its centre lies inside a UV triangle. The
   others keep whatever the image held: this module pre-fills (0, 0, 0, 0) and bakes with
   ``use_clear=False``, so with ``margin=0`` the alpha channel is the coverage mask (Cycles writes
@@ -50,9 +53,10 @@ re-checks each of them on tiny scenes:
   and the smooth icosphere bakes down to 0.906. So AO and white-world DIFFUSE_DIRECT agree on
   flat-shaded surfaces and differ where n_s leans away from n_g.
 - **``world.light_settings.distance``** is the AO rays' maximum length in world units (a ray
-  length, not a height or a falloff): hits farther away count as unoccluded. A square occluder
-  0.5 above the baked point bakes AO 1.0 with distance 0.4, 0.776 with 0.6 (only its near part
-  is within reach), 0.766 with 1e4 (closed form 0.761 at the exact centre). DIFFUSE_DIRECT
+  length, not a height or a falloff): hits farther away count as unoccluded. Under a 0.5 m
+  square occluder 0.5 above, texels within 0.09 m of the point below its centre bake AO 1.0
+  with distance 0.4, 0.776 with 0.6 (only the occluder's middle is within reach), 0.766 with
+  1e4 (closed form 0.761 at the exact centre). DIFFUSE_DIRECT
   ignores it (0.766 in all three). The default of 10 cuts AO in larger scenes, so
   ``configure_cycles`` sets ``max(1000, 100 * scene diagonal)`` unless told otherwise.
 - **Vertex colours.** ``target="VERTEX_COLORS"`` bakes into the mesh's active colour attribute.

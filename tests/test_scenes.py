@@ -248,11 +248,12 @@ def test_references_are_complete_small_and_converged():
             assert file.is_file(), file
             total += file.stat().st_size
             assert bake["samples"] >= 1024
-            noise = bake["noise"]["rmse"]
-            if bake["kind"] == "ao":
-                assert noise < 0.005, (name, bake["object"], noise)
-            else:  # irradiance: relative to its level
-                assert max(r for r in bake["noise"]["relative_rmse_rgb"] if r) < 0.02
+            noise = bake["noise"]
+            # AO, and E/pi under worlds of radiance <= 1: absolute; where the level is not tiny
+            # (the table in the closed room sits at AO 0.01), also relative to it.
+            assert noise["rmse"] < 0.005, (name, bake["object"], bake["kind"], noise["rmse"])
+            for rel, level in zip(noise["relative_rmse_rgb"], noise["mean_rgb"]):
+                assert level < 0.1 or rel < 0.01, (name, bake["object"], bake["kind"], rel)
     assert total < 20 * 2**20, f"references take {total / 2**20:.1f} MB"
 
 
@@ -275,3 +276,20 @@ def test_sphere_plane_reference_against_closed_form():
     err = pixels[..., 0] - sphere_plane_ao(np.hypot(x, y), 1.5, 1.0)
     rmse = float(np.sqrt(np.mean(err**2)))
     assert rmse < 2.0 * entry["noise"]["rmse"] + 5e-4, (rmse, entry["noise"]["rmse"])
+
+
+@pytest.mark.skipif(not _reference_records(), reason="no stored references")
+def test_a_fresh_bake_matches_the_stored_reference(scenes):
+    """Catches a flipped row order and a scene that drifted from its reference."""
+    reference, entry = references.load_reference("demo", "Ground", "ao")
+    path = next(p for p in scenes if p.stem == "demo")
+    spp = 64
+    fresh, other = (cycles_bake.bake_cycles(path, "Ground", "AO", size=reference.shape[0],
+                                            samples=spp, seed=seed)[0][..., 0] for seed in (7, 8))
+    # Cycles' sampler converges faster than 1/sqrt(N), so measure the noise at 64 spp.
+    noise_64 = float(np.sqrt(np.mean((fresh - other) ** 2) / 2.0))
+    expected = math.hypot(noise_64, entry["noise"]["rmse"])
+    rmse = float(np.sqrt(np.mean((fresh - reference[..., 0]) ** 2)))
+    flipped = float(np.sqrt(np.mean((fresh[::-1] - reference[..., 0]) ** 2)))
+    assert rmse < 1.2 * expected, (rmse, expected)
+    assert flipped > 3 * rmse, "the demo's ground is not symmetric: a flip must show"
