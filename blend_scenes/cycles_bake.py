@@ -144,11 +144,13 @@ def _operator_type(bake_type: str) -> tuple[str, set]:
 
 
 def _select_only(obj) -> None:
-    view_layer = bpy.context.view_layer
-    for o in view_layer.objects:
-        o.select_set(False)
+    # select_all syncs the view layer; a plain loop over view_layer.objects can touch stale
+    # bases (it crashed bpy 5.0.1 once in a while after a collection was excluded).
+    if bpy.context.view_layer.objects.active is not None and bpy.context.mode != "OBJECT":
+        bpy.ops.object.mode_set(mode="OBJECT")
+    bpy.ops.object.select_all(action="DESELECT")
     obj.select_set(True)
-    view_layer.objects.active = obj
+    bpy.context.view_layer.objects.active = obj
 
 
 def _mesh_object(name: str):

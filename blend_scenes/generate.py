@@ -9,8 +9,8 @@ From code: ``generate(names=None, out_dir=None) -> list[Path]`` writes ``<out_di
 Every scene is built from primitives, bmesh operations and the HDRIs that ship with Blender
 (packed into the .blend, so the file does not depend on where Blender is installed). Random
 placement uses ``random.Random`` with fixed seeds; nothing depends on time. Generation is
-deterministic in the mesh data (see ``scene_checksums``), not in file bytes: a .blend stores
-pointers and a thumbnail-free header that differ between runs.
+deterministic in the mesh data (see ``scene_checksums``), not in file bytes: two runs write
+different bytes (the compressed file embeds run-specific data such as pointers).
 
 Conventions shared by all scenes:
 - every object meant to be baked ("target") has a UV map named "UVMap" with non-overlapping
@@ -133,8 +133,9 @@ def _assign(obj, mat) -> None:
 
 
 def _active(obj) -> None:
-    for o in bpy.context.view_layer.objects:
-        o.select_set(False)
+    # Note: iterating view_layer.objects right after excluding a collection crashed bpy 5.0.1
+    # (segfault in select_set, about one run in ten); the operator syncs the view layer first.
+    bpy.ops.object.select_all(action="DESELECT")
     obj.select_set(True)
     bpy.context.view_layer.objects.active = obj
 
@@ -867,6 +868,8 @@ def mesh_checksum(mesh) -> str:
     def add(seq, attr, dtype, width):
         a = np.empty(len(seq) * width, dtype=dtype)
         seq.foreach_get(attr, a)
+        if a.dtype.kind == "f":  # to 1e-6, so last-bit differences between CPUs do not count
+            a = np.round(a.astype(np.float64), 6) + 0.0  # + 0.0 turns -0.0 into 0.0
         h.update(a.tobytes())
 
     add(mesh.vertices, "co", np.float32, 3)
