@@ -125,9 +125,16 @@ def build_native() -> Path:
     return target
 
 
-def prepare() -> Path:
+def ensure_scenes(python: Path) -> None:
+    """Generate the scenes in blend_scenes/ whose .blend files are missing (a few seconds)."""
+    run([str(python), "-m", "blend_scenes.generate", "--missing"], cwd=ROOT)
+
+
+def prepare(scenes: bool = True) -> Path:
     python = ensure_venv()
     build_native()
+    if scenes:
+        ensure_scenes(python)
     return python
 
 
@@ -138,7 +145,17 @@ def cmd_setup(args) -> None:
 
 
 def cmd_build(args) -> None:
-    prepare()
+    prepare(scenes=False)
+
+
+def cmd_scenes(args) -> None:
+    python = ensure_venv()
+    run([str(python), "-m", "blend_scenes.generate", *args.scene_args], cwd=ROOT)
+
+
+def cmd_references(args) -> None:
+    python = prepare()
+    run([str(python), "-m", "blend_scenes.references", *args.reference_args], cwd=ROOT)
 
 
 def cmd_test(args) -> None:
@@ -179,6 +196,8 @@ COMMANDS = {
     "build": cmd_build,
     "test": cmd_test,
     "bench": cmd_bench,
+    "scenes": cmd_scenes,
+    "references": cmd_references,
     "blender": cmd_blender,
 }
 
@@ -192,6 +211,10 @@ def main(argv: list[str]) -> int:
     p_bench = sub.add_parser("bench", help="benchmarks that print figures: speed (default), shade-points")
     p_bench.add_argument("which", nargs="?", default="speed", help="which benchmark")
     p_bench.add_argument("bench_args", nargs=argparse.REMAINDER, help="arguments for the benchmark script")
+    p_scenes = sub.add_parser("scenes", help="(re)generate the scenes in blend_scenes/ (all, or --only NAME ...)")
+    p_scenes.add_argument("scene_args", nargs=argparse.REMAINDER, help="arguments for blend_scenes.generate")
+    p_refs = sub.add_parser("references", help="bake the Cycles references into blend_scenes/references/ (minutes)")
+    p_refs.add_argument("reference_args", nargs=argparse.REMAINDER, help="arguments for blend_scenes.references")
     sub.add_parser("blender", help="provision a real Blender (Debian trixie chroot) outside the repository; "
                                    "set $SILHOUETTE_BAKE_BLENDER_ROOT to choose where")
     # Everything after 'test' belongs to pytest (options included), so it is split off first.
