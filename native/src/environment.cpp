@@ -101,6 +101,12 @@ EnvironmentTable::EnvironmentTable(const IsolineTable& isolines, const Frame& fr
 void EnvironmentTable::cumulative(int line, int octant, double t, const LinePrimitives& at,
                                   double out[kRadianceMoments]) const {
     const int M = cells_;
+    if (t >= isolines_.lines[line].w) {
+        // The whole octant: the last table entry (the common case of an unoccluded stretch).
+        const double* end = &cumulative_[((size_t(line) * 4 + octant) * (M + 1) + M) * kRadianceMoments];
+        for (int k = 0; k < kRadianceMoments; ++k) out[k] = end[k];
+        return;
+    }
     const int m = std::clamp(int(t / cell_width_[line]), 0, M - 1);
     const size_t base = size_t(line) * 4 + octant;
     const double* cum = &cumulative_[(base * (M + 1) + m) * kRadianceMoments];
@@ -115,8 +121,8 @@ void EnvironmentTable::cumulative(int line, int octant, double t, const LinePrim
 void EnvironmentTable::add_octant_radiance(int line, int octant, double t0, const LinePrimitives& at0, double t1,
                                            const LinePrimitives& at1, double weight,
                                            double out[kRadianceMoments]) const {
-    double c0[kRadianceMoments], c1[kRadianceMoments];
-    cumulative(line, octant, t0, at0, c0);
+    double c0[kRadianceMoments] = {}, c1[kRadianceMoments];
+    if (t0 > 0.0) cumulative(line, octant, t0, at0, c0);  // the table starts at zero
     cumulative(line, octant, t1, at1, c1);
     for (int k = 0; k < kRadianceMoments; ++k) out[k] += weight * (c1[k] - c0[k]);
 }
