@@ -226,13 +226,14 @@ void DualBvh::find_contours(Vec3 p, Vec3 normal, HalfSpaceFilter filter, std::ve
 void DualBvh::find_contours_brute_force(Vec3 p, Vec3 normal, HalfSpaceFilter filter, std::vector<ContourEdge>& out,
                                         ContourSearchStats& stats) const {
     test_special_edges(p, normal, filter, out, stats);
-    // Mesh order, not leaf order, so this shares nothing with the tree but the copied planes.
+    // Mesh order, not leaf order, so this shares nothing with the tree. Edge by edge, the half-space
+    // filter is exact for both filter levels (there are no nodes to cull).
     for (const DualEdge& e : mesh_.dual_edges) {
         ++stats.edges_tested;
         const EdgeFace faces[2] = {e.f1, e.f2};
         const int change = depth_change(mesh_.planes, faces, 2, p);
         if (change == 0) continue;
-        if (filter == HalfSpaceFilter::Exact && edge_below(e.edge, p, normal)) continue;
+        if (filter != HalfSpaceFilter::None && edge_below(e.edge, p, normal)) continue;
         out.push_back(contour(e.edge, change));
     }
 }
