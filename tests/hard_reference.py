@@ -168,3 +168,243 @@ def describe_mismatch(points, normals, got, expected, tolerance, limit=5):
 def assert_close(points, normals, got, expected, tolerance):
     error = np.abs(np.asarray(got, float) - np.asarray(expected, float))
     assert np.all(error <= tolerance), describe_mismatch(points, normals, got, expected, tolerance)
+
+
+# --------------------------------------------------------------------------- axis-aligned boxes
+
+
+def rays_hit_boxes(origin, dirs, boxes):
+    """Boolean per direction: does the ray origin + t d, t > 0, pass through the interior of any
+    closed axis-aligned box (lo, hi)? Slab test, independent of any triangle mesh; a ray that only
+    grazes a box's face or edge (measure zero) does not count. Directions must have no zero
+    component (true for jittered stratified directions)."""
+    o = np.asarray(origin, float)
+    d = np.asarray(dirs, float)
+    lo = np.array([b[0] for b in boxes], float)
+    hi = np.array([b[1] for b in boxes], float)
+    inv = 1.0 / d
+    hit = np.zeros(len(d), bool)
+    for b in range(len(lo)):
+        t0 = (lo[b] - o) * inv
+        t1 = (hi[b] - o) * inv
+        t_near = np.minimum(t0, t1).max(axis=1)
+        t_far = np.maximum(t0, t1).min(axis=1)
+        hit |= (t_near < t_far) & (t_far > 0)
+    return hit
+
+
+def boxes_reference_ao(boxes, point, normal, strata=256):
+    """AO of a scene of closed axis-aligned boxes by stratified ray casting with the slab test."""
+    n = np.asarray(normal, float) / np.linalg.norm(normal)
+    from tests.reference import stratified_hemisphere
+    dirs, weight = stratified_hemisphere(n, strata)
+    visible = ~rays_hit_boxes(point, dirs, boxes)
+    return float(weight * (dirs[visible] @ n).sum() / math.pi)
+
+
+# --------------------------------------------------------------------------- adversarial construction
+# The helpers below replicate the core's floating-point choices (normalisation, tangent frame,
+# octahedral map, isoline positions; native/src/mesh.cpp, integrator.cpp, octahedral.h,
+# isolines.cpp; built with -ffp-contract=off, so plain IEEE double arithmetic in the same order
+# gives the same bits). They only place geometry exactly where the core's decisions flip (a vertex
+# exactly on an isoline, on the anchor line v = 0); expected values never come from them.
+
+EULER_GAMMA = 0.5772156649015329
+
+
+def core_normalisation(vertices, faces):
+    """(centre, scale) of the core's normalised coordinates: bounds of the referenced vertices."""
+    used = np.asarray(vertices, float)[np.unique(np.asarray(faces).ravel())]
+    lo, hi = used.min(axis=0), used.max(axis=0)
+    centre = [0.5 * (float(lo[k]) + float(hi[k])) for k in range(3)]
+    half = 0.5 * max(float(hi[k]) - float(lo[k]) for k in range(3))
+    return centre, (half if half > 0.0 else 1.0)
+
+
+def core_tangent_frame(normal):
+    """The core's tangent frame rows for a normal (Duff et al. basis rotated by EULER_GAMMA)."""
+    x, y, z = (float(c) for c in normal)
+    length = math.sqrt(x * x + y * y + z * z)
+    x, y, z = x / length, y / length, z / length
+    sign = math.copysign(1.0, z)
+    a = -1.0 / (sign + z)
+    b = x * y * a
+    t = (1.0 + sign * x * x * a, sign * b, -sign * x)
+    bt = (b, sign + y * y * a, -y)
+    c, s = math.cos(EULER_GAMMA), math.sin(EULER_GAMMA)
+    row0 = tuple(c * t[k] + s * bt[k] for k in range(3))
+    row1 = tuple(c * bt[k] - s * t[k] for k in range(3))
+    return row0, row1, (x, y, z)
+
+
+def core_frame_coordinates(frame, centre, scale, point, vertex):
+    """Frame coordinates of vertex - point as the integrator computes them."""
+    p = [(float(point[k]) - centre[k]) / scale for k in range(3)]
+    v = [(float(vertex[k]) - centre[k]) / scale for k in range(3)]
+    d = [v[k] - p[k] for k in range(3)]
+    return tuple(row[0] * d[0] + row[1] * d[1] + row[2] * d[2] for row in frame)
+
+
+def octahedral(d):
+    norm1 = abs(d[0]) + abs(d[1]) + abs(d[2])
+    return d[0] / norm1, d[1] / norm1
+
+
+def isoline_u(resolution):
+    """The u of every isoline, bit for bit."""
+    du = 2.0 / resolution
+    return [-1.0 + (i + 0.5) * du for i in range(resolution)]
+
+
+def snap_vertex(target, component, frame, centre, scale, point, vertex, rng, tries=20000):
+    """A world position near `vertex` whose octahedral coordinate `component` (0: u, 1: v) seen
+    from `point` is exactly `target`; None if the search fails. Newton steps along the frame axis,
+    then random last-bit perturbations."""
+    x = np.array(vertex, float)
+    axis = np.array(frame[component])
+    for _ in range(60):
+        value = octahedral(core_frame_coordinates(frame, centre, scale, point, x))[component]
+        if value == target:
+            return x
+        step = 1e-7 * scale
+        slope = (octahedral(core_frame_coordinates(frame, centre, scale, point, x + step * axis))[component] - value) / step
+        if slope == 0:
+            break
+        moved = x - (value - target) / slope * axis
+        if np.array_equal(moved, x):
+            break
+        x = moved
+    base = x.copy()
+    for _ in range(tries):
+        trial = base + (rng.integers(-6, 7, 3) * np.spacing(np.abs(base) + 1e-300))
+        if octahedral(core_frame_coordinates(frame, centre, scale, point, trial))[component] == target:
+            return trial
+    return None
+
+
+def _isoline_integral(u, nodes, weights):
+    """Integral of z / r^4 along the whole +z-diamond isoline at u (both halves)."""
+    w = 1.0 - abs(u)
+    t = 0.5 * w * (nodes + 1.0)
+    z = w - t
+    return w * float(weights @ (z / (u * u + t * t + z * z) ** 2))
+
+
+def _open_strip_integral(i, resolution, nodes, weights):
+    """Integral over strip i (u in [-1 + i du, -1 + (i + 1) du]) of the whole upper diamond's
+    z / r^4, by Gauss-Legendre in u on each side of the kink at u = 0."""
+    du = 2.0 / resolution
+    a, b = -1.0 + i * du, -1.0 + (i + 1) * du
+    pieces = [(a, 0.0), (0.0, b)] if a < 0.0 < b else [(a, b)]
+    total = 0.0
+    for lo, hi in pieces:
+        for x, wk in zip(nodes, weights):
+            total += 0.5 * (hi - lo) * wk * _isoline_integral(0.5 * (hi - lo) * x + 0.5 * (hi + lo), nodes, weights)
+    return total
+
+
+def isoline_reference_ao(vertices, faces, point, normal, resolution, frame=None):
+    """AO with the core's discretisation (K u-isolines at u_i in the tangent frame of `normal`) but
+    computed independently: along each half-isoline (a great-circle arc d(v) = (u, v, w - |v|) in
+    the frame) the directions that hit a triangle form one interval per triangle, found from three
+    linear inequalities in v (inside the triangle's cone), their union is subtracted, and the
+    visible stretches are integrated with 16-point Gauss-Legendre ((1/pi) z / r^4 dv du, smooth).
+    As the core does, a strip whose isoline meets no triangle at all counts with its exact
+    integral over u, any other by the midpoint rule. Agrees with the core to ~1e-12 unless the
+    core's W bookkeeping fails on some isoline.
+
+    Note: a triangle that only touches an isoline (an interval of zero length) makes the core use
+    the midpoint rule there while this reference sees an open strip; for such exact degeneracies
+    add isoline_floor(), whose silhouette crosses every isoline."""
+    frame = core_tangent_frame(normal) if frame is None else frame
+    rows = np.array(frame, float)
+    p = np.asarray(point, float)
+    tri = np.asarray(vertices, float)[np.asarray(faces)] - p          # (M, 3, 3), world
+    tri = tri @ rows.T                                                 # frame coordinates
+    g = [np.cross(tri[:, 0], tri[:, 1]), np.cross(tri[:, 1], tri[:, 2]), np.cross(tri[:, 2], tri[:, 0])]
+    orientation = np.sign(np.einsum("mk,mk->m", g[0], tri[:, 2]))
+    keep = orientation != 0
+    g = [x[keep] * orientation[keep, None] for x in g]
+    nodes, weights = np.polynomial.legendre.leggauss(16)
+    du = 2.0 / resolution
+    total = 0.0
+    for i, u in enumerate(isoline_u(resolution)):
+        w = 1.0 - abs(u)
+        line_total, hit = 0.0, False
+        for sy in (1.0, -1.0):
+            # d(t) = (u, sy t, w - t), t in [0, w]: A + t B.
+            a, b = np.array([u, 0.0, w]), np.array([0.0, sy, -1.0])
+            lo, hi = np.zeros(len(g[0])), np.full(len(g[0]), w)
+            for plane in g:
+                ga, gb = plane @ a, plane @ b                          # need ga + t gb > 0
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    root = -ga / gb
+                lo = np.where(gb > 0, np.maximum(lo, root), lo)
+                hi = np.where(gb < 0, np.minimum(hi, root), hi)
+                hi = np.where((gb == 0) & (ga <= 0), -1.0, hi)
+            spans = sorted((l, h) for l, h in zip(lo, hi) if h > l)
+            hit |= bool(spans)
+            visible, t = [], 0.0
+            for l, h in spans:
+                if l > t:
+                    visible.append((t, l))
+                t = max(t, h)
+            if t < w:
+                visible.append((t, w))
+            for t0, t1 in visible:
+                tt = 0.5 * (t1 - t0) * nodes + 0.5 * (t0 + t1)
+                z = w - tt
+                r2 = u * u + tt * tt + z * z
+                line_total += 0.5 * (t1 - t0) * float(weights @ (z / r2 ** 2))
+        total += du * line_total if hit else _open_strip_integral(i, resolution, nodes, weights)
+    return total / math.pi
+
+
+def isoline_floor(point, normal, tilt_degrees=6.0, size=1e3, depth=0.3):
+    """A huge single-sided quad just below `point`, tilted so that it rises above the horizon on
+    the frame's +y side: its silhouette crosses the v > 0 half of every isoline for K <= 512 (see
+    isoline_reference_ao)."""
+    row0, row1, n = (np.array(r) for r in core_tangent_frame(normal))
+    t = math.radians(tilt_degrees)
+    m = math.cos(t) * n - math.sin(t) * row1
+    e1 = np.cross(m, row0)
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(m, e1)
+    c = np.asarray(point, float) - depth * m
+    corners = np.array([c - size * e1 - size * e2, c + size * e1 - size * e2, c + size * e1 + size * e2,
+                        c - size * e1 + size * e2])
+    return corners, np.array([[0, 1, 2], [0, 2, 3]], np.int64)
+
+
+def snap_vertices(vertices, faces, indices, point, normal, resolution, targets, rng):
+    """Copies `vertices` with each of `indices` (above the tangent plane) moved by a few ulps so
+    that it projects exactly onto its nearest isoline ('u' in targets) and/or exactly onto the
+    anchor line v = 0 ('v'). Returns (vertices, number snapped). The normalisation must not
+    depend on the snapped vertices (keep them inside the bounds of the others)."""
+    frame = core_tangent_frame(normal)
+    centre, scale = core_normalisation(vertices, faces)
+    us = isoline_u(resolution)
+    out = np.array(vertices, float)
+    snapped = 0
+    for j in indices:
+        d = core_frame_coordinates(frame, centre, scale, point, out[j])
+        if d[2] <= 0:
+            continue
+        u, _ = octahedral(d)
+        wanted = []
+        if "u" in targets:
+            wanted.append((min(us, key=lambda x: abs(x - u)), 0))
+        if "v" in targets:
+            wanted.append((0.0, 1))
+        x = out[j].copy()
+        for _ in range(8):
+            for target, component in wanted:
+                y = snap_vertex(target, component, frame, centre, scale, point, x, rng, tries=400)
+                if y is not None:
+                    x = y
+            now = octahedral(core_frame_coordinates(frame, centre, scale, point, x))
+            if all(now[c] == t for t, c in wanted):
+                out[j] = x
+                snapped += 1
+                break
+    return out, snapped

@@ -13,6 +13,7 @@ def report(rows, tolerance):
     for label, expected, got in rows:
         off = abs(got - expected) > tolerance
         bad += off
-        print(f"{'FAIL' if off else 'ok  '} {label}: expected {expected:.6f}, got {got:.6f}")
+        print(f"{'FAIL' if off else 'ok  '} {label}: expected {expected:.9f}, got {got:.9f} "
+              f"(difference {got - expected:.3g})")
     print(f"{bad} of {len(rows)} wrong (tolerance {tolerance:g})")
     sys.exit(1 if bad else 0)
