@@ -408,3 +408,17 @@ def snap_vertices(vertices, faces, indices, point, normal, resolution, targets, 
                 snapped += 1
                 break
     return out, snapped
+
+
+def core_world_frame():
+    """Rows of the core's fixed world frame of the textured path (rotations by irrational angles)."""
+    ax, ay, az = 0.2718281828459045, 0.5772156649015329, 0.9159655941772190
+    cx, sx, cy, sy = math.cos(ax), math.sin(ax), math.cos(ay), math.sin(ay)
+    cz, sz = math.cos(az), math.sin(az)
+    return ((cz * cy, cz * sy * sx - sz * cx, cz * sy * cx + sz * sx),
+            (sz * cy, sz * sy * sx + cz * cx, sz * sy * cx - cz * sx),
+            (-sy, cy * sx, cy * cx))
+
+
+ANCHOR_CANDIDATES = (0.0123456789, -0.0234567891, 0.0345678912, -0.0456789123, 0.1234567891, -0.2345678912,
+                     0.3456789123, -0.4567891234)  # the core's list (integrator.cpp), to aim geometry at
