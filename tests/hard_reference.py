@@ -104,7 +104,16 @@ def mesh_cosine_fraction(point, normal, vertices, faces):
 
 ALL = ("ao", "bent_normal", "irradiance", "vector_irradiance", "sh1")
 THREAD_COUNTS = (1, 2, 3)
-RANGE_SLACK = 1e-12  # the closed forms add positive pieces: out of [0, 1] only by rounding
+RANGE_SLACK = 1e-12  # the closed forms add positive pieces: below 0 only by rounding
+
+
+def midpoint_overshoot(resolution):
+    """How far above 1 raw AO may go by design: a strip that meets any contour is integrated by
+    the midpoint rule in u, an open one exactly, and the midpoint rule overestimates most strips;
+    the sum of the positive differences is <= 2.4 / K^2 (computed for K = 2..40, 64..256: it is
+    1.51 / K^2 for K >= 10). Example: specks of geometry on every isoline of an open sky give
+    1 + 3.3e-5 at K = 128."""
+    return 2.4 / resolution ** 2
 
 
 def random_unit(rng, count):
@@ -123,8 +132,9 @@ def raw_ao(result, normals):
 def integrate_checked(scene: Scene, points, normals, outputs=ALL, resolution=128, environment=None,
                       threads=THREAD_COUNTS, **kwargs):
     """Integrates with every thread count in `threads` and checks the contract on the way:
-    identical results bit for bit, every output finite, raw AO in [0, 1] and raw irradiance >= 0
-    (both up to RANGE_SLACK). Returns the result of the first run, plus "raw_ao"."""
+    identical results bit for bit, every output finite, raw AO in [0, 1 + midpoint_overshoot(K)]
+    and raw irradiance >= 0 (up to RANGE_SLACK). Returns the result of the first run, plus
+    "raw_ao" (None for a textured environment).""" 
     outputs = tuple(dict.fromkeys(tuple(outputs) + ("vector_irradiance", "ao", "irradiance")))
     runs = [scene.integrate(points, normals, outputs=outputs, resolution=resolution, environment=environment,
                             threads=t, **kwargs) for t in threads]
@@ -139,7 +149,7 @@ def integrate_checked(scene: Scene, points, normals, outputs=ALL, resolution=128
     if environment is None:
         # A white world: vector irradiance is the integral of V H w itself, so raw AO is exact.
         raw = raw_ao(first, normals)
-        assert np.all(raw >= -RANGE_SLACK) and np.all(raw <= 1 + RANGE_SLACK), \
+        assert np.all(raw >= -RANGE_SLACK) and np.all(raw <= 1 + midpoint_overshoot(resolution) + RANGE_SLACK), \
             f"raw AO out of [0, 1]: min {raw.min()!r}, max {raw.max()!r}"
     n = np.asarray(normals, float)
     n = n / np.linalg.norm(n, axis=1, keepdims=True)
@@ -200,6 +210,23 @@ def boxes_reference_ao(boxes, point, normal, strata=256):
     dirs, weight = stratified_hemisphere(n, strata)
     visible = ~rays_hit_boxes(point, dirs, boxes)
     return float(weight * (dirs[visible] @ n).sum() / math.pi)
+
+
+def boxes_reference_irradiance(boxes, point, normal, image, strata=256):
+    """Irradiance / pi per channel of an equirectangular map seen past closed axis-aligned boxes
+    (slab-test ray casting and bilinear map look-ups, tests/reference.equirect_lookup)."""
+    from tests.reference import equirect_lookup, stratified_hemisphere
+    n = np.asarray(normal, float) / np.linalg.norm(normal)
+    dirs, weight = stratified_hemisphere(n, strata)
+    visible = ~rays_hit_boxes(point, dirs, boxes)
+    radiance = equirect_lookup(image, dirs[visible])
+    return weight * (radiance * (dirs[visible] @ n)[:, None]).sum(axis=0) / math.pi
+
+
+def boxes_mesh(boxes):
+    """One triangle soup of closed, outward-wound boxes."""
+    from tests.reference import box, merge
+    return merge(*[box(lo, hi) for lo, hi in boxes])
 
 
 # --------------------------------------------------------------------------- adversarial construction
