@@ -200,3 +200,21 @@ def test_split_seams_weld_and_unreferenced_vertices_are_ignored():
     got = hr.integrate_checked(dirty, points, normals, resolution=K)["raw_ao"]
     want = hr.integrate_checked(clean, points, normals, resolution=K)["raw_ao"]
     hr.assert_close(points, normals, got, want, SAME)
+
+
+def test_unwelded_seam_one_ulp_apart_does_not_leak():
+    """A closed box whose two -z faces use their own vertex copies, each 1 ulp away from the
+    shared ones (a seam that does not weld: 8 boundary edges): from inside, the crack has width
+    ~1e-16, so AO and textured irradiance stay below 1e-12 (no strip-wide leak)."""
+    vertices, faces = ref.box([-1, -1, -1], [1, 1, 1])
+    copies = np.nextafter(vertices, np.inf)
+    cracked_faces = faces.copy()
+    cracked_faces[:2] += len(vertices)
+    scene = Scene(np.vstack([vertices, copies]), cracked_faces)
+    assert scene.info["boundary_edges"] == 8
+    rng = np.random.default_rng(8)
+    points, normals = rng.uniform(-0.9, 0.9, (60, 3)), hr.random_unit(rng, 60)
+    for environment in (None, np.ones((8, 16, 3), np.float32)):
+        res = hr.integrate_checked(scene, points, normals, outputs=("ao", "irradiance"), resolution=64,
+                                   environment=environment)
+        assert res["ao"].max() < 1e-12 and res["irradiance"].max() < 1e-12
