@@ -10,6 +10,16 @@ checks only read the core's outputs. Complements tests/reference.py (ray casting
   hemisphere-masked integral, i.e. exactly the AO deficit of one polygon (for polygons whose
   projections do not overlap, the deficits add).
 - Howell's catalogue, configurations B-3 and B-4 (differential area to a rectangle).
+- Ray casting against closed axis-aligned boxes with a slab test (no triangles involved), for AO
+  and for irradiance under an equirectangular map.
+- isoline_reference_ao: the core's discretisation (the same K isolines in the same tangent frame)
+  evaluated independently, triangle by triangle, with exact intervals along each isoline; it
+  agrees with the core to ~1e-12, so it catches a wrong depth on any single isoline.
+- Helpers that replicate the core's floating-point choices (normalisation, frames, octahedral
+  map, isoline positions) to place geometry exactly where the core's decisions flip. They never
+  produce expected values.
+- integrate_checked: runs the core with several thread counts and checks the contract (bit-
+  identical results, finite, raw AO and irradiance in range) on every call.
 """
 from __future__ import annotations
 
@@ -18,6 +28,7 @@ import math
 import numpy as np
 
 from addon.core import Scene
+from tests.reference import box, equirect_lookup, merge, stratified_hemisphere
 
 # --------------------------------------------------------------------------- closed forms
 
@@ -206,7 +217,6 @@ def rays_hit_boxes(origin, dirs, boxes):
 def boxes_reference_ao(boxes, point, normal, strata=256):
     """AO of a scene of closed axis-aligned boxes by stratified ray casting with the slab test."""
     n = np.asarray(normal, float) / np.linalg.norm(normal)
-    from tests.reference import stratified_hemisphere
     dirs, weight = stratified_hemisphere(n, strata)
     visible = ~rays_hit_boxes(point, dirs, boxes)
     return float(weight * (dirs[visible] @ n).sum() / math.pi)
@@ -215,7 +225,6 @@ def boxes_reference_ao(boxes, point, normal, strata=256):
 def boxes_reference_irradiance(boxes, point, normal, image, strata=256):
     """Irradiance / pi per channel of an equirectangular map seen past closed axis-aligned boxes
     (slab-test ray casting and bilinear map look-ups, tests/reference.equirect_lookup)."""
-    from tests.reference import equirect_lookup, stratified_hemisphere
     n = np.asarray(normal, float) / np.linalg.norm(normal)
     dirs, weight = stratified_hemisphere(n, strata)
     visible = ~rays_hit_boxes(point, dirs, boxes)
@@ -225,7 +234,6 @@ def boxes_reference_irradiance(boxes, point, normal, image, strata=256):
 
 def boxes_mesh(boxes):
     """One triangle soup of closed, outward-wound boxes."""
-    from tests.reference import box, merge
     return merge(*[box(lo, hi) for lo, hi in boxes])
 
 
@@ -294,7 +302,8 @@ def snap_vertex(target, component, frame, centre, scale, point, vertex, rng, tri
         if value == target:
             return x
         step = 1e-7 * scale
-        slope = (octahedral(core_frame_coordinates(frame, centre, scale, point, x + step * axis))[component] - value) / step
+        ahead = octahedral(core_frame_coordinates(frame, centre, scale, point, x + step * axis))[component]
+        slope = (ahead - value) / step
         if slope == 0:
             break
         moved = x - (value - target) / slope * axis

@@ -7,7 +7,6 @@ Geometry is aimed at the candidates with the core's frame formulas (tests/hard_r
 expected values come from stratified ray casting (256^2 rays, error ~3e-4; tolerance 3e-3 at
 K = 128) or Lambert's formula.
 """
-import math
 
 import numpy as np
 import pytest

@@ -56,8 +56,8 @@ def test_grid_points_among_axis_aligned_boxes(seed):
     points = grid_points(boxes, [0.5, 1.0, 2.0, 3.0], rng, 48)
     normals = AXES[rng.integers(0, 6, len(points))]
     normals[::6] = hr.random_unit(rng, len(normals[::6]))
-    res = hr.integrate_checked(Scene(vertices, faces), points, normals, outputs=("ao", "bent_normal", "vector_irradiance"),
-                               resolution=K)
+    res = hr.integrate_checked(Scene(vertices, faces), points, normals,
+                               outputs=("ao", "bent_normal", "vector_irradiance"), resolution=K)
     expected = [hr.boxes_reference_ao(boxes, p, n, STRATA) for p, n in zip(points, normals)]
     hr.assert_close(points, normals, res["raw_ao"], expected, RAY_TOLERANCE)
 

@@ -48,7 +48,8 @@ def test_flipped_faces_give_the_same_result(fraction, environment):
     env = ref.disc_environment(32, 64, [0.2, 0.3, 1.0], 0.4, [8.0, 6.0, 4.0], [0.4, 0.5, 0.6]) if environment else None
     outputs = ("ao", "irradiance", "vector_irradiance")
     want = hr.integrate_checked(Scene(vertices, faces), points, normals, outputs=outputs, resolution=K, environment=env)
-    got = hr.integrate_checked(Scene(vertices, flipped), points, normals, outputs=outputs, resolution=K, environment=env)
+    got = hr.integrate_checked(Scene(vertices, flipped), points, normals, outputs=outputs, resolution=K,
+                               environment=env)
     assert Scene(vertices, flipped).info["miswound_edges"] > 0 or fraction == 1.0
     hr.assert_close(points, normals, got["ao"], want["ao"], SAME)
     np.testing.assert_allclose(got["vector_irradiance"], want["vector_irradiance"], rtol=0, atol=SAME)

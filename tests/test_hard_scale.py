@@ -119,7 +119,8 @@ def test_millimetre_part_on_a_kilometre_ground():
         vertices, faces = ref.merge(ref.box(part_lo + offset, part_hi + offset), ground)
         res = hr.integrate_checked(Scene(vertices, faces), local_points + offset, normals, resolution=K)
         results[label] = res["raw_ao"]
-        boxes = [(part_lo + offset, part_hi + offset), (offset + [-ground_half, -ground_half, -1], offset + [ground_half, ground_half, 0])]
+        boxes = [(part_lo + offset, part_hi + offset),
+                 (offset + [-ground_half, -ground_half, -1], offset + [ground_half, ground_half, 0])]
         expected = [hr.boxes_reference_ao(boxes, p + offset, n, 128) for p, n in zip(local_points, normals)]
         hr.assert_close(local_points + offset, normals, results[label], expected, RAY_TOLERANCE)
     hr.assert_close(local_points, normals, results["far"], results["origin"], 1e-8)

@@ -15,7 +15,8 @@ from _common import report
 
 from addon.core import Scene
 
-scene = Scene(np.array([[-1, -1, -50], [1, -1, -50], [1, 1, -50], [-1, 1, -50]], float), np.array([[0, 1, 2], [0, 2, 3]]))
+quad = np.array([[-1, -1, -50], [1, -1, -50], [1, 1, -50], [-1, 1, -50]], float)
+scene = Scene(quad, np.array([[0, 1, 2], [0, 2, 3]]))
 with warnings.catch_warnings():
     warnings.simplefilter("ignore", RuntimeWarning)
     res = scene.integrate([[0, 0, 0]], [[0, 0, 1]], outputs=("irradiance",), environment=(1e308, 1.0, 1.0))

@@ -32,5 +32,6 @@ rows = []
 with warnings.catch_warnings():
     warnings.simplefilter("ignore", RuntimeWarning)
     for scale in (1e-100, 1e-160, 1e100, 1e160):
-        rows.append((f"AO with the normal scaled by {scale:g}", expected, float(scene.integrate(point, normal * scale)["ao"][0])))
+        got = float(scene.integrate(point, normal * scale)["ao"][0])
+        rows.append((f"AO with the normal scaled by {scale:g}", expected, got))
 report(rows, 1e-12)

@@ -5,8 +5,8 @@ normal +z. A degenerate triangle at (+-8, +-8, +-8) fixes the normalisation (cen
 Expected: AO is continuous in the geometry. Moving the three vertices by 1e-10 (down, along the
 frame's -y) and 1e-13 (left, -x) changes AO by < 1e-9; the core gives 0.99319 there
 (Lambert's exact value is 0.98456; K = 16 is coarse, and the strip that touches the tip switches
-from its exact open-strip integral to the midpoint rule). Got at the exact position: 0.87374, i.e. the whole isoline 10 (its strip
-weighs 0.1195) is lost.
+from its exact open-strip integral to the midpoint rule). Got at the exact position: 0.87374,
+i.e. the whole isoline 10 (its strip weighs 0.1195) is lost.
 
 Diagnosis: edge B -> X is bucketed on isoline 10 with v interpolated from B's end:
 v0 + (u_10 - u0) * slope = +1.4e-17 instead of X's exact 0, so its loop parameter is s = v (just
