@@ -101,12 +101,8 @@ def test_vertices_exactly_on_the_anchor_line(seed, resolution):
     check_snapped(seed, resolution, "v", (-1e-13, -1e-10))
 
 
-ISOLINE_START_BUG = ("core bug: a contour piece ending exactly at (u_i, 0) is bucketed with an interpolated v "
-                     "(+1e-17) above the isoline start while the v = 0 table counts it below: W is off along the "
-                     "whole isoline")
 
 
-@pytest.mark.xfail(strict=True, reason=ISOLINE_START_BUG)
 def test_vertices_exactly_on_isoline_and_anchor_line():
     """Occluder vertices moved onto the points (u_i, 0) where isolines start (random settings 1, 2
     and 5, K = 16). Result = its limit (1e-13 left, 1e-10 below) for every setting. (Snapping in
@@ -124,10 +120,10 @@ def test_vertices_exactly_on_isoline_and_anchor_line():
     assert not failures, "\n".join(failures)
 
 
-@pytest.mark.xfail(strict=True, reason=ISOLINE_START_BUG)
 def test_triangle_tip_exactly_at_an_isoline_start():
     """The minimal case: one triangle whose tip projects exactly onto (u_10, 0) for K = 16 (see
-    the reproduction script for how it was found), normal +z at the origin. Result = its limit."""
+    tests/hard_cases_repro/vertex_on_isoline_and_anchor_line.py for how it was found), normal +z at
+    the origin. Result = its limit."""
     vertices = np.array([[0.8553824567755745, 0.9478221398069577, 1.5160323928724206],
                          [0.5237408049251229, 0.34105801450249557, 1.3750000000000002],
                          [1.2993783892552373, 0.2494810644847929, 1.375], [-8, -8, -8], [8, 8, 8]])

@@ -26,9 +26,6 @@ K = 256
 EXACT_TOLERANCE = 2e-3
 RAY_TOLERANCE = 4e-3
 RAY_STRATA = 128
-ANCHOR_BUG = ("core bug: a point exactly in the plane of a face makes every anchor ray ambiguous; the last "
-              "candidate's count ignores faces through the point, so W is off by one wherever that ray leaves "
-              "through the back of such a face")
 
 
 def open_room():
@@ -83,7 +80,6 @@ def front_offset(points, vertices, faces, distance=1e-9):
 # --------------------------------------------------------------------------- raw points
 
 
-@pytest.mark.xfail(strict=True, reason=ANCHOR_BUG)
 def test_points_on_an_open_plane_with_tilted_normals():
     """Points exactly on a single-sided floor (20 x 20, in its plane), normals tilted 0..85 degrees
     in 12 azimuths: AO = (1 + cos t) / 2 (the floor hides the part of the hemisphere below it).
@@ -97,8 +93,6 @@ def test_points_on_an_open_plane_with_tilted_normals():
     hr.assert_close(points, normals, res["raw_ao"], (1 + np.cos(tilt)) / 2, 2e-3)
 
 
-@pytest.mark.xfail(strict=True, reason=ANCHOR_BUG + " (world frame: the anchor direction is fixed, so it "
-                   "fails even for the face's own normal)")
 def test_points_on_an_open_plane_textured_environment():
     """Points exactly on single-sided walls facing +-x, +-y, +-z with the face normal as shading
     normal, in a constant textured environment: irradiance = the colour (nothing is in front).
@@ -118,7 +112,6 @@ def test_points_on_an_open_plane_textured_environment():
             np.testing.assert_allclose(res["irradiance"][0], colour, rtol=2e-3, err_msg=f"normal {normal}")
 
 
-@pytest.mark.xfail(strict=True, reason=ANCHOR_BUG)
 @pytest.mark.parametrize("normals", ["flat", "smooth"])
 def test_room_vertices_exactly_on_corners_and_edges(normals):
     """A vertex bake's raw points in an open-top room: every triangle corner (inside corners where
@@ -135,7 +128,6 @@ def test_room_vertices_exactly_on_corners_and_edges(normals):
     hr.assert_close(points, normal, res["raw_ao"], expected, EXACT_TOLERANCE)
 
 
-@pytest.mark.xfail(strict=True, reason=ANCHOR_BUG)
 def test_closed_room_corners_see_nothing():
     """The eight inside corners of a closed room (inward box), with normals toward the room centre
     and along the corner's diagonal: AO exactly 0, as for every point inside.

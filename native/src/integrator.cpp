@@ -126,7 +126,12 @@ void Integrator::bucket_piece(const OctantPiece& piece, int depth_change, Scratc
             const double vmin = min_of(piece.v0, piece.v1), vmax = max_of(piece.v0, piece.v1);
             const double slope = (piece.v1 - piece.v0) / du;
             for (int i = i_begin; i < i_end; ++i) {
-                const double v = min_of(vmax, max_of(vmin, piece.v0 + (isolines_.u[i] - piece.u0) * slope));
+                // At an end point the end's own v, exactly: the start-depth table counts a piece
+                // that leaves v = 0 from (u_i, 0) below the isoline's start, and so must the bucket.
+                const double u = isolines_.u[i];
+                const double v = u == piece.u0   ? piece.v0
+                                 : u == piece.u1 ? piece.v1
+                                                 : min_of(vmax, max_of(vmin, piece.v0 + (u - piece.u0) * slope));
                 const double w = isolines_.lines[i].w;
                 // Loop parameter: +z diamond v in (0, w] -> s = v; -z diamond -> s = 2w - v;
                 // +z diamond v in [-w, 0] -> s = 4w + v. Crossings at v = 0 count as below the

@@ -127,8 +127,19 @@ bool RayBvh::faces_near(Vec3 p, double tolerance, std::vector<uint32_t>& out) co
             stack[top++] = node.index;
             continue;
         }
-        for (uint32_t i = node.index; i < node.index + node.count; ++i)
-            if (std::fabs(plane_value(mesh_.planes[leaf_faces_[i]], p)) <= tolerance) out.push_back(leaf_faces_[i]);
+        for (uint32_t i = node.index; i < node.index + node.count; ++i) {
+            // In the face's plane and inside its own bounds: a face seen edge-on from far away (its
+            // plane alone through p) has no area to gain or lose, so it does not count.
+            const uint32_t f = leaf_faces_[i];
+            if (std::fabs(plane_value(mesh_.planes[f], p)) > tolerance) continue;
+            bool inside = true;
+            for (int k = 0; k < 3; ++k) {
+                const double a = mesh_.positions[mesh_.faces[f][0]][k], b = mesh_.positions[mesh_.faces[f][1]][k];
+                const double c = mesh_.positions[mesh_.faces[f][2]][k];
+                inside &= p[k] >= min_of(a, min_of(b, c)) - tolerance && p[k] <= max_of(a, max_of(b, c)) + tolerance;
+            }
+            if (inside) out.push_back(f);
+        }
     }
     return out.size() > before;
 }
