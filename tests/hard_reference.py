@@ -332,6 +332,9 @@ def _open_strip_integral(i, resolution, nodes, weights):
     du = 2.0 / resolution
     a, b = -1.0 + i * du, -1.0 + (i + 1) * du
     pieces = [(a, 0.0), (0.0, b)] if a < 0.0 < b else [(a, b)]
+    # Sub-intervals of width <= 1/16, so the rule is exact to rounding for wide strips too.
+    pieces = [(lo + (hi - lo) * k / n, lo + (hi - lo) * (k + 1) / n)
+              for lo, hi in pieces for n in [max(1, math.ceil((hi - lo) * 16))] for k in range(n)]
     total = 0.0
     for lo, hi in pieces:
         for x, wk in zip(nodes, weights):
@@ -345,9 +348,10 @@ def isoline_reference_ao(vertices, faces, point, normal, resolution, frame=None)
     the frame) the directions that hit a triangle form one interval per triangle, found from three
     linear inequalities in v (inside the triangle's cone), their union is subtracted, and the
     visible stretches are integrated with 16-point Gauss-Legendre ((1/pi) z / r^4 dv du, smooth).
-    As the core does, a strip whose isoline meets no triangle at all counts with its exact
-    integral over u, any other by the midpoint rule. Agrees with the core to ~1e-12 unless the
-    core's W bookkeeping fails on some isoline.
+    As the core does, each strip counts with its exact integral over u times the visible share of
+    its centre isoline (the midpoint rule, rescaled by strip / (du x line)): an open strip is exact,
+    a closed one zero. Agrees with the core to ~1e-12 unless the core's W bookkeeping fails on some
+    isoline.
 
     Note: a triangle that only touches an isoline (an interval of zero length) makes the core use
     the midpoint rule there while this reference sees an open strip; for such exact degeneracies
@@ -392,7 +396,8 @@ def isoline_reference_ao(vertices, faces, point, normal, resolution, frame=None)
                 z = w - tt
                 r2 = u * u + tt * tt + z * z
                 line_total += 0.5 * (t1 - t0) * float(weights @ (z / r2 ** 2))
-        total += du * line_total if hit else _open_strip_integral(i, resolution, nodes, weights)
+        strip = _open_strip_integral(i, resolution, nodes, weights)
+        total += strip * line_total / _isoline_integral(u, nodes, weights) if hit else strip
     return total / math.pi
 
 

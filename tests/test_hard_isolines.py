@@ -181,12 +181,9 @@ def test_box_corner_on_the_normal_line_odd_resolution(resolution):
         assert core_ao(vertices, faces, point, normal, resolution) == pytest.approx(expected, abs=TOLERANCE)
 
 
-SMALL_K_BUG = ("core bug: the open-strip integrals (isolines.cpp, 8-point Gauss-Legendre per strip half) are "
-               "not exact for wide strips: open-sky AO - 1 = 3.6e-7, 7.6e-9, 6.1e-10, 3.8e-11, -1.4e-12 for K = 2..6")
 
 
-@pytest.mark.parametrize("resolution", [pytest.param(k, marks=pytest.mark.xfail(strict=True, reason=SMALL_K_BUG))
-                                        for k in (2, 3, 4, 5, 6)] + [7, 8, 16])
+@pytest.mark.parametrize("resolution", [2, 3, 4, 5, 6, 7, 8, 16])
 def test_open_sky_is_exact_at_small_resolutions(resolution):
     """Open sky at any K: AO = 1 and solid angle 2 pi to 1e-12 (the strips are integrated exactly,
     DESIGN.md: 'open sky is exact'). Reproduction: tests/hard_cases_repro/open_sky_small_resolution.py."""

@@ -282,6 +282,7 @@ void Integrator::integrate_point(Vec3 point, Vec3 normal, Scratch& scratch, doub
 
     // 5. Sweep every isoline and integrate where W == 0 (and, in the world frame, above the horizon).
     const double du = isolines_.du;
+    const StripWeights plain_weights = {du, du, du, du};  // the world frame's loops: the midpoint rule
     Moments moments;
     double radiance_frame[kRadianceMoments] = {};
     auto integrate_octant = [&](int line, int sy, int sz, double t0, double t1) {
@@ -303,7 +304,7 @@ void Integrator::integrate_point(Vec3 point, Vec3 normal, Scratch& scratch, doub
         if (!(t1 > t0)) return;
         const LinePrimitives at0 = t0 == 0.0 ? prim_at_zero_[line] : line_primitives(iso, t0);
         const LinePrimitives at1 = t1 == iso.w ? prim_at_end_[line] : line_primitives(iso, t1);
-        add_octant_moments(iso, at0, at1, sy, sz, du, moments);
+        add_octant_moments(iso, at0, at1, sy, sz, tangent ? isolines_.upper_weights[line] : plain_weights, moments);
         if (environment_)
             environment_->add_octant_radiance(line, octant_index(sy, sz), t0, at0, t1, at1, du, radiance_frame);
     };

@@ -20,8 +20,9 @@ Moments upper_isoline_moments(double u) {
     const Isoline line = make_isoline(u);
     const LinePrimitives at0 = line_primitives(line, 0.0), atw = line_primitives(line, line.w);
     Moments m;
-    add_octant_moments(line, at0, atw, +1, +1, 1.0, m);
-    add_octant_moments(line, at0, atw, -1, +1, 1.0, m);
+    const StripWeights unit = {1.0, 1.0, 1.0, 1.0};
+    add_octant_moments(line, at0, atw, +1, +1, unit, m);
+    add_octant_moments(line, at0, atw, -1, +1, unit, m);
     return m;
 }
 
@@ -33,17 +34,24 @@ constexpr double kGaussWeights[8] = {0.1012285362903763, 0.2223810344533745, 0.3
                                      0.3626837833783620, 0.3626837833783620, 0.3137066458778873,
                                      0.2223810344533745, 0.1012285362903763};
 
-// Integral of upper_isoline_moments over u in [a, b], where it is smooth (|u| has no kink inside).
+// Integral of upper_isoline_moments over u in [a, b], where it is smooth (|u| has no kink inside):
+// 8-point Gauss-Legendre on sub-intervals of width at most 1/32, which is exact to rounding (the
+// integrand is analytic there; one rule over a wide strip of a small K is not).
 Moments integrate_strip_piece(double a, double b) {
     Moments total;
-    const double half = 0.5 * (b - a), mid = 0.5 * (a + b);
-    for (int k = 0; k < 8; ++k) {
-        const Moments m = upper_isoline_moments(mid + half * kGaussNodes[k]);
-        const double wgt = half * kGaussWeights[k];
-        total.solid_angle += wgt * m.solid_angle;
-        total.x += wgt * m.x;
-        total.y += wgt * m.y;
-        total.z += wgt * m.z;
+    const int pieces = std::max(1, int(std::ceil((b - a) * 32.0)));
+    const double width = (b - a) / pieces;
+    for (int piece = 0; piece < pieces; ++piece) {
+        const double lo = a + piece * width;
+        const double half = 0.5 * width, mid = lo + half;
+        for (int k = 0; k < 8; ++k) {
+            const Moments m = upper_isoline_moments(mid + half * kGaussNodes[k]);
+            const double wgt = half * kGaussWeights[k];
+            total.solid_angle += wgt * m.solid_angle;
+            total.x += wgt * m.x;
+            total.y += wgt * m.y;
+            total.z += wgt * m.z;
+        }
     }
     return total;
 }
@@ -54,6 +62,7 @@ IsolineTable::IsolineTable(int resolution) : K(resolution), du(2.0 / resolution)
     lines.resize(size_t(K));
     u.resize(size_t(K));
     upper_strip.resize(size_t(K));
+    upper_weights.resize(size_t(K));
     for (int i = 0; i < K; ++i) {
         u[i] = -1.0 + (i + 0.5) * du;
         lines[i] = make_isoline(u[i]);
@@ -69,6 +78,14 @@ IsolineTable::IsolineTable(int resolution) : K(resolution), du(2.0 / resolution)
             m.z += right.z;
         }
         upper_strip[i] = m;
+        // Ratios of the strip to its centre line; x and y fall back to the solid angle's where the
+        // line's own integral vanishes (y by symmetry, x on an isoline at u = 0).
+        const Moments line = upper_isoline_moments(u[i]);
+        StripWeights& weight = upper_weights[i];
+        weight.solid_angle = m.solid_angle / line.solid_angle;
+        weight.z = m.z / line.z;
+        weight.x = std::fabs(line.x) > 1e-12 * line.solid_angle ? m.x / line.x : weight.solid_angle;
+        weight.y = weight.solid_angle;
     }
 }
 

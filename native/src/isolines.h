@@ -41,24 +41,35 @@ struct Moments {
     double solid_angle = 0, x = 0, y = 0, z = 0;
 };
 
-/// Adds the integrals of (1, omega) d omega over t in [t0, t1] of an isoline's octant; sy and sz
-/// are the signs of the octant's v and z (the sign of u is the isoline's own).
+/// Per-component weights of a line integral in the sum over strips (Eq. 5's du, refined below).
+struct StripWeights {
+    double solid_angle, x, y, z;
+};
+
+/// Adds the integrals of (1, omega) d omega over t in [t0, t1] of an isoline's octant, each times
+/// its weight; sy and sz are the signs of the octant's v and z (the sign of u is the isoline's own).
 inline void add_octant_moments(const Isoline& line, const LinePrimitives& at0, const LinePrimitives& at1,
-                               int sy, int sz, double weight, Moments& m) {
+                               int sy, int sz, const StripWeights& weight, Moments& m) {
     const double dP = at1.P - at0.P, dA = at1.A - at0.A, dB = at1.B - at0.B;
-    m.solid_angle += weight * dP;
-    m.x += weight * line.u * dA;
-    m.y += weight * sy * dB;
-    m.z += weight * sz * (line.w * dA - dB);
+    m.solid_angle += weight.solid_angle * dP;
+    m.x += weight.x * line.u * dA;
+    m.y += weight.y * sy * dB;
+    m.z += weight.z * sz * (line.w * dA - dB);
 }
 
 /// The isolines for resolution K, with the exact integrals of whole strips of the upper diamond.
+///
+/// Upper-diamond weights: a strip's visible part is integrated as (exact strip integral) x (visible
+/// share of its centre isoline), component by component. That is the midpoint rule in u scaled by
+/// strip / (du x line), a factor 1 + O(du^2): exact for an open strip, zero for a closed one, and
+/// continuous in between (a speck on an isoline changes the result by a speck).
 struct IsolineTable {
     int K = 0;
     double du = 0;                        ///< strip width 2/K
     std::vector<Isoline> lines;
     std::vector<double> u;                ///< u of each isoline (the values every crossing test uses)
     std::vector<Moments> upper_strip;     ///< exact integral over strip i of the +z diamond (frame coordinates)
+    std::vector<StripWeights> upper_weights;  ///< weights of the upper diamond's isoline integrals
 
     explicit IsolineTable(int resolution);
 
