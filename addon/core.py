@@ -168,6 +168,8 @@ def _ptr(array: np.ndarray, ctype):
 # --------------------------------------------------------------------------- validation
 
 def _float_array(value, name: str, columns: int) -> np.ndarray:
+    if np.iscomplexobj(value):
+        raise ValueError(f"{name} must be real numbers, got complex values")
     try:
         array = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError) as error:
@@ -188,6 +190,8 @@ def _index_array(value, name: str, vertex_count: int) -> np.ndarray:
         if not (np.issubdtype(array.dtype, np.floating) and np.all(np.isfinite(array))
                 and np.all(array == np.round(array))):
             raise ValueError(f"{name} must hold integer vertex indices, got dtype {array.dtype}")
+    if array.size and array.dtype.kind == "u" and int(array.max()) >= vertex_count:
+        raise ValueError(f"{name} holds index {int(array.max())}, outside [0, {vertex_count}) of the vertices")
     array = np.ascontiguousarray(array, dtype=np.int64)
     if array.size:
         low, high = int(array.min()), int(array.max())
@@ -348,9 +352,15 @@ class Scene:
         normals = _float_array(normals, "normals", 3)
         if normals.shape[0] != points.shape[0]:
             raise ValueError(f"normals has {normals.shape[0]} rows but points has {points.shape[0]}")
-        lengths = np.linalg.norm(normals, axis=1)
-        if np.any(lengths == 0):
-            raise ValueError(f"normals contains a zero vector (row {int(np.argmax(lengths == 0))})")
+        # Any finite non-zero length normalises, 1e-300 and 1e300 alike.
+        largest = np.abs(normals).max(axis=1) if len(normals) else np.zeros(0)
+        if np.any(largest == 0):
+            raise ValueError(f"normals contains a zero vector (row {int(np.argmax(largest == 0))})")
+        # Rescale only where the squares would under- or overflow, so ordinary normals keep the
+        # plain n / |n| (whose rounding the core's frames are built from).
+        extreme = (largest < 1e-150) | (largest > 1e150)
+        scaled = np.where(extreme[:, None], normals / np.where(extreme, largest, 1.0)[:, None], normals)
+        unit_normals = scaled / np.linalg.norm(scaled, axis=1, keepdims=True)
         wanted = _normalise_outputs(outputs)
         K = _resolution(resolution)
         thread_count = _threads(threads)
@@ -363,13 +373,12 @@ class Scene:
         # Plan: the textured (world-frame) path only when a radiance output needs the map.
         textured = kind == "map" and bool(RADIANCE_OUTPUTS.intersection(wanted))
         count = points.shape[0]
-        unit_normals = normals / lengths[:, None]
 
         geometry = np.zeros((count, 4), np.float64)
         radiance = np.zeros((count, _RADIANCE_MOMENTS), np.float64) if textured else None
         stats = np.zeros((count, _POINT_STATS_FIELDS), np.int32) if return_stats else None
         started = time.perf_counter()
-        self._run(points, normals, K, env if textured else None, thread_count, contour_search == "brute_force",
+        self._run(points, unit_normals, K, env if textured else None, thread_count, contour_search == "brute_force",
                   geometry, radiance, stats, progress)
         elapsed = time.perf_counter() - started
 
@@ -446,11 +455,15 @@ class Scene:
         if radiance is not None:
             moment0 = radiance[:, 0::4]                                   # (Q, 3)
             moment1 = np.stack([radiance[:, 4 * c + 1:4 * c + 4] for c in range(3)], axis=1)  # (Q, 3, 3)
+            irradiance = np.einsum("qcj,qj->qc", moment1, n) / math.pi
         else:
             moment0 = solid_angle[:, None] * colour[None, :]
             moment1 = colour[None, :, None] * first_moment[:, None, :]
+            # colour x (n . first moment / pi): the cosine-weighted fraction first, so a huge colour
+            # cannot overflow on the way.
+            irradiance = colour[None, :] * (np.einsum("qj,qj->q", n, first_moment) / math.pi)[:, None]
         if "irradiance" in wanted:
-            result["irradiance"] = np.maximum(np.einsum("qcj,qj->qc", moment1, n) / math.pi, 0.0)
+            result["irradiance"] = np.maximum(irradiance, 0.0)
         if "vector_irradiance" in wanted:
             result["vector_irradiance"] = moment1
         if "sh1" in wanted:

@@ -53,8 +53,6 @@ def test_some_candidates_blocked_falls_through_to_the_next(blocked):
     assert res["raw_ao"][0] == pytest.approx(ref.reference_ao(vertices, faces, POINT, NORMAL, 256), abs=RAY_TOLERANCE)
 
 
-@pytest.mark.xfail(strict=True, reason="core bug: when every anchor candidate fails the clearance test no ray is "
-                   "cast and W is assumed 0 at the anchor")
 def test_all_candidates_blocked():
     """Slivers at all eight candidates under a roof: W must still be anchored (AO = ray casting,
     0.083). Got 0.917. Reproduction: tests/hard_cases_repro/anchor_candidates_blocked.py."""
@@ -64,8 +62,6 @@ def test_all_candidates_blocked():
     assert res["raw_ao"][0] == pytest.approx(ref.reference_ao(vertices, faces, POINT, NORMAL, 256), abs=RAY_TOLERANCE)
 
 
-@pytest.mark.xfail(strict=True, reason="core bug: when every anchoring ray is ambiguous the last count is used, and "
-                   "a ray through an interior edge counts neither face")
 def test_all_anchor_rays_through_an_interior_edge():
     """A roof whose diagonal (an interior edge, no contour) lies in the anchor plane, so every
     candidate ray passes through it: AO = ray casting (0.153). Got 0.847.
@@ -76,8 +72,6 @@ def test_all_anchor_rays_through_an_interior_edge():
     assert res["raw_ao"][0] == pytest.approx(ref.reference_ao(vertices, faces, POINT, NORMAL, 256), abs=RAY_TOLERANCE)
 
 
-@pytest.mark.xfail(strict=True, reason="core bug: world-frame anchoring, every ray through an interior edge of the "
-                   "roof: the ambiguous count misses the roof")
 def test_textured_all_anchor_rays_through_an_interior_edge():
     """The same trap in the world frame (textured environment): a roof above the point whose
     diagonal lies in the plane of the world frame's anchor line through the point. Constant map

@@ -68,14 +68,9 @@ def test_zero_normals_anywhere(scene):
             scene.integrate(points, bad, resolution=16)
 
 
-NORMAL_SCALE_BUG = ("core bug: normals are normalised with sqrt(x^2 + y^2 + z^2) without rescaling (core.py and "
-                    "integrator.cpp): |n| < 1e-154 underflows into denormals (the direction is off by 1e-4), "
-                    "|n| > 1e154 overflows (unit normal 0, AO 0)")
 
 
-@pytest.mark.parametrize("scale", [pytest.param(1e-160, marks=pytest.mark.xfail(strict=True, reason=NORMAL_SCALE_BUG)),
-                                   1e-100, 1e-10, 1e10, 1e100,
-                                   pytest.param(1e160, marks=pytest.mark.xfail(strict=True, reason=NORMAL_SCALE_BUG))])
+@pytest.mark.parametrize("scale", [1e-300, 1e-160, 1e-100, 1e-10, 1e10, 1e100, 1e160, 1e300])
 def test_normal_length_does_not_matter(scene, scale):
     """'Normals need not be unit length': any finite non-zero length gives the unit normal's
     results within 1e-12 (AO, bent normal, irradiance). Reproduction:
@@ -89,8 +84,6 @@ def test_normal_length_does_not_matter(scene, scale):
         np.testing.assert_allclose(got[name], want[name], rtol=0, atol=1e-12, err_msg=name)
 
 
-@pytest.mark.xfail(strict=True, reason="core bug (binding): a finite but huge uniform colour overflows in colour * "
-                   "first moment before the division by pi: irradiance is inf")
 def test_huge_uniform_colour_stays_finite(scene):
     """A uniform colour of 1e308 (finite, accepted by the validation): irradiance = colour * AO,
     finite (E / pi <= colour). Reproduction: tests/hard_cases_repro/huge_uniform_colour.py."""

@@ -71,6 +71,8 @@ struct Integrator::Scratch {
     std::vector<int32_t> start_depth;
     std::vector<int32_t> fill;
     std::vector<uint32_t> near_faces;
+    std::vector<std::pair<OctantPiece, int>> upper_pieces;  // +z pieces with their depth change
+    std::vector<double> gap_candidates;
 };
 
 Integrator::Integrator(const Scene& scene, const IntegratorSettings& settings, ThreadPool& pool,
@@ -115,6 +117,7 @@ void Integrator::integrate(ThreadPool& pool, int64_t count, const double* points
 }
 
 void Integrator::bucket_piece(const OctantPiece& piece, int depth_change, Scratch& scratch) const {
+    if (piece.diamond > 0) scratch.upper_pieces.push_back({piece, depth_change});
     const double du = piece.u1 - piece.u0;
     if (du != 0.0) {
         // Isolines with umin <= u_i < umax: a half-open rule, so a vertex that lands exactly on an
@@ -155,10 +158,82 @@ void Integrator::bucket_piece(const OctantPiece& piece, int depth_change, Scratc
     }
 }
 
+bool Integrator::find_anchor(Vec3 p, const Frame& frame, Scratch& scratch, PointStats& stats, double& anchor_u,
+                             int& anchor_depth) const {
+    const std::vector<LineCrossing>& crossings = scratch.crossings;
+    auto clear_of_crossings = [&](double u) {
+        auto next = std::lower_bound(crossings.begin(), crossings.end(), u,
+                                     [](const LineCrossing& c, double x) { return c.u < x; });
+        return (next == crossings.end() || next->u - u > kAnchorClearance) &&
+               (next == crossings.begin() || u - (next - 1)->u > kAnchorClearance);
+    };
+    // Candidates for u_a: the fixed generic values, then the middles of the widest gaps between
+    // crossings of v = 0 (so some u_a is always clear, however dense the crossings).
+    scratch.gap_candidates.assign(std::begin(kAnchorCandidates), std::end(kAnchorCandidates));
+    {
+        std::vector<std::pair<double, double>> gaps;  // (width, middle)
+        double previous = -0.95;
+        for (const LineCrossing& c : crossings) {
+            const double u = min_of(0.95, max_of(-0.95, c.u));
+            if (u > previous) gaps.push_back({u - previous, 0.5 * (u + previous)});
+            previous = max_of(previous, u);
+        }
+        if (0.95 > previous) gaps.push_back({0.95 - previous, 0.5 * (0.95 + previous)});
+        std::sort(gaps.begin(), gaps.end(), [](const auto& a, const auto& b) { return a.first > b.first; });
+        for (size_t g = 0; g < gaps.size() && g < 4; ++g) scratch.gap_candidates.push_back(gaps[g].second);
+    }
+    // Heights for the anchoring ray above or below v = 0 (as fractions of the isoline's half
+    // length), used when the ray along v = 0 itself grazes an edge: the path then runs from
+    // (u_a, v_a) straight to (u_a, 0+), and the contour pieces it crosses are counted on the way.
+    constexpr double kHeights[] = {0.0, 0.0317, -0.0421, 0.0577, -0.0719, 0.1123, -0.1391};
+    bool have_fallback = false;
+    for (double u : scratch.gap_candidates) {
+        if (!clear_of_crossings(u)) continue;
+        const double w = 1.0 - std::fabs(u);
+        for (double height : kHeights) {
+            const double v = height * w;
+            int on_the_way = 0;  // change of W from (u, v) to (u, 0+)
+            bool clear = true;
+            if (v != 0.0) {
+                for (const auto& [piece, change] : scratch.upper_pieces) {
+                    const double umin = min_of(piece.u0, piece.u1), umax = max_of(piece.u0, piece.u1);
+                    if (!(umin <= u && u < umax)) continue;
+                    const double crossing = piece.v0 + (u - piece.u0) * (piece.v1 - piece.v0) / (piece.u1 - piece.u0);
+                    if (std::fabs(crossing - v) <= kAnchorClearance || std::fabs(crossing) <= kAnchorClearance) {
+                        clear = false;
+                        break;
+                    }
+                    const int up = piece.u1 > piece.u0 ? change : -change;  // moving towards +v
+                    if (v > 0.0 && crossing > 0.0 && crossing < v) on_the_way -= up;  // walking down
+                    if (v < 0.0 && crossing < 0.0 && crossing > v) on_the_way += up;  // walking up
+                }
+            }
+            if (!clear) continue;
+            ++stats.anchor_attempts;
+            const Vec3 direction = frame.to_world({u, v, 1.0 - std::fabs(u) - std::fabs(v)});
+            const RayCount count = scene_.ray_bvh().count_crossings(p, direction);
+            if (!count.ambiguous) {
+                anchor_u = u;
+                anchor_depth = count.crossings + on_the_way;
+                return true;
+            }
+            if (!have_fallback) {
+                anchor_u = u;
+                anchor_depth = count.crossings + on_the_way;
+                have_fallback = true;
+            }
+            if (stats.anchor_attempts >= 64) return false;
+        }
+    }
+    return false;
+}
+
 void Integrator::integrate_point(Vec3 point, Vec3 normal, Scratch& scratch, double geometry[4], double* radiance,
                                  PointStats& stats) const {
     const Mesh& mesh = scene_.mesh();
-    const Vec3 n = normalize(normal);
+    // Rescaled first only where the squares would under- or overflow (as the binding does).
+    const double largest = max_abs_component(normal);
+    const Vec3 n = normalize(largest < 1e-150 || largest > 1e150 ? normal / largest : normal);
     // A point in the plane of a face (a raw vertex-bake point, a point on a floor) sees that face
     // edge-on, and whether the face then hides the back half of the sphere depends on which side
     // of it the point is taken to be. Take it on the side its normal points to, and in front of
@@ -199,6 +274,7 @@ void Integrator::integrate_point(Vec3 point, Vec3 normal, Scratch& scratch, doub
     // 2. Project them, octant by octant, and bucket their crossings with the isolines.
     scratch.entries.clear();
     scratch.crossings.clear();
+    scratch.upper_pieces.clear();
     for (const ContourEdge& contour : scratch.contours) {
         Vec3 a = frame.to_local(contour.a - p);
         Vec3 b = frame.to_local(contour.b - p);
@@ -232,30 +308,13 @@ void Integrator::integrate_point(Vec3 point, Vec3 normal, Scratch& scratch, doub
     }
     stats.crossings = int32_t(scratch.entries.size());
 
-    // 3. Anchor: W along one generic direction on v = 0, by a watertight ray.
+    // 3. Anchor: W at (u_a, 0+) on the line v = 0, from one watertight ray.
     std::sort(scratch.crossings.begin(), scratch.crossings.end(), [](const LineCrossing& x, const LineCrossing& y) {
         return x.u != y.u ? x.u < y.u : x.side < y.side;
     });
-    double anchor_u = kAnchorCandidates[0];
+    double anchor_u = 0.0;
     int anchor_depth = 0;
-    bool anchored = false;
-    for (double candidate : kAnchorCandidates) {
-        auto next = std::lower_bound(scratch.crossings.begin(), scratch.crossings.end(), candidate,
-                                     [](const LineCrossing& c, double u) { return c.u < u; });
-        const bool clear_after = next == scratch.crossings.end() || next->u - candidate > kAnchorClearance;
-        const bool clear_before = next == scratch.crossings.begin() || candidate - (next - 1)->u > kAnchorClearance;
-        if (!clear_after || !clear_before) continue;
-        ++stats.anchor_attempts;
-        const Vec3 direction = frame.to_world({candidate, 0.0, 1.0 - std::fabs(candidate)});
-        const RayCount count = scene_.ray_bvh().count_crossings(p, direction);
-        anchor_u = candidate;
-        anchor_depth = count.crossings;
-        if (!count.ambiguous) {
-            anchored = true;
-            break;
-        }
-    }
-    if (!anchored) stats.inconsistent = 1;
+    if (!find_anchor(p, frame, scratch, stats, anchor_u, anchor_depth)) stats.inconsistent = 1;
 
     // W at the start of each isoline (u_i, 0+): the anchor plus the crossings of v = 0 between.
     scratch.start_depth.resize(size_t(K));
