@@ -1,5 +1,25 @@
 """Silhouette Bake: noise-free AO and irradiance baking for Blender.
 
-The package imports without bpy (addon.core, the pure-numpy layers), so the core can be used and
-tested outside Blender; Blender-facing modules are imported inside register().
+The package imports without bpy (``addon.core``, the pure-numpy layers), so the core can be used
+and tested outside Blender; the Blender-facing modules (``blender/``) are imported inside
+register().  Layout:
+
+- pure (no bpy): ``core`` (the native library's binding), ``shade_points``, ``texels``,
+  ``vertex_samples`` (where to integrate and how results go back), ``environment_maps`` (world
+  images in the core's convention), ``outputs`` (names of images, attributes, EXR channels),
+  ``settings`` (BakeSettings), ``planning`` (quality presets, the plan), ``exr`` (OpenEXR files);
+- bpy: ``blender.export``, ``blender.world``, ``blender.bake`` (the engine: ``bake()``),
+  ``blender.props``, ``blender.operators``, ``blender.panel``.
 """
+
+
+def register():
+    from . import blender
+
+    blender.register()
+
+
+def unregister():
+    from . import blender
+
+    blender.unregister()

@@ -1,0 +1,35 @@
+"""The bpy layer of Silhouette Bake: properties, export, world, engine, operators and panels.
+
+Data flows one way: ``export`` / ``world`` (Blender -> numpy) -> ``bake`` (shade points, core,
+write-back) <- ``operators`` / ``panel`` (UI).  The submodules are imported by ``register()``
+(and by whoever uses them), not here, so importing this package costs nothing.
+"""
+from __future__ import annotations
+
+
+def _classes():
+    from . import operators, panel, props
+
+    # Property groups first (the operators and panels refer to them), panels last.
+    return props.classes + operators.classes + panel.classes
+
+
+def register() -> None:
+    from . import props
+
+    for cls in _classes():
+        import bpy
+
+        bpy.utils.register_class(cls)
+    props.register_properties()
+
+
+def unregister() -> None:
+    import bpy
+
+    from . import operators, props
+
+    operators.cancel_running_bakes()
+    props.unregister_properties()
+    for cls in reversed(_classes()):
+        bpy.utils.unregister_class(cls)

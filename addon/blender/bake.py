@@ -1,0 +1,642 @@
+"""The bake engine, shared by the UI operator and scripts (``blender -b ... --python``).
+
+    from silhouette_bake.blender.bake import bake          # or addon.blender.bake in the repo
+    from silhouette_bake.settings import BakeSettings
+    report = bake(bpy.context, BakeSettings(outputs=("ao", "irradiance")), targets=["Suzanne"])
+    print("\\n".join(report.lines()))
+
+A bake runs in three steps, so that the UI can run the long one on a worker thread:
+
+1. :func:`prepare` (main thread, reads Blender data): resolves the targets, plans the world and
+   reads its map (or renders it), exports the occluders, builds the shade points.
+2. :meth:`PreparedBake.compute` (any thread, no ``bpy``): integrates every shade point with the
+   core; the progress callback may cancel (:class:`Cancelled`).
+3. :meth:`PreparedBake.write` (main thread): writes images, OpenEXR files and attributes.  Nothing
+   is written before this step, and files are staged under temporary names and renamed only when
+   all of them were written.
+
+:func:`bake` runs the three in a row.  :func:`plan` computes only the cheap summary (no
+vertex is read, nothing is rendered).  Problems the user can fix raise :class:`BakeError` with a
+message that says what to do.
+"""
+from __future__ import annotations
+
+import os
+import time
+from dataclasses import dataclass, field
+
+import bpy
+import numpy as np
+
+from .. import core, exr, planning
+from ..outputs import LAYOUTS, OutputLayout
+from ..settings import BakeSettings
+from ..texels import texel_image, texel_shade_points
+from ..vertex_samples import corner_shade_points, corners_to_vertices, loop_vertices, samples_to_corners
+from . import export, world as world_module
+
+Cancelled = core.Cancelled
+
+
+class BakeError(RuntimeError):
+    """A problem the user can fix; the message says what it is and what to do."""
+
+
+# --------------------------------------------------------------------------- results
+
+@dataclass
+class BakeReport:
+    """What a finished bake did."""
+
+    plan: planning.Plan
+    images: list[str] = field(default_factory=list)          # Blender image names written
+    files: list[str] = field(default_factory=list)           # OpenEXR paths written
+    attributes: list[str] = field(default_factory=list)      # "object: attribute" written
+    shade_points: int = 0
+    seconds: dict = field(default_factory=dict)              # per step, and "total"
+    core_path: str = ""
+    warnings: list[str] = field(default_factory=list)
+
+    def lines(self) -> list[str]:
+        s = self.seconds
+        out = [f"Baked {self.shade_points:,} shade points in {s.get('total', 0.0):.2f} s "
+               f"(prepare {s.get('prepare', 0.0):.2f} s, core {s.get('compute', 0.0):.2f} s, "
+               f"write {s.get('write', 0.0):.2f} s; {self.core_path})"]
+        if self.images:
+            out.append("Images: " + ", ".join(self.images))
+        if self.files:
+            out.append("Files: " + ", ".join(self.files))
+        if self.attributes:
+            out.append("Attributes: " + ", ".join(self.attributes))
+        out.extend(f"Warning: {w}" for w in self.warnings)
+        out.append("Plan was:")
+        out.extend("  " + line for line in self.plan.lines())
+        return out
+
+
+# --------------------------------------------------------------------------- context
+
+def _resolve(context_or_scene):
+    """(scene, view_layer, evaluated depsgraph) from a Context or a Scene."""
+    if isinstance(context_or_scene, bpy.types.Scene):
+        scene = context_or_scene
+        if bpy.context.scene == scene and bpy.context.view_layer is not None:
+            return scene, bpy.context.view_layer, bpy.context.evaluated_depsgraph_get()
+        view_layer = scene.view_layers[0]
+        depsgraph = view_layer.depsgraph
+        depsgraph.update()
+        return scene, view_layer, depsgraph
+    context = context_or_scene if context_or_scene is not None else bpy.context
+    return context.scene, context.view_layer, context.evaluated_depsgraph_get()
+
+
+def _targets(view_layer, targets):
+    try:
+        return export.resolve_targets(view_layer, targets)
+    except ValueError as error:
+        raise BakeError(str(error)) from None
+
+
+# --------------------------------------------------------------------------- texture sets
+
+@dataclass
+class _TextureSet:
+    """Texels of one target object that go to one image (or set of images)."""
+
+    base: str                  # "<object>" (new images) or the existing image's name
+    image_name: str | None     # ACTIVE_NODE: the image written into
+    width: int
+    height: int
+    triangles: np.ndarray | None = None    # loop triangles baked into it (None = all)
+    samples: object = None                 # TexelSamples
+    start: int = 0                         # its shade points in the concatenated arrays
+    stop: int = 0
+
+
+def _active_image(material):
+    if material is None or material.node_tree is None:
+        return None
+    node = material.node_tree.nodes.active
+    if node is not None and node.type == "TEX_IMAGE" and node.image is not None:
+        return node.image
+    return None
+
+
+def _texture_sets(obj, mesh, settings: BakeSettings) -> list[_TextureSet]:
+    if settings.image_source == "NEW":
+        return [_TextureSet(obj.name, None, settings.width, settings.height)]
+    materials = [slot.material for slot in obj.material_slots]
+    if not materials:
+        raise BakeError(f"'{obj.name}' has no material: with 'Active Image Node' each material needs an active "
+                        "Image Texture node; add one or bake into new images")
+    per_triangle = export.triangle_materials(mesh)
+    per_triangle = np.clip(per_triangle, 0, len(materials) - 1)
+    sets: dict[str, _TextureSet] = {}
+    for slot in np.unique(per_triangle):
+        material = materials[int(slot)]
+        image = _active_image(material)
+        if image is None:
+            what = f"material '{material.name}'" if material is not None else f"material slot {int(slot) + 1} (empty)"
+            raise BakeError(f"{what} of '{obj.name}' has no active Image Texture node with an image: select one "
+                            "in the Shader Editor, or bake into new images")
+        if image.source == "TILED":
+            raise NotImplementedError(f"image '{image.name}' is a UDIM tile set; baking into UDIM tiles is not "
+                                      "implemented yet: bake into new images instead")
+        if image.size[0] == 0 or image.size[1] == 0:
+            raise BakeError(f"image '{image.name}' has no pixels (missing file?)")
+        entry = sets.setdefault(image.name, _TextureSet(image.name, image.name, image.size[0], image.size[1], []))
+        entry.triangles.append(np.flatnonzero(per_triangle == slot))
+    for entry in sets.values():
+        entry.triangles = np.concatenate(entry.triangles)
+    return list(sets.values())
+
+
+# --------------------------------------------------------------------------- memory
+
+def available_memory() -> int | None:
+    """Bytes of memory available now (Linux: MemAvailable), or None where unknown."""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    try:
+        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
+def _bytes_per_point(outputs) -> int:
+    # Rasteriser and shade points (~300 B), the core's inputs and moments (~200 B), the results.
+    values = sum(LAYOUTS[o].channel_count for o in outputs)
+    return 500 + 16 * values
+
+
+def _check_memory(points: int, image_texels: int, settings: BakeSettings, what: str) -> None:
+    groups = sum(len(LAYOUTS[o].groups) for o in settings.outputs)
+    channels = sum(LAYOUTS[o].channel_count + 1 for o in settings.outputs)
+    needed = points * _bytes_per_point(settings.outputs) + image_texels * (16 * groups + 16 * channels + 8)
+    available = available_memory()
+    if available is not None and needed > 0.8 * available:
+        raise BakeError(f"{what} is too large for memory: the bake needs about {needed / 2**30:.1f} GiB and "
+                        f"{available / 2**30:.1f} GiB is available. Use a smaller image size or fewer outputs")
+
+
+# --------------------------------------------------------------------------- plan
+
+def _check_target(obj, mesh, settings: BakeSettings) -> str | None:
+    """The UV map to use (IMAGE), after checking what the target needs; raises BakeError."""
+    if len(mesh.polygons) == 0:
+        raise BakeError(f"'{obj.name}' has no faces to bake")
+    if settings.target == "IMAGE":
+        uv = export.uv_layer_name(mesh, settings.uv_map)
+        if uv is None:
+            if settings.uv_map:
+                raise BakeError(f"'{obj.name}' has no UV map '{settings.uv_map}' (it has "
+                                f"{[u.name for u in mesh.uv_layers] or 'none'}): pick another or leave it empty "
+                                "for the active one")
+            raise BakeError(f"'{obj.name}' has no UV map: unwrap it (UV > Unwrap) or bake to colour attributes")
+        return uv
+    original = obj.data
+    if len(mesh.vertices) != len(original.vertices) or len(mesh.loops) != len(original.loops):
+        raise BakeError(f"'{obj.name}': its modifiers change the topology ({len(original.vertices)} -> "
+                        f"{len(mesh.vertices)} vertices), so results cannot be stored on the mesh's attributes; "
+                        "apply the modifiers or bake to an image")
+    return None
+
+
+def _target_plan(obj, mesh, settings: BakeSettings) -> planning.TargetPlan:
+    """What baking ``obj`` (its evaluated ``mesh``) involves; raises BakeError if it cannot."""
+    uv = _check_target(obj, mesh, settings)
+    if settings.target == "ATTRIBUTE":
+        _check_memory(len(mesh.loops), 0, settings, f"'{obj.name}'")
+        groups = sum(len(LAYOUTS[o].groups) for o in settings.outputs)
+        return planning.TargetPlan(obj.name, len(mesh.loops), True,
+                                   f"{groups} {settings.attribute_domain.lower()}-domain attributes "
+                                   f"'{settings.attribute_prefix}...'")
+    sets = _texture_sets(obj, mesh, settings)
+    texels = sum(s.width * s.height for s in sets)
+    size = " + ".join(f"{s.width}x{s.height}" for s in sets)
+    _check_memory(texels * settings.samples_per_axis ** 2, texels, settings, f"baking '{obj.name}' at {size}")
+    areas = export.uv_areas(mesh, uv)
+    spp = settings.samples_per_axis ** 2
+    points = 0
+    for s in sets:
+        area = areas.sum() if s.triangles is None else areas[s.triangles].sum()
+        points += int(min(area, 1.0) * s.width * s.height * spp)
+    if settings.image_source == "NEW":
+        images = sum(len(LAYOUTS[o].groups) for o in settings.outputs)
+        destination = f"{images} new images {settings.width}x{settings.height} via UV map '{uv}'"
+    else:
+        destination = "image " + ", ".join(f"'{s.image_name}' {s.width}x{s.height}" for s in sets) + f" via '{uv}'"
+    if settings.write_exr:
+        destination += f", {len(settings.outputs) * len(sets)} EXR files"
+    return planning.TargetPlan(obj.name, points, False, destination)
+
+
+def _not_computed(settings: BakeSettings, world_plan) -> list[str]:
+    notes = []
+    if not settings.radiance:
+        notes.append("world radiance (no irradiance, vector irradiance or SH asked for): no environment tables, "
+                     "no panorama render")
+    elif world_plan.kind == "UNIFORM":
+        notes.append("environment tables and panorama render (uniform world: closed form)")
+    elif world_plan.kind == "ENVIRONMENT_TEXTURE":
+        notes.append("panorama render (the environment image is read directly)")
+    return notes
+
+
+def plan(context_or_scene=None, settings: BakeSettings | None = None, targets=None) -> planning.Plan:
+    """The plan of a bake, computed cheaply (no vertex read, no render).  Problems that would stop
+    the bake are listed in ``plan.problems`` rather than raised."""
+    scene, view_layer, depsgraph = _resolve(context_or_scene)
+    if settings is None:
+        settings = BakeSettings.from_properties(scene.silhouette_bake)
+    world_plan = world_module.plan_world(scene.world, settings.radiance)
+    occluders = export.collect_occluders(depsgraph, arrays=False)
+    result = planning.Plan(
+        outputs=settings.outputs, quality=settings.quality, resolution=settings.core_resolution,
+        world_kind=world_plan.kind, world_description=world_plan.description,
+        occluder_objects=len(occluders.objects), occluder_instances=occluders.instances,
+        occluder_triangles=occluders.triangle_total, skipped_objects=occluders.skipped,
+        threads=settings.threads or planning.cpu_threads(), not_computed=_not_computed(settings, world_plan))
+    result.warnings.extend(world_plan.notes)
+    try:
+        objects = _targets(view_layer, targets)
+    except BakeError as error:
+        result.problems.append(str(error))
+        objects = []
+    for obj in objects:
+        try:
+            result.targets.append(_target_plan(obj, obj.evaluated_get(depsgraph).data, settings))
+        except (BakeError, NotImplementedError) as error:
+            result.problems.append(str(error))
+    if occluders.triangle_total == 0:
+        result.problems.append("nothing occludes: no visible mesh with shadow visibility in the scene")
+    result.seconds = planning.estimate_seconds(result.shade_points, occluders.triangle_total,
+                                               settings.core_resolution, result.textured, settings.threads)
+    if world_plan.kind == "PANORAMA":
+        result.not_computed = [n for n in result.not_computed if "panorama" not in n]
+    result.error = planning.expected_error(settings.outputs, settings.core_resolution, result.textured)
+    return result
+
+
+# --------------------------------------------------------------------------- prepare
+
+@dataclass
+class _TargetWork:
+    object_name: str
+    kind: str                              # IMAGE or ATTRIBUTE
+    matrix_world: np.ndarray
+    start: int = 0
+    stop: int = 0
+    texture_sets: list = field(default_factory=list)
+    points: object = None                  # ShadePoints (ATTRIBUTE)
+    loop_count: int = 0
+    vertex_count: int = 0
+    loop_vertex: np.ndarray | None = None
+
+
+@dataclass
+class PreparedBake:
+    """Everything the core needs, copied out of Blender; see the module docstring."""
+
+    settings: BakeSettings
+    plan: planning.Plan
+    scene_name: str
+    vertices: np.ndarray
+    triangles: np.ndarray
+    environment: object
+    positions: np.ndarray
+    normals: np.ndarray
+    works: list
+    seconds: dict = field(default_factory=dict)
+    exr_directory: str = ""
+    core_path: str = ""
+
+    @property
+    def shade_points(self) -> int:
+        return len(self.positions)
+
+    def compute(self, progress=None) -> dict:
+        """Integrate every shade point (no ``bpy``: safe on a worker thread).  ``progress(done,
+        total)`` returning False raises :class:`Cancelled`.  Returns the core's outputs."""
+        started = time.perf_counter()
+        if self.shade_points == 0:
+            self.seconds["compute"] = 0.0
+            self.core_path = "nothing to integrate"
+            return {name: np.zeros((0,)) for name in self.settings.outputs}
+        with core.Scene(self.vertices, self.triangles) as scene:
+            results = scene.integrate(self.positions, self.normals, outputs=self.settings.outputs,
+                                      resolution=self.settings.core_resolution, environment=self.environment,
+                                      threads=self.settings.threads, progress=progress)
+            self.core_path = scene.last_integration["path"]
+        self.seconds["compute"] = time.perf_counter() - started
+        return results
+
+    def write(self, results: dict) -> BakeReport:
+        """Write the results into Blender and files (main thread).  Files are staged first, so
+        a failure leaves nothing half-written."""
+        started = time.perf_counter()
+        report = BakeReport(plan=self.plan, shade_points=self.shade_points, core_path=self.core_path)
+        results = _post_process(results, self)
+        image_writes, attribute_writes, file_writes = [], [], []
+        for work in self.works:
+            if work.kind == "IMAGE":
+                _assemble_images(work, results, self.settings, image_writes, file_writes, self.exr_directory)
+            else:
+                _assemble_attributes(work, results, self.settings, attribute_writes)
+        try:
+            staged = exr.StagedFiles()
+            with staged:
+                for path, pixels, channels, attributes in file_writes:
+                    staged.stage(path, pixels, channels, attributes)
+                report.files = [str(p) for p in staged.commit()]
+        except (OSError, RuntimeError) as error:
+            raise BakeError(f"could not write the OpenEXR files (nothing was written): {error}") from None
+        report.images = _write_images(image_writes, report.warnings)
+        report.attributes = _write_attributes(attribute_writes, report.warnings)
+        self.seconds["write"] = time.perf_counter() - started
+        report.seconds = dict(self.seconds)
+        report.seconds["total"] = sum(self.seconds.get(k, 0.0) for k in ("prepare", "compute", "write"))
+        return report
+
+
+def prepare(context_or_scene=None, settings: BakeSettings | None = None, targets=None) -> PreparedBake:
+    """Step 1 (main thread): copy everything the core needs out of Blender."""
+    started = time.perf_counter()
+    try:
+        core._load_library()
+    except core.CoreLibraryError as error:
+        raise BakeError(f"the Silhouette Bake core library is not built or cannot be loaded. {error}") from None
+    scene, view_layer, depsgraph = _resolve(context_or_scene)
+    if settings is None:
+        settings = BakeSettings.from_properties(scene.silhouette_bake)
+    objects = _targets(view_layer, targets)
+    # Check every target before any slow step (raises BakeError / NotImplementedError).
+    for obj in objects:
+        _target_plan(obj, obj.evaluated_get(depsgraph).data, settings)
+    if settings.write_exr and not exr.available():
+        raise BakeError("OpenEXR output needs the OpenImageIO Python module, which this Blender's Python "
+                        "lacks; untick 'Write OpenEXR' or install it")
+    the_plan = plan(context_or_scene, settings, objects)
+
+    # World: only when an output needs radiance (plan_world says NOT_NEEDED otherwise).
+    t0 = time.perf_counter()
+    world_plan = world_module.plan_world(scene.world, settings.radiance)
+    try:
+        environment = world_module.environment(world_plan, scene)
+    except ValueError as error:
+        raise BakeError(str(error)) from None
+    world_seconds = time.perf_counter() - t0
+
+    occluders = export.collect_occluders(depsgraph, arrays=True)
+    if len(occluders.triangles) == 0:
+        raise BakeError("nothing to bake against: the scene has no visible mesh with shadow visibility")
+
+    works, positions, normals = [], [], []
+    offset = 0
+    for obj in objects:
+        with export.evaluated_mesh(obj, depsgraph) as mesh:
+            uv = _check_target(obj, mesh, settings)
+            work = _TargetWork(obj.name, settings.target, np.array(obj.matrix_world))
+            if settings.target == "IMAGE":
+                sets = _texture_sets(obj, mesh, settings)
+                surface = export.surface_mesh(mesh, obj.matrix_world, uv)
+                for texture_set in sets:
+                    points, samples = texel_shade_points(surface, texture_set.width, texture_set.height,
+                                                         triangles=texture_set.triangles,
+                                                         samples_per_axis=settings.samples_per_axis)
+                    texture_set.samples = samples
+                    texture_set.start, texture_set.stop = offset, offset + len(points)
+                    offset += len(points)
+                    positions.append(points.position)
+                    normals.append(points.normal)
+                work.texture_sets = sets
+            else:
+                surface = export.surface_mesh(mesh, obj.matrix_world, None)
+                points = corner_shade_points(surface)
+                work.points = points
+                work.loop_count = surface.loop_count
+                work.vertex_count = len(surface.positions)
+                work.loop_vertex = loop_vertices(surface)
+                work.start, work.stop = offset, offset + len(points)
+                offset += len(points)
+                positions.append(points.position)
+                normals.append(points.normal)
+            works.append(work)
+        if settings.target == "IMAGE":
+            work.start, work.stop = work.texture_sets[0].start, work.texture_sets[-1].stop
+    # Exact counts now that the shade points exist.
+    for target_plan, work in zip(the_plan.targets, works):
+        target_plan.shade_points, target_plan.exact = work.stop - work.start, True
+    the_plan.seconds = planning.estimate_seconds(offset, len(occluders.triangles), settings.core_resolution,
+                                                 the_plan.textured, settings.threads)
+    prepared = PreparedBake(
+        settings=settings, plan=the_plan, scene_name=scene.name, vertices=occluders.vertices,
+        triangles=occluders.triangles, environment=environment,
+        positions=np.concatenate(positions) if positions else np.zeros((0, 3)),
+        normals=np.concatenate(normals) if normals else np.zeros((0, 3)), works=works,
+        exr_directory=bpy.path.abspath(settings.exr_directory) if settings.write_exr else "")
+    prepared.seconds["prepare"] = time.perf_counter() - started
+    prepared.seconds["world"] = world_seconds
+    return prepared
+
+
+def bake(context_or_scene=None, settings: BakeSettings | None = None, targets=None, progress=None) -> BakeReport:
+    """Plan, compute and write a bake synchronously (for scripts and ``--background``).
+
+    ``context_or_scene``: a Context or a Scene (None: ``bpy.context``); ``settings``: a
+    :class:`BakeSettings` (None: the scene's ``silhouette_bake`` properties); ``targets``: objects
+    or names (None: the selected mesh objects); ``progress(done, total) -> bool``: called as the
+    shade points are integrated, False cancels (raises :class:`Cancelled`, nothing is written).
+    Raises :class:`BakeError` for problems the user can fix.
+    """
+    prepared = prepare(context_or_scene, settings, targets)
+    results = prepared.compute(progress)
+    return prepared.write(results)
+
+
+# --------------------------------------------------------------------------- write-back
+
+def _post_process(results: dict, prepared: PreparedBake) -> dict:
+    """Object-space bent normals, where asked for (per target slice)."""
+    if "bent_normal" not in results or prepared.settings.bent_normal_space == "WORLD":
+        return results
+    bent = np.array(results["bent_normal"], dtype=np.float64)
+    for work in prepared.works:
+        linear = work.matrix_world[:3, :3]
+        # Normals map with the inverse transpose; back to object space is its inverse: M^T.
+        part = bent[work.start:work.stop] @ linear
+        length = np.linalg.norm(part, axis=1, keepdims=True)
+        bent[work.start:work.stop] = np.divide(part, length, out=np.zeros_like(part), where=length > 0)
+    out = dict(results)
+    out["bent_normal"] = bent
+    return out
+
+
+def _rgba(values: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """(H, W, C) texel values, C in (1, 3), and the filled mask -> (H, W, 4) RGBA, alpha = mask."""
+    h, w, c = values.shape
+    rgba = np.zeros((h, w, 4), np.float32)
+    rgba[..., :3] = values if c == 3 else values[..., :1]
+    rgba[..., 3] = mask
+    rgba[~mask] = 0.0
+    return rgba
+
+
+def _assemble_images(work: _TargetWork, results: dict, settings: BakeSettings, image_writes, file_writes,
+                     exr_directory: str) -> None:
+    for key in settings.outputs:
+        layout: OutputLayout = LAYOUTS[key]
+        values = results[key][work.start:work.stop]
+        for texture_set in work.texture_sets:
+            part = slice(texture_set.start - work.start, texture_set.stop - work.start)
+            samples = texture_set.samples
+            mask = None
+            for group, group_values in layout.split(values[part]).items():
+                image, _ = texel_image(group_values, samples, margin=settings.margin)
+                if mask is None:
+                    mask = _filled_mask(samples, settings.margin)
+                name = texture_set.image_name or layout.image_name(texture_set.base, group)
+                image_writes.append((name, texture_set.image_name is not None, _rgba(image, mask), layout))
+            if settings.write_exr:
+                channels, _ = texel_image(layout.exr_values(values[part]), samples, margin=settings.margin)
+                pixels = np.concatenate([channels, mask[..., None].astype(np.float32)], axis=2)
+                pixels[~mask] = 0.0
+                path = os.path.join(exr_directory, _safe_file_name(layout.file_name(texture_set.base)))
+                file_writes.append((path, pixels, layout.exr_channels + ("A",),
+                                    {"SilhouetteBake/output": key, "SilhouetteBake/object": work.object_name,
+                                     "SilhouetteBake/resolution": settings.core_resolution}))
+
+
+def _filled_mask(samples, margin: int) -> np.ndarray:
+    from ..texels import extend_margin
+
+    mask = samples.mask
+    if margin:
+        _, mask = extend_margin(np.zeros(mask.shape + (1,), np.float32), mask, margin)
+    return mask
+
+
+def _safe_file_name(name: str) -> str:
+    return "".join(c if c.isalnum() or c in "._-+" else "_" for c in name)
+
+
+def _assemble_attributes(work: _TargetWork, results: dict, settings: BakeSettings, attribute_writes) -> None:
+    for key in settings.outputs:
+        layout = LAYOUTS[key]
+        values = results[key][work.start:work.stop]
+        for group, group_values in layout.split(values).items():
+            corners, present = samples_to_corners(group_values, work.points, work.loop_count)
+            if settings.attribute_domain == "POINT":
+                data, _ = corners_to_vertices(corners, work.loop_vertex, work.vertex_count, present)
+            else:
+                data = corners
+            attribute_writes.append((work.object_name, layout.attribute_name(settings.attribute_prefix, group),
+                                     layout, settings.attribute_domain, data))
+
+
+def _linear_to_srgb(values: np.ndarray) -> np.ndarray:
+    v = np.clip(values, 0.0, 1.0)
+    return np.where(v <= 0.0031308, v * 12.92, 1.055 * np.power(v, 1 / 2.4) - 0.055)
+
+
+def _new_image(name: str, width: int, height: int, layout: OutputLayout):
+    image = bpy.data.images.get(name)
+    if image is not None and image.source == "GENERATED":
+        if tuple(image.size) != (width, height) or not image.is_float:
+            image.generated_width, image.generated_height = width, height
+            image.use_generated_float = True
+    else:
+        image = bpy.data.images.new(name, width, height, alpha=True, float_buffer=True, is_data=not layout.colour_data)
+    image.colorspace_settings.name = "Linear Rec.709" if layout.colour_data else "Non-Color"
+    return image
+
+
+def _write_images(image_writes, warnings: list) -> list[str]:
+    written = []
+    # Several objects may bake into one existing image: start from its pixels once.
+    buffers: dict[str, np.ndarray] = {}
+    for name, existing, rgba, layout in image_writes:
+        height, width = rgba.shape[:2]
+        if existing:
+            image = bpy.data.images.get(name)
+            if image is None:
+                warnings.append(f"image '{name}' was removed during the bake; not written")
+                continue
+            if name not in buffers:
+                current = np.empty(width * height * 4, np.float32)
+                image.pixels.foreach_get(current)
+                buffers[name] = current.reshape(height, width, 4)
+            filled = rgba[..., 3] > 0
+            out = rgba
+            if not image.is_float:
+                space = image.colorspace_settings.name
+                if space == "sRGB":
+                    out = rgba.copy()
+                    out[..., :3] = _linear_to_srgb(rgba[..., :3])
+                if np.any((rgba[filled, :3] < 0) | (rgba[filled, :3] > 1)):
+                    warnings.append(f"image '{name}' is 8-bit: values outside [0, 1] were clipped; use a float image")
+            buffers[name][filled] = out[filled]
+            continue
+        image = _new_image(name, width, height, layout)
+        image.pixels.foreach_set(rgba.ravel())
+        image.update()
+        written.append(image.name)
+    for name, pixels in buffers.items():
+        image = bpy.data.images[name]
+        image.pixels.foreach_set(pixels.ravel())
+        image.update()
+        written.append(name)
+    return written
+
+
+def _write_attributes(attribute_writes, warnings: list) -> list[str]:
+    written = []
+    for object_name, name, layout, domain, data in attribute_writes:
+        obj = bpy.data.objects.get(object_name)
+        if obj is None or obj.type != "MESH":
+            warnings.append(f"object '{object_name}' was removed during the bake; '{name}' not written")
+            continue
+        mesh = obj.data
+        expected = len(mesh.vertices) if domain == "POINT" else len(mesh.loops)
+        if len(data) != expected:
+            warnings.append(f"'{object_name}' changed during the bake; '{name}' not written")
+            continue
+        attribute = mesh.attributes.get(name)
+        if attribute is not None and (attribute.domain != domain or attribute.data_type != layout.attribute_type):
+            mesh.attributes.remove(attribute)
+            attribute = None
+        if attribute is None:
+            attribute = mesh.attributes.new(name, layout.attribute_type, domain)
+        if layout.attribute_type == "FLOAT_COLOR":
+            rgba = np.ones((len(data), 4), np.float32)
+            rgba[:, :3] = data if data.shape[1] == 3 else data[:, :1]
+            attribute.data.foreach_set("color", rgba.ravel())
+            if mesh.color_attributes.active_color is None:
+                mesh.color_attributes.active_color = mesh.color_attributes[name]
+        else:
+            attribute.data.foreach_set("vector", np.asarray(data, np.float32).ravel())
+        mesh.update()
+        written.append(f"{object_name}: {name}")
+    return written
+
+
+def describe_error(error: BaseException) -> str:
+    """A one-line message for the user for any exception a bake can raise."""
+    if isinstance(error, (BakeError, NotImplementedError)):
+        return str(error)
+    if isinstance(error, core.CoreLibraryError):
+        return f"the Silhouette Bake core library is not built or cannot be loaded: {error}"
+    if isinstance(error, MemoryError):
+        return f"out of memory: {error}. Use a smaller image size or fewer outputs"
+    if isinstance(error, Cancelled):
+        return "bake cancelled; nothing was written"
+    return f"{type(error).__name__}: {error}"
+
+
+__all__ = ["BakeError", "BakeReport", "BakeSettings", "Cancelled", "PreparedBake", "bake", "plan", "prepare",
+           "describe_error"]

@@ -1,0 +1,217 @@
+"""Blender data -> numpy: occluders from the evaluated depsgraph, target meshes as SurfaceMesh.
+
+Everything is read with ``foreach_get``; the only Python loops are over objects and instances.
+
+Occluders are what Cycles renders as surfaces: every instance in ``depsgraph.object_instances``
+whose geometry is a mesh.  Curves with a bevel or extrusion, text, surfaces, metaballs and
+geometry-nodes output all appear there as MESH instances (verified with bpy 5.0.1: a text object
+is listed once as FONT, which carries no triangles, and once as the MESH it evaluates to), so
+taking the MESH instances counts each surface once.  An instance is skipped when its object is
+hidden from render (``hide_render``) or casts no shadow (``visible_shadow`` off), or when the
+depsgraph says not to draw the object itself (``show_self``, e.g. a particle emitter).  Objects
+hidden in the viewport are not in the viewport depsgraph, so they do not occlude.
+"""
+from __future__ import annotations
+
+import contextlib
+from dataclasses import dataclass, field
+
+import bpy
+import numpy as np
+
+from ..shade_points import SurfaceMesh, cycles_normal_domain, cycles_shading_normals
+
+
+def _read(collection, name: str, count: int, dtype, width: int = 1) -> np.ndarray:
+    out = np.empty(count * width, dtype)
+    if count:
+        collection.foreach_get(name, out)
+    return out.reshape(-1, width) if width > 1 else out
+
+
+def mesh_triangles(mesh) -> tuple[np.ndarray, np.ndarray]:
+    """(N, 3) float32 object-space positions and (T, 3) int32 vertex indices of a mesh's loop
+    triangles (computed here if the mesh has none yet)."""
+    mesh.calc_loop_triangles()
+    co = _read(mesh.vertices, "co", len(mesh.vertices), np.float32, 3)
+    tri = _read(mesh.loop_triangles, "vertices", len(mesh.loop_triangles), np.int32, 3)
+    return co, tri
+
+
+def triangle_count(mesh) -> int:
+    """Loop triangles of a mesh without computing them: sum of (corners - 2) over its faces."""
+    totals = _read(mesh.polygons, "loop_total", len(mesh.polygons), np.int32)
+    return int(np.maximum(totals - 2, 0).sum())
+
+
+def _transform(co: np.ndarray, matrix) -> np.ndarray:
+    m = np.asarray(matrix, dtype=np.float64)
+    return co.astype(np.float64) @ m[:3, :3].T + m[:3, 3]
+
+
+@dataclass
+class Occluders:
+    """The occluding geometry of a scene in world space (one triangle soup)."""
+
+    vertices: np.ndarray | None          # (N, 3) float64, None when only counted
+    triangles: np.ndarray | None         # (M, 3) int64
+    objects: list[str] = field(default_factory=list)   # names of the objects that occlude
+    instances: int = 0
+    triangle_total: int = 0
+    skipped: list[str] = field(default_factory=list)   # names of mesh objects left out, with why
+
+
+def _instance_skip_reason(inst) -> str | None:
+    ob = inst.object
+    if ob.hide_render:
+        return "hidden from render"
+    if not ob.visible_shadow:
+        return "shadow visibility off"
+    if not inst.is_instance and not inst.show_self:
+        return "not rendered itself (instancer)"
+    return None
+
+
+def collect_occluders(depsgraph, arrays: bool = True) -> Occluders:
+    """Occluders of the evaluated ``depsgraph``; with ``arrays=False`` only names and counts (for
+    the plan: no vertex is read)."""
+    result = Occluders(None, None)
+    pieces_v, pieces_t = [], []
+    cache: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+    counts: dict[int, int] = {}
+    offset = 0
+    seen, skipped = set(), {}
+    for inst in depsgraph.object_instances:
+        ob = inst.object
+        if ob.type != "MESH":
+            continue
+        label = (inst.parent.name if inst.is_instance and inst.parent is not None else ob.name)
+        reason = _instance_skip_reason(inst)
+        if reason is not None:
+            skipped.setdefault(label, reason)
+            continue
+        mesh = ob.data
+        key = mesh.as_pointer()
+        if arrays:
+            if key not in cache:
+                cache[key] = mesh_triangles(mesh)
+            co, tri = cache[key]
+            if len(tri) == 0:
+                continue
+            pieces_v.append(_transform(co, inst.matrix_world))
+            pieces_t.append(tri.astype(np.int64) + offset)
+            offset += len(co)
+            count = len(tri)
+        else:
+            if key not in counts:
+                counts[key] = triangle_count(mesh)
+            count = counts[key]
+            if count == 0:
+                continue
+        result.instances += 1
+        result.triangle_total += count
+        if label not in seen:
+            seen.add(label)
+            result.objects.append(label)
+    result.skipped = [f"{name} ({why})" for name, why in skipped.items() if name not in seen]
+    if arrays:
+        result.vertices = np.concatenate(pieces_v) if pieces_v else np.zeros((0, 3))
+        result.triangles = np.concatenate(pieces_t) if pieces_t else np.zeros((0, 3), np.int64)
+    return result
+
+
+@contextlib.contextmanager
+def evaluated_mesh(obj, depsgraph):
+    """A temporary copy of ``obj``'s evaluated mesh (modifiers applied), freed on exit."""
+    evaluated = obj.evaluated_get(depsgraph)
+    mesh = evaluated.to_mesh()
+    try:
+        yield mesh
+    finally:
+        evaluated.to_mesh_clear()
+
+
+def uv_layer_name(mesh, wanted: str = "") -> str | None:
+    """The UV map to bake through: ``wanted`` if given, else the active one; None if missing."""
+    if wanted:
+        return wanted if wanted in mesh.uv_layers else None
+    active = mesh.uv_layers.active
+    return active.name if active is not None else None
+
+
+def surface_mesh(mesh, matrix_world, uv_map: str | None = None) -> SurfaceMesh:
+    """A :class:`SurfaceMesh` (world space) of a mesh, with the normals Cycles shades it with and
+    the UV map ``uv_map`` (None: no UVs)."""
+    mesh.calc_loop_triangles()
+    n_v, n_l, n_t, n_f = len(mesh.vertices), len(mesh.loops), len(mesh.loop_triangles), len(mesh.polygons)
+    co = _read(mesh.vertices, "co", n_v, np.float32, 3)
+    tri_v = _read(mesh.loop_triangles, "vertices", n_t, np.int32, 3)
+    tri_l = _read(mesh.loop_triangles, "loops", n_t, np.int32, 3)
+    tri_p = _read(mesh.loop_triangles, "polygon_index", n_t, np.int32)
+    loop_v = _read(mesh.loops, "vertex_index", n_l, np.int32)
+    vertex_normals = _read(mesh.vertex_normals, "vector", n_v, np.float32, 3)
+    corner_normals = _read(mesh.corner_normals, "vector", n_l, np.float32, 3)
+    sharp_faces = ~_read(mesh.polygons, "use_smooth", n_f, bool)
+    sharp_edges = _read(mesh.edges, "use_edge_sharp", len(mesh.edges), bool)
+    custom = mesh.attributes.get("custom_normal")
+    if custom is not None:
+        domain = cycles_normal_domain(custom.domain, sharp_faces, sharp_edges)
+    elif getattr(mesh, "has_custom_normals", False):
+        domain = "CORNER"  # Blender before 5.0 keeps custom normals outside the attributes
+    else:
+        domain = cycles_normal_domain(None, sharp_faces, sharp_edges)
+    loop_normals, flat = cycles_shading_normals(domain, loop_v, vertex_normals, corner_normals, tri_p, sharp_faces)
+    uvs = None
+    if uv_map is not None:
+        uvs = _read(mesh.uv_layers[uv_map].data, "uv", n_l, np.float32, 2)
+    return SurfaceMesh.from_object_space(co, tri_v, tri_l, loop_normals, np.array(matrix_world),
+                                         loop_uvs=uvs, triangle_polygons=tri_p, triangle_flat=flat)
+
+
+def triangle_materials(mesh) -> np.ndarray:
+    """(T,) material slot index of each loop triangle."""
+    mesh.calc_loop_triangles()
+    tri_p = _read(mesh.loop_triangles, "polygon_index", len(mesh.loop_triangles), np.int32)
+    material = _read(mesh.polygons, "material_index", len(mesh.polygons), np.int32)
+    return material[tri_p] if len(material) else np.zeros(len(tri_p), np.int32)
+
+
+def uv_areas(mesh, uv_map: str) -> np.ndarray:
+    """(T,) UV area of each loop triangle: with the image size, an estimate of its texels."""
+    mesh.calc_loop_triangles()
+    uv = _read(mesh.uv_layers[uv_map].data, "uv", len(mesh.loops), np.float32, 2).astype(np.float64)
+    tri_l = _read(mesh.loop_triangles, "loops", len(mesh.loop_triangles), np.int32, 3)
+    t = uv[tri_l]
+    a, b = t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]
+    return 0.5 * np.abs(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0])
+
+
+def selected_mesh_objects(view_layer) -> list:
+    """Selected mesh objects of a view layer, the active one first."""
+    active = view_layer.objects.active
+    chosen = [ob for ob in view_layer.objects if ob.type == "MESH" and ob.select_get(view_layer=view_layer)]
+    chosen.sort(key=lambda ob: (ob != active, ob.name))
+    return chosen
+
+
+def resolve_targets(view_layer, targets=None) -> list:
+    """Target objects: ``targets`` (objects or names) or the selected mesh objects.
+
+    Raises ValueError naming what is wrong (nothing selected, an unknown name, not a mesh)."""
+    if targets is None:
+        chosen = selected_mesh_objects(view_layer)
+        if not chosen:
+            raise ValueError("no mesh selected: select the mesh objects to bake (or name them)")
+        return chosen
+    out = []
+    for item in ([targets] if isinstance(targets, (str, bpy.types.Object)) else targets):
+        ob = bpy.data.objects.get(item) if isinstance(item, str) else item
+        if ob is None:
+            raise ValueError(f"no object named {item!r}")
+        if ob.type != "MESH":
+            raise ValueError(f"{ob.name!r} is a {ob.type.lower()} object; only meshes can be baked into")
+        if ob not in out:
+            out.append(ob)
+    if not out:
+        raise ValueError("no mesh selected: the list of target objects is empty")
+    return out

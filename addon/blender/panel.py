@@ -1,0 +1,145 @@
+"""Panels: Properties > Render > Silhouette Bake, and the 3D Viewport sidebar tab "Silhouette".
+
+Both draw the same thing (:func:`draw_bake_ui`): outputs, quality (each preset states its cost),
+target, image or attribute options, the Bake button (a progress bar and Cancel while baking) and
+the Plan box (the last plan, or the last bake's report; refreshed on demand, marked stale when
+the settings changed since).
+"""
+from __future__ import annotations
+
+import bpy
+
+from .. import core, planning
+
+_OUTPUT_PROPS = ("use_ao", "use_bent_normal", "use_irradiance", "use_vector_irradiance", "use_sh1")
+
+
+def _library_problem() -> str | None:
+    try:
+        core._load_library()
+    except core.CoreLibraryError:
+        return "Core library not built: run 'python3 build.py build' or install the packaged add-on"
+    return None
+
+
+def _plan_is_current(context, props) -> bool:
+    from ..settings import BakeSettings
+
+    state = context.window_manager.silhouette_bake
+    if state.plan_scene != context.scene.name:
+        return False
+    try:
+        return state.plan_key == repr(BakeSettings.from_properties(props).key())
+    except ValueError:
+        return False
+
+
+def draw_bake_ui(layout, context) -> None:
+    props = context.scene.silhouette_bake
+    state = context.window_manager.silhouette_bake
+    layout.use_property_split = True
+    layout.use_property_decorate = False
+
+    problem = _library_problem()
+    if problem:
+        box = layout.box()
+        box.alert = True
+        box.label(text=problem, icon="ERROR")
+
+    col = layout.column(heading="Outputs", align=True)
+    for name in _OUTPUT_PROPS:
+        col.prop(props, name)
+
+    col = layout.column()
+    col.prop(props, "quality")
+    resolution = props.resolution if props.quality == "CUSTOM" else planning.preset(props.quality)["resolution"]
+    if props.quality == "CUSTOM":
+        col.prop(props, "resolution")
+    cost = col.column(align=True)
+    cost.scale_y = 0.8
+    ao = planning.figure(resolution, "seconds_per_point_thread")
+    cost.label(text=f"K = {resolution}: ~{ao * 1e6:.0f} us/point/thread, "
+                    f"AO RMSE {planning.figure(resolution, 'ao_rmse'):.1e}", icon="INFO")
+
+    col = layout.column()
+    col.prop(props, "target", expand=True)
+    if props.target == "IMAGE":
+        col.prop(props, "image_source")
+        if props.image_source == "NEW":
+            sub = col.column(align=True)
+            sub.prop(props, "width")
+            sub.prop(props, "height")
+        obj = context.active_object
+        if obj is not None and obj.type == "MESH":
+            col.prop_search(props, "uv_map", obj.data, "uv_layers", icon="GROUP_UVS")
+        else:
+            col.prop(props, "uv_map", icon="GROUP_UVS")
+        col.prop(props, "margin")
+        col.prop(props, "samples_per_axis")
+        col.prop(props, "write_exr")
+        if props.write_exr:
+            col.prop(props, "exr_directory")
+    else:
+        col.prop(props, "attribute_domain")
+        col.prop(props, "attribute_prefix")
+    if props.use_bent_normal:
+        col.prop(props, "bent_normal_space")
+    col.prop(props, "threads")
+
+    row = layout.row()
+    row.scale_y = 1.4
+    if state.is_baking:
+        row.progress(factor=state.progress, type="BAR", text=f"{100 * state.progress:.0f}%")
+        row.operator("silhouette_bake.cancel", text="", icon="CANCEL")
+        if state.status:
+            layout.label(text=state.status)
+    else:
+        row.operator("silhouette_bake.bake", icon="RENDER_STILL")
+
+    box = layout.box()
+    header = box.row()
+    current = _plan_is_current(context, props)
+    header.label(text="Plan" if current or not state.plan_text else "Plan (settings changed)",
+                 icon="PRESET" if current else "TIME")
+    header.operator("silhouette_bake.plan", text="", icon="FILE_REFRESH")
+    if not state.plan_text:
+        box.label(text="Press refresh to see what a bake would compute and cost")
+    else:
+        col = box.column(align=True)
+        col.scale_y = 0.8
+        for line in state.plan_text.splitlines():
+            col.label(text=line)
+
+
+class SILHOUETTE_BAKE_PT_render(bpy.types.Panel):
+    bl_label = "Silhouette Bake"
+    bl_idname = "SILHOUETTE_BAKE_PT_render"
+    bl_space_type = "PROPERTIES"
+    bl_region_type = "WINDOW"
+    bl_context = "render"
+    bl_options = {"DEFAULT_CLOSED"}
+
+    @classmethod
+    def poll(cls, context):
+        return context.scene is not None and hasattr(context.scene, "silhouette_bake")
+
+    def draw(self, context):
+        draw_bake_ui(self.layout, context)
+
+
+class SILHOUETTE_BAKE_PT_view3d(bpy.types.Panel):
+    bl_label = "Silhouette Bake"
+    bl_idname = "SILHOUETTE_BAKE_PT_view3d"
+    bl_space_type = "VIEW_3D"
+    bl_region_type = "UI"
+    bl_category = "Silhouette"
+
+    @classmethod
+    def poll(cls, context):
+        return context.scene is not None and hasattr(context.scene, "silhouette_bake")
+
+    def draw(self, context):
+        draw_bake_ui(self.layout, context)
+
+
+classes = (SILHOUETTE_BAKE_PT_render, SILHOUETTE_BAKE_PT_view3d)

@@ -1,0 +1,118 @@
+"""Properties: the bake settings on each Scene, the running state on the WindowManager.
+
+``scene.silhouette_bake`` (:class:`SILHOUETTE_BAKE_PG_settings`) is saved with the file and is
+what :meth:`addon.settings.BakeSettings.from_properties` reads.  ``window_manager.silhouette_bake``
+(:class:`SILHOUETTE_BAKE_PG_state`) holds the progress of a running bake and the last plan; it is
+never saved.
+"""
+from __future__ import annotations
+
+import bpy
+from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, PointerProperty, StringProperty
+
+from .. import planning
+from ..settings import MAX_IMAGE_SIZE
+
+
+def quality_items() -> list[tuple[str, str, str]]:
+    """Enum items of the quality presets, each stating what it costs (measured figures)."""
+    items = []
+    for name in planning.preset_names():
+        p = planning.preset(name)
+        items.append((name, p["label"], f"K = {p['resolution']}: {cost_text(p['resolution'])}"))
+    items.append(("CUSTOM", "Custom", "Choose the resolution K yourself; cost and error are interpolated "
+                  "between the presets"))
+    return items
+
+
+def cost_text(resolution: int) -> str:
+    """One line: time per point and expected error at resolution K."""
+    ao = planning.figure(resolution, "seconds_per_point_thread")
+    sky = planning.figure(resolution, "seconds_per_point_thread_environment")
+    return (f"{ao * 1e6:.0f} us per point per thread ({sky * 1e6:.0f} with an HDR world), "
+            f"AO RMSE {planning.figure(resolution, 'ao_rmse'):.1e}, "
+            f"HDR irradiance {100 * planning.figure(resolution, 'irradiance_relative_rmse'):.2g} %")
+
+
+_QUALITY_ITEMS = quality_items()
+_OUTPUT_HELP = {
+    "ao": "Ambient occlusion: the cosine-weighted visible fraction of the hemisphere, in [0, 1]",
+    "bent_normal": "Bent normal: the mean unoccluded direction (a unit vector)",
+    "irradiance": "Irradiance from the world, divided by pi: what Cycles' Diffuse bake (direct only, "
+                  "no colour) writes",
+    "vector_irradiance": "Vector irradiance (3 vectors, one per colour channel): irradiance for any "
+                         "normal n is n . v",
+    "sh1": "Band-1 spherical harmonics of the visible world radiance (4 RGB coefficients)",
+}
+
+
+class SILHOUETTE_BAKE_PG_settings(bpy.types.PropertyGroup):
+    """Silhouette Bake settings of a scene."""
+
+    use_ao: BoolProperty(name="Ambient Occlusion", default=True, description=_OUTPUT_HELP["ao"])
+    use_bent_normal: BoolProperty(name="Bent Normal", default=False, description=_OUTPUT_HELP["bent_normal"])
+    use_irradiance: BoolProperty(name="Irradiance", default=False, description=_OUTPUT_HELP["irradiance"])
+    use_vector_irradiance: BoolProperty(name="Vector Irradiance", default=False,
+                                        description=_OUTPUT_HELP["vector_irradiance"])
+    use_sh1: BoolProperty(name="Spherical Harmonics", default=False, description=_OUTPUT_HELP["sh1"])
+
+    quality: EnumProperty(name="Quality", items=_QUALITY_ITEMS, default=planning.default_preset(),
+                          description="Resolution of the visibility integration: higher is more accurate and "
+                                      "a little slower (no noise at any setting)")
+    resolution: IntProperty(name="Resolution K", default=64, min=2, max=4096, soft_max=1024,
+                            description="Isolines per hemisphere (Custom quality); the error falls about as 1/K^1.5")
+
+    target: EnumProperty(name="Target", default="IMAGE", items=(
+        ("IMAGE", "Image", "Bake into images through a UV map"),
+        ("ATTRIBUTE", "Attributes", "Bake into mesh attributes (colour attributes for AO and irradiance)")))
+    image_source: EnumProperty(name="Images", default="NEW", items=(
+        ("NEW", "New Images", "Create (or reuse) float images named <object>_<output>"),
+        ("ACTIVE_NODE", "Active Image Node", "Bake into the image of each material's active Image Texture "
+                                             "node, as Cycles does (one output only)")))
+    width: IntProperty(name="Width", default=1024, min=1, max=MAX_IMAGE_SIZE, soft_max=8192, subtype="PIXEL")
+    height: IntProperty(name="Height", default=1024, min=1, max=MAX_IMAGE_SIZE, soft_max=8192, subtype="PIXEL")
+    uv_map: StringProperty(name="UV Map", default="", description="UV map to bake through; empty = the active one")
+    margin: IntProperty(name="Margin", default=16, min=0, max=256, subtype="PIXEL",
+                        description="Texels filled around each UV island (Blender's Extend margin)")
+    samples_per_axis: IntProperty(name="Texel Samples", default=1, min=1, max=8,
+                                  description="n x n shade points per texel (1 = one sample where Cycles "
+                                              "samples; more anti-aliases island edges, n^2 times the cost)")
+    write_exr: BoolProperty(name="Write OpenEXR", default=False,
+                            description="Also write one 32-bit OpenEXR file per output with named channels")
+    exr_directory: StringProperty(name="Folder", default="//bakes", subtype="DIR_PATH",
+                                  description="Where the OpenEXR files go (// = beside the .blend file)")
+
+    attribute_domain: EnumProperty(name="Domain", default="POINT", items=(
+        ("POINT", "Vertex", "One value per vertex: the mean of its face corners, as Cycles bakes"),
+        ("CORNER", "Face Corner", "One value per face corner (keeps hard edges)")))
+    attribute_prefix: StringProperty(name="Prefix", default="sb_",
+                                     description="Attribute names are <prefix><output>[_<group>]")
+    bent_normal_space: EnumProperty(name="Bent Normal Space", default="WORLD", items=(
+        ("WORLD", "World", "World-space unit vectors"),
+        ("OBJECT", "Object", "Object-space unit vectors (follow the object when it moves)")))
+    threads: IntProperty(name="Threads", default=0, min=0, max=1024,
+                         description="Worker threads for the core (0 = all cores)")
+
+
+class SILHOUETTE_BAKE_PG_state(bpy.types.PropertyGroup):
+    """A running bake's progress and the last plan (not saved)."""
+
+    is_baking: BoolProperty(name="Baking", default=False)
+    progress: FloatProperty(name="Progress", default=0.0, min=0.0, max=1.0, subtype="FACTOR")
+    status: StringProperty(name="Status", default="")
+    plan_text: StringProperty(name="Plan", default="")
+    plan_scene: StringProperty(name="Plan Scene", default="")
+    plan_key: StringProperty(name="Plan Settings", default="")
+
+
+classes = (SILHOUETTE_BAKE_PG_settings, SILHOUETTE_BAKE_PG_state)
+
+
+def register_properties() -> None:
+    bpy.types.Scene.silhouette_bake = PointerProperty(type=SILHOUETTE_BAKE_PG_settings)
+    bpy.types.WindowManager.silhouette_bake = PointerProperty(type=SILHOUETTE_BAKE_PG_state)
+
+
+def unregister_properties() -> None:
+    del bpy.types.WindowManager.silhouette_bake
+    del bpy.types.Scene.silhouette_bake

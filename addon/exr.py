@@ -1,0 +1,116 @@
+"""OpenEXR files with named channels, written with OpenImageIO (no ``bpy``).
+
+A bake writes every file under a temporary name first and renames them all only when every one
+was written (:class:`StagedFiles`), so a failed or cancelled bake leaves no partial file and a
+reader never sees half a file.  Channel names are listed in :mod:`addon.outputs`.
+"""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+
+def _oiio():
+    try:
+        import OpenImageIO
+    except ImportError:
+        raise RuntimeError("OpenEXR output needs the OpenImageIO Python module, which this Python does not "
+                           "have (Blender's own Python bundles it from 4.0 on; else 'pip install OpenImageIO')"
+                           ) from None
+    return OpenImageIO
+
+
+def available() -> bool:
+    try:
+        _oiio()
+    except RuntimeError:
+        return False
+    return True
+
+
+def write_exr(path, pixels: np.ndarray, channels, attributes: dict | None = None) -> None:
+    """Write (H, W, C) float32 ``pixels`` in Blender's bottom-up row order (row 0 at the bottom,
+    as ``Image.pixels``) to ``path`` as a 32-bit float, ZIP-compressed OpenEXR file with the C
+    channel names ``channels``.  The file is stored top-down, as every image file is."""
+    oiio = _oiio()
+    pixels = np.ascontiguousarray(np.asarray(pixels, dtype=np.float32)[::-1])
+    if pixels.ndim != 3 or pixels.shape[2] != len(channels):
+        raise ValueError(f"pixels {pixels.shape} do not match {len(channels)} channel names")
+    height, width, count = pixels.shape
+    spec = oiio.ImageSpec(width, height, count, "float")
+    spec.channelnames = tuple(channels)
+    if "A" in channels:
+        spec.alpha_channel = list(channels).index("A")
+    spec.attribute("compression", "zip")
+    for key, value in (attributes or {}).items():
+        spec.attribute(str(key), str(value))
+    out = oiio.ImageOutput.create(str(path))
+    if out is None:
+        raise RuntimeError(f"OpenImageIO cannot write {path}: {oiio.geterror()}")
+    try:
+        if not out.open(str(path), spec):
+            raise RuntimeError(f"cannot open {path} for writing: {out.geterror()}")
+        if not out.write_image(pixels):
+            raise RuntimeError(f"cannot write {path}: {out.geterror()}")
+    finally:
+        out.close()
+
+
+def read_exr(path) -> tuple[np.ndarray, tuple[str, ...]]:
+    """(H, W, C) float32 pixels in Blender's bottom-up order and the channel names of a file."""
+    oiio = _oiio()
+    reader = oiio.ImageInput.open(str(path))
+    if reader is None:
+        raise RuntimeError(f"cannot read {path}: {oiio.geterror()}")
+    try:
+        names = tuple(reader.spec().channelnames)
+        pixels = reader.read_image("float")
+    finally:
+        reader.close()
+    return np.ascontiguousarray(np.asarray(pixels)[::-1]), names
+
+
+class StagedFiles:
+    """Files written under temporary names, renamed into place together by :meth:`commit`.
+
+    ``stage(path, pixels, channels)`` writes ``.<name>.<pid>.tmp`` beside ``path``;
+    ``commit()`` renames every staged file (``os.replace``: atomic per file); ``discard()``
+    removes them.  Used as a context manager, an exception discards what was staged.
+    """
+
+    def __init__(self):
+        self._staged: list[tuple[Path, Path]] = []
+
+    def stage(self, path, pixels, channels, attributes=None) -> Path:
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        temporary = path.with_name(f".{path.stem}.{os.getpid()}.tmp{path.suffix}")
+        self._staged.append((temporary, path))
+        write_exr(temporary, pixels, channels, attributes)
+        return temporary
+
+    def commit(self) -> list[Path]:
+        done = []
+        for temporary, path in self._staged:
+            os.replace(temporary, path)
+            done.append(path)
+        self._staged = []
+        return done
+
+    def discard(self) -> None:
+        for temporary, _ in self._staged:
+            try:
+                os.remove(temporary)
+            except OSError:
+                pass
+        self._staged = []
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, kind, value, traceback):
+        if kind is not None:
+            self.discard()
+        return False

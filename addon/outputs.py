@@ -1,0 +1,105 @@
+"""How each bake output is laid out in images, OpenEXR files and mesh attributes.
+
+Pure Python and numpy (no ``bpy``): the names below are a contract with the artist and with
+whatever reads the files, so they live in one place and are documented here.
+
+Every output is split into *groups* of at most three values per shade point.  A group becomes one
+Blender image (named ``<object>_<output>`` or ``<object>_<output>_<group>``) or one attribute
+(``<prefix><output>`` or ``<prefix><output>_<group>``, prefix ``sb_`` by default).  An OpenEXR
+file holds all groups of one output, with the channel names listed here, plus ``A`` (1 on texels
+that hold a value: baked or margin, 0 elsewhere).
+
+======================  =======================  ====================  ==============================
+output (core name)      image / attribute groups  attribute type        EXR channels (besides A)
+======================  =======================  ====================  ==============================
+ao                      ``ao``: grey RGB          FLOAT_COLOR (RGB = ao,  ``Y``
+                                                  A = 1)
+bent_normal             ``bent_normal``: XYZ      FLOAT_VECTOR          ``X Y Z``
+irradiance              ``irradiance``: RGB       FLOAT_COLOR (A = 1)   ``R G B``
+vector_irradiance       ``_R _G _B``: XYZ of the  FLOAT_VECTOR each     ``R.X R.Y R.Z G.X G.Y G.Z
+                        colour channel's vector                         B.X B.Y B.Z``
+sh1                     ``_L00 _L1m1 _L10 _L11``: FLOAT_VECTOR each     ``R.L00 R.L1m1 R.L10 R.L11
+                        RGB of one coefficient                          G.L00 ... B.L11``
+======================  =======================  ====================  ==============================
+
+Values are those of :mod:`addon.core`: AO in [0, 1]; irradiance E/pi (what Cycles' Diffuse
+direct bake writes); vector irradiance v_c = integral of L_c V H omega (so E_c(n) = n . v_c);
+band-1 real SH of L V H in Sloan's order (L1m1 is Y_1^-1); bent normal a unit vector (world
+space, or object space on request).  Attribute group suffixes are lower case (``sb_sh1_l00``,
+``sb_vector_irradiance_r``); image suffixes keep the case shown.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+SH_COEFFICIENTS = ("L00", "L1m1", "L10", "L11")
+COLOURS = ("R", "G", "B")
+AXES = ("X", "Y", "Z")
+
+
+@dataclass(frozen=True)
+class OutputLayout:
+    """One output: its label, its groups of values and its OpenEXR channel names."""
+
+    key: str                      # the core's output name
+    label: str                    # what the UI calls it
+    groups: tuple[str, ...]       # image/attribute suffixes; ("",) for a single group
+    group_size: int               # values per group: 1 (AO) or 3
+    exr_channels: tuple[str, ...]
+    attribute_type: str           # FLOAT_COLOR or FLOAT_VECTOR
+    colour_data: bool             # True if the values are colours (images get a colour space)
+
+    @property
+    def channel_count(self) -> int:
+        return len(self.exr_channels)
+
+    def image_name(self, base: str, group: str) -> str:
+        return f"{base}_{self.key}" + (f"_{group}" if group else "")
+
+    def attribute_name(self, prefix: str, group: str) -> str:
+        return f"{prefix}{self.key}" + (f"_{group.lower()}" if group else "")
+
+    def file_name(self, base: str) -> str:
+        return f"{base}_{self.key}.exr"
+
+    def split(self, values: np.ndarray) -> dict[str, np.ndarray]:
+        """The core's array for this output (Q, ...) -> {group: (Q, group_size) float64}."""
+        values = np.asarray(values, dtype=np.float64)
+        q = len(values)
+        if self.key == "ao":
+            return {"": values.reshape(q, 1)}
+        if self.key in ("bent_normal", "irradiance"):
+            return {"": values.reshape(q, 3)}
+        if self.key == "vector_irradiance":   # (Q, colour, xyz)
+            return {colour: values[:, c, :] for c, colour in enumerate(COLOURS)}
+        if self.key == "sh1":                 # (Q, colour, coefficient) -> per coefficient, RGB
+            return {coefficient: values[:, :, k] for k, coefficient in enumerate(SH_COEFFICIENTS)}
+        raise KeyError(self.key)
+
+    def exr_values(self, values: np.ndarray) -> np.ndarray:
+        """The core's array (Q, ...) -> (Q, channel_count) in the order of ``exr_channels``."""
+        values = np.asarray(values, dtype=np.float64)
+        return values.reshape(len(values), -1)  # (colour, component) row-major = the names' order
+
+
+LAYOUTS = {
+    "ao": OutputLayout("ao", "Ambient Occlusion", ("",), 1, ("Y",), "FLOAT_COLOR", False),
+    "bent_normal": OutputLayout("bent_normal", "Bent Normal", ("",), 3, AXES, "FLOAT_VECTOR", False),
+    "irradiance": OutputLayout("irradiance", "Irradiance", ("",), 3, COLOURS, "FLOAT_COLOR", True),
+    "vector_irradiance": OutputLayout(
+        "vector_irradiance", "Vector Irradiance", COLOURS, 3,
+        tuple(f"{c}.{a}" for c in COLOURS for a in AXES), "FLOAT_VECTOR", False),
+    "sh1": OutputLayout(
+        "sh1", "Spherical Harmonics (L1)", SH_COEFFICIENTS, 3,
+        tuple(f"{c}.{k}" for c in COLOURS for k in SH_COEFFICIENTS), "FLOAT_VECTOR", False),
+}
+ORDER = ("ao", "bent_normal", "irradiance", "vector_irradiance", "sh1")
+
+
+def layout(key: str) -> OutputLayout:
+    try:
+        return LAYOUTS[key]
+    except KeyError:
+        raise ValueError(f"unknown output {key!r}; choose from {ORDER}") from None

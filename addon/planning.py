@@ -1,0 +1,193 @@
+"""Quality presets and the bake plan (pure Python, no ``bpy``).
+
+``quality_presets.json`` (beside this file) holds, per preset, the core's resolution K and what
+it costs, as measured by ``tools/calibrate_presets.py`` on a standard scene.  Its format
+(``"format": 1``):
+
+    {
+      "format": 1,
+      "default": "HIGH",                       # the preset a new scene starts with
+      "measured": {...},                       # how and where: scene, triangles, shade points,
+                                               #   threads, reference K, machine, date, script
+      "scene_build_seconds_per_triangle": s,   # Scene(vertices, triangles) cost
+      "presets": {
+        "DRAFT": {
+          "label": "Draft", "resolution": 16,
+          "seconds_per_point_thread": s,       # AO / uniform-world path: wall time x threads / points
+          "seconds_per_point_thread_environment": s,   # textured-world path (irradiance)
+          "ao_rmse": e,                        # RMSE of AO against the reference K
+          "irradiance_relative_rmse": e        # RMSE of irradiance under an HDR sky / its mean
+        }, ...
+      }
+    }
+
+Presets are listed in the order of the file.  A plan (:class:`Plan`) says what a bake will
+compute before it computes it; the bpy layer fills it in (``blender/bake.py``).
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+from dataclasses import dataclass, field
+from functools import lru_cache
+from pathlib import Path
+
+PRESETS_FILE = Path(__file__).resolve().parent / "quality_presets.json"
+DEFAULT_PRESET = "HIGH"
+
+
+@lru_cache(maxsize=1)
+def load_presets() -> dict:
+    """The parsed presets file (cached); raises FileNotFoundError with what to do if missing."""
+    if not PRESETS_FILE.is_file():
+        raise FileNotFoundError(f"{PRESETS_FILE} is missing; regenerate it with "
+                                "'.venv/bin/python tools/calibrate_presets.py'")
+    data = json.loads(PRESETS_FILE.read_text())
+    if data.get("format") != 1 or not data.get("presets"):
+        raise ValueError(f"{PRESETS_FILE}: unsupported format {data.get('format')!r} or no presets")
+    return data
+
+
+def preset_names() -> tuple[str, ...]:
+    return tuple(load_presets()["presets"])
+
+
+def preset(name: str) -> dict:
+    presets = load_presets()["presets"]
+    if name not in presets:
+        raise ValueError(f"unknown quality preset {name!r}; choose from {tuple(presets)} or CUSTOM")
+    return presets[name]
+
+
+def default_preset() -> str:
+    return load_presets().get("default", DEFAULT_PRESET)
+
+
+def _interpolate(resolution: int, key: str) -> float:
+    """A preset figure at any K: log-log interpolation between the measured presets (clamped
+    slope outside them)."""
+    points = sorted((p["resolution"], p[key]) for p in load_presets()["presets"].values())
+    ks = [math.log(k) for k, _ in points]
+    vs = [math.log(max(v, 1e-300)) for _, v in points]
+    x = math.log(resolution)
+    if len(points) == 1:
+        return points[0][1]
+    i = 0 if x <= ks[0] else len(ks) - 2 if x >= ks[-1] else max(j for j in range(len(ks) - 1) if ks[j] <= x)
+    slope = (vs[i + 1] - vs[i]) / (ks[i + 1] - ks[i])
+    return math.exp(vs[i] + slope * (x - ks[i]))
+
+
+def figure(resolution: int, key: str) -> float:
+    """A preset figure for resolution K (exact at a preset's K, interpolated between)."""
+    for p in load_presets()["presets"].values():
+        if p["resolution"] == resolution:
+            return p[key]
+    return _interpolate(resolution, key)
+
+
+def cpu_threads() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
+
+
+def estimate_seconds(points: int, triangles: int, resolution: int, textured: bool, threads: int | None) -> float:
+    """Expected core time for ``points`` shade points against ``triangles`` occluders."""
+    threads = threads or cpu_threads()
+    key = "seconds_per_point_thread_environment" if textured else "seconds_per_point_thread"
+    build = load_presets().get("scene_build_seconds_per_triangle", 0.0) * triangles
+    return build + points * figure(resolution, key) / threads
+
+
+def expected_error(outputs, resolution: int, textured: bool) -> str:
+    """What the error of these outputs is expected to be at K, in words."""
+    parts = []
+    if "ao" in outputs or "bent_normal" in outputs or ("irradiance" in outputs and not textured):
+        parts.append(f"AO RMSE ~{figure(resolution, 'ao_rmse'):.1e}")
+    if textured:
+        parts.append(f"irradiance ~{100 * figure(resolution, 'irradiance_relative_rmse'):.2g} % RMSE")
+    if not parts:
+        parts.append(f"AO-equivalent RMSE ~{figure(resolution, 'ao_rmse'):.1e}")
+    return ", ".join(parts) + " (no noise)"
+
+
+def calibration_note() -> str:
+    m = load_presets().get("measured", {})
+    return (f"figures measured on {m.get('scene', 'the calibration scene')} "
+            f"({m.get('triangles', '?')} triangles, {m.get('threads', '?')} threads); "
+            "time grows with the number of silhouette edges the points see")
+
+
+# --------------------------------------------------------------------------- the plan
+
+@dataclass
+class TargetPlan:
+    """One object to bake into."""
+
+    name: str
+    shade_points: int
+    exact: bool                 # False: estimated from UV area (images)
+    destination: str            # e.g. "3 new images 1024x1024 via UV map 'UVMap'"
+
+
+@dataclass
+class Plan:
+    """What a bake will do, derived from the settings and the scene before computing."""
+
+    outputs: tuple[str, ...]
+    quality: str
+    resolution: int
+    world_kind: str             # NOT_NEEDED, UNIFORM, ENVIRONMENT_TEXTURE, PANORAMA
+    world_description: str
+    occluder_objects: int
+    occluder_instances: int
+    occluder_triangles: int
+    skipped_objects: list[str] = field(default_factory=list)
+    targets: list[TargetPlan] = field(default_factory=list)
+    threads: int = 1
+    seconds: float = 0.0
+    error: str = ""
+    not_computed: list[str] = field(default_factory=list)
+    problems: list[str] = field(default_factory=list)   # what stops the bake
+    warnings: list[str] = field(default_factory=list)   # what the user should know
+
+    @property
+    def shade_points(self) -> int:
+        return sum(t.shade_points for t in self.targets)
+
+    @property
+    def textured(self) -> bool:
+        return self.world_kind in ("ENVIRONMENT_TEXTURE", "PANORAMA")
+
+    def lines(self) -> list[str]:
+        """The plan in words, one line each, for the panel and the report."""
+        from .outputs import LAYOUTS
+
+        labels = ", ".join(LAYOUTS[o].label for o in self.outputs)
+        approx = "" if all(t.exact for t in self.targets) else "~"
+        out = [f"Outputs: {labels}",
+               f"Quality: {self.quality.title()} (K = {self.resolution})",
+               f"World: {self.world_description}",
+               f"Occluders: {self.occluder_objects} objects, {self.occluder_instances} instances, "
+               f"{self.occluder_triangles:,} triangles"]
+        if self.skipped_objects:
+            shown = ", ".join(self.skipped_objects[:4]) + (" ..." if len(self.skipped_objects) > 4 else "")
+            out.append(f"Not occluding ({len(self.skipped_objects)}): {shown}")
+        for t in self.targets:
+            out.append(f"Target {t.name}: {'' if t.exact else '~'}{t.shade_points:,} shade points, {t.destination}")
+        out.append(f"Expected: {_duration(self.seconds)} on {self.threads} threads for "
+                   f"{approx}{self.shade_points:,} points; {self.error}")
+        out.extend(f"Skipped: {n}" for n in self.not_computed)
+        out.extend(f"Note: {w}" for w in self.warnings)
+        out.extend(f"Problem: {p}" for p in self.problems)
+        return out
+
+
+def _duration(seconds: float) -> str:
+    if seconds < 1:
+        return f"{seconds:.2f} s"
+    if seconds < 120:
+        return f"{seconds:.1f} s"
+    return f"{seconds / 60:.1f} min"

@@ -1,0 +1,124 @@
+"""What a bake is asked to do: :class:`BakeSettings` (pure Python, no ``bpy``).
+
+The UI's property group (``scene.silhouette_bake``, see ``blender/props.py``) and a script
+build the same object: ``BakeSettings.from_properties(scene.silhouette_bake)`` or
+``BakeSettings(outputs=("ao",), target="ATTRIBUTE")``.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, fields, replace
+
+from . import outputs as _outputs
+from . import planning
+
+TARGETS = ("IMAGE", "ATTRIBUTE")
+IMAGE_SOURCES = ("NEW", "ACTIVE_NODE")
+DOMAINS = ("POINT", "CORNER")
+NORMAL_SPACES = ("WORLD", "OBJECT")
+#: Largest image side the add-on accepts (Blender's own limit is 65536).
+MAX_IMAGE_SIZE = 65536
+
+
+@dataclass(frozen=True)
+class BakeSettings:
+    """Everything a bake needs besides the scene and the target objects.
+
+    - ``outputs``: core output names (``addon.outputs.ORDER``), at least one.
+    - ``quality``: a preset name from ``quality_presets.json`` or ``"CUSTOM"`` (then
+      ``resolution`` is the core's K).
+    - ``target``: ``"IMAGE"`` (texels through a UV map) or ``"ATTRIBUTE"`` (mesh attributes).
+    - ``image_source``: ``"NEW"`` (images ``<object>_<output>[_<group>]``, ``width`` x
+      ``height``) or ``"ACTIVE_NODE"`` (the image of the active Image Texture node of each
+      material of the target, at its own size; one output with at most three values only).
+    - ``uv_map``: UV map name; empty = the mesh's active UV map.
+    - ``margin``: texels filled around islands (Blender's EXTEND margin).
+    - ``samples_per_axis``: n x n shade points per texel (1 = where Cycles samples).
+    - ``write_exr`` / ``exr_directory``: also write one OpenEXR file per output and texture set
+      (``exr_directory`` absolute, or Blender-relative ``//...`` resolved by the bpy layer).
+    - ``attribute_domain``: ``"POINT"`` (corner results averaged per vertex, as Cycles does) or
+      ``"CORNER"``; ``attribute_prefix``: the attributes' name prefix.
+    - ``bent_normal_space``: ``"WORLD"`` or ``"OBJECT"``.
+    - ``threads``: worker threads for the core, None = all cores.
+    """
+
+    outputs: tuple[str, ...] = ("ao",)
+    quality: str = planning.DEFAULT_PRESET
+    resolution: int = 64
+    target: str = "IMAGE"
+    image_source: str = "NEW"
+    width: int = 1024
+    height: int = 1024
+    uv_map: str = ""
+    margin: int = 16
+    samples_per_axis: int = 1
+    write_exr: bool = False
+    exr_directory: str = "//bakes"
+    attribute_domain: str = "POINT"
+    attribute_prefix: str = "sb_"
+    bent_normal_space: str = "WORLD"
+    threads: int | None = None
+
+    def __post_init__(self):
+        names = (self.outputs,) if isinstance(self.outputs, str) else tuple(self.outputs)
+        ordered = tuple(name for name in _outputs.ORDER if name in names)
+        unknown = [name for name in names if name not in _outputs.ORDER]
+        if unknown:
+            raise ValueError(f"unknown output(s) {unknown}; choose from {_outputs.ORDER}")
+        if not ordered:
+            raise ValueError("no output selected: tick at least one of AO, bent normal, irradiance, "
+                             "vector irradiance or SH")
+        object.__setattr__(self, "outputs", ordered)
+        if self.quality != "CUSTOM" and self.quality not in planning.preset_names():
+            raise ValueError(f"unknown quality {self.quality!r}; choose from {planning.preset_names() + ('CUSTOM',)}")
+        for name, allowed in (("target", TARGETS), ("image_source", IMAGE_SOURCES),
+                              ("attribute_domain", DOMAINS), ("bent_normal_space", NORMAL_SPACES)):
+            if getattr(self, name) not in allowed:
+                raise ValueError(f"{name} must be one of {allowed}, got {getattr(self, name)!r}")
+        for name in ("width", "height"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or int(value) != value or not 1 <= value <= MAX_IMAGE_SIZE:
+                raise ValueError(f"{name} must be an integer in [1, {MAX_IMAGE_SIZE}], got {value!r}")
+        if int(self.margin) != self.margin or self.margin < 0:
+            raise ValueError(f"margin must be a non-negative integer, got {self.margin!r}")
+        if int(self.samples_per_axis) != self.samples_per_axis or not 1 <= self.samples_per_axis <= 8:
+            raise ValueError(f"samples_per_axis must be an integer in [1, 8], got {self.samples_per_axis!r}")
+        if self.threads is not None and (int(self.threads) != self.threads or self.threads < 1):
+            raise ValueError(f"threads must be None or a positive integer, got {self.threads!r}")
+        if self.target == "IMAGE" and self.image_source == "ACTIVE_NODE":
+            fitting = [o for o in ordered if len(_outputs.LAYOUTS[o].groups) == 1]
+            if len(ordered) != 1 or not fitting:
+                raise ValueError("'Active Image Node' takes exactly one output that fits in one image (AO, bent "
+                                 "normal or irradiance); choose one, or bake into new images")
+        if not self.attribute_prefix or any(c in self.attribute_prefix for c in ".\0"):
+            raise ValueError(f"attribute_prefix must be a non-empty name without '.', got {self.attribute_prefix!r}")
+
+    @property
+    def core_resolution(self) -> int:
+        """The core's K: the preset's, or ``resolution`` for CUSTOM."""
+        if self.quality == "CUSTOM":
+            return int(self.resolution)
+        return planning.preset(self.quality)["resolution"]
+
+    @property
+    def radiance(self) -> bool:
+        """Whether any requested output depends on the world's radiance."""
+        return bool({"irradiance", "vector_irradiance", "sh1"}.intersection(self.outputs))
+
+    def replace(self, **changes) -> BakeSettings:
+        return replace(self, **changes)
+
+    @classmethod
+    def from_properties(cls, props) -> BakeSettings:
+        """From the add-on's property group (or any object with the same attribute names)."""
+        outputs = tuple(name for name in _outputs.ORDER if getattr(props, f"use_{name}"))
+        threads = int(props.threads) or None
+        return cls(outputs=outputs, quality=props.quality, resolution=int(props.resolution), target=props.target,
+                   image_source=props.image_source, width=int(props.width), height=int(props.height),
+                   uv_map=props.uv_map, margin=int(props.margin), samples_per_axis=int(props.samples_per_axis),
+                   write_exr=bool(props.write_exr), exr_directory=props.exr_directory,
+                   attribute_domain=props.attribute_domain, attribute_prefix=props.attribute_prefix,
+                   bent_normal_space=props.bent_normal_space, threads=threads)
+
+    def key(self) -> tuple:
+        """A hashable summary: a plan made for settings with another key is stale."""
+        return tuple(getattr(self, f.name) for f in fields(self))

@@ -1,0 +1,166 @@
+#!/usr/bin/env python3
+"""Measure the quality presets and write addon/quality_presets.json.
+
+    .venv/bin/python tools/calibrate_presets.py [--texels 128] [--reference 1024] [--dry-run]
+
+The standard scene (DESIGN.md's benchmark): Suzanne subdivided twice (15.7k triangles) over a
+ground plane; the shade points are the texels of Suzanne's own UV map at 128 x 128, built by the
+add-on's shade-point layer exactly as a bake builds them.  For each preset's K it measures
+
+- the core's wall time per shade point on one thread, for AO (tangent-frame closed form; also
+  the path of irradiance under a uniform world) and for irradiance under an HDR sky (world-frame
+  tables): "seconds per point per thread", the best of ``--repeats`` runs (single-threaded, so
+  that other work on a shared machine disturbs it least; the plan divides by the thread count);
+- AO RMSE against a run at the reference K, and the irradiance RMSE divided by the mean
+  irradiance, against the same reference;
+- once, the cost of building the core's scene per triangle.
+
+It needs the pip ``bpy`` module (for Suzanne) and the built core library.  Another engineer's
+accuracy benchmark may regenerate the file later; keep its format (documented in
+addon/planning.py).
+"""
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import math
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+PRESETS = (  # name, label, K
+    ("DRAFT", "Draft", 16),
+    ("MEDIUM", "Medium", 32),
+    ("HIGH", "High", 64),
+    ("VERY_HIGH", "Very High", 128),
+    ("ULTRA", "Ultra", 256),
+)
+DEFAULT = "HIGH"
+
+
+def sky_map(height=256, width=512) -> np.ndarray:
+    """An HDR sky: a blue gradient and a 3-degree sun 30 degrees up, 1000x brighter than the sky."""
+    from addon.environment_maps import pixel_directions
+
+    d = pixel_directions(height, width)
+    sun = np.array([math.cos(math.radians(30)) * math.cos(math.radians(40)),
+                    math.cos(math.radians(30)) * math.sin(math.radians(40)), math.sin(math.radians(30))])
+    inside = d @ sun > math.cos(math.radians(3))
+    up = np.clip(d[..., 2], 0, 1)[..., None]
+    sky = (1 - up) * np.array([0.9, 0.9, 1.0]) + up * np.array([0.2, 0.35, 0.8])
+    sky = np.where(d[..., 2:3] < 0, np.array([0.15, 0.12, 0.1]), sky)
+    return np.where(inside[..., None], np.array([1000.0, 900.0, 800.0]), sky).astype(np.float32)
+
+
+def standard_scene(texels: int):
+    """(vertices, triangles, points, normals, description) of the standard scene."""
+    import bpy
+
+    from addon.blender import export
+    from addon.texels import texel_shade_points
+
+    bpy.ops.wm.read_homefile(use_empty=True, app_template="")
+    bpy.ops.mesh.primitive_monkey_add(size=2.0, location=(0.0, 0.0, 1.0))
+    monkey = bpy.context.active_object
+    modifier = monkey.modifiers.new("Subdivision", "SUBSURF")
+    modifier.levels = 2
+    bpy.ops.mesh.primitive_plane_add(size=10.0, location=(0.0, 0.0, 0.0))
+    depsgraph = bpy.context.evaluated_depsgraph_get()
+    occluders = export.collect_occluders(depsgraph)
+    with export.evaluated_mesh(monkey, depsgraph) as mesh:
+        surface = export.surface_mesh(mesh, monkey.matrix_world, export.uv_layer_name(mesh))
+    points, _ = texel_shade_points(surface, texels, texels)
+    description = f"Suzanne (subdivided twice) over a plane, {texels}x{texels} texels of Suzanne"
+    return occluders.vertices, occluders.triangles, points.position, points.normal, description
+
+
+def best_time(function, repeats=3):
+    best, result = math.inf, None
+    for _ in range(repeats):
+        started = time.perf_counter()
+        result = function()
+        best = min(best, time.perf_counter() - started)
+    return best, result
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--texels", type=int, default=128)
+    parser.add_argument("--reference", type=int, default=1024, help="K of the reference run")
+    parser.add_argument("--repeats", type=int, default=2, help="runs per figure; the best is kept")
+    parser.add_argument("--dry-run", action="store_true", help="print the table, do not write the file")
+    args = parser.parse_args(argv)
+
+    from addon.core import Scene
+    from addon.planning import PRESETS_FILE
+
+    vertices, triangles, points, normals, description = standard_scene(args.texels)
+    threads = 1
+    build, scene = best_time(lambda: Scene(vertices, triangles), args.repeats)
+    environment = sky_map()
+    print(f"{description}: {len(triangles)} triangles, {len(points)} shade points, {threads} threads; "
+          f"scene build {build * 1e3:.1f} ms", flush=True)
+
+    reference_ao = scene.integrate(points, normals, ("ao",), resolution=args.reference)["ao"]
+    reference_irradiance = scene.integrate(points, normals, ("irradiance",), resolution=args.reference,
+                                           environment=environment)["irradiance"]
+    mean_irradiance = float(reference_irradiance.mean())
+    presets = {}
+    for name, label, K in PRESETS:
+        t_ao, ao = best_time(lambda: scene.integrate(points, normals, ("ao",), resolution=K, threads=threads)["ao"],
+                             args.repeats)
+        t_env, irradiance = best_time(lambda: scene.integrate(points, normals, ("irradiance",), resolution=K,
+                                                              environment=environment, threads=threads)["irradiance"],
+                                      args.repeats)
+        presets[name] = {
+            "label": label,
+            "resolution": K,
+            "seconds_per_point_thread": t_ao * threads / len(points),
+            "seconds_per_point_thread_environment": t_env * threads / len(points),
+            "ao_rmse": float(np.sqrt(np.mean((ao - reference_ao) ** 2))),
+            "irradiance_relative_rmse": float(np.sqrt(np.mean((irradiance - reference_irradiance) ** 2))
+                                              / mean_irradiance),
+        }
+        p = presets[name]
+        print(f"{name:10s} K={K:4d}  AO {p['seconds_per_point_thread'] * 1e6:7.1f} us/pt/thread  "
+              f"RMSE {p['ao_rmse']:.2e}   sky {p['seconds_per_point_thread_environment'] * 1e6:7.1f} us/pt/thread  "
+              f"rel. RMSE {p['irradiance_relative_rmse']:.2e}", flush=True)
+
+    data = {
+        "format": 1,
+        "default": DEFAULT,
+        "measured": {
+            "script": "tools/calibrate_presets.py",
+            "scene": description,
+            "triangles": int(len(triangles)),
+            "shade_points": int(len(points)),
+            "threads": threads,
+            "reference_resolution": args.reference,
+            "environment": "HDR sky 512x256 with a 3-degree sun (1000x the sky)",
+            "machine": f"{platform.machine()} {platform.processor() or ''} {os.cpu_count()} CPUs".strip(),
+            "python": platform.python_version(),
+            "load_average": round(os.getloadavg()[0], 2) if hasattr(os, "getloadavg") else None,
+            "date": datetime.date.today().isoformat(),
+        },
+        "scene_build_seconds_per_triangle": build / len(triangles),
+        "presets": presets,
+    }
+    text = json.dumps(data, indent=2) + "\n"
+    if args.dry_run:
+        print(text)
+    else:
+        PRESETS_FILE.write_text(text)
+        print(f"wrote {PRESETS_FILE}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
