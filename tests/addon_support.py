@@ -1,0 +1,182 @@
+"""Fixtures and independent references for the add-on tests (tests/test_addon_*.py).
+
+MolecularNodes' habit: pytest against the pip ``bpy`` module, the add-on registered once, and
+every test starting from an empty file (``read_homefile``).  Scenes are built from primitives.
+
+The references here do not use the add-on's bpy layer: occluders are read object by object with
+``to_mesh`` (not through ``depsgraph.object_instances``), the target mesh with
+tests/test_shade_points.py's ``read_surface_mesh``, and results go back through the pure
+shade-point layer, so a test compares the add-on's written values with an independent
+recomputation by ``addon.core``.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+bpy = pytest.importorskip("bpy")
+
+import addon  # noqa: E402
+from addon.core import Scene  # noqa: E402
+from addon.texels import texel_image, texel_shade_points  # noqa: E402
+from addon.vertex_samples import corner_shade_points, corners_to_vertices, loop_vertices, samples_to_corners  # noqa: E402
+from tests.test_shade_points import read_surface_mesh  # noqa: E402
+
+_registered = False
+
+
+def ensure_registered() -> None:
+    global _registered
+    if not _registered:
+        addon.register()
+        _registered = True
+
+
+def ensure_unregistered() -> None:
+    global _registered
+    if _registered:
+        addon.unregister()
+        _registered = False
+
+
+@pytest.fixture
+def blank():
+    """The add-on registered, an empty file before and after the test."""
+    ensure_registered()
+    bpy.ops.wm.read_homefile(use_empty=True, app_template="")
+    yield bpy
+    bpy.ops.wm.read_homefile(use_empty=True, app_template="")
+
+
+# --------------------------------------------------------------------------- scene builders
+
+def uniform_world(colour=(1.0, 1.0, 1.0), strength=1.0):
+    world = bpy.data.worlds.new("World")
+    if bpy.app.version < (5, 0, 0):
+        world.use_nodes = True
+    background = next(n for n in world.node_tree.nodes if n.type == "BACKGROUND")
+    background.inputs["Color"].default_value = (*colour, 1.0)
+    background.inputs["Strength"].default_value = strength
+    bpy.context.scene.world = world
+    return world
+
+
+def environment_world(image, strength=1.0, rotation=None):
+    """A world: Environment Texture (image) [-> through a Mapping node rotated by ``rotation``
+    degrees] -> Background."""
+    world = uniform_world(strength=strength)
+    tree = world.node_tree
+    background = next(n for n in tree.nodes if n.type == "BACKGROUND")
+    texture = tree.nodes.new("ShaderNodeTexEnvironment")
+    texture.image = image
+    tree.links.new(texture.outputs["Color"], background.inputs["Color"])
+    if rotation is not None:
+        mapping = tree.nodes.new("ShaderNodeMapping")
+        coords = tree.nodes.new("ShaderNodeTexCoord")
+        mapping.inputs["Rotation"].default_value = [math.radians(a) for a in rotation]
+        tree.links.new(coords.outputs["Generated"], mapping.inputs["Vector"])
+        tree.links.new(mapping.outputs["Vector"], texture.inputs["Vector"])
+    return world
+
+
+def float_image(name, pixels_top_down):
+    """A float Blender image from (H, W, 3) top-down pixels (as a file stores them)."""
+    pixels = np.asarray(pixels_top_down, np.float32)
+    height, width = pixels.shape[:2]
+    image = bpy.data.images.new(name, width, height, alpha=True, float_buffer=True)
+    rgba = np.ones((height, width, 4), np.float32)
+    rgba[..., :3] = pixels[::-1]
+    image.pixels.foreach_set(rgba.ravel())
+    image.pack()
+    return image
+
+
+def select_only(*objects):
+    for ob in bpy.context.view_layer.objects:
+        ob.select_set(False)
+    for ob in objects:
+        ob.select_set(True)
+    bpy.context.view_layer.objects.active = objects[0] if objects else None
+
+
+def box_on_ground(ground_size=4.0):
+    """A ground plane (UVs from the primitive) with a cube standing on it; returns (ground, cube)."""
+    bpy.ops.mesh.primitive_plane_add(size=ground_size, location=(0.0, 0.0, 0.0))
+    ground = bpy.context.active_object
+    ground.name = "Ground"
+    bpy.ops.mesh.primitive_cube_add(size=1.0, location=(0.3, -0.2, 0.5))
+    cube = bpy.context.active_object
+    cube.name = "Cube"
+    return ground, cube
+
+
+# --------------------------------------------------------------------------- independent references
+
+def reference_occluders():
+    """World-space triangles of every render- and shadow-visible mesh object, one by one."""
+    depsgraph = bpy.context.evaluated_depsgraph_get()
+    vertices, triangles, offset = [], [], 0
+    for ob in bpy.context.scene.objects:
+        if ob.type != "MESH" or ob.hide_render or not ob.visible_shadow or not ob.visible_get():
+            continue
+        evaluated = ob.evaluated_get(depsgraph)
+        mesh = evaluated.to_mesh()
+        mesh.calc_loop_triangles()
+        co = np.array([v.co[:] for v in mesh.vertices], np.float64)
+        tri = np.array([t.vertices[:] for t in mesh.loop_triangles], np.int64).reshape(-1, 3)
+        matrix = np.array(ob.matrix_world)
+        vertices.append(co @ matrix[:3, :3].T + matrix[:3, 3])
+        triangles.append(tri + offset)
+        offset += len(co)
+        evaluated.to_mesh_clear()
+    return np.concatenate(vertices), np.concatenate(triangles)
+
+
+def reference_texels(ob, outputs, resolution, environment, width, height, margin=0, samples_per_axis=1):
+    """{output: (H, W, C) texel image} and the filled mask, recomputed independently."""
+    surface = read_surface_mesh(bpy, ob)
+    points, samples = texel_shade_points(surface, width, height, samples_per_axis=samples_per_axis)
+    with Scene(*reference_occluders()) as scene:
+        result = scene.integrate(points.position, points.normal, outputs=outputs, resolution=resolution,
+                                 environment=environment)
+    images = {}
+    for name in outputs:
+        values = np.asarray(result[name]).reshape(len(points), -1)
+        images[name], _ = texel_image(values, samples, margin=margin)
+    return images, samples
+
+
+def reference_corners(ob, outputs, resolution, environment, domain):
+    """{output: (V or L, C)} per vertex (POINT) or corner (CORNER), recomputed independently."""
+    surface = read_surface_mesh(bpy, ob)
+    points = corner_shade_points(surface)
+    with Scene(*reference_occluders()) as scene:
+        result = scene.integrate(points.position, points.normal, outputs=outputs, resolution=resolution,
+                                 environment=environment)
+    out = {}
+    for name in outputs:
+        corners, present = samples_to_corners(np.asarray(result[name]).reshape(len(points), -1), points,
+                                              surface.loop_count)
+        if domain == "POINT":
+            corners, _ = corners_to_vertices(corners, loop_vertices(surface), len(surface.positions), present)
+        out[name] = corners
+    return out
+
+
+def image_pixels(name):
+    image = bpy.data.images[name]
+    width, height = image.size
+    pixels = np.empty(width * height * 4, np.float32)
+    image.pixels.foreach_get(pixels)
+    return pixels.reshape(height, width, 4)
+
+
+def attribute_values(ob, name):
+    attribute = ob.data.attributes[name]
+    width = 4 if attribute.data_type == "FLOAT_COLOR" else 3
+    key = "color" if attribute.data_type == "FLOAT_COLOR" else "vector"
+    values = np.empty(len(attribute.data) * width, np.float32)
+    attribute.data.foreach_get(key, values)
+    return values.reshape(-1, width)
