@@ -160,11 +160,52 @@ def cmd_blender(args) -> None:
         f"run the tests that need it with: python3 build.py test tests -m real_blender")
 
 
+def addon_version() -> str:
+    import tomllib
+
+    with open(ADDON / "blender_manifest.toml", "rb") as f:
+        return tomllib.load(f)["version"]
+
+
+# What goes into the extension: the package's Python files, its data and the native library.
+PACKAGE_SUFFIXES = {".py", ".toml", ".json"}
+
+
+def package_files() -> list[Path]:
+    files = [p for p in ADDON.rglob("*") if p.is_file() and p.suffix in PACKAGE_SUFFIXES
+             and "__pycache__" not in p.parts and not p.name.startswith(".")]
+    return sorted(files) + [LIB_DIR / LIB_NAME]
+
+
+def build_package() -> Path:
+    """dist/silhouette_bake-<version>.zip: the manifest at the zip's root (what Blender's
+    'Install from Disk' and extensions.package_install_files expect), the native library in lib/."""
+    import zipfile
+
+    build_native()
+    DIST = ROOT / "dist"
+    DIST.mkdir(exist_ok=True)
+    target = DIST / f"silhouette_bake-{addon_version()}.zip"
+    tmp = target.with_suffix(".zip.tmp")
+    with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as archive:
+        for path in package_files():
+            archive.write(path, path.relative_to(ADDON).as_posix())
+    os.replace(tmp, target)
+    log(f"extension package: {target} ({target.stat().st_size / 1024:.0f} KiB)")
+    return target
+
+
+def cmd_package(args) -> None:
+    ensure_venv()
+    build_package()
+
+
 COMMANDS = {
     "setup": cmd_setup,
     "build": cmd_build,
     "test": cmd_test,
     "blender": cmd_blender,
+    "package": cmd_package,
 }
 
 
@@ -175,6 +216,7 @@ def main(argv: list[str]) -> int:
     sub.add_parser("build", help="build native/ and copy the library into addon/lib")
     p_test = sub.add_parser("test", help="build and run the test suite")
     p_test.add_argument("pytest_args", nargs=argparse.REMAINDER, help="extra arguments for pytest")
+    sub.add_parser("package", help="build and write dist/silhouette_bake-<version>.zip, the installable extension")
     sub.add_parser("blender", help="provision a real Blender (Debian trixie chroot) outside the repository; "
                                    "set $SILHOUETTE_BAKE_BLENDER_ROOT to choose where")
     args = parser.parse_args(argv)
