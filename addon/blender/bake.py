@@ -634,7 +634,7 @@ def describe_error(error: BaseException) -> str:
     if isinstance(error, MemoryError):
         return f"out of memory: {error}. Use a smaller image size or fewer outputs"
     if isinstance(error, Cancelled):
-        return "bake cancelled; nothing was written"
+        return "Silhouette Bake cancelled; nothing was written"
     return f"{type(error).__name__}: {error}"
 
 

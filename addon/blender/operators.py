@@ -199,10 +199,12 @@ class SILHOUETTE_BAKE_OT_bake(bpy.types.Operator):
         job = self._job
         self._cleanup(context)
         if job.error is not None:
-            if isinstance(job.error, engine.Cancelled):
-                self.report({"WARNING"}, "Silhouette Bake cancelled; nothing was written")
-                return {"CANCELLED"}
-            self.report({"ERROR"}, engine.describe_error(job.error))
+            # Blender drops the reports of a cancelled modal operator, so the panel says it too.
+            message = engine.describe_error(job.error)
+            lines = [("Cancelled: " if isinstance(job.error, engine.Cancelled) else "Failed: ") + message]
+            _store_plan(context, lines + ["Plan was:"] + ["  " + line for line in job.prepared.plan.lines()],
+                        self._settings)
+            self.report({"WARNING"} if isinstance(job.error, engine.Cancelled) else {"ERROR"}, message)
             return {"CANCELLED"}
         try:
             report = job.prepared.write(job.results)

@@ -7,6 +7,8 @@ the settings changed since).
 """
 from __future__ import annotations
 
+import textwrap
+
 import bpy
 
 from .. import core, planning
@@ -34,17 +36,32 @@ def _plan_is_current(context, props) -> bool:
         return False
 
 
+def _line_width(context) -> int:
+    """Characters that fit on a line of the region being drawn (labels are not wrapped by Blender)."""
+    region = getattr(context, "region", None)
+    width = region.width if region is not None and region.width > 1 else 300
+    scale = context.preferences.view.ui_scale if context.preferences is not None else 1.0
+    return max(24, int(width / (7.0 * scale)) - 4)
+
+
+def _wrapped(layout, text: str, width: int, icon: str = "NONE") -> None:
+    lines = textwrap.wrap(text, width, subsequent_indent="    ") or [""]
+    for i, line in enumerate(lines):
+        layout.label(text=line, icon=icon if i == 0 else "BLANK1" if icon != "NONE" else "NONE")
+
+
 def draw_bake_ui(layout, context) -> None:
     props = context.scene.silhouette_bake
     state = context.window_manager.silhouette_bake
     layout.use_property_split = True
     layout.use_property_decorate = False
 
+    width = _line_width(context)
     problem = _library_problem()
     if problem:
         box = layout.box()
         box.alert = True
-        box.label(text=problem, icon="ERROR")
+        _wrapped(box, problem, width, icon="ERROR")
 
     col = layout.column(heading="Outputs", align=True)
     for name in _OUTPUT_PROPS:
@@ -58,8 +75,9 @@ def draw_bake_ui(layout, context) -> None:
     cost = col.column(align=True)
     cost.scale_y = 0.8
     ao = planning.figure(resolution, "seconds_per_point_thread")
-    cost.label(text=f"K = {resolution}: ~{ao * 1e6:.0f} us/point/thread, "
-                    f"AO RMSE {planning.figure(resolution, 'ao_rmse'):.1e}", icon="INFO")
+    sky = planning.figure(resolution, "seconds_per_point_thread_environment")
+    cost.label(text=f"K = {resolution}: ~{ao * 1e6:.0f} us/point/thread ({sky * 1e6:.0f} HDR)", icon="INFO")
+    cost.label(text=f"AO RMSE {planning.figure(resolution, 'ao_rmse'):.1e}, no noise", icon="BLANK1")
 
     col = layout.column()
     col.prop(props, "target", expand=True)
@@ -92,7 +110,7 @@ def draw_bake_ui(layout, context) -> None:
         row.progress(factor=state.progress, type="BAR", text=f"{100 * state.progress:.0f}%")
         row.operator("silhouette_bake.cancel", text="", icon="CANCEL")
         if state.status:
-            layout.label(text=state.status)
+            _wrapped(layout.column(align=True), state.status.replace("Silhouette Bake: ", ""), width)
     else:
         row.operator("silhouette_bake.bake", icon="RENDER_STILL")
 
@@ -108,7 +126,7 @@ def draw_bake_ui(layout, context) -> None:
         col = box.column(align=True)
         col.scale_y = 0.8
         for line in state.plan_text.splitlines():
-            col.label(text=line)
+            _wrapped(col, line, width)
 
 
 class SILHOUETTE_BAKE_PT_render(bpy.types.Panel):
@@ -117,7 +135,6 @@ class SILHOUETTE_BAKE_PT_render(bpy.types.Panel):
     bl_space_type = "PROPERTIES"
     bl_region_type = "WINDOW"
     bl_context = "render"
-    bl_options = {"DEFAULT_CLOSED"}
 
     @classmethod
     def poll(cls, context):
