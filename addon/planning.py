@@ -10,6 +10,7 @@ it costs, as measured by ``tools/calibrate_presets.py`` on a standard scene.  It
       "measured": {...},                       # how and where: scene, triangles, shade points,
                                                #   threads, reference K, machine, date, script
       "scene_build_seconds_per_triangle": s,   # Scene(vertices, triangles) cost
+      "triangle_scaling": {"exponent": a, ...}, # time per point ~ (T / measured.triangles) ^ a
       "presets": {
         "DRAFT": {
           "label": "Draft", "resolution": 16,
@@ -96,9 +97,21 @@ def cpu_threads() -> int:
 def estimate_seconds(points: int, triangles: int, resolution: int, textured: bool, threads: int | None) -> float:
     """Expected core time for ``points`` shade points against ``triangles`` occluders."""
     threads = threads or cpu_threads()
+    data = load_presets()
     key = "seconds_per_point_thread_environment" if textured else "seconds_per_point_thread"
-    build = load_presets().get("scene_build_seconds_per_triangle", 0.0) * triangles
-    return build + points * figure(resolution, key) / threads
+    build = data.get("scene_build_seconds_per_triangle", 0.0) * triangles
+    return build + points * figure(resolution, key) * scene_factor(triangles) / threads
+
+
+def scene_factor(triangles: int) -> float:
+    """How much more (or less) a point costs against this many occluder triangles than in the
+    calibration scene: (triangles / calibration triangles) ^ exponent (1 without the figures)."""
+    data = load_presets()
+    exponent = data.get("triangle_scaling", {}).get("exponent")
+    reference = data.get("measured", {}).get("triangles")
+    if exponent is None or not reference or triangles <= 0:
+        return 1.0
+    return (triangles / reference) ** exponent
 
 
 def expected_error(outputs, resolution: int, textured: bool) -> str:
@@ -116,7 +129,7 @@ def expected_error(outputs, resolution: int, textured: bool) -> str:
 def calibration_note() -> str:
     m = load_presets().get("measured", {})
     return (f"figures measured on {m.get('scene', 'the calibration scene')} "
-            f"({m.get('triangles', '?')} triangles, {m.get('threads', '?')} threads); "
+            f"({m.get('triangles', '?')} triangles, {m.get('threads', '?')} thread); "
             "time grows with the number of silhouette edges the points see")
 
 

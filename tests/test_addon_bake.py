@@ -10,14 +10,22 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from tests.addon_support import (
-    attribute_values, blank, box_on_ground, bpy, image_pixels, reference_corners, reference_texels, select_only,
-    uniform_world)
+bpy = pytest.importorskip("bpy")
 
 from addon.blender import bake as engine  # noqa: E402
 from addon.blender.export import collect_occluders  # noqa: E402
 from addon.outputs import LAYOUTS  # noqa: E402
 from addon.settings import BakeSettings  # noqa: E402
+from tests.addon_support import (  # noqa: E402
+    attribute_values,
+    blank,
+    box_on_ground,
+    image_pixels,
+    reference_corners,
+    reference_texels,
+    select_only,
+    uniform_world,
+)
 
 __all__ = ["blank"]  # the fixture, imported for pytest
 

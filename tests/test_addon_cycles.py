@@ -9,12 +9,14 @@ everywhere else the two must agree to 2 % of the sky's radiance (measured: 0.75 
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
-from tests.addon_support import blank, box_on_ground, bpy, image_pixels, select_only, uniform_world
-from tests.test_shade_points import bake_to_image
+bpy = pytest.importorskip("bpy")
 
 from addon.blender import bake as engine  # noqa: E402
 from addon.settings import BakeSettings  # noqa: E402
+from tests.addon_support import blank, box_on_ground, image_pixels, select_only, uniform_world  # noqa: E402
+from tests.test_shade_points import bake_to_image  # noqa: E402
 
 __all__ = ["blank"]
 

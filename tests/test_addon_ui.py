@@ -15,10 +15,11 @@ import types
 import numpy as np
 import pytest
 
-from tests.addon_support import blank, box_on_ground, bpy, ensure_registered, ensure_unregistered, select_only
+bpy = pytest.importorskip("bpy")
 
 import addon  # noqa: E402
 from addon import core  # noqa: E402
+from tests.addon_support import blank, box_on_ground, ensure_registered, ensure_unregistered, select_only  # noqa: E402
 
 __all__ = ["blank"]
 

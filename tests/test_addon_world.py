@@ -9,13 +9,21 @@ import math
 import numpy as np
 import pytest
 
-from tests.addon_support import (
-    attribute_values, blank, box_on_ground, bpy, environment_world, float_image, select_only, uniform_world)
+bpy = pytest.importorskip("bpy")
 
 from addon import environment_maps  # noqa: E402
 from addon.blender import bake as engine  # noqa: E402
 from addon.blender import world as world_module  # noqa: E402
 from addon.settings import BakeSettings  # noqa: E402
+from tests.addon_support import (  # noqa: E402
+    attribute_values,
+    blank,
+    box_on_ground,
+    environment_world,
+    float_image,
+    select_only,
+    uniform_world,
+)
 
 __all__ = ["blank"]
 

@@ -13,7 +13,9 @@ add-on's shade-point layer exactly as a bake builds them.  For each preset's K i
   that other work on a shared machine disturbs it least; the plan divides by the thread count);
 - AO RMSE against a run at the reference K, and the irradiance RMSE divided by the mean
   irradiance, against the same reference;
-- once, the cost of building the core's scene per triangle.
+- once, the cost of building the core's scene per triangle;
+- how the time per point grows with the scene: Suzanne subdivided 0 to 3 times at the default
+  preset's K, fitted as (triangles / standard triangles) ^ exponent ("triangle_scaling").
 
 It needs the pip ``bpy`` module (for Suzanne) and the built core library.  Another engineer's
 accuracy benchmark may regenerate the file later; keep its format (documented in
@@ -60,8 +62,9 @@ def sky_map(height=256, width=512) -> np.ndarray:
     return np.where(inside[..., None], np.array([1000.0, 900.0, 800.0]), sky).astype(np.float32)
 
 
-def standard_scene(texels: int):
-    """(vertices, triangles, points, normals, description) of the standard scene."""
+def standard_scene(texels: int, levels: int = 2):
+    """(vertices, triangles, points, normals, description) of the standard scene (Suzanne
+    subdivided ``levels`` times)."""
     import bpy
 
     from addon.blender import export
@@ -71,7 +74,7 @@ def standard_scene(texels: int):
     bpy.ops.mesh.primitive_monkey_add(size=2.0, location=(0.0, 0.0, 1.0))
     monkey = bpy.context.active_object
     modifier = monkey.modifiers.new("Subdivision", "SUBSURF")
-    modifier.levels = 2
+    modifier.levels = levels
     bpy.ops.mesh.primitive_plane_add(size=10.0, location=(0.0, 0.0, 0.0))
     depsgraph = bpy.context.evaluated_depsgraph_get()
     occluders = export.collect_occluders(depsgraph)
@@ -115,11 +118,11 @@ def main(argv=None) -> int:
     mean_irradiance = float(reference_irradiance.mean())
     presets = {}
     for name, label, K in PRESETS:
-        t_ao, ao = best_time(lambda: scene.integrate(points, normals, ("ao",), resolution=K, threads=threads)["ao"],
-                             args.repeats)
-        t_env, irradiance = best_time(lambda: scene.integrate(points, normals, ("irradiance",), resolution=K,
-                                                              environment=environment, threads=threads)["irradiance"],
-                                      args.repeats)
+        t_ao, ao = best_time(lambda k=K: scene.integrate(points, normals, ("ao",), resolution=k,
+                                                         threads=threads)["ao"], args.repeats)
+        t_env, irradiance = best_time(lambda k=K: scene.integrate(points, normals, ("irradiance",), resolution=k,
+                                                                  environment=environment,
+                                                                  threads=threads)["irradiance"], args.repeats)
         presets[name] = {
             "label": label,
             "resolution": K,
@@ -133,6 +136,19 @@ def main(argv=None) -> int:
         print(f"{name:10s} K={K:4d}  AO {p['seconds_per_point_thread'] * 1e6:7.1f} us/pt/thread  "
               f"RMSE {p['ao_rmse']:.2e}   sky {p['seconds_per_point_thread_environment'] * 1e6:7.1f} us/pt/thread  "
               f"rel. RMSE {p['irradiance_relative_rmse']:.2e}", flush=True)
+
+    scaling_k = dict((n, k) for n, _, k in PRESETS)[DEFAULT]
+    counts, per_point = [], []
+    for levels in (0, 1, 2, 3):
+        v, t, p, n, _ = standard_scene(64, levels)
+        with Scene(v, t) as s:
+            seconds, _ = best_time(lambda s=s, p=p, n=n: s.integrate(p, n, ("ao",), resolution=scaling_k,
+                                                                     threads=threads), args.repeats)
+        counts.append(int(len(t)))
+        per_point.append(seconds * threads / len(p))
+        print(f"scaling: {len(t):6d} triangles  {per_point[-1] * 1e6:7.1f} us/pt/thread", flush=True)
+    exponent = float(np.polyfit(np.log(counts), np.log(per_point), 1)[0])
+    print(f"scaling exponent {exponent:.3f}")
 
     data = {
         "format": 1,
@@ -151,6 +167,14 @@ def main(argv=None) -> int:
             "date": datetime.date.today().isoformat(),
         },
         "scene_build_seconds_per_triangle": build / len(triangles),
+        "triangle_scaling": {
+            "about": "time per point ~ (occluder triangles / measured.triangles) ^ exponent, fitted at "
+                     f"K = {scaling_k} on Suzanne subdivided 0..3 times ({64}x{64} texels)",
+            "resolution": scaling_k,
+            "triangles": counts,
+            "seconds_per_point_thread": per_point,
+            "exponent": exponent,
+        },
         "presets": presets,
     }
     text = json.dumps(data, indent=2) + "\n"

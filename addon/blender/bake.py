@@ -33,7 +33,8 @@ from ..outputs import LAYOUTS, OutputLayout
 from ..settings import BakeSettings
 from ..texels import texel_image, texel_shade_points
 from ..vertex_samples import corner_shade_points, corners_to_vertices, loop_vertices, samples_to_corners
-from . import export, world as world_module
+from . import export
+from . import world as world_module
 
 Cancelled = core.Cancelled
 
@@ -430,7 +431,7 @@ def prepare(context_or_scene=None, settings: BakeSettings | None = None, targets
         if settings.target == "IMAGE":
             work.start, work.stop = work.texture_sets[0].start, work.texture_sets[-1].stop
     # Exact counts now that the shade points exist.
-    for target_plan, work in zip(the_plan.targets, works):
+    for target_plan, work in zip(the_plan.targets, works, strict=True):
         target_plan.shade_points, target_plan.exact = work.stop - work.start, True
     the_plan.seconds = planning.estimate_seconds(offset, len(occluders.triangles), settings.core_resolution,
                                                  the_plan.textured, settings.threads)
