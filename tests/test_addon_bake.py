@@ -215,6 +215,14 @@ def test_occluders_from_the_depsgraph(blank):
     bpy.ops.mesh.primitive_cube_add(location=(12.0, 0.0, 0.0))
     bpy.context.active_object.name = "NoShadow"
     bpy.context.active_object.visible_shadow = False
+    disabled = bpy.data.collections.new("DisabledInRenders")
+    disabled.hide_render = True
+    bpy.context.scene.collection.children.link(disabled)
+    bpy.ops.mesh.primitive_cube_add(location=(21.0, 0.0, 0.0))
+    hidden = bpy.context.active_object
+    hidden.name = "InDisabledCollection"
+    bpy.context.scene.collection.objects.unlink(hidden)
+    disabled.objects.link(hidden)
     # A collection instanced twice by empties.
     collection = bpy.data.collections.new("Props")
     bpy.ops.mesh.primitive_ico_sphere_add(subdivisions=1, location=(0.0, 0.0, 0.0))
@@ -232,9 +240,10 @@ def test_occluders_from_the_depsgraph(blank):
     assert occluders.triangle_total == counted.triangle_total == len(occluders.triangles)
     names = set(occluders.objects)
     assert {"Plane", "Text", "BézierCircle", "Instancer15", "Instancer18"} <= names
-    assert not {"NoRender", "NoShadow"} & names
+    assert not {"NoRender", "NoShadow", "InDisabledCollection"} & names
     assert any("NoRender (hidden from render)" == s for s in occluders.skipped)
     assert any("NoShadow (shadow visibility off)" == s for s in occluders.skipped)
+    assert "InDisabledCollection (its collections are disabled in renders)" in occluders.skipped
     # Two instances of the icosphere, each placed where its instancer is.
     ico_triangles = len(ico.data.polygons)
     x = occluders.vertices[occluders.triangles].mean(axis=1)[:, 0]
@@ -330,3 +339,34 @@ def test_two_targets_in_one_bake(blank):
     for ob in (ground, cube):
         reference = reference_corners(ob, ("ao",), 48, None, "POINT")
         np.testing.assert_allclose(attribute_values(ob, "sb_ao")[:, 0], reference["ao"][:, 0], atol=1e-6)
+
+
+def test_scene_argument_supersampling_and_uv_map(blank):
+    ground, cube = box_on_ground()
+    second = ground.data.uv_layers.new(name="Second")
+    co = np.empty(len(second.data) * 2, np.float32)
+    second.data.foreach_get("uv", co)
+    second.data.foreach_set("uv", co * 0.5)  # only the lower-left quarter of the image
+    ground.data.uv_layers.active = ground.data.uv_layers["UVMap"]
+    ground.data.update()
+    select_only(ground)
+    # A Scene instead of a Context, 2 x 2 samples per texel, a UV map that is not the active one.
+    settings = _settings(outputs=("ao",), samples_per_axis=2, uv_map="Second", margin=0, width=16, height=16)
+    report = engine.bake(bpy.context.scene, settings)
+    assert report.shade_points == 4 * 8 * 8
+    ground.data.uv_layers.active = second
+    reference, samples = reference_texels(ground, ("ao",), 48, None, 16, 16, samples_per_axis=2)
+    assert samples.mask.sum() == 8 * 8
+    np.testing.assert_allclose(image_pixels("Ground_ao")[..., 0], reference["ao"][..., 0], atol=1e-6)
+
+
+def test_bake_a_scene_that_is_not_active(blank):
+    box_on_ground()
+    other = bpy.data.scenes.new("Other")
+    bpy.ops.mesh.primitive_plane_add(size=2.0)
+    plane = bpy.context.active_object
+    bpy.context.scene.collection.objects.unlink(plane)
+    other.collection.objects.link(plane)
+    report = engine.bake(other, _settings(outputs=("ao",), target="ATTRIBUTE"), targets=[plane])
+    assert report.plan.occluder_objects == 1  # the other scene's ground and cube are not in it
+    np.testing.assert_array_equal(attribute_values(plane, "sb_ao")[:, 0], 1.0)

@@ -78,14 +78,17 @@ class BakeReport:
 # --------------------------------------------------------------------------- context
 
 def _resolve(context_or_scene):
-    """(scene, view_layer, evaluated depsgraph) from a Context or a Scene."""
+    """(scene, view_layer, evaluated depsgraph) from a Context or a Scene.
+
+    A Scene that is not the context's is evaluated for its first view layer (through a context
+    override, which makes Blender build that scene's depsgraph)."""
     if isinstance(context_or_scene, bpy.types.Scene):
         scene = context_or_scene
         if bpy.context.scene == scene and bpy.context.view_layer is not None:
             return scene, bpy.context.view_layer, bpy.context.evaluated_depsgraph_get()
         view_layer = scene.view_layers[0]
-        depsgraph = view_layer.depsgraph
-        depsgraph.update()
+        with bpy.context.temp_override(scene=scene, view_layer=view_layer):
+            depsgraph = bpy.context.evaluated_depsgraph_get()
         return scene, view_layer, depsgraph
     context = context_or_scene if context_or_scene is not None else bpy.context
     return context.scene, context.view_layer, context.evaluated_depsgraph_get()

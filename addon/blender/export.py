@@ -7,9 +7,10 @@ whose geometry is a mesh.  Curves with a bevel or extrusion, text, surfaces, met
 geometry-nodes output all appear there as MESH instances (verified with bpy 5.0.1: a text object
 is listed once as FONT, which carries no triangles, and once as the MESH it evaluates to), so
 taking the MESH instances counts each surface once.  An instance is skipped when its object is
-hidden from render (``hide_render``) or casts no shadow (``visible_shadow`` off), or when the
-depsgraph says not to draw the object itself (``show_self``, e.g. a particle emitter).  Objects
-hidden in the viewport are not in the viewport depsgraph, so they do not occlude.
+hidden from render (``hide_render``, or every collection that holds it is disabled in renders)
+or casts no shadow (``visible_shadow`` off), or when the depsgraph says not to draw the object
+itself (``show_self``, e.g. a particle emitter).  Objects hidden in the viewport (or in an
+excluded collection) are not in the viewport depsgraph, so they do not occlude.
 """
 from __future__ import annotations
 
@@ -61,10 +62,27 @@ class Occluders:
     skipped: list[str] = field(default_factory=list)   # names of mesh objects left out, with why
 
 
-def _instance_skip_reason(inst) -> str | None:
+def render_visible_objects(view_layer) -> set[str]:
+    """Names of the objects some render-enabled, not excluded collection path reaches."""
+    names: set[str] = set()
+
+    def visit(layer_collection) -> None:
+        if layer_collection.exclude or layer_collection.collection.hide_render:
+            return
+        names.update(ob.name for ob in layer_collection.collection.objects)
+        for child in layer_collection.children:
+            visit(child)
+
+    visit(view_layer.layer_collection)
+    return names
+
+
+def _instance_skip_reason(inst, renderable: set[str] | None) -> str | None:
     ob = inst.object
     if ob.hide_render:
         return "hidden from render"
+    if renderable is not None and not inst.is_instance and ob.original.name not in renderable:
+        return "its collections are disabled in renders"
     if not ob.visible_shadow:
         return "shadow visibility off"
     if not inst.is_instance and not inst.show_self:
@@ -76,6 +94,7 @@ def collect_occluders(depsgraph, arrays: bool = True) -> Occluders:
     """Occluders of the evaluated ``depsgraph``; with ``arrays=False`` only names and counts (for
     the plan: no vertex is read)."""
     result = Occluders(None, None)
+    renderable = render_visible_objects(depsgraph.view_layer)
     pieces_v, pieces_t = [], []
     cache: dict[int, tuple[np.ndarray, np.ndarray]] = {}
     counts: dict[int, int] = {}
@@ -86,7 +105,7 @@ def collect_occluders(depsgraph, arrays: bool = True) -> Occluders:
         if ob.type != "MESH":
             continue
         label = (inst.parent.name if inst.is_instance and inst.parent is not None else ob.name)
-        reason = _instance_skip_reason(inst)
+        reason = _instance_skip_reason(inst, renderable)
         if reason is not None:
             skipped.setdefault(label, reason)
             continue

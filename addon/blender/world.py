@@ -221,6 +221,7 @@ def render_panorama(world, width: int = PANORAMA_WIDTH, samples: int = PANORAMA_
     handle, path = tempfile.mkstemp(suffix=".exr", prefix="sb_world_")
     os.close(handle)
     image = None
+    had_render_result = any(i.type == "RENDER_RESULT" for i in bpy.data.images)
     try:
         scene.world = world
         scene.collection.objects.link(camera)
@@ -268,6 +269,9 @@ def render_panorama(world, width: int = PANORAMA_WIDTH, samples: int = PANORAMA_
     finally:
         if image is not None:
             bpy.data.images.remove(image)
+        if not had_render_result:  # rendering created it; leave the file as it was
+            for leftover in [i for i in bpy.data.images if i.type == "RENDER_RESULT"]:
+                bpy.data.images.remove(leftover)
         bpy.data.objects.remove(camera)
         bpy.data.cameras.remove(camera_data)
         bpy.data.scenes.remove(scene)
