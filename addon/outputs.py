@@ -4,29 +4,30 @@ Pure Python and numpy (no ``bpy``): the names below are a contract with the arti
 whatever reads the files, so they live in one place and are documented here.
 
 Every output is split into *groups* of at most three values per shade point.  A group becomes one
-Blender image (named ``<object>_<output>`` or ``<object>_<output>_<group>``) or one attribute
-(``<prefix><output>`` or ``<prefix><output>_<group>``, prefix ``sb_`` by default).  An OpenEXR
-file holds all groups of one output, with the channel names listed here, plus ``A`` (1 on texels
-that hold a value: baked or margin, 0 elsewhere).
+Blender image (``<object>_<output>`` or ``<object>_<output>_<group>``; RGB = the values, A = 1 on
+texels that hold a value, baked or margin, 0 elsewhere) or one mesh attribute
+(``<prefix><output>`` or ``<prefix><output>_<group lower case>``, prefix ``sb_`` by default).  An
+OpenEXR file ``<object>_<output>.exr`` holds all groups of one output plus ``A``:
 
-======================  =======================  ====================  ==============================
-output (core name)      image / attribute groups  attribute type        EXR channels (besides A)
-======================  =======================  ====================  ==============================
-ao                      ``ao``: grey RGB          FLOAT_COLOR (RGB = ao,  ``Y``
-                                                  A = 1)
-bent_normal             ``bent_normal``: XYZ      FLOAT_VECTOR          ``X Y Z``
-irradiance              ``irradiance``: RGB       FLOAT_COLOR (A = 1)   ``R G B``
-vector_irradiance       ``_R _G _B``: XYZ of the  FLOAT_VECTOR each     ``R.X R.Y R.Z G.X G.Y G.Z
-                        colour channel's vector                         B.X B.Y B.Z``
-sh1                     ``_L00 _L1m1 _L10 _L11``: FLOAT_VECTOR each     ``R.L00 R.L1m1 R.L10 R.L11
-                        RGB of one coefficient                          G.L00 ... B.L11``
-======================  =======================  ====================  ==============================
+- ``ao``: one group, grey.  Image RGB = ao; attribute ``sb_ao`` FLOAT_COLOR (RGB = ao, A = 1);
+  EXR channel ``Y``.
+- ``bent_normal``: one group, XYZ.  Image RGB = xyz; attribute ``sb_bent_normal`` FLOAT_VECTOR;
+  EXR channels ``X Y Z``.
+- ``irradiance``: one group, RGB.  Image ``<object>_irradiance``; attribute ``sb_irradiance``
+  FLOAT_COLOR (A = 1); EXR channels ``R G B``.
+- ``vector_irradiance``: three groups ``R G B``, each the XYZ vector of one colour channel.
+  Images ``<object>_vector_irradiance_R`` (RGB = x, y, z of the red vector), ``_G``, ``_B``;
+  attributes ``sb_vector_irradiance_r``, ``_g``, ``_b`` FLOAT_VECTOR (9 floats in all); EXR
+  channels ``R.X R.Y R.Z G.X G.Y G.Z B.X B.Y B.Z``.
+- ``sh1``: four groups ``L00 L1m1 L10 L11``, each the RGB of one coefficient.  Images
+  ``<object>_sh1_L00`` ... ``_L11``; attributes ``sb_sh1_l00``, ``_l1m1``, ``_l10``, ``_l11``
+  FLOAT_VECTOR (RGB in XYZ, 12 floats in all); EXR channels ``R.L00 R.L1m1 R.L10 R.L11 G.L00 ...
+  B.L11`` (layer = colour channel, channel = coefficient).
 
 Values are those of :mod:`addon.core`: AO in [0, 1]; irradiance E/pi (what Cycles' Diffuse
 direct bake writes); vector irradiance v_c = integral of L_c V H omega (so E_c(n) = n . v_c);
-band-1 real SH of L V H in Sloan's order (L1m1 is Y_1^-1); bent normal a unit vector (world
-space, or object space on request).  Attribute group suffixes are lower case (``sb_sh1_l00``,
-``sb_vector_irradiance_r``); image suffixes keep the case shown.
+band-1 real SH of L V H in Sloan's order (L1m1 is Y_1^-1 = -0.4886 y); bent normal a unit vector
+(world space, or object space on request).
 """
 from __future__ import annotations
 
