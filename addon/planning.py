@@ -11,6 +11,7 @@ it costs, as measured by ``tools/calibrate_presets.py`` on a standard scene.  It
                                                #   threads, reference K, machine, date, script
       "scene_build_seconds_per_triangle": s,   # Scene(vertices, triangles) cost
       "triangle_scaling": {"exponent": a, ...}, # time per point ~ (T / measured.triangles) ^ a
+      "panorama_render_seconds": s,            # rendering a procedural world once
       "presets": {
         "DRAFT": {
           "label": "Draft", "resolution": 16,

@@ -370,3 +370,19 @@ def test_bake_a_scene_that_is_not_active(blank):
     report = engine.bake(other, _settings(outputs=("ao",), target="ATTRIBUTE"), targets=[plane])
     assert report.plan.occluder_objects == 1  # the other scene's ground and cube are not in it
     np.testing.assert_array_equal(attribute_values(plane, "sb_ao")[:, 0], 1.0)
+
+
+def test_rebake_reuses_images(blank, tmp_path):
+    ground, _ = box_on_ground()
+    select_only(ground)
+    engine.bake(bpy.context, _settings(outputs=("ao",), width=8, height=8))
+    first = bpy.data.images["Ground_ao"]
+    engine.bake(bpy.context, _settings(outputs=("ao",), width=16, height=16))  # generated: resized
+    assert list(bpy.data.images.keys()) == ["Ground_ao"] and tuple(first.size) == (16, 16)
+    first.filepath_raw = str(tmp_path / "Ground_ao.exr")
+    first.file_format = "OPEN_EXR"
+    first.save()
+    assert first.source == "FILE"
+    report = engine.bake(bpy.context, _settings(outputs=("ao",), width=16, height=16))  # saved: rewritten
+    assert report.images == ["Ground_ao"] and list(bpy.data.images.keys()) == ["Ground_ao"]
+    assert first.is_dirty

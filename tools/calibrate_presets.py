@@ -15,7 +15,8 @@ add-on's shade-point layer exactly as a bake builds them.  For each preset's K i
   irradiance, against the same reference;
 - once, the cost of building the core's scene per triangle;
 - how the time per point grows with the scene: Suzanne subdivided 0 to 3 times at the default
-  preset's K, fitted as (triangles / standard triangles) ^ exponent ("triangle_scaling").
+  preset's K, fitted as (triangles / standard triangles) ^ exponent ("triangle_scaling");
+- the wall time of rendering a procedural world (a Sky Texture) as the add-on's panorama.
 
 It needs the pip ``bpy`` module (for Suzanne) and the built core library.  Another engineer's
 accuracy benchmark may regenerate the file later; keep its format (documented in
@@ -85,6 +86,23 @@ def standard_scene(texels: int, levels: int = 2):
     return occluders.vertices, occluders.triangles, points.position, points.normal, description
 
 
+def panorama_seconds(repeats: int) -> float:
+    """Wall time of the add-on's world panorama render of a Sky Texture world (best of runs)."""
+    import bpy
+
+    from addon.blender.world import render_panorama
+
+    world = bpy.data.worlds.new("CalibrationSky")
+    if bpy.app.version < (5, 0, 0):
+        world.use_nodes = True
+    sky = world.node_tree.nodes.new("ShaderNodeTexSky")
+    background = next(n for n in world.node_tree.nodes if n.type == "BACKGROUND")
+    world.node_tree.links.new(sky.outputs["Color"], background.inputs["Color"])
+    seconds, _ = best_time(lambda: render_panorama(world), repeats)
+    bpy.data.worlds.remove(world)
+    return seconds
+
+
 def best_time(function, repeats=3):
     best, result = math.inf, None
     for _ in range(repeats):
@@ -150,6 +168,9 @@ def main(argv=None) -> int:
     exponent = float(np.polyfit(np.log(counts), np.log(per_point), 1)[0])
     print(f"scaling exponent {exponent:.3f}")
 
+    panorama = panorama_seconds(args.repeats)
+    print(f"panorama render {panorama:.2f} s")
+
     data = {
         "format": 1,
         "default": DEFAULT,
@@ -167,6 +188,7 @@ def main(argv=None) -> int:
             "date": datetime.date.today().isoformat(),
         },
         "scene_build_seconds_per_triangle": build / len(triangles),
+        "panorama_render_seconds": panorama,
         "triangle_scaling": {
             "about": "time per point ~ (occluder triangles / measured.triangles) ^ exponent, fitted at "
                      f"K = {scaling_k} on Suzanne subdivided 0..3 times ({64}x{64} texels)",

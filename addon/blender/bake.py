@@ -283,6 +283,7 @@ def plan(context_or_scene=None, settings: BakeSettings | None = None, targets=No
                                                settings.core_resolution, result.textured, settings.threads)
     if world_plan.kind == "PANORAMA":
         result.not_computed = [n for n in result.not_computed if "panorama" not in n]
+        result.seconds += planning.load_presets().get("panorama_render_seconds", 0.0)
     result.error = planning.expected_error(settings.outputs, settings.core_resolution, result.textured)
     return result
 
@@ -436,8 +437,11 @@ def prepare(context_or_scene=None, settings: BakeSettings | None = None, targets
     # Exact counts now that the shade points exist.
     for target_plan, work in zip(the_plan.targets, works, strict=True):
         target_plan.shade_points, target_plan.exact = work.stop - work.start, True
+    # Again with the exact point count (the panorama term as in plan(), so the two agree).
     the_plan.seconds = planning.estimate_seconds(offset, len(occluders.triangles), settings.core_resolution,
                                                  the_plan.textured, settings.threads)
+    if world_plan.kind == "PANORAMA":
+        the_plan.seconds += planning.load_presets().get("panorama_render_seconds", 0.0)
     prepared = PreparedBake(
         settings=settings, plan=the_plan, scene_name=scene.name, vertices=occluders.vertices,
         triangles=occluders.triangles, environment=environment,
@@ -549,12 +553,15 @@ def _linear_to_srgb(values: np.ndarray) -> np.ndarray:
 
 
 def _new_image(name: str, width: int, height: int, layout: OutputLayout):
+    """The image ``name`` to bake into: reused when it is a float image of this size (a re-bake,
+    also after it was saved to a file) or a generated one (resized), else a new float image."""
     image = bpy.data.images.get(name)
-    if image is not None and image.source == "GENERATED":
+    reusable = image is not None and image.source in ("FILE", "GENERATED") and image.type in ("IMAGE", "UV_TEST")
+    if reusable and image.source == "GENERATED":
         if tuple(image.size) != (width, height) or not image.is_float:
             image.generated_width, image.generated_height = width, height
             image.use_generated_float = True
-    else:
+    elif not (reusable and image.is_float and tuple(image.size) == (width, height)):
         image = bpy.data.images.new(name, width, height, alpha=True, float_buffer=True, is_data=not layout.colour_data)
     image.colorspace_settings.name = "Linear Rec.709" if layout.colour_data else "Non-Color"
     return image
