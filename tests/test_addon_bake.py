@@ -386,3 +386,25 @@ def test_rebake_reuses_images(blank, tmp_path):
     report = engine.bake(bpy.context, _settings(outputs=("ao",), width=16, height=16))  # saved: rewritten
     assert report.images == ["Ground_ao"] and list(bpy.data.images.keys()) == ["Ground_ao"]
     assert first.is_dirty
+
+
+def test_geometry_is_read_at_render_settings(blank):
+    # Cycles bakes what it renders: a Subdivision modifier at its render levels, a modifier
+    # disabled in the viewport but enabled for render.  The scene's settings come back unchanged.
+    ground, cube = box_on_ground()
+    subdivision = cube.modifiers.new("Subdivision", "SUBSURF")
+    subdivision.levels, subdivision.render_levels = 0, 2
+    solidify = ground.modifiers.new("Solidify", "SOLIDIFY")
+    solidify.show_viewport = False
+    select_only(cube)
+    plan = engine.plan(bpy.context, _settings(outputs=("ao",), target="ATTRIBUTE"))
+    # Subdivided twice: 6 x 4^2 quads = 192 triangles; the solidified ground: 2 x 2 + 4 x 2 = 12.
+    assert plan.occluder_triangles == 2 * 6 * 16 + 12
+    prepared = engine.prepare(bpy.context, _settings(outputs=("ao",)))
+    assert len(prepared.triangles) == 2 * 6 * 16 + 12
+    assert (subdivision.levels, subdivision.render_levels, solidify.show_viewport) == (0, 2, False)
+    depsgraph = bpy.context.evaluated_depsgraph_get()
+    assert len(cube.evaluated_get(depsgraph).data.polygons) == 6  # the viewport is as it was
+    # The attribute target keeps its topology at render settings, or the bake says why not.
+    with pytest.raises(engine.BakeError, match="change the topology"):
+        engine.prepare(bpy.context, _settings(outputs=("ao",), target="ATTRIBUTE"))

@@ -252,10 +252,21 @@ def _not_computed(settings: BakeSettings, world_plan) -> list[str]:
     return notes
 
 
+def _scene_of(context_or_scene):
+    if isinstance(context_or_scene, bpy.types.Scene):
+        return context_or_scene
+    return (context_or_scene if context_or_scene is not None else bpy.context).scene
+
+
 def plan(context_or_scene=None, settings: BakeSettings | None = None, targets=None) -> planning.Plan:
-    """The plan of a bake, computed cheaply (no vertex read, no render).  Problems that would stop
-    the bake are listed in ``plan.problems`` rather than raised."""
-    scene, view_layer, depsgraph = _resolve(context_or_scene)
+    """The plan of a bake, computed cheaply (no vertex read, no render; the scene is evaluated at
+    its render settings, as the bake will be).  Problems that would stop the bake are listed in
+    ``plan.problems`` rather than raised."""
+    with export.render_evaluation(_scene_of(context_or_scene)):
+        return _plan(*_resolve(context_or_scene), settings, targets)
+
+
+def _plan(scene, view_layer, depsgraph, settings, targets) -> planning.Plan:
     if settings is None:
         settings = BakeSettings.from_properties(scene.silhouette_bake)
     world_plan = world_module.plan_world(scene.world, settings.radiance)
@@ -370,13 +381,21 @@ class PreparedBake:
 
 
 def prepare(context_or_scene=None, settings: BakeSettings | None = None, targets=None) -> PreparedBake:
-    """Step 1 (main thread): copy everything the core needs out of Blender."""
+    """Step 1 (main thread): copy everything the core needs out of Blender.  The geometry is read
+    with the scene at its render settings (modifier render levels, as Cycles bakes), which are
+    restored before this returns."""
     started = time.perf_counter()
     try:
         core._load_library()
     except core.CoreLibraryError as error:
         raise BakeError(f"the Silhouette Bake core library is not built or cannot be loaded. {error}") from None
-    scene, view_layer, depsgraph = _resolve(context_or_scene)
+    with export.render_evaluation(_scene_of(context_or_scene)):
+        prepared = _prepare(*_resolve(context_or_scene), settings, targets)
+    prepared.seconds["prepare"] = time.perf_counter() - started
+    return prepared
+
+
+def _prepare(scene, view_layer, depsgraph, settings, targets) -> PreparedBake:
     if settings is None:
         settings = BakeSettings.from_properties(scene.silhouette_bake)
     objects = _targets(view_layer, targets)
@@ -386,7 +405,7 @@ def prepare(context_or_scene=None, settings: BakeSettings | None = None, targets
     if settings.write_exr and not exr.available():
         raise BakeError("OpenEXR output needs the OpenImageIO Python module, which this Blender's Python "
                         "lacks; untick 'Write OpenEXR' or install it")
-    the_plan = plan(context_or_scene, settings, objects)
+    the_plan = _plan(scene, view_layer, depsgraph, settings, objects)
 
     # World: only when an output needs radiance (plan_world says NOT_NEEDED otherwise).
     t0 = time.perf_counter()
@@ -448,7 +467,6 @@ def prepare(context_or_scene=None, settings: BakeSettings | None = None, targets
         positions=np.concatenate(positions) if positions else np.zeros((0, 3)),
         normals=np.concatenate(normals) if normals else np.zeros((0, 3)), works=works,
         exr_directory=bpy.path.abspath(settings.exr_directory) if settings.write_exr else "")
-    prepared.seconds["prepare"] = time.perf_counter() - started
     prepared.seconds["world"] = world_seconds
     return prepared
 

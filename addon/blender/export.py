@@ -11,6 +11,9 @@ hidden from render (``hide_render``, or every collection that holds it is disabl
 or casts no shadow (``visible_shadow`` off), or when the depsgraph says not to draw the object
 itself (``show_self``, e.g. a particle emitter).  Objects hidden in the viewport (or in an
 excluded collection) are not in the viewport depsgraph, so they do not occlude.
+
+Cycles bakes what it renders: modifiers at their render settings.  :func:`render_evaluation`
+switches the scene to those settings while the bake reads its geometry, then restores them.
 """
 from __future__ import annotations
 
@@ -21,6 +24,45 @@ import bpy
 import numpy as np
 
 from ..shade_points import SurfaceMesh, cycles_normal_domain, cycles_shading_normals
+
+# Modifiers with separate viewport and render levels.  Cycles' bake uses the render ones
+# (verified: with levels 0 and render levels 3 its NORMAL bake shows the subdivided surface).
+_LEVEL_MODIFIERS = ("SUBSURF", "MULTIRES")
+
+
+@contextlib.contextmanager
+def render_evaluation(scene):
+    """Evaluate as a render would, for the duration: modifiers enabled for render (and not only
+    in the viewport), Subdivision/Multires at their render levels, curves and metaballs at
+    their render resolution, Simplify at its render value.  Every change is undone on exit;
+    yields whether anything had to change (then the depsgraph must be re-evaluated)."""
+    changes = []
+
+    def swap(owner, attribute, value):
+        if getattr(owner, attribute) != value:
+            changes.append((owner, attribute, getattr(owner, attribute)))
+            setattr(owner, attribute, value)
+
+    try:
+        for ob in scene.objects:
+            for modifier in ob.modifiers:
+                swap(modifier, "show_viewport", modifier.show_render)
+                if modifier.type in _LEVEL_MODIFIERS:
+                    swap(modifier, "levels", modifier.render_levels)
+            data = ob.data
+            if ob.type in ("CURVE", "SURFACE", "FONT") and data is not None and data.render_resolution_u:
+                swap(data, "resolution_u", data.render_resolution_u)
+                if ob.type == "SURFACE" and data.render_resolution_v:
+                    swap(data, "resolution_v", data.render_resolution_v)
+            if ob.type == "META" and data is not None:
+                swap(data, "resolution", data.render_resolution)
+        render = scene.render
+        if render.use_simplify:
+            swap(render, "simplify_subdivision", render.simplify_subdivision_render)
+        yield bool(changes)
+    finally:
+        for owner, attribute, value in reversed(changes):
+            setattr(owner, attribute, value)
 
 
 def _read(collection, name: str, count: int, dtype, width: int = 1) -> np.ndarray:
