@@ -66,6 +66,10 @@ class SurfaceMesh:
       instead of interpolated ``loop_normals`` (see :func:`cycles_shading_normals`).
     - ``mirrored``: the object matrix has a negative determinant, so the world-space winding is
       reversed relative to the normals (Blender's normals stay on the physical side).
+    - ``terminator_offset``: the object's *Shadow Terminator > Geometry Offset*
+      (``Object.shadow_terminator_geometry_offset``, 0.1 by default). Where it is > 0, shade points
+      of smooth-shaded triangles are lifted onto the smooth surface the normals describe, as Cycles
+      lifts its shadow rays (see :func:`terminator_lift`).
     """
 
     positions: np.ndarray
@@ -76,6 +80,7 @@ class SurfaceMesh:
     triangle_polygons: np.ndarray | None = None
     triangle_flat: np.ndarray | None = None
     mirrored: bool = False
+    terminator_offset: float = 0.0
 
     def __post_init__(self):
         positions = _as_float_array("positions", self.positions, (3,))
@@ -106,10 +111,15 @@ class SurfaceMesh:
                 raise ValueError(f"triangle_flat must be booleans of shape ({len(triangle_vertices)},)")
             object.__setattr__(self, "triangle_flat", flat)
         object.__setattr__(self, "mirrored", bool(self.mirrored))
+        offset = float(self.terminator_offset)
+        if not (np.isfinite(offset) and offset >= 0.0):
+            raise ValueError(f"terminator_offset must be finite and >= 0, got {self.terminator_offset!r}")
+        object.__setattr__(self, "terminator_offset", offset)
 
     @classmethod
     def from_object_space(cls, positions, triangle_vertices, triangle_loops, loop_normals, matrix_world,
-                          loop_uvs=None, triangle_polygons=None, triangle_flat=None) -> SurfaceMesh:
+                          loop_uvs=None, triangle_polygons=None, triangle_flat=None,
+                          terminator_offset: float = 0.0) -> SurfaceMesh:
         """Build from object-space arrays and the 4x4 ``object.matrix_world``.
 
         Positions get the affine map; normals the inverse transpose (then unit length), which keeps
@@ -126,7 +136,8 @@ class SurfaceMesh:
         # n_world = inverse(linear)^T n, written for row vectors.
         world_normals = _as_float_array("loop_normals", loop_normals, (3,)) @ np.linalg.inv(linear)
         return cls(world_positions, triangle_vertices, triangle_loops, world_normals, loop_uvs,
-                   triangle_polygons, triangle_flat, mirrored=determinant < 0.0)
+                   triangle_polygons, triangle_flat, mirrored=determinant < 0.0,
+                   terminator_offset=terminator_offset)
 
     @property
     def triangle_count(self) -> int:
@@ -261,6 +272,37 @@ def surface_offset(triangle_positions: np.ndarray) -> np.ndarray:
     return np.maximum(COORDINATE_OFFSET * magnitude, EDGE_OFFSET * longest)
 
 
+def terminator_lift(corners: np.ndarray, corner_normals: np.ndarray, barycentric: np.ndarray,
+                    surface_position: np.ndarray) -> np.ndarray:
+    """(Q,) height of the smooth surface above a point of a flat triangle, along its shading normal.
+
+    A low-poly mesh with smooth normals stands for a curved surface that bulges above its flat
+    triangles; a point on a triangle then sees its neighbours from below and shadows itself near the
+    terminator. Cycles hides this by starting shadow rays from the curved surface instead (Hanika,
+    "Hacking the Shadow Terminator", Ray Tracing Gems II, 2021): the height is the larger of
+    - half a parabolic estimate, sum over corner pairs i < j of b_i b_j (n_j - n_i) . (x_j - x_i),
+      which vanishes for a flat triangle and is positive where the normals spread apart, and
+    - a linear envelope: for each corner, how far the triangle's other corners rise above that
+      corner's tangent plane, carried to the point; the smallest of the three.
+    ``corners`` (Q, 3, 3) and unit ``corner_normals`` (Q, 3, 3) per point, ``barycentric`` (Q, 3),
+    ``surface_position`` (Q, 3) the point on the flat triangle.
+    """
+    b = barycentric
+    parabolic = np.zeros(len(b))
+    for i, j in ((0, 1), (0, 2), (1, 2)):
+        spread = np.einsum("qk,qk->q", corner_normals[:, j] - corner_normals[:, i], corners[:, j] - corners[:, i])
+        parabolic += b[:, i] * b[:, j] * spread
+    envelope = np.full(len(b), np.inf)
+    for i in range(3):
+        rise = np.zeros(len(b))
+        for j in range(3):
+            if j != i:
+                rise = np.maximum(rise, np.einsum("qk,qk->q", corners[:, j] - corners[:, i], corner_normals[:, i]))
+        own = np.einsum("qk,qk->q", corners[:, i] - surface_position, corner_normals[:, i])
+        envelope = np.minimum(envelope, np.maximum(own + rise, 0.0))
+    return np.maximum(envelope, 0.5 * parabolic)
+
+
 def _row_lengths(v: np.ndarray) -> np.ndarray:
     return np.sqrt(np.einsum("ij,ij->i", v, v))
 
@@ -359,6 +401,14 @@ def _evaluate_points(mesh: SurfaceMesh, frame: _TriangleFrame, unit_loop_normals
 
     side = np.where(np.einsum("qj,qj->q", geometric, normal) < 0.0, -offset, offset)
     position = surface_position + side[:, None] * geometric
+    if mesh.terminator_offset > 0.0:
+        # Smooth triangles whose normals lie on the side of the offset: lift onto the smooth surface.
+        smooth = ~degenerate & (side > 0.0)
+        if np.any(smooth):
+            corners = mesh.positions[vertices[smooth]]
+            corner_normals = unit_loop_normals[loops[smooth]]
+            lift = terminator_lift(corners, corner_normals, barycentric[smooth], surface_position[smooth])
+            position[smooth] += lift[:, None] * normal[smooth]
     # A zero-area triangle has no plane; step along the shading normal instead.
     flat = (geometric[:, 0] == 0.0) & (geometric[:, 1] == 0.0) & (geometric[:, 2] == 0.0)
     position[flat] = surface_position[flat] + offset[flat, None] * normal[flat]

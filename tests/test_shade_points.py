@@ -519,7 +519,8 @@ def read_surface_mesh(bpy, ob) -> SurfaceMesh:
     if me.uv_layers:
         uvs = read(me.uv_layers.active.data, "uv", 2 * n_l, np.float32).reshape(-1, 2)
     return SurfaceMesh.from_object_space(co, tri_v, tri_l, loop_normals, np.array(ob.matrix_world),
-                                         loop_uvs=uvs, triangle_polygons=tri_p, triangle_flat=flat)
+                                         loop_uvs=uvs, triangle_polygons=tri_p, triangle_flat=flat,
+                                         terminator_offset=ob.shadow_terminator_geometry_offset)
 
 
 def bake_to_image(bpy, ob, width, height, pass_type, shader=None, **kwargs):

@@ -77,6 +77,11 @@ class BakeReport:
 
 # --------------------------------------------------------------------------- context
 
+def _terminator_offset(obj) -> float:
+    """The object's Shadow Terminator > Geometry Offset, which Cycles applies to smooth triangles."""
+    return float(getattr(obj, "shadow_terminator_geometry_offset", 0.0))
+
+
 def _resolve(context_or_scene):
     """(scene, view_layer, evaluated depsgraph) from a Context or a Scene.
 
@@ -428,7 +433,7 @@ def _prepare(scene, view_layer, depsgraph, settings, targets) -> PreparedBake:
             work = _TargetWork(obj.name, settings.target, np.array(obj.matrix_world))
             if settings.target == "IMAGE":
                 sets = _texture_sets(obj, mesh, settings)
-                surface = export.surface_mesh(mesh, obj.matrix_world, uv)
+                surface = export.surface_mesh(mesh, obj.matrix_world, uv, _terminator_offset(obj))
                 for texture_set in sets:
                     points, samples = texel_shade_points(surface, texture_set.width, texture_set.height,
                                                          triangles=texture_set.triangles,
@@ -440,7 +445,7 @@ def _prepare(scene, view_layer, depsgraph, settings, targets) -> PreparedBake:
                     normals.append(points.normal)
                 work.texture_sets = sets
             else:
-                surface = export.surface_mesh(mesh, obj.matrix_world, None)
+                surface = export.surface_mesh(mesh, obj.matrix_world, None, _terminator_offset(obj))
                 points = corner_shade_points(surface)
                 work.points = points
                 work.loop_count = surface.loop_count

@@ -200,9 +200,9 @@ def uv_layer_name(mesh, wanted: str = "") -> str | None:
     return active.name if active is not None else None
 
 
-def surface_mesh(mesh, matrix_world, uv_map: str | None = None) -> SurfaceMesh:
-    """A :class:`SurfaceMesh` (world space) of a mesh, with the normals Cycles shades it with and
-    the UV map ``uv_map`` (None: no UVs)."""
+def surface_mesh(mesh, matrix_world, uv_map: str | None = None, terminator_offset: float = 0.0) -> SurfaceMesh:
+    """A :class:`SurfaceMesh` (world space) of a mesh, with the normals Cycles shades it with, the
+    UV map ``uv_map`` (None: no UVs) and the object's shadow-terminator geometry offset."""
     mesh.calc_loop_triangles()
     n_v, n_l, n_t, n_f = len(mesh.vertices), len(mesh.loops), len(mesh.loop_triangles), len(mesh.polygons)
     co = _read(mesh.vertices, "co", n_v, np.float32, 3)
@@ -226,7 +226,8 @@ def surface_mesh(mesh, matrix_world, uv_map: str | None = None) -> SurfaceMesh:
     if uv_map is not None:
         uvs = _read(mesh.uv_layers[uv_map].data, "uv", n_l, np.float32, 2)
     return SurfaceMesh.from_object_space(co, tri_v, tri_l, loop_normals, np.array(matrix_world),
-                                         loop_uvs=uvs, triangle_polygons=tri_p, triangle_flat=flat)
+                                         loop_uvs=uvs, triangle_polygons=tri_p, triangle_flat=flat,
+                                         terminator_offset=terminator_offset)
 
 
 def triangle_materials(mesh) -> np.ndarray:
