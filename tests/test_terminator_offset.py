@@ -21,14 +21,19 @@ def test_lift_is_zero_on_flat_and_follows_a_sphere():
     centre = np.array([[1 / 3, 1 / 3, 1 / 3]])
     bary = np.array([[1 / 3, 1 / 3, 1 / 3]])
     assert terminator_lift(corners, flat_normals, bary, centre)[0] == pytest.approx(0.0, abs=1e-15)
-    # Corners on the unit sphere with the sphere's normals: the lift at the centroid is about the
-    # sagitta, 1 - |centroid| (the parabolic estimate of it here).
-    sphere_normals = corners.copy()
-    lift = terminator_lift(corners, sphere_normals, bary, centre)[0]
+    # A small triangle of the unit sphere with the sphere's normals: at the centroid the lowest of
+    # the corners' tangent planes stands 1 - centroid . corner above it, about twice the sagitta
+    # 1 - |centroid|: the lift reaches above the sphere, not below it.
+    angle = 0.2
+    corners = np.array([[[np.sin(angle) * np.cos(a), np.sin(angle) * np.sin(a), np.cos(angle)]
+                         for a in (0.0, 2.1, 4.2)]])
+    centre = corners.mean(axis=1)
+    lift = terminator_lift(corners, corners.copy(), bary, centre)[0]
     sagitta = 1.0 - np.linalg.norm(centre)
-    assert 0.5 * sagitta < lift < 1.5 * sagitta
+    assert lift == pytest.approx(1.0 - float(centre[0] @ corners[0, 0]), rel=1e-12)
+    assert sagitta < lift < 2.2 * sagitta
     # At a corner the surface passes through the vertex: no lift.
-    assert terminator_lift(corners, sphere_normals, np.array([[1.0, 0, 0]]), corners[:, 0])[0] == pytest.approx(0.0)
+    assert terminator_lift(corners, corners.copy(), np.array([[1.0, 0, 0]]), corners[:, 0])[0] == pytest.approx(0.0)
 
 
 def icosphere(offset):
