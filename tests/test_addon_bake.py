@@ -408,3 +408,16 @@ def test_geometry_is_read_at_render_settings(blank):
     # The attribute target keeps its topology at render settings, or the bake says why not.
     with pytest.raises(engine.BakeError, match="change the topology"):
         engine.prepare(bpy.context, _settings(outputs=("ao",), target="ATTRIBUTE"))
+
+
+def test_plan_warns_when_cycles_ao_distance_is_shorter_than_the_scene(blank):
+    """Cycles' AO stops at World > AO Distance; ours is unbounded: the plan says so (and only then)."""
+    world = uniform_world()
+    bpy.ops.mesh.primitive_plane_add(size=40)
+    bpy.ops.mesh.primitive_cube_add()
+    cube = bpy.context.active_object
+    world.light_settings.distance = 10.0
+    notes = " ".join(engine.plan(bpy.context, None, [cube]).warnings)
+    assert "AO distance (10 m)" in notes
+    world.light_settings.distance = 1000.0
+    assert not any("AO distance" in w for w in engine.plan(bpy.context, None, [cube]).warnings)

@@ -77,6 +77,12 @@ class BakeReport:
 
 # --------------------------------------------------------------------------- context
 
+def _cycles_ao_distance(scene) -> float | None:
+    """World > Ambient Occlusion > Distance, which limits Cycles' AO rays (None without a world)."""
+    world = scene.world
+    return float(world.light_settings.distance) if world is not None else None
+
+
 def _terminator_offset(obj) -> float:
     """The object's Shadow Terminator > Geometry Offset, which Cycles applies to smooth triangles."""
     return float(getattr(obj, "shadow_terminator_geometry_offset", 0.0))
@@ -283,6 +289,14 @@ def _plan(scene, view_layer, depsgraph, settings, targets) -> planning.Plan:
         occluder_triangles=occluders.triangle_total, skipped_objects=occluders.skipped,
         threads=settings.threads or planning.cpu_threads(), not_computed=_not_computed(settings, world_plan))
     result.warnings.extend(world_plan.notes)
+    ao_distance = _cycles_ao_distance(scene)
+    if ("ao" in settings.outputs or "bent_normal" in settings.outputs) and ao_distance is not None \
+            and ao_distance < occluders.extent:
+        result.warnings.append(
+            f"Cycles' AO bake stops its rays at the world's AO distance ({ao_distance:g} m) and the occluders span "
+            f"{occluders.extent:.3g} m; this bake's AO counts occluders at any distance (the method has no "
+            f"distance falloff), so it is darker than Cycles' where geometry lies farther than that. Raise "
+            f"World > Ambient Occlusion > Distance to compare with Cycles.")
     try:
         objects = _targets(view_layer, targets)
     except BakeError as error:

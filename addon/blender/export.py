@@ -102,6 +102,7 @@ class Occluders:
     instances: int = 0
     triangle_total: int = 0
     skipped: list[str] = field(default_factory=list)   # names of mesh objects left out, with why
+    extent: float = 0.0                  # diagonal of the occluders' world bounds (from bound boxes)
 
 
 def render_visible_objects(view_layer) -> set[str]:
@@ -142,6 +143,7 @@ def collect_occluders(depsgraph, arrays: bool = True) -> Occluders:
     counts: dict[int, int] = {}
     offset = 0
     seen, skipped = set(), {}
+    lo = hi = None
     for inst in depsgraph.object_instances:
         ob = inst.object
         if ob.type != "MESH":
@@ -171,10 +173,15 @@ def collect_occluders(depsgraph, arrays: bool = True) -> Occluders:
                 continue
         result.instances += 1
         result.triangle_total += count
+        corners = _transform(np.array(ob.bound_box, np.float64), inst.matrix_world)
+        lo = corners.min(axis=0) if lo is None else np.minimum(lo, corners.min(axis=0))
+        hi = corners.max(axis=0) if hi is None else np.maximum(hi, corners.max(axis=0))
         if label not in seen:
             seen.add(label)
             result.objects.append(label)
     result.skipped = [f"{name} ({why})" for name, why in skipped.items() if name not in seen]
+    if lo is not None:
+        result.extent = float(np.linalg.norm(hi - lo))
     if arrays:
         result.vertices = np.concatenate(pieces_v) if pieces_v else np.zeros((0, 3))
         result.triangles = np.concatenate(pieces_t) if pieces_t else np.zeros((0, 3), np.int64)
