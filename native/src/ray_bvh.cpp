@@ -29,10 +29,25 @@ RayBvh::RayBvh(const Mesh& mesh) : mesh_(mesh) {
     }
 }
 
-RayCount RayBvh::count_crossings(Vec3 origin, Vec3 direction) const {
-    RayCount result;
-    if (nodes_.empty()) return result;
+template <class NodeTest, class FaceVisit>
+void RayBvh::walk(NodeTest&& node_test, FaceVisit&& visit_face) const {
+    if (nodes_.empty()) return;
+    uint32_t stack[128];
+    int top = 0;
+    stack[top++] = 0;
+    while (top > 0) {
+        const Node& node = nodes_[stack[--top]];
+        if (!node_test(node)) continue;
+        if (!node.count) {
+            stack[top++] = node.index + 1;
+            stack[top++] = node.index;
+            continue;
+        }
+        for (uint32_t i = node.index; i < node.index + node.count; ++i) visit_face(leaf_faces_[i]);
+    }
+}
 
+RayCount RayBvh::count_crossings(Vec3 origin, Vec3 direction) const {
     // Watertight ray/triangle set-up (Woop, Benthin and Wald 2013): shear so the ray runs along +z.
     int kz = 0;
     if (std::fabs(direction.y) > std::fabs(direction[kz])) kz = 1;
@@ -42,105 +57,80 @@ RayCount RayBvh::count_crossings(Vec3 origin, Vec3 direction) const {
     const double sx = direction[kx] / direction[kz], sy = direction[ky] / direction[kz], sz = 1.0 / direction[kz];
     const Vec3 inv = {1.0 / direction.x, 1.0 / direction.y, 1.0 / direction.z};
 
-    uint32_t stack[128];
-    int top = 0;
-    stack[top++] = 0;
-    while (top > 0) {
-        const Node& node = nodes_[stack[--top]];
+    auto ray_meets_box = [&](const Node& node) {
         double t_near = 0.0, t_far = INFINITY;
-        bool miss = false;
-        for (int k = 0; k < 3 && !miss; ++k) {
+        for (int k = 0; k < 3; ++k) {
             if (direction[k] == 0.0) {
-                miss = origin[k] < node.lo[k] || origin[k] > node.hi[k];
+                if (origin[k] < node.lo[k] || origin[k] > node.hi[k]) return false;
                 continue;
             }
             double t0 = (node.lo[k] - origin[k]) * inv[k], t1 = (node.hi[k] - origin[k]) * inv[k];
             if (t0 > t1) std::swap(t0, t1);
             t_near = max_of(t_near, t0);
             t_far = min_of(t_far, t1 * (1 + 4e-16));
-            miss = t_near > t_far;
+            if (t_near > t_far) return false;
         }
-        if (miss) continue;
-        if (!node.count) {
-            stack[top++] = node.index + 1;
-            stack[top++] = node.index;
-            continue;
+        return true;
+    };
+    RayCount result;
+    walk(ray_meets_box, [&](uint32_t f) {
+        const Vec3 a = mesh_.positions[mesh_.faces[f][0]] - origin;
+        const Vec3 b = mesh_.positions[mesh_.faces[f][1]] - origin;
+        const Vec3 c = mesh_.positions[mesh_.faces[f][2]] - origin;
+        const double ax = a[kx] - sx * a[kz], ay = a[ky] - sy * a[kz];
+        const double bx = b[kx] - sx * b[kz], by = b[ky] - sy * b[kz];
+        const double cx = c[kx] - sx * c[kz], cy = c[ky] - sy * c[kz];
+        const double e[3] = {cx * by - cy * bx, ax * cy - ay * cx, bx * ay - by * ax};
+        const double total = std::fabs(e[0]) + std::fabs(e[1]) + std::fabs(e[2]);
+        // Classify each edge function as clearly positive, clearly negative, or within rounding.
+        bool positive = false, negative = false, near_zero = false;
+        for (double v : e) {
+            if (std::fabs(v) <= 1e-12 * total) near_zero = true;
+            else if (v > 0) positive = true;
+            else negative = true;
         }
-        for (uint32_t i = node.index; i < node.index + node.count; ++i) {
-            const uint32_t f = leaf_faces_[i];
-            const Vec3 a = mesh_.positions[mesh_.faces[f][0]] - origin;
-            const Vec3 b = mesh_.positions[mesh_.faces[f][1]] - origin;
-            const Vec3 c = mesh_.positions[mesh_.faces[f][2]] - origin;
-            const double ax = a[kx] - sx * a[kz], ay = a[ky] - sy * a[kz];
-            const double bx = b[kx] - sx * b[kz], by = b[ky] - sy * b[kz];
-            const double cx = c[kx] - sx * c[kz], cy = c[ky] - sy * c[kz];
-            const double e[3] = {cx * by - cy * bx, ax * cy - ay * cx, bx * ay - by * ax};
-            const double total = std::fabs(e[0]) + std::fabs(e[1]) + std::fabs(e[2]);
-            // Classify each edge function as clearly positive, clearly negative, or within rounding.
-            bool positive = false, negative = false, near_zero = false;
-            for (double v : e) {
-                if (std::fabs(v) <= 1e-12 * total) near_zero = true;
-                else if (v > 0) positive = true;
-                else negative = true;
-            }
-            if (positive && negative) continue;  // clearly outside
-            const double det = e[0] + e[1] + e[2];
-            const double t_scaled = sz * (e[0] * a[kz] + e[1] * b[kz] + e[2] * c[kz]);
-            const double t_magnitude = std::fabs(sz) * (std::fabs(e[0] * a[kz]) + std::fabs(e[1] * b[kz]) + std::fabs(e[2] * c[kz]));
-            if (total == 0.0 || near_zero) {
-                // Through an edge or vertex, or in the face's plane: unless clearly behind, ambiguous.
-                if (!(t_scaled * det < 0 && std::fabs(t_scaled) > 1e-12 * t_magnitude)) result.ambiguous = true;
-                continue;
-            }
-            if (std::fabs(t_scaled) <= 1e-12 * t_magnitude) {
-                result.ambiguous = true;  // the face passes through the origin
-                continue;
-            }
-            if ((t_scaled > 0) != (det > 0)) continue;  // behind the origin
-            // A ray almost in the face's plane sees it as a sliver whose facing is a rounding matter.
-            const Vec4& plane = mesh_.planes[f];
-            if (std::fabs(plane.x * direction.x + plane.y * direction.y + plane.z * direction.z) < 1e-9 * length(direction))
-                result.ambiguous = true;
-            ++result.crossings;
+        if (positive && negative) return;  // clearly outside
+        const double det = e[0] + e[1] + e[2];
+        const double t_scaled = sz * (e[0] * a[kz] + e[1] * b[kz] + e[2] * c[kz]);
+        const double t_magnitude =
+            std::fabs(sz) * (std::fabs(e[0] * a[kz]) + std::fabs(e[1] * b[kz]) + std::fabs(e[2] * c[kz]));
+        if (total == 0.0 || near_zero) {
+            // Through an edge or vertex, or in the face's plane: unless clearly behind, ambiguous.
+            if (!(t_scaled * det < 0 && std::fabs(t_scaled) > 1e-12 * t_magnitude)) result.ambiguous = true;
+            return;
         }
-    }
+        if (std::fabs(t_scaled) <= 1e-12 * t_magnitude) {
+            result.ambiguous = true;  // the face passes through the origin
+            return;
+        }
+        if ((t_scaled > 0) != (det > 0)) return;  // behind the origin
+        // A ray almost in the face's plane sees it as a sliver whose facing is a rounding matter.
+        const Vec4& plane = mesh_.planes[f];
+        if (std::fabs(plane.x * direction.x + plane.y * direction.y + plane.z * direction.z) < 1e-9 * length(direction))
+            result.ambiguous = true;
+        ++result.crossings;
+    });
     return result;
 }
 
-}  // namespace sb
-
-namespace sb {
-
 bool RayBvh::faces_near(Vec3 p, double tolerance, std::vector<uint32_t>& out) const {
     const size_t before = out.size();
-    if (nodes_.empty()) return false;
-    uint32_t stack[128];
-    int top = 0;
-    stack[top++] = 0;
-    while (top > 0) {
-        const Node& node = nodes_[stack[--top]];
+    auto box_holds_point = [&](const Node& node) {
         bool inside = true;
         for (int k = 0; k < 3; ++k) inside &= p[k] >= node.lo[k] - tolerance && p[k] <= node.hi[k] + tolerance;
-        if (!inside) continue;
-        if (!node.count) {
-            stack[top++] = node.index + 1;
-            stack[top++] = node.index;
-            continue;
+        return inside;
+    };
+    walk(box_holds_point, [&](uint32_t f) {
+        // In the face's plane and inside its own bounds: a face seen edge-on from far away (its plane
+        // alone through p) has no area to gain or lose, so it does not count.
+        if (std::fabs(plane_value(mesh_.planes[f], p)) > tolerance) return;
+        for (int k = 0; k < 3; ++k) {
+            const double a = mesh_.positions[mesh_.faces[f][0]][k], b = mesh_.positions[mesh_.faces[f][1]][k];
+            const double c = mesh_.positions[mesh_.faces[f][2]][k];
+            if (p[k] < min_of(a, min_of(b, c)) - tolerance || p[k] > max_of(a, max_of(b, c)) + tolerance) return;
         }
-        for (uint32_t i = node.index; i < node.index + node.count; ++i) {
-            // In the face's plane and inside its own bounds: a face seen edge-on from far away (its
-            // plane alone through p) has no area to gain or lose, so it does not count.
-            const uint32_t f = leaf_faces_[i];
-            if (std::fabs(plane_value(mesh_.planes[f], p)) > tolerance) continue;
-            bool inside = true;
-            for (int k = 0; k < 3; ++k) {
-                const double a = mesh_.positions[mesh_.faces[f][0]][k], b = mesh_.positions[mesh_.faces[f][1]][k];
-                const double c = mesh_.positions[mesh_.faces[f][2]][k];
-                inside &= p[k] >= min_of(a, min_of(b, c)) - tolerance && p[k] <= max_of(a, max_of(b, c)) + tolerance;
-            }
-            if (inside) out.push_back(f);
-        }
-    }
+        out.push_back(f);
+    });
     return out.size() > before;
 }
 

@@ -33,6 +33,11 @@ public:
     size_t node_count() const { return nodes_.size(); }
 
 private:
+    struct Node;
+    // Depth-first walk: visits the faces of every leaf whose ancestors all pass node_test.
+    template <class NodeTest, class FaceVisit>
+    void walk(NodeTest&& node_test, FaceVisit&& visit_face) const;
+
     struct Node {
         double lo[3], hi[3];
         uint32_t index, count;
