@@ -183,6 +183,40 @@ BENCHMARKS = {
 }
 
 
+# The demo: the default scene's target (Suzanne) at 1024 x 1024, High quality (K = 64): about
+# 12 s of baking on 2 cores (K = 32 costs about as much here; the error is 3x smaller at 64).
+DEMO_SCENE = ROOT / "blend_scenes" / "demo.blend"
+DEMO_OUT = ROOT / "out" / "demo"
+DEMO_BAKE = ["--outputs", "ao,irradiance", "--size", "1024", "--resolution", "high", "--previews"]
+
+
+def cmd_demo(args) -> None:
+    """Set up, build, generate blend_scenes/demo.blend and bake it with the batch CLI, as a user would."""
+    import json
+
+    started = time.time()
+    python = prepare(scenes=False)
+    run([str(python), "-m", "blend_scenes.generate", "--only", "demo"], cwd=ROOT)
+    baking = time.time()
+    run([str(python), "-m", "addon.batch", str(DEMO_SCENE), *DEMO_BAKE, "--out", str(DEMO_OUT)], cwd=ROOT)
+    finished = time.time()
+    try:
+        report = json.loads((DEMO_OUT / "report.json").read_text())
+    except (OSError, ValueError) as error:
+        raise BuildError(f"the bake finished but its report {DEMO_OUT / 'report.json'} is unreadable: "
+                         f"{error}") from None
+    log(f"demo: {DEMO_SCENE.relative_to(ROOT)} -> {DEMO_OUT}")
+    for target in report["objects"]:
+        log(f"  {target['name']}: {target['shade_points']:,} shade points, core {target['core_seconds']:.1f} s")
+        for output in target["outputs"]:
+            error = output["expected_error"]
+            log(f"    {output['label']}: {DEMO_OUT / output['file']} (preview {output['preview']}; expected "
+                f"{error['metric']} {error['value']:.1e})")
+    log(f"  report: {DEMO_OUT / 'report.json'}")
+    log(f"demo done in {finished - started:.1f} s: setup and scene {baking - started:.1f} s, bake (CLI process) "
+        f"{finished - baking:.1f} s; K = {report['settings']['resolution']} on {report['plan']['threads']} threads")
+
+
 def cmd_bench(args) -> None:
     python = prepare()
     script = BENCHMARKS.get(args.which)
@@ -232,6 +266,7 @@ def cmd_package(args) -> None:
 
 
 COMMANDS = {
+    "demo": cmd_demo,
     "setup": cmd_setup,
     "build": cmd_build,
     "test": cmd_test,
@@ -246,6 +281,7 @@ COMMANDS = {
 def main(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="command", required=True)
+    sub.add_parser("demo", help="set up, build, generate the demo scene and bake AO and irradiance with the batch CLI")
     sub.add_parser("setup", help="create .venv with the pinned requirements")
     sub.add_parser("build", help="build native/ and copy the library into addon/lib")
     sub.add_parser("test", help="build and run the test suite; further arguments go to pytest")
@@ -259,12 +295,13 @@ def main(argv: list[str]) -> int:
     sub.add_parser("package", help="build and write dist/silhouette_bake-<version>.zip, the installable extension")
     sub.add_parser("blender", help="provision a real Blender (Debian trixie chroot) outside the repository; "
                                    "set $SILHOUETTE_BAKE_BLENDER_ROOT to choose where")
-    # Everything after 'test' belongs to pytest (options included), so it is split off first.
+    # Everything after 'test', 'scenes' and 'references' belongs to the tool they run (options
+    # included, which argparse's REMAINDER would reject first), so it is split off first.
     passthrough = []
-    if argv and argv[0] == "test":
+    if argv and argv[0] in ("test", "scenes", "references"):
         argv, passthrough = argv[:1], argv[1:]
     args = parser.parse_args(argv)
-    args.pytest_args = passthrough
+    args.pytest_args = args.scene_args = args.reference_args = passthrough
     try:
         COMMANDS[args.command](args)
     except BuildError as error:

@@ -72,6 +72,18 @@ def read_exr(path) -> tuple[np.ndarray, tuple[str, ...]]:
     return np.ascontiguousarray(np.asarray(pixels)[::-1]), names
 
 
+def read_metadata(path) -> dict[str, str]:
+    """The string attributes of a file's header (e.g. ``SilhouetteBake/object``), pixels unread."""
+    oiio = _oiio()
+    reader = oiio.ImageInput.open(str(path))
+    if reader is None:
+        raise RuntimeError(f"cannot read {path}: {oiio.geterror()}")
+    try:
+        return {p.name: p.value for p in reader.spec().extra_attribs if isinstance(p.value, str)}
+    finally:
+        reader.close()
+
+
 class StagedFiles:
     """Files written under temporary names, renamed into place together by :meth:`commit`.
 
