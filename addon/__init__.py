@@ -7,9 +7,11 @@ register().  Layout:
 - pure (no bpy): ``core`` (the native library's binding), ``shade_points``, ``texels``,
   ``vertex_samples`` (where to integrate and how results go back), ``environment_maps`` (world
   images in the core's convention), ``outputs`` (names of images, attributes, EXR channels),
-  ``settings`` (BakeSettings), ``planning`` (quality presets, the plan), ``exr`` (OpenEXR files);
+  ``settings`` (BakeSettings), ``planning`` (quality presets, the plan), ``exr`` (OpenEXR files),
+  ``staging`` (output sets that appear whole or not at all), ``previews`` (8-bit PNG previews);
 - bpy: ``blender.export``, ``blender.world``, ``blender.bake`` (the engine: ``bake()``),
-  ``blender.props``, ``blender.operators``, ``blender.panel``.
+  ``blender.props``, ``blender.operators``, ``blender.panel``;
+- the command line: ``batch`` (``python3 -m addon.batch`` / ``blender -b --python addon/batch.py``).
 """
 
 

@@ -94,7 +94,12 @@ import shutil
 import signal
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # never at run time: this file may run as a plain script first (see the end)
+    from .settings import BakeSettings
 
 # Only the standard library at import time: ``python3 -m addon.batch`` may run in a Python
 # without bpy or numpy and then re-runs itself with the project's virtual environment.
@@ -210,9 +215,15 @@ def _count(minimum: int):
     return parse
 
 
+_EPILOG = """\
+writes DIR/<object>.<output>.exr (image), the --save-blend .blend (vertex), DIR/report.json;
+all of them appear together at the end, or none does.
+exit status: 0 done, 1 the bake failed (disk full included), 2 bad arguments, 128+N signal N.
+More in the docstring of addon/batch.py."""
+
+
 def parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="python3 -m addon.batch", description=__doc__.split("\n\n")[0],
-                epilog="See the module docstring of addon/batch.py for what is written and the exit statuses.",
+    p = _Parser(prog="python3 -m addon.batch", description=__doc__.split("\n\n")[0], epilog=_EPILOG,
                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("blend", nargs="?", metavar="SCENE.blend",
                    help="the .blend file (inside Blender: optional, default the open file)")
@@ -560,6 +571,8 @@ def _writable_folder(folder: Path, what: str):
     """A Staging in ``folder`` (created if missing), or UsageError / BatchError (disk full)."""
     from .staging import Staging
 
+    if folder.exists() and not folder.is_dir():
+        raise UsageError(f"{what} {folder} is a file, not a folder")
     try:
         return Staging(folder)
     except OSError as error:
@@ -568,7 +581,7 @@ def _writable_folder(folder: Path, what: str):
         raise UsageError(f"{what} {folder} is not writable: {error.strerror}") from None
 
 
-def _check_blend_destination(path: Path, blend: Path) -> None:
+def _check_blend_destination(path: Path) -> None:
     if path.suffix.lower() != ".blend":
         raise UsageError(f"--save-blend {path}: the file name must end in .blend")
     if path.is_dir():
@@ -661,8 +674,25 @@ def _iso(seconds: float) -> str:
 
 # --------------------------------------------------------------------------- the run
 
+@dataclass
+class _Request:
+    """What a run bakes and where, once the file is open."""
+
+    blend: Path
+    scene: object
+    objects: list
+    objects_source: str
+    image: bool
+    quality: str
+    resolution: int
+    quality_source: str
+    out_dir: Path
+    save_blend: Path | None
+
+
 class _Run:
-    """One batch bake: open, choose, bake with the engine, stage, report, commit."""
+    """One batch bake: open, choose, bake with the engine, stage, report, commit.  (Imports of
+    bpy-side modules happen here, after :func:`_ensure_bpy`.)"""
 
     def __init__(self, options, argv: list[str], signals: _Signals, stdout, stderr):
         self.options = options
@@ -687,11 +717,50 @@ class _Run:
         print(f"{PROG}: {text}", file=self.stderr, flush=True)
 
     def execute(self) -> int:
-        bpy = _bpy()
-        from .blender import bake as engine
-        from .settings import BakeSettings
-        from .staging import recover
+        from . import staging as staging_files
 
+        request = self._resolve()
+        try:
+            recovered = staging_files.recover(request.out_dir)
+        except OSError as error:
+            raise UsageError(f"output folder {request.out_dir} is not usable: {error.strerror}") from None
+        for note in recovered:
+            self.say(note)
+        self.staging = staging = _writable_folder(request.out_dir, "output folder")
+        try:
+            settings = self._settings(request, staging)
+            prepared, bake_report, progress = self._bake(request, settings)
+            t0 = time.perf_counter()
+            entries, blend_temporary = self._stage(request, settings, bake_report, staging)
+            self.timings["outputs"] = time.perf_counter() - t0
+            self.timings["total"] = time.perf_counter() - self.clock0
+            report = self._report(request, settings, prepared, bake_report, progress, entries, recovered,
+                                  staging.token)
+            try:
+                staging_files.write_json_atomic(staging.path(REPORT_NAME), report)
+            except OSError as error:
+                raise _write_failure(error, request.out_dir, 1 << 16, REPORT_NAME) from None
+            self._pause_before_commit()
+            moves, removals = self._commit_plan(staging, request.out_dir, entries, blend_temporary,
+                                                request.save_blend)
+            with self.signals.deferred(raise_after=False):
+                try:
+                    staging.commit(moves, removals)
+                except OSError as error:
+                    raise _write_failure(error, request.out_dir, 1 << 16, "the outputs (renaming them)") from None
+        except BaseException:
+            self.cleanup()
+            raise
+        if self.signals.pending:
+            self.say(f"{signal.Signals(self.signals.pending).name} arrived while the outputs were being renamed "
+                     "into place; they are complete")
+            self.signals.pending = None
+        self._summary(request, entries, report)
+        return EXIT_OK
+
+    def _resolve(self) -> _Request:
+        """Open the file and settle what to bake and where (UsageError for what is wrong)."""
+        bpy = _bpy()
         options = self.options
         t0 = time.perf_counter()
         blend = open_blend(options.blend)
@@ -708,84 +777,71 @@ class _Run:
             save_blend = Path(options.save_blend).expanduser().absolute()
         elif not image:
             save_blend = out_dir / f"{blend.stem}.baked.blend"
+        if options.previews and not image:
+            self.warnings.append("--previews applies to image targets; no preview was written")
+            self.say(self.warnings[-1])
         if save_blend is not None:
-            _check_blend_destination(save_blend, blend)
+            _check_blend_destination(save_blend)
             if save_blend.exists() and os.path.samefile(save_blend, blend):
                 self.say(f"--save-blend is the input file: {blend} will be overwritten, as asked")
+        return _Request(blend, scene, objects, objects_source, image, quality, resolution, quality_source, out_dir,
+                        save_blend)
 
+    def _settings(self, request: _Request, staging) -> BakeSettings:
+        from .settings import BakeSettings
+
+        options = self.options
         try:
-            recovered = recover(out_dir)
-        except OSError as error:
-            raise UsageError(f"output folder {out_dir} is not usable: {error.strerror}") from None
-        for note in recovered:
-            self.say(note)
-        self.staging = staging = _writable_folder(out_dir, "output folder")
+            return BakeSettings(
+                outputs=options.outputs, quality=request.quality, resolution=request.resolution,
+                target="IMAGE" if request.image else "ATTRIBUTE", width=options.size[0], height=options.size[1],
+                uv_map=options.uv_map, margin=options.margin, write_exr=request.image,
+                exr_directory=str(staging.folder), threads=options.threads or None)
+        except ValueError as error:
+            raise UsageError(str(error)) from None
+
+    def _bake(self, request: _Request, settings: BakeSettings):
+        """The engine's three steps (what ``bake()`` runs), with progress on stderr; the
+        OpenEXR files go into the staging folder.  (prepared, its BakeReport, the Progress)."""
+        from .blender import bake as engine
+
+        self.say(f"{request.blend.name}, scene '{request.scene.name}': baking {', '.join(settings.outputs)} of "
+                 f"{', '.join(ob.name for ob in request.objects)} ({request.objects_source}) -> {request.out_dir}")
         try:
+            prepared = engine.prepare(request.scene, settings, request.objects)
+            for line in prepared.plan.lines():
+                self.say("  " + line)
+            progress = Progress(self.stderr)
             try:
-                settings = BakeSettings(
-                    outputs=options.outputs, quality=quality, resolution=resolution,
-                    target="IMAGE" if image else "ATTRIBUTE", width=options.size[0], height=options.size[1],
-                    uv_map=options.uv_map, margin=options.margin, write_exr=image,
-                    exr_directory=str(staging.folder), threads=options.threads or None)
-            except ValueError as error:
-                raise UsageError(str(error)) from None
-            self.say(f"{blend.name}, scene '{scene.name}': baking {', '.join(settings.outputs)} of "
-                     f"{', '.join(ob.name for ob in objects)} ({objects_source}) -> {out_dir}")
-            try:
-                prepared = engine.prepare(scene, settings, objects)
-                for line in prepared.plan.lines():
-                    self.say("  " + line)
-                progress = Progress(self.stderr)
-                try:
-                    results = prepared.compute(progress)
-                finally:
-                    progress.finish()
-                bake_report = prepared.write(results)
-            except engine.BakeError as error:
-                if "could not write the OpenEXR files" in str(error):
-                    raise _write_failure(error, out_dir, len(objects) * _estimated_bytes(settings),
-                                         "the OpenEXR files") from None
-                raise BatchError(one_line(error)) from None
-            except (NotImplementedError, MemoryError, engine.core.CoreLibraryError) as error:
-                raise BatchError(one_line(engine.describe_error(error))) from None
-            for key in ("prepare", "world", "compute", "write"):
-                self.timings[key] = prepared.seconds.get(key, 0.0)
-            t_outputs = time.perf_counter()
-            needed = len(objects) * _estimated_bytes(settings) if image else 0
-            needed += blend.stat().st_size if save_blend is not None else 0
+                results = prepared.compute(progress)
+            finally:
+                progress.finish()
+            bake_report = prepared.write(results)
+        except engine.BakeError as error:
+            if "could not write the OpenEXR files" in str(error):
+                raise _write_failure(error, request.out_dir, len(request.objects) * _estimated_bytes(settings),
+                                     "the OpenEXR files") from None
+            raise BatchError(one_line(error)) from None
+        except (NotImplementedError, MemoryError, engine.core.CoreLibraryError) as error:
+            raise BatchError(one_line(engine.describe_error(error))) from None
+        for key in ("prepare", "world", "compute", "write"):
+            self.timings[key] = prepared.seconds.get(key, 0.0)
+        return prepared, bake_report, progress
+
+    def _stage(self, request: _Request, settings: BakeSettings, bake_report, staging):
+        """Everything but the report into the staging folder: ({(object, output): entry}, the
+        temporary .blend or None)."""
+        needed = len(request.objects) * _estimated_bytes(settings) if request.image else 0
+        needed += request.blend.stat().st_size if request.save_blend is not None else 0
+        try:
+            entries = self._stage_images(bake_report, staging, settings) if request.image else {}
             blend_temporary = None
-            try:
-                entries = self._stage_images(bake_report, staging, settings) if image else {}
-                if save_blend is not None:
-                    blend_temporary = self._stage_blend(bake_report, staging, blend, save_blend, image)
-            except (OSError, RuntimeError) as error:
-                raise _write_failure(error, out_dir, needed, "the outputs") from None
-            self.timings["outputs"] = time.perf_counter() - t_outputs
-            self.timings["total"] = time.perf_counter() - self.clock0
-            report = self._report(blend, scene, out_dir, save_blend, settings, quality_source, objects_source,
-                                  prepared, bake_report, progress, entries, recovered, staging.token)
-            try:
-                from .staging import write_json_atomic
-
-                write_json_atomic(staging.path(REPORT_NAME), report)
-            except OSError as error:
-                raise _write_failure(error, out_dir, 1 << 16, REPORT_NAME) from None
-            self._pause_before_commit()
-            moves, removals = self._commit_plan(staging, out_dir, entries, blend_temporary, save_blend)
-            with self.signals.deferred(raise_after=False):
-                try:
-                    staging.commit(moves, removals)
-                except OSError as error:
-                    raise _write_failure(error, out_dir, 1 << 16, "the outputs (while renaming them)") from None
-        except BaseException:
-            self.cleanup()
-            raise
-        if self.signals.pending:
-            self.say(f"{signal.Signals(self.signals.pending).name} arrived while the outputs were being renamed "
-                     "into place; they are complete")
-            self.signals.pending = None
-        self._summary(out_dir, entries, save_blend, report)
-        return EXIT_OK
+            if request.save_blend is not None:
+                blend_temporary = self._stage_blend(bake_report, staging, request.blend, request.save_blend,
+                                                    request.image)
+        except (OSError, RuntimeError) as error:
+            raise _write_failure(error, request.out_dir, needed, "the outputs") from None
+        return entries, blend_temporary
 
     # ---- staging the outputs
 
@@ -863,13 +919,14 @@ class _Run:
 
     # ---- report
 
-    def _report(self, blend, scene, out_dir, save_blend, settings, quality_source, objects_source, prepared,
-                bake_report, progress, entries, recovered, run_id: str) -> dict:
+    def _report(self, request: _Request, settings, prepared, bake_report, progress, entries, recovered,
+                run_id: str) -> dict:
         from . import planning
         from .outputs import LAYOUTS
 
         plan = bake_report.plan
         textured = plan.textured
+        out_dir, save_blend = request.out_dir, request.save_blend
         objects = []
         for work, target in zip(prepared.works, plan.targets, strict=True):
             outputs = []
@@ -898,18 +955,18 @@ class _Run:
                     "arguments": self.argv,
                     "cwd": os.getcwd()},
             "versions": _versions(),
-            "input": {"blend_file": str(blend), "scene": scene.name},
+            "input": {"blend_file": str(request.blend), "scene": request.scene.name},
             "output_folder": str(out_dir),
             "saved_blend": str(save_blend) if save_blend else None,
             "settings": {"outputs": list(settings.outputs), "target": self.options.target,
                          "width": settings.width, "height": settings.height, "uv_map": settings.uv_map,
                          "quality": settings.quality, "resolution": settings.core_resolution,
-                         "quality_source": quality_source, "margin": settings.margin,
+                         "quality_source": request.quality_source, "margin": settings.margin,
                          "samples_per_axis": settings.samples_per_axis, "threads": settings.threads,
                          "attribute_domain": settings.attribute_domain,
                          "attribute_prefix": settings.attribute_prefix,
                          "bent_normal_space": settings.bent_normal_space, "previews": bool(self.options.previews)},
-            "objects_source": objects_source,
+            "objects_source": request.objects_source,
             "plan": _plan_dict(plan),
             "expected_error": {
                 "text": plan.error, "resolution": settings.core_resolution,
@@ -926,7 +983,8 @@ class _Run:
             "recovered": list(recovered),
         }
 
-    def _summary(self, out_dir: Path, entries: dict, save_blend: Path | None, report: dict) -> None:
+    def _summary(self, request: _Request, entries: dict, report: dict) -> None:
+        out_dir, save_blend = request.out_dir, request.save_blend
         lines = [f"Baked {report['shade_points']:,} shade points of {len(report['objects'])} object(s) in "
                  f"{report['timings']['total']:.1f} s (core {report['timings'].get('compute', 0):.1f} s, "
                  f"K = {report['settings']['resolution']}):"]

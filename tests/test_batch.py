@@ -370,7 +370,8 @@ def test_report_json(image_run, scenes):
 def test_vertex_bake_saves_a_copy_with_the_engines_attributes(scenes, tmp_path):
     out = tmp_path / "out"
     before = hashlib.sha256(scenes["demo"].read_bytes()).hexdigest()
-    args = ["--target", "vertex", "--objects", "Torus,Cube", "--outputs", "ao,vector_irradiance", "--resolution", "16"]
+    args = ["--target", "vertex", "--objects", "Torus,Cube", "--outputs", "ao,vector_irradiance", "--resolution", "16",
+            "--threads", "1"]
     result = cli(scenes["demo"], *args, "--out", out)
     assert result.returncode == 0, result.stderr
     assert sorted(p.name for p in out.iterdir()) == ["demo.baked.blend", "report.json"]
@@ -378,6 +379,7 @@ def test_vertex_bake_saves_a_copy_with_the_engines_attributes(scenes, tmp_path):
     assert leftovers(out) == []
     report = json.loads((out / "report.json").read_text())
     assert report["saved_blend"] == str(out / "demo.baked.blend")
+    assert report["settings"]["threads"] == 1 and report["plan"]["threads"] == 1  # engine below: all cores
     assert report["objects"][0]["outputs"][1]["attributes"] == ["sb_vector_irradiance_r", "sb_vector_irradiance_g",
                                                                 "sb_vector_irradiance_b"]
     found = saved_attributes(out / "demo.baked.blend", ["Torus", "Cube"])
@@ -456,8 +458,9 @@ FAILURES = {
     "not a mesh": (lambda s, out: [s["demo"], "--objects", "Camera"], 2, "'Camera' is a camera object, not a mesh"),
     "no UV map": (lambda s, out: [s["plain"], "--objects", "NoUV"], 2, "'NoUV' has no UV map"),
     "no such UV map": (lambda s, out: [s["demo"], "--uv-map", "Lightmap"], 2, "has no UV map 'Lightmap'"),
-    "output folder is not a folder": (lambda s, out: [s["demo"], "--out", s["bad"] / "out"], 2,
-                                      "is not writable: Not a directory"),
+    "output folder below a file": (lambda s, out: [s["demo"], "--out", s["bad"] / "out"], 2,
+                                   "is not writable: Not a directory"),
+    "output folder is a file": (lambda s, out: [s["demo"], "--out", s["bad"]], 2, "is a file, not a folder"),
     "unknown output": (lambda s, out: [s["demo"], "--outputs", "ao,glow"], 2, "unknown output(s) glow"),
     "unknown option": (lambda s, out: [s["demo"], "--colour", "red"], 2, "unrecognized arguments: --colour"),
     "bad size": (lambda s, out: [s["demo"], "--size", "0x5"], 2, "is not a size"),
