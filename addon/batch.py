@@ -49,7 +49,10 @@ unknown object, not a mesh, no such UV map, output folder or --save-blend not wr
 bake); 1 the bake failed (the engine's errors, disk full, anything unexpected); 128 + the signal
 (130 SIGINT, 143 SIGTERM, 129 SIGHUP) when interrupted.  Every failure prints one line on stderr,
 ``silhouette-bake: error: ...``.  Progress goes to stderr (a bar on a terminal, else a line every
-10 % or 2 s); the plan to stderr; the list of what was written to stdout.
+10 % or 2 s); the plan to stderr; the list of what was written to stdout.  Under a real Blender,
+a SCENE.blend given to Blender itself (before --python) that it cannot read stops Blender before
+this script runs (its own message on stdout, status 1); given after ``--``, the script opens it
+and a missing or unreadable file gets status 2 and the line above.
 
 All or nothing (``addon/staging.py``)
     Everything is written into DIR/.silhouette-bake-<pid>-<token>.tmp/ and renamed into place
@@ -58,9 +61,9 @@ All or nothing (``addon/staging.py``)
     by a successful bake of the same object and output (its stale preview is removed when this
     run writes none); other files in DIR are left alone.  A SIGKILLed run leaves at most its
     staging folder (and a ``.<name>.silhouette-bake-<pid>-<token>.tmp.blend`` beside
-    --save-blend); the next run into DIR removes them, or finishes the renames if the kill came
-    during them (a journal is written first).  Signals that arrive during the renames take effect
-    after them.
+    --save-blend, recorded in the staging folder); the next run into DIR removes them, or finishes
+    the renames if the kill came during them (a journal is written first).  Signals that arrive
+    during the renames take effect after them.
 
 report.json (``"format": 1``)
     format, status ("complete"), run {id, started, finished, command, arguments, cwd},
