@@ -421,3 +421,18 @@ def test_plan_warns_when_cycles_ao_distance_is_shorter_than_the_scene(blank):
     assert "AO distance (10 m)" in notes
     world.light_settings.distance = 1000.0
     assert not any("AO distance" in w for w in engine.plan(bpy.context, None, [cube]).warnings)
+
+
+def test_targets_whose_file_names_collide_are_refused(blank, tmp_path):
+    """'A B' and 'A_B' sanitise to the same EXR name: the bake refuses before computing anything."""
+    uniform_world()
+    objects = []
+    for name, x in (("A B", -2.0), ("A_B", 2.0)):
+        bpy.ops.mesh.primitive_plane_add(location=(x, 0, 0))
+        bpy.context.active_object.name = name
+        objects.append(bpy.context.active_object)
+    settings = BakeSettings(outputs=("ao",), resolution=8, width=8, height=8, write_exr=True,
+                            exr_directory=str(tmp_path))
+    with pytest.raises(engine.BakeError, match="would both write"):
+        engine.bake(bpy.context, settings, objects)
+    assert list(tmp_path.iterdir()) == []

@@ -493,6 +493,8 @@ def make_object(bpy, verts, faces, uvs=None, smooth=False):
 def read_surface_mesh(bpy, ob) -> SurfaceMesh:
     """What the bpy layer does: foreach_get the evaluated mesh, choose the normals Cycles shades
     with, then go to world space."""
+    from addon.blender.export import terminator_offset  # needs bpy, as this helper does
+
     bpy.context.view_layer.update()
     me = ob.data
     me.calc_loop_triangles()
@@ -520,7 +522,7 @@ def read_surface_mesh(bpy, ob) -> SurfaceMesh:
         uvs = read(me.uv_layers.active.data, "uv", 2 * n_l, np.float32).reshape(-1, 2)
     return SurfaceMesh.from_object_space(co, tri_v, tri_l, loop_normals, np.array(ob.matrix_world),
                                          loop_uvs=uvs, triangle_polygons=tri_p, triangle_flat=flat,
-                                         terminator_offset=ob.shadow_terminator_geometry_offset)
+                                         terminator_offset=terminator_offset(ob))
 
 
 def bake_to_image(bpy, ob, width, height, pass_type, shader=None, **kwargs):

@@ -85,7 +85,7 @@ def _cycles_ao_distance(scene) -> float | None:
 
 def _terminator_offset(obj) -> float:
     """The object's Shadow Terminator > Geometry Offset, which Cycles applies to smooth triangles."""
-    return float(getattr(obj, "shadow_terminator_geometry_offset", 0.0))
+    return export.terminator_offset(obj)
 
 
 def _resolve(context_or_scene):
@@ -472,6 +472,8 @@ def _prepare(scene, view_layer, depsgraph, settings, targets) -> PreparedBake:
             works.append(work)
         if settings.target == "IMAGE":
             work.start, work.stop = work.texture_sets[0].start, work.texture_sets[-1].stop
+    if settings.target == "IMAGE" and settings.write_exr:
+        _check_file_names(works, settings)
     # Exact counts now that the shade points exist.
     for target_plan, work in zip(the_plan.targets, works, strict=True):
         target_plan.shade_points, target_plan.exact = work.stop - work.start, True
@@ -564,6 +566,18 @@ def _filled_mask(samples, margin: int) -> np.ndarray:
     if margin:
         _, mask = extend_margin(np.zeros(mask.shape + (1,), np.float32), mask, margin)
     return mask
+
+
+def _check_file_names(works, settings: BakeSettings) -> None:
+    """Two targets whose names sanitise alike ("A B" and "A_B") would write the same OpenEXR file."""
+    owner = {}
+    for work in works:
+        for texture_set in work.texture_sets:
+            for key in settings.outputs:
+                name = _safe_file_name(LAYOUTS[key].file_name(texture_set.base))
+                if owner.setdefault(name, work.object_name) != work.object_name:
+                    raise BakeError(f"objects {owner[name]!r} and {work.object_name!r} would both write {name!r}; "
+                                    f"rename one of them")
 
 
 def _safe_file_name(name: str) -> str:

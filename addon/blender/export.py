@@ -207,6 +207,15 @@ def uv_layer_name(mesh, wanted: str = "") -> str | None:
     return active.name if active is not None else None
 
 
+def terminator_offset(obj) -> float:
+    """Object > Shading > Shadow Terminator > Geometry Offset (Cycles applies it to smooth
+    triangles): on the Object since Blender 5.0, in its Cycles settings before."""
+    value = getattr(obj, "shadow_terminator_geometry_offset", None)
+    if value is None:
+        value = getattr(getattr(obj, "cycles", None), "shadow_terminator_geometry_offset", 0.0)
+    return float(value)
+
+
 def surface_mesh(mesh, matrix_world, uv_map: str | None = None, terminator_offset: float = 0.0) -> SurfaceMesh:
     """A :class:`SurfaceMesh` (world space) of a mesh, with the normals Cycles shades it with, the
     UV map ``uv_map`` (None: no UVs) and the object's shadow-terminator geometry offset."""
