@@ -57,6 +57,11 @@ def test_ui_starts_under_xvfb_and_draws(tmp_path):
         # The pointer picks the area that gets the key: 'n' opens the sidebar of the 3D viewport.
         view = ui.area("VIEW_3D")
         ui.move(view["x"] + view["width"] // 2, view["y"] + view["height"] // 2)
+        started = time.monotonic()  # a move to where the pointer is: xdotool --sync would wait 15 s
+        ui.move(view["x"] + view["width"] // 2, view["y"] + view["height"] // 2)
+        ui.move(view["x"] + view["width"] // 2 + 2, view["y"] + view["height"] // 2, steps=8)
+        assert time.monotonic() - started < 3
+        assert ui.pointer() == (view["x"] + view["width"] // 2 + 2, view["y"] + view["height"] // 2)
         ui.key("n")
         sidebar = ("next(a for a in bpy.context.window_manager.windows[0].screen.areas"
                    " if a.type == 'VIEW_3D').spaces.active.show_region_ui")

@@ -892,13 +892,16 @@ class BlenderUI:
 
         Note: modal operators (grab, sliders, box select) ignore one big jump; use steps >= 5.
         """
-        if steps > 1:
-            x0, y0 = self.pointer()
-            for i in range(1, steps):
-                self.xdotool("mousemove", "--sync", round(x0 + (x - x0) * i / steps),
-                             round(y0 + (y - y0) * i / steps))
-                time.sleep(0.02)
-        self.xdotool("mousemove", "--sync", x, y)
+        # Note: 'xdotool mousemove --sync' to where the pointer already is waits about 15 s for a
+        # motion event that never comes, so a position equal to the last one is skipped.
+        x0, y0 = last = self.pointer()
+        for i in range(1, steps + 1):
+            target = (x, y) if i == steps else (round(x0 + (x - x0) * i / steps), round(y0 + (y - y0) * i / steps))
+            if target != last:
+                if last != (x0, y0):
+                    time.sleep(0.02)
+                self.xdotool("mousemove", "--sync", *target)
+                last = target
 
     def drag(self, x0: int, y0: int, x1: int, y1: int, button: int = 1, *, steps: int = 10) -> None:
         """Press `button` at (x0, y0), move to (x1, y1) in steps, release."""
