@@ -3,6 +3,9 @@ from pathlib import Path
 
 import pytest
 
+# The real-Blender suite's session fixtures and its summary line (tests/real_blender_support.py).
+from tests.real_blender_support import pytest_terminal_summary, rb_package, rb_scenes, rb_user  # noqa: F401
+
 ROOT = Path(__file__).resolve().parent.parent
 MODELS = ROOT.parent / "shared" / "models"
 
