@@ -203,7 +203,9 @@ def test_modal_bake_progress_and_escape(package, tmp_path):
         ui.key("Escape")
         state = _wait(ui, lambda s: not s[0], 10)
         latency = time.monotonic() - pressed
-        assert latency < 1.5, latency  # includes this test's polling round trips
+        # Includes this test's polling round trips: 0.3 s when the machine is idle, 1.75 s was seen
+        # with a load average of 5.6 on 2 cores (other work running beside the suite).
+        assert latency < 2.5, latency
         assert set(state[3]) == images_before  # cancelled: nothing written
         plan = ui.exec_python("bpy.context.window_manager.silhouette_bake.plan_text")
         assert plan.startswith("Cancelled: Silhouette Bake cancelled; nothing was written")

@@ -352,7 +352,7 @@ def test_panel_bake_button_progress_result_and_escape(rb_package, rb_scenes, tmp
         ui.key("Escape")
         state = _poll("Esc to stop the bake", lambda: (s := _state(ui)) and not s[0] and s, 10)
         lap("Esc to bake stopped")
-        assert timings["Esc to bake stopped"] < 2.0  # includes this test's polling round trips
+        assert timings["Esc to bake stopped"] < 2.5  # polling round trips included (0.3 s on an idle machine)
         plan = ui.exec_python("bpy.context.window_manager.silhouette_bake.plan_text")
         assert plan.startswith("Cancelled: Silhouette Bake cancelled; nothing was written"), plan
         assert set(state[3]) == images_at_start | {f"{TARGET}_ao"}  # no Suzanne_irradiance
