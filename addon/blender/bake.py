@@ -84,8 +84,12 @@ def _cycles_ao_distance(scene) -> float | None:
 
 
 def _terminator_offset(obj) -> float:
-    """The object's Shadow Terminator > Geometry Offset, which Cycles applies to smooth triangles."""
-    return float(getattr(obj, "shadow_terminator_geometry_offset", 0.0))
+    """The object's Shadow Terminator > Geometry Offset, which Cycles applies to smooth triangles.
+
+    An Object property from Blender 5.0 on; before, one of Cycles' object settings (``obj.cycles``)."""
+    if hasattr(obj, "shadow_terminator_geometry_offset"):
+        return float(obj.shadow_terminator_geometry_offset)
+    return float(getattr(getattr(obj, "cycles", None), "shadow_terminator_geometry_offset", 0.0))
 
 
 def _resolve(context_or_scene):
