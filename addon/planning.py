@@ -191,7 +191,8 @@ class Plan:
             out.append(f"Not occluding ({len(self.skipped_objects)}): {shown}")
         for t in self.targets:
             out.append(f"Target {t.name}: {'' if t.exact else '~'}{t.shade_points:,} shade points, {t.destination}")
-        out.append(f"Expected: {_duration(self.seconds)} on {self.threads} threads for "
+        threads = f"{self.threads} thread" + ("" if self.threads == 1 else "s")
+        out.append(f"Expected: {_duration(self.seconds)} on {threads} for "
                    f"{approx}{self.shade_points:,} points; {self.error}")
         out.extend(f"Skipped: {n}" for n in self.not_computed)
         out.extend(f"Note: {w}" for w in self.warnings)

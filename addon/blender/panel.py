@@ -121,7 +121,7 @@ def draw_bake_ui(layout, context) -> None:
                  icon="PRESET" if current else "TIME")
     header.operator("silhouette_bake.plan", text="", icon="FILE_REFRESH")
     if not state.plan_text:
-        box.label(text="Press refresh to see what a bake would compute and cost")
+        _wrapped(box.column(align=True), "Press refresh to see what a bake would compute and cost", width)
     else:
         col = box.column(align=True)
         col.scale_y = 0.8
