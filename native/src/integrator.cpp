@@ -92,11 +92,39 @@ Integrator::Integrator(const Scene& scene, const IntegratorSettings& settings, T
 
 Integrator::~Integrator() = default;
 
+namespace {
+
+// Order in which to visit the points: along a Morton curve through the scene's bounds, so that
+// consecutive queries walk the same parts of the trees and find them in cache. Each point's
+// result does not depend on the order, only the time does.
+std::vector<uint32_t> coherent_order(const Mesh& mesh, int64_t count, const double* points) {
+    std::vector<std::pair<uint64_t, uint32_t>> keyed(static_cast<size_t>(count));
+    for (int64_t i = 0; i < count; ++i) {
+        const Vec3 p = mesh.to_local({points[3 * i], points[3 * i + 1], points[3 * i + 2]});
+        uint64_t key = 0;
+        for (int k = 0; k < 3; ++k) {
+            // 21 bits per axis over [-1.5, 1.5] (points outside the scene share the border cells).
+            const double unit = min_of(1.0, max_of(0.0, (p[k] + 1.5) / 3.0));
+            const uint64_t cell = uint64_t(unit * double((1u << 21) - 1));
+            for (int bit = 0; bit < 21; ++bit) key |= ((cell >> bit) & 1u) << (3 * bit + k);
+        }
+        keyed[size_t(i)] = {key, uint32_t(i)};
+    }
+    std::sort(keyed.begin(), keyed.end());
+    std::vector<uint32_t> order(static_cast<size_t>(count));
+    for (size_t i = 0; i < keyed.size(); ++i) order[i] = keyed[i].second;
+    return order;
+}
+
+}  // namespace
+
 void Integrator::integrate(ThreadPool& pool, int64_t count, const double* points, const double* normals,
                            double* geometry_out, double* radiance_out, int32_t* stats_out) const {
+    const std::vector<uint32_t> order = coherent_order(scene_.mesh(), count, points);
     std::vector<Scratch> scratch(size_t(pool.size()));
     pool.parallel_for(0, count, 16, [&](int64_t begin, int64_t end, int worker) {
-        for (int64_t i = begin; i < end; ++i) {
+        for (int64_t k = begin; k < end; ++k) {
+            const int64_t i = order[size_t(k)];
             PointStats stats;
             const Vec3 p = {points[3 * i], points[3 * i + 1], points[3 * i + 2]};
             const Vec3 n = {normals[3 * i], normals[3 * i + 1], normals[3 * i + 2]};
