@@ -94,6 +94,11 @@ int main(int argc, char** argv) {
         points.swap(p2);
         normals.swap(n2);
     }
+    if (std::getenv("SB_BENCH_SAME_POINT")) {
+        // Every query at the first point: the trees' working set stays in cache.
+        for (int i = 1; i < count; ++i)
+            for (int k = 0; k < 3; ++k) points[3 * i + k] = points[k], normals[3 * i + k] = normals[k];
+    }
     std::vector<double> geometry(size_t(count) * 4);
     std::vector<int32_t> stats(size_t(count) * SB_POINT_STATS_FIELDS);
     double best = 1e300;
