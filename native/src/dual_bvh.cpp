@@ -4,6 +4,7 @@
 #include <cstring>
 
 #include "bvh_builder.h"
+#include "octahedral.h"
 
 namespace sb {
 namespace {
@@ -178,8 +179,26 @@ inline void DualBvh::test_leaf_edge(uint32_t leaf_edge, Vec3 p, Vec3 normal, Hal
     out.push_back({e.edge, change, ends[0], ends[1]});
 }
 
+namespace {
+
+// Whether a node's bounding sphere projects strictly between two u-isolines and off v = 0.
+bool projects_between_isolines(const ProjectionCull& cull, Vec3 p, const float origin[3], float radius) {
+    const Vec3 c = cull.frame.to_local(Vec3{origin[0], origin[1], origin[2]} - p);
+    // The sphere's box in the (rotated) frame, widened by a relative 1e-9 against rounding.
+    const double r = double(radius) * (1 + 1e-9) + 1e-12 * (std::fabs(c.x) + std::fabs(c.y) + std::fabs(c.z));
+    const Vec3 lo = {c.x - r, c.y - r, c.z - r}, hi = {c.x + r, c.y + r, c.z + r};
+    if (!(lo.y > 0.0 || hi.y < 0.0)) return false;  // touches the anchor's line v = 0
+    double u_min, u_max;
+    if (!octahedral_u_range(lo, hi, u_min, u_max)) return false;
+    const double margin = 1e-12;
+    const int first = cull.isolines->lower_bound(u_min - margin);
+    return first == cull.isolines->K || cull.isolines->u[first] > u_max + margin;
+}
+
+}  // namespace
+
 void DualBvh::find_contours(Vec3 p, Vec3 normal, HalfSpaceFilter filter, std::vector<ContourEdge>& out,
-                            ContourSearchStats& stats) const {
+                            ContourSearchStats& stats, const ProjectionCull* projection_cull) const {
     test_special_edges(p, normal, filter, out, stats);
     if (nodes_.empty()) return;
     const bool cull = filter != HalfSpaceFilter::None;
@@ -189,6 +208,9 @@ void DualBvh::find_contours(Vec3 p, Vec3 normal, HalfSpaceFilter filter, std::ve
     // 1e-5 of the terms' magnitude, so no node that holds a contour edge is ever rejected.
     const float p_magnitude = std::fabs(px) + std::fabs(py) + std::fabs(pz) + 1.0f;
     constexpr float kFloatSlack = 1e-5f;
+    // A strip's width in u is 2/K; in angle it is at least about that (octahedral u changes no
+    // faster than the angle), so a node of angular radius r / distance above it cannot fit.
+    const float strip2 = projection_cull ? float(projection_cull->isolines->du * projection_cull->isolines->du) : 0.f;
     uint32_t stack[256];
     int top = 0;
     stack[top++] = 0;
@@ -198,8 +220,10 @@ void DualBvh::find_contours(Vec3 p, Vec3 normal, HalfSpaceFilter filter, std::ve
         // All four children at once (a branch-free loop the compiler vectorises). The hyperplane
         // misses a box when the box centre is farther from it than the box's support along q.
         int pass[4];
+        float distance2[4];
         for (int c = 0; c < 4; ++c) {
             const float qx = px - node.origin[0][c], qy = py - node.origin[1][c], qz = pz - node.origin[2][c];
+            distance2[c] = qx * qx + qy * qy + qz * qz;
             const float ax = std::fabs(qx), ay = std::fabs(qy), az = std::fabs(qz);
             const float at_center = node.center[3][c] + qx * node.center[0][c] + qy * node.center[1][c] + qz * node.center[2][c];
             const float support = node.half_extent[3][c] + ax * node.half_extent[0][c] + ay * node.half_extent[1][c] +
@@ -212,6 +236,14 @@ void DualBvh::find_contours(Vec3 p, Vec3 normal, HalfSpaceFilter filter, std::ve
         }
         for (int c = 0; c < 4; ++c) {
             if (!pass[c] || node.count[c] == kEmpty) continue;
+            // Only a node that looks smaller than a strip can fit between two isolines: test those.
+            if (projection_cull && node.radius[c] * node.radius[c] < strip2 * distance2[c]) {
+                const float origin[3] = {node.origin[0][c], node.origin[1][c], node.origin[2][c]};
+                if (projects_between_isolines(*projection_cull, p, origin, node.radius[c])) {
+                    ++stats.nodes_projected_away;
+                    continue;
+                }
+            }
             if (node.count[c] == 0) {
                 stack[top++] = node.index[c];
                 continue;

@@ -10,6 +10,7 @@
 #include <cstdint>
 #include <vector>
 
+#include "isolines.h"
 #include "mesh.h"
 
 namespace sb {
@@ -26,6 +27,7 @@ struct ContourEdge {
 struct ContourSearchStats {
     int64_t nodes_visited = 0;
     int64_t edges_tested = 0;
+    int64_t nodes_projected_away = 0;  ///< nodes left out by a ProjectionCull
 };
 
 /// How strictly the half-space filter applies.
@@ -33,6 +35,14 @@ enum class HalfSpaceFilter {
     None,        ///< every contour edge
     Nodes,       ///< whole nodes below the plane are skipped; a caller that clips does the rest
     Exact,       ///< additionally every edge with both end points below the plane is left out
+};
+
+/// Leaves out nodes whose projection onto the octahedral map of `frame` lies strictly between two
+/// u-isolines and off the line v = 0: their contour edges cross no isoline and not the anchor's
+/// path, so they add nothing to the integral (an exact pruning, not an approximation).
+struct ProjectionCull {
+    Frame frame;
+    const IsolineTable* isolines;
 };
 
 /// Finds the contour edges of a mesh seen from a point.
@@ -44,7 +54,7 @@ public:
     /// Appends every contour edge of p (normalised coordinates): the manifold ones from the tree and
     /// the always-tested ones. `normal` is the half-space normal (unit length) unless filter is None.
     void find_contours(Vec3 p, Vec3 normal, HalfSpaceFilter filter, std::vector<ContourEdge>& out,
-                       ContourSearchStats& stats) const;
+                       ContourSearchStats& stats, const ProjectionCull* projection_cull = nullptr) const;
 
     /// The same result by testing every edge: the reference for tests and benchmarks.
     void find_contours_brute_force(Vec3 p, Vec3 normal, HalfSpaceFilter filter, std::vector<ContourEdge>& out,

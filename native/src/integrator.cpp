@@ -186,8 +186,8 @@ void Integrator::bucket_piece(const OctantPiece& piece, int depth_change, Scratc
     }
 }
 
-bool Integrator::find_anchor(Vec3 p, const Frame& frame, Scratch& scratch, PointStats& stats, double& anchor_u,
-                             int& anchor_depth) const {
+Integrator::AnchorResult Integrator::find_anchor(Vec3 p, const Frame& frame, Scratch& scratch, PointStats& stats,
+                                                 bool off_line, double& anchor_u, int& anchor_depth) const {
     const std::vector<LineCrossing>& crossings = scratch.crossings;
     auto clear_of_crossings = [&](double u) {
         auto next = std::lower_bound(crossings.begin(), crossings.end(), u,
@@ -214,46 +214,51 @@ bool Integrator::find_anchor(Vec3 p, const Frame& frame, Scratch& scratch, Point
     // length), used when the ray along v = 0 itself grazes an edge: the path then runs from
     // (u_a, v_a) straight to (u_a, 0+), and the contour pieces it crosses are counted on the way.
     constexpr double kHeights[] = {0.0, 0.0317, -0.0421, 0.0577, -0.0719, 0.1123, -0.1391};
+    // Every candidate on the line v = 0 first; off it only if they all fail.
     bool have_fallback = false;
-    for (double u : scratch.gap_candidates) {
-        if (!clear_of_crossings(u)) continue;
-        const double w = 1.0 - std::fabs(u);
-        for (double height : kHeights) {
-            const double v = height * w;
-            int on_the_way = 0;  // change of W from (u, v) to (u, 0+)
-            bool clear = true;
-            if (v != 0.0) {
-                for (const auto& [piece, change] : scratch.upper_pieces) {
-                    const double umin = min_of(piece.u0, piece.u1), umax = max_of(piece.u0, piece.u1);
-                    if (!(umin <= u && u < umax)) continue;
-                    const double crossing = piece.v0 + (u - piece.u0) * (piece.v1 - piece.v0) / (piece.u1 - piece.u0);
-                    if (std::fabs(crossing - v) <= kAnchorClearance || std::fabs(crossing) <= kAnchorClearance) {
-                        clear = false;
-                        break;
+    for (int stage = 0; stage < 2; ++stage) {
+        if (stage == 1 && !off_line) return AnchorResult::NeedsEveryPiece;
+        for (double u : scratch.gap_candidates) {
+            if (!clear_of_crossings(u)) continue;
+            const double w = 1.0 - std::fabs(u);
+            for (double height : kHeights) {
+                if ((height == 0.0) != (stage == 0)) continue;
+                const double v = height * w;
+                int on_the_way = 0;  // change of W from (u, v) to (u, 0+)
+                bool clear = true;
+                if (v != 0.0) {
+                    for (const auto& [piece, change] : scratch.upper_pieces) {
+                        const double umin = min_of(piece.u0, piece.u1), umax = max_of(piece.u0, piece.u1);
+                        if (!(umin <= u && u < umax)) continue;
+                        const double crossing = piece.v0 + (u - piece.u0) * (piece.v1 - piece.v0) / (piece.u1 - piece.u0);
+                        if (std::fabs(crossing - v) <= kAnchorClearance || std::fabs(crossing) <= kAnchorClearance) {
+                            clear = false;
+                            break;
+                        }
+                        const int up = piece.u1 > piece.u0 ? change : -change;  // moving towards +v
+                        if (v > 0.0 && crossing > 0.0 && crossing < v) on_the_way -= up;  // walking down
+                        if (v < 0.0 && crossing < 0.0 && crossing > v) on_the_way += up;  // walking up
                     }
-                    const int up = piece.u1 > piece.u0 ? change : -change;  // moving towards +v
-                    if (v > 0.0 && crossing > 0.0 && crossing < v) on_the_way -= up;  // walking down
-                    if (v < 0.0 && crossing < 0.0 && crossing > v) on_the_way += up;  // walking up
                 }
+                if (!clear) continue;
+                ++stats.anchor_attempts;
+                const Vec3 direction = frame.to_world({u, v, 1.0 - std::fabs(u) - std::fabs(v)});
+                const RayCount count = scene_.ray_bvh().count_crossings(p, direction);
+                if (!count.ambiguous) {
+                    anchor_u = u;
+                    anchor_depth = count.crossings + on_the_way;
+                    return AnchorResult::Anchored;
+                }
+                if (!have_fallback) {
+                    anchor_u = u;
+                    anchor_depth = count.crossings + on_the_way;
+                    have_fallback = true;
+                }
+                if (stats.anchor_attempts >= 64) return AnchorResult::Failed;
             }
-            if (!clear) continue;
-            ++stats.anchor_attempts;
-            const Vec3 direction = frame.to_world({u, v, 1.0 - std::fabs(u) - std::fabs(v)});
-            const RayCount count = scene_.ray_bvh().count_crossings(p, direction);
-            if (!count.ambiguous) {
-                anchor_u = u;
-                anchor_depth = count.crossings + on_the_way;
-                return true;
-            }
-            if (!have_fallback) {
-                anchor_u = u;
-                anchor_depth = count.crossings + on_the_way;
-                have_fallback = true;
-            }
-            if (stats.anchor_attempts >= 64) return false;
         }
     }
-    return false;
+    return AnchorResult::Failed;
 }
 
 void Integrator::integrate_point(Vec3 point, Vec3 normal, Scratch& scratch, double geometry[4], double* radiance,
@@ -286,63 +291,72 @@ void Integrator::integrate_point(Vec3 point, Vec3 normal, Scratch& scratch, doub
     const Vec3 n_frame = frame.to_local(n);
     const int K = isolines_.K;
 
-    // 1. Contour edges.
-    scratch.contours.clear();
-    ContourSearchStats search;
-    // The tangent frame clips every edge to the hemisphere below, so whole-node culling suffices.
-    const HalfSpaceFilter filter = tangent ? HalfSpaceFilter::Nodes : HalfSpaceFilter::None;
-    if (settings_.brute_force_contours)
-        scene_.dual_bvh().find_contours_brute_force(p, n, filter, scratch.contours, search);
-    else
-        scene_.dual_bvh().find_contours(p, n, filter, scratch.contours, search);
-    stats.contour_edges = int32_t(scratch.contours.size());
-    stats.nodes_visited = int32_t(search.nodes_visited);
-    stats.edges_tested = int32_t(search.edges_tested);
-
-    // 2. Project them, octant by octant, and bucket their crossings with the isolines.
-    scratch.entries.clear();
-    scratch.crossings.clear();
-    scratch.upper_pieces.clear();
-    for (const ContourEdge& contour : scratch.contours) {
-        Vec3 a = frame.to_local(contour.a - p);
-        Vec3 b = frame.to_local(contour.b - p);
-        if (tangent) {
-            // Clip to the visible hemisphere; the arc keeps its orientation from a to b.
-            if (a.z <= 0.0 && b.z <= 0.0) continue;
-            if (a.z < 0.0) {
-                a = a + (a.z / (a.z - b.z)) * (b - a);
-                a.z = 0.0;
-            } else if (b.z < 0.0) {
-                b = b + (b.z / (b.z - a.z)) * (a - b);
-                b.z = 0.0;
-            }
-        }
-        if (!crosses_octant_plane(a, b, !tangent)) {
-            // The common case, a short edge inside one octant: one piece, no splitting. (An edge
-            // inside one octant cannot pass through the point, only end at it.)
-            const double norm_a = std::fabs(a.x) + std::fabs(a.y) + std::fabs(a.z);
-            const double norm_b = std::fabs(b.x) + std::fabs(b.y) + std::fabs(b.z);
-            if (!(norm_a > 0.0 && norm_b > 0.0)) continue;
-            const OctantPiece piece = {a.x / norm_a, a.y / norm_a, b.x / norm_b, b.y / norm_b, a.z + b.z >= 0.0 ? 1 : -1};
-            bucket_piece(piece, contour.depth_change, scratch);
-            continue;
-        }
-        // An edge whose line passes through the point has no arc.
-        const Vec3 m = cross(a, b);
-        if (!(dot(m, m) > 1e-28 * dot(a, a) * dot(b, b))) continue;
-        OctantPiece pieces[4];
-        const int piece_count = split_into_octant_pieces(a, b, !tangent, pieces);
-        for (int k = 0; k < piece_count; ++k) bucket_piece(pieces[k], contour.depth_change, scratch);
-    }
-    stats.crossings = int32_t(scratch.entries.size());
-
-    // 3. Anchor: W at (u_a, 0+) on the line v = 0, from one watertight ray.
-    std::sort(scratch.crossings.begin(), scratch.crossings.end(), [](const LineCrossing& x, const LineCrossing& y) {
-        return x.u != y.u ? x.u < y.u : x.side < y.side;
-    });
+    // 1-3, twice at most: the first pass leaves out nodes that project between isolines, which is
+    // exact for the sweep; only an anchor off the line v = 0 (rare) needs every piece, and then the
+    // pass is repeated without that pruning.
     double anchor_u = 0.0;
     int anchor_depth = 0;
-    if (!find_anchor(p, frame, scratch, stats, anchor_u, anchor_depth)) stats.inconsistent = 1;
+    for (int pass = 0; pass < 2; ++pass) {
+        const bool prune = pass == 0 && !settings_.brute_force_contours;
+        // 1. Contour edges.
+        scratch.contours.clear();
+        ContourSearchStats search;
+        // The tangent frame clips every edge to the hemisphere below, so whole-node culling suffices.
+        const HalfSpaceFilter filter = tangent ? HalfSpaceFilter::Nodes : HalfSpaceFilter::None;
+        const ProjectionCull cull = {frame, &isolines_};
+        if (settings_.brute_force_contours)
+            scene_.dual_bvh().find_contours_brute_force(p, n, filter, scratch.contours, search);
+        else
+            scene_.dual_bvh().find_contours(p, n, filter, scratch.contours, search, prune ? &cull : nullptr);
+        stats.contour_edges = int32_t(scratch.contours.size());
+        stats.nodes_visited = int32_t(search.nodes_visited);
+        stats.edges_tested = int32_t(search.edges_tested);
+
+        // 2. Project them, octant by octant, and bucket their crossings with the isolines.
+        scratch.entries.clear();
+        scratch.crossings.clear();
+        scratch.upper_pieces.clear();
+        for (const ContourEdge& contour : scratch.contours) {
+            Vec3 a = frame.to_local(contour.a - p);
+            Vec3 b = frame.to_local(contour.b - p);
+            if (tangent) {
+                // Clip to the visible hemisphere; the arc keeps its orientation from a to b.
+                if (a.z <= 0.0 && b.z <= 0.0) continue;
+                if (a.z < 0.0) {
+                    a = a + (a.z / (a.z - b.z)) * (b - a);
+                    a.z = 0.0;
+                } else if (b.z < 0.0) {
+                    b = b + (b.z / (b.z - a.z)) * (a - b);
+                    b.z = 0.0;
+                }
+            }
+            if (!crosses_octant_plane(a, b, !tangent)) {
+                // The common case, a short edge inside one octant: one piece, no splitting. (An edge
+                // inside one octant cannot pass through the point, only end at it.)
+                const double norm_a = std::fabs(a.x) + std::fabs(a.y) + std::fabs(a.z);
+                const double norm_b = std::fabs(b.x) + std::fabs(b.y) + std::fabs(b.z);
+                if (!(norm_a > 0.0 && norm_b > 0.0)) continue;
+                const OctantPiece piece = {a.x / norm_a, a.y / norm_a, b.x / norm_b, b.y / norm_b, a.z + b.z >= 0.0 ? 1 : -1};
+                bucket_piece(piece, contour.depth_change, scratch);
+                continue;
+            }
+            // An edge whose line passes through the point has no arc.
+            const Vec3 m = cross(a, b);
+            if (!(dot(m, m) > 1e-28 * dot(a, a) * dot(b, b))) continue;
+            OctantPiece pieces[4];
+            const int piece_count = split_into_octant_pieces(a, b, !tangent, pieces);
+            for (int k = 0; k < piece_count; ++k) bucket_piece(pieces[k], contour.depth_change, scratch);
+        }
+        stats.crossings = int32_t(scratch.entries.size());
+
+        // 3. Anchor: W at (u_a, 0+) on the line v = 0, from one watertight ray.
+        std::sort(scratch.crossings.begin(), scratch.crossings.end(),
+                  [](const LineCrossing& x, const LineCrossing& y) { return x.u != y.u ? x.u < y.u : x.side < y.side; });
+        const AnchorResult anchor = find_anchor(p, frame, scratch, stats, /*off_line=*/!prune, anchor_u, anchor_depth);
+        if (anchor == AnchorResult::NeedsEveryPiece) continue;
+        if (anchor == AnchorResult::Failed) stats.inconsistent = 1;
+        break;
+    }
 
     // W at the start of each isoline (u_i, 0+): the anchor plus the crossings of v = 0 between.
     scratch.start_depth.resize(size_t(K));

@@ -66,8 +66,9 @@ public:
 private:
     struct Scratch;
     void bucket_piece(const OctantPiece& piece, int depth_change, Scratch& scratch) const;
-    bool find_anchor(Vec3 p, const Frame& frame, Scratch& scratch, PointStats& stats, double& anchor_u,
-                     int& anchor_depth) const;
+    enum class AnchorResult { Anchored, NeedsEveryPiece, Failed };
+    AnchorResult find_anchor(Vec3 p, const Frame& frame, Scratch& scratch, PointStats& stats, bool off_line,
+                             double& anchor_u, int& anchor_depth) const;
     void integrate_point(Vec3 point, Vec3 normal, Scratch& scratch, double geometry[4], double* radiance,
                          PointStats& stats) const;
 

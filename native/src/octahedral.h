@@ -25,6 +25,27 @@ inline void octahedral_uv(Vec3 d, double& u, double& v) {
     v = d.y / norm1;
 }
 
+/// A conservative range of the octahedral u = x / (|x| + |y| + |z|) over the box [lo, hi] (frame
+/// coordinates relative to the shade point); false when the box holds the origin (no bound).
+// u grows with x and, for fixed x, moves towards 0 as |y| + |z| grows: the extremes sit at the
+// box's x faces with the smallest or largest |y| + |z|.
+inline bool octahedral_u_range(Vec3 lo, Vec3 hi, double& u_min, double& u_max) {
+    auto abs_range = [](double a, double b, double& least, double& most) {
+        least = (a <= 0.0 && b >= 0.0) ? 0.0 : std::fmin(std::fabs(a), std::fabs(b));
+        most = std::fmax(std::fabs(a), std::fabs(b));
+    };
+    double y_least, y_most, z_least, z_most;
+    abs_range(lo.y, hi.y, y_least, y_most);
+    abs_range(lo.z, hi.z, z_least, z_most);
+    const double side_least = y_least + z_least, side_most = y_most + z_most;
+    const double top = hi.x > 0.0 ? hi.x + side_least : -hi.x + side_most;
+    const double bottom = lo.x < 0.0 ? -lo.x + side_least : lo.x + side_most;
+    if (!(top > 0.0 && bottom > 0.0)) return false;
+    u_max = hi.x / top;
+    u_min = lo.x / bottom;
+    return true;
+}
+
 /// Whether the segment from a to b has end points strictly on both sides of x = 0 or y = 0 (or
 /// z = 0 when both diamonds are used), i.e. whether split_into_octant_pieces would split it.
 inline bool crosses_octant_plane(Vec3 a, Vec3 b, bool split_at_equator) {
