@@ -67,6 +67,18 @@ def test_strength_scales_linearly(blank):
     np.testing.assert_allclose(scaled, 3.0 * one, rtol=1e-6)
 
 
+def test_negative_texels_are_clamped(blank):
+    # Blender's bundled sunset.exr has a few negative texels; the bake must not fail on them.
+    ground, cube = box_on_ground()
+    sky = np.broadcast_to(COLOUR, (16, 32, 3)).copy()
+    sky[3, 5] = (-0.01, 0.2, -1e-4)
+    environment_world(float_image("ringing", sky))
+    plan = world_module.plan_world(bpy.context.scene.world)
+    assert world_module.environment(plan, bpy.context.scene).min() >= 0.0
+    values, report = _irradiance(cube, resolution=16)
+    assert report.core_path == "world-frame tables" and np.all(np.isfinite(values))
+
+
 def test_byte_srgb_image_is_decoded(blank, tmp_path):
     oiio = pytest.importorskip("OpenImageIO")
     path = str(tmp_path / "grey.png")

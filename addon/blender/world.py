@@ -198,7 +198,10 @@ def environment(plan: WorldPlan, scene=None):
             m = plan.mapping
             transform = environment_maps.mapping_transform(m["vector_type"], m["location"], m["rotation"], m["scale"])
         array = environment_maps.resample(pixels, transform, plan.interpolation, max_width=MAX_MAP_WIDTH)
-        return array * np.float32(plan.strength)
+        # Note: HDR files can hold slightly negative texels (ringing around the sun in Blender's
+        # own sunset.exr: 4 texels down to -8e-4); the core takes radiance >= 0 only, so clamp
+        # them, as the panorama path does.
+        return np.maximum(array * np.float32(plan.strength), np.float32(0.0))
     if plan.kind == "PANORAMA":
         return render_panorama(bpy.data.worlds[plan.world_name])
     raise ValueError(f"unknown world plan {plan.kind!r}")
