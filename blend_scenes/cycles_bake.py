@@ -23,15 +23,19 @@ re-checks each of them on tiny scenes:
   pass filter multiplies by the layered diffuse albedo, 0.1925 there).
 - **Texel centres.** Pixel (i, j) (column i, row j, row 0 at the bottom, as ``Image.pixels``
   stores it) is centred at UV ((i + 0.5)/W, (j + 0.5)/H): a POSITION bake at 1 sample on a plane
-  whose UVs span [0, 1]^2 lands within 0.002 texel of that point. With more than one sample,
-  Cycles jitters each sample uniformly over the texel's footprint (its UV-space pixel square,
-  mapped through the triangle): an emission step edge through a texel's centre bakes to 0.5
-  (0.504 at 256 spp), not 0 or 1. The footprint is clipped to the triangle that owns the
-  texel's centre: samples that leave it are mirrored back in, so a texel cut by a triangle edge
-  averages only its owner's part (the plane's diagonal through that texel: 0.266 at 256 spp
-  where a full-footprint mean is 0.5 and the owner's half gives 0.25).
+  whose UVs span [0, 1]^2 lands within 0.002 texel of that point (Blender's rasteriser samples
+  at (i + 0.501, j + 0.502), see addon/texels.py). With more than one sample, Cycles jitters
+  each sample uniformly over a box of +-1/4 texel around that point (half the texel's width:
+  bake.cc halves the UV differentials it passes on), mapped through the triangle: an emission
+  step edge through a texel's centre bakes to 0.5 (0.504 at 256 spp), one 0.1 texel past it
+  to 0.30 and one 0.3 texel past it to 0 (a whole-texel box would give 0.4 and 0.2). The box
+  is clipped to the triangle that owns the texel's centre (a jitter that leaves it is drawn
+  again, up to 10 times, then the centre is used), so a texel cut by a triangle edge averages
+  only its owner's part (the plane's diagonal through that texel: 0.266 at 256 spp where a
+  full-box mean is 0.5 and the owner's half gives 0.25).
   A reference texel is therefore a box-filtered mean, not a point sample at its centre; the two
-  differ where the signal bends within a texel (contact shadows, creases).
+  differ where the signal bends within a texel (contact shadows, creases, texels holding many
+  small triangles).
 - **Which texels are baked.** A texel is baked iff its centre lies inside a UV triangle. The
   others keep whatever the image held: this module pre-fills (0, 0, 0, 0) and bakes with
   ``use_clear=False``, so with ``margin=0`` the alpha channel is the coverage mask (Cycles writes

@@ -113,6 +113,45 @@ def test_samples_are_box_filtered_over_the_texel():
     assert min(abs(box[4, 4] - 0.25), abs(box[4, 4] - 0.75)) < 0.06, box[4, 4]
 
 
+def test_the_jitter_box_is_half_a_texel_wide():
+    # Samples jitter by +-1/4 texel around the sample point (bake.cc halves the UV differentials
+    # it hands to Cycles), not over the whole texel: with a step 0.1 texel past the point a texel
+    # bakes (0.25 - 0.1) / 0.5 = 0.3, not 0.4; 0.3 texel past it, 0, not 0.2.
+    _world()
+    plane = _plane("Plane")  # v = (y + 1) / 2; row 3's sample point is at v = 3.502 / 8
+    mat = bpy.data.materials.new("Steps")
+    cycles_bake._ensure_nodes(mat)
+    nt = mat.node_tree
+    out = next(n for n in nt.nodes if n.type == "OUTPUT_MATERIAL")
+    geo, sep = nt.nodes.new("ShaderNodeNewGeometry"), nt.nodes.new("ShaderNodeSeparateXYZ")
+    emit = nt.nodes.new("ShaderNodeEmission")
+    nt.links.new(geo.outputs["Position"], sep.inputs[0])
+    steps = []
+    for offset in (0.1, 0.3):
+        step = nt.nodes.new("ShaderNodeMath")
+        step.operation = "GREATER_THAN"
+        step.inputs[1].default_value = 2.0 * (3.502 + offset) / 8 - 1.0
+        nt.links.new(sep.outputs["Y"], step.inputs[0])
+        steps.append(step)
+    # Columns 0-3 see the first step, columns 4-7 the second.
+    pick = nt.nodes.new("ShaderNodeMix")
+    right = nt.nodes.new("ShaderNodeMath")
+    right.operation = "GREATER_THAN"
+    right.inputs[1].default_value = 0.0
+    nt.links.new(sep.outputs["X"], right.inputs[0])
+    nt.links.new(right.outputs[0], pick.inputs["Factor"])
+    nt.links.new(steps[0].outputs[0], pick.inputs["A"])
+    nt.links.new(steps[1].outputs[0], pick.inputs["B"])
+    nt.links.new(pick.outputs["Result"], emit.inputs["Strength"])
+    nt.links.new(emit.outputs[0], out.inputs["Surface"])
+    plane.data.materials.append(mat)
+    box = _bake("Plane", "EMIT", samples=256)[..., 0]
+    assert np.all(box[:3] == 0.0) and np.all(box[4:] == 1.0), box
+    # (Texel (3, 3) is left out: the plane's diagonal runs through it, see the test above.)
+    assert np.all(np.abs(box[3, :3] - 0.3) < 0.03), box[3]
+    assert np.all(box[3, 4:] == 0.0), box[3]
+
+
 def _shrink_uvs(obj, factor=0.5):
     uv = obj.data.uv_layers["UVMap"].data
     co = np.empty(len(uv) * 2, dtype=np.float32)
