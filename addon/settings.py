@@ -10,6 +10,7 @@ from dataclasses import dataclass, fields, replace
 
 from . import outputs as _outputs
 from . import planning
+from .texels import FOOTPRINTS
 
 TARGETS = ("IMAGE", "ATTRIBUTE")
 IMAGE_SOURCES = ("NEW", "ACTIVE_NODE")
@@ -33,6 +34,10 @@ class BakeSettings:
     - ``uv_map``: UV map name; empty = the mesh's active UV map.
     - ``margin``: texels filled around islands (Blender's EXTEND margin).
     - ``samples_per_axis``: n x n shade points per texel (1 = where Cycles samples).
+    - ``texel_footprint``: where those n x n points lie (``addon.texels.FOOTPRINTS``):
+      ``"TEXEL"`` over the whole texel, each on whatever triangle covers it (a box filter), or
+      ``"CYCLES"`` over +-1/4 texel on the triangle that owns the texel's sample point, which is
+      what a Cycles bake with more than one sample averages (to compare with Cycles texel by texel).
     - ``write_exr`` / ``exr_directory``: also write one OpenEXR file per output and texture set
       (``exr_directory`` absolute, or Blender-relative ``//...`` resolved by the bpy layer).
     - ``attribute_domain``: ``"POINT"`` (corner results averaged per vertex, as Cycles does) or
@@ -51,6 +56,7 @@ class BakeSettings:
     uv_map: str = ""
     margin: int = 16
     samples_per_axis: int = 1
+    texel_footprint: str = "TEXEL"
     write_exr: bool = False
     exr_directory: str = "//bakes"
     attribute_domain: str = "POINT"
@@ -71,7 +77,8 @@ class BakeSettings:
         if self.quality != "CUSTOM" and self.quality not in planning.preset_names():
             raise ValueError(f"unknown quality {self.quality!r}; choose from {planning.preset_names() + ('CUSTOM',)}")
         for name, allowed in (("target", TARGETS), ("image_source", IMAGE_SOURCES),
-                              ("attribute_domain", DOMAINS), ("bent_normal_space", NORMAL_SPACES)):
+                              ("attribute_domain", DOMAINS), ("bent_normal_space", NORMAL_SPACES),
+                              ("texel_footprint", FOOTPRINTS)):
             if getattr(self, name) not in allowed:
                 raise ValueError(f"{name} must be one of {allowed}, got {getattr(self, name)!r}")
         for name in ("width", "height"):

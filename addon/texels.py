@@ -16,6 +16,12 @@ Pure numpy (no ``bpy``).  Conventions (each verified against a real Cycles bake 
   number of overlapping samples is reported.
 - Image files are stored top-down; :func:`to_top_down` flips Blender's bottom-up buffer into file
   order (what ``Image.save_render`` writes).
+- Several samples per texel come in two footprints.  ``"TEXEL"``: an n x n grid over the whole
+  texel, each sample on whatever triangle covers it (a box filter over the texel: anti-aliased
+  island edges, partial coverage).  ``"CYCLES"``: what a multi-sample Cycles bake averages (read
+  from bake.cc and init_from_bake.h, checked in tests/test_cycles_conventions.py): a box of
+  +-1/4 texel around the sample point, clipped to the triangle that owns the texel's sample point;
+  the coverage mask is the one-sample mask.
 """
 from __future__ import annotations
 
@@ -28,6 +34,11 @@ from .shade_points import ShadePoints, SurfaceMesh, build_shade_points
 # Where Cycles samples inside a texel, in texel units (bake.cc shifts UVs by 0.501, 0.502).
 CYCLES_SAMPLE_POSITION = (0.501, 0.502)
 TEXEL_CENTRE = (0.5, 0.5)
+FOOTPRINTS = ("TEXEL", "CYCLES")
+# Half-width of Cycles' jitter box, in texels: bake.cc hands Cycles half the UV differentials.
+CYCLES_JITTER_HALF_WIDTH = 0.25
+# Jitters Cycles draws before it falls back to the sample point (bake_jitter_barycentric).
+_CYCLES_JITTER_TRIES = 10
 # Direction of the infinitesimal displacement that decides ties, and the fallback direction for
 # edges parallel to it.
 _TIE_DIRECTION = (1.0, 2.0)
@@ -49,6 +60,8 @@ class TexelSamples:
     - ``barycentric`` (S, 3) float64: weights of that triangle's corners 0, 1, 2 at the sample.
     - ``coverage`` (height, width) float32: fraction of each texel's samples that are covered.
     - ``overlapping_samples``: how many sample positions more than one triangle covers.
+    - ``weight`` (S,) float64 or None: each sample's share of its texel's mean (None: equal
+      shares); the ``"CYCLES"`` footprint weights its samples.
     """
 
     width: int
@@ -59,6 +72,7 @@ class TexelSamples:
     barycentric: np.ndarray
     coverage: np.ndarray
     overlapping_samples: int
+    weight: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.pixel)
@@ -182,7 +196,8 @@ def _expand(counts: np.ndarray):
 
 
 def rasterize_uv(triangle_uvs, width: int, height: int, *, triangles=None, samples_per_axis: int = 1,
-                 sample_position=CYCLES_SAMPLE_POSITION, uv_origin=(0.0, 0.0)) -> TexelSamples:
+                 sample_position=CYCLES_SAMPLE_POSITION, uv_origin=(0.0, 0.0),
+                 footprint: str = "TEXEL") -> TexelSamples:
     """Find the sample positions of a ``width`` x ``height`` image covered by UV triangles.
 
     - ``triangle_uvs`` (T, 3, 2): UVs of each loop triangle's corners (``SurfaceMesh.triangle_uvs``).
@@ -193,11 +208,25 @@ def rasterize_uv(triangle_uvs, width: int, height: int, *, triangles=None, sampl
       finds its own triangle, so :func:`texel_image` averages a texel over all the surface it
       covers (anti-aliased island edges, partial-coverage alpha).  Cycles' multi-sample bakes
       differ (read from bake.cc and init_from_bake.h): they jitter within +-0.25 texel and stay
-      on the centre sample's triangle.
+      on the centre sample's triangle; ``footprint="CYCLES"`` samples that instead.
     - ``sample_position``: where in a texel its single sample lies, in texel units: by default
       where Cycles samples (``CYCLES_SAMPLE_POSITION``), or ``TEXEL_CENTRE``.
     - ``uv_origin``: UV of the image's lower-left corner, (k, l) for UDIM tile 1001 + k + 10 l.
+    - ``footprint``: ``"TEXEL"`` (the grid above) or ``"CYCLES"``: the n x n grid at offsets
+      ((a + 0.5) / n - 0.5) / 2 texels around ``sample_position``, i.e. over Cycles' +-1/4-texel
+      jitter box, keeping the samples strictly inside the triangle that owns the texel's sample
+      point (as Cycles redraws jitters that leave it); a texel whose grid misses that triangle
+      keeps its one sample.  Covered texels are exactly the one-sample ones (coverage 1).
+      Cycles gives up after 10 jitters outside the triangle and uses the sample point, which it
+      therefore weights by (1 - f)^10, f the share of the box on the owner (estimated by the
+      share of grid points on it); the samples carry those weights (``TexelSamples.weight``).
     """
+    if footprint not in FOOTPRINTS:
+        raise ValueError(f"footprint must be one of {FOOTPRINTS}, got {footprint!r}")
+    if footprint == "CYCLES" and samples_per_axis != 1:
+        centre = rasterize_uv(triangle_uvs, width, height, triangles=triangles, samples_per_axis=1,
+                              sample_position=sample_position, uv_origin=uv_origin)
+        return _cycles_footprint(centre, triangle_uvs, samples_per_axis, uv_origin)
     if int(width) != width or int(height) != height or width <= 0 or height <= 0:
         raise ValueError(f"width and height must be positive integers, got {width} x {height}")
     if int(samples_per_axis) != samples_per_axis or samples_per_axis < 1:
@@ -279,9 +308,56 @@ def rasterize_uv(triangle_uvs, width: int, height: int, *, triangles=None, sampl
                         overlapping_samples=overlapping)
 
 
+def _cycles_footprint(centre: TexelSamples, triangle_uvs, samples_per_axis: int, uv_origin) -> TexelSamples:
+    """Spread each one-sample texel of ``centre`` over Cycles' jitter box (see rasterize_uv)."""
+    n = int(samples_per_axis)
+    if int(samples_per_axis) != samples_per_axis or n < 1:
+        raise ValueError(f"samples_per_axis must be a positive integer, got {samples_per_axis}")
+    # Corners of each sample's triangle in texel units; barycentrics are affine in that space.
+    q = (np.asarray(triangle_uvs, dtype=np.float64)[centre.triangle] - np.asarray(uv_origin, dtype=np.float64)) \
+        * (centre.width, centre.height)
+    e1, e2 = q[:, 1] - q[:, 0], q[:, 2] - q[:, 0]
+    det = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]  # nonzero: zero-area triangles cover nothing
+    # d(b1, b2)/d(x, y) from b1 e1 + b2 e2 = p - q0.
+    grad = np.empty((len(q), 3, 2))
+    grad[:, 1, 0], grad[:, 1, 1] = e2[:, 1] / det, -e2[:, 0] / det
+    grad[:, 2, 0], grad[:, 2, 1] = -e1[:, 1] / det, e1[:, 0] / det
+    grad[:, 0] = -(grad[:, 1] + grad[:, 2])
+    steps = ((np.arange(n) + 0.5) / n - 0.5) * (2.0 * CYCLES_JITTER_HALF_WIDTH)
+    offsets = np.stack(np.meshgrid(steps, steps, indexing="ij"), axis=-1).reshape(-1, 2)[:, ::-1]  # (x, y), x fastest
+    found_index, found_barycentric, found_weight = [], [], []
+    step = max(1, _CANDIDATE_BUDGET // len(offsets))
+    for start in range(0, len(q), step):
+        part = slice(start, start + step)
+        # (s, n*n, 3) barycentrics of every grid point; keep those strictly inside the owner.
+        weights = centre.barycentric[part, None, :] + np.einsum("skd,od->sok", grad[part], offsets)
+        inside = np.all(weights > 0.0, axis=2)
+        count = inside.sum(axis=1)
+        fallback = (1.0 - count / len(offsets)) ** _CYCLES_JITTER_TRIES
+        index, slot = np.nonzero(inside)
+        found_index.append(index + start)
+        found_barycentric.append(weights[index, slot])
+        found_weight.append(((1.0 - fallback) / np.maximum(count, 1))[index])
+        # The sample point itself, with the weight of Cycles' give-up (all of it where no grid
+        # point is on the owner; nothing where the box lies inside it).
+        clipped = np.flatnonzero(fallback > 0.0)
+        found_index.append(clipped + start)
+        found_barycentric.append(centre.barycentric[part][clipped])
+        found_weight.append(fallback[clipped])
+    index = np.concatenate(found_index) if found_index else np.zeros(0, np.int64)
+    barycentric = np.concatenate(found_barycentric) if found_barycentric else np.zeros((0, 3))
+    weight = np.concatenate(found_weight) if found_weight else np.zeros(0)
+    order = np.argsort(index, kind="stable")  # texel by texel, in the one-sample order
+    index, barycentric, weight = index[order], barycentric[order], weight[order]
+    barycentric /= barycentric.sum(axis=1, keepdims=True)
+    return TexelSamples(width=centre.width, height=centre.height, samples_per_axis=n,
+                        pixel=centre.pixel[index], triangle=centre.triangle[index], barycentric=barycentric,
+                        coverage=centre.coverage, overlapping_samples=centre.overlapping_samples, weight=weight)
+
+
 def texel_shade_points(mesh: SurfaceMesh, width: int, height: int, *, triangles=None,
                        samples_per_axis: int = 1, sample_position=CYCLES_SAMPLE_POSITION,
-                       uv_origin=(0.0, 0.0)) -> tuple[ShadePoints, TexelSamples]:
+                       uv_origin=(0.0, 0.0), footprint: str = "TEXEL") -> tuple[ShadePoints, TexelSamples]:
     """Shade points for baking ``mesh`` into a ``width`` x ``height`` image through its UV map.
 
     Returns (points, samples): one shade point per covered sample, ``points.target`` is the flat
@@ -290,7 +366,7 @@ def texel_shade_points(mesh: SurfaceMesh, width: int, height: int, *, triangles=
     """
     samples = rasterize_uv(mesh.triangle_uvs(), width, height, triangles=triangles,
                            samples_per_axis=samples_per_axis, sample_position=sample_position,
-                           uv_origin=uv_origin)
+                           uv_origin=uv_origin, footprint=footprint)
     points = build_shade_points(mesh, samples.triangle, samples.barycentric, samples.pixel)
     return points, samples
 
@@ -352,8 +428,9 @@ def texel_image(values, samples: TexelSamples, *, margin: int = 0, fill=0.0) -> 
     """Write per-sample results into an image in Blender's pixel order (row 0 at the bottom).
 
     ``values`` (S,) or (S, C), one row per entry of ``samples`` (i.e. per shade point).  Texels
-    average their covered samples; then ``margin`` texels around the islands are filled by
-    :func:`extend_margin`; texels still empty get ``fill``.  Returns ``(image, coverage)``:
+    average their covered samples (weighted by ``samples.weight`` where given); then ``margin``
+    texels around the islands are filled by :func:`extend_margin`; texels still empty get
+    ``fill``.  Returns ``(image, coverage)``:
     (H, W, C) float32 and the (H, W) float32 fraction of covered samples (0 in the margin).
     """
     values = np.asarray(values, dtype=np.float64)
@@ -362,8 +439,9 @@ def texel_image(values, samples: TexelSamples, *, margin: int = 0, fill=0.0) -> 
     if values.ndim != 2 or len(values) != len(samples):
         raise ValueError(f"values must have shape ({len(samples)},) or ({len(samples)}, C), got {values.shape}")
     size = samples.width * samples.height
-    count = np.bincount(samples.pixel, minlength=size).astype(np.float64)
-    sums = np.stack([np.bincount(samples.pixel, weights=values[:, c], minlength=size)
+    share = np.ones(len(samples)) if samples.weight is None else samples.weight
+    count = np.bincount(samples.pixel, weights=share, minlength=size)
+    sums = np.stack([np.bincount(samples.pixel, weights=values[:, c] * share, minlength=size)
                      for c in range(values.shape[1])], axis=1)
     covered = count > 0
     image = np.zeros((size, values.shape[1]))

@@ -432,7 +432,8 @@ def _prepare(scene, view_layer, depsgraph, settings, targets) -> PreparedBake:
                 for texture_set in sets:
                     points, samples = texel_shade_points(surface, texture_set.width, texture_set.height,
                                                          triangles=texture_set.triangles,
-                                                         samples_per_axis=settings.samples_per_axis)
+                                                         samples_per_axis=settings.samples_per_axis,
+                                                         footprint=settings.texel_footprint)
                     texture_set.samples = samples
                     texture_set.start, texture_set.stop = offset, offset + len(points)
                     offset += len(points)
