@@ -20,3 +20,20 @@ def test_open_sky_and_sphere_over_plane():
     np.testing.assert_allclose(irradiance[:, 2] / 2.0, ref.sphere_over_plane_ao(1.0, 2.0, x), atol=0.02)
     up = sampler.ao(np.array([[0.0, 0, 3.5]]), np.array([[0.0, 0, 1]]), samples=256)
     assert up[0] == 1.0
+
+
+def test_parallel_sampler_equals_the_serial_one():
+    from tests.benchmarks.embree_sampler import ParallelEmbree
+
+    vertices, faces = ref.merge(ref.uv_sphere(1.0, [0, 0, 2], 32, 16), ref.quad([-9, -9, -1], [18, 0, 0], [0, 18, 0]))
+    rng = np.random.default_rng(1)
+    points = np.column_stack([rng.uniform(-3, 3, 50), rng.uniform(-3, 3, 50), np.full(50, -1.0)])
+    normals = np.tile([0.0, 0, 1], (50, 1))
+    serial = EmbreeSampler(vertices, faces)
+    with ParallelEmbree(vertices, faces, processes=2) as parallel:
+        ao = parallel.ao(points, normals, samples=64, seed=3)
+        assert parallel.build_seconds > 0 and parallel.cpu_seconds > 0
+    # Chunk i is seeded seed + i, so rerun the serial sampler chunk by chunk.
+    parts = np.array_split(np.arange(50), 4 * 2)
+    expected = np.concatenate([serial.ao(points[p], normals[p], 64, seed=3 + i) for i, p in enumerate(parts)])
+    np.testing.assert_array_equal(ao, expected)

@@ -108,3 +108,79 @@ def equirect_nearest(image, dirs):
     col = np.floor((0.5 - azimuth / (2 * math.pi)) * width).astype(int) % width
     row = np.clip(np.floor(polar / math.pi * height).astype(int), 0, height - 1)
     return image[row, col]
+
+
+# --------------------------------------------------------------------------- several processes
+
+# The embreex binding holds the GIL while it traces, so threads do not help; the benchmarks use
+# one process per core instead, each with its own copy of the scene, built once when it starts.
+_worker_sampler = None
+_worker_build_seconds = 0.0
+
+
+def _build_worker(vertices, triangles):
+    import time
+
+    global _worker_sampler, _worker_build_seconds
+    started = time.perf_counter()
+    _worker_sampler = EmbreeSampler(vertices, triangles)
+    _worker_build_seconds = time.perf_counter() - started
+
+
+def _run_worker(task):
+    import time
+
+    method, points, normals, samples, environment, seed = task
+    started = time.process_time()
+    if method == "ao":
+        values = _worker_sampler.ao(points, normals, samples, seed=seed)
+    else:
+        values = _worker_sampler.irradiance(points, normals, samples, environment=environment, seed=seed)
+    return values, time.process_time() - started, _worker_build_seconds
+
+
+class ParallelEmbree:
+    """EmbreeSampler over ``processes`` worker processes (spawned: the parent may hold threads, as
+    bpy does, that a fork would copy mid-flight).  After the first call ``build_seconds`` is the
+    slowest worker's scene build; after each call ``cpu_seconds`` is the CPU time its workers
+    spent tracing and shading.
+
+        with ParallelEmbree(vertices, triangles, processes=2) as embree:
+            ao = embree.ao(points, normals, samples=64)
+    """
+
+    def __init__(self, vertices, triangles, processes: int = 2):
+        import multiprocessing
+
+        self.processes = int(processes)
+        vertices = np.ascontiguousarray(vertices, np.float64)
+        triangles = np.ascontiguousarray(triangles, np.int64)
+        self._pool = multiprocessing.get_context("spawn").Pool(
+            self.processes, initializer=_build_worker, initargs=(vertices, triangles))
+        self.build_seconds = 0.0
+        self.cpu_seconds = 0.0
+
+    def _map(self, method, points, normals, samples, environment, seed):
+        parts = np.array_split(np.arange(len(points)), 4 * self.processes)
+        tasks = [(method, points[p], normals[p], samples, environment, seed + i) for i, p in enumerate(parts)
+                 if len(p)]
+        results = self._pool.map(_run_worker, tasks, chunksize=1)
+        self.cpu_seconds = sum(cpu for _, cpu, _ in results)
+        self.build_seconds = max(build for _, _, build in results)
+        return np.concatenate([values for values, _, _ in results])
+
+    def ao(self, points, normals, samples: int, seed: int = 0):
+        return self._map("ao", points, normals, samples, None, seed)
+
+    def irradiance(self, points, normals, samples: int, environment=None, seed: int = 0):
+        return self._map("irradiance", points, normals, samples, environment, seed)
+
+    def close(self):
+        self._pool.close()
+        self._pool.join()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
