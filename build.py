@@ -180,6 +180,7 @@ def cmd_blender(args) -> None:
 BENCHMARKS = {
     "speed": ROOT / "tests" / "benchmarks" / "core_speed.py",
     "shade-points": ROOT / "tests" / "benchmarks" / "shade_points.py",
+    "accuracy": ROOT / "tests" / "benchmarks" / "accuracy.py",
 }
 
 
@@ -249,7 +250,7 @@ def main(argv: list[str]) -> int:
     sub.add_parser("setup", help="create .venv with the pinned requirements")
     sub.add_parser("build", help="build native/ and copy the library into addon/lib")
     sub.add_parser("test", help="build and run the test suite; further arguments go to pytest")
-    p_bench = sub.add_parser("bench", help="benchmarks that print figures: speed (default), shade-points")
+    p_bench = sub.add_parser("bench", help="benchmarks that print figures: speed (default), shade-points, accuracy")
     p_bench.add_argument("which", nargs="?", default="speed", help="which benchmark")
     p_bench.add_argument("bench_args", nargs=argparse.REMAINDER, help="arguments for the benchmark script")
     p_scenes = sub.add_parser("scenes", help="(re)generate the scenes in blend_scenes/ (all, or --only NAME ...)")

@@ -1,14 +1,19 @@
 """Quality presets and the bake plan (pure Python, no ``bpy``).
 
 ``quality_presets.json`` (beside this file) holds, per preset, the core's resolution K and what
-it costs, as measured by ``tools/calibrate_presets.py`` on a standard scene.  Its format
-(``"format": 1``):
+it costs, measured on a standard scene: the per-preset figures by the accuracy benchmark
+(``python3 build.py bench accuracy --write-presets``, on blend_scenes/suzanne_sunset.blend under
+its own HDRI; see docs/accuracy.md), the scene-wide ones by ``tools/calibrate_presets.py`` (which
+can also write everything, on its own synthetic sky).  Its format (``"format": 1``):
 
     {
       "format": 1,
       "default": "HIGH",                       # the preset a new scene starts with
       "measured": {...},                       # how and where: scene, triangles, shade points,
-                                               #   threads, reference K, machine, date, script
+                                               #   threads, reference K, machine, date, script;
+                                               #   optional "inherited": {"keys": [...], "from",
+                                               #   "date"}: top-level figures kept from an earlier
+                                               #   run of another script
       "scene_build_seconds_per_triangle": s,   # Scene(vertices, triangles) cost
       "triangle_scaling": {"exponent": a, ...}, # time per point ~ (T / measured.triangles) ^ a
       "panorama_render_seconds": s,            # rendering a procedural world once

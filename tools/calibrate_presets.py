@@ -18,9 +18,11 @@ add-on's shade-point layer exactly as a bake builds them.  For each preset's K i
   preset's K, fitted as (triangles / standard triangles) ^ exponent ("triangle_scaling");
 - the wall time of rendering a procedural world (a Sky Texture) as the add-on's panorama.
 
-It needs the pip ``bpy`` module (for Suzanne) and the built core library.  Another engineer's
-accuracy benchmark may regenerate the file later; keep its format (documented in
-addon/planning.py).
+It needs the pip ``bpy`` module (for Suzanne) and the built core library.  The accuracy benchmark
+(``python3 build.py bench accuracy --write-presets``) rewrites the per-preset figures from its own
+standard scene (blend_scenes/suzanne_sunset.blend under its HDRI) and keeps the scene-wide ones
+this script measures (scene build, triangle scaling, panorama); running this script afterwards
+replaces the per-preset figures with its own.  The format is documented in addon/planning.py.
 """
 from __future__ import annotations
 
