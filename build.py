@@ -260,12 +260,18 @@ def main(argv: list[str]) -> int:
     sub.add_parser("package", help="build and write dist/silhouette_bake-<version>.zip, the installable extension")
     sub.add_parser("blender", help="provision a real Blender (Debian trixie chroot) outside the repository; "
                                    "set $SILHOUETTE_BAKE_BLENDER_ROOT to choose where")
-    # Everything after 'test' belongs to pytest (options included), so it is split off first.
+    # Everything after 'test', 'scenes' or 'references' belongs to the tool it runs (options
+    # included), so it is split off first: argparse's REMAINDER right after a subcommand rejects
+    # a leading option ('build.py scenes --missing').
     passthrough = []
-    if argv and argv[0] == "test":
+    if argv and argv[0] in ("test", "scenes", "references"):
         argv, passthrough = argv[:1], argv[1:]
     args = parser.parse_args(argv)
     args.pytest_args = passthrough
+    if args.command == "scenes":
+        args.scene_args = passthrough
+    elif args.command == "references":
+        args.reference_args = passthrough
     try:
         COMMANDS[args.command](args)
     except BuildError as error:
