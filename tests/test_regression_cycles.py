@@ -8,8 +8,9 @@ noise (from its two half-sample bakes), the excess sqrt(RMSE^2 - noise^2) that i
 difference, and the time of our bake.
 
 How ours is baked to compare like with like (see docs/accuracy.md, "Known model differences"):
-- the reference's size, UV map and margin 0, K = 128 (its discretisation error, < 3e-4 AO RMSE on
-  these scenes, is small against the bounds);
+- the reference's size, UV map and margin 0, K = 128 (its discretisation error, measured in
+  docs/accuracy.md against K = 1024: at most 2e-4 AO RMSE and 0.14 % irradiance under the HDRI, is
+  small against the bounds);
 - Cycles averages a texel over a +-1/4-texel box on the triangle that owns the texel's sample
   point; where that matters (Suzanne: 128^2 texels over 15.7k triangles, so a texel holds many
   small triangles; the demo's contact shadows), ours uses the same footprint
@@ -20,9 +21,10 @@ How ours is baked to compare like with like (see docs/accuracy.md, "Known model 
 
 Known model differences that these bounds absorb (not loosened for them): Cycles' shadow-terminator
 geometry offset (``Object.shadow_terminator_geometry_offset``, 0.1) lifts AO rays' origins on
-smooth-shaded meshes; the core does not model it yet. Measured by rebaking with the offset at 0,
-it accounts for AO RMSE 0.0025 on vertex_scene, 0.0021 on cad_part, 0.0012 on the Suzannes, 0.0002
-on the sphere; Diffuse-direct under a uniform world does not change at all.
+smooth-shaded meshes; the core does not model it yet. Measured by rebaking with the offset at 0
+(docs/accuracy.md), it accounts for AO RMSE 0.0025 on vertex_scene, 0.0021 on cad_part, 0.0012 on
+the Suzannes, 0.0002 on the sphere, and 0.22 % of suzanne_sunset's irradiance under its HDRI;
+Diffuse-direct under a uniform world does not change at all.
 
 room_window/Table is lit only through the window (mean E/pi 0.009), so its reference's own noise
 is 11 % of its mean: a 2 % relative bound cannot be decided by RMSE against it. There the bound
