@@ -122,12 +122,7 @@ IMAGE_CASES = {
     "cad_part_margin": ("cad_part", ["--outputs", "ao,bent_normal", "--size", "128x64", "--uv-map", "UVMap",
                                      "--margin", "4", "--resolution", "draft"]),
     # An Environment Texture world: its pixels as each Blender reads them, into the core.
-    "sunset_environment": pytest.param(
-        "suzanne_sunset", ["--outputs", "irradiance,sh1", "--size", "64", "--resolution", "16"],
-        marks=pytest.mark.xfail(strict=True, reason=(
-            "both ends exit 1 with 'unexpected ValueError: environment contains negative radiance': "
-            "the packed sunset.exr has 4 texels with blue down to -7.7e-4, which the engine passes "
-            "to the core unclamped"))),
+    "sunset_environment": ("suzanne_sunset", ["--outputs", "irradiance,sh1", "--size", "64", "--resolution", "16"]),
 }
 
 
