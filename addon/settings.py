@@ -122,6 +122,7 @@ class BakeSettings:
         return cls(outputs=outputs, quality=props.quality, resolution=int(props.resolution), target=props.target,
                    image_source=props.image_source, width=int(props.width), height=int(props.height),
                    uv_map=props.uv_map, margin=int(props.margin), samples_per_axis=int(props.samples_per_axis),
+                   texel_footprint=getattr(props, "texel_footprint", "TEXEL"),
                    write_exr=bool(props.write_exr), exr_directory=props.exr_directory,
                    attribute_domain=props.attribute_domain, attribute_prefix=props.attribute_prefix,
                    bent_normal_space=props.bent_normal_space, threads=threads)

@@ -94,6 +94,8 @@ def draw_bake_ui(layout, context) -> None:
             col.prop(props, "uv_map", icon="GROUP_UVS")
         col.prop(props, "margin")
         col.prop(props, "samples_per_axis")
+        if props.samples_per_axis > 1:
+            col.prop(props, "texel_footprint")
         col.prop(props, "write_exr")
         if props.write_exr:
             col.prop(props, "exr_directory")

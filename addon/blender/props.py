@@ -77,6 +77,12 @@ class SILHOUETTE_BAKE_PG_settings(bpy.types.PropertyGroup):
     samples_per_axis: IntProperty(name="Texel Samples", default=1, min=1, max=8,
                                   description="n x n shade points per texel (1 = one sample where Cycles "
                                               "samples; more anti-aliases island edges, n^2 times the cost)")
+    texel_footprint: EnumProperty(
+        name="Texel Footprint", default="TEXEL",
+        description="Where a texel's n x n shade points lie (with Texel Samples above 1)",
+        items=(("TEXEL", "Whole Texel", "Spread over the whole texel: anti-aliases island edges"),
+               ("CYCLES", "As Cycles", "Over Cycles' jitter box (a quarter texel around the sample point, on the "
+                                       "triangle that owns it): what a multi-sample Cycles bake averages")))
     write_exr: BoolProperty(name="Write OpenEXR", default=False,
                             description="Also write one 32-bit OpenEXR file per output with named channels")
     exr_directory: StringProperty(name="Folder", default="//bakes", subtype="DIR_PATH",
