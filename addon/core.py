@@ -409,7 +409,7 @@ class Scene:
             _check(status, "integrate")
             count = points.shape[0]
             done = 0
-            chunk = 64
+            chunk = 256  # grows or shrinks to target_seconds after the first chunk
             target_seconds = 0.15  # progress reports (and cancellation) at least this often
             if progress is not None and _cancelled(progress(0, count)):
                 raise Cancelled("cancelled before the first point")
