@@ -649,9 +649,11 @@ def markdown(results, differences, presets, preset_lines, meta) -> str:
             "suzanne_sunset/Suzanne (128^2 texels over 15.7k triangles, so a texel holds several small triangles) "
             "by the \"ours vs Cycles\" floors above; the Cycles footprint takes most of that away.", "",
             "**Shadow-terminator offset.** Cycles lifts the origins of AO and shadow rays on smooth-shaded "
-            "triangles (`Object.shadow_terminator_geometry_offset`, default 0.1); the core does not yet. Rebaked "
-            "here with the offset at 0 (the references' seeds and sample counts, so the two Cycles bakes share "
-            "their random numbers and differ by the offset alone):", "",
+            "triangles (`Object.shadow_terminator_geometry_offset`, default 0.1); the add-on lifts the shade "
+            "points of those triangles the same way (`addon/shade_points.py`, `terminator_lift`), so \"ours\" "
+            "follows the object's setting. Cycles rebaked here with the offset at 0 (the references' seeds and "
+            "sample counts, so the two Cycles bakes share their random numbers and differ by the offset alone) "
+            "shows how much the setting matters, and that ours now sits at the offset-0.1 side:", "",
             "| target | kind | spp | Cycles 0.1 vs 0: RMSE | mean (0.1 minus 0) | ours vs 0.1 | ours vs 0 | "
             "reference noise |", "|---|---|---|---|---|---|---|---|"]
     for d in differences:
@@ -659,8 +661,7 @@ def markdown(results, differences, presets, preset_lines, meta) -> str:
         out.append(f"| {d['scene']}/{d['object']} | {d['kind']} | {d['samples']} | {f(d['offset_effect_rmse'])} | "
                    f"{'+' if d['offset_effect_mean'] >= 0 else ''}{f(d['offset_effect_mean'])} | "
                    f"{f(d['ours_vs_stored'])} | {f(d['ours_vs_offset0'])} | {f(d['noise'])} |")
-    out += ["", "Ours there: K = 128, Suzanne with the Cycles footprint (4 x 4). Where \"ours vs 0\" falls to the "
-            "reference's noise, the offset is the whole difference.", ""]
+    out += ["", "Ours there: K = 128, Suzanne with the Cycles footprint (4 x 4), the objects' own offset (0.1).", ""]
     if presets:
         out += ["## Quality presets (addon/quality_presets.json)", "",
                 f"Written by this run from {STANDARD[0]}/{STANDARD[1]} ({presets['points']:,} shade points, one per "

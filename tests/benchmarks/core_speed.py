@@ -21,7 +21,7 @@ ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 
 from addon.core import Scene  # noqa: E402
-from tests.reference import load_obj, merge, quad  # noqa: E402
+from tests.reference import load_obj, merge, quad, uv_sphere  # noqa: E402
 
 MODELS = ROOT.parent / "shared" / "models"
 TARGET_US = 100.0  # issue: at K = 256 on beast.obj at most 100 us of one core per AO integral
@@ -68,7 +68,9 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--points", type=int, default=1500, help="shade points per mesh")
     parser.add_argument("--resolutions", type=int, nargs="+", default=[64, 128, 256, 512])
-    parser.add_argument("--models", nargs="+", default=["teapot", "spot", "beast"])
+    parser.add_argument("--models", nargs="+", default=["teapot", "spot", "beast", "smooth_sphere"],
+                        help="OBJ names in ../shared/models, or smooth_sphere (a generated 65k-triangle UV "
+                             "sphere: few contours among many edges, where the BVH pays most)")
     parser.add_argument("--out", type=Path, default=ROOT / "docs" / "core_speed.md", help="markdown table to write")
     args = parser.parse_args(argv)
     if not MODELS.is_dir():
@@ -79,24 +81,30 @@ def main(argv=None) -> int:
     print(f"core speed on {platform.processor() or platform.machine()}, {cores} cores; "
           f"{args.points} shade points per mesh (half on the model, half on the ground)")
     header = ("| mesh | triangles | K | us/integral, 1 core | us/integral, wall, all cores | contour edges/point "
-              "| nodes/contour edge | brute-force scan, us (1 core) | BVH speed-up |")
+              "| nodes/contour edge | brute-force scan, us (1 core) | BVH speed-up (same points) |")
     print(header)
     print("|" + "---|" * 9)
     for name in args.models:
-        vertices, faces = load_obj(MODELS / f"{name}.obj")
+        if name == "smooth_sphere":
+            vertices, faces = uv_sphere(1.0, [0.0, 1.0, 0.0], segments=256, rings=128)
+        else:
+            vertices, faces = load_obj(MODELS / f"{name}.obj")
         ground, lo, hi, extent = scene_with_ground(vertices)
         scene = Scene(*merge((vertices, faces), ground))
         points, normals = shade_points(vertices, faces, lo, hi, extent, args.points)
-        brute_points = max(100, args.points // 5)  # the scan is slow; a subset is enough for a rate
+        # The scan is slow: every 5th point (model and ground alike) gives its rate, and the BVH is
+        # timed on the same subset for the ratio.
+        subset = slice(None, None, 5)
         for resolution in args.resolutions:
             one_core, stats = measure(scene, points, normals, resolution, threads=1)
             wall, _ = measure(scene, points, normals, resolution, threads=None)
-            brute, _ = measure(scene, points[:brute_points], normals[:brute_points], resolution, threads=1,
+            brute, _ = measure(scene, points[subset], normals[subset], resolution, threads=1,
                                contour_search="brute_force")
+            bvh_subset, _ = measure(scene, points[subset], normals[subset], resolution, threads=1)
             contours = stats["contour_edges"].mean()
             nodes_per_contour = stats["nodes_visited"].sum() / max(1, stats["contour_edges"].sum())
             row = (f"| {name} | {scene.info['faces']} | {resolution} | {one_core * 1e6:.1f} | {wall * 1e6:.1f} "
-                   f"| {contours:.0f} | {nodes_per_contour:.1f} | {brute * 1e6:.1f} | {brute / one_core:.2f}x |")
+                   f"| {contours:.0f} | {nodes_per_contour:.1f} | {brute * 1e6:.1f} | {brute / bvh_subset:.2f}x |")
             print(row, flush=True)
             rows.append(row)
             if name == "beast" and resolution == 256:
