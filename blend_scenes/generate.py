@@ -206,12 +206,16 @@ def _unwrap(obj, angle_limit: float = UV_ANGLE_LIMIT, margin: float = UV_MARGIN)
         for f in faces:
             neighbours[f].extend(g for g in faces if g != f)
 
+    # Faces that are congruent in exact arithmetic (a cube's sides) differ in their last bits from
+    # CPU to CPU, so seeds are ranked by area to 6 significant digits, ties by face index.
+    area_rank = np.round(areas / max(float(areas.max(initial=0.0)), 1e-30), 6)
+
     def grow(faces: list[int], limit: float) -> list[tuple[np.ndarray, list[int]]]:
         allowed = np.zeros(n_poly, dtype=bool)
         allowed[faces] = True
         cos_limit = math.cos(limit)
         charts = []
-        for seed in sorted(faces, key=lambda f: (-areas[f], f)):
+        for seed in sorted(faces, key=lambda f: (-area_rank[f], f)):
             if not allowed[seed]:
                 continue
             axis = normals[seed]
@@ -266,7 +270,15 @@ def _project_and_pack(charts, co, loop_vert, loop_start, loop_total, n_poly, mar
         flat -= flat.mean(axis=0)
         cxx, cyy = (flat[:, 0] ** 2).sum(), (flat[:, 1] ** 2).sum()
         cxy = (flat[:, 0] * flat[:, 1]).sum()
-        t = 0.5 * math.atan2(2.0 * cxy, cxx - cyy)  # principal axis -> u
+        # Principal axis -> u. For a square chart the axis is undefined and a rectangle's sits on
+        # atan2's branch cut, so terms within rounding noise of zero are snapped to zero: the
+        # rotation must not depend on the CPU's last bits.
+        spread, diff = cxx + cyy, cxx - cyy
+        if abs(cxy) <= 1e-7 * spread:
+            cxy = 0.0
+        if abs(diff) <= 1e-7 * spread:
+            diff = 0.0
+        t = 0.5 * math.atan2(2.0 * cxy, diff)
         rot = np.array([[math.cos(t), math.sin(t)], [-math.sin(t), math.cos(t)]])
         flat = flat @ rot.T
         flat -= flat.min(axis=0)
@@ -274,7 +286,9 @@ def _project_and_pack(charts, co, loop_vert, loop_start, loop_total, n_poly, mar
         boxes.append(flat.max(axis=0))
         loops_of_chart.append(loops)
 
-    order = sorted(range(len(charts)), key=lambda c: (-boxes[c][1], -boxes[c][0], c))
+    size = max(float(np.max(boxes)), 1e-30)  # sizes to 6 digits, for the same reason as seeds
+    rank = [np.round(b / size, 6) for b in boxes]
+    order = sorted(range(len(charts)), key=lambda c: (-rank[c][1], -rank[c][0], c))
 
     def shelves(scale):
         """Offsets of each chart at this scale, or None if they do not fit in the unit square."""
