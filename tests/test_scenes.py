@@ -293,3 +293,28 @@ def test_a_fresh_bake_matches_the_stored_reference(scenes):
     flipped = float(np.sqrt(np.mean((fresh[::-1] - reference[..., 0]) ** 2)))
     assert rmse < 1.2 * expected, (rmse, expected)
     assert flipped > 3 * rmse, "the demo's ground is not symmetric: a flip must show"
+
+
+def test_unwrap_of_congruent_square_charts_ignores_last_bit_noise():
+    """A yawed cube's six square faces: their principal axes are undefined and their sizes tie, so
+    UVs taken from rounding noise would differ from CPU to CPU (and break the stored checksums)."""
+    yaw = math.radians(20.0)
+    rot = np.array([[math.cos(yaw), -math.sin(yaw), 0.0], [math.sin(yaw), math.cos(yaw), 0.0], [0, 0, 1]])
+    corners = np.array([[x, y, z] for x in (-0.25, 0.25) for y in (-0.25, 0.25) for z in (0.0, 0.5)])
+    quads = [(0, 1, 3, 2), (4, 6, 7, 5), (0, 4, 5, 1), (2, 3, 7, 6), (0, 2, 6, 4), (1, 5, 7, 3)]
+    loop_vert = np.array([v for q in quads for v in q])
+    loop_start, loop_total = np.arange(0, 24, 4), np.full(6, 4)
+    co = corners @ rot.T + np.array([2.0, 1.4, 0.0])
+    normals = [np.cross(co[q[1]] - co[q[0]], co[q[2]] - co[q[0]]) for q in quads]
+    charts = [(n / np.linalg.norm(n), [f]) for f, n in enumerate(normals)]
+
+    def unwrap(coordinates):
+        uv, chart_of = generate._project_and_pack(charts, coordinates, loop_vert, loop_start, loop_total, 6, 0.01)
+        return uv.astype(np.float32), chart_of
+
+    exact, chart_of = unwrap(co)
+    assert np.all(chart_of == np.arange(6)) and np.all((exact >= 0.0) & (exact <= 1.0))
+    rng = np.random.default_rng(7)
+    for _ in range(20):  # noise of a few ulps, as another CPU's arithmetic gives
+        noisy, _ = unwrap(co * (1.0 + rng.uniform(-4e-16, 4e-16, co.shape)))
+        assert np.array_equal(noisy, exact)
