@@ -211,8 +211,10 @@ def cmd_demo(args) -> None:
         log(f"  {target['name']}: {target['shade_points']:,} shade points, core {target['core_seconds']:.1f} s")
         for output in target["outputs"]:
             error = output["expected_error"]
+            basis = error.get("measured_for", output["output"])  # e.g. irradiance in a uniform world: AO's
+            basis = "" if basis == output["output"] else f", {basis}"
             log(f"    {output['label']}: {DEMO_OUT / output['file']} (preview {output['preview']}; expected "
-                f"{error['metric']} {error['value']:.1e})")
+                f"{error['metric']} {error['value']:.1e}{basis})")
     log(f"  report: {DEMO_OUT / 'report.json'}")
     log(f"demo done in {finished - started:.1f} s: setup and scene {baking - started:.1f} s, bake (CLI process) "
         f"{finished - baking:.1f} s; K = {report['settings']['resolution']} on {report['plan']['threads']} threads")
