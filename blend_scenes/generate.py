@@ -206,9 +206,7 @@ def _unwrap(obj, angle_limit: float = UV_ANGLE_LIMIT, margin: float = UV_MARGIN)
         for f in faces:
             neighbours[f].extend(g for g in faces if g != f)
 
-    # Faces that are congruent in exact arithmetic (a cube's sides) differ in their last bits from
-    # CPU to CPU, so seeds are ranked by area to 6 significant digits, ties by face index.
-    area_rank = np.round(areas / max(float(areas.max(initial=0.0)), 1e-30), 6)
+    area_rank = _tie_rank(areas)  # seeds by area, ties by face index
 
     def grow(faces: list[int], limit: float) -> list[tuple[np.ndarray, list[int]]]:
         allowed = np.zeros(n_poly, dtype=bool)
@@ -252,6 +250,12 @@ def _unwrap(obj, angle_limit: float = UV_ANGLE_LIMIT, margin: float = UV_MARGIN)
     mesh.uv_layers.new(name="UVMap").data.foreach_set("uv", uv.astype(np.float32).ravel())
 
 
+def _tie_rank(values: np.ndarray) -> np.ndarray:
+    """Values relative to their maximum, to 6 digits, for sorting: sizes that are equal in exact
+    arithmetic (a cube's faces) differ in their last bits from CPU to CPU and must tie."""
+    return np.round(values / max(float(np.max(values, initial=0.0)), 1e-30), 6)
+
+
 def _project_and_pack(charts, co, loop_vert, loop_start, loop_total, n_poly, margin):
     """Per-loop UVs of the charts, packed into the unit square; and each face's chart index."""
     uv = np.zeros((len(loop_vert), 2))
@@ -286,8 +290,7 @@ def _project_and_pack(charts, co, loop_vert, loop_start, loop_total, n_poly, mar
         boxes.append(flat.max(axis=0))
         loops_of_chart.append(loops)
 
-    size = max(float(np.max(boxes)), 1e-30)  # sizes to 6 digits, for the same reason as seeds
-    rank = [np.round(b / size, 6) for b in boxes]
+    rank = _tie_rank(np.array(boxes))  # shelves by height then width, ties by chart index
     order = sorted(range(len(charts)), key=lambda c: (-rank[c][1], -rank[c][0], c))
 
     def shelves(scale):
