@@ -1,0 +1,162 @@
+"""report.json: what a run did (its format is in the docstring of ``addon/batch.py``)."""
+from __future__ import annotations
+
+import contextlib
+import math
+import os
+import sys
+import time
+from pathlib import Path
+
+from .properties import _ao_distance_source
+from .scene import _bpy
+
+REPORT_NAME = "report.json"
+REPORT_FORMAT = 1
+
+
+def _expected_error(output: str, resolution: int, textured: bool) -> dict:
+    from .. import planning
+
+    if output == "ao" or output == "bent_normal" or not textured:
+        if output == "ao":
+            basis = "ao"
+        elif output == "bent_normal":
+            basis = "ao (the visibility integral this output shares)"
+        else:  # a uniform world: the output is the world's colour times a visibility integral
+            basis = "ao (uniform world: this output is the colour times the visibility integral)"
+        return {"metric": "ao_rmse", "value": planning.figure(resolution, "ao_rmse"), "measured_for": basis}
+    return {"metric": "irradiance_relative_rmse", "value": planning.figure(resolution, "irradiance_relative_rmse"),
+            "measured_for": "irradiance" if output == "irradiance"
+            else "irradiance (the radiance integral this output shares)"}
+
+
+def _plan_dict(plan) -> dict:
+    return {"outputs": list(plan.outputs), "quality": plan.quality, "resolution": plan.resolution,
+            "world_kind": plan.world_kind, "world_description": plan.world_description,
+            "occluder_objects": plan.occluder_objects, "occluder_instances": plan.occluder_instances,
+            "occluder_triangles": plan.occluder_triangles, "skipped_objects": list(plan.skipped_objects),
+            "threads": plan.threads, "expected_error": plan.error,
+            # The core's expected time: timed on a sample of the bake's points where it was (a bake
+            # of more than a few thousand points), else from the triangle count.
+            "estimated_seconds": plan.seconds if plan.timed_seconds is None else plan.timed_seconds,
+            "estimate_basis": ("triangle count" if plan.timed_seconds is None
+                               else f"timed on {plan.timed_points} shade points"),
+            "estimated_seconds_from_triangles": plan.seconds,
+            "not_computed": list(plan.not_computed), "warnings": list(plan.warnings), "lines": plan.lines(),
+            "ao_distance": None if not plan.ao_distance_source else {
+                "value": plan.ao_distance if math.isfinite(plan.ao_distance) else None,
+                "unbounded": not math.isfinite(plan.ao_distance), "source": plan.ao_distance_source}}
+
+
+def _versions() -> dict:
+    bpy = _bpy()
+    import numpy
+
+    from .. import core
+
+    try:
+        import OpenImageIO
+        oiio_version = getattr(OpenImageIO, "__version__", None) or getattr(OpenImageIO, "VERSION_STRING", None)
+    except ImportError:
+        oiio_version = None
+    return {"blender": bpy.app.version_string, "blender_binary": bpy.app.binary_path or "bpy module",
+            "python": sys.version.split()[0], "numpy": numpy.__version__, "openimageio": oiio_version,
+            "core": core.library_version(), "addon": addon_version()}
+
+
+def addon_version() -> str:
+    """The version in blender_manifest.toml."""
+    manifest = Path(__file__).resolve().parent.parent / "blender_manifest.toml"
+    with contextlib.suppress(OSError):
+        for line in manifest.read_text().splitlines():
+            key, _, value = line.partition("=")
+            if key.strip() == "version":
+                return value.strip().strip('"')
+    return "unknown"
+
+
+def _iso(seconds: float) -> str:
+    return time.strftime("%Y-%m-%dT%H:%M:%S%z", time.localtime(seconds))
+
+
+def build(run, request, settings, prepared, bake_report, progress, entries, recovered, run_id: str) -> dict:
+    """report.json of ``run`` (a :class:`~.run.Run`) for its ``request``."""
+    from .. import planning
+    from ..outputs import LAYOUTS
+
+    plan = bake_report.plan
+    textured = plan.textured
+    out_dir, save_blend = request.out_dir, request.save_blend
+    objects = []
+    for work, target in zip(prepared.works, plan.targets, strict=True):
+        outputs = []
+        for output in settings.outputs:
+            item = {"output": output, "label": LAYOUTS[output].label,
+                    "expected_error": _expected_error(output, settings.core_resolution, textured)}
+            if work.kind == "IMAGE":
+                kept = request.write_exr
+                mine = [e for key, e in entries.items() if key[:2] == (work.object_name, output)]
+                files = [{"file": e["file"] if kept else None, "path": str(out_dir / e["file"]) if kept else None,
+                          "image": e["image"], "tile": e["tile"], "width": e["width"], "height": e["height"],
+                          "preview": e["preview"]} for e in mine]
+                single = files[0] if len(files) == 1 else {}
+                item.update(file=single.get("file"), path=single.get("path"), channels=mine[0]["channels"],
+                            width=single.get("width"), height=single.get("height"),
+                            preview=single.get("preview"), files=files,
+                            render=run.renders.get((work.object_name, output)))
+            else:
+                layout = LAYOUTS[output]
+                item.update(attributes=[layout.attribute_name(settings.attribute_prefix, g) for g in layout.groups],
+                            attribute_type=layout.attribute_type, domain=settings.attribute_domain,
+                            blend_file=str(save_blend))
+            outputs.append(item)
+        objects.append({"name": work.object_name, "shade_points": work.stop - work.start,
+                        "core_seconds": progress.seconds_between(work.start, work.stop),
+                        "destination": target.destination, "outputs": outputs})
+        if work.object_name in bake_report.misses:  # selected to active
+            missed, sampled = bake_report.misses[work.object_name]
+            unit = "texels" if work.kind == "IMAGE" else "corners"
+            objects[-1].update({"sources": list(prepared.sources), f"missed_{unit}": missed,
+                                f"sampled_{unit}": sampled})
+    measured = planning.load_presets().get("measured", {})
+    return {
+        "format": REPORT_FORMAT,
+        "status": "complete",
+        "run": {"id": run_id, "started": _iso(run.started), "finished": _iso(time.time()),
+                "command": list(sys.argv),
+                "arguments": run.argv,
+                "cwd": os.getcwd()},
+        "versions": _versions(),
+        "input": {"blend_file": str(request.blend), "scene": request.scene.name},
+        "output_folder": str(out_dir),
+        "saved_blend": str(save_blend) if save_blend else None,
+        "settings": {"outputs": list(settings.outputs), "target": "image" if request.image else "vertex",
+                     "width": settings.width, "height": settings.height, "uv_map": settings.uv_map,
+                     "quality": settings.quality, "resolution": settings.core_resolution,
+                     "quality_source": request.quality_source, "margin": settings.margin,
+                     "samples_per_axis": settings.samples_per_axis, "threads": settings.threads,
+                     "attribute_domain": settings.attribute_domain,
+                     "attribute_prefix": settings.attribute_prefix,
+                     "bent_normal_space": settings.bent_normal_space, "previews": bool(run.options.previews),
+                     "ao_distance_source": _ao_distance_source(request.resolved),
+                     "image_source": settings.image_source, "texel_footprint": settings.texel_footprint,
+                     "write_exr": request.write_exr,
+                     "properties": dict(request.resolved.values) if request.resolved else {},
+                     "sources": dict(request.resolved.sources) if request.resolved else {}},
+        "objects_source": request.objects_source,
+        "plan": _plan_dict(plan),
+        "expected_error": {
+            "text": plan.error, "resolution": settings.core_resolution,
+            "ao_rmse": planning.figure(settings.core_resolution, "ao_rmse"),
+            "irradiance_relative_rmse": planning.figure(settings.core_resolution, "irradiance_relative_rmse")
+            if textured else None,
+            "source": f"addon/quality_presets.json, measured by {measured.get('script', '?')} on "
+                      f"{measured.get('scene', '?')} against K = {measured.get('reference_resolution', '?')}"},
+        "objects": objects,
+        "shade_points": bake_report.shade_points,
+        "core_path": bake_report.core_path,
+        "timings": dict(run.timings),
+        "warnings": list(bake_report.warnings) + run.warnings,
+        "recovered": list(recovered),
+    }

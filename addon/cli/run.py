@@ -1,0 +1,348 @@
+"""One bake from the command line: open, choose, bake with the engine, stage, report, commit."""
+from __future__ import annotations
+
+import errno
+import os
+import signal
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from . import report as reporting
+from .errors import EXIT_OK, PROG, BatchError, UsageError, one_line
+from .files import _check_blend_destination, _estimated_bytes, _is_compressed, _write_failure, _writable_folder
+from .progress import Progress
+from .properties import ResolvedSettings, quality_source, resolve_properties
+from .report import REPORT_NAME
+from .scene import _bpy, check_file_names, choose_selected_to_active, choose_targets, file_stem, open_blend
+from .signals import Signals
+
+if TYPE_CHECKING:
+    from ..settings import BakeSettings
+
+PAUSE_ENV = "SILHOUETTE_BAKE_PAUSE_BEFORE_COMMIT"
+
+
+@dataclass
+class Request:
+    """What a run bakes and where, once the file is open."""
+
+    blend: Path
+    scene: object
+    objects: list
+    objects_source: str
+    image: bool
+    quality: str
+    resolution: int
+    quality_source: str
+    out_dir: Path
+    save_blend: Path | None
+    resolved: ResolvedSettings | None = None
+    settings: BakeSettings | None = None
+    write_exr: bool = True            # image targets: whether the OpenEXR files are kept
+    sources: list | None = None       # selected to active: --source (None: the engine's default)
+
+
+class Run:
+    """One batch bake: open, choose, bake with the engine, stage, report, commit.  (Imports of
+    bpy-side modules happen here, after :func:`_ensure_bpy`.)"""
+
+    def __init__(self, options, argv: list[str], signals: Signals, stdout, stderr):
+        self.options = options
+        self.argv = argv
+        self.signals = signals
+        self.stdout = stdout
+        self.stderr = stderr
+        self.started = time.time()
+        self.clock0 = time.perf_counter()
+        self.timings: dict[str, float] = {}
+        self.warnings: list[str] = []
+        self.staging = None
+        self.renders: dict = {}           # --previews: {(object, output): rendered picture}
+
+    def cleanup(self) -> None:
+        """Remove what this run staged, if anything is left (signals wait meanwhile)."""
+        staging, self.staging = self.staging, None
+        if staging is not None and staging.folder.exists():
+            with self.signals.deferred(raise_after=False):
+                staging.discard()
+
+    def say(self, text: str) -> None:
+        print(f"{PROG}: {text}", file=self.stderr, flush=True)
+
+    def execute(self) -> int:
+        from .. import staging as staging_files
+
+        request = self._resolve()
+        try:
+            recovered = staging_files.recover(request.out_dir)
+        except OSError as error:
+            raise UsageError(f"output folder {request.out_dir} is not usable: {error.strerror}") from None
+        for note in recovered:
+            self.say(note)
+        self.staging = staging = _writable_folder(request.out_dir, "output folder")
+        try:
+            settings = self._settings(request, staging)
+            prepared, bake_report, progress = self._bake(request, settings)
+            t0 = time.perf_counter()
+            entries, blend_temporary = self._stage(request, settings, bake_report, staging)
+            self.timings["outputs"] = time.perf_counter() - t0
+            self.timings["total"] = time.perf_counter() - self.clock0
+            report = reporting.build(self, request, settings, prepared, bake_report, progress, entries, recovered,
+                                     staging.token)
+            try:
+                staging_files.write_json_atomic(staging.path(REPORT_NAME), report)
+            except OSError as error:
+                raise _write_failure(error, request.out_dir, 1 << 16, REPORT_NAME) from None
+            self._pause_before_commit()
+            moves, removals = self._commit_plan(staging, request.out_dir, entries, blend_temporary,
+                                                request.save_blend, request.write_exr)
+            with self.signals.deferred(raise_after=False):
+                try:
+                    staging.commit(moves, removals)
+                except OSError as error:
+                    raise _write_failure(error, request.out_dir, 1 << 16, "the outputs (renaming them)") from None
+        except BaseException:
+            self.cleanup()
+            raise
+        if self.signals.pending:
+            self.say(f"{signal.Signals(self.signals.pending).name} arrived while the outputs were being renamed "
+                     "into place; they are complete")
+            self.signals.pending = None
+        self._summary(request, entries, report)
+        return EXIT_OK
+
+    def _resolve(self) -> Request:
+        """Open the file and settle what to bake and where (UsageError for what is wrong)."""
+        bpy = _bpy()
+        from ..settings import BakeSettings
+
+        options = self.options
+        t0 = time.perf_counter()
+        blend = open_blend(options.blend)
+        self.timings["open"] = time.perf_counter() - t0
+        scene, view_layer = bpy.context.scene, bpy.context.view_layer
+        resolved = resolve_properties(options, scene, blend)
+        try:
+            settings = BakeSettings.from_properties(resolved.properties())
+        except ValueError as error:
+            raise UsageError(str(error)) from None
+        image = settings.target == "IMAGE"
+        sources = None
+        if settings.use_selected_to_active:
+            objects, objects_source, sources = choose_selected_to_active(
+                view_layer, scene, blend, options.objects, options.source, settings.cage_in_use)
+            if image:
+                choose_targets(view_layer, scene, blend, [objects[0].name], image, settings.uv_map)  # its UV map
+        else:
+            if options.source:
+                raise UsageError("--source needs --selected-to-active (or Selected to Active in the file)")
+            objects, objects_source = choose_targets(view_layer, scene, blend, options.objects, image,
+                                                     settings.uv_map)
+        if image:
+            check_file_names(objects)
+        out_dir = Path(resolved.values["exr_directory"])
+        write_exr = image and bool(resolved.values["write_exr"])
+        save_blend = None
+        if options.save_blend:
+            save_blend = Path(options.save_blend).expanduser().absolute()
+        elif not image:
+            save_blend = out_dir / f"{blend.stem}.baked.blend"
+        if image and not write_exr:
+            if save_blend is None:
+                raise UsageError("--no-write-exr (or the file's Write OpenEXR setting) leaves nothing to write: "
+                                 "give --save-blend PATH for the images, or --write-exr")
+            if options.previews:
+                raise UsageError("--previews are made from the OpenEXR files: drop --no-write-exr")
+        if options.previews and not image:
+            self.warnings.append("--previews applies to image targets; no preview was written")
+            self.say(self.warnings[-1])
+        if save_blend is not None:
+            _check_blend_destination(save_blend)
+            if save_blend.exists() and os.path.samefile(save_blend, blend):
+                self.say(f"--save-blend is the input file: {blend} will be overwritten, as asked")
+        return Request(blend, scene, objects, objects_source, image, settings.quality, settings.core_resolution,
+                        quality_source(resolved), out_dir, save_blend, resolved, settings, write_exr, sources)
+
+    def _settings(self, request: Request, staging) -> BakeSettings:
+        """The engine writes every OpenEXR file into the staging folder (the commit moves them)."""
+        return request.settings.replace(write_exr=request.image, exr_directory=str(staging.folder))
+
+    def _bake(self, request: Request, settings: BakeSettings):
+        """The engine's three steps (what ``bake()`` runs), with progress on stderr; the
+        OpenEXR files go into the staging folder.  (prepared, its BakeReport, the Progress)."""
+        from ..blender import bake as engine
+
+        self.say(f"{request.blend.name}, scene '{request.scene.name}': baking {', '.join(settings.outputs)} of "
+                 f"{', '.join(ob.name for ob in request.objects)} ({request.objects_source}) -> {request.out_dir}")
+        try:
+            prepared = engine.prepare(request.scene, settings, request.objects, request.sources)
+            for line in prepared.plan.lines():
+                self.say("  " + line)
+            progress = Progress(self.stderr)
+
+            def announce(seconds: float) -> None:
+                self.say(f"  Expected: {seconds:.1f} s for the core (timed on {prepared.plan.timed_points:,} of "
+                         f"{prepared.shade_points:,} shade points)")
+
+            try:
+                results = prepared.compute(progress, on_estimate=announce)
+            finally:
+                progress.finish()
+            bake_report = prepared.write(results)
+        except engine.BakeError as error:
+            if "could not write the OpenEXR files" in str(error):
+                raise _write_failure(error, request.out_dir, len(request.objects) * _estimated_bytes(settings),
+                                     "the OpenEXR files") from None
+            raise BatchError(one_line(error)) from None
+        except (NotImplementedError, MemoryError, engine.core.CoreLibraryError) as error:
+            raise BatchError(one_line(engine.describe_error(error))) from None
+        for key in ("prepare", "world", "compute", "write"):
+            self.timings[key] = prepared.seconds.get(key, 0.0)
+        return prepared, bake_report, progress
+
+    def _stage(self, request: Request, settings: BakeSettings, bake_report, staging):
+        """Everything but the report into the staging folder: ({(object, output): entry}, the
+        temporary .blend or None)."""
+        needed = len(request.objects) * _estimated_bytes(settings) if request.image else 0
+        needed += request.blend.stat().st_size if request.save_blend is not None else 0
+        try:
+            entries = self._stage_images(bake_report, staging, settings) if request.image else {}
+            blend_temporary = None
+            if request.save_blend is not None:
+                blend_temporary = self._stage_blend(bake_report, staging, request.blend, request.save_blend,
+                                                    request.image)
+        except (OSError, RuntimeError) as error:
+            raise _write_failure(error, request.out_dir, needed, "the outputs") from None
+        return entries, blend_temporary
+
+    # ---- staging the outputs
+
+    def _stage_images(self, bake_report, staging, settings) -> dict:
+        """Give the engine's OpenEXR files their batch names (inside the staging folder) and
+        write the previews.  {(object, output, image, tile): entry for the report}.
+
+        Names: ``<object>.<output>.exr``; a UDIM tile adds ``.<tile>`` and, where an object bakes
+        one output into several images (Active Image Node, materials with different images),
+        each file adds ``.<image>`` before it."""
+        from .. import exr, previews
+        from ..outputs import LAYOUTS
+        from ..texels import to_top_down
+
+        found = []
+        for path in bake_report.files:
+            meta = exr.read_metadata(path)
+            tile = meta.get("SilhouetteBake/tile")
+            found.append((path, meta["SilhouetteBake/object"], meta["SilhouetteBake/output"],
+                          meta.get("SilhouetteBake/image", ""), int(tile) if tile else None))
+        images_per_output: dict = {}
+        for _, object_name, output, image, _ in found:
+            images_per_output.setdefault((object_name, output), set()).add(image)
+        entries = {}
+        for path, object_name, output, image, tile in found:
+            stem = f"{file_stem(object_name)}.{output}"
+            if len(images_per_output[(object_name, output)]) > 1:
+                stem += f".{file_stem(image)}"
+            if tile is not None:
+                stem += f".{tile}"
+            name = f"{stem}.exr"
+            os.replace(path, staging.path(name))
+            pixels, channels = exr.read_exr(staging.path(name))
+            entry = {"output": output, "label": LAYOUTS[output].label, "file": name,
+                     "channels": list(LAYOUTS[output].exr_channels) + ["A"], "image": image, "tile": tile,
+                     "width": int(pixels.shape[1]), "height": int(pixels.shape[0]), "preview": None}
+            if self.options.previews:
+                rgb = to_top_down(previews.preview_rgb(output, pixels, channels))
+                entry["preview"] = f"{stem}.png"
+                previews.write_png(staging.path(entry["preview"]), rgb, srgb=previews.is_srgb(output))
+            entries[(object_name, output, image, tile)] = entry
+        if self.options.previews:
+            self.renders = self._render_pictures(bake_report, staging)
+        return entries
+
+    def _render_pictures(self, bake_report, staging) -> dict:
+        """``<object>.<output>.render.png``: the model with the bake on it, rendered by Cycles
+        (``addon/blender/preview.py``).  {(object, output): file name}."""
+        from ..blender import preview
+
+        renders = {}
+        for baked in bake_report.baked:
+            name = f"{file_stem(baked.object_name)}.{baked.output}.render.png"
+            preview.render_picture(_bpy().context, baked, staging.path(name))
+            if not os.path.isfile(staging.path(name)):
+                raise OSError(errno.EIO, f"Cycles did not write the preview picture {name}")
+            renders[(baked.object_name, baked.output)] = name
+        return renders
+
+    def _stage_blend(self, bake_report, staging, blend: Path, save_blend: Path, image: bool) -> Path:
+        """Save the open file (with the new attributes or packed images) beside ``save_blend``
+        under a temporary name, so its relative paths stay right; returns that name.  Compressed
+        as the input is.  The copy is read back, because Blender reports a compressed save on a
+        full disk as a success (bpy 5.0.1: the file is silently truncated)."""
+        bpy = _bpy()
+        if image:  # baked images live only in memory: pack them into the saved file
+            for name in bake_report.images:
+                picture = bpy.data.images.get(name)
+                if picture is not None:
+                    picture.pack()
+                    picture.use_fake_user = True
+        temporary = staging.external(save_blend)
+        try:
+            bpy.ops.wm.save_as_mainfile(filepath=str(temporary), copy=True, check_existing=False,
+                                        relative_remap=True, compress=_is_compressed(blend))
+        except RuntimeError as error:
+            raise OSError(errno.EIO, f"Blender could not save {save_blend.name}: {one_line(error)}") from None
+        if not temporary.is_file():
+            raise OSError(errno.EIO, f"Blender did not save {save_blend.name}")
+        try:
+            with bpy.data.libraries.load(str(temporary)) as (_found, _wanted):
+                pass
+        except (OSError, RuntimeError) as error:
+            raise OSError(errno.EIO, f"the saved {save_blend.name} is incomplete: {one_line(error)}") from None
+        return temporary
+
+    def _commit_plan(self, staging, out_dir: Path, entries: dict, blend_temporary: Path | None,
+                     save_blend: Path | None, write_exr: bool = True):
+        moves, removals = [], []
+        for entry in entries.values():
+            if write_exr:  # else the staged files go with the staging folder
+                moves.append((staging.path(entry["file"]), out_dir / entry["file"]))
+            if entry["preview"]:
+                moves.append((staging.path(entry["preview"]), out_dir / entry["preview"]))
+            else:  # a preview of an earlier bake of this object and output would be stale
+                removals.append(out_dir / (entry["file"][:-len(".exr")] + ".png"))
+        for name in self.renders.values():
+            moves.append((staging.path(name), out_dir / name))
+        for object_name, output, _, _ in entries:  # a picture of an earlier bake would be stale
+            if (object_name, output) not in self.renders:
+                removals.append(out_dir / f"{file_stem(object_name)}.{output}.render.png")
+        if blend_temporary is not None:
+            moves.append((blend_temporary, save_blend))
+        moves.append((staging.path(REPORT_NAME), out_dir / REPORT_NAME))  # last: it describes the set
+        return moves, removals
+
+    def _pause_before_commit(self) -> None:
+        seconds = os.environ.get(PAUSE_ENV)
+        if not seconds:
+            return
+        self.say(f"pausing {float(seconds):g} s before the commit ({PAUSE_ENV})")
+        time.sleep(float(seconds))
+
+    def _summary(self, request: Request, entries: dict, report: dict) -> None:
+        out_dir, save_blend = request.out_dir, request.save_blend
+        lines = [f"Baked {report['shade_points']:,} shade points of {len(report['objects'])} object(s) in "
+                 f"{report['timings']['total']:.1f} s (core {report['timings'].get('compute', 0):.1f} s, "
+                 f"K = {report['settings']['resolution']}):"]
+        for entry in entries.values():
+            if request.write_exr:
+                lines.append(f"  {out_dir / entry['file']}")
+            if entry["preview"]:
+                lines.append(f"  {out_dir / entry['preview']}")
+        for name in self.renders.values():
+            lines.append(f"  {out_dir / name}")
+        if save_blend is not None:
+            lines.append(f"  {save_blend}")
+        lines.append(f"  {out_dir / REPORT_NAME}")
+        print("\n".join(lines), file=self.stdout, flush=True)
+
