@@ -202,11 +202,16 @@ def main(argv: list[str] | None = None, stdout=None, stderr=None) -> int:
             argv = script_arguments(sys.argv[1:] if not in_blender else sys.argv, in_blender)
         argv = list(argv)
         _ensure_bpy(argv)
+        from . import farm
+
         try:
+            if argv[:1] == ["merge"]:  # merge DIR: the files of a sharded bake (addon/farm/merge.py)
+                run = farm.merge_run(argv, signals, stdout, stderr)
+                return run.execute()
             options = parser().parse_args(argv)
         except SystemExit as done:  # --help
             return int(done.code or 0)
-        run = Run(options, argv, signals, stdout, stderr)
+        run = farm.run_for(options, argv, signals, stdout, stderr) or Run(options, argv, signals, stdout, stderr)
         return run.execute()
     except UsageError as error:
         print(f"{PROG}: error: {one_line(error)}", file=stderr, flush=True)

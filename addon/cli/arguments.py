@@ -121,6 +121,18 @@ def _distance(text: str) -> float:
     return value
 
 
+def _shard(text: str) -> tuple[int, int]:
+    """``I/N`` (0-based) -> (I, N)."""
+    index, _, count = text.partition("/")
+    try:
+        i, n = int(index), int(count)
+    except ValueError:
+        i, n = -1, 0
+    if not (n >= 1 and 0 <= i < n):
+        raise argparse.ArgumentTypeError(f"{text!r} is not a shard: give I/N with 0 <= I < N (0-based), e.g. 0/8")
+    return i, n
+
+
 _EPILOG = """\
 every setting of the panel has a flag here (PROPERTY_FLAGS in addon/batch.py); a flag not given
 falls back to the file's Silhouette Bake settings (if the file set them), then to Blender's own
@@ -207,6 +219,15 @@ def parser() -> argparse.ArgumentParser:
                      help="how far outside the target the rays start (default: Cycles' Extrusion, 0)")
     s2a.add_argument("--max-ray-distance", dest="max_ray_distance", type=_distance, default=None, metavar="D",
                      help="the farthest a ray looks for a source, 0 = no limit (default: Cycles' setting, 0)")
+    farm = p.add_argument_group("farms (addon/farm/): a bake cut into shards that any farm runs as tasks, then merged")
+    farm.add_argument("--shard", type=_shard, default=None, metavar="I/N",
+                      help="bake shard I of N (0-based): a part of the shade points balanced by expected cost, "
+                           "written into DIR/shards/; 'merge DIR' writes the files once all N are there")
+    farm.add_argument("--shards", type=_count(1), default=None, metavar="N",
+                      help="with --openjd: the number of shards of the job")
+    farm.add_argument("--openjd", default=None, metavar="JOB.yaml",
+                      help="write an Open Job Description template (a Bake step of --shards tasks and a Merge "
+                           "step) for this bake instead of baking")
     return p
 
 

@@ -89,8 +89,8 @@ class Run:
             entries, blend_temporary = self._stage(request, settings, bake_report, staging)
             self.timings["outputs"] = time.perf_counter() - t0
             self.timings["total"] = time.perf_counter() - self.clock0
-            report = reporting.build(self, request, settings, prepared, bake_report, progress, entries, recovered,
-                                     staging.token)
+            report = self._report(request, settings, prepared, bake_report, progress, entries, recovered,
+                                  staging.token)
             try:
                 staging_files.write_json_atomic(staging.path(REPORT_NAME), report)
             except OSError as error:
@@ -180,16 +180,7 @@ class Run:
             prepared = engine.prepare(request.scene, settings, request.objects, request.sources)
             for line in prepared.plan.lines():
                 self.say("  " + line)
-            progress = Progress(self.stderr)
-
-            def announce(seconds: float) -> None:
-                self.say(f"  Expected: {seconds:.1f} s for the core (timed on {prepared.plan.timed_points:,} of "
-                         f"{prepared.shade_points:,} shade points)")
-
-            try:
-                results = prepared.compute(progress, on_estimate=announce)
-            finally:
-                progress.finish()
+            progress, results = self._compute(prepared)
             bake_report = prepared.write(results)
         except engine.BakeError as error:
             if "could not write the OpenEXR files" in str(error):
@@ -201,6 +192,25 @@ class Run:
         for key in ("prepare", "world", "compute", "write"):
             self.timings[key] = prepared.seconds.get(key, 0.0)
         return prepared, bake_report, progress
+
+    def _compute(self, prepared):
+        """The core's step of the bake: (the Progress, or what stands in for it in the report, and
+        the core's results).  A merge takes the results from the shards instead (``addon/farm``)."""
+        progress = Progress(self.stderr)
+
+        def announce(seconds: float) -> None:
+            self.say(f"  Expected: {seconds:.1f} s for the core (timed on {prepared.plan.timed_points:,} of "
+                     f"{prepared.shade_points:,} shade points)")
+
+        try:
+            results = prepared.compute(progress, on_estimate=announce)
+        finally:
+            progress.finish()
+        return progress, results
+
+    def _report(self, request: Request, settings, prepared, bake_report, progress, entries, recovered,
+                run_id: str) -> dict:
+        return reporting.build(self, request, settings, prepared, bake_report, progress, entries, recovered, run_id)
 
     def _stage(self, request: Request, settings: BakeSettings, bake_report, staging):
         """Everything but the report into the staging folder: ({(object, output): entry}, the

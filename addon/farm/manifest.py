@@ -1,0 +1,91 @@
+"""A shard's files, and what identifies the request it belongs to (standard library only).
+
+A shard writes two files into ``DIR/shards/``, where DIR is the bake's ``--out`` folder:
+
+    <request>.<I>-of-<N>.npz    its points' core results (float64, as the core returned them) and
+                                their indices in the bake's shade points
+    <request>.<I>-of-<N>.json   its manifest (below), renamed into place after the .npz
+
+``<request>`` is the request's id: a hash of what is baked (the .blend's path, scene, objects and
+every resolved setting), not of how the command line spelled it, so the shards of one request
+from different working directories or flag orders agree.  Rerunning a shard replaces its files.
+
+Manifest (``"format": 1``): format, kind ("silhouette-bake shard"), request {id, blend_file,
+blend_sha256, scene, arguments, out_dir, save_blend}, shard {index, count, points, start, stop,
+total_points, expected_share}, points_sha256 (of every shade point's position and normal, so
+that a merge refuses shards baked from other shade points), outputs, data {file, sha256, bytes},
+core_path, objects {name: points of this shard}, timings {open, prepare, world, scene, partition,
+integrate, write, total}, versions, host, started, finished.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import re
+from pathlib import Path
+
+FORMAT = 1
+KIND = "silhouette-bake shard"
+FOLDER = "shards"
+_NAME = re.compile(r"^(?P<request>[0-9a-f]{16})\.(?P<index>\d+)-of-(?P<count>\d+)\.json$")
+
+
+def shard_folder(out_dir: Path) -> Path:
+    return Path(out_dir) / FOLDER
+
+
+def shard_stem(request_id: str, index: int, count: int) -> str:
+    width = max(4, len(str(count)))
+    return f"{request_id}.{index:0{width}d}-of-{count:0{width}d}"
+
+
+def request_id(identity: dict) -> str:
+    """16 hex digits of the SHA-256 of the request's identity (canonical JSON)."""
+    text = json.dumps(identity, sort_keys=True, separators=(",", ":"), default=str)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def file_sha256(path: Path, block: int = 1 << 22) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as handle:
+        while chunk := handle.read(block):
+            digest.update(chunk)
+    return digest.hexdigest()
+
+
+def points_sha256(positions, normals) -> str:
+    """SHA-256 of the shade points' float64 positions and normals, in the bake's order."""
+    import numpy as np
+
+    digest = hashlib.sha256()
+    for array in (positions, normals):
+        digest.update(np.ascontiguousarray(array, np.float64).tobytes())
+    return digest.hexdigest()
+
+
+def read_all(folder: Path) -> tuple[list[tuple[Path, dict]], list[str]]:
+    """([(manifest path, manifest)], [problems]) of every ``*.json`` in ``folder``: a file that is
+    not a readable shard manifest is a problem, named."""
+    found, problems = [], []
+    if not folder.is_dir():
+        return found, problems
+    for path in sorted(folder.glob("*.json")):
+        try:
+            data = json.loads(path.read_text())
+        except (OSError, ValueError) as error:
+            problems.append(f"{path.name} is not readable ({error})")
+            continue
+        if not isinstance(data, dict) or data.get("kind") != KIND:
+            problems.append(f"{path.name} is not a shard manifest")
+            continue
+        if data.get("format") != FORMAT:
+            problems.append(f"{path.name} has manifest format {data.get('format')!r}, this add-on reads {FORMAT}")
+            continue
+        found.append((path, data))
+    return found, problems
+
+
+def describe(path: Path, data: dict) -> str:
+    """'shard 3/8 of request 0123abcd... (NAME.json)', for messages."""
+    shard = data.get("shard", {})
+    return f"shard {shard.get('index')}/{shard.get('count')} ({path.name})"

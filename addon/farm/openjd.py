@@ -1,0 +1,175 @@
+"""``--shards N --openjd JOB.yaml``: an Open Job Description template of a sharded bake.
+
+    python3 -m addon.batch SCENE.blend --outputs ao,irradiance --size 4096 --out DIR --shards 100 --openjd JOB.yaml
+    openjd check JOB.yaml
+    openjd run JOB.yaml --step Merge --run-dependencies        # the whole job on this machine
+    deadline bundle submit ...                                  # or AWS Deadline Cloud (docs/farm.md)
+
+The template (``specificationVersion: jobtemplate-2023-09``) has two steps: *Bake*, whose task
+parameter ``Shard`` runs 0 to N - 1, each task ``--shard {{Task.Param.Shard}}/N``, and *Merge*,
+which depends on it and runs ``merge {{Param.OutputDir}}``.  Job parameters: ``BlendFile``,
+``Outputs`` and ``OutputDir`` (defaults: this command's), and ``Executable`` and ``BatchScript``,
+how a worker starts the bake (defaults: this machine's Python and ``addon/batch.py``, or the
+Blender binary when written from inside Blender); a farm whose workers keep them elsewhere sets
+them at submission.  The other flags of this command are written into both steps' command
+lines as given.  Writing the template opens the .blend once to check the request; it bakes
+nothing.  The product needs no OpenJD package: the template is plain text.
+"""
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+from ..cli.errors import EXIT_OK, UsageError
+from ..cli.run import Run
+from .shards import farm_free
+
+SPECIFICATION = "jobtemplate-2023-09"
+
+
+def _strip(argv: list[str], flags: tuple[str, ...], blend: str | None) -> list[str]:
+    """``argv`` without ``flags`` (and their values) and without the SCENE.blend argument."""
+    switches = _switches()
+    out, i, blend_seen = [], 0, blend is None
+    while i < len(argv):
+        token = argv[i]
+        if token in flags:
+            i += 2
+            continue
+        previous = argv[i - 1] if i else ""
+        value_of_previous = previous.startswith("-") and "=" not in previous and previous not in switches
+        if any(token.startswith(flag + "=") for flag in flags):
+            pass
+        elif not blend_seen and token == blend and not value_of_previous:
+            blend_seen = True
+        else:
+            out.append(token)
+        i += 1
+    return out
+
+
+def _switches() -> set[str]:
+    """Option strings that take no value (their next token is not theirs)."""
+    from ..cli.arguments import parser
+
+    return {s for action in parser()._actions if action.nargs == 0 for s in action.option_strings}
+
+
+def _yaml(value, indent: int = 0) -> str:
+    """A small YAML writer for the template (mappings, lists, strings, numbers)."""
+    pad = " " * indent
+    if isinstance(value, dict):
+        lines = []
+        for key, item in value.items():
+            if isinstance(item, (dict, list)) and item:
+                lines.append(f"{pad}{key}:\n{_yaml(item, indent + 2)}")
+            else:
+                lines.append(f"{pad}{key}: {_scalar(item)}")
+        return "\n".join(lines)
+    lines = []
+    for item in value:
+        if isinstance(item, dict):
+            body = _yaml(item, indent + 2)
+            lines.append(f"{pad}- {body[indent + 2:]}")
+        else:
+            lines.append(f"{pad}- {_scalar(item)}")
+    return "\n".join(lines)
+
+
+def _scalar(value) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (int, float)):
+        return repr(value)
+    if isinstance(value, (list, dict)):  # empty
+        return "[]" if isinstance(value, list) else "{}"
+    return json.dumps(str(value))  # a JSON string is a YAML double-quoted scalar
+
+
+def launcher() -> tuple[str, list[str], str]:
+    """(executable, its arguments before ours, the path of batch.py): how a worker starts this
+    add-on's bake."""
+    import bpy
+
+    script = str(Path(__file__).resolve().parent.parent / "batch.py")
+    if bpy.app.binary_path:  # inside a real Blender
+        return bpy.app.binary_path, ["--background", "--python", "{{Param.BatchScript}}", "--"], script
+    return sys.executable, ["{{Param.BatchScript}}"], script
+
+
+def template(request, shards: int, bake_arguments: list[str]) -> dict:
+    """The job template of ``request`` in ``shards`` shards (a dict in OpenJD's terms)."""
+    executable, prefix, script = launcher()
+    outputs = ",".join(request.settings.outputs)
+    parameters = [
+        {"name": "BlendFile", "type": "PATH", "objectType": "FILE", "dataFlow": "IN", "default": str(request.blend),
+         "description": "the .blend file to bake"},
+        {"name": "Outputs", "type": "STRING", "default": outputs,
+         "description": "what to bake: ao, bent_normal, irradiance, vector_irradiance, sh1, comma-separated"},
+        {"name": "OutputDir", "type": "PATH", "objectType": "DIRECTORY", "dataFlow": "OUT",
+         "default": str(request.out_dir), "description": "where the files go (the shards in its shards/ folder)"},
+        {"name": "Executable", "type": "PATH", "objectType": "FILE", "dataFlow": "NONE", "default": executable,
+         "description": "the Python with bpy (or the Blender binary) that runs the bake on a worker"},
+        {"name": "BatchScript", "type": "PATH", "objectType": "FILE", "dataFlow": "NONE", "default": script,
+         "description": "the add-on's batch.py on a worker"},
+    ]
+    bake = [*prefix, "{{Param.BlendFile}}", *bake_arguments, "--outputs", "{{Param.Outputs}}", "--out",
+            "{{Param.OutputDir}}", "--shard", f"{{{{Task.Param.Shard}}}}/{shards}"]
+    merge = [*prefix, "merge", "{{Param.OutputDir}}"]
+    return {
+        "specificationVersion": SPECIFICATION,
+        "name": f"Silhouette Bake {request.blend.name} ({shards} shards)",
+        "description": f"Bake {outputs} of {', '.join(ob.name for ob in request.objects)} in {shards} shards, "
+                       "then merge them (written by addon/farm/openjd.py)",
+        "parameterDefinitions": parameters,
+        "steps": [
+            {"name": "Bake",
+             "parameterSpace": {"taskParameterDefinitions": [
+                 {"name": "Shard", "type": "INT", "range": f"0-{shards - 1}"}]},
+             "script": {"actions": {"onRun": {"command": "{{Param.Executable}}", "args": bake}}}},
+            {"name": "Merge",
+             "dependencies": [{"dependsOn": "Bake"}],
+             "script": {"actions": {"onRun": {"command": "{{Param.Executable}}", "args": merge}}}},
+        ],
+    }
+
+
+class JobTemplateRun(Run):
+    """Check the request (open the .blend, resolve everything) and write its job template."""
+
+    def execute(self) -> int:
+        options = self.options
+        if options.shards is None:
+            raise UsageError("--openjd needs --shards N, the number of tasks of the Bake step")
+        if options.shard is not None:
+            raise UsageError("--shard I/N bakes one shard; --openjd writes the job of all of them: give one of them")
+        target = Path(options.openjd).expanduser().absolute()
+        if target.is_dir():
+            raise UsageError(f"--openjd {target} is a folder; give a file name such as job.yaml")
+        request = self._resolve()
+        bake_arguments = _strip(farm_free(self.argv), ("--outputs", "--out"), options.blend)
+        again = self._reparse(bake_arguments)
+        if again.outputs is not None or again.out is not None or again.blend is not None:
+            raise UsageError("with --openjd write SCENE.blend, --outputs and --out in full (they become the "
+                             "job's parameters)")
+        text = f"# Open Job Description template of a sharded Silhouette Bake ({SPECIFICATION}).\n" \
+               f"# Check it with 'openjd check {target.name}', run it here with 'openjd run {target.name} " \
+               f"--step Merge --run-dependencies'.\n" + _yaml(template(request, options.shards, bake_arguments)) + "\n"
+        try:
+            target.parent.mkdir(parents=True, exist_ok=True)
+            temporary = target.with_name(f".{target.name}.tmp")
+            temporary.write_text(text)
+            temporary.replace(target)
+        except OSError as error:
+            raise UsageError(f"--openjd {target}: cannot write it: {error.strerror}") from None
+        print(f"Wrote {target}: {options.shards} Bake tasks (--shard 0/{options.shards} to "
+              f"{options.shards - 1}/{options.shards}) and a Merge into {request.out_dir}", file=self.stdout,
+              flush=True)
+        return EXIT_OK
+
+    @staticmethod
+    def _reparse(arguments: list[str]):
+        from ..cli.arguments import parser
+
+        return parser().parse_args(arguments)

@@ -1,0 +1,210 @@
+"""``--shard I/N``: bake one part of a request's shade points and write it as a shard.
+
+A shard runs what a whole bake runs up to the core (open the file, resolve the settings, export
+the occluders, build the shade points, build the core's scene), then cuts the shade points into
+N runs along the core's Morton curve, balanced by expected cost (``partition.py``), and
+integrates run I only.  It writes no final file: its results and a manifest go into
+``DIR/shards/`` (``manifest.py``), all or nothing, and ``merge DIR`` turns the N shards into
+exactly the files one run would have written.  A shard that failed can be run again alone.
+"""
+from __future__ import annotations
+
+import platform
+import time
+
+from ..cli.errors import EXIT_OK, BatchError, UsageError, one_line
+from ..cli.files import _write_failure, _writable_folder
+from ..cli.progress import Progress
+from ..cli.run import Run
+from . import manifest
+from .partition import partition, point_cost
+
+#: The farm's flags and whether each takes a value (they are not part of the request).
+FARM_FLAGS = ("--shard", "--shards", "--openjd")
+
+
+def farm_free(argv: list[str]) -> list[str]:
+    """The arguments without the farm's flags (``--shard I/N``, ``--shards N``, ``--openjd P``)."""
+    out, skip = [], False
+    for token in argv:
+        if skip:
+            skip = False
+            continue
+        if token in FARM_FLAGS:
+            skip = True
+            continue
+        if any(token.startswith(flag + "=") for flag in FARM_FLAGS):
+            continue
+        out.append(token)
+    return out
+
+
+def check_spelled_out(options, argv: list[str]) -> None:
+    """The farm's flags must be written in full (argparse would take ``--openj``): they are
+    removed from the request by name."""
+    for flag, value in (("--shard", options.shard), ("--shards", options.shards), ("--openjd", options.openjd)):
+        if value is not None and not any(t == flag or t.startswith(flag + "=") for t in argv):
+            raise UsageError(f"write {flag} in full")
+
+
+def identity(run: Run, request) -> dict:
+    """What a shard's request is (``manifest.request_id`` hashes it): what is baked and where
+    it goes, whatever the spelling of the command line; the thread count does not change results."""
+    values = {k: v for k, v in request.resolved.values.items() if k != "threads"}
+    return {"blend_file": str(request.blend), "scene": request.scene.name,
+            "objects": [ob.name for ob in request.objects], "sources": request.sources, "properties": values,
+            "save_blend": str(request.save_blend) if request.save_blend else None, "write_exr": request.write_exr,
+            "previews": bool(run.options.previews)}
+
+
+def request_record(run: Run, request, blend_sha256: str) -> dict:
+    """The manifest's ``request``: its id and what a merge needs to bake it again up to the core."""
+    return {"id": manifest.request_id(identity(run, request)), "blend_file": str(request.blend),
+            "blend_sha256": blend_sha256, "scene": request.scene.name, "arguments": farm_free(run.argv),
+            "out_dir": str(request.out_dir), "save_blend": str(request.save_blend) if request.save_blend else None,
+            "given_out": run.options.out is not None, "given_save_blend": run.options.save_blend is not None}
+
+
+def max_distance(prepared):
+    distance = prepared.plan.ao_distance
+    return None if distance == float("inf") else distance
+
+
+class ShardRun(Run):
+    """One shard of a bake (see the module docstring)."""
+
+    def execute(self) -> int:
+        from .. import staging as staging_files
+        from ..blender import bake as engine
+
+        index, count = self.options.shard
+        request = self._resolve()
+        t0 = time.perf_counter()
+        blend_sha256 = manifest.file_sha256(request.blend)
+        self.timings["open"] += time.perf_counter() - t0
+        try:
+            recovered = staging_files.recover(request.out_dir)
+        except OSError as error:
+            raise UsageError(f"output folder {request.out_dir} is not usable: {error.strerror}") from None
+        for note in recovered:
+            self.say(note)
+        self.staging = staging = _writable_folder(request.out_dir, "output folder")
+        try:
+            settings = self._settings(request, staging)
+            self.say(f"{request.blend.name}, scene '{request.scene.name}': shard {index} of {count} "
+                     f"(0-based) of baking {', '.join(settings.outputs)} of "
+                     f"{', '.join(ob.name for ob in request.objects)} -> {request.out_dir}")
+            try:
+                prepared = engine.prepare(request.scene, settings, request.objects, request.sources)
+                for line in prepared.plan.lines():
+                    self.say("  " + line)
+                results, indices, share, core_path = self._integrate_part(prepared, index, count)
+            except engine.BakeError as error:
+                raise BatchError(one_line(error)) from None
+            except (NotImplementedError, MemoryError, engine.core.CoreLibraryError) as error:
+                raise BatchError(one_line(engine.describe_error(error))) from None
+            for key in ("prepare", "world"):
+                self.timings[key] = prepared.seconds.get(key, 0.0)
+            record = request_record(self, request, blend_sha256)
+            stem = manifest.shard_stem(record["id"], index, count)
+            folder = manifest.shard_folder(request.out_dir)
+            t0 = time.perf_counter()
+            try:
+                data_name, data_sha256, data_bytes = self._stage_data(staging, stem, indices, results)
+                self.timings["write"] = time.perf_counter() - t0
+                self.timings["total"] = time.perf_counter() - self.clock0
+                entry = self._manifest(request, record, prepared, index, count, indices, share, core_path,
+                                       {"file": data_name, "sha256": data_sha256, "bytes": data_bytes})
+                staging_files.write_json_atomic(staging.path(f"{stem}.json"), entry)
+                folder.mkdir(exist_ok=True)
+            except OSError as error:
+                raise _write_failure(error, request.out_dir, 8 * len(indices) * 64, "the shard") from None
+            self._pause_before_commit()
+            moves = [(staging.path(data_name), folder / data_name),
+                     (staging.path(f"{stem}.json"), folder / f"{stem}.json")]
+            with self.signals.deferred(raise_after=False):
+                try:
+                    staging.commit(moves)
+                except OSError as error:
+                    raise _write_failure(error, request.out_dir, 1 << 16, "the shard (renaming it)") from None
+        except BaseException:
+            self.cleanup()
+            raise
+        self.signals.pending = None
+        print(f"Baked shard {index} of {count}: {len(indices):,} of {prepared.shade_points:,} shade points "
+              f"({100 * share:.1f} % of the expected work) in {self.timings['total']:.1f} s "
+              f"(core {self.timings['integrate']:.1f} s):\n  {folder / data_name}\n  {folder / (stem + '.json')}\n"
+              f"merge them when all {count} are done: python3 -m addon.batch merge {request.out_dir}",
+              file=self.stdout, flush=True)
+        return EXIT_OK
+
+    def _integrate_part(self, prepared, index: int, count: int):
+        """Build the core's scene, partition the points, integrate this shard's: (results,
+        indices, expected share of the work, the core's path)."""
+        import numpy as np
+
+        from .. import core
+
+        settings = prepared.settings
+        self.bounds = (0, 0)
+        arguments = dict(outputs=settings.outputs, resolution=settings.core_resolution,
+                         environment=prepared.environment, max_distance=max_distance(prepared),
+                         threads=settings.threads)
+        t0 = time.perf_counter()
+        if prepared.shade_points == 0:
+            self.timings.update(scene=0.0, partition=0.0, integrate=0.0)
+            return {name: np.zeros((0,)) for name in settings.outputs}, np.zeros(0, np.int64), 1.0, ""
+        with core.Scene(prepared.vertices, prepared.triangles) as scene:
+            self.timings["scene"] = time.perf_counter() - t0
+            t0 = time.perf_counter()
+            positions, normals = prepared.positions, prepared.normals
+
+            def measure(points):
+                stats = scene.integrate(positions[points], normals[points], return_stats=True, **arguments)["stats"]
+                return point_cost(stats, settings.core_resolution)
+
+            parts = partition(core._coherent_order(positions), count, measure)
+            self.timings["partition"] = time.perf_counter() - t0
+            indices = parts.points(index)
+            self.bounds = (int(parts.bounds[index]), int(parts.bounds[index + 1]))
+            self.say(f"  Shard {index} of {count}: {len(indices):,} of {prepared.shade_points:,} shade points, "
+                     f"{100 * parts.shares[index]:.1f} % of the expected work (partition sampled on "
+                     f"{parts.sample_points:,} points in {self.timings['partition']:.2f} s)")
+            t0 = time.perf_counter()
+            if len(indices):
+                progress = Progress(self.stderr)
+                try:
+                    results = scene.integrate(positions[indices], normals[indices], progress=progress, **arguments)
+                finally:
+                    progress.finish()
+                core_path = scene.last_integration["path"]
+            else:
+                results, core_path = {name: np.zeros((0,)) for name in settings.outputs}, ""
+            self.timings["integrate"] = time.perf_counter() - t0
+        return results, np.asarray(indices, np.int64), float(parts.shares[index]), core_path
+
+    def _stage_data(self, staging, stem: str, indices, results) -> tuple[str, str, int]:
+        import numpy as np
+
+        name = f"{stem}.npz"
+        path = staging.path(name)
+        with open(path, "wb") as handle:
+            np.savez(handle, indices=indices, **{f"output_{k}": np.asarray(v) for k, v in results.items()})
+        return name, manifest.file_sha256(path), path.stat().st_size
+
+    def _manifest(self, request, record, prepared, index, count, indices, share, core_path, data) -> dict:
+        from ..cli.report import _iso, _versions
+
+        points_of = {}
+        for work in prepared.works:
+            inside = int(((indices >= work.start) & (indices < work.stop)).sum())
+            points_of[work.object_name] = inside
+        return {
+            "format": manifest.FORMAT, "kind": manifest.KIND, "request": record,
+            "shard": {"index": index, "count": count, "points": int(len(indices)), "start": self.bounds[0],
+                      "stop": self.bounds[1], "total_points": prepared.shade_points, "expected_share": share},
+            "points_sha256": manifest.points_sha256(prepared.positions, prepared.normals),
+            "outputs": list(prepared.settings.outputs), "data": data, "core_path": core_path,
+            "objects": points_of, "timings": dict(self.timings), "versions": _versions(),
+            "host": platform.node(), "started": _iso(self.started), "finished": _iso(time.time()),
+        }
