@@ -8,7 +8,8 @@
 The template (``specificationVersion: jobtemplate-2023-09``) has two steps: *Bake*, whose task
 parameter ``Shard`` runs 0 to N - 1, each task ``--shard {{Task.Param.Shard}}/N``, and *Merge*,
 which depends on it and runs ``merge {{Param.OutputDir}}``.  Job parameters: ``BlendFile``,
-``Outputs`` and ``OutputDir`` (defaults: this command's), and ``Executable`` and ``BatchScript``,
+``Outputs`` and ``OutputDir`` (defaults: this command's; OpenJD takes a path's default relative
+to the template's folder, so they are written so), and ``Executable`` and ``BatchScript``,
 how a worker starts the bake (defaults: this machine's Python and ``addon/batch.py``, or the
 Blender binary when written from inside Blender); a farm whose workers keep them elsewhere sets
 them at submission.  The other flags of this command are written into both steps' command
@@ -18,6 +19,7 @@ nothing.  The product needs no OpenJD package: the template is plain text.
 from __future__ import annotations
 
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -98,20 +100,30 @@ def launcher() -> tuple[str, list[str], str]:
     return sys.executable, ["{{Param.BatchScript}}"], script
 
 
-def template(request, shards: int, bake_arguments: list[str]) -> dict:
-    """The job template of ``request`` in ``shards`` shards (a dict in OpenJD's terms)."""
+def _path_default(path: Path, folder: Path) -> dict:
+    """{"default": path relative to folder} where it lies below folder, else {}."""
+    relative = os.path.relpath(path, folder)
+    return {} if relative == ".." or relative.startswith(".." + os.sep) else {"default": relative}
+
+
+def template(request, shards: int, bake_arguments: list[str], folder: Path) -> dict:
+    """The job template of ``request`` in ``shards`` shards (a dict in OpenJD's terms), to be
+    written into ``folder``.  OpenJD takes a PATH parameter's default relative to the template's
+    folder and never above it, so a path below ``folder`` gets that default and one elsewhere
+    none (it is then given at submission: ``-p BlendFile=...``)."""
     executable, prefix, script = launcher()
     outputs = ",".join(request.settings.outputs)
     parameters = [
-        {"name": "BlendFile", "type": "PATH", "objectType": "FILE", "dataFlow": "IN", "default": str(request.blend),
-         "description": "the .blend file to bake"},
+        {"name": "BlendFile", "type": "PATH", "objectType": "FILE", "dataFlow": "IN",
+         **_path_default(request.blend, folder), "description": "the .blend file to bake"},
         {"name": "Outputs", "type": "STRING", "default": outputs,
          "description": "what to bake: ao, bent_normal, irradiance, vector_irradiance, sh1, comma-separated"},
         {"name": "OutputDir", "type": "PATH", "objectType": "DIRECTORY", "dataFlow": "OUT",
-         "default": str(request.out_dir), "description": "where the files go (the shards in its shards/ folder)"},
-        {"name": "Executable", "type": "PATH", "objectType": "FILE", "dataFlow": "NONE", "default": executable,
+         **_path_default(request.out_dir, folder),
+         "description": "where the files go (the shards in its shards/ folder)"},
+        {"name": "Executable", "type": "STRING", "default": executable,
          "description": "the Python with bpy (or the Blender binary) that runs the bake on a worker"},
-        {"name": "BatchScript", "type": "PATH", "objectType": "FILE", "dataFlow": "NONE", "default": script,
+        {"name": "BatchScript", "type": "STRING", "default": script,
          "description": "the add-on's batch.py on a worker"},
     ]
     bake = [*prefix, "{{Param.BlendFile}}", *bake_arguments, "--outputs", "{{Param.Outputs}}", "--out",
@@ -153,9 +165,10 @@ class JobTemplateRun(Run):
         if again.outputs is not None or again.out is not None or again.blend is not None:
             raise UsageError("with --openjd write SCENE.blend, --outputs and --out in full (they become the "
                              "job's parameters)")
-        text = f"# Open Job Description template of a sharded Silhouette Bake ({SPECIFICATION}).\n" \
-               f"# Check it with 'openjd check {target.name}', run it here with 'openjd run {target.name} " \
-               f"--step Merge --run-dependencies'.\n" + _yaml(template(request, options.shards, bake_arguments)) + "\n"
+        job = template(request, options.shards, bake_arguments, target.parent)
+        text = (f"# Open Job Description template of a sharded Silhouette Bake ({SPECIFICATION}).\n"
+                f"# Check it with 'openjd check {target.name}', run it here with 'openjd run {target.name} "
+                f"--step Merge --run-dependencies'.\n" + _yaml(job) + "\n")
         try:
             target.parent.mkdir(parents=True, exist_ok=True)
             temporary = target.with_name(f".{target.name}.tmp")
@@ -163,6 +176,11 @@ class JobTemplateRun(Run):
             temporary.replace(target)
         except OSError as error:
             raise UsageError(f"--openjd {target}: cannot write it: {error.strerror}") from None
+        for parameter in job["parameterDefinitions"]:
+            if parameter["type"] == "PATH" and "default" not in parameter:
+                self.say(f"{parameter['name']} has no default in {target.name}: it lies outside {target.parent}, and "
+                         f"OpenJD takes paths' defaults only below the template's folder; give it when the job is "
+                         f"run (openjd run ... -p {parameter['name']}=PATH) or write the template beside it")
         print(f"Wrote {target}: {options.shards} Bake tasks (--shard 0/{options.shards} to "
               f"{options.shards - 1}/{options.shards}) and a Merge into {request.out_dir}", file=self.stdout,
               flush=True)
