@@ -1,0 +1,297 @@
+"""Sharded bakes (addon/farm/): the partition, shards merged against the one-shot bake, refusals,
+and the Open Job Description template run locally by openjd-cli.
+
+- The partition (pure numpy): cuts against a closed form, runs that tile the curve exactly.
+- ``--shard I/N`` for I = 0..N-1, then ``merge DIR``, writes OpenEXR files whose pixels equal the
+  one-shot bake's bit for bit (image target), and attributes equal bit for bit (vertex target,
+  shards on different thread counts): the core's result for a point depends neither on the points
+  integrated with it nor on the threads.
+- merge refuses missing, duplicate, foreign and mismatched shards, damaged data and a changed
+  .blend, with exit 2 and one line naming them, and writes nothing; a shard killed before its
+  commit leaves nothing and is rerun alone.
+- ``--shards N --openjd JOB.yaml``: ``openjd check`` passes and ``openjd run JOB.yaml --step Merge
+  --run-dependencies`` bakes the files of the one-shot bake.
+
+Images are small and K is low (16), so the file runs in about a minute.
+"""
+from __future__ import annotations
+
+import json
+import shutil
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+bpy = pytest.importorskip("bpy")
+
+from addon import staging  # noqa: E402
+from addon.farm import manifest  # noqa: E402
+from addon.farm.partition import ALIGN, balanced_bounds, partition, sample_runs  # noqa: E402
+from blend_scenes import generate  # noqa: E402
+from tests.test_batch import Running, cli, error_line, read_top_down, saved_attributes  # noqa: E402
+
+ROOT = Path(__file__).resolve().parent.parent
+IMAGE = ["--objects", "Suzanne,Cube", "--outputs", "ao,bent_normal,irradiance", "--size", "48", "--resolution", "16",
+         "--margin", "2", "--bent-normal-space", "tangent"]
+VERTEX = ["--objects", "Torus,Cube", "--target", "vertex", "--outputs", "ao,irradiance,sh1", "--resolution", "16"]
+OPENJD = Path(sys.executable).parent / "openjd"
+
+
+# --------------------------------------------------------------------------- the partition
+
+def test_cuts_split_a_step_of_cost_where_the_closed_form_puts_them():
+    """Cost 1 per point on the first half of the curve and 3 on the second: two shards meet where
+    x = T/2 + T/6 (each holds T of the 2T); four meet at T/2, 2T/3 and 5T/6."""
+    total = 1 << 20
+    runs = sample_runs(total, 64)
+    costs = np.where(runs.ravel() < total // 2, 1.0, 3.0)
+    two = balanced_bounds(total, runs, costs, 2)
+    assert two[0] == 0 and two[-1] == total
+    assert abs(two[1] - 2 * total / 3) < 0.01 * total and two[1] % ALIGN == 0
+    four = balanced_bounds(total, runs, costs, 4)
+    for cut, expected in zip(four[1:-1], (total / 2, 2 * total / 3, 5 * total / 6), strict=True):
+        assert abs(cut - expected) < 0.01 * total
+
+
+def test_a_partition_tiles_the_curve_in_runs_of_balanced_cost():
+    rng = np.random.default_rng(7)
+    total = 300_000
+    # A smooth cost along the curve, varying tenfold (as a bake's does), known for every point.
+    position = np.arange(total)
+    cost = 1.0 + 9.0 * (0.5 + 0.5 * np.sin(position / total * 7.0)) ** 2
+    order = rng.permutation(total)           # the curve order of the points
+    cost_of_point = np.empty(total)
+    cost_of_point[order] = cost
+
+    calls = []
+
+    def measure(points):
+        calls.append(len(points))
+        return cost_of_point[points]
+
+    for shards in (1, 2, 5, 8, 100):
+        parts = partition(order, shards, measure)
+        assert parts.bounds[0] == 0 and parts.bounds[-1] == total and np.all(np.diff(parts.bounds) > 0)
+        assert np.all(parts.bounds[1:-1] % ALIGN == 0)
+        together = np.concatenate([parts.points(i) for i in range(shards)])
+        assert np.array_equal(together, order)  # runs along the curve, every point once
+        work = np.array([cost_of_point[parts.points(i)].sum() for i in range(shards)])
+        assert work.max() / work.mean() < 1.0 + (0.02 if shards <= 8 else 0.15), (shards, work)
+        assert abs(parts.shares.sum() - 1) < 1e-12
+        np.testing.assert_allclose(parts.shares, work / work.sum(), atol=0.01)
+        again = partition(order, shards, measure)
+        assert np.array_equal(again.bounds, parts.bounds)  # deterministic
+    assert max(calls) <= 32 * 400  # a small sample, whatever the number of points
+
+
+def test_fewer_points_than_shards_leave_some_empty_and_cover_every_point():
+    order = np.arange(5)[::-1].copy()
+    parts = partition(order, 8, lambda points: np.ones(len(points)))
+    assert parts.bounds[0] == 0 and parts.bounds[-1] == 5 and np.all(np.diff(parts.bounds) >= 0)
+    assert np.array_equal(np.concatenate([parts.points(i) for i in range(8)]), order)
+
+
+# --------------------------------------------------------------------------- helpers
+
+@pytest.fixture(scope="module")
+def demo(tmp_path_factory) -> Path:
+    return generate.generate(["demo"], tmp_path_factory.mktemp("farm_scenes"))[0]
+
+
+def bake_ok(*args, env=None):
+    result = cli(*args, env=env)
+    assert result.returncode == 0, result.stderr
+    return result
+
+
+def exr_files(folder: Path) -> dict:
+    return {p.name: read_top_down(p) for p in sorted(folder.glob("*.exr"))}
+
+
+def assert_same_files(found: dict, expected: dict) -> None:
+    assert sorted(found) == sorted(expected) and expected
+    for name, (pixels, channels) in expected.items():
+        assert found[name][1] == channels, name
+        assert found[name][0].shape == pixels.shape, name
+        assert np.array_equal(found[name][0], pixels), name  # bit for bit
+
+
+def shards_of(folder: Path) -> list[str]:
+    return sorted(p.name for p in manifest.shard_folder(folder).glob("*"))
+
+
+def nothing_written(folder: Path) -> None:
+    assert not list(folder.glob("*.exr")) and not (folder / "report.json").exists()
+    assert not [p for p in folder.rglob("*") if p.name.startswith(staging.PREFIX)]
+
+
+@pytest.fixture(scope="module")
+def one_shot(demo, tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("one_shot")
+    bake_ok(demo, *IMAGE, "--out", out)
+    return out
+
+
+# --------------------------------------------------------------------------- shards and merge
+
+def test_image_shards_merged_equal_the_one_shot_bake(demo, one_shot, tmp_path):
+    out = tmp_path / "sharded"
+    for index in (2, 0, 1):  # any order, one process each
+        result = bake_ok(demo, *IMAGE, "--out", out, "--shard", f"{index}/3")
+        assert "merge them when all 3 are done" in result.stdout
+        assert not list(out.glob("*.exr")) and not (out / "report.json").exists()  # no final file
+    assert len(shards_of(out)) == 6
+    merged = bake_ok("merge", out)
+    assert str(out / "report.json") in merged.stdout
+    assert_same_files(exr_files(out), exr_files(one_shot))
+    assert not manifest.shard_folder(out).exists()  # consumed by the merge
+
+    report = json.loads((out / "report.json").read_text())
+    expected = json.loads((one_shot / "report.json").read_text())
+    assert report["shade_points"] == expected["shade_points"]
+    assert report["settings"]["properties"] == {**expected["settings"]["properties"], "exr_directory": str(out)}
+    assert [(o["name"], o["shade_points"]) for o in report["objects"]] == \
+        [(o["name"], o["shade_points"]) for o in expected["objects"]]
+    assert report["core_path"] == expected["core_path"]
+    farm = report["farm"]
+    assert farm["count"] == 3 and [s["index"] for s in farm["shards"]] == [0, 1, 2]
+    assert sum(s["points"] for s in farm["shards"]) == expected["shade_points"]
+    assert abs(sum(s["expected_share"] for s in farm["shards"]) - 1) < 1e-9
+    for shard in farm["shards"]:
+        assert set(shard["timings"]) >= {"open", "prepare", "scene", "partition", "integrate", "write", "total"}
+    assert report["timings"]["compute"] == pytest.approx(farm["integrate_seconds"]["sum"])
+
+
+def test_vertex_shards_on_different_threads_merged_equal_the_one_shot_bake(demo, tmp_path):
+    bake_ok(demo, *VERTEX, "--out", tmp_path / "one")
+    for index, threads in ((0, 1), (1, 2)):
+        bake_ok(demo, *VERTEX, "--out", tmp_path / "two", "--shard", f"{index}/2", "--threads", str(threads))
+    bake_ok("merge", tmp_path / "two", "--keep-shards")
+    assert len(shards_of(tmp_path / "two")) == 4  # kept
+    found = saved_attributes(tmp_path / "two" / "demo.baked.blend", ["Torus", "Cube"])
+    expected = saved_attributes(tmp_path / "one" / "demo.baked.blend", ["Torus", "Cube"])
+    assert sorted(found) == sorted(expected) and expected
+    for key, (domain, values) in expected.items():
+        assert found[key][0] == domain and np.array_equal(found[key][1], values), key
+
+
+def test_merge_refuses_missing_duplicate_foreign_and_mismatched_shards(demo, one_shot, tmp_path):
+    out = tmp_path / "out"
+    folder = manifest.shard_folder(out)
+    for index in (0, 2):
+        bake_ok(demo, *IMAGE, "--out", out, "--shard", f"{index}/3")
+
+    def refused(*expected_parts):
+        result = cli("merge", out)
+        assert result.returncode == 2, result.stderr
+        line = error_line(result)
+        assert line.startswith(f"cannot merge {folder}: ") and line.endswith("nothing was written"), line
+        for part in expected_parts:
+            assert part in line, line
+        nothing_written(out)
+        return line
+
+    refused("missing shard 1/3")
+    [first] = list(folder.glob("*.0000-of-0003.json"))
+    shutil.copy(first, folder / "copy of shard 0.json")
+    refused("duplicate shard 0/3: ", first.name, "copy of shard 0.json", "missing shard 1/3")
+    (folder / "copy of shard 0.json").unlink()
+
+    bake_ok(demo, *IMAGE, "--resolution", "8", "--out", out, "--shard", "0/1")   # another request
+    bake_ok(demo, *IMAGE, "--out", out, "--shard", "1/2")                         # another shard count
+    foreign = [p.name for p in folder.glob("*.0000-of-0001.json")]
+    odd = [p.name for p in folder.glob("*.0001-of-0002.json")]
+    assert len(foreign) == 1 and len(odd) == 1 and foreign[0][:16] != first.name[:16]
+    refused(f"foreign shards of another request: shard 0/1 ({foreign[0]})",
+            f"mismatched shard count: shard 1/2 ({odd[0]})", "missing shard 1/3")
+    for name in foreign + odd:
+        (folder / name).unlink()
+        (folder / name.replace(".json", ".npz")).unlink()
+
+    # The missing shard, rerun alone; then a damaged data file, and a .blend edited since.
+    bake_ok(demo, *IMAGE, "--out", out, "--shard", "1/3")
+    data = folder / first.name.replace(".json", ".npz")
+    saved = data.read_bytes()
+    data.write_bytes(saved[:-7] + b"damaged")
+    refused(f"shard 0/3 ({first.name}): its data file {data.name} is damaged")
+    data.write_bytes(saved)
+    changed = tmp_path / "changed.blend"
+    shutil.copy(demo, changed)
+    for index in range(2):
+        bake_ok(changed, *IMAGE, "--out", tmp_path / "changed", "--shard", f"{index}/2")
+    with open(changed, "ab") as handle:
+        handle.write(b"\0")
+    result = cli("merge", tmp_path / "changed")
+    assert result.returncode == 2 and "changed since its shards were baked" in error_line(result)
+    nothing_written(tmp_path / "changed")
+
+    bake_ok("merge", out)
+    assert_same_files(exr_files(out), exr_files(one_shot))
+
+
+def test_a_shard_killed_before_its_commit_leaves_nothing_and_is_rerun_alone(demo, one_shot, tmp_path):
+    out = tmp_path / "out"
+    bake_ok(demo, *IMAGE, "--out", out, "--shard", "0/2")
+    running = Running(demo, *IMAGE, "--out", out, "--shard", "1/2",
+                      env={"SILHOUETTE_BAKE_PAUSE_BEFORE_COMMIT": "30"})
+    running.wait_for("pausing")
+    running.process.send_signal(signal.SIGTERM)
+    assert running.finish() == 128 + signal.SIGTERM
+    assert len(shards_of(out)) == 2  # shard 0's two files, nothing of shard 1
+    nothing_written(out)
+    result = cli("merge", out)
+    assert result.returncode == 2 and "missing shard 1/2" in error_line(result)
+    bake_ok(demo, *IMAGE, "--out", out, "--shard", "1/2")
+    bake_ok("merge", out)
+    assert_same_files(exr_files(out), exr_files(one_shot))
+
+
+@pytest.mark.parametrize("arguments, message", [
+    (["--shard", "3/3"], "is not a shard: give I/N with 0 <= I < N"),
+    (["--shard", "1"], "is not a shard"),
+    (["--shards", "4"], "--shards N writes a job template: give --openjd JOB.yaml too"),
+    (["--openjd", "JOB.yaml"], "--openjd needs --shards N"),
+    (["--shard", "0/2", "--shards", "2", "--openjd", "JOB.yaml"], "give one of them"),
+    (["--openj", "JOB.yaml", "--shards", "2"], "write --openjd in full"),
+])
+def test_bad_farm_arguments_are_refused(demo, tmp_path, arguments, message):
+    result = cli(demo, *IMAGE, "--out", tmp_path, *[str(tmp_path / a) if a == "JOB.yaml" else a for a in arguments])
+    assert result.returncode == 2 and message in error_line(result)
+    assert not list(tmp_path.iterdir())
+
+
+def test_merge_of_a_folder_without_shards_says_so(tmp_path):
+    result = cli("merge", tmp_path)
+    assert result.returncode == 2
+    assert error_line(result) == (f"no shards in {tmp_path / 'shards'}: bake them first with --shard I/N --out "
+                                  f"{tmp_path}")
+
+
+# --------------------------------------------------------------------------- Open Job Description
+
+@pytest.mark.skipif(not OPENJD.exists(), reason="openjd-cli is not installed (requirements.txt pins it)")
+def test_the_openjd_template_checks_and_runs_locally_as_the_one_shot_bake(demo, one_shot, tmp_path):
+    bundle = tmp_path / "bundle"   # a job bundle: the template beside the scene and its outputs
+    bundle.mkdir()
+    blend = bundle / "demo.blend"
+    shutil.copy(demo, blend)
+    job = bundle / "job.yaml"
+    result = bake_ok(blend, *IMAGE, "--out", bundle / "out", "--shards", "3", "--openjd", job)
+    assert f"Wrote {job}: 3 Bake tasks" in result.stdout
+    assert not (bundle / "out").exists()  # it bakes nothing
+    text = job.read_text()
+    assert "specificationVersion: \"jobtemplate-2023-09\"" in text and "{{Task.Param.Shard}}/3" in text
+
+    check = subprocess.run([str(OPENJD), "check", str(job)], capture_output=True, text=True, timeout=60)
+    assert check.returncode == 0 and "passes validation checks" in check.stdout, check.stdout + check.stderr
+    run = subprocess.run([str(OPENJD), "run", str(job), "--step", "Merge", "--run-dependencies"],
+                         capture_output=True, text=True, timeout=600, cwd=tmp_path)
+    assert run.returncode == 0, run.stdout[-4000:] + run.stderr[-2000:]
+    assert "Chunks run: 4" in run.stdout  # three shards and the merge
+    assert_same_files(exr_files(bundle / "out"), exr_files(one_shot))
+    report = json.loads((bundle / "out" / "report.json").read_text())
+    assert report["farm"]["count"] == 3 and report["input"]["blend_file"] == str(blend)
