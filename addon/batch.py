@@ -11,6 +11,10 @@
     blender --background SCENE.blend --python addon/batch.py -- <the same options>
     blender --background --python addon/batch.py -- SCENE.blend <the same options>
 
+    python3 -m addon.batch SCENE.blend <options> --out DIR --shard I/N      one shard of the bake (farms)
+    python3 -m addon.batch merge DIR [--keep-shards]                         the files, from all N shards
+    python3 -m addon.batch SCENE.blend <options> --out DIR --shards N --openjd JOB.yaml   a farm job
+
 With the pip ``bpy`` module this opens SCENE.blend itself (a ``python3`` without ``bpy`` re-runs
 the command with the project's ``.venv``).  Inside Blender the file is already open (SCENE.blend
 after ``--`` is then optional; a different one is opened).  The script makes its own package
@@ -18,7 +22,7 @@ importable, so it also runs from an installed extension's folder
 (``blender -b SCENE.blend --python .../extensions/user_default/silhouette_bake/batch.py -- ...``).
 
 Options and defaults
-    Every setting of the panel has a flag (``PROPERTY_FLAGS`` maps each property of
+    Every setting of the panel has a flag (``PROPERTY_FLAGS`` in ``addon/cli/arguments.py`` maps each property of
     ``scene.silhouette_bake`` to its flag; tests/test_cli_parity.py fails on a property without
     one).  A flag not given falls back to the file's Silhouette Bake setting where the file set it
     (``is_property_set``), then to Blender's own setting where it has one (``CYCLES_FALLBACKS``:
@@ -79,6 +83,18 @@ Options and defaults
                          fixed, else all cores
     --previews           also write DIR/<object>.<output>.png: 8-bit previews (``addon/previews.py``)
 
+Farms (``addon/farm/``, docs/farm.md)
+    --shard I/N          bake shard I of N (0-based): a run of the shade points along the core's
+                         Morton curve, cut where the expected cost is even; writes
+                         DIR/shards/<request>.<I>-of-<N>.npz and .json (a manifest naming the
+                         request, the .blend's checksum and the shard), no final file
+    merge DIR            once all N are there: the files and report.json exactly as one run writes
+                         them (report.json adds ``farm``, per-shard timings); missing, duplicate,
+                         foreign or mismatched shards are refused (exit 2, one line naming them).
+                         The shards are removed with the commit unless --keep-shards
+    --shards N --openjd JOB.yaml  write an Open Job Description template (a Bake step of N tasks,
+                         a Merge step after it) instead of baking
+
 What is written
     DIR/<object>.<output>.exr   image targets: 32-bit float, ZIP, channels as in ``addon/outputs.py``
                                 plus A (1 where a texel holds a value), top-down as Blender's
@@ -136,7 +152,10 @@ report.json (``"format": 1``)
     tiles) or attributes, attribute_type, domain, blend_file (vertex)}], and for selected to
     active sources, missed_texels, sampled_texels (or _corners)}],
     shade_points, core_path, timings {open, prepare, world, compute, write, outputs, total},
-    warnings, recovered.
+    warnings, recovered; and after a merge, farm {request, count, shards [{index, points, start,
+    stop, expected_share, host, started, finished, timings {open, prepare, world, scene,
+    partition, integrate, write, total}, versions}], machine_seconds, integrate_seconds {sum, max,
+    mean}, kept_shards} (timings.compute is then the shards' integration, summed).
     ``core_seconds`` is measured from the core's progress reports (one every ~0.15 s), linearly
     interpolated within the report in which one object's shade points end and the next begin.
 

@@ -134,7 +134,7 @@ def _shard(text: str) -> tuple[int, int]:
 
 
 _EPILOG = """\
-every setting of the panel has a flag here (PROPERTY_FLAGS in addon/batch.py); a flag not given
+every setting of the panel has a flag here (PROPERTY_FLAGS in addon/cli/arguments.py); a flag not given
 falls back to the file's Silhouette Bake settings (if the file set them), then to Blender's own
 setting where it has one (Properties > Render > Bake: margin, target, selected to active; the
 render threads), then to the default shown.  report.json says where each setting came from.
