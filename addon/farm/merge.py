@@ -149,7 +149,7 @@ class MergeRun(Run):
         from .shards import request_record
 
         request = super()._resolve()
-        if request.out_dir != self.out_dir:
+        if request.out_dir.resolve() != self.out_dir.resolve():
             raise UsageError(f"the shards in {self.out_dir} were baked for --out {request.out_dir}, which this "
                              "file's settings now resolve to another folder; nothing was written")
         t0 = time.perf_counter()
