@@ -199,3 +199,27 @@ def test_bad_argument_fails_alike_at_both_ends(rb_scenes, tmp_path):
         assert not out.exists() or not any(out.iterdir())  # nothing written
     assert errors["real"] == errors["pip"]
     assert "unknown object 'Nope'" in errors["real"]
+
+
+def test_shards_merged_in_the_real_blender_equal_its_one_shot_bake(rb_scenes, tmp_path):
+    """--shard I/N and merge DIR through ``blender --background ... --python addon/batch.py --``
+    (Python 3.13, numpy 2.2): the merged files equal that Blender's one-shot bake bit for bit;
+    an Environment Texture world, so the world-frame path is sharded too."""
+    scene = rb_scenes / "suzanne_sunset.blend"
+    args = ["--outputs", "ao,irradiance,sh1", "--size", "64", "--resolution", "16"]
+    one = _real(scene, args, tmp_path / "one")
+    assert one.returncode == 0, one.stderr[-4000:]
+    for index in range(3):
+        shard = _real(scene, [*args, "--shard", f"{index}/3"], tmp_path / "sharded")
+        assert shard.returncode == 0, shard.stderr[-4000:]
+    merged = real_blender.run_blender_background(scene, BATCH, ["merge", str(tmp_path / "sharded")],
+                                                 binds=[str(ROOT), str(scene.parent), str(tmp_path)], timeout=300)
+    assert merged.returncode == 0, merged.stderr[-4000:]
+    files = sorted(p.name for p in (tmp_path / "one").glob("*.exr"))
+    assert files and files == sorted(p.name for p in (tmp_path / "sharded").glob("*.exr"))
+    for name in files:
+        a, a_channels = exr.read_exr(tmp_path / "one" / name)
+        b, b_channels = exr.read_exr(tmp_path / "sharded" / name)
+        assert a_channels == b_channels and np.array_equal(a, b), name
+    report = json.loads((tmp_path / "sharded" / "report.json").read_text())
+    assert report["farm"]["count"] == 3 and report["versions"]["blender_binary"] != "bpy module"
