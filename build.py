@@ -306,7 +306,8 @@ def main(argv: list[str]) -> int:
     sub.add_parser("build", help="build native/ and copy the library into addon/lib")
     sub.add_parser("test", help="build and run the test suite; further arguments go to pytest")
     sub.add_parser("lint", help="check the Python sources with ruff (ruff.toml); further arguments go to 'ruff check'")
-    p_bench = sub.add_parser("bench", help="benchmarks that print figures: speed (default), shade-points, accuracy, farm")
+    p_bench = sub.add_parser("bench", help="benchmarks that print figures: speed (default), shade-points, accuracy, "
+                                           "farm")
     p_bench.add_argument("which", nargs="?", default="speed", help="which benchmark")
     p_bench.add_argument("bench_args", nargs=argparse.REMAINDER, help="arguments for the benchmark script")
     p_scenes = sub.add_parser("scenes", help="(re)generate the scenes in blend_scenes/ (all, or --only NAME ...)")
