@@ -562,6 +562,15 @@ class PreparedBake:
     def shade_points(self) -> int:
         return len(self.positions)
 
+    def integrate_arguments(self) -> dict:
+        """The keyword arguments of the core's ``Scene.integrate`` (and ``estimate``) for this bake
+        but the points and progress: :meth:`compute` and a shard of the bake (``addon/farm``) use
+        the same, so their results are the same."""
+        distance = self.plan.ao_distance
+        return {"outputs": self.settings.outputs, "resolution": self.settings.core_resolution,
+                "environment": self.environment, "max_distance": None if distance == math.inf else distance,
+                "threads": self.settings.threads}
+
     def compute(self, progress=None, on_estimate=None) -> dict:
         """Integrate every shade point (no ``bpy``: safe on a worker thread).  ``progress(done,
         total)`` returning False raises :class:`Cancelled`.  Returns the core's outputs.
@@ -574,21 +583,16 @@ class PreparedBake:
             self.seconds["compute"] = 0.0
             self.core_path = "nothing to integrate"
             return {name: np.zeros((0,)) for name in self.settings.outputs}
-        distance = self.plan.ao_distance
-        max_distance = None if distance == math.inf else distance
+        arguments = self.integrate_arguments()
         with core.Scene(self.vertices, self.triangles) as scene:
             if self.shade_points > ESTIMATE_MIN_POINTS:
-                estimate = scene.estimate(self.positions, self.normals, outputs=self.settings.outputs,
-                                          resolution=self.settings.core_resolution, environment=self.environment,
-                                          max_distance=max_distance, threads=self.settings.threads)
+                estimate = scene.estimate(self.positions, self.normals, **arguments)
                 # The scene's build so far, the sample, and the whole integration still to come.
                 self.plan.timed_seconds = (time.perf_counter() - started) + estimate["seconds"]
                 self.plan.timed_points = estimate["sample_points"]
                 if on_estimate is not None:
                     on_estimate(self.plan.timed_seconds)
-            results = scene.integrate(self.positions, self.normals, outputs=self.settings.outputs,
-                                      resolution=self.settings.core_resolution, environment=self.environment,
-                                      max_distance=max_distance, threads=self.settings.threads, progress=progress)
+            results = scene.integrate(self.positions, self.normals, progress=progress, **arguments)
             self.core_path = scene.last_integration["path"]
         self.seconds["compute"] = time.perf_counter() - started
         return results

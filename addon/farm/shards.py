@@ -65,11 +65,6 @@ def request_record(run: Run, request, blend_sha256: str) -> dict:
             "given_out": run.options.out is not None, "given_save_blend": run.options.save_blend is not None}
 
 
-def max_distance(prepared):
-    distance = prepared.plan.ao_distance
-    return None if distance == float("inf") else distance
-
-
 class ShardRun(Run):
     """One shard of a bake (see the module docstring)."""
 
@@ -147,9 +142,7 @@ class ShardRun(Run):
 
         settings = prepared.settings
         self.bounds = (0, 0)
-        arguments = dict(outputs=settings.outputs, resolution=settings.core_resolution,
-                         environment=prepared.environment, max_distance=max_distance(prepared),
-                         threads=settings.threads)
+        arguments = prepared.integrate_arguments()  # what the one-shot bake's compute() passes
         t0 = time.perf_counter()
         if prepared.shade_points == 0:
             self.timings.update(scene=0.0, partition=0.0, integrate=0.0)
