@@ -15,7 +15,8 @@ blend_sha256, scene, arguments, out_dir, save_blend}, shard {index, count, point
 total_points, expected_share}, points_sha256 (of every shade point's position and normal, so
 that a merge refuses shards baked from other shade points), outputs, data {file, sha256, bytes},
 core_path, objects {name: points of this shard}, timings {open, prepare, world, scene, partition,
-integrate, write, total}, versions, host, started, finished.
+integrate, integrate_cpu (CPU seconds of all threads), write, total}, versions, host, started,
+finished.
 """
 from __future__ import annotations
 

@@ -145,7 +145,7 @@ class ShardRun(Run):
         arguments = prepared.integrate_arguments()  # what the one-shot bake's compute() passes
         t0 = time.perf_counter()
         if prepared.shade_points == 0:
-            self.timings.update(scene=0.0, partition=0.0, integrate=0.0)
+            self.timings.update(scene=0.0, partition=0.0, integrate=0.0, integrate_cpu=0.0)
             return {name: np.zeros((0,)) for name in settings.outputs}, np.zeros(0, np.int64), 1.0, ""
         with core.Scene(prepared.vertices, prepared.triangles) as scene:
             self.timings["scene"] = time.perf_counter() - t0
@@ -163,7 +163,7 @@ class ShardRun(Run):
             self.say(f"  Shard {index} of {count}: {len(indices):,} of {prepared.shade_points:,} shade points, "
                      f"{100 * parts.shares[index]:.1f} % of the expected work (partition sampled on "
                      f"{parts.sample_points:,} points in {self.timings['partition']:.2f} s)")
-            t0 = time.perf_counter()
+            t0, cpu0 = time.perf_counter(), time.process_time()
             if len(indices):
                 progress = Progress(self.stderr)
                 try:
@@ -174,6 +174,8 @@ class ShardRun(Run):
             else:
                 results, core_path = {name: np.zeros((0,)) for name in settings.outputs}, ""
             self.timings["integrate"] = time.perf_counter() - t0
+            # CPU seconds of all the process's threads: less disturbed by other work on the machine.
+            self.timings["integrate_cpu"] = time.process_time() - cpu0
         return results, np.asarray(indices, np.int64), float(parts.shares[index]), core_path
 
     def _stage_data(self, staging, stem: str, indices, results) -> tuple[str, str, int]:

@@ -12,8 +12,9 @@ cost sample, write the shard) and its integration (the core on the shard's point
 and checks that the merged files equal the one-shot bake's pixels bit for bit.
 
 The prediction for M machines: every machine pays the fixed part (it does not shrink with M);
-the integration is the one-shot's divided by M times the imbalance measured at the largest N
-(largest over mean shard integration); the merge runs once after.
+the integration of one shard holding every point is divided by M and scaled by the imbalance of
+the largest N (largest over mean of the shards' integration CPU time, which other work on a
+shared machine disturbs less than wall time); the merge runs once after.
 """
 from __future__ import annotations
 
@@ -72,9 +73,9 @@ def main() -> None:
           f"core {one['timings']['compute']:.1f} s")
     print()
     print("| shards | fixed part per shard, mean (max) | of which BVH build | process start and exit | "
-          "integration per shard, mean (max) | imbalance (max / mean) | merge | all shards, one after another | "
-          "load average |")
-    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- |")
+          "integration per shard, mean (max) | its CPU time, mean (max) | all shards' integration CPU | "
+          "imbalance of CPU (max / mean) | merge | load average |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
     rows = []
     for count in counts:
         folder = out / f"shards{count}"
@@ -85,26 +86,30 @@ def main() -> None:
         start = np.array(walls) - np.array([m["timings"]["total"] for m in manifests])
         bvh = np.array([m["timings"]["scene"] for m in manifests])
         integrate = np.array([m["timings"]["integrate"] for m in manifests])
+        cpu = np.array([m["timings"]["integrate_cpu"] for m in manifests])
         merge_wall = run("merge", folder)
         merged = pixels(folder)
         same = sorted(merged) == sorted(reference) and all(np.array_equal(merged[k], reference[k]) for k in reference)
         if not same:
             sys.exit(f"{count} shards merged differ from the one-shot bake")
-        rows.append((count, fixed + start, integrate, merge_wall))
+        rows.append((count, fixed + start, integrate, cpu, merge_wall))
         print(f"| {count} | {fixed.mean():.1f} s ({fixed.max():.1f} s) | {bvh.mean():.2f} s | {start.mean():.1f} s | "
-              f"{integrate.mean():.1f} s ({integrate.max():.1f} s) | {integrate.max() / integrate.mean():.2f} | "
-              f"{merge_wall:.1f} s | {sum(walls):.1f} s | {os.getloadavg()[0]:.1f} |")
-    count, fixed, integrate, merge_wall = rows[-1]
+              f"{integrate.mean():.1f} s ({integrate.max():.1f} s) | {cpu.mean():.1f} s ({cpu.max():.1f} s) | "
+              f"{cpu.sum():.1f} s | {cpu.max() / cpu.mean():.2f} | {merge_wall:.1f} s | {os.getloadavg()[0]:.1f} |")
+    # The prediction: the fixed part and the merge of the largest N; the integration of one shard
+    # holding every point (N = 1), divided among the machines and scaled by the largest N's
+    # imbalance (of CPU time, which other work on a shared machine disturbs less than wall time).
+    count, fixed, integrate, cpu, merge_wall = rows[-1]
+    whole = rows[0][2].sum() if rows[0][0] == 1 else integrate.sum()
     machines = args.machines
-    total_integration = integrate.sum()
-    imbalance = integrate.max() / integrate.mean()
-    predicted = fixed.mean() + total_integration / machines * imbalance + merge_wall
+    imbalance = cpu.max() / cpu.mean()
+    share = whole / machines * imbalance
+    predicted = fixed.mean() + share + merge_wall
     print()
     print(f"merged files equal the one-shot bake's pixels bit for bit for {', '.join(map(str, counts))} shards")
-    share = total_integration / machines * imbalance
-    print(f"{machines} machines (from {count} shards): fixed part with process start {fixed.mean():.1f} s + "
-          f"integration {total_integration:.1f} s / {machines} x {imbalance:.2f} = {share:.2f} s "
-          f"+ merge {merge_wall:.1f} s = {predicted:.1f} s wall, against {one_wall:.1f} s in one run "
+    print(f"{machines} machines: fixed part with process start {fixed.mean():.1f} s ({count} shards) + integration "
+          f"{whole:.1f} s (1 shard) / {machines} x {imbalance:.2f} ({count} shards) = {share:.2f} s + merge "
+          f"{merge_wall:.1f} s = {predicted:.1f} s wall, against {one_wall:.1f} s in one run "
           f"({one_wall / predicted:.1f}x); the fixed part is {100 * fixed.mean() / predicted:.0f} % of it")
     print(f"files in {out}")
 
