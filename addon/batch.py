@@ -6,7 +6,7 @@
             [--write-exr | --no-write-exr] [--out DIR] [--attribute-domain point|corner]
             [--attribute-prefix sb_] [--bent-normal-space world|object|tangent]
             [--irradiance-space world|tangent] [--udim] [--save-blend PATH] [--threads N] [--previews]
-            [--ao-distance D]
+            [--ao-distance D] [--lights scene|none]
             [--selected-to-active --source A,B [--cage OBJ] [--extrusion D] [--max-ray-distance D]]
     blender --background SCENE.blend --python addon/batch.py -- <the same options>
     blender --background --python addon/batch.py -- SCENE.blend <the same options>
@@ -81,6 +81,10 @@ Options and defaults
                          images packed into it (32-bit float), only when given
     --threads N          core threads.  Default (or 0): Blender's render threads if they are
                          fixed, else all cores
+    --lights scene|none  scene: the scene's lamps (sun, point, spot, area) and emissive materials add
+                         to irradiance, vector irradiance and SH, with soft shadows, as in Cycles'
+                         Diffuse bake; none: the world's light alone.  Default: the scene's
+                         Silhouette Bake Lights if set in the file, else scene
     --previews           also write DIR/<object>.<output>.png: 8-bit previews (``addon/previews.py``)
 
 Farms (``addon/farm/``, docs/farm.md)

@@ -5,7 +5,7 @@ and the Open Job Description template run locally by openjd-cli.
 - ``--shard I/N`` for I = 0..N-1, then ``merge DIR``, writes OpenEXR files whose pixels equal the
   one-shot bake's bit for bit (image target), and attributes equal bit for bit (vertex target,
   shards on different thread counts): the core's result for a point depends neither on the points
-  integrated with it nor on the threads.
+  integrated with it nor on the threads; under area lamps too.
 - merge refuses missing, duplicate, foreign and mismatched shards, damaged data and a changed
   .blend, with exit 2 and one line naming them, and writes nothing; a shard killed before its
   commit leaves nothing and is rerun alone.
@@ -177,6 +177,20 @@ def test_vertex_shards_on_different_threads_merged_equal_the_one_shot_bake(demo,
     assert sorted(found) == sorted(expected) and expected
     for key, (domain, values) in expected.items():
         assert found[key][0] == domain and np.array_equal(found[key][1], values), key
+
+
+def test_lamp_shards_merged_equal_the_one_shot_bake(tmp_path):
+    """Area lamps with soft shadows (the core's lamp integrals) reach every shard as they reach
+    the one-shot bake."""
+    (blend,) = generate.generate(["lamp_area"], tmp_path)
+    args = ["--objects", "Ground", "--outputs", "irradiance,sh1", "--size", "40", "--resolution", "16"]
+    bake_ok(blend, *args, "--out", tmp_path / "one")
+    for index in range(3):
+        bake_ok(blend, *args, "--out", tmp_path / "three", "--shard", f"{index}/3")
+    bake_ok("merge", tmp_path / "three")
+    assert_same_files(exr_files(tmp_path / "three"), exr_files(tmp_path / "one"))
+    report = json.loads((tmp_path / "three" / "report.json").read_text())
+    assert report["settings"]["lights"] == "scene" and report["plan"]["light_lines"]
 
 
 def test_merge_refuses_missing_duplicate_foreign_and_mismatched_shards(demo, one_shot, tmp_path):

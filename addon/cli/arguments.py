@@ -201,6 +201,10 @@ def parser() -> argparse.ArgumentParser:
                    help="where to save the .blend (vertex default: DIR/<name>.baked.blend)")
     p.add_argument("--threads", dest="threads", type=_count(0), default=None, metavar="N",
                    help="core threads (default: Blender's fixed render threads if set, else 0: all cores)")
+    p.add_argument("--lights", dest="lights", default=None, metavar="scene|none",
+                   type=_choice({"scene": "SCENE", "none": "NONE"}),
+                   help="scene: the lamps and emissive materials add to irradiance, vector irradiance and SH, as "
+                        "in Cycles' Diffuse bake; none: the world alone (default scene)")
     p.add_argument("--previews", action="store_true",
                    help="also write 8-bit PNG previews of each file and a rendered picture of the model with "
                         "the bake on it (<object>.<output>.render.png)")
@@ -273,6 +277,7 @@ PROPERTY_FLAGS = {
     "use_udim": "--udim",
     "ao_distance_mode": "--ao-distance",
     "ao_distance": "--ao-distance",
+    "lights": "--lights",
 }
 # Flags that set several properties, or a property under another name (resolve_properties).
 _COMPOSITE_FLAGS = ("--outputs", "--resolution", "--size", "--out", "--ao-distance")
