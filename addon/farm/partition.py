@@ -30,7 +30,8 @@ ALIGN = 256
 #: part per contour edge projected.  Least-squares fits to the time of blocks of 2,048 points of
 #: the demo scene (AO and irradiance, 2 threads) gave 0.5 to 1.1 K per point and 1 to 7.5 per
 #: projected edge for K = 32, 64 and 256; with these weights a block's time is predicted within
-#: 7 to 19 % (rms), where counting points alone is off by 23 to 77 %.
+#: 7 to 19 % (rms), where counting points alone is off by 23 to 77 % (fitted before main's faster
+#: core; with it the shards of docs/farm.md's table are balanced within 1.00 to 1.19).
 COST_PER_ISOLINE = 1.0
 COST_PER_PROJECTED_EDGE = 2.0
 
