@@ -590,13 +590,14 @@ def test_disk_full_in_the_write_layer_keeps_the_previous_outputs(scenes, tmp_pat
 
     target = {"exr": (exr, "write_exr"), "png": (previews, "write_png"), "report": (staging, "write_json_atomic")}
     monkeypatch.setattr(*target[layer], full)
+    handler_before = signal.getsignal(signal.SIGINT)  # SIG_IGN where pytest runs in a background job
     stderr = io.StringIO()
     status = batch.main(args, stdout=io.StringIO(), stderr=stderr)
     assert status == 1
     lines = [line for line in stderr.getvalue().splitlines() if line.startswith(ERROR)]
     assert len(lines) == 1 and lines[0].startswith(ERROR + "disk full: no space left in " + str(out)), lines
     assert digest(out) == before and leftovers(out) == []
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # main() put it back
+    assert signal.getsignal(signal.SIGINT) is handler_before  # main() put it back
 
 
 # --------------------------------------------------------------------------- interrupts
