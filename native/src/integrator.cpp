@@ -25,6 +25,8 @@ constexpr double kAnchorClearance = 1e-9;
 // ../shared/models and the demo and instanced_cluster scenes).
 constexpr int kMaxHalvings = 4;
 constexpr size_t kSmallestHalved = 32;
+// Fewest points that share a frame for which the filter first leaves out what is quiet at all of them.
+constexpr size_t kSmallestSharedFilter = 8;
 
 // A crossing of a contour piece with an isoline, at loop parameter s (see sweep below).
 struct Entry {
@@ -378,8 +380,34 @@ void Integrator::integrate_part(const uint32_t* indices, size_t begin, size_t en
             return;
         }
     }
-    scratch.filter.assign(candidates, point_box(begin, end, scratch).centre);
+    const Vec3 centre = point_box(begin, end, scratch).centre;
+    scratch.filter.assign(candidates, centre);
+    leave_out_quiet_candidates(begin, end, centre, scratch);
     integrate_points(indices, begin, end, &search, scratch, geometry_out, radiance_out, stats_out);
+}
+
+void Integrator::leave_out_quiet_candidates(size_t begin, size_t end, Vec3 centre, Scratch& scratch) const {
+    // Points that share a frame (the world frame, or a flat patch's tangent frame) see most far
+    // candidates inside one strip from all of them: testing those once for the whole box costs
+    // about what testing them at a few points does.
+    if (end - begin < kSmallestSharedFilter) return;
+    const Frame& frame = scratch.cluster[begin].frame;
+    Vec3 lo = frame.to_local(scratch.cluster[begin].p - centre), hi = lo;
+    double norm = 0.0;
+    for (size_t k = begin; k < end; ++k) {
+        const ClusterPoint& point = scratch.cluster[k];
+        const Frame& f = point.frame;
+        if (!(f.row0.x == frame.row0.x && f.row0.y == frame.row0.y && f.row0.z == frame.row0.z &&
+              f.row1.x == frame.row1.x && f.row1.y == frame.row1.y && f.row1.z == frame.row1.z &&
+              f.row2.x == frame.row2.x && f.row2.y == frame.row2.y && f.row2.z == frame.row2.z))
+            return;
+        const Vec3 d = point.p - centre;
+        const Vec3 offset = frame.to_local(d);
+        lo = {min_of(lo.x, offset.x), min_of(lo.y, offset.y), min_of(lo.z, offset.z)};
+        hi = {max_of(hi.x, offset.x), max_of(hi.y, offset.y), max_of(hi.z, offset.z)};
+        norm = max_of(norm, std::fabs(d.x) + std::fabs(d.y) + std::fabs(d.z));
+    }
+    scratch.filter.leave_out_quiet(frame, environment_ == nullptr, isolines_, lo, hi, norm);
 }
 
 void Integrator::integrate_points(const uint32_t* indices, size_t begin, size_t end, const ContourSearchStats* search,

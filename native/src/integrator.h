@@ -100,6 +100,8 @@ private:
     void integrate_part(const uint32_t* indices, size_t begin, size_t end, int level, const ContourCandidates& candidates,
                         const ContourSearchStats& search, Scratch& scratch, double* geometry_out, double* radiance_out,
                         int32_t* stats_out) const;
+    // Where the points [begin, end) share a frame, lets the filter leave out what is quiet at all of them.
+    void leave_out_quiet_candidates(size_t begin, size_t end, Vec3 centre, Scratch& scratch) const;
     void integrate_points(const uint32_t* indices, size_t begin, size_t end, const ContourSearchStats* search,
                           Scratch& scratch, double* geometry_out, double* radiance_out, int32_t* stats_out) const;
     void gather_contours(const ClusterPoint& point, bool every_piece, Scratch& scratch, PointStats& stats) const;

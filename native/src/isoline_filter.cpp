@@ -96,6 +96,7 @@ void unresolved_changes(size_t count, const double* const plane1[4], const doubl
 void IsolineFilter::assign(const ContourCandidates& candidates, Vec3 centre) {
     candidates_ = &candidates;
     centre_ = centre;
+    left_out_ = false;
     const size_t resolved = candidates.resolved.size(), unresolved = candidates.unresolved.size();
     float reach = 0;
     // End points relative to the centre in single precision: every a, then every b.
@@ -131,6 +132,106 @@ void IsolineFilter::assign(const ContourCandidates& candidates, Vec3 centre) {
     }
 }
 
+namespace {
+
+SB_INLINE float distance_from_zero(float lo, float hi) { return lo > 0 ? lo : (hi < 0 ? -hi : 0.0f); }
+
+// Classifies end points as classify_end_points() does, but for every point whose frame offset
+// from the centre lies in [offset_lo, offset_hi]: a code that classify_end_points() is sure to
+// give the end point at each of them (with their error bound, at most `error`), or one that is
+// not sure. Exact coordinates at those points lie in [X - offset_hi, X - offset_lo] (X: the end
+// point in the frame, here within 2 error of the exact value); a side is sure where they stay 3
+// error off the plane, the strip where s stays 3 margins inside it (select()'s value is within
+// one margin of the exact one, which must be more than one margin inside the strip).
+SB_MULTIVERSION
+void classify_over_box(size_t count, const float* __restrict px, const float* __restrict py,
+                       const float* __restrict pz, const float rows[9], const float offset_lo[3],
+                       const float offset_hi[3], float error, float half_k, float fixed_margin,
+                       uint32_t* __restrict codes) {
+    const float r00 = rows[0], r01 = rows[1], r02 = rows[2], r10 = rows[3], r11 = rows[4], r12 = rows[5];
+    const float r20 = rows[6], r21 = rows[7], r22 = rows[8];
+    const float box_error = 2.0f * error, side = 3.0f * error;
+    for (size_t i = 0; i < count; ++i) {
+        const float x = r00 * px[i] + r01 * py[i] + r02 * pz[i];
+        const float y = r10 * px[i] + r11 * py[i] + r12 * pz[i];
+        const float z = r20 * px[i] + r21 * py[i] + r22 * pz[i];
+        const float x_lo = x - offset_hi[0] - box_error, x_hi = x - offset_lo[0] + box_error;
+        const float y_lo = y - offset_hi[1] - box_error, y_hi = y - offset_lo[1] + box_error;
+        const float z_lo = z - offset_hi[2] - box_error, z_hi = z - offset_lo[2] + box_error;
+        const uint32_t y_side = (y_lo >= side ? kPositive : 0u) | (y_hi <= -side ? kNegative : 0u);
+        const uint32_t z_side = (z_lo >= side ? kPositive : 0u) | (z_hi <= -side ? kNegative : 0u);
+        const float m_min = distance_from_zero(y_lo, y_hi) + distance_from_zero(z_lo, z_hi);
+        const float n_min = distance_from_zero(x_lo, x_hi) + m_min;
+        const float m_max = max_f(std::fabs(y_lo), std::fabs(y_hi)) + max_f(std::fabs(z_lo), std::fabs(z_hi));
+        // u = x / (|x| + m) grows with x; it falls with m where x > 0 and grows with it where x < 0.
+        const float u_lo = x_lo / max_f(std::fabs(x_lo) + (x_lo > 0 ? m_max : m_min), 1e-30f);
+        const float u_hi = x_hi / max_f(std::fabs(x_hi) + (x_hi > 0 ? m_min : m_max), 1e-30f);
+        const float margin = 4.0f * error * half_k / max_f(n_min - side, 1e-30f) * 1.001f + fixed_margin;
+        const float s_lo = (u_lo + 1.0f) * half_k + 0.5f - 3.0f * margin;
+        const float s_hi = (u_hi + 1.0f) * half_k + 0.5f + 3.0f * margin;
+        const int strip = int(max_f(s_lo, 0.0f));
+        const bool sure = (n_min > 8.0f * error) & (s_lo > 0.0f) & (s_hi < float(strip + 1));
+        codes[i] = (uint32_t(strip) << 5) | (sure ? kStripSure : 0u) | (y_side << 2) | z_side;
+    }
+}
+
+bool same_frame(const Frame& a, const Frame& b) {
+    return a.row0.x == b.row0.x && a.row0.y == b.row0.y && a.row0.z == b.row0.z && a.row1.x == b.row1.x &&
+           a.row1.y == b.row1.y && a.row1.z == b.row1.z && a.row2.x == b.row2.x && a.row2.y == b.row2.y &&
+           a.row2.z == b.row2.z;
+}
+
+}  // namespace
+
+void IsolineFilter::leave_out_quiet(const Frame& frame, bool tangent, const IsolineTable& isolines, Vec3 offset_lo,
+                                    Vec3 offset_hi, double offset_norm) {
+    const ContourCandidates& candidates = *candidates_;
+    const size_t resolved = candidates.resolved.size(), unresolved = candidates.unresolved.size();
+    const float rows[9] = {float(frame.row0.x), float(frame.row0.y), float(frame.row0.z),
+                           float(frame.row1.x), float(frame.row1.y), float(frame.row1.z),
+                           float(frame.row2.x), float(frame.row2.y), float(frame.row2.z)};
+    // The offsets' box widened by their rounding to single precision.
+    const float widen = float(offset_norm) * 4.0f * kRound;
+    const float lo[3] = {float(offset_lo.x) - widen, float(offset_lo.y) - widen, float(offset_lo.z) - widen};
+    const float hi[3] = {float(offset_hi.x) + widen, float(offset_hi.y) + widen, float(offset_hi.z) + widen};
+    // select()'s error bound at its largest over the points (its own is computed in single
+    // precision from a norm rounded up; 1.001 covers those roundings).
+    const float half_k = 0.5f * float(isolines.K);
+    const float error = kCoordinateError * (end_point_reach_ + float(offset_norm) * 1.001f) * 1.001f;
+    // select()'s fixed margin, plus the rounding of s's bounds here.
+    const float fixed_margin = 5.0f * kRound * half_k + 8.0f * kRound * (float(isolines.K) + 2.0f);
+    codes_.resize(2 * (resolved + unresolved));
+    flags_.resize(resolved + unresolved);
+    uint32_t* resolved_codes = codes_.data();
+    uint32_t* unresolved_codes = codes_.data() + 2 * resolved;
+    classify_over_box(2 * resolved, x_.data(), y_.data(), z_.data(), rows, lo, hi, error, half_k, fixed_margin,
+                      resolved_codes);
+    classify_over_box(2 * unresolved, unresolved_x_.data(), unresolved_y_.data(), unresolved_z_.data(), rows, lo, hi,
+                      error, half_k, fixed_margin, unresolved_codes);
+    // flag_edges() on these codes: 0 where the edge is quiet at every point.
+    flag_edges(resolved, resolved_codes, resolved_codes + resolved, tangent, flags_.data());
+    flag_edges(unresolved, unresolved_codes, unresolved_codes + unresolved, tangent, flags_.data() + resolved);
+    kept_resolved_.resize(resolved);
+    size_t kept = 0;
+    for (size_t i = 0; i < resolved; ++i) {
+        kept_resolved_[kept] = uint32_t(i);
+        kept += flags_[i];
+    }
+    kept_resolved_.resize(kept);
+    for (auto* v : {&kept_x_, &kept_y_, &kept_z_}) v->resize(2 * kept);
+    for (size_t k = 0; k < kept; ++k)
+        for (size_t end = 0; end < 2; ++end) {
+            const size_t from = end * resolved + kept_resolved_[k], to = end * kept + k;
+            kept_x_[to] = x_[from], kept_y_[to] = y_[from], kept_z_[to] = z_[from];
+        }
+    quiet_unresolved_.resize(unresolved);
+    for (size_t j = 0; j < unresolved; ++j) quiet_unresolved_[j] = uint8_t(flags_[resolved + j] == 0);
+    left_out_ = true;
+    left_out_frame_ = frame;
+    left_out_tangent_ = tangent;
+    left_out_k_ = isolines.K;
+}
+
 size_t IsolineFilter::select(Vec3 p, const Frame& frame, bool tangent, const IsolineTable& isolines, bool every_piece,
                              std::vector<ContourEdge>& out) {
     const ContourCandidates& candidates = *candidates_;
@@ -141,12 +242,20 @@ size_t IsolineFilter::select(Vec3 p, const Frame& frame, bool tangent, const Iso
     const double* plane1[4] = {plane1_[0].data(), plane1_[1].data(), plane1_[2].data(), plane1_[3].data()};
     const double* plane2[4] = {plane2_[0].data(), plane2_[1].data(), plane2_[2].data(), plane2_[3].data()};
     unresolved_changes(unresolved, plane1, plane2, sigma1_.data(), sigma2_.data(), p, changes_.data());
+    // The candidates left out as quiet at every point of this frame, K and offset (leave_out_quiet).
+    const bool leave_out = left_out_ && !every_piece && tangent == left_out_tangent_ && isolines.K == left_out_k_ &&
+                           same_frame(frame, left_out_frame_);
     active_.resize(unresolved);
-    size_t active = 0;
+    size_t active = 0, unresolved_contours = 0;
     for (size_t j = 0; j < unresolved; ++j) {
         active_[active] = uint32_t(j);
-        active += changes_[j] != 0;
+        unresolved_contours += changes_[j] != 0;
+        active += (changes_[j] != 0) & !(leave_out && quiet_unresolved_[j] != 0);
     }
+    const size_t filtered = leave_out ? kept_resolved_.size() : resolved;
+    const float* resolved_x = leave_out ? kept_x_.data() : x_.data();
+    const float* resolved_y = leave_out ? kept_y_.data() : y_.data();
+    const float* resolved_z = leave_out ? kept_z_.data() : z_.data();
     // Their end points beside the resolved edges' (every a, then every b).
     for (auto* v : {&active_x_, &active_y_, &active_z_}) v->resize(2 * active);
     for (size_t k = 0; k < active; ++k)
@@ -154,7 +263,7 @@ size_t IsolineFilter::select(Vec3 p, const Frame& frame, bool tangent, const Iso
             const size_t from = end * unresolved + active_[k], to = end * active + k;
             active_x_[to] = unresolved_x_[from], active_y_[to] = unresolved_y_[from], active_z_[to] = unresolved_z_[from];
         }
-    const size_t count = resolved + active;
+    const size_t count = filtered + active;
     flags_.resize(count);
     if (every_piece) {
         std::fill(flags_.begin(), flags_.end(), uint8_t(1));
@@ -173,13 +282,13 @@ size_t IsolineFilter::select(Vec3 p, const Frame& frame, bool tangent, const Iso
         const float error = kCoordinateError * (end_point_reach_ + offset_norm);
         codes_.resize(2 * count);
         uint32_t* resolved_codes = codes_.data();
-        uint32_t* active_codes = codes_.data() + 2 * resolved;
-        classify_end_points(2 * resolved, x_.data(), y_.data(), z_.data(), rows, offset_f, error, half_k,
+        uint32_t* active_codes = codes_.data() + 2 * filtered;
+        classify_end_points(2 * filtered, resolved_x, resolved_y, resolved_z, rows, offset_f, error, half_k,
                             strip_rounding, resolved_codes);
         classify_end_points(2 * active, active_x_.data(), active_y_.data(), active_z_.data(), rows, offset_f, error,
                             half_k, strip_rounding, active_codes);
-        flag_edges(resolved, resolved_codes, resolved_codes + resolved, tangent, flags_.data());
-        flag_edges(active, active_codes, active_codes + active, tangent, flags_.data() + resolved);
+        flag_edges(filtered, resolved_codes, resolved_codes + filtered, tangent, flags_.data());
+        flag_edges(active, active_codes, active_codes + active, tangent, flags_.data() + filtered);
     }
     selected_.resize(count);
     size_t kept = 0;
@@ -190,15 +299,15 @@ size_t IsolineFilter::select(Vec3 p, const Frame& frame, bool tangent, const Iso
     out.reserve(out.size() + kept);
     for (size_t k = 0; k < kept; ++k) {
         const size_t i = selected_[k];
-        if (i < resolved) {
-            out.push_back(*candidates.resolved[i]);
+        if (i < filtered) {
+            out.push_back(*candidates.resolved[leave_out ? kept_resolved_[i] : i]);
         } else {
-            const size_t j = active_[i - resolved];
+            const size_t j = active_[i - filtered];
             out.push_back(candidates.unresolved[j]->edge);
             out.back().depth_change = changes_[j];
         }
     }
-    return count;
+    return resolved + unresolved_contours;
 }
 
 }  // namespace sb

@@ -30,6 +30,16 @@ public:
     /// The candidates last assigned.
     const ContourCandidates& candidates() const { return *candidates_; }
 
+    /// Leaves out of every later select() (until the next assign()) the candidates that select()
+    /// would find quiet at every point seen in `frame` (with `tangent` and K as select() is given
+    /// them) whose offset from the centre, in frame coordinates, lies in [offset_lo, offset_hi] and
+    /// whose 1-norm |p - centre|_1 is at most offset_norm: the points of a cluster that share one
+    /// frame (a flat patch, or any cluster in the world frame) then filter only what may matter to
+    /// one of them. select() at another frame, or with every piece, still sees every candidate; what
+    /// it keeps is the same with or without this.
+    void leave_out_quiet(const Frame& frame, bool tangent, const IsolineTable& isolines, Vec3 offset_lo,
+                         Vec3 offset_hi, double offset_norm);
+
     /// Appends to `out` the contour edges of p (normalised coordinates) among the candidates that
     /// may cross an isoline or the line v = 0, or need clipping or splitting at an octant plane,
     /// seen in `frame`; all of them with `every_piece`. `tangent`: the tangent frame, where edges
@@ -54,6 +64,15 @@ private:
     std::vector<uint32_t> codes_;  // per end point, at the current point
     std::vector<uint8_t> flags_;
     std::vector<uint32_t> selected_;
+    // What leave_out_quiet() kept: the resolved edges' end points (every a, then every b) and
+    // indices, and per unresolved edge whether it was left out; for which frame, frame kind and K.
+    bool left_out_ = false;
+    Frame left_out_frame_;
+    bool left_out_tangent_ = false;
+    int left_out_k_ = 0;
+    std::vector<float> kept_x_, kept_y_, kept_z_;
+    std::vector<uint32_t> kept_resolved_;
+    std::vector<uint8_t> quiet_unresolved_;
 };
 
 }  // namespace sb
