@@ -112,20 +112,25 @@ def measure_mesh(label, model, levels, args):
     build = time.perf_counter() - started
     row = {"mesh": label, "triangles": int(scene.info["faces"]), "build_s": build}
     reference, _, _ = ours(scene, points, normals, REFERENCE_K)
-    for k in OURS_K:
-        ao, us, stats = ours(scene, points, normals, k, return_stats=True)
-        row[f"ours{k}"] = (us, rmse(ao, reference))
-        if k == 32:
-            row["contours"] = float(stats["contour_edges"].mean())
-            subset = slice(0, min(len(points), 256))  # one run of neighbours, as the core groups them
-            brute = scene.integrate(points[subset], normals[subset], resolution=k, threads=1,
-                                    contour_search="brute_force")["ao"]
-            row["bit_identical"] = bool(np.array_equal(brute, ao[subset]))
     sampler = EmbreeSampler(*merged)
     sampler.ao(points[:4], normals[:4], 4)  # Embree builds its BVH on the first query: not timed
-    for rays in EMBREE_RAYS:
-        ao, us = embree_ao(sampler, points, normals, rays)
-        row[f"embree{rays}"] = (us, rmse(ao, reference))
+    # Rounds of every measurement, ours and Embree's interleaved so that a spell of load on this
+    # shared machine slows both; each cell keeps its fastest round (the results are the same in each).
+    for round_index in range(args.repeats):
+        for k in OURS_K:
+            ao, us, stats = ours(scene, points, normals, k, return_stats=True)
+            previous = row.get(f"ours{k}")
+            row[f"ours{k}"] = (min(us, previous[0]) if previous else us, rmse(ao, reference))
+            if k == 32 and round_index == 0:
+                row["contours"] = float(stats["contour_edges"].mean())
+                subset = slice(0, min(len(points), 256))  # one run of neighbours, as the core groups them
+                brute = scene.integrate(points[subset], normals[subset], resolution=k, threads=1,
+                                        contour_search="brute_force")["ao"]
+                row["bit_identical"] = bool(np.array_equal(brute, ao[subset]))
+        for rays in EMBREE_RAYS:
+            ao, us = embree_ao(sampler, points, normals, rays)
+            previous = row.get(f"embree{rays}")
+            row[f"embree{rays}"] = (min(us, previous[0]) if previous else us, rmse(ao, reference))
     times = np.array([row[f"embree{r}"][0] for r in EMBREE_RAYS])
     errors = np.array([row[f"embree{r}"][1] for r in EMBREE_RAYS])
     our_time, our_error = row["ours32"]
@@ -284,6 +289,8 @@ def distance_section(points_per_scene: int) -> str:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--points", type=int, default=4096, help="shade points per mesh for the speed table")
+    parser.add_argument("--repeats", type=int, default=3,
+                        help="rounds of the speed table's measurements; each cell keeps its fastest")
     parser.add_argument("--bake-points", type=int, default=32768, help="points of the estimated bake per mesh")
     parser.add_argument("--meshes", nargs="+", help="labels to measure (default: all)")
     parser.add_argument("--out", type=Path, default=ROOT / "docs" / "core_speed.md", help="markdown file to write")
@@ -315,7 +322,8 @@ def main(argv=None) -> int:
             f"Measured by `python3 build.py bench` on {cpu} ({os.cpu_count()} cores), {time.strftime('%Y-%m-%d')}. "
             f"AO only, {args.points:,} shade points per mesh as a 1024 x 1024 bake has them (runs of 256 "
             "neighbouring texels, half on the model, half on the ground plane under it), one core each "
-            "(CPU time of one thread). Each cell: microseconds per point (AO RMSE against our K = 512 at the same "
+            f"(CPU time of one thread, the fastest of {args.repeats} rounds, ours and Embree's interleaved). "
+            "Each cell: microseconds per point (AO RMSE against our K = 512 at the same "
             "points). Embree: embreex, stratified cosine rays, BVH built outside the timing. 'Equal time': how "
             "much larger Embree's error is at the time of our K = 32; 'equal error': how much longer Embree "
             "takes to reach our K = 32 error (both from Embree's three measurements, log-log). '= brute force': "
