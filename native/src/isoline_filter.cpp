@@ -91,6 +91,33 @@ void unresolved_changes(size_t count, const double* const plane1[4], const doubl
     }
 }
 
+// Indices of the nonzero flags, in order: `indices` resized to how many there are.
+void indices_of_flags(const uint8_t* flags, size_t count, std::vector<uint32_t>& indices) {
+    indices.resize(count);
+    size_t kept = 0;
+    for (size_t i = 0; i < count; ++i) {
+        indices[kept] = uint32_t(i);
+        kept += flags[i] != 0;
+    }
+    indices.resize(kept);
+}
+
+// The end points (every a, then every b, of `from_count` edges) of the edges `picked`, in that
+// order and the same layout.
+void gather_end_points(const std::vector<float>* const from[3], size_t from_count, const std::vector<uint32_t>& picked,
+                       std::vector<float>* const to[3]) {
+    const size_t count = picked.size();
+    for (int c = 0; c < 3; ++c) {
+        const float* source = from[c]->data();
+        to[c]->resize(2 * count);
+        float* target = to[c]->data();
+        for (size_t k = 0; k < count; ++k) {
+            target[k] = source[picked[k]];
+            target[count + k] = source[from_count + picked[k]];
+        }
+    }
+}
+
 }  // namespace
 
 void IsolineFilter::assign(const ContourCandidates& candidates, Vec3 centre) {
@@ -211,19 +238,10 @@ void IsolineFilter::leave_out_quiet(const Frame& frame, bool tangent, const Isol
     // flag_edges() on these codes: 0 where the edge is quiet at every point.
     flag_edges(resolved, resolved_codes, resolved_codes + resolved, tangent, flags_.data());
     flag_edges(unresolved, unresolved_codes, unresolved_codes + unresolved, tangent, flags_.data() + resolved);
-    kept_resolved_.resize(resolved);
-    size_t kept = 0;
-    for (size_t i = 0; i < resolved; ++i) {
-        kept_resolved_[kept] = uint32_t(i);
-        kept += flags_[i];
-    }
-    kept_resolved_.resize(kept);
-    for (auto* v : {&kept_x_, &kept_y_, &kept_z_}) v->resize(2 * kept);
-    for (size_t k = 0; k < kept; ++k)
-        for (size_t end = 0; end < 2; ++end) {
-            const size_t from = end * resolved + kept_resolved_[k], to = end * kept + k;
-            kept_x_[to] = x_[from], kept_y_[to] = y_[from], kept_z_[to] = z_[from];
-        }
+    indices_of_flags(flags_.data(), resolved, kept_resolved_);
+    const std::vector<float>* const all[3] = {&x_, &y_, &z_};
+    std::vector<float>* const kept[3] = {&kept_x_, &kept_y_, &kept_z_};
+    gather_end_points(all, resolved, kept_resolved_, kept);
     quiet_unresolved_.resize(unresolved);
     for (size_t j = 0; j < unresolved; ++j) quiet_unresolved_[j] = uint8_t(flags_[resolved + j] == 0);
     left_out_ = true;
@@ -245,24 +263,22 @@ size_t IsolineFilter::select(Vec3 p, const Frame& frame, bool tangent, const Iso
     // The candidates left out as quiet at every point of this frame, K and offset (leave_out_quiet).
     const bool leave_out = left_out_ && !every_piece && tangent == left_out_tangent_ && isolines.K == left_out_k_ &&
                            same_frame(frame, left_out_frame_);
-    active_.resize(unresolved);
-    size_t active = 0, unresolved_contours = 0;
+    active_flags_.resize(unresolved);
+    size_t unresolved_contours = 0;
     for (size_t j = 0; j < unresolved; ++j) {
-        active_[active] = uint32_t(j);
         unresolved_contours += changes_[j] != 0;
-        active += (changes_[j] != 0) & !(leave_out && quiet_unresolved_[j] != 0);
+        active_flags_[j] = uint8_t((changes_[j] != 0) & !(leave_out && quiet_unresolved_[j] != 0));
     }
+    indices_of_flags(active_flags_.data(), unresolved, active_);
+    const size_t active = active_.size();
     const size_t filtered = leave_out ? kept_resolved_.size() : resolved;
     const float* resolved_x = leave_out ? kept_x_.data() : x_.data();
     const float* resolved_y = leave_out ? kept_y_.data() : y_.data();
     const float* resolved_z = leave_out ? kept_z_.data() : z_.data();
     // Their end points beside the resolved edges' (every a, then every b).
-    for (auto* v : {&active_x_, &active_y_, &active_z_}) v->resize(2 * active);
-    for (size_t k = 0; k < active; ++k)
-        for (size_t end = 0; end < 2; ++end) {
-            const size_t from = end * unresolved + active_[k], to = end * active + k;
-            active_x_[to] = unresolved_x_[from], active_y_[to] = unresolved_y_[from], active_z_[to] = unresolved_z_[from];
-        }
+    const std::vector<float>* const unresolved_ends[3] = {&unresolved_x_, &unresolved_y_, &unresolved_z_};
+    std::vector<float>* const active_ends[3] = {&active_x_, &active_y_, &active_z_};
+    gather_end_points(unresolved_ends, unresolved, active_, active_ends);
     const size_t count = filtered + active;
     flags_.resize(count);
     if (every_piece) {
@@ -290,14 +306,9 @@ size_t IsolineFilter::select(Vec3 p, const Frame& frame, bool tangent, const Iso
         flag_edges(filtered, resolved_codes, resolved_codes + filtered, tangent, flags_.data());
         flag_edges(active, active_codes, active_codes + active, tangent, flags_.data() + filtered);
     }
-    selected_.resize(count);
-    size_t kept = 0;
-    for (size_t i = 0; i < count; ++i) {
-        selected_[kept] = uint32_t(i);
-        kept += flags_[i];
-    }
-    out.reserve(out.size() + kept);
-    for (size_t k = 0; k < kept; ++k) {
+    indices_of_flags(flags_.data(), count, selected_);
+    out.reserve(out.size() + selected_.size());
+    for (size_t k = 0; k < selected_.size(); ++k) {
         const size_t i = selected_[k];
         if (i < filtered) {
             out.push_back(*candidates.resolved[leave_out ? kept_resolved_[i] : i]);

@@ -55,7 +55,8 @@ private:
     // unresolved ones, and of those unresolved ones that are contour edges of the current point.
     // The largest 1-norm among them bounds the rounding of the test.
     std::vector<float> x_, y_, z_, unresolved_x_, unresolved_y_, unresolved_z_, active_x_, active_y_, active_z_;
-    std::vector<uint32_t> active_;  // the unresolved edges that are contour edges of the current point
+    std::vector<uint8_t> active_flags_;  // per unresolved edge: a contour edge of the current point, not left out
+    std::vector<uint32_t> active_;       // the indices of those
     float end_point_reach_ = 0;
     // Face planes and orientations of the unresolved edges.
     std::vector<double> plane1_[4], plane2_[4];
