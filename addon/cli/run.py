@@ -71,17 +71,26 @@ class Run:
     def say(self, text: str) -> None:
         print(f"{PROG}: {text}", file=self.stderr, flush=True)
 
-    def execute(self) -> int:
+    def _open_output_folder(self, request: Request):
+        """Removes what killed runs left in the output folder (saying so) and stages this run's
+        files beside it: (the staging folder, also kept as self.staging; the notes of what was
+        removed)."""
         from .. import staging as staging_files
 
-        request = self._resolve()
         try:
             recovered = staging_files.recover(request.out_dir)
         except OSError as error:
             raise UsageError(f"output folder {request.out_dir} is not usable: {error.strerror}") from None
         for note in recovered:
             self.say(note)
-        self.staging = staging = _writable_folder(request.out_dir, "output folder")
+        self.staging = _writable_folder(request.out_dir, "output folder")
+        return self.staging, recovered
+
+    def execute(self) -> int:
+        from .. import staging as staging_files
+
+        request = self._resolve()
+        staging, recovered = self._open_output_folder(request)
         try:
             settings = self._settings(request, staging)
             prepared, bake_report, progress = self._bake(request, settings)

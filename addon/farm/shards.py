@@ -13,7 +13,7 @@ import platform
 import time
 
 from ..cli.errors import EXIT_OK, BatchError, UsageError, one_line
-from ..cli.files import _write_failure, _writable_folder
+from ..cli.files import _write_failure
 from ..cli.progress import Progress
 from ..cli.run import Run
 from . import manifest
@@ -77,13 +77,7 @@ class ShardRun(Run):
         t0 = time.perf_counter()
         blend_sha256 = manifest.file_sha256(request.blend)
         self.timings["open"] += time.perf_counter() - t0
-        try:
-            recovered = staging_files.recover(request.out_dir)
-        except OSError as error:
-            raise UsageError(f"output folder {request.out_dir} is not usable: {error.strerror}") from None
-        for note in recovered:
-            self.say(note)
-        self.staging = staging = _writable_folder(request.out_dir, "output folder")
+        staging, _ = self._open_output_folder(request)
         try:
             settings = self._settings(request, staging)
             self.say(f"{request.blend.name}, scene '{request.scene.name}': shard {index} of {count} "
