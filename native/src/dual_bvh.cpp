@@ -291,6 +291,20 @@ int side_over_box(const Vec4& plane, const PointBox& box, double magnitude) {
     return at_centre > margin ? 1 : (at_centre < -margin ? -1 : 0);
 }
 
+// |centre|_1 + |half_extent|_1 of a box of points: bounds |normal . p| in it (see side_over_box).
+double box_magnitude(const PointBox& box) {
+    const Vec3 c = box.centre, h = box.half_extent;
+    return std::fabs(c.x) + std::fabs(c.y) + std::fabs(c.z) + h.x + h.y + h.z;
+}
+
+// The box's own part of below_every_plane's bound: below every tangent plane,
+// n . (x - p) <= m . (x - c) + |m| . h + spread (|x - c| + |h|).
+double below_reach_of(const PointBox& box, double magnitude) {
+    const Vec3 h = box.half_extent, m = box.mean_normal;
+    return std::fabs(m.x) * h.x + std::fabs(m.y) * h.y + std::fabs(m.z) * h.z + box.normal_spread * (h.x + h.y + h.z) +
+           1e-12 * magnitude;
+}
+
 // Whether the point x lies strictly below the tangent plane of every point of the box (whose
 // normals are within box.normal_spread of box.mean_normal), with room for rounding; `reach` is
 // the box's own part of the bound (see find_candidates).
@@ -312,12 +326,8 @@ void DualBvh::find_candidates(const PointBox& box, ContourCandidates& out, Conto
 
 void DualBvh::search_candidates(const PointBox& box, ContourCandidates& out, ContourSearchStats& stats) const {
     out.clear();
-    const Vec3 h = box.half_extent;
-    const double magnitude = std::fabs(box.centre.x) + std::fabs(box.centre.y) + std::fabs(box.centre.z) + h.x + h.y + h.z;
-    // Below every tangent plane: n . (x - p) <= m . (x - c) + |m| . h + spread (|x - c| + |h|).
-    const Vec3 m = box.mean_normal;
-    const double below_reach = std::fabs(m.x) * h.x + std::fabs(m.y) * h.y + std::fabs(m.z) * h.z +
-                               box.normal_spread * (h.x + h.y + h.z) + 1e-12 * magnitude;
+    const double magnitude = box_magnitude(box);
+    const double below_reach = below_reach_of(box, magnitude);
     for (size_t i = 0; i < mesh_.special_edges.size(); ++i) {
         ++stats.edges_tested;
         int change = 0;
@@ -427,11 +437,8 @@ void DualBvh::search_candidates(const PointBox& box, ContourCandidates& out, Con
 void DualBvh::refine_candidates(const ContourCandidates& parent, const PointBox& box, bool tighter_cone,
                                 ContourCandidates& out) const {
     out.clear();
-    const Vec3 h = box.half_extent;
-    const double magnitude = std::fabs(box.centre.x) + std::fabs(box.centre.y) + std::fabs(box.centre.z) + h.x + h.y + h.z;
-    const Vec3 m = box.mean_normal;
-    const double below_reach = std::fabs(m.x) * h.x + std::fabs(m.y) * h.y + std::fabs(m.z) * h.z +
-                               box.normal_spread * (h.x + h.y + h.z) + 1e-12 * magnitude;
+    const double magnitude = box_magnitude(box);
+    const double below_reach = below_reach_of(box, magnitude);
     auto below = [&](const ContourEdge& e) {
         return box.cull_below && below_every_plane(box, below_reach, e.a) && below_every_plane(box, below_reach, e.b);
     };
