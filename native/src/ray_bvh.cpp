@@ -6,6 +6,58 @@
 #include "bvh_builder.h"
 
 namespace sb {
+namespace {
+
+// A ray sheared to run along +z (Woop, Benthin and Wald 2013), so that its tests against a
+// triangle are edge functions of the vertices' sheared x and y: watertight, with exact signs.
+struct ShearedRay {
+    Vec3 origin, direction, inverse;
+    int kx = 0, ky = 1, kz = 2;
+    double sx = 0, sy = 0, sz = 0;
+
+    ShearedRay(Vec3 o, Vec3 d) : origin(o), direction(d), inverse{1.0 / d.x, 1.0 / d.y, 1.0 / d.z} {
+        kz = 0;
+        if (std::fabs(d.y) > std::fabs(d[kz])) kz = 1;
+        if (std::fabs(d.z) > std::fabs(d[kz])) kz = 2;
+        kx = (kz + 1) % 3, ky = (kx + 1) % 3;
+        if (d[kz] < 0) std::swap(kx, ky);
+        sx = d[kx] / d[kz], sy = d[ky] / d[kz], sz = 1.0 / d[kz];
+    }
+
+    /// A triangle seen along the ray: its edge functions (one per vertex, of the opposite edge) and
+    /// the vertices' offsets from the origin along the ray's main axis.
+    struct Triangle {
+        double e[3];
+        double z[3];
+    };
+    Triangle triangle(Vec3 a_world, Vec3 b_world, Vec3 c_world) const {
+        const Vec3 a = a_world - origin, b = b_world - origin, c = c_world - origin;
+        const double ax = a[kx] - sx * a[kz], ay = a[ky] - sy * a[kz];
+        const double bx = b[kx] - sx * b[kz], by = b[ky] - sy * b[kz];
+        const double cx = c[kx] - sx * c[kz], cy = c[ky] - sy * c[kz];
+        return {{cx * by - cy * bx, ax * cy - ay * cx, bx * ay - by * ax}, {a[kz], b[kz], c[kz]}};
+    }
+
+    /// Whether the ray meets the box between 0 and t_far (boxes with lo and hi, of any node type).
+    template <class Node>
+    bool meets_box(const Node& node, double t_far) const {
+        double t_near = 0.0;
+        for (int k = 0; k < 3; ++k) {
+            if (direction[k] == 0.0) {
+                if (origin[k] < node.lo[k] || origin[k] > node.hi[k]) return false;
+                continue;
+            }
+            double t0 = (node.lo[k] - origin[k]) * inverse[k], t1 = (node.hi[k] - origin[k]) * inverse[k];
+            if (t0 > t1) std::swap(t0, t1);
+            t_near = max_of(t_near, t0);
+            t_far = min_of(t_far, t1 * (1 + 4e-16));
+            if (t_near > t_far) return false;
+        }
+        return true;
+    }
+};
+
+}  // namespace
 
 RayBvh::RayBvh(const Mesh& mesh) : mesh_(mesh) {
     std::vector<Box<3>> boxes(mesh.faces.size());
@@ -51,39 +103,14 @@ RayCount RayBvh::count_crossings(Vec3 origin, Vec3 direction, double t_max) cons
     // A limited ray: crossings within this relative distance of t_max are too close to call.
     constexpr double kLimitSlack = 1e-9;
     const bool limited = t_max < INFINITY;
-    // Watertight ray/triangle set-up (Woop, Benthin and Wald 2013): shear so the ray runs along +z.
-    int kz = 0;
-    if (std::fabs(direction.y) > std::fabs(direction[kz])) kz = 1;
-    if (std::fabs(direction.z) > std::fabs(direction[kz])) kz = 2;
-    int kx = (kz + 1) % 3, ky = (kx + 1) % 3;
-    if (direction[kz] < 0) std::swap(kx, ky);
-    const double sx = direction[kx] / direction[kz], sy = direction[ky] / direction[kz], sz = 1.0 / direction[kz];
-    const Vec3 inv = {1.0 / direction.x, 1.0 / direction.y, 1.0 / direction.z};
-
-    auto ray_meets_box = [&](const Node& node) {
-        double t_near = 0.0, t_far = limited ? t_max * (1 + kLimitSlack) : INFINITY;
-        for (int k = 0; k < 3; ++k) {
-            if (direction[k] == 0.0) {
-                if (origin[k] < node.lo[k] || origin[k] > node.hi[k]) return false;
-                continue;
-            }
-            double t0 = (node.lo[k] - origin[k]) * inv[k], t1 = (node.hi[k] - origin[k]) * inv[k];
-            if (t0 > t1) std::swap(t0, t1);
-            t_near = max_of(t_near, t0);
-            t_far = min_of(t_far, t1 * (1 + 4e-16));
-            if (t_near > t_far) return false;
-        }
-        return true;
-    };
+    // Watertight ray/triangle tests (Woop, Benthin and Wald 2013).
+    const ShearedRay ray(origin, direction);
+    const double box_limit = limited ? t_max * (1 + kLimitSlack) : INFINITY;
     RayCount result;
-    walk(ray_meets_box, [&](uint32_t f) {
-        const Vec3 a = mesh_.positions[mesh_.faces[f][0]] - origin;
-        const Vec3 b = mesh_.positions[mesh_.faces[f][1]] - origin;
-        const Vec3 c = mesh_.positions[mesh_.faces[f][2]] - origin;
-        const double ax = a[kx] - sx * a[kz], ay = a[ky] - sy * a[kz];
-        const double bx = b[kx] - sx * b[kz], by = b[ky] - sy * b[kz];
-        const double cx = c[kx] - sx * c[kz], cy = c[ky] - sy * c[kz];
-        const double e[3] = {cx * by - cy * bx, ax * cy - ay * cx, bx * ay - by * ax};
+    walk([&](const Node& node) { return ray.meets_box(node, box_limit); }, [&](uint32_t f) {
+        const ShearedRay::Triangle tri = ray.triangle(mesh_.positions[mesh_.faces[f][0]], mesh_.positions[mesh_.faces[f][1]],
+                                                     mesh_.positions[mesh_.faces[f][2]]);
+        const double (&e)[3] = tri.e;
         const double total = std::fabs(e[0]) + std::fabs(e[1]) + std::fabs(e[2]);
         // Classify each edge function as clearly positive, clearly negative, or within rounding.
         bool positive = false, negative = false, near_zero = false;
@@ -94,9 +121,9 @@ RayCount RayBvh::count_crossings(Vec3 origin, Vec3 direction, double t_max) cons
         }
         if (positive && negative) return;  // clearly outside
         const double det = e[0] + e[1] + e[2];
-        const double t_scaled = sz * (e[0] * a[kz] + e[1] * b[kz] + e[2] * c[kz]);
+        const double t_scaled = ray.sz * (e[0] * tri.z[0] + e[1] * tri.z[1] + e[2] * tri.z[2]);
         const double t_magnitude =
-            std::fabs(sz) * (std::fabs(e[0] * a[kz]) + std::fabs(e[1] * b[kz]) + std::fabs(e[2] * c[kz]));
+            std::fabs(ray.sz) * (std::fabs(e[0] * tri.z[0]) + std::fabs(e[1] * tri.z[1]) + std::fabs(e[2] * tri.z[2]));
         if (total == 0.0 || near_zero) {
             // Through an edge or vertex, or in the face's plane: unless clearly behind, ambiguous.
             const bool behind = t_scaled * det < 0 && std::fabs(t_scaled) > 1e-12 * t_magnitude;
@@ -144,45 +171,19 @@ void RayBvh::faces_crossing_sphere(Vec3 centre, double radius, Vec3 normal, std:
 }
 
 RayHit RayBvh::closest_hit(Vec3 origin, Vec3 direction, double t_max) const {
-    // The same shear as count_crossings (Woop, Benthin and Wald 2013), kept exact in its signs.
-    int kz = 0;
-    if (std::fabs(direction.y) > std::fabs(direction[kz])) kz = 1;
-    if (std::fabs(direction.z) > std::fabs(direction[kz])) kz = 2;
-    int kx = (kz + 1) % 3, ky = (kx + 1) % 3;
-    if (direction[kz] < 0) std::swap(kx, ky);
-    const double sx = direction[kx] / direction[kz], sy = direction[ky] / direction[kz], sz = 1.0 / direction[kz];
-    const Vec3 inv = {1.0 / direction.x, 1.0 / direction.y, 1.0 / direction.z};
-
+    // The same sheared ray as count_crossings, kept exact in its signs.
+    const ShearedRay ray(origin, direction);
     RayHit best;
     double best_t = t_max;
-    auto ray_meets_box = [&](const Node& node) {
-        double t_near = 0.0, t_far = best_t;
-        for (int k = 0; k < 3; ++k) {
-            if (direction[k] == 0.0) {
-                if (origin[k] < node.lo[k] || origin[k] > node.hi[k]) return false;
-                continue;
-            }
-            double t0 = (node.lo[k] - origin[k]) * inv[k], t1 = (node.hi[k] - origin[k]) * inv[k];
-            if (t0 > t1) std::swap(t0, t1);
-            t_near = max_of(t_near, t0);
-            t_far = min_of(t_far, t1 * (1 + 4e-16));
-            if (t_near > t_far) return false;
-        }
-        return true;
-    };
-    walk(ray_meets_box, [&](uint32_t f) {
-        const Vec3 a = mesh_.positions[mesh_.faces[f][0]] - origin;
-        const Vec3 b = mesh_.positions[mesh_.faces[f][1]] - origin;
-        const Vec3 c = mesh_.positions[mesh_.faces[f][2]] - origin;
-        const double ax = a[kx] - sx * a[kz], ay = a[ky] - sy * a[kz];
-        const double bx = b[kx] - sx * b[kz], by = b[ky] - sy * b[kz];
-        const double cx = c[kx] - sx * c[kz], cy = c[ky] - sy * c[kz];
-        const double e0 = cx * by - cy * bx, e1 = ax * cy - ay * cx, e2 = bx * ay - by * ax;
+    walk([&](const Node& node) { return ray.meets_box(node, best_t); }, [&](uint32_t f) {
+        const ShearedRay::Triangle tri = ray.triangle(mesh_.positions[mesh_.faces[f][0]], mesh_.positions[mesh_.faces[f][1]],
+                                                     mesh_.positions[mesh_.faces[f][2]]);
+        const double e0 = tri.e[0], e1 = tri.e[1], e2 = tri.e[2];
         // Either facing: all edge functions of one sign (zero counts as both: edges are shared).
         if ((e0 < 0 || e1 < 0 || e2 < 0) && (e0 > 0 || e1 > 0 || e2 > 0)) return;
         const double det = e0 + e1 + e2;
         if (det == 0.0) return;  // seen edge-on
-        const double t = sz * (e0 * a[kz] + e1 * b[kz] + e2 * c[kz]) / det;
+        const double t = ray.sz * (e0 * tri.z[0] + e1 * tri.z[1] + e2 * tri.z[2]) / det;
         if (!(t >= 0.0) || t > best_t) return;
         if (t == best_t && best.face >= 0 && int64_t(f) > best.face) return;
         best.face = f;
