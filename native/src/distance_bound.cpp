@@ -143,14 +143,7 @@ void emit_arc(const Circle& circle, double theta_start, double span, const Vec3*
 // A straight stand-in for an arc too short to tell from its chord: clipped to the hemisphere and
 // split at the octant planes as the integrator does with contour edges.
 void emit_chord(Vec3 a, Vec3 b, int depth_change, SphereBoundary& out) {
-    if (a.z <= 0.0 && b.z <= 0.0) return;
-    if (a.z < 0.0) {
-        a = a + (a.z / (a.z - b.z)) * (b - a);
-        a.z = 0.0;
-    } else if (b.z < 0.0) {
-        b = b + (b.z / (b.z - a.z)) * (a - b);
-        b.z = 0.0;
-    }
+    if (!clip_to_upper_hemisphere(a, b)) return;
     OctantPiece pieces[4];
     const int count = split_into_octant_pieces(a, b, false, pieces);
     for (int k = 0; k < count; ++k) out.chords.push_back({pieces[k], depth_change});

@@ -122,16 +122,8 @@ void bucket_sphere_arc(const SphereArcPiece& piece, const IsolineTable& isolines
             on_isoline(i, v, change);
         }
     }
-    const double vmin = min_of(piece.v0, piece.v1), vmax = max_of(piece.v0, piece.v1);
-    if (vmin <= 0.0 && 0.0 < vmax) {
-        const bool rising = piece.v1 > piece.v0;
-        const double u_low = rising ? piece.u0 : piece.u1, v_low = rising ? piece.v0 : piece.v1;
-        const double u_high = rising ? piece.u1 : piece.u0, v_high = rising ? piece.v1 : piece.v0;
-        // A piece lies in one octant, so it can meet v = 0 only at an end point; the interpolation
-        // is a fallback for an end point left a rounding error across.
-        const double uc = v_low == 0.0 ? u_low : u_low + (0.0 - v_low) * (u_high - u_low) / (v_high - v_low);
-        on_line(uc, u_high > uc ? 1 : -1, rising ? -piece.depth_change : piece.depth_change);
-    }
+    const AnchorLineCrossing line = anchor_line_crossing(piece.u0, piece.v0, piece.u1, piece.v1);
+    if (line.crosses) on_line(line.u, line.side, line.rising ? -piece.depth_change : piece.depth_change);
 }
 
 }  // namespace sb

@@ -76,15 +76,7 @@ inline int octant_index(int sy, int sz) { return (sy < 0 ? 1 : 0) + (sz < 0 ? 2 
 }  // namespace
 
 Frame tangent_frame(Vec3 n) {
-    // Duff et al. 2017, "Building an orthonormal basis, revisited".
-    const double sign = std::copysign(1.0, n.z);
-    const double a = -1.0 / (sign + n.z);
-    const double b = n.x * n.y * a;
-    const Vec3 t = {1.0 + sign * n.x * n.x * a, sign * b, -sign * n.x};
-    const Vec3 bt = {b, sign + n.y * n.y * a, -n.y};
-    constexpr double kAngle = 0.5772156649015329;  // Euler-Mascheroni constant, in radians
-    const double c = std::cos(kAngle), s = std::sin(kAngle);
-    return {c * t + s * bt, c * bt - s * t, n};
+    return frame_about(n, 0.5772156649015329);  // the Euler-Mascheroni constant, in radians
 }
 
 Frame generic_world_frame() {
@@ -472,15 +464,10 @@ void Integrator::bucket_piece(const OctantPiece& piece, int depth_change, Scratc
         }
     }
     if (piece.diamond > 0) {
-        const double vmin = min_of(piece.v0, piece.v1), vmax = max_of(piece.v0, piece.v1);
-        if (vmin <= 0.0 && 0.0 < vmax) {
+        const AnchorLineCrossing line = anchor_line_crossing(piece.u0, piece.v0, piece.u1, piece.v1);
+        if (line.crosses) {
             // The piece leaves the line v = 0 (into v > 0): a crossing of the anchor's path.
-            const bool rising = piece.v1 > piece.v0;
-            const double u_low = rising ? piece.u0 : piece.u1, v_low = rising ? piece.v0 : piece.v1;
-            const double u_high = rising ? piece.u1 : piece.u0, v_high = rising ? piece.v1 : piece.v0;
-            const double uc = v_low == 0.0 ? u_low : u_low + (0.0 - v_low) * (u_high - u_low) / (v_high - v_low);
-            const int32_t side = u_high > uc ? 1 : -1;
-            scratch.crossings.push_back({uc, side, int32_t(rising ? -depth_change : depth_change)});
+            scratch.crossings.push_back({line.u, int32_t(line.side), int32_t(line.rising ? -depth_change : depth_change)});
         }
     }
 }
@@ -675,17 +662,8 @@ void Integrator::integrate_point(const ClusterPoint& point, Scratch& scratch, do
             // Only the part within reach bounds anything (first, on the canonical end points: the
             // sphere arcs meet it there bit for bit).
             if (bounded && !clip_segment_to_ball(a, b, ball2)) continue;
-            if (tangent) {
-                // Clip to the visible hemisphere; the arc keeps its orientation from a to b.
-                if (a.z <= 0.0 && b.z <= 0.0) continue;
-                if (a.z < 0.0) {
-                    a = a + (a.z / (a.z - b.z)) * (b - a);
-                    a.z = 0.0;
-                } else if (b.z < 0.0) {
-                    b = b + (b.z / (b.z - a.z)) * (a - b);
-                    b.z = 0.0;
-                }
-            }
+            // Clip to the visible hemisphere; the arc keeps its orientation from a to b.
+            if (tangent && !clip_to_upper_hemisphere(a, b)) continue;
             if (!crosses_octant_plane(a, b, !tangent)) {
                 // The common case, a short edge inside one octant: one piece, no splitting. (An edge
                 // inside one octant cannot pass through the point, only end at it.)

@@ -93,14 +93,7 @@ Cone ellipse_cone(Vec3 o, Vec3 a, Vec3 b) {
 // An orthonormal frame with row2 = c, turned about c by an irrational angle (so that mesh-aligned
 // edges do not line up with the lines).
 Frame centred_frame(Vec3 c) {
-    const double sign = std::copysign(1.0, c.z);
-    const double a = -1.0 / (sign + c.z);
-    const double b = c.x * c.y * a;
-    const Vec3 t = {1.0 + sign * c.x * c.x * a, sign * b, -sign * c.x};
-    const Vec3 bt = {b, sign + c.y * c.y * a, -c.y};
-    constexpr double kAngle = 0.6180339887498949;  // the golden ratio's fractional part, in radians
-    const double cs = std::cos(kAngle), sn = std::sin(kAngle);
-    return {cs * t + sn * bt, cs * bt - sn * t, c};
+    return frame_about(c, 0.6180339887498949);  // the golden ratio's fractional part, in radians
 }
 
 // The smallest cap about the normalised mean that holds every direction of a polygon.

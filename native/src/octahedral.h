@@ -46,6 +46,44 @@ inline bool octahedral_u_range(Vec3 lo, Vec3 hi, double& u_min, double& u_max) {
     return true;
 }
 
+/// Clips the segment from a to b (frame coordinates relative to the shade point) to the upper
+/// hemisphere z >= 0, keeping its orientation; false when no part of it lies above z = 0.
+inline bool clip_to_upper_hemisphere(Vec3& a, Vec3& b) {
+    if (a.z <= 0.0 && b.z <= 0.0) return false;
+    if (a.z < 0.0) {
+        a = a + (a.z / (a.z - b.z)) * (b - a);
+        a.z = 0.0;
+    } else if (b.z < 0.0) {
+        b = b + (b.z / (b.z - a.z)) * (a - b);
+        b.z = 0.0;
+    }
+    return true;
+}
+
+/// Where a projected piece from (u0, v0) to (u1, v1), inside one octant, meets the line v = 0 with
+/// one end on it or below and the other above: its u there, the side of that point towards which
+/// the piece's upper end lies (+1 larger u, -1 otherwise) and whether it runs upwards (v1 > v0).
+struct AnchorLineCrossing {
+    bool crosses = false;
+    double u = 0.0;
+    int side = 0;
+    bool rising = false;
+};
+
+inline AnchorLineCrossing anchor_line_crossing(double u0, double v0, double u1, double v1) {
+    AnchorLineCrossing crossing;
+    if (!(min_of(v0, v1) <= 0.0 && 0.0 < max_of(v0, v1))) return crossing;
+    crossing.crosses = true;
+    crossing.rising = v1 > v0;
+    const double u_low = crossing.rising ? u0 : u1, v_low = crossing.rising ? v0 : v1;
+    const double u_high = crossing.rising ? u1 : u0, v_high = crossing.rising ? v1 : v0;
+    // A piece lies in one octant, so it can meet v = 0 only at an end point; the interpolation is a
+    // fallback for an end point left a rounding error across.
+    crossing.u = v_low == 0.0 ? u_low : u_low + (0.0 - v_low) * (u_high - u_low) / (v_high - v_low);
+    crossing.side = u_high > crossing.u ? 1 : -1;
+    return crossing;
+}
+
 /// Whether the segment from a to b has end points strictly on both sides of x = 0 or y = 0 (or
 /// z = 0 when both diamonds are used), i.e. whether split_into_octant_pieces would split it.
 inline bool crosses_octant_plane(Vec3 a, Vec3 b, bool split_at_equator) {

@@ -66,4 +66,17 @@ struct Frame {
     Vec3 to_world(Vec3 v) const { return v.x * row0 + v.y * row1 + v.z * row2; }
 };
 
+/// An orthonormal frame with row2 = n (unit length): Duff et al. 2017, "Building an orthonormal
+/// basis, revisited", turned about n by `turn` radians (an irrational angle keeps mesh-aligned
+/// edges from lining up with the frame's lines).
+inline Frame frame_about(Vec3 n, double turn) {
+    const double sign = std::copysign(1.0, n.z);
+    const double a = -1.0 / (sign + n.z);
+    const double b = n.x * n.y * a;
+    const Vec3 t = {1.0 + sign * n.x * n.x * a, sign * b, -sign * n.x};
+    const Vec3 bt = {b, sign + n.y * n.y * a, -n.y};
+    const double c = std::cos(turn), s = std::sin(turn);
+    return {c * t + s * bt, c * bt - s * t, n};
+}
+
 }  // namespace sb
