@@ -423,25 +423,32 @@ def test_default_objects_and_folder(scenes, tmp_path):
     assert report["settings"]["quality_source"] == "--resolution" and report["settings"]["resolution"] == 16
 
 
-def test_quality_comes_from_the_scene_when_set(scenes, tmp_path):
+def _save_with_scene_settings(source, target, **values):
+    """A copy of the .blend `source` at `target` whose scene's Silhouette Bake settings have these
+    values (the add-on's properties registered for it where they are not)."""
     from addon.blender import props
 
-    bpy.ops.wm.open_mainfile(filepath=str(scenes["demo"]), load_ui=False, use_scripts=False)
+    bpy.ops.wm.open_mainfile(filepath=str(source), load_ui=False, use_scripts=False)
     registered = hasattr(bpy.types.Scene, "silhouette_bake")
     if not registered:
         for cls in props.classes:
             bpy.utils.register_class(cls)
         props.register_properties()
     try:
-        bpy.context.scene.silhouette_bake.quality = "CUSTOM"
-        bpy.context.scene.silhouette_bake.resolution = 12
-        blend = tmp_path / "custom_quality.blend"
-        bpy.ops.wm.save_as_mainfile(filepath=str(blend), copy=True)
+        for name, value in values.items():
+            setattr(bpy.context.scene.silhouette_bake, name, value)
+        bpy.ops.wm.save_as_mainfile(filepath=str(target), copy=True)
     finally:
         if not registered:
             props.unregister_properties()
             for cls in reversed(props.classes):
                 bpy.utils.unregister_class(cls)
+    return target
+
+
+def test_quality_comes_from_the_scene_when_set(scenes, tmp_path):
+    blend = _save_with_scene_settings(scenes["demo"], tmp_path / "custom_quality.blend", quality="CUSTOM",
+                                      resolution=12)
     result = cli(blend, "--objects", "Cube", "--size", "16", "--out", tmp_path / "out")
     assert result.returncode == 0, result.stderr
     settings = json.loads((tmp_path / "out" / "report.json").read_text())["settings"]
@@ -455,7 +462,6 @@ def test_quality_comes_from_the_scene_when_set(scenes, tmp_path):
 def test_ao_distance_comes_from_the_option_the_scene_or_the_world(scenes, tmp_path):
     """--ao-distance D (inf: unbounded) over the scene's Silhouette Bake AO Distance (if the file
     sets it) over the world's AO distance, as Cycles' AO bake uses it; report.json states it."""
-    from addon.blender import props
 
     def bake(blend, name, *extra):
         out = tmp_path / name
@@ -479,22 +485,8 @@ def test_ao_distance_comes_from_the_option_the_scene_or_the_world(scenes, tmp_pa
     assert report["plan"]["ao_distance"]["unbounded"] is True and report["plan"]["ao_distance"]["value"] is None
     assert unbounded_mean == pytest.approx(world_mean, abs=1e-6)  # the 4 m scene is within 10 m anyway
 
-    bpy.ops.wm.open_mainfile(filepath=str(scenes["plain"]), load_ui=False, use_scripts=False)
-    registered = hasattr(bpy.types.Scene, "silhouette_bake")
-    if not registered:
-        for cls in props.classes:
-            bpy.utils.register_class(cls)
-        props.register_properties()
-    try:
-        bpy.context.scene.silhouette_bake.ao_distance_mode = "CUSTOM"
-        bpy.context.scene.silhouette_bake.ao_distance = 0.05
-        blend = tmp_path / "custom_distance.blend"
-        bpy.ops.wm.save_as_mainfile(filepath=str(blend), copy=True)
-    finally:
-        if not registered:
-            props.unregister_properties()
-            for cls in reversed(props.classes):
-                bpy.utils.unregister_class(cls)
+    blend = _save_with_scene_settings(scenes["plain"], tmp_path / "custom_distance.blend", ao_distance_mode="CUSTOM",
+                                      ao_distance=0.05)
     report, scene_mean = bake(blend, "scene")
     assert report["settings"]["ao_distance_source"] == "scene"
     assert report["plan"]["ao_distance"]["value"] == pytest.approx(0.05)  # a single-precision property
