@@ -48,8 +48,12 @@ def test_clustered_search_and_filter_equal_the_brute_force_scan(dense, resolutio
     fast = scene.integrate(points, normals, outputs=outputs, resolution=resolution, threads=2, return_stats=True)
     slow = scene.integrate(points, normals, outputs=outputs, resolution=resolution, threads=1,
                            contour_search="brute_force")
+    # Without counters the filter tests only what was not left out for a whole flat patch (the
+    # ground's clusters): the same results.
+    plain = scene.integrate(points, normals, outputs=outputs, resolution=resolution, threads=2)
     for name in outputs:
         assert np.array_equal(fast[name], slow[name]), name
+        assert np.array_equal(plain[name], slow[name]), name
     stats = fast["stats"]
     # The searches were shared and the filter did work: at a coarse K most contour edges never
     # reached the exact projection (else this test would not exercise it).
@@ -107,8 +111,10 @@ def test_boundary_and_non_manifold_edges_in_clusters():
         normals = np.tile([0.0, 1.0, 0.0], (len(points), 1))
         for resolution in (16, 128):
             fast = scene.integrate(points, normals, resolution=resolution, threads=2, return_stats=True)
+            plain = scene.integrate(points, normals, resolution=resolution, threads=2)
             slow = scene.integrate(points, normals, resolution=resolution, threads=1, contour_search="brute_force")
             assert np.array_equal(fast["ao"], slow["ao"])
+            assert np.array_equal(plain["ao"], slow["ao"])
             assert fast["stats"]["cluster_points"].mean() > 8
 
 

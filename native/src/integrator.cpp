@@ -115,6 +115,7 @@ struct Integrator::Scratch {
     std::vector<ContourEdge> lamp_contours;   // its contour edges that may reach them
     LampEdgeFilter lamp_edges;                // the cluster part's candidates that may shadow a lamp
     double* lamps_out = nullptr;              // the call's lights_out
+    bool count_contours = false;              // stats are written: count every contour edge
 };
 
 int default_light_lines(int resolution) { return resolution / 2 < 16 ? 16 : resolution / 2 > 256 ? 256 : resolution / 2; }
@@ -414,6 +415,7 @@ void Integrator::integrate_points(const uint32_t* indices, size_t begin, size_t 
         for (size_t k = begin; k < end; ++k) radius = max_of(radius, length(scratch.cluster[k].p - centre));
         scratch.lamp_edges.assign(scratch.filter.candidates(), lights_->shafts(), centre, radius);
     }
+    scratch.count_contours = stats_out != nullptr;
     for (size_t k = begin; k < end; ++k) {
         const ClusterPoint& point = scratch.cluster[k];
         const int64_t i = indices[k];
@@ -589,7 +591,8 @@ void Integrator::gather_contours(const ClusterPoint& point, bool every_piece, Sc
     // The cluster's candidates at this point: its contour edges, those that can add anything to
     // the sweep only unless every piece is needed (an anchor off the line v = 0).
     const ContourCandidates& candidates = scratch.filter.candidates();
-    size_t contours = scratch.filter.select(point.p, point.frame, tangent, isolines_, every_piece, scratch.contours);
+    size_t contours = scratch.filter.select(point.p, point.frame, tangent, isolines_, every_piece,
+                                            scratch.count_contours, scratch.contours);
     // Non-manifold edges with three or more faces, one by one.
     for (uint32_t index : candidates.unresolved_special) {
         const int change = scene_.dual_bvh().special_change(index, point.p);

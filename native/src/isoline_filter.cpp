@@ -143,19 +143,19 @@ void IsolineFilter::assign(const ContourCandidates& candidates, Vec3 centre) {
               unresolved_z_.data());
     end_point_reach_ = reach * (1.0f + 4.0f * kRound);
     for (int k = 0; k < 4; ++k) {
-        plane1_[k].resize(unresolved);
-        plane2_[k].resize(unresolved);
+        planes_.plane1[k].resize(unresolved);
+        planes_.plane2[k].resize(unresolved);
     }
-    sigma1_.resize(unresolved);
-    sigma2_.resize(unresolved);
+    planes_.sigma1.resize(unresolved);
+    planes_.sigma2.resize(unresolved);
     for (size_t j = 0; j < unresolved; ++j) {
         const UnresolvedEdge& e = *candidates.unresolved[j];
         for (int k = 0; k < 4; ++k) {
-            plane1_[k][j] = e.plane1[k];
-            plane2_[k][j] = e.plane2[k];
+            planes_.plane1[k][j] = e.plane1[k];
+            planes_.plane2[k][j] = e.plane2[k];
         }
-        sigma1_[j] = int8_t(e.sigma1);
-        sigma2_[j] = int8_t(e.sigma2);
+        planes_.sigma1[j] = int8_t(e.sigma1);
+        planes_.sigma2[j] = int8_t(e.sigma2);
     }
 }
 
@@ -244,6 +244,18 @@ void IsolineFilter::leave_out_quiet(const Frame& frame, bool tangent, const Isol
     gather_end_points(all, resolved, kept_resolved_, kept);
     quiet_unresolved_.resize(unresolved);
     for (size_t j = 0; j < unresolved; ++j) quiet_unresolved_[j] = uint8_t(flags_[resolved + j] == 0);
+    // The planes of those not left out, for select() to test only them.
+    indices_of_flags(flags_.data() + resolved, unresolved, kept_unresolved_);
+    auto gather = [&](const auto& from, auto& to) {
+        to.resize(kept_unresolved_.size());
+        for (size_t k = 0; k < kept_unresolved_.size(); ++k) to[k] = from[kept_unresolved_[k]];
+    };
+    for (int k = 0; k < 4; ++k) {
+        gather(planes_.plane1[k], kept_planes_.plane1[k]);
+        gather(planes_.plane2[k], kept_planes_.plane2[k]);
+    }
+    gather(planes_.sigma1, kept_planes_.sigma1);
+    gather(planes_.sigma2, kept_planes_.sigma2);
     left_out_ = true;
     left_out_frame_ = frame;
     left_out_tangent_ = tangent;
@@ -251,25 +263,38 @@ void IsolineFilter::leave_out_quiet(const Frame& frame, bool tangent, const Isol
 }
 
 size_t IsolineFilter::select(Vec3 p, const Frame& frame, bool tangent, const IsolineTable& isolines, bool every_piece,
-                             std::vector<ContourEdge>& out) {
+                             bool count_contours, std::vector<ContourEdge>& out) {
     const ContourCandidates& candidates = *candidates_;
     const size_t resolved = candidates.resolved.size(), unresolved = candidates.unresolved.size();
-    // The unresolved edges that are contour edges of p (most are not: the two planes of an edge
-    // that pass through the box usually give p the same side).
-    changes_.resize(unresolved);
-    const double* plane1[4] = {plane1_[0].data(), plane1_[1].data(), plane1_[2].data(), plane1_[3].data()};
-    const double* plane2[4] = {plane2_[0].data(), plane2_[1].data(), plane2_[2].data(), plane2_[3].data()};
-    unresolved_changes(unresolved, plane1, plane2, sigma1_.data(), sigma2_.data(), p, changes_.data());
     // The candidates left out as quiet at every point of this frame, K and offset (leave_out_quiet).
     const bool leave_out = left_out_ && !every_piece && tangent == left_out_tangent_ && isolines.K == left_out_k_ &&
                            same_frame(frame, left_out_frame_);
-    active_flags_.resize(unresolved);
+    // The unresolved edges that are contour edges of p (most are not: the two planes of an edge
+    // that pass through the box usually give p the same side): only those not left out, unless
+    // every contour edge is to be counted.
+    const bool only_kept = leave_out && !count_contours;
+    const Planes& planes = only_kept ? kept_planes_ : planes_;
+    const size_t tested = only_kept ? kept_unresolved_.size() : unresolved;
+    changes_.resize(tested);
+    const double* plane1[4] = {planes.plane1[0].data(), planes.plane1[1].data(), planes.plane1[2].data(),
+                               planes.plane1[3].data()};
+    const double* plane2[4] = {planes.plane2[0].data(), planes.plane2[1].data(), planes.plane2[2].data(),
+                               planes.plane2[3].data()};
+    unresolved_changes(tested, plane1, plane2, planes.sigma1.data(), planes.sigma2.data(), p, changes_.data());
+    const bool skip_quiet = leave_out && !only_kept;
+    active_flags_.resize(tested);
     size_t unresolved_contours = 0;
-    for (size_t j = 0; j < unresolved; ++j) {
+    for (size_t j = 0; j < tested; ++j) {
         unresolved_contours += changes_[j] != 0;
-        active_flags_[j] = uint8_t((changes_[j] != 0) & !(leave_out && quiet_unresolved_[j] != 0));
+        active_flags_[j] = uint8_t((changes_[j] != 0) & !(skip_quiet && quiet_unresolved_[j] != 0));
     }
-    indices_of_flags(active_flags_.data(), unresolved, active_);
+    indices_of_flags(active_flags_.data(), tested, active_);
+    // From positions among those tested to indices among the unresolved edges, with their changes.
+    active_changes_.resize(active_.size());
+    for (size_t k = 0; k < active_.size(); ++k) {
+        active_changes_[k] = changes_[active_[k]];
+        if (only_kept) active_[k] = kept_unresolved_[active_[k]];
+    }
     const size_t active = active_.size();
     const size_t filtered = leave_out ? kept_resolved_.size() : resolved;
     const float* resolved_x = leave_out ? kept_x_.data() : x_.data();
@@ -313,9 +338,8 @@ size_t IsolineFilter::select(Vec3 p, const Frame& frame, bool tangent, const Iso
         if (i < filtered) {
             out.push_back(*candidates.resolved[leave_out ? kept_resolved_[i] : i]);
         } else {
-            const size_t j = active_[i - filtered];
-            out.push_back(candidates.unresolved[j]->edge);
-            out.back().depth_change = changes_[j];
+            out.push_back(candidates.unresolved[active_[i - filtered]]->edge);
+            out.back().depth_change = active_changes_[i - filtered];
         }
     }
     return resolved + unresolved_contours;

@@ -44,9 +44,11 @@ public:
     /// may cross an isoline or the line v = 0, or need clipping or splitting at an octant plane,
     /// seen in `frame`; all of them with `every_piece`. `tangent`: the tangent frame, where edges
     /// wholly below the horizon are dropped too; otherwise the world frame, where every loop is
-    /// tracked. Returns the number of contour edges of p among the candidates.
+    /// tracked. Returns the number of contour edges of p among the candidates; without
+    /// `count_contours`, that count may miss unresolved ones left out as quiet (which are then not
+    /// tested at all: what is appended is the same).
     size_t select(Vec3 p, const Frame& frame, bool tangent, const IsolineTable& isolines, bool every_piece,
-                  std::vector<ContourEdge>& out);
+                  bool count_contours, std::vector<ContourEdge>& out);
 
 private:
     const ContourCandidates* candidates_ = nullptr;
@@ -59,9 +61,13 @@ private:
     std::vector<uint32_t> active_;       // the indices of those
     float end_point_reach_ = 0;
     // Face planes and orientations of the unresolved edges.
-    std::vector<double> plane1_[4], plane2_[4];
-    std::vector<int8_t> sigma1_, sigma2_;
-    std::vector<int8_t> changes_;  // per unresolved edge, at the current point
+    struct Planes {
+        std::vector<double> plane1[4], plane2[4];
+        std::vector<int8_t> sigma1, sigma2;
+    };
+    Planes planes_;
+    std::vector<int8_t> changes_;  // per unresolved edge tested, at the current point
+    std::vector<int8_t> active_changes_;  // per edge of active_
     std::vector<uint32_t> codes_;  // per end point, at the current point
     std::vector<uint8_t> flags_;
     std::vector<uint32_t> selected_;
@@ -74,6 +80,8 @@ private:
     std::vector<float> kept_x_, kept_y_, kept_z_;
     std::vector<uint32_t> kept_resolved_;
     std::vector<uint8_t> quiet_unresolved_;
+    std::vector<uint32_t> kept_unresolved_;  // the unresolved edges not left out, and their planes
+    Planes kept_planes_;
 };
 
 }  // namespace sb
