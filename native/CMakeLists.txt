@@ -26,6 +26,7 @@ add_library(silhouette_core SHARED
   src/scene.cpp
   src/surface_point.cpp
   src/thread_pool.cpp
+  src/unresolved_arrays.cpp
 )
 target_include_directories(silhouette_core PUBLIC include PRIVATE src)
 target_compile_definitions(silhouette_core PRIVATE SB_VERSION_STRING="${PROJECT_VERSION}")
@@ -35,7 +36,8 @@ if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
   target_compile_options(silhouette_core PRIVATE -Wall -Wextra -Wno-unused-parameter -fno-math-errno -ffp-contract=off)
   # The filter's selects must vectorise; it raises no floating-point traps a caller could see, and
   # the flag changes no result.
-  set_source_files_properties(src/isoline_filter.cpp PROPERTIES COMPILE_OPTIONS "-fno-trapping-math")
+  set_source_files_properties(src/isoline_filter.cpp src/unresolved_arrays.cpp PROPERTIES COMPILE_OPTIONS
+                              "-fno-trapping-math")
   if(NOT APPLE)
     # Keep the C++ runtime inside the library so it loads in any Blender/Python process.
     target_link_options(silhouette_core PRIVATE -static-libstdc++ -static-libgcc)

@@ -322,6 +322,12 @@ void DualBvh::find_candidates(const PointBox& box, ContourCandidates& out, Conto
     for (const ContourEdge& edge : out.found) out.resolved.push_back(&edge);
     out.unresolved.reserve(out.records.size());
     for (const UnresolvedEdge& edge : out.records) out.unresolved.push_back(&edge);
+    out.arrays.reset(box.centre);
+    out.arrays.resize(out.records.size());
+    for (size_t i = 0; i < out.records.size(); ++i) {
+        const UnresolvedEdge& e = out.records[i];
+        out.arrays.set(i, e.plane1, e.plane2, e.sigma1, e.sigma2, e.edge.a, e.edge.b);
+    }
 }
 
 void DualBvh::search_candidates(const PointBox& box, ContourCandidates& out, ContourSearchStats& stats) const {
@@ -442,21 +448,41 @@ void DualBvh::refine_candidates(const ContourCandidates& parent, const PointBox&
     auto below = [&](const ContourEdge& e) {
         return box.cull_below && below_every_plane(box, below_reach, e.a) && below_every_plane(box, below_reach, e.b);
     };
-    for (const UnresolvedEdge* record : parent.unresolved) {
-        const UnresolvedEdge& e = *record;
-        if (below(e.edge)) continue;
-        const int s1 = side_over_box(e.plane1, box, magnitude);
-        const int s2 = e.sigma2 == 0 ? 1 : side_over_box(e.plane2, box, magnitude);
-        if (s1 == 0 || s2 == 0) {
-            out.unresolved.push_back(record);
-            continue;
-        }
-        const int change = -(e.sigma1 * s1 + e.sigma2 * s2);
-        if (change != 0) {
-            out.found.push_back(e.edge);
-            out.found.back().depth_change = change;
-        }
+    // Many edges at a time in single precision, as conservative as side_over_box and
+    // below_every_plane (see unresolved_arrays.h).
+    ArraysBox tested;
+    tested.centre = box.centre;
+    tested.half_extent = box.half_extent;
+    tested.cull_below = box.cull_below;
+    tested.mean_normal = box.mean_normal;
+    tested.normal_spread = box.normal_spread;
+    tested.below_reach = below_reach;
+    std::vector<float>& codes = out.codes;
+    classify_over_box(parent.arrays, tested, codes);
+    // Most stay unresolved: kept without a branch on each, the resolved contours in a pass of their own.
+    const size_t count = parent.unresolved.size();
+    std::vector<uint32_t>& picked = out.picked;
+    picked.resize(count);
+    out.unresolved.resize(count);
+    size_t kept = 0;
+    bool any_resolved_contour = false;
+    for (size_t i = 0; i < count; ++i) {
+        const bool unresolved = codes[i] == float(kStillUnresolved);
+        picked[kept] = uint32_t(i);
+        out.unresolved[kept] = parent.unresolved[i];
+        kept += unresolved;
+        any_resolved_contour |= !unresolved & (codes[i] != 0.0f);
     }
+    picked.resize(kept);
+    out.unresolved.resize(kept);
+    if (any_resolved_contour)
+        for (size_t i = 0; i < count; ++i) {
+            const int code = int(codes[i]);
+            if (code == 0 || code == kStillUnresolved) continue;
+            out.found.push_back(parent.unresolved[i]->edge);
+            out.found.back().depth_change = code;
+        }
+    out.parent_arrays = &parent.arrays;  // picked from there if out is refined in turn
     for (uint32_t i : parent.unresolved_special) {
         int change = 0;
         bool resolved = true;

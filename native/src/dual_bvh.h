@@ -13,6 +13,7 @@
 
 #include "isolines.h"
 #include "mesh.h"
+#include "unresolved_arrays.h"
 
 namespace sb {
 
@@ -86,6 +87,12 @@ struct ContourCandidates {
     std::vector<const UnresolvedEdge*> unresolved;  ///< edges with one or two faces, to test per point:
                                                     ///< records here or in the candidates refined from
     std::vector<uint32_t> unresolved_special;   ///< non-manifold edges (indices into Mesh::special_edges)
+    /// `unresolved` in single precision, for refining; after refine_candidates, only once
+    /// ensure_arrays() has picked them from the parent's.
+    UnresolvedArrays arrays;
+    const UnresolvedArrays* parent_arrays = nullptr;  ///< where `picked` points, until then
+    std::vector<uint32_t> picked;
+    std::vector<float> codes;                   ///< scratch of refine_candidates
 
     void clear() {
         found.clear();
@@ -93,8 +100,20 @@ struct ContourCandidates {
         records.clear();
         unresolved.clear();
         unresolved_special.clear();
+        arrays.reset(Vec3{});
+        parent_arrays = nullptr;
+        picked.clear();
     }
 };
+
+/// Makes `candidates.arrays` hold its unresolved edges, which refine_candidates() leaves to be
+/// picked from the parent's (most refined candidates are never refined again). The parent's
+/// arrays must still be alive.
+inline void ensure_arrays(ContourCandidates& candidates) {
+    if (candidates.parent_arrays == nullptr) return;
+    candidates.arrays.assign_picked(*candidates.parent_arrays, candidates.picked);
+    candidates.parent_arrays = nullptr;
+}
 
 /// Finds the contour edges of a mesh seen from a point.
 class DualBvh {
@@ -125,6 +144,7 @@ public:
     /// each point to test) and, with box.cull_below, those that lie below every point's tangent
     /// plane left out; with `tighter_cone` (the box's normals spread much less than the parent's),
     /// the same for its resolved edges. `out` points into parent's storage, which must outlive it.
+    /// parent.arrays must be ready (ensure_arrays).
     void refine_candidates(const ContourCandidates& parent, const PointBox& box, bool tighter_cone,
                            ContourCandidates& out) const;
 

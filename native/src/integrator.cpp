@@ -346,7 +346,7 @@ PointBox Integrator::point_box(size_t begin, size_t end, const Scratch& scratch)
 }
 
 void Integrator::integrate_part(const uint32_t* indices, size_t begin, size_t end, int level,
-                                const ContourCandidates& candidates, const ContourSearchStats& search,
+                                ContourCandidates& candidates, const ContourSearchStats& search,
                                 Scratch& scratch, double* geometry_out, double* radiance_out,
                                 int32_t* stats_out) const {
     // Halve the box while the halves' own (refined) candidates cost less than these: a smaller box
@@ -362,6 +362,7 @@ void Integrator::integrate_part(const uint32_t* indices, size_t begin, size_t en
         auto tighter = [&](const PointBox& half) {
             return half.cull_below && half.normal_spread < 0.7 * (whole.cull_below ? whole.normal_spread : 2.0);
         };
+        ensure_arrays(candidates);
         scene_.dual_bvh().refine_candidates(candidates, first, tighter(first), halves[0]);
         scene_.dual_bvh().refine_candidates(candidates, second, tighter(second), halves[1]);
         if (candidate_work(middle - begin, halves[0]) + candidate_work(end - middle, halves[1]) <

@@ -97,7 +97,7 @@ private:
                            Scratch& scratch, double* geometry_out, double* radiance_out, int32_t* stats_out) const;
     PointBox point_box(size_t begin, size_t end, const Scratch& scratch) const;
     bool bounded_at(Vec3 p) const;
-    void integrate_part(const uint32_t* indices, size_t begin, size_t end, int level, const ContourCandidates& candidates,
+    void integrate_part(const uint32_t* indices, size_t begin, size_t end, int level, ContourCandidates& candidates,
                         const ContourSearchStats& search, Scratch& scratch, double* geometry_out, double* radiance_out,
                         int32_t* stats_out) const;
     // Where the points [begin, end) share a frame, lets the filter leave out what is quiet at all of them.

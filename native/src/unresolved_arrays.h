@@ -1,0 +1,60 @@
+#pragma once
+/// \file unresolved_arrays.h
+/// Single-precision copies of a box's unresolved candidate edges (see ContourCandidates in
+/// dual_bvh.h), structure of arrays, for the tests that run over thousands of them at once.
+///
+/// A dense mesh leaves tens of thousands of edges unresolved for a cluster's box (their face
+/// planes pass through it), and every halving of the box tests them all again: one record at a
+/// time in double precision that cost far more per edge than the per-point tests it saves. Here
+/// the same test runs many edges at a time in single precision, with error bounds wide enough that
+/// it never resolves an edge the exact test would leave unresolved, nor gives a resolved one
+/// another depth change: where rounding could decide, the edge stays unresolved and is tested
+/// exactly at each point, so results do not change.
+
+#include <cstdint>
+#include <vector>
+
+#include "vec.h"
+
+namespace sb {
+
+/// Unresolved edges in single precision, in the order of their records: face planes with the
+/// offset taken about `origin` (plane . (x - origin, 1)), rounded to nearest, end points minus
+/// origin, and the faces' orientations (sigma2 = 0: a boundary edge, which has no plane2).
+struct UnresolvedArrays {
+    Vec3 origin;
+    std::vector<float> plane1[4], plane2[4], a[3], b[3];
+    std::vector<float> sigma1, sigma2;  // +1 or -1 (sigma2 0: no plane2)
+
+    size_t size() const { return sigma1.size(); }
+    /// Empties the arrays and sets the origin of what is appended next.
+    void reset(Vec3 new_origin);
+    /// Makes room for `count` edges (their values unset).
+    void resize(size_t count);
+    /// Sets edge `index` (normalised coordinates, as its record has it).
+    void set(size_t index, const Vec4& face_plane1, const Vec4& face_plane2, int face_sigma1, int face_sigma2,
+             Vec3 end_a, Vec3 end_b);
+    /// Replaces the arrays by the edges `picked` of `other`, in that order, with its origin.
+    void assign_picked(const UnresolvedArrays& other, const std::vector<uint32_t>& picked);
+};
+
+/// A box of points as classify_over_box() tests it: centre and half extent (normalised
+/// coordinates), and with `cull_below` the cone of their normals (see PointBox in dual_bvh.h).
+struct ArraysBox {
+    Vec3 centre, half_extent;
+    bool cull_below = false;
+    Vec3 mean_normal;
+    double normal_spread = 0;
+    double below_reach = 0;  ///< the box's own part of the below-every-plane bound (dual_bvh.cpp)
+};
+
+/// Code of an edge that the box leaves unresolved (see classify_over_box).
+constexpr int kStillUnresolved = 8;
+
+/// For each edge: kStillUnresolved where a face plane may pass through the box, or rounding could
+/// decide; else its depth change at every point of the box (0: no contour edge of any of them, or,
+/// with cull_below, wholly below every point's tangent plane). Conservative against the exact
+/// tests of dual_bvh.cpp (side_over_box, below_every_plane): what it resolves they resolve alike.
+void classify_over_box(const UnresolvedArrays& edges, const ArraysBox& box, std::vector<float>& codes);
+
+}  // namespace sb
