@@ -73,30 +73,57 @@ void flag_edges(size_t count, const uint32_t* __restrict code_a, const uint32_t*
     }
 }
 
-// Depth change of each unresolved edge at p: exactly depth_change() of mesh.h (plane_value's
-// operations in its order, zero counting as front), many edges at a time.
+// Marks a depth change that single precision cannot tell: unresolved_changes() leaves it to the
+// exact test.
+constexpr int8_t kUnsureChange = 16;
+
+// Side of a plane at the point (offset d from the centre), or 0 where rounding could decide: the
+// single-precision value (coefficients, offset and point each rounded once, then four operations)
+// is within 8 roundings of |w| + |d|_1 of the exact one, and `margin` is more than twice that for
+// the largest |w| (plus what the exact test's own rounding needs).
+SB_INLINE float plane_side(float nx, float ny, float nz, float w, const float d[3], float margin) {
+    const float value = nx * d[0] + ny * d[1] + nz * d[2] + w;
+    return value > margin ? 1.0f : (value < -margin ? -1.0f : 0.0f);
+}
+
+// Depth change of each unresolved edge at p (as depth_change() of mesh.h), many edges at a time in
+// single precision; kUnsureChange where a plane passes too close to p to tell its side. Returns how
+// many are unsure.
 SB_MULTIVERSION
-void unresolved_changes(size_t count, const double* const plane1[4], const double* const plane2[4],
-                        const int8_t* __restrict sigma1, const int8_t* __restrict sigma2, Vec3 p,
-                        int8_t* __restrict changes) {
-    const double* __restrict a0 = plane1[0], * __restrict a1 = plane1[1], * __restrict a2 = plane1[2];
-    const double* __restrict a3 = plane1[3];
-    const double* __restrict b0 = plane2[0], * __restrict b1 = plane2[1], * __restrict b2 = plane2[2];
-    const double* __restrict b3 = plane2[3];
-    const double px = p.x, py = p.y, pz = p.z;
+size_t unresolved_changes(size_t count, const float* const plane1[4], const float* const plane2[4],
+                          const float* __restrict sigma1, const float* __restrict sigma2, const float d[3],
+                          float margin, int8_t* __restrict changes) {
+    const float* __restrict a0 = plane1[0], * __restrict a1 = plane1[1], * __restrict a2 = plane1[2];
+    const float* __restrict a3 = plane1[3];
+    const float* __restrict b0 = plane2[0], * __restrict b1 = plane2[1], * __restrict b2 = plane2[2];
+    const float* __restrict b3 = plane2[3];
+    size_t unsure = 0;
     for (size_t i = 0; i < count; ++i) {
-        const int side1 = a0[i] * px + a1[i] * py + a2[i] * pz + a3[i] >= 0.0 ? 1 : -1;
-        const int side2 = b0[i] * px + b1[i] * py + b2[i] * pz + b3[i] >= 0.0 ? 1 : -1;
-        changes[i] = int8_t(-(sigma1[i] * side1 + sigma2[i] * side2));
+        const float side1 = plane_side(a0[i], a1[i], a2[i], a3[i], d, margin);
+        const float plane2_side = plane_side(b0[i], b1[i], b2[i], b3[i], d, margin);
+        const float side2 = sigma2[i] == 0.0f ? 1.0f : plane2_side;  // a boundary edge has no plane2
+        const bool sure = side1 * side2 != 0.0f;
+        const float change = -(sigma1[i] * side1 + sigma2[i] * side2);
+        changes[i] = sure ? int8_t(change) : kUnsureChange;
+        unsure += sure ? 0 : 1;
     }
+    return unsure;
+}
+
+// The exact depth change of an unresolved edge at p: depth_change() of mesh.h on its record's planes.
+int exact_change(const UnresolvedEdge& e, Vec3 p) {
+    const int side1 = plane_value(e.plane1, p) >= 0.0 ? 1 : -1;
+    const int side2 = plane_value(e.plane2, p) >= 0.0 ? 1 : -1;
+    return -(e.sigma1 * side1 + e.sigma2 * side2);
 }
 
 // Indices of the nonzero flags, in order: `indices` resized to how many there are.
-void indices_of_flags(const uint8_t* flags, size_t count, std::vector<uint32_t>& indices) {
+void indices_of_flags(const uint8_t* __restrict flags, size_t count, std::vector<uint32_t>& indices) {
     indices.resize(count);
+    uint32_t* __restrict out = indices.data();
     size_t kept = 0;
     for (size_t i = 0; i < count; ++i) {
-        indices[kept] = uint32_t(i);
+        out[kept] = uint32_t(i);
         kept += flags[i] != 0;
     }
     indices.resize(kept);
@@ -118,45 +145,48 @@ void gather_end_points(const std::vector<float>* const from[3], size_t from_coun
     }
 }
 
+// The same from separate arrays of a and b.
+void gather_end_points(const std::vector<float>* const from_a, const std::vector<float>* const from_b,
+                       const std::vector<uint32_t>& picked, std::vector<float>* const to[3]) {
+    const size_t count = picked.size();
+    for (int c = 0; c < 3; ++c) {
+        const float* source_a = from_a[c].data();
+        const float* source_b = from_b[c].data();
+        to[c]->resize(2 * count);
+        float* target = to[c]->data();
+        for (size_t k = 0; k < count; ++k) {
+            target[k] = source_a[picked[k]];
+            target[count + k] = source_b[picked[k]];
+        }
+    }
+}
+
 }  // namespace
 
-void IsolineFilter::assign(const ContourCandidates& candidates, Vec3 centre) {
+void IsolineFilter::assign(const ContourCandidates& candidates) {
     candidates_ = &candidates;
-    centre_ = centre;
+    const UnresolvedArrays& arrays = candidates.arrays;
+    centre_ = arrays.origin;
     left_out_ = false;
     const size_t resolved = candidates.resolved.size(), unresolved = candidates.unresolved.size();
     float reach = 0;
-    // End points relative to the centre in single precision: every a, then every b.
-    auto store = [&](const ContourEdge& edge, size_t i, size_t count, float* x, float* y, float* z) {
-        for (size_t end = 0; end < 2; ++end) {
-            const Vec3 v = (end == 0 ? edge.a : edge.b) - centre;
-            const size_t k = end * count + i;
-            x[k] = float(v.x), y[k] = float(v.y), z[k] = float(v.z);
-            reach = max_f(reach, std::fabs(x[k]) + std::fabs(y[k]) + std::fabs(z[k]));
-        }
-    };
+    // The resolved edges' end points relative to the centre in single precision: every a, then every b.
     for (auto* v : {&x_, &y_, &z_}) v->resize(2 * resolved);
-    for (size_t i = 0; i < resolved; ++i) store(*candidates.resolved[i], i, resolved, x_.data(), y_.data(), z_.data());
-    for (auto* v : {&unresolved_x_, &unresolved_y_, &unresolved_z_}) v->resize(2 * unresolved);
-    for (size_t j = 0; j < unresolved; ++j)
-        store(candidates.unresolved[j]->edge, j, unresolved, unresolved_x_.data(), unresolved_y_.data(),
-              unresolved_z_.data());
-    end_point_reach_ = reach * (1.0f + 4.0f * kRound);
-    for (int k = 0; k < 4; ++k) {
-        planes_.plane1[k].resize(unresolved);
-        planes_.plane2[k].resize(unresolved);
-    }
-    planes_.sigma1.resize(unresolved);
-    planes_.sigma2.resize(unresolved);
-    for (size_t j = 0; j < unresolved; ++j) {
-        const UnresolvedEdge& e = *candidates.unresolved[j];
-        for (int k = 0; k < 4; ++k) {
-            planes_.plane1[k][j] = e.plane1[k];
-            planes_.plane2[k][j] = e.plane2[k];
+    for (size_t i = 0; i < resolved; ++i) {
+        const ContourEdge& edge = *candidates.resolved[i];
+        for (size_t end = 0; end < 2; ++end) {
+            const Vec3 v = (end == 0 ? edge.a : edge.b) - centre_;
+            const size_t k = end * resolved + i;
+            x_[k] = float(v.x), y_[k] = float(v.y), z_[k] = float(v.z);
+            reach = max_f(reach, std::fabs(x_[k]) + std::fabs(y_[k]) + std::fabs(z_[k]));
         }
-        planes_.sigma1[j] = int8_t(e.sigma1);
-        planes_.sigma2[j] = int8_t(e.sigma2);
     }
+    // The unresolved ones' are the arrays' (rounded from the same differences).
+    for (size_t j = 0; j < unresolved; ++j) {
+        reach = max_f(reach, std::fabs(arrays.a[0][j]) + std::fabs(arrays.a[1][j]) + std::fabs(arrays.a[2][j]));
+        reach = max_f(reach, std::fabs(arrays.b[0][j]) + std::fabs(arrays.b[1][j]) + std::fabs(arrays.b[2][j]));
+    }
+    end_point_reach_ = reach * (1.0f + 4.0f * kRound);
 }
 
 namespace {
@@ -233,8 +263,11 @@ void IsolineFilter::leave_out_quiet(const Frame& frame, bool tangent, const Isol
     uint32_t* unresolved_codes = codes_.data() + 2 * resolved;
     classify_over_box(2 * resolved, x_.data(), y_.data(), z_.data(), rows, lo, hi, error, half_k, fixed_margin,
                       resolved_codes);
-    classify_over_box(2 * unresolved, unresolved_x_.data(), unresolved_y_.data(), unresolved_z_.data(), rows, lo, hi,
-                      error, half_k, fixed_margin, unresolved_codes);
+    const UnresolvedArrays& arrays = candidates.arrays;
+    classify_over_box(unresolved, arrays.a[0].data(), arrays.a[1].data(), arrays.a[2].data(), rows, lo, hi, error,
+                      half_k, fixed_margin, unresolved_codes);
+    classify_over_box(unresolved, arrays.b[0].data(), arrays.b[1].data(), arrays.b[2].data(), rows, lo, hi, error,
+                      half_k, fixed_margin, unresolved_codes + unresolved);
     // flag_edges() on these codes: 0 where the edge is quiet at every point.
     flag_edges(resolved, resolved_codes, resolved_codes + resolved, tangent, flags_.data());
     flag_edges(unresolved, unresolved_codes, unresolved_codes + unresolved, tangent, flags_.data() + resolved);
@@ -251,11 +284,11 @@ void IsolineFilter::leave_out_quiet(const Frame& frame, bool tangent, const Isol
         for (size_t k = 0; k < kept_unresolved_.size(); ++k) to[k] = from[kept_unresolved_[k]];
     };
     for (int k = 0; k < 4; ++k) {
-        gather(planes_.plane1[k], kept_planes_.plane1[k]);
-        gather(planes_.plane2[k], kept_planes_.plane2[k]);
+        gather(arrays.plane1[k], kept_planes_.plane1[k]);
+        gather(arrays.plane2[k], kept_planes_.plane2[k]);
     }
-    gather(planes_.sigma1, kept_planes_.sigma1);
-    gather(planes_.sigma2, kept_planes_.sigma2);
+    gather(arrays.sigma1, kept_planes_.sigma1);
+    gather(arrays.sigma2, kept_planes_.sigma2);
     left_out_ = true;
     left_out_frame_ = frame;
     left_out_tangent_ = tangent;
@@ -273,20 +306,47 @@ size_t IsolineFilter::select(Vec3 p, const Frame& frame, bool tangent, const Iso
     // that pass through the box usually give p the same side): only those not left out, unless
     // every contour edge is to be counted.
     const bool only_kept = leave_out && !count_contours;
-    const Planes& planes = only_kept ? kept_planes_ : planes_;
+    const UnresolvedArrays& arrays = candidates.arrays;
     const size_t tested = only_kept ? kept_unresolved_.size() : unresolved;
+    const std::vector<float>* planes1 = only_kept ? kept_planes_.plane1 : arrays.plane1;
+    const std::vector<float>* planes2 = only_kept ? kept_planes_.plane2 : arrays.plane2;
+    const float* plane1[4] = {planes1[0].data(), planes1[1].data(), planes1[2].data(), planes1[3].data()};
+    const float* plane2[4] = {planes2[0].data(), planes2[1].data(), planes2[2].data(), planes2[3].data()};
+    const float* sigma1 = only_kept ? kept_planes_.sigma1.data() : arrays.sigma1.data();
+    const float* sigma2 = only_kept ? kept_planes_.sigma2.data() : arrays.sigma2.data();
     changes_.resize(tested);
-    const double* plane1[4] = {planes.plane1[0].data(), planes.plane1[1].data(), planes.plane1[2].data(),
-                               planes.plane1[3].data()};
-    const double* plane2[4] = {planes.plane2[0].data(), planes.plane2[1].data(), planes.plane2[2].data(),
-                               planes.plane2[3].data()};
-    unresolved_changes(tested, plane1, plane2, planes.sigma1.data(), planes.sigma2.data(), p, changes_.data());
+    {
+        const Vec3 d = p - centre_;
+        const float d_f[3] = {float(d.x), float(d.y), float(d.z)};
+        const float d_norm = std::fabs(d_f[0]) + std::fabs(d_f[1]) + std::fabs(d_f[2]);
+        // Plus the exact test's rounding (a few 1e-16 of |p|_1 + |w|, and of the centre in the offsets).
+        const float fixed = 4e-12f * float(std::fabs(p.x) + std::fabs(p.y) + std::fabs(p.z) + std::fabs(centre_.x) +
+                                           std::fabs(centre_.y) + std::fabs(centre_.z) + 2.0);
+        const float margin = 32.0f * kRound * (arrays.largest_offset + d_norm) * 1.001f + fixed;
+        const size_t unsure = unresolved_changes(tested, plane1, plane2, sigma1, sigma2, d_f, margin, changes_.data());
+        if (unsure != 0)
+            for (size_t j = 0; j < tested; ++j)
+                if (changes_[j] == kUnsureChange)
+                    changes_[j] = int8_t(exact_change(*candidates.unresolved[only_kept ? kept_unresolved_[j] : j], p));
+    }
     const bool skip_quiet = leave_out && !only_kept;
     active_flags_.resize(tested);
     size_t unresolved_contours = 0;
-    for (size_t j = 0; j < tested; ++j) {
-        unresolved_contours += changes_[j] != 0;
-        active_flags_[j] = uint8_t((changes_[j] != 0) & !(skip_quiet && quiet_unresolved_[j] != 0));
+    {
+        const int8_t* __restrict changes = changes_.data();
+        const uint8_t* __restrict quiet = quiet_unresolved_.data();
+        uint8_t* __restrict active = active_flags_.data();
+        if (skip_quiet) {
+            for (size_t j = 0; j < tested; ++j) {
+                unresolved_contours += changes[j] != 0;
+                active[j] = uint8_t((changes[j] != 0) & (quiet[j] == 0));
+            }
+        } else {
+            for (size_t j = 0; j < tested; ++j) {
+                unresolved_contours += changes[j] != 0;
+                active[j] = uint8_t(changes[j] != 0);
+            }
+        }
     }
     indices_of_flags(active_flags_.data(), tested, active_);
     // From positions among those tested to indices among the unresolved edges, with their changes.
@@ -301,9 +361,8 @@ size_t IsolineFilter::select(Vec3 p, const Frame& frame, bool tangent, const Iso
     const float* resolved_y = leave_out ? kept_y_.data() : y_.data();
     const float* resolved_z = leave_out ? kept_z_.data() : z_.data();
     // Their end points beside the resolved edges' (every a, then every b).
-    const std::vector<float>* const unresolved_ends[3] = {&unresolved_x_, &unresolved_y_, &unresolved_z_};
     std::vector<float>* const active_ends[3] = {&active_x_, &active_y_, &active_z_};
-    gather_end_points(unresolved_ends, unresolved, active_, active_ends);
+    gather_end_points(arrays.a, arrays.b, active_, active_ends);
     const size_t count = filtered + active;
     flags_.resize(count);
     if (every_piece) {

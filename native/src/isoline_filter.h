@@ -24,8 +24,12 @@ namespace sb {
 /// (end points in single precision relative to the cluster's centre), structure of arrays.
 class IsolineFilter {
 public:
-    /// Takes the candidates (normalised coordinates), which must outlive every select() call.
-    void assign(const ContourCandidates& candidates, Vec3 centre);
+    /// Takes the candidates (normalised coordinates), which must outlive every select() call and
+    /// whose arrays must be ready (ensure_arrays): their origin is the filter's centre.
+    void assign(const ContourCandidates& candidates);
+
+    /// The centre end points and points are taken relative to (the candidates' arrays' origin).
+    Vec3 centre() const { return centre_; }
 
     /// The candidates last assigned.
     const ContourCandidates& candidates() const { return *candidates_; }
@@ -53,19 +57,18 @@ public:
 private:
     const ContourCandidates* candidates_ = nullptr;
     Vec3 centre_;
-    // End points relative to the centre, every a then every b: of the resolved edges, of the
-    // unresolved ones, and of those unresolved ones that are contour edges of the current point.
-    // The largest 1-norm among them bounds the rounding of the test.
-    std::vector<float> x_, y_, z_, unresolved_x_, unresolved_y_, unresolved_z_, active_x_, active_y_, active_z_;
+    // End points relative to the centre, every a then every b: of the resolved edges, and of the
+    // unresolved ones that are contour edges of the current point (the unresolved ones' own are
+    // the candidates' arrays). The largest 1-norm among them bounds the rounding of the test.
+    std::vector<float> x_, y_, z_, active_x_, active_y_, active_z_;
     std::vector<uint8_t> active_flags_;  // per unresolved edge: a contour edge of the current point, not left out
     std::vector<uint32_t> active_;       // the indices of those
     float end_point_reach_ = 0;
-    // Face planes and orientations of the unresolved edges.
+    // Face planes (single precision, offsets about the centre) and orientations of unresolved edges.
     struct Planes {
-        std::vector<double> plane1[4], plane2[4];
-        std::vector<int8_t> sigma1, sigma2;
+        std::vector<float> plane1[4], plane2[4];
+        std::vector<float> sigma1, sigma2;
     };
-    Planes planes_;
     std::vector<int8_t> changes_;  // per unresolved edge tested, at the current point
     std::vector<int8_t> active_changes_;  // per edge of active_
     std::vector<uint32_t> codes_;  // per end point, at the current point

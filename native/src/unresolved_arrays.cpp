@@ -68,6 +68,7 @@ void classify_kernel(size_t count, const float* const p1[4], const float* const 
 
 void UnresolvedArrays::reset(Vec3 new_origin) {
     origin = new_origin;
+    largest_offset = 0;
     for (int k = 0; k < 4; ++k) {
         plane1[k].clear();
         plane2[k].clear();
@@ -103,6 +104,7 @@ void UnresolvedArrays::set(size_t index, const Vec4& face_plane1, const Vec4& fa
         targets[j][1][index] = float(f.y);
         targets[j][2][index] = float(f.z);
         targets[j][3][index] = float(f.w + (f.x * origin.x + f.y * origin.y + f.z * origin.z));
+        largest_offset = std::fmax(largest_offset, std::fabs(targets[j][3][index]));
     }
     const Vec3 da = end_a - origin, db = end_b - origin;
     for (int k = 0; k < 3; ++k) {
@@ -115,6 +117,7 @@ void UnresolvedArrays::set(size_t index, const Vec4& face_plane1, const Vec4& fa
 
 void UnresolvedArrays::assign_picked(const UnresolvedArrays& other, const std::vector<uint32_t>& picked) {
     origin = other.origin;
+    largest_offset = other.largest_offset;
     const size_t count = picked.size();
     auto gather = [&](const std::vector<float>& from, std::vector<float>& to) {
         to.resize(count);
