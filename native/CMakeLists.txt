@@ -54,3 +54,10 @@ add_executable(distance_bound_test EXCLUDE_FROM_ALL src/distance_bound_test.cpp 
 if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
   target_compile_options(distance_bound_test PRIVATE -Wall -Wextra -ffp-contract=off)
 endif()
+
+# Unit tests of the single-precision candidate tests (not installed): run by tests/test_native_units.py.
+add_executable(unresolved_arrays_test EXCLUDE_FROM_ALL src/unresolved_arrays_test.cpp src/unresolved_arrays.cpp)
+if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
+  target_compile_options(unresolved_arrays_test PRIVATE -Wall -Wextra -ffp-contract=off)
+endif()
+

@@ -93,6 +93,55 @@ def test_results_do_not_depend_on_the_company_of_a_point(dense):
         assert alone["ao"][0] == together["ao"][i]
 
 
+def test_planes_through_the_points_equal_the_brute_force_scan():
+    """A scanned floor (thousands of ground triangles, off one plane by a few 1e-7 of the scene)
+    and a tessellated wall standing on it (as uneven), with rows of ground points in its plane.
+    Those planes pass through the points' boxes and within single-precision rounding of the points
+    themselves, so the single-precision box and point tests must leave them to the exact ones; the
+    wall's faces, seen edge-on above the horizon, then decide which of its edges are contour
+    edges. Every bit as the brute-force scan gives it."""
+    v, f = bumpy_sphere(segments=48, rings=24)
+    lo, hi = v.min(axis=0), v.max(axis=0)
+    extent = float((hi - lo).max())
+    n = 40
+    xs = np.linspace(lo[0] - extent, hi[0] + extent, n + 1)
+    zs = np.linspace(lo[2] - extent, hi[2] + extent, n + 1)
+    gx, gz = np.meshgrid(xs, zs, indexing="ij")
+    rng = np.random.default_rng(3)
+    gy = lo[1] + 3e-7 * extent * rng.standard_normal(gx.shape)
+    ground_v = np.column_stack([gx.ravel(), gy.ravel(), gz.ravel()])
+    ids = np.arange((n + 1) * (n + 1)).reshape(n + 1, n + 1)
+    quads = np.column_stack([ids[:-1, :-1].ravel(), ids[:-1, 1:].ravel(), ids[1:, 1:].ravel(), ids[1:, :-1].ravel()])
+    ground_f = np.vstack([quads[:, [0, 1, 2]], quads[:, [0, 2, 3]]])
+    # The wall: the plane x = wall_x, tessellated 12 x 12, from the floor up to half the sphere.
+    wall_x, m = 0.375, 12
+    wy, wz = np.meshgrid(np.linspace(lo[1], lo[1] + 0.5 * extent, m + 1), np.linspace(-0.5, 0.5, m + 1),
+                         indexing="ij")
+    wall_v = np.column_stack([wall_x + 1e-8 * extent * rng.standard_normal(wy.size), wy.ravel(), wz.ravel()])
+    wid = np.arange((m + 1) * (m + 1)).reshape(m + 1, m + 1)
+    wq = np.column_stack([wid[:-1, :-1].ravel(), wid[:-1, 1:].ravel(), wid[1:, 1:].ravel(), wid[1:, :-1].ravel()])
+    wall_f = np.vstack([wq[:, [0, 1, 2]], wq[:, [0, 2, 3]]])
+    merged_v = np.vstack([v, ground_v, wall_v])
+    merged_f = np.vstack([f, ground_f + len(v), wall_f + len(v) + len(ground_v)])
+    _, (quad_v, quad_f), bounds = with_ground(v, f)
+    points, normals = bake_points((v, f), (quad_v, quad_f), bounds, 1024, texture=512, per_patch=256, seed=5)
+    ground = normals[:, 1] == 1.0
+    # Runs of texels in the wall's plane, beyond its ends (where the wall is seen edge-on).
+    step = 2.0 / 512
+    rows = [np.column_stack([np.full(64, wall_x + dx), np.full(64, points[ground][0, 1]),
+                             0.5 + step + step * np.arange(64) + 0.1 * k]) for k, dx in enumerate((0.0, step, 0.0))]
+    points = np.vstack([points[ground]] + rows)
+    normals = np.vstack([normals[ground], np.tile([0.0, 1.0, 0.0], (3 * 64, 1))])
+    with Scene(merged_v, merged_f) as scene:
+        for resolution in (8, 64):
+            fast = scene.integrate(points, normals, outputs=("ao", "bent_normal"), resolution=resolution, threads=2)
+            slow = scene.integrate(points, normals, outputs=("ao", "bent_normal"), resolution=resolution, threads=1,
+                                   contour_search="brute_force")
+            for name in ("ao", "bent_normal"):
+                assert np.array_equal(fast[name], slow[name]), (resolution, name)
+            assert (fast["ao"] > 0.05).all() and (fast["ao"] < 1.0).all()
+
+
 def test_boundary_and_non_manifold_edges_in_clusters():
     """Open cards and a fin of three faces on one edge: their edges are resolved per box or tested
     per point (every face of a non-manifold edge), and agree with the scan."""

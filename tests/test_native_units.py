@@ -16,7 +16,7 @@ BUILD = ROOT / "build" / "native"   # where build.py configures native/
 
 @pytest.mark.skipif(shutil.which("cmake") is None or not (BUILD / "CMakeCache.txt").is_file(),
                     reason="native/ is not configured (python3 build.py build)")
-@pytest.mark.parametrize("target", ["distance_bound_test"])
+@pytest.mark.parametrize("target", ["distance_bound_test", "unresolved_arrays_test"])
 def test_native_unit_tests_pass(target):
     build = subprocess.run(["cmake", "--build", str(BUILD), "--target", target], capture_output=True, text=True,
                            timeout=600)

@@ -73,43 +73,6 @@ void flag_edges(size_t count, const uint32_t* __restrict code_a, const uint32_t*
     }
 }
 
-// Marks a depth change that single precision cannot tell: unresolved_changes() leaves it to the
-// exact test.
-constexpr int8_t kUnsureChange = 16;
-
-// Side of a plane at the point (offset d from the centre), or 0 where rounding could decide: the
-// single-precision value (coefficients, offset and point each rounded once, then four operations)
-// is within 8 roundings of |w| + |d|_1 of the exact one, and `margin` is more than twice that for
-// the largest |w| (plus what the exact test's own rounding needs).
-SB_INLINE float plane_side(float nx, float ny, float nz, float w, const float d[3], float margin) {
-    const float value = nx * d[0] + ny * d[1] + nz * d[2] + w;
-    return value > margin ? 1.0f : (value < -margin ? -1.0f : 0.0f);
-}
-
-// Depth change of each unresolved edge at p (as depth_change() of mesh.h), many edges at a time in
-// single precision; kUnsureChange where a plane passes too close to p to tell its side. Returns how
-// many are unsure.
-SB_MULTIVERSION
-size_t unresolved_changes(size_t count, const float* const plane1[4], const float* const plane2[4],
-                          const float* __restrict sigma1, const float* __restrict sigma2, const float d[3],
-                          float margin, int8_t* __restrict changes) {
-    const float* __restrict a0 = plane1[0], * __restrict a1 = plane1[1], * __restrict a2 = plane1[2];
-    const float* __restrict a3 = plane1[3];
-    const float* __restrict b0 = plane2[0], * __restrict b1 = plane2[1], * __restrict b2 = plane2[2];
-    const float* __restrict b3 = plane2[3];
-    size_t unsure = 0;
-    for (size_t i = 0; i < count; ++i) {
-        const float side1 = plane_side(a0[i], a1[i], a2[i], a3[i], d, margin);
-        const float plane2_side = plane_side(b0[i], b1[i], b2[i], b3[i], d, margin);
-        const float side2 = sigma2[i] == 0.0f ? 1.0f : plane2_side;  // a boundary edge has no plane2
-        const bool sure = side1 * side2 != 0.0f;
-        const float change = -(sigma1[i] * side1 + sigma2[i] * side2);
-        changes[i] = sure ? int8_t(change) : kUnsureChange;
-        unsure += sure ? 0 : 1;
-    }
-    return unsure;
-}
-
 // The exact depth change of an unresolved edge at p: depth_change() of mesh.h on its record's planes.
 int exact_change(const UnresolvedEdge& e, Vec3 p) {
     const int side1 = plane_value(e.plane1, p) >= 0.0 ? 1 : -1;
@@ -316,14 +279,9 @@ size_t IsolineFilter::select(Vec3 p, const Frame& frame, bool tangent, const Iso
     const float* sigma2 = only_kept ? kept_planes_.sigma2.data() : arrays.sigma2.data();
     changes_.resize(tested);
     {
-        const Vec3 d = p - centre_;
-        const float d_f[3] = {float(d.x), float(d.y), float(d.z)};
-        const float d_norm = std::fabs(d_f[0]) + std::fabs(d_f[1]) + std::fabs(d_f[2]);
-        // Plus the exact test's rounding (a few 1e-16 of |p|_1 + |w|, and of the centre in the offsets).
-        const float fixed = 4e-12f * float(std::fabs(p.x) + std::fabs(p.y) + std::fabs(p.z) + std::fabs(centre_.x) +
-                                           std::fabs(centre_.y) + std::fabs(centre_.z) + 2.0);
-        const float margin = 32.0f * kRound * (arrays.largest_offset + d_norm) * 1.001f + fixed;
-        const size_t unsure = unresolved_changes(tested, plane1, plane2, sigma1, sigma2, d_f, margin, changes_.data());
+        const size_t unsure =
+            changes_at_point(tested, plane1, plane2, sigma1, sigma2, arrays.origin, arrays.largest_offset, p,
+                             changes_.data());
         if (unsure != 0)
             for (size_t j = 0; j < tested; ++j)
                 if (changes_[j] == kUnsureChange)

@@ -64,7 +64,51 @@ void classify_kernel(size_t count, const float* const p1[4], const float* const 
     }
 }
 
+// Side of a plane at the point (offset d from the origin), or 0 where rounding could decide.
+SB_INLINE float plane_side(float nx, float ny, float nz, float w, const float d[3], float margin) {
+    const float value = nx * d[0] + ny * d[1] + nz * d[2] + w;
+    return value > margin ? 1.0f : (value < -margin ? -1.0f : 0.0f);
+}
+
+SB_MULTIVERSION
+size_t changes_kernel(size_t count, const float* const plane1[4], const float* const plane2[4],
+                      const float* __restrict sigma1, const float* __restrict sigma2, const float d[3], float margin,
+                      int8_t* __restrict changes) {
+    const float* __restrict a0 = plane1[0], * __restrict a1 = plane1[1], * __restrict a2 = plane1[2];
+    const float* __restrict a3 = plane1[3];
+    const float* __restrict b0 = plane2[0], * __restrict b1 = plane2[1], * __restrict b2 = plane2[2];
+    const float* __restrict b3 = plane2[3];
+    size_t unsure = 0;
+    for (size_t i = 0; i < count; ++i) {
+        const float side1 = plane_side(a0[i], a1[i], a2[i], a3[i], d, margin);
+        const float plane2_side = plane_side(b0[i], b1[i], b2[i], b3[i], d, margin);
+        const float side2 = sigma2[i] == 0.0f ? 1.0f : plane2_side;  // a boundary edge has no plane2
+        const bool sure = side1 * side2 != 0.0f;
+        const float change = -(sigma1[i] * side1 + sigma2[i] * side2);
+        changes[i] = sure ? int8_t(change) : kUnsureChange;
+        unsure += sure ? 0 : 1;
+    }
+    return unsure;
+}
+
 }  // namespace
+
+size_t changes_at_point(size_t count, const float* const plane1[4], const float* const plane2[4],
+                        const float* sigma1, const float* sigma2, Vec3 origin, float largest_offset, Vec3 p,
+                        int8_t* changes) {
+    if (count == 0) return 0;
+    const Vec3 d = p - origin;
+    const float d_f[3] = {float(d.x), float(d.y), float(d.z)};
+    const float d_norm = std::fabs(d_f[0]) + std::fabs(d_f[1]) + std::fabs(d_f[2]);
+    // The single-precision value (coefficients, offset and point each rounded once, then four
+    // operations) is within 8 roundings of |w| + |d|_1 of the exact one: the margin is four times
+    // that for the largest |w|, plus what the exact test's own rounding and the offsets' rounding
+    // in double precision need (a few 1e-16 of |p|_1 + |origin|_1 + |w|).
+    const float fixed = round_up(4e-12 * (std::fabs(p.x) + std::fabs(p.y) + std::fabs(p.z) + std::fabs(origin.x) +
+                                          std::fabs(origin.y) + std::fabs(origin.z) + 2.0));
+    const float margin = kBound * (largest_offset + d_norm) * 1.001f + fixed;
+    return changes_kernel(count, plane1, plane2, sigma1, sigma2, d_f, margin, changes);
+}
 
 void UnresolvedArrays::reset(Vec3 new_origin) {
     origin = new_origin;

@@ -58,4 +58,16 @@ constexpr int kStillUnresolved = 8;
 /// tests of dual_bvh.cpp (side_over_box, below_every_plane): what it resolves they resolve alike.
 void classify_over_box(const UnresolvedArrays& edges, const ArraysBox& box, std::vector<float>& codes);
 
+/// Code of a depth change that single precision cannot tell (see changes_at_point).
+constexpr int8_t kUnsureChange = 16;
+
+/// Depth change at p (normalised coordinates) of `count` edges given by single-precision planes and
+/// orientations as UnresolvedArrays holds them (offsets about `origin`, each at most
+/// `largest_offset` in magnitude): -(sigma1 side1 + sigma2 side2), side +1 where plane_value >= 0,
+/// as depth_change() of mesh.h gives it; kUnsureChange where a plane passes too close to p for
+/// single precision to tell its side (the caller tests those exactly). Returns how many are unsure.
+size_t changes_at_point(size_t count, const float* const plane1[4], const float* const plane2[4],
+                        const float* sigma1, const float* sigma2, Vec3 origin, float largest_offset, Vec3 p,
+                        int8_t* changes);
+
 }  // namespace sb
