@@ -45,12 +45,11 @@ DualBvh::DualBvh(const Mesh& mesh) : mesh_(mesh) {
     std::vector<uint32_t> order;
     const auto binary = build_bvh<6>(keys, order, 4, cost);
 
-    leaf_edges_.resize(count);
-    leaf_endpoints_.resize(count);
+    leaf_records_.resize(count);
     for (size_t i = 0; i < count; ++i) {
         const DualEdge& e = mesh.dual_edges[order[i]];
-        leaf_edges_[i] = {mesh.planes[e.f1.face], mesh.planes[e.f2.face], e.edge, int16_t(e.f1.sigma), int16_t(e.f2.sigma)};
-        leaf_endpoints_[i] = {mesh.positions[mesh.edges[e.edge][0]], mesh.positions[mesh.edges[e.edge][1]]};
+        const ContourEdge edge = {e.edge, 0, mesh.positions[mesh.edges[e.edge][0]], mesh.positions[mesh.edges[e.edge][1]]};
+        leaf_records_[i] = {edge, mesh.planes[e.f1.face], mesh.planes[e.f2.face], e.f1.sigma, e.f2.sigma};
     }
     if (binary.empty()) return;
 
@@ -70,16 +69,16 @@ DualBvh::DualBvh(const Mesh& mesh) : mesh_(mesh) {
     auto fill_child = [&](Node4& node, int slot, uint32_t b) {
         Box<3> primal;
         for (uint32_t i = first[b]; i < last[b]; ++i)
-            for (uint32_t v : mesh.edges[leaf_edges_[i].edge]) primal.extend_point(mesh.positions[v]);
+            for (uint32_t v : mesh.edges[leaf_records_[i].edge.edge]) primal.extend_point(mesh.positions[v]);
         for (int k = 0; k < 3; ++k) node.origin[k][slot] = float(primal.center(k));
         const Vec3 o = {node.origin[0][slot], node.origin[1][slot], node.origin[2][slot]};
         Box<4> local;
         double radius = 0;
         for (uint32_t i = first[b]; i < last[b]; ++i) {
-            const LeafEdge& e = leaf_edges_[i];
+            const UnresolvedEdge& e = leaf_records_[i];
             for (const Vec4& d : {double(e.sigma1) * e.plane1, double(-e.sigma2) * e.plane2})
                 local.extend_point(Vec4{d.x, d.y, d.z, d.w + d.x * o.x + d.y * o.y + d.z * o.z});
-            for (uint32_t v : mesh.edges[e.edge]) radius = std::fmax(radius, length(mesh.positions[v] - o));
+            for (uint32_t v : mesh.edges[e.edge.edge]) radius = std::fmax(radius, length(mesh.positions[v] - o));
         }
         node.radius[slot] = round_up(radius * (1 + 1e-12));
         double scale = 0;
@@ -169,15 +168,15 @@ ContourEdge DualBvh::contour(uint32_t edge, int change) const {
 
 inline void DualBvh::test_leaf_edge(uint32_t leaf_edge, Vec3 p, Vec3 normal, HalfSpaceFilter filter,
                                     std::vector<ContourEdge>& out) const {
-    const LeafEdge& e = leaf_edges_[leaf_edge];
+    const UnresolvedEdge& e = leaf_records_[leaf_edge];
     // As depth_change() in mesh.h, on the copied planes.
     const int s1 = plane_value(e.plane1, p) >= 0.0 ? 1 : -1;
     const int s2 = plane_value(e.plane2, p) >= 0.0 ? 1 : -1;
     const int change = -(e.sigma1 * s1 + e.sigma2 * s2);
     if (change == 0) return;
-    if (filter == HalfSpaceFilter::Exact && edge_below(e.edge, p, normal)) return;
-    const auto& ends = leaf_endpoints_[leaf_edge];
-    out.push_back({e.edge, change, ends[0], ends[1]});
+    if (filter == HalfSpaceFilter::Exact && edge_below(e.edge.edge, p, normal)) return;
+    out.push_back(e.edge);
+    out.back().depth_change = change;
 }
 
 namespace {
@@ -320,12 +319,13 @@ void DualBvh::find_candidates(const PointBox& box, ContourCandidates& out, Conto
     search_candidates(box, out, stats);
     out.resolved.reserve(out.found.size());
     for (const ContourEdge& edge : out.found) out.resolved.push_back(&edge);
-    out.unresolved.reserve(out.records.size());
+    // The tree's records were pointed to during the search; the boundary edges' copies, only now
+    // that their storage is complete.
     for (const UnresolvedEdge& edge : out.records) out.unresolved.push_back(&edge);
     out.arrays.reset(box.centre);
-    out.arrays.resize(out.records.size());
-    for (size_t i = 0; i < out.records.size(); ++i) {
-        const UnresolvedEdge& e = out.records[i];
+    out.arrays.resize(out.unresolved.size());
+    for (size_t i = 0; i < out.unresolved.size(); ++i) {
+        const UnresolvedEdge& e = *out.unresolved[i];
         out.arrays.set(i, e.plane1, e.plane2, e.sigma1, e.sigma2, e.edge.a, e.edge.b);
     }
 }
@@ -407,8 +407,7 @@ void DualBvh::search_candidates(const PointBox& box, ContourCandidates& out, Con
             if (node.count[c] == 0) {
                 prefetch_range(&nodes_[node.index[c]], sizeof(Node4));
             } else {
-                prefetch_range(&leaf_edges_[node.index[c]], node.count[c] * sizeof(LeafEdge));
-                prefetch_range(&leaf_endpoints_[node.index[c]], node.count[c] * sizeof(leaf_endpoints_[0]));
+                prefetch_range(&leaf_records_[node.index[c]], node.count[c] * sizeof(UnresolvedEdge));
             }
         }
         for (int c = 0; c < 4; ++c) {
@@ -419,18 +418,15 @@ void DualBvh::search_candidates(const PointBox& box, ContourCandidates& out, Con
             }
             stats.edges_tested += node.count[c];
             for (uint32_t i = node.index[c]; i < node.index[c] + node.count[c]; ++i) {
-                const LeafEdge& e = leaf_edges_[i];
+                const UnresolvedEdge& e = leaf_records_[i];
                 // Wholly below every point's horizon, or out of every point's reach: no point of the
                 // box sees any of it.
-                if (cull && below_every_plane(box, below_reach, leaf_endpoints_[i][0]) &&
-                    below_every_plane(box, below_reach, leaf_endpoints_[i][1]))
+                if (cull && below_every_plane(box, below_reach, e.edge.a) && below_every_plane(box, below_reach, e.edge.b))
                     continue;
-                if (bounded && !segment_meets_ball(leaf_endpoints_[i][0], leaf_endpoints_[i][1], box.centre,
-                                                   ball_radius * (1 + 1e-9)))
-                    continue;
+                if (bounded && !segment_meets_ball(e.edge.a, e.edge.b, box.centre, ball_radius * (1 + 1e-9))) continue;
                 const int s1 = side_over_box(e.plane1, box, magnitude), s2 = side_over_box(e.plane2, box, magnitude);
                 if (s1 == 0 || s2 == 0) {
-                    out.records.push_back({leaf_contour(i, 0), e.plane1, e.plane2, e.sigma1, e.sigma2});
+                    out.unresolved.push_back(&e);  // the tree's own record, not a copy
                     continue;
                 }
                 const int change = -(e.sigma1 * s1 + e.sigma2 * s2);
@@ -510,8 +506,9 @@ int DualBvh::special_change(uint32_t index, Vec3 p) const {
 }
 
 ContourEdge DualBvh::leaf_contour(uint32_t leaf_edge, int change) const {
-    const auto& ends = leaf_endpoints_[leaf_edge];
-    return {leaf_edges_[leaf_edge].edge, change, ends[0], ends[1]};
+    ContourEdge edge = leaf_records_[leaf_edge].edge;
+    edge.depth_change = change;
+    return edge;
 }
 
 void DualBvh::find_contours_brute_force(Vec3 p, Vec3 normal, HalfSpaceFilter filter, std::vector<ContourEdge>& out,

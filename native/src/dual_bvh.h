@@ -68,7 +68,7 @@ struct PointBox {
 /// An edge whose contour status differs between points of a box: the record to test it at each
 /// point with, depth change = -(sigma1 side(plane1) + sigma2 side(plane2)) where side is +1 when
 /// plane_value >= 0 and -1 otherwise (a boundary edge has sigma2 = 0).
-struct UnresolvedEdge {
+struct alignas(64) UnresolvedEdge {
     ContourEdge edge;  ///< depth_change unset
     Vec4 plane1, plane2;
     int32_t sigma1, sigma2;
@@ -83,7 +83,8 @@ struct ContourCandidates {
     std::vector<ContourEdge> found;             ///< contour edges of every point in the box, resolved here
     std::vector<const ContourEdge*> resolved;   ///< all contour edges of every point in the box: found
                                                 ///< here or in the candidates these were refined from
-    std::vector<UnresolvedEdge> records;        ///< unresolved edges found by the search (storage)
+    std::vector<UnresolvedEdge> records;        ///< unresolved boundary edges found by the search (storage;
+                                                ///< manifold ones are the tree's own records)
     std::vector<const UnresolvedEdge*> unresolved;  ///< edges with one or two faces, to test per point:
                                                     ///< records here or in the candidates refined from
     std::vector<uint32_t> unresolved_special;   ///< non-manifold edges (indices into Mesh::special_edges)
@@ -168,14 +169,6 @@ private:
         uint32_t count[4];        // leaf child: number of edges; inner child: 0; empty slot: kEmpty
     };
     static constexpr uint32_t kEmpty = 0xffffffffu;
-    // A manifold edge with copies of its face planes (bit-identical to Mesh::planes, so a face gets
-    // the same sign here as anywhere else).
-    struct LeafEdge {
-        Vec4 plane1, plane2;
-        uint32_t edge;
-        int16_t sigma1, sigma2;
-    };
-
     void test_special_edges(Vec3 p, Vec3 normal, HalfSpaceFilter filter, std::vector<ContourEdge>& out,
                             ContourSearchStats& stats) const;
     bool edge_below(uint32_t edge, Vec3 p, Vec3 n) const;
@@ -187,8 +180,10 @@ private:
 
     const Mesh& mesh_;
     std::vector<Node4> nodes_;
-    std::vector<LeafEdge> leaf_edges_;                  // in leaf order
-    std::vector<std::array<Vec3, 2>> leaf_endpoints_;   // end points of leaf_edges_, read only for contours
+    // The manifold edges in leaf order, each with its end points and copies of its face planes
+    // (bit-identical to Mesh::planes, so a face gets the same sign here as anywhere else): two cache
+    // lines that a search reads together, and the record it hands on for an unresolved edge.
+    std::vector<UnresolvedEdge> leaf_records_;
 };
 
 }  // namespace sb

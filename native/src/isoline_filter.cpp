@@ -278,35 +278,28 @@ size_t IsolineFilter::select(Vec3 p, const Frame& frame, bool tangent, const Iso
     const float* sigma1 = only_kept ? kept_planes_.sigma1.data() : arrays.sigma1.data();
     const float* sigma2 = only_kept ? kept_planes_.sigma2.data() : arrays.sigma2.data();
     changes_.resize(tested);
-    {
-        const size_t unsure =
-            changes_at_point(tested, plane1, plane2, sigma1, sigma2, arrays.origin, arrays.largest_offset, p,
-                             changes_.data());
-        if (unsure != 0)
-            for (size_t j = 0; j < tested; ++j)
-                if (changes_[j] == kUnsureChange)
-                    changes_[j] = int8_t(exact_change(*candidates.unresolved[only_kept ? kept_unresolved_[j] : j], p));
-    }
+    const size_t unsure = changes_at_point(tested, plane1, plane2, sigma1, sigma2, arrays.origin,
+                                           arrays.largest_offset, p, changes_.data());
+    // The contour edges among them (those single precision could not tell tested exactly), less
+    // those left out as quiet, in one pass without a branch on each.
     const bool skip_quiet = leave_out && !only_kept;
-    active_flags_.resize(tested);
     size_t unresolved_contours = 0;
+    active_.resize(tested);
     {
-        const int8_t* __restrict changes = changes_.data();
+        int8_t* __restrict changes = changes_.data();
         const uint8_t* __restrict quiet = quiet_unresolved_.data();
-        uint8_t* __restrict active = active_flags_.data();
-        if (skip_quiet) {
-            for (size_t j = 0; j < tested; ++j) {
-                unresolved_contours += changes[j] != 0;
-                active[j] = uint8_t((changes[j] != 0) & (quiet[j] == 0));
-            }
-        } else {
-            for (size_t j = 0; j < tested; ++j) {
-                unresolved_contours += changes[j] != 0;
-                active[j] = uint8_t(changes[j] != 0);
-            }
+        uint32_t* __restrict active = active_.data();
+        size_t kept = 0;
+        for (size_t j = 0; j < tested; ++j) {
+            if (unsure != 0 && changes[j] == kUnsureChange)
+                changes[j] = int8_t(exact_change(*candidates.unresolved[only_kept ? kept_unresolved_[j] : j], p));
+            const bool contour = changes[j] != 0;
+            unresolved_contours += contour;
+            active[kept] = uint32_t(j);
+            kept += contour & !(skip_quiet && quiet[j] != 0);
         }
+        active_.resize(kept);
     }
-    indices_of_flags(active_flags_.data(), tested, active_);
     // From positions among those tested to indices among the unresolved edges, with their changes.
     active_changes_.resize(active_.size());
     for (size_t k = 0; k < active_.size(); ++k) {

@@ -61,7 +61,6 @@ private:
     // unresolved ones that are contour edges of the current point (the unresolved ones' own are
     // the candidates' arrays). The largest 1-norm among them bounds the rounding of the test.
     std::vector<float> x_, y_, z_, active_x_, active_y_, active_z_;
-    std::vector<uint8_t> active_flags_;  // per unresolved edge: a contour edge of the current point, not left out
     std::vector<uint32_t> active_;       // the indices of those
     float end_point_reach_ = 0;
     // Face planes (single precision, offsets about the centre) and orientations of unresolved edges.
