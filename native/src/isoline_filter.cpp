@@ -1,9 +1,16 @@
 #include "isoline_filter.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
+#include <cstring>
 
 #include "simd.h"
+
+#if defined(__x86_64__) && defined(__linux__) && (defined(__GNUC__) || defined(__clang__)) && !defined(SB_NO_MULTIVERSION)
+#include <immintrin.h>
+#define SB_COMPACT_AVX2 1
+#endif
 
 namespace sb {
 namespace {
@@ -78,6 +85,89 @@ int exact_change(const UnresolvedEdge& e, Vec3 p) {
     const int side1 = plane_value(e.plane1, p) >= 0.0 ? 1 : -1;
     const int side2 = plane_value(e.plane2, p) >= 0.0 ? 1 : -1;
     return -(e.sigma1 * side1 + e.sigma2 * side2);
+}
+
+// Eight bytes, the first in the lowest bits (whatever the machine's byte order).
+SB_INLINE uint64_t load_word(const uint8_t* bytes) {
+    uint64_t word;
+    std::memcpy(&word, bytes, sizeof word);
+#if defined(__BYTE_ORDER__) && __BYTE_ORDER__ == __ORDER_BIG_ENDIAN__
+    word = __builtin_bswap64(word);
+#endif
+    return word;
+}
+
+// Whether any of the word's bytes equals `value`.
+SB_INLINE bool has_byte(uint64_t word, uint8_t value) {
+    constexpr uint64_t kLow7 = 0x7f7f7f7f7f7f7f7full, kHigh = 0x8080808080808080ull;
+    const uint64_t x = word ^ (0x0101010101010101ull * value);  // zero bytes where equal
+    return (~((((x & kLow7) + kLow7) | x)) & kHigh) != 0;
+}
+
+// The positions j < count with changes[j] != 0 and (without `quiet`, or) quiet[j] == 0, written to
+// `out` (room for count + 8) in order; returns how many, and counts the nonzero changes.
+size_t contour_positions_scalar(const int8_t* __restrict changes, const uint8_t* __restrict quiet, size_t count,
+                                uint32_t* __restrict out, size_t& contours) {
+    size_t kept = 0, nonzero = 0;
+    for (size_t j = 0; j < count; ++j) {
+        const bool contour = changes[j] != 0;
+        nonzero += contour;
+        out[kept] = uint32_t(j);
+        kept += contour & !(quiet && quiet[j] != 0);
+    }
+    contours = nonzero;
+    return kept;
+}
+
+#ifdef SB_COMPACT_AVX2
+// Lane indices of the set bits of each 8-bit mask, in order (for a permutation that packs them).
+constexpr std::array<std::array<uint32_t, 8>, 256> make_pack_table() {
+    std::array<std::array<uint32_t, 8>, 256> table{};
+    for (uint32_t mask = 0; mask < 256; ++mask) {
+        uint32_t k = 0;
+        for (uint32_t lane = 0; lane < 8; ++lane)
+            if (mask & (1u << lane)) table[mask][k++] = lane;
+    }
+    return table;
+}
+alignas(32) constexpr std::array<std::array<uint32_t, 8>, 256> kPackTable = make_pack_table();
+
+// contour_positions_scalar() eight bytes at a time: a compare, a mask and a permutation that packs
+// the kept positions, where the scalar loop spends a dependent step on each.
+__attribute__((target("avx2,popcnt"))) size_t contour_positions_avx2(const int8_t* changes, const uint8_t* quiet,
+                                                                      size_t count, uint32_t* out, size_t& contours) {
+    const __m256i lanes = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+    const __m128i zero = _mm_setzero_si128();
+    size_t kept = 0, nonzero = 0, j = 0;
+    for (; j + 8 <= count; j += 8) {
+        const __m128i c = _mm_loadl_epi64(reinterpret_cast<const __m128i*>(changes + j));
+        const unsigned contour = ~unsigned(_mm_movemask_epi8(_mm_cmpeq_epi8(c, zero))) & 0xffu;
+        nonzero += unsigned(_mm_popcnt_u32(contour));
+        unsigned keep = contour;
+        if (quiet) {
+            const __m128i q = _mm_loadl_epi64(reinterpret_cast<const __m128i*>(quiet + j));
+            keep &= unsigned(_mm_movemask_epi8(_mm_cmpeq_epi8(q, zero))) & 0xffu;
+        }
+        const __m256i pack = _mm256_load_si256(reinterpret_cast<const __m256i*>(kPackTable[keep].data()));
+        const __m256i positions = _mm256_add_epi32(_mm256_set1_epi32(int(j)), _mm256_permutevar8x32_epi32(lanes, pack));
+        _mm256_storeu_si256(reinterpret_cast<__m256i*>(out + kept), positions);
+        kept += unsigned(_mm_popcnt_u32(keep));
+    }
+    size_t tail_contours = 0;
+    const size_t tail = contour_positions_scalar(changes + j, quiet ? quiet + j : nullptr, count - j, out + kept,
+                                                 tail_contours);
+    for (size_t k = 0; k < tail; ++k) out[kept + k] += uint32_t(j);
+    contours = nonzero + tail_contours;
+    return kept + tail;
+}
+#endif
+
+size_t contour_positions(const int8_t* changes, const uint8_t* quiet, size_t count, uint32_t* out, size_t& contours) {
+#ifdef SB_COMPACT_AVX2
+    static const bool avx2 = __builtin_cpu_supports("avx2") && __builtin_cpu_supports("popcnt");
+    if (avx2) return contour_positions_avx2(changes, quiet, count, out, contours);
+#endif
+    return contour_positions_scalar(changes, quiet, count, out, contours);
 }
 
 // Indices of the nonzero flags, in order: `indices` resized to how many there are.
@@ -280,26 +370,23 @@ size_t IsolineFilter::select(Vec3 p, const Frame& frame, bool tangent, const Iso
     changes_.resize(tested);
     const size_t unsure = changes_at_point(tested, plane1, plane2, sigma1, sigma2, arrays.origin,
                                            arrays.largest_offset, p, changes_.data());
-    // The contour edges among them (those single precision could not tell tested exactly), less
-    // those left out as quiet, in one pass without a branch on each.
+    // Those single precision could not tell, exactly (few, but at nearly every point of a flat
+    // patch: its own faces' planes), found eight bytes at a time.
+    if (unsure != 0) {
+        const uint8_t* bytes = reinterpret_cast<const uint8_t*>(changes_.data());
+        for (size_t w = 0; w < tested; w += 8) {
+            if (w + 8 <= tested && !has_byte(load_word(bytes + w), uint8_t(kUnsureChange))) continue;
+            for (size_t j = w; j < w + 8 && j < tested; ++j)
+                if (changes_[j] == kUnsureChange)
+                    changes_[j] = int8_t(exact_change(*candidates.unresolved[only_kept ? kept_unresolved_[j] : j], p));
+        }
+    }
+    // The contour edges among them, less those left out as quiet.
     const bool skip_quiet = leave_out && !only_kept;
     size_t unresolved_contours = 0;
-    active_.resize(tested);
-    {
-        int8_t* __restrict changes = changes_.data();
-        const uint8_t* __restrict quiet = quiet_unresolved_.data();
-        uint32_t* __restrict active = active_.data();
-        size_t kept = 0;
-        for (size_t j = 0; j < tested; ++j) {
-            if (unsure != 0 && changes[j] == kUnsureChange)
-                changes[j] = int8_t(exact_change(*candidates.unresolved[only_kept ? kept_unresolved_[j] : j], p));
-            const bool contour = changes[j] != 0;
-            unresolved_contours += contour;
-            active[kept] = uint32_t(j);
-            kept += contour & !(skip_quiet && quiet[j] != 0);
-        }
-        active_.resize(kept);
-    }
+    active_.resize(tested + 8);
+    active_.resize(contour_positions(changes_.data(), skip_quiet ? quiet_unresolved_.data() : nullptr, tested,
+                                     active_.data(), unresolved_contours));
     // From positions among those tested to indices among the unresolved edges, with their changes.
     active_changes_.resize(active_.size());
     for (size_t k = 0; k < active_.size(); ++k) {
