@@ -374,7 +374,6 @@ void Integrator::integrate_part(const uint32_t* indices, size_t begin, size_t en
             return;
         }
     }
-    ensure_arrays(candidates);
     scratch.filter.assign(candidates);
     leave_out_quiet_candidates(begin, end, scratch.filter.centre(), scratch);
     integrate_points(indices, begin, end, &search, scratch, geometry_out, radiance_out, stats_out);

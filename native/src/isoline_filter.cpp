@@ -198,9 +198,9 @@ void gather_end_points(const std::vector<float>* const from[3], size_t from_coun
     }
 }
 
-// The same from separate arrays of a and b.
+// The same from separate arrays of a and b, where edge j sits at map[j] (map null: at j).
 void gather_end_points(const std::vector<float>* const from_a, const std::vector<float>* const from_b,
-                       const std::vector<uint32_t>& picked, std::vector<float>* const to[3]) {
+                       const uint32_t* map, const std::vector<uint32_t>& picked, std::vector<float>* const to[3]) {
     const size_t count = picked.size();
     for (int c = 0; c < 3; ++c) {
         const float* source_a = from_a[c].data();
@@ -208,9 +208,25 @@ void gather_end_points(const std::vector<float>* const from_a, const std::vector
         to[c]->resize(2 * count);
         float* target = to[c]->data();
         for (size_t k = 0; k < count; ++k) {
-            target[k] = source_a[picked[k]];
-            target[count + k] = source_b[picked[k]];
+            const size_t at = map ? map[picked[k]] : picked[k];
+            target[k] = source_a[at];
+            target[count + k] = source_b[at];
         }
+    }
+}
+
+// Copies of the values at `picked` (positions among the candidates; in `from` at map[j], or j).
+void gather_values(const std::vector<float>& from, const uint32_t* map, const uint32_t* picked, size_t count,
+                   std::vector<float>& to) {
+    to.resize(count);
+    const float* source = from.data();
+    float* target = to.data();
+    if (map) {
+        if (picked) for (size_t k = 0; k < count; ++k) target[k] = source[map[picked[k]]];
+        else for (size_t k = 0; k < count; ++k) target[k] = source[map[k]];
+    } else {
+        if (picked) for (size_t k = 0; k < count; ++k) target[k] = source[picked[k]];
+        else std::copy(source, source + count, target);
     }
 }
 
@@ -218,8 +234,12 @@ void gather_end_points(const std::vector<float>* const from_a, const std::vector
 
 void IsolineFilter::assign(const ContourCandidates& candidates) {
     candidates_ = &candidates;
-    const UnresolvedArrays& arrays = candidates.arrays;
-    centre_ = arrays.origin;
+    // Refined candidates leave their unresolved edges in the parent's arrays (most are never
+    // refined again): the filter reads them there rather than copying them all.
+    source_ = candidates.parent_arrays ? candidates.parent_arrays : &candidates.arrays;
+    map_ = candidates.parent_arrays ? candidates.picked.data() : nullptr;
+    all_planes_ready_ = false;
+    centre_ = source_->origin;
     left_out_ = false;
     const size_t resolved = candidates.resolved.size(), unresolved = candidates.unresolved.size();
     float reach = 0;
@@ -234,11 +254,8 @@ void IsolineFilter::assign(const ContourCandidates& candidates) {
             reach = max_f(reach, std::fabs(x_[k]) + std::fabs(y_[k]) + std::fabs(z_[k]));
         }
     }
-    // The unresolved ones' are the arrays' (rounded from the same differences).
-    for (size_t j = 0; j < unresolved; ++j) {
-        reach = max_f(reach, std::fabs(arrays.a[0][j]) + std::fabs(arrays.a[1][j]) + std::fabs(arrays.a[2][j]));
-        reach = max_f(reach, std::fabs(arrays.b[0][j]) + std::fabs(arrays.b[1][j]) + std::fabs(arrays.b[2][j]));
-    }
+    // The unresolved ones' are the arrays' (rounded from the same differences), within their bound.
+    if (unresolved != 0) reach = max_f(reach, source_->largest_end_norm);
     end_point_reach_ = reach * (1.0f + 4.0f * kRound);
 }
 
@@ -316,11 +333,21 @@ void IsolineFilter::leave_out_quiet(const Frame& frame, bool tangent, const Isol
     uint32_t* unresolved_codes = codes_.data() + 2 * resolved;
     classify_over_box(2 * resolved, x_.data(), y_.data(), z_.data(), rows, lo, hi, error, half_k, fixed_margin,
                       resolved_codes);
-    const UnresolvedArrays& arrays = candidates.arrays;
-    classify_over_box(unresolved, arrays.a[0].data(), arrays.a[1].data(), arrays.a[2].data(), rows, lo, hi, error,
-                      half_k, fixed_margin, unresolved_codes);
-    classify_over_box(unresolved, arrays.b[0].data(), arrays.b[1].data(), arrays.b[2].data(), rows, lo, hi, error,
-                      half_k, fixed_margin, unresolved_codes + unresolved);
+    const UnresolvedArrays& arrays = *source_;
+    const float* ends[6];
+    for (int k = 0; k < 3; ++k) {
+        if (map_) {
+            gather_values(arrays.a[k], map_, nullptr, unresolved, box_ends_[k]);
+            gather_values(arrays.b[k], map_, nullptr, unresolved, box_ends_[3 + k]);
+            ends[k] = box_ends_[k].data(), ends[3 + k] = box_ends_[3 + k].data();
+        } else {
+            ends[k] = arrays.a[k].data(), ends[3 + k] = arrays.b[k].data();
+        }
+    }
+    classify_over_box(unresolved, ends[0], ends[1], ends[2], rows, lo, hi, error, half_k, fixed_margin,
+                      unresolved_codes);
+    classify_over_box(unresolved, ends[3], ends[4], ends[5], rows, lo, hi, error, half_k, fixed_margin,
+                      unresolved_codes + unresolved);
     // flag_edges() on these codes: 0 where the edge is quiet at every point.
     flag_edges(resolved, resolved_codes, resolved_codes + resolved, tangent, flags_.data());
     flag_edges(unresolved, unresolved_codes, unresolved_codes + unresolved, tangent, flags_.data() + resolved);
@@ -332,16 +359,14 @@ void IsolineFilter::leave_out_quiet(const Frame& frame, bool tangent, const Isol
     for (size_t j = 0; j < unresolved; ++j) quiet_unresolved_[j] = uint8_t(flags_[resolved + j] == 0);
     // The planes of those not left out, for select() to test only them.
     indices_of_flags(flags_.data() + resolved, unresolved, kept_unresolved_);
-    auto gather = [&](const auto& from, auto& to) {
-        to.resize(kept_unresolved_.size());
-        for (size_t k = 0; k < kept_unresolved_.size(); ++k) to[k] = from[kept_unresolved_[k]];
-    };
+    const uint32_t* kept_at = kept_unresolved_.data();
+    const size_t kept_count = kept_unresolved_.size();
     for (int k = 0; k < 4; ++k) {
-        gather(arrays.plane1[k], kept_planes_.plane1[k]);
-        gather(arrays.plane2[k], kept_planes_.plane2[k]);
+        gather_values(arrays.plane1[k], map_, kept_at, kept_count, kept_planes_.plane1[k]);
+        gather_values(arrays.plane2[k], map_, kept_at, kept_count, kept_planes_.plane2[k]);
     }
-    gather(arrays.sigma1, kept_planes_.sigma1);
-    gather(arrays.sigma2, kept_planes_.sigma2);
+    gather_values(arrays.sigma1, map_, kept_at, kept_count, kept_planes_.sigma1);
+    gather_values(arrays.sigma2, map_, kept_at, kept_count, kept_planes_.sigma2);
     left_out_ = true;
     left_out_frame_ = frame;
     left_out_tangent_ = tangent;
@@ -359,14 +384,25 @@ size_t IsolineFilter::select(Vec3 p, const Frame& frame, bool tangent, const Iso
     // that pass through the box usually give p the same side): only those not left out, unless
     // every contour edge is to be counted.
     const bool only_kept = leave_out && !count_contours;
-    const UnresolvedArrays& arrays = candidates.arrays;
+    const UnresolvedArrays& arrays = *source_;
     const size_t tested = only_kept ? kept_unresolved_.size() : unresolved;
-    const std::vector<float>* planes1 = only_kept ? kept_planes_.plane1 : arrays.plane1;
-    const std::vector<float>* planes2 = only_kept ? kept_planes_.plane2 : arrays.plane2;
+    if (!only_kept && map_ && !all_planes_ready_) {
+        // Every unresolved edge's planes, gathered from the parent's arrays once for the points.
+        for (int k = 0; k < 4; ++k) {
+            gather_values(arrays.plane1[k], map_, nullptr, unresolved, all_planes_.plane1[k]);
+            gather_values(arrays.plane2[k], map_, nullptr, unresolved, all_planes_.plane2[k]);
+        }
+        gather_values(arrays.sigma1, map_, nullptr, unresolved, all_planes_.sigma1);
+        gather_values(arrays.sigma2, map_, nullptr, unresolved, all_planes_.sigma2);
+        all_planes_ready_ = true;
+    }
+    const Planes* planes = only_kept ? &kept_planes_ : (map_ ? &all_planes_ : nullptr);
+    const std::vector<float>* planes1 = planes ? planes->plane1 : arrays.plane1;
+    const std::vector<float>* planes2 = planes ? planes->plane2 : arrays.plane2;
     const float* plane1[4] = {planes1[0].data(), planes1[1].data(), planes1[2].data(), planes1[3].data()};
     const float* plane2[4] = {planes2[0].data(), planes2[1].data(), planes2[2].data(), planes2[3].data()};
-    const float* sigma1 = only_kept ? kept_planes_.sigma1.data() : arrays.sigma1.data();
-    const float* sigma2 = only_kept ? kept_planes_.sigma2.data() : arrays.sigma2.data();
+    const float* sigma1 = planes ? planes->sigma1.data() : arrays.sigma1.data();
+    const float* sigma2 = planes ? planes->sigma2.data() : arrays.sigma2.data();
     changes_.resize(tested);
     const size_t unsure = changes_at_point(tested, plane1, plane2, sigma1, sigma2, arrays.origin,
                                            arrays.largest_offset, p, changes_.data());
@@ -400,7 +436,7 @@ size_t IsolineFilter::select(Vec3 p, const Frame& frame, bool tangent, const Iso
     const float* resolved_z = leave_out ? kept_z_.data() : z_.data();
     // Their end points beside the resolved edges' (every a, then every b).
     std::vector<float>* const active_ends[3] = {&active_x_, &active_y_, &active_z_};
-    gather_end_points(arrays.a, arrays.b, active_, active_ends);
+    gather_end_points(arrays.a, arrays.b, map_, active_, active_ends);
     const size_t count = filtered + active;
     flags_.resize(count);
     if (every_piece) {

@@ -24,11 +24,12 @@ namespace sb {
 /// (end points in single precision relative to the cluster's centre), structure of arrays.
 class IsolineFilter {
 public:
-    /// Takes the candidates (normalised coordinates), which must outlive every select() call and
-    /// whose arrays must be ready (ensure_arrays): their origin is the filter's centre.
+    /// Takes the candidates (normalised coordinates), which must outlive every select() call, as
+    /// must the arrays their unresolved edges are in (their own, or their parent's: see
+    /// ensure_arrays), whose origin is the filter's centre.
     void assign(const ContourCandidates& candidates);
 
-    /// The centre end points and points are taken relative to (the candidates' arrays' origin).
+    /// The centre end points and points are taken relative to (the unresolved edges' arrays' origin).
     Vec3 centre() const { return centre_; }
 
     /// The candidates last assigned.
@@ -68,6 +69,13 @@ private:
         std::vector<float> plane1[4], plane2[4];
         std::vector<float> sigma1, sigma2;
     };
+    // The arrays the unresolved edges are in, and their positions there (null: the same as among
+    // the candidates); the planes of all of them gathered from there when a select() needs them.
+    const UnresolvedArrays* source_ = nullptr;
+    const uint32_t* map_ = nullptr;
+    Planes all_planes_;
+    bool all_planes_ready_ = false;
+    std::vector<float> box_ends_[6];  // leave_out_quiet()'s end points (a then b), where mapped
     std::vector<int8_t> changes_;  // per unresolved edge tested, at the current point
     std::vector<int8_t> active_changes_;  // per edge of active_
     std::vector<uint32_t> codes_;  // per end point, at the current point

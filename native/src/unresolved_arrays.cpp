@@ -113,6 +113,7 @@ size_t changes_at_point(size_t count, const float* const plane1[4], const float*
 void UnresolvedArrays::reset(Vec3 new_origin) {
     origin = new_origin;
     largest_offset = 0;
+    largest_end_norm = 0;
     for (int k = 0; k < 4; ++k) {
         plane1[k].clear();
         plane2[k].clear();
@@ -155,6 +156,8 @@ void UnresolvedArrays::set(size_t index, const Vec4& face_plane1, const Vec4& fa
         a[k][index] = float(da[k]);
         b[k][index] = float(db[k]);
     }
+    largest_end_norm = std::fmax(largest_end_norm, std::fabs(a[0][index]) + std::fabs(a[1][index]) + std::fabs(a[2][index]));
+    largest_end_norm = std::fmax(largest_end_norm, std::fabs(b[0][index]) + std::fabs(b[1][index]) + std::fabs(b[2][index]));
     sigma1[index] = float(face_sigma1);
     sigma2[index] = float(face_sigma2);
 }
@@ -162,6 +165,7 @@ void UnresolvedArrays::set(size_t index, const Vec4& face_plane1, const Vec4& fa
 void UnresolvedArrays::assign_picked(const UnresolvedArrays& other, const std::vector<uint32_t>& picked) {
     origin = other.origin;
     largest_offset = other.largest_offset;
+    largest_end_norm = other.largest_end_norm;
     const size_t count = picked.size();
     auto gather = [&](const std::vector<float>& from, std::vector<float>& to) {
         to.resize(count);

@@ -26,6 +26,7 @@ struct UnresolvedArrays {
     std::vector<float> plane1[4], plane2[4], a[3], b[3];
     std::vector<float> sigma1, sigma2;  // +1 or -1 (sigma2 0: no plane2)
     float largest_offset = 0;           ///< at least every |plane offset| above (of plane1 and plane2)
+    float largest_end_norm = 0;         ///< at least every |a|_1 and |b|_1 above
 
     size_t size() const { return sigma1.size(); }
     /// Empties the arrays and sets the origin of what is appended next.
