@@ -374,6 +374,11 @@ void DualBvh::search_candidates(const PointBox& box, ContourCandidates& out, Con
     uint32_t stack[256];
     int top = 0;
     stack[top++] = 0;
+    struct LeafRun {
+        uint32_t first, count;
+    };
+    std::vector<LeafRun> leaves;  // the passing leaves, tested after the walk
+    leaves.reserve(1024);
     while (top > 0) {
         const Node4& node = nodes_[stack[--top]];
         stats.nodes_visited += 4;
@@ -401,37 +406,40 @@ void DualBvh::search_candidates(const PointBox& box, ContourCandidates& out, Con
                       (depth <= node.radius[c] + depth_reach + depth_slack) & (distance2 <= ball_reach * ball_reach);
         }
         // The walk waits on memory (a search visits thousands of scattered nodes and leaves): ask
-        // for every passing child's data before testing any of it.
+        // for every passing child node before testing any of them; leaves wait in a list.
+        for (int c = 0; c < 4; ++c)
+            if (pass[c] && node.count[c] == 0) prefetch_range(&nodes_[node.index[c]], sizeof(Node4));
         for (int c = 0; c < 4; ++c) {
             if (!pass[c] || node.count[c] == kEmpty) continue;
-            if (node.count[c] == 0) {
-                prefetch_range(&nodes_[node.index[c]], sizeof(Node4));
-            } else {
-                prefetch_range(&leaf_records_[node.index[c]], node.count[c] * sizeof(UnresolvedEdge));
-            }
+            if (node.count[c] == 0) stack[top++] = node.index[c];
+            else leaves.push_back({node.index[c], node.count[c]});
         }
-        for (int c = 0; c < 4; ++c) {
-            if (!pass[c] || node.count[c] == kEmpty) continue;
-            if (node.count[c] == 0) {
-                stack[top++] = node.index[c];
+    }
+    // The leaves' edges, with the loads of those a few leaves ahead asked for while these are tested.
+    constexpr size_t kPrefetchAhead = 8;
+    for (size_t r = 0; r < leaves.size() && r < kPrefetchAhead; ++r)
+        prefetch_range(&leaf_records_[leaves[r].first], leaves[r].count * sizeof(UnresolvedEdge));
+    for (size_t r = 0; r < leaves.size(); ++r) {
+        if (r + kPrefetchAhead < leaves.size()) {
+            const LeafRun& ahead = leaves[r + kPrefetchAhead];
+            prefetch_range(&leaf_records_[ahead.first], ahead.count * sizeof(UnresolvedEdge));
+        }
+        const LeafRun run = leaves[r];
+        stats.edges_tested += run.count;
+        for (uint32_t i = run.first; i < run.first + run.count; ++i) {
+            const UnresolvedEdge& e = leaf_records_[i];
+            // Wholly below every point's horizon, or out of every point's reach: no point of the
+            // box sees any of it.
+            if (cull && below_every_plane(box, below_reach, e.edge.a) && below_every_plane(box, below_reach, e.edge.b))
+                continue;
+            if (bounded && !segment_meets_ball(e.edge.a, e.edge.b, box.centre, ball_radius * (1 + 1e-9))) continue;
+            const int s1 = side_over_box(e.plane1, box, magnitude), s2 = side_over_box(e.plane2, box, magnitude);
+            if (s1 == 0 || s2 == 0) {
+                out.unresolved.push_back(&e);  // the tree's own record, not a copy
                 continue;
             }
-            stats.edges_tested += node.count[c];
-            for (uint32_t i = node.index[c]; i < node.index[c] + node.count[c]; ++i) {
-                const UnresolvedEdge& e = leaf_records_[i];
-                // Wholly below every point's horizon, or out of every point's reach: no point of the
-                // box sees any of it.
-                if (cull && below_every_plane(box, below_reach, e.edge.a) && below_every_plane(box, below_reach, e.edge.b))
-                    continue;
-                if (bounded && !segment_meets_ball(e.edge.a, e.edge.b, box.centre, ball_radius * (1 + 1e-9))) continue;
-                const int s1 = side_over_box(e.plane1, box, magnitude), s2 = side_over_box(e.plane2, box, magnitude);
-                if (s1 == 0 || s2 == 0) {
-                    out.unresolved.push_back(&e);  // the tree's own record, not a copy
-                    continue;
-                }
-                const int change = -(e.sigma1 * s1 + e.sigma2 * s2);
-                if (change != 0) out.found.push_back(leaf_contour(i, change));
-            }
+            const int change = -(e.sigma1 * s1 + e.sigma2 * s2);
+            if (change != 0) out.found.push_back(leaf_contour(i, change));
         }
     }
 }
