@@ -371,16 +371,18 @@ void DualBvh::search_candidates(const PointBox& box, ContourCandidates& out, Con
     const bool bounded = box.max_distance < INFINITY;
     const double ball_radius = bounded ? box.max_distance + length(box.half_extent) : INFINITY;
     const float ball = bounded ? round_up(ball_radius) : INFINITY;
-    uint32_t stack[256];
-    int top = 0;
-    stack[top++] = 0;
+    // Breadth first, so that a node asked for when its parent passed waits behind the others
+    // before it is opened.
+    std::vector<uint32_t> queue;
+    queue.reserve(4096);
+    queue.push_back(0);
     struct LeafRun {
         uint32_t first, count;
     };
     std::vector<LeafRun> leaves;  // the passing leaves, tested after the walk
     leaves.reserve(1024);
-    while (top > 0) {
-        const Node4& node = nodes_[stack[--top]];
+    for (size_t head = 0; head < queue.size(); ++head) {
+        const Node4& node = nodes_[queue[head]];
         stats.nodes_visited += 4;
         int pass[4];
         for (int c = 0; c < 4; ++c) {
@@ -411,7 +413,7 @@ void DualBvh::search_candidates(const PointBox& box, ContourCandidates& out, Con
             if (pass[c] && node.count[c] == 0) prefetch_range(&nodes_[node.index[c]], sizeof(Node4));
         for (int c = 0; c < 4; ++c) {
             if (!pass[c] || node.count[c] == kEmpty) continue;
-            if (node.count[c] == 0) stack[top++] = node.index[c];
+            if (node.count[c] == 0) queue.push_back(node.index[c]);
             else leaves.push_back({node.index[c], node.count[c]});
         }
     }
