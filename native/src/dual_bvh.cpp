@@ -464,7 +464,7 @@ void DualBvh::refine_candidates(const ContourCandidates& parent, const PointBox&
     tested.normal_spread = box.normal_spread;
     tested.below_reach = below_reach;
     std::vector<float>& codes = out.codes;
-    classify_over_box(parent.arrays, tested, codes);
+    resolve_over_box(parent.arrays, tested, codes);
     // Most stay unresolved: kept without a branch on each, the resolved contours in a pass of their own.
     const size_t count = parent.unresolved.size();
     std::vector<uint32_t>& picked = out.picked;

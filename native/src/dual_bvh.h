@@ -6,7 +6,6 @@
 /// on the node (which keeps them thin), and a primal bounding sphere, so whole nodes below the
 /// tangent plane of p are skipped (the visible half-space filter).
 
-#include <array>
 #include <cmath>
 #include <cstdint>
 #include <vector>

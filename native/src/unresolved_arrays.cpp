@@ -22,7 +22,7 @@ float round_up(double x) {
 }
 
 // Side of a plane over the box, or 0 where it may pass through it or rounding could decide (see
-// classify_over_box).
+// resolve_over_box).
 SB_INLINE float side_of(float nx, float ny, float nz, float w, const float c[3], const float h[3], float c_norm,
                         float fixed) {
     const float value = nx * c[0] + ny * c[1] + nz * c[2] + w;
@@ -185,7 +185,7 @@ void UnresolvedArrays::assign_picked(const UnresolvedArrays& other, const std::v
     gather(other.sigma2, sigma2);
 }
 
-void classify_over_box(const UnresolvedArrays& edges, const ArraysBox& box, std::vector<float>& codes) {
+void resolve_over_box(const UnresolvedArrays& edges, const ArraysBox& box, std::vector<float>& codes) {
     const size_t count = edges.size();
     codes.resize(count);
     if (count == 0) return;

@@ -4,12 +4,12 @@
 /// dual_bvh.h), structure of arrays, for the tests that run over thousands of them at once.
 ///
 /// A dense mesh leaves tens of thousands of edges unresolved for a cluster's box (their face
-/// planes pass through it), and every halving of the box tests them all again: one record at a
-/// time in double precision that cost far more per edge than the per-point tests it saves. Here
-/// the same test runs many edges at a time in single precision, with error bounds wide enough that
-/// it never resolves an edge the exact test would leave unresolved, nor gives a resolved one
-/// another depth change: where rounding could decide, the edge stays unresolved and is tested
-/// exactly at each point, so results do not change.
+/// planes pass through it): every halving of the box tests them all again (resolve_over_box), and
+/// every point of the box tests them for being its contour edges (changes_at_point). Both run
+/// many edges at a time in single precision, with error bounds wide enough that they never decide
+/// what double precision would decide otherwise: where rounding could decide, an edge stays
+/// unresolved, or its change at the point is left to the exact test, so results do not change
+/// (unresolved_arrays_test.cpp places planes where rounding decides to check it).
 
 #include <cstdint>
 #include <vector>
@@ -40,7 +40,7 @@ struct UnresolvedArrays {
     void assign_picked(const UnresolvedArrays& other, const std::vector<uint32_t>& picked);
 };
 
-/// A box of points as classify_over_box() tests it: centre and half extent (normalised
+/// A box of points as resolve_over_box() tests it: centre and half extent (normalised
 /// coordinates), and with `cull_below` the cone of their normals (see PointBox in dual_bvh.h).
 struct ArraysBox {
     Vec3 centre, half_extent;
@@ -50,14 +50,14 @@ struct ArraysBox {
     double below_reach = 0;  ///< the box's own part of the below-every-plane bound (dual_bvh.cpp)
 };
 
-/// Code of an edge that the box leaves unresolved (see classify_over_box).
+/// Code of an edge that the box leaves unresolved (see resolve_over_box).
 constexpr int kStillUnresolved = 8;
 
 /// For each edge: kStillUnresolved where a face plane may pass through the box, or rounding could
 /// decide; else its depth change at every point of the box (0: no contour edge of any of them, or,
 /// with cull_below, wholly below every point's tangent plane). Conservative against the exact
 /// tests of dual_bvh.cpp (side_over_box, below_every_plane): what it resolves they resolve alike.
-void classify_over_box(const UnresolvedArrays& edges, const ArraysBox& box, std::vector<float>& codes);
+void resolve_over_box(const UnresolvedArrays& edges, const ArraysBox& box, std::vector<float>& codes);
 
 /// Code of a depth change that single precision cannot tell (see changes_at_point).
 constexpr int8_t kUnsureChange = 16;

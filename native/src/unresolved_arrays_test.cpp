@@ -4,7 +4,7 @@
 // the box's or the point's extreme, where rounding decides, and checked against plane_value in
 // double precision at the box's corners and at points inside it:
 //
-// - classify_over_box: a resolved edge has the code's depth change at every point of the box; an
+// - resolve_over_box: a resolved edge has the code's depth change at every point of the box; an
 //   edge it drops is a contour edge of none of them or lies below every tangent plane of the cone.
 // - changes_at_point: every change it is sure of is the exact one (depth_change of mesh.h).
 
@@ -45,7 +45,7 @@ int side_at(const Vec4& plane, Vec3 p) { return plane_value(plane, p) >= 0.0 ? 1
 // A plane with unit normal n at signed distance `distance` from the point x: plane_value(x) ~ distance.
 Vec4 plane_near(Vec3 n, Vec3 x, double distance) { return {n.x, n.y, n.z, distance - dot(n, x)}; }
 
-void test_classify_over_box(std::mt19937_64& rng) {
+void test_resolve_over_box(std::mt19937_64& rng) {
     std::uniform_real_distribution<double> unit(-1.0, 1.0), fraction(0.0, 1.0);
     static const double extents[] = {0.0, 1e-6, 1e-3, 0.01, 0.1};
     int resolved = 0, unresolved = 0, dropped_below = 0;
@@ -96,7 +96,7 @@ void test_classify_over_box(std::mt19937_64& rng) {
             arrays.set(size_t(e), plane1[e], plane2[e], sigma1[e], sigma2[e], end_a[e], end_b[e]);
         }
         std::vector<float> codes;
-        classify_over_box(arrays, box, codes);
+        resolve_over_box(arrays, box, codes);
         for (int e = 0; e < edges; ++e) {
             const int code = int(codes[size_t(e)]);
             if (code == kStillUnresolved) {
@@ -112,13 +112,13 @@ void test_classify_over_box(std::mt19937_64& rng) {
             }
             if (code != 0) {
                 ++resolved;
-                check(same, "classify_over_box: a resolved change differs at a point of the box", trial);
+                check(same, "resolve_over_box: a resolved change differs at a point of the box", trial);
                 continue;
             }
             if (none) continue;
             // Dropped although a contour edge somewhere: it must lie below every tangent plane.
             ++dropped_below;
-            check(box.cull_below, "classify_over_box: a contour edge dropped without the horizon test", trial);
+            check(box.cull_below, "resolve_over_box: a contour edge dropped without the horizon test", trial);
             bool below = true;
             for (int s = 0; s < 16 && below; ++s) {
                 Vec3 n = box.mean_normal;
@@ -133,12 +133,12 @@ void test_classify_over_box(std::mt19937_64& rng) {
                 for (const Vec3& p : points)
                     below = below && dot(n, end_a[e] - p) < 0.0 && dot(n, end_b[e] - p) < 0.0;
             }
-            check(below, "classify_over_box: a dropped edge is not below every tangent plane", trial);
+            check(below, "resolve_over_box: a dropped edge is not below every tangent plane", trial);
         }
     }
     check(resolved > 5000 && unresolved > 10000 && dropped_below > 1000,
-          "classify_over_box: too few cases of each kind", 0);
-    std::printf("classify_over_box: %d resolved, %d unresolved, %d below\n", resolved, unresolved, dropped_below);
+          "resolve_over_box: too few cases of each kind", 0);
+    std::printf("resolve_over_box: %d resolved, %d unresolved, %d below\n", resolved, unresolved, dropped_below);
 }
 
 void test_changes_at_point(std::mt19937_64& rng) {
@@ -189,7 +189,7 @@ void test_changes_at_point(std::mt19937_64& rng) {
 
 int main() {
     std::mt19937_64 rng(20261224);
-    test_classify_over_box(rng);
+    test_resolve_over_box(rng);
     test_changes_at_point(rng);
     if (failures) {
         std::printf("%d failures\n", failures);
