@@ -17,17 +17,13 @@
 #include <vector>
 
 #include "distance_bound.h"
+#include "unit_check.h"
 
 using namespace sb;
+using sb::unit::check;
+using sb::unit::finish;
 
 namespace {
-
-int failures = 0;
-
-void check(bool condition, const char* what, int trial) {
-    if (condition) return;
-    if (++failures <= 20) std::printf("FAIL %s (trial %d)\n", what, trial);
-}
 
 Vec3 random_point(std::mt19937_64& rng, double spread) {
     std::uniform_real_distribution<double> u(-spread, spread);
@@ -206,10 +202,5 @@ int main() {
     test_segment_in_ball(rng);
     test_face_arcs(rng);
     test_arc_v(rng);
-    if (failures) {
-        std::printf("%d failures\n", failures);
-        return 1;
-    }
-    std::printf("distance_bound: all checks passed\n");
-    return 0;
+    return finish("distance_bound");
 }

@@ -259,6 +259,16 @@ void IsolineFilter::assign(const ContourCandidates& candidates) {
     end_point_reach_ = reach * (1.0f + 4.0f * kRound);
 }
 
+void IsolineFilter::gather_planes(const UnresolvedArrays& arrays, const uint32_t* picked, size_t count,
+                                  Planes& to) const {
+    for (int k = 0; k < 4; ++k) {
+        gather_values(arrays.plane1[k], map_, picked, count, to.plane1[k]);
+        gather_values(arrays.plane2[k], map_, picked, count, to.plane2[k]);
+    }
+    gather_values(arrays.sigma1, map_, picked, count, to.sigma1);
+    gather_values(arrays.sigma2, map_, picked, count, to.sigma2);
+}
+
 namespace {
 
 SB_INLINE float distance_from_zero(float lo, float hi) { return lo > 0 ? lo : (hi < 0 ? -hi : 0.0f); }
@@ -359,14 +369,7 @@ void IsolineFilter::leave_out_quiet(const Frame& frame, bool tangent, const Isol
     for (size_t j = 0; j < unresolved; ++j) quiet_unresolved_[j] = uint8_t(flags_[resolved + j] == 0);
     // The planes of those not left out, for select() to test only them.
     indices_of_flags(flags_.data() + resolved, unresolved, kept_unresolved_);
-    const uint32_t* kept_at = kept_unresolved_.data();
-    const size_t kept_count = kept_unresolved_.size();
-    for (int k = 0; k < 4; ++k) {
-        gather_values(arrays.plane1[k], map_, kept_at, kept_count, kept_planes_.plane1[k]);
-        gather_values(arrays.plane2[k], map_, kept_at, kept_count, kept_planes_.plane2[k]);
-    }
-    gather_values(arrays.sigma1, map_, kept_at, kept_count, kept_planes_.sigma1);
-    gather_values(arrays.sigma2, map_, kept_at, kept_count, kept_planes_.sigma2);
+    gather_planes(arrays, kept_unresolved_.data(), kept_unresolved_.size(), kept_planes_);
     left_out_ = true;
     left_out_frame_ = frame;
     left_out_tangent_ = tangent;
@@ -388,12 +391,7 @@ size_t IsolineFilter::select(Vec3 p, const Frame& frame, bool tangent, const Iso
     const size_t tested = only_kept ? kept_unresolved_.size() : unresolved;
     if (!only_kept && map_ && !all_planes_ready_) {
         // Every unresolved edge's planes, gathered from the parent's arrays once for the points.
-        for (int k = 0; k < 4; ++k) {
-            gather_values(arrays.plane1[k], map_, nullptr, unresolved, all_planes_.plane1[k]);
-            gather_values(arrays.plane2[k], map_, nullptr, unresolved, all_planes_.plane2[k]);
-        }
-        gather_values(arrays.sigma1, map_, nullptr, unresolved, all_planes_.sigma1);
-        gather_values(arrays.sigma2, map_, nullptr, unresolved, all_planes_.sigma2);
+        gather_planes(arrays, nullptr, unresolved, all_planes_);
         all_planes_ready_ = true;
     }
     const Planes* planes = only_kept ? &kept_planes_ : (map_ ? &all_planes_ : nullptr);

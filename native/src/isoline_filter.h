@@ -77,6 +77,9 @@ private:
     bool all_planes_ready_ = false;
     std::vector<float> box_ends_[6];  // leave_out_quiet()'s end points (a then b), where mapped
     std::vector<int8_t> changes_;  // per unresolved edge tested, at the current point
+    // The planes of the unresolved edges `picked` (positions among the candidates; all: null) from
+    // `arrays` (where they sit at map_).
+    void gather_planes(const UnresolvedArrays& arrays, const uint32_t* picked, size_t count, Planes& to) const;
     std::vector<int8_t> active_changes_;  // per edge of active_
     std::vector<uint32_t> codes_;  // per end point, at the current point
     std::vector<uint8_t> flags_;

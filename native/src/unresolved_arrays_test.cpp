@@ -13,18 +13,14 @@
 #include <random>
 #include <vector>
 
+#include "unit_check.h"
 #include "unresolved_arrays.h"
 
 using namespace sb;
+using sb::unit::check;
+using sb::unit::finish;
 
 namespace {
-
-int failures = 0;
-
-void check(bool condition, const char* what, int trial) {
-    if (condition) return;
-    if (++failures <= 20) std::printf("FAIL %s (trial %d)\n", what, trial);
-}
 
 Vec3 random_unit(std::mt19937_64& rng) {
     std::normal_distribution<double> g;
@@ -191,10 +187,5 @@ int main() {
     std::mt19937_64 rng(20261224);
     test_resolve_over_box(rng);
     test_changes_at_point(rng);
-    if (failures) {
-        std::printf("%d failures\n", failures);
-        return 1;
-    }
-    std::printf("unresolved_arrays: all checks passed\n");
-    return 0;
+    return finish("unresolved_arrays");
 }
