@@ -319,7 +319,7 @@ void DualBvh::find_candidates(const PointBox& box, ContourCandidates& out, Conto
     search_candidates(box, out, stats);
     out.resolved.reserve(out.found.size());
     for (const ContourEdge& edge : out.found) out.resolved.push_back(&edge);
-    // The tree's records were pointed to during the search; the boundary edges' copies, only now
+    // The tree's records were pointed to during the search; the copies of special edges' only now
     // that their storage is complete.
     for (const UnresolvedEdge& edge : out.records) out.unresolved.push_back(&edge);
     out.arrays.reset(box.centre);

@@ -82,8 +82,9 @@ struct ContourCandidates {
     std::vector<ContourEdge> found;             ///< contour edges of every point in the box, resolved here
     std::vector<const ContourEdge*> resolved;   ///< all contour edges of every point in the box: found
                                                 ///< here or in the candidates these were refined from
-    std::vector<UnresolvedEdge> records;        ///< unresolved boundary edges found by the search (storage;
-                                                ///< manifold ones are the tree's own records)
+    std::vector<UnresolvedEdge> records;        ///< storage for the unresolved edges the tree does not hold
+                                                ///< (special edges of one or two faces); the tree's
+                                                ///< own records serve for the others
     std::vector<const UnresolvedEdge*> unresolved;  ///< edges with one or two faces, to test per point:
                                                     ///< records here or in the candidates refined from
     std::vector<uint32_t> unresolved_special;   ///< non-manifold edges (indices into Mesh::special_edges)
