@@ -13,12 +13,6 @@ namespace {
 // Relative slack of the conservative node tests: far above rounding (1e-16), far below geometry.
 constexpr double kSlack = 1e-12;
 
-// The smallest float >= x, and the float nearest to x.
-float round_up(double x) {
-    float f = float(x);
-    return double(f) >= x ? f : std::nextafter(f, INFINITY);
-}
-
 // Build-time weight of position against normal spread: nodes must be compact in space as well as
 // in normal direction (measured on the models in ../shared/models: fewest nodes visited near 8).
 constexpr double kPositionWeight = 8.0;
@@ -80,17 +74,17 @@ DualBvh::DualBvh(const Mesh& mesh) : mesh_(mesh) {
                 local.extend_point(Vec4{d.x, d.y, d.z, d.w + d.x * o.x + d.y * o.y + d.z * o.z});
             for (uint32_t v : mesh.edges[e.edge.edge]) radius = std::fmax(radius, length(mesh.positions[v] - o));
         }
-        node.radius[slot] = round_up(radius * (1 + 1e-12));
+        node.radius[slot] = round_up_to_float(radius * (1 + 1e-12));
         double scale = 0;
         for (int k = 0; k < 4; ++k) {
             node.center[k][slot] = float(local.center(k));
             // Half extent about the rounded centre, covering both ends of the exact interval.
             const double reach = std::fmax(local.hi[k] - double(node.center[k][slot]),
                                            double(node.center[k][slot]) - local.lo[k]);
-            node.half_extent[k][slot] = round_up(reach * (1 + 1e-12));
+            node.half_extent[k][slot] = round_up_to_float(reach * (1 + 1e-12));
             scale = std::fmax(scale, std::fabs(double(node.center[k][slot])) + double(node.half_extent[k][slot]));
         }
-        node.scale[slot] = round_up(scale);
+        node.scale[slot] = round_up_to_float(scale);
     };
 
     // Collapse the binary tree into a 4-wide one: a node takes its children's children until it
@@ -169,10 +163,7 @@ ContourEdge DualBvh::contour(uint32_t edge, int change) const {
 inline void DualBvh::test_leaf_edge(uint32_t leaf_edge, Vec3 p, Vec3 normal, HalfSpaceFilter filter,
                                     std::vector<ContourEdge>& out) const {
     const UnresolvedEdge& e = leaf_records_[leaf_edge];
-    // As depth_change() in mesh.h, on the copied planes.
-    const int s1 = plane_value(e.plane1, p) >= 0.0 ? 1 : -1;
-    const int s2 = plane_value(e.plane2, p) >= 0.0 ? 1 : -1;
-    const int change = -(e.sigma1 * s1 + e.sigma2 * s2);
+    const int change = depth_change_at(e, p);
     if (change == 0) return;
     if (filter == HalfSpaceFilter::Exact && edge_below(e.edge.edge, p, normal)) return;
     out.push_back(e.edge);
@@ -213,7 +204,7 @@ void DualBvh::find_contours(Vec3 p, Vec3 normal, HalfSpaceFilter filter, std::ve
     // faster than the angle), so a node of angular radius r / distance above it cannot fit.
     const float strip2 = projection_cull ? float(projection_cull->isolines->du * projection_cull->isolines->du) : 0.f;
     // The ball of max_distance (infinite: no test): a node's bounding sphere must reach into it.
-    const float ball = max_distance < INFINITY ? round_up(max_distance) : INFINITY;
+    const float ball = max_distance < INFINITY ? round_up_to_float(max_distance) : INFINITY;
     uint32_t stack[256];
     int top = 0;
     stack[top++] = 0;
@@ -357,11 +348,11 @@ void DualBvh::search_candidates(const PointBox& box, ContourCandidates& out, Con
     }
     if (nodes_.empty()) return;
     const float px = float(box.centre.x), py = float(box.centre.y), pz = float(box.centre.z);
-    const float hx = round_up(box.half_extent.x), hy = round_up(box.half_extent.y), hz = round_up(box.half_extent.z);
+    const float hx = round_up_to_float(box.half_extent.x), hy = round_up_to_float(box.half_extent.y), hz = round_up_to_float(box.half_extent.z);
     const bool cull = box.cull_below;
     const float mx = cull ? float(box.mean_normal.x) : 0.f, my = cull ? float(box.mean_normal.y) : 0.f;
     const float mz = cull ? float(box.mean_normal.z) : 0.f;
-    const float spread = cull ? round_up(box.normal_spread) : 0.f;
+    const float spread = cull ? round_up_to_float(box.normal_spread) : 0.f;
     // As find_contours, with every term widened by what the box adds to it.
     const float p_magnitude = std::fabs(px) + std::fabs(py) + std::fabs(pz) + hx + hy + hz + 1.0f;
     constexpr float kFloatSlack = 1e-5f;
@@ -370,7 +361,7 @@ void DualBvh::search_candidates(const PointBox& box, ContourCandidates& out, Con
     // its centre.
     const bool bounded = box.max_distance < INFINITY;
     const double ball_radius = bounded ? box.max_distance + length(box.half_extent) : INFINITY;
-    const float ball = bounded ? round_up(ball_radius) : INFINITY;
+    const float ball = bounded ? round_up_to_float(ball_radius) : INFINITY;
     // Breadth first, so that a node asked for when its parent passed waits behind the others
     // before it is opened.
     std::vector<uint32_t> queue;

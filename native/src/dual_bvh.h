@@ -73,6 +73,13 @@ struct alignas(64) UnresolvedEdge {
     int32_t sigma1, sigma2;
 };
 
+/// Depth change of an unresolved edge at p: depth_change() of mesh.h on the record's planes.
+inline int depth_change_at(const UnresolvedEdge& e, Vec3 p) {
+    const int side1 = plane_value(e.plane1, p) >= 0.0 ? 1 : -1;
+    const int side2 = plane_value(e.plane2, p) >= 0.0 ? 1 : -1;
+    return -(e.sigma1 * side1 + e.sigma2 * side2);
+}
+
 /// What one search for a box of points leaves for each of its points to do.
 ///
 /// An edge whose face planes all keep one side over the whole box has the same contour status at

@@ -80,13 +80,6 @@ void flag_edges(size_t count, const uint32_t* __restrict code_a, const uint32_t*
     }
 }
 
-// The exact depth change of an unresolved edge at p: depth_change() of mesh.h on its record's planes.
-int exact_change(const UnresolvedEdge& e, Vec3 p) {
-    const int side1 = plane_value(e.plane1, p) >= 0.0 ? 1 : -1;
-    const int side2 = plane_value(e.plane2, p) >= 0.0 ? 1 : -1;
-    return -(e.sigma1 * side1 + e.sigma2 * side2);
-}
-
 // Eight bytes, the first in the lowest bits (whatever the machine's byte order).
 SB_INLINE uint64_t load_word(const uint8_t* bytes) {
     uint64_t word;
@@ -171,15 +164,10 @@ size_t contour_positions(const int8_t* changes, const uint8_t* quiet, size_t cou
 }
 
 // Indices of the nonzero flags, in order: `indices` resized to how many there are.
-void indices_of_flags(const uint8_t* __restrict flags, size_t count, std::vector<uint32_t>& indices) {
-    indices.resize(count);
-    uint32_t* __restrict out = indices.data();
-    size_t kept = 0;
-    for (size_t i = 0; i < count; ++i) {
-        out[kept] = uint32_t(i);
-        kept += flags[i] != 0;
-    }
-    indices.resize(kept);
+void indices_of_flags(const uint8_t* flags, size_t count, std::vector<uint32_t>& indices) {
+    indices.resize(count + 8);
+    size_t nonzero = 0;
+    indices.resize(contour_positions(reinterpret_cast<const int8_t*>(flags), nullptr, count, indices.data(), nonzero));
 }
 
 // The end points (every a, then every b, of `from_count` edges) of the edges `picked`, in that
@@ -412,7 +400,7 @@ size_t IsolineFilter::select(Vec3 p, const Frame& frame, bool tangent, const Iso
             if (w + 8 <= tested && !has_byte(load_word(bytes + w), uint8_t(kUnsureChange))) continue;
             for (size_t j = w; j < w + 8 && j < tested; ++j)
                 if (changes_[j] == kUnsureChange)
-                    changes_[j] = int8_t(exact_change(*candidates.unresolved[only_kept ? kept_unresolved_[j] : j], p));
+                    changes_[j] = int8_t(depth_change_at(*candidates.unresolved[only_kept ? kept_unresolved_[j] : j], p));
         }
     }
     // The contour edges among them, less those left out as quiet.

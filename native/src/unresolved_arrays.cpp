@@ -15,12 +15,6 @@ constexpr float kRound = 1.0f / 16777216.0f;
 // some ten roundings, tripled).
 constexpr float kBound = 32.0f * kRound;
 
-// The smallest float >= x.
-float round_up(double x) {
-    float f = float(x);
-    return double(f) >= x ? f : std::nextafter(f, INFINITY);
-}
-
 // Side of a plane over the box, or 0 where it may pass through it or rounding could decide (see
 // resolve_over_box).
 SB_INLINE float side_of(float nx, float ny, float nz, float w, const float c[3], const float h[3], float c_norm,
@@ -104,7 +98,7 @@ size_t changes_at_point(size_t count, const float* const plane1[4], const float*
     // operations) is within 8 roundings of |w| + |d|_1 of the exact one: the margin is four times
     // that for the largest |w|, plus what the exact test's own rounding and the offsets' rounding
     // in double precision need (a few 1e-16 of |p|_1 + |origin|_1 + |w|).
-    const float fixed = round_up(4e-12 * (std::fabs(p.x) + std::fabs(p.y) + std::fabs(p.z) + std::fabs(origin.x) +
+    const float fixed = round_up_to_float(4e-12 * (std::fabs(p.x) + std::fabs(p.y) + std::fabs(p.z) + std::fabs(origin.x) +
                                           std::fabs(origin.y) + std::fabs(origin.z) + 2.0));
     const float margin = kBound * (largest_offset + d_norm) * 1.001f + fixed;
     return changes_kernel(count, plane1, plane2, sigma1, sigma2, d_f, margin, changes);
@@ -191,17 +185,17 @@ void resolve_over_box(const UnresolvedArrays& edges, const ArraysBox& box, std::
     if (count == 0) return;
     const Vec3 centre = box.centre - edges.origin;
     const float c[3] = {float(centre.x), float(centre.y), float(centre.z)};
-    const float h[3] = {round_up(box.half_extent.x), round_up(box.half_extent.y), round_up(box.half_extent.z)};
+    const float h[3] = {round_up_to_float(box.half_extent.x), round_up_to_float(box.half_extent.y), round_up_to_float(box.half_extent.z)};
     const float c_norm = std::fabs(c[0]) + std::fabs(c[1]) + std::fabs(c[2]) + h[0] + h[1] + h[2];
     // The exact tests' own margins (1e-12 of the magnitudes, in absolute coordinates) and the
     // rounding of the origin's offset, with room to spare.
     const Vec3 o = edges.origin, bc = box.centre, bh = box.half_extent;
     const double absolute = std::fabs(o.x) + std::fabs(o.y) + std::fabs(o.z) + std::fabs(bc.x) + std::fabs(bc.y) +
                             std::fabs(bc.z) + bh.x + bh.y + bh.z + 2.0;
-    const float fixed = round_up(4e-12 * absolute);
+    const float fixed = round_up_to_float(4e-12 * absolute);
     const float m[3] = {float(box.mean_normal.x), float(box.mean_normal.y), float(box.mean_normal.z)};
-    const float spread = box.cull_below ? round_up(box.normal_spread) : 0.0f;
-    const float reach = box.cull_below ? round_up(box.below_reach) : 0.0f;
+    const float spread = box.cull_below ? round_up_to_float(box.normal_spread) : 0.0f;
+    const float reach = box.cull_below ? round_up_to_float(box.below_reach) : 0.0f;
     const float* p1[4] = {edges.plane1[0].data(), edges.plane1[1].data(), edges.plane1[2].data(),
                           edges.plane1[3].data()};
     const float* p2[4] = {edges.plane2[0].data(), edges.plane2[1].data(), edges.plane2[2].data(),

@@ -11,6 +11,12 @@ namespace sb {
 constexpr double min_of(double a, double b) { return b < a ? b : a; }
 constexpr double max_of(double a, double b) { return a < b ? b : a; }
 
+/// The smallest float >= x: a bound in single precision that rounding never makes smaller.
+inline float round_up_to_float(double x) {
+    const float f = float(x);
+    return double(f) >= x ? f : std::nextafter(f, INFINITY);
+}
+
 /// A 3D vector or point in double precision.
 struct Vec3 {
     double x = 0, y = 0, z = 0;
