@@ -29,6 +29,23 @@ def report_figure():
     return _FIGURES.append
 
 
+def pytest_addoption(parser):
+    parser.addoption("--record-regression-figures", action="store_true", default=False,
+                     help="write the figures of every comparison against Cycles measured in this run into "
+                          "docs/regression_figures.json (tests/regression_support.py)")
+
+
+def pytest_sessionfinish(session):
+    if session.config.getoption("--record-regression-figures"):
+        from tests import regression_support
+
+        if regression_support.RECORDED:
+            args = " ".join(str(a) for a in session.config.invocation_params.args)
+            path = regression_support.write_recorded(command=f"python3 build.py test {args}")
+            session.config.pluginmanager.get_plugin("terminalreporter").write_line(
+                f"regression figures of {len(regression_support.RECORDED)} targets written to {path}")
+
+
 def pytest_terminal_summary(terminalreporter):
     # One hook per conftest: the real-Blender suite's summary line is printed from here too (a
     # second definition under the same name hid it).

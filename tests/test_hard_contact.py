@@ -372,11 +372,12 @@ def test_points_on_tilted_slivers():
 # Small scenes built in bpy with exactly representable contact, baked live by Cycles (two
 # independent halves, so its noise is measured) and by the add-on (texel shade points with Cycles'
 # footprint, or corner samples): texels of the faces that rest on another surface are 0 in both,
-# and ours matches Cycles elsewhere within AO RMSE 0.01 over its noise.
+# and ours matches Cycles elsewhere within each case's documented excess over Cycles' noise and
+# its documented bias (tests/regression_support.py; Cycles' seeds are fixed, so its bakes repeat);
+# the bake's write step run with deliberate errors in the core's output must fail those checks.
 
 CYCLES_SIZE = 48
 CYCLES_SAMPLES = 256
-EXCESS_BOUND = 0.01
 
 
 @pytest.fixture
@@ -496,17 +497,40 @@ def _cycles_halves(bpy, name, samples):
     return halves, position
 
 
-def _ours_image(bpy, name):
+def _ours_images(bpy, name):
+    """{perturbation name or None: (H, W, 4) image}: ours, and ours with each deliberate error."""
     from addon.blender import bake as engine
     from addon.settings import BakeSettings
+    from tests import regression_support as judge
 
     settings = BakeSettings(outputs=("ao",), quality="CUSTOM", resolution=128, width=CYCLES_SIZE,
                             height=CYCLES_SIZE, margin=0, samples_per_axis=2, texel_footprint="CYCLES", threads=2)
-    engine.bake(bpy.context.scene, settings, targets=[name])
-    image = bpy.data.images[f"{name}_ao"]
-    pixels = np.empty(CYCLES_SIZE * CYCLES_SIZE * 4, np.float32)
-    image.pixels.foreach_get(pixels)
-    return pixels.reshape(CYCLES_SIZE, CYCLES_SIZE, 4)
+    prepared = engine.prepare(bpy.context.scene, settings, targets=[name])
+
+    def read():
+        pixels = np.empty(CYCLES_SIZE * CYCLES_SIZE * 4, np.float32)
+        bpy.data.images[f"{name}_ao"].pixels.foreach_get(pixels)
+        return pixels.reshape(CYCLES_SIZE, CYCLES_SIZE, 4)
+    return judge.write_perturbed(prepared, prepared.compute(), read)[0]
+
+
+def _judge_against_cycles(key, written, cycles, noise, covered):
+    """The comparison of ours with Cycles (``written[None]``), after asserting that it keeps its
+    documented figures and that every deliberate error in ``written`` fails them."""
+    from tests import regression_support as judge
+
+    def comparison(values):
+        return judge.compare(key, "ao", values[covered], cycles[covered], noise)
+    ours = comparison(written[None])
+    judge.record(ours)
+    for perturbation in judge.PERTURBATIONS:
+        if perturbation.name in written:
+            wrong = comparison(written[perturbation.name])
+            judge.record_rejections(perturbation, [wrong])
+            assert judge.rejections(wrong), f"'{perturbation.name}' passes {key}: {judge.line(wrong)}"
+    assert not judge.excess_failure(ours), judge.excess_failure(ours)
+    assert not judge.bias_failure(ours), judge.bias_failure(ours)
+    return ours
 
 
 @pytest.mark.parametrize("name", list(CYCLES_SCENES))
@@ -514,43 +538,45 @@ def test_texel_bakes_match_cycles(blender, report_figure, name):
     """Each scene's target baked by Cycles (48^2, 256 spp in two halves) and by the add-on (K = 128,
     Cycles' footprint, 2 x 2 samples): on the texels of the face that rests on the other surface
     (found with a POSITION bake) Cycles bakes exactly what the rule says (0 in contact, 1 under
-    the open floor for the sunk cube) and so do we; over every texel, our RMSE against Cycles
-    exceeds Cycles' own noise by at most 0.01."""
+    the open floor for the sunk cube) and so do we; over every texel, our excess over Cycles' noise
+    and our bias stay at their documented figures, which the deliberate errors break."""
     target, on_contact = CYCLES_SCENES[name](blender)
     halves, position = _cycles_halves(blender, target, CYCLES_SAMPLES)
-    ours = _ours_image(blender, target)
+    written = _ours_images(blender, target)
+    ours = written[None]
     covered = halves[0][..., 3] > 0.5
     np.testing.assert_array_equal(ours[..., 3] > 0, covered)
-    cycles = (halves[0][..., 0] + halves[1][..., 0]) / 2
+    cycles = (halves[0] + halves[1]) / 2
     noise = float(np.sqrt(np.mean(((halves[0][..., 0] - halves[1][..., 0])[covered] / 2) ** 2)))
-    rmse = float(np.sqrt(np.mean((ours[..., 0] - cycles)[covered] ** 2)))
-    excess = math.sqrt(max(rmse ** 2 - noise ** 2, 0.0))
     contact = covered & on_contact(position[..., :3])
     expected = 1.0 if "sunk" in name else 0.0
-    worst = float(np.abs(cycles[contact] - expected).max()) if contact.any() else float("nan")
+    worst = float(np.abs(cycles[..., 0][contact] - expected).max()) if contact.any() else float("nan")
     if "ball" in name:  # the contact is one vertex: texels near it are dark, not exactly 0
         worst_ours = float(ours[..., 0][contact].max())
-        report_figure(f"contact/{name}: {contact.sum()} texels below 2 cm, Cycles max {cycles[contact].max():.4f}, "
-                      f"ours max {worst_ours:.4f}; RMSE {rmse:.4f}, Cycles noise {noise:.4f}, excess {excess:.4f}")
-        assert worst_ours <= cycles[contact].max() + 0.02
+        assert worst_ours <= cycles[..., 0][contact].max() + 0.02
+        found = (f"{contact.sum()} texels below 2 cm, Cycles max {cycles[..., 0][contact].max():.4f}, "
+                 f"ours max {worst_ours:.4f}")
     else:
-        report_figure(f"contact/{name}: {contact.sum()} contact texels, Cycles {expected:.0f} to {worst:.1e}, ours "
-                      f"{expected:.0f}; RMSE {rmse:.4f}, Cycles noise {noise:.4f}, excess {excess:.4f}")
         assert contact.sum() >= 40
         assert worst == 0.0, "Cycles no longer bakes this contact as the rule says"
         np.testing.assert_allclose(ours[..., 0][contact], expected, rtol=0, atol=1e-9)
-    assert excess <= EXCESS_BOUND
+        found = f"{contact.sum()} contact texels, Cycles {expected:.0f} to {worst:.1e}, ours {expected:.0f}"
+    from tests import regression_support as judge
+
+    comparison = _judge_against_cycles(f"hard_contact/{name} ao", written, cycles, noise, covered)
+    report_figure(f"{judge.line(comparison)}; {found}")
 
 
 def test_vertex_bakes_match_cycles(blender, report_figure):
     """A cube resting on the floor and flush against a wall, baked into a face-corner colour
     attribute by Cycles (2048 spp in two halves) and by the add-on: the corners of the bottom and
     of the face against the wall (sampled by both at the vertex, nudged 1e-4 into the face) are 0
-    in both, and the others agree within RMSE 0.01 over Cycles' noise."""
+    in both, and the others agree within the documented excess over Cycles' noise and bias."""
     bpy = blender
     from addon.blender import bake as engine
     from addon.settings import BakeSettings
     from blend_scenes import cycles_bake
+    from tests import regression_support as judge
     from tests.addon_support import attribute_values
 
     _floor(bpy)
@@ -560,22 +586,22 @@ def test_vertex_bakes_match_cycles(blender, report_figure):
     cube.data.color_attributes.active_color = cube.data.color_attributes["AO"]
     halves = [cycles_bake.bake_vertex_colors("Cube", "AO", attribute="AO", samples=1024, seed=seed)[0][:, 0]
               for seed in (1, 2)]
-    engine.bake(bpy.context.scene, BakeSettings(outputs=("ao",), quality="CUSTOM", resolution=128, target="ATTRIBUTE",
-                                                attribute_domain="CORNER", threads=2), targets=["Cube"])
-    ours = attribute_values(cube, "sb_ao")[:, 0]
+    settings = BakeSettings(outputs=("ao",), quality="CUSTOM", resolution=128, target="ATTRIBUTE",
+                            attribute_domain="CORNER", threads=2)
+    prepared = engine.prepare(bpy.context.scene, settings, targets=["Cube"])
+    written, _ = judge.write_perturbed(prepared, prepared.compute(), lambda: attribute_values(cube, "sb_ao"))
+    ours = written[None][:, 0]
     cycles = (halves[0] + halves[1]) / 2
     noise = float(np.sqrt(np.mean(((halves[0] - halves[1]) / 2) ** 2)))
-    rmse = float(np.sqrt(np.mean((ours - cycles) ** 2)))
-    excess = math.sqrt(max(rmse ** 2 - noise ** 2, 0.0))
     normal = np.array([cube.data.polygons[loop_polygon].normal[:] for loop_polygon in
                        [p.index for p in cube.data.polygons for _ in p.loop_indices]])
     contact = (normal[:, 2] < -0.99) | (normal[:, 0] < -0.99)
-    report_figure(f"contact/vertex bake of a cube on the floor against a wall: {contact.sum()} contact corners, "
-                  f"Cycles max {cycles[contact].max():.4f}, ours max {ours[contact].max():.4f}; RMSE {rmse:.4f}, "
-                  f"Cycles noise {noise:.4f}, excess {excess:.4f}")
     assert contact.sum() == 8
     assert cycles[contact].max() == 0.0 and ours[contact].max() == 0.0
-    assert excess <= EXCESS_BOUND
+    comparison = _judge_against_cycles("hard_contact/vertex bake of a cube on the floor against a wall ao", written,
+                                       cycles[:, None], noise, np.ones(len(cycles), bool))
+    report_figure(f"{judge.line(comparison)}; {contact.sum()} contact corners, Cycles max {cycles[contact].max():.4f}, "
+                  f"ours max {ours[contact].max():.4f}")
 
 
 def test_cycles_has_no_answer_where_contact_is_inexact(blender, report_figure):

@@ -2,10 +2,16 @@
 the add-on's engine, compared texel by texel (or vertex by vertex), and one small live Cycles bake
 per run so that the whole path from the .blend through both bakers is exercised each time.
 
-Bounds (issue 5): AO RMSE <= 0.01; irradiance (E/pi) RMSE <= 2 % of the reference's mean. Each
-comparison prints its figures into the summary ("figures" section): RMSE, the reference's own
-noise (from its two half-sample bakes), the excess sqrt(RMSE^2 - noise^2) that is ours or a model
-difference, and the time of our bake.
+Bounds (issue 30; tests/regression_support.py states them): each target is held to what it
+measurably reaches against its reference, as documented in docs/regression_figures.json (tables in
+docs/testing.md): its excess over the reference's noise, sqrt(RMSE^2 - noise^2), may not grow by
+more than a stated margin, and the mean of ours minus the reference (its bias) may not move by more
+than a few standard errors of the reference's mean. Irradiance (E/pi) is judged relative to the
+reference's mean. Each comparison prints its figures into the summary ("figures" section).
+
+The tests' power is tested too: the bake's write step is run again with deliberate errors in the
+core's output (AO + 0.005, irradiance x 1.01, AO with 10 % less occlusion), and every target must
+reject each error that changes it.
 
 How ours is baked to compare like with like (see docs/accuracy.md, "Known model differences"):
 - the reference's size, UV map and margin 0, K = 128 (its discretisation error, measured in
@@ -19,21 +25,21 @@ How ours is baked to compare like with like (see docs/accuracy.md, "Known model 
   (0.8 ms per point on two threads), so the engine prepares every texel and a fixed 1/16 of them
   (every fourth column of every fourth row) is integrated and compared.
 
-Known model differences that these bounds absorb (not loosened for them): Cycles' shadow-terminator
-geometry offset (``Object.shadow_terminator_geometry_offset``, 0.1) lifts AO rays' origins on
-smooth-shaded meshes; the core does not model it yet. Measured by rebaking with the offset at 0
-(docs/accuracy.md), it accounts for AO RMSE 0.0025 on vertex_scene, 0.0021 on cad_part, 0.0012 on
-the Suzannes, 0.0002 on the sphere, and 0.22 % of suzanne_sunset's irradiance under its HDRI;
-Diffuse-direct under a uniform world does not change at all.
+Known model differences, held in the documented figures rather than hidden by a loose bound: Cycles'
+shadow-terminator geometry offset (``Object.shadow_terminator_geometry_offset``, 0.1) lifts AO
+rays' origins on smooth-shaded meshes, and the add-on lifts those shade points the same way; what
+is left (docs/accuracy.md, "Known model differences") shows as the documented bias of the
+smooth-shaded targets (the Suzannes, cad_part, vertex_scene): up to 0.0006 in AO and 0.27 % in
+irradiance, tens of standard errors of their references' means, where the others are within a few.
 
 Lamps (issue 13): lamp_sun, lamp_point, lamp_spot, lamp_area and lamp_emission each bake a Ground
 under a floating occluder (soft shadows) and a Card that nothing shadows, irradiance only (AO ignores
-lamps), against the same 2 % bound; ours with Cycles' texel footprint (2 x 2 points, 4 x 4 for
-lamp_spot), since penumbrae bend within a texel and a hard spot's edge is a step inside one.
+lamps); ours with Cycles' texel footprint (2 x 2 points, 4 x 4 for lamp_spot), since penumbrae bend
+within a texel and a hard spot's edge is a step inside one.
 
 room_window/Table is lit only through the window (mean E/pi 0.009), so its reference's own noise
-is 11 % of its mean: a 2 % relative bound cannot be decided by RMSE against it. There the bound
-applies to the excess over the reference's noise, and the summary says "noise-limited".
+is 11 % of its mean; its excess is 0 within a resolution of 3 %, and its bias check (0.1 % of the
+mean per standard error) is what catches an irradiance scale there.
 """
 from __future__ import annotations
 
@@ -50,10 +56,9 @@ bpy = pytest.importorskip("bpy")
 from addon.blender import bake as engine  # noqa: E402
 from addon.settings import BakeSettings  # noqa: E402
 from blend_scenes import cycles_bake, generate, references  # noqa: E402
+from tests import regression_support as judge  # noqa: E402
 from tests.addon_support import attribute_values, image_pixels  # noqa: E402
 
-AO_BOUND = 0.01            # AO RMSE
-IRRADIANCE_BOUND = 0.02    # irradiance RMSE / reference mean
 RESOLUTION = 128           # our K
 THREADS = 2
 
@@ -97,6 +102,8 @@ LAMP_SCENES = ("lamp_sun", "lamp_point", "lamp_spot", "lamp_area", "lamp_emissio
 def kinds_of(scene_name: str) -> tuple[str, ...]:
     """The kinds of reference a scene stores (lamp scenes: irradiance only)."""
     return ("irradiance",) if scene_name in LAMP_SCENES else KINDS
+
+
 # The live bake: demo / Ground at its reference size, two halves of LIVE_SAMPLES / 2. Not the
 # reference's seeds (1, 2): a Sobol sequence with the same seed starts with the same samples, so
 # the live halves would repeat the first quarter of the stored ones.
@@ -122,62 +129,6 @@ def _record(scene_name: str) -> dict:
     return json.loads((references.REFERENCES / f"{scene_name}.json").read_text())
 
 
-@dataclasses.dataclass
-class Comparison:
-    """Ours against one stored reference."""
-
-    label: str
-    kind: str
-    rmse: float
-    noise: float
-    mean: float
-    count: int
-    seconds: float
-
-    @property
-    def excess(self) -> float:
-        """The part of the RMSE that the reference's noise does not explain."""
-        return math.sqrt(max(self.rmse ** 2 - self.noise ** 2, 0.0))
-
-    @property
-    def noise_limited(self) -> bool:
-        """Whether the reference's own noise is too large to decide the bound by RMSE alone."""
-        return self.kind == "irradiance" and self.noise / self.mean >= IRRADIANCE_BOUND / 2
-
-    @property
-    def figure(self) -> float:
-        """What the bound applies to: AO RMSE, or irradiance RMSE (its excess where the reference
-        is noise-limited) over the reference's mean."""
-        if self.kind == "ao":
-            return self.rmse
-        return (self.excess if self.noise_limited else self.rmse) / self.mean
-
-    @property
-    def bound(self) -> float:
-        return AO_BOUND if self.kind == "ao" else IRRADIANCE_BOUND
-
-    def line(self) -> str:
-        what = "AO RMSE" if self.kind == "ao" else "irradiance rel. RMSE"
-        value = f"{self.figure:.4f}" if self.kind == "ao" else f"{100 * self.figure:.2f} %"
-        bound = f"{self.bound:.3f}" if self.kind == "ao" else f"{100 * self.bound:.0f} %"
-        note = " (noise-limited: excess over the reference's noise)" if self.noise_limited else ""
-        return (f"{self.label:34s} {what:21s} {value:>8s} <= {bound:>5s}{note}; RMSE {self.rmse:.5f}, "
-                f"reference noise {self.noise:.5f}, excess {self.excess:.5f}, mean {self.mean:.4f}, "
-                f"{self.count:,} values, ours {self.seconds:.1f} s")
-
-
-def _compare(label, kind, ours, reference, noise) -> Comparison:
-    # Cycles can write NaN into a texel (see blend_scenes/references.py: a spot with blend 0):
-    # those texels are left out, and the summary line counts them.
-    finite = np.all(np.isfinite(reference[:, :3]), axis=1)
-    if not finite.all():
-        label = f"{label} ({int((~finite).sum())} NaN texel of Cycles left out)"
-        ours, reference = ours[finite], reference[finite]
-    d = ours[:, :3].astype(np.float64) - reference[:, :3]
-    return Comparison(label, kind, float(np.sqrt(np.mean(d ** 2))), noise, float(reference[:, :3].mean()),
-                      len(reference), 0.0)
-
-
 def _settings(entry, footprint, n, attribute, kinds=KINDS):
     if attribute is not None:
         domain = "POINT" if entry["domain"] == "POINT" else "CORNER"
@@ -189,50 +140,71 @@ def _settings(entry, footprint, n, attribute, kinds=KINDS):
                         texel_footprint=footprint, threads=THREADS)
 
 
+def key_of(scene_name: str, obj: str, attribute: str | None, kind: str) -> str:
+    """The target's name in docs/regression_figures.json."""
+    return f"{scene_name}/{obj}" + (f" '{attribute}'" if attribute else "") + f" {kind}"
+
+
+def _read_back(obj, attribute, kinds, covered):
+    """Reads what the bake wrote for ``obj``: {kind: (V, C) values over the compared texels or
+    vertices}."""
+    if attribute is not None:
+        return lambda: {kind: attribute_values(bpy.data.objects[obj], f"sbregr_{kind}").copy() for kind in kinds}
+    return lambda: {kind: image_pixels(f"{obj}_{kind}").reshape(-1, 4)[covered] for kind in kinds}
+
+
 def _bake_ours(scene_name, obj, attribute, footprint, n, subset):
-    """{kind: (ours (V, 3+), reference (V, 4), noise)} over the compared values, and the seconds."""
+    """{perturbation name or None: {kind: ours (V, C)}}, {kind: (reference (V, 4), noise)} over
+    the compared values, and the seconds of our bake (prepare and compute)."""
     kinds = kinds_of(scene_name)
     _, entry = references.load_reference(scene_name, obj, kinds[0], attribute)
     settings = _settings(entry, footprint, n, attribute, kinds)
+    refs = {}
+    for kind in kinds:
+        reference, kind_entry = references.load_reference(scene_name, obj, kind, attribute)
+        refs[kind] = (reference.reshape(-1, 4), kind_entry["noise"]["rmse"])
     started = time.perf_counter()
-    if subset is None:
-        engine.bake(bpy.context.scene, settings, targets=[obj])
-        results, pixels = None, None
-    else:
-        prepared = engine.prepare(bpy.context.scene, settings, targets=[obj])
+    prepared = engine.prepare(bpy.context.scene, settings, targets=[obj])
+    if subset is not None:
         (texture_set,) = prepared.works[0].texture_sets
         pixel = texture_set.samples.pixel
         width = texture_set.width
         keep = np.flatnonzero((pixel % width % subset == 0) & (pixel // width % subset == 0))
         part = dataclasses.replace(prepared, positions=prepared.positions[keep], normals=prepared.normals[keep],
                                    seconds={})
-        results, pixels = part.compute(), pixel[keep]
-    seconds = time.perf_counter() - started
-    out = {}
-    for kind in kinds:
-        reference, entry = references.load_reference(scene_name, obj, kind, attribute)
-        noise = entry["noise"]["rmse"]
-        if attribute is not None:
-            ours = attribute_values(bpy.data.objects[obj], f"sbregr_{kind}")
-            out[kind] = (ours, reference, noise)
-            continue
-        flat = reference.reshape(-1, 4)
-        if results is not None:
-            values = np.asarray(results[kind], np.float64).reshape(len(pixels), -1)
-            values = np.repeat(values, 3, axis=1) if values.shape[1] == 1 else values
+        results = part.compute()
+        seconds = time.perf_counter() - started
+        pixels = pixel[keep]
+        for kind, (flat, _) in refs.items():
             assert np.all(flat[pixels, 3] > 0.5), "ours baked texels that Cycles did not"
-            out[kind] = (values, flat[pixels], noise)
-            continue
-        image = image_pixels(f"{obj}_{kind}").reshape(-1, 4)
-        covered = flat[:, 3] > 0.5
-        np.testing.assert_array_equal(image[:, 3] > 0, covered, err_msg=f"{obj}: coverage differs from Cycles'")
-        out[kind] = (image[covered], flat[covered], noise)
-    return out, seconds
+            refs[kind] = (flat[pixels], refs[kind][1])
+
+        def values(res):
+            out = {}
+            for kind in kinds:
+                v = np.asarray(res[kind], np.float64).reshape(len(pixels), -1)
+                out[kind] = np.repeat(v, 3, axis=1) if v.shape[1] == 1 else v
+            return out
+        ours = {p.name: values(p(results)) for p in judge.PERTURBATIONS}
+        ours[None] = values(results)
+        return ours, refs, seconds
+    results = prepared.compute()
+    seconds = time.perf_counter() - started
+    covered = None
+    if attribute is None:
+        covered = refs[kinds[0]][0][:, 3] > 0.5
+        for kind, (flat, noise) in refs.items():
+            refs[kind] = (flat[covered], noise)
+    ours, _ = judge.write_perturbed(prepared, results, _read_back(obj, attribute, kinds, covered))
+    if attribute is None:
+        alpha = image_pixels(f"{obj}_{kinds[0]}").reshape(-1, 4)[:, 3]
+        np.testing.assert_array_equal(alpha > 0, covered, err_msg=f"{obj}: coverage differs from Cycles'")
+    return ours, refs, seconds
 
 
 @pytest.fixture(scope="module")
 def comparisons():
-    """Every target baked once: {(scene, object, attribute, kind): Comparison}."""
+    """Every target baked once: {(perturbation name or None, key): Comparison}."""
     found = {}
     by_scene = {}
     for key, how in TARGETS.items():
@@ -240,37 +212,66 @@ def comparisons():
     for scene_name, targets in by_scene.items():
         _open(scene_name)
         for (_, obj, attribute), (footprint, n, subset) in targets:
-            values, seconds = _bake_ours(scene_name, obj, attribute, footprint, n, subset)
-            label = f"{scene_name}/{obj}" + (f" '{attribute}'" if attribute else "")
-            if subset:
-                label += f" (1/{subset * subset})"
-            for kind, (ours, reference, noise) in values.items():
-                comparison = _compare(label, kind, ours, reference, noise)
-                comparison.seconds = seconds
-                found[(scene_name, obj, attribute, kind)] = comparison
+            ours, refs, seconds = _bake_ours(scene_name, obj, attribute, footprint, n, subset)
+            for perturbation, values in ours.items():
+                for kind, (reference, noise) in refs.items():
+                    comparison = judge.compare(key_of(scene_name, obj, attribute, kind), kind, values[kind],
+                                               reference, noise)
+                    comparison.seconds = seconds
+                    if subset:
+                        comparison.note = f"1/{subset * subset} of the texels"
+                    found[(perturbation, comparison.key)] = comparison
+                    if perturbation is None:
+                        judge.record(comparison)
     bpy.ops.wm.read_homefile(use_empty=True, app_template="")
     return found
 
 
 CASES = [(*key, kind) for key in TARGETS for kind in kinds_of(key[0])]
+CASE_IDS = [f"{s}-{o}{'-' + a if a else ''}-{k}" for s, o, a, k in CASES]
 
 
 def test_every_stored_reference_is_compared():
     stored = {(name, b["object"], b.get("attribute")) for name in references.SPECS
               for b in _record(name)["bakes"]}
     assert stored == set(TARGETS), "a stored reference has no regression test, or a test no reference"
+    assert {key_of(*case) for case in CASES} <= set(judge.documented()), "a target has no documented figures"
 
 
-@pytest.mark.parametrize("scene_name, obj, attribute, kind", CASES,
-                         ids=[f"{s}-{o}{'-' + a if a else ''}-{k}" for s, o, a, k in CASES])
+@pytest.mark.parametrize("scene_name, obj, attribute, kind", CASES, ids=CASE_IDS)
 def test_ours_matches_the_cycles_reference(comparisons, report_figure, scene_name, obj, attribute, kind):
-    comparison = comparisons[(scene_name, obj, attribute, kind)]
-    report_figure(comparison.line())
-    assert comparison.figure <= comparison.bound, comparison.line()
+    """Ours is no farther from the reference than documented (its excess over the reference's
+    noise, with the stated margin)."""
+    comparison = comparisons[(None, key_of(scene_name, obj, attribute, kind))]
+    report_figure(judge.line(comparison))
+    assert not judge.excess_failure(comparison), judge.excess_failure(comparison)
+
+
+@pytest.mark.parametrize("scene_name, obj, attribute, kind", CASES, ids=CASE_IDS)
+def test_mean_of_ours_matches_the_cycles_reference(comparisons, scene_name, obj, attribute, kind):
+    """The mean of ours minus the reference stays within a few standard errors of the reference's
+    mean of its documented value."""
+    comparison = comparisons[(None, key_of(scene_name, obj, attribute, kind))]
+    assert not judge.bias_failure(comparison), judge.bias_failure(comparison)
+
+
+@pytest.mark.parametrize("perturbation", judge.PERTURBATIONS, ids=judge.PERTURBATION_IDS)
+def test_deliberate_errors_in_the_core_are_rejected(comparisons, report_figure, perturbation):
+    """The core's output with a deliberate error, written by the bake's own write step: every target
+    it changes fails its excess bound or its bias check."""
+    changed = [c for (name, _), c in comparisons.items() if name == perturbation.name and c.kind in perturbation.kinds]
+    assert changed
+    rejected = judge.record_rejections(perturbation, changed)
+    by = {check: sum(check in checks for checks in rejected.values()) for check in ("excess", "bias")}
+    report_figure(f"deliberate error '{perturbation.name}': {len(changed)} targets changed, rejected by the excess "
+                  f"bound on {by['excess']}, by the bias check on {by['bias']}")
+    missed = sorted(key for key, checks in rejected.items() if not checks)
+    assert not missed, f"'{perturbation.name}' passes every check of {missed}"
 
 
 def test_live_cycles_bake_agrees_with_ours_and_the_stored_reference(comparisons, report_figure):
-    """A fresh Cycles bake (two halves, so its noise is measured), our bake, the stored reference."""
+    """A fresh Cycles bake (two halves, so its noise is measured), our bake, the stored reference:
+    ours is as far from the live bake as the live noise and our documented excess explain."""
     scene_name, obj = LIVE
     reference, entry = references.load_reference(scene_name, obj, "ao")
     _open(scene_name)
@@ -285,18 +286,21 @@ def test_live_cycles_bake_agrees_with_ours_and_the_stored_reference(comparisons,
     np.testing.assert_array_equal(live[..., 3] > 0.5, covered)
     live_noise = float(np.sqrt(np.mean(((halves[0] - halves[1])[covered][:, 0] / 2) ** 2)))
     footprint, n, _ = TARGETS[(scene_name, obj, None)]
-    values, _ = _bake_ours(scene_name, obj, None, footprint, n, None)
-    ours = values["ao"][0][:, 0]
+    ours, _, _ = _bake_ours(scene_name, obj, None, footprint, n, None)
+    ours = ours[None]["ao"][:, 0]
     bpy.ops.wm.read_homefile(use_empty=True, app_template="")
     rmse_live = float(np.sqrt(np.mean((ours - live[covered][:, 0]) ** 2)))
     live_vs_stored = float(np.sqrt(np.mean((live[covered][:, 0] - reference[covered][:, 0]) ** 2)))
-    stored = comparisons[(scene_name, obj, None, "ao")]
-    expected_live = math.hypot(live_noise, stored.excess)      # ours has no noise, only its excess
+    documented = judge.limits(key_of(scene_name, obj, None, "ao"))
+    stored = comparisons[(None, key_of(scene_name, obj, None, "ao"))]
+    # Ours has no noise, only its excess: the documented one, not this run's (which a regression
+    # would raise along with the live RMSE).
+    expected_live = math.hypot(live_noise, documented.excess)
     expected_stored = math.hypot(live_noise, stored.noise)     # two independent Cycles bakes
     report_figure(f"live Cycles {scene_name}/{obj} AO {LIVE_SAMPLES} spp ({seconds:.1f} s): noise {live_noise:.5f}; "
-                  f"ours vs live RMSE {rmse_live:.5f} (expected {expected_live:.5f}); live vs stored "
-                  f"{live_vs_stored:.5f} (expected {expected_stored:.5f})")
-    assert 0.0 < live_noise < AO_BOUND
+                  f"ours vs live RMSE {rmse_live:.5f} (expected {expected_live:.5f} from the documented excess "
+                  f"{documented.excess:.5f}); live vs stored {live_vs_stored:.5f} (expected {expected_stored:.5f})")
+    assert 0.0 < live_noise < 0.01
     # Over 16k texels the RMSE of a noise field is known to about 1 %; 15 % leaves room for the
     # noise estimate's own spread and Sobol's correlations, and none for a real regression.
     assert rmse_live <= 1.15 * expected_live

@@ -8,14 +8,14 @@
   Distance is measured from the start; a miss is not baked and the margin fills it.
 - The stored Cycles references of blend_scenes/selected_to_active.blend (a Suzanne pair, the
   high poly's ears cut off so that some texels miss): AO and irradiance with an extrusion, AO with
-  a cage object, texel by texel (same bounds as tests/test_regression_cycles.py) and the same
-  texels missed.
+  a cage object, texel by texel (each held to its documented excess and bias, as in
+  tests/test_regression_cycles.py; deliberate errors in the core's output must fail them) and the
+  same texels missed.
 - The engine's errors, and the command line (flags, and Cycles' own settings in the file).
 """
 from __future__ import annotations
 
 import json
-import math
 import subprocess
 import sys
 from pathlib import Path
@@ -112,6 +112,7 @@ bpy = pytest.importorskip("bpy")
 from addon.blender import bake as engine  # noqa: E402
 from addon.settings import BakeSettings  # noqa: E402
 from blend_scenes import cycles_bake, generate, references  # noqa: E402
+from tests import regression_support as judge  # noqa: E402
 from tests.addon_support import attribute_values, blank, image_pixels  # noqa: E402
 
 __all__ = ["blank"]
@@ -270,14 +271,20 @@ def test_colour_attributes_as_cycles_bakes_them(blank):
 # --------------------------------------------------------------------------- the stored references
 
 RESOLUTION = 128
-AO_BOUND, IRRADIANCE_BOUND = 0.01, 0.02
 VARIANTS = [(variant, kind) for _, _, variant, _, kinds in references.VARIANT_SPECS["selected_to_active"]
             for kind in kinds]
 
 
+def key_of(variant, kind):
+    """The target's name in docs/regression_figures.json."""
+    return f"selected_to_active/Low {kind} ({variant})"
+
+
 @pytest.fixture(scope="module")
 def pair_bakes():
-    """Ours for every stored reference of the pair: {(variant, kind): (ours, reference, entry, report)}."""
+    """Ours for every stored reference of the pair: {(variant, kind): ({perturbation name or None:
+    ours}, reference, entry, report)}, each bake's write step also run with the deliberate errors
+    (tests/regression_support.py)."""
     from tests.addon_support import ensure_registered
 
     ensure_registered()
@@ -294,31 +301,46 @@ def pair_bakes():
                                 use_selected_to_active=True, use_cage="cage" in options,
                                 cage_object=options.get("cage", ""), cage_extrusion=options.get("extrusion", 0.0),
                                 max_ray_distance=options.get("max_ray_distance", 0.0))
-        report = engine.bake(scene, settings, targets=[obj], sources=list(scene["sb_sources"]))
+        prepared = engine.prepare(scene, settings, targets=[obj], sources=list(scene["sb_sources"]))
+        def read(obj=obj, kinds=kinds):
+            return {k: image_pixels(f"{obj}_{k}") for k in kinds}
+        ours, report = judge.write_perturbed(prepared, prepared.compute(), read)
         for kind in kinds:
             reference, entry = references.load_reference("selected_to_active", obj, kind, variant=variant)
-            found[(variant, kind)] = (image_pixels(f"{obj}_{kind}"), reference, entry, report)
+            found[(variant, kind)] = ({name: images[kind] for name, images in ours.items()}, reference, entry, report)
     bpy.ops.wm.read_homefile(use_empty=True, app_template="")
     return found
+
+
+def _comparison(pair_bakes, variant, kind, perturbation=None):
+    ours, reference, entry, _ = pair_bakes[(variant, kind)]
+    covered = reference[..., 3] > 0.5
+    return judge.compare(key_of(variant, kind), kind, ours[perturbation][covered], reference[covered],
+                         entry["noise"]["rmse"])
 
 
 @pytest.mark.parametrize("variant, kind", VARIANTS)
 def test_ours_matches_cycles_selected_to_active_reference(pair_bakes, report_figure, variant, kind):
     ours, reference, entry, report = pair_bakes[(variant, kind)]
     covered = reference[..., 3] > 0.5
-    np.testing.assert_array_equal(ours[..., 3] > 0, covered, err_msg="ours baked other texels than Cycles")
-    rmse = float(np.sqrt(np.mean((ours[covered][:, :3] - reference[covered][:, :3]) ** 2)))
-    mean = float(reference[covered][:, :3].mean())
-    noise = entry["noise"]["rmse"]
+    np.testing.assert_array_equal(ours[None][..., 3] > 0, covered, err_msg="ours baked other texels than Cycles")
+    comparison = _comparison(pair_bakes, variant, kind)
+    judge.record(comparison)
     missed, sampled = report.misses["Low"]
-    figure = rmse if kind == "ao" else rmse / mean
-    bound = AO_BOUND if kind == "ao" else IRRADIANCE_BOUND
-    report_figure(f"selected_to_active/Low {kind} ({variant}): RMSE {rmse:.5f}"
-                  + ("" if kind == "ao" else f" ({100 * figure:.2f} % of {mean:.3f})")
-                  + f", reference noise {noise:.5f}, excess {math.sqrt(max(rmse ** 2 - noise ** 2, 0)):.5f}; "
-                  f"{missed} of {sampled} texels missed, as Cycles ({sampled - entry['covered_texels']})")
+    report_figure(f"{judge.line(comparison)}; {missed} of {sampled} texels missed, as Cycles "
+                  f"({sampled - entry['covered_texels']})")
     assert missed == sampled - entry["covered_texels"] > 0
-    assert figure <= bound
+    assert not judge.excess_failure(comparison), judge.excess_failure(comparison)
+    assert not judge.bias_failure(comparison), judge.bias_failure(comparison)
+
+
+@pytest.mark.parametrize("variant, kind", VARIANTS)
+def test_deliberate_errors_fail_the_selected_to_active_checks(pair_bakes, variant, kind):
+    for perturbation in judge.PERTURBATIONS:
+        if kind in perturbation.kinds:
+            comparison = _comparison(pair_bakes, variant, kind, perturbation.name)
+            judge.record_rejections(perturbation, [comparison])
+            assert judge.rejections(comparison), f"'{perturbation.name}' passes {judge.line(comparison)}"
 
 
 def test_the_references_are_converged():

@@ -4,7 +4,7 @@
 - Into the tile set of blend_scenes/udim_strip.blend (tiles 1001, 1002 at 64 x 64 and 1011 at
   32 x 32, a cube, a sphere and a torus over a strip unwrapped across them): texel by texel
   against Cycles' UDIM bake of the same tiles (the stored reference, margin 2 in every tile: the
-  same texels filled, AO within the regression bound).
+  same texels filled, AO within its documented excess and bias, tests/regression_support.py).
 - New UDIM images (Bake > UDIM Tiles): a tile per tile the UVs reach, the same values.
 - What is kept: an existing tile's texels that the bake does not reach, the image's file path;
   the tiles are packed and survive saving the .blend.
@@ -45,10 +45,10 @@ bpy = pytest.importorskip("bpy")
 from addon.blender import bake as engine  # noqa: E402
 from addon.settings import BakeSettings  # noqa: E402
 from blend_scenes import cycles_bake, generate, references  # noqa: E402
+from tests import regression_support as judge  # noqa: E402
 from tests.addon_support import blank  # noqa: E402
 
 __all__ = ["blank"]
-AO_BOUND = 0.01
 RESOLUTION = 128
 
 
@@ -67,24 +67,44 @@ def _settings(**kwargs):
     return BakeSettings(**base)
 
 
+def key_of(tile):
+    """The tile's name in docs/regression_figures.json."""
+    return f"udim_strip/Strip ao tile {tile}"
+
+
+def _tile_comparison(tile, ours, theirs, noise):
+    filled = theirs[..., 3] > 0.5
+    return judge.compare(key_of(tile), "ao", ours[filled], theirs[filled], noise)
+
+
 def test_every_tile_as_cycles_bakes_it(strip, report_figure):
+    """Each tile texel by texel against Cycles' (its documented excess and bias, tests/regression_support.py);
+    the bake's write step run with deliberate errors in the core's output fails them."""
     reference, entry = references.load_tiles("udim_strip", "Strip", "ao")
     record = json.loads((references.REFERENCES / "udim_strip.json").read_text())
     assert record["geometry_checksums"] == generate.scene_checksums(), "udim_strip changed since its reference"
-    report = engine.bake(bpy.context, _settings(), targets=["Strip"])
+    prepared = engine.prepare(bpy.context, _settings(), targets=["Strip"])
+    written, report = judge.write_perturbed(prepared, prepared.compute(),
+                                            lambda: cycles_bake.read_tiles(bpy.data.images["StripTiles"]))
     assert report.images == ["StripTiles"]
-    ours = cycles_bake.read_tiles(bpy.data.images["StripTiles"])
+    ours = written[None]
     assert sorted(ours) == sorted(reference) == list(generate.UDIM_TILES)
+    noise = entry["noise"]["rmse"]
     for tile, theirs in reference.items():
         assert ours[tile].shape == theirs.shape == (generate.UDIM_TILES[tile],) * 2 + (4,)
         filled = theirs[..., 3] > 0.5
         np.testing.assert_array_equal(ours[tile][..., 3] > 0, filled, err_msg=f"tile {tile}: other texels filled")
-        rmse = float(np.sqrt(np.mean((ours[tile][filled, 0] - theirs[filled, 0]) ** 2)))
-        report_figure(f"udim_strip/Strip AO tile {tile} ({theirs.shape[1]}x{theirs.shape[0]}, margin 2): RMSE "
-                      f"{rmse:.5f}, reference noise {entry['noise']['rmse']:.5f}, {int(filled.sum())} texels filled "
-                      "as Cycles")
-        assert rmse <= AO_BOUND
+        comparison = _tile_comparison(tile, ours[tile], theirs, noise)
+        judge.record(comparison)
+        report_figure(f"{judge.line(comparison)} ({theirs.shape[1]}x{theirs.shape[0]}, margin 2, filled as Cycles)")
+        assert not judge.excess_failure(comparison), judge.excess_failure(comparison)
+        assert not judge.bias_failure(comparison), judge.bias_failure(comparison)
         assert 0.05 < float(1.0 - theirs[filled, 0].min())  # something occludes in every tile
+        for perturbation in judge.PERTURBATIONS:
+            if perturbation.name in written:
+                wrong = _tile_comparison(tile, written[perturbation.name][tile], theirs, noise)
+                judge.record_rejections(perturbation, [wrong])
+                assert judge.rejections(wrong), f"'{perturbation.name}' passes tile {tile}"
 
 
 def test_new_udim_images_hold_the_same_tiles(strip):
@@ -164,13 +184,14 @@ def test_cli_writes_one_file_per_tile(tmp_path):
     (item,) = report["objects"][0]["outputs"]
     assert item["file"] is None and [(f["tile"], f["width"]) for f in item["files"]] == [(1001, 64), (1002, 64),
                                                                                           (1011, 32)]
-    reference, _ = references.load_tiles("udim_strip", "Strip", "ao")
+    reference, entry = references.load_tiles("udim_strip", "Strip", "ao")
     for tile, theirs in reference.items():
         pixels, channels = exr.read_exr(tmp_path / "tiles" / f"Strip.ao.{tile}.exr")
         assert channels == ("Y", "A")
         filled = theirs[..., 3] > 0.5
         np.testing.assert_array_equal(pixels[..., 1] > 0, filled)
-        assert float(np.sqrt(np.mean((pixels[filled, 0] - theirs[filled, 0]) ** 2))) <= AO_BOUND
+        comparison = _tile_comparison(tile, pixels, theirs, entry["noise"]["rmse"])
+        assert not judge.excess_failure(comparison) and not judge.bias_failure(comparison), judge.line(comparison)
     new = cli(path, "--udim", "--size", "64", "--resolution", str(RESOLUTION), "--margin", "2", "--texel-samples", "4",
               "--texel-footprint", "cycles", "--out", tmp_path / "new")
     assert new.returncode == 0, new.stderr
