@@ -17,6 +17,7 @@ Images are small and K is low (16), so the file runs in about a minute.
 from __future__ import annotations
 
 import json
+import os
 import shutil
 import signal
 import subprocess
@@ -38,7 +39,9 @@ ROOT = Path(__file__).resolve().parent.parent
 IMAGE = ["--objects", "Suzanne,Cube", "--outputs", "ao,bent_normal,irradiance", "--size", "48", "--resolution", "16",
          "--margin", "2", "--bent-normal-space", "tangent"]
 VERTEX = ["--objects", "Torus,Cube", "--target", "vertex", "--outputs", "ao,irradiance,sh1", "--resolution", "16"]
-OPENJD = Path(sys.executable).parent / "openjd"
+# openjd-cli beside this interpreter (requirements.txt pins it); $SILHOUETTE_BAKE_OPENJD points
+# elsewhere (tests/test_ci_refusals.py points it at a file that does not exist).
+OPENJD = Path(os.environ.get("SILHOUETTE_BAKE_OPENJD") or Path(sys.executable).parent / "openjd")
 
 
 # --------------------------------------------------------------------------- the partition
@@ -287,6 +290,7 @@ def test_merge_of_a_folder_without_shards_says_so(tmp_path):
 
 # --------------------------------------------------------------------------- Open Job Description
 
+@pytest.mark.openjd
 @pytest.mark.skipif(not OPENJD.exists(), reason="openjd-cli is not installed (requirements.txt pins it)")
 def test_the_openjd_template_checks_and_runs_locally_as_the_one_shot_bake(demo, one_shot, tmp_path):
     bundle = tmp_path / "bundle"   # a job bundle: the template beside the scene and its outputs
