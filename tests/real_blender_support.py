@@ -20,6 +20,7 @@ return that object, or fail the test with the script's output.
 from __future__ import annotations
 
 import json
+import math
 import os
 import subprocess
 import sys
@@ -89,6 +90,13 @@ def run_pip(script: str | Path, args=(), *, timeout: float = 180) -> dict:
     output = result.stdout + result.stderr
     assert result.returncode == 0, f"exit code {result.returncode}:\n{output[-6000:]}"
     return _result(result.stdout, f"pip bpy {script}", output)
+
+
+def remaining_seconds(first: tuple[float, float], last: tuple[float, float]) -> float:
+    """How long a bake still had to run at ``last``, from its progress rate between two (time,
+    progress) observations (infinite when it did not advance)."""
+    rate = (last[1] - first[1]) / max(last[0] - first[0], 1e-9)
+    return (1.0 - last[1]) / rate if rate > 0 else math.inf
 
 
 # --------------------------------------------------------------------------- session fixtures

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import pytest
 
+from tests.real_blender_support import note_in_summary, remaining_seconds
 from tools import real_blender
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -194,18 +195,23 @@ def test_modal_bake_progress_and_escape(package, tmp_path):
         ui.exec_python(SCENE.replace("SIZE", "1024"))
         assert ui.exec_python(START) == ["RUNNING_MODAL"]
         state = _wait(ui, lambda s: s[1] > 0.02, 60)  # the worker reports progress ...
+        first = (time.monotonic(), state[1])
         assert state[0] and "Esc to cancel" in state[2]
         shot = ui.screenshot(tmp_path / "baking.png")  # ... and the panel draws a progress bar
         assert real_blender.count_colours(shot) > 500
         view = ui.area("VIEW_3D")
         ui.move(view["x"] + view["width"] // 3, view["y"] + view["height"] // 2)
+        before = ui.exec_python(STATE)
         pressed = time.monotonic()
         ui.key("Escape")
         state = _wait(ui, lambda s: not s[0], 10)
         latency = time.monotonic() - pressed
-        # Includes this test's polling round trips through a busy llvmpipe UI: 0.3 s idle, 1.75 s
-        # seen under a load average of 5.6 on 2 cores; the operator itself stops within its timer.
-        assert latency < 2.5, latency
+        remaining = remaining_seconds(first, (pressed, before[1]))
+        note_in_summary(f"modal bake: Esc stopped it {latency:.2f} s after the key (polling round trips "
+                        f"included), {remaining:.1f} s before it would have finished")
+        # A same-run ratio, not a duration: the machine's load slows the bake and the UI alike.
+        assert before[0] and before[1] > first[1], (first, before)  # still baking, and advancing
+        assert latency < 0.5 * remaining, (latency, remaining)
         assert set(state[3]) == images_before  # cancelled: nothing written
         plan = ui.exec_python("bpy.context.window_manager.silhouette_bake.plan_text")
         assert plan.startswith("Cancelled: Silhouette Bake cancelled; nothing was written")

@@ -180,20 +180,33 @@ def test_real_mesh_clusters_equal_the_brute_force_scan(models_dir):
         assert np.array_equal(fast[name], slow[name]), name
 
 
-def test_estimate_is_within_a_factor_of_two_of_the_bake():
-    """Scene.estimate (what a bake's plan states) against the measured integration of a bake that
-    takes a second or more: within a factor of 2, a bound that load on the machine cannot break
-    (both run back to back under the same load; the benchmark shows the figures, within 30 %)."""
+def test_estimate_is_within_a_factor_of_two_of_the_bake(report_figure):
+    """Scene.estimate (what a bake's plan states) against the measured integration of the same
+    points: within a factor of 2, a same-run ratio that load on the machine cannot break (each
+    timed twice, interleaved, the faster kept; the benchmark shows the figures, within 30 %). Two
+    threads whatever the machine has (1 to 64 cores), so the sample is the same everywhere."""
+    from addon.core import SAMPLE_BLOCK
+
+    threads = 2
     merged, points, normals = scene_and_points(count=65536, seed=2, levels=1)
+    estimates, measured = [], []
     with Scene(*merged) as scene:
-        estimate = scene.estimate(points, normals, resolution=64)
-        started = time.perf_counter()
-        scene.integrate(points, normals, resolution=64)
-        measured = time.perf_counter() - started
-    assert measured > 0.4, "the bake is too short for this test to mean anything"
-    assert 0.5 < estimate["seconds"] / measured < 2.0, (estimate, measured)
-    assert estimate["sample_points"] < len(points) / 4
-    assert math.isfinite(estimate["setup_seconds"]) and estimate["setup_seconds"] >= 0
+        for _ in range(2):
+            estimates.append(scene.estimate(points, normals, resolution=64, threads=threads))
+            started = time.perf_counter()
+            scene.integrate(points, normals, resolution=64, threads=threads)
+            measured.append(time.perf_counter() - started)
+    estimate = min(estimates, key=lambda e: e["seconds"])
+    blocks = -(-len(points) // SAMPLE_BLOCK)
+    # The sample: runs of SAMPLE_BLOCK neighbours, about 3 % of them, at least 4 per thread.
+    assert estimate["sample_points"] <= max(4 * threads, math.ceil(0.03 * blocks)) * SAMPLE_BLOCK < len(points) / 4
+    assert estimate["seconds"] == pytest.approx(
+        estimate["setup_seconds"] + estimate["sample_seconds"] * len(points) / estimate["sample_points"])
+    assert 0 <= estimate["setup_seconds"] < 0.25 * estimate["seconds"]  # the per-point part is what it scales
+    report_figure(f"Scene.estimate: {estimate['seconds']:.2f} s from {estimate['sample_points']:,} of {len(points):,} "
+                  f"points, integrate() {min(measured):.2f} s on {threads} threads (ratio "
+                  f"{estimate['seconds'] / min(measured):.2f})")
+    assert 0.5 < estimate["seconds"] / min(measured) < 2.0, (estimates, measured)
 
 
 def test_estimate_rejects_bad_input_like_integrate(dense):

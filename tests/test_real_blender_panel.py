@@ -32,6 +32,7 @@ import numpy as np
 import pytest
 
 from tests.real_blender_support import MARKS as pytestmark  # noqa: F401
+from tests.real_blender_support import remaining_seconds
 from tests.real_blender_support import (
     PIP_END,
     REAL_END,
@@ -343,17 +344,25 @@ def test_panel_bake_button_progress_result_and_escape(rb_package, rb_scenes, tmp
         _set(ui, {**SECOND, "exr_directory": str(exr_folder)})
         button = _find_bake_button(ui, region, theme, shots, "before_cancel")
         ui.click(*_centre(button))
-        _poll("the second bake to report progress", lambda: (s := _state(ui))[0] and s[1] > 0.03, 60)
+        state = _poll("the second bake to report progress", lambda: (s := _state(ui))[0] and s[1] > 0.03 and s, 60)
+        first = (time.monotonic(), state[1])
         _away(ui)
         whole = ui.screenshot(SCREENSHOTS / "cancel_during.png")
         assert _state(ui)[0]
         during = _shot(ui, "cancel_during", region, shots, whole)
         assert _progress_bar_drawn(during, button, theme), f"no progress bar in {shots['cancel_during']}"
         lap("checks, second bake started")
+        before = _state(ui)
+        pressed = time.monotonic()
         ui.key("Escape")
         state = _poll("Esc to stop the bake", lambda: (s := _state(ui)) and not s[0] and s, 10)
         lap("Esc to bake stopped")
-        assert timings["Esc to bake stopped"] < 2.5  # polling round trips included (0.3 s on an idle machine)
+        # A same-run ratio, not a duration (polling round trips included: 0.3 s on an idle machine):
+        # Esc stops the bake in well under the time it still had to run.
+        remaining = remaining_seconds(first, (pressed, before[1]))
+        timings["bake left at Esc"] = remaining
+        assert before[0] and before[1] > first[1], (first, before)  # still baking, and advancing
+        assert timings["Esc to bake stopped"] < 0.5 * remaining, (timings, remaining)
         plan = ui.exec_python("bpy.context.window_manager.silhouette_bake.plan_text")
         assert plan.startswith("Cancelled: Silhouette Bake cancelled; nothing was written"), plan
         assert set(state[3]) == images_at_start | {f"{TARGET}_ao"}  # no Suzanne_irradiance

@@ -56,12 +56,22 @@ def test_ui_starts_under_xvfb_and_draws(tmp_path):
         assert real_blender.count_colours(shot) > 500  # a blank or half-drawn screen has a handful
         # The pointer picks the area that gets the key: 'n' opens the sidebar of the 3D viewport.
         view = ui.area("VIEW_3D")
-        ui.move(view["x"] + view["width"] // 2, view["y"] + view["height"] // 2)
-        started = time.monotonic()  # a move to where the pointer is: xdotool --sync would wait 15 s
-        ui.move(view["x"] + view["width"] // 2, view["y"] + view["height"] // 2)
-        ui.move(view["x"] + view["width"] // 2 + 2, view["y"] + view["height"] // 2, steps=8)
-        assert time.monotonic() - started < 3
-        assert ui.pointer() == (view["x"] + view["width"] // 2 + 2, view["y"] + view["height"] // 2)
+        centre = (view["x"] + view["width"] // 2, view["y"] + view["height"] // 2)
+        ui.move(*centre)
+        # A move to where the pointer is: 'xdotool mousemove --sync' would wait 15 s for a motion
+        # event that never comes, so move() must not issue one (counted, not timed), and a stepped
+        # move issues one per distinct position.
+        issued, xdotool = [], ui.xdotool
+        ui.xdotool = lambda *args: (issued.append(args), xdotool(*args))[1]
+        started = time.monotonic()
+        ui.move(*centre)
+        assert [a for a in issued if a[0] == "mousemove"] == []
+        ui.move(centre[0] + 2, centre[1], steps=8)
+        moves = [tuple(map(int, a[2:])) for a in issued if a[0] == "mousemove"]
+        assert moves and moves[-1] == (centre[0] + 2, centre[1]) and len(set(moves)) == len(moves), moves
+        del ui.xdotool
+        print(f"pointer moves: {time.monotonic() - started:.2f} s for {len(moves)} mousemove calls")
+        assert ui.pointer() == (centre[0] + 2, centre[1])
         ui.key("n")
         sidebar = ("next(a for a in bpy.context.window_manager.windows[0].screen.areas"
                    " if a.type == 'VIEW_3D').spaces.active.show_region_ui")
