@@ -1,13 +1,18 @@
-"""Fixtures and independent references for the add-on tests (tests/test_addon_*.py).
+"""Fixtures and plumbing references for the add-on tests (tests/test_addon_*.py).
 
 MolecularNodes' habit: pytest against the pip ``bpy`` module, the add-on registered once, and
 every test starting from an empty file (``read_homefile``).  Scenes are built from primitives.
 
-The references here do not use the add-on's bpy layer: occluders are read object by object with
-``to_mesh`` (not through ``depsgraph.object_instances``), the target mesh with
-tests/test_shade_points.py's ``read_surface_mesh``, and results go back through the pure
-shade-point layer, so a test compares the add-on's written values with an independent
-recomputation by ``addon.core``.
+:func:`core_on_texels` and :func:`core_on_corners` are *plumbing* references, not independent
+ones: they place shade points with the add-on's own texel and vertex code (``addon.texels``,
+``addon.vertex_samples``) on the test's own reading of the mesh (tests/test_shade_points.py's
+``read_surface_mesh``), read the occluders object by object with ``to_mesh`` (not through the
+bake's ``depsgraph.object_instances`` export: :func:`reference_occluders` is independent) and run
+``addon.core`` on them. A test that compares a bake with them checks the bake's plumbing -- the
+occluder export, the core call, the write-back into images, attributes and files -- and not where
+the shade points lie: that is checked independently by tests/test_shade_points.py (hand-derived
+barycentrics, an exact point-in-triangle scan, real Cycles bakes), tests/test_cycles_conventions.py
+and the Cycles regressions (tests/test_regression_cycles.py).
 """
 from __future__ import annotations
 
@@ -112,7 +117,7 @@ def box_on_ground(ground_size=4.0):
     return ground, cube
 
 
-# --------------------------------------------------------------------------- independent references
+# --------------------------------------------------------------------------- plumbing references
 
 def reference_occluders():
     """World-space triangles of every render- and shadow-visible mesh object, one by one."""
@@ -134,9 +139,10 @@ def reference_occluders():
     return np.concatenate(vertices), np.concatenate(triangles)
 
 
-def reference_texels(ob, outputs, resolution, environment, width, height, margin=0, samples_per_axis=1,
+def core_on_texels(ob, outputs, resolution, environment, width, height, margin=0, samples_per_axis=1,
                      max_distance=None):
-    """{output: (H, W, C) texel image} and the filled mask, recomputed independently."""
+    """{output: (H, W, C) texel image} and the samples: the core on the add-on's own texel shade
+    points (a plumbing reference, see the module's docstring)."""
     surface = read_surface_mesh(bpy, ob)
     points, samples = texel_shade_points(surface, width, height, samples_per_axis=samples_per_axis)
     with Scene(*reference_occluders()) as scene:
@@ -149,8 +155,9 @@ def reference_texels(ob, outputs, resolution, environment, width, height, margin
     return images, samples
 
 
-def reference_corners(ob, outputs, resolution, environment, domain):
-    """{output: (V or L, C)} per vertex (POINT) or corner (CORNER), recomputed independently."""
+def core_on_corners(ob, outputs, resolution, environment, domain):
+    """{output: (V or L, C)} per vertex (POINT) or corner (CORNER): the core on the add-on's own
+    vertex samples (a plumbing reference, see the module's docstring)."""
     surface = read_surface_mesh(bpy, ob)
     points = corner_shade_points(surface)
     with Scene(*reference_occluders()) as scene:

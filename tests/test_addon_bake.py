@@ -1,9 +1,11 @@
-"""The bake engine through the pip bpy module: what it writes equals an independent recomputation.
+"""The bake engine through the pip bpy module: its plumbing (what it exports, computes and writes).
 
-Images, colour/vector attributes and OpenEXR files are compared with addon.core run on shade
-points built by the pure shade-point layer from the test's own reading of the mesh; occluders
-(curves, text, geometry-nodes instances, hidden and shadowless objects) are checked against the
-depsgraph; a cancelled bake must leave nothing behind.
+Images, colour/vector attributes and OpenEXR files are compared with addon.core run on the
+add-on's own shade points (tests/addon_support.py's plumbing references: the same texel and vertex
+code, the mesh and the occluders read by the test); where those shade points lie is tested
+independently in tests/test_shade_points.py and against Cycles. Occluders (curves, text,
+geometry-nodes instances, hidden and shadowless objects) are checked against the depsgraph; a
+cancelled bake must leave nothing behind.
 """
 from __future__ import annotations
 
@@ -21,8 +23,8 @@ from tests.addon_support import (  # noqa: E402
     blank,
     box_on_ground,
     image_pixels,
-    reference_corners,
-    reference_texels,
+    core_on_corners,
+    core_on_texels,
     select_only,
     uniform_world,
 )
@@ -47,7 +49,7 @@ def test_images_equal_the_core(blank):
     expected_names = {LAYOUTS[o].image_name("Ground", g) for o in ALL for g in LAYOUTS[o].groups}
     assert set(report.images) == expected_names and len(expected_names) == 1 + 1 + 1 + 3 + 4
     colour = np.array(COLOUR) * 1.5
-    reference, samples = reference_texels(ground, ALL, 48, colour, 24, 24, margin=2)
+    reference, samples = core_on_texels(ground, ALL, 48, colour, 24, 24, margin=2)
     assert np.all(image_pixels("Ground_ao")[..., 3] == 1.0) and samples.mask.all()  # the UVs span the image
     np.testing.assert_allclose(image_pixels("Ground_ao")[..., 0], reference["ao"][..., 0], atol=1e-6)
     np.testing.assert_allclose(image_pixels("Ground_ao")[..., 1], reference["ao"][..., 0], atol=1e-6)
@@ -98,7 +100,7 @@ def test_attributes_equal_the_core(blank, domain):
     report = engine.bake(bpy.context, _settings(target="ATTRIBUTE", attribute_domain=domain))
     names = {LAYOUTS[o].attribute_name("sb_", g) for o in ALL for g in LAYOUTS[o].groups}
     assert {a.split(": ")[1] for a in report.attributes} == names
-    reference = reference_corners(cube, ALL, 48, np.array(COLOUR), domain)
+    reference = core_on_corners(cube, ALL, 48, np.array(COLOUR), domain)
     count = len(cube.data.vertices) if domain == "POINT" else len(cube.data.loops)
     ao = attribute_values(cube, "sb_ao")
     assert ao.shape == (count, 4) and cube.data.attributes["sb_ao"].domain == domain
@@ -194,7 +196,7 @@ def test_active_image_node_keeps_unbaked_texels(blank):
     report = engine.bake(bpy.context, _settings(outputs=("ao",), image_source="ACTIVE_NODE", margin=0))
     assert report.images == ["GroundBake"]
     pixels = image_pixels("GroundBake")
-    reference, samples = reference_texels(ground, ("ao",), 48, None, 16, 16)
+    reference, samples = core_on_texels(ground, ("ao",), 48, None, 16, 16)
     mask = samples.mask
     assert 0 < mask.sum() < 16 * 16
     np.testing.assert_allclose(pixels[mask, 0], reference["ao"][mask, 0], atol=1e-6)
@@ -360,7 +362,7 @@ def test_two_targets_in_one_bake(blank):
     report = engine.bake(bpy.context, _settings(outputs=("ao",), target="ATTRIBUTE"))
     assert sorted(report.attributes) == ["Cube: sb_ao", "Ground: sb_ao"]
     for ob in (ground, cube):
-        reference = reference_corners(ob, ("ao",), 48, None, "POINT")
+        reference = core_on_corners(ob, ("ao",), 48, None, "POINT")
         np.testing.assert_allclose(attribute_values(ob, "sb_ao")[:, 0], reference["ao"][:, 0], atol=1e-6)
 
 
@@ -378,7 +380,7 @@ def test_scene_argument_supersampling_and_uv_map(blank):
     report = engine.bake(bpy.context.scene, settings)
     assert report.shade_points == 4 * 8 * 8
     ground.data.uv_layers.active = second
-    reference, samples = reference_texels(ground, ("ao",), 48, None, 16, 16, samples_per_axis=2)
+    reference, samples = core_on_texels(ground, ("ao",), 48, None, 16, 16, samples_per_axis=2)
     assert samples.mask.sum() == 8 * 8
     np.testing.assert_allclose(image_pixels("Ground_ao")[..., 0], reference["ao"][..., 0], atol=1e-6)
 
@@ -469,9 +471,9 @@ def test_ao_within_the_worlds_distance_equals_the_core(blank):
     outputs = ("ao", "bent_normal", "irradiance")
     report = engine.bake(bpy.context, _settings(outputs=outputs))
     assert report.plan.ao_distance == distance
-    bounded, _ = reference_texels(ground, ("ao", "bent_normal"), 48, np.array(COLOUR), 24, 24, margin=2,
+    bounded, _ = core_on_texels(ground, ("ao", "bent_normal"), 48, np.array(COLOUR), 24, 24, margin=2,
                                   max_distance=distance)
-    unbounded, _ = reference_texels(ground, ("ao", "irradiance"), 48, np.array(COLOUR), 24, 24, margin=2)
+    unbounded, _ = core_on_texels(ground, ("ao", "irradiance"), 48, np.array(COLOUR), 24, 24, margin=2)
     np.testing.assert_allclose(image_pixels("Ground_ao")[..., 0], bounded["ao"][..., 0], atol=1e-6)
     np.testing.assert_allclose(image_pixels("Ground_bent_normal")[..., :3], bounded["bent_normal"], atol=1e-6)
     np.testing.assert_allclose(image_pixels("Ground_irradiance")[..., :3], unbounded["irradiance"], atol=1e-6)

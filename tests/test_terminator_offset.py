@@ -55,7 +55,7 @@ def test_smooth_icosphere_matches_cycles(offset):
 
     ob = icosphere(offset)
     cycles, _, _, _ = bake_vertex_colors(ob.name, "AO", attribute="AO", samples=512)
-    ours = support.reference_corners(ob, ("ao",), 256, None, "POINT")["ao"]
+    ours = support.core_on_corners(ob, ("ao",), 256, None, "POINT")["ao"]
     print(f"geometry offset {offset}: Cycles AO mean {cycles[:, 0].mean():.4f}, ours {ours.mean():.4f}, "
           f"max difference {np.abs(cycles[:, 0] - ours.ravel()).max():.4f}")
     np.testing.assert_allclose(ours.ravel(), cycles[:, 0], atol=0.02)
