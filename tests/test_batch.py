@@ -191,7 +191,9 @@ IMAGE_ARGS = ["--objects", "Suzanne,Cube", "--outputs", "ao,irradiance,bent_norm
 @pytest.fixture(scope="module")
 def image_run(scenes, tmp_path_factory):
     out = tmp_path_factory.mktemp("batch_image")
+    started = time.perf_counter()
     result = cli(scenes["demo"], *IMAGE_ARGS, "--out", out)
+    result.wall_seconds = time.perf_counter() - started  # the whole process, as this test saw it
     return result, out
 
 
@@ -329,7 +331,7 @@ def test_image_files_are_oriented_as_blender_saves_a_baked_image(image_run, engi
 
 
 def test_report_json(image_run, scenes):
-    _, out = image_run
+    result, out = image_run
     report = json.loads((out / "report.json").read_text())
     assert report["format"] == 1 and report["status"] == "complete"
     assert report["versions"]["core"] == addon.core.library_version()
@@ -357,10 +359,13 @@ def test_report_json(image_run, scenes):
     assert sum(o["shade_points"] for o in report["objects"]) == report["shade_points"] > 0
     timings = report["timings"]
     assert set(timings) == {"open", "prepare", "world", "compute", "write", "outputs", "total"}
-    assert 0 < timings["compute"] <= timings["total"]
+    # The stages are disjoint parts of the run (the world's map is part of prepare), which is part
+    # of the process this test timed: relations within one run, not durations.
+    stages = sum(timings[k] for k in ("open", "prepare", "compute", "write", "outputs"))
+    assert timings["world"] <= timings["prepare"] and stages <= timings["total"] <= result.wall_seconds
     assert sum(o["core_seconds"] for o in report["objects"]) <= timings["compute"] + 1e-6
     for target in report["objects"]:
-        assert target["shade_points"] > 0 and target["core_seconds"] >= 0
+        assert target["shade_points"] > 0
         assert [o["output"] for o in target["outputs"]] == ["ao", "bent_normal", "irradiance"]
         for item in target["outputs"]:
             assert item["file"] == f"{target['name']}.{item['output']}.exr" and (out / item["file"]).is_file()

@@ -191,9 +191,21 @@ def test_lamp_shards_merged_equal_the_one_shot_bake(tmp_path):
     for index in range(3):
         bake_ok(blend, *args, "--out", tmp_path / "three", "--shard", f"{index}/3")
     bake_ok("merge", tmp_path / "three")
-    assert_same_files(exr_files(tmp_path / "three"), exr_files(tmp_path / "one"))
+    one = exr_files(tmp_path / "one")
+    assert_same_files(exr_files(tmp_path / "three"), one)
     report = json.loads((tmp_path / "three" / "report.json").read_text())
     assert report["settings"]["lights"] == "scene" and report["plan"]["light_lines"]
+    # The lamp lit what the shards baked (the world is black): the mean E/pi that Cycles' stored
+    # reference of this ground has (at 96 x 96 texels; here 40 x 40), and the occluder's soft shadow.
+    from blend_scenes import references
+
+    pixels, channels = one["Ground.irradiance.exr"]
+    assert tuple(channels[:3]) == ("R", "G", "B")
+    reference, _ = references.load_reference("lamp_area", "Ground", "irradiance")
+    ours = pixels[..., :3][pixels[..., 3] > 0]
+    theirs = reference[..., :3][reference[..., 3] > 0.5]
+    assert len(ours) == 40 * 40 and ours.mean() == pytest.approx(theirs.mean(), rel=0.03)
+    assert ours.min() < 0.5 * ours.max()  # the shadow
 
 
 def test_merge_refuses_missing_duplicate_foreign_and_mismatched_shards(demo, one_shot, tmp_path):

@@ -5,6 +5,7 @@ import json
 import math
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -275,9 +276,12 @@ def test_sphere_plane_closed_form_against_quadrature():
 def test_live_cycles_bake_sphere_plane(scenes):
     path = next(p for p in scenes if p.stem == "sphere_plane")
     size, spp = 32, 16
+    started = time.perf_counter()
     pixels, seconds = cycles_bake.bake_cycles(path, "Ground", "AO", size=size, samples=spp)
+    outer = time.perf_counter() - started
     assert pixels.shape == (size, size, 4) and pixels.dtype == np.float32
-    assert np.all(np.isfinite(pixels)) and seconds > 0
+    # The bake's own time is part of the call (which also opens the file and reads the image back).
+    assert np.all(np.isfinite(pixels)) and 0 < seconds <= outer
     assert np.all(pixels[..., 3] == 1.0), "the plane's UVs cover the whole image"
     ao = pixels[..., 0]
     assert ao.min() >= 0.0 and ao.max() <= 1.0
