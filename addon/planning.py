@@ -22,8 +22,12 @@ can also write everything, on its own synthetic sky).  Its format (``"format": 1
           "label": "Draft", "resolution": 16,
           "seconds_per_point_thread": s,       # AO / uniform-world path: wall time x threads / points
           "seconds_per_point_thread_environment": s,   # textured-world path (irradiance)
-          "ao_rmse": e,                        # RMSE of AO against the reference K
-          "irradiance_relative_rmse": e        # RMSE of irradiance under an HDR sky / its mean
+          "ao_rmse": e,                        # discretisation: RMSE of AO against the reference K
+          "irradiance_relative_rmse": e,       # discretisation: RMSE of irradiance under an HDR sky / its mean
+          "cycles_ao_rmse_median": e, "cycles_ao_rmse_max": e,   # from converged Cycles: noise-corrected
+          "cycles_irradiance_relative_rmse_median": e,           #   RMSE against the regression scenes'
+          "cycles_irradiance_relative_rmse_max": e,              #   references (measured.cycles says how),
+          "cycles_cases": {"ao_rmse": {case: e}, ...}            #   the median, the largest, each case
         }, ...
       }
     }
@@ -145,17 +149,39 @@ def scene_factor(triangles: int) -> float:
 
 
 def expected_error(outputs, resolution: int, textured: bool, lamps: bool = False) -> str:
-    """What the error of these outputs is expected to be at K, in words."""
-    parts = []
+    """What the error of these outputs is expected to be at K, in words: the discretisation error
+    (against the reference K) and the measured distance from converged Cycles on the regression
+    scenes (where the presets file has it), each labelled."""
+    reference = load_presets().get("measured", {}).get("reference_resolution", 1024)
+    keys = []
     if "ao" in outputs or "bent_normal" in outputs or ("irradiance" in outputs and not textured):
-        parts.append(f"AO RMSE ~{figure(resolution, 'ao_rmse'):.1e}")
+        keys.append(("AO RMSE", "ao_rmse"))
     if textured:
-        parts.append(f"irradiance ~{100 * figure(resolution, 'irradiance_relative_rmse'):.2g} % RMSE")
-    if not parts:
-        parts.append(f"AO-equivalent RMSE ~{figure(resolution, 'ao_rmse'):.1e}")
+        keys.append(("irradiance", "irradiance_relative_rmse"))
+    if not keys:
+        keys.append(("AO-equivalent RMSE", "ao_rmse"))
+
+    def shown(key: str, value: float) -> str:
+        return f"{100 * value:.2g} %" if key == "irradiance_relative_rmse" else f"{value:.1e}"
+    text = f"discretisation (against K = {reference}): " + ", ".join(
+        f"{label} ~{shown(key, figure(resolution, key))}" for label, key in keys)
+    measured = [(label, key, cycles_figures(resolution, key)) for label, key in keys]
+    measured = [(label, key, found) for label, key, found in measured if found is not None]
+    if measured:
+        text += "; against converged Cycles on the test scenes: " + ", ".join(
+            f"{label} {shown(key, median)} median, {shown(key, worst)} worst"
+            for label, key, (median, worst) in measured)
     if lamps and RADIANCE_OUTPUTS.intersection(outputs):
-        parts.append(f"lamps on {light_lines(resolution)} lines each, exact where unshadowed")
-    return ", ".join(parts) + " (no noise)"
+        text += f"; lamps on {light_lines(resolution)} lines each, exact where unshadowed"
+    return text + " (no noise)"
+
+
+def cycles_figures(resolution: int, key: str) -> tuple[float, float] | None:
+    """(median, worst) of the measured distance from converged Cycles at K for ``key`` ("ao_rmse"
+    or "irradiance_relative_rmse") over the regression scenes; None where the file has none."""
+    if not all(f"cycles_{key}_median" in p for p in load_presets()["presets"].values()):
+        return None
+    return figure(resolution, f"cycles_{key}_median"), figure(resolution, f"cycles_{key}_max")
 
 
 def calibration_note() -> str:

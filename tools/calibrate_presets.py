@@ -2,6 +2,20 @@
 """Measure the quality presets and write addon/quality_presets.json.
 
     .venv/bin/python tools/calibrate_presets.py [--texels 128] [--reference 1024] [--dry-run]
+    .venv/bin/python tools/calibrate_presets.py --cycles-only     # only the distances from Cycles
+
+A preset states two errors, labelled apart, because they answer different questions:
+
+- **discretisation** (``ao_rmse``, ``irradiance_relative_rmse``): how far the bake is from our own
+  converged answer (K = ``--reference``, 1024) at the same shade points -- the error that K
+  controls and that shrinks as K grows;
+- **from converged Cycles** (``cycles_ao_rmse_median`` / ``_max``, ``cycles_irradiance_relative_rmse_median`` /
+  ``_max``, and each case in ``cycles_cases``): how far the same K is from the stored Cycles
+  references of the regression scenes (blend_scenes/references/), noise-corrected, with one shade
+  point per texel (the add-on's default), as docs/accuracy.json records them
+  (tests/benchmarks/accuracy.py). Model differences (a texel's footprint, Cycles' terminator
+  offset) dominate it beyond K = 32, so it hardly falls with K; its median is the typical scene and
+  its largest the worst measured (Suzanne's small triangles, whose texels Cycles averages).
 
 The standard scene (DESIGN.md's benchmark): Suzanne subdivided twice (15.7k triangles) over a
 ground plane; the shade points are the texels of Suzanne's own UV map at 128 x 128, built by the
@@ -16,13 +30,15 @@ add-on's shade-point layer exactly as a bake builds them.  For each preset's K i
 - once, the cost of building the core's scene per triangle;
 - how the time per point grows with the scene: Suzanne subdivided 0 to 3 times at the default
   preset's K, fitted as (triangles / standard triangles) ^ exponent ("triangle_scaling");
-- the wall time of rendering a procedural world (a Sky Texture) as the add-on's panorama.
+- the wall time of rendering a procedural world (a Sky Texture) as the add-on's panorama;
 
-It needs the pip ``bpy`` module (for Suzanne) and the built core library.  The accuracy benchmark
-(``python3 build.py bench accuracy --write-presets``) rewrites the per-preset figures from its own
-standard scene (blend_scenes/suzanne_sunset.blend under its HDRI) and keeps the scene-wide ones
-this script measures (scene build, triangle scaling, panorama); running this script afterwards
-replaces the per-preset figures with its own.  The format is documented in addon/planning.py.
+and it takes the distances from Cycles from docs/accuracy.json. It needs the pip ``bpy`` module
+(for Suzanne) and the built core library.  The accuracy benchmark (``python3 build.py bench
+accuracy --write-presets``) rewrites the per-preset figures from its own standard scene
+(blend_scenes/suzanne_sunset.blend under its HDRI), and the distances from Cycles from the cases it
+has just measured, and keeps the scene-wide ones this script measures (scene build, triangle
+scaling, panorama); running this script afterwards replaces the per-preset figures with its own.
+The format is documented in addon/planning.py.
 """
 from __future__ import annotations
 
@@ -40,6 +56,9 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
+ACCURACY_RECORD = ROOT / "docs" / "accuracy.json"
+#: The figures of a preset that come from Cycles, per error: (key in docs/accuracy.json's kinds, preset keys).
+CYCLES_KINDS = {"ao": "ao_rmse", "irradiance": "irradiance_relative_rmse"}
 
 PRESETS = (  # name, label, K
     ("DRAFT", "Draft", 16),
@@ -114,13 +133,66 @@ def best_time(function, repeats=3):
     return best, result
 
 
+def case_label(case: dict) -> str:
+    """A case of docs/accuracy.json as tests/benchmarks/accuracy.py names it."""
+    within = f" within {case['distance']:g} m" if case.get("distance") is not None else ""
+    return f"{case['scene']}/{case['target']} {'AO' if case['kind'] == 'ao' else 'irradiance'}{within}"
+
+
+def cycles_distances(record: dict, resolution: int) -> dict:
+    """{preset key: {case label: error}}: the noise-corrected RMSE against the stored Cycles
+    reference of each case of ``record`` (docs/accuracy.json) for ours at K = ``resolution`` with
+    one shade point per texel (irradiance: relative to the reference's mean)."""
+    out = {}
+    for case in record["cases"]:
+        run = next((r for r in case["runs"] if r["method"] == "ours" and r["setting"] == resolution), None)
+        if run is None:
+            raise ValueError(f"{case_label(case['case'])}: no run of ours at K = {resolution} in the accuracy record")
+        out.setdefault(CYCLES_KINDS[case["case"]["kind"]], {})[case_label(case["case"])] = run["corrected"]
+    return out
+
+
+def add_cycles_distances(data: dict, record: dict, source: str = "docs/accuracy.json") -> dict:
+    """Set every preset's distances from converged Cycles (see the module's docstring) in the
+    presets ``data`` from the accuracy ``record``; returns ``data``."""
+    for preset in data["presets"].values():
+        cases = cycles_distances(record, preset["resolution"])
+        preset["cycles_cases"] = cases
+        for key, values in cases.items():
+            preset[f"cycles_{key}_median"] = float(np.median(list(values.values())))
+            preset[f"cycles_{key}_max"] = max(values.values())
+    meta = record.get("meta", {})
+    data["measured"]["cycles"] = {
+        "source": source, "script": meta.get("script", "tests/benchmarks/accuracy.py"), "date": meta.get("date"),
+        "about": "noise-corrected RMSE (irradiance: / the reference's mean) of ours at the preset's K, one shade point "
+                 "per texel, against the stored Cycles reference of each regression scene in cycles_cases "
+                 "(blend_scenes/references/); the median and the largest over them"}
+    return data
+
+
+def write_cycles_distances(presets_file: Path, record_file: Path = ACCURACY_RECORD) -> Path:
+    """Rewrite only the distances from Cycles in ``presets_file`` from ``record_file``."""
+    data = json.loads(presets_file.read_text())
+    source = record_file.relative_to(ROOT).as_posix() if record_file.is_relative_to(ROOT) else str(record_file)
+    add_cycles_distances(data, json.loads(record_file.read_text()), source)
+    presets_file.write_text(json.dumps(data, indent=2) + "\n")
+    return presets_file
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--texels", type=int, default=128)
     parser.add_argument("--reference", type=int, default=1024, help="K of the reference run")
     parser.add_argument("--repeats", type=int, default=2, help="runs per figure; the best is kept")
     parser.add_argument("--dry-run", action="store_true", help="print the table, do not write the file")
+    parser.add_argument("--cycles-only", action="store_true",
+                        help="only rewrite the distances from Cycles, from docs/accuracy.json")
     args = parser.parse_args(argv)
+    if args.cycles_only:
+        from addon.planning import PRESETS_FILE
+
+        print(f"wrote {write_cycles_distances(PRESETS_FILE)}")
+        return 0
 
     from addon.core import Scene
     from addon.planning import PRESETS_FILE
@@ -201,6 +273,7 @@ def main(argv=None) -> int:
         },
         "presets": presets,
     }
+    add_cycles_distances(data, json.loads(ACCURACY_RECORD.read_text()))
     text = json.dumps(data, indent=2) + "\n"
     if args.dry_run:
         print(text)

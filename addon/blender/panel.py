@@ -79,7 +79,11 @@ def draw_bake_ui(layout, context) -> None:
     ao = planning.figure(resolution, "seconds_per_point_thread")
     sky = planning.figure(resolution, "seconds_per_point_thread_environment")
     cost.label(text=f"K = {resolution}: ~{ao * 1e6:.0f} us/point/thread ({sky * 1e6:.0f} HDR)", icon="INFO")
-    cost.label(text=f"AO RMSE {planning.figure(resolution, 'ao_rmse'):.1e}, no noise", icon="BLANK1")
+    cost.label(text=f"AO RMSE {planning.figure(resolution, 'ao_rmse'):.1e} against K = 1024, no noise",
+               icon="BLANK1")
+    cycles = planning.cycles_figures(resolution, "ao_rmse")
+    if cycles is not None:
+        cost.label(text=f"{cycles[0]:.1e} typical, {cycles[1]:.1e} worst against Cycles", icon="BLANK1")
 
     col = layout.column()
     col.prop(props, "target", expand=True)

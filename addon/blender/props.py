@@ -26,12 +26,12 @@ def quality_items() -> list[tuple[str, str, str]]:
 
 
 def cost_text(resolution: int) -> str:
-    """One line: time per point and expected error at resolution K."""
+    """One line: time per point and expected error at resolution K (discretisation, and the
+    measured distance from Cycles)."""
     ao = planning.figure(resolution, "seconds_per_point_thread")
     sky = planning.figure(resolution, "seconds_per_point_thread_environment")
-    return (f"{ao * 1e6:.0f} us per point per thread ({sky * 1e6:.0f} with an HDR world), "
-            f"AO RMSE {planning.figure(resolution, 'ao_rmse'):.1e}, "
-            f"HDR irradiance {100 * planning.figure(resolution, 'irradiance_relative_rmse'):.2g} %")
+    return (f"{ao * 1e6:.0f} us per point per thread ({sky * 1e6:.0f} with an HDR world); "
+            + planning.expected_error(("ao", "irradiance"), resolution, textured=True))
 
 
 _QUALITY_ITEMS = quality_items()

@@ -378,29 +378,36 @@ def terminator_differences(args) -> list[dict]:
 
 # --------------------------------------------------------------------------- presets
 
-def measure_presets(args, repeats: int) -> dict:
-    """Per preset K on the standard scene: one-thread time per point (AO path and textured-world
-    path) and the error against our K = 1024 (the error K controls; how far a bake is from Cycles'
-    is in the accuracy tables, and hardly depends on K beyond 32)."""
+def standard_preparation():
+    """The presets' standard scene (STANDARD) prepared as a bake of its reference's texels, one
+    point each: (the AO bake's PreparedBake, the irradiance bake's, under the scene's HDRI)."""
     import bpy
 
-    from addon import planning
     from addon.blender import bake as engine
-    from addon.core import Scene
     from addon.settings import BakeSettings
     from blend_scenes import cycles_bake, generate, references
 
     scene_name, obj = STANDARD
     (path,) = generate.ensure_scenes([scene_name])
     cycles_bake.open_blend(path)
-    reference_k = QUICK["own_k"] if args.quick else OWN_REFERENCE_K
     prepared = {}
     for kind in ("ao", "irradiance"):
         _, entry = references.load_reference(scene_name, obj, kind)
         settings = BakeSettings(outputs=(kind,), quality="CUSTOM", resolution=64, width=entry["size"][0],
                                 height=entry["size"][1], margin=0)
         prepared[kind] = engine.prepare(bpy.context.scene, settings, [obj])
-    ao_points, env_points = prepared["ao"], prepared["irradiance"]
+    return prepared["ao"], prepared["irradiance"]
+
+
+def measure_presets(args, repeats: int) -> dict:
+    """Per preset K on the standard scene: one-thread time per point (AO path and textured-world
+    path) and the error against our K = 1024 (the error K controls; how far a bake is from Cycles'
+    is in the accuracy tables, and hardly depends on K beyond 32)."""
+    from addon import planning
+    from addon.core import Scene
+
+    reference_k = QUICK["own_k"] if args.quick else OWN_REFERENCE_K
+    ao_points, env_points = standard_preparation()
     environment = env_points.environment
     points, normals = ao_points.positions, ao_points.normals
     with Scene(ao_points.vertices, ao_points.triangles) as scene:
@@ -717,20 +724,35 @@ def markdown(results, differences, presets, preset_lines, meta) -> str:
                    f"{f(d['ours_vs_stored'])} | {f(d['ours_vs_offset0'])} | {f(d['noise'])} |")
     out += ["", "Ours there: K = 128, Suzanne with the Cycles footprint (4 x 4), the objects' own offset (0.1).", ""]
     if presets:
+        from tools import calibrate_presets
+
+        record = {"cases": [{"case": dataclasses.asdict(r.case), "runs": [dataclasses.asdict(x) for x in r.runs]}
+                            for r in results]}
         out += ["## Quality presets (addon/quality_presets.json)", "",
                 f"Written by {meta.get('presets_from', 'this run')} from {STANDARD[0]}/{STANDARD[1]} "
                 f"({presets['points']:,} shade points, one per "
                 f"texel, {presets['triangles']:,} triangles, world {presets['environment']}), one thread, best of "
-                f"{meta['repeats']}; errors against our K = {presets['reference_k']}.", "",
-                "| preset | K | us/point/thread AO | us/point/thread sky | AO RMSE stated (measured) | "
-                "irradiance rel. RMSE stated (measured) |", "|---|---|---|---|---|---|"]
+                f"{meta['repeats']}. Two errors, labelled apart: the *discretisation* error against our K = "
+                f"{presets['reference_k']} at the same shade points (what K controls), and the distance *from "
+                "converged Cycles*: the noise-corrected RMSE of ours at that K (one point per texel) against the "
+                "stored references of the cases above, their median and the worst.", "",
+                "| preset | K | us/point/thread AO | us/point/thread sky | AO RMSE, discretisation: stated "
+                "(measured) | AO RMSE from Cycles: median, worst | irradiance rel. RMSE, discretisation: stated "
+                "(measured) | irradiance from Cycles: median, worst |", "|---|---|---|---|---|---|---|---|"]
         for p in presets["presets"].values():
+            cycles = calibrate_presets.cycles_distances(record, p["resolution"])
+            ao, irr = cycles.get("ao_rmse", {}).values(), cycles.get("irradiance_relative_rmse", {}).values()
             out.append(f"| {p['label']} | {p['resolution']} | {p['seconds_per_point_thread'] * 1e6:.1f} | "
                        f"{p['seconds_per_point_thread_environment'] * 1e6:.1f} | {p['ao_rmse']:.2e} "
-                       f"({p['ao_rmse_measured']:.2e}) | {100 * p['irradiance_relative_rmse']:.3f} % "
-                       f"({100 * p['irradiance_relative_rmse_measured']:.3f} %) |")
-        out += ["", "A preset states the largest error measured at it or at a higher preset, so that a higher "
-                "preset never promises more error."]
+                       f"({p['ao_rmse_measured']:.2e}) | "
+                       + (f"{np.median(list(ao)):.2e}, {max(ao):.2e}" if ao else "-")
+                       + f" | {100 * p['irradiance_relative_rmse']:.3f} % "
+                       f"({100 * p['irradiance_relative_rmse_measured']:.3f} %) | "
+                       + (f"{100 * np.median(list(irr)):.3f} %, {100 * max(irr):.3f} %" if irr else "-") + " |")
+        out += ["", "A preset states the largest discretisation error measured at it or at a higher preset, so "
+                "that a higher preset never promises more error; beyond K = 32 the distance from Cycles is model "
+                "differences (the texel footprint on Suzanne's small triangles is the worst case; with Cycles' "
+                "footprint it is the \"ours, Cycles footprint\" rows above), so it hardly falls with K."]
         out += ["", "What the add-on's plan now says (addon.planning read back from the file):", ""]
         out += [f"- {line}" for line in preset_lines]
         out.append("")
@@ -828,13 +850,20 @@ def main(argv=None) -> int:
             "presets_from": "this run" if args.write_presets else
             f"the run of {json.loads((args.out / 'accuracy.json').read_text())['meta']['date']}"
             if presets is not None else None}
+    record = {"meta": meta, "cases": [{**dataclasses.asdict(r), "case": dataclasses.asdict(r.case),
+                                       "measured": dates[r.case.label]} for r in results],
+              "model_differences": differences, "presets": presets}
+    if args.write_presets:  # the distances from Cycles of the cases as they now stand
+        from addon import planning
+        from tools import calibrate_presets
+
+        data = calibrate_presets.add_cycles_distances(json.loads(planning.PRESETS_FILE.read_text()), record)
+        planning.PRESETS_FILE.write_text(json.dumps(data, indent=2) + "\n")
+        preset_lines = check_presets_are_read()
     args.out.mkdir(parents=True, exist_ok=True)
     plot(results, args.out / "accuracy.png")
     (args.out / "accuracy.md").write_text(markdown(results, differences, presets, preset_lines, meta))
-    (args.out / "accuracy.json").write_text(json.dumps({
-        "meta": meta, "cases": [{**dataclasses.asdict(r), "case": dataclasses.asdict(r.case),
-                                 "measured": dates[r.case.label]} for r in results],
-        "model_differences": differences, "presets": presets}, indent=1) + "\n")
+    (args.out / "accuracy.json").write_text(json.dumps(record, indent=1) + "\n")
     print("\n".join(time_tables(results)))
     print(f"wrote {args.out / 'accuracy.md'}, accuracy.png, accuracy.json in {meta['total_minutes']:.1f} min")
     return 0
