@@ -261,6 +261,54 @@ def write_perturbed(prepared, results: dict, read: Callable[[], object]):
     return out, report
 
 
+TESTING_DOC = ROOT / "docs" / "testing.md"
+TABLES_BEGIN = "<!-- regression figures: written by --record-regression-figures (tests/regression_support.py) -->"
+TABLES_END = "<!-- end of the regression figures -->"
+
+
+def markdown(data: dict) -> list[str]:
+    """docs/testing.md's tables of the figures file: every target's limits, and which checks reject
+    each deliberate error."""
+    names = [p.name for p in PERTURBATIONS]
+    out = [f"Measured {max(data['measured_on'].values())} on {data['machine']} by `{data['command']}`. AO in "
+           "its own units, irradiance in % of the reference's mean. Excess limit = documented + max("
+           f"{EXCESS_MARGIN:g} x documented, {EXCESS_FLOOR:g} x resolution); bias tolerance = max({BIAS_ERRORS:g} "
+           f"standard errors, {BIAS_FLOOR:g}). Deliberate errors: E = the excess bound rejects it, B = the bias "
+           "check does, - = the error does not change this target.", "",
+           "| target | values | reference noise | resolution | excess: documented, limit | bias: documented, "
+           "tolerance | " + " | ".join(names) + " |", "|---" * (6 + len(names)) + "|"]
+    for key, f in data["targets"].items():
+        lim = limits(key)
+        fmt = (lambda v: f"{100 * v:.3f} %") if f["kind"] == "irradiance" else (lambda v: f"{v:.5f}")
+        noise = f["noise"] / f["mean"] if f["kind"] == "irradiance" and f["mean"] else f["noise"]
+        checks = []
+        for name in names:
+            found = data["rejections"].get(name, {}).get(key)
+            checks.append("-" if found is None else ("+".join(c[0].upper() for c in found) or "**passes**"))
+        out.append(f"| {key} | {f['count']:,} | {fmt(noise)} | {fmt(f['resolution'])} | {fmt(lim.excess)}, "
+                   f"{fmt(lim.excess_limit)} | {fmt(lim.bias)}, {fmt(lim.bias_tolerance)} | "
+                   + " | ".join(checks) + " |")
+    out += ["", "| deliberate error | targets it changes | rejected by the excess bound | by the bias check | "
+            "by neither | passing the excess bound |", "|---|---|---|---|---|---|"]
+    for name in names:
+        found = data["rejections"].get(name, {})
+        escaped = sorted(k for k, checks in found.items() if "excess" not in checks)
+        out.append(f"| {name} | {len(found)} | {sum('excess' in c for c in found.values())} | "
+                   f"{sum('bias' in c for c in found.values())} | {sum(not c for c in found.values())} | "
+                   f"{', '.join(escaped) or '-'} |")
+    return out
+
+
+def write_tables(data: dict, path: Path = TESTING_DOC) -> None:
+    """Replace the generated part of docs/testing.md (between its markers) with :func:`markdown`."""
+    text = path.read_text()
+    if TABLES_BEGIN not in text or TABLES_END not in text:
+        raise ValueError(f"{path} lacks the markers {TABLES_BEGIN!r} and {TABLES_END!r}")
+    head, rest = text.split(TABLES_BEGIN, 1)
+    _, tail = rest.split(TABLES_END, 1)
+    path.write_text(head + TABLES_BEGIN + "\n\n" + "\n".join(markdown(data)) + "\n\n" + TABLES_END + tail)
+
+
 def write_recorded(path: Path = FIGURES, command: str = "") -> Path:
     """Merge this session's comparisons (and the deliberate errors' rejections) into the figures
     file: targets measured now replace their old figures, the others are kept."""
@@ -290,4 +338,6 @@ def write_recorded(path: Path = FIGURES, command: str = "") -> Path:
     }
     path.write_text(json.dumps(data, indent=1) + "\n")
     documented.cache_clear()
+    if path == FIGURES and TESTING_DOC.is_file():
+        write_tables(data)
     return path
