@@ -740,7 +740,10 @@ def markdown(results, differences, presets, preset_lines, meta) -> str:
                 "(measured) | AO RMSE from Cycles: median, worst | irradiance rel. RMSE, discretisation: stated "
                 "(measured) | irradiance from Cycles: median, worst |", "|---|---|---|---|---|---|---|---|"]
         for p in presets["presets"].values():
-            cycles = calibrate_presets.cycles_distances(record, p["resolution"])
+            try:
+                cycles = calibrate_presets.cycles_distances(record, p["resolution"])
+            except ValueError:  # --quick: its ladders lack this K
+                cycles = {}
             ao, irr = cycles.get("ao_rmse", {}).values(), cycles.get("irradiance_relative_rmse", {}).values()
             out.append(f"| {p['label']} | {p['resolution']} | {p['seconds_per_point_thread'] * 1e6:.1f} | "
                        f"{p['seconds_per_point_thread_environment'] * 1e6:.1f} | {p['ao_rmse']:.2e} "
@@ -803,7 +806,8 @@ def main(argv=None) -> int:
     parser.add_argument("--quick", action="store_true", help="short ladders, for trying the script out")
     parser.add_argument("--repeats", type=int, default=3, help="runs per cheap measurement; the best is kept")
     parser.add_argument("--write-presets", action="store_true",
-                        help="rewrite addon/quality_presets.json from this run (standard scene: suzanne_sunset)")
+                        help="rewrite addon/quality_presets.json from this run (standard scene: suzanne_sunset; "
+                             "with --quick the distances from Cycles are kept, its short ladders lack the presets' K)")
     parser.add_argument("--presets-file", type=Path, default=None,
                         help="where --write-presets writes (default: the add-on's addon/quality_presets.json)")
     parser.add_argument("--skip-model-differences", action="store_true")
@@ -853,11 +857,13 @@ def main(argv=None) -> int:
     record = {"meta": meta, "cases": [{**dataclasses.asdict(r), "case": dataclasses.asdict(r.case),
                                        "measured": dates[r.case.label]} for r in results],
               "model_differences": differences, "presets": presets}
-    if args.write_presets:  # the distances from Cycles of the cases as they now stand
+    if args.write_presets and not args.quick:  # the distances from Cycles of the cases as they now stand
         from addon import planning
         from tools import calibrate_presets
 
-        data = calibrate_presets.add_cycles_distances(json.loads(planning.PRESETS_FILE.read_text()), record)
+        written = (args.out / "accuracy.json").resolve()
+        source = written.relative_to(ROOT).as_posix() if written.is_relative_to(ROOT) else str(written)
+        data = calibrate_presets.add_cycles_distances(json.loads(planning.PRESETS_FILE.read_text()), record, source)
         planning.PRESETS_FILE.write_text(json.dumps(data, indent=2) + "\n")
         preset_lines = check_presets_are_read()
     args.out.mkdir(parents=True, exist_ok=True)
