@@ -22,7 +22,7 @@ importable, so it also runs from an installed extension's folder
 (``blender -b SCENE.blend --python .../extensions/user_default/silhouette_bake/batch.py -- ...``).
 
 Options and defaults
-    Every setting of the panel has a flag (``PROPERTY_FLAGS`` in ``addon/cli/arguments.py`` maps each property of
+    Every setting of the panel has a flag (``property_flags()`` in ``addon/cli/arguments.py`` maps each property of
     ``scene.silhouette_bake`` to its flag; tests/test_cli_parity.py fails on a property without
     one).  A flag not given falls back to the file's Silhouette Bake setting where the file set it
     (``is_property_set``), then to Blender's own setting where it has one (``CYCLES_FALLBACKS``:
@@ -175,7 +175,7 @@ from pathlib import Path
 # Only the standard library at import time: ``python3 -m addon.batch`` may run in a Python
 # without bpy or numpy and then re-runs itself with the project's virtual environment.
 if __package__:  # imported as a package's module; run as a plain script it imports itself (the end)
-    from .cli.arguments import MAX_RESOLUTION, PROPERTY_FLAGS, parser, script_arguments  # noqa: F401
+    from .cli.arguments import MAX_RESOLUTION, parser, property_flags, script_arguments  # noqa: F401
     from .cli.errors import (EXIT_FAILED, EXIT_OK, EXIT_USAGE, PROG, BatchError, Interrupted,  # noqa: F401
                              UsageError, one_line)
     from .cli.progress import Progress  # noqa: F401

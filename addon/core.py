@@ -52,14 +52,13 @@ from typing import NamedTuple
 
 import numpy as np
 
+from . import outputs as registry
+from .outputs import SH_Y00, SH_Y1
+
 __all__ = ["Scene", "Cancelled", "CoreLibraryError", "OUTPUTS", "library_version", "SH_Y00", "SH_Y1"]
 
-OUTPUTS = ("ao", "bent_normal", "irradiance", "vector_irradiance", "sh1")
-RADIANCE_OUTPUTS = frozenset({"irradiance", "vector_irradiance", "sh1"})
-BOUNDED_OUTPUTS = frozenset({"ao", "bent_normal"})  # what max_distance applies to
-
-SH_Y00 = 0.5 / math.sqrt(math.pi)           # 0.2820948
-SH_Y1 = math.sqrt(3.0 / (4.0 * math.pi))    # 0.4886025: Y1-1 = -SH_Y1 y, Y10 = SH_Y1 z, Y11 = -SH_Y1 x
+#: The outputs (``addon/outputs.py``'s registry, which says how each is derived from the moments).
+OUTPUTS = registry.names()
 
 _ABI_VERSION = 6  # SB_ABI_VERSION of native/include/silhouette/silhouette.h this binding speaks
 _POINT_STATS_FIELDS = 10
@@ -257,17 +256,18 @@ def _index_array(value, name: str, vertex_count: int) -> np.ndarray:
 
 
 def _normalise_outputs(outputs) -> tuple[str, ...]:
+    known = registry.names()
     if isinstance(outputs, str):
         outputs = (outputs,)
     try:
         names = tuple(outputs)
     except TypeError:
-        raise ValueError(f"outputs must be a name or a sequence of names from {OUTPUTS}") from None
+        raise ValueError(f"outputs must be a name or a sequence of names from {known}") from None
     if not names:
-        raise ValueError(f"outputs is empty: ask for at least one of {OUTPUTS}")
+        raise ValueError(f"outputs is empty: ask for at least one of {known}")
     for name in names:
-        if name not in OUTPUTS:
-            raise ValueError(f"outputs: unknown output {name!r}; choose from {OUTPUTS}")
+        if name not in known:
+            raise ValueError(f"outputs: unknown output {name!r}; choose from {known}")
     return tuple(dict.fromkeys(names))  # keep order, drop repeats
 
 
@@ -632,29 +632,29 @@ class Scene:
         # Plan the passes: the bounded outputs in the tangent frame within `bound`, the others (and
         # all of them when nothing is bounded) as before: the textured (world-frame) path only when
         # a radiance output needs the map.
-        bounded_outputs = tuple(o for o in wanted if o in BOUNDED_OUTPUTS)
+        bounded_outputs = tuple(o for o in wanted if registry.bounded([o]))
         if bound < math.inf and bounded_outputs and count and \
                 np.all(self._farthest_corner(points) * (1 + 1e-12) <= bound):
             bound = math.inf  # the ball holds the whole scene from every point: it bounds nothing
         if bound < math.inf and bounded_outputs:
             passes = [(bounded_outputs, bound)]
-            rest = tuple(o for o in wanted if o not in BOUNDED_OUTPUTS)
+            rest = tuple(o for o in wanted if not registry.bounded([o]))
             if rest:
                 passes.append((rest, math.inf))
         else:
             passes = [(wanted, math.inf)]
         # Lamps light the radiance outputs (AO and bent normals ignore them), in their unbounded pass;
         # that pass skips the world's integral when the world is black and it has no AO or bent normal.
-        radiance_wanted = bool(RADIANCE_OUTPUTS.intersection(wanted))
+        radiance_wanted = registry.radiance(wanted)
         lamps, lamp_vertices, lamp_count = _native_lights(lights) if radiance_wanted else (None, None, 0)
         black = kind == "uniform" and not np.any(env > 0)
         planned = []
         for o, b in passes:
             lamp_setup = _NO_LAMPS
-            if lamp_count and RADIANCE_OUTPUTS.intersection(o):
-                integrate_world = not (black and not BOUNDED_OUTPUTS.intersection(o))
+            if lamp_count and registry.radiance(o):
+                integrate_world = not (black and not registry.bounded(o))
                 lamp_setup = _LampSetup(lamps, lamp_vertices, lamp_count, integrate_world, int(light_lines or 0))
-            planned.append((o, b, kind == "map" and bool(RADIANCE_OUTPUTS.intersection(o)), lamp_setup))
+            planned.append((o, b, kind == "map" and registry.radiance(o), lamp_setup))
         return points, unit_normals, wanted, K, thread_count, kind, env, planned
 
     def _farthest_corner(self, points) -> np.ndarray:
@@ -744,49 +744,34 @@ class Scene:
     @staticmethod
     def _derive(wanted, n, geometry, radiance, colour, lamps=None):
         """Turns the moments (integral of V H, of V H omega; and per channel with L, from the world
-        and from the lamps) into outputs."""
-        solid_angle = geometry[:, 0]
-        first_moment = geometry[:, 1:4]
-        result = {}
-        if "ao" in wanted:
-            result["ao"] = np.clip(np.einsum("ij,ij->i", n, first_moment) / math.pi, 0.0, 1.0)
-        if "bent_normal" in wanted:
-            length = np.linalg.norm(first_moment, axis=1)
-            # A fully occluded point has no bent direction; its normal is the defined fallback.
-            safe = length > 1e-300
-            bent = n.copy()
-            bent[safe] = first_moment[safe] / length[safe, None]
-            result["bent_normal"] = bent
-        if not RADIANCE_OUTPUTS.intersection(wanted):
-            return result
-        if radiance is not None:
-            moment0 = radiance[:, 0::4]                                   # (Q, 3)
-            moment1 = np.stack([radiance[:, 4 * c + 1:4 * c + 4] for c in range(3)], axis=1)  # (Q, 3, 3)
-            irradiance = np.einsum("qcj,qj->qc", moment1, n) / math.pi
-        else:
-            moment0 = solid_angle[:, None] * colour[None, :]
-            moment1 = colour[None, :, None] * first_moment[:, None, :]
-            # colour x (n . first moment / pi): the cosine-weighted fraction first, so a huge colour
-            # cannot overflow on the way.
-            irradiance = colour[None, :] * (np.einsum("qj,qj->q", n, first_moment) / math.pi)[:, None]
-        if lamps is not None:
-            lamp0 = lamps[:, 0::4]
-            lamp1 = np.stack([lamps[:, 4 * c + 1:4 * c + 4] for c in range(3)], axis=1)
-            moment0 = moment0 + lamp0
-            moment1 = moment1 + lamp1
-            irradiance = irradiance + np.einsum("qcj,qj->qc", lamp1, n) / math.pi
-        if "irradiance" in wanted:
-            result["irradiance"] = np.maximum(irradiance, 0.0)
-        if "vector_irradiance" in wanted:
-            result["vector_irradiance"] = moment1
-        if "sh1" in wanted:
-            sh = np.empty(moment1.shape[:2] + (4,))
-            sh[..., 0] = SH_Y00 * moment0
-            sh[..., 1] = -SH_Y1 * moment1[..., 1]
-            sh[..., 2] = SH_Y1 * moment1[..., 2]
-            sh[..., 3] = -SH_Y1 * moment1[..., 0]
-            result["sh1"] = sh
-        return result
+        and from the lamps) into outputs, each as its registry entry derives it."""
+        moments = registry.Moments(normal=n, solid_angle=geometry[:, 0], first_moment=geometry[:, 1:4])
+        if registry.radiance(wanted):
+            _radiance_moments(moments, radiance, colour, lamps)
+        return {name: registry.REGISTRY[name].derive(moments) for name in wanted}
+
+
+def _radiance_moments(moments, radiance, colour, lamps) -> None:
+    """Fills in the radiance moments: the world's (from the tables, or a uniform colour times the
+    visibility moments), plus the lamps'."""
+    n, solid_angle, first_moment = moments.normal, moments.solid_angle, moments.first_moment
+    if radiance is not None:
+        moment0 = radiance[:, 0::4]                                   # (Q, 3)
+        moment1 = np.stack([radiance[:, 4 * c + 1:4 * c + 4] for c in range(3)], axis=1)  # (Q, 3, 3)
+        irradiance = np.einsum("qcj,qj->qc", moment1, n) / math.pi
+    else:
+        moment0 = solid_angle[:, None] * colour[None, :]
+        moment1 = colour[None, :, None] * first_moment[:, None, :]
+        # colour x (n . first moment / pi): the cosine-weighted fraction first, so a huge colour
+        # cannot overflow on the way.
+        irradiance = colour[None, :] * (np.einsum("qj,qj->q", n, first_moment) / math.pi)[:, None]
+    if lamps is not None:
+        lamp0 = lamps[:, 0::4]
+        lamp1 = np.stack([lamps[:, 4 * c + 1:4 * c + 4] for c in range(3)], axis=1)
+        moment0 = moment0 + lamp0
+        moment1 = moment1 + lamp1
+        irradiance = irradiance + np.einsum("qcj,qj->qc", lamp1, n) / math.pi
+    moments.radiance, moments.first_radiance, moments.irradiance = moment0, moment1, irradiance
 
 
 def _spread_bits(cells: np.ndarray) -> np.ndarray:

@@ -12,7 +12,8 @@ from pathlib import Path
 import numpy as np
 
 
-def _oiio():
+def openimageio():
+    """The OpenImageIO module, or RuntimeError saying how to get it."""
     try:
         import OpenImageIO
     except ImportError:
@@ -24,7 +25,7 @@ def _oiio():
 
 def available() -> bool:
     try:
-        _oiio()
+        openimageio()
     except RuntimeError:
         return False
     return True
@@ -34,7 +35,7 @@ def write_exr(path, pixels: np.ndarray, channels, attributes: dict | None = None
     """Write (H, W, C) float32 ``pixels`` in Blender's bottom-up row order (row 0 at the bottom,
     as ``Image.pixels``) to ``path`` as a 32-bit float, ZIP-compressed OpenEXR file with the C
     channel names ``channels``.  The file is stored top-down, as every image file is."""
-    oiio = _oiio()
+    oiio = openimageio()
     pixels = np.ascontiguousarray(np.asarray(pixels, dtype=np.float32)[::-1])
     if pixels.ndim != 3 or pixels.shape[2] != len(channels):
         raise ValueError(f"pixels {pixels.shape} do not match {len(channels)} channel names")
@@ -60,7 +61,7 @@ def write_exr(path, pixels: np.ndarray, channels, attributes: dict | None = None
 
 def read_exr(path) -> tuple[np.ndarray, tuple[str, ...]]:
     """(H, W, C) float32 pixels in Blender's bottom-up order and the channel names of a file."""
-    oiio = _oiio()
+    oiio = openimageio()
     reader = oiio.ImageInput.open(str(path))
     if reader is None:
         raise RuntimeError(f"cannot read {path}: {oiio.geterror()}")
@@ -74,7 +75,7 @@ def read_exr(path) -> tuple[np.ndarray, tuple[str, ...]]:
 
 def read_metadata(path) -> dict[str, str]:
     """The string attributes of a file's header (e.g. ``SilhouetteBake/object``), pixels unread."""
-    oiio = _oiio()
+    oiio = openimageio()
     reader = oiio.ImageInput.open(str(path))
     if reader is None:
         raise RuntimeError(f"cannot read {path}: {oiio.geterror()}")

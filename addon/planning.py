@@ -40,8 +40,9 @@ from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
 
+from . import outputs as registry
+
 PRESETS_FILE = Path(__file__).resolve().parent / "quality_presets.json"
-RADIANCE_OUTPUTS = frozenset({"irradiance", "vector_irradiance", "sh1"})
 DEFAULT_PRESET = "HIGH"
 
 
@@ -147,13 +148,16 @@ def scene_factor(triangles: int) -> float:
 def expected_error(outputs, resolution: int, textured: bool, lamps: bool = False) -> str:
     """What the error of these outputs is expected to be at K, in words."""
     parts = []
-    if "ao" in outputs or "bent_normal" in outputs or ("irradiance" in outputs and not textured):
+    # The presets were measured on AO and on irradiance: a visibility output shares AO's error, and
+    # irradiance under a uniform world is its colour times a visibility integral.
+    visibility = any(not registry.REGISTRY[o].radiance for o in outputs)
+    if visibility or ("irradiance" in outputs and not textured):
         parts.append(f"AO RMSE ~{figure(resolution, 'ao_rmse'):.1e}")
     if textured:
         parts.append(f"irradiance ~{100 * figure(resolution, 'irradiance_relative_rmse'):.2g} % RMSE")
     if not parts:
         parts.append(f"AO-equivalent RMSE ~{figure(resolution, 'ao_rmse'):.1e}")
-    if lamps and RADIANCE_OUTPUTS.intersection(outputs):
+    if lamps and registry.radiance(outputs):
         parts.append(f"lamps on {light_lines(resolution)} lines each, exact where unshadowed")
     return ", ".join(parts) + " (no noise)"
 
@@ -219,9 +223,7 @@ class Plan:
 
     def lines(self) -> list[str]:
         """The plan in words, one line each, for the panel and the report."""
-        from .outputs import LAYOUTS
-
-        labels = ", ".join(LAYOUTS[o].label for o in self.outputs)
+        labels = ", ".join(registry.REGISTRY[o].label for o in self.outputs)
         approx = "" if all(t.exact for t in self.targets) else "~"
         out = [f"Outputs: {labels}",
                f"Quality: {self.quality.title()} (K = {self.resolution})",

@@ -27,7 +27,7 @@ MAX_IMAGE_SIZE = 65536
 class BakeSettings:
     """Everything a bake needs besides the scene and the target objects.
 
-    - ``outputs``: core output names (``addon.outputs.ORDER``), at least one.
+    - ``outputs``: output keys of the registry (``addon.outputs.REGISTRY``), at least one.
     - ``quality``: a preset name from ``quality_presets.json`` or ``"CUSTOM"`` (then
       ``resolution`` is the core's K).
     - ``target``: ``"IMAGE"`` (texels through a UV map) or ``"ATTRIBUTE"`` (mesh attributes).
@@ -94,14 +94,10 @@ class BakeSettings:
     lights: str = "SCENE"
 
     def __post_init__(self):
-        names = (self.outputs,) if isinstance(self.outputs, str) else tuple(self.outputs)
-        ordered = tuple(name for name in _outputs.ORDER if name in names)
-        unknown = [name for name in names if name not in _outputs.ORDER]
-        if unknown:
-            raise ValueError(f"unknown output(s) {unknown}; choose from {_outputs.ORDER}")
+        ordered = _outputs.ordered(self.outputs)
         if not ordered:
-            raise ValueError("no output selected: tick at least one of AO, bent normal, irradiance, "
-                             "vector irradiance or SH")
+            labels = [output.label for output in _outputs.REGISTRY.values()]
+            raise ValueError(f"no output selected: tick at least one of {', '.join(labels[:-1])} or {labels[-1]}")
         object.__setattr__(self, "outputs", ordered)
         if self.quality != "CUSTOM" and self.quality not in planning.preset_names():
             raise ValueError(f"unknown quality {self.quality!r}; choose from {planning.preset_names() + ('CUSTOM',)}")
@@ -128,10 +124,10 @@ class BakeSettings:
         if self.threads is not None and (int(self.threads) != self.threads or self.threads < 1):
             raise ValueError(f"threads must be None or a positive integer, got {self.threads!r}")
         if self.target == "IMAGE" and self.image_source == "ACTIVE_NODE":
-            fitting = [o for o in ordered if len(_outputs.LAYOUTS[o].groups) == 1]
-            if len(ordered) != 1 or not fitting:
-                raise ValueError("'Active Image Node' takes exactly one output that fits in one image (AO, bent "
-                                 "normal or irradiance); choose one, or bake into new images")
+            fitting = [o.label for o in _outputs.REGISTRY.values() if len(o.groups(self)) == 1]
+            if len(ordered) != 1 or len(_outputs.REGISTRY[ordered[0]].groups(self)) != 1:
+                raise ValueError(f"'Active Image Node' takes exactly one output that fits in one image "
+                                 f"({', '.join(fitting)}); choose one, or bake into new images")
         for name in ("cage_extrusion", "max_ray_distance"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not (0.0 <= value < float("inf")):
@@ -155,12 +151,12 @@ class BakeSettings:
     @property
     def bounded_outputs(self) -> bool:
         """Whether any requested output depends on the AO distance (AO, bent normal)."""
-        return bool({"ao", "bent_normal"}.intersection(self.outputs))
+        return _outputs.bounded(self.outputs)
 
     @property
     def radiance(self) -> bool:
         """Whether any requested output depends on the world's radiance."""
-        return bool({"irradiance", "vector_irradiance", "sh1"}.intersection(self.outputs))
+        return _outputs.radiance(self.outputs)
 
     def replace(self, **changes) -> BakeSettings:
         return replace(self, **changes)
@@ -168,7 +164,7 @@ class BakeSettings:
     @classmethod
     def from_properties(cls, props) -> BakeSettings:
         """From the add-on's property group (or any object with the same attribute names)."""
-        outputs = tuple(name for name in _outputs.ORDER if getattr(props, f"use_{name}"))
+        outputs = tuple(o.key for o in _outputs.REGISTRY.values() if getattr(props, o.property_name))
         threads = int(props.threads) or None
         mode = getattr(props, "ao_distance_mode", "WORLD")
         ao_distance = None if mode == "WORLD" else math.inf if mode == "UNBOUNDED" else float(props.ao_distance)
@@ -181,12 +177,15 @@ class BakeSettings:
                    bent_normal_space=props.bent_normal_space, ao_distance=ao_distance, threads=threads,
                    lights=getattr(props, "lights", "SCENE"), **_selected_to_active_properties(props))
 
+    def space(self, output: str) -> str:
+        """The space ``output`` is written in: its space setting's value, else ``WORLD``."""
+        setting = _outputs.REGISTRY[output].space_setting
+        return getattr(self, setting) if setting else "WORLD"
+
     @property
     def needs_tangents(self) -> bool:
         """Whether some output is written in tangent space."""
-        return (("bent_normal" in self.outputs and self.bent_normal_space == "TANGENT")
-                or (bool({"vector_irradiance", "sh1"}.intersection(self.outputs))
-                    and self.irradiance_space == "TANGENT"))
+        return any(self.space(o) == "TANGENT" for o in self.outputs)
 
     @property
     def cage_in_use(self) -> str:

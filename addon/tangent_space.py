@@ -125,3 +125,43 @@ class TangentSpace:
 def _unit(v: np.ndarray) -> np.ndarray:
     length = np.linalg.norm(v, axis=1, keepdims=True)
     return np.divide(v, length, out=np.zeros_like(v), where=length > 0)
+
+
+# --------------------------------------------------------------------------- outputs in other spaces
+
+@dataclass(frozen=True)
+class SurfaceFrames:
+    """Where a target's shade points lie on it, for turning their values into its object or
+    tangent space: its object matrix, and (where an output is in tangent space) its TangentSpace
+    and the target's (triangle, barycentric) of each point."""
+
+    matrix_world: np.ndarray
+    tangents: TangentSpace | None = None
+    triangle: np.ndarray | None = None
+    barycentric: np.ndarray | None = None
+
+
+def normal_in_space(values: np.ndarray, space: str, frames: SurfaceFrames) -> np.ndarray:
+    """World-space unit vectors (Q, 3) in object space (``OBJECT``) or Blender's normal-map
+    tangent space (``TANGENT``), unit length."""
+    if space == "TANGENT":
+        return frames.tangents.to_tangent(values, frames.triangle, frames.barycentric)
+    # Normals map with the inverse transpose; back to object space is its inverse: M^T.
+    part = values @ frames.matrix_world[:3, :3]
+    length = np.linalg.norm(part, axis=1, keepdims=True)
+    return np.divide(part, length, out=np.zeros_like(part), where=length > 0)
+
+
+def vectors_in_space(values: np.ndarray, space: str, frames: SurfaceFrames) -> np.ndarray:
+    """Vectors (Q, C, 3) (vector irradiance: one per colour) along the orthonormal tangent frame."""
+    return frames.tangents.to_orthonormal(values, frames.triangle, frames.barycentric)
+
+
+def sh1_in_space(values: np.ndarray, space: str, frames: SurfaceFrames) -> np.ndarray:
+    """Band-1 SH (Q, C, 4) with its directions along the orthonormal tangent frame: band 1 is
+    (-y, z, -x) times a constant, so it turns like a vector."""
+    vectors = np.stack([-values[..., 3], -values[..., 1], values[..., 2]], axis=-1)   # (Q, C, xyz)
+    turned = frames.tangents.to_orthonormal(vectors, frames.triangle, frames.barycentric)
+    out = values.copy()
+    out[..., 1], out[..., 2], out[..., 3] = -turned[..., 1], turned[..., 2], -turned[..., 0]
+    return out

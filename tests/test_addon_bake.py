@@ -14,7 +14,7 @@ bpy = pytest.importorskip("bpy")
 
 from addon.blender import bake as engine  # noqa: E402
 from addon.blender.export import collect_occluders  # noqa: E402
-from addon.outputs import LAYOUTS  # noqa: E402
+from addon.outputs import REGISTRY  # noqa: E402
 from addon.settings import BakeSettings  # noqa: E402
 from tests.addon_support import (  # noqa: E402
     attribute_values,
@@ -44,7 +44,7 @@ def test_images_equal_the_core(blank):
     uniform_world(COLOUR, strength=1.5)
     select_only(ground)
     report = engine.bake(bpy.context, _settings())
-    expected_names = {LAYOUTS[o].image_name("Ground", g) for o in ALL for g in LAYOUTS[o].groups}
+    expected_names = {REGISTRY[o].image_name("Ground", g) for o in ALL for g in REGISTRY[o].groups()}
     assert set(report.images) == expected_names and len(expected_names) == 1 + 1 + 1 + 3 + 4
     colour = np.array(COLOUR) * 1.5
     reference, samples = reference_texels(ground, ALL, 48, colour, 24, 24, margin=2)
@@ -96,7 +96,7 @@ def test_attributes_equal_the_core(blank, domain):
     uniform_world(COLOUR)
     select_only(cube)
     report = engine.bake(bpy.context, _settings(target="ATTRIBUTE", attribute_domain=domain))
-    names = {LAYOUTS[o].attribute_name("sb_", g) for o in ALL for g in LAYOUTS[o].groups}
+    names = {REGISTRY[o].attribute_name("sb_", g) for o in ALL for g in REGISTRY[o].groups()}
     assert {a.split(": ")[1] for a in report.attributes} == names
     reference = reference_corners(cube, ALL, 48, np.array(COLOUR), domain)
     count = len(cube.data.vertices) if domain == "POINT" else len(cube.data.loops)
@@ -149,16 +149,17 @@ def test_exr_files_have_named_channels(blank, tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted(f"Ground_{o}.exr" for o in ALL)  # no temporaries
     for output in ALL:
         pixels, names = exr.read_exr(tmp_path / f"Ground_{output}.exr")
-        layout = LAYOUTS[output]
-        assert set(names) == set(layout.exr_channels) | {"A"}
+        layout = REGISTRY[output]
+        assert set(names) == set(layout.channels()) | {"A"}
         by_name = {name: pixels[..., i] for i, name in enumerate(names)}
-        np.testing.assert_array_equal(by_name["A"], image_pixels(layout.image_name("Ground", layout.groups[0]))[..., 3])
-        for group in layout.groups:
+        first = image_pixels(layout.image_name("Ground", layout.groups()[0]))
+        np.testing.assert_array_equal(by_name["A"], first[..., 3])
+        for group in layout.groups():
             image = image_pixels(layout.image_name("Ground", group))
             if output == "ao":
                 np.testing.assert_allclose(by_name["Y"], image[..., 0], atol=1e-7)
             elif output in ("bent_normal", "irradiance"):
-                for i, channel in enumerate(layout.exr_channels):
+                for i, channel in enumerate(layout.channels()):
                     np.testing.assert_allclose(by_name[channel], image[..., i], atol=1e-7)
             elif output == "vector_irradiance":   # image per colour, channels <colour>.<axis>
                 for i, axis in enumerate("XYZ"):

@@ -89,15 +89,15 @@ def test_output_layouts():
     sh = rng.normal(size=(q, 3, 4))
     layout = outputs.layout("sh1")
     groups = layout.split(sh)
-    assert list(groups) == ["L00", "L1m1", "L10", "L11"]
+    assert list(groups) == ["L00", "L1m1", "L10", "L11"] == list(outputs.sh_coefficients(2))
     np.testing.assert_array_equal(groups["L10"], sh[:, :, 2])  # RGB of one coefficient
     flat = layout.exr_values(sh)
-    assert flat.shape == (q, 12) and layout.exr_channels[5] == "G.L1m1"
+    assert flat.shape == (q, 12) and layout.channels()[5] == "G.L1m1"
     np.testing.assert_array_equal(flat[:, 5], sh[:, 1, 1])
     vector = rng.normal(size=(q, 3, 3))
     layout = outputs.layout("vector_irradiance")
     np.testing.assert_array_equal(layout.split(vector)["G"], vector[:, 1, :])  # XYZ of one colour
-    assert layout.exr_channels[4] == "G.Y"
+    assert layout.channels()[4] == "G.Y"
     np.testing.assert_array_equal(layout.exr_values(vector)[:, 4], vector[:, 1, 1])
     assert outputs.layout("ao").image_name("Cube", "") == "Cube_ao"
     assert outputs.layout("sh1").attribute_name("sb_", "L1m1") == "sb_sh1_l1m1"

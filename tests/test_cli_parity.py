@@ -23,7 +23,7 @@ bpy = pytest.importorskip("bpy")
 
 from addon import batch  # noqa: E402
 from addon.blender.props import SILHOUETTE_BAKE_PG_settings  # noqa: E402
-from addon.outputs import ORDER  # noqa: E402
+from addon.outputs import names  # noqa: E402
 from addon.settings import BakeSettings  # noqa: E402
 from tests.addon_support import blank, box_on_ground, uniform_world  # noqa: E402
 
@@ -55,9 +55,9 @@ def test_every_property_has_a_flag_that_the_parser_knows():
     help_text = batch.parser().format_help()
     properties = settings_properties()
     assert sorted(p.identifier for p in properties) == sorted(PROPERTY_NAMES)
-    missing = [p.identifier for p in properties if p.identifier not in batch.PROPERTY_FLAGS]
-    assert not missing, f"panel properties without a command-line flag (add them to PROPERTY_FLAGS): {missing}"
-    for name, flag in batch.PROPERTY_FLAGS.items():
+    missing = [p.identifier for p in properties if p.identifier not in batch.property_flags()]
+    assert not missing, f"panel properties without a command-line flag (add them to SETTING_FLAGS): {missing}"
+    for name, flag in batch.property_flags().items():
         assert flag in options, f"{name}: {flag} is not an option of the parser"
         assert flag in help_text, f"{name}: --help does not list {flag}"
 
@@ -94,7 +94,7 @@ def _spell(name: str, value, flag: str) -> list[str]:
     """The command-line arguments that set property ``name`` to ``value`` through ``flag``."""
     if name.startswith("use_") and flag == "--outputs":
         output = name[len("use_"):]
-        return ["--outputs", output if value else next(o for o in ORDER if o != output)]
+        return ["--outputs", output if value else next(o for o in names() if o != output)]
     if name in ("width", "height"):
         other = 1024
         return ["--size", f"{value}x{other}" if name == "width" else f"{other}x{value}"]
@@ -122,7 +122,7 @@ def parity_scene(blank):
 def test_each_property_comes_from_its_flag_then_the_scene_then_the_default(parity_scene, name):
     scene = parity_scene
     prop = SILHOUETTE_BAKE_PG_settings.bl_rna.properties[name]
-    flag = batch.PROPERTY_FLAGS[name]
+    flag = batch.property_flags()[name]
     stored, given = _two_values(prop, scene)
 
     nothing = batch.resolve_properties(batch.parser().parse_args([]), scene, BLEND)

@@ -21,24 +21,24 @@ import numpy as np
 import pytest
 
 from addon import previews
-from addon.outputs import LAYOUTS, ORDER
+from addon.outputs import REGISTRY, names
 
 ROOT = Path(__file__).resolve().parent.parent
 
 
-@pytest.mark.parametrize("output", ORDER)
+@pytest.mark.parametrize("output", names())
 def test_images_back_to_the_files_channels(output):
     rng = np.random.default_rng(3)
     shape = {"ao": (), "bent_normal": (3,), "irradiance": (3,), "vector_irradiance": (3, 3), "sh1": (3, 4)}[output]
     values = rng.normal(size=(7,) + shape)
-    layout = LAYOUTS[output]
+    layout = REGISTRY[output]
     groups = {}
     for group, part in layout.split(values).items():
         rgba = np.ones((1, 7, 4))
         rgba[0, :, :3] = part if part.shape[1] == 3 else part[:, :1]
         groups[group] = rgba
-    pixels, names = previews.channels_from_groups(output, groups)
-    assert names == layout.exr_channels + ("A",)
+    pixels, channels = previews.channels_from_groups(output, groups)
+    assert channels == layout.channels() + ("A",)
     np.testing.assert_allclose(pixels[0, :, :-1], layout.exr_values(values), rtol=1e-6)
 
 
@@ -100,7 +100,7 @@ def test_viewport_preview_shows_the_display_colours_and_leaves_nothing(blank):
     shown_pixels = np.empty(32 * 32 * 4, np.float32)
     texture.image.pixels.foreach_get(shown_pixels)
     groups = {}
-    for group in LAYOUTS["sh1"].groups:
+    for group in REGISTRY["sh1"].groups():
         pixels = np.empty(32 * 32 * 4, np.float32)
         bpy.data.images[f"Cube_sh1_{group}"].pixels.foreach_get(pixels)
         groups[group] = pixels.reshape(32, 32, 4)

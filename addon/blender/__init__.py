@@ -26,6 +26,7 @@ def _preview_handlers():
 def register() -> None:
     from . import props
 
+    props.add_output_switches()  # the outputs' switches as the registry has them now
     for cls in _classes():
         import bpy
 

@@ -31,8 +31,9 @@ import numpy as np
 
 from .. import core, exr, planning
 from .. import selected_to_active as s2a
-from ..outputs import LAYOUTS, OutputLayout
+from ..outputs import REGISTRY, Output
 from ..settings import BakeSettings
+from ..tangent_space import SurfaceFrames
 from ..texels import keep_samples, rasterize_uv, texel_image, texel_shade_points, udim_tile_origin, udim_tiles
 from ..vertex_samples import corner_shade_points, corners_to_vertices, loop_vertices, samples_to_corners
 from . import export
@@ -249,9 +250,9 @@ class _TextureSet:
     def uv_origin(self) -> tuple[int, int]:
         return (0, 0) if self.tile is None else udim_tile_origin(self.tile)
 
-    def file_name(self, layout: OutputLayout) -> str:
+    def file_name(self, layout: Output) -> str:
         """``<base>_<output>.exr``, or ``<base>_<output>.<tile>.exr`` for a UDIM tile."""
-        name = layout.file_name(self.base)
+        name = f"{self.base}_{layout.key}.exr"
         return name if self.tile is None else f"{name[:-len('.exr')]}.{self.tile}.exr"
 
 
@@ -340,16 +341,16 @@ def available_memory() -> int | None:
         return None
 
 
-def _bytes_per_point(outputs) -> int:
+def _bytes_per_point(settings) -> int:
     # Rasteriser and shade points (~300 B), the core's inputs and moments (~200 B), the results.
-    values = sum(LAYOUTS[o].channel_count for o in outputs)
+    values = sum(REGISTRY[o].channel_count(settings) for o in settings.outputs)
     return 500 + 16 * values
 
 
 def _check_memory(points: int, image_texels: int, settings: BakeSettings, what: str) -> None:
-    groups = sum(len(LAYOUTS[o].groups) for o in settings.outputs)
-    channels = sum(LAYOUTS[o].channel_count + 1 for o in settings.outputs)
-    needed = points * _bytes_per_point(settings.outputs) + image_texels * (16 * groups + 16 * channels + 8)
+    groups = sum(len(REGISTRY[o].groups(settings)) for o in settings.outputs)
+    channels = sum(REGISTRY[o].channel_count(settings) + 1 for o in settings.outputs)
+    needed = points * _bytes_per_point(settings) + image_texels * (16 * groups + 16 * channels + 8)
     available = available_memory()
     if available is not None and needed > 0.8 * available:
         raise BakeError(f"{what} is too large for memory: the bake needs about {needed / 2**30:.1f} GiB and "
@@ -387,7 +388,7 @@ def _target_plan(obj, mesh, settings: BakeSettings) -> planning.TargetPlan:
     uv = _check_target(obj, mesh, settings)
     if settings.target == "ATTRIBUTE":
         _check_memory(len(mesh.loops), 0, settings, f"'{obj.name}'")
-        groups = sum(len(LAYOUTS[o].groups) for o in settings.outputs)
+        groups = sum(len(REGISTRY[o].groups(settings)) for o in settings.outputs)
         return planning.TargetPlan(obj.name, len(mesh.loops), True,
                                    f"{groups} {settings.attribute_domain.lower()}-domain attributes "
                                    f"'{settings.attribute_prefix}...'")
@@ -403,7 +404,7 @@ def _target_plan(obj, mesh, settings: BakeSettings) -> planning.TargetPlan:
         points += int(min(area, 1.0) * s.width * s.height * spp)
     tiles = [s.tile for s in sets if s.tile is not None]
     if settings.image_source == "NEW":
-        images = sum(len(LAYOUTS[o].groups) for o in settings.outputs)
+        images = sum(len(REGISTRY[o].groups(settings)) for o in settings.outputs)
         if tiles:
             destination = (f"{images} new UDIM images of {len(tiles)} tiles ({', '.join(map(str, tiles))}) "
                            f"{settings.width}x{settings.height} via UV map '{uv}'")
@@ -584,9 +585,12 @@ class _TargetWork:
     tangents: object = None                # TangentSpace, where an output is in tangent space
     frames: list = field(default_factory=list)  # (triangle, barycentric) of the target per point, in order
 
-    def frame_points(self):
-        """(triangle, barycentric) on the target of each of this work's shade points."""
-        return (np.concatenate([t for t, _ in self.frames]), np.concatenate([b for _, b in self.frames]))
+    def surface_frames(self) -> SurfaceFrames:
+        """Where this work's shade points lie on the target, for its object or tangent space."""
+        if self.tangents is None:
+            return SurfaceFrames(self.matrix_world)
+        return SurfaceFrames(self.matrix_world, self.tangents, np.concatenate([t for t, _ in self.frames]),
+                             np.concatenate([b for _, b in self.frames]))
 
 
 @dataclass
@@ -912,10 +916,10 @@ def _baked_outputs(works, settings: BakeSettings) -> list:
     out = []
     for work in works:
         for key in settings.outputs:
-            layout = LAYOUTS[key]
+            layout = REGISTRY[key]
             entry = BakedOutput(work.object_name, key, work.kind, uv_map=work.uv_map,
                                 image_source=settings.image_source)
-            for group in layout.groups:
+            for group in layout.groups(settings):
                 if work.kind == "IMAGE":
                     names = [t.image_name or layout.image_name(t.base, group) for t in work.texture_sets]
                     entry.images[group] = list(dict.fromkeys(names))
@@ -944,43 +948,19 @@ def tile_pixels(image) -> dict:
 
 
 def _post_process(results: dict, prepared: PreparedBake) -> dict:
-    """Object- or tangent-space bent normals and tangent-space irradiance directions, where asked
-    for (per target slice)."""
+    """Outputs in object or tangent space where asked for (per target slice), as each output's
+    registry entry turns them (bent normals, vector irradiance and SH directions)."""
     settings = prepared.settings
     out = dict(results)
-    if "bent_normal" in results and settings.bent_normal_space != "WORLD":
-        bent = np.array(results["bent_normal"], dtype=np.float64)
+    for key in results:
+        space = settings.space(key)
+        if space == "WORLD":
+            continue
+        values = np.array(results[key], dtype=np.float64)
         for work in prepared.works:
-            part = bent[work.start:work.stop]
-            if settings.bent_normal_space == "TANGENT":
-                bent[work.start:work.stop] = work.tangents.to_tangent(part, *work.frame_points())
-                continue
-            # Normals map with the inverse transpose; back to object space is its inverse: M^T.
-            part = part @ work.matrix_world[:3, :3]
-            length = np.linalg.norm(part, axis=1, keepdims=True)
-            bent[work.start:work.stop] = np.divide(part, length, out=np.zeros_like(part), where=length > 0)
-        out["bent_normal"] = bent
-    if settings.irradiance_space == "TANGENT":
-        for key in ("vector_irradiance", "sh1"):
-            if key not in results:
-                continue
-            values = np.array(results[key], dtype=np.float64)
-            for work in prepared.works:
-                values[work.start:work.stop] = _directions_to_tangent(key, values[work.start:work.stop], work)
-            out[key] = values
-    return out
-
-
-def _directions_to_tangent(key: str, values: np.ndarray, work) -> np.ndarray:
-    """Vector irradiance (Q, 3, 3) or SH (Q, 3, 4) with their directions along the orthonormal
-    tangent frame; SH's band 1 is (-y, z, -x) times a constant, so it turns like a vector."""
-    triangle, barycentric = work.frame_points()
-    if key == "vector_irradiance":
-        return work.tangents.to_orthonormal(values, triangle, barycentric)
-    vectors = np.stack([-values[..., 3], -values[..., 1], values[..., 2]], axis=-1)   # (Q, 3, xyz)
-    turned = work.tangents.to_orthonormal(vectors, triangle, barycentric)
-    out = values.copy()
-    out[..., 1], out[..., 2], out[..., 3] = -turned[..., 1], turned[..., 2], -turned[..., 0]
+            values[work.start:work.stop] = REGISTRY[key].to_space(values[work.start:work.stop], space,
+                                                                  work.surface_frames())
+        out[key] = values
     return out
 
 
@@ -1009,13 +989,13 @@ def _rgba(values: np.ndarray, mask: np.ndarray) -> np.ndarray:
 def _assemble_images(work: _TargetWork, results: dict, settings: BakeSettings, image_writes, file_writes,
                      exr_directory: str) -> None:
     for key in settings.outputs:
-        layout: OutputLayout = LAYOUTS[key]
+        layout: Output = REGISTRY[key]
         values = results[key][work.start:work.stop]
         for texture_set in work.texture_sets:
             part = slice(texture_set.start - work.start, texture_set.stop - work.start)
             samples = texture_set.samples
             mask = None
-            for group, group_values in layout.split(values[part]).items():
+            for group, group_values in layout.split(values[part], settings).items():
                 image, _ = texel_image(group_values, samples, margin=settings.margin)
                 if mask is None:
                     mask = _filled_mask(samples, settings.margin)
@@ -1032,7 +1012,7 @@ def _assemble_images(work: _TargetWork, results: dict, settings: BakeSettings, i
                               "SilhouetteBake/image": texture_set.image_name or texture_set.base}
                 if texture_set.tile is not None:
                     attributes["SilhouetteBake/tile"] = texture_set.tile
-                file_writes.append((path, pixels, layout.exr_channels + ("A",), attributes))
+                file_writes.append((path, pixels, layout.channels(settings) + ("A",), attributes))
 
 
 def _filled_mask(samples, margin: int) -> np.ndarray:
@@ -1050,7 +1030,7 @@ def _check_file_names(works, settings: BakeSettings) -> None:
     for work in works:
         for texture_set in work.texture_sets:
             for key in settings.outputs:
-                name = _safe_file_name(texture_set.file_name(LAYOUTS[key]))
+                name = _safe_file_name(texture_set.file_name(REGISTRY[key]))
                 if owner.setdefault(name, work.object_name) != work.object_name:
                     raise BakeError(f"objects {owner[name]!r} and {work.object_name!r} would both write {name!r}; "
                                     f"rename one of them")
@@ -1062,9 +1042,9 @@ def _safe_file_name(name: str) -> str:
 
 def _assemble_attributes(work: _TargetWork, results: dict, settings: BakeSettings, attribute_writes) -> None:
     for key in settings.outputs:
-        layout = LAYOUTS[key]
+        layout = REGISTRY[key]
         values = results[key][work.start:work.stop]
-        for group, group_values in layout.split(values).items():
+        for group, group_values in layout.split(values, settings).items():
             corners, present = samples_to_corners(group_values, work.points, work.loop_count)
             if settings.attribute_domain == "POINT":
                 data, _ = corners_to_vertices(corners, work.loop_vertex, work.vertex_count, present)
@@ -1079,7 +1059,7 @@ def _linear_to_srgb(values: np.ndarray) -> np.ndarray:
     return np.where(v <= 0.0031308, v * 12.92, 1.055 * np.power(v, 1 / 2.4) - 0.055)
 
 
-def _new_image(name: str, width: int, height: int, layout: OutputLayout):
+def _new_image(name: str, width: int, height: int, layout: Output):
     """The image ``name`` to bake into: reused when it is a float image of this size (a re-bake,
     also after it was saved to a file) or a generated one (resized), else a new float image."""
     image = bpy.data.images.get(name)
@@ -1153,7 +1133,7 @@ def _write_images(image_writes, warnings: list) -> list[str]:
     return written
 
 
-def _new_tiled_image(name: str, sizes: dict, layout: OutputLayout):
+def _new_tiled_image(name: str, sizes: dict, layout: Output):
     """A float UDIM image ``name`` with exactly the tiles ``sizes`` ({number: (width, height)}):
     reused when it already is one (a re-bake), else new."""
     image = bpy.data.images.get(name)
@@ -1172,7 +1152,7 @@ def _new_tiled_image(name: str, sizes: dict, layout: OutputLayout):
     return image
 
 
-def _write_tiles(image, tiles: dict, layout: OutputLayout, merge: bool, warnings: list) -> None:
+def _write_tiles(image, tiles: dict, layout: Output, merge: bool, warnings: list) -> None:
     """Put RGBA pixels (bottom-up, per tile number) into the tiles of a float UDIM image.
 
     ``Image.pixels`` reaches only a tiled image's first tile, so the tiles go in through files, as

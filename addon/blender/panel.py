@@ -11,9 +11,7 @@ import textwrap
 
 import bpy
 
-from .. import core, planning
-
-_OUTPUT_PROPS = ("use_ao", "use_bent_normal", "use_irradiance", "use_vector_irradiance", "use_sh1")
+from .. import core, outputs, planning
 
 
 def _library_problem() -> str | None:
@@ -63,10 +61,11 @@ def draw_bake_ui(layout, context) -> None:
         box.alert = True
         _wrapped(box, problem, width, icon="ERROR")
 
+    chosen = [o for o in outputs.REGISTRY.values() if getattr(props, o.property_name, False)]
     col = layout.column(heading="Outputs", align=True)
-    for name in _OUTPUT_PROPS:
-        col.prop(props, name)
-    if props.use_irradiance or props.use_vector_irradiance or props.use_sh1:
+    for output in outputs.REGISTRY.values():
+        col.prop(props, output.property_name)
+    if any(o.radiance for o in chosen):
         layout.column().prop(props, "lights")
 
     col = layout.column()
@@ -105,9 +104,7 @@ def draw_bake_ui(layout, context) -> None:
     else:
         col.prop(props, "attribute_domain")
         col.prop(props, "attribute_prefix")
-    if props.use_bent_normal:
-        col.prop(props, "bent_normal_space")
-    if props.use_ao or props.use_bent_normal:
+    if any(o.bounded for o in chosen):
         col.prop(props, "ao_distance_mode")
         if props.ao_distance_mode == "CUSTOM":
             col.prop(props, "ao_distance")
@@ -116,8 +113,8 @@ def draw_bake_ui(layout, context) -> None:
             text = (f"{world.light_settings.distance:g} m (World > Ambient Occlusion)" if world
                     else "no world: unbounded")
             col.label(text=text, icon="WORLD")
-    if props.use_vector_irradiance or props.use_sh1:
-        col.prop(props, "irradiance_space")
+    for setting in dict.fromkeys(o.space_setting for o in chosen if o.space_setting):
+        col.prop(props, setting)
     col.prop(props, "threads")
 
     draw_selected_to_active(layout, props)
@@ -156,13 +153,11 @@ def draw_preview(layout, context) -> None:
     outputs = preview.last_outputs(context.scene)
     if not outputs and not preview.is_active():
         return
-    from ..outputs import LAYOUTS
-
     col = layout.column(align=True)
     col.label(text="Preview on Model", icon="HIDE_OFF")
     row = col.row(align=True)
     for key in outputs:
-        row.operator("silhouette_bake.preview", text=LAYOUTS[key].label, depress=preview.active_output() == key
+        row.operator("silhouette_bake.preview", text=outputs.REGISTRY[key].label, depress=preview.active_output() == key
                      ).output = key
     if preview.is_active():
         row.operator("silhouette_bake.preview", text="", icon="X").output = ""

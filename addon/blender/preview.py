@@ -22,7 +22,7 @@ import bpy
 import numpy as np
 
 from .. import previews
-from ..outputs import LAYOUTS
+from ..outputs import REGISTRY
 from . import bake as engine
 from . import export
 
@@ -61,7 +61,7 @@ def _display_image(baked, image_names: dict, name: str):
     per_group = {group: _image_pixels(image) for group, image in images.items()}
     tiles = sorted(next(iter(per_group.values())))
     display = {tile: _display(baked.output, {g: per_group[g][tile] for g in per_group}) for tile in tiles}
-    colour = LAYOUTS["irradiance"]  # display values are colours: Linear Rec.709
+    colour = REGISTRY["irradiance"]  # display values are colours: Linear Rec.709
     if tiles == [None]:
         rgba = display[None]
         image = bpy.data.images.new(name, rgba.shape[1], rgba.shape[0], alpha=True, float_buffer=True)
@@ -112,12 +112,12 @@ def _stand_in(obj, baked, depsgraph, collection):
     if baked.target == "IMAGE":
         slots = [slot.material for slot in obj.material_slots] or [None]
         by_image = {}
-        for group in LAYOUTS[baked.output].groups:
+        for group in REGISTRY[baked.output].groups():
             for index, image_name in enumerate(baked.images[group]):
                 by_image.setdefault(index, {})[group] = image_name
         made = {}
         for index, names in by_image.items():
-            made[names[LAYOUTS[baked.output].groups[0]]] = _material(
+            made[names[REGISTRY[baked.output].groups()[0]]] = _material(
                 f"{PREFIX}{obj.name} {baked.output} {index}",
                 _display_image(baked, names, f"{PREFIX}{obj.name} {baked.output} {index}"), baked.uv_map)
         first = next(iter(made.values()))

@@ -10,7 +10,7 @@ from __future__ import annotations
 import bpy
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, PointerProperty, StringProperty
 
-from .. import planning
+from .. import outputs, planning
 from ..settings import MAX_IMAGE_SIZE
 
 
@@ -40,26 +40,9 @@ _QUALITY_ITEMS = quality_items()
 def _is_mesh(_settings, obj) -> bool:
     return obj.type == "MESH"
 
-_OUTPUT_HELP = {
-    "ao": "Ambient occlusion: the cosine-weighted visible fraction of the hemisphere, in [0, 1]",
-    "bent_normal": "Bent normal: the mean unoccluded direction (a unit vector)",
-    "irradiance": "Irradiance from the world, divided by pi: what Cycles' Diffuse bake (direct only, "
-                  "no colour) writes",
-    "vector_irradiance": "Vector irradiance (3 vectors, one per colour channel): irradiance for any "
-                         "normal n is n . v",
-    "sh1": "Band-1 spherical harmonics of the visible world radiance (4 RGB coefficients)",
-}
-
-
 class SILHOUETTE_BAKE_PG_settings(bpy.types.PropertyGroup):
-    """Silhouette Bake settings of a scene."""
-
-    use_ao: BoolProperty(name="Ambient Occlusion", default=True, description=_OUTPUT_HELP["ao"])
-    use_bent_normal: BoolProperty(name="Bent Normal", default=False, description=_OUTPUT_HELP["bent_normal"])
-    use_irradiance: BoolProperty(name="Irradiance", default=False, description=_OUTPUT_HELP["irradiance"])
-    use_vector_irradiance: BoolProperty(name="Vector Irradiance", default=False,
-                                        description=_OUTPUT_HELP["vector_irradiance"])
-    use_sh1: BoolProperty(name="Spherical Harmonics", default=False, description=_OUTPUT_HELP["sh1"])
+    """Silhouette Bake settings of a scene (the outputs' switches ``use_<output>`` come first,
+    from the output registry: :func:`add_output_switches`)."""
 
     quality: EnumProperty(name="Quality", items=_QUALITY_ITEMS, default=planning.default_preset(),
                           description="Resolution of the visibility integration: higher is more accurate and "
@@ -146,6 +129,21 @@ class SILHOUETTE_BAKE_PG_settings(bpy.types.PropertyGroup):
                                     subtype="DISTANCE",
                                     description="The farthest a ray looks for a source (0 = no limit); a texel "
                                                 "whose ray finds none is left out and reported")
+
+
+_SETTINGS = dict(SILHOUETTE_BAKE_PG_settings.__annotations__)
+
+
+def add_output_switches() -> None:
+    """One switch ``use_<output>`` per output of the registry (``addon/outputs.py``), before the
+    other settings; run again before the class is registered, so the switches follow the registry."""
+    switches = {output.property_name: BoolProperty(name=output.label, default=output.default,
+                                                   description=output.description)
+                for output in outputs.REGISTRY.values()}
+    SILHOUETTE_BAKE_PG_settings.__annotations__ = {**switches, **_SETTINGS}
+
+
+add_output_switches()
 
 
 class SILHOUETTE_BAKE_PG_state(bpy.types.PropertyGroup):

@@ -1,7 +1,7 @@
 """The command line's parts; ``addon/batch.py`` is its entry point and its documentation.
 
     errors.py      exit statuses, UsageError (2), BatchError (1), Interrupted (128 + N), one-line messages
-    arguments.py   the parser, and PROPERTY_FLAGS: the flag of every panel property
+    arguments.py   the parser, and property_flags(): the flag of every panel property
     properties.py  each property's value for a run: flag, else the file, else Blender's setting, else default
     scene.py       opening the .blend, choosing the objects to bake
     signals.py     SIGINT/SIGTERM/SIGHUP, held back while files are renamed into place

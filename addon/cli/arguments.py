@@ -1,7 +1,7 @@
-"""The command line's flags: the argument parser and PROPERTY_FLAGS, the table of which flag sets
-each panel property (tests/test_cli_parity.py fails on a property without one).
+"""The command line's flags: the argument parser and :func:`property_flags`, the table of which
+flag sets each panel property (tests/test_cli_parity.py fails on a property without one).
 
-A new panel setting needs its line in PROPERTY_FLAGS and its ``add_argument`` in :func:`parser`;
+A new panel setting needs its line in SETTING_FLAGS and its ``add_argument`` in :func:`parser`;
 a flag whose argparse ``dest`` is the property's name needs no other code (``properties.py``
 resolves it).  Only the standard library at import time.
 """
@@ -29,16 +29,17 @@ def _names(text: str) -> tuple[str, ...]:
 
 
 def _outputs(text: str) -> tuple[str, ...]:
-    from ..outputs import ORDER
+    from ..outputs import REGISTRY
 
+    by_name = {o.cli_name: o.key for o in REGISTRY.values()}
     names = tuple(part.strip().lower().replace("-", "_") for part in text.split(","))
     if names == ("all",):
-        return ORDER
-    unknown = [n for n in names if n not in ORDER]
+        return tuple(REGISTRY)
+    unknown = [n for n in names if n not in by_name]
     if unknown or not names:
         raise argparse.ArgumentTypeError(f"unknown output(s) {', '.join(unknown) or repr(text)}; choose from "
-                                         f"{', '.join(ORDER)} or all")
-    return tuple(n for n in ORDER if n in names)
+                                         f"{', '.join(by_name)} or all")
+    return tuple(key for name, key in by_name.items() if name in names)
 
 
 def _size(text: str) -> tuple[int, int]:
@@ -134,7 +135,7 @@ def _shard(text: str) -> tuple[int, int]:
 
 
 _EPILOG = """\
-every setting of the panel has a flag here (PROPERTY_FLAGS in addon/cli/arguments.py); a flag not given
+every setting of the panel has a flag here (property_flags() in addon/cli/arguments.py); a flag not given
 falls back to the file's Silhouette Bake settings (if the file set them), then to Blender's own
 setting where it has one (Properties > Render > Bake: margin, target, selected to active; the
 render threads), then to the default shown.  report.json says where each setting came from.
@@ -145,6 +146,7 @@ More in the docstring of addon/batch.py."""
 
 
 def parser() -> argparse.ArgumentParser:
+    from ..outputs import REGISTRY
     from ..settings import DOMAINS, FOOTPRINTS, IMAGE_SOURCES, IRRADIANCE_SPACES, NORMAL_SPACES
 
     p = _Parser(prog="python3 -m addon.batch", description=DESCRIPTION, epilog=_EPILOG,
@@ -155,7 +157,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--objects", type=_names, metavar="A,B",
                    help="objects to bake (default: the selected meshes, else all meshes with the UV map)")
     p.add_argument("--outputs", type=_outputs, default=None, metavar="LIST",
-                   help="ao, bent_normal, irradiance, vector_irradiance, sh1 or all, comma-separated (default ao)")
+                   help=f"{', '.join(o.cli_name for o in REGISTRY.values())} or all, comma-separated (default "
+                        f"{','.join(o.cli_name for o in REGISTRY.values() if o.default)})")
     p.add_argument("--target", dest="target", default=None, metavar="image|vertex",
                    type=_choice({"image": "IMAGE", "vertex": "ATTRIBUTE", "attribute": "ATTRIBUTE"}),
                    help="image (OpenEXR files through a UV map) or vertex (attributes in a saved .blend; "
@@ -245,13 +248,10 @@ def script_arguments(argv: list[str], in_blender: bool) -> list[str]:
 #: Every property of the panel's settings (``scene.silhouette_bake``, ``blender/props.py``) and
 #: the flag that sets it.  tests/test_cli_parity.py walks the property group and fails on a
 #: property missing here, so a new property needs its line here and its flag in parser(); a flag
-#: whose argparse ``dest`` is the property's name needs no other code (resolve_properties).
-PROPERTY_FLAGS = {
-    "use_ao": "--outputs",
-    "use_bent_normal": "--outputs",
-    "use_irradiance": "--outputs",
-    "use_vector_irradiance": "--outputs",
-    "use_sh1": "--outputs",
+#: whose argparse ``dest`` is the property's name needs no other code (resolve_properties).  The
+#: outputs' switches (``use_<output>``, from the output registry) are all set by --outputs:
+#: :func:`property_flags` adds them.
+SETTING_FLAGS = {
     "quality": "--resolution",
     "resolution": "--resolution",
     "target": "--target",
@@ -279,5 +279,14 @@ PROPERTY_FLAGS = {
     "ao_distance": "--ao-distance",
     "lights": "--lights",
 }
+
+
+def property_flags() -> dict[str, str]:
+    """Every panel property and its flag: the outputs' switches (the registry's now), then the rest."""
+    from ..outputs import REGISTRY
+
+    return {**{o.property_name: "--outputs" for o in REGISTRY.values()}, **SETTING_FLAGS}
+
+
 # Flags that set several properties, or a property under another name (resolve_properties).
-_COMPOSITE_FLAGS = ("--outputs", "--resolution", "--size", "--out", "--ao-distance")
+COMPOSITE_FLAGS = ("--outputs", "--resolution", "--size", "--out", "--ao-distance")

@@ -83,7 +83,7 @@ def _is_compressed(blend: Path) -> bool:
 
 def _estimated_bytes(settings) -> int:
     """Upper bound of the bytes one object's files take (uncompressed float EXR + PNG)."""
-    from ..outputs import LAYOUTS
+    from ..outputs import REGISTRY
 
     texels = settings.width * settings.height
-    return sum(texels * 4 * (LAYOUTS[o].channel_count + 1) + texels * 3 for o in settings.outputs)
+    return sum(texels * 4 * (REGISTRY[o].channel_count(settings) + 1) + texels * 3 for o in settings.outputs)

@@ -7,7 +7,7 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-from .arguments import _COMPOSITE_FLAGS, PROPERTY_FLAGS
+from .arguments import COMPOSITE_FLAGS, property_flags
 from .scene import _bpy
 
 DEFAULT_OUT = "bake_output"
@@ -74,11 +74,11 @@ def scene_properties(scene):
 def _given_values(options) -> dict:
     """{property: value} for the flags on the command line."""
     from .. import planning
-    from ..outputs import ORDER
+    from ..outputs import REGISTRY
 
     given = {}
     if options.outputs is not None:
-        given.update({f"use_{name}": name in options.outputs for name in ORDER})
+        given.update({o.property_name: o.key in options.outputs for o in REGISTRY.values()})
     if isinstance(options.resolution, str):
         given["quality"] = options.resolution
     elif options.resolution is not None:
@@ -89,8 +89,8 @@ def _given_values(options) -> dict:
         given["width"], given["height"] = options.size
     if options.out is not None:
         given["exr_directory"] = str(Path(options.out).expanduser().absolute())
-    for name, flag in PROPERTY_FLAGS.items():
-        if flag not in _COMPOSITE_FLAGS and getattr(options, name, None) is not None:
+    for name, flag in property_flags().items():
+        if flag not in COMPOSITE_FLAGS and getattr(options, name, None) is not None:
             given[name] = getattr(options, name)
     if options.ao_distance_option is not None:  # --ao-distance D: a custom distance, or inf: unbounded
         unbounded = math.isinf(options.ao_distance_option)
@@ -119,7 +119,7 @@ def resolve_properties(options, scene, blend: Path) -> ResolvedSettings:
     values, sources = {}, {}
     with scene_properties(scene) as stored:
         rna = stored.bl_rna.properties
-        for name, flag in PROPERTY_FLAGS.items():
+        for name, flag in property_flags().items():
             if name in given:
                 values[name], sources[name] = given[name], flag
                 continue

@@ -16,12 +16,15 @@ REPORT_FORMAT = 1
 
 
 def _expected_error(output: str, resolution: int, textured: bool) -> dict:
+    """The presets' measured error that stands for ``output``'s (they were measured on AO and on
+    irradiance under an HDRI; the other outputs share one of those integrals)."""
     from .. import planning
+    from ..outputs import REGISTRY
 
-    if output == "ao" or output == "bent_normal" or not textured:
+    if not REGISTRY[output].radiance or not textured:
         if output == "ao":
             basis = "ao"
-        elif output == "bent_normal":
+        elif not REGISTRY[output].radiance:
             basis = "ao (the visibility integral this output shares)"
         else:  # a uniform world: the output is the world's colour times a visibility integral
             basis = "ao (uniform world: this output is the colour times the visibility integral)"
@@ -84,7 +87,7 @@ def _iso(seconds: float) -> str:
 def build(run, request, settings, prepared, bake_report, progress, entries, recovered, run_id: str) -> dict:
     """report.json of ``run`` (a :class:`~.run.Run`) for its ``request``."""
     from .. import planning
-    from ..outputs import LAYOUTS
+    from ..outputs import REGISTRY
 
     plan = bake_report.plan
     textured = plan.textured
@@ -93,7 +96,7 @@ def build(run, request, settings, prepared, bake_report, progress, entries, reco
     for work, target in zip(prepared.works, plan.targets, strict=True):
         outputs = []
         for output in settings.outputs:
-            item = {"output": output, "label": LAYOUTS[output].label,
+            item = {"output": output, "label": REGISTRY[output].label,
                     "expected_error": _expected_error(output, settings.core_resolution, textured)}
             if work.kind == "IMAGE":
                 kept = request.write_exr
@@ -107,8 +110,9 @@ def build(run, request, settings, prepared, bake_report, progress, entries, reco
                             preview=single.get("preview"), files=files,
                             render=run.renders.get((work.object_name, output)))
             else:
-                layout = LAYOUTS[output]
-                item.update(attributes=[layout.attribute_name(settings.attribute_prefix, g) for g in layout.groups],
+                layout = REGISTRY[output]
+                item.update(attributes=[layout.attribute_name(settings.attribute_prefix, g)
+                                        for g in layout.groups(settings)],
                             attribute_type=layout.attribute_type, domain=settings.attribute_domain,
                             blend_file=str(save_blend))
             outputs.append(item)

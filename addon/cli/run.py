@@ -246,7 +246,7 @@ class Run:
         one output into several images (Active Image Node, materials with different images),
         each file adds ``.<image>`` before it."""
         from .. import exr, previews
-        from ..outputs import LAYOUTS
+        from ..outputs import REGISTRY
         from ..texels import to_top_down
 
         found = []
@@ -268,8 +268,8 @@ class Run:
             name = f"{stem}.exr"
             os.replace(path, staging.path(name))
             pixels, channels = exr.read_exr(staging.path(name))
-            entry = {"output": output, "label": LAYOUTS[output].label, "file": name,
-                     "channels": list(LAYOUTS[output].exr_channels) + ["A"], "image": image, "tile": tile,
+            entry = {"output": output, "label": REGISTRY[output].label, "file": name,
+                     "channels": list(REGISTRY[output].channels(settings)) + ["A"], "image": image, "tile": tile,
                      "width": int(pixels.shape[1]), "height": int(pixels.shape[0]), "preview": None}
             if self.options.previews:
                 rgb = to_top_down(previews.preview_rgb(output, pixels, channels))

@@ -111,13 +111,15 @@ def template(request, shards: int, bake_arguments: list[str], folder: Path) -> d
     written into ``folder``.  OpenJD takes a PATH parameter's default relative to the template's
     folder and never above it, so a path below ``folder`` gets that default and one elsewhere
     none (it is then given at submission: ``-p BlendFile=...``)."""
+    from ..outputs import REGISTRY
+
     executable, prefix, script = launcher()
     outputs = ",".join(request.settings.outputs)
     parameters = [
         {"name": "BlendFile", "type": "PATH", "objectType": "FILE", "dataFlow": "IN",
          **_path_default(request.blend, folder), "description": "the .blend file to bake"},
         {"name": "Outputs", "type": "STRING", "default": outputs,
-         "description": "what to bake: ao, bent_normal, irradiance, vector_irradiance, sh1, comma-separated"},
+         "description": f"what to bake: {', '.join(o.cli_name for o in REGISTRY.values())}, comma-separated"},
         {"name": "OutputDir", "type": "PATH", "objectType": "DIRECTORY", "dataFlow": "OUT",
          **_path_default(request.out_dir, folder),
          "description": "where the files go (the shards in its shards/ folder)"},
