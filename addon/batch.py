@@ -183,7 +183,8 @@ if __package__:  # imported as a package's module; run as a plain script it impo
                                  ResolvedSettings, resolve_properties)
     from .cli.report import REPORT_FORMAT, REPORT_NAME  # noqa: F401
     from .cli.run import PAUSE_ENV, Run  # noqa: F401
-    from .cli.scene import _blend_arguments, file_stem, in_blender_binary, open_blend  # noqa: F401
+    from .cli.scene import blend_arguments, in_blender_binary, open_blend  # noqa: F401
+    from .output_files import file_name, file_stem  # noqa: F401
     from .cli.signals import Signals
 
 DEBUG_ENV = "SILHOUETTE_BAKE_DEBUG"

@@ -578,7 +578,7 @@ class Scene:
         count = points.shape[0]
         if count == 0:
             return {"seconds": 0.0, "setup_seconds": 0.0, "sample_points": 0, "sample_seconds": 0.0}
-        order = _coherent_order(points)
+        order = coherent_order(points)
         blocks = -(-count // SAMPLE_BLOCK)
         workers = thread_count or _cpu_count()
         wanted_blocks = min(blocks, max(4 * workers, int(math.ceil(fraction * blocks))))
@@ -693,7 +693,7 @@ class Scene:
             count = points.shape[0]
             # Visit the points along a Morton curve, so each chunk holds neighbours: the core
             # shares one contour search among nearby points (results do not depend on the order).
-            order = _coherent_order(points)
+            order = coherent_order(points)
             points, normals = points[order], normals[order]
             out_geometry = np.empty_like(geometry)
             out_radiance = None if radiance is None else np.empty_like(radiance)
@@ -782,7 +782,7 @@ def _spread_bits(cells: np.ndarray) -> np.ndarray:
     return x
 
 
-def _coherent_order(points: np.ndarray) -> np.ndarray:
+def coherent_order(points: np.ndarray) -> np.ndarray:
     """A permutation that visits the points along a Morton curve through their bounding box."""
     if len(points) < 2:
         return np.arange(len(points))

@@ -1,13 +1,10 @@
 """OpenEXR files with named channels, written with OpenImageIO (no ``bpy``).
 
-A bake writes every file under a temporary name first and renames them all only when every one
-was written (:class:`StagedFiles`), so a failed or cancelled bake leaves no partial file and a
-reader never sees half a file.  Channel names are listed in :mod:`addon.outputs`.
+The files of a bake are named and staged by ``addon/output_files.py`` (they appear together or
+not at all); channel names are listed in :mod:`addon.outputs`.
 """
 from __future__ import annotations
 
-import os
-from pathlib import Path
 
 import numpy as np
 
@@ -83,47 +80,3 @@ def read_metadata(path) -> dict[str, str]:
         return {p.name: p.value for p in reader.spec().extra_attribs if isinstance(p.value, str)}
     finally:
         reader.close()
-
-
-class StagedFiles:
-    """Files written under temporary names, renamed into place together by :meth:`commit`.
-
-    ``stage(path, pixels, channels)`` writes ``.<name>.<pid>.tmp`` beside ``path``;
-    ``commit()`` renames every staged file (``os.replace``: atomic per file); ``discard()``
-    removes them.  Used as a context manager, an exception discards what was staged.
-    """
-
-    def __init__(self):
-        self._staged: list[tuple[Path, Path]] = []
-
-    def stage(self, path, pixels, channels, attributes=None) -> Path:
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        temporary = path.with_name(f".{path.stem}.{os.getpid()}.tmp{path.suffix}")
-        self._staged.append((temporary, path))
-        write_exr(temporary, pixels, channels, attributes)
-        return temporary
-
-    def commit(self) -> list[Path]:
-        done = []
-        for temporary, path in self._staged:
-            os.replace(temporary, path)
-            done.append(path)
-        self._staged = []
-        return done
-
-    def discard(self) -> None:
-        for temporary, _ in self._staged:
-            try:
-                os.remove(temporary)
-            except OSError:
-                pass
-        self._staged = []
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, kind, value, traceback):
-        if kind is not None:
-            self.discard()
-        return False

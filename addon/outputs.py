@@ -238,20 +238,23 @@ class Output:
 
     def split(self, values: np.ndarray, settings=None) -> dict[str, np.ndarray]:
         """The core's array for this output (Q, *axes) -> {group: (Q, group size) float64}."""
-        values = np.asarray(values, dtype=np.float64)
         q = len(values)
+        values = np.asarray(values, dtype=np.float64).reshape((q,) + self.shape(settings))
         if self.group_axis is None:
-            return {"": values.reshape(q, -1)}
+            return {"": values.reshape(q, self.channel_count(settings))}
         before = (slice(None),) * (1 + self.group_axis)
-        return {group: values[before + (k,)].reshape(q, -1) for k, group in enumerate(self.groups(settings))}
+        return {group: values[before + (k,)].reshape(q, self.group_size(settings))
+                for k, group in enumerate(self.groups(settings))}
 
-    def exr_values(self, values: np.ndarray) -> np.ndarray:
+    def exr_values(self, values: np.ndarray, settings=None) -> np.ndarray:
         """The core's array (Q, *axes) -> (Q, channel count) in the order of :meth:`channels`."""
         values = np.asarray(values, dtype=np.float64)
-        return values.reshape(len(values), -1)  # row-major over the axes = the names' order
+        # Row-major over the axes = the names' order.
+        return values.reshape(len(values), self.channel_count(settings))
 
 
 # --------------------------------------------------------------------------- derivations
+
 
 def _ao(m: Moments) -> np.ndarray:
     return np.clip(np.einsum("ij,ij->i", m.normal, m.first_moment) / math.pi, 0.0, 1.0)

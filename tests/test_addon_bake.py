@@ -145,10 +145,10 @@ def test_exr_files_have_named_channels(blank, tmp_path):
     uniform_world(COLOUR)
     select_only(ground)
     report = engine.bake(bpy.context, _settings(write_exr=True, exr_directory=str(tmp_path)))
-    assert sorted(report.files) == sorted(str(tmp_path / f"Ground_{o}.exr") for o in ALL)
-    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(f"Ground_{o}.exr" for o in ALL)  # no temporaries
+    assert sorted(report.files) == sorted(str(tmp_path / f"Ground.{o}.exr") for o in ALL)
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(f"Ground.{o}.exr" for o in ALL)  # no temporaries
     for output in ALL:
-        pixels, names = exr.read_exr(tmp_path / f"Ground_{output}.exr")
+        pixels, names = exr.read_exr(tmp_path / f"Ground.{output}.exr")
         layout = REGISTRY[output]
         assert set(names) == set(layout.channels()) | {"A"}
         by_name = {name: pixels[..., i] for i, name in enumerate(names)}
@@ -489,6 +489,6 @@ def test_targets_whose_file_names_collide_are_refused(blank, tmp_path):
         objects.append(bpy.context.active_object)
     settings = BakeSettings(outputs=("ao",), resolution=8, width=8, height=8, write_exr=True,
                             exr_directory=str(tmp_path))
-    with pytest.raises(engine.BakeError, match="would both write"):
+    with pytest.raises(engine.BakeError, match="would write the same files"):
         engine.bake(bpy.context, settings, objects)
     assert list(tmp_path.iterdir()) == []

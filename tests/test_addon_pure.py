@@ -175,20 +175,32 @@ def test_preset_figures():
     assert "irradiance" in planning.expected_error(("irradiance",), 64, textured=True)
 
 
-def test_staged_files_commit_or_leave_nothing(tmp_path):
+def test_output_files_appear_together_or_not_at_all(tmp_path):
+    """One naming scheme and one staging: every file of a bake is renamed into place at the end,
+    and a failure on the way leaves the folder as it was."""
     pytest.importorskip("OpenImageIO")
+    from addon import output_files
+    from addon.results import FileRecord
+
     pixels = np.arange(2 * 3 * 2, dtype=np.float32).reshape(2, 3, 2)
-    staged = exr.StagedFiles()
-    staged.stage(tmp_path / "a.exr", pixels, ("Y", "A"))
-    staged.stage(tmp_path / "sub" / "b.exr", pixels, ("Y", "A"))
-    assert not (tmp_path / "a.exr").exists()  # only temporaries so far
-    assert sorted(p.name for p in staged.commit()) == ["a.exr", "b.exr"]
-    back, names = exr.read_exr(tmp_path / "a.exr")
-    assert names == ("Y", "A")
+    records = [FileRecord("A B", "ao", "A B", None, pixels, ("Y", "A"), 16),
+               FileRecord("Strip", "ao", "Tiles", 1002, pixels, ("Y", "A"), 16),
+               FileRecord("Two", "ao", "first", None, pixels, ("Y", "A"), 16),
+               FileRecord("Two", "ao", "second", None, pixels, ("Y", "A"), 16)]
+    assert output_files.names(records) == ["A_B.ao.exr", "Strip.ao.1002.exr", "Two.ao.first.exr",
+                                           "Two.ao.second.exr"]
+    written, notes = output_files.write(records[:2], tmp_path / "sub", with_previews=True)
+    assert notes == [] and [f.file for f in written] == ["A_B.ao.exr", "Strip.ao.1002.exr"]
+    assert sorted(p.name for p in (tmp_path / "sub").iterdir()) == ["A_B.ao.exr", "A_B.ao.png", "Strip.ao.1002.exr",
+                                                                    "Strip.ao.1002.png"]
+    back, names = exr.read_exr(tmp_path / "sub" / "A_B.ao.exr")
+    assert names == ("Y", "A") and written[0].entry()["channels"] == ["Y", "A"]
     np.testing.assert_array_equal(back, pixels)  # rows come back in Blender's order
-    with pytest.raises(RuntimeError, match="boom"):
-        with exr.StagedFiles() as failing:
-            failing.stage(tmp_path / "c.exr", pixels, ("Y", "A"))
-            raise RuntimeError("boom")
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.exr", "sub"]
-    assert sorted(p.name for p in (tmp_path / "sub").iterdir()) == ["b.exr"]
+    assert exr.read_metadata(tmp_path / "sub" / "Strip.ao.1002.exr")["SilhouetteBake/tile"] == "1002"
+    broken = FileRecord("C", "ao", "C", None, pixels, ("Y",), 16)  # one name for two channels: refused
+    with pytest.raises(ValueError):
+        output_files.write([records[2], broken], tmp_path / "sub")
+    assert sorted(p.name for p in (tmp_path / "sub").iterdir()) == ["A_B.ao.exr", "A_B.ao.png", "Strip.ao.1002.exr",
+                                                                    "Strip.ao.1002.png"]
+    assert output_files.name_collision(["A B", "A_B"]).startswith("objects 'A B' and 'A_B' would write the same")
+    assert output_files.name_collision(["A B", "C", "A B"]) is None

@@ -104,7 +104,7 @@ props.write_exr = True
 props.exr_directory = sys.argv[sys.argv.index("--") + 1]
 out["operator"] = sorted(bpy.ops.silhouette_bake.bake())
 out["images"] = sorted(k for k in bpy.data.images.keys() if k.startswith("Plane_"))
-pixels, names = exr.read_exr(os.path.join(props.exr_directory, "Plane_sh1.exr"))
+pixels, names = exr.read_exr(os.path.join(props.exr_directory, "Plane.sh1.exr"))
 out["sh1_channels"] = sorted(names)
 print("RESULT " + json.dumps(out))
 """
@@ -141,7 +141,7 @@ def test_headless_bakes_in_blender_43(package, tmp_path):
     assert out["images"] == sorted(["Plane_ao", "Plane_irradiance", "Plane_sh1_L00", "Plane_sh1_L1m1",
                                     "Plane_sh1_L10", "Plane_sh1_L11"])
     assert out["sh1_channels"] == sorted(["A"] + [f"{c}.{k}" for c in "RGB" for k in ("L00", "L1m1", "L10", "L11")])
-    assert sorted(p.name for p in files.iterdir()) == ["Plane_ao.exr", "Plane_irradiance.exr", "Plane_sh1.exr"]
+    assert sorted(p.name for p in files.iterdir()) == ["Plane.ao.exr", "Plane.irradiance.exr", "Plane.sh1.exr"]
 
 
 SCENE = """

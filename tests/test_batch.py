@@ -301,9 +301,8 @@ def test_image_files_equal_the_engines(image_run, engine_run):
     _, out = image_run
     report = engine_run["report"]
     assert len(report.files) == 6
-    for path in report.files:
-        object_name, output = Path(path).stem.split("_", 1)
-        ours, names = exr.read_exr(out / f"{object_name}.{output}.exr")
+    for path in report.files:  # the same names: <object>.<output>.exr
+        ours, names = exr.read_exr(out / Path(path).name)
         theirs, their_names = exr.read_exr(path)
         assert names == their_names and np.array_equal(ours, theirs), path
     # ... and the engine's Blender images (bottom-up RGBA, as Image.pixels).
@@ -754,7 +753,7 @@ def test_blender_arguments_before_the_separator_are_not_ours():
     assert batch.script_arguments(["blender", "-b", "x.blend", "--python", "b.py", "--", "--size", "8"], True) == \
         ["--size", "8"]
     assert batch.script_arguments(["blender", "-b", "x.blend", "--python", "b.py"], True) == []
-    assert batch._blend_arguments(["blender", "-b", "x.blend", "--python", "y.blend", "--", "z.blend"]) == ["x.blend"]
+    assert batch.blend_arguments(["blender", "-b", "x.blend", "--python", "y.blend", "--", "z.blend"]) == ["x.blend"]
     assert batch.file_stem("Suzanne.001") == "Suzanne.001" and batch.file_stem("a/b c") == "a_b_c"
 
 

@@ -50,7 +50,7 @@ def test_srgb_decode_inverts_the_encoding():
 bpy = pytest.importorskip("bpy")
 
 from addon.blender import bake as engine  # noqa: E402
-from addon.blender import preview  # noqa: E402
+from addon.blender import images, preview  # noqa: E402
 from addon.settings import BakeSettings  # noqa: E402
 from blend_scenes import generate  # noqa: E402
 from tests.addon_support import blank, box_on_ground, select_only, uniform_world  # noqa: E402
@@ -135,8 +135,8 @@ def test_preview_of_attributes_and_udim_tiles(blank):
     texture = next(n for n in bpy.data.objects["SB Preview Strip"].active_material.node_tree.nodes
                    if n.type == "TEX_IMAGE")
     assert texture.image.source == "TILED" and sorted(t.number for t in texture.image.tiles) == [1001, 1002, 1011]
-    tiles = engine.tile_pixels(texture.image)
-    baked = engine.tile_pixels(bpy.data.images["StripTiles"])
+    tiles = images.tile_pixels(texture.image)
+    baked = images.tile_pixels(bpy.data.images["StripTiles"])
     for number, pixels in baked.items():
         expected = previews.preview_rgb("ao", *previews.channels_from_groups("ao", {"": pixels}))
         np.testing.assert_allclose(previews.srgb_encode(tiles[number][..., :3]), expected, atol=1e-5)

@@ -105,6 +105,7 @@ import numpy as np
 import bpy
 import addon
 from addon.blender import bake as engine
+from addon.blender import images
 from addon.settings import BakeSettings
 
 scenes, out = json.loads(sys.argv[1]), sys.argv[2]
@@ -114,7 +115,7 @@ found = {}
 def pixels(name):
     image = bpy.data.images[name]
     if image.source == "TILED":
-        return np.concatenate([p.ravel() for _, p in sorted(engine.tile_pixels(image).items())])
+        return np.concatenate([p.ravel() for _, p in sorted(images.tile_pixels(image).items())])
     data = np.empty(len(image.pixels), np.float32)
     image.pixels.foreach_get(data)
     return data

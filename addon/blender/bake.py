@@ -7,13 +7,16 @@
 
 A bake runs in three steps, so that the UI can run the long one on a worker thread:
 
-1. :func:`prepare` (main thread, reads Blender data): resolves the targets, plans the world and
-   reads its map (or renders it), exports the occluders, builds the shade points.
+1. :func:`prepare` (main thread, reads Blender data): plans the bake (who takes part:
+   ``selection.py``; the targets' texture sets: ``texture_sets.py``; the world, the occluders,
+   the lamps), reads the world's map (or renders it) and builds the shade points on what the plan
+   found (selected to active: through ``source_mapping.py``).
 2. :meth:`PreparedBake.compute` (any thread, no ``bpy``): integrates every shade point with the
    core; the progress callback may cancel (:class:`Cancelled`).
-3. :meth:`PreparedBake.write` (main thread): writes images, OpenEXR files and attributes.  Nothing
-   is written before this step, and files are staged under temporary names and renamed only when
-   all of them were written.
+3. :meth:`PreparedBake.write` (main thread): turns the results into records (``addon/results.py``)
+   and writes them: images and attributes (``images.py``), OpenEXR files and previews
+   (``addon/output_files.py``).  Nothing is written before this step, and files are staged and
+   renamed into place only when all of them were written.
 
 :func:`bake` runs the three in a row.  :func:`plan` computes only the cheap summary (no
 vertex is read, nothing is rendered).  Problems the user can fix raise :class:`BakeError` with a
@@ -29,72 +32,19 @@ from dataclasses import dataclass, field
 import bpy
 import numpy as np
 
-from .. import core, exr, planning
-from .. import selected_to_active as s2a
-from ..outputs import REGISTRY, Output
+from .. import core, exr, output_files, planning
+from ..outputs import REGISTRY
+from ..results import BakeReport, TargetWork, assemble, baked_outputs, misses_note, post_process
 from ..settings import BakeSettings
-from ..tangent_space import SurfaceFrames
-from ..texels import keep_samples, rasterize_uv, texel_image, texel_shade_points, udim_tile_origin, udim_tiles
-from ..vertex_samples import corner_shade_points, corners_to_vertices, loop_vertices, samples_to_corners
-from . import export
+from ..texels import texel_shade_points
+from ..vertex_samples import corner_shade_points, loop_vertices
+from . import export, images
 from . import lights as lights_module
 from . import world as world_module
-
-Cancelled = core.Cancelled
-
-
-class BakeError(RuntimeError):
-    """A problem the user can fix; the message says what it is and what to do."""
-
-
-# --------------------------------------------------------------------------- results
-
-@dataclass
-class BakeReport:
-    """What a finished bake did."""
-
-    plan: planning.Plan
-    images: list[str] = field(default_factory=list)          # Blender image names written
-    files: list[str] = field(default_factory=list)           # OpenEXR paths written
-    attributes: list[str] = field(default_factory=list)      # "object: attribute" written
-    shade_points: int = 0
-    seconds: dict = field(default_factory=dict)              # per step, and "total"
-    core_path: str = ""
-    warnings: list[str] = field(default_factory=list)
-    #: Selected to active: {target: (texels or corners whose ray found no source, all of them)}.
-    misses: dict = field(default_factory=dict)
-    #: What went where, for showing it (``addon/blender/preview.py``): a BakedOutput per target and output.
-    baked: list = field(default_factory=list)
-
-    def lines(self) -> list[str]:
-        s = self.seconds
-        out = [f"Baked {self.shade_points:,} shade points in {s.get('total', 0.0):.2f} s "
-               f"(prepare {s.get('prepare', 0.0):.2f} s, core {s.get('compute', 0.0):.2f} s, "
-               f"write {s.get('write', 0.0):.2f} s; {self.core_path})"]
-        if self.images:
-            out.append("Images: " + ", ".join(self.images))
-        if self.files:
-            out.append("Files: " + ", ".join(self.files))
-        if self.attributes:
-            out.append("Attributes: " + ", ".join(self.attributes))
-        out.extend(f"Warning: {w}" for w in self.warnings)
-        out.append("Plan was:")
-        out.extend("  " + line for line in self.plan.lines())
-        return out
-
-
-@dataclass
-class BakedOutput:
-    """One output of one target as written: its images ({group: [image names]}, new images or the
-    Active Image Nodes' ones) and UV map, or its attributes ({group: name})."""
-
-    object_name: str
-    output: str
-    target: str                     # IMAGE or ATTRIBUTE
-    images: dict = field(default_factory=dict)
-    attributes: dict = field(default_factory=dict)
-    uv_map: str = ""
-    image_source: str = "NEW"
+from .errors import BakeError, Cancelled, describe_error
+from .selection import Selection, check_cage, select
+from .source_mapping import SourceMapper
+from .texture_sets import texture_sets, udim_tiles
 
 
 # --------------------------------------------------------------------------- context
@@ -126,11 +76,6 @@ def _distance_notes(used: float, world: float | None, extent: float) -> list[str
     return [note]
 
 
-def _terminator_offset(obj) -> float:
-    """The object's Shadow Terminator > Geometry Offset, which Cycles applies to smooth triangles."""
-    return export.terminator_offset(obj)
-
-
 def _resolve(context_or_scene):
     """(scene, view_layer, evaluated depsgraph) from a Context or a Scene.
 
@@ -146,182 +91,6 @@ def _resolve(context_or_scene):
         return scene, view_layer, depsgraph
     context = context_or_scene if context_or_scene is not None else bpy.context
     return context.scene, context.view_layer, context.evaluated_depsgraph_get()
-
-
-def _targets(view_layer, targets):
-    try:
-        return export.resolve_targets(view_layer, targets)
-    except ValueError as error:
-        raise BakeError(str(error)) from None
-
-
-@dataclass
-class _Selection:
-    """Who takes part: the targets; for selected to active also the sources and the cage."""
-
-    targets: list
-    sources: list = field(default_factory=list)
-    cage: object = None
-
-    @property
-    def hidden(self) -> set:
-        """Objects the bake hides from the occluders (selected to active: the target and cage)."""
-        if not self.sources:
-            return set()
-        return {ob.name for ob in self.targets} | ({self.cage.name} if self.cage is not None else set())
-
-    @property
-    def shown(self) -> set:
-        return {ob.name for ob in self.sources}
-
-
-def _named_meshes(names, what: str) -> list:
-    found = []
-    for item in ([names] if isinstance(names, (str, bpy.types.Object)) else names):
-        ob = bpy.data.objects.get(item) if isinstance(item, str) else item
-        if ob is None:
-            raise BakeError(f"no object named {item!r} (given as {what})")
-        if ob.type != "MESH":
-            raise BakeError(f"{ob.name!r} is a {ob.type.lower()} object; {what} must be meshes")
-        if ob not in found:
-            found.append(ob)
-    return found
-
-
-def _selection(view_layer, settings: BakeSettings, targets, sources) -> _Selection:
-    """The targets (and sources and cage) of a bake; raises BakeError saying what is missing.
-
-    Selected to active, as in Cycles: the target is the active object (or the one named), the
-    sources the other selected meshes (or those named; a selected cage object is not one)."""
-    if not settings.use_selected_to_active:
-        if sources:
-            raise BakeError("source objects were given but Selected to Active is off: turn it on, or leave the "
-                            "sources out")
-        return _Selection(_targets(view_layer, targets))
-    if targets is None:
-        active = view_layer.objects.active
-        if active is None or active.type != "MESH":
-            raise BakeError("Selected to Active bakes into the active object: make the low-poly mesh active and "
-                            "select the high-poly sources too")
-        chosen = [active]
-    else:
-        chosen = _targets(view_layer, targets)
-    if len(chosen) != 1:
-        raise BakeError(f"Selected to Active bakes into one target (the active object), not {len(chosen)}: bake "
-                        "the others one at a time")
-    target = chosen[0]
-    cage = None
-    if settings.cage_in_use:
-        cage = bpy.data.objects.get(settings.cage_object)
-        if cage is None or cage.type != "MESH":
-            raise BakeError(f"no valid cage object: {settings.cage_object!r} is not a mesh object; choose another "
-                            "or clear Cage Object")
-        if cage == target:
-            raise BakeError(f"the cage object {cage.name!r} is the target itself; choose a copy of it")
-    if sources is None:
-        found = [ob for ob in export.selected_mesh_objects(view_layer) if ob != target and ob != cage]
-    else:
-        found = _named_meshes(sources, "sources")
-    if target in found:
-        raise BakeError(f"{target.name!r} is the target of the bake; it cannot also be one of its sources")
-    if not found:
-        raise BakeError(f"Selected to Active needs source objects to bake into {target.name!r}: select them as well "
-                        "(the target stays active), or name them")
-    return _Selection([target], found, cage)
-
-
-# --------------------------------------------------------------------------- texture sets
-
-@dataclass
-class _TextureSet:
-    """Texels of one target object that go to one image (or set of images)."""
-
-    base: str                  # "<object>" (new images) or the existing image's name
-    image_name: str | None     # ACTIVE_NODE: the image written into
-    width: int
-    height: int
-    triangles: np.ndarray | None = None    # loop triangles baked into it (None = all)
-    samples: object = None                 # TexelSamples
-    start: int = 0                         # its shade points in the concatenated arrays
-    stop: int = 0
-    tile: int | None = None                # UDIM tile number (tiled images), else None
-
-    @property
-    def uv_origin(self) -> tuple[int, int]:
-        return (0, 0) if self.tile is None else udim_tile_origin(self.tile)
-
-    def file_name(self, layout: Output) -> str:
-        """``<base>_<output>.exr``, or ``<base>_<output>.<tile>.exr`` for a UDIM tile."""
-        name = f"{self.base}_{layout.key}.exr"
-        return name if self.tile is None else f"{name[:-len('.exr')]}.{self.tile}.exr"
-
-
-def _active_image(material):
-    if material is None or material.node_tree is None:
-        return None
-    node = material.node_tree.nodes.active
-    if node is not None and node.type == "TEX_IMAGE" and node.image is not None:
-        return node.image
-    return None
-
-
-def _udim_tiles(obj, mesh, settings: BakeSettings, triangles=None):
-    uv = export.uv_layer_name(mesh, settings.uv_map)
-    if uv is None:
-        return {}, 0
-    return udim_tiles(export.triangle_uvs(mesh, uv), triangles)
-
-
-def _texture_sets(obj, mesh, settings: BakeSettings) -> list[_TextureSet]:
-    if settings.image_source == "NEW":
-        if not settings.use_udim:
-            return [_TextureSet(obj.name, None, settings.width, settings.height)]
-        tiles, _ = _udim_tiles(obj, mesh, settings)
-        if not tiles:
-            raise BakeError(f"'{obj.name}': no UV triangle lies in a UDIM tile (UVs from 0 to 10 in u, >= 0 in v)")
-        return [_TextureSet(obj.name, None, settings.width, settings.height, triangles, tile=tile)
-                for tile, triangles in tiles.items()]
-    materials = [slot.material for slot in obj.material_slots]
-    if not materials:
-        raise BakeError(f"'{obj.name}' has no material: with 'Active Image Node' each material needs an active "
-                        "Image Texture node; add one or bake into new images")
-    per_triangle = export.triangle_materials(mesh)
-    per_triangle = np.clip(per_triangle, 0, len(materials) - 1)
-    found: dict[str, tuple] = {}
-    for slot in np.unique(per_triangle):
-        material = materials[int(slot)]
-        image = _active_image(material)
-        if image is None:
-            what = f"material '{material.name}'" if material is not None else f"material slot {int(slot) + 1} (empty)"
-            raise BakeError(f"{what} of '{obj.name}' has no active Image Texture node with an image: select one "
-                            "in the Shader Editor, or bake into new images")
-        if image.source == "TILED":
-            _check_tiled_image(image)
-        elif image.size[0] == 0 or image.size[1] == 0:
-            raise BakeError(f"image '{image.name}' has no pixels (missing file?)")
-        found.setdefault(image.name, (image, []))[1].append(np.flatnonzero(per_triangle == slot))
-    sets = []
-    for name, (image, parts) in found.items():
-        triangles = np.concatenate(parts)
-        if image.source != "TILED":
-            sets.append(_TextureSet(name, name, image.size[0], image.size[1], triangles))
-            continue
-        # Every tile of the image, each with the triangles that reach into it (Cycles' UDIM bake).
-        reach, _ = _udim_tiles(obj, mesh, settings, triangles)
-        for tile in image.tiles:
-            if tile.number in reach:
-                sets.append(_TextureSet(name, name, tile.size[0], tile.size[1], reach[tile.number], tile=tile.number))
-    return sets
-
-
-def _check_tiled_image(image) -> None:
-    if not image.is_float:
-        raise BakeError(f"image '{image.name}' is an 8-bit UDIM tile set: baking into UDIM tiles needs a 32-bit float "
-                        "tiled image (Image > New, 32-bit Float, Tiled), or bake into new UDIM images")
-    for tile in image.tiles:
-        if tile.size[0] == 0 or tile.size[1] == 0:
-            raise BakeError(f"tile {tile.number} of image '{image.name}' has no pixels: fill it (Image > Fill Tile) "
-                            "or remove it")
 
 
 # --------------------------------------------------------------------------- memory
@@ -383,7 +152,16 @@ def _check_target(obj, mesh, settings: BakeSettings) -> str | None:
     return None
 
 
-def _target_plan(obj, mesh, settings: BakeSettings) -> planning.TargetPlan:
+@dataclass
+class _Target:
+    """What the plan found out about one target, which prepare builds on."""
+
+    obj: object
+    uv: str | None                         # IMAGE: the UV map baked through
+    texture_sets: list = field(default_factory=list)
+
+
+def _target_plan(obj, mesh, settings: BakeSettings) -> tuple[planning.TargetPlan, _Target]:
     """What baking ``obj`` (its evaluated ``mesh``) involves; raises BakeError if it cannot."""
     uv = _check_target(obj, mesh, settings)
     if settings.target == "ATTRIBUTE":
@@ -391,8 +169,8 @@ def _target_plan(obj, mesh, settings: BakeSettings) -> planning.TargetPlan:
         groups = sum(len(REGISTRY[o].groups(settings)) for o in settings.outputs)
         return planning.TargetPlan(obj.name, len(mesh.loops), True,
                                    f"{groups} {settings.attribute_domain.lower()}-domain attributes "
-                                   f"'{settings.attribute_prefix}...'")
-    sets = _texture_sets(obj, mesh, settings)
+                                   f"'{settings.attribute_prefix}...'"), _Target(obj, uv)
+    sets = texture_sets(obj, mesh, settings)
     texels = sum(s.width * s.height for s in sets)
     size = " + ".join(f"{s.width}x{s.height}" for s in sets)
     _check_memory(texels * settings.samples_per_axis ** 2, texels, settings, f"baking '{obj.name}' at {size}")
@@ -415,7 +193,7 @@ def _target_plan(obj, mesh, settings: BakeSettings) -> planning.TargetPlan:
                                            + f" {s.width}x{s.height}" for s in sets) + f" via '{uv}'"
     if settings.write_exr:
         destination += f", {len(settings.outputs) * len(sets)} EXR files"
-    return planning.TargetPlan(obj.name, points, False, destination)
+    return planning.TargetPlan(obj.name, points, False, destination), _Target(obj, uv, sets)
 
 
 def _world_is_black(world_plan) -> bool:
@@ -468,45 +246,67 @@ def plan(context_or_scene=None, settings: BakeSettings | None = None, targets=No
     its render settings, as the bake will be).  Problems that would stop the bake are listed in
     ``plan.problems`` rather than raised."""
     with export.render_evaluation(_scene_of(context_or_scene)):
-        return _plan(*_resolve(context_or_scene), settings, targets, sources)
+        return _survey(*_resolve(context_or_scene), settings, targets, sources).plan
 
 
-def _check_cage(selection: _Selection, depsgraph) -> None:
-    """Cycles' rule: a cage object has the target's faces (after modifiers)."""
-    if selection.cage is None:
-        return
-    target = selection.targets[0].evaluated_get(depsgraph).data
-    cage = selection.cage.evaluated_get(depsgraph).data
-    if len(target.polygons) != len(cage.polygons) or len(target.loops) != len(cage.loops):
-        raise BakeError(f"invalid cage object {selection.cage.name!r}: it must have the same faces as the target "
-                        f"{selection.targets[0].name!r} ({len(cage.polygons)} faces and {len(cage.loops)} corners, "
-                        f"the target {len(target.polygons)} and {len(target.loops)}); use a moved copy of it")
+@dataclass
+class _Survey:
+    """A plan and what it was made from, which prepare builds on."""
+
+    settings: BakeSettings
+    plan: planning.Plan
+    selection: Selection
+    world_plan: object
+    occluders: object
+    light_plan: object
+    targets: list
 
 
-def _selected_to_active_line(selection: _Selection, settings: BakeSettings) -> str:
-    names = ", ".join(ob.name for ob in selection.sources)
-    if selection.cage is not None:
-        start = f"from the cage {selection.cage.name!r}"
-    else:
-        start = f"extruded {settings.cage_extrusion:g} m"
-        if settings.use_cage:
-            start += " along smooth normals (cage)"
-    reach = f"max ray distance {settings.max_ray_distance:g} m" if settings.max_ray_distance > 0 else "unlimited rays"
-    return f"from {names} (selected to active: rays {start}, {reach})"
-
-
-def _plan(scene, view_layer, depsgraph, settings, targets, sources=None) -> planning.Plan:
+def _survey(scene, view_layer, depsgraph, settings, targets, sources=None, for_bake: bool = False) -> _Survey:
+    """The plan.  ``for_bake`` (prepare): a problem raises BakeError instead of being listed,
+    and the occluders and lamps are read whole (their arrays), not only counted."""
     if settings is None:
         settings = BakeSettings.from_properties(scene.silhouette_bake)
     world_plan = world_module.plan_world(scene.world, settings.radiance)
-    selection_problem = None
+    problems, udim_notes = [], []
     try:
-        selection = _selection(view_layer, settings, targets, sources)
-        _check_cage(selection, depsgraph)
+        selection = select(view_layer, settings, targets, sources)
+        check_cage(selection, depsgraph)
     except BakeError as error:
-        selection_problem, selection = str(error), _Selection([])
-    occluders = export.collect_occluders(depsgraph, arrays=False, hidden=selection.hidden, shown=selection.shown)
-    light_plan = _lights(settings, depsgraph, selection, arrays=False)
+        if for_bake:
+            raise
+        problems, selection = [str(error)], Selection([])
+    target_plans, found = [], []
+    # Every target is checked before any slow step.
+    for obj in selection.targets:
+        try:
+            if settings.target == "IMAGE" and settings.image_source == "NEW" and not settings.use_udim:
+                tiles, _ = udim_tiles(obj, obj.evaluated_get(depsgraph).data, settings)
+                beyond = [t for t in tiles if t != 1001]
+                if beyond:
+                    udim_notes.append(f"'{obj.name}': UVs reach UDIM tiles {', '.join(map(str, beyond))} beyond "
+                                      "the 0-1 square, which a single image does not hold: turn on UDIM Tiles "
+                                      "(--udim) to bake them too")
+            target_plan, target = _target_plan(obj, obj.evaluated_get(depsgraph).data, settings)
+            if selection.sources:
+                target_plan.destination += " " + selection.describe(settings)
+            target_plans.append(target_plan)
+            found.append(target)
+        except (BakeError, NotImplementedError) as error:
+            if for_bake:
+                raise
+            problems.append(str(error))
+    if for_bake and settings.write_exr:
+        if not exr.available():
+            raise BakeError("OpenEXR output needs the OpenImageIO Python module, which this Blender's Python "
+                            "lacks; untick 'Write OpenEXR' or install it")
+        collision = settings.target == "IMAGE" and output_files.name_collision(ob.name for ob in selection.targets)
+        if collision:
+            raise BakeError(collision)
+    occluders = export.collect_occluders(depsgraph, arrays=for_bake, hidden=selection.hidden, shown=selection.shown)
+    if for_bake and occluders.triangle_total == 0:
+        raise BakeError("nothing to bake against: the scene has no visible mesh with shadow visibility")
+    light_plan = _lights(settings, depsgraph, selection, arrays=for_bake)
     passes = 2 if settings.bounded_outputs and settings.radiance and ao_distance(scene, settings)[0] < math.inf else 1
     result = planning.Plan(
         outputs=settings.outputs, quality=settings.quality, resolution=settings.core_resolution,
@@ -514,7 +314,8 @@ def _plan(scene, view_layer, depsgraph, settings, targets, sources=None) -> plan
         occluder_objects=len(occluders.objects), occluder_instances=occluders.instances,
         occluder_triangles=occluders.triangle_total, skipped_objects=occluders.skipped,
         threads=settings.threads or planning.cpu_threads(),
-        not_computed=_not_computed(settings, world_plan, light_plan, passes))
+        not_computed=_not_computed(settings, world_plan, light_plan, passes), targets=target_plans,
+        problems=problems)
     result.warnings.extend(world_plan.notes)
     if settings.bounded_outputs:
         result.ao_distance, result.ao_distance_source = ao_distance(scene, settings)
@@ -526,34 +327,26 @@ def _plan(scene, view_layer, depsgraph, settings, targets, sources=None) -> plan
             result.light_summary = light_plan.summary()
             result.lights = list(light_plan.lines)
             result.warnings.extend(light_plan.warnings)
-    if selection_problem is not None:
-        result.problems.append(selection_problem)
-    for obj in selection.targets:
-        try:
-            if settings.target == "IMAGE" and settings.image_source == "NEW" and not settings.use_udim:
-                tiles, _ = _udim_tiles(obj, obj.evaluated_get(depsgraph).data, settings)
-                beyond = [t for t in tiles if t != 1001]
-                if beyond:
-                    result.warnings.append(f"'{obj.name}': UVs reach UDIM tiles {', '.join(map(str, beyond))} beyond "
-                                           "the 0-1 square, which a single image does not hold: turn on UDIM Tiles "
-                                           "(--udim) to bake them too")
-            result.targets.append(_target_plan(obj, obj.evaluated_get(depsgraph).data, settings))
-            if selection.sources:
-                result.targets[-1].destination += " " + _selected_to_active_line(selection, settings)
-        except (BakeError, NotImplementedError) as error:
-            result.problems.append(str(error))
+    result.warnings.extend(udim_notes)
     if occluders.triangle_total == 0:
         result.problems.append("nothing occludes: no visible mesh with shadow visibility in the scene")
-    result.seconds = planning.estimate_seconds(result.shade_points, occluders.triangle_total,
-                                               settings.core_resolution, result.textured, settings.threads,
-                                               passes=result.core_passes(settings),
-                                               **_light_cost(light_plan, world_plan, settings, passes))
+    result.seconds = _expected_seconds(result, occluders.triangle_total, settings, world_plan, light_plan)
     if world_plan.kind == "PANORAMA":
         result.not_computed = [n for n in result.not_computed if "panorama" not in n]
-        result.seconds += planning.load_presets().get("panorama_render_seconds", 0.0)
     result.error = planning.expected_error(settings.outputs, settings.core_resolution, result.textured,
                                            lamps=bool(light_plan and light_plan.count))
-    return result
+    return _Survey(settings, result, selection, world_plan, occluders, light_plan, found)
+
+
+def _expected_seconds(the_plan, triangles: int, settings, world_plan, light_plan) -> float:
+    """The core's expected time for the plan's shade points (and the panorama render, if any)."""
+    passes = the_plan.core_passes(settings)
+    seconds = planning.estimate_seconds(the_plan.shade_points, triangles, settings.core_resolution, the_plan.textured,
+                                        settings.threads, passes=passes,
+                                        **_light_cost(light_plan, world_plan, settings, passes))
+    if world_plan.kind == "PANORAMA":
+        seconds += planning.load_presets().get("panorama_render_seconds", 0.0)
+    return seconds
 
 
 def _light_cost(light_plan, world_plan, settings, passes: int = 1) -> dict:
@@ -566,32 +359,6 @@ def _light_cost(light_plan, world_plan, settings, passes: int = 1) -> dict:
 
 
 # --------------------------------------------------------------------------- prepare
-
-@dataclass
-class _TargetWork:
-    object_name: str
-    kind: str                              # IMAGE or ATTRIBUTE
-    matrix_world: np.ndarray
-    start: int = 0
-    stop: int = 0
-    texture_sets: list = field(default_factory=list)
-    points: object = None                  # ShadePoints (ATTRIBUTE)
-    loop_count: int = 0
-    vertex_count: int = 0
-    loop_vertex: np.ndarray | None = None
-    sampled: int = 0                       # selected to active: texels (corners) that sent rays
-    missed: int = 0                        # ... and those whose rays found no source
-    uv_map: str = ""                       # IMAGE: the UV map baked through
-    tangents: object = None                # TangentSpace, where an output is in tangent space
-    frames: list = field(default_factory=list)  # (triangle, barycentric) of the target per point, in order
-
-    def surface_frames(self) -> SurfaceFrames:
-        """Where this work's shade points lie on the target, for its object or tangent space."""
-        if self.tangents is None:
-            return SurfaceFrames(self.matrix_world)
-        return SurfaceFrames(self.matrix_world, self.tangents, np.concatenate([t for t, _ in self.frames]),
-                             np.concatenate([b for _, b in self.frames]))
-
 
 @dataclass
 class PreparedBake:
@@ -651,31 +418,29 @@ class PreparedBake:
         self.seconds["compute"] = time.perf_counter() - started
         return results
 
-    def write(self, results: dict) -> BakeReport:
+    def write(self, results: dict, staging=None, previews: bool = False) -> BakeReport:
         """Write the results into Blender and files (main thread).  Files are staged first, so
-        a failure leaves nothing half-written."""
+        a failure leaves nothing half-written: into ``staging`` (an ``addon.staging.Staging``,
+        which the caller commits; the command line's) or into one of their own in the OpenEXR
+        folder, committed here.  ``previews``: a PNG preview beside each file."""
         started = time.perf_counter()
         report = BakeReport(plan=self.plan, shade_points=self.shade_points, core_path=self.core_path)
         report.misses = {w.object_name: (w.missed, w.sampled) for w in self.works if w.sampled}
-        report.warnings.extend(_misses_note(w, self.settings) for w in self.works if w.missed)
-        results = _post_process(results, self)
-        image_writes, attribute_writes, file_writes = [], [], []
-        for work in self.works:
-            if work.kind == "IMAGE":
-                _assemble_images(work, results, self.settings, image_writes, file_writes, self.exr_directory)
-            else:
-                _assemble_attributes(work, results, self.settings, attribute_writes)
-        try:
-            staged = exr.StagedFiles()
-            with staged:
-                for path, pixels, channels, attributes in file_writes:
-                    staged.stage(path, pixels, channels, attributes)
-                report.files = [str(p) for p in staged.commit()]
-        except (OSError, RuntimeError) as error:
-            raise BakeError(f"could not write the OpenEXR files (nothing was written): {error}") from None
-        report.images = _write_images(image_writes, report.warnings)
-        report.attributes = _write_attributes(attribute_writes, report.warnings)
-        report.baked = _baked_outputs(self.works, self.settings)
+        report.warnings.extend(misses_note(w, self.settings) for w in self.works if w.missed)
+        records = assemble(self.works, post_process(results, self.works, self.settings), self.settings)
+        if records.files:
+            try:
+                if staging is None:
+                    report.output_files, notes = output_files.write(records.files, self.exr_directory, previews)
+                    report.warnings.extend(notes)
+                else:
+                    report.output_files = output_files.stage(records.files, staging, previews)
+            except (OSError, RuntimeError) as error:
+                raise BakeError(f"could not write the OpenEXR files (nothing was written): {error}") from None
+            report.files = [str(f.path) for f in report.output_files]
+        report.images = images.write_images(records.images, report.warnings)
+        report.attributes = images.write_attributes(records.attributes, report.warnings)
+        report.baked = baked_outputs(self.works, self.settings)
         self.seconds["write"] = time.perf_counter() - started
         report.seconds = dict(self.seconds)
         report.seconds["total"] = sum(self.seconds.get(k, 0.0) for k in ("prepare", "compute", "write"))
@@ -693,7 +458,7 @@ def prepare(context_or_scene=None, settings: BakeSettings | None = None, targets
     restored before this returns."""
     started = time.perf_counter()
     try:
-        core._load_library()
+        core.library_version()  # loads the library
     except core.CoreLibraryError as error:
         raise BakeError(f"the Silhouette Bake core library is not built or cannot be loaded. {error}") from None
     with export.render_evaluation(_scene_of(context_or_scene)):
@@ -702,195 +467,111 @@ def prepare(context_or_scene=None, settings: BakeSettings | None = None, targets
     return prepared
 
 
-class _SourceMapper:
-    """Selected to active: the rays from a target's samples to the sources and the shade points
-    where they hit (``addon/selected_to_active.py``)."""
-
-    def __init__(self, selection: _Selection, settings: BakeSettings, depsgraph):
-        self.settings = settings
-        self.surfaces = []
-        for ob in selection.sources:
-            with export.evaluated_mesh(ob, depsgraph) as mesh:
-                self.surfaces.append(export.surface_mesh(mesh, ob.matrix_world, None, _terminator_offset(ob)))
-        vertices, triangles, self.first_triangle = s2a.source_soup(self.surfaces)
-        if len(triangles) == 0:
-            raise BakeError(f"the sources ({', '.join(ob.name for ob in selection.sources)}) have no faces to bake "
-                            "from")
-        try:
-            self.scene = core.Scene(vertices, triangles)
-        except ValueError as error:
-            raise BakeError(f"the sources cannot be used: {error}") from None
-        self.cage = None
-        if selection.cage is not None:
-            with export.evaluated_mesh(selection.cage, depsgraph) as mesh:
-                self.cage = export.cage_mesh(mesh, selection.cage.matrix_world)
-
-    def rays(self, target, triangle, barycentric):
-        """(origins, directions) of the rays from samples (triangle, barycentric) of ``target``
-        (a CageMesh)."""
-        settings = self.settings
-        if self.cage is not None:
-            try:
-                return s2a.cage_rays(target, self.cage, triangle, barycentric)
-            except ValueError as error:
-                raise BakeError(f"invalid cage object {settings.cage_object!r}: {error}; it must have the same "
-                                "faces as the target") from None
-        return s2a.extrusion_rays(target, triangle, barycentric, settings.cage_extrusion,
-                                  smooth_everywhere=settings.use_cage)
-
-    def cast(self, origins, directions):
-        return s2a.cast(self.scene, self.first_triangle, origins, directions, self.settings.max_ray_distance,
-                        self.settings.threads)
-
-    def map(self, target, triangle, barycentric, destinations):
-        """(hits, shade points on the sources) for samples (triangle, barycentric) of ``target``
-        whose results go to ``destinations`` (pixels or loops)."""
-        hits = self.cast(*self.rays(target, triangle, barycentric))
-        return hits, s2a.source_shade_points(self.surfaces, hits, destinations)
-
-    def texels(self, target, surface, texture_set, settings):
-        """(samples, shade points) of one texture set: the texels' rays to the sources, misses left
-        out; Cycles' footprint lies on the hit source triangle (see
-        s2a.cycles_source_footprint); the whole-texel footprint sends a ray per sample."""
-        cycles = settings.texel_footprint == "CYCLES" and settings.samples_per_axis > 1
-        samples = rasterize_uv(surface.triangle_uvs(), texture_set.width, texture_set.height,
-                               triangles=texture_set.triangles,
-                               samples_per_axis=1 if cycles else settings.samples_per_axis,
-                               uv_origin=texture_set.uv_origin, footprint=settings.texel_footprint)
-        origins, directions = self.rays(target, samples.triangle, samples.barycentric)
-        hits = self.cast(origins, directions)
-        if cycles:
-            kept, jittered = s2a.cycles_source_footprint(self.surfaces, hits, directions, surface, samples,
-                                                         settings.samples_per_axis, texture_set.uv_origin)
-            return samples, kept, s2a.source_shade_points(self.surfaces, jittered, kept.pixel)
-        return samples, keep_samples(samples, hits.hit), s2a.source_shade_points(self.surfaces, hits, samples.pixel)
-
-    def close(self) -> None:
-        self.scene.close()
-
-
-def _misses_note(work, settings: BakeSettings) -> str:
-    what = "texels" if work.kind == "IMAGE" else "face corners"
-    reach = (f"within the Max Ray Distance of {settings.max_ray_distance:g} m" if settings.max_ray_distance > 0
-             else "along their rays")
-    fill = ("they hold no value (alpha 0) and the margin fills them from their neighbours, as Cycles does"
-            if work.kind == "IMAGE" else "their vertices average the corners that found one")
-    return (f"selected to active: {work.missed:,} of {work.sampled:,} {what} of {work.object_name!r} found no "
-            f"source {reach}; {fill}. Raise Extrusion or Max Ray Distance, or use a cage, to reach the sources")
-
-
 def _prepare(scene, view_layer, depsgraph, settings, targets, sources=None) -> PreparedBake:
-    if settings is None:
-        settings = BakeSettings.from_properties(scene.silhouette_bake)
-    selection = _selection(view_layer, settings, targets, sources)
-    _check_cage(selection, depsgraph)
-    objects = selection.targets
-    # Check every target before any slow step (raises BakeError / NotImplementedError).
-    for obj in objects:
-        _target_plan(obj, obj.evaluated_get(depsgraph).data, settings)
-    if settings.write_exr and not exr.available():
-        raise BakeError("OpenEXR output needs the OpenImageIO Python module, which this Blender's Python "
-                        "lacks; untick 'Write OpenEXR' or install it")
-    the_plan = _plan(scene, view_layer, depsgraph, settings, objects, selection.sources or None)
+    survey = _survey(scene, view_layer, depsgraph, settings, targets, sources, for_bake=True)
+    settings, the_plan, selection = survey.settings, survey.plan, survey.selection
 
     # World: only when an output needs radiance (plan_world says NOT_NEEDED otherwise).
     t0 = time.perf_counter()
-    world_plan = world_module.plan_world(scene.world, settings.radiance)
     try:
-        environment = world_module.environment(world_plan, scene)
+        environment = world_module.environment(survey.world_plan, scene)
     except ValueError as error:
         raise BakeError(str(error)) from None
     world_seconds = time.perf_counter() - t0
 
-    occluders = export.collect_occluders(depsgraph, arrays=True, hidden=selection.hidden, shown=selection.shown)
-    light_plan = _lights(settings, depsgraph, selection, arrays=True)
-    if len(occluders.triangles) == 0:
-        raise BakeError("nothing to bake against: the scene has no visible mesh with shadow visibility")
-
-    mapper = _SourceMapper(selection, settings, depsgraph) if selection.sources else None
-    works, positions, normals = [], [], []
-    offset = 0
+    mapper = SourceMapper(selection, settings, depsgraph) if selection.sources else None
+    shade_points = _ShadePoints()
+    works = []
     try:
-        for obj in objects:
+        for target in survey.targets:
+            obj = target.obj
             with export.evaluated_mesh(obj, depsgraph) as mesh:
-                uv = _check_target(obj, mesh, settings)
-                work = _TargetWork(obj.name, settings.target, np.array(obj.matrix_world))
-                work.uv_map = uv or ""
+                work = TargetWork(obj.name, settings.target, np.array(obj.matrix_world), uv_map=target.uv or "")
                 target_cage = export.cage_mesh(mesh, obj.matrix_world) if mapper is not None else None
                 if settings.needs_tangents:
-                    work.tangents = _tangent_space(obj, mesh, settings, uv)
+                    work.tangents = _tangent_space(obj, mesh, settings, target.uv)
                 if settings.target == "IMAGE":
-                    sets = _texture_sets(obj, mesh, settings)
-                    surface = export.surface_mesh(mesh, obj.matrix_world, uv, _terminator_offset(obj))
-                    for texture_set in sets:
-                        if mapper is None:
-                            points, samples = texel_shade_points(surface, texture_set.width, texture_set.height,
-                                                                 triangles=texture_set.triangles,
-                                                                 samples_per_axis=settings.samples_per_axis,
-                                                                 uv_origin=texture_set.uv_origin,
-                                                                 footprint=settings.texel_footprint)
-                        else:
-                            every, samples, points = mapper.texels(target_cage, surface, texture_set, settings)
-                            work.sampled += int(every.mask.sum())
-                            work.missed += int(every.mask.sum() - samples.mask.sum())
-                        texture_set.samples = samples
-                        if work.tangents is not None:  # the target's own point of each sample
-                            work.frames.append((samples.triangle, samples.barycentric))
-                        texture_set.start, texture_set.stop = offset, offset + len(points)
-                        offset += len(points)
-                        positions.append(points.position)
-                        normals.append(points.normal)
-                    work.texture_sets = sets
+                    surface = export.surface_mesh(mesh, obj.matrix_world, target.uv, export.terminator_offset(obj))
+                    _texel_points(work, target.texture_sets, surface, settings, mapper, target_cage, shade_points)
                 else:
-                    surface = export.surface_mesh(mesh, obj.matrix_world, None, _terminator_offset(obj))
-                    points = corner_shade_points(surface)
-                    frame = (points.triangle, points.barycentric)
-                    if mapper is not None:
-                        hits, points = mapper.map(target_cage, points.triangle, points.barycentric, points.target)
-                        work.sampled, work.missed = len(hits.source), hits.misses
-                        frame = (frame[0][hits.hit], frame[1][hits.hit])
-                    if work.tangents is not None:
-                        work.frames.append(frame)
-                    work.points = points
-                    work.loop_count = surface.loop_count
-                    work.vertex_count = len(surface.positions)
-                    work.loop_vertex = loop_vertices(surface)
-                    work.start, work.stop = offset, offset + len(points)
-                    offset += len(points)
-                    positions.append(points.position)
-                    normals.append(points.normal)
+                    surface = export.surface_mesh(mesh, obj.matrix_world, None, export.terminator_offset(obj))
+                    _corner_points(work, surface, mapper, target_cage, shade_points)
                 works.append(work)
-            if settings.target == "IMAGE":
-                work.start, work.stop = work.texture_sets[0].start, work.texture_sets[-1].stop
     finally:
         if mapper is not None:
             mapper.close()
-    if settings.target == "IMAGE" and settings.write_exr:
-        _check_file_names(works, settings)
-    # Exact counts now that the shade points exist.
+    # Exact counts now that the shade points exist, and the expected time for them.
     for target_plan, work in zip(the_plan.targets, works, strict=True):
         target_plan.shade_points, target_plan.exact = work.stop - work.start, True
-    # Again with the exact point count (the panorama term as in plan(), so the two agree).
-    if light_plan is not None:  # exact counts now that the emissive faces are read
-        the_plan.light_summary = light_plan.summary()
-        the_plan.lights = list(light_plan.lines)
-    the_plan.seconds = planning.estimate_seconds(offset, len(occluders.triangles), settings.core_resolution,
-                                                 the_plan.textured, settings.threads,
-                                                 passes=the_plan.core_passes(settings),
-                                                 **_light_cost(light_plan, world_plan, settings,
-                                                               the_plan.core_passes(settings)))
-    if world_plan.kind == "PANORAMA":
-        the_plan.seconds += planning.load_presets().get("panorama_render_seconds", 0.0)
+    the_plan.seconds = _expected_seconds(the_plan, survey.occluders.triangle_total, settings, survey.world_plan,
+                                         survey.light_plan)
     prepared = PreparedBake(
-        settings=settings, plan=the_plan, scene_name=scene.name, vertices=occluders.vertices,
-        triangles=occluders.triangles, environment=environment,
-        positions=np.concatenate(positions) if positions else np.zeros((0, 3)),
-        normals=np.concatenate(normals) if normals else np.zeros((0, 3)), works=works,
-        lights=list(light_plan.lights) if light_plan is not None else [],
+        settings=settings, plan=the_plan, scene_name=scene.name, vertices=survey.occluders.vertices,
+        triangles=survey.occluders.triangles, environment=environment,
+        positions=shade_points.concatenated("position"), normals=shade_points.concatenated("normal"), works=works,
+        lights=list(survey.light_plan.lights) if survey.light_plan is not None else [],
         exr_directory=bpy.path.abspath(settings.exr_directory) if settings.write_exr else "",
         sources=[ob.name for ob in selection.sources])
     prepared.seconds["world"] = world_seconds
     return prepared
+
+
+@dataclass
+class _ShadePoints:
+    """The bake's shade points as they are made, target by target."""
+
+    position: list = field(default_factory=list)
+    normal: list = field(default_factory=list)
+    count: int = 0
+
+    def add(self, points) -> tuple[int, int]:
+        """Appends ShadePoints; their (start, stop) in the bake's arrays."""
+        self.position.append(points.position)
+        self.normal.append(points.normal)
+        self.count += len(points)
+        return self.count - len(points), self.count
+
+    def concatenated(self, name: str) -> np.ndarray:
+        parts = getattr(self, name)
+        return np.concatenate(parts) if parts else np.zeros((0, 3))
+
+
+def _texel_points(work: TargetWork, sets, surface, settings, mapper, target_cage, shade_points: _ShadePoints) -> None:
+    """The shade points of a target's texels, texture set by texture set (selected to active:
+    where their rays hit the sources)."""
+    for texture_set in sets:
+        if mapper is None:
+            points, samples = texel_shade_points(surface, texture_set.width, texture_set.height,
+                                                 triangles=texture_set.triangles,
+                                                 samples_per_axis=settings.samples_per_axis,
+                                                 uv_origin=texture_set.uv_origin, footprint=settings.texel_footprint)
+        else:
+            every, samples, points = mapper.texels(target_cage, surface, texture_set, settings)
+            work.sampled += int(every.mask.sum())
+            work.missed += int(every.mask.sum() - samples.mask.sum())
+        texture_set.samples = samples
+        if work.tangents is not None:  # the target's own point of each sample
+            work.frames.append((samples.triangle, samples.barycentric))
+        texture_set.start, texture_set.stop = shade_points.add(points)
+    work.texture_sets = sets
+    work.start, work.stop = sets[0].start, sets[-1].stop
+
+
+def _corner_points(work: TargetWork, surface, mapper, target_cage, shade_points: _ShadePoints) -> None:
+    """The shade points of a target's face corners (selected to active: where their rays hit the sources)."""
+    points = corner_shade_points(surface)
+    frame = (points.triangle, points.barycentric)
+    if mapper is not None:
+        hits, points = mapper.map(target_cage, points.triangle, points.barycentric, points.target)
+        work.sampled, work.missed = len(hits.source), hits.misses
+        frame = (frame[0][hits.hit], frame[1][hits.hit])
+    if work.tangents is not None:
+        work.frames.append(frame)
+    work.points = points
+    work.loop_count = surface.loop_count
+    work.vertex_count = len(surface.positions)
+    work.loop_vertex = loop_vertices(surface)
+    work.start, work.stop = shade_points.add(points)
 
 
 def bake(context_or_scene=None, settings: BakeSettings | None = None, targets=None, progress=None,
@@ -910,60 +591,6 @@ def bake(context_or_scene=None, settings: BakeSettings | None = None, targets=No
     return prepared.write(results)
 
 
-# --------------------------------------------------------------------------- write-back
-
-def _baked_outputs(works, settings: BakeSettings) -> list:
-    out = []
-    for work in works:
-        for key in settings.outputs:
-            layout = REGISTRY[key]
-            entry = BakedOutput(work.object_name, key, work.kind, uv_map=work.uv_map,
-                                image_source=settings.image_source)
-            for group in layout.groups(settings):
-                if work.kind == "IMAGE":
-                    names = [t.image_name or layout.image_name(t.base, group) for t in work.texture_sets]
-                    entry.images[group] = list(dict.fromkeys(names))
-                else:
-                    entry.attributes[group] = layout.attribute_name(settings.attribute_prefix, group)
-            out.append(entry)
-    return out
-
-
-def tile_pixels(image) -> dict:
-    """{tile number: (H, W, 4) float32 bottom-up pixels} of a UDIM image, through its tiles saved
-    as OpenEXR files into a temporary folder (``Image.pixels`` reaches only the first tile)."""
-    import shutil
-    import tempfile
-
-    folder = tempfile.mkdtemp(prefix="silhouette-bake-tiles-")
-    file_format = image.file_format
-    try:
-        image.file_format = "OPEN_EXR"
-        image.save(filepath=os.path.join(folder, "tile.<UDIM>.exr"))
-        return {tile.number: np.asarray(exr.read_exr(os.path.join(folder, f"tile.{tile.number}.exr"))[0], np.float32)
-                for tile in image.tiles}
-    finally:
-        image.file_format = file_format
-        shutil.rmtree(folder, ignore_errors=True)
-
-
-def _post_process(results: dict, prepared: PreparedBake) -> dict:
-    """Outputs in object or tangent space where asked for (per target slice), as each output's
-    registry entry turns them (bent normals, vector irradiance and SH directions)."""
-    settings = prepared.settings
-    out = dict(results)
-    for key in results:
-        space = settings.space(key)
-        if space == "WORLD":
-            continue
-        values = np.array(results[key], dtype=np.float64)
-        for work in prepared.works:
-            values[work.start:work.stop] = REGISTRY[key].to_space(values[work.start:work.stop], space,
-                                                                  work.surface_frames())
-        out[key] = values
-    return out
-
-
 def _tangent_space(obj, mesh, settings: BakeSettings, uv: str | None):
     """The target's tangent space for the bake's UV map (attributes: the chosen or active one)."""
     name = uv or export.uv_layer_name(mesh, settings.uv_map)
@@ -974,284 +601,6 @@ def _tangent_space(obj, mesh, settings: BakeSettings, uv: str | None):
         return export.tangent_space(mesh, obj.matrix_world, name)
     except ValueError as error:
         raise BakeError(f"'{obj.name}': {error}") from None
-
-
-def _rgba(values: np.ndarray, mask: np.ndarray) -> np.ndarray:
-    """(H, W, C) texel values, C in (1, 3), and the filled mask -> (H, W, 4) RGBA, alpha = mask."""
-    h, w, c = values.shape
-    rgba = np.zeros((h, w, 4), np.float32)
-    rgba[..., :3] = values if c == 3 else values[..., :1]
-    rgba[..., 3] = mask
-    rgba[~mask] = 0.0
-    return rgba
-
-
-def _assemble_images(work: _TargetWork, results: dict, settings: BakeSettings, image_writes, file_writes,
-                     exr_directory: str) -> None:
-    for key in settings.outputs:
-        layout: Output = REGISTRY[key]
-        values = results[key][work.start:work.stop]
-        for texture_set in work.texture_sets:
-            part = slice(texture_set.start - work.start, texture_set.stop - work.start)
-            samples = texture_set.samples
-            mask = None
-            for group, group_values in layout.split(values[part], settings).items():
-                image, _ = texel_image(group_values, samples, margin=settings.margin)
-                if mask is None:
-                    mask = _filled_mask(samples, settings.margin)
-                name = texture_set.image_name or layout.image_name(texture_set.base, group)
-                image_writes.append((name, texture_set.image_name is not None, _rgba(image, mask), layout,
-                                     texture_set.tile))
-            if settings.write_exr:
-                channels, _ = texel_image(layout.exr_values(values[part]), samples, margin=settings.margin)
-                pixels = np.concatenate([channels, mask[..., None].astype(np.float32)], axis=2)
-                pixels[~mask] = 0.0
-                path = os.path.join(exr_directory, _safe_file_name(texture_set.file_name(layout)))
-                attributes = {"SilhouetteBake/output": key, "SilhouetteBake/object": work.object_name,
-                              "SilhouetteBake/resolution": settings.core_resolution,
-                              "SilhouetteBake/image": texture_set.image_name or texture_set.base}
-                if texture_set.tile is not None:
-                    attributes["SilhouetteBake/tile"] = texture_set.tile
-                file_writes.append((path, pixels, layout.channels(settings) + ("A",), attributes))
-
-
-def _filled_mask(samples, margin: int) -> np.ndarray:
-    from ..texels import extend_margin
-
-    mask = samples.mask
-    if margin:
-        _, mask = extend_margin(np.zeros(mask.shape + (1,), np.float32), mask, margin)
-    return mask
-
-
-def _check_file_names(works, settings: BakeSettings) -> None:
-    """Two targets whose names sanitise alike ("A B" and "A_B") would write the same OpenEXR file."""
-    owner = {}
-    for work in works:
-        for texture_set in work.texture_sets:
-            for key in settings.outputs:
-                name = _safe_file_name(texture_set.file_name(REGISTRY[key]))
-                if owner.setdefault(name, work.object_name) != work.object_name:
-                    raise BakeError(f"objects {owner[name]!r} and {work.object_name!r} would both write {name!r}; "
-                                    f"rename one of them")
-
-
-def _safe_file_name(name: str) -> str:
-    return "".join(c if c.isalnum() or c in "._-+" else "_" for c in name)
-
-
-def _assemble_attributes(work: _TargetWork, results: dict, settings: BakeSettings, attribute_writes) -> None:
-    for key in settings.outputs:
-        layout = REGISTRY[key]
-        values = results[key][work.start:work.stop]
-        for group, group_values in layout.split(values, settings).items():
-            corners, present = samples_to_corners(group_values, work.points, work.loop_count)
-            if settings.attribute_domain == "POINT":
-                data, _ = corners_to_vertices(corners, work.loop_vertex, work.vertex_count, present)
-            else:
-                data = corners
-            attribute_writes.append((work.object_name, layout.attribute_name(settings.attribute_prefix, group),
-                                     layout, settings.attribute_domain, data))
-
-
-def _linear_to_srgb(values: np.ndarray) -> np.ndarray:
-    v = np.clip(values, 0.0, 1.0)
-    return np.where(v <= 0.0031308, v * 12.92, 1.055 * np.power(v, 1 / 2.4) - 0.055)
-
-
-def _new_image(name: str, width: int, height: int, layout: Output):
-    """The image ``name`` to bake into: reused when it is a float image of this size (a re-bake,
-    also after it was saved to a file) or a generated one (resized), else a new float image."""
-    image = bpy.data.images.get(name)
-    reusable = image is not None and image.source in ("FILE", "GENERATED") and image.type in ("IMAGE", "UV_TEST")
-    if reusable and image.source == "GENERATED":
-        if tuple(image.size) != (width, height) or not image.is_float:
-            image.generated_width, image.generated_height = width, height
-            image.use_generated_float = True
-    elif not (reusable and image.is_float and tuple(image.size) == (width, height)):
-        image = bpy.data.images.new(name, width, height, alpha=True, float_buffer=True, is_data=not layout.colour_data)
-    image.colorspace_settings.name = "Linear Rec.709" if layout.colour_data else "Non-Color"
-    return image
-
-
-def _write_images(image_writes, warnings: list) -> list[str]:
-    written = []
-    # Several objects may bake into one existing image: start from its pixels once.
-    buffers: dict[str, np.ndarray] = {}
-    tiled: dict[str, tuple] = {}
-    for name, existing, rgba, layout, tile in image_writes:
-        if tile is not None:  # UDIM tiles go in together, per image (see _write_tiles)
-            entry = tiled.setdefault(name, (existing, layout, {}))
-            tiles = entry[2]
-            if tile in tiles:  # another object into the same tile: its baked texels on top
-                filled = rgba[..., 3] > 0
-                tiles[tile][filled] = rgba[filled]
-            else:
-                tiles[tile] = rgba.copy()
-            continue
-        height, width = rgba.shape[:2]
-        if existing:
-            image = bpy.data.images.get(name)
-            if image is None:
-                warnings.append(f"image '{name}' was removed during the bake; not written")
-                continue
-            if name not in buffers:
-                current = np.empty(width * height * 4, np.float32)
-                image.pixels.foreach_get(current)
-                buffers[name] = current.reshape(height, width, 4)
-            filled = rgba[..., 3] > 0
-            out = rgba
-            if not image.is_float:
-                space = image.colorspace_settings.name
-                if space == "sRGB":
-                    out = rgba.copy()
-                    out[..., :3] = _linear_to_srgb(rgba[..., :3])
-                if np.any((rgba[filled, :3] < 0) | (rgba[filled, :3] > 1)):
-                    warnings.append(f"image '{name}' is 8-bit: values outside [0, 1] were clipped; use a float image")
-            buffers[name][filled] = out[filled]
-            continue
-        image = _new_image(name, width, height, layout)
-        image.pixels.foreach_set(rgba.ravel())
-        image.update()
-        written.append(image.name)
-    for name, pixels in buffers.items():
-        image = bpy.data.images[name]
-        image.pixels.foreach_set(pixels.ravel())
-        image.update()
-        written.append(name)
-    for name, (existing, layout, tiles) in tiled.items():
-        if existing:
-            image = bpy.data.images.get(name)
-            if image is None:
-                warnings.append(f"image '{name}' was removed during the bake; not written")
-                continue
-            _write_tiles(image, tiles, layout, merge=True, warnings=warnings)
-        else:
-            image = _new_tiled_image(name, {t: (px.shape[1], px.shape[0]) for t, px in tiles.items()}, layout)
-            _write_tiles(image, tiles, layout, merge=False, warnings=warnings)
-        written.append(image.name)
-    return written
-
-
-def _new_tiled_image(name: str, sizes: dict, layout: Output):
-    """A float UDIM image ``name`` with exactly the tiles ``sizes`` ({number: (width, height)}):
-    reused when it already is one (a re-bake), else new."""
-    image = bpy.data.images.get(name)
-    reusable = (image is not None and image.source == "TILED" and image.is_float
-                and {t.number: tuple(t.size) for t in image.tiles} == sizes)
-    if not reusable:
-        first = min(sizes)
-        image = bpy.data.images.new(name, *sizes[first], alpha=True, float_buffer=True, is_data=not layout.colour_data,
-                                    tiled=True)
-        image.tiles[0].number = first
-        for number in sorted(sizes):
-            if number != first:
-                image.tiles.new(tile_number=number)
-        image.filepath_raw = f"//{image.name}.<UDIM>.exr"  # where Unpack writes the tiles
-    image.colorspace_settings.name = "Linear Rec.709" if layout.colour_data else "Non-Color"
-    return image
-
-
-def _write_tiles(image, tiles: dict, layout: Output, merge: bool, warnings: list) -> None:
-    """Put RGBA pixels (bottom-up, per tile number) into the tiles of a float UDIM image.
-
-    ``Image.pixels`` reaches only a tiled image's first tile, so the tiles go in through files, as
-    Blender loads UDIM sets: every tile is written as an OpenEXR file into a temporary folder, the
-    image loads them (``reload``) and packs them into the .blend, and its file path is set back.
-    With ``merge`` the image's own tiles are saved there first and only the baked texels (alpha >
-    0) change, as in a non-tiled existing image."""
-    import tempfile
-
-    space = image.colorspace_settings.name
-    if not (image.colorspace_settings.is_data or space in _LINEAR_SPACES):
-        wanted = "Linear Rec.709" if layout.colour_data else "Non-Color"
-        warnings.append(f"image '{image.name}' had colour space '{space}'; its tiles now hold linear values, so "
-                        f"it is set to '{wanted}'")
-        image.colorspace_settings.name = wanted
-    folder = tempfile.mkdtemp(prefix="silhouette-bake-udim-")
-    original_path, original_format = image.filepath_raw, image.file_format
-    try:
-        pattern = os.path.join(folder, "tile.<UDIM>.exr")
-        current = {}
-        if merge:
-            image.file_format = "OPEN_EXR"
-            image.save(filepath=os.path.join(folder, "current.<UDIM>.exr"))
-            for tile in image.tiles:
-                path = os.path.join(folder, f"current.{tile.number}.exr")
-                if os.path.exists(path):
-                    pixels, _ = exr.read_exr(path)  # bottom-up, as Image.pixels
-                    current[tile.number] = np.asarray(pixels, np.float32)
-        numbers = sorted(set(current) | set(tiles))
-        for number in numbers:
-            rgba = tiles.get(number)
-            out = current.get(number)
-            if out is None:
-                out = rgba
-            elif rgba is not None:
-                if out.shape[:2] != rgba.shape[:2] or out.shape[2] < 4:
-                    raise BakeError(f"tile {number} of image '{image.name}' changed size during the bake")
-                out = out[..., :4].copy()
-                filled = rgba[..., 3] > 0
-                out[filled] = rgba[filled]
-            exr.write_exr(os.path.join(folder, f"tile.{number}.exr"), out, ("R", "G", "B", "A"))
-        image.filepath_raw = pattern
-        image.reload()
-        image.pack()
-    except (OSError, RuntimeError) as error:
-        raise BakeError(f"could not write the UDIM tiles of image '{image.name}': {error}") from None
-    finally:
-        image.filepath_raw = original_path
-        image.file_format = original_format
-        import shutil
-
-        shutil.rmtree(folder, ignore_errors=True)
-
-
-_LINEAR_SPACES = ("Linear Rec.709", "Linear", "Non-Color", "Linear CIE-XYZ E", "Linear Rec.2020", "ACEScg")
-
-
-def _write_attributes(attribute_writes, warnings: list) -> list[str]:
-    written = []
-    for object_name, name, layout, domain, data in attribute_writes:
-        obj = bpy.data.objects.get(object_name)
-        if obj is None or obj.type != "MESH":
-            warnings.append(f"object '{object_name}' was removed during the bake; '{name}' not written")
-            continue
-        mesh = obj.data
-        expected = len(mesh.vertices) if domain == "POINT" else len(mesh.loops)
-        if len(data) != expected:
-            warnings.append(f"'{object_name}' changed during the bake; '{name}' not written")
-            continue
-        attribute = mesh.attributes.get(name)
-        if attribute is not None and (attribute.domain != domain or attribute.data_type != layout.attribute_type):
-            mesh.attributes.remove(attribute)
-            attribute = None
-        if attribute is None:
-            attribute = mesh.attributes.new(name, layout.attribute_type, domain)
-        if layout.attribute_type == "FLOAT_COLOR":
-            rgba = np.ones((len(data), 4), np.float32)
-            rgba[:, :3] = data if data.shape[1] == 3 else data[:, :1]
-            attribute.data.foreach_set("color", rgba.ravel())
-            if mesh.color_attributes.active_color is None:
-                mesh.color_attributes.active_color = mesh.color_attributes[name]
-        else:
-            attribute.data.foreach_set("vector", np.asarray(data, np.float32).ravel())
-        mesh.update()
-        written.append(f"{object_name}: {name}")
-    return written
-
-
-def describe_error(error: BaseException) -> str:
-    """A one-line message for the user for any exception a bake can raise."""
-    if isinstance(error, (BakeError, NotImplementedError)):
-        return str(error)
-    if isinstance(error, core.CoreLibraryError):
-        return f"the Silhouette Bake core library is not built or cannot be loaded: {error}"
-    if isinstance(error, MemoryError):
-        return f"out of memory: {error}. Use a smaller image size or fewer outputs"
-    if isinstance(error, Cancelled):
-        return "Silhouette Bake cancelled; nothing was written"
-    return f"{type(error).__name__}: {error}"
 
 
 __all__ = ["BakeError", "BakeReport", "BakeSettings", "Cancelled", "PreparedBake", "bake", "plan", "prepare",

@@ -31,7 +31,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .. import lights as lamp_types
-from .world import _linked_from
+from .world import linked_from
 
 #: Shader nodes whose emission the bake follows.
 _PASS_THROUGH = ("ADD_SHADER", "MIX_SHADER")
@@ -86,7 +86,7 @@ def _node_emission(tree, output_types=("OUTPUT_LIGHT",)):
     output = next((n for n in outputs if n.is_active_output), outputs[0] if outputs else None)
     if output is None:
         return np.zeros(3), None
-    shader, _ = _linked_from(output.inputs["Surface"])
+    shader, _ = linked_from(output.inputs["Surface"])
     if shader is None:
         return np.zeros(3), None
     if any(n.type == "TEX_IES" and not n.mute for n in tree.nodes):
@@ -244,7 +244,7 @@ def _shader_emission(node, depth: int = 0):
     if node.type == "ADD_SHADER":
         total = np.zeros(3)
         for socket in node.inputs:
-            source, _ = _linked_from(socket)
+            source, _ = linked_from(socket)
             value, why = _shader_emission(source, depth + 1)
             if value is None:
                 return None, why
@@ -252,8 +252,8 @@ def _shader_emission(node, depth: int = 0):
         return total, None
     if node.type == "MIX_SHADER":
         fac = node.inputs[0]
-        a, _ = _linked_from(node.inputs[1])
-        b, _ = _linked_from(node.inputs[2])
+        a, _ = linked_from(node.inputs[1])
+        b, _ = linked_from(node.inputs[2])
         ea, why_a = _shader_emission(a, depth + 1)
         eb, why_b = _shader_emission(b, depth + 1)
         if ea is None or eb is None:
@@ -279,7 +279,7 @@ def material_emission(material):
     output = next((n for n in outputs if n.is_active_output), outputs[0] if outputs else None)
     if output is None:
         return np.zeros(3), None
-    shader, _ = _linked_from(output.inputs["Surface"])
+    shader, _ = linked_from(output.inputs["Surface"])
     return _shader_emission(shader)
 
 

@@ -16,7 +16,7 @@ from .. import core, outputs, planning
 
 def _library_problem() -> str | None:
     try:
-        core._load_library()
+        core.library_version()  # loads the library
     except core.CoreLibraryError:
         return "Core library not built: run 'python3 build.py build' or install the packaged add-on"
     return None

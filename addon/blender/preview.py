@@ -22,9 +22,9 @@ import bpy
 import numpy as np
 
 from .. import previews
-from ..outputs import REGISTRY
-from . import bake as engine
-from . import export
+from ..outputs import LINEAR, REGISTRY
+from . import export, images
+from .errors import BakeError
 
 TAG = export.PREVIEW_TAG             # custom property on everything a preview makes
 PREFIX = "SB Preview "
@@ -38,7 +38,7 @@ _STATE: dict = {"active": False, "output": None, "hidden": [], "shading": [], "o
 def _image_pixels(image) -> dict:
     """{tile or None: (H, W, 4) float32} of an image (every tile of a UDIM set)."""
     if image.source == "TILED":
-        return engine.tile_pixels(image)
+        return images.tile_pixels(image)
     width, height = image.size
     pixels = np.empty(width * height * 4, np.float32)
     image.pixels.foreach_get(pixels)
@@ -57,20 +57,18 @@ def _display(output: str, groups: dict) -> np.ndarray:
 def _display_image(baked, image_names: dict, name: str):
     """A float image (tiled like the baked ones) of the display values of one set of images
     ({group: image name}), tagged as the preview's."""
-    images = {group: bpy.data.images[image_name] for group, image_name in image_names.items()}
-    per_group = {group: _image_pixels(image) for group, image in images.items()}
+    per_group = {group: _image_pixels(bpy.data.images[image_name]) for group, image_name in image_names.items()}
     tiles = sorted(next(iter(per_group.values())))
     display = {tile: _display(baked.output, {g: per_group[g][tile] for g in per_group}) for tile in tiles}
-    colour = REGISTRY["irradiance"]  # display values are colours: Linear Rec.709
     if tiles == [None]:
         rgba = display[None]
         image = bpy.data.images.new(name, rgba.shape[1], rgba.shape[0], alpha=True, float_buffer=True)
-        image.colorspace_settings.name = "Linear Rec.709"
+        image.colorspace_settings.name = LINEAR  # display values are colours
         image.pixels.foreach_set(rgba.ravel())
         image.update()
     else:
-        image = engine._new_tiled_image(name, {t: (px.shape[1], px.shape[0]) for t, px in display.items()}, colour)
-        engine._write_tiles(image, display, colour, merge=False, warnings=[])
+        image = images.new_tiled_image(name, {t: (px.shape[1], px.shape[0]) for t, px in display.items()}, LINEAR)
+        images.write_tiles(image, display, LINEAR, merge=False, warnings=[])
     image[TAG] = True
     return image
 
@@ -125,7 +123,7 @@ def _stand_in(obj, baked, depsgraph, collection):
             mesh.uv_layers.active = mesh.uv_layers[baked.uv_map]
         mesh.materials.clear()
         for material in slots:
-            image = engine._active_image(material) if baked.image_source == "ACTIVE_NODE" else None
+            image = images.active_image(material) if baked.image_source == "ACTIVE_NODE" else None
             mesh.materials.append(made.get(image.name, first) if image is not None else first)
     else:
         _display_attribute(mesh, obj, baked)
@@ -231,7 +229,7 @@ def show(context, baked_outputs, output: str) -> list[str]:
     remove()
     chosen = [b for b in baked_outputs if b.output == output and _still_there(b)]
     if not chosen:
-        raise engine.BakeError(f"nothing baked to preview for {output!r}: bake first")
+        raise BakeError(f"nothing baked to preview for {output!r}: bake first")
     depsgraph = context.evaluated_depsgraph_get()
     view_layer = context.view_layer
     made = []

@@ -58,7 +58,7 @@ def _ensure_world_nodes(world) -> bool:
     return bool(world.use_nodes) and world.node_tree is not None
 
 
-def _linked_from(socket):
+def linked_from(socket):
     """(node, output socket) feeding ``socket`` through reroutes, or (None, None) if unlinked."""
     seen = 0
     while socket.is_linked and seen < 64:
@@ -109,7 +109,7 @@ def plan_world(world, needed: bool = True) -> WorldPlan:
     output = _active_output(tree)
     if output is None:
         return _uniform((0, 0, 0), f"(world '{world.name}' has no World Output: black)")
-    shader, _ = _linked_from(output.inputs["Surface"])
+    shader, _ = linked_from(output.inputs["Surface"])
     if shader is None:
         return _uniform((0, 0, 0), f"(world '{world.name}' output is unlinked: black)")
     if shader.mute or shader.type not in ("BACKGROUND", "EMISSION"):
@@ -120,7 +120,7 @@ def plan_world(world, needed: bool = True) -> WorldPlan:
     strength = float(strength_socket.default_value)
     if not colour_socket.is_linked:
         return _uniform(_rgb(colour_socket) * strength, f"of world '{world.name}'")
-    texture, socket = _linked_from(colour_socket)
+    texture, socket = linked_from(colour_socket)
     if texture is None:
         return _uniform(_rgb(colour_socket) * strength, f"of world '{world.name}'")
     if texture.mute or texture.type != "TEX_ENVIRONMENT" or socket.name != "Color":
@@ -136,12 +136,12 @@ def plan_world(world, needed: bool = True) -> WorldPlan:
     if not image.is_float and space not in environment_maps.LINEAR_SPACES | environment_maps.SRGB_SPACES:
         return _panorama(world, f"its byte image is in colour space '{space}'")
     mapping = None
-    vector_node, vector_socket = _linked_from(texture.inputs["Vector"])
+    vector_node, vector_socket = linked_from(texture.inputs["Vector"])
     if vector_node is not None:
         if vector_node.type == "TEX_COORD" and vector_socket.name == "Generated":
             pass
         elif vector_node.type == "MAPPING" and not vector_node.mute:
-            source, source_socket = _linked_from(vector_node.inputs["Vector"])
+            source, source_socket = linked_from(vector_node.inputs["Vector"])
             if source is None or source.type != "TEX_COORD" or source_socket.name != "Generated":
                 return _panorama(world, "its Mapping node is not fed by Texture Coordinate > Generated")
             names = ("Location", "Rotation", "Scale")

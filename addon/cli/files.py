@@ -33,7 +33,7 @@ def _amount(count: int) -> str:
     return f"{count / 2**20:.1f} MiB" if count >= 1 << 20 else f"{count / 1024:.0f} KiB"
 
 
-def _write_failure(error: BaseException, folder: Path, needed: int, what: str) -> BatchError:
+def write_failure(error: BaseException, folder: Path, needed: int, what: str) -> BatchError:
     if _disk_full(error, folder, needed):
         free = _free_bytes(folder)
         return BatchError(f"disk full: no space left in {folder} while writing {what} ({_amount(free or 0)} free, "
@@ -42,7 +42,7 @@ def _write_failure(error: BaseException, folder: Path, needed: int, what: str) -
     return BatchError(f"could not write {what} in {folder}: {one_line(error)}; nothing was written")
 
 
-def _writable_folder(folder: Path, what: str):
+def writable_folder(folder: Path, what: str):
     """A Staging in ``folder`` (created if missing), or UsageError / BatchError (disk full)."""
     from ..staging import Staging
 
@@ -56,7 +56,7 @@ def _writable_folder(folder: Path, what: str):
         raise UsageError(f"{what} {folder} is not writable: {error.strerror}") from None
 
 
-def _check_blend_destination(path: Path) -> None:
+def check_blend_destination(path: Path) -> None:
     if path.suffix.lower() != ".blend":
         raise UsageError(f"--save-blend {path}: the file name must end in .blend")
     if path.is_dir():
@@ -71,7 +71,7 @@ def _check_blend_destination(path: Path) -> None:
         raise UsageError(f"--save-blend {path}: its folder is not writable: {error.strerror}") from None
 
 
-def _is_compressed(blend: Path) -> bool:
+def is_compressed(blend: Path) -> bool:
     """Whether a .blend file is zstd- or gzip-compressed (its first bytes)."""
     try:
         with open(blend, "rb") as handle:
@@ -81,7 +81,7 @@ def _is_compressed(blend: Path) -> bool:
     return head.startswith((b"\x28\xb5\x2f\xfd", b"\x1f\x8b"))  # zstd, gzip magic
 
 
-def _estimated_bytes(settings) -> int:
+def estimated_bytes(settings) -> int:
     """Upper bound of the bytes one object's files take (uncompressed float EXR + PNG)."""
     from ..outputs import REGISTRY
 

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from .arguments import COMPOSITE_FLAGS, property_flags
-from .scene import _bpy
+from .scene import bpy_module
 
 DEFAULT_OUT = "bake_output"
 DEFAULT_QUALITY = "MEDIUM"
@@ -54,7 +54,7 @@ class ResolvedSettings:
 def scene_properties(scene):
     """The scene's Silhouette Bake properties, registered for the read if nobody has (they are
     Blender properties, stored apart from custom properties, so they exist only when registered)."""
-    bpy = _bpy()
+    bpy = bpy_module()
     from ..blender import props
 
     registered_here = not hasattr(bpy.types.Scene, "silhouette_bake")
@@ -114,7 +114,7 @@ def resolve_properties(options, scene, blend: Path) -> ResolvedSettings:
     set them), else Blender's setting (CYCLES_FALLBACKS), else the default (CLI_DEFAULTS, then the
     property's own).  The output folder defaults to bake_output/ next to the .blend; the file's
     folder setting (``//`` = beside the .blend) is used where the file set it."""
-    bpy = _bpy()
+    bpy = bpy_module()
     given = _given_values(options)
     values, sources = {}, {}
     with scene_properties(scene) as stored:
@@ -144,7 +144,7 @@ def resolve_properties(options, scene, blend: Path) -> ResolvedSettings:
     return ResolvedSettings(values, sources)
 
 
-def _ao_distance_source(resolved: ResolvedSettings | None) -> str:
+def ao_distance_source(resolved: ResolvedSettings | None) -> str:
     """Where the AO distance came from, as report.json's settings.ao_distance_source says it."""
     source = resolved.sources.get("ao_distance_mode", "default") if resolved else "default"
     return "default (the world's AO distance)" if source == "default" else source

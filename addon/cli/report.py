@@ -8,8 +8,8 @@ import sys
 import time
 from pathlib import Path
 
-from .properties import _ao_distance_source
-from .scene import _bpy
+from .properties import ao_distance_source
+from .scene import bpy_module
 
 REPORT_NAME = "report.json"
 REPORT_FORMAT = 1
@@ -53,8 +53,9 @@ def _plan_dict(plan) -> dict:
                 "unbounded": not math.isfinite(plan.ao_distance), "source": plan.ao_distance_source}}
 
 
-def _versions() -> dict:
-    bpy = _bpy()
+def versions() -> dict:
+    """The versions of everything that made the files (report.json's and a shard manifest's)."""
+    bpy = bpy_module()
     import numpy
 
     from .. import core
@@ -80,7 +81,7 @@ def addon_version() -> str:
     return "unknown"
 
 
-def _iso(seconds: float) -> str:
+def iso_time(seconds: float) -> str:
     return time.strftime("%Y-%m-%dT%H:%M:%S%z", time.localtime(seconds))
 
 
@@ -128,11 +129,11 @@ def build(run, request, settings, prepared, bake_report, progress, entries, reco
     return {
         "format": REPORT_FORMAT,
         "status": "complete",
-        "run": {"id": run_id, "started": _iso(run.started), "finished": _iso(time.time()),
+        "run": {"id": run_id, "started": iso_time(run.started), "finished": iso_time(time.time()),
                 "command": list(sys.argv),
                 "arguments": run.argv,
                 "cwd": os.getcwd()},
-        "versions": _versions(),
+        "versions": versions(),
         "input": {"blend_file": str(request.blend), "scene": request.scene.name},
         "output_folder": str(out_dir),
         "saved_blend": str(save_blend) if save_blend else None,
@@ -144,7 +145,7 @@ def build(run, request, settings, prepared, bake_report, progress, entries, reco
                      "attribute_domain": settings.attribute_domain,
                      "attribute_prefix": settings.attribute_prefix,
                      "bent_normal_space": settings.bent_normal_space, "previews": bool(run.options.previews),
-                     "ao_distance_source": _ao_distance_source(request.resolved),
+                     "ao_distance_source": ao_distance_source(request.resolved),
                      "lights": settings.lights.lower(),
                      "image_source": settings.image_source, "texel_footprint": settings.texel_footprint,
                      "write_exr": request.write_exr,

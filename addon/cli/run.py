@@ -10,12 +10,13 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from . import report as reporting
+from ..output_files import file_name, name_collision
 from .errors import EXIT_OK, PROG, BatchError, UsageError, one_line
-from .files import _check_blend_destination, _estimated_bytes, _is_compressed, _write_failure, _writable_folder
+from .files import check_blend_destination, estimated_bytes, is_compressed, writable_folder, write_failure
 from .progress import Progress
 from .properties import ResolvedSettings, quality_source, resolve_properties
 from .report import REPORT_NAME
-from .scene import _bpy, check_file_names, choose_selected_to_active, choose_targets, file_stem, open_blend
+from .scene import bpy_module, choose_selected_to_active, choose_targets, open_blend
 from .signals import Signals
 
 if TYPE_CHECKING:
@@ -83,7 +84,7 @@ class Run:
             raise UsageError(f"output folder {request.out_dir} is not usable: {error.strerror}") from None
         for note in recovered:
             self.say(note)
-        self.staging = _writable_folder(request.out_dir, "output folder")
+        self.staging = writable_folder(request.out_dir, "output folder")
         return self.staging, recovered
 
     def execute(self) -> int:
@@ -92,8 +93,8 @@ class Run:
         request = self._resolve()
         staging, recovered = self._open_output_folder(request)
         try:
-            settings = self._settings(request, staging)
-            prepared, bake_report, progress = self._bake(request, settings)
+            settings = self._settings(request)
+            prepared, bake_report, progress = self._bake(request, settings, staging)
             t0 = time.perf_counter()
             entries, blend_temporary = self._stage(request, settings, bake_report, staging)
             self.timings["outputs"] = time.perf_counter() - t0
@@ -103,7 +104,7 @@ class Run:
             try:
                 staging_files.write_json_atomic(staging.path(REPORT_NAME), report)
             except OSError as error:
-                raise _write_failure(error, request.out_dir, 1 << 16, REPORT_NAME) from None
+                raise write_failure(error, request.out_dir, 1 << 16, REPORT_NAME) from None
             self._pause_before_commit()
             moves, removals = self._commit_plan(staging, request.out_dir, entries, blend_temporary,
                                                 request.save_blend, request.write_exr)
@@ -111,7 +112,7 @@ class Run:
                 try:
                     staging.commit(moves, removals)
                 except OSError as error:
-                    raise _write_failure(error, request.out_dir, 1 << 16, "the outputs (renaming them)") from None
+                    raise write_failure(error, request.out_dir, 1 << 16, "the outputs (renaming them)") from None
         except BaseException:
             self.cleanup()
             raise
@@ -124,7 +125,7 @@ class Run:
 
     def _resolve(self) -> Request:
         """Open the file and settle what to bake and where (UsageError for what is wrong)."""
-        bpy = _bpy()
+        bpy = bpy_module()
         from ..settings import BakeSettings
 
         options = self.options
@@ -149,8 +150,9 @@ class Run:
                 raise UsageError("--source needs --selected-to-active (or Selected to Active in the file)")
             objects, objects_source = choose_targets(view_layer, scene, blend, options.objects, image,
                                                      settings.uv_map)
-        if image:
-            check_file_names(objects)
+        collision = image and name_collision(ob.name for ob in objects)
+        if collision:
+            raise UsageError(collision)
         out_dir = Path(resolved.values["exr_directory"])
         write_exr = image and bool(resolved.values["write_exr"])
         save_blend = None
@@ -168,19 +170,21 @@ class Run:
             self.warnings.append("--previews applies to image targets; no preview was written")
             self.say(self.warnings[-1])
         if save_blend is not None:
-            _check_blend_destination(save_blend)
+            check_blend_destination(save_blend)
             if save_blend.exists() and os.path.samefile(save_blend, blend):
                 self.say(f"--save-blend is the input file: {blend} will be overwritten, as asked")
         return Request(blend, scene, objects, objects_source, image, settings.quality, settings.core_resolution,
                         quality_source(resolved), out_dir, save_blend, resolved, settings, write_exr, sources)
 
-    def _settings(self, request: Request, staging) -> BakeSettings:
-        """The engine writes every OpenEXR file into the staging folder (the commit moves them)."""
-        return request.settings.replace(write_exr=request.image, exr_directory=str(staging.folder))
+    def _settings(self, request: Request) -> BakeSettings:
+        """Image targets: the engine stages every OpenEXR file (the commit moves them where
+        --write-exr keeps them)."""
+        return request.settings.replace(write_exr=request.image)
 
-    def _bake(self, request: Request, settings: BakeSettings):
+    def _bake(self, request: Request, settings: BakeSettings, staging):
         """The engine's three steps (what ``bake()`` runs), with progress on stderr; the
-        OpenEXR files go into the staging folder.  (prepared, its BakeReport, the Progress)."""
+        OpenEXR files and their previews go into the staging folder under their final names.
+        (prepared, its BakeReport, the Progress)"""
         from ..blender import bake as engine
 
         self.say(f"{request.blend.name}, scene '{request.scene.name}': baking {', '.join(settings.outputs)} of "
@@ -190,10 +194,10 @@ class Run:
             for line in prepared.plan.lines():
                 self.say("  " + line)
             progress, results = self._compute(prepared)
-            bake_report = prepared.write(results)
+            bake_report = prepared.write(results, staging, previews=bool(self.options.previews and request.image))
         except engine.BakeError as error:
             if "could not write the OpenEXR files" in str(error):
-                raise _write_failure(error, request.out_dir, len(request.objects) * _estimated_bytes(settings),
+                raise write_failure(error, request.out_dir, len(request.objects) * estimated_bytes(settings),
                                      "the OpenEXR files") from None
             raise BatchError(one_line(error)) from None
         except (NotImplementedError, MemoryError, engine.core.CoreLibraryError) as error:
@@ -224,58 +228,25 @@ class Run:
     def _stage(self, request: Request, settings: BakeSettings, bake_report, staging):
         """Everything but the report into the staging folder: ({(object, output): entry}, the
         temporary .blend or None)."""
-        needed = len(request.objects) * _estimated_bytes(settings) if request.image else 0
+        needed = len(request.objects) * estimated_bytes(settings) if request.image else 0
         needed += request.blend.stat().st_size if request.save_blend is not None else 0
         try:
-            entries = self._stage_images(bake_report, staging, settings) if request.image else {}
+            entries = self._stage_images(bake_report, staging) if request.image else {}
             blend_temporary = None
             if request.save_blend is not None:
                 blend_temporary = self._stage_blend(bake_report, staging, request.blend, request.save_blend,
                                                     request.image)
         except (OSError, RuntimeError) as error:
-            raise _write_failure(error, request.out_dir, needed, "the outputs") from None
+            raise write_failure(error, request.out_dir, needed, "the outputs") from None
         return entries, blend_temporary
 
     # ---- staging the outputs
 
-    def _stage_images(self, bake_report, staging, settings) -> dict:
-        """Give the engine's OpenEXR files their batch names (inside the staging folder) and
-        write the previews.  {(object, output, image, tile): entry for the report}.
-
-        Names: ``<object>.<output>.exr``; a UDIM tile adds ``.<tile>`` and, where an object bakes
-        one output into several images (Active Image Node, materials with different images),
-        each file adds ``.<image>`` before it."""
-        from .. import exr, previews
-        from ..outputs import REGISTRY
-        from ..texels import to_top_down
-
-        found = []
-        for path in bake_report.files:
-            meta = exr.read_metadata(path)
-            tile = meta.get("SilhouetteBake/tile")
-            found.append((path, meta["SilhouetteBake/object"], meta["SilhouetteBake/output"],
-                          meta.get("SilhouetteBake/image", ""), int(tile) if tile else None))
-        images_per_output: dict = {}
-        for _, object_name, output, image, _ in found:
-            images_per_output.setdefault((object_name, output), set()).add(image)
-        entries = {}
-        for path, object_name, output, image, tile in found:
-            stem = f"{file_stem(object_name)}.{output}"
-            if len(images_per_output[(object_name, output)]) > 1:
-                stem += f".{file_stem(image)}"
-            if tile is not None:
-                stem += f".{tile}"
-            name = f"{stem}.exr"
-            os.replace(path, staging.path(name))
-            pixels, channels = exr.read_exr(staging.path(name))
-            entry = {"output": output, "label": REGISTRY[output].label, "file": name,
-                     "channels": list(REGISTRY[output].channels(settings)) + ["A"], "image": image, "tile": tile,
-                     "width": int(pixels.shape[1]), "height": int(pixels.shape[0]), "preview": None}
-            if self.options.previews:
-                rgb = to_top_down(previews.preview_rgb(output, pixels, channels))
-                entry["preview"] = f"{stem}.png"
-                previews.write_png(staging.path(entry["preview"]), rgb, srgb=previews.is_srgb(output))
-            entries[(object_name, output, image, tile)] = entry
+    def _stage_images(self, bake_report, staging) -> dict:
+        """The report's entries of the files the engine staged (``addon/output_files.py`` names
+        them: ``<object>.<output>[.<image>][.<tile>].exr``, with ``.png`` previews), and with
+        --previews the rendered pictures.  {(object, output, image, tile): entry for the report}."""
+        entries = {(f.object_name, f.output, f.image, f.tile): f.entry() for f in bake_report.output_files}
         if self.options.previews:
             self.renders = self._render_pictures(bake_report, staging)
         return entries
@@ -287,8 +258,8 @@ class Run:
 
         renders = {}
         for baked in bake_report.baked:
-            name = f"{file_stem(baked.object_name)}.{baked.output}.render.png"
-            preview.render_picture(_bpy().context, baked, staging.path(name))
+            name = file_name(baked.object_name, baked.output, suffix=".render.png")
+            preview.render_picture(bpy_module().context, baked, staging.path(name))
             if not os.path.isfile(staging.path(name)):
                 raise OSError(errno.EIO, f"Cycles did not write the preview picture {name}")
             renders[(baked.object_name, baked.output)] = name
@@ -299,7 +270,7 @@ class Run:
         under a temporary name, so its relative paths stay right; returns that name.  Compressed
         as the input is.  The copy is read back, because Blender reports a compressed save on a
         full disk as a success (bpy 5.0.1: the file is silently truncated)."""
-        bpy = _bpy()
+        bpy = bpy_module()
         if image:  # baked images live only in memory: pack them into the saved file
             for name in bake_report.images:
                 picture = bpy.data.images.get(name)
@@ -309,7 +280,7 @@ class Run:
         temporary = staging.external(save_blend)
         try:
             bpy.ops.wm.save_as_mainfile(filepath=str(temporary), copy=True, check_existing=False,
-                                        relative_remap=True, compress=_is_compressed(blend))
+                                        relative_remap=True, compress=is_compressed(blend))
         except RuntimeError as error:
             raise OSError(errno.EIO, f"Blender could not save {save_blend.name}: {one_line(error)}") from None
         if not temporary.is_file():
@@ -335,7 +306,7 @@ class Run:
             moves.append((staging.path(name), out_dir / name))
         for object_name, output, _, _ in entries:  # a picture of an earlier bake would be stale
             if (object_name, output) not in self.renders:
-                removals.append(out_dir / f"{file_stem(object_name)}.{output}.render.png")
+                removals.append(out_dir / file_name(object_name, output, suffix=".render.png"))
         if blend_temporary is not None:
             moves.append((blend_temporary, save_blend))
         moves.append((staging.path(REPORT_NAME), out_dir / REPORT_NAME))  # last: it describes the set

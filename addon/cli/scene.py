@@ -9,7 +9,8 @@ from pathlib import Path
 from .errors import UsageError, one_line
 
 
-def _bpy():
+def bpy_module():
+    """The bpy module (imported when first needed: the command line starts without it)."""
     import bpy
 
     return bpy
@@ -17,10 +18,10 @@ def _bpy():
 
 def in_blender_binary() -> bool:
     """True inside a real Blender (``blender --python``), False with the pip bpy module."""
-    return bool(_bpy().app.binary_path)
+    return bool(bpy_module().app.binary_path)
 
 
-def _blend_arguments(argv: list[str]) -> list[str]:
+def blend_arguments(argv: list[str]) -> list[str]:
     """The .blend files Blender was asked to open (its arguments before ``--``)."""
     before = argv[:argv.index("--")] if "--" in argv else argv
     takes_value = {"--python", "-P", "--python-expr", "--python-text", "-o", "--render-output", "-S", "--scene",
@@ -34,13 +35,13 @@ def _blend_arguments(argv: list[str]) -> list[str]:
 
 def open_blend(blend_argument: str | None) -> Path:
     """Make SCENE.blend the open file (opening it unless Blender already did); its path."""
-    bpy = _bpy()
+    bpy = bpy_module()
     current = bpy.data.filepath
     if blend_argument is None:
         if in_blender_binary() and current:
             return Path(current)
         if in_blender_binary():
-            given = _blend_arguments(sys.argv)
+            given = blend_arguments(sys.argv)
             if given:
                 raise UsageError(f"cannot read {given[0]}: Blender did not open it (see its message above)")
             raise UsageError("no .blend file: give SCENE.blend to Blender before --python, or after --")
@@ -80,7 +81,7 @@ def choose_targets(view_layer, scene, blend: Path, objects, image: bool, uv_map:
         for name in objects:
             ob = layer.get(name)
             if ob is None:
-                where = "is not in the view layer of" if name in _bpy().data.objects else "is not in"
+                where = "is not in the view layer of" if name in bpy_module().data.objects else "is not in"
                 raise UsageError(f"unknown object '{name}': it {where} scene '{scene.name}' of {blend.name} "
                                  f"(its meshes: {_listing(meshes)})")
             if ob.type != "MESH":
@@ -146,18 +147,3 @@ def _uv_layer(ob, uv_map: str):
     if uv_map:
         return layers.get(uv_map)
     return layers.active
-
-
-def file_stem(object_name: str) -> str:
-    """The <object> part of file names: letters, digits and ``._-+`` kept, others ``_``."""
-    return "".join(c if c.isalnum() or c in "._-+" else "_" for c in object_name)
-
-
-def check_file_names(objects) -> None:
-    stems: dict[str, str] = {}
-    for ob in objects:
-        stem = file_stem(ob.name)
-        if stem in stems:
-            raise UsageError(f"objects '{stems[stem]}' and '{ob.name}' would write the same files "
-                             f"'{stem}.<output>.exr'; rename one of them or bake them separately")
-        stems[stem] = ob.name

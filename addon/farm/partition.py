@@ -1,7 +1,7 @@
 """Which shade points each shard of a bake integrates (numpy only).
 
 The core visits points along a Morton curve and shares one contour search among neighbours on it
-(``addon/core.py`` ``_coherent_order``, ``native/src/integrator.cpp``), so a shard is one run of
+(``addon/core.py`` ``coherent_order``, ``native/src/integrator.cpp``), so a shard is one run of
 neighbouring points along that curve: cutting neighbours apart costs speed, never results (a
 point's result does not depend on the company it is integrated in).
 

@@ -13,7 +13,7 @@ import platform
 import time
 
 from ..cli.errors import EXIT_OK, BatchError, UsageError, one_line
-from ..cli.files import _write_failure
+from ..cli.files import write_failure
 from ..cli.progress import Progress
 from ..cli.run import Run
 from . import manifest
@@ -79,7 +79,7 @@ class ShardRun(Run):
         self.timings["open"] += time.perf_counter() - t0
         staging, _ = self._open_output_folder(request)
         try:
-            settings = self._settings(request, staging)
+            settings = self._settings(request)
             self.say(f"{request.blend.name}, scene '{request.scene.name}': shard {index} of {count} "
                      f"(0-based) of baking {', '.join(settings.outputs)} of "
                      f"{', '.join(ob.name for ob in request.objects)} -> {request.out_dir}")
@@ -107,7 +107,7 @@ class ShardRun(Run):
                 staging_files.write_json_atomic(staging.path(f"{stem}.json"), entry)
                 folder.mkdir(exist_ok=True)
             except OSError as error:
-                raise _write_failure(error, request.out_dir, 8 * len(indices) * 64, "the shard") from None
+                raise write_failure(error, request.out_dir, 8 * len(indices) * 64, "the shard") from None
             self._pause_before_commit()
             moves = [(staging.path(data_name), folder / data_name),
                      (staging.path(f"{stem}.json"), folder / f"{stem}.json")]
@@ -115,7 +115,7 @@ class ShardRun(Run):
                 try:
                     staging.commit(moves)
                 except OSError as error:
-                    raise _write_failure(error, request.out_dir, 1 << 16, "the shard (renaming it)") from None
+                    raise write_failure(error, request.out_dir, 1 << 16, "the shard (renaming it)") from None
         except BaseException:
             self.cleanup()
             raise
@@ -150,7 +150,7 @@ class ShardRun(Run):
                 stats = scene.integrate(positions[points], normals[points], return_stats=True, **arguments)["stats"]
                 return point_cost(stats, settings.core_resolution)
 
-            parts = partition(core._coherent_order(positions), count, measure)
+            parts = partition(core.coherent_order(positions), count, measure)
             self.timings["partition"] = time.perf_counter() - t0
             indices = parts.points(index)
             self.bounds = (int(parts.bounds[index]), int(parts.bounds[index + 1]))
@@ -182,7 +182,7 @@ class ShardRun(Run):
         return name, manifest.file_sha256(path), path.stat().st_size
 
     def _manifest(self, request, record, prepared, index, count, indices, share, core_path, data) -> dict:
-        from ..cli.report import _iso, _versions
+        from ..cli.report import iso_time, versions
 
         points_of = {}
         for work in prepared.works:
@@ -194,6 +194,6 @@ class ShardRun(Run):
                       "stop": self.bounds[1], "total_points": prepared.shade_points, "expected_share": share},
             "points_sha256": manifest.points_sha256(prepared.positions, prepared.normals),
             "outputs": list(prepared.settings.outputs), "data": data, "core_path": core_path,
-            "objects": points_of, "timings": dict(self.timings), "versions": _versions(),
-            "host": platform.node(), "started": _iso(self.started), "finished": _iso(time.time()),
+            "objects": points_of, "timings": dict(self.timings), "versions": versions(),
+            "host": platform.node(), "started": iso_time(self.started), "finished": iso_time(time.time()),
         }

@@ -1,0 +1,77 @@
+"""Selected to active: the rays from a target's texels (or corners) to the sources, and the shade
+points where they hit (``addon/selected_to_active.py`` does the geometry, bpy-free)."""
+from __future__ import annotations
+
+from .. import core
+from .. import selected_to_active as s2a
+from ..texels import keep_samples, rasterize_uv
+from . import export
+from .errors import BakeError
+from .selection import Selection
+
+
+class SourceMapper:
+    """Selected to active: the rays from a target's samples to the sources and the shade points
+    where they hit (``addon/selected_to_active.py``)."""
+
+    def __init__(self, selection: Selection, settings, depsgraph):
+        self.settings = settings
+        self.surfaces = []
+        for ob in selection.sources:
+            with export.evaluated_mesh(ob, depsgraph) as mesh:
+                self.surfaces.append(export.surface_mesh(mesh, ob.matrix_world, None, export.terminator_offset(ob)))
+        vertices, triangles, self.first_triangle = s2a.source_soup(self.surfaces)
+        if len(triangles) == 0:
+            raise BakeError(f"the sources ({', '.join(ob.name for ob in selection.sources)}) have no faces to bake "
+                            "from")
+        try:
+            self.scene = core.Scene(vertices, triangles)
+        except ValueError as error:
+            raise BakeError(f"the sources cannot be used: {error}") from None
+        self.cage = None
+        if selection.cage is not None:
+            with export.evaluated_mesh(selection.cage, depsgraph) as mesh:
+                self.cage = export.cage_mesh(mesh, selection.cage.matrix_world)
+
+    def rays(self, target, triangle, barycentric):
+        """(origins, directions) of the rays from samples (triangle, barycentric) of ``target``
+        (a CageMesh)."""
+        settings = self.settings
+        if self.cage is not None:
+            try:
+                return s2a.cage_rays(target, self.cage, triangle, barycentric)
+            except ValueError as error:
+                raise BakeError(f"invalid cage object {settings.cage_object!r}: {error}; it must have the same "
+                                "faces as the target") from None
+        return s2a.extrusion_rays(target, triangle, barycentric, settings.cage_extrusion,
+                                  smooth_everywhere=settings.use_cage)
+
+    def cast(self, origins, directions):
+        return s2a.cast(self.scene, self.first_triangle, origins, directions, self.settings.max_ray_distance,
+                        self.settings.threads)
+
+    def map(self, target, triangle, barycentric, destinations):
+        """(hits, shade points on the sources) for samples (triangle, barycentric) of ``target``
+        whose results go to ``destinations`` (pixels or loops)."""
+        hits = self.cast(*self.rays(target, triangle, barycentric))
+        return hits, s2a.source_shade_points(self.surfaces, hits, destinations)
+
+    def texels(self, target, surface, texture_set, settings):
+        """(samples, shade points) of one texture set: the texels' rays to the sources, misses left
+        out; Cycles' footprint lies on the hit source triangle (see
+        s2a.cycles_source_footprint); the whole-texel footprint sends a ray per sample."""
+        cycles = settings.texel_footprint == "CYCLES" and settings.samples_per_axis > 1
+        samples = rasterize_uv(surface.triangle_uvs(), texture_set.width, texture_set.height,
+                               triangles=texture_set.triangles,
+                               samples_per_axis=1 if cycles else settings.samples_per_axis,
+                               uv_origin=texture_set.uv_origin, footprint=settings.texel_footprint)
+        origins, directions = self.rays(target, samples.triangle, samples.barycentric)
+        hits = self.cast(origins, directions)
+        if cycles:
+            kept, jittered = s2a.cycles_source_footprint(self.surfaces, hits, directions, surface, samples,
+                                                         settings.samples_per_axis, texture_set.uv_origin)
+            return samples, kept, s2a.source_shade_points(self.surfaces, jittered, kept.pixel)
+        return samples, keep_samples(samples, hits.hit), s2a.source_shade_points(self.surfaces, hits, samples.pixel)
+
+    def close(self) -> None:
+        self.scene.close()

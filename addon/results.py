@@ -1,0 +1,288 @@
+"""From the core's results to what a bake writes (pure Python and numpy, no ``bpy``).
+
+The bpy layer (``blender/bake.py``) describes each target as a :class:`TargetWork` (its shade
+points' slice, its texture sets or mesh corners, its frames); this module turns the core's
+outputs into typed records, which ``blender/images.py`` (images, attributes) and
+``output_files.py`` (OpenEXR and PNG files) write:
+
+1. :func:`post_process`: outputs in object or tangent space where asked for, as each output's
+   registry entry turns them (``addon/outputs.py``);
+2. :func:`assemble`: per target and output, an :class:`ImageRecord` per image group (and UDIM
+   tile), a :class:`FileRecord` per texture set (with ``write_exr``), or an
+   :class:`AttributeRecord` per attribute group;
+3. :class:`BakeReport`: what a finished bake did, and :class:`BakedOutput`: what went where,
+   for showing it (``blender/preview.py``).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import planning
+from .outputs import REGISTRY
+from .tangent_space import SurfaceFrames
+from .texels import extend_margin, texel_image, udim_tile_origin
+from .vertex_samples import corners_to_vertices, samples_to_corners
+
+# --------------------------------------------------------------------------- what is baked where
+
+
+@dataclass
+class TextureSet:
+    """Texels of one target object that go to one image (or set of images)."""
+
+    base: str                  # "<object>" (new images) or the existing image's name
+    image_name: str | None     # ACTIVE_NODE: the image written into
+    width: int
+    height: int
+    triangles: np.ndarray | None = None    # loop triangles baked into it (None = all)
+    samples: object = None                 # TexelSamples
+    start: int = 0                         # its shade points in the concatenated arrays
+    stop: int = 0
+    tile: int | None = None                # UDIM tile number (tiled images), else None
+
+    @property
+    def uv_origin(self) -> tuple[int, int]:
+        return (0, 0) if self.tile is None else udim_tile_origin(self.tile)
+
+
+@dataclass
+class TargetWork:
+    """One target object of a bake: where its shade points are, and how results go back to it."""
+
+    object_name: str
+    kind: str                              # IMAGE or ATTRIBUTE
+    matrix_world: np.ndarray
+    start: int = 0
+    stop: int = 0
+    texture_sets: list = field(default_factory=list)
+    points: object = None                  # ShadePoints (ATTRIBUTE)
+    loop_count: int = 0
+    vertex_count: int = 0
+    loop_vertex: np.ndarray | None = None
+    sampled: int = 0                       # selected to active: texels (corners) that sent rays
+    missed: int = 0                        # ... and those whose rays found no source
+    uv_map: str = ""                       # IMAGE: the UV map baked through
+    tangents: object = None                # TangentSpace, where an output is in tangent space
+    frames: list = field(default_factory=list)  # (triangle, barycentric) of the target per point, in order
+
+    def surface_frames(self) -> SurfaceFrames:
+        """Where this work's shade points lie on the target, for its object or tangent space."""
+        if self.tangents is None:
+            return SurfaceFrames(self.matrix_world)
+        return SurfaceFrames(self.matrix_world, self.tangents, np.concatenate([t for t, _ in self.frames]),
+                             np.concatenate([b for _, b in self.frames]))
+
+
+# --------------------------------------------------------------------------- records
+
+
+@dataclass
+class ImageRecord:
+    """One Blender image (or one UDIM tile of it) to write."""
+
+    name: str                  # the image
+    existing: bool             # an Active Image Node's image (its other texels are kept), else a new one
+    rgba: np.ndarray           # (H, W, 4) float32, bottom-up as Image.pixels; A = 1 where filled
+    output: str                # the registry's key (colour space, encoding)
+    tile: int | None = None    # UDIM tile number
+
+
+@dataclass
+class AttributeRecord:
+    """One mesh attribute to write."""
+
+    object_name: str
+    name: str
+    output: str
+    domain: str                # POINT or CORNER
+    data: np.ndarray           # (V or L, group size)
+
+
+@dataclass
+class FileRecord:
+    """One OpenEXR file: one output of one texture set of one target (``output_files.py`` names
+    and writes it)."""
+
+    object_name: str
+    output: str
+    image: str                 # the image it stands for: the object's name (new images) or the existing image's
+    tile: int | None
+    pixels: np.ndarray         # (H, W, C + 1) float32, bottom-up; the last channel is A
+    channels: tuple[str, ...]  # C + 1 names, "A" last
+    resolution: int            # the core's K, written into the header
+
+
+@dataclass
+class Records:
+    """Everything one bake writes."""
+
+    images: list[ImageRecord] = field(default_factory=list)
+    attributes: list[AttributeRecord] = field(default_factory=list)
+    files: list[FileRecord] = field(default_factory=list)
+
+
+@dataclass
+class BakedOutput:
+    """One output of one target as written: its images ({group: [image names]}, new images or the
+    Active Image Nodes' ones) and UV map, or its attributes ({group: name})."""
+
+    object_name: str
+    output: str
+    target: str                     # IMAGE or ATTRIBUTE
+    images: dict = field(default_factory=dict)
+    attributes: dict = field(default_factory=dict)
+    uv_map: str = ""
+    image_source: str = "NEW"
+
+
+@dataclass
+class BakeReport:
+    """What a finished bake did."""
+
+    plan: planning.Plan
+    images: list[str] = field(default_factory=list)          # Blender image names written
+    files: list[str] = field(default_factory=list)           # OpenEXR paths written
+    attributes: list[str] = field(default_factory=list)      # "object: attribute" written
+    shade_points: int = 0
+    seconds: dict = field(default_factory=dict)              # per step, and "total"
+    core_path: str = ""
+    warnings: list[str] = field(default_factory=list)
+    #: Selected to active: {target: (texels or corners whose ray found no source, all of them)}.
+    misses: dict = field(default_factory=dict)
+    #: What went where, for showing it (``addon/blender/preview.py``): a BakedOutput per target and output.
+    baked: list = field(default_factory=list)
+    #: The OpenEXR files (and their PNG previews) as ``output_files.OutputFile`` records.
+    output_files: list = field(default_factory=list)
+
+    def lines(self) -> list[str]:
+        s = self.seconds
+        out = [f"Baked {self.shade_points:,} shade points in {s.get('total', 0.0):.2f} s "
+               f"(prepare {s.get('prepare', 0.0):.2f} s, core {s.get('compute', 0.0):.2f} s, "
+               f"write {s.get('write', 0.0):.2f} s; {self.core_path})"]
+        if self.images:
+            out.append("Images: " + ", ".join(self.images))
+        if self.files:
+            out.append("Files: " + ", ".join(self.files))
+        if self.attributes:
+            out.append("Attributes: " + ", ".join(self.attributes))
+        out.extend(f"Warning: {w}" for w in self.warnings)
+        out.append("Plan was:")
+        out.extend("  " + line for line in self.plan.lines())
+        return out
+
+
+# --------------------------------------------------------------------------- steps
+
+
+def post_process(results: dict, works, settings) -> dict:
+    """Outputs in object or tangent space where asked for (per target slice), as each output's
+    registry entry turns them (bent normals, vector irradiance and SH directions)."""
+    out = dict(results)
+    for key in results:
+        space = settings.space(key)
+        if space == "WORLD":
+            continue
+        values = np.array(results[key], dtype=np.float64)
+        for work in works:
+            values[work.start:work.stop] = REGISTRY[key].to_space(values[work.start:work.stop], space,
+                                                                  work.surface_frames())
+        out[key] = values
+    return out
+
+
+def assemble(works, results: dict, settings) -> Records:
+    """The records of every target's outputs (``results`` as :func:`post_process` returns them)."""
+    records = Records()
+    for work in works:
+        if work.kind == "IMAGE":
+            _assemble_images(work, results, settings, records)
+        else:
+            _assemble_attributes(work, results, settings, records)
+    return records
+
+
+def baked_outputs(works, settings) -> list[BakedOutput]:
+    """What went where: a BakedOutput per target and output."""
+    out = []
+    for work in works:
+        for key in settings.outputs:
+            layout = REGISTRY[key]
+            entry = BakedOutput(work.object_name, key, work.kind, uv_map=work.uv_map,
+                                image_source=settings.image_source)
+            for group in layout.groups(settings):
+                if work.kind == "IMAGE":
+                    names = [t.image_name or layout.image_name(t.base, group) for t in work.texture_sets]
+                    entry.images[group] = list(dict.fromkeys(names))
+                else:
+                    entry.attributes[group] = layout.attribute_name(settings.attribute_prefix, group)
+            out.append(entry)
+    return out
+
+
+def misses_note(work: TargetWork, settings) -> str:
+    """Selected to active: what the texels (corners) whose rays found no source hold, and what to do."""
+    what = "texels" if work.kind == "IMAGE" else "face corners"
+    reach = (f"within the Max Ray Distance of {settings.max_ray_distance:g} m" if settings.max_ray_distance > 0
+             else "along their rays")
+    fill = ("they hold no value (alpha 0) and the margin fills them from their neighbours, as Cycles does"
+            if work.kind == "IMAGE" else "their vertices average the corners that found one")
+    return (f"selected to active: {work.missed:,} of {work.sampled:,} {what} of {work.object_name!r} found no "
+            f"source {reach}; {fill}. Raise Extrusion or Max Ray Distance, or use a cage, to reach the sources")
+
+
+def _rgba(values: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """(H, W, C) texel values, C in (1, 3), and the filled mask -> (H, W, 4) RGBA, alpha = mask."""
+    h, w, c = values.shape
+    rgba = np.zeros((h, w, 4), np.float32)
+    rgba[..., :3] = values if c == 3 else values[..., :1]
+    rgba[..., 3] = mask
+    rgba[~mask] = 0.0
+    return rgba
+
+
+def _assemble_images(work: TargetWork, results: dict, settings, records: Records) -> None:
+    for key in settings.outputs:
+        layout = REGISTRY[key]
+        values = results[key][work.start:work.stop]
+        for texture_set in work.texture_sets:
+            part = slice(texture_set.start - work.start, texture_set.stop - work.start)
+            samples = texture_set.samples
+            mask = None
+            for group, group_values in layout.split(values[part], settings).items():
+                image, _ = texel_image(group_values, samples, margin=settings.margin)
+                if mask is None:
+                    mask = _filled_mask(samples, settings.margin)
+                name = texture_set.image_name or layout.image_name(texture_set.base, group)
+                records.images.append(ImageRecord(name, texture_set.image_name is not None, _rgba(image, mask), key,
+                                                  texture_set.tile))
+            if settings.write_exr:
+                channels, _ = texel_image(layout.exr_values(values[part], settings), samples, margin=settings.margin)
+                pixels = np.concatenate([channels, mask[..., None].astype(np.float32)], axis=2)
+                pixels[~mask] = 0.0
+                records.files.append(FileRecord(work.object_name, key, texture_set.image_name or texture_set.base,
+                                                texture_set.tile, pixels, layout.channels(settings) + ("A",),
+                                                settings.core_resolution))
+
+
+def _filled_mask(samples, margin: int) -> np.ndarray:
+    mask = samples.mask
+    if margin:
+        _, mask = extend_margin(np.zeros(mask.shape + (1,), np.float32), mask, margin)
+    return mask
+
+
+def _assemble_attributes(work: TargetWork, results: dict, settings, records: Records) -> None:
+    for key in settings.outputs:
+        layout = REGISTRY[key]
+        values = results[key][work.start:work.stop]
+        for group, group_values in layout.split(values, settings).items():
+            corners, present = samples_to_corners(group_values, work.points, work.loop_count)
+            if settings.attribute_domain == "POINT":
+                data, _ = corners_to_vertices(corners, work.loop_vertex, work.vertex_count, present)
+            else:
+                data = corners
+            records.attributes.append(AttributeRecord(work.object_name,
+                                                      layout.attribute_name(settings.attribute_prefix, group), key,
+                                                      settings.attribute_domain, data))
