@@ -48,6 +48,7 @@ import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
+from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
@@ -102,6 +103,30 @@ class _LampSetup(NamedTuple):
 
 
 _NO_LAMPS = _LampSetup(None, None, 0, True, 0)
+
+
+@dataclass
+class _Pass:
+    """One pass of the core over the points."""
+
+    outputs: tuple[str, ...]
+    bound: float            # AO distance (inf: unbounded)
+    textured: bool          # the world-frame tables are needed
+    lamps: _LampSetup
+
+
+@dataclass
+class _Job:
+    """integrate()'s (and estimate()'s) arguments, checked and normalised, and its passes."""
+
+    points: np.ndarray
+    unit_normals: np.ndarray
+    wanted: tuple[str, ...]
+    resolution: int
+    threads: int
+    kind: str               # "uniform" or "map"
+    environment: np.ndarray
+    passes: list
 
 
 class _Light(ctypes.Structure):
@@ -522,12 +547,14 @@ class Scene:
         """
         job = self._job(points, normals, outputs, resolution, environment, max_distance, threads, contour_search,
                         progress, lights, light_lines)
-        points, unit_normals, wanted, K, thread_count, kind, env, passes = job
+        points, unit_normals, wanted, passes = job.points, job.unit_normals, job.wanted, job.passes
+        K, thread_count, kind, env = job.resolution, job.threads, job.kind, job.environment
         count = points.shape[0]
         result, paths, setup = {}, [], 0.0
         started = time.perf_counter()
         world_integrated = True
-        for index, (pass_outputs, pass_bound, textured, lamps) in enumerate(passes):
+        for index, one in enumerate(passes):
+            pass_outputs, pass_bound, textured, lamps = one.outputs, one.bound, one.textured, one.lamps
             geometry = np.zeros((count, 4), np.float64)
             radiance = np.zeros((count, _RADIANCE_MOMENTS), np.float64) if textured else None
             lamp_moments = np.zeros((count, _LIGHT_MOMENTS), np.float64) if lamps.count else None
@@ -549,11 +576,11 @@ class Scene:
                 result["stats"] = {name: stats[:, i].copy() for i, name in enumerate(_STATS_NAMES)}
         elapsed = time.perf_counter() - started
         result = {name: result[name] for name in wanted} | ({"stats": result["stats"]} if "stats" in result else {})
-        bound = passes[0][1]
+        bound = passes[0].bound
         self.last_integration = {
             "points": count, "resolution": K, "path": "; ".join(paths), "seconds": elapsed, "setup_seconds": setup,
             "outputs": wanted, "max_distance": bound if bound < math.inf else None, "passes": len(passes),
-            "lights": max(lamps.count for *_, lamps in passes), "world_integrated": world_integrated,
+            "lights": max(one.lamps.count for one in passes), "world_integrated": world_integrated,
         }
         return result
 
@@ -574,7 +601,8 @@ class Scene:
         """
         job = self._job(points, normals, outputs, resolution, environment, max_distance, threads, "bvh", None,
                         lights, light_lines)
-        points, unit_normals, wanted, K, thread_count, kind, env, passes = job
+        points, unit_normals, passes = job.points, job.unit_normals, job.passes
+        K, thread_count, env = job.resolution, job.threads, job.environment
         count = points.shape[0]
         if count == 0:
             return {"seconds": 0.0, "setup_seconds": 0.0, "sample_points": 0, "sample_seconds": 0.0}
@@ -585,7 +613,8 @@ class Scene:
         chosen = np.unique(np.linspace(0, blocks - 1, wanted_blocks).round().astype(np.int64))
         sample = np.concatenate([order[b * SAMPLE_BLOCK:(b + 1) * SAMPLE_BLOCK] for b in chosen])
         setup = sample_seconds = 0.0
-        for _, pass_bound, textured, lamps in passes:
+        for one in passes:
+            pass_bound, textured, lamps = one.bound, one.textured, one.lamps
             geometry = np.zeros((len(sample), 4), np.float64)
             radiance = np.zeros((len(sample), _RADIANCE_MOMENTS), np.float64) if textured else None
             lamp_moments = np.zeros((len(sample), _LIGHT_MOMENTS), np.float64) if lamps.count else None
@@ -599,8 +628,7 @@ class Scene:
 
     def _job(self, points, normals, outputs, resolution, environment, max_distance, threads, contour_search,
              progress, lights=None, light_lines=None):
-        """Checks and normalises integrate()'s arguments, and plans its passes: a list of
-        (outputs, distance bound, whether the world-frame tables are needed, _LampSetup)."""
+        """Checks and normalises integrate()'s arguments, and plans its passes (a _Job)."""
         self._require_open()
         points = _float_array(points, "points", 3)
         normals = _float_array(normals, "normals", 3)
@@ -654,8 +682,8 @@ class Scene:
             if lamp_count and registry.radiance(o):
                 integrate_world = not (black and not registry.bounded(o))
                 lamp_setup = _LampSetup(lamps, lamp_vertices, lamp_count, integrate_world, int(light_lines or 0))
-            planned.append((o, b, kind == "map" and registry.radiance(o), lamp_setup))
-        return points, unit_normals, wanted, K, thread_count, kind, env, planned
+            planned.append(_Pass(o, b, kind == "map" and registry.radiance(o), lamp_setup))
+        return _Job(points, unit_normals, wanted, K, thread_count, kind, env, planned)
 
     def _farthest_corner(self, points) -> np.ndarray:
         """(Q,) distance from each point to the farthest corner of the occluders' bounding box."""
