@@ -48,7 +48,7 @@ Options and defaults
     --uv-map NAME        the UV map to bake through.  Default: each mesh's active UV map
     --resolution K       the core's resolution K (2-4096) or a preset name (draft, medium, high,
                          very_high, ultra).  Default: the scene's Silhouette Bake quality if it
-                         was set in the file, else Medium (K = 32)
+                         was set in the file, else the panel's default, High (K = 64)
     --margin N           texels filled around UV islands.  Default: Cycles' bake margin (16)
     --texel-samples N    N x N shade points per texel (1 to 8).  Default: 1
     --texel-footprint texel|cycles  where those points lie: over the whole texel, or over Cycles'
@@ -80,7 +80,7 @@ Options and defaults
                          input, given explicitly).  image: also save a .blend with the baked
                          images packed into it (32-bit float), only when given
     --threads N          core threads.  Default (or 0): Blender's render threads if they are
-                         fixed, else all cores
+                         fixed, else all cores (the panel's Threads means the same)
     --lights scene|none  scene: the scene's lamps (sun, point, spot, area) and emissive materials add
                          to irradiance, vector irradiance and SH, with soft shadows, as in Cycles'
                          Diffuse bake; none: the world's light alone.  Default: the scene's
@@ -179,7 +179,7 @@ if __package__:  # imported as a package's module; run as a plain script it impo
     from .cli.errors import (EXIT_FAILED, EXIT_OK, EXIT_USAGE, PROG, BatchError, Interrupted,  # noqa: F401
                              UsageError, one_line)
     from .cli.progress import Progress  # noqa: F401
-    from .cli.properties import (CLI_DEFAULTS, CYCLES_FALLBACKS, DEFAULT_OUT, DEFAULT_QUALITY,  # noqa: F401
+    from .cli.properties import (CLI_DEFAULTS, CYCLES_FALLBACKS, DEFAULT_OUT,  # noqa: F401
                                  ResolvedSettings, resolve_properties)
     from .cli.report import REPORT_FORMAT, REPORT_NAME  # noqa: F401
     from .cli.run import PAUSE_ENV, Run  # noqa: F401

@@ -1,15 +1,16 @@
 """What a bake is asked to do: :class:`BakeSettings` (pure Python, no ``bpy``).
 
 The UI's property group (``scene.silhouette_bake``, see ``blender/props.py``) and a script
-build the same object: ``BakeSettings.from_properties(scene.silhouette_bake)`` or
+build the same object: ``BakeSettings.from_scene(scene)`` (the panel's settings and Blender's
+Performance > Threads; the command line builds it the same way from its resolved settings) or
 ``BakeSettings(outputs=("ao",), target="ATTRIBUTE")``.
 """
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, field, fields, replace
 
-from . import outputs as _outputs
+from . import outputs as registry
 from . import planning
 from .texels import FOOTPRINTS
 
@@ -56,7 +57,8 @@ class BakeSettings:
       distance (World > Ambient Occlusion > Distance, which Cycles' AO bake uses), ``math.inf`` =
       unbounded, else metres (>= 0; 0: nothing occludes, as in Cycles). Irradiance, vector
       irradiance and SH are unbounded, as Cycles' Diffuse bake is.
-    - ``threads``: worker threads for the core, None = all cores.
+    - ``threads``: worker threads for the core, None = all cores (from the panel's properties:
+      its Threads, or where that is 0 Blender's Performance > Threads when Fixed).
     - ``use_selected_to_active``: bake the *sources* (the other selected meshes, or those named)
       into the target (the active object), as Cycles' *Selected to Active*; ``use_cage``,
       ``cage_object`` (an object name, "" = none), ``cage_extrusion`` and ``max_ray_distance``
@@ -67,7 +69,7 @@ class BakeSettings:
     """
 
     outputs: tuple[str, ...] = ("ao",)
-    quality: str = planning.DEFAULT_PRESET
+    quality: str = field(default_factory=planning.default_preset)
     resolution: int = 64
     target: str = "IMAGE"
     image_source: str = "NEW"
@@ -94,9 +96,9 @@ class BakeSettings:
     lights: str = "SCENE"
 
     def __post_init__(self):
-        ordered = _outputs.ordered(self.outputs)
+        ordered = registry.ordered(self.outputs)
         if not ordered:
-            labels = [output.label for output in _outputs.REGISTRY.values()]
+            labels = [output.label for output in registry.REGISTRY.values()]
             raise ValueError(f"no output selected: tick at least one of {', '.join(labels[:-1])} or {labels[-1]}")
         object.__setattr__(self, "outputs", ordered)
         if self.quality != "CUSTOM" and self.quality not in planning.preset_names():
@@ -124,8 +126,8 @@ class BakeSettings:
         if self.threads is not None and (int(self.threads) != self.threads or self.threads < 1):
             raise ValueError(f"threads must be None or a positive integer, got {self.threads!r}")
         if self.target == "IMAGE" and self.image_source == "ACTIVE_NODE":
-            fitting = [o.label for o in _outputs.REGISTRY.values() if len(o.groups(self)) == 1]
-            if len(ordered) != 1 or len(_outputs.REGISTRY[ordered[0]].groups(self)) != 1:
+            fitting = [o.label for o in registry.REGISTRY.values() if len(o.groups(self)) == 1]
+            if len(ordered) != 1 or len(registry.REGISTRY[ordered[0]].groups(self)) != 1:
                 raise ValueError(f"'Active Image Node' takes exactly one output that fits in one image "
                                  f"({', '.join(fitting)}); choose one, or bake into new images")
         for name in ("cage_extrusion", "max_ray_distance"):
@@ -151,21 +153,27 @@ class BakeSettings:
     @property
     def bounded_outputs(self) -> bool:
         """Whether any requested output depends on the AO distance (AO, bent normal)."""
-        return _outputs.bounded(self.outputs)
+        return registry.bounded(self.outputs)
 
     @property
     def radiance(self) -> bool:
         """Whether any requested output depends on the world's radiance."""
-        return _outputs.radiance(self.outputs)
+        return registry.radiance(self.outputs)
 
     def replace(self, **changes) -> BakeSettings:
         return replace(self, **changes)
 
     @classmethod
-    def from_properties(cls, props) -> BakeSettings:
-        """From the add-on's property group (or any object with the same attribute names)."""
-        outputs = tuple(o.key for o in _outputs.REGISTRY.values() if getattr(props, o.property_name))
-        threads = int(props.threads) or None
+    def from_scene(cls, scene) -> BakeSettings:
+        """The settings of a scene's Silhouette Bake panel (and its render threads)."""
+        return cls.from_properties(scene.silhouette_bake, scene.render)
+
+    @classmethod
+    def from_properties(cls, props, render=None) -> BakeSettings:
+        """From the add-on's property group (or any object with the same attribute names); a
+        Threads of 0 takes Blender's Performance > Threads from ``render`` (``scene.render``)."""
+        outputs = tuple(o.key for o in registry.REGISTRY.values() if getattr(props, o.property_name))
+        threads = int(props.threads) or render_threads(render)
         mode = getattr(props, "ao_distance_mode", "WORLD")
         ao_distance = None if mode == "WORLD" else math.inf if mode == "UNBOUNDED" else float(props.ao_distance)
         return cls(outputs=outputs, quality=props.quality, resolution=int(props.resolution), target=props.target,
@@ -179,7 +187,7 @@ class BakeSettings:
 
     def space(self, output: str) -> str:
         """The space ``output`` is written in: its space setting's value, else ``WORLD``."""
-        setting = _outputs.REGISTRY[output].space_setting
+        setting = registry.REGISTRY[output].space_setting
         return getattr(self, setting) if setting else "WORLD"
 
     @property
@@ -195,6 +203,13 @@ class BakeSettings:
     def key(self) -> tuple:
         """A hashable summary: a plan made for settings with another key is stale."""
         return tuple(getattr(self, f.name) for f in fields(self))
+
+
+def render_threads(render) -> int | None:
+    """Blender's Performance > Threads (``scene.render``): its count when Fixed, else None (all cores)."""
+    if render is None or render.threads_mode != "FIXED":
+        return None
+    return int(render.threads)
 
 
 def _selected_to_active_properties(props) -> dict:

@@ -454,8 +454,9 @@ def test_quality_comes_from_the_scene_when_set(scenes, tmp_path):
     assert (settings["quality"], settings["resolution"], settings["quality_source"]) == ("CUSTOM", 12, "scene")
     result = cli(scenes["demo"], "--objects", "Cube", "--size", "16", "--out", tmp_path / "default")
     settings = json.loads((tmp_path / "default" / "report.json").read_text())["settings"]
-    assert (settings["quality"], settings["resolution"], settings["quality_source"]) == ("MEDIUM", 32,
-                                                                                         "default (Medium)")
+    # The panel's default (the presets file's): one .blend bakes alike in the panel and here.
+    assert (settings["quality"], settings["resolution"], settings["quality_source"]) == ("HIGH", 64, "default (High)")
+    assert planning.default_preset() == "HIGH" and BakeSettings().quality == "HIGH"
 
 
 def test_ao_distance_comes_from_the_option_the_scene_or_the_world(scenes, tmp_path):

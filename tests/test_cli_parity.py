@@ -155,7 +155,10 @@ def test_defaults_are_the_panels_except_where_the_cli_says_otherwise(parity_scen
         elif prop.type != "POINTER":
             assert resolved.values[name] == prop.default, name
     settings = BakeSettings.from_properties(resolved.properties())
-    assert settings.outputs == ("ao",) and settings.quality == "MEDIUM" and settings.target == "IMAGE"
+    assert settings.outputs == ("ao",) and settings.target == "IMAGE"
+    # One default quality: the panel's property default, the presets file's, BakeSettings'.
+    assert settings.quality == SILHOUETTE_BAKE_PG_settings.bl_rna.properties["quality"].default == "HIGH"
+    assert BakeSettings().quality == "HIGH"
 
 
 # Blender's own setting, a value for it, and the property value it must give.

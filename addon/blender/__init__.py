@@ -1,7 +1,8 @@
 """The bpy layer of Silhouette Bake: properties, export, world, engine, operators and panels.
 
-Data flows one way: ``export`` / ``world`` (Blender -> numpy) -> ``bake`` (shade points, core,
-write-back) <- ``operators`` / ``panel`` (UI).  The submodules are imported by ``register()``
+Data flows one way: ``export`` / ``world`` / ``selection`` / ``texture_sets`` (Blender -> numpy)
+-> ``bake`` (plan, shade points, core) -> ``images`` (write-back) <- ``operators`` / ``panel`` (UI).
+The submodules are imported by ``register()``
 (and by whoever uses them), not here, so importing this package costs nothing.
 """
 from __future__ import annotations

@@ -266,7 +266,7 @@ def _survey(scene, view_layer, depsgraph, settings, targets, sources=None, for_b
     """The plan.  ``for_bake`` (prepare): a problem raises BakeError instead of being listed,
     and the occluders and lamps are read whole (their arrays), not only counted."""
     if settings is None:
-        settings = BakeSettings.from_properties(scene.silhouette_bake)
+        settings = BakeSettings.from_scene(scene)
     world_plan = world_module.plan_world(scene.world, settings.radiance)
     problems, udim_notes = [], []
     try:

@@ -24,7 +24,7 @@ def _settings_or_report(operator, scene):
     from ..settings import BakeSettings
 
     try:
-        return BakeSettings.from_properties(scene.silhouette_bake)
+        return BakeSettings.from_scene(scene)
     except ValueError as error:
         operator.report({"ERROR"}, str(error))
         return None

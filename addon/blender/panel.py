@@ -29,7 +29,7 @@ def _plan_is_current(context, props) -> bool:
     if state.plan_scene != context.scene.name:
         return False
     try:
-        return state.plan_key == repr(BakeSettings.from_properties(props).key())
+        return state.plan_key == repr(BakeSettings.from_scene(context.scene).key())
     except ValueError:
         return False
 

@@ -104,7 +104,8 @@ class SILHOUETTE_BAKE_PG_settings(bpy.types.PropertyGroup):
                                unit="LENGTH", description="Occluders farther than this along a direction do not "
                                                           "count (0: nothing occludes, as in Cycles)")
     threads: IntProperty(name="Threads", default=0, min=0, max=1024,
-                         description="Worker threads for the core (0 = all cores)")
+                         description="Worker threads for the core (0 = Blender's Performance > Threads: its fixed "
+                                     "count, else all cores)")
     lights: EnumProperty(name="Lights", default="SCENE", items=(
         ("SCENE", "Scene", "The scene's lamps and emissive materials add to irradiance, vector irradiance and SH "
                            "(with soft shadows and no noise), as in Cycles' Diffuse bake"),

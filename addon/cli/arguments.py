@@ -173,7 +173,8 @@ def parser() -> argparse.ArgumentParser:
                         "<object>.<output>.<tile>.exr (default no)")
     p.add_argument("--uv-map", dest="uv_map", default=None, metavar="NAME", help="UV map (default: the active one)")
     p.add_argument("--resolution", type=_resolution, default=None, metavar="K",
-                   help="core resolution K or preset name (default: the scene's quality, else medium, K = 32)")
+                   help="core resolution K or preset name (default: the scene's quality, else the panel's "
+                        "default, high, K = 64)")
     p.add_argument("--margin", dest="margin", type=_count(0), default=None, metavar="N",
                    help="margin in texels (default: Blender's bake margin, 16 unless changed)")
     p.add_argument("--texel-samples", dest="samples_per_axis", type=_count(1), default=None, metavar="N",
@@ -203,7 +204,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--save-blend", default=None, metavar="PATH",
                    help="where to save the .blend (vertex default: DIR/<name>.baked.blend)")
     p.add_argument("--threads", dest="threads", type=_count(0), default=None, metavar="N",
-                   help="core threads (default: Blender's fixed render threads if set, else 0: all cores)")
+                   help="core threads (default, and 0: Blender's fixed render threads if set, else all cores, "
+                        "as the panel's Threads)")
     p.add_argument("--lights", dest="lights", default=None, metavar="scene|none",
                    type=_choice({"scene": "SCENE", "none": "NONE"}),
                    help="scene: the lamps and emissive materials add to irradiance, vector irradiance and SH, as "

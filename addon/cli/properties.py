@@ -11,7 +11,6 @@ from .arguments import COMPOSITE_FLAGS, property_flags
 from .scene import bpy_module
 
 DEFAULT_OUT = "bake_output"
-DEFAULT_QUALITY = "MEDIUM"
 
 
 #: Blender's own settings that stand in for a property the file did not set: Cycles' bake
@@ -21,8 +20,7 @@ CYCLES_FALLBACKS = {
     "margin": ("render.bake.margin", lambda scene: int(scene.render.bake.margin)),
     "target": ("render.bake.target", lambda scene: {"IMAGE_TEXTURES": "IMAGE", "VERTEX_COLORS": "ATTRIBUTE"}.get(
         scene.render.bake.target)),
-    "threads": ("render.threads", lambda scene: int(scene.render.threads)
-                if scene.render.threads_mode == "FIXED" else None),
+    "threads": ("render.threads", lambda scene: _render_threads(scene)),
     "use_selected_to_active": ("render.bake.use_selected_to_active",
                                lambda scene: bool(scene.render.bake.use_selected_to_active)),
     "use_cage": ("render.bake.use_cage", lambda scene: bool(scene.render.bake.use_cage)),
@@ -32,8 +30,15 @@ CYCLES_FALLBACKS = {
     "max_ray_distance": ("render.bake.max_ray_distance", lambda scene: float(scene.render.bake.max_ray_distance)),
 }
 
-#: Where the command line's defaults differ from the panel's (exr_directory: see below).
-CLI_DEFAULTS = {"quality": DEFAULT_QUALITY, "write_exr": True}
+def _render_threads(scene) -> int | None:
+    from ..settings import render_threads  # the panel's rule too (numpy is imported only now)
+
+    return render_threads(scene.render)
+
+
+#: Where the command line's defaults differ from the panel's (exr_directory: see below); the
+#: quality is the panel's (the presets file's default), so one .blend bakes alike in both.
+CLI_DEFAULTS = {"write_exr": True}
 
 
 @dataclass
@@ -156,5 +161,5 @@ def quality_source(resolved: ResolvedSettings) -> str:
 
     source = resolved.sources["quality"]
     if source == "default":
-        return f"default ({planning.preset(DEFAULT_QUALITY)['label']})"
+        return f"default ({planning.preset(planning.default_preset())['label']})"
     return source

@@ -135,7 +135,7 @@ class Run:
         scene, view_layer = bpy.context.scene, bpy.context.view_layer
         resolved = resolve_properties(options, scene, blend)
         try:
-            settings = BakeSettings.from_properties(resolved.properties())
+            settings = BakeSettings.from_properties(resolved.properties(), scene.render)
         except ValueError as error:
             raise UsageError(str(error)) from None
         image = settings.target == "IMAGE"
