@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <utility>
 
 namespace sb {
 namespace {
@@ -774,36 +775,53 @@ void LightIntegrator::add_delta(const Light& light, Vec3 p, Vec3 n, double out[]
     }
 }
 
-void LightIntegrator::integrate_piece(int index, Vec3 p, const std::vector<ContourEdge>& contours,
-                                      LightScratch& s, double moments[4], LightStats& stats) const {
-    const LightScratch::Piece& piece = s.pieces[size_t(index)];
-    const Light& light = lights_[size_t(piece.light)];
-    const Frame& f = piece.frame;
-    const LightScratch::Constraint* k = s.constraints.data() + piece.first_constraint;
-    const int kc = piece.constraint_count;
+namespace {
 
-    // The piece's bounding polygon in the gnomonic plane: where to look for the region.
+// --------------------------------------------------------------------------- a piece, stage by stage
+
+// A piece's region in its gnomonic plane: the constraints that bound it, inside the box of its
+// bounding polygon.
+struct PlaneRegion {
+    const LightScratch::Constraint* k = nullptr;
+    int count = 0;
+    double x0 = 0, x1 = 0, y0 = 0, y1 = 0;  // the bounding polygon's box, with a margin
+    bool any_quadric = false;
+
+    // The chord [lo, hi] of the line at x inside the region; false where the line misses it.
+    bool chord(double x, double& lo, double& hi) const {
+        lo = y0;
+        hi = y1;
+        for (int i = 0; i < count; ++i)
+            if (!clip_line(k[i], x, lo, hi)) return false;
+        return true;
+    }
+};
+
+// Stage 1: the piece's bounding polygon in the gnomonic plane (where to look for the region);
+// false where a corner lies behind the plane.
+bool bound_region(const LightScratch::Piece& piece, const LightScratch::Constraint* k, PlaneRegion& region) {
+    const Frame& f = piece.frame;
     double X0 = INFINITY, X1 = -INFINITY, Y0 = INFINITY, Y1 = -INFINITY;
     for (int i = 0; i < piece.corner_count; ++i) {
         const Vec3 v = f.to_local(piece.corners[i]);
-        if (!(v.z > 0.0)) return;
+        if (!(v.z > 0.0)) return false;
         X0 = min_of(X0, v.x / v.z), X1 = max_of(X1, v.x / v.z);
         Y0 = min_of(Y0, v.y / v.z), Y1 = max_of(Y1, v.y / v.z);
     }
     const double margin = 1e-6 * (X1 - X0 + Y1 - Y0) + 1e-300;
-    X0 -= margin, X1 += margin, Y0 -= margin, Y1 += margin;
-    auto chord = [&](double x, double& lo, double& hi) {
-        lo = Y0;
-        hi = Y1;
-        for (int i = 0; i < kc; ++i)
-            if (!clip_line(k[i], x, lo, hi)) return false;
-        return true;
-    };
+    region.k = k;
+    region.count = piece.constraint_count;
+    region.x0 = X0 - margin, region.x1 = X1 + margin, region.y0 = Y0 - margin, region.y1 = Y1 + margin;
+    region.any_quadric = false;
+    for (int i = 0; i < region.count; ++i) region.any_quadric |= k[i].quadric;
+    return true;
+}
 
-    // Corners of the region (pairwise crossings of its boundaries), where its chord length kinks.
-    bool any_quadric = false;
-    for (int i = 0; i < kc; ++i) any_quadric |= k[i].quadric;
-    std::vector<double>& breaks = s.breaks;
+// Stage 2: the corners of the region (pairwise crossings of its boundaries), where its chord
+// length kinks: their x into `breaks`.
+void region_corners(const PlaneRegion& region, std::vector<double>& breaks) {
+    const LightScratch::Constraint* k = region.k;
+    const int kc = region.count;
     breaks.clear();
     constexpr double kTolerance = 1e-9;
     auto add_if_inside = [&](double x, double y, int a, int b) {
@@ -843,70 +861,76 @@ void LightIntegrator::integrate_piece(int index, Vec3 p, const std::vector<Conto
                 for (int r = 0; r < count; ++r) add_if_inside(ga * roots[r] + de, roots[r], a, b);
             }
         }
+}
 
-    // The region's extent in x: exact from its corners when its sides are all straight, else by
-    // bisection on whether a line meets it (the set of such x is an interval: the region is convex).
-    double x_lo, x_hi;
-    if (!any_quadric) {
-        if (breaks.empty()) return;
+// Stage 3: the region's extent [x_lo, x_hi] in x: exact from its corners when its sides are all
+// straight, else by bisection on whether a line meets it (the set of such x is an interval: the
+// region is convex). False where it is empty.
+bool region_extent(const PlaneRegion& region, const std::vector<double>& breaks, double& x_lo, double& x_hi) {
+    if (!region.any_quadric) {
+        if (breaks.empty()) return false;
         x_lo = *std::min_element(breaks.begin(), breaks.end());
         x_hi = *std::max_element(breaks.begin(), breaks.end());
-    } else {
-        double inside = NAN, best = 0.0;
-        constexpr int kProbes = 17;
-        for (int i = 0; i < kProbes; ++i) {
-            const double x = X0 + (X1 - X0) * (i + 0.5) / kProbes;
-            double lo, hi;
-            if (chord(x, lo, hi) && hi - lo > best) best = hi - lo, inside = x;
-        }
-        for (double x : breaks) {
-            double lo, hi;
-            if (chord(x, lo, hi) && hi - lo > best) best = hi - lo, inside = x;
-        }
-        if (std::isnan(inside)) return;  // empty (or a sliver thinner than 1/17 of the bound)
-        auto bisect = [&](double empty, double full) {
-            for (int i = 0; i < 200 && std::fabs(full - empty) > 1e-14 * (X1 - X0); ++i) {
-                const double mid = 0.5 * (empty + full);
-                double lo, hi;
-                (chord(mid, lo, hi) ? full : empty) = mid;
-            }
-            return full;
-        };
-        x_lo = bisect(X0, inside);
-        x_hi = bisect(X1, inside);
+        return x_hi > x_lo;
     }
-    if (!(x_hi > x_lo)) return;
+    const double X0 = region.x0, X1 = region.x1;
+    double inside = NAN, best = 0.0;
+    constexpr int kProbes = 17;
+    for (int i = 0; i < kProbes; ++i) {
+        const double x = X0 + (X1 - X0) * (i + 0.5) / kProbes;
+        double lo, hi;
+        if (region.chord(x, lo, hi) && hi - lo > best) best = hi - lo, inside = x;
+    }
+    for (double x : breaks) {
+        double lo, hi;
+        if (region.chord(x, lo, hi) && hi - lo > best) best = hi - lo, inside = x;
+    }
+    if (std::isnan(inside)) return false;  // empty (or a sliver thinner than 1/17 of the bound)
+    auto bisect = [&](double empty, double full) {
+        for (int i = 0; i < 200 && std::fabs(full - empty) > 1e-14 * (X1 - X0); ++i) {
+            const double mid = 0.5 * (empty + full);
+            double lo, hi;
+            (region.chord(mid, lo, hi) ? full : empty) = mid;
+        }
+        return full;
+    };
+    x_lo = bisect(X0, inside);
+    x_hi = bisect(X1, inside);
+    return x_hi > x_lo;
+}
+
+// The Gauss-Legendre rules of an integrator (index n: the n-point rule on [-1, 1]).
+struct Rules {
+    const std::vector<std::vector<double>>& nodes;
+    const std::vector<std::vector<double>>& weights;
+};
+
+// Stage 4: the lines, in x order: Gauss-Legendre in each stretch between corners (`breaks`, with
+// the spread's kink), in the cosine substitution at a conic's tangent (where the chord closes as
+// a square root, which x = a + (b - a)(1 - cos t) makes smooth). `lines` per piece in all.
+void place_lines(const PlaneRegion& region, double x_lo, double x_hi, std::vector<double>& breaks,
+                 std::vector<double>& ends, int lines, const Rules& rules, std::vector<LightScratch::Line>& out) {
     const double width = x_hi - x_lo;
-    // A spread's attenuation depends on tan of the angle from the lamp's normal, which has a cone's
-    // kink along the normal itself: split the lines there (in x here, along each line below).
-    const bool spread_varies = light.spread && light.spread_tan_half > 0.0 && std::isfinite(light.spread_tan_half);
-    const Vec3 kink = f.to_local(-light.direction);
-    const bool kink_inside = spread_varies && kink.z > 0.0;
-    if (kink_inside && x_lo < kink.x / kink.z && kink.x / kink.z < x_hi) breaks.push_back(kink.x / kink.z);
-    // A range end is a corner (the chord closes linearly) or a tangent of a conic (it closes as a
-    // square root, which the substitution x = a + (b - a)(1 - cos t) makes smooth).
+    // A range end is a corner (the chord closes linearly) or a tangent of a conic.
     auto is_corner = [&](double x) {
         for (double b : breaks)
             if (std::fabs(b - x) <= 1e-9 * width) return true;
         return false;
     };
-    const bool tangent_lo = any_quadric && !is_corner(x_lo), tangent_hi = any_quadric && !is_corner(x_hi);
-    std::vector<double>& ends = s.ends;
+    const bool tangent_lo = region.any_quadric && !is_corner(x_lo), tangent_hi = region.any_quadric && !is_corner(x_hi);
     ends.assign(1, x_lo);
     std::sort(breaks.begin(), breaks.end());
     for (double b : breaks)
         if (b > ends.back() + 1e-9 * width && b < x_hi - 1e-9 * width) ends.push_back(b);
     ends.push_back(x_hi);
 
-    // Lines: Gauss-Legendre in each stretch between corners, in the cosine substitution at tangents.
-    s.lines.clear();
+    out.clear();
     for (size_t r = 0; r + 1 < ends.size(); ++r) {
         const double a = ends[r], b = ends[r + 1];
-        const int count = min_of(int(gauss_nodes_.size()) - 1,
-                                 rule_size(max_of(4, int(std::lround(lines_ * (b - a) / width)))));
+        const int count = min_of(int(rules.nodes.size()) - 1, rule_size(max_of(4, int(std::lround(lines * (b - a) / width)))));
         const bool ta = r == 0 && tangent_lo, tb = r + 2 == ends.size() && tangent_hi;
-        const std::vector<double>& gx = gauss_nodes_[size_t(count)];
-        const std::vector<double>& gw = gauss_weights_[size_t(count)];
+        const std::vector<double>& gx = rules.nodes[size_t(count)];
+        const std::vector<double>& gw = rules.weights[size_t(count)];
         for (int j = 0; j < count; ++j) {
             double x, weight;
             if (ta && tb) {
@@ -923,19 +947,55 @@ void LightIntegrator::integrate_piece(int index, Vec3 p, const std::vector<Conto
                 weight = 0.5 * (b - a) * gw[j];
             }
             double lo, hi;
-            if (!chord(x, lo, hi)) continue;
-            s.lines.push_back({x, weight, lo, hi});
+            if (!region.chord(x, lo, hi)) continue;
+            out.push_back({x, weight, lo, hi});
         }
     }
-    if (s.lines.empty()) return;
     // (The cosine substitution at an upper tangent end runs downwards in x: keep the lines in order.)
-    std::sort(s.lines.begin(), s.lines.end(),
-              [](const LightScratch::Line& a, const LightScratch::Line& b) { return a.x < b.x; });
-    ++stats.pieces;
+    std::sort(out.begin(), out.end(), [](const LightScratch::Line& a, const LightScratch::Line& b) { return a.x < b.x; });
+}
 
+// The lamp's light along a line's visible stretches, summed into the piece's moments (the solid
+// angle and the first moment, frame coordinates): constant where the radiance is (closed forms),
+// by Gauss-Legendre where a spot's blend or an area lamp's spread attenuates it.
+class LineIntegrand {
+public:
+    LineIntegrand(const Light& light, const LightScratch::Piece& piece, const LightScratch& s, const Rules& rules,
+                  double moments[4])
+        : light_(light), piece_(piece), s_(s), rules_(rules), moments_(moments) {
+        // A spread's attenuation depends on tan of the angle from the lamp's normal, which has a
+        // cone's kink along the normal itself: split the lines there (in x: place_lines; along each
+        // line: add_attenuated).
+        spread_varies_ = light.spread && light.spread_tan_half > 0.0 && std::isfinite(light.spread_tan_half);
+        kink_ = piece.frame.to_local(-light.direction);
+        kink_inside_ = spread_varies_ && kink_.z > 0.0;
+        spot_varies_ = light.spot && light.spot_smooth > 0.0;
+    }
+
+    /// The x of the spread's kink where it lies strictly between x_lo and x_hi (else NAN).
+    double kink_between(double x_lo, double x_hi) const {
+        return kink_inside_ && x_lo < kink_.x / kink_.z && kink_.x / kink_.z < x_hi ? kink_.x / kink_.z : NAN;
+    }
+
+    /// A visible stretch [y0, y1] of a line: constant where the radiance is, attenuated elsewhere.
+    void add_visible(const LightScratch::Line& line, double y0, double y1) const {
+        if (!(y1 > y0)) return;
+        if (spread_varies_) return add_attenuated(line, y0, y1);
+        if (!spot_varies_) return add_constant(line, y0, y1, 1.0);
+        double lo = y0, hi = y1;
+        if (piece_.inner >= 0 && clip_line(s_.constraints[size_t(piece_.inner)], line.x, lo, hi)) {
+            add_constant(line, lo, hi, 1.0);
+            add_attenuated(line, y0, lo);
+            add_attenuated(line, hi, y1);
+        } else {
+            add_attenuated(line, y0, y1);
+        }
+    }
+
+private:
     // Integrals along a line of (1, x, y, 1) / R^4 and 1 / R^3 (R^2 = 1 + x^2 + y^2): the solid angle
     // and the first moment (frame coordinates) of [y0, y1] x dx.
-    auto add_constant = [&](const LightScratch::Line& line, double y0, double y1, double factor) {
+    void add_constant(const LightScratch::Line& line, double y0, double y1, double factor) const {
         const double a2 = 1.0 + line.x * line.x, a = std::sqrt(a2);
         auto F = [&](double y, double& f0, double& f1, double& f2) {
             const double r2 = a2 + y * y;
@@ -947,35 +1007,36 @@ void LightIntegrator::integrate_piece(int index, Vec3 p, const std::vector<Conto
         F(y0, a0, a1, a2_);
         F(y1, b0, b1, b2);
         const double w = line.weight * factor;
-        moments[0] += w * (b0 - a0);
-        moments[1] += w * line.x * (b1 - a1);
-        moments[2] += w * (b2 - a2_);
-        moments[3] += w * (b1 - a1);
-    };
-    const bool spot_varies = light.spot && light.spot_smooth > 0.0;
-    auto add_attenuated_part = [&](const LightScratch::Line& line, double y0, double y1) {
-        const std::vector<double>& gx = gauss_nodes_[kAttenuationPoints];
-        const std::vector<double>& gw = gauss_weights_[kAttenuationPoints];
+        moments_[0] += w * (b0 - a0);
+        moments_[1] += w * line.x * (b1 - a1);
+        moments_[2] += w * (b2 - a2_);
+        moments_[3] += w * (b1 - a1);
+    }
+
+    void add_attenuated_part(const LightScratch::Line& line, double y0, double y1) const {
+        const std::vector<double>& gx = rules_.nodes[kAttenuationPoints];
+        const std::vector<double>& gw = rules_.weights[kAttenuationPoints];
         const double a2 = 1.0 + line.x * line.x, half = 0.5 * (y1 - y0), mid = 0.5 * (y0 + y1);
         for (int j = 0; j < kAttenuationPoints; ++j) {
             const double y = mid + half * gx[j];
-            const Vec3 w = f.to_world({line.x, y, 1.0});
+            const Vec3 w = piece_.frame.to_world({line.x, y, 1.0});
             double att = 1.0;
-            if (spot_varies) att *= spot_attenuation(light, w);
-            if (spread_varies) att *= spread_attenuation(light, w);
+            if (spot_varies_) att *= spot_attenuation(light_, w);
+            if (spread_varies_) att *= spread_attenuation(light_, w);
             const double r2 = a2 + y * y, inv_r4 = 1.0 / (r2 * r2);
             const double g = line.weight * half * gw[j] * att;
-            moments[0] += g * inv_r4 * std::sqrt(r2);
-            moments[1] += g * line.x * inv_r4;
-            moments[2] += g * y * inv_r4;
-            moments[3] += g * inv_r4;
+            moments_[0] += g * inv_r4 * std::sqrt(r2);
+            moments_[1] += g * line.x * inv_r4;
+            moments_[2] += g * y * inv_r4;
+            moments_[3] += g * inv_r4;
         }
-    };
-    auto add_attenuated = [&](const LightScratch::Line& line, double y0, double y1) {
-        if (kink_inside) {
+    }
+
+    void add_attenuated(const LightScratch::Line& line, double y0, double y1) const {
+        if (kink_inside_) {
             // The point of the line nearest to the normal's direction: where (x, y, 1) . kink / R peaks.
-            const double denominator = line.x * kink.x + kink.z;
-            const double nearest = denominator > 0.0 ? kink.y * (1.0 + line.x * line.x) / denominator : NAN;
+            const double denominator = line.x * kink_.x + kink_.z;
+            const double nearest = denominator > 0.0 ? kink_.y * (1.0 + line.x * line.x) / denominator : NAN;
             if (y0 < nearest && nearest < y1) {
                 add_attenuated_part(line, y0, nearest);
                 add_attenuated_part(line, nearest, y1);
@@ -983,30 +1044,27 @@ void LightIntegrator::integrate_piece(int index, Vec3 p, const std::vector<Conto
             }
         }
         add_attenuated_part(line, y0, y1);
-    };
-    // A visible stretch [y0, y1] of a line: constant where the radiance is, attenuated elsewhere.
-    auto add_visible = [&](const LightScratch::Line& line, double y0, double y1) {
-        if (!(y1 > y0)) return;
-        if (spread_varies) return add_attenuated(line, y0, y1);
-        if (!spot_varies) return add_constant(line, y0, y1, 1.0);
-        double lo = y0, hi = y1;
-        if (piece.inner >= 0 && clip_line(s.constraints[size_t(piece.inner)], line.x, lo, hi)) {
-            add_constant(line, lo, hi, 1.0);
-            add_attenuated(line, y0, lo);
-            add_attenuated(line, hi, y1);
-        } else {
-            add_attenuated(line, y0, y1);
-        }
-    };
-
-    if (!light.cast_shadow) {
-        for (const auto& line : s.lines) add_visible(line, line.y0, line.y1);
-        return;
     }
 
-    // Visibility inside the box the lines span (frame x in [x_lo, x_hi], y over every chord).
+    const Light& light_;
+    const LightScratch::Piece& piece_;
+    const LightScratch& s_;
+    const Rules& rules_;
+    double* moments_;
+    bool spread_varies_ = false, kink_inside_ = false, spot_varies_ = false;
+    Vec3 kink_;
+};
+
+// Stage 5: what changes W' (faces in front of the clipping plane) inside the box the lines span,
+// projected into the piece's plane: the contour edges (cut at the clipping plane) and, where the
+// piece is clipped, the faces that cross the clipping plane inside the lamp (W' changes by one
+// across the crossing).
+void collect_features(const LightScratch::Piece& piece, const Light& light, const Mesh& mesh, Vec3 p,
+                      const std::vector<ContourEdge>& contours, double x_lo, double x_hi,
+                      const std::vector<LightScratch::Line>& lines, std::vector<LightScratch::Feature>& features) {
+    const Frame& f = piece.frame;
     double bx0 = x_lo, bx1 = x_hi, by0 = INFINITY, by1 = -INFINITY;
-    for (const auto& line : s.lines) by0 = min_of(by0, line.y0), by1 = max_of(by1, line.y1);
+    for (const auto& line : lines) by0 = min_of(by0, line.y0), by1 = max_of(by1, line.y1);
     {
         const double pad = 1e-7 * (bx1 - bx0 + by1 - by0);
         bx0 -= pad, bx1 += pad, by0 -= pad, by1 += pad;
@@ -1028,10 +1086,10 @@ void LightIntegrator::integrate_piece(int index, Vec3 p, const std::vector<Conto
         const Vec3 a1 = t0 > 0.0 ? a + t0 * (b - a) : a, b1 = t1 < 1.0 ? a + t1 * (b - a) : b;
         const double za = dot(f.row2, a1), zb = dot(f.row2, b1);
         if (!(za > 0.0 && zb > 0.0)) return;
-        s.features.push_back({dot(f.row0, a1) / za, dot(f.row1, a1) / za, dot(f.row0, b1) / zb, dot(f.row1, b1) / zb,
-                              int32_t(change)});
+        features.push_back({dot(f.row0, a1) / za, dot(f.row1, a1) / za, dot(f.row0, b1) / zb, dot(f.row1, b1) / zb,
+                            int32_t(change)});
     };
-    s.features.clear();
+    features.clear();
     const double cos_keep = piece.bound_cos, sin_keep = std::sqrt(max_of(0.0, 1.0 - cos_keep * cos_keep));
     for (const ContourEdge& e : contours) {
         Vec3 a = e.a - p, b = e.b - p;
@@ -1050,73 +1108,72 @@ void LightIntegrator::integrate_piece(int index, Vec3 p, const std::vector<Conto
         }
         add_feature(a, b, e.depth_change);
     }
-    if (piece.clipped) {
-        // Faces that cross the clipping plane inside the lamp: W' changes by one across the crossing.
-        const Mesh& mesh = scene_.mesh();
-        for (uint32_t face : light.crossing_faces) {
-            const auto& idx = mesh.faces[face];
-            Vec3 v[3];
-            bool front[3];
-            int fronts = 0;
-            for (int i = 0; i < 3; ++i) {
-                v[i] = mesh.positions[idx[i]] - p;
-                front[i] = dot(m, v[i]) < h;
-                fronts += front[i];
-            }
-            if (fronts == 0 || fronts == 3) continue;
-            Vec3 ends[2];
-            int count = 0;
-            for (int i = 0; i < 3; ++i) {
-                const int j = (i + 1) % 3;
-                if (front[i] == front[j]) continue;
-                // Canonical order (lower welded index first), as the contour edges are cut.
-                const bool ordered = idx[i] < idx[j];
-                ends[count++] = ordered ? plane_crossing(v[i], v[j], m, h) : plane_crossing(v[j], v[i], m, h);
-            }
-            if (count != 2) continue;
-            int lone = 0;  // a vertex on the front side: the face's part that counts
-            while (!front[lone]) ++lone;
-            const double side = dot(cross(ends[0], ends[1]), v[lone]);
-            if (side == 0.0) continue;
-            add_feature(ends[0], ends[1], side > 0.0 ? 1 : -1);
+    if (!piece.clipped) return;
+    for (uint32_t face : light.crossing_faces) {
+        const auto& idx = mesh.faces[face];
+        Vec3 v[3];
+        bool front[3];
+        int fronts = 0;
+        for (int i = 0; i < 3; ++i) {
+            v[i] = mesh.positions[idx[i]] - p;
+            front[i] = dot(m, v[i]) < h;
+            fronts += front[i];
         }
+        if (fronts == 0 || fronts == 3) continue;
+        Vec3 ends[2];
+        int count = 0;
+        for (int i = 0; i < 3; ++i) {
+            const int j = (i + 1) % 3;
+            if (front[i] == front[j]) continue;
+            // Canonical order (lower welded index first), as the contour edges are cut.
+            const bool ordered = idx[i] < idx[j];
+            ends[count++] = ordered ? plane_crossing(v[i], v[j], m, h) : plane_crossing(v[j], v[i], m, h);
+        }
+        if (count != 2) continue;
+        int lone = 0;  // a vertex on the front side: the face's part that counts
+        while (!front[lone]) ++lone;
+        const double side = dot(cross(ends[0], ends[1]), v[lone]);
+        if (side == 0.0) continue;
+        add_feature(ends[0], ends[1], side > 0.0 ? 1 : -1);
     }
-    stats.features += int32_t(s.features.size());
+}
 
-    // Anchor: W' at the middle of a central line's chord from one ray that stops at the clipping plane.
-    const size_t centre = s.lines.size() / 2;
+// Stage 6: W' at the middle of a central line's chord, from one ray that stops at the clipping
+// plane (the next lines out from the centre where a ray is ambiguous). (line, W').
+std::pair<size_t, int> anchor_depth(const LightScratch::Piece& piece, const RayBvh& rays, Vec3 p,
+                                    const std::vector<LightScratch::Line>& lines, LightStats& stats) {
+    const Frame& f = piece.frame;
+    const size_t centre = lines.size() / 2;
     size_t anchor_line = centre;
-    int anchor_depth = 0;
-    {
-        bool found = false;
-        for (size_t attempt = 0; attempt < min_of(8.0, double(s.lines.size())) && !found; ++attempt) {
-            const size_t j = (attempt % 2 == 0) ? centre + attempt / 2 : centre - (attempt + 1) / 2;
-            if (j >= s.lines.size()) continue;
-            const auto& line = s.lines[j];
-            const Vec3 d = f.to_world({line.x, 0.5 * (line.y0 + line.y1), 1.0});
-            double t_max = INFINITY;
-            if (piece.clipped) {
-                const double md = dot(m, d);
-                if (!(md > 0.0)) continue;
-                t_max = h / md;
-            }
-            ++stats.rays;
-            const RayCount count = scene_.ray_bvh().count_crossings(p, d, t_max);
-            if (attempt == 0 || !count.ambiguous) {
-                anchor_line = j;
-                anchor_depth = count.crossings;
-            }
-            found = !count.ambiguous;
+    int depth = 0;
+    bool found = false;
+    for (size_t attempt = 0; attempt < min_of(8.0, double(lines.size())) && !found; ++attempt) {
+        const size_t j = (attempt % 2 == 0) ? centre + attempt / 2 : centre - (attempt + 1) / 2;
+        if (j >= lines.size()) continue;
+        const auto& line = lines[j];
+        const Vec3 d = f.to_world({line.x, 0.5 * (line.y0 + line.y1), 1.0});
+        double t_max = INFINITY;
+        if (piece.clipped) {
+            const double md = dot(piece.clip_normal, d);
+            if (!(md > 0.0)) continue;
+            t_max = piece.clip_h / md;
         }
+        ++stats.rays;
+        const RayCount count = rays.count_crossings(p, d, t_max);
+        if (attempt == 0 || !count.ambiguous) {
+            anchor_line = j;
+            depth = count.crossings;
+        }
+        found = !count.ambiguous;
     }
-    if (s.features.empty()) {
-        if (anchor_depth != 0) return;
-        for (const auto& line : s.lines) add_visible(line, line.y0, line.y1);
-        return;
-    }
-    // W' at each chord's middle M_j, carried along the chain M_anchor -> M_j through the middles of
-    // the lines between (inside the region: it is convex), and the crossings of each line. Each
-    // feature is tested only against the lines and chain links its x range spans.
+    return {anchor_line, depth};
+}
+
+// Stage 7: W' at each chord's middle M_j, carried along the chain M_anchor -> M_j through the
+// middles of the lines between (inside the region: it is convex), and the crossings of each line;
+// then each line's stretches where W' = 0, integrated. Each feature is tested only against the
+// lines and chain links its x range spans.
+void integrate_visible(LightScratch& s, size_t anchor_line, int anchor_depth, const LineIntegrand& integrand) {
     const size_t count = s.lines.size();
     s.link_change.assign(count, 0);  // [j]: change of W' from M_{j-1} to M_j
     s.crossings.clear();
@@ -1165,7 +1222,7 @@ void LightIntegrator::integrate_piece(int index, Vec3 p, const std::vector<Conto
         const double my = 0.5 * (line.y0 + line.y1);
         const int depth = s.middle_depth[j];
         if (first == last) {
-            if (depth == 0) add_visible(line, line.y0, line.y1);
+            if (depth == 0) integrand.add_visible(line, line.y0, line.y1);
             continue;
         }
         const auto split = std::upper_bound(first, last, my,
@@ -1173,21 +1230,54 @@ void LightIntegrator::integrate_piece(int index, Vec3 p, const std::vector<Conto
         int up = depth;
         double t = my;
         for (auto c = split; c != last; ++c) {
-            if (up == 0) add_visible(line, t, c->y);
+            if (up == 0) integrand.add_visible(line, t, c->y);
             up += c->change;
             t = c->y;
         }
-        if (up == 0) add_visible(line, t, line.y1);
+        if (up == 0) integrand.add_visible(line, t, line.y1);
         int down = depth;
         t = my;
         for (auto c = split; c != first;) {
             --c;
-            if (down == 0) add_visible(line, c->y, t);
+            if (down == 0) integrand.add_visible(line, c->y, t);
             down -= c->change;
             t = c->y;
         }
-        if (down == 0) add_visible(line, line.y0, t);
+        if (down == 0) integrand.add_visible(line, line.y0, t);
     }
+}
+
+}  // namespace
+
+void LightIntegrator::integrate_piece(int index, Vec3 p, const std::vector<ContourEdge>& contours,
+                                      LightScratch& s, double moments[4], LightStats& stats) const {
+    const LightScratch::Piece& piece = s.pieces[size_t(index)];
+    const Light& light = lights_[size_t(piece.light)];
+    const Rules rules{gauss_nodes_, gauss_weights_};
+    PlaneRegion region;
+    if (!bound_region(piece, s.constraints.data() + piece.first_constraint, region)) return;
+    region_corners(region, s.breaks);
+    double x_lo, x_hi;
+    if (!region_extent(region, s.breaks, x_lo, x_hi)) return;
+    const LineIntegrand integrand(light, piece, s, rules, moments);
+    const double kink = integrand.kink_between(x_lo, x_hi);
+    if (!std::isnan(kink)) s.breaks.push_back(kink);
+    place_lines(region, x_lo, x_hi, s.breaks, s.ends, lines_, rules, s.lines);
+    if (s.lines.empty()) return;
+    ++stats.pieces;
+    if (!light.cast_shadow) {
+        for (const auto& line : s.lines) integrand.add_visible(line, line.y0, line.y1);
+        return;
+    }
+    collect_features(piece, light, scene_.mesh(), p, contours, x_lo, x_hi, s.lines, s.features);
+    stats.features += int32_t(s.features.size());
+    const auto [anchor_line, anchor_depth_value] = anchor_depth(piece, scene_.ray_bvh(), p, s.lines, stats);
+    if (s.features.empty()) {
+        if (anchor_depth_value != 0) return;
+        for (const auto& line : s.lines) integrand.add_visible(line, line.y0, line.y1);
+        return;
+    }
+    integrate_visible(s, anchor_line, anchor_depth_value, integrand);
 }
 
 namespace {
