@@ -248,6 +248,291 @@ void gauss_legendre(int n, std::vector<double>& nodes, std::vector<double>& weig
     }
 }
 
+// --------------------------------------------------------------------------- the lamp kinds
+
+namespace {
+
+// Everything that describes a lamp's region at one point, before it is cut into pieces.
+struct Region {
+    Cone cones[8];
+    int cone_count = 0;
+    std::vector<Vec3>* polygon;  // a convex spherical polygon holding the region
+    bool has_inner = false;
+    Cone inner;
+    bool clipped = false;
+    Vec3 clip_normal;
+    double clip_h = 0;
+    Vec3 centre_hint;            // the lamp's own centre direction: where a fan of pieces starts
+    void add(const Cone& c) { cones[cone_count++] = c; }
+};
+
+// The polygon of kBoundSides directions around a cap (axis, angle), circumscribing it.
+void cap_polygon(Vec3 axis, double cos_angle, std::vector<Vec3>& out) {
+    out.clear();
+    const Frame f = centred_frame(axis);
+    const double sin_angle = std::sqrt(max_of(0.0, 1.0 - cos_angle * cos_angle));
+    // Tangent great circles at the cap's boundary meet at an angle atan(tan a / cos(pi / m)).
+    const double stretch = 1.0 / std::cos(kPi / kBoundSides);
+    for (int k = 0; k < kBoundSides; ++k) {
+        const double phi = 2.0 * kPi * (k + 0.5) / kBoundSides;
+        const Vec3 side = std::cos(phi) * f.row0 + std::sin(phi) * f.row1;
+        // Direction cos_angle * axis + stretch * sin_angle * side (not normalised: any length works).
+        out.push_back(cos_angle * axis + (stretch * sin_angle) * side);
+    }
+}
+
+// How the light of a lamp with no extent reaches a point: along w (unit, towards the lamp), its
+// radiance times `scale`, unless the shadow ray p + t ray, 0 < t <= t_max, meets a face.
+struct DeltaPath {
+    Vec3 w;
+    double scale = 1;
+    Vec3 ray;
+    double t_max = INFINITY;
+};
+
+// What a lamp with no extent gives a point: nothing, a path, or (inside a sphere lamp) the whole
+// hemisphere, unattenuated and unshadowed.
+enum class Delta { None, Path, Hemisphere };
+
+// -- suns: a cap of angular radius `radius` around `direction` (towards the lamp)
+
+bool sun_has_extent(const Light& light) { return light.radius > 0.0; }
+
+bool sun_region(const Light& light, Vec3 p, Vec3 n, Region& region) {
+    const double cos_angle = std::cos(min_of(light.radius, 0.5 * kPi));
+    const double sin_angle = std::sin(min_of(light.radius, 0.5 * kPi));
+    if (dot(n, light.direction) <= -sin_angle) return false;  // below the horizon
+    region.add(cap_cone(light.direction, cos_angle));
+    cap_polygon(light.direction, cos_angle, *region.polygon);
+    region.centre_hint = light.direction;
+    return true;
+}
+
+Delta sun_delta(const Light& light, Vec3 p, DeltaPath& path) {
+    if (light.radius > 0.0) return Delta::None;  // a region: add_pieces
+    path.w = light.direction;
+    path.ray = path.w;
+    return Delta::Path;
+}
+
+LampShaft sun_shaft(const Light& light) {
+    LampShaft shaft;
+    shaft.directional = true;
+    shaft.centre = light.direction;
+    shaft.tan_angle = light.radius < 89.0 * kPi / 180.0 ? std::tan(light.radius) : INFINITY;
+    return shaft;
+}
+
+bool no_bounds(const Light&, Vec3&, Vec3&) { return false; }
+
+// -- sphere and disk lamps: a ball of `radius` at `position`; a disk of `radius` that faces the
+// point (Cycles' point lamp with soft falloff); a point of no radius
+
+bool round_has_extent(const Light& light) { return light.radius > 0.0; }
+
+// The cap the ball or disk covers from p; `cos_angle` of its angular radius, `h` the distance of
+// its clipping plane, and the sine of the angle below the horizon beyond which it is hidden.
+bool round_region(const Light& light, Vec3 p, Vec3 n, Region& region, bool sphere) {
+    const Vec3 to = light.position - p;
+    const double d = length(to);
+    if (!(d > 0.0)) return false;
+    const Vec3 c = to / d;
+    const double r = light.radius;
+    if (sphere && d <= r) return false;  // inside: integrate() adds it unshadowed
+    double cos_angle, h;
+    if (sphere) {
+        const double sin_angle = r / d;
+        cos_angle = std::sqrt(max_of(0.0, 1.0 - sin_angle * sin_angle));
+        h = (d * d - r * r) / d;  // the plane of the circle where the point's view grazes the ball
+        if (dot(n, c) <= -sin_angle) return false;
+    } else {
+        cos_angle = d / std::sqrt(d * d + r * r);
+        h = d;
+        if (dot(n, c) <= -r / std::sqrt(d * d + r * r)) return false;
+    }
+    region.add(cap_cone(c, cos_angle));
+    cap_polygon(c, cos_angle, *region.polygon);
+    region.centre_hint = c;
+    region.clipped = true;
+    region.clip_normal = c;
+    region.clip_h = h * (1.0 - kPlaneOffset);
+    return true;
+}
+
+bool sphere_region(const Light& light, Vec3 p, Vec3 n, Region& region) { return round_region(light, p, n, region, true); }
+bool disk_region(const Light& light, Vec3 p, Vec3 n, Region& region) { return round_region(light, p, n, region, false); }
+
+Delta round_delta(const Light& light, Vec3 p, DeltaPath& path, bool sphere) {
+    const Vec3 to = light.position - p;
+    const double d2 = dot(to, to);
+    if (!(d2 > 0.0)) return Delta::None;
+    path.w = to / std::sqrt(d2);
+    if (light.radius > 0.0) {
+        // Inside a sphere lamp: it fills the hemisphere, unattenuated and (as an approximation)
+        // unshadowed, as Cycles samples it from inside.
+        return sphere && d2 <= light.radius * light.radius ? Delta::Hemisphere : Delta::None;
+    }
+    path.scale = 1.0 / d2;
+    if (light.spot) path.scale *= spot_attenuation(light, path.w);
+    path.ray = to;
+    path.t_max = 1.0;
+    return Delta::Path;
+}
+
+Delta sphere_delta(const Light& light, Vec3 p, DeltaPath& path) { return round_delta(light, p, path, true); }
+Delta disk_delta(const Light& light, Vec3 p, DeltaPath& path) { return round_delta(light, p, path, false); }
+
+LampShaft round_shaft(const Light& light) {
+    LampShaft shaft;
+    shaft.centre = light.position;
+    shaft.radius = light.radius;
+    return shaft;
+}
+
+bool round_bounds(const Light& light, Vec3& lo, Vec3& hi) {
+    if (!(light.radius > 0.0)) return false;
+    const Vec3 r = {light.radius, light.radius, light.radius};
+    lo = light.position - r;
+    hi = light.position + r;
+    return true;
+}
+
+// -- area lamps: a rectangle or an ellipse at `position` with half extents `axis_u`, `axis_v`,
+// emitting towards `direction`; a spread of tangent 0 is a collimated beam (a single direction)
+
+bool collimated(const Light& light) { return light.spread && light.spread_tan_half == 0.0; }
+
+bool planar_has_extent(const Light& light) { return !collimated(light); }
+
+bool planar_region(const Light& light, Vec3 p, Region& region, bool rectangle) {
+    const Vec3 o = light.position - p;
+    const double height = -dot(light.direction, o);  // the point's height over the emitting side
+    if (!(height > 0.0)) return false;
+    std::vector<Vec3>& polygon = *region.polygon;
+    if (rectangle) {
+        polygon = {o - light.axis_u - light.axis_v, o + light.axis_u - light.axis_v, o + light.axis_u + light.axis_v,
+                   o - light.axis_u + light.axis_v};
+    } else {
+        region.add(ellipse_cone(o, light.axis_u, light.axis_v));
+        polygon.clear();
+        const double stretch = 1.0 / std::cos(kPi / kBoundSides);
+        for (int k = 0; k < kBoundSides; ++k) {
+            const double phi = 2.0 * kPi * (k + 0.5) / kBoundSides;
+            polygon.push_back(o + stretch * (std::cos(phi) * light.axis_u + std::sin(phi) * light.axis_v));
+        }
+    }
+    region.centre_hint = o;
+    region.clipped = true;
+    region.clip_normal = -light.direction;
+    region.clip_h = height * (1.0 - kPlaneOffset);
+    return true;
+}
+
+bool rectangle_region(const Light& light, Vec3 p, Vec3, Region& region) { return planar_region(light, p, region, true); }
+bool ellipse_region(const Light& light, Vec3 p, Vec3, Region& region) { return planar_region(light, p, region, false); }
+
+Delta planar_delta(const Light& light, Vec3 p, DeltaPath& path, bool rectangle) {
+    if (!collimated(light)) return Delta::None;
+    // Collimated: light arrives only along the lamp's normal, from where it covers the point.
+    path.w = -light.direction;
+    const Vec3 o = light.position - p;
+    const double t = dot(o, path.w);
+    if (!(t > 0.0)) return Delta::None;
+    const Vec3 local = t * path.w - o;
+    const double su = dot(local, light.axis_u) / dot(light.axis_u, light.axis_u);
+    const double sv = dot(local, light.axis_v) / dot(light.axis_v, light.axis_v);
+    const bool inside = rectangle ? std::fabs(su) <= 1.0 && std::fabs(sv) <= 1.0 : su * su + sv * sv <= 1.0;
+    if (!inside) return Delta::None;
+    path.ray = path.w;
+    path.t_max = t * (1.0 - kPlaneOffset);
+    return Delta::Path;
+}
+
+Delta rectangle_delta(const Light& light, Vec3 p, DeltaPath& path) { return planar_delta(light, p, path, true); }
+Delta ellipse_delta(const Light& light, Vec3 p, DeltaPath& path) { return planar_delta(light, p, path, false); }
+
+LampShaft planar_shaft(const Light& light) {
+    LampShaft shaft;
+    shaft.centre = light.position;
+    shaft.radius = length(light.axis_u) + length(light.axis_v);
+    return shaft;
+}
+
+bool planar_bounds(const Light& light, Vec3& lo, Vec3& hi) {
+    const Vec3 r = abs(light.axis_u) + abs(light.axis_v);
+    lo = light.position - r;
+    hi = light.position + r;
+    return true;
+}
+
+// -- emissive polygons: convex, planar, emitting along the normal of their winding (or both sides)
+
+bool polygon_has_extent(const Light& light) { return !collimated(light); }
+
+bool polygon_region(const Light& light, Vec3 p, Vec3, Region& region) {
+    const size_t count = light.vertices.size();
+    if (count < 3) return false;
+    std::vector<Vec3>& polygon = *region.polygon;
+    polygon.clear();
+    for (Vec3 v : light.vertices) polygon.push_back(v - p);
+    Vec3 normal;  // Newell's normal, along the winding
+    for (size_t i = 0; i < count; ++i) normal += cross(polygon[i], polygon[(i + 1) % count]);
+    const double len = length(normal);
+    if (!(len > 0.0)) return false;
+    normal = normal / len;
+    const double side = -dot(normal, polygon[0]);  // the point's height over the winding's front
+    if (side == 0.0 || (!light.two_sided && side < 0.0)) return false;
+    for (Vec3 v : polygon) region.centre_hint += v;
+    region.clipped = true;
+    region.clip_normal = side > 0.0 ? -normal : normal;
+    region.clip_h = std::fabs(side) * (1.0 - kPlaneOffset);
+    return true;
+}
+
+Delta no_delta(const Light&, Vec3, DeltaPath&) { return Delta::None; }
+
+LampShaft polygon_shaft(const Light& light) {
+    LampShaft shaft;
+    for (Vec3 v : light.vertices) shaft.centre += v;
+    if (!light.vertices.empty()) shaft.centre = shaft.centre / double(light.vertices.size());
+    for (Vec3 v : light.vertices) shaft.radius = max_of(shaft.radius, length(v - shaft.centre));
+    return shaft;
+}
+
+bool polygon_bounds(const Light& light, Vec3& lo, Vec3& hi) {
+    if (light.vertices.empty()) return false;
+    lo = hi = light.vertices[0];
+    for (Vec3 v : light.vertices)
+        for (int k = 0; k < 3; ++k) lo[k] = min_of(lo[k], v[k]), hi[k] = max_of(hi[k], v[k]);
+    return true;
+}
+
+// What each kind of lamp is: the one place that maps a Light::Kind to its region, its single
+// direction (with no extent), its shaft for the edge filter and the box its faces may cross in.
+struct LampKind {
+    bool point_like;           ///< radius is a length (scaled with the scene); no radius: an intensity
+    bool unit_direction;       ///< `direction` is normalised
+    bool exact_polygon;        ///< the region is its polygon (its edges bound it), not a cap or conic inside it
+    bool (*has_extent)(const Light&);                           ///< a region of its own, else one direction
+    bool (*region)(const Light&, Vec3 p, Vec3 n, Region&);     ///< false: it covers nothing seen from p
+    Delta (*delta)(const Light&, Vec3 p, DeltaPath&);          ///< with no extent
+    LampShaft (*shaft)(const Light&);                           ///< with an extent, casting shadows
+    bool (*bounds)(const Light&, Vec3& lo, Vec3& hi);           ///< a box holding its emitting shape
+};
+
+constexpr LampKind kLampKinds[] = {
+    /* Distant   */ {false, true, false, sun_has_extent, sun_region, sun_delta, sun_shaft, no_bounds},
+    /* Sphere    */ {true, false, false, round_has_extent, sphere_region, sphere_delta, round_shaft, round_bounds},
+    /* Disk      */ {true, false, false, round_has_extent, disk_region, disk_delta, round_shaft, round_bounds},
+    /* Rectangle */ {false, true, true, planar_has_extent, rectangle_region, rectangle_delta, planar_shaft, planar_bounds},
+    /* Ellipse   */ {false, true, false, planar_has_extent, ellipse_region, ellipse_delta, planar_shaft, planar_bounds},
+    /* Polygon   */ {false, false, true, polygon_has_extent, polygon_region, no_delta, polygon_shaft, polygon_bounds},
+};
+
+const LampKind& lamp_kind(Light::Kind kind) { return kLampKinds[int(kind)]; }
+
+}  // namespace
+
 // --------------------------------------------------------------------------- set-up
 
 LightIntegrator::LightIntegrator(const Scene& scene, std::vector<Light> lights, int lines)
@@ -260,61 +545,27 @@ LightIntegrator::LightIntegrator(const Scene& scene, std::vector<Light> lights, 
     for (int n : kRuleSizes)
         if (n <= largest) gauss_legendre(n, gauss_nodes_[size_t(n)], gauss_weights_[size_t(n)]);
     for (Light& light : lights_) {
+        const LampKind& kind = lamp_kind(light.kind);
         // World -> normalised coordinates: positions move, lengths scale; radiance over a region is
         // scale-free, an intensity (W/sr at distance d) is not: I / d^2 keeps its value with d / scale.
         light.position = mesh.to_local(light.position);
         light.axis_u = light.axis_u * inverse_scale;
         light.axis_v = light.axis_v * inverse_scale;
         for (Vec3& v : light.vertices) v = mesh.to_local(v);
-        const bool point_like = light.kind == Light::Kind::Sphere || light.kind == Light::Kind::Disk;
-        if (point_like) {
+        if (kind.point_like) {
             light.radius *= inverse_scale;
             if (light.radius == 0.0)
                 for (double& c : light.radiance) c *= inverse_scale * inverse_scale;
         }
-        if (light.kind == Light::Kind::Rectangle || light.kind == Light::Kind::Ellipse)
-            light.direction = normalize(light.direction);
-        if (light.kind == Light::Kind::Distant) light.direction = normalize(light.direction);
+        if (kind.unit_direction) light.direction = normalize(light.direction);
         // Faces that may cross the clipping plane inside the lamp: those reaching its ball or its shape.
         light.crossing_faces.clear();
         if (!light.cast_shadow) continue;
         // A region of its own (anything but a sun of no angle, a point or spot of no radius and a
         // collimated area lamp), whose shadow needs the points' contour edges: its shaft.
-        const bool collimated = light.spread && light.spread_tan_half == 0.0;
-        if ((light.kind == Light::Kind::Distant || point_like) ? light.radius > 0.0 : !collimated) {
-            LampShaft shaft;
-            if (light.kind == Light::Kind::Distant) {
-                shaft.directional = true;
-                shaft.centre = light.direction;
-                shaft.tan_angle = light.radius < 89.0 * kPi / 180.0 ? std::tan(light.radius) : INFINITY;
-            } else if (light.kind == Light::Kind::Polygon) {
-                for (Vec3 v : light.vertices) shaft.centre += v;
-                if (!light.vertices.empty()) shaft.centre = shaft.centre / double(light.vertices.size());
-                for (Vec3 v : light.vertices) shaft.radius = max_of(shaft.radius, length(v - shaft.centre));
-            } else {
-                shaft.centre = light.position;
-                shaft.radius = point_like ? light.radius : length(light.axis_u) + length(light.axis_v);
-            }
-            shafts_.push_back(shaft);
-        }
+        if (kind.has_extent(light)) shafts_.push_back(kind.shaft(light));
         Vec3 lo, hi;
-        bool extent = true;
-        if (point_like && light.radius > 0.0) {
-            const Vec3 r = {light.radius, light.radius, light.radius};
-            lo = light.position - r;
-            hi = light.position + r;
-        } else if (light.kind == Light::Kind::Rectangle || light.kind == Light::Kind::Ellipse) {
-            const Vec3 r = abs(light.axis_u) + abs(light.axis_v);
-            lo = light.position - r;
-            hi = light.position + r;
-        } else if (light.kind == Light::Kind::Polygon && !light.vertices.empty()) {
-            lo = hi = light.vertices[0];
-            for (Vec3 v : light.vertices)
-                for (int k = 0; k < 3; ++k) lo[k] = min_of(lo[k], v[k]), hi[k] = max_of(hi[k], v[k]);
-        } else {
-            extent = false;
-        }
-        if (!extent) continue;
+        if (!kind.bounds(light, lo, hi)) continue;
         const double pad = 1e-7 * (1.0 + max_abs_component(hi - lo));
         scene.ray_bvh().faces_in_box(lo - Vec3{pad, pad, pad}, hi + Vec3{pad, pad, pad}, light.crossing_faces);
     }
@@ -370,128 +621,20 @@ void push_constraint(const Cone& cone, const Frame& f, std::vector<LightScratch:
     out.push_back(k);
 }
 
-// Everything that describes a lamp's region at one point, before it is cut into pieces.
-struct Region {
-    Cone cones[8];
-    int cone_count = 0;
-    std::vector<Vec3>* polygon;  // a convex spherical polygon holding the region
-    bool has_inner = false;
-    Cone inner;
-    bool clipped = false;
-    Vec3 clip_normal;
-    double clip_h = 0;
-    void add(const Cone& c) { cones[cone_count++] = c; }
-};
-
-// The polygon of kBoundSides directions around a cap (axis, angle), circumscribing it.
-void cap_polygon(Vec3 axis, double cos_angle, std::vector<Vec3>& out) {
-    out.clear();
-    const Frame f = centred_frame(axis);
-    const double sin_angle = std::sqrt(max_of(0.0, 1.0 - cos_angle * cos_angle));
-    // Tangent great circles at the cap's boundary meet at an angle atan(tan a / cos(pi / m)).
-    const double stretch = 1.0 / std::cos(kPi / kBoundSides);
-    for (int k = 0; k < kBoundSides; ++k) {
-        const double phi = 2.0 * kPi * (k + 0.5) / kBoundSides;
-        const Vec3 side = std::cos(phi) * f.row0 + std::sin(phi) * f.row1;
-        // Direction cos_angle * axis + stretch * sin_angle * side (not normalised: any length works).
-        out.push_back(cos_angle * axis + (stretch * sin_angle) * side);
-    }
-}
-
 }  // namespace
 
 void LightIntegrator::add_pieces(int index, Vec3 p, Vec3 n, LightScratch& s) const {
     const Light& light = lights_[size_t(index)];
+    const LampKind& kind = lamp_kind(light.kind);
     Region region;
     region.polygon = &s.polygon;
     std::vector<Vec3>& polygon = s.polygon;
-    Vec3 centre_hint;  // the lamp's own centre direction: where a fan of pieces starts
-    switch (light.kind) {
-        case Light::Kind::Distant: {
-            if (light.radius <= 0.0) return;  // a delta: integrate() casts its ray
-            const double cos_angle = std::cos(min_of(light.radius, 0.5 * kPi));
-            const double sin_angle = std::sin(min_of(light.radius, 0.5 * kPi));
-            if (dot(n, light.direction) <= -sin_angle) return;  // below the horizon
-            region.add(cap_cone(light.direction, cos_angle));
-            cap_polygon(light.direction, cos_angle, polygon);
-            centre_hint = light.direction;
-            break;
-        }
-        case Light::Kind::Sphere:
-        case Light::Kind::Disk: {
-            if (light.radius <= 0.0) return;
-            const Vec3 to = light.position - p;
-            const double d = length(to);
-            if (!(d > 0.0)) return;
-            const Vec3 c = to / d;
-            const double r = light.radius;
-            if (light.kind == Light::Kind::Sphere && d <= r) return;  // inside: integrate() adds it unshadowed
-            double cos_angle, h;
-            if (light.kind == Light::Kind::Sphere) {
-                const double sin_angle = r / d;
-                cos_angle = std::sqrt(max_of(0.0, 1.0 - sin_angle * sin_angle));
-                h = (d * d - r * r) / d;  // the plane of the circle where the point's view grazes the ball
-                if (dot(n, c) <= -sin_angle) return;
-            } else {
-                cos_angle = d / std::sqrt(d * d + r * r);
-                h = d;
-                if (dot(n, c) <= -r / std::sqrt(d * d + r * r)) return;
-            }
-            region.add(cap_cone(c, cos_angle));
-            cap_polygon(c, cos_angle, polygon);
-            centre_hint = c;
-            region.clipped = true;
-            region.clip_normal = c;
-            region.clip_h = h * (1.0 - kPlaneOffset);
-            break;
-        }
-        case Light::Kind::Rectangle:
-        case Light::Kind::Ellipse: {
-            const Vec3 o = light.position - p;
-            const double height = -dot(light.direction, o);  // the point's height over the emitting side
-            if (!(height > 0.0)) return;
-            if (light.spread && light.spread_tan_half == 0.0) return;  // collimated: a delta
-            if (light.kind == Light::Kind::Rectangle) {
-                polygon = {o - light.axis_u - light.axis_v, o + light.axis_u - light.axis_v,
-                           o + light.axis_u + light.axis_v, o - light.axis_u + light.axis_v};
-            } else {
-                region.add(ellipse_cone(o, light.axis_u, light.axis_v));
-                polygon.clear();
-                const double stretch = 1.0 / std::cos(kPi / kBoundSides);
-                for (int k = 0; k < kBoundSides; ++k) {
-                    const double phi = 2.0 * kPi * (k + 0.5) / kBoundSides;
-                    polygon.push_back(o + stretch * (std::cos(phi) * light.axis_u + std::sin(phi) * light.axis_v));
-                }
-            }
-            centre_hint = o;
-            region.clipped = true;
-            region.clip_normal = -light.direction;
-            region.clip_h = height * (1.0 - kPlaneOffset);
-            break;
-        }
-        case Light::Kind::Polygon: {
-            const size_t count = light.vertices.size();
-            if (count < 3) return;
-            polygon.clear();
-            for (Vec3 v : light.vertices) polygon.push_back(v - p);
-            Vec3 normal;  // Newell's normal, along the winding
-            for (size_t i = 0; i < count; ++i) normal += cross(polygon[i], polygon[(i + 1) % count]);
-            const double len = length(normal);
-            if (!(len > 0.0)) return;
-            normal = normal / len;
-            const double side = -dot(normal, polygon[0]);  // the point's height over the winding's front
-            if (side == 0.0 || (!light.two_sided && side < 0.0)) return;
-            for (Vec3 v : polygon) centre_hint += v;
-            region.clipped = true;
-            region.clip_normal = side > 0.0 ? -normal : normal;
-            region.clip_h = std::fabs(side) * (1.0 - kPlaneOffset);
-            break;
-        }
-    }
+    // A delta (no extent): integrate() casts its ray. Else the region it covers, if any.
+    if (!kind.has_extent(light) || !kind.region(light, p, n, region)) return;
+    const Vec3 centre_hint = region.centre_hint;
     // Polygon edges as half-spaces, oriented inwards (the polygon is convex).
-    const bool polygonal = light.kind == Light::Kind::Rectangle || light.kind == Light::Kind::Polygon;
     std::vector<Cone> edges;
-    if (polygonal) {
+    if (kind.exact_polygon) {
         const size_t count = polygon.size();
         Vec3 inside;
         for (Vec3 v : polygon) inside += normalize(v);
@@ -690,62 +833,21 @@ void LightIntegrator::integrate(Vec3 p, Vec3 n, const std::vector<ContourEdge>& 
 }
 
 void LightIntegrator::add_delta(const Light& light, Vec3 p, Vec3 n, double out[], LightStats& stats) const {
-    Vec3 w;             // unit direction towards the lamp
-    double scale = 1;   // its radiance integral, as a multiple of light.radiance
-    bool shadow = light.cast_shadow;
-    Vec3 ray;           // the shadow ray, ending at the lamp (t_max = 1) or unbounded
-    double t_max = INFINITY;
-    switch (light.kind) {
-        case Light::Kind::Distant:
-            if (light.radius > 0.0) return;
-            w = light.direction;
-            ray = w;
-            break;
-        case Light::Kind::Sphere:
-        case Light::Kind::Disk: {
-            const Vec3 to = light.position - p;
-            const double d2 = dot(to, to);
-            if (!(d2 > 0.0)) return;
-            w = to / std::sqrt(d2);
-            if (light.radius > 0.0) {
-                // Inside a sphere lamp: it fills the hemisphere, unattenuated and (as an
-                // approximation) unshadowed, as Cycles samples it from inside.
-                if (light.kind != Light::Kind::Sphere || d2 > light.radius * light.radius) return;
-                for (int c = 0; c < 3; ++c) {
-                    out[4 * c] += light.radiance[c] * 2.0 * kPi;
-                    out[4 * c + 1] += light.radiance[c] * kPi * n.x;
-                    out[4 * c + 2] += light.radiance[c] * kPi * n.y;
-                    out[4 * c + 3] += light.radiance[c] * kPi * n.z;
-                }
-                return;
-            }
-            scale = 1.0 / d2;
-            if (light.spot) scale *= spot_attenuation(light, w);
-            ray = to;
-            t_max = 1.0;
-            break;
+    DeltaPath path;
+    const Delta delta = lamp_kind(light.kind).delta(light, p, path);
+    if (delta == Delta::None) return;
+    if (delta == Delta::Hemisphere) {
+        for (int c = 0; c < 3; ++c) {
+            out[4 * c] += light.radiance[c] * 2.0 * kPi;
+            out[4 * c + 1] += light.radiance[c] * kPi * n.x;
+            out[4 * c + 2] += light.radiance[c] * kPi * n.y;
+            out[4 * c + 3] += light.radiance[c] * kPi * n.z;
         }
-        case Light::Kind::Rectangle:
-        case Light::Kind::Ellipse: {
-            if (!(light.spread && light.spread_tan_half == 0.0)) return;
-            // Collimated: light arrives only along the lamp's normal, from where it covers the point.
-            w = -light.direction;
-            const Vec3 o = light.position - p;
-            const double t = dot(o, w);
-            if (!(t > 0.0)) return;
-            const Vec3 local = t * w - o;
-            const double su = dot(local, light.axis_u) / dot(light.axis_u, light.axis_u);
-            const double sv = dot(local, light.axis_v) / dot(light.axis_v, light.axis_v);
-            const bool inside = light.kind == Light::Kind::Rectangle ? std::fabs(su) <= 1.0 && std::fabs(sv) <= 1.0
-                                                                     : su * su + sv * sv <= 1.0;
-            if (!inside) return;
-            ray = w;
-            t_max = t * (1.0 - kPlaneOffset);
-            break;
-        }
-        case Light::Kind::Polygon:
-            return;
+        return;
     }
+    const Vec3 w = path.w, ray = path.ray;
+    const double scale = path.scale, t_max = path.t_max;
+    const bool shadow = light.cast_shadow;
     if (!(dot(n, w) > 0.0) || scale == 0.0) return;
     if (shadow) {
         // A ray through an edge or vertex (a quad's diagonal) is ambiguous: turn it by a tiny,
