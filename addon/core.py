@@ -54,6 +54,7 @@ from typing import NamedTuple
 import numpy as np
 
 from . import outputs as registry
+from .lights import SbLight, native_lights
 from .outputs import SH_Y00, SH_Y1
 
 __all__ = ["Scene", "Cancelled", "CoreLibraryError", "OUTPUTS", "library_version", "SH_Y00", "SH_Y1"]
@@ -95,7 +96,7 @@ class _SceneInfo(ctypes.Structure):
 class _LampSetup(NamedTuple):
     """The lamps of one integration pass, as the C ABI takes them."""
 
-    lamps: object          # ctypes array of _Light, or None
+    lamps: object          # ctypes array of lights.SbLight, or None
     vertices: object       # (V, 3) float64 polygon vertices, or None
     count: int
     integrate_world: bool  # False: the world is black and only lamps light the points
@@ -129,17 +130,9 @@ class _Job:
     passes: list
 
 
-class _Light(ctypes.Structure):
-    """sb_light of silhouette.h."""
-
-    _fields_ = [("kind", ctypes.c_int32), ("flags", ctypes.c_int32), ("radiance", ctypes.c_double * 3),
-                ("position", ctypes.c_double * 3), ("direction", ctypes.c_double * 3),
-                ("axis_u", ctypes.c_double * 3), ("axis_v", ctypes.c_double * 3), ("radius", ctypes.c_double),
-                ("spot_rows", ctypes.c_double * 9), ("spot_cos_half", ctypes.c_double),
-                ("spot_smooth", ctypes.c_double), ("spread_tan_half", ctypes.c_double),
-                ("spread_normalisation", ctypes.c_double), ("first_vertex", ctypes.c_int64),
-                ("vertex_count", ctypes.c_int64)]
-
+#: The C ABI's structs and their ctypes mirrors, by C name (tests/test_abi_layout.py checks each
+#: layout against native/include/silhouette/silhouette.h).
+ABI_STRUCTS = {"sb_status": _Status, "sb_scene_info": _SceneInfo, "sb_light": SbLight}
 
 _LIBRARY_NAMES = {"win32": "silhouette_core.dll", "darwin": "libsilhouette_core.dylib"}
 _LIBRARY_NAME = _LIBRARY_NAMES.get(sys.platform, "libsilhouette_core.so")
@@ -186,7 +179,7 @@ def _declare(lib) -> None:
         "sb_integrate": ([vp, vp, ctypes.c_int64, c_double_p, c_double_p, c_double_p, c_double_p, c_int32_p,
                           status_p], ctypes.c_int32),
         "sb_integrator_create_lit": ([vp, ctypes.c_int32, c_float_p, ctypes.c_int32, ctypes.c_int32, ctypes.c_int32,
-                                      ctypes.POINTER(_Light), ctypes.c_int64, c_double_p, ctypes.c_int64,
+                                      ctypes.POINTER(SbLight), ctypes.c_int64, c_double_p, ctypes.c_int64,
                                       ctypes.c_int32, ctypes.c_int32, vp, status_p], vp),
         "sb_integrate_lit": ([vp, vp, ctypes.c_int64, c_double_p, c_double_p, c_double_p, c_double_p, c_double_p,
                               c_int32_p, status_p], ctypes.c_int32),
@@ -320,23 +313,14 @@ def _environment(environment):
 
 def _native_lights(lights):
     """(ctypes array of sb_light or None, float64 (V, 3) polygon vertices, count) for ``lights``."""
-    from .lights import native_lights
-
     converted = native_lights(lights)
     if not converted:
         return None, np.zeros((0, 3)), 0
-    array = (_Light * len(converted))()
+    array = (SbLight * len(converted))()
     vertices = []
     first = 0
     for slot, light in zip(array, converted):
-        slot.kind, slot.flags = light.kind, light.flags
-        for name in ("radiance", "position", "direction", "axis_u", "axis_v"):
-            getattr(slot, name)[:] = [float(x) for x in getattr(light, name)]
-        slot.radius = light.radius
-        slot.spot_rows[:] = [float(x) for x in np.asarray(light.spot_rows, np.float64).reshape(9)]
-        slot.spot_cos_half, slot.spot_smooth = light.spot_cos_half, light.spot_smooth
-        slot.spread_tan_half, slot.spread_normalisation = light.spread_tan_half, light.spread_normalisation
-        slot.first_vertex, slot.vertex_count = first, len(light.vertices)
+        slot.fill(light, first)
         if len(light.vertices):
             vertices.append(np.asarray(light.vertices, np.float64))
             first += len(light.vertices)

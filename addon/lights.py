@@ -47,12 +47,13 @@ bpy 5.0.1 (Cycles, CPU; E/pi written by the Diffuse direct bake on a white plane
 """
 from __future__ import annotations
 
+import ctypes
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 
-__all__ = ["Sun", "PointLight", "SpotLight", "AreaLight", "EmissivePolygon", "NativeLight", "LIGHT_TYPES",
+__all__ = ["Sun", "PointLight", "SpotLight", "AreaLight", "EmissivePolygon", "NativeLight", "SbLight", "LIGHT_TYPES",
            "AREA_SHAPES", "native_lights"]
 
 AREA_SHAPES = ("SQUARE", "RECTANGLE", "DISK", "ELLIPSE")
@@ -62,24 +63,59 @@ DISTANT, SPHERE, DISK, RECTANGLE, ELLIPSE, POLYGON = range(6)
 CAST_SHADOW, TWO_SIDED, SPOT, SPREAD = 1, 2, 4, 8
 
 
+def _c(ctype) -> dict:
+    """A NativeLight field's metadata: its C type in sb_light."""
+    return {"c_type": ctype}
+
+
+def _zeros():
+    return np.zeros(3)
+
+
 @dataclass
 class NativeLight:
-    """A lamp as the core takes it (see sb_light): radiance over its region, in world space."""
+    """A lamp as the core takes it (radiance over its region, world space): the fields of sb_light
+    (native/include/silhouette/silhouette.h, which says what each means), in its order and with
+    its C types (:class:`SbLight`, the ctypes mirror, is made from them), numpy-valued here; a
+    polygon's ``vertices`` stand for sb_light's ``first_vertex`` and ``vertex_count``."""
 
-    kind: int
-    flags: int
-    radiance: np.ndarray
-    position: np.ndarray = field(default_factory=lambda: np.zeros(3))
-    direction: np.ndarray = field(default_factory=lambda: np.zeros(3))
-    axis_u: np.ndarray = field(default_factory=lambda: np.zeros(3))
-    axis_v: np.ndarray = field(default_factory=lambda: np.zeros(3))
-    radius: float = 0.0
-    spot_rows: np.ndarray = field(default_factory=lambda: np.eye(3))
-    spot_cos_half: float = 0.0
-    spot_smooth: float = 0.0
-    spread_tan_half: float = 0.0
-    spread_normalisation: float = 0.0
+    kind: int = field(metadata=_c(ctypes.c_int32))
+    flags: int = field(metadata=_c(ctypes.c_int32))
+    radiance: np.ndarray = field(metadata=_c(ctypes.c_double * 3))
+    position: np.ndarray = field(default_factory=_zeros, metadata=_c(ctypes.c_double * 3))
+    direction: np.ndarray = field(default_factory=_zeros, metadata=_c(ctypes.c_double * 3))
+    axis_u: np.ndarray = field(default_factory=_zeros, metadata=_c(ctypes.c_double * 3))
+    axis_v: np.ndarray = field(default_factory=_zeros, metadata=_c(ctypes.c_double * 3))
+    radius: float = field(default=0.0, metadata=_c(ctypes.c_double))
+    spot_rows: np.ndarray = field(default_factory=lambda: np.eye(3), metadata=_c(ctypes.c_double * 9))
+    spot_cos_half: float = field(default=0.0, metadata=_c(ctypes.c_double))
+    spot_smooth: float = field(default=0.0, metadata=_c(ctypes.c_double))
+    spread_tan_half: float = field(default=0.0, metadata=_c(ctypes.c_double))
+    spread_normalisation: float = field(default=0.0, metadata=_c(ctypes.c_double))
     vertices: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+
+
+#: The fields of sb_light that place a polygon's vertices in the lamp vertex array.
+_VERTEX_RANGE = [("first_vertex", ctypes.c_int64), ("vertex_count", ctypes.c_int64)]
+
+
+class SbLight(ctypes.Structure):
+    """sb_light of silhouette.h, made from NativeLight's fields (tests/test_abi_layout.py checks
+    its sizes and offsets against the header's)."""
+
+    _fields_ = [(f.name, f.metadata["c_type"]) for f in fields(NativeLight) if "c_type" in f.metadata] + _VERTEX_RANGE
+
+    def fill(self, light: NativeLight, first_vertex: int) -> None:
+        """This record from ``light``, its polygon's vertices at ``first_vertex`` of the vertex array."""
+        for name, ctype in self._fields_:
+            if name in ("first_vertex", "vertex_count"):
+                continue
+            value = getattr(light, name)
+            if issubclass(ctype, ctypes.Array):
+                getattr(self, name)[:] = [float(x) for x in np.asarray(value, np.float64).reshape(ctype._length_)]
+            else:
+                setattr(self, name, value)
+        self.first_vertex, self.vertex_count = first_vertex, len(light.vertices)
 
 
 def _vector(value, what: str, length: int = 3) -> np.ndarray:

@@ -61,3 +61,8 @@ if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
   target_compile_options(unresolved_arrays_test PRIVATE -Wall -Wextra -ffp-contract=off)
 endif()
 
+
+# The C ABI structs' sizes and offsets as JSON (not installed): checked against the Python binding's
+# ctypes mirrors by tests/test_abi_layout.py.
+add_executable(c_abi_layout EXCLUDE_FROM_ALL src/c_abi_layout.cpp)
+target_include_directories(c_abi_layout PRIVATE include)
