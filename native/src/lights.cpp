@@ -382,12 +382,15 @@ Delta round_delta(const Light& light, Vec3 p, DeltaPath& path, bool sphere) {
 Delta sphere_delta(const Light& light, Vec3 p, DeltaPath& path) { return round_delta(light, p, path, true); }
 Delta disk_delta(const Light& light, Vec3 p, DeltaPath& path) { return round_delta(light, p, path, false); }
 
-LampShaft round_shaft(const Light& light) {
+// The shaft of a lamp whose emitting shape lies in the ball (centre, radius).
+LampShaft ball_shaft(Vec3 centre, double radius) {
     LampShaft shaft;
-    shaft.centre = light.position;
-    shaft.radius = light.radius;
+    shaft.centre = centre;
+    shaft.radius = radius;
     return shaft;
 }
+
+LampShaft round_shaft(const Light& light) { return ball_shaft(light.position, light.radius); }
 
 bool round_bounds(const Light& light, Vec3& lo, Vec3& hi) {
     if (!(light.radius > 0.0)) return false;
@@ -452,10 +455,7 @@ Delta rectangle_delta(const Light& light, Vec3 p, DeltaPath& path) { return plan
 Delta ellipse_delta(const Light& light, Vec3 p, DeltaPath& path) { return planar_delta(light, p, path, false); }
 
 LampShaft planar_shaft(const Light& light) {
-    LampShaft shaft;
-    shaft.centre = light.position;
-    shaft.radius = length(light.axis_u) + length(light.axis_v);
-    return shaft;
+    return ball_shaft(light.position, length(light.axis_u) + length(light.axis_v));
 }
 
 bool planar_bounds(const Light& light, Vec3& lo, Vec3& hi) {
