@@ -260,6 +260,20 @@ def test_panels_draw(blank, panel):
         state.is_baking = False
 
 
+def test_panel_offers_a_preview_of_each_baked_output(blank):
+    ground, _ = box_on_ground()
+    select_only(ground)
+    props = bpy.context.scene.silhouette_bake
+    props.use_ao = props.use_irradiance = True
+    props.width = props.height = props.resolution = 16
+    props.quality = "CUSTOM"
+    assert bpy.ops.silhouette_bake.bake() == {"FINISHED"}
+    layout = CheckingLayout()
+    bpy.types.SILHOUETTE_BAKE_PT_render.draw(types.SimpleNamespace(layout=layout), bpy.context)
+    assert "Preview on Model" in layout.labels
+    assert layout.operators.count("silhouette_bake.preview") == 2  # one toggle per baked output
+
+
 def test_quality_presets_state_their_cost(blank):
     from addon import planning
 

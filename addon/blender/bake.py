@@ -182,12 +182,12 @@ def _target_plan(obj, mesh, settings: BakeSettings) -> tuple[planning.TargetPlan
         points += int(min(area, 1.0) * s.width * s.height * spp)
     tiles = [s.tile for s in sets if s.tile is not None]
     if settings.image_source == "NEW":
-        images = sum(len(REGISTRY[o].groups(settings)) for o in settings.outputs)
+        image_count = sum(len(REGISTRY[o].groups(settings)) for o in settings.outputs)
         if tiles:
-            destination = (f"{images} new UDIM images of {len(tiles)} tiles ({', '.join(map(str, tiles))}) "
+            destination = (f"{image_count} new UDIM images of {len(tiles)} tiles ({', '.join(map(str, tiles))}) "
                            f"{settings.width}x{settings.height} via UV map '{uv}'")
         else:
-            destination = f"{images} new images {settings.width}x{settings.height} via UV map '{uv}'"
+            destination = f"{image_count} new images {settings.width}x{settings.height} via UV map '{uv}'"
     else:
         destination = "image " + ", ".join(f"'{s.image_name}'" + (f" tile {s.tile}" if s.tile else "")
                                            + f" {s.width}x{s.height}" for s in sets) + f" via '{uv}'"

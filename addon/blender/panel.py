@@ -150,13 +150,13 @@ def draw_preview(layout, context) -> None:
     """After a bake: a toggle per baked output that shows it on the model (addon/blender/preview.py)."""
     from . import preview
 
-    outputs = preview.last_outputs(context.scene)
-    if not outputs and not preview.is_active():
+    baked = preview.last_outputs(context.scene)
+    if not baked and not preview.is_active():
         return
     col = layout.column(align=True)
     col.label(text="Preview on Model", icon="HIDE_OFF")
     row = col.row(align=True)
-    for key in outputs:
+    for key in baked:
         row.operator("silhouette_bake.preview", text=outputs.REGISTRY[key].label, depress=preview.active_output() == key
                      ).output = key
     if preview.is_active():
