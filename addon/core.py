@@ -48,18 +48,19 @@ import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
+from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
 
+from . import outputs as registry
+from .lights import SbLight, native_lights
+from .outputs import SH_Y00, SH_Y1
+
 __all__ = ["Scene", "Cancelled", "CoreLibraryError", "OUTPUTS", "library_version", "SH_Y00", "SH_Y1"]
 
-OUTPUTS = ("ao", "bent_normal", "irradiance", "vector_irradiance", "sh1")
-RADIANCE_OUTPUTS = frozenset({"irradiance", "vector_irradiance", "sh1"})
-BOUNDED_OUTPUTS = frozenset({"ao", "bent_normal"})  # what max_distance applies to
-
-SH_Y00 = 0.5 / math.sqrt(math.pi)           # 0.2820948
-SH_Y1 = math.sqrt(3.0 / (4.0 * math.pi))    # 0.4886025: Y1-1 = -SH_Y1 y, Y10 = SH_Y1 z, Y11 = -SH_Y1 x
+#: The outputs (``addon/outputs.py``'s registry, which says how each is derived from the moments).
+OUTPUTS = registry.names()
 
 _ABI_VERSION = 6  # SB_ABI_VERSION of native/include/silhouette/silhouette.h this binding speaks
 _POINT_STATS_FIELDS = 10
@@ -95,7 +96,7 @@ class _SceneInfo(ctypes.Structure):
 class _LampSetup(NamedTuple):
     """The lamps of one integration pass, as the C ABI takes them."""
 
-    lamps: object          # ctypes array of _Light, or None
+    lamps: object          # ctypes array of lights.SbLight, or None
     vertices: object       # (V, 3) float64 polygon vertices, or None
     count: int
     integrate_world: bool  # False: the world is black and only lamps light the points
@@ -105,17 +106,33 @@ class _LampSetup(NamedTuple):
 _NO_LAMPS = _LampSetup(None, None, 0, True, 0)
 
 
-class _Light(ctypes.Structure):
-    """sb_light of silhouette.h."""
+@dataclass
+class _Pass:
+    """One pass of the core over the points."""
 
-    _fields_ = [("kind", ctypes.c_int32), ("flags", ctypes.c_int32), ("radiance", ctypes.c_double * 3),
-                ("position", ctypes.c_double * 3), ("direction", ctypes.c_double * 3),
-                ("axis_u", ctypes.c_double * 3), ("axis_v", ctypes.c_double * 3), ("radius", ctypes.c_double),
-                ("spot_rows", ctypes.c_double * 9), ("spot_cos_half", ctypes.c_double),
-                ("spot_smooth", ctypes.c_double), ("spread_tan_half", ctypes.c_double),
-                ("spread_normalisation", ctypes.c_double), ("first_vertex", ctypes.c_int64),
-                ("vertex_count", ctypes.c_int64)]
+    outputs: tuple[str, ...]
+    bound: float            # AO distance (inf: unbounded)
+    textured: bool          # the world-frame tables are needed
+    lamps: _LampSetup
 
+
+@dataclass
+class _Job:
+    """integrate()'s (and estimate()'s) arguments, checked and normalised, and its passes."""
+
+    points: np.ndarray
+    unit_normals: np.ndarray
+    wanted: tuple[str, ...]
+    resolution: int
+    threads: int
+    kind: str               # "uniform" or "map"
+    environment: np.ndarray
+    passes: list
+
+
+#: The C ABI's structs and their ctypes mirrors, by C name (tests/test_abi_layout.py checks each
+#: layout against native/include/silhouette/silhouette.h).
+ABI_STRUCTS = {"sb_status": _Status, "sb_scene_info": _SceneInfo, "sb_light": SbLight}
 
 _LIBRARY_NAMES = {"win32": "silhouette_core.dll", "darwin": "libsilhouette_core.dylib"}
 _LIBRARY_NAME = _LIBRARY_NAMES.get(sys.platform, "libsilhouette_core.so")
@@ -162,7 +179,7 @@ def _declare(lib) -> None:
         "sb_integrate": ([vp, vp, ctypes.c_int64, c_double_p, c_double_p, c_double_p, c_double_p, c_int32_p,
                           status_p], ctypes.c_int32),
         "sb_integrator_create_lit": ([vp, ctypes.c_int32, c_float_p, ctypes.c_int32, ctypes.c_int32, ctypes.c_int32,
-                                      ctypes.POINTER(_Light), ctypes.c_int64, c_double_p, ctypes.c_int64,
+                                      ctypes.POINTER(SbLight), ctypes.c_int64, c_double_p, ctypes.c_int64,
                                       ctypes.c_int32, ctypes.c_int32, vp, status_p], vp),
         "sb_integrate_lit": ([vp, vp, ctypes.c_int64, c_double_p, c_double_p, c_double_p, c_double_p, c_double_p,
                               c_int32_p, status_p], ctypes.c_int32),
@@ -257,17 +274,18 @@ def _index_array(value, name: str, vertex_count: int) -> np.ndarray:
 
 
 def _normalise_outputs(outputs) -> tuple[str, ...]:
+    known = registry.names()
     if isinstance(outputs, str):
         outputs = (outputs,)
     try:
         names = tuple(outputs)
     except TypeError:
-        raise ValueError(f"outputs must be a name or a sequence of names from {OUTPUTS}") from None
+        raise ValueError(f"outputs must be a name or a sequence of names from {known}") from None
     if not names:
-        raise ValueError(f"outputs is empty: ask for at least one of {OUTPUTS}")
+        raise ValueError(f"outputs is empty: ask for at least one of {known}")
     for name in names:
-        if name not in OUTPUTS:
-            raise ValueError(f"outputs: unknown output {name!r}; choose from {OUTPUTS}")
+        if name not in known:
+            raise ValueError(f"outputs: unknown output {name!r}; choose from {known}")
     return tuple(dict.fromkeys(names))  # keep order, drop repeats
 
 
@@ -295,23 +313,14 @@ def _environment(environment):
 
 def _native_lights(lights):
     """(ctypes array of sb_light or None, float64 (V, 3) polygon vertices, count) for ``lights``."""
-    from .lights import native_lights
-
     converted = native_lights(lights)
     if not converted:
         return None, np.zeros((0, 3)), 0
-    array = (_Light * len(converted))()
+    array = (SbLight * len(converted))()
     vertices = []
     first = 0
     for slot, light in zip(array, converted):
-        slot.kind, slot.flags = light.kind, light.flags
-        for name in ("radiance", "position", "direction", "axis_u", "axis_v"):
-            getattr(slot, name)[:] = [float(x) for x in getattr(light, name)]
-        slot.radius = light.radius
-        slot.spot_rows[:] = [float(x) for x in np.asarray(light.spot_rows, np.float64).reshape(9)]
-        slot.spot_cos_half, slot.spot_smooth = light.spot_cos_half, light.spot_smooth
-        slot.spread_tan_half, slot.spread_normalisation = light.spread_tan_half, light.spread_normalisation
-        slot.first_vertex, slot.vertex_count = first, len(light.vertices)
+        slot.fill(light, first)
         if len(light.vertices):
             vertices.append(np.asarray(light.vertices, np.float64))
             first += len(light.vertices)
@@ -522,12 +531,14 @@ class Scene:
         """
         job = self._job(points, normals, outputs, resolution, environment, max_distance, threads, contour_search,
                         progress, lights, light_lines)
-        points, unit_normals, wanted, K, thread_count, kind, env, passes = job
+        points, unit_normals, wanted, passes = job.points, job.unit_normals, job.wanted, job.passes
+        K, thread_count, kind, env = job.resolution, job.threads, job.kind, job.environment
         count = points.shape[0]
         result, paths, setup = {}, [], 0.0
         started = time.perf_counter()
         world_integrated = True
-        for index, (pass_outputs, pass_bound, textured, lamps) in enumerate(passes):
+        for index, one in enumerate(passes):
+            pass_outputs, pass_bound, textured, lamps = one.outputs, one.bound, one.textured, one.lamps
             geometry = np.zeros((count, 4), np.float64)
             radiance = np.zeros((count, _RADIANCE_MOMENTS), np.float64) if textured else None
             lamp_moments = np.zeros((count, _LIGHT_MOMENTS), np.float64) if lamps.count else None
@@ -549,11 +560,11 @@ class Scene:
                 result["stats"] = {name: stats[:, i].copy() for i, name in enumerate(_STATS_NAMES)}
         elapsed = time.perf_counter() - started
         result = {name: result[name] for name in wanted} | ({"stats": result["stats"]} if "stats" in result else {})
-        bound = passes[0][1]
+        bound = passes[0].bound
         self.last_integration = {
             "points": count, "resolution": K, "path": "; ".join(paths), "seconds": elapsed, "setup_seconds": setup,
             "outputs": wanted, "max_distance": bound if bound < math.inf else None, "passes": len(passes),
-            "lights": max(lamps.count for *_, lamps in passes), "world_integrated": world_integrated,
+            "lights": max(one.lamps.count for one in passes), "world_integrated": world_integrated,
         }
         return result
 
@@ -574,18 +585,20 @@ class Scene:
         """
         job = self._job(points, normals, outputs, resolution, environment, max_distance, threads, "bvh", None,
                         lights, light_lines)
-        points, unit_normals, wanted, K, thread_count, kind, env, passes = job
+        points, unit_normals, passes = job.points, job.unit_normals, job.passes
+        K, thread_count, env = job.resolution, job.threads, job.environment
         count = points.shape[0]
         if count == 0:
             return {"seconds": 0.0, "setup_seconds": 0.0, "sample_points": 0, "sample_seconds": 0.0}
-        order = _coherent_order(points)
+        order = coherent_order(points)
         blocks = -(-count // SAMPLE_BLOCK)
         workers = thread_count or _cpu_count()
         wanted_blocks = min(blocks, max(4 * workers, int(math.ceil(fraction * blocks))))
         chosen = np.unique(np.linspace(0, blocks - 1, wanted_blocks).round().astype(np.int64))
         sample = np.concatenate([order[b * SAMPLE_BLOCK:(b + 1) * SAMPLE_BLOCK] for b in chosen])
         setup = sample_seconds = 0.0
-        for _, pass_bound, textured, lamps in passes:
+        for one in passes:
+            pass_bound, textured, lamps = one.bound, one.textured, one.lamps
             geometry = np.zeros((len(sample), 4), np.float64)
             radiance = np.zeros((len(sample), _RADIANCE_MOMENTS), np.float64) if textured else None
             lamp_moments = np.zeros((len(sample), _LIGHT_MOMENTS), np.float64) if lamps.count else None
@@ -599,8 +612,7 @@ class Scene:
 
     def _job(self, points, normals, outputs, resolution, environment, max_distance, threads, contour_search,
              progress, lights=None, light_lines=None):
-        """Checks and normalises integrate()'s arguments, and plans its passes: a list of
-        (outputs, distance bound, whether the world-frame tables are needed, _LampSetup)."""
+        """Checks and normalises integrate()'s arguments, and plans its passes (a _Job)."""
         self._require_open()
         points = _float_array(points, "points", 3)
         normals = _float_array(normals, "normals", 3)
@@ -632,30 +644,30 @@ class Scene:
         # Plan the passes: the bounded outputs in the tangent frame within `bound`, the others (and
         # all of them when nothing is bounded) as before: the textured (world-frame) path only when
         # a radiance output needs the map.
-        bounded_outputs = tuple(o for o in wanted if o in BOUNDED_OUTPUTS)
+        bounded_outputs = tuple(o for o in wanted if registry.bounded([o]))
         if bound < math.inf and bounded_outputs and count and \
                 np.all(self._farthest_corner(points) * (1 + 1e-12) <= bound):
             bound = math.inf  # the ball holds the whole scene from every point: it bounds nothing
         if bound < math.inf and bounded_outputs:
             passes = [(bounded_outputs, bound)]
-            rest = tuple(o for o in wanted if o not in BOUNDED_OUTPUTS)
+            rest = tuple(o for o in wanted if not registry.bounded([o]))
             if rest:
                 passes.append((rest, math.inf))
         else:
             passes = [(wanted, math.inf)]
         # Lamps light the radiance outputs (AO and bent normals ignore them), in their unbounded pass;
         # that pass skips the world's integral when the world is black and it has no AO or bent normal.
-        radiance_wanted = bool(RADIANCE_OUTPUTS.intersection(wanted))
+        radiance_wanted = registry.radiance(wanted)
         lamps, lamp_vertices, lamp_count = _native_lights(lights) if radiance_wanted else (None, None, 0)
         black = kind == "uniform" and not np.any(env > 0)
         planned = []
         for o, b in passes:
             lamp_setup = _NO_LAMPS
-            if lamp_count and RADIANCE_OUTPUTS.intersection(o):
-                integrate_world = not (black and not BOUNDED_OUTPUTS.intersection(o))
+            if lamp_count and registry.radiance(o):
+                integrate_world = not (black and not registry.bounded(o))
                 lamp_setup = _LampSetup(lamps, lamp_vertices, lamp_count, integrate_world, int(light_lines or 0))
-            planned.append((o, b, kind == "map" and bool(RADIANCE_OUTPUTS.intersection(o)), lamp_setup))
-        return points, unit_normals, wanted, K, thread_count, kind, env, planned
+            planned.append(_Pass(o, b, kind == "map" and registry.radiance(o), lamp_setup))
+        return _Job(points, unit_normals, wanted, K, thread_count, kind, env, planned)
 
     def _farthest_corner(self, points) -> np.ndarray:
         """(Q,) distance from each point to the farthest corner of the occluders' bounding box."""
@@ -693,7 +705,7 @@ class Scene:
             count = points.shape[0]
             # Visit the points along a Morton curve, so each chunk holds neighbours: the core
             # shares one contour search among nearby points (results do not depend on the order).
-            order = _coherent_order(points)
+            order = coherent_order(points)
             points, normals = points[order], normals[order]
             out_geometry = np.empty_like(geometry)
             out_radiance = None if radiance is None else np.empty_like(radiance)
@@ -744,49 +756,34 @@ class Scene:
     @staticmethod
     def _derive(wanted, n, geometry, radiance, colour, lamps=None):
         """Turns the moments (integral of V H, of V H omega; and per channel with L, from the world
-        and from the lamps) into outputs."""
-        solid_angle = geometry[:, 0]
-        first_moment = geometry[:, 1:4]
-        result = {}
-        if "ao" in wanted:
-            result["ao"] = np.clip(np.einsum("ij,ij->i", n, first_moment) / math.pi, 0.0, 1.0)
-        if "bent_normal" in wanted:
-            length = np.linalg.norm(first_moment, axis=1)
-            # A fully occluded point has no bent direction; its normal is the defined fallback.
-            safe = length > 1e-300
-            bent = n.copy()
-            bent[safe] = first_moment[safe] / length[safe, None]
-            result["bent_normal"] = bent
-        if not RADIANCE_OUTPUTS.intersection(wanted):
-            return result
-        if radiance is not None:
-            moment0 = radiance[:, 0::4]                                   # (Q, 3)
-            moment1 = np.stack([radiance[:, 4 * c + 1:4 * c + 4] for c in range(3)], axis=1)  # (Q, 3, 3)
-            irradiance = np.einsum("qcj,qj->qc", moment1, n) / math.pi
-        else:
-            moment0 = solid_angle[:, None] * colour[None, :]
-            moment1 = colour[None, :, None] * first_moment[:, None, :]
-            # colour x (n . first moment / pi): the cosine-weighted fraction first, so a huge colour
-            # cannot overflow on the way.
-            irradiance = colour[None, :] * (np.einsum("qj,qj->q", n, first_moment) / math.pi)[:, None]
-        if lamps is not None:
-            lamp0 = lamps[:, 0::4]
-            lamp1 = np.stack([lamps[:, 4 * c + 1:4 * c + 4] for c in range(3)], axis=1)
-            moment0 = moment0 + lamp0
-            moment1 = moment1 + lamp1
-            irradiance = irradiance + np.einsum("qcj,qj->qc", lamp1, n) / math.pi
-        if "irradiance" in wanted:
-            result["irradiance"] = np.maximum(irradiance, 0.0)
-        if "vector_irradiance" in wanted:
-            result["vector_irradiance"] = moment1
-        if "sh1" in wanted:
-            sh = np.empty(moment1.shape[:2] + (4,))
-            sh[..., 0] = SH_Y00 * moment0
-            sh[..., 1] = -SH_Y1 * moment1[..., 1]
-            sh[..., 2] = SH_Y1 * moment1[..., 2]
-            sh[..., 3] = -SH_Y1 * moment1[..., 0]
-            result["sh1"] = sh
-        return result
+        and from the lamps) into outputs, each as its registry entry derives it."""
+        moments = registry.Moments(normal=n, solid_angle=geometry[:, 0], first_moment=geometry[:, 1:4])
+        if registry.radiance(wanted):
+            _radiance_moments(moments, radiance, colour, lamps)
+        return {name: registry.REGISTRY[name].derive(moments) for name in wanted}
+
+
+def _radiance_moments(moments, radiance, colour, lamps) -> None:
+    """Fills in the radiance moments: the world's (from the tables, or a uniform colour times the
+    visibility moments), plus the lamps'."""
+    n, solid_angle, first_moment = moments.normal, moments.solid_angle, moments.first_moment
+    if radiance is not None:
+        moment0 = radiance[:, 0::4]                                   # (Q, 3)
+        moment1 = np.stack([radiance[:, 4 * c + 1:4 * c + 4] for c in range(3)], axis=1)  # (Q, 3, 3)
+        irradiance = np.einsum("qcj,qj->qc", moment1, n) / math.pi
+    else:
+        moment0 = solid_angle[:, None] * colour[None, :]
+        moment1 = colour[None, :, None] * first_moment[:, None, :]
+        # colour x (n . first moment / pi): the cosine-weighted fraction first, so a huge colour
+        # cannot overflow on the way.
+        irradiance = colour[None, :] * (np.einsum("qj,qj->q", n, first_moment) / math.pi)[:, None]
+    if lamps is not None:
+        lamp0 = lamps[:, 0::4]
+        lamp1 = np.stack([lamps[:, 4 * c + 1:4 * c + 4] for c in range(3)], axis=1)
+        moment0 = moment0 + lamp0
+        moment1 = moment1 + lamp1
+        irradiance = irradiance + np.einsum("qcj,qj->qc", lamp1, n) / math.pi
+    moments.radiance, moments.first_radiance, moments.irradiance = moment0, moment1, irradiance
 
 
 def _spread_bits(cells: np.ndarray) -> np.ndarray:
@@ -797,7 +794,7 @@ def _spread_bits(cells: np.ndarray) -> np.ndarray:
     return x
 
 
-def _coherent_order(points: np.ndarray) -> np.ndarray:
+def coherent_order(points: np.ndarray) -> np.ndarray:
     """A permutation that visits the points along a Morton curve through their bounding box."""
     if len(points) < 2:
         return np.arange(len(points))

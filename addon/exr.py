@@ -1,18 +1,16 @@
 """OpenEXR files with named channels, written with OpenImageIO (no ``bpy``).
 
-A bake writes every file under a temporary name first and renames them all only when every one
-was written (:class:`StagedFiles`), so a failed or cancelled bake leaves no partial file and a
-reader never sees half a file.  Channel names are listed in :mod:`addon.outputs`.
+The files of a bake are named and staged by ``addon/output_files.py`` (they appear together or
+not at all); channel names are listed in :mod:`addon.outputs`.
 """
 from __future__ import annotations
 
-import os
-from pathlib import Path
 
 import numpy as np
 
 
-def _oiio():
+def openimageio():
+    """The OpenImageIO module, or RuntimeError saying how to get it."""
     try:
         import OpenImageIO
     except ImportError:
@@ -24,7 +22,7 @@ def _oiio():
 
 def available() -> bool:
     try:
-        _oiio()
+        openimageio()
     except RuntimeError:
         return False
     return True
@@ -34,7 +32,7 @@ def write_exr(path, pixels: np.ndarray, channels, attributes: dict | None = None
     """Write (H, W, C) float32 ``pixels`` in Blender's bottom-up row order (row 0 at the bottom,
     as ``Image.pixels``) to ``path`` as a 32-bit float, ZIP-compressed OpenEXR file with the C
     channel names ``channels``.  The file is stored top-down, as every image file is."""
-    oiio = _oiio()
+    oiio = openimageio()
     pixels = np.ascontiguousarray(np.asarray(pixels, dtype=np.float32)[::-1])
     if pixels.ndim != 3 or pixels.shape[2] != len(channels):
         raise ValueError(f"pixels {pixels.shape} do not match {len(channels)} channel names")
@@ -60,7 +58,7 @@ def write_exr(path, pixels: np.ndarray, channels, attributes: dict | None = None
 
 def read_exr(path) -> tuple[np.ndarray, tuple[str, ...]]:
     """(H, W, C) float32 pixels in Blender's bottom-up order and the channel names of a file."""
-    oiio = _oiio()
+    oiio = openimageio()
     reader = oiio.ImageInput.open(str(path))
     if reader is None:
         raise RuntimeError(f"cannot read {path}: {oiio.geterror()}")
@@ -74,7 +72,7 @@ def read_exr(path) -> tuple[np.ndarray, tuple[str, ...]]:
 
 def read_metadata(path) -> dict[str, str]:
     """The string attributes of a file's header (e.g. ``SilhouetteBake/object``), pixels unread."""
-    oiio = _oiio()
+    oiio = openimageio()
     reader = oiio.ImageInput.open(str(path))
     if reader is None:
         raise RuntimeError(f"cannot read {path}: {oiio.geterror()}")
@@ -82,47 +80,3 @@ def read_metadata(path) -> dict[str, str]:
         return {p.name: p.value for p in reader.spec().extra_attribs if isinstance(p.value, str)}
     finally:
         reader.close()
-
-
-class StagedFiles:
-    """Files written under temporary names, renamed into place together by :meth:`commit`.
-
-    ``stage(path, pixels, channels)`` writes ``.<name>.<pid>.tmp`` beside ``path``;
-    ``commit()`` renames every staged file (``os.replace``: atomic per file); ``discard()``
-    removes them.  Used as a context manager, an exception discards what was staged.
-    """
-
-    def __init__(self):
-        self._staged: list[tuple[Path, Path]] = []
-
-    def stage(self, path, pixels, channels, attributes=None) -> Path:
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        temporary = path.with_name(f".{path.stem}.{os.getpid()}.tmp{path.suffix}")
-        self._staged.append((temporary, path))
-        write_exr(temporary, pixels, channels, attributes)
-        return temporary
-
-    def commit(self) -> list[Path]:
-        done = []
-        for temporary, path in self._staged:
-            os.replace(temporary, path)
-            done.append(path)
-        self._staged = []
-        return done
-
-    def discard(self) -> None:
-        for temporary, _ in self._staged:
-            try:
-                os.remove(temporary)
-            except OSError:
-                pass
-        self._staged = []
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, kind, value, traceback):
-        if kind is not None:
-            self.discard()
-        return False

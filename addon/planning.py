@@ -44,8 +44,9 @@ from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
 
+from . import outputs as registry
+
 PRESETS_FILE = Path(__file__).resolve().parent / "quality_presets.json"
-RADIANCE_OUTPUTS = frozenset({"irradiance", "vector_irradiance", "sh1"})
 DEFAULT_PRESET = "HIGH"
 
 
@@ -154,7 +155,10 @@ def expected_error(outputs, resolution: int, textured: bool, lamps: bool = False
     scenes (where the presets file has it), each labelled."""
     reference = load_presets().get("measured", {}).get("reference_resolution", 1024)
     keys = []
-    if "ao" in outputs or "bent_normal" in outputs or ("irradiance" in outputs and not textured):
+    # The presets were measured on AO and on irradiance: a visibility output shares AO's error, and
+    # irradiance under a uniform world is its colour times a visibility integral.
+    visibility = any(not registry.REGISTRY[o].radiance for o in outputs)
+    if visibility or ("irradiance" in outputs and not textured):
         keys.append(("AO RMSE", "ao_rmse"))
     if textured:
         keys.append(("irradiance", "irradiance_relative_rmse"))
@@ -171,7 +175,7 @@ def expected_error(outputs, resolution: int, textured: bool, lamps: bool = False
         text += "; against converged Cycles on the test scenes: " + ", ".join(
             f"{label} {shown(key, median)} median, {shown(key, worst)} worst"
             for label, key, (median, worst) in measured)
-    if lamps and RADIANCE_OUTPUTS.intersection(outputs):
+    if lamps and registry.radiance(outputs):
         text += f"; lamps on {light_lines(resolution)} lines each, exact where unshadowed"
     return text + " (no noise)"
 
@@ -245,9 +249,7 @@ class Plan:
 
     def lines(self) -> list[str]:
         """The plan in words, one line each, for the panel and the report."""
-        from .outputs import LAYOUTS
-
-        labels = ", ".join(LAYOUTS[o].label for o in self.outputs)
+        labels = ", ".join(registry.REGISTRY[o].label for o in self.outputs)
         approx = "" if all(t.exact for t in self.targets) else "~"
         out = [f"Outputs: {labels}",
                f"Quality: {self.quality.title()} (K = {self.resolution})",

@@ -303,9 +303,8 @@ def test_image_files_equal_the_engines(image_run, engine_run):
     _, out = image_run
     report = engine_run["report"]
     assert len(report.files) == 6
-    for path in report.files:
-        object_name, output = Path(path).stem.split("_", 1)
-        ours, names = exr.read_exr(out / f"{object_name}.{output}.exr")
+    for path in report.files:  # the same names: <object>.<output>.exr
+        ours, names = exr.read_exr(out / Path(path).name)
         theirs, their_names = exr.read_exr(path)
         assert names == their_names and np.array_equal(ours, theirs), path
     # ... and the engine's Blender images (bottom-up RGBA, as Image.pixels).
@@ -460,8 +459,9 @@ def test_quality_comes_from_the_scene_when_set(scenes, tmp_path):
     assert (settings["quality"], settings["resolution"], settings["quality_source"]) == ("CUSTOM", 12, "scene")
     result = cli(scenes["demo"], "--objects", "Cube", "--size", "16", "--out", tmp_path / "default")
     settings = json.loads((tmp_path / "default" / "report.json").read_text())["settings"]
-    assert (settings["quality"], settings["resolution"], settings["quality_source"]) == ("MEDIUM", 32,
-                                                                                         "default (Medium)")
+    # The panel's default (the presets file's): one .blend bakes alike in the panel and here.
+    assert (settings["quality"], settings["resolution"], settings["quality_source"]) == ("HIGH", 64, "default (High)")
+    assert planning.default_preset() == "HIGH" and BakeSettings().quality == "HIGH"
 
 
 def test_ao_distance_comes_from_the_option_the_scene_or_the_world(scenes, tmp_path):
@@ -759,7 +759,7 @@ def test_blender_arguments_before_the_separator_are_not_ours():
     assert batch.script_arguments(["blender", "-b", "x.blend", "--python", "b.py", "--", "--size", "8"], True) == \
         ["--size", "8"]
     assert batch.script_arguments(["blender", "-b", "x.blend", "--python", "b.py"], True) == []
-    assert batch._blend_arguments(["blender", "-b", "x.blend", "--python", "y.blend", "--", "z.blend"]) == ["x.blend"]
+    assert batch.blend_arguments(["blender", "-b", "x.blend", "--python", "y.blend", "--", "z.blend"]) == ["x.blend"]
     assert batch.file_stem("Suzanne.001") == "Suzanne.001" and batch.file_stem("a/b c") == "a_b_c"
 
 

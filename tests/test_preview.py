@@ -21,24 +21,24 @@ import numpy as np
 import pytest
 
 from addon import previews
-from addon.outputs import LAYOUTS, ORDER
+from addon.outputs import REGISTRY, names
 
 ROOT = Path(__file__).resolve().parent.parent
 
 
-@pytest.mark.parametrize("output", ORDER)
+@pytest.mark.parametrize("output", names())
 def test_images_back_to_the_files_channels(output):
     rng = np.random.default_rng(3)
     shape = {"ao": (), "bent_normal": (3,), "irradiance": (3,), "vector_irradiance": (3, 3), "sh1": (3, 4)}[output]
     values = rng.normal(size=(7,) + shape)
-    layout = LAYOUTS[output]
+    layout = REGISTRY[output]
     groups = {}
     for group, part in layout.split(values).items():
         rgba = np.ones((1, 7, 4))
         rgba[0, :, :3] = part if part.shape[1] == 3 else part[:, :1]
         groups[group] = rgba
-    pixels, names = previews.channels_from_groups(output, groups)
-    assert names == layout.exr_channels + ("A",)
+    pixels, channels = previews.channels_from_groups(output, groups)
+    assert channels == layout.channels() + ("A",)
     np.testing.assert_allclose(pixels[0, :, :-1], layout.exr_values(values), rtol=1e-6)
 
 
@@ -50,7 +50,7 @@ def test_srgb_decode_inverts_the_encoding():
 bpy = pytest.importorskip("bpy")
 
 from addon.blender import bake as engine  # noqa: E402
-from addon.blender import preview  # noqa: E402
+from addon.blender import images, preview  # noqa: E402
 from addon.settings import BakeSettings  # noqa: E402
 from blend_scenes import generate  # noqa: E402
 from tests.addon_support import blank, box_on_ground, select_only, uniform_world  # noqa: E402
@@ -100,7 +100,7 @@ def test_viewport_preview_shows_the_display_colours_and_leaves_nothing(blank):
     shown_pixels = np.empty(32 * 32 * 4, np.float32)
     texture.image.pixels.foreach_get(shown_pixels)
     groups = {}
-    for group in LAYOUTS["sh1"].groups:
+    for group in REGISTRY["sh1"].groups():
         pixels = np.empty(32 * 32 * 4, np.float32)
         bpy.data.images[f"Cube_sh1_{group}"].pixels.foreach_get(pixels)
         groups[group] = pixels.reshape(32, 32, 4)
@@ -135,8 +135,8 @@ def test_preview_of_attributes_and_udim_tiles(blank):
     texture = next(n for n in bpy.data.objects["SB Preview Strip"].active_material.node_tree.nodes
                    if n.type == "TEX_IMAGE")
     assert texture.image.source == "TILED" and sorted(t.number for t in texture.image.tiles) == [1001, 1002, 1011]
-    tiles = engine.tile_pixels(texture.image)
-    baked = engine.tile_pixels(bpy.data.images["StripTiles"])
+    tiles = images.tile_pixels(texture.image)
+    baked = images.tile_pixels(bpy.data.images["StripTiles"])
     for number, pixels in baked.items():
         expected = previews.preview_rgb("ao", *previews.channels_from_groups("ao", {"": pixels}))
         np.testing.assert_allclose(previews.srgb_encode(tiles[number][..., :3]), expected, atol=1e-5)

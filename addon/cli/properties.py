@@ -7,11 +7,10 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-from .arguments import _COMPOSITE_FLAGS, PROPERTY_FLAGS
-from .scene import _bpy
+from .arguments import COMPOSITE_FLAGS, property_flags
+from .scene import bpy_module
 
 DEFAULT_OUT = "bake_output"
-DEFAULT_QUALITY = "MEDIUM"
 
 
 #: Blender's own settings that stand in for a property the file did not set: Cycles' bake
@@ -21,8 +20,7 @@ CYCLES_FALLBACKS = {
     "margin": ("render.bake.margin", lambda scene: int(scene.render.bake.margin)),
     "target": ("render.bake.target", lambda scene: {"IMAGE_TEXTURES": "IMAGE", "VERTEX_COLORS": "ATTRIBUTE"}.get(
         scene.render.bake.target)),
-    "threads": ("render.threads", lambda scene: int(scene.render.threads)
-                if scene.render.threads_mode == "FIXED" else None),
+    "threads": ("render.threads", lambda scene: _render_threads(scene)),
     "use_selected_to_active": ("render.bake.use_selected_to_active",
                                lambda scene: bool(scene.render.bake.use_selected_to_active)),
     "use_cage": ("render.bake.use_cage", lambda scene: bool(scene.render.bake.use_cage)),
@@ -32,8 +30,15 @@ CYCLES_FALLBACKS = {
     "max_ray_distance": ("render.bake.max_ray_distance", lambda scene: float(scene.render.bake.max_ray_distance)),
 }
 
-#: Where the command line's defaults differ from the panel's (exr_directory: see below).
-CLI_DEFAULTS = {"quality": DEFAULT_QUALITY, "write_exr": True}
+def _render_threads(scene) -> int | None:
+    from ..settings import render_threads  # the panel's rule too (numpy is imported only now)
+
+    return render_threads(scene.render)
+
+
+#: Where the command line's defaults differ from the panel's (exr_directory: see below); the
+#: quality is the panel's (the presets file's default), so one .blend bakes alike in both.
+CLI_DEFAULTS = {"write_exr": True}
 
 
 @dataclass
@@ -54,7 +59,7 @@ class ResolvedSettings:
 def scene_properties(scene):
     """The scene's Silhouette Bake properties, registered for the read if nobody has (they are
     Blender properties, stored apart from custom properties, so they exist only when registered)."""
-    bpy = _bpy()
+    bpy = bpy_module()
     from ..blender import props
 
     registered_here = not hasattr(bpy.types.Scene, "silhouette_bake")
@@ -74,11 +79,11 @@ def scene_properties(scene):
 def _given_values(options) -> dict:
     """{property: value} for the flags on the command line."""
     from .. import planning
-    from ..outputs import ORDER
+    from ..outputs import REGISTRY
 
     given = {}
     if options.outputs is not None:
-        given.update({f"use_{name}": name in options.outputs for name in ORDER})
+        given.update({o.property_name: o.key in options.outputs for o in REGISTRY.values()})
     if isinstance(options.resolution, str):
         given["quality"] = options.resolution
     elif options.resolution is not None:
@@ -89,8 +94,8 @@ def _given_values(options) -> dict:
         given["width"], given["height"] = options.size
     if options.out is not None:
         given["exr_directory"] = str(Path(options.out).expanduser().absolute())
-    for name, flag in PROPERTY_FLAGS.items():
-        if flag not in _COMPOSITE_FLAGS and getattr(options, name, None) is not None:
+    for name, flag in property_flags().items():
+        if flag not in COMPOSITE_FLAGS and getattr(options, name, None) is not None:
             given[name] = getattr(options, name)
     if options.ao_distance_option is not None:  # --ao-distance D: a custom distance, or inf: unbounded
         unbounded = math.isinf(options.ao_distance_option)
@@ -114,12 +119,12 @@ def resolve_properties(options, scene, blend: Path) -> ResolvedSettings:
     set them), else Blender's setting (CYCLES_FALLBACKS), else the default (CLI_DEFAULTS, then the
     property's own).  The output folder defaults to bake_output/ next to the .blend; the file's
     folder setting (``//`` = beside the .blend) is used where the file set it."""
-    bpy = _bpy()
+    bpy = bpy_module()
     given = _given_values(options)
     values, sources = {}, {}
     with scene_properties(scene) as stored:
         rna = stored.bl_rna.properties
-        for name, flag in PROPERTY_FLAGS.items():
+        for name, flag in property_flags().items():
             if name in given:
                 values[name], sources[name] = given[name], flag
                 continue
@@ -144,7 +149,7 @@ def resolve_properties(options, scene, blend: Path) -> ResolvedSettings:
     return ResolvedSettings(values, sources)
 
 
-def _ao_distance_source(resolved: ResolvedSettings | None) -> str:
+def ao_distance_source(resolved: ResolvedSettings | None) -> str:
     """Where the AO distance came from, as report.json's settings.ao_distance_source says it."""
     source = resolved.sources.get("ao_distance_mode", "default") if resolved else "default"
     return "default (the world's AO distance)" if source == "default" else source
@@ -156,5 +161,5 @@ def quality_source(resolved: ResolvedSettings) -> str:
 
     source = resolved.sources["quality"]
     if source == "default":
-        return f"default ({planning.preset(DEFAULT_QUALITY)['label']})"
+        return f"default ({planning.preset(planning.default_preset())['label']})"
     return source

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <utility>
 
 namespace sb {
 namespace {
@@ -247,6 +248,291 @@ void gauss_legendre(int n, std::vector<double>& nodes, std::vector<double>& weig
     }
 }
 
+// --------------------------------------------------------------------------- the lamp kinds
+
+namespace {
+
+// Everything that describes a lamp's region at one point, before it is cut into pieces.
+struct Region {
+    Cone cones[8];
+    int cone_count = 0;
+    std::vector<Vec3>* polygon;  // a convex spherical polygon holding the region
+    bool has_inner = false;
+    Cone inner;
+    bool clipped = false;
+    Vec3 clip_normal;
+    double clip_h = 0;
+    Vec3 centre_hint;            // the lamp's own centre direction: where a fan of pieces starts
+    void add(const Cone& c) { cones[cone_count++] = c; }
+};
+
+// The polygon of kBoundSides directions around a cap (axis, angle), circumscribing it.
+void cap_polygon(Vec3 axis, double cos_angle, std::vector<Vec3>& out) {
+    out.clear();
+    const Frame f = centred_frame(axis);
+    const double sin_angle = std::sqrt(max_of(0.0, 1.0 - cos_angle * cos_angle));
+    // Tangent great circles at the cap's boundary meet at an angle atan(tan a / cos(pi / m)).
+    const double stretch = 1.0 / std::cos(kPi / kBoundSides);
+    for (int k = 0; k < kBoundSides; ++k) {
+        const double phi = 2.0 * kPi * (k + 0.5) / kBoundSides;
+        const Vec3 side = std::cos(phi) * f.row0 + std::sin(phi) * f.row1;
+        // Direction cos_angle * axis + stretch * sin_angle * side (not normalised: any length works).
+        out.push_back(cos_angle * axis + (stretch * sin_angle) * side);
+    }
+}
+
+// How the light of a lamp with no extent reaches a point: along w (unit, towards the lamp), its
+// radiance times `scale`, unless the shadow ray p + t ray, 0 < t <= t_max, meets a face.
+struct DeltaPath {
+    Vec3 w;
+    double scale = 1;
+    Vec3 ray;
+    double t_max = INFINITY;
+};
+
+// What a lamp with no extent gives a point: nothing, a path, or (inside a sphere lamp) the whole
+// hemisphere, unattenuated and unshadowed.
+enum class Delta { None, Path, Hemisphere };
+
+// -- suns: a cap of angular radius `radius` around `direction` (towards the lamp)
+
+bool sun_has_extent(const Light& light) { return light.radius > 0.0; }
+
+bool sun_region(const Light& light, Vec3 p, Vec3 n, Region& region) {
+    const double cos_angle = std::cos(min_of(light.radius, 0.5 * kPi));
+    const double sin_angle = std::sin(min_of(light.radius, 0.5 * kPi));
+    if (dot(n, light.direction) <= -sin_angle) return false;  // below the horizon
+    region.add(cap_cone(light.direction, cos_angle));
+    cap_polygon(light.direction, cos_angle, *region.polygon);
+    region.centre_hint = light.direction;
+    return true;
+}
+
+Delta sun_delta(const Light& light, Vec3 p, DeltaPath& path) {
+    if (light.radius > 0.0) return Delta::None;  // a region: add_pieces
+    path.w = light.direction;
+    path.ray = path.w;
+    return Delta::Path;
+}
+
+LampShaft sun_shaft(const Light& light) {
+    LampShaft shaft;
+    shaft.directional = true;
+    shaft.centre = light.direction;
+    shaft.tan_angle = light.radius < 89.0 * kPi / 180.0 ? std::tan(light.radius) : INFINITY;
+    return shaft;
+}
+
+bool no_bounds(const Light&, Vec3&, Vec3&) { return false; }
+
+// -- sphere and disk lamps: a ball of `radius` at `position`; a disk of `radius` that faces the
+// point (Cycles' point lamp with soft falloff); a point of no radius
+
+bool round_has_extent(const Light& light) { return light.radius > 0.0; }
+
+// The cap the ball or disk covers from p; `cos_angle` of its angular radius, `h` the distance of
+// its clipping plane, and the sine of the angle below the horizon beyond which it is hidden.
+bool round_region(const Light& light, Vec3 p, Vec3 n, Region& region, bool sphere) {
+    const Vec3 to = light.position - p;
+    const double d = length(to);
+    if (!(d > 0.0)) return false;
+    const Vec3 c = to / d;
+    const double r = light.radius;
+    if (sphere && d <= r) return false;  // inside: integrate() adds it unshadowed
+    double cos_angle, h;
+    if (sphere) {
+        const double sin_angle = r / d;
+        cos_angle = std::sqrt(max_of(0.0, 1.0 - sin_angle * sin_angle));
+        h = (d * d - r * r) / d;  // the plane of the circle where the point's view grazes the ball
+        if (dot(n, c) <= -sin_angle) return false;
+    } else {
+        cos_angle = d / std::sqrt(d * d + r * r);
+        h = d;
+        if (dot(n, c) <= -r / std::sqrt(d * d + r * r)) return false;
+    }
+    region.add(cap_cone(c, cos_angle));
+    cap_polygon(c, cos_angle, *region.polygon);
+    region.centre_hint = c;
+    region.clipped = true;
+    region.clip_normal = c;
+    region.clip_h = h * (1.0 - kPlaneOffset);
+    return true;
+}
+
+bool sphere_region(const Light& light, Vec3 p, Vec3 n, Region& region) { return round_region(light, p, n, region, true); }
+bool disk_region(const Light& light, Vec3 p, Vec3 n, Region& region) { return round_region(light, p, n, region, false); }
+
+Delta round_delta(const Light& light, Vec3 p, DeltaPath& path, bool sphere) {
+    const Vec3 to = light.position - p;
+    const double d2 = dot(to, to);
+    if (!(d2 > 0.0)) return Delta::None;
+    path.w = to / std::sqrt(d2);
+    if (light.radius > 0.0) {
+        // Inside a sphere lamp: it fills the hemisphere, unattenuated and (as an approximation)
+        // unshadowed, as Cycles samples it from inside.
+        return sphere && d2 <= light.radius * light.radius ? Delta::Hemisphere : Delta::None;
+    }
+    path.scale = 1.0 / d2;
+    if (light.spot) path.scale *= spot_attenuation(light, path.w);
+    path.ray = to;
+    path.t_max = 1.0;
+    return Delta::Path;
+}
+
+Delta sphere_delta(const Light& light, Vec3 p, DeltaPath& path) { return round_delta(light, p, path, true); }
+Delta disk_delta(const Light& light, Vec3 p, DeltaPath& path) { return round_delta(light, p, path, false); }
+
+// The shaft of a lamp whose emitting shape lies in the ball (centre, radius).
+LampShaft ball_shaft(Vec3 centre, double radius) {
+    LampShaft shaft;
+    shaft.centre = centre;
+    shaft.radius = radius;
+    return shaft;
+}
+
+LampShaft round_shaft(const Light& light) { return ball_shaft(light.position, light.radius); }
+
+bool round_bounds(const Light& light, Vec3& lo, Vec3& hi) {
+    if (!(light.radius > 0.0)) return false;
+    const Vec3 r = {light.radius, light.radius, light.radius};
+    lo = light.position - r;
+    hi = light.position + r;
+    return true;
+}
+
+// -- area lamps: a rectangle or an ellipse at `position` with half extents `axis_u`, `axis_v`,
+// emitting towards `direction`; a spread of tangent 0 is a collimated beam (a single direction)
+
+bool collimated(const Light& light) { return light.spread && light.spread_tan_half == 0.0; }
+
+bool planar_has_extent(const Light& light) { return !collimated(light); }
+
+bool planar_region(const Light& light, Vec3 p, Region& region, bool rectangle) {
+    const Vec3 o = light.position - p;
+    const double height = -dot(light.direction, o);  // the point's height over the emitting side
+    if (!(height > 0.0)) return false;
+    std::vector<Vec3>& polygon = *region.polygon;
+    if (rectangle) {
+        polygon = {o - light.axis_u - light.axis_v, o + light.axis_u - light.axis_v, o + light.axis_u + light.axis_v,
+                   o - light.axis_u + light.axis_v};
+    } else {
+        region.add(ellipse_cone(o, light.axis_u, light.axis_v));
+        polygon.clear();
+        const double stretch = 1.0 / std::cos(kPi / kBoundSides);
+        for (int k = 0; k < kBoundSides; ++k) {
+            const double phi = 2.0 * kPi * (k + 0.5) / kBoundSides;
+            polygon.push_back(o + stretch * (std::cos(phi) * light.axis_u + std::sin(phi) * light.axis_v));
+        }
+    }
+    region.centre_hint = o;
+    region.clipped = true;
+    region.clip_normal = -light.direction;
+    region.clip_h = height * (1.0 - kPlaneOffset);
+    return true;
+}
+
+bool rectangle_region(const Light& light, Vec3 p, Vec3, Region& region) { return planar_region(light, p, region, true); }
+bool ellipse_region(const Light& light, Vec3 p, Vec3, Region& region) { return planar_region(light, p, region, false); }
+
+Delta planar_delta(const Light& light, Vec3 p, DeltaPath& path, bool rectangle) {
+    if (!collimated(light)) return Delta::None;
+    // Collimated: light arrives only along the lamp's normal, from where it covers the point.
+    path.w = -light.direction;
+    const Vec3 o = light.position - p;
+    const double t = dot(o, path.w);
+    if (!(t > 0.0)) return Delta::None;
+    const Vec3 local = t * path.w - o;
+    const double su = dot(local, light.axis_u) / dot(light.axis_u, light.axis_u);
+    const double sv = dot(local, light.axis_v) / dot(light.axis_v, light.axis_v);
+    const bool inside = rectangle ? std::fabs(su) <= 1.0 && std::fabs(sv) <= 1.0 : su * su + sv * sv <= 1.0;
+    if (!inside) return Delta::None;
+    path.ray = path.w;
+    path.t_max = t * (1.0 - kPlaneOffset);
+    return Delta::Path;
+}
+
+Delta rectangle_delta(const Light& light, Vec3 p, DeltaPath& path) { return planar_delta(light, p, path, true); }
+Delta ellipse_delta(const Light& light, Vec3 p, DeltaPath& path) { return planar_delta(light, p, path, false); }
+
+LampShaft planar_shaft(const Light& light) {
+    return ball_shaft(light.position, length(light.axis_u) + length(light.axis_v));
+}
+
+bool planar_bounds(const Light& light, Vec3& lo, Vec3& hi) {
+    const Vec3 r = abs(light.axis_u) + abs(light.axis_v);
+    lo = light.position - r;
+    hi = light.position + r;
+    return true;
+}
+
+// -- emissive polygons: convex, planar, emitting along the normal of their winding (or both sides)
+
+bool polygon_has_extent(const Light& light) { return !collimated(light); }
+
+bool polygon_region(const Light& light, Vec3 p, Vec3, Region& region) {
+    const size_t count = light.vertices.size();
+    if (count < 3) return false;
+    std::vector<Vec3>& polygon = *region.polygon;
+    polygon.clear();
+    for (Vec3 v : light.vertices) polygon.push_back(v - p);
+    Vec3 normal;  // Newell's normal, along the winding
+    for (size_t i = 0; i < count; ++i) normal += cross(polygon[i], polygon[(i + 1) % count]);
+    const double len = length(normal);
+    if (!(len > 0.0)) return false;
+    normal = normal / len;
+    const double side = -dot(normal, polygon[0]);  // the point's height over the winding's front
+    if (side == 0.0 || (!light.two_sided && side < 0.0)) return false;
+    for (Vec3 v : polygon) region.centre_hint += v;
+    region.clipped = true;
+    region.clip_normal = side > 0.0 ? -normal : normal;
+    region.clip_h = std::fabs(side) * (1.0 - kPlaneOffset);
+    return true;
+}
+
+Delta no_delta(const Light&, Vec3, DeltaPath&) { return Delta::None; }
+
+LampShaft polygon_shaft(const Light& light) {
+    LampShaft shaft;
+    for (Vec3 v : light.vertices) shaft.centre += v;
+    if (!light.vertices.empty()) shaft.centre = shaft.centre / double(light.vertices.size());
+    for (Vec3 v : light.vertices) shaft.radius = max_of(shaft.radius, length(v - shaft.centre));
+    return shaft;
+}
+
+bool polygon_bounds(const Light& light, Vec3& lo, Vec3& hi) {
+    if (light.vertices.empty()) return false;
+    lo = hi = light.vertices[0];
+    for (Vec3 v : light.vertices)
+        for (int k = 0; k < 3; ++k) lo[k] = min_of(lo[k], v[k]), hi[k] = max_of(hi[k], v[k]);
+    return true;
+}
+
+// What each kind of lamp is: the one place that maps a Light::Kind to its region, its single
+// direction (with no extent), its shaft for the edge filter and the box its faces may cross in.
+struct LampKind {
+    bool point_like;           ///< radius is a length (scaled with the scene); no radius: an intensity
+    bool unit_direction;       ///< `direction` is normalised
+    bool exact_polygon;        ///< the region is its polygon (its edges bound it), not a cap or conic inside it
+    bool (*has_extent)(const Light&);                           ///< a region of its own, else one direction
+    bool (*region)(const Light&, Vec3 p, Vec3 n, Region&);     ///< false: it covers nothing seen from p
+    Delta (*delta)(const Light&, Vec3 p, DeltaPath&);          ///< with no extent
+    LampShaft (*shaft)(const Light&);                           ///< with an extent, casting shadows
+    bool (*bounds)(const Light&, Vec3& lo, Vec3& hi);           ///< a box holding its emitting shape
+};
+
+constexpr LampKind kLampKinds[] = {
+    /* Distant   */ {false, true, false, sun_has_extent, sun_region, sun_delta, sun_shaft, no_bounds},
+    /* Sphere    */ {true, false, false, round_has_extent, sphere_region, sphere_delta, round_shaft, round_bounds},
+    /* Disk      */ {true, false, false, round_has_extent, disk_region, disk_delta, round_shaft, round_bounds},
+    /* Rectangle */ {false, true, true, planar_has_extent, rectangle_region, rectangle_delta, planar_shaft, planar_bounds},
+    /* Ellipse   */ {false, true, false, planar_has_extent, ellipse_region, ellipse_delta, planar_shaft, planar_bounds},
+    /* Polygon   */ {false, false, true, polygon_has_extent, polygon_region, no_delta, polygon_shaft, polygon_bounds},
+};
+
+const LampKind& lamp_kind(Light::Kind kind) { return kLampKinds[int(kind)]; }
+
+}  // namespace
+
 // --------------------------------------------------------------------------- set-up
 
 LightIntegrator::LightIntegrator(const Scene& scene, std::vector<Light> lights, int lines)
@@ -259,61 +545,27 @@ LightIntegrator::LightIntegrator(const Scene& scene, std::vector<Light> lights, 
     for (int n : kRuleSizes)
         if (n <= largest) gauss_legendre(n, gauss_nodes_[size_t(n)], gauss_weights_[size_t(n)]);
     for (Light& light : lights_) {
+        const LampKind& kind = lamp_kind(light.kind);
         // World -> normalised coordinates: positions move, lengths scale; radiance over a region is
         // scale-free, an intensity (W/sr at distance d) is not: I / d^2 keeps its value with d / scale.
         light.position = mesh.to_local(light.position);
         light.axis_u = light.axis_u * inverse_scale;
         light.axis_v = light.axis_v * inverse_scale;
         for (Vec3& v : light.vertices) v = mesh.to_local(v);
-        const bool point_like = light.kind == Light::Kind::Sphere || light.kind == Light::Kind::Disk;
-        if (point_like) {
+        if (kind.point_like) {
             light.radius *= inverse_scale;
             if (light.radius == 0.0)
                 for (double& c : light.radiance) c *= inverse_scale * inverse_scale;
         }
-        if (light.kind == Light::Kind::Rectangle || light.kind == Light::Kind::Ellipse)
-            light.direction = normalize(light.direction);
-        if (light.kind == Light::Kind::Distant) light.direction = normalize(light.direction);
+        if (kind.unit_direction) light.direction = normalize(light.direction);
         // Faces that may cross the clipping plane inside the lamp: those reaching its ball or its shape.
         light.crossing_faces.clear();
         if (!light.cast_shadow) continue;
         // A region of its own (anything but a sun of no angle, a point or spot of no radius and a
         // collimated area lamp), whose shadow needs the points' contour edges: its shaft.
-        const bool collimated = light.spread && light.spread_tan_half == 0.0;
-        if ((light.kind == Light::Kind::Distant || point_like) ? light.radius > 0.0 : !collimated) {
-            LampShaft shaft;
-            if (light.kind == Light::Kind::Distant) {
-                shaft.directional = true;
-                shaft.centre = light.direction;
-                shaft.tan_angle = light.radius < 89.0 * kPi / 180.0 ? std::tan(light.radius) : INFINITY;
-            } else if (light.kind == Light::Kind::Polygon) {
-                for (Vec3 v : light.vertices) shaft.centre += v;
-                if (!light.vertices.empty()) shaft.centre = shaft.centre / double(light.vertices.size());
-                for (Vec3 v : light.vertices) shaft.radius = max_of(shaft.radius, length(v - shaft.centre));
-            } else {
-                shaft.centre = light.position;
-                shaft.radius = point_like ? light.radius : length(light.axis_u) + length(light.axis_v);
-            }
-            shafts_.push_back(shaft);
-        }
+        if (kind.has_extent(light)) shafts_.push_back(kind.shaft(light));
         Vec3 lo, hi;
-        bool extent = true;
-        if (point_like && light.radius > 0.0) {
-            const Vec3 r = {light.radius, light.radius, light.radius};
-            lo = light.position - r;
-            hi = light.position + r;
-        } else if (light.kind == Light::Kind::Rectangle || light.kind == Light::Kind::Ellipse) {
-            const Vec3 r = abs(light.axis_u) + abs(light.axis_v);
-            lo = light.position - r;
-            hi = light.position + r;
-        } else if (light.kind == Light::Kind::Polygon && !light.vertices.empty()) {
-            lo = hi = light.vertices[0];
-            for (Vec3 v : light.vertices)
-                for (int k = 0; k < 3; ++k) lo[k] = min_of(lo[k], v[k]), hi[k] = max_of(hi[k], v[k]);
-        } else {
-            extent = false;
-        }
-        if (!extent) continue;
+        if (!kind.bounds(light, lo, hi)) continue;
         const double pad = 1e-7 * (1.0 + max_abs_component(hi - lo));
         scene.ray_bvh().faces_in_box(lo - Vec3{pad, pad, pad}, hi + Vec3{pad, pad, pad}, light.crossing_faces);
     }
@@ -369,128 +621,20 @@ void push_constraint(const Cone& cone, const Frame& f, std::vector<LightScratch:
     out.push_back(k);
 }
 
-// Everything that describes a lamp's region at one point, before it is cut into pieces.
-struct Region {
-    Cone cones[8];
-    int cone_count = 0;
-    std::vector<Vec3>* polygon;  // a convex spherical polygon holding the region
-    bool has_inner = false;
-    Cone inner;
-    bool clipped = false;
-    Vec3 clip_normal;
-    double clip_h = 0;
-    void add(const Cone& c) { cones[cone_count++] = c; }
-};
-
-// The polygon of kBoundSides directions around a cap (axis, angle), circumscribing it.
-void cap_polygon(Vec3 axis, double cos_angle, std::vector<Vec3>& out) {
-    out.clear();
-    const Frame f = centred_frame(axis);
-    const double sin_angle = std::sqrt(max_of(0.0, 1.0 - cos_angle * cos_angle));
-    // Tangent great circles at the cap's boundary meet at an angle atan(tan a / cos(pi / m)).
-    const double stretch = 1.0 / std::cos(kPi / kBoundSides);
-    for (int k = 0; k < kBoundSides; ++k) {
-        const double phi = 2.0 * kPi * (k + 0.5) / kBoundSides;
-        const Vec3 side = std::cos(phi) * f.row0 + std::sin(phi) * f.row1;
-        // Direction cos_angle * axis + stretch * sin_angle * side (not normalised: any length works).
-        out.push_back(cos_angle * axis + (stretch * sin_angle) * side);
-    }
-}
-
 }  // namespace
 
 void LightIntegrator::add_pieces(int index, Vec3 p, Vec3 n, LightScratch& s) const {
     const Light& light = lights_[size_t(index)];
+    const LampKind& kind = lamp_kind(light.kind);
     Region region;
     region.polygon = &s.polygon;
     std::vector<Vec3>& polygon = s.polygon;
-    Vec3 centre_hint;  // the lamp's own centre direction: where a fan of pieces starts
-    switch (light.kind) {
-        case Light::Kind::Distant: {
-            if (light.radius <= 0.0) return;  // a delta: integrate() casts its ray
-            const double cos_angle = std::cos(min_of(light.radius, 0.5 * kPi));
-            const double sin_angle = std::sin(min_of(light.radius, 0.5 * kPi));
-            if (dot(n, light.direction) <= -sin_angle) return;  // below the horizon
-            region.add(cap_cone(light.direction, cos_angle));
-            cap_polygon(light.direction, cos_angle, polygon);
-            centre_hint = light.direction;
-            break;
-        }
-        case Light::Kind::Sphere:
-        case Light::Kind::Disk: {
-            if (light.radius <= 0.0) return;
-            const Vec3 to = light.position - p;
-            const double d = length(to);
-            if (!(d > 0.0)) return;
-            const Vec3 c = to / d;
-            const double r = light.radius;
-            if (light.kind == Light::Kind::Sphere && d <= r) return;  // inside: integrate() adds it unshadowed
-            double cos_angle, h;
-            if (light.kind == Light::Kind::Sphere) {
-                const double sin_angle = r / d;
-                cos_angle = std::sqrt(max_of(0.0, 1.0 - sin_angle * sin_angle));
-                h = (d * d - r * r) / d;  // the plane of the circle where the point's view grazes the ball
-                if (dot(n, c) <= -sin_angle) return;
-            } else {
-                cos_angle = d / std::sqrt(d * d + r * r);
-                h = d;
-                if (dot(n, c) <= -r / std::sqrt(d * d + r * r)) return;
-            }
-            region.add(cap_cone(c, cos_angle));
-            cap_polygon(c, cos_angle, polygon);
-            centre_hint = c;
-            region.clipped = true;
-            region.clip_normal = c;
-            region.clip_h = h * (1.0 - kPlaneOffset);
-            break;
-        }
-        case Light::Kind::Rectangle:
-        case Light::Kind::Ellipse: {
-            const Vec3 o = light.position - p;
-            const double height = -dot(light.direction, o);  // the point's height over the emitting side
-            if (!(height > 0.0)) return;
-            if (light.spread && light.spread_tan_half == 0.0) return;  // collimated: a delta
-            if (light.kind == Light::Kind::Rectangle) {
-                polygon = {o - light.axis_u - light.axis_v, o + light.axis_u - light.axis_v,
-                           o + light.axis_u + light.axis_v, o - light.axis_u + light.axis_v};
-            } else {
-                region.add(ellipse_cone(o, light.axis_u, light.axis_v));
-                polygon.clear();
-                const double stretch = 1.0 / std::cos(kPi / kBoundSides);
-                for (int k = 0; k < kBoundSides; ++k) {
-                    const double phi = 2.0 * kPi * (k + 0.5) / kBoundSides;
-                    polygon.push_back(o + stretch * (std::cos(phi) * light.axis_u + std::sin(phi) * light.axis_v));
-                }
-            }
-            centre_hint = o;
-            region.clipped = true;
-            region.clip_normal = -light.direction;
-            region.clip_h = height * (1.0 - kPlaneOffset);
-            break;
-        }
-        case Light::Kind::Polygon: {
-            const size_t count = light.vertices.size();
-            if (count < 3) return;
-            polygon.clear();
-            for (Vec3 v : light.vertices) polygon.push_back(v - p);
-            Vec3 normal;  // Newell's normal, along the winding
-            for (size_t i = 0; i < count; ++i) normal += cross(polygon[i], polygon[(i + 1) % count]);
-            const double len = length(normal);
-            if (!(len > 0.0)) return;
-            normal = normal / len;
-            const double side = -dot(normal, polygon[0]);  // the point's height over the winding's front
-            if (side == 0.0 || (!light.two_sided && side < 0.0)) return;
-            for (Vec3 v : polygon) centre_hint += v;
-            region.clipped = true;
-            region.clip_normal = side > 0.0 ? -normal : normal;
-            region.clip_h = std::fabs(side) * (1.0 - kPlaneOffset);
-            break;
-        }
-    }
+    // A delta (no extent): integrate() casts its ray. Else the region it covers, if any.
+    if (!kind.has_extent(light) || !kind.region(light, p, n, region)) return;
+    const Vec3 centre_hint = region.centre_hint;
     // Polygon edges as half-spaces, oriented inwards (the polygon is convex).
-    const bool polygonal = light.kind == Light::Kind::Rectangle || light.kind == Light::Kind::Polygon;
     std::vector<Cone> edges;
-    if (polygonal) {
+    if (kind.exact_polygon) {
         const size_t count = polygon.size();
         Vec3 inside;
         for (Vec3 v : polygon) inside += normalize(v);
@@ -689,62 +833,21 @@ void LightIntegrator::integrate(Vec3 p, Vec3 n, const std::vector<ContourEdge>& 
 }
 
 void LightIntegrator::add_delta(const Light& light, Vec3 p, Vec3 n, double out[], LightStats& stats) const {
-    Vec3 w;             // unit direction towards the lamp
-    double scale = 1;   // its radiance integral, as a multiple of light.radiance
-    bool shadow = light.cast_shadow;
-    Vec3 ray;           // the shadow ray, ending at the lamp (t_max = 1) or unbounded
-    double t_max = INFINITY;
-    switch (light.kind) {
-        case Light::Kind::Distant:
-            if (light.radius > 0.0) return;
-            w = light.direction;
-            ray = w;
-            break;
-        case Light::Kind::Sphere:
-        case Light::Kind::Disk: {
-            const Vec3 to = light.position - p;
-            const double d2 = dot(to, to);
-            if (!(d2 > 0.0)) return;
-            w = to / std::sqrt(d2);
-            if (light.radius > 0.0) {
-                // Inside a sphere lamp: it fills the hemisphere, unattenuated and (as an
-                // approximation) unshadowed, as Cycles samples it from inside.
-                if (light.kind != Light::Kind::Sphere || d2 > light.radius * light.radius) return;
-                for (int c = 0; c < 3; ++c) {
-                    out[4 * c] += light.radiance[c] * 2.0 * kPi;
-                    out[4 * c + 1] += light.radiance[c] * kPi * n.x;
-                    out[4 * c + 2] += light.radiance[c] * kPi * n.y;
-                    out[4 * c + 3] += light.radiance[c] * kPi * n.z;
-                }
-                return;
-            }
-            scale = 1.0 / d2;
-            if (light.spot) scale *= spot_attenuation(light, w);
-            ray = to;
-            t_max = 1.0;
-            break;
+    DeltaPath path;
+    const Delta delta = lamp_kind(light.kind).delta(light, p, path);
+    if (delta == Delta::None) return;
+    if (delta == Delta::Hemisphere) {
+        for (int c = 0; c < 3; ++c) {
+            out[4 * c] += light.radiance[c] * 2.0 * kPi;
+            out[4 * c + 1] += light.radiance[c] * kPi * n.x;
+            out[4 * c + 2] += light.radiance[c] * kPi * n.y;
+            out[4 * c + 3] += light.radiance[c] * kPi * n.z;
         }
-        case Light::Kind::Rectangle:
-        case Light::Kind::Ellipse: {
-            if (!(light.spread && light.spread_tan_half == 0.0)) return;
-            // Collimated: light arrives only along the lamp's normal, from where it covers the point.
-            w = -light.direction;
-            const Vec3 o = light.position - p;
-            const double t = dot(o, w);
-            if (!(t > 0.0)) return;
-            const Vec3 local = t * w - o;
-            const double su = dot(local, light.axis_u) / dot(light.axis_u, light.axis_u);
-            const double sv = dot(local, light.axis_v) / dot(light.axis_v, light.axis_v);
-            const bool inside = light.kind == Light::Kind::Rectangle ? std::fabs(su) <= 1.0 && std::fabs(sv) <= 1.0
-                                                                     : su * su + sv * sv <= 1.0;
-            if (!inside) return;
-            ray = w;
-            t_max = t * (1.0 - kPlaneOffset);
-            break;
-        }
-        case Light::Kind::Polygon:
-            return;
+        return;
     }
+    const Vec3 w = path.w, ray = path.ray;
+    const double scale = path.scale, t_max = path.t_max;
+    const bool shadow = light.cast_shadow;
     if (!(dot(n, w) > 0.0) || scale == 0.0) return;
     if (shadow) {
         // A ray through an edge or vertex (a quad's diagonal) is ambiguous: turn it by a tiny,
@@ -774,36 +877,53 @@ void LightIntegrator::add_delta(const Light& light, Vec3 p, Vec3 n, double out[]
     }
 }
 
-void LightIntegrator::integrate_piece(int index, Vec3 p, const std::vector<ContourEdge>& contours,
-                                      LightScratch& s, double moments[4], LightStats& stats) const {
-    const LightScratch::Piece& piece = s.pieces[size_t(index)];
-    const Light& light = lights_[size_t(piece.light)];
-    const Frame& f = piece.frame;
-    const LightScratch::Constraint* k = s.constraints.data() + piece.first_constraint;
-    const int kc = piece.constraint_count;
+namespace {
 
-    // The piece's bounding polygon in the gnomonic plane: where to look for the region.
+// --------------------------------------------------------------------------- a piece, stage by stage
+
+// A piece's region in its gnomonic plane: the constraints that bound it, inside the box of its
+// bounding polygon.
+struct PlaneRegion {
+    const LightScratch::Constraint* k = nullptr;
+    int count = 0;
+    double x0 = 0, x1 = 0, y0 = 0, y1 = 0;  // the bounding polygon's box, with a margin
+    bool any_quadric = false;
+
+    // The chord [lo, hi] of the line at x inside the region; false where the line misses it.
+    bool chord(double x, double& lo, double& hi) const {
+        lo = y0;
+        hi = y1;
+        for (int i = 0; i < count; ++i)
+            if (!clip_line(k[i], x, lo, hi)) return false;
+        return true;
+    }
+};
+
+// Stage 1: the piece's bounding polygon in the gnomonic plane (where to look for the region);
+// false where a corner lies behind the plane.
+bool bound_region(const LightScratch::Piece& piece, const LightScratch::Constraint* k, PlaneRegion& region) {
+    const Frame& f = piece.frame;
     double X0 = INFINITY, X1 = -INFINITY, Y0 = INFINITY, Y1 = -INFINITY;
     for (int i = 0; i < piece.corner_count; ++i) {
         const Vec3 v = f.to_local(piece.corners[i]);
-        if (!(v.z > 0.0)) return;
+        if (!(v.z > 0.0)) return false;
         X0 = min_of(X0, v.x / v.z), X1 = max_of(X1, v.x / v.z);
         Y0 = min_of(Y0, v.y / v.z), Y1 = max_of(Y1, v.y / v.z);
     }
     const double margin = 1e-6 * (X1 - X0 + Y1 - Y0) + 1e-300;
-    X0 -= margin, X1 += margin, Y0 -= margin, Y1 += margin;
-    auto chord = [&](double x, double& lo, double& hi) {
-        lo = Y0;
-        hi = Y1;
-        for (int i = 0; i < kc; ++i)
-            if (!clip_line(k[i], x, lo, hi)) return false;
-        return true;
-    };
+    region.k = k;
+    region.count = piece.constraint_count;
+    region.x0 = X0 - margin, region.x1 = X1 + margin, region.y0 = Y0 - margin, region.y1 = Y1 + margin;
+    region.any_quadric = false;
+    for (int i = 0; i < region.count; ++i) region.any_quadric |= k[i].quadric;
+    return true;
+}
 
-    // Corners of the region (pairwise crossings of its boundaries), where its chord length kinks.
-    bool any_quadric = false;
-    for (int i = 0; i < kc; ++i) any_quadric |= k[i].quadric;
-    std::vector<double>& breaks = s.breaks;
+// Stage 2: the corners of the region (pairwise crossings of its boundaries), where its chord
+// length kinks: their x into `breaks`.
+void region_corners(const PlaneRegion& region, std::vector<double>& breaks) {
+    const LightScratch::Constraint* k = region.k;
+    const int kc = region.count;
     breaks.clear();
     constexpr double kTolerance = 1e-9;
     auto add_if_inside = [&](double x, double y, int a, int b) {
@@ -843,70 +963,76 @@ void LightIntegrator::integrate_piece(int index, Vec3 p, const std::vector<Conto
                 for (int r = 0; r < count; ++r) add_if_inside(ga * roots[r] + de, roots[r], a, b);
             }
         }
+}
 
-    // The region's extent in x: exact from its corners when its sides are all straight, else by
-    // bisection on whether a line meets it (the set of such x is an interval: the region is convex).
-    double x_lo, x_hi;
-    if (!any_quadric) {
-        if (breaks.empty()) return;
+// Stage 3: the region's extent [x_lo, x_hi] in x: exact from its corners when its sides are all
+// straight, else by bisection on whether a line meets it (the set of such x is an interval: the
+// region is convex). False where it is empty.
+bool region_extent(const PlaneRegion& region, const std::vector<double>& breaks, double& x_lo, double& x_hi) {
+    if (!region.any_quadric) {
+        if (breaks.empty()) return false;
         x_lo = *std::min_element(breaks.begin(), breaks.end());
         x_hi = *std::max_element(breaks.begin(), breaks.end());
-    } else {
-        double inside = NAN, best = 0.0;
-        constexpr int kProbes = 17;
-        for (int i = 0; i < kProbes; ++i) {
-            const double x = X0 + (X1 - X0) * (i + 0.5) / kProbes;
-            double lo, hi;
-            if (chord(x, lo, hi) && hi - lo > best) best = hi - lo, inside = x;
-        }
-        for (double x : breaks) {
-            double lo, hi;
-            if (chord(x, lo, hi) && hi - lo > best) best = hi - lo, inside = x;
-        }
-        if (std::isnan(inside)) return;  // empty (or a sliver thinner than 1/17 of the bound)
-        auto bisect = [&](double empty, double full) {
-            for (int i = 0; i < 200 && std::fabs(full - empty) > 1e-14 * (X1 - X0); ++i) {
-                const double mid = 0.5 * (empty + full);
-                double lo, hi;
-                (chord(mid, lo, hi) ? full : empty) = mid;
-            }
-            return full;
-        };
-        x_lo = bisect(X0, inside);
-        x_hi = bisect(X1, inside);
+        return x_hi > x_lo;
     }
-    if (!(x_hi > x_lo)) return;
+    const double X0 = region.x0, X1 = region.x1;
+    double inside = NAN, best = 0.0;
+    constexpr int kProbes = 17;
+    for (int i = 0; i < kProbes; ++i) {
+        const double x = X0 + (X1 - X0) * (i + 0.5) / kProbes;
+        double lo, hi;
+        if (region.chord(x, lo, hi) && hi - lo > best) best = hi - lo, inside = x;
+    }
+    for (double x : breaks) {
+        double lo, hi;
+        if (region.chord(x, lo, hi) && hi - lo > best) best = hi - lo, inside = x;
+    }
+    if (std::isnan(inside)) return false;  // empty (or a sliver thinner than 1/17 of the bound)
+    auto bisect = [&](double empty, double full) {
+        for (int i = 0; i < 200 && std::fabs(full - empty) > 1e-14 * (X1 - X0); ++i) {
+            const double mid = 0.5 * (empty + full);
+            double lo, hi;
+            (region.chord(mid, lo, hi) ? full : empty) = mid;
+        }
+        return full;
+    };
+    x_lo = bisect(X0, inside);
+    x_hi = bisect(X1, inside);
+    return x_hi > x_lo;
+}
+
+// The Gauss-Legendre rules of an integrator (index n: the n-point rule on [-1, 1]).
+struct Rules {
+    const std::vector<std::vector<double>>& nodes;
+    const std::vector<std::vector<double>>& weights;
+};
+
+// Stage 4: the lines, in x order: Gauss-Legendre in each stretch between corners (`breaks`, with
+// the spread's kink), in the cosine substitution at a conic's tangent (where the chord closes as
+// a square root, which x = a + (b - a)(1 - cos t) makes smooth). `lines` per piece in all.
+void place_lines(const PlaneRegion& region, double x_lo, double x_hi, std::vector<double>& breaks,
+                 std::vector<double>& ends, int lines, const Rules& rules, std::vector<LightScratch::Line>& out) {
     const double width = x_hi - x_lo;
-    // A spread's attenuation depends on tan of the angle from the lamp's normal, which has a cone's
-    // kink along the normal itself: split the lines there (in x here, along each line below).
-    const bool spread_varies = light.spread && light.spread_tan_half > 0.0 && std::isfinite(light.spread_tan_half);
-    const Vec3 kink = f.to_local(-light.direction);
-    const bool kink_inside = spread_varies && kink.z > 0.0;
-    if (kink_inside && x_lo < kink.x / kink.z && kink.x / kink.z < x_hi) breaks.push_back(kink.x / kink.z);
-    // A range end is a corner (the chord closes linearly) or a tangent of a conic (it closes as a
-    // square root, which the substitution x = a + (b - a)(1 - cos t) makes smooth).
+    // A range end is a corner (the chord closes linearly) or a tangent of a conic.
     auto is_corner = [&](double x) {
         for (double b : breaks)
             if (std::fabs(b - x) <= 1e-9 * width) return true;
         return false;
     };
-    const bool tangent_lo = any_quadric && !is_corner(x_lo), tangent_hi = any_quadric && !is_corner(x_hi);
-    std::vector<double>& ends = s.ends;
+    const bool tangent_lo = region.any_quadric && !is_corner(x_lo), tangent_hi = region.any_quadric && !is_corner(x_hi);
     ends.assign(1, x_lo);
     std::sort(breaks.begin(), breaks.end());
     for (double b : breaks)
         if (b > ends.back() + 1e-9 * width && b < x_hi - 1e-9 * width) ends.push_back(b);
     ends.push_back(x_hi);
 
-    // Lines: Gauss-Legendre in each stretch between corners, in the cosine substitution at tangents.
-    s.lines.clear();
+    out.clear();
     for (size_t r = 0; r + 1 < ends.size(); ++r) {
         const double a = ends[r], b = ends[r + 1];
-        const int count = min_of(int(gauss_nodes_.size()) - 1,
-                                 rule_size(max_of(4, int(std::lround(lines_ * (b - a) / width)))));
+        const int count = min_of(int(rules.nodes.size()) - 1, rule_size(max_of(4, int(std::lround(lines * (b - a) / width)))));
         const bool ta = r == 0 && tangent_lo, tb = r + 2 == ends.size() && tangent_hi;
-        const std::vector<double>& gx = gauss_nodes_[size_t(count)];
-        const std::vector<double>& gw = gauss_weights_[size_t(count)];
+        const std::vector<double>& gx = rules.nodes[size_t(count)];
+        const std::vector<double>& gw = rules.weights[size_t(count)];
         for (int j = 0; j < count; ++j) {
             double x, weight;
             if (ta && tb) {
@@ -923,19 +1049,55 @@ void LightIntegrator::integrate_piece(int index, Vec3 p, const std::vector<Conto
                 weight = 0.5 * (b - a) * gw[j];
             }
             double lo, hi;
-            if (!chord(x, lo, hi)) continue;
-            s.lines.push_back({x, weight, lo, hi});
+            if (!region.chord(x, lo, hi)) continue;
+            out.push_back({x, weight, lo, hi});
         }
     }
-    if (s.lines.empty()) return;
     // (The cosine substitution at an upper tangent end runs downwards in x: keep the lines in order.)
-    std::sort(s.lines.begin(), s.lines.end(),
-              [](const LightScratch::Line& a, const LightScratch::Line& b) { return a.x < b.x; });
-    ++stats.pieces;
+    std::sort(out.begin(), out.end(), [](const LightScratch::Line& a, const LightScratch::Line& b) { return a.x < b.x; });
+}
 
+// The lamp's light along a line's visible stretches, summed into the piece's moments (the solid
+// angle and the first moment, frame coordinates): constant where the radiance is (closed forms),
+// by Gauss-Legendre where a spot's blend or an area lamp's spread attenuates it.
+class LineIntegrand {
+public:
+    LineIntegrand(const Light& light, const LightScratch::Piece& piece, const LightScratch& s, const Rules& rules,
+                  double moments[4])
+        : light_(light), piece_(piece), s_(s), rules_(rules), moments_(moments) {
+        // A spread's attenuation depends on tan of the angle from the lamp's normal, which has a
+        // cone's kink along the normal itself: split the lines there (in x: place_lines; along each
+        // line: add_attenuated).
+        spread_varies_ = light.spread && light.spread_tan_half > 0.0 && std::isfinite(light.spread_tan_half);
+        kink_ = piece.frame.to_local(-light.direction);
+        kink_inside_ = spread_varies_ && kink_.z > 0.0;
+        spot_varies_ = light.spot && light.spot_smooth > 0.0;
+    }
+
+    /// The x of the spread's kink where it lies strictly between x_lo and x_hi (else NAN).
+    double kink_between(double x_lo, double x_hi) const {
+        return kink_inside_ && x_lo < kink_.x / kink_.z && kink_.x / kink_.z < x_hi ? kink_.x / kink_.z : NAN;
+    }
+
+    /// A visible stretch [y0, y1] of a line: constant where the radiance is, attenuated elsewhere.
+    void add_visible(const LightScratch::Line& line, double y0, double y1) const {
+        if (!(y1 > y0)) return;
+        if (spread_varies_) return add_attenuated(line, y0, y1);
+        if (!spot_varies_) return add_constant(line, y0, y1, 1.0);
+        double lo = y0, hi = y1;
+        if (piece_.inner >= 0 && clip_line(s_.constraints[size_t(piece_.inner)], line.x, lo, hi)) {
+            add_constant(line, lo, hi, 1.0);
+            add_attenuated(line, y0, lo);
+            add_attenuated(line, hi, y1);
+        } else {
+            add_attenuated(line, y0, y1);
+        }
+    }
+
+private:
     // Integrals along a line of (1, x, y, 1) / R^4 and 1 / R^3 (R^2 = 1 + x^2 + y^2): the solid angle
     // and the first moment (frame coordinates) of [y0, y1] x dx.
-    auto add_constant = [&](const LightScratch::Line& line, double y0, double y1, double factor) {
+    void add_constant(const LightScratch::Line& line, double y0, double y1, double factor) const {
         const double a2 = 1.0 + line.x * line.x, a = std::sqrt(a2);
         auto F = [&](double y, double& f0, double& f1, double& f2) {
             const double r2 = a2 + y * y;
@@ -947,35 +1109,36 @@ void LightIntegrator::integrate_piece(int index, Vec3 p, const std::vector<Conto
         F(y0, a0, a1, a2_);
         F(y1, b0, b1, b2);
         const double w = line.weight * factor;
-        moments[0] += w * (b0 - a0);
-        moments[1] += w * line.x * (b1 - a1);
-        moments[2] += w * (b2 - a2_);
-        moments[3] += w * (b1 - a1);
-    };
-    const bool spot_varies = light.spot && light.spot_smooth > 0.0;
-    auto add_attenuated_part = [&](const LightScratch::Line& line, double y0, double y1) {
-        const std::vector<double>& gx = gauss_nodes_[kAttenuationPoints];
-        const std::vector<double>& gw = gauss_weights_[kAttenuationPoints];
+        moments_[0] += w * (b0 - a0);
+        moments_[1] += w * line.x * (b1 - a1);
+        moments_[2] += w * (b2 - a2_);
+        moments_[3] += w * (b1 - a1);
+    }
+
+    void add_attenuated_part(const LightScratch::Line& line, double y0, double y1) const {
+        const std::vector<double>& gx = rules_.nodes[kAttenuationPoints];
+        const std::vector<double>& gw = rules_.weights[kAttenuationPoints];
         const double a2 = 1.0 + line.x * line.x, half = 0.5 * (y1 - y0), mid = 0.5 * (y0 + y1);
         for (int j = 0; j < kAttenuationPoints; ++j) {
             const double y = mid + half * gx[j];
-            const Vec3 w = f.to_world({line.x, y, 1.0});
+            const Vec3 w = piece_.frame.to_world({line.x, y, 1.0});
             double att = 1.0;
-            if (spot_varies) att *= spot_attenuation(light, w);
-            if (spread_varies) att *= spread_attenuation(light, w);
+            if (spot_varies_) att *= spot_attenuation(light_, w);
+            if (spread_varies_) att *= spread_attenuation(light_, w);
             const double r2 = a2 + y * y, inv_r4 = 1.0 / (r2 * r2);
             const double g = line.weight * half * gw[j] * att;
-            moments[0] += g * inv_r4 * std::sqrt(r2);
-            moments[1] += g * line.x * inv_r4;
-            moments[2] += g * y * inv_r4;
-            moments[3] += g * inv_r4;
+            moments_[0] += g * inv_r4 * std::sqrt(r2);
+            moments_[1] += g * line.x * inv_r4;
+            moments_[2] += g * y * inv_r4;
+            moments_[3] += g * inv_r4;
         }
-    };
-    auto add_attenuated = [&](const LightScratch::Line& line, double y0, double y1) {
-        if (kink_inside) {
+    }
+
+    void add_attenuated(const LightScratch::Line& line, double y0, double y1) const {
+        if (kink_inside_) {
             // The point of the line nearest to the normal's direction: where (x, y, 1) . kink / R peaks.
-            const double denominator = line.x * kink.x + kink.z;
-            const double nearest = denominator > 0.0 ? kink.y * (1.0 + line.x * line.x) / denominator : NAN;
+            const double denominator = line.x * kink_.x + kink_.z;
+            const double nearest = denominator > 0.0 ? kink_.y * (1.0 + line.x * line.x) / denominator : NAN;
             if (y0 < nearest && nearest < y1) {
                 add_attenuated_part(line, y0, nearest);
                 add_attenuated_part(line, nearest, y1);
@@ -983,30 +1146,27 @@ void LightIntegrator::integrate_piece(int index, Vec3 p, const std::vector<Conto
             }
         }
         add_attenuated_part(line, y0, y1);
-    };
-    // A visible stretch [y0, y1] of a line: constant where the radiance is, attenuated elsewhere.
-    auto add_visible = [&](const LightScratch::Line& line, double y0, double y1) {
-        if (!(y1 > y0)) return;
-        if (spread_varies) return add_attenuated(line, y0, y1);
-        if (!spot_varies) return add_constant(line, y0, y1, 1.0);
-        double lo = y0, hi = y1;
-        if (piece.inner >= 0 && clip_line(s.constraints[size_t(piece.inner)], line.x, lo, hi)) {
-            add_constant(line, lo, hi, 1.0);
-            add_attenuated(line, y0, lo);
-            add_attenuated(line, hi, y1);
-        } else {
-            add_attenuated(line, y0, y1);
-        }
-    };
-
-    if (!light.cast_shadow) {
-        for (const auto& line : s.lines) add_visible(line, line.y0, line.y1);
-        return;
     }
 
-    // Visibility inside the box the lines span (frame x in [x_lo, x_hi], y over every chord).
+    const Light& light_;
+    const LightScratch::Piece& piece_;
+    const LightScratch& s_;
+    const Rules& rules_;
+    double* moments_;
+    bool spread_varies_ = false, kink_inside_ = false, spot_varies_ = false;
+    Vec3 kink_;
+};
+
+// Stage 5: what changes W' (faces in front of the clipping plane) inside the box the lines span,
+// projected into the piece's plane: the contour edges (cut at the clipping plane) and, where the
+// piece is clipped, the faces that cross the clipping plane inside the lamp (W' changes by one
+// across the crossing).
+void collect_features(const LightScratch::Piece& piece, const Light& light, const Mesh& mesh, Vec3 p,
+                      const std::vector<ContourEdge>& contours, double x_lo, double x_hi,
+                      const std::vector<LightScratch::Line>& lines, std::vector<LightScratch::Feature>& features) {
+    const Frame& f = piece.frame;
     double bx0 = x_lo, bx1 = x_hi, by0 = INFINITY, by1 = -INFINITY;
-    for (const auto& line : s.lines) by0 = min_of(by0, line.y0), by1 = max_of(by1, line.y1);
+    for (const auto& line : lines) by0 = min_of(by0, line.y0), by1 = max_of(by1, line.y1);
     {
         const double pad = 1e-7 * (bx1 - bx0 + by1 - by0);
         bx0 -= pad, bx1 += pad, by0 -= pad, by1 += pad;
@@ -1028,10 +1188,10 @@ void LightIntegrator::integrate_piece(int index, Vec3 p, const std::vector<Conto
         const Vec3 a1 = t0 > 0.0 ? a + t0 * (b - a) : a, b1 = t1 < 1.0 ? a + t1 * (b - a) : b;
         const double za = dot(f.row2, a1), zb = dot(f.row2, b1);
         if (!(za > 0.0 && zb > 0.0)) return;
-        s.features.push_back({dot(f.row0, a1) / za, dot(f.row1, a1) / za, dot(f.row0, b1) / zb, dot(f.row1, b1) / zb,
-                              int32_t(change)});
+        features.push_back({dot(f.row0, a1) / za, dot(f.row1, a1) / za, dot(f.row0, b1) / zb, dot(f.row1, b1) / zb,
+                            int32_t(change)});
     };
-    s.features.clear();
+    features.clear();
     const double cos_keep = piece.bound_cos, sin_keep = std::sqrt(max_of(0.0, 1.0 - cos_keep * cos_keep));
     for (const ContourEdge& e : contours) {
         Vec3 a = e.a - p, b = e.b - p;
@@ -1050,73 +1210,72 @@ void LightIntegrator::integrate_piece(int index, Vec3 p, const std::vector<Conto
         }
         add_feature(a, b, e.depth_change);
     }
-    if (piece.clipped) {
-        // Faces that cross the clipping plane inside the lamp: W' changes by one across the crossing.
-        const Mesh& mesh = scene_.mesh();
-        for (uint32_t face : light.crossing_faces) {
-            const auto& idx = mesh.faces[face];
-            Vec3 v[3];
-            bool front[3];
-            int fronts = 0;
-            for (int i = 0; i < 3; ++i) {
-                v[i] = mesh.positions[idx[i]] - p;
-                front[i] = dot(m, v[i]) < h;
-                fronts += front[i];
-            }
-            if (fronts == 0 || fronts == 3) continue;
-            Vec3 ends[2];
-            int count = 0;
-            for (int i = 0; i < 3; ++i) {
-                const int j = (i + 1) % 3;
-                if (front[i] == front[j]) continue;
-                // Canonical order (lower welded index first), as the contour edges are cut.
-                const bool ordered = idx[i] < idx[j];
-                ends[count++] = ordered ? plane_crossing(v[i], v[j], m, h) : plane_crossing(v[j], v[i], m, h);
-            }
-            if (count != 2) continue;
-            int lone = 0;  // a vertex on the front side: the face's part that counts
-            while (!front[lone]) ++lone;
-            const double side = dot(cross(ends[0], ends[1]), v[lone]);
-            if (side == 0.0) continue;
-            add_feature(ends[0], ends[1], side > 0.0 ? 1 : -1);
+    if (!piece.clipped) return;
+    for (uint32_t face : light.crossing_faces) {
+        const auto& idx = mesh.faces[face];
+        Vec3 v[3];
+        bool front[3];
+        int fronts = 0;
+        for (int i = 0; i < 3; ++i) {
+            v[i] = mesh.positions[idx[i]] - p;
+            front[i] = dot(m, v[i]) < h;
+            fronts += front[i];
         }
+        if (fronts == 0 || fronts == 3) continue;
+        Vec3 ends[2];
+        int count = 0;
+        for (int i = 0; i < 3; ++i) {
+            const int j = (i + 1) % 3;
+            if (front[i] == front[j]) continue;
+            // Canonical order (lower welded index first), as the contour edges are cut.
+            const bool ordered = idx[i] < idx[j];
+            ends[count++] = ordered ? plane_crossing(v[i], v[j], m, h) : plane_crossing(v[j], v[i], m, h);
+        }
+        if (count != 2) continue;
+        int lone = 0;  // a vertex on the front side: the face's part that counts
+        while (!front[lone]) ++lone;
+        const double side = dot(cross(ends[0], ends[1]), v[lone]);
+        if (side == 0.0) continue;
+        add_feature(ends[0], ends[1], side > 0.0 ? 1 : -1);
     }
-    stats.features += int32_t(s.features.size());
+}
 
-    // Anchor: W' at the middle of a central line's chord from one ray that stops at the clipping plane.
-    const size_t centre = s.lines.size() / 2;
+// Stage 6: W' at the middle of a central line's chord, from one ray that stops at the clipping
+// plane (the next lines out from the centre where a ray is ambiguous). (line, W').
+std::pair<size_t, int> anchor_depth(const LightScratch::Piece& piece, const RayBvh& rays, Vec3 p,
+                                    const std::vector<LightScratch::Line>& lines, LightStats& stats) {
+    const Frame& f = piece.frame;
+    const size_t centre = lines.size() / 2;
     size_t anchor_line = centre;
-    int anchor_depth = 0;
-    {
-        bool found = false;
-        for (size_t attempt = 0; attempt < min_of(8.0, double(s.lines.size())) && !found; ++attempt) {
-            const size_t j = (attempt % 2 == 0) ? centre + attempt / 2 : centre - (attempt + 1) / 2;
-            if (j >= s.lines.size()) continue;
-            const auto& line = s.lines[j];
-            const Vec3 d = f.to_world({line.x, 0.5 * (line.y0 + line.y1), 1.0});
-            double t_max = INFINITY;
-            if (piece.clipped) {
-                const double md = dot(m, d);
-                if (!(md > 0.0)) continue;
-                t_max = h / md;
-            }
-            ++stats.rays;
-            const RayCount count = scene_.ray_bvh().count_crossings(p, d, t_max);
-            if (attempt == 0 || !count.ambiguous) {
-                anchor_line = j;
-                anchor_depth = count.crossings;
-            }
-            found = !count.ambiguous;
+    int depth = 0;
+    bool found = false;
+    for (size_t attempt = 0; attempt < min_of(8.0, double(lines.size())) && !found; ++attempt) {
+        const size_t j = (attempt % 2 == 0) ? centre + attempt / 2 : centre - (attempt + 1) / 2;
+        if (j >= lines.size()) continue;
+        const auto& line = lines[j];
+        const Vec3 d = f.to_world({line.x, 0.5 * (line.y0 + line.y1), 1.0});
+        double t_max = INFINITY;
+        if (piece.clipped) {
+            const double md = dot(piece.clip_normal, d);
+            if (!(md > 0.0)) continue;
+            t_max = piece.clip_h / md;
         }
+        ++stats.rays;
+        const RayCount count = rays.count_crossings(p, d, t_max);
+        if (attempt == 0 || !count.ambiguous) {
+            anchor_line = j;
+            depth = count.crossings;
+        }
+        found = !count.ambiguous;
     }
-    if (s.features.empty()) {
-        if (anchor_depth != 0) return;
-        for (const auto& line : s.lines) add_visible(line, line.y0, line.y1);
-        return;
-    }
-    // W' at each chord's middle M_j, carried along the chain M_anchor -> M_j through the middles of
-    // the lines between (inside the region: it is convex), and the crossings of each line. Each
-    // feature is tested only against the lines and chain links its x range spans.
+    return {anchor_line, depth};
+}
+
+// Stage 7: W' at each chord's middle M_j, carried along the chain M_anchor -> M_j through the
+// middles of the lines between (inside the region: it is convex), and the crossings of each line;
+// then each line's stretches where W' = 0, integrated. Each feature is tested only against the
+// lines and chain links its x range spans.
+void integrate_visible(LightScratch& s, size_t anchor_line, int anchor_depth, const LineIntegrand& integrand) {
     const size_t count = s.lines.size();
     s.link_change.assign(count, 0);  // [j]: change of W' from M_{j-1} to M_j
     s.crossings.clear();
@@ -1165,7 +1324,7 @@ void LightIntegrator::integrate_piece(int index, Vec3 p, const std::vector<Conto
         const double my = 0.5 * (line.y0 + line.y1);
         const int depth = s.middle_depth[j];
         if (first == last) {
-            if (depth == 0) add_visible(line, line.y0, line.y1);
+            if (depth == 0) integrand.add_visible(line, line.y0, line.y1);
             continue;
         }
         const auto split = std::upper_bound(first, last, my,
@@ -1173,21 +1332,54 @@ void LightIntegrator::integrate_piece(int index, Vec3 p, const std::vector<Conto
         int up = depth;
         double t = my;
         for (auto c = split; c != last; ++c) {
-            if (up == 0) add_visible(line, t, c->y);
+            if (up == 0) integrand.add_visible(line, t, c->y);
             up += c->change;
             t = c->y;
         }
-        if (up == 0) add_visible(line, t, line.y1);
+        if (up == 0) integrand.add_visible(line, t, line.y1);
         int down = depth;
         t = my;
         for (auto c = split; c != first;) {
             --c;
-            if (down == 0) add_visible(line, c->y, t);
+            if (down == 0) integrand.add_visible(line, c->y, t);
             down -= c->change;
             t = c->y;
         }
-        if (down == 0) add_visible(line, line.y0, t);
+        if (down == 0) integrand.add_visible(line, line.y0, t);
     }
+}
+
+}  // namespace
+
+void LightIntegrator::integrate_piece(int index, Vec3 p, const std::vector<ContourEdge>& contours,
+                                      LightScratch& s, double moments[4], LightStats& stats) const {
+    const LightScratch::Piece& piece = s.pieces[size_t(index)];
+    const Light& light = lights_[size_t(piece.light)];
+    const Rules rules{gauss_nodes_, gauss_weights_};
+    PlaneRegion region;
+    if (!bound_region(piece, s.constraints.data() + piece.first_constraint, region)) return;
+    region_corners(region, s.breaks);
+    double x_lo, x_hi;
+    if (!region_extent(region, s.breaks, x_lo, x_hi)) return;
+    const LineIntegrand integrand(light, piece, s, rules, moments);
+    const double kink = integrand.kink_between(x_lo, x_hi);
+    if (!std::isnan(kink)) s.breaks.push_back(kink);
+    place_lines(region, x_lo, x_hi, s.breaks, s.ends, lines_, rules, s.lines);
+    if (s.lines.empty()) return;
+    ++stats.pieces;
+    if (!light.cast_shadow) {
+        for (const auto& line : s.lines) integrand.add_visible(line, line.y0, line.y1);
+        return;
+    }
+    collect_features(piece, light, scene_.mesh(), p, contours, x_lo, x_hi, s.lines, s.features);
+    stats.features += int32_t(s.features.size());
+    const auto [anchor_line, anchor_depth_value] = anchor_depth(piece, scene_.ray_bvh(), p, s.lines, stats);
+    if (s.features.empty()) {
+        if (anchor_depth_value != 0) return;
+        for (const auto& line : s.lines) integrand.add_visible(line, line.y0, line.y1);
+        return;
+    }
+    integrate_visible(s, anchor_line, anchor_depth_value, integrand);
 }
 
 namespace {
