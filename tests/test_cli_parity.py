@@ -1,4 +1,4 @@
-"""The command line can set every setting of the panel (addon.cli.properties.property_flags()).
+"""The command line can set every setting of the panel (addon.cli.arguments.property_flags()).
 
 The test walks the panel's property group (``SILHOUETTE_BAKE_PG_settings``), so a property added
 to the panel without a flag fails here.  For each property it derives two values from the
