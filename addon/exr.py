@@ -28,16 +28,18 @@ def available() -> bool:
     return True
 
 
-def write_exr(path, pixels: np.ndarray, channels, attributes: dict | None = None) -> None:
-    """Write (H, W, C) float32 ``pixels`` in Blender's bottom-up row order (row 0 at the bottom,
-    as ``Image.pixels``) to ``path`` as a 32-bit float, ZIP-compressed OpenEXR file with the C
-    channel names ``channels``.  The file is stored top-down, as every image file is."""
+def write_exr(path, pixels: np.ndarray, channels, attributes: dict | None = None, pixel_type: str = "float") -> None:
+    """Write (H, W, C) float ``pixels`` in Blender's bottom-up row order (row 0 at the bottom,
+    as ``Image.pixels``) to ``path`` as a ZIP-compressed OpenEXR file of 32-bit float
+    (``pixel_type`` "float") or 16-bit half (``"half"``) channels named ``channels``.  The file
+    is stored top-down, as every image file is."""
     oiio = openimageio()
-    pixels = np.ascontiguousarray(np.asarray(pixels, dtype=np.float32)[::-1])
+    kind = np.float16 if pixel_type == "half" else np.float32
+    pixels = np.ascontiguousarray(np.asarray(pixels, dtype=kind)[::-1])
     if pixels.ndim != 3 or pixels.shape[2] != len(channels):
         raise ValueError(f"pixels {pixels.shape} do not match {len(channels)} channel names")
     height, width, count = pixels.shape
-    spec = oiio.ImageSpec(width, height, count, "float")
+    spec = oiio.ImageSpec(width, height, count, pixel_type)
     spec.channelnames = tuple(channels)
     if "A" in channels:
         spec.alpha_channel = list(channels).index("A")

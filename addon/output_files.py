@@ -8,11 +8,14 @@ different images) each file adds ``.<image>`` before it.  ``<object>`` and ``<im
 letters, digits and ``._-+``; anything else becomes ``_`` (:func:`file_stem`), so two objects
 whose names differ only there would write the same files: :func:`name_collision` refuses them.
 
-A file holds every value of one output as 32-bit float channels named as in
-``addon/outputs.py``, plus ``A`` (1 on texels that hold a value), and the header attributes
-``SilhouetteBake/output``, ``/object``, ``/image``, ``/resolution`` (the core's K) and, for a tile,
-``/tile``.  Its preview (``<object>.<output>.png``, on request) is an 8-bit PNG of the same
-pixels (``addon/previews.py``).
+A file holds every value of one output in the bake's format (``addon/image_formats.py``: 32- or
+16-bit float OpenEXR with channels named as in ``addon/outputs.py`` plus ``A``, 1 on texels
+that hold a value; 8- or 16-bit PNG, 16-bit TIFF with the values only), and where the format
+keeps them the header attributes ``SilhouetteBake/output``, ``/object``, ``/image``,
+``/resolution`` (the core's K) and, for a tile, ``/tile``; the name ends as the format does
+(``.exr``, ``.png``, ``.tif``).  A channel packing (``addon/channel_packing.py``) writes
+``<object>.packed.<ext>``.  A preview (``<object>.<output>.png``, ``.preview.png`` beside a PNG
+file; on request) is an 8-bit PNG of the same pixels (``addon/previews.py``).
 
 Every file of a bake is staged first (:func:`stage`) and appears together with the others when
 the staging commits, or not at all (:func:`write` commits a staging of its own; the command line
@@ -68,14 +71,31 @@ class OutputFile:
     width: int
     height: int
     preview: str | None = None  # the PNG preview's name
+    file_format: str = "EXR32"
+    clipped: int = 0            # values an integer format clipped to [0, 1]
 
     def entry(self) -> dict:
         """Its entry in report.json (``addon/batch.py`` documents the format)."""
         from .outputs import REGISTRY
 
-        return {"output": self.output, "label": REGISTRY[self.output].label, "file": self.file,
+        label = REGISTRY[self.output].label if self.output in REGISTRY else "Packed channels"
+        return {"output": self.output, "label": label, "file": self.file, "format": self.file_format.lower(),
                 "channels": list(self.channels), "image": self.image, "tile": self.tile, "width": self.width,
-                "height": self.height, "preview": self.preview}
+                "height": self.height, "preview": self.preview, "clipped": self.clipped}
+
+
+def suffix_of(file_format: str) -> str:
+    """The file name ending of a format (``addon/image_formats.py``: ``.exr``, ``.png``, ``.tif``)."""
+    from .image_formats import file_format as lookup
+
+    return lookup(file_format).suffix
+
+
+def preview_name(file: str) -> str:
+    """The PNG preview of a file: ``<stem>.png`` beside an OpenEXR or TIFF file,
+    ``<stem>.preview.png`` beside a PNG file (which already has that name)."""
+    stem, _, suffix = file.rpartition(".")
+    return f"{stem}.preview.png" if suffix == "png" else f"{stem}.png"
 
 
 def names(records) -> list[str]:
@@ -84,13 +104,14 @@ def names(records) -> list[str]:
     for record in records:
         images.setdefault((record.object_name, record.output), set()).add(record.image)
     return [file_name(r.object_name, r.output, r.image if len(images[(r.object_name, r.output)]) > 1 else "",
-                      r.tile) for r in records]
+                      r.tile, suffix_of(r.file_format)) for r in records]
 
 
 def stage(records, into: staging.Staging, with_previews: bool = False) -> list[OutputFile]:
     """Write every record's OpenEXR file (and, ``with_previews``, its PNG preview) into the
     staging folder ``into`` under its final name.  Raises OSError or RuntimeError (OpenImageIO)."""
-    from . import exr, previews
+    from . import image_formats, previews
+    from .outputs import REGISTRY
     from .texels import to_top_down
 
     written = []
@@ -99,12 +120,15 @@ def stage(records, into: staging.Staging, with_previews: bool = False) -> list[O
                       "SilhouetteBake/resolution": record.resolution, "SilhouetteBake/image": record.image}
         if record.tile is not None:
             attributes["SilhouetteBake/tile"] = record.tile
-        exr.write_exr(into.path(name), record.pixels, record.channels, attributes)
+        encoded = image_formats.encode(record.pixels, record.channels, record.file_format, record.colour_data,
+                                       record.encoding, coverage_alpha=record.coverage_alpha)
+        image_formats.write(into.path(name), encoded, record.file_format, attributes)
         height, width = record.pixels.shape[:2]
-        out = OutputFile(record.object_name, record.output, name, into.path(name), tuple(record.channels),
-                         record.image, record.tile, int(width), int(height))
-        if with_previews:
-            out.preview = name[:-len(".exr")] + ".png"
+        out = OutputFile(record.object_name, record.output, name, into.path(name), tuple(encoded.channels),
+                         record.image, record.tile, int(width), int(height), file_format=record.file_format,
+                         clipped=encoded.clipped)
+        if with_previews and record.output in REGISTRY:
+            out.preview = preview_name(name)
             rgb = to_top_down(previews.preview_rgb(record.output, record.pixels, record.channels))
             previews.write_png(into.path(out.preview), rgb, srgb=previews.is_srgb(record.output))
         written.append(out)

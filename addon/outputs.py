@@ -28,7 +28,9 @@ The outputs (values as :mod:`addon.core` returns them):
 - ``ao``: one value in [0, 1].  Image RGB = ao; attribute ``sb_ao`` FLOAT_COLOR (RGB = ao,
   A = 1); EXR channel ``Y``.
 - ``bent_normal``: a unit vector, axis ``X Y Z``.  Attribute FLOAT_VECTOR; EXR ``X Y Z``.
-  World space, or object or tangent space (``bent_normal_space``).
+  World space, or object or tangent space (``bent_normal_space``); its images and files signed,
+  or as a normal map, 0.5 + 0.5 v with OpenGL's or DirectX's green (``bent_normal_encoding``;
+  integer images and files always as a normal map, OpenGL's unless DirectX is chosen).
 - ``irradiance``: E/pi (what Cycles' Diffuse direct bake writes), axis ``R G B``.  Attribute
   FLOAT_COLOR (A = 1); EXR ``R G B``.
 - ``vector_irradiance``: v_c = integral of L_c V H omega (so E_c(n) = n . v_c), axes ``R G B`` x
@@ -122,7 +124,10 @@ class Encoding:
 
 
 CLIP = Encoding("clip")                    # [0, 1] as it is; outside clipped
-SIGNED = Encoding("signed", 0.5, 0.5)      # [-1, 1] -> 0.5 + 0.5 v (a normal map)
+SIGNED = Encoding("signed", 0.5, 0.5)      # [-1, 1] -> 0.5 + 0.5 v (a normal map, OpenGL's green: Y up)
+DIRECTX = Encoding("directx", 0.5, 0.5, flip_green=True)   # a DirectX normal map (green: Y down)
+#: How a unit vector may be stored (``bent_normal_encoding``): signed as it is, or as a normal map.
+NORMAL_ENCODINGS = {"SIGNED": None, "OPENGL": SIGNED, "DIRECTX": DIRECTX}
 
 
 @dataclass(frozen=True)
@@ -169,8 +174,10 @@ class Output:
     attribute_type: str           # FLOAT_COLOR or FLOAT_VECTOR
     colour_space: str             # of its images: LINEAR (colours) or DATA
     preview: Preview
-    integer_encoding: Encoding = CLIP   # into 8-bit images (then the image's colour-space curve)
+    integer_encoding: Encoding = CLIP   # into 8-bit images and integer files (then the colour-space curve)
     space_setting: str = ""       # the BakeSettings field that chooses its space ("": world only)
+    encoding_setting: str = ""    # the BakeSettings field that chooses how its images and files store it
+    encodings: dict | None = None  # that field's values -> Encoding (None: the values as they are)
     to_space: Callable | None = None    # (values, space, SurfaceFrames) -> values in that space
     default: bool = False         # on in a new scene's panel
 
@@ -187,6 +194,12 @@ class Output:
     @property
     def colour_data(self) -> bool:
         return self.colour_space == LINEAR
+
+    def encoding(self, settings) -> Encoding | None:
+        """How its images and files store it under ``settings`` (None: as it is, signed)."""
+        if not self.encoding_setting or settings is None:
+            return None
+        return self.encodings[getattr(settings, self.encoding_setting)]
 
     def labels(self, settings=None) -> list[tuple[str, ...]]:
         return [axis.labels_for(settings) for axis in self.axes]
@@ -322,7 +335,8 @@ REGISTRY: dict[str, Output] = {output.key: output for output in (
            bounded=True, attribute_type="FLOAT_VECTOR", colour_space=DATA,
            preview=Preview(_directions, srgb=False, encoding=SIGNED,
                            text="RGB = 0.5 + 0.5 * xyz, stored as is (data, like a normal map; no sRGB curve)"),
-           space_setting="bent_normal_space", to_space=tangent_space.normal_in_space),
+           integer_encoding=SIGNED, space_setting="bent_normal_space", to_space=tangent_space.normal_in_space,
+           encoding_setting="bent_normal_encoding", encodings=NORMAL_ENCODINGS),
     Output("irradiance", "Irradiance",
            "Irradiance from the world, divided by pi: what Cycles' Diffuse bake (direct only, no colour) writes",
            axes=(COLOUR,), group_axis=None, value_range=(0.0, math.inf), derive=_irradiance, radiance=True,

@@ -48,6 +48,10 @@ from . import outputs as registry
 
 PRESETS_FILE = Path(__file__).resolve().parent / "quality_presets.json"
 DEFAULT_PRESET = "HIGH"
+#: Adaptive anti-aliasing: the refined texels' extra points expected before a bake, as a share of
+#: its one-point pass (what the plan's time and memory count; the held-out scenes of
+#: docs/antialiasing.md refined 0.4 to 2.5 % of their texels with 16 points each).
+ADAPTIVE_EXTRA_SHARE = 0.3
 
 
 @lru_cache(maxsize=1)
@@ -231,6 +235,7 @@ class Plan:
     warnings: list[str] = field(default_factory=list)   # what the user should know
     ao_distance: float = math.inf     # how far occluders count for AO and bent normal (inf: unbounded)
     ao_distance_source: str = ""      # where that distance comes from, in words ("" : no such output)
+    antialiasing: str = ""            # how texels are sampled (images); after an adaptive bake, how many were refined
     light_summary: str = ""                             # "" when lamps play no part (no radiance output)
     lights: list[str] = field(default_factory=list)     # one line per lamp or emissive material
 
@@ -267,6 +272,8 @@ class Plan:
             out.append(f"Not occluding ({len(self.skipped_objects)}): {shown}")
         for t in self.targets:
             out.append(f"Target {t.name}: {'' if t.exact else '~'}{t.shade_points:,} shade points, {t.destination}")
+        if self.antialiasing:
+            out.append(self.antialiasing)
         threads = f"{self.threads} thread" + ("" if self.threads == 1 else "s")
         if self.timed_seconds is None:
             basis = "roughly, from the triangle count; timed on its own points when the bake starts"

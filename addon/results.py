@@ -19,8 +19,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import planning
-from .outputs import REGISTRY
+from . import channel_packing, planning
+from .channel_packing import PACKED
+from .outputs import DATA, REGISTRY
 from .tangent_space import SurfaceFrames
 from .texels import extend_margin, texel_image, udim_tile_origin
 from .vertex_samples import corners_to_vertices, samples_to_corners
@@ -85,8 +86,19 @@ class ImageRecord:
     name: str                  # the image
     existing: bool             # an Active Image Node's image (its other texels are kept), else a new one
     rgba: np.ndarray           # (H, W, 4) float32, bottom-up as Image.pixels; A = 1 where filled
-    output: str                # the registry's key (colour space, encoding)
+    output: str                # the registry's key (colour space, encoding), or channel_packing.PACKED
     tile: int | None = None    # UDIM tile number
+    encoded: bool = False      # the values are already in [0, 1] as stored (a normal map's 0.5 + 0.5)
+    filled: np.ndarray | None = None   # (H, W) bool texels written into an existing image (None: A > 0)
+
+    @property
+    def colour_space(self) -> str:
+        return DATA if self.output == PACKED else REGISTRY[self.output].colour_space
+
+    @property
+    def written(self) -> np.ndarray:
+        """(H, W) bool: the texels that hold values."""
+        return self.rgba[..., 3] > 0 if self.filled is None else self.filled
 
 
 @dataclass
@@ -95,9 +107,14 @@ class AttributeRecord:
 
     object_name: str
     name: str
-    output: str
+    output: str                # the registry's key, or channel_packing.PACKED (data: RGBA, written as it is)
     domain: str                # POINT or CORNER
     data: np.ndarray           # (V or L, group size)
+    existing: bool = False     # packed into a colour attribute the mesh has (its type and domain are kept)
+
+    @property
+    def attribute_type(self) -> str:
+        return "FLOAT_COLOR" if self.output == PACKED else REGISTRY[self.output].attribute_type
 
 
 @dataclass
@@ -109,9 +126,13 @@ class FileRecord:
     output: str
     image: str                 # the image it stands for: the object's name (new images) or the existing image's
     tile: int | None
-    pixels: np.ndarray         # (H, W, C + 1) float32, bottom-up; the last channel is A
+    pixels: np.ndarray         # (H, W, C + 1) float32, bottom-up; the last channel is A (coverage)
     channels: tuple[str, ...]  # C + 1 names, "A" last
     resolution: int            # the core's K, written into the header
+    file_format: str = "EXR32"  # addon.image_formats.FORMATS
+    colour_data: bool = False   # colour values (8-bit files sRGB-encode them)
+    encoding: object = None     # outputs.Encoding that integer formats apply (None: values already in [0, 1])
+    coverage_alpha: bool = True  # the last channel is coverage (integer formats leave it out), else data
 
 
 @dataclass
@@ -192,14 +213,16 @@ def post_process(results: dict, works, settings) -> dict:
     return out
 
 
-def assemble(works, results: dict, settings) -> Records:
-    """The records of every target's outputs (``results`` as :func:`post_process` returns them)."""
+def assemble(works, results: dict, settings, bases: dict | None = None) -> Records:
+    """The records of every target's outputs (``results`` as :func:`post_process` returns them).
+    With a packing into an existing image or attribute, ``bases`` holds what it holds now:
+    {image name: (H, W, 4) bottom-up pixels} or {object name: (V or L, 4)} (``blender/images.py``)."""
     records = Records()
     for work in works:
         if work.kind == "IMAGE":
-            _assemble_images(work, results, settings, records)
+            _assemble_images(work, results, settings, records, bases or {})
         else:
-            _assemble_attributes(work, results, settings, records)
+            _assemble_attributes(work, results, settings, records, bases or {})
     return records
 
 
@@ -242,28 +265,54 @@ def _rgba(values: np.ndarray, mask: np.ndarray) -> np.ndarray:
     return rgba
 
 
-def _assemble_images(work: TargetWork, results: dict, settings, records: Records) -> None:
-    for key in settings.outputs:
-        layout = REGISTRY[key]
-        values = results[key][work.start:work.stop]
-        for texture_set in work.texture_sets:
-            part = slice(texture_set.start - work.start, texture_set.stop - work.start)
-            samples = texture_set.samples
-            mask = None
-            for group, group_values in layout.split(values[part], settings).items():
+def _assemble_images(work: TargetWork, results: dict, settings, records: Records, bases: dict) -> None:
+    packing = settings.packing
+    for texture_set in work.texture_sets:
+        samples = texture_set.samples
+        mask = _filled_mask(samples, settings.margin)
+        texels = {}   # output -> (H, W, C) in OpenEXR channel order, as written
+        for key in settings.outputs:
+            layout = REGISTRY[key]
+            values = results[key][work.start:work.stop][texture_set.start - work.start:texture_set.stop - work.start]
+            encoding = layout.encoding(settings)
+            if encoding is not None:  # a normal map's 0.5 + 0.5 (and green) in images and files
+                values = encoding.encode(np.asarray(values, dtype=np.float64))
+            for group, group_values in layout.split(values, settings).items():
                 image, _ = texel_image(group_values, samples, margin=settings.margin)
-                if mask is None:
-                    mask = _filled_mask(samples, settings.margin)
                 name = texture_set.image_name or layout.image_name(texture_set.base, group)
                 records.images.append(ImageRecord(name, texture_set.image_name is not None, _rgba(image, mask), key,
-                                                  texture_set.tile))
+                                                  texture_set.tile, encoded=encoding is not None))
+            if settings.write_exr or packing:
+                texels[key], _ = texel_image(layout.exr_values(values, settings), samples, margin=settings.margin)
             if settings.write_exr:
-                channels, _ = texel_image(layout.exr_values(values[part], settings), samples, margin=settings.margin)
-                pixels = np.concatenate([channels, mask[..., None].astype(np.float32)], axis=2)
+                pixels = np.concatenate([texels[key], mask[..., None].astype(np.float32)], axis=2)
                 pixels[~mask] = 0.0
                 records.files.append(FileRecord(work.object_name, key, texture_set.image_name or texture_set.base,
                                                 texture_set.tile, pixels, layout.channels(settings) + ("A",),
-                                                settings.core_resolution))
+                                                settings.core_resolution, settings.file_format, layout.colour_data,
+                                                None if encoding is not None else layout.integer_encoding))
+        if packing:
+            _assemble_packed(work, texture_set, texels, mask, settings, records, bases)
+
+
+def _assemble_packed(work, texture_set, texels: dict, mask: np.ndarray, settings, records: Records,
+                     bases: dict) -> None:
+    """A texture set's packed image (``addon/channel_packing.py``) and file."""
+    packing = settings.packing
+    name = settings.pack_into or f"{texture_set.base}_{PACKED}"
+    base = bases.get(settings.pack_into) if settings.pack_into else None
+    if base is not None and base.shape[:2] != mask.shape:
+        raise ValueError(f"image '{settings.pack_into}' is {base.shape[1]}x{base.shape[0]}, the bake "
+                         f"{mask.shape[1]}x{mask.shape[0]}: bake at its size to pack into it")
+    rgba = channel_packing.pack(packing, texels, mask, base)
+    records.images.append(ImageRecord(name, bool(settings.pack_into), rgba, PACKED, texture_set.tile, encoded=True,
+                                      filled=mask))
+    if settings.write_exr:
+        channels = channel_packing.file_channels(packing)
+        records.files.append(FileRecord(work.object_name, PACKED, settings.pack_into or texture_set.base,
+                                        texture_set.tile, rgba[..., :len(channels)], channels,
+                                        settings.core_resolution, settings.file_format, False, None,
+                                        coverage_alpha=False))
 
 
 def _filled_mask(samples, margin: int) -> np.ndarray:
@@ -273,16 +322,31 @@ def _filled_mask(samples, margin: int) -> np.ndarray:
     return mask
 
 
-def _assemble_attributes(work: TargetWork, results: dict, settings, records: Records) -> None:
+def _assemble_attributes(work: TargetWork, results: dict, settings, records: Records, bases: dict) -> None:
     for key in settings.outputs:
         layout = REGISTRY[key]
         values = results[key][work.start:work.stop]
         for group, group_values in layout.split(values, settings).items():
-            corners, present = samples_to_corners(group_values, work.points, work.loop_count)
-            if settings.attribute_domain == "POINT":
-                data, _ = corners_to_vertices(corners, work.loop_vertex, work.vertex_count, present)
-            else:
-                data = corners
             records.attributes.append(AttributeRecord(work.object_name,
                                                       layout.attribute_name(settings.attribute_prefix, group), key,
-                                                      settings.attribute_domain, data))
+                                                      settings.attribute_domain, _per_domain(work, group_values,
+                                                                                             settings)))
+    packing = settings.packing
+    if packing:  # e.g. AO into the red channel of a colour attribute
+        by_output = {key: _per_domain(work, REGISTRY[key].exr_values(results[key][work.start:work.stop], settings),
+                                      settings) for key in channel_packing.outputs_needed(packing)}
+        base = bases.get(work.object_name) if settings.pack_into else None
+        filled = np.ones(len(next(iter(by_output.values()))), bool)
+        data = channel_packing.pack(packing, by_output, filled, base)
+        records.attributes.append(AttributeRecord(work.object_name, settings.pack_into or
+                                                  f"{settings.attribute_prefix}{PACKED}", PACKED,
+                                                  settings.attribute_domain, data, existing=bool(settings.pack_into)))
+
+
+def _per_domain(work: TargetWork, values: np.ndarray, settings) -> np.ndarray:
+    """A target's per-point values (Q, C) per vertex (corners averaged, as Cycles) or per corner."""
+    corners, present = samples_to_corners(values, work.points, work.loop_count)
+    if settings.attribute_domain == "POINT":
+        data, _ = corners_to_vertices(corners, work.loop_vertex, work.vertex_count, present)
+        return data
+    return corners

@@ -250,13 +250,13 @@ def cycles_source_footprint(sources: list[SurfaceMesh], hits: SourceHits, direct
         b1 = np.divide(g22 * r1 - g12 * r2, det, out=np.zeros_like(det), where=det != 0)
         b2 = np.divide(g11 * r2 - g12 * r1, det, out=np.zeros_like(det), where=det != 0)
         gradient[:, 0, axis], gradient[:, 1, axis], gradient[:, 2, axis] = -(b1 + b2), b1, b2
-    index, barycentric, weight = cycles_jitter(hits.barycentric[keep], gradient, samples_per_axis)
+    index, barycentric, weight, slot = cycles_jitter(hits.barycentric[keep], gradient, samples_per_axis)
     rays = keep[index]
     coverage = (np.bincount(centre.pixel[keep], minlength=centre.width * centre.height) > 0).astype(np.float32)
     samples = TexelSamples(width=centre.width, height=centre.height, samples_per_axis=int(samples_per_axis),
                            pixel=centre.pixel[rays], triangle=centre.triangle[rays],
                            barycentric=centre.barycentric[rays],
                            coverage=coverage.reshape(centre.height, centre.width),
-                           overlapping_samples=centre.overlapping_samples, weight=weight)
+                           overlapping_samples=centre.overlapping_samples, weight=weight, slot=slot)
     jittered = SourceHits(hits.source[rays], hits.triangle[rays], barycentric, hits.distance[rays])
     return samples, jittered

@@ -12,6 +12,7 @@ from dataclasses import dataclass, field, fields, replace
 
 from . import outputs as registry
 from . import planning
+from .antialiasing import MODES as ANTIALIASING_MODES
 from .texels import FOOTPRINTS
 
 TARGETS = ("IMAGE", "ATTRIBUTE")
@@ -40,13 +41,25 @@ class BakeSettings:
       UDIM tile (1001 + u + 10 v) that the UV map reaches.
     - ``uv_map``: UV map name; empty = the mesh's active UV map.
     - ``margin``: texels filled around islands (Blender's EXTEND margin).
-    - ``samples_per_axis``: n x n shade points per texel (1 = where Cycles samples).
-    - ``texel_footprint``: where those n x n points lie (``addon.texels.FOOTPRINTS``):
+    - ``antialiasing``: ``"ADAPTIVE"`` (one shade point per texel where Cycles samples, then
+      ``samples_per_axis`` x ``samples_per_axis`` points in Cycles' footprint only in the texels
+      whose result changes faster than the preset's error allows: ``addon/antialiasing.py``) or
+      ``"EVERY_TEXEL"`` (n x n points in every texel, where ``texel_footprint`` says).
+    - ``samples_per_axis``: n x n shade points per anti-aliased texel (1: one point per texel,
+      where Cycles samples, in either mode).
+    - ``texel_footprint``: with ``EVERY_TEXEL``, where those n x n points lie (``addon.texels.FOOTPRINTS``):
       ``"TEXEL"`` over the whole texel, each on whatever triangle covers it (a box filter), or
       ``"CYCLES"`` over +-1/4 texel on the triangle that owns the texel's sample point, which is
       what a Cycles bake with more than one sample averages (to compare with Cycles texel by texel).
-    - ``write_exr`` / ``exr_directory``: also write one OpenEXR file per output and texture set
-      (``exr_directory`` absolute, or Blender-relative ``//...`` resolved by the bpy layer).
+    - ``write_exr`` / ``exr_directory``: also write one file per output and texture set
+      (``exr_directory`` absolute, or Blender-relative ``//...`` resolved by the bpy layer), in
+      ``file_format`` (``addon.image_formats.FORMATS``: EXR32, EXR16, PNG8, PNG16, TIFF16).
+    - ``bent_normal_encoding``: how bent normals are stored in images and files: ``"SIGNED"``
+      (xyz as they are), ``"OPENGL"`` or ``"DIRECTX"`` (0.5 + 0.5 xyz, the green channel Y up
+      or down, as normal maps; integer formats always encode, DirectX's green when chosen).
+    - ``pack``: channel packing (``addon/channel_packing.py``), e.g. ``"R=ao,G=keep,B=0"``; ""
+      none.  ``pack_into``: the existing image (image targets) or colour attribute (vertex
+      targets) packed into, keeping the channels not named; "" a new one.
     - ``attribute_domain``: ``"POINT"`` (corner results averaged per vertex, as Cycles does) or
       ``"CORNER"``; ``attribute_prefix``: the attributes' name prefix.
     - ``bent_normal_space``: ``"WORLD"``, ``"OBJECT"`` or ``"TANGENT"`` (Blender's tangent space
@@ -77,7 +90,8 @@ class BakeSettings:
     height: int = 1024
     uv_map: str = ""
     margin: int = 16
-    samples_per_axis: int = 1
+    antialiasing: str = "ADAPTIVE"
+    samples_per_axis: int = 4
     texel_footprint: str = "TEXEL"
     write_exr: bool = False
     exr_directory: str = "//bakes"
@@ -94,9 +108,16 @@ class BakeSettings:
     irradiance_space: str = "WORLD"
     use_udim: bool = False
     lights: str = "SCENE"
+    file_format: str = "EXR32"
+    bent_normal_encoding: str = "SIGNED"
+    pack: str = ""
+    pack_into: str = ""
 
     def __post_init__(self):
-        ordered = registry.ordered(self.outputs)
+        from . import channel_packing, image_formats
+
+        packing = channel_packing.parse(self.pack)  # ValueError naming what is wrong
+        ordered = registry.ordered(tuple(self.outputs) + tuple(channel_packing.outputs_needed(packing)))
         if not ordered:
             labels = [output.label for output in registry.REGISTRY.values()]
             raise ValueError(f"no output selected: tick at least one of {', '.join(labels[:-1])} or {labels[-1]}")
@@ -106,7 +127,9 @@ class BakeSettings:
         for name, allowed in (("target", TARGETS), ("image_source", IMAGE_SOURCES),
                               ("attribute_domain", DOMAINS), ("bent_normal_space", NORMAL_SPACES),
                               ("irradiance_space", IRRADIANCE_SPACES),
-                              ("texel_footprint", FOOTPRINTS), ("lights", LIGHTS)):
+                              ("texel_footprint", FOOTPRINTS), ("lights", LIGHTS),
+                              ("antialiasing", ANTIALIASING_MODES), ("file_format", tuple(image_formats.FORMATS)),
+                              ("bent_normal_encoding", tuple(registry.NORMAL_ENCODINGS))):
             if getattr(self, name) not in allowed:
                 raise ValueError(f"{name} must be one of {allowed}, got {getattr(self, name)!r}")
         for name in ("width", "height"):
@@ -138,6 +161,15 @@ class BakeSettings:
         object.__setattr__(self, "use_selected_to_active", bool(self.use_selected_to_active))
         object.__setattr__(self, "use_cage", bool(self.use_cage))
         object.__setattr__(self, "use_udim", bool(self.use_udim))
+        if self.target == "IMAGE" and self.write_exr:
+            for key in ordered:
+                problem = image_formats.check(self.file_format, registry.REGISTRY[key])
+                if problem:
+                    raise ValueError(problem)
+        if self.pack_into and not packing:
+            raise ValueError(f"pack_into {self.pack_into!r} needs a packing (pack, e.g. 'R=ao')")
+        if not isinstance(self.pack_into, str):
+            raise ValueError(f"pack_into must be an image or attribute name, got {self.pack_into!r}")
         if not isinstance(self.cage_object, str):
             raise ValueError(f"cage_object must be an object name ('' for none), got {self.cage_object!r}")
         if not self.attribute_prefix or any(c in self.attribute_prefix for c in ".\0"):
@@ -149,6 +181,27 @@ class BakeSettings:
         if self.quality == "CUSTOM":
             return int(self.resolution)
         return planning.preset(self.quality)["resolution"]
+
+    @property
+    def packing(self) -> dict:
+        """The parsed ``pack`` ({channel: PackSource}, ``addon/channel_packing.py``; {} for none)."""
+        from . import channel_packing
+
+        return channel_packing.parse(self.pack)
+
+    @property
+    def adaptive(self) -> bool:
+        """Whether texels are anti-aliased adaptively (images, more than one point per texel)."""
+        return self.antialiasing == "ADAPTIVE" and self.samples_per_axis > 1 and self.target == "IMAGE"
+
+    @property
+    def first_pass_samples(self) -> int:
+        """Points per texel axis of the first (or only) pass: 1 when adaptive, else n."""
+        return 1 if self.adaptive else int(self.samples_per_axis)
+
+    @property
+    def first_pass_footprint(self) -> str:
+        return "CYCLES" if self.adaptive else self.texel_footprint
 
     @property
     def bounded_outputs(self) -> bool:
@@ -179,11 +232,15 @@ class BakeSettings:
         return cls(outputs=outputs, quality=props.quality, resolution=int(props.resolution), target=props.target,
                    image_source=props.image_source, width=int(props.width), height=int(props.height),
                    uv_map=props.uv_map, margin=int(props.margin), samples_per_axis=int(props.samples_per_axis),
+                   antialiasing=getattr(props, "antialiasing", "ADAPTIVE"),
                    texel_footprint=getattr(props, "texel_footprint", "TEXEL"),
                    write_exr=bool(props.write_exr), exr_directory=props.exr_directory,
                    attribute_domain=props.attribute_domain, attribute_prefix=props.attribute_prefix,
                    bent_normal_space=props.bent_normal_space, ao_distance=ao_distance, threads=threads,
-                   lights=getattr(props, "lights", "SCENE"), **_selected_to_active_properties(props))
+                   lights=getattr(props, "lights", "SCENE"), file_format=getattr(props, "file_format", "EXR32"),
+                   bent_normal_encoding=getattr(props, "bent_normal_encoding", "SIGNED"),
+                   pack=getattr(props, "pack", ""), pack_into=getattr(props, "pack_into", ""),
+                   **_selected_to_active_properties(props))
 
     def space(self, output: str) -> str:
         """The space ``output`` is written in: its space setting's value, else ``WORLD``."""

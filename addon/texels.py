@@ -62,6 +62,8 @@ class TexelSamples:
     - ``overlapping_samples``: how many sample positions more than one triangle covers.
     - ``weight`` (S,) float64 or None: each sample's share of its texel's mean (None: equal
       shares); the ``"CYCLES"`` footprint weights its samples.
+    - ``slot`` (S,) int64 or None: in the ``"CYCLES"`` footprint, each sample's place in its
+      texel's n x n grid (``a * n + b``, row a, column b), -1 for the texel's sample point.
     """
 
     width: int
@@ -73,6 +75,7 @@ class TexelSamples:
     coverage: np.ndarray
     overlapping_samples: int
     weight: np.ndarray | None = None
+    slot: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.pixel)
@@ -226,7 +229,7 @@ def rasterize_uv(triangle_uvs, width: int, height: int, *, triangles=None, sampl
     if footprint == "CYCLES" and samples_per_axis != 1:
         centre = rasterize_uv(triangle_uvs, width, height, triangles=triangles, samples_per_axis=1,
                               sample_position=sample_position, uv_origin=uv_origin)
-        return _cycles_footprint(centre, triangle_uvs, samples_per_axis, uv_origin)
+        return cycles_footprint(centre, triangle_uvs, samples_per_axis, uv_origin)
     if int(width) != width or int(height) != height or width <= 0 or height <= 0:
         raise ValueError(f"width and height must be positive integers, got {width} x {height}")
     if int(samples_per_axis) != samples_per_axis or samples_per_axis < 1:
@@ -315,13 +318,14 @@ def cycles_jitter(barycentric: np.ndarray, gradient: np.ndarray, samples_per_axi
     barycentrics change per texel step in x and y.  The grid spans +-1/4 texel; grid points
     outside the triangle are dropped, as Cycles redraws such jitters, and the sample point keeps
     the weight (1 - f)^10 of Cycles' give-up, f the share of the grid on the triangle.  Returns
-    (index into the S samples, (M, 3) barycentrics, (M,) weights summing to 1 per sample), in
-    order of sample.
+    (index into the S samples, (M, 3) barycentrics, (M,) weights summing to 1 per sample, (M,)
+    grid slot of each point: a * n + b for the a-th row and b-th column of the grid, -1 for the
+    sample point itself), in order of sample.
     """
     n = int(samples_per_axis)
     steps = ((np.arange(n) + 0.5) / n - 0.5) * (2.0 * CYCLES_JITTER_HALF_WIDTH)
     offsets = np.stack(np.meshgrid(steps, steps, indexing="ij"), axis=-1).reshape(-1, 2)[:, ::-1]  # (x, y), x fastest
-    found_index, found_barycentric, found_weight = [], [], []
+    found_index, found_barycentric, found_weight, found_slot = [], [], [], []
     step = max(1, _CANDIDATE_BUDGET // len(offsets))
     for start in range(0, len(barycentric), step):
         part = slice(start, start + step)
@@ -334,23 +338,27 @@ def cycles_jitter(barycentric: np.ndarray, gradient: np.ndarray, samples_per_axi
         found_index.append(index + start)
         found_barycentric.append(weights[index, slot])
         found_weight.append(((1.0 - fallback) / np.maximum(count, 1))[index])
+        found_slot.append(slot)
         # The sample point itself, with the weight of Cycles' give-up (all of it where no grid
         # point is on the owner; nothing where the box lies inside it).
         clipped = np.flatnonzero(fallback > 0.0)
         found_index.append(clipped + start)
         found_barycentric.append(barycentric[part][clipped])
         found_weight.append(fallback[clipped])
+        found_slot.append(np.full(len(clipped), -1, np.int64))
     index = np.concatenate(found_index) if found_index else np.zeros(0, np.int64)
     out_barycentric = np.concatenate(found_barycentric) if found_barycentric else np.zeros((0, 3))
     weight = np.concatenate(found_weight) if found_weight else np.zeros(0)
     order = np.argsort(index, kind="stable")
     out_barycentric = out_barycentric[order]
     out_barycentric /= out_barycentric.sum(axis=1, keepdims=True)
-    return index[order], out_barycentric, weight[order]
+    slot = np.concatenate(found_slot) if found_slot else np.zeros(0, np.int64)
+    return index[order], out_barycentric, weight[order], slot[order]
 
 
-def _cycles_footprint(centre: TexelSamples, triangle_uvs, samples_per_axis: int, uv_origin) -> TexelSamples:
-    """Spread each one-sample texel of ``centre`` over Cycles' jitter box (see rasterize_uv)."""
+def cycles_footprint(centre: TexelSamples, triangle_uvs, samples_per_axis: int, uv_origin=(0.0, 0.0)) -> TexelSamples:
+    """Spread each one-sample texel of ``centre`` over Cycles' jitter box (see rasterize_uv): an
+    n x n grid per texel, in the order of ``centre``'s texels."""
     n = int(samples_per_axis)
     if int(samples_per_axis) != samples_per_axis or n < 1:
         raise ValueError(f"samples_per_axis must be a positive integer, got {samples_per_axis}")
@@ -364,10 +372,11 @@ def _cycles_footprint(centre: TexelSamples, triangle_uvs, samples_per_axis: int,
     grad[:, 1, 0], grad[:, 1, 1] = e2[:, 1] / det, -e2[:, 0] / det
     grad[:, 2, 0], grad[:, 2, 1] = -e1[:, 1] / det, e1[:, 0] / det
     grad[:, 0] = -(grad[:, 1] + grad[:, 2])
-    index, barycentric, weight = cycles_jitter(centre.barycentric, grad, n)  # texel by texel
+    index, barycentric, weight, slot = cycles_jitter(centre.barycentric, grad, n)  # texel by texel
     return TexelSamples(width=centre.width, height=centre.height, samples_per_axis=n,
                         pixel=centre.pixel[index], triangle=centre.triangle[index], barycentric=barycentric,
-                        coverage=centre.coverage, overlapping_samples=centre.overlapping_samples, weight=weight)
+                        coverage=centre.coverage, overlapping_samples=centre.overlapping_samples, weight=weight,
+                        slot=slot)
 
 
 def texel_shade_points(mesh: SurfaceMesh, width: int, height: int, *, triangles=None,
@@ -384,6 +393,17 @@ def texel_shade_points(mesh: SurfaceMesh, width: int, height: int, *, triangles=
                            uv_origin=uv_origin, footprint=footprint)
     points = build_shade_points(mesh, samples.triangle, samples.barycentric, samples.pixel)
     return points, samples
+
+
+def select_samples(samples: TexelSamples, index) -> TexelSamples:
+    """The samples at ``index`` (an int array into ``samples``), coverage and counts unchanged."""
+    index = np.asarray(index, dtype=np.int64)
+    return TexelSamples(width=samples.width, height=samples.height, samples_per_axis=samples.samples_per_axis,
+                        pixel=samples.pixel[index], triangle=samples.triangle[index],
+                        barycentric=samples.barycentric[index], coverage=samples.coverage,
+                        overlapping_samples=samples.overlapping_samples,
+                        weight=None if samples.weight is None else samples.weight[index],
+                        slot=None if samples.slot is None else samples.slot[index])
 
 
 def keep_samples(samples: TexelSamples, keep) -> TexelSamples:
@@ -404,7 +424,8 @@ def keep_samples(samples: TexelSamples, keep) -> TexelSamples:
                         pixel=pixel, triangle=samples.triangle[keep], barycentric=samples.barycentric[keep],
                         coverage=coverage.astype(np.float32).reshape(samples.height, samples.width),
                         overlapping_samples=samples.overlapping_samples,
-                        weight=None if samples.weight is None else samples.weight[keep])
+                        weight=None if samples.weight is None else samples.weight[keep],
+                        slot=None if samples.slot is None else samples.slot[keep])
 
 
 #: UDIM tiles: number 1001 + u + 10 v for the unit UV square [u, u + 1) x [v, v + 1), 0 <= u < 10.

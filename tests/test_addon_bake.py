@@ -36,7 +36,9 @@ COLOUR = (0.8, 0.6, 0.4)
 
 
 def _settings(**kwargs):
-    base = dict(outputs=ALL, quality="CUSTOM", resolution=48, width=24, height=24, margin=2)
+    # One point per texel, as the plumbing references place them (adaptive anti-aliasing, the
+    # default, is checked in tests/test_antialiasing.py).
+    base = dict(outputs=ALL, quality="CUSTOM", resolution=48, width=24, height=24, margin=2, samples_per_axis=1)
     base.update(kwargs)
     return BakeSettings(**base)
 
@@ -377,7 +379,8 @@ def test_scene_argument_supersampling_and_uv_map(blank):
     ground.data.update()
     select_only(ground)
     # A Scene instead of a Context, 2 x 2 samples per texel, a UV map that is not the active one.
-    settings = _settings(outputs=("ao",), samples_per_axis=2, uv_map="Second", margin=0, width=16, height=16)
+    settings = _settings(outputs=("ao",), samples_per_axis=2, antialiasing="EVERY_TEXEL", uv_map="Second", margin=0,
+                         width=16, height=16)
     report = engine.bake(bpy.context.scene, settings)
     assert report.shade_points == 4 * 8 * 8
     ground.data.uv_layers.active = second

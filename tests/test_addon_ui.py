@@ -157,7 +157,9 @@ def test_operator_bakes_and_reports(blank):
     assert state.plan_text.startswith("Outputs: Ambient Occlusion") and "Target Ground" in state.plan_text
     assert bpy.ops.silhouette_bake.bake() == {"FINISHED"}
     assert "Ground_ao" in bpy.data.images
-    assert state.plan_text.startswith("Baked 256 shade points") and "Plan was:" in state.plan_text
+    # One point per texel and, by default, Cycles' footprint in the texels that the box's contact bends.
+    assert state.plan_text.startswith("Baked ") and "Plan was:" in state.plan_text
+    assert "Anti-aliasing: " in state.plan_text and " of 256 texels " in state.plan_text
     assert not state.is_baking
 
 

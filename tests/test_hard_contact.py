@@ -504,7 +504,8 @@ def _ours_images(bpy, name):
     from tests import regression_support as judge
 
     settings = BakeSettings(outputs=("ao",), quality="CUSTOM", resolution=128, width=CYCLES_SIZE,
-                            height=CYCLES_SIZE, margin=0, samples_per_axis=2, texel_footprint="CYCLES", threads=2)
+                            height=CYCLES_SIZE, margin=0, samples_per_axis=2, texel_footprint="CYCLES",
+                            antialiasing="EVERY_TEXEL", threads=2)
     prepared = engine.prepare(bpy.context.scene, settings, targets=[name])
 
     def read():

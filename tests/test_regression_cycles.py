@@ -137,7 +137,7 @@ def _settings(entry, footprint, n, attribute, kinds=KINDS):
     width, height = entry["size"]
     return BakeSettings(outputs=kinds, quality="CUSTOM", resolution=RESOLUTION, width=width, height=height,
                         uv_map=entry["uv_map"], margin=entry["margin"], samples_per_axis=n,
-                        texel_footprint=footprint, threads=THREADS)
+                        texel_footprint=footprint, antialiasing="EVERY_TEXEL", threads=THREADS)
 
 
 def key_of(scene_name: str, obj: str, attribute: str | None, kind: str) -> str:

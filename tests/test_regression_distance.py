@@ -57,7 +57,8 @@ def _settings(obj, entry, ao_distance=None):
     width, height = entry["size"]
     return BakeSettings(outputs=("ao",), quality="CUSTOM", resolution=RESOLUTION, width=width, height=height,
                         uv_map=entry["uv_map"], margin=entry["margin"], samples_per_axis=n,
-                        texel_footprint=footprint, ao_distance=ao_distance, threads=THREADS)
+                        texel_footprint=footprint, antialiasing="EVERY_TEXEL", ao_distance=ao_distance,
+                        threads=THREADS)
 
 
 def key_of(obj, distance):

@@ -166,7 +166,7 @@ def _scene():
 
 def _settings(**kwargs):
     base = dict(outputs=("bent_normal", "vector_irradiance", "sh1"), quality="CUSTOM", resolution=24,
-                width=SIZE, height=SIZE, margin=0)
+                width=SIZE, height=SIZE, margin=0, samples_per_axis=1)  # one point per texel, as the references
     base.update(kwargs)
     return BakeSettings(**base)
 

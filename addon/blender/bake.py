@@ -32,7 +32,8 @@ from dataclasses import dataclass, field
 import bpy
 import numpy as np
 
-from .. import core, exr, output_files, planning
+from .. import antialiasing, core, exr, output_files, planning
+from ..antialiasing import TexelRefiner
 from ..outputs import REGISTRY
 from ..results import BakeReport, TargetWork, assemble, baked_outputs, misses_note, post_process
 from ..settings import BakeSettings
@@ -173,9 +174,11 @@ def _target_plan(obj, mesh, settings: BakeSettings) -> tuple[planning.TargetPlan
     sets = texture_sets(obj, mesh, settings)
     texels = sum(s.width * s.height for s in sets)
     size = " + ".join(f"{s.width}x{s.height}" for s in sets)
-    _check_memory(texels * settings.samples_per_axis ** 2, texels, settings, f"baking '{obj.name}' at {size}")
+    spp = settings.first_pass_samples ** 2
+    # Adaptive anti-aliasing: the refined texels' points come on top of the one-point pass.
+    extra = 1.0 + (planning.ADAPTIVE_EXTRA_SHARE if settings.adaptive else 0.0)
+    _check_memory(int(texels * spp * extra), texels, settings, f"baking '{obj.name}' at {size}")
     areas = export.uv_areas(mesh, uv)
-    spp = settings.samples_per_axis ** 2
     points = 0
     for s in sets:
         area = areas.sum() if s.triangles is None else areas[s.triangles].sum()
@@ -317,6 +320,8 @@ def _survey(scene, view_layer, depsgraph, settings, targets, sources=None, for_b
         not_computed=_not_computed(settings, world_plan, light_plan, passes), targets=target_plans,
         problems=problems)
     result.warnings.extend(world_plan.notes)
+    if settings.target == "IMAGE":
+        result.antialiasing = antialiasing.describe(settings)
     if settings.bounded_outputs:
         result.ao_distance, result.ao_distance_source = ao_distance(scene, settings)
         result.warnings.extend(_distance_notes(result.ao_distance, _cycles_ao_distance(scene), occluders.extent))
@@ -341,7 +346,8 @@ def _survey(scene, view_layer, depsgraph, settings, targets, sources=None, for_b
 def _expected_seconds(the_plan, triangles: int, settings, world_plan, light_plan) -> float:
     """The core's expected time for the plan's shade points (and the panorama render, if any)."""
     passes = the_plan.core_passes(settings)
-    seconds = planning.estimate_seconds(the_plan.shade_points, triangles, settings.core_resolution, the_plan.textured,
+    points = the_plan.shade_points * (1.0 + (planning.ADAPTIVE_EXTRA_SHARE if settings.adaptive else 0.0))
+    seconds = planning.estimate_seconds(points, triangles, settings.core_resolution, the_plan.textured,
                                         settings.threads, passes=passes,
                                         **_light_cost(light_plan, world_plan, settings, passes))
     if world_plan.kind == "PANORAMA":
@@ -378,10 +384,25 @@ class PreparedBake:
     exr_directory: str = ""
     core_path: str = ""
     sources: list = field(default_factory=list)    # selected to active: the sources' names
+    adaptive: object = None    # antialiasing.AdaptiveBake with adaptive anti-aliasing, else None
+    refinement: object = None  # what it did (antialiasing.Summary), once computed
+    first_pass_ranges: list = field(default_factory=list)  # each target's (start, stop) before refinement
+    extra_points_per_target: dict = field(default_factory=dict)  # {target index: points after the first pass}
 
     @property
     def shade_points(self) -> int:
         return len(self.positions)
+
+    def integrated_points(self, index: int) -> int:
+        """Shade points integrated for target ``index``: its one-point pass and, with adaptive
+        anti-aliasing, its probes and footprints."""
+        start, stop = self.first_pass_range(index)
+        return stop - start + self.extra_points_per_target.get(index, 0)
+
+    def first_pass_range(self, index: int) -> tuple[int, int]:
+        """Target ``index``'s shade points in the one-point (first) pass: (start, stop)."""
+        return self.first_pass_ranges[index] if self.first_pass_ranges else (self.works[index].start,
+                                                                            self.works[index].stop)
 
     def integrate_arguments(self) -> dict:
         """The keyword arguments of the core's ``Scene.integrate`` (and ``estimate``) for this bake
@@ -411,12 +432,31 @@ class PreparedBake:
                 # The scene's build so far, the sample, and the whole integration still to come.
                 self.plan.timed_seconds = (time.perf_counter() - started) + estimate["seconds"]
                 self.plan.timed_points = estimate["sample_points"]
+                if self.adaptive is not None:
+                    self.plan.timed_seconds += estimate["seconds"] * planning.ADAPTIVE_EXTRA_SHARE
                 if on_estimate is not None:
                     on_estimate(self.plan.timed_seconds)
-            results = scene.integrate(self.positions, self.normals, progress=progress, **arguments)
+            passes = _PassProgress(progress, self.shade_points, self.adaptive is not None)
+            results = scene.integrate(self.positions, self.normals, progress=passes.next(), **arguments)
             self.core_path = scene.last_integration["path"]
+            if self.adaptive is not None:
+                results = self.refine(results, lambda p, n: scene.integrate(p, n, progress=passes.next(), **arguments))
         self.seconds["compute"] = time.perf_counter() - started
         return results
+
+    def refine(self, results: dict, integrate=None, refinement=None) -> dict:
+        """Adaptive anti-aliasing after the one-point ``results`` (``addon/antialiasing.py``):
+        the rough texels' probes and footprints, integrated by ``integrate(positions, normals)``
+        (or taken from ``refinement``, a farm's shards'); the works then hold the merged texels
+        and the returned results every point's value, in their order."""
+        if refinement is None:
+            refinement = antialiasing.refine(self.adaptive, results, integrate)
+        self.refinement = self.adaptive.summary(refinement)
+        self.plan.antialiasing = self.refinement.line()
+        self.first_pass_ranges = [(w.start, w.stop) for w in self.works]
+        self.extra_points_per_target = antialiasing.integrated_per_work(refinement)
+        self.works, merged = antialiasing.combine(self.works, results, refinement)
+        return merged
 
     def write(self, results: dict, staging=None, previews: bool = False) -> BakeReport:
         """Write the results into Blender and files (main thread).  Files are staged first, so
@@ -424,10 +464,15 @@ class PreparedBake:
         which the caller commits; the command line's) or into one of their own in the OpenEXR
         folder, committed here.  ``previews``: a PNG preview beside each file."""
         started = time.perf_counter()
-        report = BakeReport(plan=self.plan, shade_points=self.shade_points, core_path=self.core_path)
+        extra = self.refinement.extra_points if self.refinement is not None else 0
+        report = BakeReport(plan=self.plan, shade_points=self.shade_points + extra, core_path=self.core_path)
         report.misses = {w.object_name: (w.missed, w.sampled) for w in self.works if w.sampled}
         report.warnings.extend(misses_note(w, self.settings) for w in self.works if w.missed)
-        records = assemble(self.works, post_process(results, self.works, self.settings), self.settings)
+        try:
+            records = assemble(self.works, post_process(results, self.works, self.settings), self.settings,
+                               images.pack_bases(self.settings, self.works))
+        except ValueError as error:  # a packing into an image of another size
+            raise BakeError(str(error)) from None
         if records.files:
             try:
                 if staging is None:
@@ -436,7 +481,7 @@ class PreparedBake:
                 else:
                     report.output_files = output_files.stage(records.files, staging, previews)
             except (OSError, RuntimeError) as error:
-                raise BakeError(f"could not write the OpenEXR files (nothing was written): {error}") from None
+                raise BakeError(f"could not write the files (nothing was written): {error}") from None
             report.files = [str(f.path) for f in report.output_files]
         report.images = images.write_images(records.images, report.warnings)
         report.attributes = images.write_attributes(records.attributes, report.warnings)
@@ -449,6 +494,31 @@ class PreparedBake:
 
 # Bakes of fewer points take well under a second: they are not worth timing beforehand.
 ESTIMATE_MIN_POINTS = 4096
+
+
+class _PassProgress:
+    """One progress bar over the core's passes: the one-point pass counted against what the plan
+    expects in all (adaptive anti-aliasing adds a share), each later pass after the points before it."""
+
+    def __init__(self, progress, first_points: int, adaptive: bool):
+        self.progress = progress
+        self.expected = first_points + (int(first_points * planning.ADAPTIVE_EXTRA_SHARE) if adaptive else 0)
+        self.done = 0
+        self.passes = 0
+
+    def next(self):
+        """The callback of the next pass."""
+        if self.progress is None:
+            return None
+        offset = self.done
+        first = self.passes == 0
+        self.passes += 1
+
+        def report(done, total):
+            self.done = offset + done
+            expected = self.expected if first else max(self.expected, offset + total)
+            return self.progress(offset + done, expected)
+        return report
 
 
 def prepare(context_or_scene=None, settings: BakeSettings | None = None, targets=None,
@@ -481,9 +551,10 @@ def _prepare(scene, view_layer, depsgraph, settings, targets, sources=None) -> P
 
     mapper = SourceMapper(selection, settings, depsgraph) if selection.sources else None
     shade_points = _ShadePoints()
-    works = []
+    works, refiners = [], {}
     try:
         for target in survey.targets:
+            shade_points.works = len(works)
             obj = target.obj
             with export.evaluated_mesh(obj, depsgraph) as mesh:
                 work = TargetWork(obj.name, settings.target, np.array(obj.matrix_world), uv_map=target.uv or "")
@@ -492,7 +563,8 @@ def _prepare(scene, view_layer, depsgraph, settings, targets, sources=None) -> P
                     work.tangents = _tangent_space(obj, mesh, settings, target.uv)
                 if settings.target == "IMAGE":
                     surface = export.surface_mesh(mesh, obj.matrix_world, target.uv, export.terminator_offset(obj))
-                    _texel_points(work, target.texture_sets, surface, settings, mapper, target_cage, shade_points)
+                    _texel_points(work, target.texture_sets, surface, settings, mapper, target_cage, shade_points,
+                                  refiners)
                 else:
                     surface = export.surface_mesh(mesh, obj.matrix_world, None, export.terminator_offset(obj))
                     _corner_points(work, surface, mapper, target_cage, shade_points)
@@ -512,6 +584,9 @@ def _prepare(scene, view_layer, depsgraph, settings, targets, sources=None) -> P
         lights=list(survey.light_plan.lights) if survey.light_plan is not None else [],
         exr_directory=bpy.path.abspath(settings.exr_directory) if settings.write_exr else "",
         sources=[ob.name for ob in selection.sources])
+    if settings.adaptive:
+        prepared.adaptive = antialiasing.AdaptiveBake(works, refiners, settings.samples_per_axis,
+                                                      antialiasing.tolerances(settings.core_resolution))
     prepared.seconds["world"] = world_seconds
     return prepared
 
@@ -523,6 +598,7 @@ class _ShadePoints:
     position: list = field(default_factory=list)
     normal: list = field(default_factory=list)
     count: int = 0
+    works: int = 0          # the index of the target being added
 
     def add(self, points) -> tuple[int, int]:
         """Appends ShadePoints; their (start, stop) in the bake's arrays."""
@@ -536,19 +612,27 @@ class _ShadePoints:
         return np.concatenate(parts) if parts else np.zeros((0, 3))
 
 
-def _texel_points(work: TargetWork, sets, surface, settings, mapper, target_cage, shade_points: _ShadePoints) -> None:
+def _texel_points(work: TargetWork, sets, surface, settings, mapper, target_cage, shade_points: _ShadePoints,
+                 refiners: dict) -> None:
     """The shade points of a target's texels, texture set by texture set (selected to active:
-    where their rays hit the sources)."""
-    for texture_set in sets:
+    where their rays hit the sources).  With adaptive anti-aliasing, one point per texel and each
+    texture set's refiner in ``refiners`` ({(work index, set index): refiner}, ``addon/antialiasing.py``)."""
+    for index, texture_set in enumerate(sets):
+        refiner = None
         if mapper is None:
             points, samples = texel_shade_points(surface, texture_set.width, texture_set.height,
                                                  triangles=texture_set.triangles,
-                                                 samples_per_axis=settings.samples_per_axis,
-                                                 uv_origin=texture_set.uv_origin, footprint=settings.texel_footprint)
+                                                 samples_per_axis=settings.first_pass_samples,
+                                                 uv_origin=texture_set.uv_origin,
+                                                 footprint=settings.first_pass_footprint)
+            if settings.adaptive:
+                refiner = TexelRefiner(surface, texture_set.uv_origin)
         else:
-            every, samples, points = mapper.texels(target_cage, surface, texture_set, settings)
+            every, samples, points, refiner = mapper.texels(target_cage, surface, texture_set, settings)
             work.sampled += int(every.mask.sum())
             work.missed += int(every.mask.sum() - samples.mask.sum())
+        if refiner is not None:
+            refiners[(shade_points.works, index)] = refiner
         texture_set.samples = samples
         if work.tangents is not None:  # the target's own point of each sample
             work.frames.append((samples.triangle, samples.barycentric))

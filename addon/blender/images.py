@@ -17,6 +17,7 @@ import bpy
 import numpy as np
 
 from .. import exr
+from ..channel_packing import PACKED
 from ..outputs import LINEAR, REGISTRY
 from ..previews import srgb_encode
 from .errors import BakeError
@@ -76,12 +77,12 @@ def write_images(records, warnings: list) -> list[str]:
     tiled: dict[str, tuple] = {}
     for record in records:
         name, existing, rgba, tile = record.name, record.existing, record.rgba, record.tile
-        colour_space = REGISTRY[record.output].colour_space
+        colour_space = record.colour_space
         if tile is not None:  # UDIM tiles go in together, per image (see write_tiles)
             entry = tiled.setdefault(name, (existing, colour_space, {}))
             tiles = entry[2]
             if tile in tiles:  # another object into the same tile: its baked texels on top
-                filled = rgba[..., 3] > 0
+                filled = record.written
                 tiles[tile][filled] = rgba[filled]
             else:
                 tiles[tile] = rgba.copy()
@@ -96,15 +97,8 @@ def write_images(records, warnings: list) -> list[str]:
                 current = np.empty(width * height * 4, np.float32)
                 image.pixels.foreach_get(current)
                 buffers[name] = current.reshape(height, width, 4)
-            filled = rgba[..., 3] > 0
-            out = rgba
-            if not image.is_float:
-                space = image.colorspace_settings.name
-                if space == "sRGB":
-                    out = rgba.copy()
-                    out[..., :3] = srgb_encode(rgba[..., :3])
-                if np.any((rgba[filled, :3] < 0) | (rgba[filled, :3] > 1)):
-                    warnings.append(f"image '{name}' is 8-bit: values outside [0, 1] were clipped; use a float image")
+            filled = record.written
+            out = _for_existing(image, record, warnings)
             buffers[name][filled] = out[filled]
             continue
         image = new_image(name, width, height, colour_space)
@@ -128,6 +122,69 @@ def write_images(records, warnings: list) -> list[str]:
             write_tiles(image, tiles, colour_space, merge=False, warnings=warnings)
         written.append(image.name)
     return written
+
+
+def _for_existing(image, record, warnings: list) -> np.ndarray:
+    """A record's RGBA as an existing image stores it.  An 8-bit image holds [0, 1]: a bent normal
+    as a normal map (0.5 + 0.5 v) unless already encoded, colour values through its sRGB curve
+    where it has one, a packing's data as it is (then its colour space should be Non-Color)."""
+    rgba = record.rgba
+    if image.is_float:
+        return rgba
+    out = rgba.copy()
+    space = image.colorspace_settings.name
+    if record.output == PACKED:
+        if not image.colorspace_settings.is_data and space not in LINEAR_SPACES:
+            warnings.append(f"image '{image.name}' has colour space '{space}'; the packed channels are data, stored "
+                            "as they are: set it to Non-Color so that they read back so")
+    else:
+        if not record.encoded:
+            out[..., :3] = REGISTRY[record.output].integer_encoding.encode(rgba[..., :3])
+        if space == "sRGB":
+            out[..., :3] = srgb_encode(out[..., :3])
+    filled = record.written
+    if np.any((rgba[filled] < 0) | (rgba[filled] > 1)) and (record.output == PACKED or record.encoded or
+                                                            REGISTRY[record.output].integer_encoding.name == "clip"):
+        warnings.append(f"image '{image.name}' is 8-bit: values outside [0, 1] were clipped; use a float image")
+    return np.clip(out, 0.0, 1.0)
+
+
+def pack_bases(settings, works) -> dict:
+    """What a packing into an existing image or colour attribute packs into, read now:
+    {image name: (H, W, 4) pixels} or {object name: (V or L, 4)}; BakeError naming what is missing."""
+    if not settings.packing or not settings.pack_into:
+        return {}
+    if settings.target == "IMAGE":
+        image = bpy.data.images.get(settings.pack_into)
+        if image is None:
+            raise BakeError(f"there is no image '{settings.pack_into}' to pack into (its images: "
+                            f"{', '.join(sorted(i.name for i in bpy.data.images)) or 'none'})")
+        if image.source == "TILED":
+            raise BakeError(f"image '{image.name}' is a UDIM tile set: pack into a single image")
+        width, height = image.size
+        pixels = np.empty(width * height * 4, np.float32)
+        image.pixels.foreach_get(pixels)
+        return {image.name: pixels.reshape(height, width, 4)}
+    bases = {}
+    for work in works:
+        mesh = bpy.data.objects[work.object_name].data
+        attribute = mesh.color_attributes.get(settings.pack_into)
+        if attribute is None:
+            raise BakeError(f"'{work.object_name}' has no colour attribute '{settings.pack_into}' to pack into (it has "
+                            f"{', '.join(a.name for a in mesh.color_attributes) or 'none'})")
+        if attribute.domain != settings.attribute_domain:
+            raise BakeError(f"colour attribute '{attribute.name}' of '{work.object_name}' is on the "
+                            f"{attribute.domain.lower()} domain: pack into it with --attribute-domain "
+                            f"{attribute.domain.lower()}")
+        values = np.empty(len(attribute.data) * 4, np.float32)
+        attribute.data.foreach_get(_colour_key(attribute), values)
+        bases[work.object_name] = values.reshape(-1, 4)
+    return bases
+
+
+def _colour_key(attribute) -> str:
+    """Packed channels are data: a byte colour attribute stores them as its bytes (``color_srgb``)."""
+    return "color_srgb" if attribute.data_type == "BYTE_COLOR" else "color"
 
 
 def new_tiled_image(name: str, sizes: dict, colour_space: str):
@@ -209,7 +266,7 @@ def write_attributes(records, warnings: list) -> list[str]:
     written = []
     for record in records:
         object_name, name, domain, data = record.object_name, record.name, record.domain, record.data
-        attribute_type = REGISTRY[record.output].attribute_type
+        attribute_type = record.attribute_type
         obj = bpy.data.objects.get(object_name)
         if obj is None or obj.type != "MESH":
             warnings.append(f"object '{object_name}' was removed during the bake; '{name}' not written")
@@ -219,6 +276,15 @@ def write_attributes(records, warnings: list) -> list[str]:
         if len(data) != expected:
             warnings.append(f"'{object_name}' changed during the bake; '{name}' not written")
             continue
+        if record.existing:  # a packing into a colour attribute the mesh has: its type and domain stay
+            attribute = mesh.color_attributes.get(name)
+            if attribute is None or attribute.domain != domain:
+                warnings.append(f"colour attribute '{name}' of '{object_name}' changed during the bake; not written")
+                continue
+            attribute.data.foreach_set(_colour_key(attribute), np.asarray(data, np.float32).ravel())
+            mesh.update()
+            written.append(f"{object_name}: {name}")
+            continue
         attribute = mesh.attributes.get(name)
         if attribute is not None and (attribute.domain != domain or attribute.data_type != attribute_type):
             mesh.attributes.remove(attribute)
@@ -227,7 +293,10 @@ def write_attributes(records, warnings: list) -> list[str]:
             attribute = mesh.attributes.new(name, attribute_type, domain)
         if attribute_type == "FLOAT_COLOR":
             rgba = np.ones((len(data), 4), np.float32)
-            rgba[:, :3] = data if data.shape[1] == 3 else data[:, :1]
+            if data.shape[1] == 4:  # packed channels
+                rgba[:] = data
+            else:
+                rgba[:, :3] = data if data.shape[1] == 3 else data[:, :1]
             attribute.data.foreach_set("color", rgba.ravel())
             if mesh.color_attributes.active_color is None:
                 mesh.color_attributes.active_color = mesh.color_attributes[name]

@@ -99,15 +99,26 @@ def draw_bake_ui(layout, context) -> None:
         else:
             col.prop(props, "uv_map", icon="GROUP_UVS")
         col.prop(props, "margin")
+        col.prop(props, "antialiasing")
         col.prop(props, "samples_per_axis")
-        if props.samples_per_axis > 1:
+        if props.samples_per_axis > 1 and props.antialiasing == "EVERY_TEXEL":
             col.prop(props, "texel_footprint")
         col.prop(props, "write_exr")
         if props.write_exr:
+            col.prop(props, "file_format")
             col.prop(props, "exr_directory")
+        col.prop(props, "pack")
+        if props.pack:
+            col.prop_search(props, "pack_into", bpy.data, "images", icon="IMAGE_DATA")
     else:
         col.prop(props, "attribute_domain")
         col.prop(props, "attribute_prefix")
+        col.prop(props, "pack")
+        obj = context.active_object
+        if props.pack and obj is not None and obj.type == "MESH":
+            col.prop_search(props, "pack_into", obj.data, "color_attributes", icon="GROUP_VCOL")
+        elif props.pack:
+            col.prop(props, "pack_into")
     if any(o.bounded for o in chosen):
         col.prop(props, "ao_distance_mode")
         if props.ao_distance_mode == "CUSTOM":
@@ -119,6 +130,9 @@ def draw_bake_ui(layout, context) -> None:
             col.label(text=text, icon="WORLD")
     for setting in dict.fromkeys(o.space_setting for o in chosen if o.space_setting):
         col.prop(props, setting)
+    if props.target == "IMAGE":
+        for setting in dict.fromkeys(o.encoding_setting for o in chosen if o.encoding_setting):
+            col.prop(props, setting)
     col.prop(props, "threads")
 
     draw_selected_to_active(layout, props)

@@ -10,7 +10,7 @@ from __future__ import annotations
 import bpy
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, PointerProperty, StringProperty
 
-from .. import outputs, planning
+from .. import image_formats, outputs, planning
 from ..settings import MAX_IMAGE_SIZE
 
 
@@ -65,19 +65,42 @@ class SILHOUETTE_BAKE_PG_settings(bpy.types.PropertyGroup):
     uv_map: StringProperty(name="UV Map", default="", description="UV map to bake through; empty = the active one")
     margin: IntProperty(name="Margin", default=16, min=0, max=256, subtype="PIXEL",
                         description="Texels filled around each UV island (Blender's Extend margin)")
-    samples_per_axis: IntProperty(name="Texel Samples", default=1, min=1, max=8,
-                                  description="n x n shade points per texel (1 = one sample where Cycles "
-                                              "samples; more anti-aliases island edges, n^2 times the cost)")
+    antialiasing: EnumProperty(
+        name="Anti-Aliasing", default="ADAPTIVE",
+        description="Which texels get Texel Samples x Texel Samples shade points",
+        items=(("ADAPTIVE", "Adaptive", "One point per texel, then n x n points in Cycles' footprint only where the "
+                                        "result changes within a texel faster than the quality's error allows "
+                                        "(shadow and silhouette edges, contact, thin geometry)"),
+               ("EVERY_TEXEL", "Every Texel", "n x n points in every texel (n^2 times the cost)")))
+    samples_per_axis: IntProperty(name="Texel Samples", default=4, min=1, max=8,
+                                  description="n x n shade points per anti-aliased texel (1 = one point per texel, "
+                                              "where Cycles samples)")
     texel_footprint: EnumProperty(
         name="Texel Footprint", default="TEXEL",
-        description="Where a texel's n x n shade points lie (with Texel Samples above 1)",
+        description="Where a texel's n x n shade points lie (Every Texel; Adaptive uses Cycles' footprint)",
         items=(("TEXEL", "Whole Texel", "Spread over the whole texel: anti-aliases island edges"),
                ("CYCLES", "As Cycles", "Over Cycles' jitter box (a quarter texel around the sample point, on the "
                                        "triangle that owns it): what a multi-sample Cycles bake averages")))
-    write_exr: BoolProperty(name="Write OpenEXR", default=False,
-                            description="Also write one 32-bit OpenEXR file per output with named channels")
+    write_exr: BoolProperty(name="Write Files", default=False,
+                            description="Also write one file per output (OpenEXR: named channels) in File Format")
+    file_format: EnumProperty(
+        name="File Format", default=image_formats.DEFAULT,
+        description="The files' format (colour data sRGB-encoded in 8 bits only; AO, normals and packed channels "
+                    "linear data)",
+        items=[(f.key, f.label, f.description) for f in image_formats.FORMATS.values()])
     exr_directory: StringProperty(name="Folder", default="//bakes", subtype="DIR_PATH",
-                                  description="Where the OpenEXR files go (// = beside the .blend file)")
+                                  description="Where the files go (// = beside the .blend file)")
+    bent_normal_encoding: EnumProperty(name="Bent Normal Encoding", default="SIGNED", items=(
+        ("SIGNED", "Signed", "xyz as they are (float images and files)"),
+        ("OPENGL", "OpenGL Normal Map", "0.5 + 0.5 xyz, green Y up: what Blender's Normal Map node takes"),
+        ("DIRECTX", "DirectX Normal Map", "0.5 + 0.5 xyz, green flipped (Y down), as DirectX engines take")),
+        description="How bent normals are stored in images and files (integer formats always as a normal map)")
+    pack: StringProperty(name="Pack Channels", default="",
+                         description="Channel packing, e.g. R=ao,G=keep,B=0: each of R, G, B, A takes an output (ao, "
+                                     "or one value such as irradiance.G), a number in [0, 1] or keep; empty: none")
+    pack_into: StringProperty(name="Pack Into", default="",
+                              description="The existing image (or colour attribute) packed into, keeping the channels "
+                                          "not named; empty: a new one, <object>_packed")
 
     attribute_domain: EnumProperty(name="Domain", default="POINT", items=(
         ("POINT", "Vertex", "One value per vertex: the mean of its face corners, as Cycles bakes"),

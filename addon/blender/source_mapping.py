@@ -3,6 +3,7 @@ points where they hit (``addon/selected_to_active.py`` does the geometry, bpy-fr
 from __future__ import annotations
 
 from .. import core
+from ..antialiasing import SourceRefiner
 from .. import selected_to_active as s2a
 from ..texels import keep_samples, rasterize_uv
 from . import export
@@ -57,21 +58,30 @@ class SourceMapper:
         return hits, s2a.source_shade_points(self.surfaces, hits, destinations)
 
     def texels(self, target, surface, texture_set, settings):
-        """(samples, shade points) of one texture set: the texels' rays to the sources, misses left
-        out; Cycles' footprint lies on the hit source triangle (see
-        s2a.cycles_source_footprint); the whole-texel footprint sends a ray per sample."""
-        cycles = settings.texel_footprint == "CYCLES" and settings.samples_per_axis > 1
+        """(samples, shade points, refiner) of one texture set: the texels' rays to the sources,
+        misses left out; Cycles' footprint lies on the hit source triangle (see
+        s2a.cycles_source_footprint); the whole-texel footprint sends a ray per sample.  With
+        adaptive anti-aliasing the one-point pass is returned, with the refiner that spreads a
+        texel over Cycles' footprint later (``addon.antialiasing.SourceRefiner``), else None."""
+        n, footprint = settings.first_pass_samples, settings.first_pass_footprint
+        cycles = footprint == "CYCLES" and n > 1
         samples = rasterize_uv(surface.triangle_uvs(), texture_set.width, texture_set.height,
-                               triangles=texture_set.triangles,
-                               samples_per_axis=1 if cycles else settings.samples_per_axis,
-                               uv_origin=texture_set.uv_origin, footprint=settings.texel_footprint)
+                               triangles=texture_set.triangles, samples_per_axis=1 if cycles else n,
+                               uv_origin=texture_set.uv_origin, footprint=footprint)
         origins, directions = self.rays(target, samples.triangle, samples.barycentric)
         hits = self.cast(origins, directions)
         if cycles:
-            kept, jittered = s2a.cycles_source_footprint(self.surfaces, hits, directions, surface, samples,
-                                                         settings.samples_per_axis, texture_set.uv_origin)
-            return samples, kept, s2a.source_shade_points(self.surfaces, jittered, kept.pixel)
-        return samples, keep_samples(samples, hits.hit), s2a.source_shade_points(self.surfaces, hits, samples.pixel)
+            kept, jittered = s2a.cycles_source_footprint(self.surfaces, hits, directions, surface, samples, n,
+                                                         texture_set.uv_origin)
+            return samples, kept, s2a.source_shade_points(self.surfaces, jittered, kept.pixel), None
+        kept = keep_samples(samples, hits.hit)
+        refiner = None
+        if settings.adaptive:
+            hit = hits.hit
+            refiner = SourceRefiner(self.surfaces, s2a.SourceHits(hits.source[hit], hits.triangle[hit],
+                                                                  hits.barycentric[hit], hits.distance[hit]),
+                                    directions[hit], surface, texture_set.uv_origin)
+        return samples, kept, s2a.source_shade_points(self.surfaces, hits, samples.pixel), refiner
 
     def close(self) -> None:
         self.scene.close()

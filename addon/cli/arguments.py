@@ -139,15 +139,16 @@ every setting of the panel has a flag here (property_flags() in addon/cli/argume
 falls back to the file's Silhouette Bake settings (if the file set them), then to Blender's own
 setting where it has one (Properties > Render > Bake: margin, target, selected to active; the
 render threads), then to the default shown.  report.json says where each setting came from.
-writes DIR/<object>.<output>.exr (image), the --save-blend .blend (vertex), DIR/report.json;
+writes DIR/<object>.<output>.<exr|png|tif> (image), the --save-blend .blend (vertex), DIR/report.json;
 all of them appear together at the end, or none does.
 exit status: 0 done, 1 the bake failed (disk full included), 2 bad arguments, 128+N signal N.
 More in the docstring of addon/batch.py."""
 
 
 def parser() -> argparse.ArgumentParser:
-    from ..outputs import REGISTRY
-    from ..settings import DOMAINS, FOOTPRINTS, IMAGE_SOURCES, IRRADIANCE_SPACES, NORMAL_SPACES
+    from ..image_formats import FORMATS
+    from ..outputs import NORMAL_ENCODINGS, REGISTRY
+    from ..settings import ANTIALIASING_MODES, DOMAINS, FOOTPRINTS, IMAGE_SOURCES, IRRADIANCE_SPACES, NORMAL_SPACES
 
     p = _Parser(prog="python3 -m addon.batch", description=DESCRIPTION, epilog=_EPILOG,
                 formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -177,14 +178,36 @@ def parser() -> argparse.ArgumentParser:
                         "default, high, K = 64)")
     p.add_argument("--margin", dest="margin", type=_count(0), default=None, metavar="N",
                    help="margin in texels (default: Blender's bake margin, 16 unless changed)")
+    p.add_argument("--anti-aliasing", dest="antialiasing", default=None, metavar="adaptive|every-texel",
+                   type=_choice(_identifiers(ANTIALIASING_MODES)),
+                   help="adaptive: one point per texel, then N x N points in Cycles' footprint where the result "
+                        "changes within a texel faster than the quality's error allows; every-texel: N x N "
+                        "points everywhere (default adaptive)")
     p.add_argument("--texel-samples", dest="samples_per_axis", type=_count(1), default=None, metavar="N",
-                   help="N x N shade points per texel, 1 to 8 (default 1)")
+                   help="N x N shade points per anti-aliased texel, 1 to 8; 1: one point per texel (default 4)")
     p.add_argument("--texel-footprint", dest="texel_footprint", default=None, metavar="texel|cycles",
                    type=_choice(_identifiers(FOOTPRINTS)),
-                   help="where a texel's N x N points lie: the whole texel, or Cycles' quarter-texel jitter "
-                        "box (default texel)")
+                   help="every-texel: where a texel's N x N points lie, the whole texel or Cycles' quarter-texel "
+                        "jitter box (default texel; adaptive uses Cycles')")
     p.add_argument("--write-exr", dest="write_exr", action=argparse.BooleanOptionalAction, default=None,
-                   help="write the OpenEXR files (default yes; --no-write-exr needs --save-blend)")
+                   help="write the files (in --format; default yes; --no-write-exr needs --save-blend)")
+    p.add_argument("--format", dest="file_format", default=None, metavar="|".join(f.cli_name for f in FORMATS.values()),
+                   type=_choice({f.cli_name: f.key for f in FORMATS.values()}),
+                   help="the files' format: 32- or 16-bit float OpenEXR, 8- or 16-bit PNG, 16-bit TIFF; integer "
+                        "formats hold AO as one grey channel, RGB otherwise, colour data sRGB-encoded in 8 bits only "
+                        "(README: what each output looks like in which format; default exr32)")
+    p.add_argument("--bent-normal-encoding", dest="bent_normal_encoding", default=None, metavar="signed|opengl|directx",
+                   type=_choice(_identifiers(NORMAL_ENCODINGS)),
+                   help="bent normals in images and files: signed xyz, or a normal map's 0.5 + 0.5 xyz with "
+                        "OpenGL's (Y up, Blender's) or DirectX's green; integer formats always encode (default "
+                        "signed)")
+    p.add_argument("--pack", dest="pack", default=None, metavar="R=ao,G=keep,...",
+                   help="channel packing: each of R, G, B, A takes an output (ao, or one value such as "
+                        "irradiance.G), a number in [0, 1] or keep; writes <object>.packed.<ext> and the image "
+                        "<object>_packed, or the colour attribute <prefix>packed (vertex)")
+    p.add_argument("--pack-into", dest="pack_into", default=None, metavar="NAME",
+                   help="pack into this existing image (image targets; at its size) or colour attribute "
+                        "(vertex), keeping the channels not named")
     p.add_argument("--ao-distance", dest="ao_distance_option", type=_ao_distance, default=None, metavar="D",
                    help="how far occluders count for AO and bent normal; inf = unbounded (default: the scene's "
                         "setting, else the world's AO distance, as Cycles' AO bake)")
@@ -262,9 +285,14 @@ SETTING_FLAGS = {
     "height": "--size",
     "uv_map": "--uv-map",
     "margin": "--margin",
+    "antialiasing": "--anti-aliasing",
     "samples_per_axis": "--texel-samples",
     "texel_footprint": "--texel-footprint",
     "write_exr": "--write-exr",
+    "file_format": "--format",
+    "bent_normal_encoding": "--bent-normal-encoding",
+    "pack": "--pack",
+    "pack_into": "--pack-into",
     "exr_directory": "--out",
     "attribute_domain": "--attribute-domain",
     "attribute_prefix": "--attribute-prefix",

@@ -94,7 +94,7 @@ def build(run, request, settings, prepared, bake_report, progress, entries, reco
     textured = plan.textured
     out_dir, save_blend = request.out_dir, request.save_blend
     objects = []
-    for work, target in zip(prepared.works, plan.targets, strict=True):
+    for index, (work, target) in enumerate(zip(prepared.works, plan.targets, strict=True)):
         outputs = []
         for output in settings.outputs:
             item = {"output": output, "label": REGISTRY[output].label,
@@ -117,8 +117,8 @@ def build(run, request, settings, prepared, bake_report, progress, entries, reco
                             attribute_type=layout.attribute_type, domain=settings.attribute_domain,
                             blend_file=str(save_blend))
             outputs.append(item)
-        objects.append({"name": work.object_name, "shade_points": work.stop - work.start,
-                        "core_seconds": progress.seconds_between(work.start, work.stop),
+        objects.append({"name": work.object_name, "shade_points": prepared.integrated_points(index),
+                        "core_seconds": progress.seconds_between(*prepared.first_pass_range(index)),
                         "destination": target.destination, "outputs": outputs})
         if work.object_name in bake_report.misses:  # selected to active
             missed, sampled = bake_report.misses[work.object_name]
@@ -148,10 +148,11 @@ def build(run, request, settings, prepared, bake_report, progress, entries, reco
                      "ao_distance_source": ao_distance_source(request.resolved),
                      "lights": settings.lights.lower(),
                      "image_source": settings.image_source, "texel_footprint": settings.texel_footprint,
-                     "write_exr": request.write_exr,
+                     "antialiasing": settings.antialiasing, "write_exr": request.write_exr,
                      "properties": dict(request.resolved.values) if request.resolved else {},
                      "sources": dict(request.resolved.sources) if request.resolved else {}},
         "objects_source": request.objects_source,
+        "antialiasing": prepared.refinement.record() if prepared.refinement is not None else None,
         "plan": _plan_dict(plan),
         "expected_error": {
             "text": plan.error, "resolution": settings.core_resolution,

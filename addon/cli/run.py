@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from . import report as reporting
-from ..output_files import file_name, name_collision
+from ..output_files import file_name, name_collision, preview_name
 from .errors import EXIT_OK, PROG, BatchError, UsageError, one_line
 from .files import check_blend_destination, estimated_bytes, is_compressed, writable_folder, write_failure
 from .progress import Progress
@@ -196,7 +196,7 @@ class Run:
             progress, results = self._compute(prepared)
             bake_report = prepared.write(results, staging, previews=bool(self.options.previews and request.image))
         except engine.BakeError as error:
-            if "could not write the OpenEXR files" in str(error):
+            if "could not write the files" in str(error):
                 raise write_failure(error, request.out_dir, len(request.objects) * estimated_bytes(settings),
                                      "the OpenEXR files") from None
             raise BatchError(one_line(error)) from None
@@ -301,7 +301,7 @@ class Run:
             if entry["preview"]:
                 moves.append((staging.path(entry["preview"]), out_dir / entry["preview"]))
             else:  # a preview of an earlier bake of this object and output would be stale
-                removals.append(out_dir / (entry["file"][:-len(".exr")] + ".png"))
+                removals.append(out_dir / preview_name(entry["file"]))
         for name in self.renders.values():
             moves.append((staging.path(name), out_dir / name))
         for object_name, output, _, _ in entries:  # a picture of an earlier bake would be stale

@@ -176,7 +176,7 @@ class MergeRun(Run):
                              "version than the shards ran with?): rebake them; nothing was written")
         t0 = time.perf_counter()
         total = prepared.shade_points
-        results, covered, parts = {}, np.zeros(total, np.int64), []
+        results, covered, parts, refinements = {}, np.zeros(total, np.int64), [], []
         for _path, data in self.shards:
             with np.load(folder / data["data"]["file"]) as stored:
                 indices = stored["indices"]
@@ -186,6 +186,8 @@ class MergeRun(Run):
                     if name not in results:
                         results[name] = np.zeros((total,) + values.shape[1:], values.dtype)
                     results[name][indices] = values
+                if "refined_texels" in stored.files:
+                    refinements.append({key: stored[key] for key in stored.files if key.startswith("refined_")})
             parts.append((indices, data["timings"].get("integrate", 0.0)))
         if total and not np.all(covered == 1):
             raise UsageError(f"the shards in {folder} do not cover every shade point once "
@@ -193,6 +195,15 @@ class MergeRun(Run):
                              "nothing was written")
         if not total:
             results = {name: np.zeros((0,)) for name in prepared.settings.outputs}
+        elif prepared.adaptive is not None:  # the probed and refined texels (addon/antialiasing.py)
+            from .. import antialiasing
+
+            try:
+                refinement = antialiasing.assembled(prepared.adaptive, results, refinements)
+            except ValueError as error:
+                raise UsageError(f"the shards in {folder} cannot be merged: {error} (another add-on version?); "
+                                 "rebake them; nothing was written") from None
+            results = prepared.refine(results, refinement=refinement)
         prepared.core_path = next((d["core_path"] for _, d in self.shards if d["core_path"]), "nothing to integrate")
         prepared.seconds["compute"] = sum(seconds for _, seconds in parts)
         self.timings["read_shards"] = time.perf_counter() - t0

@@ -65,6 +65,22 @@ def request_record(run: Run, request, blend_sha256: str) -> dict:
             "given_out": run.options.out is not None, "given_save_blend": run.options.save_blend is not None}
 
 
+def refinement_arrays(refinement) -> dict:
+    """A shard's adaptive anti-aliasing as arrays: its probed texels (bake indices of their one
+    point), the points of each one's footprint, whether it was refined, and the footprints' values
+    (NaN where not integrated)."""
+    import numpy as np
+
+    footprints = refinement.footprints
+    texels = [np.asarray(f.texels) + f.texel_offset for f in footprints.sets]
+    counts = [f.counts for f in footprints.sets]
+    out = {"refined_texels": np.concatenate(texels) if texels else np.zeros(0, np.int64),
+           "refined_counts": np.concatenate(counts) if counts else np.zeros(0, np.int64),
+           "refined_flags": np.asarray(refinement.refined, bool)}
+    out.update({f"refined_output_{k}": np.asarray(v) for k, v in refinement.values.items()})
+    return out
+
+
 class ShardRun(Run):
     """One shard of a bake (see the module docstring)."""
 
@@ -136,6 +152,7 @@ class ShardRun(Run):
 
         settings = prepared.settings
         self.bounds = (0, 0)
+        self.refinement, self.extra_points, self.neighbourhood_points = None, 0, 0
         arguments = prepared.integrate_arguments()  # what the one-shot bake's compute() passes
         t0 = time.perf_counter()
         if prepared.shade_points == 0:
@@ -158,12 +175,23 @@ class ShardRun(Run):
                      f"{100 * parts.shares[index]:.1f} % of the expected work (partition sampled on "
                      f"{parts.sample_points:,} points in {self.timings['partition']:.2f} s)")
             t0, cpu0 = time.perf_counter(), time.process_time()
+            self.refinement, self.extra_points, self.neighbourhood_points = None, 0, 0
             if len(indices):
+                # Adaptive anti-aliasing decides a texel from its neighbours too: integrate them as well.
+                needed = prepared.adaptive.neighbourhood(indices) if prepared.adaptive is not None else indices
                 progress = Progress(self.stderr)
                 try:
-                    results = scene.integrate(positions[indices], normals[indices], progress=progress, **arguments)
+                    found = scene.integrate(positions[needed], normals[needed], progress=progress, **arguments)
+                    self.neighbourhood_points = int(len(needed) - len(indices))
+                    if prepared.adaptive is not None:
+                        self.refinement = self._refine(prepared, scene, arguments, needed, found, indices)
+                        self.extra_points = prepared.adaptive.summary(self.refinement).extra_points
                 finally:
                     progress.finish()
+                results = found
+                if prepared.adaptive is not None:  # this shard's own points, in its order
+                    at = np.searchsorted(needed, indices)
+                    results = {name: np.asarray(values)[at] for name, values in found.items()}
                 core_path = scene.last_integration["path"]
             else:
                 results, core_path = {name: np.zeros((0,)) for name in settings.outputs}, ""
@@ -172,13 +200,31 @@ class ShardRun(Run):
             self.timings["integrate_cpu"] = time.process_time() - cpu0
         return results, np.asarray(indices, np.int64), float(parts.shares[index]), core_path
 
+    def _refine(self, prepared, scene, arguments, needed, found, indices):
+        """Adaptive anti-aliasing of this shard's texels, from the one-point results of them and
+        their neighbourhood (``addon/antialiasing.py``): as the one-shot bake decides them."""
+        import numpy as np
+
+        from .. import antialiasing
+
+        full = {}
+        for name, values in found.items():
+            values = np.asarray(values)
+            full[name] = np.zeros((prepared.shade_points,) + values.shape[1:], values.dtype)
+            full[name][needed] = values
+        return antialiasing.refine(prepared.adaptive, full,
+                                   lambda p, n: scene.integrate(p, n, **arguments), points=np.asarray(indices))
+
     def _stage_data(self, staging, stem: str, indices, results) -> tuple[str, str, int]:
         import numpy as np
 
         name = f"{stem}.npz"
         path = staging.path(name)
+        arrays = {"indices": indices, **{f"output_{k}": np.asarray(v) for k, v in results.items()}}
+        if self.refinement is not None:  # adaptive anti-aliasing: this shard's probed texels
+            arrays.update(refinement_arrays(self.refinement))
         with open(path, "wb") as handle:
-            np.savez(handle, indices=indices, **{f"output_{k}": np.asarray(v) for k, v in results.items()})
+            np.savez(handle, **arrays)
         return name, manifest.file_sha256(path), path.stat().st_size
 
     def _manifest(self, request, record, prepared, index, count, indices, share, core_path, data) -> dict:
@@ -190,8 +236,10 @@ class ShardRun(Run):
             points_of[work.object_name] = inside
         return {
             "format": manifest.FORMAT, "kind": manifest.KIND, "request": record,
-            "shard": {"index": index, "count": count, "points": int(len(indices)), "start": self.bounds[0],
-                      "stop": self.bounds[1], "total_points": prepared.shade_points, "expected_share": share},
+            "shard": {"index": index, "count": count, "points": int(len(indices)) + self.extra_points,
+                      "first_pass_points": int(len(indices)), "neighbourhood_points": self.neighbourhood_points,
+                      "start": self.bounds[0], "stop": self.bounds[1], "total_points": prepared.shade_points,
+                      "expected_share": share},
             "points_sha256": manifest.points_sha256(prepared.positions, prepared.normals),
             "outputs": list(prepared.settings.outputs), "data": data, "core_path": core_path,
             "objects": points_of, "timings": dict(self.timings), "versions": versions(),

@@ -180,7 +180,8 @@ def _settings(case, entry, resolution, footprint=None):
     from addon.settings import BakeSettings
 
     width, height = entry["size"]
-    extra = dict(samples_per_axis=footprint, texel_footprint="CYCLES") if footprint else {}
+    # One point per texel, or Cycles' footprint in every texel.
+    extra = dict(samples_per_axis=footprint or 1, texel_footprint="CYCLES", antialiasing="EVERY_TEXEL")
     # The distance the reference was baked with; unbounded for the others (baked far beyond the scene).
     distance = case.distance if case.distance is not None else math.inf
     return BakeSettings(outputs=(case.kind,), quality="CUSTOM", resolution=resolution, width=width, height=height,
@@ -327,7 +328,8 @@ def terminator_differences(args) -> list[dict]:
         if attribute is None:
             width, height = entry["size"]
             footprint = 4 if obj == "Suzanne" else None
-            extra = dict(samples_per_axis=footprint, texel_footprint="CYCLES") if footprint else {}
+            # One point per texel, or Cycles' footprint in every texel.
+            extra = dict(samples_per_axis=footprint or 1, texel_footprint="CYCLES", antialiasing="EVERY_TEXEL")
             settings = BakeSettings(outputs=(kind,), quality="CUSTOM", resolution=128, width=width, height=height,
                                     margin=0, threads=THREADS, **extra)
             prepared = engine.prepare(bpy.context.scene, settings, [obj])

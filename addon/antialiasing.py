@@ -1,0 +1,536 @@
+"""Adaptive anti-aliasing: one shade point per texel, then Cycles' n x n footprint only in the
+texels whose result changes faster than the preset's error allows (pure numpy, no ``bpy``).
+
+A Cycles bake averages each texel over a jittered footprint (+-1/4 texel around its sample
+point, on the triangle that owns it: ``addon/texels.py``); one point per texel differs from that
+mean only where the result bends within the footprint: along contact shadows, silhouettes and
+shadow edges, creases, thin geometry, and where the footprint is cut by a triangle boundary.
+Ours is noise-free, so those texels are found from the results themselves, in three passes:
+
+1. **One point per texel**, where Cycles samples, integrated as usual.
+2. **Candidates**: :func:`roughness` is, per texel, the largest *second difference* of any output
+   across it, along the two axes, ``v(t - d) + v(t + d) - 2 v(t)``.  A
+   straight gradient (which the footprint's mean reproduces) gives 0; a silhouette or shadow edge
+   between the texel and a neighbour gives the size of its step, on both texels beside it; a
+   crease, a contact curve or a thin object gives its change of slope.  At an island's border,
+   where only one neighbour along a direction holds a value, the one-sided difference stands in,
+   times :data:`BORDER_SHARE`.  Texels rougher than :attr:`Tolerances.candidate` are
+   candidates, and the four corner points of their n x n footprint are integrated (the *probe*).
+3. **Refinement**: where the probe's mean differs from the texel's one point by more than
+   :attr:`Tolerances.texel` (the result changes within the footprint faster than the preset's
+   error allows), or where a triangle boundary inside the texel cuts the footprint (a probe
+   corner lies off the owner triangle, so the footprint's mean is not centred on the one point),
+   the rest of the footprint is integrated, and the texel holds exactly what the *As Cycles*
+   n x n bake gives it (Cycles' weights; the probe's points are among them).  A candidate whose
+   probe agrees holds the mean of its one point and its probe.
+
+Outputs of a bounded range (AO, bent normals) count in their own units; unbounded ones
+(irradiance, vector irradiance, SH) relative to their mean magnitude over a fixed lattice of
+texels of the texture set (:func:`scales`).  Both tolerances follow the quality preset
+(:func:`tolerances`): a finer preset refines more.  The footprint is Cycles' (on the target, or
+for selected to active on the source triangle each texel's ray hit: :class:`TexelRefiner`,
+:class:`SourceRefiner`).
+
+Every decision for a texel reads only the one-point results of its 3 x 3 neighbourhood, the scale
+lattice and its own probe, so a shard of a farm bake (``addon/farm``) that integrates its own
+texels and :meth:`AdaptiveBake.neighbourhood` decides exactly as the one-shot bake does.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from .outputs import REGISTRY
+from .texels import TexelSamples, cycles_footprint, select_samples
+
+MODES = ("ADAPTIVE", "EVERY_TEXEL")
+#: The directions of the second differences: the two axes (a step along a diagonal shows on both;
+#: the diagonals' wider spacing doubles a smooth curvature's second difference and added probes
+#: that found nothing on the held-out scenes).
+DIRECTIONS = ((1, 0), (0, 1))
+#: At an island's border the footprint's part on the owner triangle shifts by up to about a
+#: quarter of the box (1/8 texel), where a gradient g moves the mean by g / 8: the share of the
+#: one-sided difference that counts.
+BORDER_SHARE = 0.125
+#: Unbounded outputs are measured against their mean magnitude on a lattice of every
+#: SCALE_STRIDE-th texel in each direction of their texture set.
+SCALE_STRIDE = 16
+#: The texel tolerance is this many times the preset's discretisation error (its AO RMSE against
+#: K = 1024 in ``quality_presets.json``: below about ten times that, a difference between two
+#: points is the discretisation's own), within TEXEL_TOLERANCE_RANGE; the candidates' roughness
+#: tolerance is CANDIDATE_PER_TEXEL times it.  Chosen on the held-out scenes of
+#: tests/benchmarks/antialiasing.py (docs/antialiasing.md has the figures).
+TOLERANCE_PER_ERROR = 35.0
+TEXEL_TOLERANCE_RANGE = (0.003, 0.08)
+CANDIDATE_PER_TEXEL = 15.0
+
+
+@dataclass(frozen=True)
+class Tolerances:
+    """How much a texel's result may change before it gets more points (AO units, or relative)."""
+
+    candidate: float   # roughness (a second difference across the texel) that makes it a candidate
+    texel: float       # difference between its probe's mean and its one point that refines it
+
+
+def tolerances(resolution: int) -> Tolerances:
+    """The tolerances at the core's resolution K (its preset's error, interpolated between presets)."""
+    from . import planning
+
+    low, high = TEXEL_TOLERANCE_RANGE
+    texel = min(high, max(low, TOLERANCE_PER_ERROR * planning.figure(int(resolution), "ao_rmse")))
+    return Tolerances(CANDIDATE_PER_TEXEL * texel, texel)
+
+
+def describe(settings) -> str:
+    """The plan's line about how texels are sampled."""
+    n = settings.samples_per_axis
+    if settings.adaptive:
+        tol = tolerances(settings.core_resolution)
+        return (f"Anti-aliasing: adaptive: one point per texel; {n} x {n} points in Cycles' footprint where the result "
+                f"changes by more than {tol.texel:.3g} within it (probed in texels that bend by more than "
+                f"{tol.candidate:.3g})")
+    if n == 1:
+        return "Anti-aliasing: none, one point per texel (where Cycles samples)"
+    where = "Cycles' footprint" if settings.texel_footprint == "CYCLES" else "over the whole texel"
+    return f"Anti-aliasing: {n} x {n} points in every texel ({where})"
+
+
+# --------------------------------------------------------------------------- roughness
+
+
+def _grid(samples: TexelSamples) -> np.ndarray:
+    """(H * W,) index of the one-point sample of each texel, -1 where there is none."""
+    index = np.full(samples.width * samples.height, -1, np.int64)
+    index[samples.pixel] = np.arange(len(samples))
+    return index
+
+
+def _neighbour(samples: TexelSamples, grid: np.ndarray, which: np.ndarray, dx: int, dy: int) -> np.ndarray:
+    """The sample of the texel (dx, dy) away from each of ``which``, -1 outside the image or uncovered."""
+    x = samples.pixel[which] % samples.width + dx
+    y = samples.pixel[which] // samples.width + dy
+    inside = (x >= 0) & (x < samples.width) & (y >= 0) & (y < samples.height)
+    out = np.full(len(which), -1, np.int64)
+    out[inside] = grid[y[inside] * samples.width + x[inside]]
+    return out
+
+
+def _flat(values) -> np.ndarray:
+    values = np.asarray(values, dtype=np.float64)
+    return values.reshape(len(values), int(np.prod(values.shape[1:])))
+
+
+def _largest(difference: np.ndarray) -> np.ndarray:
+    return np.abs(difference).max(axis=1) if difference.size else np.zeros(len(difference))
+
+
+def scale_lattice(samples: TexelSamples) -> np.ndarray:
+    """The one-point samples on the lattice of every SCALE_STRIDE-th texel (indices into ``samples``)."""
+    x, y = samples.pixel % samples.width, samples.pixel // samples.width
+    middle = SCALE_STRIDE // 2
+    return np.flatnonzero((x % SCALE_STRIDE == middle) & (y % SCALE_STRIDE == middle))
+
+
+def scales(values: dict, samples: TexelSamples) -> dict:
+    """{output: what its differences are divided by}: 1 for outputs of a bounded range (AO, bent
+    normals), for unbounded ones (irradiance, SH) their mean magnitude (largest channel) on the
+    scale lattice (:func:`scale_lattice`; every texel where the lattice misses the islands)."""
+    lattice = scale_lattice(samples)
+    if not len(lattice):
+        lattice = np.arange(len(samples))
+    out = {}
+    for key, v in values.items():
+        mean = float(np.abs(_flat(v)[lattice]).max(axis=1).mean()) if len(lattice) else 0.0
+        out[key] = 1.0 if math.isfinite(REGISTRY[key].value_range[1]) or not mean > 0 else mean
+    return out
+
+
+def roughness(values: dict, samples: TexelSamples, which=None, scale: dict | None = None) -> np.ndarray:
+    """How much the outputs ``values`` ({output key: (S, ...) one-point results of ``samples``})
+    bend across each texel of ``which`` (indices into ``samples``; default all), each divided by
+    its ``scale`` (default :func:`scales`); see the module docstring.  Only ``which``, their 3 x 3
+    neighbours and the scale lattice are read."""
+    which = np.arange(len(samples)) if which is None else np.asarray(which, dtype=np.int64)
+    scale = scales(values, samples) if scale is None else scale
+    grid = _grid(samples)
+    rough = np.zeros(len(which))
+    arrays = [(_flat(v), scale[key]) for key, v in values.items()]
+    for dx, dy in DIRECTIONS:
+        before = _neighbour(samples, grid, which, -dx, -dy)
+        after = _neighbour(samples, grid, which, dx, dy)
+        both = (before >= 0) & (after >= 0)
+        one = (before >= 0) ^ (after >= 0)
+        side = np.where(before >= 0, before, after)
+        for array, size in arrays:
+            centre = array[which]
+            bend = np.zeros(len(which))
+            bend[both] = _largest(array[before[both]] + array[after[both]] - 2.0 * centre[both]) / size
+            bend[one] = BORDER_SHARE * _largest(array[side[one]] - centre[one]) / size
+            rough = np.maximum(rough, bend)
+    return rough
+
+
+# --------------------------------------------------------------------------- footprints
+
+
+class TexelRefiner:
+    """Cycles' footprint of a target's own texels (``addon.texels.cycles_footprint``)."""
+
+    def __init__(self, surface, uv_origin=(0.0, 0.0)):
+        self.surface = surface
+        self.uv_origin = uv_origin
+
+    def refine(self, centre: TexelSamples, samples_per_axis: int, which: np.ndarray):
+        """(the footprint's samples with Cycles' weights and grid slots, their shade points),
+        texel by texel, for the one-point samples ``centre`` (``which``: their indices)."""
+        from .shade_points import build_shade_points
+
+        samples = cycles_footprint(centre, self.surface.triangle_uvs(), samples_per_axis, self.uv_origin)
+        return samples, build_shade_points(self.surface, samples.triangle, samples.barycentric, samples.pixel)
+
+
+class SourceRefiner:
+    """Selected to active: Cycles' footprint on the source triangle each texel's ray hit
+    (``addon.selected_to_active.cycles_source_footprint``), from the rays of the one-point pass."""
+
+    def __init__(self, sources, hits, directions, target, uv_origin=(0.0, 0.0)):
+        self.sources = sources          # the sources' SurfaceMeshes
+        self.hits = hits                # SourceHits, one per one-point sample (all of them hits)
+        self.directions = directions    # (S, 3) those rays' directions
+        self.target = target            # the target's SurfaceMesh
+        self.uv_origin = uv_origin
+
+    def refine(self, centre: TexelSamples, samples_per_axis: int, which: np.ndarray):
+        from .selected_to_active import SourceHits, cycles_source_footprint, source_shade_points
+
+        hits = SourceHits(self.hits.source[which], self.hits.triangle[which], self.hits.barycentric[which],
+                          self.hits.distance[which])
+        samples, jittered = cycles_source_footprint(self.sources, hits, self.directions[which], self.target, centre,
+                                                    samples_per_axis, self.uv_origin)
+        return samples, source_shade_points(self.sources, jittered, samples.pixel)
+
+
+@dataclass
+class Footprint:
+    """The candidates of one texture set: their one-point samples (``texels``, indices into the
+    set's samples), the points of their footprints (``samples``, texel by texel, with Cycles'
+    weights and grid slots), how many each has, and where they lie in the Footprints' arrays."""
+
+    work: int
+    texture_set: int
+    texels: np.ndarray
+    samples: TexelSamples
+    counts: np.ndarray
+    start: int = 0
+    stop: int = 0
+    texel_offset: int = 0      # the texture set's first one-point sample in the bake's arrays
+
+
+@dataclass
+class Footprints:
+    """Every candidate's footprint: positions and normals of all their points, which of them are
+    probe points (the grid's four corners), and per texture set a :class:`Footprint`."""
+
+    positions: np.ndarray
+    normals: np.ndarray
+    probe: np.ndarray
+    sets: list = field(default_factory=list)
+
+    def __len__(self) -> int:
+        return len(self.positions)
+
+    @property
+    def candidates(self) -> int:
+        return sum(len(f.texels) for f in self.sets)
+
+    def owner(self) -> np.ndarray:
+        """(len(self),) the candidate (0 .. candidates - 1, in order) each point belongs to."""
+        if not self.sets:
+            return np.zeros(0, np.int64)
+        counts = np.concatenate([f.counts for f in self.sets])
+        return np.repeat(np.arange(len(counts)), counts)
+
+
+@dataclass
+class Summary:
+    """What a bake's adaptive anti-aliasing did, for the plan and the report."""
+
+    texels: int            # texels with a one-point value (all adaptive texture sets)
+    candidates: int        # texels probed
+    refined: int           # texels that got the whole n x n footprint
+    extra_points: int      # points integrated after the first pass
+    samples_per_axis: int
+    tolerances: Tolerances
+
+    @property
+    def share(self) -> float:
+        return self.refined / self.texels if self.texels else 0.0
+
+    def line(self) -> str:
+        n = self.samples_per_axis
+        return (f"Anti-aliasing: {self.refined:,} of {self.texels:,} texels ({100 * self.share:.1f} %) refined with "
+                f"{n} x {n} points in Cycles' footprint, {self.candidates:,} probed; {self.extra_points:,} points "
+                f"after the first pass (tolerance {self.tolerances.texel:.3g}, candidates above "
+                f"{self.tolerances.candidate:.3g})")
+
+    def record(self) -> dict:
+        """Its entry in report.json."""
+        return {"texels": self.texels, "probed": self.candidates, "refined": self.refined,
+                "extra_points": self.extra_points, "samples_per_axis": self.samples_per_axis,
+                "texel_tolerance": self.tolerances.texel, "candidate_tolerance": self.tolerances.candidate}
+
+
+@dataclass
+class Refinement:
+    """The outcome of passes 2 and 3: the footprints, their points' values (NaN where a point was
+    not integrated: the rest of a footprint whose probe agreed) and which candidates were refined."""
+
+    footprints: Footprints
+    values: dict
+    refined: np.ndarray     # (candidates,) bool
+
+
+class AdaptiveBake:
+    """The adaptive anti-aliasing of a bake's image targets (see the module docstring).
+
+    ``works`` are the bake's TargetWorks (``addon/results.py``) with one-point texture sets;
+    ``refiners`` {(work index, texture set index): a TexelRefiner or SourceRefiner}.
+    """
+
+    def __init__(self, works, refiners: dict, samples_per_axis: int, tolerance: Tolerances):
+        self.works = works
+        self.refiners = refiners
+        self.samples_per_axis = int(samples_per_axis)
+        self.tolerances = tolerance
+
+    def _sets(self):
+        for (w, s), refiner in self.refiners.items():
+            yield w, s, self.works[w].texture_sets[s], refiner
+
+    def _values(self, results: dict, texture_set) -> dict:
+        part = slice(texture_set.start, texture_set.stop)
+        return {key: np.asarray(v)[part] for key, v in results.items()}
+
+    def neighbourhood(self, points: np.ndarray) -> np.ndarray:
+        """The one-point samples (bake indices) that deciding ``points`` reads: themselves, the
+        3 x 3 neighbours of those that are texels of an adaptive texture set, and the scale
+        lattice of those sets; sorted."""
+        points = np.asarray(points, dtype=np.int64)
+        found = [points]
+        for _, _, texture_set, _ in self._sets():
+            mine = points[(points >= texture_set.start) & (points < texture_set.stop)] - texture_set.start
+            if not len(mine):
+                continue
+            samples = texture_set.samples
+            grid = _grid(samples)
+            for dx in (-1, 0, 1):
+                for dy in (-1, 0, 1):
+                    near = _neighbour(samples, grid, mine, dx, dy)
+                    found.append(near[near >= 0] + texture_set.start)
+            lattice = scale_lattice(samples)
+            found.append((lattice if len(lattice) else np.arange(len(samples))) + texture_set.start)
+        return np.unique(np.concatenate(found))
+
+    def candidates(self, results: dict, points=None) -> dict:
+        """{(work, texture set): its one-point samples rough enough to probe}, from the one-point
+        ``results`` (the bake's arrays); with ``points`` (bake indices) only those are decided,
+        and only :meth:`neighbourhood` of them is read."""
+        chosen = {}
+        for w, s, texture_set, _ in self._sets():
+            which = np.arange(len(texture_set.samples))
+            if points is not None:
+                inside = points[(points >= texture_set.start) & (points < texture_set.stop)]
+                which = inside - texture_set.start
+            rough = roughness(self._values(results, texture_set), texture_set.samples, which)
+            chosen[(w, s)] = which[rough > self.tolerances.candidate]
+        return chosen
+
+    def footprints(self, chosen: dict) -> Footprints:
+        """The footprints of the chosen texels, texture set by texture set."""
+        corners = _corner_slots(self.samples_per_axis)
+        positions, normals, probe, sets, count = [], [], [], [], 0
+        for w, s, texture_set, refiner in self._sets():
+            texels = np.asarray(chosen.get((w, s), np.zeros(0, np.int64)), dtype=np.int64)
+            if not len(texels):
+                continue
+            samples, points = refiner.refine(select_samples(texture_set.samples, texels), self.samples_per_axis,
+                                             texels)
+            owner = _owners(samples.pixel, texture_set.samples.pixel[texels])
+            counts = np.bincount(owner, minlength=len(texels))
+            sets.append(Footprint(w, s, texels, samples, counts, count, count + len(points), texture_set.start))
+            positions.append(points.position)
+            normals.append(points.normal)
+            probe.append(np.isin(samples.slot, corners))
+            count += len(points)
+        return Footprints(np.concatenate(positions) if positions else np.zeros((0, 3)),
+                          np.concatenate(normals) if normals else np.zeros((0, 3)),
+                          np.concatenate(probe) if probe else np.zeros(0, bool), sets)
+
+    def refined(self, results: dict, footprints: Footprints, values: dict) -> np.ndarray:
+        """(candidates,) whether each candidate's probe (``values`` at the probe points) differs
+        from its one point by more than the texel tolerance."""
+        out = []
+        for part in footprints.sets:
+            texture_set = self.works[part.work].texture_sets[part.texture_set]
+            one = self._values(results, texture_set)
+            scale = scales(one, texture_set.samples)
+            owner = np.repeat(np.arange(len(part.texels)), part.counts)
+            probe = footprints.probe[part.start:part.stop]
+            probes = np.bincount(owner[probe], minlength=len(part.texels))
+            change = np.zeros(len(part.texels))
+            for key, v in one.items():
+                centre = _flat(v)[part.texels]
+                at = _flat(values[key])[part.start:part.stop][probe]
+                mean = np.stack([np.bincount(owner[probe], at[:, c], len(part.texels)) for c in range(at.shape[1])],
+                                axis=1) / np.maximum(probes, 1)[:, None]
+                change = np.maximum(change, np.where(probes > 0, _largest(mean - centre), 0.0) / scale[key])
+            # A footprint that the owner triangle's boundary cuts (a probe corner off the triangle) is
+            # refined whole: its part on the triangle is not centred on the one point, and is small.
+            out.append((change > self.tolerances.texel) | (probes < len(_corner_slots(self.samples_per_axis))))
+        return np.concatenate(out) if out else np.zeros(0, bool)
+
+    def summary(self, refinement: Refinement) -> Summary:
+        texels = sum(len(texture_set.samples) for _, _, texture_set, _ in self._sets())
+        computed = sum(int(np.isfinite(_flat(v)[:, 0]).sum()) for v in list(refinement.values.values())[:1])
+        return Summary(texels, refinement.footprints.candidates, int(refinement.refined.sum()), computed,
+                       self.samples_per_axis, self.tolerances)
+
+
+def integrated_per_work(refinement: Refinement) -> dict:
+    """{work index: points integrated after the first pass for its texels}."""
+    first = next(iter(refinement.values.values()), None)
+    out = {}
+    for part in refinement.footprints.sets:
+        done = int(np.isfinite(_flat(first)[part.start:part.stop, 0]).sum()) if first is not None else 0
+        out[part.work] = out.get(part.work, 0) + done
+    return out
+
+
+def _corner_slots(n: int) -> np.ndarray:
+    return np.unique([0, n - 1, n * (n - 1), n * n - 1])
+
+
+def _owners(footprint_pixels: np.ndarray, candidate_pixels: np.ndarray) -> np.ndarray:
+    """Which candidate (by position in ``candidate_pixels``, one texel each) each footprint point is of."""
+    order = np.argsort(candidate_pixels, kind="stable")
+    return order[np.searchsorted(candidate_pixels[order], footprint_pixels)]
+
+
+def refine(adaptive: AdaptiveBake, results: dict, integrate, points=None) -> Refinement:
+    """Passes 2 and 3 (module docstring) after the one-point ``results``: ``integrate(positions,
+    normals)`` returns the core's outputs; with ``points`` only those texels (bake indices) are
+    decided and refined (a farm's shard)."""
+    footprints = adaptive.footprints(adaptive.candidates(results, points))
+    values = {key: np.full((len(footprints),) + np.asarray(v).shape[1:], np.nan) for key, v in results.items()}
+    _integrate_into(values, footprints, footprints.probe, integrate)
+    refined = adaptive.refined(results, footprints, values)
+    rest = refined[footprints.owner()] & ~footprints.probe
+    _integrate_into(values, footprints, rest, integrate)
+    return Refinement(footprints, values, refined)
+
+
+def assembled(adaptive: AdaptiveBake, results: dict, parts) -> Refinement:
+    """The refinement of the whole bake from its shards' parts (``parts``: dicts of
+    ``addon/farm/shards.refinement_arrays``), checked against the decisions the one-point
+    ``results`` give: ValueError saying what disagrees."""
+    footprints = adaptive.footprints(adaptive.candidates(results))
+    texels = np.concatenate([np.asarray(f.texels) + f.texel_offset for f in footprints.sets]) if footprints.sets \
+        else np.zeros(0, np.int64)
+    counts = np.concatenate([f.counts for f in footprints.sets]) if footprints.sets else np.zeros(0, np.int64)
+    starts = np.concatenate([[0], np.cumsum(counts)])
+    values = {key: np.full((len(footprints),) + np.asarray(v).shape[1:], np.nan) for key, v in results.items()}
+    refined = np.zeros(len(texels), bool)
+    seen = np.zeros(len(texels), bool)
+    for part in parts:
+        where = np.searchsorted(texels, part["refined_texels"])
+        found = (where < len(texels)) & (texels[np.minimum(where, len(texels) - 1)] == part["refined_texels"])
+        if not np.all(found) or np.any(seen[where]) or not np.array_equal(counts[where], part["refined_counts"]):
+            raise ValueError("the shards probed other texels than the one-point results call for")
+        seen[where] = True
+        refined[where] = part["refined_flags"]
+        own = np.concatenate([np.arange(starts[i], starts[i + 1]) for i in where]) if len(where) else \
+            np.zeros(0, np.int64)
+        for key in values:
+            values[key][own] = part[f"refined_output_{key}"]
+    if not np.all(seen):
+        raise ValueError(f"{int((~seen).sum())} probed texels are in no shard")
+    if not np.array_equal(refined, adaptive.refined(results, footprints, values)):
+        raise ValueError("the shards refined other texels than their probes call for")
+    return Refinement(footprints, values, refined)
+
+
+def _integrate_into(values: dict, footprints: Footprints, which: np.ndarray, integrate) -> None:
+    if not which.any():
+        return
+    found = integrate(footprints.positions[which], footprints.normals[which])
+    for key in values:
+        values[key][which] = np.asarray(found[key]).reshape((int(which.sum()),) + values[key].shape[1:])
+
+
+def combine(works, results: dict, refinement: Refinement):
+    """The works and results with each candidate's points in place of its one point, texture set
+    by texture set (its other samples first, then the candidates' points), weighted so that the
+    write step gives a refined texel Cycles' mean over its footprint and a probed one the mean of
+    its one point and probe.  Returns (new works, new results)."""
+    footprints = refinement.footprints
+    by_set = {(f.work, f.texture_set): f for f in footprints.sets}
+    refined_of = dict(zip(((f.work, f.texture_set) for f in footprints.sets),
+                          np.split(refinement.refined, np.cumsum([len(f.texels) for f in footprints.sets])[:-1]),
+                          strict=False))
+    first_count = len(next(iter(results.values()))) if results else 0
+    order, new_works, position = [], [], 0
+    for w, work in enumerate(works):
+        if work.kind != "IMAGE":
+            order.append(np.arange(work.start, work.stop))
+            new_works.append(replace(work, start=position, stop=position + work.stop - work.start))
+            position += work.stop - work.start
+            continue
+        sets, frames, start = [], [], position
+        for s, texture_set in enumerate(work.texture_sets):
+            part = by_set.get((w, s))
+            if part is None:
+                index, merged = np.arange(texture_set.start, texture_set.stop), texture_set.samples
+            else:
+                index, merged = _merge_set(texture_set, part, refined_of[(w, s)], footprints.probe, first_count)
+            order.append(index)
+            sets.append(replace(texture_set, samples=merged, start=position, stop=position + len(index)))
+            frames.append((merged.triangle, merged.barycentric))
+            position += len(index)
+        new_works.append(replace(work, texture_sets=sets, start=start, stop=position,
+                                 frames=frames if work.tangents is not None else work.frames))
+    index = np.concatenate(order) if order else np.zeros(0, np.int64)
+    out = {}
+    for key, values in results.items():
+        values = np.asarray(values)
+        more = refinement.values[key].astype(values.dtype, copy=False)
+        out[key] = np.concatenate([values, more.reshape((len(more),) + values.shape[1:])])[index]
+    return new_works, out
+
+
+def _merge_set(texture_set, part: Footprint, refined: np.ndarray, probe: np.ndarray, first_count: int):
+    """(indices into [one-point results, footprint values], merged samples) of one texture set."""
+    samples = texture_set.samples
+    owner = np.repeat(np.arange(len(part.texels)), part.counts)
+    local_probe = probe[part.start:part.stop]
+    probes = np.bincount(owner[local_probe], minlength=len(part.texels))
+    probed = ~refined & (probes > 0)              # the probe stands in with the one point
+    # Footprint points used: every point of a refined texel, the probe points of a probed one.
+    used = refined[owner] | (probed[owner] & local_probe)
+    weight = np.where(refined[owner], part.samples.weight, 1.0 / (1.0 + probes[owner]))[used]
+    keep = np.ones(len(samples), bool)
+    keep[part.texels[refined]] = False           # a refined texel's one point is dropped
+    kept = np.flatnonzero(keep)
+    one_weight = np.ones(len(samples))
+    one_weight[part.texels[probed]] = 1.0 / (1.0 + probes[probed])
+    footprint = select_samples(part.samples, np.flatnonzero(used))
+    merged = TexelSamples(width=samples.width, height=samples.height, samples_per_axis=samples.samples_per_axis,
+                          pixel=np.concatenate([samples.pixel[kept], footprint.pixel]),
+                          triangle=np.concatenate([samples.triangle[kept], footprint.triangle]),
+                          barycentric=np.concatenate([samples.barycentric[kept], footprint.barycentric]),
+                          coverage=samples.coverage, overlapping_samples=samples.overlapping_samples,
+                          weight=np.concatenate([one_weight[kept], weight]))
+    index = np.concatenate([texture_set.start + kept, first_count + part.start + np.flatnonzero(used)])
+    return index, merged
