@@ -19,11 +19,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import channel_packing, planning
+from . import channel_packing, margins, planning
 from .channel_packing import PACKED
 from .outputs import DATA, REGISTRY
 from .tangent_space import SurfaceFrames
-from .texels import extend_margin, texel_image, udim_tile_origin
+from .texels import texel_image, udim_tile_origin
 from .vertex_samples import corners_to_vertices, samples_to_corners
 
 # --------------------------------------------------------------------------- what is baked where
@@ -42,6 +42,7 @@ class TextureSet:
     start: int = 0                         # its shade points in the concatenated arrays
     stop: int = 0
     tile: int | None = None                # UDIM tile number (tiled images), else None
+    owner: np.ndarray | None = None        # (H * W,) the polygon of each baked texel, -1 elsewhere (margins)
 
     @property
     def uv_origin(self) -> tuple[int, int]:
@@ -67,6 +68,7 @@ class TargetWork:
     uv_map: str = ""                       # IMAGE: the UV map baked through
     tangents: object = None                # TangentSpace, where an output is in tangent space
     frames: list = field(default_factory=list)  # (triangle, barycentric) of the target per point, in order
+    topology: object = None                # margins.UVTopology of the UV map (adjacent-faces margins)
 
     def surface_frames(self) -> SurfaceFrames:
         """Where this work's shade points lie on the target, for its object or tangent space."""
@@ -269,7 +271,10 @@ def _assemble_images(work: TargetWork, results: dict, settings, records: Records
     packing = settings.packing
     for texture_set in work.texture_sets:
         samples = texture_set.samples
-        mask = _filled_mask(samples, settings.margin)
+        owner = None if texture_set.owner is None else texture_set.owner.reshape(samples.height, samples.width)
+        margin = margins.plan(samples.mask, settings.margin, settings.margin_type, owner, work.topology,
+                              texture_set.uv_origin)
+        mask = margin.filled
         texels = {}   # output -> (H, W, C) in OpenEXR channel order, as written
         for key in settings.outputs:
             layout = REGISTRY[key]
@@ -278,12 +283,12 @@ def _assemble_images(work: TargetWork, results: dict, settings, records: Records
             if encoding is not None:  # a normal map's 0.5 + 0.5 (and green) in images and files
                 values = encoding.encode(np.asarray(values, dtype=np.float64))
             for group, group_values in layout.split(values, settings).items():
-                image, _ = texel_image(group_values, samples, margin=settings.margin)
+                image = margin.apply(texel_image(group_values, samples)[0])
                 name = texture_set.image_name or layout.image_name(texture_set.base, group)
                 records.images.append(ImageRecord(name, texture_set.image_name is not None, _rgba(image, mask), key,
                                                   texture_set.tile, encoded=encoding is not None))
             if settings.write_exr or packing:
-                texels[key], _ = texel_image(layout.exr_values(values, settings), samples, margin=settings.margin)
+                texels[key] = margin.apply(texel_image(layout.exr_values(values, settings), samples)[0])
             if settings.write_exr:
                 pixels = np.concatenate([texels[key], mask[..., None].astype(np.float32)], axis=2)
                 pixels[~mask] = 0.0
@@ -313,13 +318,6 @@ def _assemble_packed(work, texture_set, texels: dict, mask: np.ndarray, settings
                                         texture_set.tile, rgba[..., :len(channels)], channels,
                                         settings.core_resolution, settings.file_format, False, None,
                                         coverage_alpha=False))
-
-
-def _filled_mask(samples, margin: int) -> np.ndarray:
-    mask = samples.mask
-    if margin:
-        _, mask = extend_margin(np.zeros(mask.shape + (1,), np.float32), mask, margin)
-    return mask
 
 
 def _assemble_attributes(work: TargetWork, results: dict, settings, records: Records, bases: dict) -> None:

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field, fields, replace
 from . import outputs as registry
 from . import planning
 from .antialiasing import MODES as ANTIALIASING_MODES
+from .margins import MARGIN_TYPES
 from .texels import FOOTPRINTS
 
 TARGETS = ("IMAGE", "ATTRIBUTE")
@@ -40,7 +41,8 @@ class BakeSettings:
     - ``use_udim``: new images become UDIM tile sets with one ``width`` x ``height`` tile for each
       UDIM tile (1001 + u + 10 v) that the UV map reaches.
     - ``uv_map``: UV map name; empty = the mesh's active UV map.
-    - ``margin``: texels filled around islands (Blender's EXTEND margin).
+    - ``margin``: texels filled around islands; ``margin_type``: ``"ADJACENT_FACES"`` (Blender's
+      default: the surface's continuation across each seam) or ``"EXTEND"`` (``addon/margins.py``).
     - ``antialiasing``: ``"ADAPTIVE"`` (one shade point per texel where Cycles samples, then
       ``samples_per_axis`` x ``samples_per_axis`` points in Cycles' footprint only in the texels
       whose result changes faster than the preset's error allows: ``addon/antialiasing.py``) or
@@ -90,6 +92,7 @@ class BakeSettings:
     height: int = 1024
     uv_map: str = ""
     margin: int = 16
+    margin_type: str = "ADJACENT_FACES"
     antialiasing: str = "ADAPTIVE"
     samples_per_axis: int = 4
     texel_footprint: str = "TEXEL"
@@ -129,6 +132,7 @@ class BakeSettings:
                               ("irradiance_space", IRRADIANCE_SPACES),
                               ("texel_footprint", FOOTPRINTS), ("lights", LIGHTS),
                               ("antialiasing", ANTIALIASING_MODES), ("file_format", tuple(image_formats.FORMATS)),
+                              ("margin_type", MARGIN_TYPES),
                               ("bent_normal_encoding", tuple(registry.NORMAL_ENCODINGS))):
             if getattr(self, name) not in allowed:
                 raise ValueError(f"{name} must be one of {allowed}, got {getattr(self, name)!r}")
@@ -231,7 +235,8 @@ class BakeSettings:
         ao_distance = None if mode == "WORLD" else math.inf if mode == "UNBOUNDED" else float(props.ao_distance)
         return cls(outputs=outputs, quality=props.quality, resolution=int(props.resolution), target=props.target,
                    image_source=props.image_source, width=int(props.width), height=int(props.height),
-                   uv_map=props.uv_map, margin=int(props.margin), samples_per_axis=int(props.samples_per_axis),
+                   uv_map=props.uv_map, margin=int(props.margin), margin_type=margin_type(props, render),
+                   samples_per_axis=int(props.samples_per_axis),
                    antialiasing=getattr(props, "antialiasing", "ADAPTIVE"),
                    texel_footprint=getattr(props, "texel_footprint", "TEXEL"),
                    write_exr=bool(props.write_exr), exr_directory=props.exr_directory,
@@ -260,6 +265,16 @@ class BakeSettings:
     def key(self) -> tuple:
         """A hashable summary: a plan made for settings with another key is stale."""
         return tuple(getattr(self, f.name) for f in fields(self))
+
+
+def margin_type(props, render=None) -> str:
+    """The panel's Margin Type: its own, or where it is "SCENE" Blender's bake setting
+    (``render.bake.margin_type``, ADJACENT_FACES unless changed) as for the bake's margin."""
+    chosen = getattr(props, "margin_type", "SCENE")
+    if chosen != "SCENE":
+        return chosen
+    bake = getattr(render, "bake", None)
+    return getattr(bake, "margin_type", "ADJACENT_FACES") if bake is not None else "ADJACENT_FACES"
 
 
 def render_threads(render) -> int | None:

@@ -194,13 +194,14 @@ def _run_bake(obj, bake_type: str, selected_to_active: dict | None = None, **kwa
 
 def bake_image(obj_name: str, bake_type: str, size=128, samples: int = 256, uv_map: str = "UVMap",
                margin: int = 0, seed: int = 0, ao_distance: float | None = None,
-               selected_to_active: dict | None = None):
+               selected_to_active: dict | None = None, margin_type: str = "EXTEND"):
     """Bake one object of the open file into a float image; returns (pixels, seconds, distance).
 
     pixels: float32 (H, W, 4), row 0 at the bottom (Blender's order), RGB linear, alpha 1 on
     baked texels and 0 elsewhere (when margin is 0).  ``selected_to_active``: {"sources": [names],
     "extrusion", "max_ray_distance", "cage" (a name), "use_cage"} bakes those sources into the
     object with Cycles' Selected to Active (a texel whose ray finds no source keeps alpha 0).
+    ``margin_type``: Blender's EXTEND or ADJACENT_FACES.
     """
     width, height = (size, size) if np.isscalar(size) else (int(size[0]), int(size[1]))
     obj = _mesh_object(obj_name)
@@ -232,7 +233,7 @@ def bake_image(obj_name: str, bake_type: str, size=128, samples: int = 256, uv_m
             mat.node_tree.nodes.active = node
             nodes.append((mat, node))
         seconds = _run_bake(obj, bake_type, selected_to_active, width=width, height=height, margin=margin,
-                            margin_type="EXTEND", use_clear=False, target="IMAGE_TEXTURES",
+                            margin_type=margin_type, use_clear=False, target="IMAGE_TEXTURES",
                             save_mode="INTERNAL", uv_layer=uv_map)
         pixels = np.empty(width * height * 4, dtype=np.float32)
         image.pixels.foreach_get(pixels)

@@ -36,9 +36,11 @@ COLOUR = (0.8, 0.6, 0.4)
 
 
 def _settings(**kwargs):
-    # One point per texel, as the plumbing references place them (adaptive anti-aliasing, the
-    # default, is checked in tests/test_antialiasing.py).
-    base = dict(outputs=ALL, quality="CUSTOM", resolution=48, width=24, height=24, margin=2, samples_per_axis=1)
+    # One point per texel and the EXTEND margin, as the plumbing references make them (adaptive
+    # anti-aliasing and the adjacent-faces margin, the defaults, are checked in
+    # tests/test_antialiasing.py and tests/test_margins.py).
+    base = dict(outputs=ALL, quality="CUSTOM", resolution=48, width=24, height=24, margin=2, samples_per_axis=1,
+                margin_type="EXTEND")
     base.update(kwargs)
     return BakeSettings(**base)
 

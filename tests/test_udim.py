@@ -62,7 +62,8 @@ def strip(blank):
 def _settings(**kwargs):
     # Cycles' texel footprint: the cube stands on the strip, and its contact shadow bends within texels.
     base = dict(outputs=("ao",), quality="CUSTOM", resolution=RESOLUTION, image_source="ACTIVE_NODE", margin=2,
-                threads=2, samples_per_axis=4, texel_footprint="CYCLES", antialiasing="EVERY_TEXEL")
+                threads=2, samples_per_axis=4, texel_footprint="CYCLES", antialiasing="EVERY_TEXEL",
+                margin_type="EXTEND")  # as the references were baked
     base.update(kwargs)
     return BakeSettings(**base)
 

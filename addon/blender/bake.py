@@ -37,7 +37,7 @@ from ..antialiasing import TexelRefiner
 from ..outputs import REGISTRY
 from ..results import BakeReport, TargetWork, assemble, baked_outputs, misses_note, post_process
 from ..settings import BakeSettings
-from ..texels import texel_shade_points
+from ..texels import rasterize_uv, texel_shade_points
 from ..vertex_samples import corner_shade_points, loop_vertices
 from . import export, images
 from . import lights as lights_module
@@ -563,6 +563,8 @@ def _prepare(scene, view_layer, depsgraph, settings, targets, sources=None) -> P
                     work.tangents = _tangent_space(obj, mesh, settings, target.uv)
                 if settings.target == "IMAGE":
                     surface = export.surface_mesh(mesh, obj.matrix_world, target.uv, export.terminator_offset(obj))
+                    if settings.margin and settings.margin_type == "ADJACENT_FACES":
+                        work.topology = export.uv_topology(mesh, target.uv)
                     _texel_points(work, target.texture_sets, surface, settings, mapper, target_cage, shade_points,
                                   refiners)
                 else:
@@ -634,11 +636,24 @@ def _texel_points(work: TargetWork, sets, surface, settings, mapper, target_cage
         if refiner is not None:
             refiners[(shade_points.works, index)] = refiner
         texture_set.samples = samples
+        if settings.margin and settings.margin_type == "ADJACENT_FACES":
+            texture_set.owner = _texel_owners(surface, texture_set, samples, settings)
         if work.tangents is not None:  # the target's own point of each sample
             work.frames.append((samples.triangle, samples.barycentric))
         texture_set.start, texture_set.stop = shade_points.add(points)
     work.texture_sets = sets
     work.start, work.stop = sets[0].start, sets[-1].stop
+
+
+def _texel_owners(surface, texture_set, samples, settings) -> np.ndarray:
+    """(H * W,) the polygon that owns each baked texel (its sample point), -1 elsewhere: the
+    adjacent-faces margin's map (``addon/margins.py``)."""
+    if settings.first_pass_footprint == "TEXEL" and settings.first_pass_samples > 1:  # points on several triangles
+        samples = rasterize_uv(surface.triangle_uvs(), texture_set.width, texture_set.height,
+                               triangles=texture_set.triangles, uv_origin=texture_set.uv_origin)
+    owner = np.full(texture_set.width * texture_set.height, -1, np.int64)
+    owner[samples.pixel] = surface.triangle_polygons[samples.triangle]
+    return owner
 
 
 def _corner_points(work: TargetWork, surface, mapper, target_cage, shade_points: _ShadePoints) -> None:

@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 import bpy
 import numpy as np
 
+from ..margins import UVTopology
 from ..selected_to_active import CageMesh
 from ..shade_points import SurfaceMesh, cycles_normal_domain, cycles_shading_normals
 from ..tangent_space import TangentSpace
@@ -303,6 +304,16 @@ def triangle_uvs(mesh, uv_map: str) -> np.ndarray:
     mesh.calc_loop_triangles()
     uv = _read(mesh.uv_layers[uv_map].data, "uv", len(mesh.loops), np.float32, 2).astype(np.float64)
     return uv[_read(mesh.loop_triangles, "loops", len(mesh.loop_triangles), np.int32, 3)]
+
+
+def uv_topology(mesh, uv_map: str) -> UVTopology:
+    """What the adjacent-faces margin needs of a mesh (``addon/margins.py``): its polygons' corners,
+    their UVs in ``uv_map`` and each corner's mesh edge."""
+    n_f, n_l = len(mesh.polygons), len(mesh.loops)
+    return UVTopology(polygon_start=_read(mesh.polygons, "loop_start", n_f, np.int32),
+                      polygon_size=_read(mesh.polygons, "loop_total", n_f, np.int32),
+                      loop_uvs=_read(mesh.uv_layers[uv_map].data, "uv", n_l, np.float32, 2),
+                      loop_edges=_read(mesh.loops, "edge_index", n_l, np.int32))
 
 
 def uv_areas(mesh, uv_map: str) -> np.ndarray:

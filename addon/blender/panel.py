@@ -99,6 +99,7 @@ def draw_bake_ui(layout, context) -> None:
         else:
             col.prop(props, "uv_map", icon="GROUP_UVS")
         col.prop(props, "margin")
+        col.prop(props, "margin_type")
         col.prop(props, "antialiasing")
         col.prop(props, "samples_per_axis")
         if props.samples_per_axis > 1 and props.antialiasing == "EVERY_TEXEL":

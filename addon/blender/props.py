@@ -64,7 +64,15 @@ class SILHOUETTE_BAKE_PG_settings(bpy.types.PropertyGroup):
     height: IntProperty(name="Height", default=1024, min=1, max=MAX_IMAGE_SIZE, soft_max=8192, subtype="PIXEL")
     uv_map: StringProperty(name="UV Map", default="", description="UV map to bake through; empty = the active one")
     margin: IntProperty(name="Margin", default=16, min=0, max=256, subtype="PIXEL",
-                        description="Texels filled around each UV island (Blender's Extend margin)")
+                        description="Texels filled around each UV island")
+    margin_type: EnumProperty(
+        name="Margin Type", default="SCENE",
+        description="How the margin is filled, as Blender's bake margin types",
+        items=(("SCENE", "As Bake Settings", "Properties > Render > Bake > Margin > Type (Adjacent Faces unless "
+                                             "changed)"),
+               ("ADJACENT_FACES", "Adjacent Faces", "The surface's continuation across each seam, from the face on "
+                                                    "the other side wherever it lies in the UV map"),
+               ("EXTEND", "Extend", "Each ring repeats the texels inside it")))
     antialiasing: EnumProperty(
         name="Anti-Aliasing", default="ADAPTIVE",
         description="Which texels get Texel Samples x Texel Samples shade points",

@@ -178,6 +178,10 @@ def parser() -> argparse.ArgumentParser:
                         "default, high, K = 64)")
     p.add_argument("--margin", dest="margin", type=_count(0), default=None, metavar="N",
                    help="margin in texels (default: Blender's bake margin, 16 unless changed)")
+    p.add_argument("--margin-type", dest="margin_type", default=None, metavar="adjacent-faces|extend|scene",
+                   type=_choice({"adjacent-faces": "ADJACENT_FACES", "extend": "EXTEND", "scene": "SCENE"}),
+                   help="adjacent-faces: the surface's continuation across each seam; extend: rings repeat the "
+                        "texels inside (default: Blender's bake margin type, adjacent-faces unless changed)")
     p.add_argument("--anti-aliasing", dest="antialiasing", default=None, metavar="adaptive|every-texel",
                    type=_choice(_identifiers(ANTIALIASING_MODES)),
                    help="adaptive: one point per texel, then N x N points in Cycles' footprint where the result "
@@ -285,6 +289,7 @@ SETTING_FLAGS = {
     "height": "--size",
     "uv_map": "--uv-map",
     "margin": "--margin",
+    "margin_type": "--margin-type",
     "antialiasing": "--anti-aliasing",
     "samples_per_axis": "--texel-samples",
     "texel_footprint": "--texel-footprint",

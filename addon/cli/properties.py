@@ -18,6 +18,7 @@ DEFAULT_OUT = "bake_output"
 #: value in the property's terms, or None where Blender's setting does not apply.
 CYCLES_FALLBACKS = {
     "margin": ("render.bake.margin", lambda scene: int(scene.render.bake.margin)),
+    "margin_type": ("render.bake.margin_type", lambda scene: str(scene.render.bake.margin_type)),
     "target": ("render.bake.target", lambda scene: {"IMAGE_TEXTURES": "IMAGE", "VERTEX_COLORS": "ATTRIBUTE"}.get(
         scene.render.bake.target)),
     "threads": ("render.threads", lambda scene: _render_threads(scene)),

@@ -141,6 +141,7 @@ def build(run, request, settings, prepared, bake_report, progress, entries, reco
                      "width": settings.width, "height": settings.height, "uv_map": settings.uv_map,
                      "quality": settings.quality, "resolution": settings.core_resolution,
                      "quality_source": request.quality_source, "margin": settings.margin,
+                     "margin_type": settings.margin_type,
                      "samples_per_axis": settings.samples_per_axis, "threads": settings.threads,
                      "attribute_domain": settings.attribute_domain,
                      "attribute_prefix": settings.attribute_prefix,
