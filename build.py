@@ -6,7 +6,7 @@
     python3 build.py lint         check the Python sources with ruff (the rules in ruff.toml)
     python3 build.py setup        create .venv with the pinned requirements (done by every command)
     python3 build.py build        build native/ (CMake, Release) and put the library into addon/
-    python3 build.py bench [accuracy|lamps|farm]   benchmarks: core speed, error against time beside
+    python3 build.py bench [accuracy|lamps|farm|antialiasing]   benchmarks: core speed, error against time beside
                                   Cycles and Embree, what a lamp costs, or sharded bakes of the demo
                                   (fixed part against integration per shard)
     python3 build.py package      write dist/silhouette_bake-<version>.zip, the installable extension
@@ -199,6 +199,7 @@ BENCHMARKS = {
     "accuracy": ROOT / "tests" / "benchmarks" / "accuracy.py",
     "lamps": ROOT / "tests" / "benchmarks" / "lamp_speed.py",
     "farm": ROOT / "tests" / "benchmarks" / "farm_shards.py",
+    "antialiasing": ROOT / "tests" / "benchmarks" / "antialiasing.py",
 }
 
 

@@ -73,6 +73,7 @@ class OutputFile:
     preview: str | None = None  # the PNG preview's name
     file_format: str = "EXR32"
     clipped: int = 0            # values an integer format clipped to [0, 1]
+    objects: tuple = ()         # the targets it holds (several for an atlas)
 
     def entry(self) -> dict:
         """Its entry in report.json (``addon/batch.py`` documents the format)."""
@@ -81,7 +82,8 @@ class OutputFile:
         label = REGISTRY[self.output].label if self.output in REGISTRY else "Packed channels"
         return {"output": self.output, "label": label, "file": self.file, "format": self.file_format.lower(),
                 "channels": list(self.channels), "image": self.image, "tile": self.tile, "width": self.width,
-                "height": self.height, "preview": self.preview, "clipped": self.clipped}
+                "height": self.height, "preview": self.preview, "clipped": self.clipped,
+                "objects": list(self.objects or (self.object_name,))}
 
 
 def suffix_of(file_format: str) -> str:
@@ -126,7 +128,7 @@ def stage(records, into: staging.Staging, with_previews: bool = False) -> list[O
         height, width = record.pixels.shape[:2]
         out = OutputFile(record.object_name, record.output, name, into.path(name), tuple(encoded.channels),
                          record.image, record.tile, int(width), int(height), file_format=record.file_format,
-                         clipped=encoded.clipped)
+                         clipped=encoded.clipped, objects=record.holds)
         if with_previews and record.output in REGISTRY:
             out.preview = preview_name(name)
             rgb = to_top_down(previews.preview_rgb(record.output, record.pixels, record.channels))

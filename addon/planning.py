@@ -236,6 +236,7 @@ class Plan:
     ao_distance: float = math.inf     # how far occluders count for AO and bent normal (inf: unbounded)
     ao_distance_source: str = ""      # where that distance comes from, in words ("" : no such output)
     antialiasing: str = ""            # how texels are sampled (images); after an adaptive bake, how many were refined
+    image_layout: list[str] = field(default_factory=list)   # an atlas or shared UV map: its size, each object's part
     light_summary: str = ""                             # "" when lamps play no part (no radiance output)
     lights: list[str] = field(default_factory=list)     # one line per lamp or emissive material
 
@@ -272,6 +273,7 @@ class Plan:
             out.append(f"Not occluding ({len(self.skipped_objects)}): {shown}")
         for t in self.targets:
             out.append(f"Target {t.name}: {'' if t.exact else '~'}{t.shade_points:,} shade points, {t.destination}")
+        out.extend(self.image_layout)
         if self.antialiasing:
             out.append(self.antialiasing)
         threads = f"{self.threads} thread" + ("" if self.threads == 1 else "s")

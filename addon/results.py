@@ -43,6 +43,7 @@ class TextureSet:
     stop: int = 0
     tile: int | None = None                # UDIM tile number (tiled images), else None
     owner: np.ndarray | None = None        # (H * W,) the polygon of each baked texel, -1 elsewhere (margins)
+    shared: bool = False                   # a new image that other targets bake into too (atlas, shared UV map)
 
     @property
     def uv_origin(self) -> tuple[int, int]:
@@ -92,6 +93,7 @@ class ImageRecord:
     tile: int | None = None    # UDIM tile number
     encoded: bool = False      # the values are already in [0, 1] as stored (a normal map's 0.5 + 0.5)
     filled: np.ndarray | None = None   # (H, W) bool texels written into an existing image (None: A > 0)
+    shared: bool = False       # a new image that several targets' records write into (atlas, shared UV map)
 
     @property
     def colour_space(self) -> str:
@@ -135,6 +137,16 @@ class FileRecord:
     colour_data: bool = False   # colour values (8-bit files sRGB-encode them)
     encoding: object = None     # outputs.Encoding that integer formats apply (None: values already in [0, 1])
     coverage_alpha: bool = True  # the last channel is coverage (integer formats leave it out), else data
+    objects: tuple = ()          # the targets it holds (several for an atlas or shared UV map); () = object_name
+    filled: np.ndarray | None = None   # (H, W) bool texels it holds values in (None: the last channel > 0)
+
+    @property
+    def holds(self) -> tuple:
+        return self.objects or (self.object_name,)
+
+    @property
+    def written(self) -> np.ndarray:
+        return self.pixels[..., -1] > 0 if self.filled is None else self.filled
 
 
 @dataclass
@@ -225,7 +237,29 @@ def assemble(works, results: dict, settings, bases: dict | None = None) -> Recor
             _assemble_images(work, results, settings, records, bases or {})
         else:
             _assemble_attributes(work, results, settings, records, bases or {})
+    if settings.image_layout != "PER_OBJECT":
+        records.files = _shared_files(records.files, settings.atlas_name)
     return records
+
+
+def _shared_files(files: list, name: str) -> list:
+    """The targets' files of one shared image as one file per output (``<atlas>.<output>.<ext>``):
+    each target's texels (and margin) on the others'."""
+    merged: dict = {}
+    for record in files:
+        key = (record.output, record.image, record.tile)
+        if key not in merged:
+            merged[key] = FileRecord(name, record.output, record.image, record.tile, record.pixels.copy(),
+                                     record.channels, record.resolution, record.file_format, record.colour_data,
+                                     record.encoding, record.coverage_alpha, (record.object_name,),
+                                     record.written.copy())
+            continue
+        into = merged[key]
+        mine = record.written
+        into.pixels[mine] = record.pixels[mine]
+        into.filled |= mine
+        into.objects = into.objects + (record.object_name,)
+    return list(merged.values())
 
 
 def baked_outputs(works, settings) -> list[BakedOutput]:
@@ -286,7 +320,8 @@ def _assemble_images(work: TargetWork, results: dict, settings, records: Records
                 image = margin.apply(texel_image(group_values, samples)[0])
                 name = texture_set.image_name or layout.image_name(texture_set.base, group)
                 records.images.append(ImageRecord(name, texture_set.image_name is not None, _rgba(image, mask), key,
-                                                  texture_set.tile, encoded=encoding is not None))
+                                                  texture_set.tile, encoded=encoding is not None,
+                                                  shared=texture_set.shared))
             if settings.write_exr or packing:
                 texels[key] = margin.apply(texel_image(layout.exr_values(values, settings), samples)[0])
             if settings.write_exr:
@@ -311,13 +346,13 @@ def _assemble_packed(work, texture_set, texels: dict, mask: np.ndarray, settings
                          f"{mask.shape[1]}x{mask.shape[0]}: bake at its size to pack into it")
     rgba = channel_packing.pack(packing, texels, mask, base)
     records.images.append(ImageRecord(name, bool(settings.pack_into), rgba, PACKED, texture_set.tile, encoded=True,
-                                      filled=mask))
+                                      filled=mask, shared=texture_set.shared))
     if settings.write_exr:
         channels = channel_packing.file_channels(packing)
         records.files.append(FileRecord(work.object_name, PACKED, settings.pack_into or texture_set.base,
                                         texture_set.tile, rgba[..., :len(channels)], channels,
                                         settings.core_resolution, settings.file_format, False, None,
-                                        coverage_alpha=False))
+                                        coverage_alpha=False, filled=mask))
 
 
 def _assemble_attributes(work: TargetWork, results: dict, settings, records: Records, bases: dict) -> None:

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field, fields, replace
 from . import outputs as registry
 from . import planning
 from .antialiasing import MODES as ANTIALIASING_MODES
+from .atlas import LAYOUTS as IMAGE_LAYOUTS
 from .margins import MARGIN_TYPES
 from .texels import FOOTPRINTS
 
@@ -59,6 +60,13 @@ class BakeSettings:
     - ``bent_normal_encoding``: how bent normals are stored in images and files: ``"SIGNED"``
       (xyz as they are), ``"OPENGL"`` or ``"DIRECTX"`` (0.5 + 0.5 xyz, the green channel Y up
       or down, as normal maps; integer formats always encode, DirectX's green when chosen).
+    - ``image_layout``: ``"PER_OBJECT"`` (new images per object), ``"ATLAS"`` (one set of new
+      images ``<atlas_name>_<output>`` shared by the targets, each object's UV layout in a
+      rectangle of its own, written as the UV map ``sb_atlas``) or ``"SHARED_UV"`` (the targets
+      share the image through their UV map as it is: a lightmap UV map laid out over all of
+      them); ``addon/atlas.py``.  ``atlas_name``: the shared images' and files' name.
+    - ``texel_density``: texels per metre along the surface; each object's image (or its part of
+      the atlas) is sized from its surface area; 0: ``width`` x ``height`` as given.
     - ``pack``: channel packing (``addon/channel_packing.py``), e.g. ``"R=ao,G=keep,B=0"``; ""
       none.  ``pack_into``: the existing image (image targets) or colour attribute (vertex
       targets) packed into, keeping the channels not named; "" a new one.
@@ -115,6 +123,9 @@ class BakeSettings:
     bent_normal_encoding: str = "SIGNED"
     pack: str = ""
     pack_into: str = ""
+    image_layout: str = "PER_OBJECT"
+    atlas_name: str = "Atlas"
+    texel_density: float = 0.0
 
     def __post_init__(self):
         from . import channel_packing, image_formats
@@ -132,7 +143,7 @@ class BakeSettings:
                               ("irradiance_space", IRRADIANCE_SPACES),
                               ("texel_footprint", FOOTPRINTS), ("lights", LIGHTS),
                               ("antialiasing", ANTIALIASING_MODES), ("file_format", tuple(image_formats.FORMATS)),
-                              ("margin_type", MARGIN_TYPES),
+                              ("margin_type", MARGIN_TYPES), ("image_layout", IMAGE_LAYOUTS),
                               ("bent_normal_encoding", tuple(registry.NORMAL_ENCODINGS))):
             if getattr(self, name) not in allowed:
                 raise ValueError(f"{name} must be one of {allowed}, got {getattr(self, name)!r}")
@@ -170,6 +181,19 @@ class BakeSettings:
                 problem = image_formats.check(self.file_format, registry.REGISTRY[key])
                 if problem:
                     raise ValueError(problem)
+        density = self.texel_density
+        if isinstance(density, bool) or not isinstance(density, (int, float)) or not (0.0 <= density < math.inf):
+            raise ValueError(f"texel_density must be texels per metre >= 0 (0: the image size as given), "
+                             f"got {density!r}")
+        object.__setattr__(self, "texel_density", float(density))
+        if self.image_layout != "PER_OBJECT":
+            if self.target != "IMAGE" or self.image_source != "NEW" or self.use_udim:
+                raise ValueError("a shared image (atlas or shared UV map) is a new image of an image bake without UDIM "
+                                 "tiles: bake into new images")
+            if self.use_selected_to_active:
+                raise ValueError("selected to active bakes one target; an atlas shares an image among several")
+            if not self.atlas_name or any(c in self.atlas_name for c in "/\\\0"):
+                raise ValueError(f"atlas_name must be a name, got {self.atlas_name!r}")
         if self.pack_into and not packing:
             raise ValueError(f"pack_into {self.pack_into!r} needs a packing (pack, e.g. 'R=ao')")
         if not isinstance(self.pack_into, str):
@@ -245,6 +269,9 @@ class BakeSettings:
                    lights=getattr(props, "lights", "SCENE"), file_format=getattr(props, "file_format", "EXR32"),
                    bent_normal_encoding=getattr(props, "bent_normal_encoding", "SIGNED"),
                    pack=getattr(props, "pack", ""), pack_into=getattr(props, "pack_into", ""),
+                   image_layout=getattr(props, "image_layout", "PER_OBJECT"),
+                   atlas_name=getattr(props, "atlas_name", "Atlas"),
+                   texel_density=float(getattr(props, "texel_density", 0.0)),
                    **_selected_to_active_properties(props))
 
     def space(self, output: str) -> str:

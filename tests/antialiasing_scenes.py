@@ -116,3 +116,72 @@ def build(name: str) -> None:
     for ob in bpy.context.view_layer.objects:
         ob.select_set(ob.name == "Floor")
     bpy.context.view_layer.objects.active = bpy.data.objects["Floor"]
+
+
+# --------------------------------------------------------------------------- measuring
+
+
+#: The goals of issue 27 against the 4 x 4 *As Cycles* bake: AO RMSE, irradiance RMSE / its mean,
+#: and the shade points of the adaptive bake against the one-point bake's.
+GOALS = {"ao": 0.003, "irradiance": 0.005, "points": 1.5}
+
+
+def measure(name: str, size: int = 256, stride: int = 1, quality: str = "HIGH", threads: int = 2,
+            target: str = "Floor", outputs=None) -> dict:
+    """Scene ``name`` (one of SCENES, built now; else the open file) baked at ``size`` x ``size``
+    three ways on the same shade points of ``target``, in one core scene: one point per texel,
+    adaptive (the default), and the 4 x 4 *As Cycles* footprint in every ``stride``-th texel of
+    every ``stride``-th row (all texels for 1).  Returns the errors of the first two against the
+    third (AO RMSE; irradiance RMSE over the reference's mean) over those texels, the point
+    counts, the refined and probed texels and the core seconds of the one-point pass and of the
+    refinement."""
+    import time
+
+    import numpy as np
+
+    from addon import antialiasing, core
+    from addon.blender import bake as engine
+    from addon.settings import BakeSettings
+    from addon.texels import texel_image
+
+    if name in BUILDERS:
+        build(name)
+    outputs = tuple(outputs or OUTPUTS[name])
+    settings = BakeSettings(outputs=outputs, quality=quality, width=size, height=size, margin=0, threads=threads)
+    prepared = engine.prepare(bpy.context, settings, [target])
+    arguments = prepared.integrate_arguments()
+    adaptive = prepared.adaptive
+    texture_set = prepared.works[0].texture_sets[0]
+    samples = texture_set.samples
+    x, y = samples.pixel % size, samples.pixel // size
+    lattice = np.flatnonzero((x % stride == 0) & (y % stride == 0))
+    with core.Scene(prepared.vertices, prepared.triangles) as scene:
+        started = time.perf_counter()
+        first = scene.integrate(prepared.positions, prepared.normals, **arguments)
+        first_seconds = time.perf_counter() - started
+        started = time.perf_counter()
+        refinement = antialiasing.refine(adaptive, first, lambda p, n: scene.integrate(p, n, **arguments))
+        refine_seconds = time.perf_counter() - started
+        reference = adaptive.footprints({(0, 0): lattice})
+        values = scene.integrate(reference.positions, reference.normals, **arguments)
+    works, merged = antialiasing.combine(prepared.works, first, refinement)
+    merged_set = works[0].texture_sets[0]
+    owner = np.repeat(np.arange(len(lattice)), reference.sets[0].counts)
+    weight = reference.sets[0].samples.weight
+    summary = adaptive.summary(refinement)
+    out = {"scene": name, "size": size, "stride": stride, "texels": len(samples), "compared": len(lattice),
+           "one_point_points": len(samples), "adaptive_points": len(samples) + summary.extra_points,
+           "refined": summary.refined, "probed": summary.candidates, "tolerances": summary.tolerances,
+           "one_point_seconds": first_seconds, "refine_seconds": refine_seconds, "errors": {}}
+    for key in outputs:
+        flat = np.asarray(values[key]).reshape(len(reference), -1)
+        four = np.stack([np.bincount(owner, weight * flat[:, c], len(lattice)) for c in range(flat.shape[1])], 1)
+        four /= np.bincount(owner, weight, len(lattice))[:, None]
+        image, _ = texel_image(np.asarray(merged[key])[merged_set.start:merged_set.stop], merged_set.samples)
+        ours = image.reshape(size * size, -1)[samples.pixel[lattice]]
+        one = np.asarray(first[key]).reshape(len(samples), -1)[lattice]
+        scale = 1.0 if key == "ao" else float(four.mean())
+        out["errors"][key] = {"one_point": float(np.sqrt(((one - four) ** 2).mean())) / scale,
+                              "adaptive": float(np.sqrt(((ours - four) ** 2).mean())) / scale}
+    out["points_ratio"] = out["adaptive_points"] / out["one_point_points"]
+    return out

@@ -141,7 +141,7 @@ def _both(low, sources, **options):
     theirs, _, _ = cycles_bake.bake_image(low.name, "AO", size=SIZE, samples=SPP, margin=options.get("margin", 0),
                                           ao_distance=1000.0, selected_to_active=cycles_options)
     settings = BakeSettings(outputs=("ao",), quality="CUSTOM", resolution=64, width=SIZE, height=SIZE,
-                            margin=options.get("margin", 0), use_selected_to_active=True,
+                            margin=options.get("margin", 0), margin_type="EXTEND", use_selected_to_active=True,
                             use_cage=bool(options.get("cage_object")), cage_object=options.get("cage_object", ""),
                             cage_extrusion=options.get("cage_extrusion", 0.0),
                             max_ray_distance=options.get("max_ray_distance", 0.0))

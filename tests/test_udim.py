@@ -176,7 +176,8 @@ def test_cli_writes_one_file_per_tile(tmp_path):
 
     (path,) = generate.ensure_scenes(["udim_strip"])
     result = cli(path, "--image-source", "active-node", "--resolution", str(RESOLUTION), "--margin", "2",
-                 "--texel-samples", "4", "--texel-footprint", "cycles", "--previews", "--out", tmp_path / "tiles")
+                 "--margin-type", "extend", "--anti-aliasing", "every-texel", "--texel-samples", "4",
+                 "--texel-footprint", "cycles", "--previews", "--out", tmp_path / "tiles")
     assert result.returncode == 0, result.stderr
     names = sorted(p.name for p in (tmp_path / "tiles").iterdir())
     assert names == ["Strip.ao.1001.exr", "Strip.ao.1001.png", "Strip.ao.1002.exr", "Strip.ao.1002.png",

@@ -24,6 +24,7 @@ message that says what to do.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import time
@@ -33,13 +34,11 @@ import bpy
 import numpy as np
 
 from .. import antialiasing, core, exr, output_files, planning
-from ..antialiasing import TexelRefiner
 from ..outputs import REGISTRY
 from ..results import BakeReport, TargetWork, assemble, baked_outputs, misses_note, post_process
 from ..settings import BakeSettings
-from ..texels import rasterize_uv, texel_shade_points
-from ..vertex_samples import corner_shade_points, loop_vertices
-from . import export, images
+from .. import atlas
+from . import export, image_layout, images, target_points
 from . import lights as lights_module
 from . import world as world_module
 from .errors import BakeError, Cancelled, describe_error
@@ -162,7 +161,7 @@ class _Target:
     texture_sets: list = field(default_factory=list)
 
 
-def _target_plan(obj, mesh, settings: BakeSettings) -> tuple[planning.TargetPlan, _Target]:
+def _target_plan(obj, mesh, settings: BakeSettings, scene=None) -> tuple[planning.TargetPlan, _Target]:
     """What baking ``obj`` (its evaluated ``mesh``) involves; raises BakeError if it cannot."""
     uv = _check_target(obj, mesh, settings)
     if settings.target == "ATTRIBUTE":
@@ -172,6 +171,8 @@ def _target_plan(obj, mesh, settings: BakeSettings) -> tuple[planning.TargetPlan
                                    f"{groups} {settings.attribute_domain.lower()}-domain attributes "
                                    f"'{settings.attribute_prefix}...'"), _Target(obj, uv)
     sets = texture_sets(obj, mesh, settings)
+    if settings.texel_density and settings.image_source == "NEW" and settings.image_layout == "PER_OBJECT":
+        sets = image_layout.sized_by_density(obj, mesh, uv, sets, settings, scene)
     texels = sum(s.width * s.height for s in sets)
     size = " + ".join(f"{s.width}x{s.height}" for s in sets)
     spp = settings.first_pass_samples ** 2
@@ -190,7 +191,9 @@ def _target_plan(obj, mesh, settings: BakeSettings) -> tuple[planning.TargetPlan
             destination = (f"{image_count} new UDIM images of {len(tiles)} tiles ({', '.join(map(str, tiles))}) "
                            f"{settings.width}x{settings.height} via UV map '{uv}'")
         else:
-            destination = f"{image_count} new images {settings.width}x{settings.height} via UV map '{uv}'"
+            size = " + ".join(dict.fromkeys(f"{s.width}x{s.height}" for s in sets))
+            density = f" ({settings.texel_density:g} texels per metre)" if settings.texel_density else ""
+            destination = f"{image_count} new images {size}{density} via UV map '{uv}'"
     else:
         destination = "image " + ", ".join(f"'{s.image_name}'" + (f" tile {s.tile}" if s.tile else "")
                                            + f" {s.width}x{s.height}" for s in sets) + f" via '{uv}'"
@@ -263,6 +266,7 @@ class _Survey:
     occluders: object
     light_plan: object
     targets: list
+    shared: object = None      # image_layout.SharedImage of an atlas or shared UV map
 
 
 def _survey(scene, view_layer, depsgraph, settings, targets, sources=None, for_bake: bool = False) -> _Survey:
@@ -290,7 +294,7 @@ def _survey(scene, view_layer, depsgraph, settings, targets, sources=None, for_b
                     udim_notes.append(f"'{obj.name}': UVs reach UDIM tiles {', '.join(map(str, beyond))} beyond "
                                       "the 0-1 square, which a single image does not hold: turn on UDIM Tiles "
                                       "(--udim) to bake them too")
-            target_plan, target = _target_plan(obj, obj.evaluated_get(depsgraph).data, settings)
+            target_plan, target = _target_plan(obj, obj.evaluated_get(depsgraph).data, settings, scene)
             if selection.sources:
                 target_plan.destination += " " + selection.describe(settings)
             target_plans.append(target_plan)
@@ -299,6 +303,17 @@ def _survey(scene, view_layer, depsgraph, settings, targets, sources=None, for_b
             if for_bake:
                 raise
             problems.append(str(error))
+    shared = None
+    if settings.image_layout != "PER_OBJECT" and found:
+        try:
+            shared = image_layout.share(found, depsgraph, settings, scene)
+        except BakeError as error:
+            if for_bake:
+                raise
+            problems.append(str(error))
+        else:
+            for target_plan, target in zip(target_plans, found, strict=True):
+                _shared_destination(target_plan, target, shared, settings)
     if for_bake and settings.write_exr:
         if not exr.available():
             raise BakeError("OpenEXR output needs the OpenImageIO Python module, which this Blender's Python "
@@ -322,6 +337,8 @@ def _survey(scene, view_layer, depsgraph, settings, targets, sources=None, for_b
     result.warnings.extend(world_plan.notes)
     if settings.target == "IMAGE":
         result.antialiasing = antialiasing.describe(settings)
+    if shared is not None:
+        result.image_layout = shared.lines(settings.image_layout)
     if settings.bounded_outputs:
         result.ao_distance, result.ao_distance_source = ao_distance(scene, settings)
         result.warnings.extend(_distance_notes(result.ao_distance, _cycles_ao_distance(scene), occluders.extent))
@@ -340,7 +357,21 @@ def _survey(scene, view_layer, depsgraph, settings, targets, sources=None, for_b
         result.not_computed = [n for n in result.not_computed if "panorama" not in n]
     result.error = planning.expected_error(settings.outputs, settings.core_resolution, result.textured,
                                            lamps=bool(light_plan and light_plan.count))
-    return _Survey(settings, result, selection, world_plan, occluders, light_plan, found)
+    return _Survey(settings, result, selection, world_plan, occluders, light_plan, found, shared)
+
+
+def _shared_destination(target_plan, target, shared, settings) -> None:
+    """A target's part of the shared images, in the plan."""
+    images = sum(len(REGISTRY[o].groups(settings)) for o in settings.outputs)
+    where = ""
+    if shared.layout is not None:
+        piece = shared.pieces[target.obj.name]
+        where = f"its {piece.width}x{piece.height} at ({piece.x}, {piece.y}) of "
+        target_plan.shade_points = int(min(1.0, piece.uv_share / max(
+            (piece.uv_max[0] - piece.uv_min[0]) * (piece.uv_max[1] - piece.uv_min[1]), 1e-12)) * piece.width
+            * piece.height * settings.first_pass_samples ** 2)
+    target_plan.destination = (f"{where}{images} shared new images '{shared.name}_...' {shared.width}x{shared.height}"
+                               f" via UV map '{atlas.ATLAS_UV_MAP if shared.layout is not None else target.uv}'")
 
 
 def _expected_seconds(the_plan, triangles: int, settings, world_plan, light_plan) -> float:
@@ -386,6 +417,7 @@ class PreparedBake:
     sources: list = field(default_factory=list)    # selected to active: the sources' names
     adaptive: object = None    # antialiasing.AdaptiveBake with adaptive anti-aliasing, else None
     refinement: object = None  # what it did (antialiasing.Summary), once computed
+    atlas_uvs: dict = field(default_factory=dict)  # atlas: {object: its UVs there}, the UV map sb_atlas
     first_pass_ranges: list = field(default_factory=list)  # each target's (start, stop) before refinement
     extra_points_per_target: dict = field(default_factory=dict)  # {target index: points after the first pass}
 
@@ -467,6 +499,9 @@ class PreparedBake:
         extra = self.refinement.extra_points if self.refinement is not None else 0
         report = BakeReport(plan=self.plan, shade_points=self.shade_points + extra, core_path=self.core_path)
         report.misses = {w.object_name: (w.missed, w.sampled) for w in self.works if w.sampled}
+        overlap = image_layout.overlaps(self.works) if self.settings.image_layout != "PER_OBJECT" else None
+        if overlap:
+            report.warnings.append(overlap)
         report.warnings.extend(misses_note(w, self.settings) for w in self.works if w.missed)
         try:
             records = assemble(self.works, post_process(results, self.works, self.settings), self.settings,
@@ -484,6 +519,8 @@ class PreparedBake:
                 raise BakeError(f"could not write the files (nothing was written): {error}") from None
             report.files = [str(f.path) for f in report.output_files]
         report.images = images.write_images(records.images, report.warnings)
+        if self.atlas_uvs:
+            image_layout.write_atlas_uv_maps(self.atlas_uvs, report.warnings)
         report.attributes = images.write_attributes(records.attributes, report.warnings)
         report.baked = baked_outputs(self.works, self.settings)
         self.seconds["write"] = time.perf_counter() - started
@@ -550,8 +587,8 @@ def _prepare(scene, view_layer, depsgraph, settings, targets, sources=None) -> P
     world_seconds = time.perf_counter() - t0
 
     mapper = SourceMapper(selection, settings, depsgraph) if selection.sources else None
-    shade_points = _ShadePoints()
-    works, refiners = [], {}
+    shade_points = target_points.ShadePointList()
+    works, refiners, atlas_uvs = [], {}, {}
     try:
         for target in survey.targets:
             shade_points.works = len(works)
@@ -563,13 +600,18 @@ def _prepare(scene, view_layer, depsgraph, settings, targets, sources=None) -> P
                     work.tangents = _tangent_space(obj, mesh, settings, target.uv)
                 if settings.target == "IMAGE":
                     surface = export.surface_mesh(mesh, obj.matrix_world, target.uv, export.terminator_offset(obj))
+                    if survey.shared is not None and survey.shared.layout is not None:  # its rectangle of the atlas
+                        surface = image_layout.in_atlas(surface, survey.shared.pieces[obj.name], survey.shared)
+                        atlas_uvs[obj.name] = surface.loop_uvs
+                        work.uv_map = atlas.ATLAS_UV_MAP
                     if settings.margin and settings.margin_type == "ADJACENT_FACES":
-                        work.topology = export.uv_topology(mesh, target.uv)
-                    _texel_points(work, target.texture_sets, surface, settings, mapper, target_cage, shade_points,
-                                  refiners)
+                        work.topology = dataclasses.replace(export.uv_topology(mesh, target.uv),
+                                                            loop_uvs=surface.loop_uvs)
+                    target_points.texel_points(work, target.texture_sets, surface, settings, mapper, target_cage,
+                                               shade_points, refiners)
                 else:
                     surface = export.surface_mesh(mesh, obj.matrix_world, None, export.terminator_offset(obj))
-                    _corner_points(work, surface, mapper, target_cage, shade_points)
+                    target_points.corner_points(work, surface, mapper, target_cage, shade_points)
                 works.append(work)
     finally:
         if mapper is not None:
@@ -585,92 +627,12 @@ def _prepare(scene, view_layer, depsgraph, settings, targets, sources=None) -> P
         positions=shade_points.concatenated("position"), normals=shade_points.concatenated("normal"), works=works,
         lights=list(survey.light_plan.lights) if survey.light_plan is not None else [],
         exr_directory=bpy.path.abspath(settings.exr_directory) if settings.write_exr else "",
-        sources=[ob.name for ob in selection.sources])
+        sources=[ob.name for ob in selection.sources], atlas_uvs=atlas_uvs)
     if settings.adaptive:
         prepared.adaptive = antialiasing.AdaptiveBake(works, refiners, settings.samples_per_axis,
                                                       antialiasing.tolerances(settings.core_resolution))
     prepared.seconds["world"] = world_seconds
     return prepared
-
-
-@dataclass
-class _ShadePoints:
-    """The bake's shade points as they are made, target by target."""
-
-    position: list = field(default_factory=list)
-    normal: list = field(default_factory=list)
-    count: int = 0
-    works: int = 0          # the index of the target being added
-
-    def add(self, points) -> tuple[int, int]:
-        """Appends ShadePoints; their (start, stop) in the bake's arrays."""
-        self.position.append(points.position)
-        self.normal.append(points.normal)
-        self.count += len(points)
-        return self.count - len(points), self.count
-
-    def concatenated(self, name: str) -> np.ndarray:
-        parts = getattr(self, name)
-        return np.concatenate(parts) if parts else np.zeros((0, 3))
-
-
-def _texel_points(work: TargetWork, sets, surface, settings, mapper, target_cage, shade_points: _ShadePoints,
-                 refiners: dict) -> None:
-    """The shade points of a target's texels, texture set by texture set (selected to active:
-    where their rays hit the sources).  With adaptive anti-aliasing, one point per texel and each
-    texture set's refiner in ``refiners`` ({(work index, set index): refiner}, ``addon/antialiasing.py``)."""
-    for index, texture_set in enumerate(sets):
-        refiner = None
-        if mapper is None:
-            points, samples = texel_shade_points(surface, texture_set.width, texture_set.height,
-                                                 triangles=texture_set.triangles,
-                                                 samples_per_axis=settings.first_pass_samples,
-                                                 uv_origin=texture_set.uv_origin,
-                                                 footprint=settings.first_pass_footprint)
-            if settings.adaptive:
-                refiner = TexelRefiner(surface, texture_set.uv_origin)
-        else:
-            every, samples, points, refiner = mapper.texels(target_cage, surface, texture_set, settings)
-            work.sampled += int(every.mask.sum())
-            work.missed += int(every.mask.sum() - samples.mask.sum())
-        if refiner is not None:
-            refiners[(shade_points.works, index)] = refiner
-        texture_set.samples = samples
-        if settings.margin and settings.margin_type == "ADJACENT_FACES":
-            texture_set.owner = _texel_owners(surface, texture_set, samples, settings)
-        if work.tangents is not None:  # the target's own point of each sample
-            work.frames.append((samples.triangle, samples.barycentric))
-        texture_set.start, texture_set.stop = shade_points.add(points)
-    work.texture_sets = sets
-    work.start, work.stop = sets[0].start, sets[-1].stop
-
-
-def _texel_owners(surface, texture_set, samples, settings) -> np.ndarray:
-    """(H * W,) the polygon that owns each baked texel (its sample point), -1 elsewhere: the
-    adjacent-faces margin's map (``addon/margins.py``)."""
-    if settings.first_pass_footprint == "TEXEL" and settings.first_pass_samples > 1:  # points on several triangles
-        samples = rasterize_uv(surface.triangle_uvs(), texture_set.width, texture_set.height,
-                               triangles=texture_set.triangles, uv_origin=texture_set.uv_origin)
-    owner = np.full(texture_set.width * texture_set.height, -1, np.int64)
-    owner[samples.pixel] = surface.triangle_polygons[samples.triangle]
-    return owner
-
-
-def _corner_points(work: TargetWork, surface, mapper, target_cage, shade_points: _ShadePoints) -> None:
-    """The shade points of a target's face corners (selected to active: where their rays hit the sources)."""
-    points = corner_shade_points(surface)
-    frame = (points.triangle, points.barycentric)
-    if mapper is not None:
-        hits, points = mapper.map(target_cage, points.triangle, points.barycentric, points.target)
-        work.sampled, work.missed = len(hits.source), hits.misses
-        frame = (frame[0][hits.hit], frame[1][hits.hit])
-    if work.tangents is not None:
-        work.frames.append(frame)
-    work.points = points
-    work.loop_count = surface.loop_count
-    work.vertex_count = len(surface.positions)
-    work.loop_vertex = loop_vertices(surface)
-    work.start, work.stop = shade_points.add(points)
 
 
 def bake(context_or_scene=None, settings: BakeSettings | None = None, targets=None, progress=None,

@@ -75,6 +75,7 @@ def write_images(records, warnings: list) -> list[str]:
     # Several objects may bake into one existing image: start from its pixels once.
     buffers: dict[str, np.ndarray] = {}
     tiled: dict[str, tuple] = {}
+    shared: dict[str, tuple] = {}
     for record in records:
         name, existing, rgba, tile = record.name, record.existing, record.rgba, record.tile
         colour_space = record.colour_space
@@ -101,8 +102,18 @@ def write_images(records, warnings: list) -> list[str]:
             out = _for_existing(image, record, warnings)
             buffers[name][filled] = out[filled]
             continue
+        if record.shared:  # an atlas: every target's texels into one new image (written below)
+            if name not in shared:
+                shared[name] = (new_image(name, width, height, colour_space), np.zeros_like(rgba))
+            filled = record.written
+            shared[name][1][filled] = rgba[filled]
+            continue
         image = new_image(name, width, height, colour_space)
         image.pixels.foreach_set(rgba.ravel())
+        image.update()
+        written.append(image.name)
+    for name, (image, pixels) in shared.items():
+        image.pixels.foreach_set(pixels.ravel())
         image.update()
         written.append(image.name)
     for name, pixels in buffers.items():

@@ -89,10 +89,16 @@ def draw_bake_ui(layout, context) -> None:
     if props.target == "IMAGE":
         col.prop(props, "image_source")
         if props.image_source == "NEW":
+            col.prop(props, "image_layout")
+            if props.image_layout != "PER_OBJECT":
+                col.prop(props, "atlas_name")
+            col.prop(props, "texel_density")
             sub = col.column(align=True)
+            sub.active = props.texel_density == 0.0
             sub.prop(props, "width")
             sub.prop(props, "height")
-            col.prop(props, "use_udim")
+            if props.image_layout == "PER_OBJECT":
+                col.prop(props, "use_udim")
         obj = context.active_object
         if obj is not None and obj.type == "MESH":
             col.prop_search(props, "uv_map", obj.data, "uv_layers", icon="GROUP_UVS")

@@ -60,6 +60,18 @@ class SILHOUETTE_BAKE_PG_settings(bpy.types.PropertyGroup):
     use_udim: BoolProperty(name="UDIM Tiles", default=False,
                            description="New images become UDIM tile sets: one Width x Height tile for every UDIM "
                                        "tile (1001, 1002, ...) that the UV map reaches")
+    image_layout: EnumProperty(name="Layout", default="PER_OBJECT", items=(
+        ("PER_OBJECT", "Per Object", "New images for each object"),
+        ("ATLAS", "Atlas", "One set of new images shared by the selected objects, each in a rectangle of its own "
+                           "(written as the UV map sb_atlas)"),
+        ("SHARED_UV", "Shared UV Map", "One set of new images shared through the objects' UV map as it is (a "
+                                       "lightmap UV map laid out over all of them)")),
+        description="Whether the selected objects get images of their own or share one")
+    atlas_name: StringProperty(name="Atlas Name", default="Atlas",
+                               description="The shared images are <name>_<output>, the files <name>.<output>.<ext>")
+    texel_density: FloatProperty(name="Texel Density", default=0.0, min=0.0, soft_max=4096.0,
+                                 description="Texels per metre along the surface: each object's image (or part of the "
+                                             "atlas) is sized from its surface area; 0: Width x Height as given")
     width: IntProperty(name="Width", default=1024, min=1, max=MAX_IMAGE_SIZE, soft_max=8192, subtype="PIXEL")
     height: IntProperty(name="Height", default=1024, min=1, max=MAX_IMAGE_SIZE, soft_max=8192, subtype="PIXEL")
     uv_map: StringProperty(name="UV Map", default="", description="UV map to bake through; empty = the active one")

@@ -148,7 +148,8 @@ More in the docstring of addon/batch.py."""
 def parser() -> argparse.ArgumentParser:
     from ..image_formats import FORMATS
     from ..outputs import NORMAL_ENCODINGS, REGISTRY
-    from ..settings import ANTIALIASING_MODES, DOMAINS, FOOTPRINTS, IMAGE_SOURCES, IRRADIANCE_SPACES, NORMAL_SPACES
+    from ..settings import (ANTIALIASING_MODES, DOMAINS, FOOTPRINTS, IMAGE_LAYOUTS, IMAGE_SOURCES, IRRADIANCE_SPACES,
+                            NORMAL_SPACES)
 
     p = _Parser(prog="python3 -m addon.batch", description=DESCRIPTION, epilog=_EPILOG,
                 formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -169,6 +170,16 @@ def parser() -> argparse.ArgumentParser:
                    help="new images at --size, or the image of each material's active Image Texture node "
                         "(one output only). Default new")
     p.add_argument("--size", type=_size, default=None, metavar="N|WxH", help="image size (default 1024)")
+    p.add_argument("--layout", dest="image_layout", default=None, metavar="per-object|atlas|shared-uv",
+                   type=_choice(_identifiers(IMAGE_LAYOUTS)),
+                   help="new images per object, one atlas shared by the objects (each in its own rectangle, written as "
+                        "the UV map sb_atlas; files <atlas>.<output>.<ext>), or one image through the objects' shared "
+                        "UV map as it is (default per-object)")
+    p.add_argument("--atlas-name", dest="atlas_name", default=None, metavar="NAME",
+                   help="the shared images' and files' name (default Atlas)")
+    p.add_argument("--texel-density", dest="texel_density", type=_distance, default=None, metavar="T",
+                   help="texels per metre along the surface: each image (or part of the atlas) sized from the "
+                        "object's surface area; 0: --size as given (default 0)")
     p.add_argument("--udim", dest="use_udim", action=argparse.BooleanOptionalAction, default=None,
                    help="new images: one --size tile per UDIM tile the UV map reaches, written as "
                         "<object>.<output>.<tile>.exr (default no)")
@@ -310,6 +321,9 @@ SETTING_FLAGS = {
     "max_ray_distance": "--max-ray-distance",
     "irradiance_space": "--irradiance-space",
     "use_udim": "--udim",
+    "image_layout": "--layout",
+    "atlas_name": "--atlas-name",
+    "texel_density": "--texel-density",
     "ao_distance_mode": "--ao-distance",
     "ao_distance": "--ao-distance",
     "lights": "--lights",

@@ -101,7 +101,7 @@ def build(run, request, settings, prepared, bake_report, progress, entries, reco
                     "expected_error": _expected_error(output, settings.core_resolution, textured)}
             if work.kind == "IMAGE":
                 kept = request.write_exr
-                mine = [e for key, e in entries.items() if key[:2] == (work.object_name, output)]
+                mine = [e for e in entries.values() if e["output"] == output and work.object_name in e["objects"]]
                 files = [{"file": e["file"] if kept else None, "path": str(out_dir / e["file"]) if kept else None,
                           "image": e["image"], "tile": e["tile"], "width": e["width"], "height": e["height"],
                           "preview": e["preview"]} for e in mine]
@@ -117,6 +117,13 @@ def build(run, request, settings, prepared, bake_report, progress, entries, reco
                             attribute_type=layout.attribute_type, domain=settings.attribute_domain,
                             blend_file=str(save_blend))
             outputs.append(item)
+        if settings.packing and work.kind == "IMAGE":  # the packed channels' file (addon/channel_packing.py)
+            from ..channel_packing import PACKED, describe
+
+            mine = [e for e in entries.values() if e["output"] == PACKED and work.object_name in e["objects"]]
+            outputs.append({"output": PACKED, "label": "Packed channels", "pack": describe(settings.packing),
+                            "files": [{"file": e["file"] if request.write_exr else None, "image": e["image"],
+                                       "tile": e["tile"], "width": e["width"], "height": e["height"]} for e in mine]})
         objects.append({"name": work.object_name, "shade_points": prepared.integrated_points(index),
                         "core_seconds": progress.seconds_between(*prepared.first_pass_range(index)),
                         "destination": target.destination, "outputs": outputs})
