@@ -112,7 +112,7 @@ def write_images(records, warnings: list) -> list[str]:
         image.pixels.foreach_set(rgba.ravel())
         image.update()
         written.append(image.name)
-    for name, (image, pixels) in shared.items():
+    for image, pixels in shared.values():
         image.pixels.foreach_set(pixels.ravel())
         image.update()
         written.append(image.name)
