@@ -169,6 +169,30 @@ def test_image_shards_merged_equal_the_one_shot_bake(demo, one_shot, tmp_path):
     assert report["timings"]["compute"] == pytest.approx(farm["integrate_seconds"]["sum"])
 
 
+def test_shards_of_an_atlas_in_integer_formats_with_packing_merge_into_the_one_shot_files(demo, tmp_path):
+    """The new formats through the farm: 16-bit PNG and TIFF files, a packed file and an atlas
+    shared by two objects; merged, every file holds the one-shot bake's pixels bit for bit (a TIFF
+    file also holds the time it was written)."""
+    from addon import image_formats
+
+    args = ["--objects", "Suzanne,Cube", "--outputs", "ao,bent_normal", "--size", "64", "--resolution", "16",
+            "--layout", "atlas", "--pack", "R=ao,G=0.5"]
+    for fmt in ("png16", "tiff16"):
+        one, sharded = tmp_path / f"one_{fmt}", tmp_path / f"sharded_{fmt}"
+        bake_ok(demo, *args, "--format", fmt, "--out", one)
+        for index in (1, 0):
+            bake_ok(demo, *args, "--format", fmt, "--out", sharded, "--shard", f"{index}/2")
+        bake_ok("merge", sharded)
+        files = sorted(p.name for p in one.iterdir() if p.name != "report.json")
+        suffix = ".png" if fmt == "png16" else ".tif"
+        assert files == sorted(f"Atlas.{k}{suffix}" for k in ("ao", "bent_normal", "packed"))
+        assert files == sorted(p.name for p in sharded.iterdir() if p.name != "report.json")
+        for name in files:
+            a, a_channels, _ = image_formats.read(one / name)
+            b, b_channels, _ = image_formats.read(sharded / name)
+            assert a_channels == b_channels and np.array_equal(a, b), name
+
+
 def test_vertex_shards_on_different_threads_merged_equal_the_one_shot_bake(demo, tmp_path):
     bake_ok(demo, *VERTEX, "--out", tmp_path / "one")
     for index, threads in ((0, 1), (1, 2)):

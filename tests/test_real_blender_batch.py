@@ -106,8 +106,8 @@ def _assert_exrs_equal(runs, report) -> None:
     (_, real_out), (_, pip_out) = runs["real"], runs["pip"]
     names = sorted(p.name for p in real_out.iterdir())
     assert names == sorted(p.name for p in pip_out.iterdir())
-    files = [o["file"] for item in report["objects"] for o in item["outputs"]]
-    assert sorted(files + ["report.json"]) == names
+    files = {o["file"] for item in report["objects"] for o in item["outputs"]}      # an atlas: one for all
+    assert sorted(files | {"report.json"}) == names
     for item in report["objects"]:
         for output in item["outputs"]:
             a, a_channels = exr.read_exr(real_out / output["file"])
@@ -129,6 +129,14 @@ IMAGE_CASES = {
                                      "--margin", "4", "--resolution", "draft"]),
     # An Environment Texture world: its pixels as each Blender reads them, into the core.
     "sunset_environment": ("suzanne_sunset", ["--outputs", "irradiance,sh1", "--size", "64", "--resolution", "16"]),
+    # The files engines take, written by each Blender's OpenImageIO: 16-bit PNG (AO grey, a normal map,
+    # irradiance linear) with AO packed into an ORM-like file; 16-bit TIFF and half-float OpenEXR in an atlas.
+    "png16_packed": ("demo", ["--objects", "Suzanne,Cube", "--outputs", "ao,bent_normal,irradiance", "--size", "64",
+                              "--resolution", "16", "--format", "png16", "--pack", "R=ao,G=keep,B=0.5"]),
+    "tiff16_atlas": ("demo", ["--objects", "Suzanne,Cube,Ground", "--outputs", "ao,irradiance", "--size", "96",
+                              "--resolution", "16", "--format", "tiff16", "--layout", "atlas"]),
+    "exr16_directx": ("cad_part", ["--outputs", "ao,bent_normal", "--size", "64", "--resolution", "16", "--format",
+                                "exr16", "--bent-normal-encoding", "directx"]),
 }
 
 

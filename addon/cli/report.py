@@ -85,6 +85,19 @@ def iso_time(seconds: float) -> str:
     return time.strftime("%Y-%m-%dT%H:%M:%S%z", time.localtime(seconds))
 
 
+def _file_fields(item: dict, mine: list, request, out_dir) -> dict:
+    """An output's files in its report entry: file, path, channels, width, height and preview of
+    the only one (null where there are several), and all of them in ``files``."""
+    kept = request.write_exr
+    files = [{"file": e["file"] if kept else None, "path": str(out_dir / e["file"]) if kept else None,
+              "image": e["image"], "tile": e["tile"], "width": e["width"], "height": e["height"],
+              "preview": e["preview"], "format": e["format"]} for e in mine]
+    single = files[0] if len(files) == 1 else {}
+    item.update(file=single.get("file"), path=single.get("path"), channels=mine[0]["channels"] if mine else [],
+                width=single.get("width"), height=single.get("height"), preview=single.get("preview"), files=files)
+    return item
+
+
 def build(run, request, settings, prepared, bake_report, progress, entries, recovered, run_id: str) -> dict:
     """report.json of ``run`` (a :class:`~.run.Run`) for its ``request``."""
     from .. import planning
@@ -100,16 +113,9 @@ def build(run, request, settings, prepared, bake_report, progress, entries, reco
             item = {"output": output, "label": REGISTRY[output].label,
                     "expected_error": _expected_error(output, settings.core_resolution, textured)}
             if work.kind == "IMAGE":
-                kept = request.write_exr
                 mine = [e for e in entries.values() if e["output"] == output and work.object_name in e["objects"]]
-                files = [{"file": e["file"] if kept else None, "path": str(out_dir / e["file"]) if kept else None,
-                          "image": e["image"], "tile": e["tile"], "width": e["width"], "height": e["height"],
-                          "preview": e["preview"]} for e in mine]
-                single = files[0] if len(files) == 1 else {}
-                item.update(file=single.get("file"), path=single.get("path"), channels=mine[0]["channels"],
-                            width=single.get("width"), height=single.get("height"),
-                            preview=single.get("preview"), files=files,
-                            render=run.renders.get((work.object_name, output)))
+                _file_fields(item, mine, request, out_dir)
+                item["render"] = run.renders.get((work.object_name, output))
             else:
                 layout = REGISTRY[output]
                 item.update(attributes=[layout.attribute_name(settings.attribute_prefix, g)
@@ -121,9 +127,8 @@ def build(run, request, settings, prepared, bake_report, progress, entries, reco
             from ..channel_packing import PACKED, describe
 
             mine = [e for e in entries.values() if e["output"] == PACKED and work.object_name in e["objects"]]
-            outputs.append({"output": PACKED, "label": "Packed channels", "pack": describe(settings.packing),
-                            "files": [{"file": e["file"] if request.write_exr else None, "image": e["image"],
-                                       "tile": e["tile"], "width": e["width"], "height": e["height"]} for e in mine]})
+            item = {"output": PACKED, "label": "Packed channels", "pack": describe(settings.packing)}
+            outputs.append(_file_fields(item, mine, request, out_dir))
         objects.append({"name": work.object_name, "shade_points": prepared.integrated_points(index),
                         "core_seconds": progress.seconds_between(*prepared.first_pass_range(index)),
                         "destination": target.destination, "outputs": outputs})

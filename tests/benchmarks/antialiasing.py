@@ -44,14 +44,18 @@ def _timed_bakes(name: str, size: int, repeats: int) -> dict:
     for _ in range(repeats):
         for label, extra in (("one_point", {"samples_per_axis": 1}), ("adaptive", {})):
             settings = BakeSettings(outputs=outputs, width=size, height=size, margin=0, threads=2, **extra)
-            started = time.perf_counter()
+            started, cpu = time.perf_counter(), time.process_time()
             prepared = engine.prepare(bpy.context, settings, [target])
-            prepared.write(prepared.compute())
-            whole = time.perf_counter() - started
+            cpu_prepare = time.process_time()
+            results = prepared.compute()
+            cpu_core = time.process_time() - cpu_prepare
+            prepared.write(results)
+            whole, cpu_whole = time.perf_counter() - started, time.process_time() - cpu
             core = prepared.seconds["compute"]
-            old = best.get(label, (float("inf"), float("inf")))
-            best[label] = (min(old[0], core), min(old[1], whole))
-    return {"core_seconds": {k: v[0] for k, v in best.items()}, "bake_seconds": {k: v[1] for k, v in best.items()}}
+            old = best.get(label, (float("inf"),) * 4)
+            best[label] = (min(old[0], core), min(old[1], whole), min(old[2], cpu_core), min(old[3], cpu_whole))
+    keys = ("core_seconds", "bake_seconds", "core_cpu_seconds", "bake_cpu_seconds")
+    return {key: {label: v[i] for label, v in best.items()} for i, key in enumerate(keys)}
 
 
 def _what(name: str):
@@ -106,10 +110,10 @@ def _measure_suzanne(size: int) -> dict:
 
 def _line(row: dict) -> str:
     errors = ", ".join(f"{k} {v['adaptive']:.5f} (one point {v['one_point']:.5f})" for k, v in row["errors"].items())
-    core, bake = row["core_seconds"], row["bake_seconds"]
+    core, bake = row["core_cpu_seconds"], row["bake_seconds"]
     return (f"{row['scene']} {row['size']}^2: refined {row['refined']:,} / probed {row['probed']:,} of "
-            f"{row['texels']:,} texels; points {row['points_ratio']:.3f}x; core {core['adaptive']:.2f} s / "
-            f"{core['one_point']:.2f} s = {core['adaptive'] / core['one_point']:.2f}x, bake "
+            f"{row['texels']:,} texels; points {row['points_ratio']:.3f}x; core CPU {core['adaptive']:.2f} s / "
+            f"{core['one_point']:.2f} s = {core['adaptive'] / core['one_point']:.2f}x, bake (wall) "
             f"{bake['adaptive']:.2f} s / {bake['one_point']:.2f} s = {bake['adaptive'] / bake['one_point']:.2f}x; "
             f"{errors}")
 
@@ -130,17 +134,21 @@ def write_page(rows, out: Path, seconds: float) -> None:
              f"`python3 build.py bench antialiasing` ({seconds / 60:.1f} min, load average {load:.1f} at the end): "
              "High quality (K = 64), two threads, margin 0.  Errors over every texel, against the 4 x 4 "
              "*As Cycles* bake made from the same shade points in the same core scene (AO RMSE; irradiance "
-             "RMSE / the reference's mean).  Times: the fastest of interleaved runs, the core "
-             "(`PreparedBake.compute`) and the whole bake (prepare, compute, write).", "",
-             "| scene | size | texels refined / probed | shade points vs one point | core time vs one point | "
-             "bake time vs one point | AO RMSE adaptive (one point) | irradiance adaptive (one point) |",
-             "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+             "RMSE / the reference's mean).  Times: the fastest of interleaved runs of the one-point and the "
+             "adaptive bake through the engine: the core's CPU seconds (all its threads; the measure least "
+             "disturbed by other work on this shared machine) and wall seconds (`PreparedBake.compute`), and the "
+             "whole bake's wall seconds (prepare, compute, write).", "",
+             "| scene | size | texels refined / probed | shade points vs one point | core CPU time vs one point | "
+             "core wall time | bake wall time vs one point | AO RMSE adaptive (one point) | "
+             "irradiance adaptive (one point) |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for row in rows:
-        core, bake = row["core_seconds"], row["bake_seconds"]
+        core, bake, wall = row["core_cpu_seconds"], row["bake_seconds"], row["core_seconds"]
         share = f"{100 * row['refined'] / row['texels']:.2f} % / {100 * row['probed'] / row['texels']:.2f} %"
         lines.append(f"| {row['scene']} | {row['size']}^2 | {row['refined']:,} / {row['probed']:,} of "
                      f"{row['texels']:,} ({share}) | {row['points_ratio']:.3f}x | "
                      f"{core['adaptive'] / core['one_point']:.2f}x ({core['adaptive']:.2f} s) | "
+                     f"{wall['adaptive'] / wall['one_point']:.2f}x ({wall['adaptive']:.2f} s) | "
                      f"{bake['adaptive'] / bake['one_point']:.2f}x ({bake['adaptive']:.2f} s) | "
                      f"{_shown(row['errors'], 'ao')} | {_shown(row['errors'], 'irradiance')} |")
     lines += ["", "Goal (issue 27): within 0.003 AO RMSE and 0.5 % irradiance of the 4 x 4 *As Cycles* bake at no "
