@@ -2,8 +2,12 @@
 
     python3 -m addon.batch SCENE.blend [--objects A,B] [--outputs ao,irradiance,vector_irradiance,sh1,bent_normal]
             [--target image|vertex] [--image-source new|active-node] [--size 1024] [--uv-map NAME]
-            [--resolution K] [--margin 16] [--texel-samples N] [--texel-footprint texel|cycles]
-            [--write-exr | --no-write-exr] [--out DIR] [--attribute-domain point|corner]
+            [--resolution K] [--margin 16] [--margin-type adjacent-faces|extend|scene]
+            [--anti-aliasing adaptive|every-texel] [--texel-samples N] [--texel-footprint texel|cycles]
+            [--layout per-object|atlas|shared-uv] [--atlas-name NAME] [--texel-density T]
+            [--write-exr | --no-write-exr] [--format exr32|exr16|png8|png16|tiff16]
+            [--bent-normal-encoding signed|opengl|directx] [--pack R=ao,G=keep,...] [--pack-into NAME]
+            [--out DIR] [--attribute-domain point|corner]
             [--attribute-prefix sb_] [--bent-normal-space world|object|tangent]
             [--irradiance-space world|tangent] [--udim] [--save-blend PATH] [--threads N] [--previews]
             [--ao-distance D] [--lights scene|none]
@@ -50,9 +54,32 @@ Options and defaults
                          very_high, ultra).  Default: the scene's Silhouette Bake quality if it
                          was set in the file, else the panel's default, High (K = 64)
     --margin N           texels filled around UV islands.  Default: Cycles' bake margin (16)
-    --texel-samples N    N x N shade points per texel (1 to 8).  Default: 1
-    --texel-footprint texel|cycles  where those points lie: over the whole texel, or over Cycles'
-                         quarter-texel jitter box.  Default: texel
+    --margin-type adjacent-faces|extend|scene  Blender's margin types (``addon/margins.py``).
+                         Default: Cycles' bake margin type (adjacent-faces unless changed)
+    --anti-aliasing adaptive|every-texel  adaptive: one point per texel, then N x N points in
+                         Cycles' footprint where the result changes within a texel faster than
+                         the quality allows (``addon/antialiasing.py``); every-texel: N x N points
+                         in every texel.  Default: adaptive
+    --texel-samples N    N x N shade points per anti-aliased texel (1 to 8; 1: one point per
+                         texel).  Default: 4
+    --texel-footprint texel|cycles  every-texel: where those points lie, over the whole texel or
+                         over Cycles' quarter-texel jitter box.  Default: texel
+    --layout per-object|atlas|shared-uv, --atlas-name NAME  new images per object, one atlas
+                         shared by the objects (each in a rectangle of its own, written as the UV
+                         map sb_atlas) or one image through their shared UV map, named NAME.
+                         Default: per-object, Atlas
+    --texel-density T    texels per metre: each image (or rectangle of the atlas) sized from the
+                         object's surface area.  Default: 0 (--size as given)
+    --format F           exr32, exr16, png8, png16 or tiff16 (``addon/image_formats.py``; the
+                         README's table says what each output looks like in each).  Default: exr32
+    --bent-normal-encoding signed|opengl|directx  bent normals in images and files: signed, or a
+                         normal map's 0.5 + 0.5 with OpenGL's or DirectX's green.  Default: signed
+    --pack R=ao,G=keep,B=0.5  channel packing (``addon/channel_packing.py``): each of R, G, B, A
+                         takes an output (or one of its values, irradiance.G), a number or keep;
+                         image targets write <object>.packed.<ext> and the image <object>_packed,
+                         vertex targets the colour attribute <prefix>packed
+    --pack-into NAME     pack into this existing image (at its size) or colour attribute,
+                         keeping the channels not named
     --write-exr / --no-write-exr  whether the OpenEXR files are written.  Default: yes (the panel's
                          Write OpenEXR is ignored unless the file set it); --no-write-exr needs
                          --save-blend, where the images are packed
@@ -103,12 +130,14 @@ What is written
     DIR/<object>.<output>.exr   image targets: 32-bit float, ZIP, channels as in ``addon/outputs.py``
                                 plus A (1 where a texel holds a value), top-down as Blender's
                                 Image.save_render stores a baked image.  <object> keeps letters,
-                                digits and ``._-+``; other characters become ``_``
+                                digits and ``._-+``; other characters become ``_``.  Other formats:
+                                .exr (half), .png, .tif (``addon/image_formats.py``); an atlas or
+                                shared UV map: <atlas>.<output>.<ext>; a packing <object>.packed.<ext>
     DIR/<object>.<output>.<tile>.exr  UDIM tiles (--udim, or a tiled image with --image-source
                                 active-node): one file per tile, 1001 + u + 10 v, each its own size
                                 and margin; an object that bakes one output into several images
                                 (materials with different images) adds .<image> before .<tile>/.exr
-    DIR/<object>.<output>.png   with --previews (one per file, named alike)
+    DIR/<object>.<output>.png   with --previews (one per file, named alike; .preview.png beside a PNG file)
     DIR/<object>.<output>.render.png  with --previews: the model with the bake on it (its preview
                                 colours, emission only), rendered by Cycles from the front right
     DIR/report.json             what the run did (below); written last, with the others
@@ -140,10 +169,13 @@ report.json (``"format": 1``)
     versions {blender, blender_binary, python, numpy, openimageio, core, addon},
     input {blend_file, scene}, output_folder, saved_blend,
     settings {outputs, target, width, height, uv_map, quality, resolution, quality_source, margin,
-    samples_per_axis, threads, attribute_domain, attribute_prefix, bent_normal_space, previews,
-    ao_distance_source, image_source, texel_footprint, write_exr, properties {every panel property: its value},
+    margin_type, samples_per_axis, threads, attribute_domain, attribute_prefix, bent_normal_space, previews,
+    ao_distance_source, image_source, texel_footprint, antialiasing, write_exr,
+    properties {every panel property: its value},
     sources {every panel property: "--flag", "scene", "Blender (render.bake.margin)" or "default"}},
-    objects_source, plan {outputs, quality, resolution, world_kind, world_description,
+    objects_source, antialiasing {texels, probed, refined, extra_points, samples_per_axis,
+    texel_tolerance, candidate_tolerance} (null unless adaptive), plan {outputs, quality, resolution,
+    world_kind, world_description,
     occluder_objects, occluder_instances, occluder_triangles, skipped_objects, threads,
     ao_distance {value (scene units, null = unbounded), unbounded, source} (null without AO or bent normal),
     estimated_seconds, estimate_basis, estimated_seconds_from_triangles, expected_error,
@@ -151,9 +183,10 @@ report.json (``"format": 1``)
     expected_error {text, resolution, ao_rmse, irradiance_relative_rmse, source},
     objects [{name, shade_points, core_seconds, destination, outputs [{output, label,
     expected_error {metric, value, measured_for}, and file, path, channels, width, height,
-    preview, render, files [{file, path, image, tile, width, height, preview}] (image: file, path, width,
+    preview, render, files [{file, path, image, tile, width, height, preview, format}] (image: file, path, width,
     height and preview are those of the only file, null where there are several, as for UDIM
-    tiles) or attributes, attribute_type, domain, blend_file (vertex)}], and for selected to
+    tiles) or attributes, attribute_type, domain, blend_file (vertex)}; with --pack an entry
+    {output: packed, label, pack, file, ...}], and for selected to
     active sources, missed_texels, sampled_texels (or _corners)}],
     shade_points, core_path, timings {open, prepare, world, compute, write, outputs, total},
     warnings, recovered; and after a merge, farm {request, count, shards [{index, points, start,

@@ -46,6 +46,13 @@ def write_exr(path, pixels: np.ndarray, channels, attributes: dict | None = None
     spec.attribute("compression", "zip")
     for key, value in (attributes or {}).items():
         spec.attribute(str(key), str(value))
+    write_image(path, spec, pixels)
+
+
+def write_image(path, spec, pixels: np.ndarray) -> None:
+    """Write ``pixels`` (top-down, as files store them) with OpenImageIO's ``spec`` to ``path``
+    (the format from its name); RuntimeError with what OpenImageIO said."""
+    oiio = openimageio()
     out = oiio.ImageOutput.create(str(path))
     if out is None:
         raise RuntimeError(f"OpenImageIO cannot write {path}: {oiio.geterror()}")

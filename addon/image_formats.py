@@ -163,16 +163,7 @@ def write(path, encoded: Encoded, key: str, attributes: dict | None = None) -> N
         spec.attribute("oiio:ColorSpace", encoded.tag)
     for name, value in (attributes or {}).items():
         spec.attribute(str(name), str(value))
-    out = oiio.ImageOutput.create(str(path))
-    if out is None:
-        raise RuntimeError(f"OpenImageIO cannot write {path}: {oiio.geterror()}")
-    try:
-        if not out.open(str(path), spec):
-            raise RuntimeError(f"cannot open {path} for writing: {out.geterror()}")
-        if not out.write_image(pixels):
-            raise RuntimeError(f"cannot write {path}: {out.geterror()}")
-    finally:
-        out.close()
+    exr.write_image(path, spec, pixels)
 
 
 def read(path) -> tuple[np.ndarray, tuple[str, ...], dict]:

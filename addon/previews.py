@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .exr import openimageio
+from .exr import openimageio, write_image
 from .outputs import REGISTRY
 
 
@@ -62,16 +62,7 @@ def write_png(path, rgb_top_down: np.ndarray, srgb: bool = True) -> None:
     spec = oiio.ImageSpec(width, height, count, "uint8")
     if srgb:
         spec.attribute("oiio:ColorSpace", "sRGB")
-    out = oiio.ImageOutput.create(str(path))
-    if out is None:
-        raise RuntimeError(f"OpenImageIO cannot write {path}: {oiio.geterror()}")
-    try:
-        if not out.open(str(path), spec):
-            raise RuntimeError(f"cannot open {path} for writing: {out.geterror()}")
-        if not out.write_image(pixels):
-            raise RuntimeError(f"cannot write {path}: {out.geterror()}")
-    finally:
-        out.close()
+    write_image(path, spec, pixels)
 
 
 def channels_from_groups(output: str, groups: dict) -> tuple[np.ndarray, tuple[str, ...]]:

@@ -24,15 +24,10 @@ OUTPUTS = {"contact": ("ao", "irradiance"), "lamps": ("irradiance",), "thin": ("
 FLOOR_SIZE = 4.0
 
 
-def _world(colour, strength=1.0):
-    world = bpy.data.worlds.new("World")
-    if bpy.app.version < (5, 0, 0):
-        world.use_nodes = True
-    background = next(n for n in world.node_tree.nodes if n.type == "BACKGROUND")
-    background.inputs["Color"].default_value = (*colour, 1.0)
-    background.inputs["Strength"].default_value = strength
-    bpy.context.scene.world = world
-    world.light_settings.distance = 1000.0
+def _world(colour):
+    from tests.addon_support import uniform_world
+
+    uniform_world(colour).light_settings.distance = 1000.0   # AO unbounded within these scenes
 
 
 def _floor():

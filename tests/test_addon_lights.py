@@ -43,7 +43,9 @@ def _lamp(kind, location=(0.0, 0.0, 3.0), rotation=(0.0, 0.0, 0.0), name=None, *
 
 
 def _settings(**kwargs):
-    base = dict(outputs=("irradiance",), quality="CUSTOM", resolution=32, width=16, height=16, margin=0)
+    # One point per texel, as the references here place them (adaptive anti-aliasing: tests/test_antialiasing.py).
+    base = dict(outputs=("irradiance",), quality="CUSTOM", resolution=32, width=16, height=16, margin=0,
+                samples_per_axis=1)
     base.update(kwargs)
     return BakeSettings(**base)
 

@@ -162,3 +162,17 @@ def test_texel_density_sizes_each_objects_image_from_its_surface(scene, tmp_path
         pixels, _, _ = image_formats.read(out / f"{name}.ao.exr")
         assert pixels.shape[:2] == (side, side), name
         assert f"Target {name}:" in log and f"{side}x{side} (16 texels per metre)" in log
+
+
+def test_a_shared_uv_map_bakes_one_image_and_says_where_the_objects_overlap(scene, tmp_path):
+    from addon import image_formats
+
+    out = tmp_path / "out"
+    _run(scene, "--objects", "Ground,Cube", "--layout", "shared-uv", "--atlas-name", "Level", "--size", "32",
+         "--resolution", "8", "--format", "png8", "--out", out)
+    assert sorted(p.name for p in out.iterdir()) == ["Level.ao.png", "report.json"]
+    pixels, channels, _ = image_formats.read(out / "Level.ao.png")
+    assert pixels.shape == (32, 32, 1) and channels == ("Y",)
+    report = json.loads((out / "report.json").read_text())
+    # Both objects' own UV maps fill the same square: the bake says so.
+    assert any("their UV maps overlap" in w for w in report["warnings"]), report["warnings"]
