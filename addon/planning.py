@@ -48,9 +48,9 @@ from . import outputs as registry
 
 PRESETS_FILE = Path(__file__).resolve().parent / "quality_presets.json"
 DEFAULT_PRESET = "HIGH"
-#: Adaptive anti-aliasing: the refined texels' extra points expected before a bake, as a share of
-#: its one-point pass (what the plan's time and memory count; the held-out scenes of
-#: docs/antialiasing.md refined 0.4 to 2.5 % of their texels with 16 points each).
+#: Adaptive anti-aliasing: the probed and refined texels' points expected before a bake, as a share
+#: of its one-point pass (what the plan's time and memory count before the bake knows them; on the
+#: held-out scenes of docs/antialiasing.md they were 3 to 43 % at 256^2).
 ADAPTIVE_EXTRA_SHARE = 0.3
 
 
