@@ -38,11 +38,41 @@ if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
   # the flag changes no result.
   set_source_files_properties(src/isoline_filter.cpp src/unresolved_arrays.cpp PROPERTIES COMPILE_OPTIONS
                               "-fno-trapping-math")
-  if(NOT APPLE)
-    # Keep the C++ runtime inside the library so it loads in any Blender/Python process.
-    target_link_options(silhouette_core PRIVATE -static-libstdc++ -static-libgcc)
+  if(MINGW)
+    # Windows: the C++ runtime and winpthreads inside the DLL, so it needs nothing beside it but
+    # KERNEL32 and msvcrt; no link time in the PE header, so two builds are byte-identical.
+    target_link_options(silhouette_core PRIVATE -static -Wl,--no-insert-timestamp)
+  elseif(APPLE)
+    # macOS: an install name without the build folder in it, so the file does not depend on where
+    # it was built (zig, cmake/zig.cmake, links its own libc++ statically).
+    set_target_properties(silhouette_core PROPERTIES INSTALL_NAME_DIR "@loader_path" BUILD_WITH_INSTALL_NAME_DIR ON)
+  else()
+    # ELF: export the sb_* functions only (no runtime or std:: template symbols that could
+    # interpose on the host process's own).
+    target_link_options(silhouette_core PRIVATE -Wl,--version-script=${CMAKE_CURRENT_SOURCE_DIR}/cmake/silhouette_core.map)
+    set_target_properties(silhouette_core PROPERTIES LINK_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cmake/silhouette_core.map)
+    if(NOT SB_ZIG)
+      # Keep the C++ runtime inside the library so it loads in any Blender/Python process (zig,
+      # cmake/zig.cmake, links its own libc++ statically anyway).
+      target_link_options(silhouette_core PRIVATE -static-libstdc++ -static-libgcc)
+    endif()
   endif()
 endif()
+if(WIN32)
+  # silhouette_core.dll, the name addon/core.py looks for (MinGW would write libsilhouette_core.dll).
+  set_target_properties(silhouette_core PROPERTIES PREFIX "")
+endif()
+
+# The executables below run where the library runs (under wine for a Windows build): on MinGW they
+# carry their runtime too.
+function(sb_test_executable target)
+  if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
+    target_compile_options(${target} PRIVATE -Wall -Wextra -ffp-contract=off)
+  endif()
+  if(MINGW)
+    target_link_options(${target} PRIVATE -static -Wl,--no-insert-timestamp)
+  endif()
+endfunction()
 
 # Developer benchmark (not installed): see native/bench/core_bench.cpp.
 add_executable(core_bench EXCLUDE_FROM_ALL bench/core_bench.cpp)
@@ -51,13 +81,15 @@ target_link_libraries(core_bench PRIVATE silhouette_core)
 # Unit tests of the bounded-distance geometry (not installed): run by tests/test_native_units.py.
 add_executable(distance_bound_test EXCLUDE_FROM_ALL src/distance_bound_test.cpp src/distance_bound.cpp
   src/ray_bvh.cpp src/isolines.cpp)
-if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
-  target_compile_options(distance_bound_test PRIVATE -Wall -Wextra -ffp-contract=off)
-endif()
+sb_test_executable(distance_bound_test)
 
 # Unit tests of the single-precision candidate tests (not installed): run by tests/test_native_units.py.
 add_executable(unresolved_arrays_test EXCLUDE_FROM_ALL src/unresolved_arrays_test.cpp src/unresolved_arrays.cpp)
-if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
-  target_compile_options(unresolved_arrays_test PRIVATE -Wall -Wextra -ffp-contract=off)
-endif()
+sb_test_executable(unresolved_arrays_test)
+
+# A C-ABI client that replays integration jobs written by tests/abi_driver_jobs.py (not installed):
+# tests/test_platform_builds.py runs it on Linux and, built for Windows, under wine, and compares.
+add_executable(abi_driver EXCLUDE_FROM_ALL tests/abi_driver.cpp)
+target_link_libraries(abi_driver PRIVATE silhouette_core)
+sb_test_executable(abi_driver)
 

@@ -1,0 +1,32 @@
+# Cross-compiles the core with zig (the ziglang package from PyPI): its clang, its libc++ (linked
+# statically) and its own libc stubs (glibc of a chosen version, Apple's libSystem), so neither a
+# macOS SDK nor an old Linux is needed to build for them.
+#   cmake -DCMAKE_TOOLCHAIN_FILE=zig.cmake -DSB_ZIG=/path/to/zig -DSB_ZIG_TARGET=aarch64-macos.11.0
+# build.py passes both (tools/platform_builds.py names the target of each platform).
+if(NOT SB_ZIG OR NOT SB_ZIG_TARGET)
+  message(FATAL_ERROR "zig.cmake needs -DSB_ZIG=<zig executable> and -DSB_ZIG_TARGET=<arch>-<os>[.<version>][-<abi>]")
+endif()
+string(REGEX MATCH "^([a-z0-9_]+)-([a-z]+)" SB_ZIG_TRIPLE_HEAD "${SB_ZIG_TARGET}")
+set(SB_ZIG_ARCH "${CMAKE_MATCH_1}")
+if(CMAKE_MATCH_2 STREQUAL "macos")
+  set(CMAKE_SYSTEM_NAME Darwin)
+elseif(CMAKE_MATCH_2 STREQUAL "linux")
+  set(CMAKE_SYSTEM_NAME Linux)
+  # Note: zig's clang refers to compiler-rt's __cpu_model PC-relatively, which its linker refuses in
+  # a shared library, so the AVX2 clones of simd.h are left out, as on the other platforms (the
+  # results are the same either way).
+  set(CMAKE_CXX_FLAGS_INIT "-DSB_NO_MULTIVERSION")
+else()
+  message(FATAL_ERROR "zig.cmake builds for macos and linux targets, not '${SB_ZIG_TARGET}'")
+endif()
+set(CMAKE_SYSTEM_PROCESSOR "${SB_ZIG_ARCH}")
+# The minimum OS (or glibc) version rides on the target (zig ignores -mmacosx-version-min), and the
+# CPU is the architecture's baseline, never the build machine's.
+set(CMAKE_CXX_COMPILER "${SB_ZIG}" c++ -target ${SB_ZIG_TARGET} -mcpu=baseline)
+set(CMAKE_OSX_DEPLOYMENT_TARGET "")
+# No debug information in what zig links (its libc++ carries some, with the paths of this
+# machine's build folders in it): the files then do not depend on where they were built.
+set(CMAKE_SHARED_LINKER_FLAGS_INIT "-Wl,-S")
+set(CMAKE_EXE_LINKER_FLAGS_INIT "-Wl,-S")
+# try_compile runs in its own project: hand the two settings on.
+list(APPEND CMAKE_TRY_COMPILE_PLATFORM_VARIABLES SB_ZIG SB_ZIG_TARGET)
