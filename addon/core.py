@@ -52,6 +52,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from . import platforms
+
 __all__ = ["Scene", "Cancelled", "CoreLibraryError", "OUTPUTS", "library_version", "SH_Y00", "SH_Y1"]
 
 OUTPUTS = ("ao", "bent_normal", "irradiance", "vector_irradiance", "sh1")
@@ -117,20 +119,33 @@ class _Light(ctypes.Structure):
                 ("vertex_count", ctypes.c_int64)]
 
 
-_LIBRARY_NAMES = {"win32": "silhouette_core.dll", "darwin": "libsilhouette_core.dylib"}
-_LIBRARY_NAME = _LIBRARY_NAMES.get(sys.platform, "libsilhouette_core.so")
 _library = None
 
 
 def _library_candidates() -> list[Path]:
+    """Where this platform's library may be: $SILHOUETTE_CORE_LIBRARY, the package's lib/ (the
+    extension package of this platform holds it there), a source tree's build folder."""
+    name = platforms.library_file(platforms.current())
     candidates = []
     override = os.environ.get("SILHOUETTE_CORE_LIBRARY")
     if override:
         candidates.append(Path(override))
     here = Path(__file__).resolve().parent
-    candidates.append(here / "lib" / _LIBRARY_NAME)
-    candidates.append(here.parent / "build" / "native" / _LIBRARY_NAME)
+    candidates.append(here / "lib" / name)
+    candidates.append(here.parent / "build" / "native" / name)
     return candidates
+
+
+def _missing_library_advice() -> str:
+    """What to do when no candidate loaded: which platform's build was looked for, and where it
+    comes from."""
+    this = platforms.current()
+    if this not in platforms.PLATFORMS:
+        return (f"This is {this} (Python on {sys.platform}); Silhouette Bake is built for "
+                f"{', '.join(platforms.PLATFORMS)} only.")
+    return (f"This is {this}: the extension package for it is silhouette_bake-<version>-"
+            f"{platforms.package_suffix(this)}.zip, with lib/{platforms.library_file(this)} inside. In a "
+            "source tree, build it with 'python3 build.py build' from the project root.")
 
 
 def _declare(lib) -> None:
@@ -196,8 +211,8 @@ def _load_library():
         _library = lib
         return lib
     raise CoreLibraryError(
-        "the Silhouette Bake core library is not built. Tried:\n  " + "\n  ".join(tried)
-        + "\nBuild it with 'python3 build.py build' from the project root.")
+        f"the Silhouette Bake core library is not built for {platforms.current()} (or does not load). "
+        "Tried:\n  " + "\n  ".join(tried) + "\n" + _missing_library_advice())
 
 
 def library_version() -> str:
