@@ -9,7 +9,9 @@
     python3 build.py bench [accuracy|lamps|farm]   benchmarks: core speed, error against time beside
                                   Cycles and Embree, what a lamp costs, or sharded bakes of the demo
                                   (fixed part against integration per shard)
-    python3 build.py package      write dist/silhouette_bake-<version>.zip, the installable extension
+    python3 build.py package [--platform P|all]   write dist/silhouette_bake-<version>-<platform>.zip, the
+                                  installable extension of this platform (or P: linux-x64, macos-arm64,
+                                  macos-x64, windows-x64), cross-compiled here (tools/platform_builds.py)
     python3 build.py scenes       (re)generate the scenes in blend_scenes/
     python3 build.py references   bake the Cycles reference images into blend_scenes/references/
     python3 build.py blender      provision a real Blender 4.3 (Debian trixie chroot) outside the repository,
@@ -27,17 +29,19 @@ import shutil
 import subprocess
 import sys
 import time
-from pathlib import Path
+from pathlib import Path, PurePosixPath
 
 ROOT = Path(__file__).resolve().parent
+sys.path.insert(0, str(ROOT))
+from addon import platforms  # noqa: E402  (standard library only, like this file)
+
 VENV = ROOT / ".venv"
 REQUIREMENTS = ROOT / "requirements.txt"
 NATIVE = ROOT / "native"
 BUILD_DIR = ROOT / "build" / "native"
 ADDON = ROOT / "addon"
 LIB_DIR = ADDON / "lib"
-LIB_NAME = {"win32": "silhouette_core.dll", "darwin": "libsilhouette_core.dylib"}.get(
-    sys.platform, "libsilhouette_core.so")
+LIB_NAME = platforms.library_file(platforms.current())
 PYTHON_VERSION = (3, 11)  # the bpy 5.0.1 wheel exists for CPython 3.11 only
 
 
@@ -253,37 +257,131 @@ def addon_version() -> str:
         return tomllib.load(f)["version"]
 
 
-# What goes into the extension: the package's Python files, its data and the native library.
+# What goes into the extension: the package's Python files, its data, the wheels its manifest names
+# and one platform's native library.
 PACKAGE_SUFFIXES = {".py", ".toml", ".json"}
+MANIFEST = "blender_manifest.toml"
+#: Wheels the manifest names, downloaded once (from pip's default index) and kept outside the tree.
+WHEEL_CACHE = Path(os.environ.get("SILHOUETTE_BAKE_WHEEL_CACHE")
+                   or Path.home() / ".cache" / "silhouette-bake" / "wheels" / "extension")
 
 
 def package_files() -> list[Path]:
-    files = [p for p in ADDON.rglob("*") if p.is_file() and p.suffix in PACKAGE_SUFFIXES
-             and "__pycache__" not in p.parts and not p.name.startswith(".")]
-    return sorted(files) + [LIB_DIR / LIB_NAME]
+    """The add-on's own files (not lib/ or wheels/, which each platform's package gets its own)."""
+    return sorted(p for p in ADDON.rglob("*") if p.is_file() and p.suffix in PACKAGE_SUFFIXES
+                  and "__pycache__" not in p.parts and not p.name.startswith(".")
+                  and p.relative_to(ADDON).parts[0] not in ("lib", "wheels"))
 
 
-def build_package() -> Path:
-    """dist/silhouette_bake-<version>.zip: the manifest at the zip's root (what Blender's
-    'Install from Disk' and extensions.package_install_files expect), the native library in lib/."""
+def manifest_wheels() -> list[str]:
+    """The manifest's ``wheels`` entries (paths relative to the package root)."""
+    import tomllib
+
+    with open(ADDON / MANIFEST, "rb") as f:
+        return list(tomllib.load(f).get("wheels", []))
+
+
+def extension_wheels(python: Path) -> list[Path]:
+    """The wheel files the manifest names, from the cache or downloaded into it with the venv's pip
+    (its default index, by name and version, no dependencies: the manifest lists them all)."""
+    found = []
+    for entry in manifest_wheels():
+        filename = Path(entry).name
+        cached = WHEEL_CACHE / filename
+        if not cached.is_file():
+            name, version = filename.split("-")[:2]
+            WHEEL_CACHE.mkdir(parents=True, exist_ok=True)
+            download = WHEEL_CACHE / f".download-{os.getpid()}"
+            shutil.rmtree(download, ignore_errors=True)
+            try:
+                run([str(python), "-m", "pip", "download", "--disable-pip-version-check", "-q", "--no-deps",
+                     "--only-binary=:all:", "--dest", str(download), f"{name}=={version}"])
+                if not (download / filename).is_file():
+                    got = ", ".join(p.name for p in download.iterdir()) or "nothing"
+                    raise BuildError(f"the manifest names {entry} but pip downloaded {got}: make the manifest's "
+                                     f"wheels entry the file name of {name} {version}")
+                os.replace(download / filename, cached)
+            finally:
+                shutil.rmtree(download, ignore_errors=True)
+        found.append(cached)
+    return found
+
+
+def generated_manifest(platform: str) -> bytes:
+    """The manifest of one platform's package: the source manifest with the ``[build.generated]``
+    table that Blender's ``extension build --split-platforms`` appends (its platform, its wheels)."""
+    def quoted(text: str) -> str:
+        return '"' + text.replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+    return (ADDON / MANIFEST).read_bytes() + (
+        "\n\n# BEGIN GENERATED CONTENT.\n# This must not be included in source manifests.\n[build.generated]\n"
+        f"platforms = [{quoted(platform)}]\nwheels = [{', '.join(quoted(w) for w in manifest_wheels())}]\n"
+        "# END GENERATED CONTENT.\n").encode()
+
+
+def _zip_time() -> tuple[int, int, int, int, int, int]:
+    """One time stamp for every member ($SOURCE_DATE_EPOCH, else 1980-01-01), so that a package
+    is byte-identical whenever its contents are."""
+    epoch = os.environ.get("SOURCE_DATE_EPOCH")
+    if not epoch:
+        return (1980, 1, 1, 0, 0, 0)
+    return time.gmtime(max(int(epoch), 315532800))[:6]
+
+
+def write_package(platform: str, library: Path, wheels: list[Path]) -> Path:
+    """dist/silhouette_bake-<version>-<platform>.zip (Blender's split-platform name): the manifest
+    at the zip's root (what 'Install from Disk' and extension install-file expect), the wheels in
+    wheels/, this platform's native library in lib/."""
     import zipfile
 
-    build_native()
-    DIST = ROOT / "dist"
-    DIST.mkdir(exist_ok=True)
-    target = DIST / f"silhouette_bake-{addon_version()}.zip"
-    tmp = target.with_suffix(".zip.tmp")
-    with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as archive:
-        for path in package_files():
-            archive.write(path, path.relative_to(ADDON).as_posix())
+    members = [(path.relative_to(ADDON).as_posix(), path) for path in package_files() if path.name != MANIFEST]
+    members += [(f"lib/{platforms.library_file(platform)}", library)]
+    members += [(PurePosixPath(entry).as_posix(), path) for entry, path in zip(manifest_wheels(), wheels)]
+    dist = ROOT / "dist"
+    dist.mkdir(exist_ok=True)
+    target = dist / f"silhouette_bake-{addon_version()}-{platforms.package_suffix(platform)}.zip"
+    tmp = target.with_name(f".{target.name}.tmp")
+    stamp = _zip_time()
+    with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED, compresslevel=9) as archive:
+        for name, data in [(MANIFEST, generated_manifest(platform))] + sorted(
+                (name, path.read_bytes()) for name, path in members):
+            info = zipfile.ZipInfo(name, date_time=stamp)
+            info.external_attr = 0o644 << 16
+            info.compress_type = zipfile.ZIP_DEFLATED
+            archive.writestr(info, data, compresslevel=9)
     os.replace(tmp, target)
-    log(f"extension package: {target} ({target.stat().st_size / 1024:.0f} KiB)")
     return target
 
 
+def build_packages(platforms_wanted: list[str]) -> list[Path]:
+    """Build each platform's library (tools/platform_builds.py) and write its package."""
+    from tools import platform_builds
+
+    python = ensure_venv()
+    wheels = extension_wheels(python)
+    written = []
+    for platform in platforms_wanted:
+        try:
+            library = platform_builds.build(platform, python, log=log)
+            facts = platform_builds.inspect(platform, library)
+        except platform_builds.PlatformBuildError as error:
+            raise BuildError(str(error)) from None
+        target = write_package(platform, library, wheels)
+        requires = f", needs {facts.minimum_os} or later" if facts.minimum_os else ""
+        log(f"extension package: {target} ({target.stat().st_size / 1024:.0f} KiB): {facts.file_format}, "
+            f"{platform_builds.COMPILERS[platform]}{requires}; library sha256 {facts.sha256[:16]}")
+        written.append(target)
+    return written
+
+
+def build_package(platform: str | None = None) -> Path:
+    """The package of one platform (default: this machine's), as the tests install it."""
+    return build_packages([platform or platforms.current()])[0]
+
+
 def cmd_package(args) -> None:
-    ensure_venv()
-    build_package()
+    wanted = list(platforms.PLATFORMS) if args.platform == "all" else [args.platform]
+    build_packages(wanted)
 
 
 COMMANDS = {
@@ -316,7 +414,10 @@ def main(argv: list[str]) -> int:
     p_scenes.add_argument("scene_args", nargs=argparse.REMAINDER, help="arguments for blend_scenes.generate")
     p_refs = sub.add_parser("references", help="bake the Cycles references into blend_scenes/references/ (minutes)")
     p_refs.add_argument("reference_args", nargs=argparse.REMAINDER, help="arguments for blend_scenes.references")
-    sub.add_parser("package", help="build and write dist/silhouette_bake-<version>.zip, the installable extension")
+    p_package = sub.add_parser("package", help="build and write dist/silhouette_bake-<version>-<platform>.zip, the "
+                                               "installable extension of one platform (default: this one) or all")
+    p_package.add_argument("--platform", default=platforms.current(), choices=[*platforms.PLATFORMS, "all"],
+                           help="the platform to package for (Blender's name), or all of them")
     sub.add_parser("blender", help="provision a real Blender (Debian trixie chroot) outside the repository; "
                                    "set $SILHOUETTE_BAKE_BLENDER_ROOT to choose where")
     # Everything after 'test', 'lint', 'scenes' and 'references' belongs to the tool they run (options
