@@ -141,6 +141,7 @@ def ensure_scenes(python: Path) -> None:
 def prepare(scenes: bool = True) -> Path:
     python = ensure_venv()
     build_native()
+    place_wheels(python)
     if scenes:
         ensure_scenes(python)
     return python
@@ -305,6 +306,21 @@ def extension_wheels(python: Path) -> list[Path]:
                 shutil.rmtree(download, ignore_errors=True)
         found.append(cached)
     return found
+
+
+def place_wheels(python: Path) -> None:
+    """Put the manifest's wheels into addon/wheels/, as in the package, so a real Blender running
+    this checkout imports them from there (addon/dependencies.py)."""
+    folder = ADDON / "wheels"
+    wanted = extension_wheels(python)
+    folder.mkdir(exist_ok=True)
+    for stale in folder.glob("*.whl"):
+        if stale.name not in {w.name for w in wanted}:
+            stale.unlink()
+    for wheel in wanted:
+        if not (folder / wheel.name).is_file():
+            shutil.copy2(wheel, folder / f".{wheel.name}.tmp")
+            os.replace(folder / f".{wheel.name}.tmp", folder / wheel.name)
 
 
 def generated_manifest(platform: str) -> bytes:

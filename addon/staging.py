@@ -4,7 +4,8 @@ A run writes every file of its output set into its own staging folder inside the
 and :meth:`Staging.commit` renames them into place at the end::
 
     DIR/.silhouette-bake-<pid>-<token>.tmp/    one run's staging folder
-        lock           flock()ed while the run lives (a killed run's lock is free again)
+        lock           locked while the run lives (filelock: flock() on POSIX, LockFileEx on
+                       Windows; the system frees a killed run's lock)
         external.json  temporary files the run creates *outside* the folder (a .blend saved next
                        to its final path, so that its relative paths stay right), listed before
                        they are created
@@ -17,24 +18,29 @@ and :meth:`Staging.commit` renames them into place at the end::
 - SIGKILL (or a power cut) before the journal exists: the folder (and at most one external
   ``.<name>.silhouette-bake-<pid>-<token>.tmp<suffix>``) stays behind.  The next run into the
   same folder finds it with :func:`recover` (its lock is free) and removes it.
-- SIGKILL during the commit: the journal exists and every staged file was complete, so
-  :func:`recover` finishes the renames (rolls forward) and the set is whole again.
+- SIGKILL during the commit, or a rename that fails half-way (Windows refuses to replace a file
+  that another program holds open): the journal exists and every staged file was complete, so
+  :func:`recover` finishes the renames (rolls forward) and the set is whole again; a failed
+  commit leaves its folder for that (:meth:`Staging.discard` keeps it).
 
 Renames are atomic per file (``os.replace`` within one file system), so no reader ever sees half
-a file.  The caller keeps SIGINT and SIGTERM from interrupting ``commit`` and ``discard`` (they
-take milliseconds); ``addon/batch.py`` blocks them there.
+a file; :func:`replace` waits a moment for a file that another program has open on Windows.  The
+caller keeps SIGINT and SIGTERM from interrupting ``commit`` and ``discard`` (they take
+milliseconds); ``addon/batch.py`` blocks them there.
 """
 from __future__ import annotations
 
 import contextlib
-import errno
-import fcntl
 import json
 import os
 import secrets
 import shutil
 import time
 from pathlib import Path
+
+from .dependencies import require
+
+filelock = require("filelock")
 
 PREFIX = ".silhouette-bake-"
 SUFFIX = ".tmp"
@@ -43,6 +49,42 @@ JOURNAL = "journal.json"
 EXTERNAL = "external.json"
 #: A staging folder without a lock file is another run's only if it is younger than this.
 UNLOCKED_GRACE_SECONDS = 60.0
+#: How long :func:`replace` waits for another program to let go of a destination on Windows (a
+#: virus scanner or an indexer holds a new file for a moment; a viewer holds it until closed).
+REPLACE_PATIENCE_SECONDS = 2.0
+
+
+def _try_lock(path: Path):
+    """The lock of ``path``, held, or None if another process (or handle) holds it.  Never a
+    soft lock: a killed run's lock must be free again, which only the system's locks are."""
+    lock = filelock.FileLock(path, thread_local=False)
+    try:
+        lock.acquire(blocking=False)
+    except filelock.Timeout:
+        return None
+    if isinstance(lock, filelock.SoftFileLock):  # filelock's fallback where the file system has no locks
+        lock.release()
+        raise OSError(f"the file system of {path.parent} cannot lock files (filelock fell back to a soft lock)")
+    return lock
+
+
+def replace(source: str | os.PathLike, destination: str | os.PathLike) -> None:
+    """``os.replace``, which on Windows fails while another program has ``destination`` open:
+    retried there for up to REPLACE_PATIENCE_SECONDS, then an error that says so."""
+    deadline = time.monotonic() + REPLACE_PATIENCE_SECONDS
+    delay = 0.01
+    while True:
+        try:
+            os.replace(source, destination)
+            return
+        except PermissionError as error:
+            if os.name != "nt":
+                raise
+            if time.monotonic() >= deadline:
+                raise PermissionError(error.errno, f"{error.strerror} (another program has it open: close it "
+                                      "and run again)", str(destination)) from None
+        time.sleep(delay)
+        delay = min(2 * delay, 0.25)
 
 
 def _fsync_directory(directory: Path) -> None:
@@ -63,7 +105,7 @@ def write_json_atomic(path: Path, data) -> None:
             handle.write("\n")
             handle.flush()
             os.fsync(handle.fileno())
-        os.replace(tmp, path)
+        replace(tmp, path)
     except BaseException:
         with contextlib.suppress(OSError):
             os.remove(tmp)
@@ -94,11 +136,11 @@ class Staging:
         self.folder.mkdir()
         self._externals: list[Path] = []
         self._lock = None
+        self._committing = False  # the journal is written: the folder is recover()'s if this fails
         try:
-            self._lock = open(self.folder / LOCK, "w")
-            fcntl.flock(self._lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            self._lock.write(f"pid {os.getpid()} started {time.strftime('%Y-%m-%dT%H:%M:%S%z')}\n")
-            self._lock.flush()
+            self._lock = _try_lock(self.folder / LOCK)
+            if self._lock is None:  # a folder of our own making: nobody else can hold it
+                raise OSError(f"{self.folder / LOCK} is locked by another process")
         except BaseException:
             self._close_lock()
             shutil.rmtree(self.folder, ignore_errors=True)
@@ -124,6 +166,7 @@ class Staging:
         removals = [Path(p) for p in removals]
         write_json_atomic(self.folder / JOURNAL, {"moves": [[str(s), str(d)] for s, d in moves],
                                                   "removals": [str(p) for p in removals]})
+        self._committing = True
         _fsync_directory(self.folder)
         done = _apply(moves, removals, strict=True)
         for directory in {d.parent for _, d in moves}:
@@ -132,19 +175,26 @@ class Staging:
         return done
 
     def discard(self) -> None:
-        """Remove everything staged, inside the folder and beside final paths."""
+        """Remove everything staged, inside the folder and beside final paths; after a commit that
+        failed half-way, keep the folder (its journal) for :func:`recover` to finish instead."""
+        if self._committing:
+            self._close_lock()
+            return
         for path in self._externals:
             for member in _external_family(path):
                 _remove(member)
         self._finish()
 
     def _finish(self) -> None:
-        shutil.rmtree(self.folder, ignore_errors=True)
+        # The journal goes first, so no recover() can replay a finished commit; the lock is let go
+        # before the folder is removed (Windows removes no file that is open).
+        _remove(self.folder / JOURNAL)
         self._close_lock()
+        shutil.rmtree(self.folder, ignore_errors=True)
 
     def _close_lock(self) -> None:
         if self._lock is not None:
-            self._lock.close()
+            self._lock.release()
             self._lock = None
 
     def __enter__(self) -> Staging:
@@ -161,7 +211,7 @@ def _apply(moves, removals, strict: bool) -> list[Path]:
     done = []
     for source, destination in moves:
         if strict or source.exists():
-            os.replace(source, destination)
+            replace(source, destination)
             done.append(destination)
     for path in removals:
         _remove(path)
@@ -169,24 +219,16 @@ def _apply(moves, removals, strict: bool) -> list[Path]:
 
 
 def _abandoned(folder: Path):
-    """(True, lock handle or None) if no live run owns the folder, else (False, None).  The
-    handle keeps the lock until the caller closes it."""
-    try:
-        handle = open(folder / LOCK, "r+")
-    except FileNotFoundError:
+    """(True, held lock or None) if no live run owns the folder, else (False, None).  The lock
+    stays held until the caller releases it."""
+    if not (folder / LOCK).is_file():
         try:
             young = time.time() - folder.stat().st_mtime < UNLOCKED_GRACE_SECONDS
         except OSError:
             return False, None
         return not young, None  # a young folder without a lock: a run is creating it now
-    try:
-        fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except OSError as error:
-        handle.close()
-        if error.errno in (errno.EAGAIN, errno.EACCES):
-            return False, None
-        raise
-    return True, handle
+    lock = _try_lock(folder / LOCK)
+    return (False, None) if lock is None else (True, lock)
 
 
 def recover(directory: str | os.PathLike) -> list[str]:
@@ -200,7 +242,7 @@ def recover(directory: str | os.PathLike) -> list[str]:
     for folder in sorted(directory.glob(f"{PREFIX}*{SUFFIX}")):
         if not folder.is_dir():
             continue
-        abandoned, handle = _abandoned(folder)
+        abandoned, lock = _abandoned(folder)
         if not abandoned:
             continue
         try:
@@ -217,8 +259,9 @@ def recover(directory: str | os.PathLike) -> list[str]:
                 for name in json.loads(external.read_text()):
                     for member in _external_family(Path(name)):
                         _remove(member)
-            shutil.rmtree(folder, ignore_errors=True)
+            _remove(journal)
         finally:
-            if handle is not None:
-                handle.close()
+            if lock is not None:
+                lock.release()
+        shutil.rmtree(folder, ignore_errors=True)
     return notes
