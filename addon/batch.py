@@ -198,13 +198,18 @@ def _ensure_bpy(argv: list[str]) -> None:
     except ImportError as error:
         problem = error
     root = Path(__file__).resolve().parent.parent
-    venv_python = root / ".venv" / "bin" / "python"
+    venv_python = root / ".venv" / ("Scripts/python.exe" if os.name == "nt" else "bin/python")
     if (venv_python.exists() and not os.environ.get(REEXEC_ENV)
             and Path(sys.prefix).resolve() != (root / ".venv").resolve()):
         os.environ[REEXEC_ENV] = "1"
         sys.stdout.flush()
         sys.stderr.flush()
-        os.execv(str(venv_python), [str(venv_python), str(Path(__file__).resolve()), *argv])
+        command = [str(venv_python), str(Path(__file__).resolve()), *argv]
+        if os.name == "nt":  # Windows has no exec: os.execv would start a second process and return at once
+            import subprocess
+
+            sys.exit(subprocess.run(command).returncode)
+        os.execv(str(venv_python), command)
     raise UsageError(f"this Python ({sys.executable}) cannot import bpy ({problem}); run "
                      "'python3 build.py setup' and use .venv/bin/python, or run inside Blender")
 

@@ -1,5 +1,6 @@
 """SIGINT, SIGTERM and SIGHUP during a run: they raise :class:`Interrupted`, except while files
-are renamed into place or removed (then they wait until that is done)."""
+are renamed into place or removed (then they wait until that is done).  On Windows, which has no
+SIGHUP, Ctrl+Break's SIGBREAK is handled in its place (Ctrl+C is SIGINT there too)."""
 from __future__ import annotations
 
 import contextlib
@@ -7,8 +8,9 @@ import signal
 
 from .errors import Interrupted
 
-HANDLED_SIGNALS = tuple(s for s in (getattr(signal, n, None) for n in ("SIGINT", "SIGTERM", "SIGHUP"))
-                        if s is not None)
+#: The signals a run handles, of those this platform has (SIGHUP: POSIX only; SIGBREAK: Windows only).
+HANDLED_SIGNALS = tuple(getattr(signal, name) for name in ("SIGINT", "SIGTERM", "SIGHUP", "SIGBREAK")
+                        if hasattr(signal, name))
 
 
 class Signals:

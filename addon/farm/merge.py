@@ -1,7 +1,7 @@
 """``merge DIR``: the files of a bake from its shards, exactly as one run writes them.
 
-    python3 -m addon.batch merge DIR [--keep-shards]
-    blender --background --python addon/batch.py -- merge DIR [--keep-shards]
+    python3 -m addon.batch merge DIR [--keep-shards] [--blend SCENE.blend]
+    blender --background --python addon/batch.py -- merge DIR [--keep-shards] [--blend SCENE.blend]
 
 It reads ``DIR/shards/`` (``manifest.py``) and refuses, with one line that names them and exit
 status 2, shards that are missing, duplicate (two files for one shard), of another request
@@ -33,6 +33,9 @@ def merge_parser() -> argparse.ArgumentParser:
                 description="Write the files of a sharded bake (--shard I/N --out DIR) from its shards in DIR.")
     p.add_argument("folder", metavar="DIR", help="the --out folder the shards were baked into")
     p.add_argument("--keep-shards", action="store_true", help="keep DIR/shards/ after the merge (default: removed)")
+    p.add_argument("--blend", metavar="SCENE.blend",
+                   help="the .blend as this machine sees it (default: where the shards opened it; a farm whose "
+                        "workers map paths gives it, as the job template's Merge step does)")
     return p
 
 
@@ -136,10 +139,12 @@ class MergeRun(Run):
         self.shards = collect(self.out_dir)
         record = self.shards[0][1]["request"]
         bake_options = parser().parse_args(record["arguments"])
-        # Paths as the shards resolved them (the shards ran elsewhere, perhaps in other folders).
-        bake_options.blend = record["blend_file"]
+        # Paths as the shards resolved them (the shards ran elsewhere, perhaps in other folders),
+        # except where this machine sees them: DIR itself, and --blend where given (workers that
+        # map paths see the same files under other names).
+        bake_options.blend = options.blend or record["blend_file"]
         if record["given_out"]:
-            bake_options.out = record["out_dir"]
+            bake_options.out = str(self.out_dir)
         if record["given_save_blend"]:
             bake_options.save_blend = record["save_blend"]
         super().__init__(bake_options, list(record["arguments"]), signals, stdout, stderr)

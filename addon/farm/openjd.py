@@ -7,14 +7,24 @@
 
 The template (``specificationVersion: jobtemplate-2023-09``) has two steps: *Bake*, whose task
 parameter ``Shard`` runs 0 to N - 1, each task ``--shard {{Task.Param.Shard}}/N``, and *Merge*,
-which depends on it and runs ``merge {{Param.OutputDir}}``.  Job parameters: ``BlendFile``,
-``Outputs`` and ``OutputDir`` (defaults: this command's; OpenJD takes a path's default relative
-to the template's folder, so they are written so), and ``Executable`` and ``BatchScript``,
+which depends on it and runs ``merge {{Param.OutputDir}} --blend {{Param.BlendFile}}``.  Job
+parameters: ``BlendFile``, ``Outputs`` and ``OutputDir`` (defaults: this command's; OpenJD takes
+a path's default relative to the template's folder, so they are written so), and ``Executable``
+and ``BatchScript``,
 how a worker starts the bake (defaults: this machine's Python and ``addon/batch.py``, or the
 Blender binary when written from inside Blender); a farm whose workers keep them elsewhere sets
 them at submission.  The other flags of this command are written into both steps' command
-lines as given.  Writing the template opens the .blend once to check the request; it bakes
-nothing.  The product needs no OpenJD package: the template is plain text.
+lines as given.
+
+Workers on other platforms (Windows among them): every command is a program and its arguments,
+with no shell in between, and both paths are PATH parameters, so a worker's path mapping rules
+(``openjd run --path-mapping-rules``, Deadline Cloud's storage profiles) give each worker its own
+name for the .blend and the output folder; shards name their request by the .blend's name and
+content, not its path, so shards baked under different names merge.  A Windows worker is given
+``-p Executable=C:\\...\\blender.exe -p BatchScript=...\\silhouette_bake\\batch.py`` (docs/farm.md).
+
+Writing the template opens the .blend once to check the request; it bakes nothing.  The product
+needs no OpenJD package: the template is plain text.
 """
 from __future__ import annotations
 
@@ -101,8 +111,12 @@ def launcher() -> tuple[str, list[str], str]:
 
 
 def _path_default(path: Path, folder: Path) -> dict:
-    """{"default": path relative to folder} where it lies below folder, else {}."""
-    relative = os.path.relpath(path, folder)
+    """{"default": path relative to folder} where it lies below folder, else {} (on Windows also
+    for a path on another drive, which no relative path reaches)."""
+    try:
+        relative = os.path.relpath(path, folder)
+    except ValueError:
+        return {}
     return {} if relative == ".." or relative.startswith(".." + os.sep) else {"default": relative}
 
 
@@ -128,7 +142,7 @@ def template(request, shards: int, bake_arguments: list[str], folder: Path) -> d
     ]
     bake = [*prefix, "{{Param.BlendFile}}", *bake_arguments, "--outputs", "{{Param.Outputs}}", "--out",
             "{{Param.OutputDir}}", "--shard", f"{{{{Task.Param.Shard}}}}/{shards}"]
-    merge = [*prefix, "merge", "{{Param.OutputDir}}"]
+    merge = [*prefix, "merge", "{{Param.OutputDir}}", "--blend", "{{Param.BlendFile}}"]
     return {
         "specificationVersion": SPECIFICATION,
         "name": f"Silhouette Bake {request.blend.name} ({shards} shards)",

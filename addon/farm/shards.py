@@ -47,19 +47,21 @@ def check_spelled_out(options, argv: list[str]) -> None:
             raise UsageError(f"write {flag} in full")
 
 
-def identity(run: Run, request) -> dict:
-    """What a shard's request is (``manifest.request_id`` hashes it): what is baked and where
-    it goes, whatever the spelling of the command line; the thread count does not change results."""
-    values = {k: v for k, v in request.resolved.values.items() if k != "threads"}
-    return {"blend_file": str(request.blend), "scene": request.scene.name,
+def identity(run: Run, request, blend_sha256: str) -> dict:
+    """What a shard's request is (``manifest.request_id`` hashes it): what is baked, whatever the
+    spelling of the command line and wherever a worker sees the files (farms map paths: the same
+    .blend is /mnt/projects/a.blend on one worker and P:\\a.blend on another), so the file by
+    its name and content; the thread count does not change results."""
+    values = {k: v for k, v in request.resolved.values.items() if k not in ("threads", "exr_directory")}
+    return {"blend_name": request.blend.name, "blend_sha256": blend_sha256, "scene": request.scene.name,
             "objects": [ob.name for ob in request.objects], "sources": request.sources, "properties": values,
-            "save_blend": str(request.save_blend) if request.save_blend else None, "write_exr": request.write_exr,
+            "save_blend": request.save_blend.name if request.save_blend else None, "write_exr": request.write_exr,
             "previews": bool(run.options.previews)}
 
 
 def request_record(run: Run, request, blend_sha256: str) -> dict:
     """The manifest's ``request``: its id and what a merge needs to bake it again up to the core."""
-    return {"id": manifest.request_id(identity(run, request)), "blend_file": str(request.blend),
+    return {"id": manifest.request_id(identity(run, request, blend_sha256)), "blend_file": str(request.blend),
             "blend_sha256": blend_sha256, "scene": request.scene.name, "arguments": farm_free(run.argv),
             "out_dir": str(request.out_dir), "save_blend": str(request.save_blend) if request.save_blend else None,
             "given_out": run.options.out is not None, "given_save_blend": run.options.save_blend is not None}
