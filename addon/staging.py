@@ -62,7 +62,7 @@ def _try_lock(path: Path):
         lock.acquire(blocking=False)
     except filelock.Timeout:
         return None
-    if isinstance(lock, filelock.SoftFileLock):  # filelock's fallback where the file system has no locks
+    if not isinstance(lock, (filelock.UnixFileLock, filelock.WindowsFileLock)):  # its soft fallback: no locks here
         lock.release()
         raise OSError(f"the file system of {path.parent} cannot lock files (filelock fell back to a soft lock)")
     return lock

@@ -148,9 +148,16 @@ def _uv_layer(ob, uv_map: str):
     return layers.active
 
 
+#: Names Windows keeps for devices, whatever follows a dot ("CON.ao.exr" is the console).
+WINDOWS_DEVICE_NAMES = frozenset({"CON", "PRN", "AUX", "NUL", *(f"COM{i}" for i in range(10)),
+                                  *(f"LPT{i}" for i in range(10))})
+
+
 def file_stem(object_name: str) -> str:
-    """The <object> part of file names: letters, digits and ``._-+`` kept, others ``_``."""
-    return "".join(c if c.isalnum() or c in "._-+" else "_" for c in object_name)
+    """The <object> part of file names: letters, digits and ``._-+`` kept, others ``_``, and a
+    ``_`` before a name that Windows keeps for a device (the same names on every platform)."""
+    stem = "".join(c if c.isalnum() or c in "._-+" else "_" for c in object_name)
+    return "_" + stem if stem.split(".")[0].upper() in WINDOWS_DEVICE_NAMES else stem
 
 
 def check_file_names(objects) -> None:
