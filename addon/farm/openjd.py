@@ -20,8 +20,9 @@ Workers on other platforms (Windows among them): every command is a program and 
 with no shell in between, and both paths are PATH parameters, so a worker's path mapping rules
 (``openjd run --path-mapping-rules``, Deadline Cloud's storage profiles) give each worker its own
 name for the .blend and the output folder; shards name their request by the .blend's name and
-content, not its path, so shards baked under different names merge.  A Windows worker is given
-``-p Executable=C:\\...\\blender.exe -p BatchScript=...\\silhouette_bake\\batch.py`` (docs/farm.md).
+content, not its path, so shards baked under different names merge.  Blender workers (``--openjd-worker
+blender``, the default inside Blender) on Windows are given ``-p Executable=C:\\...\\blender.exe
+-p BatchScript=...\\silhouette_bake\\batch.py`` (docs/farm.md).
 
 Writing the template opens the .blend once to check the request; it bakes nothing.  The product
 needs no OpenJD package: the template is plain text.
@@ -99,15 +100,18 @@ def _scalar(value) -> str:
     return json.dumps(str(value))  # a JSON string is a YAML double-quoted scalar
 
 
-def launcher() -> tuple[str, list[str], str]:
+def launcher(worker: str | None = None) -> tuple[str, list[str], str]:
     """(executable, its arguments before ours, the path of batch.py): how a worker starts this
-    add-on's bake."""
+    add-on's bake, as a Blender binary ("blender") or a Python with the bpy module ("python");
+    None: as this process runs (inside a real Blender: its binary)."""
     import bpy
 
     script = str(Path(__file__).resolve().parent.parent / "batch.py")
-    if bpy.app.binary_path:  # inside a real Blender
-        return bpy.app.binary_path, ["--background", "--python", "{{Param.BatchScript}}", "--"], script
-    return sys.executable, ["{{Param.BatchScript}}"], script
+    in_blender = bool(bpy.app.binary_path)
+    if (worker or ("blender" if in_blender else "python")) == "blender":
+        executable = bpy.app.binary_path if in_blender else "blender"
+        return executable, ["--background", "--python", "{{Param.BatchScript}}", "--"], script
+    return (sys.executable if not in_blender else "python3"), ["{{Param.BatchScript}}"], script
 
 
 def _path_default(path: Path, folder: Path) -> dict:
@@ -120,12 +124,12 @@ def _path_default(path: Path, folder: Path) -> dict:
     return {} if relative == ".." or relative.startswith(".." + os.sep) else {"default": relative}
 
 
-def template(request, shards: int, bake_arguments: list[str], folder: Path) -> dict:
+def template(request, shards: int, bake_arguments: list[str], folder: Path, worker: str | None = None) -> dict:
     """The job template of ``request`` in ``shards`` shards (a dict in OpenJD's terms), to be
     written into ``folder``.  OpenJD takes a PATH parameter's default relative to the template's
     folder and never above it, so a path below ``folder`` gets that default and one elsewhere
     none (it is then given at submission: ``-p BlendFile=...``)."""
-    executable, prefix, script = launcher()
+    executable, prefix, script = launcher(worker)
     outputs = ",".join(request.settings.outputs)
     parameters = [
         {"name": "BlendFile", "type": "PATH", "objectType": "FILE", "dataFlow": "IN",
@@ -179,7 +183,7 @@ class JobTemplateRun(Run):
         if again.outputs is not None or again.out is not None or again.blend is not None:
             raise UsageError("with --openjd write SCENE.blend, --outputs and --out in full (they become the "
                              "job's parameters)")
-        job = template(request, options.shards, bake_arguments, target.parent)
+        job = template(request, options.shards, bake_arguments, target.parent, options.openjd_worker)
         text = (f"# Open Job Description template of a sharded Silhouette Bake ({SPECIFICATION}).\n"
                 f"# Check it with 'openjd check {target.name}', run it here with 'openjd run {target.name} "
                 f"--step Merge --run-dependencies'.\n" + _yaml(job) + "\n")

@@ -20,11 +20,12 @@ from . import manifest
 from .partition import partition, point_cost
 
 #: The farm's flags and whether each takes a value (they are not part of the request).
-FARM_FLAGS = ("--shard", "--shards", "--openjd")
+FARM_FLAGS = ("--shard", "--shards", "--openjd", "--openjd-worker")
 
 
 def farm_free(argv: list[str]) -> list[str]:
-    """The arguments without the farm's flags (``--shard I/N``, ``--shards N``, ``--openjd P``)."""
+    """The arguments without the farm's flags (``--shard I/N``, ``--shards N``, ``--openjd P``,
+    ``--openjd-worker W``)."""
     out, skip = [], False
     for token in argv:
         if skip:
