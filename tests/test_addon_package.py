@@ -53,9 +53,9 @@ def package():
 def test_zip_layout(package):
     names = set(zipfile.ZipFile(package).namelist())
     assert {"blender_manifest.toml", "__init__.py", "core.py", "quality_presets.json", "blender/bake.py",
-            "lib/libsilhouette_core.so"} <= names
+            "lib/libsilhouette_core.so", "wheels/filelock-4.2.11-py3-none-any.whl"} <= names
     assert not any("__pycache__" in n or n.endswith((".pyc", ".tmp")) for n in names)
-    assert package.name == "silhouette_bake-0.1.0.zip"
+    assert package.name == "silhouette_bake-0.1.0-linux_x64.zip"  # Blender's split-platform name
 
 
 def test_installed_extension_bakes(package, tmp_path):
@@ -74,3 +74,17 @@ def test_installed_extension_bakes(package, tmp_path):
     assert Path(result["library"]) == installed / "lib" / "libsilhouette_core.so"
     low, high = result["ao_range"]
     assert low == 0.0 and 0.9 < high < 1.0  # the cube covers the middle and shades the rest
+
+
+def test_manifest_wheels_are_the_pinned_requirements():
+    """The wheels the package bundles are the versions the development venv pins (requirements.txt),
+    so the suite tests the add-on with the dependencies its users get."""
+    import tomllib
+
+    manifest = tomllib.loads((ROOT / "addon" / "blender_manifest.toml").read_text())
+    pins = dict(line.split("==") for line in (ROOT / "requirements.txt").read_text().splitlines()
+                if "==" in line and not line.startswith("#"))
+    for wheel in manifest["wheels"]:
+        name, version = Path(wheel).name.split("-")[:2]
+        assert pins.get(name) == version, (wheel, pins.get(name))
+        assert Path(wheel).name.endswith("-py3-none-any.whl")  # one wheel serves every platform
