@@ -86,7 +86,7 @@ def test_template_checks_and_renders_for_a_windows_worker(demo, tmp_path):  # no
     blend = bundle / "scene.blend"
     shutil.copy(demo, blend)
     job = bundle / "job.yaml"
-    template = write_template(blend, bundle / "bake", job, 2, "--openjd-worker", "blender")
+    template = write_template(blend, bundle / "bake", job, 2, "--farm-worker", "blender")
     check = subprocess.run([str(OPENJD), "check", str(job)], capture_output=True, text=True, timeout=60)
     assert check.returncode == 0 and "passes validation checks" in check.stdout, check.stdout + check.stderr
     kinds = {p["name"]: p["type"] for p in template["parameterDefinitions"]}

@@ -232,7 +232,7 @@ def parser() -> argparse.ArgumentParser:
     farm.add_argument("--openjd", default=None, metavar="JOB.yaml",
                       help="write an Open Job Description template (a Bake step of --shards tasks and a Merge "
                            "step) for this bake instead of baking")
-    farm.add_argument("--openjd-worker", choices=("blender", "python"), default=None,
+    farm.add_argument("--farm-worker", choices=("blender", "python"), default=None,
                       help="with --openjd: how workers start the bake: 'blender --background --python batch.py "
                            "-- ...' or 'python batch.py ...' with the bpy module (default: as this command runs)")
     return p

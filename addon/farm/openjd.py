@@ -20,7 +20,7 @@ Workers on other platforms (Windows among them): every command is a program and 
 with no shell in between, and both paths are PATH parameters, so a worker's path mapping rules
 (``openjd run --path-mapping-rules``, Deadline Cloud's storage profiles) give each worker its own
 name for the .blend and the output folder; shards name their request by the .blend's name and
-content, not its path, so shards baked under different names merge.  Blender workers (``--openjd-worker
+content, not its path, so shards baked under different names merge.  Blender workers (``--farm-worker
 blender``, the default inside Blender) on Windows are given ``-p Executable=C:\\...\\blender.exe
 -p BatchScript=...\\silhouette_bake\\batch.py`` (docs/farm.md).
 
@@ -183,7 +183,7 @@ class JobTemplateRun(Run):
         if again.outputs is not None or again.out is not None or again.blend is not None:
             raise UsageError("with --openjd write SCENE.blend, --outputs and --out in full (they become the "
                              "job's parameters)")
-        job = template(request, options.shards, bake_arguments, target.parent, options.openjd_worker)
+        job = template(request, options.shards, bake_arguments, target.parent, options.farm_worker)
         text = (f"# Open Job Description template of a sharded Silhouette Bake ({SPECIFICATION}).\n"
                 f"# Check it with 'openjd check {target.name}', run it here with 'openjd run {target.name} "
                 f"--step Merge --run-dependencies'.\n" + _yaml(job) + "\n")

@@ -20,12 +20,12 @@ from . import manifest
 from .partition import partition, point_cost
 
 #: The farm's flags and whether each takes a value (they are not part of the request).
-FARM_FLAGS = ("--shard", "--shards", "--openjd", "--openjd-worker")
+FARM_FLAGS = ("--shard", "--shards", "--openjd", "--farm-worker")
 
 
 def farm_free(argv: list[str]) -> list[str]:
     """The arguments without the farm's flags (``--shard I/N``, ``--shards N``, ``--openjd P``,
-    ``--openjd-worker W``)."""
+    ``--farm-worker W``)."""
     out, skip = [], False
     for token in argv:
         if skip:
@@ -43,7 +43,8 @@ def farm_free(argv: list[str]) -> list[str]:
 def check_spelled_out(options, argv: list[str]) -> None:
     """The farm's flags must be written in full (argparse would take ``--openj``): they are
     removed from the request by name."""
-    for flag, value in (("--shard", options.shard), ("--shards", options.shards), ("--openjd", options.openjd)):
+    for flag, value in (("--shard", options.shard), ("--shards", options.shards), ("--openjd", options.openjd),
+                        ("--farm-worker", options.farm_worker)):
         if value is not None and not any(t == flag or t.startswith(flag + "=") for t in argv):
             raise UsageError(f"write {flag} in full")
 
