@@ -54,7 +54,8 @@ import numpy as np
 
 from . import platforms
 
-__all__ = ["Scene", "Cancelled", "CoreLibraryError", "OUTPUTS", "library_version", "SH_Y00", "SH_Y1"]
+__all__ = ["Scene", "Cancelled", "CoreLibraryError", "OUTPUTS", "library_version", "library_path", "SH_Y00",
+           "SH_Y1"]
 
 OUTPUTS = ("ao", "bent_normal", "irradiance", "vector_irradiance", "sh1")
 RADIANCE_OUTPUTS = frozenset({"irradiance", "vector_irradiance", "sh1"})
@@ -218,6 +219,11 @@ def _load_library():
 def library_version() -> str:
     """Version of the loaded native library."""
     return _load_library().sb_version().decode()
+
+
+def library_path() -> str:
+    """The file the native library was loaded from."""
+    return _load_library()._name
 
 
 def _check(status: _Status, what: str) -> None:

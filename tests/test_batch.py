@@ -33,7 +33,7 @@ import pytest
 bpy = pytest.importorskip("bpy")
 
 import addon.core  # noqa: E402
-from addon import batch, exr, planning, staging  # noqa: E402
+from addon import batch, exr, planning, platforms, staging  # noqa: E402
 from addon.blender import bake as engine  # noqa: E402
 from addon.settings import BakeSettings  # noqa: E402
 from blend_scenes import generate  # noqa: E402
@@ -336,6 +336,9 @@ def test_report_json(image_run, scenes):
     assert report["versions"]["blender"] == bpy.app.version_string
     assert report["versions"]["blender_binary"] == "bpy module"
     assert report["versions"]["python"] == sys.version.split()[0]
+    # What a user on another platform reports with it: the platform and the library that loaded.
+    assert report["versions"]["platform"] == platforms.current() and report["versions"]["system"]
+    assert Path(report["versions"]["core_library"]).name == platforms.library_file(platforms.current())
     assert report["input"] == {"blend_file": str(scenes["demo"]), "scene": "demo"}
     assert report["output_folder"] == str(out) and report["saved_blend"] is None
     settings = report["settings"]

@@ -9,7 +9,7 @@ this Linux machine can check it.
   them here.
 - macos-arm64, macos-x64 (zig): the files: architecture, minimum macOS version, the exported C ABI,
   every undefined symbol bound to libSystem, nothing else loaded.
-- Every build is reproducible: built again in another folder it is byte-identical.
+- Both toolchains are reproducible: built again in another folder, the library is byte-identical.
 
 Skipped (with the reason) where mingw-w64, wine or LLVM's tools are missing; .ci/run installs them.
 """
@@ -250,9 +250,10 @@ def test_linux_package_library_loads_on_glibc_2_28():
 
 
 @needs_mingw
-@pytest.mark.parametrize("platform", ["windows-x64", "macos-arm64", "linux-x64"])
+@pytest.mark.parametrize("platform", ["windows-x64", "macos-arm64"])
 def test_builds_are_reproducible(platform, tmp_path):
-    """Built again from scratch in another folder, the library is byte-identical."""
+    """Built again from scratch in another folder, the library is byte-identical: both toolchains
+    (linux-x64 and macos-x64 are zig's too, as macos-arm64; a minute each saved)."""
     first = pb.build(platform, PYTHON)
     again = pb.build(platform, PYTHON, directory=tmp_path / "elsewhere" / platform)
     assert again.read_bytes() == first.read_bytes()

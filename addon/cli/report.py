@@ -4,10 +4,12 @@ from __future__ import annotations
 import contextlib
 import math
 import os
+import platform
 import sys
 import time
 from pathlib import Path
 
+from .. import platforms
 from .properties import _ao_distance_source
 from .scene import _bpy
 
@@ -63,7 +65,8 @@ def _versions() -> dict:
         oiio_version = None
     return {"blender": bpy.app.version_string, "blender_binary": bpy.app.binary_path or "bpy module",
             "python": sys.version.split()[0], "numpy": numpy.__version__, "openimageio": oiio_version,
-            "core": core.library_version(), "addon": addon_version()}
+            "core": core.library_version(), "core_library": core.library_path(), "addon": addon_version(),
+            "platform": platforms.current(), "system": platform.platform()}
 
 
 def addon_version() -> str:
