@@ -36,6 +36,7 @@ import importlib, json, os, pkgutil, platform, signal, sys, tempfile, time, type
 import argparse, contextlib, ctypes, dataclasses, errno, hashlib, math, pathlib, re, secrets, shutil, struct
 import subprocess, threading, tomllib, zipfile, zlib
 import numpy, bpy, filelock, OpenImageIO
+TEMPORARY = pathlib.Path(tempfile.mkdtemp())  # before the platform changes: Windows' would be the cwd here
 TARGET = sys.argv[1]
 HIDDEN = ["fcntl", "termios", "tty", "pty", "pwd", "grp", "resource", "posix", "syslog", "readline", "_posixshmem"]
 for name in HIDDEN:
@@ -98,7 +99,7 @@ handler.install()
 handler.restore()
 
 # Staging: a commit; a destination another program holds for a moment; one it holds for good.
-folder = pathlib.Path(tempfile.mkdtemp())
+folder = TEMPORARY
 area = staging.Staging(folder)
 out["staged"] = sorted(p.name for p in area.folder.iterdir())
 area.path("a.exr").write_text("new a")
@@ -120,6 +121,8 @@ area = staging.Staging(folder)
 for name in ("a.exr", "b.exr"):
     area.path(name).write_text("newer " + name)
 if TARGET != "windows":
+    area.discard()
+    shutil.rmtree(folder)
     print("RESULT " + json.dumps(out))
     sys.exit(0)
 def held_for_good(source, destination):
@@ -137,6 +140,7 @@ os.replace = real_replace
 out["left_for_recovery"] = area.folder.is_dir() and (area.folder / staging.JOURNAL).is_file()
 out["recovered"] = staging.recover(folder)
 out["finally"] = {p.name: p.read_text() for p in sorted(folder.iterdir())}
+shutil.rmtree(folder)
 
 from addon import batch
 out["batch_help"] = batch.main(["--help"], stdout=open(os.devnull, "w"), stderr=open(os.devnull, "w"))
