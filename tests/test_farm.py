@@ -271,6 +271,8 @@ def test_a_shard_killed_before_its_commit_leaves_nothing_and_is_rerun_alone(demo
     (["--openjd", "JOB.yaml"], "--openjd needs --shards N"),
     (["--shard", "0/2", "--shards", "2", "--openjd", "JOB.yaml"], "give one of them"),
     (["--openj", "JOB.yaml", "--shards", "2"], "write --openjd in full"),
+    (["--farm-worker", "blender"], "give it with --openjd JOB.yaml"),
+    (["--farm-w", "blender", "--openjd", "JOB.yaml", "--shards", "2"], "write --farm-worker in full"),
 ])
 def test_bad_farm_arguments_are_refused(demo, tmp_path, arguments, message):
     result = cli(demo, *IMAGE, "--out", tmp_path, *[str(tmp_path / a) if a == "JOB.yaml" else a for a in arguments])

@@ -19,6 +19,8 @@ def run_for(options, argv: list[str], signals, stdout, stderr):
     from .shards import check_spelled_out
 
     if options.shard is None and options.shards is None and options.openjd is None:
+        if options.farm_worker is not None:
+            raise UsageError("--farm-worker says how a job template's workers start: give it with --openjd JOB.yaml")
         return None
     check_spelled_out(options, argv)
     if options.openjd is not None:
