@@ -61,7 +61,7 @@ BOUNDED_OUTPUTS = frozenset({"ao", "bent_normal"})  # what max_distance applies 
 SH_Y00 = 0.5 / math.sqrt(math.pi)           # 0.2820948
 SH_Y1 = math.sqrt(3.0 / (4.0 * math.pi))    # 0.4886025: Y1-1 = -SH_Y1 y, Y10 = SH_Y1 z, Y11 = -SH_Y1 x
 
-_ABI_VERSION = 6  # SB_ABI_VERSION of native/include/silhouette/silhouette.h this binding speaks
+_ABI_VERSION = 7  # SB_ABI_VERSION of native/include/silhouette/silhouette.h this binding speaks
 _POINT_STATS_FIELDS = 10
 _RADIANCE_MOMENTS = 12
 _LIGHT_MOMENTS = 12
@@ -153,6 +153,8 @@ def _declare(lib) -> None:
                                          ctypes.c_int64),
         "sb_scene_closest_hits": ([vp, vp, ctypes.c_int64, c_double_p, c_double_p, ctypes.c_double, c_int64_p,
                                    c_double_p, c_double_p, status_p], ctypes.c_int64),
+        "sb_scene_clear_lifts": ([vp, vp, ctypes.c_int64, c_double_p, c_double_p, c_double_p, status_p],
+                                 ctypes.c_int64),
         "sb_pool_create": ([ctypes.c_int32, status_p], vp),
         "sb_pool_destroy": ([vp], None),
         "sb_pool_size": ([vp], ctypes.c_int32),
@@ -491,6 +493,32 @@ class Scene:
         finally:
             lib.sb_pool_destroy(pool)
         return {"triangle": triangles, "distance": distances, "barycentric": barycentric}
+
+    def clear_lifts(self, surface_points, points, threads: int | None = None) -> tuple[np.ndarray, int]:
+        """Shade points lifted off their faces (the shadow terminator offset: ``points``, (Q, 3)), kept
+        from passing through another surface: each point, unless a face other than those touching
+        its ``surface_points`` row (the point on its face it was lifted from) lies between the two;
+        then the point halfway to the first such face, or the surface point itself where another
+        surface touches it.  Returns ((Q, 3) float64 points to integrate from, how many moved)."""
+        self._require_open()
+        surface_points = _float_array(surface_points, "surface_points", 3)
+        points = _float_array(points, "points", 3)
+        if surface_points.shape != points.shape:
+            raise ValueError(f"surface_points has {surface_points.shape[0]} rows but points has {points.shape[0]}")
+        out = np.empty_like(points)
+        lib = self._lib
+        status = _Status()
+        pool = lib.sb_pool_create(_threads(threads), ctypes.byref(status))
+        _check(status, "threads")
+        try:
+            status = _Status()
+            moved = lib.sb_scene_clear_lifts(self._handle, pool, points.shape[0], _ptr(surface_points, ctypes.c_double),
+                                             _ptr(points, ctypes.c_double), _ptr(out, ctypes.c_double),
+                                             ctypes.byref(status))
+            _check(status, "clear_lifts")
+        finally:
+            lib.sb_pool_destroy(pool)
+        return out, int(moved)
 
     # ----------------------------------------------------------------------- integration
 

@@ -61,3 +61,10 @@ if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
   target_compile_options(unresolved_arrays_test PRIVATE -Wall -Wextra -ffp-contract=off)
 endif()
 
+
+# Unit tests of where a lifted shade point stops (not installed): run by tests/test_native_units.py.
+add_executable(surface_point_test EXCLUDE_FROM_ALL src/surface_point_test.cpp src/surface_point.cpp src/mesh.cpp
+  src/ray_bvh.cpp)
+if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
+  target_compile_options(surface_point_test PRIVATE -Wall -Wextra -ffp-contract=off)
+endif()

@@ -14,6 +14,7 @@
 #include "integrator.h"
 #include "scene.h"
 #include "silhouette/silhouette.h"
+#include "surface_point.h"
 #include "thread_pool.h"
 
 #ifndef SB_VERSION_STRING
@@ -305,6 +306,46 @@ int64_t sb_scene_closest_hits(const sb_scene* scene, sb_pool* pool, int64_t coun
         for (int64_t n : counted) hits += n;
     });
     return hits;
+}
+
+int64_t sb_scene_clear_lifts(const sb_scene* scene, sb_pool* pool, int64_t count, const double* surface_points,
+                             const double* points, double* points_out, sb_status* status) {
+    int64_t moved = -1;
+    guarded(status, [&] {
+        if (!require(scene && pool, status, "scene or pool is NULL")) return;
+        if (!require(count >= 0, status, "negative point count")) return;
+        if (count == 0) {
+            moved = 0;
+            return;
+        }
+        if (!require(surface_points && points && points_out, status, "surface_points, points or points_out is NULL"))
+            return;
+        for (int64_t i = 0; i < count; ++i) {
+            if (!require(finite3(surface_points + 3 * i) && finite3(points + 3 * i), status,
+                         "surface_points or points contain NaN or Inf"))
+                return;
+        }
+        const sb::Mesh& mesh = scene->scene->mesh();
+        const sb::RayBvh& bvh = scene->scene->ray_bvh();
+        std::vector<int64_t> counted(size_t(pool->pool->size()), 0);
+        std::vector<sb::SurfaceScratch> scratch(size_t(pool->pool->size()));
+        pool->pool->parallel_for(0, count, 256, [&](int64_t begin, int64_t end, int worker) {
+            for (int64_t i = begin; i < end; ++i) {
+                const double* s = surface_points + 3 * i;
+                const double* p = points + 3 * i;
+                const sb::Vec3 lifted = {p[0], p[1], p[2]};
+                const sb::Vec3 cleared = sb::clear_lift(mesh, bvh, {s[0], s[1], s[2]}, lifted, scratch[size_t(worker)]);
+                if (cleared.x != lifted.x || cleared.y != lifted.y || cleared.z != lifted.z) ++counted[size_t(worker)];
+                double* out = points_out + 3 * i;
+                out[0] = cleared.x;
+                out[1] = cleared.y;
+                out[2] = cleared.z;
+            }
+        });
+        moved = 0;
+        for (int64_t n : counted) moved += n;
+    });
+    return moved;
 }
 
 sb_pool* sb_pool_create(int32_t threads, sb_status* status) {

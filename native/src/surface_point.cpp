@@ -70,6 +70,29 @@ bool share_a_corner(const Mesh& mesh, const std::vector<uint32_t>& faces) {
     return false;
 }
 
+// How far from p a face may lie to touch it or be in the way of the shortest move off the surface.
+double touch_reach(const Mesh& mesh, double tolerance) {
+    return max_of(8.0 * tolerance, 2.0 * kMinStep) + mesh.max_plane_error;
+}
+
+// Collects into scratch.touching the faces that touch p (the faces within touch_reach() of p stay in
+// scratch.candidates); returns whether two surfaces meet at p (the contact rule of the header).
+bool touching_faces(const Mesh& mesh, const RayBvh& rays, Vec3 p, double tolerance, SurfaceScratch& scratch) {
+    const double reach = touch_reach(mesh, tolerance);
+    scratch.candidates.clear();
+    scratch.touching.clear();
+    if (!rays.faces_near(p, reach, scratch.candidates)) return false;
+    bool interior = false;
+    for (uint32_t f : scratch.candidates) {
+        const Touch t = touch(mesh, f, p, tolerance);
+        if (!t.touches) continue;
+        scratch.touching.push_back(f);
+        interior |= t.interior;
+    }
+    if (scratch.touching.empty()) return false;
+    return (interior && scratch.touching.size() >= 2) || !share_a_corner(mesh, scratch.touching);
+}
+
 }  // namespace
 
 double rounding_unit(const Mesh& mesh, Vec3 world_point) {
@@ -83,24 +106,13 @@ ShadeOrigin place_shade_point(const Mesh& mesh, const RayBvh& rays, Vec3 world_p
                               SurfaceScratch& scratch) {
     const Vec3 p = mesh.to_local(world_point);
     const double tolerance = touch_tolerance(mesh, world_point);
-    // Candidates: every face that could touch p or lie in the way of the shortest move.
-    const double reach = max_of(8.0 * tolerance, 2.0 * kMinStep) + mesh.max_plane_error;
-    scratch.candidates.clear();
-    scratch.touching.clear();
-    if (!rays.faces_near(p, reach, scratch.candidates)) return {p, SurfaceContact::Free};
-
-    Vec3 front;
-    bool interior = false;
-    for (uint32_t f : scratch.candidates) {
-        const Touch t = touch(mesh, f, p, tolerance);
-        if (!t.touches) continue;
-        scratch.touching.push_back(f);
-        interior |= t.interior;
-        front += Vec3{mesh.planes[f].x, mesh.planes[f].y, mesh.planes[f].z};
-    }
+    // Candidates (kept in scratch.candidates): every face that could touch p or lie in the way of
+    // the shortest move.
+    const double reach = touch_reach(mesh, tolerance);
+    if (touching_faces(mesh, rays, p, tolerance, scratch)) return {p, SurfaceContact::Touching};
     if (scratch.touching.empty()) return {p, SurfaceContact::Free};
-    if (interior && scratch.touching.size() >= 2) return {p, SurfaceContact::Touching};
-    if (!share_a_corner(mesh, scratch.touching)) return {p, SurfaceContact::Touching};
+    Vec3 front;
+    for (uint32_t f : scratch.touching) front += Vec3{mesh.planes[f].x, mesh.planes[f].y, mesh.planes[f].z};
 
     // The limit from the normal's side: a step that leaves every touching face kClearance
     // tolerances behind (their planes' own rounding included), and at least kMinStep.
@@ -126,6 +138,40 @@ ShadeOrigin place_shade_point(const Mesh& mesh, const RayBvh& rays, Vec3 world_p
         if (segment_meets(mesh, f, p, moved, tolerance)) return {p, SurfaceContact::Touching};
     }
     return {moved, SurfaceContact::MovedOff};
+}
+
+Vec3 clear_lift(const Mesh& mesh, const RayBvh& rays, Vec3 surface, Vec3 lifted, SurfaceScratch& scratch) {
+    const Vec3 s = mesh.to_local(surface), q = mesh.to_local(lifted);
+    const double lift = length(q - s);
+    if (!(lift > 0.0)) return lifted;
+    const double tolerance = touch_tolerance(mesh, surface);
+    if (touching_faces(mesh, rays, s, tolerance, scratch)) return surface;
+
+    // The first face other than those touching s that the segment s -> q meets (closed, within the
+    // tolerance), as a fraction of the way.
+    std::vector<uint32_t>& near = scratch.candidates;
+    near.clear();
+    rays.faces_near(s, lift + tolerance + mesh.max_plane_error, near);
+    double first = INFINITY;
+    for (uint32_t f : near) {
+        if (std::find(scratch.touching.begin(), scratch.touching.end(), f) != scratch.touching.end()) continue;
+        const Vec4& plane = mesh.planes[f];
+        const auto& face = mesh.faces[f];
+        const double slack =
+            tolerance + plane_error(mesh.positions[face[0]], mesh.positions[face[1]], mesh.positions[face[2]]);
+        const double hs = plane_value(plane, s), hq = plane_value(plane, q);
+        if ((hs > slack && hq > slack) || (hs < -slack && hq < -slack)) continue;
+        if (std::fabs(hs - hq) <= slack) {
+            // Note: a segment within rounding of the face's plane; if it reaches the face at all, the
+            // point cannot be lifted along it.
+            if (touch(mesh, f, q, tolerance).touches || touch(mesh, f, 0.5 * (s + q), tolerance).touches) first = 0.0;
+            continue;
+        }
+        const double t = min_of(1.0, max_of(0.0, hs / (hs - hq)));
+        if (t < first && touch(mesh, f, s + t * (q - s), tolerance).touches) first = t;
+    }
+    if (!(first < INFINITY)) return lifted;
+    return surface + (0.5 * first) * (lifted - surface);
 }
 
 }  // namespace sb

@@ -66,4 +66,16 @@ double touch_tolerance(const Mesh& mesh, Vec3 world_point);
 ShadeOrigin place_shade_point(const Mesh& mesh, const RayBvh& rays, Vec3 world_point, Vec3 normal,
                               SurfaceScratch& scratch);
 
+/// Where a shade point lifted off its face (`lifted`, world space: the shadow terminator offset moves
+/// points of smooth triangles onto the smooth surface their normals describe) is integrated from,
+/// given the point on the face it was lifted from (`surface`). The lift stands for the rays that
+/// Cycles starts from the smooth surface, those that graze the face; every other ray starts on the
+/// face itself, so the lift must not carry the point through a surface it does not cross there (a
+/// model's foot vertex, nudged a hair above the floor and lifted along its downward normal, would
+/// otherwise look out from under the floor). Returns `lifted` when no face lies between the two;
+/// `surface` when another surface touches it there (the contact rule then decides); otherwise the
+/// point halfway from `surface` to the first face in the way. The faces that touch `surface` (its
+/// own, and the fan of the edge or vertex it lies on) do not count.
+Vec3 clear_lift(const Mesh& mesh, const RayBvh& rays, Vec3 surface, Vec3 lifted, SurfaceScratch& scratch);
+
 }  // namespace sb

@@ -53,7 +53,7 @@ typedef struct sb_scene_info {
 
 /// Version of this binary interface: raised whenever a function, struct or array layout changes,
 /// so a binding can refuse a library built from other sources.
-#define SB_ABI_VERSION 6
+#define SB_ABI_VERSION 7
 
 /// Kinds of lamp (sb_light.kind). Each covers a region of the sphere of directions around a shade
 /// point, or (with no extent) a single direction:
@@ -129,6 +129,15 @@ SB_API int64_t sb_scene_count_ray_crossings(const sb_scene* scene, const double 
 SB_API int64_t sb_scene_closest_hits(const sb_scene* scene, sb_pool* pool, int64_t count, const double* origins,
                                      const double* directions, double max_distance, int64_t* triangles_out,
                                      double* distances_out, double* barycentrics_out, sb_status* status);
+
+/// For `count` shade points lifted off their faces by the shadow terminator offset (`points`) and the
+/// points on their faces they were lifted from (`surface_points`; world space, count x 3 each),
+/// writes the points to integrate from (points_out, count x 3; may alias `points`): each point,
+/// unless a face other than those touching its surface point lies between the two; then the point
+/// halfway to the first such face, or the surface point itself where another surface touches it
+/// (surface_point.h, clear_lift). Runs on `pool`. Returns the number of points moved, or -1.
+SB_API int64_t sb_scene_clear_lifts(const sb_scene* scene, sb_pool* pool, int64_t count, const double* surface_points,
+                                    const double* points, double* points_out, sb_status* status);
 
 /// Starts a pool of `threads` threads (<= 0: one per core).
 SB_API sb_pool* sb_pool_create(int32_t threads, sb_status* status);
