@@ -33,7 +33,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .shade_points import ShadePoints, SurfaceMesh, build_shade_points
+from .shade_points import ShadePoints, SurfaceMesh, build_shade_points, normal_matrix
 
 
 @dataclass(frozen=True)
@@ -99,12 +99,17 @@ def extrusion_rays(mesh: CageMesh, triangle, barycentric, extrusion: float, smoo
               else mesh.polygon_smooth[mesh.triangle_polygons[triangle]])
     normal = np.einsum("qk,qkj->qj", barycentric, mesh.vertex_normals[mesh.triangle_vertices[triangle]])
     normal = _unit(normal)
-    flat = ~smooth
+    # Where the smooth normals cancel (a fold a decimation left: zero vertex normals), and on flat
+    # faces, the face's normal; where the face has none either, the triangle's.
+    flat = ~smooth | ~np.any(normal != 0.0, axis=1)
     normal[flat] = mesh.polygon_normals[mesh.triangle_polygons[triangle[flat]]]
+    none = ~np.any(normal != 0.0, axis=1)
+    if none.any():
+        corners = mesh.positions[mesh.triangle_vertices[triangle[none]]]
+        normal[none] = _unit(np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]))
     origins = mesh.to_world(point + extrusion * normal)
     # Directions map with the inverse transpose of the linear part (written for row vectors).
-    inverse = np.linalg.inv(mesh.matrix_world[:3, :3])
-    directions = _unit(-normal @ inverse)
+    directions = _unit(-normal @ normal_matrix(mesh.matrix_world[:3, :3]))
     return origins, directions
 
 
@@ -154,7 +159,10 @@ def source_soup(sources: list[SurfaceMesh]) -> tuple[np.ndarray, np.ndarray, np.
     base = 0
     for mesh in sources:
         vertices.append(mesh.positions)
-        triangles.append(mesh.triangle_vertices + base)
+        corners = mesh.triangle_vertices.copy()
+        if mesh.triangle_usable is not None:  # no ray may hit them: collapsed, the core drops them
+            corners[~mesh.triangle_usable, 1:] = corners[~mesh.triangle_usable, :1]
+        triangles.append(corners + base)
         base += len(mesh.positions)
         offsets.append(offsets[-1] + mesh.triangle_count)
     if not vertices:
@@ -165,10 +173,22 @@ def source_soup(sources: list[SurfaceMesh]) -> tuple[np.ndarray, np.ndarray, np.
 def cast(scene, first_triangle: np.ndarray, origins, directions, max_ray_distance: float = 0.0,
          threads=None) -> SourceHits:
     """Cast the rays into ``scene`` (a ``core.Scene`` of :func:`source_soup`) and say which source
-    triangle each one hit; ``max_ray_distance`` 0 is unlimited, as in Cycles."""
+    triangle each one hit; ``max_ray_distance`` 0 is unlimited, as in Cycles.  A ray that has no
+    direction or starts nowhere (a sample with no normal, on a degenerate face of the cage, at a
+    non-finite corner) misses, as in Cycles."""
     if not (np.isfinite(max_ray_distance) and max_ray_distance >= 0.0):
         raise ValueError(f"max_ray_distance must be finite and >= 0, got {max_ray_distance!r}")
-    found = scene.closest_hits(origins, directions, max_distance=max_ray_distance or None, threads=threads)
+    origins = np.asarray(origins, dtype=np.float64)
+    directions = np.asarray(directions, dtype=np.float64)
+    valid = (np.all(np.isfinite(origins), axis=1) & np.all(np.isfinite(directions), axis=1)
+             & np.any(directions != 0.0, axis=1))
+    found = {"triangle": np.full(len(origins), -1, np.int64), "distance": np.zeros(len(origins)),
+             "barycentric": np.zeros((len(origins), 3))}
+    if valid.any():
+        cast_ones = scene.closest_hits(origins[valid], directions[valid], max_distance=max_ray_distance or None,
+                                       threads=threads)
+        for key, values in cast_ones.items():
+            found[key][valid] = values
     index = found["triangle"]
     hit = index >= 0
     source = np.full(len(index), -1, np.int64)

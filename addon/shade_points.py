@@ -72,6 +72,9 @@ class SurfaceMesh:
       (``Object.shadow_terminator_geometry_offset``, 0.1 by default). Where it is > 0, shade points
       of smooth-shaded triangles are lifted onto the smooth surface the normals describe, as Cycles
       lifts its shadow rays (see :func:`terminator_lift`).
+    - ``triangle_usable`` (T,) bool or None: triangles that hold shade points (None: all).  The
+      others could not be used (``addon/mesh_checks.py``: non-finite or far-flung corners, no
+      area); texels, corners and rays leave them out.
     """
 
     positions: np.ndarray
@@ -83,6 +86,7 @@ class SurfaceMesh:
     triangle_flat: np.ndarray | None = None
     mirrored: bool = False
     terminator_offset: float = 0.0
+    triangle_usable: np.ndarray | None = None
 
     def __post_init__(self):
         positions = _as_float_array("positions", self.positions, (3,))
@@ -112,6 +116,11 @@ class SurfaceMesh:
             if flat.shape != (len(triangle_vertices),) or flat.dtype != bool:
                 raise ValueError(f"triangle_flat must be booleans of shape ({len(triangle_vertices)},)")
             object.__setattr__(self, "triangle_flat", flat)
+        if self.triangle_usable is not None:
+            usable = np.asarray(self.triangle_usable)
+            if usable.shape != (len(triangle_vertices),) or usable.dtype != bool:
+                raise ValueError(f"triangle_usable must be booleans of shape ({len(triangle_vertices)},)")
+            object.__setattr__(self, "triangle_usable", None if usable.all() else usable)
         object.__setattr__(self, "mirrored", bool(self.mirrored))
         offset = float(self.terminator_offset)
         if not (np.isfinite(offset) and offset >= 0.0):
@@ -121,25 +130,25 @@ class SurfaceMesh:
     @classmethod
     def from_object_space(cls, positions, triangle_vertices, triangle_loops, loop_normals, matrix_world,
                           loop_uvs=None, triangle_polygons=None, triangle_flat=None,
-                          terminator_offset: float = 0.0) -> SurfaceMesh:
+                          terminator_offset: float = 0.0, triangle_usable=None) -> SurfaceMesh:
         """Build from object-space arrays and the 4x4 ``object.matrix_world``.
 
         Positions get the affine map; normals the inverse transpose (then unit length), which keeps
-        them on the same physical side under non-uniform and negative scale.
+        them on the same physical side under non-uniform and negative scale.  A matrix with zero
+        scale on some axis has no inverse: its normals turn towards the flattened axis, as Cycles
+        turns them (:func:`normal_matrix`).
         """
         matrix = np.asarray(matrix_world, dtype=np.float64)
         if matrix.shape != (4, 4) or not np.all(np.isfinite(matrix)):
             raise ValueError(f"matrix_world must be a finite 4x4 matrix, got shape {matrix.shape}")
         linear = matrix[:3, :3]
         determinant = np.linalg.det(linear)
-        if determinant == 0.0:
-            raise ValueError("matrix_world is singular (zero scale on some axis)")
         world_positions = _as_float_array("positions", positions, (3,)) @ linear.T + matrix[:3, 3]
         # n_world = inverse(linear)^T n, written for row vectors.
-        world_normals = _as_float_array("loop_normals", loop_normals, (3,)) @ np.linalg.inv(linear)
+        world_normals = _as_float_array("loop_normals", loop_normals, (3,)) @ normal_matrix(linear)
         return cls(world_positions, triangle_vertices, triangle_loops, world_normals, loop_uvs,
                    triangle_polygons, triangle_flat, mirrored=determinant < 0.0,
-                   terminator_offset=terminator_offset)
+                   terminator_offset=terminator_offset, triangle_usable=triangle_usable)
 
     @property
     def triangle_count(self) -> int:
@@ -153,11 +162,37 @@ class SurfaceMesh:
         """(T, 3, 3) float64: the world positions of each loop triangle's corners."""
         return self.positions[self.triangle_vertices]
 
+    def usable_subset(self, triangles=None) -> np.ndarray | None:
+        """The loop triangles of ``triangles`` (indices; None: all) that hold shade points, as
+        indices (None when that is all of them)."""
+        if self.triangle_usable is None:
+            return triangles
+        chosen = np.arange(self.triangle_count) if triangles is None else np.asarray(triangles, dtype=np.int64)
+        return chosen[self.triangle_usable[chosen]]
+
     def triangle_uvs(self) -> np.ndarray:
         """(T, 3, 2) float64: the UVs of each loop triangle's corners."""
         if self.loop_uvs is None:
             raise ValueError("loop_uvs is None: this mesh has no UV map to bake into")
         return self.loop_uvs[self.triangle_loops]
+
+
+# What Cycles adds to the diagonal of a transform it cannot invert (util/transform.cpp,
+# projection_inverse: "matrix is degenerate (e.g. 0 scale on some axis) ... try to invert it anyway").
+SINGULAR_NUDGE = 1e-8
+
+
+def normal_matrix(linear: np.ndarray) -> np.ndarray:
+    """inverse(linear), the map of normals written for row vectors (n_world = n @ inverse).  A
+    singular ``linear`` (zero scale on an axis) is inverted as Cycles does it, with 1e-8 added to its
+    diagonal: normals then point along the flattened axis, the limit of an ever thinner scale."""
+    linear = np.asarray(linear, dtype=np.float64)
+    if np.linalg.det(linear) != 0.0:
+        try:
+            return np.linalg.inv(linear)
+        except np.linalg.LinAlgError:
+            pass
+    return np.linalg.inv(linear + SINGULAR_NUDGE * np.eye(3))
 
 
 def cycles_normal_domain(custom_normal_domain: str | None = None, sharp_faces=None, sharp_edges=None) -> str:

@@ -377,9 +377,9 @@ def texel_shade_points(mesh: SurfaceMesh, width: int, height: int, *, triangles=
 
     Returns (points, samples): one shade point per covered sample, ``points.target`` is the flat
     pixel index; pass the core's per-point results and ``samples`` to :func:`texel_image`.
-    Arguments as for :func:`rasterize_uv`.
+    Arguments as for :func:`rasterize_uv`; triangles the mesh cannot use are left out.
     """
-    samples = rasterize_uv(mesh.triangle_uvs(), width, height, triangles=triangles,
+    samples = rasterize_uv(mesh.triangle_uvs(), width, height, triangles=mesh.usable_subset(triangles),
                            samples_per_axis=samples_per_axis, sample_position=sample_position,
                            uv_origin=uv_origin, footprint=footprint)
     points = build_shade_points(mesh, samples.triangle, samples.barycentric, samples.pixel)

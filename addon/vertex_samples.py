@@ -26,14 +26,17 @@ CYCLES_BARYCENTRIC_FLOOR = 1e-5
 
 
 def corner_triangles(mesh: SurfaceMesh) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """For each corner that some loop triangle uses: (loop, triangle, corner slot 0..2).
+    """For each corner that some usable loop triangle uses: (loop, triangle, corner slot 0..2).
 
-    The triangle is the first (lowest index) that uses the loop, as in Blender.  Arrays of equal
-    length, ascending in loop index.
+    The triangle is the first (lowest index) that uses the loop, as in Blender; triangles the mesh
+    cannot use are skipped (``SurfaceMesh.triangle_usable``), so a corner that only they use has
+    no sample.  Arrays of equal length, ascending in loop index.
     """
-    flat = mesh.triangle_loops.ravel()
+    usable = mesh.usable_subset()
+    rows = np.arange(mesh.triangle_count) if usable is None else usable
+    flat = mesh.triangle_loops[rows].ravel()
     loops, first = np.unique(flat, return_index=True)
-    return loops, first // 3, first % 3
+    return loops, rows[first // 3], first % 3
 
 
 def cycles_vertex_barycentrics(triangle_positions: np.ndarray, corner: np.ndarray) -> np.ndarray:
