@@ -203,6 +203,9 @@ class Plan:
     ao_distance_source: str = ""      # where that distance comes from, in words ("" : no such output)
     light_summary: str = ""                             # "" when lamps play no part (no radiance output)
     lights: list[str] = field(default_factory=list)     # one line per lamp or emissive material
+    #: Triangles left out because they cannot be used (mesh_checks.GeometryDefect, one per object
+    #: and role); known once the geometry is read (the bake's plan, not the cheap one).
+    geometry_defects: list = field(default_factory=list)
 
     def core_passes(self, settings) -> int:
         """Passes of the core over the shade points: two when AO or bent normal within a distance
@@ -237,6 +240,7 @@ class Plan:
         if self.skipped_objects:
             shown = ", ".join(self.skipped_objects[:4]) + (" ..." if len(self.skipped_objects) > 4 else "")
             out.append(f"Not occluding ({len(self.skipped_objects)}): {shown}")
+        out.extend(f"Left out: {defect.line()}" for defect in self.geometry_defects)
         for t in self.targets:
             out.append(f"Target {t.name}: {'' if t.exact else '~'}{t.shade_points:,} shade points, {t.destination}")
         threads = f"{self.threads} thread" + ("" if self.threads == 1 else "s")

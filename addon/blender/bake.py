@@ -29,7 +29,7 @@ from dataclasses import dataclass, field
 import bpy
 import numpy as np
 
-from .. import core, exr, planning
+from .. import core, exr, mesh_checks, planning
 from .. import selected_to_active as s2a
 from ..outputs import LAYOUTS, OutputLayout
 from ..settings import BakeSettings
@@ -607,10 +607,21 @@ class PreparedBake:
     exr_directory: str = ""
     core_path: str = ""
     sources: list = field(default_factory=list)    # selected to active: the sources' names
+    #: (Q, 3) each point on its triangle before the shadow-terminator lift (None: not lifted).
+    surface_positions: np.ndarray | None = None
 
     @property
     def shade_points(self) -> int:
         return len(self.positions)
+
+    def integration_points(self, scene) -> np.ndarray:
+        """(Q, 3) where the core integrates: ``positions``, each lift off its face (the shadow
+        terminator offset) kept from carrying the point through another surface of ``scene`` (a
+        ``core.Scene`` of this bake's occluders; ``Scene.clear_lifts``).  :meth:`compute` and a shard
+        of the bake (``addon/farm``) use the same."""
+        if self.surface_positions is None or not len(self.positions):
+            return self.positions
+        return scene.clear_lifts(self.surface_positions, self.positions, threads=self.settings.threads)[0]
 
     def integrate_arguments(self) -> dict:
         """The keyword arguments of the core's ``Scene.integrate`` (and ``estimate``) for this bake
@@ -635,14 +646,15 @@ class PreparedBake:
             return {name: np.zeros((0,)) for name in self.settings.outputs}
         arguments = self.integrate_arguments()
         with core.Scene(self.vertices, self.triangles) as scene:
+            positions = self.integration_points(scene)
             if self.shade_points > ESTIMATE_MIN_POINTS:
-                estimate = scene.estimate(self.positions, self.normals, **arguments)
+                estimate = scene.estimate(positions, self.normals, **arguments)
                 # The scene's build so far, the sample, and the whole integration still to come.
                 self.plan.timed_seconds = (time.perf_counter() - started) + estimate["seconds"]
                 self.plan.timed_points = estimate["sample_points"]
                 if on_estimate is not None:
                     on_estimate(self.plan.timed_seconds)
-            results = scene.integrate(self.positions, self.normals, progress=progress, **arguments)
+            results = scene.integrate(positions, self.normals, progress=progress, **arguments)
             self.core_path = scene.last_integration["path"]
         self.seconds["compute"] = time.perf_counter() - started
         return results
@@ -702,12 +714,14 @@ class _SourceMapper:
     """Selected to active: the rays from a target's samples to the sources and the shade points
     where they hit (``addon/selected_to_active.py``)."""
 
-    def __init__(self, selection: _Selection, settings: BakeSettings, depsgraph):
+    def __init__(self, selection: _Selection, settings: BakeSettings, depsgraph, limit=None, defects=None):
         self.settings = settings
         self.surfaces = []
         for ob in selection.sources:
             with export.evaluated_mesh(ob, depsgraph) as mesh:
-                self.surfaces.append(export.surface_mesh(mesh, ob.matrix_world, None, _terminator_offset(ob)))
+                surface, check = export.checked_surface_mesh(mesh, ob.matrix_world, None, _terminator_offset(ob), limit)
+                self.surfaces.append(surface)
+                mesh_checks.merge_defect(defects if defects is not None else {}, ob.name, "source", check)
         vertices, triangles, self.first_triangle = s2a.source_soup(self.surfaces)
         if len(triangles) == 0:
             raise BakeError(f"the sources ({', '.join(ob.name for ob in selection.sources)}) have no faces to bake "
@@ -765,6 +779,17 @@ class _SourceMapper:
         self.scene.close()
 
 
+def _checked_target(obj, mesh, uv, limit, defects: dict):
+    """The target's SurfaceMesh with the triangles it cannot bake marked (recorded in ``defects``);
+    BakeError when none is left."""
+    surface, check = export.checked_surface_mesh(mesh, obj.matrix_world, uv, _terminator_offset(obj), limit)
+    mesh_checks.merge_defect(defects, obj.name, "target", check)
+    if not check.usable.any():
+        raise BakeError(f"'{obj.name}' has no faces that can be baked: "
+                        + "; ".join(f"{count:,} triangles with {why}" for why, count in check.reasons.items()))
+    return surface
+
+
 def _misses_note(work, settings: BakeSettings) -> str:
     what = "texels" if work.kind == "IMAGE" else "face corners"
     reach = (f"within the Max Ray Distance of {settings.max_ray_distance:g} m" if settings.max_ray_distance > 0
@@ -798,13 +823,17 @@ def _prepare(scene, view_layer, depsgraph, settings, targets, sources=None) -> P
         raise BakeError(str(error)) from None
     world_seconds = time.perf_counter() - t0
 
-    occluders = export.collect_occluders(depsgraph, arrays=True, hidden=selection.hidden, shown=selection.shown)
+    occluders = export.collect_occluders(depsgraph, arrays=True, hidden=selection.hidden, shown=selection.shown,
+                                         also=[export.world_vertices(ob, depsgraph) for ob in objects])
     light_plan = _lights(settings, depsgraph, selection, arrays=True)
     if len(occluders.triangles) == 0:
-        raise BakeError("nothing to bake against: the scene has no visible mesh with shadow visibility")
+        raise BakeError("nothing to bake against: the scene has no visible mesh with shadow visibility"
+                        + "".join(f"; {d.line()}" for d in occluders.defects))
+    defects = {(d.object_name, d.role): d for d in occluders.defects}
 
-    mapper = _SourceMapper(selection, settings, depsgraph) if selection.sources else None
-    works, positions, normals = [], [], []
+    mapper = (_SourceMapper(selection, settings, depsgraph, occluders.precision, defects) if selection.sources
+              else None)
+    works, positions, normals, surface_positions = [], [], [], []
     offset = 0
     try:
         for obj in objects:
@@ -815,10 +844,11 @@ def _prepare(scene, view_layer, depsgraph, settings, targets, sources=None) -> P
                 target_cage = export.cage_mesh(mesh, obj.matrix_world) if mapper is not None else None
                 if settings.needs_tangents:
                     work.tangents = _tangent_space(obj, mesh, settings, uv)
+                surface = _checked_target(obj, mesh, uv, occluders.precision, defects)
                 if settings.target == "IMAGE":
                     sets = _texture_sets(obj, mesh, settings)
-                    surface = export.surface_mesh(mesh, obj.matrix_world, uv, _terminator_offset(obj))
                     for texture_set in sets:
+                        texture_set.triangles = surface.usable_subset(texture_set.triangles)
                         if mapper is None:
                             points, samples = texel_shade_points(surface, texture_set.width, texture_set.height,
                                                                  triangles=texture_set.triangles,
@@ -836,9 +866,9 @@ def _prepare(scene, view_layer, depsgraph, settings, targets, sources=None) -> P
                         offset += len(points)
                         positions.append(points.position)
                         normals.append(points.normal)
+                        surface_positions.append(points.surface_position)
                     work.texture_sets = sets
                 else:
-                    surface = export.surface_mesh(mesh, obj.matrix_world, None, _terminator_offset(obj))
                     points = corner_shade_points(surface)
                     frame = (points.triangle, points.barycentric)
                     if mapper is not None:
@@ -855,6 +885,7 @@ def _prepare(scene, view_layer, depsgraph, settings, targets, sources=None) -> P
                     offset += len(points)
                     positions.append(points.position)
                     normals.append(points.normal)
+                    surface_positions.append(points.surface_position)
                 works.append(work)
             if settings.target == "IMAGE":
                 work.start, work.stop = work.texture_sets[0].start, work.texture_sets[-1].stop
@@ -866,6 +897,8 @@ def _prepare(scene, view_layer, depsgraph, settings, targets, sources=None) -> P
     # Exact counts now that the shade points exist.
     for target_plan, work in zip(the_plan.targets, works, strict=True):
         target_plan.shade_points, target_plan.exact = work.stop - work.start, True
+    the_plan.occluder_triangles = len(occluders.triangles)
+    the_plan.geometry_defects = list(defects.values())
     # Again with the exact point count (the panorama term as in plan(), so the two agree).
     if light_plan is not None:  # exact counts now that the emissive faces are read
         the_plan.light_summary = light_plan.summary()
@@ -882,6 +915,7 @@ def _prepare(scene, view_layer, depsgraph, settings, targets, sources=None) -> P
         triangles=occluders.triangles, environment=environment,
         positions=np.concatenate(positions) if positions else np.zeros((0, 3)),
         normals=np.concatenate(normals) if normals else np.zeros((0, 3)), works=works,
+        surface_positions=np.concatenate(surface_positions) if surface_positions else None,
         lights=list(light_plan.lights) if light_plan is not None else [],
         exr_directory=bpy.path.abspath(settings.exr_directory) if settings.write_exr else "",
         sources=[ob.name for ob in selection.sources])

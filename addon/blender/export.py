@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 import bpy
 import numpy as np
 
+from .. import mesh_checks
 from ..selected_to_active import CageMesh
 from ..shade_points import SurfaceMesh, cycles_normal_domain, cycles_shading_normals
 from ..tangent_space import TangentSpace
@@ -106,6 +107,10 @@ class Occluders:
     triangle_total: int = 0
     skipped: list[str] = field(default_factory=list)   # names of mesh objects left out, with why
     extent: float = 0.0                  # diagonal of the occluders' world bounds (from bound boxes)
+    #: Triangles that cannot be used, left out (mesh_checks.GeometryDefect, one per object).
+    defects: list = field(default_factory=list)
+    #: Where the scene's precision ends (the occluders' vertices and those given as ``also``).
+    precision: mesh_checks.PrecisionLimit = field(default_factory=mesh_checks.PrecisionLimit)
 
 
 def render_visible_objects(view_layer) -> set[str]:
@@ -142,13 +147,17 @@ def _instance_skip_reason(inst, renderable: set[str] | None, hidden=frozenset(),
     return None
 
 
-def collect_occluders(depsgraph, arrays: bool = True, hidden=frozenset(), shown=frozenset()) -> Occluders:
+def collect_occluders(depsgraph, arrays: bool = True, hidden=frozenset(), shown=frozenset(), also=()) -> Occluders:
     """Occluders of the evaluated ``depsgraph``; with ``arrays=False`` only names and counts (for
     the plan: no vertex is read).  Objects named in ``hidden`` do not occlude (a selected-to-active
-    bake's target and cage); those in ``shown`` occlude even when hidden from render (its sources)."""
+    bake's target and cage); those in ``shown`` occlude even when hidden from render (its sources).
+
+    With arrays, triangles that cannot be used (``addon/mesh_checks.py``: non-finite corners, or
+    corners beyond the precision of the scene made of the occluders and the vertex arrays in
+    ``also``, e.g. the targets') are left out and listed in ``defects``."""
     result = Occluders(None, None)
     renderable = render_visible_objects(depsgraph.view_layer)
-    pieces_v, pieces_t = [], []
+    pieces_v, pieces_t, labels = [], [], []
     cache: dict[int, tuple[np.ndarray, np.ndarray]] = {}
     counts: dict[int, int] = {}
     offset = 0
@@ -172,8 +181,8 @@ def collect_occluders(depsgraph, arrays: bool = True, hidden=frozenset(), shown=
             if len(tri) == 0:
                 continue
             pieces_v.append(_transform(co, inst.matrix_world))
-            pieces_t.append(tri.astype(np.int64) + offset)
-            offset += len(co)
+            pieces_t.append(tri.astype(np.int64))
+            labels.append(label)
             count = len(tri)
         else:
             if key not in counts:
@@ -193,9 +202,34 @@ def collect_occluders(depsgraph, arrays: bool = True, hidden=frozenset(), shown=
     if lo is not None:
         result.extent = float(np.linalg.norm(hi - lo))
     if arrays:
+        result.precision = mesh_checks.precision_limit(pieces_v + list(also))
+        defects: dict = {}
+        for index, (vertices, triangles, label) in enumerate(zip(pieces_v, pieces_t, labels)):
+            check = mesh_checks.check_triangles(vertices, triangles, result.precision)
+            mesh_checks.merge_defect(defects, label, "occluder", check)
+            if check.left_out:
+                pieces_t[index] = triangles[check.usable]
+                result.triangle_total -= check.left_out
+        result.defects = list(defects.values())
+        if result.defects:  # the bounds of what is left (a stray vertex made the bound boxes huge)
+            used = [v[np.unique(t)] for v, t in zip(pieces_v, pieces_t) if len(t)]
+            if used:
+                corners = np.concatenate(used)
+                result.extent = float(np.linalg.norm(corners.max(axis=0) - corners.min(axis=0)))
+        for index, triangles in enumerate(pieces_t):
+            pieces_t[index] = triangles + offset
+            offset += len(pieces_v[index])
         result.vertices = np.concatenate(pieces_v) if pieces_v else np.zeros((0, 3))
         result.triangles = np.concatenate(pieces_t) if pieces_t else np.zeros((0, 3), np.int64)
+        # Vertices of left-out triangles may be NaN or infinite, which the core refuses even unused.
+        result.vertices = mesh_checks.finite_positions(result.vertices, mesh_checks.finite_vertices(result.vertices))
     return result
+
+
+def world_vertices(obj, depsgraph) -> np.ndarray:
+    """(N, 3) float64 world positions of ``obj``'s evaluated mesh (for the scene's precision)."""
+    mesh = obj.evaluated_get(depsgraph).data
+    return _transform(_read(mesh.vertices, "co", len(mesh.vertices), np.float32, 3), obj.matrix_world)
 
 
 @contextlib.contextmanager
@@ -226,9 +260,20 @@ def terminator_offset(obj) -> float:
     return float(value)
 
 
-def surface_mesh(mesh, matrix_world, uv_map: str | None = None, terminator_offset: float = 0.0) -> SurfaceMesh:
+def surface_mesh(mesh, matrix_world, uv_map: str | None = None, terminator_offset: float = 0.0,
+                 limit: mesh_checks.PrecisionLimit | None = None) -> SurfaceMesh:
     """A :class:`SurfaceMesh` (world space) of a mesh, with the normals Cycles shades it with, the
-    UV map ``uv_map`` (None: no UVs) and the object's shadow-terminator geometry offset."""
+    UV map ``uv_map`` (None: no UVs) and the object's shadow-terminator geometry offset; triangles
+    it cannot bake are marked (:func:`checked_surface_mesh`)."""
+    return checked_surface_mesh(mesh, matrix_world, uv_map, terminator_offset, limit)[0]
+
+
+def checked_surface_mesh(mesh, matrix_world, uv_map: str | None = None, terminator_offset: float = 0.0,
+                         limit: mesh_checks.PrecisionLimit | None = None):
+    """(:class:`SurfaceMesh`, ``mesh_checks.TriangleCheck``): the surface of :func:`surface_mesh`,
+    with the triangles that cannot hold shade points (non-finite corners, corners beyond the
+    precision ``limit`` of the scene, no area in world space) marked unusable, their vertices
+    moved onto a usable one and non-finite normals zeroed (so nothing downstream meets a NaN)."""
     mesh.calc_loop_triangles()
     n_v, n_l, n_t, n_f = len(mesh.vertices), len(mesh.loops), len(mesh.loop_triangles), len(mesh.polygons)
     co = _read(mesh.vertices, "co", n_v, np.float32, 3)
@@ -251,20 +296,33 @@ def surface_mesh(mesh, matrix_world, uv_map: str | None = None, terminator_offse
     uvs = None
     if uv_map is not None:
         uvs = _read(mesh.uv_layers[uv_map].data, "uv", n_l, np.float32, 2)
-    return SurfaceMesh.from_object_space(co, tri_v, tri_l, loop_normals, np.array(matrix_world),
-                                         loop_uvs=uvs, triangle_polygons=tri_p, triangle_flat=flat,
-                                         terminator_offset=terminator_offset)
+    limit = limit or mesh_checks.PrecisionLimit()
+    world = _transform(co, matrix_world)
+    check = mesh_checks.check_triangles(world, tri_v, limit, need_area=True)
+    if uvs is not None:
+        bad_uv = ~np.all(np.isfinite(uvs), axis=1)
+        if bad_uv.any():
+            check = mesh_checks.also_unusable(check, bad_uv[tri_l].any(axis=1), mesh_checks.NO_UV)
+            uvs = np.where(bad_uv[:, None], np.float32(0.0), uvs)
+    placeable = mesh_checks.finite_vertices(world) & ~limit.beyond(world)
+    surface = SurfaceMesh.from_object_space(mesh_checks.finite_positions(co, placeable), tri_v, tri_l,
+                                            mesh_checks.finite_normals(loop_normals), np.array(matrix_world),
+                                            loop_uvs=uvs, triangle_polygons=tri_p, triangle_flat=flat,
+                                            terminator_offset=terminator_offset, triangle_usable=check.usable)
+    return surface, check
 
 
 def cage_mesh(mesh, matrix_world) -> CageMesh:
-    """What a selected-to-active bake's rays need of a target or cage mesh (object space)."""
+    """What a selected-to-active bake's rays need of a target or cage mesh (object space; non-finite
+    normals zeroed: the rays then fall back to the face's normal or miss, see selected_to_active)."""
     mesh.calc_loop_triangles()
     n_v, n_t, n_f = len(mesh.vertices), len(mesh.loop_triangles), len(mesh.polygons)
     return CageMesh(positions=_read(mesh.vertices, "co", n_v, np.float32, 3),
-                    vertex_normals=_read(mesh.vertex_normals, "vector", n_v, np.float32, 3),
+                    vertex_normals=mesh_checks.finite_normals(_read(mesh.vertex_normals, "vector", n_v, np.float32, 3)),
                     triangle_vertices=_read(mesh.loop_triangles, "vertices", n_t, np.int32, 3),
                     triangle_polygons=_read(mesh.loop_triangles, "polygon_index", n_t, np.int32),
-                    polygon_normals=_read(mesh.polygon_normals, "vector", n_f, np.float32, 3),
+                    polygon_normals=mesh_checks.finite_normals(_read(mesh.polygon_normals, "vector", n_f, np.float32,
+                                                                     3)),
                     polygon_smooth=_read(mesh.polygons, "use_smooth", n_f, bool),
                     matrix_world=np.array(matrix_world))
 

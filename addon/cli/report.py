@@ -45,6 +45,7 @@ def _plan_dict(plan) -> dict:
             "estimated_seconds_from_triangles": plan.seconds,
             "not_computed": list(plan.not_computed), "warnings": list(plan.warnings), "lines": plan.lines(),
             "lights": plan.light_summary, "light_lines": list(plan.lights),
+            "left_out": [defect.as_dict() for defect in plan.geometry_defects],
             "ao_distance": None if not plan.ao_distance_source else {
                 "value": plan.ao_distance if math.isfinite(plan.ao_distance) else None,
                 "unbounded": not math.isfinite(plan.ao_distance), "source": plan.ao_distance_source}}

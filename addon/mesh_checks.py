@@ -1,0 +1,215 @@
+"""Geometry a bake cannot use, found before the core sees it (pure numpy, no ``bpy``).
+
+Meshes from scans, decimators and importers carry vertices that no renderer can place: NaN
+coordinates, infinite ones (Blender stores ``inf`` as the float32 maximum, 3.4e38), and vertices so
+far out (a stray vertex at 1e30) that a triangle through them is wider than the scene's precision.
+Cycles bakes through them: it skips triangles with non-finite corners, and its single-precision ray
+tests cannot hit the parts of such a huge triangle near the rest of the scene (measured with bpy
+5.0.1: a cube over a plane with one corner moved to 1e10, 1e30 or inf bakes the plane exactly as
+with the triangles through that corner removed; at 1e6 they still occlude).  The core instead
+normalises the whole scene by its extent, so one such vertex would squeeze everything else below
+its rounding (every texel of the plane came out 0 or 1).
+
+So the bake leaves those triangles out of the occluders and of the targets, and says which object,
+how many triangles and why (:class:`GeometryDefect`, one line each, in the plan and report.json).
+
+**The scene's precision** (:func:`precision_limit`): the vertices of the whole bake are measured by
+their distance from its median vertex (max norm).  Sorted, those distances grow smoothly over the
+scene's body; a vertex more than ``PRECISION_RATIO`` = 2^24 times farther out than every vertex
+nearer than it is beyond the scene's precision: at that distance one float32 rounding step of its
+coordinates is larger than the whole scene, so no renderer can place the scene against it (a
+ground plane 10^6 times the size of a model on it is kept; a corner thrown 10^10 model sizes away
+is not).  A triangle with such a corner is left out.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+#: Blender keeps coordinates in float32 and stores an infinite one as this (its largest finite value).
+FLOAT32_MAX = float(np.finfo(np.float32).max)
+#: How far beyond the scene's body (as a ratio of distances from its centre) a vertex is past its
+#: precision: float32 has a 24-bit significand.
+PRECISION_RATIO = 2.0 ** 24
+
+NAN = "NaN coordinates"
+INFINITE = "infinite coordinates (Blender stores inf as 3.4e+38)"
+NO_UV = "NaN or infinite UVs"
+NO_AREA = "no area (collinear or coincident corners): no surface to bake"
+#: A triangle whose doubled area is at most this fraction of its longest edge squared has none (an
+#: aspect ratio beyond 10^12: collinear corners, up to rounding).
+AREA_FLOOR = 2.0 ** -40
+
+
+@dataclass(frozen=True)
+class PrecisionLimit:
+    """Where the scene's precision ends: vertices farther than ``reach`` (max norm) from ``centre``
+    are beyond it; ``body`` is the distance of the farthest vertex within it."""
+
+    centre: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    reach: float = np.inf
+    body: float = 0.0
+
+    def beyond(self, positions: np.ndarray) -> np.ndarray:
+        """(N,) bool: finite vertices past the reach (non-finite ones are not counted here)."""
+        positions = np.asarray(positions, dtype=np.float64)
+        with np.errstate(invalid="ignore", over="ignore"):
+            distance = np.abs(positions - np.asarray(self.centre)).max(axis=1, initial=0.0)
+        return np.isfinite(distance) & (distance > self.reach)
+
+
+def finite_vertices(positions: np.ndarray) -> np.ndarray:
+    """(N,) bool: vertices with every coordinate finite and below Blender's stored infinity."""
+    positions = np.asarray(positions, dtype=np.float64)
+    with np.errstate(invalid="ignore"):
+        return np.all(np.abs(positions) < FLOAT32_MAX, axis=1)
+
+
+def precision_limit(point_sets) -> PrecisionLimit:
+    """The :class:`PrecisionLimit` of all vertices in ``point_sets`` (arrays of shape (N, 3), world
+    space), NaN and infinite ones ignored; an unlimited one when none is finite."""
+    arrays = [np.asarray(p, dtype=np.float64).reshape(-1, 3) for p in point_sets]
+    points = np.concatenate(arrays) if arrays else np.zeros((0, 3))
+    points = points[finite_vertices(points)]
+    if len(points) == 0:
+        return PrecisionLimit()
+    centre = np.median(points, axis=0)
+    distance = np.unique(np.abs(points - centre).max(axis=1))
+    # The body starts at the median distance (or the nearest non-zero one): the gap that matters
+    # is one beyond it, not between vertices that sit at the centre and their neighbours.
+    start = max(float(np.median(np.abs(points - centre).max(axis=1))), float(distance[distance > 0][0])
+                if np.any(distance > 0) else 0.0)
+    if start == 0.0:
+        return PrecisionLimit(tuple(centre), np.inf, 0.0)
+    body = distance[distance >= start]
+    gaps = np.flatnonzero(body[1:] > PRECISION_RATIO * body[:-1])
+    last = body[gaps[0]] if len(gaps) else body[-1]
+    return PrecisionLimit(tuple(float(c) for c in centre), float(PRECISION_RATIO * last), float(last))
+
+
+@dataclass(frozen=True)
+class TriangleCheck:
+    """Which triangles of a mesh can be used, and why the others cannot."""
+
+    usable: np.ndarray                                   # (T,) bool
+    reasons: dict[str, int] = field(default_factory=dict)  # reason -> triangles left out for it
+
+    @property
+    def left_out(self) -> int:
+        return int(np.count_nonzero(~self.usable))
+
+
+def zero_area(triangle_positions: np.ndarray) -> np.ndarray:
+    """(T,) bool: (T, 3, 3) triangles without area (see AREA_FLOOR); finite corners expected."""
+    p = np.asarray(triangle_positions, dtype=np.float64)
+    edges = np.stack([p[:, 1] - p[:, 0], p[:, 2] - p[:, 1], p[:, 0] - p[:, 2]], axis=1)
+    longest = np.einsum("tkj,tkj->tk", edges, edges).max(axis=1, initial=0.0)
+    doubled = np.linalg.norm(np.cross(edges[:, 0], -edges[:, 2]), axis=1)
+    return doubled <= AREA_FLOOR * longest
+
+
+def check_triangles(positions: np.ndarray, triangles: np.ndarray, limit: PrecisionLimit,
+                    need_area: bool = False) -> TriangleCheck:
+    """Which of ``triangles`` (T, 3) over ``positions`` (N, 3, world space) the bake can use: not
+    those with a NaN or infinite corner, or one beyond the scene's precision (``limit``), and with
+    ``need_area`` (a target's triangles, which hold shade points) not those without area (Cycles
+    bakes their texels as if nothing occluded them: a point on a line has no side to look from).
+    A triangle is counted under the first of those reasons that applies."""
+    positions = np.asarray(positions, dtype=np.float64)
+    triangles = np.asarray(triangles, dtype=np.int64).reshape(-1, 3)
+    nan_vertex = np.any(np.isnan(positions), axis=1)
+    infinite_vertex = ~nan_vertex & ~finite_vertices(positions)
+    far_vertex = limit.beyond(positions)
+    usable = np.ones(len(triangles), bool)
+    reasons = {}
+    for vertex_flag, reason in ((nan_vertex, NAN), (infinite_vertex, INFINITE), (far_vertex, None)):
+        if not vertex_flag.any():
+            continue
+        hit = usable & vertex_flag[triangles].any(axis=1)
+        if hit.any():
+            if reason is None:
+                farthest = float(np.abs(positions[far_vertex] - np.asarray(limit.centre)).max())
+                reason = (f"corners as far as {farthest:.3g} from the scene's centre, more than 2^24 times the "
+                          f"{limit.body:.3g} within which its other vertices lie (beyond float precision)")
+            reasons[reason] = int(hit.sum())
+            usable &= ~hit
+    if need_area and usable.any():
+        flat = np.zeros(len(triangles), bool)
+        flat[usable] = zero_area(positions[triangles[usable]])
+        if flat.any():
+            reasons[NO_AREA] = int(flat.sum())
+            usable &= ~flat
+    return TriangleCheck(usable, reasons)
+
+
+def also_unusable(check: TriangleCheck, left_out: np.ndarray, reason: str) -> TriangleCheck:
+    """``check`` with the triangles of ``left_out`` (T,) bool not yet left out added under ``reason``."""
+    hit = check.usable & np.asarray(left_out, dtype=bool)
+    if not hit.any():
+        return check
+    return TriangleCheck(check.usable & ~hit, {**check.reasons, reason: int(hit.sum())})
+
+
+ROLES = {"occluder": "the occluders", "target": "the target", "source": "the sources"}
+
+
+@dataclass(frozen=True)
+class GeometryDefect:
+    """Triangles of one object left out of one part of the bake, and why."""
+
+    object_name: str
+    role: str                # a key of ROLES
+    left_out: int            # triangles left out (over all instances)
+    triangles: int           # triangles it has (over all instances)
+    reasons: dict[str, int]  # reason -> triangles
+    instances: int = 1
+
+    def line(self) -> str:
+        why = "; ".join(f"{count:,} with {reason}" for reason, count in self.reasons.items())
+        where = f" (in {self.instances} instances)" if self.instances > 1 else ""
+        return (f"'{self.object_name}': {self.left_out:,} of {self.triangles:,} triangles left out of "
+                f"{ROLES[self.role]}{where}: {why}")
+
+    def as_dict(self) -> dict:
+        return {"object": self.object_name, "role": self.role, "left_out": self.left_out,
+                "triangles": self.triangles, "instances": self.instances, "reasons": dict(self.reasons),
+                "line": self.line()}
+
+
+def merge_defect(defects: dict, object_name: str, role: str, check: TriangleCheck) -> None:
+    """Adds ``check`` of one instance of ``object_name`` into ``defects`` ({(name, role): defect})."""
+    key = (object_name, role)
+    earlier = defects.get(key)
+    if earlier is None and check.left_out == 0:
+        return
+    reasons = dict(earlier.reasons) if earlier else {}
+    for reason, count in check.reasons.items():
+        reasons[reason] = reasons.get(reason, 0) + count
+    defects[key] = GeometryDefect(object_name, role, (earlier.left_out if earlier else 0) + check.left_out,
+                                  (earlier.triangles if earlier else 0) + len(check.usable), reasons,
+                                  (earlier.instances + 1) if earlier else 1)
+
+
+def finite_normals(normals: np.ndarray) -> np.ndarray:
+    """Normals with non-finite rows replaced by zero vectors (which fall back to the face's normal
+    where the shade points are built, as Cycles falls back from a zero smooth normal)."""
+    normals = np.asarray(normals, dtype=np.float64)
+    bad = ~np.all(np.isfinite(normals), axis=1)
+    if not bad.any():
+        return normals
+    out = normals.copy()
+    out[bad] = 0.0
+    return out
+
+
+def finite_positions(positions: np.ndarray, usable_vertices: np.ndarray) -> np.ndarray:
+    """Positions with the vertices no usable triangle uses moved to the first usable one (or the
+    origin), so that arrays which must be finite are, and nothing that is baked moves."""
+    positions = np.asarray(positions, dtype=np.float64)
+    if usable_vertices.all():
+        return positions
+    out = positions.copy()
+    anchor = out[usable_vertices][0] if usable_vertices.any() else np.zeros(3)
+    out[~usable_vertices] = anchor
+    return out
