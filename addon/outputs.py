@@ -84,7 +84,7 @@ class OutputLayout:
     def exr_values(self, values: np.ndarray) -> np.ndarray:
         """The core's array (Q, ...) -> (Q, channel_count) in the order of ``exr_channels``."""
         values = np.asarray(values, dtype=np.float64)
-        return values.reshape(len(values), -1)  # (colour, component) row-major = the names' order
+        return values.reshape(len(values), self.channel_count)  # (colour, component) row-major = the names' order
 
 
 LAYOUTS = {

@@ -361,7 +361,10 @@ def _check_memory(points: int, image_texels: int, settings: BakeSettings, what: 
 def _check_target(obj, mesh, settings: BakeSettings) -> str | None:
     """The UV map to use (IMAGE), after checking what the target needs; raises BakeError."""
     if len(mesh.polygons) == 0:
-        raise BakeError(f"'{obj.name}' has no faces to bake")
+        modifiers = [m.name for m in obj.modifiers if m.show_render]
+        why = (f": its modifiers ({', '.join(modifiers)}) leave none" if modifiers and len(obj.data.polygons)
+               else ": the mesh is empty" if not len(obj.data.vertices) else "")
+        raise BakeError(f"'{obj.name}' has no faces to bake{why}")
     if settings.target == "IMAGE":
         uv = export.uv_layer_name(mesh, settings.uv_map)
         if uv is None:
@@ -640,11 +643,7 @@ class PreparedBake:
         (``core.Scene.estimate``) and sets ``plan.timed_seconds``, the expected time of this
         step; ``on_estimate(seconds)`` is then called with it."""
         started = time.perf_counter()
-        if self.shade_points == 0:
-            self.seconds["compute"] = 0.0
-            self.core_path = "nothing to integrate"
-            return {name: np.zeros((0,)) for name in self.settings.outputs}
-        arguments = self.integrate_arguments()
+        arguments = self.integrate_arguments()  # no shade point still gives each output its shape
         with core.Scene(self.vertices, self.triangles) as scene:
             positions = self.integration_points(scene)
             if self.shade_points > ESTIMATE_MIN_POINTS:
@@ -785,9 +784,18 @@ def _checked_target(obj, mesh, uv, limit, defects: dict):
     surface, check = export.checked_surface_mesh(mesh, obj.matrix_world, uv, _terminator_offset(obj), limit)
     mesh_checks.merge_defect(defects, obj.name, "target", check)
     if not check.usable.any():
-        raise BakeError(f"'{obj.name}' has no faces that can be baked: "
+        flat = " (the object's scale is 0 on an axis)" if np.linalg.det(np.array(obj.matrix_world)[:3, :3]) == 0 else ""
+        raise BakeError(f"'{obj.name}' has no faces that can be baked{flat}: "
                         + "; ".join(f"{count:,} triangles with {why}" for why, count in check.reasons.items()))
     return surface
+
+
+def _nothing_baked_note(work, settings: BakeSettings) -> str:
+    if work.kind == "IMAGE":
+        size = " + ".join(f"{t.width}x{t.height}" for t in work.texture_sets)
+        return (f"'{work.object_name}': its UV map '{work.uv_map}' covers no texel centre of the {size} image, so "
+                "nothing is baked into it (UV triangles without area, or outside the image's UV square)")
+    return f"'{work.object_name}': no face corner can be baked, so its attributes stay 0"
 
 
 def _misses_note(work, settings: BakeSettings) -> str:
@@ -899,6 +907,7 @@ def _prepare(scene, view_layer, depsgraph, settings, targets, sources=None) -> P
         target_plan.shade_points, target_plan.exact = work.stop - work.start, True
     the_plan.occluder_triangles = len(occluders.triangles)
     the_plan.geometry_defects = list(defects.values())
+    the_plan.warnings.extend(_nothing_baked_note(work, settings) for work in works if work.stop == work.start)
     # Again with the exact point count (the panorama term as in plan(), so the two agree).
     if light_plan is not None:  # exact counts now that the emissive faces are read
         the_plan.light_summary = light_plan.summary()
