@@ -120,7 +120,7 @@ def check_triangles(positions: np.ndarray, triangles: np.ndarray, limit: Precisi
     triangles = np.asarray(triangles, dtype=np.int64).reshape(-1, 3)
     nan_vertex = np.any(np.isnan(positions), axis=1)
     infinite_vertex = ~nan_vertex & ~finite_vertices(positions)
-    far_vertex = limit.beyond(positions)
+    far_vertex = limit.beyond(positions) & finite_vertices(positions)
     usable = np.ones(len(triangles), bool)
     reasons = {}
     for vertex_flag, reason in ((nan_vertex, NAN), (infinite_vertex, INFINITE), (far_vertex, None)):
@@ -129,7 +129,9 @@ def check_triangles(positions: np.ndarray, triangles: np.ndarray, limit: Precisi
         hit = usable & vertex_flag[triangles].any(axis=1)
         if hit.any():
             if reason is None:
-                farthest = float(np.abs(positions[far_vertex] - np.asarray(limit.centre)).max())
+                corners = np.unique(triangles[hit])
+                corners = corners[far_vertex[corners]]
+                farthest = float(np.abs(positions[corners] - np.asarray(limit.centre)).max())
                 reason = (f"corners as far as {farthest:.3g} from the scene's centre, more than 2^24 times the "
                           f"{limit.body:.3g} within which its other vertices lie (beyond float precision)")
             reasons[reason] = int(hit.sum())

@@ -202,3 +202,27 @@ def test_defect(corpus, report_figure, name):
     assert excess <= EXCESS_BOUND
     if case.worst is not None:
         assert abs(mine[worst] - cycles[worst]) <= case.worst
+
+
+@pytest.mark.parametrize("name", ["an occluder corner at NaN", "an occluder corner at 1e30"])
+def test_left_out_geometry_is_reported_by_the_command_line(corpus, name):
+    """As a user runs it (``python -m addon.batch`` in a process of its own): exit 0, the plan on
+    stderr names the object, how many triangles and why, and report.json has the same as a record."""
+    import subprocess
+    import sys
+
+    folder, blends = corpus
+    out = folder / f"process{blends[name].stem}"
+    result = subprocess.run([sys.executable, "-m", "addon.batch", *_cli_arguments(CASES[name], blends[name], out)],
+                            cwd=Path(__file__).resolve().parent.parent, capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr
+    _open(blends[name])
+    mesh = bpy.data.objects["Cube"].data
+    mesh.calc_loop_triangles()
+    touching = sum(4 in t.vertices[:] for t in mesh.loop_triangles)  # the defect is at vertex 4
+    lines = [line for line in result.stderr.splitlines() if "Left out:" in line]
+    assert len(lines) == 1 and f"'Cube': {touching} of 12 triangles left out of the occluders" in lines[0]
+    (record,) = json.loads((out / "report.json").read_text())["plan"]["left_out"]
+    assert (record["object"], record["role"], record["left_out"], record["triangles"]) == ("Cube", "occluder",
+                                                                                          touching, 12)
+    assert record["line"] in lines[0]
