@@ -90,7 +90,8 @@ def test_defect_lines_and_instances():
     assert list(defects) == [("Cube", "occluder")]
     defect = defects[("Cube", "occluder")]
     assert (defect.left_out, defect.triangles, defect.instances) == (4, 8, 2)
-    assert defect.line() == "'Cube': 4 of 8 triangles left out of the occluders (in 2 instances): 4 with NaN coordinates"
+    assert defect.line() == ("'Cube': 4 of 8 triangles left out of the occluders (in 2 instances): 4 with NaN "
+                             "coordinates")
     assert defect.as_dict()["reasons"] == {mc.NAN: 4}
 
 
