@@ -9,6 +9,8 @@
     python3 build.py bench [accuracy|lamps|farm]   benchmarks: core speed, error against time beside
                                   Cycles and Embree, what a lamp costs, or sharded bakes of the demo
                                   (fixed part against integration per shard)
+    python3 build.py fuzz [--seeds N] [--first S]   seeded defects injected into the real meshes and the
+                                  demo scene, each baked by the add-on and by Cycles (a few seconds a seed)
     python3 build.py package      write dist/silhouette_bake-<version>.zip, the installable extension
     python3 build.py scenes       (re)generate the scenes in blend_scenes/
     python3 build.py references   bake the Cycles reference images into blend_scenes/references/
@@ -246,6 +248,14 @@ def cmd_bench(args) -> None:
     run([str(python), str(script), *args.bench_args], cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT)})
 
 
+def cmd_fuzz(args) -> None:
+    """Many seeds of tests/defect_fuzz.py (the test suite runs a few): one line per scene, a summary,
+    and exit status 1 if any scene broke an invariant."""
+    python = prepare()
+    run([str(python), str(ROOT / "tests" / "defect_fuzz.py"), *args.fuzz_args], cwd=ROOT,
+        env={**os.environ, "PYTHONPATH": str(ROOT)})
+
+
 def addon_version() -> str:
     import tomllib
 
@@ -297,6 +307,7 @@ COMMANDS = {
     "references": cmd_references,
     "blender": cmd_blender,
     "package": cmd_package,
+    "fuzz": cmd_fuzz,
 }
 
 
@@ -317,15 +328,17 @@ def main(argv: list[str]) -> int:
     p_refs = sub.add_parser("references", help="bake the Cycles references into blend_scenes/references/ (minutes)")
     p_refs.add_argument("reference_args", nargs=argparse.REMAINDER, help="arguments for blend_scenes.references")
     sub.add_parser("package", help="build and write dist/silhouette_bake-<version>.zip, the installable extension")
+    sub.add_parser("fuzz", help="seeded defects in real meshes and the demo scene, baked by the add-on and Cycles; "
+                                "--seeds N (default 200), --first S")
     sub.add_parser("blender", help="provision a real Blender (Debian trixie chroot) outside the repository; "
                                    "set $SILHOUETTE_BAKE_BLENDER_ROOT to choose where")
     # Everything after 'test', 'lint', 'scenes' and 'references' belongs to the tool they run (options
     # included, which argparse's REMAINDER would reject first), so it is split off first.
     passthrough = []
-    if argv and argv[0] in ("test", "lint", "scenes", "references"):
+    if argv and argv[0] in ("test", "lint", "scenes", "references", "fuzz"):
         argv, passthrough = argv[:1], argv[1:]
     args = parser.parse_args(argv)
-    args.pytest_args = args.lint_args = args.scene_args = args.reference_args = passthrough
+    args.pytest_args = args.lint_args = args.scene_args = args.reference_args = args.fuzz_args = passthrough
     try:
         COMMANDS[args.command](args)
     except BuildError as error:

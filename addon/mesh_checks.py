@@ -193,6 +193,34 @@ def merge_defect(defects: dict, object_name: str, role: str, check: TriangleChec
                                   (earlier.instances + 1) if earlier else 1)
 
 
+def wound_against_normals(triangle_positions: np.ndarray, corner_normals: np.ndarray, smooth: np.ndarray,
+                          mirrored: bool = False) -> np.ndarray:
+    """(T,) bool: smooth triangles whose corner (shading) normals, summed, point against the normal of
+    their winding: faces flipped against their neighbours (their normals come from the neighbours).
+    ``triangle_positions`` and ``corner_normals`` (T, 3, 3), ``smooth`` (T,) bool."""
+    p = np.asarray(triangle_positions, dtype=np.float64)
+    winding = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+    if mirrored:
+        winding = -winding
+    lengths = np.linalg.norm(corner_normals, axis=2, keepdims=True)
+    unit = np.divide(corner_normals, lengths, out=np.zeros_like(corner_normals, dtype=np.float64), where=lengths > 0)
+    return np.asarray(smooth, bool) & (np.einsum("tj,tj->t", unit.sum(axis=1), winding) < 0.0)
+
+
+def wound_note(object_name: str, count: int, total: int) -> str:
+    """The plan's note on smooth faces wound against their normals (flipped faces)."""
+    return (f"'{object_name}': {count:,} of {total:,} smooth triangles are wound against their normals (flipped "
+            "faces): they are baked from the side their normals face, where Cycles' bake of them differs; recalculate "
+            "the normals (Mesh > Normals > Recalculate Outside) to bake them alike")
+
+
+def flattened_note(object_name: str, axes: str) -> str:
+    """The plan's note on an object scaled 0 on ``axes``, which is baked as the flat shape that leaves."""
+    return (f"'{object_name}' is scaled 0 on {axes}: it is baked as the flat shape that leaves; faces pressed onto "
+            "one another (a closed mesh) rest on each other and bake as fully occluded, as in Cycles, and faces "
+            "turned edge-on have no area to bake (Cycles bakes them as if nothing occluded them)")
+
+
 def finite_normals(normals: np.ndarray) -> np.ndarray:
     """Normals with non-finite rows replaced by zero vectors (which fall back to the face's normal
     where the shade points are built, as Cycles falls back from a zero smooth normal)."""

@@ -288,6 +288,13 @@ def _scaled(scale, target_scale=(1.0, 1.0, 1.0)):
     return build
 
 
+def _pressed_box(bpy):
+    """A cube pressed flat (scale 0 on Z) on the ground: its top and bottom lie on one another."""
+    ground(bpy)
+    box = cube(bpy, "Box", location=(0.2, -0.1, 0.5))
+    box.scale = (1.0, 1.0, 0.0)
+
+
 def _empty_occluder(bpy):
     """An empty mesh object and one whose modifier (Mask, empty group) leaves no faces, beside the
     ground and the cube: they occlude nothing."""
@@ -430,6 +437,10 @@ CASES = [
     DefectCase("negative scale on one axis", _scaled((-1.0, 1.0, 1.0), (1.0, -1.0, 1.0))),
     DefectCase("a target with zero scale on one axis", _scaled((1.0, 1.0, 1.0), (0.0, 1.0, 1.0)), reference="error",
                lines=("'Ground'", "no faces that can be baked", "scale is 0", "no area")),
+    DefectCase("a closed target with zero scale on one axis", _pressed_box, target="Box",
+               lines=("'Box' is scaled 0 on Z", "'Box': 8 of 12 triangles left out of the target", "no area"),
+               left_out=lambda position: (position[..., 3] > 0) & ((np.abs(position[..., 0] - 0.2) > 0.499)
+                                                                  | (np.abs(position[..., 1] + 0.1) > 0.499))),
     DefectCase("empty meshes and meshes whose modifiers leave no faces", _empty_occluder),
     DefectCase("an empty target mesh", _empty_target, target="Empty", reference="error",
                lines=("'Empty'", "no faces", "empty")),

@@ -530,6 +530,8 @@ def _plan(scene, view_layer, depsgraph, settings, targets, sources=None) -> plan
             result.warnings.extend(light_plan.warnings)
     if selection_problem is not None:
         result.problems.append(selection_problem)
+    flattened = _flattened(occluders, selection)
+    result.warnings.extend(mesh_checks.flattened_note(name, axes) for name, axes in flattened.items())
     for obj in selection.targets:
         try:
             if settings.target == "IMAGE" and settings.image_source == "NEW" and not settings.use_udim:
@@ -556,6 +558,15 @@ def _plan(scene, view_layer, depsgraph, settings, targets, sources=None) -> plan
     result.error = planning.expected_error(settings.outputs, settings.core_resolution, result.textured,
                                            lamps=bool(light_plan and light_plan.count))
     return result
+
+
+def _flattened(occluders, selection: _Selection) -> dict:
+    """{name: axes} of the occluders and targets scaled 0 on some axis."""
+    found = dict(occluders.flattened)
+    for obj in selection.targets:
+        if export.flat_axes(obj.matrix_world):
+            found.setdefault(obj.name, export.flat_axes(obj.matrix_world))
+    return found
 
 
 def _light_cost(light_plan, world_plan, settings, passes: int = 1) -> dict:
@@ -778,11 +789,17 @@ class _SourceMapper:
         self.scene.close()
 
 
-def _checked_target(obj, mesh, uv, limit, defects: dict):
-    """The target's SurfaceMesh with the triangles it cannot bake marked (recorded in ``defects``);
-    BakeError when none is left."""
+def _checked_target(obj, mesh, uv, limit, defects: dict, notes: list):
+    """The target's SurfaceMesh with the triangles it cannot bake marked (recorded in ``defects``, and
+    faces wound against their normals noted in ``notes``); BakeError when none is left."""
     surface, check = export.checked_surface_mesh(mesh, obj.matrix_world, uv, _terminator_offset(obj), limit)
     mesh_checks.merge_defect(defects, obj.name, "target", check)
+    smooth = np.ones(surface.triangle_count, bool) if surface.triangle_flat is None else ~surface.triangle_flat
+    wound = mesh_checks.wound_against_normals(surface.triangle_positions(),
+                                              surface.loop_normals[surface.triangle_loops], smooth & check.usable,
+                                              surface.mirrored)
+    if wound.any():
+        notes.append(mesh_checks.wound_note(obj.name, int(wound.sum()), int(smooth.sum())))
     if not check.usable.any():
         flat = " (the object's scale is 0 on an axis)" if np.linalg.det(np.array(obj.matrix_world)[:3, :3]) == 0 else ""
         raise BakeError(f"'{obj.name}' has no faces that can be baked{flat}: "
@@ -852,7 +869,7 @@ def _prepare(scene, view_layer, depsgraph, settings, targets, sources=None) -> P
                 target_cage = export.cage_mesh(mesh, obj.matrix_world) if mapper is not None else None
                 if settings.needs_tangents:
                     work.tangents = _tangent_space(obj, mesh, settings, uv)
-                surface = _checked_target(obj, mesh, uv, occluders.precision, defects)
+                surface = _checked_target(obj, mesh, uv, occluders.precision, defects, the_plan.warnings)
                 if settings.target == "IMAGE":
                     sets = _texture_sets(obj, mesh, settings)
                     for texture_set in sets:

@@ -111,6 +111,16 @@ class Occluders:
     defects: list = field(default_factory=list)
     #: Where the scene's precision ends (the occluders' vertices and those given as ``also``).
     precision: mesh_checks.PrecisionLimit = field(default_factory=mesh_checks.PrecisionLimit)
+    #: {name: axes} of occluding objects scaled 0 on some axis (see :func:`flat_axes`).
+    flattened: dict = field(default_factory=dict)
+
+
+def flat_axes(matrix_world) -> str:
+    """The axes ("X", "YZ", ...) an object's matrix scales to 0 ("" when it has an inverse)."""
+    linear = np.asarray(matrix_world, dtype=np.float64)[:3, :3]
+    if np.linalg.det(linear) != 0.0:
+        return ""
+    return "".join(axis for axis, column in zip("XYZ", linear.T) if not np.any(column)) or "some axis"
 
 
 def render_visible_objects(view_layer) -> set[str]:
@@ -192,6 +202,8 @@ def collect_occluders(depsgraph, arrays: bool = True, hidden=frozenset(), shown=
                 continue
         result.instances += 1
         result.triangle_total += count
+        if flat_axes(inst.matrix_world):
+            result.flattened.setdefault(label, flat_axes(inst.matrix_world))
         corners = _transform(np.array(ob.bound_box, np.float64), inst.matrix_world)
         lo = corners.min(axis=0) if lo is None else np.minimum(lo, corners.min(axis=0))
         hi = corners.max(axis=0) if hi is None else np.maximum(hi, corners.max(axis=0))
@@ -370,7 +382,9 @@ def uv_areas(mesh, uv_map: str) -> np.ndarray:
     tri_l = _read(mesh.loop_triangles, "loops", len(mesh.loop_triangles), np.int32, 3)
     t = uv[tri_l]
     a, b = t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]
-    return 0.5 * np.abs(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0])
+    with np.errstate(invalid="ignore", over="ignore"):
+        area = 0.5 * np.abs(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0])
+    return np.where(np.isfinite(area), area, 0.0)  # NaN UVs cover nothing (mesh_checks.NO_UV)
 
 
 def selected_mesh_objects(view_layer) -> list:
