@@ -38,6 +38,9 @@ class DefectCase:
     left_out: Callable | None = None
     #: texels ours may bake where Cycles' rays miss (selected to active): (H, W) bool, from the case
     extra: Callable | None = None
+    #: "wound": leave the texels or vertices of smooth faces wound against their normals out of the
+    #: comparison (the plan notes them; Cycles bakes them otherwise)
+    skip: str | None = None
     selected_to_active: dict | None = None
     uv_map: str = "UVMap"
     #: the largest difference from Cycles allowed at any one texel or vertex (None: only the RMSE)
@@ -242,6 +245,25 @@ def _flipped(bpy):
         bpy.ops.object.mode_set(mode="OBJECT")
 
 
+def _wound_against_neighbours(bpy):
+    """A vertex bake of a smooth UV sphere on the ground with two of its faces wound the other way
+    (flipped against their neighbours, so their smooth normals point against their winding)."""
+    import bmesh
+
+    ground(bpy)
+    ball = add(bpy, bpy.ops.mesh.primitive_uv_sphere_add, "Ball", radius=0.5, location=(0.0, 0.0, 0.7), segments=16,
+               ring_count=8)
+    ball.data.shade_smooth()
+    mesh = bmesh.new()
+    mesh.from_mesh(ball.data)
+    quads = [face for face in mesh.faces if len(face.verts) == 4]
+    for face in quads[3], quads[40]:  # two quads: four triangles
+        face.normal_flip()
+    mesh.to_mesh(ball.data)
+    mesh.free()
+    colour_attribute(ball)
+
+
 def _custom_normals(bpy):
     """A vertex bake of a low-poly icosphere on the ground whose custom split normals are the true
     sphere's normals, and one corner's custom normal set to zero (Blender then uses its own)."""
@@ -430,6 +452,9 @@ CASES = [
                selected_to_active={"sources": ["High"], "extrusion": 0.1}, extra="flap"),
     DefectCase("zero smooth normals, vertex bake", _zero_normal_vertices, target="Target", kind="VERTEX"),
     DefectCase("flipped normals", _flipped),
+    DefectCase("smooth faces flipped against their neighbours", _wound_against_neighbours, target="Ball",
+               kind="VERTEX", lines=("'Ball': 4 of 224 smooth triangles are wound against their normals",),
+               skip="wound"),
     DefectCase("custom split normals, one zero", _custom_normals, target="Target", kind="VERTEX"),
     DefectCase("folded and self-intersecting faces", _folded_and_self_intersecting),
     DefectCase("non-manifold edges and loose vertices", _non_manifold, target="Target", kind="VERTEX"),

@@ -25,7 +25,7 @@ bpy = pytest.importorskip("bpy")
 from addon import batch, exr  # noqa: E402
 from addon.blender import bake as engine  # noqa: E402
 from addon.settings import BakeSettings  # noqa: E402
-from tests import defect_scenes  # noqa: E402
+from tests import defect_fuzz, defect_scenes  # noqa: E402
 from tests.addon_support import attribute_values, ensure_registered  # noqa: E402
 
 SIZE = 32
@@ -184,8 +184,14 @@ def test_defect(corpus, report_figure, name):
         a, b, mine = halves[0][..., 0][both], halves[1][..., 0][both], ours[both]
         detail = f"{int(both.sum())} texels, {int(missing.sum())} left out, {int(extra.sum())} only ours"
     else:
-        a, b, mine = halves[0], halves[1], ours
-        detail = f"{len(mine)} vertices"
+        keep = np.ones(len(ours), bool)
+        if case.skip == "wound":  # the plan notes those faces; Cycles bakes them otherwise
+            _open(blend)
+            keep = ~defect_fuzz.wound_parts(bpy.data.objects[case.target], "VERTEX")
+            assert 0 < np.count_nonzero(~keep) < len(keep)
+        a, b, mine = halves[0][keep], halves[1][keep], ours[keep]
+        detail = f"{len(mine)} vertices" + (f" ({np.count_nonzero(~keep)} on flipped faces left aside)"
+                                           if case.skip else "")
     if len(mine) == 0:  # nothing to bake into, in both
         report_figure(f"defects/{name}: {detail}, as Cycles; " + "; ".join(
             line.split("Note: ")[1] for line in text.splitlines() if "Note: " in line))
