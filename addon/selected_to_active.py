@@ -10,9 +10,13 @@ What Cycles does, read from Blender's ``bake.cc`` (``RE_bake_pixels_populate_fro
 (tests/test_selected_to_active.py repeats each measurement):
 
 - **Extrusion** (no cage object): the sample's point on the target, in *object* space, is pushed
-  out by ``cage_extrusion`` along the interpolated *vertex* normals (``Mesh.vertex_normals``: not
-  the corner or custom normals) on smooth faces and along the polygon's normal on flat ones; with
-  *Cage* on but no cage object, along the vertex normals everywhere.  The object's matrix then
+  out by ``cage_extrusion`` along the interpolated normals of the mesh split at its sharp edges and
+  flat faces (the corner normals Blender computes from the geometry; with custom normals, which do
+  not count, the vertex normals ``Mesh.vertex_normals``) on smooth faces and along the polygon's
+  normal on flat ones; with *Cage* on but no cage object, along the vertex normals everywhere.
+  (Measured: a 16-sided low poly with sharp rims, tilted in a 64-sided high poly, bakes AO RMSE
+  0.11 from Cycles along its vertex normals and 0.031, Cycles' noise, along the split ones, as it
+  does with an Edge Split applied.)  The object's matrix then
   maps the point to world space (so the extrusion scales with the object), and the ray points back
   inward: minus that normal, mapped by the inverse transpose.
 - **Cage object** (same faces as the target): the ray starts at the point with the same
@@ -47,6 +51,9 @@ class CageMesh:
     - ``polygon_normals`` (F, 3): ``Mesh.polygon_normals``.
     - ``polygon_smooth`` (F,) bool: ``polygons[...].use_smooth``.
     - ``matrix_world`` (4, 4).
+    - ``corner_normals`` (L, 3) and ``triangle_loops`` (T, 3), or None: the normals of the mesh split
+      at its sharp edges and flat faces, per corner, which smooth faces extrude along (else the
+      vertex normals).
     """
 
     positions: np.ndarray
@@ -56,10 +63,15 @@ class CageMesh:
     polygon_normals: np.ndarray
     polygon_smooth: np.ndarray
     matrix_world: np.ndarray
+    corner_normals: np.ndarray | None = None
+    triangle_loops: np.ndarray | None = None
 
     def __post_init__(self):
         for name in ("positions", "vertex_normals", "polygon_normals", "matrix_world"):
             object.__setattr__(self, name, np.asarray(getattr(self, name), dtype=np.float64))
+        if self.corner_normals is not None:
+            object.__setattr__(self, "corner_normals", np.asarray(self.corner_normals, dtype=np.float64))
+            object.__setattr__(self, "triangle_loops", np.asarray(self.triangle_loops, dtype=np.int64))
         object.__setattr__(self, "triangle_vertices", np.asarray(self.triangle_vertices, dtype=np.int64))
         object.__setattr__(self, "triangle_polygons", np.asarray(self.triangle_polygons, dtype=np.int64))
         object.__setattr__(self, "polygon_smooth", np.asarray(self.polygon_smooth, dtype=bool))
@@ -97,8 +109,11 @@ def extrusion_rays(mesh: CageMesh, triangle, barycentric, extrusion: float, smoo
     point = mesh.points(triangle, barycentric)
     smooth = (np.full(len(triangle), True) if smooth_everywhere
               else mesh.polygon_smooth[mesh.triangle_polygons[triangle]])
-    normal = np.einsum("qk,qkj->qj", barycentric, mesh.vertex_normals[mesh.triangle_vertices[triangle]])
-    normal = _unit(normal)
+    if mesh.corner_normals is not None and not smooth_everywhere:
+        corner = mesh.corner_normals[mesh.triangle_loops[triangle]]
+    else:
+        corner = mesh.vertex_normals[mesh.triangle_vertices[triangle]]
+    normal = _unit(np.einsum("qk,qkj->qj", barycentric, corner))
     # Where the smooth normals cancel (a fold a decimation left: zero vertex normals), and on flat
     # faces, the face's normal; where the face has none either, the triangle's.
     flat = ~smooth | ~np.any(normal != 0.0, axis=1)

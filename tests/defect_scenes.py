@@ -245,6 +245,24 @@ def _flipped(bpy):
         bpy.ops.object.mode_set(mode="OBJECT")
 
 
+def _sharp_low_poly(bpy):
+    """Selected to active onto a low poly with sharp edges: a 16-sided cylinder (smooth sides, flat caps,
+    sharp rims) turned a little inside a 64-sided one shaded alike (its ends stick out), over the
+    ground."""
+    ground(bpy)
+    for name, sides, turn in (("Low", 16, 0.3), ("High", 64, 0.45)):
+        log = add(bpy, bpy.ops.mesh.primitive_cylinder_add, name, vertices=sides, radius=0.5, depth=2.0,
+                  location=(0.1, 0.2, 0.7), rotation=(math.pi / 2, 0.0, turn))
+        log.data.shade_smooth()
+    for log in bpy.data.objects["Low"], bpy.data.objects["High"]:
+        for polygon in log.data.polygons:
+            polygon.use_smooth = len(polygon.vertices) == 4
+        caps = {key for polygon in log.data.polygons if len(polygon.vertices) > 4 for key in polygon.edge_keys}
+        for edge in log.data.edges:
+            edge.use_edge_sharp = tuple(sorted(edge.vertices)) in caps
+    selected(bpy, bpy.data.objects["Low"], bpy.data.objects["High"])
+
+
 def _wound_against_neighbours(bpy):
     """A vertex bake of a smooth UV sphere on the ground with two of its faces wound the other way
     (flipped against their neighbours, so their smooth normals point against their winding)."""
@@ -450,6 +468,8 @@ CASES = [
     DefectCase("duplicate faces", _duplicates),
     DefectCase("zero smooth normals, selected to active", _folded_flap, target="Low",
                selected_to_active={"sources": ["High"], "extrusion": 0.1}, extra="flap"),
+    DefectCase("selected to active onto a low poly with sharp edges", _sharp_low_poly, target="Low",
+               selected_to_active={"sources": ["High"], "extrusion": 0.05}),
     DefectCase("zero smooth normals, vertex bake", _zero_normal_vertices, target="Target", kind="VERTEX"),
     DefectCase("flipped normals", _flipped),
     DefectCase("smooth faces flipped against their neighbours", _wound_against_neighbours, target="Ball",

@@ -326,9 +326,16 @@ def checked_surface_mesh(mesh, matrix_world, uv_map: str | None = None, terminat
 
 def cage_mesh(mesh, matrix_world) -> CageMesh:
     """What a selected-to-active bake's rays need of a target or cage mesh (object space; non-finite
-    normals zeroed: the rays then fall back to the face's normal or miss, see selected_to_active)."""
+    normals zeroed: the rays then fall back to the face's normal or miss, see selected_to_active).
+    Smooth faces extrude along the normals of the mesh split at its sharp edges and flat faces, as
+    Cycles' do: Blender's corner normals, unless custom normals replace them."""
     mesh.calc_loop_triangles()
-    n_v, n_t, n_f = len(mesh.vertices), len(mesh.loop_triangles), len(mesh.polygons)
+    n_v, n_l, n_t, n_f = len(mesh.vertices), len(mesh.loops), len(mesh.loop_triangles), len(mesh.polygons)
+    custom = mesh.attributes.get("custom_normal") is not None or getattr(mesh, "has_custom_normals", False)
+    corner_normals = triangle_loops = None
+    if not custom:
+        corner_normals = mesh_checks.finite_normals(_read(mesh.corner_normals, "vector", n_l, np.float32, 3))
+        triangle_loops = _read(mesh.loop_triangles, "loops", n_t, np.int32, 3)
     return CageMesh(positions=_read(mesh.vertices, "co", n_v, np.float32, 3),
                     vertex_normals=mesh_checks.finite_normals(_read(mesh.vertex_normals, "vector", n_v, np.float32, 3)),
                     triangle_vertices=_read(mesh.loop_triangles, "vertices", n_t, np.int32, 3),
@@ -336,7 +343,7 @@ def cage_mesh(mesh, matrix_world) -> CageMesh:
                     polygon_normals=mesh_checks.finite_normals(_read(mesh.polygon_normals, "vector", n_f, np.float32,
                                                                      3)),
                     polygon_smooth=_read(mesh.polygons, "use_smooth", n_f, bool),
-                    matrix_world=np.array(matrix_world))
+                    matrix_world=np.array(matrix_world), corner_normals=corner_normals, triangle_loops=triangle_loops)
 
 
 def tangent_space(mesh, matrix_world, uv_map: str) -> TangentSpace:
