@@ -207,6 +207,27 @@ def wound_against_normals(triangle_positions: np.ndarray, corner_normals: np.nda
     return np.asarray(smooth, bool) & (np.einsum("tj,tj->t", unit.sum(axis=1), winding) < 0.0)
 
 
+def coincident_triangles(triangle_positions: np.ndarray) -> np.ndarray:
+    """(T,) bool: triangles whose three corners are exactly those of another triangle of the set
+    (duplicate faces, or a flap folded back onto itself), in any order and winding."""
+    p = np.asarray(triangle_positions, dtype=np.float64).reshape(-1, 3, 3)
+    if len(p) < 2:
+        return np.zeros(len(p), bool)
+    # Each triangle's corners in a canonical order (lexicographic by x, y, z), then equal rows.
+    keys = np.ascontiguousarray(p)
+    idx = np.lexsort((keys[:, :, 2], keys[:, :, 1], keys[:, :, 0]), axis=1)
+    canonical = np.take_along_axis(keys, idx[:, :, None], axis=1).reshape(len(p), 9)
+    _, inverse, counts = np.unique(canonical, axis=0, return_inverse=True, return_counts=True)
+    return counts[inverse.reshape(-1)] > 1
+
+
+def coincident_note(object_name: str, count: int) -> str:
+    """The plan's note on triangles that lie exactly on one another (duplicate faces)."""
+    return (f"'{object_name}': {count:,} triangles lie exactly on another of its triangles (duplicate faces): two "
+            "surfaces meet there, so they bake as fully occluded, as Cycles' rays find where the coordinates are "
+            "exact (elsewhere rounding decides each of them)")
+
+
 def wound_note(object_name: str, count: int, total: int) -> str:
     """The plan's note on smooth faces wound against their normals (flipped faces)."""
     return (f"'{object_name}': {count:,} of {total:,} smooth triangles are wound against their normals (flipped "

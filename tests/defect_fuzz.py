@@ -23,12 +23,13 @@ The invariants, for every seed:
 4. Unless the plan notes that the target is scaled 0 on an axis (a closed mesh pressed flat: faces
    turned edge-on that Cycles bakes as unoccluded), against Cycles (two halves of 128 spp, 32 x 32
    texels or every vertex): AO RMSE within ``EXCESS_BOUND`` over Cycles' own noise on what both
-   bake, but the texels or vertices of faces that the plan notes are wound against their normals
-   (Cycles bakes those otherwise) and the vertices of triangles the scan finds unusable (their
-   corners there have no value); texels Cycles bakes and ours leaves out only where the plan says
-   target triangles were left out; no texel that only ours bakes.  Ours takes 4 x 4 points in
-   Cycles' texel footprint: on these meshes without a defect that leaves at most 0.009 over Cycles'
-   noise, where 2 x 2 leaves 0.03 on the teapot.
+   bake, but for the texels or vertices of faces that the plan notes are wound against their
+   normals or lie exactly on one another (Cycles bakes those otherwise, or by rounding) and the
+   vertices of triangles the scan finds unusable (their corners there have no value); texels
+   Cycles bakes and ours leaves out only where the plan says target triangles were left out; no
+   texel that only ours bakes.  Ours takes 4 x 4 points in Cycles' texel footprint: on these meshes
+   without a defect that leaves at most 0.009 over Cycles' noise, where 2 x 2 leaves 0.03 on the
+   teapot.
 
 Every seed is deterministic (its own ``numpy`` generator; the teapot is unwrapped with the scene
 generator's deterministic unwrap).
@@ -500,12 +501,9 @@ def run_seed(seed: int, bases: dict, folder: Path, with_cli: bool | None = None)
     return outcome
 
 
-def wound_parts(obj, kind: str) -> np.ndarray:
-    """Where a mesh's smooth faces are wound against their normals (flipped against their
-    neighbours), found here from Blender's evaluated mesh: the texels (IMAGE, (SIZE, SIZE) bool, by
-    the texel's owning triangle) or the vertices (VERTEX, (V,) bool) that such triangles hold."""
-    from addon.texels import rasterize_uv
-
+def _evaluated_triangles(obj):
+    """(world corner positions (T, 3, 3), corner loops (T, 3), vertex indices (T, 3), smooth (T,),
+    the mesh) of an object's evaluated loop triangles, read here with foreach_get."""
     bpy = _bpy()
     mesh = obj.evaluated_get(bpy.context.evaluated_depsgraph_get()).data
     mesh.calc_loop_triangles()
@@ -515,32 +513,56 @@ def wound_parts(obj, kind: str) -> np.ndarray:
         collection.foreach_get(name, values)
         return values.reshape(-1, width) if width > 1 else values
 
-    matrix = np.array(obj.matrix_world)[:3, :3]
-    co = read(mesh.vertices, "co", 3) @ matrix.T
+    matrix = np.array(obj.matrix_world)
     corners = read(mesh.loop_triangles, "vertices", 3, np.int64)
     loops = read(mesh.loop_triangles, "loops", 3, np.int64)
     smooth = read(mesh.polygons, "use_smooth", 1, bool)[read(mesh.loop_triangles, "polygon_index", 1, np.int64)]
-    normals = read(mesh.corner_normals, "vector", 3) @ np.linalg.inv(matrix)   # to world space: inverse transpose
-    p = co[corners]
-    winding = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]) * (np.sign(np.linalg.det(matrix)) or 1.0)
-    flipped = smooth & (np.einsum("tj,tj->t", normals[loops].sum(axis=1), winding) < 0)
+    world = read(mesh.vertices, "co", 3) @ matrix[:3, :3].T + matrix[:3, 3]
+    normals = read(mesh.corner_normals, "vector", 3) @ np.linalg.inv(matrix[:3, :3])  # inverse transpose
+    return world[corners], normals[loops], corners, loops, smooth, mesh, read
+
+
+def noted_parts(obj, kind: str, lines) -> np.ndarray | None:
+    """Where the plan's notes say Cycles bakes otherwise, found here from Blender's evaluated mesh:
+    smooth faces wound against their normals (flipped against their neighbours) and triangles lying
+    exactly on another (duplicates). The texels (IMAGE, (SIZE, SIZE) bool, by each texel's owning
+    triangle) or vertices (VERTEX, (V,) bool) they hold; None when no such note names ``obj``."""
+    from addon.texels import rasterize_uv
+
+    wound_noted = any(f"'{obj.name}'" in line and "wound against their normals" in line for line in lines)
+    coincident_noted = any(f"'{obj.name}'" in line and "lie exactly on another" in line for line in lines)
+    if not (wound_noted or coincident_noted):
+        return None
+    p, normals, corners, loops, smooth, mesh, read = _evaluated_triangles(obj)
+    chosen = np.zeros(len(p), bool)
+    if wound_noted:
+        winding = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]) * (np.sign(np.linalg.det(
+            np.array(obj.matrix_world)[:3, :3])) or 1.0)
+        chosen |= smooth & (np.einsum("tj,tj->t", normals.sum(axis=1), winding) < 0)
+    if coincident_noted:
+        seen: dict = {}
+        for t, triangle in enumerate(p):
+            seen.setdefault(tuple(sorted(map(tuple, triangle))), []).append(t)
+        for group in seen.values():
+            if len(group) > 1:
+                chosen[group] = True
     if kind == "VERTEX":
         out = np.zeros(len(mesh.vertices), bool)
-        out[corners[flipped].ravel()] = True
+        out[corners[chosen].ravel()] = True
         return out
     uv = read(mesh.uv_layers[0].data, "uv", 2)
     samples = rasterize_uv(uv[loops], SIZE, SIZE)
     out = np.zeros(SIZE * SIZE, bool)
-    out[samples.pixel[flipped[samples.triangle]]] = True
+    out[samples.pixel[chosen[samples.triangle]]] = True
     return out.reshape(SIZE, SIZE)
 
 
 def _compare_with_cycles(outcome, blend, target, kind, ours, baked, cycles_bake, lines, unusable=None) -> None:
     bpy = _bpy()
     bpy.ops.wm.open_mainfile(filepath=str(blend), load_ui=False)
-    # Faces flipped against their normals are noted in the plan: Cycles bakes them otherwise (darker).
-    wound = (wound_parts(bpy.data.objects[target], kind)
-             if any(f"'{target}'" in line and "wound against their normals" in line for line in lines) else None)
+    # Faces flipped against their normals, or lying on one another, are noted in the plan: Cycles
+    # bakes them otherwise (darker; by rounding).
+    wound = noted_parts(bpy.data.objects[target], kind, lines)
     try:
         if kind == "IMAGE":
             uv = bpy.data.objects[target].data.uv_layers

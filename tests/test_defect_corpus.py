@@ -187,7 +187,7 @@ def test_defect(corpus, report_figure, name):
         keep = np.ones(len(ours), bool)
         if case.skip == "wound":  # the plan notes those faces; Cycles bakes them otherwise
             _open(blend)
-            keep = ~defect_fuzz.wound_parts(bpy.data.objects[case.target], "VERTEX")
+            keep = ~defect_fuzz.noted_parts(bpy.data.objects[case.target], "VERTEX", text.splitlines())
             assert 0 < np.count_nonzero(~keep) < len(keep)
         a, b, mine = halves[0][keep], halves[1][keep], ours[keep]
         detail = f"{len(mine)} vertices" + (f" ({np.count_nonzero(~keep)} on flipped faces left aside)"

@@ -161,3 +161,16 @@ def test_rays_without_direction_or_origin_miss():
                         np.array([[0, 0, -1.0], [0, 0, 0], [0, 0, -1], [math.inf, 0, -1]]))
     assert hits.source.tolist() == [0, -1, -1, -1] and hits.misses == 3
     assert hits.distance[0] == pytest.approx(1.0)
+
+
+def test_coincident_and_wound_triangles():
+    """Duplicates in any corner order and winding are coincident, a hair's difference is not; a
+    smooth triangle whose corner normals point against its winding is wound against them."""
+    base = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], float)
+    triangles = np.stack([base, base[[1, 2, 0]], base[::-1], base + [0, 0, 1e-12], base + [5, 0, 0]])
+    assert mc.coincident_triangles(triangles).tolist() == [True, True, True, False, False]
+    up = np.tile([0.0, 0.0, 1.0], (5, 3, 1))
+    assert mc.wound_against_normals(triangles, up, np.ones(5, bool)).tolist() == [False, False, True, False, False]
+    assert mc.wound_against_normals(triangles, up, np.zeros(5, bool)).tolist() == [False] * 5   # flat: own normal
+    assert mc.wound_against_normals(triangles, up, np.ones(5, bool), mirrored=True).tolist() == [True, True, False,
+                                                                                                 True, True]

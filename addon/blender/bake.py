@@ -791,7 +791,8 @@ class _SourceMapper:
 
 def _checked_target(obj, mesh, uv, limit, defects: dict, notes: list):
     """The target's SurfaceMesh with the triangles it cannot bake marked (recorded in ``defects``, and
-    faces wound against their normals noted in ``notes``); BakeError when none is left."""
+    faces wound against their normals or lying on one another noted in ``notes``); BakeError when none
+    is left."""
     surface, check = export.checked_surface_mesh(mesh, obj.matrix_world, uv, _terminator_offset(obj), limit)
     mesh_checks.merge_defect(defects, obj.name, "target", check)
     smooth = np.ones(surface.triangle_count, bool) if surface.triangle_flat is None else ~surface.triangle_flat
@@ -800,6 +801,9 @@ def _checked_target(obj, mesh, uv, limit, defects: dict, notes: list):
                                               surface.mirrored)
     if wound.any():
         notes.append(mesh_checks.wound_note(obj.name, int(wound.sum()), int(smooth.sum())))
+    coincident = mesh_checks.coincident_triangles(surface.triangle_positions()[check.usable])
+    if coincident.any():
+        notes.append(mesh_checks.coincident_note(obj.name, int(coincident.sum())))
     if not check.usable.any():
         flat = " (the object's scale is 0 on an axis)" if np.linalg.det(np.array(obj.matrix_world)[:3, :3]) == 0 else ""
         raise BakeError(f"'{obj.name}' has no faces that can be baked{flat}: "
