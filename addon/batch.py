@@ -147,7 +147,9 @@ report.json (``"format": 1``)
     occluder_objects, occluder_instances, occluder_triangles, skipped_objects, threads,
     ao_distance {value (scene units, null = unbounded), unbounded, source} (null without AO or bent normal),
     estimated_seconds, estimate_basis, estimated_seconds_from_triangles, expected_error,
-    not_computed, warnings, lines},
+    not_computed, warnings, lines, left_out [{object, role (occluder, target or source), left_out,
+    triangles, instances, reasons {reason: triangles}, line}]: triangles that cannot be used
+    (``addon/mesh_checks.py``), one record per object and role},
     expected_error {text, resolution, ao_rmse, irradiance_relative_rmse, source},
     objects [{name, shade_points, core_seconds, destination, outputs [{output, label,
     expected_error {metric, value, measured_for}, and file, path, channels, width, height,

@@ -41,6 +41,7 @@ Cancelled. Results are identical for any thread count.
 """
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import math
 import os
@@ -360,6 +361,18 @@ def _threads(threads) -> int:
     return int(threads)
 
 
+@contextlib.contextmanager
+def _pool(lib, threads):
+    """A native thread pool of ``threads`` (None: all cores) for one call, destroyed after it."""
+    status = _Status()
+    pool = lib.sb_pool_create(_threads(threads), ctypes.byref(status))
+    _check(status, "threads")
+    try:
+        yield pool
+    finally:
+        lib.sb_pool_destroy(pool)
+
+
 # --------------------------------------------------------------------------- the scene
 
 class Scene:
@@ -479,19 +492,13 @@ class Scene:
         triangles = np.full(count, -1, np.int64)
         distances = np.zeros(count, np.float64)
         barycentric = np.zeros((count, 3), np.float64)
-        lib = self._lib
-        status = _Status()
-        pool = lib.sb_pool_create(_threads(threads), ctypes.byref(status))
-        _check(status, "threads")
-        try:
+        with _pool(self._lib, threads) as pool:
             status = _Status()
-            lib.sb_scene_closest_hits(self._handle, pool, count, _ptr(origins, ctypes.c_double),
-                                      _ptr(directions, ctypes.c_double), limit, _ptr(triangles, ctypes.c_int64),
-                                      _ptr(distances, ctypes.c_double), _ptr(barycentric, ctypes.c_double),
-                                      ctypes.byref(status))
+            self._lib.sb_scene_closest_hits(self._handle, pool, count, _ptr(origins, ctypes.c_double),
+                                            _ptr(directions, ctypes.c_double), limit, _ptr(triangles, ctypes.c_int64),
+                                            _ptr(distances, ctypes.c_double), _ptr(barycentric, ctypes.c_double),
+                                            ctypes.byref(status))
             _check(status, "closest_hits")
-        finally:
-            lib.sb_pool_destroy(pool)
         return {"triangle": triangles, "distance": distances, "barycentric": barycentric}
 
     def clear_lifts(self, surface_points, points, threads: int | None = None) -> tuple[np.ndarray, int]:
@@ -506,18 +513,12 @@ class Scene:
         if surface_points.shape != points.shape:
             raise ValueError(f"surface_points has {surface_points.shape[0]} rows but points has {points.shape[0]}")
         out = np.empty_like(points)
-        lib = self._lib
-        status = _Status()
-        pool = lib.sb_pool_create(_threads(threads), ctypes.byref(status))
-        _check(status, "threads")
-        try:
+        with _pool(self._lib, threads) as pool:
             status = _Status()
-            moved = lib.sb_scene_clear_lifts(self._handle, pool, points.shape[0], _ptr(surface_points, ctypes.c_double),
-                                             _ptr(points, ctypes.c_double), _ptr(out, ctypes.c_double),
-                                             ctypes.byref(status))
+            moved = self._lib.sb_scene_clear_lifts(self._handle, pool, points.shape[0],
+                                                   _ptr(surface_points, ctypes.c_double), _ptr(points, ctypes.c_double),
+                                                   _ptr(out, ctypes.c_double), ctypes.byref(status))
             _check(status, "clear_lifts")
-        finally:
-            lib.sb_pool_destroy(pool)
         return out, int(moved)
 
     # ----------------------------------------------------------------------- integration
