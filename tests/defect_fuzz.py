@@ -455,6 +455,9 @@ def run_seed(seed: int, bases: dict, folder: Path, with_cli: bool | None = None)
         name = list(DEFECTS)[int(rng.integers(len(DEFECTS)))]
         obj = bpy.data.objects[target if rng.random() < 0.5 else meshes[int(rng.integers(len(meshes)))]]
         outcome.defects.append(DEFECTS[name](rng, obj))
+        if obj.type == "MESH":
+            obj.data.update()  # some edits (removing a UV map) tag nothing: evaluate what the file holds
+    bpy.context.view_layer.update()
     if kind == "VERTEX":  # what Cycles bakes into (after the defects: a rebuilt mesh has none)
         bpy.data.objects[target].data.color_attributes.new("Col", "FLOAT_COLOR", "POINT")
     scan = scan_meshes(scene)
@@ -566,6 +569,9 @@ def _compare_with_cycles(outcome, blend, target, kind, ours, baked, cycles_bake,
     try:
         if kind == "IMAGE":
             uv = bpy.data.objects[target].data.uv_layers
+            if not len(uv):
+                outcome.problems.append("ours baked a target that has no UV map")
+                return
             halves = [cycles_bake.bake_image(target, "AO", size=SIZE, samples=HALF_SAMPLES, seed=s,
                                              uv_map=uv[0].name)[0] for s in (1, 2)]
         else:
