@@ -5,6 +5,7 @@
     res = scene.integrate(points, normals, outputs=("ao", "irradiance"), resolution=256,
                           environment=None, max_distance=None, lights=None, threads=None, progress=None)
     hits = scene.closest_hits(origins, directions, max_distance=None)   # closest face along rays
+    points, moved = scene.clear_lifts(surface_points, lifted_points)    # lifts kept off other surfaces
 
 Outputs (Q shade points):
     ao                 (Q,)      (1/pi) * integral of V H cos over the sphere, in [0, 1]
@@ -34,7 +35,9 @@ face (32 units of 2^-52 of its and the scene's coordinates, relative to the scen
 integrated from the side of that face its normal points to. Where it lies on two surfaces at once
 (a box resting on a floor, a face flush against a wall, coplanar faces) it is fully occluded, as in
 Cycles, whose rays meet the other surface at t = 0: every output is 0, the bent normal is the
-normal. native/src/surface_point.h states the rule.
+normal. native/src/surface_point.h states the rule. A point lifted off its face (the shadow
+terminator offset) is integrated where ``clear_lifts`` leaves it: short of any face the lift would
+pass through, so a point a hair above a floor is never carried through it.
 
 Bad input raises ValueError naming the argument; a progress callback that returns False raises
 Cancelled. Results are identical for any thread count.
