@@ -553,10 +553,11 @@ def noted_parts(obj, kind: str, lines) -> np.ndarray | None:
         out = np.zeros(len(mesh.vertices), bool)
         out[corners[chosen].ravel()] = True
         return out
-    uv = read(mesh.uv_layers[0].data, "uv", 2)
-    samples = rasterize_uv(uv[loops], SIZE, SIZE)
+    uv = read(mesh.uv_layers[0].data, "uv", 2)[loops]
+    finite = np.all(np.isfinite(uv), axis=(1, 2))  # triangles with NaN UVs cover no texel
+    samples = rasterize_uv(uv[finite], SIZE, SIZE)
     out = np.zeros(SIZE * SIZE, bool)
-    out[samples.pixel[chosen[samples.triangle]]] = True
+    out[samples.pixel[chosen[finite][samples.triangle]]] = True
     return out.reshape(SIZE, SIZE)
 
 
@@ -643,7 +644,11 @@ def main(argv=None) -> int:
         bases = prepare_bases(Path(tmp), wanted)
         outcomes = []
         for seed in range(options.first, options.first + options.seeds):
-            outcomes.append(run_seed(seed, bases, Path(tmp)))
+            try:
+                outcomes.append(run_seed(seed, bases, Path(tmp)))
+            except Exception as error:  # noqa: BLE001 - the harness itself failed: count it, go on
+                outcomes.append(Outcome(seed, "?", "?", "?", status=f"harness error: {error!r}",
+                                        problems=[f"the fuzz harness failed: {error!r}"]))
             print(outcomes[-1].line(), flush=True)
     failed = [o for o in outcomes if o.problems]
     baked = [o for o in outcomes if o.status == "baked"]
