@@ -36,10 +36,12 @@ PRECISION_RATIO = 2.0 ** 24
 NAN = "NaN coordinates"
 INFINITE = "infinite coordinates (Blender stores inf as 3.4e+38)"
 NO_UV = "NaN or infinite UVs"
-NO_AREA = "no area (collinear or coincident corners): no surface to bake"
-#: A triangle whose doubled area is at most this fraction of its longest edge squared has none (an
-#: aspect ratio beyond 10^12: collinear corners, up to rounding).
-AREA_FLOOR = 2.0 ** -40
+NO_AREA = "no area (collinear or coincident corners, to float rounding): no surface to bake"
+#: A triangle has no area when its height over its longest edge is within this many float32 rounding
+#: units (2^-24) of its size (the larger of its longest edge and its largest coordinate): Blender
+#: stores corners in float32, so corners moved onto a line come back off it by that much, and Cycles'
+#: single-precision bake of such a triangle has no normal (it writes 1.0, as if nothing occluded it).
+AREA_FLOAT32_UNITS = 16.0
 
 
 @dataclass(frozen=True)
@@ -101,12 +103,13 @@ class TriangleCheck:
 
 
 def zero_area(triangle_positions: np.ndarray) -> np.ndarray:
-    """(T,) bool: (T, 3, 3) triangles without area (see AREA_FLOOR); finite corners expected."""
+    """(T,) bool: (T, 3, 3) triangles without area (see AREA_FLOAT32_UNITS); finite corners expected."""
     p = np.asarray(triangle_positions, dtype=np.float64)
     edges = np.stack([p[:, 1] - p[:, 0], p[:, 2] - p[:, 1], p[:, 0] - p[:, 2]], axis=1)
-    longest = np.einsum("tkj,tkj->tk", edges, edges).max(axis=1, initial=0.0)
-    doubled = np.linalg.norm(np.cross(edges[:, 0], -edges[:, 2]), axis=1)
-    return doubled <= AREA_FLOOR * longest
+    longest = np.sqrt(np.einsum("tkj,tkj->tk", edges, edges).max(axis=1, initial=0.0))
+    doubled = np.linalg.norm(np.cross(edges[:, 0], -edges[:, 2]), axis=1)   # = height x longest edge
+    size = np.maximum(longest, np.abs(p).max(axis=(1, 2), initial=0.0))
+    return doubled <= AREA_FLOAT32_UNITS * 2.0 ** -24 * size * longest
 
 
 def check_triangles(positions: np.ndarray, triangles: np.ndarray, limit: PrecisionLimit,
@@ -228,11 +231,57 @@ def coincident_note(object_name: str, count: int) -> str:
             "exact (elsewhere rounding decides each of them)")
 
 
+#: A corner normal leaning more than this from its face (cosine 0.5: 60 degrees) puts much of its
+#: hemisphere behind the face, which hides it here and which Cycles' rays pass (README, Known limits).
+LEAN_COSINE = 0.5
+
+
+def leaning_normals(triangle_positions: np.ndarray, corner_normals: np.ndarray, smooth: np.ndarray,
+                    mirrored: bool = False) -> np.ndarray:
+    """(T,) bool: smooth triangles, not wound against their normals, with a corner normal leaning more
+    than 60 degrees from the triangle's own normal (a fin on an edge, a fold)."""
+    p = np.asarray(triangle_positions, dtype=np.float64)
+    winding = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+    winding = -winding if mirrored else winding
+    length = np.linalg.norm(winding, axis=1, keepdims=True)
+    face = np.divide(winding, length, out=np.zeros_like(winding), where=length > 0)
+    lengths = np.linalg.norm(corner_normals, axis=2, keepdims=True)
+    unit = np.divide(corner_normals, lengths, out=np.zeros_like(corner_normals, dtype=np.float64), where=lengths > 0)
+    cosine = np.einsum("tkj,tj->tk", unit, face)
+    wound = wound_against_normals(p, corner_normals, smooth, mirrored)
+    return np.asarray(smooth, bool) & ~wound & (cosine.min(axis=1) < LEAN_COSINE) & (length[:, 0] > 0)
+
+
+def leaning_note(object_name: str, count: int, total: int) -> str:
+    """The plan's note on smooth triangles whose normals lean far from their faces."""
+    return (f"'{object_name}': {count:,} of {total:,} smooth triangles have corner normals leaning more than 60 "
+            "degrees from their face (fins, folds): the face hides what lies behind it, where Cycles' rays pass it")
+
+
 def wound_note(object_name: str, count: int, total: int) -> str:
     """The plan's note on smooth faces wound against their normals (flipped faces)."""
     return (f"'{object_name}': {count:,} of {total:,} smooth triangles are wound against their normals (flipped "
             "faces): they are baked from the side their normals face, where Cycles' bake of them differs; recalculate "
             "the normals (Mesh > Normals > Recalculate Outside) to bake them alike")
+
+
+def shading_notes(object_name: str, triangle_positions: np.ndarray, corner_normals: np.ndarray,
+                  smooth: np.ndarray, mirrored: bool = False) -> list[str]:
+    """The plan's notes on the (usable) triangles that hold an object's shade points, where the bake
+    differs from Cycles' by rule: faces wound against their normals, corner normals leaning far from
+    their faces, triangles lying exactly on one another."""
+    notes = []
+    total = int(np.count_nonzero(smooth))
+    wound = wound_against_normals(triangle_positions, corner_normals, smooth, mirrored)
+    if wound.any():
+        notes.append(wound_note(object_name, int(wound.sum()), total))
+    leaning = leaning_normals(triangle_positions, corner_normals, smooth, mirrored)
+    if leaning.any():
+        notes.append(leaning_note(object_name, int(leaning.sum()), total))
+    coincident = coincident_triangles(triangle_positions)
+    if coincident.any():
+        notes.append(coincident_note(object_name, int(coincident.sum())))
+    return notes
 
 
 def flattened_note(object_name: str, axes: str) -> str:

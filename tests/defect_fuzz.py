@@ -21,7 +21,9 @@ The invariants, for every seed:
 3. Every object whose evaluated triangles reach a non-finite or far-flung vertex (an independent
    scan of the evaluated meshes here, ``scan_meshes``) is named in a "Left out:" line of the plan.
 4. Unless the plan notes that the target is scaled 0 on an axis (a closed mesh pressed flat: faces
-   turned edge-on that Cycles bakes as unoccluded), against Cycles (two halves of 128 spp, 32 x 32
+   turned edge-on that Cycles bakes as unoccluded) or the scan finds triangles through a finite or
+   infinite far-flung corner (which the plan lists as left out: Cycles hits such a sheet or not by
+   rounding, ``Scan.beyond_precision``), against Cycles (two halves of 128 spp, 32 x 32
    texels or every vertex): AO RMSE within ``EXCESS_BOUND`` over Cycles' own noise on what both
    bake, but for the texels or vertices of faces that the plan notes are wound against their
    normals or lie exactly on one another (Cycles bakes those otherwise, or by rounding) and the
@@ -78,7 +80,8 @@ class Outcome:
 
     def line(self) -> str:
         figures = (f"{self.texels} {'texels' if self.kind == 'IMAGE' else 'vertices'}, excess {self.excess:.4f}"
-                   if self.status == "baked" else self.status)
+                   + (f" ({self.status[len('baked, '):]})" if self.status != "baked" else "")
+                   if self.status.startswith("baked") else self.status)
         return (f"seed {self.seed:4d} {self.scene:6s} {self.kind:6s} {self.target:8s} [{'; '.join(self.defects)}]: "
                 f"{figures}" + (f"; {len(self.left_out)} left-out lines" if self.left_out else "")
                 + "".join(f"\n    PROBLEM: {p}" for p in self.problems))
@@ -358,15 +361,23 @@ DEFECTS = {
 class Scan:
     """What an independent scan of the evaluated meshes finds (world space): per object, its loop
     triangles' vertex indices, which of them reach a non-finite or far-flung vertex (more than FAR
-    from the median of every used vertex), and which have no area (doubled area at most 1e-9 of
-    the longest edge squared)."""
+    from the median of every used vertex), and which have no area (a height within 2e-6 of their
+    size: flat to float32 rounding)."""
 
     corners: dict = field(default_factory=dict)
     far: dict = field(default_factory=dict)
     flat: dict = field(default_factory=dict)
+    nan: dict = field(default_factory=dict)      # of the far ones: those with a NaN corner
 
     def far_flung(self) -> set[str]:
         return {name for name, far in self.far.items() if far.any()}
+
+    def beyond_precision(self) -> bool:
+        """Whether a triangle reaches a finite or infinite far-flung corner (not only NaN ones):
+        Cycles' single-precision rays hit such a sheet or not by rounding (a corner thrown far along
+        one axis leaves a sliver through the scene that they partly hit, one thrown along all three
+        a wedge they miss), so its bake is no reference there."""
+        return any((far & ~self.nan[name]).any() for name, far in self.far.items())
 
     def unusable_vertices(self, name: str) -> np.ndarray:
         """(V,) bool: the vertices of ``name``'s triangles that a bake cannot use."""
@@ -397,10 +408,15 @@ def scan_meshes(scene) -> Scan:
         for name, corners in scan.corners.items():
             far_vertex = ~np.all(np.abs(positions[name] - centre) < FAR, axis=1)
             scan.far[name] = far_vertex[corners].any(axis=1) if len(corners) else np.zeros(0, bool)
+            nan_vertex = np.any(np.isnan(positions[name]), axis=1)
+            scan.nan[name] = nan_vertex[corners].any(axis=1) if len(corners) else np.zeros(0, bool)
             p = positions[name][corners] if len(corners) else np.zeros((0, 3, 3))
             e1, e2 = p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]
-            longest = np.max([np.sum(e * e, axis=1) for e in (e1, e2, p[:, 2] - p[:, 1])], axis=0, initial=0.0)
-            scan.flat[name] = ~scan.far[name] & (np.linalg.norm(np.cross(e1, e2), axis=1) <= 1e-9 * longest)
+            longest = np.sqrt(np.max([np.sum(e * e, axis=1) for e in (e1, e2, p[:, 2] - p[:, 1])], axis=0,
+                                     initial=0.0))
+            height = np.linalg.norm(np.cross(e1, e2), axis=1) / np.maximum(longest, 1e-300)
+            size = np.maximum(longest, np.abs(p).max(axis=(1, 2), initial=0.0))
+            scan.flat[name] = ~scan.far[name] & (height <= 2e-6 * size)   # flat to float32 rounding
     return scan
 
 
@@ -427,9 +443,9 @@ def _cli_check(outcome, blend: Path, target: str, kind: str, out: Path) -> None:
     errors = [line for line in stderr.getvalue().splitlines() if line.startswith("silhouette-bake: error: ")]
     if "unexpected" in stderr.getvalue():
         outcome.problems.append(f"CLI: {errors[-1] if errors else 'unexpected'}")
-    elif outcome.status == "baked" and status != 0:
+    elif outcome.status.startswith("baked") and status != 0:
         outcome.problems.append(f"CLI failed where the API baked: {errors}")
-    elif outcome.status != "baked" and (status not in (1, 2) or len(errors) != 1):
+    elif not outcome.status.startswith("baked") and (status not in (1, 2) or len(errors) != 1):
         outcome.problems.append(f"CLI: exit {status} with {len(errors)} error lines where the API failed")
 
 
@@ -494,7 +510,9 @@ def run_seed(seed: int, bases: dict, folder: Path, with_cli: bool | None = None)
             baked = np.ones(len(ours), bool)
         if not (np.all(np.isfinite(ours[baked])) and np.all((ours[baked] >= 0) & (ours[baked] <= 1 + 1e-6))):
             outcome.problems.append("values outside [0, 1] or not finite")
-        if not any(f"'{target}' is scaled 0" in line for line in lines):  # else the note is the answer
+        if scan.beyond_precision():
+            outcome.status = "baked, no reference (Cycles hits far-flung triangles by rounding)"
+        elif not any(f"'{target}' is scaled 0" in line for line in lines):  # else the note is the answer
             unusable = scan.unusable_vertices(target) if kind == "VERTEX" else None
             _compare_with_cycles(outcome, blend, target, kind, ours, baked, cycles_bake, lines, unusable)
     if with_cli if with_cli is not None else seed % 4 == 0:
@@ -527,21 +545,30 @@ def _evaluated_triangles(obj):
 
 def noted_parts(obj, kind: str, lines) -> np.ndarray | None:
     """Where the plan's notes say Cycles bakes otherwise, found here from Blender's evaluated mesh:
-    smooth faces wound against their normals (flipped against their neighbours) and triangles lying
-    exactly on another (duplicates). The texels (IMAGE, (SIZE, SIZE) bool, by each texel's owning
+    smooth faces wound against their normals (flipped against their neighbours), smooth faces with a
+    corner normal leaning more than 60 degrees from them (fins, folds) and triangles lying exactly on
+    another (duplicates). The texels (IMAGE, (SIZE, SIZE) bool, by each texel's owning
     triangle) or vertices (VERTEX, (V,) bool) they hold; None when no such note names ``obj``."""
     from addon.texels import rasterize_uv
 
-    wound_noted = any(f"'{obj.name}'" in line and "wound against their normals" in line for line in lines)
-    coincident_noted = any(f"'{obj.name}'" in line and "lie exactly on another" in line for line in lines)
-    if not (wound_noted or coincident_noted):
+    def noted(text):
+        return any(f"'{obj.name}'" in line and text in line for line in lines)
+
+    wound_noted, leaning_noted = noted("wound against their normals"), noted("leaning more than 60")
+    coincident_noted = noted("lie exactly on another")
+    if not (wound_noted or leaning_noted or coincident_noted):
         return None
     p, normals, corners, loops, smooth, mesh, read = _evaluated_triangles(obj)
     chosen = np.zeros(len(p), bool)
-    if wound_noted:
-        winding = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]) * (np.sign(np.linalg.det(
-            np.array(obj.matrix_world)[:3, :3])) or 1.0)
-        chosen |= smooth & (np.einsum("tj,tj->t", normals.sum(axis=1), winding) < 0)
+    winding = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]) * (np.sign(np.linalg.det(
+        np.array(obj.matrix_world)[:3, :3])) or 1.0)
+    if wound_noted or leaning_noted:
+        wound = smooth & (np.einsum("tj,tj->t", normals.sum(axis=1), winding) < 0)
+        chosen |= wound if wound_noted else False
+    if leaning_noted:  # a corner normal more than 60 degrees from the face's
+        face = winding / np.maximum(np.linalg.norm(winding, axis=1, keepdims=True), 1e-300)
+        unit = normals / np.maximum(np.linalg.norm(normals, axis=2, keepdims=True), 1e-300)
+        chosen |= smooth & ~wound & (np.einsum("tkj,tj->tk", unit, face).min(axis=1) < 0.5)
     if coincident_noted:
         seen: dict = {}
         for t, triangle in enumerate(p):
@@ -575,6 +602,7 @@ def _compare_with_cycles(outcome, blend, target, kind, ours, baked, cycles_bake,
                 return
             halves = [cycles_bake.bake_image(target, "AO", size=SIZE, samples=HALF_SAMPLES, seed=s,
                                              uv_map=uv[0].name)[0] for s in (1, 2)]
+            position = cycles_bake.bake_image(target, "POSITION", size=SIZE, samples=1, uv_map=uv[0].name)[0]
         else:
             halves = [cycles_bake.bake_vertex_colors(target, "AO", samples=HALF_SAMPLES, seed=s)[0]
                       for s in (1, 2)]
@@ -591,7 +619,9 @@ def _compare_with_cycles(outcome, blend, target, kind, ours, baked, cycles_bake,
             outcome.problems.append(f"{outcome.missing} texels Cycles bakes are missing and no line says why")
         if np.any(baked & ~cycles_covered):
             outcome.problems.append(f"{int((baked & ~cycles_covered).sum())} texels only ours bakes")
-        both = baked & cycles_covered & (True if wound is None else ~wound)
+        # A texel Cycles gives to a triangle with NaN UVs or corners has no position there: no reference.
+        placed = np.all(np.isfinite(position[..., :3]), axis=-1)
+        both = baked & cycles_covered & placed & (True if wound is None else ~wound)
         a, b, mine = a[both], b[both], ours[both]
     else:
         keep = np.ones(len(ours), bool) if wound is None else ~wound
@@ -651,7 +681,7 @@ def main(argv=None) -> int:
                                         problems=[f"the fuzz harness failed: {error!r}"]))
             print(outcomes[-1].line(), flush=True)
     failed = [o for o in outcomes if o.problems]
-    baked = [o for o in outcomes if o.status == "baked"]
+    baked = [o for o in outcomes if o.status.startswith("baked")]
     excess = [o.excess for o in baked if not math.isnan(o.excess)]
     print(f"\nfuzz: {len(outcomes)} scenes ({', '.join(f'{s} {sum(o.scene == s for o in outcomes)}' for s in wanted)}) "
           f"in {time.perf_counter() - started:.0f} s: {len(baked)} baked ({sum(bool(o.left_out) for o in baked)} with "

@@ -71,13 +71,19 @@ def test_check_triangles_names_each_reason_once_per_triangle():
     assert with_area.reasons[mc.NO_AREA] == 1 and with_area.left_out == 5
 
 
-def test_zero_area_is_relative_to_the_triangle_and_survives_rotation():
+def test_zero_area_is_to_float32_rounding_and_survives_rotation():
     angle = 0.7
     turn = np.array([[math.cos(angle), -math.sin(angle), 0], [math.sin(angle), math.cos(angle), 0], [0, 0, 1]])
     collinear = np.array([[[0, 0, 0], [1, 1, 1], [3, 3, 3]]], float) @ turn.T * 1e5 + 1e3
-    sliver = np.array([[[0, 0, 0], [1, 0, 0], [0.5, 1e-6, 0]]], float)     # aspect ratio 1e6: has area
+    # Corners put on a line and stored in float32, as Blender does: off the line by a rounding unit.
+    on_line = np.array([[0.1, 0.2, 0.3], [0.9, -0.7, 0.4]])
+    stored = np.vstack([on_line, [0.7 * on_line[0] + 0.3 * on_line[1]]]).astype(np.float32).astype(float)
+    sliver = np.array([[[0, 0, 0], [1, 0, 0], [0.5, 1e-5, 0]]], float)     # height 1e-5: 168 rounding units
+    tiny = np.array([[[0, 0, 0], [1e-6, 0, 0], [0.5e-6, 1e-13, 0]]], float)  # height below one unit
     assert mc.zero_area(collinear).tolist() == [True]
+    assert mc.zero_area(stored[None]).tolist() == [True]
     assert mc.zero_area(sliver).tolist() == [False]
+    assert mc.zero_area(tiny).tolist() == [True]
 
 
 def test_defect_lines_and_instances():
@@ -174,3 +180,18 @@ def test_coincident_and_wound_triangles():
     assert mc.wound_against_normals(triangles, up, np.zeros(5, bool)).tolist() == [False] * 5   # flat: own normal
     assert mc.wound_against_normals(triangles, up, np.ones(5, bool), mirrored=True).tolist() == [True, True, False,
                                                                                                  True, True]
+
+
+def test_leaning_normals_and_the_notes():
+    """A smooth triangle in z = 0 with a corner normal turned 70 degrees leans, one turned 50 does not;
+    a flat one never does; the notes count each kind once."""
+    face = np.array([[[0, 0, 0], [1, 0, 0], [0, 1, 0]]], float).repeat(3, axis=0)
+    normals = np.tile([0.0, 0.0, 1.0], (3, 3, 1))
+    normals[0, 1] = [math.sin(math.radians(70)), 0, math.cos(math.radians(70))]
+    normals[1, 1] = [math.sin(math.radians(50)), 0, math.cos(math.radians(50))]
+    normals[2, 1] = normals[0, 1]
+    smooth = np.array([True, True, False])
+    assert mc.leaning_normals(face, normals, smooth).tolist() == [True, False, False]
+    notes = mc.shading_notes("Fin", face, normals, smooth)
+    assert len(notes) == 2 and "'Fin': 1 of 2 smooth triangles have corner normals leaning" in notes[0]
+    assert "'Fin': 3 triangles lie exactly on another" in notes[1]

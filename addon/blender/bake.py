@@ -724,7 +724,8 @@ class _SourceMapper:
     """Selected to active: the rays from a target's samples to the sources and the shade points
     where they hit (``addon/selected_to_active.py``)."""
 
-    def __init__(self, selection: _Selection, settings: BakeSettings, depsgraph, limit=None, defects=None):
+    def __init__(self, selection: _Selection, settings: BakeSettings, depsgraph, limit=None, defects=None,
+                 notes=None):
         self.settings = settings
         self.surfaces = []
         for ob in selection.sources:
@@ -732,6 +733,8 @@ class _SourceMapper:
                 surface, check = export.checked_surface_mesh(mesh, ob.matrix_world, None, _terminator_offset(ob), limit)
                 self.surfaces.append(surface)
                 mesh_checks.merge_defect(defects if defects is not None else {}, ob.name, "source", check)
+                if notes is not None:  # the shade points lie on the sources
+                    notes.extend(_shading_notes(ob.name, surface))
         vertices, triangles, self.first_triangle = s2a.source_soup(self.surfaces)
         if len(triangles) == 0:
             raise BakeError(f"the sources ({', '.join(ob.name for ob in selection.sources)}) have no faces to bake "
@@ -789,21 +792,23 @@ class _SourceMapper:
         self.scene.close()
 
 
-def _checked_target(obj, mesh, uv, limit, defects: dict, notes: list):
+def _shading_notes(name: str, surface) -> list[str]:
+    """mesh_checks.shading_notes of the usable triangles of a SurfaceMesh that holds shade points."""
+    usable = surface.usable_subset()
+    rows = np.arange(surface.triangle_count) if usable is None else usable
+    smooth = np.ones(len(rows), bool) if surface.triangle_flat is None else ~surface.triangle_flat[rows]
+    return mesh_checks.shading_notes(name, surface.triangle_positions()[rows],
+                                     surface.loop_normals[surface.triangle_loops[rows]], smooth, surface.mirrored)
+
+
+def _checked_target(obj, mesh, uv, limit, defects: dict, notes: list | None):
     """The target's SurfaceMesh with the triangles it cannot bake marked (recorded in ``defects``, and
-    faces wound against their normals or lying on one another noted in ``notes``); BakeError when none
-    is left."""
+    where it holds the shade points what bakes otherwise than in Cycles noted in ``notes``); BakeError
+    when none is left."""
     surface, check = export.checked_surface_mesh(mesh, obj.matrix_world, uv, _terminator_offset(obj), limit)
     mesh_checks.merge_defect(defects, obj.name, "target", check)
-    smooth = np.ones(surface.triangle_count, bool) if surface.triangle_flat is None else ~surface.triangle_flat
-    wound = mesh_checks.wound_against_normals(surface.triangle_positions(),
-                                              surface.loop_normals[surface.triangle_loops], smooth & check.usable,
-                                              surface.mirrored)
-    if wound.any():
-        notes.append(mesh_checks.wound_note(obj.name, int(wound.sum()), int(smooth.sum())))
-    coincident = mesh_checks.coincident_triangles(surface.triangle_positions()[check.usable])
-    if coincident.any():
-        notes.append(mesh_checks.coincident_note(obj.name, int(coincident.sum())))
+    if notes is not None:
+        notes.extend(_shading_notes(obj.name, surface))
     if not check.usable.any():
         flat = " (the object's scale is 0 on an axis)" if np.linalg.det(np.array(obj.matrix_world)[:3, :3]) == 0 else ""
         raise BakeError(f"'{obj.name}' has no faces that can be baked{flat}: "
@@ -860,8 +865,8 @@ def _prepare(scene, view_layer, depsgraph, settings, targets, sources=None) -> P
                         + "".join(f"; {d.line()}" for d in occluders.defects))
     defects = {(d.object_name, d.role): d for d in occluders.defects}
 
-    mapper = (_SourceMapper(selection, settings, depsgraph, occluders.precision, defects) if selection.sources
-              else None)
+    mapper = (_SourceMapper(selection, settings, depsgraph, occluders.precision, defects, the_plan.warnings)
+              if selection.sources else None)
     works, positions, normals, surface_positions = [], [], [], []
     offset = 0
     try:
@@ -873,7 +878,8 @@ def _prepare(scene, view_layer, depsgraph, settings, targets, sources=None) -> P
                 target_cage = export.cage_mesh(mesh, obj.matrix_world) if mapper is not None else None
                 if settings.needs_tangents:
                     work.tangents = _tangent_space(obj, mesh, settings, uv)
-                surface = _checked_target(obj, mesh, uv, occluders.precision, defects, the_plan.warnings)
+                surface = _checked_target(obj, mesh, uv, occluders.precision, defects,
+                                          the_plan.warnings if mapper is None else None)
                 if settings.target == "IMAGE":
                     sets = _texture_sets(obj, mesh, settings)
                     for texture_set in sets:
