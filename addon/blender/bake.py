@@ -621,21 +621,13 @@ class PreparedBake:
     exr_directory: str = ""
     core_path: str = ""
     sources: list = field(default_factory=list)    # selected to active: the sources' names
-    #: (Q, 3) each point on its triangle before the shadow-terminator lift (None: not lifted).
-    surface_positions: np.ndarray | None = None
+    #: The core's Scene of the occluders when preparing needed it (to keep lifted points off other
+    #: surfaces); compute() reuses it instead of building another.
+    core_scene: object = field(default=None, repr=False, compare=False)
 
     @property
     def shade_points(self) -> int:
         return len(self.positions)
-
-    def integration_points(self, scene) -> np.ndarray:
-        """(Q, 3) where the core integrates: ``positions``, each lift off its face (the shadow
-        terminator offset) kept from carrying the point through another surface of ``scene`` (a
-        ``core.Scene`` of this bake's occluders; ``Scene.clear_lifts``).  :meth:`compute` and a shard
-        of the bake (``addon/farm``) use the same."""
-        if self.surface_positions is None or not len(self.positions):
-            return self.positions
-        return scene.clear_lifts(self.surface_positions, self.positions, threads=self.settings.threads)[0]
 
     def integrate_arguments(self) -> dict:
         """The keyword arguments of the core's ``Scene.integrate`` (and ``estimate``) for this bake
@@ -655,17 +647,21 @@ class PreparedBake:
         step; ``on_estimate(seconds)`` is then called with it."""
         started = time.perf_counter()
         arguments = self.integrate_arguments()  # no shade point still gives each output its shape
-        with core.Scene(self.vertices, self.triangles) as scene:
-            positions = self.integration_points(scene)
+        owned = self.core_scene is None
+        scene = core.Scene(self.vertices, self.triangles) if owned else self.core_scene
+        try:
             if self.shade_points > ESTIMATE_MIN_POINTS:
-                estimate = scene.estimate(positions, self.normals, **arguments)
+                estimate = scene.estimate(self.positions, self.normals, **arguments)
                 # The scene's build so far, the sample, and the whole integration still to come.
                 self.plan.timed_seconds = (time.perf_counter() - started) + estimate["seconds"]
                 self.plan.timed_points = estimate["sample_points"]
                 if on_estimate is not None:
                     on_estimate(self.plan.timed_seconds)
-            results = scene.integrate(positions, self.normals, progress=progress, **arguments)
+            results = scene.integrate(self.positions, self.normals, progress=progress, **arguments)
             self.core_path = scene.last_integration["path"]
+        finally:
+            if owned:
+                scene.close()
         self.seconds["compute"] = time.perf_counter() - started
         return results
 
@@ -799,6 +795,19 @@ def _shading_notes(name: str, surface) -> list[str]:
     smooth = np.ones(len(rows), bool) if surface.triangle_flat is None else ~surface.triangle_flat[rows]
     return mesh_checks.shading_notes(name, surface.triangle_positions()[rows],
                                      surface.loop_normals[surface.triangle_loops[rows]], smooth, surface.mirrored)
+
+
+def _cleared_lifts(occluders, positions: list, surface_positions: list, settings: BakeSettings):
+    """(the shade points where the core integrates, the core's Scene if it was built for them): each
+    point lifted off its face by the shadow terminator offset is kept from passing through another
+    surface (``core.Scene.clear_lifts``; a foot vertex a hair above the floor stays above it)."""
+    if not positions:
+        return np.zeros((0, 3)), None
+    lifted, surface = np.concatenate(positions), np.concatenate(surface_positions)
+    if not np.any(lifted != surface):
+        return lifted, None
+    scene = core.Scene(occluders.vertices, occluders.triangles)
+    return scene.clear_lifts(surface, lifted, threads=settings.threads)[0], scene
 
 
 def _checked_target(obj, mesh, uv, limit, defects: dict, notes: list | None):
@@ -946,12 +955,11 @@ def _prepare(scene, view_layer, depsgraph, settings, targets, sources=None) -> P
                                                                the_plan.core_passes(settings)))
     if world_plan.kind == "PANORAMA":
         the_plan.seconds += planning.load_presets().get("panorama_render_seconds", 0.0)
+    positions, core_scene = _cleared_lifts(occluders, positions, surface_positions, settings)
     prepared = PreparedBake(
         settings=settings, plan=the_plan, scene_name=scene.name, vertices=occluders.vertices,
-        triangles=occluders.triangles, environment=environment,
-        positions=np.concatenate(positions) if positions else np.zeros((0, 3)),
-        normals=np.concatenate(normals) if normals else np.zeros((0, 3)), works=works,
-        surface_positions=np.concatenate(surface_positions) if surface_positions else None,
+        triangles=occluders.triangles, environment=environment, positions=positions,
+        normals=np.concatenate(normals) if normals else np.zeros((0, 3)), works=works, core_scene=core_scene,
         lights=list(light_plan.lights) if light_plan is not None else [],
         exr_directory=bpy.path.abspath(settings.exr_directory) if settings.write_exr else "",
         sources=[ob.name for ob in selection.sources])

@@ -144,7 +144,7 @@ class ShardRun(Run):
         with core.Scene(prepared.vertices, prepared.triangles) as scene:
             self.timings["scene"] = time.perf_counter() - t0
             t0 = time.perf_counter()
-            positions, normals = prepared.integration_points(scene), prepared.normals
+            positions, normals = prepared.positions, prepared.normals
 
             def measure(points):
                 stats = scene.integrate(positions[points], normals[points], return_stats=True, **arguments)["stats"]
