@@ -29,13 +29,13 @@ from dataclasses import dataclass, field
 import bpy
 import numpy as np
 
-from .. import core, exr, mesh_checks, planning
+from .. import core, exr, planning
 from .. import selected_to_active as s2a
 from ..outputs import LAYOUTS, OutputLayout
 from ..settings import BakeSettings
 from ..texels import keep_samples, rasterize_uv, texel_image, texel_shade_points, udim_tile_origin, udim_tiles
 from ..vertex_samples import corner_shade_points, corners_to_vertices, loop_vertices, samples_to_corners
-from . import export
+from . import defects, export
 from . import lights as lights_module
 from . import world as world_module
 
@@ -530,8 +530,7 @@ def _plan(scene, view_layer, depsgraph, settings, targets, sources=None) -> plan
             result.warnings.extend(light_plan.warnings)
     if selection_problem is not None:
         result.problems.append(selection_problem)
-    flattened = _flattened(occluders, selection)
-    result.warnings.extend(mesh_checks.flattened_note(name, axes) for name, axes in flattened.items())
+    result.warnings.extend(defects.flattened_notes(occluders, selection.targets))
     for obj in selection.targets:
         try:
             if settings.target == "IMAGE" and settings.image_source == "NEW" and not settings.use_udim:
@@ -558,15 +557,6 @@ def _plan(scene, view_layer, depsgraph, settings, targets, sources=None) -> plan
     result.error = planning.expected_error(settings.outputs, settings.core_resolution, result.textured,
                                            lamps=bool(light_plan and light_plan.count))
     return result
-
-
-def _flattened(occluders, selection: _Selection) -> dict:
-    """{name: axes} of the occluders and targets scaled 0 on some axis."""
-    found = dict(occluders.flattened)
-    for obj in selection.targets:
-        if export.flat_axes(obj.matrix_world):
-            found.setdefault(obj.name, export.flat_axes(obj.matrix_world))
-    return found
 
 
 def _light_cost(light_plan, world_plan, settings, passes: int = 1) -> dict:
@@ -720,17 +710,13 @@ class _SourceMapper:
     """Selected to active: the rays from a target's samples to the sources and the shade points
     where they hit (``addon/selected_to_active.py``)."""
 
-    def __init__(self, selection: _Selection, settings: BakeSettings, depsgraph, limit=None, defects=None,
+    def __init__(self, selection: _Selection, settings: BakeSettings, depsgraph, limit=None, left_out=None,
                  notes=None):
         self.settings = settings
         self.surfaces = []
         for ob in selection.sources:
             with export.evaluated_mesh(ob, depsgraph) as mesh:
-                surface, check = export.checked_surface_mesh(mesh, ob.matrix_world, None, _terminator_offset(ob), limit)
-                self.surfaces.append(surface)
-                mesh_checks.merge_defect(defects if defects is not None else {}, ob.name, "source", check)
-                if notes is not None:  # the shade points lie on the sources
-                    notes.extend(_shading_notes(ob.name, surface))
+                self.surfaces.append(checked_surface(ob, mesh, None, limit, left_out, notes, "source"))
         vertices, triangles, self.first_triangle = s2a.source_soup(self.surfaces)
         if len(triangles) == 0:
             raise BakeError(f"the sources ({', '.join(ob.name for ob in selection.sources)}) have no faces to bake "
@@ -788,49 +774,12 @@ class _SourceMapper:
         self.scene.close()
 
 
-def _shading_notes(name: str, surface) -> list[str]:
-    """mesh_checks.shading_notes of the usable triangles of a SurfaceMesh that holds shade points."""
-    usable = surface.usable_subset()
-    rows = np.arange(surface.triangle_count) if usable is None else usable
-    smooth = np.ones(len(rows), bool) if surface.triangle_flat is None else ~surface.triangle_flat[rows]
-    return mesh_checks.shading_notes(name, surface.triangle_positions()[rows],
-                                     surface.loop_normals[surface.triangle_loops[rows]], smooth, surface.mirrored)
-
-
-def _cleared_lifts(occluders, positions: list, surface_positions: list, settings: BakeSettings):
-    """(the shade points where the core integrates, the core's Scene if it was built for them): each
-    point lifted off its face by the shadow terminator offset is kept from passing through another
-    surface (``core.Scene.clear_lifts``; a foot vertex a hair above the floor stays above it)."""
-    if not positions:
-        return np.zeros((0, 3)), None
-    lifted, surface = np.concatenate(positions), np.concatenate(surface_positions)
-    if not np.any(lifted != surface):
-        return lifted, None
-    scene = core.Scene(occluders.vertices, occluders.triangles)
-    return scene.clear_lifts(surface, lifted, threads=settings.threads)[0], scene
-
-
-def _checked_target(obj, mesh, uv, limit, defects: dict, notes: list | None):
-    """The target's SurfaceMesh with the triangles it cannot bake marked (recorded in ``defects``, and
-    where it holds the shade points what bakes otherwise than in Cycles noted in ``notes``); BakeError
-    when none is left."""
-    surface, check = export.checked_surface_mesh(mesh, obj.matrix_world, uv, _terminator_offset(obj), limit)
-    mesh_checks.merge_defect(defects, obj.name, "target", check)
-    if notes is not None:
-        notes.extend(_shading_notes(obj.name, surface))
-    if not check.usable.any():
-        flat = " (the object's scale is 0 on an axis)" if np.linalg.det(np.array(obj.matrix_world)[:3, :3]) == 0 else ""
-        raise BakeError(f"'{obj.name}' has no faces that can be baked{flat}: "
-                        + "; ".join(f"{count:,} triangles with {why}" for why, count in check.reasons.items()))
-    return surface
-
-
-def _nothing_baked_note(work, settings: BakeSettings) -> str:
-    if work.kind == "IMAGE":
-        size = " + ".join(f"{t.width}x{t.height}" for t in work.texture_sets)
-        return (f"'{work.object_name}': its UV map '{work.uv_map}' covers no texel centre of the {size} image, so "
-                "nothing is baked into it (UV triangles without area, or outside the image's UV square)")
-    return f"'{work.object_name}': no face corner can be baked, so its attributes stay 0"
+def checked_surface(obj, mesh, uv, limit, left_out: dict, notes, role: str = "target"):
+    """defects.checked_surface, its ValueError (nothing left to bake) as a BakeError."""
+    try:
+        return defects.checked_surface(obj, mesh, uv, _terminator_offset(obj), limit, left_out, notes, role)
+    except ValueError as error:
+        raise BakeError(str(error)) from None
 
 
 def _misses_note(work, settings: BakeSettings) -> str:
@@ -872,9 +821,9 @@ def _prepare(scene, view_layer, depsgraph, settings, targets, sources=None) -> P
     if len(occluders.triangles) == 0:
         raise BakeError("nothing to bake against: the scene has no visible mesh with shadow visibility"
                         + "".join(f"; {d.line()}" for d in occluders.defects))
-    defects = {(d.object_name, d.role): d for d in occluders.defects}
+    left_out = {(d.object_name, d.role): d for d in occluders.defects}
 
-    mapper = (_SourceMapper(selection, settings, depsgraph, occluders.precision, defects, the_plan.warnings)
+    mapper = (_SourceMapper(selection, settings, depsgraph, occluders.precision, left_out, the_plan.warnings)
               if selection.sources else None)
     works, positions, normals, surface_positions = [], [], [], []
     offset = 0
@@ -887,7 +836,7 @@ def _prepare(scene, view_layer, depsgraph, settings, targets, sources=None) -> P
                 target_cage = export.cage_mesh(mesh, obj.matrix_world) if mapper is not None else None
                 if settings.needs_tangents:
                     work.tangents = _tangent_space(obj, mesh, settings, uv)
-                surface = _checked_target(obj, mesh, uv, occluders.precision, defects,
+                surface = checked_surface(obj, mesh, uv, occluders.precision, left_out,
                                           the_plan.warnings if mapper is None else None)
                 if settings.target == "IMAGE":
                     sets = _texture_sets(obj, mesh, settings)
@@ -942,8 +891,8 @@ def _prepare(scene, view_layer, depsgraph, settings, targets, sources=None) -> P
     for target_plan, work in zip(the_plan.targets, works, strict=True):
         target_plan.shade_points, target_plan.exact = work.stop - work.start, True
     the_plan.occluder_triangles = len(occluders.triangles)
-    the_plan.geometry_defects = list(defects.values())
-    the_plan.warnings.extend(_nothing_baked_note(work, settings) for work in works if work.stop == work.start)
+    the_plan.geometry_defects = list(left_out.values())
+    the_plan.warnings.extend(defects.nothing_baked_note(work) for work in works if work.stop == work.start)
     # Again with the exact point count (the panorama term as in plan(), so the two agree).
     if light_plan is not None:  # exact counts now that the emissive faces are read
         the_plan.light_summary = light_plan.summary()
@@ -955,7 +904,7 @@ def _prepare(scene, view_layer, depsgraph, settings, targets, sources=None) -> P
                                                                the_plan.core_passes(settings)))
     if world_plan.kind == "PANORAMA":
         the_plan.seconds += planning.load_presets().get("panorama_render_seconds", 0.0)
-    positions, core_scene = _cleared_lifts(occluders, positions, surface_positions, settings)
+    positions, core_scene = defects.cleared_lifts(occluders, positions, surface_positions, settings.threads)
     prepared = PreparedBake(
         settings=settings, plan=the_plan, scene_name=scene.name, vertices=occluders.vertices,
         triangles=occluders.triangles, environment=environment, positions=positions,

@@ -1,0 +1,68 @@
+"""A bake's geometry checks, between the export and the shade points (``addon/mesh_checks.py`` does
+the numpy work): which triangles of the targets and sources cannot be baked, the plan's notes on
+the surfaces that hold the shade points and on objects scaled 0, and where points lifted by the
+shadow terminator offset are integrated from.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .. import core, mesh_checks
+from . import export
+
+
+def checked_surface(obj, mesh, uv, terminator_offset: float, limit, left_out: dict, notes: list | None,
+                    role: str = "target"):
+    """``obj``'s SurfaceMesh (``export.checked_surface_mesh``) with the triangles it cannot bake
+    marked and recorded in ``left_out`` ({(name, role): GeometryDefect}); where it holds the shade
+    points (``notes`` not None) what bakes otherwise than in Cycles is noted there.  ValueError with
+    the one line to show when no triangle is left."""
+    surface, check = export.checked_surface_mesh(mesh, obj.matrix_world, uv, terminator_offset, limit)
+    mesh_checks.merge_defect(left_out, obj.name, role, check)
+    if notes is not None:
+        notes.extend(shading_notes(obj.name, surface))
+    if not check.usable.any():
+        flat = " (the object's scale is 0 on an axis)" if export.flat_axes(obj.matrix_world) else ""
+        raise ValueError(f"'{obj.name}' has no faces that can be baked{flat}: "
+                         + "; ".join(f"{count:,} triangles with {why}" for why, count in check.reasons.items()))
+    return surface
+
+
+def shading_notes(name: str, surface) -> list[str]:
+    """mesh_checks.shading_notes of the usable triangles of a SurfaceMesh that holds shade points."""
+    usable = surface.usable_subset()
+    rows = np.arange(surface.triangle_count) if usable is None else usable
+    smooth = np.ones(len(rows), bool) if surface.triangle_flat is None else ~surface.triangle_flat[rows]
+    return mesh_checks.shading_notes(name, surface.triangle_positions()[rows],
+                                     surface.loop_normals[surface.triangle_loops[rows]], smooth, surface.mirrored)
+
+
+def flattened_notes(occluders, targets) -> list[str]:
+    """The plan's notes on the occluders and targets scaled 0 on some axis."""
+    found = dict(occluders.flattened)
+    for obj in targets:
+        if export.flat_axes(obj.matrix_world):
+            found.setdefault(obj.name, export.flat_axes(obj.matrix_world))
+    return [mesh_checks.flattened_note(name, axes) for name, axes in found.items()]
+
+
+def cleared_lifts(occluders, positions: list, surface_positions: list, threads=None):
+    """(the shade points where the core integrates, the core's Scene if it was built for them): each
+    point lifted off its face by the shadow terminator offset is kept from passing through another
+    surface (``core.Scene.clear_lifts``; a foot vertex a hair above the floor stays above it)."""
+    if not positions:
+        return np.zeros((0, 3)), None
+    lifted, surface = np.concatenate(positions), np.concatenate(surface_positions)
+    if not np.any(lifted != surface):
+        return lifted, None
+    scene = core.Scene(occluders.vertices, occluders.triangles)
+    return scene.clear_lifts(surface, lifted, threads=threads)[0], scene
+
+
+def nothing_baked_note(work) -> str:
+    """The plan's note on a target that got no shade point."""
+    if work.kind == "IMAGE":
+        size = " + ".join(f"{t.width}x{t.height}" for t in work.texture_sets)
+        return (f"'{work.object_name}': its UV map '{work.uv_map}' covers no texel centre of the {size} image, so "
+                "nothing is baked into it (UV triangles without area, or outside the image's UV square)")
+    return f"'{work.object_name}': no face corner can be baked, so its attributes stay 0"
