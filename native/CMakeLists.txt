@@ -98,3 +98,8 @@ sb_test_executable(abi_driver)
 # ctypes mirrors by tests/test_abi_layout.py.
 add_executable(c_abi_layout EXCLUDE_FROM_ALL src/c_abi_layout.cpp)
 target_include_directories(c_abi_layout PRIVATE include)
+
+# Unit tests of where a lifted shade point stops (not installed): run by tests/test_native_units.py.
+add_executable(surface_point_test EXCLUDE_FROM_ALL src/surface_point_test.cpp src/surface_point.cpp src/mesh.cpp
+  src/ray_bvh.cpp)
+sb_test_executable(surface_point_test)
