@@ -232,12 +232,15 @@ class Footprint:
 @dataclass
 class Footprints:
     """Every candidate's footprint: positions and normals of all their points, which of them are
-    probe points (the grid's four corners), and per texture set a :class:`Footprint`."""
+    probe points (the grid's four corners), and per texture set a :class:`Footprint`.
+    ``surface_positions``: the points on their faces before the shadow terminator's lift (the
+    ``positions`` until :func:`refine` keeps the lifted ones from passing through other surfaces)."""
 
     positions: np.ndarray
     normals: np.ndarray
     probe: np.ndarray
     sets: list = field(default_factory=list)
+    surface_positions: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.positions)
@@ -351,7 +354,7 @@ class AdaptiveBake:
     def footprints(self, chosen: dict) -> Footprints:
         """The footprints of the chosen texels, texture set by texture set."""
         corners = _corner_slots(self.samples_per_axis)
-        positions, normals, probe, sets, count = [], [], [], [], 0
+        positions, normals, surface, probe, sets, count = [], [], [], [], [], 0
         for w, s, texture_set, refiner in self._sets():
             texels = np.asarray(chosen.get((w, s), np.zeros(0, np.int64)), dtype=np.int64)
             if not len(texels):
@@ -363,11 +366,13 @@ class AdaptiveBake:
             sets.append(Footprint(w, s, texels, samples, counts, count, count + len(points), texture_set.start))
             positions.append(points.position)
             normals.append(points.normal)
+            surface.append(points.surface_position)
             probe.append(np.isin(samples.slot, corners))
             count += len(points)
         return Footprints(np.concatenate(positions) if positions else np.zeros((0, 3)),
                           np.concatenate(normals) if normals else np.zeros((0, 3)),
-                          np.concatenate(probe) if probe else np.zeros(0, bool), sets)
+                          np.concatenate(probe) if probe else np.zeros(0, bool), sets,
+                          np.concatenate(surface) if surface else np.zeros((0, 3)))
 
     def refined(self, results: dict, footprints: Footprints, values: dict) -> np.ndarray:
         """(candidates,) whether each candidate's probe (``values`` at the probe points) differs
@@ -419,11 +424,23 @@ def _owners(footprint_pixels: np.ndarray, candidate_pixels: np.ndarray) -> np.nd
     return order[np.searchsorted(candidate_pixels[order], footprint_pixels)]
 
 
-def refine(adaptive: AdaptiveBake, results: dict, integrate, points=None) -> Refinement:
+def lift_clearer(scene, threads=None):
+    """The ``clear_lifts`` of :func:`refine` for a ``core.Scene`` of the bake's occluders: what
+    preparing does to the one-point pass (``blender/defects.cleared_lifts``)."""
+    return lambda surface, lifted: scene.clear_lifts(surface, lifted, threads=threads)[0]
+
+
+def refine(adaptive: AdaptiveBake, results: dict, integrate, points=None, clear_lifts=None) -> Refinement:
     """Passes 2 and 3 (module docstring) after the one-point ``results``: ``integrate(positions,
     normals)`` returns the core's outputs; with ``points`` only those texels (bake indices) are
-    decided and refined (a farm's shard)."""
+    decided and refined (a farm's shard).  ``clear_lifts(surface_positions, lifted) -> positions``
+    (:func:`lift_clearer`) keeps the footprints' points that the shadow terminator offset lifted
+    from passing through another surface, as the one-point pass's were; point by point, so a shard
+    gets what the one-shot bake does."""
     footprints = adaptive.footprints(adaptive.candidates(results, points))
+    surface = footprints.surface_positions
+    if clear_lifts is not None and surface is not None and np.any(footprints.positions != surface):
+        footprints.positions = clear_lifts(surface, footprints.positions)
     values = {key: np.full((len(footprints),) + np.asarray(v).shape[1:], np.nan) for key, v in results.items()}
     _integrate_into(values, footprints, footprints.probe, integrate)
     refined = adaptive.refined(results, footprints, values)

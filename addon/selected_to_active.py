@@ -10,9 +10,13 @@ What Cycles does, read from Blender's ``bake.cc`` (``RE_bake_pixels_populate_fro
 (tests/test_selected_to_active.py repeats each measurement):
 
 - **Extrusion** (no cage object): the sample's point on the target, in *object* space, is pushed
-  out by ``cage_extrusion`` along the interpolated *vertex* normals (``Mesh.vertex_normals``: not
-  the corner or custom normals) on smooth faces and along the polygon's normal on flat ones; with
-  *Cage* on but no cage object, along the vertex normals everywhere.  The object's matrix then
+  out by ``cage_extrusion`` along the interpolated normals of the mesh split at its sharp edges and
+  flat faces (the corner normals Blender computes from the geometry; with custom normals, which do
+  not count, the vertex normals ``Mesh.vertex_normals``) on smooth faces and along the polygon's
+  normal on flat ones; with *Cage* on but no cage object, along the vertex normals everywhere.
+  (Measured: a 16-sided low poly with sharp rims, tilted in a 64-sided high poly, bakes AO RMSE
+  0.11 from Cycles along its vertex normals and 0.031, Cycles' noise, along the split ones, as it
+  does with an Edge Split applied.)  The object's matrix then
   maps the point to world space (so the extrusion scales with the object), and the ray points back
   inward: minus that normal, mapped by the inverse transpose.
 - **Cage object** (same faces as the target): the ray starts at the point with the same
@@ -33,7 +37,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .shade_points import ShadePoints, SurfaceMesh, build_shade_points
+from .shade_points import ShadePoints, SurfaceMesh, build_shade_points, normal_matrix
 
 
 @dataclass(frozen=True)
@@ -47,6 +51,9 @@ class CageMesh:
     - ``polygon_normals`` (F, 3): ``Mesh.polygon_normals``.
     - ``polygon_smooth`` (F,) bool: ``polygons[...].use_smooth``.
     - ``matrix_world`` (4, 4).
+    - ``corner_normals`` (L, 3) and ``triangle_loops`` (T, 3), or None: the normals of the mesh split
+      at its sharp edges and flat faces, per corner, which smooth faces extrude along (else the
+      vertex normals).
     """
 
     positions: np.ndarray
@@ -56,10 +63,15 @@ class CageMesh:
     polygon_normals: np.ndarray
     polygon_smooth: np.ndarray
     matrix_world: np.ndarray
+    corner_normals: np.ndarray | None = None
+    triangle_loops: np.ndarray | None = None
 
     def __post_init__(self):
         for name in ("positions", "vertex_normals", "polygon_normals", "matrix_world"):
             object.__setattr__(self, name, np.asarray(getattr(self, name), dtype=np.float64))
+        if self.corner_normals is not None:
+            object.__setattr__(self, "corner_normals", np.asarray(self.corner_normals, dtype=np.float64))
+            object.__setattr__(self, "triangle_loops", np.asarray(self.triangle_loops, dtype=np.int64))
         object.__setattr__(self, "triangle_vertices", np.asarray(self.triangle_vertices, dtype=np.int64))
         object.__setattr__(self, "triangle_polygons", np.asarray(self.triangle_polygons, dtype=np.int64))
         object.__setattr__(self, "polygon_smooth", np.asarray(self.polygon_smooth, dtype=bool))
@@ -97,14 +109,22 @@ def extrusion_rays(mesh: CageMesh, triangle, barycentric, extrusion: float, smoo
     point = mesh.points(triangle, barycentric)
     smooth = (np.full(len(triangle), True) if smooth_everywhere
               else mesh.polygon_smooth[mesh.triangle_polygons[triangle]])
-    normal = np.einsum("qk,qkj->qj", barycentric, mesh.vertex_normals[mesh.triangle_vertices[triangle]])
-    normal = _unit(normal)
-    flat = ~smooth
+    if mesh.corner_normals is not None and not smooth_everywhere:
+        corner = mesh.corner_normals[mesh.triangle_loops[triangle]]
+    else:
+        corner = mesh.vertex_normals[mesh.triangle_vertices[triangle]]
+    normal = _unit(np.einsum("qk,qkj->qj", barycentric, corner))
+    # Where the smooth normals cancel (a fold a decimation left: zero vertex normals), and on flat
+    # faces, the face's normal; where the face has none either, the triangle's.
+    flat = ~smooth | ~np.any(normal != 0.0, axis=1)
     normal[flat] = mesh.polygon_normals[mesh.triangle_polygons[triangle[flat]]]
+    none = ~np.any(normal != 0.0, axis=1)
+    if none.any():
+        corners = mesh.positions[mesh.triangle_vertices[triangle[none]]]
+        normal[none] = _unit(np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]))
     origins = mesh.to_world(point + extrusion * normal)
     # Directions map with the inverse transpose of the linear part (written for row vectors).
-    inverse = np.linalg.inv(mesh.matrix_world[:3, :3])
-    directions = _unit(-normal @ inverse)
+    directions = _unit(-normal @ normal_matrix(mesh.matrix_world[:3, :3]))
     return origins, directions
 
 
@@ -154,7 +174,10 @@ def source_soup(sources: list[SurfaceMesh]) -> tuple[np.ndarray, np.ndarray, np.
     base = 0
     for mesh in sources:
         vertices.append(mesh.positions)
-        triangles.append(mesh.triangle_vertices + base)
+        corners = mesh.triangle_vertices.copy()
+        if mesh.triangle_usable is not None:  # no ray may hit them: collapsed, the core drops them
+            corners[~mesh.triangle_usable, 1:] = corners[~mesh.triangle_usable, :1]
+        triangles.append(corners + base)
         base += len(mesh.positions)
         offsets.append(offsets[-1] + mesh.triangle_count)
     if not vertices:
@@ -165,10 +188,22 @@ def source_soup(sources: list[SurfaceMesh]) -> tuple[np.ndarray, np.ndarray, np.
 def cast(scene, first_triangle: np.ndarray, origins, directions, max_ray_distance: float = 0.0,
          threads=None) -> SourceHits:
     """Cast the rays into ``scene`` (a ``core.Scene`` of :func:`source_soup`) and say which source
-    triangle each one hit; ``max_ray_distance`` 0 is unlimited, as in Cycles."""
+    triangle each one hit; ``max_ray_distance`` 0 is unlimited, as in Cycles.  A ray that has no
+    direction or starts nowhere (a sample with no normal, on a degenerate face of the cage, at a
+    non-finite corner) misses, as in Cycles."""
     if not (np.isfinite(max_ray_distance) and max_ray_distance >= 0.0):
         raise ValueError(f"max_ray_distance must be finite and >= 0, got {max_ray_distance!r}")
-    found = scene.closest_hits(origins, directions, max_distance=max_ray_distance or None, threads=threads)
+    origins = np.asarray(origins, dtype=np.float64)
+    directions = np.asarray(directions, dtype=np.float64)
+    valid = (np.all(np.isfinite(origins), axis=1) & np.all(np.isfinite(directions), axis=1)
+             & np.any(directions != 0.0, axis=1))
+    found = {"triangle": np.full(len(origins), -1, np.int64), "distance": np.zeros(len(origins)),
+             "barycentric": np.zeros((len(origins), 3))}
+    if valid.any():
+        cast_ones = scene.closest_hits(origins[valid], directions[valid], max_distance=max_ray_distance or None,
+                                       threads=threads)
+        for key, values in cast_ones.items():
+            found[key][valid] = values
     index = found["triangle"]
     hit = index >= 0
     source = np.full(len(index), -1, np.int64)

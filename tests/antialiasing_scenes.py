@@ -155,10 +155,13 @@ def measure(name: str, size: int = 256, stride: int = 1, quality: str = "HIGH", 
         first = scene.integrate(prepared.positions, prepared.normals, **arguments)
         first_seconds = time.perf_counter() - started
         started = time.perf_counter()
-        refinement = antialiasing.refine(adaptive, first, lambda p, n: scene.integrate(p, n, **arguments))
+        clear = antialiasing.lift_clearer(scene, threads)  # as the engine's compute() does
+        refinement = antialiasing.refine(adaptive, first, lambda p, n: scene.integrate(p, n, **arguments),
+                                         clear_lifts=clear)
         refine_seconds = time.perf_counter() - started
         reference = adaptive.footprints({(0, 0): lattice})
-        values = scene.integrate(reference.positions, reference.normals, **arguments)
+        values = scene.integrate(clear(reference.surface_positions, reference.positions), reference.normals,
+                                 **arguments)
     works, merged = antialiasing.combine(prepared.works, first, refinement)
     merged_set = works[0].texture_sets[0]
     owner = np.repeat(np.arange(len(lattice)), reference.sets[0].counts)

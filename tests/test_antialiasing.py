@@ -180,3 +180,41 @@ def test_adaptive_meets_the_goal_on_the_held_out_scenes_and_one_point_does_not(h
         assert error["adaptive"] <= GOALS[key], (key, error)
     assert any(error["one_point"] > GOALS[key] for key, error in found["errors"].items())
     assert 0 < found["refined"] < found["probed"]
+
+
+def test_the_footprints_lifted_points_stay_above_the_ground_the_torus_lies_on():
+    """A smooth torus lying on the ground (its lowest ring in the ground's plane, as in
+    tests/defect_scenes.py): the shadow terminator offset lifts the footprint points near that
+    ring onto the smooth surface, below the ground.  The engine's refinement keeps them where
+    the one-point pass's are kept (``core.Scene.clear_lifts``): on or above the plane z = 0,
+    which some of them cross without it."""
+    bpy = pytest.importorskip("bpy")
+    from addon import core
+    from addon.blender import bake as engine
+    from addon.settings import BakeSettings
+    from tests import defect_scenes
+    from tests.addon_support import ensure_registered
+
+    ensure_registered()
+    bpy.ops.wm.read_homefile(use_empty=True, app_template="")
+    defect_scenes.white_world(bpy)
+    {c.name: c for c in defect_scenes.CASES}["vertices in the ground's plane, texel bake"].build(bpy)
+    settings = BakeSettings(outputs=("ao",), width=64, height=64, margin=0, threads=2, write_exr=False)
+    prepared = engine.prepare(bpy.context, settings, ["Ring"])
+    assert prepared.adaptive is not None and prepared.positions[:, 2].min() >= 0.0  # the one-point pass
+    integrated = []
+
+    def integrate(positions, normals):
+        integrated.append(np.array(positions))
+        return {"ao": np.zeros(len(positions))}
+
+    first = {"ao": np.zeros(prepared.shade_points)}
+    first["ao"][::7] = 1.0  # rough everywhere: (nearly) every texel is probed
+    lifted = prepared.adaptive.footprints(prepared.adaptive.candidates(first)).positions
+    with core.Scene(prepared.vertices, prepared.triangles) as scene:
+        antialiasing.refine(prepared.adaptive, first, integrate, clear_lifts=antialiasing.lift_clearer(scene, 2))
+    found = np.concatenate(integrated)
+    print(f"{len(found):,} footprint points, {int((lifted[:, 2] < 0).sum()):,} lifted below the ground; "
+          f"after clearing the lowest z {found[:, 2].min():.3g}")
+    assert (lifted[:, 2] < -1e-6).any()
+    assert found[:, 2].min() >= 0.0

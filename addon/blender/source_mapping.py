@@ -6,7 +6,7 @@ from .. import core
 from ..antialiasing import SourceRefiner
 from .. import selected_to_active as s2a
 from ..texels import keep_samples, rasterize_uv
-from . import export
+from . import defects, export
 from .errors import BakeError
 from .selection import Selection
 
@@ -15,12 +15,16 @@ class SourceMapper:
     """Selected to active: the rays from a target's samples to the sources and the shade points
     where they hit (``addon/selected_to_active.py``)."""
 
-    def __init__(self, selection: Selection, settings, depsgraph):
+    def __init__(self, selection: Selection, settings, depsgraph, limit=None, left_out=None, notes=None):
+        """``limit``, ``left_out``, ``notes``: as ``defects.checked_surface`` (the sources' triangles
+        that cannot be baked are left out and recorded; ``notes`` gets what shades otherwise)."""
         self.settings = settings
         self.surfaces = []
+        left_out = {} if left_out is None else left_out
         for ob in selection.sources:
             with export.evaluated_mesh(ob, depsgraph) as mesh:
-                self.surfaces.append(export.surface_mesh(mesh, ob.matrix_world, None, export.terminator_offset(ob)))
+                self.surfaces.append(defects.checked_surface(ob, mesh, None, export.terminator_offset(ob), limit,
+                                                             left_out, notes, "source"))
         vertices, triangles, self.first_triangle = s2a.source_soup(self.surfaces)
         if len(triangles) == 0:
             raise BakeError(f"the sources ({', '.join(ob.name for ob in selection.sources)}) have no faces to bake "

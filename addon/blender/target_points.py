@@ -19,6 +19,7 @@ class ShadePointList:
 
     position: list = field(default_factory=list)
     normal: list = field(default_factory=list)
+    surface_position: list = field(default_factory=list)  # before the shadow terminator's lift
     count: int = 0
     works: int = 0          # the index of the target being added
 
@@ -26,6 +27,7 @@ class ShadePointList:
         """Appends ShadePoints; their (start, stop) in the bake's arrays."""
         self.position.append(points.position)
         self.normal.append(points.normal)
+        self.surface_position.append(points.surface_position)
         self.count += len(points)
         return self.count - len(points), self.count
 

@@ -4,10 +4,12 @@ from __future__ import annotations
 import contextlib
 import math
 import os
+import platform
 import sys
 import time
 from pathlib import Path
 
+from .. import platforms
 from .properties import ao_distance_source
 from .scene import bpy_module
 
@@ -48,6 +50,7 @@ def _plan_dict(plan) -> dict:
             "estimated_seconds_from_triangles": plan.seconds,
             "not_computed": list(plan.not_computed), "warnings": list(plan.warnings), "lines": plan.lines(),
             "lights": plan.light_summary, "light_lines": list(plan.lights),
+            "left_out": [defect.as_dict() for defect in plan.geometry_defects],
             "ao_distance": None if not plan.ao_distance_source else {
                 "value": plan.ao_distance if math.isfinite(plan.ao_distance) else None,
                 "unbounded": not math.isfinite(plan.ao_distance), "source": plan.ao_distance_source}}
@@ -67,7 +70,8 @@ def versions() -> dict:
         oiio_version = None
     return {"blender": bpy.app.version_string, "blender_binary": bpy.app.binary_path or "bpy module",
             "python": sys.version.split()[0], "numpy": numpy.__version__, "openimageio": oiio_version,
-            "core": core.library_version(), "addon": addon_version()}
+            "core": core.library_version(), "core_library": core.library_path(), "addon": addon_version(),
+            "platform": platforms.current(), "system": platform.platform()}
 
 
 def addon_version() -> str:
