@@ -127,11 +127,11 @@ def _shown(errors: dict, key: str) -> str:
     return f"{100 * errors[key]['adaptive']:.3f} % ({100 * errors[key]['one_point']:.3f} %)"
 
 
-def write_page(rows, out: Path, seconds: float) -> None:
+def write_page(rows, out: Path, seconds: float, command: str = "python3 build.py bench antialiasing") -> None:
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     lines = ["# Adaptive anti-aliasing: error against the 4 x 4 *As Cycles* bake, and cost", "",
              f"Measured {datetime.date.today().isoformat()} on {platform.machine()}, {os.cpu_count()} CPUs, by "
-             f"`python3 build.py bench antialiasing` ({seconds / 60:.1f} min, load average {load:.1f} at the end): "
+             f"`{command}` ({seconds / 60:.1f} min, load average {load:.1f} at the end): "
              "High quality (K = 64), two threads, margin 0.  Errors over every texel, against the 4 x 4 "
              "*As Cycles* bake made from the same shade points in the same core scene (AO RMSE; irradiance "
              "RMSE / the reference's mean).  Times: the fastest of interleaved runs of the one-point and the "
@@ -169,7 +169,8 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     started = time.perf_counter()
     rows = measure_all(args.sizes, args.repeats)
-    write_page(rows, args.out, time.perf_counter() - started)
+    command = " ".join(["python3 build.py bench antialiasing", *(sys.argv[1:] if argv is None else argv)])
+    write_page(rows, args.out, time.perf_counter() - started, command)
     print(f"wrote {args.out / 'antialiasing.md'}")
     return 0
 
