@@ -48,6 +48,10 @@ from . import outputs as registry
 
 PRESETS_FILE = Path(__file__).resolve().parent / "quality_presets.json"
 DEFAULT_PRESET = "HIGH"
+#: Adaptive anti-aliasing: the probed and refined texels' points expected before a bake, as a share
+#: of its one-point pass (what the plan's time and memory count before the bake knows them; on the
+#: held-out scenes of docs/antialiasing.md they were 3 to 43 % at 256^2).
+ADAPTIVE_EXTRA_SHARE = 0.3
 
 
 @lru_cache(maxsize=1)
@@ -231,6 +235,8 @@ class Plan:
     warnings: list[str] = field(default_factory=list)   # what the user should know
     ao_distance: float = math.inf     # how far occluders count for AO and bent normal (inf: unbounded)
     ao_distance_source: str = ""      # where that distance comes from, in words ("" : no such output)
+    antialiasing: str = ""            # how texels are sampled (images); after an adaptive bake, how many were refined
+    image_layout: list[str] = field(default_factory=list)   # an atlas or shared UV map: its size, each object's part
     light_summary: str = ""                             # "" when lamps play no part (no radiance output)
     lights: list[str] = field(default_factory=list)     # one line per lamp or emissive material
     #: Triangles left out because they cannot be used (mesh_checks.GeometryDefect, one per object
@@ -271,6 +277,9 @@ class Plan:
         out.extend(f"Left out: {defect.line()}" for defect in self.geometry_defects)
         for t in self.targets:
             out.append(f"Target {t.name}: {'' if t.exact else '~'}{t.shade_points:,} shade points, {t.destination}")
+        out.extend(self.image_layout)
+        if self.antialiasing:
+            out.append(self.antialiasing)
         threads = f"{self.threads} thread" + ("" if self.threads == 1 else "s")
         if self.timed_seconds is None:
             basis = "roughly, from the triangle count; timed on its own points when the bake starts"

@@ -36,7 +36,11 @@ COLOUR = (0.8, 0.6, 0.4)
 
 
 def _settings(**kwargs):
-    base = dict(outputs=ALL, quality="CUSTOM", resolution=48, width=24, height=24, margin=2)
+    # One point per texel and the EXTEND margin, as the plumbing references make them (adaptive
+    # anti-aliasing and the adjacent-faces margin, the defaults, are checked in
+    # tests/test_antialiasing.py and tests/test_margins.py).
+    base = dict(outputs=ALL, quality="CUSTOM", resolution=48, width=24, height=24, margin=2, samples_per_axis=1,
+                margin_type="EXTEND")
     base.update(kwargs)
     return BakeSettings(**base)
 
@@ -377,7 +381,8 @@ def test_scene_argument_supersampling_and_uv_map(blank):
     ground.data.update()
     select_only(ground)
     # A Scene instead of a Context, 2 x 2 samples per texel, a UV map that is not the active one.
-    settings = _settings(outputs=("ao",), samples_per_axis=2, uv_map="Second", margin=0, width=16, height=16)
+    settings = _settings(outputs=("ao",), samples_per_axis=2, antialiasing="EVERY_TEXEL", uv_map="Second", margin=0,
+                         width=16, height=16)
     report = engine.bake(bpy.context.scene, settings)
     assert report.shade_points == 4 * 8 * 8
     ground.data.uv_layers.active = second

@@ -24,6 +24,7 @@ message that says what to do.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import time
@@ -32,13 +33,12 @@ from dataclasses import dataclass, field
 import bpy
 import numpy as np
 
-from .. import core, exr, output_files, planning
+from .. import antialiasing, core, exr, output_files, planning
 from ..outputs import REGISTRY
 from ..results import BakeReport, TargetWork, assemble, baked_outputs, misses_note, post_process
 from ..settings import BakeSettings
-from ..texels import texel_shade_points
-from ..vertex_samples import corner_shade_points, loop_vertices
-from . import defects, export, images
+from .. import atlas
+from . import defects, export, image_layout, images, target_points
 from . import lights as lights_module
 from . import world as world_module
 from .errors import BakeError, Cancelled, describe_error
@@ -164,7 +164,7 @@ class _Target:
     texture_sets: list = field(default_factory=list)
 
 
-def _target_plan(obj, mesh, settings: BakeSettings) -> tuple[planning.TargetPlan, _Target]:
+def _target_plan(obj, mesh, settings: BakeSettings, scene=None) -> tuple[planning.TargetPlan, _Target]:
     """What baking ``obj`` (its evaluated ``mesh``) involves; raises BakeError if it cannot."""
     uv = _check_target(obj, mesh, settings)
     if settings.target == "ATTRIBUTE":
@@ -174,11 +174,15 @@ def _target_plan(obj, mesh, settings: BakeSettings) -> tuple[planning.TargetPlan
                                    f"{groups} {settings.attribute_domain.lower()}-domain attributes "
                                    f"'{settings.attribute_prefix}...'"), _Target(obj, uv)
     sets = texture_sets(obj, mesh, settings)
+    if settings.texel_density and settings.image_source == "NEW" and settings.image_layout == "PER_OBJECT":
+        sets = image_layout.sized_by_density(obj, mesh, uv, sets, settings, scene)
     texels = sum(s.width * s.height for s in sets)
     size = " + ".join(f"{s.width}x{s.height}" for s in sets)
-    _check_memory(texels * settings.samples_per_axis ** 2, texels, settings, f"baking '{obj.name}' at {size}")
+    spp = settings.first_pass_samples ** 2
+    # Adaptive anti-aliasing: the refined texels' points come on top of the one-point pass.
+    extra = 1.0 + (planning.ADAPTIVE_EXTRA_SHARE if settings.adaptive else 0.0)
+    _check_memory(int(texels * spp * extra), texels, settings, f"baking '{obj.name}' at {size}")
     areas = export.uv_areas(mesh, uv)
-    spp = settings.samples_per_axis ** 2
     points = 0
     for s in sets:
         area = areas.sum() if s.triangles is None else areas[s.triangles].sum()
@@ -190,7 +194,9 @@ def _target_plan(obj, mesh, settings: BakeSettings) -> tuple[planning.TargetPlan
             destination = (f"{image_count} new UDIM images of {len(tiles)} tiles ({', '.join(map(str, tiles))}) "
                            f"{settings.width}x{settings.height} via UV map '{uv}'")
         else:
-            destination = f"{image_count} new images {settings.width}x{settings.height} via UV map '{uv}'"
+            size = " + ".join(dict.fromkeys(f"{s.width}x{s.height}" for s in sets))
+            density = f" ({settings.texel_density:g} texels per metre)" if settings.texel_density else ""
+            destination = f"{image_count} new images {size}{density} via UV map '{uv}'"
     else:
         destination = "image " + ", ".join(f"'{s.image_name}'" + (f" tile {s.tile}" if s.tile else "")
                                            + f" {s.width}x{s.height}" for s in sets) + f" via '{uv}'"
@@ -263,6 +269,7 @@ class _Survey:
     occluders: object
     light_plan: object
     targets: list
+    shared: object = None      # image_layout.SharedImage of an atlas or shared UV map
 
 
 def _survey(scene, view_layer, depsgraph, settings, targets, sources=None, for_bake: bool = False) -> _Survey:
@@ -290,7 +297,7 @@ def _survey(scene, view_layer, depsgraph, settings, targets, sources=None, for_b
                     udim_notes.append(f"'{obj.name}': UVs reach UDIM tiles {', '.join(map(str, beyond))} beyond "
                                       "the 0-1 square, which a single image does not hold: turn on UDIM Tiles "
                                       "(--udim) to bake them too")
-            target_plan, target = _target_plan(obj, obj.evaluated_get(depsgraph).data, settings)
+            target_plan, target = _target_plan(obj, obj.evaluated_get(depsgraph).data, settings, scene)
             if selection.sources:
                 target_plan.destination += " " + selection.describe(settings)
             target_plans.append(target_plan)
@@ -299,6 +306,17 @@ def _survey(scene, view_layer, depsgraph, settings, targets, sources=None, for_b
             if for_bake:
                 raise
             problems.append(str(error))
+    shared = None
+    if settings.image_layout != "PER_OBJECT" and found:
+        try:
+            shared = image_layout.share(found, depsgraph, settings, scene)
+        except BakeError as error:
+            if for_bake:
+                raise
+            problems.append(str(error))
+        else:
+            for target_plan, target in zip(target_plans, found, strict=True):
+                _shared_destination(target_plan, target, shared, settings)
     if for_bake and settings.write_exr:
         if not exr.available():
             raise BakeError("OpenEXR output needs the OpenImageIO Python module, which this Blender's Python "
@@ -324,6 +342,10 @@ def _survey(scene, view_layer, depsgraph, settings, targets, sources=None, for_b
         not_computed=_not_computed(settings, world_plan, light_plan, passes), targets=target_plans,
         problems=problems)
     result.warnings.extend(world_plan.notes)
+    if settings.target == "IMAGE":
+        result.antialiasing = antialiasing.describe(settings)
+    if shared is not None:
+        result.image_layout = shared.lines(settings.image_layout)
     if settings.bounded_outputs:
         result.ao_distance, result.ao_distance_source = ao_distance(scene, settings)
         result.warnings.extend(_distance_notes(result.ao_distance, _cycles_ao_distance(scene), occluders.extent))
@@ -343,13 +365,28 @@ def _survey(scene, view_layer, depsgraph, settings, targets, sources=None, for_b
         result.not_computed = [n for n in result.not_computed if "panorama" not in n]
     result.error = planning.expected_error(settings.outputs, settings.core_resolution, result.textured,
                                            lamps=bool(light_plan and light_plan.count))
-    return _Survey(settings, result, selection, world_plan, occluders, light_plan, found)
+    return _Survey(settings, result, selection, world_plan, occluders, light_plan, found, shared)
+
+
+def _shared_destination(target_plan, target, shared, settings) -> None:
+    """A target's part of the shared images, in the plan."""
+    images = sum(len(REGISTRY[o].groups(settings)) for o in settings.outputs)
+    where = ""
+    if shared.layout is not None:
+        piece = shared.pieces[target.obj.name]
+        where = f"its {piece.width}x{piece.height} at ({piece.x}, {piece.y}) of "
+        target_plan.shade_points = int(min(1.0, piece.uv_share / max(
+            (piece.uv_max[0] - piece.uv_min[0]) * (piece.uv_max[1] - piece.uv_min[1]), 1e-12)) * piece.width
+            * piece.height * settings.first_pass_samples ** 2)
+    target_plan.destination = (f"{where}{images} shared new images '{shared.name}_...' {shared.width}x{shared.height}"
+                               f" via UV map '{atlas.ATLAS_UV_MAP if shared.layout is not None else target.uv}'")
 
 
 def _expected_seconds(the_plan, triangles: int, settings, world_plan, light_plan) -> float:
     """The core's expected time for the plan's shade points (and the panorama render, if any)."""
     passes = the_plan.core_passes(settings)
-    seconds = planning.estimate_seconds(the_plan.shade_points, triangles, settings.core_resolution, the_plan.textured,
+    points = the_plan.shade_points * (1.0 + (planning.ADAPTIVE_EXTRA_SHARE if settings.adaptive else 0.0))
+    seconds = planning.estimate_seconds(points, triangles, settings.core_resolution, the_plan.textured,
                                         settings.threads, passes=passes,
                                         **_light_cost(light_plan, world_plan, settings, passes))
     if world_plan.kind == "PANORAMA":
@@ -386,6 +423,11 @@ class PreparedBake:
     exr_directory: str = ""
     core_path: str = ""
     sources: list = field(default_factory=list)    # selected to active: the sources' names
+    adaptive: object = None    # antialiasing.AdaptiveBake with adaptive anti-aliasing, else None
+    refinement: object = None  # what it did (antialiasing.Summary), once computed
+    atlas_uvs: dict = field(default_factory=dict)  # atlas: {object: its UVs there}, the UV map sb_atlas
+    first_pass_ranges: list = field(default_factory=list)  # each target's (start, stop) before refinement
+    extra_points_per_target: dict = field(default_factory=dict)  # {target index: points after the first pass}
     #: The core's Scene of the occluders when preparing needed it (to keep lifted points off other
     #: surfaces); compute() reuses it instead of building another.
     core_scene: object = field(default=None, repr=False, compare=False)
@@ -393,6 +435,17 @@ class PreparedBake:
     @property
     def shade_points(self) -> int:
         return len(self.positions)
+
+    def integrated_points(self, index: int) -> int:
+        """Shade points integrated for target ``index``: its one-point pass and, with adaptive
+        anti-aliasing, its probes and footprints."""
+        start, stop = self.first_pass_range(index)
+        return stop - start + self.extra_points_per_target.get(index, 0)
+
+    def first_pass_range(self, index: int) -> tuple[int, int]:
+        """Target ``index``'s shade points in the one-point (first) pass: (start, stop)."""
+        return self.first_pass_ranges[index] if self.first_pass_ranges else (self.works[index].start,
+                                                                            self.works[index].stop)
 
     def integrate_arguments(self) -> dict:
         """The keyword arguments of the core's ``Scene.integrate`` (and ``estimate``) for this bake
@@ -420,15 +473,36 @@ class PreparedBake:
                 # The scene's build so far, the sample, and the whole integration still to come.
                 self.plan.timed_seconds = (time.perf_counter() - started) + estimate["seconds"]
                 self.plan.timed_points = estimate["sample_points"]
+                if self.adaptive is not None:
+                    self.plan.timed_seconds += estimate["seconds"] * planning.ADAPTIVE_EXTRA_SHARE
                 if on_estimate is not None:
                     on_estimate(self.plan.timed_seconds)
-            results = scene.integrate(self.positions, self.normals, progress=progress, **arguments)
+            passes = _PassProgress(progress, self.shade_points, self.adaptive is not None)
+            results = scene.integrate(self.positions, self.normals, progress=passes.next(), **arguments)
             self.core_path = scene.last_integration["path"]
+            if self.adaptive is not None:
+                results = self.refine(results, lambda p, n: scene.integrate(p, n, progress=passes.next(), **arguments),
+                                      clear_lifts=antialiasing.lift_clearer(scene, self.settings.threads))
         finally:
             if owned:
                 scene.close()
         self.seconds["compute"] = time.perf_counter() - started
         return results
+
+    def refine(self, results: dict, integrate=None, refinement=None, clear_lifts=None) -> dict:
+        """Adaptive anti-aliasing after the one-point ``results`` (``addon/antialiasing.py``):
+        the rough texels' probes and footprints, integrated by ``integrate(positions, normals)``
+        (or taken from ``refinement``, a farm's shards'), lifted points kept off other surfaces by
+        ``clear_lifts`` (``antialiasing.lift_clearer``); the works then hold the merged texels and
+        the returned results every point's value, in their order."""
+        if refinement is None:
+            refinement = antialiasing.refine(self.adaptive, results, integrate, clear_lifts=clear_lifts)
+        self.refinement = self.adaptive.summary(refinement)
+        self.plan.antialiasing = self.refinement.line()
+        self.first_pass_ranges = [(w.start, w.stop) for w in self.works]
+        self.extra_points_per_target = antialiasing.integrated_per_work(refinement)
+        self.works, merged = antialiasing.combine(self.works, results, refinement)
+        return merged
 
     def write(self, results: dict, staging=None, previews: bool = False) -> BakeReport:
         """Write the results into Blender and files (main thread).  Files are staged first, so
@@ -436,10 +510,18 @@ class PreparedBake:
         which the caller commits; the command line's) or into one of their own in the OpenEXR
         folder, committed here.  ``previews``: a PNG preview beside each file."""
         started = time.perf_counter()
-        report = BakeReport(plan=self.plan, shade_points=self.shade_points, core_path=self.core_path)
+        extra = self.refinement.extra_points if self.refinement is not None else 0
+        report = BakeReport(plan=self.plan, shade_points=self.shade_points + extra, core_path=self.core_path)
         report.misses = {w.object_name: (w.missed, w.sampled) for w in self.works if w.sampled}
+        overlap = image_layout.overlaps(self.works) if self.settings.image_layout != "PER_OBJECT" else None
+        if overlap:
+            report.warnings.append(overlap)
         report.warnings.extend(misses_note(w, self.settings) for w in self.works if w.missed)
-        records = assemble(self.works, post_process(results, self.works, self.settings), self.settings)
+        try:
+            records = assemble(self.works, post_process(results, self.works, self.settings), self.settings,
+                               images.pack_bases(self.settings, self.works))
+        except ValueError as error:  # a packing into an image of another size
+            raise BakeError(str(error)) from None
         if records.files:
             try:
                 if staging is None:
@@ -448,9 +530,11 @@ class PreparedBake:
                 else:
                     report.output_files = output_files.stage(records.files, staging, previews)
             except (OSError, RuntimeError) as error:
-                raise BakeError(f"could not write the OpenEXR files (nothing was written): {error}") from None
+                raise BakeError(f"could not write the files (nothing was written): {error}") from None
             report.files = [str(f.path) for f in report.output_files]
         report.images = images.write_images(records.images, report.warnings)
+        if self.atlas_uvs:
+            image_layout.write_atlas_uv_maps(self.atlas_uvs, report.warnings)
         report.attributes = images.write_attributes(records.attributes, report.warnings)
         report.baked = baked_outputs(self.works, self.settings)
         self.seconds["write"] = time.perf_counter() - started
@@ -461,6 +545,31 @@ class PreparedBake:
 
 # Bakes of fewer points take well under a second: they are not worth timing beforehand.
 ESTIMATE_MIN_POINTS = 4096
+
+
+class _PassProgress:
+    """One progress bar over the core's passes: the one-point pass counted against what the plan
+    expects in all (adaptive anti-aliasing adds a share), each later pass after the points before it."""
+
+    def __init__(self, progress, first_points: int, adaptive: bool):
+        self.progress = progress
+        self.expected = first_points + (int(first_points * planning.ADAPTIVE_EXTRA_SHARE) if adaptive else 0)
+        self.done = 0
+        self.passes = 0
+
+    def next(self):
+        """The callback of the next pass."""
+        if self.progress is None:
+            return None
+        offset = self.done
+        first = self.passes == 0
+        self.passes += 1
+
+        def report(done, total):
+            self.done = offset + done
+            expected = self.expected if first else max(self.expected, offset + total)
+            return self.progress(offset + done, expected)
+        return report
 
 
 def prepare(context_or_scene=None, settings: BakeSettings | None = None, targets=None,
@@ -495,10 +604,11 @@ def _prepare(scene, view_layer, depsgraph, settings, targets, sources=None) -> P
     left_out = {(d.object_name, d.role): d for d in occluders.defects}
     mapper = (SourceMapper(selection, settings, depsgraph, occluders.precision, left_out, the_plan.warnings)
               if selection.sources else None)
-    shade_points = _ShadePoints()
-    works = []
+    shade_points = target_points.ShadePointList()
+    works, refiners, atlas_uvs = [], {}, {}
     try:
         for target in survey.targets:
+            shade_points.works = len(works)
             obj = target.obj
             with export.evaluated_mesh(obj, depsgraph) as mesh:
                 work = TargetWork(obj.name, settings.target, np.array(obj.matrix_world), uv_map=target.uv or "")
@@ -511,11 +621,19 @@ def _prepare(scene, view_layer, depsgraph, settings, targets, sources=None) -> P
                                                   export.terminator_offset(obj), occluders.precision, left_out,
                                                   the_plan.warnings if mapper is None else None)
                 if settings.target == "IMAGE":
+                    if survey.shared is not None and survey.shared.layout is not None:  # its rectangle of the atlas
+                        surface = image_layout.in_atlas(surface, survey.shared.pieces[obj.name], survey.shared)
+                        atlas_uvs[obj.name] = surface.loop_uvs
+                        work.uv_map = atlas.ATLAS_UV_MAP
+                    if settings.margin and settings.margin_type == "ADJACENT_FACES":
+                        work.topology = dataclasses.replace(export.uv_topology(mesh, target.uv),
+                                                            loop_uvs=surface.loop_uvs)
                     for texture_set in target.texture_sets:
                         texture_set.triangles = surface.usable_subset(texture_set.triangles)
-                    _texel_points(work, target.texture_sets, surface, settings, mapper, target_cage, shade_points)
+                    target_points.texel_points(work, target.texture_sets, surface, settings, mapper, target_cage,
+                                               shade_points, refiners)
                 else:
-                    _corner_points(work, surface, mapper, target_cage, shade_points)
+                    target_points.corner_points(work, surface, mapper, target_cage, shade_points)
                 works.append(work)
     finally:
         if mapper is not None:
@@ -536,69 +654,12 @@ def _prepare(scene, view_layer, depsgraph, settings, targets, sources=None) -> P
         normals=shade_points.concatenated("normal"), works=works, core_scene=core_scene,
         lights=list(survey.light_plan.lights) if survey.light_plan is not None else [],
         exr_directory=bpy.path.abspath(settings.exr_directory) if settings.write_exr else "",
-        sources=[ob.name for ob in selection.sources])
+        sources=[ob.name for ob in selection.sources], atlas_uvs=atlas_uvs)
+    if settings.adaptive:
+        prepared.adaptive = antialiasing.AdaptiveBake(works, refiners, settings.samples_per_axis,
+                                                      antialiasing.tolerances(settings.core_resolution))
     prepared.seconds["world"] = world_seconds
     return prepared
-
-
-@dataclass
-class _ShadePoints:
-    """The bake's shade points as they are made, target by target."""
-
-    position: list = field(default_factory=list)
-    normal: list = field(default_factory=list)
-    surface_position: list = field(default_factory=list)  # before the shadow terminator's lift
-    count: int = 0
-
-    def add(self, points) -> tuple[int, int]:
-        """Appends ShadePoints; their (start, stop) in the bake's arrays."""
-        self.position.append(points.position)
-        self.normal.append(points.normal)
-        self.surface_position.append(points.surface_position)
-        self.count += len(points)
-        return self.count - len(points), self.count
-
-    def concatenated(self, name: str) -> np.ndarray:
-        parts = getattr(self, name)
-        return np.concatenate(parts) if parts else np.zeros((0, 3))
-
-
-def _texel_points(work: TargetWork, sets, surface, settings, mapper, target_cage, shade_points: _ShadePoints) -> None:
-    """The shade points of a target's texels, texture set by texture set (selected to active:
-    where their rays hit the sources)."""
-    for texture_set in sets:
-        if mapper is None:
-            points, samples = texel_shade_points(surface, texture_set.width, texture_set.height,
-                                                 triangles=texture_set.triangles,
-                                                 samples_per_axis=settings.samples_per_axis,
-                                                 uv_origin=texture_set.uv_origin, footprint=settings.texel_footprint)
-        else:
-            every, samples, points = mapper.texels(target_cage, surface, texture_set, settings)
-            work.sampled += int(every.mask.sum())
-            work.missed += int(every.mask.sum() - samples.mask.sum())
-        texture_set.samples = samples
-        if work.tangents is not None:  # the target's own point of each sample
-            work.frames.append((samples.triangle, samples.barycentric))
-        texture_set.start, texture_set.stop = shade_points.add(points)
-    work.texture_sets = sets
-    work.start, work.stop = sets[0].start, sets[-1].stop
-
-
-def _corner_points(work: TargetWork, surface, mapper, target_cage, shade_points: _ShadePoints) -> None:
-    """The shade points of a target's face corners (selected to active: where their rays hit the sources)."""
-    points = corner_shade_points(surface)
-    frame = (points.triangle, points.barycentric)
-    if mapper is not None:
-        hits, points = mapper.map(target_cage, points.triangle, points.barycentric, points.target)
-        work.sampled, work.missed = len(hits.source), hits.misses
-        frame = (frame[0][hits.hit], frame[1][hits.hit])
-    if work.tangents is not None:
-        work.frames.append(frame)
-    work.points = points
-    work.loop_count = surface.loop_count
-    work.vertex_count = len(surface.positions)
-    work.loop_vertex = loop_vertices(surface)
-    work.start, work.stop = shade_points.add(points)
 
 
 def bake(context_or_scene=None, settings: BakeSettings | None = None, targets=None, progress=None,

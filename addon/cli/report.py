@@ -89,6 +89,19 @@ def iso_time(seconds: float) -> str:
     return time.strftime("%Y-%m-%dT%H:%M:%S%z", time.localtime(seconds))
 
 
+def _file_fields(item: dict, mine: list, request, out_dir) -> dict:
+    """An output's files in its report entry: file, path, channels, width, height and preview of
+    the only one (null where there are several), and all of them in ``files``."""
+    kept = request.write_exr
+    files = [{"file": e["file"] if kept else None, "path": str(out_dir / e["file"]) if kept else None,
+              "image": e["image"], "tile": e["tile"], "width": e["width"], "height": e["height"],
+              "preview": e["preview"], "format": e["format"]} for e in mine]
+    single = files[0] if len(files) == 1 else {}
+    item.update(file=single.get("file"), path=single.get("path"), channels=mine[0]["channels"] if mine else [],
+                width=single.get("width"), height=single.get("height"), preview=single.get("preview"), files=files)
+    return item
+
+
 def build(run, request, settings, prepared, bake_report, progress, entries, recovered, run_id: str) -> dict:
     """report.json of ``run`` (a :class:`~.run.Run`) for its ``request``."""
     from .. import planning
@@ -98,22 +111,15 @@ def build(run, request, settings, prepared, bake_report, progress, entries, reco
     textured = plan.textured
     out_dir, save_blend = request.out_dir, request.save_blend
     objects = []
-    for work, target in zip(prepared.works, plan.targets, strict=True):
+    for index, (work, target) in enumerate(zip(prepared.works, plan.targets, strict=True)):
         outputs = []
         for output in settings.outputs:
             item = {"output": output, "label": REGISTRY[output].label,
                     "expected_error": _expected_error(output, settings.core_resolution, textured)}
             if work.kind == "IMAGE":
-                kept = request.write_exr
-                mine = [e for key, e in entries.items() if key[:2] == (work.object_name, output)]
-                files = [{"file": e["file"] if kept else None, "path": str(out_dir / e["file"]) if kept else None,
-                          "image": e["image"], "tile": e["tile"], "width": e["width"], "height": e["height"],
-                          "preview": e["preview"]} for e in mine]
-                single = files[0] if len(files) == 1 else {}
-                item.update(file=single.get("file"), path=single.get("path"), channels=mine[0]["channels"],
-                            width=single.get("width"), height=single.get("height"),
-                            preview=single.get("preview"), files=files,
-                            render=run.renders.get((work.object_name, output)))
+                mine = [e for e in entries.values() if e["output"] == output and work.object_name in e["objects"]]
+                _file_fields(item, mine, request, out_dir)
+                item["render"] = run.renders.get((work.object_name, output))
             else:
                 layout = REGISTRY[output]
                 item.update(attributes=[layout.attribute_name(settings.attribute_prefix, g)
@@ -121,8 +127,14 @@ def build(run, request, settings, prepared, bake_report, progress, entries, reco
                             attribute_type=layout.attribute_type, domain=settings.attribute_domain,
                             blend_file=str(save_blend))
             outputs.append(item)
-        objects.append({"name": work.object_name, "shade_points": work.stop - work.start,
-                        "core_seconds": progress.seconds_between(work.start, work.stop),
+        if settings.packing and work.kind == "IMAGE":  # the packed channels' file (addon/channel_packing.py)
+            from ..channel_packing import PACKED, describe
+
+            mine = [e for e in entries.values() if e["output"] == PACKED and work.object_name in e["objects"]]
+            item = {"output": PACKED, "label": "Packed channels", "pack": describe(settings.packing)}
+            outputs.append(_file_fields(item, mine, request, out_dir))
+        objects.append({"name": work.object_name, "shade_points": prepared.integrated_points(index),
+                        "core_seconds": progress.seconds_between(*prepared.first_pass_range(index)),
                         "destination": target.destination, "outputs": outputs})
         if work.object_name in bake_report.misses:  # selected to active
             missed, sampled = bake_report.misses[work.object_name]
@@ -145,6 +157,7 @@ def build(run, request, settings, prepared, bake_report, progress, entries, reco
                      "width": settings.width, "height": settings.height, "uv_map": settings.uv_map,
                      "quality": settings.quality, "resolution": settings.core_resolution,
                      "quality_source": request.quality_source, "margin": settings.margin,
+                     "margin_type": settings.margin_type,
                      "samples_per_axis": settings.samples_per_axis, "threads": settings.threads,
                      "attribute_domain": settings.attribute_domain,
                      "attribute_prefix": settings.attribute_prefix,
@@ -152,10 +165,11 @@ def build(run, request, settings, prepared, bake_report, progress, entries, reco
                      "ao_distance_source": ao_distance_source(request.resolved),
                      "lights": settings.lights.lower(),
                      "image_source": settings.image_source, "texel_footprint": settings.texel_footprint,
-                     "write_exr": request.write_exr,
+                     "antialiasing": settings.antialiasing, "write_exr": request.write_exr,
                      "properties": dict(request.resolved.values) if request.resolved else {},
                      "sources": dict(request.resolved.sources) if request.resolved else {}},
         "objects_source": request.objects_source,
+        "antialiasing": prepared.refinement.record() if prepared.refinement is not None else None,
         "plan": _plan_dict(plan),
         "expected_error": {
             "text": plan.error, "resolution": settings.core_resolution,
