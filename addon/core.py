@@ -506,7 +506,7 @@ class Scene:
     def integrate(self, points, normals, outputs=("ao",), resolution: int = 256, environment=None,
                   max_distance=None, threads: int | None = None, progress: Callable[[int, int], bool] | None = None,
                   contour_search: str = "bvh", return_stats: bool = False, lights=None,
-                  light_lines: int | None = None) -> dict:
+                  light_lines: int | None = None, return_moments: bool = False) -> dict:
         """Integrates the requested outputs at each shade point (see the module docstring).
 
         `max_distance` (world units; None or inf: unbounded) applies to "ao" and "bent_normal": a
@@ -528,13 +528,18 @@ class Scene:
         its own: `light_lines` per piece of region (None: K / 2 in [16, 256]); its error falls as
         that grows. A black world with lamps skips the world's integral where no AO or bent normal
         needs it (``last_integration["world_integrated"]``).
+
+        With `return_moments`, the result also has "moments": {output: the ``addon.outputs.Moments``
+        it was derived from} (outputs of one pass share one record; the lamps' part of the radiance
+        moments is also kept apart in it), for callers that combine passes before deriving
+        (``addon/surface_integration.py``).
         """
         job = self._job(points, normals, outputs, resolution, environment, max_distance, threads, contour_search,
                         progress, lights, light_lines)
         points, unit_normals, wanted, passes = job.points, job.unit_normals, job.wanted, job.passes
         K, thread_count, kind, env = job.resolution, job.threads, job.kind, job.environment
         count = points.shape[0]
-        result, paths, setup = {}, [], 0.0
+        result, paths, setup, moments = {}, [], 0.0, {}
         started = time.perf_counter()
         world_integrated = True
         for index, one in enumerate(passes):
@@ -546,8 +551,10 @@ class Scene:
             setup += self._run(points, unit_normals, K, env if textured else None, pass_bound, thread_count,
                                contour_search == "brute_force", geometry, radiance, stats,
                                _pass_progress(progress, index * count, len(passes) * count), lamps, lamp_moments)
-            result.update(self._derive(pass_outputs, unit_normals, geometry, radiance,
-                                       env if kind == "uniform" else None, lamp_moments))
+            pass_moments = self._moments(pass_outputs, unit_normals, geometry, radiance,
+                                         env if kind == "uniform" else None, lamp_moments)
+            result.update({name: registry.REGISTRY[name].derive(pass_moments) for name in pass_outputs})
+            moments.update(dict.fromkeys(pass_outputs, pass_moments))
             path = "world-frame tables" if textured else "tangent-frame closed form"
             within = f" within {pass_bound:g} ({', '.join(pass_outputs)})" if pass_bound < math.inf else ""
             if lamps.count:
@@ -560,6 +567,8 @@ class Scene:
                 result["stats"] = {name: stats[:, i].copy() for i, name in enumerate(_STATS_NAMES)}
         elapsed = time.perf_counter() - started
         result = {name: result[name] for name in wanted} | ({"stats": result["stats"]} if "stats" in result else {})
+        if return_moments:
+            result["moments"] = {name: moments[name] for name in wanted}
         bound = passes[0].bound
         self.last_integration = {
             "points": count, "resolution": K, "path": "; ".join(paths), "seconds": elapsed, "setup_seconds": setup,
@@ -754,13 +763,13 @@ class Scene:
             lib.sb_pool_destroy(pool)
 
     @staticmethod
-    def _derive(wanted, n, geometry, radiance, colour, lamps=None):
-        """Turns the moments (integral of V H, of V H omega; and per channel with L, from the world
-        and from the lamps) into outputs, each as its registry entry derives it."""
+    def _moments(wanted, n, geometry, radiance, colour, lamps=None) -> registry.Moments:
+        """The moments of one pass (integral of V H, of V H omega; and per channel with L, from the
+        world and from the lamps), from which the registry derives every output."""
         moments = registry.Moments(normal=n, solid_angle=geometry[:, 0], first_moment=geometry[:, 1:4])
         if registry.radiance(wanted):
             _radiance_moments(moments, radiance, colour, lamps)
-        return {name: registry.REGISTRY[name].derive(moments) for name in wanted}
+        return moments
 
 
 def _radiance_moments(moments, radiance, colour, lamps) -> None:
@@ -783,6 +792,7 @@ def _radiance_moments(moments, radiance, colour, lamps) -> None:
         moment0 = moment0 + lamp0
         moment1 = moment1 + lamp1
         irradiance = irradiance + np.einsum("qcj,qj->qc", lamp1, n) / math.pi
+        moments.lamp_radiance, moments.lamp_first_radiance = lamp0, lamp1
     moments.radiance, moments.first_radiance, moments.irradiance = moment0, moment1, irradiance
 
 

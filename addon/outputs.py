@@ -143,7 +143,9 @@ class Moments:
     (``addon/core.py``): ``normal`` (Q, 3) unit; ``solid_angle`` (Q,) = integral of V H;
     ``first_moment`` (Q, 3) = integral of V H omega; and where a radiance output was asked for,
     per colour channel ``radiance`` (Q, 3) = integral of L V H, ``first_radiance`` (Q, 3, 3)
-    [channel, xyz] = integral of L V H omega, and ``irradiance`` (Q, 3) = E/pi (unclamped)."""
+    [channel, xyz] = integral of L V H omega, and ``irradiance`` (Q, 3) = E/pi (unclamped); with
+    lamps, their part of ``radiance`` and ``first_radiance`` again apart (``lamp_radiance``,
+    ``lamp_first_radiance``; None without lamps)."""
 
     normal: np.ndarray
     solid_angle: np.ndarray
@@ -151,6 +153,8 @@ class Moments:
     radiance: np.ndarray | None = None
     first_radiance: np.ndarray | None = None
     irradiance: np.ndarray | None = None
+    lamp_radiance: np.ndarray | None = None
+    lamp_first_radiance: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
