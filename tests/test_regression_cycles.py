@@ -43,7 +43,6 @@ mean per standard error) is what catches an irradiance scale there.
 """
 from __future__ import annotations
 
-import dataclasses
 import json
 import math
 import time
@@ -170,8 +169,7 @@ def _bake_ours(scene_name, obj, attribute, footprint, n, subset):
         pixel = texture_set.samples.pixel
         width = texture_set.width
         keep = np.flatnonzero((pixel % width % subset == 0) & (pixel // width % subset == 0))
-        part = dataclasses.replace(prepared, positions=prepared.positions[keep], normals=prepared.normals[keep],
-                                   seconds={})
+        part = prepared.subset(keep)
         results = part.compute()
         seconds = time.perf_counter() - started
         pixels = pixel[keep]

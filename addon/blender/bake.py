@@ -27,16 +27,18 @@ from __future__ import annotations
 import math
 import os
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import bpy
 import numpy as np
 
 from .. import core, exr, output_files, planning
+from .. import surface_integration as surfaces
 from ..outputs import REGISTRY
 from ..results import BakeReport, TargetWork, assemble, baked_outputs, misses_note, post_process
 from ..settings import BakeSettings
 from ..texels import texel_shade_points
+from ..transparency import OccluderSet
 from ..vertex_samples import corner_shade_points, loop_vertices
 from . import export, images
 from . import lights as lights_module
@@ -378,10 +380,40 @@ class PreparedBake:
     exr_directory: str = ""
     core_path: str = ""
     sources: list = field(default_factory=list)    # selected to active: the sources' names
+    surface: surfaces.SurfacePoints | None = None  # the shade points with their faces (None: from positions)
+    occluder_set: OccluderSet | None = None        # what occludes, with partial transparency (None: vertices)
 
     @property
     def shade_points(self) -> int:
         return len(self.positions)
+
+    def surface_points(self) -> surfaces.SurfacePoints:
+        """The shade points as ``addon/surface_integration.py`` integrates them."""
+        if self.surface is not None:
+            return self.surface
+        return surfaces.SurfacePoints(self.positions, self.normals, self.positions, np.zeros_like(self.positions))
+
+    def subset(self, indices) -> PreparedBake:
+        """A copy that integrates only the shade points ``indices`` (for tests and samples; its
+        results do not write back)."""
+        indices = np.asarray(indices, np.int64)
+        points = self.surface_points().subset(indices)
+        return replace(self, positions=points.position, normals=points.normal, surface=points, seconds={})
+
+    def occluders(self) -> OccluderSet:
+        return self.occluder_set if self.occluder_set is not None else OccluderSet(self.vertices, self.triangles)
+
+    def integrate_points(self, indices=None, progress=None) -> dict:
+        """The outputs at the shade points ``indices`` (None: all), as :meth:`compute` integrates
+        them (``addon/surface_integration.py``: every pass and occluder set); a shard of the bake
+        (``addon/farm``) calls this too, so its results are the same.  Sets ``core_path``."""
+        points = self.surface_points()
+        if indices is not None:
+            points = points.subset(np.asarray(indices, np.int64))
+        done = surfaces.Integration()
+        results = surfaces.integrate(self.occluders(), points, self.integrate_arguments(), progress, done)
+        self.core_path = done.path
+        return results
 
     def integrate_arguments(self) -> dict:
         """The keyword arguments of the core's ``Scene.integrate`` (and ``estimate``) for this bake
@@ -404,17 +436,14 @@ class PreparedBake:
             self.seconds["compute"] = 0.0
             self.core_path = "nothing to integrate"
             return {name: np.zeros((0,)) for name in self.settings.outputs}
-        arguments = self.integrate_arguments()
-        with core.Scene(self.vertices, self.triangles) as scene:
-            if self.shade_points > ESTIMATE_MIN_POINTS:
-                estimate = scene.estimate(self.positions, self.normals, **arguments)
-                # The scene's build so far, the sample, and the whole integration still to come.
-                self.plan.timed_seconds = (time.perf_counter() - started) + estimate["seconds"]
-                self.plan.timed_points = estimate["sample_points"]
-                if on_estimate is not None:
-                    on_estimate(self.plan.timed_seconds)
-            results = scene.integrate(self.positions, self.normals, progress=progress, **arguments)
-            self.core_path = scene.last_integration["path"]
+        if self.shade_points > ESTIMATE_MIN_POINTS:
+            estimate = surfaces.estimate(self.occluders(), self.surface_points(), self.integrate_arguments())
+            # The scenes' build so far, the sample, and the whole integration still to come.
+            self.plan.timed_seconds = (time.perf_counter() - started) + estimate["seconds"]
+            self.plan.timed_points = estimate["sample_points"]
+            if on_estimate is not None:
+                on_estimate(self.plan.timed_seconds)
+        results = self.integrate_points(progress=progress)
         self.seconds["compute"] = time.perf_counter() - started
         return results
 
@@ -505,10 +534,11 @@ def _prepare(scene, view_layer, depsgraph, settings, targets, sources=None) -> P
         target_plan.shade_points, target_plan.exact = work.stop - work.start, True
     the_plan.seconds = _expected_seconds(the_plan, survey.occluders.triangle_total, settings, survey.world_plan,
                                          survey.light_plan)
+    surface = shade_points.concatenated()
     prepared = PreparedBake(
         settings=settings, plan=the_plan, scene_name=scene.name, vertices=survey.occluders.vertices,
         triangles=survey.occluders.triangles, environment=environment,
-        positions=shade_points.concatenated("position"), normals=shade_points.concatenated("normal"), works=works,
+        positions=surface.position, normals=surface.normal, surface=surface, works=works,
         lights=list(survey.light_plan.lights) if survey.light_plan is not None else [],
         exr_directory=bpy.path.abspath(settings.exr_directory) if settings.write_exr else "",
         sources=[ob.name for ob in selection.sources])
@@ -520,20 +550,18 @@ def _prepare(scene, view_layer, depsgraph, settings, targets, sources=None) -> P
 class _ShadePoints:
     """The bake's shade points as they are made, target by target."""
 
-    position: list = field(default_factory=list)
-    normal: list = field(default_factory=list)
+    parts: list = field(default_factory=list)     # SurfacePoints
     count: int = 0
 
-    def add(self, points) -> tuple[int, int]:
-        """Appends ShadePoints; their (start, stop) in the bake's arrays."""
-        self.position.append(points.position)
-        self.normal.append(points.normal)
+    def add(self, points, surface: surfaces.SurfacePoints | None = None) -> tuple[int, int]:
+        """Appends ShadePoints (as ``surface``, their SurfacePoints, where given); their (start,
+        stop) in the bake's arrays."""
+        self.parts.append(surface if surface is not None else surfaces.SurfacePoints.from_shade_points(points))
         self.count += len(points)
         return self.count - len(points), self.count
 
-    def concatenated(self, name: str) -> np.ndarray:
-        parts = getattr(self, name)
-        return np.concatenate(parts) if parts else np.zeros((0, 3))
+    def concatenated(self) -> surfaces.SurfacePoints:
+        return surfaces.SurfacePoints.concatenate(self.parts)
 
 
 def _texel_points(work: TargetWork, sets, surface, settings, mapper, target_cage, shade_points: _ShadePoints) -> None:
@@ -552,7 +580,7 @@ def _texel_points(work: TargetWork, sets, surface, settings, mapper, target_cage
         texture_set.samples = samples
         if work.tangents is not None:  # the target's own point of each sample
             work.frames.append((samples.triangle, samples.barycentric))
-        texture_set.start, texture_set.stop = shade_points.add(points)
+        texture_set.start, texture_set.stop = shade_points.add(points, _surface_points(points, surface, mapper))
     work.texture_sets = sets
     work.start, work.stop = sets[0].start, sets[-1].stop
 
@@ -571,7 +599,16 @@ def _corner_points(work: TargetWork, surface, mapper, target_cage, shade_points:
     work.loop_count = surface.loop_count
     work.vertex_count = len(surface.positions)
     work.loop_vertex = loop_vertices(surface)
-    work.start, work.stop = shade_points.add(points)
+    work.start, work.stop = shade_points.add(points, _surface_points(points, surface, mapper))
+
+
+def _surface_points(points, surface, mapper, normals=None) -> surfaces.SurfacePoints:
+    """The shade points with their faces; ``normals`` (a material's) replace theirs."""
+    edges = None
+    if mapper is None:  # on the target itself (selected to active: on the sources)
+        edges = surfaces.edge_distances(surface.positions, surface.triangle_vertices, points.triangle,
+                                        points.barycentric)
+    return surfaces.SurfacePoints.from_shade_points(points, normals, edges)
 
 
 def bake(context_or_scene=None, settings: BakeSettings | None = None, targets=None, progress=None,

@@ -161,10 +161,10 @@ class ShardRun(Run):
             if len(indices):
                 progress = Progress(self.stderr)
                 try:
-                    results = scene.integrate(positions[indices], normals[indices], progress=progress, **arguments)
+                    results = prepared.integrate_points(indices, progress=progress)
                 finally:
                     progress.finish()
-                core_path = scene.last_integration["path"]
+                core_path = prepared.core_path
             else:
                 results, core_path = {name: np.zeros((0,)) for name in settings.outputs}, ""
             self.timings["integrate"] = time.perf_counter() - t0

@@ -211,8 +211,7 @@ def measure_case(case: Case, args) -> CaseResult:
     compare = pixel[keep]
     if not np.array_equal(np.sort(pixel), covered):
         raise RuntimeError(f"{case.label}: the engine covers other texels than Cycles")
-    points = dataclasses.replace(prepared, positions=prepared.positions[keep], normals=prepared.normals[keep],
-                                 seconds={})
+    points = prepared.subset(keep)
     extrapolation = len(pixel) / len(keep)
     truth = _values(flat[compare], case.kind)
     scale = float(truth.mean()) if case.kind == "irradiance" else 1.0
