@@ -6,7 +6,8 @@
             [--write-exr | --no-write-exr] [--out DIR] [--attribute-domain point|corner]
             [--attribute-prefix sb_] [--bent-normal-space world|object|tangent]
             [--irradiance-space world|tangent] [--udim] [--save-blend PATH] [--threads N] [--previews]
-            [--ao-distance D] [--lights scene|none]
+            [--ao-distance D] [--lights scene|none] [--shading-normals material|mesh]
+            [--transparency material|opaque]
             [--selected-to-active --source A,B [--cage OBJ] [--extrusion D] [--max-ray-distance D]]
     blender --background SCENE.blend --python addon/batch.py -- <the same options>
     blender --background --python addon/batch.py -- SCENE.blend <the same options>
@@ -85,6 +86,16 @@ Options and defaults
                          to irradiance, vector irradiance and SH, with soft shadows, as in Cycles'
                          Diffuse bake; none: the world's light alone.  Default: the scene's
                          Silhouette Bake Lights if set in the file, else scene
+    --shading-normals material|mesh   material: where a material tilts the normal (Bump, Normal
+                         Map, any node tree into a shader's Normal), every output is integrated
+                         around that normal, as Cycles' bakes are (Blender's one-sample Normal bake
+                         evaluates it); mesh: the mesh's normal.  Default: the file's setting, else
+                         material
+    --transparency material|opaque    material: occluders let light through as their alpha and
+                         Transparent BSDFs do in Cycles' shadows (alpha 0: not at all; alpha in
+                         between: attenuated, for up to 3 planar occluders; alpha textures: cut
+                         out as exact geometry); opaque: every occluder blocks.  Default: the
+                         file's setting, else material
     --previews           also write DIR/<object>.<output>.png: 8-bit previews (``addon/previews.py``)
 
 Farms (``addon/farm/``, docs/farm.md)

@@ -233,6 +233,7 @@ class Plan:
     ao_distance_source: str = ""      # where that distance comes from, in words ("" : no such output)
     light_summary: str = ""                             # "" when lamps play no part (no radiance output)
     lights: list[str] = field(default_factory=list)     # one line per lamp or emissive material
+    materials: list[str] = field(default_factory=list)  # what the materials change: normals, transparency
 
     def core_passes(self, settings) -> int:
         """Passes of the core over the shade points: two when AO or bent normal within a distance
@@ -262,6 +263,7 @@ class Plan:
             out.extend(f"  {line}" for line in self.lights)
         out.append(f"Occluders: {self.occluder_objects} objects, {self.occluder_instances} instances, "
                    f"{self.occluder_triangles:,} triangles")
+        out.extend(f"Materials: {line}" for line in self.materials)
         if self.skipped_objects:
             shown = ", ".join(self.skipped_objects[:4]) + (" ..." if len(self.skipped_objects) > 4 else "")
             out.append(f"Not occluding ({len(self.skipped_objects)}): {shown}")

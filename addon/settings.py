@@ -20,6 +20,8 @@ DOMAINS = ("POINT", "CORNER")
 NORMAL_SPACES = ("WORLD", "OBJECT", "TANGENT")
 IRRADIANCE_SPACES = ("WORLD", "TANGENT")
 LIGHTS = ("SCENE", "NONE")
+SHADING_NORMALS = ("MATERIAL", "MESH")
+TRANSPARENCY = ("MATERIAL", "OPAQUE")
 #: Largest image side the add-on accepts (Blender's own limit is 65536).
 MAX_IMAGE_SIZE = 65536
 
@@ -66,6 +68,13 @@ class BakeSettings:
       ``addon/selected_to_active.py``).
     - ``lights``: ``"SCENE"`` (the scene's lamps and emissive materials add to irradiance, vector
       irradiance and SH, as in Cycles' Diffuse bake) or ``"NONE"`` (the world alone).
+    - ``shading_normals``: ``"MATERIAL"`` (where a material's node tree tilts the normal -- Bump,
+      Normal Map, any tree into a shader's Normal -- every output is integrated around that
+      normal, as Cycles' bakes are; Blender's own baker evaluates it) or ``"MESH"`` (the mesh's
+      interpolated normal).
+    - ``transparency``: ``"MATERIAL"`` (occluders let light through as their materials' alpha and
+      Transparent BSDFs say, as Cycles' shadows do: ``blender/materials.py``) or ``"OPAQUE"``
+      (every occluder blocks light).
     """
 
     outputs: tuple[str, ...] = ("ao",)
@@ -94,6 +103,8 @@ class BakeSettings:
     irradiance_space: str = "WORLD"
     use_udim: bool = False
     lights: str = "SCENE"
+    shading_normals: str = "MATERIAL"
+    transparency: str = "MATERIAL"
 
     def __post_init__(self):
         ordered = registry.ordered(self.outputs)
@@ -106,7 +117,8 @@ class BakeSettings:
         for name, allowed in (("target", TARGETS), ("image_source", IMAGE_SOURCES),
                               ("attribute_domain", DOMAINS), ("bent_normal_space", NORMAL_SPACES),
                               ("irradiance_space", IRRADIANCE_SPACES),
-                              ("texel_footprint", FOOTPRINTS), ("lights", LIGHTS)):
+                              ("texel_footprint", FOOTPRINTS), ("lights", LIGHTS),
+                              ("shading_normals", SHADING_NORMALS), ("transparency", TRANSPARENCY)):
             if getattr(self, name) not in allowed:
                 raise ValueError(f"{name} must be one of {allowed}, got {getattr(self, name)!r}")
         for name in ("width", "height"):
@@ -183,7 +195,9 @@ class BakeSettings:
                    write_exr=bool(props.write_exr), exr_directory=props.exr_directory,
                    attribute_domain=props.attribute_domain, attribute_prefix=props.attribute_prefix,
                    bent_normal_space=props.bent_normal_space, ao_distance=ao_distance, threads=threads,
-                   lights=getattr(props, "lights", "SCENE"), **_selected_to_active_properties(props))
+                   lights=getattr(props, "lights", "SCENE"),
+                   shading_normals=getattr(props, "shading_normals", "MATERIAL"),
+                   transparency=getattr(props, "transparency", "MATERIAL"), **_selected_to_active_properties(props))
 
     def space(self, output: str) -> str:
         """The space ``output`` is written in: its space setting's value, else ``WORLD``."""

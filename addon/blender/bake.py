@@ -42,6 +42,7 @@ from ..transparency import OccluderSet
 from ..vertex_samples import corner_shade_points, loop_vertices
 from . import export, images
 from . import lights as lights_module
+from . import materials
 from . import world as world_module
 from .errors import BakeError, Cancelled, describe_error
 from .selection import Selection, check_cage, select
@@ -262,6 +263,8 @@ class _Survey:
     occluders: object
     light_plan: object
     targets: list
+    normals: materials.MaterialNormals | None = None
+    transparency: materials.MaterialTransparency | None = None
 
 
 def _survey(scene, view_layer, depsgraph, settings, targets, sources=None, for_bake: bool = False) -> _Survey:
@@ -330,6 +333,10 @@ def _survey(scene, view_layer, depsgraph, settings, targets, sources=None, for_b
             result.lights = list(light_plan.lines)
             result.warnings.extend(light_plan.warnings)
     result.warnings.extend(udim_notes)
+    normals = materials.MaterialNormals(settings, selection)
+    transparency = materials.MaterialTransparency.survey(settings, occluders)
+    result.materials = normals.plan_lines() + transparency.plan_lines()
+    result.problems.extend(transparency.problems)
     if occluders.triangle_total == 0:
         result.problems.append("nothing occludes: no visible mesh with shadow visibility in the scene")
     result.seconds = _expected_seconds(result, occluders.triangle_total, settings, world_plan, light_plan)
@@ -337,7 +344,8 @@ def _survey(scene, view_layer, depsgraph, settings, targets, sources=None, for_b
         result.not_computed = [n for n in result.not_computed if "panorama" not in n]
     result.error = planning.expected_error(settings.outputs, settings.core_resolution, result.textured,
                                            lamps=bool(light_plan and light_plan.count))
-    return _Survey(settings, result, selection, world_plan, occluders, light_plan, found)
+    result.seconds *= transparency.passes
+    return _Survey(settings, result, selection, world_plan, occluders, light_plan, found, normals, transparency)
 
 
 def _expected_seconds(the_plan, triangles: int, settings, world_plan, light_plan) -> float:
@@ -508,6 +516,15 @@ def _prepare(scene, view_layer, depsgraph, settings, targets, sources=None) -> P
         raise BakeError(str(error)) from None
     world_seconds = time.perf_counter() - t0
 
+    # Blender's baker evaluates the materials first: a bake re-evaluates the scene, so no mesh may be
+    # held while it runs.
+    t0 = time.perf_counter()
+    survey.normals.bake(scene, view_layer, survey.targets)
+    depsgraph = _resolve(scene)[2]
+    occluder_set = materials.occluder_set(scene, view_layer, depsgraph, survey.occluders, survey.transparency)
+    the_plan.materials = survey.normals.plan_lines() + survey.transparency.plan_lines()
+    material_seconds = time.perf_counter() - t0
+
     mapper = SourceMapper(selection, settings, depsgraph) if selection.sources else None
     shade_points = _ShadePoints()
     works = []
@@ -519,12 +536,14 @@ def _prepare(scene, view_layer, depsgraph, settings, targets, sources=None) -> P
                 target_cage = export.cage_mesh(mesh, obj.matrix_world) if mapper is not None else None
                 if settings.needs_tangents:
                     work.tangents = _tangent_space(obj, mesh, settings, target.uv)
+                shading = _Shading(survey.normals, obj.name, export.triangle_materials(mesh))
                 if settings.target == "IMAGE":
                     surface = export.surface_mesh(mesh, obj.matrix_world, target.uv, export.terminator_offset(obj))
-                    _texel_points(work, target.texture_sets, surface, settings, mapper, target_cage, shade_points)
+                    _texel_points(work, target.texture_sets, surface, settings, mapper, target_cage, shade_points,
+                                  shading)
                 else:
                     surface = export.surface_mesh(mesh, obj.matrix_world, None, export.terminator_offset(obj))
-                    _corner_points(work, surface, mapper, target_cage, shade_points)
+                    _corner_points(work, surface, mapper, target_cage, shade_points, shading)
                 works.append(work)
     finally:
         if mapper is not None:
@@ -538,11 +557,12 @@ def _prepare(scene, view_layer, depsgraph, settings, targets, sources=None) -> P
     prepared = PreparedBake(
         settings=settings, plan=the_plan, scene_name=scene.name, vertices=survey.occluders.vertices,
         triangles=survey.occluders.triangles, environment=environment,
-        positions=surface.position, normals=surface.normal, surface=surface, works=works,
+        positions=surface.position, normals=surface.normal, surface=surface, occluder_set=occluder_set, works=works,
         lights=list(survey.light_plan.lights) if survey.light_plan is not None else [],
         exr_directory=bpy.path.abspath(settings.exr_directory) if settings.write_exr else "",
         sources=[ob.name for ob in selection.sources])
     prepared.seconds["world"] = world_seconds
+    prepared.seconds["materials"] = material_seconds
     return prepared
 
 
@@ -564,10 +584,20 @@ class _ShadePoints:
         return surfaces.SurfacePoints.concatenate(self.parts)
 
 
-def _texel_points(work: TargetWork, sets, surface, settings, mapper, target_cage, shade_points: _ShadePoints) -> None:
+@dataclass
+class _Shading:
+    """A target's material normals (``materials.MaterialNormals``) and its triangles' material slots."""
+
+    normals: materials.MaterialNormals
+    name: str
+    triangle_slots: np.ndarray
+
+
+def _texel_points(work: TargetWork, sets, surface, settings, mapper, target_cage, shade_points: _ShadePoints,
+                  shading: _Shading) -> None:
     """The shade points of a target's texels, texture set by texture set (selected to active:
     where their rays hit the sources)."""
-    for texture_set in sets:
+    for index, texture_set in enumerate(sets):
         if mapper is None:
             points, samples = texel_shade_points(surface, texture_set.width, texture_set.height,
                                                  triangles=texture_set.triangles,
@@ -580,15 +610,20 @@ def _texel_points(work: TargetWork, sets, surface, settings, mapper, target_cage
         texture_set.samples = samples
         if work.tangents is not None:  # the target's own point of each sample
             work.frames.append((samples.triangle, samples.barycentric))
-        texture_set.start, texture_set.stop = shade_points.add(points, _surface_points(points, surface, mapper))
+        normals = shading.normals.texel_normals(shading.name, index, texture_set, samples, points, surface,
+                                                None if mapper is not None else shading.triangle_slots)
+        texture_set.start, texture_set.stop = shade_points.add(points, _surface_points(points, surface, mapper,
+                                                                                        normals))
     work.texture_sets = sets
     work.start, work.stop = sets[0].start, sets[-1].stop
 
 
-def _corner_points(work: TargetWork, surface, mapper, target_cage, shade_points: _ShadePoints) -> None:
+def _corner_points(work: TargetWork, surface, mapper, target_cage, shade_points: _ShadePoints,
+                   shading: _Shading) -> None:
     """The shade points of a target's face corners (selected to active: where their rays hit the sources)."""
     points = corner_shade_points(surface)
     frame = (points.triangle, points.barycentric)
+    triangles = points.triangle
     if mapper is not None:
         hits, points = mapper.map(target_cage, points.triangle, points.barycentric, points.target)
         work.sampled, work.missed = len(hits.source), hits.misses
@@ -599,7 +634,9 @@ def _corner_points(work: TargetWork, surface, mapper, target_cage, shade_points:
     work.loop_count = surface.loop_count
     work.vertex_count = len(surface.positions)
     work.loop_vertex = loop_vertices(surface)
-    work.start, work.stop = shade_points.add(points, _surface_points(points, surface, mapper))
+    slots = None if mapper is not None else shading.triangle_slots
+    normals = shading.normals.corner_normals(shading.name, points, slots, triangles)
+    work.start, work.stop = shade_points.add(points, _surface_points(points, surface, mapper, normals))
 
 
 def _surface_points(points, surface, mapper, normals=None) -> surfaces.SurfacePoints:

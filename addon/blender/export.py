@@ -106,6 +106,19 @@ class Occluders:
     triangle_total: int = 0
     skipped: list[str] = field(default_factory=list)   # names of mesh objects left out, with why
     extent: float = 0.0                  # diagonal of the occluders' world bounds (from bound boxes)
+    pieces: list = field(default_factory=list)         # OccluderPiece per instance, in soup order
+
+
+@dataclass
+class OccluderPiece:
+    """One instance in the occluder soup: whose mesh it is (the original object's name), its
+    materials by slot, and its triangles ``[start, start + count)``."""
+
+    object_name: str
+    matrix_world: np.ndarray
+    start: int
+    count: int
+    materials: tuple = ()
 
 
 def render_visible_objects(view_layer) -> set[str]:
@@ -181,6 +194,9 @@ def collect_occluders(depsgraph, arrays: bool = True, hidden=frozenset(), shown=
             count = counts[key]
             if count == 0:
                 continue
+        materials = tuple(None if slot.material is None else slot.material.original for slot in ob.material_slots)
+        result.pieces.append(OccluderPiece(ob.original.name, np.array(inst.matrix_world), result.triangle_total, count,
+                                           materials))
         result.instances += 1
         result.triangle_total += count
         corners = _transform(np.array(ob.bound_box, np.float64), inst.matrix_world)

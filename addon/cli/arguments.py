@@ -210,6 +210,15 @@ def parser() -> argparse.ArgumentParser:
                    type=_choice({"scene": "SCENE", "none": "NONE"}),
                    help="scene: the lamps and emissive materials add to irradiance, vector irradiance and SH, as "
                         "in Cycles' Diffuse bake; none: the world alone (default scene)")
+    p.add_argument("--shading-normals", dest="shading_normals", default=None, metavar="material|mesh",
+                   type=_choice({"material": "MATERIAL", "mesh": "MESH"}),
+                   help="material: integrate around the normal a material's node tree gives (Bump, Normal Map), as "
+                        "Cycles' bakes do; mesh: the mesh's own normal (default material)")
+    p.add_argument("--transparency", dest="transparency", default=None, metavar="material|opaque",
+                   type=_choice({"material": "MATERIAL", "opaque": "OPAQUE"}),
+                   help="material: occluders let light through as their alpha and Transparent BSDFs do in Cycles' "
+                        "shadows (alpha textures cut out as exact geometry); opaque: every occluder blocks light "
+                        "(default material)")
     p.add_argument("--previews", action="store_true",
                    help="also write 8-bit PNG previews of each file and a rendered picture of the model with "
                         "the bake on it (<object>.<output>.render.png)")
@@ -280,6 +289,8 @@ SETTING_FLAGS = {
     "ao_distance_mode": "--ao-distance",
     "ao_distance": "--ao-distance",
     "lights": "--lights",
+    "shading_normals": "--shading-normals",
+    "transparency": "--transparency",
 }
 
 

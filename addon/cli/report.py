@@ -47,7 +47,7 @@ def _plan_dict(plan) -> dict:
                                else f"timed on {plan.timed_points} shade points"),
             "estimated_seconds_from_triangles": plan.seconds,
             "not_computed": list(plan.not_computed), "warnings": list(plan.warnings), "lines": plan.lines(),
-            "lights": plan.light_summary, "light_lines": list(plan.lights),
+            "lights": plan.light_summary, "light_lines": list(plan.lights), "materials": list(plan.materials),
             "ao_distance": None if not plan.ao_distance_source else {
                 "value": plan.ao_distance if math.isfinite(plan.ao_distance) else None,
                 "unbounded": not math.isfinite(plan.ao_distance), "source": plan.ao_distance_source}}
@@ -146,7 +146,8 @@ def build(run, request, settings, prepared, bake_report, progress, entries, reco
                      "attribute_prefix": settings.attribute_prefix,
                      "bent_normal_space": settings.bent_normal_space, "previews": bool(run.options.previews),
                      "ao_distance_source": ao_distance_source(request.resolved),
-                     "lights": settings.lights.lower(),
+                     "lights": settings.lights.lower(), "shading_normals": settings.shading_normals.lower(),
+                     "transparency": settings.transparency.lower(),
                      "image_source": settings.image_source, "texel_footprint": settings.texel_footprint,
                      "write_exr": request.write_exr,
                      "properties": dict(request.resolved.values) if request.resolved else {},
