@@ -1183,6 +1183,153 @@ def build_udim_strip(scene) -> None:
     _active(strip)
 
 
+# --------------------------------------------------------------------------- materials (issue 25)
+
+def _packed_image(name: str, rgba: np.ndarray, data: bool) -> bpy.types.Image:
+    """A float image from (H, W, 4) pixels (row 0 at the bottom), packed into the file."""
+    height, width = rgba.shape[:2]
+    image = bpy.data.images.new(name, width, height, alpha=True, float_buffer=True, is_data=data)
+    image.colorspace_settings.name = "Non-Color" if data else "Linear Rec.709"
+    image.pixels.foreach_set(np.ascontiguousarray(rgba, np.float32).ravel())
+    image.pack()
+    return image
+
+
+def _bump_material(name: str, scale: float, strength: float, distance: float) -> bpy.types.Material:
+    """Principled BSDF whose Normal is Noise Texture -> Bump (on the default Generated coordinates)."""
+    mat = _material(name, (0.8, 0.8, 0.8))
+    tree = mat.node_tree
+    bsdf = next(n for n in tree.nodes if n.type == "BSDF_PRINCIPLED")
+    noise = tree.nodes.new("ShaderNodeTexNoise")
+    noise.inputs["Scale"].default_value = scale
+    bump = tree.nodes.new("ShaderNodeBump")
+    bump.inputs["Strength"].default_value = strength
+    bump.inputs["Distance"].default_value = distance
+    tree.links.new(noise.outputs["Fac"], bump.inputs["Height"])
+    tree.links.new(bump.outputs["Normal"], bsdf.inputs["Normal"])
+    return mat
+
+
+def build_bump_suzanne(scene) -> None:
+    """A bump-mapped model: Suzanne (Subdivision level 2 applied, smooth) 5 cm above a 6 m plane,
+    her material's Normal from Noise Texture (scale 6) -> Bump (strength 1, distance 0.1); uniform
+    white world.  Cycles' AO and Diffuse bakes shade around the bumped normal."""
+    _world_uniform(scene, (1.0, 1.0, 1.0))
+    ground = _plane("Ground", 6.0)
+    _assign(ground, _material("GroundMaterial", (0.8, 0.8, 0.8)))
+    suzanne = _suzanne("Suzanne")
+    suzanne.rotation_euler = (math.radians(-20.0), 0.0, math.radians(15.0))
+    _bake_transform(suzanne)
+    _rest_on(suzanne, 0.0, gap=0.05)
+    _bake_transform(suzanne)
+    _unwrap(suzanne)
+    _assign(suzanne, _bump_material("BumpyMaterial", 6.0, 1.0, 0.1))
+    _set_targets(scene, ["Suzanne"])
+    _active(suzanne)
+
+
+def normal_map_pixels(size: int = 256, cells: int = 8, slope: float = 0.8) -> np.ndarray:
+    """(size, size, 4) tangent-space normal map of cells x cells smooth bumps (n * 0.5 + 0.5,
+    alpha 1): the height in each cell is (1 + cos(pi r / 0.4)) / 2 within 0.4 of its centre (in
+    cell units), scaled so that the steepest slope is ``slope`` (0.8: normals up to 39 degrees)."""
+    y, x = (np.mgrid[0:size, 0:size] + 0.5) / size * cells
+    fx, fy = x - np.floor(x) - 0.5, y - np.floor(y) - 0.5
+    r = np.hypot(fx, fy)
+    radius = 0.4
+    # dh/dr of h = a (1 + cos(pi r / R)) / 2 is -a pi / (2 R) sin(pi r / R); its largest is `slope`.
+    dh = np.where(r < radius, -slope * np.sin(np.pi * r / radius), 0.0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        gx, gy = np.where(r > 0, dh * fx / r, 0.0), np.where(r > 0, dh * fy / r, 0.0)
+    n = np.stack([-gx, -gy, np.ones_like(fx)], axis=-1)
+    n /= np.linalg.norm(n, axis=-1, keepdims=True)
+    rgba = np.ones((size, size, 4))
+    rgba[..., :3] = n * 0.5 + 0.5
+    return rgba
+
+
+def build_normal_map(scene) -> None:
+    """An image normal map in tangent space: a smooth UV sphere (radius 0.8, 2 cm above a 6 m
+    plane, a 0.6 m box beside it) whose material's Normal is Image Texture (8 x 8 smooth bumps,
+    256 x 256, Non-Color) -> Normal Map (tangent space, UVMap); uniform white world."""
+    _world_uniform(scene, (1.0, 1.0, 1.0))
+    ground = _plane("Ground", 6.0)
+    _assign(ground, _material("GroundMaterial", (0.8, 0.8, 0.8)))
+    sphere = _add(bpy.ops.mesh.primitive_uv_sphere_add, "Sphere", segments=64, ring_count=32, radius=0.8,
+                  location=(0.0, 0.0, 0.82))
+    _bake_transform(sphere)
+    sphere.data.shade_smooth()
+    _unwrap(sphere)
+    mat = _material("NormalMapMaterial", (0.8, 0.8, 0.8))
+    tree = mat.node_tree
+    bsdf = next(n for n in tree.nodes if n.type == "BSDF_PRINCIPLED")
+    texture = tree.nodes.new("ShaderNodeTexImage")
+    texture.image = _packed_image("Domes", normal_map_pixels(), data=True)
+    normal_map = tree.nodes.new("ShaderNodeNormalMap")
+    normal_map.space = "TANGENT"
+    normal_map.uv_map = "UVMap"
+    tree.links.new(texture.outputs["Color"], normal_map.inputs["Color"])
+    tree.links.new(normal_map.outputs["Normal"], bsdf.inputs["Normal"])
+    _assign(sphere, mat)
+    bm = bmesh.new()
+    _box(bm, (1.05, 0.2, 0.3), (0.6, 0.6, 0.6), yaw=math.radians(20.0))
+    box = _from_bmesh("Box", bm)
+    box.data.shade_flat()
+    _assign(box, _material("BoxMaterial", (0.6, 0.6, 0.6)))
+    _set_targets(scene, ["Sphere"])
+    _active(sphere)
+
+
+def leaf_pixels(size: int = 256) -> np.ndarray:
+    """(size, size, 4) a leaf: green, alpha 1 inside its outline (a pointed ellipse with a notch
+    and a stem), 0 outside, over a one-texel ramp."""
+    y, x = (np.mgrid[0:size, 0:size] + 0.5) / size
+    u, v = x - 0.5, y - 0.55
+    width = 0.3 * np.clip(1.0 - ((v / 0.42) ** 2), 0.0, 1.0) ** 0.7
+    blade = width - np.abs(u)                         # > 0 inside the blade (in UV units)
+    notch = np.hypot(u - 0.12, v - 0.05) - 0.06       # a round bite out of one side
+    stem = 0.012 - np.abs(u)
+    stem = np.where((v < -0.35) & (v > -0.52), stem, -1.0)
+    inside = np.maximum(np.minimum(blade, notch), stem)
+    alpha = np.clip(0.5 + inside * size, 0.0, 1.0)    # a ramp one texel wide
+    rgba = np.zeros((size, size, 4))
+    rgba[..., 0], rgba[..., 1], rgba[..., 2] = 0.1, 0.45, 0.08
+    rgba[..., 3] = alpha
+    return rgba
+
+
+#: Cycles lets a shadow ray through this many transparent surfaces (default 8) and blocks it beyond:
+#: the foliage scene raises it so that the overlapping cards never reach it.
+FOLIAGE_TRANSPARENT_BOUNCES = 64
+
+
+def build_foliage(scene) -> None:
+    """Alpha-cutout cards over a ground: 16 quads (0.8 m) with a leaf-shaped alpha texture (256 x
+    256, Principled BSDF Alpha from the image's alpha), scattered 0.25-1.4 m above a 4 m plane at
+    random tilts (seeded); uniform white world.  The ground is the target: AO under the leaves."""
+    _world_uniform(scene, (1.0, 1.0, 1.0))
+    scene.cycles.transparent_max_bounces = FOLIAGE_TRANSPARENT_BOUNCES
+    ground = _plane("Ground", 4.0)
+    _assign(ground, _material("GroundMaterial", (0.8, 0.8, 0.8)))
+    mat = _material("LeafMaterial", (0.1, 0.45, 0.08))
+    tree = mat.node_tree
+    bsdf = next(n for n in tree.nodes if n.type == "BSDF_PRINCIPLED")
+    texture = tree.nodes.new("ShaderNodeTexImage")
+    texture.image = _packed_image("Leaf", leaf_pixels(), data=False)
+    texture.image.alpha_mode = "STRAIGHT"
+    tree.links.new(texture.outputs["Color"], bsdf.inputs["Base Color"])
+    tree.links.new(texture.outputs["Alpha"], bsdf.inputs["Alpha"])
+    rng = random.Random(25)
+    for i in range(16):
+        card = _plane(f"Card.{i:02d}", 0.8)
+        card.location = (rng.uniform(-1.2, 1.2), rng.uniform(-1.2, 1.2), rng.uniform(0.25, 1.4))
+        card.rotation_euler = (math.radians(rng.uniform(-60, 60)), math.radians(rng.uniform(-30, 30)),
+                               math.radians(rng.uniform(0, 360)))
+        _bake_transform(card)
+        _assign(card, mat)
+    _set_targets(scene, ["Ground"])
+    _active(ground)
+
+
 SCENES = {
     "sphere_plane": build_sphere_plane,
     "suzanne_sunset": build_suzanne_sunset,
@@ -1202,6 +1349,9 @@ SCENES = {
     "lamp_spot": build_lamp_spot,
     "lamp_area": build_lamp_area,
     "lamp_emission": build_lamp_emission,
+    "bump_suzanne": build_bump_suzanne,
+    "normal_map": build_normal_map,
+    "foliage": build_foliage,
 }
 
 
