@@ -37,12 +37,10 @@ from .. import surface_integration as surfaces
 from ..outputs import REGISTRY
 from ..results import BakeReport, TargetWork, assemble, baked_outputs, misses_note, post_process
 from ..settings import BakeSettings
-from ..texels import texel_shade_points
 from ..transparency import OccluderSet
-from ..vertex_samples import corner_shade_points, loop_vertices
 from . import export, images
 from . import lights as lights_module
-from . import materials
+from . import materials, target_points
 from . import world as world_module
 from .errors import BakeError, Cancelled, describe_error
 from .selection import Selection, check_cage, select
@@ -526,7 +524,7 @@ def _prepare(scene, view_layer, depsgraph, settings, targets, sources=None) -> P
     material_seconds = time.perf_counter() - t0
 
     mapper = SourceMapper(selection, settings, depsgraph) if selection.sources else None
-    shade_points = _ShadePoints()
+    shade_points = target_points.ShadePointList()
     works = []
     try:
         for target in survey.targets:
@@ -535,15 +533,15 @@ def _prepare(scene, view_layer, depsgraph, settings, targets, sources=None) -> P
                 work = TargetWork(obj.name, settings.target, np.array(obj.matrix_world), uv_map=target.uv or "")
                 target_cage = export.cage_mesh(mesh, obj.matrix_world) if mapper is not None else None
                 if settings.needs_tangents:
-                    work.tangents = _tangent_space(obj, mesh, settings, target.uv)
-                shading = _Shading(survey.normals, obj.name, export.triangle_materials(mesh))
+                    work.tangents = target_points.tangent_space(obj, mesh, settings, target.uv)
+                shading = target_points.TargetShading(survey.normals, obj.name, export.triangle_materials(mesh))
                 if settings.target == "IMAGE":
                     surface = export.surface_mesh(mesh, obj.matrix_world, target.uv, export.terminator_offset(obj))
-                    _texel_points(work, target.texture_sets, surface, settings, mapper, target_cage, shade_points,
-                                  shading)
+                    target_points.texel_points(work, target.texture_sets, surface, settings, mapper, target_cage,
+                                               shade_points, shading)
                 else:
                     surface = export.surface_mesh(mesh, obj.matrix_world, None, export.terminator_offset(obj))
-                    _corner_points(work, surface, mapper, target_cage, shade_points, shading)
+                    target_points.corner_points(work, surface, mapper, target_cage, shade_points, shading)
                 works.append(work)
     finally:
         if mapper is not None:
@@ -566,88 +564,6 @@ def _prepare(scene, view_layer, depsgraph, settings, targets, sources=None) -> P
     return prepared
 
 
-@dataclass
-class _ShadePoints:
-    """The bake's shade points as they are made, target by target."""
-
-    parts: list = field(default_factory=list)     # SurfacePoints
-    count: int = 0
-
-    def add(self, points, surface: surfaces.SurfacePoints | None = None) -> tuple[int, int]:
-        """Appends ShadePoints (as ``surface``, their SurfacePoints, where given); their (start,
-        stop) in the bake's arrays."""
-        self.parts.append(surface if surface is not None else surfaces.SurfacePoints.from_shade_points(points))
-        self.count += len(points)
-        return self.count - len(points), self.count
-
-    def concatenated(self) -> surfaces.SurfacePoints:
-        return surfaces.SurfacePoints.concatenate(self.parts)
-
-
-@dataclass
-class _Shading:
-    """A target's material normals (``materials.MaterialNormals``) and its triangles' material slots."""
-
-    normals: materials.MaterialNormals
-    name: str
-    triangle_slots: np.ndarray
-
-
-def _texel_points(work: TargetWork, sets, surface, settings, mapper, target_cage, shade_points: _ShadePoints,
-                  shading: _Shading) -> None:
-    """The shade points of a target's texels, texture set by texture set (selected to active:
-    where their rays hit the sources)."""
-    for index, texture_set in enumerate(sets):
-        if mapper is None:
-            points, samples = texel_shade_points(surface, texture_set.width, texture_set.height,
-                                                 triangles=texture_set.triangles,
-                                                 samples_per_axis=settings.samples_per_axis,
-                                                 uv_origin=texture_set.uv_origin, footprint=settings.texel_footprint)
-        else:
-            every, samples, points = mapper.texels(target_cage, surface, texture_set, settings)
-            work.sampled += int(every.mask.sum())
-            work.missed += int(every.mask.sum() - samples.mask.sum())
-        texture_set.samples = samples
-        if work.tangents is not None:  # the target's own point of each sample
-            work.frames.append((samples.triangle, samples.barycentric))
-        normals = shading.normals.texel_normals(shading.name, index, texture_set, samples, points, surface,
-                                                None if mapper is not None else shading.triangle_slots)
-        texture_set.start, texture_set.stop = shade_points.add(points, _surface_points(points, surface, mapper,
-                                                                                        normals))
-    work.texture_sets = sets
-    work.start, work.stop = sets[0].start, sets[-1].stop
-
-
-def _corner_points(work: TargetWork, surface, mapper, target_cage, shade_points: _ShadePoints,
-                   shading: _Shading) -> None:
-    """The shade points of a target's face corners (selected to active: where their rays hit the sources)."""
-    points = corner_shade_points(surface)
-    frame = (points.triangle, points.barycentric)
-    triangles = points.triangle
-    if mapper is not None:
-        hits, points = mapper.map(target_cage, points.triangle, points.barycentric, points.target)
-        work.sampled, work.missed = len(hits.source), hits.misses
-        frame = (frame[0][hits.hit], frame[1][hits.hit])
-    if work.tangents is not None:
-        work.frames.append(frame)
-    work.points = points
-    work.loop_count = surface.loop_count
-    work.vertex_count = len(surface.positions)
-    work.loop_vertex = loop_vertices(surface)
-    slots = None if mapper is not None else shading.triangle_slots
-    normals = shading.normals.corner_normals(shading.name, points, slots, triangles)
-    work.start, work.stop = shade_points.add(points, _surface_points(points, surface, mapper, normals))
-
-
-def _surface_points(points, surface, mapper, normals=None) -> surfaces.SurfacePoints:
-    """The shade points with their faces; ``normals`` (a material's) replace theirs."""
-    edges = None
-    if mapper is None:  # on the target itself (selected to active: on the sources)
-        edges = surfaces.edge_distances(surface.positions, surface.triangle_vertices, points.triangle,
-                                        points.barycentric)
-    return surfaces.SurfacePoints.from_shade_points(points, normals, edges)
-
-
 def bake(context_or_scene=None, settings: BakeSettings | None = None, targets=None, progress=None,
          sources=None) -> BakeReport:
     """Plan, compute and write a bake synchronously (for scripts and ``--background``).
@@ -663,18 +579,6 @@ def bake(context_or_scene=None, settings: BakeSettings | None = None, targets=No
     prepared = prepare(context_or_scene, settings, targets, sources)
     results = prepared.compute(progress)
     return prepared.write(results)
-
-
-def _tangent_space(obj, mesh, settings: BakeSettings, uv: str | None):
-    """The target's tangent space for the bake's UV map (attributes: the chosen or active one)."""
-    name = uv or export.uv_layer_name(mesh, settings.uv_map)
-    if name is None:
-        raise BakeError(f"'{obj.name}' has no UV map, which tangent space is built from: unwrap it, or bake "
-                        "bent normals in world or object space")
-    try:
-        return export.tangent_space(mesh, obj.matrix_world, name)
-    except ValueError as error:
-        raise BakeError(f"'{obj.name}': {error}") from None
 
 
 __all__ = ["BakeError", "BakeReport", "BakeSettings", "Cancelled", "PreparedBake", "bake", "plan", "prepare",
