@@ -203,6 +203,7 @@ class _TransparencyWalk:
                     self.parts.append(f"Mix Shader factor from {_source(factor)[0].bl_label}")
                 return 0.5 * (first + second)
             f = float(factor.default_value)
+            self.parts.append(f"Mix Shader factor {f:g}")
             return (1.0 - f) * first + f * second
         if node.type == "ADD_SHADER":
             return self.weight(node.inputs[0]) + self.weight(node.inputs[1])

@@ -1,0 +1,159 @@
+"""Shade points integrated as Cycles' bakes integrate them (addon/surface_integration.py), partial
+transparency (addon/transparency.py) and the bump shadowing term (addon/bump_shadowing.py), without
+Blender.
+
+References computed independently: the brute-force ray caster of tests/reference.py (from a point
+on a face the face is edge-on and hides nothing: what Cycles' rays do, which skip the face they
+start on), closed forms for a plane's tilted hemisphere, and plain quadrature of the shadowing
+term.  What Cycles itself bakes in these cases is measured in tests/test_materials_cycles.py.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from addon import bump_shadowing, surface_integration
+from addon.surface_integration import SurfacePoints
+from addon.transparency import OccluderSet, PartialOccluder, is_planar
+from tests.reference import merge, occluded, quad, reference_moments, stratified_hemisphere
+
+TILT = math.radians(45.0)
+TILTED = np.array([math.sin(TILT), 0.0, math.cos(TILT)])
+UP = np.array([0.0, 0.0, 1.0])
+ARGS = {"outputs": ("ao", "bent_normal", "irradiance"), "resolution": 256, "environment": None,
+        "max_distance": None, "threads": 2, "lights": None}
+
+
+def _points(positions, normal, geometric=UP, lifted=None, mesh_normal=None) -> SurfacePoints:
+    p = np.asarray(positions, float)
+    n = np.tile(normal, (len(p), 1))
+    g = np.tile(geometric, (len(p), 1))
+    return SurfacePoints(p if lifted is None else lifted, n, p, g,
+                         None if mesh_normal is None else np.tile(mesh_normal, (len(p), 1)),
+                         edge_distance=np.full(len(p), 0.2))
+
+
+def _lone_quad():
+    return quad([-0.5, -0.5, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0])
+
+
+POINTS = [[0.0, 0.0, 0.0], [0.2, -0.1, 0.0], [-0.3, 0.25, 0.0]]
+
+
+def test_ao_sees_through_its_own_face_and_irradiance_stops_at_it():
+    """A lone quad, normal tilted 45 degrees: AO 1 (Cycles: 1.0), irradiance (1 + cos 45) / 2
+    (Cycles: 0.8541)."""
+    v, t = _lone_quad()
+    out = surface_integration.integrate(OccluderSet(v, t), _points(POINTS, TILTED), ARGS)
+    np.testing.assert_allclose(out["ao"], 1.0, atol=1e-6)
+    np.testing.assert_allclose(out["irradiance"][:, 0], (1 + math.cos(TILT)) / 2, atol=5e-5)
+    np.testing.assert_allclose(out["bent_normal"], np.tile(TILTED, (3, 1)), atol=5e-5)
+
+
+def test_ao_behind_the_face_matches_rays_that_skip_it():
+    """Beside a wall on the side the normal leans away from, over a patch of ground 0.6 below the
+    side it leans to: the reference rays start on the quad itself (edge-on to them) and pass
+    through it, as Cycles' do."""
+    v, t = merge(_lone_quad(), quad([0.0, -1, -0.6], [2, 0, 0], [0, 2, 0]),
+                 quad([-0.7, -3, -3.0], [0, 6, 0], [0, 0, 6]))
+    points = _points(POINTS, TILTED)
+    out = surface_integration.integrate(OccluderSet(v, t), points, ARGS)
+    reference = [reference_moments(v, t, p, TILTED, strata=256)[1] @ TILTED / math.pi for p in POINTS]
+    assert max(reference) < 0.95
+    np.testing.assert_allclose(out["ao"], reference, atol=4e-3)
+    # Without the pass behind the face its own face would hide everything below it.
+    front = surface_integration.integrate(OccluderSet(v, t), _points(POINTS, TILTED, lifted=np.asarray(POINTS)
+                                                                     + [0, 0, 1e-9]), ARGS)
+    assert np.all(front["ao"] < np.asarray(reference) - 0.02)
+
+
+def test_lifted_points_and_flat_normals_take_one_pass():
+    v, t = _lone_quad()
+    flat = surface_integration.plan_calls(_points(POINTS, UP), ("ao", "irradiance"), 1.0)
+    assert [c.kind for c in flat] == ["all"]
+    tilted = surface_integration.plan_calls(_points(POINTS, TILTED), ("ao", "irradiance"), 1.0)
+    assert [c.kind for c in tilted] == ["all", "behind"]
+    lifted = _points(POINTS, TILTED, lifted=np.asarray(POINTS) + [0, 0, 0.01])
+    assert [c.kind for c in surface_integration.plan_calls(lifted, ("ao", "irradiance"), 1.0)] == \
+        ["visibility", "radiance"]
+    out = surface_integration.integrate(OccluderSet(v, t), lifted, ARGS)
+    # AO from the lifted point (its own face below hides the steep part of the lune, not all);
+    # irradiance from the face, as Cycles' Diffuse bake drops light from below it.
+    np.testing.assert_allclose(out["irradiance"][:, 0], (1 + math.cos(TILT)) / 2, atol=5e-5)
+    lifted_ref = [reference_moments(v, t, np.add(p, [0, 0, 0.01]), TILTED, strata=256)[1] @ TILTED / math.pi
+                  for p in POINTS]
+    np.testing.assert_allclose(out["ao"], lifted_ref, atol=4e-3)
+
+
+def test_shading_normal_below_its_face_is_brought_back_in_front():
+    normal = np.array([[1.0, 0.0, -0.2]])
+    facing = surface_integration.facing_normals(normal, np.array([[0.0, 0.0, 1.0]]))
+    assert surface_integration.MIN_FACING <= facing[0] @ UP < 2 * surface_integration.MIN_FACING
+    assert np.linalg.norm(facing[0]) == pytest.approx(1.0)
+
+
+# --------------------------------------------------------------------------- transparency
+
+def test_partial_occluders_weigh_binary_visibilities_as_products_of_transmittances():
+    """Two stacked planar cards of transmittance 0.5 and 0.75 over a point, against rays that
+    multiply the transmittances of what they cross."""
+    ground = quad([-3, -3, 0.0], [6, 0, 0], [0, 6, 0])
+    card1 = quad([-0.6, -0.6, 0.3], [1.2, 0, 0], [0, 1.2, 0])
+    card2 = quad([-0.2, -0.9, 0.6], [1.2, 0, 0], [0, 1.0, 0.2])
+    occluders = OccluderSet(*ground, (PartialOccluder("one", *card1, 0.5), PartialOccluder("two", *card2, 0.75)))
+    assert occluders.passes == 4 and len(occluders.combinations()) == 4
+    points = np.array([[0.0, 0.0, 1e-9], [0.4, -0.2, 1e-9], [-0.5, 0.5, 1e-9]])
+    out = surface_integration.integrate(occluders, _points(points, UP), ARGS)
+    dirs, weight = stratified_hemisphere(UP, 256)
+    for point, ao in zip(points, out["ao"]):
+        through = np.ones(len(dirs))
+        for (v, t), transmittance in ((card1, 0.5), (card2, 0.75)):
+            through[occluded(v, t, point, dirs)] *= transmittance
+        reference = weight * (through * dirs[:, 2]).sum() / math.pi
+        assert ao == pytest.approx(reference, abs=4e-3)
+    assert out["ao"].min() < 0.7
+
+
+def test_planarity_and_the_limit_on_partial_occluders():
+    card = quad([0, 0, 0], [1, 0, 0], [0, 1, 0])
+    assert is_planar(*card)
+    bent = (np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0.01], [0, 1, 0]], float), card[1])
+    assert not is_planar(*bent)
+    many = OccluderSet(*card, tuple(PartialOccluder(f"m{i}", *card, 0.5) for i in range(4)))
+    with pytest.raises(NotImplementedError, match="at most 3"):
+        many.combinations()
+
+
+# --------------------------------------------------------------------------- bump shadowing
+
+def _quadrature_factor(cos_tilt: float, strata: int = 400) -> float:
+    """The open-sky factor by plain midpoint quadrature over the hemisphere of the smooth normal."""
+    theta = (np.arange(strata) + 0.5) / strata * math.pi / 2
+    phi = (np.arange(2 * strata) + 0.5) / (2 * strata) * 2 * math.pi
+    t, p = np.meshgrid(theta, phi, indexing="ij")
+    w = np.sin(t)
+    s = math.sqrt(1 - cos_tilt ** 2)
+    cos_n = np.maximum(s * np.sin(t) * np.cos(p) + cos_tilt * np.cos(t), 0.0)
+    alpha2 = min(0.125 * (1 / cos_tilt ** 2 - 1), 1.0)
+    g = 2.0 / (1.0 + np.sqrt(1.0 + alpha2 * np.tan(t) ** 2))
+    return float((cos_n * g * w).sum() / (cos_n * w).sum())
+
+
+@pytest.mark.parametrize("degrees", [0, 5, 18, 40, 70])
+def test_open_sky_factor_against_quadrature(degrees):
+    c = math.cos(math.radians(degrees))
+    assert bump_shadowing.open_sky_factor(c) == pytest.approx(_quadrature_factor(c), abs=1e-4)
+
+
+def test_a_tilted_material_normal_takes_the_bump_shadowing_term():
+    v, t = _lone_quad()
+    tilt = math.radians(20.0)
+    normal = np.array([math.sin(tilt), 0.0, math.cos(tilt)])
+    plain = surface_integration.integrate(OccluderSet(v, t), _points(POINTS, normal), ARGS)
+    bumped = surface_integration.integrate(OccluderSet(v, t), _points(POINTS, normal, mesh_normal=UP), ARGS)
+    factor = _quadrature_factor(math.cos(tilt))
+    assert factor < 0.98
+    np.testing.assert_allclose(bumped["irradiance"], plain["irradiance"] * factor, rtol=2e-4)
+    np.testing.assert_allclose(bumped["ao"], plain["ao"], atol=1e-12)   # AO bakes do not use it
