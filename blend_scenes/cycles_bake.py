@@ -82,7 +82,7 @@ import numpy as np
 
 BAKE_TYPES = ("AO", "DIFFUSE_DIRECT")
 # Plain Cycles bake types, accepted too for checking the conventions above (see the quirk).
-DIAGNOSTIC_TYPES = ("EMIT", "POSITION", "NORMAL")
+DIAGNOSTIC_TYPES = ("EMIT", "POSITION", "NORMAL", "DIFFUSE_COLOR")
 TARGETS = ("IMAGE", "VERTEX_COLORS")
 _IMAGE_NAME = "SB_CyclesBake"
 _NODE_NAME = "SB_CyclesBakeTarget"
@@ -142,6 +142,8 @@ def _operator_type(bake_type: str) -> tuple[str, set]:
         return "AO", set()
     if bake_type == "DIFFUSE_DIRECT":
         return "DIFFUSE", {"DIRECT"}
+    if bake_type == "DIFFUSE_COLOR":
+        return "DIFFUSE", {"COLOR"}
     if bake_type in DIAGNOSTIC_TYPES:
         return bake_type, set()
     raise ValueError(f"bake_type must be one of {BAKE_TYPES + DIAGNOSTIC_TYPES}, got {bake_type!r}")
