@@ -71,6 +71,10 @@ SPECS = {
     "lamp_spot": [("Ground", 96, 0, 1024), ("Card", 48, 0, 1024)],
     "lamp_area": [("Ground", 96, 0, 1024), ("Card", 48, 0, 1024)],
     "lamp_emission": [("Ground", 96, 0, 1024), ("Card", 48, 0, 1024)],
+    # Materials (issue 25): a bump map, an image normal map (tangent space), alpha-cutout cards.
+    "bump_suzanne": [("Suzanne", 128, 1024, 2048)],
+    "normal_map": [("Sphere", 128, 1024, 2048)],
+    "foliage": [("Ground", 128, 1024, 1024)],
 }
 # scene -> list of (object, image size, samples): AO at each of DISTANCES (metres)
 DISTANCE_SPECS = {

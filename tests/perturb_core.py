@@ -7,7 +7,8 @@ which tests catch it (issue 30; the table in docs/testing.md comes from such run
 ``--perturb-core`` names one of tests/regression_support.py's PERTURBATION_IDS (ao_offset: AO +
 0.005; irradiance_scale: irradiance, vector irradiance and SH x 1.01; less_occlusion: AO with 10 %
 less occlusion). Every ``addon.core.Scene.integrate`` call in this process returns its results with
-that error; bakes in subprocesses (the command-line tests) are not affected. Without the option
+that error, and so does every ``addon.surface_integration.integrate`` call (what the bake engine
+integrates through: it derives its outputs from the core's moments, not from those results); bakes in subprocesses (the command-line tests) are not affected. Without the option
 the plugin does nothing. The suite's own deliberate-error tests apply the same perturbations to
 the core's output of each bake and need no plugin.
 """
@@ -30,15 +31,24 @@ def pytest_configure(config):
     from addon import core
     from tests.regression_support import PERTURBATION_IDS, PERTURBATIONS
 
+    from addon import surface_integration
+
     perturbation = PERTURBATIONS[PERTURBATION_IDS.index(chosen)]
     original = core.Scene.integrate
+    original_surfaces = surface_integration.integrate
 
     @functools.wraps(original)
     def integrate(self, *args, **kwargs):
         return perturbation(original(self, *args, **kwargs))
 
+    @functools.wraps(original_surfaces)
+    def integrate_surfaces(*args, **kwargs):
+        return perturbation(original_surfaces(*args, **kwargs))
+
     core.Scene.integrate = integrate
+    surface_integration.integrate = integrate_surfaces
     config.add_cleanup(lambda: setattr(core.Scene, "integrate", original))
+    config.add_cleanup(lambda: setattr(surface_integration, "integrate", original_surfaces))
 
 
 def pytest_report_header(config):

@@ -93,6 +93,10 @@ TARGETS = {
     ("lamp_area", "Card", None): ("CYCLES", 2, None),
     ("lamp_emission", "Ground", None): ("CYCLES", 2, None),
     ("lamp_emission", "Card", None): ("CYCLES", 2, None),
+    # Materials: bump and normal maps vary within a texel, which Cycles' footprint averages.
+    ("bump_suzanne", "Suzanne", None): ("CYCLES", 4, None),
+    ("normal_map", "Sphere", None): ("CYCLES", 4, None),
+    ("foliage", "Ground", None): ("TEXEL", 1, None),
 }
 KINDS = ("ao", "irradiance")
 LAMP_SCENES = ("lamp_sun", "lamp_point", "lamp_spot", "lamp_area", "lamp_emission")
