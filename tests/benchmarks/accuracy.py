@@ -74,6 +74,8 @@ class Case:
     subset: int = 1                              # Embree: every subset-th column and row (ours: all texels)
     footprint: int = 0                           # > 1: ours also with the CYCLES footprint, n x n
     distance: float | None = None                # AO within this distance (a DISTANCE_SPECS reference)
+    embree: bool = True                          # False: no Embree runs (it reads no materials)
+    without: tuple = ()                          # (setting, value): ours also without a material's effect
 
     @property
     def label(self) -> str:
@@ -94,7 +96,15 @@ CASES = (
     # lamps with a radius; Embree samples each lamp directly (next-event estimation).
     Case("lamp_area", "Ground", "irradiance", footprint=2),
     Case("lamp_point", "Ground", "irradiance", footprint=2),
+    # Materials (issue 25): a bump-mapped model and alpha-cutout foliage; also ours with the mesh's
+    # normals and with opaque cards, what the bake gave before. Embree reads no materials.
+    Case("bump_suzanne", "Suzanne", "ao", footprint=4, embree=False, without=(("shading_normals", "MESH"),)),
+    Case("bump_suzanne", "Suzanne", "irradiance", footprint=4, embree=False,
+         without=(("shading_normals", "MESH"),)),
+    Case("foliage", "Ground", "ao", embree=False, without=(("transparency", "OPAQUE"),)),
 )
+#: The K at which ours is also baked without the material's effect (Case.without).
+WITHOUT_K = 128
 QUICK = dict(resolutions=(16, 64), own_k=256, samples=(4, 16))
 # Smooth-shaded targets whose AO Cycles' shadow-terminator offset changes (kind, attribute).
 TERMINATOR_TARGETS = (
@@ -174,13 +184,14 @@ def _values(array, kind):
     return array[:, :3] if array.ndim == 2 and array.shape[1] >= 3 else np.repeat(array.reshape(-1, 1), 3, axis=1)
 
 
-def _settings(case, entry, resolution, footprint=None):
+def _settings(case, entry, resolution, footprint=None, overrides=()):
     import math
 
     from addon.settings import BakeSettings
 
     width, height = entry["size"]
     extra = dict(samples_per_axis=footprint, texel_footprint="CYCLES") if footprint else {}
+    extra.update(dict(overrides))
     # The distance the reference was baked with; unbounded for the others (baked far beyond the scene).
     distance = case.distance if case.distance is not None else math.inf
     return BakeSettings(outputs=(case.kind,), quality="CUSTOM", resolution=resolution, width=width, height=height,
@@ -192,8 +203,7 @@ def measure_case(case: Case, args) -> CaseResult:
 
     from addon.blender import bake as engine
     from addon.texels import texel_image
-    from blend_scenes import cycles_bake, references
-    from tests.benchmarks.embree_sampler import ParallelEmbree
+    from blend_scenes import references
 
     resolutions = QUICK["resolutions"] if args.quick else RESOLUTIONS
     own_k = QUICK["own_k"] if args.quick else OWN_REFERENCE_K
@@ -258,7 +268,29 @@ def measure_case(case: Case, args) -> CaseResult:
             image, _ = texel_image(values, fp_set.samples)
             add("ours_footprint", k, image.reshape(width * height, -1)[compare], fp_prepare + wall, cpu)
 
+    # Ours without the material's effect (the mesh's normals, opaque occluders), as before issue 25.
+    if case.without:
+        footprint = case.footprint if case.subset == 1 else None
+        plain, plain_prepare, _ = timed(
+            lambda: engine.prepare(bpy.context.scene, _settings(case, entry, WITHOUT_K, footprint, case.without),
+                                   [case.target]), args.repeats)
+        (plain_set,) = plain.works[0].texture_sets
+        output, wall, cpu = timed(plain.compute, args.repeats)
+        values = np.asarray(output[case.kind]).reshape(len(plain.positions), -1)
+        image, _ = texel_image(values, plain_set.samples)
+        add("ours_without", WITHOUT_K, image.reshape(width * height, -1)[compare], plain_prepare + wall, cpu)
+
     # Embree from the same shade points.
+    if case.embree:
+        _embree_runs(case, args, prepared, points, samples, extrapolation, own, add)
+    _cycles_runs(case, args, samples, width, height, entry, compare, add)
+    return result
+
+
+def _embree_runs(case, args, prepared, points, samples, extrapolation, own, add):
+    from tests.benchmarks.embree_sampler import ParallelEmbree
+
+    prepare_seconds = prepared.seconds.get("prepare", 0.0)
     with ParallelEmbree(prepared.vertices, prepared.triangles, processes=THREADS) as embree:
         embree.ao(points.positions[:8], points.normals[:8], 1)  # waits for the workers to start and build
         from addon.lights import native_lights
@@ -289,7 +321,10 @@ def measure_case(case: Case, args) -> CaseResult:
             add("embree", spp, values, prepare_seconds + embree.build_seconds + wall * extrapolation,
                 cpu * extrapolation, own, rays)
 
-    # Cycles.
+
+def _cycles_runs(case, args, samples, width, height, entry, compare, add):
+    from blend_scenes import cycles_bake
+
     bake_type = "AO" if case.kind == "ao" else "DIFFUSE_DIRECT"
     for spp in samples:
         def bake(s=spp):
@@ -299,7 +334,6 @@ def measure_case(case: Case, args) -> CaseResult:
             return pixels, seconds
         (pixels, seconds), _, cpu = timed(bake, args.repeats)
         add("cycles", spp, pixels.reshape(-1, 4)[compare], seconds, cpu)
-    return result
 
 
 # --------------------------------------------------------------------------- model differences
@@ -574,7 +608,8 @@ def time_tables(results) -> list[str]:
     return lines
 
 
-_METHOD_LABELS = {"cycles": "Cycles", "embree": "Embree", "ours": "ours", "ours_footprint": "ours, Cycles footprint"}
+_METHOD_LABELS = {"cycles": "Cycles", "embree": "Embree", "ours": "ours", "ours_footprint": "ours, Cycles footprint",
+                  "ours_without": "ours, without the material (mesh normals or opaque occluders)"}
 
 
 def runs_table(r: CaseResult) -> list[str]:
