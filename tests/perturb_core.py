@@ -8,8 +8,9 @@ which tests catch it (issue 30; the table in docs/testing.md comes from such run
 0.005; irradiance_scale: irradiance, vector irradiance and SH x 1.01; less_occlusion: AO with 10 %
 less occlusion). Every ``addon.core.Scene.integrate`` call in this process returns its results with
 that error, and so does every ``addon.surface_integration.integrate`` call (what the bake engine
-integrates through: it derives its outputs from the core's moments, not from those results); bakes in subprocesses (the command-line tests) are not affected. Without the option
-the plugin does nothing. The suite's own deliberate-error tests apply the same perturbations to
+integrates through: it derives its outputs from the core's moments, not from those results); bakes
+in subprocesses (the command-line tests) are not affected. Without the option the plugin does
+nothing. The suite's own deliberate-error tests apply the same perturbations to
 the core's output of each bake and need no plugin.
 """
 from __future__ import annotations
