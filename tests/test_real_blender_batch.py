@@ -129,6 +129,9 @@ IMAGE_CASES = {
                                      "--margin", "4", "--resolution", "draft"]),
     # An Environment Texture world: its pixels as each Blender reads them, into the core.
     "sunset_environment": ("suzanne_sunset", ["--outputs", "irradiance,sh1", "--size", "64", "--resolution", "16"]),
+    # Materials through each Blender's own baker: an image normal map, alpha-textured cards cut out.
+    "normal_map_material": ("normal_map", ["--outputs", "ao,irradiance", "--size", "48", "--resolution", "16"]),
+    "foliage_cutout": ("foliage", ["--outputs", "ao", "--size", "48", "--resolution", "16"]),
 }
 
 
