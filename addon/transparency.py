@@ -60,7 +60,7 @@ class OccluderSet:
             raise NotImplementedError(
                 f"{len(self.partial)} partially transparent occluders ({names}): a bake takes at most "
                 f"{MAX_PARTIAL} (each doubles the core's passes); make some of them opaque (alpha 1) or fully "
-                "transparent, or bake with Transparency: Opaque Occluders")
+                "transparent, or bake with Transparency: Opaque")
         out = []
         for chosen in itertools.product((False, True), repeat=len(self.partial)):
             weight = 1.0

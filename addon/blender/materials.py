@@ -87,7 +87,7 @@ class MaterialNormals:
 
     def plan_lines(self) -> list[str]:
         if self.settings.shading_normals != "MATERIAL":
-            return ["shading normals: the meshes' (Shading Normals: Mesh Normals)"]
+            return ["shading normals: the meshes' (Shading Normals: Mesh)"]
         if not self.found:
             return ["shading normals: the meshes' (no material of the targets tilts its normal)"]
         how = "per face corner" if self.settings.target == "ATTRIBUTE" else "per texel"
@@ -222,19 +222,19 @@ class MaterialTransparency:
             if kind.kind == "UNSUPPORTED" and name in found.users:
                 found.problems.append(f"material '{name}' (on {_names(found.users[name])}): {kind.reason}; not "
                                       "supported yet (NotImplementedError): make it opaque or fully transparent, or "
-                                      "bake with Transparency: Opaque Occluders")
+                                      "bake with Transparency: Opaque")
         partial_objects = sum(len(found.users[m]) for m in partial)
         if partial_objects > MAX_PARTIAL:
             found.problems.append(f"{partial_objects} partially transparent occluders ({', '.join(partial)}): a bake "
                                   f"takes at most {MAX_PARTIAL}, each doubles the core's passes (NotImplementedError "
                                   "beyond); make some opaque or fully transparent, or bake with Transparency: "
-                                  "Opaque Occluders")
+                                  "Opaque")
         found.passes = 2 ** min(partial_objects, MAX_PARTIAL)
         return found
 
     def plan_lines(self) -> list[str]:
         if self.settings.transparency != "MATERIAL":
-            return ["transparency: none, every occluder blocks light (Transparency: Opaque Occluders)"]
+            return ["transparency: none, every occluder blocks light (Transparency: Opaque)"]
         lines = []
         for name, users in self.users.items():
             kind = self.classes[name]
@@ -328,7 +328,7 @@ class _TransparentPieces:
                         raise BakeError(f"{who} has a constant alpha of {1 - kind.transmittance:.3g} and is not "
                                         "planar: a direction may cross it more than once, which binary visibility "
                                         "cannot weigh (not supported yet, NotImplementedError); make it opaque or "
-                                        "fully transparent, or bake with Transparency: Opaque Occluders")
+                                        "fully transparent, or bake with Transparency: Opaque")
                     partial.append(PartialOccluder(who, v, t, kind.transmittance))
                     before_after[1] += len(mine)
                 elif kind.kind == "TEXTURE":

@@ -67,9 +67,9 @@ def draw_bake_ui(layout, context) -> None:
         col.prop(props, output.property_name)
     if any(o.radiance for o in chosen):
         layout.column().prop(props, "lights")
-    row = layout.row(heading="Materials", align=True)   # one line: normals and transparency
-    row.prop(props, "shading_normals", text="")
-    row.prop(props, "transparency", text="")
+    col = layout.column()
+    col.prop(props, "shading_normals")
+    col.prop(props, "transparency")
 
     col = layout.column()
     col.prop(props, "quality")

@@ -112,16 +112,16 @@ class SILHOUETTE_BAKE_PG_settings(bpy.types.PropertyGroup):
         ("NONE", "None", "The world's light alone")),
         description="Which light the irradiance, vector irradiance and SH outputs include")
     shading_normals: EnumProperty(name="Shading Normals", default="MATERIAL", items=(
-        ("MATERIAL", "Material Normals", "Where a material tilts the normal (Bump, Normal Map, any node tree into a "
+        ("MATERIAL", "Material", "Where a material tilts the normal (Bump, Normal Map, any node tree into a "
                                          "shader's Normal), integrate around that normal, as Cycles' bakes do "
                                          "(Blender's baker evaluates it)"),
-        ("MESH", "Mesh Normals", "The mesh's own (interpolated) normal, whatever the materials do")),
+        ("MESH", "Mesh", "The mesh's own (interpolated) normal, whatever the materials do")),
         description="Which normal the outputs are integrated around")
     transparency: EnumProperty(name="Transparency", default="MATERIAL", items=(
-        ("MATERIAL", "Material Transparency", "Occluders let light through as their materials' Alpha and Transparent "
+        ("MATERIAL", "Material", "Occluders let light through as their materials' Alpha and Transparent "
                                               "BSDFs do in Cycles' shadows: alpha 0 does not occlude, alpha in "
                                               "between attenuates, alpha textures are cut out as exact geometry"),
-        ("OPAQUE", "Opaque Occluders", "Every occluder blocks light, whatever its material")),
+        ("OPAQUE", "Opaque", "Every occluder blocks light, whatever its material")),
         description="How the occluders' materials let light through")
 
     # Selected to Active, with the names and meaning of Cycles' bake settings.
