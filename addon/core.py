@@ -5,6 +5,7 @@
     res = scene.integrate(points, normals, outputs=("ao", "irradiance"), resolution=256,
                           environment=None, max_distance=None, lights=None, threads=None, progress=None)
     hits = scene.closest_hits(origins, directions, max_distance=None)   # closest face along rays
+    points, moved = scene.clear_lifts(surface_points, lifted_points)    # lifts kept off other surfaces
 
 Outputs (Q shade points):
     ao                 (Q,)      (1/pi) * integral of V H cos over the sphere, in [0, 1]
@@ -34,13 +35,16 @@ face (32 units of 2^-52 of its and the scene's coordinates, relative to the scen
 integrated from the side of that face its normal points to. Where it lies on two surfaces at once
 (a box resting on a floor, a face flush against a wall, coplanar faces) it is fully occluded, as in
 Cycles, whose rays meet the other surface at t = 0: every output is 0, the bent normal is the
-normal. native/src/surface_point.h states the rule.
+normal. native/src/surface_point.h states the rule. A point lifted off its face (the shadow
+terminator offset) is integrated where ``clear_lifts`` leaves it: short of any face the lift would
+pass through, so a point a hair above a floor is never carried through it.
 
 Bad input raises ValueError naming the argument; a progress callback that returns False raises
 Cancelled. Results are identical for any thread count.
 """
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import math
 import os
@@ -54,15 +58,17 @@ from typing import NamedTuple
 import numpy as np
 
 from . import outputs as registry
+from . import platforms
 from .lights import SbLight, native_lights
 from .outputs import SH_Y00, SH_Y1
 
-__all__ = ["Scene", "Cancelled", "CoreLibraryError", "OUTPUTS", "library_version", "SH_Y00", "SH_Y1"]
+__all__ = ["Scene", "Cancelled", "CoreLibraryError", "OUTPUTS", "library_version", "library_path", "SH_Y00",
+           "SH_Y1"]
 
 #: The outputs (``addon/outputs.py``'s registry, which says how each is derived from the moments).
 OUTPUTS = registry.names()
 
-_ABI_VERSION = 6  # SB_ABI_VERSION of native/include/silhouette/silhouette.h this binding speaks
+_ABI_VERSION = 7  # SB_ABI_VERSION of native/include/silhouette/silhouette.h this binding speaks
 _POINT_STATS_FIELDS = 10
 _RADIANCE_MOMENTS = 12
 _LIGHT_MOMENTS = 12
@@ -134,20 +140,33 @@ class _Job:
 #: layout against native/include/silhouette/silhouette.h).
 ABI_STRUCTS = {"sb_status": _Status, "sb_scene_info": _SceneInfo, "sb_light": SbLight}
 
-_LIBRARY_NAMES = {"win32": "silhouette_core.dll", "darwin": "libsilhouette_core.dylib"}
-_LIBRARY_NAME = _LIBRARY_NAMES.get(sys.platform, "libsilhouette_core.so")
 _library = None
 
 
 def _library_candidates() -> list[Path]:
+    """Where this platform's library may be: $SILHOUETTE_CORE_LIBRARY, the package's lib/ (the
+    extension package of this platform holds it there), a source tree's build folder."""
+    name = platforms.library_file(platforms.current())
     candidates = []
     override = os.environ.get("SILHOUETTE_CORE_LIBRARY")
     if override:
         candidates.append(Path(override))
     here = Path(__file__).resolve().parent
-    candidates.append(here / "lib" / _LIBRARY_NAME)
-    candidates.append(here.parent / "build" / "native" / _LIBRARY_NAME)
+    candidates.append(here / "lib" / name)
+    candidates.append(here.parent / "build" / "native" / name)
     return candidates
+
+
+def _missing_library_advice() -> str:
+    """What to do when no candidate loaded: which platform's build was looked for, and where it
+    comes from."""
+    this = platforms.current()
+    if this not in platforms.PLATFORMS:
+        return (f"This is {this} (Python on {sys.platform}); Silhouette Bake is built for "
+                f"{', '.join(platforms.PLATFORMS)} only.")
+    return (f"This is {this}: the extension package for it is silhouette_bake-<version>-"
+            f"{platforms.package_suffix(this)}.zip, with lib/{platforms.library_file(this)} inside. In a "
+            "source tree, build it with 'python3 build.py build' from the project root.")
 
 
 def _declare(lib) -> None:
@@ -170,6 +189,8 @@ def _declare(lib) -> None:
                                          ctypes.c_int64),
         "sb_scene_closest_hits": ([vp, vp, ctypes.c_int64, c_double_p, c_double_p, ctypes.c_double, c_int64_p,
                                    c_double_p, c_double_p, status_p], ctypes.c_int64),
+        "sb_scene_clear_lifts": ([vp, vp, ctypes.c_int64, c_double_p, c_double_p, c_double_p, status_p],
+                                 ctypes.c_int64),
         "sb_pool_create": ([ctypes.c_int32, status_p], vp),
         "sb_pool_destroy": ([vp], None),
         "sb_pool_size": ([vp], ctypes.c_int32),
@@ -213,13 +234,18 @@ def _load_library():
         _library = lib
         return lib
     raise CoreLibraryError(
-        "the Silhouette Bake core library is not built. Tried:\n  " + "\n  ".join(tried)
-        + "\nBuild it with 'python3 build.py build' from the project root.")
+        f"the Silhouette Bake core library is not built for {platforms.current()} (or does not load). "
+        "Tried:\n  " + "\n  ".join(tried) + "\n" + _missing_library_advice())
 
 
 def library_version() -> str:
     """Version of the loaded native library."""
     return _load_library().sb_version().decode()
+
+
+def library_path() -> str:
+    """The file the native library was loaded from."""
+    return _load_library()._name
 
 
 def _check(status: _Status, what: str) -> None:
@@ -367,6 +393,18 @@ def _threads(threads) -> int:
     return int(threads)
 
 
+@contextlib.contextmanager
+def _pool(lib, threads):
+    """A native thread pool of ``threads`` (None: all cores) for one call, destroyed after it."""
+    status = _Status()
+    pool = lib.sb_pool_create(_threads(threads), ctypes.byref(status))
+    _check(status, "threads")
+    try:
+        yield pool
+    finally:
+        lib.sb_pool_destroy(pool)
+
+
 # --------------------------------------------------------------------------- the scene
 
 class Scene:
@@ -486,20 +524,34 @@ class Scene:
         triangles = np.full(count, -1, np.int64)
         distances = np.zeros(count, np.float64)
         barycentric = np.zeros((count, 3), np.float64)
-        lib = self._lib
-        status = _Status()
-        pool = lib.sb_pool_create(_threads(threads), ctypes.byref(status))
-        _check(status, "threads")
-        try:
+        with _pool(self._lib, threads) as pool:
             status = _Status()
-            lib.sb_scene_closest_hits(self._handle, pool, count, _ptr(origins, ctypes.c_double),
-                                      _ptr(directions, ctypes.c_double), limit, _ptr(triangles, ctypes.c_int64),
-                                      _ptr(distances, ctypes.c_double), _ptr(barycentric, ctypes.c_double),
-                                      ctypes.byref(status))
+            self._lib.sb_scene_closest_hits(self._handle, pool, count, _ptr(origins, ctypes.c_double),
+                                            _ptr(directions, ctypes.c_double), limit, _ptr(triangles, ctypes.c_int64),
+                                            _ptr(distances, ctypes.c_double), _ptr(barycentric, ctypes.c_double),
+                                            ctypes.byref(status))
             _check(status, "closest_hits")
-        finally:
-            lib.sb_pool_destroy(pool)
         return {"triangle": triangles, "distance": distances, "barycentric": barycentric}
+
+    def clear_lifts(self, surface_points, points, threads: int | None = None) -> tuple[np.ndarray, int]:
+        """Shade points lifted off their faces (the shadow terminator offset: ``points``, (Q, 3)), kept
+        from passing through another surface: each point, unless a face other than those touching
+        its ``surface_points`` row (the point on its face it was lifted from) lies between the two;
+        then the point halfway to the first such face, or the surface point itself where another
+        surface touches it.  Returns ((Q, 3) float64 points to integrate from, how many moved)."""
+        self._require_open()
+        surface_points = _float_array(surface_points, "surface_points", 3)
+        points = _float_array(points, "points", 3)
+        if surface_points.shape != points.shape:
+            raise ValueError(f"surface_points has {surface_points.shape[0]} rows but points has {points.shape[0]}")
+        out = np.empty_like(points)
+        with _pool(self._lib, threads) as pool:
+            status = _Status()
+            moved = self._lib.sb_scene_clear_lifts(self._handle, pool, points.shape[0],
+                                                   _ptr(surface_points, ctypes.c_double), _ptr(points, ctypes.c_double),
+                                                   _ptr(out, ctypes.c_double), ctypes.byref(status))
+            _check(status, "clear_lifts")
+        return out, int(moved)
 
     # ----------------------------------------------------------------------- integration
 

@@ -5,7 +5,8 @@ OpenImageIO; no ``bpy``).  The panel's *Write OpenEXR* and the command line writ
 Names: ``<object>.<output>.exr``; a UDIM tile adds ``.<tile>`` (``<object>.<output>.1001.exr``),
 and where one object bakes one output into several images (Active Image Node, materials with
 different images) each file adds ``.<image>`` before it.  ``<object>`` and ``<image>`` keep
-letters, digits and ``._-+``; anything else becomes ``_`` (:func:`file_stem`), so two objects
+letters, digits and ``._-+``; anything else becomes ``_``, and a name Windows keeps for a device
+(``CON``, ``NUL``, ``COM1``...) gains a leading ``_`` (:func:`file_stem`), so two objects
 whose names differ only there would write the same files: :func:`name_collision` refuses them.
 
 A file holds every value of one output as 32-bit float channels named as in
@@ -27,9 +28,16 @@ from pathlib import Path
 from . import staging
 
 
+#: Names Windows keeps for devices, whatever follows a dot ("CON.ao.exr" is the console).
+WINDOWS_DEVICE_NAMES = frozenset({"CON", "PRN", "AUX", "NUL", *(f"COM{i}" for i in range(10)),
+                                  *(f"LPT{i}" for i in range(10))})
+
+
 def file_stem(name: str) -> str:
-    """The ``<object>`` (or ``<image>``) part of file names: letters, digits and ``._-+`` kept, others ``_``."""
-    return "".join(c if c.isalnum() or c in "._-+" else "_" for c in name)
+    """The ``<object>`` (or ``<image>``) part of file names: letters, digits and ``._-+`` kept, others
+    ``_``, and a ``_`` before a name that Windows keeps for a device (the same names on every platform)."""
+    stem = "".join(c if c.isalnum() or c in "._-+" else "_" for c in name)
+    return "_" + stem if stem.split(".")[0].upper() in WINDOWS_DEVICE_NAMES else stem
 
 
 def file_name(object_name: str, output: str, image: str = "", tile: int | None = None, suffix: str = ".exr") -> str:

@@ -31,6 +31,7 @@ before.
 """
 from __future__ import annotations
 
+import contextlib
 import math
 import time
 from dataclasses import dataclass, field, replace
@@ -220,22 +221,31 @@ def plan_calls(points: SurfacePoints, outputs, extent: float) -> list[_Call]:
 
 
 def integrate(occluders: OccluderSet, points: SurfacePoints, arguments: dict, progress=None,
-              integration: Integration | None = None) -> dict:
+              integration: Integration | None = None, opaque_scene=None) -> dict:
     """The outputs at ``points`` (``arguments``: ``core.Scene.integrate``'s keyword arguments but
     points, normals and progress; ``progress(done, total)`` over all passes; False cancels with
-    ``core.Cancelled``).  ``integration``, if given, is filled in with what was done."""
+    ``core.Cancelled``).  ``integration``, if given, is filled in with what was done.
+    ``opaque_scene``: a ``core.Scene`` already built of ``occluders``' opaque triangles (the set
+    without partial occluders), used for that pass and left open; None: one is built."""
     integration = integration if integration is not None else Integration()
     started = time.perf_counter()
     outputs = tuple(arguments["outputs"])
     options = {k: v for k, v in arguments.items() if k != "outputs"}
     sets = occluders.combinations()
+    if not len(points):  # the core still gives each output its shape
+        with _scene(occluders.vertices, occluders.triangles, opaque_scene) as scene:
+            results = scene.integrate(points.position, points.normal, outputs=outputs, **options)
+            integration.paths.append(scene.last_integration["path"])
+        integration.seconds = time.perf_counter() - started
+        return results
     extent = _extent(occluders)
     calls = plan_calls(points, outputs, extent)
     total = len(sets) * sum(len(c.rows) for c in calls)
     done = 0
     combined: dict[str, Moments] = {}
-    for weight, vertices, triangles in sets:
-        with core.Scene(vertices, triangles) as scene:
+    for index, (weight, vertices, triangles) in enumerate(sets):
+        # The first set is the opaque one (no partial occluder taken; its weight is never 0).
+        with _scene(vertices, triangles, opaque_scene if index == 0 else None) as scene:
             found = {}
             contact = None
             for call in calls:
@@ -262,6 +272,16 @@ def integrate(occluders: OccluderSet, points: SurfacePoints, arguments: dict, pr
             _accumulate(combined, name, found[name], weight, len(points))
     integration.seconds = time.perf_counter() - started
     return derive(combined, points, outputs)
+
+
+@contextlib.contextmanager
+def _scene(vertices, triangles, built=None):
+    """``built`` as it is (left open), or a core Scene of the triangles, closed after."""
+    if built is not None:
+        yield built
+        return
+    with core.Scene(vertices, triangles) as scene:
+        yield scene
 
 
 def _offset(progress, done: int, total: int):
@@ -340,16 +360,16 @@ def diffuse_irradiance(moments: Moments, points: SurfacePoints) -> np.ndarray:
     return irradiance
 
 
-def estimate(occluders: OccluderSet, points: SurfacePoints, arguments: dict) -> dict:
+def estimate(occluders: OccluderSet, points: SurfacePoints, arguments: dict, opaque_scene=None) -> dict:
     """``core.Scene.estimate`` over the passes :func:`integrate` would run: {"seconds",
-    "sample_points"} for the whole integration."""
+    "sample_points"} for the whole integration (``opaque_scene`` as in :func:`integrate`)."""
     outputs = tuple(arguments["outputs"])
     options = {k: v for k, v in arguments.items() if k != "outputs"}
     sets = occluders.combinations()
     calls = plan_calls(points, outputs, _extent(occluders))
     seconds, sample = 0.0, 0
-    for _weight, vertices, triangles in sets:
-        with core.Scene(vertices, triangles) as scene:
+    for index, (_weight, vertices, triangles) in enumerate(sets):
+        with _scene(vertices, triangles, opaque_scene if index == 0 else None) as scene:
             for call in calls:
                 timed = scene.estimate(call.origins, points.normal[call.rows], outputs=call.outputs, **options)
                 seconds += timed["seconds"]

@@ -387,6 +387,19 @@ def _plane(name: str, size: float, location=(0.0, 0.0, 0.0)) -> bpy.types.Object
     return obj
 
 
+def _suzanne_over_ground():
+    """A 6 m grey ground plane and Suzanne (turned, resting 5 cm above it, unwrapped)."""
+    ground = _plane("Ground", 6.0)
+    _assign(ground, _material("GroundMaterial", (0.8, 0.8, 0.8)))
+    suzanne = _suzanne("Suzanne")
+    suzanne.rotation_euler = (math.radians(-20.0), 0.0, math.radians(15.0))
+    _bake_transform(suzanne)
+    _rest_on(suzanne, 0.0, gap=0.05)
+    _bake_transform(suzanne)
+    _unwrap(suzanne)
+    return suzanne
+
+
 def _suzanne(name: str, levels: int = 2) -> bpy.types.Object:
     """Suzanne with a Subdivision Surface modifier applied (level 2: 15,744 triangles)."""
     obj = _add(bpy.ops.mesh.primitive_monkey_add, name, size=2.0)
@@ -458,14 +471,7 @@ def build_suzanne_sunset(scene) -> None:
     """Suzanne (Subdivision level 2 applied, 15,744 triangles, smooth) 5 cm above a 6 m plane,
     lit by the bundled sunset.exr (packed) as an Environment Texture."""
     _world_hdri(scene, SUN_HDRI)
-    ground = _plane("Ground", 6.0)
-    _assign(ground, _material("GroundMaterial", (0.8, 0.8, 0.8)))
-    suzanne = _suzanne("Suzanne")
-    suzanne.rotation_euler = (math.radians(-20.0), 0.0, math.radians(15.0))
-    _bake_transform(suzanne)
-    _rest_on(suzanne, 0.0, gap=0.05)
-    _bake_transform(suzanne)
-    _unwrap(suzanne)
+    suzanne = _suzanne_over_ground()
     _assign(suzanne, _material("SuzanneMaterial", (0.8, 0.8, 0.8)))
     _set_targets(scene, ["Suzanne", "Ground"])
     _active(suzanne)
@@ -1215,14 +1221,7 @@ def build_bump_suzanne(scene) -> None:
     her material's Normal from Noise Texture (scale 6) -> Bump (strength 1, distance 0.1); uniform
     white world.  Cycles' AO and Diffuse bakes shade around the bumped normal."""
     _world_uniform(scene, (1.0, 1.0, 1.0))
-    ground = _plane("Ground", 6.0)
-    _assign(ground, _material("GroundMaterial", (0.8, 0.8, 0.8)))
-    suzanne = _suzanne("Suzanne")
-    suzanne.rotation_euler = (math.radians(-20.0), 0.0, math.radians(15.0))
-    _bake_transform(suzanne)
-    _rest_on(suzanne, 0.0, gap=0.05)
-    _bake_transform(suzanne)
-    _unwrap(suzanne)
+    suzanne = _suzanne_over_ground()
     _assign(suzanne, _bump_material("BumpyMaterial", 6.0, 1.0, 0.1))
     _set_targets(scene, ["Suzanne"])
     _active(suzanne)

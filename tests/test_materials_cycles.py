@@ -358,6 +358,42 @@ def test_alpha_textured_cards_are_cut_out_and_match_cycles(blank):
     assert "cut to its alpha = 0.5 contour" in line and "8 triangles cut into" in line
 
 
+def test_transparent_occluders_leave_out_unusable_triangles_as_opaque_ones(blank):
+    """A card whose mesh also holds a triangle with a NaN corner (before its leaf faces, so the
+    occluder soup's rows are not the mesh's loop triangles) and an opaque quad: the NaN triangle is
+    left out and said (addon/mesh_checks.py), the leaf faces are still found by their material
+    slot and cut, and the ground's AO matches Cycles' (which skips triangles with NaN corners)."""
+    world = uniform_world()
+    world.light_settings.distance = 1000.0
+    bpy.context.scene.cycles.transparent_max_bounces = 64
+    bpy.ops.mesh.primitive_plane_add(size=2.0)
+    bpy.context.active_object.name = "Ground"
+    nan = float("nan")
+    vertices = [(nan, 0.0, 0.6), (0.5, 0.5, 0.6), (0.6, 0.6, 0.6),                          # NaN triangle
+                (-0.5, -0.4, 0.4), (0.3, -0.4, 0.4), (0.3, 0.4, 0.4), (-0.5, 0.4, 0.4),    # leaf card
+                (0.45, -0.6, 0.3), (0.8, -0.6, 0.3), (0.8, -0.25, 0.3), (0.45, -0.25, 0.3)]  # opaque quad
+    faces = [(0, 1, 2), (3, 4, 5, 6), (7, 8, 9, 10)]
+    mesh = bpy.data.meshes.new("Card")
+    mesh.from_pydata(vertices, [], faces)
+    uv = mesh.uv_layers.new(name="UVMap")
+    corners = [(0.5, 0.5)] * 3 + [(0, 0), (1, 0), (1, 1), (0, 1)] + [(0.5, 0.5)] * 4
+    uv.data.foreach_set("uv", np.array(corners, np.float32).ravel())
+    mesh.materials.append(bpy.data.materials.new("Opaque"))
+    mesh.materials.append(_leaf_material())
+    mesh.polygons.foreach_set("material_index", np.array([0, 1, 0], np.int32))
+    card = bpy.data.objects.new("Card", mesh)
+    bpy.context.scene.collection.objects.link(card)
+    size = 32
+    ao, noise = _cycles("Ground", "AO", size)
+    ours, report = _ours("Ground", size, outputs=("ao",))
+    excess = _excess(ours["ao"], ao, noise)
+    print(f"card with a NaN triangle: AO excess {excess:.4f}, noise {noise:.4f}")
+    assert excess <= 0.01
+    lines = report.plan.lines()
+    assert any(line.startswith("Left out: 'Card': 1 of 5 triangles") and "NaN" in line for line in lines)
+    assert any("transparent 'Leaf'" in line and "2 triangles cut into" in line for line in lines)
+
+
 # --------------------------------------------------------------------------- albedo
 
 def _albedo_plane(metallic: float):

@@ -38,7 +38,7 @@ from ..outputs import REGISTRY
 from ..results import BakeReport, TargetWork, assemble, baked_outputs, misses_note, post_process
 from ..settings import BakeSettings
 from ..transparency import OccluderSet
-from . import export, images
+from . import defects, export, images
 from . import lights as lights_module
 from . import materials, target_points
 from . import world as world_module
@@ -132,7 +132,10 @@ def _check_memory(points: int, image_texels: int, settings: BakeSettings, what: 
 def _check_target(obj, mesh, settings: BakeSettings) -> str | None:
     """The UV map to use (IMAGE), after checking what the target needs; raises BakeError."""
     if len(mesh.polygons) == 0:
-        raise BakeError(f"'{obj.name}' has no faces to bake")
+        modifiers = [m.name for m in obj.modifiers if m.show_render]
+        why = (f": its modifiers ({', '.join(modifiers)}) leave none" if modifiers and len(obj.data.polygons)
+               else ": the mesh is empty" if not len(obj.data.vertices) else "")
+        raise BakeError(f"'{obj.name}' has no faces to bake{why}")
     if settings.target == "IMAGE":
         uv = export.uv_layer_name(mesh, settings.uv_map)
         if uv is None:
@@ -306,9 +309,13 @@ def _survey(scene, view_layer, depsgraph, settings, targets, sources=None, for_b
         collision = settings.target == "IMAGE" and output_files.name_collision(ob.name for ob in selection.targets)
         if collision:
             raise BakeError(collision)
-    occluders = export.collect_occluders(depsgraph, arrays=for_bake, hidden=selection.hidden, shown=selection.shown)
+    # Baking, the targets' vertices count in the scene's precision too (a target far from the rest).
+    also = [export.world_vertices(ob, depsgraph) for ob in selection.targets] if for_bake else ()
+    occluders = export.collect_occluders(depsgraph, arrays=for_bake, hidden=selection.hidden, shown=selection.shown,
+                                         also=also)
     if for_bake and occluders.triangle_total == 0:
-        raise BakeError("nothing to bake against: the scene has no visible mesh with shadow visibility")
+        raise BakeError("nothing to bake against: the scene has no visible mesh with shadow visibility"
+                        + "".join(f"; {d.line()}" for d in occluders.defects))
     light_plan = _lights(settings, depsgraph, selection, arrays=for_bake)
     passes = 2 if settings.bounded_outputs and settings.radiance and ao_distance(scene, settings)[0] < math.inf else 1
     result = planning.Plan(
@@ -335,6 +342,7 @@ def _survey(scene, view_layer, depsgraph, settings, targets, sources=None, for_b
     transparency = materials.MaterialTransparency.survey(settings, occluders)
     result.materials = normals.plan_lines() + transparency.plan_lines()
     result.problems.extend(transparency.problems)
+    result.warnings.extend(defects.flattened_notes(occluders, selection.targets))
     if occluders.triangle_total == 0:
         result.problems.append("nothing occludes: no visible mesh with shadow visibility in the scene")
     result.seconds = _expected_seconds(result, occluders.triangle_total, settings, world_plan, light_plan)
@@ -388,6 +396,9 @@ class PreparedBake:
     sources: list = field(default_factory=list)    # selected to active: the sources' names
     surface: surfaces.SurfacePoints | None = None  # the shade points with their faces (None: from positions)
     occluder_set: OccluderSet | None = None        # what occludes, with partial transparency (None: vertices)
+    #: The core's Scene of the opaque occluders (``occluder_set``'s triangles) when preparing needed
+    #: it (to keep lifted points off other surfaces); compute() reuses it instead of building another.
+    core_scene: object = field(default=None, repr=False, compare=False)
 
     @property
     def shade_points(self) -> int:
@@ -417,7 +428,8 @@ class PreparedBake:
         if indices is not None:
             points = points.subset(np.asarray(indices, np.int64))
         done = surfaces.Integration()
-        results = surfaces.integrate(self.occluders(), points, self.integrate_arguments(), progress, done)
+        results = surfaces.integrate(self.occluders(), points, self.integrate_arguments(), progress, done,
+                                     self.core_scene)
         self.core_path = done.path
         return results
 
@@ -438,12 +450,9 @@ class PreparedBake:
         (``core.Scene.estimate``) and sets ``plan.timed_seconds``, the expected time of this
         step; ``on_estimate(seconds)`` is then called with it."""
         started = time.perf_counter()
-        if self.shade_points == 0:
-            self.seconds["compute"] = 0.0
-            self.core_path = "nothing to integrate"
-            return {name: np.zeros((0,)) for name in self.settings.outputs}
         if self.shade_points > ESTIMATE_MIN_POINTS:
-            estimate = surfaces.estimate(self.occluders(), self.surface_points(), self.integrate_arguments())
+            estimate = surfaces.estimate(self.occluders(), self.surface_points(), self.integrate_arguments(),
+                                         self.core_scene)
             # The scenes' build so far, the sample, and the whole integration still to come.
             self.plan.timed_seconds = (time.perf_counter() - started) + estimate["seconds"]
             self.plan.timed_points = estimate["sample_points"]
@@ -515,15 +524,19 @@ def _prepare(scene, view_layer, depsgraph, settings, targets, sources=None) -> P
     world_seconds = time.perf_counter() - t0
 
     # Blender's baker evaluates the materials first: a bake re-evaluates the scene, so no mesh may be
-    # held while it runs.
+    # held while it runs.  Triangles that transparency cuts are checked as the scene's are (and a
+    # left-out one joins occluders.defects).
     t0 = time.perf_counter()
+    occluders = survey.occluders
     survey.normals.bake(scene, view_layer, survey.targets)
     depsgraph = _resolve(scene)[2]
-    occluder_set = materials.occluder_set(scene, view_layer, depsgraph, survey.occluders, survey.transparency)
+    occluder_set = materials.occluder_set(scene, view_layer, depsgraph, occluders, survey.transparency)
     the_plan.materials = survey.normals.plan_lines() + survey.transparency.plan_lines()
     material_seconds = time.perf_counter() - t0
 
-    mapper = SourceMapper(selection, settings, depsgraph) if selection.sources else None
+    left_out = {(d.object_name, d.role): d for d in occluders.defects}
+    mapper = (SourceMapper(selection, settings, depsgraph, occluders.precision, left_out, the_plan.warnings)
+              if selection.sources else None)
     shade_points = target_points.ShadePointList()
     works = []
     try:
@@ -535,12 +548,17 @@ def _prepare(scene, view_layer, depsgraph, settings, targets, sources=None) -> P
                 if settings.needs_tangents:
                     work.tangents = target_points.tangent_space(obj, mesh, settings, target.uv)
                 shading = target_points.TargetShading(survey.normals, obj.name, export.triangle_materials(mesh))
+                # The target's triangles that cannot be baked are left out (and said); shading notes
+                # come from the surface that holds the shade points (the sources' with selected to active).
+                surface = defects.checked_surface(obj, mesh, target.uv if settings.target == "IMAGE" else None,
+                                                  export.terminator_offset(obj), occluders.precision, left_out,
+                                                  the_plan.warnings if mapper is None else None)
                 if settings.target == "IMAGE":
-                    surface = export.surface_mesh(mesh, obj.matrix_world, target.uv, export.terminator_offset(obj))
+                    for texture_set in target.texture_sets:
+                        texture_set.triangles = surface.usable_subset(texture_set.triangles)
                     target_points.texel_points(work, target.texture_sets, surface, settings, mapper, target_cage,
                                                shade_points, shading)
                 else:
-                    surface = export.surface_mesh(mesh, obj.matrix_world, None, export.terminator_offset(obj))
                     target_points.corner_points(work, surface, mapper, target_cage, shade_points, shading)
                 works.append(work)
     finally:
@@ -549,13 +567,21 @@ def _prepare(scene, view_layer, depsgraph, settings, targets, sources=None) -> P
     # Exact counts now that the shade points exist, and the expected time for them.
     for target_plan, work in zip(the_plan.targets, works, strict=True):
         target_plan.shade_points, target_plan.exact = work.stop - work.start, True
-    the_plan.seconds = _expected_seconds(the_plan, survey.occluders.triangle_total, settings, survey.world_plan,
+    the_plan.occluder_triangles = len(occluders.triangles)
+    the_plan.geometry_defects = list(left_out.values())
+    the_plan.warnings.extend(defects.nothing_baked_note(work) for work in works if work.stop == work.start)
+    the_plan.seconds = _expected_seconds(the_plan, len(occluders.triangles), settings, survey.world_plan,
                                          survey.light_plan)
-    surface = shade_points.concatenated()
+    points = shade_points.concatenated()
+    # Lifted points are kept off the surfaces that occlude them (transparent ones left out, cut-out
+    # cards as cut): the Scene built for that is the opaque occluder set's, which compute reuses.
+    positions, core_scene = defects.cleared_lifts(occluder_set, [points.position], [points.surface_position],
+                                                  settings.threads)
+    points = replace(points, position=positions)
     prepared = PreparedBake(
-        settings=settings, plan=the_plan, scene_name=scene.name, vertices=survey.occluders.vertices,
-        triangles=survey.occluders.triangles, environment=environment,
-        positions=surface.position, normals=surface.normal, surface=surface, occluder_set=occluder_set, works=works,
+        settings=settings, plan=the_plan, scene_name=scene.name, vertices=occluders.vertices,
+        triangles=occluders.triangles, environment=environment, positions=positions, normals=points.normal,
+        surface=points, occluder_set=occluder_set, works=works, core_scene=core_scene,
         lights=list(survey.light_plan.lights) if survey.light_plan is not None else [],
         exr_directory=bpy.path.abspath(settings.exr_directory) if settings.write_exr else "",
         sources=[ob.name for ob in selection.sources])

@@ -19,6 +19,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from .world import linked_from
+
 # Shader nodes that pass shaders through (their shader inputs are followed).
 _MIXERS = ("MIX_SHADER", "ADD_SHADER")
 # Texture nodes that read UVs when their Vector input is not linked (the others read Generated).
@@ -38,20 +40,6 @@ def output_node(tree):
         if node.is_active_output and node.target in ("ALL", "CYCLES"):
             return node
     return outputs[0] if outputs else None
-
-
-def _source(socket):
-    """(node, output socket) linked into ``socket`` through reroutes, or (None, None)."""
-    while socket.is_linked:
-        link = socket.links[0]
-        if not link.is_valid or link.is_muted:
-            return None, None
-        node = link.from_node
-        if node.type == "REROUTE":
-            socket = node.inputs[0]
-            continue
-        return node, link.from_socket
-    return None, None
 
 
 def _group_output(node, socket):
@@ -75,7 +63,7 @@ def shaders(material) -> list:
         return []
     found, stack, seen = [], [out.inputs["Surface"]], set()
     while stack:
-        node, socket = _source(stack.pop())
+        node, socket = linked_from(stack.pop())
         if node is None or node.as_pointer() in seen:
             continue
         seen.add(node.as_pointer())
@@ -99,7 +87,7 @@ def normal_inputs(material) -> list[str]:
     for node in shaders(material):
         socket = node.inputs.get("Normal")
         if socket is not None and socket.is_linked:
-            source, _ = _source(socket)
+            source, _ = linked_from(socket)
             if source is not None:
                 found.append(f"{source.bl_label} -> {node.bl_label} Normal")
     tree = material.node_tree
@@ -170,14 +158,14 @@ class _TransparencyWalk:
         self.linked, self.parts = [], []
 
     def weight(self, socket) -> float:
-        node, out_socket = _source(socket)
+        node, out_socket = linked_from(socket)
         if node is None:
             return 0.0
         if node.type == "BSDF_PRINCIPLED":
             alpha = node.inputs["Alpha"]
             if alpha.is_linked:
                 self.linked.append(alpha)
-                self.parts.append(f"{node.bl_label} Alpha from {_source(alpha)[0].bl_label}")
+                self.parts.append(f"{node.bl_label} Alpha from {linked_from(alpha)[0].bl_label}")
                 return 0.5
             if alpha.default_value < 1.0:
                 self.parts.append(f"{node.bl_label} Alpha {alpha.default_value:g}")
@@ -200,7 +188,7 @@ class _TransparencyWalk:
             if factor.is_linked:
                 if first != second:
                     self.linked.append(factor)
-                    self.parts.append(f"Mix Shader factor from {_source(factor)[0].bl_label}")
+                    self.parts.append(f"Mix Shader factor from {linked_from(factor)[0].bl_label}")
                 return 0.5 * (first + second)
             f = float(factor.default_value)
             self.parts.append(f"Mix Shader factor {f:g}")
@@ -239,7 +227,7 @@ def _texture_transparency(walk: _TransparencyWalk, what: str) -> Transparency:
     uv_maps, sizes = set(), []
     stack, seen = list(walk.linked), set()
     while stack:
-        node, out_socket = _source(stack.pop())
+        node, out_socket = linked_from(stack.pop())
         if node is None or node.as_pointer() in seen:
             continue
         seen.add(node.as_pointer())

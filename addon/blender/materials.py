@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 import bpy
 import numpy as np
 
-from .. import alpha_cutout
+from .. import alpha_cutout, mesh_checks
 from ..transparency import MAX_PARTIAL, OccluderSet, PartialOccluder, is_planar
 from . import export, material_bakes, material_trees
 from .errors import BakeError
@@ -310,9 +310,10 @@ class _TransparentPieces:
         counts: dict[str, list] = {}
         to_cut: dict[str, list] = {}     # material -> [(UVs, corners)] of its triangles, cut at once
         cache: dict[str, tuple] = {}
+        defects = {(d.object_name, d.role): d for d in occluders.defects}
         for piece in self.pieces:
-            slots = self._slots(cache, depsgraph, piece.object_name)
             rows = np.arange(piece.start, piece.start + piece.count)
+            slots = self._slots(cache, depsgraph, piece.object_name)[piece.loop_triangles(rows)]
             for index, material in enumerate(piece.materials):
                 if material is None or material.name not in found.users:
                     continue
@@ -333,21 +334,27 @@ class _TransparentPieces:
                     before_after[1] += len(mine)
                 elif kind.kind == "TEXTURE":
                     uv_map = self.regions[material.name][0]
-                    triangle_uvs = self._uvs(cache, depsgraph, piece.object_name, uv_map)[mine - piece.start]
-                    if triangle_uvs.min() < -1e-6 or triangle_uvs.max() > 1 + 1e-6:
+                    triangle_uvs = self._uvs(cache, depsgraph, piece.object_name, uv_map)[piece.loop_triangles(mine)]
+                    no_uv = ~np.all(np.isfinite(triangle_uvs), axis=(1, 2))   # no alpha to cut them by
+                    mesh_checks.add_left_out(defects, piece.object_name, "occluder",
+                                             {mesh_checks.NO_UV: int(no_uv.sum())}, piece.count)
+                    mine, triangle_uvs = mine[~no_uv], triangle_uvs[~no_uv]
+                    if len(mine) and (triangle_uvs.min() < -1e-6 or triangle_uvs.max() > 1 + 1e-6):
                         raise BakeError(f"'{piece.object_name}': the UVs of material '{material.name}' reach outside "
                                         "the 0-1 square, where its alpha texture was not baked (not supported yet, "
                                         "NotImplementedError): keep alpha-textured UVs within it")
                     to_cut.setdefault(material.name, []).append((triangle_uvs,
-                                                                 occluders.vertices[occluders.triangles[mine]]))
+                                                                 occluders.vertices[occluders.triangles[mine]],
+                                                                 piece))
         cut_v, cut_t, offset = [], [], len(occluders.vertices)
         for name, parts in to_cut.items():
             cut = alpha_cutout.cut_triangles(np.concatenate([p[0] for p in parts]),
                                              np.concatenate([p[1] for p in parts]), self.regions[name][1])
             cut_v.append(cut.vertices)
-            cut_t.append(cut.triangles + offset)
+            cut_t.append(cut.triangles[_checked_cut(cut, parts, occluders.precision, defects)] + offset)
             offset += len(cut.vertices)
-            counts[name][1] += len(cut.triangles)
+            counts[name][1] += len(cut_t[-1])
+        occluders.defects = list(defects.values())
         for name, (before, after) in counts.items():
             kind = found.classes[name].kind
             if kind == "INVISIBLE":
@@ -357,6 +364,10 @@ class _TransparentPieces:
             else:
                 found.notes[name] = f"{before:,} triangles"
         vertices = np.concatenate([occluders.vertices, *cut_v]) if cut_v else occluders.vertices
+        if cut_v:  # the core refuses non-finite vertices even unused (a cut triangle left out)
+            used = np.zeros(len(vertices), bool)
+            used[np.concatenate([occluders.triangles[keep], *cut_t]).ravel()] = True
+            vertices = mesh_checks.finite_positions(vertices, used & mesh_checks.finite_vertices(vertices))
         triangles = np.concatenate([occluders.triangles[keep], *cut_t]) if cut_t else occluders.triangles[keep]
         return OccluderSet(vertices, triangles, tuple(partial))
 
@@ -376,6 +387,23 @@ class _TransparentPieces:
                 raise BakeError(f"'{name}' has no UV map '{uv_map}', which its alpha texture is read through")
             cache[(name, uv_map)] = uvs
         return cache[(name, uv_map)]
+
+
+def _checked_cut(cut, parts, limit, defects: dict) -> np.ndarray:
+    """(M,) bool: the cut triangles the bake can use (``mesh_checks.check_triangles``, as the scene's
+    are); those it cannot are added to ``defects`` under the object each was cut from."""
+    check = mesh_checks.check_triangles(cut.vertices, cut.triangles, limit)
+    if check.left_out:
+        owners = np.concatenate([np.full(len(p[0]), i) for i, p in enumerate(parts)])[cut.source]
+        for i, (_uvs, _corners, piece) in enumerate(parts):
+            bad = int(np.count_nonzero(~check.usable & (owners == i)))
+            if bad:
+                reasons = mesh_checks.check_triangles(cut.vertices, cut.triangles[(owners == i) & ~check.usable],
+                                                      limit).reasons
+                mesh_checks.add_left_out(defects, piece.object_name, "occluder",
+                                         {f"{why} (cut out by its alpha texture)": n for why, n in reasons.items()},
+                                         piece.count)
+    return check.usable
 
 
 def _render_uv(obj) -> str | None:
