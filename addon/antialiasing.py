@@ -42,6 +42,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from . import surface_integration as surfaces
 from .outputs import REGISTRY
 from .texels import TexelSamples, cycles_footprint, select_samples
 
@@ -177,31 +178,40 @@ def roughness(values: dict, samples: TexelSamples, which=None, scale: dict | Non
 
 
 class TexelRefiner:
-    """Cycles' footprint of a target's own texels (``addon.texels.cycles_footprint``)."""
+    """Cycles' footprint of a target's own texels (``addon.texels.cycles_footprint``).
+    ``material_normals(samples, points)``, if given, returns the material's shading normals of a
+    footprint's shade points (None: the mesh's), as the one-point pass got them."""
 
-    def __init__(self, surface, uv_origin=(0.0, 0.0)):
+    def __init__(self, surface, uv_origin=(0.0, 0.0), material_normals=None):
         self.surface = surface
         self.uv_origin = uv_origin
+        self.material_normals = material_normals
 
     def refine(self, centre: TexelSamples, samples_per_axis: int, which: np.ndarray):
-        """(the footprint's samples with Cycles' weights and grid slots, their shade points),
-        texel by texel, for the one-point samples ``centre`` (``which``: their indices)."""
+        """(the footprint's samples with Cycles' weights and grid slots, their SurfacePoints:
+        faces, edge distances and material normals as the one-point pass's), texel by texel, for
+        the one-point samples ``centre`` (``which``: their indices)."""
         from .shade_points import build_shade_points
 
         samples = cycles_footprint(centre, self.surface.triangle_uvs(), samples_per_axis, self.uv_origin)
-        return samples, build_shade_points(self.surface, samples.triangle, samples.barycentric, samples.pixel)
+        points = build_shade_points(self.surface, samples.triangle, samples.barycentric, samples.pixel)
+        edges = surfaces.edge_distances(self.surface.positions, self.surface.triangle_vertices, points.triangle,
+                                        points.barycentric)
+        return samples, _surface_points(self.material_normals, samples, points, edges)
 
 
 class SourceRefiner:
     """Selected to active: Cycles' footprint on the source triangle each texel's ray hit
-    (``addon.selected_to_active.cycles_source_footprint``), from the rays of the one-point pass."""
+    (``addon.selected_to_active.cycles_source_footprint``), from the rays of the one-point pass;
+    ``material_normals`` as :class:`TexelRefiner`'s."""
 
-    def __init__(self, sources, hits, directions, target, uv_origin=(0.0, 0.0)):
+    def __init__(self, sources, hits, directions, target, uv_origin=(0.0, 0.0), material_normals=None):
         self.sources = sources          # the sources' SurfaceMeshes
         self.hits = hits                # SourceHits, one per one-point sample (all of them hits)
         self.directions = directions    # (S, 3) those rays' directions
         self.target = target            # the target's SurfaceMesh
         self.uv_origin = uv_origin
+        self.material_normals = material_normals
 
     def refine(self, centre: TexelSamples, samples_per_axis: int, which: np.ndarray):
         from .selected_to_active import SourceHits, cycles_source_footprint, source_shade_points
@@ -210,7 +220,13 @@ class SourceRefiner:
                           self.hits.distance[which])
         samples, jittered = cycles_source_footprint(self.sources, hits, self.directions[which], self.target, centre,
                                                     samples_per_axis, self.uv_origin)
-        return samples, source_shade_points(self.sources, jittered, samples.pixel)
+        points = source_shade_points(self.sources, jittered, samples.pixel)
+        return samples, _surface_points(self.material_normals, samples, points, None)  # no edge: as the first pass
+
+
+def _surface_points(material_normals, samples, points, edges) -> surfaces.SurfacePoints:
+    normals = material_normals(samples, points) if material_normals is not None else None
+    return surfaces.SurfacePoints.from_shade_points(points, normals, edges)
 
 
 @dataclass
@@ -231,19 +247,30 @@ class Footprint:
 
 @dataclass
 class Footprints:
-    """Every candidate's footprint: positions and normals of all their points, which of them are
-    probe points (the grid's four corners), and per texture set a :class:`Footprint`.
-    ``surface_positions``: the points on their faces before the shadow terminator's lift (the
-    ``positions`` until :func:`refine` keeps the lifted ones from passing through other surfaces)."""
+    """Every candidate's footprint: its points as ``addon/surface_integration.py`` integrates them
+    (``points``: positions, shading normals, faces; the positions lifted by the shadow terminator
+    offset are kept by :func:`refine` from passing through other surfaces), which of them are probe
+    points (the grid's four corners), and per texture set a :class:`Footprint`."""
 
-    positions: np.ndarray
-    normals: np.ndarray
+    points: surfaces.SurfacePoints
     probe: np.ndarray
     sets: list = field(default_factory=list)
-    surface_positions: np.ndarray | None = None
 
     def __len__(self) -> int:
-        return len(self.positions)
+        return len(self.points)
+
+    @property
+    def positions(self) -> np.ndarray:
+        return self.points.position
+
+    @property
+    def normals(self) -> np.ndarray:
+        return self.points.normal
+
+    @property
+    def surface_positions(self) -> np.ndarray:
+        """The points on their faces, before the shadow terminator's lift."""
+        return self.points.surface_position
 
     @property
     def candidates(self) -> int:
@@ -354,7 +381,7 @@ class AdaptiveBake:
     def footprints(self, chosen: dict) -> Footprints:
         """The footprints of the chosen texels, texture set by texture set."""
         corners = _corner_slots(self.samples_per_axis)
-        positions, normals, surface, probe, sets, count = [], [], [], [], [], 0
+        parts, probe, sets, count = [], [], [], 0
         for w, s, texture_set, refiner in self._sets():
             texels = np.asarray(chosen.get((w, s), np.zeros(0, np.int64)), dtype=np.int64)
             if not len(texels):
@@ -364,15 +391,11 @@ class AdaptiveBake:
             owner = _owners(samples.pixel, texture_set.samples.pixel[texels])
             counts = np.bincount(owner, minlength=len(texels))
             sets.append(Footprint(w, s, texels, samples, counts, count, count + len(points), texture_set.start))
-            positions.append(points.position)
-            normals.append(points.normal)
-            surface.append(points.surface_position)
+            parts.append(points)
             probe.append(np.isin(samples.slot, corners))
             count += len(points)
-        return Footprints(np.concatenate(positions) if positions else np.zeros((0, 3)),
-                          np.concatenate(normals) if normals else np.zeros((0, 3)),
-                          np.concatenate(probe) if probe else np.zeros(0, bool), sets,
-                          np.concatenate(surface) if surface else np.zeros((0, 3)))
+        return Footprints(surfaces.SurfacePoints.concatenate(parts),
+                          np.concatenate(probe) if probe else np.zeros(0, bool), sets)
 
     def refined(self, results: dict, footprints: Footprints, values: dict) -> np.ndarray:
         """(candidates,) whether each candidate's probe (``values`` at the probe points) differs
@@ -431,16 +454,17 @@ def lift_clearer(scene, threads=None):
 
 
 def refine(adaptive: AdaptiveBake, results: dict, integrate, points=None, clear_lifts=None) -> Refinement:
-    """Passes 2 and 3 (module docstring) after the one-point ``results``: ``integrate(positions,
-    normals)`` returns the core's outputs; with ``points`` only those texels (bake indices) are
-    decided and refined (a farm's shard).  ``clear_lifts(surface_positions, lifted) -> positions``
-    (:func:`lift_clearer`) keeps the footprints' points that the shadow terminator offset lifted
-    from passing through another surface, as the one-point pass's were; point by point, so a shard
-    gets what the one-shot bake does."""
+    """Passes 2 and 3 (module docstring) after the one-point ``results``: ``integrate(points)``
+    returns the outputs at ``points`` (``surface_integration.SurfacePoints``, integrated as the
+    one-point pass's are: ``surface_integration.integrate``); with ``points`` only those texels
+    (bake indices) are decided and refined (a farm's shard).  ``clear_lifts(surface_positions,
+    lifted) -> positions`` (:func:`lift_clearer`) keeps the footprints' points that the shadow
+    terminator offset lifted from passing through another surface, as the one-point pass's were;
+    point by point, so a shard gets what the one-shot bake does."""
     footprints = adaptive.footprints(adaptive.candidates(results, points))
-    surface = footprints.surface_positions
-    if clear_lifts is not None and surface is not None and np.any(footprints.positions != surface):
-        footprints.positions = clear_lifts(surface, footprints.positions)
+    lifted = footprints.points
+    if clear_lifts is not None and len(lifted) and np.any(lifted.position != lifted.surface_position):
+        footprints.points = replace(lifted, position=clear_lifts(lifted.surface_position, lifted.position))
     values = {key: np.full((len(footprints),) + np.asarray(v).shape[1:], np.nan) for key, v in results.items()}
     _integrate_into(values, footprints, footprints.probe, integrate)
     refined = adaptive.refined(results, footprints, values)
@@ -482,7 +506,7 @@ def assembled(adaptive: AdaptiveBake, results: dict, parts) -> Refinement:
 def _integrate_into(values: dict, footprints: Footprints, which: np.ndarray, integrate) -> None:
     if not which.any():
         return
-    found = integrate(footprints.positions[which], footprints.normals[which])
+    found = integrate(footprints.points.subset(np.flatnonzero(which)))
     for key in values:
         values[key][which] = np.asarray(found[key]).reshape((int(which.sum()),) + values[key].shape[1:])
 

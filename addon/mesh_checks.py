@@ -196,6 +196,25 @@ def merge_defect(defects: dict, object_name: str, role: str, check: TriangleChec
                                   (earlier.instances + 1) if earlier else 1)
 
 
+def add_left_out(defects: dict, object_name: str, role: str, reasons: dict, triangles: int) -> None:
+    """Adds triangles left out of ``object_name`` for ``reasons`` ({reason: count}) into ``defects``
+    ({(name, role): defect}) after its other checks (a later step's, e.g. cut-out geometry's);
+    ``triangles``: the object's triangle count where it had no defect yet."""
+    count = sum(reasons.values())
+    if not count:
+        return
+    key = (object_name, role)
+    earlier = defects.get(key)
+    if earlier is None:
+        defects[key] = GeometryDefect(object_name, role, count, triangles, dict(reasons))
+        return
+    merged = dict(earlier.reasons)
+    for reason, n in reasons.items():
+        merged[reason] = merged.get(reason, 0) + n
+    defects[key] = GeometryDefect(object_name, role, earlier.left_out + count, earlier.triangles, merged,
+                                  earlier.instances)
+
+
 def wound_against_normals(triangle_positions: np.ndarray, corner_normals: np.ndarray, smooth: np.ndarray,
                           mirrored: bool = False) -> np.ndarray:
     """(T,) bool: smooth triangles whose corner (shading) normals, summed, point against the normal of

@@ -239,6 +239,7 @@ class Plan:
     image_layout: list[str] = field(default_factory=list)   # an atlas or shared UV map: its size, each object's part
     light_summary: str = ""                             # "" when lamps play no part (no radiance output)
     lights: list[str] = field(default_factory=list)     # one line per lamp or emissive material
+    materials: list[str] = field(default_factory=list)  # what the materials change: normals, transparency
     #: Triangles left out because they cannot be used (mesh_checks.GeometryDefect, one per object
     #: and role); known once the geometry is read (the bake's plan, not the cheap one).
     geometry_defects: list = field(default_factory=list)
@@ -271,6 +272,7 @@ class Plan:
             out.extend(f"  {line}" for line in self.lights)
         out.append(f"Occluders: {self.occluder_objects} objects, {self.occluder_instances} instances, "
                    f"{self.occluder_triangles:,} triangles")
+        out.extend(f"Materials: {line}" for line in self.materials)
         if self.skipped_objects:
             shown = ", ".join(self.skipped_objects[:4]) + (" ..." if len(self.skipped_objects) > 4 else "")
             out.append(f"Not occluding ({len(self.skipped_objects)}): {shown}")

@@ -23,6 +23,8 @@ DOMAINS = ("POINT", "CORNER")
 NORMAL_SPACES = ("WORLD", "OBJECT", "TANGENT")
 IRRADIANCE_SPACES = ("WORLD", "TANGENT")
 LIGHTS = ("SCENE", "NONE")
+SHADING_NORMALS = ("MATERIAL", "MESH")
+TRANSPARENCY = ("MATERIAL", "OPAQUE")
 #: Largest image side the add-on accepts (Blender's own limit is 65536).
 MAX_IMAGE_SIZE = 65536
 
@@ -89,6 +91,13 @@ class BakeSettings:
       ``addon/selected_to_active.py``).
     - ``lights``: ``"SCENE"`` (the scene's lamps and emissive materials add to irradiance, vector
       irradiance and SH, as in Cycles' Diffuse bake) or ``"NONE"`` (the world alone).
+    - ``shading_normals``: ``"MATERIAL"`` (where a material's node tree tilts the normal -- Bump,
+      Normal Map, any tree into a shader's Normal -- every output is integrated around that
+      normal, as Cycles' bakes are; Blender's own baker evaluates it) or ``"MESH"`` (the mesh's
+      interpolated normal).
+    - ``transparency``: ``"MATERIAL"`` (occluders let light through as their materials' alpha and
+      Transparent BSDFs say, as Cycles' shadows do: ``blender/materials.py``) or ``"OPAQUE"``
+      (every occluder blocks light).
     """
 
     outputs: tuple[str, ...] = ("ao",)
@@ -126,6 +135,8 @@ class BakeSettings:
     image_layout: str = "PER_OBJECT"
     atlas_name: str = "Atlas"
     texel_density: float = 0.0
+    shading_normals: str = "MATERIAL"
+    transparency: str = "MATERIAL"
 
     def __post_init__(self):
         from . import channel_packing, image_formats
@@ -144,7 +155,8 @@ class BakeSettings:
                               ("texel_footprint", FOOTPRINTS), ("lights", LIGHTS),
                               ("antialiasing", ANTIALIASING_MODES), ("file_format", tuple(image_formats.FORMATS)),
                               ("margin_type", MARGIN_TYPES), ("image_layout", IMAGE_LAYOUTS),
-                              ("bent_normal_encoding", tuple(registry.NORMAL_ENCODINGS))):
+                              ("bent_normal_encoding", tuple(registry.NORMAL_ENCODINGS)),
+                              ("shading_normals", SHADING_NORMALS), ("transparency", TRANSPARENCY)):
             if getattr(self, name) not in allowed:
                 raise ValueError(f"{name} must be one of {allowed}, got {getattr(self, name)!r}")
         for name in ("width", "height"):
@@ -272,7 +284,8 @@ class BakeSettings:
                    image_layout=getattr(props, "image_layout", "PER_OBJECT"),
                    atlas_name=getattr(props, "atlas_name", "Atlas"),
                    texel_density=float(getattr(props, "texel_density", 0.0)),
-                   **_selected_to_active_properties(props))
+                   shading_normals=getattr(props, "shading_normals", "MATERIAL"),
+                   transparency=getattr(props, "transparency", "MATERIAL"), **_selected_to_active_properties(props))
 
     def space(self, output: str) -> str:
         """The space ``output`` is written in: its space setting's value, else ``WORLD``."""

@@ -156,7 +156,8 @@ def measure(name: str, size: int = 256, stride: int = 1, quality: str = "HIGH", 
         first_seconds = time.perf_counter() - started
         started = time.perf_counter()
         clear = antialiasing.lift_clearer(scene, threads)  # as the engine's compute() does
-        refinement = antialiasing.refine(adaptive, first, lambda p, n: scene.integrate(p, n, **arguments),
+        refinement = antialiasing.refine(adaptive, first,
+                                         lambda p: scene.integrate(p.position, p.normal, **arguments),
                                          clear_lifts=clear)
         refine_seconds = time.perf_counter() - started
         reference = adaptive.footprints({(0, 0): lattice})

@@ -89,8 +89,8 @@ def _bake(samples, function, points=None):
     adaptive = antialiasing.AdaptiveBake([work], {(0, 0): antialiasing.TexelRefiner(PLANE)}, 4,
                                          antialiasing.Tolerances(0.05, 0.01))
 
-    def integrate(positions, normals):
-        return {"ao": function(positions[:, 0], positions[:, 1])}
+    def integrate(points):
+        return {"ao": function(points.position[:, 0], points.position[:, 1])}
 
     first = {"ao": _values_at(samples, function)}
     refinement = antialiasing.refine(adaptive, first, integrate, points)
@@ -204,9 +204,9 @@ def test_the_footprints_lifted_points_stay_above_the_ground_the_torus_lies_on():
     assert prepared.adaptive is not None and prepared.positions[:, 2].min() >= 0.0  # the one-point pass
     integrated = []
 
-    def integrate(positions, normals):
-        integrated.append(np.array(positions))
-        return {"ao": np.zeros(len(positions))}
+    def integrate(points):
+        integrated.append(np.array(points.position))
+        return {"ao": np.zeros(len(points))}
 
     first = {"ao": np.zeros(prepared.shade_points)}
     first["ao"][::7] = 1.0  # rough everywhere: (nearly) every texel is probed

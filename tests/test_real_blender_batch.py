@@ -137,6 +137,9 @@ IMAGE_CASES = {
                               "--resolution", "16", "--format", "tiff16", "--layout", "atlas"]),
     "exr16_directx": ("cad_part", ["--outputs", "ao,bent_normal", "--size", "64", "--resolution", "16", "--format",
                                 "exr16", "--bent-normal-encoding", "directx"]),
+    # Materials through each Blender's own baker: an image normal map, alpha-textured cards cut out.
+    "normal_map_material": ("normal_map", ["--outputs", "ao,irradiance", "--size", "48", "--resolution", "16"]),
+    "foliage_cutout": ("foliage", ["--outputs", "ao", "--size", "48", "--resolution", "16"]),
 }
 
 

@@ -43,7 +43,6 @@ mean per standard error) is what catches an irradiance scale there.
 """
 from __future__ import annotations
 
-import dataclasses
 import json
 import math
 import time
@@ -94,6 +93,10 @@ TARGETS = {
     ("lamp_area", "Card", None): ("CYCLES", 2, None),
     ("lamp_emission", "Ground", None): ("CYCLES", 2, None),
     ("lamp_emission", "Card", None): ("CYCLES", 2, None),
+    # Materials: bump and normal maps vary within a texel, which Cycles' footprint averages.
+    ("bump_suzanne", "Suzanne", None): ("CYCLES", 4, None),
+    ("normal_map", "Sphere", None): ("CYCLES", 4, None),
+    ("foliage", "Ground", None): ("TEXEL", 1, None),
 }
 KINDS = ("ao", "irradiance")
 LAMP_SCENES = ("lamp_sun", "lamp_point", "lamp_spot", "lamp_area", "lamp_emission")
@@ -170,8 +173,7 @@ def _bake_ours(scene_name, obj, attribute, footprint, n, subset):
         pixel = texture_set.samples.pixel
         width = texture_set.width
         keep = np.flatnonzero((pixel % width % subset == 0) & (pixel // width % subset == 0))
-        part = dataclasses.replace(prepared, positions=prepared.positions[keep], normals=prepared.normals[keep],
-                                   seconds={})
+        part = prepared.subset(keep)
         results = part.compute()
         seconds = time.perf_counter() - started
         pixels = pixel[keep]

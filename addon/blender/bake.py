@@ -24,24 +24,27 @@ message that says what to do.
 """
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
-import os
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import bpy
 import numpy as np
 
-from .. import antialiasing, core, exr, output_files, planning
+from .. import antialiasing, atlas, core, exr, output_files, planning
+from .. import surface_integration as surfaces
 from ..outputs import REGISTRY
 from ..results import BakeReport, TargetWork, assemble, baked_outputs, misses_note, post_process
 from ..settings import BakeSettings
-from .. import atlas
-from . import defects, export, image_layout, images, target_points
+from ..transparency import OccluderSet
+from . import defects, export, image_layout, images, memory
 from . import lights as lights_module
+from . import materials, target_points
 from . import world as world_module
 from .errors import BakeError, Cancelled, describe_error
+from .pass_progress import PassProgress
 from .selection import Selection, check_cage, select
 from .source_mapping import SourceMapper
 from .texture_sets import texture_sets, udim_tiles
@@ -93,39 +96,6 @@ def _resolve(context_or_scene):
     return context.scene, context.view_layer, context.evaluated_depsgraph_get()
 
 
-# --------------------------------------------------------------------------- memory
-
-def available_memory() -> int | None:
-    """Bytes of memory available now (Linux: MemAvailable), or None where unknown."""
-    try:
-        with open("/proc/meminfo") as f:
-            for line in f:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except OSError:
-        pass
-    try:
-        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
-    except (ValueError, OSError, AttributeError):
-        return None
-
-
-def _bytes_per_point(settings) -> int:
-    # Rasteriser and shade points (~300 B), the core's inputs and moments (~200 B), the results.
-    values = sum(REGISTRY[o].channel_count(settings) for o in settings.outputs)
-    return 500 + 16 * values
-
-
-def _check_memory(points: int, image_texels: int, settings: BakeSettings, what: str) -> None:
-    groups = sum(len(REGISTRY[o].groups(settings)) for o in settings.outputs)
-    channels = sum(REGISTRY[o].channel_count(settings) + 1 for o in settings.outputs)
-    needed = points * _bytes_per_point(settings) + image_texels * (16 * groups + 16 * channels + 8)
-    available = available_memory()
-    if available is not None and needed > 0.8 * available:
-        raise BakeError(f"{what} is too large for memory: the bake needs about {needed / 2**30:.1f} GiB and "
-                        f"{available / 2**30:.1f} GiB is available. Use a smaller image size or fewer outputs")
-
-
 # --------------------------------------------------------------------------- plan
 
 def _check_target(obj, mesh, settings: BakeSettings) -> str | None:
@@ -168,7 +138,7 @@ def _target_plan(obj, mesh, settings: BakeSettings, scene=None) -> tuple[plannin
     """What baking ``obj`` (its evaluated ``mesh``) involves; raises BakeError if it cannot."""
     uv = _check_target(obj, mesh, settings)
     if settings.target == "ATTRIBUTE":
-        _check_memory(len(mesh.loops), 0, settings, f"'{obj.name}'")
+        memory.check_memory(len(mesh.loops), 0, settings, f"'{obj.name}'")
         groups = sum(len(REGISTRY[o].groups(settings)) for o in settings.outputs)
         return planning.TargetPlan(obj.name, len(mesh.loops), True,
                                    f"{groups} {settings.attribute_domain.lower()}-domain attributes "
@@ -181,7 +151,7 @@ def _target_plan(obj, mesh, settings: BakeSettings, scene=None) -> tuple[plannin
     spp = settings.first_pass_samples ** 2
     # Adaptive anti-aliasing: the refined texels' points come on top of the one-point pass.
     extra = 1.0 + (planning.ADAPTIVE_EXTRA_SHARE if settings.adaptive else 0.0)
-    _check_memory(int(texels * spp * extra), texels, settings, f"baking '{obj.name}' at {size}")
+    memory.check_memory(int(texels * spp * extra), texels, settings, f"baking '{obj.name}' at {size}")
     areas = export.uv_areas(mesh, uv)
     points = 0
     for s in sets:
@@ -270,6 +240,8 @@ class _Survey:
     light_plan: object
     targets: list
     shared: object = None      # image_layout.SharedImage of an atlas or shared UV map
+    normals: materials.MaterialNormals | None = None
+    transparency: materials.MaterialTransparency | None = None
 
 
 def _survey(scene, view_layer, depsgraph, settings, targets, sources=None, for_bake: bool = False) -> _Survey:
@@ -316,7 +288,7 @@ def _survey(scene, view_layer, depsgraph, settings, targets, sources=None, for_b
             problems.append(str(error))
         else:
             for target_plan, target in zip(target_plans, found, strict=True):
-                _shared_destination(target_plan, target, shared, settings)
+                image_layout.shared_destination(target_plan, target, shared, settings)
     if for_bake and settings.write_exr:
         if not exr.available():
             raise BakeError("OpenEXR output needs the OpenImageIO Python module, which this Blender's Python "
@@ -357,6 +329,10 @@ def _survey(scene, view_layer, depsgraph, settings, targets, sources=None, for_b
             result.lights = list(light_plan.lines)
             result.warnings.extend(light_plan.warnings)
     result.warnings.extend(udim_notes)
+    normals = materials.MaterialNormals(settings, selection)
+    transparency = materials.MaterialTransparency.survey(settings, occluders)
+    result.materials = normals.plan_lines() + transparency.plan_lines()
+    result.problems.extend(transparency.problems)
     result.warnings.extend(defects.flattened_notes(occluders, selection.targets))
     if occluders.triangle_total == 0:
         result.problems.append("nothing occludes: no visible mesh with shadow visibility in the scene")
@@ -365,21 +341,9 @@ def _survey(scene, view_layer, depsgraph, settings, targets, sources=None, for_b
         result.not_computed = [n for n in result.not_computed if "panorama" not in n]
     result.error = planning.expected_error(settings.outputs, settings.core_resolution, result.textured,
                                            lamps=bool(light_plan and light_plan.count))
-    return _Survey(settings, result, selection, world_plan, occluders, light_plan, found, shared)
-
-
-def _shared_destination(target_plan, target, shared, settings) -> None:
-    """A target's part of the shared images, in the plan."""
-    images = sum(len(REGISTRY[o].groups(settings)) for o in settings.outputs)
-    where = ""
-    if shared.layout is not None:
-        piece = shared.pieces[target.obj.name]
-        where = f"its {piece.width}x{piece.height} at ({piece.x}, {piece.y}) of "
-        target_plan.shade_points = int(min(1.0, piece.uv_share / max(
-            (piece.uv_max[0] - piece.uv_min[0]) * (piece.uv_max[1] - piece.uv_min[1]), 1e-12)) * piece.width
-            * piece.height * settings.first_pass_samples ** 2)
-    target_plan.destination = (f"{where}{images} shared new images '{shared.name}_...' {shared.width}x{shared.height}"
-                               f" via UV map '{atlas.ATLAS_UV_MAP if shared.layout is not None else target.uv}'")
+    result.seconds *= transparency.passes
+    return _Survey(settings, result, selection, world_plan, occluders, light_plan, found, shared, normals,
+                   transparency)
 
 
 def _expected_seconds(the_plan, triangles: int, settings, world_plan, light_plan) -> float:
@@ -428,8 +392,10 @@ class PreparedBake:
     atlas_uvs: dict = field(default_factory=dict)  # atlas: {object: its UVs there}, the UV map sb_atlas
     first_pass_ranges: list = field(default_factory=list)  # each target's (start, stop) before refinement
     extra_points_per_target: dict = field(default_factory=dict)  # {target index: points after the first pass}
-    #: The core's Scene of the occluders when preparing needed it (to keep lifted points off other
-    #: surfaces); compute() reuses it instead of building another.
+    surface: surfaces.SurfacePoints | None = None  # the shade points with their faces (None: from positions)
+    occluder_set: OccluderSet | None = None        # what occludes, with partial transparency (None: vertices)
+    #: The core's Scene of the opaque occluders (``occluder_set``'s triangles) when preparing needed
+    #: it (to keep lifted points off other surfaces); compute() reuses it instead of building another.
     core_scene: object = field(default=None, repr=False, compare=False)
 
     @property
@@ -446,6 +412,70 @@ class PreparedBake:
         """Target ``index``'s shade points in the one-point (first) pass: (start, stop)."""
         return self.first_pass_ranges[index] if self.first_pass_ranges else (self.works[index].start,
                                                                             self.works[index].stop)
+
+    def surface_points(self) -> surfaces.SurfacePoints:
+        """The shade points as ``addon/surface_integration.py`` integrates them."""
+        if self.surface is not None:
+            return self.surface
+        return surfaces.SurfacePoints(self.positions, self.normals, self.positions, np.zeros_like(self.positions))
+
+    def subset(self, indices) -> PreparedBake:
+        """A copy that integrates only the shade points ``indices`` (for tests and samples; its
+        results do not write back)."""
+        indices = np.asarray(indices, np.int64)
+        points = self.surface_points().subset(indices)
+        return replace(self, positions=points.position, normals=points.normal, surface=points, seconds={})
+
+    def occluders(self) -> OccluderSet:
+        return self.occluder_set if self.occluder_set is not None else OccluderSet(self.vertices, self.triangles)
+
+    def integrate_points(self, indices=None, progress=None) -> dict:
+        """The outputs at the shade points ``indices`` (None: all), as :meth:`compute` integrates
+        them (``addon/surface_integration.py``: every pass and occluder set); a shard of the bake
+        (``addon/farm``) calls this too, so its results are the same.  Sets ``core_path``."""
+        points = self.surface_points()
+        if indices is not None:
+            points = points.subset(np.asarray(indices, np.int64))
+        return self.integrate_surface(points, progress)
+
+    def integrate_surface(self, points: surfaces.SurfacePoints, progress=None) -> dict:
+        """The outputs at ``points`` (the shade points' or adaptive anti-aliasing's footprints'),
+        through ``surfaces.integrate`` with this bake's occluders and arguments.  Sets ``core_path``."""
+        done = surfaces.Integration()
+        results = surfaces.integrate(self.occluders(), points, self.integrate_arguments(), progress, done,
+                                     self.core_scene)
+        self.core_path = done.path
+        return results
+
+    def refine_points(self, results: dict, points=None, progress=None):
+        """Adaptive anti-aliasing's passes 2 and 3 (``antialiasing.refine``) after the one-point
+        ``results`` (with ``points``, a farm shard's texels only): the footprints' points integrated
+        as the one-point pass's (:meth:`integrate_surface`: material normals, the pass behind the
+        face, transparency), their lifted points kept off the opaque occluders.  ``progress(points)``
+        gives each pass's callback (None: no progress)."""
+        core_path = self.core_path
+        with self.opaque_scene() as scene:
+            refinement = antialiasing.refine(
+                self.adaptive, results,
+                lambda p: self.integrate_surface(p, progress(len(p)) if progress is not None else None),
+                points=points, clear_lifts=antialiasing.lift_clearer(scene, self.settings.threads))
+        self.core_path = core_path or self.core_path
+        return refinement
+
+    @contextlib.contextmanager
+    def opaque_scene(self):
+        """``core_scene`` (the core's Scene of the opaque occluders) for the duration: the one
+        preparing built, else one built now and closed after, so that every pass reuses it."""
+        if self.core_scene is not None:
+            yield self.core_scene
+            return
+        opaque = self.occluders()
+        self.core_scene = core.Scene(opaque.vertices, opaque.triangles)
+        try:
+            yield self.core_scene
+        finally:
+            self.core_scene.close()
+            self.core_scene = None
 
     def integrate_arguments(self) -> dict:
         """The keyword arguments of the core's ``Scene.integrate`` (and ``estimate``) for this bake
@@ -464,39 +494,29 @@ class PreparedBake:
         (``core.Scene.estimate``) and sets ``plan.timed_seconds``, the expected time of this
         step; ``on_estimate(seconds)`` is then called with it."""
         started = time.perf_counter()
-        arguments = self.integrate_arguments()  # no shade point still gives each output its shape
-        owned = self.core_scene is None
-        scene = core.Scene(self.vertices, self.triangles) if owned else self.core_scene
-        try:
+        with self.opaque_scene():
             if self.shade_points > ESTIMATE_MIN_POINTS:
-                estimate = scene.estimate(self.positions, self.normals, **arguments)
-                # The scene's build so far, the sample, and the whole integration still to come.
+                estimate = surfaces.estimate(self.occluders(), self.surface_points(), self.integrate_arguments(),
+                                             self.core_scene)
+                # The scenes' build so far, the sample, and the whole integration still to come.
                 self.plan.timed_seconds = (time.perf_counter() - started) + estimate["seconds"]
                 self.plan.timed_points = estimate["sample_points"]
                 if self.adaptive is not None:
                     self.plan.timed_seconds += estimate["seconds"] * planning.ADAPTIVE_EXTRA_SHARE
                 if on_estimate is not None:
                     on_estimate(self.plan.timed_seconds)
-            passes = _PassProgress(progress, self.shade_points, self.adaptive is not None)
-            results = scene.integrate(self.positions, self.normals, progress=passes.next(), **arguments)
-            self.core_path = scene.last_integration["path"]
+            passes = PassProgress(progress, self.shade_points, self.adaptive is not None)
+            results = self.integrate_points(progress=passes.next(self.shade_points))
             if self.adaptive is not None:
-                results = self.refine(results, lambda p, n: scene.integrate(p, n, progress=passes.next(), **arguments),
-                                      clear_lifts=antialiasing.lift_clearer(scene, self.settings.threads))
-        finally:
-            if owned:
-                scene.close()
+                results = self.refine(results, self.refine_points(results, progress=passes.next))
         self.seconds["compute"] = time.perf_counter() - started
         return results
 
-    def refine(self, results: dict, integrate=None, refinement=None, clear_lifts=None) -> dict:
+    def refine(self, results: dict, refinement) -> dict:
         """Adaptive anti-aliasing after the one-point ``results`` (``addon/antialiasing.py``):
-        the rough texels' probes and footprints, integrated by ``integrate(positions, normals)``
-        (or taken from ``refinement``, a farm's shards'), lifted points kept off other surfaces by
-        ``clear_lifts`` (``antialiasing.lift_clearer``); the works then hold the merged texels and
-        the returned results every point's value, in their order."""
-        if refinement is None:
-            refinement = antialiasing.refine(self.adaptive, results, integrate, clear_lifts=clear_lifts)
+        ``refinement``, the rough texels' probes and footprints (:meth:`refine_points`, or a farm's
+        shards' assembled); the works then hold the merged texels and the returned results every
+        point's value, in their order."""
         self.refinement = self.adaptive.summary(refinement)
         self.plan.antialiasing = self.refinement.line()
         self.first_pass_ranges = [(w.start, w.stop) for w in self.works]
@@ -547,31 +567,6 @@ class PreparedBake:
 ESTIMATE_MIN_POINTS = 4096
 
 
-class _PassProgress:
-    """One progress bar over the core's passes: the one-point pass counted against what the plan
-    expects in all (adaptive anti-aliasing adds a share), each later pass after the points before it."""
-
-    def __init__(self, progress, first_points: int, adaptive: bool):
-        self.progress = progress
-        self.expected = first_points + (int(first_points * planning.ADAPTIVE_EXTRA_SHARE) if adaptive else 0)
-        self.done = 0
-        self.passes = 0
-
-    def next(self):
-        """The callback of the next pass."""
-        if self.progress is None:
-            return None
-        offset = self.done
-        first = self.passes == 0
-        self.passes += 1
-
-        def report(done, total):
-            self.done = offset + done
-            expected = self.expected if first else max(self.expected, offset + total)
-            return self.progress(offset + done, expected)
-        return report
-
-
 def prepare(context_or_scene=None, settings: BakeSettings | None = None, targets=None,
             sources=None) -> PreparedBake:
     """Step 1 (main thread): copy everything the core needs out of Blender.  The geometry is read
@@ -600,7 +595,17 @@ def _prepare(scene, view_layer, depsgraph, settings, targets, sources=None) -> P
         raise BakeError(str(error)) from None
     world_seconds = time.perf_counter() - t0
 
+    # Blender's baker evaluates the materials first: a bake re-evaluates the scene, so no mesh may be
+    # held while it runs.  Triangles that transparency cuts are checked as the scene's are (and a
+    # left-out one joins occluders.defects).
+    t0 = time.perf_counter()
     occluders = survey.occluders
+    survey.normals.bake(scene, view_layer, survey.targets)
+    depsgraph = _resolve(scene)[2]
+    occluder_set = materials.occluder_set(scene, view_layer, depsgraph, occluders, survey.transparency)
+    the_plan.materials = survey.normals.plan_lines() + survey.transparency.plan_lines()
+    material_seconds = time.perf_counter() - t0
+
     left_out = {(d.object_name, d.role): d for d in occluders.defects}
     mapper = (SourceMapper(selection, settings, depsgraph, occluders.precision, left_out, the_plan.warnings)
               if selection.sources else None)
@@ -614,7 +619,8 @@ def _prepare(scene, view_layer, depsgraph, settings, targets, sources=None) -> P
                 work = TargetWork(obj.name, settings.target, np.array(obj.matrix_world), uv_map=target.uv or "")
                 target_cage = export.cage_mesh(mesh, obj.matrix_world) if mapper is not None else None
                 if settings.needs_tangents:
-                    work.tangents = _tangent_space(obj, mesh, settings, target.uv)
+                    work.tangents = target_points.tangent_space(obj, mesh, settings, target.uv)
+                shading = target_points.TargetShading(survey.normals, obj.name, export.triangle_materials(mesh))
                 # The target's triangles that cannot be baked are left out (and said); shading notes
                 # come from the surface that holds the shade points (the sources' with selected to active).
                 surface = defects.checked_surface(obj, mesh, target.uv if settings.target == "IMAGE" else None,
@@ -631,9 +637,9 @@ def _prepare(scene, view_layer, depsgraph, settings, targets, sources=None) -> P
                     for texture_set in target.texture_sets:
                         texture_set.triangles = surface.usable_subset(texture_set.triangles)
                     target_points.texel_points(work, target.texture_sets, surface, settings, mapper, target_cage,
-                                               shade_points, refiners)
+                                               shade_points, shading, refiners)
                 else:
-                    target_points.corner_points(work, surface, mapper, target_cage, shade_points)
+                    target_points.corner_points(work, surface, mapper, target_cage, shade_points, shading)
                 works.append(work)
     finally:
         if mapper is not None:
@@ -646,12 +652,16 @@ def _prepare(scene, view_layer, depsgraph, settings, targets, sources=None) -> P
     the_plan.warnings.extend(defects.nothing_baked_note(work) for work in works if work.stop == work.start)
     the_plan.seconds = _expected_seconds(the_plan, len(occluders.triangles), settings, survey.world_plan,
                                          survey.light_plan)
-    positions, core_scene = defects.cleared_lifts(occluders, shade_points.position, shade_points.surface_position,
+    points = shade_points.concatenated()
+    # Lifted points are kept off the surfaces that occlude them (transparent ones left out, cut-out
+    # cards as cut): the Scene built for that is the opaque occluder set's, which compute reuses.
+    positions, core_scene = defects.cleared_lifts(occluder_set, [points.position], [points.surface_position],
                                                   settings.threads)
+    points = replace(points, position=positions)
     prepared = PreparedBake(
         settings=settings, plan=the_plan, scene_name=scene.name, vertices=occluders.vertices,
-        triangles=occluders.triangles, environment=environment, positions=positions,
-        normals=shade_points.concatenated("normal"), works=works, core_scene=core_scene,
+        triangles=occluders.triangles, environment=environment, positions=positions, normals=points.normal,
+        surface=points, occluder_set=occluder_set, works=works, core_scene=core_scene,
         lights=list(survey.light_plan.lights) if survey.light_plan is not None else [],
         exr_directory=bpy.path.abspath(settings.exr_directory) if settings.write_exr else "",
         sources=[ob.name for ob in selection.sources], atlas_uvs=atlas_uvs)
@@ -659,6 +669,7 @@ def _prepare(scene, view_layer, depsgraph, settings, targets, sources=None) -> P
         prepared.adaptive = antialiasing.AdaptiveBake(works, refiners, settings.samples_per_axis,
                                                       antialiasing.tolerances(settings.core_resolution))
     prepared.seconds["world"] = world_seconds
+    prepared.seconds["materials"] = material_seconds
     return prepared
 
 
@@ -677,18 +688,6 @@ def bake(context_or_scene=None, settings: BakeSettings | None = None, targets=No
     prepared = prepare(context_or_scene, settings, targets, sources)
     results = prepared.compute(progress)
     return prepared.write(results)
-
-
-def _tangent_space(obj, mesh, settings: BakeSettings, uv: str | None):
-    """The target's tangent space for the bake's UV map (attributes: the chosen or active one)."""
-    name = uv or export.uv_layer_name(mesh, settings.uv_map)
-    if name is None:
-        raise BakeError(f"'{obj.name}' has no UV map, which tangent space is built from: unwrap it, or bake "
-                        "bent normals in world or object space")
-    try:
-        return export.tangent_space(mesh, obj.matrix_world, name)
-    except ValueError as error:
-        raise BakeError(f"'{obj.name}': {error}") from None
 
 
 __all__ = ["BakeError", "BakeReport", "BakeSettings", "Cancelled", "PreparedBake", "bake", "plan", "prepare",

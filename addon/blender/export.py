@@ -108,12 +108,32 @@ class Occluders:
     triangle_total: int = 0
     skipped: list[str] = field(default_factory=list)   # names of mesh objects left out, with why
     extent: float = 0.0                  # diagonal of the occluders' world bounds (from bound boxes)
+    pieces: list = field(default_factory=list)         # OccluderPiece per instance, in soup order
     #: Triangles that cannot be used, left out (mesh_checks.GeometryDefect, one per object).
     defects: list = field(default_factory=list)
     #: Where the scene's precision ends (the occluders' vertices and those given as ``also``).
     precision: mesh_checks.PrecisionLimit = field(default_factory=mesh_checks.PrecisionLimit)
     #: {name: axes} of occluding objects scaled 0 on some axis (see :func:`flat_axes`).
     flattened: dict = field(default_factory=dict)
+
+
+@dataclass
+class OccluderPiece:
+    """One instance in the occluder soup: whose mesh it is (the original object's name), its
+    materials by slot, and its triangles ``[start, start + count)`` of the soup; ``kept`` the
+    mesh's loop triangle of each of them where some were left out as unusable (None: all, in order)."""
+
+    object_name: str
+    matrix_world: np.ndarray
+    start: int
+    count: int
+    materials: tuple = ()
+    kept: np.ndarray | None = None
+
+    def loop_triangles(self, rows: np.ndarray) -> np.ndarray:
+        """The mesh's loop triangles of the soup's ``rows`` (within this piece)."""
+        local = np.asarray(rows, np.int64) - self.start
+        return local if self.kept is None else self.kept[local]
 
 
 def flat_axes(matrix_world) -> str:
@@ -201,6 +221,9 @@ def collect_occluders(depsgraph, arrays: bool = True, hidden=frozenset(), shown=
             count = counts[key]
             if count == 0:
                 continue
+        materials = tuple(None if slot.material is None else slot.material.original for slot in ob.material_slots)
+        result.pieces.append(OccluderPiece(ob.original.name, np.array(inst.matrix_world), result.triangle_total, count,
+                                           materials))
         result.instances += 1
         result.triangle_total += count
         if flat_axes(inst.matrix_world):
@@ -223,15 +246,19 @@ def collect_occluders(depsgraph, arrays: bool = True, hidden=frozenset(), shown=
             if check.left_out:
                 pieces_t[index] = triangles[check.usable]
                 result.triangle_total -= check.left_out
+                result.pieces[index].kept = np.flatnonzero(check.usable)
         result.defects = list(defects.values())
         if result.defects:  # the bounds of what is left (a stray vertex made the bound boxes huge)
             used = [v[np.unique(t)] for v, t in zip(pieces_v, pieces_t) if len(t)]
             if used:
                 corners = np.concatenate(used)
                 result.extent = float(np.linalg.norm(corners.max(axis=0) - corners.min(axis=0)))
+        start = 0
         for index, triangles in enumerate(pieces_t):
             pieces_t[index] = triangles + offset
             offset += len(pieces_v[index])
+            result.pieces[index].start, result.pieces[index].count = start, len(triangles)
+            start += len(triangles)
         result.vertices = np.concatenate(pieces_v) if pieces_v else np.zeros((0, 3))
         result.triangles = np.concatenate(pieces_t) if pieces_t else np.zeros((0, 3), np.int64)
         # Vertices of left-out triangles may be NaN or infinite, which the core refuses even unused.

@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .. import atlas
+from ..outputs import REGISTRY
 from ..results import TextureSet
 from ..settings import MAX_IMAGE_SIZE
 from . import export
@@ -145,3 +146,17 @@ def write_atlas_uv_maps(atlas_uvs: dict, warnings: list) -> list[str]:
         obj.data.update()
         written.append(name)
     return written
+
+
+def shared_destination(target_plan, target, shared, settings) -> None:
+    """A target's part of the shared images, in its plan (``planning.TargetPlan``)."""
+    images = sum(len(REGISTRY[o].groups(settings)) for o in settings.outputs)
+    where = ""
+    if shared.layout is not None:
+        piece = shared.pieces[target.obj.name]
+        where = f"its {piece.width}x{piece.height} at ({piece.x}, {piece.y}) of "
+        target_plan.shade_points = int(min(1.0, piece.uv_share / max(
+            (piece.uv_max[0] - piece.uv_min[0]) * (piece.uv_max[1] - piece.uv_min[1]), 1e-12)) * piece.width
+            * piece.height * settings.first_pass_samples ** 2)
+    target_plan.destination = (f"{where}{images} shared new images '{shared.name}_...' {shared.width}x{shared.height}"
+                               f" via UV map '{atlas.ATLAS_UV_MAP if shared.layout is not None else target.uv}'")

@@ -1,48 +1,68 @@
 """The shade points of a bake's targets, target by target: its texels (texture set by texture set;
 with adaptive anti-aliasing one point per texel and each set's refiner), or its face corners;
-with selected to active where their rays hit the sources (``source_mapping.py``)."""
+with selected to active where their rays hit the sources (``source_mapping.py``); with the
+material's normals where it has them (``materials.MaterialNormals``), gathered into one list of
+SurfacePoints for the bake (``bake.py``, ``addon/surface_integration.py``)."""
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from .. import surface_integration as surfaces
 from ..antialiasing import TexelRefiner
 from ..results import TargetWork
+from ..settings import BakeSettings
 from ..texels import rasterize_uv, texel_shade_points
 from ..vertex_samples import corner_shade_points, loop_vertices
+from . import export, materials
+from .errors import BakeError
 
 
 @dataclass
 class ShadePointList:
     """The bake's shade points as they are made, target by target."""
 
-    position: list = field(default_factory=list)
-    normal: list = field(default_factory=list)
-    surface_position: list = field(default_factory=list)  # before the shadow terminator's lift
+    parts: list = field(default_factory=list)     # SurfacePoints
     count: int = 0
     works: int = 0          # the index of the target being added
 
-    def add(self, points) -> tuple[int, int]:
-        """Appends ShadePoints; their (start, stop) in the bake's arrays."""
-        self.position.append(points.position)
-        self.normal.append(points.normal)
-        self.surface_position.append(points.surface_position)
+    def add(self, points, surface: surfaces.SurfacePoints | None = None) -> tuple[int, int]:
+        """Appends ShadePoints (as ``surface``, their SurfacePoints, where given); their (start,
+        stop) in the bake's arrays."""
+        self.parts.append(surface if surface is not None else surfaces.SurfacePoints.from_shade_points(points))
         self.count += len(points)
         return self.count - len(points), self.count
 
-    def concatenated(self, name: str) -> np.ndarray:
-        parts = getattr(self, name)
-        return np.concatenate(parts) if parts else np.zeros((0, 3))
+    def concatenated(self) -> surfaces.SurfacePoints:
+        return surfaces.SurfacePoints.concatenate(self.parts)
+
+
+@dataclass
+class TargetShading:
+    """A target's material normals (``materials.MaterialNormals``) and its triangles' material slots."""
+
+    normals: materials.MaterialNormals
+    name: str
+    triangle_slots: np.ndarray
+
+    def texel_normals(self, index: int, texture_set, surface, mapper):
+        """``material_normals(samples, points)`` of texture set ``index``'s shade points: the
+        material's shading normals (None: the mesh's), for the one-point pass and the refiners."""
+        slots = None if mapper is not None else self.triangle_slots
+        return lambda samples, points: self.normals.texel_normals(self.name, index, texture_set, samples, points,
+                                                                  surface, slots)
 
 
 def texel_points(work: TargetWork, sets, surface, settings, mapper, target_cage, shade_points: ShadePointList,
-                 refiners: dict) -> None:
+                 shading: TargetShading, refiners: dict) -> None:
     """The shade points of a target's texels, texture set by texture set (selected to active:
     where their rays hit the sources).  With adaptive anti-aliasing, one point per texel and each
-    texture set's refiner in ``refiners`` ({(work index, set index): refiner}, ``addon/antialiasing.py``)."""
+    texture set's refiner in ``refiners`` ({(work index, set index): refiner}, ``addon/antialiasing.py``),
+    which gives its footprints' points the same material normals."""
     for index, texture_set in enumerate(sets):
         refiner = None
+        normals_of = shading.texel_normals(index, texture_set, surface, mapper)
         if mapper is None:
             points, samples = texel_shade_points(surface, texture_set.width, texture_set.height,
                                                  triangles=texture_set.triangles,
@@ -56,13 +76,15 @@ def texel_points(work: TargetWork, sets, surface, settings, mapper, target_cage,
             work.sampled += int(every.mask.sum())
             work.missed += int(every.mask.sum() - samples.mask.sum())
         if refiner is not None:
+            refiner.material_normals = normals_of
             refiners[(shade_points.works, index)] = refiner
         texture_set.samples = samples
         if settings.margin and settings.margin_type == "ADJACENT_FACES":
             texture_set.owner = texel_owners(surface, texture_set, samples, settings)
         if work.tangents is not None:  # the target's own point of each sample
             work.frames.append((samples.triangle, samples.barycentric))
-        texture_set.start, texture_set.stop = shade_points.add(points)
+        texture_set.start, texture_set.stop = shade_points.add(points, surface_points(points, surface, mapper,
+                                                                                        normals_of(samples, points)))
     work.texture_sets = sets
     work.start, work.stop = sets[0].start, sets[-1].stop
 
@@ -78,10 +100,12 @@ def texel_owners(surface, texture_set, samples, settings) -> np.ndarray:
     return owner
 
 
-def corner_points(work: TargetWork, surface, mapper, target_cage, shade_points: ShadePointList) -> None:
+def corner_points(work: TargetWork, surface, mapper, target_cage, shade_points: ShadePointList,
+                  shading: TargetShading) -> None:
     """The shade points of a target's face corners (selected to active: where their rays hit the sources)."""
     points = corner_shade_points(surface)
     frame = (points.triangle, points.barycentric)
+    triangles = points.triangle
     if mapper is not None:
         hits, points = mapper.map(target_cage, points.triangle, points.barycentric, points.target)
         work.sampled, work.missed = len(hits.source), hits.misses
@@ -92,4 +116,27 @@ def corner_points(work: TargetWork, surface, mapper, target_cage, shade_points: 
     work.loop_count = surface.loop_count
     work.vertex_count = len(surface.positions)
     work.loop_vertex = loop_vertices(surface)
-    work.start, work.stop = shade_points.add(points)
+    slots = None if mapper is not None else shading.triangle_slots
+    normals = shading.normals.corner_normals(shading.name, points, slots, triangles)
+    work.start, work.stop = shade_points.add(points, surface_points(points, surface, mapper, normals))
+
+
+def surface_points(points, surface, mapper, normals=None) -> surfaces.SurfacePoints:
+    """The shade points with their faces; ``normals`` (a material's) replace theirs."""
+    edges = None
+    if mapper is None:  # on the target itself (selected to active: on the sources)
+        edges = surfaces.edge_distances(surface.positions, surface.triangle_vertices, points.triangle,
+                                        points.barycentric)
+    return surfaces.SurfacePoints.from_shade_points(points, normals, edges)
+
+
+def tangent_space(obj, mesh, settings: BakeSettings, uv: str | None):
+    """The target's tangent space for the bake's UV map (attributes: the chosen or active one)."""
+    name = uv or export.uv_layer_name(mesh, settings.uv_map)
+    if name is None:
+        raise BakeError(f"'{obj.name}' has no UV map, which tangent space is built from: unwrap it, or bake "
+                        "bent normals in world or object space")
+    try:
+        return export.tangent_space(mesh, obj.matrix_world, name)
+    except ValueError as error:
+        raise BakeError(f"'{obj.name}': {error}") from None

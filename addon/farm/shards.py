@@ -185,18 +185,19 @@ class ShardRun(Run):
                 needed = prepared.adaptive.neighbourhood(indices) if prepared.adaptive is not None else indices
                 progress = Progress(self.stderr)
                 try:
-                    found = scene.integrate(positions[needed], normals[needed], progress=progress, **arguments)
-                    self.neighbourhood_points = int(len(needed) - len(indices))
-                    if prepared.adaptive is not None:
-                        self.refinement = self._refine(prepared, scene, arguments, needed, found, indices)
-                        self.extra_points = prepared.adaptive.summary(self.refinement).extra_points
+                    with prepared.opaque_scene():  # the passes reuse one core Scene
+                        found = prepared.integrate_points(needed, progress=progress)
+                        core_path = prepared.core_path
+                        self.neighbourhood_points = int(len(needed) - len(indices))
+                        if prepared.adaptive is not None:
+                            self.refinement = self._refine(prepared, needed, found, indices)
+                            self.extra_points = prepared.adaptive.summary(self.refinement).extra_points
                 finally:
                     progress.finish()
                 results = found
                 if prepared.adaptive is not None:  # this shard's own points, in its order
                     at = np.searchsorted(needed, indices)
                     results = {name: np.asarray(values)[at] for name, values in found.items()}
-                core_path = scene.last_integration["path"]
             else:
                 results, core_path = {name: np.zeros((0,)) for name in settings.outputs}, ""
             self.timings["integrate"] = time.perf_counter() - t0
@@ -204,21 +205,18 @@ class ShardRun(Run):
             self.timings["integrate_cpu"] = time.process_time() - cpu0
         return results, np.asarray(indices, np.int64), float(parts.shares[index]), core_path
 
-    def _refine(self, prepared, scene, arguments, needed, found, indices):
+    def _refine(self, prepared, needed, found, indices):
         """Adaptive anti-aliasing of this shard's texels, from the one-point results of them and
-        their neighbourhood (``addon/antialiasing.py``): as the one-shot bake decides them."""
+        their neighbourhood (``addon/antialiasing.py``): as the one-shot bake decides and
+        integrates them (``PreparedBake.refine_points``)."""
         import numpy as np
-
-        from .. import antialiasing
 
         full = {}
         for name, values in found.items():
             values = np.asarray(values)
             full[name] = np.zeros((prepared.shade_points,) + values.shape[1:], values.dtype)
             full[name][needed] = values
-        return antialiasing.refine(prepared.adaptive, full,
-                                   lambda p, n: scene.integrate(p, n, **arguments), points=np.asarray(indices),
-                                   clear_lifts=antialiasing.lift_clearer(scene, prepared.settings.threads))
+        return prepared.refine_points(full, points=np.asarray(indices))
 
     def _stage_data(self, staging, stem: str, indices, results) -> tuple[str, str, int]:
         import numpy as np
