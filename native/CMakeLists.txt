@@ -18,6 +18,7 @@ add_library(silhouette_core SHARED
   src/environment.cpp
   src/dual_bvh.cpp
   src/integrator.cpp
+  src/lone_search.cpp
   src/isoline_filter.cpp
   src/lights.cpp
   src/isolines.cpp

@@ -154,7 +154,9 @@ def test_boundary_and_non_manifold_edges_in_clusters():
     vertices, faces = ref.merge(*cards, (fin_v, fin_f), ground)
     with Scene(vertices, faces) as scene:
         assert scene.info["boundary_edges"] > 100 and scene.info["nonmanifold_edges"] >= 1
-        g = np.linspace(-0.4, 0.4, 24)
+        # Rows of neighbours close enough to share searches (points farther apart are searched alone,
+        # tests/test_core_lone_points.py).
+        g = np.linspace(-0.4, 0.4, 40)
         gx, gz = np.meshgrid(g, g)
         points = np.column_stack([gx.ravel(), np.full(gx.size, 1e-6), gz.ravel()])
         normals = np.tile([0.0, 1.0, 0.0], (len(points), 1))

@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "isolines.h"
+#include "lone_search.h"
 #include "mesh.h"
 #include "unresolved_arrays.h"
 
@@ -156,6 +157,14 @@ public:
     void refine_candidates(const ContourCandidates& parent, const PointBox& box, bool tighter_cone,
                            ContourCandidates& out) const;
 
+    /// Lone points (see lone_search.h), up to kLonePacket at once: fills out[i] (cleared first) with
+    /// every contour edge of points[i] that may add anything to its sweep at K = isolines.K (less
+    /// edges that lie wholly below its tangent plane, with `tangent`; otherwise in the world frame,
+    /// where every loop is tracked), the non-manifold ones included, and stats[i] with its counters.
+    void find_lone_contours(const LonePoint* points, size_t count, bool tangent, const IsolineTable& isolines,
+                            LoneSearchScratch& scratch, std::vector<ContourEdge>* out,
+                            LoneSearchStats* stats) const;
+
     /// Depth change at p of special edge `index` (into Mesh::special_edges); 0: not a contour edge.
     int special_change(uint32_t index, Vec3 p) const;
 
@@ -184,6 +193,8 @@ private:
     ContourEdge contour(uint32_t edge, int change) const;
     ContourEdge leaf_contour(uint32_t leaf_edge, int change) const;
     void search_candidates(const PointBox& box, ContourCandidates& out, ContourSearchStats& stats) const;
+    struct PacketPoint;
+    unsigned lone_children(const Node4& node, const PacketPoint& point) const;
 
     const Mesh& mesh_;
     std::vector<Node4> nodes_;

@@ -116,6 +116,11 @@ struct Integrator::Scratch {
     LampEdgeFilter lamp_edges;                // the cluster part's candidates that may shadow a lamp
     double* lamps_out = nullptr;              // the call's lights_out
     bool count_contours = false;              // stats are written: count every contour edge
+    // Points searched alone: their search, and per point what it kept and its counters.
+    LoneSearchScratch lone;
+    std::vector<LonePoint> lone_points;
+    std::vector<std::vector<ContourEdge>> lone_contours = std::vector<std::vector<ContourEdge>>(kLonePacket);
+    std::vector<LoneSearchStats> lone_stats = std::vector<LoneSearchStats>(kLonePacket);
 };
 
 int default_light_lines(int resolution) { return resolution / 2 < 16 ? 16 : resolution / 2 > 256 ? 256 : resolution / 2; }
@@ -193,6 +198,17 @@ std::vector<uint32_t> coherent_order(const Mesh& mesh, int64_t count, const doub
 constexpr size_t kClusterPoints = 256;
 constexpr double kClusterReach = 0.1;
 constexpr double kClusterJump = 16.0;
+// A point farther than this (normalised coordinates) from both its neighbours along the curve is
+// searched alone: scattered points share too little of their contour sets to pay for a search of
+// a box around them (measured as kLoneRatio below).
+constexpr double kShareStep = 0.01;
+// Fewest points of a cluster that share its search; the points of smaller ones are searched alone.
+constexpr size_t kFewestShared = 8;
+// A cluster whose search leaves more than this many unresolved candidates per resolved one has its
+// points searched alone: they lie too far apart, for the mesh's density, to share much (measured
+// on the models in ../shared/models at texel spacings of 1024^2 to 16^2 maps: at 32 the shared
+// search is as fast or faster wherever it is kept, the lone one wherever it is taken).
+constexpr double kLoneRatio = 32.0;
 
 // Cuts the curve order into clusters; returns the offsets of their first points (and the end).
 std::vector<uint32_t> cluster_offsets(const Mesh& mesh, const std::vector<uint32_t>& order, const double* points,
@@ -212,14 +228,18 @@ std::vector<uint32_t> cluster_offsets(const Mesh& mesh, const std::vector<uint32
         std::nth_element(sorted.begin(), sorted.begin() + sorted.size() / 2, sorted.end());
         jump = min_of(jump, kClusterJump * sorted[sorted.size() / 2]);
     }
+    // A point farther than kShareStep from both its neighbours along the curve is a cluster of its own.
+    std::vector<char> isolated(local.size());
+    for (size_t k = 0; k < local.size(); ++k)
+        isolated[k] = (k == 0 || steps[k - 1] > kShareStep) && (k + 1 == local.size() || steps[k] > kShareStep);
     std::vector<uint32_t> offsets;
     Box<3> box;
     for (size_t k = 0; k < local.size(); ++k) {
         Box<3> grown = box;
         grown.extend_point(local[k]);
-        const bool fits = !offsets.empty() && k - offsets.back() < most_points && steps[k - 1] <= jump &&
-                          grown.extent(0) <= 2 * kClusterReach && grown.extent(1) <= 2 * kClusterReach &&
-                          grown.extent(2) <= 2 * kClusterReach;
+        const bool fits = !offsets.empty() && !isolated[k] && !isolated[k - 1] && k - offsets.back() < most_points &&
+                          steps[k - 1] <= jump && grown.extent(0) <= 2 * kClusterReach &&
+                          grown.extent(1) <= 2 * kClusterReach && grown.extent(2) <= 2 * kClusterReach;
         if (fits) {
             box = grown;
             continue;
@@ -230,6 +250,36 @@ std::vector<uint32_t> cluster_offsets(const Mesh& mesh, const std::vector<uint32
     }
     offsets.push_back(uint32_t(order.size()));
     return offsets;
+}
+
+// A piece of a call's work for one thread at a time: the points [begin, end) of the curve order,
+// one cluster that shares a search, or a packet of points searched alone.
+struct WorkUnit {
+    uint32_t begin, end;
+    bool lone;
+};
+
+// The clusters as work units, the points of clusters too small to share a search gathered into
+// packets of lone points (with `lone_search`; else every cluster as it is).
+std::vector<WorkUnit> work_units(const std::vector<uint32_t>& offsets, bool lone_search, int threads) {
+    std::vector<WorkUnit> units;
+    const size_t total = offsets.back();
+    // Packets small enough that a short call still gives every thread two of them.
+    const size_t packet = std::max<size_t>(8, std::min(kLonePacket, total / (2 * size_t(threads))));
+    for (size_t c = 0; c + 1 < offsets.size(); ++c) {
+        const uint32_t begin = offsets[c], end = offsets[c + 1];
+        if (!lone_search || end - begin >= kFewestShared) {
+            units.push_back({begin, end, false});
+            continue;
+        }
+        for (uint32_t k = begin; k < end; ++k) {
+            if (units.empty() || !units.back().lone || units.back().end - units.back().begin >= packet)
+                units.push_back({k, k + 1, true});
+            else
+                ++units.back().end;
+        }
+    }
+    return units;
 }
 
 // Estimated work (ns) for `points` points to use a set of candidates: per point, about 2 ns per
@@ -260,21 +310,30 @@ void Integrator::integrate(ThreadPool& pool, int64_t count, const double* points
                            double* geometry_out, double* radiance_out, int32_t* stats_out, double* lights_out) const {
     const std::vector<uint32_t> order = coherent_order(scene_.mesh(), count, points);
     const std::vector<uint32_t> offsets = cluster_offsets(scene_.mesh(), order, points, pool.size());
+    const std::vector<WorkUnit> units = work_units(offsets, lone_search_applies(), pool.size());
     std::vector<Scratch> scratch(size_t(pool.size()));
     for (Scratch& s : scratch) s.lamps_out = lights_ ? lights_out : nullptr;
-    pool.parallel_for(0, int64_t(offsets.size()) - 1, 1, [&](int64_t begin, int64_t end, int worker) {
-        for (int64_t c = begin; c < end; ++c)
-            integrate_cluster(order.data() + offsets[size_t(c)], offsets[size_t(c) + 1] - offsets[size_t(c)], points,
-                              normals, scratch[size_t(worker)], geometry_out, radiance_out, stats_out);
+    pool.parallel_for(0, int64_t(units.size()), 1, [&](int64_t begin, int64_t end, int worker) {
+        for (int64_t u = begin; u < end; ++u) {
+            const WorkUnit& unit = units[size_t(u)];
+            auto run = unit.lone ? &Integrator::integrate_lone : &Integrator::integrate_cluster;
+            (this->*run)(order.data() + unit.begin, unit.end - unit.begin, points, normals, scratch[size_t(worker)],
+                         geometry_out, radiance_out, stats_out);
+        }
     });
 }
 
-void Integrator::integrate_cluster(const uint32_t* indices, size_t count, const double* points, const double* normals,
-                                   Scratch& scratch, double* geometry_out, double* radiance_out,
-                                   int32_t* stats_out) const {
+bool Integrator::lone_search_applies() const {
+    // The world's integral is what a lone search serves (lamps take every contour edge of a lone point).
+    return !settings_.brute_force_contours && settings_.integrate_world;
+}
+
+size_t Integrator::place_points(const uint32_t* indices, size_t count, const double* points, const double* normals,
+                                Scratch& scratch, double* geometry_out, double* radiance_out,
+                                int32_t* stats_out) const {
     const bool tangent = environment_ == nullptr;
     // Each point's place off its surface (surface_point.h), unit normal and frame. A point where two
-    // surfaces meet is fully occluded: written here, and no part of the cluster's search.
+    // surfaces meet is fully occluded: written here, and no part of any search.
     scratch.cluster.clear();
     scratch.cluster_indices.clear();
     for (size_t k = 0; k < count; ++k) {
@@ -305,7 +364,13 @@ void Integrator::integrate_cluster(const uint32_t* indices, size_t count, const 
         scratch.cluster.push_back(point);
         scratch.cluster_indices.push_back(uint32_t(i));
     }
-    const size_t kept = scratch.cluster.size();
+    return scratch.cluster.size();
+}
+
+void Integrator::integrate_cluster(const uint32_t* indices, size_t count, const double* points, const double* normals,
+                                   Scratch& scratch, double* geometry_out, double* radiance_out,
+                                   int32_t* stats_out) const {
+    const size_t kept = place_points(indices, count, points, normals, scratch, geometry_out, radiance_out, stats_out);
     if (kept == 0) return;
     const uint32_t* kept_indices = scratch.cluster_indices.data();
     // No search without the world's integral where no lamp needs contour edges (shadow rays only).
@@ -317,7 +382,31 @@ void Integrator::integrate_cluster(const uint32_t* indices, size_t count, const 
     ContourSearchStats search;
     const PointBox query = point_box(0, kept, scratch);
     scene_.dual_bvh().find_candidates(query, scratch.root, search);
+    if (lone_search_applies() &&
+        double(scratch.root.unresolved.size()) > kLoneRatio * double(scratch.root.resolved.size() + 1)) {
+        // Too far apart to share much: every point searched alone, a packet at a time.
+        const std::vector<uint32_t> kept_points = scratch.cluster_indices;
+        for (size_t begin = 0; begin < kept_points.size(); begin += kLonePacket)
+            integrate_lone(kept_points.data() + begin, std::min(kLonePacket, kept_points.size() - begin), points, normals,
+                           scratch, geometry_out, radiance_out, stats_out);
+        return;
+    }
     integrate_part(kept_indices, 0, kept, 0, scratch.root, search, scratch, geometry_out, radiance_out, stats_out);
+}
+
+void Integrator::integrate_lone(const uint32_t* indices, size_t count, const double* points, const double* normals,
+                                Scratch& scratch, double* geometry_out, double* radiance_out, int32_t* stats_out) const {
+    const size_t kept = place_points(indices, count, points, normals, scratch, geometry_out, radiance_out, stats_out);
+    if (kept == 0) return;
+    scratch.lone_points.resize(kept);
+    for (size_t k = 0; k < kept; ++k) {
+        ClusterPoint& point = scratch.cluster[k];
+        point.lone = int(k);
+        scratch.lone_points[k] = {point.p, point.n, point.frame, point.bounded ? settings_.max_distance : INFINITY};
+    }
+    scene_.dual_bvh().find_lone_contours(scratch.lone_points.data(), kept, environment_ == nullptr, isolines_,
+                                         scratch.lone, scratch.lone_contours.data(), scratch.lone_stats.data());
+    integrate_points(scratch.cluster_indices.data(), 0, kept, nullptr, scratch, geometry_out, radiance_out, stats_out);
 }
 
 PointBox Integrator::point_box(size_t begin, size_t end, const Scratch& scratch) const {
@@ -421,8 +510,9 @@ void Integrator::integrate_points(const uint32_t* indices, size_t begin, size_t 
         const int64_t i = indices[k];
         PointStats stats;
         stats.moved_off_face = int32_t(point.contact);
-        stats.cluster_points = int32_t(end - begin);
-        stats.nodes_visited = search ? int32_t(search->nodes_visited) : 0;
+        stats.cluster_points = point.lone >= 0 ? 1 : int32_t(end - begin);
+        stats.nodes_visited = point.lone >= 0 ? scratch.lone_stats[size_t(point.lone)].nodes_visited
+                                               : (search ? int32_t(search->nodes_visited) : 0);
         // Lamps: their regions at this point, then (after the world's integral, if any) their own lines.
         double* lamps = scratch.lamps_out ? scratch.lamps_out + kLightMoments * i : nullptr;
         if (lamps) lights_->prepare(point.p, point.n, scratch.lights);
@@ -588,6 +678,23 @@ void Integrator::gather_contours(const ClusterPoint& point, bool every_piece, Sc
         stats.edges_projected = stats.contour_edges;
         return;
     }
+    if (point.lone >= 0) {
+        // Searched alone: the edges its search kept, or every contour edge where every piece is
+        // needed (or where every contour edge is to be counted).
+        const std::vector<ContourEdge>& kept = scratch.lone_contours[size_t(point.lone)];
+        stats.edges_tested = scratch.lone_stats[size_t(point.lone)].edges_tested;
+        stats.contour_edges = int32_t(kept.size());
+        if (every_piece || scratch.count_contours) {
+            ContourSearchStats search;
+            scene_.dual_bvh().find_contours(point.p, point.n, tangent ? HalfSpaceFilter::Nodes : HalfSpaceFilter::None,
+                                            scratch.contours, search, nullptr,
+                                            point.bounded ? settings_.max_distance : INFINITY);
+            stats.contour_edges = int32_t(scratch.contours.size());
+        }
+        if (!every_piece) scratch.contours = kept;
+        stats.edges_projected = int32_t(scratch.contours.size());
+        return;
+    }
     // The cluster's candidates at this point: its contour edges, those that can add anything to
     // the sweep only unless every piece is needed (an anchor off the line v = 0).
     const ContourCandidates& candidates = scratch.filter.candidates();
@@ -617,6 +724,10 @@ void Integrator::integrate_lamps(const ClusterPoint& point, Scratch& scratch, do
             ContourSearchStats search;
             scene_.dual_bvh().find_contours_brute_force(point.p, point.n, HalfSpaceFilter::Nodes, scratch.lamp_contours,
                                                         search);
+        } else if (point.lone >= 0) {
+            // Searched alone: every contour edge, a superset of those that reach the lamps.
+            ContourSearchStats search;
+            scene_.dual_bvh().find_contours(point.p, point.n, HalfSpaceFilter::Nodes, scratch.lamp_contours, search);
         } else {
             scratch.lamp_edges.select(point.p, scratch.lights.keep_cones, scratch.lamp_contours);
             const Mesh& mesh = scene_.mesh();

@@ -79,7 +79,8 @@ public:
     /// lights_out[12i..] (may be null) = the lamps' radiance moments, laid out as radiance_out's.
     ///
     /// Points are visited along a Morton curve and cut into small clusters of neighbours that share
-    /// one contour search; each point's result depends on neither, only the time does.
+    /// one contour search; points without near neighbours are searched alone, a packet of them at
+    /// a time (lone_search.h). Each point's result depends on none of this, only the time does.
     void integrate(ThreadPool& pool, int64_t count, const double* points, const double* normals,
                    double* geometry_out, double* radiance_out, int32_t* stats_out,
                    double* lights_out = nullptr) const;
@@ -92,9 +93,19 @@ private:
         Frame frame;
         SurfaceContact contact = SurfaceContact::Free;
         bool bounded = false;  ///< integrated within max_distance (its ball does not hold the whole mesh)
+        int lone = -1;         ///< searched alone: its index in the lone search's results
     };
+    // Places the points off their surfaces into scratch.cluster; writes those that touch two surfaces
+    // (fully occluded) at once. Returns how many are left to integrate.
+    size_t place_points(const uint32_t* indices, size_t count, const double* points, const double* normals,
+                        Scratch& scratch, double* geometry_out, double* radiance_out, int32_t* stats_out) const;
     void integrate_cluster(const uint32_t* indices, size_t count, const double* points, const double* normals,
                            Scratch& scratch, double* geometry_out, double* radiance_out, int32_t* stats_out) const;
+    // Points without neighbours to share a search with, up to kLonePacket: one walk of the dual BVH for
+    // all of them that keeps, per point, only the contour edges that may reach its sweep.
+    void integrate_lone(const uint32_t* indices, size_t count, const double* points, const double* normals,
+                        Scratch& scratch, double* geometry_out, double* radiance_out, int32_t* stats_out) const;
+    bool lone_search_applies() const;
     PointBox point_box(size_t begin, size_t end, const Scratch& scratch) const;
     bool bounded_at(Vec3 p) const;
     void integrate_part(const uint32_t* indices, size_t begin, size_t end, int level, ContourCandidates& candidates,

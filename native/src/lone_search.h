@@ -1,0 +1,68 @@
+#pragma once
+/// \file lone_search.h
+/// The contour search of shade points that have no neighbours to share one with (scattered points:
+/// a low-poly prop's vertices in a dense scene, the texels of a small target far apart).
+///
+/// Seen from one point, a dense mesh has thousands of contour edges, but only a few per cent of
+/// them cross one of its u-isolines or the anchor's line v = 0 (Section 3.3): the others lie inside
+/// one strip between two isolines and on one side of v = 0 (or wholly below the horizon), put no
+/// crossing in any bucket and change no start depth. So the walk of the dual BVH leaves out, besides
+/// the nodes that hold no contour edge of the point, every node whose bounding sphere lies strictly
+/// inside one strip and off v = 0 as the point sees it, and at the leaves every contour edge that
+/// does. What it keeps is a superset of what the exact projection needs: where rounding could
+/// decide, an edge is kept, so results are bit-identical to a search that keeps every contour edge.
+///
+/// Up to kLonePacket points walk the tree together, breadth first: each node is read from memory
+/// once for all the points that reach it (a lone point's walk otherwise waits on a cache miss at
+/// nearly every node), and the children are asked for a few nodes ahead of their turn. Which points
+/// walk together changes nothing but the time.
+
+#include <cmath>
+#include <cstddef>
+#include <cstdint>
+#include <vector>
+
+#include "vec.h"
+
+namespace sb {
+
+/// Most points that walk the dual BVH together (one bit each in a 64-bit mask).
+constexpr size_t kLonePacket = 64;
+
+/// A shade point searched on its own.
+struct LonePoint {
+    Vec3 p;                          ///< normalised coordinates (off its surface)
+    Vec3 normal;                     ///< unit; with a tangent-frame search, nodes below its tangent plane go
+    Frame frame;                     ///< the frame of its octahedral map
+    double max_distance = INFINITY;  ///< geometry farther than this does not count (infinite: unbounded)
+};
+
+/// Work counters of one lone point's search.
+struct LoneSearchStats {
+    int32_t nodes_visited = 0;  ///< dual BVH child nodes tested for this point (four per node read)
+    int32_t edges_tested = 0;   ///< leaf edges whose contour test ran for this point
+};
+
+/// Memory a lone search reuses from call to call.
+struct LoneSearchScratch {
+    struct NodeVisit {
+        uint32_t node;
+        uint64_t points;  ///< bit i: points[i] reached it
+    };
+    struct LeafVisit {
+        uint32_t first, count;
+        uint64_t points;
+    };
+    std::vector<NodeVisit> queue;
+    std::vector<LeafVisit> leaves;
+};
+
+/// Whether the projected edge from a to b (frame coordinates of its end points relative to the
+/// shade point, computed as the exact projection computes them) adds nothing to the sweep at K =
+/// 2 half_k: both ends strictly inside one strip between isolines and on one side of the line
+/// v = 0 (and, in the tangent frame, above the horizon), or, in the tangent frame, both strictly
+/// below the horizon. Margins far above double rounding keep it conservative: false where
+/// rounding could decide.
+bool projected_edge_is_quiet(Vec3 a, Vec3 b, bool tangent, double half_k);
+
+}  // namespace sb

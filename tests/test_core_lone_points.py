@@ -1,0 +1,184 @@
+"""Shade points without neighbours are searched alone (native/src/lone_search.cpp): one walk of the
+dual BVH for a packet of them that keeps, per point, only the contour edges that may cross one of
+its isolines or the line v = 0. Every result must be what the brute-force scan of every edge gives,
+bit for bit: on dense bumpy meshes, in the world frame, within a distance, with boundary and
+non-manifold edges, and with edges placed within rounding of an isoline, of v = 0 and of the
+horizon as a point sees them."""
+import math
+
+import numpy as np
+import pytest
+
+from addon.core import Scene
+from tests import reference as ref
+from tests.benchmarks.meshes import bake_points, loop_subdivide, weld, with_ground
+from tests.test_core_clusters import bumpy_sphere
+
+OUTPUTS = ("ao", "bent_normal", "irradiance", "sh1")
+
+
+def scattered(count=384, seed=4, levels=1):
+    v, f = bumpy_sphere()
+    v, f = loop_subdivide(v, f, levels) if levels else weld(v, f)
+    merged, ground, bounds = with_ground(v, f)
+    # Patches of one point: no two within many texels of each other.
+    points, normals = bake_points((v, f), ground, bounds, count, texture=512, per_patch=1, seed=seed)
+    return merged, points, normals
+
+
+@pytest.fixture(scope="module")
+def lone():
+    merged, points, normals = scattered()
+    with Scene(*merged) as scene:
+        yield scene, points, normals
+
+
+def assert_same(fast, slow, names):
+    for name in names:
+        assert np.array_equal(fast[name], slow[name]), name
+
+
+@pytest.mark.parametrize("resolution", [8, 32, 256])
+def test_scattered_points_equal_the_brute_force_scan(lone, resolution):
+    scene, points, normals = lone
+    fast = scene.integrate(points, normals, outputs=OUTPUTS, resolution=resolution, threads=2, return_stats=True)
+    plain = scene.integrate(points, normals, outputs=OUTPUTS, resolution=resolution, threads=1)
+    slow = scene.integrate(points, normals, outputs=OUTPUTS, resolution=resolution, threads=1,
+                           contour_search="brute_force")
+    assert_same(fast, slow, OUTPUTS)
+    assert_same(plain, slow, OUTPUTS)
+    stats = fast["stats"]
+    # The points were searched alone, and the search kept a small part of their contour edges.
+    assert (stats["cluster_points"] == 1).mean() > 0.9
+    assert (stats["edges_projected"] <= stats["contour_edges"]).all()
+    if resolution <= 32:
+        assert stats["edges_projected"].sum() < 0.25 * stats["contour_edges"].sum()
+    assert not stats["inconsistent"].any()
+
+
+def test_scattered_points_in_the_world_frame_and_within_a_distance(lone):
+    scene, points, normals = lone
+    subset = slice(0, 160)
+    sky = ref.disc_environment(32, 64, [0.3, 0.2, 1.0], 0.4, [4.0, 3.0, 2.0], [0.2, 0.3, 0.5])
+    names = ("irradiance", "vector_irradiance")
+    fast = scene.integrate(points[subset], normals[subset], outputs=names, resolution=64, environment=sky, threads=2,
+                           return_stats=True)
+    slow = scene.integrate(points[subset], normals[subset], outputs=names, resolution=64, environment=sky, threads=1,
+                           contour_search="brute_force")
+    assert_same(fast, slow, names)
+    assert (fast["stats"]["cluster_points"] == 1).mean() > 0.9
+    for radius in (0.3, 1.0):
+        fast = scene.integrate(points[subset], normals[subset], outputs=("ao", "bent_normal"), resolution=32,
+                               max_distance=radius, threads=2, return_stats=True)
+        slow = scene.integrate(points[subset], normals[subset], outputs=("ao", "bent_normal"), resolution=32,
+                               max_distance=radius, threads=1, contour_search="brute_force")
+        assert_same(fast, slow, ("ao", "bent_normal"))
+        assert (fast["stats"]["cluster_points"] == 1).mean() > 0.9
+
+
+def test_a_lone_point_does_not_depend_on_its_company(lone):
+    """Alone, in a packet, shuffled, on one thread or two: the same bits."""
+    scene, points, normals = lone
+    together = scene.integrate(points, normals, outputs=("ao", "bent_normal"), resolution=64, threads=2)
+    rng = np.random.default_rng(2)
+    shuffled = rng.permutation(len(points))
+    apart = scene.integrate(points[shuffled], normals[shuffled], outputs=("ao", "bent_normal"), resolution=64,
+                            threads=1)
+    for name in ("ao", "bent_normal"):
+        back = np.empty_like(apart[name])
+        back[shuffled] = apart[name]
+        assert np.array_equal(back, together[name]), name
+    for i in rng.choice(len(points), 8, replace=False):
+        alone = scene.integrate(points[i:i + 1], normals[i:i + 1], outputs=("ao",), resolution=64, threads=1)
+        assert alone["ao"][0] == together["ao"][i]
+
+
+def test_boundary_and_non_manifold_edges_seen_alone():
+    rng = np.random.default_rng(8)
+    cards = [ref.quad(rng.uniform(-1, 1, 3) + [0, 1.5, 0], rng.normal(size=3) * 0.4, rng.normal(size=3) * 0.4)
+             for _ in range(60)]
+    fin_v = np.array([[0, 1, 0], [0, 2, 0], [0.8, 1.5, 0.2], [-0.8, 1.5, 0.1], [0.1, 1.5, 0.9]], float)
+    fin_f = np.array([[0, 1, 2], [1, 0, 3], [0, 1, 4]])
+    ground = ref.quad([-3, 0, -3], [0, 0, 6], [6, 0, 0])
+    vertices, faces = ref.merge(*cards, (fin_v, fin_f), ground)
+    points = np.column_stack([rng.uniform(-2.5, 2.5, 40), np.full(40, 1e-6), rng.uniform(-2.5, 2.5, 40)])
+    normals = np.tile([0.0, 1.0, 0.0], (len(points), 1))
+    with Scene(vertices, faces) as scene:
+        assert scene.info["boundary_edges"] > 100 and scene.info["nonmanifold_edges"] >= 1
+        for resolution in (16, 128):
+            fast = scene.integrate(points, normals, resolution=resolution, threads=2, return_stats=True)
+            slow = scene.integrate(points, normals, resolution=resolution, threads=1, contour_search="brute_force")
+            assert np.array_equal(fast["ao"], slow["ao"])
+            assert (fast["stats"]["cluster_points"] == 1).all()
+
+
+def tangent_frame(n):
+    """The rows of the core's tangent frame about unit n (integrator.cpp tangent_frame: Duff et
+    al.'s basis turned by the Euler-Mascheroni constant), to place geometry on a point's isolines."""
+    sign = math.copysign(1.0, n[2])
+    a = -1.0 / (sign + n[2])
+    b = n[0] * n[1] * a
+    t = np.array([1.0 + sign * n[0] * n[0] * a, sign * b, -sign * n[0]])
+    bt = np.array([b, sign + n[1] * n[1] * a, -n[1]])
+    c, s = math.cos(0.5772156649015329), math.sin(0.5772156649015329)
+    return np.array([c * t + s * bt, c * bt - s * t, np.asarray(n, float)])
+
+
+def octahedral_direction(u, v, upper=True):
+    """The direction with octahedral coordinates (u, v) in the upper (z >= 0) or lower diamond."""
+    z = 1.0 - abs(u) - abs(v)
+    return np.array([u, v, z if upper else -z])
+
+
+def tetrahedron(centre, size, rng):
+    corners = centre + size * rng.normal(size=(4, 3))
+    faces = np.array([[0, 1, 2], [0, 3, 1], [0, 2, 3], [1, 3, 2]])
+    # Wound outwards: flip where a face's normal points towards the centroid.
+    middle = corners.mean(axis=0)
+    for k, (i, j, m) in enumerate(faces):
+        normal = np.cross(corners[j] - corners[i], corners[m] - corners[i])
+        if np.dot(normal, corners[i] - middle) < 0:
+            faces[k] = [i, m, j]
+    return corners, faces
+
+
+def test_edges_within_rounding_of_isolines_the_anchor_line_and_the_horizon():
+    """Tiny closed tetrahedra centred exactly on isolines, on the line v = 0 and on the horizon of
+    points far apart (so each is searched alone): their silhouettes cross those lines by anything
+    from a rounding error to a millionth of a strip, where the node and edge tests must keep them
+    (an edge dropped there would leave W wrong along the rest of an isoline)."""
+    rng = np.random.default_rng(11)
+    K = 16
+    isolines = -1.0 + (np.arange(K) + 0.5) * 2.0 / K
+    parts = []
+    points, normals = [], []
+    for k in range(6):
+        p = np.array([8.0 * k, 0.3 * k, -2.0 * k])
+        n = rng.normal(size=3)
+        n /= np.linalg.norm(n)
+        frame = tangent_frame(n)
+        for size in (1e-13, 1e-10, 1e-7, 1e-4):
+            targets = [(u, v) for u in rng.choice(isolines, 4, replace=False) for v in rng.uniform(-0.8, 0.8, 1)]
+            targets += [(rng.uniform(-0.9, 0.9), 0.0), (rng.uniform(-0.3, 0.3), 0.0)]   # the anchor's line
+            targets += [(u, 1.0 - abs(u)) for u in rng.uniform(-0.9, 0.9, 2)]             # the horizon
+            targets += [(0.0, rng.uniform(-0.5, 0.5))]                                      # x = 0
+            for u, v in targets:
+                v = float(np.clip(v, -(1.0 - abs(u)), 1.0 - abs(u)))
+                direction = frame.T @ octahedral_direction(u, v)
+                centre = p + rng.uniform(0.5, 2.0) * direction / np.linalg.norm(direction)
+                parts.append(tetrahedron(centre, size * rng.uniform(0.5, 2.0), rng))
+        points.append(p)
+        normals.append(n)
+    vertices, faces = ref.merge(*parts)
+    points, normals = np.array(points), np.array(normals)
+    with Scene(vertices, faces) as scene:
+        for resolution in (K, 2 * K):
+            fast = scene.integrate(points, normals, outputs=("ao", "bent_normal"), resolution=resolution, threads=2,
+                                   return_stats=True)
+            slow = scene.integrate(points, normals, outputs=("ao", "bent_normal"), resolution=resolution, threads=1,
+                                   contour_search="brute_force")
+            assert_same(fast, slow, ("ao", "bent_normal"))
+            stats = fast["stats"]
+            assert (stats["cluster_points"] == 1).all()
+            if resolution == K:  # the tetrahedra sit on these isolines (between those of 2 K)
+                assert (stats["crossings"] > 0).all() and (fast["ao"] < 1.0).all()
