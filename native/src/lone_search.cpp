@@ -48,9 +48,10 @@ bool projected_edge_is_quiet(Vec3 a, Vec3 b, bool tangent, double half_k) {
     // in the world frame one diamond.
     if (!(above(a.y, b.y) || below(a.y, b.y))) return false;
     if (!(above(a.z, b.z) || (!tangent && below(a.z, b.z)))) return false;
-    // One strip: with t = (u + 1) K / 2 + 1/2, isoline i sits at t = i + 1 (to rounding).
+    // One strip: with t = (u + 1) K / 2 + 1/2, isoline i sits at t = i + 1 (to rounding); t > 0, so
+    // truncation floors it (std::floor is a library call without SSE4.1).
     const double ta = (a.x / norm_a + 1.0) * half_k + 0.5, tb = (b.x / norm_b + 1.0) * half_k + 0.5;
-    return std::floor(min_of(ta, tb) - kEdgeStripMargin) == std::floor(max_of(ta, tb) + kEdgeStripMargin);
+    return int64_t(min_of(ta, tb) - kEdgeStripMargin) == int64_t(max_of(ta, tb) + kEdgeStripMargin);
 }
 
 // A lone point's values for the single-precision node tests.
