@@ -384,8 +384,12 @@ class Scene:
         self.info = {name: getattr(info, name) for name, _ in _SceneInfo._fields_[:-2]}
         self.info["centre"] = tuple(info.centre)
         self.info["scale"] = info.scale
-        corners = vertices[triangles.ravel()]
-        self._bounds = (corners.min(axis=0), corners.max(axis=0))
+        # The bounds of the referenced vertices, without a copy of every corner (a large scene's
+        # corners would take more memory than the native scene itself).
+        referenced = np.zeros(vertices.shape[0], bool)
+        referenced[triangles.ravel()] = True
+        used = vertices[referenced]
+        self._bounds = (used.min(axis=0), used.max(axis=0))
         #: Timings and work counters of the last integrate() call.
         self.last_integration: dict = {}
 

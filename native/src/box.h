@@ -8,22 +8,23 @@
 
 namespace sb {
 
-/// An axis-aligned box in Dim dimensions; starts empty.
-template <int Dim>
+/// An axis-aligned box in Dim dimensions, coordinates of type T (single precision where a box only
+/// guides a build and holding millions of them matters); starts empty.
+template <int Dim, class T = double>
 struct Box {
-    std::array<double, Dim> lo, hi;
+    std::array<T, Dim> lo, hi;
 
     Box() {
-        lo.fill(std::numeric_limits<double>::infinity());
-        hi.fill(-std::numeric_limits<double>::infinity());
+        lo.fill(std::numeric_limits<T>::infinity());
+        hi.fill(-std::numeric_limits<T>::infinity());
     }
 
     /// Grows the box to contain point p (anything indexable by 0..Dim-1).
     template <class P>
     void extend_point(const P& p) {
         for (int i = 0; i < Dim; ++i) {
-            lo[i] = std::min(lo[i], double(p[i]));
-            hi[i] = std::max(hi[i], double(p[i]));
+            lo[i] = std::min(lo[i], T(p[i]));
+            hi[i] = std::max(hi[i], T(p[i]));
         }
     }
 
@@ -36,8 +37,8 @@ struct Box {
     }
 
     bool empty() const { return lo[0] > hi[0]; }
-    double center(int axis) const { return 0.5 * (lo[axis] + hi[axis]); }
-    double extent(int axis) const { return hi[axis] - lo[axis]; }
+    T center(int axis) const { return T(0.5) * (lo[axis] + hi[axis]); }
+    T extent(int axis) const { return hi[axis] - lo[axis]; }
 };
 
 }  // namespace sb

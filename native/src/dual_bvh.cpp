@@ -22,7 +22,9 @@ constexpr double kPositionWeight = 8.0;
 DualBvh::DualBvh(const Mesh& mesh) : mesh_(mesh) {
     const size_t count = mesh.dual_edges.size();
     // Build keys: the normals of both (edge-oriented) face planes and the edge's extent in space.
-    std::vector<Box<6>> keys(count);
+    // In single precision: keys only shape the tree (every bound a search tests is computed below
+    // from the exact planes), and a large mesh has millions of them.
+    std::vector<Box<6, float>> keys(count);
     for (size_t i = 0; i < count; ++i) {
         const DualEdge& e = mesh.dual_edges[i];
         const auto& edge = mesh.edges[e.edge];
@@ -33,11 +35,13 @@ DualBvh::DualBvh(const Mesh& mesh) : mesh_(mesh) {
                 keys[i].extend_point(std::array<double, 6>{d.x, d.y, d.z, x.x, x.y, x.z});
             }
     }
-    auto cost = [](const Box<6>& b) {
-        return b.extent(0) + b.extent(1) + b.extent(2) + kPositionWeight * (b.extent(3) + b.extent(4) + b.extent(5)) + 1e-9;
+    auto cost = [](const Box<6, float>& b) {
+        return double(b.extent(0)) + b.extent(1) + b.extent(2) +
+               kPositionWeight * (double(b.extent(3)) + b.extent(4) + b.extent(5)) + 1e-9;
     };
     std::vector<uint32_t> order;
-    const auto binary = build_bvh<6>(keys, order, 4, cost);
+    const auto binary = build_bvh(keys, order, 4, cost);
+    keys = std::vector<Box<6, float>>();
 
     leaf_records_.resize(count);
     for (size_t i = 0; i < count; ++i) {

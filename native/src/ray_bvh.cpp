@@ -67,14 +67,17 @@ RayBvh::RayBvh(const Mesh& mesh) : mesh_(mesh) {
         const double x = b.extent(0), y = b.extent(1), z = b.extent(2);
         return x * y + y * z + z * x + 1e-12;
     };
-    const auto built = build_bvh<3>(boxes, leaf_faces_, 4, surface_area);
+    std::vector<Box<3>> node_boxes;
+    const auto built = build_bvh(boxes, leaf_faces_, 4, surface_area, &node_boxes);
+    boxes = std::vector<Box<3>>();
     nodes_.resize(built.size());
     for (size_t n = 0; n < built.size(); ++n) {
         // Inflate slightly so that the slab test can only err on the side of visiting a node.
+        const Box<3>& box = node_boxes[n];
         for (int k = 0; k < 3; ++k) {
-            const double pad = 1e-12 * (1.0 + std::fabs(built[n].box.lo[k]) + std::fabs(built[n].box.hi[k]));
-            nodes_[n].lo[k] = built[n].box.lo[k] - pad;
-            nodes_[n].hi[k] = built[n].box.hi[k] + pad;
+            const double pad = 1e-12 * (1.0 + std::fabs(box.lo[k]) + std::fabs(box.hi[k]));
+            nodes_[n].lo[k] = box.lo[k] - pad;
+            nodes_[n].hi[k] = box.hi[k] + pad;
         }
         nodes_[n].index = built[n].index;
         nodes_[n].count = built[n].count;
