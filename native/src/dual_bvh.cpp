@@ -43,12 +43,14 @@ DualBvh::DualBvh(const Mesh& mesh) : mesh_(mesh) {
     const auto binary = build_bvh(keys, order, 4, cost);
     keys = std::vector<Box<6, float>>();
 
-    leaf_records_.resize(count);
+    leaf_edges_.resize(count);
     for (size_t i = 0; i < count; ++i) {
         const DualEdge& e = mesh.dual_edges[order[i]];
-        const ContourEdge edge = {e.edge, 0, mesh.positions[mesh.edges[e.edge][0]], mesh.positions[mesh.edges[e.edge][1]]};
-        leaf_records_[i] = {edge, mesh.planes[e.f1.face], mesh.planes[e.f2.face], e.f1.sigma, e.f2.sigma};
+        // Note: a dual edge's faces run opposite ways along it (mesh.cpp), so sigma2 = -sigma1.
+        leaf_edges_[i] = {e.edge, {mesh.edges[e.edge][0], mesh.edges[e.edge][1]},
+                          e.f1.face | (e.f1.sigma < 0 ? kNegativeSigma : 0u), e.f2.face};
     }
+    order = std::vector<uint32_t>();
     if (binary.empty()) return;
 
     // Leaf range of every binary node (children follow their parents, so walk backwards).
@@ -67,16 +69,17 @@ DualBvh::DualBvh(const Mesh& mesh) : mesh_(mesh) {
     auto fill_child = [&](Node4& node, int slot, uint32_t b) {
         Box<3> primal;
         for (uint32_t i = first[b]; i < last[b]; ++i)
-            for (uint32_t v : mesh.edges[leaf_records_[i].edge.edge]) primal.extend_point(mesh.positions[v]);
+            for (uint32_t v : leaf_edges_[i].vertex) primal.extend_point(mesh.positions[v]);
         for (int k = 0; k < 3; ++k) node.origin[k][slot] = float(primal.center(k));
         const Vec3 o = {node.origin[0][slot], node.origin[1][slot], node.origin[2][slot]};
         Box<4> local;
         double radius = 0;
         for (uint32_t i = first[b]; i < last[b]; ++i) {
-            const UnresolvedEdge& e = leaf_records_[i];
-            for (const Vec4& d : {double(e.sigma1) * e.plane1, double(-e.sigma2) * e.plane2})
+            const LeafEdge& e = leaf_edges_[i];
+            const double sigma = double(e.sigma1());  // = -sigma2
+            for (const Vec4& d : {sigma * mesh.planes[e.face1()], sigma * mesh.planes[e.face2]})
                 local.extend_point(Vec4{d.x, d.y, d.z, d.w + d.x * o.x + d.y * o.y + d.z * o.z});
-            for (uint32_t v : mesh.edges[e.edge.edge]) radius = std::fmax(radius, length(mesh.positions[v] - o));
+            for (uint32_t v : e.vertex) radius = std::fmax(radius, length(mesh.positions[v] - o));
         }
         node.radius[slot] = round_up_to_float(radius * (1 + 1e-12));
         double scale = 0;
@@ -166,12 +169,11 @@ ContourEdge DualBvh::contour(uint32_t edge, int change) const {
 
 inline void DualBvh::test_leaf_edge(uint32_t leaf_edge, Vec3 p, Vec3 normal, HalfSpaceFilter filter,
                                     std::vector<ContourEdge>& out) const {
-    const UnresolvedEdge& e = leaf_records_[leaf_edge];
-    const int change = depth_change_at(e, p);
+    const LeafEdge& e = leaf_edges_[leaf_edge];
+    const int change = leaf_change(e, p);
     if (change == 0) return;
-    if (filter == HalfSpaceFilter::Exact && edge_below(e.edge.edge, p, normal)) return;
-    out.push_back(e.edge);
-    out.back().depth_change = change;
+    if (filter == HalfSpaceFilter::Exact && edge_below(e.edge, p, normal)) return;
+    out.push_back(leaf_contour(leaf_edge, change));
 }
 
 namespace {
@@ -415,28 +417,33 @@ void DualBvh::search_candidates(const PointBox& box, ContourCandidates& out, Con
     // The leaves' edges, with the loads of those a few leaves ahead asked for while these are tested.
     constexpr size_t kPrefetchAhead = 8;
     for (size_t r = 0; r < leaves.size() && r < kPrefetchAhead; ++r)
-        prefetch_range(&leaf_records_[leaves[r].first], leaves[r].count * sizeof(UnresolvedEdge));
+        prefetch_range(&leaf_edges_[leaves[r].first], leaves[r].count * sizeof(LeafEdge));
     for (size_t r = 0; r < leaves.size(); ++r) {
         if (r + kPrefetchAhead < leaves.size()) {
             const LeafRun& ahead = leaves[r + kPrefetchAhead];
-            prefetch_range(&leaf_records_[ahead.first], ahead.count * sizeof(UnresolvedEdge));
+            prefetch_range(&leaf_edges_[ahead.first], ahead.count * sizeof(LeafEdge));
+        }
+        // Half as far ahead (their edges have arrived by now), the faces' planes and end points.
+        if (r + kPrefetchAhead / 2 < leaves.size()) {
+            const LeafRun& ahead = leaves[r + kPrefetchAhead / 2];
+            for (uint32_t e = ahead.first; e < ahead.first + ahead.count; ++e) prefetch_edge_data(leaf_edges_[e]);
         }
         const LeafRun run = leaves[r];
         stats.edges_tested += run.count;
         for (uint32_t i = run.first; i < run.first + run.count; ++i) {
-            const UnresolvedEdge& e = leaf_records_[i];
+            const LeafEdge& e = leaf_edges_[i];
+            const int s1 = side_over_box(mesh_.planes[e.face1()], box, magnitude);
+            const int s2 = side_over_box(mesh_.planes[e.face2], box, magnitude);
+            const bool unresolved = s1 == 0 || s2 == 0;
+            const int change = -e.sigma1() * (s1 - s2);  // when resolved
+            if (!unresolved && change == 0) continue;
             // Wholly below every point's horizon, or out of every point's reach: no point of the
             // box sees any of it.
-            if (cull && below_every_plane(box, below_reach, e.edge.a) && below_every_plane(box, below_reach, e.edge.b))
-                continue;
-            if (bounded && !segment_meets_ball(e.edge.a, e.edge.b, box.centre, ball_radius * (1 + 1e-9))) continue;
-            const int s1 = side_over_box(e.plane1, box, magnitude), s2 = side_over_box(e.plane2, box, magnitude);
-            if (s1 == 0 || s2 == 0) {
-                out.unresolved.push_back(&e);  // the tree's own record, not a copy
-                continue;
-            }
-            const int change = -(e.sigma1 * s1 + e.sigma2 * s2);
-            if (change != 0) out.found.push_back(leaf_contour(i, change));
+            const Vec3 a = mesh_.positions[e.vertex[0]], b = mesh_.positions[e.vertex[1]];
+            if (cull && below_every_plane(box, below_reach, a) && below_every_plane(box, below_reach, b)) continue;
+            if (bounded && !segment_meets_ball(a, b, box.centre, ball_radius * (1 + 1e-9))) continue;
+            if (unresolved) out.records.push_back(leaf_record(i));
+            else out.found.push_back(leaf_contour(i, change));
         }
     }
 }
@@ -505,25 +512,75 @@ void DualBvh::refine_candidates(const ContourCandidates& parent, const PointBox&
     for (const ContourEdge& edge : out.found) out.resolved.push_back(&edge);
 }
 
+namespace {
+
+// The new index of each of `count` items in the order `each_named` names them first (names of
+// items already numbered are skipped); the items never named follow in their order.
+template <class EachNamed>
+std::vector<uint32_t> order_of_first_naming(size_t count, EachNamed each_named) {
+    constexpr uint32_t kUnset = 0xffffffffu;
+    std::vector<uint32_t> new_index(count, kUnset);
+    uint32_t next = 0;
+    each_named([&](uint32_t item) {
+        if (new_index[item] == kUnset) new_index[item] = next++;
+    });
+    for (uint32_t& index : new_index)
+        if (index == kUnset) index = next++;
+    return new_index;
+}
+
+}  // namespace
+
+std::vector<uint32_t> DualBvh::face_order() const {
+    return order_of_first_naming(mesh_.faces.size(), [&](auto&& name) {
+        for (const LeafEdge& e : leaf_edges_) {
+            name(e.face1());
+            name(e.face2);
+        }
+    });
+}
+
+std::vector<uint32_t> DualBvh::vertex_order() const {
+    return order_of_first_naming(mesh_.positions.size(), [&](auto&& name) {
+        for (const LeafEdge& e : leaf_edges_) {
+            name(e.vertex[0]);
+            name(e.vertex[1]);
+        }
+    });
+}
+
+void DualBvh::renumber(const std::vector<uint32_t>& new_face, const std::vector<uint32_t>& new_vertex) {
+    for (LeafEdge& e : leaf_edges_) {
+        e.face1_and_sign = new_face[e.face1()] | (e.face1_and_sign & kNegativeSigma);
+        e.face2 = new_face[e.face2];
+        for (uint32_t& v : e.vertex) v = new_vertex[v];
+    }
+}
+
 int DualBvh::special_change(uint32_t index, Vec3 p) const {
     const uint32_t begin = mesh_.special_offsets[index], end = mesh_.special_offsets[index + 1];
     return depth_change(mesh_.planes, &mesh_.special_faces[begin], int(end - begin), p);
 }
 
 ContourEdge DualBvh::leaf_contour(uint32_t leaf_edge, int change) const {
-    ContourEdge edge = leaf_records_[leaf_edge].edge;
-    edge.depth_change = change;
-    return edge;
+    const LeafEdge& e = leaf_edges_[leaf_edge];
+    return {e.edge, change, mesh_.positions[e.vertex[0]], mesh_.positions[e.vertex[1]]};
+}
+
+UnresolvedEdge DualBvh::leaf_record(uint32_t leaf_edge) const {
+    const LeafEdge& e = leaf_edges_[leaf_edge];
+    return {leaf_contour(leaf_edge, 0), mesh_.planes[e.face1()], mesh_.planes[e.face2], e.sigma1(), -e.sigma1()};
 }
 
 void DualBvh::find_contours_brute_force(Vec3 p, Vec3 normal, HalfSpaceFilter filter, std::vector<ContourEdge>& out,
                                         ContourSearchStats& stats) const {
     test_special_edges(p, normal, filter, out, stats);
-    // Mesh order, not leaf order, so this shares nothing with the tree. Edge by edge, the half-space
-    // filter is exact for both filter levels (there are no nodes to cull).
-    for (const DualEdge& e : mesh_.dual_edges) {
+    // Every edge, with depth_change() of mesh.h on its faces: nothing of the tree but the list of
+    // edges. Edge by edge, the half-space filter is exact for both filter levels (there are no
+    // nodes to cull).
+    for (const LeafEdge& e : leaf_edges_) {
         ++stats.edges_tested;
-        const EdgeFace faces[2] = {e.f1, e.f2};
+        const EdgeFace faces[2] = {{e.face1(), e.sigma1()}, {e.face2, -e.sigma1()}};
         const int change = depth_change(mesh_.planes, faces, 2, p);
         if (change == 0) continue;
         if (filter != HalfSpaceFilter::None && edge_below(e.edge, p, normal)) continue;

@@ -90,9 +90,7 @@ struct ContourCandidates {
     std::vector<ContourEdge> found;             ///< contour edges of every point in the box, resolved here
     std::vector<const ContourEdge*> resolved;   ///< all contour edges of every point in the box: found
                                                 ///< here or in the candidates these were refined from
-    std::vector<UnresolvedEdge> records;        ///< storage for the unresolved edges the tree does not hold
-                                                ///< (special edges of one or two faces); the tree's
-                                                ///< own records serve for the others
+    std::vector<UnresolvedEdge> records;        ///< storage for the unresolved edges found here
     std::vector<const UnresolvedEdge*> unresolved;  ///< edges with one or two faces, to test per point:
                                                     ///< records here or in the candidates refined from
     std::vector<uint32_t> unresolved_special;   ///< non-manifold edges (indices into Mesh::special_edges)
@@ -168,6 +166,16 @@ public:
     /// Depth change at p of special edge `index` (into Mesh::special_edges); 0: not a contour edge.
     int special_change(uint32_t index, Vec3 p) const;
 
+    /// Numberings of the mesh's faces and vertices in the order the tree's leaves first name them
+    /// (the new index of each), so that a search reads the planes and end points of neighbouring
+    /// edges from neighbouring memory; those of no manifold edge follow in their order.
+    std::vector<uint32_t> face_order() const;
+    std::vector<uint32_t> vertex_order() const;
+
+    /// Takes on a renumbering of the mesh's faces and vertices (the new index of each old one)
+    /// that the mesh has taken on too (renumber_mesh in mesh.h).
+    void renumber(const std::vector<uint32_t>& new_face, const std::vector<uint32_t>& new_vertex);
+
     /// Number of (4-wide) tree nodes.
     size_t node_count() const { return nodes_.size(); }
 
@@ -192,16 +200,46 @@ private:
                         std::vector<ContourEdge>& out) const;
     ContourEdge contour(uint32_t edge, int change) const;
     ContourEdge leaf_contour(uint32_t leaf_edge, int change) const;
+    // The record a search hands on for leaf edge `leaf_edge` (its depth change unset).
+    UnresolvedEdge leaf_record(uint32_t leaf_edge) const;
     void search_candidates(const PointBox& box, ContourCandidates& out, ContourSearchStats& stats) const;
     struct PacketPoint;
     unsigned lone_children(const Node4& node, const PacketPoint& point) const;
 
     const Mesh& mesh_;
     std::vector<Node4> nodes_;
-    // The manifold edges in leaf order, each with its end points and copies of its face planes
-    // (bit-identical to Mesh::planes, so a face gets the same sign here as anywhere else): two cache
-    // lines that a search reads together, and the record it hands on for an unresolved edge.
-    std::vector<UnresolvedEdge> leaf_records_;
+    // A manifold edge as the tree holds it, in leaf order: the edge, its canonical end points
+    // (Mesh::positions) and its two faces (Mesh::planes, numbered in space so that neighbouring
+    // edges' planes lie together), the first face's orientation along the edge in bit 31 (set:
+    // sigma1 = -1; the second face runs the other way, sigma2 = -sigma1).
+    struct LeafEdge {
+        uint32_t edge;
+        uint32_t vertex[2];
+        uint32_t face1_and_sign;
+        uint32_t face2;
+
+        uint32_t face1() const { return face1_and_sign & 0x7fffffffu; }
+        int sigma1() const { return (face1_and_sign >> 31) != 0 ? -1 : 1; }
+    };
+    static constexpr uint32_t kNegativeSigma = 0x80000000u;
+    std::vector<LeafEdge> leaf_edges_;
+
+    // Asks for the planes of a leaf edge's faces (no effect on results).
+    void prefetch_edge_data(const LeafEdge& e) const {
+#if defined(__GNUC__) || defined(__clang__)
+        __builtin_prefetch(&mesh_.planes[e.face1()]);
+        __builtin_prefetch(&mesh_.planes[e.face2]);
+#else
+        (void)e;
+#endif
+    }
+
+    // Depth change at p of a leaf edge: depth_change_at() of its record, from the mesh's planes.
+    int leaf_change(const LeafEdge& e, Vec3 p) const {
+        const int side1 = plane_value(mesh_.planes[e.face1()], p) >= 0.0 ? 1 : -1;
+        const int side2 = plane_value(mesh_.planes[e.face2], p) >= 0.0 ? 1 : -1;
+        return -e.sigma1() * (side1 - side2);
+    }
 };
 
 }  // namespace sb

@@ -169,11 +169,16 @@ void DualBvh::find_lone_contours(const LonePoint* points, size_t count, bool tan
     }
     // The leaves' edges, with those a few leaves ahead asked for while these are tested.
     for (size_t r = 0; r < leaves.size() && r < kLeavesAhead; ++r)
-        prefetch_bytes(&leaf_records_[leaves[r].first], leaves[r].count * sizeof(UnresolvedEdge));
+        prefetch_bytes(&leaf_edges_[leaves[r].first], leaves[r].count * sizeof(LeafEdge));
     for (size_t r = 0; r < leaves.size(); ++r) {
         if (r + kLeavesAhead < leaves.size()) {
             const LoneSearchScratch::LeafVisit& ahead = leaves[r + kLeavesAhead];
-            prefetch_bytes(&leaf_records_[ahead.first], ahead.count * sizeof(UnresolvedEdge));
+            prefetch_bytes(&leaf_edges_[ahead.first], ahead.count * sizeof(LeafEdge));
+        }
+        // Half as far ahead (their edges have arrived by now), the faces' planes and end points.
+        if (r + kLeavesAhead / 2 < leaves.size()) {
+            const LoneSearchScratch::LeafVisit& ahead = leaves[r + kLeavesAhead / 2];
+            for (uint32_t e = ahead.first; e < ahead.first + ahead.count; ++e) prefetch_edge_data(leaf_edges_[e]);
         }
         const LoneSearchScratch::LeafVisit leaf = leaves[r];
         for (uint64_t mask = leaf.points; mask != 0; mask &= mask - 1) {
@@ -181,14 +186,13 @@ void DualBvh::find_lone_contours(const LonePoint* points, size_t count, bool tan
             const LonePoint& lone = points[i];
             stats[i].edges_tested += int32_t(leaf.count);
             for (uint32_t e = leaf.first; e < leaf.first + leaf.count; ++e) {
-                const UnresolvedEdge& record = leaf_records_[e];
-                const int change = depth_change_at(record, lone.p);
+                const LeafEdge& edge = leaf_edges_[e];
+                const int change = leaf_change(edge, lone.p);
                 if (change == 0) continue;
-                const Vec3 a = lone.frame.to_local(record.edge.a - lone.p);
-                const Vec3 b = lone.frame.to_local(record.edge.b - lone.p);
+                const Vec3 a = lone.frame.to_local(mesh_.positions[edge.vertex[0]] - lone.p);
+                const Vec3 b = lone.frame.to_local(mesh_.positions[edge.vertex[1]] - lone.p);
                 if (projected_edge_is_quiet(a, b, tangent, half_k)) continue;
-                out[i].push_back(record.edge);
-                out[i].back().depth_change = change;
+                out[i].push_back(leaf_contour(e, change));
             }
         }
     }

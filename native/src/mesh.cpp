@@ -54,6 +54,28 @@ struct EdgeRecord {
 
 }  // namespace
 
+void renumber_mesh(Mesh& mesh, const std::vector<uint32_t>& new_face, const std::vector<uint32_t>& new_vertex) {
+    auto permute = [](auto& values, const std::vector<uint32_t>& new_index) {
+        auto moved = values;
+        for (size_t i = 0; i < values.size(); ++i) moved[new_index[i]] = values[i];
+        values.swap(moved);
+    };
+    permute(mesh.faces, new_face);
+    permute(mesh.planes, new_face);
+    permute(mesh.face_input_index, new_face);
+    for (EdgeFace& face : mesh.special_faces) face.face = new_face[face.face];
+    for (DualEdge& edge : mesh.dual_edges) {
+        edge.f1.face = new_face[edge.f1.face];
+        edge.f2.face = new_face[edge.f2.face];
+    }
+    permute(mesh.positions, new_vertex);
+    permute(mesh.representative, new_vertex);
+    for (auto& face : mesh.faces)
+        for (uint32_t& v : face) v = new_vertex[v];
+    for (auto& edge : mesh.edges)
+        for (uint32_t& v : edge) v = new_vertex[v];
+}
+
 bool build_mesh(const double* vertices, int64_t vertex_count, const int64_t* triangles,
                 int64_t triangle_count, Mesh& mesh, std::string& error) {
     mesh = Mesh{};

@@ -72,15 +72,19 @@ struct Mesh {
     Vec3 centre;
     double scale = 1.0;
 
-    std::vector<Vec3> positions;                 ///< welded vertices, normalised coordinates
+    std::vector<Vec3> positions;                 ///< welded vertices, normalised coordinates (Scene
+                                                 ///< renumbers them as its dual BVH reads them)
     std::vector<uint32_t> representative;        ///< welded vertex -> smallest input index at that position
-    std::vector<std::array<uint32_t, 3>> faces;  ///< kept faces, welded indices, input winding
+    /// Kept faces, welded indices, input winding; Scene renumbers them in the order its dual BVH
+    /// reads them (face_input_index gives a face's triangle in the input).
+    std::vector<std::array<uint32_t, 3>> faces;
     std::vector<uint32_t> face_input_index;      ///< kept face -> input triangle index
     std::vector<Vec4> planes;                    ///< unit-normal plane of each kept face (its winding)
     double max_plane_error = 0.0;                ///< largest plane_error() of the kept faces
-    std::vector<std::array<uint32_t, 2>> edges;  ///< canonical (lower, higher) welded vertex indices
+    std::vector<std::array<uint32_t, 2>> edges;  ///< canonical end points (lower, higher welded index as
+                                                 ///< build_mesh numbered them)
 
-    std::vector<DualEdge> dual_edges;            ///< manifold, consistently wound edges
+    std::vector<DualEdge> dual_edges;            ///< manifold, consistently wound edges (until the dual BVH takes them)
     std::vector<uint32_t> special_edges;         ///< boundary, non-manifold and mis-wound edges
     std::vector<uint32_t> special_offsets;       ///< CSR offsets into special_faces (size + 1)
     std::vector<EdgeFace> special_faces;
@@ -90,6 +94,11 @@ struct Mesh {
     /// Maps a world-space point into normalised coordinates.
     Vec3 to_local(Vec3 world) const { return (world - centre) / scale; }
 };
+
+/// Renumbers the kept faces and the welded vertices: face f becomes new_face[f] and vertex v
+/// new_vertex[v] (permutations), in every array that names them. An edge keeps the order of its end
+/// points (so its orientation, and every sign derived from it, stays as build_mesh made it).
+void renumber_mesh(Mesh& mesh, const std::vector<uint32_t>& new_face, const std::vector<uint32_t>& new_vertex);
 
 /// Builds the mesh from world-space vertices (n x 3) and triangles (m x 3, indices into vertices).
 /// Returns false with a message when the input is unusable (indices out of range, non-finite).

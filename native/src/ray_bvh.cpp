@@ -188,7 +188,7 @@ RayHit RayBvh::closest_hit(Vec3 origin, Vec3 direction, double t_max) const {
         if (det == 0.0) return;  // seen edge-on
         const double t = ray.sz * (e0 * tri.z[0] + e1 * tri.z[1] + e2 * tri.z[2]) / det;
         if (!(t >= 0.0) || t > best_t) return;
-        if (t == best_t && best.face >= 0 && int64_t(f) > best.face) return;
+        if (t == best_t && best.face >= 0 && mesh_.face_input_index[f] > mesh_.face_input_index[size_t(best.face)]) return;
         best.face = f;
         best.t = t;
         best.barycentric[0] = e0 / det;

@@ -42,7 +42,7 @@ public:
 
     /// The closest face hit by origin + t * direction with 0 <= t <= t_max, from either side
     /// (normalised coordinates). Watertight: a ray through a shared edge or vertex hits one of
-    /// the faces there; equal t goes to the lowest face index, so the answer does not depend on
+    /// the faces there; equal t goes to the face first in the input, so the answer does not depend on
     /// the traversal. A ray in a face's plane does not hit it.
     RayHit closest_hit(Vec3 origin, Vec3 direction, double t_max) const;
 

@@ -7,6 +7,14 @@ std::unique_ptr<Scene> Scene::create(const double* vertices, int64_t vertex_coun
     std::unique_ptr<Scene> scene(new Scene());
     if (!build_mesh(vertices, vertex_count, triangles, triangle_count, scene->mesh_, error)) return nullptr;
     scene->dual_bvh_ = std::make_unique<DualBvh>(scene->mesh_);
+    // The tree holds the manifold edges now (in its own order): the mesh's list is not needed again.
+    scene->mesh_.dual_edges = std::vector<DualEdge>();
+    // Faces and vertices numbered as the tree's leaves name them: a search reads the planes and
+    // end points of neighbouring edges together.
+    const std::vector<uint32_t> face_order = scene->dual_bvh_->face_order();
+    const std::vector<uint32_t> vertex_order = scene->dual_bvh_->vertex_order();
+    renumber_mesh(scene->mesh_, face_order, vertex_order);
+    scene->dual_bvh_->renumber(face_order, vertex_order);
     scene->ray_bvh_ = std::make_unique<RayBvh>(scene->mesh_);
     return scene;
 }
