@@ -19,14 +19,14 @@ constexpr double kPositionWeight = 8.0;
 
 }  // namespace
 
-DualBvh::DualBvh(const Mesh& mesh) : mesh_(mesh) {
-    const size_t count = mesh.dual_edges.size();
+DualBvh::DualBvh(const Mesh& mesh, std::vector<DualEdge> edges) : mesh_(mesh) {
+    const size_t count = edges.size();
     // Build keys: the normals of both (edge-oriented) face planes and the edge's extent in space.
     // In single precision: keys only shape the tree (every bound a search tests is computed below
     // from the exact planes), and a large mesh has millions of them.
     std::vector<Box<6, float>> keys(count);
     for (size_t i = 0; i < count; ++i) {
-        const DualEdge& e = mesh.dual_edges[i];
+        const DualEdge& e = edges[i];
         const auto& edge = mesh.edges[e.edge];
         const Vec4 d1 = double(e.f1.sigma) * mesh.planes[e.f1.face], d2 = double(-e.f2.sigma) * mesh.planes[e.f2.face];
         for (const Vec4& d : {d1, d2})
@@ -40,17 +40,18 @@ DualBvh::DualBvh(const Mesh& mesh) : mesh_(mesh) {
                kPositionWeight * (double(b.extent(3)) + b.extent(4) + b.extent(5)) + 1e-9;
     };
     std::vector<uint32_t> order;
-    const auto binary = build_bvh(keys, order, 4, cost);
+    const auto binary = build_bvh(keys, order, 6, cost);
     keys = std::vector<Box<6, float>>();
 
     leaf_edges_.resize(count);
     for (size_t i = 0; i < count; ++i) {
-        const DualEdge& e = mesh.dual_edges[order[i]];
+        const DualEdge& e = edges[order[i]];
         // Note: a dual edge's faces run opposite ways along it (mesh.cpp), so sigma2 = -sigma1.
         leaf_edges_[i] = {e.edge, {mesh.edges[e.edge][0], mesh.edges[e.edge][1]},
                           e.f1.face | (e.f1.sigma < 0 ? kNegativeSigma : 0u), e.f2.face};
     }
     order = std::vector<uint32_t>();
+    edges = std::vector<DualEdge>();
     if (binary.empty()) return;
 
     // Leaf range of every binary node (children follow their parents, so walk backwards).
@@ -98,7 +99,7 @@ DualBvh::DualBvh(const Mesh& mesh) : mesh_(mesh) {
     // has four, opening the child with the most edges first.
     struct Pending { uint32_t binary_node, parent, slot; };
     std::vector<Pending> pending;
-    auto make_node = [&](uint32_t b) {
+    auto children_of = [&](uint32_t b) {
         std::vector<uint32_t> children;
         if (binary[b].is_leaf()) {
             children.push_back(b);  // a tree of a single leaf: one node with one child
@@ -116,6 +117,10 @@ DualBvh::DualBvh(const Mesh& mesh) : mesh_(mesh) {
                 children.push_back(binary[open].index + 1);
             }
         }
+        return children;
+    };
+    auto make_node = [&](uint32_t b) {
+        const std::vector<uint32_t> children = children_of(b);
         const uint32_t index = uint32_t(nodes_.size());
         nodes_.emplace_back();
         Node4& node = nodes_[index];
@@ -134,6 +139,16 @@ DualBvh::DualBvh(const Mesh& mesh) : mesh_(mesh) {
         }
         return index;
     };
+    // As many nodes as the collapse makes, counted first (growing the array would hold two copies).
+    size_t node_count = 0;
+    for (std::vector<uint32_t> open = {0}; !open.empty();) {
+        const uint32_t b = open.back();
+        open.pop_back();
+        ++node_count;
+        for (uint32_t child : children_of(b))
+            if (!binary[child].is_leaf()) open.push_back(child);
+    }
+    nodes_.reserve(node_count);
     make_node(0);
     while (!pending.empty()) {
         const Pending task = pending.back();

@@ -125,8 +125,9 @@ inline void ensure_arrays(ContourCandidates& candidates) {
 /// Finds the contour edges of a mesh seen from a point.
 class DualBvh {
 public:
-    /// Builds the tree over mesh.dual_edges. The mesh must outlive this object.
-    explicit DualBvh(const Mesh& mesh);
+    /// Builds the tree over `edges`, the mesh's manifold edges (Mesh::dual_edges, handed over: the
+    /// tree keeps them in its own form). The mesh must outlive this object.
+    DualBvh(const Mesh& mesh, std::vector<DualEdge> edges);
 
     /// Appends every contour edge of p (normalised coordinates): the manifold ones from the tree and
     /// the always-tested ones. `normal` is the half-space normal (unit length) unless filter is None.

@@ -54,12 +54,30 @@ struct EdgeRecord {
 
 }  // namespace
 
+namespace {
+
+// Moves values[i] to values[new_index[i]] in place, cycle by cycle (a copy of the largest arrays
+// would set the scene's peak memory).
+template <class T>
+void permute_in_place(std::vector<T>& values, const std::vector<uint32_t>& new_index) {
+    std::vector<bool> placed(values.size(), false);
+    for (size_t start = 0; start < values.size(); ++start) {
+        if (placed[start]) continue;
+        T carried = values[start];
+        size_t at = start;
+        while (!placed[new_index[at]]) {
+            const size_t to = new_index[at];
+            std::swap(carried, values[to]);
+            placed[to] = true;
+            at = to;
+        }
+    }
+}
+
+}  // namespace
+
 void renumber_mesh(Mesh& mesh, const std::vector<uint32_t>& new_face, const std::vector<uint32_t>& new_vertex) {
-    auto permute = [](auto& values, const std::vector<uint32_t>& new_index) {
-        auto moved = values;
-        for (size_t i = 0; i < values.size(); ++i) moved[new_index[i]] = values[i];
-        values.swap(moved);
-    };
+    auto permute = [](auto& values, const std::vector<uint32_t>& new_index) { permute_in_place(values, new_index); };
     permute(mesh.faces, new_face);
     permute(mesh.planes, new_face);
     permute(mesh.face_input_index, new_face);

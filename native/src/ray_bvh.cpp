@@ -60,27 +60,42 @@ struct ShearedRay {
 }  // namespace
 
 RayBvh::RayBvh(const Mesh& mesh) : mesh_(mesh) {
-    std::vector<Box<3>> boxes(mesh.faces.size());
+    // Build keys in single precision (they only shape the tree); the nodes' bounds are computed
+    // below from the exact vertices.
+    std::vector<Box<3, float>> boxes(mesh.faces.size());
     for (size_t f = 0; f < mesh.faces.size(); ++f)
         for (uint32_t v : mesh.faces[f]) boxes[f].extend_point(mesh.positions[v]);
-    auto surface_area = [](const Box<3>& b) {
+    auto surface_area = [](const Box<3, float>& b) {
         const double x = b.extent(0), y = b.extent(1), z = b.extent(2);
         return x * y + y * z + z * x + 1e-12;
     };
-    std::vector<Box<3>> node_boxes;
-    const auto built = build_bvh(boxes, leaf_faces_, 4, surface_area, &node_boxes);
-    boxes = std::vector<Box<3>>();
+    const auto built = build_bvh(boxes, leaf_faces_, 4, surface_area);
+    boxes = std::vector<Box<3, float>>();
+    // Bounds of every node from the exact vertices (children follow their parents, so walk
+    // backwards): a leaf's inflated slightly, so that the slab test can only err on the side of
+    // visiting a node, and rounded outwards; an inner node's the union of its children's.
     nodes_.resize(built.size());
-    for (size_t n = 0; n < built.size(); ++n) {
-        // Inflate slightly so that the slab test can only err on the side of visiting a node.
-        const Box<3>& box = node_boxes[n];
-        for (int k = 0; k < 3; ++k) {
-            const double pad = 1e-12 * (1.0 + std::fabs(box.lo[k]) + std::fabs(box.hi[k]));
-            nodes_[n].lo[k] = box.lo[k] - pad;
-            nodes_[n].hi[k] = box.hi[k] + pad;
+    for (size_t n = built.size(); n-- > 0;) {
+        Node& node = nodes_[n];
+        node.index = built[n].index;
+        node.count = built[n].count;
+        if (built[n].is_leaf()) {
+            Box<3> box;
+            for (uint32_t i = node.index; i < node.index + node.count; ++i)
+                for (uint32_t v : mesh.faces[leaf_faces_[i]]) box.extend_point(mesh.positions[v]);
+            for (int k = 0; k < 3; ++k) {
+                const double pad = 1e-12 * (1.0 + std::fabs(box.lo[k]) + std::fabs(box.hi[k]));
+                node.lo[k] = round_down_to_float(box.lo[k] - pad);
+                node.hi[k] = round_up_to_float(box.hi[k] + pad);
+            }
+        } else {
+            const Node& a = nodes_[node.index];
+            const Node& b = nodes_[node.index + 1];
+            for (int k = 0; k < 3; ++k) {
+                node.lo[k] = std::min(a.lo[k], b.lo[k]);
+                node.hi[k] = std::max(a.hi[k], b.hi[k]);
+            }
         }
-        nodes_[n].index = built[n].index;
-        nodes_[n].count = built[n].count;
     }
 }
 

@@ -62,8 +62,9 @@ private:
     template <class NodeTest, class FaceVisit>
     void walk(NodeTest&& node_test, FaceVisit&& visit_face) const;
 
+    // Bounds in single precision, rounded outwards (32 bytes a node).
     struct Node {
-        double lo[3], hi[3];
+        float lo[3], hi[3];
         uint32_t index, count;
     };
     const Mesh& mesh_;

@@ -6,8 +6,8 @@ std::unique_ptr<Scene> Scene::create(const double* vertices, int64_t vertex_coun
                                      int64_t triangle_count, std::string& error) {
     std::unique_ptr<Scene> scene(new Scene());
     if (!build_mesh(vertices, vertex_count, triangles, triangle_count, scene->mesh_, error)) return nullptr;
-    scene->dual_bvh_ = std::make_unique<DualBvh>(scene->mesh_);
-    // The tree holds the manifold edges now (in its own order): the mesh's list is not needed again.
+    // The tree takes the manifold edges (it keeps them in its own form and order).
+    scene->dual_bvh_ = std::make_unique<DualBvh>(scene->mesh_, std::move(scene->mesh_.dual_edges));
     scene->mesh_.dual_edges = std::vector<DualEdge>();
     // Faces and vertices numbered as the tree's leaves name them: a search reads the planes and
     // end points of neighbouring edges together.

@@ -17,6 +17,9 @@ inline float round_up_to_float(double x) {
     return double(f) >= x ? f : std::nextafter(f, INFINITY);
 }
 
+/// The largest float <= x (round_up_to_float's twin for lower bounds).
+inline float round_down_to_float(double x) { return -round_up_to_float(-x); }
+
 /// A 3D vector or point in double precision.
 struct Vec3 {
     double x = 0, y = 0, z = 0;
