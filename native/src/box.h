@@ -8,15 +8,15 @@
 
 namespace sb {
 
-/// An axis-aligned box in Dim dimensions, coordinates of type T (single precision where a box only
-/// guides a build and holding millions of them matters); starts empty.
+/// An axis-aligned box in Dim dimensions, coordinates of type T (single precision or quantised
+/// integers where a box only guides a build and holding millions of them matters); starts empty.
 template <int Dim, class T = double>
 struct Box {
     std::array<T, Dim> lo, hi;
 
     Box() {
-        lo.fill(std::numeric_limits<T>::infinity());
-        hi.fill(-std::numeric_limits<T>::infinity());
+        lo.fill(std::numeric_limits<T>::has_infinity ? std::numeric_limits<T>::infinity() : std::numeric_limits<T>::max());
+        hi.fill(std::numeric_limits<T>::has_infinity ? -std::numeric_limits<T>::infinity() : std::numeric_limits<T>::lowest());
     }
 
     /// Grows the box to contain point p (anything indexable by 0..Dim-1).
@@ -37,8 +37,8 @@ struct Box {
     }
 
     bool empty() const { return lo[0] > hi[0]; }
-    T center(int axis) const { return T(0.5) * (lo[axis] + hi[axis]); }
-    T extent(int axis) const { return hi[axis] - lo[axis]; }
+    double center(int axis) const { return 0.5 * (double(lo[axis]) + double(hi[axis])); }
+    double extent(int axis) const { return double(hi[axis]) - double(lo[axis]); }
 };
 
 }  // namespace sb

@@ -48,10 +48,11 @@ std::vector<BvhNode> build_bvh(const std::vector<Box<Dim, T>>& boxes, std::vecto
     while (!stack.empty()) {
         const Task task = stack.back();
         stack.pop_back();
-        Box<Dim, T> box, centroid_box;
+        Box<Dim, T> box;
+        Box<Dim> centroid_box;
         for (uint32_t i = task.begin; i < task.end; ++i) {
             box.extend(boxes[order[i]]);
-            std::array<T, Dim> c;
+            std::array<double, Dim> c;
             for (int k = 0; k < Dim; ++k) c[k] = centroid(order[i], k);
             centroid_box.extend_point(c);
         }

@@ -21,10 +21,12 @@ constexpr double kPositionWeight = 8.0;
 
 DualBvh::DualBvh(const Mesh& mesh, std::vector<DualEdge> edges) : mesh_(mesh) {
     const size_t count = edges.size();
-    // Build keys: the normals of both (edge-oriented) face planes and the edge's extent in space.
-    // In single precision: keys only shape the tree (every bound a search tests is computed below
-    // from the exact planes), and a large mesh has millions of them.
-    std::vector<Box<6, float>> keys(count);
+    // Build keys: the normals of both (edge-oriented) face planes and the edge's extent in space,
+    // quantised to 16 bits over [-1, 1] (normalised coordinates lie there): keys only shape the tree
+    // (every bound a search tests is computed below from the exact planes), and a large mesh has
+    // millions of them.
+    auto quantised = [](double x) { return uint16_t(std::lround((min_of(1.0, max_of(-1.0, x)) + 1.0) * 32767.5)); };
+    std::vector<Box<6, uint16_t>> keys(count);
     for (size_t i = 0; i < count; ++i) {
         const DualEdge& e = edges[i];
         const auto& edge = mesh.edges[e.edge];
@@ -32,16 +34,17 @@ DualBvh::DualBvh(const Mesh& mesh, std::vector<DualEdge> edges) : mesh_(mesh) {
         for (const Vec4& d : {d1, d2})
             for (uint32_t v : edge) {
                 const Vec3 x = mesh.positions[v];
-                keys[i].extend_point(std::array<double, 6>{d.x, d.y, d.z, x.x, x.y, x.z});
+                keys[i].extend_point(std::array<uint16_t, 6>{quantised(d.x), quantised(d.y), quantised(d.z),
+                                                             quantised(x.x), quantised(x.y), quantised(x.z)});
             }
     }
-    auto cost = [](const Box<6, float>& b) {
-        return double(b.extent(0)) + b.extent(1) + b.extent(2) +
-               kPositionWeight * (double(b.extent(3)) + b.extent(4) + b.extent(5)) + 1e-9;
+    auto cost = [](const Box<6, uint16_t>& b) {
+        return b.extent(0) + b.extent(1) + b.extent(2) + kPositionWeight * (b.extent(3) + b.extent(4) + b.extent(5)) +
+               1e-9;
     };
     std::vector<uint32_t> order;
     const auto binary = build_bvh(keys, order, 6, cost);
-    keys = std::vector<Box<6, float>>();
+    keys = std::vector<Box<6, uint16_t>>();
 
     leaf_edges_.resize(count);
     for (size_t i = 0; i < count; ++i) {

@@ -46,10 +46,14 @@ std::vector<uint32_t> weld(const double* v, int64_t n, std::vector<uint32_t>& re
     return welded;
 }
 
+// A face's side of an edge, 12 bytes (three per face, the largest array of the build).
 struct EdgeRecord {
-    uint64_t key;  // (lower << 32) | higher
-    uint32_t face;
-    int32_t sigma;
+    uint32_t lower, higher;  // the edge's welded end points
+    uint32_t face_and_sign;  // bit 31: the face runs against the canonical direction (sigma = -1)
+
+    uint32_t face() const { return face_and_sign & 0x7fffffffu; }
+    int32_t sigma() const { return (face_and_sign >> 31) != 0 ? -1 : 1; }
+    bool same_edge(const EdgeRecord& other) const { return lower == other.lower && higher == other.higher; }
 };
 
 }  // namespace
@@ -138,6 +142,10 @@ bool build_mesh(const double* vertices, int64_t vertex_count, const int64_t* tri
     }
 
     // Keep faces with three distinct welded vertices and a normal that is not lost to rounding.
+    // (Arrays are reserved at their final size where it is known: growing one holds two copies.)
+    mesh.faces.reserve(size_t(triangle_count));
+    mesh.face_input_index.reserve(size_t(triangle_count));
+    mesh.planes.reserve(size_t(triangle_count));
     std::vector<char> referenced(mesh.positions.size(), 0);
     for (int64_t t = 0; t < triangle_count; ++t) {
         const uint32_t i0 = welded[size_t(triangles[3 * t])];
@@ -174,28 +182,39 @@ bool build_mesh(const double* vertices, int64_t vertex_count, const int64_t* tri
         for (int k = 0; k < 3; ++k) {
             const uint32_t from = mesh.faces[f][k], to = mesh.faces[f][(k + 1) % 3];
             const uint32_t lo = std::min(from, to), hi = std::max(from, to);
-            records.push_back({(uint64_t(lo) << 32) | hi, f, from == lo ? 1 : -1});
+            records.push_back({lo, hi, f | (from == lo ? 0u : 0x80000000u)});
         }
     }
     std::sort(records.begin(), records.end(), [](const EdgeRecord& a, const EdgeRecord& b) {
-        return a.key != b.key ? a.key < b.key : a.face < b.face;
+        if (a.lower != b.lower) return a.lower < b.lower;
+        return a.higher != b.higher ? a.higher < b.higher : a.face() < b.face();
     });
+    size_t edge_count = 0, dual_count = 0;
+    for (size_t i = 0; i < records.size();) {
+        size_t j = i;
+        while (j < records.size() && records[j].same_edge(records[i])) ++j;
+        ++edge_count;
+        dual_count += j - i == 2 && records[i].sigma() == -records[i + 1].sigma();
+        i = j;
+    }
+    mesh.edges.reserve(edge_count);
+    mesh.dual_edges.reserve(dual_count);
     mesh.special_offsets.push_back(0);
     for (size_t i = 0; i < records.size();) {
         size_t j = i;
-        while (j < records.size() && records[j].key == records[i].key) ++j;
+        while (j < records.size() && records[j].same_edge(records[i])) ++j;
         const uint32_t edge = uint32_t(mesh.edges.size());
-        mesh.edges.push_back({uint32_t(records[i].key >> 32), uint32_t(records[i].key & 0xffffffffu)});
+        mesh.edges.push_back({records[i].lower, records[i].higher});
         const size_t count = j - i;
-        if (count == 2 && records[i].sigma == -records[i + 1].sigma) {
-            mesh.dual_edges.push_back({edge, {records[i].face, records[i].sigma},
-                                       {records[i + 1].face, records[i + 1].sigma}});
+        if (count == 2 && records[i].sigma() == -records[i + 1].sigma()) {
+            mesh.dual_edges.push_back({edge, {records[i].face(), records[i].sigma()},
+                                       {records[i + 1].face(), records[i + 1].sigma()}});
         } else {
             if (count == 1) ++mesh.stats.boundary_edges;
             else if (count == 2) ++mesh.stats.miswound_edges;
             else ++mesh.stats.nonmanifold_edges;
             mesh.special_edges.push_back(edge);
-            for (size_t r = i; r < j; ++r) mesh.special_faces.push_back({records[r].face, records[r].sigma});
+            for (size_t r = i; r < j; ++r) mesh.special_faces.push_back({records[r].face(), records[r].sigma()});
             mesh.special_offsets.push_back(uint32_t(mesh.special_faces.size()));
         }
         i = j;
