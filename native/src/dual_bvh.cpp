@@ -441,10 +441,15 @@ void DualBvh::search_candidates(const PointBox& box, ContourCandidates& out, Con
             const LeafRun& ahead = leaves[r + kPrefetchAhead];
             prefetch_range(&leaf_edges_[ahead.first], ahead.count * sizeof(LeafEdge));
         }
-        // Half as far ahead (their edges have arrived by now), the faces' planes and end points.
+        // Half as far ahead (their edges have arrived by now), the faces' planes and the end points
+        // (most edges a cluster's walk reaches are candidates, which need them).
         if (r + kPrefetchAhead / 2 < leaves.size()) {
             const LeafRun& ahead = leaves[r + kPrefetchAhead / 2];
-            for (uint32_t e = ahead.first; e < ahead.first + ahead.count; ++e) prefetch_edge_data(leaf_edges_[e]);
+            for (uint32_t e = ahead.first; e < ahead.first + ahead.count; ++e) {
+                prefetch_edge_data(leaf_edges_[e]);
+                prefetch(&mesh_.positions[leaf_edges_[e].vertex[0]]);
+                prefetch(&mesh_.positions[leaf_edges_[e].vertex[1]]);
+            }
         }
         const LeafRun run = leaves[r];
         stats.edges_tested += run.count;

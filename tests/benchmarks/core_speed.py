@@ -17,7 +17,13 @@ on the ground around it. For each mesh, in one run and on one core each:
 - the growth of our cost and Embree's with the triangle count: exponents fitted over each
   subdivision family and over every mesh from 6k to 1M triangles;
 - the bake's expected time (Scene.estimate: a timed sample of the points) against the measured
-  time of integrating a whole bake's worth of points on every core.
+  time of integrating a whole bake's worth of points on every core;
+- scattered points (no two within many texels of each other: a low-poly prop's vertices in a dense
+  scene, a small target), which the core searches alone (native/src/lone_search.cpp): ours at
+  K = 32 beside Embree's 256 rays on the same points, bit-identical to the brute-force scan on a
+  subset;
+- the peak memory of building the scene (Scene(), measured in a fresh process: the growth of its
+  resident memory, bytes per triangle).
 
 With --distances it measures instead the time per point of AO within a maximum distance R
 (Scene.integrate(max_distance=R)) against unbounded AO, on beast.obj on its ground plane (R a
@@ -57,7 +63,11 @@ DISTANCE_K = 256
 # (name, model, Loop levels): families of the same shape at growing density.
 MESHES = (("teapot", "teapot", 0), ("spot", "spot", 0), ("beast", "beast", 0), ("smooth sphere", "sphere", 0),
           ("teapot L2", "teapot", 2), ("spot L2", "spot", 2), ("beast L1", "beast", 1), ("teapot L3", "teapot", 3),
-          ("beast L2", "beast", 2))
+          ("beast L2", "beast", 2), ("beast L3", "beast", 3))
+SCATTERED_K = 32
+SCATTERED_RAYS = 256
+SCATTERED_BRUTE = 48  # scattered points checked against the brute-force scan
+MEMORY_TARGET = 200   # issue 22: peak memory of the core scene, bytes per triangle
 
 
 def load_model(model: str, levels: int):
@@ -66,6 +76,45 @@ def load_model(model: str, levels: int):
     else:
         vertices, faces = load_obj(MODELS / f"{model}.obj")
     return loop_subdivide(vertices, faces, levels) if levels else weld(vertices, faces)
+
+
+_PEAK_MEMORY_PROBE = r"""
+import sys
+import numpy as np
+sys.path.insert(0, sys.argv[1])
+from addon.core import Scene, _load_library
+
+def resident(field):
+    with open("/proc/self/status") as status:
+        for line in status:
+            if line.startswith(field):
+                return int(line.split()[1]) * 1024
+
+data = np.load(sys.argv[2])
+vertices, triangles = data["vertices"], data["triangles"]
+_load_library()
+with open("/proc/self/clear_refs", "w") as refs:
+    refs.write("5")  # the peak so far becomes the current size
+before = resident("VmRSS:")
+scene = Scene(vertices, triangles)
+print((resident("VmHWM:") - before) / len(triangles))
+"""
+
+
+def scene_peak_bytes(vertices, triangles) -> float:
+    """Peak memory of Scene(vertices, triangles) in bytes per triangle: the growth of a fresh
+    process's resident memory while it builds the scene (Linux; NaN elsewhere)."""
+    import subprocess
+    import tempfile
+
+    if not Path("/proc/self/clear_refs").exists():
+        return float("nan")
+    with tempfile.TemporaryDirectory() as folder:
+        path = Path(folder) / "mesh.npz"
+        np.savez(path, vertices=np.asarray(vertices, np.float64), triangles=np.asarray(triangles, np.int64))
+        done = subprocess.run([sys.executable, "-c", _PEAK_MEMORY_PROBE, str(ROOT), str(path)], capture_output=True,
+                              text=True)
+    return float(done.stdout.strip()) if done.returncode == 0 else float("nan")
 
 
 def ours(scene, points, normals, resolution, return_stats=False):
@@ -111,18 +160,28 @@ def measure_mesh(label, model, levels, args):
     scene = Scene(*merged)
     build = time.perf_counter() - started
     row = {"mesh": label, "triangles": int(scene.info["faces"]), "build_s": build}
+    row["peak_bytes"] = scene_peak_bytes(*merged)
     reference, _, _ = ours(scene, points, normals, REFERENCE_K)
     sampler = EmbreeSampler(*merged)
     sampler.ao(points[:4], normals[:4], 4)  # Embree builds its BVH on the first query: not timed
+    # Scattered points: patches of one point, half on the model and half on the ground.
+    lone_p, lone_n = bake_points((vertices, faces), ground, bounds, args.scattered, per_patch=1, seed=3)
+    # Counters from runs of their own (a point searched alone counts its contour edges with a
+    # second, full walk; the timed runs ask for none).
+    stats = scene.integrate(points, normals, resolution=32, threads=1, return_stats=True)["stats"]
+    row["contours"] = float(stats["contour_edges"].mean())
+    lone_stats = scene.integrate(lone_p, lone_n, resolution=SCATTERED_K, threads=1, return_stats=True)["stats"]
+    row["lone_fraction"] = float(np.mean(lone_stats["cluster_points"] == 1))
+    row["lone_contours"] = float(lone_stats["contour_edges"].mean())
+    row["lone_projected"] = float(lone_stats["edges_projected"].mean())
     # Rounds of every measurement, ours and Embree's interleaved so that a spell of load on this
     # shared machine slows both; each cell keeps its fastest round (the results are the same in each).
     for round_index in range(args.repeats):
         for k in OURS_K:
-            ao, us, stats = ours(scene, points, normals, k, return_stats=True)
+            ao, us, _ = ours(scene, points, normals, k)
             previous = row.get(f"ours{k}")
             row[f"ours{k}"] = (min(us, previous[0]) if previous else us, rmse(ao, reference))
             if k == 32 and round_index == 0:
-                row["contours"] = float(stats["contour_edges"].mean())
                 subset = slice(0, min(len(points), 256))  # one run of neighbours, as the core groups them
                 brute = scene.integrate(points[subset], normals[subset], resolution=k, threads=1,
                                         contour_search="brute_force")["ao"]
@@ -131,6 +190,15 @@ def measure_mesh(label, model, levels, args):
             ao, us = embree_ao(sampler, points, normals, rays)
             previous = row.get(f"embree{rays}")
             row[f"embree{rays}"] = (min(us, previous[0]) if previous else us, rmse(ao, reference))
+        lone_ao, us, _ = ours(scene, lone_p, lone_n, SCATTERED_K)
+        row["lone_ours"] = min(us, row.get("lone_ours", us))
+        _, us = embree_ao(sampler, lone_p, lone_n, SCATTERED_RAYS)
+        row["lone_embree"] = min(us, row.get("lone_embree", us))
+        if round_index == 0:
+            subset = slice(0, min(len(lone_p), SCATTERED_BRUTE))
+            brute = scene.integrate(lone_p[subset], lone_n[subset], resolution=SCATTERED_K, threads=1,
+                                    contour_search="brute_force")["ao"]
+            row["lone_bit_identical"] = bool(np.array_equal(brute, lone_ao[subset]))
     times = np.array([row[f"embree{r}"][0] for r in EMBREE_RAYS])
     errors = np.array([row[f"embree{r}"][1] for r in EMBREE_RAYS])
     our_time, our_error = row["ours32"]
@@ -161,11 +229,32 @@ def table(rows) -> list[str]:
     return out
 
 
+def scattered_table(rows) -> list[str]:
+    out = [f"| mesh | triangles | searched alone | contour edges / point | kept for the sweep | ours K = {SCATTERED_K} "
+           f"| Embree {SCATTERED_RAYS} rays | ours / Embree | = brute force |",
+           "|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        out.append(f"| {r['mesh']} | {r['triangles']:,} | {100 * r['lone_fraction']:.0f} % | {r['lone_contours']:,.0f} "
+                   f"| {r['lone_projected']:,.0f} | {r['lone_ours']:.1f} µs | {r['lone_embree']:.1f} µs "
+                   f"| {r['lone_ours'] / r['lone_embree']:.2f}x | {'yes' if r['lone_bit_identical'] else '**no**'} |")
+    return out
+
+
+def memory_table(rows) -> list[str]:
+    out = ["| mesh | triangles | scene build | peak memory of the scene |", "|---|---|---|---|"]
+    for r in rows:
+        peak = r["peak_bytes"]
+        cell = "n/a" if math.isnan(peak) else f"{peak:.0f} bytes / triangle ({peak * r['triangles'] / 2**20:.0f} MiB)"
+        out.append(f"| {r['mesh']} | {r['triangles']:,} | {r['build_s']:.2f} s | {cell} |")
+    return out
+
+
 def growth(rows) -> list[str]:
     families = {}
     for r in rows:
         families.setdefault(r["mesh"].split()[0], []).append(r)
-    out = ["| meshes | triangles | ours K = 32 | ours K = 256 | Embree 256 rays |", "|---|---|---|---|---|"]
+    out = ["| meshes | triangles | ours K = 32 | ours K = 256 | Embree 256 rays | ours K = 32, scattered "
+           "| Embree 256 rays, scattered |", "|---|---|---|---|---|---|---|"]
     groups = [(name, members) for name, members in families.items() if len(members) > 1]
     groups.append(("all", rows))
     for name, members in groups:
@@ -173,6 +262,8 @@ def growth(rows) -> list[str]:
         cells = [name, f"{int(tri.min()):,} to {int(tri.max()):,}"]
         for key in ("ours32", "ours256", "embree256"):
             cells.append(f"T^{exponent(tri, np.array([m[key][0] for m in members])):.2f}")
+        for key in ("lone_ours", "lone_embree"):
+            cells.append(f"T^{exponent(tri, np.array([m[key] for m in members])):.2f}")
         out.append("| " + " | ".join(cells) + " |")
     return out
 
@@ -292,6 +383,7 @@ def main(argv=None) -> int:
     parser.add_argument("--repeats", type=int, default=3,
                         help="rounds of the speed table's measurements; each cell keeps its fastest")
     parser.add_argument("--bake-points", type=int, default=32768, help="points of the estimated bake per mesh")
+    parser.add_argument("--scattered", type=int, default=512, help="scattered shade points per mesh")
     parser.add_argument("--meshes", nargs="+", help="labels to measure (default: all)")
     parser.add_argument("--out", type=Path, default=ROOT / "docs" / "core_speed.md", help="markdown file to write")
     parser.add_argument("--distances", action="store_true",
@@ -313,6 +405,8 @@ def main(argv=None) -> int:
         row["bake_points"] = args.bake_points
         rows.append(row)
         print(table([row])[-1], flush=True)
+        print(scattered_table([row])[-1], flush=True)
+        print(memory_table([row])[-1], flush=True)
         if label == "beast":
             verdict = "meets" if row["ours256"][0] <= TARGET_US else "misses"
             print(f"  -> beast at K = 256: {row['ours256'][0]:.0f} us of one core per AO integral; {verdict} the "
@@ -329,6 +423,19 @@ def main(argv=None) -> int:
             "takes to reach our K = 32 error (both from Embree's three measurements, log-log). '= brute force': "
             "our K = 32 AO on one run of 256 points is bit-identical to a scan that tests every edge.", ""]
     head += table(rows)
+    scattered_part = ["## Scattered points", "",
+                      f"{args.scattered} shade points per mesh with no two within many texels of each other (patches "
+                      "of one point, half on the model and half on the ground: a low-poly prop's vertices in a dense "
+                      "scene, a small target), the same machine and run as the table above, one core each, the fastest "
+                      f"of {args.repeats} rounds. The core searches such points alone, 64 at a time "
+                      "(native/src/lone_search.cpp): 'searched alone' is the share of points that were, 'kept for the "
+                      "sweep' the contour edges per point its search kept (those that may cross an isoline or the line "
+                      f"v = 0). '= brute force': our K = {SCATTERED_K} AO at {SCATTERED_BRUTE} of the points is "
+                      "bit-identical to a scan that tests every edge.", ""] + scattered_table(rows)
+    memory_part = ["## Memory of the scene", "",
+                   "Peak memory of building the scene (Scene(vertices, triangles) in a fresh process: the growth of "
+                   f"its resident memory), and the build's time in the benchmark's process. Target: at most "
+                   f"{MEMORY_TARGET} bytes per triangle.", ""] + memory_table(rows)
     growth_part = ["## Growth with the triangle count", "",
                    "Exponent a of time per point ~ T^a, least squares over each family of Loop subdivisions and "
                    "over every mesh.", ""] + growth(rows)
@@ -336,8 +443,10 @@ def main(argv=None) -> int:
                      f"`Scene.estimate` (what a bake's plan reports) against the measured time of integrating "
                      f"{args.bake_points:,} bake-like points at K = 32 on every core, in the same run.", ""]
     estimate_part += estimates(rows)
-    print("\n".join(growth_part + [""] + estimate_part))
+    print("\n".join(scattered_part + [""] + memory_part + [""] + growth_part + [""] + estimate_part))
     write_part(args.out, None, "\n".join(head))
+    write_part(args.out, "## Scattered points", "\n".join(scattered_part))
+    write_part(args.out, "## Memory of the scene", "\n".join(memory_part))
     write_part(args.out, "## Growth with the triangle count", "\n".join(growth_part))
     write_part(args.out, "## Expected time of a bake", "\n".join(estimate_part))
     print(f"written {args.out}")
