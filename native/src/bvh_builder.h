@@ -22,21 +22,52 @@ struct BvhNode {
     bool is_leaf() const { return count != 0; }
 };
 
-/// Builds a BVH over primitive boxes. On return `order` lists the primitives in leaf order, and
-/// `node_boxes` (unless null) the bounds of each node. `cost(box)` estimates how often a query
-/// visits a box; the build minimises sum(cost(child) * primitives(child)). Deterministic: the same
-/// input gives the same tree. Beyond the boxes it holds 8 bytes per node and 4 per primitive.
+/// Reorders positions [begin, end) so that the one at `nth` is where a sort by `less` would put it,
+/// none before it greater and none after it smaller (Hoare's selection), moving elements only
+/// through `swap` (so that parallel arrays move together). Deterministic.
+template <class Less, class Swap>
+void select_nth(uint32_t begin, uint32_t nth, uint32_t end, Less less, Swap swap) {
+    while (end - begin > 1) {
+        // Median of three as the pivot, moved to the front.
+        const uint32_t middle = begin + (end - begin) / 2, last = end - 1;
+        if (less(middle, begin)) swap(middle, begin);
+        if (less(last, begin)) swap(last, begin);
+        if (less(last, middle)) swap(last, middle);
+        swap(begin, middle);  // pivot (the median) at begin
+        uint32_t i = begin + 1, j = end - 1;
+        while (true) {
+            while (i <= j && less(i, begin)) ++i;
+            while (i <= j && less(begin, j)) --j;
+            if (i >= j) break;
+            swap(i, j);
+            ++i;
+            --j;
+        }
+        swap(begin, j);  // the pivot to its place
+        if (j == nth) return;
+        if (nth < j) end = j;
+        else begin = j + 1;
+    }
+}
+
+/// Builds a BVH over primitive boxes (taken over: the build reorders them with the primitives, so
+/// that each pass over a node's primitives reads memory in order). On return `order` lists the
+/// primitives in leaf order. `cost(box)` estimates how often a query visits a box; the build
+/// minimises sum(cost(child) * primitives(child)). Deterministic: the same input gives the same
+/// tree. Beyond the boxes it holds 8 bytes per node and 4 per primitive.
 template <int Dim, class T, class Cost>
-std::vector<BvhNode> build_bvh(const std::vector<Box<Dim, T>>& boxes, std::vector<uint32_t>& order,
-                               int max_leaf_size, Cost cost, std::vector<Box<Dim, T>>* node_boxes = nullptr) {
+std::vector<BvhNode> build_bvh(std::vector<Box<Dim, T>> boxes, std::vector<uint32_t>& order, int max_leaf_size,
+                               Cost cost) {
     constexpr int kBins = 16;
     std::vector<BvhNode> nodes;
-    if (node_boxes) node_boxes->clear();
     order.resize(boxes.size());
     std::iota(order.begin(), order.end(), 0u);
     if (boxes.empty()) return nodes;
-    // Centroids from the boxes as they are needed (a copy of them would double the build's memory).
-    auto centroid = [&](uint32_t primitive, int axis) { return boxes[primitive].center(axis); };
+    auto centroid = [&](uint32_t position, int axis) { return boxes[position].center(axis); };
+    auto swap_primitives = [&](uint32_t a, uint32_t b) {
+        std::swap(boxes[a], boxes[b]);
+        std::swap(order[a], order[b]);
+    };
 
     // Below this depth splits fall back to the median, which bounds the depth (and so the fixed
     // traversal stacks) by kMedianDepth + log2(primitives).
@@ -48,17 +79,11 @@ std::vector<BvhNode> build_bvh(const std::vector<Box<Dim, T>>& boxes, std::vecto
     while (!stack.empty()) {
         const Task task = stack.back();
         stack.pop_back();
-        Box<Dim, T> box;
         Box<Dim> centroid_box;
         for (uint32_t i = task.begin; i < task.end; ++i) {
-            box.extend(boxes[order[i]]);
             std::array<double, Dim> c;
-            for (int k = 0; k < Dim; ++k) c[k] = centroid(order[i], k);
+            for (int k = 0; k < Dim; ++k) c[k] = centroid(i, k);
             centroid_box.extend_point(c);
-        }
-        if (node_boxes) {
-            if (node_boxes->size() < nodes.size()) node_boxes->resize(nodes.size());
-            (*node_boxes)[task.node] = box;
         }
         const uint32_t count = task.end - task.begin;
         if (count <= uint32_t(max_leaf_size)) {
@@ -67,32 +92,37 @@ std::vector<BvhNode> build_bvh(const std::vector<Box<Dim, T>>& boxes, std::vecto
             continue;
         }
 
-        // Binned search for the cheapest split plane over all axes.
+        // Binned search for the cheapest split plane over all axes, every axis binned in one pass.
+        auto bin_of = [&](uint32_t position, int axis) {
+            const double lo = centroid_box.lo[axis], extent = centroid_box.extent(axis);
+            return std::min(kBins - 1, int(kBins * (centroid(position, axis) - lo) / extent));
+        };
+        Box<Dim, T> bin_box[Dim][kBins];
+        uint32_t bin_count[Dim][kBins] = {};
+        for (uint32_t i = task.begin; i < task.end; ++i)
+            for (int axis = 0; axis < Dim; ++axis) {
+                if (!(centroid_box.extent(axis) > 0.0)) continue;
+                const int b = bin_of(i, axis);
+                bin_box[axis][b].extend(boxes[i]);
+                ++bin_count[axis][b];
+            }
         double best_cost = std::numeric_limits<double>::infinity();
         int best_axis = -1, best_bin = 0;
         for (int axis = 0; axis < Dim; ++axis) {
-            const double lo = centroid_box.lo[axis], extent = centroid_box.extent(axis);
-            if (!(extent > 0.0)) continue;
-            Box<Dim, T> bin_box[kBins];
-            uint32_t bin_count[kBins] = {};
-            for (uint32_t i = task.begin; i < task.end; ++i) {
-                const int b = std::min(kBins - 1, int(kBins * (centroid(order[i], axis) - lo) / extent));
-                bin_box[b].extend(boxes[order[i]]);
-                ++bin_count[b];
-            }
+            if (!(centroid_box.extent(axis) > 0.0)) continue;
             double right_cost[kBins];
             Box<Dim, T> acc;
             uint32_t acc_count = 0;
             for (int b = kBins - 1; b > 0; --b) {
-                acc.extend(bin_box[b]);
-                acc_count += bin_count[b];
+                acc.extend(bin_box[axis][b]);
+                acc_count += bin_count[axis][b];
                 right_cost[b] = acc_count ? cost(acc) * acc_count : 0.0;
             }
             acc = Box<Dim, T>();
             acc_count = 0;
             for (int b = 0; b < kBins - 1; ++b) {
-                acc.extend(bin_box[b]);
-                acc_count += bin_count[b];
+                acc.extend(bin_box[axis][b]);
+                acc_count += bin_count[axis][b];
                 if (acc_count == 0 || acc_count == count) continue;
                 const double c = cost(acc) * acc_count + right_cost[b + 1];
                 if (c < best_cost) {
@@ -104,22 +134,24 @@ std::vector<BvhNode> build_bvh(const std::vector<Box<Dim, T>>& boxes, std::vecto
         }
 
         uint32_t mid;
-        if (task.depth >= kMedianDepth) {
+        if (task.depth >= kMedianDepth || best_axis < 0) {
+            // Deep (or all centroids coincide): the median along the widest axis, by selection.
             int axis = 0;
             for (int k = 1; k < Dim; ++k)
                 if (centroid_box.extent(k) > centroid_box.extent(axis)) axis = k;
             mid = task.begin + count / 2;
-            std::nth_element(order.begin() + task.begin, order.begin() + mid, order.begin() + task.end,
-                             [&](uint32_t a, uint32_t b) { return centroid(a, axis) < centroid(b, axis); });
-        } else if (best_axis >= 0) {
-            const double lo = centroid_box.lo[best_axis], extent = centroid_box.extent(best_axis);
-            mid = uint32_t(std::partition(order.begin() + task.begin, order.begin() + task.end,
-                                          [&](uint32_t p) {
-                                              const int b = std::min(kBins - 1, int(kBins * (centroid(p, best_axis) - lo) / extent));
-                                              return b <= best_bin;
-                                          }) - order.begin());
+            select_nth(task.begin, mid, task.end, [&](uint32_t a, uint32_t b) { return centroid(a, axis) < centroid(b, axis); },
+                       swap_primitives);
         } else {
-            mid = task.begin + count / 2;  // all centroids coincide: split by count
+            // Those in bins up to best_bin first (a two-sided partition).
+            uint32_t left = task.begin, right = task.end;
+            while (true) {
+                while (left < right && bin_of(left, best_axis) <= best_bin) ++left;
+                while (left < right && bin_of(right - 1, best_axis) > best_bin) --right;
+                if (left >= right) break;
+                swap_primitives(left, right - 1);
+            }
+            mid = left;
         }
         if (mid == task.begin || mid == task.end) mid = task.begin + count / 2;
 

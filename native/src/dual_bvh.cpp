@@ -43,8 +43,8 @@ DualBvh::DualBvh(const Mesh& mesh, std::vector<DualEdge> edges) : mesh_(mesh) {
                1e-9;
     };
     std::vector<uint32_t> order;
-    const auto binary = build_bvh(keys, order, 6, cost);
-    keys = std::vector<Box<6, uint16_t>>();
+    const auto binary = build_bvh(std::move(keys), order, 6, cost);
+
 
     leaf_edges_.resize(count);
     for (size_t i = 0; i < count; ++i) {

@@ -69,8 +69,8 @@ RayBvh::RayBvh(const Mesh& mesh) : mesh_(mesh) {
         const double x = b.extent(0), y = b.extent(1), z = b.extent(2);
         return x * y + y * z + z * x + 1e-12;
     };
-    const auto built = build_bvh(boxes, leaf_faces_, 4, surface_area);
-    boxes = std::vector<Box<3, float>>();
+    const auto built = build_bvh(std::move(boxes), leaf_faces_, 4, surface_area);
+
     // Bounds of every node from the exact vertices (children follow their parents, so walk
     // backwards): a leaf's inflated slightly, so that the slab test can only err on the side of
     // visiting a node, and rounded outwards; an inner node's the union of its children's.
