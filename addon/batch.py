@@ -22,7 +22,7 @@ importable, so it also runs from an installed extension's folder
 (``blender -b SCENE.blend --python .../extensions/user_default/silhouette_bake/batch.py -- ...``).
 
 Options and defaults
-    Every setting of the panel has a flag (``PROPERTY_FLAGS`` in ``addon/cli/arguments.py`` maps each property of
+    Every setting of the panel has a flag (``property_flags()`` in ``addon/cli/arguments.py`` maps each property of
     ``scene.silhouette_bake`` to its flag; tests/test_cli_parity.py fails on a property without
     one).  A flag not given falls back to the file's Silhouette Bake setting where the file set it
     (``is_property_set``), then to Blender's own setting where it has one (``CYCLES_FALLBACKS``:
@@ -48,7 +48,7 @@ Options and defaults
     --uv-map NAME        the UV map to bake through.  Default: each mesh's active UV map
     --resolution K       the core's resolution K (2-4096) or a preset name (draft, medium, high,
                          very_high, ultra).  Default: the scene's Silhouette Bake quality if it
-                         was set in the file, else Medium (K = 32)
+                         was set in the file, else the panel's default, High (K = 64)
     --margin N           texels filled around UV islands.  Default: Cycles' bake margin (16)
     --texel-samples N    N x N shade points per texel (1 to 8).  Default: 1
     --texel-footprint texel|cycles  where those points lie: over the whole texel, or over Cycles'
@@ -80,7 +80,7 @@ Options and defaults
                          input, given explicitly).  image: also save a .blend with the baked
                          images packed into it (32-bit float), only when given
     --threads N          core threads.  Default (or 0): Blender's render threads if they are
-                         fixed, else all cores
+                         fixed, else all cores (the panel's Threads means the same)
     --lights scene|none  scene: the scene's lamps (sun, point, spot, area) and emissive materials add
                          to irradiance, vector irradiance and SH, with soft shadows, as in Cycles'
                          Diffuse bake; none: the world's light alone.  Default: the scene's
@@ -147,7 +147,9 @@ report.json (``"format": 1``)
     occluder_objects, occluder_instances, occluder_triangles, skipped_objects, threads,
     ao_distance {value (scene units, null = unbounded), unbounded, source} (null without AO or bent normal),
     estimated_seconds, estimate_basis, estimated_seconds_from_triangles, expected_error,
-    not_computed, warnings, lines},
+    not_computed, warnings, lines, left_out [{object, role (occluder, target or source), left_out,
+    triangles, instances, reasons {reason: triangles}, line}]: triangles that cannot be used
+    (``addon/mesh_checks.py``), one record per object and role},
     expected_error {text, resolution, ao_rmse, irradiance_relative_rmse, source},
     objects [{name, shade_points, core_seconds, destination, outputs [{output, label,
     expected_error {metric, value, measured_for}, and file, path, channels, width, height,
@@ -175,15 +177,16 @@ from pathlib import Path
 # Only the standard library at import time: ``python3 -m addon.batch`` may run in a Python
 # without bpy or numpy and then re-runs itself with the project's virtual environment.
 if __package__:  # imported as a package's module; run as a plain script it imports itself (the end)
-    from .cli.arguments import MAX_RESOLUTION, PROPERTY_FLAGS, parser, script_arguments  # noqa: F401
+    from .cli.arguments import MAX_RESOLUTION, parser, property_flags, script_arguments  # noqa: F401
     from .cli.errors import (EXIT_FAILED, EXIT_OK, EXIT_USAGE, PROG, BatchError, Interrupted,  # noqa: F401
                              UsageError, one_line)
     from .cli.progress import Progress  # noqa: F401
-    from .cli.properties import (CLI_DEFAULTS, CYCLES_FALLBACKS, DEFAULT_OUT, DEFAULT_QUALITY,  # noqa: F401
+    from .cli.properties import (CLI_DEFAULTS, CYCLES_FALLBACKS, DEFAULT_OUT,  # noqa: F401
                                  ResolvedSettings, resolve_properties)
     from .cli.report import REPORT_FORMAT, REPORT_NAME  # noqa: F401
     from .cli.run import PAUSE_ENV, Run  # noqa: F401
-    from .cli.scene import _blend_arguments, file_stem, in_blender_binary, open_blend  # noqa: F401
+    from .cli.scene import blend_arguments, in_blender_binary, open_blend  # noqa: F401
+    from .output_files import file_name, file_stem  # noqa: F401
     from .cli.signals import Signals
 
 DEBUG_ENV = "SILHOUETTE_BAKE_DEBUG"
@@ -198,13 +201,18 @@ def _ensure_bpy(argv: list[str]) -> None:
     except ImportError as error:
         problem = error
     root = Path(__file__).resolve().parent.parent
-    venv_python = root / ".venv" / "bin" / "python"
+    venv_python = root / ".venv" / ("Scripts/python.exe" if os.name == "nt" else "bin/python")
     if (venv_python.exists() and not os.environ.get(REEXEC_ENV)
             and Path(sys.prefix).resolve() != (root / ".venv").resolve()):
         os.environ[REEXEC_ENV] = "1"
         sys.stdout.flush()
         sys.stderr.flush()
-        os.execv(str(venv_python), [str(venv_python), str(Path(__file__).resolve()), *argv])
+        command = [str(venv_python), str(Path(__file__).resolve()), *argv]
+        if os.name == "nt":  # Windows has no exec: os.execv would start a second process and return at once
+            import subprocess
+
+            sys.exit(subprocess.run(command).returncode)
+        os.execv(str(venv_python), command)
     raise UsageError(f"this Python ({sys.executable}) cannot import bpy ({problem}); run "
                      "'python3 build.py setup' and use .venv/bin/python, or run inside Blender")
 

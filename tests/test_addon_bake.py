@@ -1,9 +1,11 @@
-"""The bake engine through the pip bpy module: what it writes equals an independent recomputation.
+"""The bake engine through the pip bpy module: its plumbing (what it exports, computes and writes).
 
-Images, colour/vector attributes and OpenEXR files are compared with addon.core run on shade
-points built by the pure shade-point layer from the test's own reading of the mesh; occluders
-(curves, text, geometry-nodes instances, hidden and shadowless objects) are checked against the
-depsgraph; a cancelled bake must leave nothing behind.
+Images, colour/vector attributes and OpenEXR files are compared with addon.core run on the
+add-on's own shade points (tests/addon_support.py's plumbing references: the same texel and vertex
+code, the mesh and the occluders read by the test); where those shade points lie is tested
+independently in tests/test_shade_points.py and against Cycles. Occluders (curves, text,
+geometry-nodes instances, hidden and shadowless objects) are checked against the depsgraph; a
+cancelled bake must leave nothing behind.
 """
 from __future__ import annotations
 
@@ -14,15 +16,15 @@ bpy = pytest.importorskip("bpy")
 
 from addon.blender import bake as engine  # noqa: E402
 from addon.blender.export import collect_occluders  # noqa: E402
-from addon.outputs import LAYOUTS  # noqa: E402
+from addon.outputs import REGISTRY  # noqa: E402
 from addon.settings import BakeSettings  # noqa: E402
 from tests.addon_support import (  # noqa: E402
     attribute_values,
     blank,
     box_on_ground,
     image_pixels,
-    reference_corners,
-    reference_texels,
+    core_on_corners,
+    core_on_texels,
     select_only,
     uniform_world,
 )
@@ -44,10 +46,10 @@ def test_images_equal_the_core(blank):
     uniform_world(COLOUR, strength=1.5)
     select_only(ground)
     report = engine.bake(bpy.context, _settings())
-    expected_names = {LAYOUTS[o].image_name("Ground", g) for o in ALL for g in LAYOUTS[o].groups}
+    expected_names = {REGISTRY[o].image_name("Ground", g) for o in ALL for g in REGISTRY[o].groups()}
     assert set(report.images) == expected_names and len(expected_names) == 1 + 1 + 1 + 3 + 4
     colour = np.array(COLOUR) * 1.5
-    reference, samples = reference_texels(ground, ALL, 48, colour, 24, 24, margin=2)
+    reference, samples = core_on_texels(ground, ALL, 48, colour, 24, 24, margin=2)
     assert np.all(image_pixels("Ground_ao")[..., 3] == 1.0) and samples.mask.all()  # the UVs span the image
     np.testing.assert_allclose(image_pixels("Ground_ao")[..., 0], reference["ao"][..., 0], atol=1e-6)
     np.testing.assert_allclose(image_pixels("Ground_ao")[..., 1], reference["ao"][..., 0], atol=1e-6)
@@ -96,9 +98,9 @@ def test_attributes_equal_the_core(blank, domain):
     uniform_world(COLOUR)
     select_only(cube)
     report = engine.bake(bpy.context, _settings(target="ATTRIBUTE", attribute_domain=domain))
-    names = {LAYOUTS[o].attribute_name("sb_", g) for o in ALL for g in LAYOUTS[o].groups}
+    names = {REGISTRY[o].attribute_name("sb_", g) for o in ALL for g in REGISTRY[o].groups()}
     assert {a.split(": ")[1] for a in report.attributes} == names
-    reference = reference_corners(cube, ALL, 48, np.array(COLOUR), domain)
+    reference = core_on_corners(cube, ALL, 48, np.array(COLOUR), domain)
     count = len(cube.data.vertices) if domain == "POINT" else len(cube.data.loops)
     ao = attribute_values(cube, "sb_ao")
     assert ao.shape == (count, 4) and cube.data.attributes["sb_ao"].domain == domain
@@ -145,20 +147,21 @@ def test_exr_files_have_named_channels(blank, tmp_path):
     uniform_world(COLOUR)
     select_only(ground)
     report = engine.bake(bpy.context, _settings(write_exr=True, exr_directory=str(tmp_path)))
-    assert sorted(report.files) == sorted(str(tmp_path / f"Ground_{o}.exr") for o in ALL)
-    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(f"Ground_{o}.exr" for o in ALL)  # no temporaries
+    assert sorted(report.files) == sorted(str(tmp_path / f"Ground.{o}.exr") for o in ALL)
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(f"Ground.{o}.exr" for o in ALL)  # no temporaries
     for output in ALL:
-        pixels, names = exr.read_exr(tmp_path / f"Ground_{output}.exr")
-        layout = LAYOUTS[output]
-        assert set(names) == set(layout.exr_channels) | {"A"}
+        pixels, names = exr.read_exr(tmp_path / f"Ground.{output}.exr")
+        layout = REGISTRY[output]
+        assert set(names) == set(layout.channels()) | {"A"}
         by_name = {name: pixels[..., i] for i, name in enumerate(names)}
-        np.testing.assert_array_equal(by_name["A"], image_pixels(layout.image_name("Ground", layout.groups[0]))[..., 3])
-        for group in layout.groups:
+        first = image_pixels(layout.image_name("Ground", layout.groups()[0]))
+        np.testing.assert_array_equal(by_name["A"], first[..., 3])
+        for group in layout.groups():
             image = image_pixels(layout.image_name("Ground", group))
             if output == "ao":
                 np.testing.assert_allclose(by_name["Y"], image[..., 0], atol=1e-7)
             elif output in ("bent_normal", "irradiance"):
-                for i, channel in enumerate(layout.exr_channels):
+                for i, channel in enumerate(layout.channels()):
                     np.testing.assert_allclose(by_name[channel], image[..., i], atol=1e-7)
             elif output == "vector_irradiance":   # image per colour, channels <colour>.<axis>
                 for i, axis in enumerate("XYZ"):
@@ -194,7 +197,7 @@ def test_active_image_node_keeps_unbaked_texels(blank):
     report = engine.bake(bpy.context, _settings(outputs=("ao",), image_source="ACTIVE_NODE", margin=0))
     assert report.images == ["GroundBake"]
     pixels = image_pixels("GroundBake")
-    reference, samples = reference_texels(ground, ("ao",), 48, None, 16, 16)
+    reference, samples = core_on_texels(ground, ("ao",), 48, None, 16, 16)
     mask = samples.mask
     assert 0 < mask.sum() < 16 * 16
     np.testing.assert_allclose(pixels[mask, 0], reference["ao"][mask, 0], atol=1e-6)
@@ -360,7 +363,7 @@ def test_two_targets_in_one_bake(blank):
     report = engine.bake(bpy.context, _settings(outputs=("ao",), target="ATTRIBUTE"))
     assert sorted(report.attributes) == ["Cube: sb_ao", "Ground: sb_ao"]
     for ob in (ground, cube):
-        reference = reference_corners(ob, ("ao",), 48, None, "POINT")
+        reference = core_on_corners(ob, ("ao",), 48, None, "POINT")
         np.testing.assert_allclose(attribute_values(ob, "sb_ao")[:, 0], reference["ao"][:, 0], atol=1e-6)
 
 
@@ -378,7 +381,7 @@ def test_scene_argument_supersampling_and_uv_map(blank):
     report = engine.bake(bpy.context.scene, settings)
     assert report.shade_points == 4 * 8 * 8
     ground.data.uv_layers.active = second
-    reference, samples = reference_texels(ground, ("ao",), 48, None, 16, 16, samples_per_axis=2)
+    reference, samples = core_on_texels(ground, ("ao",), 48, None, 16, 16, samples_per_axis=2)
     assert samples.mask.sum() == 8 * 8
     np.testing.assert_allclose(image_pixels("Ground_ao")[..., 0], reference["ao"][..., 0], atol=1e-6)
 
@@ -469,9 +472,9 @@ def test_ao_within_the_worlds_distance_equals_the_core(blank):
     outputs = ("ao", "bent_normal", "irradiance")
     report = engine.bake(bpy.context, _settings(outputs=outputs))
     assert report.plan.ao_distance == distance
-    bounded, _ = reference_texels(ground, ("ao", "bent_normal"), 48, np.array(COLOUR), 24, 24, margin=2,
+    bounded, _ = core_on_texels(ground, ("ao", "bent_normal"), 48, np.array(COLOUR), 24, 24, margin=2,
                                   max_distance=distance)
-    unbounded, _ = reference_texels(ground, ("ao", "irradiance"), 48, np.array(COLOUR), 24, 24, margin=2)
+    unbounded, _ = core_on_texels(ground, ("ao", "irradiance"), 48, np.array(COLOUR), 24, 24, margin=2)
     np.testing.assert_allclose(image_pixels("Ground_ao")[..., 0], bounded["ao"][..., 0], atol=1e-6)
     np.testing.assert_allclose(image_pixels("Ground_bent_normal")[..., :3], bounded["bent_normal"], atol=1e-6)
     np.testing.assert_allclose(image_pixels("Ground_irradiance")[..., :3], unbounded["irradiance"], atol=1e-6)
@@ -488,6 +491,6 @@ def test_targets_whose_file_names_collide_are_refused(blank, tmp_path):
         objects.append(bpy.context.active_object)
     settings = BakeSettings(outputs=("ao",), resolution=8, width=8, height=8, write_exr=True,
                             exr_directory=str(tmp_path))
-    with pytest.raises(engine.BakeError, match="would both write"):
+    with pytest.raises(engine.BakeError, match="would write the same files"):
         engine.bake(bpy.context, settings, objects)
     assert list(tmp_path.iterdir()) == []

@@ -33,7 +33,7 @@ import pytest
 bpy = pytest.importorskip("bpy")
 
 import addon.core  # noqa: E402
-from addon import batch, exr, planning, staging  # noqa: E402
+from addon import batch, exr, planning, platforms, staging  # noqa: E402
 from addon.blender import bake as engine  # noqa: E402
 from addon.settings import BakeSettings  # noqa: E402
 from blend_scenes import generate  # noqa: E402
@@ -191,7 +191,9 @@ IMAGE_ARGS = ["--objects", "Suzanne,Cube", "--outputs", "ao,irradiance,bent_norm
 @pytest.fixture(scope="module")
 def image_run(scenes, tmp_path_factory):
     out = tmp_path_factory.mktemp("batch_image")
+    started = time.perf_counter()
     result = cli(scenes["demo"], *IMAGE_ARGS, "--out", out)
+    result.wall_seconds = time.perf_counter() - started  # the whole process, as this test saw it
     return result, out
 
 
@@ -301,9 +303,8 @@ def test_image_files_equal_the_engines(image_run, engine_run):
     _, out = image_run
     report = engine_run["report"]
     assert len(report.files) == 6
-    for path in report.files:
-        object_name, output = Path(path).stem.split("_", 1)
-        ours, names = exr.read_exr(out / f"{object_name}.{output}.exr")
+    for path in report.files:  # the same names: <object>.<output>.exr
+        ours, names = exr.read_exr(out / Path(path).name)
         theirs, their_names = exr.read_exr(path)
         assert names == their_names and np.array_equal(ours, theirs), path
     # ... and the engine's Blender images (bottom-up RGBA, as Image.pixels).
@@ -329,13 +330,16 @@ def test_image_files_are_oriented_as_blender_saves_a_baked_image(image_run, engi
 
 
 def test_report_json(image_run, scenes):
-    _, out = image_run
+    result, out = image_run
     report = json.loads((out / "report.json").read_text())
     assert report["format"] == 1 and report["status"] == "complete"
     assert report["versions"]["core"] == addon.core.library_version()
     assert report["versions"]["blender"] == bpy.app.version_string
     assert report["versions"]["blender_binary"] == "bpy module"
     assert report["versions"]["python"] == sys.version.split()[0]
+    # What a user on another platform reports with it: the platform and the library that loaded.
+    assert report["versions"]["platform"] == platforms.current() and report["versions"]["system"]
+    assert Path(report["versions"]["core_library"]).name == platforms.library_file(platforms.current())
     assert report["input"] == {"blend_file": str(scenes["demo"]), "scene": "demo"}
     assert report["output_folder"] == str(out) and report["saved_blend"] is None
     settings = report["settings"]
@@ -357,10 +361,13 @@ def test_report_json(image_run, scenes):
     assert sum(o["shade_points"] for o in report["objects"]) == report["shade_points"] > 0
     timings = report["timings"]
     assert set(timings) == {"open", "prepare", "world", "compute", "write", "outputs", "total"}
-    assert 0 < timings["compute"] <= timings["total"]
+    # The stages are disjoint parts of the run (the world's map is part of prepare), which is part
+    # of the process this test timed: relations within one run, not durations.
+    stages = sum(timings[k] for k in ("open", "prepare", "compute", "write", "outputs"))
+    assert timings["world"] <= timings["prepare"] and stages <= timings["total"] <= result.wall_seconds
     assert sum(o["core_seconds"] for o in report["objects"]) <= timings["compute"] + 1e-6
     for target in report["objects"]:
-        assert target["shade_points"] > 0 and target["core_seconds"] >= 0
+        assert target["shade_points"] > 0
         assert [o["output"] for o in target["outputs"]] == ["ao", "bent_normal", "irradiance"]
         for item in target["outputs"]:
             assert item["file"] == f"{target['name']}.{item['output']}.exr" and (out / item["file"]).is_file()
@@ -455,8 +462,9 @@ def test_quality_comes_from_the_scene_when_set(scenes, tmp_path):
     assert (settings["quality"], settings["resolution"], settings["quality_source"]) == ("CUSTOM", 12, "scene")
     result = cli(scenes["demo"], "--objects", "Cube", "--size", "16", "--out", tmp_path / "default")
     settings = json.loads((tmp_path / "default" / "report.json").read_text())["settings"]
-    assert (settings["quality"], settings["resolution"], settings["quality_source"]) == ("MEDIUM", 32,
-                                                                                         "default (Medium)")
+    # The panel's default (the presets file's): one .blend bakes alike in the panel and here.
+    assert (settings["quality"], settings["resolution"], settings["quality_source"]) == ("HIGH", 64, "default (High)")
+    assert planning.default_preset() == "HIGH" and BakeSettings().quality == "HIGH"
 
 
 def test_ao_distance_comes_from_the_option_the_scene_or_the_world(scenes, tmp_path):
@@ -754,7 +762,7 @@ def test_blender_arguments_before_the_separator_are_not_ours():
     assert batch.script_arguments(["blender", "-b", "x.blend", "--python", "b.py", "--", "--size", "8"], True) == \
         ["--size", "8"]
     assert batch.script_arguments(["blender", "-b", "x.blend", "--python", "b.py"], True) == []
-    assert batch._blend_arguments(["blender", "-b", "x.blend", "--python", "y.blend", "--", "z.blend"]) == ["x.blend"]
+    assert batch.blend_arguments(["blender", "-b", "x.blend", "--python", "y.blend", "--", "z.blend"]) == ["x.blend"]
     assert batch.file_stem("Suzanne.001") == "Suzanne.001" and batch.file_stem("a/b c") == "a_b_c"
 
 

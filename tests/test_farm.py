@@ -17,6 +17,7 @@ Images are small and K is low (16), so the file runs in about a minute.
 from __future__ import annotations
 
 import json
+import os
 import shutil
 import signal
 import subprocess
@@ -38,7 +39,9 @@ ROOT = Path(__file__).resolve().parent.parent
 IMAGE = ["--objects", "Suzanne,Cube", "--outputs", "ao,bent_normal,irradiance", "--size", "48", "--resolution", "16",
          "--margin", "2", "--bent-normal-space", "tangent"]
 VERTEX = ["--objects", "Torus,Cube", "--target", "vertex", "--outputs", "ao,irradiance,sh1", "--resolution", "16"]
-OPENJD = Path(sys.executable).parent / "openjd"
+# openjd-cli beside this interpreter (requirements.txt pins it); $SILHOUETTE_BAKE_OPENJD points
+# elsewhere (tests/test_ci_refusals.py points it at a file that does not exist).
+OPENJD = Path(os.environ.get("SILHOUETTE_BAKE_OPENJD") or Path(sys.executable).parent / "openjd")
 
 
 # --------------------------------------------------------------------------- the partition
@@ -188,9 +191,21 @@ def test_lamp_shards_merged_equal_the_one_shot_bake(tmp_path):
     for index in range(3):
         bake_ok(blend, *args, "--out", tmp_path / "three", "--shard", f"{index}/3")
     bake_ok("merge", tmp_path / "three")
-    assert_same_files(exr_files(tmp_path / "three"), exr_files(tmp_path / "one"))
+    one = exr_files(tmp_path / "one")
+    assert_same_files(exr_files(tmp_path / "three"), one)
     report = json.loads((tmp_path / "three" / "report.json").read_text())
     assert report["settings"]["lights"] == "scene" and report["plan"]["light_lines"]
+    # The lamp lit what the shards baked (the world is black): the mean E/pi that Cycles' stored
+    # reference of this ground has (at 96 x 96 texels; here 40 x 40), and the occluder's soft shadow.
+    from blend_scenes import references
+
+    pixels, channels = one["Ground.irradiance.exr"]
+    assert tuple(channels[:3]) == ("R", "G", "B")
+    reference, _ = references.load_reference("lamp_area", "Ground", "irradiance")
+    ours = pixels[..., :3][pixels[..., 3] > 0]
+    theirs = reference[..., :3][reference[..., 3] > 0.5]
+    assert len(ours) == 40 * 40 and ours.mean() == pytest.approx(theirs.mean(), rel=0.03)
+    assert ours.min() < 0.5 * ours.max()  # the shadow
 
 
 def test_merge_refuses_missing_duplicate_foreign_and_mismatched_shards(demo, one_shot, tmp_path):
@@ -271,6 +286,8 @@ def test_a_shard_killed_before_its_commit_leaves_nothing_and_is_rerun_alone(demo
     (["--openjd", "JOB.yaml"], "--openjd needs --shards N"),
     (["--shard", "0/2", "--shards", "2", "--openjd", "JOB.yaml"], "give one of them"),
     (["--openj", "JOB.yaml", "--shards", "2"], "write --openjd in full"),
+    (["--farm-worker", "blender"], "give it with --openjd JOB.yaml"),
+    (["--farm-w", "blender", "--openjd", "JOB.yaml", "--shards", "2"], "write --farm-worker in full"),
 ])
 def test_bad_farm_arguments_are_refused(demo, tmp_path, arguments, message):
     result = cli(demo, *IMAGE, "--out", tmp_path, *[str(tmp_path / a) if a == "JOB.yaml" else a for a in arguments])
@@ -287,6 +304,7 @@ def test_merge_of_a_folder_without_shards_says_so(tmp_path):
 
 # --------------------------------------------------------------------------- Open Job Description
 
+@pytest.mark.openjd
 @pytest.mark.skipif(not OPENJD.exists(), reason="openjd-cli is not installed (requirements.txt pins it)")
 def test_the_openjd_template_checks_and_runs_locally_as_the_one_shot_bake(demo, one_shot, tmp_path):
     bundle = tmp_path / "bundle"   # a job bundle: the template beside the scene and its outputs

@@ -4,24 +4,29 @@ from __future__ import annotations
 import contextlib
 import math
 import os
+import platform
 import sys
 import time
 from pathlib import Path
 
-from .properties import _ao_distance_source
-from .scene import _bpy
+from .. import platforms
+from .properties import ao_distance_source
+from .scene import bpy_module
 
 REPORT_NAME = "report.json"
 REPORT_FORMAT = 1
 
 
 def _expected_error(output: str, resolution: int, textured: bool) -> dict:
+    """The presets' measured error that stands for ``output``'s (they were measured on AO and on
+    irradiance under an HDRI; the other outputs share one of those integrals)."""
     from .. import planning
+    from ..outputs import REGISTRY
 
-    if output == "ao" or output == "bent_normal" or not textured:
+    if not REGISTRY[output].radiance or not textured:
         if output == "ao":
             basis = "ao"
-        elif output == "bent_normal":
+        elif not REGISTRY[output].radiance:
             basis = "ao (the visibility integral this output shares)"
         else:  # a uniform world: the output is the world's colour times a visibility integral
             basis = "ao (uniform world: this output is the colour times the visibility integral)"
@@ -45,13 +50,15 @@ def _plan_dict(plan) -> dict:
             "estimated_seconds_from_triangles": plan.seconds,
             "not_computed": list(plan.not_computed), "warnings": list(plan.warnings), "lines": plan.lines(),
             "lights": plan.light_summary, "light_lines": list(plan.lights),
+            "left_out": [defect.as_dict() for defect in plan.geometry_defects],
             "ao_distance": None if not plan.ao_distance_source else {
                 "value": plan.ao_distance if math.isfinite(plan.ao_distance) else None,
                 "unbounded": not math.isfinite(plan.ao_distance), "source": plan.ao_distance_source}}
 
 
-def _versions() -> dict:
-    bpy = _bpy()
+def versions() -> dict:
+    """The versions of everything that made the files (report.json's and a shard manifest's)."""
+    bpy = bpy_module()
     import numpy
 
     from .. import core
@@ -63,7 +70,8 @@ def _versions() -> dict:
         oiio_version = None
     return {"blender": bpy.app.version_string, "blender_binary": bpy.app.binary_path or "bpy module",
             "python": sys.version.split()[0], "numpy": numpy.__version__, "openimageio": oiio_version,
-            "core": core.library_version(), "addon": addon_version()}
+            "core": core.library_version(), "core_library": core.library_path(), "addon": addon_version(),
+            "platform": platforms.current(), "system": platform.platform()}
 
 
 def addon_version() -> str:
@@ -77,14 +85,14 @@ def addon_version() -> str:
     return "unknown"
 
 
-def _iso(seconds: float) -> str:
+def iso_time(seconds: float) -> str:
     return time.strftime("%Y-%m-%dT%H:%M:%S%z", time.localtime(seconds))
 
 
 def build(run, request, settings, prepared, bake_report, progress, entries, recovered, run_id: str) -> dict:
     """report.json of ``run`` (a :class:`~.run.Run`) for its ``request``."""
     from .. import planning
-    from ..outputs import LAYOUTS
+    from ..outputs import REGISTRY
 
     plan = bake_report.plan
     textured = plan.textured
@@ -93,7 +101,7 @@ def build(run, request, settings, prepared, bake_report, progress, entries, reco
     for work, target in zip(prepared.works, plan.targets, strict=True):
         outputs = []
         for output in settings.outputs:
-            item = {"output": output, "label": LAYOUTS[output].label,
+            item = {"output": output, "label": REGISTRY[output].label,
                     "expected_error": _expected_error(output, settings.core_resolution, textured)}
             if work.kind == "IMAGE":
                 kept = request.write_exr
@@ -107,8 +115,9 @@ def build(run, request, settings, prepared, bake_report, progress, entries, reco
                             preview=single.get("preview"), files=files,
                             render=run.renders.get((work.object_name, output)))
             else:
-                layout = LAYOUTS[output]
-                item.update(attributes=[layout.attribute_name(settings.attribute_prefix, g) for g in layout.groups],
+                layout = REGISTRY[output]
+                item.update(attributes=[layout.attribute_name(settings.attribute_prefix, g)
+                                        for g in layout.groups(settings)],
                             attribute_type=layout.attribute_type, domain=settings.attribute_domain,
                             blend_file=str(save_blend))
             outputs.append(item)
@@ -124,11 +133,11 @@ def build(run, request, settings, prepared, bake_report, progress, entries, reco
     return {
         "format": REPORT_FORMAT,
         "status": "complete",
-        "run": {"id": run_id, "started": _iso(run.started), "finished": _iso(time.time()),
+        "run": {"id": run_id, "started": iso_time(run.started), "finished": iso_time(time.time()),
                 "command": list(sys.argv),
                 "arguments": run.argv,
                 "cwd": os.getcwd()},
-        "versions": _versions(),
+        "versions": versions(),
         "input": {"blend_file": str(request.blend), "scene": request.scene.name},
         "output_folder": str(out_dir),
         "saved_blend": str(save_blend) if save_blend else None,
@@ -140,7 +149,7 @@ def build(run, request, settings, prepared, bake_report, progress, entries, reco
                      "attribute_domain": settings.attribute_domain,
                      "attribute_prefix": settings.attribute_prefix,
                      "bent_normal_space": settings.bent_normal_space, "previews": bool(run.options.previews),
-                     "ao_distance_source": _ao_distance_source(request.resolved),
+                     "ao_distance_source": ao_distance_source(request.resolved),
                      "lights": settings.lights.lower(),
                      "image_source": settings.image_source, "texel_footprint": settings.texel_footprint,
                      "write_exr": request.write_exr,

@@ -13,18 +13,19 @@ import platform
 import time
 
 from ..cli.errors import EXIT_OK, BatchError, UsageError, one_line
-from ..cli.files import _write_failure
+from ..cli.files import write_failure
 from ..cli.progress import Progress
 from ..cli.run import Run
 from . import manifest
 from .partition import partition, point_cost
 
 #: The farm's flags and whether each takes a value (they are not part of the request).
-FARM_FLAGS = ("--shard", "--shards", "--openjd")
+FARM_FLAGS = ("--shard", "--shards", "--openjd", "--farm-worker")
 
 
 def farm_free(argv: list[str]) -> list[str]:
-    """The arguments without the farm's flags (``--shard I/N``, ``--shards N``, ``--openjd P``)."""
+    """The arguments without the farm's flags (``--shard I/N``, ``--shards N``, ``--openjd P``,
+    ``--farm-worker W``)."""
     out, skip = [], False
     for token in argv:
         if skip:
@@ -42,24 +43,27 @@ def farm_free(argv: list[str]) -> list[str]:
 def check_spelled_out(options, argv: list[str]) -> None:
     """The farm's flags must be written in full (argparse would take ``--openj``): they are
     removed from the request by name."""
-    for flag, value in (("--shard", options.shard), ("--shards", options.shards), ("--openjd", options.openjd)):
+    for flag, value in (("--shard", options.shard), ("--shards", options.shards), ("--openjd", options.openjd),
+                        ("--farm-worker", options.farm_worker)):
         if value is not None and not any(t == flag or t.startswith(flag + "=") for t in argv):
             raise UsageError(f"write {flag} in full")
 
 
-def identity(run: Run, request) -> dict:
-    """What a shard's request is (``manifest.request_id`` hashes it): what is baked and where
-    it goes, whatever the spelling of the command line; the thread count does not change results."""
-    values = {k: v for k, v in request.resolved.values.items() if k != "threads"}
-    return {"blend_file": str(request.blend), "scene": request.scene.name,
+def identity(run: Run, request, blend_sha256: str) -> dict:
+    """What a shard's request is (``manifest.request_id`` hashes it): what is baked, whatever the
+    spelling of the command line and wherever a worker sees the files (farms map paths: the same
+    .blend is /mnt/projects/a.blend on one worker and P:\\a.blend on another), so the file by
+    its name and content; the thread count does not change results."""
+    values = {k: v for k, v in request.resolved.values.items() if k not in ("threads", "exr_directory")}
+    return {"blend_name": request.blend.name, "blend_sha256": blend_sha256, "scene": request.scene.name,
             "objects": [ob.name for ob in request.objects], "sources": request.sources, "properties": values,
-            "save_blend": str(request.save_blend) if request.save_blend else None, "write_exr": request.write_exr,
+            "save_blend": request.save_blend.name if request.save_blend else None, "write_exr": request.write_exr,
             "previews": bool(run.options.previews)}
 
 
 def request_record(run: Run, request, blend_sha256: str) -> dict:
     """The manifest's ``request``: its id and what a merge needs to bake it again up to the core."""
-    return {"id": manifest.request_id(identity(run, request)), "blend_file": str(request.blend),
+    return {"id": manifest.request_id(identity(run, request, blend_sha256)), "blend_file": str(request.blend),
             "blend_sha256": blend_sha256, "scene": request.scene.name, "arguments": farm_free(run.argv),
             "out_dir": str(request.out_dir), "save_blend": str(request.save_blend) if request.save_blend else None,
             "given_out": run.options.out is not None, "given_save_blend": run.options.save_blend is not None}
@@ -79,7 +83,7 @@ class ShardRun(Run):
         self.timings["open"] += time.perf_counter() - t0
         staging, _ = self._open_output_folder(request)
         try:
-            settings = self._settings(request, staging)
+            settings = self._settings(request)
             self.say(f"{request.blend.name}, scene '{request.scene.name}': shard {index} of {count} "
                      f"(0-based) of baking {', '.join(settings.outputs)} of "
                      f"{', '.join(ob.name for ob in request.objects)} -> {request.out_dir}")
@@ -107,7 +111,7 @@ class ShardRun(Run):
                 staging_files.write_json_atomic(staging.path(f"{stem}.json"), entry)
                 folder.mkdir(exist_ok=True)
             except OSError as error:
-                raise _write_failure(error, request.out_dir, 8 * len(indices) * 64, "the shard") from None
+                raise write_failure(error, request.out_dir, 8 * len(indices) * 64, "the shard") from None
             self._pause_before_commit()
             moves = [(staging.path(data_name), folder / data_name),
                      (staging.path(f"{stem}.json"), folder / f"{stem}.json")]
@@ -115,7 +119,7 @@ class ShardRun(Run):
                 try:
                     staging.commit(moves)
                 except OSError as error:
-                    raise _write_failure(error, request.out_dir, 1 << 16, "the shard (renaming it)") from None
+                    raise write_failure(error, request.out_dir, 1 << 16, "the shard (renaming it)") from None
         except BaseException:
             self.cleanup()
             raise
@@ -150,7 +154,7 @@ class ShardRun(Run):
                 stats = scene.integrate(positions[points], normals[points], return_stats=True, **arguments)["stats"]
                 return point_cost(stats, settings.core_resolution)
 
-            parts = partition(core._coherent_order(positions), count, measure)
+            parts = partition(core.coherent_order(positions), count, measure)
             self.timings["partition"] = time.perf_counter() - t0
             indices = parts.points(index)
             self.bounds = (int(parts.bounds[index]), int(parts.bounds[index + 1]))
@@ -182,7 +186,7 @@ class ShardRun(Run):
         return name, manifest.file_sha256(path), path.stat().st_size
 
     def _manifest(self, request, record, prepared, index, count, indices, share, core_path, data) -> dict:
-        from ..cli.report import _iso, _versions
+        from ..cli.report import iso_time, versions
 
         points_of = {}
         for work in prepared.works:
@@ -194,6 +198,6 @@ class ShardRun(Run):
                       "stop": self.bounds[1], "total_points": prepared.shade_points, "expected_share": share},
             "points_sha256": manifest.points_sha256(prepared.positions, prepared.normals),
             "outputs": list(prepared.settings.outputs), "data": data, "core_path": core_path,
-            "objects": points_of, "timings": dict(self.timings), "versions": _versions(),
-            "host": platform.node(), "started": _iso(self.started), "finished": _iso(time.time()),
+            "objects": points_of, "timings": dict(self.timings), "versions": versions(),
+            "host": platform.node(), "started": iso_time(self.started), "finished": iso_time(time.time()),
         }
