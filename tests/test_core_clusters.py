@@ -76,11 +76,11 @@ def test_world_frame_path_equals_the_brute_force_scan(dense):
         assert np.array_equal(fast[name], slow[name]), name
 
 
-def test_results_do_not_depend_on_the_company_of_a_point(dense):
-    """A point alone, among its neighbours, in shuffled order, on one thread or two: the same bits."""
-    scene, _, points, normals = dense
+def assert_independent_of_company(scene, points, normals, seed, singles):
+    """A point alone (`singles` of them), among the others, in shuffled order, on one thread or two:
+    the same bits."""
     together = scene.integrate(points, normals, outputs=("ao", "bent_normal"), resolution=64, threads=2)
-    rng = np.random.default_rng(5)
+    rng = np.random.default_rng(seed)
     shuffled = rng.permutation(len(points))
     apart = scene.integrate(points[shuffled], normals[shuffled], outputs=("ao", "bent_normal"), resolution=64,
                             threads=1)
@@ -88,9 +88,15 @@ def test_results_do_not_depend_on_the_company_of_a_point(dense):
         back = np.empty_like(apart[name])
         back[shuffled] = apart[name]
         assert np.array_equal(back, together[name]), name
-    for i in rng.choice(len(points), 12, replace=False):
+    for i in rng.choice(len(points), singles, replace=False):
         alone = scene.integrate(points[i:i + 1], normals[i:i + 1], outputs=("ao",), resolution=64, threads=1)
         assert alone["ao"][0] == together["ao"][i]
+
+
+def test_results_do_not_depend_on_the_company_of_a_point(dense):
+    """A point alone, among its neighbours, in shuffled order, on one thread or two: the same bits."""
+    scene, _, points, normals = dense
+    assert_independent_of_company(scene, points, normals, seed=5, singles=12)
 
 
 def test_planes_through_the_points_equal_the_brute_force_scan():

@@ -12,7 +12,7 @@ import pytest
 from addon.core import Scene
 from tests import reference as ref
 from tests.benchmarks.meshes import bake_points, loop_subdivide, weld, with_ground
-from tests.test_core_clusters import bumpy_sphere
+from tests.test_core_clusters import assert_independent_of_company, bumpy_sphere
 
 OUTPUTS = ("ao", "bent_normal", "irradiance", "sh1")
 
@@ -79,18 +79,7 @@ def test_scattered_points_in_the_world_frame_and_within_a_distance(lone):
 def test_a_lone_point_does_not_depend_on_its_company(lone):
     """Alone, in a packet, shuffled, on one thread or two: the same bits."""
     scene, points, normals = lone
-    together = scene.integrate(points, normals, outputs=("ao", "bent_normal"), resolution=64, threads=2)
-    rng = np.random.default_rng(2)
-    shuffled = rng.permutation(len(points))
-    apart = scene.integrate(points[shuffled], normals[shuffled], outputs=("ao", "bent_normal"), resolution=64,
-                            threads=1)
-    for name in ("ao", "bent_normal"):
-        back = np.empty_like(apart[name])
-        back[shuffled] = apart[name]
-        assert np.array_equal(back, together[name]), name
-    for i in rng.choice(len(points), 8, replace=False):
-        alone = scene.integrate(points[i:i + 1], normals[i:i + 1], outputs=("ao",), resolution=64, threads=1)
-        assert alone["ao"][0] == together["ao"][i]
+    assert_independent_of_company(scene, points, normals, seed=2, singles=8)
 
 
 def test_boundary_and_non_manifold_edges_seen_alone():

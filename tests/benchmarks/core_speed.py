@@ -256,7 +256,8 @@ def growth(rows) -> list[str]:
     out = ["| meshes | triangles | ours K = 32 | ours K = 256 | Embree 256 rays | ours K = 32, scattered "
            "| Embree 256 rays, scattered |", "|---|---|---|---|---|---|---|"]
     groups = [(name, members) for name, members in families.items() if len(members) > 1]
-    groups.append(("all", rows))
+    if len({r["triangles"] for r in rows}) > 1:  # a fit through one size is no exponent
+        groups.append(("all", rows))
     for name, members in groups:
         tri = np.array([m["triangles"] for m in members], float)
         cells = [name, f"{int(tri.min()):,} to {int(tri.max()):,}"]
