@@ -8,7 +8,8 @@
     python3 build.py build        build native/ (CMake, Release) and put the library into addon/
     python3 build.py bench [accuracy|lamps|farm]   benchmarks: core speed, error against time beside
                                   Cycles and Embree, what a lamp costs, or sharded bakes of the demo
-                                  (fixed part against integration per shard)
+                                  (fixed part against integration per shard); bench compare OLD_TREE:
+                                  an older checkout's core against this one (speed, results, memory)
     python3 build.py package [--platform P|all]   write dist/silhouette_bake-<version>-<platform>.zip, the
                                   installable extension of this platform (or P: linux-x64, macos-arm64,
                                   macos-x64, windows-x64), cross-compiled here (tools/platform_builds.py)
@@ -202,6 +203,7 @@ def cmd_blender(args) -> None:
 
 BENCHMARKS = {
     "speed": ROOT / "tests" / "benchmarks" / "core_speed.py",
+    "compare": ROOT / "tests" / "benchmarks" / "core_compare.py",
     "shade-points": ROOT / "tests" / "benchmarks" / "shade_points.py",
     "accuracy": ROOT / "tests" / "benchmarks" / "accuracy.py",
     "lamps": ROOT / "tests" / "benchmarks" / "lamp_speed.py",
@@ -433,8 +435,8 @@ def main(argv: list[str]) -> int:
     sub.add_parser("build", help="build native/ and copy the library into addon/lib")
     sub.add_parser("test", help="build and run the test suite; further arguments go to pytest")
     sub.add_parser("lint", help="check the Python sources with ruff (ruff.toml); further arguments go to 'ruff check'")
-    p_bench = sub.add_parser("bench", help="benchmarks that print figures: speed (default), shade-points, accuracy, "
-                                         "lamps, farm")
+    p_bench = sub.add_parser("bench", help="benchmarks that print figures: speed (default), compare, shade-points, "
+                                         "accuracy, lamps, farm")
     p_bench.add_argument("which", nargs="?", default="speed", help="which benchmark")
     p_bench.add_argument("bench_args", nargs=argparse.REMAINDER, help="arguments for the benchmark script")
     p_scenes = sub.add_parser("scenes", help="(re)generate the scenes in blend_scenes/ (all, or --only NAME ...)")

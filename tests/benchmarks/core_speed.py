@@ -101,9 +101,10 @@ print((resident("VmHWM:") - before) / len(triangles))
 """
 
 
-def scene_peak_bytes(vertices, triangles) -> float:
+def scene_peak_bytes(vertices, triangles, root: Path = ROOT) -> float:
     """Peak memory of Scene(vertices, triangles) in bytes per triangle: the growth of a fresh
-    process's resident memory while it builds the scene (Linux; NaN elsewhere)."""
+    process's resident memory while it builds the scene (Linux; NaN elsewhere), with the binding of
+    the project tree `root` (and the library $SILHOUETTE_CORE_LIBRARY names, if set)."""
     import subprocess
     import tempfile
 
@@ -112,7 +113,7 @@ def scene_peak_bytes(vertices, triangles) -> float:
     with tempfile.TemporaryDirectory() as folder:
         path = Path(folder) / "mesh.npz"
         np.savez(path, vertices=np.asarray(vertices, np.float64), triangles=np.asarray(triangles, np.int64))
-        done = subprocess.run([sys.executable, "-c", _PEAK_MEMORY_PROBE, str(ROOT), str(path)], capture_output=True,
+        done = subprocess.run([sys.executable, "-c", _PEAK_MEMORY_PROBE, str(root), str(path)], capture_output=True,
                               text=True)
     return float(done.stdout.strip()) if done.returncode == 0 else float("nan")
 
