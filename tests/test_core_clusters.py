@@ -25,12 +25,14 @@ def bumpy_sphere(segments=96, rings=48, amplitude=0.08):
     return v * bumps[:, None] + [0.0, 1.2, 0.0], f
 
 
-def scene_and_points(count=1536, seed=0, levels=0):
+def scene_and_points(count=1536, seed=0, levels=0, per_patch=256):
+    """The bumpy sphere on its ground and `count` shade points in runs of `per_patch` neighbours
+    (1: no two within many texels of each other)."""
     v, f = bumpy_sphere()
     if levels:
         v, f = loop_subdivide(v, f, levels)
     merged, ground, bounds = with_ground(v, f)
-    points, normals = bake_points((v, f), ground, bounds, count, texture=512, per_patch=256, seed=seed)
+    points, normals = bake_points((v, f), ground, bounds, count, texture=512, per_patch=per_patch, seed=seed)
     return merged, points, normals
 
 

@@ -11,24 +11,15 @@ import pytest
 
 from addon.core import Scene
 from tests import reference as ref
-from tests.benchmarks.meshes import bake_points, loop_subdivide, weld, with_ground
-from tests.test_core_clusters import assert_independent_of_company, bumpy_sphere
+from tests.test_core_clusters import assert_independent_of_company, scene_and_points
 
 OUTPUTS = ("ao", "bent_normal", "irradiance", "sh1")
 
 
-def scattered(count=384, seed=4, levels=1):
-    v, f = bumpy_sphere()
-    v, f = loop_subdivide(v, f, levels) if levels else weld(v, f)
-    merged, ground, bounds = with_ground(v, f)
-    # Patches of one point: no two within many texels of each other.
-    points, normals = bake_points((v, f), ground, bounds, count, texture=512, per_patch=1, seed=seed)
-    return merged, points, normals
-
-
 @pytest.fixture(scope="module")
 def lone():
-    merged, points, normals = scattered()
+    # Patches of one point: no two within many texels of each other.
+    merged, points, normals = scene_and_points(count=384, seed=4, levels=1, per_patch=1)
     with Scene(*merged) as scene:
         yield scene, points, normals
 
