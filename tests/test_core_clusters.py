@@ -150,16 +150,20 @@ def test_planes_through_the_points_equal_the_brute_force_scan():
             assert (fast["ao"] > 0.05).all() and (fast["ao"] < 1.0).all()
 
 
-def test_boundary_and_non_manifold_edges_in_clusters():
-    """Open cards and a fin of three faces on one edge: their edges are resolved per box or tested
-    per point (every face of a non-manifold edge), and agree with the scan."""
-    rng = np.random.default_rng(8)
+def cards_and_fin(rng):
+    """(vertices, faces): 60 open cards, a fin of three faces on one edge and a ground quad."""
     cards = [ref.quad(rng.uniform(-1, 1, 3) + [0, 1.5, 0], rng.normal(size=3) * 0.4, rng.normal(size=3) * 0.4)
              for _ in range(60)]
     fin_v = np.array([[0, 1, 0], [0, 2, 0], [0.8, 1.5, 0.2], [-0.8, 1.5, 0.1], [0.1, 1.5, 0.9]], float)
     fin_f = np.array([[0, 1, 2], [1, 0, 3], [0, 1, 4]])
     ground = ref.quad([-3, 0, -3], [0, 0, 6], [6, 0, 0])
-    vertices, faces = ref.merge(*cards, (fin_v, fin_f), ground)
+    return ref.merge(*cards, (fin_v, fin_f), ground)
+
+
+def test_boundary_and_non_manifold_edges_in_clusters():
+    """Open cards and a fin of three faces on one edge: their edges are resolved per box or tested
+    per point (every face of a non-manifold edge), and agree with the scan."""
+    vertices, faces = cards_and_fin(np.random.default_rng(8))
     with Scene(vertices, faces) as scene:
         assert scene.info["boundary_edges"] > 100 and scene.info["nonmanifold_edges"] >= 1
         # Rows of neighbours close enough to share searches (points farther apart are searched alone,

@@ -11,7 +11,7 @@ import pytest
 
 from addon.core import Scene
 from tests import reference as ref
-from tests.test_core_clusters import assert_independent_of_company, scene_and_points
+from tests.test_core_clusters import assert_independent_of_company, cards_and_fin, scene_and_points
 
 OUTPUTS = ("ao", "bent_normal", "irradiance", "sh1")
 
@@ -75,12 +75,7 @@ def test_a_lone_point_does_not_depend_on_its_company(lone):
 
 def test_boundary_and_non_manifold_edges_seen_alone():
     rng = np.random.default_rng(8)
-    cards = [ref.quad(rng.uniform(-1, 1, 3) + [0, 1.5, 0], rng.normal(size=3) * 0.4, rng.normal(size=3) * 0.4)
-             for _ in range(60)]
-    fin_v = np.array([[0, 1, 0], [0, 2, 0], [0.8, 1.5, 0.2], [-0.8, 1.5, 0.1], [0.1, 1.5, 0.9]], float)
-    fin_f = np.array([[0, 1, 2], [1, 0, 3], [0, 1, 4]])
-    ground = ref.quad([-3, 0, -3], [0, 0, 6], [6, 0, 0])
-    vertices, faces = ref.merge(*cards, (fin_v, fin_f), ground)
+    vertices, faces = cards_and_fin(rng)
     points = np.column_stack([rng.uniform(-2.5, 2.5, 40), np.full(40, 1e-6), rng.uniform(-2.5, 2.5, 40)])
     normals = np.tile([0.0, 1.0, 0.0], (len(points), 1))
     with Scene(vertices, faces) as scene:
