@@ -25,12 +25,14 @@ def bumpy_sphere(segments=96, rings=48, amplitude=0.08):
     return v * bumps[:, None] + [0.0, 1.2, 0.0], f
 
 
-def scene_and_points(count=1536, seed=0, levels=0):
+def scene_and_points(count=1536, seed=0, levels=0, per_patch=256):
+    """The bumpy sphere on its ground and `count` shade points in runs of `per_patch` neighbours
+    (1: no two within many texels of each other)."""
     v, f = bumpy_sphere()
     if levels:
         v, f = loop_subdivide(v, f, levels)
     merged, ground, bounds = with_ground(v, f)
-    points, normals = bake_points((v, f), ground, bounds, count, texture=512, per_patch=256, seed=seed)
+    points, normals = bake_points((v, f), ground, bounds, count, texture=512, per_patch=per_patch, seed=seed)
     return merged, points, normals
 
 
@@ -76,11 +78,11 @@ def test_world_frame_path_equals_the_brute_force_scan(dense):
         assert np.array_equal(fast[name], slow[name]), name
 
 
-def test_results_do_not_depend_on_the_company_of_a_point(dense):
-    """A point alone, among its neighbours, in shuffled order, on one thread or two: the same bits."""
-    scene, _, points, normals = dense
+def assert_independent_of_company(scene, points, normals, seed, singles):
+    """A point alone (`singles` of them), among the others, in shuffled order, on one thread or two:
+    the same bits."""
     together = scene.integrate(points, normals, outputs=("ao", "bent_normal"), resolution=64, threads=2)
-    rng = np.random.default_rng(5)
+    rng = np.random.default_rng(seed)
     shuffled = rng.permutation(len(points))
     apart = scene.integrate(points[shuffled], normals[shuffled], outputs=("ao", "bent_normal"), resolution=64,
                             threads=1)
@@ -88,9 +90,15 @@ def test_results_do_not_depend_on_the_company_of_a_point(dense):
         back = np.empty_like(apart[name])
         back[shuffled] = apart[name]
         assert np.array_equal(back, together[name]), name
-    for i in rng.choice(len(points), 12, replace=False):
+    for i in rng.choice(len(points), singles, replace=False):
         alone = scene.integrate(points[i:i + 1], normals[i:i + 1], outputs=("ao",), resolution=64, threads=1)
         assert alone["ao"][0] == together["ao"][i]
+
+
+def test_results_do_not_depend_on_the_company_of_a_point(dense):
+    """A point alone, among its neighbours, in shuffled order, on one thread or two: the same bits."""
+    scene, _, points, normals = dense
+    assert_independent_of_company(scene, points, normals, seed=5, singles=12)
 
 
 def test_planes_through_the_points_equal_the_brute_force_scan():
@@ -142,19 +150,25 @@ def test_planes_through_the_points_equal_the_brute_force_scan():
             assert (fast["ao"] > 0.05).all() and (fast["ao"] < 1.0).all()
 
 
-def test_boundary_and_non_manifold_edges_in_clusters():
-    """Open cards and a fin of three faces on one edge: their edges are resolved per box or tested
-    per point (every face of a non-manifold edge), and agree with the scan."""
-    rng = np.random.default_rng(8)
+def cards_and_fin(rng):
+    """(vertices, faces): 60 open cards, a fin of three faces on one edge and a ground quad."""
     cards = [ref.quad(rng.uniform(-1, 1, 3) + [0, 1.5, 0], rng.normal(size=3) * 0.4, rng.normal(size=3) * 0.4)
              for _ in range(60)]
     fin_v = np.array([[0, 1, 0], [0, 2, 0], [0.8, 1.5, 0.2], [-0.8, 1.5, 0.1], [0.1, 1.5, 0.9]], float)
     fin_f = np.array([[0, 1, 2], [1, 0, 3], [0, 1, 4]])
     ground = ref.quad([-3, 0, -3], [0, 0, 6], [6, 0, 0])
-    vertices, faces = ref.merge(*cards, (fin_v, fin_f), ground)
+    return ref.merge(*cards, (fin_v, fin_f), ground)
+
+
+def test_boundary_and_non_manifold_edges_in_clusters():
+    """Open cards and a fin of three faces on one edge: their edges are resolved per box or tested
+    per point (every face of a non-manifold edge), and agree with the scan."""
+    vertices, faces = cards_and_fin(np.random.default_rng(8))
     with Scene(vertices, faces) as scene:
         assert scene.info["boundary_edges"] > 100 and scene.info["nonmanifold_edges"] >= 1
-        g = np.linspace(-0.4, 0.4, 24)
+        # Rows of neighbours close enough to share searches (points farther apart are searched alone,
+        # tests/test_core_lone_points.py).
+        g = np.linspace(-0.4, 0.4, 40)
         gx, gz = np.meshgrid(g, g)
         points = np.column_stack([gx.ravel(), np.full(gx.size, 1e-6), gz.ravel()])
         normals = np.tile([0.0, 1.0, 0.0], (len(points), 1))

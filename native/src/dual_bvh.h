@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "isolines.h"
+#include "lone_search.h"
 #include "mesh.h"
 #include "unresolved_arrays.h"
 
@@ -89,9 +90,7 @@ struct ContourCandidates {
     std::vector<ContourEdge> found;             ///< contour edges of every point in the box, resolved here
     std::vector<const ContourEdge*> resolved;   ///< all contour edges of every point in the box: found
                                                 ///< here or in the candidates these were refined from
-    std::vector<UnresolvedEdge> records;        ///< storage for the unresolved edges the tree does not hold
-                                                ///< (special edges of one or two faces); the tree's
-                                                ///< own records serve for the others
+    std::vector<UnresolvedEdge> records;        ///< storage for the unresolved edges found here
     std::vector<const UnresolvedEdge*> unresolved;  ///< edges with one or two faces, to test per point:
                                                     ///< records here or in the candidates refined from
     std::vector<uint32_t> unresolved_special;   ///< non-manifold edges (indices into Mesh::special_edges)
@@ -126,8 +125,9 @@ inline void ensure_arrays(ContourCandidates& candidates) {
 /// Finds the contour edges of a mesh seen from a point.
 class DualBvh {
 public:
-    /// Builds the tree over mesh.dual_edges. The mesh must outlive this object.
-    explicit DualBvh(const Mesh& mesh);
+    /// Builds the tree over `edges`, the mesh's manifold edges (Mesh::dual_edges, handed over: the
+    /// tree keeps them in its own form). The mesh must outlive this object.
+    DualBvh(const Mesh& mesh, std::vector<DualEdge> edges);
 
     /// Appends every contour edge of p (normalised coordinates): the manifold ones from the tree and
     /// the always-tested ones. `normal` is the half-space normal (unit length) unless filter is None.
@@ -156,8 +156,26 @@ public:
     void refine_candidates(const ContourCandidates& parent, const PointBox& box, bool tighter_cone,
                            ContourCandidates& out) const;
 
+    /// Lone points (see lone_search.h), up to kLonePacket at once: fills out[i] (cleared first) with
+    /// every contour edge of points[i] that may add anything to its sweep at K = isolines.K (less
+    /// edges that lie wholly below its tangent plane, with `tangent`; otherwise in the world frame,
+    /// where every loop is tracked), the non-manifold ones included, and stats[i] with its counters.
+    void find_lone_contours(const LonePoint* points, size_t count, bool tangent, const IsolineTable& isolines,
+                            LoneSearchScratch& scratch, std::vector<ContourEdge>* out,
+                            LoneSearchStats* stats) const;
+
     /// Depth change at p of special edge `index` (into Mesh::special_edges); 0: not a contour edge.
     int special_change(uint32_t index, Vec3 p) const;
+
+    /// Numberings of the mesh's faces and vertices in the order the tree's leaves first name them
+    /// (the new index of each), so that a search reads the planes and end points of neighbouring
+    /// edges from neighbouring memory; those of no manifold edge follow in their order.
+    std::vector<uint32_t> face_order() const;
+    std::vector<uint32_t> vertex_order() const;
+
+    /// Takes on a renumbering of the mesh's faces and vertices (the new index of each old one)
+    /// that the mesh has taken on too (renumber_mesh in mesh.h).
+    void renumber(const std::vector<uint32_t>& new_face, const std::vector<uint32_t>& new_vertex);
 
     /// Number of (4-wide) tree nodes.
     size_t node_count() const { return nodes_.size(); }
@@ -183,14 +201,46 @@ private:
                         std::vector<ContourEdge>& out) const;
     ContourEdge contour(uint32_t edge, int change) const;
     ContourEdge leaf_contour(uint32_t leaf_edge, int change) const;
+    // The record a search hands on for leaf edge `leaf_edge` (its depth change unset).
+    UnresolvedEdge leaf_record(uint32_t leaf_edge) const;
     void search_candidates(const PointBox& box, ContourCandidates& out, ContourSearchStats& stats) const;
+    struct PacketPoint;
+    unsigned lone_children(const Node4& node, const PacketPoint& point) const;
 
     const Mesh& mesh_;
     std::vector<Node4> nodes_;
-    // The manifold edges in leaf order, each with its end points and copies of its face planes
-    // (bit-identical to Mesh::planes, so a face gets the same sign here as anywhere else): two cache
-    // lines that a search reads together, and the record it hands on for an unresolved edge.
-    std::vector<UnresolvedEdge> leaf_records_;
+    // A manifold edge as the tree holds it, in leaf order: the edge, its canonical end points
+    // (Mesh::positions) and its two faces (Mesh::planes, numbered in space so that neighbouring
+    // edges' planes lie together), the first face's orientation along the edge in bit 31 (set:
+    // sigma1 = -1; the second face runs the other way, sigma2 = -sigma1).
+    struct LeafEdge {
+        uint32_t edge;
+        uint32_t vertex[2];
+        uint32_t face1_and_sign;
+        uint32_t face2;
+
+        uint32_t face1() const { return face1_and_sign & 0x7fffffffu; }
+        int sigma1() const { return (face1_and_sign >> 31) != 0 ? -1 : 1; }
+    };
+    static constexpr uint32_t kNegativeSigma = 0x80000000u;
+    std::vector<LeafEdge> leaf_edges_;
+
+    // Asks for the planes of a leaf edge's faces (no effect on results).
+    void prefetch_edge_data(const LeafEdge& e) const {
+#if defined(__GNUC__) || defined(__clang__)
+        __builtin_prefetch(&mesh_.planes[e.face1()]);
+        __builtin_prefetch(&mesh_.planes[e.face2]);
+#else
+        (void)e;
+#endif
+    }
+
+    // Depth change at p of a leaf edge: depth_change_at() of its record, from the mesh's planes.
+    int leaf_change(const LeafEdge& e, Vec3 p) const {
+        const int side1 = plane_value(mesh_.planes[e.face1()], p) >= 0.0 ? 1 : -1;
+        const int side2 = plane_value(mesh_.planes[e.face2], p) >= 0.0 ? 1 : -1;
+        return -e.sigma1() * (side1 - side2);
+    }
 };
 
 }  // namespace sb

@@ -60,24 +60,42 @@ struct ShearedRay {
 }  // namespace
 
 RayBvh::RayBvh(const Mesh& mesh) : mesh_(mesh) {
-    std::vector<Box<3>> boxes(mesh.faces.size());
+    // Build keys in single precision (they only shape the tree); the nodes' bounds are computed
+    // below from the exact vertices.
+    std::vector<Box<3, float>> boxes(mesh.faces.size());
     for (size_t f = 0; f < mesh.faces.size(); ++f)
         for (uint32_t v : mesh.faces[f]) boxes[f].extend_point(mesh.positions[v]);
-    auto surface_area = [](const Box<3>& b) {
+    auto surface_area = [](const Box<3, float>& b) {
         const double x = b.extent(0), y = b.extent(1), z = b.extent(2);
         return x * y + y * z + z * x + 1e-12;
     };
-    const auto built = build_bvh<3>(boxes, leaf_faces_, 4, surface_area);
+    const auto built = build_bvh(std::move(boxes), leaf_faces_, 4, surface_area);
+
+    // Bounds of every node from the exact vertices (children follow their parents, so walk
+    // backwards): a leaf's inflated slightly, so that the slab test can only err on the side of
+    // visiting a node, and rounded outwards; an inner node's the union of its children's.
     nodes_.resize(built.size());
-    for (size_t n = 0; n < built.size(); ++n) {
-        // Inflate slightly so that the slab test can only err on the side of visiting a node.
-        for (int k = 0; k < 3; ++k) {
-            const double pad = 1e-12 * (1.0 + std::fabs(built[n].box.lo[k]) + std::fabs(built[n].box.hi[k]));
-            nodes_[n].lo[k] = built[n].box.lo[k] - pad;
-            nodes_[n].hi[k] = built[n].box.hi[k] + pad;
+    for (size_t n = built.size(); n-- > 0;) {
+        Node& node = nodes_[n];
+        node.index = built[n].index;
+        node.count = built[n].count;
+        if (built[n].is_leaf()) {
+            Box<3> box;
+            for (uint32_t i = node.index; i < node.index + node.count; ++i)
+                for (uint32_t v : mesh.faces[leaf_faces_[i]]) box.extend_point(mesh.positions[v]);
+            for (int k = 0; k < 3; ++k) {
+                const double pad = 1e-12 * (1.0 + std::fabs(box.lo[k]) + std::fabs(box.hi[k]));
+                node.lo[k] = round_down_to_float(box.lo[k] - pad);
+                node.hi[k] = round_up_to_float(box.hi[k] + pad);
+            }
+        } else {
+            const Node& a = nodes_[node.index];
+            const Node& b = nodes_[node.index + 1];
+            for (int k = 0; k < 3; ++k) {
+                node.lo[k] = std::min(a.lo[k], b.lo[k]);
+                node.hi[k] = std::max(a.hi[k], b.hi[k]);
+            }
         }
-        nodes_[n].index = built[n].index;
-        nodes_[n].count = built[n].count;
     }
 }
 
@@ -185,7 +203,7 @@ RayHit RayBvh::closest_hit(Vec3 origin, Vec3 direction, double t_max) const {
         if (det == 0.0) return;  // seen edge-on
         const double t = ray.sz * (e0 * tri.z[0] + e1 * tri.z[1] + e2 * tri.z[2]) / det;
         if (!(t >= 0.0) || t > best_t) return;
-        if (t == best_t && best.face >= 0 && int64_t(f) > best.face) return;
+        if (t == best_t && best.face >= 0 && mesh_.face_input_index[f] > mesh_.face_input_index[size_t(best.face)]) return;
         best.face = f;
         best.t = t;
         best.barycentric[0] = e0 / det;
