@@ -24,6 +24,7 @@ add_library(silhouette_core SHARED
   src/mesh.cpp
   src/ray_bvh.cpp
   src/scene.cpp
+  src/simd.cpp
   src/surface_point.cpp
   src/thread_pool.cpp
   src/unresolved_arrays.cpp
@@ -84,7 +85,8 @@ add_executable(distance_bound_test EXCLUDE_FROM_ALL src/distance_bound_test.cpp 
 sb_test_executable(distance_bound_test)
 
 # Unit tests of the single-precision candidate tests (not installed): run by tests/test_native_units.py.
-add_executable(unresolved_arrays_test EXCLUDE_FROM_ALL src/unresolved_arrays_test.cpp src/unresolved_arrays.cpp)
+add_executable(unresolved_arrays_test EXCLUDE_FROM_ALL src/unresolved_arrays_test.cpp src/unresolved_arrays.cpp
+  src/simd.cpp)
 sb_test_executable(unresolved_arrays_test)
 
 # A C-ABI client that replays integration jobs written by tests/abi_driver_jobs.py (not installed):

@@ -12,10 +12,6 @@ if(CMAKE_MATCH_2 STREQUAL "macos")
   set(CMAKE_SYSTEM_NAME Darwin)
 elseif(CMAKE_MATCH_2 STREQUAL "linux")
   set(CMAKE_SYSTEM_NAME Linux)
-  # Note: zig's clang refers to compiler-rt's __cpu_model PC-relatively, which its linker refuses in
-  # a shared library, so the AVX2 clones of simd.h are left out, as on the other platforms (the
-  # results are the same either way).
-  set(CMAKE_CXX_FLAGS_INIT "-DSB_NO_MULTIVERSION")
 else()
   message(FATAL_ERROR "zig.cmake builds for macos and linux targets, not '${SB_ZIG_TARGET}'")
 endif()

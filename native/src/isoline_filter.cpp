@@ -7,9 +7,8 @@
 
 #include "simd.h"
 
-#if defined(__x86_64__) && defined(__linux__) && (defined(__GNUC__) || defined(__clang__)) && !defined(SB_NO_MULTIVERSION)
+#ifdef SB_AVX2_DISPATCH
 #include <immintrin.h>
-#define SB_COMPACT_AVX2 1
 #endif
 
 namespace sb {
@@ -35,7 +34,7 @@ SB_INLINE float max_f(float a, float b) { return a < b ? b : a; }
 // Two end points with equal codes, sure and off both planes lie in one octant row and one strip.
 constexpr uint32_t kSideMask = 3, kNegative = 1, kPositive = 2, kStripSure = 16;
 
-SB_MULTIVERSION
+SB_INLINE
 void classify_end_points(size_t count, const float* __restrict px, const float* __restrict py,
                          const float* __restrict pz, const float rows[9], const float offset[3], float error,
                          float half_k, float strip_rounding, uint32_t* __restrict codes) {
@@ -65,7 +64,7 @@ void classify_end_points(size_t count, const float* __restrict px, const float* 
 }
 
 // Flags the edges the exact projection must see, from their end points' codes.
-SB_MULTIVERSION
+SB_INLINE
 void flag_edges(size_t count, const uint32_t* __restrict code_a, const uint32_t* __restrict code_b, bool tangent,
                 uint8_t* __restrict flags) {
     // Quiet: both ends in one strip and octant row, and above the horizon in the tangent frame.
@@ -112,7 +111,7 @@ size_t contour_positions_scalar(const int8_t* __restrict changes, const uint8_t*
     return kept;
 }
 
-#ifdef SB_COMPACT_AVX2
+#ifdef SB_AVX2_DISPATCH
 // Lane indices of the set bits of each 8-bit mask, in order (for a permutation that packs them).
 constexpr std::array<std::array<uint32_t, 8>, 256> make_pack_table() {
     std::array<std::array<uint32_t, 8>, 256> table{};
@@ -127,7 +126,7 @@ alignas(32) constexpr std::array<std::array<uint32_t, 8>, 256> kPackTable = make
 
 // contour_positions_scalar() eight bytes at a time: a compare, a mask and a permutation that packs
 // the kept positions, where the scalar loop spends a dependent step on each.
-__attribute__((target("avx2,popcnt"))) size_t contour_positions_avx2(const int8_t* changes, const uint8_t* quiet,
+SB_TARGET_AVX2 size_t contour_positions_avx2(const int8_t* changes, const uint8_t* quiet,
                                                                       size_t count, uint32_t* out, size_t& contours) {
     const __m256i lanes = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
     const __m128i zero = _mm_setzero_si128();
@@ -156,9 +155,8 @@ __attribute__((target("avx2,popcnt"))) size_t contour_positions_avx2(const int8_
 #endif
 
 size_t contour_positions(const int8_t* changes, const uint8_t* quiet, size_t count, uint32_t* out, size_t& contours) {
-#ifdef SB_COMPACT_AVX2
-    static const bool avx2 = __builtin_cpu_supports("avx2") && __builtin_cpu_supports("popcnt");
-    if (avx2) return contour_positions_avx2(changes, quiet, count, out, contours);
+#ifdef SB_AVX2_DISPATCH
+    if (simd::cpu_has_avx2()) return contour_positions_avx2(changes, quiet, count, out, contours);
 #endif
     return contour_positions_scalar(changes, quiet, count, out, contours);
 }
@@ -268,7 +266,7 @@ SB_INLINE float distance_from_zero(float lo, float hi) { return lo > 0 ? lo : (h
 // point in the frame, here within 2 error of the exact value); a side is sure where they stay 3
 // error off the plane, the strip where s stays 3 margins inside it (select()'s value is within
 // one margin of the exact one, which must be more than one margin inside the strip).
-SB_MULTIVERSION
+SB_INLINE
 void classify_over_box(size_t count, const float* __restrict px, const float* __restrict py,
                        const float* __restrict pz, const float rows[9], const float offset_lo[3],
                        const float offset_hi[3], float error, float half_k, float fixed_margin,
@@ -329,8 +327,8 @@ void IsolineFilter::leave_out_quiet(const Frame& frame, bool tangent, const Isol
     flags_.resize(resolved + unresolved);
     uint32_t* resolved_codes = codes_.data();
     uint32_t* unresolved_codes = codes_.data() + 2 * resolved;
-    classify_over_box(2 * resolved, x_.data(), y_.data(), z_.data(), rows, lo, hi, error, half_k, fixed_margin,
-                      resolved_codes);
+    simd::dispatch<classify_over_box>(2 * resolved, x_.data(), y_.data(), z_.data(), rows, lo, hi, error, half_k,
+                                      fixed_margin, resolved_codes);
     const UnresolvedArrays& arrays = *source_;
     const float* ends[6];
     for (int k = 0; k < 3; ++k) {
@@ -342,13 +340,14 @@ void IsolineFilter::leave_out_quiet(const Frame& frame, bool tangent, const Isol
             ends[k] = arrays.a[k].data(), ends[3 + k] = arrays.b[k].data();
         }
     }
-    classify_over_box(unresolved, ends[0], ends[1], ends[2], rows, lo, hi, error, half_k, fixed_margin,
-                      unresolved_codes);
-    classify_over_box(unresolved, ends[3], ends[4], ends[5], rows, lo, hi, error, half_k, fixed_margin,
-                      unresolved_codes + unresolved);
+    simd::dispatch<classify_over_box>(unresolved, ends[0], ends[1], ends[2], rows, lo, hi, error, half_k,
+                                      fixed_margin, unresolved_codes);
+    simd::dispatch<classify_over_box>(unresolved, ends[3], ends[4], ends[5], rows, lo, hi, error, half_k,
+                                      fixed_margin, unresolved_codes + unresolved);
     // flag_edges() on these codes: 0 where the edge is quiet at every point.
-    flag_edges(resolved, resolved_codes, resolved_codes + resolved, tangent, flags_.data());
-    flag_edges(unresolved, unresolved_codes, unresolved_codes + unresolved, tangent, flags_.data() + resolved);
+    simd::dispatch<flag_edges>(resolved, resolved_codes, resolved_codes + resolved, tangent, flags_.data());
+    simd::dispatch<flag_edges>(unresolved, unresolved_codes, unresolved_codes + unresolved, tangent,
+                               flags_.data() + resolved);
     indices_of_flags(flags_.data(), resolved, kept_resolved_);
     const std::vector<float>* const all[3] = {&x_, &y_, &z_};
     std::vector<float>* const kept[3] = {&kept_x_, &kept_y_, &kept_z_};
@@ -443,12 +442,12 @@ size_t IsolineFilter::select(Vec3 p, const Frame& frame, bool tangent, const Iso
         codes_.resize(2 * count);
         uint32_t* resolved_codes = codes_.data();
         uint32_t* active_codes = codes_.data() + 2 * filtered;
-        classify_end_points(2 * filtered, resolved_x, resolved_y, resolved_z, rows, offset_f, error, half_k,
-                            strip_rounding, resolved_codes);
-        classify_end_points(2 * active, active_x_.data(), active_y_.data(), active_z_.data(), rows, offset_f, error,
-                            half_k, strip_rounding, active_codes);
-        flag_edges(filtered, resolved_codes, resolved_codes + filtered, tangent, flags_.data());
-        flag_edges(active, active_codes, active_codes + active, tangent, flags_.data() + filtered);
+        simd::dispatch<classify_end_points>(2 * filtered, resolved_x, resolved_y, resolved_z, rows, offset_f, error,
+                                            half_k, strip_rounding, resolved_codes);
+        simd::dispatch<classify_end_points>(2 * active, active_x_.data(), active_y_.data(), active_z_.data(), rows,
+                                            offset_f, error, half_k, strip_rounding, active_codes);
+        simd::dispatch<flag_edges>(filtered, resolved_codes, resolved_codes + filtered, tangent, flags_.data());
+        simd::dispatch<flag_edges>(active, active_codes, active_codes + active, tangent, flags_.data() + filtered);
     }
     indices_of_flags(flags_.data(), count, selected_);
     out.reserve(out.size() + selected_.size());

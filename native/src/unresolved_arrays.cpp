@@ -37,7 +37,7 @@ SB_INLINE float below_of(float x, float y, float z, const float c[3], const floa
 }
 
 // Written without branches (selects of values only), so that the loop vectorises.
-SB_MULTIVERSION
+SB_INLINE
 void classify_kernel(size_t count, const float* const p1[4], const float* const p2[4], const float* const ea[3],
                      const float* const eb[3], const float* __restrict sigma1, const float* __restrict sigma2,
                      const float c[3], const float h[3], float c_norm, float fixed, float cull, const float m[3],
@@ -64,7 +64,7 @@ SB_INLINE float plane_side(float nx, float ny, float nz, float w, const float d[
     return value > margin ? 1.0f : (value < -margin ? -1.0f : 0.0f);
 }
 
-SB_MULTIVERSION
+SB_INLINE
 size_t changes_kernel(size_t count, const float* const plane1[4], const float* const plane2[4],
                       const float* __restrict sigma1, const float* __restrict sigma2, const float d[3], float margin,
                       int8_t* __restrict changes) {
@@ -101,7 +101,7 @@ size_t changes_at_point(size_t count, const float* const plane1[4], const float*
     const float fixed = round_up_to_float(4e-12 * (std::fabs(p.x) + std::fabs(p.y) + std::fabs(p.z) + std::fabs(origin.x) +
                                           std::fabs(origin.y) + std::fabs(origin.z) + 2.0));
     const float margin = kBound * (largest_offset + d_norm) * 1.001f + fixed;
-    return changes_kernel(count, plane1, plane2, sigma1, sigma2, d_f, margin, changes);
+    return simd::dispatch<changes_kernel>(count, plane1, plane2, sigma1, sigma2, d_f, margin, changes);
 }
 
 void UnresolvedArrays::reset(Vec3 new_origin) {
@@ -202,8 +202,8 @@ void resolve_over_box(const UnresolvedArrays& edges, const ArraysBox& box, std::
                           edges.plane2[3].data()};
     const float* ea[3] = {edges.a[0].data(), edges.a[1].data(), edges.a[2].data()};
     const float* eb[3] = {edges.b[0].data(), edges.b[1].data(), edges.b[2].data()};
-    classify_kernel(count, p1, p2, ea, eb, edges.sigma1.data(), edges.sigma2.data(), c, h, c_norm, fixed,
-                    box.cull_below ? 1.0f : 0.0f, m, spread, reach, codes.data());
+    simd::dispatch<classify_kernel>(count, p1, p2, ea, eb, edges.sigma1.data(), edges.sigma2.data(), c, h, c_norm,
+                                    fixed, box.cull_below ? 1.0f : 0.0f, m, spread, reach, codes.data());
 }
 
 }  // namespace sb
