@@ -12,6 +12,15 @@ Outputs (Q shade points):
     irradiance         (Q, 3)    E/pi per RGB channel (Cycles' Diffuse bake, pass_filter {'DIRECT'})
     vector_irradiance  (Q, 3, 3) [channel, xyz] = integral of L V H omega
     sh1                (Q, 3, 4) [channel, (L00, L1-1, L10, L11)] of L V H, real SH in Sloan's order
+    transfer           (Q, N^2)  integral of V H Y_lm, bands l = 0 .. N-1 (N = sh_bands), Sloan's order
+    transfer_cosine    (Q, N^2)  integral of V H cos Y_lm
+    sh                 (Q, 3, N^2) integral of L V H Y_lm per channel (sh_bands=2 is sh1 bit for bit)
+    glossy             (Q, 3)    what Cycles' Glossy bake (direct, no colour) writes for a white GGX
+                                 Glossy BSDF of ``roughness`` (addon/glossy.py), from the SH of the
+                                 bands that roughness needs
+
+Real SH of any band (addon/spherical_harmonics.py): orthonormal, Condon-Shortley phase, world axes;
+the core integrates bands 2 and up exactly along each isoline, like bands 0 and 1.
 
 `environment` is None (uniform white), an RGB triple (uniform colour) or an (H, W, 3) float array of
 equirectangular radiance: row 0 looks up (+Z), the centre column looks along +X, and the column index
@@ -54,6 +63,7 @@ from typing import NamedTuple
 import numpy as np
 
 from . import outputs as registry
+from . import sh_moments
 from .lights import SbLight, native_lights
 from .outputs import SH_Y00, SH_Y1
 
@@ -62,7 +72,7 @@ __all__ = ["Scene", "Cancelled", "CoreLibraryError", "OUTPUTS", "library_version
 #: The outputs (``addon/outputs.py``'s registry, which says how each is derived from the moments).
 OUTPUTS = registry.names()
 
-_ABI_VERSION = 6  # SB_ABI_VERSION of native/include/silhouette/silhouette.h this binding speaks
+_ABI_VERSION = 8  # SB_ABI_VERSION of native/include/silhouette/silhouette.h this binding speaks
 _POINT_STATS_FIELDS = 10
 _RADIANCE_MOMENTS = 12
 _LIGHT_MOMENTS = 12
@@ -108,12 +118,14 @@ _NO_LAMPS = _LampSetup(None, None, 0, True, 0)
 
 @dataclass
 class _Pass:
-    """One pass of the core over the points."""
+    """One pass of the core over the points (or over the subset ``rows`` of them)."""
 
     outputs: tuple[str, ...]
     bound: float            # AO distance (inf: unbounded)
     textured: bool          # the world-frame tables are needed
     lamps: _LampSetup
+    sh_bands: int = 2       # SH bands the core integrates (2: the moments alone)
+    rows: np.ndarray | None = None  # the points of this pass (None: all)
 
 
 @dataclass
@@ -128,6 +140,9 @@ class _Job:
     kind: str               # "uniform" or "map"
     environment: np.ndarray
     passes: list
+    sh_bands: int = 2                       # the order asked for (transfer, transfer_cosine, sh)
+    roughness: np.ndarray | None = None     # (Q,) with the glossy output
+    glossy_bands: np.ndarray | None = None  # (Q,) each point's glossy bands
 
 
 #: The C ABI's structs and their ctypes mirrors, by C name (tests/test_abi_layout.py checks each
@@ -180,9 +195,11 @@ def _declare(lib) -> None:
                           status_p], ctypes.c_int32),
         "sb_integrator_create_lit": ([vp, ctypes.c_int32, c_float_p, ctypes.c_int32, ctypes.c_int32, ctypes.c_int32,
                                       ctypes.POINTER(SbLight), ctypes.c_int64, c_double_p, ctypes.c_int64,
-                                      ctypes.c_int32, ctypes.c_int32, vp, status_p], vp),
+                                      ctypes.c_int32, ctypes.c_int32, ctypes.c_int32, vp, status_p], vp),
         "sb_integrate_lit": ([vp, vp, ctypes.c_int64, c_double_p, c_double_p, c_double_p, c_double_p, c_double_p,
                               c_int32_p, status_p], ctypes.c_int32),
+        "sb_integrate_sh": ([vp, vp, ctypes.c_int64, c_double_p, c_double_p, c_double_p, c_double_p, c_double_p,
+                             c_double_p, c_double_p, c_double_p, c_int32_p, status_p], ctypes.c_int32),
     }
     for name, (argtypes, restype) in signatures.items():
         function = getattr(lib, name)
@@ -506,7 +523,8 @@ class Scene:
     def integrate(self, points, normals, outputs=("ao",), resolution: int = 256, environment=None,
                   max_distance=None, threads: int | None = None, progress: Callable[[int, int], bool] | None = None,
                   contour_search: str = "bvh", return_stats: bool = False, lights=None,
-                  light_lines: int | None = None) -> dict:
+                  light_lines: int | None = None, sh_bands: int = 2, roughness=None,
+                  glossy_bands: int | None = None) -> dict:
         """Integrates the requested outputs at each shade point (see the module docstring).
 
         `max_distance` (world units; None or inf: unbounded) applies to "ao" and "bent_normal": a
@@ -528,26 +546,41 @@ class Scene:
         its own: `light_lines` per piece of region (None: K / 2 in [16, 256]); its error falls as
         that grows. A black world with lamps skips the world's integral where no AO or bent normal
         needs it (``last_integration["world_integrated"]``).
+
+        `sh_bands` N (2 .. 16): the bands l = 0 .. N-1 of "transfer", "transfer_cosine" and "sh"
+        (transfer_cosine integrates one band more). "glossy" takes `roughness` (a number in [0, 1]
+        or one per point) and shades each point from the bands its roughness needs
+        (``glossy.bands_for``), or `glossy_bands` for all; points of different orders are integrated
+        in separate passes, so rough ones cost what irradiance costs (``last_integration["sh_passes"]``
+        lists (bands, points) per pass).
         """
         job = self._job(points, normals, outputs, resolution, environment, max_distance, threads, contour_search,
-                        progress, lights, light_lines)
+                        progress, lights, light_lines, sh_bands, roughness, glossy_bands)
         points, unit_normals, wanted, passes = job.points, job.unit_normals, job.wanted, job.passes
         K, thread_count, kind, env = job.resolution, job.threads, job.kind, job.environment
         count = points.shape[0]
         result, paths, setup = {}, [], 0.0
         started = time.perf_counter()
         world_integrated = True
+        offsets = np.cumsum([0] + [count if one.rows is None else len(one.rows) for one in passes])
         for index, one in enumerate(passes):
             pass_outputs, pass_bound, textured, lamps = one.outputs, one.bound, one.textured, one.lamps
-            geometry = np.zeros((count, 4), np.float64)
-            radiance = np.zeros((count, _RADIANCE_MOMENTS), np.float64) if textured else None
-            lamp_moments = np.zeros((count, _LIGHT_MOMENTS), np.float64) if lamps.count else None
-            stats = np.zeros((count, _POINT_STATS_FIELDS), np.int32) if return_stats and index == 0 else None
-            setup += self._run(points, unit_normals, K, env if textured else None, pass_bound, thread_count,
+            rows = one.rows
+            pass_points = points if rows is None else points[rows]
+            pass_normals = unit_normals if rows is None else unit_normals[rows]
+            size = len(pass_points)
+            geometry = np.zeros((size, 4), np.float64)
+            radiance = np.zeros((size, _RADIANCE_MOMENTS), np.float64) if textured else None
+            lamp_moments = np.zeros((size, _LIGHT_MOMENTS), np.float64) if lamps.count else None
+            sh = sh_moments.allocate(size, one.sh_bands, textured, bool(lamps.count))
+            stats = np.zeros((size, _POINT_STATS_FIELDS), np.int32) if return_stats and index == 0 else None
+            setup += self._run(pass_points, pass_normals, K, env if textured else None, pass_bound, thread_count,
                                contour_search == "brute_force", geometry, radiance, stats,
-                               _pass_progress(progress, index * count, len(passes) * count), lamps, lamp_moments)
-            result.update(self._derive(pass_outputs, unit_normals, geometry, radiance,
-                                       env if kind == "uniform" else None, lamp_moments))
+                               _pass_progress(progress, int(offsets[index]), int(offsets[-1])), lamps, lamp_moments,
+                               sh)
+            derived = self._derive(pass_outputs, pass_normals, geometry, radiance, env if kind == "uniform" else None,
+                                   lamp_moments, sh, job, rows)
+            _place(result, derived, rows, count)
             path = "world-frame tables" if textured else "tangent-frame closed form"
             within = f" within {pass_bound:g} ({', '.join(pass_outputs)})" if pass_bound < math.inf else ""
             if lamps.count:
@@ -555,6 +588,8 @@ class Scene:
                 path = path + within + " + " + lit if lamps.integrate_world else lit
                 within = ""
                 world_integrated = lamps.integrate_world
+            if one.sh_bands > 2:
+                within += f", SH bands 0-{one.sh_bands - 1}" + (f" ({size} points)" if rows is not None else "")
             paths.append(path + within)
             if stats is not None:
                 result["stats"] = {name: stats[:, i].copy() for i, name in enumerate(_STATS_NAMES)}
@@ -565,12 +600,14 @@ class Scene:
             "points": count, "resolution": K, "path": "; ".join(paths), "seconds": elapsed, "setup_seconds": setup,
             "outputs": wanted, "max_distance": bound if bound < math.inf else None, "passes": len(passes),
             "lights": max(one.lamps.count for one in passes), "world_integrated": world_integrated,
+            "sh_passes": [(one.sh_bands, count if one.rows is None else len(one.rows)) for one in passes],
         }
         return result
 
     def estimate(self, points, normals, outputs=("ao",), resolution: int = 256, environment=None,
                  max_distance=None, threads: int | None = None, fraction: float = 0.03, lights=None,
-                 light_lines: int | None = None) -> dict:
+                 light_lines: int | None = None, sh_bands: int = 2, roughness=None,
+                 glossy_bands: int | None = None) -> dict:
         """How long integrate() with these arguments will take, from timing a sample of the points.
 
         The core's cost follows what each point sees (its contour edges) and how densely points
@@ -580,11 +617,11 @@ class Scene:
         bake (every pass of it), on the same threads and under the same load. Returns {"seconds":
         estimated integrate() time, "setup_seconds": the part that does not grow with the points
         (tables), "sample_points", "sample_seconds"}. Raises ValueError for bad input, as
-        integrate() does. `lights` and `light_lines` as for integrate(): the sample integrates the
-        lamps too.
+        integrate() does. `lights`, `light_lines`, `sh_bands`, `roughness` and `glossy_bands` as
+        for integrate(): the sample integrates the lamps and the SH bands too.
         """
         job = self._job(points, normals, outputs, resolution, environment, max_distance, threads, "bvh", None,
-                        lights, light_lines)
+                        lights, light_lines, sh_bands, roughness, glossy_bands)
         points, unit_normals, passes = job.points, job.unit_normals, job.passes
         K, thread_count, env = job.resolution, job.threads, job.environment
         count = points.shape[0]
@@ -596,22 +633,30 @@ class Scene:
         wanted_blocks = min(blocks, max(4 * workers, int(math.ceil(fraction * blocks))))
         chosen = np.unique(np.linspace(0, blocks - 1, wanted_blocks).round().astype(np.int64))
         sample = np.concatenate([order[b * SAMPLE_BLOCK:(b + 1) * SAMPLE_BLOCK] for b in chosen])
-        setup = sample_seconds = 0.0
+        setup = sample_seconds = predicted = 0.0
         for one in passes:
             pass_bound, textured, lamps = one.bound, one.textured, one.lamps
-            geometry = np.zeros((len(sample), 4), np.float64)
-            radiance = np.zeros((len(sample), _RADIANCE_MOMENTS), np.float64) if textured else None
-            lamp_moments = np.zeros((len(sample), _LIGHT_MOMENTS), np.float64) if lamps.count else None
+            # A pass over part of the points: its share of the sample, scaled back up to its points.
+            mine = sample if one.rows is None else np.intersect1d(sample, one.rows)
+            if len(mine) == 0:
+                continue
+            scale = (count if one.rows is None else len(one.rows)) / len(mine)
+            geometry = np.zeros((len(mine), 4), np.float64)
+            radiance = np.zeros((len(mine), _RADIANCE_MOMENTS), np.float64) if textured else None
+            lamp_moments = np.zeros((len(mine), _LIGHT_MOMENTS), np.float64) if lamps.count else None
+            sh = sh_moments.allocate(len(mine), one.sh_bands, textured, bool(lamps.count))
             started = time.perf_counter()
-            pass_setup = self._run(points[sample], unit_normals[sample], K, env if textured else None, pass_bound,
-                                   thread_count, False, geometry, radiance, None, None, lamps, lamp_moments)
+            pass_setup = self._run(points[mine], unit_normals[mine], K, env if textured else None, pass_bound,
+                                   thread_count, False, geometry, radiance, None, None, lamps, lamp_moments, sh)
             setup += pass_setup
-            sample_seconds += time.perf_counter() - started - pass_setup
-        return {"seconds": setup + sample_seconds * count / len(sample), "setup_seconds": setup,
+            seconds = time.perf_counter() - started - pass_setup
+            sample_seconds += seconds
+            predicted += seconds * scale
+        return {"seconds": setup + predicted, "setup_seconds": setup,
                 "sample_points": int(len(sample)), "sample_seconds": sample_seconds}
 
     def _job(self, points, normals, outputs, resolution, environment, max_distance, threads, contour_search,
-             progress, lights=None, light_lines=None):
+             progress, lights=None, light_lines=None, sh_bands=2, roughness=None, glossy_bands=None):
         """Checks and normalises integrate()'s arguments, and plans its passes (a _Job)."""
         self._require_open()
         points = _float_array(points, "points", 3)
@@ -667,7 +712,27 @@ class Scene:
                 integrate_world = not (black and not registry.bounded(o))
                 lamp_setup = _LampSetup(lamps, lamp_vertices, lamp_count, integrate_world, int(light_lines or 0))
             planned.append(_Pass(o, b, kind == "map" and registry.radiance(o), lamp_setup))
-        return _Job(points, unit_normals, wanted, K, thread_count, kind, env, planned)
+        bands = sh_moments.check_bands(sh_bands)
+        if "transfer_cosine" in wanted and bands >= sh_moments.MAX_BANDS:
+            raise ValueError(f"transfer_cosine integrates one band more than sh_bands: at most "
+                             f"{sh_moments.MAX_BANDS - 1}, got {bands}")
+        job = _Job(points, unit_normals, wanted, K, thread_count, kind, env, [], bands)
+        if "glossy" in wanted:
+            job.roughness = sh_moments.check_roughness(roughness, count)
+            if glossy_bands is not None:
+                glossy_bands = sh_moments.check_bands(glossy_bands, "glossy_bands")
+            job.glossy_bands = sh_moments.glossy_orders(job.roughness, glossy_bands)
+        for one in planned:
+            floor = sh_moments.pass_bands(one.outputs, bands)
+            if "glossy" not in one.outputs:
+                one.sh_bands = floor
+                job.passes.append(one)
+                continue
+            groups = sh_moments.glossy_groups(job.glossy_bands, floor)
+            for group_bands, rows in groups:
+                job.passes.append(_Pass(one.outputs, one.bound, one.textured, one.lamps, group_bands,
+                                        None if len(groups) == 1 else rows))
+        return job
 
     def _farthest_corner(self, points) -> np.ndarray:
         """(Q,) distance from each point to the farthest corner of the occluders' bounding box."""
@@ -676,8 +741,9 @@ class Scene:
         return np.sqrt(np.einsum("qk,qk->q", reach, reach))
 
     def _run(self, points, normals, K, env_map, max_distance, thread_count, brute_force, geometry, radiance, stats,
-             progress, lamp_setup=_NO_LAMPS, lamp_moments=None):
-        """Integrates into the output arrays; returns the seconds spent setting up (tables)."""
+             progress, lamp_setup=_NO_LAMPS, lamp_moments=None, sh=None):
+        """Integrates into the output arrays (and `sh`, a sh_moments.ShArrays or None); returns the
+        seconds spent setting up (tables)."""
         lib = self._lib
         status = _Status()
         pool = lib.sb_pool_create(thread_count, ctypes.byref(status))
@@ -688,14 +754,16 @@ class Scene:
             setup_started = time.perf_counter()
             env_args = ((_ptr(env_map, ctypes.c_float), env_map.shape[0], env_map.shape[1]) if env_map is not None
                         else (None, 0, 0))
-            if lamp_setup.count:
-                # Lamps light the radiance moments only, in an unbounded pass (see _job).
+            bands = sh.bands if sh is not None else 2
+            if lamp_setup.count or bands > 2:
+                # Lamps and the SH bands beyond 1 light the radiance outputs, in an unbounded pass (see _job).
                 assert max_distance == math.inf
                 vertices = lamp_setup.vertices
                 integrator = lib.sb_integrator_create_lit(
                     self._handle, K, *env_args, int(brute_force), lamp_setup.lamps, lamp_setup.count,
-                    _ptr(vertices, ctypes.c_double) if len(vertices) else None, len(vertices),
-                    int(lamp_setup.integrate_world), lamp_setup.lines, pool, ctypes.byref(status))
+                    _ptr(vertices, ctypes.c_double) if vertices is not None and len(vertices) else None,
+                    0 if vertices is None else len(vertices), int(lamp_setup.integrate_world), lamp_setup.lines,
+                    bands, pool, ctypes.byref(status))
                 _check(status, "lights")
             else:
                 integrator = lib.sb_integrator_create(self._handle, K, *env_args, int(brute_force), max_distance,
@@ -711,6 +779,8 @@ class Scene:
             out_radiance = None if radiance is None else np.empty_like(radiance)
             out_stats = None if stats is None else np.empty_like(stats)
             out_lamps = None if lamp_moments is None else np.empty_like(lamp_moments)
+            out_sh = [None if a is None else np.empty_like(a) for a in
+                      ((sh.geometry, sh.radiance, sh.lights) if sh is not None else (None, None, None))]
             done = 0
             # Each call gets runs of neighbours enough for four per thread (the core shares work
             # among up to SAMPLE_BLOCK neighbours); beyond that, chunks grow or shrink to report
@@ -729,10 +799,9 @@ class Scene:
                              _ptr(out_geometry[done:end], ctypes.c_double),
                              None if out_radiance is None else _ptr(out_radiance[done:end], ctypes.c_double))
                 tail = (None if out_stats is None else _ptr(out_stats[done:end], ctypes.c_int32), ctypes.byref(status))
-                if out_lamps is None:
-                    lib.sb_integrate(*arguments, *tail)
-                else:
-                    lib.sb_integrate_lit(*arguments, _ptr(out_lamps[done:end], ctypes.c_double), *tail)
+                lamps_out = None if out_lamps is None else _ptr(out_lamps[done:end], ctypes.c_double)
+                sh_out = [None if a is None else _ptr(a[done:end], ctypes.c_double) for a in out_sh]
+                lib.sb_integrate_sh(*arguments, lamps_out, *sh_out, *tail)
                 _check(status, "integrate")
                 seconds = time.perf_counter() - t0
                 done = end
@@ -747,6 +816,12 @@ class Scene:
                 stats[order] = out_stats
             if lamp_moments is not None:
                 lamp_moments[order] = out_lamps
+            if sh is not None:
+                sh.geometry[order] = out_sh[0]
+                if sh.radiance is not None:
+                    sh.radiance[order] = out_sh[1]
+                if sh.lights is not None:
+                    sh.lights[order] = out_sh[2]
             return setup
         finally:
             if integrator:
@@ -754,13 +829,33 @@ class Scene:
             lib.sb_pool_destroy(pool)
 
     @staticmethod
-    def _derive(wanted, n, geometry, radiance, colour, lamps=None):
+    def _derive(wanted, n, geometry, radiance, colour, lamps=None, sh=None, job=None, rows=None):
         """Turns the moments (integral of V H, of V H omega; and per channel with L, from the world
-        and from the lamps) into outputs, each as its registry entry derives it."""
+        and from the lamps) and the SH bands beyond 1 into outputs, each as its registry entry
+        derives it."""
         moments = registry.Moments(normal=n, solid_angle=geometry[:, 0], first_moment=geometry[:, 1:4])
         if registry.radiance(wanted):
             _radiance_moments(moments, radiance, colour, lamps)
+        if job is not None:
+            moments.sh_bands = job.sh_bands
+            moments.sh_visibility = sh_moments.visibility(moments, sh)
+            if registry.radiance(wanted):
+                moments.sh_radiance = sh_moments.radiance(moments, sh, colour)
+            if job.roughness is not None:
+                moments.roughness = job.roughness if rows is None else job.roughness[rows]
+                moments.glossy_bands = job.glossy_bands if rows is None else job.glossy_bands[rows]
         return {name: registry.REGISTRY[name].derive(moments) for name in wanted}
+
+
+def _place(result: dict, derived: dict, rows, count: int) -> None:
+    """Puts one pass's outputs into the result: whole, or (a pass over some points) at its rows."""
+    for name, values in derived.items():
+        if rows is None:
+            result[name] = values
+            continue
+        if name not in result:
+            result[name] = np.zeros((count,) + values.shape[1:], values.dtype)
+        result[name][rows] = values
 
 
 def _radiance_moments(moments, radiance, colour, lamps) -> None:

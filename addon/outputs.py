@@ -60,7 +60,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import tangent_space
+from . import glossy, sh_layouts, tangent_space
+from . import spherical_harmonics as harmonics
 
 COLOURS = ("R", "G", "B")
 AXES = ("X", "Y", "Z")
@@ -77,6 +78,17 @@ def sh_coefficients(bands: int) -> tuple[str, ...]:
 
 
 SH_COEFFICIENTS = sh_coefficients(2)
+
+
+def band_one(zeroth: np.ndarray, first: np.ndarray) -> np.ndarray:
+    """SH bands 0 and 1 (..., 4) of a function from its integral (...) and first moment (..., 3),
+    in Sloan's order: Y00 = SH_Y00, Y1-1 = -SH_Y1 y, Y10 = SH_Y1 z, Y11 = -SH_Y1 x."""
+    out = np.empty(np.shape(zeroth) + (4,))
+    out[..., 0] = SH_Y00 * zeroth
+    out[..., 1] = -SH_Y1 * first[..., 1]
+    out[..., 2] = SH_Y1 * first[..., 2]
+    out[..., 3] = -SH_Y1 * first[..., 0]
+    return out
 
 
 @dataclass(frozen=True)
@@ -98,6 +110,10 @@ class Axis:
 COLOUR = Axis("colour", COLOURS)
 DIRECTION = Axis("direction", AXES)
 SH1 = Axis("coefficient", SH_COEFFICIENTS)
+#: SH of the bake's order (``sh_bands``), Sloan's names.
+SH_N = Axis("coefficient", lambda settings: sh_coefficients(settings.sh_bands))
+#: Radiance SH as the bake's ``sh_layout`` stores them (Sloan's, or an engine's).
+SH_LAYOUT = Axis("coefficient", lambda settings: sh_layouts.labels(settings.sh_layout, settings.sh_bands))
 
 
 @dataclass(frozen=True)
@@ -143,7 +159,10 @@ class Moments:
     (``addon/core.py``): ``normal`` (Q, 3) unit; ``solid_angle`` (Q,) = integral of V H;
     ``first_moment`` (Q, 3) = integral of V H omega; and where a radiance output was asked for,
     per colour channel ``radiance`` (Q, 3) = integral of L V H, ``first_radiance`` (Q, 3, 3)
-    [channel, xyz] = integral of L V H omega, and ``irradiance`` (Q, 3) = E/pi (unclamped)."""
+    [channel, xyz] = integral of L V H omega, and ``irradiance`` (Q, 3) = E/pi (unclamped).
+    The SH outputs read ``sh_visibility`` (Q, B^2) = integral of V H Y_lm and ``sh_radiance``
+    (Q, 3, B^2) = integral of L V H Y_lm, bands 0 .. B-1 (``addon/sh_moments.py``), for the order
+    ``sh_bands`` and ``sh_layout`` asked for; glossy reads ``roughness`` and ``glossy_bands`` (Q,)."""
 
     normal: np.ndarray
     solid_angle: np.ndarray
@@ -151,6 +170,12 @@ class Moments:
     radiance: np.ndarray | None = None
     first_radiance: np.ndarray | None = None
     irradiance: np.ndarray | None = None
+    sh_bands: int = 2
+    sh_layout: str = sh_layouts.DEFAULT
+    sh_visibility: np.ndarray | None = None
+    sh_radiance: np.ndarray | None = None
+    roughness: np.ndarray | None = None
+    glossy_bands: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -173,6 +198,8 @@ class Output:
     space_setting: str = ""       # the BakeSettings field that chooses its space ("": world only)
     to_space: Callable | None = None    # (values, space, SurfaceFrames) -> values in that space
     default: bool = False         # on in a new scene's panel
+    sh_bands: Callable[[int], int] | None = None   # SH bands it needs from the core for order N (None: 2)
+    settings_used: tuple[str, ...] = ()  # the BakeSettings fields it depends on besides the outputs
 
     @property
     def property_name(self) -> str:
@@ -278,12 +305,23 @@ def _vector_irradiance(m: Moments) -> np.ndarray:
 
 
 def _sh1(m: Moments) -> np.ndarray:
-    sh = np.empty(m.first_radiance.shape[:2] + (4,))
-    sh[..., 0] = SH_Y00 * m.radiance
-    sh[..., 1] = -SH_Y1 * m.first_radiance[..., 1]
-    sh[..., 2] = SH_Y1 * m.first_radiance[..., 2]
-    sh[..., 3] = -SH_Y1 * m.first_radiance[..., 0]
-    return sh
+    return band_one(m.radiance, m.first_radiance)
+
+
+def _transfer(m: Moments) -> np.ndarray:
+    return m.sh_visibility[:, :m.sh_bands ** 2]
+
+
+def _transfer_cosine(m: Moments) -> np.ndarray:
+    return harmonics.cosine_product(m.sh_visibility, m.normal, m.sh_bands)
+
+
+def _sh(m: Moments) -> np.ndarray:
+    return sh_layouts.convert(m.sh_radiance[:, :, :m.sh_bands ** 2], m.sh_layout, m.normal)
+
+
+def _glossy(m: Moments) -> np.ndarray:
+    return np.maximum(glossy.shade(m.sh_radiance, m.normal, m.roughness, m.glossy_bands), 0.0)
 
 
 # --------------------------------------------------------------------------- previews
@@ -307,6 +345,23 @@ def _largest_irradiance(channel) -> np.ndarray:
 
 def _hemisphere_mean(channel) -> np.ndarray:
     return np.stack([channel(f"{c}.L00") for c in COLOURS], axis=2) / math.sqrt(math.pi)
+
+
+def _open_fraction(channel) -> np.ndarray:
+    return np.repeat(channel("L00")[..., None] / (2.0 * math.pi * SH_Y00), 3, axis=2)
+
+
+def _cosine_fraction(channel) -> np.ndarray:
+    return np.repeat(channel("L00")[..., None] / (math.pi * SH_Y00), 3, axis=2)
+
+
+def _layout_mean(channel) -> np.ndarray:
+    for label in sh_layouts.MEAN_LABEL.values():  # the layout's first coefficient, whichever it is
+        try:
+            return np.stack([channel(f"{c}.{label}") for c in COLOURS], axis=2)
+        except KeyError:
+            continue
+    raise KeyError("no first SH coefficient among the channels")
 
 
 # --------------------------------------------------------------------------- the registry
@@ -342,6 +397,34 @@ REGISTRY: dict[str, Output] = {output.key: output for output in (
            preview=Preview(_hemisphere_mean, text="RGB = L00_c / sqrt(pi), the mean of L V H over the hemisphere "
                                                   "(1 for an open white sky), sRGB-encoded"),
            space_setting="irradiance_space", to_space=tangent_space.sh1_in_space),
+    Output("transfer", "PRT Transfer (Visibility)",
+           "Visibility projected onto real SH of the chosen order (the surface blocks its lower half): "
+           "PRT vectors for triple products",
+           axes=(SH_N,), group_axis=0, value_range=(-math.inf, math.inf), derive=_transfer, radiance=False,
+           bounded=False, attribute_type="FLOAT_COLOR", colour_space=DATA,
+           preview=Preview(_open_fraction, text="grey = L00 / (2 pi Y00), the visible fraction of the hemisphere"),
+           sh_bands=lambda n: n, settings_used=("sh_bands",)),
+    Output("transfer_cosine", "PRT Transfer (Diffuse)",
+           "Visibility times the clamped cosine projected onto real SH of the chosen order: "
+           "PRT vectors for diffuse relighting",
+           axes=(SH_N,), group_axis=0, value_range=(-math.inf, math.inf), derive=_transfer_cosine,
+           radiance=False, bounded=False, attribute_type="FLOAT_COLOR", colour_space=DATA,
+           preview=Preview(_cosine_fraction, text="grey = L00 / (pi Y00): the AO, unbounded"),
+           sh_bands=lambda n: n + 1, settings_used=("sh_bands",)),
+    Output("sh", "Spherical Harmonics (any order)",
+           "Real SH of the chosen order of the visible radiance, per colour (Sloan's, or an engine's layout)",
+           axes=(COLOUR, SH_LAYOUT), group_axis=1, value_range=(-math.inf, math.inf), derive=_sh, radiance=True,
+           bounded=False, attribute_type="FLOAT_VECTOR", colour_space=DATA,
+           preview=Preview(_layout_mean, text="RGB = the layout's first coefficient (Sloan's L00, Unity's C0, "
+                                              "Unreal's V0, Godot's L0), sRGB-encoded"),
+           sh_bands=lambda n: n, settings_used=("sh_bands", "sh_layout")),
+    Output("glossy", "Glossy",
+           "Glossy light of each material's roughness (GGX, view along the normal: Cycles' Glossy bake, "
+           "direct, no colour), from the SH order that roughness needs",
+           axes=(COLOUR,), group_axis=None, value_range=(0.0, math.inf), derive=_glossy, radiance=True,
+           bounded=False, attribute_type="FLOAT_COLOR", colour_space=LINEAR,
+           preview=Preview(_colours, text="RGB = glossy direct light, sRGB-encoded (clipped to [0, 1])"),
+           settings_used=("glossy_roughness",)),
 )}
 
 

@@ -24,6 +24,11 @@ add_library(silhouette_core SHARED
   src/mesh.cpp
   src/ray_bvh.cpp
   src/scene.cpp
+  src/sh_basis.cpp
+  src/sh_environment.cpp
+  src/sh_isolines.cpp
+  src/sh_lamps.cpp
+  src/sh_rotation.cpp
   src/surface_point.cpp
   src/thread_pool.cpp
   src/unresolved_arrays.cpp
@@ -61,6 +66,12 @@ if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
   target_compile_options(unresolved_arrays_test PRIVATE -Wall -Wextra -ffp-contract=off)
 endif()
 
+# Unit tests of the SH basis, its meridian integrals and rotations (not installed): run by
+# tests/test_native_units.py.
+add_executable(sh_basis_test EXCLUDE_FROM_ALL src/sh_basis_test.cpp src/sh_basis.cpp src/sh_rotation.cpp)
+if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
+  target_compile_options(sh_basis_test PRIVATE -Wall -Wextra -ffp-contract=off)
+endif()
 
 # The C ABI structs' sizes and offsets as JSON (not installed): checked against the Python binding's
 # ctypes mirrors by tests/test_abi_layout.py.

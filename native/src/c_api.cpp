@@ -327,7 +327,7 @@ sb_integrator* create_integrator(const sb_scene* scene, int32_t resolution, cons
                                  int32_t env_height, int32_t env_width, int32_t brute_force_contours,
                                  double max_distance, const sb_light* lights, int64_t light_count,
                                  const double* light_vertices, int64_t light_vertex_count, int32_t integrate_world,
-                                 int32_t light_lines, sb_pool* pool, sb_status* status) {
+                                 int32_t light_lines, int32_t sh_bands, sb_pool* pool, sb_status* status) {
     sb_integrator* handle = nullptr;
     guarded(status, [&] {
         if (!require(scene && pool, status, "scene or pool is NULL")) return;
@@ -346,6 +346,7 @@ sb_integrator* create_integrator(const sb_scene* scene, int32_t resolution, cons
         if (!require(light_count == 0 || lights, status, "lights is NULL")) return;
         if (!require(light_vertex_count == 0 || light_vertices, status, "light_vertices is NULL")) return;
         if (!require(light_lines >= 0 && light_lines <= 1024, status, "light_lines must be in [0, 1024]")) return;
+        if (!require(sh_bands >= 2 && sh_bands <= SB_MAX_SH_BANDS, status, "sh_bands must be in [2, 16]")) return;
         std::vector<sb::Light> converted(static_cast<size_t>(light_count));
         for (int64_t i = 0; i < light_count; ++i) {
             std::string error;
@@ -360,6 +361,7 @@ sb_integrator* create_integrator(const sb_scene* scene, int32_t resolution, cons
         settings.max_distance = max_distance / scene->scene->mesh().scale;
         settings.integrate_world = integrate_world != 0;
         settings.light_lines = light_lines;
+        settings.sh_bands = sh_bands;
         handle = new sb_integrator{scene, std::make_unique<sb::Integrator>(*scene->scene, settings, *pool->pool,
                                                                            environment, env_height, env_width,
                                                                            std::move(converted))};
@@ -373,17 +375,17 @@ sb_integrator* sb_integrator_create(const sb_scene* scene, int32_t resolution, c
                                     int32_t env_height, int32_t env_width, int32_t brute_force_contours,
                                     double max_distance, sb_pool* pool, sb_status* status) {
     return create_integrator(scene, resolution, environment, env_height, env_width, brute_force_contours,
-                             max_distance, nullptr, 0, nullptr, 0, 1, 0, pool, status);
+                             max_distance, nullptr, 0, nullptr, 0, 1, 0, 2, pool, status);
 }
 
 sb_integrator* sb_integrator_create_lit(const sb_scene* scene, int32_t resolution, const float* environment,
                                         int32_t env_height, int32_t env_width, int32_t brute_force_contours,
                                         const sb_light* lights, int64_t light_count, const double* light_vertices,
                                         int64_t light_vertex_count, int32_t integrate_world, int32_t light_lines,
-                                        sb_pool* pool, sb_status* status) {
+                                        int32_t sh_bands, sb_pool* pool, sb_status* status) {
     return create_integrator(scene, resolution, environment, env_height, env_width, brute_force_contours, INFINITY,
                              lights, light_count, light_vertices, light_vertex_count, integrate_world, light_lines,
-                             pool, status);
+                             sh_bands, pool, status);
 }
 
 void sb_integrator_destroy(sb_integrator* integrator) { delete integrator; }
@@ -398,6 +400,14 @@ int32_t sb_integrate(const sb_integrator* integrator, sb_pool* pool, int64_t cou
 int32_t sb_integrate_lit(const sb_integrator* integrator, sb_pool* pool, int64_t count, const double* points,
                          const double* normals, double* geometry_out, double* radiance_out, double* lights_out,
                          int32_t* stats_out, sb_status* status) {
+    return sb_integrate_sh(integrator, pool, count, points, normals, geometry_out, radiance_out, lights_out, nullptr,
+                           nullptr, nullptr, stats_out, status);
+}
+
+int32_t sb_integrate_sh(const sb_integrator* integrator, sb_pool* pool, int64_t count, const double* points,
+                        const double* normals, double* geometry_out, double* radiance_out, double* lights_out,
+                        double* sh_geometry_out, double* sh_radiance_out, double* sh_lights_out, int32_t* stats_out,
+                        sb_status* status) {
     const bool ok = guarded(status, [&] {
         if (!require(integrator && pool, status, "integrator or pool is NULL")) return;
         if (!require(count >= 0, status, "negative point count")) return;
@@ -411,8 +421,12 @@ int32_t sb_integrate_lit(const sb_integrator* integrator, sb_pool* pool, int64_t
         }
         if (lights_out)
             for (int64_t i = 0; i < count * SB_LIGHT_MOMENTS; ++i) lights_out[i] = 0.0;
+        const int bands = integrator->integrator->sh_bands();
+        if (sh_lights_out && bands > 2) std::fill_n(sh_lights_out, count * 3 * (bands * bands - 4), 0.0);
+        if (sh_radiance_out && bands > 2 && !integrator->integrator->textured())
+            std::fill_n(sh_radiance_out, count * 3 * (bands * bands - 4), 0.0);
         integrator->integrator->integrate(*pool->pool, count, points, normals, geometry_out, radiance_out, stats_out,
-                                          lights_out);
+                                          lights_out, {sh_geometry_out, sh_radiance_out, sh_lights_out});
     });
     return ok ? 0 : -1;
 }

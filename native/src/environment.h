@@ -49,6 +49,11 @@ public:
     /// Number of cells along one isoline octant.
     int cells() const { return cells_; }
 
+    /// The box-filtered RGB radiance of cell `cell` (t in [cell, cell + 1] x w / cells) of an isoline octant.
+    const float* cell_radiance(int line, int octant, int cell) const {
+        return &radiance_[((size_t(line) * 4 + size_t(octant)) * size_t(cells_) + size_t(cell)) * 3];
+    }
+
 private:
     void cumulative(int line, int octant, double t, const LinePrimitives& at, double out[kRadianceMoments]) const;
 

@@ -115,6 +115,8 @@ struct Integrator::Scratch {
     std::vector<ContourEdge> lamp_contours;   // its contour edges that may reach them
     LampEdgeFilter lamp_edges;                // the cluster part's candidates that may shadow a lamp
     double* lamps_out = nullptr;              // the call's lights_out
+    ShOutputs sh_out;                         // the call's SH bands beyond 1 (with sh_)
+    ShIsolineSums sh;                         // the point's sums of them
     bool count_contours = false;              // stats are written: count every contour edge
 };
 
@@ -126,7 +128,7 @@ Integrator::Integrator(const Scene& scene, const IntegratorSettings& settings, T
     : scene_(scene), settings_(settings), isolines_(settings.resolution), world_frame_(generic_world_frame()) {
     if (!lights.empty()) {
         const int lines = settings.light_lines > 0 ? settings.light_lines : default_light_lines(settings.resolution);
-        lights_ = std::make_unique<LightIntegrator>(scene, std::move(lights), lines);
+        lights_ = std::make_unique<LightIntegrator>(scene, std::move(lights), lines, settings.sh_bands);
     }
     prim_at_zero_.resize(size_t(isolines_.K));
     prim_at_end_.resize(size_t(isolines_.K));
@@ -137,6 +139,10 @@ Integrator::Integrator(const Scene& scene, const IntegratorSettings& settings, T
     if (environment_rgb) {
         const EquirectMap map(environment_rgb, environment_height, environment_width);
         environment_ = std::make_unique<EnvironmentTable>(isolines_, world_frame_, map, environment_width, pool);
+    }
+    if (settings.sh_bands > 2) {
+        sh_ = std::make_unique<ShIsolineTable>(isolines_, settings.sh_bands, world_frame_);
+        if (environment_) sh_environment_ = std::make_unique<ShEnvironmentTable>(*sh_, *environment_, pool);
     }
     bounds_lo_ = {INFINITY, INFINITY, INFINITY};
     bounds_hi_ = -bounds_lo_;
@@ -256,12 +262,24 @@ void write_stats(const PointStats& stats, int32_t* s) {
 
 }  // namespace
 
+void Integrator::clear_sh(const ShOutputs& out, int64_t i) const {
+    if (!sh_) return;
+    const int count = sh_->count();
+    if (out.geometry) std::fill_n(out.geometry + count * i, count, 0.0);
+    if (out.radiance) std::fill_n(out.radiance + 3 * count * i, 3 * count, 0.0);
+    if (out.lights) std::fill_n(out.lights + 3 * count * i, 3 * count, 0.0);
+}
+
 void Integrator::integrate(ThreadPool& pool, int64_t count, const double* points, const double* normals,
-                           double* geometry_out, double* radiance_out, int32_t* stats_out, double* lights_out) const {
+                           double* geometry_out, double* radiance_out, int32_t* stats_out, double* lights_out,
+                           const ShOutputs& sh) const {
     const std::vector<uint32_t> order = coherent_order(scene_.mesh(), count, points);
     const std::vector<uint32_t> offsets = cluster_offsets(scene_.mesh(), order, points, pool.size());
     std::vector<Scratch> scratch(size_t(pool.size()));
-    for (Scratch& s : scratch) s.lamps_out = lights_ ? lights_out : nullptr;
+    for (Scratch& s : scratch) {
+        s.lamps_out = lights_ ? lights_out : nullptr;
+        if (sh_) s.sh_out = {sh.geometry, environment_ ? sh.radiance : nullptr, lights_ ? sh.lights : nullptr};
+    }
     pool.parallel_for(0, int64_t(offsets.size()) - 1, 1, [&](int64_t begin, int64_t end, int worker) {
         for (int64_t c = begin; c < end; ++c)
             integrate_cluster(order.data() + offsets[size_t(c)], offsets[size_t(c) + 1] - offsets[size_t(c)], points,
@@ -291,6 +309,7 @@ void Integrator::integrate_cluster(const uint32_t* indices, size_t count, const 
             std::fill(geometry_out + 4 * i, geometry_out + 4 * i + 4, 0.0);
             if (radiance_out && environment_) std::fill_n(radiance_out + kRadianceMoments * i, kRadianceMoments, 0.0);
             if (scratch.lamps_out) std::fill_n(scratch.lamps_out + kLightMoments * i, kLightMoments, 0.0);
+            clear_sh(scratch.sh_out, i);
             if (stats_out) {
                 PointStats stats;
                 stats.moved_off_face = int32_t(origin.contact);
@@ -426,11 +445,18 @@ void Integrator::integrate_points(const uint32_t* indices, size_t begin, size_t 
         // Lamps: their regions at this point, then (after the world's integral, if any) their own lines.
         double* lamps = scratch.lamps_out ? scratch.lamps_out + kLightMoments * i : nullptr;
         if (lamps) lights_->prepare(point.p, point.n, scratch.lights);
-        if (settings_.integrate_world)
+        if (settings_.integrate_world) {
             integrate_point(point, scratch, geometry_out + 4 * i,
                             radiance_out && environment_ ? radiance_out + kRadianceMoments * i : nullptr, stats);
-        else
+            if (sh_) {
+                const int count = sh_->count();
+                scratch.sh.finish(point.frame, scratch.sh_out.geometry ? scratch.sh_out.geometry + count * i : nullptr,
+                                  scratch.sh_out.radiance ? scratch.sh_out.radiance + 3 * count * i : nullptr);
+            }
+        } else {
             std::fill_n(geometry_out + 4 * i, 4, 0.0);
+            clear_sh({scratch.sh_out.geometry, scratch.sh_out.radiance, nullptr}, i);
+        }
         if (lamps) integrate_lamps(point, scratch, lamps);
         if (stats_out) write_stats(stats, stats_out + kPointStatsFields * i);
     }
@@ -630,7 +656,14 @@ void Integrator::integrate_lamps(const ClusterPoint& point, Scratch& scratch, do
         }
     }
     LightStats light_stats;
-    lights_->integrate(point.p, point.n, scratch.lamp_contours, scratch.lights, lamps, light_stats);
+    double* sh_lamps = nullptr;
+    if (scratch.sh_out.lights) {
+        // The point's place in the call: that of its lamp moments.
+        const int count = 3 * sh_->count();
+        sh_lamps = scratch.sh_out.lights + count * (lamps - scratch.lamps_out) / kLightMoments;
+        std::fill_n(sh_lamps, count, 0.0);
+    }
+    lights_->integrate(point.p, point.n, scratch.lamp_contours, scratch.lights, lamps, light_stats, sh_lamps);
 }
 
 void Integrator::integrate_point(const ClusterPoint& point, Scratch& scratch, double geometry[4], double* radiance,
@@ -722,6 +755,7 @@ void Integrator::integrate_point(const ClusterPoint& point, Scratch& scratch, do
 
     // 5. Sweep every isoline and integrate where W == 0 (and, in the world frame, above the horizon).
     const double du = isolines_.du;
+    if (sh_) scratch.sh.begin_point(*sh_, sh_environment_.get(), tangent);
     const StripWeights plain_weights = {du, du, du, du};  // the world frame's loops: the midpoint rule
     Moments moments;
     double radiance_frame[kRadianceMoments] = {};
@@ -747,6 +781,9 @@ void Integrator::integrate_point(const ClusterPoint& point, Scratch& scratch, do
         add_octant_moments(iso, at0, at1, sy, sz, tangent ? isolines_.upper_weights[line] : plain_weights, moments);
         if (environment_)
             environment_->add_octant_radiance(line, octant_index(sy, sz), t0, at0, t1, at1, du, radiance_frame);
+        if (sh_)
+            scratch.sh.add_segment(line, sy, sz, t0, t1, tangent ? isolines_.upper_weights[line].solid_angle : du,
+                                   at1.P - at0.P);
     };
     // A visible stretch [s0, s1] of the world-frame loop, split into its octants.
     auto integrate_loop = [&](int line, double s0, double s1) {
@@ -771,6 +808,7 @@ void Integrator::integrate_point(const ClusterPoint& point, Scratch& scratch, do
                 moments.x += strip.x;
                 moments.y += strip.y;
                 moments.z += strip.z;
+                if (sh_) scratch.sh.add_open_strip(i);
             } else {
                 integrate_loop(i, 0.0, 4.0 * w);
             }

@@ -23,6 +23,7 @@
 #include "lights.h"
 #include "octahedral.h"
 #include "scene.h"
+#include "sh_environment.h"
 #include "surface_point.h"
 #include "thread_pool.h"
 
@@ -37,6 +38,7 @@ struct IntegratorSettings {
     double max_distance = INFINITY;
     bool integrate_world = true;        ///< false: lamps only (a black world, no AO); geometry stays zero
     int light_lines = 0;                ///< lines per lamp region piece; 0: from the resolution
+    int sh_bands = 2;                   ///< SH bands: 2 = the moments alone; more adds bands [2, sh_bands)
 };
 
 /// Lines per lamp region piece for resolution K when not set: K / 2 in [16, 256].
@@ -72,17 +74,21 @@ public:
     /// Whether radiance moments come from an environment map.
     bool textured() const { return environment_ != nullptr; }
 
+    /// The SH bands integrated (2: the moments alone).
+    int sh_bands() const { return settings_.sh_bands; }
+
     /// For each point (world space) and normal (any length > 0):
     /// geometry_out[4i..4i+3] = (integral of V H, integral of V H omega) in world axes;
     /// radiance_out[12i..] (textured only, may be null) = per channel (integral of L V H, of L V H omega);
     /// stats_out[kPointStatsFields i..] (may be null) = PointStats fields;
-    /// lights_out[12i..] (may be null) = the lamps' radiance moments, laid out as radiance_out's.
+    /// lights_out[12i..] (may be null) = the lamps' radiance moments, laid out as radiance_out's;
+    /// sh (with sh_bands > 2): the bands [2, sh_bands) of the same integrals (sh_isolines.h).
     ///
     /// Points are visited along a Morton curve and cut into small clusters of neighbours that share
     /// one contour search; each point's result depends on neither, only the time does.
     void integrate(ThreadPool& pool, int64_t count, const double* points, const double* normals,
                    double* geometry_out, double* radiance_out, int32_t* stats_out,
-                   double* lights_out = nullptr) const;
+                   double* lights_out = nullptr, const ShOutputs& sh = {}) const;
 
 private:
     struct Scratch;
@@ -113,6 +119,7 @@ private:
     void integrate_point(const ClusterPoint& point, Scratch& scratch, double geometry[4], double* radiance,
                          PointStats& stats) const;
     void integrate_lamps(const ClusterPoint& point, Scratch& scratch, double lamps[]) const;
+    void clear_sh(const ShOutputs& out, int64_t point) const;  // zeroes a point's SH bands beyond 1
 
     const Scene& scene_;
     IntegratorSettings settings_;
@@ -122,6 +129,8 @@ private:
     std::unique_ptr<EnvironmentTable> environment_;
     Vec3 bounds_lo_, bounds_hi_;  // of the mesh: a ball holding them all bounds nothing
     std::unique_ptr<LightIntegrator> lights_;  // null without lamps
+    std::unique_ptr<ShIsolineTable> sh_;                 // null for sh_bands <= 2
+    std::unique_ptr<ShEnvironmentTable> sh_environment_; // textured, with sh_
 };
 
 /// A right-handed orthonormal frame with row2 = n, rotated about n by a fixed irrational angle so

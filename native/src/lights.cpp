@@ -531,12 +531,26 @@ constexpr LampKind kLampKinds[] = {
 
 const LampKind& lamp_kind(Light::Kind kind) { return kLampKinds[int(kind)]; }
 
+// The bands [2, bands) of a lamp with no extent seen in direction d (radiance x scale x Y_lm(d)),
+// or of a uniform radiance over the whole hemisphere of d (the Funk-Hecke factor of a hemisphere).
+void add_delta_sh(int bands, Vec3 d, const double radiance[3], double scale, bool hemisphere, double* out) {
+    double values[kMaxShBands * kMaxShBands];
+    evaluate_sh(bands, d, values);
+    const int count = sh_count(2, bands);
+    for (int l = 2; l < bands; ++l) {
+        const double factor = scale * (hemisphere ? sh_hemisphere_factor(l) : 1.0);
+        for (int m = -l; m <= l; ++m)
+            for (int c = 0; c < 3; ++c) out[c * count + sh_index(l, m) - 4] += radiance[c] * factor * values[sh_index(l, m)];
+    }
+}
+
 }  // namespace
 
 // --------------------------------------------------------------------------- set-up
 
-LightIntegrator::LightIntegrator(const Scene& scene, std::vector<Light> lights, int lines)
-    : scene_(scene), lights_(std::move(lights)), lines_(max_of(4, lines)) {
+LightIntegrator::LightIntegrator(const Scene& scene, std::vector<Light> lights, int lines, int sh_bands)
+    : scene_(scene), lights_(std::move(lights)), lines_(max_of(4, lines)), sh_bands_(sh_bands) {
+    if (sh_bands > 2) sh_integrals_ = LatitudeIntegrals(2, sh_bands);
     const Mesh& mesh = scene.mesh();
     const double inverse_scale = 1.0 / mesh.scale;
     const int largest = rule_size(max_of(lines_, kAttenuationPoints));
@@ -815,11 +829,14 @@ void quadratic_roots(double a, double b, double c, double out[2], int& count) {
 }  // namespace
 
 void LightIntegrator::integrate(Vec3 p, Vec3 n, const std::vector<ContourEdge>& contours, LightScratch& s,
-                                double out[], LightStats& stats) const {
-    for (const Light& light : lights_) add_delta(light, p, n, out, stats);
+                                double out[], LightStats& stats, double* sh_out) const {
+    if (sh_bands_ <= 2) sh_out = nullptr;
+    const int sh_values = sh_out ? sh_count(2, sh_bands_) : 0;
+    for (const Light& light : lights_) add_delta(light, p, n, out, stats, sh_out);
     for (size_t i = 0; i < s.pieces.size(); ++i) {
         double moments[4] = {0, 0, 0, 0};
-        integrate_piece(int(i), p, contours, s, moments, stats);
+        if (sh_out) s.sh.begin_piece(sh_integrals_);
+        integrate_piece(int(i), p, contours, s, moments, stats, sh_out ? &s.sh : nullptr);
         const LightScratch::Piece& piece = s.pieces[i];
         const Light& light = lights_[size_t(piece.light)];
         const Vec3 first = piece.frame.to_world({moments[1], moments[2], moments[3]});
@@ -829,10 +846,16 @@ void LightIntegrator::integrate(Vec3 p, Vec3 n, const std::vector<ContourEdge>& 
             out[4 * c + 2] += light.radiance[c] * first.y;
             out[4 * c + 3] += light.radiance[c] * first.z;
         }
+        if (!sh_out) continue;
+        s.sh_piece.assign(size_t(sh_values), 0.0);
+        s.sh.finish_piece(piece.frame, s.sh_piece.data());
+        for (int c = 0; c < 3; ++c)
+            for (int k = 0; k < sh_values; ++k) sh_out[c * sh_values + k] += light.radiance[c] * s.sh_piece[size_t(k)];
     }
 }
 
-void LightIntegrator::add_delta(const Light& light, Vec3 p, Vec3 n, double out[], LightStats& stats) const {
+void LightIntegrator::add_delta(const Light& light, Vec3 p, Vec3 n, double out[], LightStats& stats,
+                                double* sh_out) const {
     DeltaPath path;
     const Delta delta = lamp_kind(light.kind).delta(light, p, path);
     if (delta == Delta::None) return;
@@ -843,6 +866,7 @@ void LightIntegrator::add_delta(const Light& light, Vec3 p, Vec3 n, double out[]
             out[4 * c + 2] += light.radiance[c] * kPi * n.y;
             out[4 * c + 3] += light.radiance[c] * kPi * n.z;
         }
+        if (sh_out) add_delta_sh(sh_bands_, n, light.radiance, 1.0, true, sh_out);
         return;
     }
     const Vec3 w = path.w, ray = path.ray;
@@ -875,6 +899,7 @@ void LightIntegrator::add_delta(const Light& light, Vec3 p, Vec3 n, double out[]
         out[4 * c + 2] += e * w.y;
         out[4 * c + 3] += e * w.z;
     }
+    if (sh_out) add_delta_sh(sh_bands_, w, light.radiance, scale, false, sh_out);
 }
 
 namespace {
@@ -1063,8 +1088,8 @@ void place_lines(const PlaneRegion& region, double x_lo, double x_hi, std::vecto
 class LineIntegrand {
 public:
     LineIntegrand(const Light& light, const LightScratch::Piece& piece, const LightScratch& s, const Rules& rules,
-                  double moments[4])
-        : light_(light), piece_(piece), s_(s), rules_(rules), moments_(moments) {
+                  double moments[4], ShLampSums* sh)
+        : light_(light), piece_(piece), s_(s), rules_(rules), moments_(moments), sh_(sh) {
         // A spread's attenuation depends on tan of the angle from the lamp's normal, which has a
         // cone's kink along the normal itself: split the lines there (in x: place_lines; along each
         // line: add_attenuated).
@@ -1113,6 +1138,7 @@ private:
         moments_[1] += w * line.x * (b1 - a1);
         moments_[2] += w * (b2 - a2_);
         moments_[3] += w * (b1 - a1);
+        if (sh_) sh_->add_stretch(line.x, w, y0, y1);
     }
 
     void add_attenuated_part(const LightScratch::Line& line, double y0, double y1) const {
@@ -1131,6 +1157,7 @@ private:
             moments_[1] += g * line.x * inv_r4;
             moments_[2] += g * y * inv_r4;
             moments_[3] += g * inv_r4;
+            if (sh_) sh_->add_node(w / std::sqrt(r2), g * inv_r4 * std::sqrt(r2));
         }
     }
 
@@ -1153,6 +1180,7 @@ private:
     const LightScratch& s_;
     const Rules& rules_;
     double* moments_;
+    ShLampSums* sh_;  // the SH bands beyond 1, or null
     bool spread_varies_ = false, kink_inside_ = false, spot_varies_ = false;
     Vec3 kink_;
 };
@@ -1352,7 +1380,7 @@ void integrate_visible(LightScratch& s, size_t anchor_line, int anchor_depth, co
 }  // namespace
 
 void LightIntegrator::integrate_piece(int index, Vec3 p, const std::vector<ContourEdge>& contours,
-                                      LightScratch& s, double moments[4], LightStats& stats) const {
+                                      LightScratch& s, double moments[4], LightStats& stats, ShLampSums* sh) const {
     const LightScratch::Piece& piece = s.pieces[size_t(index)];
     const Light& light = lights_[size_t(piece.light)];
     const Rules rules{gauss_nodes_, gauss_weights_};
@@ -1361,7 +1389,7 @@ void LightIntegrator::integrate_piece(int index, Vec3 p, const std::vector<Conto
     region_corners(region, s.breaks);
     double x_lo, x_hi;
     if (!region_extent(region, s.breaks, x_lo, x_hi)) return;
-    const LineIntegrand integrand(light, piece, s, rules, moments);
+    const LineIntegrand integrand(light, piece, s, rules, moments, sh);
     const double kink = integrand.kink_between(x_lo, x_hi);
     if (!std::isnan(kink)) s.breaks.push_back(kink);
     place_lines(region, x_lo, x_hi, s.breaks, s.ends, lines_, rules, s.lines);

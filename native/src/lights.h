@@ -33,6 +33,7 @@
 
 #include "dual_bvh.h"
 #include "scene.h"
+#include "sh_lamps.h"
 #include "vec.h"
 
 namespace sb {
@@ -83,6 +84,8 @@ struct LightScratch {
     std::vector<Vec3> polygon, clipped;
     std::vector<double> breaks, ends;
     std::vector<int32_t> link_change, middle_depth;
+    ShLampSums sh;                 ///< a piece's SH bands beyond 1
+    std::vector<double> sh_piece;  ///< their world-axis values
     LightScratch();
     ~LightScratch();
     LightScratch(LightScratch&&) noexcept;
@@ -134,8 +137,9 @@ constexpr int kLightMoments = 12;
 /// Integrates the lamps of a scene at shade points. Immutable; serves any number of threads.
 class LightIntegrator {
 public:
-    /// `lights` in world space; `lines` is the number of x-lines of each region piece.
-    LightIntegrator(const Scene& scene, std::vector<Light> lights, int lines);
+    /// `lights` in world space; `lines` is the number of x-lines of each region piece; `sh_bands`
+    /// (> 2) adds the SH bands [2, sh_bands) to integrate()'s results.
+    LightIntegrator(const Scene& scene, std::vector<Light> lights, int lines, int sh_bands = 2);
 
     /// Number of lamps.
     size_t size() const { return lights_.size(); }
@@ -154,21 +158,25 @@ public:
     bool needs_contours(const LightScratch& s) const;
 
     /// Adds the lamps' radiance moments at p to out (kLightMoments values, world axes), given the
-    /// point's contour edges (a superset of those reaching into s.keep_cones).
+    /// point's contour edges (a superset of those reaching into s.keep_cones); and where sh_out is
+    /// not null (sh_bands > 2) the bands [2, sh_bands) of the same integrals, per channel
+    /// (3 x sh_count(2, sh_bands) values, world axes).
     void integrate(Vec3 p, Vec3 n, const std::vector<ContourEdge>& contours, LightScratch& s, double out[],
-                   LightStats& stats) const;
+                   LightStats& stats, double* sh_out = nullptr) const;
 
 private:
     void add_pieces(int light, Vec3 p, Vec3 n, LightScratch& s) const;
     void integrate_piece(int piece, Vec3 p, const std::vector<ContourEdge>& contours, LightScratch& s,
-                         double moments[4], LightStats& stats) const;
-    void add_delta(const Light& light, Vec3 p, Vec3 n, double out[], LightStats& stats) const;
+                         double moments[4], LightStats& stats, ShLampSums* sh) const;
+    void add_delta(const Light& light, Vec3 p, Vec3 n, double out[], LightStats& stats, double* sh_out) const;
 
     const Scene& scene_;
     std::vector<Light> lights_;
     int lines_;
     std::vector<LampShaft> shafts_;
     std::vector<std::vector<double>> gauss_nodes_, gauss_weights_;  // index n: the n-point rule on [-1, 1]
+    int sh_bands_ = 2;
+    LatitudeIntegrals sh_integrals_;  // for sh_bands_ > 2
 };
 
 /// The n-point Gauss-Legendre rule on [-1, 1] (Newton's method on the Legendre polynomial).

@@ -51,9 +51,12 @@ typedef struct sb_scene_info {
 /// Number of lamp radiance moments per point (laid out as the radiance moments).
 #define SB_LIGHT_MOMENTS 12
 
+/// Most SH bands an integrator computes (sb_integrator_create_lit's sh_bands: bands l = 0 .. 15).
+#define SB_MAX_SH_BANDS 16
+
 /// Version of this binary interface: raised whenever a function, struct or array layout changes,
 /// so a binding can refuse a library built from other sources.
-#define SB_ABI_VERSION 6
+#define SB_ABI_VERSION 8
 
 /// Kinds of lamp (sb_light.kind). Each covers a region of the sphere of directions around a shade
 /// point, or (with no extent) a single direction:
@@ -150,13 +153,15 @@ SB_API sb_integrator* sb_integrator_create(const sb_scene* scene, int32_t resolu
 /// may be 0) and the vertices of their polygons (light_vertex_count x 3, world space). Lamps light
 /// the radiance moments, which are unbounded. With integrate_world 0 the world's integral is
 /// skipped (a black world and no AO): geometry_out stays zero and only the lamps are integrated.
-/// light_lines: lines per lamp region piece (0: K / 2 in [16, 256]).
+/// light_lines: lines per lamp region piece (0: K / 2 in [16, 256]). sh_bands (2 .. SB_MAX_SH_BANDS):
+/// the real SH bands l = 0 .. sh_bands-1 that sb_integrate_sh writes (2: only the moments; more adds
+/// the bands [2, sh_bands), exact along each isoline like the moments).
 SB_API sb_integrator* sb_integrator_create_lit(const sb_scene* scene, int32_t resolution, const float* environment,
                                                int32_t env_height, int32_t env_width, int32_t brute_force_contours,
                                                const sb_light* lights, int64_t light_count,
                                                const double* light_vertices, int64_t light_vertex_count,
-                                               int32_t integrate_world, int32_t light_lines, sb_pool* pool,
-                                               sb_status* status);
+                                               int32_t integrate_world, int32_t light_lines, int32_t sh_bands,
+                                               sb_pool* pool, sb_status* status);
 /// Frees an integrator (NULL is allowed).
 SB_API void sb_integrator_destroy(sb_integrator* integrator);
 
@@ -173,6 +178,15 @@ SB_API int32_t sb_integrate(const sb_integrator* integrator, sb_pool* pool, int6
 SB_API int32_t sb_integrate_lit(const sb_integrator* integrator, sb_pool* pool, int64_t count, const double* points,
                                 const double* normals, double* geometry_out, double* radiance_out, double* lights_out,
                                 int32_t* stats_out, sb_status* status);
+
+/// As sb_integrate_lit, and for an integrator of sh_bands B > 2 the real SH bands [2, B) of the
+/// same integrals, S = B * B - 4 values each, world axes, Sloan's order (index l (l + 1) + m - 4):
+/// sh_geometry_out (count x S: integral of V H Y_lm), sh_radiance_out (count x 3 x S, per channel,
+/// textured integrators only) and sh_lights_out (count x 3 x S, the lamps'); each may be NULL.
+SB_API int32_t sb_integrate_sh(const sb_integrator* integrator, sb_pool* pool, int64_t count, const double* points,
+                               const double* normals, double* geometry_out, double* radiance_out, double* lights_out,
+                               double* sh_geometry_out, double* sh_radiance_out, double* sh_lights_out,
+                               int32_t* stats_out, sb_status* status);
 
 #ifdef __cplusplus
 }

@@ -1,0 +1,111 @@
+"""The SH bands of a core pass (numpy only, no ``bpy``): the arrays the core writes for bands
+[2, B) (``sb_integrate_sh``), and the full band vectors 0 .. B-1 that the outputs read, whose bands
+0 and 1 are the moments' own (so ``sh`` with 2 bands is ``sh1`` bit for bit, and the first four
+coefficients of any order are too).
+
+How many bands a pass integrates: the most any of its outputs needs (``Output.sh_bands`` of the
+registry for the requested order N: ``sh`` and ``transfer`` N, ``transfer_cosine`` N + 1); the
+glossy output needs its material's order, so its points are grouped by order
+(``glossy_groups``) and each group is its own pass.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import glossy
+from . import outputs as registry
+from .outputs import SH_Y00, SH_Y1
+
+MIN_BANDS, MAX_BANDS = 2, 16
+
+
+@dataclass
+class ShArrays:
+    """What the core writes beyond bands 0 and 1 for Q points: (Q, S) of V H, and per channel
+    (Q, 3, S) from the map and from the lamps (each None when not integrated), S = bands^2 - 4."""
+
+    bands: int
+    geometry: np.ndarray
+    radiance: np.ndarray | None
+    lights: np.ndarray | None
+
+
+def check_bands(value, name: str = "sh_bands") -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not MIN_BANDS <= int(value) <= MAX_BANDS:
+        raise ValueError(f"{name} must be an integer in [{MIN_BANDS}, {MAX_BANDS}] (bands l = 0 .. {name} - 1), "
+                         f"got {value!r}")
+    return int(value)
+
+
+def allocate(count: int, bands: int, textured: bool, lamps: bool) -> ShArrays | None:
+    """Arrays for a pass of `bands` bands (None for 2: the moments alone)."""
+    if bands <= MIN_BANDS:
+        return None
+    size = bands * bands - 4
+    return ShArrays(bands, np.zeros((count, size)), np.zeros((count, 3, size)) if textured else None,
+                    np.zeros((count, 3, size)) if lamps else None)
+
+
+def band_one(zeroth: np.ndarray, first: np.ndarray) -> np.ndarray:
+    """Bands 0 and 1 (..., 4) from an integral (...) and a first moment (..., 3): Sloan's order."""
+    out = np.empty(zeroth.shape + (4,))
+    out[..., 0] = SH_Y00 * zeroth
+    out[..., 1] = -SH_Y1 * first[..., 1]
+    out[..., 2] = SH_Y1 * first[..., 2]
+    out[..., 3] = -SH_Y1 * first[..., 0]
+    return out
+
+
+def visibility(moments: registry.Moments, arrays: ShArrays | None) -> np.ndarray:
+    """(Q, B^2): the integral of V H Y_lm, world axes."""
+    low = band_one(moments.solid_angle, moments.first_moment)
+    return low if arrays is None else np.concatenate([low, arrays.geometry], axis=1)
+
+
+def radiance(moments: registry.Moments, arrays: ShArrays | None, colour) -> np.ndarray:
+    """(Q, 3, B^2): the integral of L V H Y_lm per channel (world and lamps), world axes; bands 0
+    and 1 from the radiance moments (``_sh1``'s formula)."""
+    low = band_one(moments.radiance, moments.first_radiance)
+    if arrays is None:
+        return low
+    high = arrays.radiance if arrays.radiance is not None else \
+        np.asarray(colour)[None, :, None] * arrays.geometry[:, None, :]
+    if arrays.lights is not None:
+        high = high + arrays.lights
+    return np.concatenate([low, high], axis=2)
+
+
+def pass_bands(outputs, sh_bands: int) -> int:
+    """The bands the outputs other than glossy need from the core."""
+    needs = [registry.REGISTRY[o].sh_bands(sh_bands) for o in outputs if registry.REGISTRY[o].sh_bands]
+    return max(needs, default=MIN_BANDS)
+
+
+def glossy_orders(roughness: np.ndarray, glossy_bands: int | None) -> np.ndarray:
+    """Each point's glossy bands: `glossy_bands`, or its roughness's (glossy.bands_for)."""
+    if glossy_bands is not None:
+        return np.full(len(roughness), glossy_bands, np.int64)
+    orders = {value: glossy.bands_for(value) for value in np.unique(roughness).tolist()}
+    return np.array([orders[value] for value in roughness.tolist()], np.int64)
+
+
+def glossy_groups(orders: np.ndarray, floor: int) -> list[tuple[int, np.ndarray]]:
+    """(bands, point indices) per group of points that share the bands max(floor, their order)."""
+    bands = np.maximum(orders, floor)
+    return [(int(b), np.flatnonzero(bands == b)) for b in np.unique(bands)]
+
+
+def check_roughness(roughness, count: int) -> np.ndarray:
+    """(Q,) roughness in [0, 1] from a number or an array."""
+    if roughness is None:
+        raise ValueError("the glossy output needs roughness= (a number in [0, 1] or one per point)")
+    try:
+        values = np.broadcast_to(np.asarray(roughness, dtype=np.float64), (count,)).copy()
+    except (TypeError, ValueError):
+        raise ValueError(f"roughness must be a number in [0, 1] or an array of one per point ({count}), "
+                         f"got {np.shape(roughness)}") from None
+    if not np.all((values >= 0.0) & (values <= 1.0)):
+        raise ValueError("roughness must lie in [0, 1]")
+    return values
