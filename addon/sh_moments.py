@@ -16,7 +16,7 @@ import numpy as np
 
 from . import glossy
 from . import outputs as registry
-from .outputs import SH_Y00, SH_Y1
+from .outputs import band_one
 
 MIN_BANDS, MAX_BANDS = 2, 16
 
@@ -46,16 +46,6 @@ def allocate(count: int, bands: int, textured: bool, lamps: bool) -> ShArrays | 
     size = bands * bands - 4
     return ShArrays(bands, np.zeros((count, size)), np.zeros((count, 3, size)) if textured else None,
                     np.zeros((count, 3, size)) if lamps else None)
-
-
-def band_one(zeroth: np.ndarray, first: np.ndarray) -> np.ndarray:
-    """Bands 0 and 1 (..., 4) from an integral (...) and a first moment (..., 3): Sloan's order."""
-    out = np.empty(zeroth.shape + (4,))
-    out[..., 0] = SH_Y00 * zeroth
-    out[..., 1] = -SH_Y1 * first[..., 1]
-    out[..., 2] = SH_Y1 * first[..., 2]
-    out[..., 3] = -SH_Y1 * first[..., 0]
-    return out
 
 
 def visibility(moments: registry.Moments, arrays: ShArrays | None) -> np.ndarray:

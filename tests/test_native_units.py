@@ -1,7 +1,8 @@
 """Unit tests of the C++ core that have their own executables (native/src/*_test.cpp), built with
 CMake into the project's build folder and run here: distance_bound_test checks the geometry of
 visibility within a distance (segment clipping, the arcs where faces cross the sphere, their
-isoline crossings) against brute force."""
+isoline crossings) against brute force; sh_basis_test the SH basis (Sloan's closed forms,
+orthonormality), its rotation matrices and its meridian integrals against quadrature."""
 from __future__ import annotations
 
 import shutil
@@ -16,7 +17,7 @@ BUILD = ROOT / "build" / "native"   # where build.py configures native/
 
 @pytest.mark.skipif(shutil.which("cmake") is None or not (BUILD / "CMakeCache.txt").is_file(),
                     reason="native/ is not configured (python3 build.py build)")
-@pytest.mark.parametrize("target", ["distance_bound_test", "unresolved_arrays_test"])
+@pytest.mark.parametrize("target", ["distance_bound_test", "unresolved_arrays_test", "sh_basis_test"])
 def test_native_unit_tests_pass(target):
     build = subprocess.run(["cmake", "--build", str(BUILD), "--target", target], capture_output=True, text=True,
                            timeout=600)
