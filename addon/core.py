@@ -63,7 +63,7 @@ from typing import NamedTuple
 import numpy as np
 
 from . import outputs as registry
-from . import sh_moments
+from . import sh_layouts, sh_moments
 from .lights import SbLight, native_lights
 from .outputs import SH_Y00, SH_Y1
 
@@ -143,6 +143,7 @@ class _Job:
     sh_bands: int = 2                       # the order asked for (transfer, transfer_cosine, sh)
     roughness: np.ndarray | None = None     # (Q,) with the glossy output
     glossy_bands: np.ndarray | None = None  # (Q,) each point's glossy bands
+    sh_layout: str = "SLOAN"                # how "sh" is stored (addon/sh_layouts.py)
 
 
 #: The C ABI's structs and their ctypes mirrors, by C name (tests/test_abi_layout.py checks each
@@ -524,7 +525,7 @@ class Scene:
                   max_distance=None, threads: int | None = None, progress: Callable[[int, int], bool] | None = None,
                   contour_search: str = "bvh", return_stats: bool = False, lights=None,
                   light_lines: int | None = None, sh_bands: int = 2, roughness=None,
-                  glossy_bands: int | None = None) -> dict:
+                  glossy_bands: int | None = None, sh_layout: str = "SLOAN") -> dict:
         """Integrates the requested outputs at each shade point (see the module docstring).
 
         `max_distance` (world units; None or inf: unbounded) applies to "ao" and "bent_normal": a
@@ -552,10 +553,11 @@ class Scene:
         or one per point) and shades each point from the bands its roughness needs
         (``glossy.bands_for``), or `glossy_bands` for all; points of different orders are integrated
         in separate passes, so rough ones cost what irradiance costs (``last_integration["sh_passes"]``
-        lists (bands, points) per pass).
+        lists (bands, points) per pass). `sh_layout` stores "sh" in an engine's layout
+        (addon/sh_layouts.py: "UNITY", "UNREAL" of order 3, "GODOT" of order 2).
         """
         job = self._job(points, normals, outputs, resolution, environment, max_distance, threads, contour_search,
-                        progress, lights, light_lines, sh_bands, roughness, glossy_bands)
+                        progress, lights, light_lines, sh_bands, roughness, glossy_bands, sh_layout)
         points, unit_normals, wanted, passes = job.points, job.unit_normals, job.wanted, job.passes
         K, thread_count, kind, env = job.resolution, job.threads, job.kind, job.environment
         count = points.shape[0]
@@ -607,7 +609,7 @@ class Scene:
     def estimate(self, points, normals, outputs=("ao",), resolution: int = 256, environment=None,
                  max_distance=None, threads: int | None = None, fraction: float = 0.03, lights=None,
                  light_lines: int | None = None, sh_bands: int = 2, roughness=None,
-                 glossy_bands: int | None = None) -> dict:
+                 glossy_bands: int | None = None, sh_layout: str = "SLOAN") -> dict:
         """How long integrate() with these arguments will take, from timing a sample of the points.
 
         The core's cost follows what each point sees (its contour edges) and how densely points
@@ -621,7 +623,7 @@ class Scene:
         for integrate(): the sample integrates the lamps and the SH bands too.
         """
         job = self._job(points, normals, outputs, resolution, environment, max_distance, threads, "bvh", None,
-                        lights, light_lines, sh_bands, roughness, glossy_bands)
+                        lights, light_lines, sh_bands, roughness, glossy_bands, sh_layout)
         points, unit_normals, passes = job.points, job.unit_normals, job.passes
         K, thread_count, env = job.resolution, job.threads, job.environment
         count = points.shape[0]
@@ -656,7 +658,8 @@ class Scene:
                 "sample_points": int(len(sample)), "sample_seconds": sample_seconds}
 
     def _job(self, points, normals, outputs, resolution, environment, max_distance, threads, contour_search,
-             progress, lights=None, light_lines=None, sh_bands=2, roughness=None, glossy_bands=None):
+             progress, lights=None, light_lines=None, sh_bands=2, roughness=None, glossy_bands=None,
+             sh_layout="SLOAN"):
         """Checks and normalises integrate()'s arguments, and plans its passes (a _Job)."""
         self._require_open()
         points = _float_array(points, "points", 3)
@@ -717,6 +720,8 @@ class Scene:
             raise ValueError(f"transfer_cosine integrates one band more than sh_bands: at most "
                              f"{sh_moments.MAX_BANDS - 1}, got {bands}")
         job = _Job(points, unit_normals, wanted, K, thread_count, kind, env, [], bands)
+        if "sh" in wanted:
+            job.sh_layout = sh_layouts.check(sh_layout, bands)
         if "glossy" in wanted:
             job.roughness = sh_moments.check_roughness(roughness, count)
             if glossy_bands is not None:
@@ -837,7 +842,7 @@ class Scene:
         if registry.radiance(wanted):
             _radiance_moments(moments, radiance, colour, lamps)
         if job is not None:
-            moments.sh_bands = job.sh_bands
+            moments.sh_bands, moments.sh_layout = job.sh_bands, job.sh_layout
             moments.sh_visibility = sh_moments.visibility(moments, sh)
             if registry.radiance(wanted):
                 moments.sh_radiance = sh_moments.radiance(moments, sh, colour)

@@ -25,7 +25,7 @@ was set from the error against Cycles on a calibration scene, checked on a held-
 from __future__ import annotations
 
 import math
-from functools import lru_cache
+from functools import lru_cache, cache
 
 import numpy as np
 
@@ -57,7 +57,7 @@ def lobe(t, roughness: float) -> np.ndarray:
     return np.where(t > 0.0, d / (4.0 * (1.0 + smith)), 0.0)
 
 
-@lru_cache(maxsize=None)
+@cache
 def _nodes():
     x, w = np.polynomial.legendre.leggauss(_NODES)
     return 0.5 * (x + 1.0), 0.5 * w
@@ -80,7 +80,7 @@ def _fit(roughness: float, bands: int) -> tuple[tuple[float, ...], float]:
 def kernel_coefficients(roughness: float, bands: int) -> np.ndarray:
     """q_l for l < bands: glossy = sum_l q_l sum_m Y_lm(n) sh_lm."""
     legendre, _ = _fit(_check_roughness(roughness), int(bands))
-    return np.array([4.0 * math.pi / (2 * l + 1) * c for l, c in enumerate(legendre)])
+    return np.array([4.0 * math.pi / (2 * b + 1) * c for b, c in enumerate(legendre)])
 
 
 def kernel_error(roughness: float, bands: int) -> float:
@@ -105,7 +105,7 @@ def shade(sh_radiance: np.ndarray, normals: np.ndarray, roughness: np.ndarray, b
         rows = np.flatnonzero((roughness == key[0]) & (bands == key[1]))
         n = int(key[1])
         q = kernel_coefficients(key[0], n)
-        per_coefficient = np.repeat(q, [2 * l + 1 for l in range(n)])       # q_l for every (l, m)
+        per_coefficient = np.repeat(q, [2 * b + 1 for b in range(n)])       # q_l for every (l, m)
         y = sh.evaluate(n, normals[rows]) * per_coefficient[None, :]
         out[rows] = np.einsum("qk,qck->qc", y, sh_radiance[rows, :, :n * n])
     return out

@@ -424,7 +424,7 @@ REGISTRY: dict[str, Output] = {output.key: output for output in (
            axes=(COLOUR,), group_axis=None, value_range=(0.0, math.inf), derive=_glossy, radiance=True,
            bounded=False, attribute_type="FLOAT_COLOR", colour_space=LINEAR,
            preview=Preview(_colours, text="RGB = glossy direct light, sRGB-encoded (clipped to [0, 1])"),
-           settings_used=("glossy_roughness",)),
+           settings_used=("glossy_roughness_source", "glossy_roughness")),
 )}
 
 

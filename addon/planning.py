@@ -233,6 +233,7 @@ class Plan:
     ao_distance_source: str = ""      # where that distance comes from, in words ("" : no such output)
     light_summary: str = ""                             # "" when lamps play no part (no radiance output)
     lights: list[str] = field(default_factory=list)     # one line per lamp or emissive material
+    sh_lines: list[str] = field(default_factory=list)   # the SH orders integrated, and why (sh_plan_lines)
 
     def core_passes(self, settings) -> int:
         """Passes of the core over the shade points: two when AO or bent normal within a distance
@@ -260,6 +261,7 @@ class Plan:
         if self.light_summary:
             out.append(f"Lamps: {self.light_summary}")
             out.extend(f"  {line}" for line in self.lights)
+        out.extend(f"SH: {line}" for line in self.sh_lines)
         out.append(f"Occluders: {self.occluder_objects} objects, {self.occluder_instances} instances, "
                    f"{self.occluder_triangles:,} triangles")
         if self.skipped_objects:
@@ -280,6 +282,25 @@ class Plan:
         out.extend(f"Note: {w}" for w in self.warnings)
         out.extend(f"Problem: {p}" for p in self.problems)
         return out
+
+
+def sh_plan_lines(settings) -> list[str]:
+    """What SH order the bake integrates for its transfer and SH outputs, and why (the glossy
+    output's orders per material come from its materials: ``blender/glossy_materials.py``)."""
+    chosen = [o for o in ("transfer", "transfer_cosine", "sh") if o in settings.outputs]
+    if not chosen:
+        return []
+    n = settings.sh_bands
+    integrated = n + 1 if "transfer_cosine" in chosen else n
+    line = (f"order {n} (bands 0-{n - 1}, {n * n} coefficients) for {', '.join(chosen)}, as set; the core "
+            f"integrates bands 0-{integrated - 1}")
+    if "transfer_cosine" in chosen:
+        line += " (the cosine times band l reaches band l + 1)"
+    if n == 2 and integrated == 2:
+        line += ": the moments alone, as sh1 (no extra cost)"
+    if "sh" in chosen and settings.sh_layout != "SLOAN":
+        line += f"; sh in {settings.sh_layout.title()}'s layout and axes (addon/sh_layouts.py)"
+    return [line]
 
 
 def _duration(seconds: float) -> str:

@@ -74,13 +74,14 @@ def write_png(path, rgb_top_down: np.ndarray, srgb: bool = True) -> None:
         out.close()
 
 
-def channels_from_groups(output: str, groups: dict) -> tuple[np.ndarray, tuple[str, ...]]:
+def channels_from_groups(output: str, groups: dict, settings=None) -> tuple[np.ndarray, tuple[str, ...]]:
     """An output's images, {group: (H, W, 4) RGBA as ``addon.outputs`` lays them out}, as the
-    (H, W, C + 1) pixels and channel names (plus ``A``) of its OpenEXR file."""
+    (H, W, C + 1) pixels and channel names (plus ``A``) of its OpenEXR file (``settings``: the
+    bake's, for an output whose length they choose)."""
     entry = REGISTRY[output]
-    first = groups[entry.groups()[0]]
+    first = groups[entry.groups(settings)[0]]
     height, width = first.shape[:2]
-    sources = entry.channel_sources()
+    sources = entry.channel_sources(settings)
     names = tuple(name for name, _, _ in sources) + ("A",)
     pixels = np.empty((height, width, len(names)), np.float32)
     for k, (_, group, index) in enumerate(sources):

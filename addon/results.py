@@ -135,6 +135,7 @@ class BakedOutput:
     attributes: dict = field(default_factory=dict)
     uv_map: str = ""
     image_source: str = "NEW"
+    settings: object = None         # the bake's BakeSettings (an output's length may depend on them)
 
 
 @dataclass
@@ -210,7 +211,7 @@ def baked_outputs(works, settings) -> list[BakedOutput]:
         for key in settings.outputs:
             layout = REGISTRY[key]
             entry = BakedOutput(work.object_name, key, work.kind, uv_map=work.uv_map,
-                                image_source=settings.image_source)
+                                image_source=settings.image_source, settings=settings)
             for group in layout.groups(settings):
                 if work.kind == "IMAGE":
                     names = [t.image_name or layout.image_name(t.base, group) for t in work.texture_sets]

@@ -11,7 +11,7 @@ import math
 from dataclasses import dataclass, field, fields, replace
 
 from . import outputs as registry
-from . import planning
+from . import planning, sh_layouts, sh_moments
 from .texels import FOOTPRINTS
 
 TARGETS = ("IMAGE", "ATTRIBUTE")
@@ -20,6 +20,8 @@ DOMAINS = ("POINT", "CORNER")
 NORMAL_SPACES = ("WORLD", "OBJECT", "TANGENT")
 IRRADIANCE_SPACES = ("WORLD", "TANGENT")
 LIGHTS = ("SCENE", "NONE")
+SH_LAYOUTS = sh_layouts.LAYOUTS
+ROUGHNESS_SOURCES = ("MATERIAL", "SETTING")
 #: Largest image side the add-on accepts (Blender's own limit is 65536).
 MAX_IMAGE_SIZE = 65536
 
@@ -66,6 +68,13 @@ class BakeSettings:
       ``addon/selected_to_active.py``).
     - ``lights``: ``"SCENE"`` (the scene's lamps and emissive materials add to irradiance, vector
       irradiance and SH, as in Cycles' Diffuse bake) or ``"NONE"`` (the world alone).
+    - ``sh_bands``: the SH order N of ``transfer``, ``transfer_cosine`` and ``sh``: bands
+      l = 0 .. N-1, N^2 coefficients (2: L0 + L1, as ``sh1``; 3: L2, nine per channel).
+    - ``sh_layout``: how ``sh`` is stored (``addon/sh_layouts.py``): ``"SLOAN"`` (Blender's world
+      axes, Sloan's normalisation), ``"UNITY"`` or ``"UNREAL"`` (order 3), ``"GODOT"`` (order 2).
+    - ``glossy_roughness_source``: ``"MATERIAL"`` (each face's material: its Principled or Glossy
+      BSDF's Roughness, ``glossy_roughness`` where it has none) or ``"SETTING"`` (``glossy_roughness``
+      everywhere); the order of each roughness follows ``addon/glossy.py``.
     """
 
     outputs: tuple[str, ...] = ("ao",)
@@ -94,6 +103,10 @@ class BakeSettings:
     irradiance_space: str = "WORLD"
     use_udim: bool = False
     lights: str = "SCENE"
+    sh_bands: int = 2
+    sh_layout: str = sh_layouts.DEFAULT
+    glossy_roughness_source: str = "MATERIAL"
+    glossy_roughness: float = 0.5
 
     def __post_init__(self):
         ordered = registry.ordered(self.outputs)
@@ -106,7 +119,8 @@ class BakeSettings:
         for name, allowed in (("target", TARGETS), ("image_source", IMAGE_SOURCES),
                               ("attribute_domain", DOMAINS), ("bent_normal_space", NORMAL_SPACES),
                               ("irradiance_space", IRRADIANCE_SPACES),
-                              ("texel_footprint", FOOTPRINTS), ("lights", LIGHTS)):
+                              ("texel_footprint", FOOTPRINTS), ("lights", LIGHTS), ("sh_layout", SH_LAYOUTS),
+                              ("glossy_roughness_source", ROUGHNESS_SOURCES)):
             if getattr(self, name) not in allowed:
                 raise ValueError(f"{name} must be one of {allowed}, got {getattr(self, name)!r}")
         for name in ("width", "height"):
@@ -123,6 +137,16 @@ class BakeSettings:
                 raise ValueError(f"ao_distance must be None (the world's), a distance >= 0 or inf, "
                                  f"got {self.ao_distance!r}")
             object.__setattr__(self, "ao_distance", float(self.ao_distance))
+        object.__setattr__(self, "sh_bands", sh_moments.check_bands(self.sh_bands, "sh_bands (the SH order)"))
+        if "transfer_cosine" in ordered and self.sh_bands >= sh_moments.MAX_BANDS:
+            raise ValueError(f"transfer_cosine needs one band more than its order: the SH order must be at most "
+                             f"{sh_moments.MAX_BANDS - 1}")
+        if "sh" in ordered:
+            sh_layouts.check(self.sh_layout, self.sh_bands)
+        if isinstance(self.glossy_roughness, bool) or not isinstance(self.glossy_roughness, (int, float)) \
+                or not 0.0 <= self.glossy_roughness <= 1.0:
+            raise ValueError(f"glossy_roughness must be in [0, 1], got {self.glossy_roughness!r}")
+        object.__setattr__(self, "glossy_roughness", float(self.glossy_roughness))
         if self.threads is not None and (int(self.threads) != self.threads or self.threads < 1):
             raise ValueError(f"threads must be None or a positive integer, got {self.threads!r}")
         if self.target == "IMAGE" and self.image_source == "ACTIVE_NODE":
@@ -172,7 +196,7 @@ class BakeSettings:
     def from_properties(cls, props, render=None) -> BakeSettings:
         """From the add-on's property group (or any object with the same attribute names); a
         Threads of 0 takes Blender's Performance > Threads from ``render`` (``scene.render``)."""
-        outputs = tuple(o.key for o in registry.REGISTRY.values() if getattr(props, o.property_name))
+        outputs = tuple(o.key for o in registry.REGISTRY.values() if getattr(props, o.property_name, False))
         threads = int(props.threads) or render_threads(render)
         mode = getattr(props, "ao_distance_mode", "WORLD")
         ao_distance = None if mode == "WORLD" else math.inf if mode == "UNBOUNDED" else float(props.ao_distance)
@@ -183,7 +207,8 @@ class BakeSettings:
                    write_exr=bool(props.write_exr), exr_directory=props.exr_directory,
                    attribute_domain=props.attribute_domain, attribute_prefix=props.attribute_prefix,
                    bent_normal_space=props.bent_normal_space, ao_distance=ao_distance, threads=threads,
-                   lights=getattr(props, "lights", "SCENE"), **_selected_to_active_properties(props))
+                   lights=getattr(props, "lights", "SCENE"), **_selected_to_active_properties(props),
+                   **_sh_properties(props))
 
     def space(self, output: str) -> str:
         """The space ``output`` is written in: its space setting's value, else ``WORLD``."""
@@ -210,6 +235,14 @@ def render_threads(render) -> int | None:
     if render is None or render.threads_mode != "FIXED":
         return None
     return int(render.threads)
+
+
+def _sh_properties(props) -> dict:
+    """The SH order, layout and glossy roughness of a property group (absent in older files: defaults)."""
+    return {"sh_bands": int(getattr(props, "sh_bands", 2)),
+            "sh_layout": getattr(props, "sh_layout", sh_layouts.DEFAULT),
+            "glossy_roughness_source": getattr(props, "glossy_roughness_source", "MATERIAL"),
+            "glossy_roughness": float(getattr(props, "glossy_roughness", 0.5))}
 
 
 def _selected_to_active_properties(props) -> dict:

@@ -33,7 +33,7 @@ s = 4 E / (max |v_k| + 4 E) <= 0.87 so the packing never clips, L0 = (1 - s) E /
 from __future__ import annotations
 
 import math
-from functools import lru_cache
+from functools import cache
 
 import numpy as np
 
@@ -78,7 +78,7 @@ def labels(layout: str, bands: int) -> tuple[str, ...]:
     return tuple(f"L{band}{'m' if m < 0 else ''}{abs(m)}" for band in range(bands) for m in range(-band, band + 1))
 
 
-@lru_cache(maxsize=None)
+@cache
 def _band_matrices(layout: str, bands: int) -> tuple[np.ndarray, ...]:
     """Per band l the matrix R with Y_l(M x) = R Y_l(x) for the layout's axes M (an orthogonal
     map, reflections included): by a quadrature exact for the degree-2l products."""

@@ -15,7 +15,7 @@ l + 1 on the sphere).
 from __future__ import annotations
 
 import math
-from functools import lru_cache
+from functools import cache
 
 import numpy as np
 
@@ -84,7 +84,7 @@ def band_of(coefficient_index: int) -> int:
     return int(math.isqrt(coefficient_index))
 
 
-@lru_cache(maxsize=None)
+@cache
 def sphere_rule(degree: int) -> tuple[np.ndarray, np.ndarray]:
     """Directions (P, 3) and weights (P,) integrating polynomials of degree <= `degree` over the
     sphere exactly: Gauss-Legendre in z times equally spaced azimuths."""
@@ -98,7 +98,7 @@ def sphere_rule(degree: int) -> tuple[np.ndarray, np.ndarray]:
     return directions, weights
 
 
-@lru_cache(maxsize=None)
+@cache
 def _cosine_tensors(bands: int) -> np.ndarray:
     """G[k, a, b] = integral over the sphere of omega_k Y_a Y_b, a < bands^2, b < (bands + 1)^2."""
     directions, weights = sphere_rule(2 * bands + 1)

@@ -101,14 +101,14 @@ def cap_sh(bands: int, axis, cos_angle: float) -> np.ndarray:
     """Integral of Y_lm over the cap (Funk-Hecke)."""
     a = np.asarray(axis, float) / np.linalg.norm(axis)
     y = real_sh(bands, a)
-    factors = np.repeat([cap_factor(l, cos_angle) for l in range(bands)], [2 * l + 1 for l in range(bands)])
+    factors = np.repeat([cap_factor(b, cos_angle) for b in range(bands)], [2 * b + 1 for b in range(bands)])
     return factors * y
 
 
 def band_energy(coefficients, bands: int) -> np.ndarray:
     """Per band l the sum over m of c_lm^2 (..., bands): independent of the axes and signs."""
     c = np.asarray(coefficients, float)
-    return np.stack([np.sum(c[..., l * l:(l + 1) * (l + 1)] ** 2, axis=-1) for l in range(bands)], axis=-1)
+    return np.stack([np.sum(c[..., b * b:(b + 1) * (b + 1)] ** 2, axis=-1) for b in range(bands)], axis=-1)
 
 
 # --------------------------------------------------------------------------- the isoline level

@@ -103,7 +103,7 @@ def test_output_layouts():
     assert outputs.layout("sh1").attribute_name("sb_", "L1m1") == "sb_sh1_l1m1"
     assert outputs.layout("vector_irradiance").image_name("Cube", "R") == "Cube_vector_irradiance_R"
     with pytest.raises(ValueError, match="unknown output"):
-        outputs.layout("glossy")
+        outputs.layout("caustics")
 
 
 def test_settings_validation():
@@ -112,7 +112,7 @@ def test_settings_validation():
     assert not BakeSettings(outputs=("ao", "bent_normal")).radiance
     assert BakeSettings(quality="CUSTOM", resolution=100).core_resolution == 100
     assert BakeSettings().key() != BakeSettings(margin=3).key()
-    for kwargs, message in ((dict(outputs=()), "no output selected"), (dict(outputs=("glossy",)), "unknown output"),
+    for kwargs, message in ((dict(outputs=()), "no output selected"), (dict(outputs=("caustics",)), "unknown output"),
                             (dict(quality="SUPER"), "unknown quality"), (dict(width=0), "width"),
                             (dict(height=70000), "height"), (dict(margin=-1), "margin"),
                             (dict(target="TEXTURE"), "target"), (dict(threads=0), "threads"),
@@ -120,7 +120,13 @@ def test_settings_validation():
                             (dict(outputs=("sh1",), image_source="ACTIVE_NODE"), "exactly one output"),
                             (dict(attribute_prefix="a.b"), "attribute_prefix"),
                             (dict(ao_distance=-1.0), "ao_distance"), (dict(ao_distance=math.nan), "ao_distance"),
-                            (dict(ao_distance="far"), "ao_distance")):
+                            (dict(ao_distance="far"), "ao_distance"), (dict(sh_bands=1), "SH order"),
+                            (dict(sh_bands=17), "SH order"),
+                            (dict(outputs=("transfer_cosine",), sh_bands=16), "at most"),
+                            (dict(outputs=("sh",), sh_layout="UNITY"), "order 3"),
+                            (dict(outputs=("sh",), sh_layout="GODOT", sh_bands=3), "order 2"),
+                            (dict(sh_layout="FROSTBITE"), "sh_layout"), (dict(glossy_roughness=2.0), "roughness"),
+                            (dict(glossy_roughness_source="TEXTURE"), "glossy_roughness_source")):
         with pytest.raises(ValueError, match=message):
             BakeSettings(**kwargs)
 

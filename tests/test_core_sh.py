@@ -28,13 +28,13 @@ def funk_hecke(bands, normal, kernel):
     """Integral of kernel(n . omega) Y_lm over the sphere for every (l, m): lambda_l Y_lm(n)."""
     t, w = np.polynomial.legendre.leggauss(64)
     t, w = 0.5 * (t + 1.0), 0.5 * w                                        # [0, 1]: the hemisphere
-    factors = [2 * math.pi * float(w @ (kernel(t) * np.polynomial.legendre.Legendre.basis(l)(t)))
-               for l in range(bands)]
-    return np.repeat(factors, [2 * l + 1 for l in range(bands)]) * shr.real_sh(bands, normal)
+    factors = [2 * math.pi * float(w @ (kernel(t) * np.polynomial.legendre.Legendre.basis(b)(t)))
+               for b in range(bands)]
+    return np.repeat(factors, [2 * b + 1 for b in range(bands)]) * shr.real_sh(bands, normal)
 
 
 def per_band_max(errors, bands):
-    return [float(np.abs(errors[..., l * l:(l + 1) ** 2]).max()) for l in range(bands)]
+    return [float(np.abs(errors[..., b * b:(b + 1) ** 2]).max()) for b in range(bands)]
 
 
 @pytest.fixture(scope="module")
@@ -69,7 +69,8 @@ def test_open_hemisphere_is_exact_for_every_band(far_ground, resolution):
 
 def test_sh_of_two_bands_is_sh1_bit_for_bit(far_ground):
     rng = np.random.default_rng(3)
-    scene = Scene(*ref.merge(ref.uv_sphere(0.5, [0.2, 0.1, 1.0], 24, 12), ref.quad([-3, -3, -0.5], [6, 0, 0], [0, 6, 0])))
+    scene = Scene(*ref.merge(ref.uv_sphere(0.5, [0.2, 0.1, 1.0], 24, 12),
+                             ref.quad([-3, -3, -0.5], [6, 0, 0], [0, 6, 0])))
     points = rng.uniform(-1, 1, (200, 3)) * [1, 1, 0.2]
     normals = unit_normals(rng, 200)
     disc = ref.disc_environment(32, 64, [0.3, 0.2, 0.9], math.radians(15), [20, 15, 10], [0.2, 0.3, 0.5])
@@ -195,14 +196,15 @@ def test_orthonormality_under_the_integrator(far_ground):
     np.testing.assert_allclose(whole, expected, atol=1e-12)
     # Per band, sum_m c_lm^2 = lambda_l^2 (2l + 1) / (4 pi) (addition theorem), lambda_l = 2 pi int_0^1 P_l.
     energy = shr.band_energy(up, 12)
-    lam = np.array([shr.cap_factor(l, 0.0) for l in range(12)])
-    np.testing.assert_allclose(energy, np.broadcast_to(lam ** 2 * (2 * np.arange(12) + 1) / (4 * math.pi), energy.shape),
-                               rtol=1e-12, atol=1e-14)
+    lam = np.array([shr.cap_factor(b, 0.0) for b in range(12)])
+    per_band = lam ** 2 * (2 * np.arange(12) + 1) / (4 * math.pi)
+    np.testing.assert_allclose(energy, np.broadcast_to(per_band, energy.shape), rtol=1e-12, atol=1e-14)
     assert np.all(np.cumsum(energy, axis=1) <= 2 * math.pi + 1e-12)  # Parseval: the hemisphere's 2 pi
 
 
 def test_threads_do_not_change_any_band():
-    scene = Scene(*ref.merge(ref.uv_sphere(0.5, [0.2, 0.1, 1.0], 24, 12), ref.quad([-3, -3, -0.5], [6, 0, 0], [0, 6, 0])))
+    scene = Scene(*ref.merge(ref.uv_sphere(0.5, [0.2, 0.1, 1.0], 24, 12),
+                             ref.quad([-3, -3, -0.5], [6, 0, 0], [0, 6, 0])))
     rng = np.random.default_rng(11)
     points = rng.uniform(-1, 1, (400, 3)) * [1, 1, 0.2]
     normals = unit_normals(rng, 400)

@@ -61,8 +61,10 @@ def with_throw_away(blank):
 def test_every_entry_is_complete_and_its_names_follow_its_axes():
     for output in outputs.REGISTRY.values():
         assert output.cli_name == output.key and output.property_name == f"use_{output.key}"
-        assert len(output.channels()) == int(np.prod(output.shape())) and "A" not in output.channels()
-        assert output.group_size() <= 3 and len(output.groups()) * output.group_size() == output.channel_count()
+        for s in (BakeSettings(outputs=(output.key,)), BakeSettings(outputs=(output.key,), sh_bands=5)):
+            assert len(output.channels(s)) == int(np.prod(output.shape(s))) and "A" not in output.channels(s)
+            assert output.group_size(s) <= 3 and len(output.groups(s)) * output.group_size(s) == output.channel_count(s)
+        assert all(hasattr(BakeSettings(), name) for name in output.settings_used)
         assert output.colour_space in (outputs.LINEAR, outputs.DATA)
         assert (output.space_setting == "") == (output.to_space is None)
     assert outputs.sh_coefficients(3)[4:] == ("L2m2", "L2m1", "L20", "L21", "L22")

@@ -28,18 +28,22 @@ ROOT = Path(__file__).resolve().parent.parent
 
 @pytest.mark.parametrize("output", names())
 def test_images_back_to_the_files_channels(output):
+    from addon.settings import BakeSettings
+
     rng = np.random.default_rng(3)
-    shape = {"ao": (), "bent_normal": (3,), "irradiance": (3,), "vector_irradiance": (3, 3), "sh1": (3, 4)}[output]
-    values = rng.normal(size=(7,) + shape)
+    settings = BakeSettings(outputs=(output,), sh_bands=3, sh_layout="UNITY")
     layout = REGISTRY[output]
+    values = rng.normal(size=(7,) + layout.shape(settings))
     groups = {}
-    for group, part in layout.split(values).items():
+    for group, part in layout.split(values, settings).items():
         rgba = np.ones((1, 7, 4))
         rgba[0, :, :3] = part if part.shape[1] == 3 else part[:, :1]
         groups[group] = rgba
-    pixels, channels = previews.channels_from_groups(output, groups)
-    assert channels == layout.channels() + ("A",)
-    np.testing.assert_allclose(pixels[0, :, :-1], layout.exr_values(values), rtol=1e-6)
+    pixels, channels = previews.channels_from_groups(output, groups, settings)
+    assert channels == layout.channels(settings) + ("A",)
+    np.testing.assert_allclose(pixels[0, :, :-1], layout.exr_values(values, settings), rtol=1e-6)
+    # Its preview draws from those channels.
+    assert previews.preview_rgb(output, pixels, channels).shape == (1, 7, 3)
 
 
 def test_srgb_decode_inverts_the_encoding():

@@ -38,7 +38,7 @@ from ..results import BakeReport, TargetWork, assemble, baked_outputs, misses_no
 from ..settings import BakeSettings
 from ..texels import texel_shade_points
 from ..vertex_samples import corner_shade_points, loop_vertices
-from . import export, images
+from . import export, glossy_materials, images
 from . import lights as lights_module
 from . import world as world_module
 from .errors import BakeError, Cancelled, describe_error
@@ -328,6 +328,12 @@ def _survey(scene, view_layer, depsgraph, settings, targets, sources=None, for_b
             result.lights = list(light_plan.lines)
             result.warnings.extend(light_plan.warnings)
     result.warnings.extend(udim_notes)
+    result.sh_lines = planning.sh_plan_lines(settings)
+    if "glossy" in settings.outputs:
+        result.sh_lines.extend(glossy_materials.plan_lines(selection.targets, settings))
+        if selection.sources:
+            result.warnings.append("selected to active: the glossy output takes the glossy roughness setting "
+                                   "everywhere (the sources' materials are not read)")
     if occluders.triangle_total == 0:
         result.problems.append("nothing occludes: no visible mesh with shadow visibility in the scene")
     result.seconds = _expected_seconds(result, occluders.triangle_total, settings, world_plan, light_plan)
@@ -378,6 +384,7 @@ class PreparedBake:
     exr_directory: str = ""
     core_path: str = ""
     sources: list = field(default_factory=list)    # selected to active: the sources' names
+    roughness: np.ndarray | None = None            # glossy: each shade point's roughness
 
     @property
     def shade_points(self) -> int:
@@ -390,7 +397,15 @@ class PreparedBake:
         distance = self.plan.ao_distance
         return {"outputs": self.settings.outputs, "resolution": self.settings.core_resolution,
                 "environment": self.environment, "max_distance": None if distance == math.inf else distance,
-                "threads": self.settings.threads, "lights": self.lights or None}
+                "threads": self.settings.threads, "lights": self.lights or None,
+                "sh_bands": self.settings.sh_bands, "sh_layout": self.settings.sh_layout}
+
+    def point_arguments(self, indices=None) -> dict:
+        """The per-point keyword arguments of ``Scene.integrate`` (the glossy roughness), for all
+        points or those at `indices` (a shard's)."""
+        if self.roughness is None:
+            return {}
+        return {"roughness": self.roughness if indices is None else self.roughness[indices]}
 
     def compute(self, progress=None, on_estimate=None) -> dict:
         """Integrate every shade point (no ``bpy``: safe on a worker thread).  ``progress(done,
@@ -407,13 +422,14 @@ class PreparedBake:
         arguments = self.integrate_arguments()
         with core.Scene(self.vertices, self.triangles) as scene:
             if self.shade_points > ESTIMATE_MIN_POINTS:
-                estimate = scene.estimate(self.positions, self.normals, **arguments)
+                estimate = scene.estimate(self.positions, self.normals, **arguments, **self.point_arguments())
                 # The scene's build so far, the sample, and the whole integration still to come.
                 self.plan.timed_seconds = (time.perf_counter() - started) + estimate["seconds"]
                 self.plan.timed_points = estimate["sample_points"]
                 if on_estimate is not None:
                     on_estimate(self.plan.timed_seconds)
-            results = scene.integrate(self.positions, self.normals, progress=progress, **arguments)
+            results = scene.integrate(self.positions, self.normals, progress=progress, **arguments,
+                                      **self.point_arguments())
             self.core_path = scene.last_integration["path"]
         self.seconds["compute"] = time.perf_counter() - started
         return results
@@ -492,9 +508,11 @@ def _prepare(scene, view_layer, depsgraph, settings, targets, sources=None) -> P
                     work.tangents = _tangent_space(obj, mesh, settings, target.uv)
                 if settings.target == "IMAGE":
                     surface = export.surface_mesh(mesh, obj.matrix_world, target.uv, export.terminator_offset(obj))
+                    shade_points.roughness_of = _roughness_of(obj, mesh, surface, settings, mapper)
                     _texel_points(work, target.texture_sets, surface, settings, mapper, target_cage, shade_points)
                 else:
                     surface = export.surface_mesh(mesh, obj.matrix_world, None, export.terminator_offset(obj))
+                    shade_points.roughness_of = _roughness_of(obj, mesh, surface, settings, mapper)
                     _corner_points(work, surface, mapper, target_cage, shade_points)
                 works.append(work)
     finally:
@@ -511,7 +529,9 @@ def _prepare(scene, view_layer, depsgraph, settings, targets, sources=None) -> P
         positions=shade_points.concatenated("position"), normals=shade_points.concatenated("normal"), works=works,
         lights=list(survey.light_plan.lights) if survey.light_plan is not None else [],
         exr_directory=bpy.path.abspath(settings.exr_directory) if settings.write_exr else "",
-        sources=[ob.name for ob in selection.sources])
+        sources=[ob.name for ob in selection.sources],
+        roughness=np.concatenate(shade_points.roughness) if "glossy" in settings.outputs and shade_points.roughness
+        else (np.zeros(0) if "glossy" in settings.outputs else None))
     prepared.seconds["world"] = world_seconds
     return prepared
 
@@ -522,18 +542,33 @@ class _ShadePoints:
 
     position: list = field(default_factory=list)
     normal: list = field(default_factory=list)
+    roughness: list = field(default_factory=list)
     count: int = 0
+    roughness_of: object = None    # glossy: the current target's roughness per loop triangle, or a number
 
     def add(self, points) -> tuple[int, int]:
         """Appends ShadePoints; their (start, stop) in the bake's arrays."""
         self.position.append(points.position)
         self.normal.append(points.normal)
+        if self.roughness_of is not None:
+            per_triangle = np.asarray(self.roughness_of, np.float64)
+            self.roughness.append(per_triangle[points.triangle] if per_triangle.ndim else
+                                  np.full(len(points), float(per_triangle)))
         self.count += len(points)
         return self.count - len(points), self.count
 
     def concatenated(self, name: str) -> np.ndarray:
         parts = getattr(self, name)
         return np.concatenate(parts) if parts else np.zeros((0, 3))
+
+
+def _roughness_of(obj, mesh, surface, settings, mapper):
+    """Glossy: the target's roughness per loop triangle (selected to active: the setting), else None."""
+    if "glossy" not in settings.outputs:
+        return None
+    if mapper is not None:
+        return settings.glossy_roughness
+    return glossy_materials.triangle_roughness(obj, mesh, surface.triangle_polygons, settings)
 
 
 def _texel_points(work: TargetWork, sets, surface, settings, mapper, target_cage, shade_points: _ShadePoints) -> None:

@@ -119,6 +119,8 @@ def draw_bake_ui(layout, context) -> None:
             col.label(text=text, icon="WORLD")
     for setting in dict.fromkeys(o.space_setting for o in chosen if o.space_setting):
         col.prop(props, setting)
+    for setting in dict.fromkeys(s for o in chosen for s in o.settings_used):  # SH order, layout, roughness
+        col.prop(props, setting)
     col.prop(props, "threads")
 
     draw_selected_to_active(layout, props)

@@ -45,9 +45,9 @@ def _image_pixels(image) -> dict:
     return {None: pixels.reshape(height, width, 4)}
 
 
-def _display(output: str, groups: dict) -> np.ndarray:
+def _display(output: str, groups: dict, settings=None) -> np.ndarray:
     """(H, W, 4) linear RGBA whose display (sRGB) encoding is the output's preview colours."""
-    pixels, names = previews.channels_from_groups(output, groups)
+    pixels, names = previews.channels_from_groups(output, groups, settings)
     shown = previews.preview_rgb(output, pixels, names)
     rgba = np.ones(shown.shape[:2] + (4,), np.float32)
     rgba[..., :3] = previews.srgb_decode(shown)
@@ -59,7 +59,8 @@ def _display_image(baked, image_names: dict, name: str):
     ({group: image name}), tagged as the preview's."""
     per_group = {group: _image_pixels(bpy.data.images[image_name]) for group, image_name in image_names.items()}
     tiles = sorted(next(iter(per_group.values())))
-    display = {tile: _display(baked.output, {g: per_group[g][tile] for g in per_group}) for tile in tiles}
+    display = {tile: _display(baked.output, {g: per_group[g][tile] for g in per_group}, baked.settings)
+               for tile in tiles}
     if tiles == [None]:
         rgba = display[None]
         image = bpy.data.images.new(name, rgba.shape[1], rgba.shape[0], alpha=True, float_buffer=True)
@@ -110,12 +111,12 @@ def _stand_in(obj, baked, depsgraph, collection):
     if baked.target == "IMAGE":
         slots = [slot.material for slot in obj.material_slots] or [None]
         by_image = {}
-        for group in REGISTRY[baked.output].groups():
+        for group in REGISTRY[baked.output].groups(baked.settings):
             for index, image_name in enumerate(baked.images[group]):
                 by_image.setdefault(index, {})[group] = image_name
         made = {}
         for index, names in by_image.items():
-            made[names[REGISTRY[baked.output].groups()[0]]] = _material(
+            made[names[REGISTRY[baked.output].groups(baked.settings)[0]]] = _material(
                 f"{PREFIX}{obj.name} {baked.output} {index}",
                 _display_image(baked, names, f"{PREFIX}{obj.name} {baked.output} {index}"), baked.uv_map)
         first = next(iter(made.values()))
@@ -152,7 +153,7 @@ def _display_attribute(mesh, obj, baked) -> None:
         rgba = np.ones((1, len(values), 4), np.float32)
         rgba[0, :, :3] = values[:, :3]
         groups[group] = rgba
-    display = _display(baked.output, groups)[0]
+    display = _display(baked.output, groups, baked.settings)[0]
     colours = mesh.color_attributes.new(ATTRIBUTE, "FLOAT_COLOR", domain)
     colours.data.foreach_set("color", display.ravel())
     mesh.color_attributes.active_color = colours

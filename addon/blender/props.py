@@ -112,6 +112,27 @@ class SILHOUETTE_BAKE_PG_settings(bpy.types.PropertyGroup):
         ("NONE", "None", "The world's light alone")),
         description="Which light the irradiance, vector irradiance and SH outputs include")
 
+    sh_bands: IntProperty(name="SH Order", default=2, min=2, max=16,
+                          description="Bands of the PRT transfer and SH outputs: order N holds bands l = 0 .. N-1, "
+                                      "N x N coefficients (2 = L0 + L1, 3 = L2)")
+    sh_layout: EnumProperty(
+        name="SH Layout", default="SLOAN",
+        description="How the SH output is stored: Sloan's real SH in Blender's axes, or an engine's order, "
+                    "normalisation and axes",
+        items=(("SLOAN", "Blender (Sloan)", "Real SH with the Condon-Shortley phase, Blender's world axes, any order"),
+               ("UNITY", "Unity L2", "UnityEngine.Rendering.SphericalHarmonicsL2 (order 3), Unity's axes"),
+               ("UNREAL", "Unreal L2", "FSHVectorRGB3 (order 3), Unreal's axes"),
+               ("GODOT", "Godot L1", "LightmapGI's four SH layers as Godot packs them (order 2), Godot's axes")))
+    glossy_roughness_source: EnumProperty(
+        name="Roughness", default="MATERIAL",
+        description="Which roughness the Glossy output shades each face with",
+        items=(("MATERIAL", "From Material", "The Roughness of the face's Principled or Glossy BSDF (the value "
+                                             "below where it has none, or where it is driven by a texture)"),
+               ("SETTING", "Setting", "The value below on every face")))
+    glossy_roughness: FloatProperty(name="Glossy Roughness", default=0.5, min=0.0, max=1.0, subtype="FACTOR",
+                                    description="Roughness of the Glossy output where it is not the material's "
+                                                "(Blender's: GGX alpha = roughness^2)")
+
     # Selected to Active, with the names and meaning of Cycles' bake settings.
     use_selected_to_active: BoolProperty(
         name="Selected to Active", default=False,

@@ -122,6 +122,16 @@ def _distance(text: str) -> float:
     return value
 
 
+def _fraction(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = -1.0
+    if not 0.0 <= value <= 1.0:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number in [0, 1]")
+    return value
+
+
 def _shard(text: str) -> tuple[int, int]:
     """``I/N`` (0-based) -> (I, N)."""
     index, _, count = text.partition("/")
@@ -147,7 +157,8 @@ More in the docstring of addon/batch.py."""
 
 def parser() -> argparse.ArgumentParser:
     from ..outputs import REGISTRY
-    from ..settings import DOMAINS, FOOTPRINTS, IMAGE_SOURCES, IRRADIANCE_SPACES, NORMAL_SPACES
+    from ..settings import (DOMAINS, FOOTPRINTS, IMAGE_SOURCES, IRRADIANCE_SPACES, NORMAL_SPACES, ROUGHNESS_SOURCES,
+                            SH_LAYOUTS)
 
     p = _Parser(prog="python3 -m addon.batch", description=DESCRIPTION, epilog=_EPILOG,
                 formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -210,6 +221,20 @@ def parser() -> argparse.ArgumentParser:
                    type=_choice({"scene": "SCENE", "none": "NONE"}),
                    help="scene: the lamps and emissive materials add to irradiance, vector irradiance and SH, as "
                         "in Cycles' Diffuse bake; none: the world alone (default scene)")
+    p.add_argument("--sh-order", dest="sh_bands", type=_count(2), default=None, metavar="N",
+                   help="SH order of transfer, transfer_cosine and sh: bands l = 0 .. N-1, N^2 coefficients, "
+                        "2 to 16 (default 2: L0 + L1)")
+    p.add_argument("--sh-layout", dest="sh_layout", default=None, metavar="sloan|unity|unreal|godot",
+                   type=_choice(_identifiers(SH_LAYOUTS)),
+                   help="how sh is stored: Sloan's real SH in Blender's axes (any order), Unity's "
+                        "SphericalHarmonicsL2 or Unreal's FSHVectorRGB3 (order 3), Godot's packed L1 (order 2); "
+                        "default sloan")
+    p.add_argument("--glossy-roughness-from", dest="glossy_roughness_source", default=None, metavar="material|setting",
+                   type=_choice(_identifiers(ROUGHNESS_SOURCES)),
+                   help="glossy: each face's material roughness (Principled or Glossy BSDF), or --glossy-roughness "
+                        "everywhere (default material)")
+    p.add_argument("--glossy-roughness", dest="glossy_roughness", type=_fraction, default=None, metavar="R",
+                   help="glossy: the roughness in [0, 1] where the material has none, or everywhere (default 0.5)")
     p.add_argument("--previews", action="store_true",
                    help="also write 8-bit PNG previews of each file and a rendered picture of the model with "
                         "the bake on it (<object>.<output>.render.png)")
@@ -280,6 +305,10 @@ SETTING_FLAGS = {
     "ao_distance_mode": "--ao-distance",
     "ao_distance": "--ao-distance",
     "lights": "--lights",
+    "sh_bands": "--sh-order",
+    "sh_layout": "--sh-layout",
+    "glossy_roughness_source": "--glossy-roughness-from",
+    "glossy_roughness": "--glossy-roughness",
 }
 
 

@@ -147,7 +147,8 @@ class ShardRun(Run):
             positions, normals = prepared.positions, prepared.normals
 
             def measure(points):
-                stats = scene.integrate(positions[points], normals[points], return_stats=True, **arguments)["stats"]
+                stats = scene.integrate(positions[points], normals[points], return_stats=True, **arguments,
+                                        **prepared.point_arguments(points))["stats"]
                 return point_cost(stats, settings.core_resolution)
 
             parts = partition(core.coherent_order(positions), count, measure)
@@ -161,7 +162,8 @@ class ShardRun(Run):
             if len(indices):
                 progress = Progress(self.stderr)
                 try:
-                    results = scene.integrate(positions[indices], normals[indices], progress=progress, **arguments)
+                    results = scene.integrate(positions[indices], normals[indices], progress=progress, **arguments,
+                                              **prepared.point_arguments(indices))
                 finally:
                     progress.finish()
                 core_path = scene.last_integration["path"]
