@@ -6,9 +6,10 @@
     python3 build.py lint         check the Python sources with ruff (the rules in ruff.toml)
     python3 build.py setup        create .venv with the pinned requirements (done by every command)
     python3 build.py build        build native/ (CMake, Release) and put the library into addon/
-    python3 build.py bench [accuracy|lamps|farm]   benchmarks: core speed, error against time beside
-                                  Cycles and Embree, what a lamp costs, or sharded bakes of the demo
-                                  (fixed part against integration per shard)
+    python3 build.py bench [accuracy|lamps|farm|sh|glossy]   benchmarks: core speed, error against time
+                                  beside Cycles and Embree, what a lamp costs, sharded bakes of the
+                                  demo (fixed part against integration per shard), each SH order's
+                                  cost, or the glossy output's error at each order
     python3 build.py package      write dist/silhouette_bake-<version>.zip, the installable extension
     python3 build.py scenes       (re)generate the scenes in blend_scenes/
     python3 build.py references   bake the Cycles reference images into blend_scenes/references/
@@ -199,6 +200,8 @@ BENCHMARKS = {
     "accuracy": ROOT / "tests" / "benchmarks" / "accuracy.py",
     "lamps": ROOT / "tests" / "benchmarks" / "lamp_speed.py",
     "farm": ROOT / "tests" / "benchmarks" / "farm_shards.py",
+    "sh": ROOT / "tests" / "benchmarks" / "sh_cost.py",
+    "glossy": ROOT / "tests" / "benchmarks" / "glossy_orders.py",
 }
 
 
@@ -309,7 +312,7 @@ def main(argv: list[str]) -> int:
     sub.add_parser("test", help="build and run the test suite; further arguments go to pytest")
     sub.add_parser("lint", help="check the Python sources with ruff (ruff.toml); further arguments go to 'ruff check'")
     p_bench = sub.add_parser("bench", help="benchmarks that print figures: speed (default), shade-points, accuracy, "
-                                         "lamps, farm")
+                                         "lamps, farm, sh, glossy")
     p_bench.add_argument("which", nargs="?", default="speed", help="which benchmark")
     p_bench.add_argument("bench_args", nargs=argparse.REMAINDER, help="arguments for the benchmark script")
     p_scenes = sub.add_parser("scenes", help="(re)generate the scenes in blend_scenes/ (all, or --only NAME ...)")

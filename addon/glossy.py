@@ -16,11 +16,16 @@ N - 1 to g over the hemisphere (uniform in solid angle, i.e. in t), shades exact
 
     glossy ~ sum_l q_l sum_m Y_lm(n) sh_lm,   q_l = 2 pi * integral_-1^1 q_N(t) P_l(t) dt,
 
-and a Phong lobe t^s with an integer s is exact with s + 2 bands.  A material takes the fewest
+and a Phong lobe t^s with an integer s is exact with s + 2 bands.  (Free below the horizon, q_N
+grows there with N: its Legendre coefficients reach 1e5 at 10 bands and 1e9 at 16, so rounding in
+the sum over bands is 1e-6 of the result at 16 bands, far below the kernel's own error.)  A material
+takes the fewest
 bands whose kernel is within ``KERNEL_TOLERANCE`` of g (relative L2 over the hemisphere,
-``kernel_error``): rough materials need band 1 only and cost what irradiance costs.  The tolerance
-was set from the error against Cycles on a calibration scene, checked on a held-out model
-(``docs/glossy.md``).
+``kernel_error``): roughness 0.8 and up needs band 1 only and costs what irradiance costs.  The
+tolerance was set from the error against Cycles' Glossy bake on a calibration model (Suzanne under
+the sunset HDRI: the rule's orders 3 at roughness 0.7 and 10 at 0.4 give 1.6 % and 2.4 % relative
+RMSE, where orders 2 and 8 give 5.8 % and 2.9 %), and checked on a held-out one (Spot: 1.2 % and
+1.7 %); ``python3 build.py bench glossy`` measures every order, docs/glossy.md has the tables.
 """
 from __future__ import annotations
 
@@ -32,7 +37,7 @@ import numpy as np
 from . import spherical_harmonics as sh
 
 #: Relative L2 error of the band-limited kernel a material's order must reach (see docs/glossy.md).
-KERNEL_TOLERANCE = 0.05
+KERNEL_TOLERANCE = 0.08
 #: The most bands a glossy material gets (the core's limit).
 MAX_BANDS = 16
 _NODES = 512  # Gauss-Legendre nodes on [0, 1] for the fits (the lobe is smooth for alpha >= 0.0025)

@@ -11,7 +11,9 @@ one load; each leaves the file as it found it (image nodes, images and helper ma
 active colour attribute restored) apart from the render settings.
 
 Bake types: "AO" is Cycles' AO bake; "DIFFUSE_DIRECT" is type DIFFUSE with
-``pass_filter={'DIRECT'}`` and no COLOR, i.e. E/pi, the irradiance divided by pi.
+``pass_filter={'DIRECT'}`` and no COLOR, i.e. E/pi, the irradiance divided by pi; "GLOSSY_DIRECT"
+is type GLOSSY with ``pass_filter={'DIRECT'}`` and no COLOR: the glossy BSDF's direct light with its
+colour divided out, each point seen along its shading normal (see addon/glossy.py).
 
 Conventions, verified with bpy 5.0.1 (Cycles on the CPU); ``tests/test_cycles_conventions.py``
 re-checks each of them on tiny scenes:
@@ -80,7 +82,7 @@ from pathlib import Path
 import bpy
 import numpy as np
 
-BAKE_TYPES = ("AO", "DIFFUSE_DIRECT")
+BAKE_TYPES = ("AO", "DIFFUSE_DIRECT", "GLOSSY_DIRECT")
 # Plain Cycles bake types, accepted too for checking the conventions above (see the quirk).
 DIAGNOSTIC_TYPES = ("EMIT", "POSITION", "NORMAL")
 TARGETS = ("IMAGE", "VERTEX_COLORS")
@@ -142,6 +144,8 @@ def _operator_type(bake_type: str) -> tuple[str, set]:
         return "AO", set()
     if bake_type == "DIFFUSE_DIRECT":
         return "DIFFUSE", {"DIRECT"}
+    if bake_type == "GLOSSY_DIRECT":
+        return "GLOSSY", {"DIRECT"}
     if bake_type in DIAGNOSTIC_TYPES:
         return bake_type, set()
     raise ValueError(f"bake_type must be one of {BAKE_TYPES + DIAGNOSTIC_TYPES}, got {bake_type!r}")

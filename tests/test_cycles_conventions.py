@@ -410,3 +410,43 @@ def test_emission_is_two_sided_radiance():
         ours, _ = _check(0.01)
         # Lambert: radiance x the projected solid angle of a 1 m square 2 m above, over pi.
         assert ours[0] == pytest.approx(5.0 * 0.2308367977301706 / math.pi, rel=1e-6)
+
+
+def _glossy_plane(roughness):
+    from blend_scenes import glossy_references
+
+    plane = _plane("Plane", size=0.2)
+    plane.data.materials.append(glossy_references.glossy_material(roughness))
+    return plane
+
+
+@pytest.mark.parametrize("elevation", [90.0, 65.0, 40.0])
+def test_glossy_bake_looks_along_the_shading_normal(elevation):
+    # A white GGX Glossy BSDF under a sun of no angle (each sample is exact, no noise): the Glossy
+    # direct bake (no colour) is S f(sun, view) cos = S D(h) / (4 (1 + Lambda(sun))) if the view
+    # is the normal (Cycles' bake without View From Camera: integrator/init_from_bake.h casts each
+    # point's ray from P + N along -N). A view along the geometric normal, or from any other
+    # direction, would give another value at 65 and 40 degrees.
+    from addon import glossy
+
+    _world((0.0, 0.0, 0.0))
+    _glossy_plane(0.5)
+    _lamp("SUN", rotation=(0.0, math.radians(90.0 - elevation), 0.0), energy=2.0, angle=0.0)
+    value = _bake("Plane", "GLOSSY_DIRECT", size=4, samples=4)[..., :3].mean()
+    t = math.sin(math.radians(elevation))
+    assert value == pytest.approx(2.0 * float(glossy.lobe(t, 0.5)), rel=2e-3)
+
+
+def test_glossy_bake_view_follows_a_tilted_shading_normal():
+    # Custom normals tilted 25 degrees towards +x, the sun overhead: the lobe is centred on the
+    # shading normal (t = cos 25), not on the face's normal (t = 1, 4 x brighter here).
+    from addon import glossy
+
+    _world((0.0, 0.0, 0.0))
+    plane = _glossy_plane(0.3)
+    _tilted_normals(plane, 25.0)
+    _lamp("SUN", energy=2.0, angle=0.0)
+    value = _bake("Plane", "GLOSSY_DIRECT", size=4, samples=4)[..., :3].mean()
+    shading = 2.0 * float(glossy.lobe(math.cos(math.radians(25.0)), 0.3))
+    geometric = 2.0 * float(glossy.lobe(1.0, 0.3))
+    assert value == pytest.approx(shading, rel=2e-3) and abs(value - geometric) > 0.5 * geometric

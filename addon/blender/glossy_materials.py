@@ -8,6 +8,7 @@ the plan.
 """
 from __future__ import annotations
 
+import bpy
 import numpy as np
 
 from .. import glossy
@@ -19,7 +20,8 @@ def material_roughness(material) -> tuple[float | None, str]:
     """(roughness or None, where it came from / why not) of a material."""
     if material is None:
         return None, "no material"
-    tree = material.node_tree if getattr(material, "use_nodes", False) else None
+    # Blender 5 always uses nodes (and deprecates the flag); 4.x materials may have them off.
+    tree = material.node_tree if bpy.app.version >= (5, 0, 0) or material.use_nodes else None
     if tree is None:
         return None, "no node tree"
     outputs = [n for n in tree.nodes if n.type == "OUTPUT_MATERIAL"]
