@@ -574,7 +574,7 @@ class Scene:
             geometry = np.zeros((size, 4), np.float64)
             radiance = np.zeros((size, _RADIANCE_MOMENTS), np.float64) if textured else None
             lamp_moments = np.zeros((size, _LIGHT_MOMENTS), np.float64) if lamps.count else None
-            sh = sh_moments.allocate(size, one.sh_bands, textured, bool(lamps.count))
+            sh = sh_moments.allocate(size, one.sh_bands, pass_outputs, textured, bool(lamps.count))
             stats = np.zeros((size, _POINT_STATS_FIELDS), np.int32) if return_stats and index == 0 else None
             setup += self._run(pass_points, pass_normals, K, env if textured else None, pass_bound, thread_count,
                                contour_search == "brute_force", geometry, radiance, stats,
@@ -646,7 +646,7 @@ class Scene:
             geometry = np.zeros((len(mine), 4), np.float64)
             radiance = np.zeros((len(mine), _RADIANCE_MOMENTS), np.float64) if textured else None
             lamp_moments = np.zeros((len(mine), _LIGHT_MOMENTS), np.float64) if lamps.count else None
-            sh = sh_moments.allocate(len(mine), one.sh_bands, textured, bool(lamps.count))
+            sh = sh_moments.allocate(len(mine), one.sh_bands, one.outputs, textured, bool(lamps.count))
             started = time.perf_counter()
             pass_setup = self._run(points[mine], unit_normals[mine], K, env if textured else None, pass_bound,
                                    thread_count, False, geometry, radiance, None, None, lamps, lamp_moments, sh)
@@ -822,7 +822,8 @@ class Scene:
             if lamp_moments is not None:
                 lamp_moments[order] = out_lamps
             if sh is not None:
-                sh.geometry[order] = out_sh[0]
+                if sh.geometry is not None:
+                    sh.geometry[order] = out_sh[0]
                 if sh.radiance is not None:
                     sh.radiance[order] = out_sh[1]
                 if sh.lights is not None:

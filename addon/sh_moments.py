@@ -27,7 +27,7 @@ class ShArrays:
     (Q, 3, S) from the map and from the lamps (each None when not integrated), S = bands^2 - 4."""
 
     bands: int
-    geometry: np.ndarray
+    geometry: np.ndarray | None
     radiance: np.ndarray | None
     lights: np.ndarray | None
 
@@ -39,19 +39,23 @@ def check_bands(value, name: str = "sh_bands") -> int:
     return int(value)
 
 
-def allocate(count: int, bands: int, textured: bool, lamps: bool) -> ShArrays | None:
-    """Arrays for a pass of `bands` bands (None for 2: the moments alone)."""
+def allocate(count: int, bands: int, outputs, textured: bool, lamps: bool) -> ShArrays | None:
+    """Arrays for a pass of `bands` bands over `outputs` (None for 2: the moments alone). The
+    visibility bands are integrated only where an output reads them: the visibility outputs, and
+    the radiance ones under a uniform world (its colour times them)."""
     if bands <= MIN_BANDS:
         return None
     size = bands * bands - 4
-    return ShArrays(bands, np.zeros((count, size)), np.zeros((count, 3, size)) if textured else None,
-                    np.zeros((count, 3, size)) if lamps else None)
+    visibility_outputs = any(not registry.REGISTRY[o].radiance and registry.REGISTRY[o].sh_bands for o in outputs)
+    geometry = visibility_outputs or (registry.radiance(outputs) and not textured)
+    return ShArrays(bands, np.zeros((count, size)) if geometry else None,
+                    np.zeros((count, 3, size)) if textured else None, np.zeros((count, 3, size)) if lamps else None)
 
 
 def visibility(moments: registry.Moments, arrays: ShArrays | None) -> np.ndarray:
     """(Q, B^2): the integral of V H Y_lm, world axes."""
     low = band_one(moments.solid_angle, moments.first_moment)
-    return low if arrays is None else np.concatenate([low, arrays.geometry], axis=1)
+    return low if arrays is None or arrays.geometry is None else np.concatenate([low, arrays.geometry], axis=1)
 
 
 def radiance(moments: registry.Moments, arrays: ShArrays | None, colour) -> np.ndarray:

@@ -755,7 +755,7 @@ void Integrator::integrate_point(const ClusterPoint& point, Scratch& scratch, do
 
     // 5. Sweep every isoline and integrate where W == 0 (and, in the world frame, above the horizon).
     const double du = isolines_.du;
-    if (sh_) scratch.sh.begin_point(*sh_, sh_environment_.get(), tangent);
+    if (sh_) scratch.sh.begin_point(*sh_, sh_environment_.get(), tangent, scratch.sh_out.geometry != nullptr);
     const StripWeights plain_weights = {du, du, du, du};  // the world frame's loops: the midpoint rule
     Moments moments;
     double radiance_frame[kRadianceMoments] = {};

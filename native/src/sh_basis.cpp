@@ -177,15 +177,17 @@ void MeridianSums::begin_line(double cos_beta, double sin_beta) {
 }
 
 void MeridianSums::add(const double* weight, double z0, double c0, double z1, double c1) {
-    const int degree = integrals_->degree();
-    const bool angle = integrals_->needs_angle();
-    at0_.set(z0, c0, degree, angle);
-    at1_.set(z1, c1, degree, angle);
-    const int terms = 2 * degree + 1;
+    at0_.set(z0, c0, integrals_->degree(), integrals_->needs_angle());
+    at1_.set(z1, c1, integrals_->degree(), integrals_->needs_angle());
+    add_difference(weight, at0_, at1_);
+}
+
+void MeridianSums::add_difference(const double* weight, const LatitudeTerms& at0, const LatitudeTerms& at1) {
+    const int terms = 2 * integrals_->degree() + 1;
     for (int channel = 0; channel < channels_; ++channel) {
         double* sums = line_terms_.data() + size_t(channel) * LatitudeTerms::kSize;
         const double w = weight[channel];
-        for (int k = 0; k < terms; ++k) sums[k] += w * (at1_.value[size_t(k)] - at0_.value[size_t(k)]);
+        for (int k = 0; k < terms; ++k) sums[k] += w * (at1.value[size_t(k)] - at0.value[size_t(k)]);
     }
 }
 

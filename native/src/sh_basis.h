@@ -103,6 +103,10 @@ public:
     /// channel c, on the current meridian (c0, c1: the cosines sqrt(1 - z^2), >= 0).
     void add(const double* weight, double z0, double c0, double z1, double c1);
 
+    /// As add, with the latitude terms at both ends already evaluated (LatitudeTerms::set with
+    /// this object's integrals' degree and angle).
+    void add_difference(const double* weight, const LatitudeTerms& at0, const LatitudeTerms& at1);
+
     /// As add, with weights of the terms already summed per channel (tables): terms[channel][term].
     void add_terms(const double* terms);
 

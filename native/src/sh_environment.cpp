@@ -40,7 +40,7 @@ ShEnvironmentTable::ShEnvironmentTable(const ShIsolineTable& sh, const Environme
     });
 }
 
-void ShEnvironmentTable::cumulative(int line, int octant, double t, double z, double c, double* out) const {
+void ShEnvironmentTable::cumulative(int line, int octant, double t, const LatitudeTerms& at, double* out) const {
     const int M = cells_, T = terms_;
     const size_t base = (size_t(line) * 4 + octant) * (M + 1) * 3 * T;
     const double w = sh_.isolines().lines[size_t(line)].w;
@@ -52,8 +52,6 @@ void ShEnvironmentTable::cumulative(int line, int octant, double t, double z, do
     const int m = std::clamp(int(t / (w / M)), 0, M - 1);
     const int orientation = ((octant & 1) != 0) == ((octant & 2) != 0) ? 0 : 1;
     const double* start = &boundary_terms_[((size_t(line) * 2 + orientation) * (M + 1) + m) * T];
-    LatitudeTerms at;
-    at.set(z, c, sh_.integrals().degree(), sh_.integrals().needs_angle());
     const float* radiance = environment_.cell_radiance(line, octant, m);
     for (int channel = 0; channel < 3; ++channel) {
         const double* cum = &cumulative_[base + (size_t(m) * 3 + channel) * T];

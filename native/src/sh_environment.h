@@ -21,9 +21,9 @@ public:
     /// Built from `environment`'s cells, one isoline per task on `pool`; both tables must outlive this one.
     ShEnvironmentTable(const ShIsolineTable& sh, const EnvironmentTable& environment, ThreadPool& pool);
 
-    /// The radiance-weighted term differences from t = 0 to t on isoline `line`'s octant
-    /// (z, c: the latitude sine and cosine at t): out[channel * LatitudeTerms::kSize + term].
-    void cumulative(int line, int octant, double t, double z, double c, double* out) const;
+    /// The radiance-weighted term differences from t = 0 to t on isoline `line`'s octant (`at`:
+    /// the latitude terms at t): out[channel * LatitudeTerms::kSize + term].
+    void cumulative(int line, int octant, double t, const LatitudeTerms& at, double* out) const;
 
 private:
     const ShIsolineTable& sh_;

@@ -106,10 +106,12 @@ void ShIsolineTable::latitude(int i, int sy, int sz, double t, double& z, double
     latitude_on(lines_[size_t(i)], sy, sz, t, z, c);
 }
 
-void ShIsolineSums::begin_point(const ShIsolineTable& table, const ShEnvironmentTable* environment, bool tangent) {
+void ShIsolineSums::begin_point(const ShIsolineTable& table, const ShEnvironmentTable* environment, bool tangent,
+                                bool geometry) {
     table_ = &table;
     environment_ = environment;
     tangent_ = tangent;
+    geometry_wanted_ = geometry;
     for (auto& s : geometry_) s.reset(table.integrals(), 1);
     if (environment)
         for (auto& s : radiance_) s.reset(table.integrals(), 3);
@@ -123,7 +125,7 @@ void ShIsolineSums::begin_point(const ShIsolineTable& table, const ShEnvironment
 }
 
 void ShIsolineSums::finish_line() {
-    if (line_ >= 0 && tangent_) {
+    if (line_ >= 0 && tangent_ && geometry_wanted_) {
         // The strip rule's correction, by the isoline's visible share of its solid angle.
         const double share = visible_solid_angle_ / table_->line(line_).full_solid_angle;
         const double* residual = table_->strip_residual(line_);
@@ -143,24 +145,41 @@ void ShIsolineSums::add_segment(int line, int sy, int sz, double t0, double t1, 
     const ShIsolineTable::Line& l = table_->line(line);
     if (octant_line_[size_t(octant)] != line) {
         octant_line_[size_t(octant)] = line;
-        geometry_[size_t(octant)].begin_line(l.cos_beta, l.sin_beta);
+        if (geometry_wanted_) geometry_[size_t(octant)].begin_line(l.cos_beta, l.sin_beta);
         if (environment_) radiance_[size_t(octant)].begin_line(l.cos_beta, l.sin_beta);
     }
-    double z0, c0, z1, c1;
-    table_->latitude(line, sy, sz, t0, z0, c0);
-    table_->latitude(line, sy, sz, t1, z1, c1);
+    // The latitude terms at the ends, where something reads them: the visibility bands always, the
+    // environment's cumulative sums only inside an octant (they start at zero and end at a table entry).
+    const LatitudeIntegrals& integrals = table_->integrals();
+    const double w_line = l.w;
+    const bool need0 = geometry_wanted_ || t0 > 0.0, need1 = geometry_wanted_ || t1 < w_line;
+    double z, c;
+    if (need0) {
+        table_->latitude(line, sy, sz, t0, z, c);
+        at0_.set(z, c, integrals.degree(), integrals.needs_angle());
+    }
+    if (need1) {
+        table_->latitude(line, sy, sz, t1, z, c);
+        at1_.set(z, c, integrals.degree(), integrals.needs_angle());
+    }
     const double w = -double(sy * sz) * weight * l.scale;
-    geometry_[size_t(octant)].add(&w, z0, c0, z1, c1);
+    if (geometry_wanted_) geometry_[size_t(octant)].add_difference(&w, at0_, at1_);
     if (environment_) {
-        environment_->cumulative(line, octant, t0, z0, c0, terms0_.data());
-        environment_->cumulative(line, octant, t1, z1, c1, terms1_.data());
-        for (size_t k = 0; k < terms1_.size(); ++k) terms1_[k] = w * (terms1_[k] - terms0_[k]);
+        const int terms = 2 * integrals.degree() + 1;
+        if (t0 > 0.0) environment_->cumulative(line, octant, t0, at0_, terms0_.data());
+        environment_->cumulative(line, octant, t1, at1_, terms1_.data());
+        for (int channel = 0; channel < 3; ++channel)
+            for (int k = 0; k < terms; ++k) {
+                const size_t i = size_t(channel) * LatitudeTerms::kSize + size_t(k);
+                terms1_[i] = w * (terms1_[i] - (t0 > 0.0 ? terms0_[i] : 0.0));
+            }
         radiance_[size_t(octant)].add_terms(terms1_.data());
     }
 }
 
 void ShIsolineSums::add_open_strip(int line) {
     finish_line();
+    if (!geometry_wanted_) return;
     const double* exact = table_->open_strip(line);
     for (int c = 0; c < table_->count(); ++c) frame_geometry_[size_t(c)] += exact[c];
 }
@@ -171,7 +190,8 @@ void ShIsolineSums::finish(const Frame& frame, double* geometry, double* radianc
     for (int octant = 0; octant < 4; ++octant) {
         MeridianSums& g = geometry_[size_t(octant)];
         g.end_line();
-        if (!g.empty()) table_->octant_to_frame(octant).apply_add(g.coefficients().data(), frame_geometry_.data(), 2);
+        if (geometry_wanted_ && !g.empty())
+            table_->octant_to_frame(octant).apply_add(g.coefficients().data(), frame_geometry_.data(), 2);
         if (!environment_) continue;
         MeridianSums& r = radiance_[size_t(octant)];
         r.end_line();
@@ -185,7 +205,7 @@ void ShIsolineSums::finish(const Frame& frame, double* geometry, double* radianc
         to_world_.set(transpose(frame), table_->bands());
         rotation = &to_world_;
     }
-    if (geometry) {
+    if (geometry && geometry_wanted_) {
         std::fill_n(geometry, count, 0.0);
         rotation->apply_add(frame_geometry_.data(), geometry, 2);
     }

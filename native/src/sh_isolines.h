@@ -84,8 +84,10 @@ private:
 /// One point's sums of the SH bands along its isolines (per-thread scratch).
 class ShIsolineSums {
 public:
-    /// Starts a point; `environment` (may be null) adds its radiance bands.
-    void begin_point(const ShIsolineTable& table, const ShEnvironmentTable* environment, bool tangent);
+    /// Starts a point; `environment` (may be null) adds its radiance bands; `geometry`: whether the
+    /// visibility bands are wanted too.
+    void begin_point(const ShIsolineTable& table, const ShEnvironmentTable* environment, bool tangent,
+                     bool geometry);
 
     /// Adds the visible stretch [t0, t1] of isoline `line` in octant (sy, sz), counted with the
     /// strip weight `weight` (the midpoint rule's du, or the tangent frame's w_sa); `solid_angle`
@@ -103,8 +105,9 @@ private:
     void finish_line();
     const ShIsolineTable* table_ = nullptr;
     const ShEnvironmentTable* environment_ = nullptr;
-    bool tangent_ = true;
+    bool tangent_ = true, geometry_wanted_ = true;
     std::array<MeridianSums, 4> geometry_, radiance_;
+    LatitudeTerms at0_, at1_;
     std::array<int, 4> octant_line_;
     int line_ = -1;
     double visible_solid_angle_ = 0.0;
