@@ -87,6 +87,21 @@ def build(model: str, roughness: float) -> bpy.types.Object:
     return obj
 
 
+def geometry_checksum(obj) -> str:
+    """A checksum of the model's world-space vertices (rounded to 1e-6) and faces: a scene built
+    differently than when its references were baked shows as a different checksum."""
+    import hashlib
+
+    mesh = obj.data
+    co = np.empty(len(mesh.vertices) * 3)
+    mesh.vertices.foreach_get("co", co)
+    world = co.reshape(-1, 3) @ np.array(obj.matrix_world)[:3, :3].T + np.array(obj.matrix_world)[:3, 3]
+    faces = np.empty(len(mesh.loops), np.int64)
+    mesh.loops.foreach_get("vertex_index", faces)
+    digest = hashlib.sha256(np.round(world, 6).tobytes() + faces.tobytes())
+    return digest.hexdigest()[:16]
+
+
 def bake(model: str, roughness: float, samples: int = SAMPLES) -> dict:
     """Two half-sample bakes of the model: {"pixels" (H, W, 4) their mean, "noise", "seconds"}."""
     obj = build(model, roughness)
@@ -98,11 +113,12 @@ def bake(model: str, roughness: float, samples: int = SAMPLES) -> dict:
         halves.append(pixels)
         seconds += spent
     mask = (halves[0][..., 3] > 0) & (halves[1][..., 3] > 0)
+    checksum = geometry_checksum(obj)
     mean = 0.5 * (halves[0] + halves[1])
     difference = (halves[0] - halves[1])[..., :3][mask]
     # The mean of two independent halves has half the variance of one half: sigma = rms(a - b) / 2.
     noise = float(np.sqrt(np.mean(difference ** 2)) / 2.0)
-    return {"pixels": mean, "noise": noise, "seconds": seconds, "mask": mask}
+    return {"pixels": mean, "noise": noise, "seconds": seconds, "mask": mask, "checksum": checksum}
 
 
 def main(argv=None) -> int:
@@ -119,7 +135,8 @@ def main(argv=None) -> int:
             mean = float(result["pixels"][..., :3][result["mask"]].mean())
             record["bakes"][f"{model} {roughness:.2f}"] = {"noise": result["noise"], "mean": mean,
                                                           "relative_noise": result["noise"] / mean,
-                                                          "seconds": result["seconds"]}
+                                                          "seconds": result["seconds"],
+                                                          "geometry_checksum": result["checksum"]}
             print(f"{model} roughness {roughness:.2f}: mean {mean:.4f}, noise {result['noise']:.2e} "
                   f"({100 * result['noise'] / mean:.2f} %), {result['seconds']:.1f} s")
     RECORD.write_text(json.dumps(record, indent=1) + "\n")

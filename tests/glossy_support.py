@@ -30,11 +30,14 @@ RESOLUTION = 64
 SAMPLES_PER_AXIS = 8
 
 
+def record(model: str, roughness: float) -> dict:
+    """The stored record of a reference (noise, mean, geometry checksum, ...)."""
+    return json.loads(scenes.RECORD.read_text())["bakes"][f"{model} {roughness:.2f}"]
+
+
 def stored(model: str, roughness: float) -> tuple[np.ndarray, float]:
     """(pixels (H, W, 4), noise sigma) of a stored reference."""
-    record = json.loads(scenes.RECORD.read_text())
-    noise = record["bakes"][f"{model} {roughness:.2f}"]["noise"]
-    return references.read_exr(scenes.reference_path(model, roughness)), noise
+    return references.read_exr(scenes.reference_path(model, roughness)), record(model, roughness)["noise"]
 
 
 class OurGlossy:
@@ -44,6 +47,8 @@ class OurGlossy:
         import bpy
 
         obj = scenes.build(model, roughness)
+        #: The scene's checksum now, to set against the reference's (a changed scene is stale).
+        self.checksum = scenes.geometry_checksum(obj)
         for other in bpy.context.scene.objects:
             other.select_set(other is obj)
         bpy.context.view_layer.objects.active = obj

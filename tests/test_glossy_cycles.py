@@ -37,6 +37,8 @@ def test_glossy_matches_cycles_on_the_held_out_model(models_dir, roughness, repo
         pytest.skip("no stored glossy references (python -m blend_scenes.glossy_references)")
     reference, noise = support.stored(scenes.HELD_OUT, roughness)
     ours = support.OurGlossy(scenes.HELD_OUT, roughness)
+    assert ours.checksum == support.record(scenes.HELD_OUT, roughness)["geometry_checksum"], (
+        "the glossy scene changed since its references were baked: python -m blend_scenes.glossy_references")
     image, mask, seconds, passes = ours.output()
     error = support.relative_error(image, mask, reference, noise)
     per_order = {n: support.relative_error(*ours.image(n), reference, noise) for n in REPORTED}

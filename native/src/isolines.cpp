@@ -26,14 +26,6 @@ Moments upper_isoline_moments(double u) {
     return m;
 }
 
-// 8-point Gauss-Legendre rule on [-1, 1].
-constexpr double kGaussNodes[8] = {-0.9602898564975363, -0.7966664774136267, -0.5255324099163290,
-                                   -0.1834346424956498, 0.1834346424956498,  0.5255324099163290,
-                                   0.7966664774136267,  0.9602898564975363};
-constexpr double kGaussWeights[8] = {0.1012285362903763, 0.2223810344533745, 0.3137066458778873,
-                                     0.3626837833783620, 0.3626837833783620, 0.3137066458778873,
-                                     0.2223810344533745, 0.1012285362903763};
-
 // Integral of upper_isoline_moments over u in [a, b], where it is smooth (|u| has no kink inside):
 // 8-point Gauss-Legendre on sub-intervals of width at most 1/32, which is exact to rounding (the
 // integrand is analytic there; one rule over a wide strip of a small K is not).
@@ -45,8 +37,8 @@ Moments integrate_strip_piece(double a, double b) {
         const double lo = a + piece * width;
         const double half = 0.5 * width, mid = lo + half;
         for (int k = 0; k < 8; ++k) {
-            const Moments m = upper_isoline_moments(mid + half * kGaussNodes[k]);
-            const double wgt = half * kGaussWeights[k];
+            const Moments m = upper_isoline_moments(mid + half * kStripGaussNodes[k]);
+            const double wgt = half * kStripGaussWeights[k];
             total.solid_angle += wgt * m.solid_angle;
             total.x += wgt * m.x;
             total.y += wgt * m.y;

@@ -13,6 +13,15 @@
 
 namespace sb {
 
+/// The 8-point Gauss-Legendre rule on [-1, 1]: the strips' integrals in u use it on sub-intervals
+/// of width at most 1/32 (exact to rounding for their smooth integrands).
+inline constexpr double kStripGaussNodes[8] = {-0.9602898564975363, -0.7966664774136267, -0.5255324099163290,
+                                               -0.1834346424956498, 0.1834346424956498,  0.5255324099163290,
+                                               0.7966664774136267,  0.9602898564975363};
+inline constexpr double kStripGaussWeights[8] = {0.1012285362903763, 0.2223810344533745, 0.3137066458778873,
+                                                 0.3626837833783620, 0.3626837833783620, 0.3137066458778873,
+                                                 0.2223810344533745, 0.1012285362903763};
+
 /// Constants of one isoline.
 struct Isoline {
     double u, w;                         ///< strip centre and half-length of the isoline in one diamond

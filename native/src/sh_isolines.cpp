@@ -12,14 +12,6 @@ constexpr double kSqrt2 = 1.41421356237309504880;
 
 inline int octant_of(int sy, int sz) { return (sy < 0 ? 1 : 0) + (sz < 0 ? 2 : 0); }
 
-// 8-point Gauss-Legendre rule on [-1, 1] (as isolines.cpp's strips).
-constexpr double kGaussNodes[8] = {-0.9602898564975363, -0.7966664774136267, -0.5255324099163290,
-                                   -0.1834346424956498, 0.1834346424956498,  0.5255324099163290,
-                                   0.7966664774136267,  0.9602898564975363};
-constexpr double kGaussWeights[8] = {0.1012285362903763, 0.2223810344533745, 0.3137066458778873,
-                                     0.3626837833783620, 0.3626837833783620, 0.3137066458778873,
-                                     0.2223810344533745, 0.1012285362903763};
-
 using Line = ShIsolineTable::Line;
 
 // The meridian of the isoline at u (its full solid angle aside).
@@ -86,7 +78,8 @@ ShIsolineTable::ShIsolineTable(const IsolineTable& isolines, int bands, const Fr
             const double width = (hi - lo) / pieces;
             for (int piece = 0; piece < pieces; ++piece) {
                 const double half = 0.5 * width, mid = lo + piece * width + half;
-                for (int k = 0; k < 8; ++k) add_whole_line(meridian_at(mid + half * kGaussNodes[k]), half * kGaussWeights[k], strip);
+                for (int k = 0; k < 8; ++k)
+                    add_whole_line(meridian_at(mid + half * kStripGaussNodes[k]), half * kStripGaussWeights[k], strip);
             }
         }
         add_whole_line(m, 1.0, line);
