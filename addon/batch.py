@@ -1,12 +1,13 @@
 """Bake from the command line, with the add-on's engine (``blender/bake.py``), headless.
 
-    python3 -m addon.batch SCENE.blend [--objects A,B] [--outputs ao,irradiance,vector_irradiance,sh1,bent_normal]
+    python3 -m addon.batch SCENE.blend [--objects A,B] [--outputs ao,irradiance,sh1,sh,transfer,glossy,...]
             [--target image|vertex] [--image-source new|active-node] [--size 1024] [--uv-map NAME]
             [--resolution K] [--margin 16] [--texel-samples N] [--texel-footprint texel|cycles]
             [--write-exr | --no-write-exr] [--out DIR] [--attribute-domain point|corner]
             [--attribute-prefix sb_] [--bent-normal-space world|object|tangent]
             [--irradiance-space world|tangent] [--udim] [--save-blend PATH] [--threads N] [--previews]
-            [--ao-distance D] [--lights scene|none]
+            [--ao-distance D] [--lights scene|none] [--sh-order N] [--sh-layout LAYOUT]
+            [--glossy-roughness-from material|setting] [--glossy-roughness R]
             [--selected-to-active --source A,B [--cage OBJ] [--extrusion D] [--max-ray-distance D]]
     blender --background SCENE.blend --python addon/batch.py -- <the same options>
     blender --background --python addon/batch.py -- SCENE.blend <the same options>
@@ -81,6 +82,13 @@ Options and defaults
                          images packed into it (32-bit float), only when given
     --threads N          core threads.  Default (or 0): Blender's render threads if they are
                          fixed, else all cores (the panel's Threads means the same)
+    --sh-order N         order of transfer, transfer_cosine and sh: bands l = 0 .. N-1, N^2 coefficients
+                         (2 to 16, default 2); real SH, Sloan's normalisation, Condon-Shortley phase
+    --sh-layout sloan|unity|unreal|godot  how sh is stored (docs/sh.md): Blender's axes and Sloan's
+                         normalisation, or Unity's SphericalHarmonicsL2 / Unreal's FSHVectorRGB3
+                         (order 3) / Godot's packed L1 (order 2) in the engine's axes
+    --glossy-roughness-from material|setting, --glossy-roughness R  the glossy output's roughness:
+                         each face's Principled or Glossy BSDF, or R everywhere (default 0.5)
     --lights scene|none  scene: the scene's lamps (sun, point, spot, area) and emissive materials add
                          to irradiance, vector irradiance and SH, with soft shadows, as in Cycles'
                          Diffuse bake; none: the world's light alone.  Default: the scene's

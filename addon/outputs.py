@@ -366,6 +366,13 @@ def _layout_mean(channel) -> np.ndarray:
 
 # --------------------------------------------------------------------------- the registry
 
+def _transfer_output(key: str, label: str, description: str, derive, bands, preview: Preview) -> Output:
+    """A PRT transfer output: visibility-only SH of the bake's order, one grey value per coefficient."""
+    return Output(key, label, description, axes=(SH_N,), group_axis=0, value_range=(-math.inf, math.inf),
+                  derive=derive, radiance=False, bounded=False, attribute_type="FLOAT_COLOR", colour_space=DATA,
+                  preview=preview, sh_bands=bands, settings_used=("sh_bands",))
+
+
 REGISTRY: dict[str, Output] = {output.key: output for output in (
     Output("ao", "Ambient Occlusion",
            "Ambient occlusion: the cosine-weighted visible fraction of the hemisphere, in [0, 1]",
@@ -397,20 +404,14 @@ REGISTRY: dict[str, Output] = {output.key: output for output in (
            preview=Preview(_hemisphere_mean, text="RGB = L00_c / sqrt(pi), the mean of L V H over the hemisphere "
                                                   "(1 for an open white sky), sRGB-encoded"),
            space_setting="irradiance_space", to_space=tangent_space.sh1_in_space),
-    Output("transfer", "PRT Transfer (Visibility)",
-           "Visibility projected onto real SH of the chosen order (the surface blocks its lower half): "
-           "PRT vectors for triple products",
-           axes=(SH_N,), group_axis=0, value_range=(-math.inf, math.inf), derive=_transfer, radiance=False,
-           bounded=False, attribute_type="FLOAT_COLOR", colour_space=DATA,
-           preview=Preview(_open_fraction, text="grey = L00 / (2 pi Y00), the visible fraction of the hemisphere"),
-           sh_bands=lambda n: n, settings_used=("sh_bands",)),
-    Output("transfer_cosine", "PRT Transfer (Diffuse)",
-           "Visibility times the clamped cosine projected onto real SH of the chosen order: "
-           "PRT vectors for diffuse relighting",
-           axes=(SH_N,), group_axis=0, value_range=(-math.inf, math.inf), derive=_transfer_cosine,
-           radiance=False, bounded=False, attribute_type="FLOAT_COLOR", colour_space=DATA,
-           preview=Preview(_cosine_fraction, text="grey = L00 / (pi Y00): the AO, unbounded"),
-           sh_bands=lambda n: n + 1, settings_used=("sh_bands",)),
+    _transfer_output("transfer", "PRT Transfer (Visibility)",
+                     "Visibility projected onto real SH of the chosen order (the surface blocks its lower half): "
+                     "PRT vectors for triple products", _transfer, lambda n: n,
+                     Preview(_open_fraction, text="grey = L00 / (2 pi Y00), the visible fraction of the hemisphere")),
+    _transfer_output("transfer_cosine", "PRT Transfer (Diffuse)",
+                     "Visibility times the clamped cosine projected onto real SH of the chosen order: "
+                     "PRT vectors for diffuse relighting", _transfer_cosine, lambda n: n + 1,
+                     Preview(_cosine_fraction, text="grey = L00 / (pi Y00): the AO, unbounded")),
     Output("sh", "Spherical Harmonics (any order)",
            "Real SH of the chosen order of the visible radiance, per colour (Sloan's, or an engine's layout)",
            axes=(COLOUR, SH_LAYOUT), group_axis=1, value_range=(-math.inf, math.inf), derive=_sh, radiance=True,
