@@ -733,7 +733,7 @@ class Scene:
                 one.sh_bands = floor
                 job.passes.append(one)
                 continue
-            groups = sh_moments.glossy_groups(job.glossy_bands, floor)
+            groups = sh_moments.glossy_groups(job.glossy_bands, floor) or [(floor, np.zeros(0, np.int64))]
             for group_bands, rows in groups:
                 job.passes.append(_Pass(one.outputs, one.bound, one.textured, one.lamps, group_bands,
                                         None if len(groups) == 1 else rows))

@@ -100,7 +100,7 @@ def test_bad_scene_input_names_the_argument(vertices, triangles, word):
     (dict(normals=[[0, 0, 0]]), "normals"),
     (dict(normals=[[np.inf, 0, 1]]), "normals"),
     (dict(normals=[[0, 0, 1], [0, 0, 1]]), "normals"),
-    (dict(outputs=("ao", "glossy")), "outputs"),
+    (dict(outputs=("ao", "caustics")), "outputs"),
     (dict(outputs=()), "outputs"),
     (dict(resolution=1), "resolution"),
     (dict(resolution=100000), "resolution"),

@@ -124,7 +124,8 @@ def test_empty_inputs_have_defined_results(scene):
     no triangles, or only degenerate ones: ValueError or open sky (AO 1)."""
     env = np.ones((4, 8, 3), np.float32)
     for environment in (None, (1, 2, 3), env):
-        res = scene.integrate(np.zeros((0, 3)), np.zeros((0, 3)), outputs=OUTPUTS, environment=environment)
+        res = scene.integrate(np.zeros((0, 3)), np.zeros((0, 3)), outputs=OUTPUTS, environment=environment,
+                              roughness=0.5)  # the glossy output's
         assert res["ao"].shape == (0,) and res["vector_irradiance"].shape == (0, 3, 3) and res["sh1"].shape == (0, 3, 4)
     with pytest.raises(ValueError, match="triangles"):
         Scene(np.zeros((3, 3)), np.zeros((0, 3), np.int64))
@@ -140,12 +141,13 @@ def test_array_layouts_and_dtypes_do_not_matter(scene):
     results (float32 inputs are the float64 values they represent)."""
     points, normals = points_and_normals(30, seed=5)
     points32, normals32 = points.astype(np.float32), normals.astype(np.float32)
-    want = scene.integrate(points32.astype(np.float64), normals32.astype(np.float64), outputs=OUTPUTS, resolution=32)
+    want = scene.integrate(points32.astype(np.float64), normals32.astype(np.float64), outputs=OUTPUTS, resolution=32,
+                           roughness=0.5)
     wide_p, wide_n = np.zeros((30, 6)), np.zeros((30, 6))
     wide_p[:, ::2], wide_n[:, ::2] = points32, normals32
     for p, n in ((points32, normals32), (np.asfortranarray(points32), np.asfortranarray(normals32)),
                  (wide_p[:, ::2], wide_n[:, ::2]), (points32.tolist(), normals32.tolist())):
-        got = scene.integrate(p, n, outputs=OUTPUTS, resolution=32)
+        got = scene.integrate(p, n, outputs=OUTPUTS, resolution=32, roughness=0.5)
         for name in OUTPUTS:
             assert np.array_equal(got[name], want[name]), name
 
