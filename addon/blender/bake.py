@@ -38,7 +38,7 @@ from ..results import BakeReport, TargetWork, assemble, baked_outputs, misses_no
 from ..settings import BakeSettings
 from ..texels import texel_shade_points
 from ..vertex_samples import corner_shade_points, loop_vertices
-from . import export, glossy_materials, images
+from . import defects, export, glossy_materials, images
 from . import lights as lights_module
 from . import world as world_module
 from .errors import BakeError, Cancelled, describe_error
@@ -131,7 +131,10 @@ def _check_memory(points: int, image_texels: int, settings: BakeSettings, what: 
 def _check_target(obj, mesh, settings: BakeSettings) -> str | None:
     """The UV map to use (IMAGE), after checking what the target needs; raises BakeError."""
     if len(mesh.polygons) == 0:
-        raise BakeError(f"'{obj.name}' has no faces to bake")
+        modifiers = [m.name for m in obj.modifiers if m.show_render]
+        why = (f": its modifiers ({', '.join(modifiers)}) leave none" if modifiers and len(obj.data.polygons)
+               else ": the mesh is empty" if not len(obj.data.vertices) else "")
+        raise BakeError(f"'{obj.name}' has no faces to bake{why}")
     if settings.target == "IMAGE":
         uv = export.uv_layer_name(mesh, settings.uv_map)
         if uv is None:
@@ -303,9 +306,13 @@ def _survey(scene, view_layer, depsgraph, settings, targets, sources=None, for_b
         collision = settings.target == "IMAGE" and output_files.name_collision(ob.name for ob in selection.targets)
         if collision:
             raise BakeError(collision)
-    occluders = export.collect_occluders(depsgraph, arrays=for_bake, hidden=selection.hidden, shown=selection.shown)
+    # Baking, the targets' vertices count in the scene's precision too (a target far from the rest).
+    also = [export.world_vertices(ob, depsgraph) for ob in selection.targets] if for_bake else ()
+    occluders = export.collect_occluders(depsgraph, arrays=for_bake, hidden=selection.hidden, shown=selection.shown,
+                                         also=also)
     if for_bake and occluders.triangle_total == 0:
-        raise BakeError("nothing to bake against: the scene has no visible mesh with shadow visibility")
+        raise BakeError("nothing to bake against: the scene has no visible mesh with shadow visibility"
+                        + "".join(f"; {d.line()}" for d in occluders.defects))
     light_plan = _lights(settings, depsgraph, selection, arrays=for_bake)
     passes = 2 if settings.bounded_outputs and settings.radiance and ao_distance(scene, settings)[0] < math.inf else 1
     result = planning.Plan(
@@ -334,6 +341,7 @@ def _survey(scene, view_layer, depsgraph, settings, targets, sources=None, for_b
         if selection.sources:
             result.warnings.append("selected to active: the glossy output takes the glossy roughness setting "
                                    "everywhere (the sources' materials are not read)")
+    result.warnings.extend(defects.flattened_notes(occluders, selection.targets))
     if occluders.triangle_total == 0:
         result.problems.append("nothing occludes: no visible mesh with shadow visibility in the scene")
     result.seconds = _expected_seconds(result, occluders.triangle_total, settings, world_plan, light_plan)
@@ -385,6 +393,9 @@ class PreparedBake:
     core_path: str = ""
     sources: list = field(default_factory=list)    # selected to active: the sources' names
     roughness: np.ndarray | None = None            # glossy: each shade point's roughness
+    #: The core's Scene of the occluders when preparing needed it (to keep lifted points off other
+    #: surfaces); compute() reuses it instead of building another.
+    core_scene: object = field(default=None, repr=False, compare=False)
 
     @property
     def shade_points(self) -> int:
@@ -415,12 +426,10 @@ class PreparedBake:
         (``core.Scene.estimate``) and sets ``plan.timed_seconds``, the expected time of this
         step; ``on_estimate(seconds)`` is then called with it."""
         started = time.perf_counter()
-        if self.shade_points == 0:
-            self.seconds["compute"] = 0.0
-            self.core_path = "nothing to integrate"
-            return {name: np.zeros((0,)) for name in self.settings.outputs}
-        arguments = self.integrate_arguments()
-        with core.Scene(self.vertices, self.triangles) as scene:
+        arguments = self.integrate_arguments()  # no shade point still gives each output its shape
+        owned = self.core_scene is None
+        scene = core.Scene(self.vertices, self.triangles) if owned else self.core_scene
+        try:
             if self.shade_points > ESTIMATE_MIN_POINTS:
                 estimate = scene.estimate(self.positions, self.normals, **arguments, **self.point_arguments())
                 # The scene's build so far, the sample, and the whole integration still to come.
@@ -431,6 +440,9 @@ class PreparedBake:
             results = scene.integrate(self.positions, self.normals, progress=progress, **arguments,
                                       **self.point_arguments())
             self.core_path = scene.last_integration["path"]
+        finally:
+            if owned:
+                scene.close()
         self.seconds["compute"] = time.perf_counter() - started
         return results
 
@@ -495,7 +507,10 @@ def _prepare(scene, view_layer, depsgraph, settings, targets, sources=None) -> P
         raise BakeError(str(error)) from None
     world_seconds = time.perf_counter() - t0
 
-    mapper = SourceMapper(selection, settings, depsgraph) if selection.sources else None
+    occluders = survey.occluders
+    left_out = {(d.object_name, d.role): d for d in occluders.defects}
+    mapper = (SourceMapper(selection, settings, depsgraph, occluders.precision, left_out, the_plan.warnings)
+              if selection.sources else None)
     shade_points = _ShadePoints()
     works = []
     try:
@@ -506,12 +521,17 @@ def _prepare(scene, view_layer, depsgraph, settings, targets, sources=None) -> P
                 target_cage = export.cage_mesh(mesh, obj.matrix_world) if mapper is not None else None
                 if settings.needs_tangents:
                     work.tangents = _tangent_space(obj, mesh, settings, target.uv)
+                # The target's triangles that cannot be baked are left out (and said); shading notes
+                # come from the surface that holds the shade points (the sources' with selected to active).
+                surface = defects.checked_surface(obj, mesh, target.uv if settings.target == "IMAGE" else None,
+                                                  export.terminator_offset(obj), occluders.precision, left_out,
+                                                  the_plan.warnings if mapper is None else None)
                 if settings.target == "IMAGE":
-                    surface = export.surface_mesh(mesh, obj.matrix_world, target.uv, export.terminator_offset(obj))
                     shade_points.roughness_of = _roughness_of(obj, mesh, surface, settings, mapper)
+                    for texture_set in target.texture_sets:
+                        texture_set.triangles = surface.usable_subset(texture_set.triangles)
                     _texel_points(work, target.texture_sets, surface, settings, mapper, target_cage, shade_points)
                 else:
-                    surface = export.surface_mesh(mesh, obj.matrix_world, None, export.terminator_offset(obj))
                     shade_points.roughness_of = _roughness_of(obj, mesh, surface, settings, mapper)
                     _corner_points(work, surface, mapper, target_cage, shade_points)
                 works.append(work)
@@ -521,12 +541,17 @@ def _prepare(scene, view_layer, depsgraph, settings, targets, sources=None) -> P
     # Exact counts now that the shade points exist, and the expected time for them.
     for target_plan, work in zip(the_plan.targets, works, strict=True):
         target_plan.shade_points, target_plan.exact = work.stop - work.start, True
-    the_plan.seconds = _expected_seconds(the_plan, survey.occluders.triangle_total, settings, survey.world_plan,
+    the_plan.occluder_triangles = len(occluders.triangles)
+    the_plan.geometry_defects = list(left_out.values())
+    the_plan.warnings.extend(defects.nothing_baked_note(work) for work in works if work.stop == work.start)
+    the_plan.seconds = _expected_seconds(the_plan, len(occluders.triangles), settings, survey.world_plan,
                                          survey.light_plan)
+    positions, core_scene = defects.cleared_lifts(occluders, shade_points.position, shade_points.surface_position,
+                                                  settings.threads)
     prepared = PreparedBake(
-        settings=settings, plan=the_plan, scene_name=scene.name, vertices=survey.occluders.vertices,
-        triangles=survey.occluders.triangles, environment=environment,
-        positions=shade_points.concatenated("position"), normals=shade_points.concatenated("normal"), works=works,
+        settings=settings, plan=the_plan, scene_name=scene.name, vertices=occluders.vertices,
+        triangles=occluders.triangles, environment=environment, positions=positions,
+        normals=shade_points.concatenated("normal"), works=works, core_scene=core_scene,
         lights=list(survey.light_plan.lights) if survey.light_plan is not None else [],
         exr_directory=bpy.path.abspath(settings.exr_directory) if settings.write_exr else "",
         sources=[ob.name for ob in selection.sources],
@@ -543,6 +568,7 @@ class _ShadePoints:
     position: list = field(default_factory=list)
     normal: list = field(default_factory=list)
     roughness: list = field(default_factory=list)
+    surface_position: list = field(default_factory=list)  # before the shadow terminator's lift
     count: int = 0
     roughness_of: object = None    # glossy: the current target's roughness per loop triangle, or a number
 
@@ -554,6 +580,7 @@ class _ShadePoints:
             per_triangle = np.asarray(self.roughness_of, np.float64)
             self.roughness.append(per_triangle[points.triangle] if per_triangle.ndim else
                                   np.full(len(points), float(per_triangle)))
+        self.surface_position.append(points.surface_position)
         self.count += len(points)
         return self.count - len(points), self.count
 

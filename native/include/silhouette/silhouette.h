@@ -133,6 +133,15 @@ SB_API int64_t sb_scene_closest_hits(const sb_scene* scene, sb_pool* pool, int64
                                      const double* directions, double max_distance, int64_t* triangles_out,
                                      double* distances_out, double* barycentrics_out, sb_status* status);
 
+/// For `count` shade points lifted off their faces by the shadow terminator offset (`points`) and the
+/// points on their faces they were lifted from (`surface_points`; world space, count x 3 each),
+/// writes the points to integrate from (points_out, count x 3; may alias `points`): each point,
+/// unless a face other than those touching its surface point lies between the two; then the point
+/// halfway to the first such face, or the surface point itself where another surface touches it
+/// (surface_point.h, clear_lift). Runs on `pool`. Returns the number of points moved, or -1.
+SB_API int64_t sb_scene_clear_lifts(const sb_scene* scene, sb_pool* pool, int64_t count, const double* surface_points,
+                                    const double* points, double* points_out, sb_status* status);
+
 /// Starts a pool of `threads` threads (<= 0: one per core).
 SB_API sb_pool* sb_pool_create(int32_t threads, sb_status* status);
 /// Stops and frees a pool (NULL is allowed).
