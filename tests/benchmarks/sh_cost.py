@@ -66,16 +66,23 @@ def scene_and_points(count: int):
     return Scene(all_vertices, all_faces), points, normals, name, len(faces)
 
 
-def seconds_per_point(scene, points, normals, order, repeats, **kwargs):
+def _fastest(scene, points, normals, order, repeats, **kwargs) -> float:
+    """The least CPU time of ``repeats`` integrations of ``points`` (seconds)."""
     best = math.inf
-    setup = 0.0
     for _ in range(repeats):
         start = time.process_time()
         scene.integrate(points, normals, outputs=("sh",), sh_bands=order, threads=1, **kwargs)
-        spent = time.process_time() - start
-        if spent < best:
-            best, setup = spent, scene.last_integration["setup_seconds"]
-    return (best - setup) / len(points), setup
+        best = min(best, time.process_time() - start)
+    return best
+
+
+def seconds_per_point(scene, points, normals, order, repeats, **kwargs):
+    """CPU seconds per point and of the set-up, both on one clock: the set-up (the HDR tables) is
+    what integrating one point costs, and the per-point cost what the other points add to it. (The
+    core's own setup_seconds is wall time, which a loaded machine stretches past the CPU time.)"""
+    one = _fastest(scene, points[:1], normals[:1], order, repeats, **kwargs)
+    every = _fastest(scene, points, normals, order, repeats, **kwargs)
+    return (every - one) / (len(points) - 1), one
 
 
 def main(argv=None) -> int:
@@ -101,7 +108,7 @@ def main(argv=None) -> int:
             table[case][order] = seconds_per_point(scene, points, normals, order, args.repeats,
                                                    resolution=args.resolution, **kwargs)
     print("| order (bands) | " + " | ".join(f"{case}: us / point (x order 2)" for case in cases)
-          + " | HDR tables' set-up, s |")
+          + " | HDR sky's set-up (one point), s |")
     print("| --- | " + " | ".join("---" for _ in cases) + " | --- |")
     for order in ORDERS:
         cells = []
