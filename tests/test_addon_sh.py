@@ -4,7 +4,10 @@ an open hemisphere about +z (only the zonal coefficients are not zero):
 
 - transfer, the integral of H Y_lm: sqrt(pi), sqrt(3 pi) / 2, 0 for l = 0, 1, 2;
 - transfer_cosine, the integral of H cos Y_lm: sqrt(pi) / 2, sqrt(pi / 3), sqrt(5 pi) / 8;
-- sh, the sky's radiance times transfer, per colour channel.
+- sh, the sky's radiance times transfer, per colour channel;
+- glossy, per material: the sky's radiance times 2 pi times the integral over t in [0, 1] of the GGX
+  lobe seen along the normal (glossy.lobe, measured against Cycles in test_cycles_conventions.py),
+  at every order the material's roughness gets (the least-squares kernel keeps the lobe's mean).
 """
 from __future__ import annotations
 
@@ -15,10 +18,11 @@ import pytest
 
 bpy = pytest.importorskip("bpy")
 
-from addon import exr  # noqa: E402
+from addon import exr, glossy  # noqa: E402
 from addon.blender import bake as engine  # noqa: E402
 from addon.outputs import REGISTRY  # noqa: E402
 from addon.settings import BakeSettings  # noqa: E402
+from blend_scenes.glossy_references import glossy_material  # noqa: E402
 from tests.addon_support import attribute_values, blank, image_pixels, select_only, uniform_world  # noqa: E402
 
 __all__ = ["blank"]  # the fixture, imported for pytest
@@ -77,3 +81,33 @@ def test_vertex_attributes_hold_the_open_hemisphere(blank):
             np.testing.assert_allclose(values[:, :3], OPEN[output][k], atol=2e-6)
         sh = attribute_values(plane, f"sb_sh_{name.lower()}")
         np.testing.assert_allclose(sh, np.broadcast_to(COLOUR * OPEN["transfer"][k], sh.shape), atol=2e-6)
+
+
+def _open_glossy(roughness: float) -> float:
+    """2 pi times the integral of the lobe over t in [0, 1]: 4,096 pieces of 8 Gauss-Legendre nodes."""
+    x, w = np.polynomial.legendre.leggauss(8)
+    edges = np.linspace(0.0, 1.0, 4097)
+    half = 0.5 * np.diff(edges)[:, None]
+    t = (0.5 * (edges[:-1] + edges[1:]))[:, None] + half * x
+    return 2.0 * math.pi * float(np.sum(half * w * glossy.lobe(t, roughness)))
+
+
+def test_glossy_takes_each_materials_order_and_shades_the_open_hemisphere(blank):
+    planes = []
+    for name, roughness, x in (("Rough", 0.9, -1.5), ("Shiny", 0.4, 1.5)):
+        bpy.ops.mesh.primitive_plane_add(size=2.0, location=(x, 0.0, 0.0))
+        plane = bpy.context.active_object
+        plane.name = name
+        plane.data.materials.append(glossy_material(roughness))
+        planes.append(plane)
+    uniform_world(tuple(COLOUR))
+    select_only(*planes)
+    settings = BakeSettings(outputs=("glossy",), quality="CUSTOM", resolution=32, width=8, height=8, margin=0)
+    lines = engine.plan(bpy.context, settings).lines()
+    assert any("roughness 0.90" in line and "-> SH order 2 " in line and "band 1 suffices" in line for line in lines)
+    assert any("roughness 0.40" in line and "-> SH order 10 " in line for line in lines), lines
+    engine.bake(bpy.context, settings)
+    for name, roughness in (("Rough", 0.9), ("Shiny", 0.4)):
+        image = image_pixels(REGISTRY["glossy"].image_name(name, ""))[..., :3]
+        want = COLOUR * _open_glossy(roughness)
+        np.testing.assert_allclose(image, np.broadcast_to(want, image.shape), rtol=1e-5, err_msg=name)
