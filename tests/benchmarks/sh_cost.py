@@ -7,11 +7,12 @@ points). For each order N (bands 0 .. N-1) the ``sh`` output is integrated on on
 - under a uniform sky (tangent frame, closed form),
 - under an HDR sky (the world frame's tables: their set-up is timed apart),
 - lit by lamps alone (a sun of 5 degrees and a rectangle lamp, a black world),
+- and the ``transfer`` output (PRT vectors) under the uniform sky,
 
 and the time per point (the fastest of a few rounds) is set against order 2, which is ``sh1``:
-the moments alone. The paper's claim (AO, direct light and PRT vectors cost about the same) is the
-ratio at order 3 or 4; the table shows where the per-isoline work of many bands starts to show.
-Everything is measured in this run, interleaved order by order.
+the moments alone; AO alone under the uniform sky is timed too. The paper's claim (AO, direct
+light and PRT vectors cost about the same) is the ratio at order 3 or 4; the table shows where the
+per-isoline work of many bands starts to show. Everything is measured in this run, interleaved order by order.
 """
 from __future__ import annotations
 
@@ -66,12 +67,12 @@ def scene_and_points(count: int):
     return Scene(all_vertices, all_faces), points, normals, name, len(faces)
 
 
-def _fastest(scene, points, normals, order, repeats, **kwargs) -> float:
+def _fastest(scene, points, normals, order, repeats, outputs=("sh",), **kwargs) -> float:
     """The least CPU time of ``repeats`` integrations of ``points`` (seconds)."""
     best = math.inf
     for _ in range(repeats):
         start = time.process_time()
-        scene.integrate(points, normals, outputs=("sh",), sh_bands=order, threads=1, **kwargs)
+        scene.integrate(points, normals, outputs=outputs, sh_bands=order, threads=1, **kwargs)
         best = min(best, time.process_time() - start)
     return best
 
@@ -89,7 +90,7 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--points", type=int, default=2000)
     parser.add_argument("--resolution", type=int, default=64)
-    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--repeats", type=int, default=4)
     args = parser.parse_args(argv)
     scene, points, normals, name, triangles = scene_and_points(args.points)
     sky = disc_environment(256, 512, [0.3, 0.2, 0.9], math.radians(10), [30.0, 25.0, 20.0], [0.3, 0.4, 0.6])
@@ -98,7 +99,8 @@ def main(argv=None) -> int:
              AreaLight((0.3 * size, 0.2 * size, 1.5 * size), power=100.0, shape="RECTANGLE", size=0.4 * size,
                        size_y=0.2 * size)]
     cases = {"uniform sky": {"environment": (0.5, 0.6, 0.8)}, "HDR sky": {"environment": sky},
-             "lamps only": {"environment": (0, 0, 0), "lights": lamps}}
+             "lamps only": {"environment": (0, 0, 0), "lights": lamps},
+             "transfer, uniform sky": {"environment": (0.5, 0.6, 0.8), "outputs": ("transfer",)}}
     print(f"# SH order against band 1: {name} ({triangles:,} triangles) on a ground plane, {len(points):,} points, "
           f"K = {args.resolution}, one thread, the fastest of {args.repeats} rounds")
     print(f"# {platform.machine()}, {os.cpu_count()} cores, {time.strftime('%Y-%m-%d')}, load {os.getloadavg()[0]:.1f}")
@@ -107,6 +109,9 @@ def main(argv=None) -> int:
         for case, kwargs in cases.items():
             table[case][order] = seconds_per_point(scene, points, normals, order, args.repeats,
                                                    resolution=args.resolution, **kwargs)
+    ao, _ = seconds_per_point(scene, points, normals, 2, args.repeats, resolution=args.resolution,
+                              outputs=("ao",), environment=(0.5, 0.6, 0.8))
+    print(f"# AO alone, uniform sky: {ao * 1e6:.1f} us / point")
     print("| order (bands) | " + " | ".join(f"{case}: us / point (x order 2)" for case in cases)
           + " | HDR sky's set-up (one point), s |")
     print("| --- | " + " | ".join("---" for _ in cases) + " | --- |")
