@@ -182,10 +182,11 @@ class TexelRefiner:
     ``material_normals(samples, points)``, if given, returns the material's shading normals of a
     footprint's shade points (None: the mesh's), as the one-point pass got them."""
 
-    def __init__(self, surface, uv_origin=(0.0, 0.0), material_normals=None):
+    def __init__(self, surface, uv_origin=(0.0, 0.0), material_normals=None, roughness_of=None):
         self.surface = surface
         self.uv_origin = uv_origin
         self.material_normals = material_normals
+        self.roughness_of = roughness_of  # glossy: per triangle or a number (surfaces.point_roughness)
 
     def refine(self, centre: TexelSamples, samples_per_axis: int, which: np.ndarray):
         """(the footprint's samples with Cycles' weights and grid slots, their SurfacePoints:
@@ -197,7 +198,7 @@ class TexelRefiner:
         points = build_shade_points(self.surface, samples.triangle, samples.barycentric, samples.pixel)
         edges = surfaces.edge_distances(self.surface.positions, self.surface.triangle_vertices, points.triangle,
                                         points.barycentric)
-        return samples, _surface_points(self.material_normals, samples, points, edges)
+        return samples, _surface_points(self, samples, points, edges)
 
 
 class SourceRefiner:
@@ -205,13 +206,15 @@ class SourceRefiner:
     (``addon.selected_to_active.cycles_source_footprint``), from the rays of the one-point pass;
     ``material_normals`` as :class:`TexelRefiner`'s."""
 
-    def __init__(self, sources, hits, directions, target, uv_origin=(0.0, 0.0), material_normals=None):
+    def __init__(self, sources, hits, directions, target, uv_origin=(0.0, 0.0), material_normals=None,
+                 roughness_of=None):
         self.sources = sources          # the sources' SurfaceMeshes
         self.hits = hits                # SourceHits, one per one-point sample (all of them hits)
         self.directions = directions    # (S, 3) those rays' directions
         self.target = target            # the target's SurfaceMesh
         self.uv_origin = uv_origin
         self.material_normals = material_normals
+        self.roughness_of = roughness_of
 
     def refine(self, centre: TexelSamples, samples_per_axis: int, which: np.ndarray):
         from .selected_to_active import SourceHits, cycles_source_footprint, source_shade_points
@@ -221,12 +224,14 @@ class SourceRefiner:
         samples, jittered = cycles_source_footprint(self.sources, hits, self.directions[which], self.target, centre,
                                                     samples_per_axis, self.uv_origin)
         points = source_shade_points(self.sources, jittered, samples.pixel)
-        return samples, _surface_points(self.material_normals, samples, points, None)  # no edge: as the first pass
+        return samples, _surface_points(self, samples, points, None)  # no edge: as the first pass
 
 
-def _surface_points(material_normals, samples, points, edges) -> surfaces.SurfacePoints:
-    normals = material_normals(samples, points) if material_normals is not None else None
-    return surfaces.SurfacePoints.from_shade_points(points, normals, edges)
+def _surface_points(refiner, samples, points, edges) -> surfaces.SurfacePoints:
+    """A footprint's SurfacePoints with the refiner's material normals and glossy roughness."""
+    normals = refiner.material_normals(samples, points) if refiner.material_normals is not None else None
+    return surfaces.SurfacePoints.from_shade_points(points, normals, edges,
+                                                    surfaces.point_roughness(refiner.roughness_of, points))
 
 
 @dataclass

@@ -11,7 +11,7 @@ import math
 from dataclasses import dataclass, field, fields, replace
 
 from . import outputs as registry
-from . import planning
+from . import planning, sh_layouts, sh_moments
 from .antialiasing import MODES as ANTIALIASING_MODES
 from .atlas import LAYOUTS as IMAGE_LAYOUTS
 from .margins import MARGIN_TYPES
@@ -25,6 +25,8 @@ IRRADIANCE_SPACES = ("WORLD", "TANGENT")
 LIGHTS = ("SCENE", "NONE")
 SHADING_NORMALS = ("MATERIAL", "MESH")
 TRANSPARENCY = ("MATERIAL", "OPAQUE")
+SH_LAYOUTS = sh_layouts.LAYOUTS
+ROUGHNESS_SOURCES = ("MATERIAL", "SETTING")
 #: Largest image side the add-on accepts (Blender's own limit is 65536).
 MAX_IMAGE_SIZE = 65536
 
@@ -98,6 +100,13 @@ class BakeSettings:
     - ``transparency``: ``"MATERIAL"`` (occluders let light through as their materials' alpha and
       Transparent BSDFs say, as Cycles' shadows do: ``blender/materials.py``) or ``"OPAQUE"``
       (every occluder blocks light).
+    - ``sh_bands``: the SH order N of ``transfer``, ``transfer_cosine`` and ``sh``: bands
+      l = 0 .. N-1, N^2 coefficients (2: L0 + L1, as ``sh1``; 3: L2, nine per channel).
+    - ``sh_layout``: how ``sh`` is stored (``addon/sh_layouts.py``): ``"SLOAN"`` (Blender's world
+      axes, Sloan's normalisation), ``"UNITY"`` or ``"UNREAL"`` (order 3), ``"GODOT"`` (order 2).
+    - ``glossy_roughness_source``: ``"MATERIAL"`` (each face's material: its Principled or Glossy
+      BSDF's Roughness, ``glossy_roughness`` where it has none) or ``"SETTING"`` (``glossy_roughness``
+      everywhere); the order of each roughness follows ``addon/glossy.py``.
     """
 
     outputs: tuple[str, ...] = ("ao",)
@@ -137,6 +146,10 @@ class BakeSettings:
     texel_density: float = 0.0
     shading_normals: str = "MATERIAL"
     transparency: str = "MATERIAL"
+    sh_bands: int = 2
+    sh_layout: str = sh_layouts.DEFAULT
+    glossy_roughness_source: str = "MATERIAL"
+    glossy_roughness: float = 0.5
 
     def __post_init__(self):
         from . import channel_packing, image_formats
@@ -156,7 +169,8 @@ class BakeSettings:
                               ("antialiasing", ANTIALIASING_MODES), ("file_format", tuple(image_formats.FORMATS)),
                               ("margin_type", MARGIN_TYPES), ("image_layout", IMAGE_LAYOUTS),
                               ("bent_normal_encoding", tuple(registry.NORMAL_ENCODINGS)),
-                              ("shading_normals", SHADING_NORMALS), ("transparency", TRANSPARENCY)):
+                              ("shading_normals", SHADING_NORMALS), ("transparency", TRANSPARENCY),
+                              ("sh_layout", SH_LAYOUTS), ("glossy_roughness_source", ROUGHNESS_SOURCES)):
             if getattr(self, name) not in allowed:
                 raise ValueError(f"{name} must be one of {allowed}, got {getattr(self, name)!r}")
         for name in ("width", "height"):
@@ -173,6 +187,16 @@ class BakeSettings:
                 raise ValueError(f"ao_distance must be None (the world's), a distance >= 0 or inf, "
                                  f"got {self.ao_distance!r}")
             object.__setattr__(self, "ao_distance", float(self.ao_distance))
+        object.__setattr__(self, "sh_bands", sh_moments.check_bands(self.sh_bands, "sh_bands (the SH order)"))
+        if "transfer_cosine" in ordered and self.sh_bands >= sh_moments.MAX_BANDS:
+            raise ValueError(f"transfer_cosine needs one band more than its order: the SH order must be at most "
+                             f"{sh_moments.MAX_BANDS - 1}")
+        if "sh" in ordered:
+            sh_layouts.check(self.sh_layout, self.sh_bands)
+        if isinstance(self.glossy_roughness, bool) or not isinstance(self.glossy_roughness, (int, float)) \
+                or not 0.0 <= self.glossy_roughness <= 1.0:
+            raise ValueError(f"glossy_roughness must be in [0, 1], got {self.glossy_roughness!r}")
+        object.__setattr__(self, "glossy_roughness", float(self.glossy_roughness))
         if self.threads is not None and (int(self.threads) != self.threads or self.threads < 1):
             raise ValueError(f"threads must be None or a positive integer, got {self.threads!r}")
         if self.target == "IMAGE" and self.image_source == "ACTIVE_NODE":
@@ -265,7 +289,7 @@ class BakeSettings:
     def from_properties(cls, props, render=None) -> BakeSettings:
         """From the add-on's property group (or any object with the same attribute names); a
         Threads of 0 takes Blender's Performance > Threads from ``render`` (``scene.render``)."""
-        outputs = tuple(o.key for o in registry.REGISTRY.values() if getattr(props, o.property_name))
+        outputs = tuple(o.key for o in registry.REGISTRY.values() if getattr(props, o.property_name, False))
         threads = int(props.threads) or render_threads(render)
         mode = getattr(props, "ao_distance_mode", "WORLD")
         ao_distance = None if mode == "WORLD" else math.inf if mode == "UNBOUNDED" else float(props.ao_distance)
@@ -285,7 +309,8 @@ class BakeSettings:
                    atlas_name=getattr(props, "atlas_name", "Atlas"),
                    texel_density=float(getattr(props, "texel_density", 0.0)),
                    shading_normals=getattr(props, "shading_normals", "MATERIAL"),
-                   transparency=getattr(props, "transparency", "MATERIAL"), **_selected_to_active_properties(props))
+                   transparency=getattr(props, "transparency", "MATERIAL"), **_selected_to_active_properties(props),
+                   **_sh_properties(props))
 
     def space(self, output: str) -> str:
         """The space ``output`` is written in: its space setting's value, else ``WORLD``."""
@@ -322,6 +347,14 @@ def render_threads(render) -> int | None:
     if render is None or render.threads_mode != "FIXED":
         return None
     return int(render.threads)
+
+
+def _sh_properties(props) -> dict:
+    """The SH order, layout and glossy roughness of a property group (absent in older files: defaults)."""
+    return {"sh_bands": int(getattr(props, "sh_bands", 2)),
+            "sh_layout": getattr(props, "sh_layout", sh_layouts.DEFAULT),
+            "glossy_roughness_source": getattr(props, "glossy_roughness_source", "MATERIAL"),
+            "glossy_roughness": float(getattr(props, "glossy_roughness", 0.5))}
 
 
 def _selected_to_active_properties(props) -> dict:

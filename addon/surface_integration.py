@@ -66,7 +66,8 @@ class SurfacePoints:
     - ``geometric_normal``: the face's unit normal (zero for a degenerate face);
     - ``mesh_normal``: the mesh's interpolated normal where a material changed ``normal`` (Cycles'
       smooth normal, which the bump shadowing term measures from); None: ``normal`` itself;
-    - ``edge_distance``: distance to the nearest edge of the point's triangle, or None.
+    - ``edge_distance``: distance to the nearest edge of the point's triangle, or None;
+    - ``roughness``: the glossy output's roughness at each point (its material's), or None.
     """
 
     position: np.ndarray
@@ -75,19 +76,21 @@ class SurfacePoints:
     geometric_normal: np.ndarray
     mesh_normal: np.ndarray | None = None
     edge_distance: np.ndarray | None = None
+    roughness: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.position)
 
     @classmethod
-    def from_shade_points(cls, points, normal=None, edge_distance=None) -> SurfacePoints:
+    def from_shade_points(cls, points, normal=None, edge_distance=None, roughness=None) -> SurfacePoints:
         """From ``addon.shade_points.ShadePoints``; ``normal`` (Q, 3) replaces its shading normal
         (a material's), which then stays as ``mesh_normal``."""
         if normal is None:
             return cls(points.position, points.normal, points.surface_position, points.geometric_normal,
-                       edge_distance=edge_distance)
+                       edge_distance=edge_distance, roughness=roughness)
         return cls(points.position, facing_normals(normal, points.geometric_normal), points.surface_position,
-                   points.geometric_normal, mesh_normal=points.normal, edge_distance=edge_distance)
+                   points.geometric_normal, mesh_normal=points.normal, edge_distance=edge_distance,
+                   roughness=roughness)
 
     @classmethod
     def concatenate(cls, parts: list[SurfacePoints]) -> SurfacePoints:
@@ -105,13 +108,17 @@ class SurfacePoints:
         if any(p.edge_distance is not None for p in parts):
             edges = np.concatenate([np.full(len(p), np.nan) if p.edge_distance is None else p.edge_distance
                                     for p in parts])
-        return cls(*joined, mesh_normal=mesh, edge_distance=edges)
+        rough = None
+        if any(p.roughness is not None for p in parts):
+            rough = np.concatenate([np.full(len(p), np.nan) if p.roughness is None else p.roughness for p in parts])
+        return cls(*joined, mesh_normal=mesh, edge_distance=edges, roughness=rough)
 
     def subset(self, rows) -> SurfacePoints:
         def pick(values):
             return None if values is None else values[rows]
         return SurfacePoints(self.position[rows], self.normal[rows], self.surface_position[rows],
-                             self.geometric_normal[rows], pick(self.mesh_normal), pick(self.edge_distance))
+                             self.geometric_normal[rows], pick(self.mesh_normal), pick(self.edge_distance),
+                             pick(self.roughness))
 
     @property
     def lifted(self) -> np.ndarray:
@@ -144,6 +151,15 @@ class SurfacePoints:
         if self.mesh_normal is None:
             return np.zeros(len(self), bool)
         return np.any(self.normal != self.mesh_normal, axis=1)
+
+
+def point_roughness(roughness_of, points) -> np.ndarray | None:
+    """Glossy: the roughness at shade points (``points.triangle``) from ``roughness_of``, one value
+    per triangle or a number (None: no glossy output, None)."""
+    if roughness_of is None:
+        return None
+    per_triangle = np.asarray(roughness_of, np.float64)
+    return per_triangle[points.triangle] if per_triangle.ndim else np.full(len(points.triangle), float(per_triangle))
 
 
 def unit(v: np.ndarray) -> np.ndarray:
@@ -234,7 +250,8 @@ def integrate(occluders: OccluderSet, points: SurfacePoints, arguments: dict, pr
     sets = occluders.combinations()
     if not len(points):  # the core still gives each output its shape
         with _scene(occluders.vertices, occluders.triangles, opaque_scene) as scene:
-            results = scene.integrate(points.position, points.normal, outputs=outputs, **options)
+            results = scene.integrate(points.position, points.normal, outputs=outputs,
+                                      **_per_point(points, outputs, None), **options)
             integration.paths.append(scene.last_integration["path"])
         integration.seconds = time.perf_counter() - started
         return results
@@ -243,10 +260,11 @@ def integrate(occluders: OccluderSet, points: SurfacePoints, arguments: dict, pr
     total = len(sets) * sum(len(c.rows) for c in calls)
     done = 0
     combined: dict[str, Moments] = {}
+    summed: dict[str, np.ndarray] = {}  # the outputs summed as values (VALUE_OUTPUTS)
     for index, (weight, vertices, triangles) in enumerate(sets):
         # The first set is the opaque one (no partial occluder taken; its weight is never 0).
         with _scene(vertices, triangles, opaque_scene if index == 0 else None) as scene:
-            found = {}
+            found, values = {}, {}
             contact = None
             for call in calls:
                 rows = call.rows
@@ -256,7 +274,8 @@ def integrate(occluders: OccluderSet, points: SurfacePoints, arguments: dict, pr
                     continue
                 result = scene.integrate(call.origins[np.searchsorted(call.rows, rows)], points.normal[rows],
                                          outputs=call.outputs, progress=_offset(progress, done, total),
-                                         return_moments=True, return_stats=call.kind != "behind", **options)
+                                         return_moments=True, return_stats=call.kind != "behind",
+                                         **_per_point(points, call.outputs, rows), **options)
                 done += len(call.rows)
                 integration.paths.append(scene.last_integration["path"])
                 integration.calls += 1
@@ -264,14 +283,38 @@ def integrate(occluders: OccluderSet, points: SurfacePoints, arguments: dict, pr
                 if call.kind == "behind":
                     integration.behind_face = len(rows)
                     _add_behind(found, result["moments"], rows)
+                    for name in values.keys() & set(call.outputs):
+                        values[name] = values[name].copy()
+                        values[name][rows] += result[name]
                     continue
                 contact = result["stats"]["moved_off_face"]
-                for name, moments in result["moments"].items():
-                    found[name] = moments
+                for name in call.outputs:
+                    if name in VALUE_OUTPUTS:
+                        values[name] = np.asarray(result[name], np.float64)
+                    else:
+                        found[name] = result["moments"][name]
         for name in outputs:
-            _accumulate(combined, name, found[name], weight, len(points))
+            if name in VALUE_OUTPUTS:
+                summed[name] = weight * values[name] + summed.get(name, 0.0)
+            else:
+                _accumulate(combined, name, found[name], weight, len(points))
     integration.seconds = time.perf_counter() - started
-    return derive(combined, points, outputs)
+    derived = derive(combined, points, [o for o in outputs if o not in VALUE_OUTPUTS]) | summed
+    return {name: derived[name] for name in outputs}
+
+
+#: Outputs linear in the moments, with no term of their own here (the SH family and glossy):
+#: summed over the passes as values, as integrating the summed moments would give (glossy's
+#: orders integrate in separate core passes, with no single record of moments).
+VALUE_OUTPUTS = frozenset(("transfer", "transfer_cosine", "sh", "glossy"))
+
+
+def _per_point(points: SurfacePoints, outputs, rows) -> dict:
+    """The core's per-point arguments for ``outputs`` at ``rows`` of ``points`` (None: all):
+    glossy's roughness."""
+    if "glossy" not in outputs or points.roughness is None:
+        return {}
+    return {"roughness": points.roughness if rows is None else points.roughness[rows]}
 
 
 @contextlib.contextmanager
@@ -299,6 +342,8 @@ def _add_behind(found: dict, moments: dict, rows: np.ndarray) -> None:
     """Adds the visibility behind the face to the visibility outputs' moments (copies them first:
     outputs of one pass share their record)."""
     for name, behind in moments.items():
+        if name in VALUE_OUTPUTS:  # added as values
+            continue
         front = found[name]
         solid_angle = front.solid_angle.copy()
         first = front.first_moment.copy()
@@ -371,7 +416,8 @@ def estimate(occluders: OccluderSet, points: SurfacePoints, arguments: dict, opa
     for index, (_weight, vertices, triangles) in enumerate(sets):
         with _scene(vertices, triangles, opaque_scene if index == 0 else None) as scene:
             for call in calls:
-                timed = scene.estimate(call.origins, points.normal[call.rows], outputs=call.outputs, **options)
+                timed = scene.estimate(call.origins, points.normal[call.rows], outputs=call.outputs,
+                                       **_per_point(points, call.outputs, call.rows), **options)
                 seconds += timed["seconds"]
                 sample += timed["sample_points"]
     return {"seconds": seconds, "sample_points": sample}

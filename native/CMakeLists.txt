@@ -25,6 +25,11 @@ add_library(silhouette_core SHARED
   src/mesh.cpp
   src/ray_bvh.cpp
   src/scene.cpp
+  src/sh_basis.cpp
+  src/sh_environment.cpp
+  src/sh_isolines.cpp
+  src/sh_lamps.cpp
+  src/sh_rotation.cpp
   src/simd.cpp
   src/surface_point.cpp
   src/thread_pool.cpp
@@ -96,6 +101,10 @@ add_executable(abi_driver EXCLUDE_FROM_ALL tests/abi_driver.cpp)
 target_link_libraries(abi_driver PRIVATE silhouette_core)
 sb_test_executable(abi_driver)
 
+# Unit tests of the SH basis, its meridian integrals and rotations (not installed): run by
+# tests/test_native_units.py.
+add_executable(sh_basis_test EXCLUDE_FROM_ALL src/sh_basis_test.cpp src/sh_basis.cpp src/sh_rotation.cpp)
+sb_test_executable(sh_basis_test)
 
 # The C ABI structs' sizes and offsets as JSON (not installed): checked against the Python binding's
 # ctypes mirrors by tests/test_abi_layout.py.

@@ -39,7 +39,7 @@ from ..outputs import REGISTRY
 from ..results import BakeReport, TargetWork, assemble, baked_outputs, misses_note, post_process
 from ..settings import BakeSettings
 from ..transparency import OccluderSet
-from . import defects, export, image_layout, images, memory
+from . import defects, export, glossy_materials, image_layout, images, memory
 from . import lights as lights_module
 from . import materials, target_points
 from . import world as world_module
@@ -333,6 +333,7 @@ def _survey(scene, view_layer, depsgraph, settings, targets, sources=None, for_b
     transparency = materials.MaterialTransparency.survey(settings, occluders)
     result.materials = normals.plan_lines() + transparency.plan_lines()
     result.problems.extend(transparency.problems)
+    glossy_materials.add_to_plan(result, selection, settings)
     result.warnings.extend(defects.flattened_notes(occluders, selection.targets))
     if occluders.triangle_total == 0:
         result.problems.append("nothing occludes: no visible mesh with shadow visibility in the scene")
@@ -484,7 +485,8 @@ class PreparedBake:
         distance = self.plan.ao_distance
         return {"outputs": self.settings.outputs, "resolution": self.settings.core_resolution,
                 "environment": self.environment, "max_distance": None if distance == math.inf else distance,
-                "threads": self.settings.threads, "lights": self.lights or None}
+                "threads": self.settings.threads, "lights": self.lights or None,
+                "sh_bands": self.settings.sh_bands, "sh_layout": self.settings.sh_layout}
 
     def compute(self, progress=None, on_estimate=None) -> dict:
         """Integrate every shade point (no ``bpy``: safe on a worker thread).  ``progress(done,
@@ -626,6 +628,7 @@ def _prepare(scene, view_layer, depsgraph, settings, targets, sources=None) -> P
                 surface = defects.checked_surface(obj, mesh, target.uv if settings.target == "IMAGE" else None,
                                                   export.terminator_offset(obj), occluders.precision, left_out,
                                                   the_plan.warnings if mapper is None else None)
+                shade_points.roughness_of = target_points.target_roughness(obj, mesh, surface, settings, mapper)
                 if settings.target == "IMAGE":
                     if survey.shared is not None and survey.shared.layout is not None:  # its rectangle of the atlas
                         surface = image_layout.in_atlas(surface, survey.shared.pieces[obj.name], survey.shared)

@@ -143,6 +143,8 @@ def draw_bake_ui(layout, context) -> None:
     if props.target == "IMAGE":
         for setting in dict.fromkeys(o.encoding_setting for o in chosen if o.encoding_setting):
             col.prop(props, setting)
+    for setting in dict.fromkeys(s for o in chosen for s in o.settings_used):  # SH order, layout, roughness
+        col.prop(props, setting)
     col.prop(props, "threads")
 
     draw_selected_to_active(layout, props)

@@ -15,7 +15,7 @@ from ..results import TargetWork
 from ..settings import BakeSettings
 from ..texels import rasterize_uv, texel_shade_points
 from ..vertex_samples import corner_shade_points, loop_vertices
-from . import export, materials
+from . import export, glossy_materials, materials
 from .errors import BakeError
 
 
@@ -26,6 +26,7 @@ class ShadePointList:
     parts: list = field(default_factory=list)     # SurfacePoints
     count: int = 0
     works: int = 0          # the index of the target being added
+    roughness_of: object = None    # glossy: the current target's roughness per loop triangle, or a number
 
     def add(self, points, surface: surfaces.SurfacePoints | None = None) -> tuple[int, int]:
         """Appends ShadePoints (as ``surface``, their SurfacePoints, where given); their (start,
@@ -77,14 +78,15 @@ def texel_points(work: TargetWork, sets, surface, settings, mapper, target_cage,
             work.missed += int(every.mask.sum() - samples.mask.sum())
         if refiner is not None:
             refiner.material_normals = normals_of
+            refiner.roughness_of = shade_points.roughness_of
             refiners[(shade_points.works, index)] = refiner
         texture_set.samples = samples
         if settings.margin and settings.margin_type == "ADJACENT_FACES":
             texture_set.owner = texel_owners(surface, texture_set, samples, settings)
         if work.tangents is not None:  # the target's own point of each sample
             work.frames.append((samples.triangle, samples.barycentric))
-        texture_set.start, texture_set.stop = shade_points.add(points, surface_points(points, surface, mapper,
-                                                                                        normals_of(samples, points)))
+        texture_set.start, texture_set.stop = shade_points.add(points, surface_points(
+            points, surface, mapper, normals_of(samples, points), shade_points.roughness_of))
     work.texture_sets = sets
     work.start, work.stop = sets[0].start, sets[-1].stop
 
@@ -118,16 +120,28 @@ def corner_points(work: TargetWork, surface, mapper, target_cage, shade_points: 
     work.loop_vertex = loop_vertices(surface)
     slots = None if mapper is not None else shading.triangle_slots
     normals = shading.normals.corner_normals(shading.name, points, slots, triangles)
-    work.start, work.stop = shade_points.add(points, surface_points(points, surface, mapper, normals))
+    work.start, work.stop = shade_points.add(points, surface_points(points, surface, mapper, normals,
+                                                                    shade_points.roughness_of))
 
 
-def surface_points(points, surface, mapper, normals=None) -> surfaces.SurfacePoints:
-    """The shade points with their faces; ``normals`` (a material's) replace theirs."""
+def surface_points(points, surface, mapper, normals=None, roughness_of=None) -> surfaces.SurfacePoints:
+    """The shade points with their faces; ``normals`` (a material's) replace theirs; glossy's
+    roughness from ``roughness_of`` (``surfaces.point_roughness``)."""
     edges = None
     if mapper is None:  # on the target itself (selected to active: on the sources)
         edges = surfaces.edge_distances(surface.positions, surface.triangle_vertices, points.triangle,
                                         points.barycentric)
-    return surfaces.SurfacePoints.from_shade_points(points, normals, edges)
+    return surfaces.SurfacePoints.from_shade_points(points, normals, edges,
+                                                    surfaces.point_roughness(roughness_of, points))
+
+
+def target_roughness(obj, mesh, surface, settings, mapper):
+    """Glossy: the target's roughness per loop triangle (selected to active: the setting), else None."""
+    if "glossy" not in settings.outputs:
+        return None
+    if mapper is not None:
+        return settings.glossy_roughness
+    return glossy_materials.triangle_roughness(obj, mesh, surface.triangle_polygons, settings)
 
 
 def tangent_space(obj, mesh, settings: BakeSettings, uv: str | None):

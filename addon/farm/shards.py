@@ -166,9 +166,12 @@ class ShardRun(Run):
             self.timings["scene"] = time.perf_counter() - t0
             t0 = time.perf_counter()
             positions, normals = prepared.positions, prepared.normals
+            roughness = prepared.surface_points().roughness if "glossy" in settings.outputs else None
 
             def measure(points):
-                stats = scene.integrate(positions[points], normals[points], return_stats=True, **arguments)["stats"]
+                per_point = {} if roughness is None else {"roughness": roughness[points]}  # glossy's
+                stats = scene.integrate(positions[points], normals[points], return_stats=True, **arguments,
+                                        **per_point)["stats"]
                 return point_cost(stats, settings.core_resolution)
 
             parts = partition(core.coherent_order(positions), count, measure)

@@ -193,7 +193,7 @@ void integrate(const Record& job, const sb_scene* scene, sb_pool* pool, Record& 
                                                                                           : lamp_vertices.data(),
                                               int64_t(lamp_vertices.size() / 3),
                                               get_one<int32_t>(job, "integrate_world", 1),
-                                              get_one<int32_t>(job, "light_lines", 0), pool, &status);
+                                              get_one<int32_t>(job, "light_lines", 0), 2, pool, &status);
     } else {
         integrator = sb_integrator_create(scene, resolution, map, height, width, brute_force, max_distance, pool,
                                           &status);
