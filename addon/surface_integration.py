@@ -215,20 +215,30 @@ class Integration:
         return "; ".join(dict.fromkeys(self.paths))
 
 
-def plan_calls(points: SurfacePoints, outputs, extent: float) -> list[_Call]:
-    """The core's calls for one occluder set (the pass behind the face comes after the first)."""
+def plan_calls(points: SurfacePoints, outputs, extent: float, together: bool | None = None) -> list[_Call]:
+    """The core's calls for one occluder set (the pass behind the face comes after the first).
+
+    ``together``: whether the visibility and radiance outputs of the points on their faces are
+    integrated in one call (the core then takes one path for both; apart, visibility may take the
+    tangent frame's closed form, whose discretisation differs).  A bake decides it once for all
+    its points (None: from these points, none lifted), so that a part of them (a farm's shard,
+    adaptive anti-aliasing's footprints) takes the path the whole bake takes."""
     visibility = tuple(o for o in outputs if not REGISTRY[o].radiance)
     radiance = tuple(o for o in outputs if REGISTRY[o].radiance)
-    every = np.arange(len(points))
     lifted = points.lifted
+    together = not lifted.any() if together is None else together
     calls = []
-    if visibility and radiance and not lifted.any():
-        calls.append(_Call("all", every, points.position, tuple(outputs)))
-    else:
+    apart = np.arange(len(points))
+    if visibility and radiance and together:
+        on_face = np.flatnonzero(~lifted)
+        if len(on_face):
+            calls.append(_Call("all", on_face, points.position[on_face], tuple(outputs)))
+        apart = np.flatnonzero(lifted)  # lifted points integrate radiance from their faces, apart
+    if len(apart):
         if visibility:
-            calls.append(_Call("visibility", every, points.position, visibility))
+            calls.append(_Call("visibility", apart, points.position[apart], visibility))
         if radiance:
-            calls.append(_Call("radiance", every, points.surface_position, radiance))
+            calls.append(_Call("radiance", apart, points.surface_position[apart], radiance))
     if visibility:
         behind = np.flatnonzero(points.behind_face())
         if len(behind):
@@ -237,12 +247,13 @@ def plan_calls(points: SurfacePoints, outputs, extent: float) -> list[_Call]:
 
 
 def integrate(occluders: OccluderSet, points: SurfacePoints, arguments: dict, progress=None,
-              integration: Integration | None = None, opaque_scene=None) -> dict:
+              integration: Integration | None = None, opaque_scene=None, together: bool | None = None) -> dict:
     """The outputs at ``points`` (``arguments``: ``core.Scene.integrate``'s keyword arguments but
     points, normals and progress; ``progress(done, total)`` over all passes; False cancels with
     ``core.Cancelled``).  ``integration``, if given, is filled in with what was done.
     ``opaque_scene``: a ``core.Scene`` already built of ``occluders``' opaque triangles (the set
-    without partial occluders), used for that pass and left open; None: one is built."""
+    without partial occluders), used for that pass and left open; None: one is built.
+    ``together``: as :func:`plan_calls`."""
     integration = integration if integration is not None else Integration()
     started = time.perf_counter()
     outputs = tuple(arguments["outputs"])
@@ -256,7 +267,8 @@ def integrate(occluders: OccluderSet, points: SurfacePoints, arguments: dict, pr
         integration.seconds = time.perf_counter() - started
         return results
     extent = _extent(occluders)
-    calls = plan_calls(points, outputs, extent)
+    calls = plan_calls(points, outputs, extent, together)
+    count = len(points)
     total = len(sets) * sum(len(c.rows) for c in calls)
     done = 0
     combined: dict[str, Moments] = {}
@@ -265,10 +277,10 @@ def integrate(occluders: OccluderSet, points: SurfacePoints, arguments: dict, pr
         # The first set is the opaque one (no partial occluder taken; its weight is never 0).
         with _scene(vertices, triangles, opaque_scene if index == 0 else None) as scene:
             found, values = {}, {}
-            contact = None
+            contact = np.zeros(count, np.int32)
             for call in calls:
                 rows = call.rows
-                if call.kind == "behind" and contact is not None:
+                if call.kind == "behind":
                     rows = rows[contact[rows] != 2]          # points resting on a surface stay dark
                 if not len(rows):
                     continue
@@ -287,12 +299,15 @@ def integrate(occluders: OccluderSet, points: SurfacePoints, arguments: dict, pr
                         values[name] = values[name].copy()
                         values[name][rows] += result[name]
                     continue
-                contact = result["stats"]["moved_off_face"]
-                for name in call.outputs:
+                contact[rows] = result["stats"]["moved_off_face"]
+                for name in call.outputs:  # a call over some of the points fills in their rows
                     if name in VALUE_OUTPUTS:
-                        values[name] = np.asarray(result[name], np.float64)
+                        value = np.asarray(result[name], np.float64)
+                        if name not in values:
+                            values[name] = np.zeros((count,) + value.shape[1:])
+                        values[name][rows] = value
                     else:
-                        found[name] = result["moments"][name]
+                        _place(found, name, result["moments"][name], rows, count)
         for name in outputs:
             if name in VALUE_OUTPUTS:
                 summed[name] = weight * values[name] + summed.get(name, 0.0)
@@ -336,6 +351,25 @@ def _offset(progress, done: int, total: int):
 def _extent(occluders: OccluderSet) -> float:
     v = occluders.vertices
     return float(np.linalg.norm(v.max(axis=0) - v.min(axis=0))) if len(v) else 1.0
+
+
+def _place(found: dict, name: str, moments: Moments, rows: np.ndarray, count: int) -> None:
+    """found[name] = ``moments`` of the points ``rows`` (of ``count``): the record itself when it
+    covers them all, else its rows of a record over all of them (made on first use)."""
+    if len(rows) == count and name not in found:
+        found[name] = moments
+        return
+    if name not in found or len(found[name].solid_angle) != count or found[name] is moments:
+        found[name] = Moments(normal=np.zeros((count, 3)), solid_angle=np.zeros(count),
+                              first_moment=np.zeros((count, 3)))
+    target = found[name]
+    for field_name in ("normal",) + _FIELDS + ("irradiance",):
+        value = getattr(moments, field_name)
+        if value is None:
+            continue
+        if getattr(target, field_name) is None:
+            setattr(target, field_name, np.zeros((count,) + value.shape[1:]))
+        getattr(target, field_name)[rows] = value
 
 
 def _add_behind(found: dict, moments: dict, rows: np.ndarray) -> None:
@@ -405,13 +439,15 @@ def diffuse_irradiance(moments: Moments, points: SurfacePoints) -> np.ndarray:
     return irradiance
 
 
-def estimate(occluders: OccluderSet, points: SurfacePoints, arguments: dict, opaque_scene=None) -> dict:
+def estimate(occluders: OccluderSet, points: SurfacePoints, arguments: dict, opaque_scene=None,
+             together: bool | None = None) -> dict:
     """``core.Scene.estimate`` over the passes :func:`integrate` would run: {"seconds",
-    "sample_points"} for the whole integration (``opaque_scene`` as in :func:`integrate`)."""
+    "sample_points"} for the whole integration (``opaque_scene`` and ``together`` as in
+    :func:`integrate`)."""
     outputs = tuple(arguments["outputs"])
     options = {k: v for k, v in arguments.items() if k != "outputs"}
     sets = occluders.combinations()
-    calls = plan_calls(points, outputs, _extent(occluders))
+    calls = plan_calls(points, outputs, _extent(occluders), together)
     seconds, sample = 0.0, 0
     for index, (_weight, vertices, triangles) in enumerate(sets):
         with _scene(vertices, triangles, opaque_scene if index == 0 else None) as scene:

@@ -180,3 +180,33 @@ def test_sh_outputs_take_every_pass_that_ao_takes():
     without_card = surface_integration.integrate(OccluderSet(v, t), points, arguments)
     assert np.all(np.abs(without_card["ao"] - out["ao"]) > 1e-3)
     assert out["glossy"].shape == (3, 3) and np.all(np.isfinite(out["glossy"]))
+
+
+def test_a_part_of_the_points_takes_the_core_calls_of_the_whole_bake():
+    """Under a map, AO integrated with irradiance in one call takes the world-frame tables, apart
+    the tangent frame's closed form, whose discretisation differs.  A bake with lifted points
+    integrates apart; a part of it holding none of them (a farm's shard, adaptive anti-aliasing's
+    footprints) must do the same (``together``), or its texels differ from their neighbours'."""
+    v, t = merge(quad([-3, -3, 0.0], [6, 0, 0], [0, 6, 0]), quad([-0.6, -0.6, 0.3], [1.2, 0, 0], [0, 1.2, 0]),
+                 quad([0.7, -2, 0.0], [0, 4, 0], [0, 0, 1.5]))
+    rows = np.linspace(0.0, 1.0, 16)[:, None, None]
+    sky = np.concatenate([0.2 + rows * np.ones((16, 32, 1)), 1.2 - rows * np.ones((16, 32, 1)),
+                          0.5 + 0.4 * np.sin(np.linspace(0, 6.3, 32))[None, :, None] * np.ones((16, 32, 1))], axis=2)
+    arguments = ARGS | {"outputs": ("ao", "irradiance"), "resolution": 32, "environment": sky}
+    grid = np.array([[x, y, 0.0] for x in np.linspace(-0.5, 0.5, 6) for y in np.linspace(-0.5, 0.5, 6)])
+    lifted = grid + [0.0, 0.0, 1e-3]
+    lifted[::2] = grid[::2]                                  # half the points lie on their face
+    points = SurfacePoints(lifted, np.tile(UP, (len(grid), 1)), grid, np.tile(UP, (len(grid), 1)),
+                           edge_distance=np.full(len(grid), 0.2))
+    on_face = np.flatnonzero(~points.lifted)
+    whole = surface_integration.integrate(OccluderSet(v, t), points, arguments)
+    part = surface_integration.integrate(OccluderSet(v, t), points.subset(on_face), arguments, together=False)
+    for name in ("ao", "irradiance"):
+        np.testing.assert_array_equal(part[name], whole[name][on_face])
+    alone = surface_integration.integrate(OccluderSet(v, t), points.subset(on_face), arguments)
+    assert np.abs(alone["ao"] - whole["ao"][on_face]).max() > 1e-4   # the paths do differ here
+    # Together, the points on their faces take one call and the lifted ones theirs, row by row.
+    mixed = surface_integration.integrate(OccluderSet(v, t), points, arguments, together=True)
+    np.testing.assert_array_equal(mixed["ao"][on_face], alone["ao"])
+    lifted_rows = np.flatnonzero(points.lifted)
+    np.testing.assert_array_equal(mixed["irradiance"][lifted_rows], whole["irradiance"][lifted_rows])

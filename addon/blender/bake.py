@@ -43,6 +43,7 @@ from . import defects, export, glossy_materials, image_layout, images, memory
 from . import lights as lights_module
 from . import materials, target_points
 from . import world as world_module
+from .ao_distance import ao_distance, cycles_ao_distance, distance_notes
 from .errors import BakeError, Cancelled, describe_error
 from .pass_progress import PassProgress
 from .selection import Selection, check_cage, select
@@ -51,33 +52,6 @@ from .texture_sets import texture_sets, udim_tiles
 
 
 # --------------------------------------------------------------------------- context
-
-def _cycles_ao_distance(scene) -> float | None:
-    """World > Ambient Occlusion > Distance, which limits Cycles' AO rays (None without a world)."""
-    world = scene.world
-    return float(world.light_settings.distance) if world is not None else None
-
-
-def ao_distance(scene, settings: BakeSettings) -> tuple[float, str]:
-    """(the AO distance this bake uses, math.inf = unbounded; where it comes from, in words)."""
-    if settings.ao_distance is not None:
-        return settings.ao_distance, "set for this bake"
-    world = _cycles_ao_distance(scene)
-    if world is None:
-        return math.inf, "the scene has no world"
-    return world, "World > Ambient Occlusion > Distance, which Cycles' AO bake uses"
-
-
-def _distance_notes(used: float, world: float | None, extent: float) -> list[str]:
-    """What a user comparing with Cycles should know about the AO distance."""
-    if world is None or used == world or min(used, world) >= extent:
-        return []  # as Cycles, or both beyond every occluder
-    used_text = "unbounded" if used == math.inf else f"{used:g} m"
-    note = (f"Cycles' AO bake of this scene stops at the world's AO distance ({world:g} m) and this bake's AO "
-            f"distance is {used_text}, with occluders spanning {extent:.3g} m: where occluders lie between the two "
-            "distances the bakes differ (choose 'From the World' to match Cycles)")
-    return [note]
-
 
 def _resolve(context_or_scene):
     """(scene, view_layer, evaluated depsgraph) from a Context or a Scene.
@@ -320,7 +294,7 @@ def _survey(scene, view_layer, depsgraph, settings, targets, sources=None, for_b
         result.image_layout = shared.lines(settings.image_layout)
     if settings.bounded_outputs:
         result.ao_distance, result.ao_distance_source = ao_distance(scene, settings)
-        result.warnings.extend(_distance_notes(result.ao_distance, _cycles_ao_distance(scene), occluders.extent))
+        result.warnings.extend(distance_notes(result.ao_distance, cycles_ao_distance(scene), occluders.extent))
     if settings.radiance:
         if light_plan is None:
             result.light_summary = "not baked (Lights: None)"
@@ -398,6 +372,9 @@ class PreparedBake:
     #: The core's Scene of the opaque occluders (``occluder_set``'s triangles) when preparing needed
     #: it (to keep lifted points off other surfaces); compute() reuses it instead of building another.
     core_scene: object = field(default=None, repr=False, compare=False)
+    #: Visibility and radiance in one core call for the points on their faces
+    #: (``surfaces.plan_calls``), decided once for the whole bake (None: not asked yet).
+    together: bool | None = None
 
     @property
     def shade_points(self) -> int:
@@ -425,7 +402,15 @@ class PreparedBake:
         results do not write back)."""
         indices = np.asarray(indices, np.int64)
         points = self.surface_points().subset(indices)
-        return replace(self, positions=points.position, normals=points.normal, surface=points, seconds={})
+        return replace(self, positions=points.position, normals=points.normal, surface=points, seconds={},
+                       together=self.calls_together())
+
+    def calls_together(self) -> bool:
+        """Whether the bake's points on their faces take visibility and radiance in one core call:
+        so when none of its points is lifted; its parts (a shard, the footprints) follow it."""
+        if self.together is None:
+            self.together = not self.surface_points().lifted.any()
+        return self.together
 
     def occluders(self) -> OccluderSet:
         return self.occluder_set if self.occluder_set is not None else OccluderSet(self.vertices, self.triangles)
@@ -444,7 +429,7 @@ class PreparedBake:
         through ``surfaces.integrate`` with this bake's occluders and arguments.  Sets ``core_path``."""
         done = surfaces.Integration()
         results = surfaces.integrate(self.occluders(), points, self.integrate_arguments(), progress, done,
-                                     self.core_scene)
+                                     self.core_scene, self.calls_together())
         self.core_path = done.path
         return results
 
@@ -499,7 +484,7 @@ class PreparedBake:
         with self.opaque_scene():
             if self.shade_points > ESTIMATE_MIN_POINTS:
                 estimate = surfaces.estimate(self.occluders(), self.surface_points(), self.integrate_arguments(),
-                                             self.core_scene)
+                                             self.core_scene, self.calls_together())
                 # The scenes' build so far, the sample, and the whole integration still to come.
                 self.plan.timed_seconds = (time.perf_counter() - started) + estimate["seconds"]
                 self.plan.timed_points = estimate["sample_points"]
