@@ -425,8 +425,12 @@ def _settings(kind):
 
     common = dict(outputs=("ao",), quality="CUSTOM", resolution=RESOLUTION, ao_distance=math.inf, threads=2)
     if kind == "IMAGE":
+        # Cycles' 4 x 4 footprint in every texel, as the reference: the defects are under test here.
+        # (Adaptive anti-aliasing, the default, is measured in tests/test_antialiasing.py; on these
+        # 32 x 32 maps each texel holds detail finer than itself, where it stays further from the
+        # 4 x 4 bake, e.g. seed 2: excess 0.0345 against Every Texel's 0.0086: README, known limits.)
         return BakeSettings(width=SIZE, height=SIZE, margin=0, samples_per_axis=4, texel_footprint="CYCLES",
-                            write_exr=False, **common)
+                            antialiasing="EVERY_TEXEL", write_exr=False, **common)
     return BakeSettings(target="ATTRIBUTE", **common)
 
 
@@ -436,7 +440,8 @@ def _cli_check(outcome, blend: Path, target: str, kind: str, out: Path) -> None:
 
     args = [str(blend), "--objects", target, "--outputs", "ao", "--resolution", str(RESOLUTION), "--ao-distance",
             "inf", "--threads", "2", "--out", str(out)]
-    args += (["--size", str(SIZE), "--margin", "0", "--texel-samples", "4", "--texel-footprint", "cycles"]
+    args += (["--size", str(SIZE), "--margin", "0", "--texel-samples", "4", "--texel-footprint", "cycles",
+              "--anti-aliasing", "every-texel"]
              if kind == "IMAGE" else ["--target", "vertex"])
     stderr = io.StringIO()
     status = batch.main(args, stdout=io.StringIO(), stderr=stderr)
