@@ -126,6 +126,9 @@ SAME_BAKE = {
     "local_ao/Suzanne AO within 1 m": ("ours_footprint", "local_ao/Suzanne ao within 1 m"),
     "lamp_area/Ground irradiance": ("ours_footprint", "lamp_area/Ground irradiance"),
     "lamp_point/Ground irradiance": ("ours_footprint", "lamp_point/Ground irradiance"),
+    "bump_suzanne/Suzanne AO": ("ours_footprint", "bump_suzanne/Suzanne ao"),
+    "bump_suzanne/Suzanne irradiance": ("ours_footprint", "bump_suzanne/Suzanne irradiance"),
+    "foliage/Ground AO": ("ours", "foliage/Ground ao"),
 }
 
 

@@ -194,7 +194,8 @@ def test_cli_writes_one_file_per_tile(tmp_path):
         np.testing.assert_array_equal(pixels[..., 1] > 0, filled)
         comparison = _tile_comparison(tile, pixels, theirs, entry["noise"]["rmse"])
         assert not judge.excess_failure(comparison) and not judge.bias_failure(comparison), judge.line(comparison)
-    new = cli(path, "--udim", "--size", "64", "--resolution", str(RESOLUTION), "--margin", "2", "--texel-samples", "4",
+    new = cli(path, "--udim", "--size", "64", "--resolution", str(RESOLUTION), "--margin", "2",
+              "--margin-type", "extend", "--anti-aliasing", "every-texel", "--texel-samples", "4",
               "--texel-footprint", "cycles", "--out", tmp_path / "new")
     assert new.returncode == 0, new.stderr
     for tile in (1001, 1002):

@@ -61,6 +61,18 @@ def draw_bake_ui(layout, context) -> None:
         box.alert = True
         _wrapped(box, problem, width, icon="ERROR")
 
+    # The button (or the bake's progress) first, as in Cycles' Bake panel: the settings below it
+    # outgrow a laptop's sidebar.
+    row = layout.row()
+    row.scale_y = 1.4
+    if state.is_baking:
+        row.progress(factor=state.progress, type="BAR", text=f"{100 * state.progress:.0f}%")
+        row.operator("silhouette_bake.cancel", text="", icon="CANCEL")
+        if state.status:
+            _wrapped(layout.column(align=True), state.status.replace("Silhouette Bake: ", ""), width)
+    else:
+        row.operator("silhouette_bake.bake", icon="RENDER_STILL")
+
     chosen = [o for o in outputs.REGISTRY.values() if getattr(props, o.property_name, False)]
     col = layout.column(heading="Outputs", align=True)
     for output in outputs.REGISTRY.values():
@@ -148,16 +160,6 @@ def draw_bake_ui(layout, context) -> None:
     col.prop(props, "threads")
 
     draw_selected_to_active(layout, props)
-
-    row = layout.row()
-    row.scale_y = 1.4
-    if state.is_baking:
-        row.progress(factor=state.progress, type="BAR", text=f"{100 * state.progress:.0f}%")
-        row.operator("silhouette_bake.cancel", text="", icon="CANCEL")
-        if state.status:
-            _wrapped(layout.column(align=True), state.status.replace("Silhouette Bake: ", ""), width)
-    else:
-        row.operator("silhouette_bake.bake", icon="RENDER_STILL")
 
     draw_preview(layout, context)
 
