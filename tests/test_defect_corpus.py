@@ -232,3 +232,20 @@ def test_left_out_geometry_is_reported_by_the_command_line(corpus, name):
     assert (record["object"], record["role"], record["left_out"], record["triangles"]) == ("Cube", "occluder",
                                                                                           touching, 12)
     assert record["line"] in lines[0]
+
+
+@pytest.mark.parametrize("name", ["an occluder corner at NaN", "an occluder corner at inf"])
+def test_the_plan_before_a_bake_names_the_geometry_it_leaves_out(corpus, name):
+    """The panel's Plan (``engine.plan``, before any bake) says what the bake will leave out, in the
+    line the bake's plan and report.json give: the triangles touching the defective vertex."""
+    folder, blends = corpus
+    case = CASES[name]
+    _open(blends[name])
+    mesh = bpy.data.objects["Cube"].data
+    mesh.calc_loop_triangles()
+    touching = sum(4 in t.vertices[:] for t in mesh.loop_triangles)  # the defect is at vertex 4
+    before = [line for line in engine.plan(bpy.context.scene, _settings(case), targets=[case.target]).lines()
+              if "Left out:" in line]
+    assert len(before) == 1 and f"'Cube': {touching} of 12 triangles left out of the occluders" in before[0]
+    report = engine.bake(bpy.context.scene, _settings(case), targets=[case.target])
+    assert [line for line in report.plan.lines() if "Left out:" in line] == before

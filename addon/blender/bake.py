@@ -274,6 +274,10 @@ def _survey(scene, view_layer, depsgraph, settings, targets, sources=None, for_b
     also = [export.world_vertices(ob, depsgraph) for ob in selection.targets] if for_bake else ()
     occluders = export.collect_occluders(depsgraph, arrays=for_bake, hidden=selection.hidden, shown=selection.shown,
                                          also=also)
+    if not for_bake and 0 < occluders.triangle_total <= PLAN_CHECKS_TRIANGLES:  # cheap: say what a bake leaves out
+        checked = export.collect_occluders(depsgraph, arrays=True, hidden=selection.hidden, shown=selection.shown,
+                                           also=[export.world_vertices(ob, depsgraph) for ob in selection.targets])
+        occluders.defects, occluders.triangle_total = checked.defects, checked.triangle_total
     if for_bake and occluders.triangle_total == 0:
         raise BakeError("nothing to bake against: the scene has no visible mesh with shadow visibility"
                         + "".join(f"; {d.line()}" for d in occluders.defects))
@@ -286,7 +290,7 @@ def _survey(scene, view_layer, depsgraph, settings, targets, sources=None, for_b
         occluder_triangles=occluders.triangle_total, skipped_objects=occluders.skipped,
         threads=settings.threads or planning.cpu_threads(),
         not_computed=_not_computed(settings, world_plan, light_plan, passes), targets=target_plans,
-        problems=problems)
+        problems=problems, geometry_defects=list(occluders.defects))
     result.warnings.extend(world_plan.notes)
     if settings.target == "IMAGE":
         result.antialiasing = antialiasing.describe(settings)
@@ -549,6 +553,10 @@ class PreparedBake:
         report.seconds["total"] = sum(self.seconds.get(k, 0.0) for k in ("prepare", "compute", "write"))
         return report
 
+
+#: The plan (before a bake) reads the occluders' vertices to list the triangles a bake would leave
+#: out up to this many triangles (about a second); beyond, the bake's plan lists them.
+PLAN_CHECKS_TRIANGLES = 2_000_000
 
 # Bakes of fewer points take well under a second: they are not worth timing beforehand.
 ESTIMATE_MIN_POINTS = 4096
