@@ -33,7 +33,7 @@ from tools import platform_builds as pb  # noqa: E402
 
 HOST_BUILD = ROOT / "build" / "native"
 WINE_PREFIX = Path(os.environ.get("SILHOUETTE_BAKE_WINEPREFIX") or Path.home() / ".cache" / "silhouette-bake" / "wine")
-UNIT_TESTS = ("distance_bound_test", "unresolved_arrays_test", "surface_point_test")
+UNIT_TESTS = ("distance_bound_test", "unresolved_arrays_test", "surface_point_test", "sh_basis_test")
 PYTHON = sys.executable  # the venv's, with ziglang
 CASES = jobs.cases()
 
