@@ -934,30 +934,15 @@ def _place(result: dict, derived: dict, rows, count: int) -> None:
         result[name][rows] = values
 
 
-#: The moments a record over all points is put together from when a pass covers only some of
-#: them (one of glossy's orders); the SH moments' width is the pass's order, so they stay out.
-_PLACED_MOMENTS = ("normal", "solid_angle", "first_moment", "radiance", "first_radiance", "irradiance",
-                   "lamp_radiance", "lamp_first_radiance")
-
-
 def _place_moments(records: dict, outputs, moments, rows, count: int) -> None:
     """return_moments: one pass's record for its outputs, whole or (a pass over some points) at
     its rows of a record over all of them."""
     if rows is None:
         records.update(dict.fromkeys(outputs, moments))
         return
-    whole = records.get(outputs[0])
-    if whole is None:
-        whole = registry.Moments(normal=np.zeros((count, 3)), solid_angle=np.zeros(count),
-                                 first_moment=np.zeros((count, 3)))
-        records.update(dict.fromkeys(outputs, whole))
-    for name in _PLACED_MOMENTS:
-        value = getattr(moments, name)
-        if value is None:
-            continue
-        if getattr(whole, name) is None:
-            setattr(whole, name, np.zeros((count,) + value.shape[1:]))
-        getattr(whole, name)[rows] = value
+    if outputs[0] not in records:
+        records.update(dict.fromkeys(outputs, registry.Moments.zeros(count)))
+    records[outputs[0]].put_rows(moments, rows)
 
 
 def _radiance_moments(moments, radiance, colour, lamps) -> None:

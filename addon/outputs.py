@@ -186,6 +186,27 @@ class Moments:
     roughness: np.ndarray | None = None
     glossy_bands: np.ndarray | None = None
 
+    @classmethod
+    def zeros(cls, count: int) -> Moments:
+        """A record of ``count`` points with nothing integrated yet, to be filled by :meth:`put_rows`."""
+        return cls(normal=np.zeros((count, 3)), solid_angle=np.zeros(count), first_moment=np.zeros((count, 3)))
+
+    def put_rows(self, moments: Moments, rows) -> None:
+        """Sets this record's ``rows`` to ``moments``, a record of those points only (a core pass
+        over some of the points).  The SH moments, whose width is a pass's order, stay out."""
+        for name in ROW_MOMENTS:
+            value = getattr(moments, name)
+            if value is None:
+                continue
+            if getattr(self, name) is None:
+                setattr(self, name, np.zeros((len(self.solid_angle),) + value.shape[1:]))
+            getattr(self, name)[rows] = value
+
+
+#: The per-point arrays of :class:`Moments` that :meth:`Moments.put_rows` puts together.
+ROW_MOMENTS = ("normal", "solid_angle", "first_moment", "radiance", "first_radiance", "irradiance", "lamp_radiance",
+               "lamp_first_radiance")
+
 
 @dataclass(frozen=True)
 class Output:

@@ -360,16 +360,8 @@ def _place(found: dict, name: str, moments: Moments, rows: np.ndarray, count: in
         found[name] = moments
         return
     if name not in found or len(found[name].solid_angle) != count or found[name] is moments:
-        found[name] = Moments(normal=np.zeros((count, 3)), solid_angle=np.zeros(count),
-                              first_moment=np.zeros((count, 3)))
-    target = found[name]
-    for field_name in ("normal",) + _FIELDS + ("irradiance",):
-        value = getattr(moments, field_name)
-        if value is None:
-            continue
-        if getattr(target, field_name) is None:
-            setattr(target, field_name, np.zeros((count,) + value.shape[1:]))
-        getattr(target, field_name)[rows] = value
+        found[name] = Moments.zeros(count)
+    found[name].put_rows(moments, rows)
 
 
 def _add_behind(found: dict, moments: dict, rows: np.ndarray) -> None:
