@@ -295,8 +295,7 @@ def integrate(occluders: OccluderSet, points: SurfacePoints, arguments: dict, pr
                 if call.kind == "behind":
                     integration.behind_face = len(rows)
                     _add_behind(found, result["moments"], rows)
-                    for name in values.keys() & set(call.outputs):
-                        values[name] = values[name].copy()
+                    for name in values.keys() & set(call.outputs):  # values' arrays are this loop's own
                         values[name][rows] += result[name]
                     continue
                 contact[rows] = result["stats"]["moved_off_face"]
@@ -356,10 +355,10 @@ def _extent(occluders: OccluderSet) -> float:
 def _place(found: dict, name: str, moments: Moments, rows: np.ndarray, count: int) -> None:
     """found[name] = ``moments`` of the points ``rows`` (of ``count``): the record itself when it
     covers them all, else its rows of a record over all of them (made on first use)."""
-    if len(rows) == count and name not in found:
-        found[name] = moments
-        return
-    if name not in found or len(found[name].solid_angle) != count or found[name] is moments:
+    if name not in found:
+        if len(rows) == count:
+            found[name] = moments
+            return
         found[name] = Moments.zeros(count)
     found[name].put_rows(moments, rows)
 
