@@ -544,8 +544,17 @@ def _evaluated_triangles(obj):
     loops = read(mesh.loop_triangles, "loops", 3, np.int64)
     smooth = read(mesh.polygons, "use_smooth", 1, bool)[read(mesh.loop_triangles, "polygon_index", 1, np.int64)]
     world = read(mesh.vertices, "co", 3) @ matrix[:3, :3].T + matrix[:3, 3]
-    normals = read(mesh.corner_normals, "vector", 3) @ np.linalg.inv(matrix[:3, :3])  # inverse transpose
-    return world[corners], normals[loops], corners, loops, smooth, mesh, read
+    # The normals Cycles shades with: without custom normals and sharp edges that is the vertex
+    # normals (Blender's normals domain POINT), not ``corner_normals``, which split the fans at
+    # non-manifold edges (a fin's corners there hold the fin's own normal; seed 1069).
+    sharp_edges = read(mesh.edges, "use_edge_sharp", 1, bool) if len(mesh.edges) else np.zeros(0, bool)
+    custom = mesh.attributes.get("custom_normal") is not None
+    if custom or sharp_edges.any():
+        normals, rows = read(mesh.corner_normals, "vector", 3), loops
+    else:
+        normals, rows = read(mesh.vertex_normals, "vector", 3), corners
+    normals = normals @ np.linalg.inv(matrix[:3, :3])  # inverse transpose
+    return world[corners], normals[rows], corners, loops, smooth, mesh, read
 
 
 def noted_parts(obj, kind: str, lines) -> np.ndarray | None:
