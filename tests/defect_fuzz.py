@@ -29,9 +29,12 @@ The invariants, for every seed:
    normals or lie exactly on one another (Cycles bakes those otherwise, or by rounding) and the
    vertices of triangles the scan finds unusable (their corners there have no value); texels
    Cycles bakes and ours leaves out only where the plan says target triangles were left out; no
-   texel that only ours bakes.  Ours takes 4 x 4 points in Cycles' texel footprint: on these meshes
-   without a defect that leaves at most 0.009 over Cycles' noise, where 2 x 2 leaves 0.03 on the
-   teapot.
+   texel that only ours bakes.  Ours takes 8 x 8 points in Cycles' texel footprint (``FOOTPRINT``):
+   on these meshes without a defect 4 x 4 leaves at most 0.009 over Cycles' noise, and 2 x 2 0.03
+   on the teapot, but a defect that folds a surface through a texel's footprint (a decimated
+   Suzanne, seed 1090) puts an edge of full occlusion inside it, whose share of the footprint 4 x 4
+   points resolve to about a quarter: 0.0233 there, 0.0140 with 8 x 8 (ours agrees with rays cast
+   from its own points: 0.343 against 0.346 on one such texel).
 
 Every seed is deterministic (its own ``numpy`` generator; the teapot is unwrapped with the scene
 generator's deterministic unwrap).
@@ -56,6 +59,7 @@ SIZE = 32
 RESOLUTION = 32
 HALF_SAMPLES = 128
 EXCESS_BOUND = 0.02
+FOOTPRINT = 8       # points per axis in Cycles' footprint of a texel (docstring, invariant 4)
 FAR = 1e9           # a vertex this far from the scene's centre is far-flung (the injected ones are >= 1e10)
 
 
@@ -425,11 +429,11 @@ def _settings(kind):
 
     common = dict(outputs=("ao",), quality="CUSTOM", resolution=RESOLUTION, ao_distance=math.inf, threads=2)
     if kind == "IMAGE":
-        # Cycles' 4 x 4 footprint in every texel, as the reference: the defects are under test here.
+        # Cycles' footprint in every texel, as the reference: the defects are under test here.
         # (Adaptive anti-aliasing, the default, is measured in tests/test_antialiasing.py; on these
         # 32 x 32 maps each texel holds detail finer than itself, where it stays further from the
         # 4 x 4 bake, e.g. seed 2: excess 0.0345 against Every Texel's 0.0086: README, known limits.)
-        return BakeSettings(width=SIZE, height=SIZE, margin=0, samples_per_axis=4, texel_footprint="CYCLES",
+        return BakeSettings(width=SIZE, height=SIZE, margin=0, samples_per_axis=FOOTPRINT, texel_footprint="CYCLES",
                             antialiasing="EVERY_TEXEL", write_exr=False, **common)
     return BakeSettings(target="ATTRIBUTE", **common)
 
