@@ -6,12 +6,13 @@
     python3 build.py lint         check the Python sources with ruff (the rules in ruff.toml)
     python3 build.py setup        create .venv with the pinned requirements (done by every command)
     python3 build.py build        build native/ (CMake, Release) and put the library into addon/
-    python3 build.py bench [accuracy|lamps|farm|antialiasing|sh|glossy]   benchmarks: core speed, error
-                                  against time beside Cycles and Embree, what a lamp costs, sharded bakes
-                                  of the demo (fixed part against integration per shard), adaptive
-                                  anti-aliasing, each SH order's cost, or the glossy output's error at
-                                  each order; bench compare OLD_TREE: an older checkout's core against
-                                  this one (speed, results, memory)
+    python3 build.py bench [accuracy|lamps|farm|antialiasing|sh|glossy|sculpt]   benchmarks: core speed,
+                                  error against time beside Cycles and Embree, what a lamp costs, sharded
+                                  bakes of the demo (fixed part against integration per shard), adaptive
+                                  anti-aliasing, each SH order's cost, the glossy output's error at each
+                                  order, or a 1.6M-triangle sculpt baked onto its decimation, ours beside
+                                  Cycles through both command lines; bench compare OLD_TREE: an older
+                                  checkout's core against this one (speed, results, memory)
     python3 build.py package [--platform P|all]   write dist/silhouette_bake-<version>-<platform>.zip, the
                                   installable extension of this platform (or P: linux-x64, macos-arm64,
                                   macos-x64, windows-x64), cross-compiled here (tools/platform_builds.py)
@@ -213,6 +214,7 @@ BENCHMARKS = {
     "antialiasing": ROOT / "tests" / "benchmarks" / "antialiasing.py",
     "sh": ROOT / "tests" / "benchmarks" / "sh_cost.py",
     "glossy": ROOT / "tests" / "benchmarks" / "glossy_orders.py",
+    "sculpt": ROOT / "tests" / "benchmarks" / "sculpt_bake.py",
 }
 
 
@@ -441,7 +443,7 @@ def main(argv: list[str]) -> int:
     sub.add_parser("test", help="build and run the test suite; further arguments go to pytest")
     sub.add_parser("lint", help="check the Python sources with ruff (ruff.toml); further arguments go to 'ruff check'")
     p_bench = sub.add_parser("bench", help="benchmarks that print figures: speed (default), compare, shade-points, "
-                                         "accuracy, lamps, farm, antialiasing, sh, glossy")
+                                         "accuracy, lamps, farm, antialiasing, sh, glossy, sculpt")
     p_bench.add_argument("which", nargs="?", default="speed", help="which benchmark")
     p_bench.add_argument("bench_args", nargs=argparse.REMAINDER, help="arguments for the benchmark script")
     p_scenes = sub.add_parser("scenes", help="(re)generate the scenes in blend_scenes/ (all, or --only NAME ...)")
