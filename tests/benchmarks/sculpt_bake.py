@@ -249,6 +249,7 @@ def main(argv=None) -> int:
     parser.add_argument("--ours", type=int, nargs="+", default=[16, 32], help="our resolutions K")
     parser.add_argument("--cycles", type=int, nargs="+", default=[64, 256], help="Cycles' samples per texel")
     parser.add_argument("--reference", type=int, default=1024, help="samples of Cycles' reference")
+    parser.add_argument("--keep", type=Path, help="keep every bake's files in this folder (default: none kept)")
     parser.add_argument("--out", type=Path, default=ROOT / "docs" / "core_speed.md",
                         help="markdown file whose section this rewrites ('-': none)")
     args = parser.parse_args(argv)
@@ -267,6 +268,9 @@ def main(argv=None) -> int:
           "covered", flush=True)
     runs = []
     with tempfile.TemporaryDirectory(prefix="sb-sculpt-") as scratch:
+        if args.keep is not None:
+            args.keep.mkdir(parents=True, exist_ok=True)
+            scratch = args.keep
         # Ours and Cycles' alternate, so that a spell of load on this shared machine falls on both.
         for index in range(max(len(args.ours), len(args.cycles))):
             if index < len(args.ours):
