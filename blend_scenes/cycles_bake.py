@@ -11,7 +11,9 @@ one load; each leaves the file as it found it (image nodes, images and helper ma
 active colour attribute restored) apart from the render settings.
 
 Bake types: "AO" is Cycles' AO bake; "DIFFUSE_DIRECT" is type DIFFUSE with
-``pass_filter={'DIRECT'}`` and no COLOR, i.e. E/pi, the irradiance divided by pi; "GLOSSY_DIRECT"
+``pass_filter={'DIRECT'}`` and no COLOR, i.e. E/pi, the irradiance divided by pi;
+"DIFFUSE_DIRECT_INDIRECT" adds INDIRECT to that filter: E/pi with the light that bounced off other
+surfaces (up to the scene's ``cycles.diffuse_bounces``), the reference of bounced light; "GLOSSY_DIRECT"
 is type GLOSSY with ``pass_filter={'DIRECT'}`` and no COLOR: the glossy BSDF's direct light with its
 colour divided out, each point seen along its shading normal (see addon/glossy.py).
 
@@ -82,7 +84,7 @@ from pathlib import Path
 import bpy
 import numpy as np
 
-BAKE_TYPES = ("AO", "DIFFUSE_DIRECT", "GLOSSY_DIRECT")
+BAKE_TYPES = ("AO", "DIFFUSE_DIRECT", "DIFFUSE_DIRECT_INDIRECT", "GLOSSY_DIRECT")
 # Plain Cycles bake types, accepted too for checking the conventions above (see the quirk).
 DIAGNOSTIC_TYPES = ("EMIT", "POSITION", "NORMAL", "DIFFUSE_COLOR")
 TARGETS = ("IMAGE", "VERTEX_COLORS")
@@ -144,6 +146,8 @@ def _operator_type(bake_type: str) -> tuple[str, set]:
         return "AO", set()
     if bake_type == "DIFFUSE_DIRECT":
         return "DIFFUSE", {"DIRECT"}
+    if bake_type == "DIFFUSE_DIRECT_INDIRECT":
+        return "DIFFUSE", {"DIRECT", "INDIRECT"}
     if bake_type == "DIFFUSE_COLOR":
         return "DIFFUSE", {"COLOR"}
     if bake_type == "GLOSSY_DIRECT":

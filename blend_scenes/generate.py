@@ -478,8 +478,12 @@ def build_suzanne_sunset(scene) -> None:
 
 
 def _room_shell(name: str, size=(6.0, 5.0, 2.8), thickness: float = 0.2,
-                window=(-1.0, 1.0, 0.9, 2.1)) -> bpy.types.Object:
+                window=(-1.0, 1.0, 0.9, 2.1), floor: bool = True, materials=None) -> bpy.types.Object:
     """A closed room: six walls of the given thickness, one window hole in the -Y wall.
+
+    ``window=None``: no window; ``floor=False``: no floor (a separate floor object closes the
+    room); ``materials``: {side: material}, sides "floor", "ceiling", "-x", "+x", "-y", "+y",
+    given to the faces of that side (their outer and rim faces too), in that order of slots.
 
     The inner surface is a box gridded at the window's x and z lines on every face (so the mesh
     is conforming, without T-junctions), minus the window cell, with normals facing into the
@@ -488,8 +492,12 @@ def _room_shell(name: str, size=(6.0, 5.0, 2.8), thickness: float = 0.2,
     away from it on the outside.
     """
     sx, sy, sz = size[0] / 2.0, size[1] / 2.0, size[2]
-    wx0, wx1, wz0, wz1 = window
-    xs, ys, zs = (-sx, wx0, wx1, sx), (-sy, sy), (0.0, wz0, wz1, sz)
+    if window is None:
+        xs, ys, zs = (-sx, sx), (-sy, sy), (0.0, sz)
+    else:
+        wx0, wx1, wz0, wz1 = window
+        xs, ys, zs = (-sx, wx0, wx1, sx), (-sy, sy), (0.0, wz0, wz1, sz)
+    sides = list(materials or {})
     centre = Vector((0.0, 0.0, sz / 2.0))
     bm = bmesh.new()
     verts: dict[tuple, bmesh.types.BMVert] = {}
@@ -511,22 +519,31 @@ def _room_shell(name: str, size=(6.0, 5.0, 2.8), thickness: float = 0.2,
                     quad.append(p)
                 yield (i, k), quad
 
-    for z in (0.0, sz):  # floor and ceiling
+    def face(quad, side):
+        f = bm.faces.new([vert(p) for p in quad])
+        if side in sides:
+            f.material_index = sides.index(side)
+
+    for z, side in ((0.0, "floor"), (sz, "ceiling")):
+        if side == "floor" and not floor:
+            continue
         for _, quad in cells(0, xs, 1, ys, 2, z):
-            bm.faces.new([vert(p) for p in quad])
-    for x in (-sx, sx):  # side walls
+            face(quad, side)
+    for x, side in ((-sx, "-x"), (sx, "+x")):  # side walls
         for _, quad in cells(1, ys, 2, zs, 0, x):
-            bm.faces.new([vert(p) for p in quad])
-    for y in (-sy, sy):  # front wall with the window, back wall
+            face(quad, side)
+    for y, side in ((-sy, "-y"), (sy, "+y")):  # front wall with the window, back wall
         for (i, k), quad in cells(0, xs, 2, zs, 1, y):
-            if y == -sy and (i, k) == (1, 1):
+            if window is not None and y == -sy and (i, k) == (1, 1):
                 continue
-            bm.faces.new([vert(p) for p in quad])
+            face(quad, side)
     bm.normal_update()
     for f in bm.faces:
         if f.normal.dot(centre - f.calc_center_median()) < 0.0:
             f.normal_flip()
     obj = _from_bmesh(name, bm)
+    for side in sides:
+        obj.data.materials.append(materials[side])
     mod = obj.modifiers.new("Solidify", "SOLIDIFY")
     mod.thickness = thickness
     mod.offset = -1.0  # the shell grows behind the inward normals, i.e. outwards
@@ -1029,6 +1046,140 @@ def build_lamp_emission(scene) -> None:
     _assign(box, _emissive_material("BoxGlow", (0.8, 0.9, 1.0), 3.0))
 
 
+# --------------------------------------------------------------------------- bounced light
+#
+# Scenes for indirect diffuse light (issue 26): pure Diffuse BSDF materials (so the albedo is the
+# colour, with no specular layer to bounce light the add-on does not model), few triangles, and
+# Cycles' own diffuse bounce limit (4, its default), which a bake with bounces=None follows.
+
+BOUNCE_ALBEDO = 0.8       # walls and ceilings
+BOUNCE_GROUND = 0.5       # floors and grounds
+BOUNCE_SKY = (0.35, 0.55, 1.0)
+
+
+def _diffuse_material(name: str, colour) -> bpy.types.Material:
+    """A Diffuse BSDF of `colour` (roughness 0: Lambertian) into the Material Output."""
+    mat = bpy.data.materials.new(name)
+    _ensure_nodes(mat)
+    tree = mat.node_tree
+    tree.nodes.clear()
+    diffuse = tree.nodes.new("ShaderNodeBsdfDiffuse")
+    diffuse.inputs["Color"].default_value = (*colour, 1.0)
+    diffuse.inputs["Roughness"].default_value = 0.0
+    output = tree.nodes.new("ShaderNodeOutputMaterial")
+    tree.links.new(diffuse.outputs["BSDF"], output.inputs["Surface"])
+    mat.diffuse_color = (*colour, 1.0)
+    return mat
+
+
+def _grey(name: str, albedo: float) -> bpy.types.Material:
+    return _diffuse_material(name, (albedo, albedo, albedo))
+
+
+def _sun(elevation: float, azimuth: float, strength: float, angle: float = 2.0) -> bpy.types.Object:
+    """A sun `elevation` degrees above the horizon, shining towards azimuth `azimuth` (degrees from
+    +Y towards +X), with a disk of `angle` degrees."""
+    return _lamp("Sun", "SUN", (0.0, 0.0, 6.0),
+                 rotation=(math.radians(90.0 - elevation), 0.0, math.radians(-azimuth)),
+                 energy=strength, angle=math.radians(angle))
+
+
+def _walled_floor(scene, size, window, materials, floor_albedo: float = BOUNCE_GROUND):
+    """A Floor plane (the target, its primitive UVs) closing a room shell without a floor."""
+    floor = _plane("Floor", size[0])
+    if size[0] != size[1]:
+        raise ValueError("square rooms only: the floor is a square plane")
+    _assign(floor, _grey("FloorMaterial", floor_albedo))
+    room = _room_shell("Room", size=size, window=window, floor=False, materials=materials)
+    room.data.shade_flat()
+    _unwrap(room)
+    return floor, room
+
+
+def build_bounce_room(scene) -> None:
+    """Issue 26's room: closed, 4 x 4 x 3 m inside, 20 cm walls, floor, walls and ceiling of albedo
+    0.8, one 1.6 x 1.2 m window in the -Y wall (sill at 0.9 m); outside, a uniform blue sky (0.35,
+    0.55, 1.0) x 0.28 and a sun of 1.1 W/m^2 low in the sky (17 degrees), shining in through the
+    window onto the back of the floor and the +Y wall. Levels and elevation chosen so the floor's
+    figures come near the issue's (direct 0.0149, direct + indirect 0.0441, 66 % indirect)."""
+    _world_uniform(scene, BOUNCE_SKY, strength=0.28)
+    wall = _grey("WallMaterial", BOUNCE_ALBEDO)
+    _walled_floor(scene, (4.0, 4.0, 3.0), (-0.8, 0.8, 0.9, 2.1), {"ceiling": wall, "-x": wall, "+x": wall,
+                                                                   "-y": wall, "+y": wall},
+                  floor_albedo=BOUNCE_ALBEDO)
+    _sun(17.0, 10.0, 1.1)
+    _set_targets(scene, ["Floor"])
+    _active(bpy.data.objects["Floor"])
+
+
+def build_bounce_colour(scene) -> None:
+    """Colour bleeding: a closed 4 x 4 x 3 m room without windows, its -X wall red (0.8, 0.1, 0.1),
+    its +X wall green (0.1, 0.8, 0.1), the others and the ceiling 0.8, the floor 0.5, lit by a
+    1 m square area lamp of 60 W facing down 5 cm below the ceiling; black world."""
+    _world_uniform(scene, (0.0, 0.0, 0.0))
+    white = _grey("WallMaterial", BOUNCE_ALBEDO)
+    red = _diffuse_material("RedMaterial", (0.8, 0.1, 0.1))
+    green = _diffuse_material("GreenMaterial", (0.1, 0.8, 0.1))
+    _walled_floor(scene, (4.0, 4.0, 3.0), None, {"ceiling": white, "-x": red, "+x": green, "-y": white,
+                                                 "+y": white})
+    _lamp("Panel", "AREA", (0.0, 0.0, 2.95), rotation=(0.0, 0.0, 0.0), energy=60.0, shape="SQUARE", size=1.0)
+    _set_targets(scene, ["Floor"])
+    _active(bpy.data.objects["Floor"])
+
+
+def build_bounce_courtyard(scene) -> None:
+    """An exterior open to the sky: a 5 x 5 m Ground (albedo 0.5) walled in by four 3 m walls, 30 cm
+    thick, of albedo 0.8, the -Y one with a 1.2 m gate; uniform blue sky (0.35, 0.55, 1.0) and a sun
+    of 3 W/m^2 at 45 degrees elevation casting the -Y wall's shadow into the yard."""
+    _world_uniform(scene, BOUNCE_SKY)
+    ground = _plane("Ground", 5.0)
+    _assign(ground, _grey("GroundMaterial", BOUNCE_GROUND))
+    bm = bmesh.new()
+    h, t, s = 3.0, 0.3, 2.5
+    _box_between(bm, (-s - t, s, 0.0), (s + t, s + t, h))        # +Y
+    _box_between(bm, (-s - t, -s, 0.0), (-s, s, h))              # -X
+    _box_between(bm, (s, -s, 0.0), (s + t, s, h))                # +X
+    _box_between(bm, (-s - t, -s - t, 0.0), (-0.6, -s, h))       # -Y, left of the gate
+    _box_between(bm, (0.6, -s - t, 0.0), (s + t, -s, h))         # -Y, right of the gate
+    walls = _from_bmesh("Walls", bm)
+    walls.data.shade_flat()
+    _unwrap(walls)
+    _assign(walls, _grey("WallMaterial", BOUNCE_ALBEDO))
+    _sun(45.0, 20.0, 3.0)
+    _set_targets(scene, ["Ground"])
+    _active(ground)
+
+
+def build_bounce_overhang(scene) -> None:
+    """A model under an overhang: a 6 m Ground (albedo 0.5); just beyond its +Y edge a wall (4 x 0.2
+    x 2.6 m) and a roof slab (4 x 2.6 x 0.15 m at 2.45 m) reaching 2.4 m out over the ground, albedo
+    0.8; under the roof a flat-shaded icosphere (R = 0.5, 80 triangles, albedo 0.8) 1 cm above the
+    ground. Uniform blue sky (0.35, 0.55, 1.0) and a sun of 3 W/m^2 at 55 degrees elevation from
+    behind the wall: the wall and the roof shade the ground under the roof and the model, which are
+    lit by the sky and by what the sunny ground in front bounces."""
+    _world_uniform(scene, BOUNCE_SKY)
+    ground = _plane("Ground", 6.0)
+    _assign(ground, _grey("GroundMaterial", BOUNCE_GROUND))
+    bm = bmesh.new()
+    _box_between(bm, (-2.0, 3.0, 0.0), (2.0, 3.2, 2.45))
+    _box_between(bm, (-2.0, 0.6, 2.45), (2.0, 3.2, 2.6))
+    shelter = _from_bmesh("Shelter", bm)
+    shelter.data.shade_flat()
+    _unwrap(shelter)
+    _assign(shelter, _grey("WallMaterial", BOUNCE_ALBEDO))
+    model = _add(bpy.ops.mesh.primitive_ico_sphere_add, "Model", subdivisions=2, radius=0.5,
+                 location=(0.2, 1.9, 0.5))
+    _bake_transform(model)
+    _rest_on(model, 0.0, gap=0.01)
+    _bake_transform(model)
+    model.data.shade_flat()
+    _unwrap(model)
+    _assign(model, _grey("ModelMaterial", BOUNCE_ALBEDO))
+    _sun(55.0, 200.0, 3.0)
+    _set_targets(scene, ["Ground", "Model"])
+    _active(ground)
+
+
 def build_local_ao(scene) -> None:
     """AO within a distance: Suzanne (Subdivision level 2 applied, 15,744 triangles, smooth) 2 cm
     above a 6 m ground plane, a 0.3 x 0.3 x 1.6 m pillar beside her (also 2 cm up: a face lying on
@@ -1351,6 +1502,10 @@ SCENES = {
     "bump_suzanne": build_bump_suzanne,
     "normal_map": build_normal_map,
     "foliage": build_foliage,
+    "bounce_room": build_bounce_room,
+    "bounce_courtyard": build_bounce_courtyard,
+    "bounce_overhang": build_bounce_overhang,
+    "bounce_colour": build_bounce_colour,
 }
 
 

@@ -36,6 +36,12 @@ EXPECTED = {
     "lamp_spot": {"Ground": 2, "Card": 2, "Block": 12},
     "lamp_area": {"Ground": 2, "Card": 2, "Block": 12, "Ceiling": 2},
     "lamp_emission": {"Ground": 2, "Card": 2, "Block": 12, "Panel": 2, "LightBox": 12},
+    # Bounced light (issue 26): shells without a floor (the Floor plane closes them), walls as boxes;
+    # an icosphere of subdivision 2 (80 triangles).
+    "bounce_room": {"Floor": 2, "Room": 128},
+    "bounce_courtyard": {"Ground": 2, "Walls": 5 * 12},
+    "bounce_overhang": {"Ground": 2, "Shelter": 2 * 12, "Model": 80},
+    "bounce_colour": {"Floor": 2, "Room": 28},
 }
 # The lamps of the lamp scenes: name -> (type, energy).
 LAMPS = {
@@ -44,6 +50,10 @@ LAMPS = {
     "lamp_spot": {"Soft": ("SPOT", 500.0), "Hard": ("SPOT", 200.0)},
     "lamp_area": {"Panel": ("AREA", 200.0), "Disk": ("AREA", 150.0), "Oval": ("AREA", 120.0)},
     "lamp_emission": {},
+    "bounce_room": {"Sun": ("SUN", float(np.float32(1.1)))},
+    "bounce_courtyard": {"Sun": ("SUN", 3.0)},
+    "bounce_overhang": {"Sun": ("SUN", 3.0)},
+    "bounce_colour": {"Panel": ("AREA", 60.0)},
 }
 # Everything Cycles renders, instances included.
 RENDERED_TRIANGLES = {"instanced_cluster": 40 * 1280 + 32 * 1536 + 2}
@@ -166,6 +176,42 @@ def test_scene_specifics(scenes):
     assert float(bounds("Block")[0][0]) == float(bounds("Wall")[0][0]) == float(bounds("Wall")[1][0]) == -3.0
     assert math.isclose(float(bounds("Post")[0][2]), -0.02, abs_tol=1e-6)
     assert all(p.use_smooth for p in bpy.data.objects["Ball"].data.polygons)
+
+
+def _diffuse_colour(material):
+    (node,) = [n for n in material.node_tree.nodes if n.type == "BSDF_DIFFUSE"]
+    return tuple(round(c, 6) for c in node.inputs["Color"].default_value[:3])
+
+
+def test_bounce_scene_specifics(scenes):
+    """The bounced-light scenes: closed rooms (the shell's open edges are the floor's edges), pure
+    Diffuse BSDFs of the stated albedos, the coloured walls where the colour room says."""
+    import bmesh
+
+    paths = {p.stem: p for p in scenes}
+    for name in ("bounce_room", "bounce_colour"):
+        _open(paths[name])
+        bm = bmesh.new()
+        bm.from_mesh(bpy.data.objects["Room"].data)
+        open_edges = [[tuple(v.co) for v in e.verts] for e in bm.edges if not e.is_manifold]
+        bm.free()
+        assert open_edges and all(z == 0.0 and max(abs(x), abs(y)) == 2.0 for edge in open_edges
+                                  for x, y, z in edge), f"{name}: the shell must close on the 4 m floor"
+        floor = np.array([v.co[:] for v in bpy.data.objects["Floor"].data.vertices])
+        assert np.array_equal(np.abs(floor[:, :2]), np.full((4, 2), 2.0)) and not floor[:, 2].any()
+        colours = {_diffuse_colour(m) for o in bpy.data.objects if o.type == "MESH" for m in o.data.materials}
+        expected = {(0.8, 0.8, 0.8)} if name == "bounce_room" else {(0.8, 0.8, 0.8), (0.8, 0.1, 0.1), (0.1, 0.8, 0.1)}
+        assert colours == expected | {(0.8, 0.8, 0.8) if name == "bounce_room" else (0.5, 0.5, 0.5)}
+    room = bpy.data.objects["Room"].data
+    for poly in room.polygons:  # inside faces of the side walls (normals facing into the room)
+        if abs(poly.normal.x) > 0.99 and abs(abs(poly.center.x) - 2.0) < 1e-6:
+            want = (0.8, 0.1, 0.1) if poly.center.x < 0 else (0.1, 0.8, 0.1)
+            assert _diffuse_colour(room.materials[poly.material_index]) == want
+    for name, targets in (("bounce_courtyard", ["Ground"]), ("bounce_overhang", ["Ground", "Model"])):
+        scene = _open(paths[name])
+        assert list(scene["sb_targets"]) == targets
+        assert all(m is not None and _diffuse_colour(m) for o in bpy.data.objects if o.type == "MESH"
+                   for m in o.data.materials)
 
 
 def _uv_overlap_texels(mesh, res=256, tile=None):
