@@ -135,7 +135,7 @@ def read_exr(path: Path) -> np.ndarray:
     return np.ascontiguousarray(pixels[::-1])
 
 
-def _noise(a: np.ndarray, b: np.ndarray, mask: np.ndarray) -> dict:
+def noise_estimate(a: np.ndarray, b: np.ndarray, mask: np.ndarray) -> dict:
     """Noise of mean((a, b)) from the difference of two independent half-sample bakes, over the
     texels where both are finite.
 
@@ -170,15 +170,11 @@ def _bake_halves(obj: str, kind: str, target, samples: int, ao_distance: float |
     return halves, seconds, distance, domain
 
 
-def bake_scene_references(scene_name: str, samples: int | None = None,
-                          out_dir: Path | None = None, scenes_dir: Path | None = None) -> Path:
-    out = Path(out_dir or REFERENCES)
-    out.mkdir(parents=True, exist_ok=True)
-    (blend,) = generate.ensure_scenes([scene_name], scenes_dir)
-    cycles_bake.open_blend(blend)
-    checksums = generate.scene_checksums()
+def record_header(scene_name: str, blend: Path) -> dict:
+    """The start of a scene's JSON record, from the open file: where and with what it was baked,
+    and the checksums of its geometry (``bakes`` empty, to be filled)."""
     scene = bpy.context.scene
-    record = {
+    return {
         "scene": scene_name,
         "blend": blend.name,
         "blender_version": bpy.app.version_string,
@@ -191,9 +187,18 @@ def bake_scene_references(scene_name: str, samples: int | None = None,
             "sampling_pattern": scene.cycles.sampling_pattern,
             "seeds": list(SEEDS),
         },
-        "geometry_checksums": checksums,
+        "geometry_checksums": generate.scene_checksums(),
         "bakes": [],
     }
+
+
+def bake_scene_references(scene_name: str, samples: int | None = None,
+                          out_dir: Path | None = None, scenes_dir: Path | None = None) -> Path:
+    out = Path(out_dir or REFERENCES)
+    out.mkdir(parents=True, exist_ok=True)
+    (blend,) = generate.ensure_scenes([scene_name], scenes_dir)
+    cycles_bake.open_blend(blend)
+    record = record_header(scene_name, blend)
     started = time.perf_counter()
     # (object, target, kind, samples, distance case or None)
     bakes = [(obj, target, kind, n, None) for obj, target, ao_samples, irr_samples in SPECS.get(scene_name, [])
@@ -226,7 +231,7 @@ def bake_scene_references(scene_name: str, samples: int | None = None,
             entry.update(target="IMAGE", size=[target, target], uv_map="UVMap", margin=0,
                          covered_texels=int(mask.sum()),
                          non_finite_texels=int((mask & ~np.all(np.isfinite(mean[..., :3]), axis=-1)).sum()))
-        entry.update(file=path.name, noise=_noise(a, b, mask))
+        entry.update(file=path.name, noise=noise_estimate(a, b, mask))
         record["bakes"].append(entry)
         print(f"[references] {scene_name}/{obj} {kind}" + (f" within {case:g} m" if case is not None else "") +
               f": {n} spp, {seconds:.1f} s, "
@@ -249,12 +254,7 @@ def bake_variant_references(scene_name: str, samples: int | None = None, out_dir
     out.mkdir(parents=True, exist_ok=True)
     (blend,) = generate.ensure_scenes([scene_name], scenes_dir)
     cycles_bake.open_blend(blend)
-    scene = bpy.context.scene
-    record = {"scene": scene_name, "blend": blend.name, "blender_version": bpy.app.version_string,
-              "platform": f"{platform.system()} {platform.machine()}, {os.cpu_count()} CPU threads",
-              "cycles": {"device": "CPU", "adaptive_sampling": False, "denoising": False, "sample_clamp": 0.0,
-                         "sampling_pattern": scene.cycles.sampling_pattern, "seeds": list(SEEDS)},
-              "geometry_checksums": generate.scene_checksums(), "bakes": []}
+    record = record_header(scene_name, blend)
     started = time.perf_counter()
     for obj, size, variant, options, kinds in VARIANT_SPECS[scene_name]:
         options = dict(options)
@@ -263,7 +263,7 @@ def bake_variant_references(scene_name: str, samples: int | None = None, out_dir
                 record["bakes"].append(_bake_udim(blend, scene_name, obj, kind, samples or n, options, out))
             continue
         if variant in ("extrusion", "cage"):
-            options["sources"] = list(scene["sb_sources"])
+            options["sources"] = list(bpy.context.scene["sb_sources"])
         for kind, n in kinds.items():
             n = samples or n
             n += n % 2
@@ -283,7 +283,7 @@ def bake_variant_references(scene_name: str, samples: int | None = None, out_dir
                      "bake_type": KINDS[kind], "samples": n, "samples_per_half": n // 2, "ao_distance": distance,
                      "seconds": round(seconds, 2), "target": "IMAGE", "size": [size, size], "uv_map": "UVMap",
                      "margin": 0, "covered_texels": int(mask.sum()), "file": path.name,
-                     "noise": _noise(a, b, mask)}
+                     "noise": noise_estimate(a, b, mask)}
             record["bakes"].append(entry)
             print(f"[references] {scene_name}/{obj} {kind} ({variant}): {n} spp, {seconds:.1f} s, "
                   f"noise rmse {entry['noise']['rmse']:.5f}", flush=True)
@@ -319,7 +319,7 @@ def _bake_udim(blend: Path, scene_name: str, obj: str, kind: str, n: int, option
     entry = {"object": obj, "kind": kind, "variant": "udim", "options": options, "bake_type": KINDS[kind],
              "samples": n, "samples_per_half": n // 2, "ao_distance": distance, "seconds": round(seconds, 2),
              "target": "IMAGE_TILES", "uv_map": "UVMap", "margin": options["margin"], "tiles": files,
-             "noise": _noise(np.concatenate([flat_a, np.ones_like(flat_a[..., :1])], axis=2),
+             "noise": noise_estimate(np.concatenate([flat_a, np.ones_like(flat_a[..., :1])], axis=2),
                              np.concatenate([flat_b, np.ones_like(flat_b[..., :1])], axis=2), mask)}
     print(f"[references] {scene_name}/{obj} {kind} (udim, tiles {', '.join(files)}): {n} spp, {seconds:.1f} s, "
           f"noise rmse {entry['noise']['rmse']:.5f}", flush=True)
