@@ -2,6 +2,8 @@
 
     python3 build.py bench accuracy [--write-presets] [--only SCENE ...] [--quick] [--out DIR]
 
+(``--only bounce_room``: the bounced-light case alone, tests/benchmarks/bounce_accuracy.py.)
+
 For each case (scene, target object, AO or irradiance E/pi) it bakes the target's texels at the
 stored Cycles reference's size (blend_scenes/references/) with
 
@@ -853,6 +855,7 @@ def main(argv=None) -> int:
     import bpy  # noqa: F401  (before blend_scenes, which needs it first)
 
     from blend_scenes import cycles_bake, generate
+    from tests.benchmarks import bounce_accuracy
 
     started, load_before = time.perf_counter(), _load()
     cases = [c for c in CASES if not args.only or c.scene in args.only]
@@ -862,6 +865,8 @@ def main(argv=None) -> int:
         for case in (c for c in cases if c.scene == scene_name):
             cycles_bake.open_blend(path)  # afresh for each case: nothing one leaves behind affects the next
             results.append(measure_case(case, args))
+    # Bounced light (issue 26): its own reference and ladders (tests/benchmarks/bounce_accuracy.py).
+    bounced = bounce_accuracy.measure(args.quick) if not args.only or bounce_accuracy.SCENE in args.only else None
     # (Not in --quick runs: fewer samples than the references' would not pair the bakes.)
     differences = [] if args.skip_model_differences or args.quick else terminator_differences(args)
     presets, preset_lines = None, []
@@ -893,6 +898,10 @@ def main(argv=None) -> int:
     record = {"meta": meta, "cases": [{**dataclasses.asdict(r), "case": dataclasses.asdict(r.case),
                                        "measured": dates[r.case.label]} for r in results],
               "model_differences": differences, "presets": presets}
+    stored_path = args.out / "accuracy.json"
+    if bounced is None and stored_path.is_file():  # not measured in this run: as last measured
+        bounced = json.loads(stored_path.read_text()).get("bounced_light")
+    record["bounced_light"] = bounced
     if args.write_presets and not args.quick:  # the distances from Cycles of the cases as they now stand
         from addon import planning
         from tools import calibrate_presets
@@ -904,7 +913,8 @@ def main(argv=None) -> int:
         preset_lines = check_presets_are_read()
     args.out.mkdir(parents=True, exist_ok=True)
     plot(results, args.out / "accuracy.png")
-    (args.out / "accuracy.md").write_text(markdown(results, differences, presets, preset_lines, meta))
+    (args.out / "accuracy.md").write_text(markdown(results, differences, presets, preset_lines, meta)
+                                          + "\n".join(bounce_accuracy.markdown(bounced)) + ("\n" if bounced else ""))
     (args.out / "accuracy.json").write_text(json.dumps(record, indent=1) + "\n")
     print("\n".join(time_tables(results)))
     print(f"wrote {args.out / 'accuracy.md'}, accuracy.png, accuracy.json in {meta['total_minutes']:.1f} min")
