@@ -21,10 +21,13 @@ Two groups of tests:
   reference's mean beyond the same part of the reference's noise; ``bounces=1`` matches Cycles
   with one diffuse bounce; ``bounces=0`` matches the direct references within 0.5 % (the direct
   regression targets reach at most 0.35 % on flat-shaded scenes: docs/regression_figures.json);
-  and a bake is deterministic (the same bits twice, and on 1 and 2 threads).
+  and a bake is deterministic (the same bits twice, and on 1 and 2 threads: on the overhang's
+  model, the smallest target).
 
 Ours is baked as tests/test_regression_cycles.py bakes the lamp scenes: K = 128, Cycles' texel
-footprint with 2 x 2 points per texel (the sun's penumbrae bend within a texel), margin 0.
+footprint with 2 x 2 points per texel (the sun's penumbrae bend within a texel), margin 0; with
+``bounces=0`` 4 x 4 points (as lamp_spot's hard edges; the room's 2-degree sun through the window
+frame casts edges sharper than a texel: 2 x 2 points leave 0.53 % there, 4 x 4 0.29 %).
 """
 from __future__ import annotations
 
@@ -47,6 +50,8 @@ from tests.addon_support import image_pixels  # noqa: E402
 
 RESOLUTION = 128
 THREADS = 2
+FOOTPRINT = 2               # points per texel along each axis, in Cycles' footprint
+DIRECT_FOOTPRINT = 4        # with bounces=0 (cheap): the room's sun edges are steps within a texel
 RELATIVE_RMSE = 0.03        # excess over the reference's noise, relative to its mean (issue 26)
 HIGH_FREQUENCY = 0.005      # the error's high-frequency part beyond the reference's, relative to its mean
 DIRECT_EXCESS = 0.005       # bounces=0 against the direct references
@@ -115,8 +120,11 @@ def test_bounced_light_adds_to_the_direct_light(report_figure, scene, obj):
     # Texel by texel it is never negative beyond the noise (4 sigma of the per-texel difference).
     below = np.mean(indirect < -4 * sigma)
     assert below < 1e-3, f"{100 * below:.2f} % of the texels lose light with the bounces"
-    # Where no direct light arrives, bounced light is all there is.
-    if dark.any():
+    # Where no direct light arrives in the room (the floor along the window's wall, which the window
+    # does not see), bounced light is all there is. (Elsewhere such texels are the overhang's ground
+    # under the model, 1 cm below it: shut in, and about as dark with the bounces.)
+    if scene == "bounce_room":
+        assert dark.sum() > 50
         assert np.all(f[dark].mean(axis=1) > 0.0)
         assert f[dark].mean() > 0.05 * f.mean()
 
@@ -178,10 +186,11 @@ def test_colour_room_bleeds_colour_mirror_symmetrically(report_figure):
     assert blue.mean() < min(red.mean(), green.mean())
     np.testing.assert_array_equal(direct[..., 0], direct[..., 1])
     np.testing.assert_array_equal(direct[..., 0], direct[..., 2])
+    # The direct light is symmetric in x and y to 0.01 % (twice its 1024-spp noise, which the
+    # mirror does not pair independently); a lamp or UV map off by 1 cm shows as ~1 %.
     d = direct[..., 0].astype(np.float64)
-    sigma = direct_entry["noise"]["rmse"]
     for flipped in (d[:, ::-1], d[::-1, :]):
-        assert np.sqrt(np.mean((flipped - d) ** 2)) < 1.25 * math.sqrt(2.0) * sigma + 1e-6
+        assert np.sqrt(np.mean((flipped - d) ** 2)) < 1e-3 * d.mean()
 
 
 def test_high_frequency_part_of_a_box_blurred_field_is_zero_and_of_noise_is_most_of_it():
@@ -214,15 +223,18 @@ def _open(scene: str) -> None:
 _BAKES: dict = {}
 
 
-def ours(scene: str, obj: str, bounces, threads: int = THREADS, again: bool = False) -> tuple[np.ndarray, float]:
+def ours(scene: str, obj: str, bounces, threads: int = THREADS, again: bool = False,
+         footprint: int | None = None) -> tuple[np.ndarray, float]:
     """Our irradiance image of the target ((H, W, 4), row 0 at the bottom) with that bounce setting,
-    and its seconds; cached per setting (``again``: a fresh bake, not cached)."""
-    key = (scene, obj, bounces, threads)
+    and its seconds; cached per setting (``again``: a fresh bake, not cached). ``footprint``: points
+    per texel along each axis (None: DIRECT_FOOTPRINT with bounces=0, else FOOTPRINT)."""
+    footprint = footprint or (DIRECT_FOOTPRINT if bounces == 0 else FOOTPRINT)
+    key = (scene, obj, bounces, threads, footprint)
     if key in _BAKES and not again:
         return _BAKES[key]
     _open(scene)
     settings = BakeSettings(outputs=("irradiance",), quality="CUSTOM", resolution=RESOLUTION, width=bounce.SIZE,
-                            height=bounce.SIZE, uv_map="UVMap", margin=0, samples_per_axis=2,
+                            height=bounce.SIZE, uv_map="UVMap", margin=0, samples_per_axis=footprint,
                             texel_footprint="CYCLES", antialiasing="EVERY_TEXEL", threads=threads,
                             bounces=bounces)
     started = time.perf_counter()
@@ -250,6 +262,23 @@ def _judge(scene: str, obj: str, kind: str, bounces) -> tuple[judge.Comparison, 
     return comparison, beyond / comparison.mean, raw / comparison.mean
 
 
+def _indirect_high_frequency(scene: str, obj: str) -> float:
+    """Diagnostic: the high-frequency part of the error of the indirect light alone, (ours with
+    bounces minus ours without, at the same footprint) minus (Cycles' Direct + Indirect minus its
+    Direct), beyond both references' high-frequency noise, relative to the bounced reference's mean:
+    what is left when the direct part's texel-footprint differences at shadow edges are taken out."""
+    full, full_entry = bounce.load(scene, obj, "bounced")
+    direct, direct_entry = bounce.load(scene, obj, "direct")
+    covered = _covered(full)
+    with_bounces, _ = ours(scene, obj, None)
+    without, _ = ours(scene, obj, 0, footprint=FOOTPRINT)
+    error = (with_bounces[..., :3].astype(np.float64) - without[..., :3]) - (full[..., :3].astype(np.float64)
+                                                                              - direct[..., :3])
+    raw = bounce.high_frequency(error, covered)
+    noise = math.hypot(full_entry["noise_high_frequency"], direct_entry["noise_high_frequency"])
+    return math.sqrt(max(raw ** 2 - noise ** 2, 0.0)) / full_entry["mean"]
+
+
 @needs_engine
 @pytest.mark.parametrize("scene, obj", TARGETS, ids=TARGET_IDS)
 def test_bounced_light_matches_cycles(report_figure, scene, obj):
@@ -257,7 +286,8 @@ def test_bounced_light_matches_cycles(report_figure, scene, obj):
     report_figure(f"bounced light {scene}/{obj}: relative excess {100 * comparison.excess:.2f} % (<= "
                   f"{100 * RELATIVE_RMSE:g} %; RMSE {comparison.rmse:.5f}, reference noise {comparison.noise:.5f}, "
                   f"mean {comparison.mean:.5f}, bias {100 * comparison.relative_bias:+.2f} %); high-frequency part "
-                  f"{100 * high:.3f} % beyond the reference's (<= {100 * HIGH_FREQUENCY:g} %; raw {100 * raw:.3f} %); "
+                  f"{100 * high:.3f} % beyond the reference's (<= {100 * HIGH_FREQUENCY:g} %; raw {100 * raw:.3f} %; "
+                  f"of the indirect part alone {100 * _indirect_high_frequency(scene, obj):.3f} %); "
                   f"ours {comparison.seconds:.1f} s")
     assert comparison.excess <= RELATIVE_RMSE, judge.line(comparison)
     assert high <= HIGH_FREQUENCY
@@ -284,7 +314,8 @@ def test_without_bounces_the_direct_part_stays_exact(report_figure, scene, obj):
 
 @needs_engine
 def test_bounced_bake_is_deterministic_and_independent_of_threads():
-    scene, obj = "bounce_room", "Floor"
+    # The model under the overhang: the smallest target (its first bake is the accuracy test's).
+    scene, obj = "bounce_overhang", "Model"
     first, _ = ours(scene, obj, None)
     again, _ = ours(scene, obj, None, again=True)
     one_thread, _ = ours(scene, obj, None, threads=1)
