@@ -141,10 +141,7 @@ def bake_scene(scene_name: str, samples: int | None = None, out_dir: Path | None
             print(f"[bounce references] {scene_name}/{obj} {kind}: {n} spp, {seconds:.1f} s, mean {level:.5f}, "
                   f"noise {noise['rmse']:.5f} ({100 * noise['rmse'] / level:.2f} %), high-frequency "
                   f"{100 * entry['noise_high_frequency'] / level:.2f} %", flush=True)
-    record["seconds_total"] = round(time.perf_counter() - started, 2)
-    path = out / f"{scene_name}.json"
-    path.write_text(json.dumps(record, indent=1) + "\n")
-    return path
+    return references.write_record(record, started, out)
 
 
 def load(scene: str, obj: str, kind: str, ref_dir: Path | None = None):

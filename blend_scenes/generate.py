@@ -966,17 +966,22 @@ def _floating_cube(name: str, size: float, location, yaw: float = 0.3) -> bpy.ty
     return obj
 
 
-def _emissive_material(name: str, colour, strength: float) -> bpy.types.Material:
+def _shader_material(name: str, node_type: str, inputs: dict, output: str) -> bpy.types.Material:
+    """A material of one shader node (``node_type`` with ``inputs`` set) into the Material Output."""
     mat = bpy.data.materials.new(name)
     _ensure_nodes(mat)
     tree = mat.node_tree
     tree.nodes.clear()
-    emission = tree.nodes.new("ShaderNodeEmission")
-    emission.inputs["Color"].default_value = (*colour, 1.0)
-    emission.inputs["Strength"].default_value = strength
-    output = tree.nodes.new("ShaderNodeOutputMaterial")
-    tree.links.new(emission.outputs["Emission"], output.inputs["Surface"])
+    shader = tree.nodes.new(node_type)
+    for key, value in inputs.items():
+        shader.inputs[key].default_value = value
+    out = tree.nodes.new("ShaderNodeOutputMaterial")
+    tree.links.new(shader.outputs[output], out.inputs["Surface"])
     return mat
+
+
+def _emissive_material(name: str, colour, strength: float) -> bpy.types.Material:
+    return _shader_material(name, "ShaderNodeEmission", {"Color": (*colour, 1.0), "Strength": strength}, "Emission")
 
 
 def build_lamp_sun(scene) -> None:
@@ -1059,15 +1064,7 @@ BOUNCE_SKY = (0.35, 0.55, 1.0)
 
 def _diffuse_material(name: str, colour) -> bpy.types.Material:
     """A Diffuse BSDF of `colour` (roughness 0: Lambertian) into the Material Output."""
-    mat = bpy.data.materials.new(name)
-    _ensure_nodes(mat)
-    tree = mat.node_tree
-    tree.nodes.clear()
-    diffuse = tree.nodes.new("ShaderNodeBsdfDiffuse")
-    diffuse.inputs["Color"].default_value = (*colour, 1.0)
-    diffuse.inputs["Roughness"].default_value = 0.0
-    output = tree.nodes.new("ShaderNodeOutputMaterial")
-    tree.links.new(diffuse.outputs["BSDF"], output.inputs["Surface"])
+    mat = _shader_material(name, "ShaderNodeBsdfDiffuse", {"Color": (*colour, 1.0), "Roughness": 0.0}, "BSDF")
     mat.diffuse_color = (*colour, 1.0)
     return mat
 

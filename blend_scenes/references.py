@@ -192,6 +192,14 @@ def record_header(scene_name: str, blend: Path) -> dict:
     }
 
 
+def write_record(record: dict, started: float, out: Path) -> Path:
+    """Write a scene's JSON record (``<out>/<scene>.json``) with the seconds since ``started``."""
+    record["seconds_total"] = round(time.perf_counter() - started, 2)
+    path = out / f"{record['scene']}.json"
+    path.write_text(json.dumps(record, indent=1) + "\n")
+    return path
+
+
 def bake_scene_references(scene_name: str, samples: int | None = None,
                           out_dir: Path | None = None, scenes_dir: Path | None = None) -> Path:
     out = Path(out_dir or REFERENCES)
@@ -236,10 +244,7 @@ def bake_scene_references(scene_name: str, samples: int | None = None,
         print(f"[references] {scene_name}/{obj} {kind}" + (f" within {case:g} m" if case is not None else "") +
               f": {n} spp, {seconds:.1f} s, "
               f"noise rmse {entry['noise']['rmse']:.5f}", flush=True)
-    record["seconds_total"] = round(time.perf_counter() - started, 2)
-    path = out / f"{scene_name}.json"
-    path.write_text(json.dumps(record, indent=1) + "\n")
-    return path
+    return write_record(record, started, out)
 
 
 def variant_path(scene: str, obj: str, kind: str, variant: str, out_dir: Path | None = None) -> Path:
@@ -287,10 +292,7 @@ def bake_variant_references(scene_name: str, samples: int | None = None, out_dir
             record["bakes"].append(entry)
             print(f"[references] {scene_name}/{obj} {kind} ({variant}): {n} spp, {seconds:.1f} s, "
                   f"noise rmse {entry['noise']['rmse']:.5f}", flush=True)
-    record["seconds_total"] = round(time.perf_counter() - started, 2)
-    path = out / f"{scene_name}.json"
-    path.write_text(json.dumps(record, indent=1) + "\n")
-    return path
+    return write_record(record, started, out)
 
 
 def _bake_udim(blend: Path, scene_name: str, obj: str, kind: str, n: int, options: dict, out: Path) -> dict:
