@@ -193,10 +193,14 @@ def test_bounce_scene_specifics(scenes):
         _open(paths[name])
         bm = bmesh.new()
         bm.from_mesh(bpy.data.objects["Room"].data)
-        open_edges = [[tuple(v.co) for v in e.verts] for e in bm.edges if not e.is_manifold]
+        assert all(e.is_manifold for e in bm.edges), f"{name}: the shell (its rim closing the bottom) must be closed"
+        bottom = {tuple(round(c, 6) for c in v.co) for v in bm.verts if v.co.z == 0.0}
         bm.free()
-        assert open_edges and all(z == 0.0 and max(abs(x), abs(y)) == 2.0 for edge in open_edges
-                                  for x, y, z in edge), f"{name}: the shell must close on the 4 m floor"
+        # No face of the shell lies on the floor: at z = 0 it has its inner loop, on the floor's
+        # edges, and its outer one, 20 cm out.
+        assert {max(abs(x), abs(y)) for x, y, _ in bottom} == {2.0, 2.2}, name
+        assert {(x, y) for x, y, _ in bottom if max(abs(x), abs(y)) == 2.0} >= {(2.0, 2.0), (-2.0, 2.0), (2.0, -2.0),
+                                                                              (-2.0, -2.0)}
         floor = np.array([v.co[:] for v in bpy.data.objects["Floor"].data.vertices])
         assert np.array_equal(np.abs(floor[:, :2]), np.full((4, 2), 2.0)) and not floor[:, 2].any()
         colours = {_diffuse_colour(m) for o in bpy.data.objects if o.type == "MESH" for m in o.data.materials}
