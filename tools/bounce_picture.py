@@ -8,7 +8,7 @@ through one window by a low sun and a blue sky): Cycles' Diffuse bake with Direc
 and ours with ``bounces=0`` (direct light only, what the add-on baked before bounced light). All
 three share one exposure (the reference's mean mapped to mid grey) and the sRGB curve; texels are
 drawn as squares (nearest neighbour), so the picture shows what the lightmap holds. The titles give
-each bake's time and its relative RMSE against the reference.
+our bakes' times and their relative RMSE against the reference.
 
 Needs the bounced-light engine (``BakeSettings.bounces``); without it the script says so and
 exits with status 2, writing nothing.
@@ -84,18 +84,18 @@ def main(argv=None) -> int:
     def error(pixels):
         return float(np.sqrt(np.mean((pixels[covered][:, :3] - reference[covered][:, :3]) ** 2)) / mean)
 
-    panels = [(reference, f"Cycles, {entry['samples']} spp ({entry['seconds']:.0f} s)"),
+    panels = [(reference, f"Cycles, Direct + Indirect, {entry['samples']} spp\n(the reference)"),
               (ours, f"Silhouette Bake, bounces = scene's ({ours_seconds:.1f} s)\nRMSE {100 * error(ours):.1f} %"),
               (direct, f"Silhouette Bake, direct only ({direct_seconds:.1f} s)\nRMSE {100 * error(direct):.0f} %")]
-    figure, axes = plt.subplots(1, 3, figsize=(12, 4.4), dpi=100)
+    figure, axes = plt.subplots(1, 3, figsize=(12, 4.6), dpi=100)
     for axis, (pixels, title) in zip(axes, panels, strict=True):
         # Row 0 is the bottom (Blender's order): draw with origin "lower" so +Y (the sunlit back wall) is up.
         axis.imshow(_tone(pixels[..., :3], exposure), origin="lower", interpolation="nearest")
         axis.set_title(title, fontsize=10)
         axis.set_xticks([])
         axis.set_yticks([])
-    figure.suptitle("bounce_room: the floor's lightmap (64 x 64 texels), E/pi with the light that bounced", fontsize=11)
-    figure.tight_layout()
+    figure.suptitle("bounce_room: the floor's lightmap (64 x 64 texels) under a window, E/pi", fontsize=11)
+    figure.tight_layout(rect=(0.0, 0.0, 1.0, 0.94))
     args.out.parent.mkdir(parents=True, exist_ok=True)
     figure.savefig(args.out)
     print(f"wrote {args.out}")
