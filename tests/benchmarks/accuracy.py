@@ -809,7 +809,9 @@ def _load():
 
 def _stored_result(record: dict) -> CaseResult:
     """A CaseResult read back from docs/accuracy.json."""
-    case = Case(**{**record["case"], "samples": tuple(record["case"]["samples"])})
+    # JSON gives lists; a Case holds tuples (it is a dict key in _merge_stored).
+    case = Case(**{**record["case"], "samples": tuple(record["case"]["samples"]),
+                   "without": tuple(tuple(pair) for pair in record["case"].get("without", ()))})
     fields = {k: v for k, v in record.items() if k not in ("case", "runs", "measured")}
     result = CaseResult(case=case, **{**fields, "size": tuple(fields["size"])})
     result.runs = [Run(**r) for r in record["runs"]]
