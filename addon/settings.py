@@ -29,6 +29,8 @@ SH_LAYOUTS = sh_layouts.LAYOUTS
 ROUGHNESS_SOURCES = ("MATERIAL", "SETTING")
 #: Largest image side the add-on accepts (Blender's own limit is 65536).
 MAX_IMAGE_SIZE = 65536
+#: Most diffuse bounces a bake takes (Cycles' own limit is 1024; beyond a few dozen nothing changes).
+MAX_BOUNCES = 1024
 
 
 @dataclass(frozen=True)
@@ -100,6 +102,9 @@ class BakeSettings:
     - ``transparency``: ``"MATERIAL"`` (occluders let light through as their materials' alpha and
       Transparent BSDFs say, as Cycles' shadows do: ``blender/materials.py``) or ``"OPAQUE"``
       (every occluder blocks light).
+    - ``bounces``: diffuse bounces of indirect light added to irradiance, vector irradiance and
+      band-1 SH (``addon/bounce.py``): None = the scene's Cycles limit (Light Paths > Max Bounces >
+      Diffuse, ``scene.cycles.diffuse_bounces``), 0 = direct light only.
     - ``sh_bands``: the SH order N of ``transfer``, ``transfer_cosine`` and ``sh``: bands
       l = 0 .. N-1, N^2 coefficients (2: L0 + L1, as ``sh1``; 3: L2, nine per channel).
     - ``sh_layout``: how ``sh`` is stored (``addon/sh_layouts.py``): ``"SLOAN"`` (Blender's world
@@ -128,6 +133,7 @@ class BakeSettings:
     attribute_prefix: str = "sb_"
     bent_normal_space: str = "WORLD"
     ao_distance: float | None = None
+    bounces: int | None = None
     threads: int | None = None
     use_selected_to_active: bool = False
     use_cage: bool = False
@@ -187,6 +193,11 @@ class BakeSettings:
                 raise ValueError(f"ao_distance must be None (the world's), a distance >= 0 or inf, "
                                  f"got {self.ao_distance!r}")
             object.__setattr__(self, "ao_distance", float(self.ao_distance))
+        if self.bounces is not None:
+            if isinstance(self.bounces, bool) or int(self.bounces) != self.bounces or not 0 <= self.bounces <= MAX_BOUNCES:
+                raise ValueError(f"bounces must be None (the scene's Cycles diffuse bounces) or an integer in "
+                                 f"[0, {MAX_BOUNCES}], got {self.bounces!r}")
+            object.__setattr__(self, "bounces", int(self.bounces))
         object.__setattr__(self, "sh_bands", sh_moments.check_bands(self.sh_bands, "sh_bands (the SH order)"))
         if "transfer_cosine" in ordered and self.sh_bands >= sh_moments.MAX_BANDS:
             raise ValueError(f"transfer_cosine needs one band more than its order: the SH order must be at most "
@@ -293,6 +304,7 @@ class BakeSettings:
         threads = int(props.threads) or render_threads(render)
         mode = getattr(props, "ao_distance_mode", "WORLD")
         ao_distance = None if mode == "WORLD" else math.inf if mode == "UNBOUNDED" else float(props.ao_distance)
+        bounces = int(props.bounces) if getattr(props, "bounces_mode", "CYCLES") == "CUSTOM" else None
         return cls(outputs=outputs, quality=props.quality, resolution=int(props.resolution), target=props.target,
                    image_source=props.image_source, width=int(props.width), height=int(props.height),
                    uv_map=props.uv_map, margin=int(props.margin), margin_type=margin_type(props, render),
@@ -302,7 +314,7 @@ class BakeSettings:
                    write_exr=bool(props.write_exr), exr_directory=props.exr_directory,
                    attribute_domain=props.attribute_domain, attribute_prefix=props.attribute_prefix,
                    bent_normal_space=props.bent_normal_space, ao_distance=ao_distance, threads=threads,
-                   lights=getattr(props, "lights", "SCENE"), file_format=getattr(props, "file_format", "EXR32"),
+                   bounces=bounces, lights=getattr(props, "lights", "SCENE"), file_format=getattr(props, "file_format", "EXR32"),
                    bent_normal_encoding=getattr(props, "bent_normal_encoding", "SIGNED"),
                    pack=getattr(props, "pack", ""), pack_into=getattr(props, "pack_into", ""),
                    image_layout=getattr(props, "image_layout", "PER_OBJECT"),

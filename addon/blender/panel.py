@@ -79,6 +79,10 @@ def draw_bake_ui(layout, context) -> None:
         col.prop(props, output.property_name)
     if any(o.radiance for o in chosen):
         layout.column().prop(props, "lights")
+        col = layout.column(align=True)
+        col.prop(props, "bounces_mode")
+        if props.bounces_mode == "CUSTOM":
+            col.prop(props, "bounces")
     col = layout.column()
     col.prop(props, "shading_normals")
     col.prop(props, "transparency")

@@ -146,6 +146,14 @@ class SILHOUETTE_BAKE_PG_settings(bpy.types.PropertyGroup):
     ao_distance: FloatProperty(name="Distance", default=10.0, min=0.0, soft_max=100.0, subtype="DISTANCE",
                                unit="LENGTH", description="Occluders farther than this along a direction do not "
                                                           "count (0: nothing occludes, as in Cycles)")
+    bounces_mode: EnumProperty(
+        name="Bounces", default="CYCLES",
+        description="Diffuse bounces of indirect light added to irradiance, vector irradiance and band-1 SH",
+        items=(("CYCLES", "From Cycles", "Render > Light Paths > Max Bounces > Diffuse, as Cycles' Diffuse bake "
+                                          "with Indirect"),
+               ("CUSTOM", "Custom", "The number of bounces below (0: direct light only)")))
+    bounces: IntProperty(name="Diffuse Bounces", default=4, min=0, max=1024, soft_max=16,
+                         description="Diffuse bounces of indirect light (0: direct light only)")
     threads: IntProperty(name="Threads", default=0, min=0, max=1024,
                          description="Worker threads for the core (0 = Blender's Performance > Threads: its fixed "
                                      "count, else all cores)")

@@ -72,6 +72,16 @@ def _resolution(text: str):
     return value
 
 
+def _bounces(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number of bounces >= 0, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected a whole number of bounces >= 0, got {text!r}")
+    return value
+
+
 def _ao_distance(text: str) -> float:
     value = text.strip().lower()
     if value in ("inf", "infinity", "unbounded"):
@@ -258,6 +268,10 @@ def parser() -> argparse.ArgumentParser:
                    type=_choice({"scene": "SCENE", "none": "NONE"}),
                    help="scene: the lamps and emissive materials add to irradiance, vector irradiance and SH, as "
                         "in Cycles' Diffuse bake; none: the world alone (default scene)")
+    p.add_argument("--bounces", dest="bounces_option", type=_bounces, default=None, metavar="N",
+                   help="diffuse bounces of indirect light added to irradiance, vector irradiance and band-1 SH "
+                        "(0: direct light only; default: the scene's setting, else Cycles' Light Paths > Max "
+                        "Bounces > Diffuse, as Cycles' Diffuse bake with Indirect)")
     p.add_argument("--shading-normals", dest="shading_normals", default=None, metavar="material|mesh",
                    type=_choice({"material": "MATERIAL", "mesh": "MESH"}),
                    help="material: integrate around the normal a material's node tree gives (Bump, Normal Map), as "
@@ -363,6 +377,8 @@ SETTING_FLAGS = {
     "ao_distance_mode": "--ao-distance",
     "ao_distance": "--ao-distance",
     "lights": "--lights",
+    "bounces_mode": "--bounces",
+    "bounces": "--bounces",
     "shading_normals": "--shading-normals",
     "transparency": "--transparency",
     "sh_bands": "--sh-order",
@@ -380,4 +396,4 @@ def property_flags() -> dict[str, str]:
 
 
 # Flags that set several properties, or a property under another name (resolve_properties).
-COMPOSITE_FLAGS = ("--outputs", "--resolution", "--size", "--out", "--ao-distance")
+COMPOSITE_FLAGS = ("--outputs", "--resolution", "--size", "--out", "--ao-distance", "--bounces")

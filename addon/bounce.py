@@ -1,0 +1,353 @@
+"""Bounced (indirect diffuse) light for the radiance outputs (pure numpy, no ``bpy``).
+
+The bake's direct light stays the core's exact, noise-free integral; this module adds the light
+that reached other surfaces first and was scattered on by their albedo, over ``bounces`` bounces
+(Cycles' diffuse bounce limit: the paths of the Diffuse bake with Direct + Indirect that scatter
+at most that many times before the shade point).
+
+Method:
+
+1. A **surface cache** over every occluder triangle: each triangle is cut into n x n equal
+   sub-triangles by a barycentric grid (n from its longest edge and the cache spacing, chosen from
+   the scene's surface area and :data:`CACHE_NODES`); a node at each sub-triangle's centroid holds
+   the patch's value, on both sides of the face (front: the side its normal points to).
+2. The **direct light** at every node and side, E/pi as the bake's own (the world and the lamps,
+   visibility from the contour edges), by the caller's ``direct(points)``.
+3. A **gather**: from each node, a fixed set of stratified cosine-weighted directions (a Fibonacci
+   spiral on the unit disc lifted to the hemisphere: equal weights, no randomness), the same set
+   in every node's frame so that neighbours see the same quadrature (no noise, no banding between
+   neighbours); each ray's closest hit (``core.Scene.closest_hits``) names the patch it sees, and
+   which side.  The hits are found once; every bounce is then a sparse average of the patches'
+   radiosity, B = albedo x (E/pi), so the iterations cost next to nothing.
+4. The **final gather** at the shade points: the same kind of ray set in each shade point's
+   shading frame (uniform in solid angle when vector irradiance or SH is asked for, whose
+   integrands have no cosine), rays below the point's face carrying nothing, as the direct part.
+
+Indirect E/pi = (1/pi) int L cos = the mean of the radiance seen along cosine-distributed rays,
+and the radiance leaving a diffuse patch is albedo x E/pi, so the bounce is a plain mean.  The
+world seen along a ray that misses is direct light, already in the result; so is an emitter's
+emission (the lamps code integrates emissive faces).  Deterministic: the rays, the hits and
+every sum are fixed by the geometry; the core's queries are thread-count independent.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import core
+from .surface_integration import SurfacePoints
+
+#: Outputs that bounced light is added to (the diffuse radiance outputs).
+BOUNCED_OUTPUTS = ("irradiance", "vector_irradiance", "sh1")
+#: About this many cache nodes (per side) over the whole scene; each triangle has one at least.
+CACHE_NODES = 6000
+#: Most sub-triangles along a triangle's edge.
+MAX_LEVEL = 64
+#: Rays per cache node for the bounces between surfaces, and per shade point for the last one.
+CACHE_RAYS = 256
+GATHER_RAYS = 512
+#: The core's resolution for the cache's direct light (at most the bake's).
+CACHE_RESOLUTION = 96
+#: Rays start this fraction of the scene's extent off their face (the face's own hit excluded).
+RAY_OFFSET = 1e-6
+#: Rays traced per closest-hit call (bounds the memory of a gather).
+CHUNK_RAYS = 1 << 20
+#: The default albedo where a material gives none (Cycles' default surface's diffuse part is 0.8
+#: base colour).
+DEFAULT_ALBEDO = 0.8
+
+
+@dataclass(frozen=True)
+class SurfaceCache:
+    """Patches of a triangle soup: ``level`` n per triangle (n*n sub-triangles), its first node in
+    ``first``; per node its triangle, position (the sub-triangle's centroid), the face's unit
+    normal and the albedo (RGB)."""
+
+    level: np.ndarray          # (M,) int64
+    first: np.ndarray          # (M,) int64
+    triangle: np.ndarray       # (C,) int64
+    position: np.ndarray       # (C, 3)
+    normal: np.ndarray         # (C, 3)
+    albedo: np.ndarray         # (C, 3)
+    spacing: float
+
+    def __len__(self) -> int:
+        return len(self.triangle)
+
+    def nodes_at(self, triangle: np.ndarray, barycentric: np.ndarray) -> np.ndarray:
+        """The node of each hit (triangle, barycentric weights of its corners 0, 1, 2)."""
+        n = self.level[triangle]
+        u = np.clip(barycentric[:, 1], 0.0, 1.0) * n
+        v = np.clip(barycentric[:, 2], 0.0, 1.0) * n
+        i = np.minimum(np.floor(u).astype(np.int64), n - 1)
+        j = np.minimum(np.floor(v).astype(np.int64), n - 1)
+        j = np.minimum(j, n - 1 - np.minimum(i, n - 1))
+        i = np.minimum(i, n - 1 - j)
+        upper = ((u - i) + (v - j) > 1.0) & (i < n - 1 - j)
+        return self.first[triangle] + j * (2 * n - j) + 2 * i + upper
+
+
+def sub_triangle_barycentrics(n: int) -> np.ndarray:
+    """(n*n, 3) centroids of the sub-triangles of level n, in :meth:`SurfaceCache.nodes_at`'s order."""
+    rows = []
+    for j in range(n):
+        for i in range(n - j):
+            rows.append((i + 1.0 / 3.0, j + 1.0 / 3.0))
+            if i < n - 1 - j:
+                rows.append((i + 2.0 / 3.0, j + 2.0 / 3.0))
+    uv = np.asarray(rows, np.float64) / n
+    return np.column_stack([1.0 - uv[:, 0] - uv[:, 1], uv[:, 0], uv[:, 1]])
+
+
+def build_cache(vertices: np.ndarray, triangles: np.ndarray, triangle_albedo: np.ndarray | None,
+                nodes: int = CACHE_NODES) -> SurfaceCache:
+    """The surface cache of a soup; ``triangle_albedo`` (M, 3, 3): each triangle's corners' RGB
+    albedo (None: :data:`DEFAULT_ALBEDO` everywhere)."""
+    corners = vertices[triangles]
+    cross = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+    double_area = np.linalg.norm(cross, axis=1)
+    normal = np.divide(cross, double_area[:, None], out=np.zeros_like(cross), where=double_area[:, None] > 0)
+    longest = np.max(np.linalg.norm(corners - np.roll(corners, 1, axis=1), axis=2), axis=1)
+    area = 0.5 * double_area.sum()
+    # Sub-triangles of edge h have about h^2 / 2 of area: the spacing that spends the budget.
+    spacing = math.sqrt(2.0 * area / max(nodes - len(triangles), 1)) if area > 0 else 1.0
+    level = np.clip(np.ceil(longest / spacing), 1, MAX_LEVEL).astype(np.int64)
+    level[double_area == 0] = 1
+    counts = level * level
+    first = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.int64)
+    triangle = np.repeat(np.arange(len(triangles)), counts)
+    barycentric = np.empty((int(counts.sum()), 3))
+    for n in np.unique(level):
+        rows = np.flatnonzero(level == n)
+        local = sub_triangle_barycentrics(int(n))
+        at = (first[rows][:, None] + np.arange(n * n)[None, :]).ravel()
+        barycentric[at] = np.tile(local, (len(rows), 1))
+    position = np.einsum("ck,ckj->cj", barycentric, corners[triangle])
+    if triangle_albedo is None:
+        albedo = np.full((len(triangle), 3), DEFAULT_ALBEDO)
+    else:
+        albedo = np.einsum("ck,ckj->cj", barycentric, np.asarray(triangle_albedo, np.float64)[triangle])
+    return SurfaceCache(level, first, triangle, position, normal[triangle], np.clip(albedo, 0.0, 1.0), spacing)
+
+
+def cosine_directions(count: int) -> np.ndarray:
+    """(count, 3) cosine-distributed directions about +z: a Fibonacci spiral on the unit disc
+    lifted to the hemisphere (Malley), each with the same weight."""
+    k = np.arange(count) + 0.5
+    r = np.sqrt(k / count)
+    phi = k * (math.pi * (3.0 - math.sqrt(5.0)))
+    return np.column_stack([r * np.cos(phi), r * np.sin(phi), np.sqrt(np.maximum(1.0 - r * r, 0.0))])
+
+
+def uniform_directions(count: int) -> np.ndarray:
+    """(count, 3) directions uniform in solid angle over the hemisphere about +z (a Fibonacci
+    lattice of equal-area cells), each with the weight 2 pi / count."""
+    k = np.arange(count) + 0.5
+    z = 1.0 - k / count
+    r = np.sqrt(np.maximum(1.0 - z * z, 0.0))
+    phi = k * (math.pi * (3.0 - math.sqrt(5.0)))
+    return np.column_stack([r * np.cos(phi), r * np.sin(phi), z])
+
+
+def tangent_frames(normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Two unit tangents per unit normal, continuous in the normal (Duff et al. 2017's branchless
+    basis; the same normal always gives the same frame)."""
+    x, y, z = normals[:, 0], normals[:, 1], normals[:, 2]
+    sign = np.where(z >= 0.0, 1.0, -1.0)
+    a = -1.0 / (sign + z)
+    b = x * y * a
+    t = np.column_stack([1.0 + sign * x * x * a, sign * b, -sign * x])
+    s = np.column_stack([b, sign + y * y * a, -y])
+    return t, s
+
+
+@dataclass
+class Gather:
+    """The patches seen from a set of points along a fixed ray set: ``seen`` (P, R) the node-side
+    index (2 * node + side; side 1 the back) each ray hits, -1 where it carries nothing (a miss,
+    or a ray below the point's face); ``directions`` (P, R, 3) only when kept."""
+
+    seen: np.ndarray
+    directions: np.ndarray | None = None
+
+
+def gather(scene, cache: SurfaceCache, origins: np.ndarray, normals: np.ndarray, faces: np.ndarray,
+           local: np.ndarray, offset: float, threads=None, progress=None, keep_directions: bool = False) -> Gather:
+    """The patches seen from ``origins`` along ``local`` (R, 3) directions about each unit normal
+    (``normals``); ``faces`` the points' face normals (rays below the face carry nothing).
+    ``progress(rays_done)`` returning False raises ``core.Cancelled``."""
+    count, rays = len(origins), len(local)
+    seen = np.full((count, rays), -1, np.int64)
+    kept = np.zeros((count, rays, 3)) if keep_directions else None
+    t, s = tangent_frames(normals)
+    start = origins + offset * faces
+    step = max(1, CHUNK_RAYS // max(rays, 1))
+    for lo in range(0, count, step):
+        hi = min(count, lo + step)
+        d = (local[None, :, 0, None] * t[lo:hi, None, :] + local[None, :, 1, None] * s[lo:hi, None, :]
+             + local[None, :, 2, None] * normals[lo:hi, None, :])
+        if kept is not None:
+            kept[lo:hi] = d
+        above = np.einsum("prj,pj->pr", d, faces[lo:hi]) > 0.0
+        o = np.broadcast_to(start[lo:hi, None, :], d.shape).reshape(-1, 3)
+        hits = scene.closest_hits(o, d.reshape(-1, 3), threads=threads)
+        tri = hits["triangle"]
+        node = np.full(len(tri), -1, np.int64)
+        hit = tri >= 0
+        if hit.any():
+            found = cache.nodes_at(tri[hit], hits["barycentric"][hit])
+            back = np.einsum("rj,rj->r", d.reshape(-1, 3)[hit], cache.normal[found]) > 0.0
+            node[hit] = 2 * found + back
+        node = node.reshape(hi - lo, rays)
+        node[~above] = -1
+        seen[lo:hi] = node
+        if progress is not None and progress(hi * rays) is False:
+            raise core.Cancelled("cancelled during the bounce pass")
+    return Gather(seen, kept)
+
+
+def mean_seen(seen: np.ndarray, radiosity: np.ndarray) -> np.ndarray:
+    """(P, 3) the mean over each row of ``seen`` of ``radiosity`` (2C, 3) (nothing where -1)."""
+    padded = np.vstack([radiosity, np.zeros((1, 3))])
+    total = np.zeros((len(seen), 3))
+    for c in range(3):
+        total[:, c] = padded[:, c][seen].sum(axis=1)
+    return total / max(seen.shape[1], 1)
+
+
+@dataclass
+class BounceStats:
+    """What a bounce pass did, for the plan and the report."""
+
+    nodes: int = 0
+    spacing: float = 0.0
+    cache_rays: int = 0
+    gather_rays: int = 0
+    bounces: int = 0
+    seconds: dict = field(default_factory=dict)
+
+    def line(self) -> str:
+        spent = ", ".join(f"{k} {v:.2f} s" for k, v in self.seconds.items())
+        return (f"bounced light: {self.bounces} bounce{'s' if self.bounces != 1 else ''} through a surface cache of "
+                f"{self.nodes} patches x 2 sides (spacing {self.spacing:.3g} m), {self.cache_rays} rays per patch, "
+                f"{self.gather_rays} per shade point" + (f" ({spent})" if spent else ""))
+
+
+class BounceSolver:
+    """The radiosity of the cache after ``bounces - 1`` bounces, and the final gather that adds the
+    last bounce to shade points.  ``direct(points: SurfacePoints, progress) -> (P, 3)`` is the bake's
+    own E/pi at surface points (world and lamps); the ``scene`` given to :meth:`solve` and
+    :meth:`add_indirect` is the core's Scene of the opaque occluders (the same triangles)."""
+
+    def __init__(self, vertices, triangles, triangle_albedo, bounces: int, direct, threads=None,
+                 cache_nodes: int = CACHE_NODES, cache_rays: int = CACHE_RAYS, gather_rays: int = GATHER_RAYS):
+        if bounces < 1:
+            raise ValueError(f"bounces must be at least 1 for a bounce pass, got {bounces}")
+        self.vertices = np.asarray(vertices, np.float64)
+        self.triangles = np.asarray(triangles, np.int64)
+        self.triangle_albedo = triangle_albedo
+        self.bounces = int(bounces)
+        self.direct = direct
+        self.threads = threads
+        self.cache_nodes, self.cache_rays, self.gather_rays = cache_nodes, cache_rays, gather_rays
+        extent = np.linalg.norm(self.vertices.max(axis=0) - self.vertices.min(axis=0)) if len(self.vertices) else 1.0
+        self.offset = RAY_OFFSET * max(float(extent), float(np.abs(self.vertices).max(initial=0.0)), 1e-30)
+        self.cache: SurfaceCache | None = None
+        self.radiosity: np.ndarray | None = None   # (2C, 3) albedo x E/pi after the bounces before the last
+        self.stats = BounceStats(bounces=self.bounces, cache_rays=cache_rays, gather_rays=gather_rays)
+
+    def solve(self, scene, progress=None) -> np.ndarray:
+        """The cache's radiosity (built once; ``progress(done, total)`` over its direct light and
+        gather, False cancels)."""
+        if self.radiosity is not None:
+            return self.radiosity
+        started = time.perf_counter()
+        cache = build_cache(self.vertices, self.triangles, self.triangle_albedo, self.cache_nodes)
+        count = len(cache)
+        self.stats.nodes, self.stats.spacing = count, cache.spacing
+        sides = np.concatenate([cache.normal, -cache.normal])
+        positions = np.concatenate([cache.position, cache.position])
+        points = SurfacePoints(positions, sides, positions, sides)
+        work = 2 * count + (2 * count * self.cache_rays if self.bounces > 1 else 0) // 64
+
+        def direct_progress(done, total):
+            return progress is None or progress(done * 2 * count // max(total, 1), work) is not False
+        irradiance = np.asarray(self.direct(points, direct_progress), np.float64)
+        # node-side order 2 * node + side
+        direct = np.empty((2 * count, 3))
+        direct[0::2], direct[1::2] = irradiance[:count], irradiance[count:]
+        self.stats.seconds["cache direct light"] = time.perf_counter() - started
+        albedo = np.repeat(cache.albedo, 2, axis=0)
+        total = direct
+        if self.bounces > 1:
+            t0 = time.perf_counter()
+            node_points = np.repeat(cache.position, 2, axis=0)
+            node_normals = np.empty((2 * count, 3))
+            node_normals[0::2], node_normals[1::2] = cache.normal, -cache.normal
+            seen = gather(scene, cache, node_points, node_normals, node_normals,
+                          cosine_directions(self.cache_rays), self.offset, self.threads,
+                          None if progress is None else
+                          lambda rays: progress(2 * count + rays // 64, work)).seen
+            for _ in range(self.bounces - 1):
+                total = direct + mean_seen(seen, albedo * total)
+            self.stats.seconds["cache bounces"] = time.perf_counter() - t0
+        self.cache = cache
+        self.radiosity = albedo * total
+        return self.radiosity
+
+    def add_indirect(self, scene, results: dict, points: SurfacePoints, progress=None) -> dict:
+        """``results`` (the core's outputs at ``points``) with the bounced light added to
+        :data:`BOUNCED_OUTPUTS` (new arrays; the others as they are)."""
+        wanted = [o for o in BOUNCED_OUTPUTS if o in results]
+        if not wanted or not len(points):
+            return results
+        radiosity = self.solve(scene, None if progress is None else lambda d, t: progress(d, 2 * t))
+        started = time.perf_counter()
+        directional = any(o != "irradiance" for o in wanted)
+        local = uniform_directions(self.gather_rays) if directional else cosine_directions(self.gather_rays)
+        normals = _unit(points.normal)
+        faces = points.geometric_normal
+        faces = np.where(np.einsum("qj,qj->q", faces, faces)[:, None] > 0.5, faces, normals)
+        count = len(points)
+        out = dict(results)
+        step = max(1, CHUNK_RAYS // self.gather_rays)
+        indirect = {o: np.zeros_like(np.asarray(results[o], np.float64)) for o in wanted}
+        padded = np.vstack([radiosity, np.zeros((1, 3))])
+        for lo in range(0, count, step):
+            hi = min(count, lo + step)
+            found = gather(scene, self.cache, points.surface_position[lo:hi], normals[lo:hi], faces[lo:hi],
+                           local, self.offset, self.threads, keep_directions=directional)
+            radiance = padded[found.seen]                       # (P, R, 3)
+            if not directional:
+                indirect["irradiance"][lo:hi] = radiance.mean(axis=1)
+            else:
+                weight = 2.0 * math.pi / self.gather_rays
+                d = found.directions
+                cosine = np.einsum("prj,pj->pr", d, normals[lo:hi])
+                if "irradiance" in indirect:
+                    indirect["irradiance"][lo:hi] = weight / math.pi * np.einsum("prc,pr->pc", radiance, cosine)
+                if "vector_irradiance" in indirect:
+                    indirect["vector_irradiance"][lo:hi] = weight * np.einsum("prc,prj->pcj", radiance, d)
+                if "sh1" in indirect:
+                    basis = np.stack([np.full(d.shape[:2], 0.2820948), -0.4886025 * d[..., 1],
+                                      0.4886025 * d[..., 2], -0.4886025 * d[..., 0]], axis=-1)
+                    indirect["sh1"][lo:hi] = weight * np.einsum("prc,prk->pck", radiance, basis)
+            if progress is not None and progress(count + hi, 2 * count) is False:
+                raise core.Cancelled("cancelled during the bounce pass")
+        self.stats.seconds["final gather"] = self.stats.seconds.get("final gather", 0.0) + time.perf_counter() - started
+        for name in wanted:
+            out[name] = np.asarray(results[name], np.float64) + indirect[name]
+        return out
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    length = np.linalg.norm(v, axis=1, keepdims=True)
+    return np.divide(v, length, out=np.zeros_like(v), where=length > 0)
+
+
+def bounced(outputs) -> tuple[str, ...]:
+    """The requested outputs that bounced light is added to."""
+    return tuple(o for o in outputs if o in BOUNCED_OUTPUTS)

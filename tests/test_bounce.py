@@ -1,0 +1,132 @@
+"""Bounced light (addon/bounce.py) against closed forms.
+
+- **The white furnace**: inside a closed box whose every point receives the same direct light
+  E0 (walls that emit uniformly), the light after N bounces is E0 (1 + a + ... + a^N) per colour
+  channel of albedo a, at every point and for any discretisation of the cache.
+- **A plate under the sky**: a square plate of albedo a under a uniform white world and a shade
+  point above it, facing it: the plate's top receives E/pi = 1, so the point gets 1 - F
+  directly (the sky around the plate) and a F bounced, F the point-to-polygon form factor
+  (Lambert's formula, computed here).  This checks the quadrature, the side a ray hits and the
+  cache's lookup, with the core's own direct light.
+- The cache's node lookup maps every sub-triangle's centroid to its own node.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from addon import bounce
+from addon.core import Scene
+from addon.surface_integration import SurfacePoints
+
+
+def box(half=1.0):
+    corners = np.array([[x, y, z] for x in (-half, half) for y in (-half, half) for z in (-half, half)], float)
+    quads = [(0, 1, 3, 2), (4, 6, 7, 5), (0, 4, 5, 1), (2, 3, 7, 6), (0, 2, 6, 4), (1, 5, 7, 3)]
+    triangles = [t for a, b, c, d in quads for t in ((a, b, c), (a, c, d))]
+    return corners, np.asarray(triangles, np.int64)
+
+
+def points_at(positions, normals):
+    positions, normals = np.asarray(positions, float), np.asarray(normals, float)
+    return SurfacePoints(positions, normals, positions, normals)
+
+
+def test_node_lookup_finds_each_sub_triangle():
+    vertices = np.array([[0, 0, 0], [3, 0, 0], [0, 2, 0], [5, 5, 1], [6, 5, 1], [5, 6, 1.2]], float)
+    triangles = np.array([[0, 1, 2], [3, 4, 5]])
+    cache = bounce.build_cache(vertices, triangles, None, nodes=60)
+    assert cache.level[0] > cache.level[1] >= 1
+    for t in range(2):
+        n = int(cache.level[t])
+        centroids = bounce.sub_triangle_barycentrics(n)
+        found = cache.nodes_at(np.full(len(centroids), t), centroids)
+        np.testing.assert_array_equal(found, cache.first[t] + np.arange(n * n))
+        # the corners and edges of the triangle land in one of its own sub-triangles
+        edges = np.array([[1, 0, 0], [0, 1, 0], [0, 0, 1], [0.5, 0.5, 0], [0, 0.5, 0.5], [0.5, 0, 0.5]])
+        found = cache.nodes_at(np.full(len(edges), t), edges)
+        assert np.all((found >= cache.first[t]) & (found < cache.first[t] + n * n))
+
+
+@pytest.mark.parametrize("bounces", [1, 2, 4])
+def test_white_furnace_follows_the_geometric_series(bounces):
+    vertices, triangles = box()
+    albedo = np.array([0.5, 0.8, 0.2])
+    direct_light = np.array([0.3, 0.5, 0.7])
+    corner_albedo = np.broadcast_to(albedo, (len(triangles), 3, 3))
+
+    def direct(points, _progress):
+        return np.broadcast_to(direct_light, (len(points), 3)).copy()
+    solver = bounce.BounceSolver(vertices, triangles, corner_albedo, bounces, direct, cache_nodes=400,
+                                 cache_rays=64, gather_rays=64)
+    rng = np.random.default_rng(3)
+    floor = np.column_stack([rng.uniform(-0.9, 0.9, (20, 2)), np.full(20, -1.0)])
+    points = points_at(floor, np.tile([0.0, 0.0, 1.0], (20, 1)))
+    with Scene(vertices, triangles) as scene:
+        result = solver.add_indirect(scene, {"irradiance": np.tile(direct_light, (20, 1))}, points)
+    expected = direct_light * sum(albedo ** k for k in range(bounces + 1))
+    np.testing.assert_allclose(result["irradiance"], np.tile(expected, (20, 1)), rtol=1e-12)
+
+
+def form_factor(point, normal, polygon):
+    """Lambert's point-to-polygon form factor (the cosine-weighted share of the hemisphere)."""
+    r = np.asarray(polygon, float) - point
+    r /= np.linalg.norm(r, axis=1, keepdims=True)
+    total = 0.0
+    for i in range(len(r)):
+        a, b = r[i], r[(i + 1) % len(r)]
+        cross = np.cross(a, b)
+        total += math.acos(np.clip(a @ b, -1, 1)) * (cross / np.linalg.norm(cross)) @ normal
+    return abs(total) / (2.0 * math.pi)
+
+
+def test_a_plate_under_the_sky_bounces_its_form_factor():
+    half, albedo = 1.0, 0.6
+    vertices = np.array([[-half, -half, 0], [half, -half, 0], [half, half, 0], [-half, half, 0]], float)
+    triangles = np.array([[0, 1, 2], [0, 2, 3]])
+    shade = np.array([[0.0, 0.0, 0.5], [0.4, -0.3, 0.8], [0.9, 0.9, 0.3]])
+    normals = np.tile([0.0, 0.0, -1.0], (3, 1))
+    with Scene(vertices, triangles) as scene:
+        def direct(points, _progress):
+            return scene.integrate(points.surface_position, points.normal, outputs=("irradiance",),
+                                   resolution=128)["irradiance"]
+        solver = bounce.BounceSolver(vertices, triangles, np.full((2, 3, 3), albedo), 3, direct, cache_nodes=200,
+                                     gather_rays=2048)
+        points = points_at(shade, normals)
+        direct_here = direct(points, None)
+        result = solver.add_indirect(scene, {"irradiance": direct_here}, points)
+    factors = np.array([form_factor(p, n, vertices) for p, n in zip(shade, normals)])
+    np.testing.assert_allclose(direct_here[:, 0], 1.0 - factors, atol=2e-3)
+    np.testing.assert_allclose(result["irradiance"][:, 0] - direct_here[:, 0], albedo * factors, rtol=5e-3)
+
+
+def test_vector_irradiance_and_sh1_agree_with_irradiance():
+    """E(n) = n . v holds for the bounced part too; SH's L0 is the hemisphere's mean radiance."""
+    vertices, triangles = box()
+
+    def direct(points, _progress):
+        return np.full((len(points), 3), 0.25)
+    solver = bounce.BounceSolver(vertices, triangles, None, 1, direct, cache_nodes=200, gather_rays=256)
+    points = points_at([[0.1, 0.2, -1.0]], [[0.0, 0.0, 1.0]])
+    zero = {"irradiance": np.zeros((1, 3)), "vector_irradiance": np.zeros((1, 3, 3)), "sh1": np.zeros((1, 3, 4))}
+    with Scene(vertices, triangles) as scene:
+        result = solver.add_indirect(scene, zero, points)
+    bounced = 0.25 * bounce.DEFAULT_ALBEDO  # every ray hits a wall of that radiance
+    np.testing.assert_allclose(result["irradiance"], bounced, rtol=1e-3)
+    np.testing.assert_allclose(result["vector_irradiance"][0, :, 2], math.pi * bounced, rtol=1e-3)
+    np.testing.assert_allclose(result["sh1"][0, :, 0], 2 * math.pi * 0.2820948 * bounced, rtol=1e-9)
+
+
+def test_the_same_bits_on_any_thread_count():
+    vertices, triangles = box()
+    with Scene(vertices, triangles) as scene:
+        def direct(points, _progress):
+            return np.abs(points.normal) * 0.5 + 0.1
+        runs = []
+        for threads in (1, 2):
+            solver = bounce.BounceSolver(vertices, triangles, None, 2, direct, threads=threads, cache_nodes=300)
+            points = points_at([[0.1, 0.2, -1.0], [-0.5, 1.0, 0.3]], [[0, 0, 1.0], [0, -1.0, 0]])
+            runs.append(solver.add_indirect(scene, {"irradiance": np.zeros((2, 3))}, points)["irradiance"])
+    np.testing.assert_array_equal(runs[0], runs[1])
