@@ -55,6 +55,13 @@ CACHE_RESOLUTION = 96
 RAY_OFFSET = 1e-6
 #: Rays traced per closest-hit call (bounds the memory of a gather).
 CHUNK_RAYS = 1 << 20
+#: Bounces where neither the bake nor Cycles says (Cycles' own default diffuse bounce limit).
+DEFAULT_BOUNCES = 4
+#: Closest-hit rays per second per thread, measured on a 4k-triangle sphere on these 2-core machines
+#: (1.3 M/s); the plan's expected time.
+RAYS_PER_SECOND = 1.3e6
+#: The bounce pass's expected error, as measured against Cycles (README, tests/test_bounce_cycles.py).
+EXPECTED_ERROR = "of the bounced part: about 1 % of its mean from the gather's directions, plus the cache's patch size"
 #: The default albedo where a material gives none (Cycles' default surface's diffuse part is 0.8
 #: base colour).
 DEFAULT_ALBEDO = 0.8
@@ -231,7 +238,7 @@ class BounceStats:
 
     def line(self) -> str:
         spent = ", ".join(f"{k} {v:.2f} s" for k, v in self.seconds.items())
-        return (f"bounced light: {self.bounces} bounce{'s' if self.bounces != 1 else ''} through a surface cache of "
+        return (f"computed {self.bounces} bounce{'s' if self.bounces != 1 else ''} through a surface cache of "
                 f"{self.nodes} patches x 2 sides (spacing {self.spacing:.3g} m), {self.cache_rays} rays per patch, "
                 f"{self.gather_rays} per shade point" + (f" ({spent})" if spent else ""))
 

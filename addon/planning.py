@@ -240,6 +240,7 @@ class Plan:
     light_summary: str = ""                             # "" when lamps play no part (no radiance output)
     lights: list[str] = field(default_factory=list)     # one line per lamp or emissive material
     materials: list[str] = field(default_factory=list)  # what the materials change: normals, transparency
+    bounce_lines: list[str] = field(default_factory=list)  # bounced light: the pass, or why none (bounce_cache)
     sh_lines: list[str] = field(default_factory=list)   # the SH orders integrated, and why (sh_plan_lines)
     #: Triangles left out because they cannot be used (mesh_checks.GeometryDefect, one per object
     #: and role); known once the geometry is read (the bake's plan, not the cheap one).
@@ -271,6 +272,7 @@ class Plan:
         if self.light_summary:
             out.append(f"Lamps: {self.light_summary}")
             out.extend(f"  {line}" for line in self.lights)
+        out.extend(f"Bounced light: {line}" for line in self.bounce_lines)
         out.extend(f"SH: {line}" for line in self.sh_lines)
         out.append(f"Occluders: {self.occluder_objects} objects, {self.occluder_instances} instances, "
                    f"{self.occluder_triangles:,} triangles")

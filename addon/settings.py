@@ -194,7 +194,8 @@ class BakeSettings:
                                  f"got {self.ao_distance!r}")
             object.__setattr__(self, "ao_distance", float(self.ao_distance))
         if self.bounces is not None:
-            if isinstance(self.bounces, bool) or int(self.bounces) != self.bounces or not 0 <= self.bounces <= MAX_BOUNCES:
+            whole = not isinstance(self.bounces, bool) and int(self.bounces) == self.bounces
+            if not whole or not 0 <= self.bounces <= MAX_BOUNCES:
                 raise ValueError(f"bounces must be None (the scene's Cycles diffuse bounces) or an integer in "
                                  f"[0, {MAX_BOUNCES}], got {self.bounces!r}")
             object.__setattr__(self, "bounces", int(self.bounces))
@@ -314,7 +315,8 @@ class BakeSettings:
                    write_exr=bool(props.write_exr), exr_directory=props.exr_directory,
                    attribute_domain=props.attribute_domain, attribute_prefix=props.attribute_prefix,
                    bent_normal_space=props.bent_normal_space, ao_distance=ao_distance, threads=threads,
-                   bounces=bounces, lights=getattr(props, "lights", "SCENE"), file_format=getattr(props, "file_format", "EXR32"),
+                   bounces=bounces, lights=getattr(props, "lights", "SCENE"),
+                   file_format=getattr(props, "file_format", "EXR32"),
                    bent_normal_encoding=getattr(props, "bent_normal_encoding", "SIGNED"),
                    pack=getattr(props, "pack", ""), pack_into=getattr(props, "pack_into", ""),
                    image_layout=getattr(props, "image_layout", "PER_OBJECT"),

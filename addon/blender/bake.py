@@ -39,7 +39,7 @@ from ..outputs import REGISTRY
 from ..results import BakeReport, TargetWork, assemble, baked_outputs, misses_note, post_process
 from ..settings import BakeSettings
 from ..transparency import OccluderSet
-from . import defects, export, glossy_materials, image_layout, images, memory
+from . import bounce_cache, defects, export, glossy_materials, image_layout, images, memory
 from . import lights as lights_module
 from . import materials, target_points
 from . import world as world_module
@@ -307,6 +307,7 @@ def _survey(scene, view_layer, depsgraph, settings, targets, sources=None, for_b
             result.lights = list(light_plan.lines)
             result.warnings.extend(light_plan.warnings)
     result.warnings.extend(udim_notes)
+    result.bounce_lines = bounce_cache.plan_lines(scene, settings, occluders.triangle_total)
     normals = materials.MaterialNormals(settings, selection)
     transparency = materials.MaterialTransparency.survey(settings, occluders)
     result.materials = normals.plan_lines() + transparency.plan_lines()
@@ -379,6 +380,8 @@ class PreparedBake:
     #: Visibility and radiance in one core call for the points on their faces
     #: (``surfaces.plan_calls``), decided once for the whole bake (None: not asked yet).
     together: bool | None = None
+    #: The bounced light's solver (``addon/bounce.py``; None: no bounce pass, direct light only).
+    bounce: object = field(default=None, repr=False, compare=False)
 
     @property
     def shade_points(self) -> int:
@@ -432,10 +435,11 @@ class PreparedBake:
         """The outputs at ``points`` (the shade points' or adaptive anti-aliasing's footprints'),
         through ``surfaces.integrate`` with this bake's occluders and arguments.  Sets ``core_path``."""
         done = surfaces.Integration()
-        results = surfaces.integrate(self.occluders(), points, self.integrate_arguments(), progress, done,
+        direct_progress, bounce_progress = bounce_cache.progress_shares(progress, self.bounce)
+        results = surfaces.integrate(self.occluders(), points, self.integrate_arguments(), direct_progress, done,
                                      self.core_scene, self.calls_together())
         self.core_path = done.path
-        return results
+        return bounce_cache.add_indirect(self, results, points, bounce_progress)
 
     def refine_points(self, results: dict, points=None, progress=None):
         """Adaptive anti-aliasing's passes 2 and 3 (``antialiasing.refine``) after the one-point
@@ -661,6 +665,7 @@ def _prepare(scene, view_layer, depsgraph, settings, targets, sources=None) -> P
         lights=list(survey.light_plan.lights) if survey.light_plan is not None else [],
         exr_directory=bpy.path.abspath(settings.exr_directory) if settings.write_exr else "",
         sources=[ob.name for ob in selection.sources], atlas_uvs=atlas_uvs)
+    bounce_cache.attach(prepared, scene, view_layer, occluders)
     if settings.adaptive:
         prepared.adaptive = antialiasing.AdaptiveBake(works, refiners, settings.samples_per_axis,
                                                       antialiasing.tolerances(settings.core_resolution))

@@ -1,0 +1,106 @@
+"""Bounced light through the bake engine (``bounces``): 0 is today's direct-only bake bit for bit,
+the default follows Cycles' diffuse bounce limit, the plan says what is computed and why, and a
+bounced bake is deterministic on any thread count and adds the light a closed form gives."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+bpy = pytest.importorskip("bpy")
+
+from addon import bounce  # noqa: E402
+from addon import surface_integration as surfaces  # noqa: E402
+from addon.blender import bake as engine  # noqa: E402
+from addon.cli.arguments import parser as build_parser  # noqa: E402
+from addon.cli.errors import UsageError  # noqa: E402
+from addon.settings import BakeSettings  # noqa: E402
+from tests.addon_support import blank, box_on_ground, select_only, uniform_world  # noqa: E402
+
+__all__ = ["blank"]
+
+
+def _settings(**kwargs):
+    base = dict(outputs=("irradiance",), quality="CUSTOM", resolution=32, width=16, height=16, margin=0,
+                samples_per_axis=1, target="IMAGE")
+    base.update(kwargs)
+    return BakeSettings(**base)
+
+
+def test_zero_bounces_is_the_direct_bake_bit_for_bit(blank):
+    ground, _cube = box_on_ground()
+    uniform_world((0.9, 0.8, 0.7))
+    select_only(ground)
+    prepared = engine.prepare(bpy.context, _settings(bounces=0, outputs=("irradiance", "sh1", "ao")))
+    assert prepared.bounce is None
+    results = prepared.compute()
+    # Today's computation, called directly: the surface integration alone.
+    direct = surfaces.integrate(prepared.occluders(), prepared.surface_points(), prepared.integrate_arguments(),
+                                together=prepared.calls_together())
+    for name in ("irradiance", "sh1", "ao"):
+        np.testing.assert_array_equal(results[name], direct[name])
+    assert any("direct light only" in line for line in prepared.plan.lines())
+
+
+def test_the_default_is_cycles_diffuse_bounce_limit(blank):
+    ground, _cube = box_on_ground()
+    uniform_world()
+    select_only(ground)
+    bpy.context.scene.cycles.diffuse_bounces = 0
+    assert engine.prepare(bpy.context, _settings()).bounce is None
+    bpy.context.scene.cycles.diffuse_bounces = 3
+    prepared = engine.prepare(bpy.context, _settings())
+    assert prepared.bounce is not None and prepared.bounce.bounces == 3
+    assert any("3 diffuse bounces (Cycles' diffuse bounce limit)" in line for line in prepared.plan.lines())
+    # Nothing takes bounced light: no bounce pass.
+    assert engine.prepare(bpy.context, _settings(outputs=("ao",))).bounce is None
+
+
+def test_bounced_light_on_the_ground_beside_a_box(blank):
+    """Next to a white box under a white sky the ground gets the light the box's side reflects:
+    at least albedo x (the box side's view factor) x (the side's own light), and the same bits on
+    one thread or two."""
+    ground, _cube = box_on_ground()
+    uniform_world()
+    select_only(ground)
+    runs = []
+    for threads in (1, 2):
+        prepared = engine.prepare(bpy.context, _settings(bounces=2, threads=threads))
+        runs.append(prepared.compute()["irradiance"])
+        direct = surfaces.integrate(prepared.occluders(), prepared.surface_points(), prepared.integrate_arguments(),
+                                    together=prepared.calls_together())["irradiance"]
+    np.testing.assert_array_equal(runs[0], runs[1])
+    indirect = runs[0] - direct
+    assert np.all(np.isfinite(indirect)) and np.all(indirect >= 0)
+    points = prepared.surface_points().surface_position
+    near = np.linalg.norm(points[:, :2] - [0.3, -0.2], axis=1) < 0.9
+    far = np.linalg.norm(points[:, :2] - [0.3, -0.2], axis=1) > 1.6
+    assert indirect[near].mean() > 3 * indirect[far].mean() > 0
+    # The box's unlit-by-ground sides see at most half the sky: their radiosity <= albedo.  The
+    # ground beside a face (its view factor there <= 1/2) gets at most albedo / 2.
+    assert indirect.max() < 0.5 * 0.8 + 1e-9
+    assert any(line.startswith("Bounced light: computed 2 bounces") for line in prepared.plan.lines())
+
+
+def test_cancel_during_the_bounce_pass(blank):
+    ground, _cube = box_on_ground()
+    uniform_world()
+    select_only(ground)
+    prepared = engine.prepare(bpy.context, _settings(bounces=1))
+    calls = []
+
+    def progress(done, total):
+        calls.append((done, total))
+        return done * 3 < total * 2  # stop inside the bounce pass (the last two thirds)
+    with pytest.raises(engine.Cancelled):
+        prepared.compute(progress)
+    assert calls and all(d <= t for d, t in calls)
+
+
+def test_the_command_line_flag():
+    options = build_parser().parse_args(["--bounces", "3"])
+    assert options.bounces_option == 3
+    with pytest.raises(UsageError, match="bounces"):
+        build_parser().parse_args(["--bounces", "-1"])
+    with pytest.raises(ValueError, match="bounces"):
+        BakeSettings(bounces=-2)
+    assert bounce.bounced(("ao", "irradiance", "sh1")) == ("irradiance", "sh1")
