@@ -136,7 +136,8 @@ def add_indirect(prepared, results: dict, points, progress=None) -> dict:
     with prepared.opaque_scene() as scene:
         results = prepared.bounce.add_indirect(scene, results, points, progress)
     done = prepared.bounce.stats.line()
-    prepared.plan.bounce_lines = [line for line in prepared.plan.bounce_lines if not line.startswith("computed")] + [done]
+    kept = [line for line in prepared.plan.bounce_lines if not line.startswith("computed")]
+    prepared.plan.bounce_lines = kept + [done]
     return results
 
 
