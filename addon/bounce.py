@@ -22,6 +22,9 @@ Method:
 4. The **final gather** at the shade points: the same kind of ray set in each shade point's
    shading frame (uniform in solid angle when vector irradiance or SH is asked for, whose
    integrands have no cosine), rays below the point's face carrying nothing, as the direct part.
+   It reads a continuous field: the patches' radiosity averaged onto the grid's vertices and
+   interpolated linearly within each patch, so that a ray sliding over a patch boundary changes
+   nothing abruptly (no patch-sized steps in the result).
 
 Indirect E/pi = (1/pi) int L cos = the mean of the radiance seen along cosine-distributed rays,
 and the radiance leaving a diffuse patch is albedo x E/pi, so the bounce is a plain mean.  The
@@ -80,12 +83,16 @@ class SurfaceCache:
     normal: np.ndarray         # (C, 3)
     albedo: np.ndarray         # (C, 3)
     spacing: float
+    #: The grid's vertices: each triangle's first in ``vertex_first``, ``vertex_count`` in all, and
+    #: the three of each patch (``patch_vertices`` (C, 3)), for the smooth field of :meth:`smooth`.
+    vertex_first: np.ndarray
+    vertex_count: int
+    patch_vertices: np.ndarray
 
     def __len__(self) -> int:
         return len(self.triangle)
 
-    def nodes_at(self, triangle: np.ndarray, barycentric: np.ndarray) -> np.ndarray:
-        """The node of each hit (triangle, barycentric weights of its corners 0, 1, 2)."""
+    def _cells(self, triangle: np.ndarray, barycentric: np.ndarray):
         n = self.level[triangle]
         u = np.clip(barycentric[:, 1], 0.0, 1.0) * n
         v = np.clip(barycentric[:, 2], 0.0, 1.0) * n
@@ -93,8 +100,42 @@ class SurfaceCache:
         j = np.minimum(np.floor(v).astype(np.int64), n - 1)
         j = np.minimum(j, n - 1 - np.minimum(i, n - 1))
         i = np.minimum(i, n - 1 - j)
-        upper = ((u - i) + (v - j) > 1.0) & (i < n - 1 - j)
+        fu, fv = u - i, v - j
+        upper = (fu + fv > 1.0) & (i < n - 1 - j)
+        return n, i, j, fu, fv, upper
+
+    def nodes_at(self, triangle: np.ndarray, barycentric: np.ndarray) -> np.ndarray:
+        """The node of each hit (triangle, barycentric weights of its corners 0, 1, 2)."""
+        n, i, j, _fu, _fv, upper = self._cells(triangle, barycentric)
         return self.first[triangle] + j * (2 * n - j) + 2 * i + upper
+
+    def vertices_at(self, triangle: np.ndarray, barycentric: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(H, 3) grid vertices around each hit and (H, 3) their linear weights (the hit's
+        barycentrics in its patch)."""
+        n, i, j, fu, fv, upper = self._cells(triangle, barycentric)
+        base = self.vertex_first[triangle]
+
+        def vertex(a, b):
+            return base + b * (n + 1) - (b * (b - 1)) // 2 + a
+        lower = np.column_stack([vertex(i, j), vertex(i + 1, j), vertex(i, j + 1)])
+        weights = np.column_stack([1.0 - fu - fv, fu, fv])
+        top = np.column_stack([vertex(i + 1, j), vertex(i, j + 1), vertex(i + 1, j + 1)])
+        top_weights = np.column_stack([1.0 - fv, 1.0 - fu, fu + fv - 1.0])
+        corners = np.where(upper[:, None], top, lower)
+        weights = np.clip(np.where(upper[:, None], top_weights, weights), 0.0, 1.0)
+        return corners, weights / weights.sum(axis=1, keepdims=True)
+
+    def smooth(self, values: np.ndarray) -> np.ndarray:
+        """(2V, 3) per grid vertex and side (2 * vertex + side) the mean of the patch-side values
+        ``values`` (2C, 3) around it: the continuous field the final gather reads."""
+        total = np.zeros((2 * self.vertex_count, values.shape[1]))
+        uses = np.zeros(2 * self.vertex_count)
+        for side in (0, 1):
+            for k in range(3):
+                at = 2 * self.patch_vertices[:, k] + side
+                np.add.at(total, at, values[side::2])
+                np.add.at(uses, at, 1.0)
+        return total / np.maximum(uses, 1.0)[:, None]
 
 
 def sub_triangle_barycentrics(n: int) -> np.ndarray:
@@ -109,6 +150,20 @@ def sub_triangle_barycentrics(n: int) -> np.ndarray:
     return np.column_stack([1.0 - uv[:, 0] - uv[:, 1], uv[:, 0], uv[:, 1]])
 
 
+def patch_vertices(n: int) -> np.ndarray:
+    """(n*n, 3) the grid vertices (row-major over the rows j of n + 1 - j vertices) of each
+    sub-triangle of level n, in :meth:`SurfaceCache.nodes_at`'s order."""
+    def vertex(i, j):
+        return j * (n + 1) - (j * (j - 1)) // 2 + i
+    rows = []
+    for j in range(n):
+        for i in range(n - j):
+            rows.append((vertex(i, j), vertex(i + 1, j), vertex(i, j + 1)))
+            if i < n - 1 - j:
+                rows.append((vertex(i + 1, j), vertex(i, j + 1), vertex(i + 1, j + 1)))
+    return np.asarray(rows, np.int64)
+
+
 def build_cache(vertices: np.ndarray, triangles: np.ndarray, triangle_albedo: np.ndarray | None,
                 nodes: int = CACHE_NODES) -> SurfaceCache:
     """The surface cache of a soup; ``triangle_albedo`` (M, 3, 3): each triangle's corners' RGB
@@ -117,27 +172,31 @@ def build_cache(vertices: np.ndarray, triangles: np.ndarray, triangle_albedo: np
     cross = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
     double_area = np.linalg.norm(cross, axis=1)
     normal = np.divide(cross, double_area[:, None], out=np.zeros_like(cross), where=double_area[:, None] > 0)
-    longest = np.max(np.linalg.norm(corners - np.roll(corners, 1, axis=1), axis=2), axis=1)
     area = 0.5 * double_area.sum()
-    # Sub-triangles of edge h have about h^2 / 2 of area: the spacing that spends the budget.
+    # Patches of about h^2 / 2 of area each: the spacing h that spends the budget.
     spacing = math.sqrt(2.0 * area / max(nodes - len(triangles), 1)) if area > 0 else 1.0
-    level = np.clip(np.ceil(longest / spacing), 1, MAX_LEVEL).astype(np.int64)
+    level = np.clip(np.ceil(np.sqrt(double_area) / spacing), 1, MAX_LEVEL).astype(np.int64)
     level[double_area == 0] = 1
     counts = level * level
     first = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.int64)
     triangle = np.repeat(np.arange(len(triangles)), counts)
+    vertex_counts = (level + 1) * (level + 2) // 2
+    vertex_first = np.concatenate([[0], np.cumsum(vertex_counts)[:-1]]).astype(np.int64)
     barycentric = np.empty((int(counts.sum()), 3))
+    corners_of = np.empty((int(counts.sum()), 3), np.int64)
     for n in np.unique(level):
         rows = np.flatnonzero(level == n)
         local = sub_triangle_barycentrics(int(n))
         at = (first[rows][:, None] + np.arange(n * n)[None, :]).ravel()
         barycentric[at] = np.tile(local, (len(rows), 1))
+        corners_of[at] = (vertex_first[rows][:, None, None] + patch_vertices(int(n))[None]).reshape(-1, 3)
     position = np.einsum("ck,ckj->cj", barycentric, corners[triangle])
     if triangle_albedo is None:
         albedo = np.full((len(triangle), 3), DEFAULT_ALBEDO)
     else:
         albedo = np.einsum("ck,ckj->cj", barycentric, np.asarray(triangle_albedo, np.float64)[triangle])
-    return SurfaceCache(level, first, triangle, position, normal[triangle], np.clip(albedo, 0.0, 1.0), spacing)
+    return SurfaceCache(level, first, triangle, position, normal[triangle], np.clip(albedo, 0.0, 1.0), spacing,
+                        vertex_first, int(vertex_counts.sum()), corners_of)
 
 
 def cosine_directions(count: int) -> np.ndarray:
@@ -173,22 +232,36 @@ def tangent_frames(normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 @dataclass
 class Gather:
-    """The patches seen from a set of points along a fixed ray set: ``seen`` (P, R) the node-side
-    index (2 * node + side; side 1 the back) each ray hits, -1 where it carries nothing (a miss,
-    or a ray below the point's face); ``directions`` (P, R, 3) only when kept."""
+    """What a set of points sees along a fixed ray set: ``seen`` (P, R) the node-side index
+    (2 * node + side; side 1 the back) each ray hits, -1 where it carries nothing (a miss, or a
+    ray below the point's face); with ``smooth``, ``corners`` (P, R, 3) the grid vertex-sides
+    around each hit (-1: nothing) and ``weights`` (P, R, 3) theirs; ``directions`` (P, R, 3) when kept."""
 
-    seen: np.ndarray
+    seen: np.ndarray | None
     directions: np.ndarray | None = None
+    corners: np.ndarray | None = None
+    weights: np.ndarray | None = None
+
+    def radiance(self, field: np.ndarray) -> np.ndarray:
+        """(P, R, 3) the radiance each ray brings back from ``field`` (the patch-sides' values, or
+        the smooth field's vertex-sides' with ``corners``)."""
+        padded = np.vstack([field, np.zeros((1, field.shape[1]))])
+        if self.corners is None:
+            return padded[self.seen]
+        return np.einsum("prk,prkc->prc", self.weights, padded[self.corners])
 
 
 def gather(scene, cache: SurfaceCache, origins: np.ndarray, normals: np.ndarray, faces: np.ndarray,
-           local: np.ndarray, offset: float, threads=None, progress=None, keep_directions: bool = False) -> Gather:
+           local: np.ndarray, offset: float, threads=None, progress=None, keep_directions: bool = False,
+           smooth: bool = False) -> Gather:
     """The patches seen from ``origins`` along ``local`` (R, 3) directions about each unit normal
     (``normals``); ``faces`` the points' face normals (rays below the face carry nothing).
     ``progress(rays_done)`` returning False raises ``core.Cancelled``."""
     count, rays = len(origins), len(local)
     seen = np.full((count, rays), -1, np.int64)
     kept = np.zeros((count, rays, 3)) if keep_directions else None
+    corners = np.full((count, rays, 3), -1, np.int64) if smooth else None
+    weights = np.zeros((count, rays, 3)) if smooth else None
     t, s = tangent_frames(normals)
     start = origins + offset * faces
     step = max(1, CHUNK_RAYS // max(rays, 1))
@@ -208,12 +281,19 @@ def gather(scene, cache: SurfaceCache, origins: np.ndarray, normals: np.ndarray,
             found = cache.nodes_at(tri[hit], hits["barycentric"][hit])
             back = np.einsum("rj,rj->r", d.reshape(-1, 3)[hit], cache.normal[found]) > 0.0
             node[hit] = 2 * found + back
+            if smooth:
+                around, share = cache.vertices_at(tri[hit], hits["barycentric"][hit])
+                block_c = np.full((len(tri), 3), -1, np.int64)
+                block_w = np.zeros((len(tri), 3))
+                block_c[hit], block_w[hit] = 2 * around + back[:, None], share
+                block_c[~above.ravel()] = -1
+                corners[lo:hi], weights[lo:hi] = block_c.reshape(hi - lo, rays, 3), block_w.reshape(hi - lo, rays, 3)
         node = node.reshape(hi - lo, rays)
         node[~above] = -1
         seen[lo:hi] = node
         if progress is not None and progress(hi * rays) is False:
             raise core.Cancelled("cancelled during the bounce pass")
-    return Gather(seen, kept)
+    return Gather(None if smooth else seen, kept, corners, weights)
 
 
 def mean_seen(seen: np.ndarray, radiosity: np.ndarray) -> np.ndarray:
@@ -308,6 +388,7 @@ class BounceSolver:
     def add_indirect(self, scene, results: dict, points: SurfacePoints, progress=None) -> dict:
         """``results`` (the core's outputs at ``points``) with the bounced light added to
         :data:`BOUNCED_OUTPUTS` (new arrays; the others as they are)."""
+        self.stats.cache_rays, self.stats.gather_rays = self.cache_rays, self.gather_rays
         wanted = [o for o in BOUNCED_OUTPUTS if o in results]
         if not wanted or not len(points):
             return results
@@ -322,12 +403,12 @@ class BounceSolver:
         out = dict(results)
         step = max(1, CHUNK_RAYS // self.gather_rays)
         indirect = {o: np.zeros_like(np.asarray(results[o], np.float64)) for o in wanted}
-        padded = np.vstack([radiosity, np.zeros((1, 3))])
+        field = self.cache.smooth(radiosity)
         for lo in range(0, count, step):
             hi = min(count, lo + step)
             found = gather(scene, self.cache, points.surface_position[lo:hi], normals[lo:hi], faces[lo:hi],
-                           local, self.offset, self.threads, keep_directions=directional)
-            radiance = padded[found.seen]                       # (P, R, 3)
+                           local, self.offset, self.threads, keep_directions=directional, smooth=True)
+            radiance = found.radiance(field)                     # (P, R, 3)
             if not directional:
                 indirect["irradiance"][lo:hi] = radiance.mean(axis=1)
             else:

@@ -48,9 +48,13 @@ def ensure_unregistered() -> None:
 
 @pytest.fixture
 def blank():
-    """The add-on registered, an empty file before and after the test."""
+    """The add-on registered, an empty file before and after the test.  The file's Cycles diffuse
+    bounce limit is 0: these suites check the direct light against direct-only references, and a
+    bake's default bounces follow that limit (the bounced light's own tests set it or ``bounces``:
+    tests/test_bounce_bake.py, tests/test_bounce_cycles.py)."""
     ensure_registered()
     bpy.ops.wm.read_homefile(use_empty=True, app_template="")
+    bpy.context.scene.cycles.diffuse_bounces = 0
     yield bpy
     bpy.ops.wm.read_homefile(use_empty=True, app_template="")
 

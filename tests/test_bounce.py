@@ -50,6 +50,28 @@ def test_node_lookup_finds_each_sub_triangle():
         assert np.all((found >= cache.first[t]) & (found < cache.first[t] + n * n))
 
 
+def test_the_smooth_field_interpolates_linear_values_exactly():
+    """Vertex values of a linear function of position, read at any point of a triangle through
+    its patch's three grid vertices, give that function there (the final gather's continuous field)."""
+    vertices = np.array([[0, 0, 0], [3, 0, 0], [0.5, 2, 0.4]], float)
+    cache = bounce.build_cache(vertices, np.array([[0, 1, 2]]), None, nodes=40)
+    n = int(cache.level[0])
+    grid = np.array([(i / n, j / n) for j in range(n + 1) for i in range(n + 1 - j)])
+    grid_points = (1 - grid.sum(axis=1))[:, None] * vertices[0] + grid[:, :1] * vertices[1] + grid[:, 1:] * vertices[2]
+    linear = grid_points @ np.array([0.3, -0.7, 2.0]) + 0.1
+    rng = np.random.default_rng(5)
+    bary = rng.dirichlet((1, 1, 1), 200)
+    corners, weights = cache.vertices_at(np.zeros(200, np.int64), bary)
+    assert np.all(weights >= 0) and np.allclose(weights.sum(axis=1), 1)
+    expected = (bary @ vertices) @ np.array([0.3, -0.7, 2.0]) + 0.1
+    np.testing.assert_allclose(np.einsum("hk,hk->h", weights, linear[corners]), expected, atol=1e-12)
+    # A uniform field stays uniform when smoothed, side by side.
+    values = np.tile([[0.2, 0.4, 0.6], [1.0, 1.0, 1.0]], (len(cache), 1))
+    field = cache.smooth(values)
+    np.testing.assert_allclose(field[0::2], 0.2 * np.array([1, 2, 3]) * np.ones((cache.vertex_count, 1)))
+    np.testing.assert_allclose(field[1::2], 1.0)
+
+
 @pytest.mark.parametrize("bounces", [1, 2, 4])
 def test_white_furnace_follows_the_geometric_series(bounces):
     vertices, triangles = box()

@@ -136,11 +136,12 @@ def _settings(entry, footprint, n, attribute, kinds=KINDS):
     if attribute is not None:
         domain = "POINT" if entry["domain"] == "POINT" else "CORNER"
         return BakeSettings(outputs=kinds, quality="CUSTOM", resolution=RESOLUTION, target="ATTRIBUTE",
-                            attribute_domain=domain, attribute_prefix="sbregr_", threads=THREADS)
+                            attribute_domain=domain, attribute_prefix="sbregr_", threads=THREADS, bounces=0)
     width, height = entry["size"]
     return BakeSettings(outputs=kinds, quality="CUSTOM", resolution=RESOLUTION, width=width, height=height,
                         uv_map=entry["uv_map"], margin=entry["margin"], samples_per_axis=n,
-                        texel_footprint=footprint, antialiasing="EVERY_TEXEL", threads=THREADS)
+                        texel_footprint=footprint, antialiasing="EVERY_TEXEL", threads=THREADS,
+                        bounces=0)  # the references are Cycles' direct-only bakes
 
 
 def key_of(scene_name: str, obj: str, attribute: str | None, kind: str) -> str:

@@ -196,7 +196,7 @@ def _settings(case, entry, resolution, footprint=None, overrides=()):
     # The distance the reference was baked with; unbounded for the others (baked far beyond the scene).
     distance = case.distance if case.distance is not None else math.inf
     return BakeSettings(outputs=(case.kind,), quality="CUSTOM", resolution=resolution, width=width, height=height,
-                        uv_map=entry["uv_map"], margin=0, ao_distance=distance, threads=THREADS, **extra)
+                        uv_map=entry["uv_map"], margin=0, ao_distance=distance, threads=THREADS, bounces=0, **extra)
 
 
 def measure_case(case: Case, args) -> CaseResult:
@@ -364,7 +364,7 @@ def terminator_differences(args) -> list[dict]:
             # One point per texel, or Cycles' footprint in every texel.
             extra = dict(samples_per_axis=footprint or 1, texel_footprint="CYCLES", antialiasing="EVERY_TEXEL")
             settings = BakeSettings(outputs=(kind,), quality="CUSTOM", resolution=128, width=width, height=height,
-                                    margin=0, threads=THREADS, **extra)
+                                    margin=0, threads=THREADS, bounces=0, **extra)
             prepared = engine.prepare(bpy.context.scene, settings, [obj])
             values = prepared.compute()[kind]
             (texture_set,) = prepared.works[0].texture_sets
@@ -373,7 +373,8 @@ def terminator_differences(args) -> list[dict]:
             ours = image.reshape(width * height, -1)[mask]
         else:
             settings = BakeSettings(outputs=(kind,), quality="CUSTOM", resolution=128, target="ATTRIBUTE",
-                                    attribute_domain=entry["domain"], attribute_prefix="sbacc_", threads=THREADS)
+                                    attribute_domain=entry["domain"], attribute_prefix="sbacc_", threads=THREADS,
+                                    bounces=0)
             engine.bake(bpy.context.scene, settings, [obj])
             mesh = bpy.data.objects[obj].data
             data = np.empty(len(mesh.attributes[f"sbacc_{kind}"].data) * 4, np.float32)
@@ -429,7 +430,7 @@ def standard_preparation():
     for kind in ("ao", "irradiance"):
         _, entry = references.load_reference(scene_name, obj, kind)
         settings = BakeSettings(outputs=(kind,), quality="CUSTOM", resolution=64, width=entry["size"][0],
-                                height=entry["size"][1], margin=0)
+                                height=entry["size"][1], margin=0, bounces=0)
         prepared[kind] = engine.prepare(bpy.context.scene, settings, [obj])
     return prepared["ao"], prepared["irradiance"]
 

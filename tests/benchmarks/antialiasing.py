@@ -43,7 +43,8 @@ def _timed_bakes(name: str, size: int, repeats: int) -> dict:
     _open(name)
     for _ in range(repeats):
         for label, extra in (("one_point", {"samples_per_axis": 1}), ("adaptive", {})):
-            settings = BakeSettings(outputs=outputs, width=size, height=size, margin=0, threads=2, **extra)
+            settings = BakeSettings(outputs=outputs, width=size, height=size, margin=0, threads=2, bounces=0,
+                                    **extra)
             started, cpu = time.perf_counter(), time.process_time()
             prepared = engine.prepare(bpy.context, settings, [target])
             cpu_prepare = time.process_time()
