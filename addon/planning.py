@@ -241,6 +241,7 @@ class Plan:
     lights: list[str] = field(default_factory=list)     # one line per lamp or emissive material
     materials: list[str] = field(default_factory=list)  # what the materials change: normals, transparency
     bounce_lines: list[str] = field(default_factory=list)  # bounced light: the pass, or why none (bounce_cache)
+    bounces: int = 0                  # diffuse bounces the bake computes (0: no bounce pass)
     sh_lines: list[str] = field(default_factory=list)   # the SH orders integrated, and why (sh_plan_lines)
     #: Triangles left out because they cannot be used (mesh_checks.GeometryDefect, one per object
     #: and role); known once the geometry is read (the bake's plan, not the cheap one).

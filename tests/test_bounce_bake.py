@@ -104,3 +104,22 @@ def test_the_command_line_flag():
     with pytest.raises(ValueError, match="bounces"):
         BakeSettings(bounces=-2)
     assert bounce.bounced(("ao", "irradiance", "sh1")) == ("irradiance", "sh1")
+
+
+def test_vertex_bakes_get_bounced_light_too(blank):
+    """A vertex bake of the ground beside the box: the corners take the same gather as texels."""
+    bpy.ops.mesh.primitive_grid_add(x_subdivisions=9, y_subdivisions=9, size=4.0)
+    ground = bpy.context.active_object
+    bpy.ops.mesh.primitive_cube_add(size=1.0, location=(0.3, -0.2, 0.5))
+    uniform_world()
+    select_only(ground)
+    settings = _settings(target="ATTRIBUTE", attribute_domain="CORNER", outputs=("irradiance", "vector_irradiance"))
+    bounced = engine.prepare(bpy.context, settings.replace(bounces=1))
+    results = bounced.compute()
+    direct = engine.prepare(bpy.context, settings.replace(bounces=0)).compute()
+    indirect = results["irradiance"] - direct["irradiance"]
+    assert np.all(indirect >= 0) and indirect.max() > 0.02
+    # E(n) = n . v for the bounced part as for the direct one
+    n = bounced.surface_points().normal
+    from_vector = np.einsum("qcj,qj->qc", results["vector_irradiance"] - direct["vector_irradiance"], n) / np.pi
+    np.testing.assert_allclose(from_vector, indirect, atol=3e-3)

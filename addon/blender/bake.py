@@ -308,6 +308,7 @@ def _survey(scene, view_layer, depsgraph, settings, targets, sources=None, for_b
             result.warnings.extend(light_plan.warnings)
     result.warnings.extend(udim_notes)
     result.bounce_lines = bounce_cache.plan_lines(scene, settings, occluders.triangle_total)
+    result.bounces = bounce_cache.wanted(scene, settings)
     normals = materials.MaterialNormals(settings, selection)
     transparency = materials.MaterialTransparency.survey(settings, occluders)
     result.materials = normals.plan_lines() + transparency.plan_lines()
@@ -335,7 +336,7 @@ def _expected_seconds(the_plan, triangles: int, settings, world_plan, light_plan
                                         **_light_cost(light_plan, world_plan, settings, passes))
     if world_plan.kind == "PANORAMA":
         seconds += planning.load_presets().get("panorama_render_seconds", 0.0)
-    return seconds
+    return seconds + bounce_cache.expected_seconds(the_plan.bounces, triangles, the_plan.shade_points, settings)
 
 
 def _light_cost(light_plan, world_plan, settings, passes: int = 1) -> dict:

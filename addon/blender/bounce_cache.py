@@ -51,16 +51,26 @@ def plan_lines(scene, settings, triangles: int) -> list[str]:
         return [f"none (0 bounces: {source}); direct light only"]
     nodes = max(bounce.CACHE_NODES, triangles)
     threads = settings.threads or planning.cpu_threads()
-    seconds = 2 * nodes * (bounce.CACHE_RAYS if count > 1 else 0) / (bounce.RAYS_PER_SECOND * threads)
+    seconds = expected_seconds(count, triangles, 0, settings)
     return [f"{count} diffuse bounce{'s' if count != 1 else ''} ({source}) of the world's, the lamps' and emissive "
             f"faces' light, added to {', '.join(bounce.bounced(settings.outputs))}: a surface cache of about "
             f"{nodes:,} patches x 2 sides over every occluder (direct light integrated as the bake's own, at "
             f"K <= {bounce.CACHE_RESOLUTION}), {bounce.CACHE_RAYS} stratified closest-hit rays per patch and "
             f"{bounce.GATHER_RAYS} per shade point; expected about {seconds:.1f} s for the cache's rays on "
             f"{threads} threads plus {bounce.GATHER_RAYS / (bounce.RAYS_PER_SECOND * threads) * 1e3:.2f} ms per "
-            f"shade point; expected error {bounce.EXPECTED_ERROR}",
+            f"shade point (in the Expected time below); expected error {bounce.EXPECTED_ERROR}",
             "albedo from each occluder's materials (Cycles' Diffuse Color bake); grey "
             f"{bounce.DEFAULT_ALBEDO:g} where a material gives none"]
+
+
+def expected_seconds(count: int, triangles: int, shade_points: int, settings) -> float:
+    """The bounce pass's expected time (``count`` bounces; 0: none): the cache's rays (its direct
+    light is a few thousand of the core's points, small beside them) and the final gather's."""
+    if count <= 0 or not bounce.bounced(settings.outputs):
+        return 0.0
+    threads = settings.threads or planning.cpu_threads()
+    rays = 2 * max(bounce.CACHE_NODES, triangles) * (bounce.CACHE_RAYS if count > 1 else 0)
+    return (rays + shade_points * bounce.GATHER_RAYS) / (bounce.RAYS_PER_SECOND * threads)
 
 
 def triangle_albedo(context, occluders, warnings: list) -> np.ndarray:
