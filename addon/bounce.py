@@ -117,12 +117,12 @@ class SurfaceCache:
 
         def vertex(a, b):
             return base + b * (n + 1) - (b * (b - 1)) // 2 + a
-        lower = np.column_stack([vertex(i, j), vertex(i + 1, j), vertex(i, j + 1)])
-        weights = np.column_stack([1.0 - fu - fv, fu, fv])
-        top = np.column_stack([vertex(i + 1, j), vertex(i, j + 1), vertex(i + 1, j + 1)])
-        top_weights = np.column_stack([1.0 - fv, 1.0 - fu, fu + fv - 1.0])
-        corners = np.where(upper[:, None], top, lower)
-        weights = np.clip(np.where(upper[:, None], top_weights, weights), 0.0, 1.0)
+        # lower patch (i, j), (i + 1, j), (i, j + 1); upper (i + 1, j), (i, j + 1), (i + 1, j + 1)
+        up = upper.astype(np.int64)
+        corners = np.column_stack([vertex(i + up, j), vertex(i + 1 - up, j + up), vertex(i + up, j + 1)])
+        weights = np.where(upper[:, None], np.column_stack([1.0 - fv, 1.0 - fu, fu + fv - 1.0]),
+                           np.column_stack([1.0 - fu - fv, fu, fv]))
+        weights = np.clip(weights, 0.0, 1.0)
         return corners, weights / weights.sum(axis=1, keepdims=True)
 
     def smooth(self, values: np.ndarray) -> np.ndarray:
@@ -232,68 +232,55 @@ def tangent_frames(normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 @dataclass
 class Gather:
-    """What a set of points sees along a fixed ray set: ``seen`` (P, R) the node-side index
+    """What a set of points sees along a fixed ray set: ``seen`` (P, R) the patch-side index
     (2 * node + side; side 1 the back) each ray hits, -1 where it carries nothing (a miss, or a
-    ray below the point's face); with ``smooth``, ``corners`` (P, R, 3) the grid vertex-sides
-    around each hit (-1: nothing) and ``weights`` (P, R, 3) theirs; ``directions`` (P, R, 3) when kept."""
+    ray below the point's face); or, gathered from a smooth field, ``radiance`` (P, R, 3) what each
+    ray brings back; ``directions`` (P, R, 3) when kept."""
 
-    seen: np.ndarray | None
+    seen: np.ndarray | None = None
+    radiance: np.ndarray | None = None
     directions: np.ndarray | None = None
-    corners: np.ndarray | None = None
-    weights: np.ndarray | None = None
-
-    def radiance(self, field: np.ndarray) -> np.ndarray:
-        """(P, R, 3) the radiance each ray brings back from ``field`` (the patch-sides' values, or
-        the smooth field's vertex-sides' with ``corners``)."""
-        padded = np.vstack([field, np.zeros((1, field.shape[1]))])
-        if self.corners is None:
-            return padded[self.seen]
-        return np.einsum("prk,prkc->prc", self.weights, padded[self.corners])
 
 
 def gather(scene, cache: SurfaceCache, origins: np.ndarray, normals: np.ndarray, faces: np.ndarray,
            local: np.ndarray, offset: float, threads=None, progress=None, keep_directions: bool = False,
-           smooth: bool = False) -> Gather:
+           field: np.ndarray | None = None) -> Gather:
     """The patches seen from ``origins`` along ``local`` (R, 3) directions about each unit normal
-    (``normals``); ``faces`` the points' face normals (rays below the face carry nothing).
-    ``progress(rays_done)`` returning False raises ``core.Cancelled``."""
+    (``normals``); ``faces`` the points' face normals (rays below the face carry nothing).  With
+    ``field`` ((2V, 3): :meth:`SurfaceCache.smooth`), the radiance each ray brings back from it
+    instead.  ``progress(rays_done)`` returning False raises ``core.Cancelled``."""
     count, rays = len(origins), len(local)
-    seen = np.full((count, rays), -1, np.int64)
+    seen = np.full((count, rays), -1, np.int64) if field is None else None
+    radiance = np.zeros((count, rays, 3)) if field is not None else None
     kept = np.zeros((count, rays, 3)) if keep_directions else None
-    corners = np.full((count, rays, 3), -1, np.int64) if smooth else None
-    weights = np.zeros((count, rays, 3)) if smooth else None
-    t, s = tangent_frames(normals)
+    frames = np.stack([*tangent_frames(normals), normals], axis=1)     # (P, 3, 3): rows t, s, n
     start = origins + offset * faces
     step = max(1, CHUNK_RAYS // max(rays, 1))
     for lo in range(0, count, step):
         hi = min(count, lo + step)
-        d = (local[None, :, 0, None] * t[lo:hi, None, :] + local[None, :, 1, None] * s[lo:hi, None, :]
-             + local[None, :, 2, None] * normals[lo:hi, None, :])
+        d = np.ascontiguousarray(np.tensordot(local, frames[lo:hi], axes=([1], [1])).transpose(1, 0, 2))  # (P, R, 3)
         if kept is not None:
             kept[lo:hi] = d
-        above = np.einsum("prj,pj->pr", d, faces[lo:hi]) > 0.0
+        above = (np.einsum("prj,pj->pr", d, faces[lo:hi]) > 0.0).ravel()
+        flat = d.reshape(-1, 3)
         o = np.broadcast_to(start[lo:hi, None, :], d.shape).reshape(-1, 3)
-        hits = scene.closest_hits(o, d.reshape(-1, 3), threads=threads)
+        hits = scene.closest_hits(o, flat, threads=threads)
         tri = hits["triangle"]
-        node = np.full(len(tri), -1, np.int64)
-        hit = tri >= 0
-        if hit.any():
-            found = cache.nodes_at(tri[hit], hits["barycentric"][hit])
-            back = np.einsum("rj,rj->r", d.reshape(-1, 3)[hit], cache.normal[found]) > 0.0
-            node[hit] = 2 * found + back
-            if smooth:
-                around, share = cache.vertices_at(tri[hit], hits["barycentric"][hit])
-                block_c = np.full((len(tri), 3), -1, np.int64)
-                block_w = np.zeros((len(tri), 3))
-                block_c[hit], block_w[hit] = 2 * around + back[:, None], share
-                block_c[~above.ravel()] = -1
-                corners[lo:hi], weights[lo:hi] = block_c.reshape(hi - lo, rays, 3), block_w.reshape(hi - lo, rays, 3)
-        node = node.reshape(hi - lo, rays)
-        node[~above] = -1
-        seen[lo:hi] = node
+        hit = np.flatnonzero((tri >= 0) & above)
+        tri_hit = tri[hit]
+        back = np.einsum("rj,rj->r", flat[hit], cache.normal[cache.first[tri_hit]]) > 0.0
+        if field is None:
+            node = np.full(len(tri), -1, np.int64)
+            node[hit] = 2 * cache.nodes_at(tri_hit, hits["barycentric"][hit]) + back
+            seen[lo:hi] = node.reshape(hi - lo, rays)
+        else:
+            around, share = cache.vertices_at(tri_hit, hits["barycentric"][hit])
+            block = np.zeros((len(tri), 3))
+            block[hit] = np.einsum("hk,hkc->hc", share, field[2 * around + back[:, None]])
+            radiance[lo:hi] = block.reshape(hi - lo, rays, 3)
         if progress is not None and progress(hi * rays) is False:
             raise core.Cancelled("cancelled during the bounce pass")
-    return Gather(None if smooth else seen, kept, corners, weights)
+    return Gather(seen, radiance, kept)
 
 
 def mean_seen(seen: np.ndarray, radiosity: np.ndarray) -> np.ndarray:
@@ -407,8 +394,8 @@ class BounceSolver:
         for lo in range(0, count, step):
             hi = min(count, lo + step)
             found = gather(scene, self.cache, points.surface_position[lo:hi], normals[lo:hi], faces[lo:hi],
-                           local, self.offset, self.threads, keep_directions=directional, smooth=True)
-            radiance = found.radiance(field)                     # (P, R, 3)
+                           local, self.offset, self.threads, keep_directions=directional, field=field)
+            radiance = found.radiance                            # (P, R, 3)
             if not directional:
                 indirect["irradiance"][lo:hi] = radiance.mean(axis=1)
             else:
