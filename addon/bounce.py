@@ -46,7 +46,7 @@ from .surface_integration import SurfacePoints
 #: Outputs that bounced light is added to (the diffuse radiance outputs).
 BOUNCED_OUTPUTS = ("irradiance", "vector_irradiance", "sh1")
 #: About this many cache nodes (per side) over the whole scene; each triangle has one at least.
-CACHE_NODES = 6000
+CACHE_NODES = 20000
 #: Most sub-triangles along a triangle's edge.
 MAX_LEVEL = 64
 #: Rays per cache node for the bounces between surfaces, and per shade point for the last one.

@@ -41,7 +41,8 @@ from tools import real_blender  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 ERROR = "silhouette-bake: error: "
-SMALL = ["--size", "48", "--resolution", "16", "--margin", "2"]
+# Small, quick bakes; direct light only (the bounce pass has tests of its own: tests/test_bounce_bake.py).
+SMALL = ["--size", "48", "--resolution", "16", "--margin", "2", "--bounces", "0"]
 
 
 # --------------------------------------------------------------------------- helpers

@@ -495,7 +495,9 @@ class PreparedBake:
                 estimate = surfaces.estimate(self.occluders(), self.surface_points(), self.integrate_arguments(),
                                              self.core_scene, self.calls_together())
                 # The scenes' build so far, the sample, and the whole integration still to come.
-                self.plan.timed_seconds = (time.perf_counter() - started) + estimate["seconds"]
+                self.plan.timed_seconds = (time.perf_counter() - started) + estimate["seconds"] + \
+                    bounce_cache.expected_seconds(self.plan.bounces, len(self.triangles), self.shade_points,
+                                                  self.settings)
                 self.plan.timed_points = estimate["sample_points"]
                 if self.adaptive is not None:
                     self.plan.timed_seconds += estimate["seconds"] * planning.ADAPTIVE_EXTRA_SHARE
