@@ -41,6 +41,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import core
+from .bounce_interpolation import interpolation, tangent_frames
 from .surface_integration import SurfacePoints
 
 #: Outputs that bounced light is added to (the diffuse radiance outputs).
@@ -52,6 +53,10 @@ MAX_LEVEL = 64
 #: Rays per cache node for the bounces between surfaces, and per shade point for the last one.
 CACHE_RAYS = 256
 GATHER_RAYS = 512
+#: The last bounce gathers at one shade point per cube of this share of the cache's spacing (and
+#: is interpolated to the others), unless that leaves more than SPARSE_SHARE of the points.
+SPARSE_SPACING = 0.5
+SPARSE_SHARE = 0.6
 #: The core's resolution for the cache's direct light (at most the bake's).
 CACHE_RESOLUTION = 96
 #: Rays start this fraction of the scene's extent off their face (the face's own hit excluded).
@@ -218,18 +223,6 @@ def uniform_directions(count: int) -> np.ndarray:
     return np.column_stack([r * np.cos(phi), r * np.sin(phi), z])
 
 
-def tangent_frames(normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Two unit tangents per unit normal, continuous in the normal (Duff et al. 2017's branchless
-    basis; the same normal always gives the same frame)."""
-    x, y, z = normals[:, 0], normals[:, 1], normals[:, 2]
-    sign = np.where(z >= 0.0, 1.0, -1.0)
-    a = -1.0 / (sign + z)
-    b = x * y * a
-    t = np.column_stack([1.0 + sign * x * x * a, sign * b, -sign * x])
-    s = np.column_stack([b, sign + y * y * a, -y])
-    return t, s
-
-
 @dataclass
 class Gather:
     """What a set of points sees along a fixed ray set: ``seen`` (P, R) the patch-side index
@@ -301,13 +294,16 @@ class BounceStats:
     cache_rays: int = 0
     gather_rays: int = 0
     bounces: int = 0
+    gather_points: int = 0     # where the last bounce was gathered
+    shade_points: int = 0      # the shade points it was spread to
     seconds: dict = field(default_factory=dict)
 
     def line(self) -> str:
         spent = ", ".join(f"{k} {v:.2f} s" for k, v in self.seconds.items())
         return (f"computed {self.bounces} bounce{'s' if self.bounces != 1 else ''} through a surface cache of "
                 f"{self.nodes} patches x 2 sides (spacing {self.spacing:.3g} m), {self.cache_rays} rays per patch, "
-                f"{self.gather_rays} per shade point" + (f" ({spent})" if spent else ""))
+                f"{self.gather_rays} per gathering point ({self.gather_points:,} of {self.shade_points:,} shade "
+                f"points, interpolated between)" + (f" ({spent})" if spent else ""))
 
 
 class BounceSolver:
@@ -374,26 +370,44 @@ class BounceSolver:
 
     def add_indirect(self, scene, results: dict, points: SurfacePoints, progress=None) -> dict:
         """``results`` (the core's outputs at ``points``) with the bounced light added to
-        :data:`BOUNCED_OUTPUTS` (new arrays; the others as they are)."""
+        :data:`BOUNCED_OUTPUTS` (new arrays; the others as they are).  The last bounce is gathered
+        at a sparse set of the points and interpolated (``addon/bounce_interpolation.py``) where
+        they are denser than half the cache's spacing; at every point otherwise."""
         self.stats.cache_rays, self.stats.gather_rays = self.cache_rays, self.gather_rays
         wanted = [o for o in BOUNCED_OUTPUTS if o in results]
         if not wanted or not len(points):
             return results
         radiosity = self.solve(scene, None if progress is None else lambda d, t: progress(d, 2 * t))
         started = time.perf_counter()
-        directional = any(o != "irradiance" for o in wanted)
-        local = uniform_directions(self.gather_rays) if directional else cosine_directions(self.gather_rays)
         normals = _unit(points.normal)
         faces = points.geometric_normal
         faces = np.where(np.einsum("qj,qj->q", faces, faces)[:, None] > 0.5, faces, normals)
-        count = len(points)
+        spread = interpolation(points.surface_position, normals, SPARSE_SPACING * self.cache.spacing)
+        if len(spread.gather) > SPARSE_SHARE * len(points):
+            spread = None
+        rows = spread.gather if spread is not None else np.arange(len(points))
+        shapes = {o: np.asarray(results[o]).shape[1:] for o in wanted}
+        gathered = self._gather_at(scene, points.surface_position[rows], normals[rows], faces[rows], shapes,
+                                   self.cache.smooth(radiosity), progress)
+        self.stats.gather_points += len(rows)
+        self.stats.shade_points += len(points)
+        self.stats.seconds["final gather"] = self.stats.seconds.get("final gather", 0.0) + time.perf_counter() - started
         out = dict(results)
+        for name in wanted:
+            indirect = gathered[name] if spread is None else spread.spread(gathered[name])
+            out[name] = np.asarray(results[name], np.float64) + indirect
+        return out
+
+    def _gather_at(self, scene, origins, normals, faces, shapes: dict, field, progress) -> dict:
+        """The last bounce's outputs (``shapes``: their per-point shapes) at points on surfaces."""
+        directional = any(o != "irradiance" for o in shapes)
+        local = uniform_directions(self.gather_rays) if directional else cosine_directions(self.gather_rays)
+        count = len(origins)
         step = max(1, CHUNK_RAYS // self.gather_rays)
-        indirect = {o: np.zeros_like(np.asarray(results[o], np.float64)) for o in wanted}
-        field = self.cache.smooth(radiosity)
+        indirect = {o: np.zeros((count,) + shape) for o, shape in shapes.items()}
         for lo in range(0, count, step):
             hi = min(count, lo + step)
-            found = gather(scene, self.cache, points.surface_position[lo:hi], normals[lo:hi], faces[lo:hi],
+            found = gather(scene, self.cache, origins[lo:hi], normals[lo:hi], faces[lo:hi],
                            local, self.offset, self.threads, keep_directions=directional, field=field)
             radiance = found.radiance                            # (P, R, 3)
             if not directional:
@@ -412,10 +426,7 @@ class BounceSolver:
                     indirect["sh1"][lo:hi] = weight * np.einsum("prc,prk->pck", radiance, basis)
             if progress is not None and progress(count + hi, 2 * count) is False:
                 raise core.Cancelled("cancelled during the bounce pass")
-        self.stats.seconds["final gather"] = self.stats.seconds.get("final gather", 0.0) + time.perf_counter() - started
-        for name in wanted:
-            out[name] = np.asarray(results[name], np.float64) + indirect[name]
-        return out
+        return indirect
 
 
 def _unit(v: np.ndarray) -> np.ndarray:

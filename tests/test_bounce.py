@@ -152,3 +152,22 @@ def test_the_same_bits_on_any_thread_count():
             points = points_at([[0.1, 0.2, -1.0], [-0.5, 1.0, 0.3]], [[0, 0, 1.0], [0, -1.0, 0]])
             runs.append(solver.add_indirect(scene, {"irradiance": np.zeros((2, 3))}, points)["irradiance"])
     np.testing.assert_array_equal(runs[0], runs[1])
+
+
+def test_sparse_gathering_reproduces_a_linear_field_and_keeps_surfaces_apart():
+    """The interpolation (addon/bounce_interpolation.py) spreads a field linear along a surface
+    exactly, also at its edge; a floor and the wall at its foot do not mix."""
+    from addon import bounce_interpolation as spread
+    rng = np.random.default_rng(11)
+    floor = np.column_stack([rng.uniform(0, 2, (3000, 2)), np.zeros(3000)])
+    wall = np.column_stack([np.zeros(800), rng.uniform(0, 2, 800), rng.uniform(0, 0.5, 800)])
+    positions = np.vstack([floor, wall])
+    normals = np.vstack([np.tile([0.0, 0.0, 1.0], (3000, 1)), np.tile([1.0, 0.0, 0.0], (800, 1))])
+    field = np.where(normals[:, 2] > 0.5, 0.3 + 0.2 * positions[:, 0] - 0.1 * positions[:, 1], 5.0)
+    plan = spread.interpolation(positions, normals, 0.1)
+    assert len(plan.gather) < len(positions) / 3
+    np.testing.assert_allclose(plan.weights.sum(axis=1), 1.0, atol=1e-12)
+    values = plan.spread(field[plan.gather][:, None])[:, 0]
+    # exact but for the small ridge on the fitted gradient (RIDGE of the kernel's weight)
+    np.testing.assert_allclose(values, field, atol=2e-3 * np.ptp(field[:3000]))
+    np.testing.assert_allclose(values[3000:], 5.0, rtol=1e-12)  # the wall takes nothing of the floor
