@@ -69,7 +69,8 @@ DEFAULT_BOUNCES = 4
 #: (1.3 M/s); the plan's expected time.
 RAYS_PER_SECOND = 1.3e6
 #: The bounce pass's expected error, as measured against Cycles (README, tests/test_bounce_cycles.py).
-EXPECTED_ERROR = "of the bounced part: about 1 % of its mean from the gather's directions, plus the cache's patch size"
+EXPECTED_ERROR = ("about 2 % relative RMSE against Cycles' Direct + Indirect bake (0.3-2.1 % on the bounce_* "
+                  "test scenes), no noise")
 #: The default albedo where a material gives none (Cycles' default surface's diffuse part is 0.8
 #: base colour).
 DEFAULT_ALBEDO = 0.8
