@@ -203,7 +203,7 @@ def engine_image_bake(blend, out: Path) -> dict:
     images' bottom-up RGBA pixels."""
     bpy.ops.wm.open_mainfile(filepath=str(blend), load_ui=False, use_scripts=False)
     settings = BakeSettings(outputs=("ao", "irradiance", "bent_normal"), quality="DRAFT", width=48, height=48,
-                            margin=2, write_exr=True, exr_directory=str(out))
+                            margin=2, write_exr=True, exr_directory=str(out), bounces=0)  # as SMALL's --bounces 0
     report = engine.bake(bpy.context.scene, settings, targets=["Suzanne", "Cube"])
     pixels = {}
     for name in report.images:
