@@ -55,7 +55,7 @@ CACHE_RAYS = 256
 GATHER_RAYS = 512
 #: The last bounce gathers at one shade point per cube of this share of the cache's spacing (and
 #: is interpolated to the others), unless that leaves more than SPARSE_SHARE of the points.
-SPARSE_SPACING = 0.5
+SPARSE_SPACING = 0.35
 SPARSE_SHARE = 0.6
 #: The core's resolution for the cache's direct light (at most the bake's).
 CACHE_RESOLUTION = 96

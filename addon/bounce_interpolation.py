@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 #: The normal's weight is (n . n_r) to this power.
-NORMAL_POWER = 4
+NORMAL_POWER = 16
 #: A point takes the representatives within REACH cubes of it (the kernel's radius: REACH x h).
 REACH = 2
 #: The linear fit's ridge on the gradient terms (in units of the kernel's total weight, gradients per h).

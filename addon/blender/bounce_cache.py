@@ -56,7 +56,7 @@ def plan_lines(scene, settings, triangles: int) -> list[str]:
             f"faces' light, added to {', '.join(bounce.bounced(settings.outputs))}: a surface cache of about "
             f"{nodes:,} patches x 2 sides over every occluder (direct light integrated as the bake's own, at "
             f"K <= {bounce.CACHE_RESOLUTION}), {bounce.CACHE_RAYS} stratified closest-hit rays per patch and "
-            f"{bounce.GATHER_RAYS} per point where the last bounce is gathered (one per cube of half the cache's "
+            f"{bounce.GATHER_RAYS} per point where the last bounce is gathered (one per cube of 0.35 of the cache's "
             f"spacing, interpolated between); expected about {seconds:.1f} s for the cache's rays on "
             f"{threads} threads plus {bounce.GATHER_RAYS / (bounce.RAYS_PER_SECOND * threads) * 1e3:.2f} ms per "
             f"shade point (in the Expected time below); expected error {bounce.EXPECTED_ERROR}",
