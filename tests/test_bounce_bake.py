@@ -123,3 +123,21 @@ def test_vertex_bakes_get_bounced_light_too(blank):
     n = bounced.surface_points().normal
     from_vector = np.einsum("qcj,qj->qc", results["vector_irradiance"] - direct["vector_irradiance"], n) / np.pi
     np.testing.assert_allclose(from_vector, indirect, atol=3e-3)
+
+
+def test_selected_to_active_bakes_bounced_light_from_the_sources(blank):
+    """The shade points lie on the source (a ground plane beside a box); the target a plane just
+    below it takes their bounced light."""
+    bpy.ops.mesh.primitive_plane_add(size=4.0, location=(0.0, 0.0, -0.02))
+    low = bpy.context.active_object
+    low.name = "Low"
+    ground, _cube = box_on_ground()
+    ground.name = "High"
+    uniform_world()
+    select_only(low, ground)
+    settings = _settings(use_selected_to_active=True, cage_extrusion=0.1)
+    bounced = engine.prepare(bpy.context, settings.replace(bounces=1), targets=["Low"], sources=["High"])
+    assert bounced.bounce is not None
+    indirect = bounced.compute()["irradiance"] - engine.prepare(bpy.context, settings.replace(bounces=0),
+                                                                targets=["Low"], sources=["High"]).compute()["irradiance"]
+    assert np.all(np.isfinite(indirect)) and np.all(indirect >= 0) and indirect.max() > 0.02
