@@ -138,6 +138,6 @@ def test_selected_to_active_bakes_bounced_light_from_the_sources(blank):
     settings = _settings(use_selected_to_active=True, cage_extrusion=0.1)
     bounced = engine.prepare(bpy.context, settings.replace(bounces=1), targets=["Low"], sources=["High"])
     assert bounced.bounce is not None
-    indirect = bounced.compute()["irradiance"] - engine.prepare(bpy.context, settings.replace(bounces=0),
-                                                                targets=["Low"], sources=["High"]).compute()["irradiance"]
+    direct = engine.prepare(bpy.context, settings.replace(bounces=0), targets=["Low"], sources=["High"])
+    indirect = bounced.compute()["irradiance"] - direct.compute()["irradiance"]
     assert np.all(np.isfinite(indirect)) and np.all(indirect >= 0) and indirect.max() > 0.02
