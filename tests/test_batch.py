@@ -843,8 +843,8 @@ def test_real_blender_image_bake_equals_the_pip_module_run(scenes43, tmp_path):
 @real
 def test_real_blender_vertex_bake_equals_the_pip_module_run(scenes43, tmp_path):
     demo = scenes43 / "demo.blend"
-    # Direct light (bounced light's albedo is each Blender's own Cycles bake: 4.3 and 5.0 differ
-    # there by up to 2.5e-5 in sh1 with 4 bounces).
+    # Direct light: with the demo's 4 bounces the two differed by 2.5e-5 in sh1 (the bounce pass's
+    # albedo is each Blender's own Cycles bake).
     args = ["--target", "vertex", "--objects", "Torus,Cube", "--outputs", "ao,sh1", "--resolution", "16",
             "--bounces", "0"]
     result = blender(demo, *args, "--out", tmp_path / "blender", binds=[scenes43, tmp_path])
