@@ -99,6 +99,7 @@ def test_cancel_during_the_bounce_pass(blank):
 def test_the_command_line_flag():
     options = build_parser().parse_args(["--bounces", "3"])
     assert options.bounces_option == 3
+    assert build_parser().parse_args(["--bounces", "cycles"]).bounces_option == "cycles"
     with pytest.raises(UsageError, match="bounces"):
         build_parser().parse_args(["--bounces", "-1"])
     with pytest.raises(ValueError, match="bounces"):

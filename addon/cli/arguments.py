@@ -72,13 +72,16 @@ def _resolution(text: str):
     return value
 
 
-def _bounces(text: str) -> int:
+def _bounces(text: str) -> int | str:
+    """A whole number of bounces >= 0, or "cycles": the scene's Cycles diffuse bounce limit."""
+    if text.strip().lower() == "cycles":
+        return "cycles"
     try:
         value = int(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number of bounces >= 0, got {text!r}") from None
+        raise argparse.ArgumentTypeError(f"expected a whole number of bounces >= 0 or 'cycles', got {text!r}") from None
     if value < 0:
-        raise argparse.ArgumentTypeError(f"expected a whole number of bounces >= 0, got {text!r}")
+        raise argparse.ArgumentTypeError(f"expected a whole number of bounces >= 0 or 'cycles', got {text!r}")
     return value
 
 
@@ -268,10 +271,10 @@ def parser() -> argparse.ArgumentParser:
                    type=_choice({"scene": "SCENE", "none": "NONE"}),
                    help="scene: the lamps and emissive materials add to irradiance, vector irradiance and SH, as "
                         "in Cycles' Diffuse bake; none: the world alone (default scene)")
-    p.add_argument("--bounces", dest="bounces_option", type=_bounces, default=None, metavar="N",
+    p.add_argument("--bounces", dest="bounces_option", type=_bounces, default=None, metavar="N|cycles",
                    help="diffuse bounces of indirect light added to irradiance, vector irradiance and band-1 SH "
-                        "(0: direct light only; default: the scene's setting, else Cycles' Light Paths > Max "
-                        "Bounces > Diffuse, as Cycles' Diffuse bake with Indirect)")
+                        "(0: direct light only; cycles: Cycles' Light Paths > Max Bounces > Diffuse, as Cycles' "
+                        "Diffuse bake with Indirect; default: the scene's setting, else cycles)")
     p.add_argument("--shading-normals", dest="shading_normals", default=None, metavar="material|mesh",
                    type=_choice({"material": "MATERIAL", "mesh": "MESH"}),
                    help="material: integrate around the normal a material's node tree gives (Bump, Normal Map), as "

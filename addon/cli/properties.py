@@ -103,7 +103,9 @@ def _given_values(options) -> dict:
         given["ao_distance_mode"] = "UNBOUNDED" if unbounded else "CUSTOM"
         if not unbounded:
             given["ao_distance"] = options.ao_distance_option
-    if options.bounces_option is not None:  # --bounces N: that many, not Cycles' limit
+    if options.bounces_option == "cycles":  # --bounces cycles: Cycles' limit
+        given["bounces_mode"] = "CYCLES"
+    elif options.bounces_option is not None:  # --bounces N: that many
         given["bounces_mode"], given["bounces"] = "CUSTOM", options.bounces_option
     if given.get("cage_object") and "use_cage" not in given:  # --cage OBJ means: use it
         given["use_cage"] = True
