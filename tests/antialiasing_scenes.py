@@ -142,7 +142,8 @@ def measure(name: str, size: int = 256, stride: int = 1, quality: str = "HIGH", 
     if name in BUILDERS:
         build(name)
     outputs = tuple(outputs or OUTPUTS[name])
-    settings = BakeSettings(outputs=outputs, quality=quality, width=size, height=size, margin=0, threads=threads)
+    settings = BakeSettings(outputs=outputs, quality=quality, width=size, height=size, margin=0, threads=threads,
+                            bounces=0)  # edges of direct light and shadow: what anti-aliasing is about
     prepared = engine.prepare(bpy.context, settings, [target])
     arguments = prepared.integrate_arguments()
     adaptive = prepared.adaptive

@@ -298,7 +298,7 @@ def pair_bakes():
     for obj, size, variant, options, kinds in references.VARIANT_SPECS["selected_to_active"]:
         settings = BakeSettings(outputs=tuple(kinds), quality="CUSTOM", resolution=RESOLUTION, width=size, height=size,
                                 margin=0, samples_per_axis=4, texel_footprint="CYCLES", antialiasing="EVERY_TEXEL",
-                                threads=2,
+                                threads=2, bounces=0,  # the references are Cycles' direct-only bakes
                                 use_selected_to_active=True, use_cage="cage" in options,
                                 cage_object=options.get("cage", ""), cage_extrusion=options.get("extrusion", 0.0),
                                 max_ray_distance=options.get("max_ray_distance", 0.0))
