@@ -314,7 +314,8 @@ class BounceSolver:
     :meth:`add_indirect` is the core's Scene of the opaque occluders (the same triangles)."""
 
     def __init__(self, vertices, triangles, triangle_albedo, bounces: int, direct, threads=None,
-                 cache_nodes: int = CACHE_NODES, cache_rays: int = CACHE_RAYS, gather_rays: int = GATHER_RAYS):
+                 cache_nodes: int = CACHE_NODES, cache_rays: int = CACHE_RAYS, gather_rays: int = GATHER_RAYS,
+                 sparse: bool = False):
         if bounces < 1:
             raise ValueError(f"bounces must be at least 1 for a bounce pass, got {bounces}")
         self.vertices = np.asarray(vertices, np.float64)
@@ -324,6 +325,10 @@ class BounceSolver:
         self.direct = direct
         self.threads = threads
         self.cache_nodes, self.cache_rays, self.gather_rays = cache_nodes, cache_rays, gather_rays
+        #: Gather the last bounce sparsely and interpolate (addon/bounce_interpolation.py).  Off for
+        #: bakes: which points gather depends on the points of the call, so a farm's shards would
+        #: not give the one-shot bake's bits; every point gathering itself does.
+        self.sparse = sparse
         extent = np.linalg.norm(self.vertices.max(axis=0) - self.vertices.min(axis=0)) if len(self.vertices) else 1.0
         self.offset = RAY_OFFSET * max(float(extent), float(np.abs(self.vertices).max(initial=0.0)), 1e-30)
         self.cache: SurfaceCache | None = None
@@ -372,8 +377,8 @@ class BounceSolver:
     def add_indirect(self, scene, results: dict, points: SurfacePoints, progress=None) -> dict:
         """``results`` (the core's outputs at ``points``) with the bounced light added to
         :data:`BOUNCED_OUTPUTS` (new arrays; the others as they are).  The last bounce is gathered
-        at a sparse set of the points and interpolated (``addon/bounce_interpolation.py``) where
-        they are denser than half the cache's spacing; at every point otherwise."""
+        at every point, or with ``sparse`` at a sparse set of them and interpolated
+        (``addon/bounce_interpolation.py``) where they are denser than the cubes."""
         self.stats.cache_rays, self.stats.gather_rays = self.cache_rays, self.gather_rays
         wanted = [o for o in BOUNCED_OUTPUTS if o in results]
         if not wanted or not len(points):
@@ -383,9 +388,11 @@ class BounceSolver:
         normals = _unit(points.normal)
         faces = points.geometric_normal
         faces = np.where(np.einsum("qj,qj->q", faces, faces)[:, None] > 0.5, faces, normals)
-        spread = interpolation(points.surface_position, normals, SPARSE_SPACING * self.cache.spacing)
-        if len(spread.gather) > SPARSE_SHARE * len(points):
-            spread = None
+        spread = None
+        if self.sparse:
+            spread = interpolation(points.surface_position, normals, SPARSE_SPACING * self.cache.spacing)
+            if len(spread.gather) > SPARSE_SHARE * len(points):
+                spread = None
         rows = spread.gather if spread is not None else np.arange(len(points))
         shapes = {o: np.asarray(results[o]).shape[1:] for o in wanted}
         gathered = self._gather_at(scene, points.surface_position[rows], normals[rows], faces[rows], shapes,

@@ -171,3 +171,24 @@ def test_sparse_gathering_reproduces_a_linear_field_and_keeps_surfaces_apart():
     # exact but for the small ridge on the fitted gradient (RIDGE of the kernel's weight)
     np.testing.assert_allclose(values, field, atol=2e-3 * np.ptp(field[:3000]))
     np.testing.assert_allclose(values[3000:], 5.0, rtol=1e-12)  # the wall takes nothing of the floor
+
+
+def test_a_part_of_the_points_gets_the_bits_the_whole_gets():
+    """A farm's shard integrates a part of the shade points: each point's bounced light must not
+    depend on the others (the bake's gather is at every point, not sparse)."""
+    vertices, triangles = box()
+    rng = np.random.default_rng(2)
+    floor = np.column_stack([rng.uniform(-0.9, 0.9, (300, 2)), np.full(300, -1.0)])
+    points = points_at(floor, np.tile([0.0, 0.0, 1.0], (300, 1)))
+
+    def direct(p, _progress):
+        return np.abs(p.surface_position) * 0.3 + 0.05
+    with Scene(vertices, triangles) as scene:
+        solver = bounce.BounceSolver(vertices, triangles, None, 2, direct, cache_nodes=300, gather_rays=64)
+        whole = solver.add_indirect(scene, {"irradiance": np.zeros((300, 3))}, points)["irradiance"]
+        part = solver.add_indirect(scene, {"irradiance": np.zeros((100, 3))}, points.subset(np.arange(100, 200)))
+        sparse = bounce.BounceSolver(vertices, triangles, None, 2, direct, cache_nodes=300, gather_rays=64,
+                                     sparse=True)
+        spread = sparse.add_indirect(scene, {"irradiance": np.zeros((300, 3))}, points)["irradiance"]
+    np.testing.assert_array_equal(part["irradiance"], whole[100:200])
+    assert np.abs(spread - whole).max() < 0.05 * whole.mean()   # the sparse gather stays close

@@ -210,7 +210,9 @@ def test_lamp_shards_merged_equal_the_one_shot_bake(tmp_path):
     """Area lamps with soft shadows (the core's lamp integrals) reach every shard as they reach
     the one-shot bake."""
     (blend,) = generate.generate(["lamp_area"], tmp_path)
-    args = ["--objects", "Ground", "--outputs", "irradiance,sh1", "--size", "40", "--resolution", "16"]
+    # direct light only: the result is checked against Cycles' direct-only reference below
+    args = ["--objects", "Ground", "--outputs", "irradiance,sh1", "--size", "40", "--resolution", "16",
+            "--bounces", "0"]
     bake_ok(blend, *args, "--out", tmp_path / "one")
     for index in range(3):
         bake_ok(blend, *args, "--out", tmp_path / "three", "--shard", f"{index}/3")
