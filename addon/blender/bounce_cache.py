@@ -56,8 +56,7 @@ def plan_lines(scene, settings, triangles: int) -> list[str]:
             f"faces' light, added to {', '.join(bounce.bounced(settings.outputs))}: a surface cache of about "
             f"{nodes:,} patches x 2 sides over every occluder (direct light integrated as the bake's own, at "
             f"K <= {bounce.CACHE_RESOLUTION}), {bounce.CACHE_RAYS} stratified closest-hit rays per patch and "
-            f"{bounce.GATHER_RAYS} per point where the last bounce is gathered (one per cube of 0.35 of the cache's "
-            f"spacing, interpolated between); expected about {seconds:.1f} s for the cache's rays on "
+            f"{bounce.GATHER_RAYS} per shade point for the last bounce; expected about {seconds:.1f} s for the cache's rays on "
             f"{threads} threads plus {bounce.GATHER_RAYS / (bounce.RAYS_PER_SECOND * threads) * 1e3:.2f} ms per "
             f"shade point (in the Expected time below); expected error {bounce.EXPECTED_ERROR}",
             "albedo from each occluder's materials (Cycles' Diffuse Color bake); grey "
@@ -71,8 +70,7 @@ def expected_seconds(count: int, triangles: int, shade_points: int, settings) ->
         return 0.0
     threads = settings.threads or planning.cpu_threads()
     rays = 2 * max(bounce.CACHE_NODES, triangles) * (bounce.CACHE_RAYS if count > 1 else 0)
-    # At most SPARSE_SHARE of the shade points gather the last bounce (fewer where they are dense).
-    return (rays + shade_points * bounce.SPARSE_SHARE * bounce.GATHER_RAYS) / (bounce.RAYS_PER_SECOND * threads)
+    return (rays + shade_points * bounce.GATHER_RAYS) / (bounce.RAYS_PER_SECOND * threads)
 
 
 def triangle_albedo(context, occluders, warnings: list) -> np.ndarray:
