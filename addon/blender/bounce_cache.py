@@ -52,13 +52,14 @@ def plan_lines(scene, settings, triangles: int) -> list[str]:
     nodes = max(bounce.CACHE_NODES, triangles)
     threads = settings.threads or planning.cpu_threads()
     seconds = expected_seconds(count, triangles, 0, settings)
+    per_point = bounce.GATHER_RAYS / (bounce.RAYS_PER_SECOND * threads)
     return [f"{count} diffuse bounce{'s' if count != 1 else ''} ({source}) of the world's, the lamps' and emissive "
             f"faces' light, added to {', '.join(bounce.bounced(settings.outputs))}: a surface cache of about "
             f"{nodes:,} patches x 2 sides over every occluder (direct light integrated as the bake's own, at "
             f"K <= {bounce.CACHE_RESOLUTION}), {bounce.CACHE_RAYS} stratified closest-hit rays per patch and "
             f"{bounce.GATHER_RAYS} per shade point for the last bounce; expected about {seconds:.1f} s for the "
-            f"cache's rays on {threads} threads plus {bounce.GATHER_RAYS / (bounce.RAYS_PER_SECOND * threads) * 1e3:.2f} ms per "
-            f"shade point (in the Expected time below); expected error {bounce.EXPECTED_ERROR}",
+            f"cache's rays on {threads} threads plus {per_point * 1e3:.2f} ms per shade point (in the Expected "
+            f"time below); expected error {bounce.EXPECTED_ERROR}",
             "albedo from each occluder's materials (Cycles' Diffuse Color bake); grey "
             f"{bounce.DEFAULT_ALBEDO:g} where a material gives none"]
 
