@@ -41,7 +41,8 @@ from tools import real_blender  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 ERROR = "silhouette-bake: error: "
-SMALL = ["--size", "48", "--resolution", "16", "--margin", "2"]
+# Small, quick bakes; direct light only (the bounce pass has tests of its own: tests/test_bounce_bake.py).
+SMALL = ["--size", "48", "--resolution", "16", "--margin", "2", "--bounces", "0"]
 
 
 # --------------------------------------------------------------------------- helpers
@@ -202,7 +203,7 @@ def engine_image_bake(blend, out: Path) -> dict:
     images' bottom-up RGBA pixels."""
     bpy.ops.wm.open_mainfile(filepath=str(blend), load_ui=False, use_scripts=False)
     settings = BakeSettings(outputs=("ao", "irradiance", "bent_normal"), quality="DRAFT", width=48, height=48,
-                            margin=2, write_exr=True, exr_directory=str(out))
+                            margin=2, write_exr=True, exr_directory=str(out), bounces=0)  # as SMALL's --bounces 0
     report = engine.bake(bpy.context.scene, settings, targets=["Suzanne", "Cube"])
     pixels = {}
     for name in report.images:
@@ -842,7 +843,10 @@ def test_real_blender_image_bake_equals_the_pip_module_run(scenes43, tmp_path):
 @real
 def test_real_blender_vertex_bake_equals_the_pip_module_run(scenes43, tmp_path):
     demo = scenes43 / "demo.blend"
-    args = ["--target", "vertex", "--objects", "Torus,Cube", "--outputs", "ao,sh1", "--resolution", "16"]
+    # Direct light: with the demo's 4 bounces the two differed by 2.5e-5 in sh1 (the bounce pass's
+    # albedo is each Blender's own Cycles bake).
+    args = ["--target", "vertex", "--objects", "Torus,Cube", "--outputs", "ao,sh1", "--resolution", "16",
+            "--bounces", "0"]
     result = blender(demo, *args, "--out", tmp_path / "blender", binds=[scenes43, tmp_path])
     assert result.returncode == 0, result.stdout[-2000:] + result.stderr[-3000:]
     pip = cli(demo, *args, "--out", tmp_path / "pip")

@@ -39,7 +39,7 @@ from ..outputs import REGISTRY
 from ..results import BakeReport, TargetWork, assemble, baked_outputs, misses_note, post_process
 from ..settings import BakeSettings
 from ..transparency import OccluderSet
-from . import defects, export, glossy_materials, image_layout, images, memory
+from . import bounce_cache, defects, export, glossy_materials, image_layout, images, memory
 from . import lights as lights_module
 from . import materials, target_points
 from . import world as world_module
@@ -307,6 +307,8 @@ def _survey(scene, view_layer, depsgraph, settings, targets, sources=None, for_b
             result.lights = list(light_plan.lines)
             result.warnings.extend(light_plan.warnings)
     result.warnings.extend(udim_notes)
+    result.bounce_lines = bounce_cache.plan_lines(scene, settings, occluders.triangle_total)
+    result.bounces = bounce_cache.wanted(scene, settings)
     normals = materials.MaterialNormals(settings, selection)
     transparency = materials.MaterialTransparency.survey(settings, occluders)
     result.materials = normals.plan_lines() + transparency.plan_lines()
@@ -334,7 +336,7 @@ def _expected_seconds(the_plan, triangles: int, settings, world_plan, light_plan
                                         **_light_cost(light_plan, world_plan, settings, passes))
     if world_plan.kind == "PANORAMA":
         seconds += planning.load_presets().get("panorama_render_seconds", 0.0)
-    return seconds
+    return seconds + bounce_cache.expected_seconds(the_plan.bounces, triangles, the_plan.shade_points, settings)
 
 
 def _light_cost(light_plan, world_plan, settings, passes: int = 1) -> dict:
@@ -379,6 +381,8 @@ class PreparedBake:
     #: Visibility and radiance in one core call for the points on their faces
     #: (``surfaces.plan_calls``), decided once for the whole bake (None: not asked yet).
     together: bool | None = None
+    #: The bounced light's solver (``addon/bounce.py``; None: no bounce pass, direct light only).
+    bounce: object = field(default=None, repr=False, compare=False)
 
     @property
     def shade_points(self) -> int:
@@ -432,10 +436,11 @@ class PreparedBake:
         """The outputs at ``points`` (the shade points' or adaptive anti-aliasing's footprints'),
         through ``surfaces.integrate`` with this bake's occluders and arguments.  Sets ``core_path``."""
         done = surfaces.Integration()
-        results = surfaces.integrate(self.occluders(), points, self.integrate_arguments(), progress, done,
+        direct_progress, bounce_progress = bounce_cache.progress_shares(progress, self.bounce)
+        results = surfaces.integrate(self.occluders(), points, self.integrate_arguments(), direct_progress, done,
                                      self.core_scene, self.calls_together())
         self.core_path = done.path
-        return results
+        return bounce_cache.add_indirect(self, results, points, bounce_progress)
 
     def refine_points(self, results: dict, points=None, progress=None):
         """Adaptive anti-aliasing's passes 2 and 3 (``antialiasing.refine``) after the one-point
@@ -490,7 +495,9 @@ class PreparedBake:
                 estimate = surfaces.estimate(self.occluders(), self.surface_points(), self.integrate_arguments(),
                                              self.core_scene, self.calls_together())
                 # The scenes' build so far, the sample, and the whole integration still to come.
-                self.plan.timed_seconds = (time.perf_counter() - started) + estimate["seconds"]
+                self.plan.timed_seconds = (time.perf_counter() - started) + estimate["seconds"] + \
+                    bounce_cache.expected_seconds(self.plan.bounces, len(self.triangles), self.shade_points,
+                                                  self.settings)
                 self.plan.timed_points = estimate["sample_points"]
                 if self.adaptive is not None:
                     self.plan.timed_seconds += estimate["seconds"] * planning.ADAPTIVE_EXTRA_SHARE
@@ -661,6 +668,7 @@ def _prepare(scene, view_layer, depsgraph, settings, targets, sources=None) -> P
         lights=list(survey.light_plan.lights) if survey.light_plan is not None else [],
         exr_directory=bpy.path.abspath(settings.exr_directory) if settings.write_exr else "",
         sources=[ob.name for ob in selection.sources], atlas_uvs=atlas_uvs)
+    bounce_cache.attach(prepared, scene, view_layer, occluders)
     if settings.adaptive:
         prepared.adaptive = antialiasing.AdaptiveBake(works, refiners, settings.samples_per_axis,
                                                       antialiasing.tolerances(settings.core_resolution))
