@@ -142,3 +142,18 @@ def test_selected_to_active_bakes_bounced_light_from_the_sources(blank):
     direct = engine.prepare(bpy.context, settings.replace(bounces=0), targets=["Low"], sources=["High"])
     indirect = bounced.compute()["irradiance"] - direct.compute()["irradiance"]
     assert np.all(np.isfinite(indirect)) and np.all(indirect >= 0) and indirect.max() > 0.02
+
+
+def test_report_states_the_bounce_pass_error_for_the_outputs_it_changes():
+    """report.json's expected error for an output with bounced light in it is the bounce pass's
+    (measured against Cycles' Direct + Indirect bakes, tests/test_bounce_cycles.py), not the direct
+    light's closed form; AO, which takes no bounced light, keeps its own."""
+    from addon import bounce
+    from addon.cli import report
+
+    bounced = report._expected_error("irradiance", 64, False, bounces=4)
+    direct = report._expected_error("irradiance", 64, False, bounces=0)
+    assert bounced["metric"] == "irradiance_relative_rmse" and bounced["value"] == bounce.EXPECTED_RELATIVE_RMSE
+    assert "4 bounces" in bounced["measured_for"]
+    assert direct["metric"] == "ao_rmse"
+    assert report._expected_error("ao", 64, False, bounces=4) == report._expected_error("ao", 64, False)

@@ -17,12 +17,16 @@ REPORT_NAME = "report.json"
 REPORT_FORMAT = 1
 
 
-def _expected_error(output: str, resolution: int, textured: bool) -> dict:
+def _expected_error(output: str, resolution: int, textured: bool, bounces: int = 0) -> dict:
     """The presets' measured error that stands for ``output``'s (they were measured on AO and on
-    irradiance under an HDRI; the other outputs share one of those integrals)."""
-    from .. import planning
+    irradiance under an HDRI; the other outputs share one of those integrals); with bounced light
+    in it, the bounce pass's (measured against Cycles' Direct + Indirect bakes)."""
+    from .. import bounce, planning
     from ..outputs import REGISTRY
 
+    if bounces and output in bounce.BOUNCED_OUTPUTS:
+        return {"metric": "irradiance_relative_rmse", "value": bounce.EXPECTED_RELATIVE_RMSE,
+                "measured_for": f"bounced light ({bounces} bounces): {bounce.EXPECTED_ERROR}"}
     if not REGISTRY[output].radiance or not textured:
         if output == "ao":
             basis = "ao"
@@ -115,7 +119,8 @@ def build(run, request, settings, prepared, bake_report, progress, entries, reco
         outputs = []
         for output in settings.outputs:
             item = {"output": output, "label": REGISTRY[output].label,
-                    "expected_error": _expected_error(output, settings.core_resolution, textured)}
+                    "expected_error": _expected_error(output, settings.core_resolution, textured,
+                                                      plan.bounces)}
             if work.kind == "IMAGE":
                 mine = [e for e in entries.values() if e["output"] == output and work.object_name in e["objects"]]
                 _file_fields(item, mine, request, out_dir)
