@@ -252,11 +252,9 @@ def cycles_source_footprint(sources: list[SurfaceMesh], hits: SourceHits, direct
         gradient[:, 0, axis], gradient[:, 1, axis], gradient[:, 2, axis] = -(b1 + b2), b1, b2
     index, barycentric, weight = cycles_jitter(hits.barycentric[keep], gradient, samples_per_axis)
     rays = keep[index]
-    coverage = (np.bincount(centre.pixel[keep], minlength=centre.width * centre.height) > 0).astype(np.float32)
     samples = TexelSamples(width=centre.width, height=centre.height, samples_per_axis=int(samples_per_axis),
                            pixel=centre.pixel[rays], triangle=centre.triangle[rays],
-                           barycentric=centre.barycentric[rays],
-                           coverage=coverage.reshape(centre.height, centre.width),
-                           overlapping_samples=centre.overlapping_samples, weight=weight)
+                           barycentric=centre.barycentric[rays], coverage=centre.coverage_of(centre.pixel[keep]),
+                           overlapping_samples=centre.overlapping_samples, weight=weight, window=centre.window)
     jittered = SourceHits(hits.source[rays], hits.triangle[rays], barycentric, hits.distance[rays])
     return samples, jittered

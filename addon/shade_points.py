@@ -344,30 +344,51 @@ def build_shade_points(mesh: SurfaceMesh, triangle: np.ndarray, barycentric: np.
     from the side of its face that the shading normal points to (the hemisphere it integrates
     over), or finds it resting on another surface (native/src/surface_point.h).
     """
-    triangle = np.asarray(triangle, dtype=np.int64)
-    barycentric = np.asarray(barycentric, dtype=np.float64)
-    if triangle.shape != (len(barycentric),) or barycentric.shape[1:] != (3,):
-        raise ValueError(f"triangle (Q,) and barycentric (Q, 3) disagree: {triangle.shape}, {barycentric.shape}")
-    all_positions = mesh.triangle_positions()
-    per_triangle = _TriangleFrame(
-        normal=face_normals(all_positions, mesh.mirrored),
-        nudge=nudge_distance(all_positions),
-        centroid=all_positions.mean(axis=1),
-        flat=mesh.triangle_flat)
-    lengths = _row_lengths(mesh.loop_normals)[:, None]
-    unit_loop_normals = np.divide(mesh.loop_normals, lengths, out=np.zeros_like(mesh.loop_normals),
-                                  where=lengths > 0)
-    count = len(triangle)
-    out = ShadePoints(position=np.empty((count, 3)), normal=np.empty((count, 3)),
-                      surface_position=np.empty((count, 3)), geometric_normal=np.empty((count, 3)),
-                      triangle=triangle, barycentric=np.empty((count, 3)),
-                      target=np.asarray(target, dtype=np.int64))
-    # Chunks small enough for the temporaries to stay in cache: about 3x faster than whole arrays.
-    for start in range(0, count, _POINT_CHUNK):
-        part = slice(start, min(start + _POINT_CHUNK, count))
-        _evaluate_points(mesh, per_triangle, unit_loop_normals, triangle[part], barycentric[part],
-                         interior_nudge, out, part)
-    return out
+    return ShadePointBuilder(mesh).points(triangle, barycentric, target, interior_nudge=interior_nudge)
+
+
+class ShadePointBuilder:
+    """:func:`build_shade_points` for one mesh, many times: what it needs per triangle (normals,
+    nudge lengths, centroids) and per corner (unit normals) is computed once, so that a bake that
+    makes its shade points tile by tile pays for the mesh once, not per tile.  The points are the
+    ones :func:`build_shade_points` makes, bit for bit (each point's arithmetic is its own)."""
+
+    def __init__(self, mesh: SurfaceMesh):
+        self.mesh = mesh
+        all_positions = mesh.triangle_positions()
+        self.frame = _TriangleFrame(normal=face_normals(all_positions, mesh.mirrored),
+                                    nudge=nudge_distance(all_positions), centroid=all_positions.mean(axis=1),
+                                    flat=mesh.triangle_flat)
+        lengths = _row_lengths(mesh.loop_normals)[:, None]
+        self.unit_loop_normals = np.divide(mesh.loop_normals, lengths, out=np.zeros_like(mesh.loop_normals),
+                                           where=lengths > 0)
+        self._triangle_uvs = None
+
+    @property
+    def triangle_uvs(self) -> np.ndarray:
+        """The mesh's ``triangle_uvs()``, computed once."""
+        if self._triangle_uvs is None:
+            self._triangle_uvs = self.mesh.triangle_uvs()
+        return self._triangle_uvs
+
+    def points(self, triangle: np.ndarray, barycentric: np.ndarray, target: np.ndarray, *,
+               interior_nudge: bool = True) -> ShadePoints:
+        """The shade points at (triangle, barycentric), as :func:`build_shade_points`."""
+        triangle = np.asarray(triangle, dtype=np.int64)
+        barycentric = np.asarray(barycentric, dtype=np.float64)
+        if triangle.shape != (len(barycentric),) or barycentric.shape[1:] != (3,):
+            raise ValueError(f"triangle (Q,) and barycentric (Q, 3) disagree: {triangle.shape}, {barycentric.shape}")
+        count = len(triangle)
+        out = ShadePoints(position=np.empty((count, 3)), normal=np.empty((count, 3)),
+                          surface_position=np.empty((count, 3)), geometric_normal=np.empty((count, 3)),
+                          triangle=triangle, barycentric=np.empty((count, 3)),
+                          target=np.asarray(target, dtype=np.int64))
+        # Chunks small enough for the temporaries to stay in cache: about 3x faster than whole arrays.
+        for start in range(0, count, _POINT_CHUNK):
+            part = slice(start, min(start + _POINT_CHUNK, count))
+            _evaluate_points(self.mesh, self.frame, self.unit_loop_normals, triangle[part], barycentric[part],
+                             interior_nudge, out, part)
+        return out
 
 
 _POINT_CHUNK = 1 << 15

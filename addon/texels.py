@@ -29,7 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .shade_points import ShadePoints, SurfaceMesh, build_shade_points
+from .shade_points import ShadePointBuilder, ShadePoints, SurfaceMesh
 
 # Where Cycles samples inside a texel, in texel units (bake.cc shifts UVs by 0.501, 0.502).
 CYCLES_SAMPLE_POSITION = (0.501, 0.502)
@@ -62,6 +62,8 @@ class TexelSamples:
     - ``overlapping_samples``: how many sample positions more than one triangle covers.
     - ``weight`` (S,) float64 or None: each sample's share of its texel's mean (None: equal
       shares); the ``"CYCLES"`` footprint weights its samples.
+    - ``window`` (x0, y0, w, h) or None: the samples of only this block of texels (a bake's tile,
+      ``addon/tiles.py``); ``pixel`` stays the whole image's index, ``coverage`` is (h, w).
     """
 
     width: int
@@ -73,9 +75,32 @@ class TexelSamples:
     coverage: np.ndarray
     overlapping_samples: int
     weight: np.ndarray | None = None
+    window: tuple[int, int, int, int] | None = None
 
     def __len__(self) -> int:
         return len(self.pixel)
+
+    @property
+    def block(self) -> tuple[int, int, int, int]:
+        """(x0, y0, w, h): the texels these samples were taken from (the whole image unless a window)."""
+        return self.window if self.window is not None else (0, 0, self.width, self.height)
+
+    def local_pixel(self, pixel=None) -> np.ndarray:
+        """The flat index of each sample's texel (or of ``pixel``) within :attr:`block`, row by row."""
+        x0, y0, w, _ = self.block
+        pixel = self.pixel if pixel is None else pixel
+        if self.window is None:
+            return pixel
+        row, column = np.divmod(pixel, self.width)
+        return (row - y0) * w + (column - x0)
+
+    def coverage_of(self, pixel, per_texel: float | None = None) -> np.ndarray:
+        """(h, w) float32 coverage of :attr:`block` by samples at ``pixel``: their count over
+        ``per_texel`` (None: 1 where any sample is)."""
+        _, _, w, h = self.block
+        count = np.bincount(self.local_pixel(pixel), minlength=w * h)
+        coverage = (count > 0).astype(np.float64) if per_texel is None else count / per_texel
+        return coverage.astype(np.float32).reshape(h, w)
 
     @property
     def mask(self) -> np.ndarray:
@@ -109,11 +134,11 @@ def _edge_planes(q: np.ndarray, orient: np.ndarray):
     return ox, oy, dx, dy, sign, tie
 
 
-def _rows_of(q: np.ndarray, rows: int):
-    """Sample rows m (integers) each triangle can touch: ceil(min y) .. floor(max y)."""
+def _rows_of(q: np.ndarray, first_row: int, end_row: int):
+    """Sample rows m (integers) in [first_row, end_row) each triangle can touch: ceil(min y) .. floor(max y)."""
     y = q[:, :, 1]
-    first = np.maximum(np.ceil(y.min(axis=1)), 0.0)
-    last = np.minimum(np.floor(y.max(axis=1)), rows - 1.0)
+    first = np.maximum(np.ceil(y.min(axis=1)), float(first_row))
+    last = np.minimum(np.floor(y.max(axis=1)), end_row - 1.0)
     count = np.where(last >= first, last - first + 1.0, 0.0).astype(np.int64)
     return first.astype(np.int64), count
 
@@ -128,9 +153,9 @@ def _span_slack(q: np.ndarray, rows: int) -> np.ndarray:
     return 1e-9 + 4e-15 * (1.0 + magnitude) ** 2
 
 
-def _row_spans(q: np.ndarray, row_y: np.ndarray, slack: np.ndarray, columns: int):
-    """Columns to test on each (triangle, row): the triangle's extent on the row's line y, widened
-    by ``slack`` against rounding (the exact test then decides).  An edge flatter than one sample
+def _row_spans(q: np.ndarray, row_y: np.ndarray, slack: np.ndarray, first_column: int, end_column: int):
+    """Columns in [first_column, end_column) to test on each (triangle, row): the triangle's extent
+    on the row's line y, widened by ``slack`` against rounding (the exact test then decides).  An edge flatter than one sample
     per row contributes its whole x extent, where interpolating would be ill-conditioned."""
     lo = np.full(len(row_y), np.inf)
     hi = np.full(len(row_y), -np.inf)
@@ -145,8 +170,8 @@ def _row_spans(q: np.ndarray, row_y: np.ndarray, slack: np.ndarray, columns: int
         lo = np.where(crosses, np.minimum(lo, x_lo), lo)
         hi = np.where(crosses, np.maximum(hi, x_hi), hi)
     valid = hi >= lo
-    first = np.maximum(np.ceil(np.where(valid, lo - slack, 0.0)), 0.0)
-    last = np.minimum(np.floor(np.where(valid, hi + slack, -1.0)), columns - 1.0)
+    first = np.maximum(np.ceil(np.where(valid, lo - slack, 0.0)), float(first_column))
+    last = np.minimum(np.floor(np.where(valid, hi + slack, -1.0)), end_column - 1.0)
     count = np.where(valid & (last >= first), last - first + 1.0, 0.0).astype(np.int64)
     return first.astype(np.int64), count
 
@@ -197,7 +222,7 @@ def _expand(counts: np.ndarray):
 
 def rasterize_uv(triangle_uvs, width: int, height: int, *, triangles=None, samples_per_axis: int = 1,
                  sample_position=CYCLES_SAMPLE_POSITION, uv_origin=(0.0, 0.0),
-                 footprint: str = "TEXEL") -> TexelSamples:
+                 footprint: str = "TEXEL", window=None) -> TexelSamples:
     """Find the sample positions of a ``width`` x ``height`` image covered by UV triangles.
 
     - ``triangle_uvs`` (T, 3, 2): UVs of each loop triangle's corners (``SurfaceMesh.triangle_uvs``).
@@ -220,12 +245,16 @@ def rasterize_uv(triangle_uvs, width: int, height: int, *, triangles=None, sampl
       Cycles gives up after 10 jitters outside the triangle and uses the sample point, which it
       therefore weights by (1 - f)^10, f the share of the box on the owner (estimated by the
       share of grid points on it); the samples carry those weights (``TexelSamples.weight``).
+    - ``window`` (x0, y0, w, h): only the samples of that block of texels, exactly as the whole
+      image's rasterisation has them (the same samples, barycentrics and order: each sample's
+      arithmetic depends only on its triangle and its row), so a bake can take an image tile by
+      tile (``addon/tiles.py``); None: the whole image.
     """
     if footprint not in FOOTPRINTS:
         raise ValueError(f"footprint must be one of {FOOTPRINTS}, got {footprint!r}")
     if footprint == "CYCLES" and samples_per_axis != 1:
         centre = rasterize_uv(triangle_uvs, width, height, triangles=triangles, samples_per_axis=1,
-                              sample_position=sample_position, uv_origin=uv_origin)
+                              sample_position=sample_position, uv_origin=uv_origin, window=window)
         return _cycles_footprint(centre, triangle_uvs, samples_per_axis, uv_origin)
     if int(width) != width or int(height) != height or width <= 0 or height <= 0:
         raise ValueError(f"width and height must be positive integers, got {width} x {height}")
@@ -245,6 +274,10 @@ def rasterize_uv(triangle_uvs, width: int, height: int, *, triangles=None, sampl
             raise ValueError(f"triangles has indices outside [0, {len(uvs)})")
 
     columns, rows = width * n, height * n
+    window = _checked_window(window, width, height)
+    x0, y0, window_width, window_height = window if window is not None else (0, 0, width, height)
+    # The window's fine samples: columns [c0, c0 + window_columns), rows [m0, m0 + window_rows).
+    c0, m0, window_columns, window_rows = x0 * n, y0 * n, window_width * n, window_height * n
     # Sample (k, m) of the fine grid lies at texel-unit position k / n + s - 0.5 + 0.5 / n;
     # shift the triangles so that the samples are the integer lattice points.
     shift = 0.5 + n * (np.asarray(sample_position, dtype=np.float64) - 0.5)
@@ -252,19 +285,25 @@ def rasterize_uv(triangle_uvs, width: int, height: int, *, triangles=None, sampl
     area = ((q_all[:, 1, 0] - q_all[:, 0, 0]) * (q_all[:, 2, 1] - q_all[:, 0, 1])
             - (q_all[:, 2, 0] - q_all[:, 0, 0]) * (q_all[:, 1, 1] - q_all[:, 0, 1]))
     keep = area != 0.0  # zero-area UV triangles cover nothing (Cycles skips them too)
+    if window is not None:
+        # Triangles near the window (a column of slack: the spans are widened against rounding).
+        lo, hi = q_all.min(axis=1), q_all.max(axis=1)
+        keep &= ((hi[:, 0] >= c0 - 1.0) & (lo[:, 0] <= c0 + window_columns) & (hi[:, 1] >= m0)
+                 & (lo[:, 1] <= m0 + window_rows - 1.0))
     order, q_all, orient_all = order[keep], q_all[keep], np.sign(area[keep])
 
-    # The winning (highest) triangle per fine sample; int32 keeps it at 4 bytes per sample.
-    winner = np.full(columns * rows, -1, dtype=np.int32)
+    # The winning (highest) triangle per fine sample of the window; int32 keeps it at 4 bytes per sample.
+    winner = np.full(window_columns * window_rows, -1, dtype=np.int32)
     found_sample, found_triangle, found_weights = [], [], []
-    first_row, row_count = _rows_of(q_all, rows)
+    first_row, row_count = _rows_of(q_all, m0, m0 + window_rows)
     for t0, t1 in _chunks(row_count, _ROW_BUDGET):
         q_tri = q_all[t0:t1]
         planes = _edge_planes(q_tri, orient_all[t0:t1])
         owner, rank = _expand(row_count[t0:t1])
         row = np.repeat(first_row[t0:t1], row_count[t0:t1]) + rank
         first_col, col_count = _row_spans(np.repeat(q_tri, row_count[t0:t1], axis=0), row.astype(np.float64),
-                                          np.repeat(_span_slack(q_tri, rows), row_count[t0:t1]), columns)
+                                          np.repeat(_span_slack(q_tri, rows), row_count[t0:t1]), c0,
+                                          c0 + window_columns)
         offset, slope, tie = _row_coefficients(planes, row_count[t0:t1], row)
         for r0, r1 in _chunks(col_count, _CANDIDATE_BUDGET):
             counts = col_count[r0:r1]
@@ -272,7 +311,8 @@ def rasterize_uv(triangle_uvs, width: int, height: int, *, triangles=None, sampl
             column = np.arange(int(counts.sum())) + np.repeat(first_col[r0:r1] - starts, counts)
             inside, weights = _cover_row_runs(offset[r0:r1], slope[r0:r1], tie[r0:r1], counts,
                                               column.astype(np.float64))
-            sample = (np.repeat(row[r0:r1] * columns, counts) + column)[inside]
+            # Samples by their index in the window's fine grid (the whole grid without a window).
+            sample = (np.repeat((row[r0:r1] - m0) * window_columns, counts) + column - c0)[inside]
             tri = np.repeat(order[t0 + owner[r0:r1]], counts)[inside]
             # Chunks and the entries inside them ascend in triangle index; maximum makes the
             # highest index win within a chunk too, whatever the order of duplicate writes.
@@ -297,15 +337,24 @@ def rasterize_uv(triangle_uvs, width: int, height: int, *, triangles=None, sampl
         overlapping = 0
     # The three oriented edge functions are 2 * area * barycentric; normalise by their sum.
     barycentric = weights / (weights[:, 0] + weights[:, 1] + weights[:, 2])[:, None]
-    if n == 1:
-        pixel = sample
-    else:
-        m, k = np.divmod(sample, columns)
-        pixel = (m // n) * width + k // n
-    coverage = (np.bincount(pixel, minlength=width * height) / float(n * n)).astype(np.float32)
+    m, k = np.divmod(sample, window_columns)
+    local = (m // n) * window_width + k // n
+    pixel = (m // n + y0) * width + k // n + x0
+    coverage = (np.bincount(local, minlength=window_width * window_height) / float(n * n)).astype(np.float32)
     return TexelSamples(width=width, height=height, samples_per_axis=n, pixel=pixel, triangle=tri,
-                        barycentric=barycentric, coverage=coverage.reshape(height, width),
-                        overlapping_samples=overlapping)
+                        barycentric=barycentric, coverage=coverage.reshape(window_height, window_width),
+                        overlapping_samples=overlapping, window=window)
+
+
+def _checked_window(window, width: int, height: int):
+    """``window`` as (x0, y0, w, h) ints inside the image, or None for the whole image."""
+    if window is None:
+        return None
+    x0, y0, w, h = (int(v) for v in window)
+    if tuple(window) != (x0, y0, w, h) or w <= 0 or h <= 0 or x0 < 0 or y0 < 0 or x0 + w > width \
+            or y0 + h > height:
+        raise ValueError(f"window must be (x0, y0, w, h) inside the {width} x {height} image, got {window}")
+    return None if (x0, y0, w, h) == (0, 0, width, height) else (x0, y0, w, h)
 
 
 def cycles_jitter(barycentric: np.ndarray, gradient: np.ndarray, samples_per_axis: int):
@@ -367,23 +416,27 @@ def _cycles_footprint(centre: TexelSamples, triangle_uvs, samples_per_axis: int,
     index, barycentric, weight = cycles_jitter(centre.barycentric, grad, n)  # texel by texel
     return TexelSamples(width=centre.width, height=centre.height, samples_per_axis=n,
                         pixel=centre.pixel[index], triangle=centre.triangle[index], barycentric=barycentric,
-                        coverage=centre.coverage, overlapping_samples=centre.overlapping_samples, weight=weight)
+                        coverage=centre.coverage, overlapping_samples=centre.overlapping_samples, weight=weight,
+                        window=centre.window)
 
 
 def texel_shade_points(mesh: SurfaceMesh, width: int, height: int, *, triangles=None,
                        samples_per_axis: int = 1, sample_position=CYCLES_SAMPLE_POSITION,
-                       uv_origin=(0.0, 0.0), footprint: str = "TEXEL") -> tuple[ShadePoints, TexelSamples]:
+                       uv_origin=(0.0, 0.0), footprint: str = "TEXEL", window=None,
+                       builder=None) -> tuple[ShadePoints, TexelSamples]:
     """Shade points for baking ``mesh`` into a ``width`` x ``height`` image through its UV map.
 
     Returns (points, samples): one shade point per covered sample, ``points.target`` is the flat
     pixel index; pass the core's per-point results and ``samples`` to :func:`texel_image`.
-    Arguments as for :func:`rasterize_uv`.
+    Arguments as for :func:`rasterize_uv`; ``builder``: the mesh's ``ShadePointBuilder``, made once
+    for the many windows of a tiled bake.
     """
-    samples = rasterize_uv(mesh.triangle_uvs(), width, height, triangles=triangles,
-                           samples_per_axis=samples_per_axis, sample_position=sample_position,
-                           uv_origin=uv_origin, footprint=footprint)
-    points = build_shade_points(mesh, samples.triangle, samples.barycentric, samples.pixel)
-    return points, samples
+    uvs = mesh.triangle_uvs() if builder is None else builder.triangle_uvs
+    samples = rasterize_uv(uvs, width, height, triangles=triangles, samples_per_axis=samples_per_axis,
+                           sample_position=sample_position, uv_origin=uv_origin, footprint=footprint, window=window)
+    if builder is None:
+        builder = ShadePointBuilder(mesh)
+    return builder.points(samples.triangle, samples.barycentric, samples.pixel), samples
 
 
 def keep_samples(samples: TexelSamples, keep) -> TexelSamples:
@@ -394,17 +447,13 @@ def keep_samples(samples: TexelSamples, keep) -> TexelSamples:
     if keep.shape != (len(samples),):
         raise ValueError(f"keep must have shape ({len(samples)},), got {keep.shape}")
     pixel = samples.pixel[keep]
-    size = samples.width * samples.height
-    if samples.weight is None:
-        per_texel = float(samples.samples_per_axis ** 2)
-        coverage = np.bincount(pixel, minlength=size) / per_texel
-    else:  # the CYCLES footprint: a texel is covered as a whole (coverage 1) while any sample is left
-        coverage = (np.bincount(pixel, minlength=size) > 0).astype(np.float64)
+    # The CYCLES footprint (weighted samples): a texel is covered as a whole (coverage 1) while any
+    # sample is left.
+    per_texel = float(samples.samples_per_axis ** 2) if samples.weight is None else None
     return TexelSamples(width=samples.width, height=samples.height, samples_per_axis=samples.samples_per_axis,
                         pixel=pixel, triangle=samples.triangle[keep], barycentric=samples.barycentric[keep],
-                        coverage=coverage.astype(np.float32).reshape(samples.height, samples.width),
-                        overlapping_samples=samples.overlapping_samples,
-                        weight=None if samples.weight is None else samples.weight[keep])
+                        coverage=samples.coverage_of(pixel, per_texel), overlapping_samples=samples.overlapping_samples,
+                        weight=None if samples.weight is None else samples.weight[keep], window=samples.window)
 
 
 #: UDIM tiles: number 1001 + u + 10 v for the unit UV square [u, u + 1) x [v, v + 1), 0 <= u < 10.
@@ -471,29 +520,43 @@ def extend_margin(image: np.ndarray, mask: np.ndarray, margin: int) -> tuple[np.
     filled = filled.ravel()
     values = np.zeros(((height + 2) * stride, channels), dtype=np.float64)
     values.reshape(height + 2, stride, channels)[1:-1, 1:-1] = image
-    inner = np.zeros((height + 2, stride), dtype=bool)
-    inner[1:-1, 1:-1] = True
-    inner = inner.ravel()
-    edge_offsets = np.array([-1, 1, -stride, stride])
-    all_offsets = np.array([-1, 1, -stride, stride, -stride - 1, -stride + 1, stride - 1, stride + 1])
-    all_weights = np.array([2.0, 2.0, 2.0, 2.0, 1.0, 1.0, 1.0, 1.0])
-
-    newest = np.flatnonzero(filled)
-    for _ in range(int(margin)):
-        candidates = np.unique((newest[:, None] + edge_offsets).ravel())
-        candidates = candidates[inner[candidates] & ~filled[candidates]]
-        if candidates.size == 0:
-            break
-        neighbours = candidates[:, None] + all_offsets
-        weight = filled[neighbours] * all_weights
-        total = weight.sum(axis=1)
-        mean = np.einsum("qk,qkc->qc", weight, values[neighbours]) / total[:, None]
+    for candidates, mean in margin_passes(filled, width, height, np.flatnonzero(filled), int(margin),
+                                          lambda neighbours: values[neighbours]):
         values[candidates] = mean
-        filled[candidates] = True
-        newest = candidates
     out = values.reshape(height + 2, stride, channels)[1:-1, 1:-1]
     return (out.astype(np.result_type(image.dtype, np.float32)),
             filled.reshape(height + 2, stride)[1:-1, 1:-1].copy())
+
+
+def margin_passes(filled: np.ndarray, width: int, height: int, newest: np.ndarray, margin: int, read):
+    """The passes of :func:`extend_margin` over a padded image (one never-filled texel around it,
+    rows of ``width + 2``): yields (the texels each pass fills, their (Q, C) float64 values).
+
+    ``filled`` (flat, padded) is updated as the passes go; ``newest`` are filled texels whose
+    4-neighbours may be empty (all filled texels, or only those on an island's outline: the
+    passes are the same); ``read(neighbours)`` returns the (Q, 8, C) values of the texels
+    ``neighbours`` (Q, 8), 0 where empty, including what earlier passes filled (the caller
+    stores each pass's values before asking for the next).  ``extend_margin`` reads a dense
+    image; ``output_buffers.py`` a sparse store of the texels near the outline.  Both give the
+    einsum below identical arrays, so their margins are identical bit for bit."""
+    stride = width + 2
+    edge_offsets = np.array([-1, 1, -stride, stride])
+    all_offsets = np.array([-1, 1, -stride, stride, -stride - 1, -stride + 1, stride - 1, stride + 1])
+    all_weights = np.array([2.0, 2.0, 2.0, 2.0, 1.0, 1.0, 1.0, 1.0])
+    for _ in range(margin):
+        candidates = np.unique((newest[:, None] + edge_offsets).ravel())
+        row, column = np.divmod(candidates, stride)
+        inner = (row >= 1) & (row <= height) & (column >= 1) & (column <= width)
+        candidates = candidates[inner & ~filled[candidates]]
+        if candidates.size == 0:
+            return
+        neighbours = candidates[:, None] + all_offsets
+        weight = filled[neighbours] * all_weights
+        total = weight.sum(axis=1)
+        mean = np.einsum("qk,qkc->qc", weight, read(neighbours)) / total[:, None]
+        yield candidates, mean
+        filled[candidates] = True
+        newest = candidates
 
 
 def texel_image(values, samples: TexelSamples, *, margin: int = 0, fill=0.0) -> tuple[np.ndarray, np.ndarray]:

@@ -1,0 +1,250 @@
+"""A bake's shade points, made tile by tile (pure numpy, no ``bpy``).
+
+A bake never holds all its shade points at once: each target's texels are cut into square
+windows of texels (*tiles*, at most :data:`TILE_POINTS` shade points each), a vertex bake's
+corners into runs, and the engine makes the points of one tile, integrates them, turns the
+results into texel values (``addon/output_buffers.py``) and drops them before the next
+(``addon/streaming.py``).  So its memory is the core's scene, the outputs' own pixels and one
+tile's working set, whatever the image size.
+
+Tiles change nothing in the results:
+
+- a window's samples are exactly the whole image's samples of those texels, in the same order
+  (``texels.rasterize_uv``'s ``window``), and every sample of a texel lies in the texel's window
+  (also Cycles' footprint, whose jitter stays with the texel's own sample), so each texel's mean
+  is summed in the same order as in one pass over the image;
+- a shade point's arithmetic is its own (``ShadePointBuilder``), and so is the core's result for
+  it: it does not depend on the points integrated with it (tests/test_core_clusters.py,
+  tests/test_streaming.py);
+- the margin is filled once, at the end, from the finished texels.
+
+:class:`TargetPoints` makes one target's tiles and their points; :func:`expected_counts`
+says how many points each tile will have before it is made (for progress and the plan), from a
+coarse rasterisation.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .shade_points import ShadePointBuilder, ShadePoints
+from .texels import CYCLES_SAMPLE_POSITION, TexelSamples, rasterize_uv
+from .vertex_samples import corner_triangles, cycles_vertex_barycentrics
+
+#: The most shade points a tile holds (texels times samples per texel): with the core's and the
+#: rasteriser's temporaries about 400 bytes each, a working set of about 100 MB.
+TILE_POINTS = 1 << 18
+#: Texel tiles are squares whose side is a multiple of this (the last row and column may be smaller).
+TILE_ALIGN = 16
+#: The coarse rasterisation that predicts each tile's points has at most this many texels a side.
+COARSE_SIDE = 1024
+
+
+@dataclass(frozen=True)
+class Tile:
+    """One tile of a bake: a window of texels of one texture set, or a run of one target's corners."""
+
+    target: int                                     # the target's index in the bake
+    texture_set: int = -1                           # image tiles: the target's texture set; -1: corners
+    window: tuple[int, int, int, int] | None = None  # image tiles: (x0, y0, w, h) in texels
+    corners: tuple[int, int] | None = None          # corner tiles: [start, stop) of the target's corners
+    expected: int = 0                               # shade points expected before it is made
+
+
+@dataclass
+class TilePoints:
+    """What one tile's points are and where their results go."""
+
+    points: ShadePoints                 # where the core integrates (on the sources, selected to active)
+    samples: TexelSamples | None        # image tiles: the samples the points stand for, in order
+    frame_triangle: np.ndarray          # (Q,) the target's own loop triangle of each point
+    frame_barycentric: np.ndarray       # (Q, 3) ... and the barycentrics there (object/tangent space)
+    sampled: int = 0                    # selected to active: texels (corners) that sent a ray
+    missed: int = 0                     # ... and those whose ray found no source
+
+    def __len__(self) -> int:
+        return len(self.points)
+
+
+def texel_windows(width: int, height: int, samples_per_axis: int = 1, budget: int = TILE_POINTS) -> list[tuple]:
+    """The windows (x0, y0, w, h) that cut a ``width`` x ``height`` image into tiles of at most
+    ``budget`` shade points (squares of a multiple of TILE_ALIGN texels), row by row."""
+    per_texel = int(samples_per_axis) ** 2
+    side = max(TILE_ALIGN, math.isqrt(max(1, budget // per_texel)) // TILE_ALIGN * TILE_ALIGN)
+    return [(x, y, min(side, width - x), min(side, height - y))
+            for y in range(0, height, side) for x in range(0, width, side)]
+
+
+def _window_bins(triangle_uvs, order: np.ndarray, width: int, height: int, uv_origin, windows) -> list:
+    """For each window, the triangles of ``order`` whose UV bounds come within a texel of it."""
+    if not len(order) or not windows:
+        return [order[:0] for _ in windows]
+    side = windows[0][2] if len(windows) > 1 else max(width, height)
+    columns = -(-width // side)
+    texel = (np.asarray(triangle_uvs, np.float64)[order] - np.asarray(uv_origin, np.float64)) * (width, height)
+    lo = np.floor((texel.min(axis=1) - 1.0) / side).astype(np.int64)
+    hi = np.floor((texel.max(axis=1) + 1.0) / side).astype(np.int64)
+    lo = np.clip(lo, 0, [columns - 1, -(-height // side) - 1])
+    hi = np.clip(hi, 0, [columns - 1, -(-height // side) - 1])
+    spans = (hi - lo + 1).clip(min=0)
+    count = spans[:, 0] * spans[:, 1]
+    owner = np.repeat(np.arange(len(order)), count)
+    rank = np.arange(len(owner)) - np.repeat(np.cumsum(count) - count, count)
+    width_of = np.repeat(spans[:, 0], count)
+    tile = (np.repeat(lo[:, 1], count) + rank // np.maximum(width_of, 1)) * columns \
+        + np.repeat(lo[:, 0], count) + rank % np.maximum(width_of, 1)
+    sort = np.argsort(tile, kind="stable")  # stable: each bin keeps the triangles in ascending order
+    tile, owner = tile[sort], owner[sort]
+    bounds = np.searchsorted(tile, np.arange(len(windows) + 1))
+    return [order[owner[bounds[i]:bounds[i + 1]]] for i in range(len(windows))]
+
+
+def expected_counts(triangle_uvs, width: int, height: int, windows, *, triangles=None, samples_per_axis: int = 1,
+                    uv_origin=(0.0, 0.0)) -> np.ndarray:
+    """How many samples each window will hold, from a rasterisation at most COARSE_SIDE texels a
+    side (exact when the image is no larger): for progress before the tiles are made."""
+    factor = max(1, -(-max(width, height) // COARSE_SIDE))
+    coarse_w, coarse_h = -(-width // factor), -(-height // factor)
+    coarse = rasterize_uv(triangle_uvs, coarse_w, coarse_h, triangles=triangles, uv_origin=uv_origin,
+                          sample_position=CYCLES_SAMPLE_POSITION if factor == 1 else (0.5, 0.5))
+    cumulative = np.zeros((coarse_h + 1, coarse_w + 1))
+    cumulative[1:, 1:] = np.cumsum(np.cumsum(coarse.coverage > 0, axis=0), axis=1)
+    # A coarse texel stands for (width / coarse_w) x (height / coarse_h) texels; it counts for the
+    # window that holds its centre.
+    scale_x, scale_y = coarse_w / width, coarse_h / height
+    per_texel = (width / coarse_w) * (height / coarse_h) * samples_per_axis ** 2
+    out = np.zeros(len(windows), np.int64)
+    for i, (x0, y0, w, h) in enumerate(windows):
+        a, b = (int(math.ceil(v * scale_x - 0.5)) for v in (x0, x0 + w))
+        c, d = (int(math.ceil(v * scale_y - 0.5)) for v in (y0, y0 + h))
+        a, b, c, d = min(a, coarse_w), min(b, coarse_w), min(c, coarse_h), min(d, coarse_h)
+        out[i] = int(round((cumulative[d, b] - cumulative[c, b] - cumulative[d, a] + cumulative[c, a]) * per_texel))
+    return out
+
+
+class TargetPoints:
+    """The shade points of one target, tile by tile.
+
+    ``surface`` is the target's SurfaceMesh; image targets give their ``texture_sets``
+    (``results.TextureSet``), a vertex bake none (its corners).  Selected to active: ``mapper``
+    sends the rays to the sources (``blender/source_mapping.py``'s SourceMapper: ``texels`` and
+    ``map``) from ``cage`` (the target's CageMesh)."""
+
+    def __init__(self, surface, settings, texture_sets=None, mapper=None, cage=None, budget: int = TILE_POINTS):
+        self.surface = surface
+        self.settings = settings
+        self.texture_sets = list(texture_sets or [])
+        self.mapper = mapper
+        self.cage = cage
+        self.builder = ShadePointBuilder(surface)
+        self.budget = budget
+        self.windows, self.bins, self.expected = [], [], []
+        if self.texture_sets:
+            for texture_set in self.texture_sets:
+                windows = texel_windows(texture_set.width, texture_set.height, settings.samples_per_axis, budget)
+                order = (np.arange(surface.triangle_count, dtype=np.int64) if texture_set.triangles is None
+                         else np.unique(np.asarray(texture_set.triangles, np.int64)))
+                self.windows.append(windows)
+                self.bins.append(_window_bins(self.builder.triangle_uvs, order, texture_set.width, texture_set.height,
+                                              texture_set.uv_origin, windows))
+                self.expected.append(expected_counts(self.builder.triangle_uvs, texture_set.width,
+                                                     texture_set.height, windows, triangles=order,
+                                                     samples_per_axis=settings.samples_per_axis,
+                                                     uv_origin=texture_set.uv_origin))
+        else:
+            self.corner_loops, self.corner_triangles, self.corner_slots = corner_triangles(surface)
+
+    @property
+    def expected_points(self) -> int:
+        """The shade points this target is expected to have (exact for corners without selected to active)."""
+        if self.texture_sets:
+            return int(sum(int(e.sum()) for e in self.expected))
+        return len(self.corner_loops)
+
+    def tiles(self, target: int) -> list[Tile]:
+        """The target's tiles, in the order the bake makes them (windows without a triangle near
+        them are left out: they hold no sample)."""
+        if not self.texture_sets:
+            total = len(self.corner_loops)
+            return [Tile(target, corners=(start, min(start + self.budget, total)),
+                         expected=min(start + self.budget, total) - start) for start in range(0, total, self.budget)]
+        return [Tile(target, s, window, expected=int(self.expected[s][w]))
+                for s, windows in enumerate(self.windows) for w, window in enumerate(windows) if len(self.bins[s][w])]
+
+    def sample_tiles(self, target: int, runs: int, run_points: int) -> list[Tile]:
+        """About ``runs`` small tiles of about ``run_points`` neighbouring points each, spread evenly
+        over the target's points (for timing a sample before the bake): windows centred on texels
+        the coarse rasterisation found covered, or runs of corners."""
+        if not self.texture_sets:
+            total = len(self.corner_loops)
+            starts = np.unique(np.linspace(0, max(0, total - run_points), max(1, runs)).round().astype(np.int64))
+            return [Tile(target, corners=(int(s), int(min(s + run_points, total))),
+                         expected=int(min(s + run_points, total) - s)) for s in starts]
+        chosen = []
+        weights = np.asarray([e.sum() for e in self.expected], np.float64)
+        side = max(1, math.isqrt(max(1, run_points // self.settings.samples_per_axis ** 2)))
+        for s, texture_set in enumerate(self.texture_sets):
+            share = int(round(runs * weights[s] / weights.sum())) if weights.sum() > 0 else 0
+            tiles = [w for w in range(len(self.windows[s])) if self.expected[s][w] > 0]
+            if not share or not tiles:
+                continue
+            # Spread over the expected points: the k-th run in the window where the k-th share falls.
+            cumulative = np.cumsum([self.expected[s][w] for w in tiles])
+            targets = (np.arange(share) + 0.5) * cumulative[-1] / share
+            for k, where in enumerate(np.searchsorted(cumulative, targets, side="right")):
+                x0, y0, w, h = self.windows[s][tiles[min(where, len(tiles) - 1)]]
+                # A position inside the window, different for each run that lands there.
+                phase = (k * 0.618034) % 1.0
+                cx = x0 + int(phase * w)
+                cy = y0 + int(((k * 0.381966) % 1.0) * h)
+                x = int(np.clip(cx - side // 2, 0, texture_set.width - min(side, texture_set.width)))
+                y = int(np.clip(cy - side // 2, 0, texture_set.height - min(side, texture_set.height)))
+                chosen.append(Tile(target, s, (x, y, min(side, texture_set.width), min(side, texture_set.height)),
+                                   expected=side * side * self.settings.samples_per_axis ** 2))
+        return chosen
+
+    def make(self, tile: Tile) -> TilePoints:
+        """The points of ``tile`` (see the module docstring for why they equal a one-pass bake's)."""
+        if tile.window is None:
+            return self._corner_points(*tile.corners)
+        return self._texel_points(tile.texture_set, tile.window)
+
+    def _texel_points(self, index: int, window) -> TilePoints:
+        settings, texture_set = self.settings, self.texture_sets[index]
+        triangles = self._triangles_near(index, window)
+        if self.mapper is None:
+            samples = rasterize_uv(self.builder.triangle_uvs, texture_set.width, texture_set.height,
+                                   triangles=triangles, samples_per_axis=settings.samples_per_axis,
+                                   uv_origin=texture_set.uv_origin, footprint=settings.texel_footprint, window=window)
+            points = self.builder.points(samples.triangle, samples.barycentric, samples.pixel)
+            return TilePoints(points, samples, samples.triangle, samples.barycentric)
+        every, samples, points = self.mapper.texels(self.cage, self.builder, texture_set, settings, window=window,
+                                                    triangles=triangles)
+        sampled = int(every.mask.sum())
+        return TilePoints(points, samples, samples.triangle, samples.barycentric, sampled,
+                          sampled - int(samples.mask.sum()))
+
+    def _triangles_near(self, index: int, window) -> np.ndarray:
+        """The triangles of the texture set that may cover samples of ``window``: its bin, or for a
+        window that is not one of the tiles (a sample run), those of the bins it overlaps."""
+        windows = self.windows[index]
+        if window in windows:
+            return self.bins[index][windows.index(window)]
+        x0, y0, w, h = window
+        near = [b for (bx, by, bw, bh), b in zip(windows, self.bins[index])
+                if bx < x0 + w and x0 < bx + bw and by < y0 + h and y0 < by + bh]
+        return np.unique(np.concatenate(near)) if near else np.zeros(0, np.int64)
+
+    def _corner_points(self, start: int, stop: int) -> TilePoints:
+        loops = self.corner_loops[start:stop]
+        triangle = self.corner_triangles[start:stop]
+        positions = self.surface.positions[self.surface.triangle_vertices[triangle]]
+        barycentric = cycles_vertex_barycentrics(positions, self.corner_slots[start:stop])
+        points = self.builder.points(triangle, barycentric, loops, interior_nudge=False)
+        if self.mapper is None:
+            return TilePoints(points, None, points.triangle, points.barycentric)
+        hits, mapped = self.mapper.map(self.cage, points.triangle, points.barycentric, points.target)
+        return TilePoints(mapped, None, points.triangle[hits.hit], points.barycentric[hits.hit], len(hits.source),
+                          hits.misses)
