@@ -24,11 +24,12 @@ from .outputs import REGISTRY
 
 
 def group_channels(key: str, settings) -> dict[str, list[int]]:
-    """{group: the indices of its values among the output's OpenEXR channels}, as ``Output.split``
-    orders them."""
-    found: dict[str, list[tuple[int, int]]] = {}
-    for flat, (_, group, index) in enumerate(REGISTRY[key].channel_sources(settings)):
-        found.setdefault(group, []).append((index, flat))
+    """{group: the indices of its values among the output's OpenEXR channels}, in the order of
+    ``Output.groups`` and, within a group, of ``Output.split``."""
+    layout = REGISTRY[key]
+    found: dict[str, list[tuple[int, int]]] = {group: [] for group in layout.groups(settings)}
+    for flat, (_, group, index) in enumerate(layout.channel_sources(settings)):
+        found[group].append((index, flat))
     return {group: [flat for _, flat in sorted(pairs)] for group, pairs in found.items()}
 
 
@@ -86,7 +87,8 @@ class TexelBuffers:
     @staticmethod
     def _edge_texels(covered: np.ndarray) -> np.ndarray:
         """(h * w,) bool: texels of a tile whose float64 value the margin may read: covered ones
-        with an uncovered 8-neighbour in the tile, or on the tile's edge."""
+        with an uncovered 8-neighbour in the tile, or on the tile's edge (the tile is padded with
+        uncovered texels: its neighbours' coverage is not known yet)."""
         h, w = covered.shape
         padded = np.zeros((h + 2, w + 2), bool)
         padded[1:-1, 1:-1] = covered
@@ -94,8 +96,6 @@ class TexelBuffers:
         for dy in (0, 1, 2):
             for dx in (0, 1, 2):
                 surrounded &= padded[dy:dy + h, dx:dx + w]
-        surrounded[0, :] = surrounded[-1, :] = False
-        surrounded[:, 0] = surrounded[:, -1] = False
         return (covered & ~surrounded).ravel()
 
     def finish(self) -> None:

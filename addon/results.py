@@ -5,25 +5,28 @@ points' slice, its texture sets or mesh corners, its frames); this module turns 
 outputs into typed records, which ``blender/images.py`` (images, attributes) and
 ``output_files.py`` (OpenEXR and PNG files) write:
 
-1. :func:`post_process`: outputs in object or tangent space where asked for, as each output's
-   registry entry turns them (``addon/outputs.py``);
-2. :func:`assemble`: per target and output, an :class:`ImageRecord` per image group (and UDIM
-   tile), a :class:`FileRecord` per texture set (with ``write_exr``), or an
-   :class:`AttributeRecord` per attribute group;
+1. :func:`tile_values`: one tile's core results (``addon/tiles.py``) in object or tangent space
+   where asked for, as each output's registry entry turns them (``addon/outputs.py``), which
+   :func:`add_tile` puts into the target's output buffers (``addon/output_buffers.py``);
+2. :func:`assemble`: once every tile is in, per target and output, an :class:`ImageRecord` per
+   image group (and UDIM tile), a :class:`FileRecord` per texture set (with ``write_exr``), or
+   an :class:`AttributeRecord` per attribute group, read from the buffers;
 3. :class:`BakeReport`: what a finished bake did, and :class:`BakedOutput`: what went where,
    for showing it (``blender/preview.py``).
 """
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from . import planning
+from .output_buffers import CornerBuffers, TexelBuffers, group_channels
 from .outputs import REGISTRY
 from .tangent_space import SurfaceFrames
-from .texels import extend_margin, texel_image, udim_tile_origin
-from .vertex_samples import corners_to_vertices, samples_to_corners
+from .texels import udim_tile_origin
+from .vertex_samples import corners_to_vertices
 
 # --------------------------------------------------------------------------- what is baked where
 
@@ -37,10 +40,10 @@ class TextureSet:
     width: int
     height: int
     triangles: np.ndarray | None = None    # loop triangles baked into it (None = all)
-    samples: object = None                 # TexelSamples
-    start: int = 0                         # its shade points in the concatenated arrays
-    stop: int = 0
     tile: int | None = None                # UDIM tile number (tiled images), else None
+    buffers: TexelBuffers | None = None    # its outputs as the bake's tiles fill them
+    samples: object = None                 # every sample (TexelSamples) in the bake's order: only
+                                           # in the one-pass view (PreparedBake.parts)
 
     @property
     def uv_origin(self) -> tuple[int, int]:
@@ -54,10 +57,9 @@ class TargetWork:
     object_name: str
     kind: str                              # IMAGE or ATTRIBUTE
     matrix_world: np.ndarray
-    start: int = 0
+    start: int = 0                         # its shade points in the bake's order (known once made)
     stop: int = 0
     texture_sets: list = field(default_factory=list)
-    points: object = None                  # ShadePoints (ATTRIBUTE)
     loop_count: int = 0
     vertex_count: int = 0
     loop_vertex: np.ndarray | None = None
@@ -65,14 +67,30 @@ class TargetWork:
     missed: int = 0                        # ... and those whose rays found no source
     uv_map: str = ""                       # IMAGE: the UV map baked through
     tangents: object = None                # TangentSpace, where an output is in tangent space
-    frames: list = field(default_factory=list)  # (triangle, barycentric) of the target per point, in order
+    corners: CornerBuffers | None = None   # ATTRIBUTE: its outputs per corner as the tiles fill them
 
-    def surface_frames(self) -> SurfaceFrames:
-        """Where this work's shade points lie on the target, for its object or tangent space."""
+    def surface_frames(self, part) -> SurfaceFrames:
+        """Where one tile's shade points (``tiles.TilePoints``) lie on the target, for its object
+        or tangent space."""
         if self.tangents is None:
             return SurfaceFrames(self.matrix_world)
-        return SurfaceFrames(self.matrix_world, self.tangents, np.concatenate([t for t, _ in self.frames]),
-                             np.concatenate([b for _, b in self.frames]))
+        return SurfaceFrames(self.matrix_world, self.tangents, part.frame_triangle, part.frame_barycentric)
+
+    def open_buffers(self, settings) -> None:
+        """Empty output buffers for every output (before the first tile)."""
+        channels = {key: REGISTRY[key].channel_count(settings) for key in settings.outputs}
+        self.sampled = self.missed = 0
+        if self.kind == "IMAGE":
+            for texture_set in self.texture_sets:
+                texture_set.buffers = TexelBuffers(texture_set.width, texture_set.height, channels, settings.margin)
+        else:
+            self.corners = CornerBuffers(self.loop_count, channels)
+
+    @property
+    def buffer_bytes(self) -> int:
+        if self.kind == "IMAGE":
+            return sum(t.buffers.nbytes for t in self.texture_sets if t.buffers is not None)
+        return self.corners.nbytes if self.corners is not None else 0
 
 
 # --------------------------------------------------------------------------- records
@@ -84,9 +102,14 @@ class ImageRecord:
 
     name: str                  # the image
     existing: bool             # an Active Image Node's image (its other texels are kept), else a new one
-    rgba: np.ndarray           # (H, W, 4) float32, bottom-up as Image.pixels; A = 1 where filled
+    source: Callable[[], np.ndarray]  # makes its pixels when they are written (one image at a time)
     output: str                # the registry's key (colour space, encoding)
     tile: int | None = None    # UDIM tile number
+
+    @property
+    def rgba(self) -> np.ndarray:
+        """(H, W, 4) float32, bottom-up as Image.pixels; A = 1 where filled."""
+        return self.source()
 
 
 @dataclass
@@ -176,30 +199,38 @@ class BakeReport:
 # --------------------------------------------------------------------------- steps
 
 
-def post_process(results: dict, works, settings) -> dict:
-    """Outputs in object or tangent space where asked for (per target slice), as each output's
-    registry entry turns them (bent normals, vector irradiance and SH directions)."""
-    out = dict(results)
-    for key in results:
-        space = settings.space(key)
-        if space == "WORLD":
-            continue
+def tile_values(results: dict, work: TargetWork, part, settings) -> dict[str, np.ndarray]:
+    """One tile's core results as each output's (Q, C) float64 values in the order of its OpenEXR
+    channels, in object or tangent space where asked for (bent normals, vector irradiance and SH
+    directions), as each output's registry entry turns them."""
+    out = {}
+    for key in settings.outputs:
         values = np.array(results[key], dtype=np.float64)
-        for work in works:
-            values[work.start:work.stop] = REGISTRY[key].to_space(values[work.start:work.stop], space,
-                                                                  work.surface_frames())
-        out[key] = values
+        space = settings.space(key)
+        if space != "WORLD":
+            values = REGISTRY[key].to_space(values, space, work.surface_frames(part))
+        out[key] = REGISTRY[key].exr_values(values, settings)
     return out
 
 
-def assemble(works, results: dict, settings) -> Records:
-    """The records of every target's outputs (``results`` as :func:`post_process` returns them)."""
+def add_tile(work: TargetWork, tile, part, values: dict[str, np.ndarray]) -> None:
+    """Put one tile's values (:func:`tile_values`) into the target's buffers."""
+    if work.kind == "IMAGE":
+        work.texture_sets[tile.texture_set].buffers.add(part.samples, values)
+    else:
+        work.corners.add(part.points.target, values)
+    work.sampled += part.sampled
+    work.missed += part.missed
+
+
+def assemble(works, settings) -> Records:
+    """The records of every target's outputs, from its filled buffers (their margins filled here)."""
     records = Records()
     for work in works:
         if work.kind == "IMAGE":
-            _assemble_images(work, results, settings, records)
+            _assemble_images(work, settings, records)
         else:
-            _assemble_attributes(work, results, settings, records)
+            _assemble_attributes(work, settings, records)
     return records
 
 
@@ -232,55 +263,32 @@ def misses_note(work: TargetWork, settings) -> str:
             f"source {reach}; {fill}. Raise Extrusion or Max Ray Distance, or use a cage, to reach the sources")
 
 
-def _rgba(values: np.ndarray, mask: np.ndarray) -> np.ndarray:
-    """(H, W, C) texel values, C in (1, 3), and the filled mask -> (H, W, 4) RGBA, alpha = mask."""
-    h, w, c = values.shape
-    rgba = np.zeros((h, w, 4), np.float32)
-    rgba[..., :3] = values if c == 3 else values[..., :1]
-    rgba[..., 3] = mask
-    rgba[~mask] = 0.0
-    return rgba
-
-
-def _assemble_images(work: TargetWork, results: dict, settings, records: Records) -> None:
-    for key in settings.outputs:
-        layout = REGISTRY[key]
-        values = results[key][work.start:work.stop]
-        for texture_set in work.texture_sets:
-            part = slice(texture_set.start - work.start, texture_set.stop - work.start)
-            samples = texture_set.samples
-            mask = None
-            for group, group_values in layout.split(values[part], settings).items():
-                image, _ = texel_image(group_values, samples, margin=settings.margin)
-                if mask is None:
-                    mask = _filled_mask(samples, settings.margin)
+def _assemble_images(work: TargetWork, settings, records: Records) -> None:
+    for texture_set in work.texture_sets:
+        buffers = texture_set.buffers
+        if buffers.filled is None:
+            buffers.finish()
+        for key in settings.outputs:
+            layout = REGISTRY[key]
+            for group, channels in group_channels(key, settings).items():
                 name = texture_set.image_name or layout.image_name(texture_set.base, group)
-                records.images.append(ImageRecord(name, texture_set.image_name is not None, _rgba(image, mask), key,
+                records.images.append(ImageRecord(name, texture_set.image_name is not None,
+                                                  lambda b=buffers, k=key, c=channels: b.group_rgba(k, c), key,
                                                   texture_set.tile))
             if settings.write_exr:
-                channels, _ = texel_image(layout.exr_values(values[part], settings), samples, margin=settings.margin)
-                pixels = np.concatenate([channels, mask[..., None].astype(np.float32)], axis=2)
-                pixels[~mask] = 0.0
                 records.files.append(FileRecord(work.object_name, key, texture_set.image_name or texture_set.base,
-                                                texture_set.tile, pixels, layout.channels(settings) + ("A",),
-                                                settings.core_resolution))
+                                                texture_set.tile, buffers.pixels[key],
+                                                layout.channels(settings) + ("A",), settings.core_resolution))
 
 
-def _filled_mask(samples, margin: int) -> np.ndarray:
-    mask = samples.mask
-    if margin:
-        _, mask = extend_margin(np.zeros(mask.shape + (1,), np.float32), mask, margin)
-    return mask
-
-
-def _assemble_attributes(work: TargetWork, results: dict, settings, records: Records) -> None:
+def _assemble_attributes(work: TargetWork, settings, records: Records) -> None:
+    buffers = work.corners
     for key in settings.outputs:
         layout = REGISTRY[key]
-        values = results[key][work.start:work.stop]
-        for group, group_values in layout.split(values, settings).items():
-            corners, present = samples_to_corners(group_values, work.points, work.loop_count)
+        for group, channels in group_channels(key, settings).items():
+            corners = buffers.values[key][:, channels]
             if settings.attribute_domain == "POINT":
-                data, _ = corners_to_vertices(corners, work.loop_vertex, work.vertex_count, present)
+                data, _ = corners_to_vertices(corners, work.loop_vertex, work.vertex_count, buffers.present)
             else:
                 data = corners
             records.attributes.append(AttributeRecord(work.object_name,

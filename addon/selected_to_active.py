@@ -33,7 +33,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .shade_points import ShadePoints, SurfaceMesh, build_shade_points
+from .shade_points import ShadePointBuilder, ShadePoints, SurfaceMesh
 
 
 @dataclass(frozen=True)
@@ -179,9 +179,11 @@ def cast(scene, first_triangle: np.ndarray, origins, directions, max_ray_distanc
     return SourceHits(source, triangle, found["barycentric"], found["distance"])
 
 
-def source_shade_points(sources: list[SurfaceMesh], hits: SourceHits, targets: np.ndarray) -> ShadePoints:
+def source_shade_points(sources: list[SurfaceMesh], hits: SourceHits, targets: np.ndarray,
+                        builders=None) -> ShadePoints:
     """Shade points on the sources where the rays hit, in ray order, misses left out; ``targets``
-    (R,) is where each ray's result goes (a pixel or a loop of the target)."""
+    (R,) is where each ray's result goes (a pixel or a loop of the target).  ``builders``: the
+    sources' ``ShadePointBuilder``s, made once for the many tiles of a bake (default: made here)."""
     keep = np.flatnonzero(hits.hit)
     count = len(keep)
     targets = np.asarray(targets, dtype=np.int64)
@@ -194,7 +196,8 @@ def source_shade_points(sources: list[SurfaceMesh], hits: SourceHits, targets: n
         if not len(mine):
             continue
         rays = keep[mine]
-        points = build_shade_points(mesh, hits.triangle[rays], hits.barycentric[rays], targets[rays])
+        builder = builders[s] if builders is not None else ShadePointBuilder(mesh)
+        points = builder.points(hits.triangle[rays], hits.barycentric[rays], targets[rays])
         out.position[mine] = points.position
         out.normal[mine] = points.normal
         out.surface_position[mine] = points.surface_position

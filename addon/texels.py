@@ -155,8 +155,9 @@ def _span_slack(q: np.ndarray, rows: int) -> np.ndarray:
 
 def _row_spans(q: np.ndarray, row_y: np.ndarray, slack: np.ndarray, first_column: int, end_column: int):
     """Columns in [first_column, end_column) to test on each (triangle, row): the triangle's extent
-    on the row's line y, widened by ``slack`` against rounding (the exact test then decides).  An edge flatter than one sample
-    per row contributes its whole x extent, where interpolating would be ill-conditioned."""
+    on the row's line y, widened by ``slack`` against rounding (the exact test then decides).  An
+    edge flatter than one sample per row contributes its whole x extent, where interpolating would
+    be ill-conditioned."""
     lo = np.full(len(row_y), np.inf)
     hi = np.full(len(row_y), -np.inf)
     for a, b in ((0, 1), (1, 2), (2, 0)):
@@ -437,6 +438,28 @@ def texel_shade_points(mesh: SurfaceMesh, width: int, height: int, *, triangles=
     if builder is None:
         builder = ShadePointBuilder(mesh)
     return builder.points(samples.triangle, samples.barycentric, samples.pixel), samples
+
+
+def joined_samples(parts, width: int, height: int) -> TexelSamples:
+    """The samples of windows of one ``width`` x ``height`` image (TexelSamples, disjoint) as one
+    TexelSamples of the whole image, in the order given (a tiled bake's one-pass view)."""
+    parts = list(parts)
+    coverage = np.zeros((height, width), np.float32)
+    for part in parts:
+        x0, y0, w, h = part.block
+        coverage[y0:y0 + h, x0:x0 + w] = part.coverage
+    weighted = [p.weight for p in parts if p.weight is not None]
+
+    def joined(name, shape):
+        arrays = [getattr(p, name) for p in parts]
+        return np.concatenate(arrays) if arrays else np.zeros(shape)
+
+    return TexelSamples(width=width, height=height, samples_per_axis=parts[0].samples_per_axis if parts else 1,
+                        pixel=joined("pixel", (0,)).astype(np.int64),
+                        triangle=joined("triangle", (0,)).astype(np.int64),
+                        barycentric=joined("barycentric", (0, 3)), coverage=coverage,
+                        overlapping_samples=sum(p.overlapping_samples for p in parts),
+                        weight=np.concatenate(weighted) if weighted and len(weighted) == len(parts) else None)
 
 
 def keep_samples(samples: TexelSamples, keep) -> TexelSamples:

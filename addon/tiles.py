@@ -70,7 +70,8 @@ class TilePoints:
 
 def texel_windows(width: int, height: int, samples_per_axis: int = 1, budget: int = TILE_POINTS) -> list[tuple]:
     """The windows (x0, y0, w, h) that cut a ``width`` x ``height`` image into tiles of at most
-    ``budget`` shade points (squares of a multiple of TILE_ALIGN texels), row by row."""
+    ``budget`` shade points (squares of a multiple of TILE_ALIGN texels, so at least TILE_ALIGN^2
+    texels), row by row."""
     per_texel = int(samples_per_axis) ** 2
     side = max(TILE_ALIGN, math.isqrt(max(1, budget // per_texel)) // TILE_ALIGN * TILE_ALIGN)
     return [(x, y, min(side, width - x), min(side, height - y))
@@ -139,22 +140,26 @@ class TargetPoints:
         self.mapper = mapper
         self.cage = cage
         self.builder = ShadePointBuilder(surface)
-        self.budget = budget
-        self.windows, self.bins, self.expected = [], [], []
-        if self.texture_sets:
-            for texture_set in self.texture_sets:
-                windows = texel_windows(texture_set.width, texture_set.height, settings.samples_per_axis, budget)
-                order = (np.arange(surface.triangle_count, dtype=np.int64) if texture_set.triangles is None
-                         else np.unique(np.asarray(texture_set.triangles, np.int64)))
-                self.windows.append(windows)
-                self.bins.append(_window_bins(self.builder.triangle_uvs, order, texture_set.width, texture_set.height,
-                                              texture_set.uv_origin, windows))
-                self.expected.append(expected_counts(self.builder.triangle_uvs, texture_set.width,
-                                                     texture_set.height, windows, triangles=order,
-                                                     samples_per_axis=settings.samples_per_axis,
-                                                     uv_origin=texture_set.uv_origin))
-        else:
+        if not self.texture_sets:
             self.corner_loops, self.corner_triangles, self.corner_slots = corner_triangles(surface)
+        self.retile(budget)
+
+    def retile(self, budget: int) -> None:
+        """Cut the target into tiles of at most ``budget`` points (a farm's shards want more
+        tiles than a bake on one machine; the results do not depend on the tiles)."""
+        self.budget = int(budget)
+        self.windows, self.bins, self.expected = [], [], []
+        n = self.settings.samples_per_axis
+        for texture_set in self.texture_sets:
+            windows = texel_windows(texture_set.width, texture_set.height, n, self.budget)
+            order = (np.arange(self.surface.triangle_count, dtype=np.int64) if texture_set.triangles is None
+                     else np.unique(np.asarray(texture_set.triangles, np.int64)))
+            self.windows.append(windows)
+            self.bins.append(_window_bins(self.builder.triangle_uvs, order, texture_set.width, texture_set.height,
+                                          texture_set.uv_origin, windows))
+            self.expected.append(expected_counts(self.builder.triangle_uvs, texture_set.width, texture_set.height,
+                                                 windows, triangles=order, samples_per_axis=n,
+                                                 uv_origin=texture_set.uv_origin))
 
     @property
     def expected_points(self) -> int:
@@ -162,6 +167,17 @@ class TargetPoints:
         if self.texture_sets:
             return int(sum(int(e.sum()) for e in self.expected))
         return len(self.corner_loops)
+
+    @property
+    def expected_exact(self) -> bool:
+        """Whether :attr:`expected_points` is exact: one sample per texel of images no larger than
+        the coarse rasterisation, or corners, and no ray to miss a source."""
+        if self.mapper is not None:
+            return False
+        if not self.texture_sets:
+            return True
+        return self.settings.samples_per_axis == 1 and all(
+            max(t.width, t.height) <= COARSE_SIDE for t in self.texture_sets)
 
     def tiles(self, target: int) -> list[Tile]:
         """The target's tiles, in the order the bake makes them (windows without a triangle near

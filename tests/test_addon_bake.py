@@ -351,10 +351,14 @@ def test_a_bake_times_its_own_points_before_it_integrates_them(blank):
     assert announced == [big.plan.timed_seconds] and big.plan.timed_seconds > 0
     assert 0 < big.plan.timed_points < big.shade_points
     assert any(f"timed on {big.plan.timed_points:,} of them" in line for line in big.plan.lines())
-    # Timing first changes nothing in the results.
+    # Timing first changes nothing in the results: the streamed bake writes what one core call
+    # over every point writes.
+    streamed = big.write(results)
+    pixels = np.array(bpy.data.images[streamed.images[0]].pixels)
     with engine.core.Scene(big.vertices, big.triangles) as scene:
         direct = scene.integrate(big.positions, big.normals, outputs=("ao",), resolution=48)
-    assert np.array_equal(results["ao"], direct["ao"])
+    big.write(direct)
+    assert np.array_equal(np.array(bpy.data.images[streamed.images[0]].pixels), pixels)
 
 
 def test_two_targets_in_one_bake(blank):

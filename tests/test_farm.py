@@ -1,7 +1,7 @@
 """Sharded bakes (addon/farm/): the partition, shards merged against the one-shot bake, refusals,
 and the Open Job Description template run locally by openjd-cli.
 
-- The partition (pure numpy): cuts against a closed form, runs that tile the curve exactly.
+- The partition (pure numpy): cuts against a closed form, runs of tiles of balanced cost.
 - ``--shard I/N`` for I = 0..N-1, then ``merge DIR``, writes OpenEXR files whose pixels equal the
   one-shot bake's bit for bit (image target), and attributes equal bit for bit (vertex target,
   shards on different thread counts): the core's result for a point depends neither on the points
@@ -31,7 +31,7 @@ bpy = pytest.importorskip("bpy")
 
 from addon import staging  # noqa: E402
 from addon.farm import manifest  # noqa: E402
-from addon.farm.partition import ALIGN, balanced_bounds, partition, sample_runs  # noqa: E402
+from addon.farm.partition import ALIGN, balanced_bounds, tile_bounds, tile_shares  # noqa: E402
 from blend_scenes import generate  # noqa: E402
 from tests.test_batch import Running, cli, error_line, read_top_down, saved_attributes  # noqa: E402
 
@@ -46,11 +46,17 @@ OPENJD = Path(os.environ.get("SILHOUETTE_BAKE_OPENJD") or Path(sys.executable).p
 
 # --------------------------------------------------------------------------- the partition
 
+def evenly_spread_runs(total: int, runs: int = 128, length: int = 32) -> np.ndarray:
+    """(runs, length) curve positions: runs of consecutive points spread evenly over [0, total)."""
+    starts = np.linspace(0, total - length, runs).round().astype(np.int64)
+    return starts[:, None] + np.arange(length)[None, :]
+
+
 def test_cuts_split_a_step_of_cost_where_the_closed_form_puts_them():
     """Cost 1 per point on the first half of the curve and 3 on the second: two shards meet where
     x = T/2 + T/6 (each holds T of the 2T); four meet at T/2, 2T/3 and 5T/6."""
     total = 1 << 20
-    runs = sample_runs(total, 64)
+    runs = evenly_spread_runs(total)
     costs = np.where(runs.ravel() < total // 2, 1.0, 3.0)
     two = balanced_bounds(total, runs, costs, 2)
     assert two[0] == 0 and two[-1] == total
@@ -60,42 +66,37 @@ def test_cuts_split_a_step_of_cost_where_the_closed_form_puts_them():
         assert abs(cut - expected) < 0.01 * total
 
 
-def test_a_partition_tiles_the_curve_in_runs_of_balanced_cost():
+def test_shards_take_runs_of_tiles_of_balanced_cost():
+    """Tiles of uneven sizes (a bake's windows: full ones, island edges, empty ones) under a cost
+    that varies tenfold along the bake, known for every point: the shards' runs of tiles hold
+    even shares, within what one tile can move."""
     rng = np.random.default_rng(7)
-    total = 300_000
-    # A smooth cost along the curve, varying tenfold (as a bake's does), known for every point.
-    position = np.arange(total)
-    cost = 1.0 + 9.0 * (0.5 + 0.5 * np.sin(position / total * 7.0)) ** 2
-    order = rng.permutation(total)           # the curve order of the points
-    cost_of_point = np.empty(total)
-    cost_of_point[order] = cost
+    expected = rng.integers(0, 4000, 400)
+    expected[rng.random(400) < 0.2] = 0
+    edges = np.concatenate([[0], np.cumsum(expected)])
+    total = int(edges[-1])
 
-    calls = []
+    def density(x):
+        return 1.0 + 9.0 * (0.5 + 0.5 * np.sin(x / total * 7.0)) ** 2
 
-    def measure(points):
-        calls.append(len(points))
-        return cost_of_point[points]
-
+    runs = evenly_spread_runs(total)
+    positions, costs = runs.mean(axis=1), density(runs).mean(axis=1)
+    exact = np.array([density(np.arange(a, b) + 0.5).sum() for a, b in zip(edges[:-1], edges[1:])])
     for shards in (1, 2, 5, 8, 100):
-        parts = partition(order, shards, measure)
-        assert parts.bounds[0] == 0 and parts.bounds[-1] == total and np.all(np.diff(parts.bounds) > 0)
-        assert np.all(parts.bounds[1:-1] % ALIGN == 0)
-        together = np.concatenate([parts.points(i) for i in range(shards)])
-        assert np.array_equal(together, order)  # runs along the curve, every point once
-        work = np.array([cost_of_point[parts.points(i)].sum() for i in range(shards)])
-        assert work.max() / work.mean() < 1.0 + (0.02 if shards <= 8 else 0.15), (shards, work)
-        assert abs(parts.shares.sum() - 1) < 1e-12
-        np.testing.assert_allclose(parts.shares, work / work.sum(), atol=0.01)
-        again = partition(order, shards, measure)
-        assert np.array_equal(again.bounds, parts.bounds)  # deterministic
-    assert max(calls) <= 32 * 400  # a small sample, whatever the number of points
+        bounds = tile_bounds(expected, positions, costs, shards)
+        assert bounds[0] == 0 and bounds[-1] == len(expected) and np.all(np.diff(bounds) > 0)
+        work = np.array([exact[a:b].sum() for a, b in zip(bounds[:-1], bounds[1:])])
+        largest_tile = exact.max()
+        assert work.max() - work.mean() <= largest_tile + 0.02 * work.mean(), (shards, work)
+        shares = tile_shares(expected, positions, costs, bounds)
+        assert abs(shares.sum() - 1) < 1e-12
+        np.testing.assert_allclose(shares, work / work.sum(), atol=0.01)
+        assert np.array_equal(tile_bounds(expected, positions, costs, shards), bounds)  # deterministic
 
 
-def test_fewer_points_than_shards_leave_some_empty_and_cover_every_point():
-    order = np.arange(5)[::-1].copy()
-    parts = partition(order, 8, lambda points: np.ones(len(points)))
-    assert parts.bounds[0] == 0 and parts.bounds[-1] == 5 and np.all(np.diff(parts.bounds) >= 0)
-    assert np.array_equal(np.concatenate([parts.points(i) for i in range(8)]), order)
+def test_fewer_tiles_than_shards_leave_some_empty_and_cover_every_tile():
+    bounds = tile_bounds(np.array([10, 0, 5, 7, 1]), np.array([3.0, 15.0]), np.array([1.0, 2.0]), 8)
+    assert bounds.tolist() == [0, 1, 2, 3, 4, 5, 5, 5, 5]
 
 
 # --------------------------------------------------------------------------- helpers

@@ -511,7 +511,7 @@ def _ours_images(bpy, name):
         pixels = np.empty(CYCLES_SIZE * CYCLES_SIZE * 4, np.float32)
         bpy.data.images[f"{name}_ao"].pixels.foreach_get(pixels)
         return pixels.reshape(CYCLES_SIZE, CYCLES_SIZE, 4)
-    return judge.write_perturbed(prepared, prepared.compute(), read)[0]
+    return judge.write_perturbed(prepared, prepared.compute_points(), read)[0]
 
 
 def _judge_against_cycles(key, written, cycles, noise, covered):
@@ -589,7 +589,7 @@ def test_vertex_bakes_match_cycles(blender, report_figure):
     settings = BakeSettings(outputs=("ao",), quality="CUSTOM", resolution=128, target="ATTRIBUTE",
                             attribute_domain="CORNER", threads=2)
     prepared = engine.prepare(bpy.context.scene, settings, targets=["Cube"])
-    written, _ = judge.write_perturbed(prepared, prepared.compute(), lambda: attribute_values(cube, "sb_ao"))
+    written, _ = judge.write_perturbed(prepared, prepared.compute_points(), lambda: attribute_values(cube, "sb_ao"))
     ours = written[None][:, 0]
     cycles = (halves[0] + halves[1]) / 2
     noise = float(np.sqrt(np.mean(((halves[0] - halves[1]) / 2) ** 2)))

@@ -43,7 +43,6 @@ mean per standard error) is what catches an irradiance scale there.
 """
 from __future__ import annotations
 
-import dataclasses
 import json
 import math
 import time
@@ -165,14 +164,13 @@ def _bake_ours(scene_name, obj, attribute, footprint, n, subset):
         refs[kind] = (reference.reshape(-1, 4), kind_entry["noise"]["rmse"])
     started = time.perf_counter()
     prepared = engine.prepare(bpy.context.scene, settings, targets=[obj])
+    prepared.parts()  # every tile's points at once (the one-pass view): texture_set.samples
     if subset is not None:
         (texture_set,) = prepared.works[0].texture_sets
         pixel = texture_set.samples.pixel
         width = texture_set.width
         keep = np.flatnonzero((pixel % width % subset == 0) & (pixel // width % subset == 0))
-        part = dataclasses.replace(prepared, positions=prepared.positions[keep], normals=prepared.normals[keep],
-                                   seconds={})
-        results = part.compute()
+        results = prepared.compute_points(points=keep)
         seconds = time.perf_counter() - started
         pixels = pixel[keep]
         for kind, (flat, _) in refs.items():
@@ -188,7 +186,7 @@ def _bake_ours(scene_name, obj, attribute, footprint, n, subset):
         ours = {p.name: values(p(results)) for p in judge.PERTURBATIONS}
         ours[None] = values(results)
         return ours, refs, seconds
-    results = prepared.compute()
+    results = prepared.compute_points()
     seconds = time.perf_counter() - started
     covered = None
     if attribute is None:

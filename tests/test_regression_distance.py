@@ -78,7 +78,7 @@ def comparisons():
         bpy.context.scene.world.light_settings.distance = distance
         started = time.perf_counter()
         prepared = engine.prepare(bpy.context.scene, _settings(obj, entry), targets=[obj])
-        results = prepared.compute()
+        results = prepared.compute_points()
         seconds = time.perf_counter() - started
         ours, _ = judge.write_perturbed(prepared, results, lambda obj=obj: image_pixels(f"{obj}_ao").reshape(-1, 4))
         np.testing.assert_array_equal(ours[None][:, 3] > 0, covered, err_msg=f"{obj}: coverage differs from Cycles'")

@@ -304,7 +304,7 @@ def pair_bakes():
         prepared = engine.prepare(scene, settings, targets=[obj], sources=list(scene["sb_sources"]))
         def read(obj=obj, kinds=kinds):
             return {k: image_pixels(f"{obj}_{k}") for k in kinds}
-        ours, report = judge.write_perturbed(prepared, prepared.compute(), read)
+        ours, report = judge.write_perturbed(prepared, prepared.compute_points(), read)
         for kind in kinds:
             reference, entry = references.load_reference("selected_to_active", obj, kind, variant=variant)
             found[(variant, kind)] = ({name: images[kind] for name, images in ours.items()}, reference, entry, report)

@@ -84,7 +84,7 @@ def test_every_tile_as_cycles_bakes_it(strip, report_figure):
     record = json.loads((references.REFERENCES / "udim_strip.json").read_text())
     assert record["geometry_checksums"] == generate.scene_checksums(), "udim_strip changed since its reference"
     prepared = engine.prepare(bpy.context, _settings(), targets=["Strip"])
-    written, report = judge.write_perturbed(prepared, prepared.compute(),
+    written, report = judge.write_perturbed(prepared, prepared.compute_points(),
                                             lambda: cycles_bake.read_tiles(bpy.data.images["StripTiles"]))
     assert report.images == ["StripTiles"]
     ours = written[None]

@@ -9,11 +9,14 @@ A bake runs in three steps, so that the UI can run the long one on a worker thre
 
 1. :func:`prepare` (main thread, reads Blender data): plans the bake (who takes part:
    ``selection.py``; the targets' texture sets: ``texture_sets.py``; the world, the occluders,
-   the lamps), reads the world's map (or renders it) and builds the shade points on what the plan
-   found (selected to active: through ``source_mapping.py``).
-2. :meth:`PreparedBake.compute` (any thread, no ``bpy``): integrates every shade point with the
-   core; the progress callback may cancel (:class:`Cancelled`).
-3. :meth:`PreparedBake.write` (main thread): turns the results into records (``addon/results.py``)
+   the lamps), reads the world's map (or renders it) and the targets' surfaces, and cuts their
+   texels (or corners) into tiles (``addon/tiles.py``; selected to active: the sources' rays
+   through ``source_mapping.py``).  No shade point is made yet.
+2. :meth:`PreparedBake.compute` (``prepared.py``; any thread, no ``bpy``): makes each tile's
+   shade points, integrates them with the core and puts the results into the targets' output
+   buffers, one tile at a time (``addon/streaming.py``); the progress callback may cancel
+   (:class:`Cancelled`).
+3. :meth:`PreparedBake.write` (main thread): turns the buffers into records (``addon/results.py``)
    and writes them: images and attributes (``images.py``), OpenEXR files and previews
    (``addon/output_files.py``).  Nothing is written before this step, and files are staged and
    renamed into place only when all of them were written.
@@ -25,23 +28,24 @@ message that says what to do.
 from __future__ import annotations
 
 import math
-import os
 import time
 from dataclasses import dataclass, field
 
 import bpy
 import numpy as np
 
-from .. import core, exr, output_files, planning
+from .. import core, exr, memory, output_files, planning
 from ..outputs import REGISTRY
-from ..results import BakeReport, TargetWork, assemble, baked_outputs, misses_note, post_process
+from ..results import BakeReport, TargetWork
 from ..settings import BakeSettings
-from ..texels import texel_shade_points
-from ..vertex_samples import corner_shade_points, loop_vertices
-from . import export, images
+from ..streaming import Stream
+from ..tiles import TargetPoints
+from ..vertex_samples import loop_vertices
+from . import export
 from . import lights as lights_module
 from . import world as world_module
 from .errors import BakeError, Cancelled, describe_error
+from .prepared import ESTIMATE_MIN_POINTS, PreparedBake
 from .selection import Selection, check_cage, select
 from .source_mapping import SourceMapper
 from .texture_sets import texture_sets, udim_tiles
@@ -95,35 +99,13 @@ def _resolve(context_or_scene):
 
 # --------------------------------------------------------------------------- memory
 
-def available_memory() -> int | None:
-    """Bytes of memory available now (Linux: MemAvailable), or None where unknown."""
-    try:
-        with open("/proc/meminfo") as f:
-            for line in f:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except OSError:
-        pass
-    try:
-        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
-    except (ValueError, OSError, AttributeError):
-        return None
-
-
-def _bytes_per_point(settings) -> int:
-    # Rasteriser and shade points (~300 B), the core's inputs and moments (~200 B), the results.
-    values = sum(REGISTRY[o].channel_count(settings) for o in settings.outputs)
-    return 500 + 16 * values
-
-
-def _check_memory(points: int, image_texels: int, settings: BakeSettings, what: str) -> None:
-    groups = sum(len(REGISTRY[o].groups(settings)) for o in settings.outputs)
-    channels = sum(REGISTRY[o].channel_count(settings) + 1 for o in settings.outputs)
-    needed = points * _bytes_per_point(settings) + image_texels * (16 * groups + 16 * channels + 8)
-    available = available_memory()
-    if available is not None and needed > 0.8 * available:
-        raise BakeError(f"{what} is too large for memory: the bake needs about {needed / 2**30:.1f} GiB and "
-                        f"{available / 2**30:.1f} GiB is available. Use a smaller image size or fewer outputs")
+def _check_memory(need: memory.Need, what: str) -> None:
+    """BakeError when ``need`` (``addon/memory.py``) does not fit in 80 % of the memory available now."""
+    available = memory.available()
+    if available is not None and need.total > 0.8 * available:
+        raise BakeError(f"{what} is too large for memory: the bake needs about {need.total / 2**30:.1f} GiB "
+                        f"({need.describe()}) and {available / 2**30:.1f} GiB is available. Use a smaller image "
+                        "size or fewer outputs")
 
 
 # --------------------------------------------------------------------------- plan
@@ -165,15 +147,11 @@ def _target_plan(obj, mesh, settings: BakeSettings) -> tuple[planning.TargetPlan
     """What baking ``obj`` (its evaluated ``mesh``) involves; raises BakeError if it cannot."""
     uv = _check_target(obj, mesh, settings)
     if settings.target == "ATTRIBUTE":
-        _check_memory(len(mesh.loops), 0, settings, f"'{obj.name}'")
         groups = sum(len(REGISTRY[o].groups(settings)) for o in settings.outputs)
         return planning.TargetPlan(obj.name, len(mesh.loops), True,
                                    f"{groups} {settings.attribute_domain.lower()}-domain attributes "
                                    f"'{settings.attribute_prefix}...'"), _Target(obj, uv)
     sets = texture_sets(obj, mesh, settings)
-    texels = sum(s.width * s.height for s in sets)
-    size = " + ".join(f"{s.width}x{s.height}" for s in sets)
-    _check_memory(texels * settings.samples_per_axis ** 2, texels, settings, f"baking '{obj.name}' at {size}")
     areas = export.uv_areas(mesh, uv)
     spp = settings.samples_per_axis ** 2
     points = 0
@@ -194,6 +172,34 @@ def _target_plan(obj, mesh, settings: BakeSettings) -> tuple[planning.TargetPlan
     if settings.write_exr:
         destination += f", {len(settings.outputs) * len(sets)} EXR files"
     return planning.TargetPlan(obj.name, points, False, destination), _Target(obj, uv, sets)
+
+
+def _memory_need(settings, target_plans, found, occluders, selection, depsgraph, blender_images) -> memory.Need:
+    """What the bake will hold at once (``addon/memory.py``): every target's buffers, one tile,
+    the scenes and, where written, Blender's images."""
+    from ..tiles import TILE_POINTS
+
+    channels = [REGISTRY[o].channel_count(settings) for o in settings.outputs]
+    groups = sum(len(REGISTRY[o].groups(settings)) for o in settings.outputs)
+    sources = sum(export.triangle_count(ob.evaluated_get(depsgraph).data) for ob in selection.sources)
+    need = memory.Need(scene=memory.scene_bytes(occluders.triangle_total + sources))
+    for target_plan, target in zip(target_plans, found, strict=True):
+        if settings.target == "ATTRIBUTE":
+            mesh = target.obj.evaluated_get(depsgraph).data
+            need.buffers += memory.corner_buffer_bytes(len(mesh.loops), len(mesh.vertices), channels)
+        for texture_set in target.texture_sets:
+            texels = texture_set.width * texture_set.height
+            need.buffers += memory.texel_buffer_bytes(texels, channels)
+            need.images += memory.image_bytes(texels, groups if blender_images else 0)
+        need.tile = max(need.tile, memory.tile_bytes(target_plan.shade_points, TILE_POINTS))
+    return need
+
+
+def _what(found, settings) -> str:
+    """'baking 'Suzanne' at 8192x8192' (the targets), for the memory refusal."""
+    names = ", ".join(f"'{t.obj.name}'" for t in found) or "the bake"
+    sizes = " + ".join(f"{s.width}x{s.height}" for t in found for s in t.texture_sets)
+    return f"baking {names} at {sizes}" if sizes else f"baking {names}"
 
 
 def _world_is_black(world_plan) -> bool:
@@ -262,9 +268,11 @@ class _Survey:
     targets: list
 
 
-def _survey(scene, view_layer, depsgraph, settings, targets, sources=None, for_bake: bool = False) -> _Survey:
+def _survey(scene, view_layer, depsgraph, settings, targets, sources=None, for_bake: bool = False,
+            blender_images: bool = True) -> _Survey:
     """The plan.  ``for_bake`` (prepare): a problem raises BakeError instead of being listed,
-    and the occluders and lamps are read whole (their arrays), not only counted."""
+    and the occluders and lamps are read whole (their arrays), not only counted.
+    ``blender_images``: image targets are written into Blender images too (their memory counts)."""
     if settings is None:
         settings = BakeSettings.from_scene(scene)
     world_plan = world_module.plan_world(scene.world, settings.radiance)
@@ -306,6 +314,13 @@ def _survey(scene, view_layer, depsgraph, settings, targets, sources=None, for_b
     occluders = export.collect_occluders(depsgraph, arrays=for_bake, hidden=selection.hidden, shown=selection.shown)
     if for_bake and occluders.triangle_total == 0:
         raise BakeError("nothing to bake against: the scene has no visible mesh with shadow visibility")
+    try:
+        _check_memory(_memory_need(settings, target_plans, found, occluders, selection, depsgraph, blender_images),
+                      _what(found, settings))
+    except BakeError as error:
+        if for_bake:
+            raise
+        problems.append(str(error))
     light_plan = _lights(settings, depsgraph, selection, arrays=for_bake)
     passes = 2 if settings.bounded_outputs and settings.radiance and ao_distance(scene, settings)[0] < math.inf else 1
     result = planning.Plan(
@@ -360,115 +375,26 @@ def _light_cost(light_plan, world_plan, settings, passes: int = 1) -> dict:
 
 # --------------------------------------------------------------------------- prepare
 
-@dataclass
-class PreparedBake:
-    """Everything the core needs, copied out of Blender; see the module docstring."""
-
-    settings: BakeSettings
-    plan: planning.Plan
-    scene_name: str
-    vertices: np.ndarray
-    triangles: np.ndarray
-    environment: object
-    positions: np.ndarray
-    normals: np.ndarray
-    works: list
-    lights: list = field(default_factory=list)   # addon.lights objects (empty: none)
-    seconds: dict = field(default_factory=dict)
-    exr_directory: str = ""
-    core_path: str = ""
-    sources: list = field(default_factory=list)    # selected to active: the sources' names
-
-    @property
-    def shade_points(self) -> int:
-        return len(self.positions)
-
-    def integrate_arguments(self) -> dict:
-        """The keyword arguments of the core's ``Scene.integrate`` (and ``estimate``) for this bake
-        but the points and progress: :meth:`compute` and a shard of the bake (``addon/farm``) use
-        the same, so their results are the same."""
-        distance = self.plan.ao_distance
-        return {"outputs": self.settings.outputs, "resolution": self.settings.core_resolution,
-                "environment": self.environment, "max_distance": None if distance == math.inf else distance,
-                "threads": self.settings.threads, "lights": self.lights or None}
-
-    def compute(self, progress=None, on_estimate=None) -> dict:
-        """Integrate every shade point (no ``bpy``: safe on a worker thread).  ``progress(done,
-        total)`` returning False raises :class:`Cancelled`.  Returns the core's outputs.
-
-        A bake of more than ESTIMATE_MIN_POINTS points first times a sample of its own points
-        (``core.Scene.estimate``) and sets ``plan.timed_seconds``, the expected time of this
-        step; ``on_estimate(seconds)`` is then called with it."""
-        started = time.perf_counter()
-        if self.shade_points == 0:
-            self.seconds["compute"] = 0.0
-            self.core_path = "nothing to integrate"
-            return {name: np.zeros((0,)) for name in self.settings.outputs}
-        arguments = self.integrate_arguments()
-        with core.Scene(self.vertices, self.triangles) as scene:
-            if self.shade_points > ESTIMATE_MIN_POINTS:
-                estimate = scene.estimate(self.positions, self.normals, **arguments)
-                # The scene's build so far, the sample, and the whole integration still to come.
-                self.plan.timed_seconds = (time.perf_counter() - started) + estimate["seconds"]
-                self.plan.timed_points = estimate["sample_points"]
-                if on_estimate is not None:
-                    on_estimate(self.plan.timed_seconds)
-            results = scene.integrate(self.positions, self.normals, progress=progress, **arguments)
-            self.core_path = scene.last_integration["path"]
-        self.seconds["compute"] = time.perf_counter() - started
-        return results
-
-    def write(self, results: dict, staging=None, previews: bool = False) -> BakeReport:
-        """Write the results into Blender and files (main thread).  Files are staged first, so
-        a failure leaves nothing half-written: into ``staging`` (an ``addon.staging.Staging``,
-        which the caller commits; the command line's) or into one of their own in the OpenEXR
-        folder, committed here.  ``previews``: a PNG preview beside each file."""
-        started = time.perf_counter()
-        report = BakeReport(plan=self.plan, shade_points=self.shade_points, core_path=self.core_path)
-        report.misses = {w.object_name: (w.missed, w.sampled) for w in self.works if w.sampled}
-        report.warnings.extend(misses_note(w, self.settings) for w in self.works if w.missed)
-        records = assemble(self.works, post_process(results, self.works, self.settings), self.settings)
-        if records.files:
-            try:
-                if staging is None:
-                    report.output_files, notes = output_files.write(records.files, self.exr_directory, previews)
-                    report.warnings.extend(notes)
-                else:
-                    report.output_files = output_files.stage(records.files, staging, previews)
-            except (OSError, RuntimeError) as error:
-                raise BakeError(f"could not write the OpenEXR files (nothing was written): {error}") from None
-            report.files = [str(f.path) for f in report.output_files]
-        report.images = images.write_images(records.images, report.warnings)
-        report.attributes = images.write_attributes(records.attributes, report.warnings)
-        report.baked = baked_outputs(self.works, self.settings)
-        self.seconds["write"] = time.perf_counter() - started
-        report.seconds = dict(self.seconds)
-        report.seconds["total"] = sum(self.seconds.get(k, 0.0) for k in ("prepare", "compute", "write"))
-        return report
-
-
-# Bakes of fewer points take well under a second: they are not worth timing beforehand.
-ESTIMATE_MIN_POINTS = 4096
-
-
 def prepare(context_or_scene=None, settings: BakeSettings | None = None, targets=None,
-            sources=None) -> PreparedBake:
+            sources=None, blender_images: bool = True) -> PreparedBake:
     """Step 1 (main thread): copy everything the core needs out of Blender.  The geometry is read
     with the scene at its render settings (modifier render levels, as Cycles bakes), which are
-    restored before this returns."""
+    restored before this returns.  ``blender_images`` False: the bake will write image targets
+    into files only (``PreparedBake.write``), so Blender's images do not count in its memory."""
     started = time.perf_counter()
     try:
         core.library_version()  # loads the library
     except core.CoreLibraryError as error:
         raise BakeError(f"the Silhouette Bake core library is not built or cannot be loaded. {error}") from None
     with export.render_evaluation(_scene_of(context_or_scene)):
-        prepared = _prepare(*_resolve(context_or_scene), settings, targets, sources)
+        prepared = _prepare(*_resolve(context_or_scene), settings, targets, sources, blender_images)
     prepared.seconds["prepare"] = time.perf_counter() - started
     return prepared
 
 
-def _prepare(scene, view_layer, depsgraph, settings, targets, sources=None) -> PreparedBake:
-    survey = _survey(scene, view_layer, depsgraph, settings, targets, sources, for_bake=True)
+def _prepare(scene, view_layer, depsgraph, settings, targets, sources=None, blender_images=True) -> PreparedBake:
+    survey = _survey(scene, view_layer, depsgraph, settings, targets, sources, for_bake=True,
+                     blender_images=blender_images)
     settings, the_plan, selection = survey.settings, survey.plan, survey.selection
 
     # World: only when an output needs radiance (plan_world says NOT_NEEDED otherwise).
@@ -480,98 +406,49 @@ def _prepare(scene, view_layer, depsgraph, settings, targets, sources=None) -> P
     world_seconds = time.perf_counter() - t0
 
     mapper = SourceMapper(selection, settings, depsgraph) if selection.sources else None
-    shade_points = _ShadePoints()
-    works = []
+    works, makers = [], []
     try:
         for target in survey.targets:
-            obj = target.obj
-            with export.evaluated_mesh(obj, depsgraph) as mesh:
-                work = TargetWork(obj.name, settings.target, np.array(obj.matrix_world), uv_map=target.uv or "")
-                target_cage = export.cage_mesh(mesh, obj.matrix_world) if mapper is not None else None
-                if settings.needs_tangents:
-                    work.tangents = _tangent_space(obj, mesh, settings, target.uv)
-                if settings.target == "IMAGE":
-                    surface = export.surface_mesh(mesh, obj.matrix_world, target.uv, export.terminator_offset(obj))
-                    _texel_points(work, target.texture_sets, surface, settings, mapper, target_cage, shade_points)
-                else:
-                    surface = export.surface_mesh(mesh, obj.matrix_world, None, export.terminator_offset(obj))
-                    _corner_points(work, surface, mapper, target_cage, shade_points)
-                works.append(work)
-    finally:
+            work, maker = _target_points(target, settings, depsgraph, mapper)
+            works.append(work)
+            makers.append(maker)
+    except BaseException:
         if mapper is not None:
             mapper.close()
-    # Exact counts now that the shade points exist, and the expected time for them.
-    for target_plan, work in zip(the_plan.targets, works, strict=True):
-        target_plan.shade_points, target_plan.exact = work.stop - work.start, True
+        raise
+    stream = Stream(makers)
+    # Expected counts (exact once the tiles are made), and the expected time for them.
+    for target_plan, maker in zip(the_plan.targets, makers, strict=True):
+        target_plan.shade_points, target_plan.exact = maker.expected_points, maker.expected_exact
     the_plan.seconds = _expected_seconds(the_plan, survey.occluders.triangle_total, settings, survey.world_plan,
                                          survey.light_plan)
     prepared = PreparedBake(
         settings=settings, plan=the_plan, scene_name=scene.name, vertices=survey.occluders.vertices,
-        triangles=survey.occluders.triangles, environment=environment,
-        positions=shade_points.concatenated("position"), normals=shade_points.concatenated("normal"), works=works,
+        triangles=survey.occluders.triangles, environment=environment, works=works, stream=stream,
         lights=list(survey.light_plan.lights) if survey.light_plan is not None else [],
         exr_directory=bpy.path.abspath(settings.exr_directory) if settings.write_exr else "",
-        sources=[ob.name for ob in selection.sources])
+        sources=[ob.name for ob in selection.sources], mapper=mapper)
     prepared.seconds["world"] = world_seconds
     return prepared
 
 
-@dataclass
-class _ShadePoints:
-    """The bake's shade points as they are made, target by target."""
-
-    position: list = field(default_factory=list)
-    normal: list = field(default_factory=list)
-    count: int = 0
-
-    def add(self, points) -> tuple[int, int]:
-        """Appends ShadePoints; their (start, stop) in the bake's arrays."""
-        self.position.append(points.position)
-        self.normal.append(points.normal)
-        self.count += len(points)
-        return self.count - len(points), self.count
-
-    def concatenated(self, name: str) -> np.ndarray:
-        parts = getattr(self, name)
-        return np.concatenate(parts) if parts else np.zeros((0, 3))
-
-
-def _texel_points(work: TargetWork, sets, surface, settings, mapper, target_cage, shade_points: _ShadePoints) -> None:
-    """The shade points of a target's texels, texture set by texture set (selected to active:
-    where their rays hit the sources)."""
-    for texture_set in sets:
-        if mapper is None:
-            points, samples = texel_shade_points(surface, texture_set.width, texture_set.height,
-                                                 triangles=texture_set.triangles,
-                                                 samples_per_axis=settings.samples_per_axis,
-                                                 uv_origin=texture_set.uv_origin, footprint=settings.texel_footprint)
-        else:
-            every, samples, points = mapper.texels(target_cage, surface, texture_set, settings)
-            work.sampled += int(every.mask.sum())
-            work.missed += int(every.mask.sum() - samples.mask.sum())
-        texture_set.samples = samples
-        if work.tangents is not None:  # the target's own point of each sample
-            work.frames.append((samples.triangle, samples.barycentric))
-        texture_set.start, texture_set.stop = shade_points.add(points)
-    work.texture_sets = sets
-    work.start, work.stop = sets[0].start, sets[-1].stop
-
-
-def _corner_points(work: TargetWork, surface, mapper, target_cage, shade_points: _ShadePoints) -> None:
-    """The shade points of a target's face corners (selected to active: where their rays hit the sources)."""
-    points = corner_shade_points(surface)
-    frame = (points.triangle, points.barycentric)
-    if mapper is not None:
-        hits, points = mapper.map(target_cage, points.triangle, points.barycentric, points.target)
-        work.sampled, work.missed = len(hits.source), hits.misses
-        frame = (frame[0][hits.hit], frame[1][hits.hit])
-    if work.tangents is not None:
-        work.frames.append(frame)
-    work.points = points
+def _target_points(target: _Target, settings: BakeSettings, depsgraph, mapper) -> tuple[TargetWork, TargetPoints]:
+    """One target's work (where its results go) and the maker of its tiles' shade points."""
+    obj = target.obj
+    with export.evaluated_mesh(obj, depsgraph) as mesh:
+        work = TargetWork(obj.name, settings.target, np.array(obj.matrix_world), uv_map=target.uv or "")
+        cage = export.cage_mesh(mesh, obj.matrix_world) if mapper is not None else None
+        if settings.needs_tangents:
+            work.tangents = _tangent_space(obj, mesh, settings, target.uv)
+        uv = target.uv if settings.target == "IMAGE" else None
+        surface = export.surface_mesh(mesh, obj.matrix_world, uv, export.terminator_offset(obj))
+    if settings.target == "IMAGE":
+        work.texture_sets = target.texture_sets
+        return work, TargetPoints(surface, settings, target.texture_sets, mapper, cage)
     work.loop_count = surface.loop_count
     work.vertex_count = len(surface.positions)
     work.loop_vertex = loop_vertices(surface)
-    work.start, work.stop = shade_points.add(points)
+    return work, TargetPoints(surface, settings, None, mapper, cage)
 
 
 def bake(context_or_scene=None, settings: BakeSettings | None = None, targets=None, progress=None,
@@ -587,8 +464,11 @@ def bake(context_or_scene=None, settings: BakeSettings | None = None, targets=No
     Raises :class:`BakeError` for problems the user can fix.
     """
     prepared = prepare(context_or_scene, settings, targets, sources)
-    results = prepared.compute(progress)
-    return prepared.write(results)
+    try:
+        results = prepared.compute(progress)
+        return prepared.write(results)
+    finally:
+        prepared.close()
 
 
 def _tangent_space(obj, mesh, settings: BakeSettings, uv: str | None):
@@ -603,5 +483,5 @@ def _tangent_space(obj, mesh, settings: BakeSettings, uv: str | None):
         raise BakeError(f"'{obj.name}': {error}") from None
 
 
-__all__ = ["BakeError", "BakeReport", "BakeSettings", "Cancelled", "PreparedBake", "bake", "plan", "prepare",
-           "describe_error"]
+__all__ = ["BakeError", "BakeReport", "BakeSettings", "Cancelled", "ESTIMATE_MIN_POINTS", "PreparedBake", "bake",
+           "plan", "prepare", "describe_error"]

@@ -4,7 +4,8 @@
 core on a worker thread, polls it from a 0.1 s timer that copies the progress into the panel and
 the status bar, and writes the results on the main thread once the core is done.  Esc (or the
 panel's Cancel button) sets a flag that the core's progress callback returns, so the core stops
-within its next chunk (about 0.15 s); nothing is written.  The timer is always removed.
+within its next chunk (about 0.15 s); nothing is written.  The core's step streams the shade
+points tile by tile (``prepared.py``), so the progress runs over the whole bake.  The timer is always removed.
 
 Called from a script, or in ``--background`` (EXEC), the same operator bakes synchronously: the
 twin of the modal path, through the same engine (:func:`addon.blender.bake.bake`).
@@ -212,10 +213,16 @@ class SILHOUETTE_BAKE_OT_bake(bpy.types.Operator):
         return self._finish(context)
 
     def _finish(self, context):
-        from . import bake as engine
-
         job = self._job
         self._cleanup(context)
+        try:
+            return self._write(context, job)
+        finally:
+            job.prepared.close()
+
+    def _write(self, context, job):
+        from . import bake as engine
+
         if job.error is not None:
             # Blender drops the reports of a cancelled modal operator, so the panel says it too.
             message = engine.describe_error(job.error)
@@ -242,6 +249,8 @@ class SILHOUETTE_BAKE_OT_bake(bpy.types.Operator):
             self._job.cancel_requested = True
             self._job.thread.join(timeout=10.0)
             self._cleanup(context)
+            if not self._job.thread.is_alive():
+                self._job.prepared.close()
 
     def _cleanup(self, context) -> None:
         wm = context.window_manager

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from .. import core
 from .. import selected_to_active as s2a
+from ..shade_points import ShadePointBuilder
 from ..texels import keep_samples, rasterize_uv
 from . import export
 from .errors import BakeError
@@ -12,7 +13,9 @@ from .selection import Selection
 
 class SourceMapper:
     """Selected to active: the rays from a target's samples to the sources and the shade points
-    where they hit (``addon/selected_to_active.py``)."""
+    where they hit (``addon/selected_to_active.py``).  Made on the main thread (it reads the
+    sources from Blender), then used without ``bpy`` for every tile of the bake (``addon/tiles.py``)
+    until :meth:`close`."""
 
     def __init__(self, selection: Selection, settings, depsgraph):
         self.settings = settings
@@ -20,6 +23,7 @@ class SourceMapper:
         for ob in selection.sources:
             with export.evaluated_mesh(ob, depsgraph) as mesh:
                 self.surfaces.append(export.surface_mesh(mesh, ob.matrix_world, None, export.terminator_offset(ob)))
+        self.builders = [ShadePointBuilder(surface) for surface in self.surfaces]
         vertices, triangles, self.first_triangle = s2a.source_soup(self.surfaces)
         if len(triangles) == 0:
             raise BakeError(f"the sources ({', '.join(ob.name for ob in selection.sources)}) have no faces to bake "
@@ -54,24 +58,28 @@ class SourceMapper:
         """(hits, shade points on the sources) for samples (triangle, barycentric) of ``target``
         whose results go to ``destinations`` (pixels or loops)."""
         hits = self.cast(*self.rays(target, triangle, barycentric))
-        return hits, s2a.source_shade_points(self.surfaces, hits, destinations)
+        return hits, s2a.source_shade_points(self.surfaces, hits, destinations, self.builders)
 
-    def texels(self, target, surface, texture_set, settings):
-        """(samples, shade points) of one texture set: the texels' rays to the sources, misses left
-        out; Cycles' footprint lies on the hit source triangle (see
-        s2a.cycles_source_footprint); the whole-texel footprint sends a ray per sample."""
+    def texels(self, target, builder, texture_set, settings, window=None, triangles=None):
+        """(every sample, the samples whose rays hit, shade points) of one texture set (``window``:
+        of that block of its texels; ``triangles``: the target's triangles that may cover it, by
+        default the texture set's): the texels' rays to the sources, misses left out; Cycles'
+        footprint lies on the hit source triangle (see s2a.cycles_source_footprint); the
+        whole-texel footprint sends a ray per sample.  ``builder`` is the target's
+        ShadePointBuilder (its surface and UVs)."""
         cycles = settings.texel_footprint == "CYCLES" and settings.samples_per_axis > 1
-        samples = rasterize_uv(surface.triangle_uvs(), texture_set.width, texture_set.height,
-                               triangles=texture_set.triangles,
+        samples = rasterize_uv(builder.triangle_uvs, texture_set.width, texture_set.height,
+                               triangles=texture_set.triangles if triangles is None else triangles,
                                samples_per_axis=1 if cycles else settings.samples_per_axis,
-                               uv_origin=texture_set.uv_origin, footprint=settings.texel_footprint)
+                               uv_origin=texture_set.uv_origin, footprint=settings.texel_footprint, window=window)
         origins, directions = self.rays(target, samples.triangle, samples.barycentric)
         hits = self.cast(origins, directions)
         if cycles:
-            kept, jittered = s2a.cycles_source_footprint(self.surfaces, hits, directions, surface, samples,
+            kept, jittered = s2a.cycles_source_footprint(self.surfaces, hits, directions, builder.mesh, samples,
                                                          settings.samples_per_axis, texture_set.uv_origin)
-            return samples, kept, s2a.source_shade_points(self.surfaces, jittered, kept.pixel)
-        return samples, keep_samples(samples, hits.hit), s2a.source_shade_points(self.surfaces, hits, samples.pixel)
+            return samples, kept, s2a.source_shade_points(self.surfaces, jittered, kept.pixel, self.builders)
+        return samples, keep_samples(samples, hits.hit), s2a.source_shade_points(self.surfaces, hits, samples.pixel,
+                                                                                  self.builders)
 
     def close(self) -> None:
         self.scene.close()

@@ -189,12 +189,19 @@ class Run:
 
         self.say(f"{request.blend.name}, scene '{request.scene.name}': baking {', '.join(settings.outputs)} of "
                  f"{', '.join(ob.name for ob in request.objects)} ({request.objects_source}) -> {request.out_dir}")
+        # Blender's images only where something reads them: the saved .blend and the rendered previews.
+        blender_images = request.save_blend is not None or bool(self.options.previews)
         try:
-            prepared = engine.prepare(request.scene, settings, request.objects, request.sources)
-            for line in prepared.plan.lines():
-                self.say("  " + line)
-            progress, results = self._compute(prepared)
-            bake_report = prepared.write(results, staging, previews=bool(self.options.previews and request.image))
+            prepared = engine.prepare(request.scene, settings, request.objects, request.sources,
+                                      blender_images=blender_images)
+            try:
+                for line in prepared.plan.lines():
+                    self.say("  " + line)
+                progress, results = self._compute(prepared)
+                bake_report = prepared.write(results, staging, previews=bool(self.options.previews and request.image),
+                                             blender_images=blender_images)
+            finally:
+                prepared.close()
         except engine.BakeError as error:
             if "could not write the OpenEXR files" in str(error):
                 raise write_failure(error, request.out_dir, len(request.objects) * estimated_bytes(settings),
@@ -212,7 +219,7 @@ class Run:
         progress = Progress(self.stderr)
 
         def announce(seconds: float) -> None:
-            self.say(f"  Expected: {seconds:.1f} s for the core (timed on {prepared.plan.timed_points:,} of "
+            self.say(f"  Expected: {seconds:.1f} s for the core (timed on {prepared.plan.timed_points:,} of about "
                      f"{prepared.shade_points:,} shade points)")
 
         try:

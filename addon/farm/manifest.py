@@ -2,21 +2,24 @@
 
 A shard writes two files into ``DIR/shards/``, where DIR is the bake's ``--out`` folder:
 
-    <request>.<I>-of-<N>.npz    its points' core results (float64, as the core returned them) and
-                                their indices in the bake's shade points
+    <request>.<I>-of-<N>.npz    its points' core results (float64, as the core returned them),
+                                tile by tile, and the points of each of its tiles
     <request>.<I>-of-<N>.json   its manifest (below), renamed into place after the .npz
 
 ``<request>`` is the request's id: a hash of what is baked (the .blend's path, scene, objects and
 every resolved setting), not of how the command line spelled it, so the shards of one request
 from different working directories or flag orders agree.  Rerunning a shard replaces its files.
 
-Manifest (``"format": 1``): format, kind ("silhouette-bake shard"), request {id, blend_file,
-blend_sha256, scene, arguments, out_dir, save_blend}, shard {index, count, points, start, stop,
-total_points, expected_share}, points_sha256 (of every shade point's position and normal, so
-that a merge refuses shards baked from other shade points), outputs, data {file, sha256, bytes},
-core_path, objects {name: points of this shard}, timings {open, prepare, world, scene, partition,
-integrate, integrate_cpu (CPU seconds of all threads), write, total}, versions, host, started,
-finished.
+Manifest (``"format": 2``): format, kind ("silhouette-bake shard"), request {id, blend_file,
+blend_sha256, scene, arguments, out_dir, save_blend}, shard {index, count, points, start, stop
+(its run [start, stop) of the bake's tiles), tiles (how many the bake has), tile_budget,
+expected_points, expected_share}, inputs_sha256 (of the occluders, the targets' surfaces and the
+tiles, so that a merge refuses shards baked from other inputs), points_sha256 (of its own shade
+points' positions and normals, which the merge makes again and checks), outputs, data {file,
+sha256, bytes}, core_path, objects {name: points of this shard}, timings {open, prepare, world,
+scene, partition, integrate, integrate_cpu (CPU seconds of all threads), write, total}, versions,
+host, started, finished.  The data file holds each output's results of its points, tile after
+tile, and ``tile_points``, the points of each of its tiles.
 """
 from __future__ import annotations
 
@@ -25,7 +28,7 @@ import json
 import re
 from pathlib import Path
 
-FORMAT = 1
+FORMAT = 2
 KIND = "silhouette-bake shard"
 FOLDER = "shards"
 _NAME = re.compile(r"^(?P<request>[0-9a-f]{16})\.(?P<index>\d+)-of-(?P<count>\d+)\.json$")
@@ -54,13 +57,36 @@ def file_sha256(path: Path, block: int = 1 << 22) -> str:
     return digest.hexdigest()
 
 
-def points_sha256(positions, normals) -> str:
-    """SHA-256 of the shade points' float64 positions and normals, in the bake's order."""
+class PointsDigest:
+    """SHA-256 of shade points' float64 positions and normals, tile by tile in the bake's order."""
+
+    def __init__(self):
+        self._digest = hashlib.sha256()
+
+    def add(self, positions, normals) -> None:
+        import numpy as np
+
+        for array in (positions, normals):
+            self._digest.update(np.ascontiguousarray(array, np.float64).tobytes())
+
+    def hexdigest(self) -> str:
+        return self._digest.hexdigest()
+
+
+def inputs_sha256(prepared) -> str:
+    """SHA-256 of what every shard's shade points are made from: the occluders, the targets'
+    surfaces and the bake's tiles (another Blender or add-on version changes it)."""
     import numpy as np
 
     digest = hashlib.sha256()
-    for array in (positions, normals):
-        digest.update(np.ascontiguousarray(array, np.float64).tobytes())
+    for array in (prepared.vertices, prepared.triangles):
+        digest.update(np.ascontiguousarray(array).tobytes())
+    for target in prepared.stream.targets:
+        surface = target.surface
+        for array in (surface.positions, surface.triangle_vertices, surface.loop_normals, surface.loop_uvs):
+            if array is not None:
+                digest.update(np.ascontiguousarray(array).tobytes())
+    digest.update(json.dumps([[t.target, t.texture_set, t.window, t.corners] for t in prepared.stream.tiles]).encode())
     return digest.hexdigest()
 
 

@@ -58,7 +58,7 @@ def collect(out_dir: Path) -> list[tuple[Path, dict]]:
     # Mismatched: another shard count, scene file or set of shade points than most of them.
     for key, what in ((lambda d: d["shard"]["count"], "shard count"),
                       (lambda d: d["request"]["blend_sha256"], "scene file (the .blend changed between shards)"),
-                      (lambda d: d["points_sha256"], "set of shade points (another Blender or add-on version?)")):
+                      (lambda d: d["inputs_sha256"], "set of shade points (another Blender or add-on version?)")):
         usual = Counter(key(d) for _, d in mine).most_common(1)[0][0] if mine else None
         odd = [(p, d) for p, d in mine if key(d) != usual]
         if odd:
@@ -95,19 +95,19 @@ def _data_problems(folder: Path, path: Path, data: dict) -> list[str]:
 
 
 def _tiling_problems(ordered) -> list[str]:
-    """The shards' runs must tile the curve [0, total) in order (every shard computes the cuts
-    itself; they agree unless the machines disagree on the cost sample)."""
-    total = ordered[0][1]["shard"]["total_points"]
+    """The shards' runs must tile the bake's tiles [0, total) in order (every shard computes the
+    cuts itself; they agree unless the machines disagree on the cost sample)."""
+    total = ordered[0][1]["shard"]["tiles"]
     position = 0
     for path, data in ordered:
         shard = data["shard"]
-        if shard["start"] != position or shard["total_points"] != total:
-            return [f"{manifest.describe(path, data)} covers points {shard['start']}-{shard['stop']} of "
-                    f"{shard['total_points']}, the shards before it end at {position} of {total}: the machines "
-                    "cut the points differently; rebake the shards with the same build"]
+        if shard["start"] != position or shard["tiles"] != total:
+            return [f"{manifest.describe(path, data)} covers tiles {shard['start']}-{shard['stop']} of "
+                    f"{shard['tiles']}, the shards before it end at {position} of {total}: the machines "
+                    "cut the bake differently; rebake the shards with the same build"]
         position = shard["stop"]
     if position != total:
-        return [f"the shards cover {position} of {total} shade points"]
+        return [f"the shards cover {position} of {total} tiles"]
     return []
 
 
@@ -116,14 +116,71 @@ class ShardSeconds:
     each shard's integration time, shared among its points evenly."""
 
     def __init__(self, parts):
-        self.parts = parts  # [(indices, seconds)]
+        self.parts = parts  # [(first point, end point, seconds)] in the bake's order
 
     def seconds_between(self, start: int, stop: int) -> float:
         total = 0.0
-        for indices, seconds in self.parts:
-            if len(indices):
-                total += seconds * int(((indices >= start) & (indices < stop)).sum()) / len(indices)
+        for first, end, seconds in self.parts:
+            if end > first:
+                total += seconds * max(0, min(stop, end) - max(start, first)) / (end - first)
         return total
+
+
+class ShardResults:
+    """``results_of(tile, points, progress)`` for the bake's stream: each tile's results from the
+    shard that baked it, one shard's data file in memory at a time; checks that the merge made
+    the same points (counts per tile, and each shard's points' checksum)."""
+
+    def __init__(self, folder: Path, shards):
+        self.folder = folder
+        self.shards = [data for _, data in shards]
+        self.tile = 0
+        self.current = -1
+        self.stored = None
+        self.offset = 0
+        self.digest = None
+        self.parts = []     # ShardSeconds' (first point, end point, seconds)
+        self.points = 0
+
+    def _open(self, index: int) -> None:
+        import numpy as np
+
+        self._close_shard()
+        data = self.shards[index]
+        with np.load(self.folder / data["data"]["file"]) as stored:
+            self.stored = {key: stored[key] for key in stored.files}
+        self.current, self.offset, self.first_tile = index, 0, data["shard"]["start"]
+        self.digest, self.first_point = manifest.PointsDigest(), self.points
+
+    def _close_shard(self) -> None:
+        if self.current < 0:
+            return
+        data = self.shards[self.current]
+        if self.digest.hexdigest() != data["points_sha256"]:
+            raise UsageError(f"the shade points of shard {data['shard']['index']}/{data['shard']['count']} differ "
+                             "from this bake's (another Blender or add-on version than the shards ran with?): rebake "
+                             "them; nothing was written")
+        self.parts.append((self.first_point, self.points, data["timings"].get("integrate", 0.0)))
+        self.current, self.stored = -1, None
+
+    def __call__(self, _tile, part, _progress) -> dict:
+        index = next(i for i, d in enumerate(self.shards) if d["shard"]["start"] <= self.tile < d["shard"]["stop"])
+        if index != self.current:
+            self._open(index)
+        stored = self.stored["tile_points"][self.tile - self.first_tile]
+        if stored != len(part):
+            raise UsageError(f"tile {self.tile} has {len(part):,} shade points here and {int(stored):,} in its shard: "
+                             "the shards were baked from other points; rebake them; nothing was written")
+        self.digest.add(part.points.position, part.points.normal)
+        results = {name[len("output_"):]: values[self.offset:self.offset + len(part)]
+                   for name, values in self.stored.items() if name.startswith("output_")}
+        self.offset += len(part)
+        self.points += len(part)
+        self.tile += 1
+        return results
+
+    def finish(self) -> None:
+        self._close_shard()
 
 
 class MergeRun(Run):
@@ -167,36 +224,24 @@ class MergeRun(Run):
         return request
 
     def _compute(self, prepared):
-        """The core's results from the shards, in the bake's order of shade points."""
-        import numpy as np
+        """The core's step: the bake streamed tile by tile (as the shards cut it), each tile's
+        results read from the shard that baked it."""
+        from .shards import shard_tiles
 
         folder = manifest.shard_folder(self.out_dir)
-        if manifest.points_sha256(prepared.positions, prepared.normals) != self.shards[0][1]["points_sha256"]:
+        first = self.shards[0][1]
+        shard_tiles(prepared, first["shard"]["count"])
+        if manifest.inputs_sha256(prepared) != first["inputs_sha256"]:
             raise UsageError("the shade points of this bake differ from the shards' (another Blender or add-on "
                              "version than the shards ran with?): rebake them; nothing was written")
         t0 = time.perf_counter()
-        total = prepared.shade_points
-        results, covered, parts = {}, np.zeros(total, np.int64), []
-        for _path, data in self.shards:
-            with np.load(folder / data["data"]["file"]) as stored:
-                indices = stored["indices"]
-                covered[indices] += 1
-                for name in prepared.settings.outputs:
-                    values = stored[f"output_{name}"]
-                    if name not in results:
-                        results[name] = np.zeros((total,) + values.shape[1:], values.dtype)
-                    results[name][indices] = values
-            parts.append((indices, data["timings"].get("integrate", 0.0)))
-        if total and not np.all(covered == 1):
-            raise UsageError(f"the shards in {folder} do not cover every shade point once "
-                             f"({int((covered == 0).sum())} missing, {int((covered > 1).sum())} twice); "
-                             "nothing was written")
-        if not total:
-            results = {name: np.zeros((0,)) for name in prepared.settings.outputs}
+        stored = ShardResults(folder, self.shards)
+        streamed = prepared.compute(results_of=stored)
+        stored.finish()
         prepared.core_path = next((d["core_path"] for _, d in self.shards if d["core_path"]), "nothing to integrate")
-        prepared.seconds["compute"] = sum(seconds for _, seconds in parts)
+        prepared.seconds["compute"] = sum(seconds for _, _, seconds in stored.parts)
         self.timings["read_shards"] = time.perf_counter() - t0
-        return ShardSeconds(parts), results
+        return ShardSeconds(stored.parts), streamed
 
     def _report(self, request, settings, prepared, bake_report, progress, entries, recovered, run_id: str) -> dict:
         import sys

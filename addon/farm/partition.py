@@ -1,9 +1,11 @@
 """Which shade points each shard of a bake integrates (numpy only).
 
-The core visits points along a Morton curve and shares one contour search among neighbours on it
-(``addon/core.py`` ``coherent_order``, ``native/src/integrator.cpp``), so a shard is one run of
-neighbouring points along that curve: cutting neighbours apart costs speed, never results (a
-point's result does not depend on the company it is integrated in).
+A bake makes its shade points tile by tile (``addon/tiles.py``: windows of texels, runs of
+corners), so a shard is one run of the bake's tiles: it makes only the points of its own tiles.
+Cutting neighbours apart costs speed, never results (a point's result does not depend on the
+company it is integrated in, nor on the tile it was made in).  The tiles lie along a curve of
+their expected points (:func:`tile_bounds`); a sample of short runs of points spread over the
+bake is measured along it, and the cuts are placed there and moved to the nearest tile edge.
 
 The cuts are placed by expected cost, not by count: a point costs what it sees (its contour
 edges and their isoline crossings), which on the demo scene varies tenfold between blocks of
@@ -15,9 +17,6 @@ counters that do not depend on the points integrated together or on the thread c
 search's and do), never a clock.  A merge checks that the shards' ranges tile the curve exactly.
 """
 from __future__ import annotations
-
-from collections.abc import Callable
-from dataclasses import dataclass
 
 import numpy as np
 
@@ -43,39 +42,11 @@ def point_cost(stats: dict, resolution: int) -> np.ndarray:
             + COST_PER_PROJECTED_EDGE * np.asarray(stats["edges_projected"], np.float64))
 
 
-def sample_runs(total: int, shards: int) -> np.ndarray:
-    """Curve positions of the sample: runs of SAMPLE_RUN points spread evenly over [0, total),
-    as a (runs, SAMPLE_RUN) array (fewer, shorter runs when there are few points)."""
-    runs = max(SAMPLE_RUNS, 4 * shards)
-    length = min(SAMPLE_RUN, max(1, total // runs))
-    runs = min(runs, max(1, total // length))
-    starts = np.linspace(0, total - length, runs).round().astype(np.int64) if total else np.zeros(0, np.int64)
-    return starts[:, None] + np.arange(length)[None, :]
-
-
-@dataclass
-class Partition:
-    """The curve order of all points and where each shard's run of it begins and ends."""
-
-    order: np.ndarray        # (Q,) point indices along the curve
-    bounds: np.ndarray       # (N + 1,) curve positions: shard i is order[bounds[i]:bounds[i + 1]]
-    shares: np.ndarray       # (N,) each shard's fraction of the expected cost
-    sample_points: int
-
-    @property
-    def count(self) -> int:
-        return len(self.bounds) - 1
-
-    def points(self, index: int) -> np.ndarray:
-        """The indices of shard ``index``'s points, along the curve."""
-        return self.order[self.bounds[index]:self.bounds[index + 1]]
-
-
 def balanced_bounds(total: int, runs: np.ndarray, costs: np.ndarray, shards: int, align: int = ALIGN) -> np.ndarray:
     """(shards + 1,) cut positions along the curve that split the expected cost evenly.
 
-    ``runs`` are the sample's curve positions (as :func:`sample_runs`), ``costs`` their points'
-    costs; the cost density between two runs' centres is interpolated linearly.  Cuts are rounded
+    ``runs`` are the sample's curve positions, (R, L) for R runs of L points, ``costs`` their
+    points' costs; the cost density between two runs' centres is interpolated linearly.  Cuts are rounded
     to multiples of ``align`` (where there are enough points), never repeat, and the first and
     last are 0 and ``total``; a shard may be empty only when there are fewer points than shards."""
     if shards < 1:
@@ -101,20 +72,38 @@ def balanced_bounds(total: int, runs: np.ndarray, costs: np.ndarray, shards: int
     return bounds
 
 
-def partition(order: np.ndarray, shards: int, measure: Callable[[np.ndarray], np.ndarray]) -> Partition:
-    """The partition of the points ``order`` (their curve order) into ``shards`` runs of
-    balanced cost; ``measure(point_indices)`` returns the sample points' costs (deterministic)."""
-    total = len(order)
-    runs = sample_runs(total, shards) if shards > 1 else np.zeros((0, 1), np.int64)
-    costs = measure(order[runs.ravel()]) if runs.size else np.zeros(0)
-    bounds = balanced_bounds(total, runs, costs, shards)
-    if runs.size:
-        centres = runs.mean(axis=1)
-        density = np.asarray(costs, np.float64).reshape(runs.shape).mean(axis=1)
-        expected = np.interp(np.arange(total) + 0.5, centres, density)  # per curve position
-        cumulative = np.concatenate([[0.0], np.cumsum(expected)])
-        per_shard = cumulative[bounds[1:]] - cumulative[bounds[:-1]]
-        shares = per_shard / max(per_shard.sum(), 1e-300)
+def tile_bounds(expected: np.ndarray, positions: np.ndarray, costs: np.ndarray, shards: int) -> np.ndarray:
+    """(shards + 1,) tile indices: shard i takes tiles [bounds[i], bounds[i + 1]).
+
+    ``expected`` (T,) is each tile's expected points, laid end to end along a curve; ``positions``
+    (R,) the curve positions of the sample's runs (increasing) and ``costs`` (R,) the mean cost of
+    a point in each.  The cuts of :func:`balanced_bounds` along the curve go to the nearest tile
+    edge; a shard is empty only where there are fewer tiles than shards."""
+    edges = np.concatenate([[0], np.cumsum(np.asarray(expected, np.int64))])
+    tiles = len(expected)
+    if shards >= tiles:
+        return np.concatenate([np.arange(tiles + 1), np.full(shards - tiles, tiles)]).astype(np.int64)
+    total = int(edges[-1])
+    if len(positions) == 0 or total == 0:
+        cuts = np.linspace(0, total, shards + 1)
     else:
-        shares = np.ones(shards) / shards
-    return Partition(np.asarray(order), bounds, shares, int(runs.size))
+        cuts = balanced_bounds(total, np.asarray(positions, np.float64)[:, None], costs, shards, align=1)
+    bounds = np.searchsorted(edges, cuts)
+    # The nearer of the two tile edges around each cut.
+    below = np.clip(bounds - 1, 0, tiles)
+    bounds = np.where(np.abs(edges[below] - cuts) <= np.abs(edges[np.minimum(bounds, tiles)] - cuts), below,
+                      np.minimum(bounds, tiles))
+    bounds[0], bounds[-1] = 0, tiles
+    for i in range(1, shards):  # strictly increasing (there are more tiles than shards)
+        bounds[i] = min(max(bounds[i], bounds[i - 1] + 1), tiles - (shards - i))
+    return bounds.astype(np.int64)
+
+
+def tile_shares(expected: np.ndarray, positions: np.ndarray, costs: np.ndarray, bounds: np.ndarray) -> np.ndarray:
+    """Each shard's fraction of the expected cost (the cost density interpolated between the runs)."""
+    expected = np.asarray(expected, np.float64)
+    centres = np.cumsum(expected) - expected / 2
+    density = np.interp(centres, positions, costs) if len(positions) else np.ones(len(expected))
+    per_tile = density * expected
+    per_shard = np.array([per_tile[a:b].sum() for a, b in zip(bounds[:-1], bounds[1:])])
+    return per_shard / max(per_shard.sum(), 1e-300)

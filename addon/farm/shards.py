@@ -1,11 +1,12 @@
 """``--shard I/N``: bake one part of a request's shade points and write it as a shard.
 
 A shard runs what a whole bake runs up to the core (open the file, resolve the settings, export
-the occluders, build the shade points, build the core's scene), then cuts the shade points into
-N runs along the core's Morton curve, balanced by expected cost (``partition.py``), and
-integrates run I only.  It writes no final file: its results and a manifest go into
-``DIR/shards/`` (``manifest.py``), all or nothing, and ``merge DIR`` turns the N shards into
-exactly the files one run would have written.  A shard that failed can be run again alone.
+the occluders and the targets, cut them into tiles, build the core's scene), then cuts the
+bake's tiles (``addon/tiles.py``) into N runs balanced by expected cost (``partition.py``) and
+makes and integrates the shade points of run I only, tile by tile.  It writes no final file: its
+results and a manifest go into ``DIR/shards/`` (``manifest.py``), all or nothing, and ``merge
+DIR`` turns the N shards into exactly the files one run would have written.  A shard that failed
+can be run again alone.
 """
 from __future__ import annotations
 
@@ -17,7 +18,7 @@ from ..cli.files import write_failure
 from ..cli.progress import Progress
 from ..cli.run import Run
 from . import manifest
-from .partition import partition, point_cost
+from .partition import SAMPLE_RUN, SAMPLE_RUNS, point_cost, tile_bounds, tile_shares
 
 #: The farm's flags and whether each takes a value (they are not part of the request).
 FARM_FLAGS = ("--shard", "--shards", "--openjd")
@@ -84,10 +85,14 @@ class ShardRun(Run):
                      f"(0-based) of baking {', '.join(settings.outputs)} of "
                      f"{', '.join(ob.name for ob in request.objects)} -> {request.out_dir}")
             try:
-                prepared = engine.prepare(request.scene, settings, request.objects, request.sources)
-                for line in prepared.plan.lines():
-                    self.say("  " + line)
-                results, indices, share, core_path = self._integrate_part(prepared, index, count)
+                prepared = engine.prepare(request.scene, settings, request.objects, request.sources,
+                                          blender_images=False)
+                try:
+                    for line in prepared.plan.lines():
+                        self.say("  " + line)
+                    results, counts, share, core_path = self._integrate_part(prepared, index, count)
+                finally:
+                    prepared.close()
             except engine.BakeError as error:
                 raise BatchError(one_line(error)) from None
             except (NotImplementedError, MemoryError, engine.core.CoreLibraryError) as error:
@@ -99,15 +104,15 @@ class ShardRun(Run):
             folder = manifest.shard_folder(request.out_dir)
             t0 = time.perf_counter()
             try:
-                data_name, data_sha256, data_bytes = self._stage_data(staging, stem, indices, results)
+                data_name, data_sha256, data_bytes = self._stage_data(staging, stem, counts, results)
                 self.timings["write"] = time.perf_counter() - t0
                 self.timings["total"] = time.perf_counter() - self.clock0
-                entry = self._manifest(request, record, prepared, index, count, indices, share, core_path,
+                entry = self._manifest(request, record, prepared, index, count, counts, share, core_path,
                                        {"file": data_name, "sha256": data_sha256, "bytes": data_bytes})
                 staging_files.write_json_atomic(staging.path(f"{stem}.json"), entry)
                 folder.mkdir(exist_ok=True)
             except OSError as error:
-                raise write_failure(error, request.out_dir, 8 * len(indices) * 64, "the shard") from None
+                raise write_failure(error, request.out_dir, 8 * int(counts.sum()) * 64, "the shard") from None
             self._pause_before_commit()
             moves = [(staging.path(data_name), folder / data_name),
                      (staging.path(f"{stem}.json"), folder / f"{stem}.json")]
@@ -120,7 +125,8 @@ class ShardRun(Run):
             self.cleanup()
             raise
         self.signals.pending = None
-        print(f"Baked shard {index} of {count}: {len(indices):,} of {prepared.shade_points:,} shade points "
+        print(f"Baked shard {index} of {count}: {int(counts.sum()):,} of about {prepared.stream.expected_points:,} "
+              f"shade points "
               f"({100 * share:.1f} % of the expected work) in {self.timings['total']:.1f} s "
               f"(core {self.timings['integrate']:.1f} s):\n  {folder / data_name}\n  {folder / (stem + '.json')}\n"
               f"merge them when all {count} are done: python3 -m addon.batch merge {request.out_dir}",
@@ -128,72 +134,131 @@ class ShardRun(Run):
         return EXIT_OK
 
     def _integrate_part(self, prepared, index: int, count: int):
-        """Build the core's scene, partition the points, integrate this shard's: (results,
-        indices, expected share of the work, the core's path)."""
+        """Build the core's scene, partition the tiles, make and integrate this shard's: (results,
+        points per tile, expected share of the work, the core's path)."""
         import numpy as np
 
         from .. import core
 
         settings = prepared.settings
         self.bounds = (0, 0)
-        arguments = prepared.integrate_arguments()  # what the one-shot bake's compute() passes
+        shard_tiles(prepared, count)
+        tiles = prepared.stream.tiles
         t0 = time.perf_counter()
-        if prepared.shade_points == 0:
-            self.timings.update(scene=0.0, partition=0.0, integrate=0.0, integrate_cpu=0.0)
-            return {name: np.zeros((0,)) for name in settings.outputs}, np.zeros(0, np.int64), 1.0, ""
         with core.Scene(prepared.vertices, prepared.triangles) as scene:
             self.timings["scene"] = time.perf_counter() - t0
             t0 = time.perf_counter()
-            positions, normals = prepared.positions, prepared.normals
-
-            def measure(points):
-                stats = scene.integrate(positions[points], normals[points], return_stats=True, **arguments)["stats"]
-                return point_cost(stats, settings.core_resolution)
-
-            parts = partition(core.coherent_order(positions), count, measure)
+            bounds, shares, sampled = partition_tiles(prepared, scene, count)
             self.timings["partition"] = time.perf_counter() - t0
-            indices = parts.points(index)
-            self.bounds = (int(parts.bounds[index]), int(parts.bounds[index + 1]))
-            self.say(f"  Shard {index} of {count}: {len(indices):,} of {prepared.shade_points:,} shade points, "
-                     f"{100 * parts.shares[index]:.1f} % of the expected work (partition sampled on "
-                     f"{parts.sample_points:,} points in {self.timings['partition']:.2f} s)")
+            self.bounds = (int(bounds[index]), int(bounds[index + 1]))
+            mine = tiles[self.bounds[0]:self.bounds[1]]
+            expected = sum(t.expected for t in mine)
+            self.say(f"  Shard {index} of {count}: tiles {self.bounds[0]}-{self.bounds[1]} of {len(tiles)}, about "
+                     f"{expected:,} of {prepared.stream.expected_points:,} shade points, {100 * shares[index]:.1f} % "
+                     f"of the expected work (partition sampled on {sampled:,} points in "
+                     f"{self.timings['partition']:.2f} s)")
+            found = {name: [] for name in settings.outputs}
+            counts, digest = [], manifest.PointsDigest()
+
+            def keep(_tile, part, results):
+                counts.append(len(part))
+                digest.add(part.points.position, part.points.normal)
+                for name in settings.outputs:
+                    found[name].append(np.asarray(results[name]))
+
             t0, cpu0 = time.perf_counter(), time.process_time()
-            if len(indices):
-                progress = Progress(self.stderr)
-                try:
-                    results = scene.integrate(positions[indices], normals[indices], progress=progress, **arguments)
-                finally:
-                    progress.finish()
-                core_path = scene.last_integration["path"]
-            else:
-                results, core_path = {name: np.zeros((0,)) for name in settings.outputs}, ""
+            progress = Progress(self.stderr)
+            try:
+                prepared.stream.run(prepared.core_integrator(scene), keep, progress, tiles=mine)
+            finally:
+                progress.finish()
             self.timings["integrate"] = time.perf_counter() - t0
             # CPU seconds of all the process's threads: less disturbed by other work on the machine.
             self.timings["integrate_cpu"] = time.process_time() - cpu0
-        return results, np.asarray(indices, np.int64), float(parts.shares[index]), core_path
+        results = {name: np.concatenate(parts) if parts else np.zeros(0) for name, parts in found.items()}
+        self.points_sha256 = digest.hexdigest()
+        return results, np.asarray(counts, np.int64), float(shares[index]), prepared.core_path
 
-    def _stage_data(self, staging, stem: str, indices, results) -> tuple[str, str, int]:
+    def _stage_data(self, staging, stem: str, counts, results) -> tuple[str, str, int]:
         import numpy as np
 
         name = f"{stem}.npz"
         path = staging.path(name)
         with open(path, "wb") as handle:
-            np.savez(handle, indices=indices, **{f"output_{k}": np.asarray(v) for k, v in results.items()})
+            np.savez(handle, tile_points=counts, **{f"output_{k}": np.asarray(v) for k, v in results.items()})
         return name, manifest.file_sha256(path), path.stat().st_size
 
-    def _manifest(self, request, record, prepared, index, count, indices, share, core_path, data) -> dict:
+    def _manifest(self, request, record, prepared, index, count, counts, share, core_path, data) -> dict:
         from ..cli.report import iso_time, versions
 
-        points_of = {}
-        for work in prepared.works:
-            inside = int(((indices >= work.start) & (indices < work.stop)).sum())
-            points_of[work.object_name] = inside
+        points_of = {work.object_name: stop - start
+                     for work, (start, stop) in zip(prepared.works, prepared.stream.ranges, strict=True)}
         return {
             "format": manifest.FORMAT, "kind": manifest.KIND, "request": record,
-            "shard": {"index": index, "count": count, "points": int(len(indices)), "start": self.bounds[0],
-                      "stop": self.bounds[1], "total_points": prepared.shade_points, "expected_share": share},
-            "points_sha256": manifest.points_sha256(prepared.positions, prepared.normals),
+            "shard": {"index": index, "count": count, "points": int(counts.sum()), "start": self.bounds[0],
+                      "stop": self.bounds[1], "tiles": len(prepared.stream.tiles),
+                      "tile_budget": prepared.stream.targets[0].budget if prepared.stream.targets else 0,
+                      "expected_points": prepared.stream.expected_points, "expected_share": share},
+            "inputs_sha256": manifest.inputs_sha256(prepared), "points_sha256": self.points_sha256,
             "outputs": list(prepared.settings.outputs), "data": data, "core_path": core_path,
             "objects": points_of, "timings": dict(self.timings), "versions": versions(),
             "host": platform.node(), "started": iso_time(self.started), "finished": iso_time(time.time()),
         }
+
+
+def shard_tiles(prepared, count: int) -> None:
+    """Cut the bake into tiles for N shards: about 16 tiles per shard at least, so that even a
+    small bake splits evenly (the shards and the merge cut alike; the results do not depend on it)."""
+    from ..tiles import TILE_ALIGN, TILE_POINTS
+
+    budget = prepared.stream.expected_points // (16 * max(1, count))
+    prepared.stream.retile(int(min(TILE_POINTS, max(TILE_ALIGN * TILE_ALIGN, budget))))
+
+
+def partition_tiles(prepared, scene, count: int):
+    """(tile bounds of the N shards, their shares of the expected cost, points sampled): the cost
+    of runs of SAMPLE_RUN points spread over the bake, from the core's per-point work counters
+    (deterministic: every shard computes the same cuts)."""
+    import numpy as np
+
+    stream = prepared.stream
+    tiles = stream.tiles
+    expected = np.array([t.expected for t in tiles], np.int64)
+    if count == 1 or not len(tiles):
+        bounds = np.array([0] + [len(tiles)] * count, np.int64)
+        return bounds, np.ones(count) / count, 0
+    edges = np.concatenate([[0], np.cumsum(expected)])
+    arguments = prepared.integrate_arguments()
+    positions, costs, sampled = [], [], 0
+    for index, target in enumerate(stream.targets):
+        share = max(SAMPLE_RUNS, 4 * count) * target.expected_points // max(1, stream.expected_points)
+        for run in target.sample_tiles(index, int(share), SAMPLE_RUN):
+            part = target.make(run)
+            if not len(part):
+                continue
+            stats = scene.integrate(part.points.position, part.points.normal, return_stats=True, **arguments)["stats"]
+            home = _home_tile(tiles, run)
+            positions.append(edges[home] + expected[home] / 2.0)
+            costs.append(float(point_cost(stats, prepared.settings.core_resolution).mean()))
+            sampled += len(part)
+    order = np.argsort(positions, kind="stable")
+    positions, costs = np.asarray(positions, np.float64)[order], np.asarray(costs, np.float64)[order]
+    # Runs that share a tile share its position: spread them apart a little (np.interp wants order).
+    positions = positions + np.arange(len(positions)) * 1e-6
+    bounds = tile_bounds(expected, positions, costs, count)
+    return bounds, tile_shares(expected, positions, costs, bounds), sampled
+
+
+def _home_tile(tiles, run) -> int:
+    """The index of the tile that holds the start of the sample run ``run``."""
+    for k, tile in enumerate(tiles):
+        if tile.target != run.target or tile.texture_set != run.texture_set:
+            continue
+        if run.window is None:
+            if tile.corners[0] <= run.corners[0] < tile.corners[1]:
+                return k
+            continue
+        x0, y0, w, h = tile.window
+        if x0 <= run.window[0] < x0 + w and y0 <= run.window[1] < y0 + h:
+            return k
+    return 0

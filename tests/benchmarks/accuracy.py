@@ -50,6 +50,7 @@ import os
 import platform
 import sys
 import time
+import types
 from pathlib import Path
 
 import numpy as np
@@ -205,14 +206,14 @@ def measure_case(case: Case, args) -> CaseResult:
 
     prepared, prepare_seconds, _ = timed(
         lambda: engine.prepare(bpy.context.scene, _settings(case, entry, own_k), [case.target]), args.repeats)
+    prepared.parts()  # every tile's points at once (the one-pass view): texture_set.samples
     (texture_set,) = prepared.works[0].texture_sets
     pixel = texture_set.samples.pixel
     keep = np.flatnonzero((pixel % width % case.subset == 0) & (pixel // width % case.subset == 0))
     compare = pixel[keep]
     if not np.array_equal(np.sort(pixel), covered):
         raise RuntimeError(f"{case.label}: the engine covers other texels than Cycles")
-    points = dataclasses.replace(prepared, positions=prepared.positions[keep], normals=prepared.normals[keep],
-                                 seconds={})
+    points = types.SimpleNamespace(positions=prepared.positions[keep], normals=prepared.normals[keep])
     extrapolation = len(pixel) / len(keep)
     truth = _values(flat[compare], case.kind)
     scale = float(truth.mean()) if case.kind == "irradiance" else 1.0
@@ -238,7 +239,7 @@ def measure_case(case: Case, args) -> CaseResult:
     ours = {}
     for k in (*resolutions, own_k):
         part = dataclasses.replace(prepared, settings=prepared.settings.replace(resolution=k), seconds={})
-        output, wall, cpu = timed(part.compute, args.repeats)
+        output, wall, cpu = timed(part.compute_points, args.repeats)
         values = np.asarray(output[case.kind]).reshape(len(pixel), -1)[keep]
         ours[k] = (_values(values, case.kind), prepare_seconds + wall, cpu)
     own = ours[own_k][0]
@@ -251,10 +252,11 @@ def measure_case(case: Case, args) -> CaseResult:
         fp_prepared, fp_prepare, _ = timed(
             lambda: engine.prepare(bpy.context.scene, _settings(case, entry, own_k, case.footprint), [case.target]),
             args.repeats)
+        fp_prepared.parts()
         (fp_set,) = fp_prepared.works[0].texture_sets
         for k in resolutions:
             part = dataclasses.replace(fp_prepared, settings=fp_prepared.settings.replace(resolution=k), seconds={})
-            output, wall, cpu = timed(part.compute, args.repeats)
+            output, wall, cpu = timed(part.compute_points, args.repeats)
             values = np.asarray(output[case.kind]).reshape(len(fp_prepared.positions), -1)
             image, _ = texel_image(values, fp_set.samples)
             add("ours_footprint", k, image.reshape(width * height, -1)[compare], fp_prepare + wall, cpu)
@@ -331,7 +333,7 @@ def terminator_differences(args) -> list[dict]:
             settings = BakeSettings(outputs=(kind,), quality="CUSTOM", resolution=128, width=width, height=height,
                                     margin=0, threads=THREADS, **extra)
             prepared = engine.prepare(bpy.context.scene, settings, [obj])
-            values = prepared.compute()[kind]
+            values = prepared.compute_points()[kind]  # (makes every tile's points: texture_set.samples)
             (texture_set,) = prepared.works[0].texture_sets
             image, _ = texel_image(np.asarray(values).reshape(len(prepared.positions), -1), texture_set.samples)
             mask = reference[..., 3].ravel() > 0.5

@@ -1,0 +1,241 @@
+"""A prepared bake: what ``bake.prepare`` copied out of Blender, and its compute and write steps.
+
+:meth:`PreparedBake.compute` (any thread, no ``bpy``) streams the shade points through the core
+tile by tile (``addon/streaming.py``, ``addon/tiles.py``) into the targets' output buffers
+(``addon/output_buffers.py``), so the bake never holds more than one tile's points;
+:meth:`PreparedBake.write` (main thread) reads the buffers and writes images, attributes and
+files.  :meth:`PreparedBake.compute_points` is the one-pass twin for tests and scripts that want
+every point's results at once (``write`` takes those too); both write the same bits.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .. import core, output_files, planning
+from ..outputs import REGISTRY
+from ..results import BakeReport, add_tile, assemble, baked_outputs, misses_note, tile_values
+from ..settings import BakeSettings
+from ..streaming import Stream
+from ..texels import joined_samples
+from . import images
+from .errors import BakeError
+
+# Bakes of fewer points take well under a second: they are not worth timing beforehand.
+ESTIMATE_MIN_POINTS = 4096
+
+
+@dataclass
+class Streamed:
+    """What :meth:`PreparedBake.compute` hands :meth:`PreparedBake.write`: the targets' buffers are full."""
+
+    shade_points: int
+
+
+@dataclass
+class PreparedBake:
+    """Everything the core needs, copied out of Blender; see the module docstring."""
+
+    settings: BakeSettings
+    plan: planning.Plan
+    scene_name: str
+    vertices: np.ndarray
+    triangles: np.ndarray
+    environment: object
+    works: list
+    stream: Stream                               # the targets' tiles (tiles.TargetPoints each)
+    lights: list = field(default_factory=list)   # addon.lights objects (empty: none)
+    seconds: dict = field(default_factory=dict)
+    exr_directory: str = ""
+    core_path: str = ""
+    sources: list = field(default_factory=list)  # selected to active: the sources' names
+    mapper: object = None                        # selected to active: the SourceMapper the tiles use
+    _parts: list | None = None                   # compute_points(): every tile's points
+
+    @property
+    def shade_points(self) -> int:
+        """The bake's shade points: exact once they were made, expected before."""
+        if self._parts is not None:
+            return sum(len(p) for p in self._parts)
+        return self.stream.points_done if self.stream.points_done else self.stream.expected_points
+
+    def integrate_arguments(self) -> dict:
+        """The keyword arguments of the core's ``Scene.integrate`` (and ``estimate``) for this bake
+        but the points and progress: :meth:`compute` and a shard of the bake (``addon/farm``) use
+        the same, so their results are the same."""
+        distance = self.plan.ao_distance
+        return {"outputs": self.settings.outputs, "resolution": self.settings.core_resolution,
+                "environment": self.environment, "max_distance": None if distance == math.inf else distance,
+                "threads": self.settings.threads, "lights": self.lights or None}
+
+    def core_integrator(self, scene):
+        """``integrate(tile, points, progress)`` for :meth:`Stream.run`: the core on ``scene``."""
+        arguments = self.integrate_arguments()
+
+        def integrate(_tile, part, progress):
+            if not len(part):
+                return empty_results(self.settings)
+            results = scene.integrate(part.points.position, part.points.normal, progress=progress, **arguments)
+            self.core_path = scene.last_integration["path"]
+            return results
+        return integrate
+
+    def open_buffers(self) -> None:
+        for work in self.works:
+            work.open_buffers(self.settings)
+
+    def consume(self, tile, part, results) -> None:
+        """Put one tile's core results into its target's buffers (``results.add_tile``)."""
+        work = self.works[tile.target]
+        add_tile(work, tile, part, tile_values(results, work, part, self.settings))
+
+    def compute(self, progress=None, on_estimate=None, results_of=None) -> Streamed:
+        """Integrate every shade point, tile by tile, into the targets' buffers (no ``bpy``: safe
+        on a worker thread).  ``progress(done, total)`` returning False raises :class:`Cancelled`
+        (nothing is written; the buffers are dropped).  ``results_of(tile, points, progress)``
+        stands in for the core (a farm's merge reads the shards' results).
+
+        A bake of more than ESTIMATE_MIN_POINTS points first times a sample of its own points
+        (runs of neighbours spread over the bake, ``Stream.estimate``) and sets
+        ``plan.timed_seconds``, the expected time of this step; ``on_estimate(seconds)`` is then
+        called with it."""
+        started = time.perf_counter()
+        self.open_buffers()
+        if results_of is not None:
+            self.stream.run(results_of, self.consume, progress)
+        else:
+            with core.Scene(self.vertices, self.triangles) as scene:
+                if self.stream.expected_points > ESTIMATE_MIN_POINTS:
+                    estimate = self.stream.estimate(scene, self.integrate_arguments())
+                    if estimate is not None:
+                        # The scene's build so far, the sample, and the whole integration still to come.
+                        self.plan.timed_seconds = (time.perf_counter() - started) + estimate.seconds
+                        self.plan.timed_points = estimate.sample_points
+                        if on_estimate is not None:
+                            on_estimate(self.plan.timed_seconds)
+                self.stream.run(self.core_integrator(scene), self.consume, progress)
+        if not self.stream.points_done:
+            self.core_path = "nothing to integrate"
+        self._count_points()
+        self.seconds["compute"] = time.perf_counter() - started
+        return Streamed(self.stream.points_done)
+
+    def _count_points(self) -> None:
+        """Each target's exact shade points and range, now that they were made."""
+        for work, target_plan, (start, stop) in zip(self.works, self.plan.targets, self.stream.ranges, strict=True):
+            work.start, work.stop = start, stop
+            target_plan.shade_points, target_plan.exact = stop - start, True
+
+    # ------------------------------------------------------------------- the one-pass twin
+
+    def parts(self) -> list:
+        """Every tile's points (``tiles.TilePoints``), made once and kept: the one-pass view."""
+        if self._parts is None:
+            self._parts = [self.stream.make(tile) for tile in self.stream.tiles]
+            start = 0
+            for work in self.works:
+                work.sampled = work.missed = 0
+            for tile, part in zip(self.stream.tiles, self._parts, strict=True):
+                work = self.works[tile.target]
+                if work.stop == work.start or work.stop < start:
+                    work.start = start
+                start += len(part)
+                work.stop = start
+                work.sampled += part.sampled
+                work.missed += part.missed
+            for work, target_plan in zip(self.works, self.plan.targets, strict=True):
+                target_plan.shade_points, target_plan.exact = work.stop - work.start, True
+            for index, work in enumerate(self.works):
+                for s, texture_set in enumerate(work.texture_sets):
+                    mine = [p.samples for t, p in zip(self.stream.tiles, self._parts, strict=True)
+                            if t.target == index and t.texture_set == s]
+                    texture_set.samples = joined_samples(mine, texture_set.width, texture_set.height)
+        return self._parts
+
+    @property
+    def positions(self) -> np.ndarray:
+        """(Q, 3) every shade point's position, in the bake's order (the one-pass view)."""
+        return _concatenated([p.points.position for p in self.parts()], (0, 3))
+
+    @property
+    def normals(self) -> np.ndarray:
+        """(Q, 3) every shade point's normal, in the bake's order (the one-pass view)."""
+        return _concatenated([p.points.normal for p in self.parts()], (0, 3))
+
+    def compute_points(self, progress=None, points=None) -> dict:
+        """Every shade point's results from one core call (the one-pass bake): {output: (Q, ...)}
+        in the bake's order.  ``points``: only those (indices), for tests that sample a bake."""
+        started = time.perf_counter()
+        positions, normals = self.positions, self.normals
+        if points is not None:
+            positions, normals = positions[points], normals[points]
+        if not len(positions):
+            self.core_path = "nothing to integrate"
+            return {name: np.zeros((0,) + REGISTRY[name].shape(self.settings)) for name in self.settings.outputs}
+        with core.Scene(self.vertices, self.triangles) as scene:
+            results = scene.integrate(positions, normals, progress=progress, **self.integrate_arguments())
+            self.core_path = scene.last_integration["path"]
+        self.seconds["compute"] = time.perf_counter() - started
+        return results
+
+    def _fill_from_points(self, results: dict) -> None:
+        """Put per-point results (as :meth:`compute_points` returns them) into the buffers, tile by tile."""
+        self.open_buffers()
+        start = 0
+        for tile, part in zip(self.stream.tiles, self.parts(), strict=True):
+            stop = start + len(part)
+            self.consume(tile, part, {name: np.asarray(values)[start:stop] for name, values in results.items()})
+            start = stop
+
+    # ------------------------------------------------------------------- write
+
+    def write(self, results, staging=None, previews: bool = False, blender_images: bool = True) -> BakeReport:
+        """Write the results (what :meth:`compute` or :meth:`compute_points` returned) into Blender
+        and files (main thread).  Files are staged first, so a failure leaves nothing half-written:
+        into ``staging`` (an ``addon.staging.Staging``, which the caller commits; the command
+        line's) or into one of their own in the OpenEXR folder, committed here.  ``previews``: a
+        PNG preview beside each file.  ``blender_images`` False: image targets write their files
+        only (the command line without --save-blend: no image in Blender's memory)."""
+        started = time.perf_counter()
+        if isinstance(results, dict):
+            self._fill_from_points(results)
+        report = BakeReport(plan=self.plan, shade_points=self.shade_points, core_path=self.core_path)
+        report.misses = {w.object_name: (w.missed, w.sampled) for w in self.works if w.sampled}
+        report.warnings.extend(misses_note(w, self.settings) for w in self.works if w.missed)
+        records = assemble(self.works, self.settings)
+        if records.files:
+            try:
+                if staging is None:
+                    report.output_files, notes = output_files.write(records.files, self.exr_directory, previews)
+                    report.warnings.extend(notes)
+                else:
+                    report.output_files = output_files.stage(records.files, staging, previews)
+            except (OSError, RuntimeError) as error:
+                raise BakeError(f"could not write the OpenEXR files (nothing was written): {error}") from None
+            report.files = [str(f.path) for f in report.output_files]
+        if blender_images:
+            report.images = images.write_images(records.images, report.warnings)
+        report.attributes = images.write_attributes(records.attributes, report.warnings)
+        report.baked = baked_outputs(self.works, self.settings)
+        self.seconds["write"] = time.perf_counter() - started
+        report.seconds = dict(self.seconds)
+        report.seconds["total"] = sum(self.seconds.get(k, 0.0) for k in ("prepare", "compute", "write"))
+        return report
+
+    def close(self) -> None:
+        """Free what the tiles needed (the sources' scene, selected to active)."""
+        if self.mapper is not None:
+            self.mapper.close()
+            self.mapper = None
+
+
+def empty_results(settings) -> dict:
+    """The core's results for no points."""
+    return {name: np.zeros((0,) + REGISTRY[name].shape(settings)) for name in settings.outputs}
+
+
+def _concatenated(parts: list, empty_shape: tuple) -> np.ndarray:
+    return np.concatenate(parts) if parts else np.zeros(empty_shape)

@@ -1,0 +1,125 @@
+"""A bake's shade points through the core, tile by tile (pure Python and numpy, no ``bpy``).
+
+``blender/bake.py``'s compute step, a farm's shard and its merge all run :class:`Stream`: for each
+tile (``addon/tiles.py``) make its points, integrate them (the core, or a shard's stored
+results), hand the results on (into the output buffers, or into a shard's file), drop them.  A
+bake's memory beyond the core's scene is then its outputs' buffers and one tile.
+
+Progress goes over the bake's shade points: the points of finished tiles are counted exactly, the
+rest as expected (a coarse rasterisation), so the total is exact once the last tile is made.
+"""
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .tiles import Tile, TilePoints
+
+#: Points per run of the sample that times a bake before it starts (as core.Scene.estimate's).
+SAMPLE_RUN = 256
+#: The sample's share of the expected points, and its fewest runs per thread.
+SAMPLE_FRACTION = 0.03
+SAMPLE_RUNS_PER_THREAD = 4
+
+
+@dataclass
+class Estimate:
+    """How long the core will take, timed on a sample of the bake's own points."""
+
+    seconds: float
+    sample_points: int
+
+
+@dataclass
+class Stream:
+    """The tiles of a bake and the targets that make their points (``tiles.TargetPoints``, one per
+    target, in the order of the bake's targets)."""
+
+    targets: list
+    tiles: list[Tile] = field(default_factory=list)
+    #: Made so far: shade points, and per target [start, stop) of its points in the bake's order.
+    points_done: int = 0
+    ranges: list = field(default_factory=list)
+
+    def __post_init__(self):
+        if not self.tiles:
+            self.tiles = [tile for index, target in enumerate(self.targets) for tile in target.tiles(index)]
+        self.ranges = [[0, 0] for _ in self.targets]
+
+    def retile(self, budget: int) -> None:
+        """Cut every target into tiles of at most ``budget`` points (``TargetPoints.retile``)."""
+        for target in self.targets:
+            target.retile(budget)
+        self.tiles = [tile for index, target in enumerate(self.targets) for tile in target.tiles(index)]
+
+    @property
+    def expected_points(self) -> int:
+        return int(sum(tile.expected for tile in self.tiles))
+
+    def make(self, tile: Tile) -> TilePoints:
+        return self.targets[tile.target].make(tile)
+
+    def run(self, integrate: Callable, consume: Callable, progress: Callable | None = None,
+            tiles: list[Tile] | None = None) -> int:
+        """For each tile (of ``tiles``, default all): ``consume(tile, points, integrate(tile, points,
+        tile_progress))``.  ``progress(done, total) -> bool`` over all of them: False cancels (the
+        core raises its Cancelled; between tiles this raises it).  Returns the points made."""
+        from .core import Cancelled
+
+        tiles = self.tiles if tiles is None else tiles
+        remaining = sum(t.expected for t in tiles)
+        done = 0
+        self.ranges = [[0, 0] for _ in self.targets]
+        for tile in tiles:
+            remaining -= tile.expected
+            part = self.make(tile)
+            total = done + len(part) + remaining
+            if progress is not None and progress(done, max(total, 1)) is False:
+                raise Cancelled(f"cancelled after {done:,} shade points")
+
+            def tile_progress(finished, _count, before=done, total=total):
+                return progress(before + finished, max(total, 1)) if progress is not None else True
+
+            results = integrate(tile, part, tile_progress)
+            consume(tile, part, results)
+            span = self.ranges[tile.target]
+            if span[1] == span[0]:
+                span[0] = done
+            done += len(part)
+            span[1] = done
+        self.points_done = done
+        if progress is not None and progress(done, done) is False:
+            raise Cancelled(f"cancelled after {done:,} shade points")
+        return done
+
+    def sample(self, threads: int) -> tuple[np.ndarray, np.ndarray]:
+        """(positions, normals) of runs of neighbouring points spread evenly over the bake: about
+        SAMPLE_FRACTION of the expected points, at least SAMPLE_RUNS_PER_THREAD runs per thread."""
+        expected = max(1, self.expected_points)
+        blocks = -(-expected // SAMPLE_RUN)
+        runs = min(blocks, max(SAMPLE_RUNS_PER_THREAD * threads, int(math.ceil(SAMPLE_FRACTION * blocks))))
+        positions, normals = [], []
+        for index, target in enumerate(self.targets):
+            share = int(round(runs * target.expected_points / expected))
+            for tile in target.sample_tiles(index, share, SAMPLE_RUN):
+                part = target.make(tile)
+                positions.append(part.points.position)
+                normals.append(part.points.normal)
+        if not positions:
+            return np.zeros((0, 3)), np.zeros((0, 3))
+        return np.concatenate(positions), np.concatenate(normals)
+
+    def estimate(self, scene, arguments: dict) -> Estimate | None:
+        """Time the core on :meth:`sample` (``core.Scene.estimate`` on all of it) and scale it to
+        the expected points; None without a sample."""
+        from .planning import cpu_threads
+
+        positions, normals = self.sample(arguments.get("threads") or cpu_threads())
+        if not len(positions):
+            return None
+        timed = scene.estimate(positions, normals, fraction=1.0, **arguments)
+        per_point = timed["sample_seconds"] / len(positions)
+        return Estimate(timed["setup_seconds"] + per_point * self.expected_points, len(positions))

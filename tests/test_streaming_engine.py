@@ -1,0 +1,210 @@
+"""The engine streams its shade points tile by tile (addon/blender/prepared.py, addon/streaming.py):
+through the pip bpy module, every kind of bake cut into tiles of 256 points writes exactly what
+one core call over all its points writes (PreparedBake.compute_points, the one-pass bake), bit
+for bit: images, OpenEXR files and attributes; with tangent and object space, an environment map,
+lamps, UDIM tiles, Cycles' footprint, selected to active with extrusion and a cage.  A tile never
+holds more points than its budget, progress runs over the whole bake, and a cancel leaves nothing.
+(tests/test_streaming.py checks the buffers against a dense one-pass reference without bpy.)
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+bpy = pytest.importorskip("bpy")
+
+from addon.blender import bake as engine  # noqa: E402
+from addon.settings import BakeSettings  # noqa: E402
+from addon.tiles import TILE_ALIGN, TILE_POINTS  # noqa: E402
+from blend_scenes import generate  # noqa: E402
+from tests.addon_support import (  # noqa: E402
+    attribute_values,
+    blank,
+    box_on_ground,
+    environment_world,
+    float_image,
+    image_pixels,
+    select_only,
+    uniform_world,
+)
+
+__all__ = ["blank"]
+
+ALL = ("ao", "bent_normal", "irradiance", "vector_irradiance", "sh1")
+SMALL_TILES = 256
+
+
+def written(report, settings) -> dict:
+    """{name: pixels or values} of everything a bake wrote (images, attributes, OpenEXR files)."""
+    from addon import exr
+
+    out = {name: image_pixels(name).copy() for name in report.images}
+    for entry in report.attributes:
+        object_name, attribute = entry.split(": ")
+        out[entry] = attribute_values(bpy.data.objects[object_name], attribute).copy()
+    for path in report.files:
+        out[path] = exr.read_exr(path)[0]
+    return out
+
+
+def streamed_and_one_pass(settings, targets=None, sources=None, budget=SMALL_TILES):
+    """(what the bake streamed in tiles of ``budget`` points wrote, what the one-pass bake wrote,
+    the streamed bake's PreparedBake and the largest tile it made)."""
+    prepared = engine.prepare(bpy.context.scene, settings, targets, sources)
+    prepared.stream.retile(budget)
+    largest = []
+    make = prepared.stream.make
+
+    def counting(tile):
+        part = make(tile)
+        largest.append(len(part))
+        return part
+    prepared.stream.make = counting
+    report = prepared.write(prepared.compute())
+    streamed = written(report, settings)
+    prepared.close()
+    one = engine.prepare(bpy.context.scene, settings, targets, sources)
+    assert len(one.stream.tiles) < len(prepared.stream.tiles)
+    one_pass = written(one.write(one.compute_points()), settings)
+    one.close()
+    return streamed, one_pass, prepared, max(largest)
+
+
+def assert_same(found: dict, expected: dict) -> None:
+    assert sorted(found) == sorted(expected) and expected
+    for name, values in expected.items():
+        assert found[name].shape == values.shape, name
+        assert np.array_equal(found[name], values), name  # bit for bit
+
+
+def test_images_and_files_in_tiles_equal_the_one_pass_bake(blank, tmp_path):
+    ground, _ = box_on_ground()
+    uniform_world((0.8, 0.6, 0.4), strength=1.5)
+    select_only(ground)
+    settings = BakeSettings(outputs=ALL, quality="CUSTOM", resolution=24, width=45, height=37, margin=3,
+                            write_exr=True, exr_directory=str(tmp_path), bent_normal_space="TANGENT",
+                            irradiance_space="TANGENT")
+    streamed, one_pass, prepared, largest = streamed_and_one_pass(settings)
+    assert_same(streamed, one_pass)
+    assert len(prepared.stream.tiles) >= 9 and largest <= SMALL_TILES
+    assert prepared.shade_points == 45 * 37
+
+
+def test_an_environment_map_lamps_and_cycles_footprint_in_tiles(blank):
+    ground, _ = box_on_ground()
+    sky = np.zeros((16, 32, 3), np.float32)
+    sky[:6] = [2.0, 1.5, 1.0]
+    sky[6:, :8] = [0.2, 0.4, 0.9]
+    environment_world(float_image("Sky", sky))
+    bpy.ops.object.light_add(type="AREA", location=(1.0, 0.5, 2.0))
+    bpy.context.active_object.data.energy = 200.0
+    select_only(ground)
+    settings = BakeSettings(outputs=("ao", "irradiance", "bent_normal"), quality="CUSTOM", resolution=16, width=30,
+                            height=30, margin=2, samples_per_axis=3, texel_footprint="CYCLES",
+                            bent_normal_space="OBJECT")
+    streamed, one_pass, _, largest = streamed_and_one_pass(settings, ["Ground"])
+    assert_same(streamed, one_pass)
+    assert largest <= TILE_ALIGN * TILE_ALIGN * 3 * 3  # the smallest window, 9 points a texel
+
+
+def test_udim_tiles_and_vertex_targets_in_tiles(blank):
+    ground, cube = box_on_ground()
+    uniform_world()
+    uv = ground.data.uv_layers.active.data
+    co = np.empty(len(uv) * 2, np.float32)
+    uv.foreach_get("uv", co)
+    co[0::2] *= 1.8  # across tiles 1001 and 1002
+    uv.foreach_set("uv", co)
+    select_only(ground)
+    udim = BakeSettings(outputs=("ao", "sh1"), quality="CUSTOM", resolution=16, width=24, height=24, margin=2,
+                        use_udim=True)
+    streamed, one_pass, prepared, _ = streamed_and_one_pass(udim)
+    assert_same(streamed, one_pass)
+    assert {t.tile for t in prepared.works[0].texture_sets} == {1001, 1002}
+    select_only(cube)
+    bpy.ops.object.modifier_add(type="SUBSURF")  # 384 corners: runs of corners
+    cube.modifiers[-1].levels = 2
+    bpy.ops.object.modifier_apply(modifier=cube.modifiers[-1].name)
+    for domain in ("POINT", "CORNER"):
+        vertex = BakeSettings(outputs=("ao", "irradiance", "sh1"), quality="CUSTOM", resolution=16, target="ATTRIBUTE",
+                              attribute_domain=domain)
+        streamed, one_pass, prepared, largest = streamed_and_one_pass(vertex, ["Cube"], budget=64)
+        assert_same(streamed, one_pass)
+        assert len(prepared.stream.tiles) > 4 and largest <= 64
+
+
+@pytest.mark.parametrize("footprint, samples, extra", [
+    ("TEXEL", 1, {"cage_extrusion": 0.08, "max_ray_distance": 0.3}),
+    ("CYCLES", 2, {"use_cage": True, "cage_object": "Cage"}),
+])
+def test_selected_to_active_in_tiles(footprint, samples, extra):
+    from blend_scenes import cycles_bake
+
+    (path,) = generate.ensure_scenes(["selected_to_active"])
+    cycles_bake.open_blend(path)
+    scene = bpy.context.scene
+    settings = BakeSettings(outputs=("ao", "bent_normal"), quality="CUSTOM", resolution=16, width=48, height=48,
+                            margin=2, samples_per_axis=samples, texel_footprint=footprint, use_selected_to_active=True,
+                            bent_normal_space="TANGENT", **extra)
+    streamed, one_pass, prepared, _ = streamed_and_one_pass(settings, ["Low"], list(scene["sb_sources"]))
+    assert_same(streamed, one_pass)
+    work = prepared.works[0]
+    assert 0 < work.missed < work.sampled  # texels whose rays missed, counted over the tiles
+    bpy.ops.wm.read_homefile(use_empty=True, app_template="")
+
+
+def test_progress_runs_over_the_whole_bake_and_a_cancel_writes_nothing(blank, tmp_path):
+    ground, _ = box_on_ground()
+    uniform_world()
+    select_only(ground)
+    settings = BakeSettings(outputs=("ao",), quality="CUSTOM", resolution=16, width=64, height=64, write_exr=True,
+                            exr_directory=str(tmp_path))
+    prepared = engine.prepare(bpy.context.scene, settings)
+    prepared.stream.retile(512)
+    seen = []
+    prepared.compute(progress=lambda done, total: seen.append((done, total)) or True)
+    done = [d for d, _ in seen]
+    assert done == sorted(done) and seen[-1] == (64 * 64, 64 * 64) and len(seen) > 8
+    assert all(d <= t for d, t in seen)
+
+    prepared = engine.prepare(bpy.context.scene, settings)
+    prepared.stream.retile(512)
+    calls = []
+
+    def cancel_halfway(done, total):
+        calls.append(done)
+        return done < total // 2
+
+    with pytest.raises(engine.Cancelled):
+        prepared.compute(progress=cancel_halfway)
+    assert 0 < calls[-1] < 64 * 64
+    assert not list(tmp_path.iterdir()) and "Ground_ao" not in bpy.data.images
+
+
+def test_the_memory_refusal_counts_buffers_tiles_scene_and_images(blank, monkeypatch):
+    """The refusal adds up what the bake will hold at once (addon/memory.py) and says each part:
+    at 16384 x 16384 with every output, the buffers alone are 16384^2 x (3 + 4 x (2 + 4 + 4 + 10 + 13)) bytes."""
+    from addon import memory
+
+    ground, _ = box_on_ground()
+    uniform_world()
+    select_only(ground)
+    monkeypatch.setattr(memory, "available", lambda: 8 << 30)
+    settings = BakeSettings(outputs=ALL, width=16384, height=16384)
+    with pytest.raises(engine.BakeError) as refused:
+        engine.prepare(bpy.context.scene, settings)
+    texels = 16384 ** 2
+    buffers = texels * (3 + 4 * (2 + 4 + 4 + 10 + 13))
+    message = str(refused.value)
+    assert f"the outputs' buffers {buffers / 2**30:.1f}" in message and "Blender's images" in message
+    needed = float(message.split("needs about ")[1].split(" GiB")[0])
+    groups = 1 + 1 + 1 + 3 + 4
+    images = texels * 16 * (groups + 1)
+    tile = TILE_POINTS * memory.TILE_BYTES_PER_POINT
+    assert needed == pytest.approx((buffers + images + tile + memory.scene_bytes(14)) / 2**30, abs=0.06)
+    # Files only (the command line without --save-blend): Blender's images do not count, and 4096^2 fits.
+    small = engine.prepare(bpy.context.scene, settings.replace(width=4096, height=4096), blender_images=False)
+    small.close()
+    assert math.isfinite(small.stream.expected_points)
