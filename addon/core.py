@@ -531,21 +531,51 @@ class Scene:
         """
         job = self._job(points, normals, outputs, resolution, environment, max_distance, threads, contour_search,
                         progress, lights, light_lines)
+        natives = [self._open_pass(job, one, contour_search == "brute_force") for one in job.passes]
+        try:
+            return self._integrate_job(job, natives, progress, return_stats)
+        finally:
+            for native in natives:
+                native.close()
+
+    def session(self, outputs=("ao",), resolution: int = 256, environment=None, max_distance=None,
+                threads: int | None = None, lights=None, light_lines: int | None = None,
+                points_within=None) -> Integration:
+        """An integration set up once for many calls: ``session.integrate(points, normals,
+        progress=None)`` returns what ``integrate`` returns for those points, bit for bit, but the
+        thread pool, the environment's tables and the lamps are made once (a bake streams its tiles
+        through one session; a 1k x 2k map's tables take about 0.2 s).
+
+        The passes are planned once, for every point the session will see, which ``points_within``
+        bounds: a box (lo, hi) holding all of them.  A finite `max_distance` that holds the whole
+        scene from every point of the box bounds nothing (as integrate() decides from its points);
+        otherwise the bounded outputs get their own pass.  Points outside the box raise ValueError.
+        Close it (or use ``with``) to free the native side."""
+        lo, hi = (np.zeros(3), np.zeros(3)) if points_within is None else points_within
+        corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])],
+                           np.float64)
+        job = self._job(corners, np.tile([0.0, 0.0, 1.0], (8, 1)), outputs, resolution, environment, max_distance,
+                        threads, "bvh", None, lights, light_lines)
+        return Integration(self, job, np.asarray(lo, np.float64), np.asarray(hi, np.float64),
+                           [self._open_pass(job, one, False) for one in job.passes])
+
+    def _integrate_job(self, job, natives, progress, return_stats: bool) -> dict:
+        """Integrates ``job``'s points through its passes' open native integrators (``natives``)."""
         points, unit_normals, wanted, passes = job.points, job.unit_normals, job.wanted, job.passes
-        K, thread_count, kind, env = job.resolution, job.threads, job.kind, job.environment
+        K, kind, env = job.resolution, job.kind, job.environment
         count = points.shape[0]
-        result, paths, setup = {}, [], 0.0
+        result, paths = {}, []
+        setup = sum(native.setup_seconds for native in natives)
         started = time.perf_counter()
         world_integrated = True
-        for index, one in enumerate(passes):
+        for index, (one, native) in enumerate(zip(passes, natives, strict=True)):
             pass_outputs, pass_bound, textured, lamps = one.outputs, one.bound, one.textured, one.lamps
             geometry = np.zeros((count, 4), np.float64)
             radiance = np.zeros((count, _RADIANCE_MOMENTS), np.float64) if textured else None
             lamp_moments = np.zeros((count, _LIGHT_MOMENTS), np.float64) if lamps.count else None
             stats = np.zeros((count, _POINT_STATS_FIELDS), np.int32) if return_stats and index == 0 else None
-            setup += self._run(points, unit_normals, K, env if textured else None, pass_bound, thread_count,
-                               contour_search == "brute_force", geometry, radiance, stats,
-                               _pass_progress(progress, index * count, len(passes) * count), lamps, lamp_moments)
+            native.run(points, unit_normals, geometry, radiance, stats,
+                       _pass_progress(progress, index * count, len(passes) * count), lamp_moments)
             result.update(self._derive(pass_outputs, unit_normals, geometry, radiance,
                                        env if kind == "uniform" else None, lamp_moments))
             path = "world-frame tables" if textured else "tangent-frame closed form"
@@ -562,9 +592,10 @@ class Scene:
         result = {name: result[name] for name in wanted} | ({"stats": result["stats"]} if "stats" in result else {})
         bound = passes[0].bound
         self.last_integration = {
-            "points": count, "resolution": K, "path": "; ".join(paths), "seconds": elapsed, "setup_seconds": setup,
-            "outputs": wanted, "max_distance": bound if bound < math.inf else None, "passes": len(passes),
-            "lights": max(one.lamps.count for one in passes), "world_integrated": world_integrated,
+            "points": count, "resolution": K, "path": "; ".join(paths), "seconds": elapsed + setup,
+            "setup_seconds": setup, "outputs": wanted, "max_distance": bound if bound < math.inf else None,
+            "passes": len(passes), "lights": max(one.lamps.count for one in passes),
+            "world_integrated": world_integrated,
         }
         return result
 
@@ -585,8 +616,7 @@ class Scene:
         """
         job = self._job(points, normals, outputs, resolution, environment, max_distance, threads, "bvh", None,
                         lights, light_lines)
-        points, unit_normals, passes = job.points, job.unit_normals, job.passes
-        K, thread_count, env = job.resolution, job.threads, job.environment
+        points, unit_normals, passes, thread_count = job.points, job.unit_normals, job.passes, job.threads
         count = points.shape[0]
         if count == 0:
             return {"seconds": 0.0, "setup_seconds": 0.0, "sample_points": 0, "sample_seconds": 0.0}
@@ -598,15 +628,18 @@ class Scene:
         sample = np.concatenate([order[b * SAMPLE_BLOCK:(b + 1) * SAMPLE_BLOCK] for b in chosen])
         setup = sample_seconds = 0.0
         for one in passes:
-            pass_bound, textured, lamps = one.bound, one.textured, one.lamps
+            textured, lamps = one.textured, one.lamps
             geometry = np.zeros((len(sample), 4), np.float64)
             radiance = np.zeros((len(sample), _RADIANCE_MOMENTS), np.float64) if textured else None
             lamp_moments = np.zeros((len(sample), _LIGHT_MOMENTS), np.float64) if lamps.count else None
-            started = time.perf_counter()
-            pass_setup = self._run(points[sample], unit_normals[sample], K, env if textured else None, pass_bound,
-                                   thread_count, False, geometry, radiance, None, None, lamps, lamp_moments)
-            setup += pass_setup
-            sample_seconds += time.perf_counter() - started - pass_setup
+            native = self._open_pass(job, one, False)
+            try:
+                started = time.perf_counter()
+                native.run(points[sample], unit_normals[sample], geometry, radiance, None, None, lamp_moments)
+                sample_seconds += time.perf_counter() - started
+            finally:
+                native.close()
+            setup += native.setup_seconds
         return {"seconds": setup + sample_seconds * count / len(sample), "setup_seconds": setup,
                 "sample_points": int(len(sample)), "sample_seconds": sample_seconds}
 
@@ -675,83 +708,10 @@ class Scene:
         reach = np.maximum(np.abs(points - lo), np.abs(hi - points))
         return np.sqrt(np.einsum("qk,qk->q", reach, reach))
 
-    def _run(self, points, normals, K, env_map, max_distance, thread_count, brute_force, geometry, radiance, stats,
-             progress, lamp_setup=_NO_LAMPS, lamp_moments=None):
-        """Integrates into the output arrays; returns the seconds spent setting up (tables)."""
-        lib = self._lib
-        status = _Status()
-        pool = lib.sb_pool_create(thread_count, ctypes.byref(status))
-        _check(status, "threads")
-        integrator = None
-        try:
-            status = _Status()
-            setup_started = time.perf_counter()
-            env_args = ((_ptr(env_map, ctypes.c_float), env_map.shape[0], env_map.shape[1]) if env_map is not None
-                        else (None, 0, 0))
-            if lamp_setup.count:
-                # Lamps light the radiance moments only, in an unbounded pass (see _job).
-                assert max_distance == math.inf
-                vertices = lamp_setup.vertices
-                integrator = lib.sb_integrator_create_lit(
-                    self._handle, K, *env_args, int(brute_force), lamp_setup.lamps, lamp_setup.count,
-                    _ptr(vertices, ctypes.c_double) if len(vertices) else None, len(vertices),
-                    int(lamp_setup.integrate_world), lamp_setup.lines, pool, ctypes.byref(status))
-                _check(status, "lights")
-            else:
-                integrator = lib.sb_integrator_create(self._handle, K, *env_args, int(brute_force), max_distance,
-                                                      pool, ctypes.byref(status))
-            _check(status, "integrate")
-            setup = time.perf_counter() - setup_started
-            count = points.shape[0]
-            # Visit the points along a Morton curve, so each chunk holds neighbours: the core
-            # shares one contour search among nearby points (results do not depend on the order).
-            order = coherent_order(points)
-            points, normals = points[order], normals[order]
-            out_geometry = np.empty_like(geometry)
-            out_radiance = None if radiance is None else np.empty_like(radiance)
-            out_stats = None if stats is None else np.empty_like(stats)
-            out_lamps = None if lamp_moments is None else np.empty_like(lamp_moments)
-            done = 0
-            # Each call gets runs of neighbours enough for four per thread (the core shares work
-            # among up to SAMPLE_BLOCK neighbours); beyond that, chunks grow or shrink to report
-            # progress (and take a cancellation) about every target_seconds.
-            smallest = 4 * SAMPLE_BLOCK * (thread_count or _cpu_count())
-            chunk = smallest
-            target_seconds = 0.15
-            if progress is not None and _cancelled(progress(0, count)):
-                raise Cancelled("cancelled before the first point")
-            while done < count:
-                end = min(count, done + chunk)
-                t0 = time.perf_counter()
-                status = _Status()
-                arguments = (integrator, pool, end - done,
-                             _ptr(points[done:end], ctypes.c_double), _ptr(normals[done:end], ctypes.c_double),
-                             _ptr(out_geometry[done:end], ctypes.c_double),
-                             None if out_radiance is None else _ptr(out_radiance[done:end], ctypes.c_double))
-                tail = (None if out_stats is None else _ptr(out_stats[done:end], ctypes.c_int32), ctypes.byref(status))
-                if out_lamps is None:
-                    lib.sb_integrate(*arguments, *tail)
-                else:
-                    lib.sb_integrate_lit(*arguments, _ptr(out_lamps[done:end], ctypes.c_double), *tail)
-                _check(status, "integrate")
-                seconds = time.perf_counter() - t0
-                done = end
-                # Chunks only change how often we report; results do not depend on them.
-                chunk = int(np.clip(chunk * target_seconds / max(seconds, 1e-6), smallest, 1 << 20))
-                if progress is not None and _cancelled(progress(done, count)):
-                    raise Cancelled(f"cancelled after {done} of {count} points")
-            geometry[order] = out_geometry
-            if radiance is not None:
-                radiance[order] = out_radiance
-            if stats is not None:
-                stats[order] = out_stats
-            if lamp_moments is not None:
-                lamp_moments[order] = out_lamps
-            return setup
-        finally:
-            if integrator:
-                lib.sb_integrator_destroy(integrator)
-            lib.sb_pool_destroy(pool)
+    def _open_pass(self, job, one, brute_force: bool) -> _NativePass:
+        """The native pool and integrator of one pass of ``job`` (the environment's tables, the lamps)."""
+        return _NativePass(self._lib, self._handle, job.resolution,
+                           job.environment if one.textured else None, one.bound, job.threads, brute_force, one.lamps)
 
     @staticmethod
     def _derive(wanted, n, geometry, radiance, colour, lamps=None):
@@ -761,6 +721,137 @@ class Scene:
         if registry.radiance(wanted):
             _radiance_moments(moments, radiance, colour, lamps)
         return {name: registry.REGISTRY[name].derive(moments) for name in wanted}
+
+
+class _NativePass:
+    """One pass's native thread pool and integrator, made once and run over any number of point sets."""
+
+    def __init__(self, lib, scene_handle, K, env_map, max_distance, thread_count, brute_force, lamp_setup):
+        self.lib, self.thread_count = lib, thread_count
+        status = _Status()
+        self.pool = lib.sb_pool_create(thread_count, ctypes.byref(status))
+        _check(status, "threads")
+        self.integrator = None
+        self.lit = bool(lamp_setup.count)
+        try:
+            status = _Status()
+            started = time.perf_counter()
+            env_args = ((_ptr(env_map, ctypes.c_float), env_map.shape[0], env_map.shape[1]) if env_map is not None
+                        else (None, 0, 0))
+            if lamp_setup.count:
+                # Lamps light the radiance moments only, in an unbounded pass (see _job).
+                assert max_distance == math.inf
+                vertices = lamp_setup.vertices
+                self.integrator = lib.sb_integrator_create_lit(
+                    scene_handle, K, *env_args, int(brute_force), lamp_setup.lamps, lamp_setup.count,
+                    _ptr(vertices, ctypes.c_double) if len(vertices) else None, len(vertices),
+                    int(lamp_setup.integrate_world), lamp_setup.lines, self.pool, ctypes.byref(status))
+                _check(status, "lights")
+            else:
+                self.integrator = lib.sb_integrator_create(scene_handle, K, *env_args, int(brute_force), max_distance,
+                                                           self.pool, ctypes.byref(status))
+            _check(status, "integrate")
+            #: Seconds spent setting up (tables).
+            self.setup_seconds = time.perf_counter() - started
+        except BaseException:
+            self.close()
+            raise
+
+    def run(self, points, normals, geometry, radiance, stats, progress, lamp_moments=None) -> None:
+        """Integrates the points into the output arrays (their moments, counters)."""
+        lib = self.lib
+        count = points.shape[0]
+        # Visit the points along a Morton curve, so each chunk holds neighbours: the core
+        # shares one contour search among nearby points (results do not depend on the order).
+        order = coherent_order(points)
+        points, normals = points[order], normals[order]
+        out_geometry = np.empty_like(geometry)
+        out_radiance = None if radiance is None else np.empty_like(radiance)
+        out_stats = None if stats is None else np.empty_like(stats)
+        out_lamps = None if lamp_moments is None else np.empty_like(lamp_moments)
+        done = 0
+        # Each call gets runs of neighbours enough for four per thread (the core shares work
+        # among up to SAMPLE_BLOCK neighbours); beyond that, chunks grow or shrink to report
+        # progress (and take a cancellation) about every target_seconds.
+        smallest = 4 * SAMPLE_BLOCK * (self.thread_count or _cpu_count())
+        chunk = smallest
+        target_seconds = 0.15
+        if progress is not None and _cancelled(progress(0, count)):
+            raise Cancelled("cancelled before the first point")
+        while done < count:
+            end = min(count, done + chunk)
+            t0 = time.perf_counter()
+            status = _Status()
+            arguments = (self.integrator, self.pool, end - done,
+                         _ptr(points[done:end], ctypes.c_double), _ptr(normals[done:end], ctypes.c_double),
+                         _ptr(out_geometry[done:end], ctypes.c_double),
+                         None if out_radiance is None else _ptr(out_radiance[done:end], ctypes.c_double))
+            tail = (None if out_stats is None else _ptr(out_stats[done:end], ctypes.c_int32), ctypes.byref(status))
+            if out_lamps is None:
+                lib.sb_integrate(*arguments, *tail)
+            else:
+                lib.sb_integrate_lit(*arguments, _ptr(out_lamps[done:end], ctypes.c_double), *tail)
+            _check(status, "integrate")
+            seconds = time.perf_counter() - t0
+            done = end
+            # Chunks only change how often we report; results do not depend on them.
+            chunk = int(np.clip(chunk * target_seconds / max(seconds, 1e-6), smallest, 1 << 20))
+            if progress is not None and _cancelled(progress(done, count)):
+                raise Cancelled(f"cancelled after {done} of {count} points")
+        geometry[order] = out_geometry
+        if radiance is not None:
+            radiance[order] = out_radiance
+        if stats is not None:
+            stats[order] = out_stats
+        if lamp_moments is not None:
+            lamp_moments[order] = out_lamps
+
+    def close(self) -> None:
+        if self.integrator:
+            self.lib.sb_integrator_destroy(self.integrator)
+            self.integrator = None
+        if self.pool:
+            self.lib.sb_pool_destroy(self.pool)
+            self.pool = None
+
+
+class Integration:
+    """An integration set up once and run over many sets of points (``Scene.session``)."""
+
+    def __init__(self, scene: Scene, job, lo: np.ndarray, hi: np.ndarray, natives: list):
+        self.scene, self.job, self.lo, self.hi, self.natives = scene, job, lo, hi, natives
+        #: Timings and work counters of the last integrate() call (as Scene.last_integration).
+        self.last_integration: dict = {}
+
+    def integrate(self, points, normals, progress: Callable[[int, int], bool] | None = None,
+                  return_stats: bool = False) -> dict:
+        """What ``Scene.integrate`` with the session's arguments returns for these points."""
+        if not self.natives:
+            raise ValueError("this Integration has been closed")
+        points = _float_array(points, "points", 3)
+        if len(points) and (np.any(points < self.lo) or np.any(points > self.hi)):
+            raise ValueError("points lie outside the session's points_within box")
+        base = self.job
+        job = self.scene._job(points, normals, base.wanted, base.resolution, None, None, base.threads or None, "bvh",
+                              progress)
+        job.kind, job.environment, job.passes = base.kind, base.environment, base.passes
+        result = self.scene._integrate_job(job, self.natives, progress, return_stats)
+        self.last_integration = self.scene.last_integration
+        return result
+
+    def close(self) -> None:
+        for native in self.natives:
+            native.close()
+        self.natives = []
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def __del__(self):
+        self.close()
 
 
 def _radiance_moments(moments, radiance, colour, lamps) -> None:

@@ -179,6 +179,22 @@ class TargetPoints:
         return self.settings.samples_per_axis == 1 and all(
             max(t.width, t.height) <= COARSE_SIDE for t in self.texture_sets)
 
+    def points_within(self) -> tuple[np.ndarray, np.ndarray]:
+        """A box (lo, hi) that holds every shade point of this target: the bounds of the surfaces
+        the points lie on (the sources, selected to active), widened by twice the longest edge
+        (the terminator lift raises a point by less than that, the nudges by far less)."""
+        surfaces = self.mapper.surfaces if self.mapper is not None else [self.surface]
+        lo, hi = np.full(3, np.inf), np.full(3, -np.inf)
+        for surface in surfaces:
+            if not len(surface.positions):
+                continue
+            corners = surface.triangle_positions()
+            edges = np.linalg.norm(corners - np.roll(corners, 1, axis=1), axis=2)
+            reach = 2.0 * float(edges.max(initial=0.0)) + 1e-9 * (1.0 + float(np.abs(surface.positions).max()))
+            lo = np.minimum(lo, surface.positions.min(axis=0) - reach)
+            hi = np.maximum(hi, surface.positions.max(axis=0) + reach)
+        return lo, hi
+
     def tiles(self, target: int) -> list[Tile]:
         """The target's tiles, in the order the bake makes them (windows without a triangle near
         them are left out: they hold no sample)."""

@@ -117,3 +117,29 @@ def test_group_channels_follow_the_registry_split():
     flat = layout.exr_values(values, settings)
     for group, columns in group_channels("sh1", settings).items():
         assert np.array_equal(flat[:, columns], layout.split(values, settings)[group])
+
+
+def test_a_session_integrates_points_as_one_call_does():
+    """Scene.session sets the core up once (pool, an environment's tables, lamps) for the tiles of
+    a bake: chunks of points through it give integrate()'s bits for all of them at once."""
+    from addon.lights import Sun
+
+    mesh = heightfield()
+    samples = rasterize_uv(mesh.triangle_uvs(), 40, 40)
+    points = build_shade_points(mesh, samples.triangle, samples.barycentric, samples.pixel)
+    sky = np.ones((8, 16, 3), np.float32)
+    sky[:3] = [3.0, 2.0, 1.0]
+    arguments = dict(outputs=("ao", "irradiance", "sh1"), resolution=16, environment=sky, max_distance=0.5,
+                     lights=[Sun(direction=(0.3, 0.2, -1.0), strength=2.0, angle=0.2)], threads=2)
+    box = (points.position.min(axis=0), points.position.max(axis=0))
+    with Scene(mesh.positions, mesh.triangle_vertices) as scene:
+        whole = scene.integrate(points.position, points.normal, **arguments)
+        assert scene.last_integration["passes"] == 2  # AO within 0.5, the rest unbounded with the sun
+        with scene.session(**arguments, points_within=box) as session:
+            cuts = [0, 7, 300, 301, 900, len(points)]
+            parts = [session.integrate(points.position[a:b], points.normal[a:b]) for a, b in zip(cuts[:-1], cuts[1:])]
+            assert session.last_integration["passes"] == 2
+            with pytest.raises(ValueError, match="outside the session's points_within box"):
+                session.integrate(points.position[:3] + 10.0, points.normal[:3])
+        for name in arguments["outputs"]:
+            assert np.array_equal(np.concatenate([p[name] for p in parts]), whole[name]), name

@@ -71,15 +71,26 @@ class PreparedBake:
                 "environment": self.environment, "max_distance": None if distance == math.inf else distance,
                 "threads": self.settings.threads, "lights": self.lights or None}
 
-    def core_integrator(self, scene):
-        """``integrate(tile, points, progress)`` for :meth:`Stream.run`: the core on ``scene``."""
-        arguments = self.integrate_arguments()
+    def points_within(self) -> tuple[np.ndarray, np.ndarray]:
+        """A box holding every shade point of the bake (``TargetPoints.points_within``)."""
+        boxes = [target.points_within() for target in self.stream.targets]
+        if not boxes:
+            return np.zeros(3), np.zeros(3)
+        return np.min([lo for lo, _ in boxes], axis=0), np.max([hi for _, hi in boxes], axis=0)
 
+    def session(self, scene):
+        """The core's integration for this bake, set up once for all its tiles (``Scene.session``):
+        its passes are planned for every point of the bake, so each tile is integrated as the
+        whole bake would be in one call."""
+        return scene.session(**self.integrate_arguments(), points_within=self.points_within())
+
+    def core_integrator(self, session):
+        """``integrate(tile, points, progress)`` for :meth:`Stream.run`: the core's ``session``."""
         def integrate(_tile, part, progress):
             if not len(part):
                 return empty_results(self.settings)
-            results = scene.integrate(part.points.position, part.points.normal, progress=progress, **arguments)
-            self.core_path = scene.last_integration["path"]
+            results = session.integrate(part.points.position, part.points.normal, progress=progress)
+            self.core_path = session.last_integration["path"]
             return results
         return integrate
 
@@ -116,7 +127,8 @@ class PreparedBake:
                         self.plan.timed_points = estimate.sample_points
                         if on_estimate is not None:
                             on_estimate(self.plan.timed_seconds)
-                self.stream.run(self.core_integrator(scene), self.consume, progress)
+                with self.session(scene) as session:
+                    self.stream.run(self.core_integrator(session), self.consume, progress)
         if not self.stream.points_done:
             self.core_path = "nothing to integrate"
         self._count_points()
@@ -175,9 +187,9 @@ class PreparedBake:
         if not len(positions):
             self.core_path = "nothing to integrate"
             return {name: np.zeros((0,) + REGISTRY[name].shape(self.settings)) for name in self.settings.outputs}
-        with core.Scene(self.vertices, self.triangles) as scene:
-            results = scene.integrate(positions, normals, progress=progress, **self.integrate_arguments())
-            self.core_path = scene.last_integration["path"]
+        with core.Scene(self.vertices, self.triangles) as scene, self.session(scene) as session:
+            results = session.integrate(positions, normals, progress=progress)
+            self.core_path = session.last_integration["path"]
         self.seconds["compute"] = time.perf_counter() - started
         return results
 

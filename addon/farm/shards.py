@@ -169,7 +169,8 @@ class ShardRun(Run):
             t0, cpu0 = time.perf_counter(), time.process_time()
             progress = Progress(self.stderr)
             try:
-                prepared.stream.run(prepared.core_integrator(scene), keep, progress, tiles=mine)
+                with prepared.session(scene) as session:
+                    prepared.stream.run(prepared.core_integrator(session), keep, progress, tiles=mine)
             finally:
                 progress.finish()
             self.timings["integrate"] = time.perf_counter() - t0
