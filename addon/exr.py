@@ -28,12 +28,17 @@ def available() -> bool:
     return True
 
 
+#: Rows written per call: the file's rows come from the bottom-up buffer band by band, so writing
+#: an 8k image needs no flipped copy of it (a few MB instead of a GB).
+BAND_ROWS = 256
+
+
 def write_exr(path, pixels: np.ndarray, channels, attributes: dict | None = None) -> None:
     """Write (H, W, C) float32 ``pixels`` in Blender's bottom-up row order (row 0 at the bottom,
     as ``Image.pixels``) to ``path`` as a 32-bit float, ZIP-compressed OpenEXR file with the C
     channel names ``channels``.  The file is stored top-down, as every image file is."""
     oiio = openimageio()
-    pixels = np.ascontiguousarray(np.asarray(pixels, dtype=np.float32)[::-1])
+    pixels = np.asarray(pixels)
     if pixels.ndim != 3 or pixels.shape[2] != len(channels):
         raise ValueError(f"pixels {pixels.shape} do not match {len(channels)} channel names")
     height, width, count = pixels.shape
@@ -50,8 +55,12 @@ def write_exr(path, pixels: np.ndarray, channels, attributes: dict | None = None
     try:
         if not out.open(str(path), spec):
             raise RuntimeError(f"cannot open {path} for writing: {out.geterror()}")
-        if not out.write_image(pixels):
-            raise RuntimeError(f"cannot write {path}: {out.geterror()}")
+        for top in range(0, height, BAND_ROWS):
+            bottom = min(height, top + BAND_ROWS)
+            # File rows [top, bottom) are the buffer's rows [height - bottom, height - top), reversed.
+            band = np.ascontiguousarray(pixels[height - bottom:height - top][::-1], dtype=np.float32)
+            if not out.write_scanlines(top, bottom, 0, band):
+                raise RuntimeError(f"cannot write {path}: {out.geterror()}")
     finally:
         out.close()
 
