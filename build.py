@@ -199,6 +199,7 @@ BENCHMARKS = {
     "accuracy": ROOT / "tests" / "benchmarks" / "accuracy.py",
     "lamps": ROOT / "tests" / "benchmarks" / "lamp_speed.py",
     "farm": ROOT / "tests" / "benchmarks" / "farm_shards.py",
+    "production": ROOT / "tests" / "benchmarks" / "production.py",
 }
 
 

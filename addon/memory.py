@@ -4,17 +4,20 @@ A bake streams its shade points tile by tile (``addon/tiles.py``), so what it ho
 
 - the core's scenes: the occluders', and with selected to active the sources' (for the rays);
 - the outputs' buffers (``addon/output_buffers.py``): per texel of every texture set, 4 bytes per
-  OpenEXR channel of every output (its channels and A) and 2 bytes of masks; per corner of a
-  vertex bake, 8 bytes per channel;
+  OpenEXR channel of every output (its channels and A), and masks and the margin's temporaries;
+  per corner of a vertex bake, 8 bytes per channel;
 - one tile: at most ``tiles.TILE_POINTS`` shade points with their samples, the core's inputs,
   moments and results, and the rasteriser's temporaries;
 - Blender's images, where the bake writes them (the panel; the command line with --save-blend or
   --previews): Blender keeps a float RGBA image at 16 bytes a texel, and one more image's pixels
   are made while it is written.
 
-The figures per triangle and per tile point were measured (``python3 build.py bench production``,
-docs/production.md: peak resident memory of bakes at several sizes, the slope against the texels
-and the triangles), not guessed; the refusal uses them, and says each part.
+- the process itself (Python, bpy, numpy, the add-on).
+
+The figures were measured, not guessed (``python3 build.py bench production``, docs/production.md:
+the peak resident memory of the demo's bakes at 1024^2 to 8192^2 grows by 33 bytes a texel with
+ao and irradiance, whose buffers are 24 of them; the core's scene per triangle from issue 22's
+1M-triangle measurement); the refusal uses them, and says each part.
 """
 from __future__ import annotations
 
@@ -25,8 +28,11 @@ from dataclasses import dataclass
 SCENE_BYTES_PER_TRIANGLE = 560
 #: One tile's working set per shade point (samples, points, the core's copies and results).
 TILE_BYTES_PER_POINT = 800
-#: The masks of a texture set per texel (covered, filled) and the margin's padded mask.
-MASK_BYTES_PER_TEXEL = 3
+#: A texture set's masks per texel (covered, filled, the margin's padded ones) and the margin's and
+#: the writers' temporaries: the measured 33 bytes a texel less the 24 of ao's and irradiance's buffers.
+MASK_BYTES_PER_TEXEL = 9
+#: The process before it bakes anything: Python, bpy and numpy (a 1024^2 demo bake peaks at 0.44 GB).
+PROCESS_BYTES = 350 << 20
 #: A Blender float RGBA image per texel.
 IMAGE_BYTES_PER_TEXEL = 16
 
@@ -54,14 +60,15 @@ class Need:
     buffers: int = 0
     tile: int = 0
     images: int = 0
+    process: int = PROCESS_BYTES
 
     @property
     def total(self) -> int:
-        return self.scene + self.buffers + self.tile + self.images
+        return self.scene + self.buffers + self.tile + self.images + self.process
 
     def describe(self) -> str:
         parts = [("the outputs' buffers", self.buffers), ("one tile of shade points", self.tile),
-                 ("the core's scene", self.scene), ("Blender's images", self.images)]
+                 ("the core's scene", self.scene), ("Blender's images", self.images), ("the process", self.process)]
         return ", ".join(f"{name} {value / 2**30:.1f}" for name, value in parts if value)
 
 

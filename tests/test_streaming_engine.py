@@ -185,7 +185,7 @@ def test_progress_runs_over_the_whole_bake_and_a_cancel_writes_nothing(blank, tm
 
 def test_the_memory_refusal_counts_buffers_tiles_scene_and_images(blank, monkeypatch):
     """The refusal adds up what the bake will hold at once (addon/memory.py) and says each part:
-    at 16384 x 16384 with every output, the buffers alone are 16384^2 x (3 + 4 x (2 + 4 + 4 + 10 + 13)) bytes."""
+    at 16384 x 16384 with every output, the buffers alone are 16384^2 x (9 + 4 x (2 + 4 + 4 + 10 + 13)) bytes."""
     from addon import memory
 
     ground, _ = box_on_ground()
@@ -196,14 +196,15 @@ def test_the_memory_refusal_counts_buffers_tiles_scene_and_images(blank, monkeyp
     with pytest.raises(engine.BakeError) as refused:
         engine.prepare(bpy.context.scene, settings)
     texels = 16384 ** 2
-    buffers = texels * (3 + 4 * (2 + 4 + 4 + 10 + 13))
+    buffers = texels * (9 + 4 * (2 + 4 + 4 + 10 + 13))
     message = str(refused.value)
     assert f"the outputs' buffers {buffers / 2**30:.1f}" in message and "Blender's images" in message
     needed = float(message.split("needs about ")[1].split(" GiB")[0])
     groups = 1 + 1 + 1 + 3 + 4
     images = texels * 16 * (groups + 1)
     tile = TILE_POINTS * memory.TILE_BYTES_PER_POINT
-    assert needed == pytest.approx((buffers + images + tile + memory.scene_bytes(14)) / 2**30, abs=0.06)
+    assert needed == pytest.approx((buffers + images + tile + memory.scene_bytes(14) + memory.PROCESS_BYTES) / 2**30,
+                                   abs=0.06)
     # Files only (the command line without --save-blend): Blender's images do not count, and 4096^2 fits.
     small = engine.prepare(bpy.context.scene, settings.replace(width=4096, height=4096), blender_images=False)
     small.close()

@@ -7,7 +7,7 @@ Runs the demo's bake (build.py's DEMO_BAKE without previews: Suzanne, AO and irr
 once in one piece and then as N shards one after another on this machine (as N farm machines
 would run them side by side), each shard a separate ``python -m addon.batch ... --shard I/N``
 process, then ``merge``.  It prints, per N, the mean and largest fixed part of a shard (open the
-.blend, export the occluders and build the shade points, build the core's BVH, the partition's
+.blend, export the occluders and cut the bake into tiles, build the core's BVH, the partition's
 cost sample, write the shard) and its integration (the core on the shard's points), the merge,
 and checks that the merged files equal the one-shot bake's pixels bit for bit.
 
