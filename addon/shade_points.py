@@ -308,6 +308,12 @@ def _row_lengths(v: np.ndarray) -> np.ndarray:
     return np.sqrt(np.einsum("ij,ij->i", v, v))
 
 
+def _unit_rows(v: np.ndarray) -> np.ndarray:
+    """Rows of ``v`` at unit length (zero rows stay zero)."""
+    lengths = _row_lengths(v)[:, None]
+    return np.divide(v, lengths, out=np.zeros_like(v), where=lengths > 0)
+
+
 def _blend(barycentric: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
     """Rows of barycentric (Q, 3) applied to corner values a, b, c (Q, k)."""
     return barycentric[:, 0:1] * a + barycentric[:, 1:2] * b + barycentric[:, 2:3] * c
@@ -348,20 +354,15 @@ def build_shade_points(mesh: SurfaceMesh, triangle: np.ndarray, barycentric: np.
 
 
 class ShadePointBuilder:
-    """:func:`build_shade_points` for one mesh, many times: what it needs per triangle (normals,
-    nudge lengths, centroids) and per corner (unit normals) is computed once, so that a bake that
-    makes its shade points tile by tile pays for the mesh once, not per tile.  The points are the
-    ones :func:`build_shade_points` makes, bit for bit (each point's arithmetic is its own)."""
+    """:func:`build_shade_points` for one mesh, many times: a bake makes its shade points tile by
+    tile, and a high-poly source of millions of triangles gets a few of them hit per tile, so what
+    a point needs of its triangle (normal, nudge length, centroid) and corners (unit normals) is
+    computed for that point only, never for the whole mesh.  The points are the ones
+    :func:`build_shade_points` makes, bit for bit (each point's arithmetic is its own, row by row,
+    whatever else is computed beside it)."""
 
     def __init__(self, mesh: SurfaceMesh):
         self.mesh = mesh
-        all_positions = mesh.triangle_positions()
-        self.frame = _TriangleFrame(normal=face_normals(all_positions, mesh.mirrored),
-                                    nudge=nudge_distance(all_positions), centroid=all_positions.mean(axis=1),
-                                    flat=mesh.triangle_flat)
-        lengths = _row_lengths(mesh.loop_normals)[:, None]
-        self.unit_loop_normals = np.divide(mesh.loop_normals, lengths, out=np.zeros_like(mesh.loop_normals),
-                                           where=lengths > 0)
         self._triangle_uvs = None
 
     @property
@@ -386,39 +387,31 @@ class ShadePointBuilder:
         # Chunks small enough for the temporaries to stay in cache: about 3x faster than whole arrays.
         for start in range(0, count, _POINT_CHUNK):
             part = slice(start, min(start + _POINT_CHUNK, count))
-            _evaluate_points(self.mesh, self.frame, self.unit_loop_normals, triangle[part], barycentric[part],
-                             interior_nudge, out, part)
+            _evaluate_points(self.mesh, triangle[part], barycentric[part], interior_nudge, out, part)
         return out
 
 
 _POINT_CHUNK = 1 << 15
 
 
-@dataclass(frozen=True)
-class _TriangleFrame:
-    normal: np.ndarray
-    nudge: np.ndarray
-    centroid: np.ndarray
-    flat: np.ndarray | None
-
-
-def _evaluate_points(mesh: SurfaceMesh, frame: _TriangleFrame, unit_loop_normals: np.ndarray,
-                     triangle: np.ndarray, barycentric: np.ndarray, interior_nudge: bool,
+def _evaluate_points(mesh: SurfaceMesh, triangle: np.ndarray, barycentric: np.ndarray, interior_nudge: bool,
                      out: ShadePoints, part: slice) -> None:
-    geometric = frame.normal[triangle]
     vertices = mesh.triangle_vertices[triangle]
-    surface_position = _blend(barycentric, *(mesh.positions[vertices[:, k]] for k in range(3)))
+    corners = mesh.positions[vertices]                                   # (q, 3, 3), this chunk's triangles
+    geometric = face_normals(corners, mesh.mirrored)
+    surface_position = _blend(barycentric, *(corners[:, k] for k in range(3)))
     if interior_nudge:
         barycentric, surface_position = nudge_toward_centroid(
-            barycentric, surface_position, frame.centroid[triangle], INTERIOR_NUDGE * frame.nudge[triangle])
+            barycentric, surface_position, corners.mean(axis=1), INTERIOR_NUDGE * nudge_distance(corners))
 
     loops = mesh.triangle_loops[triangle]
-    normal = _blend(barycentric, *(unit_loop_normals[loops[:, k]] for k in range(3)))
+    unit_loop_normals = _unit_rows(mesh.loop_normals[loops.ravel()]).reshape(len(loops), 3, 3)
+    normal = _blend(barycentric, *(unit_loop_normals[:, k] for k in range(3)))
     length = _row_lengths(normal)
     degenerate = length <= 1e-12
     normal = np.divide(normal, length[:, None], out=np.zeros_like(normal), where=~degenerate[:, None])
-    if frame.flat is not None:
-        degenerate |= frame.flat[triangle]
+    if mesh.triangle_flat is not None:
+        degenerate |= mesh.triangle_flat[triangle]
     normal[degenerate] = geometric[degenerate]
 
     position = surface_position.copy()
@@ -426,9 +419,8 @@ def _evaluate_points(mesh: SurfaceMesh, frame: _TriangleFrame, unit_loop_normals
         # Smooth triangles whose normals lie on their front side: lift onto the smooth surface.
         smooth = ~degenerate & (np.einsum("qj,qj->q", geometric, normal) >= 0.0)
         if np.any(smooth):
-            corners = mesh.positions[vertices[smooth]]
-            corner_normals = unit_loop_normals[loops[smooth]]
-            lift = terminator_lift(corners, corner_normals, barycentric[smooth], surface_position[smooth])
+            lift = terminator_lift(corners[smooth], unit_loop_normals[smooth], barycentric[smooth],
+                                   surface_position[smooth])
             position[smooth] += lift[:, None] * normal[smooth]
     out.position[part] = position
     out.normal[part] = normal

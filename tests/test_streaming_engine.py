@@ -209,3 +209,34 @@ def test_the_memory_refusal_counts_buffers_tiles_scene_and_images(blank, monkeyp
     small = engine.prepare(bpy.context.scene, settings.replace(width=4096, height=4096), blender_images=False)
     small.close()
     assert math.isfinite(small.stream.expected_points)
+
+
+def test_a_sculpt_onto_its_low_poly_casts_its_rays_into_the_occluders_scene(blank, monkeypatch):
+    """Where the occluders are exactly the sources (the target never occludes), the rays use the
+    occluders' scene instead of building a second one of the same triangles: the same hits, so
+    the same bits as with a scene of the sources' own."""
+    from addon.blender.source_mapping import SourceMapper
+
+    bpy.ops.mesh.primitive_uv_sphere_add(segments=48, ring_count=24, radius=1.0)
+    high = bpy.context.active_object
+    high.name = "High"
+    bpy.ops.object.shade_smooth()
+    bpy.ops.mesh.primitive_ico_sphere_add(subdivisions=1, radius=0.97)
+    low = bpy.context.active_object
+    low.name = "Low"
+    bpy.ops.object.shade_smooth()
+    uniform_world()
+    settings = BakeSettings(outputs=("ao", "bent_normal"), quality="CUSTOM", resolution=16, width=40, height=40,
+                            margin=2, use_selected_to_active=True, cage_extrusion=0.1)
+    shared = []
+    share = SourceMapper.share
+    monkeypatch.setattr(SourceMapper, "share", lambda self, *a: shared.append(share(self, *a)) or shared[-1])
+    streamed, one_pass, prepared, _ = streamed_and_one_pass(settings, ["Low"], ["High"])
+    assert shared and all(shared)
+    assert_same(streamed, one_pass)
+    monkeypatch.setattr(SourceMapper, "share", lambda self, *a: False)  # a scene of the sources' own
+    again = engine.prepare(bpy.context.scene, settings, ["Low"], ["High"])
+    own = written(again.write(again.compute()), settings)
+    again.close()
+    assert_same(own, streamed)
+    assert prepared.works[0].sampled > 0

@@ -237,7 +237,6 @@ def surface_mesh(mesh, matrix_world, uv_map: str | None = None, terminator_offse
     tri_p = _read(mesh.loop_triangles, "polygon_index", n_t, np.int32)
     loop_v = _read(mesh.loops, "vertex_index", n_l, np.int32)
     vertex_normals = _read(mesh.vertex_normals, "vector", n_v, np.float32, 3)
-    corner_normals = _read(mesh.corner_normals, "vector", n_l, np.float32, 3)
     sharp_faces = ~_read(mesh.polygons, "use_smooth", n_f, bool)
     sharp_edges = _read(mesh.edges, "use_edge_sharp", len(mesh.edges), bool)
     custom = mesh.attributes.get("custom_normal")
@@ -247,6 +246,8 @@ def surface_mesh(mesh, matrix_world, uv_map: str | None = None, terminator_offse
         domain = "CORNER"  # Blender before 5.0 keeps custom normals outside the attributes
     else:
         domain = cycles_normal_domain(None, sharp_faces, sharp_edges)
+    # Smooth meshes (a sculpt) shade with vertex normals: Blender then need not compute corner normals.
+    corner_normals = None if domain == "POINT" else _read(mesh.corner_normals, "vector", n_l, np.float32, 3)
     loop_normals, flat = cycles_shading_normals(domain, loop_v, vertex_normals, corner_normals, tri_p, sharp_faces)
     uvs = None
     if uv_map is not None:

@@ -9,6 +9,7 @@ every point's results at once (``write`` takes those too); both write the same b
 """
 from __future__ import annotations
 
+import contextlib
 import math
 import time
 from dataclasses import dataclass, field
@@ -78,6 +79,19 @@ class PreparedBake:
             return np.zeros(3), np.zeros(3)
         return np.min([lo for lo, _ in boxes], axis=0), np.max([hi for _, hi in boxes], axis=0)
 
+    @contextlib.contextmanager
+    def core_scene(self):
+        """The core's scene of the occluders, which selected to active's rays use too where the
+        occluders are exactly the sources (``SourceMapper.share``)."""
+        with core.Scene(self.vertices, self.triangles) as scene:
+            if self.mapper is not None:
+                self.mapper.share(scene, self.vertices, self.triangles)
+            try:
+                yield scene
+            finally:
+                if self.mapper is not None:
+                    self.mapper.unshare(scene)
+
     def session(self, scene):
         """The core's integration for this bake, set up once for all its tiles (``Scene.session``):
         its passes are planned for every point of the bake, so each tile is integrated as the
@@ -118,7 +132,7 @@ class PreparedBake:
         if results_of is not None:
             self.stream.run(results_of, self.consume, progress)
         else:
-            with core.Scene(self.vertices, self.triangles) as scene:
+            with self.core_scene() as scene:
                 if self.stream.expected_points > ESTIMATE_MIN_POINTS:
                     estimate = self.stream.estimate(scene, self.integrate_arguments())
                     if estimate is not None:
@@ -181,15 +195,16 @@ class PreparedBake:
         """Every shade point's results from one core call (the one-pass bake): {output: (Q, ...)}
         in the bake's order.  ``points``: only those (indices), for tests that sample a bake."""
         started = time.perf_counter()
-        positions, normals = self.positions, self.normals
-        if points is not None:
-            positions, normals = positions[points], normals[points]
-        if not len(positions):
-            self.core_path = "nothing to integrate"
-            return {name: np.zeros((0,) + REGISTRY[name].shape(self.settings)) for name in self.settings.outputs}
-        with core.Scene(self.vertices, self.triangles) as scene, self.session(scene) as session:
-            results = session.integrate(positions, normals, progress=progress)
-            self.core_path = session.last_integration["path"]
+        with self.core_scene() as scene:
+            positions, normals = self.positions, self.normals
+            if points is not None:
+                positions, normals = positions[points], normals[points]
+            if not len(positions):
+                self.core_path = "nothing to integrate"
+                return empty_results(self.settings)
+            with self.session(scene) as session:
+                results = session.integrate(positions, normals, progress=progress)
+                self.core_path = session.last_integration["path"]
         self.seconds["compute"] = time.perf_counter() - started
         return results
 

@@ -2,6 +2,8 @@
 points where they hit (``addon/selected_to_active.py`` does the geometry, bpy-free)."""
 from __future__ import annotations
 
+import numpy as np
+
 from .. import core
 from .. import selected_to_active as s2a
 from ..shade_points import ShadePointBuilder
@@ -24,14 +26,12 @@ class SourceMapper:
             with export.evaluated_mesh(ob, depsgraph) as mesh:
                 self.surfaces.append(export.surface_mesh(mesh, ob.matrix_world, None, export.terminator_offset(ob)))
         self.builders = [ShadePointBuilder(surface) for surface in self.surfaces]
-        vertices, triangles, self.first_triangle = s2a.source_soup(self.surfaces)
-        if len(triangles) == 0:
+        self.vertices, self.triangles, self.first_triangle = s2a.source_soup(self.surfaces)
+        if len(self.triangles) == 0:
             raise BakeError(f"the sources ({', '.join(ob.name for ob in selection.sources)}) have no faces to bake "
                             "from")
-        try:
-            self.scene = core.Scene(vertices, triangles)
-        except ValueError as error:
-            raise BakeError(f"the sources cannot be used: {error}") from None
+        self.scene = None       # the rays' scene: the occluders' (shared) or the sources' own, made when needed
+        self._own_scene = False
         self.cage = None
         if selection.cage is not None:
             with export.evaluated_mesh(selection.cage, depsgraph) as mesh:
@@ -50,8 +50,32 @@ class SourceMapper:
         return s2a.extrusion_rays(target, triangle, barycentric, settings.cage_extrusion,
                                   smooth_everywhere=settings.use_cage)
 
+    def share(self, scene, vertices, triangles) -> bool:
+        """Cast the rays into the occluders' ``scene`` where its triangles are exactly the sources'
+        (a sculpt baked onto its low poly: the target and cage never occlude), instead of building a
+        second scene of the same millions of triangles; the hits are the same (the same triangles
+        in the same order make the same scene).  Returns whether it does."""
+        if self.scene is None and np.array_equal(vertices, self.vertices) and np.array_equal(triangles,
+                                                                                              self.triangles):
+            self.scene, self._own_scene = scene, False
+            return True
+        return False
+
+    def unshare(self, scene) -> None:
+        """The occluders' ``scene`` is closing: cast into it no more."""
+        if self.scene is scene and not self._own_scene:
+            self.scene = None
+
+    def _rays_scene(self):
+        if self.scene is None:
+            try:
+                self.scene, self._own_scene = core.Scene(self.vertices, self.triangles), True
+            except ValueError as error:
+                raise BakeError(f"the sources cannot be used: {error}") from None
+        return self.scene
+
     def cast(self, origins, directions):
-        return s2a.cast(self.scene, self.first_triangle, origins, directions, self.settings.max_ray_distance,
+        return s2a.cast(self._rays_scene(), self.first_triangle, origins, directions, self.settings.max_ray_distance,
                         self.settings.threads)
 
     def map(self, target, triangle, barycentric, destinations):
@@ -82,4 +106,6 @@ class SourceMapper:
                                                                                   self.builders)
 
     def close(self) -> None:
-        self.scene.close()
+        if self._own_scene and self.scene is not None:
+            self.scene.close()
+        self.scene, self._own_scene = None, False

@@ -138,14 +138,12 @@ class ShardRun(Run):
         points per tile, expected share of the work, the core's path)."""
         import numpy as np
 
-        from .. import core
-
         settings = prepared.settings
         self.bounds = (0, 0)
         shard_tiles(prepared, count)
         tiles = prepared.stream.tiles
         t0 = time.perf_counter()
-        with core.Scene(prepared.vertices, prepared.triangles) as scene:
+        with prepared.core_scene() as scene:
             self.timings["scene"] = time.perf_counter() - t0
             t0 = time.perf_counter()
             bounds, shares, sampled = partition_tiles(prepared, scene, count)
