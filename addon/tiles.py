@@ -106,6 +106,14 @@ def expected_counts(triangle_uvs, width: int, height: int, windows, *, triangles
                     uv_origin=(0.0, 0.0)) -> np.ndarray:
     """How many samples each window will hold, from a rasterisation at most COARSE_SIDE texels a
     side (exact when the image is no larger): for progress before the tiles are made."""
+    return coarse_coverage(triangle_uvs, width, height, windows, triangles=triangles,
+                           samples_per_axis=samples_per_axis, uv_origin=uv_origin)[0]
+
+
+def coarse_coverage(triangle_uvs, width: int, height: int, windows, *, triangles=None, samples_per_axis: int = 1,
+                    uv_origin=(0.0, 0.0)) -> tuple[np.ndarray, np.ndarray]:
+    """(:func:`expected_counts`, (C, 2) the texel coordinates of the centres of the covered coarse
+    texels, row by row: where a sample of the bake's points finds points)."""
     factor = max(1, -(-max(width, height) // COARSE_SIDE))
     coarse_w, coarse_h = -(-width // factor), -(-height // factor)
     coarse = rasterize_uv(triangle_uvs, coarse_w, coarse_h, triangles=triangles, uv_origin=uv_origin,
@@ -122,7 +130,9 @@ def expected_counts(triangle_uvs, width: int, height: int, windows, *, triangles
         c, d = (int(math.ceil(v * scale_y - 0.5)) for v in (y0, y0 + h))
         a, b, c, d = min(a, coarse_w), min(b, coarse_w), min(c, coarse_h), min(d, coarse_h)
         out[i] = int(round((cumulative[d, b] - cumulative[c, b] - cumulative[d, a] + cumulative[c, a]) * per_texel))
-    return out
+    rows, columns = np.nonzero(coarse.coverage > 0)
+    centres = np.stack([(columns + 0.5) / scale_x, (rows + 0.5) / scale_y], axis=1)
+    return out, centres
 
 
 class TargetPoints:
@@ -148,7 +158,7 @@ class TargetPoints:
         """Cut the target into tiles of at most ``budget`` points (a farm's shards want more
         tiles than a bake on one machine; the results do not depend on the tiles)."""
         self.budget = int(budget)
-        self.windows, self.bins, self.expected = [], [], []
+        self.windows, self.bins, self.expected, self.covered_centres = [], [], [], []
         n = self.settings.samples_per_axis
         for texture_set in self.texture_sets:
             windows = texel_windows(texture_set.width, texture_set.height, n, self.budget)
@@ -157,9 +167,11 @@ class TargetPoints:
             self.windows.append(windows)
             self.bins.append(_window_bins(self.builder.triangle_uvs, order, texture_set.width, texture_set.height,
                                           texture_set.uv_origin, windows))
-            self.expected.append(expected_counts(self.builder.triangle_uvs, texture_set.width, texture_set.height,
-                                                 windows, triangles=order, samples_per_axis=n,
-                                                 uv_origin=texture_set.uv_origin))
+            expected, centres = coarse_coverage(self.builder.triangle_uvs, texture_set.width, texture_set.height,
+                                                windows, triangles=order, samples_per_axis=n,
+                                                uv_origin=texture_set.uv_origin)
+            self.expected.append(expected)
+            self.covered_centres.append(centres)
 
     @property
     def expected_points(self) -> int:
@@ -215,26 +227,20 @@ class TargetPoints:
             return [Tile(target, corners=(int(s), int(min(s + run_points, total))),
                          expected=int(min(s + run_points, total) - s)) for s in starts]
         chosen = []
-        weights = np.asarray([e.sum() for e in self.expected], np.float64)
+        weights = np.asarray([len(c) for c in self.covered_centres], np.float64)
         side = max(1, math.isqrt(max(1, run_points // self.settings.samples_per_axis ** 2)))
         for s, texture_set in enumerate(self.texture_sets):
             share = int(round(runs * weights[s] / weights.sum())) if weights.sum() > 0 else 0
-            tiles = [w for w in range(len(self.windows[s])) if self.expected[s][w] > 0]
-            if not share or not tiles:
+            centres = self.covered_centres[s]
+            if not share or not len(centres):
                 continue
-            # Spread over the expected points: the k-th run in the window where the k-th share falls.
-            cumulative = np.cumsum([self.expected[s][w] for w in tiles])
-            targets = (np.arange(share) + 0.5) * cumulative[-1] / share
-            for k, where in enumerate(np.searchsorted(cumulative, targets, side="right")):
-                x0, y0, w, h = self.windows[s][tiles[min(where, len(tiles) - 1)]]
-                # A position inside the window, different for each run that lands there.
-                phase = (k * 0.618034) % 1.0
-                cx = x0 + int(phase * w)
-                cy = y0 + int(((k * 0.381966) % 1.0) * h)
-                x = int(np.clip(cx - side // 2, 0, texture_set.width - min(side, texture_set.width)))
-                y = int(np.clip(cy - side // 2, 0, texture_set.height - min(side, texture_set.height)))
-                chosen.append(Tile(target, s, (x, y, min(side, texture_set.width), min(side, texture_set.height)),
-                                   expected=side * side * self.settings.samples_per_axis ** 2))
+            # Evenly spread over the covered coarse texels (row by row over the image).
+            picks = centres[np.unique(np.linspace(0, len(centres) - 1, share).round().astype(np.int64))]
+            w, h = min(side, texture_set.width), min(side, texture_set.height)
+            for cx, cy in picks:
+                x = int(np.clip(int(cx) - side // 2, 0, texture_set.width - w))
+                y = int(np.clip(int(cy) - side // 2, 0, texture_set.height - h))
+                chosen.append(Tile(target, s, (x, y, w, h), expected=w * h * self.settings.samples_per_axis ** 2))
         return chosen
 
     def make(self, tile: Tile) -> TilePoints:
