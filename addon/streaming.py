@@ -43,6 +43,9 @@ class Stream:
     #: Made so far: shade points, and per target [start, stop) of its points in the bake's order.
     points_done: int = 0
     ranges: list = field(default_factory=list)
+    #: ``place(points) -> points``: where a tile's points are integrated (the bake keeps lifted
+    #: points off other surfaces); None: as made.
+    place: Callable | None = None
 
     def __post_init__(self):
         if not self.tiles:
@@ -60,7 +63,8 @@ class Stream:
         return int(sum(tile.expected for tile in self.tiles))
 
     def make(self, tile: Tile) -> TilePoints:
-        return self.targets[tile.target].make(tile)
+        part = self.targets[tile.target].make(tile)
+        return self.place(part) if self.place is not None else part
 
     def run(self, integrate: Callable, consume: Callable, progress: Callable | None = None,
             tiles: list[Tile] | None = None) -> int:

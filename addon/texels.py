@@ -429,12 +429,13 @@ def texel_shade_points(mesh: SurfaceMesh, width: int, height: int, *, triangles=
 
     Returns (points, samples): one shade point per covered sample, ``points.target`` is the flat
     pixel index; pass the core's per-point results and ``samples`` to :func:`texel_image`.
-    Arguments as for :func:`rasterize_uv`; ``builder``: the mesh's ``ShadePointBuilder``, made once
-    for the many windows of a tiled bake.
+    Arguments as for :func:`rasterize_uv` (triangles the mesh cannot use are left out);
+    ``builder``: the mesh's ``ShadePointBuilder``, made once for the many windows of a tiled bake.
     """
     uvs = mesh.triangle_uvs() if builder is None else builder.triangle_uvs
-    samples = rasterize_uv(uvs, width, height, triangles=triangles, samples_per_axis=samples_per_axis,
-                           sample_position=sample_position, uv_origin=uv_origin, footprint=footprint, window=window)
+    samples = rasterize_uv(uvs, width, height, triangles=mesh.usable_subset(triangles),
+                           samples_per_axis=samples_per_axis, sample_position=sample_position,
+                           uv_origin=uv_origin, footprint=footprint, window=window)
     if builder is None:
         builder = ShadePointBuilder(mesh)
     return builder.points(samples.triangle, samples.barycentric, samples.pixel), samples

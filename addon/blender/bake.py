@@ -41,7 +41,7 @@ from ..settings import BakeSettings
 from ..streaming import Stream
 from ..tiles import TargetPoints
 from ..vertex_samples import loop_vertices
-from . import export
+from . import defects, export
 from . import lights as lights_module
 from . import world as world_module
 from .errors import BakeError, Cancelled, describe_error
@@ -113,7 +113,10 @@ def _check_memory(need: memory.Need, what: str) -> None:
 def _check_target(obj, mesh, settings: BakeSettings) -> str | None:
     """The UV map to use (IMAGE), after checking what the target needs; raises BakeError."""
     if len(mesh.polygons) == 0:
-        raise BakeError(f"'{obj.name}' has no faces to bake")
+        modifiers = [m.name for m in obj.modifiers if m.show_render]
+        why = (f": its modifiers ({', '.join(modifiers)}) leave none" if modifiers and len(obj.data.polygons)
+               else ": the mesh is empty" if not len(obj.data.vertices) else "")
+        raise BakeError(f"'{obj.name}' has no faces to bake{why}")
     if settings.target == "IMAGE":
         uv = export.uv_layer_name(mesh, settings.uv_map)
         if uv is None:
@@ -311,9 +314,13 @@ def _survey(scene, view_layer, depsgraph, settings, targets, sources=None, for_b
         collision = settings.target == "IMAGE" and output_files.name_collision(ob.name for ob in selection.targets)
         if collision:
             raise BakeError(collision)
-    occluders = export.collect_occluders(depsgraph, arrays=for_bake, hidden=selection.hidden, shown=selection.shown)
+    # Baking, the targets' vertices count in the scene's precision too (a target far from the rest).
+    also = [export.world_vertices(ob, depsgraph) for ob in selection.targets] if for_bake else ()
+    occluders = export.collect_occluders(depsgraph, arrays=for_bake, hidden=selection.hidden, shown=selection.shown,
+                                         also=also)
     if for_bake and occluders.triangle_total == 0:
-        raise BakeError("nothing to bake against: the scene has no visible mesh with shadow visibility")
+        raise BakeError("nothing to bake against: the scene has no visible mesh with shadow visibility"
+                        + "".join(f"; {d.line()}" for d in occluders.defects))
     try:
         _check_memory(_memory_need(settings, target_plans, found, occluders, selection, depsgraph, blender_images),
                       _what(found, settings))
@@ -343,6 +350,7 @@ def _survey(scene, view_layer, depsgraph, settings, targets, sources=None, for_b
             result.lights = list(light_plan.lines)
             result.warnings.extend(light_plan.warnings)
     result.warnings.extend(udim_notes)
+    result.warnings.extend(defects.flattened_notes(occluders, selection.targets))
     if occluders.triangle_total == 0:
         result.problems.append("nothing occludes: no visible mesh with shadow visibility in the scene")
     result.seconds = _expected_seconds(result, occluders.triangle_total, settings, world_plan, light_plan)
@@ -405,11 +413,15 @@ def _prepare(scene, view_layer, depsgraph, settings, targets, sources=None, blen
         raise BakeError(str(error)) from None
     world_seconds = time.perf_counter() - t0
 
-    mapper = SourceMapper(selection, settings, depsgraph) if selection.sources else None
+    occluders = survey.occluders
+    left_out = {(d.object_name, d.role): d for d in occluders.defects}
+    mapper = (SourceMapper(selection, settings, depsgraph, occluders.precision, left_out, the_plan.warnings)
+              if selection.sources else None)
     works, makers = [], []
     try:
         for target in survey.targets:
-            work, maker = _target_points(target, settings, depsgraph, mapper)
+            work, maker = _target_points(target, settings, depsgraph, mapper, occluders.precision, left_out,
+                                         the_plan.warnings)
             works.append(work)
             makers.append(maker)
     except BaseException:
@@ -420,11 +432,16 @@ def _prepare(scene, view_layer, depsgraph, settings, targets, sources=None, blen
     # Expected counts (exact once the tiles are made), and the expected time for them.
     for target_plan, maker in zip(the_plan.targets, makers, strict=True):
         target_plan.shade_points, target_plan.exact = maker.expected_points, maker.expected_exact
-    the_plan.seconds = _expected_seconds(the_plan, survey.occluders.triangle_total, settings, survey.world_plan,
+    the_plan.occluder_triangles = len(occluders.triangles)
+    the_plan.geometry_defects = list(left_out.values())
+    # A target that surely gets no shade point is said now; the others once their tiles are made.
+    the_plan.warnings.extend(defects.nothing_baked_note(work) for work, maker in zip(works, makers, strict=True)
+                             if maker.expected_exact and maker.expected_points == 0)
+    the_plan.seconds = _expected_seconds(the_plan, len(occluders.triangles), settings, survey.world_plan,
                                          survey.light_plan)
     prepared = PreparedBake(
-        settings=settings, plan=the_plan, scene_name=scene.name, vertices=survey.occluders.vertices,
-        triangles=survey.occluders.triangles, environment=environment, works=works, stream=stream,
+        settings=settings, plan=the_plan, scene_name=scene.name, vertices=occluders.vertices,
+        triangles=occluders.triangles, environment=environment, works=works, stream=stream,
         lights=list(survey.light_plan.lights) if survey.light_plan is not None else [],
         exr_directory=bpy.path.abspath(settings.exr_directory) if settings.write_exr else "",
         sources=[ob.name for ob in selection.sources], mapper=mapper)
@@ -432,8 +449,11 @@ def _prepare(scene, view_layer, depsgraph, settings, targets, sources=None, blen
     return prepared
 
 
-def _target_points(target: _Target, settings: BakeSettings, depsgraph, mapper) -> tuple[TargetWork, TargetPoints]:
-    """One target's work (where its results go) and the maker of its tiles' shade points."""
+def _target_points(target: _Target, settings: BakeSettings, depsgraph, mapper, limit, left_out: dict,
+                   notes: list) -> tuple[TargetWork, TargetPoints]:
+    """One target's work (where its results go) and the maker of its tiles' shade points.  Its
+    triangles that cannot be baked are left out (recorded in ``left_out``: ``defects.checked_surface``);
+    ``notes`` gets how its surface shades, unless selected to active's sources hold the points."""
     obj = target.obj
     with export.evaluated_mesh(obj, depsgraph) as mesh:
         work = TargetWork(obj.name, settings.target, np.array(obj.matrix_world), uv_map=target.uv or "")
@@ -441,8 +461,11 @@ def _target_points(target: _Target, settings: BakeSettings, depsgraph, mapper) -
         if settings.needs_tangents:
             work.tangents = _tangent_space(obj, mesh, settings, target.uv)
         uv = target.uv if settings.target == "IMAGE" else None
-        surface = export.surface_mesh(mesh, obj.matrix_world, uv, export.terminator_offset(obj))
+        surface = defects.checked_surface(obj, mesh, uv, export.terminator_offset(obj), limit, left_out,
+                                          notes if mapper is None else None)
     if settings.target == "IMAGE":
+        for texture_set in target.texture_sets:
+            texture_set.triangles = surface.usable_subset(texture_set.triangles)
         work.texture_sets = target.texture_sets
         return work, TargetPoints(surface, settings, target.texture_sets, mapper, cage)
     work.loop_count = surface.loop_count

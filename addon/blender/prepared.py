@@ -22,7 +22,7 @@ from ..results import BakeReport, add_tile, assemble, baked_outputs, misses_note
 from ..settings import BakeSettings
 from ..streaming import Stream
 from ..texels import joined_samples
-from . import images
+from . import defects, images
 from .errors import BakeError
 
 # Bakes of fewer points take well under a second: they are not worth timing beforehand.
@@ -55,6 +55,11 @@ class PreparedBake:
     sources: list = field(default_factory=list)  # selected to active: the sources' names
     mapper: object = None                        # selected to active: the SourceMapper the tiles use
     _parts: list | None = None                   # compute_points(): every tile's points
+    _scene: object = None                        # the core's scene while core_scene() is open
+    _lift_scene: object = None                   # one made to clear lifts outside core_scene()
+
+    def __post_init__(self):
+        self.stream.place = self._placed
 
     @property
     def shade_points(self) -> int:
@@ -82,8 +87,14 @@ class PreparedBake:
     @contextlib.contextmanager
     def core_scene(self):
         """The core's scene of the occluders, which selected to active's rays use too where the
-        occluders are exactly the sources (``SourceMapper.share``)."""
-        with core.Scene(self.vertices, self.triangles) as scene:
+        occluders are exactly the sources (``SourceMapper.share``), and which keeps the tiles' lifted
+        points off other surfaces while it is open."""
+        if self._scene is not None:
+            yield self._scene
+            return
+        scene = self._lift_scene if self._lift_scene is not None else core.Scene(self.vertices, self.triangles)
+        self._scene, self._lift_scene = scene, None
+        with scene:
             if self.mapper is not None:
                 self.mapper.share(scene, self.vertices, self.triangles)
             try:
@@ -91,6 +102,26 @@ class PreparedBake:
             finally:
                 if self.mapper is not None:
                     self.mapper.unshare(scene)
+                self._scene = None
+
+    def _placed(self, part):
+        """A tile's points where the core integrates them (``Stream.place``): lifted points kept
+        off other surfaces (``defects.cleared_lifts``) in the occluders' scene, the open one or
+        one made when first needed (a farm's merge, the one-pass view outside a core call)."""
+        part.points = defects.cleared_lifts(self._clearing_scene, part.points, self.settings.threads)
+        return part
+
+    def _clearing_scene(self):
+        if self._scene is not None:
+            return self._scene
+        if self._lift_scene is None:
+            self._lift_scene = core.Scene(self.vertices, self.triangles)
+        return self._lift_scene
+
+    def _drop_lift_scene(self) -> None:
+        if self._lift_scene is not None:
+            self._lift_scene.close()
+            self._lift_scene = None
 
     def session(self, scene):
         """The core's integration for this bake, set up once for all its tiles (``Scene.session``):
@@ -130,7 +161,10 @@ class PreparedBake:
         started = time.perf_counter()
         self.open_buffers()
         if results_of is not None:
-            self.stream.run(results_of, self.consume, progress)
+            try:
+                self.stream.run(results_of, self.consume, progress)
+            finally:
+                self._drop_lift_scene()
         else:
             with self.core_scene() as scene:
                 if self.stream.expected_points > ESTIMATE_MIN_POINTS:
@@ -154,13 +188,25 @@ class PreparedBake:
         for work, target_plan, (start, stop) in zip(self.works, self.plan.targets, self.stream.ranges, strict=True):
             work.start, work.stop = start, stop
             target_plan.shade_points, target_plan.exact = stop - start, True
+        self._note_empty_targets()
+
+    def _note_empty_targets(self) -> None:
+        """The plan's note on each target that got no shade point (once; prepare says it where the
+        expected count was exact)."""
+        for work in self.works:
+            note = defects.nothing_baked_note(work)
+            if work.stop == work.start and note not in self.plan.warnings:
+                self.plan.warnings.append(note)
 
     # ------------------------------------------------------------------- the one-pass twin
 
     def parts(self) -> list:
         """Every tile's points (``tiles.TilePoints``), made once and kept: the one-pass view."""
         if self._parts is None:
-            self._parts = [self.stream.make(tile) for tile in self.stream.tiles]
+            try:
+                self._parts = [self.stream.make(tile) for tile in self.stream.tiles]
+            finally:
+                self._drop_lift_scene()
             start = 0
             for work in self.works:
                 work.sampled = work.missed = 0
@@ -174,6 +220,7 @@ class PreparedBake:
                 work.missed += part.missed
             for work, target_plan in zip(self.works, self.plan.targets, strict=True):
                 target_plan.shade_points, target_plan.exact = work.stop - work.start, True
+            self._note_empty_targets()
             for index, work in enumerate(self.works):
                 for s, texture_set in enumerate(work.texture_sets):
                     mine = [p.samples for t, p in zip(self.stream.tiles, self._parts, strict=True)
@@ -254,6 +301,7 @@ class PreparedBake:
 
     def close(self) -> None:
         """Free what the tiles needed (the sources' scene, selected to active)."""
+        self._drop_lift_scene()
         if self.mapper is not None:
             self.mapper.close()
             self.mapper = None

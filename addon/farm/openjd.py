@@ -7,14 +7,25 @@
 
 The template (``specificationVersion: jobtemplate-2023-09``) has two steps: *Bake*, whose task
 parameter ``Shard`` runs 0 to N - 1, each task ``--shard {{Task.Param.Shard}}/N``, and *Merge*,
-which depends on it and runs ``merge {{Param.OutputDir}}``.  Job parameters: ``BlendFile``,
-``Outputs`` and ``OutputDir`` (defaults: this command's; OpenJD takes a path's default relative
-to the template's folder, so they are written so), and ``Executable`` and ``BatchScript``,
+which depends on it and runs ``merge {{Param.OutputDir}} --blend {{Param.BlendFile}}``.  Job
+parameters: ``BlendFile``, ``Outputs`` and ``OutputDir`` (defaults: this command's; OpenJD takes
+a path's default relative to the template's folder, so they are written so), and ``Executable``
+and ``BatchScript``,
 how a worker starts the bake (defaults: this machine's Python and ``addon/batch.py``, or the
 Blender binary when written from inside Blender); a farm whose workers keep them elsewhere sets
 them at submission.  The other flags of this command are written into both steps' command
-lines as given.  Writing the template opens the .blend once to check the request; it bakes
-nothing.  The product needs no OpenJD package: the template is plain text.
+lines as given.
+
+Workers on other platforms (Windows among them): every command is a program and its arguments,
+with no shell in between, and both paths are PATH parameters, so a worker's path mapping rules
+(``openjd run --path-mapping-rules``, Deadline Cloud's storage profiles) give each worker its own
+name for the .blend and the output folder; shards name their request by the .blend's name and
+content, not its path, so shards baked under different names merge.  Blender workers (``--farm-worker
+blender``, the default inside Blender) on Windows are given ``-p Executable=C:\\...\\blender.exe
+-p BatchScript=...\\silhouette_bake\\batch.py`` (docs/farm.md).
+
+Writing the template opens the .blend once to check the request; it bakes nothing.  The product
+needs no OpenJD package: the template is plain text.
 """
 from __future__ import annotations
 
@@ -89,31 +100,38 @@ def _scalar(value) -> str:
     return json.dumps(str(value))  # a JSON string is a YAML double-quoted scalar
 
 
-def launcher() -> tuple[str, list[str], str]:
+def launcher(worker: str | None = None) -> tuple[str, list[str], str]:
     """(executable, its arguments before ours, the path of batch.py): how a worker starts this
-    add-on's bake."""
+    add-on's bake, as a Blender binary ("blender") or a Python with the bpy module ("python");
+    None: as this process runs (inside a real Blender: its binary)."""
     import bpy
 
     script = str(Path(__file__).resolve().parent.parent / "batch.py")
-    if bpy.app.binary_path:  # inside a real Blender
-        return bpy.app.binary_path, ["--background", "--python", "{{Param.BatchScript}}", "--"], script
-    return sys.executable, ["{{Param.BatchScript}}"], script
+    in_blender = bool(bpy.app.binary_path)
+    if (worker or ("blender" if in_blender else "python")) == "blender":
+        executable = bpy.app.binary_path if in_blender else "blender"
+        return executable, ["--background", "--python", "{{Param.BatchScript}}", "--"], script
+    return (sys.executable if not in_blender else "python3"), ["{{Param.BatchScript}}"], script
 
 
 def _path_default(path: Path, folder: Path) -> dict:
-    """{"default": path relative to folder} where it lies below folder, else {}."""
-    relative = os.path.relpath(path, folder)
+    """{"default": path relative to folder} where it lies below folder, else {} (on Windows also
+    for a path on another drive, which no relative path reaches)."""
+    try:
+        relative = os.path.relpath(path, folder)
+    except ValueError:
+        return {}
     return {} if relative == ".." or relative.startswith(".." + os.sep) else {"default": relative}
 
 
-def template(request, shards: int, bake_arguments: list[str], folder: Path) -> dict:
+def template(request, shards: int, bake_arguments: list[str], folder: Path, worker: str | None = None) -> dict:
     """The job template of ``request`` in ``shards`` shards (a dict in OpenJD's terms), to be
     written into ``folder``.  OpenJD takes a PATH parameter's default relative to the template's
     folder and never above it, so a path below ``folder`` gets that default and one elsewhere
     none (it is then given at submission: ``-p BlendFile=...``)."""
     from ..outputs import REGISTRY
 
-    executable, prefix, script = launcher()
+    executable, prefix, script = launcher(worker)
     outputs = ",".join(request.settings.outputs)
     parameters = [
         {"name": "BlendFile", "type": "PATH", "objectType": "FILE", "dataFlow": "IN",
@@ -130,7 +148,7 @@ def template(request, shards: int, bake_arguments: list[str], folder: Path) -> d
     ]
     bake = [*prefix, "{{Param.BlendFile}}", *bake_arguments, "--outputs", "{{Param.Outputs}}", "--out",
             "{{Param.OutputDir}}", "--shard", f"{{{{Task.Param.Shard}}}}/{shards}"]
-    merge = [*prefix, "merge", "{{Param.OutputDir}}"]
+    merge = [*prefix, "merge", "{{Param.OutputDir}}", "--blend", "{{Param.BlendFile}}"]
     return {
         "specificationVersion": SPECIFICATION,
         "name": f"Silhouette Bake {request.blend.name} ({shards} shards)",
@@ -167,7 +185,7 @@ class JobTemplateRun(Run):
         if again.outputs is not None or again.out is not None or again.blend is not None:
             raise UsageError("with --openjd write SCENE.blend, --outputs and --out in full (they become the "
                              "job's parameters)")
-        job = template(request, options.shards, bake_arguments, target.parent)
+        job = template(request, options.shards, bake_arguments, target.parent, options.farm_worker)
         text = (f"# Open Job Description template of a sharded Silhouette Bake ({SPECIFICATION}).\n"
                 f"# Check it with 'openjd check {target.name}', run it here with 'openjd run {target.name} "
                 f"--step Merge --run-dependencies'.\n" + _yaml(job) + "\n")
