@@ -213,6 +213,7 @@ BENCHMARKS = {
     "antialiasing": ROOT / "tests" / "benchmarks" / "antialiasing.py",
     "sh": ROOT / "tests" / "benchmarks" / "sh_cost.py",
     "glossy": ROOT / "tests" / "benchmarks" / "glossy_orders.py",
+    "production": ROOT / "tests" / "benchmarks" / "production.py",
 }
 
 

@@ -28,14 +28,18 @@ def available() -> bool:
     return True
 
 
+#: Rows written per call: the file's rows come from the bottom-up buffer band by band, so writing
+#: an 8k image needs no flipped copy of it (a few MB instead of a GB).
+BAND_ROWS = 256
+
+
 def write_exr(path, pixels: np.ndarray, channels, attributes: dict | None = None, pixel_type: str = "float") -> None:
     """Write (H, W, C) float ``pixels`` in Blender's bottom-up row order (row 0 at the bottom,
     as ``Image.pixels``) to ``path`` as a ZIP-compressed OpenEXR file of 32-bit float
     (``pixel_type`` "float") or 16-bit half (``"half"``) channels named ``channels``.  The file
     is stored top-down, as every image file is."""
     oiio = openimageio()
-    kind = np.float16 if pixel_type == "half" else np.float32
-    pixels = np.ascontiguousarray(np.asarray(pixels, dtype=kind)[::-1])
+    pixels = np.asarray(pixels)
     if pixels.ndim != 3 or pixels.shape[2] != len(channels):
         raise ValueError(f"pixels {pixels.shape} do not match {len(channels)} channel names")
     height, width, count = pixels.shape
@@ -46,12 +50,13 @@ def write_exr(path, pixels: np.ndarray, channels, attributes: dict | None = None
     spec.attribute("compression", "zip")
     for key, value in (attributes or {}).items():
         spec.attribute(str(key), str(value))
-    write_image(path, spec, pixels)
+    write_image(path, spec, pixels, bottom_up=True, dtype=np.float16 if pixel_type == "half" else np.float32)
 
 
-def write_image(path, spec, pixels: np.ndarray) -> None:
-    """Write ``pixels`` (top-down, as files store them) with OpenImageIO's ``spec`` to ``path``
-    (the format from its name); RuntimeError with what OpenImageIO said."""
+def write_image(path, spec, pixels: np.ndarray, bottom_up: bool = False, dtype=None) -> None:
+    """Write ``pixels`` (top-down, as files store them; ``bottom_up``: in Blender's row order) with
+    OpenImageIO's ``spec`` to ``path`` (the format from its name), BAND_ROWS rows at a time, each
+    band converted to ``dtype`` (None: as it is); RuntimeError with what OpenImageIO said."""
     oiio = openimageio()
     out = oiio.ImageOutput.create(str(path))
     if out is None:
@@ -59,8 +64,14 @@ def write_image(path, spec, pixels: np.ndarray) -> None:
     try:
         if not out.open(str(path), spec):
             raise RuntimeError(f"cannot open {path} for writing: {out.geterror()}")
-        if not out.write_image(pixels):
-            raise RuntimeError(f"cannot write {path}: {out.geterror()}")
+        height = pixels.shape[0]
+        for top in range(0, height, BAND_ROWS):
+            bottom = min(height, top + BAND_ROWS)
+            # Bottom-up: file rows [top, bottom) are the buffer's rows [height - bottom, height - top), reversed.
+            band = pixels[height - bottom:height - top][::-1] if bottom_up else pixels[top:bottom]
+            band = np.ascontiguousarray(band, dtype=dtype if dtype is not None else band.dtype)
+            if not out.write_scanlines(top, bottom, 0, band):
+                raise RuntimeError(f"cannot write {path}: {out.geterror()}")
     finally:
         out.close()
 

@@ -37,7 +37,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .shade_points import ShadePoints, SurfaceMesh, build_shade_points, normal_matrix
+from .shade_points import ShadePointBuilder, ShadePoints, SurfaceMesh, normal_matrix
 
 
 @dataclass(frozen=True)
@@ -214,9 +214,11 @@ def cast(scene, first_triangle: np.ndarray, origins, directions, max_ray_distanc
     return SourceHits(source, triangle, found["barycentric"], found["distance"])
 
 
-def source_shade_points(sources: list[SurfaceMesh], hits: SourceHits, targets: np.ndarray) -> ShadePoints:
+def source_shade_points(sources: list[SurfaceMesh], hits: SourceHits, targets: np.ndarray,
+                        builders=None) -> ShadePoints:
     """Shade points on the sources where the rays hit, in ray order, misses left out; ``targets``
-    (R,) is where each ray's result goes (a pixel or a loop of the target)."""
+    (R,) is where each ray's result goes (a pixel or a loop of the target).  ``builders``: the
+    sources' ``ShadePointBuilder``s, made once for the many tiles of a bake (default: made here)."""
     keep = np.flatnonzero(hits.hit)
     count = len(keep)
     targets = np.asarray(targets, dtype=np.int64)
@@ -229,7 +231,8 @@ def source_shade_points(sources: list[SurfaceMesh], hits: SourceHits, targets: n
         if not len(mine):
             continue
         rays = keep[mine]
-        points = build_shade_points(mesh, hits.triangle[rays], hits.barycentric[rays], targets[rays])
+        builder = builders[s] if builders is not None else ShadePointBuilder(mesh)
+        points = builder.points(hits.triangle[rays], hits.barycentric[rays], targets[rays])
         out.position[mine] = points.position
         out.normal[mine] = points.normal
         out.surface_position[mine] = points.surface_position
@@ -287,11 +290,10 @@ def cycles_source_footprint(sources: list[SurfaceMesh], hits: SourceHits, direct
         gradient[:, 0, axis], gradient[:, 1, axis], gradient[:, 2, axis] = -(b1 + b2), b1, b2
     index, barycentric, weight, slot = cycles_jitter(hits.barycentric[keep], gradient, samples_per_axis)
     rays = keep[index]
-    coverage = (np.bincount(centre.pixel[keep], minlength=centre.width * centre.height) > 0).astype(np.float32)
     samples = TexelSamples(width=centre.width, height=centre.height, samples_per_axis=int(samples_per_axis),
                            pixel=centre.pixel[rays], triangle=centre.triangle[rays],
-                           barycentric=centre.barycentric[rays],
-                           coverage=coverage.reshape(centre.height, centre.width),
-                           overlapping_samples=centre.overlapping_samples, weight=weight, slot=slot)
+                           barycentric=centre.barycentric[rays], coverage=centre.coverage_of(centre.pixel[keep]),
+                           overlapping_samples=centre.overlapping_samples, weight=weight, slot=slot,
+                           window=centre.window)
     jittered = SourceHits(hits.source[rays], hits.triangle[rays], barycentric, hits.distance[rays])
     return samples, jittered

@@ -237,3 +237,34 @@ def test_bad_orders_are_refused(far_ground):
         far_ground.integrate([[0, 0, 0]], [[0, 0, 1]], outputs=("glossy",))
     with pytest.raises(ValueError, match="roughness"):
         far_ground.integrate([[0, 0, 0]], [[0, 0, 1]], outputs=("glossy",), roughness=1.5)
+
+
+def test_a_session_integrates_sh_orders_glossy_and_moments_as_one_call_does():
+    """The SH bands beyond 1 and glossy's per-point orders (one integrator per order, opened on
+    first use) go through a session (Scene.session, what a streamed bake's tiles use) as through
+    one integrate() call over all the points, bit for bit, moments included."""
+    rng = np.random.default_rng(7)
+    g = np.linspace(-1.0, 1.0, 9)
+    x, y = np.meshgrid(g, g)
+    vertices = np.stack([x, y, 0.3 * np.sin(3 * x) * np.cos(2 * y)], -1).reshape(-1, 3)
+    quads = [(j * 9 + i, j * 9 + i + 1, (j + 1) * 9 + i + 1, (j + 1) * 9 + i) for j in range(8) for i in range(8)]
+    triangles = np.array([t for a, b, c, d in quads for t in ((a, b, c), (a, c, d))], np.int64)
+    points = np.column_stack([rng.uniform(-0.9, 0.9, (600, 2)), rng.uniform(0.35, 0.6, 600)])
+    normals = unit_normals(rng, 600)
+    roughness = np.linspace(0.35, 1.0, 600)  # several glossy orders among the points
+    arguments = dict(outputs=("ao", "transfer", "glossy"), resolution=16, sh_bands=3, max_distance=0.5,
+                     environment=np.ones((4, 8, 3), np.float32), threads=2)
+    box = (points.min(axis=0), points.max(axis=0))
+    with Scene(vertices, triangles) as scene:
+        whole = scene.integrate(points, normals, roughness=roughness, return_moments=True, **arguments)
+        orders = {bands for bands, _ in scene.last_integration["sh_passes"]}
+        assert len(orders) > 2, orders
+        with scene.session(**arguments, points_within=box) as session:
+            cuts = [0, 11, 400, 600]
+            parts = [session.integrate(points[a:b], normals[a:b], roughness=roughness[a:b], return_moments=True)
+                     for a, b in zip(cuts[:-1], cuts[1:])]
+            assert session.last_integration["passes"] == scene.last_integration["passes"]
+    for name in arguments["outputs"]:
+        assert np.array_equal(np.concatenate([p[name] for p in parts]), whole[name]), name
+        assert np.array_equal(np.concatenate([p["moments"][name].solid_angle for p in parts]),
+                              whole["moments"][name].solid_angle), name

@@ -168,13 +168,18 @@ def _bake_ours(scene_name, obj, attribute, footprint, n, subset):
         refs[kind] = (reference.reshape(-1, 4), kind_entry["noise"]["rmse"])
     started = time.perf_counter()
     prepared = engine.prepare(bpy.context.scene, settings, targets=[obj])
+    prepared.parts()  # every tile's points at once (the one-pass view): texture_set.samples
     if subset is not None:
         (texture_set,) = prepared.works[0].texture_sets
         pixel = texture_set.samples.pixel
         width = texture_set.width
         keep = np.flatnonzero((pixel % width % subset == 0) & (pixel // width % subset == 0))
+<<<<<<< HEAD
         part = prepared.subset(keep)
         results = part.compute()
+=======
+        results = prepared.compute_points(points=keep)
+>>>>>>> streaming
         seconds = time.perf_counter() - started
         pixels = pixel[keep]
         for kind, (flat, _) in refs.items():
@@ -190,7 +195,7 @@ def _bake_ours(scene_name, obj, attribute, footprint, n, subset):
         ours = {p.name: values(p(results)) for p in judge.PERTURBATIONS}
         ours[None] = values(results)
         return ours, refs, seconds
-    results = prepared.compute()
+    results = prepared.compute_points()
     seconds = time.perf_counter() - started
     covered = None
     if attribute is None:

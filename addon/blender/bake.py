@@ -9,11 +9,14 @@ A bake runs in three steps, so that the UI can run the long one on a worker thre
 
 1. :func:`prepare` (main thread, reads Blender data): plans the bake (who takes part:
    ``selection.py``; the targets' texture sets: ``texture_sets.py``; the world, the occluders,
-   the lamps), reads the world's map (or renders it) and builds the shade points on what the plan
-   found (selected to active: through ``source_mapping.py``).
-2. :meth:`PreparedBake.compute` (any thread, no ``bpy``): integrates every shade point with the
-   core; the progress callback may cancel (:class:`Cancelled`).
-3. :meth:`PreparedBake.write` (main thread): turns the results into records (``addon/results.py``)
+   the lamps), reads the world's map (or renders it) and the targets' surfaces, and cuts their
+   texels (or corners) into tiles (``addon/tiles.py``; selected to active: the sources' rays
+   through ``source_mapping.py``).  No shade point is made yet.
+2. :meth:`PreparedBake.compute` (``prepared.py``; any thread, no ``bpy``): makes each tile's
+   shade points, integrates them with the core and puts the results into the targets' output
+   buffers, one tile at a time (``addon/streaming.py``); the progress callback may cancel
+   (:class:`Cancelled`).
+3. :meth:`PreparedBake.write` (main thread): turns the buffers into records (``addon/results.py``)
    and writes them: images and attributes (``images.py``), OpenEXR files and previews
    (``addon/output_files.py``).  Nothing is written before this step, and files are staged and
    renamed into place only when all of them were written.
@@ -33,19 +36,34 @@ from dataclasses import dataclass, field, replace
 import bpy
 import numpy as np
 
+<<<<<<< HEAD
 from .. import antialiasing, atlas, core, exr, output_files, planning
 from .. import surface_integration as surfaces
+=======
+from .. import core, exr, memory, output_files, planning
+>>>>>>> streaming
 from ..outputs import REGISTRY
-from ..results import BakeReport, TargetWork, assemble, baked_outputs, misses_note, post_process
+from ..results import BakeReport, TargetWork
 from ..settings import BakeSettings
+<<<<<<< HEAD
 from ..transparency import OccluderSet
 from . import defects, export, glossy_materials, image_layout, images, memory
+=======
+from ..streaming import Stream
+from ..tiles import TargetPoints
+from ..vertex_samples import loop_vertices
+from . import defects, export
+>>>>>>> streaming
 from . import lights as lights_module
 from . import materials, target_points
 from . import world as world_module
 from .ao_distance import ao_distance, cycles_ao_distance, distance_notes
 from .errors import BakeError, Cancelled, describe_error
+<<<<<<< HEAD
 from .pass_progress import PassProgress
+=======
+from .prepared import ESTIMATE_MIN_POINTS, PreparedBake
+>>>>>>> streaming
 from .selection import Selection, check_cage, select
 from .source_mapping import SourceMapper
 from .texture_sets import texture_sets, udim_tiles
@@ -70,6 +88,20 @@ def _resolve(context_or_scene):
     return context.scene, context.view_layer, context.evaluated_depsgraph_get()
 
 
+<<<<<<< HEAD
+=======
+# --------------------------------------------------------------------------- memory
+
+def _check_memory(need: memory.Need, what: str) -> None:
+    """BakeError when ``need`` (``addon/memory.py``) does not fit in 80 % of the memory available now."""
+    available = memory.available()
+    if available is not None and need.total > 0.8 * available:
+        raise BakeError(f"{what} is too large for memory: the bake needs about {need.total / 2**30:.1f} GiB "
+                        f"({need.describe()}) and {available / 2**30:.1f} GiB is available. Use a smaller image "
+                        "size or fewer outputs")
+
+
+>>>>>>> streaming
 # --------------------------------------------------------------------------- plan
 
 def _check_target(obj, mesh, settings: BakeSettings) -> str | None:
@@ -112,12 +144,16 @@ def _target_plan(obj, mesh, settings: BakeSettings, scene=None) -> tuple[plannin
     """What baking ``obj`` (its evaluated ``mesh``) involves; raises BakeError if it cannot."""
     uv = _check_target(obj, mesh, settings)
     if settings.target == "ATTRIBUTE":
+<<<<<<< HEAD
         memory.check_memory(len(mesh.loops), 0, settings, f"'{obj.name}'")
+=======
+>>>>>>> streaming
         groups = sum(len(REGISTRY[o].groups(settings)) for o in settings.outputs)
         return planning.TargetPlan(obj.name, len(mesh.loops), True,
                                    f"{groups} {settings.attribute_domain.lower()}-domain attributes "
                                    f"'{settings.attribute_prefix}...'"), _Target(obj, uv)
     sets = texture_sets(obj, mesh, settings)
+<<<<<<< HEAD
     if settings.texel_density and settings.image_source == "NEW" and settings.image_layout == "PER_OBJECT":
         sets = image_layout.sized_by_density(obj, mesh, uv, sets, settings, scene)
     texels = sum(s.width * s.height for s in sets)
@@ -126,6 +162,8 @@ def _target_plan(obj, mesh, settings: BakeSettings, scene=None) -> tuple[plannin
     # Adaptive anti-aliasing: the refined texels' points come on top of the one-point pass.
     extra = 1.0 + (planning.ADAPTIVE_EXTRA_SHARE if settings.adaptive else 0.0)
     memory.check_memory(int(texels * spp * extra), texels, settings, f"baking '{obj.name}' at {size}")
+=======
+>>>>>>> streaming
     areas = export.uv_areas(mesh, uv)
     points = 0
     for s in sets:
@@ -147,6 +185,34 @@ def _target_plan(obj, mesh, settings: BakeSettings, scene=None) -> tuple[plannin
     if settings.write_exr:
         destination += f", {len(settings.outputs) * len(sets)} EXR files"
     return planning.TargetPlan(obj.name, points, False, destination), _Target(obj, uv, sets)
+
+
+def _memory_need(settings, target_plans, found, occluders, selection, depsgraph, blender_images) -> memory.Need:
+    """What the bake will hold at once (``addon/memory.py``): every target's buffers, one tile,
+    the scenes and, where written, Blender's images."""
+    from ..tiles import TILE_POINTS
+
+    channels = [REGISTRY[o].channel_count(settings) for o in settings.outputs]
+    groups = sum(len(REGISTRY[o].groups(settings)) for o in settings.outputs)
+    sources = sum(export.triangle_count(ob.evaluated_get(depsgraph).data) for ob in selection.sources)
+    need = memory.Need(scene=memory.scene_bytes(occluders.triangle_total + sources))
+    for target_plan, target in zip(target_plans, found, strict=True):
+        if settings.target == "ATTRIBUTE":
+            mesh = target.obj.evaluated_get(depsgraph).data
+            need.buffers += memory.corner_buffer_bytes(len(mesh.loops), len(mesh.vertices), channels)
+        for texture_set in target.texture_sets:
+            texels = texture_set.width * texture_set.height
+            need.buffers += memory.texel_buffer_bytes(texels, channels)
+            need.images += memory.image_bytes(texels, groups if blender_images else 0)
+        need.tile = max(need.tile, memory.tile_bytes(target_plan.shade_points, TILE_POINTS))
+    return need
+
+
+def _what(found, settings) -> str:
+    """'baking 'Suzanne' at 8192x8192' (the targets), for the memory refusal."""
+    names = ", ".join(f"'{t.obj.name}'" for t in found) or "the bake"
+    sizes = " + ".join(f"{s.width}x{s.height}" for t in found for s in t.texture_sets)
+    return f"baking {names} at {sizes}" if sizes else f"baking {names}"
 
 
 def _world_is_black(world_plan) -> bool:
@@ -218,9 +284,11 @@ class _Survey:
     transparency: materials.MaterialTransparency | None = None
 
 
-def _survey(scene, view_layer, depsgraph, settings, targets, sources=None, for_bake: bool = False) -> _Survey:
+def _survey(scene, view_layer, depsgraph, settings, targets, sources=None, for_bake: bool = False,
+            blender_images: bool = True) -> _Survey:
     """The plan.  ``for_bake`` (prepare): a problem raises BakeError instead of being listed,
-    and the occluders and lamps are read whole (their arrays), not only counted."""
+    and the occluders and lamps are read whole (their arrays), not only counted.
+    ``blender_images``: image targets are written into Blender images too (their memory counts)."""
     if settings is None:
         settings = BakeSettings.from_scene(scene)
     world_plan = world_module.plan_world(scene.world, settings.radiance)
@@ -281,6 +349,13 @@ def _survey(scene, view_layer, depsgraph, settings, targets, sources=None, for_b
     if for_bake and occluders.triangle_total == 0:
         raise BakeError("nothing to bake against: the scene has no visible mesh with shadow visibility"
                         + "".join(f"; {d.line()}" for d in occluders.defects))
+    try:
+        _check_memory(_memory_need(settings, target_plans, found, occluders, selection, depsgraph, blender_images),
+                      _what(found, settings))
+    except BakeError as error:
+        if for_bake:
+            raise
+        problems.append(str(error))
     light_plan = _lights(settings, depsgraph, selection, arrays=for_bake)
     passes = 2 if settings.bounded_outputs and settings.radiance and ao_distance(scene, settings)[0] < math.inf else 1
     result = planning.Plan(
@@ -348,6 +423,7 @@ def _light_cost(light_plan, world_plan, settings, passes: int = 1) -> dict:
 
 # --------------------------------------------------------------------------- prepare
 
+<<<<<<< HEAD
 @dataclass
 class PreparedBake:
     """Everything the core needs, copied out of Blender; see the module docstring."""
@@ -562,24 +638,28 @@ PLAN_CHECKS_TRIANGLES = 2_000_000
 ESTIMATE_MIN_POINTS = 4096
 
 
+=======
+>>>>>>> streaming
 def prepare(context_or_scene=None, settings: BakeSettings | None = None, targets=None,
-            sources=None) -> PreparedBake:
+            sources=None, blender_images: bool = True) -> PreparedBake:
     """Step 1 (main thread): copy everything the core needs out of Blender.  The geometry is read
     with the scene at its render settings (modifier render levels, as Cycles bakes), which are
-    restored before this returns."""
+    restored before this returns.  ``blender_images`` False: the bake will write image targets
+    into files only (``PreparedBake.write``), so Blender's images do not count in its memory."""
     started = time.perf_counter()
     try:
         core.library_version()  # loads the library
     except core.CoreLibraryError as error:
         raise BakeError(f"the Silhouette Bake core library is not built or cannot be loaded. {error}") from None
     with export.render_evaluation(_scene_of(context_or_scene)):
-        prepared = _prepare(*_resolve(context_or_scene), settings, targets, sources)
+        prepared = _prepare(*_resolve(context_or_scene), settings, targets, sources, blender_images)
     prepared.seconds["prepare"] = time.perf_counter() - started
     return prepared
 
 
-def _prepare(scene, view_layer, depsgraph, settings, targets, sources=None) -> PreparedBake:
-    survey = _survey(scene, view_layer, depsgraph, settings, targets, sources, for_bake=True)
+def _prepare(scene, view_layer, depsgraph, settings, targets, sources=None, blender_images=True) -> PreparedBake:
+    survey = _survey(scene, view_layer, depsgraph, settings, targets, sources, for_bake=True,
+                     blender_images=blender_images)
     settings, the_plan, selection = survey.settings, survey.plan, survey.selection
 
     # World: only when an output needs radiance (plan_world says NOT_NEEDED otherwise).
@@ -604,6 +684,7 @@ def _prepare(scene, view_layer, depsgraph, settings, targets, sources=None) -> P
     left_out = {(d.object_name, d.role): d for d in occluders.defects}
     mapper = (SourceMapper(selection, settings, depsgraph, occluders.precision, left_out, the_plan.warnings)
               if selection.sources else None)
+<<<<<<< HEAD
     shade_points = target_points.ShadePointList()
     works, refiners, atlas_uvs = [], {}, {}
     try:
@@ -638,16 +719,31 @@ def _prepare(scene, view_layer, depsgraph, settings, targets, sources=None) -> P
                     target_points.corner_points(work, surface, mapper, target_cage, shade_points, shading)
                 works.append(work)
     finally:
+=======
+    works, makers = [], []
+    try:
+        for target in survey.targets:
+            work, maker = _target_points(target, settings, depsgraph, mapper, occluders.precision, left_out,
+                                         the_plan.warnings)
+            works.append(work)
+            makers.append(maker)
+    except BaseException:
+>>>>>>> streaming
         if mapper is not None:
             mapper.close()
-    # Exact counts now that the shade points exist, and the expected time for them.
-    for target_plan, work in zip(the_plan.targets, works, strict=True):
-        target_plan.shade_points, target_plan.exact = work.stop - work.start, True
+        raise
+    stream = Stream(makers)
+    # Expected counts (exact once the tiles are made), and the expected time for them.
+    for target_plan, maker in zip(the_plan.targets, makers, strict=True):
+        target_plan.shade_points, target_plan.exact = maker.expected_points, maker.expected_exact
     the_plan.occluder_triangles = len(occluders.triangles)
     the_plan.geometry_defects = list(left_out.values())
-    the_plan.warnings.extend(defects.nothing_baked_note(work) for work in works if work.stop == work.start)
+    # A target that surely gets no shade point is said now; the others once their tiles are made.
+    the_plan.warnings.extend(defects.nothing_baked_note(work) for work, maker in zip(works, makers, strict=True)
+                             if maker.expected_exact and maker.expected_points == 0)
     the_plan.seconds = _expected_seconds(the_plan, len(occluders.triangles), settings, survey.world_plan,
                                          survey.light_plan)
+<<<<<<< HEAD
     points = shade_points.concatenated()
     # Lifted points are kept off the surfaces that occlude them (transparent ones left out, cut-out
     # cards as cut): the Scene built for that is the opaque occluder set's, which compute reuses.
@@ -664,11 +760,47 @@ def _prepare(scene, view_layer, depsgraph, settings, targets, sources=None) -> P
     if settings.adaptive:
         prepared.adaptive = antialiasing.AdaptiveBake(works, refiners, settings.samples_per_axis,
                                                       antialiasing.tolerances(settings.core_resolution))
+=======
+    prepared = PreparedBake(
+        settings=settings, plan=the_plan, scene_name=scene.name, vertices=occluders.vertices,
+        triangles=occluders.triangles, environment=environment, works=works, stream=stream,
+        lights=list(survey.light_plan.lights) if survey.light_plan is not None else [],
+        exr_directory=bpy.path.abspath(settings.exr_directory) if settings.write_exr else "",
+        sources=[ob.name for ob in selection.sources], mapper=mapper)
+>>>>>>> streaming
     prepared.seconds["world"] = world_seconds
     prepared.seconds["materials"] = material_seconds
     return prepared
 
 
+<<<<<<< HEAD
+=======
+def _target_points(target: _Target, settings: BakeSettings, depsgraph, mapper, limit, left_out: dict,
+                   notes: list) -> tuple[TargetWork, TargetPoints]:
+    """One target's work (where its results go) and the maker of its tiles' shade points.  Its
+    triangles that cannot be baked are left out (recorded in ``left_out``: ``defects.checked_surface``);
+    ``notes`` gets how its surface shades, unless selected to active's sources hold the points."""
+    obj = target.obj
+    with export.evaluated_mesh(obj, depsgraph) as mesh:
+        work = TargetWork(obj.name, settings.target, np.array(obj.matrix_world), uv_map=target.uv or "")
+        cage = export.cage_mesh(mesh, obj.matrix_world) if mapper is not None else None
+        if settings.needs_tangents:
+            work.tangents = _tangent_space(obj, mesh, settings, target.uv)
+        uv = target.uv if settings.target == "IMAGE" else None
+        surface = defects.checked_surface(obj, mesh, uv, export.terminator_offset(obj), limit, left_out,
+                                          notes if mapper is None else None)
+    if settings.target == "IMAGE":
+        for texture_set in target.texture_sets:
+            texture_set.triangles = surface.usable_subset(texture_set.triangles)
+        work.texture_sets = target.texture_sets
+        return work, TargetPoints(surface, settings, target.texture_sets, mapper, cage)
+    work.loop_count = surface.loop_count
+    work.vertex_count = len(surface.positions)
+    work.loop_vertex = loop_vertices(surface)
+    return work, TargetPoints(surface, settings, None, mapper, cage)
+
+
+>>>>>>> streaming
 def bake(context_or_scene=None, settings: BakeSettings | None = None, targets=None, progress=None,
          sources=None) -> BakeReport:
     """Plan, compute and write a bake synchronously (for scripts and ``--background``).
@@ -682,9 +814,29 @@ def bake(context_or_scene=None, settings: BakeSettings | None = None, targets=No
     Raises :class:`BakeError` for problems the user can fix.
     """
     prepared = prepare(context_or_scene, settings, targets, sources)
-    results = prepared.compute(progress)
-    return prepared.write(results)
+    try:
+        results = prepared.compute(progress)
+        return prepared.write(results)
+    finally:
+        prepared.close()
 
 
+<<<<<<< HEAD
 __all__ = ["BakeError", "BakeReport", "BakeSettings", "Cancelled", "PreparedBake", "bake", "plan", "prepare",
            "describe_error"]
+=======
+def _tangent_space(obj, mesh, settings: BakeSettings, uv: str | None):
+    """The target's tangent space for the bake's UV map (attributes: the chosen or active one)."""
+    name = uv or export.uv_layer_name(mesh, settings.uv_map)
+    if name is None:
+        raise BakeError(f"'{obj.name}' has no UV map, which tangent space is built from: unwrap it, or bake "
+                        "bent normals in world or object space")
+    try:
+        return export.tangent_space(mesh, obj.matrix_world, name)
+    except ValueError as error:
+        raise BakeError(f"'{obj.name}': {error}") from None
+
+
+__all__ = ["BakeError", "BakeReport", "BakeSettings", "Cancelled", "ESTIMATE_MIN_POINTS", "PreparedBake", "bake",
+           "plan", "prepare", "describe_error"]
+>>>>>>> streaming
