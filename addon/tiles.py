@@ -29,6 +29,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import surface_integration as surfaces
+from .antialiasing import TexelRefiner
 from .shade_points import ShadePointBuilder, ShadePoints
 from .texels import CYCLES_SAMPLE_POSITION, TexelSamples, rasterize_uv
 from .vertex_samples import corner_triangles, cycles_vertex_barycentrics
@@ -63,6 +65,8 @@ class TilePoints:
     frame_barycentric: np.ndarray       # (Q, 3) ... and the barycentrics there (object/tangent space)
     sampled: int = 0                    # selected to active: texels (corners) that sent a ray
     missed: int = 0                     # ... and those whose ray found no source
+    surface: surfaces.SurfacePoints | None = None  # the points with their faces, material normals, roughness
+    refiner: object = None              # adaptive anti-aliasing: the refiner of these texels' footprints
 
     def __len__(self) -> int:
         return len(self.points)
@@ -141,14 +145,21 @@ class TargetPoints:
     ``surface`` is the target's SurfaceMesh; image targets give their ``texture_sets``
     (``results.TextureSet``), a vertex bake none (its corners).  Selected to active: ``mapper``
     sends the rays to the sources (``blender/source_mapping.py``'s SourceMapper: ``texels`` and
-    ``map``) from ``cage`` (the target's CageMesh)."""
+    ``map``) from ``cage`` (the target's CageMesh).  ``shading`` (``blender/target_points.py``'s
+    TargetShading, or None) gives the material's normals of each tile's points, ``roughness_of``
+    glossy's roughness (``surface_integration.point_roughness``).  With adaptive anti-aliasing a
+    tile holds one point per texel (``settings.first_pass_samples``) and its texture set's refiner."""
 
-    def __init__(self, surface, settings, texture_sets=None, mapper=None, cage=None, budget: int = TILE_POINTS):
+    def __init__(self, surface, settings, texture_sets=None, mapper=None, cage=None, budget: int = TILE_POINTS,
+                 shading=None, roughness_of=None):
         self.surface = surface
         self.settings = settings
         self.texture_sets = list(texture_sets or [])
         self.mapper = mapper
         self.cage = cage
+        self.shading = shading
+        self.roughness_of = roughness_of
+        self.refiners: dict = {}   # texture set index -> TexelRefiner (on the target itself)
         self.builder = ShadePointBuilder(surface)
         if not self.texture_sets:
             self.corner_loops, self.corner_triangles, self.corner_slots = corner_triangles(surface)
@@ -159,7 +170,7 @@ class TargetPoints:
         tiles than a bake on one machine; the results do not depend on the tiles)."""
         self.budget = int(budget)
         self.windows, self.bins, self.expected, self.covered_centres = [], [], [], []
-        n = self.settings.samples_per_axis
+        n = self.settings.first_pass_samples
         for texture_set in self.texture_sets:
             windows = texel_windows(texture_set.width, texture_set.height, n, self.budget)
             order = (np.arange(self.surface.triangle_count, dtype=np.int64) if texture_set.triangles is None
@@ -188,7 +199,7 @@ class TargetPoints:
             return False
         if not self.texture_sets:
             return True
-        return self.settings.samples_per_axis == 1 and all(
+        return self.settings.first_pass_samples == 1 and all(
             max(t.width, t.height) <= COARSE_SIDE for t in self.texture_sets)
 
     def points_within(self) -> tuple[np.ndarray, np.ndarray]:
@@ -228,7 +239,7 @@ class TargetPoints:
                          expected=int(min(s + run_points, total) - s)) for s in starts]
         chosen = []
         weights = np.asarray([len(c) for c in self.covered_centres], np.float64)
-        side = max(1, math.isqrt(max(1, run_points // self.settings.samples_per_axis ** 2)))
+        side = max(1, math.isqrt(max(1, run_points // self.settings.first_pass_samples ** 2)))
         for s, texture_set in enumerate(self.texture_sets):
             share = int(round(runs * weights[s] / weights.sum())) if weights.sum() > 0 else 0
             centres = self.covered_centres[s]
@@ -240,7 +251,7 @@ class TargetPoints:
             for cx, cy in picks:
                 x = int(np.clip(int(cx) - side // 2, 0, texture_set.width - w))
                 y = int(np.clip(int(cy) - side // 2, 0, texture_set.height - h))
-                chosen.append(Tile(target, s, (x, y, w, h), expected=w * h * self.settings.samples_per_axis ** 2))
+                chosen.append(Tile(target, s, (x, y, w, h), expected=w * h * self.settings.first_pass_samples ** 2))
         return chosen
 
     def make(self, tile: Tile) -> TilePoints:
@@ -254,15 +265,29 @@ class TargetPoints:
         triangles = self._triangles_near(index, window)
         if self.mapper is None:
             samples = rasterize_uv(self.builder.triangle_uvs, texture_set.width, texture_set.height,
-                                   triangles=triangles, samples_per_axis=settings.samples_per_axis,
-                                   uv_origin=texture_set.uv_origin, footprint=settings.texel_footprint, window=window)
+                                   triangles=triangles, samples_per_axis=settings.first_pass_samples,
+                                   uv_origin=texture_set.uv_origin, footprint=settings.first_pass_footprint,
+                                   window=window)
             points = self.builder.points(samples.triangle, samples.barycentric, samples.pixel)
-            return TilePoints(points, samples, samples.triangle, samples.barycentric)
-        every, samples, points = self.mapper.texels(self.cage, self.builder, texture_set, settings, window=window,
-                                                    triangles=triangles)
-        sampled = int(every.mask.sum())
-        return TilePoints(points, samples, samples.triangle, samples.barycentric, sampled,
-                          sampled - int(samples.mask.sum()))
+            tile = TilePoints(points, samples, samples.triangle, samples.barycentric)
+            if settings.adaptive:
+                tile.refiner = self.refiners.get(index)
+                if tile.refiner is None:
+                    tile.refiner = self.refiners[index] = TexelRefiner(self.surface, texture_set.uv_origin)
+        else:
+            every, samples, points, refiner = self.mapper.texels(self.cage, self.builder, texture_set, settings,
+                                                                 window=window, triangles=triangles)
+            sampled = int(every.mask.sum())
+            tile = TilePoints(points, samples, samples.triangle, samples.barycentric, sampled,
+                              sampled - int(samples.mask.sum()), refiner=refiner)
+        normals_of = None if self.shading is None else self.shading.texel_normals(index, texture_set, self.surface,
+                                                                                   self.mapper)
+        if tile.refiner is not None:
+            tile.refiner.material_normals = normals_of
+            tile.refiner.roughness_of = self.roughness_of
+        tile.surface = surface_points(points, self.surface, self.mapper,
+                                      None if normals_of is None else normals_of(samples, points), self.roughness_of)
+        return tile
 
     def _triangles_near(self, index: int, window) -> np.ndarray:
         """The triangles of the texture set that may cover samples of ``window``: its bin, or for a
@@ -282,7 +307,25 @@ class TargetPoints:
         barycentric = cycles_vertex_barycentrics(positions, self.corner_slots[start:stop])
         points = self.builder.points(triangle, barycentric, loops, interior_nudge=False)
         if self.mapper is None:
-            return TilePoints(points, None, points.triangle, points.barycentric)
-        hits, mapped = self.mapper.map(self.cage, points.triangle, points.barycentric, points.target)
-        return TilePoints(mapped, None, points.triangle[hits.hit], points.barycentric[hits.hit], len(hits.source),
-                          hits.misses)
+            tile = TilePoints(points, None, points.triangle, points.barycentric)
+        else:
+            hits, mapped = self.mapper.map(self.cage, points.triangle, points.barycentric, points.target)
+            tile = TilePoints(mapped, None, points.triangle[hits.hit], points.barycentric[hits.hit],
+                              len(hits.source), hits.misses)
+        normals = None
+        if self.shading is not None:
+            slots = None if self.mapper is not None else self.shading.triangle_slots
+            normals = self.shading.normals.corner_normals(self.shading.name, tile.points, slots, tile.frame_triangle)
+        tile.surface = surface_points(tile.points, self.surface, self.mapper, normals, self.roughness_of)
+        return tile
+
+
+def surface_points(points, surface, mapper, normals=None, roughness_of=None) -> surfaces.SurfacePoints:
+    """The shade points with their faces; ``normals`` (a material's) replace theirs; glossy's
+    roughness from ``roughness_of`` (``surface_integration.point_roughness``)."""
+    edges = None
+    if mapper is None:  # on the target itself (selected to active: on the sources)
+        edges = surfaces.edge_distances(surface.positions, surface.triangle_vertices, points.triangle,
+                                        points.barycentric)
+    return surfaces.SurfacePoints.from_shade_points(points, normals, edges,
+                                                    surfaces.point_roughness(roughness_of, points))

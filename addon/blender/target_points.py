@@ -14,6 +14,7 @@ from ..antialiasing import TexelRefiner
 from ..results import TargetWork
 from ..settings import BakeSettings
 from ..texels import rasterize_uv, texel_shade_points
+from ..tiles import surface_points
 from ..vertex_samples import corner_shade_points, loop_vertices
 from . import export, glossy_materials, materials
 from .errors import BakeError
@@ -122,17 +123,6 @@ def corner_points(work: TargetWork, surface, mapper, target_cage, shade_points: 
     normals = shading.normals.corner_normals(shading.name, points, slots, triangles)
     work.start, work.stop = shade_points.add(points, surface_points(points, surface, mapper, normals,
                                                                     shade_points.roughness_of))
-
-
-def surface_points(points, surface, mapper, normals=None, roughness_of=None) -> surfaces.SurfacePoints:
-    """The shade points with their faces; ``normals`` (a material's) replace theirs; glossy's
-    roughness from ``roughness_of`` (``surfaces.point_roughness``)."""
-    edges = None
-    if mapper is None:  # on the target itself (selected to active: on the sources)
-        edges = surfaces.edge_distances(surface.positions, surface.triangle_vertices, points.triangle,
-                                        points.barycentric)
-    return surfaces.SurfacePoints.from_shade_points(points, normals, edges,
-                                                    surfaces.point_roughness(roughness_of, points))
 
 
 def target_roughness(obj, mesh, surface, settings, mapper):
