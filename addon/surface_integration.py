@@ -207,7 +207,7 @@ class Integration:
     paths: list = field(default_factory=list)
     calls: int = 0
     points: int = 0
-    behind_face: int = 0
+    behind_face: int = 0      # points integrated from behind their faces, over every set (as `points`)
     seconds: float = 0.0
 
     @property
@@ -246,14 +246,67 @@ def plan_calls(points: SurfacePoints, outputs, extent: float, together: bool | N
     return calls
 
 
+class Sessions:
+    """The core set up once for a whole bake, as a streamed bake's tiles need it: a ``core.Scene``
+    per occluder set of ``occluders`` (the opaque one may be given: ``opaque_scene``, left open)
+    and a ``core.Scene.session`` per set and kind of call, opened on first use, over
+    ``points_within`` (a box (lo, hi) that holds every point and origin the bake integrates from,
+    those behind the faces included).  So each transparency combination's scene is built once,
+    and every tile takes the core's pass plan of the whole bake.  Close it (or use ``with``)."""
+
+    def __init__(self, occluders: OccluderSet, arguments: dict, points_within, opaque_scene=None):
+        self.occluders = occluders
+        self.outputs = tuple(arguments["outputs"])
+        self.options = {k: v for k, v in arguments.items() if k != "outputs"}
+        self.points_within = points_within
+        self.sets = occluders.combinations()
+        self.opaque_scene = opaque_scene
+        self.scenes: dict = {}
+        self.sessions: dict = {}
+
+    def scene(self, index: int):
+        """The core Scene of occluder set ``index`` (0: the opaque one)."""
+        if index == 0 and self.opaque_scene is not None:
+            return self.opaque_scene
+        if index not in self.scenes:
+            _, vertices, triangles = self.sets[index]
+            self.scenes[index] = core.Scene(vertices, triangles)
+        return self.scenes[index]
+
+    def session(self, index: int, kind: str, outputs):
+        """The open session of occluder set ``index`` for calls of ``kind`` ("all", "visibility",
+        "radiance", "behind") with ``outputs``."""
+        key = (index, kind, tuple(outputs))
+        if key not in self.sessions:
+            self.sessions[key] = self.scene(index).session(outputs=tuple(outputs), points_within=self.points_within,
+                                                           **self.options)
+        return self.sessions[key]
+
+    def close(self) -> None:
+        for session in self.sessions.values():
+            session.close()
+        for scene in self.scenes.values():
+            scene.close()
+        self.sessions, self.scenes = {}, {}
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
 def integrate(occluders: OccluderSet, points: SurfacePoints, arguments: dict, progress=None,
-              integration: Integration | None = None, opaque_scene=None, together: bool | None = None) -> dict:
+              integration: Integration | None = None, opaque_scene=None, together: bool | None = None,
+              sessions: Sessions | None = None) -> dict:
     """The outputs at ``points`` (``arguments``: ``core.Scene.integrate``'s keyword arguments but
     points, normals and progress; ``progress(done, total)`` over all passes; False cancels with
     ``core.Cancelled``).  ``integration``, if given, is filled in with what was done.
     ``opaque_scene``: a ``core.Scene`` already built of ``occluders``' opaque triangles (the set
     without partial occluders), used for that pass and left open; None: one is built.
-    ``together``: as :func:`plan_calls`."""
+    ``together``: as :func:`plan_calls`.  ``sessions``: the bake's :class:`Sessions` (of these
+    occluders and arguments), through which a tile integrates as the whole bake would; then
+    ``together`` should be the whole bake's decision too."""
     integration = integration if integration is not None else Integration()
     started = time.perf_counter()
     outputs = tuple(arguments["outputs"])
@@ -275,7 +328,8 @@ def integrate(occluders: OccluderSet, points: SurfacePoints, arguments: dict, pr
     summed: dict[str, np.ndarray] = {}  # the outputs summed as values (VALUE_OUTPUTS)
     for index, (weight, vertices, triangles) in enumerate(sets):
         # The first set is the opaque one (no partial occluder taken; its weight is never 0).
-        with _scene(vertices, triangles, opaque_scene if index == 0 else None) as scene:
+        built = sessions.scene(index) if sessions is not None else opaque_scene if index == 0 else None
+        with _scene(vertices, triangles, built) as scene:
             found, values = {}, {}
             contact = np.zeros(count, np.int32)
             for call in calls:
@@ -284,16 +338,22 @@ def integrate(occluders: OccluderSet, points: SurfacePoints, arguments: dict, pr
                     rows = rows[contact[rows] != 2]          # points resting on a surface stay dark
                 if not len(rows):
                     continue
-                result = scene.integrate(call.origins[np.searchsorted(call.rows, rows)], points.normal[rows],
-                                         outputs=call.outputs, progress=_offset(progress, done, total),
-                                         return_moments=True, return_stats=call.kind != "behind",
-                                         **_per_point(points, call.outputs, rows), **options)
+                origins = call.origins[np.searchsorted(call.rows, rows)]
+                each = {"progress": _offset(progress, done, total), "return_moments": True,
+                        "return_stats": call.kind != "behind", **_per_point(points, call.outputs, rows)}
+                if sessions is None:
+                    result = scene.integrate(origins, points.normal[rows], outputs=call.outputs, **each, **options)
+                    last = scene.last_integration
+                else:
+                    session = sessions.session(index, call.kind, call.outputs)
+                    result = session.integrate(origins, points.normal[rows], **each)
+                    last = session.last_integration
                 done += len(call.rows)
-                integration.paths.append(scene.last_integration["path"])
+                integration.paths.append(last["path"])
                 integration.calls += 1
                 integration.points += len(rows)
                 if call.kind == "behind":
-                    integration.behind_face = len(rows)
+                    integration.behind_face += len(rows)  # added up over the sets and a bake's tiles
                     _add_behind(found, result["moments"], rows)
                     for name in values.keys() & set(call.outputs):
                         values[name] = values[name].copy()

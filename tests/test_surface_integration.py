@@ -210,3 +210,32 @@ def test_a_part_of_the_points_takes_the_core_calls_of_the_whole_bake():
     np.testing.assert_array_equal(mixed["ao"][on_face], alone["ao"])
     lifted_rows = np.flatnonzero(points.lifted)
     np.testing.assert_array_equal(mixed["irradiance"][lifted_rows], whole["irradiance"][lifted_rows])
+
+
+def test_tiles_through_the_bake_sessions_integrate_as_the_whole_bake():
+    """A streamed bake integrates its tiles through one set of Sessions (a scene per occluder set,
+    a core session per set and call, planned for the box of every point): the tiles' results are
+    the whole bake's, bit for bit, with a partial occluder, the pass behind tilted faces, bounded
+    AO and an HDR sky; and the counters add up over the tiles."""
+    wall = quad([-0.7, -3, -3.0], [0, 6, 0], [0, 0, 6])
+    card = quad([-0.6, -0.6, 0.3], [1.2, 0, 0], [0, 1.2, 0])
+    v, t = merge(_lone_quad(), quad([0.0, -1, -0.6], [2, 0, 0], [0, 2, 0]), wall)
+    occluders = OccluderSet(v, t, (PartialOccluder("card", *card, 0.4),))
+    grid = [[x, y, 0.0] for x in np.linspace(-0.45, 0.45, 5) for y in np.linspace(-0.45, 0.45, 4)]
+    points = _points(grid, TILTED)
+    sky = np.ones((8, 16, 3)) * np.linspace(0.2, 1.5, 16)[None, :, None]
+    arguments = ARGS | {"resolution": 32, "environment": sky, "max_distance": 0.8}
+    whole_count = surface_integration.Integration()
+    whole = surface_integration.integrate(occluders, points, arguments, integration=whole_count, together=True)
+    box = (np.array([-1.0, -1.0, -0.1]), np.array([1.0, 1.0, 0.1]))
+    tiled_count = surface_integration.Integration()
+    with surface_integration.Sessions(occluders, arguments, box) as sessions:
+        cuts = [0, 3, 11, len(grid)]
+        parts = [surface_integration.integrate(occluders, points.subset(np.arange(a, b)), arguments,
+                                               integration=tiled_count, together=True, sessions=sessions)
+                 for a, b in zip(cuts[:-1], cuts[1:])]
+        assert len(sessions.scenes) == 2  # the opaque set and the one with the card, built once
+    for name in arguments["outputs"]:
+        np.testing.assert_array_equal(np.concatenate([p[name] for p in parts]), whole[name])
+    assert tiled_count.behind_face == whole_count.behind_face > 0
+    assert tiled_count.points == whole_count.points
