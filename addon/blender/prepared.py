@@ -10,6 +10,7 @@ every point's results at once (``write`` takes those too); both write the same b
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
@@ -17,11 +18,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .. import core, output_files, planning
+from .. import surface_integration as surfaces
 from ..outputs import REGISTRY
 from ..results import BakeReport, add_tile, assemble, baked_outputs, misses_note, tile_values
 from ..settings import BakeSettings
 from ..streaming import Stream
 from ..texels import joined_samples
+from ..transparency import OccluderSet
 from . import defects, images
 from .errors import BakeError
 
@@ -54,6 +57,10 @@ class PreparedBake:
     core_path: str = ""
     sources: list = field(default_factory=list)  # selected to active: the sources' names
     mapper: object = None                        # selected to active: the SourceMapper the tiles use
+    occluder_set: OccluderSet | None = None      # what occludes, with partial transparency (None: vertices)
+    #: Visibility and radiance in one core call for the points on their faces
+    #: (``surfaces.plan_calls``), decided once for the whole bake (None: not decided yet).
+    together: bool | None = None
     _parts: list | None = None                   # compute_points(): every tile's points
     _scene: object = None                        # the core's scene while core_scene() is open
     _lift_scene: object = None                   # one made to clear lifts outside core_scene()
@@ -75,7 +82,21 @@ class PreparedBake:
         distance = self.plan.ao_distance
         return {"outputs": self.settings.outputs, "resolution": self.settings.core_resolution,
                 "environment": self.environment, "max_distance": None if distance == math.inf else distance,
-                "threads": self.settings.threads, "lights": self.lights or None}
+                "threads": self.settings.threads, "lights": self.lights or None,
+                "sh_bands": self.settings.sh_bands, "sh_layout": self.settings.sh_layout}
+
+    def occluders(self) -> OccluderSet:
+        return self.occluder_set if self.occluder_set is not None else OccluderSet(self.vertices, self.triangles)
+
+    def calls_together(self) -> bool:
+        """Whether the bake's points on their faces take visibility and radiance in one core call
+        (so when none of its points is lifted), decided once for every tile.
+        WIP (stream-merge): where preparing did not decide it, this makes every tile's points (the
+        one-pass view) to look; a streamed bake must decide it before its first tile instead (from
+        the targets' geometry: any smooth triangle under a texel with a terminator offset > 0)."""
+        if self.together is None:
+            self.together = not any(part.surface.lifted.any() for part in self.parts())
+        return self.together
 
     def points_within(self) -> tuple[np.ndarray, np.ndarray]:
         """A box holding every shade point of the bake (``TargetPoints.points_within``)."""
@@ -92,7 +113,7 @@ class PreparedBake:
         if self._scene is not None:
             yield self._scene
             return
-        scene = self._lift_scene if self._lift_scene is not None else core.Scene(self.vertices, self.triangles)
+        scene = self._lift_scene if self._lift_scene is not None else self._opaque_scene()
         self._scene, self._lift_scene = scene, None
         with scene:
             if self.mapper is not None:
@@ -104,18 +125,24 @@ class PreparedBake:
                     self.mapper.unshare(scene)
                 self._scene = None
 
+    def _opaque_scene(self):
+        opaque = self.occluders()
+        return core.Scene(opaque.vertices, opaque.triangles)
+
     def _placed(self, part):
         """A tile's points where the core integrates them (``Stream.place``): lifted points kept
-        off other surfaces (``defects.cleared_lifts``) in the occluders' scene, the open one or
-        one made when first needed (a farm's merge, the one-pass view outside a core call)."""
-        part.points = defects.cleared_lifts(self._clearing_scene, part.points, self.settings.threads)
+        off the opaque occluders' surfaces (``defects.cleared_lifts``) in their scene, the open one
+        or one made when first needed (a farm's merge, the one-pass view outside a core call);
+        the tile's SurfacePoints and ShadePoints keep the same positions."""
+        part.surface = defects.cleared_lifts(self._clearing_scene, part.surface, self.settings.threads)
+        part.points = dataclasses.replace(part.points, position=part.surface.position)
         return part
 
     def _clearing_scene(self):
         if self._scene is not None:
             return self._scene
         if self._lift_scene is None:
-            self._lift_scene = core.Scene(self.vertices, self.triangles)
+            self._lift_scene = self._opaque_scene()
         return self._lift_scene
 
     def _drop_lift_scene(self) -> None:
@@ -123,19 +150,26 @@ class PreparedBake:
             self._lift_scene.close()
             self._lift_scene = None
 
-    def session(self, scene):
-        """The core's integration for this bake, set up once for all its tiles (``Scene.session``):
-        its passes are planned for every point of the bake, so each tile is integrated as the
-        whole bake would be in one call."""
-        return scene.session(**self.integrate_arguments(), points_within=self.points_within())
+    def sessions(self, scene) -> surfaces.Sessions:
+        """The core set up once for all this bake's tiles (``surfaces.Sessions``: a scene per
+        occluder set, ``scene`` the opaque one; the passes planned for every point of the bake), so
+        each tile is integrated as the whole bake would be in one call."""
+        return surfaces.Sessions(self.occluders(), self.integrate_arguments(), self.points_within(), scene)
 
-    def core_integrator(self, session):
-        """``integrate(tile, points, progress)`` for :meth:`Stream.run`: the core's ``session``."""
+    def core_integrator(self, sessions: surfaces.Sessions):
+        """``integrate(tile, points, progress)`` for :meth:`Stream.run`: ``surfaces.integrate``
+        through the bake's ``sessions`` (material normals, the pass behind the face, transparency).
+        WIP (stream-merge): adaptive anti-aliasing's probe and refinement per tile (with its
+        one-texel halo and the bake's scale lattice) is not done here yet."""
+        done = surfaces.Integration()
+        together = self.calls_together()
+
         def integrate(_tile, part, progress):
             if not len(part):
                 return empty_results(self.settings)
-            results = session.integrate(part.points.position, part.points.normal, progress=progress)
-            self.core_path = session.last_integration["path"]
+            results = surfaces.integrate(self.occluders(), part.surface, self.integrate_arguments(), progress, done,
+                                         sessions.scene(0), together, sessions)
+            self.core_path = done.path
             return results
         return integrate
 
@@ -175,8 +209,8 @@ class PreparedBake:
                         self.plan.timed_points = estimate.sample_points
                         if on_estimate is not None:
                             on_estimate(self.plan.timed_seconds)
-                with self.session(scene) as session:
-                    self.stream.run(self.core_integrator(session), self.consume, progress)
+                with self.sessions(scene) as sessions:
+                    self.stream.run(self.core_integrator(sessions), self.consume, progress)
         if not self.stream.points_done:
             self.core_path = "nothing to integrate"
         self._count_points()
@@ -243,15 +277,17 @@ class PreparedBake:
         in the bake's order.  ``points``: only those (indices), for tests that sample a bake."""
         started = time.perf_counter()
         with self.core_scene() as scene:
-            positions, normals = self.positions, self.normals
+            surface = surfaces.SurfacePoints.concatenate([p.surface for p in self.parts()])
             if points is not None:
-                positions, normals = positions[points], normals[points]
-            if not len(positions):
+                surface = surface.subset(np.asarray(points, np.int64))
+            if not len(surface):
                 self.core_path = "nothing to integrate"
                 return empty_results(self.settings)
-            with self.session(scene) as session:
-                results = session.integrate(positions, normals, progress=progress)
-                self.core_path = session.last_integration["path"]
+            done = surfaces.Integration()
+            with self.sessions(scene) as sessions:
+                results = surfaces.integrate(self.occluders(), surface, self.integrate_arguments(), progress, done,
+                                             scene, self.calls_together(), sessions)
+            self.core_path = done.path
         self.seconds["compute"] = time.perf_counter() - started
         return results
 
