@@ -27,43 +27,28 @@ message that says what to do.
 """
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import math
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import bpy
 import numpy as np
 
-<<<<<<< HEAD
-from .. import antialiasing, atlas, core, exr, output_files, planning
-from .. import surface_integration as surfaces
-=======
-from .. import core, exr, memory, output_files, planning
->>>>>>> streaming
+from .. import antialiasing, atlas, core, exr, memory, output_files, planning
 from ..outputs import REGISTRY
 from ..results import BakeReport, TargetWork
 from ..settings import BakeSettings
-<<<<<<< HEAD
-from ..transparency import OccluderSet
-from . import defects, export, glossy_materials, image_layout, images, memory
-=======
 from ..streaming import Stream
 from ..tiles import TargetPoints
 from ..vertex_samples import loop_vertices
-from . import defects, export
->>>>>>> streaming
+from . import defects, export, glossy_materials, image_layout
 from . import lights as lights_module
 from . import materials, target_points
 from . import world as world_module
 from .ao_distance import ao_distance, cycles_ao_distance, distance_notes
 from .errors import BakeError, Cancelled, describe_error
-<<<<<<< HEAD
-from .pass_progress import PassProgress
-=======
 from .prepared import ESTIMATE_MIN_POINTS, PreparedBake
->>>>>>> streaming
 from .selection import Selection, check_cage, select
 from .source_mapping import SourceMapper
 from .texture_sets import texture_sets, udim_tiles
@@ -88,8 +73,6 @@ def _resolve(context_or_scene):
     return context.scene, context.view_layer, context.evaluated_depsgraph_get()
 
 
-<<<<<<< HEAD
-=======
 # --------------------------------------------------------------------------- memory
 
 def _check_memory(need: memory.Need, what: str) -> None:
@@ -101,7 +84,6 @@ def _check_memory(need: memory.Need, what: str) -> None:
                         "size or fewer outputs")
 
 
->>>>>>> streaming
 # --------------------------------------------------------------------------- plan
 
 def _check_target(obj, mesh, settings: BakeSettings) -> str | None:
@@ -144,26 +126,14 @@ def _target_plan(obj, mesh, settings: BakeSettings, scene=None) -> tuple[plannin
     """What baking ``obj`` (its evaluated ``mesh``) involves; raises BakeError if it cannot."""
     uv = _check_target(obj, mesh, settings)
     if settings.target == "ATTRIBUTE":
-<<<<<<< HEAD
-        memory.check_memory(len(mesh.loops), 0, settings, f"'{obj.name}'")
-=======
->>>>>>> streaming
         groups = sum(len(REGISTRY[o].groups(settings)) for o in settings.outputs)
         return planning.TargetPlan(obj.name, len(mesh.loops), True,
                                    f"{groups} {settings.attribute_domain.lower()}-domain attributes "
                                    f"'{settings.attribute_prefix}...'"), _Target(obj, uv)
     sets = texture_sets(obj, mesh, settings)
-<<<<<<< HEAD
     if settings.texel_density and settings.image_source == "NEW" and settings.image_layout == "PER_OBJECT":
         sets = image_layout.sized_by_density(obj, mesh, uv, sets, settings, scene)
-    texels = sum(s.width * s.height for s in sets)
-    size = " + ".join(f"{s.width}x{s.height}" for s in sets)
     spp = settings.first_pass_samples ** 2
-    # Adaptive anti-aliasing: the refined texels' points come on top of the one-point pass.
-    extra = 1.0 + (planning.ADAPTIVE_EXTRA_SHARE if settings.adaptive else 0.0)
-    memory.check_memory(int(texels * spp * extra), texels, settings, f"baking '{obj.name}' at {size}")
-=======
->>>>>>> streaming
     areas = export.uv_areas(mesh, uv)
     points = 0
     for s in sets:
@@ -423,223 +393,11 @@ def _light_cost(light_plan, world_plan, settings, passes: int = 1) -> dict:
 
 # --------------------------------------------------------------------------- prepare
 
-<<<<<<< HEAD
-@dataclass
-class PreparedBake:
-    """Everything the core needs, copied out of Blender; see the module docstring."""
-
-    settings: BakeSettings
-    plan: planning.Plan
-    scene_name: str
-    vertices: np.ndarray
-    triangles: np.ndarray
-    environment: object
-    positions: np.ndarray
-    normals: np.ndarray
-    works: list
-    lights: list = field(default_factory=list)   # addon.lights objects (empty: none)
-    seconds: dict = field(default_factory=dict)
-    exr_directory: str = ""
-    core_path: str = ""
-    sources: list = field(default_factory=list)    # selected to active: the sources' names
-    adaptive: object = None    # antialiasing.AdaptiveBake with adaptive anti-aliasing, else None
-    refinement: object = None  # what it did (antialiasing.Summary), once computed
-    atlas_uvs: dict = field(default_factory=dict)  # atlas: {object: its UVs there}, the UV map sb_atlas
-    first_pass_ranges: list = field(default_factory=list)  # each target's (start, stop) before refinement
-    extra_points_per_target: dict = field(default_factory=dict)  # {target index: points after the first pass}
-    surface: surfaces.SurfacePoints | None = None  # the shade points with their faces (None: from positions)
-    occluder_set: OccluderSet | None = None        # what occludes, with partial transparency (None: vertices)
-    #: The core's Scene of the opaque occluders (``occluder_set``'s triangles) when preparing needed
-    #: it (to keep lifted points off other surfaces); compute() reuses it instead of building another.
-    core_scene: object = field(default=None, repr=False, compare=False)
-    #: Visibility and radiance in one core call for the points on their faces
-    #: (``surfaces.plan_calls``), decided once for the whole bake (None: not asked yet).
-    together: bool | None = None
-
-    @property
-    def shade_points(self) -> int:
-        return len(self.positions)
-
-    def integrated_points(self, index: int) -> int:
-        """Shade points integrated for target ``index``: its one-point pass and, with adaptive
-        anti-aliasing, its probes and footprints."""
-        start, stop = self.first_pass_range(index)
-        return stop - start + self.extra_points_per_target.get(index, 0)
-
-    def first_pass_range(self, index: int) -> tuple[int, int]:
-        """Target ``index``'s shade points in the one-point (first) pass: (start, stop)."""
-        return self.first_pass_ranges[index] if self.first_pass_ranges else (self.works[index].start,
-                                                                            self.works[index].stop)
-
-    def surface_points(self) -> surfaces.SurfacePoints:
-        """The shade points as ``addon/surface_integration.py`` integrates them."""
-        if self.surface is not None:
-            return self.surface
-        return surfaces.SurfacePoints(self.positions, self.normals, self.positions, np.zeros_like(self.positions))
-
-    def subset(self, indices) -> PreparedBake:
-        """A copy that integrates only the shade points ``indices`` (for tests and samples; its
-        results do not write back)."""
-        indices = np.asarray(indices, np.int64)
-        points = self.surface_points().subset(indices)
-        return replace(self, positions=points.position, normals=points.normal, surface=points, seconds={},
-                       together=self.calls_together())
-
-    def calls_together(self) -> bool:
-        """Whether the bake's points on their faces take visibility and radiance in one core call:
-        so when none of its points is lifted; its parts (a shard, the footprints) follow it."""
-        if self.together is None:
-            self.together = not self.surface_points().lifted.any()
-        return self.together
-
-    def occluders(self) -> OccluderSet:
-        return self.occluder_set if self.occluder_set is not None else OccluderSet(self.vertices, self.triangles)
-
-    def integrate_points(self, indices=None, progress=None) -> dict:
-        """The outputs at the shade points ``indices`` (None: all), as :meth:`compute` integrates
-        them (``addon/surface_integration.py``: every pass and occluder set); a shard of the bake
-        (``addon/farm``) calls this too, so its results are the same.  Sets ``core_path``."""
-        points = self.surface_points()
-        if indices is not None:
-            points = points.subset(np.asarray(indices, np.int64))
-        return self.integrate_surface(points, progress)
-
-    def integrate_surface(self, points: surfaces.SurfacePoints, progress=None) -> dict:
-        """The outputs at ``points`` (the shade points' or adaptive anti-aliasing's footprints'),
-        through ``surfaces.integrate`` with this bake's occluders and arguments.  Sets ``core_path``."""
-        done = surfaces.Integration()
-        results = surfaces.integrate(self.occluders(), points, self.integrate_arguments(), progress, done,
-                                     self.core_scene, self.calls_together())
-        self.core_path = done.path
-        return results
-
-    def refine_points(self, results: dict, points=None, progress=None):
-        """Adaptive anti-aliasing's passes 2 and 3 (``antialiasing.refine``) after the one-point
-        ``results`` (with ``points``, a farm shard's texels only): the footprints' points integrated
-        as the one-point pass's (:meth:`integrate_surface`: material normals, the pass behind the
-        face, transparency), their lifted points kept off the opaque occluders.  ``progress(points)``
-        gives each pass's callback (None: no progress)."""
-        core_path = self.core_path
-        with self.opaque_scene() as scene:
-            refinement = antialiasing.refine(
-                self.adaptive, results,
-                lambda p: self.integrate_surface(p, progress(len(p)) if progress is not None else None),
-                points=points, clear_lifts=antialiasing.lift_clearer(scene, self.settings.threads))
-        self.core_path = core_path or self.core_path
-        return refinement
-
-    @contextlib.contextmanager
-    def opaque_scene(self):
-        """``core_scene`` (the core's Scene of the opaque occluders) for the duration: the one
-        preparing built, else one built now and closed after, so that every pass reuses it."""
-        if self.core_scene is not None:
-            yield self.core_scene
-            return
-        opaque = self.occluders()
-        self.core_scene = core.Scene(opaque.vertices, opaque.triangles)
-        try:
-            yield self.core_scene
-        finally:
-            self.core_scene.close()
-            self.core_scene = None
-
-    def integrate_arguments(self) -> dict:
-        """The keyword arguments of the core's ``Scene.integrate`` (and ``estimate``) for this bake
-        but the points and progress: :meth:`compute` and a shard of the bake (``addon/farm``) use
-        the same, so their results are the same."""
-        distance = self.plan.ao_distance
-        return {"outputs": self.settings.outputs, "resolution": self.settings.core_resolution,
-                "environment": self.environment, "max_distance": None if distance == math.inf else distance,
-                "threads": self.settings.threads, "lights": self.lights or None,
-                "sh_bands": self.settings.sh_bands, "sh_layout": self.settings.sh_layout}
-
-    def compute(self, progress=None, on_estimate=None) -> dict:
-        """Integrate every shade point (no ``bpy``: safe on a worker thread).  ``progress(done,
-        total)`` returning False raises :class:`Cancelled`.  Returns the core's outputs.
-
-        A bake of more than ESTIMATE_MIN_POINTS points first times a sample of its own points
-        (``core.Scene.estimate``) and sets ``plan.timed_seconds``, the expected time of this
-        step; ``on_estimate(seconds)`` is then called with it."""
-        started = time.perf_counter()
-        with self.opaque_scene():
-            if self.shade_points > ESTIMATE_MIN_POINTS:
-                estimate = surfaces.estimate(self.occluders(), self.surface_points(), self.integrate_arguments(),
-                                             self.core_scene, self.calls_together())
-                # The scenes' build so far, the sample, and the whole integration still to come.
-                self.plan.timed_seconds = (time.perf_counter() - started) + estimate["seconds"]
-                self.plan.timed_points = estimate["sample_points"]
-                if self.adaptive is not None:
-                    self.plan.timed_seconds += estimate["seconds"] * planning.ADAPTIVE_EXTRA_SHARE
-                if on_estimate is not None:
-                    on_estimate(self.plan.timed_seconds)
-            passes = PassProgress(progress, self.shade_points, self.adaptive is not None)
-            results = self.integrate_points(progress=passes.next(self.shade_points))
-            if self.adaptive is not None:
-                results = self.refine(results, self.refine_points(results, progress=passes.next))
-        self.seconds["compute"] = time.perf_counter() - started
-        return results
-
-    def refine(self, results: dict, refinement) -> dict:
-        """Adaptive anti-aliasing after the one-point ``results`` (``addon/antialiasing.py``):
-        ``refinement``, the rough texels' probes and footprints (:meth:`refine_points`, or a farm's
-        shards' assembled); the works then hold the merged texels and the returned results every
-        point's value, in their order."""
-        self.refinement = self.adaptive.summary(refinement)
-        self.plan.antialiasing = self.refinement.line()
-        self.first_pass_ranges = [(w.start, w.stop) for w in self.works]
-        self.extra_points_per_target = antialiasing.integrated_per_work(refinement)
-        self.works, merged = antialiasing.combine(self.works, results, refinement)
-        return merged
-
-    def write(self, results: dict, staging=None, previews: bool = False) -> BakeReport:
-        """Write the results into Blender and files (main thread).  Files are staged first, so
-        a failure leaves nothing half-written: into ``staging`` (an ``addon.staging.Staging``,
-        which the caller commits; the command line's) or into one of their own in the OpenEXR
-        folder, committed here.  ``previews``: a PNG preview beside each file."""
-        started = time.perf_counter()
-        extra = self.refinement.extra_points if self.refinement is not None else 0
-        report = BakeReport(plan=self.plan, shade_points=self.shade_points + extra, core_path=self.core_path)
-        report.misses = {w.object_name: (w.missed, w.sampled) for w in self.works if w.sampled}
-        overlap = image_layout.overlaps(self.works) if self.settings.image_layout != "PER_OBJECT" else None
-        if overlap:
-            report.warnings.append(overlap)
-        report.warnings.extend(misses_note(w, self.settings) for w in self.works if w.missed)
-        try:
-            records = assemble(self.works, post_process(results, self.works, self.settings), self.settings,
-                               images.pack_bases(self.settings, self.works))
-        except ValueError as error:  # a packing into an image of another size
-            raise BakeError(str(error)) from None
-        if records.files:
-            try:
-                if staging is None:
-                    report.output_files, notes = output_files.write(records.files, self.exr_directory, previews)
-                    report.warnings.extend(notes)
-                else:
-                    report.output_files = output_files.stage(records.files, staging, previews)
-            except (OSError, RuntimeError) as error:
-                raise BakeError(f"could not write the files (nothing was written): {error}") from None
-            report.files = [str(f.path) for f in report.output_files]
-        report.images = images.write_images(records.images, report.warnings)
-        if self.atlas_uvs:
-            image_layout.write_atlas_uv_maps(self.atlas_uvs, report.warnings)
-        report.attributes = images.write_attributes(records.attributes, report.warnings)
-        report.baked = baked_outputs(self.works, self.settings)
-        self.seconds["write"] = time.perf_counter() - started
-        report.seconds = dict(self.seconds)
-        report.seconds["total"] = sum(self.seconds.get(k, 0.0) for k in ("prepare", "compute", "write"))
-        return report
-
-
 #: The plan (before a bake) reads the occluders' vertices to list the triangles a bake would leave
 #: out up to this many triangles (about a second); beyond, the bake's plan lists them.
 PLAN_CHECKS_TRIANGLES = 2_000_000
 
-# Bakes of fewer points take well under a second: they are not worth timing beforehand.
-ESTIMATE_MIN_POINTS = 4096
 
-
-=======
->>>>>>> streaming
 def prepare(context_or_scene=None, settings: BakeSettings | None = None, targets=None,
             sources=None, blender_images: bool = True) -> PreparedBake:
     """Step 1 (main thread): copy everything the core needs out of Blender.  The geometry is read
@@ -684,51 +442,14 @@ def _prepare(scene, view_layer, depsgraph, settings, targets, sources=None, blen
     left_out = {(d.object_name, d.role): d for d in occluders.defects}
     mapper = (SourceMapper(selection, settings, depsgraph, occluders.precision, left_out, the_plan.warnings)
               if selection.sources else None)
-<<<<<<< HEAD
-    shade_points = target_points.ShadePointList()
-    works, refiners, atlas_uvs = [], {}, {}
+    works, makers, atlas_uvs = [], [], {}
     try:
         for target in survey.targets:
-            shade_points.works = len(works)
-            obj = target.obj
-            with export.evaluated_mesh(obj, depsgraph) as mesh:
-                work = TargetWork(obj.name, settings.target, np.array(obj.matrix_world), uv_map=target.uv or "")
-                target_cage = export.cage_mesh(mesh, obj.matrix_world) if mapper is not None else None
-                if settings.needs_tangents:
-                    work.tangents = target_points.tangent_space(obj, mesh, settings, target.uv)
-                shading = target_points.TargetShading(survey.normals, obj.name, export.triangle_materials(mesh))
-                # The target's triangles that cannot be baked are left out (and said); shading notes
-                # come from the surface that holds the shade points (the sources' with selected to active).
-                surface = defects.checked_surface(obj, mesh, target.uv if settings.target == "IMAGE" else None,
-                                                  export.terminator_offset(obj), occluders.precision, left_out,
-                                                  the_plan.warnings if mapper is None else None)
-                shade_points.roughness_of = target_points.target_roughness(obj, mesh, surface, settings, mapper)
-                if settings.target == "IMAGE":
-                    if survey.shared is not None and survey.shared.layout is not None:  # its rectangle of the atlas
-                        surface = image_layout.in_atlas(surface, survey.shared.pieces[obj.name], survey.shared)
-                        atlas_uvs[obj.name] = surface.loop_uvs
-                        work.uv_map = atlas.ATLAS_UV_MAP
-                    if settings.margin and settings.margin_type == "ADJACENT_FACES":
-                        work.topology = dataclasses.replace(export.uv_topology(mesh, target.uv),
-                                                            loop_uvs=surface.loop_uvs)
-                    for texture_set in target.texture_sets:
-                        texture_set.triangles = surface.usable_subset(texture_set.triangles)
-                    target_points.texel_points(work, target.texture_sets, surface, settings, mapper, target_cage,
-                                               shade_points, shading, refiners)
-                else:
-                    target_points.corner_points(work, surface, mapper, target_cage, shade_points, shading)
-                works.append(work)
-    finally:
-=======
-    works, makers = [], []
-    try:
-        for target in survey.targets:
-            work, maker = _target_points(target, settings, depsgraph, mapper, occluders.precision, left_out,
-                                         the_plan.warnings)
+            work, maker = _target_points(target, settings, depsgraph, mapper, survey, left_out, the_plan.warnings,
+                                         atlas_uvs)
             works.append(work)
             makers.append(maker)
     except BaseException:
->>>>>>> streaming
         if mapper is not None:
             mapper.close()
         raise
@@ -743,64 +464,60 @@ def _prepare(scene, view_layer, depsgraph, settings, targets, sources=None, blen
                              if maker.expected_exact and maker.expected_points == 0)
     the_plan.seconds = _expected_seconds(the_plan, len(occluders.triangles), settings, survey.world_plan,
                                          survey.light_plan)
-<<<<<<< HEAD
-    points = shade_points.concatenated()
-    # Lifted points are kept off the surfaces that occlude them (transparent ones left out, cut-out
-    # cards as cut): the Scene built for that is the opaque occluder set's, which compute reuses.
-    positions, core_scene = defects.cleared_lifts(occluder_set, [points.position], [points.surface_position],
-                                                  settings.threads)
-    points = replace(points, position=positions)
-    prepared = PreparedBake(
-        settings=settings, plan=the_plan, scene_name=scene.name, vertices=occluders.vertices,
-        triangles=occluders.triangles, environment=environment, positions=positions, normals=points.normal,
-        surface=points, occluder_set=occluder_set, works=works, core_scene=core_scene,
-        lights=list(survey.light_plan.lights) if survey.light_plan is not None else [],
-        exr_directory=bpy.path.abspath(settings.exr_directory) if settings.write_exr else "",
-        sources=[ob.name for ob in selection.sources], atlas_uvs=atlas_uvs)
-    if settings.adaptive:
-        prepared.adaptive = antialiasing.AdaptiveBake(works, refiners, settings.samples_per_axis,
-                                                      antialiasing.tolerances(settings.core_resolution))
-=======
     prepared = PreparedBake(
         settings=settings, plan=the_plan, scene_name=scene.name, vertices=occluders.vertices,
         triangles=occluders.triangles, environment=environment, works=works, stream=stream,
         lights=list(survey.light_plan.lights) if survey.light_plan is not None else [],
         exr_directory=bpy.path.abspath(settings.exr_directory) if settings.write_exr else "",
-        sources=[ob.name for ob in selection.sources], mapper=mapper)
->>>>>>> streaming
+        sources=[ob.name for ob in selection.sources], mapper=mapper, occluder_set=occluder_set,
+        atlas_uvs=atlas_uvs)
+    if settings.adaptive:
+        # WIP (stream-merge): the refiners live in the tiles (TargetPoints.refiners, TilePoints.refiner);
+        # PreparedBake.compute refuses adaptive bakes until their per-tile refinement is done.
+        prepared.adaptive = antialiasing.AdaptiveBake(works, {}, settings.samples_per_axis,
+                                                      antialiasing.tolerances(settings.core_resolution))
     prepared.seconds["world"] = world_seconds
     prepared.seconds["materials"] = material_seconds
     return prepared
 
 
-<<<<<<< HEAD
-=======
-def _target_points(target: _Target, settings: BakeSettings, depsgraph, mapper, limit, left_out: dict,
-                   notes: list) -> tuple[TargetWork, TargetPoints]:
-    """One target's work (where its results go) and the maker of its tiles' shade points.  Its
-    triangles that cannot be baked are left out (recorded in ``left_out``: ``defects.checked_surface``);
-    ``notes`` gets how its surface shades, unless selected to active's sources hold the points."""
+def _target_points(target: _Target, settings: BakeSettings, depsgraph, mapper, survey, left_out: dict,
+                   notes: list, atlas_uvs: dict) -> tuple[TargetWork, TargetPoints]:
+    """One target's work (where its results go) and the maker of its tiles' shade points (with
+    its material's normals and glossy roughness).  Its triangles that cannot be baked are left out
+    (recorded in ``left_out``: ``defects.checked_surface``); ``notes`` gets how its surface shades,
+    unless selected to active's sources hold the points.  An atlas target's UVs there go into
+    ``atlas_uvs``."""
     obj = target.obj
     with export.evaluated_mesh(obj, depsgraph) as mesh:
         work = TargetWork(obj.name, settings.target, np.array(obj.matrix_world), uv_map=target.uv or "")
         cage = export.cage_mesh(mesh, obj.matrix_world) if mapper is not None else None
         if settings.needs_tangents:
-            work.tangents = _tangent_space(obj, mesh, settings, target.uv)
+            work.tangents = target_points.tangent_space(obj, mesh, settings, target.uv)
+        shading = target_points.TargetShading(survey.normals, obj.name, export.triangle_materials(mesh))
         uv = target.uv if settings.target == "IMAGE" else None
-        surface = defects.checked_surface(obj, mesh, uv, export.terminator_offset(obj), limit, left_out,
-                                          notes if mapper is None else None)
+        surface = defects.checked_surface(obj, mesh, uv, export.terminator_offset(obj), survey.occluders.precision,
+                                          left_out, notes if mapper is None else None)
+        roughness_of = target_points.target_roughness(obj, mesh, surface, settings, mapper)
+        if settings.target == "IMAGE":
+            if survey.shared is not None and survey.shared.layout is not None:  # its rectangle of the atlas
+                surface = image_layout.in_atlas(surface, survey.shared.pieces[obj.name], survey.shared)
+                atlas_uvs[obj.name] = surface.loop_uvs
+                work.uv_map = atlas.ATLAS_UV_MAP
+            if settings.margin and settings.margin_type == "ADJACENT_FACES":
+                work.topology = dataclasses.replace(export.uv_topology(mesh, target.uv), loop_uvs=surface.loop_uvs)
     if settings.target == "IMAGE":
         for texture_set in target.texture_sets:
             texture_set.triangles = surface.usable_subset(texture_set.triangles)
         work.texture_sets = target.texture_sets
-        return work, TargetPoints(surface, settings, target.texture_sets, mapper, cage)
+        return work, TargetPoints(surface, settings, target.texture_sets, mapper, cage, shading=shading,
+                                  roughness_of=roughness_of)
     work.loop_count = surface.loop_count
     work.vertex_count = len(surface.positions)
     work.loop_vertex = loop_vertices(surface)
-    return work, TargetPoints(surface, settings, None, mapper, cage)
+    return work, TargetPoints(surface, settings, None, mapper, cage, shading=shading, roughness_of=roughness_of)
 
 
->>>>>>> streaming
 def bake(context_or_scene=None, settings: BakeSettings | None = None, targets=None, progress=None,
          sources=None) -> BakeReport:
     """Plan, compute and write a bake synchronously (for scripts and ``--background``).
@@ -821,22 +538,5 @@ def bake(context_or_scene=None, settings: BakeSettings | None = None, targets=No
         prepared.close()
 
 
-<<<<<<< HEAD
-__all__ = ["BakeError", "BakeReport", "BakeSettings", "Cancelled", "PreparedBake", "bake", "plan", "prepare",
-           "describe_error"]
-=======
-def _tangent_space(obj, mesh, settings: BakeSettings, uv: str | None):
-    """The target's tangent space for the bake's UV map (attributes: the chosen or active one)."""
-    name = uv or export.uv_layer_name(mesh, settings.uv_map)
-    if name is None:
-        raise BakeError(f"'{obj.name}' has no UV map, which tangent space is built from: unwrap it, or bake "
-                        "bent normals in world or object space")
-    try:
-        return export.tangent_space(mesh, obj.matrix_world, name)
-    except ValueError as error:
-        raise BakeError(f"'{obj.name}': {error}") from None
-
-
 __all__ = ["BakeError", "BakeReport", "BakeSettings", "Cancelled", "ESTIMATE_MIN_POINTS", "PreparedBake", "bake",
            "plan", "prepare", "describe_error"]
->>>>>>> streaming

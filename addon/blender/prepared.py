@@ -58,6 +58,9 @@ class PreparedBake:
     sources: list = field(default_factory=list)  # selected to active: the sources' names
     mapper: object = None                        # selected to active: the SourceMapper the tiles use
     occluder_set: OccluderSet | None = None      # what occludes, with partial transparency (None: vertices)
+    adaptive: object = None    # antialiasing.AdaptiveBake with adaptive anti-aliasing, else None
+    refinement: object = None  # what it did (antialiasing.Summary), once computed
+    atlas_uvs: dict = field(default_factory=dict)  # atlas: {object: its UVs there}, the UV map sb_atlas
     #: Visibility and radiance in one core call for the points on their faces
     #: (``surfaces.plan_calls``), decided once for the whole bake (None: not decided yet).
     together: bool | None = None
@@ -192,6 +195,7 @@ class PreparedBake:
         (runs of neighbours spread over the bake, ``Stream.estimate``) and sets
         ``plan.timed_seconds``, the expected time of this step; ``on_estimate(seconds)`` is then
         called with it."""
+        self._refuse_adaptive()
         started = time.perf_counter()
         self.open_buffers()
         if results_of is not None:
@@ -216,6 +220,11 @@ class PreparedBake:
         self._count_points()
         self.seconds["compute"] = time.perf_counter() - started
         return Streamed(self.stream.points_done)
+
+    def _refuse_adaptive(self) -> None:
+        if self.adaptive is not None:
+            raise NotImplementedError("WIP (stream-merge): adaptive anti-aliasing is not streamed yet (its probe "
+                                      "and refinement per tile); bake with Anti-aliasing: Every Texel")
 
     def _count_points(self) -> None:
         """Each target's exact shade points and range, now that they were made."""
@@ -275,6 +284,7 @@ class PreparedBake:
     def compute_points(self, progress=None, points=None) -> dict:
         """Every shade point's results from one core call (the one-pass bake): {output: (Q, ...)}
         in the bake's order.  ``points``: only those (indices), for tests that sample a bake."""
+        self._refuse_adaptive()
         started = time.perf_counter()
         with self.core_scene() as scene:
             surface = surfaces.SurfacePoints.concatenate([p.surface for p in self.parts()])
