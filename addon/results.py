@@ -21,21 +21,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-<<<<<<< HEAD
-from . import channel_packing, margins, planning
+from . import channel_packing, planning
 from .channel_packing import PACKED
-from .outputs import DATA, REGISTRY
-from .tangent_space import SurfaceFrames
-from .texels import texel_image, udim_tile_origin
-from .vertex_samples import corners_to_vertices, samples_to_corners
-=======
-from . import planning
 from .output_buffers import CornerBuffers, TexelBuffers, group_channels
-from .outputs import REGISTRY
+from .outputs import DATA, REGISTRY
 from .tangent_space import SurfaceFrames
 from .texels import udim_tile_origin
 from .vertex_samples import corners_to_vertices
->>>>>>> streaming
 
 # --------------------------------------------------------------------------- what is baked where
 
@@ -50,14 +42,11 @@ class TextureSet:
     height: int
     triangles: np.ndarray | None = None    # loop triangles baked into it (None = all)
     tile: int | None = None                # UDIM tile number (tiled images), else None
-<<<<<<< HEAD
     owner: np.ndarray | None = None        # (H * W,) the polygon of each baked texel, -1 elsewhere (margins)
     shared: bool = False                   # a new image that other targets bake into too (atlas, shared UV map)
-=======
     buffers: TexelBuffers | None = None    # its outputs as the bake's tiles fill them
     samples: object = None                 # every sample (TexelSamples) in the bake's order: only
                                            # in the one-pass view (PreparedBake.parts)
->>>>>>> streaming
 
     @property
     def uv_origin(self) -> tuple[int, int]:
@@ -81,12 +70,8 @@ class TargetWork:
     missed: int = 0                        # ... and those whose rays found no source
     uv_map: str = ""                       # IMAGE: the UV map baked through
     tangents: object = None                # TangentSpace, where an output is in tangent space
-<<<<<<< HEAD
-    frames: list = field(default_factory=list)  # (triangle, barycentric) of the target per point, in order
     topology: object = None                # margins.UVTopology of the UV map (adjacent-faces margins)
-=======
     corners: CornerBuffers | None = None   # ATTRIBUTE: its outputs per corner as the tiles fill them
->>>>>>> streaming
 
     def surface_frames(self, part) -> SurfaceFrames:
         """Where one tile's shade points (``tiles.TilePoints``) lie on the target, for its object
@@ -121,13 +106,8 @@ class ImageRecord:
 
     name: str                  # the image
     existing: bool             # an Active Image Node's image (its other texels are kept), else a new one
-<<<<<<< HEAD
-    rgba: np.ndarray           # (H, W, 4) float32, bottom-up as Image.pixels; A = 1 where filled
-    output: str                # the registry's key (colour space, encoding), or channel_packing.PACKED
-=======
     source: Callable[[], np.ndarray]  # makes its pixels when they are written (one image at a time)
-    output: str                # the registry's key (colour space, encoding)
->>>>>>> streaming
+    output: str                # the registry's key (colour space, encoding), or channel_packing.PACKED
     tile: int | None = None    # UDIM tile number
     encoded: bool = False      # the values are already in [0, 1] as stored (a normal map's 0.5 + 0.5)
     filled: np.ndarray | None = None   # (H, W) bool texels written into an existing image (None: A > 0)
@@ -258,31 +238,21 @@ class BakeReport:
 def tile_values(results: dict, work: TargetWork, part, settings) -> dict[str, np.ndarray]:
     """One tile's core results as each output's (Q, C) float64 values in the order of its OpenEXR
     channels, in object or tangent space where asked for (bent normals, vector irradiance and SH
-    directions), as each output's registry entry turns them."""
+    directions), as each output's registry entry turns them, and encoded where the output's
+    encoding asks (bent normals as a normal map)."""
     out = {}
     for key in settings.outputs:
         values = np.array(results[key], dtype=np.float64)
         space = settings.space(key)
         if space != "WORLD":
             values = REGISTRY[key].to_space(values, space, work.surface_frames(part))
+        encoding = REGISTRY[key].encoding(settings)
+        if encoding is not None:  # a normal map's 0.5 + 0.5 (and green), in images and files alike
+            values = encoding.encode(values)
         out[key] = REGISTRY[key].exr_values(values, settings)
     return out
 
 
-<<<<<<< HEAD
-def assemble(works, results: dict, settings, bases: dict | None = None) -> Records:
-    """The records of every target's outputs (``results`` as :func:`post_process` returns them).
-    With a packing into an existing image or attribute, ``bases`` holds what it holds now:
-    {image name: (H, W, 4) bottom-up pixels} or {object name: (V or L, 4)} (``blender/images.py``)."""
-    records = Records()
-    for work in works:
-        if work.kind == "IMAGE":
-            _assemble_images(work, results, settings, records, bases or {})
-        else:
-            _assemble_attributes(work, results, settings, records, bases or {})
-    if settings.image_layout != "PER_OBJECT":
-        records.files = _shared_files(records.files, settings.atlas_name)
-=======
 def add_tile(work: TargetWork, tile, part, values: dict[str, np.ndarray]) -> None:
     """Put one tile's values (:func:`tile_values`) into the target's buffers."""
     if work.kind == "IMAGE":
@@ -293,15 +263,20 @@ def add_tile(work: TargetWork, tile, part, values: dict[str, np.ndarray]) -> Non
     work.missed += part.missed
 
 
-def assemble(works, settings) -> Records:
-    """The records of every target's outputs, from its filled buffers (their margins filled here)."""
+def assemble(works, settings, bases: dict | None = None) -> Records:
+    """The records of every target's outputs, from its filled buffers (their margins filled here).
+    With a packing into an existing image or attribute, ``bases`` holds what it holds now:
+    {image name: (H, W, 4) bottom-up pixels} or {object name: (V or L, 4)} (``blender/images.py``)."""
+    if settings.margin and settings.margin_type == "ADJACENT_FACES" and any(w.kind == "IMAGE" for w in works):
+        raise NotImplementedError(UNSTREAMED_ADJACENT_FACES)
     records = Records()
     for work in works:
         if work.kind == "IMAGE":
-            _assemble_images(work, settings, records)
+            _assemble_images(work, settings, records, bases or {})
         else:
-            _assemble_attributes(work, settings, records)
->>>>>>> streaming
+            _assemble_attributes(work, settings, records, bases or {})
+    if settings.image_layout != "PER_OBJECT":
+        records.files = _shared_files(records.files, settings.atlas_name)
     return records
 
 
@@ -354,49 +329,34 @@ def misses_note(work: TargetWork, settings) -> str:
             f"source {reach}; {fill}. Raise Extrusion or Max Ray Distance, or use a cage, to reach the sources")
 
 
-<<<<<<< HEAD
-def _rgba(values: np.ndarray, mask: np.ndarray) -> np.ndarray:
-    """(H, W, C) texel values, C in (1, 3), and the filled mask -> (H, W, 4) RGBA, alpha = mask."""
-    h, w, c = values.shape
-    rgba = np.zeros((h, w, 4), np.float32)
-    rgba[..., :3] = values if c == 3 else values[..., :1]
-    rgba[..., 3] = mask
-    rgba[~mask] = 0.0
-    return rgba
+#: WIP (stream-merge): what a streamed bake cannot do yet.
+UNSTREAMED_ADJACENT_FACES = ("WIP (stream-merge): the Adjacent Faces margin of a streamed bake is not done yet "
+                             "(each texel's owner per tile, margins.plan over the finished buffers); use Margin "
+                             "Type Extend")
 
 
-def _assemble_images(work: TargetWork, results: dict, settings, records: Records, bases: dict) -> None:
-    packing = settings.packing
+def _assemble_images(work: TargetWork, settings, records: Records, bases: dict) -> None:
     for texture_set in work.texture_sets:
-        samples = texture_set.samples
-        owner = None if texture_set.owner is None else texture_set.owner.reshape(samples.height, samples.width)
-        margin = margins.plan(samples.mask, settings.margin, settings.margin_type, owner, work.topology,
-                              texture_set.uv_origin)
-        mask = margin.filled
-        texels = {}   # output -> (H, W, C) in OpenEXR channel order, as written
+        buffers = texture_set.buffers
+        if buffers.filled is None:
+            buffers.finish()
         for key in settings.outputs:
             layout = REGISTRY[key]
-            values = results[key][work.start:work.stop][texture_set.start - work.start:texture_set.stop - work.start]
-            encoding = layout.encoding(settings)
-            if encoding is not None:  # a normal map's 0.5 + 0.5 (and green) in images and files
-                values = encoding.encode(np.asarray(values, dtype=np.float64))
-            for group, group_values in layout.split(values, settings).items():
-                image = margin.apply(texel_image(group_values, samples)[0])
+            encoded = layout.encoding(settings) is not None  # tile_values encoded it (a normal map's 0.5 + 0.5)
+            for group, channels in group_channels(key, settings).items():
                 name = texture_set.image_name or layout.image_name(texture_set.base, group)
-                records.images.append(ImageRecord(name, texture_set.image_name is not None, _rgba(image, mask), key,
-                                                  texture_set.tile, encoded=encoding is not None,
-                                                  shared=texture_set.shared))
-            if settings.write_exr or packing:
-                texels[key] = margin.apply(texel_image(layout.exr_values(values, settings), samples)[0])
+                records.images.append(ImageRecord(name, texture_set.image_name is not None,
+                                                  lambda b=buffers, k=key, c=channels: b.group_rgba(k, c), key,
+                                                  texture_set.tile, encoded=encoded, shared=texture_set.shared))
             if settings.write_exr:
-                pixels = np.concatenate([texels[key], mask[..., None].astype(np.float32)], axis=2)
-                pixels[~mask] = 0.0
                 records.files.append(FileRecord(work.object_name, key, texture_set.image_name or texture_set.base,
-                                                texture_set.tile, pixels, layout.channels(settings) + ("A",),
-                                                settings.core_resolution, settings.file_format, layout.colour_data,
-                                                None if encoding is not None else layout.integer_encoding))
-        if packing:
-            _assemble_packed(work, texture_set, texels, mask, settings, records, bases)
+                                                texture_set.tile, buffers.pixels[key],
+                                                layout.channels(settings) + ("A",), settings.core_resolution,
+                                                settings.file_format, layout.colour_data,
+                                                None if encoded else layout.integer_encoding))
+        if settings.packing:
+            texels = {key: buffers.pixels[key][..., :-1] for key in settings.outputs}
+            _assemble_packed(work, texture_set, texels, buffers.filled, settings, records, bases)
 
 
 def _assemble_packed(work, texture_set, texels: dict, mask: np.ndarray, settings, records: Records,
@@ -409,8 +369,8 @@ def _assemble_packed(work, texture_set, texels: dict, mask: np.ndarray, settings
         raise ValueError(f"image '{settings.pack_into}' is {base.shape[1]}x{base.shape[0]}, the bake "
                          f"{mask.shape[1]}x{mask.shape[0]}: bake at its size to pack into it")
     rgba = channel_packing.pack(packing, texels, mask, base)
-    records.images.append(ImageRecord(name, bool(settings.pack_into), rgba, PACKED, texture_set.tile, encoded=True,
-                                      filled=mask, shared=texture_set.shared))
+    records.images.append(ImageRecord(name, bool(settings.pack_into), lambda: rgba, PACKED, texture_set.tile,
+                                      encoded=True, filled=mask, shared=texture_set.shared))
     if settings.write_exr:
         channels = channel_packing.file_channels(packing)
         records.files.append(FileRecord(work.object_name, PACKED, settings.pack_into or texture_set.base,
@@ -419,49 +379,19 @@ def _assemble_packed(work, texture_set, texels: dict, mask: np.ndarray, settings
                                         coverage_alpha=False, filled=mask))
 
 
-def _assemble_attributes(work: TargetWork, results: dict, settings, records: Records, bases: dict) -> None:
-    for key in settings.outputs:
-        layout = REGISTRY[key]
-        values = results[key][work.start:work.stop]
-        for group, group_values in layout.split(values, settings).items():
-=======
-def _assemble_images(work: TargetWork, settings, records: Records) -> None:
-    for texture_set in work.texture_sets:
-        buffers = texture_set.buffers
-        if buffers.filled is None:
-            buffers.finish()
-        for key in settings.outputs:
-            layout = REGISTRY[key]
-            for group, channels in group_channels(key, settings).items():
-                name = texture_set.image_name or layout.image_name(texture_set.base, group)
-                records.images.append(ImageRecord(name, texture_set.image_name is not None,
-                                                  lambda b=buffers, k=key, c=channels: b.group_rgba(k, c), key,
-                                                  texture_set.tile))
-            if settings.write_exr:
-                records.files.append(FileRecord(work.object_name, key, texture_set.image_name or texture_set.base,
-                                                texture_set.tile, buffers.pixels[key],
-                                                layout.channels(settings) + ("A",), settings.core_resolution))
-
-
-def _assemble_attributes(work: TargetWork, settings, records: Records) -> None:
-    buffers = work.corners
+def _assemble_attributes(work: TargetWork, settings, records: Records, bases: dict) -> None:
     for key in settings.outputs:
         layout = REGISTRY[key]
         for group, channels in group_channels(key, settings).items():
-            corners = buffers.values[key][:, channels]
-            if settings.attribute_domain == "POINT":
-                data, _ = corners_to_vertices(corners, work.loop_vertex, work.vertex_count, buffers.present)
-            else:
-                data = corners
->>>>>>> streaming
             records.attributes.append(AttributeRecord(work.object_name,
                                                       layout.attribute_name(settings.attribute_prefix, group), key,
-                                                      settings.attribute_domain, _per_domain(work, group_values,
-                                                                                             settings)))
+                                                      settings.attribute_domain,
+                                                      _per_domain(work, work.corners.values[key][:, channels],
+                                                                  settings)))
     packing = settings.packing
     if packing:  # e.g. AO into the red channel of a colour attribute
-        by_output = {key: _per_domain(work, REGISTRY[key].exr_values(results[key][work.start:work.stop], settings),
-                                      settings) for key in channel_packing.outputs_needed(packing)}
+        by_output = {key: _per_domain(work, work.corners.values[key], settings)
+                     for key in channel_packing.outputs_needed(packing)}
         base = bases.get(work.object_name) if settings.pack_into else None
         filled = np.ones(len(next(iter(by_output.values()))), bool)
         data = channel_packing.pack(packing, by_output, filled, base)
@@ -470,10 +400,9 @@ def _assemble_attributes(work: TargetWork, settings, records: Records) -> None:
                                                   settings.attribute_domain, data, existing=bool(settings.pack_into)))
 
 
-def _per_domain(work: TargetWork, values: np.ndarray, settings) -> np.ndarray:
-    """A target's per-point values (Q, C) per vertex (corners averaged, as Cycles) or per corner."""
-    corners, present = samples_to_corners(values, work.points, work.loop_count)
+def _per_domain(work: TargetWork, corners: np.ndarray, settings) -> np.ndarray:
+    """A target's per-corner values (L, C) per vertex (corners averaged, as Cycles) or per corner."""
     if settings.attribute_domain == "POINT":
-        data, _ = corners_to_vertices(corners, work.loop_vertex, work.vertex_count, present)
+        data, _ = corners_to_vertices(corners, work.loop_vertex, work.vertex_count, work.corners.present)
         return data
     return corners

@@ -20,12 +20,12 @@ import numpy as np
 from .. import core, output_files, planning
 from .. import surface_integration as surfaces
 from ..outputs import REGISTRY
-from ..results import BakeReport, add_tile, assemble, baked_outputs, misses_note, tile_values
+from ..results import UNSTREAMED_ADJACENT_FACES, BakeReport, add_tile, assemble, baked_outputs, misses_note, tile_values
 from ..settings import BakeSettings
 from ..streaming import Stream
 from ..texels import joined_samples
 from ..transparency import OccluderSet
-from . import defects, images
+from . import defects, image_layout, images
 from .errors import BakeError
 
 # Bakes of fewer points take well under a second: they are not worth timing beforehand.
@@ -222,9 +222,13 @@ class PreparedBake:
         return Streamed(self.stream.points_done)
 
     def _refuse_adaptive(self) -> None:
+        """WIP (stream-merge): refuse what a streamed bake cannot do yet, before any work."""
         if self.adaptive is not None:
             raise NotImplementedError("WIP (stream-merge): adaptive anti-aliasing is not streamed yet (its probe "
                                       "and refinement per tile); bake with Anti-aliasing: Every Texel")
+        if self.settings.margin and self.settings.margin_type == "ADJACENT_FACES" and any(
+                w.kind == "IMAGE" for w in self.works):
+            raise NotImplementedError(UNSTREAMED_ADJACENT_FACES)
 
     def _count_points(self) -> None:
         """Each target's exact shade points and range, now that they were made."""
@@ -324,8 +328,14 @@ class PreparedBake:
             self._fill_from_points(results)
         report = BakeReport(plan=self.plan, shade_points=self.shade_points, core_path=self.core_path)
         report.misses = {w.object_name: (w.missed, w.sampled) for w in self.works if w.sampled}
+        overlap = image_layout.overlaps(self.works) if self.settings.image_layout != "PER_OBJECT" else None
+        if overlap:
+            report.warnings.append(overlap)
         report.warnings.extend(misses_note(w, self.settings) for w in self.works if w.missed)
-        records = assemble(self.works, self.settings)
+        try:
+            records = assemble(self.works, self.settings, images.pack_bases(self.settings, self.works))
+        except ValueError as error:  # a packing into an image of another size
+            raise BakeError(str(error)) from None
         if records.files:
             try:
                 if staging is None:
@@ -334,10 +344,12 @@ class PreparedBake:
                 else:
                     report.output_files = output_files.stage(records.files, staging, previews)
             except (OSError, RuntimeError) as error:
-                raise BakeError(f"could not write the OpenEXR files (nothing was written): {error}") from None
+                raise BakeError(f"could not write the files (nothing was written): {error}") from None
             report.files = [str(f.path) for f in report.output_files]
         if blender_images:
             report.images = images.write_images(records.images, report.warnings)
+        if self.atlas_uvs:
+            image_layout.write_atlas_uv_maps(self.atlas_uvs, report.warnings)
         report.attributes = images.write_attributes(records.attributes, report.warnings)
         report.baked = baked_outputs(self.works, self.settings)
         self.seconds["write"] = time.perf_counter() - started
