@@ -2,33 +2,14 @@
 
 A shard writes two files into ``DIR/shards/``, where DIR is the bake's ``--out`` folder:
 
-<<<<<<< HEAD
-    <request>.<I>-of-<N>.npz    its points' core results (float64, as the core returned them) and
-                                their indices in the bake's shade points; with adaptive
-                                anti-aliasing also its probed texels (refined_texels, _counts,
-                                _flags) and their footprints' values (refined_output_<output>)
-=======
     <request>.<I>-of-<N>.npz    its points' core results (float64, as the core returned them),
                                 tile by tile, and the points of each of its tiles
->>>>>>> streaming
     <request>.<I>-of-<N>.json   its manifest (below), renamed into place after the .npz
 
 ``<request>`` is the request's id: a hash of what is baked (the .blend's path, scene, objects and
 every resolved setting), not of how the command line spelled it, so the shards of one request
 from different working directories or flag orders agree.  Rerunning a shard replaces its files.
 
-<<<<<<< HEAD
-Manifest (``"format": 1``): format, kind ("silhouette-bake shard"), request {id, blend_file,
-blend_sha256, scene, arguments, out_dir, save_blend}, shard {index, count, points (all it
-integrated for its own texels: its one-point run and, with adaptive anti-aliasing, their probes
-and footprints), first_pass_points, neighbourhood_points (the one-point results of other
-shards' texels it integrated to decide its own), start, stop, total_points, expected_share},
-points_sha256 (of every shade point's position and normal, so
-that a merge refuses shards baked from other shade points), outputs, data {file, sha256, bytes},
-core_path, objects {name: points of this shard}, timings {open, prepare, world, scene, partition,
-integrate, integrate_cpu (CPU seconds of all threads), write, total}, versions, host, started,
-finished.
-=======
 Manifest (``"format": 2``): format, kind ("silhouette-bake shard"), request {id, blend_file,
 blend_sha256, scene, arguments, out_dir, save_blend}, shard {index, count, points, start, stop
 (its run [start, stop) of the bake's tiles), tiles (how many the bake has), tile_budget,
@@ -39,7 +20,6 @@ sha256, bytes}, core_path, objects {name: points of this shard}, timings {open, 
 scene, partition, integrate, integrate_cpu (CPU seconds of all threads), write, total}, versions,
 host, started, finished.  The data file holds each output's results of its points, tile after
 tile, and ``tile_points``, the points of each of its tiles.
->>>>>>> streaming
 """
 from __future__ import annotations
 

@@ -240,41 +240,9 @@ class MergeRun(Run):
             raise UsageError("the shade points of this bake differ from the shards' (another Blender or add-on "
                              "version than the shards ran with?): rebake them; nothing was written")
         t0 = time.perf_counter()
-<<<<<<< HEAD
-        total = prepared.shade_points
-        results, covered, parts, refinements = {}, np.zeros(total, np.int64), [], []
-        for _path, data in self.shards:
-            with np.load(folder / data["data"]["file"]) as stored:
-                indices = stored["indices"]
-                covered[indices] += 1
-                for name in prepared.settings.outputs:
-                    values = stored[f"output_{name}"]
-                    if name not in results:
-                        results[name] = np.zeros((total,) + values.shape[1:], values.dtype)
-                    results[name][indices] = values
-                if "refined_texels" in stored.files:
-                    refinements.append({key: stored[key] for key in stored.files if key.startswith("refined_")})
-            parts.append((indices, data["timings"].get("integrate", 0.0)))
-        if total and not np.all(covered == 1):
-            raise UsageError(f"the shards in {folder} do not cover every shade point once "
-                             f"({int((covered == 0).sum())} missing, {int((covered > 1).sum())} twice); "
-                             "nothing was written")
-        if not total:
-            results = {name: np.zeros((0,)) for name in prepared.settings.outputs}
-        elif prepared.adaptive is not None:  # the probed and refined texels (addon/antialiasing.py)
-            from .. import antialiasing
-
-            try:
-                refinement = antialiasing.assembled(prepared.adaptive, results, refinements)
-            except ValueError as error:
-                raise UsageError(f"the shards in {folder} cannot be merged: {error} (another add-on version?); "
-                                 "rebake them; nothing was written") from None
-            results = prepared.refine(results, refinement=refinement)
-=======
         stored = ShardResults(folder, self.shards)
         streamed = prepared.compute(results_of=stored)
         stored.finish()
->>>>>>> streaming
         prepared.core_path = next((d["core_path"] for _, d in self.shards if d["core_path"]), "nothing to integrate")
         prepared.seconds["compute"] = sum(seconds for _, _, seconds in stored.parts)
         self.timings["read_shards"] = time.perf_counter() - t0

@@ -160,31 +160,13 @@ class ShardRun(Run):
 
         settings = prepared.settings
         self.bounds = (0, 0)
-<<<<<<< HEAD
-        self.refinement, self.extra_points, self.neighbourhood_points = None, 0, 0
-        arguments = prepared.integrate_arguments()  # what the one-shot bake's compute() passes
-=======
         shard_tiles(prepared, count)
         tiles = prepared.stream.tiles
->>>>>>> streaming
         t0 = time.perf_counter()
         with prepared.core_scene() as scene:
             self.timings["scene"] = time.perf_counter() - t0
             t0 = time.perf_counter()
-<<<<<<< HEAD
-            positions, normals = prepared.positions, prepared.normals
-            roughness = prepared.surface_points().roughness if "glossy" in settings.outputs else None
-
-            def measure(points):
-                per_point = {} if roughness is None else {"roughness": roughness[points]}  # glossy's
-                stats = scene.integrate(positions[points], normals[points], return_stats=True, **arguments,
-                                        **per_point)["stats"]
-                return point_cost(stats, settings.core_resolution)
-
-            parts = partition(core.coherent_order(positions), count, measure)
-=======
             bounds, shares, sampled = partition_tiles(prepared, scene, count)
->>>>>>> streaming
             self.timings["partition"] = time.perf_counter() - t0
             self.bounds = (int(bounds[index]), int(bounds[index + 1]))
             mine = tiles[self.bounds[0]:self.bounds[1]]
@@ -203,36 +185,12 @@ class ShardRun(Run):
                     found[name].append(np.asarray(results[name]))
 
             t0, cpu0 = time.perf_counter(), time.process_time()
-<<<<<<< HEAD
-            self.refinement, self.extra_points, self.neighbourhood_points = None, 0, 0
-            if len(indices):
-                # Adaptive anti-aliasing decides a texel from its neighbours too: integrate them as well.
-                needed = prepared.adaptive.neighbourhood(indices) if prepared.adaptive is not None else indices
-                progress = Progress(self.stderr)
-                try:
-                    with prepared.opaque_scene():  # the passes reuse one core Scene
-                        found = prepared.integrate_points(needed, progress=progress)
-                        core_path = prepared.core_path
-                        self.neighbourhood_points = int(len(needed) - len(indices))
-                        if prepared.adaptive is not None:
-                            self.refinement = self._refine(prepared, needed, found, indices)
-                            self.extra_points = prepared.adaptive.summary(self.refinement).extra_points
-                finally:
-                    progress.finish()
-                results = found
-                if prepared.adaptive is not None:  # this shard's own points, in its order
-                    at = np.searchsorted(needed, indices)
-                    results = {name: np.asarray(values)[at] for name, values in found.items()}
-            else:
-                results, core_path = {name: np.zeros((0,)) for name in settings.outputs}, ""
-=======
             progress = Progress(self.stderr)
             try:
-                with prepared.session(scene) as session:
-                    prepared.stream.run(prepared.core_integrator(session), keep, progress, tiles=mine)
+                with prepared.sessions(scene) as sessions:
+                    prepared.stream.run(prepared.core_integrator(sessions), keep, progress, tiles=mine)
             finally:
                 progress.finish()
->>>>>>> streaming
             self.timings["integrate"] = time.perf_counter() - t0
             # CPU seconds of all the process's threads: less disturbed by other work on the machine.
             self.timings["integrate_cpu"] = time.process_time() - cpu0
@@ -240,37 +198,13 @@ class ShardRun(Run):
         self.points_sha256 = digest.hexdigest()
         return results, np.asarray(counts, np.int64), float(shares[index]), prepared.core_path
 
-<<<<<<< HEAD
-    def _refine(self, prepared, needed, found, indices):
-        """Adaptive anti-aliasing of this shard's texels, from the one-point results of them and
-        their neighbourhood (``addon/antialiasing.py``): as the one-shot bake decides and
-        integrates them (``PreparedBake.refine_points``)."""
-        import numpy as np
-
-        full = {}
-        for name, values in found.items():
-            values = np.asarray(values)
-            full[name] = np.zeros((prepared.shade_points,) + values.shape[1:], values.dtype)
-            full[name][needed] = values
-        return prepared.refine_points(full, points=np.asarray(indices))
-
-    def _stage_data(self, staging, stem: str, indices, results) -> tuple[str, str, int]:
-=======
     def _stage_data(self, staging, stem: str, counts, results) -> tuple[str, str, int]:
->>>>>>> streaming
         import numpy as np
 
         name = f"{stem}.npz"
         path = staging.path(name)
-        arrays = {"indices": indices, **{f"output_{k}": np.asarray(v) for k, v in results.items()}}
-        if self.refinement is not None:  # adaptive anti-aliasing: this shard's probed texels
-            arrays.update(refinement_arrays(self.refinement))
         with open(path, "wb") as handle:
-<<<<<<< HEAD
-            np.savez(handle, **arrays)
-=======
             np.savez(handle, tile_points=counts, **{f"output_{k}": np.asarray(v) for k, v in results.items()})
->>>>>>> streaming
         return name, manifest.file_sha256(path), path.stat().st_size
 
     def _manifest(self, request, record, prepared, index, count, counts, share, core_path, data) -> dict:
@@ -280,19 +214,11 @@ class ShardRun(Run):
                      for work, (start, stop) in zip(prepared.works, prepared.stream.ranges, strict=True)}
         return {
             "format": manifest.FORMAT, "kind": manifest.KIND, "request": record,
-<<<<<<< HEAD
-            "shard": {"index": index, "count": count, "points": int(len(indices)) + self.extra_points,
-                      "first_pass_points": int(len(indices)), "neighbourhood_points": self.neighbourhood_points,
-                      "start": self.bounds[0], "stop": self.bounds[1], "total_points": prepared.shade_points,
-                      "expected_share": share},
-            "points_sha256": manifest.points_sha256(prepared.positions, prepared.normals),
-=======
             "shard": {"index": index, "count": count, "points": int(counts.sum()), "start": self.bounds[0],
                       "stop": self.bounds[1], "tiles": len(prepared.stream.tiles),
                       "tile_budget": prepared.stream.targets[0].budget if prepared.stream.targets else 0,
                       "expected_points": prepared.stream.expected_points, "expected_share": share},
             "inputs_sha256": manifest.inputs_sha256(prepared), "points_sha256": self.points_sha256,
->>>>>>> streaming
             "outputs": list(prepared.settings.outputs), "data": data, "core_path": core_path,
             "objects": points_of, "timings": dict(self.timings), "versions": versions(),
             "host": platform.node(), "started": iso_time(self.started), "finished": iso_time(time.time()),
