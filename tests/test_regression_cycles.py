@@ -174,12 +174,7 @@ def _bake_ours(scene_name, obj, attribute, footprint, n, subset):
         pixel = texture_set.samples.pixel
         width = texture_set.width
         keep = np.flatnonzero((pixel % width % subset == 0) & (pixel // width % subset == 0))
-<<<<<<< HEAD
-        part = prepared.subset(keep)
-        results = part.compute()
-=======
         results = prepared.compute_points(points=keep)
->>>>>>> streaming
         seconds = time.perf_counter() - started
         pixels = pixel[keep]
         for kind, (flat, _) in refs.items():

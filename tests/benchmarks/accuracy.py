@@ -224,11 +224,7 @@ def measure_case(case: Case, args) -> CaseResult:
     compare = pixel[keep]
     if not np.array_equal(np.sort(pixel), covered):
         raise RuntimeError(f"{case.label}: the engine covers other texels than Cycles")
-<<<<<<< HEAD
-    points = prepared.subset(keep)
-=======
     points = types.SimpleNamespace(positions=prepared.positions[keep], normals=prepared.normals[keep])
->>>>>>> streaming
     extrapolation = len(pixel) / len(keep)
     truth = _values(flat[compare], case.kind)
     scale = float(truth.mean()) if case.kind == "irradiance" else 1.0
@@ -282,8 +278,9 @@ def measure_case(case: Case, args) -> CaseResult:
         plain, plain_prepare, _ = timed(
             lambda: engine.prepare(bpy.context.scene, _settings(case, entry, WITHOUT_K, footprint, case.without),
                                    [case.target]), args.repeats)
+        plain.parts()  # every tile's points at once (the one-pass view): plain_set.samples
         (plain_set,) = plain.works[0].texture_sets
-        output, wall, cpu = timed(plain.compute, args.repeats)
+        output, wall, cpu = timed(plain.compute_points, args.repeats)
         values = np.asarray(output[case.kind]).reshape(len(plain.positions), -1)
         image, _ = texel_image(values, plain_set.samples)
         add("ours_without", WITHOUT_K, image.reshape(width * height, -1)[compare], plain_prepare + wall, cpu)
