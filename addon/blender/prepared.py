@@ -197,6 +197,8 @@ class PreparedBake:
         called with it."""
         self._refuse_adaptive()
         started = time.perf_counter()
+        if results_of is None:
+            self.calls_together()  # WIP: may make the one-pass view, whose counts open_buffers() then resets
         self.open_buffers()
         if results_of is not None:
             try:
