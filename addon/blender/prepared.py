@@ -277,6 +277,22 @@ class PreparedBake:
                     texture_set.samples = joined_samples(mine, texture_set.width, texture_set.height)
         return self._parts
 
+    def surface_points(self) -> surfaces.SurfacePoints:
+        """Every shade point as ``addon/surface_integration.py`` integrates it, in the bake's order
+        (the one-pass view)."""
+        return surfaces.SurfacePoints.concatenate([p.surface for p in self.parts()])
+
+    def first_pass_range(self, index: int) -> tuple[int, int]:
+        """Target ``index``'s shade points in the bake's order: (start, stop), once they were made
+        (by compute or the one-pass view)."""
+        return self.works[index].start, self.works[index].stop
+
+    def integrated_points(self, index: int) -> int:
+        """Shade points integrated for target ``index`` (WIP, stream-merge: with adaptive
+        anti-aliasing its probes and footprints are to be added here, as main does)."""
+        start, stop = self.first_pass_range(index)
+        return stop - start
+
     @property
     def positions(self) -> np.ndarray:
         """(Q, 3) every shade point's position, in the bake's order (the one-pass view)."""
@@ -293,7 +309,7 @@ class PreparedBake:
         self._refuse_adaptive()
         started = time.perf_counter()
         with self.core_scene() as scene:
-            surface = surfaces.SurfacePoints.concatenate([p.surface for p in self.parts()])
+            surface = self.surface_points()
             if points is not None:
                 surface = surface.subset(np.asarray(points, np.int64))
             if not len(surface):
