@@ -94,11 +94,14 @@ class PreparedBake:
     def calls_together(self) -> bool:
         """Whether the bake's points on their faces take visibility and radiance in one core call
         (so when none of its points is lifted), decided once for every tile.
-        WIP (stream-merge): where preparing did not decide it, this makes every tile's points (the
-        one-pass view) to look; a streamed bake must decide it before its first tile instead (from
-        the targets' geometry: any smooth triangle under a texel with a terminator offset > 0)."""
+        WIP (stream-merge): where preparing did not decide it, this makes the tiles' points one by
+        one (memory stays one tile's; the time of making them, selected to active's rays included,
+        is paid twice, up to the first tile with a lifted point); it should be decided before the
+        first tile from the targets' geometry instead (a smooth triangle under a texel, with a
+        terminator offset > 0)."""
         if self.together is None:
-            self.together = not any(part.surface.lifted.any() for part in self.parts())
+            parts = self._parts if self._parts is not None else (self.stream.make(t) for t in self.stream.tiles)
+            self.together = not any(part.surface.lifted.any() for part in parts)
         return self.together
 
     def points_within(self) -> tuple[np.ndarray, np.ndarray]:
@@ -197,16 +200,18 @@ class PreparedBake:
         called with it."""
         self._refuse_adaptive()
         started = time.perf_counter()
-        if results_of is None:
-            self.calls_together()  # WIP: may make the one-pass view, whose counts open_buffers() then resets
-        self.open_buffers()
         if results_of is not None:
+            self.open_buffers()
             try:
                 self.stream.run(results_of, self.consume, progress)
             finally:
                 self._drop_lift_scene()
         else:
             with self.core_scene() as scene:
+                # WIP: makes the tiles' points once more (inside core_scene, so that selected to
+                # active's rays share the occluders' scene).
+                self.calls_together()
+                self.open_buffers()
                 if self.stream.expected_points > ESTIMATE_MIN_POINTS:
                     estimate = self.stream.estimate(scene, self.integrate_arguments())
                     if estimate is not None:
