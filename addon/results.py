@@ -21,9 +21,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import channel_packing, planning
+from . import channel_packing, margins, planning
 from .channel_packing import PACKED
-from .output_buffers import CornerBuffers, TexelBuffers, group_channels
+from .output_buffers import CornerBuffers, TexelBuffers, group_channels, rgba
 from .outputs import DATA, REGISTRY
 from .tangent_space import SurfaceFrames
 from .texels import udim_tile_origin
@@ -87,6 +87,8 @@ class TargetWork:
         if self.kind == "IMAGE":
             for texture_set in self.texture_sets:
                 texture_set.buffers = TexelBuffers(texture_set.width, texture_set.height, channels, settings.margin)
+                if settings.margin and settings.margin_type == "ADJACENT_FACES":
+                    texture_set.owner = np.full(texture_set.width * texture_set.height, -1, np.int32)
         else:
             self.corners = CornerBuffers(self.loop_count, channels)
 
@@ -256,7 +258,11 @@ def tile_values(results: dict, work: TargetWork, part, settings) -> dict[str, np
 def add_tile(work: TargetWork, tile, part, values: dict[str, np.ndarray]) -> None:
     """Put one tile's values (:func:`tile_values`) into the target's buffers."""
     if work.kind == "IMAGE":
-        work.texture_sets[tile.texture_set].buffers.add(part.samples, values)
+        texture_set = work.texture_sets[tile.texture_set]
+        texture_set.buffers.add(part.samples, values)
+        if part.owners is not None:
+            pixels, polygons = part.owners
+            texture_set.owner[pixels] = polygons
     else:
         work.corners.add(part.points.target, values)
     work.sampled += part.sampled
@@ -267,8 +273,6 @@ def assemble(works, settings, bases: dict | None = None) -> Records:
     """The records of every target's outputs, from its filled buffers (their margins filled here).
     With a packing into an existing image or attribute, ``bases`` holds what it holds now:
     {image name: (H, W, 4) bottom-up pixels} or {object name: (V or L, 4)} (``blender/images.py``)."""
-    if settings.margin and settings.margin_type == "ADJACENT_FACES" and any(w.kind == "IMAGE" for w in works):
-        raise NotImplementedError(UNSTREAMED_ADJACENT_FACES)
     records = Records()
     for work in works:
         if work.kind == "IMAGE":
@@ -329,34 +333,64 @@ def misses_note(work: TargetWork, settings) -> str:
             f"source {reach}; {fill}. Raise Extrusion or Max Ray Distance, or use a cage, to reach the sources")
 
 
-#: WIP (stream-merge): what a streamed bake cannot do yet.
-UNSTREAMED_ADJACENT_FACES = ("WIP (stream-merge): the Adjacent Faces margin of a streamed bake is not done yet "
-                             "(each texel's owner per tile, margins.plan over the finished buffers); use Margin "
-                             "Type Extend")
+class _AdjacentFaces:
+    """A texture set's buffers with Blender's adjacent-faces margin (``addon/margins.py``), planned
+    from its finished coverage and texel owners and applied to each output's image.
+    WIP (stream-merge): the margin reads the buffers' float32 texels (main's one-pass bake read
+    float64 ones), and applying it makes each output's whole image in float64 at once."""
+
+    def __init__(self, work: TargetWork, texture_set, settings):
+        buffers = texture_set.buffers
+        self.buffers = buffers
+        owner = texture_set.owner.reshape(buffers.height, buffers.width)
+        self.plan = margins.plan(buffers.covered, settings.margin, settings.margin_type, owner, work.topology,
+                                 texture_set.uv_origin)
+        self.filled = self.plan.filled
+        self._images: dict = {}
+
+    def image(self, key: str) -> np.ndarray:
+        """(H, W, C) float32 values of output ``key`` in OpenEXR channel order, margin filled."""
+        if key not in self._images:
+            self._images[key] = self.plan.apply(self.buffers.pixels[key][..., :-1]).astype(np.float32)
+        return self._images[key]
+
+    def file_pixels(self, key: str) -> np.ndarray:
+        pixels = np.concatenate([self.image(key), self.filled[..., None].astype(np.float32)], axis=2)
+        pixels[~self.filled] = 0.0
+        return pixels
+
+    def group_rgba(self, key: str, channels: list[int]) -> np.ndarray:
+        return rgba(self.image(key)[..., channels], self.filled)
 
 
 def _assemble_images(work: TargetWork, settings, records: Records, bases: dict) -> None:
     for texture_set in work.texture_sets:
         buffers = texture_set.buffers
-        if buffers.filled is None:
-            buffers.finish()
+        if settings.margin and settings.margin_type == "ADJACENT_FACES":
+            source = _AdjacentFaces(work, texture_set, settings)
+            pixels_of, filled = source.file_pixels, source.filled
+        else:
+            if buffers.filled is None:
+                buffers.finish()
+            source, filled = buffers, buffers.filled
+            pixels_of = buffers.pixels.__getitem__
         for key in settings.outputs:
             layout = REGISTRY[key]
             encoded = layout.encoding(settings) is not None  # tile_values encoded it (a normal map's 0.5 + 0.5)
             for group, channels in group_channels(key, settings).items():
                 name = texture_set.image_name or layout.image_name(texture_set.base, group)
                 records.images.append(ImageRecord(name, texture_set.image_name is not None,
-                                                  lambda b=buffers, k=key, c=channels: b.group_rgba(k, c), key,
+                                                  lambda b=source, k=key, c=channels: b.group_rgba(k, c), key,
                                                   texture_set.tile, encoded=encoded, shared=texture_set.shared))
             if settings.write_exr:
                 records.files.append(FileRecord(work.object_name, key, texture_set.image_name or texture_set.base,
-                                                texture_set.tile, buffers.pixels[key],
+                                                texture_set.tile, pixels_of(key),
                                                 layout.channels(settings) + ("A",), settings.core_resolution,
                                                 settings.file_format, layout.colour_data,
                                                 None if encoded else layout.integer_encoding))
         if settings.packing:
-            texels = {key: buffers.pixels[key][..., :-1] for key in settings.outputs}
-            _assemble_packed(work, texture_set, texels, buffers.filled, settings, records, bases)
+            texels = {key: pixels_of(key)[..., :-1] for key in settings.outputs}
+            _assemble_packed(work, texture_set, texels, filled, settings, records, bases)
 
 
 def _assemble_packed(work, texture_set, texels: dict, mask: np.ndarray, settings, records: Records,

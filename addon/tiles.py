@@ -67,6 +67,7 @@ class TilePoints:
     missed: int = 0                     # ... and those whose ray found no source
     surface: surfaces.SurfacePoints | None = None  # the points with their faces, material normals, roughness
     refiner: object = None              # adaptive anti-aliasing: the refiner of these texels' footprints
+    owners: tuple | None = None         # Adjacent Faces margins: (flat texels, the polygon owning each)
 
     def __len__(self) -> int:
         return len(self.points)
@@ -287,7 +288,19 @@ class TargetPoints:
             tile.refiner.roughness_of = self.roughness_of
         tile.surface = surface_points(points, self.surface, self.mapper,
                                       None if normals_of is None else normals_of(samples, points), self.roughness_of)
+        if settings.margin and settings.margin_type == "ADJACENT_FACES":
+            tile.owners = self._owners(texture_set, samples, triangles, window)
         return tile
+
+    def _owners(self, texture_set, samples, triangles, window) -> tuple[np.ndarray, np.ndarray]:
+        """(flat texels, the polygon that owns each) of a tile's baked texels, as the adjacent-faces
+        margin reads them (``addon/margins.py``): the polygon under a texel's sample, or where n x n
+        points of a texel may lie on several triangles, under its centre."""
+        settings = self.settings
+        if settings.first_pass_footprint == "TEXEL" and settings.first_pass_samples > 1:
+            samples = rasterize_uv(self.builder.triangle_uvs, texture_set.width, texture_set.height,
+                                   triangles=triangles, uv_origin=texture_set.uv_origin, window=window)
+        return samples.pixel, self.surface.triangle_polygons[samples.triangle]
 
     def _triangles_near(self, index: int, window) -> np.ndarray:
         """The triangles of the texture set that may cover samples of ``window``: its bin, or for a

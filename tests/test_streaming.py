@@ -65,7 +65,8 @@ def test_tiles_write_what_one_pass_writes(samples_per_axis, footprint):
     mesh = heightfield()
     width, height, margin = 61, 47, 3
     settings = BakeSettings(outputs=("ao", "bent_normal"), samples_per_axis=samples_per_axis,
-                            texel_footprint=footprint, margin=margin, antialiasing="EVERY_TEXEL")
+                            texel_footprint=footprint, margin=margin, antialiasing="EVERY_TEXEL",
+                            margin_type="EXTEND")
     outputs = ("ao", "bent_normal")
     with Scene(mesh.positions, mesh.triangle_vertices) as scene:
         samples, whole = one_pass(mesh, width, height, settings, scene, outputs)

@@ -20,7 +20,7 @@ import numpy as np
 from .. import core, output_files, planning
 from .. import surface_integration as surfaces
 from ..outputs import REGISTRY
-from ..results import UNSTREAMED_ADJACENT_FACES, BakeReport, add_tile, assemble, baked_outputs, misses_note, tile_values
+from ..results import BakeReport, add_tile, assemble, baked_outputs, misses_note, tile_values
 from ..settings import BakeSettings
 from ..streaming import Stream
 from ..texels import joined_samples
@@ -233,9 +233,6 @@ class PreparedBake:
         if self.adaptive is not None:
             raise NotImplementedError("WIP (stream-merge): adaptive anti-aliasing is not streamed yet (its probe "
                                       "and refinement per tile); bake with Anti-aliasing: Every Texel")
-        if self.settings.margin and self.settings.margin_type == "ADJACENT_FACES" and any(
-                w.kind == "IMAGE" for w in self.works):
-            raise NotImplementedError(UNSTREAMED_ADJACENT_FACES)
 
     def _count_points(self) -> None:
         """Each target's exact shade points and range, now that they were made."""

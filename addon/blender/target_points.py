@@ -1,7 +1,6 @@
 """What a target's tiles of shade points need from Blender (``addon/tiles.py`` makes them): the
 material's normals (``materials.MaterialNormals``) and slots of its triangles (TargetShading),
-glossy's roughness, the tangent space, and (WIP, stream-merge: still over the whole texture set)
-the polygon owning each texel for the Adjacent Faces margin."""
+glossy's roughness and the tangent space."""
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -9,7 +8,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..settings import BakeSettings
-from ..texels import rasterize_uv
 from . import export, glossy_materials, materials
 from .errors import BakeError
 
@@ -28,17 +26,6 @@ class TargetShading:
         slots = None if mapper is not None else self.triangle_slots
         return lambda samples, points: self.normals.texel_normals(self.name, index, texture_set, samples, points,
                                                                   surface, slots)
-
-
-def texel_owners(surface, texture_set, samples, settings) -> np.ndarray:
-    """(H * W,) the polygon that owns each baked texel (its sample point), -1 elsewhere: the
-    adjacent-faces margin's map (``addon/margins.py``)."""
-    if settings.first_pass_footprint == "TEXEL" and settings.first_pass_samples > 1:  # points on several triangles
-        samples = rasterize_uv(surface.triangle_uvs(), texture_set.width, texture_set.height,
-                               triangles=texture_set.triangles, uv_origin=texture_set.uv_origin)
-    owner = np.full(texture_set.width * texture_set.height, -1, np.int64)
-    owner[samples.pixel] = surface.triangle_polygons[samples.triangle]
-    return owner
 
 
 def target_roughness(obj, mesh, surface, settings, mapper):
