@@ -385,7 +385,7 @@ class AdaptiveBake:
 
     def footprints(self, chosen: dict) -> Footprints:
         """The footprints of the chosen texels, texture set by texture set."""
-        corners = _corner_slots(self.samples_per_axis)
+        corners = corner_slots(self.samples_per_axis)
         parts, probe, sets, count = [], [], [], 0
         for w, s, texture_set, refiner in self._sets():
             texels = np.asarray(chosen.get((w, s), np.zeros(0, np.int64)), dtype=np.int64)
@@ -393,7 +393,7 @@ class AdaptiveBake:
                 continue
             samples, points = refiner.refine(select_samples(texture_set.samples, texels), self.samples_per_axis,
                                              texels)
-            owner = _owners(samples.pixel, texture_set.samples.pixel[texels])
+            owner = footprint_owners(samples.pixel, texture_set.samples.pixel[texels])
             counts = np.bincount(owner, minlength=len(texels))
             sets.append(Footprint(w, s, texels, samples, counts, count, count + len(points), texture_set.start))
             parts.append(points)
@@ -404,25 +404,14 @@ class AdaptiveBake:
 
     def refined(self, results: dict, footprints: Footprints, values: dict) -> np.ndarray:
         """(candidates,) whether each candidate's probe (``values`` at the probe points) differs
-        from its one point by more than the texel tolerance."""
+        from its one point by more than the texel tolerance (:func:`probe_disagrees`)."""
         out = []
         for part in footprints.sets:
             texture_set = self.works[part.work].texture_sets[part.texture_set]
             one = self._values(results, texture_set)
-            scale = scales(one, texture_set.samples)
-            owner = np.repeat(np.arange(len(part.texels)), part.counts)
-            probe = footprints.probe[part.start:part.stop]
-            probes = np.bincount(owner[probe], minlength=len(part.texels))
-            change = np.zeros(len(part.texels))
-            for key, v in one.items():
-                centre = _flat(v)[part.texels]
-                at = _flat(values[key])[part.start:part.stop][probe]
-                mean = np.stack([np.bincount(owner[probe], at[:, c], len(part.texels)) for c in range(at.shape[1])],
-                                axis=1) / np.maximum(probes, 1)[:, None]
-                change = np.maximum(change, np.where(probes > 0, _largest(mean - centre), 0.0) / scale[key])
-            # A footprint that the owner triangle's boundary cuts (a probe corner off the triangle) is
-            # refined whole: its part on the triangle is not centred on the one point, and is small.
-            out.append((change > self.tolerances.texel) | (probes < len(_corner_slots(self.samples_per_axis))))
+            at = {key: np.asarray(v)[part.start:part.stop] for key, v in values.items()}
+            out.append(probe_disagrees(one, part.texels, part.counts, footprints.probe[part.start:part.stop], at,
+                                       scales(one, texture_set.samples), self.tolerances, self.samples_per_axis))
         return np.concatenate(out) if out else np.zeros(0, bool)
 
     def summary(self, refinement: Refinement) -> Summary:
@@ -442,14 +431,36 @@ def integrated_per_work(refinement: Refinement) -> dict:
     return out
 
 
-def _corner_slots(n: int) -> np.ndarray:
+def corner_slots(n: int) -> np.ndarray:
+    """The grid slots of an n x n footprint's four corners: its probe points."""
     return np.unique([0, n - 1, n * (n - 1), n * n - 1])
 
 
-def _owners(footprint_pixels: np.ndarray, candidate_pixels: np.ndarray) -> np.ndarray:
+def footprint_owners(footprint_pixels: np.ndarray, candidate_pixels: np.ndarray) -> np.ndarray:
     """Which candidate (by position in ``candidate_pixels``, one texel each) each footprint point is of."""
     order = np.argsort(candidate_pixels, kind="stable")
     return order[np.searchsorted(candidate_pixels[order], footprint_pixels)]
+
+
+def probe_disagrees(one: dict, texels: np.ndarray, counts: np.ndarray, probe: np.ndarray, values: dict,
+                    scale: dict, tolerance: Tolerances, samples_per_axis: int) -> np.ndarray:
+    """(len(texels),) whether each candidate of one texture set is refined: its probe's mean
+    (``values`` {output: (F, ...)} at its footprints' points, ``probe`` (F,) bool the probe points,
+    ``counts`` points per candidate) differs from its one point (``one`` {output: one-point results},
+    ``texels`` indices into them) by more than the texel tolerance, each output divided by its
+    ``scale``; or a probe corner lies off the owner triangle."""
+    owner = np.repeat(np.arange(len(texels)), counts)
+    probes = np.bincount(owner[probe], minlength=len(texels))
+    change = np.zeros(len(texels))
+    for key, v in one.items():
+        centre = _flat(v)[texels]
+        at = _flat(values[key])[probe]
+        mean = np.stack([np.bincount(owner[probe], at[:, c], len(texels)) for c in range(at.shape[1])],
+                        axis=1) / np.maximum(probes, 1)[:, None]
+        change = np.maximum(change, np.where(probes > 0, _largest(mean - centre), 0.0) / scale[key])
+    # A footprint that the owner triangle's boundary cuts (a probe corner off the triangle) is
+    # refined whole: its part on the triangle is not centred on the one point, and is small.
+    return (change > tolerance.texel) | (probes < len(corner_slots(samples_per_axis)))
 
 
 def lift_clearer(scene, threads=None):
@@ -467,14 +478,9 @@ def refine(adaptive: AdaptiveBake, results: dict, integrate, points=None, clear_
     terminator offset lifted from passing through another surface, as the one-point pass's were;
     point by point, so a shard gets what the one-shot bake does."""
     footprints = adaptive.footprints(adaptive.candidates(results, points))
-    lifted = footprints.points
-    if clear_lifts is not None and len(lifted) and np.any(lifted.position != lifted.surface_position):
-        footprints.points = replace(lifted, position=clear_lifts(lifted.surface_position, lifted.position))
-    values = {key: np.full((len(footprints),) + np.asarray(v).shape[1:], np.nan) for key, v in results.items()}
-    _integrate_into(values, footprints, footprints.probe, integrate)
-    refined = adaptive.refined(results, footprints, values)
-    rest = refined[footprints.owner()] & ~footprints.probe
-    _integrate_into(values, footprints, rest, integrate)
+    footprints.points = cleared_lifts(footprints.points, clear_lifts)
+    values, refined = integrate_footprints(footprints.points, footprints.probe, footprints.owner(), results, integrate,
+                                           lambda found: adaptive.refined(results, footprints, found))
     return Refinement(footprints, values, refined)
 
 
@@ -508,10 +514,32 @@ def assembled(adaptive: AdaptiveBake, results: dict, parts) -> Refinement:
     return Refinement(footprints, values, refined)
 
 
-def _integrate_into(values: dict, footprints: Footprints, which: np.ndarray, integrate) -> None:
+def cleared_lifts(points: surfaces.SurfacePoints, clear_lifts) -> surfaces.SurfacePoints:
+    """``points`` (footprints') with those the shadow terminator offset lifted kept from passing
+    through another surface by ``clear_lifts(surface_positions, lifted) -> positions``
+    (:func:`lift_clearer`; None: as they are)."""
+    if clear_lifts is not None and len(points) and np.any(points.position != points.surface_position):
+        return replace(points, position=clear_lifts(points.surface_position, points.position))
+    return points
+
+
+def integrate_footprints(points: surfaces.SurfacePoints, probe: np.ndarray, owner: np.ndarray, like: dict, integrate,
+                         decide):
+    """Passes 2 and 3 over footprints' ``points`` (``owner``: each one's candidate): the ``probe``
+    points integrated (``integrate(points) -> {output: values}``), ``decide(values) -> (candidates,)
+    bool`` which candidates are refined, then the rest of their footprints integrated.  Returns
+    ({output: (len(points), ...) values, NaN where not integrated} shaped as ``like``'s, refined)."""
+    values = {key: np.full((len(points),) + np.asarray(v).shape[1:], np.nan) for key, v in like.items()}
+    _integrate_into(values, points, probe, integrate)
+    refined = decide(values)
+    _integrate_into(values, points, refined[owner] & ~probe, integrate)
+    return values, refined
+
+
+def _integrate_into(values: dict, points: surfaces.SurfacePoints, which: np.ndarray, integrate) -> None:
     if not which.any():
         return
-    found = integrate(footprints.points.subset(np.flatnonzero(which)))
+    found = integrate(points.subset(np.flatnonzero(which)))
     for key in values:
         values[key][which] = np.asarray(found[key]).reshape((int(which.sum()),) + values[key].shape[1:])
 
@@ -534,7 +562,7 @@ def combine(works, results: dict, refinement: Refinement):
             new_works.append(replace(work, start=position, stop=position + work.stop - work.start))
             position += work.stop - work.start
             continue
-        sets, frames, start = [], [], position
+        sets, start = [], position
         for s, texture_set in enumerate(work.texture_sets):
             part = by_set.get((w, s))
             if part is None:
@@ -543,10 +571,8 @@ def combine(works, results: dict, refinement: Refinement):
                 index, merged = _merge_set(texture_set, part, refined_of[(w, s)], footprints.probe, first_count)
             order.append(index)
             sets.append(replace(texture_set, samples=merged, start=position, stop=position + len(index)))
-            frames.append((merged.triangle, merged.barycentric))
             position += len(index)
-        new_works.append(replace(work, texture_sets=sets, start=start, stop=position,
-                                 frames=frames if work.tangents is not None else work.frames))
+        new_works.append(replace(work, texture_sets=sets, start=start, stop=position))
     index = np.concatenate(order) if order else np.zeros(0, np.int64)
     out = {}
     for key, values in results.items():
@@ -558,25 +584,35 @@ def combine(works, results: dict, refinement: Refinement):
 
 def _merge_set(texture_set, part: Footprint, refined: np.ndarray, probe: np.ndarray, first_count: int):
     """(indices into [one-point results, footprint values], merged samples) of one texture set."""
-    samples = texture_set.samples
-    owner = np.repeat(np.arange(len(part.texels)), part.counts)
-    local_probe = probe[part.start:part.stop]
-    probes = np.bincount(owner[local_probe], minlength=len(part.texels))
+    kept, used, merged = merged_samples(texture_set.samples, part.texels, part.counts, part.samples, refined,
+                                        probe[part.start:part.stop])
+    index = np.concatenate([texture_set.start + kept, first_count + part.start + used])
+    return index, merged
+
+
+def merged_samples(samples: TexelSamples, texels: np.ndarray, counts: np.ndarray, footprint: TexelSamples,
+                   refined: np.ndarray, probe: np.ndarray):
+    """(the one-point samples kept, the footprint points used, the merged TexelSamples: those kept
+    then those used, weighted) of one texture set's (or tile's) one-point ``samples`` whose
+    candidates ``texels`` have the footprints ``footprint`` (``counts`` points each, ``probe`` its
+    probe points) and were ``refined`` or not: a refined texel holds Cycles' weighted mean over its
+    footprint, a probed one the mean of its one point and its probe."""
+    owner = np.repeat(np.arange(len(texels)), counts)
+    probes = np.bincount(owner[probe], minlength=len(texels))
     probed = ~refined & (probes > 0)              # the probe stands in with the one point
     # Footprint points used: every point of a refined texel, the probe points of a probed one.
-    used = refined[owner] | (probed[owner] & local_probe)
-    weight = np.where(refined[owner], part.samples.weight, 1.0 / (1.0 + probes[owner]))[used]
+    used = refined[owner] | (probed[owner] & probe)
+    weight = np.where(refined[owner], footprint.weight, 1.0 / (1.0 + probes[owner]))[used]
     keep = np.ones(len(samples), bool)
-    keep[part.texels[refined]] = False           # a refined texel's one point is dropped
+    keep[texels[refined]] = False                # a refined texel's one point is dropped
     kept = np.flatnonzero(keep)
     one_weight = np.ones(len(samples))
-    one_weight[part.texels[probed]] = 1.0 / (1.0 + probes[probed])
-    footprint = select_samples(part.samples, np.flatnonzero(used))
+    one_weight[texels[probed]] = 1.0 / (1.0 + probes[probed])
+    chosen = select_samples(footprint, np.flatnonzero(used))
     merged = TexelSamples(width=samples.width, height=samples.height, samples_per_axis=samples.samples_per_axis,
-                          pixel=np.concatenate([samples.pixel[kept], footprint.pixel]),
-                          triangle=np.concatenate([samples.triangle[kept], footprint.triangle]),
-                          barycentric=np.concatenate([samples.barycentric[kept], footprint.barycentric]),
+                          pixel=np.concatenate([samples.pixel[kept], chosen.pixel]),
+                          triangle=np.concatenate([samples.triangle[kept], chosen.triangle]),
+                          barycentric=np.concatenate([samples.barycentric[kept], chosen.barycentric]),
                           coverage=samples.coverage, overlapping_samples=samples.overlapping_samples,
-                          weight=np.concatenate([one_weight[kept], weight]))
-    index = np.concatenate([texture_set.start + kept, first_count + part.start + np.flatnonzero(used)])
-    return index, merged
+                          weight=np.concatenate([one_weight[kept], weight]), window=samples.window)
+    return kept, np.flatnonzero(used), merged

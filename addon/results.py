@@ -47,6 +47,8 @@ class TextureSet:
     buffers: TexelBuffers | None = None    # its outputs as the bake's tiles fill them
     samples: object = None                 # every sample (TexelSamples) in the bake's order: only
                                            # in the one-pass view (PreparedBake.parts)
+    start: int = 0                         # ... and its shade points in the one-pass view's arrays
+    stop: int = 0
 
     @property
     def uv_origin(self) -> tuple[int, int]:

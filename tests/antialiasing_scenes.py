@@ -144,6 +144,7 @@ def measure(name: str, size: int = 256, stride: int = 1, quality: str = "HIGH", 
     outputs = tuple(outputs or OUTPUTS[name])
     settings = BakeSettings(outputs=outputs, quality=quality, width=size, height=size, margin=0, threads=threads)
     prepared = engine.prepare(bpy.context, settings, [target])
+    prepared.parts()  # every tile's points at once (the one-pass view): texture_set.samples, the refiners
     arguments = prepared.integrate_arguments()
     adaptive = prepared.adaptive
     texture_set = prepared.works[0].texture_sets[0]

@@ -472,8 +472,8 @@ def _prepare(scene, view_layer, depsgraph, settings, targets, sources=None, blen
         sources=[ob.name for ob in selection.sources], mapper=mapper, occluder_set=occluder_set,
         atlas_uvs=atlas_uvs)
     if settings.adaptive:
-        # WIP (stream-merge): the refiners live in the tiles (TargetPoints.refiners, TilePoints.refiner);
-        # PreparedBake.compute refuses adaptive bakes until their per-tile refinement is done.
+        # Its settings and tolerances: the refiners live in the tiles (TargetPoints.refiners,
+        # TilePoints.refiner), which compute refines one by one (addon/tile_antialiasing.py).
         prepared.adaptive = antialiasing.AdaptiveBake(works, {}, settings.samples_per_axis,
                                                       antialiasing.tolerances(settings.core_resolution))
     prepared.seconds["world"] = world_seconds

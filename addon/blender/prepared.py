@@ -17,13 +17,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .. import core, output_files, planning
+from .. import antialiasing, core, output_files, planning
 from .. import surface_integration as surfaces
+from .. import tile_antialiasing
 from ..outputs import REGISTRY
 from ..results import BakeReport, add_tile, assemble, baked_outputs, misses_note, tile_values
 from ..settings import BakeSettings
 from ..streaming import Stream
-from ..texels import joined_samples
+from ..texels import joined_samples, select_samples
+from ..tiles import Tile
 from ..transparency import OccluderSet
 from . import defects, image_layout, images
 from .errors import BakeError
@@ -65,6 +67,8 @@ class PreparedBake:
     #: (``surfaces.plan_calls``), decided once for the whole bake (None: not decided yet).
     together: bool | None = None
     _parts: list | None = None                   # compute_points(): every tile's points
+    _merged: list | None = None                  # compute_points() with adaptive: each tile's refined samples
+    _refiner: object = None                      # adaptive: the tiles' TileRefiner (its counts), once computed
     _scene: object = None                        # the core's scene while core_scene() is open
     _lift_scene: object = None                   # one made to clear lifts outside core_scene()
 
@@ -103,6 +107,22 @@ class PreparedBake:
             parts = self._parts if self._parts is not None else (self.stream.make(t) for t in self.stream.tiles)
             self.together = not any(part.surface.lifted.any() for part in parts)
         return self.together
+
+    def _lattice(self) -> tile_antialiasing.Lattice | None:
+        """Adaptive anti-aliasing with an unbounded output: every adaptive texture set's points on
+        its scale lattice, gathered from the tiles made one by one (which decides
+        :meth:`calls_together` on the way); else None."""
+        if self.adaptive is None or not tile_antialiasing.needs_lattice(self.settings.outputs):
+            return None
+        lattice, lifted = tile_antialiasing.Lattice(), False
+        for tile in self.stream.tiles:
+            part = self.stream.make(tile)
+            lifted = lifted or bool(part.surface.lifted.any())
+            if tile.window is not None and part.refiner is not None:
+                lattice.add((tile.target, tile.texture_set), part.samples, part.surface)
+        if self.together is None:
+            self.together = not lifted
+        return lattice
 
     def points_within(self) -> tuple[np.ndarray, np.ndarray]:
         """A box holding every shade point of the bake (``TargetPoints.points_within``)."""
@@ -162,22 +182,66 @@ class PreparedBake:
         each tile is integrated as the whole bake would be in one call."""
         return surfaces.Sessions(self.occluders(), self.integrate_arguments(), self.points_within(), scene)
 
-    def core_integrator(self, sessions: surfaces.Sessions):
-        """``integrate(tile, points, progress)`` for :meth:`Stream.run`: ``surfaces.integrate``
-        through the bake's ``sessions`` (material normals, the pass behind the face, transparency).
-        WIP (stream-merge): adaptive anti-aliasing's probe and refinement per tile (with its
-        one-texel halo and the bake's scale lattice) is not done here yet."""
+    def surface_integrator(self, sessions: surfaces.Sessions):
+        """``integrate(points, progress=None) -> results``: ``surfaces.integrate`` of SurfacePoints
+        through the bake's ``sessions`` (material normals, the pass behind the face, transparency)."""
         done = surfaces.Integration()
         together = self.calls_together()
 
-        def integrate(_tile, part, progress):
-            if not len(part):
+        def integrate(points, progress=None):
+            if not len(points):
                 return empty_results(self.settings)
-            results = surfaces.integrate(self.occluders(), part.surface, self.integrate_arguments(), progress, done,
+            results = surfaces.integrate(self.occluders(), points, self.integrate_arguments(), progress, done,
                                          sessions.scene(0), together, sessions)
             self.core_path = done.path
             return results
         return integrate
+
+    def core_integrator(self, sessions: surfaces.Sessions, scales: dict | None = None):
+        """``integrate(tile, points, progress)`` for :meth:`Stream.run`: :meth:`surface_integrator`'s,
+        and with adaptive anti-aliasing each image tile refined from its one-point results, its
+        halo's and the texture sets' ``scales`` (``addon/tile_antialiasing.py``)."""
+        integrate_points = self.surface_integrator(sessions)
+        refiner = self._tile_refiner(scales)
+
+        def integrate(tile, part, progress):
+            results = integrate_points(part.surface, progress)
+            if refiner is None or tile.window is None:
+                return results
+            halo = self._halo_points(tile, integrate_points)
+
+            def refine_points(points):
+                return integrate_points(points, lambda *_: progress(len(part), len(part)))
+            return refiner.refine(tile, part, results, halo, refine_points, self._lift_clearer(sessions.scene(0)))
+        return integrate
+
+    def _tile_refiner(self, scales: dict | None):
+        if self.adaptive is None:
+            return None
+        self._refiner = tile_antialiasing.TileRefiner(self.adaptive.samples_per_axis, self.adaptive.tolerances,
+                                                      scales)
+        return self._refiner
+
+    def _lift_clearer(self, scene):
+        return antialiasing.lift_clearer(scene, self.settings.threads)
+
+    def _halo_points(self, tile, integrate_points) -> tuple:
+        """(TexelSamples, one-point results) of the texels around ``tile`` (``tile_antialiasing.halo_windows``)."""
+        texture_set = self.works[tile.target].texture_sets[tile.texture_set]
+        parts = [self.stream.make(Tile(tile.target, tile.texture_set, window))
+                 for window in tile_antialiasing.halo_windows(tile.window, texture_set.width, texture_set.height)]
+        parts = [p for p in parts if len(p)]
+        if not parts:
+            return _no_samples(texture_set), empty_results(self.settings)
+        results = integrate_points(surfaces.SurfacePoints.concatenate([p.surface for p in parts]))
+        return joined_samples([p.samples for p in parts], texture_set.width, texture_set.height), results
+
+    def _note_refinement(self) -> None:
+        """The plan's and report's figures of adaptive anti-aliasing, once the tiles are refined."""
+        if self._refiner is None:
+            return
+        self.refinement = self._refiner.counts.summary(self.adaptive.samples_per_axis, self.adaptive.tolerances)
+        self.plan.antialiasing = self.refinement.line()
 
     def open_buffers(self) -> None:
         for work in self.works:
@@ -198,7 +262,6 @@ class PreparedBake:
         (runs of neighbours spread over the bake, ``Stream.estimate``) and sets
         ``plan.timed_seconds``, the expected time of this step; ``on_estimate(seconds)`` is then
         called with it."""
-        self._refuse_adaptive()
         started = time.perf_counter()
         if results_of is not None:
             self.open_buffers()
@@ -209,7 +272,9 @@ class PreparedBake:
         else:
             with self.core_scene() as scene:
                 # WIP: makes the tiles' points once more (inside core_scene, so that selected to
-                # active's rays share the occluders' scene).
+                # active's rays share the occluders' scene): the call plan, and with adaptive
+                # anti-aliasing of an unbounded output the scale lattice.
+                lattice = self._lattice()
                 self.calls_together()
                 self.open_buffers()
                 if self.stream.expected_points > ESTIMATE_MIN_POINTS:
@@ -218,21 +283,19 @@ class PreparedBake:
                         # The scene's build so far, the sample, and the whole integration still to come.
                         self.plan.timed_seconds = (time.perf_counter() - started) + estimate.seconds
                         self.plan.timed_points = estimate.sample_points
+                        if self.adaptive is not None:
+                            self.plan.timed_seconds += estimate.seconds * planning.ADAPTIVE_EXTRA_SHARE
                         if on_estimate is not None:
                             on_estimate(self.plan.timed_seconds)
                 with self.sessions(scene) as sessions:
-                    self.stream.run(self.core_integrator(sessions), self.consume, progress)
+                    scales = lattice.scales(self.surface_integrator(sessions)) if lattice is not None else None
+                    self.stream.run(self.core_integrator(sessions, scales), self.consume, progress)
+            self._note_refinement()
         if not self.stream.points_done:
             self.core_path = "nothing to integrate"
         self._count_points()
         self.seconds["compute"] = time.perf_counter() - started
         return Streamed(self.stream.points_done)
-
-    def _refuse_adaptive(self) -> None:
-        """WIP (stream-merge): refuse what a streamed bake cannot do yet, before any work."""
-        if self.adaptive is not None:
-            raise NotImplementedError("WIP (stream-merge): adaptive anti-aliasing is not streamed yet (its probe "
-                                      "and refinement per tile); bake with Anti-aliasing: Every Texel")
 
     def _count_points(self) -> None:
         """Each target's exact shade points and range, now that they were made."""
@@ -272,11 +335,18 @@ class PreparedBake:
             for work, target_plan in zip(self.works, self.plan.targets, strict=True):
                 target_plan.shade_points, target_plan.exact = work.stop - work.start, True
             self._note_empty_targets()
+            if self.adaptive is not None:  # the one-pass view's refiners: each target's own texture sets'
+                self.adaptive.refiners = {(index, s): refiner for index, target in enumerate(self.stream.targets)
+                                          for s, refiner in target.refiners.items()}
+            offsets = np.concatenate([[0], np.cumsum([len(p) for p in self._parts])[:-1]]).astype(np.int64)
             for index, work in enumerate(self.works):
                 for s, texture_set in enumerate(work.texture_sets):
-                    mine = [p.samples for t, p in zip(self.stream.tiles, self._parts, strict=True)
+                    mine = [(p.samples, offset) for t, p, offset in zip(self.stream.tiles, self._parts, offsets,
+                                                                          strict=True)
                             if t.target == index and t.texture_set == s]
-                    texture_set.samples = joined_samples(mine, texture_set.width, texture_set.height)
+                    texture_set.samples = joined_samples([m for m, _ in mine], texture_set.width, texture_set.height)
+                    texture_set.start = mine[0][1] if mine else work.start
+                    texture_set.stop = texture_set.start + len(texture_set.samples)
         return self._parts
 
     def surface_points(self) -> surfaces.SurfacePoints:
@@ -290,10 +360,11 @@ class PreparedBake:
         return self.works[index].start, self.works[index].stop
 
     def integrated_points(self, index: int) -> int:
-        """Shade points integrated for target ``index`` (WIP, stream-merge: with adaptive
-        anti-aliasing its probes and footprints are to be added here, as main does)."""
+        """Shade points integrated for target ``index``: its one-point pass and, with adaptive
+        anti-aliasing, its probes and footprints (not the halos' points integrated again)."""
         start, stop = self.first_pass_range(index)
-        return stop - start
+        extra = self._refiner.counts.extra_points.get(index, 0) if self._refiner is not None else 0
+        return stop - start + extra
 
     @property
     def positions(self) -> np.ndarray:
@@ -307,9 +378,15 @@ class PreparedBake:
 
     def compute_points(self, progress=None, points=None) -> dict:
         """Every shade point's results from one core call (the one-pass bake): {output: (Q, ...)}
-        in the bake's order.  ``points``: only those (indices), for tests that sample a bake."""
-        self._refuse_adaptive()
+        in the bake's order.  ``points``: only those (indices), for tests that sample a bake.
+
+        With adaptive anti-aliasing (and no ``points``) the tiles are then refined from those
+        results (their neighbours' one-point results around them, the texture sets' scales from
+        all of them), and the results returned are those of each tile's refined samples, tile by
+        tile (the one-point results of a texel that was not refined, the footprints' after), as
+        :meth:`write` reads them."""
         started = time.perf_counter()
+        self._merged = None
         with self.core_scene() as scene:
             surface = self.surface_points()
             if points is not None:
@@ -317,20 +394,85 @@ class PreparedBake:
             if not len(surface):
                 self.core_path = "nothing to integrate"
                 return empty_results(self.settings)
-            done = surfaces.Integration()
             with self.sessions(scene) as sessions:
-                results = surfaces.integrate(self.occluders(), surface, self.integrate_arguments(), progress, done,
-                                             scene, self.calls_together(), sessions)
-            self.core_path = done.path
+                integrate = self.surface_integrator(sessions)
+                results = integrate(surface, progress)
+                if self.adaptive is not None and points is None:
+                    results = self._refine_one_pass(results, integrate, scene)
         self.seconds["compute"] = time.perf_counter() - started
         return results
 
+    def _refine_one_pass(self, results: dict, integrate, scene) -> dict:
+        """Every image tile refined from the one-pass ``results`` (see :meth:`compute_points`)."""
+        spans, start = [], 0
+        for part in self.parts():
+            spans.append((start, start + len(part)))
+            start += len(part)
+        by_set: dict = {}
+        for index, tile in enumerate(self.stream.tiles):
+            if tile.window is not None:
+                by_set.setdefault((tile.target, tile.texture_set), []).append(index)
+        scales = {}
+        for key, indices in by_set.items():
+            texture_set = self.works[key[0]].texture_sets[key[1]]
+            pixel = np.concatenate([self._parts[i].samples.pixel for i in indices])
+            triangle = np.concatenate([self._parts[i].samples.triangle for i in indices])
+            values = {name: np.concatenate([np.asarray(v)[slice(*spans[i])] for i in indices])
+                      for name, v in results.items()}
+            if len(pixel):
+                scales[key] = tile_antialiasing.image_scales(values, pixel, triangle, texture_set.width,
+                                                             texture_set.height)
+        refiner = self._tile_refiner(scales)
+        merged, out = [], {name: [] for name in results}
+        for index, (tile, part) in enumerate(zip(self.stream.tiles, self.parts(), strict=True)):
+            mine = {name: np.asarray(v)[slice(*spans[index])] for name, v in results.items()}
+            if tile.window is None:
+                merged.append(None)
+            else:
+                copy = dataclasses.replace(part)
+                halo = self._halo_of(tile, by_set[(tile.target, tile.texture_set)], spans, results)
+                mine = refiner.refine(tile, copy, mine, halo, integrate, self._lift_clearer(scene))
+                merged.append((copy.samples, copy.frame_triangle, copy.frame_barycentric))
+            for name in out:
+                out[name].append(mine[name])
+        self._merged = merged
+        self._note_refinement()
+        return {name: np.concatenate(parts) for name, parts in out.items()}
+
+    def _halo_of(self, tile, indices: list, spans: list, results: dict) -> tuple:
+        """The one-pass view's (TexelSamples, results) of the texels around ``tile``, from the
+        other tiles ``indices`` of its texture set."""
+        texture_set = self.works[tile.target].texture_sets[tile.texture_set]
+        windows = tile_antialiasing.halo_windows(tile.window, texture_set.width, texture_set.height)
+        chosen, values = [], {name: [] for name in results}
+        for i in indices:
+            samples = self._parts[i].samples
+            row, column = np.divmod(samples.pixel, samples.width)
+            inside = np.zeros(len(samples), bool)
+            for x0, y0, w, h in windows:
+                inside |= (column >= x0) & (column < x0 + w) & (row >= y0) & (row < y0 + h)
+            keep = np.flatnonzero(inside)
+            if len(keep):
+                chosen.append(select_samples(samples, keep))
+                for name, v in results.items():
+                    values[name].append(np.asarray(v)[slice(*spans[i])][keep])
+        if not chosen:
+            return _no_samples(texture_set), empty_results(self.settings)
+        return (joined_samples(chosen, texture_set.width, texture_set.height),
+                {name: np.concatenate(v) for name, v in values.items()})
+
     def _fill_from_points(self, results: dict) -> None:
-        """Put per-point results (as :meth:`compute_points` returns them) into the buffers, tile by tile."""
+        """Put per-point results (as :meth:`compute_points` returns them) into the buffers, tile by
+        tile (with adaptive anti-aliasing, each tile's refined samples')."""
         self.open_buffers()
         start = 0
-        for tile, part in zip(self.stream.tiles, self.parts(), strict=True):
-            stop = start + len(part)
+        merged = self._merged or [None] * len(self.stream.tiles)
+        for tile, part, refined in zip(self.stream.tiles, self.parts(), merged, strict=True):
+            if refined is not None:
+                samples, frame_triangle, frame_barycentric = refined
+                part = dataclasses.replace(part, samples=samples, frame_triangle=frame_triangle,
+                                           frame_barycentric=frame_barycentric)
+            stop = start + (len(part.samples) if refined is not None else len(part))
             self.consume(tile, part, {name: np.asarray(values)[start:stop] for name, values in results.items()})
             start = stop
 
@@ -388,6 +530,14 @@ class PreparedBake:
 def empty_results(settings) -> dict:
     """The core's results for no points."""
     return {name: np.zeros((0,) + REGISTRY[name].shape(settings)) for name in settings.outputs}
+
+
+def _no_samples(texture_set):
+    from ..texels import TexelSamples
+
+    return TexelSamples(width=texture_set.width, height=texture_set.height, samples_per_axis=1,
+                        pixel=np.zeros(0, np.int64), triangle=np.zeros(0, np.int64), barycentric=np.zeros((0, 3)),
+                        coverage=np.zeros((0, 0), np.float32), overlapping_samples=0)
 
 
 def _concatenated(parts: list, empty_shape: tuple) -> np.ndarray:

@@ -1,0 +1,92 @@
+"""Adaptive anti-aliasing of a tiled bake (addon/tile_antialiasing.py) gives what the bake-wide
+refinement of one pass over every texel gives (``antialiasing.refine`` over the whole texture
+set, then ``antialiasing.combine``: main's one-pass adaptive bake), through the pip bpy module:
+the same texels probed and refined and the same texel values, with an unbounded output (whose
+scale comes from the lattice) and tiles of 256 points, so that most texels' neighbourhoods
+reach into other tiles."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+bpy = pytest.importorskip("bpy")
+
+from addon import antialiasing  # noqa: E402
+from addon import surface_integration as surfaces  # noqa: E402
+from addon import tile_antialiasing  # noqa: E402
+from addon.blender import bake as engine  # noqa: E402
+from addon.settings import BakeSettings  # noqa: E402
+from addon.texels import TexelSamples, texel_image  # noqa: E402
+from tests.addon_support import blank, box_on_ground, environment_world, float_image, image_pixels, select_only  # noqa: E402
+
+__all__ = ["blank"]
+
+
+def _bake_wide(settings):
+    """(images {output: (H, W, C)}, Summary) of the one-pass adaptive bake: every one-point result
+    from one call, then the refinement of the whole texture set at once."""
+    prepared = engine.prepare(bpy.context.scene, settings, ["Ground"])
+    prepared.parts()
+    first = prepared.compute_points(points=np.arange(prepared.shade_points))  # one point per texel only
+    with prepared.core_scene() as scene, prepared.sessions(scene) as sessions:
+        # The footprints through the bake's sessions: the core's pass plan is the whole bake's.
+        def integrate(points):
+            return surfaces.integrate(prepared.occluders(), points, prepared.integrate_arguments(), None,
+                                      surfaces.Integration(), scene, prepared.calls_together(), sessions)
+        refinement = antialiasing.refine(prepared.adaptive, first, integrate,
+                                         clear_lifts=antialiasing.lift_clearer(scene, settings.threads))
+    works, merged = antialiasing.combine(prepared.works, first, refinement)
+    texture_set = works[0].texture_sets[0]
+    images = {key: texel_image(np.asarray(merged[key])[texture_set.start:texture_set.stop], texture_set.samples)[0]
+              for key in settings.outputs}
+    summary = prepared.adaptive.summary(refinement)
+    prepared.close()
+    return images, summary
+
+
+def test_tiles_refine_as_the_bake_wide_one_pass_does(blank):
+    ground, _ = box_on_ground()
+    sky = np.zeros((16, 32, 3), np.float32)
+    sky[:6] = [2.0, 1.5, 1.0]
+    sky[6:, :8] = [0.2, 0.4, 0.9]
+    environment_world(float_image("Sky", sky))
+    select_only(ground)
+    settings = BakeSettings(outputs=("ao", "irradiance"), quality="HIGH", width=64, height=56,
+                            margin=0, samples_per_axis=4, threads=2)
+    assert settings.adaptive
+    prepared = engine.prepare(bpy.context.scene, settings, ["Ground"])
+    prepared.stream.retile(256)
+    assert len(prepared.stream.tiles) >= 12
+    report = prepared.write(prepared.compute())
+    prepared.close()
+    streamed = prepared.refinement
+    expected, summary = _bake_wide(settings)
+    assert summary.candidates > 20 and 0 < summary.refined < summary.candidates
+    assert (streamed.texels, streamed.candidates, streamed.refined, streamed.extra_points) == \
+        (summary.texels, summary.candidates, summary.refined, summary.extra_points)
+    for key, image in expected.items():
+        (name,) = [n for n in report.images if n.endswith(key)]
+        found = image_pixels(name)[..., :image.shape[2]]
+        np.testing.assert_array_equal(found, image, err_msg=key)  # bit for bit
+    assert report.plan.antialiasing == summary.line()
+
+
+def test_the_halo_is_the_ring_of_texels_around_a_window_inside_the_image():
+    assert tile_antialiasing.halo_windows((16, 16, 16, 16), 64, 64) == [
+        (15, 15, 18, 1), (15, 32, 18, 1), (15, 16, 1, 16), (32, 16, 1, 16)]
+    assert tile_antialiasing.halo_windows((0, 0, 16, 16), 20, 16) == [(16, 0, 1, 16)]  # the image's edges
+
+
+def test_the_lattices_scale_is_the_whole_texture_sets_in_any_order():
+    rng = np.random.default_rng(3)
+    width = height = 40
+    pixel = rng.permutation(width * height)[:900]
+    triangle = rng.integers(0, 5, len(pixel))
+    values = {"irradiance": rng.random((len(pixel), 3))}
+    order = np.lexsort((pixel, triangle))
+    whole = TexelSamples(width, height, 1, pixel[order], triangle[order], np.zeros((len(pixel), 3)),
+                         np.zeros((height, width), np.float32), 0)
+    expected = antialiasing.scales({k: v[order] for k, v in values.items()}, whole)
+    assert tile_antialiasing.image_scales(values, pixel, triangle, width, height) == expected
+    lattice = antialiasing.scale_lattice(whole)
+    assert expected["irradiance"] == float(np.abs(values["irradiance"][order][lattice]).max(axis=1).mean())
