@@ -484,36 +484,6 @@ def refine(adaptive: AdaptiveBake, results: dict, integrate, points=None, clear_
     return Refinement(footprints, values, refined)
 
 
-def assembled(adaptive: AdaptiveBake, results: dict, parts) -> Refinement:
-    """The refinement of the whole bake from its shards' parts (``parts``: dicts of
-    ``addon/farm/shards.refinement_arrays``), checked against the decisions the one-point
-    ``results`` give: ValueError saying what disagrees."""
-    footprints = adaptive.footprints(adaptive.candidates(results))
-    texels = np.concatenate([np.asarray(f.texels) + f.texel_offset for f in footprints.sets]) if footprints.sets \
-        else np.zeros(0, np.int64)
-    counts = np.concatenate([f.counts for f in footprints.sets]) if footprints.sets else np.zeros(0, np.int64)
-    starts = np.concatenate([[0], np.cumsum(counts)])
-    values = {key: np.full((len(footprints),) + np.asarray(v).shape[1:], np.nan) for key, v in results.items()}
-    refined = np.zeros(len(texels), bool)
-    seen = np.zeros(len(texels), bool)
-    for part in parts:
-        where = np.searchsorted(texels, part["refined_texels"])
-        found = (where < len(texels)) & (texels[np.minimum(where, len(texels) - 1)] == part["refined_texels"])
-        if not np.all(found) or np.any(seen[where]) or not np.array_equal(counts[where], part["refined_counts"]):
-            raise ValueError("the shards probed other texels than the one-point results call for")
-        seen[where] = True
-        refined[where] = part["refined_flags"]
-        own = np.concatenate([np.arange(starts[i], starts[i + 1]) for i in where]) if len(where) else \
-            np.zeros(0, np.int64)
-        for key in values:
-            values[key][own] = part[f"refined_output_{key}"]
-    if not np.all(seen):
-        raise ValueError(f"{int((~seen).sum())} probed texels are in no shard")
-    if not np.array_equal(refined, adaptive.refined(results, footprints, values)):
-        raise ValueError("the shards refined other texels than their probes call for")
-    return Refinement(footprints, values, refined)
-
-
 def cleared_lifts(points: surfaces.SurfacePoints, clear_lifts) -> surfaces.SurfacePoints:
     """``points`` (footprints') with those the shadow terminator offset lifted kept from passing
     through another surface by ``clear_lifts(surface_positions, lifted) -> positions``

@@ -68,7 +68,8 @@ class PreparedBake:
     together: bool | None = None
     _parts: list | None = None                   # compute_points(): every tile's points
     _merged: list | None = None                  # compute_points() with adaptive: each tile's refined samples
-    _refiner: object = None                      # adaptive: the tiles' TileRefiner (its counts), once computed
+    #: Adaptive: what the tiles' refinement did (``tile_antialiasing.TileCounts``), once computed.
+    tile_counts: object = None
     _scene: object = None                        # the core's scene while core_scene() is open
     _lift_scene: object = None                   # one made to clear lifts outside core_scene()
 
@@ -218,9 +219,17 @@ class PreparedBake:
     def _tile_refiner(self, scales: dict | None):
         if self.adaptive is None:
             return None
-        self._refiner = tile_antialiasing.TileRefiner(self.adaptive.samples_per_axis, self.adaptive.tolerances,
-                                                      scales)
-        return self._refiner
+        refiner = tile_antialiasing.TileRefiner(self.adaptive.samples_per_axis, self.adaptive.tolerances, scales)
+        self.tile_counts = refiner.counts
+        return refiner
+
+    def lattice_scales(self, sessions: surfaces.Sessions) -> dict | None:
+        """Adaptive anti-aliasing: the texture sets' scales (``tile_antialiasing.Lattice``), their
+        lattice's points made tile by tile and integrated through ``sessions``; None where no
+        output needs them.  Call it before :meth:`core_integrator` (it decides
+        :meth:`calls_together` on the way)."""
+        lattice = self._lattice()
+        return lattice.scales(self.surface_integrator(sessions)) if lattice is not None else None
 
     def _lift_clearer(self, scene):
         return antialiasing.lift_clearer(scene, self.settings.threads)
@@ -236,11 +245,14 @@ class PreparedBake:
         results = integrate_points(surfaces.SurfacePoints.concatenate([p.surface for p in parts]))
         return joined_samples([p.samples for p in parts], texture_set.width, texture_set.height), results
 
-    def _note_refinement(self) -> None:
-        """The plan's and report's figures of adaptive anti-aliasing, once the tiles are refined."""
-        if self._refiner is None:
+    def note_refinement(self, counts=None) -> None:
+        """The plan's and report's figures of adaptive anti-aliasing once the tiles are refined
+        (``counts``: a TileCounts, a farm's shards' added up; default this bake's own)."""
+        if counts is not None:
+            self.tile_counts = counts
+        if self.tile_counts is None or self.adaptive is None:
             return
-        self.refinement = self._refiner.counts.summary(self.adaptive.samples_per_axis, self.adaptive.tolerances)
+        self.refinement = self.tile_counts.summary(self.adaptive.samples_per_axis, self.adaptive.tolerances)
         self.plan.antialiasing = self.refinement.line()
 
     def open_buffers(self) -> None:
@@ -290,7 +302,7 @@ class PreparedBake:
                 with self.sessions(scene) as sessions:
                     scales = lattice.scales(self.surface_integrator(sessions)) if lattice is not None else None
                     self.stream.run(self.core_integrator(sessions, scales), self.consume, progress)
-            self._note_refinement()
+            self.note_refinement()
         if not self.stream.points_done:
             self.core_path = "nothing to integrate"
         self._count_points()
@@ -363,7 +375,7 @@ class PreparedBake:
         """Shade points integrated for target ``index``: its one-point pass and, with adaptive
         anti-aliasing, its probes and footprints (not the halos' points integrated again)."""
         start, stop = self.first_pass_range(index)
-        extra = self._refiner.counts.extra_points.get(index, 0) if self._refiner is not None else 0
+        extra = self.tile_counts.extra_points.get(index, 0) if self.tile_counts is not None else 0
         return stop - start + extra
 
     @property
@@ -436,7 +448,7 @@ class PreparedBake:
             for name in out:
                 out[name].append(mine[name])
         self._merged = merged
-        self._note_refinement()
+        self.note_refinement()
         return {name: np.concatenate(parts) for name, parts in out.items()}
 
     def _halo_of(self, tile, indices: list, spans: list, results: dict) -> tuple:

@@ -10,16 +10,20 @@ A shard writes two files into ``DIR/shards/``, where DIR is the bake's ``--out``
 every resolved setting), not of how the command line spelled it, so the shards of one request
 from different working directories or flag orders agree.  Rerunning a shard replaces its files.
 
-Manifest (``"format": 2``): format, kind ("silhouette-bake shard"), request {id, blend_file,
+Manifest (``"format": 3``): format, kind ("silhouette-bake shard"), request {id, blend_file,
 blend_sha256, scene, arguments, out_dir, save_blend}, shard {index, count, points, start, stop
 (its run [start, stop) of the bake's tiles), tiles (how many the bake has), tile_budget,
 expected_points, expected_share}, inputs_sha256 (of the occluders, the targets' surfaces and the
 tiles, so that a merge refuses shards baked from other inputs), points_sha256 (of its own shade
 points' positions and normals, which the merge makes again and checks), outputs, data {file,
-sha256, bytes}, core_path, objects {name: points of this shard}, timings {open, prepare, world,
+sha256, bytes}, core_path, antialiasing (adaptive anti-aliasing: texels, candidates, refined,
+extra_points {target: points}; else null), objects {name: points of this shard}, timings {open, prepare, world,
 scene, partition, integrate, integrate_cpu (CPU seconds of all threads), write, total}, versions,
 host, started, finished.  The data file holds each output's results of its points, tile after
-tile, and ``tile_points``, the points of each of its tiles.
+tile, ``tile_points``, the points of each of its tiles, and ``tile_values``, the results of each
+(more than its points where adaptive anti-aliasing refined texels: then ``sample_pixel``,
+``sample_triangle``, ``sample_barycentric`` and ``sample_weight`` hold each image tile's samples
+after its refinement, which the merge puts in place of the one-point samples it makes again).
 """
 from __future__ import annotations
 
@@ -28,7 +32,7 @@ import json
 import re
 from pathlib import Path
 
-FORMAT = 2
+FORMAT = 3
 KIND = "silhouette-bake shard"
 FOLDER = "shards"
 _NAME = re.compile(r"^(?P<request>[0-9a-f]{16})\.(?P<index>\d+)-of-(?P<count>\d+)\.json$")

@@ -153,6 +153,7 @@ class ShardResults:
         with np.load(self.folder / data["data"]["file"]) as stored:
             self.stored = {key: stored[key] for key in stored.files}
         self.current, self.offset, self.first_tile = index, 0, data["shard"]["start"]
+        self.sample_offset = 0
         self.digest, self.first_point = manifest.PointsDigest(), self.points
 
     def _close_shard(self) -> None:
@@ -166,7 +167,7 @@ class ShardResults:
         self.parts.append((self.first_point, self.points, data["timings"].get("integrate", 0.0)))
         self.current, self.stored = -1, None
 
-    def __call__(self, _tile, part, _progress) -> dict:
+    def __call__(self, tile, part, _progress) -> dict:
         index = next(i for i, d in enumerate(self.shards) if d["shard"]["start"] <= self.tile < d["shard"]["stop"])
         if index != self.current:
             self._open(index)
@@ -175,12 +176,47 @@ class ShardResults:
             raise UsageError(f"tile {self.tile} has {len(part):,} shade points here and {int(stored):,} in its shard: "
                              "the shards were baked from other points; rebake them; nothing was written")
         self.digest.add(part.points.position, part.points.normal)
-        results = {name[len("output_"):]: values[self.offset:self.offset + len(part)]
+        count = int(self.stored["tile_values"][self.tile - self.first_tile])
+        results = {name[len("output_"):]: values[self.offset:self.offset + count]
                    for name, values in self.stored.items() if name.startswith("output_")}
-        self.offset += len(part)
+        if "sample_pixel" in self.stored and tile.window is not None:
+            self._refined_samples(part, count)
+        self.offset += count
         self.points += len(part)
         self.tile += 1
         return results
+
+    def _refined_samples(self, part, count: int) -> None:
+        """Adaptive anti-aliasing: the tile's samples after its refinement in the shard, in place
+        of the one-point samples made here (and their frames)."""
+        from ..texels import TexelSamples
+
+        span = slice(self.sample_offset, self.sample_offset + count)
+        made = part.samples
+        part.samples = TexelSamples(width=made.width, height=made.height, samples_per_axis=made.samples_per_axis,
+                                    pixel=self.stored["sample_pixel"][span],
+                                    triangle=self.stored["sample_triangle"][span],
+                                    barycentric=self.stored["sample_barycentric"][span], coverage=made.coverage,
+                                    overlapping_samples=made.overlapping_samples,
+                                    weight=self.stored["sample_weight"][span], window=made.window)
+        part.frame_triangle, part.frame_barycentric = part.samples.triangle, part.samples.barycentric
+        self.sample_offset += count
+
+    def tile_counts(self):
+        """Adaptive anti-aliasing: what the shards' refinements did, added up (None: not adaptive)."""
+        from ..tile_antialiasing import TileCounts
+
+        records = [d.get("antialiasing") for d in self.shards]
+        if not any(records):
+            return None
+        total = TileCounts()
+        for record in filter(None, records):
+            total.texels += record["texels"]
+            total.candidates += record["candidates"]
+            total.refined += record["refined"]
+            for key, value in record["extra_points"].items():
+                total.extra_points[int(key)] = total.extra_points.get(int(key), 0) + value
+        return total
 
     def finish(self) -> None:
         self._close_shard()
@@ -243,6 +279,7 @@ class MergeRun(Run):
         stored = ShardResults(folder, self.shards)
         streamed = prepared.compute(results_of=stored)
         stored.finish()
+        prepared.note_refinement(stored.tile_counts())
         prepared.core_path = next((d["core_path"] for _, d in self.shards if d["core_path"]), "nothing to integrate")
         prepared.seconds["compute"] = sum(seconds for _, _, seconds in stored.parts)
         self.timings["read_shards"] = time.perf_counter() - t0

@@ -70,20 +70,26 @@ def request_record(run: Run, request, blend_sha256: str) -> dict:
             "given_out": run.options.out is not None, "given_save_blend": run.options.save_blend is not None}
 
 
-def refinement_arrays(refinement) -> dict:
-    """A shard's adaptive anti-aliasing as arrays: its probed texels (bake indices of their one
-    point), the points of each one's footprint, whether it was refined, and the footprints' values
-    (NaN where not integrated)."""
+def refined_sample_arrays(samples: list) -> dict:
+    """Adaptive anti-aliasing: a shard's image tiles' samples after their refinement (one-point
+    samples kept, then the footprints' points used, ``antialiasing.merged_samples``), tile after
+    tile, as arrays (the merge puts them in place of the one-point samples it makes again)."""
     import numpy as np
 
-    footprints = refinement.footprints
-    texels = [np.asarray(f.texels) + f.texel_offset for f in footprints.sets]
-    counts = [f.counts for f in footprints.sets]
-    out = {"refined_texels": np.concatenate(texels) if texels else np.zeros(0, np.int64),
-           "refined_counts": np.concatenate(counts) if counts else np.zeros(0, np.int64),
-           "refined_flags": np.asarray(refinement.refined, bool)}
-    out.update({f"refined_output_{k}": np.asarray(v) for k, v in refinement.values.items()})
-    return out
+    if not samples:
+        return {}
+    return {"sample_pixel": np.concatenate([s.pixel for s in samples]),
+            "sample_triangle": np.concatenate([s.triangle for s in samples]),
+            "sample_barycentric": np.concatenate([s.barycentric for s in samples]),
+            "sample_weight": np.concatenate([np.ones(len(s)) if s.weight is None else s.weight for s in samples])}
+
+
+def tile_counts_record(counts) -> dict | None:
+    """The manifest's ``antialiasing``: what a shard's refinement did (``tile_antialiasing.TileCounts``)."""
+    if counts is None:
+        return None
+    return {"texels": counts.texels, "candidates": counts.candidates, "refined": counts.refined,
+            "extra_points": {str(k): v for k, v in counts.extra_points.items()}}
 
 
 class ShardRun(Run):
@@ -176,19 +182,23 @@ class ShardRun(Run):
                      f"of the expected work (partition sampled on {sampled:,} points in "
                      f"{self.timings['partition']:.2f} s)")
             found = {name: [] for name in settings.outputs}
-            counts, digest = [], manifest.PointsDigest()
+            counts, digest, values, refined = [], manifest.PointsDigest(), [], []
 
-            def keep(_tile, part, results):
+            def keep(tile, part, results):
                 counts.append(len(part))
                 digest.add(part.points.position, part.points.normal)
                 for name in settings.outputs:
                     found[name].append(np.asarray(results[name]))
+                values.append(len(found[settings.outputs[0]][-1]))
+                if prepared.adaptive is not None and tile.window is not None:
+                    refined.append(part.samples)  # the tile's samples after its refinement
 
             t0, cpu0 = time.perf_counter(), time.process_time()
             progress = Progress(self.stderr)
             try:
                 with prepared.sessions(scene) as sessions:
-                    prepared.stream.run(prepared.core_integrator(sessions), keep, progress, tiles=mine)
+                    scales = prepared.lattice_scales(sessions)
+                    prepared.stream.run(prepared.core_integrator(sessions, scales), keep, progress, tiles=mine)
             finally:
                 progress.finish()
             self.timings["integrate"] = time.perf_counter() - t0
@@ -196,6 +206,8 @@ class ShardRun(Run):
             self.timings["integrate_cpu"] = time.process_time() - cpu0
         results = {name: np.concatenate(parts) if parts else np.zeros(0) for name, parts in found.items()}
         self.points_sha256 = digest.hexdigest()
+        self.tile_values = np.asarray(values, np.int64)
+        self.refined_samples = refined_sample_arrays(refined)
         return results, np.asarray(counts, np.int64), float(shares[index]), prepared.core_path
 
     def _stage_data(self, staging, stem: str, counts, results) -> tuple[str, str, int]:
@@ -204,7 +216,8 @@ class ShardRun(Run):
         name = f"{stem}.npz"
         path = staging.path(name)
         with open(path, "wb") as handle:
-            np.savez(handle, tile_points=counts, **{f"output_{k}": np.asarray(v) for k, v in results.items()})
+            np.savez(handle, tile_points=counts, tile_values=self.tile_values, **self.refined_samples,
+                     **{f"output_{k}": np.asarray(v) for k, v in results.items()})
         return name, manifest.file_sha256(path), path.stat().st_size
 
     def _manifest(self, request, record, prepared, index, count, counts, share, core_path, data) -> dict:
@@ -220,6 +233,7 @@ class ShardRun(Run):
                       "expected_points": prepared.stream.expected_points, "expected_share": share},
             "inputs_sha256": manifest.inputs_sha256(prepared), "points_sha256": self.points_sha256,
             "outputs": list(prepared.settings.outputs), "data": data, "core_path": core_path,
+            "antialiasing": tile_counts_record(prepared.tile_counts),
             "objects": points_of, "timings": dict(self.timings), "versions": versions(),
             "host": platform.node(), "started": iso_time(self.started), "finished": iso_time(time.time()),
         }
