@@ -62,8 +62,9 @@ class Stream:
     def expected_points(self) -> int:
         return int(sum(tile.expected for tile in self.tiles))
 
-    def make(self, tile: Tile) -> TilePoints:
-        part = self.targets[tile.target].make(tile)
+    def make(self, tile: Tile, only=None) -> TilePoints:
+        """The points of ``tile`` (``only``: as ``TargetPoints.make``'s), placed (:attr:`place`)."""
+        part = self.targets[tile.target].make(tile, only)
         return self.place(part) if self.place is not None else part
 
     def run(self, integrate: Callable, consume: Callable, progress: Callable | None = None,

@@ -19,7 +19,7 @@ integrated with it, so the halo's results and the lattice's are the whole bake's
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -49,11 +49,9 @@ def halo_windows(window, width: int, height: int) -> list[tuple]:
     return out
 
 
-def on_lattice(samples: TexelSamples) -> np.ndarray:
-    """(S,) bool: the samples on the texture set's scale lattice (``antialiasing.scale_lattice``)."""
-    mask = np.zeros(len(samples), bool)
-    mask[antialiasing.scale_lattice(samples)] = True
-    return mask
+def lattice_samples(samples: TexelSamples) -> TexelSamples:
+    """A tile's samples on the scale lattice (its window kept): ``TargetPoints.make``'s ``only``."""
+    return replace(select_samples(samples, antialiasing.scale_lattice(samples)), window=samples.window)
 
 
 @dataclass
@@ -63,29 +61,35 @@ class _SetLattice:
     points: list = field(default_factory=list)
     width: int = 0
     height: int = 0
-    every: bool = True      # no lattice texel found yet: keep every point (the scale's fallback)
 
 
 class Lattice:
-    """Each adaptive texture set's points on its scale lattice, gathered tile by tile before the
-    bake integrates them (only where an output is unbounded; bounded outputs' scale is 1)."""
+    """Each adaptive texture set's points on its scale lattice (or, where the lattice misses its
+    islands, every point: ``antialiasing.scales``' fallback), gathered tile by tile before the bake
+    integrates them (only where an output is unbounded; bounded outputs' scale is 1)."""
 
     def __init__(self):
         self.sets: dict = {}
 
-    def add(self, key, samples: TexelSamples, surface: surfaces.SurfacePoints) -> None:
-        """A tile's one-point ``samples`` and SurfacePoints of texture set ``key`` (target, set)."""
+    def gather(self, stream, tiles) -> None:
+        """Make the lattice's points of the image ``tiles`` of ``stream`` (``streaming.Stream``):
+        only those (:func:`lattice_samples`), then every point of a texture set that has none."""
+        for tile in tiles:
+            self.add((tile.target, tile.texture_set), stream.make(tile, lattice_samples))
+        missing = {key for key, entry in self.sets.items() if not sum(len(p) for p in entry.pixel)}
+        for key in missing:
+            self.sets[key] = _SetLattice(width=self.sets[key].width, height=self.sets[key].height)
+        for tile in tiles:
+            if (tile.target, tile.texture_set) in missing:
+                self.add((tile.target, tile.texture_set), stream.make(tile))
+
+    def add(self, key, part) -> None:
+        """A tile's points on the lattice (``tiles.TilePoints``) of texture set ``key`` (target, set)."""
+        samples = part.samples
         entry = self.sets.setdefault(key, _SetLattice(width=samples.width, height=samples.height))
-        mask = on_lattice(samples)
-        if mask.any() and entry.every:  # the first lattice texel: the fallback's points are not needed
-            entry.pixel, entry.triangle, entry.points, entry.every = [], [], [], False
-        if not entry.every:
-            keep = np.flatnonzero(mask)
-        else:
-            keep = np.arange(len(samples))
-        entry.pixel.append(samples.pixel[keep])
-        entry.triangle.append(samples.triangle[keep])
-        entry.points.append(surface.subset(keep))
+        entry.pixel.append(samples.pixel)
+        entry.triangle.append(samples.triangle)
+        entry.points.append(part.surface)
 
     def scales(self, integrate) -> dict:
         """{(target, set): {output: scale}} (``antialiasing.scales``), the lattice's points integrated

@@ -203,6 +203,15 @@ class TargetPoints:
         return self.settings.first_pass_samples == 1 and all(
             max(t.width, t.height) <= COARSE_SIDE for t in self.texture_sets)
 
+    @property
+    def may_lift(self) -> bool:
+        """Whether any of this target's shade points may be lifted by the shadow terminator offset
+        (``shade_points``: only on smooth triangles of a surface whose offset is > 0): False says
+        so before any point is made."""
+        surfaces = self.mapper.surfaces if self.mapper is not None else [self.surface]
+        return any(s.terminator_offset > 0.0 and (s.triangle_flat is None or not np.all(s.triangle_flat))
+                   for s in surfaces if s.triangle_count)
+
     def points_within(self) -> tuple[np.ndarray, np.ndarray]:
         """A box (lo, hi) that holds every shade point of this target: the bounds of the surfaces
         the points lie on (the sources, selected to active), widened by twice the longest edge
@@ -255,13 +264,15 @@ class TargetPoints:
                 chosen.append(Tile(target, s, (x, y, w, h), expected=w * h * self.settings.first_pass_samples ** 2))
         return chosen
 
-    def make(self, tile: Tile) -> TilePoints:
-        """The points of ``tile`` (see the module docstring for why they equal a one-pass bake's)."""
+    def make(self, tile: Tile, only=None) -> TilePoints:
+        """The points of ``tile`` (see the module docstring for why they equal a one-pass bake's);
+        ``only(samples) -> samples`` keeps some of an image tile's samples before their points are
+        made (each point is made as it is among all of them)."""
         if tile.window is None:
             return self._corner_points(*tile.corners)
-        return self._texel_points(tile.texture_set, tile.window)
+        return self._texel_points(tile.texture_set, tile.window, only)
 
-    def _texel_points(self, index: int, window) -> TilePoints:
+    def _texel_points(self, index: int, window, only=None) -> TilePoints:
         settings, texture_set = self.settings, self.texture_sets[index]
         triangles = self._triangles_near(index, window)
         if self.mapper is None:
@@ -269,6 +280,8 @@ class TargetPoints:
                                    triangles=triangles, samples_per_axis=settings.first_pass_samples,
                                    uv_origin=texture_set.uv_origin, footprint=settings.first_pass_footprint,
                                    window=window)
+            if only is not None:
+                samples = only(samples)
             points = self.builder.points(samples.triangle, samples.barycentric, samples.pixel)
             tile = TilePoints(points, samples, samples.triangle, samples.barycentric)
             if settings.adaptive:
@@ -277,7 +290,7 @@ class TargetPoints:
                     tile.refiner = self.refiners[index] = TexelRefiner(self.surface, texture_set.uv_origin)
         else:
             every, samples, points, refiner = self.mapper.texels(self.cage, self.builder, texture_set, settings,
-                                                                 window=window, triangles=triangles)
+                                                                 window=window, triangles=triangles, only=only)
             sampled = int(every.mask.sum())
             tile = TilePoints(points, samples, samples.triangle, samples.barycentric, sampled,
                               sampled - int(samples.mask.sum()), refiner=refiner)

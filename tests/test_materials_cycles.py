@@ -223,8 +223,11 @@ def test_adaptive_refined_texels_get_the_material_normal_and_the_pass_behind_the
     size = 32
     prepared = engine.prepare(bpy.context, _settings(width=size, height=size, outputs=("ao",)), ["Plane"])
     assert prepared.adaptive is not None
-    first = prepared.integrate_points()
-    refinement = prepared.refine_points(first)
+    prepared.parts()  # the one-pass view: every tile's points, texture_set.samples, the refiners
+    first = prepared.compute_points(points=np.arange(prepared.shade_points))  # one point per texel
+    with prepared.core_scene() as scene, prepared.sessions(scene) as sessions:
+        refinement = antialiasing.refine(prepared.adaptive, first, prepared.surface_integrator(sessions),
+                                         clear_lifts=antialiasing.lift_clearer(scene, 2))
     (part,) = refinement.footprints.sets
     candidates = np.flatnonzero(refinement.refined)
     assert len(candidates) > 0
@@ -233,7 +236,8 @@ def test_adaptive_refined_texels_get_the_material_normal_and_the_pass_behind_the
 
     every = engine.prepare(bpy.context, _settings(width=size, height=size, outputs=("ao",),
                                                   antialiasing="EVERY_TEXEL"), ["Plane"])
-    every_works, every_values = every.works, every.compute()
+    every.parts()
+    every_works, every_values = every.works, every.compute_points()
 
     def image(texture_set, values):
         found, _ = texel_image(np.asarray(values)[texture_set.start:texture_set.stop], texture_set.samples)

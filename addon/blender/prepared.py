@@ -99,11 +99,12 @@ class PreparedBake:
     def calls_together(self) -> bool:
         """Whether the bake's points on their faces take visibility and radiance in one core call
         (so when none of its points is lifted), decided once for every tile.
-        WIP (stream-merge): where preparing did not decide it, this makes the tiles' points one by
-        one (memory stays one tile's; the time of making them, selected to active's rays included,
-        is paid twice, up to the first tile with a lifted point); it should be decided before the
-        first tile from the targets' geometry instead (a smooth triangle under a texel, with a
-        terminator offset > 0)."""
+        Where no target's surface can lift a point (``TargetPoints.may_lift``: no terminator offset,
+        or no smooth triangle) it is decided without making any; else this makes the tiles' points
+        one by one up to the first with a lifted point (memory stays one tile's; the time of making
+        them, selected to active's rays included, is paid twice for those tiles)."""
+        if self.together is None and not any(target.may_lift for target in self.stream.targets):
+            self.together = True  # no surface lifts a point: decided without making one
         if self.together is None:
             parts = self._parts if self._parts is not None else (self.stream.make(t) for t in self.stream.tiles)
             self.together = not any(part.surface.lifted.any() for part in parts)
@@ -111,18 +112,12 @@ class PreparedBake:
 
     def _lattice(self) -> tile_antialiasing.Lattice | None:
         """Adaptive anti-aliasing with an unbounded output: every adaptive texture set's points on
-        its scale lattice, gathered from the tiles made one by one (which decides
-        :meth:`calls_together` on the way); else None."""
+        its scale lattice (``tile_antialiasing.Lattice``: only those are made, 1/256 of the
+        texels); else None."""
         if self.adaptive is None or not tile_antialiasing.needs_lattice(self.settings.outputs):
             return None
-        lattice, lifted = tile_antialiasing.Lattice(), False
-        for tile in self.stream.tiles:
-            part = self.stream.make(tile)
-            lifted = lifted or bool(part.surface.lifted.any())
-            if tile.window is not None and part.refiner is not None:
-                lattice.add((tile.target, tile.texture_set), part.samples, part.surface)
-        if self.together is None:
-            self.together = not lifted
+        lattice = tile_antialiasing.Lattice()
+        lattice.gather(self.stream, [tile for tile in self.stream.tiles if tile.window is not None])
         return lattice
 
     def points_within(self) -> tuple[np.ndarray, np.ndarray]:
@@ -226,8 +221,7 @@ class PreparedBake:
     def lattice_scales(self, sessions: surfaces.Sessions) -> dict | None:
         """Adaptive anti-aliasing: the texture sets' scales (``tile_antialiasing.Lattice``), their
         lattice's points made tile by tile and integrated through ``sessions``; None where no
-        output needs them.  Call it before :meth:`core_integrator` (it decides
-        :meth:`calls_together` on the way)."""
+        output needs them (a farm's shard: before :meth:`core_integrator`)."""
         lattice = self._lattice()
         return lattice.scales(self.surface_integrator(sessions)) if lattice is not None else None
 
@@ -283,9 +277,9 @@ class PreparedBake:
                 self._drop_lift_scene()
         else:
             with self.core_scene() as scene:
-                # WIP: makes the tiles' points once more (inside core_scene, so that selected to
-                # active's rays share the occluders' scene): the call plan, and with adaptive
-                # anti-aliasing of an unbounded output the scale lattice.
+                # Inside core_scene, so that selected to active's rays share the occluders' scene:
+                # with adaptive anti-aliasing of an unbounded output the lattice's points, and the
+                # call plan (which may make tiles up to the first with a lifted point).
                 lattice = self._lattice()
                 self.calls_together()
                 self.open_buffers()

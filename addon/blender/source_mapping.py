@@ -91,13 +91,14 @@ class SourceMapper:
         hits = self.cast(*self.rays(target, triangle, barycentric))
         return hits, s2a.source_shade_points(self.surfaces, hits, destinations, self.builders)
 
-    def texels(self, target, builder, texture_set, settings, window=None, triangles=None):
+    def texels(self, target, builder, texture_set, settings, window=None, triangles=None, only=None):
         """(every sample, the samples whose rays hit, shade points, refiner) of one texture set
         (``window``: of that block of its texels; ``triangles``: the target's triangles that may
         cover it, by default the texture set's): the texels' rays to the sources, misses left out;
         Cycles' footprint lies on the hit source triangle (see s2a.cycles_source_footprint); the
         whole-texel footprint sends a ray per sample.  ``builder`` is the target's
-        ShadePointBuilder (its surface and UVs).  With adaptive anti-aliasing the one-point pass
+        ShadePointBuilder (its surface and UVs); ``only(samples) -> samples``, if given, keeps some
+        of the texels' samples before their rays are cast.  With adaptive anti-aliasing the one-point pass
         is returned, with the refiner that spreads a texel over Cycles' footprint later
         (``addon.antialiasing.SourceRefiner``), else None."""
         n, footprint = settings.first_pass_samples, settings.first_pass_footprint
@@ -106,6 +107,8 @@ class SourceMapper:
                                triangles=texture_set.triangles if triangles is None else triangles,
                                samples_per_axis=1 if cycles else n, uv_origin=texture_set.uv_origin,
                                footprint=footprint, window=window)
+        if only is not None:
+            samples = only(samples)
         origins, directions = self.rays(target, samples.triangle, samples.barycentric)
         hits = self.cast(origins, directions)
         if cycles:
