@@ -71,10 +71,15 @@ class Lattice:
     def __init__(self):
         self.sets: dict = {}
 
-    def gather(self, stream, tiles) -> None:
+    def gather(self, stream, tiles, progress=None) -> None:
         """Make the lattice's points of the image ``tiles`` of ``stream`` (``streaming.Stream``):
-        only those (:func:`lattice_samples`), then every point of a texture set that has none."""
+        only those (:func:`lattice_samples`), then every point of a texture set that has none.
+        ``progress(0, total)`` is called before each tile (False cancels: ``core.Cancelled``)."""
+        from .core import Cancelled
+
         for tile in tiles:
+            if progress is not None and progress(0, max(1, stream.expected_points)) is False:
+                raise Cancelled("cancelled before the first tile")
             self.add((tile.target, tile.texture_set), stream.make(tile, lattice_samples))
         missing = {key for key, entry in self.sets.items() if not sum(len(p) for p in entry.pixel)}
         for key in missing:

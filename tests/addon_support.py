@@ -86,6 +86,15 @@ def environment_world(image, strength=1.0, rotation=None):
     return world
 
 
+def sky_and_ground_world():
+    """An environment world of a warm sky over a blue patch low on one side (a 32 x 16 float
+    image): light that changes with direction, so irradiance is unbounded and uneven."""
+    sky = np.zeros((16, 32, 3), np.float32)
+    sky[:6] = [2.0, 1.5, 1.0]
+    sky[6:, :8] = [0.2, 0.4, 0.9]
+    return environment_world(float_image("Sky", sky))
+
+
 def float_image(name, pixels_top_down):
     """A float Blender image from (H, W, 3) top-down pixels (as a file stores them)."""
     pixels = np.asarray(pixels_top_down, np.float32)

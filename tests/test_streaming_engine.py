@@ -23,10 +23,9 @@ from tests.addon_support import (  # noqa: E402
     attribute_values,
     blank,
     box_on_ground,
-    environment_world,
-    float_image,
     image_pixels,
     select_only,
+    sky_and_ground_world,
     uniform_world,
 )
 
@@ -84,8 +83,8 @@ def test_images_and_files_in_tiles_equal_the_one_pass_bake(blank, tmp_path):
     uniform_world((0.8, 0.6, 0.4), strength=1.5)
     select_only(ground)
     settings = BakeSettings(outputs=ALL, quality="CUSTOM", resolution=24, width=45, height=37, margin=3,
-                            write_exr=True, exr_directory=str(tmp_path), bent_normal_space="TANGENT",
-                            irradiance_space="TANGENT")
+                            samples_per_axis=1, write_exr=True, exr_directory=str(tmp_path),
+                            bent_normal_space="TANGENT", irradiance_space="TANGENT")
     streamed, one_pass, prepared, largest = streamed_and_one_pass(settings)
     assert_same(streamed, one_pass)
     assert len(prepared.stream.tiles) >= 9 and largest <= SMALL_TILES
@@ -94,10 +93,7 @@ def test_images_and_files_in_tiles_equal_the_one_pass_bake(blank, tmp_path):
 
 def test_an_environment_map_lamps_and_cycles_footprint_in_tiles(blank):
     ground, _ = box_on_ground()
-    sky = np.zeros((16, 32, 3), np.float32)
-    sky[:6] = [2.0, 1.5, 1.0]
-    sky[6:, :8] = [0.2, 0.4, 0.9]
-    environment_world(float_image("Sky", sky))
+    sky_and_ground_world()
     bpy.ops.object.light_add(type="AREA", location=(1.0, 0.5, 2.0))
     bpy.context.active_object.data.energy = 200.0
     select_only(ground)
@@ -160,7 +156,8 @@ def test_progress_runs_over_the_whole_bake_and_a_cancel_writes_nothing(blank, tm
     uniform_world()
     select_only(ground)
     settings = BakeSettings(outputs=("ao",), quality="CUSTOM", resolution=16, width=64, height=64, write_exr=True,
-                            exr_directory=str(tmp_path))
+                            exr_directory=str(tmp_path), samples_per_axis=4,
+                            antialiasing="ADAPTIVE")  # one point a texel, then the footprints of some
     prepared = engine.prepare(bpy.context.scene, settings)
     prepared.stream.retile(512)
     seen = []
@@ -185,14 +182,15 @@ def test_progress_runs_over_the_whole_bake_and_a_cancel_writes_nothing(blank, tm
 
 def test_the_memory_refusal_counts_buffers_tiles_scene_and_images(blank, monkeypatch):
     """The refusal adds up what the bake will hold at once (addon/memory.py) and says each part:
-    at 16384 x 16384 with every output, the buffers alone are 16384^2 x (9 + 4 x (2 + 4 + 4 + 10 + 13)) bytes."""
-    from addon import memory
+    at 16384 x 16384 with every output, the buffers alone are 16384^2 x (9 + 4 x (2 + 4 + 4 + 10 + 13)) bytes;
+    adaptive anti-aliasing (4 x 4, the default) adds its share of footprints to the tile."""
+    from addon import memory, planning
 
     ground, _ = box_on_ground()
     uniform_world()
     select_only(ground)
     monkeypatch.setattr(memory, "available", lambda: 8 << 30)
-    settings = BakeSettings(outputs=ALL, width=16384, height=16384)
+    settings = BakeSettings(outputs=ALL, width=16384, height=16384, samples_per_axis=4, antialiasing="ADAPTIVE")
     with pytest.raises(engine.BakeError) as refused:
         engine.prepare(bpy.context.scene, settings)
     texels = 16384 ** 2
@@ -202,7 +200,7 @@ def test_the_memory_refusal_counts_buffers_tiles_scene_and_images(blank, monkeyp
     needed = float(message.split("needs about ")[1].split(" GiB")[0])
     groups = 1 + 1 + 1 + 3 + 4
     images = texels * 16 * (groups + 1)
-    tile = TILE_POINTS * memory.TILE_BYTES_PER_POINT
+    tile = TILE_POINTS * memory.TILE_BYTES_PER_POINT * (1.0 + planning.ADAPTIVE_EXTRA_SHARE)
     assert needed == pytest.approx((buffers + images + tile + memory.scene_bytes(14) + memory.PROCESS_BYTES) / 2**30,
                                    abs=0.06)
     # Files only (the command line without --save-blend): Blender's images do not count, and 4096^2 fits.

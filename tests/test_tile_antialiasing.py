@@ -17,7 +17,7 @@ from addon import tile_antialiasing  # noqa: E402
 from addon.blender import bake as engine  # noqa: E402
 from addon.settings import BakeSettings  # noqa: E402
 from addon.texels import TexelSamples, texel_image  # noqa: E402
-from tests.addon_support import blank, box_on_ground, environment_world, float_image, image_pixels, select_only  # noqa: E402
+from tests.addon_support import blank, box_on_ground, image_pixels, select_only, sky_and_ground_world  # noqa: E402
 
 __all__ = ["blank"]
 
@@ -46,10 +46,7 @@ def _bake_wide(settings):
 
 def test_tiles_refine_as_the_bake_wide_one_pass_does(blank):
     ground, _ = box_on_ground()
-    sky = np.zeros((16, 32, 3), np.float32)
-    sky[:6] = [2.0, 1.5, 1.0]
-    sky[6:, :8] = [0.2, 0.4, 0.9]
-    environment_world(float_image("Sky", sky))
+    sky_and_ground_world()
     select_only(ground)
     settings = BakeSettings(outputs=("ao", "irradiance"), quality="HIGH", width=64, height=56,
                             margin=0, samples_per_axis=4, threads=2)

@@ -166,6 +166,8 @@ def _memory_need(settings, target_plans, found, occluders, selection, depsgraph,
     groups = sum(len(REGISTRY[o].groups(settings)) for o in settings.outputs)
     sources = sum(export.triangle_count(ob.evaluated_get(depsgraph).data) for ob in selection.sources)
     need = memory.Need(scene=memory.scene_bytes(occluders.triangle_total + sources))
+    # Adaptive anti-aliasing: a tile's refined texels' footprints on top of its one-point pass.
+    footprints = 1.0 + (planning.ADAPTIVE_EXTRA_SHARE if settings.adaptive else 0.0)
     for target_plan, target in zip(target_plans, found, strict=True):
         if settings.target == "ATTRIBUTE":
             mesh = target.obj.evaluated_get(depsgraph).data
@@ -174,7 +176,7 @@ def _memory_need(settings, target_plans, found, occluders, selection, depsgraph,
             texels = texture_set.width * texture_set.height
             need.buffers += memory.texel_buffer_bytes(texels, channels)
             need.images += memory.image_bytes(texels, groups if blender_images else 0)
-        need.tile = max(need.tile, memory.tile_bytes(target_plan.shade_points, TILE_POINTS))
+        need.tile = max(need.tile, int(memory.tile_bytes(target_plan.shade_points, TILE_POINTS) * footprints))
     return need
 
 

@@ -110,14 +110,14 @@ class PreparedBake:
             self.together = not any(part.surface.lifted.any() for part in parts)
         return self.together
 
-    def _lattice(self) -> tile_antialiasing.Lattice | None:
+    def _lattice(self, progress=None) -> tile_antialiasing.Lattice | None:
         """Adaptive anti-aliasing with an unbounded output: every adaptive texture set's points on
         its scale lattice (``tile_antialiasing.Lattice``: only those are made, 1/256 of the
         texels); else None."""
         if self.adaptive is None or not tile_antialiasing.needs_lattice(self.settings.outputs):
             return None
         lattice = tile_antialiasing.Lattice()
-        lattice.gather(self.stream, [tile for tile in self.stream.tiles if tile.window is not None])
+        lattice.gather(self.stream, [tile for tile in self.stream.tiles if tile.window is not None], progress)
         return lattice
 
     def points_within(self) -> tuple[np.ndarray, np.ndarray]:
@@ -280,7 +280,7 @@ class PreparedBake:
                 # Inside core_scene, so that selected to active's rays share the occluders' scene:
                 # with adaptive anti-aliasing of an unbounded output the lattice's points, and the
                 # call plan (which may make tiles up to the first with a lifted point).
-                lattice = self._lattice()
+                lattice = self._lattice(progress)
                 self.calls_together()
                 self.open_buffers()
                 if self.stream.expected_points > ESTIMATE_MIN_POINTS:
