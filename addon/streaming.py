@@ -85,8 +85,12 @@ class Stream:
             if progress is not None and progress(done, max(total, 1)) is False:
                 raise Cancelled(f"cancelled after {done:,} shade points")
 
-            def tile_progress(finished, _count, before=done, total=total):
-                return progress(before + finished, max(total, 1)) if progress is not None else True
+            points = len(part)
+
+            def tile_progress(finished, count, before=done, total=total, points=points):
+                # ``count`` may be more than the tile's points (its passes' rows together): its share.
+                share = min(points, points * finished // max(count, 1))
+                return progress(before + share, max(total, 1)) if progress is not None else True
 
             results = integrate(tile, part, tile_progress)
             consume(tile, part, results)

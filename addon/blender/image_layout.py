@@ -110,12 +110,13 @@ def in_atlas(surface_mesh, piece: atlas.Piece, shared: SharedImage):
 
 def overlaps(works) -> str | None:
     """A note where targets sharing a UV map's image cover the same texels (their UV maps overlap:
-    the later target's texels win), else None."""
+    the later target's texels win), else None.  Reads the texels each target's tiles filled (its
+    output buffers, ``results.TextureSet.buffers``)."""
     covered: dict = {}
     for work in works:
         for texture_set in work.texture_sets:
-            if texture_set.shared and texture_set.samples is not None:
-                covered.setdefault(texture_set.base, []).append((work.object_name, texture_set.samples.mask))
+            if texture_set.shared and texture_set.buffers is not None:
+                covered.setdefault(texture_set.base, []).append((work.object_name, texture_set.buffers.covered))
     notes = []
     for name, masks in covered.items():
         count = np.sum([m.astype(np.int32) for _, m in masks], axis=0) if masks else 0
