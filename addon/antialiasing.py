@@ -32,8 +32,9 @@ for selected to active on the source triangle each texel's ray hit: :class:`Texe
 :class:`SourceRefiner`).
 
 Every decision for a texel reads only the one-point results of its 3 x 3 neighbourhood, the scale
-lattice and its own probe, so a shard of a farm bake (``addon/farm``) that integrates its own
-texels and :meth:`AdaptiveBake.neighbourhood` decides exactly as the one-shot bake does.
+lattice and its own probe, so a bake refines tile by tile (``addon/tile_antialiasing.py``: a
+tile, a one-texel ring around it and the lattice) exactly as one pass over the whole image does;
+a farm's shard is a run of such tiles.
 """
 from __future__ import annotations
 

@@ -56,8 +56,8 @@ def streamed_and_one_pass(settings, targets=None, sources=None, budget=SMALL_TIL
     largest = []
     make = prepared.stream.make
 
-    def counting(tile):
-        part = make(tile)
+    def counting(tile, only=None):
+        part = make(tile, only)
         largest.append(len(part))
         return part
     prepared.stream.make = counting

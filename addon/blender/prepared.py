@@ -494,7 +494,8 @@ class PreparedBake:
         started = time.perf_counter()
         if isinstance(results, dict):
             self._fill_from_points(results)
-        report = BakeReport(plan=self.plan, shade_points=self.shade_points, core_path=self.core_path)
+        extra = self.refinement.extra_points if self.refinement is not None else 0  # adaptive's footprints
+        report = BakeReport(plan=self.plan, shade_points=self.shade_points + extra, core_path=self.core_path)
         report.misses = {w.object_name: (w.missed, w.sampled) for w in self.works if w.sampled}
         overlap = image_layout.overlaps(self.works) if self.settings.image_layout != "PER_OBJECT" else None
         if overlap:
