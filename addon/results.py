@@ -337,9 +337,9 @@ def misses_note(work: TargetWork, settings) -> str:
 
 class _AdjacentFaces:
     """A texture set's buffers with Blender's adjacent-faces margin (``addon/margins.py``), planned
-    from its finished coverage and texel owners and applied to each output's image.
-    WIP (stream-merge): the margin reads the buffers' float32 texels (main's one-pass bake read
-    float64 ones), and applying it makes each output's whole image in float64 at once."""
+    from its finished coverage and texel owners and applied to each output's buffer in place, one
+    channel at a time (so a float64 copy of one channel at most, not of the image).
+    The margin reads the buffers' float32 texels (main's one-pass bake read float64 ones)."""
 
     def __init__(self, work: TargetWork, texture_set, settings):
         buffers = texture_set.buffers
@@ -348,21 +348,21 @@ class _AdjacentFaces:
         self.plan = margins.plan(buffers.covered, settings.margin, settings.margin_type, owner, work.topology,
                                  texture_set.uv_origin)
         self.filled = self.plan.filled
-        self._images: dict = {}
-
-    def image(self, key: str) -> np.ndarray:
-        """(H, W, C) float32 values of output ``key`` in OpenEXR channel order, margin filled."""
-        if key not in self._images:
-            self._images[key] = self.plan.apply(self.buffers.pixels[key][..., :-1]).astype(np.float32)
-        return self._images[key]
+        self._done: set = set()
 
     def file_pixels(self, key: str) -> np.ndarray:
-        pixels = np.concatenate([self.image(key), self.filled[..., None].astype(np.float32)], axis=2)
-        pixels[~self.filled] = 0.0
+        """(H, W, C + 1) float32 of output ``key`` in OpenEXR channel order and A, margin filled
+        (zero outside it): the buffer itself, finished the first time it is asked for."""
+        pixels = self.buffers.pixels[key]
+        if key not in self._done:
+            for channel in range(pixels.shape[2] - 1):
+                pixels[..., channel] = self.plan.apply(pixels[..., channel:channel + 1])[..., 0]
+            pixels[..., -1] = self.filled
+            self._done.add(key)
         return pixels
 
     def group_rgba(self, key: str, channels: list[int]) -> np.ndarray:
-        return rgba(self.image(key)[..., channels], self.filled)
+        return rgba(self.file_pixels(key)[..., channels], self.filled)
 
 
 def _assemble_images(work: TargetWork, settings, records: Records, bases: dict) -> None:
