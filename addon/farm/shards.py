@@ -84,6 +84,12 @@ def refined_sample_arrays(samples: list) -> dict:
             "sample_weight": np.concatenate([np.ones(len(s)) if s.weight is None else s.weight for s in samples])}
 
 
+def _extra_points(prepared) -> int:
+    """Adaptive anti-aliasing's footprint points a shard integrated (a report counts them as shade points)."""
+    counts = prepared.tile_counts
+    return sum(counts.extra_points.values()) if counts is not None else 0
+
+
 def tile_counts_record(counts) -> dict | None:
     """The manifest's ``antialiasing``: what a shard's refinement did (``tile_antialiasing.TileCounts``)."""
     if counts is None:
@@ -227,7 +233,8 @@ class ShardRun(Run):
                      for work, (start, stop) in zip(prepared.works, prepared.stream.ranges, strict=True)}
         return {
             "format": manifest.FORMAT, "kind": manifest.KIND, "request": record,
-            "shard": {"index": index, "count": count, "points": int(counts.sum()), "start": self.bounds[0],
+            "shard": {"index": index, "count": count, "points": int(counts.sum()) + _extra_points(prepared),
+                      "start": self.bounds[0],
                       "stop": self.bounds[1], "tiles": len(prepared.stream.tiles),
                       "tile_budget": prepared.stream.targets[0].budget if prepared.stream.targets else 0,
                       "expected_points": prepared.stream.expected_points, "expected_share": share},
