@@ -215,6 +215,7 @@ BENCHMARKS = {
     "sh": ROOT / "tests" / "benchmarks" / "sh_cost.py",
     "glossy": ROOT / "tests" / "benchmarks" / "glossy_orders.py",
     "sculpt": ROOT / "tests" / "benchmarks" / "sculpt_bake.py",
+    "production": ROOT / "tests" / "benchmarks" / "production.py",
 }
 
 

@@ -619,10 +619,51 @@ class Scene:
         """
         job = self._job(points, normals, outputs, resolution, environment, max_distance, threads, contour_search,
                         progress, lights, light_lines, sh_bands, roughness, glossy_bands, sh_layout)
+        natives = _NativePasses(self, contour_search == "brute_force")
+        try:
+            return self._integrate_job(job, natives, progress, return_stats, return_moments)
+        finally:
+            natives.close()
+
+    def session(self, outputs=("ao",), resolution: int = 256, environment=None, max_distance=None,
+                threads: int | None = None, lights=None, light_lines: int | None = None,
+                points_within=None, sh_bands: int = 2, glossy_bands: int | None = None,
+                sh_layout: str = "SLOAN") -> Integration:
+        """An integration set up once for many calls: ``session.integrate(points, normals,
+        progress=None, return_stats=False, return_moments=False, roughness=None)`` returns what
+        ``integrate`` returns for those points, bit for bit, but the thread pool, the environment's
+        tables and the lamps are made once (a bake streams its tiles through one session; a 1k x 2k
+        map's tables take about 0.2 s).  Glossy's per-point `roughness` is given per call; each SH
+        order its points need opens its integrator once, on first use.
+
+        The passes are planned once, for every point the session will see, which ``points_within``
+        bounds: a box (lo, hi) holding all of them.  A finite `max_distance` that holds the whole
+        scene from every point of the box bounds nothing (as integrate() decides from its points);
+        otherwise the bounded outputs get their own pass.  Points outside the box raise ValueError.
+        Close it (or use ``with``) to free the native side."""
+        lo, hi = (np.zeros(3), np.zeros(3)) if points_within is None else points_within
+        lo, hi = np.asarray(lo, np.float64), np.asarray(hi, np.float64)
+        arguments = {"outputs": outputs, "resolution": resolution, "environment": environment,
+                     "max_distance": max_distance, "threads": threads, "lights": lights,
+                     "light_lines": light_lines, "sh_bands": sh_bands, "glossy_bands": glossy_bands,
+                     "sh_layout": sh_layout}
+        corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])],
+                           np.float64)
+        # Checks the arguments now (a session with bad ones is never made).
+        self._job(corners, np.tile([0.0, 0.0, 1.0], (8, 1)), outputs, resolution, environment, max_distance, threads,
+                  "bvh", None, lights, light_lines, sh_bands, np.full(8, 0.5) if "glossy" in outputs else None,
+                  glossy_bands, sh_layout)
+        return Integration(self, arguments, lo, hi, corners, _NativePasses(self, False))
+
+    def _integrate_job(self, job, natives, progress, return_stats: bool, return_moments: bool = False) -> dict:
+        """Integrates ``job``'s points through its passes' open native integrators (``natives``, a
+        _NativePasses that opens each on first use and may be kept for later jobs)."""
         points, unit_normals, wanted, passes = job.points, job.unit_normals, job.wanted, job.passes
-        K, thread_count, kind, env = job.resolution, job.threads, job.kind, job.environment
+        K, kind, env = job.resolution, job.kind, job.environment
         count = points.shape[0]
-        result, paths, setup, moments = {}, [], 0.0, {}
+        result, paths, moments = {}, [], {}
+        opened = {id(native): native for native in (natives.of(job, one) for one in passes)}
+        setup = sum(native.setup_seconds for native in opened.values())
         started = time.perf_counter()
         world_integrated = True
         offsets = np.cumsum([0] + [count if one.rows is None else len(one.rows) for one in passes])
@@ -639,10 +680,9 @@ class Scene:
             # The first pass's counters (with glossy's orders, the first pass split over the points).
             first = return_stats and (one.outputs, one.bound) == (passes[0].outputs, passes[0].bound)
             stats = np.zeros((size, _POINT_STATS_FIELDS), np.int32) if first else None
-            setup += self._run(pass_points, pass_normals, K, env if textured else None, pass_bound, thread_count,
-                               contour_search == "brute_force", geometry, radiance, stats,
-                               _pass_progress(progress, int(offsets[index]), int(offsets[-1])), lamps, lamp_moments,
-                               sh)
+            natives.of(job, one).run(pass_points, pass_normals, geometry, radiance, stats,
+                                     _pass_progress(progress, int(offsets[index]), int(offsets[-1])), lamp_moments,
+                                     sh)
             pass_moments = self._moments(pass_outputs, pass_normals, geometry, radiance,
                                          env if kind == "uniform" else None, lamp_moments, sh, job, rows)
             _place(result, {name: registry.REGISTRY[name].derive(pass_moments) for name in pass_outputs}, rows, count)
@@ -670,9 +710,10 @@ class Scene:
             result["moments"] = {name: moments[name] for name in wanted}
         bound = passes[0].bound
         self.last_integration = {
-            "points": count, "resolution": K, "path": "; ".join(paths), "seconds": elapsed, "setup_seconds": setup,
-            "outputs": wanted, "max_distance": bound if bound < math.inf else None, "passes": len(passes),
-            "lights": max(one.lamps.count for one in passes), "world_integrated": world_integrated,
+            "points": count, "resolution": K, "path": "; ".join(paths), "seconds": elapsed + setup,
+            "setup_seconds": setup, "outputs": wanted, "max_distance": bound if bound < math.inf else None,
+            "passes": len(passes), "lights": max(one.lamps.count for one in passes),
+            "world_integrated": world_integrated,
             "sh_passes": [(one.sh_bands, count if one.rows is None else len(one.rows)) for one in passes],
         }
         return result
@@ -695,8 +736,7 @@ class Scene:
         """
         job = self._job(points, normals, outputs, resolution, environment, max_distance, threads, "bvh", None,
                         lights, light_lines, sh_bands, roughness, glossy_bands, sh_layout)
-        points, unit_normals, passes = job.points, job.unit_normals, job.passes
-        K, thread_count, env = job.resolution, job.threads, job.environment
+        points, unit_normals, passes, thread_count = job.points, job.unit_normals, job.passes, job.threads
         count = points.shape[0]
         if count == 0:
             return {"seconds": 0.0, "setup_seconds": 0.0, "sample_points": 0, "sample_seconds": 0.0}
@@ -708,7 +748,7 @@ class Scene:
         sample = np.concatenate([order[b * SAMPLE_BLOCK:(b + 1) * SAMPLE_BLOCK] for b in chosen])
         setup = sample_seconds = predicted = 0.0
         for one in passes:
-            pass_bound, textured, lamps = one.bound, one.textured, one.lamps
+            textured, lamps = one.textured, one.lamps
             # A pass over part of the points: its share of the sample, scaled back up to its points.
             mine = sample if one.rows is None else np.intersect1d(sample, one.rows)
             if len(mine) == 0:
@@ -718,11 +758,14 @@ class Scene:
             radiance = np.zeros((len(mine), _RADIANCE_MOMENTS), np.float64) if textured else None
             lamp_moments = np.zeros((len(mine), _LIGHT_MOMENTS), np.float64) if lamps.count else None
             sh = sh_moments.allocate(len(mine), one.sh_bands, one.outputs, textured, bool(lamps.count))
-            started = time.perf_counter()
-            pass_setup = self._run(points[mine], unit_normals[mine], K, env if textured else None, pass_bound,
-                                   thread_count, False, geometry, radiance, None, None, lamps, lamp_moments, sh)
-            setup += pass_setup
-            seconds = time.perf_counter() - started - pass_setup
+            native = self._open_pass(job, one, False)
+            try:
+                started = time.perf_counter()
+                native.run(points[mine], unit_normals[mine], geometry, radiance, None, None, lamp_moments, sh)
+                seconds = time.perf_counter() - started
+            finally:
+                native.close()
+            setup += native.setup_seconds
             sample_seconds += seconds
             predicted += seconds * scale
         return {"seconds": setup + predicted, "setup_seconds": setup,
@@ -730,8 +773,9 @@ class Scene:
 
     def _job(self, points, normals, outputs, resolution, environment, max_distance, threads, contour_search,
              progress, lights=None, light_lines=None, sh_bands=2, roughness=None, glossy_bands=None,
-             sh_layout="SLOAN"):
-        """Checks and normalises integrate()'s arguments, and plans its passes (a _Job)."""
+             sh_layout="SLOAN", plan_points=None):
+        """Checks and normalises integrate()'s arguments, and plans its passes (a _Job) for
+        `plan_points` (default: the points; a session plans for the corners of its box)."""
         self._require_open()
         points = _float_array(points, "points", 3)
         normals = _float_array(normals, "normals", 3)
@@ -764,8 +808,9 @@ class Scene:
         # all of them when nothing is bounded) as before: the textured (world-frame) path only when
         # a radiance output needs the map.
         bounded_outputs = tuple(o for o in wanted if registry.bounded([o]))
-        if bound < math.inf and bounded_outputs and count and \
-                np.all(self._farthest_corner(points) * (1 + 1e-12) <= bound):
+        planned_for = points if plan_points is None else plan_points
+        if bound < math.inf and bounded_outputs and len(planned_for) and \
+                np.all(self._farthest_corner(planned_for) * (1 + 1e-12) <= bound):
             bound = math.inf  # the ball holds the whole scene from every point: it bounds nothing
         if bound < math.inf and bounded_outputs:
             passes = [(bounded_outputs, bound)]
@@ -816,94 +861,11 @@ class Scene:
         reach = np.maximum(np.abs(points - lo), np.abs(hi - points))
         return np.sqrt(np.einsum("qk,qk->q", reach, reach))
 
-    def _run(self, points, normals, K, env_map, max_distance, thread_count, brute_force, geometry, radiance, stats,
-             progress, lamp_setup=_NO_LAMPS, lamp_moments=None, sh=None):
-        """Integrates into the output arrays (and `sh`, a sh_moments.ShArrays or None); returns the
-        seconds spent setting up (tables)."""
-        lib = self._lib
-        status = _Status()
-        pool = lib.sb_pool_create(thread_count, ctypes.byref(status))
-        _check(status, "threads")
-        integrator = None
-        try:
-            status = _Status()
-            setup_started = time.perf_counter()
-            env_args = ((_ptr(env_map, ctypes.c_float), env_map.shape[0], env_map.shape[1]) if env_map is not None
-                        else (None, 0, 0))
-            bands = sh.bands if sh is not None else 2
-            if lamp_setup.count or bands > 2:
-                # Lamps and the SH bands beyond 1 light the radiance outputs, in an unbounded pass (see _job).
-                assert max_distance == math.inf
-                vertices = lamp_setup.vertices
-                integrator = lib.sb_integrator_create_lit(
-                    self._handle, K, *env_args, int(brute_force), lamp_setup.lamps, lamp_setup.count,
-                    _ptr(vertices, ctypes.c_double) if vertices is not None and len(vertices) else None,
-                    0 if vertices is None else len(vertices), int(lamp_setup.integrate_world), lamp_setup.lines,
-                    bands, pool, ctypes.byref(status))
-                _check(status, "lights")
-            else:
-                integrator = lib.sb_integrator_create(self._handle, K, *env_args, int(brute_force), max_distance,
-                                                      pool, ctypes.byref(status))
-            _check(status, "integrate")
-            setup = time.perf_counter() - setup_started
-            count = points.shape[0]
-            # Visit the points along a Morton curve, so each chunk holds neighbours: the core
-            # shares one contour search among nearby points (results do not depend on the order).
-            order = coherent_order(points)
-            points, normals = points[order], normals[order]
-            out_geometry = np.empty_like(geometry)
-            out_radiance = None if radiance is None else np.empty_like(radiance)
-            out_stats = None if stats is None else np.empty_like(stats)
-            out_lamps = None if lamp_moments is None else np.empty_like(lamp_moments)
-            out_sh = [None if a is None else np.empty_like(a) for a in
-                      ((sh.geometry, sh.radiance, sh.lights) if sh is not None else (None, None, None))]
-            done = 0
-            # Each call gets runs of neighbours enough for four per thread (the core shares work
-            # among up to SAMPLE_BLOCK neighbours); beyond that, chunks grow or shrink to report
-            # progress (and take a cancellation) about every target_seconds.
-            smallest = 4 * SAMPLE_BLOCK * (thread_count or _cpu_count())
-            chunk = smallest
-            target_seconds = 0.15
-            if progress is not None and _cancelled(progress(0, count)):
-                raise Cancelled("cancelled before the first point")
-            while done < count:
-                end = min(count, done + chunk)
-                t0 = time.perf_counter()
-                status = _Status()
-                arguments = (integrator, pool, end - done,
-                             _ptr(points[done:end], ctypes.c_double), _ptr(normals[done:end], ctypes.c_double),
-                             _ptr(out_geometry[done:end], ctypes.c_double),
-                             None if out_radiance is None else _ptr(out_radiance[done:end], ctypes.c_double))
-                tail = (None if out_stats is None else _ptr(out_stats[done:end], ctypes.c_int32), ctypes.byref(status))
-                lamps_out = None if out_lamps is None else _ptr(out_lamps[done:end], ctypes.c_double)
-                sh_out = [None if a is None else _ptr(a[done:end], ctypes.c_double) for a in out_sh]
-                lib.sb_integrate_sh(*arguments, lamps_out, *sh_out, *tail)
-                _check(status, "integrate")
-                seconds = time.perf_counter() - t0
-                done = end
-                # Chunks only change how often we report; results do not depend on them.
-                chunk = int(np.clip(chunk * target_seconds / max(seconds, 1e-6), smallest, 1 << 20))
-                if progress is not None and _cancelled(progress(done, count)):
-                    raise Cancelled(f"cancelled after {done} of {count} points")
-            geometry[order] = out_geometry
-            if radiance is not None:
-                radiance[order] = out_radiance
-            if stats is not None:
-                stats[order] = out_stats
-            if lamp_moments is not None:
-                lamp_moments[order] = out_lamps
-            if sh is not None:
-                if sh.geometry is not None:
-                    sh.geometry[order] = out_sh[0]
-                if sh.radiance is not None:
-                    sh.radiance[order] = out_sh[1]
-                if sh.lights is not None:
-                    sh.lights[order] = out_sh[2]
-            return setup
-        finally:
-            if integrator:
-                lib.sb_integrator_destroy(integrator)
-            lib.sb_pool_destroy(pool)
+    def _open_pass(self, job, one, brute_force: bool) -> _NativePass:
+        """The native pool and integrator of one pass of ``job`` (the environment's tables, the lamps,
+        its SH bands)."""
+        return _NativePass(self._lib, self._handle, job.resolution, job.environment if one.textured else None,
+                           one.bound, job.threads, brute_force, one.lamps, one.sh_bands)
 
     @staticmethod
     def _moments(wanted, n, geometry, radiance, colour, lamps=None, sh=None, job=None, rows=None) -> registry.Moments:
@@ -943,6 +905,169 @@ def _place_moments(records: dict, outputs, moments, rows, count: int) -> None:
     if outputs[0] not in records:
         records.update(dict.fromkeys(outputs, registry.Moments.zeros(count)))
     records[outputs[0]].put_rows(moments, rows)
+
+
+class _NativePass:
+    """One pass's native thread pool and integrator, made once and run over any number of point sets."""
+
+    def __init__(self, lib, scene_handle, K, env_map, max_distance, thread_count, brute_force, lamp_setup,
+                 sh_bands: int = 2):
+        self.lib, self.thread_count = lib, thread_count
+        # The lamps' ctypes arrays stay alive as long as the integrator made from them.
+        self.lamp_setup = lamp_setup
+        status = _Status()
+        self.pool = lib.sb_pool_create(thread_count, ctypes.byref(status))
+        _check(status, "threads")
+        self.integrator = None
+        try:
+            status = _Status()
+            started = time.perf_counter()
+            env_args = ((_ptr(env_map, ctypes.c_float), env_map.shape[0], env_map.shape[1]) if env_map is not None
+                        else (None, 0, 0))
+            if lamp_setup.count or sh_bands > 2:
+                # Lamps and the SH bands beyond 1 light the radiance outputs, in an unbounded pass (see _job).
+                assert max_distance == math.inf
+                vertices = lamp_setup.vertices
+                self.integrator = lib.sb_integrator_create_lit(
+                    scene_handle, K, *env_args, int(brute_force), lamp_setup.lamps, lamp_setup.count,
+                    _ptr(vertices, ctypes.c_double) if vertices is not None and len(vertices) else None,
+                    0 if vertices is None else len(vertices), int(lamp_setup.integrate_world), lamp_setup.lines,
+                    sh_bands, self.pool, ctypes.byref(status))
+                _check(status, "lights")
+            else:
+                self.integrator = lib.sb_integrator_create(scene_handle, K, *env_args, int(brute_force), max_distance,
+                                                           self.pool, ctypes.byref(status))
+            _check(status, "integrate")
+            #: Seconds spent setting up (tables).
+            self.setup_seconds = time.perf_counter() - started
+        except BaseException:
+            self.close()
+            raise
+
+    def run(self, points, normals, geometry, radiance, stats, progress, lamp_moments=None, sh=None) -> None:
+        """Integrates the points into the output arrays (their moments, counters; `sh`, a
+        sh_moments.ShArrays or None, the SH bands beyond 1)."""
+        lib = self.lib
+        count = points.shape[0]
+        # Visit the points along a Morton curve, so each chunk holds neighbours: the core
+        # shares one contour search among nearby points (results do not depend on the order).
+        order = coherent_order(points)
+        points, normals = points[order], normals[order]
+        out_geometry = np.empty_like(geometry)
+        out_radiance = None if radiance is None else np.empty_like(radiance)
+        out_stats = None if stats is None else np.empty_like(stats)
+        out_lamps = None if lamp_moments is None else np.empty_like(lamp_moments)
+        out_sh = [None if a is None else np.empty_like(a) for a in
+                  ((sh.geometry, sh.radiance, sh.lights) if sh is not None else (None, None, None))]
+        done = 0
+        # Each call gets runs of neighbours enough for four per thread (the core shares work
+        # among up to SAMPLE_BLOCK neighbours); beyond that, chunks grow or shrink to report
+        # progress (and take a cancellation) about every target_seconds.
+        smallest = 4 * SAMPLE_BLOCK * (self.thread_count or _cpu_count())
+        chunk = smallest
+        target_seconds = 0.15
+        if progress is not None and _cancelled(progress(0, count)):
+            raise Cancelled("cancelled before the first point")
+        while done < count:
+            end = min(count, done + chunk)
+            t0 = time.perf_counter()
+            status = _Status()
+            arguments = (self.integrator, self.pool, end - done,
+                         _ptr(points[done:end], ctypes.c_double), _ptr(normals[done:end], ctypes.c_double),
+                         _ptr(out_geometry[done:end], ctypes.c_double),
+                         None if out_radiance is None else _ptr(out_radiance[done:end], ctypes.c_double))
+            tail = (None if out_stats is None else _ptr(out_stats[done:end], ctypes.c_int32), ctypes.byref(status))
+            lamps_out = None if out_lamps is None else _ptr(out_lamps[done:end], ctypes.c_double)
+            sh_out = [None if a is None else _ptr(a[done:end], ctypes.c_double) for a in out_sh]
+            lib.sb_integrate_sh(*arguments, lamps_out, *sh_out, *tail)
+            _check(status, "integrate")
+            seconds = time.perf_counter() - t0
+            done = end
+            # Chunks only change how often we report; results do not depend on them.
+            chunk = int(np.clip(chunk * target_seconds / max(seconds, 1e-6), smallest, 1 << 20))
+            if progress is not None and _cancelled(progress(done, count)):
+                raise Cancelled(f"cancelled after {done} of {count} points")
+        geometry[order] = out_geometry
+        if radiance is not None:
+            radiance[order] = out_radiance
+        if stats is not None:
+            stats[order] = out_stats
+        if lamp_moments is not None:
+            lamp_moments[order] = out_lamps
+        if sh is not None:
+            for whole, part in zip((sh.geometry, sh.radiance, sh.lights), out_sh, strict=True):
+                if whole is not None:
+                    whole[order] = part
+
+    def close(self) -> None:
+        if self.integrator:
+            self.lib.sb_integrator_destroy(self.integrator)
+            self.integrator = None
+        if self.pool:
+            self.lib.sb_pool_destroy(self.pool)
+            self.pool = None
+
+
+class _NativePasses:
+    """The open native integrators of a job's passes, by (outputs, bound, SH bands): glossy's orders
+    open one each; a session keeps them for all its calls."""
+
+    def __init__(self, scene: Scene, brute_force: bool):
+        self.scene, self.brute_force = scene, brute_force
+        self.natives: dict = {}
+
+    def of(self, job, one) -> _NativePass:
+        key = (one.outputs, one.bound, one.sh_bands)
+        native = self.natives.get(key)
+        if native is None:
+            native = self.natives[key] = self.scene._open_pass(job, one, self.brute_force)
+        return native
+
+    def close(self) -> None:
+        for native in self.natives.values():
+            native.close()
+        self.natives = {}
+
+
+class Integration:
+    """An integration set up once and run over many sets of points (``Scene.session``)."""
+
+    def __init__(self, scene: Scene, arguments: dict, lo: np.ndarray, hi: np.ndarray, corners: np.ndarray,
+                 natives: _NativePasses):
+        self.scene, self.arguments, self.lo, self.hi, self.corners = scene, arguments, lo, hi, corners
+        self.natives: _NativePasses | None = natives
+        #: Timings and work counters of the last integrate() call (as Scene.last_integration).
+        self.last_integration: dict = {}
+
+    def integrate(self, points, normals, progress: Callable[[int, int], bool] | None = None,
+                  return_stats: bool = False, return_moments: bool = False, roughness=None) -> dict:
+        """What ``Scene.integrate`` with the session's arguments returns for these points."""
+        if self.natives is None:
+            raise ValueError("this Integration has been closed")
+        points = _float_array(points, "points", 3)
+        if len(points) and (np.any(points < self.lo) or np.any(points > self.hi)):
+            raise ValueError("points lie outside the session's points_within box")
+        a = self.arguments
+        job = self.scene._job(points, normals, a["outputs"], a["resolution"], a["environment"], a["max_distance"],
+                              a["threads"], "bvh", progress, a["lights"], a["light_lines"], a["sh_bands"], roughness,
+                              a["glossy_bands"], a["sh_layout"], plan_points=self.corners)
+        result = self.scene._integrate_job(job, self.natives, progress, return_stats, return_moments)
+        self.last_integration = self.scene.last_integration
+        return result
+
+    def close(self) -> None:
+        if self.natives is not None:
+            self.natives.close()
+            self.natives = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def __del__(self):
+        self.close()
 
 
 def _radiance_moments(moments, radiance, colour, lamps) -> None:

@@ -5,26 +5,29 @@ points' slice, its texture sets or mesh corners, its frames); this module turns 
 outputs into typed records, which ``blender/images.py`` (images, attributes) and
 ``output_files.py`` (OpenEXR and PNG files) write:
 
-1. :func:`post_process`: outputs in object or tangent space where asked for, as each output's
-   registry entry turns them (``addon/outputs.py``);
-2. :func:`assemble`: per target and output, an :class:`ImageRecord` per image group (and UDIM
-   tile), a :class:`FileRecord` per texture set (with ``write_exr``), or an
-   :class:`AttributeRecord` per attribute group;
+1. :func:`tile_values`: one tile's core results (``addon/tiles.py``) in object or tangent space
+   where asked for, as each output's registry entry turns them (``addon/outputs.py``), which
+   :func:`add_tile` puts into the target's output buffers (``addon/output_buffers.py``);
+2. :func:`assemble`: once every tile is in, per target and output, an :class:`ImageRecord` per
+   image group (and UDIM tile), a :class:`FileRecord` per texture set (with ``write_exr``), or
+   an :class:`AttributeRecord` per attribute group, read from the buffers;
 3. :class:`BakeReport`: what a finished bake did, and :class:`BakedOutput`: what went where,
    for showing it (``blender/preview.py``).
 """
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from . import channel_packing, margins, planning
 from .channel_packing import PACKED
+from .output_buffers import CornerBuffers, TexelBuffers, group_channels, rgba
 from .outputs import DATA, REGISTRY
 from .tangent_space import SurfaceFrames
-from .texels import texel_image, udim_tile_origin
-from .vertex_samples import corners_to_vertices, samples_to_corners
+from .texels import udim_tile_origin
+from .vertex_samples import corners_to_vertices
 
 # --------------------------------------------------------------------------- what is baked where
 
@@ -38,12 +41,14 @@ class TextureSet:
     width: int
     height: int
     triangles: np.ndarray | None = None    # loop triangles baked into it (None = all)
-    samples: object = None                 # TexelSamples
-    start: int = 0                         # its shade points in the concatenated arrays
-    stop: int = 0
     tile: int | None = None                # UDIM tile number (tiled images), else None
     owner: np.ndarray | None = None        # (H * W,) the polygon of each baked texel, -1 elsewhere (margins)
     shared: bool = False                   # a new image that other targets bake into too (atlas, shared UV map)
+    buffers: TexelBuffers | None = None    # its outputs as the bake's tiles fill them
+    samples: object = None                 # every sample (TexelSamples) in the bake's order: only
+                                           # in the one-pass view (PreparedBake.parts)
+    start: int = 0                         # ... and its shade points in the one-pass view's arrays
+    stop: int = 0
 
     @property
     def uv_origin(self) -> tuple[int, int]:
@@ -57,10 +62,9 @@ class TargetWork:
     object_name: str
     kind: str                              # IMAGE or ATTRIBUTE
     matrix_world: np.ndarray
-    start: int = 0
+    start: int = 0                         # its shade points in the bake's order (known once made)
     stop: int = 0
     texture_sets: list = field(default_factory=list)
-    points: object = None                  # ShadePoints (ATTRIBUTE)
     loop_count: int = 0
     vertex_count: int = 0
     loop_vertex: np.ndarray | None = None
@@ -68,15 +72,33 @@ class TargetWork:
     missed: int = 0                        # ... and those whose rays found no source
     uv_map: str = ""                       # IMAGE: the UV map baked through
     tangents: object = None                # TangentSpace, where an output is in tangent space
-    frames: list = field(default_factory=list)  # (triangle, barycentric) of the target per point, in order
     topology: object = None                # margins.UVTopology of the UV map (adjacent-faces margins)
+    corners: CornerBuffers | None = None   # ATTRIBUTE: its outputs per corner as the tiles fill them
 
-    def surface_frames(self) -> SurfaceFrames:
-        """Where this work's shade points lie on the target, for its object or tangent space."""
+    def surface_frames(self, part) -> SurfaceFrames:
+        """Where one tile's shade points (``tiles.TilePoints``) lie on the target, for its object
+        or tangent space."""
         if self.tangents is None:
             return SurfaceFrames(self.matrix_world)
-        return SurfaceFrames(self.matrix_world, self.tangents, np.concatenate([t for t, _ in self.frames]),
-                             np.concatenate([b for _, b in self.frames]))
+        return SurfaceFrames(self.matrix_world, self.tangents, part.frame_triangle, part.frame_barycentric)
+
+    def open_buffers(self, settings) -> None:
+        """Empty output buffers for every output (before the first tile)."""
+        channels = {key: REGISTRY[key].channel_count(settings) for key in settings.outputs}
+        self.sampled = self.missed = 0
+        if self.kind == "IMAGE":
+            for texture_set in self.texture_sets:
+                texture_set.buffers = TexelBuffers(texture_set.width, texture_set.height, channels, settings.margin)
+                if settings.margin and settings.margin_type == "ADJACENT_FACES":
+                    texture_set.owner = np.full(texture_set.width * texture_set.height, -1, np.int32)
+        else:
+            self.corners = CornerBuffers(self.loop_count, channels)
+
+    @property
+    def buffer_bytes(self) -> int:
+        if self.kind == "IMAGE":
+            return sum(t.buffers.nbytes for t in self.texture_sets if t.buffers is not None)
+        return self.corners.nbytes if self.corners is not None else 0
 
 
 # --------------------------------------------------------------------------- records
@@ -88,7 +110,7 @@ class ImageRecord:
 
     name: str                  # the image
     existing: bool             # an Active Image Node's image (its other texels are kept), else a new one
-    rgba: np.ndarray           # (H, W, 4) float32, bottom-up as Image.pixels; A = 1 where filled
+    source: Callable[[], np.ndarray]  # makes its pixels when they are written (one image at a time)
     output: str                # the registry's key (colour space, encoding), or channel_packing.PACKED
     tile: int | None = None    # UDIM tile number
     encoded: bool = False      # the values are already in [0, 1] as stored (a normal map's 0.5 + 0.5)
@@ -103,6 +125,11 @@ class ImageRecord:
     def written(self) -> np.ndarray:
         """(H, W) bool: the texels that hold values."""
         return self.rgba[..., 3] > 0 if self.filled is None else self.filled
+
+    @property
+    def rgba(self) -> np.ndarray:
+        """(H, W, 4) float32, bottom-up as Image.pixels; A = 1 where filled."""
+        return self.source()
 
 
 @dataclass
@@ -212,32 +239,48 @@ class BakeReport:
 # --------------------------------------------------------------------------- steps
 
 
-def post_process(results: dict, works, settings) -> dict:
-    """Outputs in object or tangent space where asked for (per target slice), as each output's
-    registry entry turns them (bent normals, vector irradiance and SH directions)."""
-    out = dict(results)
-    for key in results:
-        space = settings.space(key)
-        if space == "WORLD":
-            continue
+def tile_values(results: dict, work: TargetWork, part, settings) -> dict[str, np.ndarray]:
+    """One tile's core results as each output's (Q, C) float64 values in the order of its OpenEXR
+    channels, in object or tangent space where asked for (bent normals, vector irradiance and SH
+    directions), as each output's registry entry turns them, and encoded where the output's
+    encoding asks (bent normals as a normal map)."""
+    out = {}
+    for key in settings.outputs:
         values = np.array(results[key], dtype=np.float64)
-        for work in works:
-            values[work.start:work.stop] = REGISTRY[key].to_space(values[work.start:work.stop], space,
-                                                                  work.surface_frames())
-        out[key] = values
+        space = settings.space(key)
+        if space != "WORLD":
+            values = REGISTRY[key].to_space(values, space, work.surface_frames(part))
+        encoding = REGISTRY[key].encoding(settings)
+        if encoding is not None:  # a normal map's 0.5 + 0.5 (and green), in images and files alike
+            values = encoding.encode(values)
+        out[key] = REGISTRY[key].exr_values(values, settings)
     return out
 
 
-def assemble(works, results: dict, settings, bases: dict | None = None) -> Records:
-    """The records of every target's outputs (``results`` as :func:`post_process` returns them).
+def add_tile(work: TargetWork, tile, part, values: dict[str, np.ndarray]) -> None:
+    """Put one tile's values (:func:`tile_values`) into the target's buffers."""
+    if work.kind == "IMAGE":
+        texture_set = work.texture_sets[tile.texture_set]
+        texture_set.buffers.add(part.samples, values)
+        if part.owners is not None:
+            pixels, polygons = part.owners
+            texture_set.owner[pixels] = polygons
+    else:
+        work.corners.add(part.points.target, values)
+    work.sampled += part.sampled
+    work.missed += part.missed
+
+
+def assemble(works, settings, bases: dict | None = None) -> Records:
+    """The records of every target's outputs, from its filled buffers (their margins filled here).
     With a packing into an existing image or attribute, ``bases`` holds what it holds now:
     {image name: (H, W, 4) bottom-up pixels} or {object name: (V or L, 4)} (``blender/images.py``)."""
     records = Records()
     for work in works:
         if work.kind == "IMAGE":
-            _assemble_images(work, results, settings, records, bases or {})
+            _assemble_images(work, settings, records, bases or {})
         else:
-            _assemble_attributes(work, results, settings, records, bases or {})
+            _assemble_attributes(work, settings, records, bases or {})
     if settings.image_layout != "PER_OBJECT":
         records.files = _shared_files(records.files, settings.atlas_name)
     return records
@@ -292,48 +335,64 @@ def misses_note(work: TargetWork, settings) -> str:
             f"source {reach}; {fill}. Raise Extrusion or Max Ray Distance, or use a cage, to reach the sources")
 
 
-def _rgba(values: np.ndarray, mask: np.ndarray) -> np.ndarray:
-    """(H, W, C) texel values, C in (1, 3), and the filled mask -> (H, W, 4) RGBA, alpha = mask."""
-    h, w, c = values.shape
-    rgba = np.zeros((h, w, 4), np.float32)
-    rgba[..., :3] = values if c == 3 else values[..., :1]
-    rgba[..., 3] = mask
-    rgba[~mask] = 0.0
-    return rgba
+class _AdjacentFaces:
+    """A texture set's buffers with Blender's adjacent-faces margin (``addon/margins.py``), planned
+    from its finished coverage and texel owners and applied to each output's buffer in place, one
+    channel at a time (so a float64 copy of one channel at most, not of the image).
+    The margin reads the buffers' float32 texels (main's one-pass bake read float64 ones)."""
+
+    def __init__(self, work: TargetWork, texture_set, settings):
+        buffers = texture_set.buffers
+        self.buffers = buffers
+        owner = texture_set.owner.reshape(buffers.height, buffers.width)
+        self.plan = margins.plan(buffers.covered, settings.margin, settings.margin_type, owner, work.topology,
+                                 texture_set.uv_origin)
+        self.filled = self.plan.filled
+        self._done: set = set()
+
+    def file_pixels(self, key: str) -> np.ndarray:
+        """(H, W, C + 1) float32 of output ``key`` in OpenEXR channel order and A, margin filled
+        (zero outside it): the buffer itself, finished the first time it is asked for."""
+        pixels = self.buffers.pixels[key]
+        if key not in self._done:
+            for channel in range(pixels.shape[2] - 1):
+                pixels[..., channel] = self.plan.apply(pixels[..., channel:channel + 1])[..., 0]
+            pixels[..., -1] = self.filled
+            self._done.add(key)
+        return pixels
+
+    def group_rgba(self, key: str, channels: list[int]) -> np.ndarray:
+        return rgba(self.file_pixels(key)[..., channels], self.filled)
 
 
-def _assemble_images(work: TargetWork, results: dict, settings, records: Records, bases: dict) -> None:
-    packing = settings.packing
+def _assemble_images(work: TargetWork, settings, records: Records, bases: dict) -> None:
     for texture_set in work.texture_sets:
-        samples = texture_set.samples
-        owner = None if texture_set.owner is None else texture_set.owner.reshape(samples.height, samples.width)
-        margin = margins.plan(samples.mask, settings.margin, settings.margin_type, owner, work.topology,
-                              texture_set.uv_origin)
-        mask = margin.filled
-        texels = {}   # output -> (H, W, C) in OpenEXR channel order, as written
+        buffers = texture_set.buffers
+        if settings.margin and settings.margin_type == "ADJACENT_FACES":
+            source = _AdjacentFaces(work, texture_set, settings)
+            pixels_of, filled = source.file_pixels, source.filled
+        else:
+            if buffers.filled is None:
+                buffers.finish()
+            source, filled = buffers, buffers.filled
+            pixels_of = buffers.pixels.__getitem__
         for key in settings.outputs:
             layout = REGISTRY[key]
-            values = results[key][work.start:work.stop][texture_set.start - work.start:texture_set.stop - work.start]
-            encoding = layout.encoding(settings)
-            if encoding is not None:  # a normal map's 0.5 + 0.5 (and green) in images and files
-                values = encoding.encode(np.asarray(values, dtype=np.float64))
-            for group, group_values in layout.split(values, settings).items():
-                image = margin.apply(texel_image(group_values, samples)[0])
+            encoded = layout.encoding(settings) is not None  # tile_values encoded it (a normal map's 0.5 + 0.5)
+            for group, channels in group_channels(key, settings).items():
                 name = texture_set.image_name or layout.image_name(texture_set.base, group)
-                records.images.append(ImageRecord(name, texture_set.image_name is not None, _rgba(image, mask), key,
-                                                  texture_set.tile, encoded=encoding is not None,
-                                                  shared=texture_set.shared))
-            if settings.write_exr or packing:
-                texels[key] = margin.apply(texel_image(layout.exr_values(values, settings), samples)[0])
+                records.images.append(ImageRecord(name, texture_set.image_name is not None,
+                                                  lambda b=source, k=key, c=channels: b.group_rgba(k, c), key,
+                                                  texture_set.tile, encoded=encoded, shared=texture_set.shared))
             if settings.write_exr:
-                pixels = np.concatenate([texels[key], mask[..., None].astype(np.float32)], axis=2)
-                pixels[~mask] = 0.0
                 records.files.append(FileRecord(work.object_name, key, texture_set.image_name or texture_set.base,
-                                                texture_set.tile, pixels, layout.channels(settings) + ("A",),
-                                                settings.core_resolution, settings.file_format, layout.colour_data,
-                                                None if encoding is not None else layout.integer_encoding))
-        if packing:
-            _assemble_packed(work, texture_set, texels, mask, settings, records, bases)
+                                                texture_set.tile, pixels_of(key),
+                                                layout.channels(settings) + ("A",), settings.core_resolution,
+                                                settings.file_format, layout.colour_data,
+                                                None if encoded else layout.integer_encoding))
+        if settings.packing:
+            texels = {key: pixels_of(key)[..., :-1] for key in settings.outputs}
+            _assemble_packed(work, texture_set, texels, filled, settings, records, bases)
 
 
 def _assemble_packed(work, texture_set, texels: dict, mask: np.ndarray, settings, records: Records,
@@ -346,8 +405,8 @@ def _assemble_packed(work, texture_set, texels: dict, mask: np.ndarray, settings
         raise ValueError(f"image '{settings.pack_into}' is {base.shape[1]}x{base.shape[0]}, the bake "
                          f"{mask.shape[1]}x{mask.shape[0]}: bake at its size to pack into it")
     rgba = channel_packing.pack(packing, texels, mask, base)
-    records.images.append(ImageRecord(name, bool(settings.pack_into), rgba, PACKED, texture_set.tile, encoded=True,
-                                      filled=mask, shared=texture_set.shared))
+    records.images.append(ImageRecord(name, bool(settings.pack_into), lambda: rgba, PACKED, texture_set.tile,
+                                      encoded=True, filled=mask, shared=texture_set.shared))
     if settings.write_exr:
         channels = channel_packing.file_channels(packing)
         records.files.append(FileRecord(work.object_name, PACKED, settings.pack_into or texture_set.base,
@@ -356,19 +415,19 @@ def _assemble_packed(work, texture_set, texels: dict, mask: np.ndarray, settings
                                         coverage_alpha=False, filled=mask))
 
 
-def _assemble_attributes(work: TargetWork, results: dict, settings, records: Records, bases: dict) -> None:
+def _assemble_attributes(work: TargetWork, settings, records: Records, bases: dict) -> None:
     for key in settings.outputs:
         layout = REGISTRY[key]
-        values = results[key][work.start:work.stop]
-        for group, group_values in layout.split(values, settings).items():
+        for group, channels in group_channels(key, settings).items():
             records.attributes.append(AttributeRecord(work.object_name,
                                                       layout.attribute_name(settings.attribute_prefix, group), key,
-                                                      settings.attribute_domain, _per_domain(work, group_values,
-                                                                                             settings)))
+                                                      settings.attribute_domain,
+                                                      _per_domain(work, work.corners.values[key][:, channels],
+                                                                  settings)))
     packing = settings.packing
     if packing:  # e.g. AO into the red channel of a colour attribute
-        by_output = {key: _per_domain(work, REGISTRY[key].exr_values(results[key][work.start:work.stop], settings),
-                                      settings) for key in channel_packing.outputs_needed(packing)}
+        by_output = {key: _per_domain(work, work.corners.values[key], settings)
+                     for key in channel_packing.outputs_needed(packing)}
         base = bases.get(work.object_name) if settings.pack_into else None
         filled = np.ones(len(next(iter(by_output.values()))), bool)
         data = channel_packing.pack(packing, by_output, filled, base)
@@ -377,10 +436,9 @@ def _assemble_attributes(work: TargetWork, results: dict, settings, records: Rec
                                                   settings.attribute_domain, data, existing=bool(settings.pack_into)))
 
 
-def _per_domain(work: TargetWork, values: np.ndarray, settings) -> np.ndarray:
-    """A target's per-point values (Q, C) per vertex (corners averaged, as Cycles) or per corner."""
-    corners, present = samples_to_corners(values, work.points, work.loop_count)
+def _per_domain(work: TargetWork, corners: np.ndarray, settings) -> np.ndarray:
+    """A target's per-corner values (L, C) per vertex (corners averaged, as Cycles) or per corner."""
     if settings.attribute_domain == "POINT":
-        data, _ = corners_to_vertices(corners, work.loop_vertex, work.vertex_count, present)
+        data, _ = corners_to_vertices(corners, work.loop_vertex, work.vertex_count, work.corners.present)
         return data
     return corners

@@ -5,9 +5,11 @@ shadow terminator offset are integrated from.
 """
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
-from .. import core, mesh_checks
+from .. import mesh_checks
 from . import export
 from .errors import BakeError
 
@@ -47,17 +49,16 @@ def flattened_notes(occluders, targets) -> list[str]:
     return [mesh_checks.flattened_note(name, axes) for name, axes in found.items()]
 
 
-def cleared_lifts(occluders, positions: list, surface_positions: list, threads=None):
-    """(the shade points where the core integrates, the core's Scene if it was built for them): each
-    point lifted off its face by the shadow terminator offset is kept from passing through another
-    surface (``core.Scene.clear_lifts``; a foot vertex a hair above the floor stays above it)."""
-    if not positions:
-        return np.zeros((0, 3)), None
-    lifted, surface = np.concatenate(positions), np.concatenate(surface_positions)
-    if not np.any(lifted != surface):
-        return lifted, None
-    scene = core.Scene(occluders.vertices, occluders.triangles)
-    return scene.clear_lifts(surface, lifted, threads=threads)[0], scene
+def cleared_lifts(scene_of, points, threads=None):
+    """``points`` (ShadePoints, one tile's) where the core integrates them: each point lifted off its
+    face by the shadow terminator offset is kept from passing through another surface
+    (``core.Scene.clear_lifts``; a foot vertex a hair above the floor stays above it).
+    ``scene_of()`` gives the core's Scene of the occluders; it is called only where some point is
+    lifted.  Each point's result is its own, so tile by tile clears as one pass would."""
+    if not len(points) or not np.any(points.position != points.surface_position):
+        return points
+    cleared = scene_of().clear_lifts(points.surface_position, points.position, threads=threads)[0]
+    return dataclasses.replace(points, position=cleared)
 
 
 def nothing_baked_note(work) -> str:
