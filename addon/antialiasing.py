@@ -207,6 +207,10 @@ class SourceRefiner:
     (``addon.selected_to_active.cycles_source_footprint``), from the rays of the one-point pass;
     ``material_normals`` as :class:`TexelRefiner`'s."""
 
+    #: Its footprints lie on the source faces the rays hit, where another surface may cut them
+    #: unseen by the one-point pass (``cut_footprints``).
+    cut_by_surfaces = True
+
     def __init__(self, sources, hits, directions, target, uv_origin=(0.0, 0.0), material_normals=None,
                  roughness_of=None):
         self.sources = sources          # the sources' SurfaceMeshes
@@ -462,6 +466,52 @@ def probe_disagrees(one: dict, texels: np.ndarray, counts: np.ndarray, probe: np
     # A footprint that the owner triangle's boundary cuts (a probe corner off the triangle) is
     # refined whole: its part on the triangle is not centred on the one point, and is small.
     return (change > tolerance.texel) | (probes < len(corner_slots(samples_per_axis)))
+
+
+#: How far off its face a footprint point's segment back along the ray starts, as a share of the
+#: segment's length: clear of the face's own rounding.
+CUT_LIFT = 1e-4
+
+
+def surface_crossings(scene, threads=None):
+    """``crossing(origins, ends) -> (R,) bool`` for a ``core.Scene`` of the bake's occluders: whether
+    any face lies on each segment from ``origins`` to ``ends`` (R, 3)."""
+    def crossing(origins, ends):
+        origins, ends = np.asarray(origins, dtype=np.float64), np.asarray(ends, dtype=np.float64)
+        span = ends - origins
+        length = np.linalg.norm(span, axis=1)
+        out = np.zeros(len(origins), bool)
+        real = np.flatnonzero(length > 0.0)
+        if len(real):
+            hits = scene.closest_hits(origins[real], span[real] / length[real, None], threads=threads)
+            out[real] = (hits["triangle"] >= 0) & (hits["distance"] <= length[real])
+        return out
+    return crossing
+
+
+def cut_footprints(footprint: surfaces.SurfacePoints, owner: np.ndarray, directions: np.ndarray,
+                   distances: np.ndarray, crossing) -> np.ndarray:
+    """(len(directions),) bool: the texels whose footprint reaches a part of its source face that their
+    ray could not have reached: another surface lies between it and where the ray started.
+
+    In a selected-to-active bake a texel's footprint lies on the source face its ray hit (Cycles
+    carries the jitter box onto that face), and part of that face may be hidden from every ray by
+    another surface: one that crosses it (a sculpt's intersecting pieces, a spout entering a body)
+    or hangs over it (a lid's rim).  No texel's one point lands there, so the roughness of the
+    one-point results never sees it, yet it is dark and Cycles' mean over the footprint is too.
+    The segment from each of the footprint's points (``footprint``, ``owner`` its texel) back
+    along its texel's ray (``directions`` (T, 3) unit, ``distances`` (T,) from the ray's start),
+    just off the face on the ray's side, meets that surface (``crossing``, :func:`surface_crossings`)."""
+    count = len(directions)
+    if not len(owner):
+        return np.zeros(count, bool)
+    back = -np.asarray(directions, dtype=np.float64)[owner]
+    length = np.asarray(distances, dtype=np.float64)[owner]
+    face = footprint.geometric_normal
+    side = np.where(np.einsum("kj,kj->k", face, back) < 0.0, -1.0, 1.0)
+    start = footprint.surface_position + (CUT_LIFT * side * length)[:, None] * face
+    cut = crossing(start, start + length[:, None] * back)
+    return np.bincount(owner[cut], minlength=count) > 0
 
 
 def lift_clearer(scene, threads=None):

@@ -145,11 +145,13 @@ class TileRefiner:
         self.scales = scales or {}
         self.counts = TileCounts()
 
-    def refine(self, tile, part, results: dict, halo, integrate, clear_lifts=None) -> dict:
+    def refine(self, tile, part, results: dict, halo, integrate, clear_lifts=None, crossing=None) -> dict:
         """The tile's results with its candidates refined: ``part`` (``tiles.TilePoints``, one
         point per texel) gets the merged samples and frames, and the returned results are theirs.
         ``halo`` is (TexelSamples, {output: one-point results}) of the ring around the tile;
-        ``integrate(points)`` and ``clear_lifts`` as ``antialiasing.refine``'s."""
+        ``integrate(points)`` and ``clear_lifts`` as ``antialiasing.refine``'s; ``crossing``
+        (``antialiasing.surface_crossings``) makes a selected-to-active texel whose footprint another
+        surface cuts a candidate too (``antialiasing.cut_footprints``)."""
         samples = part.samples
         self.counts.texels += len(samples)
         if not len(samples) or part.refiner is None:
@@ -160,7 +162,11 @@ class TileRefiner:
         around = {key: np.concatenate([one[key], np.asarray(halo_values[key]).reshape((-1,) + one[key].shape[1:])])
                   for key in one}
         rough = antialiasing.roughness(around, _local(samples, halo_samples), np.arange(len(samples)), scale)
-        texels = np.flatnonzero(rough > self.tolerances.candidate)
+        candidate = rough > self.tolerances.candidate
+        cut = np.zeros(len(samples), bool)
+        if crossing is not None and getattr(part.refiner, "cut_by_surfaces", False):
+            cut = self._cut(part, samples, crossing)
+        texels = np.flatnonzero(candidate | cut)
         if not len(texels):
             return results
         footprint, points = part.refiner.refine(select_samples(samples, texels), self.samples_per_axis, texels)
@@ -170,8 +176,9 @@ class TileRefiner:
         points = antialiasing.cleared_lifts(points, clear_lifts)
         values, refined = antialiasing.integrate_footprints(
             points, probe, owner, one, integrate,
-            lambda found: antialiasing.probe_disagrees(one, texels, counts, probe, found, scale, self.tolerances,
-                                                       self.samples_per_axis))
+            # A cut footprint is refined whole: its probe's corners may all miss the part beyond the cut.
+            lambda found: cut[texels] | antialiasing.probe_disagrees(one, texels, counts, probe, found, scale,
+                                                                     self.tolerances, self.samples_per_axis))
         kept, used, merged = antialiasing.merged_samples(samples, texels, counts, footprint, refined, probe)
         self.counts.candidates += len(texels)
         self.counts.refined += int(refined.sum())
@@ -181,6 +188,16 @@ class TileRefiner:
         part.frame_triangle, part.frame_barycentric = merged.triangle, merged.barycentric
         return {key: np.concatenate([one[key][kept], values[key][used].astype(one[key].dtype, copy=False)])
                 for key in one}
+
+
+    def _cut(self, part, samples, crossing) -> np.ndarray:
+        """Texels part of whose footprint (the points its refinement would integrate) another surface
+        hides from their ray."""
+        every = np.arange(len(samples))
+        footprint, points = part.refiner.refine(samples, self.samples_per_axis, every)
+        owner = antialiasing.footprint_owners(footprint.pixel, samples.pixel)
+        return antialiasing.cut_footprints(points, owner, part.refiner.directions, part.refiner.hits.distance,
+                                           crossing)
 
 
 def _first_channel(values: dict) -> np.ndarray:

@@ -16,6 +16,7 @@
 from __future__ import annotations
 
 import json
+import math
 import subprocess
 import sys
 from pathlib import Path
@@ -235,6 +236,35 @@ def test_misses_are_filled_by_the_margin_like_uncovered_texels(blank):
     np.testing.assert_array_equal(ours[..., 3] > 0, theirs[..., 3] > 0)
     assert int((ours[..., 3] > 0).sum()) == 64 + 4 * 8 * 2 + 4  # 8 x 8 hits, two rings of margin
     assert float(np.abs(ours[..., 0] - theirs[..., 0]).max()) < 0.05
+
+
+def test_a_footprint_that_a_crossing_surface_hides_from_its_ray_is_refined_as_cycles_bakes_it(blank):
+    """A wall crosses the floor at 45 degrees just beside texel column 8's centres: their rays hit
+    the floor left of the wall, and the neighbours' hit the wall, all about as bright, yet each of
+    those texels' footprints (on the floor, where Cycles carries the jitter box) reaches under the
+    wall, where no ray lands and the wedge is dark.  Adaptive anti-aliasing must find them from the
+    footprint itself (``antialiasing.cut_footprints``): it holds what the 4 x 4 bake and Cycles give."""
+    _white_world()
+    low, floor = _plane("Low", 2, 0.01), _plane("High", 2, 0.0)
+    bpy.ops.mesh.primitive_plane_add(size=2, location=(0.08, 0.0, 0.0), rotation=(0.0, -math.pi / 4, 0.0))
+    wall = bpy.context.active_object
+    wall.name = "Wall"
+    sources = [floor.name, wall.name]
+    common = dict(outputs=("ao",), quality="CUSTOM", resolution=64, width=SIZE, height=SIZE, margin=0,
+                  use_selected_to_active=True, cage_extrusion=0.3, write_exr=False)
+    engine.bake(bpy.context.scene, BakeSettings(**common), targets=[low.name], sources=sources)
+    adaptive = image_pixels(f"{low.name}_ao")[..., 0].copy()
+    every_texel = BakeSettings(antialiasing="EVERY_TEXEL", samples_per_axis=4, texel_footprint="CYCLES", **common)
+    engine.bake(bpy.context.scene, every_texel, targets=[low.name], sources=sources)
+    every = image_pixels(f"{low.name}_ao")[..., 0].copy()
+    theirs, _, _ = cycles_bake.bake_image(low.name, "AO", size=SIZE, samples=SPP, margin=0, ao_distance=1000.0,
+                                          selected_to_active={"sources": sources, "extrusion": 0.3})
+    rows = slice(4, SIZE - 4)  # away from the planes' ends
+    column = 8                 # x in [0, 0.125]: centres at 0.0625, the wall meets the floor at 0.08
+    hidden = float(every[rows, column].mean())
+    assert hidden < float(every[rows, column - 2].mean()) - 0.1   # the footprint's part under the wall shows
+    assert abs(hidden - float(theirs[rows, column, 0].mean())) < 0.03  # as Cycles bakes it
+    np.testing.assert_allclose(adaptive[rows, column], every[rows, column], atol=0.02)
 
 
 def test_colour_attributes_as_cycles_bakes_them(blank):

@@ -208,7 +208,9 @@ class PreparedBake:
 
             def refine_points(points):
                 return integrate_points(points, lambda *_: progress(len(part), len(part)))
-            return refiner.refine(tile, part, results, halo, refine_points, self._lift_clearer(sessions.scene(0)))
+            scene = sessions.scene(0)
+            return refiner.refine(tile, part, results, halo, refine_points, self._lift_clearer(scene),
+                                  antialiasing.surface_crossings(scene, self.settings.threads))
         return integrate
 
     def _tile_refiner(self, scales: dict | None):
@@ -437,7 +439,8 @@ class PreparedBake:
             else:
                 copy = dataclasses.replace(part)
                 halo = self._halo_of(tile, by_set[(tile.target, tile.texture_set)], spans, results)
-                mine = refiner.refine(tile, copy, mine, halo, integrate, self._lift_clearer(scene))
+                mine = refiner.refine(tile, copy, mine, halo, integrate, self._lift_clearer(scene),
+                                      antialiasing.surface_crossings(scene, self.settings.threads))
                 merged.append((copy.samples, copy.frame_triangle, copy.frame_barycentric))
             for name in out:
                 out[name].append(mine[name])
