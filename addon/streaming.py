@@ -104,31 +104,36 @@ class Stream:
             raise Cancelled(f"cancelled after {done:,} shade points")
         return done
 
-    def sample(self, threads: int) -> tuple[np.ndarray, np.ndarray]:
-        """(positions, normals) of runs of neighbouring points spread evenly over the bake: about
-        SAMPLE_FRACTION of the expected points, at least SAMPLE_RUNS_PER_THREAD runs per thread."""
+    def sample(self, threads: int) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        """(positions, normals, glossy roughness or None) of runs of neighbouring points spread
+        evenly over the bake: about SAMPLE_FRACTION of the expected points, at least
+        SAMPLE_RUNS_PER_THREAD runs per thread."""
         expected = max(1, self.expected_points)
         blocks = -(-expected // SAMPLE_RUN)
         runs = min(blocks, max(SAMPLE_RUNS_PER_THREAD * threads, int(math.ceil(SAMPLE_FRACTION * blocks))))
-        positions, normals = [], []
+        positions, normals, roughness = [], [], []
         for index, target in enumerate(self.targets):
             share = int(round(runs * target.expected_points / expected))
             for tile in target.sample_tiles(index, share, SAMPLE_RUN):
                 part = target.make(tile)
                 positions.append(part.points.position)
                 normals.append(part.points.normal)
+                surface = part.surface
+                roughness.append(None if surface is None or surface.roughness is None else surface.roughness)
         if not positions:
-            return np.zeros((0, 3)), np.zeros((0, 3))
-        return np.concatenate(positions), np.concatenate(normals)
+            return np.zeros((0, 3)), np.zeros((0, 3)), None
+        rough = None if any(r is None for r in roughness) else np.concatenate(roughness)
+        return np.concatenate(positions), np.concatenate(normals), rough
 
     def estimate(self, scene, arguments: dict) -> Estimate | None:
         """Time the core on :meth:`sample` (``core.Scene.estimate`` on all of it) and scale it to
         the expected points; None without a sample."""
         from .planning import cpu_threads
 
-        positions, normals = self.sample(arguments.get("threads") or cpu_threads())
+        positions, normals, roughness = self.sample(arguments.get("threads") or cpu_threads())
         if not len(positions):
             return None
-        timed = scene.estimate(positions, normals, fraction=1.0, **arguments)
+        glossy = {"roughness": roughness} if "glossy" in arguments["outputs"] and roughness is not None else {}
+        timed = scene.estimate(positions, normals, fraction=1.0, **glossy, **arguments)
         per_point = timed["sample_seconds"] / len(positions)
         return Estimate(timed["setup_seconds"] + per_point * self.expected_points, len(positions))

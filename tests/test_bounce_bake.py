@@ -32,7 +32,7 @@ def test_zero_bounces_is_the_direct_bake_bit_for_bit(blank):
     select_only(ground)
     prepared = engine.prepare(bpy.context, _settings(bounces=0, outputs=("irradiance", "sh1", "ao")))
     assert prepared.bounce is None
-    results = prepared.compute()
+    results = prepared.compute_points()
     # Today's computation, called directly: the surface integration alone.
     direct = surfaces.integrate(prepared.occluders(), prepared.surface_points(), prepared.integrate_arguments(),
                                 together=prepared.calls_together())
@@ -65,7 +65,7 @@ def test_bounced_light_on_the_ground_beside_a_box(blank):
     runs = []
     for threads in (1, 2):
         prepared = engine.prepare(bpy.context, _settings(bounces=2, threads=threads))
-        runs.append(prepared.compute()["irradiance"])
+        runs.append(prepared.compute_points()["irradiance"])
         direct = surfaces.integrate(prepared.occluders(), prepared.surface_points(), prepared.integrate_arguments(),
                                     together=prepared.calls_together())["irradiance"]
     np.testing.assert_array_equal(runs[0], runs[1])
@@ -116,8 +116,8 @@ def test_vertex_bakes_get_bounced_light_too(blank):
     select_only(ground)
     settings = _settings(target="ATTRIBUTE", attribute_domain="CORNER", outputs=("irradiance", "vector_irradiance"))
     bounced = engine.prepare(bpy.context, settings.replace(bounces=1))
-    results = bounced.compute()
-    direct = engine.prepare(bpy.context, settings.replace(bounces=0)).compute()
+    results = bounced.compute_points()
+    direct = engine.prepare(bpy.context, settings.replace(bounces=0)).compute_points()
     indirect = results["irradiance"] - direct["irradiance"]
     assert np.all(indirect >= 0) and indirect.max() > 0.02
     # E(n) = n . v for the bounced part as for the direct one
@@ -140,7 +140,7 @@ def test_selected_to_active_bakes_bounced_light_from_the_sources(blank):
     bounced = engine.prepare(bpy.context, settings.replace(bounces=1), targets=["Low"], sources=["High"])
     assert bounced.bounce is not None
     direct = engine.prepare(bpy.context, settings.replace(bounces=0), targets=["Low"], sources=["High"])
-    indirect = bounced.compute()["irradiance"] - direct.compute()["irradiance"]
+    indirect = bounced.compute_points()["irradiance"] - direct.compute_points()["irradiance"]
     assert np.all(np.isfinite(indirect)) and np.all(indirect >= 0) and indirect.max() > 0.02
 
 
