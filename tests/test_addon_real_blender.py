@@ -64,8 +64,10 @@ def irradiance(cube):
 ground, cube, world = scene()
 background = next(n for n in world.node_tree.nodes if n.type == "BACKGROUND")
 background.inputs["Color"].default_value = (0.9, 0.5, 0.2, 1.0)
+# Direct light only: this checks how each Blender's world reaches the core (bounced light is
+# tests/test_bounce*.py's; its cache adds its own table error on top of the direct part's).
 settings = BakeSettings(outputs=("ao", "bent_normal", "irradiance", "vector_irradiance", "sh1"),
-                        quality="CUSTOM", resolution=64, target="ATTRIBUTE", attribute_domain="CORNER")
+                        quality="CUSTOM", resolution=64, target="ATTRIBUTE", attribute_domain="CORNER", bounces=0)
 report = engine.bake(bpy.context, settings)
 out["attributes"] = sorted(report.attributes)
 uniform = irradiance(cube)
