@@ -47,6 +47,10 @@ def _pip(scene, args, out) -> subprocess.CompletedProcess:
 
 def _both(rb_scenes, tmp_path, scene_name, args):
     scene = rb_scenes / f"{scene_name}.blend"
+    # Direct light at both ends: the bounce pass takes its albedo from each Blender's own Diffuse
+    # Color bake, which Blender 4.3 and bpy 5.0 round differently (2.5e-5 in sh1, over TOLERANCE);
+    # the shard test below bakes bounced light within the one Blender.
+    args = [*args, "--bounces", "0"]
     runs = {}
     for end, run in (("real", _real), ("pip", _pip)):
         out = tmp_path / end

@@ -59,17 +59,32 @@ def cache_folder() -> Path:
     return base / "silhouette-bake-bench" / "sculpt"
 
 
+#: Runs the command given as its arguments and writes its exit status and rusage (JSON) to the
+#: file named first.  A child's ru_maxrss starts at its parent's resident size at the fork (Linux
+#: keeps the copied address space's high-water mark through exec), so the command is started from
+#: this small launcher rather than from the caller, which may be large (a test run).
+_LAUNCHER = """import json, os, subprocess, sys
+child = subprocess.Popen(sys.argv[2:])
+_, status, usage = os.wait4(child.pid, 0)
+with open(sys.argv[1], "w") as f:
+    json.dump({"exit": os.waitstatus_to_exitcode(status), "cpu": usage.ru_utime + usage.ru_stime,
+               "maxrss_kb": usage.ru_maxrss}, f)
+"""
+
+
 def measured(label: str, command: list[str], env=None) -> tuple[Run, str]:
     """Run `command` as a child process: its wall time, CPU time and peak resident memory."""
-    started = time.perf_counter()
-    child = subprocess.Popen(command, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    output = child.stdout.read()
-    _, status, usage = os.wait4(child.pid, 0)
-    wall = time.perf_counter() - started
-    child.returncode = os.waitstatus_to_exitcode(status)
-    if child.returncode != 0:
-        raise SystemExit(f"sculpt_bake: {label} failed (exit {child.returncode}):\n{output[-4000:]}")
-    return Run(label, wall, usage.ru_utime + usage.ru_stime, usage.ru_maxrss * 1024, float("nan")), output
+    with tempfile.TemporaryDirectory() as folder:
+        usage_file = Path(folder) / "usage.json"
+        started = time.perf_counter()
+        child = subprocess.run([sys.executable, "-c", _LAUNCHER, str(usage_file), *command], cwd=ROOT, env=env,
+                               stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, check=False)
+        wall = time.perf_counter() - started
+        output = child.stdout
+        usage = json.loads(usage_file.read_text()) if usage_file.is_file() else {"exit": child.returncode}
+    if usage["exit"] != 0:
+        raise SystemExit(f"sculpt_bake: {label} failed (exit {usage['exit']}):\n{output[-4000:]}")
+    return Run(label, wall, usage["cpu"], usage["maxrss_kb"] * 1024, float("nan")), output
 
 
 # --------------------------------------------------------------------------- in the child (bpy)
