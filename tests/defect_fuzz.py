@@ -548,17 +548,20 @@ def _evaluated_triangles(obj):
     loops = read(mesh.loop_triangles, "loops", 3, np.int64)
     smooth = read(mesh.polygons, "use_smooth", 1, bool)[read(mesh.loop_triangles, "polygon_index", 1, np.int64)]
     world = read(mesh.vertices, "co", 3) @ matrix[:3, :3].T + matrix[:3, 3]
-    # The normals Cycles shades with: without custom normals and sharp edges that is the vertex
-    # normals (Blender's normals domain POINT), not ``corner_normals``, which split the fans at
-    # non-manifold edges (a fin's corners there hold the fin's own normal; seed 1069).
+    # The normals Cycles shades with (``addon.shade_points``' rule, verified against Cycles' NORMAL
+    # bake): without custom normals and sharp edges the vertex normals (normals domain POINT), not
+    # ``corner_normals``, which split the fans at non-manifold edges (a fin's corners; seed 1069).
+    from addon.shade_points import cycles_normal_domain, cycles_shading_normals
+
+    sharp_faces = ~read(mesh.polygons, "use_smooth", 1, bool)
     sharp_edges = read(mesh.edges, "use_edge_sharp", 1, bool) if len(mesh.edges) else np.zeros(0, bool)
-    custom = mesh.attributes.get("custom_normal") is not None
-    if custom or sharp_edges.any():
-        normals, rows = read(mesh.corner_normals, "vector", 3), loops
-    else:
-        normals, rows = read(mesh.vertex_normals, "vector", 3), corners
-    normals = normals @ np.linalg.inv(matrix[:3, :3])  # inverse transpose
-    return world[corners], normals[rows], corners, loops, smooth, mesh, read
+    custom = mesh.attributes.get("custom_normal")
+    domain = cycles_normal_domain(custom.domain if custom is not None else None, sharp_faces, sharp_edges)
+    loop_normals, _ = cycles_shading_normals(
+        domain, read(mesh.loops, "vertex_index", 1, np.int64), read(mesh.vertex_normals, "vector", 3),
+        read(mesh.corner_normals, "vector", 3), read(mesh.loop_triangles, "polygon_index", 1, np.int64), sharp_faces)
+    normals = loop_normals @ np.linalg.inv(matrix[:3, :3])  # inverse transpose
+    return world[corners], normals[loops], corners, loops, smooth, mesh, read
 
 
 def noted_parts(obj, kind: str, lines) -> np.ndarray | None:
