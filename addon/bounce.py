@@ -71,8 +71,8 @@ RAYS_PER_SECOND = 1.3e6
 #: The bounce pass's expected error, as measured against Cycles (README, tests/test_bounce_cycles.py):
 #: its relative RMSE (report.json's figure) and the plan's words.
 EXPECTED_RELATIVE_RMSE = 0.02
-EXPECTED_ERROR = ("about 2 % relative RMSE against Cycles' Direct + Indirect bake (0.3-2.1 % on the bounce_* "
-                  "test scenes), no noise")
+EXPECTED_ERROR = (f"about {100 * EXPECTED_RELATIVE_RMSE:g} % relative RMSE against Cycles' Direct + Indirect bake "
+                  "(0.3-2.1 % on the bounce_* test scenes), no noise")
 #: The default albedo where a material gives none (Cycles' default surface's diffuse part is 0.8
 #: base colour).
 DEFAULT_ALBEDO = 0.8
