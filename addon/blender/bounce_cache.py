@@ -136,7 +136,7 @@ def direct_light(prepared, points, progress=None) -> np.ndarray:
     occluder set, the lamps, the world), at the cache's resolution."""
     arguments = dict(prepared.integrate_arguments(), outputs=("irradiance",),
                      resolution=min(prepared.settings.core_resolution, bounce.CACHE_RESOLUTION))
-    with prepared.opaque_scene() as scene:
+    with prepared.core_scene() as scene:
         return surfaces.integrate(prepared.occluders(), points, arguments, progress, None, scene, True)["irradiance"]
 
 
@@ -144,7 +144,7 @@ def add_indirect(prepared, results: dict, points, progress=None) -> dict:
     """``results`` at ``points`` with the bounced light added (as they are without a bounce pass)."""
     if prepared.bounce is None:
         return results
-    with prepared.opaque_scene() as scene:
+    with prepared.core_scene() as scene:
         results = prepared.bounce.add_indirect(scene, results, points, progress)
     done = prepared.bounce.stats.line()
     kept = [line for line in prepared.plan.bounce_lines if not line.startswith("computed")]

@@ -149,11 +149,6 @@ class PreparedBake:
                     self.mapper.unshare(scene)
                 self._scene = None
 
-    def opaque_scene(self):
-        """The core's scene of the opaque occluders for the duration (:meth:`core_scene`'s: the open
-        one inside a bake), which the bounce pass's cache and gather use (``bounce_cache``)."""
-        return self.core_scene()
-
     def _opaque_scene(self):
         opaque = self.occluders()
         return core.Scene(opaque.vertices, opaque.triangles)
