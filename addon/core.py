@@ -53,22 +53,35 @@ Cancelled. Results are identical for any thread count.
 """
 from __future__ import annotations
 
-import contextlib
 import ctypes
 import math
-import os
-import sys
 import time
 from collections.abc import Callable
-from pathlib import Path
 from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
 
 from . import outputs as registry
-from . import platforms, sh_layouts, sh_moments
-from .lights import SbLight, native_lights
+from . import sh_layouts, sh_moments
+from .core_arguments import cpu_count as _cpu_count
+from .core_arguments import distance_argument as _distance
+from .core_arguments import environment_argument as _environment
+from .core_arguments import float_array as _float_array
+from .core_arguments import index_array as _index_array
+from .core_arguments import native_light_arrays as _native_lights
+from .core_arguments import normalised_outputs as _normalise_outputs
+from .core_arguments import resolution_argument as _resolution
+from .core_arguments import thread_count as _threads
+from .core_library import CoreLibraryError, library_path, library_version
+from .core_library import SceneInfo as _SceneInfo
+from .core_library import Status as _Status
+from .core_library import check as _check
+from .core_library import load_library as _load_library
+from .core_library import ptr as _ptr
+from .core_library import thread_pool as _pool
+from .native_pass import SAMPLE_BLOCK, Cancelled, coherent_order
+from .native_pass import NativePass as _NativePass
 from .outputs import SH_Y00, SH_Y1
 
 __all__ = ["Scene", "Cancelled", "CoreLibraryError", "OUTPUTS", "library_version", "library_path", "SH_Y00",
@@ -77,35 +90,11 @@ __all__ = ["Scene", "Cancelled", "CoreLibraryError", "OUTPUTS", "library_version
 #: The outputs (``addon/outputs.py``'s registry, which says how each is derived from the moments).
 OUTPUTS = registry.names()
 
-_ABI_VERSION = 8  # SB_ABI_VERSION of native/include/silhouette/silhouette.h this binding speaks
 _POINT_STATS_FIELDS = 10
 _RADIANCE_MOMENTS = 12
 _LIGHT_MOMENTS = 12
 _STATS_NAMES = ("contour_edges", "nodes_visited", "edges_tested", "crossings", "anchor_attempts", "inconsistent",
                 "moved_off_face", "cluster_points", "edges_projected", "sphere_faces")
-_MAX_RESOLUTION = 8192
-SAMPLE_BLOCK = 256  # points per run of neighbours in Scene.estimate's sample
-
-
-class Cancelled(RuntimeError):
-    """The progress callback asked to stop; no result was produced."""
-
-
-class CoreLibraryError(ImportError):
-    """The native library could not be found or loaded."""
-
-
-# --------------------------------------------------------------------------- the C library
-
-class _Status(ctypes.Structure):
-    _fields_ = [("code", ctypes.c_int32), ("message", ctypes.c_char * 1024)]
-
-
-class _SceneInfo(ctypes.Structure):
-    _fields_ = [(name, ctypes.c_int64) for name in (
-        "input_vertices", "input_faces", "welded_vertices", "faces", "degenerate_faces", "edges",
-        "dual_edges", "boundary_edges", "nonmanifold_edges", "miswound_edges", "dual_bvh_nodes",
-        "ray_bvh_nodes")] + [("centre", ctypes.c_double * 3), ("scale", ctypes.c_double)]
 
 
 class _LampSetup(NamedTuple):
@@ -151,275 +140,6 @@ class _Job:
     sh_layout: str = "SLOAN"                # how "sh" is stored (addon/sh_layouts.py)
 
 
-#: The C ABI's structs and their ctypes mirrors, by C name (tests/test_abi_layout.py checks each
-#: layout against native/include/silhouette/silhouette.h).
-ABI_STRUCTS = {"sb_status": _Status, "sb_scene_info": _SceneInfo, "sb_light": SbLight}
-
-_library = None
-
-
-def _library_candidates() -> list[Path]:
-    """Where this platform's library may be: $SILHOUETTE_CORE_LIBRARY, the package's lib/ (the
-    extension package of this platform holds it there), a source tree's build folder."""
-    name = platforms.library_file(platforms.current())
-    candidates = []
-    override = os.environ.get("SILHOUETTE_CORE_LIBRARY")
-    if override:
-        candidates.append(Path(override))
-    here = Path(__file__).resolve().parent
-    candidates.append(here / "lib" / name)
-    candidates.append(here.parent / "build" / "native" / name)
-    return candidates
-
-
-def _missing_library_advice() -> str:
-    """What to do when no candidate loaded: which platform's build was looked for, and where it
-    comes from."""
-    this = platforms.current()
-    if this not in platforms.PLATFORMS:
-        return (f"This is {this} (Python on {sys.platform}); Silhouette Bake is built for "
-                f"{', '.join(platforms.PLATFORMS)} only.")
-    return (f"This is {this}: the extension package for it is silhouette_bake-<version>-"
-            f"{platforms.package_suffix(this)}.zip, with lib/{platforms.library_file(this)} inside. In a "
-            "source tree, build it with 'python3 build.py build' from the project root.")
-
-
-def _declare(lib) -> None:
-    """argtypes and restype for every function, before the first call."""
-    c_double_p = ctypes.POINTER(ctypes.c_double)
-    c_int64_p = ctypes.POINTER(ctypes.c_int64)
-    c_int32_p = ctypes.POINTER(ctypes.c_int32)
-    c_float_p = ctypes.POINTER(ctypes.c_float)
-    status_p = ctypes.POINTER(_Status)
-    vp = ctypes.c_void_p
-    signatures = {
-        "sb_version": ([], ctypes.c_char_p),
-        "sb_abi_version": ([], ctypes.c_int32),
-        "sb_scene_create": ([c_double_p, ctypes.c_int64, c_int64_p, ctypes.c_int64, status_p], vp),
-        "sb_scene_destroy": ([vp], None),
-        "sb_scene_get_info": ([vp, ctypes.POINTER(_SceneInfo), status_p], ctypes.c_int32),
-        "sb_scene_contour_edges": ([vp, c_double_p, c_double_p, ctypes.c_int32, ctypes.c_double, c_int64_p,
-                                    c_int32_p, ctypes.c_int64, status_p], ctypes.c_int64),
-        "sb_scene_count_ray_crossings": ([vp, c_double_p, c_double_p, ctypes.c_double, c_int32_p, status_p],
-                                         ctypes.c_int64),
-        "sb_scene_closest_hits": ([vp, vp, ctypes.c_int64, c_double_p, c_double_p, ctypes.c_double, c_int64_p,
-                                   c_double_p, c_double_p, status_p], ctypes.c_int64),
-        "sb_scene_clear_lifts": ([vp, vp, ctypes.c_int64, c_double_p, c_double_p, c_double_p, status_p],
-                                 ctypes.c_int64),
-        "sb_pool_create": ([ctypes.c_int32, status_p], vp),
-        "sb_pool_destroy": ([vp], None),
-        "sb_pool_size": ([vp], ctypes.c_int32),
-        "sb_integrator_create": ([vp, ctypes.c_int32, c_float_p, ctypes.c_int32, ctypes.c_int32, ctypes.c_int32,
-                                  ctypes.c_double, vp, status_p], vp),
-        "sb_integrator_destroy": ([vp], None),
-        "sb_integrate": ([vp, vp, ctypes.c_int64, c_double_p, c_double_p, c_double_p, c_double_p, c_int32_p,
-                          status_p], ctypes.c_int32),
-        "sb_integrator_create_lit": ([vp, ctypes.c_int32, c_float_p, ctypes.c_int32, ctypes.c_int32, ctypes.c_int32,
-                                      ctypes.POINTER(SbLight), ctypes.c_int64, c_double_p, ctypes.c_int64,
-                                      ctypes.c_int32, ctypes.c_int32, ctypes.c_int32, vp, status_p], vp),
-        "sb_integrate_lit": ([vp, vp, ctypes.c_int64, c_double_p, c_double_p, c_double_p, c_double_p, c_double_p,
-                              c_int32_p, status_p], ctypes.c_int32),
-        "sb_integrate_sh": ([vp, vp, ctypes.c_int64, c_double_p, c_double_p, c_double_p, c_double_p, c_double_p,
-                             c_double_p, c_double_p, c_double_p, c_int32_p, status_p], ctypes.c_int32),
-    }
-    for name, (argtypes, restype) in signatures.items():
-        function = getattr(lib, name)
-        function.argtypes = argtypes
-        function.restype = restype
-
-
-def _load_library():
-    """Loads the native library once; the error lists every path tried and how to build it."""
-    global _library
-    if _library is not None:
-        return _library
-    tried = []
-    for path in _library_candidates():
-        if not path.is_file():
-            tried.append(f"{path} (not found)")
-            continue
-        try:
-            lib = ctypes.CDLL(str(path))
-            _declare(lib)
-        except (OSError, AttributeError) as error:
-            tried.append(f"{path} ({error})")
-            continue
-        if lib.sb_abi_version() != _ABI_VERSION:
-            tried.append(f"{path} (built from other sources: interface version {lib.sb_abi_version()}, "
-                         f"this binding needs {_ABI_VERSION})")
-            continue
-        _library = lib
-        return lib
-    raise CoreLibraryError(
-        f"the Silhouette Bake core library is not built for {platforms.current()} (or does not load). "
-        "Tried:\n  " + "\n  ".join(tried) + "\n" + _missing_library_advice())
-
-
-def library_version() -> str:
-    """Version of the loaded native library."""
-    return _load_library().sb_version().decode()
-
-
-def library_path() -> str:
-    """The file the native library was loaded from."""
-    return _load_library()._name
-
-
-def _check(status: _Status, what: str) -> None:
-    if status.code == 0:
-        return
-    message = status.message.decode(errors="replace")
-    if status.code == 1:
-        raise ValueError(f"{what}: {message}")
-    if status.code == 2:
-        raise MemoryError(f"{what}: {message}")
-    raise RuntimeError(f"{what}: {message}")
-
-
-def _ptr(array: np.ndarray, ctype):
-    return array.ctypes.data_as(ctypes.POINTER(ctype))
-
-
-# --------------------------------------------------------------------------- validation
-
-def _float_array(value, name: str, columns: int) -> np.ndarray:
-    if np.iscomplexobj(value):
-        raise ValueError(f"{name} must be real numbers, got complex values")
-    try:
-        array = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError) as error:
-        raise ValueError(f"{name} must be a numeric array of shape (N, {columns}): {error}") from None
-    if array.ndim != 2 or array.shape[1] != columns:
-        raise ValueError(f"{name} must have shape (N, {columns}), got {array.shape}")
-    if not np.all(np.isfinite(array)):
-        bad = int(np.argwhere(~np.isfinite(array))[0][0])
-        raise ValueError(f"{name} contains NaN or Inf (row {bad})")
-    return np.ascontiguousarray(array)
-
-
-def _index_array(value, name: str, vertex_count: int) -> np.ndarray:
-    array = np.asarray(value)
-    if array.ndim != 2 or array.shape[1] != 3:
-        raise ValueError(f"{name} must have shape (M, 3), got {array.shape}")
-    if array.size and not np.issubdtype(array.dtype, np.integer):
-        if not (np.issubdtype(array.dtype, np.floating) and np.all(np.isfinite(array))
-                and np.all(array == np.round(array))):
-            raise ValueError(f"{name} must hold integer vertex indices, got dtype {array.dtype}")
-    if array.size and array.dtype.kind == "u" and int(array.max()) >= vertex_count:
-        raise ValueError(f"{name} holds index {int(array.max())}, outside [0, {vertex_count}) of the vertices")
-    array = np.ascontiguousarray(array, dtype=np.int64)
-    if array.size:
-        low, high = int(array.min()), int(array.max())
-        if low < 0 or high >= vertex_count:
-            bad = low if low < 0 else high
-            raise ValueError(f"{name} holds index {bad}, outside [0, {vertex_count}) of the vertices")
-    return array
-
-
-def _normalise_outputs(outputs) -> tuple[str, ...]:
-    known = registry.names()
-    if isinstance(outputs, str):
-        outputs = (outputs,)
-    try:
-        names = tuple(outputs)
-    except TypeError:
-        raise ValueError(f"outputs must be a name or a sequence of names from {known}") from None
-    if not names:
-        raise ValueError(f"outputs is empty: ask for at least one of {known}")
-    for name in names:
-        if name not in known:
-            raise ValueError(f"outputs: unknown output {name!r}; choose from {known}")
-    return tuple(dict.fromkeys(names))  # keep order, drop repeats
-
-
-def _environment(environment):
-    """Returns (kind, value): ('uniform', rgb (3,)) or ('map', float32 (H, W, 3))."""
-    if environment is None:
-        return "uniform", np.ones(3)
-    array = np.asarray(environment, dtype=np.float64) if not isinstance(environment, np.ndarray) else environment
-    if array.ndim == 1 or array.ndim == 0:
-        array = np.asarray(array, dtype=np.float64).reshape(-1)
-        if array.shape != (3,):
-            raise ValueError(f"environment must be None, an RGB triple or an (H, W, 3) array, got shape {array.shape}")
-        if not np.all(np.isfinite(array)) or np.any(array < 0):
-            raise ValueError(f"environment colour must be finite and non-negative, got {array.tolist()}")
-        return "uniform", array
-    if array.ndim != 3 or array.shape[2] != 3 or array.shape[0] < 1 or array.shape[1] < 1:
-        raise ValueError(f"environment must be None, an RGB triple or an (H, W, 3) array, got shape {array.shape}")
-    pixels = np.ascontiguousarray(array, dtype=np.float32)
-    if not np.all(np.isfinite(pixels)):
-        raise ValueError("environment contains NaN or Inf")
-    if np.any(pixels < 0):
-        raise ValueError("environment contains negative radiance")
-    return "map", pixels
-
-
-def _native_lights(lights):
-    """(ctypes array of sb_light or None, float64 (V, 3) polygon vertices, count) for ``lights``."""
-    converted = native_lights(lights)
-    if not converted:
-        return None, np.zeros((0, 3)), 0
-    array = (SbLight * len(converted))()
-    vertices = []
-    first = 0
-    for slot, light in zip(array, converted):
-        slot.fill(light, first)
-        if len(light.vertices):
-            vertices.append(np.asarray(light.vertices, np.float64))
-            first += len(light.vertices)
-    vertex_array = np.ascontiguousarray(np.vstack(vertices)) if vertices else np.zeros((0, 3))
-    return array, vertex_array, len(converted)
-
-
-def _resolution(resolution) -> int:
-    if isinstance(resolution, bool) or not isinstance(resolution, (int, np.integer)):
-        raise ValueError(f"resolution must be an integer, got {resolution!r}")
-    if not 2 <= int(resolution) <= _MAX_RESOLUTION:
-        raise ValueError(f"resolution must be in [2, {_MAX_RESOLUTION}], got {resolution}")
-    return int(resolution)
-
-
-def _cpu_count() -> int:
-    """Threads the core starts for threads=None (one per core it may run on)."""
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except (AttributeError, OSError):
-        return max(1, os.cpu_count() or 1)
-
-
-def _distance(value, name: str, allow_zero: bool = False) -> float:
-    """A maximum distance: None or inf = unbounded (returned as inf), else a finite number > 0 (or
-    0 with allow_zero, returned as the smallest positive double: nothing is within reach)."""
-    if value is None:
-        return math.inf
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise ValueError(f"{name} must be None or a number > 0, got {value!r}")
-    value = float(value)
-    if value == 0.0 and allow_zero:
-        return 5e-324
-    if math.isnan(value) or value <= 0.0:
-        raise ValueError(f"{name} must be None or a number > 0 (inf: unbounded), got {value!r}")
-    return value
-
-
-def _threads(threads) -> int:
-    if threads is None:
-        return 0
-    if isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or not 1 <= int(threads) <= 1024:
-        raise ValueError(f"threads must be None or an integer in [1, 1024], got {threads!r}")
-    return int(threads)
-
-
-@contextlib.contextmanager
-def _pool(lib, threads):
-    """A native thread pool of ``threads`` (None: all cores) for one call, destroyed after it."""
-    status = _Status()
-    pool = lib.sb_pool_create(_threads(threads), ctypes.byref(status))
-    _check(status, "threads")
-    try:
-        yield pool
-    finally:
-        lib.sb_pool_destroy(pool)
 
 
 # --------------------------------------------------------------------------- the scene
@@ -907,107 +627,6 @@ def _place_moments(records: dict, outputs, moments, rows, count: int) -> None:
     records[outputs[0]].put_rows(moments, rows)
 
 
-class _NativePass:
-    """One pass's native thread pool and integrator, made once and run over any number of point sets."""
-
-    def __init__(self, lib, scene_handle, K, env_map, max_distance, thread_count, brute_force, lamp_setup,
-                 sh_bands: int = 2):
-        self.lib, self.thread_count = lib, thread_count
-        # The lamps' ctypes arrays stay alive as long as the integrator made from them.
-        self.lamp_setup = lamp_setup
-        status = _Status()
-        self.pool = lib.sb_pool_create(thread_count, ctypes.byref(status))
-        _check(status, "threads")
-        self.integrator = None
-        try:
-            status = _Status()
-            started = time.perf_counter()
-            env_args = ((_ptr(env_map, ctypes.c_float), env_map.shape[0], env_map.shape[1]) if env_map is not None
-                        else (None, 0, 0))
-            if lamp_setup.count or sh_bands > 2:
-                # Lamps and the SH bands beyond 1 light the radiance outputs, in an unbounded pass (see _job).
-                assert max_distance == math.inf
-                vertices = lamp_setup.vertices
-                self.integrator = lib.sb_integrator_create_lit(
-                    scene_handle, K, *env_args, int(brute_force), lamp_setup.lamps, lamp_setup.count,
-                    _ptr(vertices, ctypes.c_double) if vertices is not None and len(vertices) else None,
-                    0 if vertices is None else len(vertices), int(lamp_setup.integrate_world), lamp_setup.lines,
-                    sh_bands, self.pool, ctypes.byref(status))
-                _check(status, "lights")
-            else:
-                self.integrator = lib.sb_integrator_create(scene_handle, K, *env_args, int(brute_force), max_distance,
-                                                           self.pool, ctypes.byref(status))
-            _check(status, "integrate")
-            #: Seconds spent setting up (tables).
-            self.setup_seconds = time.perf_counter() - started
-        except BaseException:
-            self.close()
-            raise
-
-    def run(self, points, normals, geometry, radiance, stats, progress, lamp_moments=None, sh=None) -> None:
-        """Integrates the points into the output arrays (their moments, counters; `sh`, a
-        sh_moments.ShArrays or None, the SH bands beyond 1)."""
-        lib = self.lib
-        count = points.shape[0]
-        # Visit the points along a Morton curve, so each chunk holds neighbours: the core
-        # shares one contour search among nearby points (results do not depend on the order).
-        order = coherent_order(points)
-        points, normals = points[order], normals[order]
-        out_geometry = np.empty_like(geometry)
-        out_radiance = None if radiance is None else np.empty_like(radiance)
-        out_stats = None if stats is None else np.empty_like(stats)
-        out_lamps = None if lamp_moments is None else np.empty_like(lamp_moments)
-        out_sh = [None if a is None else np.empty_like(a) for a in
-                  ((sh.geometry, sh.radiance, sh.lights) if sh is not None else (None, None, None))]
-        done = 0
-        # Each call gets runs of neighbours enough for four per thread (the core shares work
-        # among up to SAMPLE_BLOCK neighbours); beyond that, chunks grow or shrink to report
-        # progress (and take a cancellation) about every target_seconds.
-        smallest = 4 * SAMPLE_BLOCK * (self.thread_count or _cpu_count())
-        chunk = smallest
-        target_seconds = 0.15
-        if progress is not None and _cancelled(progress(0, count)):
-            raise Cancelled("cancelled before the first point")
-        while done < count:
-            end = min(count, done + chunk)
-            t0 = time.perf_counter()
-            status = _Status()
-            arguments = (self.integrator, self.pool, end - done,
-                         _ptr(points[done:end], ctypes.c_double), _ptr(normals[done:end], ctypes.c_double),
-                         _ptr(out_geometry[done:end], ctypes.c_double),
-                         None if out_radiance is None else _ptr(out_radiance[done:end], ctypes.c_double))
-            tail = (None if out_stats is None else _ptr(out_stats[done:end], ctypes.c_int32), ctypes.byref(status))
-            lamps_out = None if out_lamps is None else _ptr(out_lamps[done:end], ctypes.c_double)
-            sh_out = [None if a is None else _ptr(a[done:end], ctypes.c_double) for a in out_sh]
-            lib.sb_integrate_sh(*arguments, lamps_out, *sh_out, *tail)
-            _check(status, "integrate")
-            seconds = time.perf_counter() - t0
-            done = end
-            # Chunks only change how often we report; results do not depend on them.
-            chunk = int(np.clip(chunk * target_seconds / max(seconds, 1e-6), smallest, 1 << 20))
-            if progress is not None and _cancelled(progress(done, count)):
-                raise Cancelled(f"cancelled after {done} of {count} points")
-        geometry[order] = out_geometry
-        if radiance is not None:
-            radiance[order] = out_radiance
-        if stats is not None:
-            stats[order] = out_stats
-        if lamp_moments is not None:
-            lamp_moments[order] = out_lamps
-        if sh is not None:
-            for whole, part in zip((sh.geometry, sh.radiance, sh.lights), out_sh, strict=True):
-                if whole is not None:
-                    whole[order] = part
-
-    def close(self) -> None:
-        if self.integrator:
-            self.lib.sb_integrator_destroy(self.integrator)
-            self.integrator = None
-        if self.pool:
-            self.lib.sb_pool_destroy(self.pool)
-            self.pool = None
-
-
 class _NativePasses:
     """The open native integrators of a job's passes, by (outputs, bound, SH bands): glossy's orders
     open one each; a session keeps them for all its calls."""
@@ -1094,35 +713,8 @@ def _radiance_moments(moments, radiance, colour, lamps) -> None:
     moments.radiance, moments.first_radiance, moments.irradiance = moment0, moment1, irradiance
 
 
-def _spread_bits(cells: np.ndarray) -> np.ndarray:
-    """Spreads the low 10 bits of each value so that bit i moves to bit 3 i."""
-    x = cells.astype(np.uint64) & np.uint64(0x3FF)
-    for shift, mask in ((16, 0x30000FF), (8, 0x300F00F), (4, 0x30C30C3), (2, 0x9249249)):
-        x = (x | (x << np.uint64(shift))) & np.uint64(mask)
-    return x
-
-
-def coherent_order(points: np.ndarray) -> np.ndarray:
-    """A permutation that visits the points along a Morton curve through their bounding box."""
-    if len(points) < 2:
-        return np.arange(len(points))
-    lo = points.min(axis=0)
-    span = float((points.max(axis=0) - lo).max())
-    if not span > 0:
-        return np.arange(len(points))
-    cells = np.clip(((points - lo) * (1023.0 / span)).astype(np.int64), 0, 1023)
-    key = (_spread_bits(cells[:, 0]) | (_spread_bits(cells[:, 1]) << np.uint64(1))
-           | (_spread_bits(cells[:, 2]) << np.uint64(2)))
-    return np.argsort(key, kind="stable")
-
-
 def _pass_progress(progress, offset: int, total: int):
     """The progress callback of one pass among several: (done, total) over all of them."""
     if progress is None:
         return None
     return lambda done, _count: progress(offset + done, total)
-
-
-def _cancelled(answer) -> bool:
-    """A callback cancels by returning False (None, e.g. a callback without return, continues)."""
-    return answer is not None and not answer

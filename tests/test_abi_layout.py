@@ -2,8 +2,8 @@
 
 native/src/c_abi_layout.cpp, compiled against native/include/silhouette/silhouette.h, prints each
 struct's size and each field's offset and size; the ctypes mirrors (sb_light: ``addon.lights.SbLight``,
-made from NativeLight's fields; sb_status and sb_scene_info: in ``addon/core.py``; all in
-``core.ABI_STRUCTS``) must match them
+made from NativeLight's fields; sb_status and sb_scene_info: in ``addon/core_library.py``; all in
+``core_library.ABI_STRUCTS``) must match them
 field by field, in order, with the same total size (a field added on one side only changes it).
 """
 from __future__ import annotations
@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from addon import core
+from addon import core_library
 
 ROOT = Path(__file__).resolve().parent.parent
 BUILD = ROOT / "build" / "native"   # where build.py configures native/
@@ -35,12 +35,12 @@ def c_layout() -> dict:
 
 
 def test_every_struct_of_the_header_has_a_mirror(c_layout):
-    assert sorted(core.ABI_STRUCTS) == sorted(c_layout)
+    assert sorted(core_library.ABI_STRUCTS) == sorted(c_layout)
 
 
-@pytest.mark.parametrize("struct", sorted(core.ABI_STRUCTS))
+@pytest.mark.parametrize("struct", sorted(core_library.ABI_STRUCTS))
 def test_ctypes_mirror_has_the_headers_layout(c_layout, struct):
-    mirror = core.ABI_STRUCTS[struct]
+    mirror = core_library.ABI_STRUCTS[struct]
     expected = c_layout[struct]
     ours = {name: [getattr(mirror, name).offset, getattr(mirror, name).size] for name, _ in mirror._fields_}
     assert list(ours) == list(expected["fields"]), f"{struct}: fields (in order) differ from the header's"

@@ -71,21 +71,21 @@ for name in modules:
     importlib.import_module(name)
 out = {"modules": modules, "hidden_imported": [n for n in HIDDEN if sys.modules.get(n) is not None]}
 
-from addon import core, platforms, staging
+from addon import core, core_library, platforms, staging
 out["platform"] = platforms.current()
-out["candidates"] = [p.name for p in core._library_candidates()]
+out["candidates"] = [p.name for p in core_library.library_candidates()]
 os.environ.pop("SILHOUETTE_CORE_LIBRARY", None)
-core._library = None
+core_library._library = None
 try:
-    core._load_library()
+    core_library.load_library()
 except core.CoreLibraryError as error:
     out["missing_library"] = str(error)
 # The core itself, through the override: this machine's build, loaded by ctypes with this
 # machine's loader (ctypes.CDLL takes the Windows branch under os.name "nt").
 os.environ["SILHOUETTE_CORE_LIBRARY"] = sys.argv[2]
-core._library = None
+core_library._library = None
 faked_name, os.name = os.name, "posix"
-core._load_library()
+core_library.load_library()
 os.name = faked_name
 quad = numpy.array([[-1, -1, -50], [1, -1, -50], [1, 1, -50], [-1, 1, -50.0]])
 scene = core.Scene(quad, [[0, 1, 2], [0, 2, 3]])

@@ -46,7 +46,7 @@ def registered():
 out["registered"] = registered()
 out["quality"] = bpy.context.scene.silhouette_bake.quality
 core = importlib.import_module(MODULE + ".core")
-out["library"] = core._load_library()._name
+out["library"] = core.library_path()
 out["core_version"] = core.library_version()
 
 # The operator, as a script calls it: the default cube (convex, nothing else) has AO 1 everywhere.

@@ -82,7 +82,8 @@ _PEAK_MEMORY_PROBE = r"""
 import sys
 import numpy as np
 sys.path.insert(0, sys.argv[1])
-from addon.core import Scene, _load_library
+from addon.core import Scene
+from addon.core_library import load_library
 
 def resident(field):
     with open("/proc/self/status") as status:
@@ -92,7 +93,7 @@ def resident(field):
 
 data = np.load(sys.argv[2])
 vertices, triangles = data["vertices"], data["triangles"]
-_load_library()
+load_library()
 with open("/proc/self/clear_refs", "w") as refs:
     refs.write("5")  # the peak so far becomes the current size
 before = resident("VmRSS:")
