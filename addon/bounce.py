@@ -12,7 +12,11 @@ Method:
    the scene's surface area and :data:`CACHE_NODES`); a node at each sub-triangle's centroid holds
    the patch's value, on both sides of the face (front: the side its normal points to).
 2. The **direct light** at every node and side, E/pi as the bake's own (the world and the lamps,
-   visibility from the contour edges), by the caller's ``direct(points)``.
+   visibility from the contour edges), by the caller's ``direct(points)``; where it has edges
+   sharper than a patch (a sun's patch on a wall), the patches are **refined** into 4 x 4 children
+   with their own direct light, which the final gather reads as a continuous correction
+   (``addon/bounce_refinement.py``): a floor's texel beside a sunlit wall sees the wall's sun patch
+   as sharp as it is.
 3. A **gather**: from each node, a fixed set of stratified cosine-weighted directions (a Fibonacci
    spiral on the unit disc lifted to the hemisphere: equal weights, no randomness), the same set
    in every node's frame so that neighbours see the same quadrature (no noise, no banding between
@@ -41,6 +45,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import core
+from . import bounce_grid as grid
+from . import bounce_refinement
+from .bounce_grid import patch_vertices, sub_triangle_barycentrics
 from .bounce_interpolation import interpolation, tangent_frames
 from .surface_integration import SurfacePoints
 
@@ -68,6 +75,9 @@ DEFAULT_BOUNCES = 4
 #: Closest-hit rays per second per thread, measured on a 4k-triangle sphere on these 2-core machines
 #: (1.3 M/s); the plan's expected time.
 RAYS_PER_SECOND = 1.3e6
+#: The final gather's rays per second per thread: each hit also reads the smooth field and the
+#: refinement's correction (measured on bounce_room's floor, 16,384 points x 512 rays, 2 threads).
+GATHER_RAYS_PER_SECOND = 0.45e6
 #: The bounce pass's expected error, as measured against Cycles (README, tests/test_bounce_cycles.py):
 #: its relative RMSE (report.json's figure) and the plan's words.
 EXPECTED_RELATIVE_RMSE = 0.02
@@ -100,38 +110,14 @@ class SurfaceCache:
     def __len__(self) -> int:
         return len(self.triangle)
 
-    def _cells(self, triangle: np.ndarray, barycentric: np.ndarray):
-        n = self.level[triangle]
-        u = np.clip(barycentric[:, 1], 0.0, 1.0) * n
-        v = np.clip(barycentric[:, 2], 0.0, 1.0) * n
-        i = np.minimum(np.floor(u).astype(np.int64), n - 1)
-        j = np.minimum(np.floor(v).astype(np.int64), n - 1)
-        j = np.minimum(j, n - 1 - np.minimum(i, n - 1))
-        i = np.minimum(i, n - 1 - j)
-        fu, fv = u - i, v - j
-        upper = (fu + fv > 1.0) & (i < n - 1 - j)
-        return n, i, j, fu, fv, upper
-
     def nodes_at(self, triangle: np.ndarray, barycentric: np.ndarray) -> np.ndarray:
         """The node of each hit (triangle, barycentric weights of its corners 0, 1, 2)."""
-        n, i, j, _fu, _fv, upper = self._cells(triangle, barycentric)
-        return self.first[triangle] + j * (2 * n - j) + 2 * i + upper
+        return self.first[triangle] + grid.cells(self.level[triangle], barycentric).index()
 
     def vertices_at(self, triangle: np.ndarray, barycentric: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(H, 3) grid vertices around each hit and (H, 3) their linear weights (the hit's
         barycentrics in its patch)."""
-        n, i, j, fu, fv, upper = self._cells(triangle, barycentric)
-        base = self.vertex_first[triangle]
-
-        def vertex(a, b):
-            return base + b * (n + 1) - (b * (b - 1)) // 2 + a
-        # lower patch (i, j), (i + 1, j), (i, j + 1); upper (i + 1, j), (i, j + 1), (i + 1, j + 1)
-        up = upper.astype(np.int64)
-        corners = np.column_stack([vertex(i + up, j), vertex(i + 1 - up, j + up), vertex(i + up, j + 1)])
-        weights = np.where(upper[:, None], np.column_stack([1.0 - fv, 1.0 - fu, fu + fv - 1.0]),
-                           np.column_stack([1.0 - fu - fv, fu, fv]))
-        weights = np.clip(weights, 0.0, 1.0)
-        return corners, weights / weights.sum(axis=1, keepdims=True)
+        return grid.cells(self.level[triangle], barycentric).corners(self.vertex_first[triangle])
 
     def smooth(self, values: np.ndarray) -> np.ndarray:
         """(2V, 3) per grid vertex and side (2 * vertex + side) the mean of the patch-side values
@@ -144,32 +130,6 @@ class SurfaceCache:
                 np.add.at(total, at, values[side::2])
                 np.add.at(uses, at, 1.0)
         return total / np.maximum(uses, 1.0)[:, None]
-
-
-def sub_triangle_barycentrics(n: int) -> np.ndarray:
-    """(n*n, 3) centroids of the sub-triangles of level n, in :meth:`SurfaceCache.nodes_at`'s order."""
-    rows = []
-    for j in range(n):
-        for i in range(n - j):
-            rows.append((i + 1.0 / 3.0, j + 1.0 / 3.0))
-            if i < n - 1 - j:
-                rows.append((i + 2.0 / 3.0, j + 2.0 / 3.0))
-    uv = np.asarray(rows, np.float64) / n
-    return np.column_stack([1.0 - uv[:, 0] - uv[:, 1], uv[:, 0], uv[:, 1]])
-
-
-def patch_vertices(n: int) -> np.ndarray:
-    """(n*n, 3) the grid vertices (row-major over the rows j of n + 1 - j vertices) of each
-    sub-triangle of level n, in :meth:`SurfaceCache.nodes_at`'s order."""
-    def vertex(i, j):
-        return j * (n + 1) - (j * (j - 1)) // 2 + i
-    rows = []
-    for j in range(n):
-        for i in range(n - j):
-            rows.append((vertex(i, j), vertex(i + 1, j), vertex(i, j + 1)))
-            if i < n - 1 - j:
-                rows.append((vertex(i + 1, j), vertex(i, j + 1), vertex(i + 1, j + 1)))
-    return np.asarray(rows, np.int64)
 
 
 def build_cache(vertices: np.ndarray, triangles: np.ndarray, triangle_albedo: np.ndarray | None,
@@ -240,11 +200,12 @@ class Gather:
 
 def gather(scene, cache: SurfaceCache, origins: np.ndarray, normals: np.ndarray, faces: np.ndarray,
            local: np.ndarray, offset: float, threads=None, progress=None, keep_directions: bool = False,
-           field: np.ndarray | None = None) -> Gather:
+           field: np.ndarray | None = None, fine=None) -> Gather:
     """The patches seen from ``origins`` along ``local`` (R, 3) directions about each unit normal
     (``normals``); ``faces`` the points' face normals (rays below the face carry nothing).  With
     ``field`` ((2V, 3): :meth:`SurfaceCache.smooth`), the radiance each ray brings back from it
-    instead.  ``progress(rays_done)`` returning False raises ``core.Cancelled``."""
+    instead, plus ``fine`` ((Refinement, its smooth correction field)) where the cache was refined.
+    ``progress(rays_done)`` returning False raises ``core.Cancelled``."""
     count, rays = len(origins), len(local)
     seen = np.full((count, rays), -1, np.int64) if field is None else None
     radiance = np.zeros((count, rays, 3)) if field is not None else None
@@ -273,6 +234,10 @@ def gather(scene, cache: SurfaceCache, origins: np.ndarray, normals: np.ndarray,
             around, share = cache.vertices_at(tri_hit, hits["barycentric"][hit])
             block = np.zeros((len(tri), 3))
             block[hit] = np.einsum("hk,hkc->hc", share, field[2 * around + back[:, None]])
+            if fine is not None:
+                refined, correction = fine
+                block[hit] += refined.correction(tri_hit, hits["barycentric"][hit], back, correction)
+                np.maximum(block, 0.0, out=block)
             radiance[lo:hi] = block.reshape(hi - lo, rays, 3)
         if progress is not None and progress(hi * rays) is False:
             raise core.Cancelled("cancelled during the bounce pass")
@@ -297,6 +262,8 @@ class BounceStats:
     cache_rays: int = 0
     gather_rays: int = 0
     bounces: int = 0
+    refined: int = 0           # patches refined at edges of their direct light
+    children: int = 0          # and the children they were cut into
     gather_points: int = 0     # where the last bounce was gathered
     shade_points: int = 0      # the shade points it was spread to
     seconds: dict = field(default_factory=dict)
@@ -304,7 +271,8 @@ class BounceStats:
     def line(self) -> str:
         spent = ", ".join(f"{k} {v:.2f} s" for k, v in self.seconds.items())
         return (f"computed {self.bounces} bounce{'s' if self.bounces != 1 else ''} through a surface cache of "
-                f"{self.nodes} patches x 2 sides (spacing {self.spacing:.3g} m), {self.cache_rays} rays per patch, "
+                f"{self.nodes} patches x 2 sides (spacing {self.spacing:.3g} m; {self.refined} refined into "
+                f"{self.children} at edges of their direct light), {self.cache_rays} rays per patch, "
                 f"{self.gather_rays} per gathering point ({self.gather_points:,} of {self.shade_points:,} shade "
                 f"points, interpolated between)" + (f" ({spent})" if spent else ""))
 
@@ -317,7 +285,7 @@ class BounceSolver:
 
     def __init__(self, vertices, triangles, triangle_albedo, bounces: int, direct, threads=None,
                  cache_nodes: int = CACHE_NODES, cache_rays: int = CACHE_RAYS, gather_rays: int = GATHER_RAYS,
-                 sparse: bool = False):
+                 sparse: bool = False, refine_children: int = bounce_refinement.CHILDREN):
         if bounces < 1:
             raise ValueError(f"bounces must be at least 1 for a bounce pass, got {bounces}")
         self.vertices = np.asarray(vertices, np.float64)
@@ -331,6 +299,9 @@ class BounceSolver:
         #: bakes: which points gather depends on the points of the call, so a farm's shards would
         #: not give the one-shot bake's bits; every point gathering itself does.
         self.sparse = sparse
+        #: At most this many children of patches refined at edges of their direct light (0: none).
+        self.refine_children = int(refine_children)
+        self.fine = None                            # (Refinement, its correction field) once solved
         extent = np.linalg.norm(self.vertices.max(axis=0) - self.vertices.min(axis=0)) if len(self.vertices) else 1.0
         self.offset = RAY_OFFSET * max(float(extent), float(np.abs(self.vertices).max(initial=0.0)), 1e-30)
         self.cache: SurfaceCache | None = None
@@ -359,6 +330,11 @@ class BounceSolver:
         direct[0::2], direct[1::2] = irradiance[:count], irradiance[count:]
         self.stats.seconds["cache direct light"] = time.perf_counter() - started
         albedo = np.repeat(cache.albedo, 2, axis=0)
+        if self.refine_children > 0:
+            t0 = time.perf_counter()
+            self.fine = self._refine(cache, albedo * direct,
+                                     None if progress is None else lambda: progress(2 * count, work))
+            self.stats.seconds["cache refinement"] = time.perf_counter() - t0
         total = direct
         if self.bounces > 1:
             t0 = time.perf_counter()
@@ -375,6 +351,28 @@ class BounceSolver:
         self.cache = cache
         self.radiosity = albedo * total
         return self.radiosity
+
+    def _refine(self, cache: SurfaceCache, radiosity: np.ndarray, keep_going=None):
+        """(Refinement, correction field) of the patches at edges of the direct ``radiosity``
+        (albedo x E/pi, node-side order), or None; ``keep_going()`` returning False cancels."""
+        refined = bounce_refinement.refine(cache, radiosity, self.triangle_albedo, self.vertices[self.triangles],
+                                           self.refine_children)
+        if refined is None:
+            return None
+        count = len(refined)
+        sides = np.concatenate([refined.normal, -refined.normal])
+        positions = np.concatenate([refined.position, refined.position])
+        irradiance = np.asarray(self.direct(SurfacePoints(positions, sides, positions, sides),
+                                            lambda done, total: keep_going is None or keep_going() is not False),
+                                np.float64)
+        coarse = cache.smooth(radiosity)
+        around, share = cache.vertices_at(refined.triangle, refined.barycentric)
+        delta = np.empty((2 * count, 3))
+        for side in (0, 1):
+            at = np.einsum("hk,hkc->hc", share, coarse[2 * around + side])
+            delta[side::2] = refined.albedo * irradiance[side * count:(side + 1) * count] - at
+        self.stats.refined, self.stats.children = refined.patches, count
+        return refined, refined.smooth(delta)
 
     def add_indirect(self, scene, results: dict, points: SurfacePoints, progress=None) -> dict:
         """``results`` (the core's outputs at ``points``) with the bounced light added to
@@ -418,7 +416,8 @@ class BounceSolver:
         for lo in range(0, count, step):
             hi = min(count, lo + step)
             found = gather(scene, self.cache, origins[lo:hi], normals[lo:hi], faces[lo:hi],
-                           local, self.offset, self.threads, keep_directions=directional, field=field)
+                           local, self.offset, self.threads, keep_directions=directional, field=field,
+                           fine=self.fine)
             radiance = found.radiance                            # (P, R, 3)
             if not directional:
                 indirect["irradiance"][lo:hi] = radiance.mean(axis=1)

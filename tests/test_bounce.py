@@ -17,7 +17,7 @@ import math
 import numpy as np
 import pytest
 
-from addon import bounce
+from addon import bounce, bounce_refinement
 from addon.core import Scene
 from addon.surface_integration import SurfacePoints
 
@@ -192,3 +192,51 @@ def test_a_part_of_the_points_gets_the_bits_the_whole_gets():
         spread = sparse.add_indirect(scene, {"irradiance": np.zeros((300, 3))}, points)["irradiance"]
     np.testing.assert_array_equal(part["irradiance"], whole[100:200])
     assert np.abs(spread - whole).max() < 0.05 * whole.mean()   # the sparse gather stays close
+
+
+def test_refinement_resolves_a_sharp_edge_of_direct_light_seen_from_nearby():
+    """A plate lit on one side of a straight edge (E/pi = 1 for x > e, 0 beyond; a sun's patch
+    border), seen from points a little above it on both sides: its bounced light is a times the
+    form factor of the lit rectangle.  Patches of 0.2 m smear the edge over two of them, which
+    points 0.1-0.3 m above it see; the refined cache resolves it."""
+    half, albedo, edge = 1.0, 0.6, 0.037
+    vertices = np.array([[-half, -half, 0], [half, -half, 0], [half, half, 0], [-half, half, 0]], float)
+    triangles = np.array([[0, 1, 2], [0, 2, 3]])
+    shade = np.array([[edge + dx, 0.33, h] for h in (0.1, 0.2, 0.3) for dx in (-0.1, -0.03, 0.03, 0.1)])
+    normals = np.tile([0.0, 0.0, -1.0], (len(shade), 1))
+    lit = np.array([[edge, -half, 0], [half, -half, 0], [half, half, 0], [edge, half, 0]])
+    exact = albedo * np.array([form_factor(p, n, lit) for p, n in zip(shade, normals)])
+
+    def direct(points, _progress):
+        lit_side = (points.surface_position[:, 0] > edge) & (points.normal[:, 2] > 0)
+        return np.repeat(lit_side[:, None], 3, axis=1).astype(float)
+    errors = {}
+    for children in (0, bounce_refinement.CHILDREN):
+        with Scene(vertices, triangles) as scene:
+            solver = bounce.BounceSolver(vertices, triangles, np.full((2, 3, 3), albedo), 1, direct, cache_nodes=200,
+                                         gather_rays=4096, refine_children=children)
+            result = solver.add_indirect(scene, {"irradiance": np.zeros((len(shade), 3))}, points_at(shade, normals))
+        errors[children] = float(np.sqrt(np.mean((result["irradiance"][:, 0] / exact - 1.0) ** 2)))
+        assert solver.stats.refined == (0 if children == 0 else 40)   # the patches the edge crosses and touches
+    assert errors[0] > 0.3                                  # the coarse cache: 48 % RMS
+    assert errors[bounce_refinement.CHILDREN] < 0.08        # refined: 6.4 % RMS (children of 5 cm)
+
+
+def test_refinement_leaves_smooth_light_alone_and_the_bits_thread_independent():
+    vertices, triangles = box()
+    with Scene(vertices, triangles) as scene:
+        def smooth(points, _progress):
+            return np.full((len(points), 3), 0.3) + 0.01 * points.surface_position[:, :1]
+        solver = bounce.BounceSolver(vertices, triangles, None, 2, smooth, cache_nodes=300)
+        solver.solve(scene)
+        assert solver.fine is None and solver.stats.refined == 0
+
+        def step(points, _progress):
+            return np.where(points.surface_position[:, :1] > 0.1, 1.0, 0.05) * np.ones(3)
+        runs = []
+        for threads in (1, 2):
+            solver = bounce.BounceSolver(vertices, triangles, None, 2, step, threads=threads, cache_nodes=300)
+            points = points_at([[0.1, 0.2, -1.0], [-0.5, 1.0, 0.3]], [[0, 0, 1.0], [0, -1.0, 0]])
+            runs.append(solver.add_indirect(scene, {"irradiance": np.zeros((2, 3))}, points)["irradiance"])
+            assert solver.stats.refined > 0
+    np.testing.assert_array_equal(runs[0], runs[1])

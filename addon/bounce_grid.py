@@ -1,0 +1,94 @@
+"""The barycentric patch grid of one triangle (pure numpy): level n cuts a triangle into n x n equal
+sub-triangles, rows j = 0 .. n - 1 of cells (i, j) (the lower one, and the upper one where
+i < n - 1 - j), indexed row by row as :func:`cell_index` says; the grid's vertices (i, j), i + j <= n,
+row-major as :func:`vertex_index` says.  Grids of levels n and r n nest: every sub-triangle of level
+n is r x r sub-triangles of level r n.  Barycentric weights are of the triangle's corners 0, 1, 2;
+u = weight 1 and v = weight 2 run along the grid's i and j.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Cells:
+    """Where points fall in grids of level ``n`` (each point its own): the cell (``i``, ``j``,
+    ``upper``) and the point's offsets ``fu``, ``fv`` from the cell's vertex (i, j), in cells."""
+
+    n: np.ndarray
+    i: np.ndarray
+    j: np.ndarray
+    fu: np.ndarray
+    fv: np.ndarray
+    upper: np.ndarray
+
+    def index(self) -> np.ndarray:
+        """Each point's cell index within its triangle."""
+        return cell_index(self.n, self.i, self.j, self.upper)
+
+    def corners(self, base: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(H, 3) the grid vertices of each point's cell (``base``: its triangle's first vertex) and
+        (H, 3) the point's linear weights on them (its barycentrics in the cell)."""
+        i, j, fu, fv = self.i, self.j, self.fu, self.fv
+        up = self.upper.astype(np.int64)
+        # lower cell (i, j), (i + 1, j), (i, j + 1); upper (i + 1, j), (i, j + 1), (i + 1, j + 1)
+        corners = base[:, None] + np.column_stack([vertex_index(self.n, i + up, j),
+                                                   vertex_index(self.n, i + 1 - up, j + up),
+                                                   vertex_index(self.n, i + up, j + 1)])
+        weights = np.where(self.upper[:, None], np.column_stack([1.0 - fv, 1.0 - fu, fu + fv - 1.0]),
+                           np.column_stack([1.0 - fu - fv, fu, fv]))
+        weights = np.clip(weights, 0.0, 1.0)
+        return corners, weights / weights.sum(axis=1, keepdims=True)
+
+
+def cells(n: np.ndarray, barycentric: np.ndarray) -> Cells:
+    """The cells of level ``n`` (per point) that points at ``barycentric`` (H, 3) fall in."""
+    u = np.clip(barycentric[:, 1], 0.0, 1.0) * n
+    v = np.clip(barycentric[:, 2], 0.0, 1.0) * n
+    i = np.minimum(np.floor(u).astype(np.int64), n - 1)
+    j = np.minimum(np.floor(v).astype(np.int64), n - 1)
+    j = np.minimum(j, n - 1 - np.minimum(i, n - 1))
+    i = np.minimum(i, n - 1 - j)
+    fu, fv = u - i, v - j
+    upper = (fu + fv > 1.0) & (i < n - 1 - j)
+    return Cells(n, i, j, fu, fv, upper)
+
+
+def cell_index(n, i, j, upper):
+    """The index of cell (i, j, upper) in a grid of level n."""
+    return j * (2 * n - j) + 2 * i + upper
+
+
+def vertex_index(n, i, j):
+    """The index of grid vertex (i, j) in a grid of level n."""
+    return j * (n + 1) - (j * (j - 1)) // 2 + i
+
+
+def vertex_total(n):
+    """Vertices of a grid of level n."""
+    return (n + 1) * (n + 2) // 2
+
+
+def sub_triangle_barycentrics(n: int) -> np.ndarray:
+    """(n*n, 3) centroids of the sub-triangles of level n, in :func:`cell_index`'s order."""
+    rows = []
+    for j in range(n):
+        for i in range(n - j):
+            rows.append((i + 1.0 / 3.0, j + 1.0 / 3.0))
+            if i < n - 1 - j:
+                rows.append((i + 2.0 / 3.0, j + 2.0 / 3.0))
+    uv = np.asarray(rows, np.float64) / n
+    return np.column_stack([1.0 - uv[:, 0] - uv[:, 1], uv[:, 0], uv[:, 1]])
+
+
+def patch_vertices(n: int) -> np.ndarray:
+    """(n*n, 3) the grid vertices of each sub-triangle of level n, in :func:`cell_index`'s order."""
+    rows = []
+    for j in range(n):
+        for i in range(n - j):
+            rows.append((vertex_index(n, i, j), vertex_index(n, i + 1, j), vertex_index(n, i, j + 1)))
+            if i < n - 1 - j:
+                rows.append((vertex_index(n, i + 1, j), vertex_index(n, i, j + 1), vertex_index(n, i + 1, j + 1)))
+    return np.asarray(rows, np.int64)
