@@ -56,12 +56,13 @@ RELATIVE_RMSE = 0.03        # excess over the reference's noise, relative to its
 HIGH_FREQUENCY = 0.005      # the error's high-frequency part beyond the reference's, relative to its mean
 #: Where the engine does not meet issue 26's goals yet (the issue stays open; README, Known limits):
 #: the bound each such target is held to instead, the figure measured on 2026-12-24 plus a margin,
-#: so that a regression still fails.  The room's floor against the sunlit back wall and the
-#: overhang's model: the surface cache's patches are not refined at light edges.
+#: so that a regression still fails.  The room's floor: what is left after the cache's refinement
+#: at light edges is mostly the final gather's 512 rays (2048 give 0.46 %); the overhang's model:
+#: its direct part at 2 x 2 points per texel (alone 0.8 % of the bounced mean against Cycles'
+#: direct bake; 4 x 4 points: 0.46 %), not the bounce.
 NOT_MET_YET = {
-    ("bounce_room", "Floor", "high frequency"): 0.016,        # measured 1.45 %
-    ("bounce_overhang", "Model", "high frequency"): 0.012,    # measured 1.10 %
-    ("bounce_room", "Floor", "one bounce"): 0.033,            # measured 3.11 %
+    ("bounce_room", "Floor", "high frequency"): 0.0065,       # measured 0.61 % (1.45 % unrefined)
+    ("bounce_overhang", "Model", "high frequency"): 0.012,    # measured 1.13 % (1.10 % unrefined)
 }
 DIRECT_EXCESS = 0.005       # bounces=0 against the direct references
 
