@@ -76,13 +76,16 @@ DEFAULT_BOUNCES = 4
 #: (1.3 M/s); the plan's expected time.
 RAYS_PER_SECOND = 1.3e6
 #: The final gather's rays per second per thread: each hit also reads the smooth field and the
-#: refinement's correction (measured on bounce_room's floor, 16,384 points x 512 rays, 2 threads).
-GATHER_RAYS_PER_SECOND = 0.45e6
+#: refinement's correction, so a ray costs about twice a cache ray where many miss (bounce_overhang's
+#: model: 0.6 M/s against the cache's 1.2 M/s in the same bake) and more in a closed room, where every
+#: ray hits (bounce_room: 0.32 against 1.17 M/s).  The demo's bake (303,793 points, open) took 148 s,
+#: which 1.3 M/s for both had put at 75 s.
+GATHER_RAYS_PER_SECOND = 0.6e6
 #: The bounce pass's expected error, as measured against Cycles (README, tests/test_bounce_cycles.py):
 #: its relative RMSE (report.json's figure) and the plan's words.
-EXPECTED_RELATIVE_RMSE = 0.02
+EXPECTED_RELATIVE_RMSE = 0.015
 EXPECTED_ERROR = (f"about {100 * EXPECTED_RELATIVE_RMSE:g} % relative RMSE against Cycles' Direct + Indirect bake "
-                  "(0.3-2.1 % on the bounce_* test scenes), no noise")
+                  "(0.1-1.5 % on the bounce_* test scenes), no noise")
 #: The default albedo where a material gives none (Cycles' default surface's diffuse part is 0.8
 #: base colour).
 DEFAULT_ALBEDO = 0.8

@@ -383,7 +383,7 @@ def _expected_seconds(the_plan, triangles: int, settings, world_plan, light_plan
                                         **_light_cost(light_plan, world_plan, settings, passes))
     if world_plan.kind == "PANORAMA":
         seconds += planning.load_presets().get("panorama_render_seconds", 0.0)
-    return seconds + bounce_cache.expected_seconds(the_plan.bounces, triangles, the_plan.shade_points, settings)
+    return seconds + bounce_cache.expected_seconds(the_plan.bounces, triangles, points, settings)
 
 
 def _light_cost(light_plan, world_plan, settings, passes: int = 1) -> dict:

@@ -52,7 +52,7 @@ def plan_lines(scene, settings, triangles: int) -> list[str]:
     nodes = max(bounce.CACHE_NODES, triangles)
     threads = settings.threads or planning.cpu_threads()
     seconds = expected_seconds(count, triangles, 0, settings)
-    per_point = bounce.GATHER_RAYS / (bounce.RAYS_PER_SECOND * threads)
+    per_point = bounce.GATHER_RAYS / (bounce.GATHER_RAYS_PER_SECOND * threads)
     return [f"{count} diffuse bounce{'s' if count != 1 else ''} ({source}) of the world's, the lamps' and emissive "
             f"faces' light, added to {', '.join(bounce.bounced(settings.outputs))}: a surface cache of about "
             f"{nodes:,} patches x 2 sides over every occluder (direct light integrated as the bake's own, at "
@@ -64,14 +64,16 @@ def plan_lines(scene, settings, triangles: int) -> list[str]:
             f"{bounce.DEFAULT_ALBEDO:g} where a material gives none"]
 
 
-def expected_seconds(count: int, triangles: int, shade_points: int, settings) -> float:
-    """The bounce pass's expected time (``count`` bounces; 0: none): the cache's rays (its direct
-    light is a few thousand of the core's points, small beside them) and the final gather's."""
+def expected_seconds(count: int, triangles: int, shade_points: float, settings) -> float:
+    """The bounce pass's expected time (``count`` bounces; 0: none) for ``shade_points`` (with
+    adaptive anti-aliasing's expected extra points): the cache's rays (its direct light and its
+    refinement's are a few ten thousand of the core's points, small beside them) and the final
+    gather's, which cost more each (every hit reads the smooth field)."""
     if count <= 0 or not bounce.bounced(settings.outputs):
         return 0.0
     threads = settings.threads or planning.cpu_threads()
     rays = 2 * max(bounce.CACHE_NODES, triangles) * (bounce.CACHE_RAYS if count > 1 else 0)
-    return (rays + shade_points * bounce.GATHER_RAYS) / (bounce.RAYS_PER_SECOND * threads)
+    return (rays / bounce.RAYS_PER_SECOND + shade_points * bounce.GATHER_RAYS / bounce.GATHER_RAYS_PER_SECOND) / threads
 
 
 def triangle_albedo(context, occluders, warnings: list) -> np.ndarray:

@@ -292,9 +292,10 @@ class PreparedBake:
                     estimate = self.stream.estimate(scene, self.integrate_arguments())
                     if estimate is not None:
                         # The scene's build so far, the sample, and the whole integration still to come.
+                        extra = planning.ADAPTIVE_EXTRA_SHARE if self.adaptive is not None else 0.0
                         self.plan.timed_seconds = (time.perf_counter() - started) + estimate.seconds + \
                             bounce_cache.expected_seconds(self.plan.bounces, len(self.triangles),
-                                                          self.stream.expected_points, self.settings)
+                                                          self.stream.expected_points * (1.0 + extra), self.settings)
                         self.plan.timed_points = estimate.sample_points
                         if self.adaptive is not None:
                             self.plan.timed_seconds += estimate.seconds * planning.ADAPTIVE_EXTRA_SHARE
