@@ -58,9 +58,9 @@ HIGH_FREQUENCY = 0.005      # the error's high-frequency part beyond the referen
 #: the bound each such target is held to instead, the figure measured on 2026-12-24 plus a margin,
 #: so that a regression still fails.  The room's floor: what is left after the cache's refinement
 #: at light edges is mostly the final gather's 512 rays (2048 give 0.46 %); the overhang's model:
-#: part of it is its direct part at 2 x 2 points per texel (4 x 4 points: 0.95 %), the rest an
-#: indirect part ~10 % of the mean low in two UV columns that neither more patches, cache rays,
-#: gather rays nor refinement change.
+#: part of it is its direct part at 2 x 2 points per texel (4 x 4 points: 0.95 %), the rest its
+#: equator, where the ground cuts the sphere: the ground's 2.3 cm children smear that line for
+#: texels within 1 cm of it (0.6 cm children: 0.93 %).
 NOT_MET_YET = {
     ("bounce_room", "Floor", "high frequency"): 0.0065,       # measured 0.61 % (1.45 % unrefined)
     ("bounce_overhang", "Model", "high frequency"): 0.012,    # measured 1.13 % (1.10 % unrefined)
