@@ -77,7 +77,7 @@ __all__ = ["Scene", "Cancelled", "CoreLibraryError", "OUTPUTS", "library_version
 #: The outputs (``addon/outputs.py``'s registry, which says how each is derived from the moments).
 OUTPUTS = registry.names()
 
-_ABI_VERSION = 8  # SB_ABI_VERSION of native/include/silhouette/silhouette.h this binding speaks
+_ABI_VERSION = 9  # SB_ABI_VERSION of native/include/silhouette/silhouette.h this binding speaks
 _POINT_STATS_FIELDS = 10
 _RADIANCE_MOMENTS = 12
 _LIGHT_MOMENTS = 12
@@ -221,6 +221,8 @@ def _declare(lib) -> None:
                               c_int32_p, status_p], ctypes.c_int32),
         "sb_integrate_sh": ([vp, vp, ctypes.c_int64, c_double_p, c_double_p, c_double_p, c_double_p, c_double_p,
                              c_double_p, c_double_p, c_double_p, c_int32_p, status_p], ctypes.c_int32),
+        "sb_integrate_exact": ([vp, vp, ctypes.c_int64, c_double_p, c_double_p, c_double_p, c_double_p, c_double_p,
+                                c_double_p, c_double_p, c_double_p, c_double_p, c_int32_p, status_p], ctypes.c_int32),
     }
     for name, (argtypes, restype) in signatures.items():
         function = getattr(lib, name)
@@ -676,7 +678,8 @@ class Scene:
             geometry = np.zeros((size, 4), np.float64)
             radiance = np.zeros((size, _RADIANCE_MOMENTS), np.float64) if textured else None
             lamp_moments = np.zeros((size, _LIGHT_MOMENTS), np.float64) if lamps.count else None
-            sh = sh_moments.allocate(size, one.sh_bands, pass_outputs, textured, bool(lamps.count))
+            sh = sh_moments.allocate(size, one.sh_bands, pass_outputs, textured, bool(lamps.count),
+                                     pass_bound < math.inf)
             # The first pass's counters (with glossy's orders, the first pass split over the points).
             first = return_stats and (one.outputs, one.bound) == (passes[0].outputs, passes[0].bound)
             stats = np.zeros((size, _POINT_STATS_FIELDS), np.int32) if first else None
@@ -757,7 +760,8 @@ class Scene:
             geometry = np.zeros((len(mine), 4), np.float64)
             radiance = np.zeros((len(mine), _RADIANCE_MOMENTS), np.float64) if textured else None
             lamp_moments = np.zeros((len(mine), _LIGHT_MOMENTS), np.float64) if lamps.count else None
-            sh = sh_moments.allocate(len(mine), one.sh_bands, one.outputs, textured, bool(lamps.count))
+            sh = sh_moments.allocate(len(mine), one.sh_bands, one.outputs, textured, bool(lamps.count),
+                                     one.bound < math.inf)
             native = self._open_pass(job, one, False)
             try:
                 started = time.perf_counter()
@@ -958,7 +962,7 @@ class _NativePass:
         out_stats = None if stats is None else np.empty_like(stats)
         out_lamps = None if lamp_moments is None else np.empty_like(lamp_moments)
         out_sh = [None if a is None else np.empty_like(a) for a in
-                  ((sh.geometry, sh.radiance, sh.lights) if sh is not None else (None, None, None))]
+                  ((sh.geometry, sh.radiance, sh.lights, sh.exact) if sh is not None else (None,) * 4)]
         done = 0
         # Each call gets runs of neighbours enough for four per thread (the core shares work
         # among up to SAMPLE_BLOCK neighbours); beyond that, chunks grow or shrink to report
@@ -979,7 +983,7 @@ class _NativePass:
             tail = (None if out_stats is None else _ptr(out_stats[done:end], ctypes.c_int32), ctypes.byref(status))
             lamps_out = None if out_lamps is None else _ptr(out_lamps[done:end], ctypes.c_double)
             sh_out = [None if a is None else _ptr(a[done:end], ctypes.c_double) for a in out_sh]
-            lib.sb_integrate_sh(*arguments, lamps_out, *sh_out, *tail)
+            lib.sb_integrate_exact(*arguments, lamps_out, *sh_out, *tail)
             _check(status, "integrate")
             seconds = time.perf_counter() - t0
             done = end
@@ -995,7 +999,7 @@ class _NativePass:
         if lamp_moments is not None:
             lamp_moments[order] = out_lamps
         if sh is not None:
-            for whole, part in zip((sh.geometry, sh.radiance, sh.lights), out_sh, strict=True):
+            for whole, part in zip((sh.geometry, sh.radiance, sh.lights, sh.exact), out_sh, strict=True):
                 if whole is not None:
                     whole[order] = part
 

@@ -1,7 +1,13 @@
 """The SH bands of a core pass (numpy only, no ``bpy``): the arrays the core writes for bands
-[2, B) (``sb_integrate_sh``), and the full band vectors 0 .. B-1 that the outputs read, whose bands
-0 and 1 are the moments' own (so ``sh`` with 2 bands is ``sh1`` bit for bit, and the first four
-coefficients of any order are too).
+[2, B) (``sb_integrate_exact``), and the full band vectors 0 .. B-1 that the outputs read.
+
+Which rule in u: ``transfer`` and ``transfer_cosine`` (every order) and ``sh`` of 3 bands or more
+under a uniform world take the core's exact strip rule (native/src/exact_strips.h: a strip that a
+contour cuts is integrated exactly in u too), for all their bands, 0 and 1 included (the rule's own
+moments, ``ShArrays.exact``). The band-1 outputs (ao, bent_normal, irradiance, vector_irradiance,
+sh1) keep the default strip rule bit for bit, in the same pass, and so does ``sh`` with 2 bands
+(``sh1`` bit for bit). Under an environment map (the world-frame tables) every output keeps the
+default rule: the exact rule is the tangent frame's.
 
 How many bands a pass integrates: the most any of its outputs needs (``Output.sh_bands`` of the
 registry for the requested order N: ``sh`` and ``transfer`` N, ``transfer_cosine`` N + 1); the
@@ -30,6 +36,8 @@ class ShArrays:
     geometry: np.ndarray | None
     radiance: np.ndarray | None
     lights: np.ndarray | None
+    #: (Q, 4): the exact strip rule's moments (integral of V H, of V H omega), or None (default rule).
+    exact: np.ndarray | None = None
 
 
 def check_bands(value, name: str = "sh_bands") -> int:
@@ -39,30 +47,52 @@ def check_bands(value, name: str = "sh_bands") -> int:
     return int(value)
 
 
-def allocate(count: int, bands: int, outputs, textured: bool, lamps: bool) -> ShArrays | None:
-    """Arrays for a pass of `bands` bands over `outputs` (None for 2: the moments alone). The
-    visibility bands are integrated only where an output reads them: the visibility outputs, and
-    the radiance ones under a uniform world (its colour times them)."""
+def exact_rule(bands: int, outputs, textured: bool, bounded: bool = False) -> bool:
+    """Whether a pass takes the exact strip rule: a uniform world, unbounded, with a visibility
+    output (transfer, transfer_cosine) or the ``sh`` output of 3 bands or more."""
+    if textured or bounded:
+        return False
+    visibility_outputs = any(not registry.REGISTRY[o].radiance and registry.REGISTRY[o].sh_bands for o in outputs)
+    return visibility_outputs or ("sh" in outputs and bands > MIN_BANDS)
+
+
+def allocate(count: int, bands: int, outputs, textured: bool, lamps: bool, bounded: bool = False) -> ShArrays | None:
+    """Arrays for a pass of `bands` bands over `outputs` (None for 2 bands under the default rule:
+    the moments alone). The visibility bands are integrated only where an output reads them: the
+    visibility outputs, and the radiance ones under a uniform world (its colour times them)."""
+    exact = np.zeros((count, 4)) if exact_rule(bands, outputs, textured, bounded) else None
     if bands <= MIN_BANDS:
-        return None
+        return None if exact is None else ShArrays(bands, None, None, None, exact)
     size = bands * bands - 4
     visibility_outputs = any(not registry.REGISTRY[o].radiance and registry.REGISTRY[o].sh_bands for o in outputs)
     geometry = visibility_outputs or (registry.radiance(outputs) and not textured)
     return ShArrays(bands, np.zeros((count, size)) if geometry else None,
-                    np.zeros((count, 3, size)) if textured else None, np.zeros((count, 3, size)) if lamps else None)
+                    np.zeros((count, 3, size)) if textured else None, np.zeros((count, 3, size)) if lamps else None,
+                    exact)
 
 
 def visibility(moments: registry.Moments, arrays: ShArrays | None) -> np.ndarray:
     """(Q, B^2): the integral of V H Y_lm, world axes."""
-    low = band_one(moments.solid_angle, moments.first_moment)
+    if arrays is not None and arrays.exact is not None:
+        low = band_one(arrays.exact[:, 0], arrays.exact[:, 1:4])
+    else:
+        low = band_one(moments.solid_angle, moments.first_moment)
     return low if arrays is None or arrays.geometry is None else np.concatenate([low, arrays.geometry], axis=1)
 
 
 def radiance(moments: registry.Moments, arrays: ShArrays | None, colour) -> np.ndarray:
     """(Q, 3, B^2): the integral of L V H Y_lm per channel (world and lamps), world axes; bands 0
     and 1 from the radiance moments (``_sh1``'s formula)."""
-    low = band_one(moments.radiance, moments.first_radiance)
-    if arrays is None:
+    if arrays is not None and arrays.exact is not None and arrays.bands > MIN_BANDS:
+        # A uniform world: its colour times the exact rule's moments, plus the lamps' own.
+        zeroth = np.asarray(colour)[None, :] * arrays.exact[:, None, 0]
+        first = np.asarray(colour)[None, :, None] * arrays.exact[:, None, 1:4]
+        if moments.lamp_radiance is not None:
+            zeroth, first = zeroth + moments.lamp_radiance, first + moments.lamp_first_radiance
+        low = band_one(zeroth, first)
+    else:
+        low = band_one(moments.radiance, moments.first_radiance)
+    if arrays is None or arrays.bands <= MIN_BANDS:
         return low
     high = arrays.radiance if arrays.radiance is not None else \
         np.asarray(colour)[None, :, None] * arrays.geometry[:, None, :]

@@ -16,6 +16,7 @@ add_library(silhouette_core SHARED
   src/c_api.cpp
   src/distance_bound.cpp
   src/environment.cpp
+  src/exact_strips.cpp
   src/dual_bvh.cpp
   src/integrator.cpp
   src/lone_search.cpp

@@ -24,6 +24,7 @@ import math
 import numpy as np
 
 from tests import hard_reference as hard
+from tests import reference as ref
 
 
 def real_sh(bands: int, directions) -> np.ndarray:
@@ -54,10 +55,26 @@ def _basis(axis):
     return a, e1, np.cross(a, e1)
 
 
-def lune_sh(bands: int, n, m, nodes: int = 96) -> np.ndarray:
-    """Integral of Y_lm over the lune {n . omega > 0, m . omega > 0}: about the polar axis
-    a = n x m both great circles are meridians, so the lune is an interval of azimuth and the
-    Gauss-Legendre grid in (cos theta, azimuth) is exact to rounding for these polynomials."""
+def roof(angle_degrees, height, size=1e7):
+    """A huge quad tilted by `angle_degrees` about the y axis, `height` above the origin (its normal
+    towards the origin is m): from the origin it hides {omega : m . omega < 0} (the lune's plane),
+    up to a sliver of about height / size radians at its far edges."""
+    beta = math.radians(angle_degrees)
+    m = np.array([math.sin(beta), 0.0, -math.cos(beta)])
+    centre = -height * m
+    along = np.array([math.cos(beta), 0.0, math.sin(beta)])
+    across = np.array([0.0, 1.0, 0.0])
+    vertices, faces = ref.quad(list(centre - size * along - size * across), list(2 * size * along),
+                               list(2 * size * across))
+    return vertices, faces, m
+
+
+def lune_sh(bands: int, n, m, nodes: int = 96, cosine: bool = False) -> np.ndarray:
+    """Integral of Y_lm (times n . omega with `cosine`) over the lune {n . omega > 0, m . omega > 0}: about the polar axis
+    a = n x m both great circles are meridians, so the lune is an interval of azimuth. In the polar
+    angle theta about a (d omega = sin theta d theta d phi) every Y_lm is a trigonometric polynomial
+    of degree < bands + 1, so Gauss-Legendre in (theta, azimuth) is exact to rounding; in cos theta
+    it would not be (odd powers of sin theta = sqrt(1 - cos^2) leave about 1e-6 at 96 nodes)."""
     n = np.asarray(n, float) / np.linalg.norm(n)
     m = np.asarray(m, float) / np.linalg.norm(m)
     a = np.cross(n, m)
@@ -78,11 +95,14 @@ def lune_sh(bands: int, n, m, nodes: int = 96) -> np.ndarray:
     x, w = np.polynomial.legendre.leggauss(nodes)
     phi = 0.5 * (hi - lo) * x + 0.5 * (hi + lo)
     wphi = 0.5 * (hi - lo) * w
-    ct, wt = np.polynomial.legendre.leggauss(nodes)   # cos(theta) about a
-    c, p = np.meshgrid(ct, phi, indexing="ij")
+    theta, wt = np.polynomial.legendre.leggauss(nodes)   # polar angle about a, on [0, pi]
+    theta, wt = 0.5 * math.pi * (theta + 1.0), 0.5 * math.pi * wt
+    c, p = np.meshgrid(np.cos(theta), phi, indexing="ij")
     s = np.sqrt(1.0 - c * c)
     dirs = (c[..., None] * a + s[..., None] * (np.cos(p)[..., None] * e1 + np.sin(p)[..., None] * e2))
-    weights = wt[:, None] * wphi[None, :]
+    weights = (wt * np.sin(theta))[:, None] * wphi[None, :]
+    if cosine:
+        weights = weights * (dirs @ n)
     return np.einsum("ij,ijk->k", weights, real_sh(bands, dirs))
 
 
@@ -155,13 +175,23 @@ def _visible_stretches(tri, a, b, w, hemisphere=None):
     return out, hit
 
 
-def _line_integral(bands, frame_rows, a, b, t0, t1, nodes, weights):
-    """Integral over t in [t0, t1] of Y(F^T d / |d|) / |d|^3, and of 1 / |d|^3 (the solid angle)."""
+def _line_samples(frame_rows, a, b, t0, t1, nodes, weights, cosine=False):
+    """Gauss-Legendre samples over t in [t0, t1] of d(t) = a + t b: the directions F^T d / |d| (world
+    axes) and the weights of d omega = dt / |d|^3 (with `cosine`, times the frame's z of d / |d|:
+    the normal's cosine in a tangent frame)."""
     t = 0.5 * (t1 - t0) * nodes + 0.5 * (t1 + t0)
     d = a[None, :] + t[:, None] * b[None, :]
     r = np.linalg.norm(d, axis=1)
     world = (d / r[:, None]) @ frame_rows          # rows F: world = F^T local
     g = 0.5 * (t1 - t0) * weights / r ** 3
+    if cosine:
+        g = g * d[:, 2] / r
+    return world, g
+
+
+def _line_integral(bands, frame_rows, a, b, t0, t1, nodes, weights, cosine=False):
+    """Integral over t in [t0, t1] of Y(F^T d / |d|) / |d|^3, and of 1 / |d|^3 (the solid angle)."""
+    world, g = _line_samples(frame_rows, a, b, t0, t1, nodes, weights, cosine)
     return g @ real_sh(bands, world), float(np.sum(g))
 
 
@@ -230,3 +260,116 @@ def _strip_integral(bands, rows, i, resolution, nodes, weights):
                     total += 0.5 * (b_u - a_u) * wx * part
                     solid += 0.5 * (b_u - a_u) * wx * s
     return total, solid
+
+
+# --------------------------------------------------------------------------- exact in u as well
+
+def _contour_edges(tri):
+    """The edges (K, 2, 3) of triangles (M, 3, 3), relative to the point, where visibility may
+    change: boundary and non-manifold edges, and those whose two faces the point sees from
+    opposite sides. Edges are matched by their end points' coordinates."""
+    faces = {}
+    facing = np.sign(np.einsum("mk,mk->m", np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), -tri[:, 0]))
+    for f, corners in enumerate(tri):
+        for k in range(3):
+            a, b = corners[k], corners[(k + 1) % 3]
+            key = tuple(sorted((tuple(a), tuple(b))))
+            faces.setdefault(key, []).append((f, tuple(a) == key[0]))
+    edges = []
+    for key, around in faces.items():
+        # Two faces that traverse the edge in opposite directions, seen from the same side: no change.
+        if len(around) == 2 and around[0][1] != around[1][1] and facing[around[0][0]] == facing[around[1][0]]:
+            continue
+        edges.append(np.array(key))
+    return edges
+
+
+def _octahedral_pieces(edges):
+    """The +z diamond's straight pieces ((u0, v0), (u1, v1)) of the edges' arcs: each edge split where
+    it crosses the planes x = 0, y = 0 and z = 0, and its parts below z = 0 dropped."""
+    pieces = []
+    for a, b in edges:
+        cuts = [0.0, 1.0]
+        for axis in range(3):
+            if (a[axis] < 0) != (b[axis] < 0) and a[axis] != b[axis]:
+                cuts.append(a[axis] / (a[axis] - b[axis]))
+        cuts = sorted(c for c in cuts if 0.0 <= c <= 1.0)
+        for c0, c1 in zip(cuts, cuts[1:]):
+            if c1 <= c0:
+                continue
+            p0, p1 = a + c0 * (b - a), a + c1 * (b - a)
+            if p0[2] + p1[2] <= 0.0 or min(p0[2], p1[2]) < -1e-12 * np.abs(b - a).max():
+                continue
+            ends = [p / np.abs(p).sum() for p in (p0, p1)]
+            pieces.append(((ends[0][0], ends[0][1]), (ends[1][0], ends[1][1])))
+    return pieces
+
+
+def _events(pieces):
+    """The u where the visible part of the isoline at u may stop being analytic: the pieces' ends,
+    the crossings of two pieces on the same side of v = 0, the fold u = 0 and the diamond's ends."""
+    events = {-1.0, 0.0, 1.0}
+    for (u0, v0), (u1, v1) in pieces:
+        events.update((u0, u1))
+    for i, ((a0, b0), (a1, b1)) in enumerate(pieces):
+        for (c0, d0), (c1, d1) in pieces[i + 1:]:
+            if (b0 + b1 > 0) != (d0 + d1 > 0) or a0 == a1 or c0 == c1:
+                continue
+            lo, hi = max(min(a0, a1), min(c0, c1)), min(max(a0, a1), max(c0, c1))
+            if not hi > lo:
+                continue
+            first = lambda u, p=(a0, b0, a1, b1): p[1] + (u - p[0]) * (p[3] - p[1]) / (p[2] - p[0])  # noqa: E731
+            second = lambda u, p=(c0, d0, c1, d1): p[1] + (u - p[0]) * (p[3] - p[1]) / (p[2] - p[0])  # noqa: E731
+            g_lo, g_hi = first(lo) - second(lo), first(hi) - second(hi)
+            if g_lo * g_hi < 0:
+                events.add(lo + (hi - lo) * g_lo / (g_lo - g_hi))
+    return sorted(e for e in events if -1.0 <= e <= 1.0)
+
+
+def _reference_frame(normal):
+    """Rows of a frame with z = n (deliberately not the core's tangent frame)."""
+    n = np.asarray(normal, float) / np.linalg.norm(normal)
+    helper = np.array([1.0, 0.0, 0.0]) if abs(n[0]) < 0.6 else np.array([0.0, 1.0, 0.0])
+    x = np.cross(helper, n)
+    x /= np.linalg.norm(x)
+    return np.array([x, np.cross(n, x), n])
+
+
+def exact_events(vertices, faces, point, normal) -> tuple[list[float], int]:
+    """The events in u of exact_sh's octahedral map, and how many of them are crossings of two pieces."""
+    rows = _reference_frame(normal)
+    tri = (np.asarray(vertices, float)[np.asarray(faces)] - np.asarray(point, float)) @ rows.T
+    pieces = _octahedral_pieces(_contour_edges(tri))
+    events = _events(pieces)
+    ends = {-1.0, 0.0, 1.0} | {u for piece in pieces for u, _ in piece}
+    return events, sum(1 for e in events if e not in ends)
+
+
+def exact_sh(vertices, faces, point, normal, bands: int, cosine: bool = False, nodes: int = 32) -> np.ndarray:
+    """The integral of V H Y_lm (times n . omega with `cosine`) over the sphere, world axes, every
+    band 0 .. bands-1, to rounding: on the octahedral map of a frame with z = n (not the core's),
+    each u-isoline's visible stretches come from the triangles themselves (_visible_stretches: any
+    triangle covering a direction hides it), are integrated in t by Gauss-Legendre, and the result,
+    analytic in u between the events of _events, by Gauss-Legendre on every panel between them."""
+    rows = _reference_frame(normal)
+    tri = (np.asarray(vertices, float)[np.asarray(faces)] - np.asarray(point, float)) @ rows.T
+    events = _events(_octahedral_pieces(_contour_edges(tri)))
+    t_nodes, t_weights = np.polynomial.legendre.leggauss(48)
+    u_nodes, u_weights = np.polynomial.legendre.leggauss(nodes)
+    directions, samples = [], []
+    for lo, hi in zip(events, events[1:]):
+        if not hi > lo:
+            continue
+        for xu, wu in zip(u_nodes, u_weights):
+            u = 0.5 * (hi - lo) * xu + 0.5 * (hi + lo)
+            w = 1.0 - abs(u)
+            for sy in (1, -1):
+                a, b = np.array([u, 0.0, w]), np.array([0.0, sy, -1.0])
+                stretches, _ = _visible_stretches(tri, a, b, w)
+                for t0, t1 in stretches:
+                    world, g = _line_samples(rows, a, b, t0, t1, t_nodes, t_weights, cosine)
+                    directions.append(world)
+                    samples.append(0.5 * (hi - lo) * wu * g)
+    if not samples:
+        return np.zeros(bands * bands)
+    return np.concatenate(samples) @ real_sh(bands, np.concatenate(directions))

@@ -1,16 +1,15 @@
 """Higher SH bands against closed forms and independent references (issue 29).
 
 - the unoccluded hemisphere (Funk-Hecke), every band up to 15, exactly;
-- a plane at a known angle (a tilted roof over the point: the visible region is a lune) against
-  the isoline-level reference of tests/sh_reference.py to 1e-9, and against the lune's own
-  projection as K grows;
+- a plane at a known angle (the lune) and tilted polygons: tests/test_core_exact_strips.py;
 - spherical caps: a sun of 20 degrees and a sphere lamp (the lamp lines) against Funk-Hecke to
-  1e-9, and a sphere hiding a cap of the sky against the isoline-level reference;
+  1e-9, and a sphere hiding a cap of the sky against the exact reference (exact_sh);
 - the world frame of the textured path against its isoline-level reference, a constant map
   against the colour times the visibility bands, and a bright disc against ray casting;
 - orthonormality under the integrator: both hemispheres of a point add up to the sphere's
   integral sqrt(4 pi) delta_l0, and the per-band energy of an open hemisphere is Funk-Hecke's;
-- sh_bands = 2 is sh1 bit for bit, and the first four coefficients of any order are too;
+- sh_bands = 2 is sh1 bit for bit, and so are the first four coefficients of any order under an
+  environment map (a uniform world's take the exact strip rule: close to sh1, not equal);
 - results identical for 1 and 2 threads; an enclosed point sees nothing; bad input is refused.
 """
 import math
@@ -83,45 +82,10 @@ def test_sh_of_two_bands_is_sh1_bit_for_bit(far_ground):
             four = scene.integrate(points, normals, outputs=("sh",), sh_bands=4, resolution=32,
                                    environment=environment, lights=lights)
             assert np.array_equal(two["sh"], two["sh1"])
-            assert np.array_equal(four["sh"][..., :4], two["sh1"])
-
-
-def roof(angle_degrees, height, size=1e7):
-    """A huge quad tilted by `angle_degrees` about the y axis, `height` above the origin (its normal
-    towards the origin is m): from the origin it hides {omega : m . omega < 0}."""
-    beta = math.radians(angle_degrees)
-    m = np.array([math.sin(beta), 0.0, -math.cos(beta)])
-    centre = -height * m
-    along = np.array([math.cos(beta), 0.0, math.sin(beta)])
-    across = np.array([0.0, 1.0, 0.0])
-    vertices, faces = ref.quad(list(centre - size * along - size * across), list(2 * size * along),
-                               list(2 * size * across))
-    return vertices, faces, m
-
-
-@pytest.mark.parametrize("normal", [(0.1, 0.2, 1.0), (-0.6, 0.3, 0.7)])
-def test_plane_at_a_known_angle_matches_the_isoline_reference(normal):
-    vertices, faces, _ = roof(50.0, 0.3, size=1e3)
-    scene = Scene(vertices, faces)
-    n = np.array(normal) / np.linalg.norm(normal)
-    res = scene.integrate([[0.0, 0.0, 0.0]], [n], outputs=("transfer",), sh_bands=6, resolution=32)
-    expected = shr.isoline_sh(vertices, faces, [0, 0, 0], n, 32, 6)
-    errors = per_band_max(np.concatenate([np.zeros(4), res["transfer"][0, 4:] - expected]), 6)[2:]
-    print("roof at 50 degrees, max error per band 2-5 against the isoline-level reference:",
-          [f"{e:.1e}" for e in errors])
-    assert max(errors) < 1e-9
-
-
-def test_plane_at_a_known_angle_converges_to_the_lune():
-    vertices, faces, m = roof(50.0, 0.3)
-    scene = Scene(vertices, faces)
-    n = np.array([0.1, 0.2, 1.0]) / np.linalg.norm([0.1, 0.2, 1.0])
-    exact = shr.lune_sh(5, n, m)
-    errors = {k: float(np.abs(scene.integrate([[0, 0, 0]], [n], outputs=("transfer",), sh_bands=5,
-                                              resolution=k)["transfer"][0] - exact).max())
-              for k in (128, 512, 2048)}
-    print("roof at 50 degrees against its lune, max error over bands 0-4:", errors)
-    assert errors[512] < errors[128] / 8 and errors[2048] < errors[512] / 3 and errors[2048] < 3e-6
+            if environment is disc:
+                assert np.array_equal(four["sh"][..., :4], two["sh1"])
+            else:  # the exact strip rule against sh1's: the default rule's error at K = 32
+                assert 0 < np.abs(four["sh"][..., :4] - two["sh1"]).max() < 2e-2 * np.abs(two["sh1"]).max()
 
 
 @pytest.mark.parametrize("lamp", ["sun", "sphere"])
@@ -143,18 +107,18 @@ def test_spherical_cap_of_a_lamp_matches_funk_hecke(far_ground, lamp):
     np.testing.assert_allclose(shr.band_energy(ratio, 8), shr.band_energy(cap / cap[0], 8), rtol=1e-9)
 
 
-def test_a_sphere_hiding_part_of_the_sky_matches_the_isoline_reference():
+def test_a_sphere_hiding_part_of_the_sky_matches_the_exact_reference():
     vertices, faces = ref.merge(ref.uv_sphere(0.3, [0.35, -0.2, 0.8], 24, 12),
                                 ref.quad([-3, -3, -0.5], [6, 0, 0], [0, 6, 0]))
     scene = Scene(vertices, faces)
     n = np.array([0.2, -0.1, 1.0]) / np.linalg.norm([0.2, -0.1, 1.0])
     res = scene.integrate([[0.0, 0.0, 0.0]], [n], outputs=("transfer",), sh_bands=5, resolution=48)
-    expected = shr.isoline_sh(vertices, faces, [0, 0, 0], n, 48, 5)
-    assert np.abs(res["transfer"][0, 4:] - expected).max() < 1e-9
+    expected = shr.exact_sh(vertices, faces, [0, 0, 0], n, 5)
+    assert np.abs(res["transfer"][0] - expected).max() < 1e-9
 
 
 def test_world_frame_matches_its_isoline_reference_and_a_constant_map_its_colour():
-    vertices, faces, _ = roof(35.0, 0.4, size=1e3)
+    vertices, faces, _ = shr.roof(35.0, 0.4, size=1e3)
     vertices, faces = ref.merge((vertices, faces), ref.uv_sphere(0.2, [0.4, 0.1, 0.3], 16, 8))
     scene = Scene(vertices, faces)
     n = np.array([0.1, 0.2, 1.0]) / np.linalg.norm([0.1, 0.2, 1.0])

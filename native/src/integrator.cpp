@@ -4,10 +4,12 @@
 #include <array>
 #include <cmath>
 #include <cstdlib>
+#include <functional>
 
 #include "box.h"
 #include "isoline_filter.h"
 #include "distance_bound.h"
+#include "exact_strips.h"
 #include "octahedral.h"
 #include "surface_point.h"
 
@@ -117,6 +119,10 @@ struct Integrator::Scratch {
     double* lamps_out = nullptr;              // the call's lights_out
     ShOutputs sh_out;                         // the call's SH bands beyond 1 (with sh_)
     ShIsolineSums sh;                         // the point's sums of them
+    double* exact_out = nullptr;              // the call's exact_moments: the exact strip rule is on
+    ExactStrips exact;                        // the point's cut strips under that rule
+    std::vector<NodeSegment> node_segments;
+    Moments exact_moments;                    // the point's bands 0 and 1 under it (frame axes)
     bool count_contours = false;              // stats are written: count every contour edge
     // Points searched alone: their search, and per point what it kept and its counters.
     LoneSearchScratch lone;
@@ -330,6 +336,7 @@ void Integrator::integrate(ThreadPool& pool, int64_t count, const double* points
     for (Scratch& s : scratch) {
         s.lamps_out = lights_ ? lights_out : nullptr;
         if (sh_) s.sh_out = {sh.geometry, environment_ ? sh.radiance : nullptr, lights_ ? sh.lights : nullptr};
+        s.exact_out = environment_ ? nullptr : sh.exact_moments;
     }
     pool.parallel_for(0, int64_t(units.size()), 1, [&](int64_t begin, int64_t end, int worker) {
         for (int64_t u = begin; u < end; ++u) {
@@ -368,6 +375,7 @@ size_t Integrator::place_points(const uint32_t* indices, size_t count, const dou
             std::fill(geometry_out + 4 * i, geometry_out + 4 * i + 4, 0.0);
             if (radiance_out && environment_) std::fill_n(radiance_out + kRadianceMoments * i, kRadianceMoments, 0.0);
             if (scratch.lamps_out) std::fill_n(scratch.lamps_out + kLightMoments * i, kLightMoments, 0.0);
+            if (scratch.exact_out) std::fill_n(scratch.exact_out + 4 * i, 4, 0.0);
             clear_sh(scratch.sh_out, i);
             if (stats_out) {
                 PointStats stats;
@@ -538,6 +546,15 @@ void Integrator::integrate_points(const uint32_t* indices, size_t begin, size_t 
         if (settings_.integrate_world) {
             integrate_point(point, scratch, geometry_out + 4 * i,
                             radiance_out && environment_ ? radiance_out + kRadianceMoments * i : nullptr, stats);
+            if (scratch.exact_out) {
+                const Moments& m = scratch.exact_moments;
+                const Vec3 first_moment = point.frame.to_world({m.x, m.y, m.z});
+                double* out = scratch.exact_out + 4 * i;
+                out[0] = m.solid_angle;
+                out[1] = first_moment.x;
+                out[2] = first_moment.y;
+                out[3] = first_moment.z;
+            }
             if (sh_) {
                 const int count = sh_->count();
                 scratch.sh.finish(point.frame, scratch.sh_out.geometry ? scratch.sh_out.geometry + count * i : nullptr,
@@ -545,6 +562,7 @@ void Integrator::integrate_points(const uint32_t* indices, size_t begin, size_t 
             }
         } else {
             std::fill_n(geometry_out + 4 * i, 4, 0.0);
+            if (scratch.exact_out) std::fill_n(scratch.exact_out + 4 * i, 4, 0.0);
             clear_sh({scratch.sh_out.geometry, scratch.sh_out.radiance, nullptr}, i);
         }
         if (lamps) integrate_lamps(point, scratch, lamps);
@@ -777,6 +795,57 @@ void Integrator::integrate_lamps(const ClusterPoint& point, Scratch& scratch, do
     lights_->integrate(point.p, point.n, scratch.lamp_contours, scratch.lights, lamps, light_stats, sh_lamps);
 }
 
+void Integrator::integrate_exact_strips(Scratch& scratch) const {
+    // W at (u, 0+): that at the isoline u_i of u's strip, plus the crossings of v = 0 between.
+    const std::vector<LineCrossing>& crossings = scratch.crossings;  // sorted by u
+    int strip = 0;
+    size_t near_begin = 0, near_end = 0;  // the crossings with u in the strip's [a, b]
+    auto depth_at = [&](double u) {
+        const double centre = isolines_.u[size_t(strip)];
+        int depth = scratch.start_depth[size_t(strip)];
+        for (size_t k = near_begin; k < near_end; ++k) {
+            const LineCrossing& c = crossings[k];
+            if (crossing_before(c, u) && !crossing_before(c, centre)) depth += c.change;
+            if (crossing_before(c, centre) && !crossing_before(c, u)) depth -= c.change;
+        }
+        return depth;
+    };
+    const std::function<int(double)> depth_function = depth_at;
+    Moments& moments = scratch.exact_moments;
+    const bool sh = sh_ && scratch.sh_out.geometry;
+    for (; strip < isolines_.K; ++strip) {
+        if (!scratch.exact.cut(strip)) {
+            // Visibility is constant across the strip: open (its exact integral) or closed.
+            if (scratch.start_depth[size_t(strip)] != 0) continue;
+            const Moments& open = isolines_.upper_strip[size_t(strip)];
+            moments.solid_angle += open.solid_angle;
+            moments.x += open.x;
+            moments.y += open.y;
+            moments.z += open.z;
+            if (sh) scratch.sh.add_open_strip(strip);
+            continue;
+        }
+        const double a = -1.0 + strip * isolines_.du, b = -1.0 + (strip + 1) * isolines_.du;
+        while (near_begin < crossings.size() && crossings[near_begin].u < a) ++near_begin;
+        near_end = max_of(near_end, near_begin);
+        while (near_end < crossings.size() && crossings[near_end].u <= b) ++near_end;
+        scratch.exact.integrate_strip(strip, depth_function, scratch.node_segments);
+        int node = -1;
+        Isoline line{};
+        for (const NodeSegment& segment : scratch.node_segments) {
+            if (segment.node != node) {
+                node = segment.node;
+                line = isoline_at(segment.u);
+                if (sh) scratch.sh.begin_node(segment.u);
+            }
+            const double wt = segment.weight;
+            add_octant_moments(line, line_primitives(line, segment.t0), line_primitives(line, segment.t1), segment.sy,
+                               +1, {wt, wt, wt, wt}, moments);
+            if (sh) scratch.sh.add_node_segment(segment.sy, segment.t0, segment.t1, wt);
+        }
+    }
+}
+
 void Integrator::integrate_point(const ClusterPoint& point, Scratch& scratch, double geometry[4], double* radiance,
                                  PointStats& stats) const {
     const Vec3 p = point.p, n = point.n;
@@ -787,6 +856,9 @@ void Integrator::integrate_point(const ClusterPoint& point, Scratch& scratch, do
     const double max_distance = settings_.max_distance;
     const bool bounded = point.bounded;
     const double ball2 = max_distance * max_distance;
+    // The exact strip rule needs every contour piece of the +z diamond, also those that cross no
+    // isoline (they still cut their strip), and the depth at any u on the line v = 0.
+    const bool exact = scratch.exact_out != nullptr && tangent && !bounded;
 
     // 1-3, twice at most: the first pass leaves out contour edges that cross no isoline and not
     // the line v = 0, which is exact for the sweep; only an anchor off that line (rare) needs
@@ -794,7 +866,7 @@ void Integrator::integrate_point(const ClusterPoint& point, Scratch& scratch, do
     double anchor_u = 0.0;
     int anchor_depth = 0;
     for (int pass = 0; pass < 2; ++pass) {
-        const bool prune = pass == 0 && !settings_.brute_force_contours;
+        const bool prune = pass == 0 && !settings_.brute_force_contours && !exact;
         // 1. Contour edges.
         gather_contours(point, !prune, scratch, stats);
 
@@ -867,6 +939,11 @@ void Integrator::integrate_point(const ClusterPoint& point, Scratch& scratch, do
     // 5. Sweep every isoline and integrate where W == 0 (and, in the world frame, above the horizon).
     const double du = isolines_.du;
     if (sh_) scratch.sh.begin_point(*sh_, sh_environment_.get(), tangent, scratch.sh_out.geometry != nullptr);
+    const bool sh_strip_rule = sh_ && !exact;  // SH bands by isolines.h's strip rule (else by the nodes)
+    if (exact) {
+        scratch.exact.begin_point(isolines_, scratch.upper_pieces);
+        scratch.exact_moments = Moments();
+    }
     const StripWeights plain_weights = {du, du, du, du};  // the world frame's loops: the midpoint rule
     Moments moments;
     double radiance_frame[kRadianceMoments] = {};
@@ -892,7 +969,7 @@ void Integrator::integrate_point(const ClusterPoint& point, Scratch& scratch, do
         add_octant_moments(iso, at0, at1, sy, sz, tangent ? isolines_.upper_weights[line] : plain_weights, moments);
         if (environment_)
             environment_->add_octant_radiance(line, octant_index(sy, sz), t0, at0, t1, at1, du, radiance_frame);
-        if (sh_)
+        if (sh_strip_rule)
             scratch.sh.add_segment(line, sy, sz, t0, t1, tangent ? isolines_.upper_weights[line].solid_angle : du,
                                    at1.P - at0.P);
     };
@@ -905,6 +982,7 @@ void Integrator::integrate_point(const ClusterPoint& point, Scratch& scratch, do
         if (s1 > 3 * w) integrate_octant(line, -1, +1, 4 * w - s1, 4 * w - max_of(s0, 3 * w));
     };
 
+    if (exact) integrate_exact_strips(scratch);
     for (int i = 0; i < K; ++i) {
         Entry* first = scratch.sorted.data() + scratch.line_begin[i];
         Entry* last = scratch.sorted.data() + scratch.line_begin[i + 1];
@@ -919,7 +997,7 @@ void Integrator::integrate_point(const ClusterPoint& point, Scratch& scratch, do
                 moments.x += strip.x;
                 moments.y += strip.y;
                 moments.z += strip.z;
-                if (sh_) scratch.sh.add_open_strip(i);
+                if (sh_strip_rule) scratch.sh.add_open_strip(i);
             } else {
                 integrate_loop(i, 0.0, 4.0 * w);
             }

@@ -74,6 +74,9 @@ public:
     /// Whether radiance moments come from an environment map.
     bool textured() const { return environment_ != nullptr; }
 
+    /// Whether occluders are bounded by a finite max_distance.
+    bool bounded() const { return std::isfinite(settings_.max_distance); }
+
     /// The SH bands integrated (2: the moments alone).
     int sh_bands() const { return settings_.sh_bands; }
 
@@ -82,7 +85,9 @@ public:
     /// radiance_out[12i..] (textured only, may be null) = per channel (integral of L V H, of L V H omega);
     /// stats_out[kPointStatsFields i..] (may be null) = PointStats fields;
     /// lights_out[12i..] (may be null) = the lamps' radiance moments, laid out as radiance_out's;
-    /// sh (with sh_bands > 2): the bands [2, sh_bands) of the same integrals (sh_isolines.h).
+    /// sh (with sh_bands > 2): the bands [2, sh_bands) of the same integrals (sh_isolines.h);
+    /// sh.exact_moments (uniform world, unbounded) turns on the exact strip rule for them and
+    /// receives that rule's bands 0 and 1 (exact_strips.h).
     ///
     /// Points are visited along a Morton curve and cut into small clusters of neighbours that share
     /// one contour search; points without near neighbours are searched alone, a packet of them at
@@ -130,6 +135,8 @@ private:
     void integrate_point(const ClusterPoint& point, Scratch& scratch, double geometry[4], double* radiance,
                          PointStats& stats) const;
     void integrate_lamps(const ClusterPoint& point, Scratch& scratch, double lamps[]) const;
+    // The exact strip rule (exact_strips.h) over the point's +z pieces, after its start depths.
+    void integrate_exact_strips(Scratch& scratch) const;
     void clear_sh(const ShOutputs& out, int64_t point) const;  // zeroes a point's SH bands beyond 1
 
     const Scene& scene_;

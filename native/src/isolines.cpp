@@ -3,9 +3,8 @@
 #include <algorithm>
 
 namespace sb {
-namespace {
 
-Isoline make_isoline(double u) {
+Isoline isoline_at(double u) {
     Isoline line;
     line.u = u;
     line.w = 1.0 - std::fabs(u);
@@ -15,9 +14,11 @@ Isoline make_isoline(double u) {
     return line;
 }
 
+namespace {
+
 // Integral over the whole isoline in the +z diamond (both octants, v in [-w, w]).
 Moments upper_isoline_moments(double u) {
-    const Isoline line = make_isoline(u);
+    const Isoline line = isoline_at(u);
     const LinePrimitives at0 = line_primitives(line, 0.0), atw = line_primitives(line, line.w);
     Moments m;
     const StripWeights unit = {1.0, 1.0, 1.0, 1.0};
@@ -57,7 +58,7 @@ IsolineTable::IsolineTable(int resolution) : K(resolution), du(2.0 / resolution)
     upper_weights.resize(size_t(K));
     for (int i = 0; i < K; ++i) {
         u[i] = -1.0 + (i + 0.5) * du;
-        lines[i] = make_isoline(u[i]);
+        lines[i] = isoline_at(u[i]);
         // The strip integral is smooth in u except for the kink of |u| at 0: split there. Each
         // piece is a polynomial-like smooth function, so 8 Gauss points give full precision.
         const double a = -1.0 + i * du, b = -1.0 + (i + 1) * du;

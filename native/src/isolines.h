@@ -28,6 +28,10 @@ struct Isoline {
     double c, delta, sqrt_delta;         ///< Q = 2t^2 - 2wt + c, delta = 4ac - b^2 = 8u^2 + 4w^2
 };
 
+/// The isoline at any u in (-1, 1) (the table's are at the strip centres; the exact strip rule,
+/// exact_strips.h, integrates along others).
+Isoline isoline_at(double u);
+
 /// The antiderivatives at t: P = int Q^(-3/2), A = int Q^(-2), B = int t Q^(-2).
 struct LinePrimitives {
     double P, A, B;

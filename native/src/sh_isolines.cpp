@@ -95,6 +95,8 @@ ShIsolineTable::ShIsolineTable(const IsolineTable& isolines, int bands, const Fr
     }
 }
 
+ShIsolineTable::Line ShIsolineTable::meridian(double u) { return meridian_at(u); }
+
 void ShIsolineTable::latitude(int i, int sy, int sz, double t, double& z, double& c) const {
     latitude_on(lines_[size_t(i)], sy, sz, t, z, c);
 }
@@ -175,6 +177,28 @@ void ShIsolineSums::add_open_strip(int line) {
     if (!geometry_wanted_) return;
     const double* exact = table_->open_strip(line);
     for (int c = 0; c < table_->count(); ++c) frame_geometry_[size_t(c)] += exact[c];
+}
+
+void ShIsolineSums::begin_node(double u) {
+    finish_line();
+    node_ = meridian_at(u);
+    node_open_.fill(false);
+}
+
+void ShIsolineSums::add_node_segment(int sy, double t0, double t1, double weight) {
+    if (!geometry_wanted_) return;
+    const int octant = octant_of(sy, 1);
+    MeridianSums& sums = geometry_[size_t(octant)];
+    if (!node_open_[size_t(octant)]) {
+        node_open_[size_t(octant)] = true;
+        octant_line_[size_t(octant)] = -1;  // a table line added later begins its own meridian
+        sums.begin_line(node_.cos_beta, node_.sin_beta);
+    }
+    double z0, c0, z1, c1;
+    latitude_on(node_, sy, 1, t0, z0, c0);
+    latitude_on(node_, sy, 1, t1, z1, c1);
+    const double w = -double(sy) * weight * node_.scale;
+    sums.add(&w, z0, c0, z1, c1);
 }
 
 void ShIsolineSums::finish(const Frame& frame, double* geometry, double* radiance) {

@@ -37,6 +37,11 @@ struct ShOutputs {
     double* geometry = nullptr;
     double* radiance = nullptr;
     double* lights = nullptr;
+    /// Non-null turns on the exact strip rule (exact_strips.h; uniform world, unbounded) for the
+    /// visibility bands (`geometry`), and receives per point that rule's bands 0 and 1 as moments
+    /// (integral of V H, of V H omega, world axes: 4 values). The moments' own output keeps the
+    /// strip rule of isolines.h bit for bit.
+    double* exact_moments = nullptr;
 };
 
 /// The isolines' SH tables for one resolution and number of bands (immutable).
@@ -57,6 +62,8 @@ public:
         double cos_beta, sin_beta, scale, half_m, u, w, full_solid_angle;
     };
     const Line& line(int i) const { return lines_[size_t(i)]; }
+    /// The meridian of the isoline at any u in (-1, 1) (its full_solid_angle left zero).
+    static Line meridian(double u);
 
     /// Latitude sine and cosine at t on isoline i of octant (sy, sz).
     void latitude(int i, int sy, int sz, double t, double& z, double& c) const;
@@ -97,6 +104,12 @@ public:
     /// Adds the whole open strip `line` of the +z diamond (tangent frame).
     void add_open_strip(int line);
 
+    /// The exact strip rule (exact_strips.h): starts the isoline at u (any u, not only a table's).
+    void begin_node(double u);
+    /// Adds weight x the visibility bands' integral over [t0, t1] of the node's isoline in octant
+    /// (sy, +1), tangent frame. No strip residual is applied: the nodes' weights are exact in u.
+    void add_node_segment(int sy, double t0, double t1, double weight);
+
     /// The point's bands in world axes: geometry[count], radiance[3 count] (each may be null);
     /// `frame` the point's (the world frame's in the textured path).
     void finish(const Frame& frame, double* geometry, double* radiance);
@@ -111,6 +124,8 @@ private:
     std::array<int, 4> octant_line_;
     int line_ = -1;
     double visible_solid_angle_ = 0.0;
+    ShIsolineTable::Line node_{};
+    std::array<bool, 2> node_open_{};  // per octant (sy = +1, -1): the node's meridian begun there
     std::vector<double> frame_geometry_, frame_radiance_, terms0_, terms1_;
     ShRotation to_world_;
 };

@@ -56,7 +56,7 @@ typedef struct sb_scene_info {
 
 /// Version of this binary interface: raised whenever a function, struct or array layout changes,
 /// so a binding can refuse a library built from other sources.
-#define SB_ABI_VERSION 8
+#define SB_ABI_VERSION 9
 
 /// Kinds of lamp (sb_light.kind). Each covers a region of the sphere of directions around a shade
 /// point, or (with no extent) a single direction:
@@ -196,6 +196,19 @@ SB_API int32_t sb_integrate_sh(const sb_integrator* integrator, sb_pool* pool, i
                                const double* normals, double* geometry_out, double* radiance_out, double* lights_out,
                                double* sh_geometry_out, double* sh_radiance_out, double* sh_lights_out,
                                int32_t* stats_out, sb_status* status);
+
+/// As sb_integrate_sh, with the exact strip rule when exact_moments_out (count x 4) is not NULL
+/// (an integrator without an environment map, unbounded; else an error): a strip of the u-isolines
+/// that a contour cuts is integrated exactly in u too (split at the contours' events and summed
+/// with Gauss-Legendre, exact_strips.h), not as (exact strip) x (share of its centre isoline).
+/// exact_moments_out then gets that rule's bands 0 and 1 as moments (integral of V H, of V H omega,
+/// world axes) and sh_geometry_out its bands [2, B); geometry_out, radiance_out and lights_out stay
+/// exactly what sb_integrate_sh writes (the default rule, bit for bit). NULL: sb_integrate_sh.
+SB_API int32_t sb_integrate_exact(const sb_integrator* integrator, sb_pool* pool, int64_t count, const double* points,
+                                  const double* normals, double* geometry_out, double* radiance_out,
+                                  double* lights_out, double* sh_geometry_out, double* sh_radiance_out,
+                                  double* sh_lights_out, double* exact_moments_out, int32_t* stats_out,
+                                  sb_status* status);
 
 #ifdef __cplusplus
 }
