@@ -21,7 +21,10 @@ Outputs (Q shade points):
                                  bands that roughness needs
 
 Real SH of any band (addon/spherical_harmonics.py): orthonormal, Condon-Shortley phase, world axes;
-the core integrates bands 2 and up exactly along each isoline, like bands 0 and 1.
+the core integrates bands 2 and up exactly along each isoline, like bands 0 and 1. transfer,
+transfer_cosine and sh of 3 bands or more under a uniform world are exact in u as well (all their
+bands: the exact strip rule, native/src/exact_strips.h); the band-1 outputs, and sh of 2 bands,
+keep the default strip rule bit for bit, also beside them in one call.
 
 `environment` is None (uniform white), an RGB triple (uniform colour) or an (H, W, 3) float array of
 equirectangular radiance: row 0 looks up (+Z), the centre column looks along +X, and the column index

@@ -4,6 +4,23 @@
 #include <cmath>
 
 namespace sb {
+namespace {
+
+// Gauss-Legendre rules on [-1, 1].
+struct GaussRule {
+    int count;
+    const double* nodes;
+    const double* weights;
+};
+constexpr double kNodes4[4] = {-0.8611363115940526, -0.3399810435848563, 0.3399810435848563, 0.8611363115940526};
+constexpr double kWeights4[4] = {0.3478548451374538, 0.6521451548625461, 0.6521451548625461, 0.3478548451374538};
+constexpr double kNodes2[2] = {-0.5773502691896258, 0.5773502691896258};
+constexpr double kWeights2[2] = {1.0, 1.0};
+constexpr GaussRule kGauss8 = {8, kStripGaussNodes, kStripGaussWeights};
+constexpr GaussRule kGauss4 = {4, kNodes4, kWeights4};
+constexpr GaussRule kGauss2 = {2, kNodes2, kWeights2};
+
+}  // namespace
 
 void ExactStrips::begin_point(const IsolineTable& isolines, const std::vector<std::pair<OctantPiece, int>>& pieces) {
     isolines_ = &isolines;
@@ -78,26 +95,64 @@ void ExactStrips::integrate_strip(int strip, const std::function<int(double)>& d
         }
     }
     std::sort(events_.begin(), events_.end());
-    int node = 0;
+    // Each interval between candidate events by the visible stretches at its middle: which pieces
+    // (or v = 0, or the horizon) bound them. Where that signature is the same on both sides of an
+    // event, F is the same analytic function across it (the event only concerns hidden pieces), so
+    // the intervals merge; where it is empty, F is zero.
+    intervals_.clear();
+    signatures_.clear();
     for (size_t e = 0; e + 1 < events_.size(); ++e) {
-        const double from = events_[e], to = events_[e + 1];
-        if (!(to > from)) continue;
-        // Parts of width <= 1/32, as the open strips' integrals (isolines.h): at small K one 8-point
-        // rule over a whole strip leaves ~1e-11 in the high bands.
+        const double lo = events_[e], hi = events_[e + 1];
+        if (!(hi > lo)) continue;
+        visible_stretches(0.5 * (lo + hi), first, last, depth_at, stretches_);
+        const int32_t begin = int32_t(signatures_.size());
+        for (const Stretch& stretch : stretches_) signatures_.insert(signatures_.end(), {stretch.sy, stretch.from, stretch.to});
+        const int32_t end = int32_t(signatures_.size());
+        if (!intervals_.empty()) {
+            Interval& previous = intervals_.back();
+            if (std::equal(signatures_.begin() + previous.begin, signatures_.begin() + previous.end,
+                           signatures_.begin() + begin, signatures_.begin() + end)) {
+                previous.hi = hi;
+                signatures_.resize(size_t(begin));
+                continue;
+            }
+        }
+        intervals_.push_back({lo, hi, begin, end});
+    }
+    int node = 0;
+    for (const Interval& interval : intervals_) {
+        if (interval.begin == interval.end) continue;  // nothing visible: F = 0
+        const double from = interval.lo, to = interval.hi;
+        // How fast the stretches' ends move along the isolines: the steepest bounding piece.
+        double steepest = 0.0;
+        for (int32_t k = interval.begin; k < interval.end; k += 3)
+            for (int32_t bound : {signatures_[size_t(k) + 1], signatures_[size_t(k) + 2]})
+                if (bound >= 0) steepest = std::max(steepest, std::fabs(segments_[size_t(bound)].slope));
+        // Parts of width <= 1/32, as the open strips' integrals (isolines.h). F continues analytically
+        // past the part's ends; what bounds its derivatives is the integrand's scale (about 0.1 in u)
+        // over (1 + the steepest end's slope), so an n-point rule over width h errs by about
+        // h (h (1 + slope) / 0.2)^(2n): 8 points down to h (1 + slope) = 1/128, 4 down to 1/1024, 2
+        // below (each below 1e-14 of h); the parts between close events are short.
         const int parts = std::max(1, int(std::ceil((to - from) * 32.0)));
         for (int part = 0; part < parts; ++part) {
             const double lo = from + (to - from) * part / parts;
             const double hi = part + 1 == parts ? to : from + (to - from) * (part + 1) / parts;
             const double half = 0.5 * (hi - lo), mid = lo + half;
-            for (int k = 0; k < 8; ++k, ++node)
-                sweep_node(mid + half * kStripGaussNodes[k], half * kStripGaussWeights[k], node, first, last, depth_at,
-                           out);
+            const double reach = (hi - lo) * (1.0 + steepest);
+            const GaussRule& rule = reach > 1.0 / 128.0 ? kGauss8 : reach > 1.0 / 1024.0 ? kGauss4 : kGauss2;
+            for (int k = 0; k < rule.count; ++k, ++node) {
+                const double u = mid + half * rule.nodes[k], weight = half * rule.weights[k];
+                visible_stretches(u, first, last, depth_at, stretches_);
+                for (const Stretch& stretch : stretches_)
+                    out.push_back({u, weight, stretch.t0, stretch.t1, stretch.sy, node});
+            }
         }
     }
 }
 
-void ExactStrips::sweep_node(double u, double weight, int node, const int32_t* first, const int32_t* last,
-                             const std::function<int(double)>& depth_at, std::vector<NodeSegment>& out) {
+void ExactStrips::visible_stretches(double u, const int32_t* first, const int32_t* last,
+                                    const std::function<int(double)>& depth_at, std::vector<Stretch>& out) {
+    out.clear();
     const double w = 1.0 - std::fabs(u);
     // The pieces' crossings with this isoline, on its loop parameter s as the buckets do:
     // v in (0, w] -> s = v, v in [-w, 0] -> s = 4w + v.
@@ -107,35 +162,40 @@ void ExactStrips::sweep_node(double u, double weight, int node, const int32_t* f
         if (!(u >= s.umin && u < s.umax)) continue;
         const double vmin = std::min(s.v0, s.v1), vmax = std::max(s.v0, s.v1);
         const double v = std::min(vmax, std::max(vmin, s.v0 + (u - s.u0) * s.slope));
-        crossings_.push_back({v > 0.0 ? v : 4.0 * w + v, s.change});
+        crossings_.push_back({v > 0.0 ? v : 4.0 * w + v, s.change, *p});
     }
     std::sort(crossings_.begin(), crossings_.end(), [](const Crossing& x, const Crossing& y) { return x.s < y.s; });
-    auto emit = [&](int sy, double t0, double t1) {
-        t0 = std::max(t0, 0.0);
-        t1 = std::min(t1, w);
-        if (t1 > t0) out.push_back({u, weight, t0, t1, sy, node});
+    auto emit = [&](int sy, double t0, int32_t from, double t1, int32_t to) {
+        if (!(t0 > 0.0)) t0 = 0.0, from = kLineStart;
+        if (!(t1 < w)) t1 = w, to = kHorizon;
+        if (t1 > t0) out.push_back({t0, t1, sy, from, to});
     };
     // Up from v = 0+ to the horizon at v = w, then down from v = 0 to v = -w (as the sweep).
     const int start = depth_at(u);
     int depth = start;
     double t = 0.0;
+    int32_t at = kLineStart;
     size_t split = 0;
     for (; split < crossings_.size() && crossings_[split].s <= 2.0 * w; ++split) {
-        if (depth == 0) emit(+1, t, crossings_[split].s);
-        t = crossings_[split].s;
-        depth += crossings_[split].change;
+        const Crossing& c = crossings_[split];
+        if (depth == 0) emit(+1, t, at, c.s, c.segment);
+        t = c.s;
+        at = c.segment;
+        depth += c.change;
     }
-    if (depth == 0) emit(+1, t, w);
+    if (depth == 0) emit(+1, t, at, w, kHorizon);
     depth = start;
     t = 0.0;
+    at = kLineStart;
     for (size_t j = crossings_.size(); j > split;) {
-        --j;
-        const double te = 4.0 * w - crossings_[j].s;
-        if (depth == 0) emit(-1, t, te);
+        const Crossing& c = crossings_[--j];
+        const double te = 4.0 * w - c.s;
+        if (depth == 0) emit(-1, t, at, te, c.segment);
         t = te;
-        depth -= crossings_[j].change;
+        at = c.segment;
+        depth -= c.change;
     }
-    if (depth == 0) emit(-1, t, w);
+    if (depth == 0) emit(-1, t, at, w, kHorizon);
 }
 
 }  // namespace sb

@@ -47,17 +47,32 @@ private:
     };
     struct Crossing {
         double s;
-        int32_t change;
+        int32_t change, segment;
     };
-    // Appends the visible stretches of the isoline at u (node `node`, weight `weight`) among the
-    // segments [first, last).
-    void sweep_node(double u, double weight, int node, const int32_t* first, const int32_t* last,
-                    const std::function<int(double)>& depth_at, std::vector<NodeSegment>& out);
+    // A visible stretch of one isoline and what bounds it: a segment's index, or kLineStart (v = 0)
+    // or kHorizon.
+    struct Stretch {
+        double t0, t1;
+        int32_t sy, from, to;
+    };
+    static constexpr int32_t kLineStart = -1, kHorizon = -2;
+    // A run of u between events where the same pieces bound the visible stretches (signatures_
+    // [begin, end): sy, from, to per stretch).
+    struct Interval {
+        double lo, hi;
+        int32_t begin, end;
+    };
+    // The visible stretches of the isoline at u among the segments [first, last).
+    void visible_stretches(double u, const int32_t* first, const int32_t* last,
+                           const std::function<int(double)>& depth_at, std::vector<Stretch>& out);
     const IsolineTable* isolines_ = nullptr;
     std::vector<Segment> segments_;
     std::vector<int32_t> strip_begin_, strip_segments_, fill_;
     std::vector<double> events_;
     std::vector<Crossing> crossings_;
+    std::vector<Stretch> stretches_;
+    std::vector<Interval> intervals_;
+    std::vector<int32_t> signatures_;
 };
 
 }  // namespace sb
