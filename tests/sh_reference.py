@@ -70,7 +70,8 @@ def roof(angle_degrees, height, size=1e7):
 
 
 def lune_sh(bands: int, n, m, nodes: int = 96, cosine: bool = False) -> np.ndarray:
-    """Integral of Y_lm (times n . omega with `cosine`) over the lune {n . omega > 0, m . omega > 0}: about the polar axis
+    """Integral of Y_lm (times n . omega with `cosine`) over the lune {n . omega > 0, m . omega > 0}:
+    about the polar axis
     a = n x m both great circles are meridians, so the lune is an interval of azimuth. In the polar
     angle theta about a (d omega = sin theta d theta d phi) every Y_lm is a trigonometric polynomial
     of degree < bands + 1, so Gauss-Legendre in (theta, azimuth) is exact to rounding; in cos theta
@@ -309,18 +310,23 @@ def _events(pieces):
     """The u where the visible part of the isoline at u may stop being analytic: the pieces' ends,
     the crossings of two pieces on the same side of v = 0, the fold u = 0 and the diamond's ends."""
     events = {-1.0, 0.0, 1.0}
-    for (u0, v0), (u1, v1) in pieces:
+    for (u0, _), (u1, _) in pieces:
         events.update((u0, u1))
-    for i, ((a0, b0), (a1, b1)) in enumerate(pieces):
-        for (c0, d0), (c1, d1) in pieces[i + 1:]:
+
+    def v_at(piece, u):
+        (u0, v0), (u1, v1) = piece
+        return v0 + (u - u0) * (v1 - v0) / (u1 - u0)
+
+    for i, first in enumerate(pieces):
+        (a0, b0), (a1, b1) = first
+        for second in pieces[i + 1:]:
+            (c0, d0), (c1, d1) = second
             if (b0 + b1 > 0) != (d0 + d1 > 0) or a0 == a1 or c0 == c1:
                 continue
             lo, hi = max(min(a0, a1), min(c0, c1)), min(max(a0, a1), max(c0, c1))
             if not hi > lo:
                 continue
-            first = lambda u, p=(a0, b0, a1, b1): p[1] + (u - p[0]) * (p[3] - p[1]) / (p[2] - p[0])  # noqa: E731
-            second = lambda u, p=(c0, d0, c1, d1): p[1] + (u - p[0]) * (p[3] - p[1]) / (p[2] - p[0])  # noqa: E731
-            g_lo, g_hi = first(lo) - second(lo), first(hi) - second(hi)
+            g_lo, g_hi = v_at(first, lo) - v_at(second, lo), v_at(first, hi) - v_at(second, hi)
             if g_lo * g_hi < 0:
                 events.add(lo + (hi - lo) * g_lo / (g_lo - g_hi))
     return sorted(e for e in events if -1.0 <= e <= 1.0)

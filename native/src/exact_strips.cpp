@@ -129,10 +129,11 @@ void ExactStrips::integrate_strip(int strip, const std::function<int(double)>& d
             for (int32_t bound : {signatures_[size_t(k) + 1], signatures_[size_t(k) + 2]})
                 if (bound >= 0) steepest = std::max(steepest, std::fabs(segments_[size_t(bound)].slope));
         // Parts of width <= 1/32, as the open strips' integrals (isolines.h). F continues analytically
-        // past the part's ends; what bounds its derivatives is the integrand's scale (about 0.1 in u)
-        // over (1 + the steepest end's slope), so an n-point rule over width h errs by about
-        // h (h (1 + slope) / 0.2)^(2n): 8 points down to h (1 + slope) = 1/128, 4 down to 1/1024, 2
-        // below (each below 1e-14 of h); the parts between close events are short.
+        // past the part's ends; what bounds its derivatives is the integrand's scale in u over
+        // (1 + the steepest end's slope), so a part's rule follows h (1 + slope): 8 points above
+        // 1/128, 4 above 1/1024, 2 below. Measured: 2e-11 at worst over 8 bands (tests/
+        // test_core_exact_strips.py), 1e-12 over 12 (test_core_sh's orthonormality); thresholds of
+        // 1/16 and 1/256 left 2e-11 there, of 1/8 and 1/64 1e-8 over 8 bands.
         const int parts = std::max(1, int(std::ceil((to - from) * 32.0)));
         for (int part = 0; part < parts; ++part) {
             const double lo = from + (to - from) * part / parts;
