@@ -314,11 +314,15 @@ def sh_plan_lines(settings) -> list[str]:
             f"integrates bands 0-{integrated - 1}")
     if "transfer_cosine" in chosen:
         line += " (the cosine times band l reaches band l + 1)"
-    if n == 2 and integrated == 2:
+    if n == 2 and integrated == 2 and chosen == ["sh"]:
         line += ": the moments alone, as sh1 (no extra cost)"
     if "sh" in chosen and settings.sh_layout != "SLOAN":
         line += f"; sh in {settings.sh_layout.title()}'s layout and axes (addon/sh_layouts.py)"
-    return [line]
+    exact = [o for o in chosen if o != "sh" or n > 2]
+    if not exact:
+        return [line]
+    return [line, f"{', '.join(exact)} exact in u as well under a uniform world (the exact strip rule, all "
+                  "bands: about 10x AO's time on a detailed mesh; the band-1 outputs keep the default rule)"]
 
 
 def _duration(seconds: float) -> str:

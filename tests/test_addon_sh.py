@@ -54,6 +54,7 @@ def test_images_and_exr_channels_hold_the_open_hemisphere(blank, tmp_path):
     lines = engine.plan(bpy.context, _settings()).lines()
     assert "SH: order 3 (bands 0-2, 9 coefficients) for transfer, transfer_cosine, sh, as set; the core integrates " \
            "bands 0-3 (the cosine times band l reaches band l + 1)" in lines, lines
+    assert any(line.startswith("SH: transfer, transfer_cosine, sh exact in u as well") for line in lines), lines
     engine.bake(bpy.context, _settings(write_exr=True, exr_directory=str(tmp_path)))
     for output in OUTPUTS:
         layout = REGISTRY[output]
