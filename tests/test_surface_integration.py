@@ -163,7 +163,9 @@ def test_sh_outputs_take_every_pass_that_ao_takes():
     """The SH family is summed over the passes as values (surface_integration.VALUE_OUTPUTS) while
     AO is derived from summed moments: both must see the same pass behind the face and the same
     partial occluders.  The clamped-cosine transfer's L00 is Y00 times the integral of V H cos,
-    which is pi times AO, so the two agree to rounding (glossy takes each point's roughness)."""
+    which is pi times AO, so the two agree to the default strip rule's error (AO's; transfer_cosine
+    takes the exact strip rule: 3e-5 here, where a pass or an occluder missed would differ by more
+    than 1e-3, as without the card below; glossy takes each point's roughness)."""
     wall = quad([-0.7, -3, -3.0], [0, 6, 0], [0, 0, 6])
     card = quad([-0.6, -0.6, 0.3], [1.2, 0, 0], [0, 1.2, 0])
     v, t = merge(_lone_quad(), quad([0.0, -1, -0.6], [2, 0, 0], [0, 2, 0]), wall)
@@ -175,7 +177,7 @@ def test_sh_outputs_take_every_pass_that_ao_takes():
     assert [c.kind for c in surface_integration.plan_calls(points, arguments["outputs"], 1.0)] == ["all", "behind"]
     out = surface_integration.integrate(occluders, points, arguments)
     y00 = 0.5 / math.sqrt(math.pi)
-    np.testing.assert_allclose(out["transfer_cosine"][:, 0], y00 * math.pi * out["ao"], rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(out["transfer_cosine"][:, 0], y00 * math.pi * out["ao"], rtol=2e-4, atol=1e-15)
     assert out["ao"].min() < 0.9 and out["ao"].max() > 0.1       # both passes and the card matter
     without_card = surface_integration.integrate(OccluderSet(v, t), points, arguments)
     assert np.all(np.abs(without_card["ao"] - out["ao"]) > 1e-3)
