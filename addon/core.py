@@ -21,7 +21,10 @@ Outputs (Q shade points):
                                  bands that roughness needs
 
 Real SH of any band (addon/spherical_harmonics.py): orthonormal, Condon-Shortley phase, world axes;
-the core integrates bands 2 and up exactly along each isoline, like bands 0 and 1.
+the core integrates bands 2 and up exactly along each isoline, like bands 0 and 1. transfer,
+transfer_cosine and sh of 3 bands or more under a uniform world are exact in u as well (all their
+bands: the exact strip rule, native/src/exact_strips.h); the band-1 outputs, and sh of 2 bands,
+keep the default strip rule bit for bit, also beside them in one call.
 
 `environment` is None (uniform white), an RGB triple (uniform colour) or an (H, W, 3) float array of
 equirectangular radiance: row 0 looks up (+Z), the centre column looks along +X, and the column index
@@ -396,7 +399,8 @@ class Scene:
             geometry = np.zeros((size, 4), np.float64)
             radiance = np.zeros((size, _RADIANCE_MOMENTS), np.float64) if textured else None
             lamp_moments = np.zeros((size, _LIGHT_MOMENTS), np.float64) if lamps.count else None
-            sh = sh_moments.allocate(size, one.sh_bands, pass_outputs, textured, bool(lamps.count))
+            sh = sh_moments.allocate(size, one.sh_bands, pass_outputs, textured, bool(lamps.count),
+                                     pass_bound < math.inf)
             # The first pass's counters (with glossy's orders, the first pass split over the points).
             first = return_stats and (one.outputs, one.bound) == (passes[0].outputs, passes[0].bound)
             stats = np.zeros((size, _POINT_STATS_FIELDS), np.int32) if first else None
@@ -477,7 +481,8 @@ class Scene:
             geometry = np.zeros((len(mine), 4), np.float64)
             radiance = np.zeros((len(mine), _RADIANCE_MOMENTS), np.float64) if textured else None
             lamp_moments = np.zeros((len(mine), _LIGHT_MOMENTS), np.float64) if lamps.count else None
-            sh = sh_moments.allocate(len(mine), one.sh_bands, one.outputs, textured, bool(lamps.count))
+            sh = sh_moments.allocate(len(mine), one.sh_bands, one.outputs, textured, bool(lamps.count),
+                                     one.bound < math.inf)
             native = self._open_pass(job, one, False)
             try:
                 started = time.perf_counter()

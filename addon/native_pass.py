@@ -70,7 +70,7 @@ class NativePass:
         out_stats = None if stats is None else np.empty_like(stats)
         out_lamps = None if lamp_moments is None else np.empty_like(lamp_moments)
         out_sh = [None if a is None else np.empty_like(a) for a in
-                  ((sh.geometry, sh.radiance, sh.lights) if sh is not None else (None, None, None))]
+                  ((sh.geometry, sh.radiance, sh.lights, sh.exact) if sh is not None else (None,) * 4)]
         done = 0
         # Each call gets runs of neighbours enough for four per thread (the core shares work
         # among up to SAMPLE_BLOCK neighbours); beyond that, chunks grow or shrink to report
@@ -91,7 +91,7 @@ class NativePass:
             tail = (None if out_stats is None else ptr(out_stats[done:end], ctypes.c_int32), ctypes.byref(status))
             lamps_out = None if out_lamps is None else ptr(out_lamps[done:end], ctypes.c_double)
             sh_out = [None if a is None else ptr(a[done:end], ctypes.c_double) for a in out_sh]
-            lib.sb_integrate_sh(*arguments, lamps_out, *sh_out, *tail)
+            lib.sb_integrate_exact(*arguments, lamps_out, *sh_out, *tail)
             check(status, "integrate")
             seconds = time.perf_counter() - t0
             done = end
@@ -107,7 +107,7 @@ class NativePass:
         if lamp_moments is not None:
             lamp_moments[order] = out_lamps
         if sh is not None:
-            for whole, part in zip((sh.geometry, sh.radiance, sh.lights), out_sh, strict=True):
+            for whole, part in zip((sh.geometry, sh.radiance, sh.lights, sh.exact), out_sh, strict=True):
                 if whole is not None:
                     whole[order] = part
 
