@@ -220,13 +220,33 @@ def wound_against_normals(triangle_positions: np.ndarray, corner_normals: np.nda
     """(T,) bool: smooth triangles whose corner (shading) normals, summed, point against the normal of
     their winding: faces flipped against their neighbours (their normals come from the neighbours).
     ``triangle_positions`` and ``corner_normals`` (T, 3, 3), ``smooth`` (T,) bool."""
-    p = np.asarray(triangle_positions, dtype=np.float64)
-    winding = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
-    if mirrored:
-        winding = -winding
-    lengths = np.linalg.norm(corner_normals, axis=2, keepdims=True)
-    unit = np.divide(corner_normals, lengths, out=np.zeros_like(corner_normals, dtype=np.float64), where=lengths > 0)
-    return np.asarray(smooth, bool) & (np.einsum("tj,tj->t", unit.sum(axis=1), winding) < 0.0)
+    return _Shading(triangle_positions, corner_normals, smooth, mirrored).wound()
+
+
+class _Shading:
+    """A mesh's triangles' windings and unit corner normals, computed once for the checks that read
+    both (:func:`shading_notes` of a sculpt: millions of triangles)."""
+
+    def __init__(self, triangle_positions, corner_normals, smooth, mirrored: bool):
+        p = np.asarray(triangle_positions, dtype=np.float64)
+        winding = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+        self.winding = -winding if mirrored else winding
+        lengths = np.linalg.norm(corner_normals, axis=2, keepdims=True)
+        self.unit = np.divide(corner_normals, lengths, out=np.zeros_like(corner_normals, dtype=np.float64),
+                              where=lengths > 0)
+        self.smooth = np.asarray(smooth, bool)
+        self._wound = None
+
+    def wound(self) -> np.ndarray:
+        if self._wound is None:
+            self._wound = self.smooth & (np.einsum("tj,tj->t", self.unit.sum(axis=1), self.winding) < 0.0)
+        return self._wound
+
+    def leaning(self) -> np.ndarray:
+        length = np.linalg.norm(self.winding, axis=1, keepdims=True)
+        face = np.divide(self.winding, length, out=np.zeros_like(self.winding), where=length > 0)
+        cosine = np.einsum("tkj,tj->tk", self.unit, face)
+        return self.smooth & ~self.wound() & (cosine.min(axis=1) < LEAN_COSINE) & (length[:, 0] > 0)
 
 
 def coincident_triangles(triangle_positions: np.ndarray) -> np.ndarray:
@@ -239,8 +259,20 @@ def coincident_triangles(triangle_positions: np.ndarray) -> np.ndarray:
     keys = np.ascontiguousarray(p)
     idx = np.lexsort((keys[:, :, 2], keys[:, :, 1], keys[:, :, 0]), axis=1)
     canonical = np.take_along_axis(keys, idx[:, :, None], axis=1).reshape(len(p), 9)
-    _, inverse, counts = np.unique(canonical, axis=0, return_inverse=True, return_counts=True)
-    return counts[inverse.reshape(-1)] > 1
+    # Equal rows have equal hashes of their bits (-0 made +0, which compares equal): only rows that
+    # share a hash are compared exactly, as sorting millions of 9-float rows takes seconds.
+    bits = (canonical + 0.0).view(np.uint64)
+    digest = bits[:, 0].copy()
+    for column in range(1, 9):
+        digest *= np.uint64(0x9E3779B97F4A7C15)
+        digest ^= bits[:, column]
+    _, inverse, counts = np.unique(digest, return_inverse=True, return_counts=True)
+    found = np.zeros(len(p), bool)
+    shared = np.flatnonzero(counts[inverse] > 1)
+    if len(shared):
+        _, inverse, counts = np.unique(canonical[shared], axis=0, return_inverse=True, return_counts=True)
+        found[shared] = counts[inverse.reshape(-1)] > 1
+    return found
 
 
 def coincident_note(object_name: str, count: int) -> str:
@@ -259,16 +291,7 @@ def leaning_normals(triangle_positions: np.ndarray, corner_normals: np.ndarray, 
                     mirrored: bool = False) -> np.ndarray:
     """(T,) bool: smooth triangles, not wound against their normals, with a corner normal leaning more
     than 60 degrees from the triangle's own normal (a fin on an edge, a fold)."""
-    p = np.asarray(triangle_positions, dtype=np.float64)
-    winding = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
-    winding = -winding if mirrored else winding
-    length = np.linalg.norm(winding, axis=1, keepdims=True)
-    face = np.divide(winding, length, out=np.zeros_like(winding), where=length > 0)
-    lengths = np.linalg.norm(corner_normals, axis=2, keepdims=True)
-    unit = np.divide(corner_normals, lengths, out=np.zeros_like(corner_normals, dtype=np.float64), where=lengths > 0)
-    cosine = np.einsum("tkj,tj->tk", unit, face)
-    wound = wound_against_normals(p, corner_normals, smooth, mirrored)
-    return np.asarray(smooth, bool) & ~wound & (cosine.min(axis=1) < LEAN_COSINE) & (length[:, 0] > 0)
+    return _Shading(triangle_positions, corner_normals, smooth, mirrored).leaning()
 
 
 def leaning_note(object_name: str, count: int, total: int) -> str:
@@ -291,10 +314,11 @@ def shading_notes(object_name: str, triangle_positions: np.ndarray, corner_norma
     their faces, triangles lying exactly on one another."""
     notes = []
     total = int(np.count_nonzero(smooth))
-    wound = wound_against_normals(triangle_positions, corner_normals, smooth, mirrored)
+    shading = _Shading(triangle_positions, corner_normals, smooth, mirrored)
+    wound = shading.wound()
     if wound.any():
         notes.append(wound_note(object_name, int(wound.sum()), total))
-    leaning = leaning_normals(triangle_positions, corner_normals, smooth, mirrored)
+    leaning = shading.leaning()
     if leaning.any():
         notes.append(leaning_note(object_name, int(leaning.sum()), total))
     coincident = coincident_triangles(triangle_positions)

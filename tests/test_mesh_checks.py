@@ -182,6 +182,24 @@ def test_coincident_and_wound_triangles():
                                                                                                  True, True]
 
 
+def test_coincident_triangles_agree_with_comparing_every_pair():
+    """The hashed search finds exactly the triangles a brute-force comparison of every pair's corner
+    sets finds: duplicates in any order and winding, -0 and +0 alike, NaN never equal, near misses not."""
+    rng = np.random.default_rng(5)
+    vertices = rng.integers(-2, 3, size=(9, 3)).astype(float)   # few distinct values: many equal corners
+    triangles = vertices[rng.integers(0, len(vertices), size=(160, 3))]
+    triangles[:12] = triangles[20:32][:, [2, 0, 1]]
+    triangles[40, 0] = triangles[41, 0] = [0.0, 1.0, -1.0]
+    triangles[40, 0, 0], triangles[41] = -0.0, triangles[40] * [[1.0], [1.0], [1.0]] + 0.0
+    triangles[50:52] = triangles[60]
+    triangles[50, 1, 2] = np.nan
+    triangles[70] = triangles[71] + [0, 0, 1e-15]
+    keys = [sorted(map(tuple, t)) for t in triangles.tolist()]
+    expected = [any(j != i and keys[j] == keys[i] for j in range(len(keys))) for i in range(len(keys))]
+    assert sum(expected) > 20
+    assert mc.coincident_triangles(triangles).tolist() == expected
+
+
 def test_leaning_normals_and_the_notes():
     """A smooth triangle in z = 0 with a corner normal turned 70 degrees leans, one turned 50 does not;
     a flat one never does; the notes count each kind once."""

@@ -34,9 +34,11 @@ def checked_surface(obj, mesh, uv, terminator_offset: float, limit, left_out: di
 def shading_notes(name: str, surface) -> list[str]:
     """mesh_checks.shading_notes of the usable triangles of a SurfaceMesh that holds shade points."""
     usable = surface.usable_subset()
-    rows = np.arange(surface.triangle_count) if usable is None else usable
-    smooth = np.ones(len(rows), bool) if surface.triangle_flat is None else ~surface.triangle_flat[rows]
-    return mesh_checks.shading_notes(name, surface.triangle_positions()[rows],
+    # Every triangle usable (a sculpt's millions, as a rule): read them without a copy of the indices.
+    rows = slice(None) if usable is None or len(usable) == surface.triangle_count else usable
+    flat = surface.triangle_flat
+    smooth = np.ones(surface.triangle_count, bool)[rows] if flat is None else ~flat[rows]
+    return mesh_checks.shading_notes(name, surface.positions[surface.triangle_vertices[rows]],
                                      surface.loop_normals[surface.triangle_loops[rows]], smooth, surface.mirrored)
 
 
