@@ -221,9 +221,7 @@ class TargetPoints:
         for surface in surfaces:
             if not len(surface.positions):
                 continue
-            corners = surface.triangle_positions()
-            edges = np.linalg.norm(corners - np.roll(corners, 1, axis=1), axis=2)
-            reach = 2.0 * float(edges.max(initial=0.0)) + 1e-9 * (1.0 + float(np.abs(surface.positions).max()))
+            reach = 2.0 * _longest_edge(surface) + 1e-9 * (1.0 + float(np.abs(surface.positions).max()))
             lo = np.minimum(lo, surface.positions.min(axis=0) - reach)
             hi = np.maximum(hi, surface.positions.max(axis=0) + reach)
         return lo, hi
@@ -355,3 +353,15 @@ def surface_points(points, surface, mapper, normals=None, roughness_of=None) -> 
                                         points.barycentric)
     return surfaces.SurfacePoints.from_shade_points(points, normals, edges,
                                                     surfaces.point_roughness(roughness_of, points))
+
+
+def _longest_edge(surface) -> float:
+    """The longest edge of ``surface``'s loop triangles, edge by edge rather than through a (T, 3, 3)
+    array of corners (a sculpt has millions): the same bits as ``norm(corners - roll(corners))``'s
+    maximum, the squares summed in the same order and the root taken of the largest."""
+    positions, corners = surface.positions, surface.triangle_vertices
+    longest = 0.0
+    for k in range(3):
+        d = positions[corners[:, k]] - positions[corners[:, k - 1]]
+        longest = max(longest, float((d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] + d[:, 2] * d[:, 2]).max(initial=0.0)))
+    return float(np.sqrt(longest))
