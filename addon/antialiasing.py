@@ -231,6 +231,20 @@ class SourceRefiner:
         points = source_shade_points(self.sources, jittered, samples.pixel)
         return samples, _surface_points(self, samples, points, None)  # no edge: as the first pass
 
+    def of_texels(self, footprints: tuple, centre: TexelSamples, samples_per_axis: int, which: np.ndarray):
+        """What :meth:`refine` returns for ``select_samples(centre, which)``, taken from
+        ``footprints``, its result for every sample of ``centre`` (the cut test builds them all):
+        each texel's footprint is made from its own ray and hit alone, row by row, so its rows are
+        the same bits (``tests/test_tile_antialiasing.py`` checks it).  Made again where two samples
+        share a texel (overlapping UVs), as their rows are then not told apart by their pixel."""
+        if len(np.unique(centre.pixel)) < len(centre.pixel):
+            return self.refine(select_samples(centre, which), samples_per_axis, which)
+        samples, points = footprints
+        rows = np.flatnonzero(np.isin(footprint_owners(samples.pixel, centre.pixel), which))
+        chosen = select_samples(centre, which)
+        return (replace(select_samples(samples, rows), coverage=chosen.coverage_of(chosen.pixel)),
+                points.subset(rows))
+
 
 def _surface_points(refiner, samples, points, edges) -> surfaces.SurfacePoints:
     """A footprint's SurfacePoints with the refiner's material normals and glossy roughness."""

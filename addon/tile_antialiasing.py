@@ -164,12 +164,16 @@ class TileRefiner:
         rough = antialiasing.roughness(around, _local(samples, halo_samples), np.arange(len(samples)), scale)
         candidate = rough > self.tolerances.candidate
         cut = np.zeros(len(samples), bool)
+        every = None    # every texel's footprint, where the cut test built them
         if crossing is not None and getattr(part.refiner, "cut_by_surfaces", False):
-            cut = self._cut(part, samples, crossing)
+            cut, every = self._cut(part, samples, crossing)
         texels = np.flatnonzero(candidate | cut)
         if not len(texels):
             return results
-        footprint, points = part.refiner.refine(select_samples(samples, texels), self.samples_per_axis, texels)
+        if every is not None:
+            footprint, points = part.refiner.of_texels(every, samples, self.samples_per_axis, texels)
+        else:
+            footprint, points = part.refiner.refine(select_samples(samples, texels), self.samples_per_axis, texels)
         owner = antialiasing.footprint_owners(footprint.pixel, samples.pixel[texels])
         counts = np.bincount(owner, minlength=len(texels))
         probe = np.isin(footprint.slot, antialiasing.corner_slots(self.samples_per_axis))
@@ -190,14 +194,14 @@ class TileRefiner:
                 for key in one}
 
 
-    def _cut(self, part, samples, crossing) -> np.ndarray:
-        """Texels part of whose footprint (the points its refinement would integrate) another surface
-        hides from their ray."""
-        every = np.arange(len(samples))
-        footprint, points = part.refiner.refine(samples, self.samples_per_axis, every)
+    def _cut(self, part, samples, crossing) -> tuple:
+        """(texels part of whose footprint (the points its refinement would integrate) another surface
+        hides from their ray, every texel's footprint: what ``part.refiner.refine`` returns)."""
+        every = part.refiner.refine(samples, self.samples_per_axis, np.arange(len(samples)))
+        footprint, points = every
         owner = antialiasing.footprint_owners(footprint.pixel, samples.pixel)
         return antialiasing.cut_footprints(points, owner, part.refiner.directions, part.refiner.hits.distance,
-                                           crossing)
+                                           crossing), every
 
 
 def _first_channel(values: dict) -> np.ndarray:
