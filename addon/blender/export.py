@@ -77,13 +77,60 @@ def _read(collection, name: str, count: int, dtype, width: int = 1) -> np.ndarra
     return out.reshape(-1, width) if width > 1 else out
 
 
+def _attribute(mesh, name: str, domain: str, data_type: str):
+    """``mesh``'s attribute ``name`` if it is stored on ``domain`` as ``data_type``, else None."""
+    attribute = mesh.attributes.get(name)
+    if attribute is None or attribute.domain != domain or attribute.data_type != data_type:
+        return None
+    return attribute
+
+
+def vertex_positions(mesh) -> np.ndarray:
+    """(N, 3) float32 object-space vertex positions.  Read from the ``position`` attribute (Blender
+    4 and later) where it is one: a copy of its array, where ``Mesh.vertices`` reads them one by one
+    (a sculpt's millions take a large share of its export); the same floats either way."""
+    attribute = _attribute(mesh, "position", "POINT", "FLOAT_VECTOR")
+    collection, name = (mesh.vertices, "co") if attribute is None else (attribute.data, "vector")
+    return _read(collection, name, len(mesh.vertices), np.float32, 3)
+
+
+def corner_vertices(mesh) -> np.ndarray:
+    """(L,) int32: each face corner's vertex (``MeshLoop.vertex_index``), from the ``.corner_vert``
+    attribute that holds them in Blender 4 and later, as :func:`vertex_positions` does."""
+    attribute = _attribute(mesh, ".corner_vert", "CORNER", "INT")
+    collection, name = (mesh.loops, "vertex_index") if attribute is None else (attribute.data, "value")
+    return _read(collection, name, len(mesh.loops), np.int32)
+
+
+def _flag_attribute(mesh, name: str, domain: str, count: int) -> np.ndarray | None:
+    """(count,) bool: the boolean attribute ``name`` of ``mesh``; all False where it is missing (no
+    element has the flag: Blender 4 and later, which the add-on needs, reads the flags so); None
+    where it is stored otherwise (Blender's own property then converts it)."""
+    found = mesh.attributes.get(name)
+    if found is None:
+        return np.zeros(count, bool)
+    attribute = _attribute(mesh, name, domain, "BOOLEAN")
+    return None if attribute is None else _read(attribute.data, "value", count, bool)
+
+
+def flat_shaded_faces(mesh) -> np.ndarray:
+    """(F,) bool: ``not MeshPolygon.use_smooth`` of each face, from the ``sharp_face`` attribute."""
+    flat = _flag_attribute(mesh, "sharp_face", "FACE", len(mesh.polygons))
+    return ~_read(mesh.polygons, "use_smooth", len(mesh.polygons), bool) if flat is None else flat
+
+
+def sharp_edge_flags(mesh) -> np.ndarray:
+    """(E,) bool: ``MeshEdge.use_edge_sharp`` of each edge, from the ``sharp_edge`` attribute."""
+    sharp = _flag_attribute(mesh, "sharp_edge", "EDGE", len(mesh.edges))
+    return _read(mesh.edges, "use_edge_sharp", len(mesh.edges), bool) if sharp is None else sharp
+
+
 def mesh_triangles(mesh) -> tuple[np.ndarray, np.ndarray]:
     """(N, 3) float32 object-space positions and (T, 3) int32 vertex indices of a mesh's loop
     triangles (computed here if the mesh has none yet)."""
     mesh.calc_loop_triangles()
-    co = _read(mesh.vertices, "co", len(mesh.vertices), np.float32, 3)
     tri = _read(mesh.loop_triangles, "vertices", len(mesh.loop_triangles), np.int32, 3)
-    return co, tri
+    return vertex_positions(mesh), tri
 
 
 def triangle_count(mesh) -> int:
@@ -315,15 +362,14 @@ def checked_surface_mesh(mesh, matrix_world, uv_map: str | None = None, terminat
     precision ``limit`` of the scene, no area in world space) marked unusable, their vertices
     moved onto a usable one and non-finite normals zeroed (so nothing downstream meets a NaN)."""
     mesh.calc_loop_triangles()
-    n_v, n_l, n_t, n_f = len(mesh.vertices), len(mesh.loops), len(mesh.loop_triangles), len(mesh.polygons)
-    co = _read(mesh.vertices, "co", n_v, np.float32, 3)
-    tri_v = _read(mesh.loop_triangles, "vertices", n_t, np.int32, 3)
+    n_v, n_l, n_t = len(mesh.vertices), len(mesh.loops), len(mesh.loop_triangles)
+    co = vertex_positions(mesh)
     tri_l = _read(mesh.loop_triangles, "loops", n_t, np.int32, 3)
     tri_p = _read(mesh.loop_triangles, "polygon_index", n_t, np.int32)
-    loop_v = _read(mesh.loops, "vertex_index", n_l, np.int32)
+    loop_v = corner_vertices(mesh)
+    tri_v = loop_v[tri_l]   # what MeshLoopTriangle.vertices reads: its corners' vertices
     vertex_normals = _read(mesh.vertex_normals, "vector", n_v, np.float32, 3)
-    sharp_faces = ~_read(mesh.polygons, "use_smooth", n_f, bool)
-    sharp_edges = _read(mesh.edges, "use_edge_sharp", len(mesh.edges), bool)
+    sharp_faces, sharp_edges = flat_shaded_faces(mesh), sharp_edge_flags(mesh)
     custom = mesh.attributes.get("custom_normal")
     if custom is not None:
         domain = cycles_normal_domain(custom.domain, sharp_faces, sharp_edges)
