@@ -18,7 +18,7 @@ import pytest
 bpy = pytest.importorskip("bpy")
 
 import addon  # noqa: E402
-from addon import core  # noqa: E402
+from addon import core_library  # noqa: E402
 from tests.addon_support import blank, box_on_ground, ensure_registered, ensure_unregistered, select_only  # noqa: E402
 
 __all__ = ["blank"]
@@ -112,8 +112,8 @@ def test_error_image_too_large_for_memory(blank):
 def test_error_library_not_built(blank, monkeypatch, tmp_path):
     ground, _ = box_on_ground()
     select_only(ground)
-    monkeypatch.setattr(core, "_library", None)
-    monkeypatch.setattr(core, "_library_candidates", lambda: [tmp_path / "libsilhouette_core.so"])
+    monkeypatch.setattr(core_library, "_library", None)
+    monkeypatch.setattr(core_library, "library_candidates", lambda: [tmp_path / "libsilhouette_core.so"])
     message = _bake_error()
     assert "core library is not built" in message and "build.py build" in message
     layout = CheckingLayout()
