@@ -141,6 +141,7 @@ class _Job:
     roughness: np.ndarray | None = None     # (Q,) with the glossy output
     glossy_bands: np.ndarray | None = None  # (Q,) each point's glossy bands
     sh_layout: str = "SLOAN"                # how "sh" is stored (addon/sh_layouts.py)
+    strip_rule: str = "exact"               # transfer / sh >= 3 under a uniform world (sh_moments.STRIP_RULES)
 
 
 
@@ -303,7 +304,8 @@ class Scene:
                   max_distance=None, threads: int | None = None, progress: Callable[[int, int], bool] | None = None,
                   contour_search: str = "bvh", return_stats: bool = False, lights=None,
                   light_lines: int | None = None, sh_bands: int = 2, roughness=None,
-                  glossy_bands: int | None = None, sh_layout: str = "SLOAN", return_moments: bool = False) -> dict:
+                  glossy_bands: int | None = None, sh_layout: str = "SLOAN", return_moments: bool = False,
+                  strip_rule: str = "exact") -> dict:
         """Integrates the requested outputs at each shade point (see the module docstring).
 
         `max_distance` (world units; None or inf: unbounded) applies to "ao" and "bent_normal": a
@@ -332,7 +334,10 @@ class Scene:
         (``glossy.bands_for``), or `glossy_bands` for all; points of different orders are integrated
         in separate passes, so rough ones cost what irradiance costs (``last_integration["sh_passes"]``
         lists (bands, points) per pass). `sh_layout` stores "sh" in an engine's layout
-        (addon/sh_layouts.py: "UNITY", "UNREAL" of order 3, "GODOT" of order 2).
+        (addon/sh_layouts.py: "UNITY", "UNREAL" of order 3, "GODOT" of order 2). `strip_rule`:
+        "exact" (transfer, transfer_cosine and sh of 3 bands or more under a uniform world are exact
+        in u too; about 10x AO's time on an occluded scene) or "centre" (each strip's centre isoline,
+        error O(1/K^2), about AO's time); the band-1 outputs are the same under either.
 
         With `return_moments`, the result also has "moments": {output: the ``addon.outputs.Moments``
         it was derived from} (outputs of one pass share one record; the lamps' part of the radiance
@@ -341,7 +346,8 @@ class Scene:
         (``addon/surface_integration.py``).
         """
         job = self._job(points, normals, outputs, resolution, environment, max_distance, threads, contour_search,
-                        progress, lights, light_lines, sh_bands, roughness, glossy_bands, sh_layout)
+                        progress, lights, light_lines, sh_bands, roughness, glossy_bands, sh_layout,
+                        strip_rule=strip_rule)
         natives = _NativePasses(self, contour_search == "brute_force")
         try:
             return self._integrate_job(job, natives, progress, return_stats, return_moments)
@@ -351,7 +357,7 @@ class Scene:
     def session(self, outputs=("ao",), resolution: int = 256, environment=None, max_distance=None,
                 threads: int | None = None, lights=None, light_lines: int | None = None,
                 points_within=None, sh_bands: int = 2, glossy_bands: int | None = None,
-                sh_layout: str = "SLOAN") -> Integration:
+                sh_layout: str = "SLOAN", strip_rule: str = "exact") -> Integration:
         """An integration set up once for many calls: ``session.integrate(points, normals,
         progress=None, return_stats=False, return_moments=False, roughness=None)`` returns what
         ``integrate`` returns for those points, bit for bit, but the thread pool, the environment's
@@ -369,13 +375,13 @@ class Scene:
         arguments = {"outputs": outputs, "resolution": resolution, "environment": environment,
                      "max_distance": max_distance, "threads": threads, "lights": lights,
                      "light_lines": light_lines, "sh_bands": sh_bands, "glossy_bands": glossy_bands,
-                     "sh_layout": sh_layout}
+                     "sh_layout": sh_layout, "strip_rule": strip_rule}
         corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])],
                            np.float64)
         # Checks the arguments now (a session with bad ones is never made).
         self._job(corners, np.tile([0.0, 0.0, 1.0], (8, 1)), outputs, resolution, environment, max_distance, threads,
                   "bvh", None, lights, light_lines, sh_bands, np.full(8, 0.5) if "glossy" in outputs else None,
-                  glossy_bands, sh_layout)
+                  glossy_bands, sh_layout, strip_rule=strip_rule)
         return Integration(self, arguments, lo, hi, corners, _NativePasses(self, False))
 
     def _integrate_job(self, job, natives, progress, return_stats: bool, return_moments: bool = False) -> dict:
@@ -400,7 +406,7 @@ class Scene:
             radiance = np.zeros((size, _RADIANCE_MOMENTS), np.float64) if textured else None
             lamp_moments = np.zeros((size, _LIGHT_MOMENTS), np.float64) if lamps.count else None
             sh = sh_moments.allocate(size, one.sh_bands, pass_outputs, textured, bool(lamps.count),
-                                     pass_bound < math.inf)
+                                     pass_bound < math.inf, job.strip_rule)
             # The first pass's counters (with glossy's orders, the first pass split over the points).
             first = return_stats and (one.outputs, one.bound) == (passes[0].outputs, passes[0].bound)
             stats = np.zeros((size, _POINT_STATS_FIELDS), np.int32) if first else None
@@ -445,7 +451,7 @@ class Scene:
     def estimate(self, points, normals, outputs=("ao",), resolution: int = 256, environment=None,
                  max_distance=None, threads: int | None = None, fraction: float = 0.03, lights=None,
                  light_lines: int | None = None, sh_bands: int = 2, roughness=None,
-                 glossy_bands: int | None = None, sh_layout: str = "SLOAN") -> dict:
+                 glossy_bands: int | None = None, sh_layout: str = "SLOAN", strip_rule: str = "exact") -> dict:
         """How long integrate() with these arguments will take, from timing a sample of the points.
 
         The core's cost follows what each point sees (its contour edges) and how densely points
@@ -455,11 +461,11 @@ class Scene:
         bake (every pass of it), on the same threads and under the same load. Returns {"seconds":
         estimated integrate() time, "setup_seconds": the part that does not grow with the points
         (tables), "sample_points", "sample_seconds"}. Raises ValueError for bad input, as
-        integrate() does. `lights`, `light_lines`, `sh_bands`, `roughness` and `glossy_bands` as
+        integrate() does. `lights`, `light_lines`, `sh_bands`, `roughness`, `glossy_bands` and `strip_rule` as
         for integrate(): the sample integrates the lamps and the SH bands too.
         """
         job = self._job(points, normals, outputs, resolution, environment, max_distance, threads, "bvh", None,
-                        lights, light_lines, sh_bands, roughness, glossy_bands, sh_layout)
+                        lights, light_lines, sh_bands, roughness, glossy_bands, sh_layout, strip_rule=strip_rule)
         points, unit_normals, passes, thread_count = job.points, job.unit_normals, job.passes, job.threads
         count = points.shape[0]
         if count == 0:
@@ -482,7 +488,7 @@ class Scene:
             radiance = np.zeros((len(mine), _RADIANCE_MOMENTS), np.float64) if textured else None
             lamp_moments = np.zeros((len(mine), _LIGHT_MOMENTS), np.float64) if lamps.count else None
             sh = sh_moments.allocate(len(mine), one.sh_bands, one.outputs, textured, bool(lamps.count),
-                                     one.bound < math.inf)
+                                     one.bound < math.inf, job.strip_rule)
             native = self._open_pass(job, one, False)
             try:
                 started = time.perf_counter()
@@ -498,7 +504,7 @@ class Scene:
 
     def _job(self, points, normals, outputs, resolution, environment, max_distance, threads, contour_search,
              progress, lights=None, light_lines=None, sh_bands=2, roughness=None, glossy_bands=None,
-             sh_layout="SLOAN", plan_points=None):
+             sh_layout="SLOAN", plan_points=None, strip_rule="exact"):
         """Checks and normalises integrate()'s arguments, and plans its passes (a _Job) for
         `plan_points` (default: the points; a session plans for the corners of its box)."""
         self._require_open()
@@ -560,7 +566,8 @@ class Scene:
         if "transfer_cosine" in wanted and bands >= sh_moments.MAX_BANDS:
             raise ValueError(f"transfer_cosine integrates one band more than sh_bands: at most "
                              f"{sh_moments.MAX_BANDS - 1}, got {bands}")
-        job = _Job(points, unit_normals, wanted, K, thread_count, kind, env, [], bands)
+        job = _Job(points, unit_normals, wanted, K, thread_count, kind, env, [], bands,
+                   strip_rule=sh_moments.check_strip_rule(strip_rule))
         if "sh" in wanted:
             job.sh_layout = sh_layouts.check(sh_layout, bands)
         if "glossy" in wanted:
@@ -674,7 +681,8 @@ class Integration:
         a = self.arguments
         job = self.scene._job(points, normals, a["outputs"], a["resolution"], a["environment"], a["max_distance"],
                               a["threads"], "bvh", progress, a["lights"], a["light_lines"], a["sh_bands"], roughness,
-                              a["glossy_bands"], a["sh_layout"], plan_points=self.corners)
+                              a["glossy_bands"], a["sh_layout"], plan_points=self.corners,
+                              strip_rule=a["strip_rule"])
         result = self.scene._integrate_job(job, self.natives, progress, return_stats, return_moments)
         self.last_integration = self.scene.last_integration
         return result

@@ -408,7 +408,7 @@ def _transfer_output(key: str, label: str, description: str, derive, bands, prev
     """A PRT transfer output: visibility-only SH of the bake's order, one grey value per coefficient."""
     return Output(key, label, description, axes=(SH_N,), group_axis=0, value_range=(-math.inf, math.inf),
                   derive=derive, radiance=False, bounded=False, attribute_type="FLOAT_COLOR", colour_space=DATA,
-                  preview=preview, sh_bands=bands, settings_used=("sh_bands",))
+                  preview=preview, sh_bands=bands, settings_used=("sh_bands", "strip_rule"))
 
 
 REGISTRY: dict[str, Output] = {output.key: output for output in (
@@ -457,7 +457,7 @@ REGISTRY: dict[str, Output] = {output.key: output for output in (
            bounded=False, attribute_type="FLOAT_VECTOR", colour_space=DATA,
            preview=Preview(_layout_mean, text="RGB = the layout's first coefficient (Sloan's L00, Unity's C0, "
                                               "Unreal's V0, Godot's L0), sRGB-encoded"),
-           sh_bands=lambda n: n, settings_used=("sh_bands", "sh_layout")),
+           sh_bands=lambda n: n, settings_used=("sh_bands", "sh_layout", "strip_rule")),
     Output("glossy", "Glossy",
            "Glossy light of each material's roughness (GGX, view along the normal: Cycles' Glossy bake, "
            "direct, no colour), from the SH order that roughness needs",

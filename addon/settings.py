@@ -27,6 +27,9 @@ SHADING_NORMALS = ("MATERIAL", "MESH")
 TRANSPARENCY = ("MATERIAL", "OPAQUE")
 SH_LAYOUTS = sh_layouts.LAYOUTS
 ROUGHNESS_SOURCES = ("MATERIAL", "SETTING")
+#: The strip rules of transfer, transfer_cosine and sh of order 3 or more (``Scene.integrate``'s
+#: ``strip_rule``, in lower case).
+STRIP_RULES = tuple(rule.upper() for rule in sh_moments.STRIP_RULES)
 #: Largest image side the add-on accepts (Blender's own limit is 65536).
 MAX_IMAGE_SIZE = 65536
 #: Most diffuse bounces a bake takes (Cycles' own limit is 1024; beyond a few dozen nothing changes).
@@ -109,6 +112,10 @@ class BakeSettings:
       l = 0 .. N-1, N^2 coefficients (2: L0 + L1, as ``sh1``; 3: L2, nine per channel).
     - ``sh_layout``: how ``sh`` is stored (``addon/sh_layouts.py``): ``"SLOAN"`` (Blender's world
       axes, Sloan's normalisation), ``"UNITY"`` or ``"UNREAL"`` (order 3), ``"GODOT"`` (order 2).
+    - ``strip_rule``: how ``transfer``, ``transfer_cosine`` and ``sh`` of order 3 or more are
+      integrated in u under a uniform world: ``"EXACT"`` (exact in u too; about 10x AO's time on an
+      occluded scene) or ``"CENTRE"`` (each strip's centre isoline, error O(1/K^2), about AO's
+      time). The band-1 outputs are the same under either.
     - ``glossy_roughness_source``: ``"MATERIAL"`` (each face's material: its Principled or Glossy
       BSDF's Roughness, ``glossy_roughness`` where it has none) or ``"SETTING"`` (``glossy_roughness``
       everywhere); the order of each roughness follows ``addon/glossy.py``.
@@ -154,6 +161,7 @@ class BakeSettings:
     transparency: str = "MATERIAL"
     sh_bands: int = 2
     sh_layout: str = sh_layouts.DEFAULT
+    strip_rule: str = "EXACT"
     glossy_roughness_source: str = "MATERIAL"
     glossy_roughness: float = 0.5
 
@@ -176,7 +184,8 @@ class BakeSettings:
                               ("margin_type", MARGIN_TYPES), ("image_layout", IMAGE_LAYOUTS),
                               ("bent_normal_encoding", tuple(registry.NORMAL_ENCODINGS)),
                               ("shading_normals", SHADING_NORMALS), ("transparency", TRANSPARENCY),
-                              ("sh_layout", SH_LAYOUTS), ("glossy_roughness_source", ROUGHNESS_SOURCES)):
+                              ("sh_layout", SH_LAYOUTS), ("strip_rule", STRIP_RULES),
+                              ("glossy_roughness_source", ROUGHNESS_SOURCES)):
             if getattr(self, name) not in allowed:
                 raise ValueError(f"{name} must be one of {allowed}, got {getattr(self, name)!r}")
         for name in ("width", "height"):
@@ -364,9 +373,10 @@ def render_threads(render) -> int | None:
 
 
 def _sh_properties(props) -> dict:
-    """The SH order, layout and glossy roughness of a property group (absent in older files: defaults)."""
+    """The SH order, layout, strip rule and glossy roughness of a property group (absent in older files: defaults)."""
     return {"sh_bands": int(getattr(props, "sh_bands", 2)),
             "sh_layout": getattr(props, "sh_layout", sh_layouts.DEFAULT),
+            "strip_rule": getattr(props, "strip_rule", "EXACT"),
             "glossy_roughness_source": getattr(props, "glossy_roughness_source", "MATERIAL"),
             "glossy_roughness": float(getattr(props, "glossy_roughness", 0.5))}
 

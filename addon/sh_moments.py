@@ -25,6 +25,9 @@ from . import outputs as registry
 from .outputs import band_one
 
 MIN_BANDS, MAX_BANDS = 2, 16
+#: The strip rules in u of the outputs that take the exact one (``exact_rule``): "exact" (the
+#: default) or "centre" (each strip's centre isoline, O(1/K^2) in u, at about AO's cost).
+STRIP_RULES = ("exact", "centre")
 
 
 @dataclass
@@ -47,20 +50,28 @@ def check_bands(value, name: str = "sh_bands") -> int:
     return int(value)
 
 
-def exact_rule(bands: int, outputs, textured: bool, bounded: bool = False) -> bool:
-    """Whether a pass takes the exact strip rule: a uniform world, unbounded, with a visibility
-    output (transfer, transfer_cosine) or the ``sh`` output of 3 bands or more."""
-    if textured or bounded:
+def check_strip_rule(value, name: str = "strip_rule") -> str:
+    if value not in STRIP_RULES:
+        raise ValueError(f"{name} must be one of {STRIP_RULES}, got {value!r}")
+    return value
+
+
+def exact_rule(bands: int, outputs, textured: bool, bounded: bool = False, strip_rule: str = "exact") -> bool:
+    """Whether a pass takes the exact strip rule: asked for (`strip_rule` "exact"), a uniform world,
+    unbounded, with a visibility output (transfer, transfer_cosine) or the ``sh`` output of 3 bands
+    or more."""
+    if textured or bounded or strip_rule != "exact":
         return False
     visibility_outputs = any(not registry.REGISTRY[o].radiance and registry.REGISTRY[o].sh_bands for o in outputs)
     return visibility_outputs or ("sh" in outputs and bands > MIN_BANDS)
 
 
-def allocate(count: int, bands: int, outputs, textured: bool, lamps: bool, bounded: bool = False) -> ShArrays | None:
+def allocate(count: int, bands: int, outputs, textured: bool, lamps: bool, bounded: bool = False,
+             strip_rule: str = "exact") -> ShArrays | None:
     """Arrays for a pass of `bands` bands over `outputs` (None for 2 bands under the default rule:
     the moments alone). The visibility bands are integrated only where an output reads them: the
     visibility outputs, and the radiance ones under a uniform world (its colour times them)."""
-    exact = np.zeros((count, 4)) if exact_rule(bands, outputs, textured, bounded) else None
+    exact = np.zeros((count, 4)) if exact_rule(bands, outputs, textured, bounded, strip_rule) else None
     if bands <= MIN_BANDS:
         return None if exact is None else ShArrays(bands, None, None, None, exact)
     size = bands * bands - 4

@@ -93,7 +93,8 @@ class PreparedBake:
         return {"outputs": self.settings.outputs, "resolution": self.settings.core_resolution,
                 "environment": self.environment, "max_distance": None if distance == math.inf else distance,
                 "threads": self.settings.threads, "lights": self.lights or None,
-                "sh_bands": self.settings.sh_bands, "sh_layout": self.settings.sh_layout}
+                "sh_bands": self.settings.sh_bands, "sh_layout": self.settings.sh_layout,
+                "strip_rule": self.settings.strip_rule.lower()}
 
     def occluders(self) -> OccluderSet:
         return self.occluder_set if self.occluder_set is not None else OccluderSet(self.vertices, self.triangles)

@@ -186,6 +186,13 @@ class SILHOUETTE_BAKE_PG_settings(bpy.types.PropertyGroup):
                ("UNITY", "Unity L2", "UnityEngine.Rendering.SphericalHarmonicsL2 (order 3), Unity's axes"),
                ("UNREAL", "Unreal L2", "FSHVectorRGB3 (order 3), Unreal's axes"),
                ("GODOT", "Godot L1", "LightmapGI's four SH layers as Godot packs them (order 2), Godot's axes")))
+    strip_rule: EnumProperty(
+        name="Strip Rule", default="EXACT",
+        description="How PRT transfer and SH of order 3 or more are integrated across each strip of the map "
+                    "under a uniform world (the band-1 outputs are the same under either)",
+        items=(("EXACT", "Exact", "Exact in u as well (to about 1e-9): about 10x AO's time on an occluded scene"),
+               ("CENTRE", "Centre", "The strip's centre isoline: error O(1/K^2) (about 1e-4 at K = 128), "
+                                    "about AO's time")))
     glossy_roughness_source: EnumProperty(
         name="Roughness", default="MATERIAL",
         description="Which roughness the Glossy output shades each face with",

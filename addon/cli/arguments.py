@@ -172,7 +172,7 @@ def parser() -> argparse.ArgumentParser:
     from ..image_formats import FORMATS
     from ..outputs import NORMAL_ENCODINGS, REGISTRY
     from ..settings import (ANTIALIASING_MODES, DOMAINS, FOOTPRINTS, IMAGE_LAYOUTS, IMAGE_SOURCES, IRRADIANCE_SPACES,
-                            NORMAL_SPACES, ROUGHNESS_SOURCES, SH_LAYOUTS)
+                            NORMAL_SPACES, ROUGHNESS_SOURCES, SH_LAYOUTS, STRIP_RULES)
 
     p = _Parser(prog="python3 -m addon.batch", description=DESCRIPTION, epilog=_EPILOG,
                 formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -292,6 +292,12 @@ def parser() -> argparse.ArgumentParser:
                    help="how sh is stored: Sloan's real SH in Blender's axes (any order), Unity's "
                         "SphericalHarmonicsL2 or Unreal's FSHVectorRGB3 (order 3), Godot's packed L1 (order 2); "
                         "default sloan")
+    p.add_argument("--strip-rule", dest="strip_rule", default=None, metavar="exact|centre",
+                   type=_choice(_identifiers(STRIP_RULES)),
+                   help="how transfer, transfer_cosine and sh of order 3+ are integrated across each strip under "
+                        "a uniform world: exact (exact in u too, about 10x AO's time on an occluded scene) or "
+                        "centre (the strip's centre isoline, error O(1/K^2), about AO's time); band-1 outputs are "
+                        "the same under either (default exact)")
     p.add_argument("--glossy-roughness-from", dest="glossy_roughness_source", default=None, metavar="material|setting",
                    type=_choice(_identifiers(ROUGHNESS_SOURCES)),
                    help="glossy: each face's material roughness (Principled or Glossy BSDF), or --glossy-roughness "
@@ -386,6 +392,7 @@ SETTING_FLAGS = {
     "transparency": "--transparency",
     "sh_bands": "--sh-order",
     "sh_layout": "--sh-layout",
+    "strip_rule": "--strip-rule",
     "glossy_roughness_source": "--glossy-roughness-from",
     "glossy_roughness": "--glossy-roughness",
 }
