@@ -7,7 +7,8 @@ contour cuts is integrated exactly in u too), for all their bands, 0 and 1 inclu
 moments, ``ShArrays.exact``). The band-1 outputs (ao, bent_normal, irradiance, vector_irradiance,
 sh1) keep the default strip rule bit for bit, in the same pass, and so does ``sh`` with 2 bands
 (``sh1`` bit for bit). Under an environment map (the world-frame tables) every output keeps the
-default rule: the exact rule is the tangent frame's.
+default rule: the exact rule is the tangent frame's. The user's ``strip_rule`` "centre" gives them
+the default rule too (about AO's cost, O(1/K^2) in u; bit for bit what they were before the exact rule).
 
 How many bands a pass integrates: the most any of its outputs needs (``Output.sh_bands`` of the
 registry for the requested order N: ``sh`` and ``transfer`` N, ``transfer_cosine`` N + 1); the

@@ -7,8 +7,8 @@ passes the other on the command line, and checks what ``batch.resolve_properties
 the flag wins, the scene's value is used without it, the default without both.  Blender's own
 settings that stand in for ours (Cycles' bake margin, target, selected to active; the render
 threads) are checked where the file set neither.  A few bakes through the real CLI check that
-flags that were refused before (``--texel-footprint``) reach the engine, and ``--help`` lists
-every flag.
+flags that were refused before (``--texel-footprint``) and ``--strip-rule`` reach the engine, and
+``--help`` lists every flag.
 """
 from __future__ import annotations
 
@@ -17,11 +17,12 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 bpy = pytest.importorskip("bpy")
 
-from addon import batch  # noqa: E402
+from addon import batch, exr  # noqa: E402
 from addon.blender.props import SILHOUETTE_BAKE_PG_settings  # noqa: E402
 from addon.outputs import names  # noqa: E402
 from addon.settings import BakeSettings  # noqa: E402
@@ -249,3 +250,28 @@ def test_bad_values_are_refused_with_one_line(saved_scene, tmp_path):
         result = cli(saved_scene, *arguments, "--out", tmp_path / "out")
         assert result.returncode == 2, (arguments, result.stderr)
         assert message in result.stderr.splitlines()[-1], (arguments, result.stderr)
+
+
+def test_the_strip_rule_reaches_the_core_and_bad_values_are_refused(saved_scene, tmp_path):
+    """--strip-rule (issue 29): PRT transfer of order 3 of the ground under the box, once per rule;
+    the rules differ where the box's contour cuts the strips, and the report says which was set."""
+    baked = {}
+    for rule in ("centre", "exact"):
+        out = tmp_path / rule
+        result = cli(saved_scene, "--objects", "Ground", "--outputs", "transfer", "--sh-order", "3", "--size", "8",
+                     "--margin", "0", "--resolution", "16", "--strip-rule", rule, "--out", out)
+        assert result.returncode == 0, result.stderr
+        report = json.loads((out / "report.json").read_text())
+        assert report["settings"]["sources"]["strip_rule"] == "--strip-rule"
+        assert report["settings"]["properties"]["strip_rule"] == rule.upper()
+        plan = " ".join(report["plan"]["lines"])
+        assert ("centre isoline" in plan) == (rule == "centre"), plan
+        baked[rule], channels = exr.read_exr(out / "Ground.transfer.exr")
+        assert "L22" in channels
+    difference = np.abs(baked["centre"].astype(np.float64) - baked["exact"]).max()
+    print(f"Ground's transfer, centre against exact: max difference {difference:.2e}")
+    assert difference > 1e-5
+
+    result = cli(saved_scene, "--strip-rule", "fast", "--out", tmp_path / "bad")
+    assert result.returncode == 2
+    assert "choose from exact, centre" in result.stderr.splitlines()[-1], result.stderr

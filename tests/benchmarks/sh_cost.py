@@ -9,8 +9,10 @@ points). For each order N (bands 0 .. N-1) the ``sh`` output is integrated on on
 - lit by lamps alone (a sun of 5 degrees and a rectangle lamp, a black world),
 - and the ``transfer`` output (PRT vectors) under the uniform sky,
 
-and the time per point (the fastest of a few rounds) is set against order 2, which is ``sh1``:
-the moments alone; AO alone under the uniform sky is timed too. The paper's claim (AO, direct
+the uniform-sky cases under both strip rules (``strip_rule``: "exact", the default, exact in u;
+"centre", each strip's centre isoline, O(1/K^2) in u), and the time per point (the fastest of a
+few rounds) is set against order 2 of its case (for ``sh``, order 2 is ``sh1``: the moments alone,
+under either rule) and against AO alone under the uniform sky, timed in the same run. The paper's claim (AO, direct
 light and PRT vectors cost about the same) is the ratio at order 3 or 4; the table shows where the
 per-isoline work of many bands starts to show. Everything is measured in this run, interleaved order by order.
 """
@@ -98,9 +100,14 @@ def main(argv=None) -> int:
     lamps = [Sun(direction=(-0.3, -0.2, -1.0), strength=3.0, angle=math.radians(5)),
              AreaLight((0.3 * size, 0.2 * size, 1.5 * size), power=100.0, shape="RECTANGLE", size=0.4 * size,
                        size_y=0.2 * size)]
-    cases = {"uniform sky": {"environment": (0.5, 0.6, 0.8)}, "HDR sky": {"environment": sky},
+    uniform = (0.5, 0.6, 0.8)
+    cases = {"uniform sky, exact": {"environment": uniform},
+             "uniform sky, centre": {"environment": uniform, "strip_rule": "centre"},
+             "HDR sky": {"environment": sky},
              "lamps only": {"environment": (0, 0, 0), "lights": lamps},
-             "transfer, uniform sky": {"environment": (0.5, 0.6, 0.8), "outputs": ("transfer",)}}
+             "transfer, uniform sky, exact": {"environment": uniform, "outputs": ("transfer",)},
+             "transfer, uniform sky, centre": {"environment": uniform, "outputs": ("transfer",),
+                                               "strip_rule": "centre"}}
     print(f"# SH order against band 1: {name} ({triangles:,} triangles) on a ground plane, {len(points):,} points, "
           f"K = {args.resolution}, one thread, the fastest of {args.repeats} rounds")
     print(f"# {platform.machine()}, {os.cpu_count()} cores, {time.strftime('%Y-%m-%d')}, load {os.getloadavg()[0]:.1f}")
@@ -110,9 +117,9 @@ def main(argv=None) -> int:
             table[case][order] = seconds_per_point(scene, points, normals, order, args.repeats,
                                                    resolution=args.resolution, **kwargs)
     ao, _ = seconds_per_point(scene, points, normals, 2, args.repeats, resolution=args.resolution,
-                              outputs=("ao",), environment=(0.5, 0.6, 0.8))
+                              outputs=("ao",), environment=uniform)
     print(f"# AO alone, uniform sky: {ao * 1e6:.1f} us / point")
-    print("| order (bands) | " + " | ".join(f"{case}: us / point (x order 2)" for case in cases)
+    print("| order (bands) | " + " | ".join(f"{case}: us / point (x order 2, x AO)" for case in cases)
           + " | HDR sky's set-up (one point), s |")
     print("| --- | " + " | ".join("---" for _ in cases) + " | --- |")
     for order in ORDERS:
@@ -120,8 +127,13 @@ def main(argv=None) -> int:
         for case in cases:
             seconds, _ = table[case][order]
             base, _ = table[case][2]
-            cells.append(f"{seconds * 1e6:.1f} ({seconds / base:.2f}x)")
+            cells.append(f"{seconds * 1e6:.1f} ({seconds / base:.2f}x, {seconds / ao:.2f}x)")
         print(f"| {order} (0-{order - 1}) | " + " | ".join(cells) + f" | {table['HDR sky'][order][1]:.2f} |")
+    print("# exact against centre, same run (x):")
+    for order in ORDERS:
+        sh, transfer = ((table[f"{kind}, exact"][order][0] / table[f"{kind}, centre"][order][0])
+                        for kind in ("uniform sky", "transfer, uniform sky"))
+        print(f"#   order {order}: sh {sh:.2f}x, transfer {transfer:.2f}x")
     return 0
 
 
