@@ -336,7 +336,7 @@ class Scene:
         lists (bands, points) per pass). `sh_layout` stores "sh" in an engine's layout
         (addon/sh_layouts.py: "UNITY", "UNREAL" of order 3, "GODOT" of order 2). `strip_rule`:
         "exact" (transfer, transfer_cosine and sh of 3 bands or more under a uniform world are exact
-        in u too; about 10x AO's time on an occluded scene) or "centre" (each strip's centre isoline,
+        in u too; about 13x AO's time on an occluded scene) or "centre" (each strip's centre isoline,
         error O(1/K^2), about AO's time); the band-1 outputs are the same under either.
 
         With `return_moments`, the result also has "moments": {output: the ``addon.outputs.Moments``

@@ -324,9 +324,9 @@ def sh_plan_lines(settings) -> list[str]:
     if getattr(settings, "strip_rule", "EXACT") == "CENTRE":
         return [line, f"{', '.join(exact)} on each strip's centre isoline in u, as set (Strip Rule Centre: "
                       "about AO's time, error O(1/K^2), about 1e-4 at K = 128 where a contour cuts a strip; "
-                      "Exact is exact in u at about 10x the time)"]
+                      "Exact is exact in u at about 13x the time)"]
     return [line, f"{', '.join(exact)} exact in u as well under a uniform world (the exact strip rule, all "
-                  "bands: about 10x AO's time on a detailed mesh, Strip Rule Centre is about AO's; the band-1 "
+                  "bands: about 13x AO's time on a detailed mesh, Strip Rule Centre is about AO's; the band-1 "
                   "outputs keep the default rule)"]
 
 

@@ -113,7 +113,7 @@ class BakeSettings:
     - ``sh_layout``: how ``sh`` is stored (``addon/sh_layouts.py``): ``"SLOAN"`` (Blender's world
       axes, Sloan's normalisation), ``"UNITY"`` or ``"UNREAL"`` (order 3), ``"GODOT"`` (order 2).
     - ``strip_rule``: how ``transfer``, ``transfer_cosine`` and ``sh`` of order 3 or more are
-      integrated in u under a uniform world: ``"EXACT"`` (exact in u too; about 10x AO's time on an
+      integrated in u under a uniform world: ``"EXACT"`` (exact in u too; about 13x AO's time on an
       occluded scene) or ``"CENTRE"`` (each strip's centre isoline, error O(1/K^2), about AO's
       time). The band-1 outputs are the same under either.
     - ``glossy_roughness_source``: ``"MATERIAL"`` (each face's material: its Principled or Glossy

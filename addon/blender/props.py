@@ -190,7 +190,7 @@ class SILHOUETTE_BAKE_PG_settings(bpy.types.PropertyGroup):
         name="Strip Rule", default="EXACT",
         description="How PRT transfer and SH of order 3 or more are integrated across each strip of the map "
                     "under a uniform world (the band-1 outputs are the same under either)",
-        items=(("EXACT", "Exact", "Exact in u as well (to about 1e-9): about 10x AO's time on an occluded scene"),
+        items=(("EXACT", "Exact", "Exact in u as well (to about 1e-9): about 13x AO's time on an occluded scene"),
                ("CENTRE", "Centre", "The strip's centre isoline: error O(1/K^2) (about 1e-4 at K = 128), "
                                     "about AO's time")))
     glossy_roughness_source: EnumProperty(

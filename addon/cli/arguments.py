@@ -295,7 +295,7 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--strip-rule", dest="strip_rule", default=None, metavar="exact|centre",
                    type=_choice(_identifiers(STRIP_RULES)),
                    help="how transfer, transfer_cosine and sh of order 3+ are integrated across each strip under "
-                        "a uniform world: exact (exact in u too, about 10x AO's time on an occluded scene) or "
+                        "a uniform world: exact (exact in u too, about 13x AO's time on an occluded scene) or "
                         "centre (the strip's centre isoline, error O(1/K^2), about AO's time); band-1 outputs are "
                         "the same under either (default exact)")
     p.add_argument("--glossy-roughness-from", dest="glossy_roughness_source", default=None, metavar="material|setting",
