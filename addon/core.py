@@ -86,6 +86,7 @@ from .core_library import thread_pool as _pool
 from .native_pass import SAMPLE_BLOCK, Cancelled, coherent_order
 from .native_pass import NativePass as _NativePass
 from .outputs import SH_Y00, SH_Y1
+from .pass_results import fill_radiance_moments, place_moments, place_outputs
 
 __all__ = ["Scene", "Cancelled", "CoreLibraryError", "OUTPUTS", "library_version", "library_path", "SH_Y00",
            "SH_Y1"]
@@ -415,9 +416,10 @@ class Scene:
                                      sh)
             pass_moments = self._moments(pass_outputs, pass_normals, geometry, radiance,
                                          env if kind == "uniform" else None, lamp_moments, sh, job, rows)
-            _place(result, {name: registry.REGISTRY[name].derive(pass_moments) for name in pass_outputs}, rows, count)
+            derived = {name: registry.REGISTRY[name].derive(pass_moments) for name in pass_outputs}
+            place_outputs(result, derived, rows, count)
             if return_moments:
-                _place_moments(moments, pass_outputs, pass_moments, rows, count)
+                place_moments(moments, pass_outputs, pass_moments, rows, count)
             path = "world-frame tables" if textured else "tangent-frame closed form"
             within = f" within {pass_bound:g} ({', '.join(pass_outputs)})" if pass_bound < math.inf else ""
             if lamps.count:
@@ -433,7 +435,7 @@ class Scene:
                 if rows is None:
                     result["stats"] = counters
                 else:
-                    _place(result.setdefault("stats", {}), counters, rows, count)
+                    place_outputs(result.setdefault("stats", {}), counters, rows, count)
         elapsed = time.perf_counter() - started
         result = {name: result[name] for name in wanted} | ({"stats": result["stats"]} if "stats" in result else {})
         if return_moments:
@@ -605,7 +607,7 @@ class Scene:
         world and from the lamps; the SH bands beyond 1), from which the registry derives every output."""
         moments = registry.Moments(normal=n, solid_angle=geometry[:, 0], first_moment=geometry[:, 1:4])
         if registry.radiance(wanted):
-            _radiance_moments(moments, radiance, colour, lamps)
+            fill_radiance_moments(moments, radiance, colour, lamps)
         if job is not None:
             moments.sh_bands, moments.sh_layout = job.sh_bands, job.sh_layout
             moments.sh_visibility = sh_moments.visibility(moments, sh)
@@ -615,28 +617,6 @@ class Scene:
                 moments.roughness = job.roughness if rows is None else job.roughness[rows]
                 moments.glossy_bands = job.glossy_bands if rows is None else job.glossy_bands[rows]
         return moments
-
-
-def _place(result: dict, derived: dict, rows, count: int) -> None:
-    """Puts one pass's outputs into the result: whole, or (a pass over some points) at its rows."""
-    for name, values in derived.items():
-        if rows is None:
-            result[name] = values
-            continue
-        if name not in result:
-            result[name] = np.zeros((count,) + values.shape[1:], values.dtype)
-        result[name][rows] = values
-
-
-def _place_moments(records: dict, outputs, moments, rows, count: int) -> None:
-    """return_moments: one pass's record for its outputs, whole or (a pass over some points) at
-    its rows of a record over all of them."""
-    if rows is None:
-        records.update(dict.fromkeys(outputs, moments))
-        return
-    if outputs[0] not in records:
-        records.update(dict.fromkeys(outputs, registry.Moments.zeros(count)))
-    records[outputs[0]].put_rows(moments, rows)
 
 
 class _NativePasses:
@@ -700,30 +680,6 @@ class Integration:
 
     def __del__(self):
         self.close()
-
-
-def _radiance_moments(moments, radiance, colour, lamps) -> None:
-    """Fills in the radiance moments: the world's (from the tables, or a uniform colour times the
-    visibility moments), plus the lamps'."""
-    n, solid_angle, first_moment = moments.normal, moments.solid_angle, moments.first_moment
-    if radiance is not None:
-        moment0 = radiance[:, 0::4]                                   # (Q, 3)
-        moment1 = np.stack([radiance[:, 4 * c + 1:4 * c + 4] for c in range(3)], axis=1)  # (Q, 3, 3)
-        irradiance = np.einsum("qcj,qj->qc", moment1, n) / math.pi
-    else:
-        moment0 = solid_angle[:, None] * colour[None, :]
-        moment1 = colour[None, :, None] * first_moment[:, None, :]
-        # colour x (n . first moment / pi): the cosine-weighted fraction first, so a huge colour
-        # cannot overflow on the way.
-        irradiance = colour[None, :] * (np.einsum("qj,qj->q", n, first_moment) / math.pi)[:, None]
-    if lamps is not None:
-        lamp0 = lamps[:, 0::4]
-        lamp1 = np.stack([lamps[:, 4 * c + 1:4 * c + 4] for c in range(3)], axis=1)
-        moment0 = moment0 + lamp0
-        moment1 = moment1 + lamp1
-        irradiance = irradiance + np.einsum("qcj,qj->qc", lamp1, n) / math.pi
-        moments.lamp_radiance, moments.lamp_first_radiance = lamp0, lamp1
-    moments.radiance, moments.first_radiance, moments.irradiance = moment0, moment1, irradiance
 
 
 def _pass_progress(progress, offset: int, total: int):
