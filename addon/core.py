@@ -77,7 +77,7 @@ __all__ = ["Scene", "Cancelled", "CoreLibraryError", "OUTPUTS", "library_version
 #: The outputs (``addon/outputs.py``'s registry, which says how each is derived from the moments).
 OUTPUTS = registry.names()
 
-_ABI_VERSION = 8  # SB_ABI_VERSION of native/include/silhouette/silhouette.h this binding speaks
+_ABI_VERSION = 9  # SB_ABI_VERSION of native/include/silhouette/silhouette.h this binding speaks
 _POINT_STATS_FIELDS = 10
 _RADIANCE_MOMENTS = 12
 _LIGHT_MOMENTS = 12
@@ -190,6 +190,7 @@ def _declare(lib) -> None:
     c_int64_p = ctypes.POINTER(ctypes.c_int64)
     c_int32_p = ctypes.POINTER(ctypes.c_int32)
     c_float_p = ctypes.POINTER(ctypes.c_float)
+    c_uint8_p = ctypes.POINTER(ctypes.c_uint8)
     status_p = ctypes.POINTER(_Status)
     vp = ctypes.c_void_p
     signatures = {
@@ -221,6 +222,8 @@ def _declare(lib) -> None:
                               c_int32_p, status_p], ctypes.c_int32),
         "sb_integrate_sh": ([vp, vp, ctypes.c_int64, c_double_p, c_double_p, c_double_p, c_double_p, c_double_p,
                              c_double_p, c_double_p, c_double_p, c_int32_p, status_p], ctypes.c_int32),
+        "sb_margin_walk": ([c_uint8_p, c_int32_p, ctypes.c_int32, ctypes.c_int32, ctypes.c_int32, c_uint8_p,
+                            status_p], ctypes.c_int32),
     }
     for name, (argtypes, restype) in signatures.items():
         function = getattr(lib, name)
@@ -263,6 +266,26 @@ def library_version() -> str:
 def library_path() -> str:
     """The file the native library was loaded from."""
     return _load_library()._name
+
+
+def margin_walk(covered: np.ndarray, owner: np.ndarray, margin: int) -> np.ndarray:
+    """Blender's Adjacent Faces margin walk (``addon/margins.py``) over an image: ``covered`` (H, W)
+    bool (the baked texels), ``owner`` (H, W) their polygons (< 0 for none), ``margin`` texels.
+    Returns (H, W) uint8: for each empty texel the walk reached, the index into
+    ``margins.DIRECTIONS`` of the step that reached it (it came from the texel minus that step);
+    255 elsewhere.  One byte a texel and the walk's heap: no per-texel Python."""
+    covered = np.ascontiguousarray(covered, dtype=bool)
+    owner = np.ascontiguousarray(owner, dtype=np.int32)
+    if covered.ndim != 2 or owner.shape != covered.shape:
+        raise ValueError(f"covered and owner must be (H, W) images of one shape, got {covered.shape} and "
+                         f"{owner.shape}")
+    height, width = covered.shape
+    direction = np.empty((height, width), np.uint8)
+    status = _Status()
+    _load_library().sb_margin_walk(_ptr(covered.view(np.uint8), ctypes.c_uint8), _ptr(owner, ctypes.c_int32),
+                                   width, height, int(margin), _ptr(direction, ctypes.c_uint8), ctypes.byref(status))
+    _check(status, "margin walk")
+    return direction
 
 
 def _check(status: _Status, what: str) -> None:

@@ -32,10 +32,12 @@ this one does; both then mirror across the same edge.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
-from .texels import extend_margin
+from . import core
+from .texels import extend_margin, margin_passes
 
 MARGIN_TYPES = ("ADJACENT_FACES", "EXTEND")
 #: Blender's walk directions (dx, dy) and their lengths (2 along an axis, 3 along a diagonal).
@@ -43,6 +45,8 @@ DIRECTIONS = ((-1, 0), (-1, -1), (0, -1), (1, -1), (1, 0), (1, 1), (0, 1), (-1, 
 LENGTHS = (2, 3, 2, 3, 2, 3, 2, 3)
 #: Look-ups followed from polygon to polygon before giving up (Blender's maxPolygonSteps).
 POLYGON_STEPS = 3
+#: ``core.margin_walk``'s mark of a texel the walk did not reach.
+UNREACHED = 255
 #: How often margin texels that read other margin texels are read again.
 READ_PASSES = 4
 #: Blender's half-texel shift of UVs to texel coordinates (with its 0.001 against aligned edges).
@@ -69,11 +73,11 @@ class UVTopology:
             object.__setattr__(self, name, np.asarray(getattr(self, name), dtype=np.int64))
         object.__setattr__(self, "loop_uvs", np.asarray(self.loop_uvs, dtype=np.float64))
 
-    @property
+    @cached_property
     def loop_polygon(self) -> np.ndarray:
         return np.repeat(np.arange(len(self.polygon_start)), self.polygon_size)
 
-    @property
+    @cached_property
     def next_loop(self) -> np.ndarray:
         """Each corner's successor in its polygon."""
         loops = np.arange(len(self.loop_edges))
@@ -81,7 +85,7 @@ class UVTopology:
         start, size = self.polygon_start[polygon], self.polygon_size[polygon]
         return start + (loops - start + 1) % size
 
-    @property
+    @cached_property
     def partner(self) -> np.ndarray:
         """Each corner's partner over its edge: the other corner that uses the mesh edge (Blender
         pairs the first two corners of an edge), -1 on a boundary."""
@@ -100,37 +104,203 @@ class UVTopology:
 
 class MarginPlan:
     """The margin of one texture set, worked out once from its coverage and applied to each of
-    its images (:func:`plan`)."""
+    its images (:func:`plan`).  An Adjacent Faces plan holds only its margin texels (sorted flat
+    indices) and their look-ups, and applies itself to them alone: its memory follows the margin
+    (about the islands' outline times ``margin``), not the image."""
 
     def __init__(self, mask: np.ndarray, margin: int, margin_type: str, look_ups=None):
         self.mask = np.asarray(mask, dtype=bool)
         self.margin = int(margin)
         self.margin_type = margin_type
-        self.look_ups = look_ups        # ADJACENT_FACES: (reached (H, W), hit texels, destinations)
-        _, self.filled = self._finish(np.zeros(self.mask.shape + (1,)))
+        self.look_ups = look_ups        # ADJACENT_FACES: MarginLookUps
+        if self.margin_type == "EXTEND" or self.look_ups is None:
+            _, self.filled = self._extend(np.zeros(self.mask.shape + (1,)))
+        else:
+            texels, _ = self._adjacent(None, 1)
+            self.filled = self.mask.copy()
+            self.filled.ravel()[texels] = True
 
     def apply(self, image: np.ndarray) -> np.ndarray:
         """``image`` (H, W, C), valid where the mask is, with its margin filled (zero elsewhere)."""
-        return self._finish(np.asarray(image, dtype=np.float64))[0].astype(np.result_type(image.dtype, np.float32))
-
-    def _finish(self, image: np.ndarray):
+        dtype = np.result_type(image.dtype, np.float32)
         if self.margin_type == "EXTEND" or self.look_ups is None:
-            out, grown = extend_margin(image, self.mask, self.margin)
-            out[~grown] = 0.0
-            return out, grown
-        height, width = self.mask.shape
-        reached, hit, where = self.look_ups
-        before, _ = extend_margin(image, self.mask, 2)               # step 2 (zero beyond the two rings)
-        values = _read_in_row_order(before.reshape(height * width, -1), hit, where, width, height)   # step 5
-        # The last EXTEND fills the texels whose look-up failed; Blender counts the texels the walk did
-        # not reach as filled there (with what the image holds: nothing), so they take part as zeros.
-        filled = self.mask.ravel() | ~reached.ravel()
-        filled[hit] = True
-        values[~reached.ravel() & ~self.mask.ravel()] = 0.0
-        out, grown = extend_margin(values.reshape(height, width, -1), filled.reshape(height, width), self.margin)
-        grown &= reached | self.mask
+            return self._extend(np.asarray(image, dtype=np.float64))[0].astype(dtype)
+        out = np.zeros(image.shape, dtype)
+        out[self.mask] = image[self.mask]
+        texels, values = self._adjacent(image, image.shape[2])
+        out.reshape(-1, image.shape[2])[texels] = values
+        return out
+
+    def apply_in_place(self, image: np.ndarray) -> None:
+        """As :meth:`apply`, written into ``image`` (H, W, C) itself (a view of a larger buffer
+        will do): the margin's texels only are computed, no copy of the image is made."""
+        if self.margin_type == "EXTEND" or self.look_ups is None:
+            image[...] = self.apply(image)
+            return
+        texels, values = self._adjacent(image, image.shape[2])
+        np.copyto(image, 0, where=~self.filled[..., None])
+        rows, columns = np.divmod(texels, self.mask.shape[1])
+        image[rows, columns] = values
+
+    def _extend(self, image: np.ndarray):
+        out, grown = extend_margin(image, self.mask, self.margin)
         out[~grown] = 0.0
         return out, grown
+
+    def _adjacent(self, image, channels: int):
+        """(flat indices of the margin texels filled, ascending; their (N, C) float64 values): the
+        values main's dense steps 2 and 5 give them, computed for these texels alone.  ``image``
+        None: zeros (for the filled mask)."""
+        height, width = self.mask.shape
+        look_ups = self.look_ups
+        state = _ImageState(image, self.mask, channels)
+        # Step 2: two rings of EXTEND (what the look-ups read where they fall just outside an island).
+        padded = _padded(self.mask)
+        for candidates, mean in margin_passes(padded.ravel(), width, height, _outline(padded, width), 2,
+                                              state.read_padded):
+            state.extend.add(_unpad(candidates, width), mean)
+        # Step 5: each margin texel reads its bilinear value, in row order.
+        hit_values = state.read(look_ups.hit)
+        for _ in range(READ_PASSES):
+            new = np.empty_like(hit_values)
+            for first in range(0, len(look_ups.hit), CHUNK):
+                rows = slice(first, first + CHUNK)
+                new[rows] = _bilinear(state, look_ups.hit, hit_values, np.arange(first, first + len(new[rows])),
+                                      look_ups.where[rows], width, height)
+            if np.array_equal(new, hit_values):
+                break
+            hit_values = new
+        # The last EXTEND fills the texels whose look-up failed; Blender counts the texels the walk did
+        # not reach as filled there (with what the image holds: nothing), so they take part as zeros.
+        state.finish(look_ups.reached, look_ups.hit, hit_values)
+        missed = np.setdiff1d(look_ups.reached, look_ups.hit, assume_unique=True)
+        padded[1:-1, 1:-1] = True
+        flat = padded.ravel()
+        flat[_pad(missed, width)] = False
+        newest = np.unique((_pad(missed, width)[:, None] + np.array([-1, 1, -width - 2, width + 2])).ravel())
+        newest = newest[flat[newest]]
+        grown_texels, grown_values = [], []
+        for candidates, mean in margin_passes(flat, width, height, newest, self.margin, state.read_padded):
+            texels = _unpad(candidates, width)
+            state.grown.add(texels, mean)
+            grown_texels.append(texels)
+            grown_values.append(mean)
+        texels = np.concatenate([look_ups.hit, *grown_texels])
+        values = np.concatenate([hit_values, *grown_values]) if len(texels) else np.zeros((0, channels))
+        order = np.argsort(texels, kind="stable")
+        return texels[order], values[order]
+
+
+@dataclass(frozen=True)
+class MarginLookUps:
+    """An Adjacent Faces plan's texels (flat indices, ascending): those the walk reached, those of
+    them whose look-up landed (``hit``) and where they read (``where`` (N, 2), texel coordinates)."""
+
+    reached: np.ndarray
+    hit: np.ndarray
+    where: np.ndarray
+
+
+#: Texels looked up and read per numpy pass (bounds the temporaries of a large map's margin).
+CHUNK = 1 << 18
+
+
+class _SparseValues:
+    """Values (N, C) float64 at some texels (flat indices), added in batches, read by searchsorted."""
+
+    def __init__(self, channels: int):
+        self.keys = np.zeros(0, np.int64)
+        self.values = np.zeros((0, channels))
+
+    def add(self, keys: np.ndarray, values: np.ndarray) -> None:
+        keys = np.concatenate([self.keys, keys])
+        values = np.concatenate([self.values, values])
+        order = np.argsort(keys, kind="stable")
+        self.keys, self.values = keys[order], values[order]
+
+    def find(self, texels: np.ndarray):
+        """(held (n,) bool, their rows in ``values`` (valid where held))."""
+        return _find(self.keys, texels)
+
+
+def _find(keys: np.ndarray, texels: np.ndarray):
+    """Which of ``texels`` are in ``keys`` (ascending), and where (valid where they are)."""
+    if not len(keys):
+        return np.zeros(len(texels), bool), np.zeros(len(texels), np.int64)
+    at = np.minimum(np.searchsorted(keys, texels), len(keys) - 1)
+    return keys[at] == texels, at
+
+
+class _ImageState:
+    """What main's dense float64 image held at each texel as the margin's steps went, read at any
+    texels without making that image: the baked image, then the two EXTEND rings over it, then
+    (``finish``) the look-ups' values, zero where the walk did not reach, and the last EXTEND's."""
+
+    def __init__(self, image, mask: np.ndarray, channels: int):
+        self.image, self.mask, self.channels = image, mask, channels
+        self.width = mask.shape[1]
+        self.extend, self.grown = _SparseValues(channels), _SparseValues(channels)
+        self.final = None
+
+    def _image_at(self, texels: np.ndarray) -> np.ndarray:
+        if self.image is None:
+            return np.zeros((len(texels), self.channels))
+        rows, columns = np.divmod(texels, self.width)
+        return np.asarray(self.image[rows, columns], dtype=np.float64)
+
+    def read(self, texels: np.ndarray) -> np.ndarray:
+        """(n, C) the values at ``texels`` (flat indices of the image)."""
+        texels = np.asarray(texels, np.int64)
+        out = self._image_at(texels)
+        held, at = self.extend.find(texels)
+        out[held] = self.extend.values[at[held]]
+        if self.final is not None:
+            reached, hit, hit_values = self.final
+            is_reached, _ = _find(reached, texels)
+            out[~is_reached & ~self.mask.ravel()[texels]] = 0.0
+            held, at = _find(hit, texels)
+            out[held] = hit_values[at[held]]
+            held, at = self.grown.find(texels)
+            out[held] = self.grown.values[at[held]]
+        return out
+
+    def read_padded(self, neighbours: np.ndarray) -> np.ndarray:
+        """(Q, 8, C) the values at padded texels ``neighbours`` (Q, 8) (the frame reads 0)."""
+        texels = _unpad(neighbours.ravel(), self.width)
+        inside = texels >= 0
+        out = np.zeros((len(texels), self.channels))
+        out[inside] = self.read(texels[inside])
+        return out.reshape(neighbours.shape + (self.channels,))
+
+    def finish(self, reached: np.ndarray, hit: np.ndarray, hit_values: np.ndarray) -> None:
+        self.final = (reached, hit, hit_values)
+
+
+def _padded(mask: np.ndarray) -> np.ndarray:
+    """``mask`` in a frame of one texel (``texels.margin_passes``' layout), (H + 2, W + 2)."""
+    padded = np.zeros((mask.shape[0] + 2, mask.shape[1] + 2), bool)
+    padded[1:-1, 1:-1] = mask
+    return padded
+
+
+def _outline(padded: np.ndarray, width: int) -> np.ndarray:
+    """Flat padded indices of the set texels of ``padded`` with an unset 4-neighbour."""
+    inner = padded[1:-1, 1:-1]
+    edge = inner & ~(padded[:-2, 1:-1] & padded[2:, 1:-1] & padded[1:-1, :-2] & padded[1:-1, 2:])
+    return _pad(np.flatnonzero(edge), width)
+
+
+def _pad(texels: np.ndarray, width: int) -> np.ndarray:
+    rows, columns = np.divmod(np.asarray(texels, np.int64), width)
+    return (rows + 1) * (width + 2) + columns + 1
+
+
+def _unpad(padded: np.ndarray, width: int) -> np.ndarray:
+    """Flat image indices of padded ones (-1 on the frame)."""
+    rows, columns = np.divmod(np.asarray(padded, np.int64), width + 2)
+    rows, columns = rows - 1, columns - 1
+    frame = (columns < 0) | (columns >= width) | (rows < 0)
+    return np.where(frame, -1, rows * width + columns)
 
 
 def plan(mask: np.ndarray, margin: int, margin_type: str, owner: np.ndarray | None = None,
@@ -146,12 +316,18 @@ def plan(mask: np.ndarray, margin: int, margin_type: str, owner: np.ndarray | No
     if owner is None or topology is None:
         raise ValueError("the adjacent-faces margin needs the texels' polygons and the mesh's UV topology")
     height, width = mask.shape
-    owner = np.where(mask, np.asarray(owner, dtype=np.int64).reshape(height, width), -1)
-    source = _walk(owner, mask, margin)
-    reached = source >= 0
-    todo = np.flatnonzero(reached.ravel())
-    found, dest = _look_up(todo, source.ravel()[todo], owner, topology, uv_origin, width, height)
-    return MarginPlan(mask, margin, margin_type, (reached, todo[found], dest[found]))
+    owner = np.asarray(owner).reshape(height, width)
+    reached, source = _walk(owner, mask, margin)
+    hits, wheres = [], []
+    for first in range(0, len(reached), CHUNK):
+        texels = reached[first:first + CHUNK]
+        found, dest = _look_up(texels, source[first:first + CHUNK], owner, mask, topology, uv_origin, width,
+                               height)
+        hits.append(texels[found])
+        wheres.append(dest[found])
+    hit = np.concatenate(hits) if hits else np.zeros(0, np.int64)
+    where = np.concatenate(wheres) if wheres else np.zeros((0, 2))
+    return MarginPlan(mask, margin, margin_type, MarginLookUps(reached, hit, where))
 
 
 def fill(image: np.ndarray, mask: np.ndarray, margin: int, margin_type: str, owner: np.ndarray | None = None,
@@ -162,125 +338,29 @@ def fill(image: np.ndarray, mask: np.ndarray, margin: int, margin_type: str, own
     return margin_plan.apply(image), margin_plan.filled
 
 
-def _read_in_row_order(before: np.ndarray, hit: np.ndarray, where: np.ndarray, width: int, height: int):
-    """The image after each margin texel ``hit`` (flat indices, ascending) has read its bilinear
-    value at ``where``, one after another in row order as Blender writes them: a texel reads the
-    new value of margin texels before it and the old value of those after it."""
-    values = before.copy()
-    order = np.zeros(height * width, np.int64) - 1
-    order[hit] = np.arange(len(hit))
-    for _ in range(READ_PASSES):
-        new = _bilinear(values, before, order, where, width, height)
-        if np.array_equal(new, values[hit]):
-            break
-        values[hit] = new
-    return values
+def _walk(owner: np.ndarray, mask: np.ndarray, margin: int) -> tuple[np.ndarray, np.ndarray]:
+    """(the empty texels the walk reached (flat, ascending), the polygon of the island texel each
+    one's walk starts from).
 
-
-def _walk(owner: np.ndarray, mask: np.ndarray, margin: int) -> np.ndarray:
-    """(H, W) the polygon whose island each empty texel's walk starts from (-1: not reached).
-
-    Blender's Dijkstra exactly, ties included: the texels beside an island are seeded in row
-    order (each with the first direction of DIRECTIONS that has an island texel behind it; note
-    Blender's bound on that texel's row is the image's width), the list is used as a heap without
-    being made one, and texels are popped and relaxed (strictly shorter only) in the order of the
-    C++ standard library's heap operations (:class:`_BinaryHeap`), up to ``2 (margin + 1)``."""
-    height, width = owner.shape
-    free = (~mask).ravel()
-    faces = owner.ravel()
-    distance = np.full(height * width, np.iinfo(np.int64).max, np.int64)
-    previous = np.full(height * width, -1, np.int64)     # the texel a walk came from
-    ys, xs = np.mgrid[0:height, 0:width]
-    seeded = np.zeros((height, width), bool)
-    seed_length = np.zeros((height, width), np.int64)
-    seed_from = np.full((height, width), -1, np.int64)
-    for (dx, dy), length in zip(DIRECTIONS, LENGTHS, strict=True):
-        nx, ny = xs - dx, ys - dy
-        inside = (nx >= 0) & (nx < width) & (ny >= 0) & (ny < width) & (ny < height)
-        behind = np.full((height, width), -1, np.int64)
-        behind[inside] = owner[ny[inside], nx[inside]]
-        new = ~mask & ~seeded & (behind >= 0)
-        seed_length[new], seed_from[new] = length, (ny * width + nx)[new]
-        seeded |= new
-    seeds = np.flatnonzero(seeded.ravel())                 # row order
-    distance[seeds], previous[seeds] = seed_length.ravel()[seeds], seed_from.ravel()[seeds]
-    heap = _BinaryHeap([int(d) for d in distance[seeds]], seeds.tolist())
-    limit = 2 * (margin + 1)
-    steps = [(dx + dy * width, dx, dy, length) for (dx, dy), length in zip(DIRECTIONS, LENGTHS, strict=True)]
-    dist_list, free_list = distance.tolist(), free.tolist()
-    prev_list = previous.tolist()
-    while heap:
-        reach, texel = heap.pop()
-        if reach >= limit:
-            continue
-        x, y = texel % width, texel // width
-        for offset, dx, dy, length in steps:
-            tx, ty = x + dx, y + dy
-            if 0 <= tx < width and 0 <= ty < height:
-                target = texel + offset
-                if free_list[target] and dist_list[target] > reach + length:
-                    dist_list[target] = reach + length
-                    prev_list[target] = texel
-                    heap.push(reach + length, target)
-    previous = np.asarray(prev_list, np.int64)
-    # Follow each reached texel's walk back to the island texel it starts from.
-    source = np.full(height * width, -1, np.int64)
-    reached = np.flatnonzero(previous >= 0)
-    at = previous[reached]
+    Blender's Dijkstra exactly, ties included (``core.margin_walk``, native): the texels beside an
+    island are seeded in row order (each with the first direction of DIRECTIONS that has an island
+    texel behind it; note Blender's bound on that texel's row is the image's width), the list is
+    used as a heap without being made one, and texels are popped and relaxed (strictly shorter
+    only) in the order of the C++ standard library's heap operations, up to ``2 (margin + 1)``.
+    The walk leaves one byte a texel, the direction each texel was reached from; the walks are
+    followed back to their islands here, over the reached texels only."""
+    height, width = mask.shape
+    direction = core.margin_walk(mask, owner, margin).ravel()
+    reached = np.flatnonzero(direction != UNREACHED)
+    steps = np.array([dx + dy * width for dx, dy in DIRECTIONS], np.int64)
+    at = reached - steps[direction[reached]]
+    free = ~mask.ravel()
     while True:
-        pending = free[at]
-        if not pending.any():
+        pending = np.flatnonzero(free[at])
+        if not len(pending):
             break
-        at = np.where(pending, previous[at], at)
-    source[reached] = faces[at]
-    return source.reshape(height, width)
-
-
-class _BinaryHeap:
-    """The C++ standard library's (libstdc++) ``push_heap`` / ``pop_heap`` on a vector, with
-    Blender's comparator (the larger distance is "less": the top is the smallest distance), so
-    that equal distances come out in Blender's order.  The vector need not start as a heap."""
-
-    def __init__(self, keys: list, items: list):
-        self.keys, self.items = keys, items
-
-    def __bool__(self) -> bool:
-        return bool(self.keys)
-
-    def _sift_up(self, hole: int, top: int, key, item) -> None:
-        keys, items = self.keys, self.items
-        parent = (hole - 1) // 2
-        while hole > top and keys[parent] > key:
-            keys[hole], items[hole] = keys[parent], items[parent]
-            hole = parent
-            parent = (hole - 1) // 2
-        keys[hole], items[hole] = key, item
-
-    def push(self, key, item) -> None:
-        self.keys.append(key)
-        self.items.append(item)
-        self._sift_up(len(self.keys) - 1, 0, key, item)
-
-    def pop(self):
-        keys, items = self.keys, self.items
-        last = len(keys) - 1
-        if last > 0:
-            key, item = keys[last], items[last]
-            keys[last], items[last] = keys[0], items[0]
-            # __adjust_heap(first, 0, last, value)
-            hole, child, length = 0, 0, last
-            while child < (length - 1) // 2:
-                child = 2 * (child + 1)
-                if keys[child] > keys[child - 1]:
-                    child -= 1
-                keys[hole], items[hole] = keys[child], items[child]
-                hole = child
-            if length % 2 == 0 and child == (length - 2) // 2:
-                child = 2 * (child + 1)
-                keys[hole], items[hole] = keys[child - 1], items[child - 1]
-                hole = child - 1
-            self._sift_up(hole, 0, key, item)
-        return keys.pop(), items.pop()
+        at[pending] -= steps[direction[at[pending]]]
+    return reached, owner.ravel()[at].astype(np.int64)
 
 
 def _texel_points(topology: UVTopology, loops: np.ndarray, uv_origin, width: int, height: int) -> np.ndarray:
@@ -324,8 +404,8 @@ def _mirror(points: np.ndarray, polygons: np.ndarray, topology: UVTopology, uv_o
     return found, foot + scale[:, None] * normal, other, best
 
 
-def _look_up(texels: np.ndarray, polygons: np.ndarray, owner: np.ndarray, topology: UVTopology, uv_origin,
-             width: int, height: int):
+def _look_up(texels: np.ndarray, polygons: np.ndarray, owner: np.ndarray, mask: np.ndarray, topology: UVTopology,
+             uv_origin, width: int, height: int):
     """(found (N,) bool, destination (N, 2) texel coordinates) of each margin texel (flat index)
     walked from ``polygons``: Blender's lookup_pixel_polygon_neighborhood and its polygon steps."""
     points = np.stack([texels % width, texels // width], axis=1).astype(np.float64)
@@ -357,7 +437,7 @@ def _look_up(texels: np.ndarray, polygons: np.ndarray, owner: np.ndarray, topolo
         ny = np.round(dest[active, 1]).astype(np.int64)
         inside = (nx >= 0) & (nx < width) & (ny >= 0) & (ny < height)
         at = np.full(len(active), -2, np.int64)
-        at[inside] = owner[ny[inside], nx[inside]]
+        at[inside] = np.where(mask[ny[inside], nx[inside]], owner[ny[inside], nx[inside]], -1)
         here = at == other[active]
         landed[active[here]] = True
         again = active[~here]
@@ -371,21 +451,22 @@ def _look_up(texels: np.ndarray, polygons: np.ndarray, owner: np.ndarray, topolo
     return landed, dest
 
 
-def _bilinear(values: np.ndarray, before: np.ndarray, order: np.ndarray, where: np.ndarray, width: int,
-              height: int) -> np.ndarray:
+def _bilinear(state: _ImageState, hit: np.ndarray, hit_values: np.ndarray, reader: np.ndarray, where: np.ndarray,
+              width: int, height: int) -> np.ndarray:
     """Bilinear values at texel coordinates ``where`` (texel (i, j) at (i, j); outside the image
-    counts as 0), the k-th reader taking ``values`` at margin texels written before it (``order``
-    < k) and ``before`` elsewhere."""
+    counts as 0) for the margin texels ``hit[reader]``: the k-th reader takes ``hit_values`` at
+    margin texels written before it (``hit`` index < k) and the image before step 5 elsewhere."""
     x, y = where[:, 0], where[:, 1]
     x0, y0 = np.floor(x).astype(np.int64), np.floor(y).astype(np.int64)
     fx, fy = x - x0, y - y0
-    reader = np.arange(len(where))
-    out = np.zeros((len(where), values.shape[1]))
+    out = np.zeros((len(where), state.channels))
     for dx, dy, w in ((0, 0, (1 - fx) * (1 - fy)), (1, 0, fx * (1 - fy)), (0, 1, (1 - fx) * fy), (1, 1, fx * fy)):
         xi, yi = x0 + dx, y0 + dy
         inside = (xi >= 0) & (xi < width) & (yi >= 0) & (yi < height)
         flat = yi[inside] * width + xi[inside]
-        written = (order[flat] >= 0) & (order[flat] < reader[inside])
-        tap = np.where(written[:, None], values[flat], before[flat])
+        is_hit, at = _find(hit, flat)
+        written = is_hit & (at < reader[inside])
+        tap = state.read(flat)
+        tap[written] = hit_values[at[written]]
         out[inside] += w[inside, None] * tap
     return out

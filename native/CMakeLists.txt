@@ -19,6 +19,7 @@ add_library(silhouette_core SHARED
   src/dual_bvh.cpp
   src/integrator.cpp
   src/lone_search.cpp
+  src/margin_walk.cpp
   src/isoline_filter.cpp
   src/lights.cpp
   src/isolines.cpp

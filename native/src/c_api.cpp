@@ -12,6 +12,7 @@
 
 #include "distance_bound.h"
 #include "integrator.h"
+#include "margin_walk.h"
 #include "scene.h"
 #include "silhouette/silhouette.h"
 #include "surface_point.h"
@@ -473,3 +474,17 @@ int32_t sb_integrate_sh(const sb_integrator* integrator, sb_pool* pool, int64_t 
 }
 
 }  // extern "C"
+
+int32_t sb_margin_walk(const uint8_t* covered, const int32_t* owner, int32_t width, int32_t height,
+                       int32_t margin, uint8_t* direction_out, sb_status* status) {
+    const bool ok = guarded(status, [&] {
+        if (!require(covered && owner && direction_out, status, "covered, owner and direction_out are required"))
+            return;
+        if (!require(width > 0 && height > 0 && int64_t(width) * height < (int64_t(1) << 32), status,
+                     "width and height must be positive, with fewer than 2^32 texels"))
+            return;
+        if (!require(margin >= 1 && margin <= 30000, status, "margin must be in [1, 30000]")) return;
+        sb::margin_walk(covered, owner, width, height, margin, direction_out);
+    });
+    return ok ? 0 : -1;
+}

@@ -56,7 +56,7 @@ typedef struct sb_scene_info {
 
 /// Version of this binary interface: raised whenever a function, struct or array layout changes,
 /// so a binding can refuse a library built from other sources.
-#define SB_ABI_VERSION 8
+#define SB_ABI_VERSION 9
 
 /// Kinds of lamp (sb_light.kind). Each covers a region of the sphere of directions around a shade
 /// point, or (with no extent) a single direction:
@@ -196,6 +196,16 @@ SB_API int32_t sb_integrate_sh(const sb_integrator* integrator, sb_pool* pool, i
                                const double* normals, double* geometry_out, double* radiance_out, double* lights_out,
                                double* sh_geometry_out, double* sh_radiance_out, double* sh_lights_out,
                                int32_t* stats_out, sb_status* status);
+
+/// The walk of Blender's Adjacent Faces bake margin over a UV image of width x height texels
+/// (row-major): `covered` (nonzero where a texel was baked) and `owner` (its polygon, < 0 for none)
+/// in; direction_out (width x height) out: for each empty texel the walk reached, the index (0-7)
+/// of the step that reached it in the order (-1,0) (-1,-1) (0,-1) (1,-1) (1,0) (1,1) (0,1) (-1,1)
+/// (it came from the texel minus that step), 255 elsewhere.  Blender's Dijkstra with its ties, up to
+/// a distance of 2 (margin + 1) in steps of 2 (axis) and 3 (diagonal); see addon/margins.py.
+/// margin in [1, 30000]. Returns 0 or -1.
+SB_API int32_t sb_margin_walk(const uint8_t* covered, const int32_t* owner, int32_t width, int32_t height,
+                              int32_t margin, uint8_t* direction_out, sb_status* status);
 
 #ifdef __cplusplus
 }
