@@ -153,42 +153,47 @@ class MarginPlan:
         None: zeros (for the filled mask)."""
         height, width = self.mask.shape
         look_ups = self.look_ups
-        state = _ImageState(image, self.mask, channels)
         # Step 2: two rings of EXTEND (what the look-ups read where they fall just outside an island).
+        padded = _padded(self.mask)
+        rings = [(_unpad(candidates, width), mean) for candidates, mean in
+                 margin_passes(padded.ravel(), width, height, _outline(padded, width), 2,
+                               lambda neighbours: np.zeros(neighbours.shape + (0,)))]
+        state = _ImageState(image, self.mask, channels, np.union1d(look_ups.reached, np.concatenate(
+            [texels for texels, _ in rings] + [np.zeros(0, np.int64)])))
         padded = _padded(self.mask)
         for candidates, mean in margin_passes(padded.ravel(), width, height, _outline(padded, width), 2,
                                               state.read_padded):
-            state.extend.add(_unpad(candidates, width), mean)
+            state.write(_unpad(candidates, width), mean)
         # Step 5: each margin texel reads its bilinear value, in row order.
-        hit_values = state.read(look_ups.hit)
+        hit_slot = state.slots(look_ups.hit)
+        hit_index = np.full(len(state.region), -1, np.int64)
+        hit_index[hit_slot] = np.arange(len(hit_slot))
+        hit_values = state.values[hit_slot]
         for _ in range(READ_PASSES):
             new = np.empty_like(hit_values)
             for first in range(0, len(look_ups.hit), CHUNK):
                 rows = slice(first, first + CHUNK)
-                new[rows] = _bilinear(state, look_ups.hit, hit_values, np.arange(first, first + len(new[rows])),
+                new[rows] = _bilinear(state, hit_index, hit_values, np.arange(first, first + len(new[rows])),
                                       look_ups.where[rows], width, height)
             if np.array_equal(new, hit_values):
                 break
             hit_values = new
         # The last EXTEND fills the texels whose look-up failed; Blender counts the texels the walk did
         # not reach as filled there (with what the image holds: nothing), so they take part as zeros.
-        state.finish(look_ups.reached, look_ups.hit, hit_values)
+        state.finish(state.slots(look_ups.reached), hit_slot, hit_values)
         missed = np.setdiff1d(look_ups.reached, look_ups.hit, assume_unique=True)
         padded[1:-1, 1:-1] = True
         flat = padded.ravel()
         flat[_pad(missed, width)] = False
         newest = np.unique((_pad(missed, width)[:, None] + np.array([-1, 1, -width - 2, width + 2])).ravel())
         newest = newest[flat[newest]]
-        grown_texels, grown_values = [], []
+        grown = [look_ups.hit]
         for candidates, mean in margin_passes(flat, width, height, newest, self.margin, state.read_padded):
             texels = _unpad(candidates, width)
-            state.grown.add(texels, mean)
-            grown_texels.append(texels)
-            grown_values.append(mean)
-        texels = np.concatenate([look_ups.hit, *grown_texels])
-        values = np.concatenate([hit_values, *grown_values]) if len(texels) else np.zeros((0, channels))
-        order = np.argsort(texels, kind="stable")
-        return texels[order], values[order]
+            state.write(texels, mean)
+            grown.append(texels)
+        texels = np.sort(np.concatenate(grown))
+        return texels, state.values[state.slots(texels)]
 
 
 @dataclass(frozen=True)
@@ -205,42 +210,26 @@ class MarginLookUps:
 CHUNK = 1 << 18
 
 
-class _SparseValues:
-    """Values (N, C) float64 at some texels (flat indices), added in batches, read by searchsorted."""
-
-    def __init__(self, channels: int):
-        self.keys = np.zeros(0, np.int64)
-        self.values = np.zeros((0, channels))
-
-    def add(self, keys: np.ndarray, values: np.ndarray) -> None:
-        keys = np.concatenate([self.keys, keys])
-        values = np.concatenate([self.values, values])
-        order = np.argsort(keys, kind="stable")
-        self.keys, self.values = keys[order], values[order]
-
-    def find(self, texels: np.ndarray):
-        """(held (n,) bool, their rows in ``values`` (valid where held))."""
-        return _find(self.keys, texels)
-
-
-def _find(keys: np.ndarray, texels: np.ndarray):
-    """Which of ``texels`` are in ``keys`` (ascending), and where (valid where they are)."""
-    if not len(keys):
-        return np.zeros(len(texels), bool), np.zeros(len(texels), np.int64)
-    at = np.minimum(np.searchsorted(keys, texels), len(keys) - 1)
-    return keys[at] == texels, at
-
-
 class _ImageState:
-    """What main's dense float64 image held at each texel as the margin's steps went, read at any
-    texels without making that image: the baked image, then the two EXTEND rings over it, then
-    (``finish``) the look-ups' values, zero where the walk did not reach, and the last EXTEND's."""
+    """What main's dense float64 image held at each texel as the margin's steps went, without
+    making that image: the baked image, and at the texels of ``region`` (flat, ascending: the
+    texels the walk reached and the two EXTEND rings) the values written there (the rings, then,
+    after ``finish``, the look-ups' values, zero where the walk did not reach, the last EXTEND's)."""
 
-    def __init__(self, image, mask: np.ndarray, channels: int):
-        self.image, self.mask, self.channels = image, mask, channels
+    def __init__(self, image, mask: np.ndarray, channels: int, region: np.ndarray):
+        self.image, self.mask, self.channels, self.region = image, mask.ravel(), channels, region
         self.width = mask.shape[1]
-        self.extend, self.grown = _SparseValues(channels), _SparseValues(channels)
-        self.final = None
+        self.values = self._image_at(region)
+        self.finished = False
+        # Each texel's row in ``values`` (-1: none), 4 bytes a texel while the margin is applied:
+        # the reads below are random, and a search of the region costs ten times more.
+        self.slot = np.full(mask.size, -1, np.int32)
+        self.slot[region] = np.arange(len(region), dtype=np.int32)
+
+    def locate(self, texels: np.ndarray):
+        """(in the region (n,) bool, their rows in ``values`` (valid where they are))."""
+        at = self.slot[texels]
+        return at >= 0, at
 
     def _image_at(self, texels: np.ndarray) -> np.ndarray:
         if self.image is None:
@@ -248,20 +237,21 @@ class _ImageState:
         rows, columns = np.divmod(texels, self.width)
         return np.asarray(self.image[rows, columns], dtype=np.float64)
 
-    def read(self, texels: np.ndarray) -> np.ndarray:
-        """(n, C) the values at ``texels`` (flat indices of the image)."""
-        texels = np.asarray(texels, np.int64)
+    def slots(self, texels: np.ndarray) -> np.ndarray:
+        """Rows in ``values`` of ``texels``, all of the region."""
+        return self.slot[texels].astype(np.int64)
+
+    def write(self, texels: np.ndarray, values: np.ndarray) -> None:
+        self.values[self.slots(texels)] = values
+
+    def read(self, texels: np.ndarray, located=None) -> np.ndarray:
+        """(n, C) the values at ``texels`` (flat indices of the image); ``located``: their
+        :func:`_find` in the region, if known."""
+        held, at = self.locate(texels) if located is None else located
         out = self._image_at(texels)
-        held, at = self.extend.find(texels)
-        out[held] = self.extend.values[at[held]]
-        if self.final is not None:
-            reached, hit, hit_values = self.final
-            is_reached, _ = _find(reached, texels)
-            out[~is_reached & ~self.mask.ravel()[texels]] = 0.0
-            held, at = _find(hit, texels)
-            out[held] = hit_values[at[held]]
-            held, at = self.grown.find(texels)
-            out[held] = self.grown.values[at[held]]
+        if self.finished:
+            out[~held & ~self.mask[texels]] = 0.0
+        out[held] = self.values[at[held]]
         return out
 
     def read_padded(self, neighbours: np.ndarray) -> np.ndarray:
@@ -272,8 +262,13 @@ class _ImageState:
         out[inside] = self.read(texels[inside])
         return out.reshape(neighbours.shape + (self.channels,))
 
-    def finish(self, reached: np.ndarray, hit: np.ndarray, hit_values: np.ndarray) -> None:
-        self.final = (reached, hit, hit_values)
+    def finish(self, reached_slots: np.ndarray, hit_slots: np.ndarray, hit_values: np.ndarray) -> None:
+        """The image after step 5: zero where the walk did not reach, the look-ups' values."""
+        unreached = np.ones(len(self.region), bool)
+        unreached[reached_slots] = False
+        self.values[unreached] = 0.0
+        self.values[hit_slots] = hit_values
+        self.finished = True
 
 
 def _padded(mask: np.ndarray) -> np.ndarray:
@@ -318,11 +313,11 @@ def plan(mask: np.ndarray, margin: int, margin_type: str, owner: np.ndarray | No
     height, width = mask.shape
     owner = np.asarray(owner).reshape(height, width)
     reached, source = _walk(owner, mask, margin)
+    corners = _texel_points(topology, np.arange(len(topology.loop_uvs)), uv_origin, width, height)
     hits, wheres = [], []
     for first in range(0, len(reached), CHUNK):
         texels = reached[first:first + CHUNK]
-        found, dest = _look_up(texels, source[first:first + CHUNK], owner, mask, topology, uv_origin, width,
-                               height)
+        found, dest = _look_up(texels, source[first:first + CHUNK], owner, mask, topology, corners, width, height)
         hits.append(texels[found])
         wheres.append(dest[found])
     hit = np.concatenate(hits) if hits else np.zeros(0, np.int64)
@@ -369,9 +364,9 @@ def _texel_points(topology: UVTopology, loops: np.ndarray, uv_origin, width: int
     return np.stack([uv[..., 0] * width - UV_SHIFT, uv[..., 1] * height - UV_SHIFT], axis=-1)
 
 
-def _mirror(points: np.ndarray, polygons: np.ndarray, topology: UVTopology, uv_origin, width, height):
+def _mirror(points: np.ndarray, polygons: np.ndarray, topology: UVTopology, corners: np.ndarray):
     """Blender's ``lookup_pixel`` for many texels at once: (found, destination (N, 2), polygon
-    across, distance to the edge)."""
+    across, distance to the edge); ``corners`` (L, 2): :func:`_texel_points` of every corner."""
     count = len(points)
     best = np.full(count, np.inf)
     best_loop = np.full(count, -1, np.int64)
@@ -381,8 +376,8 @@ def _mirror(points: np.ndarray, polygons: np.ndarray, topology: UVTopology, uv_o
     for corner in range(int(size.max()) if count else 0):
         has = corner < size
         loop = np.where(has, topology.polygon_start[polygons] + corner, 0)
-        a = _texel_points(topology, loop, uv_origin, width, height)
-        b = _texel_points(topology, nxt[loop], uv_origin, width, height)
+        a = corners[loop]
+        b = corners[nxt[loop]]
         ab, ap = b - a, points - a
         length_sq = np.einsum("nk,nk->n", ab, ab)
         t = np.divide(np.einsum("nk,nk->n", ab, ap), length_sq, out=np.full(count, -1.0), where=length_sq > 0)
@@ -395,8 +390,8 @@ def _mirror(points: np.ndarray, polygons: np.ndarray, topology: UVTopology, uv_o
     partner = np.where(best_loop >= 0, topology.partner[np.maximum(best_loop, 0)], -1)
     found = partner >= 0
     other = np.where(found, topology.loop_polygon[np.maximum(partner, 0)], -1)
-    a = _texel_points(topology, np.maximum(partner, 0), uv_origin, width, height)
-    b = _texel_points(topology, nxt[np.maximum(partner, 0)], uv_origin, width, height)
+    a = corners[np.maximum(partner, 0)]
+    b = corners[nxt[np.maximum(partner, 0)]]
     back = a - b                       # the shared edge walked the other way in the adjacent polygon
     foot = b + best_t[:, None] * back
     normal = np.stack([back[:, 1], -back[:, 0]], axis=1)
@@ -405,11 +400,11 @@ def _mirror(points: np.ndarray, polygons: np.ndarray, topology: UVTopology, uv_o
 
 
 def _look_up(texels: np.ndarray, polygons: np.ndarray, owner: np.ndarray, mask: np.ndarray, topology: UVTopology,
-             uv_origin, width: int, height: int):
+             corners: np.ndarray, width: int, height: int):
     """(found (N,) bool, destination (N, 2) texel coordinates) of each margin texel (flat index)
     walked from ``polygons``: Blender's lookup_pixel_polygon_neighborhood and its polygon steps."""
     points = np.stack([texels % width, texels // width], axis=1).astype(np.float64)
-    found, dest, other, _ = _mirror(points, polygons, topology, uv_origin, width, height)
+    found, dest, other, _ = _mirror(points, polygons, topology, corners)
     # Where the polygon has no edge to mirror across, its neighbours are tried; the nearest wins.
     missing = np.flatnonzero(~found)
     if len(missing):
@@ -422,8 +417,7 @@ def _look_up(texels: np.ndarray, polygons: np.ndarray, owner: np.ndarray, mask: 
             if not usable.any():
                 continue
             rows = missing[usable]
-            ok, d, o, dist = _mirror(points[rows], topology.loop_polygon[partner[usable]], topology, uv_origin,
-                                     width, height)
+            ok, d, o, dist = _mirror(points[rows], topology.loop_polygon[partner[usable]], topology, corners)
             take = ok & (dist < near[usable])
             chosen = rows[take]
             found[chosen], dest[chosen], other[chosen] = True, d[take], o[take]
@@ -444,18 +438,19 @@ def _look_up(texels: np.ndarray, polygons: np.ndarray, owner: np.ndarray, mask: 
         if not len(again):
             break
         ok, d, o, _ = _mirror(np.stack([nx[~here], ny[~here]], axis=1).astype(np.float64), other[again], topology,
-                              uv_origin, width, height)
+                              corners)
         found[again[~ok]] = False
         keep = again[ok]
         dest[keep], other[keep] = d[ok], o[ok]
     return landed, dest
 
 
-def _bilinear(state: _ImageState, hit: np.ndarray, hit_values: np.ndarray, reader: np.ndarray, where: np.ndarray,
-              width: int, height: int) -> np.ndarray:
+def _bilinear(state: _ImageState, hit_index: np.ndarray, hit_values: np.ndarray, reader: np.ndarray,
+              where: np.ndarray, width: int, height: int) -> np.ndarray:
     """Bilinear values at texel coordinates ``where`` (texel (i, j) at (i, j); outside the image
-    counts as 0) for the margin texels ``hit[reader]``: the k-th reader takes ``hit_values`` at
-    margin texels written before it (``hit`` index < k) and the image before step 5 elsewhere."""
+    counts as 0) for the margin texels ``reader`` (indices into the look-ups' ``hit``): the k-th
+    takes ``hit_values`` at margin texels written before it (``hit_index``, per texel of the
+    state's region: its index in ``hit``, < k) and the image before step 5 elsewhere."""
     x, y = where[:, 0], where[:, 1]
     x0, y0 = np.floor(x).astype(np.int64), np.floor(y).astype(np.int64)
     fx, fy = x - x0, y - y0
@@ -464,9 +459,10 @@ def _bilinear(state: _ImageState, hit: np.ndarray, hit_values: np.ndarray, reade
         xi, yi = x0 + dx, y0 + dy
         inside = (xi >= 0) & (xi < width) & (yi >= 0) & (yi < height)
         flat = yi[inside] * width + xi[inside]
-        is_hit, at = _find(hit, flat)
-        written = is_hit & (at < reader[inside])
-        tap = state.read(flat)
-        tap[written] = hit_values[at[written]]
+        held, at = state.locate(flat)
+        index = np.where(held, hit_index[at], -1)
+        written = (index >= 0) & (index < reader[inside])
+        tap = state.read(flat, (held, at))
+        tap[written] = hit_values[index[written]]
         out[inside] += w[inside, None] * tap
     return out

@@ -338,7 +338,7 @@ def misses_note(work: TargetWork, settings) -> str:
 class _AdjacentFaces:
     """A texture set's buffers with Blender's adjacent-faces margin (``addon/margins.py``), planned
     from its finished coverage and texel owners and applied to each output's buffer in place, one
-    channel at a time (so a float64 copy of one channel at most, not of the image).
+    channel at a time (float64 values of the margin's texels only, no copy of the image).
     The margin reads the buffers' float32 texels (main's one-pass bake read float64 ones)."""
 
     def __init__(self, work: TargetWork, texture_set, settings):
@@ -356,7 +356,7 @@ class _AdjacentFaces:
         pixels = self.buffers.pixels[key]
         if key not in self._done:
             for channel in range(pixels.shape[2] - 1):
-                pixels[..., channel] = self.plan.apply(pixels[..., channel:channel + 1])[..., 0]
+                self.plan.apply_in_place(pixels[..., channel:channel + 1])
             pixels[..., -1] = self.filled
             self._done.add(key)
         return pixels
