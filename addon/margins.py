@@ -155,7 +155,7 @@ class MarginPlan:
         look_ups = self.look_ups
         # Step 2: two rings of EXTEND (what the look-ups read where they fall just outside an island).
         padded = _padded(self.mask)
-        rings = [(_unpad(candidates, width), mean) for candidates, mean in
+        rings = [(_unpad(candidates, width, height), mean) for candidates, mean in
                  margin_passes(padded.ravel(), width, height, _outline(padded, width), 2,
                                lambda neighbours: np.zeros(neighbours.shape + (0,)))]
         state = _ImageState(image, self.mask, channels, np.union1d(look_ups.reached, np.concatenate(
@@ -163,7 +163,7 @@ class MarginPlan:
         padded = _padded(self.mask)
         for candidates, mean in margin_passes(padded.ravel(), width, height, _outline(padded, width), 2,
                                               state.read_padded):
-            state.write(_unpad(candidates, width), mean)
+            state.write(_unpad(candidates, width, height), mean)
         # Step 5: each margin texel reads its bilinear value, in row order.
         hit_slot = state.slots(look_ups.hit)
         hit_index = np.full(len(state.region), -1, np.int64)
@@ -189,7 +189,7 @@ class MarginPlan:
         newest = newest[flat[newest]]
         grown = [look_ups.hit]
         for candidates, mean in margin_passes(flat, width, height, newest, self.margin, state.read_padded):
-            texels = _unpad(candidates, width)
+            texels = _unpad(candidates, width, height)
             state.write(texels, mean)
             grown.append(texels)
         texels = np.sort(np.concatenate(grown))
@@ -256,7 +256,7 @@ class _ImageState:
 
     def read_padded(self, neighbours: np.ndarray) -> np.ndarray:
         """(Q, 8, C) the values at padded texels ``neighbours`` (Q, 8) (the frame reads 0)."""
-        texels = _unpad(neighbours.ravel(), self.width)
+        texels = _unpad(neighbours.ravel(), self.width, len(self.mask) // self.width)
         inside = texels >= 0
         out = np.zeros((len(texels), self.channels))
         out[inside] = self.read(texels[inside])
@@ -290,11 +290,11 @@ def _pad(texels: np.ndarray, width: int) -> np.ndarray:
     return (rows + 1) * (width + 2) + columns + 1
 
 
-def _unpad(padded: np.ndarray, width: int) -> np.ndarray:
+def _unpad(padded: np.ndarray, width: int, height: int) -> np.ndarray:
     """Flat image indices of padded ones (-1 on the frame)."""
     rows, columns = np.divmod(np.asarray(padded, np.int64), width + 2)
     rows, columns = rows - 1, columns - 1
-    frame = (columns < 0) | (columns >= width) | (rows < 0)
+    frame = (columns < 0) | (columns >= width) | (rows < 0) | (rows >= height)
     return np.where(frame, -1, rows * width + columns)
 
 

@@ -19,6 +19,7 @@ from addon.blender import bake as engine  # noqa: E402
 from addon.settings import BakeSettings  # noqa: E402
 from addon.texels import rasterize_uv  # noqa: E402
 from blend_scenes import cycles_bake  # noqa: E402
+from tests import margin_reference  # noqa: E402
 from tests.addon_support import blank, image_pixels, select_only, uniform_world  # noqa: E402
 
 __all__ = ["blank"]
@@ -44,8 +45,9 @@ def _emissive(obj):
     obj.data.materials.append(material)
 
 
-def _ours_around(obj, baked, margin, margin_type):
-    """addon.margins around Cycles' margin-0 bake ``baked`` (H, W, 4) of ``obj``."""
+def _ours_around(obj, baked, margin, margin_type, heap=None):
+    """addon.margins around Cycles' margin-0 bake ``baked`` (H, W, 4) of ``obj`` (``heap``: the
+    texel-by-texel reference of tests/margin_reference.py with that walk queue instead)."""
     mesh = obj.data
     mesh.calc_loop_triangles()
     loops, triangles = len(mesh.loops), len(mesh.loop_triangles)
@@ -61,6 +63,9 @@ def _ours_around(obj, baked, margin, margin_type):
     owner[samples.pixel] = polygons[samples.triangle]
     mask = baked[..., 3] > 0
     assert np.array_equal(mask, samples.mask)  # our texels are Cycles' texels
+    if heap is not None:
+        return margin_reference.adjacent_faces(baked[..., :3], mask, margin, owner.reshape(height, width), topology,
+                                               heap=heap)
     return margins.fill(baked[..., :3], mask, margin, margin_type, owner.reshape(height, width), topology)
 
 
@@ -108,31 +113,10 @@ def test_ties_of_blenders_walk_follow_its_heap(empty):
     baked, _, _ = cycles_bake.bake_image("Target", "EMIT", size=64, samples=1, margin=0)
     theirs, _, _ = cycles_bake.bake_image("Target", "EMIT", size=64, samples=1, margin=4,
                                           margin_type="ADJACENT_FACES")
-    heap = margins._BinaryHeap
-    try:  # a plain priority queue (Python's heapq) instead of the C++ library's heap order
-        import heapq
-
-        class Plain:
-            def __init__(self, keys, items):
-                self.entries = [(k, n, i) for n, (k, i) in enumerate(zip(keys, items, strict=True))]
-                heapq.heapify(self.entries)
-                self.count = len(self.entries)
-
-            def __bool__(self):
-                return bool(self.entries)
-
-            def push(self, key, item):
-                self.count += 1
-                heapq.heappush(self.entries, (key, self.count, item))
-
-            def pop(self):
-                key, _, item = heapq.heappop(self.entries)
-                return key, item
-        margins._BinaryHeap = Plain
-        plain, _ = _ours_around(obj, baked, 4, "ADJACENT_FACES")
-    finally:
-        margins._BinaryHeap = heap
+    plain, _ = _ours_around(obj, baked, 4, "ADJACENT_FACES", heap=margin_reference.PlainHeap)
     exact, _ = _ours_around(obj, baked, 4, "ADJACENT_FACES")
+    reference, _ = _ours_around(obj, baked, 4, "ADJACENT_FACES", heap=margin_reference.LibstdcxxHeap)
+    assert np.array_equal(exact.view(np.uint32), reference.view(np.uint32))
     ring = (theirs[..., 3] > 0) & (baked[..., 3] == 0)
     assert np.abs(exact[ring] - theirs[ring, :3]).max() < 1e-5
     assert (np.abs(plain[ring] - theirs[ring, :3]).max(axis=1) > 1e-2).sum() >= 1
