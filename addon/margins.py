@@ -28,6 +28,12 @@ Blender reads each look-up from the image as it is being written, in row order; 
 are repeated until texels that read other margin texels agree (:data:`READ_PASSES`).  Where its
 heap meets ties, Blender's walk may start a texel from another texel of the same island edge than
 this one does; both then mirror across the same edge.
+
+At scale (an 8k map): the walk runs in the native core (``core.margin_walk``: one byte a texel
+and its heap), the look-ups go :data:`CHUNK` texels at a time, and a plan is applied to its own
+texels only (the margin band around the islands), reading the image where it needs it, so no
+copy of an image is made; tests/margin_reference.py states the same rule texel by texel and
+tests/test_margin_layouts.py holds this module to it bit for bit.
 """
 from __future__ import annotations
 
