@@ -31,6 +31,11 @@ TILE_BYTES_PER_POINT = 800
 #: A texture set's masks per texel (covered, filled, the margin's padded ones) and the margin's and
 #: the writers' temporaries: the measured 33 bytes a texel less the 24 of ao's and irradiance's buffers.
 MASK_BYTES_PER_TEXEL = 9
+#: The Adjacent Faces margin while it runs, per texel of the texture set: its walk's direction and
+#: distance bytes, then a 4-byte slot per texel and its padded masks while each channel is finished
+#: (the margin band's own arrays are small beside them).  The 8192^2 demo (ao, irradiance) peaks at
+#: 3.08 GiB with it, which the estimate (3.3 GiB with this term) covers.
+ADJACENT_FACES_BYTES_PER_TEXEL = 10
 #: The process before it bakes anything: Python, bpy and numpy (a 1024^2 demo bake peaks at 0.44 GB).
 PROCESS_BYTES = 350 << 20
 #: A Blender float RGBA image per texel.
@@ -80,9 +85,11 @@ def tile_bytes(points: int, tile_points: int) -> int:
     return min(int(points), int(tile_points)) * TILE_BYTES_PER_POINT
 
 
-def texel_buffer_bytes(texels: int, channels: list[int]) -> int:
-    """A texture set's buffers: ``channels`` is each output's OpenEXR channel count (A not included)."""
-    return int(texels) * (MASK_BYTES_PER_TEXEL + sum(4 * (c + 1) for c in channels))
+def texel_buffer_bytes(texels: int, channels: list[int], adjacent_faces: bool = False) -> int:
+    """A texture set's buffers: ``channels`` is each output's OpenEXR channel count (A not included);
+    ``adjacent_faces``: with the Adjacent Faces margin's working set."""
+    margin = ADJACENT_FACES_BYTES_PER_TEXEL if adjacent_faces else 0
+    return int(texels) * (MASK_BYTES_PER_TEXEL + margin + sum(4 * (c + 1) for c in channels))
 
 
 def corner_buffer_bytes(corners: int, vertices: int, channels: list[int]) -> int:

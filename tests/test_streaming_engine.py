@@ -182,7 +182,8 @@ def test_progress_runs_over_the_whole_bake_and_a_cancel_writes_nothing(blank, tm
 
 def test_the_memory_refusal_counts_buffers_tiles_scene_and_images(blank, monkeypatch):
     """The refusal adds up what the bake will hold at once (addon/memory.py) and says each part:
-    at 16384 x 16384 with every output, the buffers alone are 16384^2 x (9 + 4 x (2 + 4 + 4 + 10 + 13)) bytes;
+    at 16384 x 16384 with every output, the buffers alone are 16384^2 x (9 + 10 + 4 x (2 + 4 + 4 + 10 + 13))
+    bytes (masks, the default Adjacent Faces margin's working set, the channels and A);
     adaptive anti-aliasing (4 x 4, the default) adds its share of footprints to the tile."""
     from addon import memory, planning
 
@@ -194,7 +195,8 @@ def test_the_memory_refusal_counts_buffers_tiles_scene_and_images(blank, monkeyp
     with pytest.raises(engine.BakeError) as refused:
         engine.prepare(bpy.context.scene, settings)
     texels = 16384 ** 2
-    buffers = texels * (9 + 4 * (2 + 4 + 4 + 10 + 13))
+    assert settings.margin and settings.margin_type == "ADJACENT_FACES"
+    buffers = texels * (9 + 10 + 4 * (2 + 4 + 4 + 10 + 13))
     message = str(refused.value)
     assert f"the outputs' buffers {buffers / 2**30:.1f}" in message and "Blender's images" in message
     needed = float(message.split("needs about ")[1].split(" GiB")[0])

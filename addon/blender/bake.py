@@ -174,7 +174,8 @@ def _memory_need(settings, target_plans, found, occluders, selection, depsgraph,
             need.buffers += memory.corner_buffer_bytes(len(mesh.loops), len(mesh.vertices), channels)
         for texture_set in target.texture_sets:
             texels = texture_set.width * texture_set.height
-            need.buffers += memory.texel_buffer_bytes(texels, channels)
+            need.buffers += memory.texel_buffer_bytes(texels, channels, adjacent_faces=bool(
+                settings.margin and settings.margin_type == "ADJACENT_FACES"))
             need.images += memory.image_bytes(texels, groups if blender_images else 0)
         need.tile = max(need.tile, int(memory.tile_bytes(target_plan.shade_points, TILE_POINTS) * footprints))
     return need
