@@ -15,7 +15,7 @@ from . import platforms
 from .core_arguments import thread_count
 from .lights import SbLight
 
-ABI_VERSION = 9  # SB_ABI_VERSION of native/include/silhouette/silhouette.h this binding speaks
+ABI_VERSION = 10  # SB_ABI_VERSION of native/include/silhouette/silhouette.h this binding speaks
 
 
 class CoreLibraryError(ImportError):
@@ -73,6 +73,7 @@ def declare(lib) -> None:
     c_int64_p = ctypes.POINTER(ctypes.c_int64)
     c_int32_p = ctypes.POINTER(ctypes.c_int32)
     c_float_p = ctypes.POINTER(ctypes.c_float)
+    c_uint8_p = ctypes.POINTER(ctypes.c_uint8)
     status_p = ctypes.POINTER(Status)
     vp = ctypes.c_void_p
     signatures = {
@@ -106,6 +107,8 @@ def declare(lib) -> None:
                              c_double_p, c_double_p, c_double_p, c_int32_p, status_p], ctypes.c_int32),
         "sb_integrate_exact": ([vp, vp, ctypes.c_int64, c_double_p, c_double_p, c_double_p, c_double_p, c_double_p,
                                 c_double_p, c_double_p, c_double_p, c_double_p, c_int32_p, status_p], ctypes.c_int32),
+        "sb_margin_walk": ([c_uint8_p, c_int32_p, ctypes.c_int32, ctypes.c_int32, ctypes.c_int32, c_uint8_p,
+                            status_p], ctypes.c_int32),
     }
     for name, (argtypes, restype) in signatures.items():
         function = getattr(lib, name)
