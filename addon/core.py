@@ -147,26 +147,6 @@ class _Job:
 
 
 
-def margin_walk(covered: np.ndarray, owner: np.ndarray, margin: int) -> np.ndarray:
-    """Blender's Adjacent Faces margin walk (``addon/margins.py``) over an image: ``covered`` (H, W)
-    bool (the baked texels), ``owner`` (H, W) their polygons (< 0 for none), ``margin`` texels.
-    Returns (H, W) uint8: for each empty texel the walk reached, the index into
-    ``margins.DIRECTIONS`` of the step that reached it (it came from the texel minus that step);
-    255 elsewhere.  One byte a texel and the walk's heap: no per-texel Python."""
-    covered = np.ascontiguousarray(covered, dtype=bool)
-    owner = np.ascontiguousarray(owner, dtype=np.int32)
-    if covered.ndim != 2 or owner.shape != covered.shape:
-        raise ValueError(f"covered and owner must be (H, W) images of one shape, got {covered.shape} and "
-                         f"{owner.shape}")
-    height, width = covered.shape
-    direction = np.empty((height, width), np.uint8)
-    status = _Status()
-    _load_library().sb_margin_walk(_ptr(covered.view(np.uint8), ctypes.c_uint8), _ptr(owner, ctypes.c_int32),
-                                   width, height, int(margin), _ptr(direction, ctypes.c_uint8), ctypes.byref(status))
-    _check(status, "margin walk")
-    return direction
-
-
 # --------------------------------------------------------------------------- the scene
 
 class Scene:

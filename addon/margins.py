@@ -29,7 +29,7 @@ are repeated until texels that read other margin texels agree (:data:`READ_PASSE
 heap meets ties, Blender's walk may start a texel from another texel of the same island edge than
 this one does; both then mirror across the same edge.
 
-At scale (an 8k map): the walk runs in the native core (``core.margin_walk``: one byte a texel
+At scale (an 8k map): the walk runs in the native core (``walk_directions``: one byte a texel
 and its heap), the look-ups go :data:`CHUNK` texels at a time, and a plan is applied to its own
 texels only (the margin band around the islands), reading the image where it needs it, so no
 copy of an image is made; tests/margin_reference.py states the same rule texel by texel and
@@ -37,12 +37,13 @@ tests/test_margin_layouts.py holds this module to it bit for bit.
 """
 from __future__ import annotations
 
+import ctypes
 from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
 
-from . import core
+from . import core_library
 from .texels import extend_margin, margin_passes
 
 MARGIN_TYPES = ("ADJACENT_FACES", "EXTEND")
@@ -51,7 +52,7 @@ DIRECTIONS = ((-1, 0), (-1, -1), (0, -1), (1, -1), (1, 0), (1, 1), (0, 1), (-1, 
 LENGTHS = (2, 3, 2, 3, 2, 3, 2, 3)
 #: Look-ups followed from polygon to polygon before giving up (Blender's maxPolygonSteps).
 POLYGON_STEPS = 3
-#: ``core.margin_walk``'s mark of a texel the walk did not reach.
+#: ``walk_directions``'s mark of a texel the walk did not reach.
 UNREACHED = 255
 #: How often margin texels that read other margin texels are read again.
 READ_PASSES = 4
@@ -106,6 +107,28 @@ class UVTopology:
         a, b = order[pairs], order[pairs + 1]
         partner[a], partner[b] = b, a
         return partner
+
+
+def walk_directions(covered: np.ndarray, owner: np.ndarray, margin: int) -> np.ndarray:
+    """Blender's Adjacent Faces margin walk over an image, in the native core: ``covered`` (H, W)
+    bool (the baked texels), ``owner`` (H, W) their polygons (< 0 for none), ``margin`` texels.
+    Returns (H, W) uint8: for each empty texel the walk reached, the index into
+    ``DIRECTIONS`` of the step that reached it (it came from the texel minus that step);
+    255 elsewhere.  One byte a texel and the walk's heap: no per-texel Python."""
+    covered = np.ascontiguousarray(covered, dtype=bool)
+    owner = np.ascontiguousarray(owner, dtype=np.int32)
+    if covered.ndim != 2 or owner.shape != covered.shape:
+        raise ValueError(f"covered and owner must be (H, W) images of one shape, got {covered.shape} and "
+                         f"{owner.shape}")
+    height, width = covered.shape
+    direction = np.empty((height, width), np.uint8)
+    status = core_library.Status()
+    pointer = core_library.ptr
+    core_library.load_library().sb_margin_walk(pointer(covered.view(np.uint8), ctypes.c_uint8),
+                                               pointer(owner, ctypes.c_int32), width, height, int(margin),
+                                               pointer(direction, ctypes.c_uint8), ctypes.byref(status))
+    core_library.check(status, "margin walk")
+    return direction
 
 
 class MarginPlan:
@@ -343,7 +366,7 @@ def _walk(owner: np.ndarray, mask: np.ndarray, margin: int) -> tuple[np.ndarray,
     """(the empty texels the walk reached (flat, ascending), the polygon of the island texel each
     one's walk starts from).
 
-    Blender's Dijkstra exactly, ties included (``core.margin_walk``, native): the texels beside an
+    Blender's Dijkstra exactly, ties included (``walk_directions``, native): the texels beside an
     island are seeded in row order (each with the first direction of DIRECTIONS that has an island
     texel behind it; note Blender's bound on that texel's row is the image's width), the list is
     used as a heap without being made one, and texels are popped and relaxed (strictly shorter
@@ -351,7 +374,7 @@ def _walk(owner: np.ndarray, mask: np.ndarray, margin: int) -> tuple[np.ndarray,
     The walk leaves one byte a texel, the direction each texel was reached from; the walks are
     followed back to their islands here, over the reached texels only."""
     height, width = mask.shape
-    direction = core.margin_walk(mask, owner, margin).ravel()
+    direction = walk_directions(mask, owner, margin).ravel()
     reached = np.flatnonzero(direction != UNREACHED)
     steps = np.array([dx + dy * width for dx, dy in DIRECTIONS], np.int64)
     at = reached - steps[direction[reached]]
