@@ -45,6 +45,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import core
+from . import spherical_harmonics
 from . import bounce_grid as grid
 from . import bounce_refinement
 from .bounce_grid import patch_vertices, sub_triangle_barycentrics
@@ -52,7 +53,7 @@ from .bounce_interpolation import interpolation, tangent_frames
 from .surface_integration import SurfacePoints
 
 #: Outputs that bounced light is added to (the diffuse radiance outputs).
-BOUNCED_OUTPUTS = ("irradiance", "vector_irradiance", "sh1")
+BOUNCED_OUTPUTS = ("irradiance", "vector_irradiance", "sh1", "sh")
 #: About this many cache nodes (per side) over the whole scene; each triangle has one at least.
 CACHE_NODES = 20000
 #: Most sub-triangles along a triangle's edge.
@@ -432,10 +433,11 @@ class BounceSolver:
                     indirect["irradiance"][lo:hi] = weight / math.pi * np.einsum("prc,pr->pc", radiance, cosine)
                 if "vector_irradiance" in indirect:
                     indirect["vector_irradiance"][lo:hi] = weight * np.einsum("prc,prj->pcj", radiance, d)
-                if "sh1" in indirect:
-                    basis = np.stack([np.full(d.shape[:2], 0.2820948), -0.4886025 * d[..., 1],
-                                      0.4886025 * d[..., 2], -0.4886025 * d[..., 0]], axis=-1)
-                    indirect["sh1"][lo:hi] = weight * np.einsum("prc,prk->pck", radiance, basis)
+                # SH of the gathered radiance: the rays' directions are world axes, as the core's SH.
+                for name in ("sh1", "sh"):
+                    if name in indirect:
+                        basis = spherical_harmonics.evaluate(math.isqrt(shapes[name][-1]), d)
+                        indirect[name][lo:hi] = weight * np.einsum("prc,prk->pck", radiance, basis)
             if progress is not None and progress(count + hi, 2 * count) is False:
                 raise core.Cancelled("cancelled during the bounce pass")
         return indirect

@@ -138,7 +138,7 @@ def test_vector_irradiance_and_sh1_agree_with_irradiance():
     bounced = 0.25 * bounce.DEFAULT_ALBEDO  # every ray hits a wall of that radiance
     np.testing.assert_allclose(result["irradiance"], bounced, rtol=1e-3)
     np.testing.assert_allclose(result["vector_irradiance"][0, :, 2], math.pi * bounced, rtol=1e-3)
-    np.testing.assert_allclose(result["sh1"][0, :, 0], 2 * math.pi * 0.2820948 * bounced, rtol=1e-9)
+    np.testing.assert_allclose(result["sh1"][0, :, 0], 2 * math.pi * math.sqrt(1 / (4 * math.pi)) * bounced, rtol=1e-9)
 
 
 def test_the_same_bits_on_any_thread_count():
@@ -240,3 +240,29 @@ def test_refinement_leaves_smooth_light_alone_and_the_bits_thread_independent():
             runs.append(solver.add_indirect(scene, {"irradiance": np.zeros((2, 3))}, points)["irradiance"])
             assert solver.stats.refined > 0
     np.testing.assert_array_equal(runs[0], runs[1])
+
+
+def test_sh_of_any_order_takes_the_bounced_light_of_its_hemisphere():
+    """Higher-order SH get the bounced part too (issue 29: sh "from the bounces"): inside a closed
+    box every ray sees walls of one radiance L, so the bounced SH are L times the projection of the
+    normal's hemisphere, 2 pi K_l (integral of P_l over [0, 1]) for m = 0 and nothing else; the
+    bands sh1 holds are sh1's."""
+    vertices, triangles = box()
+
+    def direct(points, _progress):
+        return np.full((len(points), 3), 0.25)
+    solver = bounce.BounceSolver(vertices, triangles, None, 1, direct, cache_nodes=200, gather_rays=256)
+    points = points_at([[0.1, 0.2, -1.0]], [[0.0, 0.0, 1.0]])
+    bands = 4
+    zero = {"irradiance": np.zeros((1, 3)), "sh1": np.zeros((1, 3, 4)), "sh": np.zeros((1, 3, bands * bands))}
+    with Scene(vertices, triangles) as scene:
+        result = solver.add_indirect(scene, zero, points)
+    radiance = 0.25 * bounce.DEFAULT_ALBEDO
+    expected = np.zeros(bands * bands)
+    for band in range(bands):
+        legendre = np.polynomial.legendre.Legendre.basis(band).integ(lbnd=0.0)
+        expected[band * band + band] = radiance * 2 * math.pi * math.sqrt((2 * band + 1) / (4 * math.pi)) * legendre(1.0)
+    for channel in range(3):
+        np.testing.assert_allclose(result["sh"][0, channel], expected, rtol=0, atol=1e-2 * expected[0])  # 256 rays' quadrature
+    np.testing.assert_allclose(result["sh"][0, :, :4], result["sh1"][0], rtol=1e-12, atol=1e-15)
+    assert abs(expected[3 * 3 + 3]) > 0.1 * expected[0]  # band 3's m = 0 term is not small: the check sees it

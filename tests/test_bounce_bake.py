@@ -8,7 +8,7 @@ import pytest
 
 bpy = pytest.importorskip("bpy")
 
-from addon import bounce  # noqa: E402
+from addon import bounce, sh_layouts  # noqa: E402
 from addon import surface_integration as surfaces  # noqa: E402
 from addon.blender import bake as engine  # noqa: E402
 from addon.cli.arguments import parser as build_parser  # noqa: E402
@@ -79,6 +79,29 @@ def test_bounced_light_on_the_ground_beside_a_box(blank):
     # ground beside a face (its view factor there <= 1/2) gets at most albedo / 2.
     assert indirect.max() < 0.5 * 0.8 + 1e-9
     assert any(line.startswith("Bounced light: computed 2 bounces") for line in prepared.plan.lines())
+
+
+def test_sh_of_higher_order_and_its_engine_layouts_take_the_bounced_light(blank):
+    """sh of order 3 gets the bounced light as sh1 does (their shared bands agree), and an engine's
+    layout is made from the sum of direct and bounced light: Unity's L2 of the bounced bake is
+    sh_layouts.convert of its Sloan SH (the layouts are not linear in the SH: Godot's clips)."""
+    ground, _cube = box_on_ground()
+    uniform_world()
+    select_only(ground)
+    outputs = ("irradiance", "sh1", "sh")
+    sloan = engine.prepare(bpy.context, _settings(bounces=1, outputs=outputs, sh_bands=3))
+    assert sloan.bounce is not None
+    baked = sloan.compute_points()
+    direct = surfaces.integrate(sloan.occluders(), sloan.surface_points(), sloan.integrate_arguments(),
+                                together=sloan.calls_together())
+    bounced = baked["sh"] - direct["sh"]
+    assert np.all(bounced[..., 0] >= 0) and bounced[..., 0].max() > 1e-3  # the box's light reached sh
+    np.testing.assert_allclose(baked["sh"][..., :4] - direct["sh"][..., :4], baked["sh1"] - direct["sh1"],
+                               rtol=1e-9, atol=1e-12)
+    unity = engine.prepare(bpy.context, _settings(bounces=1, outputs=outputs, sh_bands=3, sh_layout="UNITY"))
+    normals = surfaces.unit(unity.surface_points().normal)
+    np.testing.assert_allclose(unity.compute_points()["sh"], sh_layouts.convert(baked["sh"], "UNITY", normals),
+                               rtol=1e-12, atol=1e-15)
 
 
 def test_cancel_during_the_bounce_pass(blank):

@@ -16,7 +16,7 @@ from __future__ import annotations
 import bpy
 import numpy as np
 
-from .. import bounce, planning
+from .. import bounce, planning, sh_layouts
 from .. import surface_integration as surfaces
 from . import albedo as albedo_module
 from .errors import BakeError
@@ -148,6 +148,10 @@ def add_indirect(prepared, results: dict, points, progress=None) -> dict:
         return results
     with prepared.core_scene() as scene:
         results = prepared.bounce.add_indirect(scene, results, points, progress)
+    layout = prepared.settings.sh_layout
+    if "sh" in results and layout != "SLOAN":
+        # The core wrote Sloan's SH (PreparedBake.core_sh_layout); the engine's layout of the sum.
+        results = dict(results, sh=sh_layouts.convert(results["sh"], layout, surfaces.unit(points.normal)))
     done = prepared.bounce.stats.line()
     kept = [line for line in prepared.plan.bounce_lines if not line.startswith("computed")]
     prepared.plan.bounce_lines = kept + [done]

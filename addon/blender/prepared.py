@@ -93,8 +93,14 @@ class PreparedBake:
         return {"outputs": self.settings.outputs, "resolution": self.settings.core_resolution,
                 "environment": self.environment, "max_distance": None if distance == math.inf else distance,
                 "threads": self.settings.threads, "lights": self.lights or None,
-                "sh_bands": self.settings.sh_bands, "sh_layout": self.settings.sh_layout,
+                "sh_bands": self.settings.sh_bands, "sh_layout": self.core_sh_layout(),
                 "strip_rule": self.settings.strip_rule.lower()}
+
+    def core_sh_layout(self) -> str:
+        """The layout the core writes ``sh`` in: the bake's, or with a bounce pass Sloan's, to which
+        the bounced part is added before the engine's layout (not linear for Godot's) is made
+        (``bounce_cache.add_indirect``)."""
+        return "SLOAN" if self.bounce is not None else self.settings.sh_layout
 
     def occluders(self) -> OccluderSet:
         return self.occluder_set if self.occluder_set is not None else OccluderSet(self.vertices, self.triangles)
