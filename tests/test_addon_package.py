@@ -35,7 +35,7 @@ props.width = props.height = 16
 result["bake"] = sorted(bpy.ops.silhouette_bake.bake())
 pixels = bpy.data.images["Plane_ao"].pixels[:]
 result["ao_range"] = [min(pixels[0::4]), max(pixels[0::4])]
-result["library"] = sys.modules["bl_ext.user_default.silhouette_bake.core"]._library._name
+result["library"] = sys.modules["bl_ext.user_default.silhouette_bake.core"].library_path()
 print("RESULT " + json.dumps(result))
 """
 
