@@ -261,8 +261,10 @@ def test_sh_of_any_order_takes_the_bounced_light_of_its_hemisphere():
     expected = np.zeros(bands * bands)
     for band in range(bands):
         legendre = np.polynomial.legendre.Legendre.basis(band).integ(lbnd=0.0)
-        expected[band * band + band] = radiance * 2 * math.pi * math.sqrt((2 * band + 1) / (4 * math.pi)) * legendre(1.0)
+        k_l = math.sqrt((2 * band + 1) / (4 * math.pi))
+        expected[band * band + band] = radiance * 2 * math.pi * k_l * legendre(1.0)
     for channel in range(3):
-        np.testing.assert_allclose(result["sh"][0, channel], expected, rtol=0, atol=1e-2 * expected[0])  # 256 rays' quadrature
+        # 256 rays' quadrature of the hemisphere
+        np.testing.assert_allclose(result["sh"][0, channel], expected, rtol=0, atol=1e-2 * expected[0])
     np.testing.assert_allclose(result["sh"][0, :, :4], result["sh1"][0], rtol=1e-12, atol=1e-15)
     assert abs(expected[3 * 3 + 3]) > 0.1 * expected[0]  # band 3's m = 0 term is not small: the check sees it
