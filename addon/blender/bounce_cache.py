@@ -4,8 +4,8 @@ how many bounces, whether any light bounces at all, and the albedo of every occl
 - **Bounces**: the setting (``BakeSettings.bounces``), else the scene's Cycles diffuse bounce
   limit (Render > Light Paths > Max Bounces > Diffuse), which Cycles' Diffuse bake with Indirect
   obeys.
-- **No bounce pass** where nothing bounces: bounces 0, or none of irradiance, vector irradiance
-  or band-1 SH asked for.
+- **No bounce pass** where nothing bounces: bounces 0, or none of :data:`bounce.BOUNCED_OUTPUTS`
+  (irradiance, vector irradiance, sh1, sh) asked for.
 - **Albedo**: Cycles' own Diffuse Color bake of each occluding object at its face corners
   (``albedo.py``), interpolated over each triangle; a mesh whose modifiers change its corners
   gets the mean of its corners' albedo, and where the bake cannot run (an object Cycles cannot
@@ -45,8 +45,8 @@ def plan_lines(scene, settings, triangles: int) -> list[str]:
     if not settings.radiance:
         return []
     if not bounce.bounced(settings.outputs):
-        return [f"none: {source} says {count}, but no output takes bounced light (irradiance, vector irradiance, "
-                "band-1 SH)"]
+        return [f"none: {source} says {count}, but no output takes bounced light "
+                f"({', '.join(bounce.BOUNCED_OUTPUTS)})"]
     if count == 0:
         return [f"none (0 bounces: {source}); direct light only"]
     nodes = max(bounce.CACHE_NODES, triangles)
