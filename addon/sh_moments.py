@@ -57,14 +57,18 @@ def check_strip_rule(value, name: str = "strip_rule") -> str:
     return value
 
 
+def has_visibility_outputs(outputs) -> bool:
+    """Whether ``outputs`` hold a visibility SH output (transfer, transfer_cosine: SH bands, no radiance)."""
+    return any(not registry.REGISTRY[o].radiance and registry.REGISTRY[o].sh_bands for o in outputs)
+
+
 def exact_rule(bands: int, outputs, textured: bool, bounded: bool = False, strip_rule: str = "exact") -> bool:
     """Whether a pass takes the exact strip rule: asked for (`strip_rule` "exact"), a uniform world,
     unbounded, with a visibility output (transfer, transfer_cosine) or the ``sh`` output of 3 bands
     or more."""
     if textured or bounded or strip_rule != "exact":
         return False
-    visibility_outputs = any(not registry.REGISTRY[o].radiance and registry.REGISTRY[o].sh_bands for o in outputs)
-    return visibility_outputs or ("sh" in outputs and bands > MIN_BANDS)
+    return has_visibility_outputs(outputs) or ("sh" in outputs and bands > MIN_BANDS)
 
 
 def allocate(count: int, bands: int, outputs, textured: bool, lamps: bool, bounded: bool = False,
@@ -76,8 +80,7 @@ def allocate(count: int, bands: int, outputs, textured: bool, lamps: bool, bound
     if bands <= MIN_BANDS:
         return None if exact is None else ShArrays(bands, None, None, None, exact)
     size = bands * bands - 4
-    visibility_outputs = any(not registry.REGISTRY[o].radiance and registry.REGISTRY[o].sh_bands for o in outputs)
-    geometry = visibility_outputs or (registry.radiance(outputs) and not textured)
+    geometry = has_visibility_outputs(outputs) or (registry.radiance(outputs) and not textured)
     return ShArrays(bands, np.zeros((count, size)) if geometry else None,
                     np.zeros((count, 3, size)) if textured else None, np.zeros((count, 3, size)) if lamps else None,
                     exact)
