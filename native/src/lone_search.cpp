@@ -175,10 +175,16 @@ void DualBvh::find_lone_contours(const LonePoint* points, size_t count, bool tan
             const LoneSearchScratch::LeafVisit& ahead = leaves[r + kLeavesAhead];
             prefetch_bytes(&leaf_edges_[ahead.first], ahead.count * sizeof(LeafEdge));
         }
-        // Half as far ahead (their edges have arrived by now), the faces' planes and end points.
+        // Half as far ahead (their edges have arrived by now), the faces' planes and end points
+        // (a leaf a lone point reaches holds mostly its contour edges, whose ends it projects).
         if (r + kLeavesAhead / 2 < leaves.size()) {
             const LoneSearchScratch::LeafVisit& ahead = leaves[r + kLeavesAhead / 2];
-            for (uint32_t e = ahead.first; e < ahead.first + ahead.count; ++e) prefetch_edge_data(leaf_edges_[e]);
+            for (uint32_t e = ahead.first; e < ahead.first + ahead.count; ++e) {
+                const LeafEdge& edge = leaf_edges_[e];
+                prefetch_edge_data(edge);
+                prefetch_bytes(&mesh_.positions[edge.vertex[0]], sizeof(Vec3));
+                prefetch_bytes(&mesh_.positions[edge.vertex[1]], sizeof(Vec3));
+            }
         }
         const LoneSearchScratch::LeafVisit leaf = leaves[r];
         for (uint64_t mask = leaf.points; mask != 0; mask &= mask - 1) {
