@@ -4,9 +4,11 @@
 /// for ray queries in 3D, weighted mean width for hyperplane queries in the 4D dual space.
 
 #include <algorithm>
+#include <cmath>
 #include <cstdint>
 #include <limits>
 #include <numeric>
+#include <type_traits>
 #include <vector>
 
 #include "box.h"
@@ -54,19 +56,64 @@ void select_nth(uint32_t begin, uint32_t nth, uint32_t end, Less less, Swap swap
 /// that each pass over a node's primitives reads memory in order). On return `order` lists the
 /// primitives in leaf order. `cost(box)` estimates how often a query visits a box; the build
 /// minimises sum(cost(child) * primitives(child)). Deterministic: the same input gives the same
-/// tree. Beyond the boxes it holds 8 bytes per node and 4 per primitive.
+/// tree. Beyond the boxes it holds 8 bytes per node and 4 + Dim per primitive.
 template <int Dim, class T, class Cost>
 std::vector<BvhNode> build_bvh(std::vector<Box<Dim, T>> boxes, std::vector<uint32_t>& order, int max_leaf_size,
                                Cost cost) {
     constexpr int kBins = 16;
+    // Centroids as the sum lo + hi (twice the centroid): exact in integers for integer boxes, and
+    // for float boxes the same double the halved form rounds to, so every comparison and bin below
+    // is the one the centroid itself would give.
+    using Sum = typename std::conditional<std::is_integral<T>::value, int64_t, double>::type;
     std::vector<BvhNode> nodes;
     order.resize(boxes.size());
     std::iota(order.begin(), order.end(), 0u);
     if (boxes.empty()) return nodes;
-    auto centroid = [&](uint32_t position, int axis) { return boxes[position].center(axis); };
+    auto centroid = [&](uint32_t position, int axis) { return Sum(boxes[position].lo[axis]) + Sum(boxes[position].hi[axis]); };
+    // Each primitive's bin along every axis, written by the binning pass and read by the partition
+    // (one byte each: computing a bin takes a division).
+    std::vector<uint8_t> bins(boxes.size() * Dim);
     auto swap_primitives = [&](uint32_t a, uint32_t b) {
         std::swap(boxes[a], boxes[b]);
         std::swap(order[a], order[b]);
+    };
+    // A box as 2 Dim minima: lo, then hi flipped (max - hi for integers, -hi for floats; both exact),
+    // padded with neutral lanes to whole 16-byte vectors.
+    constexpr int kLaneCount = (2 * Dim * int(sizeof(T)) + 15) / 16 * 16 / int(sizeof(T));
+    static_assert(std::is_floating_point<T>::value || std::is_unsigned<T>::value, "boxes of floats or unsigned integers");
+    constexpr T kNeutral = std::numeric_limits<T>::has_infinity ? std::numeric_limits<T>::infinity()
+                                                                 : std::numeric_limits<T>::max();
+    auto flip = [](T x) {
+        if constexpr (std::is_integral<T>::value) return T(std::numeric_limits<T>::max() - x);
+        else return T(-x);
+    };
+    struct alignas(16) MinForm {
+        T lane[kLaneCount];
+        static MinForm empty() {
+            MinForm form;
+            for (T& x : form.lane) x = kNeutral;
+            return form;
+        }
+        void include(const MinForm& other) {
+            for (int j = 0; j < kLaneCount; ++j) lane[j] = other.lane[j] < lane[j] ? other.lane[j] : lane[j];
+        }
+    };
+    auto to_min_form = [&](const Box<Dim, T>& box) {
+        MinForm form = MinForm::empty();
+        for (int k = 0; k < Dim; ++k) {
+            form.lane[k] = box.lo[k];
+            form.lane[Dim + k] = flip(box.hi[k]);
+        }
+        return form;
+    };
+    auto from_min_form = [&](const MinForm& form) {
+        Box<Dim, T> box;
+        if (form.lane[0] == kNeutral && form.lane[Dim] == kNeutral) return box;  // empty
+        for (int k = 0; k < Dim; ++k) {
+            box.lo[k] = form.lane[k];
+            box.hi[k] = flip(form.lane[Dim + k]);
+        }
+        return box;
     };
 
     // Below this depth splits fall back to the median, which bounds the depth (and so the fixed
@@ -79,52 +126,80 @@ std::vector<BvhNode> build_bvh(std::vector<Box<Dim, T>> boxes, std::vector<uint3
     while (!stack.empty()) {
         const Task task = stack.back();
         stack.pop_back();
-        Box<Dim> centroid_box;
-        for (uint32_t i = task.begin; i < task.end; ++i) {
-            std::array<double, Dim> c;
-            for (int k = 0; k < Dim; ++k) c[k] = centroid(i, k);
-            centroid_box.extend_point(c);
-        }
         const uint32_t count = task.end - task.begin;
         if (count <= uint32_t(max_leaf_size)) {
             nodes[task.node].index = task.begin;
             nodes[task.node].count = count;
             continue;
         }
+        Sum lo[Dim], hi[Dim];
+        for (int k = 0; k < Dim; ++k) lo[k] = hi[k] = centroid(task.begin, k);
+        for (uint32_t i = task.begin + 1; i < task.end; ++i)
+            for (int k = 0; k < Dim; ++k) {
+                const Sum c = centroid(i, k);
+                lo[k] = c < lo[k] ? c : lo[k];
+                hi[k] = c > hi[k] ? c : hi[k];
+            }
+        Sum extent[Dim];
+        for (int k = 0; k < Dim; ++k) extent[k] = hi[k] - lo[k];
 
         // Binned search for the cheapest split plane over all axes, every axis binned in one pass.
-        auto bin_of = [&](uint32_t position, int axis) {
-            const double lo = centroid_box.lo[axis], extent = centroid_box.extent(axis);
-            return std::min(kBins - 1, int(kBins * (centroid(position, axis) - lo) / extent));
-        };
-        Box<Dim, T> bin_box[Dim][kBins];
-        uint32_t bin_count[Dim][kBins] = {};
-        for (uint32_t i = task.begin; i < task.end; ++i)
-            for (int axis = 0; axis < Dim; ++axis) {
-                if (!(centroid_box.extent(axis) > 0.0)) continue;
-                const int b = bin_of(i, axis);
-                bin_box[axis][b].extend(boxes[i]);
-                ++bin_count[axis][b];
+        // The bin is floor(kBins (c - lo) / extent) (at most kBins - 1), rounded as that division
+        // rounds, but mostly computed by a reciprocal.
+        double reciprocal[Dim];
+        for (int k = 0; k < Dim; ++k) reciprocal[k] = extent[k] > 0 ? 1.0 / double(extent[k]) : 0.0;
+        auto bin_of = [&](Sum c, int axis) {
+            if constexpr (std::is_integral<T>::value) {
+                const Sum scaled = kBins * (c - lo[axis]);
+                Sum q = Sum(double(scaled) * reciprocal[axis]);
+                if ((q + 1) * extent[axis] <= scaled) ++q;
+                else if (q * extent[axis] > scaled) --q;
+                return int(q < kBins - 1 ? q : kBins - 1);
+            } else {
+                // By the reciprocal unless that lands within rounding of a bin's edge, where only the
+                // quotient itself tells (it is within a few 1e-16 of the product).
+                const double scaled = kBins * (c - lo[axis]), approximate = scaled * reciprocal[axis];
+                const double nearest = std::floor(approximate + 0.5);
+                const int q = std::fabs(approximate - nearest) > 1e-9 * (nearest + 1.0) ? int(approximate)
+                                                                                       : int(scaled / extent[axis]);
+                return std::min(kBins - 1, q);
             }
+        };
+        // Bin bounds in the form of minima only (lo, then hi flipped), so that growing one is a
+        // lane-wise minimum the compiler vectorises; a bin is set by its first primitive (most nodes
+        // are small, and clearing every bin of every axis would cost them more than their binning).
+        MinForm bin_min[Dim][kBins];
+        uint32_t bin_count[Dim][kBins] = {};
+        for (uint32_t i = task.begin; i < task.end; ++i) {
+            uint8_t* bin = &bins[size_t(i) * Dim];
+            const MinForm key = to_min_form(boxes[i]);
+            for (int axis = 0; axis < Dim; ++axis) {
+                if (!(extent[axis] > 0)) continue;
+                const int b = bin_of(centroid(i, axis), axis);
+                bin[axis] = uint8_t(b);
+                if (bin_count[axis][b]++ == 0) bin_min[axis][b] = key;
+                else bin_min[axis][b].include(key);
+            }
+        }
         double best_cost = std::numeric_limits<double>::infinity();
         int best_axis = -1, best_bin = 0;
         for (int axis = 0; axis < Dim; ++axis) {
-            if (!(centroid_box.extent(axis) > 0.0)) continue;
+            if (!(extent[axis] > 0)) continue;
             double right_cost[kBins];
-            Box<Dim, T> acc;
+            MinForm acc = MinForm::empty();
             uint32_t acc_count = 0;
             for (int b = kBins - 1; b > 0; --b) {
-                acc.extend(bin_box[axis][b]);
+                if (bin_count[axis][b] != 0) acc.include(bin_min[axis][b]);
                 acc_count += bin_count[axis][b];
-                right_cost[b] = acc_count ? cost(acc) * acc_count : 0.0;
+                right_cost[b] = acc_count ? cost(from_min_form(acc)) * acc_count : 0.0;
             }
-            acc = Box<Dim, T>();
+            acc = MinForm::empty();
             acc_count = 0;
             for (int b = 0; b < kBins - 1; ++b) {
-                acc.extend(bin_box[axis][b]);
+                if (bin_count[axis][b] != 0) acc.include(bin_min[axis][b]);
                 acc_count += bin_count[axis][b];
                 if (acc_count == 0 || acc_count == count) continue;
-                const double c = cost(acc) * acc_count + right_cost[b + 1];
+                const double c = cost(from_min_form(acc)) * acc_count + right_cost[b + 1];
                 if (c < best_cost) {
                     best_cost = c;
                     best_axis = axis;
@@ -138,18 +213,20 @@ std::vector<BvhNode> build_bvh(std::vector<Box<Dim, T>> boxes, std::vector<uint3
             // Deep (or all centroids coincide): the median along the widest axis, by selection.
             int axis = 0;
             for (int k = 1; k < Dim; ++k)
-                if (centroid_box.extent(k) > centroid_box.extent(axis)) axis = k;
+                if (extent[k] > extent[axis]) axis = k;
             mid = task.begin + count / 2;
             select_nth(task.begin, mid, task.end, [&](uint32_t a, uint32_t b) { return centroid(a, axis) < centroid(b, axis); },
                        swap_primitives);
         } else {
-            // Those in bins up to best_bin first (a two-sided partition).
+            // Those in bins up to best_bin first (a two-sided partition); the bins move with them.
+            auto bin_at = [&](uint32_t position) -> uint8_t& { return bins[size_t(position) * Dim + best_axis]; };
             uint32_t left = task.begin, right = task.end;
             while (true) {
-                while (left < right && bin_of(left, best_axis) <= best_bin) ++left;
-                while (left < right && bin_of(right - 1, best_axis) > best_bin) --right;
+                while (left < right && bin_at(left) <= best_bin) ++left;
+                while (left < right && bin_at(right - 1) > best_bin) --right;
                 if (left >= right) break;
                 swap_primitives(left, right - 1);
+                std::swap(bin_at(left), bin_at(right - 1));
             }
             mid = left;
         }

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstddef>
 #include <numeric>
 
 #include "box.h"
@@ -46,14 +47,14 @@ std::vector<uint32_t> weld(const double* v, int64_t n, std::vector<uint32_t>& re
     return welded;
 }
 
-// A face's side of an edge, 12 bytes (three per face, the largest array of the build).
-struct EdgeRecord {
-    uint32_t lower, higher;  // the edge's welded end points
+// A face's side of an edge as its lower end point's bucket holds it, 8 bytes (three per face, the
+// largest array of the build).
+struct FaceSide {
+    uint32_t higher;         // the edge's higher welded end point
     uint32_t face_and_sign;  // bit 31: the face runs against the canonical direction (sigma = -1)
 
     uint32_t face() const { return face_and_sign & 0x7fffffffu; }
     int32_t sigma() const { return (face_and_sign >> 31) != 0 ? -1 : 1; }
-    bool same_edge(const EdgeRecord& other) const { return lower == other.lower && higher == other.higher; }
 };
 
 }  // namespace
@@ -175,50 +176,77 @@ bool build_mesh(const double* vertices, int64_t vertex_count, const int64_t* tri
     mesh.stats.welded_vertices = std::count(referenced.begin(), referenced.end(), char(1));
     mesh.stats.faces = int64_t(mesh.faces.size());
 
-    // Edge adjacency: sort (edge, face) records by the canonical edge key.
-    std::vector<EdgeRecord> records;
-    records.reserve(mesh.faces.size() * 3);
+    // Edge adjacency: every face's sides bucketed by their lower end point (a counting sort), each
+    // bucket ordered by (higher end point, face), which is the order of a sort by (lower, higher,
+    // face) without its cost. A side's lower end point is the bucket it lies in.
+    const size_t vertex_count_welded = mesh.positions.size();
+    std::vector<uint32_t> bucket(vertex_count_welded + 2, 0);  // bucket[v]: first side of v, once filled
+    auto lower_of = [&](uint32_t f, int k) { return std::min(mesh.faces[f][k], mesh.faces[f][(k + 1) % 3]); };
+    for (uint32_t f = 0; f < mesh.faces.size(); ++f)
+        for (int k = 0; k < 3; ++k) ++bucket[lower_of(f, k) + 2];
+    for (size_t v = 2; v < bucket.size(); ++v) bucket[v] += bucket[v - 1];
+    std::vector<FaceSide> sides(mesh.faces.size() * 3);
     for (uint32_t f = 0; f < mesh.faces.size(); ++f) {
         for (int k = 0; k < 3; ++k) {
             const uint32_t from = mesh.faces[f][k], to = mesh.faces[f][(k + 1) % 3];
             const uint32_t lo = std::min(from, to), hi = std::max(from, to);
-            records.push_back({lo, hi, f | (from == lo ? 0u : 0x80000000u)});
+            sides[bucket[lo + 1]++] = {hi, f | (from == lo ? 0u : 0x80000000u)};
         }
     }
-    std::sort(records.begin(), records.end(), [](const EdgeRecord& a, const EdgeRecord& b) {
-        if (a.lower != b.lower) return a.lower < b.lower;
-        return a.higher != b.higher ? a.higher < b.higher : a.face() < b.face();
-    });
-    size_t edge_count = 0, dual_count = 0;
-    for (size_t i = 0; i < records.size();) {
-        size_t j = i;
-        while (j < records.size() && records[j].same_edge(records[i])) ++j;
-        ++edge_count;
-        dual_count += j - i == 2 && records[i].sigma() == -records[i + 1].sigma();
-        i = j;
+    // Faces were visited in order, so each bucket is sorted by face; order it by the higher end
+    // point, keeping that order among equals (an insertion sort for a vertex's few sides; a full
+    // sort for the rare vertex of many).
+    constexpr std::ptrdiff_t kInsertionSortLimit = 32;
+    for (size_t v = 0; v < vertex_count_welded; ++v) {
+        FaceSide* first = sides.data() + bucket[v];
+        FaceSide* last = sides.data() + bucket[v + 1];
+        if (last - first > kInsertionSortLimit) {
+            std::sort(first, last, [](const FaceSide& a, const FaceSide& b) {
+                return a.higher != b.higher ? a.higher < b.higher : a.face() < b.face();
+            });
+            continue;
+        }
+        for (FaceSide* i = first + 1; i < last; ++i) {
+            const FaceSide side = *i;
+            FaceSide* j = i;
+            for (; j > first && (j - 1)->higher > side.higher; --j) *j = *(j - 1);
+            *j = side;
+        }
     }
+    // Runs of sides with one edge: (v, sides[i].higher) within bucket v.
+    auto for_each_edge = [&](auto&& visit) {
+        for (uint32_t v = 0; v < vertex_count_welded; ++v)
+            for (uint32_t i = bucket[v]; i < bucket[v + 1];) {
+                uint32_t j = i;
+                while (j < bucket[v + 1] && sides[j].higher == sides[i].higher) ++j;
+                visit(v, i, j);
+                i = j;
+            }
+    };
+    size_t edge_count = 0, dual_count = 0;
+    for_each_edge([&](uint32_t, uint32_t i, uint32_t j) {
+        ++edge_count;
+        dual_count += j - i == 2 && sides[i].sigma() == -sides[i + 1].sigma();
+    });
     mesh.edges.reserve(edge_count);
     mesh.dual_edges.reserve(dual_count);
     mesh.special_offsets.push_back(0);
-    for (size_t i = 0; i < records.size();) {
-        size_t j = i;
-        while (j < records.size() && records[j].same_edge(records[i])) ++j;
+    for_each_edge([&](uint32_t v, uint32_t i, uint32_t j) {
         const uint32_t edge = uint32_t(mesh.edges.size());
-        mesh.edges.push_back({records[i].lower, records[i].higher});
+        mesh.edges.push_back({v, sides[i].higher});
         const size_t count = j - i;
-        if (count == 2 && records[i].sigma() == -records[i + 1].sigma()) {
-            mesh.dual_edges.push_back({edge, {records[i].face(), records[i].sigma()},
-                                       {records[i + 1].face(), records[i + 1].sigma()}});
+        if (count == 2 && sides[i].sigma() == -sides[i + 1].sigma()) {
+            mesh.dual_edges.push_back({edge, {sides[i].face(), sides[i].sigma()},
+                                       {sides[i + 1].face(), sides[i + 1].sigma()}});
         } else {
             if (count == 1) ++mesh.stats.boundary_edges;
             else if (count == 2) ++mesh.stats.miswound_edges;
             else ++mesh.stats.nonmanifold_edges;
             mesh.special_edges.push_back(edge);
-            for (size_t r = i; r < j; ++r) mesh.special_faces.push_back({records[r].face(), records[r].sigma()});
+            for (uint32_t r = i; r < j; ++r) mesh.special_faces.push_back({sides[r].face(), sides[r].sigma()});
             mesh.special_offsets.push_back(uint32_t(mesh.special_faces.size()));
         }
-        i = j;
-    }
+    });
     mesh.stats.edges = int64_t(mesh.edges.size());
     mesh.stats.dual_edges = int64_t(mesh.dual_edges.size());
     return true;
