@@ -55,11 +55,13 @@ void select_nth(uint32_t begin, uint32_t nth, uint32_t end, Less less, Swap swap
 /// Builds a BVH over primitive boxes (taken over: the build reorders them with the primitives, so
 /// that each pass over a node's primitives reads memory in order). On return `order` lists the
 /// primitives in leaf order. `cost(box)` estimates how often a query visits a box; the build
-/// minimises sum(cost(child) * primitives(child)). Deterministic: the same input gives the same
+/// minimises sum(cost(child) * primitives(child)). With a `sample_limit`, a node of more than twice
+/// that many primitives estimates the costs from every k-th of them (about sample_limit), which
+/// saves most of the binning of the upper levels. Deterministic: the same input gives the same
 /// tree. Beyond the boxes it holds 8 bytes per node and 4 + Dim per primitive.
 template <int Dim, class T, class Cost>
 std::vector<BvhNode> build_bvh(std::vector<Box<Dim, T>> boxes, std::vector<uint32_t>& order, int max_leaf_size,
-                               Cost cost) {
+                               Cost cost, uint32_t sample_limit = 0) {
     constexpr int kBins = 16;
     // Centroids as the sum lo + hi (twice the centroid): exact in integers for integer boxes, and
     // for float boxes the same double the halved form rounds to, so every comparison and bin below
@@ -170,7 +172,11 @@ std::vector<BvhNode> build_bvh(std::vector<Box<Dim, T>> boxes, std::vector<uint3
         // are small, and clearing every bin of every axis would cost them more than their binning).
         MinForm bin_min[Dim][kBins];
         uint32_t bin_count[Dim][kBins] = {};
-        for (uint32_t i = task.begin; i < task.end; ++i) {
+        // A large node bins every stride-th primitive only (the split is then placed by the sample;
+        // the partition bins every primitive of the chosen axis).
+        const uint32_t stride = sample_limit != 0 && count > 2 * sample_limit ? count / sample_limit : 1;
+        const uint32_t binned = stride == 1 ? count : (count + stride - 1) / stride;
+        for (uint32_t i = task.begin; i < task.end; i += stride) {
             uint8_t* bin = &bins[size_t(i) * Dim];
             const MinForm key = to_min_form(boxes[i]);
             for (int axis = 0; axis < Dim; ++axis) {
@@ -198,7 +204,7 @@ std::vector<BvhNode> build_bvh(std::vector<Box<Dim, T>> boxes, std::vector<uint3
             for (int b = 0; b < kBins - 1; ++b) {
                 if (bin_count[axis][b] != 0) acc.include(bin_min[axis][b]);
                 acc_count += bin_count[axis][b];
-                if (acc_count == 0 || acc_count == count) continue;
+                if (acc_count == 0 || acc_count == binned) continue;
                 const double c = cost(from_min_form(acc)) * acc_count + right_cost[b + 1];
                 if (c < best_cost) {
                     best_cost = c;
@@ -220,10 +226,13 @@ std::vector<BvhNode> build_bvh(std::vector<Box<Dim, T>> boxes, std::vector<uint3
         } else {
             // Those in bins up to best_bin first (a two-sided partition); the bins move with them.
             auto bin_at = [&](uint32_t position) -> uint8_t& { return bins[size_t(position) * Dim + best_axis]; };
+            auto on_left = [&](uint32_t position) {
+                return (stride == 1 ? int(bin_at(position)) : bin_of(centroid(position, best_axis), best_axis)) <= best_bin;
+            };
             uint32_t left = task.begin, right = task.end;
             while (true) {
-                while (left < right && bin_at(left) <= best_bin) ++left;
-                while (left < right && bin_at(right - 1) > best_bin) --right;
+                while (left < right && on_left(left)) ++left;
+                while (left < right && !on_left(right - 1)) --right;
                 if (left >= right) break;
                 swap_primitives(left, right - 1);
                 std::swap(bin_at(left), bin_at(right - 1));

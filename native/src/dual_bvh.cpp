@@ -17,6 +17,9 @@ constexpr double kSlack = 1e-12;
 // in normal direction (measured on the models in ../shared/models: fewest nodes visited near 8).
 constexpr double kPositionWeight = 8.0;
 
+// Nodes of more edges than twice this choose their split from a sample of about this many.
+constexpr uint32_t kSampleLimit = 1024;
+
 }  // namespace
 
 DualBvh::DualBvh(const Mesh& mesh, std::vector<DualEdge> edges) : mesh_(mesh) {
@@ -43,7 +46,7 @@ DualBvh::DualBvh(const Mesh& mesh, std::vector<DualEdge> edges) : mesh_(mesh) {
                1e-9;
     };
     std::vector<uint32_t> order;
-    const auto binary = build_bvh(std::move(keys), order, 6, cost);
+    const auto binary = build_bvh(std::move(keys), order, 6, cost, kSampleLimit);
 
 
     leaf_edges_.resize(count);
