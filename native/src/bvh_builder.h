@@ -58,7 +58,7 @@ void select_nth(uint32_t begin, uint32_t nth, uint32_t end, Less less, Swap swap
 /// minimises sum(cost(child) * primitives(child)). With a `sample_limit`, a node of more than twice
 /// that many primitives estimates the costs from every k-th of them (about sample_limit), which
 /// saves most of the binning of the upper levels. Deterministic: the same input gives the same
-/// tree. Beyond the boxes it holds 8 bytes per node and 4 + Dim per primitive.
+/// tree. Beyond the boxes it holds 8 bytes per node and 4 per primitive.
 template <int Dim, class T, class Cost>
 std::vector<BvhNode> build_bvh(std::vector<Box<Dim, T>> boxes, std::vector<uint32_t>& order, int max_leaf_size,
                                Cost cost, uint32_t sample_limit = 0) {
@@ -72,9 +72,11 @@ std::vector<BvhNode> build_bvh(std::vector<Box<Dim, T>> boxes, std::vector<uint3
     std::iota(order.begin(), order.end(), 0u);
     if (boxes.empty()) return nodes;
     auto centroid = [&](uint32_t position, int axis) { return Sum(boxes[position].lo[axis]) + Sum(boxes[position].hi[axis]); };
-    // Each primitive's bin along every axis, written by the binning pass and read by the partition
-    // (one byte each: computing a bin takes a division).
-    std::vector<uint8_t> bins(boxes.size() * Dim);
+    // Each primitive's bins along every axis, written by the binning pass and read by the partition
+    // (computing a bin takes a division), for nodes of up to kKeptBins primitives: larger ones
+    // bin again in the partition, so that this scratch does not grow with the mesh.
+    constexpr uint32_t kKeptBins = 1u << 16;
+    std::vector<uint8_t> bins(std::min<size_t>(boxes.size(), kKeptBins) * Dim);
     auto swap_primitives = [&](uint32_t a, uint32_t b) {
         std::swap(boxes[a], boxes[b]);
         std::swap(order[a], order[b]);
@@ -176,8 +178,10 @@ std::vector<BvhNode> build_bvh(std::vector<Box<Dim, T>> boxes, std::vector<uint3
         // the partition bins every primitive of the chosen axis).
         const uint32_t stride = sample_limit != 0 && count > 2 * sample_limit ? count / sample_limit : 1;
         const uint32_t binned = stride == 1 ? count : (count + stride - 1) / stride;
+        const bool keep_bins = stride == 1 && count <= kKeptBins;
+        uint8_t unused_bins[Dim];
         for (uint32_t i = task.begin; i < task.end; i += stride) {
-            uint8_t* bin = &bins[size_t(i) * Dim];
+            uint8_t* bin = keep_bins ? &bins[size_t(i - task.begin) * Dim] : unused_bins;
             const MinForm key = to_min_form(boxes[i]);
             for (int axis = 0; axis < Dim; ++axis) {
                 if (!(extent[axis] > 0)) continue;
@@ -225,9 +229,11 @@ std::vector<BvhNode> build_bvh(std::vector<Box<Dim, T>> boxes, std::vector<uint3
                        swap_primitives);
         } else {
             // Those in bins up to best_bin first (a two-sided partition); the bins move with them.
-            auto bin_at = [&](uint32_t position) -> uint8_t& { return bins[size_t(position) * Dim + best_axis]; };
+            auto bin_at = [&](uint32_t position) -> uint8_t& {
+                return bins[size_t(position - task.begin) * Dim + best_axis];
+            };
             auto on_left = [&](uint32_t position) {
-                return (stride == 1 ? int(bin_at(position)) : bin_of(centroid(position, best_axis), best_axis)) <= best_bin;
+                return (keep_bins ? int(bin_at(position)) : bin_of(centroid(position, best_axis), best_axis)) <= best_bin;
             };
             uint32_t left = task.begin, right = task.end;
             while (true) {
@@ -235,7 +241,7 @@ std::vector<BvhNode> build_bvh(std::vector<Box<Dim, T>> boxes, std::vector<uint3
                 while (left < right && !on_left(right - 1)) --right;
                 if (left >= right) break;
                 swap_primitives(left, right - 1);
-                std::swap(bin_at(left), bin_at(right - 1));
+                if (keep_bins) std::swap(bin_at(left), bin_at(right - 1));
             }
             mid = left;
         }
