@@ -12,7 +12,9 @@ and the Open Job Description template run locally by openjd-cli.
 - ``--shards N --openjd JOB.yaml``: ``openjd check`` passes and ``openjd run JOB.yaml --step Merge
   --run-dependencies`` bakes the files of the one-shot bake.
 
-Images are small and K is low (16), so the file runs in about a minute.
+Images are small and K is low (16); the bounced light that each shard computes over the whole scene
+is kept where shards are merged against the one-shot bake (image, vertex), and left out (--bounces 0)
+where the test is about which shards merge (refusals, a killed shard, OpenJD).
 """
 from __future__ import annotations
 
@@ -38,6 +40,10 @@ from tests.test_batch import Running, cli, error_line, read_top_down, saved_attr
 ROOT = Path(__file__).resolve().parent.parent
 IMAGE = ["--objects", "Suzanne,Cube", "--outputs", "ao,bent_normal,irradiance", "--size", "48", "--resolution", "16",
          "--margin", "2", "--bent-normal-space", "tangent"]
+# The refusal and recovery tests check which shards merge, not the light they hold: direct light only
+# there (each shard's bounce cache over the whole scene is most of a shard's time); the shard tests
+# keep the bounced light.
+DIRECT = [*IMAGE, "--bounces", "0"]
 VERTEX = ["--objects", "Torus,Cube", "--target", "vertex", "--outputs", "ao,irradiance,sh1", "--resolution", "16"]
 # openjd-cli beside this interpreter (requirements.txt pins it); $SILHOUETTE_BAKE_OPENJD points
 # elsewhere (tests/test_ci_refusals.py points it at a file that does not exist).
@@ -140,6 +146,13 @@ def one_shot(demo, tmp_path_factory) -> Path:
     return out
 
 
+@pytest.fixture(scope="module")
+def one_shot_direct(demo, tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("one_shot_direct")
+    bake_ok(demo, *DIRECT, "--out", out)
+    return out
+
+
 # --------------------------------------------------------------------------- shards and merge
 
 def test_image_shards_merged_equal_the_one_shot_bake(demo, one_shot, tmp_path):
@@ -235,11 +248,11 @@ def test_lamp_shards_merged_equal_the_one_shot_bake(tmp_path):
     assert ours.min() < 0.5 * ours.max()  # the shadow
 
 
-def test_merge_refuses_missing_duplicate_foreign_and_mismatched_shards(demo, one_shot, tmp_path):
+def test_merge_refuses_missing_duplicate_foreign_and_mismatched_shards(demo, one_shot_direct, tmp_path):
     out = tmp_path / "out"
     folder = manifest.shard_folder(out)
     for index in (0, 2):
-        bake_ok(demo, *IMAGE, "--out", out, "--shard", f"{index}/3")
+        bake_ok(demo, *DIRECT, "--out", out, "--shard", f"{index}/3")
 
     def refused(*expected_parts):
         result = cli("merge", out)
@@ -257,8 +270,8 @@ def test_merge_refuses_missing_duplicate_foreign_and_mismatched_shards(demo, one
     refused("duplicate shard 0/3: ", first.name, "copy of shard 0.json", "missing shard 1/3")
     (folder / "copy of shard 0.json").unlink()
 
-    bake_ok(demo, *IMAGE, "--resolution", "8", "--out", out, "--shard", "0/1")   # another request
-    bake_ok(demo, *IMAGE, "--out", out, "--shard", "1/2")                         # another shard count
+    bake_ok(demo, *DIRECT, "--resolution", "8", "--out", out, "--shard", "0/1")   # another request
+    bake_ok(demo, *DIRECT, "--out", out, "--shard", "1/2")                         # another shard count
     foreign = [p.name for p in folder.glob("*.0000-of-0001.json")]
     odd = [p.name for p in folder.glob("*.0001-of-0002.json")]
     assert len(foreign) == 1 and len(odd) == 1 and foreign[0][:16] != first.name[:16]
@@ -269,7 +282,7 @@ def test_merge_refuses_missing_duplicate_foreign_and_mismatched_shards(demo, one
         (folder / name.replace(".json", ".npz")).unlink()
 
     # The missing shard, rerun alone; then a damaged data file, and a .blend edited since.
-    bake_ok(demo, *IMAGE, "--out", out, "--shard", "1/3")
+    bake_ok(demo, *DIRECT, "--out", out, "--shard", "1/3")
     data = folder / first.name.replace(".json", ".npz")
     saved = data.read_bytes()
     data.write_bytes(saved[:-7] + b"damaged")
@@ -278,7 +291,7 @@ def test_merge_refuses_missing_duplicate_foreign_and_mismatched_shards(demo, one
     changed = tmp_path / "changed.blend"
     shutil.copy(demo, changed)
     for index in range(2):
-        bake_ok(changed, *IMAGE, "--out", tmp_path / "changed", "--shard", f"{index}/2")
+        bake_ok(changed, *DIRECT, "--out", tmp_path / "changed", "--shard", f"{index}/2")
     with open(changed, "ab") as handle:
         handle.write(b"\0")
     result = cli("merge", tmp_path / "changed")
@@ -286,13 +299,13 @@ def test_merge_refuses_missing_duplicate_foreign_and_mismatched_shards(demo, one
     nothing_written(tmp_path / "changed")
 
     bake_ok("merge", out)
-    assert_same_files(exr_files(out), exr_files(one_shot))
+    assert_same_files(exr_files(out), exr_files(one_shot_direct))
 
 
-def test_a_shard_killed_before_its_commit_leaves_nothing_and_is_rerun_alone(demo, one_shot, tmp_path):
+def test_a_shard_killed_before_its_commit_leaves_nothing_and_is_rerun_alone(demo, one_shot_direct, tmp_path):
     out = tmp_path / "out"
-    bake_ok(demo, *IMAGE, "--out", out, "--shard", "0/2")
-    running = Running(demo, *IMAGE, "--out", out, "--shard", "1/2",
+    bake_ok(demo, *DIRECT, "--out", out, "--shard", "0/2")
+    running = Running(demo, *DIRECT, "--out", out, "--shard", "1/2",
                       env={"SILHOUETTE_BAKE_PAUSE_BEFORE_COMMIT": "30"})
     running.wait_for("pausing")
     running.process.send_signal(signal.SIGTERM)
@@ -301,9 +314,9 @@ def test_a_shard_killed_before_its_commit_leaves_nothing_and_is_rerun_alone(demo
     nothing_written(out)
     result = cli("merge", out)
     assert result.returncode == 2 and "missing shard 1/2" in error_line(result)
-    bake_ok(demo, *IMAGE, "--out", out, "--shard", "1/2")
+    bake_ok(demo, *DIRECT, "--out", out, "--shard", "1/2")
     bake_ok("merge", out)
-    assert_same_files(exr_files(out), exr_files(one_shot))
+    assert_same_files(exr_files(out), exr_files(one_shot_direct))
 
 
 @pytest.mark.parametrize("arguments, message", [
@@ -333,13 +346,13 @@ def test_merge_of_a_folder_without_shards_says_so(tmp_path):
 
 @pytest.mark.openjd
 @pytest.mark.skipif(not OPENJD.exists(), reason="openjd-cli is not installed (requirements.txt pins it)")
-def test_the_openjd_template_checks_and_runs_locally_as_the_one_shot_bake(demo, one_shot, tmp_path):
+def test_the_openjd_template_checks_and_runs_locally_as_the_one_shot_bake(demo, one_shot_direct, tmp_path):
     bundle = tmp_path / "bundle"   # a job bundle: the template beside the scene and its outputs
     bundle.mkdir()
     blend = bundle / "demo.blend"
     shutil.copy(demo, blend)
     job = bundle / "job.yaml"
-    result = bake_ok(blend, *IMAGE, "--out", bundle / "out", "--shards", "3", "--openjd", job)
+    result = bake_ok(blend, *DIRECT, "--out", bundle / "out", "--shards", "3", "--openjd", job)
     assert f"Wrote {job}: 3 Bake tasks" in result.stdout
     assert not (bundle / "out").exists()  # it bakes nothing
     text = job.read_text()
@@ -351,6 +364,6 @@ def test_the_openjd_template_checks_and_runs_locally_as_the_one_shot_bake(demo, 
                          capture_output=True, text=True, timeout=600, cwd=tmp_path)
     assert run.returncode == 0, run.stdout[-4000:] + run.stderr[-2000:]
     assert "Chunks run: 4" in run.stdout  # three shards and the merge
-    assert_same_files(exr_files(bundle / "out"), exr_files(one_shot))
+    assert_same_files(exr_files(bundle / "out"), exr_files(one_shot_direct))
     report = json.loads((bundle / "out" / "report.json").read_text())
     assert report["farm"]["count"] == 3 and report["input"]["blend_file"] == str(blend)

@@ -28,7 +28,7 @@ openjd_sessions = pytest.importorskip("openjd.sessions")
 from addon.cli.arguments import parser  # noqa: E402
 from addon.farm.merge import merge_parser  # noqa: E402
 from tests.test_batch import read_top_down  # noqa: E402
-from tests.test_farm import IMAGE, OPENJD, bake_ok, demo, one_shot  # noqa: E402, F401
+from tests.test_farm import DIRECT, IMAGE, OPENJD, bake_ok, demo, one_shot_direct  # noqa: E402, F401
 
 ROOT = Path(__file__).resolve().parent.parent
 RENDERED = ROOT / "out" / "farm_windows_worker.json"
@@ -38,8 +38,8 @@ WINDOWS_BATCH = (r"C:\Users\render\AppData\Roaming\Blender Foundation\Blender\4.
 SHELL_SYNTAX = re.compile(r"[|&;<>`]|\$\(|\$\{|&&|\|\|")
 
 
-def write_template(blend: Path, out: Path, job: Path, shards: int = 2, *worker) -> dict:
-    bake_ok(blend, *IMAGE, "--out", out, "--shards", str(shards), "--openjd", job, *worker)
+def write_template(blend: Path, out: Path, job: Path, shards: int = 2, *worker, arguments=IMAGE) -> dict:
+    bake_ok(blend, *arguments, "--out", out, "--shards", str(shards), "--openjd", job, *worker)
     import yaml  # openjd-model's dependency
 
     return yaml.safe_load(job.read_text())
@@ -125,7 +125,7 @@ def exr_files(folder: Path) -> dict:
 
 
 @pytest.mark.skipif(not OPENJD.exists(), reason="openjd-cli is not installed (requirements.txt pins it)")
-def test_workers_that_see_the_files_under_other_names_merge(demo, one_shot, tmp_path):  # noqa: F811
+def test_workers_that_see_the_files_under_other_names_merge(demo, one_shot_direct, tmp_path):  # noqa: F811
     """The submitter's folder and the worker's are two names of one folder (a link): openjd maps
     one to the other, and a shard baked under each name merges with the other."""
     project = tmp_path / "project"
@@ -134,7 +134,7 @@ def test_workers_that_see_the_files_under_other_names_merge(demo, one_shot, tmp_
     worker_view = tmp_path / "worker-mount"
     worker_view.symlink_to(project, target_is_directory=True)
     job = project / "job.yaml"
-    write_template(project / "scene.blend", project / "bake", job, shards=2)
+    write_template(project / "scene.blend", project / "bake", job, shards=2, arguments=DIRECT)
     # Shard 0 on a worker that sees the project as worker-mount/ (openjd's mapping), shard 1 as
     # the submitter saw it, then the merge on the mapped worker.
     rules = json.dumps({"version": "pathmapping-1.0", "path_mapping_rules": [
@@ -143,12 +143,12 @@ def test_workers_that_see_the_files_under_other_names_merge(demo, one_shot, tmp_
                           "--path-mapping-rules", rules], capture_output=True, text=True, timeout=600, cwd=tmp_path)
     assert run.returncode == 0, run.stdout[-4000:] + run.stderr[-2000:]
     assert str(worker_view / "scene.blend") in run.stdout   # it ran under the worker's name
-    bake_ok(project / "scene.blend", *IMAGE, "--out", project / "bake", "--shard", "1/2")
+    bake_ok(project / "scene.blend", *DIRECT, "--out", project / "bake", "--shard", "1/2")
     run = subprocess.run([str(OPENJD), "run", str(job), "--step", "Merge", "--path-mapping-rules", rules],
                          capture_output=True, text=True, timeout=600, cwd=tmp_path)
     assert run.returncode == 0, run.stdout[-4000:] + run.stderr[-2000:]
     merged = exr_files(project / "bake")
-    expected = exr_files(one_shot)
+    expected = exr_files(one_shot_direct)
     assert sorted(merged) == sorted(expected) and expected
     for name, (pixels, channels) in expected.items():
         assert merged[name][1] == channels and (merged[name][0] == pixels).all(), name
