@@ -24,5 +24,9 @@ set(CMAKE_OSX_DEPLOYMENT_TARGET "")
 # machine's build folders in it): the files then do not depend on where they were built.
 set(CMAKE_SHARED_LINKER_FLAGS_INIT "-Wl,-S")
 set(CMAKE_EXE_LINKER_FLAGS_INIT "-Wl,-S")
+# CMake's checks at configure time compile without linking: every link with zig builds zig's libc++
+# for the flags of that link (a few minutes on 2 cores where zig's cache has none), and a check's
+# link (Debug, stripped) would build one that nothing else uses.
+set(CMAKE_TRY_COMPILE_TARGET_TYPE STATIC_LIBRARY)
 # try_compile runs in its own project: hand the two settings on.
 list(APPEND CMAKE_TRY_COMPILE_PLATFORM_VARIABLES SB_ZIG SB_ZIG_TARGET)
