@@ -46,6 +46,9 @@ class Stream:
     #: ``place(points) -> points``: where a tile's points are integrated (the bake keeps lifted
     #: points off other surfaces); None: as made.
     place: Callable | None = None
+    #: (tile, its placed points) made ahead of :meth:`run` (``keep``): its first :meth:`make` of
+    #: that tile takes them instead of making them again.
+    kept: tuple | None = None
 
     def __post_init__(self):
         if not self.tiles:
@@ -62,8 +65,16 @@ class Stream:
     def expected_points(self) -> int:
         return int(sum(tile.expected for tile in self.tiles))
 
+    def keep(self, tile: Tile, part: TilePoints) -> None:
+        """Hand ``part``, the points :meth:`make` made of ``tile``, to the next :meth:`make` of it
+        (once: the stream holds at most this one tile's points beside the one being made)."""
+        self.kept = (tile, part)
+
     def make(self, tile: Tile, only=None) -> TilePoints:
         """The points of ``tile`` (``only``: as ``TargetPoints.make``'s), placed (:attr:`place`)."""
+        if only is None and self.kept is not None and self.kept[0] == tile:
+            part, self.kept = self.kept[1], None
+            return part
         part = self.targets[tile.target].make(tile, only)
         return self.place(part) if self.place is not None else part
 
@@ -100,6 +111,7 @@ class Stream:
             done += len(part)
             span[1] = done
         self.points_done = done
+        self.kept = None
         if progress is not None and progress(done, done) is False:
             raise Cancelled(f"cancelled after {done:,} shade points")
         return done

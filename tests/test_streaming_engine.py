@@ -240,3 +240,43 @@ def test_a_sculpt_onto_its_low_poly_casts_its_rays_into_the_occluders_scene(blan
     again.close()
     assert_same(own, streamed)
     assert prepared.works[0].sampled > 0
+
+
+def test_the_first_tile_made_to_plan_the_calls_is_not_made_again(blank, monkeypatch):
+    """Where a surface may lift its points (a smooth sphere with the terminator offset) the call
+    plan makes tiles up to the first with a lifted point (``calls_together``); that first tile's
+    points are kept for the bake's first tile, not made twice, and the bake writes the same bits."""
+    from addon.streaming import Stream
+    from addon.tiles import TargetPoints
+
+    bpy.ops.mesh.primitive_uv_sphere_add(segments=12, ring_count=6, radius=1.0)
+    sphere = bpy.context.active_object
+    bpy.ops.object.shade_smooth()
+    sphere.shadow_terminator_geometry_offset = 0.1
+    bpy.ops.mesh.primitive_plane_add(size=6.0, location=(0.0, 0.0, -1.0))
+    uniform_world()
+    select_only(sphere)
+    settings = BakeSettings(outputs=("ao",), quality="CUSTOM", resolution=16, width=24, height=24, margin=0)
+    made = []
+    make = TargetPoints.make
+
+    def counting(self, tile, only=None):
+        made.append((tile, only))
+        return make(self, tile, only)
+    monkeypatch.setattr(TargetPoints, "make", counting)
+
+    prepared = engine.prepare(bpy.context.scene, settings)
+    assert len(prepared.stream.tiles) == 1
+    first = prepared.stream.tiles[0]
+    kept = written(prepared.write(prepared.compute()), settings)
+    assert prepared.together is False  # a point was lifted: the plan had to make the tile
+    assert sum(1 for tile, only in made if tile == first and only is None) == 1
+    assert prepared.stream.kept is None
+    prepared.close()
+
+    made.clear()
+    monkeypatch.setattr(Stream, "keep", lambda self, tile, part: None)  # made again, as before
+    again = engine.prepare(bpy.context.scene, settings)
+    assert_same(kept, written(again.write(again.compute()), settings))
+    assert sum(1 for tile, only in made if tile == first and only is None) == 2
+    again.close()

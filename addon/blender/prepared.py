@@ -111,12 +111,22 @@ class PreparedBake:
         Where no target's surface can lift a point (``TargetPoints.may_lift``: no terminator offset,
         or no smooth triangle) it is decided without making any; else this makes the tiles' points
         one by one up to the first with a lifted point (memory stays one tile's; the time of making
-        them, selected to active's rays included, is paid twice for those tiles)."""
+        them, selected to active's rays included, is paid twice for those tiles but the first: where
+        the decision ends on it, its points are kept for the bake's first tile, ``Stream.keep``)."""
         if self.together is None and not any(target.may_lift for target in self.stream.targets):
             self.together = True  # no surface lifts a point: decided without making one
+        if self.together is None and self._parts is not None:
+            self.together = not any(part.surface.lifted.any() for part in self._parts)
         if self.together is None:
-            parts = self._parts if self._parts is not None else (self.stream.make(t) for t in self.stream.tiles)
-            self.together = not any(part.surface.lifted.any() for part in parts)
+            self.together = True
+            for index, tile in enumerate(self.stream.tiles):
+                part = self.stream.make(tile)
+                lifted = bool(part.surface.lifted.any())
+                if index == 0 and (lifted or len(self.stream.tiles) == 1):
+                    self.stream.keep(tile, part)
+                if lifted:
+                    self.together = False
+                    break
         return self.together
 
     def _lattice(self, progress=None) -> tile_antialiasing.Lattice | None:
