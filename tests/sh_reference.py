@@ -379,3 +379,15 @@ def exact_sh(vertices, faces, point, normal, bands: int, cosine: bool = False, n
     if not samples:
         return np.zeros(bands * bands)
     return np.concatenate(samples) @ real_sh(bands, np.concatenate(directions))
+
+
+def sphere_over_ground(count: int, seed: int = 3):
+    """(vertices, faces, points, normals): a sphere above a ground quad and ``count`` random shade
+    points among them with upward-leaning normals, the scene the strip-rule tests share."""
+    rng = np.random.default_rng(seed)
+    vertices, faces = ref.merge(ref.uv_sphere(0.5, [0.2, 0.1, 1.0], 24, 12),
+                                ref.quad([-3, -3, -0.5], [6, 0, 0], [0, 6, 0]))
+    points = rng.uniform(-1, 1, (count, 3)) * [1, 1, 0.2]
+    normals = rng.normal(size=(count, 3))
+    normals[:, 2] = np.abs(normals[:, 2]) + 0.5
+    return vertices, faces, points, normals

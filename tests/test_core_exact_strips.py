@@ -85,12 +85,8 @@ def test_tilted_polygons_match_a_reference_exact_in_u(seed):
 
 
 def test_band_one_outputs_stay_bit_for_bit_beside_the_exact_rule():
-    rng = np.random.default_rng(3)
-    scene = Scene(*ref.merge(ref.uv_sphere(0.5, [0.2, 0.1, 1.0], 24, 12),
-                             ref.quad([-3, -3, -0.5], [6, 0, 0], [0, 6, 0])))
-    points = rng.uniform(-1, 1, (200, 3)) * [1, 1, 0.2]
-    normals = rng.normal(size=(200, 3))
-    normals[:, 2] = np.abs(normals[:, 2]) + 0.5
+    vertices, faces, points, normals = shr.sphere_over_ground(200)
+    scene = Scene(vertices, faces)
     lamps = [Sun(direction=(-0.2, 0.1, -1.0), strength=2.0, angle=math.radians(5)),
              PointLight(position=(0.5, -0.5, 2.0), power=300.0, radius=0.2)]
     band_one = ("ao", "bent_normal", "irradiance", "vector_irradiance", "sh1")

@@ -16,7 +16,6 @@ import pytest
 
 from addon.core import Scene
 from addon.settings import BakeSettings
-from tests import reference as ref
 from tests import sh_reference as shr
 
 NORMAL = np.array([0.1, 0.2, 1.0]) / np.linalg.norm([0.1, 0.2, 1.0])
@@ -54,12 +53,8 @@ def test_centre_is_the_isoline_rule_and_exact_the_closed_form():
 
 
 def test_centre_keeps_the_default_rule_for_bands_zero_and_one_and_band_one_outputs_are_unchanged():
-    rng = np.random.default_rng(3)
-    scene = Scene(*ref.merge(ref.uv_sphere(0.5, [0.2, 0.1, 1.0], 24, 12),
-                             ref.quad([-3, -3, -0.5], [6, 0, 0], [0, 6, 0])))
-    points = rng.uniform(-1, 1, (100, 3)) * [1, 1, 0.2]
-    normals = rng.normal(size=(100, 3))
-    normals[:, 2] = np.abs(normals[:, 2]) + 0.5
+    vertices, faces, points, normals = shr.sphere_over_ground(100)
+    scene = Scene(vertices, faces)
     band_one = ("ao", "bent_normal", "irradiance", "vector_irradiance", "sh1")
     outputs = band_one + ("transfer", "transfer_cosine", "sh")
     results = {rule: scene.integrate(points, normals, outputs=outputs, sh_bands=4, resolution=32,
