@@ -220,22 +220,27 @@ def wound_against_normals(triangle_positions: np.ndarray, corner_normals: np.nda
     """(T,) bool: smooth triangles whose corner (shading) normals, summed, point against the normal of
     their winding: faces flipped against their neighbours (their normals come from the neighbours).
     ``triangle_positions`` and ``corner_normals`` (T, 3, 3), ``smooth`` (T,) bool."""
-    return _Shading(triangle_positions, corner_normals, smooth, mirrored).wound()
+    return _Shading.of_triangles(triangle_positions, corner_normals, smooth, mirrored).wound()
 
 
 class _Shading:
     """A mesh's triangles' windings and unit corner normals, computed once for the checks that read
     both (:func:`shading_notes` of a sculpt: millions of triangles)."""
 
-    def __init__(self, triangle_positions, corner_normals, smooth, mirrored: bool):
-        p = np.asarray(triangle_positions, dtype=np.float64)
-        winding = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+    def __init__(self, corners, corner_normals, smooth, mirrored: bool):
+        p0, p1, p2 = corners   # (T, 3) float64 each: the triangles' first, second and third corners
+        winding = np.cross(p1 - p0, p2 - p0)
         self.winding = -winding if mirrored else winding
         lengths = np.linalg.norm(corner_normals, axis=2, keepdims=True)
         self.unit = np.divide(corner_normals, lengths, out=np.zeros_like(corner_normals, dtype=np.float64),
                               where=lengths > 0)
         self.smooth = np.asarray(smooth, bool)
         self._wound = None
+
+    @classmethod
+    def of_triangles(cls, triangle_positions, corner_normals, smooth, mirrored: bool) -> _Shading:
+        p = np.asarray(triangle_positions, dtype=np.float64)
+        return cls((p[:, 0], p[:, 1], p[:, 2]), corner_normals, smooth, mirrored)
 
     def wound(self) -> np.ndarray:
         if self._wound is None:
@@ -249,30 +254,58 @@ class _Shading:
         return self.smooth & ~self.wound() & (cosine.min(axis=1) < LEAN_COSINE) & (length[:, 0] > 0)
 
 
+#: An odd 64-bit multiplier (the golden ratio's fraction) that spreads a position's bits over its hash.
+_HASH_MULTIPLIER = np.uint64(0x9E3779B97F4A7C15)
+
+
+def _mixed(values: np.ndarray, more: np.ndarray) -> np.ndarray:
+    """``values`` (uint64) with ``more`` folded in; the high bits are folded down, so that float32
+    coordinates (their float64's low 29 bits are 0) still vary every bit."""
+    values = values * _HASH_MULTIPLIER
+    values ^= values >> np.uint64(29)
+    return values ^ more
+
+
+def coincident_among(positions: np.ndarray, triangles: np.ndarray) -> np.ndarray:
+    """(T,) bool: which of ``triangles`` (T, 3) over ``positions`` (N, 3) have their three corners
+    exactly at those of another of them (:func:`coincident_triangles`)."""
+    positions = np.asarray(positions, dtype=np.float64).reshape(-1, 3)
+    triangles = np.asarray(triangles).reshape(-1, 3)
+    found = np.zeros(len(triangles), bool)
+    if len(triangles) < 2:
+        return found
+    # Equal positions have equal hashes of their bits (-0 made +0, which compares equal), so
+    # triangles with the same corners have the same three vertex hashes (in some order): only
+    # triangles that share their sorted hashes with another are compared exactly, by coordinates.
+    bits = (positions + 0.0).view(np.uint64)
+    vertex = _mixed(_mixed(bits[:, 0], bits[:, 1]), bits[:, 2])
+    a, b, c = (vertex[triangles[:, k]] for k in range(3))
+    low, high = np.minimum(np.minimum(a, b), c), np.maximum(np.maximum(a, b), c)
+    middle = a ^ b ^ c ^ low ^ high
+    digest = _mixed(_mixed(low, middle), high)
+    ordered = np.sort(digest)
+    repeated = ordered[1:][ordered[1:] == ordered[:-1]]
+    if len(repeated) == 0:
+        return found
+    shared = np.flatnonzero(np.isin(digest, repeated))
+    found[shared] = _coincident_exactly(positions[triangles[shared]])
+    return found
+
+
+def _coincident_exactly(p: np.ndarray) -> np.ndarray:
+    """:func:`coincident_triangles` by comparing each (T, 3, 3) triangle's corners, in a canonical
+    order (lexicographic by x, y, z), as rows of nine floats."""
+    idx = np.lexsort((p[:, :, 2], p[:, :, 1], p[:, :, 0]), axis=1)
+    canonical = np.take_along_axis(p, idx[:, :, None], axis=1).reshape(len(p), 9)
+    _, inverse, counts = np.unique(canonical, axis=0, return_inverse=True, return_counts=True)
+    return counts[inverse.reshape(-1)] > 1
+
+
 def coincident_triangles(triangle_positions: np.ndarray) -> np.ndarray:
     """(T,) bool: triangles whose three corners are exactly those of another triangle of the set
     (duplicate faces, or a flap folded back onto itself), in any order and winding."""
     p = np.asarray(triangle_positions, dtype=np.float64).reshape(-1, 3, 3)
-    if len(p) < 2:
-        return np.zeros(len(p), bool)
-    # Each triangle's corners in a canonical order (lexicographic by x, y, z), then equal rows.
-    keys = np.ascontiguousarray(p)
-    idx = np.lexsort((keys[:, :, 2], keys[:, :, 1], keys[:, :, 0]), axis=1)
-    canonical = np.take_along_axis(keys, idx[:, :, None], axis=1).reshape(len(p), 9)
-    # Equal rows have equal hashes of their bits (-0 made +0, which compares equal): only rows that
-    # share a hash are compared exactly, as sorting millions of 9-float rows takes seconds.
-    bits = (canonical + 0.0).view(np.uint64)
-    digest = bits[:, 0].copy()
-    for column in range(1, 9):
-        digest *= np.uint64(0x9E3779B97F4A7C15)
-        digest ^= bits[:, column]
-    _, inverse, counts = np.unique(digest, return_inverse=True, return_counts=True)
-    found = np.zeros(len(p), bool)
-    shared = np.flatnonzero(counts[inverse] > 1)
-    if len(shared):
-        _, inverse, counts = np.unique(canonical[shared], axis=0, return_inverse=True, return_counts=True)
-        found[shared] = counts[inverse.reshape(-1)] > 1
-    return found
+    return coincident_among(p.reshape(-1, 3), np.arange(3 * len(p)).reshape(-1, 3))
 
 
 def coincident_note(object_name: str, count: int) -> str:
@@ -291,7 +324,7 @@ def leaning_normals(triangle_positions: np.ndarray, corner_normals: np.ndarray, 
                     mirrored: bool = False) -> np.ndarray:
     """(T,) bool: smooth triangles, not wound against their normals, with a corner normal leaning more
     than 60 degrees from the triangle's own normal (a fin on an edge, a fold)."""
-    return _Shading(triangle_positions, corner_normals, smooth, mirrored).leaning()
+    return _Shading.of_triangles(triangle_positions, corner_normals, smooth, mirrored).leaning()
 
 
 def leaning_note(object_name: str, count: int, total: int) -> str:
@@ -307,21 +340,24 @@ def wound_note(object_name: str, count: int, total: int) -> str:
             "the normals (Mesh > Normals > Recalculate Outside) to bake them alike")
 
 
-def shading_notes(object_name: str, triangle_positions: np.ndarray, corner_normals: np.ndarray,
+def shading_notes(object_name: str, positions: np.ndarray, triangles: np.ndarray, corner_normals: np.ndarray,
                   smooth: np.ndarray, mirrored: bool = False) -> list[str]:
-    """The plan's notes on the (usable) triangles that hold an object's shade points, where the bake
-    differs from Cycles' by rule: faces wound against their normals, corner normals leaning far from
-    their faces, triangles lying exactly on one another."""
+    """The plan's notes on the (usable) ``triangles`` (T, 3) over ``positions`` (N, 3) that hold an
+    object's shade points, where the bake differs from Cycles' by rule: faces wound against their
+    normals, corner normals (T, 3, 3) leaning far from their faces, triangles lying exactly on one
+    another."""
     notes = []
     total = int(np.count_nonzero(smooth))
-    shading = _Shading(triangle_positions, corner_normals, smooth, mirrored)
+    positions = np.asarray(positions, dtype=np.float64)
+    corners = tuple(positions[triangles[:, k]] for k in range(3))
+    shading = _Shading(corners, corner_normals, smooth, mirrored)
     wound = shading.wound()
     if wound.any():
         notes.append(wound_note(object_name, int(wound.sum()), total))
     leaning = shading.leaning()
     if leaning.any():
         notes.append(leaning_note(object_name, int(leaning.sum()), total))
-    coincident = coincident_triangles(triangle_positions)
+    coincident = coincident_among(positions, triangles)
     if coincident.any():
         notes.append(coincident_note(object_name, int(coincident.sum())))
     return notes

@@ -183,7 +183,7 @@ def test_coincident_and_wound_triangles():
 
 
 def test_coincident_triangles_agree_with_comparing_every_pair():
-    """The hashed search finds exactly the triangles a brute-force comparison of every pair's corner
+    """The search finds exactly the triangles a brute-force comparison of every pair's corner
     sets finds: duplicates in any order and winding, -0 and +0 alike, NaN never equal, near misses not."""
     rng = np.random.default_rng(5)
     vertices = rng.integers(-2, 3, size=(9, 3)).astype(float)   # few distinct values: many equal corners
@@ -198,6 +198,12 @@ def test_coincident_triangles_agree_with_comparing_every_pair():
     expected = [any(j != i and keys[j] == keys[i] for j in range(len(keys))) for i in range(len(keys))]
     assert sum(expected) > 20
     assert mc.coincident_triangles(triangles).tolist() == expected
+    # The same triangles as indices into shared vertices, some positions held by several vertices.
+    positions, corners = np.unique(triangles.reshape(-1, 3), axis=0, return_inverse=True)
+    positions = np.concatenate([positions, positions[:4]])
+    corners = corners.reshape(-1, 3)
+    corners[corners < 4] += rng.integers(0, 2, size=np.count_nonzero(corners < 4)) * (len(positions) - 4)
+    assert mc.coincident_among(positions, corners).tolist() == expected
 
 
 def test_leaning_normals_and_the_notes():
@@ -210,6 +216,6 @@ def test_leaning_normals_and_the_notes():
     normals[2, 1] = normals[0, 1]
     smooth = np.array([True, True, False])
     assert mc.leaning_normals(face, normals, smooth).tolist() == [True, False, False]
-    notes = mc.shading_notes("Fin", face, normals, smooth)
+    notes = mc.shading_notes("Fin", face[0], np.array([[0, 1, 2]] * 3), normals, smooth)
     assert len(notes) == 2 and "'Fin': 1 of 2 smooth triangles have corner normals leaning" in notes[0]
     assert "'Fin': 3 triangles lie exactly on another" in notes[1]
