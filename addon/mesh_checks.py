@@ -112,6 +112,21 @@ def zero_area(triangle_positions: np.ndarray) -> np.ndarray:
     return doubled <= AREA_FLOAT32_UNITS * 2.0 ** -24 * size * longest
 
 
+#: Triangles per block of :func:`zero_area` in :func:`check_triangles`: a block's (T, 3, 3) float64
+#: temporaries stay in the cache (a sculpt's millions at once take twice as long).
+_AREA_BLOCK = 1 << 13
+
+
+def _zero_area_of(positions: np.ndarray, triangles: np.ndarray) -> np.ndarray:
+    """:func:`zero_area` of ``triangles`` (T, 3) over ``positions`` (N, 3), block by block (each
+    triangle's result is its own: the same bits)."""
+    flat = np.empty(len(triangles), bool)
+    for start in range(0, len(triangles), _AREA_BLOCK):
+        block = slice(start, start + _AREA_BLOCK)
+        flat[block] = zero_area(positions[triangles[block]])
+    return flat
+
+
 def check_triangles(positions: np.ndarray, triangles: np.ndarray, limit: PrecisionLimit,
                     need_area: bool = False) -> TriangleCheck:
     """Which of ``triangles`` (T, 3) over ``positions`` (N, 3, world space) the bake can use: not
@@ -122,8 +137,9 @@ def check_triangles(positions: np.ndarray, triangles: np.ndarray, limit: Precisi
     positions = np.asarray(positions, dtype=np.float64)
     triangles = np.asarray(triangles, dtype=np.int64).reshape(-1, 3)
     nan_vertex = np.any(np.isnan(positions), axis=1)
-    infinite_vertex = ~nan_vertex & ~finite_vertices(positions)
-    far_vertex = limit.beyond(positions) & finite_vertices(positions)
+    finite = finite_vertices(positions)
+    infinite_vertex = ~nan_vertex & ~finite
+    far_vertex = limit.beyond(positions) & finite
     usable = np.ones(len(triangles), bool)
     reasons = {}
     for vertex_flag, reason in ((nan_vertex, NAN), (infinite_vertex, INFINITE), (far_vertex, None)):
@@ -141,7 +157,7 @@ def check_triangles(positions: np.ndarray, triangles: np.ndarray, limit: Precisi
             usable &= ~hit
     if need_area and usable.any():
         flat = np.zeros(len(triangles), bool)
-        flat[usable] = zero_area(positions[triangles[usable]])
+        flat[usable] = _zero_area_of(positions, triangles if usable.all() else triangles[usable])
         if flat.any():
             reasons[NO_AREA] = int(flat.sum())
             usable &= ~flat
