@@ -77,11 +77,11 @@ def precision_limit(point_sets) -> PrecisionLimit:
     if len(points) == 0:
         return PrecisionLimit()
     centre = np.median(points, axis=0)
-    distance = np.unique(np.abs(points - centre).max(axis=1))
+    ordered = np.sort(np.abs(points - centre).max(axis=1))
+    distance = ordered[np.concatenate(([True], ordered[1:] != ordered[:-1]))]   # np.unique of the sorted
     # The body starts at the median distance (or the nearest non-zero one): the gap that matters
     # is one beyond it, not between vertices that sit at the centre and their neighbours.
-    start = max(float(np.median(np.abs(points - centre).max(axis=1))), float(distance[distance > 0][0])
-                if np.any(distance > 0) else 0.0)
+    start = max(float(np.median(ordered)), float(distance[distance > 0][0]) if np.any(distance > 0) else 0.0)
     if start == 0.0:
         return PrecisionLimit(tuple(centre), np.inf, 0.0)
     body = distance[distance >= start]
