@@ -361,7 +361,13 @@ def _longest_edge(surface) -> float:
     maximum, the squares summed in the same order and the root taken of the largest."""
     positions, corners = surface.positions, surface.triangle_vertices
     longest = 0.0
-    for k in range(3):
-        d = positions[corners[:, k]] - positions[corners[:, k - 1]]
-        longest = max(longest, float((d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] + d[:, 2] * d[:, 2]).max(initial=0.0)))
+    for start in range(0, len(corners), _EDGE_BLOCK):   # blocks of triangles stay in the cache
+        block = corners[start:start + _EDGE_BLOCK]
+        for k in range(3):
+            d = positions[block[:, k]] - positions[block[:, k - 1]]
+            longest = max(longest, float((d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] + d[:, 2] * d[:, 2]).max()))
     return float(np.sqrt(longest))
+
+
+#: Triangles per block in :func:`_longest_edge`.
+_EDGE_BLOCK = 1 << 14
