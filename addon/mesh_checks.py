@@ -356,23 +356,30 @@ def wound_note(object_name: str, count: int, total: int) -> str:
             "the normals (Mesh > Normals > Recalculate Outside) to bake them alike")
 
 
-def shading_notes(object_name: str, positions: np.ndarray, triangles: np.ndarray, corner_normals: np.ndarray,
-                  smooth: np.ndarray, mirrored: bool = False) -> list[str]:
+#: Triangles per block in :func:`shading_notes`: a block's temporaries stay in the cache.
+_SHADING_BLOCK = 1 << 13
+
+
+def shading_notes(object_name: str, positions: np.ndarray, triangles: np.ndarray, normals: np.ndarray,
+                  corner_normals: np.ndarray, smooth: np.ndarray, mirrored: bool = False) -> list[str]:
     """The plan's notes on the (usable) ``triangles`` (T, 3) over ``positions`` (N, 3) that hold an
     object's shade points, where the bake differs from Cycles' by rule: faces wound against their
-    normals, corner normals (T, 3, 3) leaning far from their faces, triangles lying exactly on one
-    another."""
+    normals, corner normals (``normals[corner_normals]``, (L, 3) and (T, 3)) leaning far from their
+    faces, triangles lying exactly on one another."""
     notes = []
     total = int(np.count_nonzero(smooth))
     positions = np.asarray(positions, dtype=np.float64)
-    corners = tuple(positions[triangles[:, k]] for k in range(3))
-    shading = _Shading(corners, corner_normals, smooth, mirrored)
-    wound = shading.wound()
-    if wound.any():
-        notes.append(wound_note(object_name, int(wound.sum()), total))
-    leaning = shading.leaning()
-    if leaning.any():
-        notes.append(leaning_note(object_name, int(leaning.sum()), total))
+    wound = leaning = 0
+    for start in range(0, len(triangles), _SHADING_BLOCK):   # each triangle's flags are its own
+        block = slice(start, start + _SHADING_BLOCK)
+        corners = tuple(positions[triangles[block, k]] for k in range(3))
+        shading = _Shading(corners, normals[corner_normals[block]], smooth[block], mirrored)
+        wound += int(np.count_nonzero(shading.wound()))
+        leaning += int(np.count_nonzero(shading.leaning()))
+    if wound:
+        notes.append(wound_note(object_name, wound, total))
+    if leaning:
+        notes.append(leaning_note(object_name, leaning, total))
     coincident = coincident_among(positions, triangles)
     if coincident.any():
         notes.append(coincident_note(object_name, int(coincident.sum())))

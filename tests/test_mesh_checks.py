@@ -216,6 +216,7 @@ def test_leaning_normals_and_the_notes():
     normals[2, 1] = normals[0, 1]
     smooth = np.array([True, True, False])
     assert mc.leaning_normals(face, normals, smooth).tolist() == [True, False, False]
-    notes = mc.shading_notes("Fin", face[0], np.array([[0, 1, 2]] * 3), normals, smooth)
+    notes = mc.shading_notes("Fin", face[0], np.array([[0, 1, 2]] * 3), normals.reshape(-1, 3),
+                             np.arange(9).reshape(3, 3), smooth)
     assert len(notes) == 2 and "'Fin': 1 of 2 smooth triangles have corner normals leaning" in notes[0]
     assert "'Fin': 3 triangles lie exactly on another" in notes[1]

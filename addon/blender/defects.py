@@ -38,8 +38,8 @@ def shading_notes(name: str, surface) -> list[str]:
     rows = slice(None) if usable is None or len(usable) == surface.triangle_count else usable
     flat = surface.triangle_flat
     smooth = np.ones(surface.triangle_count, bool)[rows] if flat is None else ~flat[rows]
-    return mesh_checks.shading_notes(name, surface.positions, surface.triangle_vertices[rows],
-                                     surface.loop_normals[surface.triangle_loops[rows]], smooth, surface.mirrored)
+    return mesh_checks.shading_notes(name, surface.positions, surface.triangle_vertices[rows], surface.loop_normals,
+                                     surface.triangle_loops[rows], smooth, surface.mirrored)
 
 
 def flattened_notes(occluders, targets) -> list[str]:
