@@ -239,7 +239,8 @@ def cycles_shading_normals(domain: str, loop_vertices, vertex_normals, corner_no
     if domain == "FACE":
         return np.asarray(corner_normals, dtype=np.float64), np.ones(len(triangle_polygons), bool)
     if domain == "POINT":
-        loop_normals = np.asarray(vertex_normals, dtype=np.float64)[loop_vertices]
+        # Gathered as read (float32) and then widened: the same floats as widening first, half the traffic.
+        loop_normals = np.asarray(np.asarray(vertex_normals)[loop_vertices], dtype=np.float64)
         if sharp_faces is None:
             return loop_normals, None
         return loop_normals, np.asarray(sharp_faces, dtype=bool)[triangle_polygons]
