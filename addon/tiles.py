@@ -370,4 +370,4 @@ def _longest_edge(surface) -> float:
 
 
 #: Triangles per block in :func:`_longest_edge`.
-_EDGE_BLOCK = 1 << 14
+_EDGE_BLOCK = 1 << 12
