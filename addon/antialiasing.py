@@ -249,8 +249,8 @@ class SourceRefiner:
 def _surface_points(refiner, samples, points, edges) -> surfaces.SurfacePoints:
     """A footprint's SurfacePoints with the refiner's material normals and glossy roughness."""
     normals = refiner.material_normals(samples, points) if refiner.material_normals is not None else None
-    return surfaces.SurfacePoints.from_shade_points(points, normals, edges,
-                                                    surfaces.point_roughness(refiner.roughness_of, points))
+    return surfaces.SurfacePoints.from_shade_points(points, normals, edges, surfaces.point_roughness(
+        refiner.roughness_of, points)).with_footprint_strata(samples)
 
 
 @dataclass

@@ -190,6 +190,21 @@ def uniform_directions(count: int) -> np.ndarray:
     return np.column_stack([r * np.cos(phi), r * np.sin(phi), z])
 
 
+def stratified_rays(count: int, stratum: int, strata: int, uniform: bool = False) -> np.ndarray:
+    """(count, 3) directions about +z: with ``strata`` > 1 and ``stratum`` in [0, strata), every
+    strata-th direction, from the stratum-th on, of the set of ``strata * count``
+    (:func:`cosine_directions`, or with ``uniform`` :func:`uniform_directions`), so that the strata
+    of a texel's footprint points together trace that set, strata times as fine as each one's
+    (the texel's mean then has the quadrature error of strata x count rays at the cost of count
+    per point); else the set of ``count`` itself."""
+    directions = uniform_directions if uniform else cosine_directions
+    if strata < 2 or stratum < 0:
+        return directions(count)
+    if stratum >= strata:
+        raise ValueError(f"stratum {stratum} of {strata}")
+    return directions(strata * count)[stratum::strata]
+
+
 @dataclass
 class Gather:
     """What a set of points sees along a fixed ray set: ``seen`` (P, R) the patch-side index
@@ -400,7 +415,9 @@ class BounceSolver:
         rows = spread.gather if spread is not None else np.arange(len(points))
         shapes = {o: np.asarray(results[o]).shape[1:] for o in wanted}
         gathered = self._gather_at(scene, points.surface_position[rows], normals[rows], faces[rows], shapes,
-                                   self.cache.smooth(radiosity), progress)
+                                   self.cache.smooth(radiosity), progress,
+                                   None if points.stratum is None or spread is not None else points.stratum,
+                                   points.strata)
         self.stats.gather_points += len(rows)
         self.stats.shade_points += len(points)
         self.stats.seconds["final gather"] = self.stats.seconds.get("final gather", 0.0) + time.perf_counter() - started
@@ -410,12 +427,33 @@ class BounceSolver:
             out[name] = np.asarray(results[name], np.float64) + indirect
         return out
 
-    def _gather_at(self, scene, origins, normals, faces, shapes: dict, field, progress) -> dict:
-        """The last bounce's outputs (``shapes``: their per-point shapes) at points on surfaces."""
+    def _gather_at(self, scene, origins, normals, faces, shapes: dict, field, progress, stratum=None,
+                   strata: int = 1) -> dict:
+        """The last bounce's outputs (``shapes``: their per-point shapes) at points on surfaces;
+        ``stratum`` (``SurfacePoints.stratum``): each point's share of ``strata`` interleaved ray sets
+        (:func:`stratified_rays`), None or -1: the whole set of :attr:`gather_rays`."""
         directional = any(o != "irradiance" for o in shapes)
-        local = uniform_directions(self.gather_rays) if directional else cosine_directions(self.gather_rays)
         count = len(origins)
-        step = max(1, CHUNK_RAYS // self.gather_rays)
+        indirect = {o: np.zeros((count,) + shape) for o, shape in shapes.items()}
+        share = np.full(count, -1, np.int64) if stratum is None else np.asarray(stratum, np.int64)
+        before = 0
+        for j in np.unique(share):
+            rows = np.flatnonzero(share == j)
+            local = stratified_rays(self.gather_rays, int(j), strata, directional)
+            part = self._gather_rays_at(scene, origins[rows], normals[rows], faces[rows], shapes, field, local,
+                                        None if progress is None else
+                                        lambda done, before=before: progress(count + before + done, 2 * count))
+            for name in indirect:
+                indirect[name][rows] = part[name]
+            before += len(rows)
+        return indirect
+
+    def _gather_rays_at(self, scene, origins, normals, faces, shapes: dict, field, local, progress) -> dict:
+        """:meth:`_gather_at` along one ray set ``local`` (R, 3) about each point's normal;
+        ``progress(points_done)`` returning False cancels."""
+        directional = any(o != "irradiance" for o in shapes)
+        count = len(origins)
+        step = max(1, CHUNK_RAYS // len(local))
         indirect = {o: np.zeros((count,) + shape) for o, shape in shapes.items()}
         for lo in range(0, count, step):
             hi = min(count, lo + step)
@@ -426,7 +464,7 @@ class BounceSolver:
             if not directional:
                 indirect["irradiance"][lo:hi] = radiance.mean(axis=1)
             else:
-                weight = 2.0 * math.pi / self.gather_rays
+                weight = 2.0 * math.pi / len(local)
                 d = found.directions
                 cosine = np.einsum("prj,pj->pr", d, normals[lo:hi])
                 if "irradiance" in indirect:
@@ -438,7 +476,7 @@ class BounceSolver:
                     if name in indirect:
                         basis = spherical_harmonics.evaluate(math.isqrt(shapes[name][-1]), d)
                         indirect[name][lo:hi] = weight * np.einsum("prc,prk->pck", radiance, basis)
-            if progress is not None and progress(count + hi, 2 * count) is False:
+            if progress is not None and progress(hi) is False:
                 raise core.Cancelled("cancelled during the bounce pass")
         return indirect
 

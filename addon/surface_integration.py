@@ -67,7 +67,11 @@ class SurfacePoints:
     - ``mesh_normal``: the mesh's interpolated normal where a material changed ``normal`` (Cycles'
       smooth normal, which the bump shadowing term measures from); None: ``normal`` itself;
     - ``edge_distance``: distance to the nearest edge of the point's triangle, or None;
-    - ``roughness``: the glossy output's roughness at each point (its material's), or None.
+    - ``roughness``: the glossy output's roughness at each point (its material's), or None;
+    - ``stratum``: each point's place among the ``strata`` points of its texel's footprint (a grid
+      slot, ``texels.TexelSamples.slot``; -1 for a texel's one point), or None: which share of a
+      bounce gather's stratified ray set the point traces (``addon/bounce.py``), so that a texel's
+      points together trace ``strata`` times the rays of one.
     """
 
     position: np.ndarray
@@ -77,9 +81,21 @@ class SurfacePoints:
     mesh_normal: np.ndarray | None = None
     edge_distance: np.ndarray | None = None
     roughness: np.ndarray | None = None
+    stratum: np.ndarray | None = None
+    strata: int = 1
 
     def __len__(self) -> int:
         return len(self.position)
+
+    def with_footprint_strata(self, samples) -> SurfacePoints:
+        """These points (one per sample of ``samples``, a ``texels.TexelSamples``) with each one's
+        place in its texel's n x n footprint as its stratum (as they are where it has no slots)."""
+        n = int(samples.samples_per_axis)
+        if samples.slot is None or n < 2:
+            return self
+        if len(samples.slot) != len(self):
+            raise ValueError(f"{len(samples.slot)} footprint slots for {len(self)} points")
+        return replace(self, stratum=np.asarray(samples.slot, np.int64), strata=n * n)
 
     @classmethod
     def from_shade_points(cls, points, normal=None, edge_distance=None, roughness=None) -> SurfacePoints:
@@ -111,14 +127,20 @@ class SurfacePoints:
         rough = None
         if any(p.roughness is not None for p in parts):
             rough = np.concatenate([np.full(len(p), np.nan) if p.roughness is None else p.roughness for p in parts])
-        return cls(*joined, mesh_normal=mesh, edge_distance=edges, roughness=rough)
+        stratum, strata = None, max(p.strata for p in parts)
+        if any(p.stratum is not None for p in parts):
+            if len({p.strata for p in parts if p.stratum is not None}) > 1:
+                raise ValueError("points of footprints with different numbers of strata cannot be joined")
+            stratum = np.concatenate([np.full(len(p), -1, np.int64) if p.stratum is None else p.stratum
+                                      for p in parts])
+        return cls(*joined, mesh_normal=mesh, edge_distance=edges, roughness=rough, stratum=stratum, strata=strata)
 
     def subset(self, rows) -> SurfacePoints:
         def pick(values):
             return None if values is None else values[rows]
         return SurfacePoints(self.position[rows], self.normal[rows], self.surface_position[rows],
                              self.geometric_normal[rows], pick(self.mesh_normal), pick(self.edge_distance),
-                             pick(self.roughness))
+                             pick(self.roughness), pick(self.stratum), self.strata)
 
     @property
     def lifted(self) -> np.ndarray:

@@ -298,7 +298,8 @@ class TargetPoints:
             tile.refiner.material_normals = normals_of
             tile.refiner.roughness_of = self.roughness_of
         tile.surface = surface_points(points, self.surface, self.mapper,
-                                      None if normals_of is None else normals_of(samples, points), self.roughness_of)
+                                      None if normals_of is None else normals_of(samples, points),
+                                      self.roughness_of).with_footprint_strata(samples)
         if settings.margin and settings.margin_type == "ADJACENT_FACES":
             tile.owners = self._owners(texture_set, samples, triangles, window)
         return tile
