@@ -13,6 +13,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -122,6 +123,60 @@ def test_a_plate_under_the_sky_bounces_its_form_factor():
     factors = np.array([form_factor(p, n, vertices) for p, n in zip(shade, normals)])
     np.testing.assert_allclose(direct_here[:, 0], 1.0 - factors, atol=2e-3)
     np.testing.assert_allclose(result["irradiance"][:, 0] - direct_here[:, 0], albedo * factors, rtol=5e-3)
+
+
+def test_footprint_strata_together_trace_the_finer_ray_set():
+    """The points of a texel's footprint each trace one interleaved share (stratum) of a ray set
+    strata times as fine: the strata partition that set, and at one place their mean is its
+    gather (a plain mean over rays), less than half as far from Lambert's form factor as the strata."""
+    rays, strata = 128, 4
+    for uniform in (False, True):
+        parts = np.concatenate([bounce.stratified_rays(rays, j, strata, uniform) for j in range(strata)])
+        whole = (bounce.uniform_directions if uniform else bounce.cosine_directions)(rays * strata)
+        np.testing.assert_array_equal(np.sort(parts.view([("", float)] * 3), axis=0),
+                                      np.sort(whole.view([("", float)] * 3), axis=0))
+    np.testing.assert_array_equal(bounce.stratified_rays(rays, -1, strata), bounce.cosine_directions(rays))
+    with pytest.raises(ValueError):
+        bounce.stratified_rays(rays, strata, strata)
+    half, albedo = 1.0, 0.6
+    vertices = np.array([[-half, -half, 0], [half, -half, 0], [half, half, 0], [-half, half, 0]], float)
+    triangles = np.array([[0, 1, 2], [0, 2, 3]])
+    shade = np.array([[0.1 * i - 0.45, 0.05 * i, 0.15 + 0.04 * i] for i in range(10)])
+    normals = np.tile([0.0, 0.0, -1.0], (len(shade), 1))
+    exact = albedo * np.array([form_factor(p, n, vertices) for p, n in zip(shade, normals)])
+
+    def sky(points, _progress):
+        return np.where(points.normal[:, 2:] > 0, 1.0, 0.0) * np.ones(3)
+    with Scene(vertices, triangles) as scene:
+        solver = bounce.BounceSolver(vertices, triangles, np.full((2, 3, 3), albedo), 1, sky, cache_nodes=200,
+                                     gather_rays=rays)
+        each = []
+        for j in range(strata):
+            points = replace(points_at(shade, normals), stratum=np.full(len(shade), j), strata=strata)
+            each.append(solver.add_indirect(scene, {"irradiance": np.zeros((len(shade), 3))}, points)["irradiance"])
+        fine = bounce.BounceSolver(vertices, triangles, np.full((2, 3, 3), albedo), 1, sky, cache_nodes=200,
+                                   gather_rays=rays * strata)
+        finer = fine.add_indirect(scene, {"irradiance": np.zeros((len(shade), 3))}, points_at(shade, normals))
+    mean = np.mean(each, axis=0)
+    np.testing.assert_allclose(mean, finer["irradiance"], rtol=1e-12)
+    error_of_mean = np.sqrt(np.mean((mean[:, 0] - exact) ** 2))
+    error_of_each = np.sqrt(np.mean([(e[:, 0] - exact) ** 2 for e in each]))
+    assert error_of_mean < 0.5 * error_of_each, (error_of_mean, error_of_each)   # 0.21 % against 0.57 %
+
+
+def test_surface_points_keep_their_strata_through_subsets_and_joins():
+    from addon.texels import TexelSamples
+    points = points_at(np.zeros((4, 3)), np.tile([0.0, 0.0, 1.0], (4, 1)))
+    samples = TexelSamples(width=1, height=1, samples_per_axis=2, pixel=np.zeros(4, np.int64),
+                           triangle=np.zeros(4, np.int64), barycentric=np.full((4, 3), 1 / 3),
+                           coverage=np.ones((1, 1), np.float32), overlapping_samples=0, slot=np.arange(4))
+    stratified = points.with_footprint_strata(samples)
+    assert stratified.strata == 4 and stratified.subset([3, 1]).stratum.tolist() == [3, 1]
+    joined = SurfacePoints.concatenate([stratified.subset([2]), points.subset([0])])
+    assert joined.strata == 4 and joined.stratum.tolist() == [2, -1]
+    assert points.with_footprint_strata(replace(samples, slot=None)) is points
+    with pytest.raises(ValueError):
+        points.subset([0]).with_footprint_strata(samples)
 
 
 def test_vector_irradiance_and_sh1_agree_with_irradiance():
