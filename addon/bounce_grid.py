@@ -71,24 +71,29 @@ def vertex_total(n):
     return (n + 1) * (n + 2) // 2
 
 
+def _cells_in_order(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(i, j, upper) of every cell of level n, in :func:`cell_index`'s order."""
+    j, i = np.nonzero(np.arange(n)[:, None] + np.arange(n)[None, :] < n)     # row j, then i: lower cells
+    upper = i < n - 1 - j
+    i = np.concatenate([i, i[upper]])
+    j = np.concatenate([j, j[upper]])
+    up = np.concatenate([np.zeros(len(upper), bool), np.ones(int(upper.sum()), bool)])
+    order = np.empty(n * n, np.int64)
+    order[cell_index(n, i, j, up.astype(np.int64))] = np.arange(n * n)
+    return i[order], j[order], up[order]
+
+
 def sub_triangle_barycentrics(n: int) -> np.ndarray:
     """(n*n, 3) centroids of the sub-triangles of level n, in :func:`cell_index`'s order."""
-    rows = []
-    for j in range(n):
-        for i in range(n - j):
-            rows.append((i + 1.0 / 3.0, j + 1.0 / 3.0))
-            if i < n - 1 - j:
-                rows.append((i + 2.0 / 3.0, j + 2.0 / 3.0))
-    uv = np.asarray(rows, np.float64) / n
+    i, j, upper = _cells_in_order(n)
+    uv = np.column_stack([np.where(upper, i + 2.0 / 3.0, i + 1.0 / 3.0),
+                          np.where(upper, j + 2.0 / 3.0, j + 1.0 / 3.0)]) / n
     return np.column_stack([1.0 - uv[:, 0] - uv[:, 1], uv[:, 0], uv[:, 1]])
 
 
 def patch_vertices(n: int) -> np.ndarray:
     """(n*n, 3) the grid vertices of each sub-triangle of level n, in :func:`cell_index`'s order."""
-    rows = []
-    for j in range(n):
-        for i in range(n - j):
-            rows.append((vertex_index(n, i, j), vertex_index(n, i + 1, j), vertex_index(n, i, j + 1)))
-            if i < n - 1 - j:
-                rows.append((vertex_index(n, i + 1, j), vertex_index(n, i, j + 1), vertex_index(n, i + 1, j + 1)))
-    return np.asarray(rows, np.int64)
+    i, j, upper = _cells_in_order(n)
+    lower = np.column_stack([vertex_index(n, i, j), vertex_index(n, i + 1, j), vertex_index(n, i, j + 1)])
+    top = np.column_stack([vertex_index(n, i + 1, j), vertex_index(n, i, j + 1), vertex_index(n, i + 1, j + 1)])
+    return np.where(upper[:, None], top, lower).astype(np.int64)
