@@ -304,7 +304,8 @@ class BounceSolver:
 
     def __init__(self, vertices, triangles, triangle_albedo, bounces: int, direct, threads=None,
                  cache_nodes: int = CACHE_NODES, cache_rays: int = CACHE_RAYS, gather_rays: int = GATHER_RAYS,
-                 sparse: bool = False, refine_children: int = bounce_refinement.CHILDREN):
+                 sparse: bool = False, refine_children: int = bounce_refinement.CHILDREN,
+                 near_children: int = bounce_refinement.NEAR_CHILDREN):
         if bounces < 1:
             raise ValueError(f"bounces must be at least 1 for a bounce pass, got {bounces}")
         self.vertices = np.asarray(vertices, np.float64)
@@ -320,6 +321,8 @@ class BounceSolver:
         self.sparse = sparse
         #: At most this many children of patches refined at edges of their direct light (0: none).
         self.refine_children = int(refine_children)
+        #: And at most this many more where another surface hovers over a refined patch (0: none).
+        self.near_children = int(near_children)
         self.fine = None                            # (Refinement, its correction field) once solved
         extent = np.linalg.norm(self.vertices.max(axis=0) - self.vertices.min(axis=0)) if len(self.vertices) else 1.0
         self.offset = RAY_OFFSET * max(float(extent), float(np.abs(self.vertices).max(initial=0.0)), 1e-30)
@@ -351,7 +354,7 @@ class BounceSolver:
         albedo = np.repeat(cache.albedo, 2, axis=0)
         if self.refine_children > 0:
             t0 = time.perf_counter()
-            self.fine = self._refine(cache, albedo * direct,
+            self.fine = self._refine(scene, cache, albedo * direct,
                                      None if progress is None else lambda: progress(2 * count, work))
             self.stats.seconds["cache refinement"] = time.perf_counter() - t0
         total = direct
@@ -371,11 +374,12 @@ class BounceSolver:
         self.radiosity = albedo * total
         return self.radiosity
 
-    def _refine(self, cache: SurfaceCache, radiosity: np.ndarray, keep_going=None):
+    def _refine(self, scene, cache: SurfaceCache, radiosity: np.ndarray, keep_going=None):
         """(Refinement, correction field) of the patches at edges of the direct ``radiosity``
         (albedo x E/pi, node-side order), or None; ``keep_going()`` returning False cancels."""
         refined = bounce_refinement.refine(cache, radiosity, self.triangle_albedo, self.vertices[self.triangles],
-                                           self.refine_children)
+                                           self.refine_children, self.near_children,
+                                           lambda patches, reach: self._near(scene, cache, patches, reach))
         if refined is None:
             return None
         count = len(refined)
@@ -392,6 +396,20 @@ class BounceSolver:
             delta[side::2] = refined.albedo * irradiance[side * count:(side + 1) * count] - at
         self.stats.refined, self.stats.children = refined.patches, count
         return refined, refined.smooth(delta)
+
+    def _near(self, scene, cache: SurfaceCache, patches: np.ndarray, reach: np.ndarray) -> np.ndarray:
+        """(len(patches),) bool: whether a ray from each patch's centroid along its normal, on either
+        side, meets another surface within its ``reach`` (surfaces meeting it at an angle, a room's
+        corner, do not count: the refinement at light edges resolves those)."""
+        close = np.zeros(len(patches), bool)
+        if not len(patches):
+            return close
+        for sign in (1.0, -1.0):
+            normals = np.ascontiguousarray(sign * cache.normal[patches])
+            hits = scene.closest_hits(cache.position[patches] + self.offset * normals, normals,
+                                      max_distance=float(reach.max()), threads=self.threads)
+            close |= (hits["triangle"] >= 0) & (hits["distance"] <= reach)
+        return close
 
     def add_indirect(self, scene, results: dict, points: SurfacePoints, progress=None) -> dict:
         """``results`` (the core's outputs at ``points``) with the bounced light added to

@@ -12,7 +12,11 @@ floor's last texels against a sunlit wall: the wall's smeared sun patch is most 
   the most contrasted first, at most :data:`CHILDREN` children in all (the budget's order is
   the contrast's, ties by index: deterministic).
 - **Children**: a refined patch of level n is cut into r x r sub-triangles of the triangle's grid of
-  level r n (:data:`FACTOR`), whose direct light is integrated as the cache's own.
+  level r n (:data:`FACTOR`), whose direct light is integrated as the cache's own.  Where another
+  surface hovers over a refined patch (a ray from its centroid along its normal, on either side,
+  meets one within the patch's size: a model resting on the ground), its triangle's children are
+  :data:`NEAR_FACTOR` times finer: the receivers there are closer to it than a patch is wide, and
+  the light under the other surface changes within a few of its children.
 - **What the gather reads**: the coarse field plus a correction, each child's albedo x E/pi less
   the coarse field's value at its centroid, averaged onto the fine grid's vertices (the fine cells
   of patches not refined count as 0) and interpolated linearly: continuous, and 0 beyond the
@@ -35,6 +39,13 @@ MAX_LEVEL = 256
 CONTRAST = 0.25
 #: Most children over the whole scene.
 CHILDREN = 24000
+#: Where another surface comes within a patch's size of a refined patch: its triangle's factor,
+#: finest level and the extra children they may take.
+NEAR_FACTOR = 16
+NEAR_MAX_LEVEL = 1024
+NEAR_CHILDREN = 200000
+#: The near probe's directions about each side's normal: along it, and four at 60 degrees.
+NEAR_PROBES = 5
 #: Values below this share of the scene's brightest patch count as dark (no relative contrast).
 DARK = 1e-3
 
@@ -103,15 +114,26 @@ def contrast(cache, direct: np.ndarray) -> np.ndarray:
 
 
 def refine(cache, direct: np.ndarray, triangle_albedo, corners: np.ndarray,
-           children: int = CHILDREN) -> Refinement | None:
+           children: int = CHILDREN, near_children: int = NEAR_CHILDREN, near=None) -> Refinement | None:
     """The children of the patches whose direct light (``direct`` (2C, 3), node-side order) has
     edges; ``corners`` (M, 3, 3) the triangles' corner positions, ``triangle_albedo`` their corner
-    albedo (None: the cache's own albedo).  None where no patch qualifies."""
+    albedo (None: the cache's own albedo); ``near(patches, reach) -> (len(patches),) bool``: whether
+    another surface comes within ``reach`` (per patch) of each, whose triangles may then take
+    ``near_children`` more children (None or 0: no near-field children).  None where no patch
+    qualifies."""
     score = contrast(cache, direct)
-    factor = np.clip(MAX_LEVEL // cache.level, 1, FACTOR)[cache.triangle]
+    triangle_factor = np.clip(MAX_LEVEL // cache.level, 1, FACTOR)
+    factor = triangle_factor[cache.triangle]
     candidates = np.flatnonzero((score > CONTRAST) & (factor > 1))
     if not len(candidates):
         return None
+    if near is not None and near_children > 0:
+        size = np.sqrt(np.linalg.norm(np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]),
+                                      axis=1)) / cache.level
+        touched = np.unique(cache.triangle[candidates[near(candidates, size[cache.triangle[candidates]])]])
+        triangle_factor[touched] = np.clip(NEAR_MAX_LEVEL // cache.level[touched], 1, NEAR_FACTOR)
+        factor = triangle_factor[cache.triangle]
+        children += near_children if len(touched) else 0
     ordered = candidates[np.argsort(-score[candidates], kind="stable")]
     spent = np.cumsum(factor[ordered] ** 2)
     chosen = np.zeros(len(cache), bool)
@@ -121,7 +143,7 @@ def refine(cache, direct: np.ndarray, triangle_albedo, corners: np.ndarray,
     triangles = np.unique(cache.triangle[chosen])
     count = len(cache.level)
     level = np.zeros(count, np.int64)
-    level[triangles] = cache.level[triangles] * np.clip(MAX_LEVEL // cache.level[triangles], 1, FACTOR)
+    level[triangles] = cache.level[triangles] * triangle_factor[triangles]
     cells = level * level
     cell_first = np.concatenate([[0], np.cumsum(cells)[:-1]]).astype(np.int64)
     vertices = np.where(level > 0, grid.vertex_total(level), 0)

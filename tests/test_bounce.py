@@ -277,6 +277,46 @@ def test_refinement_resolves_a_sharp_edge_of_direct_light_seen_from_nearby():
     assert errors[bounce_refinement.CHILDREN] < 0.08        # refined: 6.4 % RMS (children of 5 cm)
 
 
+def test_near_field_children_resolve_the_ground_under_a_plate_that_hovers_over_it():
+    """A square plate 1 cm over a ground under a white sky: the ground's light falls from its open
+    value to nearly nothing within centimetres under the plate's edge, and points on the plate's
+    underside, 1 cm above the ground, see only that.  Their one bounce is the albedo times the mean,
+    over cosine-distributed rays, of the ground's exact direct light where each ray lands (the
+    core's own integral at the hit points, no cache): 10 cm patches and their 2.5 cm children at
+    the edges of that light smear it; the children 16 times finer where the plate hovers resolve it."""
+    albedo, gap, half = 0.5, 0.01, 0.2
+    ground = np.array([[-1, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]], float)
+    plate = np.array([[-half, -half, gap], [half, -half, gap], [half, half, gap], [-half, half, gap]])
+    vertices = np.vstack([ground, plate])
+    triangles = np.array([[0, 1, 2], [0, 2, 3], [4, 5, 6], [4, 6, 7]])
+    shade = np.array([[x, y, gap] for x in (0.12, 0.16, 0.19) for y in (-0.05, 0.07)])
+    down = np.tile([0.0, 0.0, -1.0], (len(shade), 1))
+    rays = 4096
+    with Scene(vertices, triangles) as scene:
+        def direct(points, _progress):
+            return scene.integrate(points.surface_position, points.normal, outputs=("irradiance",),
+                                   resolution=128)["irradiance"]
+        local = bounce.cosine_directions(rays) * [1.0, 1.0, -1.0]
+        origins = np.repeat(shade + 1e-7 * down, rays, axis=0)
+        hits = scene.closest_hits(origins, np.tile(local, (len(shade), 1)))
+        on_ground = (hits["triangle"] >= 0) & (hits["triangle"] < 2)
+        landed = origins[on_ground] + hits["distance"][on_ground, None] * np.tile(local, (len(shade), 1))[on_ground]
+        up = np.tile([0.0, 0.0, 1.0], (len(landed), 1))
+        light = np.zeros(len(origins))
+        light[on_ground] = direct(points_at(landed, up), None)[:, 0]
+        exact = albedo * light.reshape(len(shade), rays).mean(axis=1)
+        errors, near = {}, {}
+        for children in (0, bounce_refinement.NEAR_CHILDREN):
+            solver = bounce.BounceSolver(vertices, triangles, np.full((4, 3, 3), albedo), 1, direct, cache_nodes=900,
+                                         gather_rays=rays, near_children=children)
+            result = solver.add_indirect(scene, {"irradiance": np.zeros((len(shade), 3))}, points_at(shade, down))
+            errors[children] = float(np.sqrt(np.mean((result["irradiance"][:, 0] / exact - 1.0) ** 2)))
+            near[children] = solver.stats.children
+    assert near[bounce_refinement.NEAR_CHILDREN] > near[0] > 0
+    assert errors[0] > 0.2, errors                                  # 31 % RMS (768 children at the edges)
+    assert errors[bounce_refinement.NEAR_CHILDREN] < 0.08, errors  # 4.3 % RMS (12,288 children)
+
+
 def test_refinement_leaves_smooth_light_alone_and_the_bits_thread_independent():
     vertices, triangles = box()
     with Scene(vertices, triangles) as scene:
