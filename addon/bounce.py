@@ -16,7 +16,9 @@ Method:
    sharper than a patch (a sun's patch on a wall), the patches are **refined** into 4 x 4 children
    with their own direct light, which the final gather reads as a continuous correction
    (``addon/bounce_refinement.py``): a floor's texel beside a sunlit wall sees the wall's sun patch
-   as sharp as it is.
+   as sharp as it is.  Where another surface hovers within a patch's size over a refined patch (a
+   model resting on the ground), its triangle's children are 16 times finer still: the light under
+   the model falls off within centimetres, and the model's underside sees only that.
 3. A **gather**: from each node, a fixed set of stratified cosine-weighted directions (a Fibonacci
    spiral on the unit disc lifted to the hemisphere: equal weights, no randomness), the same set
    in every node's frame so that neighbours see the same quadrature (no noise, no banding between
@@ -28,7 +30,10 @@ Method:
    integrands have no cosine), rays below the point's face carrying nothing, as the direct part.
    It reads a continuous field: the patches' radiosity averaged onto the grid's vertices and
    interpolated linearly within each patch, so that a ray sliding over a patch boundary changes
-   nothing abruptly (no patch-sized steps in the result).
+   nothing abruptly (no patch-sized steps in the result).  The n x n points of a texel's footprint
+   (``SurfacePoints.stratum``) each trace an interleaved share of a set n^2 times as fine
+   (:func:`stratified_rays`): the texel's mean has that set's quadrature error at the cost of
+   :data:`GATHER_RAYS` per point (the error's high-frequency part is that quadrature's).
 
 Indirect E/pi = (1/pi) int L cos = the mean of the radiance seen along cosine-distributed rays,
 and the radiance leaving a diffuse patch is albedo x E/pi, so the bounce is a plain mean.  The

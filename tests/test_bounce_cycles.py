@@ -55,15 +55,14 @@ DIRECT_FOOTPRINT = 4        # with bounces=0 (cheap): the room's sun edges are s
 RELATIVE_RMSE = 0.03        # excess over the reference's noise, relative to its mean (issue 26)
 HIGH_FREQUENCY = 0.005      # the error's high-frequency part beyond the reference's, relative to its mean
 #: Where the engine does not meet issue 26's goals yet (the issue stays open; README, Known limits):
-#: the bound each such target is held to instead, the figure measured on 2026-12-24 plus a margin,
-#: so that a regression still fails.  The room's floor: what is left after the cache's refinement
-#: at light edges is mostly the final gather's 512 rays (2048 give 0.46 %); the overhang's model:
-#: part of it is its direct part at 2 x 2 points per texel (4 x 4 points: 0.95 %), the rest its
-#: equator, where the ground cuts the sphere: the ground's 2.3 cm children smear that line for
-#: texels within 1 cm of it (0.6 cm children: 0.93 %).
+#: the bound each such target is held to instead, the figure measured on 2026-12-25 plus a margin,
+#: so that a regression still fails.  The overhang's model: most of what is left is its direct
+#: part at 2 x 2 points per texel (4 x 4 points: 0.95 % before the near-field children); its
+#: indirect part alone is 0.63 % (0.90 % before the ground's children 16 x finer under the model).
+#: (The room's floor meets the goal since a texel's footprint points trace interleaved ray sets:
+#: 0.46 %, 0.61 % before.)
 NOT_MET_YET = {
-    ("bounce_room", "Floor", "high frequency"): 0.0065,       # measured 0.61 % (1.45 % unrefined)
-    ("bounce_overhang", "Model", "high frequency"): 0.012,    # measured 1.13 % (1.10 % unrefined)
+    ("bounce_overhang", "Model", "high frequency"): 0.0095,   # measured 0.912 % (1.13 % before)
 }
 DIRECT_EXCESS = 0.005       # bounces=0 against the direct references
 
