@@ -16,7 +16,9 @@ Method:
    sharper than a patch (a sun's patch on a wall), the patches are **refined** into 4 x 4 children
    with their own direct light, which the final gather reads as a continuous correction
    (``addon/bounce_refinement.py``): a floor's texel beside a sunlit wall sees the wall's sun patch
-   as sharp as it is.
+   as sharp as it is.  Where another surface hovers within a patch's size over a refined patch (a
+   model resting on the ground), its triangle's children are 16 times finer still: the light under
+   the model falls off within centimetres, and the model's underside sees only that.
 3. A **gather**: from each node, a fixed set of stratified cosine-weighted directions (a Fibonacci
    spiral on the unit disc lifted to the hemisphere: equal weights, no randomness), the same set
    in every node's frame so that neighbours see the same quadrature (no noise, no banding between
@@ -28,7 +30,10 @@ Method:
    integrands have no cosine), rays below the point's face carrying nothing, as the direct part.
    It reads a continuous field: the patches' radiosity averaged onto the grid's vertices and
    interpolated linearly within each patch, so that a ray sliding over a patch boundary changes
-   nothing abruptly (no patch-sized steps in the result).
+   nothing abruptly (no patch-sized steps in the result).  The n x n points of a texel's footprint
+   (``SurfacePoints.stratum``) each trace an interleaved share of a set n^2 times as fine
+   (:func:`stratified_rays`): the texel's mean has that set's quadrature error at the cost of
+   :data:`GATHER_RAYS` per point (the error's high-frequency part is that quadrature's).
 
 Indirect E/pi = (1/pi) int L cos = the mean of the radiance seen along cosine-distributed rays,
 and the radiance leaving a diffuse patch is albedo x E/pi, so the bounce is a plain mean.  The
@@ -86,7 +91,7 @@ GATHER_RAYS_PER_SECOND = 0.6e6
 #: its relative RMSE (report.json's figure) and the plan's words.
 EXPECTED_RELATIVE_RMSE = 0.015
 EXPECTED_ERROR = (f"about {100 * EXPECTED_RELATIVE_RMSE:g} % relative RMSE against Cycles' Direct + Indirect bake "
-                  "(0.1-1.5 % on the bounce_* test scenes), no noise")
+                  "(0.1-1.2 % on the bounce_* test scenes), no noise")
 #: The default albedo where a material gives none (Cycles' default surface's diffuse part is 0.8
 #: base colour).
 DEFAULT_ALBEDO = 0.8
@@ -190,6 +195,21 @@ def uniform_directions(count: int) -> np.ndarray:
     return np.column_stack([r * np.cos(phi), r * np.sin(phi), z])
 
 
+def stratified_rays(count: int, stratum: int, strata: int, uniform: bool = False) -> np.ndarray:
+    """(count, 3) directions about +z: with ``strata`` > 1 and ``stratum`` in [0, strata), every
+    strata-th direction, from the stratum-th on, of the set of ``strata * count``
+    (:func:`cosine_directions`, or with ``uniform`` :func:`uniform_directions`), so that the strata
+    of a texel's footprint points together trace that set, strata times as fine as each one's
+    (the texel's mean then has the quadrature error of strata x count rays at the cost of count
+    per point); else the set of ``count`` itself."""
+    directions = uniform_directions if uniform else cosine_directions
+    if strata < 2 or stratum < 0:
+        return directions(count)
+    if stratum >= strata:
+        raise ValueError(f"stratum {stratum} of {strata}")
+    return directions(strata * count)[stratum::strata]
+
+
 @dataclass
 class Gather:
     """What a set of points sees along a fixed ray set: ``seen`` (P, R) the patch-side index
@@ -289,7 +309,8 @@ class BounceSolver:
 
     def __init__(self, vertices, triangles, triangle_albedo, bounces: int, direct, threads=None,
                  cache_nodes: int = CACHE_NODES, cache_rays: int = CACHE_RAYS, gather_rays: int = GATHER_RAYS,
-                 sparse: bool = False, refine_children: int = bounce_refinement.CHILDREN):
+                 sparse: bool = False, refine_children: int = bounce_refinement.CHILDREN,
+                 near_children: int = bounce_refinement.NEAR_CHILDREN):
         if bounces < 1:
             raise ValueError(f"bounces must be at least 1 for a bounce pass, got {bounces}")
         self.vertices = np.asarray(vertices, np.float64)
@@ -305,6 +326,8 @@ class BounceSolver:
         self.sparse = sparse
         #: At most this many children of patches refined at edges of their direct light (0: none).
         self.refine_children = int(refine_children)
+        #: And at most this many more where another surface hovers over a refined patch (0: none).
+        self.near_children = int(near_children)
         self.fine = None                            # (Refinement, its correction field) once solved
         extent = np.linalg.norm(self.vertices.max(axis=0) - self.vertices.min(axis=0)) if len(self.vertices) else 1.0
         self.offset = RAY_OFFSET * max(float(extent), float(np.abs(self.vertices).max(initial=0.0)), 1e-30)
@@ -336,7 +359,7 @@ class BounceSolver:
         albedo = np.repeat(cache.albedo, 2, axis=0)
         if self.refine_children > 0:
             t0 = time.perf_counter()
-            self.fine = self._refine(cache, albedo * direct,
+            self.fine = self._refine(scene, cache, albedo * direct,
                                      None if progress is None else lambda: progress(2 * count, work))
             self.stats.seconds["cache refinement"] = time.perf_counter() - t0
         total = direct
@@ -356,11 +379,12 @@ class BounceSolver:
         self.radiosity = albedo * total
         return self.radiosity
 
-    def _refine(self, cache: SurfaceCache, radiosity: np.ndarray, keep_going=None):
+    def _refine(self, scene, cache: SurfaceCache, radiosity: np.ndarray, keep_going=None):
         """(Refinement, correction field) of the patches at edges of the direct ``radiosity``
         (albedo x E/pi, node-side order), or None; ``keep_going()`` returning False cancels."""
         refined = bounce_refinement.refine(cache, radiosity, self.triangle_albedo, self.vertices[self.triangles],
-                                           self.refine_children)
+                                           self.refine_children, self.near_children,
+                                           lambda patches, reach: self._near(scene, cache, patches, reach))
         if refined is None:
             return None
         count = len(refined)
@@ -377,6 +401,20 @@ class BounceSolver:
             delta[side::2] = refined.albedo * irradiance[side * count:(side + 1) * count] - at
         self.stats.refined, self.stats.children = refined.patches, count
         return refined, refined.smooth(delta)
+
+    def _near(self, scene, cache: SurfaceCache, patches: np.ndarray, reach: np.ndarray) -> np.ndarray:
+        """(len(patches),) bool: whether a ray from each patch's centroid along its normal, on either
+        side, meets another surface within its ``reach`` (surfaces meeting it at an angle, a room's
+        corner, do not count: the refinement at light edges resolves those)."""
+        close = np.zeros(len(patches), bool)
+        if not len(patches):
+            return close
+        for sign in (1.0, -1.0):
+            normals = np.ascontiguousarray(sign * cache.normal[patches])
+            hits = scene.closest_hits(cache.position[patches] + self.offset * normals, normals,
+                                      max_distance=float(reach.max()), threads=self.threads)
+            close |= (hits["triangle"] >= 0) & (hits["distance"] <= reach)
+        return close
 
     def add_indirect(self, scene, results: dict, points: SurfacePoints, progress=None) -> dict:
         """``results`` (the core's outputs at ``points``) with the bounced light added to
@@ -400,7 +438,9 @@ class BounceSolver:
         rows = spread.gather if spread is not None else np.arange(len(points))
         shapes = {o: np.asarray(results[o]).shape[1:] for o in wanted}
         gathered = self._gather_at(scene, points.surface_position[rows], normals[rows], faces[rows], shapes,
-                                   self.cache.smooth(radiosity), progress)
+                                   self.cache.smooth(radiosity), progress,
+                                   None if points.stratum is None or spread is not None else points.stratum,
+                                   points.strata)
         self.stats.gather_points += len(rows)
         self.stats.shade_points += len(points)
         self.stats.seconds["final gather"] = self.stats.seconds.get("final gather", 0.0) + time.perf_counter() - started
@@ -410,12 +450,33 @@ class BounceSolver:
             out[name] = np.asarray(results[name], np.float64) + indirect
         return out
 
-    def _gather_at(self, scene, origins, normals, faces, shapes: dict, field, progress) -> dict:
-        """The last bounce's outputs (``shapes``: their per-point shapes) at points on surfaces."""
+    def _gather_at(self, scene, origins, normals, faces, shapes: dict, field, progress, stratum=None,
+                   strata: int = 1) -> dict:
+        """The last bounce's outputs (``shapes``: their per-point shapes) at points on surfaces;
+        ``stratum`` (``SurfacePoints.stratum``): each point's share of ``strata`` interleaved ray sets
+        (:func:`stratified_rays`), None or -1: the whole set of :attr:`gather_rays`."""
         directional = any(o != "irradiance" for o in shapes)
-        local = uniform_directions(self.gather_rays) if directional else cosine_directions(self.gather_rays)
         count = len(origins)
-        step = max(1, CHUNK_RAYS // self.gather_rays)
+        indirect = {o: np.zeros((count,) + shape) for o, shape in shapes.items()}
+        share = np.full(count, -1, np.int64) if stratum is None else np.asarray(stratum, np.int64)
+        before = 0
+        for j in np.unique(share):
+            rows = np.flatnonzero(share == j)
+            local = stratified_rays(self.gather_rays, int(j), strata, directional)
+            part = self._gather_rays_at(scene, origins[rows], normals[rows], faces[rows], shapes, field, local,
+                                        None if progress is None else
+                                        lambda done, before=before: progress(count + before + done, 2 * count))
+            for name in indirect:
+                indirect[name][rows] = part[name]
+            before += len(rows)
+        return indirect
+
+    def _gather_rays_at(self, scene, origins, normals, faces, shapes: dict, field, local, progress) -> dict:
+        """:meth:`_gather_at` along one ray set ``local`` (R, 3) about each point's normal;
+        ``progress(points_done)`` returning False cancels."""
+        directional = any(o != "irradiance" for o in shapes)
+        count = len(origins)
+        step = max(1, CHUNK_RAYS // len(local))
         indirect = {o: np.zeros((count,) + shape) for o, shape in shapes.items()}
         for lo in range(0, count, step):
             hi = min(count, lo + step)
@@ -426,7 +487,7 @@ class BounceSolver:
             if not directional:
                 indirect["irradiance"][lo:hi] = radiance.mean(axis=1)
             else:
-                weight = 2.0 * math.pi / self.gather_rays
+                weight = 2.0 * math.pi / len(local)
                 d = found.directions
                 cosine = np.einsum("prj,pj->pr", d, normals[lo:hi])
                 if "irradiance" in indirect:
@@ -438,7 +499,7 @@ class BounceSolver:
                     if name in indirect:
                         basis = spherical_harmonics.evaluate(math.isqrt(shapes[name][-1]), d)
                         indirect[name][lo:hi] = weight * np.einsum("prc,prk->pck", radiance, basis)
-            if progress is not None and progress(count + hi, 2 * count) is False:
+            if progress is not None and progress(hi) is False:
                 raise core.Cancelled("cancelled during the bounce pass")
         return indirect
 

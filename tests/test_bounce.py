@@ -13,6 +13,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -124,6 +125,60 @@ def test_a_plate_under_the_sky_bounces_its_form_factor():
     np.testing.assert_allclose(result["irradiance"][:, 0] - direct_here[:, 0], albedo * factors, rtol=5e-3)
 
 
+def test_footprint_strata_together_trace_the_finer_ray_set():
+    """The points of a texel's footprint each trace one interleaved share (stratum) of a ray set
+    strata times as fine: the strata partition that set, and at one place their mean is its
+    gather (a plain mean over rays), less than half as far from Lambert's form factor as the strata."""
+    rays, strata = 128, 4
+    for uniform in (False, True):
+        parts = np.concatenate([bounce.stratified_rays(rays, j, strata, uniform) for j in range(strata)])
+        whole = (bounce.uniform_directions if uniform else bounce.cosine_directions)(rays * strata)
+        np.testing.assert_array_equal(np.sort(parts.view([("", float)] * 3), axis=0),
+                                      np.sort(whole.view([("", float)] * 3), axis=0))
+    np.testing.assert_array_equal(bounce.stratified_rays(rays, -1, strata), bounce.cosine_directions(rays))
+    with pytest.raises(ValueError):
+        bounce.stratified_rays(rays, strata, strata)
+    half, albedo = 1.0, 0.6
+    vertices = np.array([[-half, -half, 0], [half, -half, 0], [half, half, 0], [-half, half, 0]], float)
+    triangles = np.array([[0, 1, 2], [0, 2, 3]])
+    shade = np.array([[0.1 * i - 0.45, 0.05 * i, 0.15 + 0.04 * i] for i in range(10)])
+    normals = np.tile([0.0, 0.0, -1.0], (len(shade), 1))
+    exact = albedo * np.array([form_factor(p, n, vertices) for p, n in zip(shade, normals)])
+
+    def sky(points, _progress):
+        return np.where(points.normal[:, 2:] > 0, 1.0, 0.0) * np.ones(3)
+    with Scene(vertices, triangles) as scene:
+        solver = bounce.BounceSolver(vertices, triangles, np.full((2, 3, 3), albedo), 1, sky, cache_nodes=200,
+                                     gather_rays=rays)
+        each = []
+        for j in range(strata):
+            points = replace(points_at(shade, normals), stratum=np.full(len(shade), j), strata=strata)
+            each.append(solver.add_indirect(scene, {"irradiance": np.zeros((len(shade), 3))}, points)["irradiance"])
+        fine = bounce.BounceSolver(vertices, triangles, np.full((2, 3, 3), albedo), 1, sky, cache_nodes=200,
+                                   gather_rays=rays * strata)
+        finer = fine.add_indirect(scene, {"irradiance": np.zeros((len(shade), 3))}, points_at(shade, normals))
+    mean = np.mean(each, axis=0)
+    np.testing.assert_allclose(mean, finer["irradiance"], rtol=1e-12)
+    error_of_mean = np.sqrt(np.mean((mean[:, 0] - exact) ** 2))
+    error_of_each = np.sqrt(np.mean([(e[:, 0] - exact) ** 2 for e in each]))
+    assert error_of_mean < 0.5 * error_of_each, (error_of_mean, error_of_each)   # 0.21 % against 0.57 %
+
+
+def test_surface_points_keep_their_strata_through_subsets_and_joins():
+    from addon.texels import TexelSamples
+    points = points_at(np.zeros((4, 3)), np.tile([0.0, 0.0, 1.0], (4, 1)))
+    samples = TexelSamples(width=1, height=1, samples_per_axis=2, pixel=np.zeros(4, np.int64),
+                           triangle=np.zeros(4, np.int64), barycentric=np.full((4, 3), 1 / 3),
+                           coverage=np.ones((1, 1), np.float32), overlapping_samples=0, slot=np.arange(4))
+    stratified = points.with_footprint_strata(samples)
+    assert stratified.strata == 4 and stratified.subset([3, 1]).stratum.tolist() == [3, 1]
+    joined = SurfacePoints.concatenate([stratified.subset([2]), points.subset([0])])
+    assert joined.strata == 4 and joined.stratum.tolist() == [2, -1]
+    assert points.with_footprint_strata(replace(samples, slot=None)) is points
+    with pytest.raises(ValueError):
+        points.subset([0]).with_footprint_strata(samples)
+
+
 def test_vector_irradiance_and_sh1_agree_with_irradiance():
     """E(n) = n . v holds for the bounced part too; SH's L0 is the hemisphere's mean radiance."""
     vertices, triangles = box()
@@ -220,6 +275,46 @@ def test_refinement_resolves_a_sharp_edge_of_direct_light_seen_from_nearby():
         assert solver.stats.refined == (0 if children == 0 else 40)   # the patches the edge crosses and touches
     assert errors[0] > 0.3                                  # the coarse cache: 48 % RMS
     assert errors[bounce_refinement.CHILDREN] < 0.08        # refined: 6.4 % RMS (children of 5 cm)
+
+
+def test_near_field_children_resolve_the_ground_under_a_plate_that_hovers_over_it():
+    """A square plate 1 cm over a ground under a white sky: the ground's light falls from its open
+    value to nearly nothing within centimetres under the plate's edge, and points on the plate's
+    underside, 1 cm above the ground, see only that.  Their one bounce is the albedo times the mean,
+    over cosine-distributed rays, of the ground's exact direct light where each ray lands (the
+    core's own integral at the hit points, no cache): 10 cm patches and their 2.5 cm children at
+    the edges of that light smear it; the children 16 times finer where the plate hovers resolve it."""
+    albedo, gap, half = 0.5, 0.01, 0.2
+    ground = np.array([[-1, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]], float)
+    plate = np.array([[-half, -half, gap], [half, -half, gap], [half, half, gap], [-half, half, gap]])
+    vertices = np.vstack([ground, plate])
+    triangles = np.array([[0, 1, 2], [0, 2, 3], [4, 5, 6], [4, 6, 7]])
+    shade = np.array([[x, y, gap] for x in (0.12, 0.16, 0.19) for y in (-0.05, 0.07)])
+    down = np.tile([0.0, 0.0, -1.0], (len(shade), 1))
+    rays = 4096
+    with Scene(vertices, triangles) as scene:
+        def direct(points, _progress):
+            return scene.integrate(points.surface_position, points.normal, outputs=("irradiance",),
+                                   resolution=128)["irradiance"]
+        local = bounce.cosine_directions(rays) * [1.0, 1.0, -1.0]
+        origins = np.repeat(shade + 1e-7 * down, rays, axis=0)
+        hits = scene.closest_hits(origins, np.tile(local, (len(shade), 1)))
+        on_ground = (hits["triangle"] >= 0) & (hits["triangle"] < 2)
+        landed = origins[on_ground] + hits["distance"][on_ground, None] * np.tile(local, (len(shade), 1))[on_ground]
+        up = np.tile([0.0, 0.0, 1.0], (len(landed), 1))
+        light = np.zeros(len(origins))
+        light[on_ground] = direct(points_at(landed, up), None)[:, 0]
+        exact = albedo * light.reshape(len(shade), rays).mean(axis=1)
+        errors, near = {}, {}
+        for children in (0, bounce_refinement.NEAR_CHILDREN):
+            solver = bounce.BounceSolver(vertices, triangles, np.full((4, 3, 3), albedo), 1, direct, cache_nodes=900,
+                                         gather_rays=rays, near_children=children)
+            result = solver.add_indirect(scene, {"irradiance": np.zeros((len(shade), 3))}, points_at(shade, down))
+            errors[children] = float(np.sqrt(np.mean((result["irradiance"][:, 0] / exact - 1.0) ** 2)))
+            near[children] = solver.stats.children
+    assert near[bounce_refinement.NEAR_CHILDREN] > near[0] > 0
+    assert errors[0] > 0.2, errors                                  # 31 % RMS (768 children at the edges)
+    assert errors[bounce_refinement.NEAR_CHILDREN] < 0.08, errors  # 4.3 % RMS (12,288 children)
 
 
 def test_refinement_leaves_smooth_light_alone_and_the_bits_thread_independent():
