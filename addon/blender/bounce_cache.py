@@ -69,8 +69,8 @@ def expected_seconds(count: int, triangles: int, shade_points: float, settings) 
     adaptive anti-aliasing's expected extra points): the cache's rays (its direct light and its
     refinement's are a few ten thousand of the core's points, small beside them: the demo's
     18,688 children, most of them 16 x finer where another surface hovers over a refined patch,
-    took 5 s of its 340-460 s on loaded cores) and the final gather's, which cost more each (every hit reads the smooth field;
-    a footprint's strata trace as many rays as one point each)."""
+    took 5 s of its 340-460 s on loaded cores) and the final gather's, which cost more each
+    (every hit reads the smooth field; a footprint's strata trace as many rays as one point each)."""
     if count <= 0 or not bounce.bounced(settings.outputs):
         return 0.0
     threads = settings.threads or planning.cpu_threads()
