@@ -344,7 +344,8 @@ def test_panel_bake_button_progress_result_and_escape(rb_package, rb_scenes, tmp
         _set(ui, {**SECOND, "exr_directory": str(exr_folder)})
         button = _find_bake_button(ui, region, theme, shots, "before_cancel")
         ui.click(*_centre(button))
-        state = _poll("the second bake to report progress", lambda: (s := _state(ui))[0] and s[1] > 0.03 and s, 60)
+        # Its bounce cache comes first, the bar at 0 (the demo's: 12 s on 2 free cores): a wait, not a bound.
+        state = _poll("the second bake to report progress", lambda: (s := _state(ui))[0] and s[1] > 0.03 and s, 120)
         first = (time.monotonic(), state[1])
         _away(ui)
         whole = ui.screenshot(SCREENSHOTS / "cancel_during.png")

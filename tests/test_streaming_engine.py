@@ -280,3 +280,37 @@ def test_the_first_tile_made_to_plan_the_calls_is_not_made_again(blank, monkeypa
     assert_same(kept, written(again.write(again.compute()), settings))
     assert sum(1 for tile, only in made if tile == first and only is None) == 2
     again.close()
+
+
+def test_the_bounce_cache_reports_progress_and_cancels_before_the_first_tile(blank, tmp_path, monkeypatch):
+    """The bounce pass's cache is solved before any tile, with the bake's progress called (no shade
+    point done yet) so the bar shows the bake running; a False from it there cancels the bake
+    before a tile is integrated, and nothing is written."""
+    from addon import bounce
+
+    box_on_ground()
+    uniform_world()
+    select_only(bpy.data.objects["Ground"])
+    settings = BakeSettings(outputs=("irradiance",), quality="CUSTOM", resolution=16, width=32, height=32,
+                            margin=0, samples_per_axis=1, bounces=2, exr_directory=str(tmp_path))
+    phases = []
+    solve = bounce.BounceSolver.solve
+    monkeypatch.setattr(bounce.BounceSolver, "solve",
+                        lambda self, scene, progress=None: phases.append(self.radiosity is None) or
+                        solve(self, scene, progress))
+    prepared = engine.prepare(bpy.context.scene, settings)
+    assert prepared.bounce is not None
+    tiles = []
+    run = prepared.stream.run
+    monkeypatch.setattr(prepared.stream, "run", lambda *a, **k: tiles.append(1) or run(*a, **k))
+    calls = []
+
+    def cancel_at_once(done, total):
+        calls.append((done, total))
+        return False
+
+    with pytest.raises(engine.Cancelled):
+        prepared.compute(progress=cancel_at_once)
+    assert phases == [True] and tiles == []  # cancelled inside the cache's solve, before the tiles
+    assert calls and all(done == 0 for done, _ in calls)
+    assert not list(tmp_path.iterdir())
