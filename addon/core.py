@@ -152,8 +152,10 @@ class _Job:
 class Scene:
     """Occluder geometry (several meshes = one triangle soup), ready for integration."""
 
-    def __init__(self, vertices, triangles):
+    def __init__(self, vertices, triangles, threads: int | None = None):
+        """Builds the scene on `threads` threads (None: all cores); the scene is the same on any number."""
         lib = _load_library()
+        thread_count = _threads(threads)
         vertices = _float_array(vertices, "vertices", 3)
         if vertices.shape[0] == 0:
             raise ValueError("vertices is empty: the scene needs at least one triangle")
@@ -162,7 +164,8 @@ class Scene:
             raise ValueError("triangles is empty: the scene needs at least one triangle")
         status = _Status()
         handle = lib.sb_scene_create(_ptr(vertices, ctypes.c_double), vertices.shape[0],
-                                     _ptr(triangles, ctypes.c_int64), triangles.shape[0], ctypes.byref(status))
+                                     _ptr(triangles, ctypes.c_int64), triangles.shape[0], thread_count,
+                                     ctypes.byref(status))
         _check(status, "Scene")
         self._lib = lib
         self._handle = handle

@@ -15,7 +15,7 @@ from . import platforms
 from .core_arguments import thread_count
 from .lights import SbLight
 
-ABI_VERSION = 10  # SB_ABI_VERSION of native/include/silhouette/silhouette.h this binding speaks
+ABI_VERSION = 11  # SB_ABI_VERSION of native/include/silhouette/silhouette.h this binding speaks
 
 
 class CoreLibraryError(ImportError):
@@ -79,7 +79,7 @@ def declare(lib) -> None:
     signatures = {
         "sb_version": ([], ctypes.c_char_p),
         "sb_abi_version": ([], ctypes.c_int32),
-        "sb_scene_create": ([c_double_p, ctypes.c_int64, c_int64_p, ctypes.c_int64, status_p], vp),
+        "sb_scene_create": ([c_double_p, ctypes.c_int64, c_int64_p, ctypes.c_int64, ctypes.c_int32, status_p], vp),
         "sb_scene_destroy": ([vp], None),
         "sb_scene_get_info": ([vp, ctypes.POINTER(SceneInfo), status_p], ctypes.c_int32),
         "sb_scene_contour_edges": ([vp, c_double_p, c_double_p, ctypes.c_int32, ctypes.c_double, c_int64_p,

@@ -292,7 +292,7 @@ class Sessions:
             return self.opaque_scene
         if index not in self.scenes:
             _, vertices, triangles = self.sets[index]
-            self.scenes[index] = core.Scene(vertices, triangles)
+            self.scenes[index] = core.Scene(vertices, triangles, threads=self.options.get("threads"))
         return self.scenes[index]
 
     def session(self, index: int, kind: str, outputs):
@@ -335,7 +335,7 @@ def integrate(occluders: OccluderSet, points: SurfacePoints, arguments: dict, pr
     options = {k: v for k, v in arguments.items() if k != "outputs"}
     sets = occluders.combinations()
     if not len(points):  # the core still gives each output its shape
-        with _scene(occluders.vertices, occluders.triangles, opaque_scene) as scene:
+        with _scene(occluders.vertices, occluders.triangles, opaque_scene, options.get("threads")) as scene:
             results = scene.integrate(points.position, points.normal, outputs=outputs,
                                       **_per_point(points, outputs, None), **options)
             integration.paths.append(scene.last_integration["path"])
@@ -351,7 +351,7 @@ def integrate(occluders: OccluderSet, points: SurfacePoints, arguments: dict, pr
     for index, (weight, vertices, triangles) in enumerate(sets):
         # The first set is the opaque one (no partial occluder taken; its weight is never 0).
         built = sessions.scene(index) if sessions is not None else opaque_scene if index == 0 else None
-        with _scene(vertices, triangles, built) as scene:
+        with _scene(vertices, triangles, built, options.get("threads")) as scene:
             found, values = {}, {}
             contact = np.zeros(count, np.int32)
             for call in calls:
@@ -414,12 +414,12 @@ def _per_point(points: SurfacePoints, outputs, rows) -> dict:
 
 
 @contextlib.contextmanager
-def _scene(vertices, triangles, built=None):
-    """``built`` as it is (left open), or a core Scene of the triangles, closed after."""
+def _scene(vertices, triangles, built=None, threads=None):
+    """``built`` as it is (left open), or a core Scene of the triangles built on ``threads``, closed after."""
     if built is not None:
         yield built
         return
-    with core.Scene(vertices, triangles) as scene:
+    with core.Scene(vertices, triangles, threads=threads) as scene:
         yield scene
 
 
@@ -523,7 +523,7 @@ def estimate(occluders: OccluderSet, points: SurfacePoints, arguments: dict, opa
     calls = plan_calls(points, outputs, _extent(occluders), together)
     seconds, sample = 0.0, 0
     for index, (_weight, vertices, triangles) in enumerate(sets):
-        with _scene(vertices, triangles, opaque_scene if index == 0 else None) as scene:
+        with _scene(vertices, triangles, opaque_scene if index == 0 else None, options.get("threads")) as scene:
             for call in calls:
                 timed = scene.estimate(call.origins, points.normal[call.rows], outputs=call.outputs,
                                        **_per_point(points, call.outputs, call.rows), **options)

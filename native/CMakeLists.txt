@@ -89,8 +89,9 @@ target_link_libraries(core_bench PRIVATE silhouette_core)
 
 # Unit tests of the bounded-distance geometry (not installed): run by tests/test_native_units.py.
 add_executable(distance_bound_test EXCLUDE_FROM_ALL src/distance_bound_test.cpp src/distance_bound.cpp
-  src/ray_bvh.cpp src/isolines.cpp)
+  src/ray_bvh.cpp src/isolines.cpp src/thread_pool.cpp)
 sb_test_executable(distance_bound_test)
+target_link_libraries(distance_bound_test PRIVATE Threads::Threads)
 
 # Unit tests of the single-precision candidate tests (not installed): run by tests/test_native_units.py.
 add_executable(unresolved_arrays_test EXCLUDE_FROM_ALL src/unresolved_arrays_test.cpp src/unresolved_arrays.cpp
@@ -115,5 +116,11 @@ target_include_directories(c_abi_layout PRIVATE include)
 
 # Unit tests of where a lifted shade point stops (not installed): run by tests/test_native_units.py.
 add_executable(surface_point_test EXCLUDE_FROM_ALL src/surface_point_test.cpp src/surface_point.cpp src/mesh.cpp
-  src/ray_bvh.cpp)
+  src/ray_bvh.cpp src/thread_pool.cpp)
 sb_test_executable(surface_point_test)
+target_link_libraries(surface_point_test PRIVATE Threads::Threads)
+
+# Unit tests of the BVH builder (not installed): run by tests/test_native_units.py.
+add_executable(bvh_builder_test EXCLUDE_FROM_ALL src/bvh_builder_test.cpp src/thread_pool.cpp)
+sb_test_executable(bvh_builder_test)
+target_link_libraries(bvh_builder_test PRIVATE Threads::Threads)

@@ -30,6 +30,48 @@ def test_identical_results_for_any_thread_count(scene, environment):
             assert np.array_equal(runs[0][name], other[name]), name  # bit for bit
 
 
+def bumpy_scene_soup(seed=11):
+    """About 95,000 triangles: a wrinkled sphere (above the builder's one-thread subtree size of 2^16
+    edges and faces, so both trees split their upper levels side by side) and a random soup."""
+    rng = np.random.default_rng(seed)
+    vertices, faces = ref.uv_sphere(1.0, [0, 0, 0], 320, 150)
+    vertices = vertices * (1.0 + 0.05 * np.sin(7 * vertices[:, :1]) * np.cos(5 * vertices[:, 2:]))
+    return ref.merge((vertices, faces), ref.random_soup(rng, 800, [0, 0, 0], 1.4, 0.2))
+
+
+def test_scene_built_on_any_thread_count_gives_identical_results():
+    """The build is deterministic and independent of its thread count: the trees' own orders show in
+    the contour edges (listed as the dual tree's leaves hold them, unsorted) and the closest hits."""
+    vertices, triangles = bumpy_scene_soup()
+    assert len(triangles) > 2**16
+    rng = np.random.default_rng(12)
+    points = rng.uniform(-1.6, 1.6, (150, 3))
+    normals = rng.normal(size=(150, 3))
+    directions = rng.normal(size=(300, 3))
+    directions /= np.linalg.norm(directions, axis=1, keepdims=True)
+    runs = []
+    for threads in (1, 2, 3):
+        with Scene(vertices, triangles, threads=threads) as built:
+            run = built.integrate(points, normals, outputs=ALL, resolution=32, threads=2)
+            run["info"] = built.info
+            for i, point in enumerate(points[:12]):
+                run[f"edges{i}"], run[f"changes{i}"] = built.contour_edges(point, normals[i])
+            run.update(built.closest_hits(np.repeat(points[:100], 3, axis=0), directions, threads=2))
+            runs.append(run)
+    assert runs[0]["edges0"].size > 0 and np.isfinite(runs[0]["distance"]).any()
+    for other in runs[1:]:
+        assert other["info"] == runs[0]["info"]
+        for name, value in runs[0].items():
+            if name != "info":
+                assert np.array_equal(value, other[name]), name  # bit for bit, in the same order
+
+
+@pytest.mark.parametrize("threads", [0, -1, 1.5, True, "2"])
+def test_scene_refuses_a_bad_thread_count(threads):
+    with pytest.raises(ValueError, match="threads"):
+        Scene(*ref.uv_sphere(1.0, [0, 0, 0], 8, 4), threads=threads)
+
+
 def test_progress_reports_and_reaches_the_total(scene):
     points, normals = queries(3000)
     calls = []

@@ -168,7 +168,7 @@ class PreparedBake:
 
     def _opaque_scene(self):
         opaque = self.occluders()
-        return core.Scene(opaque.vertices, opaque.triangles)
+        return core.Scene(opaque.vertices, opaque.triangles, threads=self.settings.threads)
 
     def _placed(self, part):
         """A tile's points where the core integrates them (``Stream.place``): lifted points kept

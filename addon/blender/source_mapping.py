@@ -76,7 +76,7 @@ class SourceMapper:
     def _rays_scene(self):
         if self.scene is None:
             try:
-                self.scene, self._own_scene = core.Scene(self.vertices, self.triangles), True
+                self.scene, self._own_scene = core.Scene(self.vertices, self.triangles, self.settings.threads), True
             except ValueError as error:
                 raise BakeError(f"the sources cannot be used: {error}") from None
         return self.scene

@@ -52,7 +52,7 @@ int main(int argc, char** argv) {
     f.insert(f.end(), {g, g + 1, g + 2, g, g + 2, g + 3});
 
     sb_status status;
-    sb_scene* scene = sb_scene_create(v.data(), int64_t(v.size() / 3), f.data(), int64_t(f.size() / 3), &status);
+    sb_scene* scene = sb_scene_create(v.data(), int64_t(v.size() / 3), f.data(), int64_t(f.size() / 3), 0, &status);
     if (!scene) return std::fprintf(stderr, "%s\n", status.message), 1;
     sb_pool* pool = sb_pool_create(1, &status);
     sb_integrator* integrator = sb_integrator_create(scene, resolution, nullptr, 0, 0, brute_force, INFINITY, pool, &status);

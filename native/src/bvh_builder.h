@@ -6,12 +6,15 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <cstring>
 #include <limits>
 #include <numeric>
 #include <type_traits>
+#include <utility>
 #include <vector>
 
 #include "box.h"
+#include "thread_pool.h"
 
 namespace sb {
 
@@ -58,25 +61,32 @@ void select_nth(uint32_t begin, uint32_t nth, uint32_t end, Less less, Swap swap
 /// minimises sum(cost(child) * primitives(child)). With a `sample_limit`, a node of more than twice
 /// that many primitives estimates the costs from every k-th of them (about sample_limit), which
 /// saves most of the binning of the upper levels. Deterministic: the same input gives the same
-/// tree. Beyond the boxes it holds 8 bytes per node and 4 per primitive.
+/// tree, on any number of threads. Beyond the boxes it holds 8 bytes per node and 4 per primitive
+/// (5 on several threads).
+///
+/// With a `pool` of several threads the upper levels split one level at a time, the nodes of a
+/// level side by side, down to subtrees of at most 1/16 of a thread's share of the primitives (and
+/// at least 2^16), which then split in parallel; the nodes are numbered afterwards, by the
+/// one-thread build's depth-first walk, from the splits recorded by position. Every split depends
+/// only on its own range of primitives and its depth, so the tree is the same as one thread's,
+/// node for node.
 template <int Dim, class T, class Cost>
 std::vector<BvhNode> build_bvh(std::vector<Box<Dim, T>> boxes, std::vector<uint32_t>& order, int max_leaf_size,
-                               Cost cost, uint32_t sample_limit = 0) {
+                               Cost cost, uint32_t sample_limit = 0, ThreadPool* pool = nullptr) {
     constexpr int kBins = 16;
     // Centroids as the sum lo + hi (twice the centroid): exact in integers for integer boxes, and
     // for float boxes the same double the halved form rounds to, so every comparison and bin below
     // is the one the centroid itself would give.
     using Sum = typename std::conditional<std::is_integral<T>::value, int64_t, double>::type;
-    std::vector<BvhNode> nodes;
     order.resize(boxes.size());
     std::iota(order.begin(), order.end(), 0u);
-    if (boxes.empty()) return nodes;
+    if (boxes.empty()) return {};
     auto centroid = [&](uint32_t position, int axis) { return Sum(boxes[position].lo[axis]) + Sum(boxes[position].hi[axis]); };
     // Each primitive's bins along every axis, written by the binning pass and read by the partition
     // (computing a bin takes a division), for nodes of up to kKeptBins primitives: larger ones
     // bin again in the partition, so that this scratch does not grow with the mesh.
     constexpr uint32_t kKeptBins = 1u << 16;
-    std::vector<uint8_t> bins(std::min<size_t>(boxes.size(), kKeptBins) * Dim);
+    const size_t bins_size = std::min<size_t>(boxes.size(), kKeptBins) * Dim;
     auto swap_primitives = [&](uint32_t a, uint32_t b) {
         std::swap(boxes[a], boxes[b]);
         std::swap(order[a], order[b]);
@@ -123,19 +133,11 @@ std::vector<BvhNode> build_bvh(std::vector<Box<Dim, T>> boxes, std::vector<uint3
     // Below this depth splits fall back to the median, which bounds the depth (and so the fixed
     // traversal stacks) by kMedianDepth + log2(primitives).
     constexpr uint32_t kMedianDepth = 48;
-    struct Task { uint32_t node, begin, end, depth; };
-    std::vector<Task> stack;
-    nodes.emplace_back();
-    stack.push_back({0, 0, uint32_t(boxes.size()), 0});
-    while (!stack.empty()) {
-        const Task task = stack.back();
-        stack.pop_back();
+    struct Task { uint32_t begin, end, depth; };
+    // Chooses the split of a node of more than max_leaf_size primitives and partitions them; returns
+    // the first position of the right child. `bins` is scratch for nodes of up to kKeptBins.
+    auto split = [&](const Task task, uint8_t* bins) -> uint32_t {
         const uint32_t count = task.end - task.begin;
-        if (count <= uint32_t(max_leaf_size)) {
-            nodes[task.node].index = task.begin;
-            nodes[task.node].count = count;
-            continue;
-        }
         Sum lo[Dim], hi[Dim];
         for (int k = 0; k < Dim; ++k) lo[k] = hi[k] = centroid(task.begin, k);
         for (uint32_t i = task.begin + 1; i < task.end; ++i)
@@ -246,16 +248,96 @@ std::vector<BvhNode> build_bvh(std::vector<Box<Dim, T>> boxes, std::vector<uint3
             mid = left;
         }
         if (mid == task.begin || mid == task.end) mid = task.begin + count / 2;
-
-        const uint32_t left = uint32_t(nodes.size());
-        nodes.emplace_back();
-        nodes.emplace_back();
-        nodes[task.node].index = left;
-        nodes[task.node].count = 0;
-        stack.push_back({left + 1, mid, task.end, task.depth + 1});
-        stack.push_back({left, task.begin, mid, task.depth + 1});
+        return mid;
+    };
+    // The nodes over all primitives, numbered depth first from the root, the two children of a node
+    // next to each other; `split_of(task)` gives the first position of the right child of an inner
+    // node.
+    auto build_nodes = [&](auto split_of) {
+        std::vector<BvhNode> nodes(1);
+        std::vector<std::pair<uint32_t, Task>> stack{{0, Task{0, uint32_t(boxes.size()), 0}}};
+        while (!stack.empty()) {
+            const auto [node, task] = stack.back();
+            stack.pop_back();
+            const uint32_t count = task.end - task.begin;
+            if (count <= uint32_t(max_leaf_size)) {
+                nodes[node].index = task.begin;
+                nodes[node].count = count;
+                continue;
+            }
+            const uint32_t mid = split_of(task);
+            const uint32_t left = uint32_t(nodes.size());
+            nodes.emplace_back();
+            nodes.emplace_back();
+            nodes[node].index = left;
+            nodes[node].count = 0;
+            stack.push_back({left + 1, {mid, task.end, task.depth + 1}});
+            stack.push_back({left, {task.begin, mid, task.depth + 1}});
+        }
+        return nodes;
+    };
+    const uint32_t primitive_count = uint32_t(boxes.size());
+    const int threads = pool ? pool->size() : 1;
+    // Subtrees of at most this many primitives split on one thread (at least kKeptBins, so that the
+    // upper levels, whose nodes split side by side, never keep bins).
+    const uint32_t subtree_limit = std::max(kKeptBins, primitive_count / (16 * uint32_t(threads)));
+    if (threads == 1 || primitive_count <= subtree_limit) {
+        std::vector<uint8_t> bins(bins_size);
+        return build_nodes([&](const Task& task) { return split(task, bins.data()); });
     }
-    return nodes;
+
+    // On several threads the splits are made first and recorded by position: the split of an inner
+    // node lies strictly inside its range and outside the ranges' interiors of all nodes not below it,
+    // so the position of an inner node's split holds the node's depth, and the one position of its
+    // range past the first that holds its depth is its split.
+    constexpr uint8_t kNoSplit = 0xff;
+    static_assert(kMedianDepth + 32 < kNoSplit, "depths fit a byte");
+    std::vector<uint8_t> split_depth(primitive_count, kNoSplit);
+    auto record_split = [&](const Task& task, uint8_t* bins) {
+        const uint32_t mid = split(task, bins);
+        split_depth[mid] = uint8_t(task.depth);
+        return mid;
+    };
+    // The upper levels one level at a time, the nodes of a level side by side.
+    std::vector<Task> level{{0, primitive_count, 0}}, splitting, subtrees;
+    while (!level.empty()) {
+        splitting.clear();
+        for (const Task& task : level) {
+            if (task.end - task.begin <= uint32_t(max_leaf_size)) continue;
+            (task.end - task.begin <= subtree_limit ? subtrees : splitting).push_back(task);
+        }
+        std::vector<uint32_t> mids(splitting.size());
+        pool->parallel_for(0, int64_t(splitting.size()), 1, [&](int64_t begin, int64_t end, int) {
+            for (int64_t i = begin; i < end; ++i) mids[size_t(i)] = record_split(splitting[size_t(i)], nullptr);
+        });
+        level.clear();
+        for (size_t i = 0; i < splitting.size(); ++i) {
+            const Task& task = splitting[i];
+            level.push_back({task.begin, mids[i], task.depth + 1});
+            level.push_back({mids[i], task.end, task.depth + 1});
+        }
+    }
+    // Then the subtrees side by side, each depth first (scratch bins per thread).
+    std::vector<std::vector<uint8_t>> bins(static_cast<size_t>(threads));
+    pool->parallel_for(0, int64_t(subtrees.size()), 1, [&](int64_t begin, int64_t end, int worker) {
+        if (bins[size_t(worker)].empty()) bins[size_t(worker)].resize(bins_size);
+        for (int64_t i = begin; i < end; ++i) {
+            std::vector<Task> stack{subtrees[size_t(i)]};
+            while (!stack.empty()) {
+                const Task task = stack.back();
+                stack.pop_back();
+                if (task.end - task.begin <= uint32_t(max_leaf_size)) continue;
+                const uint32_t mid = record_split(task, bins[size_t(worker)].data());
+                stack.push_back({mid, task.end, task.depth + 1});
+                stack.push_back({task.begin, mid, task.depth + 1});
+            }
+        }
+    });
+    bins = {};
+    return build_nodes([&](const Task& task) {
+        const void* mid = std::memchr(&split_depth[task.begin + 1], int(task.depth), task.end - task.begin - 1);
+        return uint32_t(static_cast<const uint8_t*>(mid) - split_depth.data());
+    });
 }
 
 }  // namespace sb

@@ -155,14 +155,15 @@ const char* sb_version(void) { return SB_VERSION_STRING; }
 int32_t sb_abi_version(void) { return SB_ABI_VERSION; }
 
 sb_scene* sb_scene_create(const double* vertices, int64_t vertex_count, const int64_t* triangles,
-                          int64_t triangle_count, sb_status* status) {
+                          int64_t triangle_count, int32_t threads, sb_status* status) {
     sb_scene* handle = nullptr;
     guarded(status, [&] {
         if (!require(vertex_count >= 0 && triangle_count >= 0, status, "negative vertex or triangle count")) return;
         if (!require(vertex_count == 0 || vertices, status, "vertices is NULL")) return;
         if (!require(triangle_count == 0 || triangles, status, "triangles is NULL")) return;
+        if (!require(threads >= 0 && threads <= 1024, status, "threads must be in [0, 1024]")) return;
         std::string error;
-        auto scene = sb::Scene::create(vertices, vertex_count, triangles, triangle_count, error);
+        auto scene = sb::Scene::create(vertices, vertex_count, triangles, triangle_count, threads, error);
         if (!scene) {
             set_status(status, SB_INVALID_ARGUMENT, error);
             return;

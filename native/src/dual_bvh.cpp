@@ -20,9 +20,12 @@ constexpr double kPositionWeight = 8.0;
 // Nodes of more edges than twice this choose their split from a sample of about this many.
 constexpr uint32_t kSampleLimit = 1024;
 
+// Edges per block of the build's per-edge passes on the pool.
+constexpr int64_t kBuildBlock = 1 << 14;
+
 }  // namespace
 
-DualBvh::DualBvh(const Mesh& mesh, std::vector<DualEdge> edges) : mesh_(mesh) {
+DualBvh::DualBvh(const Mesh& mesh, std::vector<DualEdge> edges, ThreadPool& pool) : mesh_(mesh) {
     const size_t count = edges.size();
     // Build keys: the normals of both (edge-oriented) face planes and the edge's extent in space,
     // quantised to 16 bits over [-1, 1] (normalised coordinates lie there): keys only shape the tree
@@ -30,32 +33,36 @@ DualBvh::DualBvh(const Mesh& mesh, std::vector<DualEdge> edges) : mesh_(mesh) {
     // millions of them.
     auto quantised = [](double x) { return uint16_t(std::lround((min_of(1.0, max_of(-1.0, x)) + 1.0) * 32767.5)); };
     std::vector<Box<6, uint16_t>> keys(count);
-    for (size_t i = 0; i < count; ++i) {
-        const DualEdge& e = edges[i];
-        const auto& edge = mesh.edges[e.edge];
-        const Vec4 d1 = double(e.f1.sigma) * mesh.planes[e.f1.face], d2 = double(-e.f2.sigma) * mesh.planes[e.f2.face];
-        for (const Vec4& d : {d1, d2})
-            for (uint32_t v : edge) {
-                const Vec3 x = mesh.positions[v];
-                keys[i].extend_point(std::array<uint16_t, 6>{quantised(d.x), quantised(d.y), quantised(d.z),
-                                                             quantised(x.x), quantised(x.y), quantised(x.z)});
-            }
-    }
+    pool.parallel_for(0, int64_t(count), kBuildBlock, [&](int64_t begin, int64_t end, int) {
+        for (int64_t i = begin; i < end; ++i) {
+            const DualEdge& e = edges[size_t(i)];
+            const auto& edge = mesh.edges[e.edge];
+            const Vec4 d1 = double(e.f1.sigma) * mesh.planes[e.f1.face], d2 = double(-e.f2.sigma) * mesh.planes[e.f2.face];
+            for (const Vec4& d : {d1, d2})
+                for (uint32_t v : edge) {
+                    const Vec3 x = mesh.positions[v];
+                    keys[i].extend_point(std::array<uint16_t, 6>{quantised(d.x), quantised(d.y), quantised(d.z),
+                                                                 quantised(x.x), quantised(x.y), quantised(x.z)});
+                }
+        }
+    });
     auto cost = [](const Box<6, uint16_t>& b) {
         return b.extent(0) + b.extent(1) + b.extent(2) + kPositionWeight * (b.extent(3) + b.extent(4) + b.extent(5)) +
                1e-9;
     };
     std::vector<uint32_t> order;
-    const auto binary = build_bvh(std::move(keys), order, 6, cost, kSampleLimit);
+    const auto binary = build_bvh(std::move(keys), order, 6, cost, kSampleLimit, &pool);
 
 
     leaf_edges_.resize(count);
-    for (size_t i = 0; i < count; ++i) {
-        const DualEdge& e = edges[order[i]];
-        // Note: a dual edge's faces run opposite ways along it (mesh.cpp), so sigma2 = -sigma1.
-        leaf_edges_[i] = {e.edge, {mesh.edges[e.edge][0], mesh.edges[e.edge][1]},
-                          e.f1.face | (e.f1.sigma < 0 ? kNegativeSigma : 0u), e.f2.face};
-    }
+    pool.parallel_for(0, int64_t(count), kBuildBlock, [&](int64_t begin, int64_t end, int) {
+        for (int64_t i = begin; i < end; ++i) {
+            const DualEdge& e = edges[order[size_t(i)]];
+            // Note: a dual edge's faces run opposite ways along it (mesh.cpp), so sigma2 = -sigma1.
+            leaf_edges_[size_t(i)] = {e.edge, {mesh.edges[e.edge][0], mesh.edges[e.edge][1]},
+                                      e.f1.face | (e.f1.sigma < 0 ? kNegativeSigma : 0u), e.f2.face};
+        }
+    });
     order = std::vector<uint32_t>();
     edges = std::vector<DualEdge>();
     if (binary.empty()) return;

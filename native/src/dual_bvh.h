@@ -13,6 +13,7 @@
 #include "isolines.h"
 #include "lone_search.h"
 #include "mesh.h"
+#include "thread_pool.h"
 #include "unresolved_arrays.h"
 
 namespace sb {
@@ -126,8 +127,9 @@ inline void ensure_arrays(ContourCandidates& candidates) {
 class DualBvh {
 public:
     /// Builds the tree over `edges`, the mesh's manifold edges (Mesh::dual_edges, handed over: the
-    /// tree keeps them in its own form). The mesh must outlive this object.
-    DualBvh(const Mesh& mesh, std::vector<DualEdge> edges);
+    /// tree keeps them in its own form), on the threads of `pool`; the tree does not depend on their
+    /// number. The mesh must outlive this object.
+    DualBvh(const Mesh& mesh, std::vector<DualEdge> edges, ThreadPool& pool);
 
     /// Appends every contour edge of p (normalised coordinates): the manifold ones from the tree and
     /// the always-tested ones. `normal` is the half-space normal (unit length) unless filter is None.

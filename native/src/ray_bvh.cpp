@@ -59,17 +59,19 @@ struct ShearedRay {
 
 }  // namespace
 
-RayBvh::RayBvh(const Mesh& mesh) : mesh_(mesh) {
+RayBvh::RayBvh(const Mesh& mesh, ThreadPool& pool) : mesh_(mesh) {
     // Build keys in single precision (they only shape the tree); the nodes' bounds are computed
     // below from the exact vertices.
     std::vector<Box<3, float>> boxes(mesh.faces.size());
-    for (size_t f = 0; f < mesh.faces.size(); ++f)
-        for (uint32_t v : mesh.faces[f]) boxes[f].extend_point(mesh.positions[v]);
+    pool.parallel_for(0, int64_t(boxes.size()), 1 << 14, [&](int64_t begin, int64_t end, int) {
+        for (int64_t f = begin; f < end; ++f)
+            for (uint32_t v : mesh.faces[size_t(f)]) boxes[size_t(f)].extend_point(mesh.positions[v]);
+    });
     auto surface_area = [](const Box<3, float>& b) {
         const double x = b.extent(0), y = b.extent(1), z = b.extent(2);
         return x * y + y * z + z * x + 1e-12;
     };
-    const auto built = build_bvh(std::move(boxes), leaf_faces_, 4, surface_area);
+    const auto built = build_bvh(std::move(boxes), leaf_faces_, 4, surface_area, 0, &pool);
 
     // Bounds of every node from the exact vertices (children follow their parents, so walk
     // backwards): a leaf's inflated slightly, so that the slab test can only err on the side of

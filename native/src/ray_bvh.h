@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "mesh.h"
+#include "thread_pool.h"
 
 namespace sb {
 
@@ -29,8 +30,9 @@ struct RayHit {
 /// Counts ray-face crossings.
 class RayBvh {
 public:
-    /// Builds the tree over mesh.faces. The mesh must outlive this object.
-    explicit RayBvh(const Mesh& mesh);
+    /// Builds the tree over mesh.faces on the threads of `pool` (the tree does not depend on their
+    /// number). The mesh must outlive this object.
+    RayBvh(const Mesh& mesh, ThreadPool& pool);
 
     /// Counts the faces crossed by the ray origin + t * direction, 0 < t <= t_max (normalised
     /// coordinates); a crossing within rounding of t_max makes the count ambiguous.

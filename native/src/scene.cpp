@@ -3,11 +3,12 @@
 namespace sb {
 
 std::unique_ptr<Scene> Scene::create(const double* vertices, int64_t vertex_count, const int64_t* triangles,
-                                     int64_t triangle_count, std::string& error) {
+                                     int64_t triangle_count, int threads, std::string& error) {
     std::unique_ptr<Scene> scene(new Scene());
+    ThreadPool pool(threads);
     if (!build_mesh(vertices, vertex_count, triangles, triangle_count, scene->mesh_, error)) return nullptr;
     // The tree takes the manifold edges (it keeps them in its own form and order).
-    scene->dual_bvh_ = std::make_unique<DualBvh>(scene->mesh_, std::move(scene->mesh_.dual_edges));
+    scene->dual_bvh_ = std::make_unique<DualBvh>(scene->mesh_, std::move(scene->mesh_.dual_edges), pool);
     scene->mesh_.dual_edges = std::vector<DualEdge>();
     // Faces and vertices numbered as the tree's leaves name them: a search reads the planes and
     // end points of neighbouring edges together.
@@ -15,7 +16,7 @@ std::unique_ptr<Scene> Scene::create(const double* vertices, int64_t vertex_coun
     const std::vector<uint32_t> vertex_order = scene->dual_bvh_->vertex_order();
     renumber_mesh(scene->mesh_, face_order, vertex_order);
     scene->dual_bvh_->renumber(face_order, vertex_order);
-    scene->ray_bvh_ = std::make_unique<RayBvh>(scene->mesh_);
+    scene->ray_bvh_ = std::make_unique<RayBvh>(scene->mesh_, pool);
     return scene;
 }
 

@@ -15,9 +15,10 @@ namespace sb {
 /// threads may query it at once.
 class Scene {
 public:
-    /// Builds a scene; on failure returns null and sets error.
+    /// Builds a scene on `threads` threads (<= 0: all cores); on failure returns null and sets
+    /// error. The scene is the same, byte for byte, on any number of threads.
     static std::unique_ptr<Scene> create(const double* vertices, int64_t vertex_count, const int64_t* triangles,
-                                         int64_t triangle_count, std::string& error);
+                                         int64_t triangle_count, int threads, std::string& error);
 
     const Mesh& mesh() const { return mesh_; }
     const DualBvh& dual_bvh() const { return *dual_bvh_; }

@@ -72,7 +72,8 @@ void test_random_soups(std::mt19937_64& rng) {
         }
         Mesh mesh;
         if (!build(soup, mesh)) continue;
-        RayBvh rays(mesh);
+        ThreadPool pool(1);
+        RayBvh rays(mesh, pool);
         SurfaceScratch scratch;
         for (int point = 0; point < 20; ++point, ++checked) {
             const int own = int(rng() % 40);
@@ -124,7 +125,8 @@ void test_the_floor() {
     soup.add(sa, sb, sc);
     Mesh mesh;
     check(build(soup, mesh), "floor: builds", 0);
-    RayBvh rays(mesh);
+    ThreadPool pool(1);
+    RayBvh rays(mesh, pool);
     SurfaceScratch scratch;
     // A point on the foot face 1e-5 above the floor, lifted 1e-4 straight down: it stops halfway to
     // the floor, above it.

@@ -242,7 +242,7 @@ Record replay(const Record& job) {
     const std::vector<int64_t> triangles = get<int64_t>(job, "triangles");
     sb_status status{};
     sb_scene* scene = sb_scene_create(vertices.data(), int64_t(vertices.size() / 3), triangles.data(),
-                                      int64_t(triangles.size() / 3), &status);
+                                      int64_t(triangles.size() / 3), 0, &status);
     put_status(result, "scene_", status);
     if (!scene) return result;
     sb_scene_info info{};

@@ -56,7 +56,7 @@ typedef struct sb_scene_info {
 
 /// Version of this binary interface: raised whenever a function, struct or array layout changes,
 /// so a binding can refuse a library built from other sources.
-#define SB_ABI_VERSION 10
+#define SB_ABI_VERSION 11
 
 /// Kinds of lamp (sb_light.kind). Each covers a region of the sphere of directions around a shade
 /// point, or (with no extent) a single direction:
@@ -99,9 +99,10 @@ SB_API const char* sb_version(void);
 /// SB_ABI_VERSION of the library.
 SB_API int32_t sb_abi_version(void);
 
-/// Builds a scene from world-space vertices (vertex_count x 3) and triangles (triangle_count x 3).
+/// Builds a scene from world-space vertices (vertex_count x 3) and triangles (triangle_count x 3) on
+/// `threads` threads (0: all cores). The scene does not depend on the thread count.
 SB_API sb_scene* sb_scene_create(const double* vertices, int64_t vertex_count, const int64_t* triangles,
-                                 int64_t triangle_count, sb_status* status);
+                                 int64_t triangle_count, int32_t threads, sb_status* status);
 /// Frees a scene (NULL is allowed). Integrators made from it must be destroyed first.
 SB_API void sb_scene_destroy(sb_scene* scene);
 /// Fills `info`; returns 0 or -1.
