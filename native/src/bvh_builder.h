@@ -253,8 +253,9 @@ std::vector<BvhNode> build_bvh(std::vector<Box<Dim, T>> boxes, std::vector<uint3
     // The nodes over all primitives, numbered depth first from the root, the two children of a node
     // next to each other; `split_of(task)` gives the first position of the right child of an inner
     // node.
-    auto build_nodes = [&](auto split_of) {
+    auto build_nodes = [&](auto split_of, size_t node_count) {
         std::vector<BvhNode> nodes(1);
+        nodes.reserve(node_count);
         std::vector<std::pair<uint32_t, Task>> stack{{0, Task{0, uint32_t(boxes.size()), 0}}};
         while (!stack.empty()) {
             const auto [node, task] = stack.back();
@@ -283,7 +284,7 @@ std::vector<BvhNode> build_bvh(std::vector<Box<Dim, T>> boxes, std::vector<uint3
     const uint32_t subtree_limit = std::max(kKeptBins, primitive_count / (16 * uint32_t(threads)));
     if (threads == 1 || primitive_count <= subtree_limit) {
         std::vector<uint8_t> bins(bins_size);
-        return build_nodes([&](const Task& task) { return split(task, bins.data()); });
+        return build_nodes([&](const Task& task) { return split(task, bins.data()); }, 1);
     }
 
     // On several threads the splits are made first and recorded by position: the split of an inner
@@ -334,10 +335,12 @@ std::vector<BvhNode> build_bvh(std::vector<Box<Dim, T>> boxes, std::vector<uint3
         }
     });
     bins = {};
+    // Every inner node has two children (reserved exactly: no copy of the nodes as they grow).
+    const size_t inner_nodes = primitive_count - size_t(std::count(split_depth.begin(), split_depth.end(), kNoSplit));
     return build_nodes([&](const Task& task) {
         const void* mid = std::memchr(&split_depth[task.begin + 1], int(task.depth), task.end - task.begin - 1);
         return uint32_t(static_cast<const uint8_t*>(mid) - split_depth.data());
-    });
+    }, 1 + 2 * inner_nodes);
 }
 
 }  // namespace sb
