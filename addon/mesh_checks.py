@@ -112,17 +112,19 @@ def zero_area(triangle_positions: np.ndarray) -> np.ndarray:
     return doubled <= AREA_FLOAT32_UNITS * 2.0 ** -24 * size * longest
 
 
-#: Triangles per block of :func:`zero_area` in :func:`check_triangles`: a block's (T, 3, 3) float64
-#: temporaries stay in the cache (a sculpt's millions at once take twice as long).
-_AREA_BLOCK = 1 << 13
+#: Triangles per block of the passes over a mesh's triangles that compute each triangle's result on
+#: its own (:func:`check_triangles`' area, :func:`shading_notes`, the longest edge of ``tiles``): a
+#: block's (T, 3, 3) float64 temporaries stay in the cache (a sculpt's millions at once take twice
+#: as long), and the results are the same bits whatever its size.
+TRIANGLE_BLOCK = 1 << 13
 
 
 def _zero_area_of(positions: np.ndarray, triangles: np.ndarray) -> np.ndarray:
     """:func:`zero_area` of ``triangles`` (T, 3) over ``positions`` (N, 3), block by block (each
     triangle's result is its own: the same bits)."""
     flat = np.empty(len(triangles), bool)
-    for start in range(0, len(triangles), _AREA_BLOCK):
-        block = slice(start, start + _AREA_BLOCK)
+    for start in range(0, len(triangles), TRIANGLE_BLOCK):
+        block = slice(start, start + TRIANGLE_BLOCK)
         flat[block] = zero_area(positions[triangles[block]])
     return flat
 
@@ -356,10 +358,6 @@ def wound_note(object_name: str, count: int, total: int) -> str:
             "the normals (Mesh > Normals > Recalculate Outside) to bake them alike")
 
 
-#: Triangles per block in :func:`shading_notes`: a block's temporaries stay in the cache.
-_SHADING_BLOCK = 1 << 13
-
-
 def shading_notes(object_name: str, positions: np.ndarray, triangles: np.ndarray, normals: np.ndarray,
                   corner_normals: np.ndarray, smooth: np.ndarray, mirrored: bool = False) -> list[str]:
     """The plan's notes on the (usable) ``triangles`` (T, 3) over ``positions`` (N, 3) that hold an
@@ -370,8 +368,8 @@ def shading_notes(object_name: str, positions: np.ndarray, triangles: np.ndarray
     total = int(np.count_nonzero(smooth))
     positions = np.asarray(positions, dtype=np.float64)
     wound = leaning = 0
-    for start in range(0, len(triangles), _SHADING_BLOCK):   # each triangle's flags are its own
-        block = slice(start, start + _SHADING_BLOCK)
+    for start in range(0, len(triangles), TRIANGLE_BLOCK):   # each triangle's flags are its own
+        block = slice(start, start + TRIANGLE_BLOCK)
         corners = tuple(positions[triangles[block, k]] for k in range(3))
         shading = _Shading(corners, normals[corner_normals[block]], smooth[block], mirrored)
         wound += int(np.count_nonzero(shading.wound()))

@@ -30,6 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import surface_integration as surfaces
+from .mesh_checks import TRIANGLE_BLOCK
 from .antialiasing import TexelRefiner
 from .shade_points import ShadePointBuilder, ShadePoints
 from .texels import CYCLES_SAMPLE_POSITION, TexelSamples, rasterize_uv
@@ -362,13 +363,9 @@ def _longest_edge(surface) -> float:
     maximum, the squares summed in the same order and the root taken of the largest."""
     positions, corners = surface.positions, surface.triangle_vertices
     longest = 0.0
-    for start in range(0, len(corners), _EDGE_BLOCK):   # blocks of triangles stay in the cache
-        block = corners[start:start + _EDGE_BLOCK]
+    for start in range(0, len(corners), TRIANGLE_BLOCK):   # blocks of triangles stay in the cache
+        block = corners[start:start + TRIANGLE_BLOCK]
         for k in range(3):
             d = positions[block[:, k]] - positions[block[:, k - 1]]
             longest = max(longest, float((d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] + d[:, 2] * d[:, 2]).max()))
     return float(np.sqrt(longest))
-
-
-#: Triangles per block in :func:`_longest_edge`.
-_EDGE_BLOCK = 1 << 12
