@@ -44,8 +44,6 @@ CHILDREN = 24000
 NEAR_FACTOR = 16
 NEAR_MAX_LEVEL = 1024
 NEAR_CHILDREN = 200000
-#: The near probe's directions about each side's normal: along it, and four at 60 degrees.
-NEAR_PROBES = 5
 #: Values below this share of the scene's brightest patch count as dark (no relative contrast).
 DARK = 1e-3
 
@@ -128,9 +126,11 @@ def refine(cache, direct: np.ndarray, triangle_albedo, corners: np.ndarray,
     if not len(candidates):
         return None
     if near is not None and near_children > 0:
-        size = np.sqrt(np.linalg.norm(np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]),
-                                      axis=1)) / cache.level
-        touched = np.unique(cache.triangle[candidates[near(candidates, size[cache.triangle[candidates]])]])
+        # A candidate patch's size: the square root of twice its triangle's area over its level.
+        owner = cache.triangle[candidates]
+        c = corners[owner]
+        size = np.sqrt(np.linalg.norm(np.cross(c[:, 1] - c[:, 0], c[:, 2] - c[:, 0]), axis=1)) / cache.level[owner]
+        touched = np.unique(owner[near(candidates, size)])
         triangle_factor[touched] = np.clip(NEAR_MAX_LEVEL // cache.level[touched], 1, NEAR_FACTOR)
         factor = triangle_factor[cache.triangle]
         children += near_children if len(touched) else 0
