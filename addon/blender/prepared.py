@@ -319,7 +319,7 @@ class PreparedBake:
                         if on_estimate is not None:
                             on_estimate(self.plan.timed_seconds)
                 with self.sessions(scene) as sessions:
-                    self._solve_bounce_cache(scene, progress)
+                    self.solve_bounce_cache(scene, progress)
                     scales = lattice.scales(self.surface_integrator(sessions)) if lattice is not None else None
                     self.stream.run(self.core_integrator(sessions, scales), self.consume, progress)
             self.note_refinement()
@@ -329,14 +329,15 @@ class PreparedBake:
         self.seconds["compute"] = time.perf_counter() - started
         return Streamed(self.stream.points_done)
 
-    def _solve_bounce_cache(self, scene, progress) -> None:
-        """The bounce pass's cache, solved before any tile: else the lattice's scales or the first
-        tile solve it inside a call without a progress callback, and the bar stood still (the demo:
-        12 s) with Esc unheard.  ``progress`` is called with no shade point done yet, so the bake
-        shows as running and a False from it cancels (``core.Cancelled``)."""
-        if self.bounce is None or progress is None or not self.stream.expected_points:
+    def solve_bounce_cache(self, scene, progress, tiles=None) -> None:
+        """The bounce pass's cache, solved before any tile (of ``tiles``, default all; a farm's
+        shard: its own): else the lattice's scales or the first tile solve it inside a call without
+        a progress callback, and the bar stood still (the demo: 12 s) with Esc unheard.
+        ``progress`` is called with no shade point done yet, so the bake shows as running and a
+        False from it cancels (``core.Cancelled``)."""
+        total = sum(tile.expected for tile in (self.stream.tiles if tiles is None else tiles))
+        if self.bounce is None or progress is None or not total:
             return
-        total = self.stream.expected_points
         self.bounce.solve(scene, lambda done, work: progress(0, total))
 
     def _count_points(self) -> None:

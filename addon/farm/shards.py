@@ -203,6 +203,7 @@ class ShardRun(Run):
             progress = Progress(self.stderr)
             try:
                 with prepared.sessions(scene) as sessions:
+                    prepared.solve_bounce_cache(scene, progress, mine)
                     scales = prepared.lattice_scales(sessions)
                     prepared.stream.run(prepared.core_integrator(sessions, scales), keep, progress, tiles=mine)
             finally:
