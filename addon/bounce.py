@@ -45,6 +45,7 @@ from __future__ import annotations
 
 import math
 import time
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -70,6 +71,9 @@ GATHER_RAYS = 512
 #: is interpolated to the others), unless that leaves more than SPARSE_SHARE of the points.
 SPARSE_SPACING = 0.35
 SPARSE_SHARE = 0.6
+#: Rays per patch side that find the sides shut inside a solid when no bounce between patches
+#: traces the cache's own rays (one bounce).
+HIDDEN_PROBE_RAYS = 64
 #: The core's resolution for the cache's direct light (at most the bake's).
 CACHE_RESOLUTION = 96
 #: Rays start this fraction of the scene's extent off their face (the face's own hit excluded).
@@ -115,6 +119,9 @@ class SurfaceCache:
     vertex_first: np.ndarray
     vertex_count: int
     patch_vertices: np.ndarray
+    #: (2C,) bool per patch side (2 * node + side): no light leaves it towards anything outside the
+    #: solid it is shut in (:func:`hidden_sides`); None: none known.  :meth:`smooth` leaves them out.
+    hidden: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.triangle)
@@ -130,7 +137,10 @@ class SurfaceCache:
 
     def smooth(self, values: np.ndarray) -> np.ndarray:
         """(2V, 3) per grid vertex and side (2 * vertex + side) the mean of the patch-side values
-        ``values`` (2C, 3) around it: the continuous field the final gather reads."""
+        ``values`` (2C, 3) around it: the continuous field the final gather reads.  Where some of a
+        vertex's patches are :attr:`hidden` and some not, the mean of those that are not: where a
+        surface runs into a solid (a model sunk into the ground), the patches shut inside it are
+        dark and would darken the visible side of the line over a patch's width."""
         total = np.zeros((2 * self.vertex_count, values.shape[1]))
         uses = np.zeros(2 * self.vertex_count)
         for side in (0, 1):
@@ -138,7 +148,20 @@ class SurfaceCache:
                 at = 2 * self.patch_vertices[:, k] + side
                 np.add.at(total, at, values[side::2])
                 np.add.at(uses, at, 1.0)
-        return total / np.maximum(uses, 1.0)[:, None]
+        field = total / np.maximum(uses, 1.0)[:, None]
+        if self.hidden is None or not self.hidden.any():
+            return field
+        shown_total = np.zeros_like(total)
+        shown = np.zeros_like(uses)
+        for side in (0, 1):
+            visible = ~self.hidden[side::2]
+            for k in range(3):
+                at = 2 * self.patch_vertices[visible, k] + side
+                np.add.at(shown_total, at, values[side::2][visible])
+                np.add.at(shown, at, 1.0)
+        mixed = (shown > 0) & (shown < uses)
+        field[mixed] = shown_total[mixed] / shown[mixed, None]
+        return field
 
 
 def build_cache(vertices: np.ndarray, triangles: np.ndarray, triangle_albedo: np.ndarray | None,
@@ -277,6 +300,13 @@ def mean_seen(seen: np.ndarray, radiosity: np.ndarray) -> np.ndarray:
     return total / max(seen.shape[1], 1)
 
 
+def hidden_sides(seen: np.ndarray) -> np.ndarray:
+    """(P,) bool: the rows of ``seen`` (:attr:`Gather.seen` from the cache's own patch sides) whose
+    every ray hits the back of a face: sides shut inside a closed solid (the ground inside a model
+    sunk into it, the inner side of a closed mesh), which nothing outside it sees."""
+    return np.all((seen >= 0) & (seen % 2 == 1), axis=1)
+
+
 @dataclass
 class BounceStats:
     """What a bounce pass did, for the plan and the report."""
@@ -288,6 +318,7 @@ class BounceStats:
     bounces: int = 0
     refined: int = 0           # patches refined at edges of their direct light
     children: int = 0          # and the children they were cut into
+    hidden: int = 0            # patch sides shut inside a solid (left out of the smooth field)
     gather_points: int = 0     # where the last bounce was gathered
     shade_points: int = 0      # the shade points it was spread to
     seconds: dict = field(default_factory=dict)
@@ -296,7 +327,7 @@ class BounceStats:
         spent = ", ".join(f"{k} {v:.2f} s" for k, v in self.seconds.items())
         return (f"computed {self.bounces} bounce{'s' if self.bounces != 1 else ''} through a surface cache of "
                 f"{self.nodes} patches x 2 sides (spacing {self.spacing:.3g} m; {self.refined} refined into "
-                f"{self.children} at edges of their direct light), {self.cache_rays} rays per patch, "
+                f"{self.children} at edges of their direct light; {self.hidden} sides shut inside solids), {self.cache_rays} rays per patch, "
                 f"{self.gather_rays} per gathering point ({self.gather_points:,} of {self.shade_points:,} shade "
                 f"points, interpolated between)" + (f" ({spent})" if spent else ""))
 
@@ -357,24 +388,28 @@ class BounceSolver:
         direct[0::2], direct[1::2] = irradiance[:count], irradiance[count:]
         self.stats.seconds["cache direct light"] = time.perf_counter() - started
         albedo = np.repeat(cache.albedo, 2, axis=0)
+        # What each patch side sees: the bounces' sums, and which sides are shut in (with one
+        # bounce a probe of HIDDEN_PROBE_RAYS finds those alone).
+        t0 = time.perf_counter()
+        node_points = np.repeat(cache.position, 2, axis=0)
+        node_normals = np.empty((2 * count, 3))
+        node_normals[0::2], node_normals[1::2] = cache.normal, -cache.normal
+        seen = gather(scene, cache, node_points, node_normals, node_normals,
+                      cosine_directions(self.cache_rays if self.bounces > 1 else HIDDEN_PROBE_RAYS),
+                      self.offset, self.threads,
+                      None if progress is None or self.bounces < 2 else
+                      lambda rays: progress(2 * count + rays // 64, work)).seen
+        cache = dataclasses.replace(cache, hidden=hidden_sides(seen))
+        self.stats.hidden = int(cache.hidden.sum())
+        total = direct
+        for _ in range(self.bounces - 1):
+            total = direct + mean_seen(seen, albedo * total)
+        self.stats.seconds["cache bounces" if self.bounces > 1 else "shut-in sides"] = time.perf_counter() - t0
         if self.refine_children > 0:
             t0 = time.perf_counter()
             self.fine = self._refine(scene, cache, albedo * direct,
-                                     None if progress is None else lambda: progress(2 * count, work))
+                                     None if progress is None else lambda: progress(work, work))
             self.stats.seconds["cache refinement"] = time.perf_counter() - t0
-        total = direct
-        if self.bounces > 1:
-            t0 = time.perf_counter()
-            node_points = np.repeat(cache.position, 2, axis=0)
-            node_normals = np.empty((2 * count, 3))
-            node_normals[0::2], node_normals[1::2] = cache.normal, -cache.normal
-            seen = gather(scene, cache, node_points, node_normals, node_normals,
-                          cosine_directions(self.cache_rays), self.offset, self.threads,
-                          None if progress is None else
-                          lambda rays: progress(2 * count + rays // 64, work)).seen
-            for _ in range(self.bounces - 1):
-                total = direct + mean_seen(seen, albedo * total)
-            self.stats.seconds["cache bounces"] = time.perf_counter() - t0
         self.cache = cache
         self.radiosity = albedo * total
         return self.radiosity
