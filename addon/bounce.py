@@ -33,7 +33,13 @@ Method:
    nothing abruptly (no patch-sized steps in the result).  The n x n points of a texel's footprint
    (``SurfacePoints.stratum``) each trace an interleaved share of a set n^2 times as fine
    (:func:`stratified_rays`): the texel's mean has that set's quadrature error at the cost of
-   :data:`GATHER_RAYS` per point (the error's high-frequency part is that quadrature's).
+   :data:`GATHER_RAYS` per point (the error's high-frequency part is that quadrature's); footprints
+   finer than 2 x 2 share the rays of 2 x 2 (:func:`rays_per_point`: 4 x 4 points of 128 rays each),
+   so a footprint fine enough for the direct light's sharp edges costs the gather nothing more.
+   The smooth field leaves out patch sides shut inside a solid (every ray of the cache's gather
+   from them hits the back of a face) at vertices that also have visible ones: where the ground
+   runs into a model sunk into it, the dark patches inside would darken the visible ground along
+   the line over a patch's width, and the model's lowest texels see that ground at close range.
 
 Indirect E/pi = (1/pi) int L cos = the mean of the radiance seen along cosine-distributed rays,
 and the radiance leaving a diffuse patch is albedo x E/pi, so the bounce is a plain mean.  The
@@ -67,6 +73,11 @@ MAX_LEVEL = 64
 #: Rays per cache node for the bounces between surfaces, and per shade point for the last one.
 CACHE_RAYS = 256
 GATHER_RAYS = 512
+#: A texel's footprint points trace at most this many times GATHER_RAYS together: up to 2 x 2
+#: points each traces GATHER_RAYS, finer footprints share that many (:func:`rays_per_point`).
+FOOTPRINT_RAY_SETS = 4
+#: The fewest gather rays a footprint point traces.
+FEWEST_POINT_RAYS = 16
 #: The last bounce gathers at one shade point per cube of this share of the cache's spacing (and
 #: is interpolated to the others), unless that leaves more than SPARSE_SHARE of the points.
 SPARSE_SPACING = 0.35
@@ -74,6 +85,8 @@ SPARSE_SHARE = 0.6
 #: Rays per patch side that find the sides shut inside a solid when no bounce between patches
 #: traces the cache's own rays (one bounce).
 HIDDEN_PROBE_RAYS = 64
+#: And per side of a refinement's child beside such sides (``BounceSolver._hidden_children``).
+CHILD_PROBE_RAYS = 16
 #: The core's resolution for the cache's direct light (at most the bake's).
 CACHE_RESOLUTION = 96
 #: Rays start this fraction of the scene's extent off their face (the face's own hit excluded).
@@ -163,6 +176,21 @@ class SurfaceCache:
         field[mixed] = shown_total[mixed] / shown[mixed, None]
         return field
 
+    def beside_hidden(self) -> np.ndarray:
+        """(C,) bool: the patches with a grid vertex where :attr:`hidden` and visible patch sides
+        meet (the line where a surface runs into a solid)."""
+        if self.hidden is None or not self.hidden.any():
+            return np.zeros(len(self), bool)
+        hidden = np.zeros(2 * self.vertex_count)
+        visible = np.zeros(2 * self.vertex_count)
+        for side in (0, 1):
+            for k in range(3):
+                at = 2 * self.patch_vertices[:, k] + side
+                np.add.at(hidden, at, self.hidden[side::2].astype(np.float64))
+                np.add.at(visible, at, (~self.hidden[side::2]).astype(np.float64))
+        mixed = ((hidden > 0) & (visible > 0)).reshape(-1, 2).any(axis=1)
+        return mixed[self.patch_vertices].any(axis=1)
+
 
 def build_cache(vertices: np.ndarray, triangles: np.ndarray, triangle_albedo: np.ndarray | None,
                 nodes: int = CACHE_NODES) -> SurfaceCache:
@@ -231,6 +259,16 @@ def stratified_rays(count: int, stratum: int, strata: int, uniform: bool = False
     if stratum >= strata:
         raise ValueError(f"stratum {stratum} of {strata}")
     return directions(strata * count)[stratum::strata]
+
+
+def rays_per_point(rays: int, strata: int) -> int:
+    """Gather rays per point of a texel's footprint of ``strata`` points, ``rays`` per point up to
+    :data:`FOOTPRINT_RAY_SETS` of them: finer footprints (for the direct light's sharp edges) share
+    that many sets' rays, so that the texel's mean keeps their quadrature
+    (:func:`stratified_rays`) and the gather costs what a 2 x 2 footprint's does."""
+    if strata <= FOOTPRINT_RAY_SETS:
+        return rays
+    return max(rays * FOOTPRINT_RAY_SETS // strata, FEWEST_POINT_RAYS)
 
 
 @dataclass
@@ -327,7 +365,8 @@ class BounceStats:
         spent = ", ".join(f"{k} {v:.2f} s" for k, v in self.seconds.items())
         return (f"computed {self.bounces} bounce{'s' if self.bounces != 1 else ''} through a surface cache of "
                 f"{self.nodes} patches x 2 sides (spacing {self.spacing:.3g} m; {self.refined} refined into "
-                f"{self.children} at edges of their direct light; {self.hidden} sides shut inside solids), {self.cache_rays} rays per patch, "
+                f"{self.children} at edges of their direct light; {self.hidden} sides shut inside solids), "
+                f"{self.cache_rays} rays per patch, "
                 f"{self.gather_rays} per gathering point ({self.gather_points:,} of {self.shade_points:,} shade "
                 f"points, interpolated between)" + (f" ({spent})" if spent else ""))
 
@@ -435,13 +474,31 @@ class BounceSolver:
             at = np.einsum("hk,hkc->hc", share, coarse[2 * around + side])
             delta[side::2] = refined.albedo * irradiance[side * count:(side + 1) * count] - at
         self.stats.refined, self.stats.children = refined.patches, count
-        return refined, refined.smooth(delta)
+        return refined, refined.smooth(delta, self._hidden_children(scene, cache, refined))
+
+    def _hidden_children(self, scene, cache: SurfaceCache, refined) -> np.ndarray | None:
+        """(2K,) bool, child-side order: the children of patches beside hidden ones
+        (:meth:`SurfaceCache.beside_hidden`) whose every one of :data:`CHILD_PROBE_RAYS` rays hits
+        the back of a face; None where no patch lies beside hidden ones."""
+        beside = cache.beside_hidden()[cache.nodes_at(refined.triangle, refined.barycentric)]
+        if not beside.any():
+            return None
+        rows = np.flatnonzero(beside)
+        normals = np.empty((2 * len(rows), 3))
+        normals[0::2], normals[1::2] = refined.normal[rows], -refined.normal[rows]
+        seen = gather(scene, cache, np.repeat(refined.position[rows], 2, axis=0), normals, normals,
+                      cosine_directions(CHILD_PROBE_RAYS), self.offset, self.threads).seen
+        hidden = np.zeros(2 * len(refined), bool)
+        hidden[np.stack([2 * rows, 2 * rows + 1], axis=1).ravel()] = hidden_sides(seen)
+        return hidden
 
     def _near(self, scene, cache: SurfaceCache, patches: np.ndarray, reach: np.ndarray) -> np.ndarray:
         """(len(patches),) bool: whether a ray from each patch's centroid along its normal, on either
         side, meets another surface within its ``reach`` (surfaces meeting it at an angle, a room's
-        corner, do not count: the refinement at light edges resolves those)."""
-        close = np.zeros(len(patches), bool)
+        corner, do not count: the refinement at light edges resolves those), or whether it lies
+        where its surface runs into a solid (:meth:`SurfaceCache.beside_hidden`: the receivers
+        above the line, on the solid, are as close to it)."""
+        close = cache.beside_hidden()[patches]
         if not len(patches):
             return close
         for sign in (1.0, -1.0):
@@ -456,7 +513,9 @@ class BounceSolver:
         :data:`BOUNCED_OUTPUTS` (new arrays; the others as they are).  The last bounce is gathered
         at every point, or with ``sparse`` at a sparse set of them and interpolated
         (``addon/bounce_interpolation.py``) where they are denser than the cubes."""
-        self.stats.cache_rays, self.stats.gather_rays = self.cache_rays, self.gather_rays
+        self.stats.cache_rays = self.cache_rays
+        self.stats.gather_rays = self.gather_rays if points.stratum is None else rays_per_point(self.gather_rays,
+                                                                                                points.strata)
         wanted = [o for o in BOUNCED_OUTPUTS if o in results]
         if not wanted or not len(points):
             return results
@@ -489,7 +548,8 @@ class BounceSolver:
                    strata: int = 1) -> dict:
         """The last bounce's outputs (``shapes``: their per-point shapes) at points on surfaces;
         ``stratum`` (``SurfacePoints.stratum``): each point's share of ``strata`` interleaved ray sets
-        (:func:`stratified_rays`), None or -1: the whole set of :attr:`gather_rays`."""
+        of :func:`rays_per_point` rays (:func:`stratified_rays`), None or -1: the whole set of
+        :attr:`gather_rays`."""
         directional = any(o != "irradiance" for o in shapes)
         count = len(origins)
         indirect = {o: np.zeros((count,) + shape) for o, shape in shapes.items()}
@@ -497,7 +557,8 @@ class BounceSolver:
         before = 0
         for j in np.unique(share):
             rows = np.flatnonzero(share == j)
-            local = stratified_rays(self.gather_rays, int(j), strata, directional)
+            rays = self.gather_rays if j < 0 else rays_per_point(self.gather_rays, strata)
+            local = stratified_rays(rays, int(j), strata, directional)
             part = self._gather_rays_at(scene, origins[rows], normals[rows], faces[rows], shapes, field, local,
                                         None if progress is None else
                                         lambda done, before=before: progress(count + before + done, 2 * count))

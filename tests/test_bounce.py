@@ -317,6 +317,51 @@ def test_near_field_children_resolve_the_ground_under_a_plate_that_hovers_over_i
     assert errors[bounce_refinement.NEAR_CHILDREN] < 0.08, errors  # 4.3 % RMS (12,288 children)
 
 
+def test_patches_shut_inside_a_sunk_solid_do_not_darken_the_ground_beside_it(monkeypatch):
+    """A closed box sunk to half its height into a ground under a white sky (the overhang's model
+    sits so): the ground's light steps from about half its open value to nothing at the box's wall,
+    and points on the wall just above the ground see that ground at close range.  Their one bounce
+    is the albedo times the mean, over cosine-distributed rays, of the ground's exact direct light
+    where each ray lands (the core's own integral at the hit points, no cache).  The ground's patches
+    inside the box (dark, every ray from them hits the box's inside) averaged into the smooth field
+    darken the visible ground along the wall; left out where a vertex has visible ones, they do not."""
+    albedo, half = 0.5, 0.2
+    ground = np.array([[-1, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]], float)
+    cube, cube_triangles = box(half)
+    vertices = np.vstack([ground, cube + [0.03, 0.02, 0.0]])
+    triangles = np.vstack([[[0, 1, 2], [0, 2, 3]], cube_triangles + 4])
+    shade = np.array([[half + 0.03, y, z] for y in (-0.1, 0.05) for z in (0.003, 0.01)])
+    out = np.tile([1.0, 0.0, 0.0], (len(shade), 1))
+    rays = 4096
+    with Scene(vertices, triangles) as scene:
+        def direct(points, _progress):
+            return scene.integrate(points.surface_position, points.normal, outputs=("irradiance",),
+                                   resolution=128)["irradiance"]
+        local = bounce.cosine_directions(rays)[:, [2, 0, 1]]             # about +x
+        origins = np.repeat(shade + 1e-7 * out, rays, axis=0)
+        directions = np.tile(local, (len(shade), 1))
+        hits = scene.closest_hits(origins, directions)
+        on_ground = (hits["triangle"] >= 0) & (hits["triangle"] < 2) & (directions[:, 2] < 0)
+        landed = origins[on_ground] + hits["distance"][on_ground, None] * directions[on_ground]
+        light = np.zeros(len(origins))
+        light[on_ground] = direct(points_at(landed, np.tile([0.0, 0.0, 1.0], (len(landed), 1))), None)[:, 0]
+        exact = albedo * light.reshape(len(shade), rays).mean(axis=1)
+        corners = np.full((len(triangles), 3, 3), albedo)
+        errors, hidden = {}, {}
+        for leave_out in (False, True):
+            if not leave_out:
+                monkeypatch.setattr(bounce, "hidden_sides", lambda seen: np.zeros(len(seen), bool))
+            else:
+                monkeypatch.undo()
+            solver = bounce.BounceSolver(vertices, triangles, corners, 1, direct, cache_nodes=900, gather_rays=rays)
+            result = solver.add_indirect(scene, {"irradiance": np.zeros((len(shade), 3))}, points_at(shade, out))
+            errors[leave_out] = float(np.sqrt(np.mean((result["irradiance"][:, 0] / exact - 1.0) ** 2)))
+            hidden[leave_out] = solver.stats.hidden
+    assert hidden[False] == 0 and hidden[True] > 0
+    assert errors[False] > 0.1, errors
+    assert errors[True] < 0.04, errors
+
+
 def test_refinement_leaves_smooth_light_alone_and_the_bits_thread_independent():
     vertices, triangles = box()
     with Scene(vertices, triangles) as scene:
