@@ -25,9 +25,11 @@ Two groups of tests:
   model, the smallest target).
 
 Ours is baked as tests/test_regression_cycles.py bakes the lamp scenes: K = 128, Cycles' texel
-footprint with 2 x 2 points per texel (the sun's penumbrae bend within a texel), margin 0; with
-``bounces=0`` 4 x 4 points (as lamp_spot's hard edges; the room's 2-degree sun through the window
-frame casts edges sharper than a texel: 2 x 2 points leave 0.53 % there, 4 x 4 0.29 %).
+footprint with 4 x 4 points per texel (as lamp_spot's hard edges; the room's 2-degree sun through
+the window frame casts edges sharper than a texel: 2 x 2 points leave 0.53 % there, 4 x 4 0.29 %;
+the overhang's flat-shaded model's direct light, 0.74 % of the bounced mean in the high-frequency
+part at 2 x 2, 0.20 % at 4 x 4), margin 0.  The bounce gather's rays per texel are those of 2 x 2
+points either way (``bounce.rays_per_point``: 4 x 4 points of 128 rays each).
 """
 from __future__ import annotations
 
@@ -50,20 +52,10 @@ from tests.addon_support import image_pixels  # noqa: E402
 
 RESOLUTION = 128
 THREADS = 2
-FOOTPRINT = 2               # points per texel along each axis, in Cycles' footprint
-DIRECT_FOOTPRINT = 4        # with bounces=0 (cheap): the room's sun edges are steps within a texel
+FOOTPRINT = 4               # points per texel along each axis, in Cycles' footprint: the room's sun
+DIRECT_FOOTPRINT = 4        # edges are steps within a texel; the gather's rays are 2 x 2 points'
 RELATIVE_RMSE = 0.03        # excess over the reference's noise, relative to its mean (issue 26)
 HIGH_FREQUENCY = 0.005      # the error's high-frequency part beyond the reference's, relative to its mean
-#: Where the engine does not meet issue 26's goals yet (the issue stays open; README, Known limits):
-#: the bound each such target is held to instead, the figure measured on 2026-12-25 plus a margin,
-#: so that a regression still fails.  The overhang's model: most of what is left is its direct
-#: part at 2 x 2 points per texel (4 x 4 points: 0.95 % before the near-field children); its
-#: indirect part alone is 0.63 % (0.90 % before the ground's children 16 x finer under the model).
-#: (The room's floor meets the goal since a texel's footprint points trace interleaved ray sets:
-#: 0.46 %, 0.61 % before.)
-NOT_MET_YET = {
-    ("bounce_overhang", "Model", "high frequency"): 0.0095,   # measured 0.912 % (1.13 % before)
-}
 DIRECT_EXCESS = 0.005       # bounces=0 against the direct references
 
 ENGINE = "bounces" in {field.name for field in dataclasses.fields(BakeSettings)}
@@ -300,7 +292,7 @@ def test_bounced_light_matches_cycles(report_figure, scene, obj):
                   f"of the indirect part alone {100 * _indirect_high_frequency(scene, obj):.3f} %); "
                   f"ours {comparison.seconds:.1f} s")
     assert comparison.excess <= RELATIVE_RMSE, judge.line(comparison)
-    assert high <= NOT_MET_YET.get((scene, obj, "high frequency"), HIGH_FREQUENCY)
+    assert high <= HIGH_FREQUENCY
 
 
 @needs_engine
@@ -309,7 +301,7 @@ def test_one_bounce_matches_cycles_with_one_diffuse_bounce(report_figure, scene,
     comparison, high, _ = _judge(scene, obj, "one_bounce", 1)
     report_figure(f"one bounce {scene}/{obj}: relative excess {100 * comparison.excess:.2f} %, bias "
                   f"{100 * comparison.relative_bias:+.2f} %, high-frequency {100 * high:.3f} %")
-    assert comparison.excess <= NOT_MET_YET.get((scene, obj, "one bounce"), RELATIVE_RMSE), judge.line(comparison)
+    assert comparison.excess <= RELATIVE_RMSE, judge.line(comparison)
 
 
 @needs_engine
