@@ -108,7 +108,7 @@ GATHER_RAYS_PER_SECOND = 0.6e6
 #: its relative RMSE (report.json's figure) and the plan's words.
 EXPECTED_RELATIVE_RMSE = 0.015
 EXPECTED_ERROR = (f"about {100 * EXPECTED_RELATIVE_RMSE:g} % relative RMSE against Cycles' Direct + Indirect bake "
-                  "(0.1-1.2 % on the bounce_* test scenes), no noise")
+                  "(0.1-0.7 % on the bounce_* test scenes), no noise")
 #: The default albedo where a material gives none (Cycles' default surface's diffuse part is 0.8
 #: base colour).
 DEFAULT_ALBEDO = 0.8

@@ -124,7 +124,8 @@ def test_bounced_light_adds_to_the_direct_light(report_figure, scene, obj):
     assert below < 1e-3, f"{100 * below:.2f} % of the texels lose light with the bounces"
     # Where no direct light arrives in the room (the floor along the window's wall, which the window
     # does not see), bounced light is all there is. (Elsewhere such texels are the overhang's ground
-    # under the model, 1 cm below it: shut in, and about as dark with the bounces.)
+    # inside the model, which blend_scenes/generate.py's _rest_on leaves sunk to its equator, not
+    # 1 cm above the ground as its docstring says: shut in, and as dark with the bounces.)
     if scene == "bounce_room":
         assert dark.sum() > 50
         assert np.all(f[dark].mean(axis=1) > 0.0)
