@@ -51,6 +51,7 @@ from __future__ import annotations
 
 import math
 import time
+import contextlib
 import dataclasses
 from dataclasses import dataclass, field
 
@@ -281,18 +282,24 @@ class Gather:
     seen: np.ndarray | None = None
     radiance: np.ndarray | None = None
     directions: np.ndarray | None = None
+    #: (P, R) each ray's transmittance through partially transparent occluders (``screens``).
+    weight: np.ndarray | None = None
 
 
 def gather(scene, cache: SurfaceCache, origins: np.ndarray, normals: np.ndarray, faces: np.ndarray,
            local: np.ndarray, offset: float, threads=None, progress=None, keep_directions: bool = False,
-           field: np.ndarray | None = None, fine=None) -> Gather:
+           field: np.ndarray | None = None, fine=None, screens=()) -> Gather:
     """The patches seen from ``origins`` along ``local`` (R, 3) directions about each unit normal
     (``normals``); ``faces`` the points' face normals (rays below the face carry nothing).  With
     ``field`` ((2V, 3): :meth:`SurfaceCache.smooth`), the radiance each ray brings back from it
     instead, plus ``fine`` ((Refinement, its smooth correction field)) where the cache was refined.
+    ``screens``: (core Scene, transmittance) of each partially transparent planar occluder (not in
+    ``scene``): a hit behind one brings its light times that transmittance (``weight`` in the
+    result without ``field``), as the direct part's visibility takes it (addon/transparency.py).
     ``progress(rays_done)`` returning False raises ``core.Cancelled``."""
     count, rays = len(origins), len(local)
     seen = np.full((count, rays), -1, np.int64) if field is None else None
+    weight = np.ones((count, rays)) if field is None and screens else None
     radiance = np.zeros((count, rays, 3)) if field is not None else None
     kept = np.zeros((count, rays, 3)) if keep_directions else None
     frames = np.stack([*tangent_frames(normals), normals], axis=1)     # (P, 3, 3): rows t, s, n
@@ -311,10 +318,18 @@ def gather(scene, cache: SurfaceCache, origins: np.ndarray, normals: np.ndarray,
         hit = np.flatnonzero((tri >= 0) & above)
         tri_hit = tri[hit]
         back = np.einsum("rj,rj->r", flat[hit], cache.normal[cache.first[tri_hit]]) > 0.0
+        through = np.ones(len(hit))
+        for screen, transmittance in screens:
+            crossed = screen.closest_hits(o[hit], flat[hit], threads=threads)
+            through[(crossed["triangle"] >= 0) & (crossed["distance"] < hits["distance"][hit])] *= transmittance
         if field is None:
             node = np.full(len(tri), -1, np.int64)
             node[hit] = 2 * cache.nodes_at(tri_hit, hits["barycentric"][hit]) + back
             seen[lo:hi] = node.reshape(hi - lo, rays)
+            if weight is not None:
+                block_weight = np.ones(len(tri))
+                block_weight[hit] = through
+                weight[lo:hi] = block_weight.reshape(hi - lo, rays)
         else:
             around, share = cache.vertices_at(tri_hit, hits["barycentric"][hit])
             block = np.zeros((len(tri), 3))
@@ -323,18 +338,21 @@ def gather(scene, cache: SurfaceCache, origins: np.ndarray, normals: np.ndarray,
                 refined, correction = fine
                 block[hit] += refined.correction(tri_hit, hits["barycentric"][hit], back, correction)
                 np.maximum(block, 0.0, out=block)
+            if screens:
+                block[hit] *= through[:, None]
             radiance[lo:hi] = block.reshape(hi - lo, rays, 3)
         if progress is not None and progress(hi * rays) is False:
             raise core.Cancelled("cancelled during the bounce pass")
-    return Gather(seen, radiance, kept)
+    return Gather(seen, radiance, kept, weight)
 
 
-def mean_seen(seen: np.ndarray, radiosity: np.ndarray) -> np.ndarray:
-    """(P, 3) the mean over each row of ``seen`` of ``radiosity`` (2C, 3) (nothing where -1)."""
+def mean_seen(seen: np.ndarray, radiosity: np.ndarray, weight: np.ndarray | None = None) -> np.ndarray:
+    """(P, 3) the mean over each row of ``seen`` of ``radiosity`` (2C, 3) (nothing where -1), each
+    ray's times its ``weight`` (P, R) where given."""
     padded = np.vstack([radiosity, np.zeros((1, 3))])
     total = np.zeros((len(seen), 3))
     for c in range(3):
-        total[:, c] = padded[:, c][seen].sum(axis=1)
+        total[:, c] = (padded[:, c][seen] if weight is None else padded[:, c][seen] * weight).sum(axis=1)
     return total / max(seen.shape[1], 1)
 
 
@@ -380,7 +398,7 @@ class BounceSolver:
     def __init__(self, vertices, triangles, triangle_albedo, bounces: int, direct, threads=None,
                  cache_nodes: int = CACHE_NODES, cache_rays: int = CACHE_RAYS, gather_rays: int = GATHER_RAYS,
                  sparse: bool = False, refine_children: int = bounce_refinement.CHILDREN,
-                 near_children: int = bounce_refinement.NEAR_CHILDREN):
+                 near_children: int = bounce_refinement.NEAR_CHILDREN, partial=()):
         if bounces < 1:
             raise ValueError(f"bounces must be at least 1 for a bounce pass, got {bounces}")
         self.vertices = np.asarray(vertices, np.float64)
@@ -398,6 +416,9 @@ class BounceSolver:
         self.refine_children = int(refine_children)
         #: And at most this many more where another surface hovers over a refined patch (0: none).
         self.near_children = int(near_children)
+        #: Partially transparent planar occluders (``transparency.PartialOccluder``), not in the
+        #: scene the gathers trace: the light of a hit behind one is times its transmittance.
+        self.partial = tuple(partial)
         self.fine = None                            # (Refinement, its correction field) once solved
         extent = np.linalg.norm(self.vertices.max(axis=0) - self.vertices.min(axis=0)) if len(self.vertices) else 1.0
         self.offset = RAY_OFFSET * max(float(extent), float(np.abs(self.vertices).max(initial=0.0)), 1e-30)
@@ -433,16 +454,18 @@ class BounceSolver:
         node_points = np.repeat(cache.position, 2, axis=0)
         node_normals = np.empty((2 * count, 3))
         node_normals[0::2], node_normals[1::2] = cache.normal, -cache.normal
-        seen = gather(scene, cache, node_points, node_normals, node_normals,
-                      cosine_directions(self.cache_rays if self.bounces > 1 else HIDDEN_PROBE_RAYS),
-                      self.offset, self.threads,
-                      None if progress is None or self.bounces < 2 else
-                      lambda rays: progress(2 * count + rays // 64, work)).seen
+        with contextlib.ExitStack() as stack:
+            found = gather(scene, cache, node_points, node_normals, node_normals,
+                           cosine_directions(self.cache_rays if self.bounces > 1 else HIDDEN_PROBE_RAYS),
+                           self.offset, self.threads,
+                           None if progress is None or self.bounces < 2 else
+                           lambda rays: progress(2 * count + rays // 64, work), screens=self._screens(stack))
+        seen = found.seen
         cache = dataclasses.replace(cache, hidden=hidden_sides(seen))
         self.stats.hidden = int(cache.hidden.sum())
         total = direct
         for _ in range(self.bounces - 1):
-            total = direct + mean_seen(seen, albedo * total)
+            total = direct + mean_seen(seen, albedo * total, found.weight)
         self.stats.seconds["cache bounces" if self.bounces > 1 else "shut-in sides"] = time.perf_counter() - t0
         if self.refine_children > 0:
             t0 = time.perf_counter()
@@ -452,6 +475,11 @@ class BounceSolver:
         self.cache = cache
         self.radiosity = albedo * total
         return self.radiosity
+
+    def _screens(self, stack: contextlib.ExitStack) -> list:
+        """(core Scene, transmittance) of each of :attr:`partial`, closed with ``stack``."""
+        return [(stack.enter_context(core.Scene(p.vertices, p.triangles, threads=self.threads)), p.transmittance)
+                for p in self.partial]
 
     def _refine(self, scene, cache: SurfaceCache, radiosity: np.ndarray, keep_going=None):
         """(Refinement, correction field) of the patches at edges of the direct ``radiosity``
@@ -531,10 +559,11 @@ class BounceSolver:
                 spread = None
         rows = spread.gather if spread is not None else np.arange(len(points))
         shapes = {o: np.asarray(results[o]).shape[1:] for o in wanted}
-        gathered = self._gather_at(scene, points.surface_position[rows], normals[rows], faces[rows], shapes,
-                                   self.cache.smooth(radiosity), progress,
-                                   None if points.stratum is None or spread is not None else points.stratum,
-                                   points.strata)
+        with contextlib.ExitStack() as stack:
+            gathered = self._gather_at(scene, points.surface_position[rows], normals[rows], faces[rows], shapes,
+                                       self.cache.smooth(radiosity), progress,
+                                       None if points.stratum is None or spread is not None else points.stratum,
+                                       points.strata, self._screens(stack))
         self.stats.gather_points += len(rows)
         self.stats.shade_points += len(points)
         self.stats.seconds["final gather"] = self.stats.seconds.get("final gather", 0.0) + time.perf_counter() - started
@@ -545,7 +574,7 @@ class BounceSolver:
         return out
 
     def _gather_at(self, scene, origins, normals, faces, shapes: dict, field, progress, stratum=None,
-                   strata: int = 1) -> dict:
+                   strata: int = 1, screens=()) -> dict:
         """The last bounce's outputs (``shapes``: their per-point shapes) at points on surfaces;
         ``stratum`` (``SurfacePoints.stratum``): each point's share of ``strata`` interleaved ray sets
         of :func:`rays_per_point` rays (:func:`stratified_rays`), None or -1: the whole set of
@@ -561,13 +590,15 @@ class BounceSolver:
             local = stratified_rays(rays, int(j), strata, directional)
             part = self._gather_rays_at(scene, origins[rows], normals[rows], faces[rows], shapes, field, local,
                                         None if progress is None else
-                                        lambda done, before=before: progress(count + before + done, 2 * count))
+                                        lambda done, before=before: progress(count + before + done, 2 * count),
+                                        screens)
             for name in indirect:
                 indirect[name][rows] = part[name]
             before += len(rows)
         return indirect
 
-    def _gather_rays_at(self, scene, origins, normals, faces, shapes: dict, field, local, progress) -> dict:
+    def _gather_rays_at(self, scene, origins, normals, faces, shapes: dict, field, local, progress,
+                        screens=()) -> dict:
         """:meth:`_gather_at` along one ray set ``local`` (R, 3) about each point's normal;
         ``progress(points_done)`` returning False cancels."""
         directional = any(o != "irradiance" for o in shapes)
@@ -578,7 +609,7 @@ class BounceSolver:
             hi = min(count, lo + step)
             found = gather(scene, self.cache, origins[lo:hi], normals[lo:hi], faces[lo:hi],
                            local, self.offset, self.threads, keep_directions=directional, field=field,
-                           fine=self.fine)
+                           fine=self.fine, screens=screens)
             radiance = found.radiance                            # (P, R, 3)
             if not directional:
                 indirect["irradiance"][lo:hi] = radiance.mean(axis=1)

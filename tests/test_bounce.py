@@ -125,6 +125,36 @@ def test_a_plate_under_the_sky_bounces_its_form_factor():
     np.testing.assert_allclose(result["irradiance"][:, 0] - direct_here[:, 0], albedo * factors, rtol=5e-3)
 
 
+def test_light_bounced_through_a_partially_transparent_screen_is_times_its_transmittance():
+    """The plate under the sky again, one bounce, with a partially transparent screen (alpha 0.5:
+    transmittance 0.5, addon/transparency.py) between it and the shade points, wide enough that
+    every ray to the plate crosses it: the bounced light is 0.5 a F (F Lambert's form factor); a
+    second screen behind the plate takes nothing away, as light from beyond a hit never comes."""
+    from addon.transparency import PartialOccluder
+    half, albedo, wide = 1.0, 0.6, 20.0
+    vertices = np.array([[-half, -half, 0], [half, -half, 0], [half, half, 0], [-half, half, 0]], float)
+    triangles = np.array([[0, 1, 2], [0, 2, 3]])
+    shade = np.array([[0.0, 0.0, 0.5], [0.4, -0.3, 0.8], [0.9, 0.9, 0.3]])
+    normals = np.tile([0.0, 0.0, -1.0], (3, 1))
+    factors = np.array([form_factor(p, n, vertices) for p, n in zip(shade, normals)])
+
+    def screen(z, transmittance):
+        square = np.array([[-wide, -wide, z], [wide, -wide, z], [wide, wide, z], [-wide, wide, z]], float)
+        return PartialOccluder(f"screen at {z}", square, triangles, transmittance)
+
+    def sky(points, _progress):
+        return np.where(points.normal[:, 2:] > 0, 1.0, 0.0) * np.ones(3)
+    with Scene(vertices, triangles) as scene:
+        bounced = {}
+        for name, screens in (("open", ()), ("screened", (screen(0.2, 0.5), screen(-0.1, 0.3)))):
+            solver = bounce.BounceSolver(vertices, triangles, np.full((2, 3, 3), albedo), 1, sky, cache_nodes=200,
+                                         gather_rays=2048, partial=screens)
+            bounced[name] = solver.add_indirect(scene, {"irradiance": np.zeros((3, 3))},
+                                                points_at(shade, normals))["irradiance"][:, 0]
+    np.testing.assert_allclose(bounced["open"], albedo * factors, rtol=5e-3)
+    np.testing.assert_allclose(bounced["screened"], 0.5 * albedo * factors, rtol=5e-3)
+
+
 def test_footprint_strata_together_trace_the_finer_ray_set():
     """The points of a texel's footprint each trace one interleaved share (stratum) of a ray set
     strata times as fine: the strata partition that set, and at one place their mean is its

@@ -132,7 +132,7 @@ def attach(prepared, scene, view_layer, occluders) -> None:
                                       "cut-out occluders change the triangles the cache covers)")
     prepared.bounce = bounce.BounceSolver(opaque.vertices, opaque.triangles, corners, count,
                                           lambda points, progress: direct_light(prepared, points, progress),
-                                          threads=prepared.settings.threads)
+                                          threads=prepared.settings.threads, partial=opaque.partial)
 
 
 def direct_light(prepared, points, progress=None) -> np.ndarray:
