@@ -201,39 +201,6 @@ void gather_end_points(const std::vector<float>* const from_a, const std::vector
     }
 }
 
-// The end points of edges 0 to count - 1 (edge j at map[j], map null: at j) packed per edge:
-// a.x, a.y, a.z, b.x, b.y, b.z.
-void pack_end_points(const std::vector<float>* const from_a, const std::vector<float>* const from_b,
-                     const uint32_t* map, size_t count, std::vector<float>& packed) {
-    packed.resize(6 * count);
-    float* target = packed.data();
-    for (int c = 0; c < 3; ++c) {
-        const float* source_a = from_a[c].data();
-        const float* source_b = from_b[c].data();
-        for (size_t j = 0; j < count; ++j) {
-            const size_t at = map ? map[j] : j;
-            target[6 * j + c] = source_a[at];
-            target[6 * j + 3 + c] = source_b[at];
-        }
-    }
-}
-
-// gather_end_points() from end points packed by pack_end_points().
-void gather_packed_end_points(const std::vector<float>& packed, const std::vector<uint32_t>& picked,
-                              std::vector<float>* const to[3]) {
-    const size_t count = picked.size();
-    for (int c = 0; c < 3; ++c) to[c]->resize(2 * count);
-    float* x = to[0]->data();
-    float* y = to[1]->data();
-    float* z = to[2]->data();
-    const float* source = packed.data();
-    for (size_t k = 0; k < count; ++k) {
-        const float* ends = source + 6 * size_t(picked[k]);
-        x[k] = ends[0], y[k] = ends[1], z[k] = ends[2];
-        x[count + k] = ends[3], y[count + k] = ends[4], z[count + k] = ends[5];
-    }
-}
-
 // Copies of the values at `picked` (positions among the candidates; in `from` at map[j], or j).
 void gather_values(const std::vector<float>& from, const uint32_t* map, const uint32_t* picked, size_t count,
                    std::vector<float>& to) {
@@ -258,8 +225,6 @@ void IsolineFilter::assign(const ContourCandidates& candidates) {
     source_ = candidates.parent_arrays ? candidates.parent_arrays : &candidates.arrays;
     map_ = candidates.parent_arrays ? candidates.picked.data() : nullptr;
     all_planes_ready_ = false;
-    selects_since_assign_ = 0;
-    packed_ends_.clear();
     centre_ = source_->origin;
     left_out_ = false;
     const size_t resolved = candidates.resolved.size(), unresolved = candidates.unresolved.size();
@@ -456,9 +421,7 @@ size_t IsolineFilter::select(Vec3 p, const Frame& frame, bool tangent, const Iso
     const float* resolved_z = leave_out ? kept_z_.data() : z_.data();
     // Their end points beside the resolved edges' (every a, then every b).
     std::vector<float>* const active_ends[3] = {&active_x_, &active_y_, &active_z_};
-    if (selects_since_assign_++ == 1) pack_end_points(arrays.a, arrays.b, map_, unresolved, packed_ends_);
-    if (packed_ends_.empty()) gather_end_points(arrays.a, arrays.b, map_, active_, active_ends);
-    else gather_packed_end_points(packed_ends_, active_, active_ends);
+    gather_end_points(arrays.a, arrays.b, map_, active_, active_ends);
     const size_t count = filtered + active;
     flags_.resize(count);
     if (every_piece) {

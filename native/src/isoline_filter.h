@@ -76,11 +76,6 @@ private:
     Planes all_planes_;
     bool all_planes_ready_ = false;
     std::vector<float> box_ends_[6];  // leave_out_quiet()'s end points (a then b), where mapped
-    // The unresolved edges' end points packed per edge (a.x, a.y, a.z, b.x, b.y, b.z), made at a
-    // part's second select(): a point's contour edges among them are then read from one place
-    // each, not from six arrays of the parent's at their mapped positions.
-    std::vector<float> packed_ends_;
-    size_t selects_since_assign_ = 0;
     std::vector<int8_t> changes_;  // per unresolved edge tested, at the current point
     // The planes of the unresolved edges `picked` (positions among the candidates; all: null) from
     // `arrays` (where they sit at map_).
