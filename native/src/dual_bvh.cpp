@@ -132,16 +132,21 @@ DualBvh::DualBvh(const Mesh& mesh, std::vector<DualEdge> edges, ThreadPool& pool
         }
         return children;
     };
+    // The binary node in each slot of each 4-wide node (kEmpty: none), so that the bounds, the
+    // costly part, are filled afterwards on the pool: a slot's bounds depend on its binary node
+    // alone, so the nodes are the same on any thread count.
+    std::vector<std::array<uint32_t, 4>> slot_binary;
     auto make_node = [&](uint32_t b) {
         const std::vector<uint32_t> children = children_of(b);
         const uint32_t index = uint32_t(nodes_.size());
         nodes_.emplace_back();
+        slot_binary.push_back({kEmpty, kEmpty, kEmpty, kEmpty});
         Node4& node = nodes_[index];
         std::memset(&node, 0, sizeof(Node4));
         for (int slot = 0; slot < 4; ++slot) node.count[slot] = kEmpty;
         for (int slot = 0; slot < int(children.size()); ++slot) {
             const uint32_t child = children[size_t(slot)];
-            fill_child(node, slot, child);
+            slot_binary[index][size_t(slot)] = child;
             if (binary[child].is_leaf()) {
                 node.index[slot] = binary[child].index;
                 node.count[slot] = binary[child].count;
@@ -162,6 +167,7 @@ DualBvh::DualBvh(const Mesh& mesh, std::vector<DualEdge> edges, ThreadPool& pool
             if (!binary[child].is_leaf()) open.push_back(child);
     }
     nodes_.reserve(node_count);
+    slot_binary.reserve(node_count);
     make_node(0);
     while (!pending.empty()) {
         const Pending task = pending.back();
@@ -169,6 +175,15 @@ DualBvh::DualBvh(const Mesh& mesh, std::vector<DualEdge> edges, ThreadPool& pool
         const uint32_t child = make_node(task.binary_node);
         nodes_[task.parent].index[task.slot] = child;
     }
+    // One block per slot: the upper nodes' slots span most of the edges each, so finer blocks
+    // share them out best.
+    pool.parallel_for(0, int64_t(4 * nodes_.size()), 1, [&](int64_t begin, int64_t end, int) {
+        for (int64_t i = begin; i < end; ++i) {
+            const size_t node = size_t(i / 4);
+            const int slot = int(i % 4);
+            if (slot_binary[node][size_t(slot)] != kEmpty) fill_child(nodes_[node], slot, slot_binary[node][size_t(slot)]);
+        }
+    });
 }
 
 bool DualBvh::edge_below(uint32_t edge, Vec3 p, Vec3 n) const {
@@ -582,12 +597,16 @@ std::vector<uint32_t> DualBvh::vertex_order() const {
     });
 }
 
-void DualBvh::renumber(const std::vector<uint32_t>& new_face, const std::vector<uint32_t>& new_vertex) {
-    for (LeafEdge& e : leaf_edges_) {
-        e.face1_and_sign = new_face[e.face1()] | (e.face1_and_sign & kNegativeSigma);
-        e.face2 = new_face[e.face2];
-        for (uint32_t& v : e.vertex) v = new_vertex[v];
-    }
+void DualBvh::renumber(const std::vector<uint32_t>& new_face, const std::vector<uint32_t>& new_vertex,
+                       ThreadPool& pool) {
+    pool.parallel_for(0, int64_t(leaf_edges_.size()), kBuildBlock, [&](int64_t begin, int64_t end, int) {
+        for (int64_t i = begin; i < end; ++i) {
+            LeafEdge& e = leaf_edges_[size_t(i)];
+            e.face1_and_sign = new_face[e.face1()] | (e.face1_and_sign & kNegativeSigma);
+            e.face2 = new_face[e.face2];
+            for (uint32_t& v : e.vertex) v = new_vertex[v];
+        }
+    });
 }
 
 int DualBvh::special_change(uint32_t index, Vec3 p) const {

@@ -176,8 +176,8 @@ public:
     std::vector<uint32_t> vertex_order() const;
 
     /// Takes on a renumbering of the mesh's faces and vertices (the new index of each old one)
-    /// that the mesh has taken on too (renumber_mesh in mesh.h).
-    void renumber(const std::vector<uint32_t>& new_face, const std::vector<uint32_t>& new_vertex);
+    /// that the mesh has taken on too (renumber_mesh in mesh.h), in blocks on `pool`.
+    void renumber(const std::vector<uint32_t>& new_face, const std::vector<uint32_t>& new_vertex, ThreadPool& pool);
 
     /// Number of (4-wide) tree nodes.
     size_t node_count() const { return nodes_.size(); }

@@ -81,22 +81,35 @@ void permute_in_place(std::vector<T>& values, const std::vector<uint32_t>& new_i
 
 }  // namespace
 
-void renumber_mesh(Mesh& mesh, const std::vector<uint32_t>& new_face, const std::vector<uint32_t>& new_vertex) {
-    auto permute = [](auto& values, const std::vector<uint32_t>& new_index) { permute_in_place(values, new_index); };
-    permute(mesh.faces, new_face);
-    permute(mesh.planes, new_face);
-    permute(mesh.face_input_index, new_face);
+void renumber_mesh(Mesh& mesh, const std::vector<uint32_t>& new_face, const std::vector<uint32_t>& new_vertex,
+                   ThreadPool& pool) {
+    // Each permutation follows its cycles on one thread (in place: a copy of the largest arrays
+    // would set the scene's peak memory); the five arrays are independent of each other.
+    pool.parallel_for(0, 5, 1, [&](int64_t begin, int64_t end, int) {
+        for (int64_t array = begin; array < end; ++array) {
+            switch (array) {
+                case 0: permute_in_place(mesh.faces, new_face); break;
+                case 1: permute_in_place(mesh.planes, new_face); break;
+                case 2: permute_in_place(mesh.face_input_index, new_face); break;
+                case 3: permute_in_place(mesh.positions, new_vertex); break;
+                default: permute_in_place(mesh.representative, new_vertex); break;
+            }
+        }
+    });
     for (EdgeFace& face : mesh.special_faces) face.face = new_face[face.face];
     for (DualEdge& edge : mesh.dual_edges) {
         edge.f1.face = new_face[edge.f1.face];
         edge.f2.face = new_face[edge.f2.face];
     }
-    permute(mesh.positions, new_vertex);
-    permute(mesh.representative, new_vertex);
-    for (auto& face : mesh.faces)
-        for (uint32_t& v : face) v = new_vertex[v];
-    for (auto& edge : mesh.edges)
-        for (uint32_t& v : edge) v = new_vertex[v];
+    constexpr int64_t kRenumberBlock = 1 << 16;
+    pool.parallel_for(0, int64_t(mesh.faces.size()), kRenumberBlock, [&](int64_t begin, int64_t end, int) {
+        for (int64_t f = begin; f < end; ++f)
+            for (uint32_t& v : mesh.faces[size_t(f)]) v = new_vertex[v];
+    });
+    pool.parallel_for(0, int64_t(mesh.edges.size()), kRenumberBlock, [&](int64_t begin, int64_t end, int) {
+        for (int64_t e = begin; e < end; ++e)
+            for (uint32_t& v : mesh.edges[size_t(e)]) v = new_vertex[v];
+    });
 }
 
 bool build_mesh(const double* vertices, int64_t vertex_count, const int64_t* triangles,

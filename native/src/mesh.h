@@ -15,6 +15,7 @@
 #include <string>
 #include <vector>
 
+#include "thread_pool.h"
 #include "vec.h"
 
 namespace sb {
@@ -97,8 +98,10 @@ struct Mesh {
 
 /// Renumbers the kept faces and the welded vertices: face f becomes new_face[f] and vertex v
 /// new_vertex[v] (permutations), in every array that names them. An edge keeps the order of its end
-/// points (so its orientation, and every sign derived from it, stays as build_mesh made it).
-void renumber_mesh(Mesh& mesh, const std::vector<uint32_t>& new_face, const std::vector<uint32_t>& new_vertex);
+/// points (so its orientation, and every sign derived from it, stays as build_mesh made it). The
+/// arrays are renumbered side by side on `pool`, each as one thread would.
+void renumber_mesh(Mesh& mesh, const std::vector<uint32_t>& new_face, const std::vector<uint32_t>& new_vertex,
+                   ThreadPool& pool);
 
 /// Builds the mesh from world-space vertices (n x 3) and triangles (m x 3, indices into vertices).
 /// Returns false with a message when the input is unusable (indices out of range, non-finite).

@@ -75,13 +75,15 @@ RayBvh::RayBvh(const Mesh& mesh, ThreadPool& pool) : mesh_(mesh) {
 
     // Bounds of every node from the exact vertices (children follow their parents, so walk
     // backwards): a leaf's inflated slightly, so that the slab test can only err on the side of
-    // visiting a node, and rounded outwards; an inner node's the union of its children's.
+    // visiting a node, and rounded outwards; an inner node's the union of its children's. The
+    // leaves' first, on the pool (each from its own faces alone, so the same on any thread count).
     nodes_.resize(built.size());
-    for (size_t n = built.size(); n-- > 0;) {
-        Node& node = nodes_[n];
-        node.index = built[n].index;
-        node.count = built[n].count;
-        if (built[n].is_leaf()) {
+    pool.parallel_for(0, int64_t(built.size()), 1 << 12, [&](int64_t begin, int64_t end, int) {
+        for (int64_t n = begin; n < end; ++n) {
+            if (!built[size_t(n)].is_leaf()) continue;
+            Node& node = nodes_[size_t(n)];
+            node.index = built[size_t(n)].index;
+            node.count = built[size_t(n)].count;
             Box<3> box;
             for (uint32_t i = node.index; i < node.index + node.count; ++i)
                 for (uint32_t v : mesh.faces[leaf_faces_[i]]) box.extend_point(mesh.positions[v]);
@@ -90,7 +92,13 @@ RayBvh::RayBvh(const Mesh& mesh, ThreadPool& pool) : mesh_(mesh) {
                 node.lo[k] = round_down_to_float(box.lo[k] - pad);
                 node.hi[k] = round_up_to_float(box.hi[k] + pad);
             }
-        } else {
+        }
+    });
+    for (size_t n = built.size(); n-- > 0;) {
+        if (!built[n].is_leaf()) {
+            Node& node = nodes_[n];
+            node.index = built[n].index;
+            node.count = built[n].count;
             const Node& a = nodes_[node.index];
             const Node& b = nodes_[node.index + 1];
             for (int k = 0; k < 3; ++k) {

@@ -12,10 +12,14 @@ std::unique_ptr<Scene> Scene::create(const double* vertices, int64_t vertex_coun
     scene->mesh_.dual_edges = std::vector<DualEdge>();
     // Faces and vertices numbered as the tree's leaves name them: a search reads the planes and
     // end points of neighbouring edges together.
-    const std::vector<uint32_t> face_order = scene->dual_bvh_->face_order();
-    const std::vector<uint32_t> vertex_order = scene->dual_bvh_->vertex_order();
-    renumber_mesh(scene->mesh_, face_order, vertex_order);
-    scene->dual_bvh_->renumber(face_order, vertex_order);
+    // (The two numberings are independent: found side by side.)
+    std::vector<uint32_t> face_order, vertex_order;
+    pool.parallel_for(0, 2, 1, [&](int64_t which, int64_t, int) {
+        if (which == 0) face_order = scene->dual_bvh_->face_order();
+        else vertex_order = scene->dual_bvh_->vertex_order();
+    });
+    renumber_mesh(scene->mesh_, face_order, vertex_order, pool);
+    scene->dual_bvh_->renumber(face_order, vertex_order, pool);
     scene->ray_bvh_ = std::make_unique<RayBvh>(scene->mesh_, pool);
     return scene;
 }
