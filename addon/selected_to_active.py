@@ -93,6 +93,36 @@ class CageMesh:
         return points @ self.matrix_world[:3, :3].T + self.matrix_world[:3, 3]
 
 
+def inverse_2x2(m: np.ndarray) -> np.ndarray:
+    """``np.linalg.inv`` of (K, 2, 2) matrices, the same bits, in a few whole-array operations.
+
+    LAPACK's LU with partial pivoting written out for 2 x 2 (the larger of the first column's
+    magnitudes pivots, the first on a tie; the pivots are applied as reciprocals, as the bundled
+    OpenBLAS does).  numpy calls LAPACK once per matrix, and OpenBLAS's threads make each call cost
+    20-130 us on a busy 2-core machine: over a second for a 512^2 map's texels.  Matrices that are
+    singular or whose entries are not normal floats go to ``np.linalg.inv`` (so it raises as before).
+    """
+    a00, a01, a10, a11 = m[:, 0, 0], m[:, 0, 1], m[:, 1, 0], m[:, 1, 1]
+    swap = np.abs(a10) > np.abs(a00)
+    pivot, right = np.where(swap, a10, a00), np.where(swap, a11, a01)
+    below, corner = np.where(swap, a00, a10), np.where(swap, a01, a11)
+    with np.errstate(all="ignore"):
+        inv_pivot = 1.0 / pivot
+        factor = below * inv_pivot
+        inv_last = 1.0 / (corner - factor * right)
+        # Rows of P I after forward substitution with L: (1, 0) and (-factor, 1) in pivoted order.
+        x1_a, x1_b = (0.0 - factor) * inv_last, inv_last
+        x0_a, x0_b = (1.0 - right * x1_a) * inv_pivot, (0.0 - right * x1_b) * inv_pivot
+    out = np.empty_like(m)
+    out[:, 0, 0], out[:, 0, 1] = np.where(swap, x0_b, x0_a), np.where(swap, x0_a, x0_b)
+    out[:, 1, 0], out[:, 1, 1] = np.where(swap, x1_b, x1_a), np.where(swap, x1_a, x1_b)
+    tiny = np.finfo(np.float64).tiny
+    plain = (np.abs(pivot) >= tiny) & np.isfinite(inv_last) & (np.abs(inv_last) > 0) & np.isfinite(out).all(axis=(1, 2))
+    if not plain.all():
+        out[~plain] = np.linalg.inv(m[~plain])
+    return out
+
+
 def _unit(v: np.ndarray) -> np.ndarray:
     length = np.linalg.norm(v, axis=1, keepdims=True)
     return np.divide(v, length, out=np.zeros_like(v), where=length > 0)
@@ -263,7 +293,7 @@ def cycles_source_footprint(sources: list[SurfaceMesh], hits: SourceHits, direct
         * (centre.width, centre.height)
     e_uv = np.stack([q[:, 1] - q[:, 0], q[:, 2] - q[:, 0]], axis=2)            # (K, 2, 2) columns
     e_3d = np.stack([corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]], axis=2)  # (K, 3, 2)
-    d_position = np.einsum("kij,kjl->kil", e_3d, np.linalg.inv(e_uv))            # (K, 3, 2): d/dx, d/dy
+    d_position = np.einsum("kij,kjl->kil", e_3d, inverse_2x2(e_uv))            # (K, 3, 2): d/dx, d/dy
     # Onto the hit triangle's plane along the ray (orthogonally where the ray grazes it).
     source_corners = np.empty((len(keep), 3, 3))
     for s, mesh in enumerate(sources):

@@ -44,6 +44,30 @@ def _square(z=0.0, smooth=True, scale=(1.0, 1.0, 1.0), offset=(0.0, 0.0, 0.0)):
                         polygon_normals=[[0, 0, 1]], polygon_smooth=[smooth], matrix_world=matrix)
 
 
+def test_the_footprints_2x2_inverse_is_numpys_to_the_bit():
+    """The texel footprint's UV inverse (a whole-array LU) gives np.linalg.inv's bits, so the
+    footprints, and the bake, are what they were; on ties of the pivot, zeros, integer matrices,
+    magnitudes over 1e+-50, and matrices numpy itself refuses or cannot invert in normal floats."""
+    rng = np.random.default_rng(22)
+    m = rng.standard_normal((60_000, 2, 2)) * np.exp(rng.uniform(-120, 120, (60_000, 1, 1)))
+    m[:500, 1, 0] = m[:500, 0, 0]
+    m[500:1000, 1, 0] = -m[500:1000, 0, 0]
+    m[1000:3000] = rng.integers(-3, 4, (2000, 2, 2))
+    m[3000:3100] *= 1e-300
+    m = m[np.linalg.det(m) != 0]
+    ours, numpys = s2a.inverse_2x2(m), np.linalg.inv(m)
+    assert np.array_equal(ours.view(np.int64), numpys.view(np.int64))
+    # The exact inverse (checks both against arithmetic of their own): within a few ulp of it.
+    a, b, c, d = m[:, 0, 0], m[:, 0, 1], m[:, 1, 0], m[:, 1, 1]
+    normal = (np.abs(m).max(axis=(1, 2)) < 1e100) & (np.abs(m).min(axis=(1, 2)) > 1e-100)
+    det = (a * d - b * c)[normal]
+    exact = np.stack([np.stack([d, -b], 1), np.stack([-c, a], 1)], 1)[normal] / det[:, None, None]
+    well = np.abs(det) > 1e-6 * np.abs(m[normal]).max(axis=(1, 2)) ** 2
+    assert np.allclose(ours[normal][well], exact[well], rtol=1e-9, atol=0)
+    with pytest.raises(np.linalg.LinAlgError):
+        s2a.inverse_2x2(np.array([[[1.0, 2.0], [2.0, 4.0]], [[1.0, 0.0], [0.0, 1.0]]]))
+
+
 def test_extrusion_is_in_object_space_along_vertex_normals_on_smooth_faces():
     mesh = _square(scale=(2.0, 1.0, 3.0), offset=(5.0, 0.0, 0.0))
     bary = np.array([[0.2, 0.5, 0.3]])
