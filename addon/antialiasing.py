@@ -497,7 +497,13 @@ def surface_crossings(scene, threads=None):
         out = np.zeros(len(origins), bool)
         real = np.flatnonzero(length > 0.0)
         if len(real):
-            hits = scene.closest_hits(origins[real], span[real] / length[real, None], threads=threads)
+            # Bounded by the longest segment (padded past the rounding of the core's local units): a
+            # face beyond it is beyond every segment's end, and one within it is the closest hit
+            # the unbounded ray finds (the same bits), but the walk stops there instead of
+            # crossing the scene (a sculpt of millions of faces).
+            reach = float(length[real].max()) * (1.0 + 1e-9)
+            hits = scene.closest_hits(origins[real], span[real] / length[real, None],
+                                      max_distance=reach if np.isfinite(reach) else None, threads=threads)
             out[real] = (hits["triangle"] >= 0) & (hits["distance"] <= length[real])
         return out
     return crossing

@@ -218,3 +218,31 @@ def test_the_footprints_lifted_points_stay_above_the_ground_the_torus_lies_on():
           f"after clearing the lowest z {found[:, 2].min():.3g}")
     assert (lifted[:, 2] < -1e-6).any()
     assert found[:, 2].min() >= 0.0
+
+
+def test_surface_crossings_bounded_walk_is_the_unbounded_closest_hits_answer():
+    """surface_crossings bounds its rays by the longest segment; its answer is the unbounded closest
+    hit's (a face on a segment: its closest hit lies within the segment), on a soup of crossing
+    faces with segments from 1e-4 to 3 units, ending short of, exactly at and past their hits."""
+    from addon.core import Scene
+
+    rng = np.random.default_rng(7)
+    centres = rng.uniform(-1, 1, (3000, 1, 3))
+    vertices = (centres + rng.normal(0, 0.08, (3000, 3, 3))).reshape(-1, 3)
+    scene = Scene(vertices, np.arange(len(vertices)).reshape(-1, 3), threads=1)
+    origins = rng.uniform(-1.2, 1.2, (4000, 3))
+    directions = rng.normal(size=(4000, 3))
+    directions /= np.linalg.norm(directions, axis=1)[:, None]
+    unbounded = scene.closest_hits(origins, directions)
+    length = 10.0 ** rng.uniform(-4, np.log10(3), 4000)
+    hit = unbounded["triangle"] >= 0
+    at = np.flatnonzero(hit)[:300]
+    length[at] = unbounded["distance"][at]                     # ending at the hit (the face counts)
+    length[at[:100]] = np.nextafter(length[at[:100]], 0.0)    # just short of it
+    ends = origins + length[:, None] * directions
+    got = antialiasing.surface_crossings(scene, threads=1)(origins, ends)
+    span = np.linalg.norm(ends - origins, axis=1)
+    again = scene.closest_hits(origins, (ends - origins) / span[:, None])
+    expected = (again["triangle"] >= 0) & (again["distance"] <= span)
+    assert np.array_equal(got, expected)
+    assert 300 < expected.sum() < 3700
