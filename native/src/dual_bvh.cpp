@@ -38,12 +38,17 @@ DualBvh::DualBvh(const Mesh& mesh, std::vector<DualEdge> edges, ThreadPool& pool
             const DualEdge& e = edges[size_t(i)];
             const auto& edge = mesh.edges[e.edge];
             const Vec4 d1 = double(e.f1.sigma) * mesh.planes[e.f1.face], d2 = double(-e.f2.sigma) * mesh.planes[e.f2.face];
-            for (const Vec4& d : {d1, d2})
-                for (uint32_t v : edge) {
-                    const Vec3 x = mesh.positions[v];
-                    keys[i].extend_point(std::array<uint16_t, 6>{quantised(d.x), quantised(d.y), quantised(d.z),
-                                                                 quantised(x.x), quantised(x.y), quantised(x.z)});
-                }
+            // The box of the four (plane, end point) pairs: each coordinate quantised once.
+            std::array<uint16_t, 3> normal[2], position[2];
+            for (int k = 0; k < 2; ++k) {
+                const Vec4& d = k == 0 ? d1 : d2;
+                const Vec3 x = mesh.positions[edge[size_t(k)]];
+                normal[k] = {quantised(d.x), quantised(d.y), quantised(d.z)};
+                position[k] = {quantised(x.x), quantised(x.y), quantised(x.z)};
+            }
+            for (const auto& n : normal)
+                for (const auto& x : position)
+                    keys[i].extend_point(std::array<uint16_t, 6>{n[0], n[1], n[2], x[0], x[1], x[2]});
         }
     });
     auto cost = [](const Box<6, uint16_t>& b) {
