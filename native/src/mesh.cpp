@@ -113,7 +113,7 @@ void renumber_mesh(Mesh& mesh, const std::vector<uint32_t>& new_face, const std:
 }
 
 bool build_mesh(const double* vertices, int64_t vertex_count, const int64_t* triangles,
-                int64_t triangle_count, Mesh& mesh, std::string& error) {
+                int64_t triangle_count, Mesh& mesh, std::string& error, ThreadPool& pool) {
     mesh = Mesh{};
     mesh.stats.input_vertices = vertex_count;
     mesh.stats.input_faces = triangle_count;
@@ -155,37 +155,60 @@ bool build_mesh(const double* vertices, int64_t vertex_count, const int64_t* tri
         mesh.positions[w] = mesh.to_local({p[0], p[1], p[2]});
     }
 
-    // Keep faces with three distinct welded vertices and a normal that is not lost to rounding.
-    // (Arrays are reserved at their final size where it is known: growing one holds two copies.)
-    mesh.faces.reserve(size_t(triangle_count));
-    mesh.face_input_index.reserve(size_t(triangle_count));
-    mesh.planes.reserve(size_t(triangle_count));
-    std::vector<char> referenced(mesh.positions.size(), 0);
-    for (int64_t t = 0; t < triangle_count; ++t) {
-        const uint32_t i0 = welded[size_t(triangles[3 * t])];
-        const uint32_t i1 = welded[size_t(triangles[3 * t + 1])];
-        const uint32_t i2 = welded[size_t(triangles[3 * t + 2])];
-        for (uint32_t i : {i0, i1, i2}) referenced[i] = 1;
-        if (i0 == i1 || i1 == i2 || i2 == i0) {
-            ++mesh.stats.degenerate_faces;
-            continue;
-        }
-        const Vec3 e1 = mesh.positions[i1] - mesh.positions[i0];
-        const Vec3 e2 = mesh.positions[i2] - mesh.positions[i0];
+    // Keep faces with three distinct welded vertices and a normal that is not lost to rounding:
+    // decided in blocks on the pool, then each block writes its kept faces at its offset (so the
+    // arrays are those of a loop over the triangles in order, on any thread count).
+    auto welded_face = [&](int64_t t) -> std::array<uint32_t, 3> {
+        return {welded[size_t(triangles[3 * t])], welded[size_t(triangles[3 * t + 1])],
+                welded[size_t(triangles[3 * t + 2])]};
+    };
+    // The unit normal of triangle t, or false where it is degenerate.
+    auto unit_normal = [&](const std::array<uint32_t, 3>& f, Vec3& unit) {
+        if (f[0] == f[1] || f[1] == f[2] || f[2] == f[0]) return false;
+        const Vec3 e1 = mesh.positions[f[1]] - mesh.positions[f[0]];
+        const Vec3 e2 = mesh.positions[f[2]] - mesh.positions[f[0]];
         const Vec3 n = cross(e1, e2);
         const double n2 = dot(n, n);
         // sin(angle) below 1e-15: the three points are collinear up to rounding.
-        if (!(n2 > 1e-30 * dot(e1, e1) * dot(e2, e2))) {
-            ++mesh.stats.degenerate_faces;
-            continue;
+        if (!(n2 > 1e-30 * dot(e1, e1) * dot(e2, e2))) return false;
+        unit = n / std::sqrt(n2);
+        return true;
+    };
+    constexpr int64_t kFaceBlock = 1 << 16;
+    const int64_t block_count = (triangle_count + kFaceBlock - 1) / kFaceBlock;
+    std::vector<size_t> block_start(size_t(block_count) + 1, 0);
+    pool.parallel_for(0, block_count, 1, [&](int64_t block, int64_t, int) {
+        size_t kept = 0;
+        Vec3 unit;
+        for (int64_t t = block * kFaceBlock; t < std::min(triangle_count, (block + 1) * kFaceBlock); ++t)
+            kept += unit_normal(welded_face(t), unit);
+        block_start[size_t(block) + 1] = kept;
+    });
+    for (size_t b = 0; b < size_t(block_count); ++b) block_start[b + 1] += block_start[b];
+    const size_t kept_count = block_start.back();
+    mesh.faces.resize(kept_count);
+    mesh.face_input_index.resize(kept_count);
+    mesh.planes.resize(kept_count);
+    std::vector<double> block_plane_error(size_t(block_count), 0.0);
+    pool.parallel_for(0, block_count, 1, [&](int64_t block, int64_t, int) {
+        size_t at = block_start[size_t(block)];
+        double worst = 0.0;
+        Vec3 unit;
+        for (int64_t t = block * kFaceBlock; t < std::min(triangle_count, (block + 1) * kFaceBlock); ++t) {
+            const std::array<uint32_t, 3> f = welded_face(t);
+            if (!unit_normal(f, unit)) continue;
+            mesh.faces[at] = f;
+            mesh.face_input_index[at] = uint32_t(t);
+            mesh.planes[at] = {unit.x, unit.y, unit.z, -dot(unit, mesh.positions[f[0]])};
+            worst = std::max(worst, plane_error(mesh.positions[f[0]], mesh.positions[f[1]], mesh.positions[f[2]]));
+            ++at;
         }
-        const Vec3 unit = n / std::sqrt(n2);
-        mesh.faces.push_back({i0, i1, i2});
-        mesh.face_input_index.push_back(uint32_t(t));
-        mesh.planes.push_back({unit.x, unit.y, unit.z, -dot(unit, mesh.positions[i0])});
-        mesh.max_plane_error = std::max(mesh.max_plane_error,
-                                        plane_error(mesh.positions[i0], mesh.positions[i1], mesh.positions[i2]));
-    }
+        block_plane_error[size_t(block)] = worst;
+    });
+    for (double worst : block_plane_error) mesh.max_plane_error = std::max(mesh.max_plane_error, worst);
+    mesh.stats.degenerate_faces = triangle_count - int64_t(kept_count);
+    std::vector<char> referenced(mesh.positions.size(), 0);
+    for (int64_t t = 0; t < 3 * triangle_count; ++t) referenced[welded[size_t(triangles[t])]] = 1;
     mesh.stats.welded_vertices = std::count(referenced.begin(), referenced.end(), char(1));
     mesh.stats.faces = int64_t(mesh.faces.size());
 

@@ -105,7 +105,8 @@ void renumber_mesh(Mesh& mesh, const std::vector<uint32_t>& new_face, const std:
 
 /// Builds the mesh from world-space vertices (n x 3) and triangles (m x 3, indices into vertices).
 /// Returns false with a message when the input is unusable (indices out of range, non-finite).
+/// The faces' planes are computed in blocks on `pool` (the same mesh on any thread count).
 bool build_mesh(const double* vertices, int64_t vertex_count, const int64_t* triangles,
-                int64_t triangle_count, Mesh& mesh, std::string& error);
+                int64_t triangle_count, Mesh& mesh, std::string& error, ThreadPool& pool);
 
 }  // namespace sb

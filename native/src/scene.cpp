@@ -6,7 +6,7 @@ std::unique_ptr<Scene> Scene::create(const double* vertices, int64_t vertex_coun
                                      int64_t triangle_count, int threads, std::string& error) {
     std::unique_ptr<Scene> scene(new Scene());
     ThreadPool pool(threads);
-    if (!build_mesh(vertices, vertex_count, triangles, triangle_count, scene->mesh_, error)) return nullptr;
+    if (!build_mesh(vertices, vertex_count, triangles, triangle_count, scene->mesh_, error, pool)) return nullptr;
     // The tree takes the manifold edges (it keeps them in its own form and order).
     scene->dual_bvh_ = std::make_unique<DualBvh>(scene->mesh_, std::move(scene->mesh_.dual_edges), pool);
     scene->mesh_.dual_edges = std::vector<DualEdge>();

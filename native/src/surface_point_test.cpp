@@ -56,8 +56,9 @@ double crossing(Vec3 s, Vec3 q, Vec3 a, Vec3 b, Vec3 c, double& margin) {
 
 bool build(const Soup& soup, Mesh& mesh) {
     std::string error;
+    ThreadPool pool(1);
     return build_mesh(soup.vertices.data(), int64_t(soup.vertices.size() / 3), soup.triangles.data(),
-                      int64_t(soup.triangles.size() / 3), mesh, error);
+                      int64_t(soup.triangles.size() / 3), mesh, error, pool);
 }
 
 void test_random_soups(std::mt19937_64& rng) {
