@@ -54,6 +54,7 @@ from . import spherical_harmonics
 from . import bounce_grid as grid
 from . import bounce_refinement
 from .bounce_grid import patch_vertices, sub_triangle_barycentrics
+from . import bounce_interpolation
 from .bounce_interpolation import interpolation, tangent_frames
 from .surface_integration import SurfacePoints
 
@@ -70,6 +71,13 @@ GATHER_RAYS = 512
 #: is interpolated to the others), unless that leaves more than SPARSE_SHARE of the points.
 SPARSE_SPACING = 0.35
 SPARSE_SHARE = 0.6
+#: A representative's values reach at most this share of the distance to the nearest surface its
+#: rays hit (the field changes on that scale, as in irradiance caching's radius from the distance to
+#: the surroundings; a point under a box resting on the ground takes nothing from the light beside
+#: it), and at most the kernel's radius.
+SPARSE_REACH = 1.0
+#: The key of that distance among a gather's results.
+REACH = "reach"
 #: The core's resolution for the cache's direct light (at most the bake's).
 CACHE_RESOLUTION = 96
 #: Rays start this fraction of the scene's extent off their face (the face's own hit excluded).
@@ -220,6 +228,8 @@ class Gather:
     seen: np.ndarray | None = None
     radiance: np.ndarray | None = None
     directions: np.ndarray | None = None
+    #: (P,) with ``field``: the distance to the nearest hit of each point's rays (inf: none hit).
+    nearest: np.ndarray | None = None
 
 
 def gather(scene, cache: SurfaceCache, origins: np.ndarray, normals: np.ndarray, faces: np.ndarray,
@@ -233,6 +243,7 @@ def gather(scene, cache: SurfaceCache, origins: np.ndarray, normals: np.ndarray,
     count, rays = len(origins), len(local)
     seen = np.full((count, rays), -1, np.int64) if field is None else None
     radiance = np.zeros((count, rays, 3)) if field is not None else None
+    nearest = np.full(count, np.inf) if field is not None else None
     kept = np.zeros((count, rays, 3)) if keep_directions else None
     frames = np.stack([*tangent_frames(normals), normals], axis=1)     # (P, 3, 3): rows t, s, n
     start = origins + offset * faces
@@ -263,9 +274,12 @@ def gather(scene, cache: SurfaceCache, origins: np.ndarray, normals: np.ndarray,
                 block[hit] += refined.correction(tri_hit, hits["barycentric"][hit], back, correction)
                 np.maximum(block, 0.0, out=block)
             radiance[lo:hi] = block.reshape(hi - lo, rays, 3)
+            distance = np.full(len(tri), np.inf)
+            distance[hit] = hits["distance"][hit]
+            nearest[lo:hi] = distance.reshape(hi - lo, rays).min(axis=1)
         if progress is not None and progress(hi * rays) is False:
             raise core.Cancelled("cancelled during the bounce pass")
-    return Gather(seen, radiance, kept)
+    return Gather(seen, radiance, kept, nearest)
 
 
 def mean_seen(seen: np.ndarray, radiosity: np.ndarray) -> np.ndarray:
@@ -308,7 +322,7 @@ class BounceSolver:
     :meth:`add_indirect` is the core's Scene of the opaque occluders (the same triangles)."""
 
     def __init__(self, vertices, triangles, triangle_albedo, bounces: int, direct, threads=None,
-                 cache_nodes: int = CACHE_NODES, cache_rays: int = CACHE_RAYS, gather_rays: int = GATHER_RAYS,
+                 cache_nodes: int | None = None, cache_rays: int = CACHE_RAYS, gather_rays: int = GATHER_RAYS,
                  sparse: bool = False, refine_children: int = bounce_refinement.CHILDREN,
                  near_children: int = bounce_refinement.NEAR_CHILDREN):
         if bounces < 1:
@@ -319,7 +333,8 @@ class BounceSolver:
         self.bounces = int(bounces)
         self.direct = direct
         self.threads = threads
-        self.cache_nodes, self.cache_rays, self.gather_rays = cache_nodes, cache_rays, gather_rays
+        self.cache_nodes = CACHE_NODES if cache_nodes is None else cache_nodes
+        self.cache_rays, self.gather_rays = cache_rays, gather_rays
         #: Gather the last bounce sparsely and interpolate (addon/bounce_interpolation.py).  Off for
         #: bakes: which points gather depends on the points of the call, so a farm's shards would
         #: not give the one-shot bake's bits; every point gathering itself does.
@@ -329,6 +344,9 @@ class BounceSolver:
         #: And at most this many more where another surface hovers over a refined patch (0: none).
         self.near_children = int(near_children)
         self.fine = None                            # (Refinement, its correction field) once solved
+        #: A bake's gathering points and their last bounce (:meth:`use_representatives`): every shade
+        #: point is then interpolated from them, whatever points a call holds.
+        self.spread: bounce_interpolation.Spread | None = None
         extent = np.linalg.norm(self.vertices.max(axis=0) - self.vertices.min(axis=0)) if len(self.vertices) else 1.0
         self.offset = RAY_OFFSET * max(float(extent), float(np.abs(self.vertices).max(initial=0.0)), 1e-30)
         self.cache: SurfaceCache | None = None
@@ -416,6 +434,31 @@ class BounceSolver:
             close |= (hits["triangle"] >= 0) & (hits["distance"] <= reach)
         return close
 
+    def gather_spacing(self, scene) -> float:
+        """The cubes' side of a sparse gather: SPARSE_SPACING of the cache's spacing (solving it)."""
+        self.solve(scene)
+        return SPARSE_SPACING * self.cache.spacing
+
+    def use_representatives(self, scene, chosen: bounce_interpolation.Representatives, shapes: dict,
+                            shade_points: int, progress=None) -> bool:
+        """Gather the last bounce at a bake's ``chosen`` points (``shapes``: {output: per-point
+        shape}) and interpolate every later call's points from them; not where they would be more
+        than SPARSE_SHARE of the bake's ``shade_points`` (every point gathers itself then).  Returns
+        whether they are used; ``progress(done, total)`` returning False cancels."""
+        wanted = {o: shape for o, shape in shapes.items() if o in BOUNCED_OUTPUTS}
+        if not wanted or not len(chosen) or len(chosen) > SPARSE_SHARE * shade_points:
+            self.spread = None
+            return False
+        radiosity = self.solve(scene)
+        started = time.perf_counter()
+        values = self._gather_at(scene, chosen.positions, chosen.normals, chosen.faces, {**wanted, REACH: ()},
+                                 self.cache.smooth(radiosity), progress)
+        reach = SPARSE_REACH * values.pop(REACH)
+        self.spread = bounce_interpolation.Spread(chosen.grid, chosen.positions, chosen.normals, values, reach)
+        self.stats.gather_points += len(chosen)
+        self.stats.seconds["gather at representatives"] = time.perf_counter() - started
+        return True
+
     def add_indirect(self, scene, results: dict, points: SurfacePoints, progress=None) -> dict:
         """``results`` (the core's outputs at ``points``) with the bounced light added to
         :data:`BOUNCED_OUTPUTS` (new arrays; the others as they are).  The last bounce is gathered
@@ -427,9 +470,9 @@ class BounceSolver:
             return results
         radiosity = self.solve(scene, None if progress is None else lambda d, t: progress(d, 2 * t))
         started = time.perf_counter()
-        normals = _unit(points.normal)
-        faces = points.geometric_normal
-        faces = np.where(np.einsum("qj,qj->q", faces, faces)[:, None] > 0.5, faces, normals)
+        normals, faces = gather_frames(points)
+        if self.spread is not None:
+            return self._add_spread(scene, results, points, normals, faces, wanted, radiosity, progress, started)
         spread = None
         if self.sparse:
             spread = interpolation(points.surface_position, normals, SPARSE_SPACING * self.cache.spacing)
@@ -450,12 +493,30 @@ class BounceSolver:
             out[name] = np.asarray(results[name], np.float64) + indirect
         return out
 
+    def _add_spread(self, scene, results, points, normals, faces, wanted, radiosity, progress, started) -> dict:
+        """:meth:`add_indirect` from the bake's representatives (:attr:`spread`); the points with
+        none near gather themselves (with their footprint's strata)."""
+        indirect, own_share = self.spread.at(points.surface_position, normals)
+        rows = np.flatnonzero(own_share > 0)
+        if len(rows):
+            shapes = {o: np.asarray(results[o]).shape[1:] for o in wanted}
+            own = self._gather_at(scene, points.surface_position[rows], normals[rows], faces[rows], shapes,
+                                  self.cache.smooth(radiosity), progress,
+                                  None if points.stratum is None else points.stratum[rows], points.strata)
+            for name in wanted:
+                share = own_share[rows].reshape((-1,) + (1,) * (own[name].ndim - 1))
+                indirect[name][rows] = (1.0 - share) * indirect[name][rows] + share * own[name]
+        self.stats.gather_points += len(rows)
+        self.stats.shade_points += len(points)
+        self.stats.seconds["final gather"] = self.stats.seconds.get("final gather", 0.0) + time.perf_counter() - started
+        return {**results, **{name: np.asarray(results[name], np.float64) + indirect[name] for name in wanted}}
+
     def _gather_at(self, scene, origins, normals, faces, shapes: dict, field, progress, stratum=None,
                    strata: int = 1) -> dict:
         """The last bounce's outputs (``shapes``: their per-point shapes) at points on surfaces;
         ``stratum`` (``SurfacePoints.stratum``): each point's share of ``strata`` interleaved ray sets
         (:func:`stratified_rays`), None or -1: the whole set of :attr:`gather_rays`."""
-        directional = any(o != "irradiance" for o in shapes)
+        directional = any(o not in ("irradiance", REACH) for o in shapes)
         count = len(origins)
         indirect = {o: np.zeros((count,) + shape) for o, shape in shapes.items()}
         share = np.full(count, -1, np.int64) if stratum is None else np.asarray(stratum, np.int64)
@@ -473,8 +534,9 @@ class BounceSolver:
 
     def _gather_rays_at(self, scene, origins, normals, faces, shapes: dict, field, local, progress) -> dict:
         """:meth:`_gather_at` along one ray set ``local`` (R, 3) about each point's normal;
-        ``progress(points_done)`` returning False cancels."""
-        directional = any(o != "irradiance" for o in shapes)
+        ``progress(points_done)`` returning False cancels.  A ``shapes`` entry :data:`REACH` (shape
+        ()) asks for each point's distance to the nearest hit of its rays (inf: none)."""
+        directional = any(o not in ("irradiance", REACH) for o in shapes)
         count = len(origins)
         step = max(1, CHUNK_RAYS // len(local))
         indirect = {o: np.zeros((count,) + shape) for o, shape in shapes.items()}
@@ -484,7 +546,9 @@ class BounceSolver:
                            local, self.offset, self.threads, keep_directions=directional, field=field,
                            fine=self.fine)
             radiance = found.radiance                            # (P, R, 3)
-            if not directional:
+            if REACH in indirect:
+                indirect[REACH][lo:hi] = found.nearest
+            if not directional and "irradiance" in indirect:
                 indirect["irradiance"][lo:hi] = radiance.mean(axis=1)
             else:
                 weight = 2.0 * math.pi / len(local)
@@ -502,6 +566,14 @@ class BounceSolver:
             if progress is not None and progress(hi) is False:
                 raise core.Cancelled("cancelled during the bounce pass")
         return indirect
+
+
+def gather_frames(points: SurfacePoints) -> tuple[np.ndarray, np.ndarray]:
+    """(unit shading normals, face normals) of ``points`` as the gather uses them (a point
+    without a usable face normal: its shading normal)."""
+    normals = _unit(points.normal)
+    faces = points.geometric_normal
+    return normals, np.where(np.einsum("qj,qj->q", faces, faces)[:, None] > 0.5, faces, normals)
 
 
 def _unit(v: np.ndarray) -> np.ndarray:

@@ -78,6 +78,12 @@ class Stream:
         part = self.targets[tile.target].make(tile, only)
         return self.place(part) if self.place is not None else part
 
+    def make_again(self, tile: Tile, only) -> TilePoints:
+        """:meth:`make` of some of a tile's points (``only``) for a pass before the bake's (a kept
+        tile stays kept for it)."""
+        part = self.targets[tile.target].make(tile, only)
+        return self.place(part) if self.place is not None else part
+
     def run(self, integrate: Callable, consume: Callable, progress: Callable | None = None,
             tiles: list[Tile] | None = None) -> int:
         """For each tile (of ``tiles``, default all): ``consume(tile, points, integrate(tile, points,

@@ -14,7 +14,7 @@ from addon.blender import bake as engine  # noqa: E402
 from addon.cli.arguments import parser as build_parser  # noqa: E402
 from addon.cli.errors import UsageError  # noqa: E402
 from addon.settings import BakeSettings  # noqa: E402
-from tests.addon_support import blank, box_on_ground, select_only, uniform_world  # noqa: E402
+from tests.addon_support import blank, box_on_ground, image_pixels, select_only, uniform_world  # noqa: E402
 
 __all__ = ["blank"]
 
@@ -180,3 +180,54 @@ def test_report_states_the_bounce_pass_error_for_the_outputs_it_changes():
     assert "4 bounces" in bounced["measured_for"]
     assert direct["metric"] == "ao_rmse"
     assert report._expected_error("ao", 64, False, bounces=4) == report._expected_error("ao", 64, False)
+
+
+def _baked_image(settings, tiles=None):
+    """(RGBA pixels of the bake's one image, its PreparedBake): in tiles of ``tiles`` points, or one pass."""
+    prepared = engine.prepare(bpy.context, settings)
+    if tiles is None:
+        report = prepared.write(prepared.compute_points())
+    else:
+        prepared.stream.retile(tiles)
+        report = prepared.write(prepared.compute())
+    (name,) = report.images
+    return image_pixels(name).copy(), prepared
+
+
+def test_a_bake_gathers_sparsely_in_tiles_as_in_one_pass_and_near_the_gather_at_every_point(blank, monkeypatch):
+    """Where the texels are finer than the cache's cubes the last bounce is gathered at about one
+    point per cube (``bounce_interpolation.Representatives``, chosen from every tile) and spread to
+    the others: the same bits in tiles of 256 points as in one pass and on one thread or two, and
+    within 0.5 % of the mean (RMSE) of the gather at every point, with no step (the difference's
+    high-frequency part, against a 5 x 5 box blur, under 0.3 % of the mean), the box's footprint
+    on the ground included (no light leaks under it)."""
+    monkeypatch.setattr(bounce, "CACHE_NODES", 600)     # cubes of about 2 texels at 96^2
+    ground, _cube = box_on_ground()
+    uniform_world()
+    select_only(ground)
+    runs = {}
+    for name, threads, tiles in (("one pass", 2, None), ("tiles", 2, 256), ("one thread", 1, 256)):
+        runs[name], prepared = _baked_image(_settings(bounces=2, threads=threads, width=96, height=96), tiles)
+        stats = prepared.bounce.stats
+        assert prepared.bounce.spread is not None and 0 < stats.gather_points < 0.3 * stats.shade_points, name
+        prepared.close()
+    np.testing.assert_array_equal(runs["tiles"], runs["one pass"])
+    np.testing.assert_array_equal(runs["tiles"], runs["one thread"])
+    monkeypatch.setattr(bounce, "SPARSE_SHARE", 0.0)        # every point gathers itself
+    every, dense = _baked_image(_settings(bounces=2, width=96, height=96))
+    assert dense.bounce.spread is None
+    dense.close()
+    covered = every[..., 3] > 0
+    assert covered.sum() > 0.9 * 96 * 96
+    mean = every[..., 0][covered].mean()
+    difference = np.where(covered, runs["one pass"][..., 0] - every[..., 0], 0.0)
+    assert np.sqrt(np.mean(difference[covered] ** 2)) < 0.005 * mean     # measured 0.20 %
+    blurred = np.zeros_like(difference)
+    inner = covered.copy()
+    for dy in range(-2, 3):
+        for dx in range(-2, 3):
+            blurred += np.roll(np.roll(difference, dy, 0), dx, 1) / 25.0
+            inner &= np.roll(np.roll(covered, dy, 0), dx, 1)
+    inner[:2], inner[-2:], inner[:, :2], inner[:, -2:] = False, False, False, False
+    high = np.sqrt(np.mean((difference - blurred)[inner] ** 2))
+    assert high < 0.003 * mean                                            # measured 0.16 %

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .. import antialiasing, core, output_files, planning
+from .. import antialiasing, bounce, bounce_interpolation, core, output_files, planning
 from .. import surface_integration as surfaces
 from .. import tile_antialiasing
 from ..outputs import REGISTRY
@@ -336,9 +336,31 @@ class PreparedBake:
         ``progress`` is called with no shade point done yet, so the bake shows as running and a
         False from it cancels (``core.Cancelled``)."""
         total = sum(tile.expected for tile in (self.stream.tiles if tiles is None else tiles))
-        if self.bounce is None or progress is None or not total:
+        if self.bounce is None or not total:
             return
-        self.bounce.solve(scene, lambda done, work: progress(0, total))
+        if progress is not None:
+            self.bounce.solve(scene, lambda done, work: progress(0, total))
+        self.choose_gathering_points(scene, progress, total)
+
+    def choose_gathering_points(self, scene, progress=None, total: int = 1) -> None:
+        """The bounce pass's gathering points, chosen from a texel lattice of every tile of the bake
+        (a shard's too: each shard then interpolates as the one-shot bake) and gathered once
+        (``bounce_interpolation.Representatives``); ``progress(0, total)`` between tiles, False cancels."""
+        if self.bounce is None or self.bounce.spread is not None or not self.stream.expected_points:
+            return
+        grid = bounce_interpolation.grid_around(*self.points_within(), self.bounce.gather_spacing(scene))
+        if grid is None:
+            return
+        chosen = bounce_interpolation.Representatives(grid)
+        only = bounce_interpolation.lattice_selector(bounce_interpolation.candidate_stride(self.stream.expected_points))
+        for tile in self.stream.tiles:
+            if progress is not None and progress(0, total) is False:
+                raise Cancelled("cancelled before the first tile")
+            surface = self.stream.make_again(tile, only).surface
+            chosen.add(surface.surface_position, *bounce.gather_frames(surface))
+        self.bounce.use_representatives(scene, chosen, {k: v.shape[1:] for k, v in empty_results(self.settings).items()},
+                                        self.stream.expected_points,
+                                        None if progress is None else lambda done, work: progress(0, total))
 
     def _count_points(self) -> None:
         """Each target's exact shade points and range, now that they were made."""
@@ -438,6 +460,7 @@ class PreparedBake:
                 self.core_path = "nothing to integrate"
                 return empty_results(self.settings)
             with self.sessions(scene) as sessions:
+                self.choose_gathering_points(scene)
                 integrate = self.surface_integrator(sessions)
                 results = integrate(surface, progress)
                 if self.adaptive is not None and points is None:
