@@ -346,7 +346,7 @@ class BounceSolver:
         self.fine = None                            # (Refinement, its correction field) once solved
         #: A bake's gathering points and their last bounce (:meth:`use_representatives`): every shade
         #: point is then interpolated from them, whatever points a call holds.
-        self.spread: bounce_interpolation.Spread | None = None
+        self.spread: list[bounce_interpolation.Spread] | None = None
         extent = np.linalg.norm(self.vertices.max(axis=0) - self.vertices.min(axis=0)) if len(self.vertices) else 1.0
         self.offset = RAY_OFFSET * max(float(extent), float(np.abs(self.vertices).max(initial=0.0)), 1e-30)
         self.cache: SurfaceCache | None = None
@@ -439,23 +439,33 @@ class BounceSolver:
         self.solve(scene)
         return SPARSE_SPACING * self.cache.spacing
 
-    def use_representatives(self, scene, chosen: bounce_interpolation.Representatives, shapes: dict,
-                            shade_points: int, progress=None) -> bool:
-        """Gather the last bounce at a bake's ``chosen`` points (``shapes``: {output: per-point
-        shape}) and interpolate every later call's points from them; not where they would be more
-        than SPARSE_SHARE of the bake's ``shade_points`` (every point gathers itself then).  Returns
+    def use_representatives(self, scene, levels: list, shapes: dict, shade_points: int, progress=None) -> bool:
+        """Gather the last bounce at a bake's chosen points (``levels``: a
+        ``bounce_interpolation.Representatives`` per level, coarse to fine; of a finer level only
+        those its coarser ones do not cover) and interpolate every later call's points from them
+        (``shapes``: {output: per-point shape}); not where the coarsest would be more than
+        SPARSE_SHARE of the bake's ``shade_points`` (every point gathers itself then).  Returns
         whether they are used; ``progress(done, total)`` returning False cancels."""
         wanted = {o: shape for o, shape in shapes.items() if o in BOUNCED_OUTPUTS}
-        if not wanted or not len(chosen) or len(chosen) > SPARSE_SHARE * shade_points:
+        if not wanted or not levels or not len(levels[0]) or len(levels[0]) > SPARSE_SHARE * shade_points:
             self.spread = None
             return False
-        radiosity = self.solve(scene)
+        field = self.cache.smooth(self.solve(scene))
         started = time.perf_counter()
-        values = self._gather_at(scene, chosen.positions, chosen.normals, chosen.faces, {**wanted, REACH: ()},
-                                 self.cache.smooth(radiosity), progress)
-        reach = SPARSE_REACH * values.pop(REACH)
-        self.spread = bounce_interpolation.Spread(chosen.grid, chosen.positions, chosen.normals, values, reach)
-        self.stats.gather_points += len(chosen)
+        spreads = []
+        for chosen in levels:
+            keep = np.arange(len(chosen))
+            if spreads:
+                keep = np.flatnonzero(bounce_interpolation.combine(spreads, chosen.positions, chosen.normals)[1] > 0)
+            if not len(keep):
+                continue
+            values = self._gather_at(scene, chosen.positions[keep], chosen.normals[keep], chosen.faces[keep],
+                                     {**wanted, REACH: ()}, field, progress)
+            reach = SPARSE_REACH * values.pop(REACH)
+            spreads.append(bounce_interpolation.Spread(chosen.grid, chosen.positions[keep], chosen.normals[keep],
+                                                       values, reach))
+            self.stats.gather_points += len(keep)
+        self.spread = spreads
         self.stats.seconds["gather at representatives"] = time.perf_counter() - started
         return True
 
@@ -496,7 +506,7 @@ class BounceSolver:
     def _add_spread(self, scene, results, points, normals, faces, wanted, radiosity, progress, started) -> dict:
         """:meth:`add_indirect` from the bake's representatives (:attr:`spread`); the points with
         none near gather themselves (with their footprint's strata)."""
-        indirect, own_share = self.spread.at(points.surface_position, normals)
+        indirect, own_share = bounce_interpolation.combine(self.spread, points.surface_position, normals)
         rows = np.flatnonzero(own_share > 0)
         if len(rows):
             shapes = {o: np.asarray(results[o]).shape[1:] for o in wanted}

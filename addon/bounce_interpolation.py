@@ -181,6 +181,10 @@ SPREAD_CHUNK = 1 << 13
 #: (their reach near other surfaces, a surface's end) the result goes over continuously to the
 #: point's own gather, with no step.
 OWN_WEIGHT = 1.0
+#: Levels of representatives: each of cubes half the side of the one before, its representatives
+#: kept only where the coarser levels' kernels sum to less than OWN_WEIGHT (near other surfaces,
+#: where their reach is short): the gathers follow the field's own scale there.
+LEVELS = 4
 
 
 def candidate_stride(expected_points: int) -> int:
@@ -291,9 +295,8 @@ class Spread:
             raise ValueError("representatives must be sorted by their cube")
 
     def at(self, positions: np.ndarray, normals: np.ndarray) -> tuple[dict, np.ndarray]:
-        """({output: (Q, ...)} interpolated at the points (unit ``normals``), (Q,) the share in [0, 1]
-        of each point's own gather still to be mixed in (``(1 - share) x these + share x own``; 1
-        where no representative reaches it: its values are 0 here)."""
+        """({output: (Q, ...)} interpolated at the points (unit ``normals``), (Q,) the sum of the
+        representatives' kernel weights there (0 where none reaches a point: its values are 0))."""
         count = len(positions)
         out = {name: np.zeros((count,) + v.shape[1:]) for name, v in self.values.items()}
         own = np.zeros(count)
@@ -329,7 +332,17 @@ class Spread:
             row = np.repeat(np.repeat(np.arange(len(cells)), counts.shape[1]), flat_counts)
             column = np.arange(total) - np.repeat((np.cumsum(per_cell) - per_cell), per_cell)
             table[row, column] = index
-        return table
+        # Only those whose kernel reaches into the cube (the same for every point in it), packed
+        # to the left in their order.
+        low = self.grid.origin + cells * self.grid.h
+        safe = np.where(table >= 0, table, 0)
+        outside = np.maximum(np.maximum(low[:, None, :] - self.positions[safe],
+                                        self.positions[safe] - (low[:, None, :] + self.grid.h)), 0.0)
+        reaches = (table >= 0) & (sum(outside[..., j] * outside[..., j] for j in range(3))
+                                  < self.radius[safe] * self.radius[safe])
+        order = np.argsort(~reaches, axis=1, kind="stable")
+        packed = np.where(np.take_along_axis(reaches, order, axis=1), np.take_along_axis(table, order, axis=1), -1)
+        return packed[:, :max(int(reaches.sum(axis=1).max(initial=0)), 1)]
 
     def _weights(self, positions, normals):
         cells = self.grid.cells(positions)
@@ -357,8 +370,25 @@ class Spread:
         alone = np.abs(total) <= 1e-12
         weights = np.where(alone[:, None], 0.0, weights / np.where(alone, 1.0, total)[:, None])
         neighbours = np.where(weights != 0, neighbours, len(self.positions))
-        own = np.where(alone, 1.0, np.clip(1.0 - kernel / OWN_WEIGHT, 0.0, 1.0))
-        return neighbours, weights, own
+        return neighbours, weights, np.where(alone, 0.0, kernel)
+
+
+def combine(levels: list, positions: np.ndarray, normals: np.ndarray) -> tuple[dict, np.ndarray]:
+    """The levels' :meth:`Spread.at` together, each weighted by its kernel sum there: ({output:
+    (Q, ...)}, (Q,) the share in [0, 1] of each point's own gather to mix in, ``(1 - share) x
+    these + share x own``: 1 where no representative reaches it, 0 where their kernels sum to
+    OWN_WEIGHT or more)."""
+    total, kernel = None, np.zeros(len(positions))
+    for spread in levels:
+        values, weight = spread.at(positions, normals)
+        kernel += weight
+        if total is None:
+            total = {name: np.zeros_like(v) for name, v in values.items()}
+        for name, v in values.items():
+            total[name] += v * weight.reshape((-1,) + (1,) * (v.ndim - 1))
+    safe = np.where(kernel > 0, kernel, 1.0)
+    values = {name: v / safe.reshape((-1,) + (1,) * (v.ndim - 1)) for name, v in (total or {}).items()}
+    return values, np.clip(1.0 - kernel / OWN_WEIGHT, 0.0, 1.0)
 
 
 def _plane_weights(normals, offset, weights, h: float) -> np.ndarray:

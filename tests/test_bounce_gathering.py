@@ -50,15 +50,15 @@ def test_a_field_linear_along_the_surface_is_reproduced_and_any_subset_gets_the_
         return 0.3 + 2.0 * p[:, 0] - 1.5 * p[:, 1]
     values = np.column_stack([linear(chosen.positions)] * 3)
     spread = interp.Spread(chosen.grid, chosen.positions, chosen.normals, {"irradiance": values})
-    found, own = spread.at(positions, normals)
+    found, own = interp.combine([spread], positions, normals)
     inside = np.all((positions[:, :2] > 0.1) & (positions[:, :2] < 0.9), axis=1)
     assert not own[inside].any() and own.max() < 0.5   # only near the sheet's edges a share of their own
     assert np.abs(found["irradiance"][:, 0] - linear(positions)).max() < 0.01 * np.abs(linear(positions)).max()
     rows = np.arange(4321, 9876)
-    part, _ = spread.at(positions[rows], normals[rows])
+    part, _ = interp.combine([spread], positions[rows], normals[rows])
     assert np.array_equal(part["irradiance"], found["irradiance"][rows])
     odd = np.arange(1, len(positions), 7)[::-1]
-    part, _ = spread.at(positions[odd], normals[odd])
+    part, _ = interp.combine([spread], positions[odd], normals[odd])
     assert np.array_equal(part["irradiance"], found["irradiance"][odd])
 
 
@@ -73,13 +73,13 @@ def test_surfaces_facing_apart_do_not_mix_and_a_point_far_from_any_gathers_itsel
     # the sheet's back, a point 0.01 below it, and a point far above it
     query = np.array([[0.5, 0.5, 0.0], [0.5, 0.5, -0.01], [0.5, 0.5, 0.9]])
     facing = np.array([[0.0, 0.0, 1.0], [0.0, 0.0, -1.0], [0.0, 0.0, 1.0]])
-    found, own = spread.at(query, facing)
+    found, own = interp.combine([spread], query, facing)
     assert own.tolist() == [0.0, 1.0, 1.0]
     assert found["irradiance"][0] == pytest.approx([1.0, 1.0, 1.0])
     assert np.all(found["irradiance"][1:] == 0.0)
     short = interp.Spread(chosen.grid, chosen.positions, chosen.normals, {"irradiance": np.ones((len(chosen), 3))},
                           reach=np.full(len(chosen), 1e-3))
-    _, own = short.at(positions[1830:1835] + [0.0, 0.0, 2e-3], normals[1830:1835])
+    _, own = interp.combine([short], positions[1830:1835] + [0.0, 0.0, 2e-3], normals[1830:1835])
     assert np.all(own == 1.0)
 
 

@@ -348,16 +348,20 @@ class PreparedBake:
         (``bounce_interpolation.Representatives``); ``progress(0, total)`` between tiles, False cancels."""
         if self.bounce is None or self.bounce.spread is not None or not self.stream.expected_points:
             return
-        grid = bounce_interpolation.grid_around(*self.points_within(), self.bounce.gather_spacing(scene))
-        if grid is None:
+        spacing = self.bounce.gather_spacing(scene)
+        grids = [bounce_interpolation.grid_around(*self.points_within(), spacing / 2 ** level)
+                 for level in range(bounce_interpolation.LEVELS)]
+        if grids[0] is None:
             return
-        chosen = bounce_interpolation.Representatives(grid)
+        chosen = [bounce_interpolation.Representatives(grid) for grid in grids if grid is not None]
         only = bounce_interpolation.lattice_selector(bounce_interpolation.candidate_stride(self.stream.expected_points))
         for tile in self.stream.tiles:
             if progress is not None and progress(0, total) is False:
-                raise Cancelled("cancelled before the first tile")
+                raise core.Cancelled("cancelled before the first tile")
             surface = self.stream.make_again(tile, only).surface
-            chosen.add(surface.surface_position, *bounce.gather_frames(surface))
+            frames = bounce.gather_frames(surface)
+            for level in chosen:
+                level.add(surface.surface_position, *frames)
         self.bounce.use_representatives(scene, chosen, {k: v.shape[1:] for k, v in empty_results(self.settings).items()},
                                         self.stream.expected_points,
                                         None if progress is None else lambda done, work: progress(0, total))
