@@ -71,6 +71,11 @@ GATHER_RAYS = 512
 #: is interpolated to the others), unless that leaves more than SPARSE_SHARE of the points.
 SPARSE_SPACING = 0.35
 SPARSE_SHARE = 0.6
+#: A bake gathers sparsely only from this many shade points on (below, every point gathers itself,
+#: as the regression scenes against Cycles are measured): the interpolation is not exact (the demo
+#: at 512^2: 3.5 % relative RMSE against every point's gather, docs/production.md), but it is what
+#: makes a 4k-8k map with bounces affordable (at 4096^2: 1/19 of the gathers).
+SPARSE_MIN_POINTS = 1 << 21
 #: A representative's values reach at most this share of the distance to the nearest surface its
 #: rays hit (the field changes on that scale, as in irradiance caching's radius from the distance to
 #: the surroundings; a point under a box resting on the ground takes nothing from the light beside

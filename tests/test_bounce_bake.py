@@ -202,6 +202,7 @@ def test_a_bake_gathers_sparsely_in_tiles_as_in_one_pass_and_near_the_gather_at_
     high-frequency part, against a 5 x 5 box blur, under 0.3 % of the mean), the box's footprint
     on the ground included (no light leaks under it)."""
     monkeypatch.setattr(bounce, "CACHE_NODES", 600)     # cubes of about 2 texels at 96^2
+    monkeypatch.setattr(bounce, "SPARSE_MIN_POINTS", 0)  # a small bake gathers sparsely too
     ground, _cube = box_on_ground()
     uniform_world()
     select_only(ground)

@@ -346,7 +346,8 @@ class PreparedBake:
         """The bounce pass's gathering points, chosen from a texel lattice of every tile of the bake
         (a shard's too: each shard then interpolates as the one-shot bake) and gathered once
         (``bounce_interpolation.Representatives``); ``progress(0, total)`` between tiles, False cancels."""
-        if self.bounce is None or self.bounce.spread is not None or not self.stream.expected_points:
+        if self.bounce is None or self.bounce.spread is not None or \
+                self.stream.expected_points < bounce.SPARSE_MIN_POINTS:
             return
         spacing = self.bounce.gather_spacing(scene)
         grids = [bounce_interpolation.grid_around(*self.points_within(), spacing / 2 ** level)
@@ -362,8 +363,8 @@ class PreparedBake:
             frames = bounce.gather_frames(surface)
             for level in chosen:
                 level.add(surface.surface_position, *frames)
-        self.bounce.use_representatives(scene, chosen, {k: v.shape[1:] for k, v in empty_results(self.settings).items()},
-                                        self.stream.expected_points,
+        shapes = {name: values.shape[1:] for name, values in empty_results(self.settings).items()}
+        self.bounce.use_representatives(scene, chosen, shapes, self.stream.expected_points,
                                         None if progress is None else lambda done, work: progress(0, total))
 
     def _count_points(self) -> None:
