@@ -62,6 +62,7 @@ from . import spherical_harmonics
 from . import bounce_grid as grid
 from . import bounce_refinement
 from .bounce_grid import patch_vertices, sub_triangle_barycentrics
+from . import bounce_interpolation
 from .bounce_interpolation import interpolation, tangent_frames
 from .surface_integration import SurfacePoints
 
@@ -88,6 +89,18 @@ SPARSE_SHARE = 0.6
 HIDDEN_PROBE_RAYS = 64
 #: And per side of a refinement's child beside such sides (``BounceSolver._hidden_children``).
 CHILD_PROBE_RAYS = 16
+#: A bake gathers sparsely only from this many shade points on (below, every point gathers itself,
+#: as the regression scenes against Cycles are measured): the interpolation is not exact (the demo
+#: at 512^2: 3.5 % relative RMSE against every point's gather, docs/production.md), but it is what
+#: makes a 4k-8k map with bounces affordable (at 4096^2: 1/19 of the gathers).
+SPARSE_MIN_POINTS = 1 << 21
+#: A representative's values reach at most this share of the distance to the nearest surface its
+#: rays hit (the field changes on that scale, as in irradiance caching's radius from the distance to
+#: the surroundings; a point under a box resting on the ground takes nothing from the light beside
+#: it), and at most the kernel's radius.
+SPARSE_REACH = 1.0
+#: The key of that distance among a gather's results.
+REACH = "reach"
 #: The core's resolution for the cache's direct light (at most the bake's).
 CACHE_RESOLUTION = 96
 #: Rays start this fraction of the scene's extent off their face (the face's own hit excluded).
@@ -110,6 +123,13 @@ GATHER_RAYS_PER_SECOND = 0.6e6
 EXPECTED_RELATIVE_RMSE = 0.015
 EXPECTED_ERROR = (f"about {100 * EXPECTED_RELATIVE_RMSE:g} % relative RMSE against Cycles' Direct + Indirect bake "
                   "(0.1-0.7 % on the bounce_* test scenes), no noise")
+#: Where the last bounce is interpolated from representatives (bakes of SPARSE_MIN_POINTS shade
+#: points or more), the relative RMSE the interpolation adds (the demo at 512^2 against every
+#: point's own gather: 3.47 %, docs/production.md), added to EXPECTED_RELATIVE_RMSE in the report.
+SPARSE_EXTRA_RMSE = 0.035
+SPARSE_ERROR = (f"the last bounce interpolated from representatives (bakes of {SPARSE_MIN_POINTS:,} shade points "
+                f"or more) adds about {100 * SPARSE_EXTRA_RMSE:g} % relative RMSE (the demo at 512^2 against "
+                "every point's own gather)")
 #: The default albedo where a material gives none (Cycles' default surface's diffuse part is 0.8
 #: base colour).
 DEFAULT_ALBEDO = 0.8
@@ -284,6 +304,8 @@ class Gather:
     directions: np.ndarray | None = None
     #: (P, R) each ray's transmittance through partially transparent occluders (``screens``).
     weight: np.ndarray | None = None
+    #: (P,) with ``field``: the distance to the nearest hit of each point's rays (inf: none hit).
+    nearest: np.ndarray | None = None
 
 
 def gather(scene, cache: SurfaceCache, origins: np.ndarray, normals: np.ndarray, faces: np.ndarray,
@@ -301,6 +323,7 @@ def gather(scene, cache: SurfaceCache, origins: np.ndarray, normals: np.ndarray,
     seen = np.full((count, rays), -1, np.int64) if field is None else None
     weight = np.ones((count, rays)) if field is None and screens else None
     radiance = np.zeros((count, rays, 3)) if field is not None else None
+    nearest = np.full(count, np.inf) if field is not None else None
     kept = np.zeros((count, rays, 3)) if keep_directions else None
     frames = np.stack([*tangent_frames(normals), normals], axis=1)     # (P, 3, 3): rows t, s, n
     start = origins + offset * faces
@@ -341,9 +364,12 @@ def gather(scene, cache: SurfaceCache, origins: np.ndarray, normals: np.ndarray,
             if screens:
                 block[hit] *= through[:, None]
             radiance[lo:hi] = block.reshape(hi - lo, rays, 3)
+            distance = np.full(len(tri), np.inf)
+            distance[hit] = hits["distance"][hit]
+            nearest[lo:hi] = distance.reshape(hi - lo, rays).min(axis=1)
         if progress is not None and progress(hi * rays) is False:
             raise core.Cancelled("cancelled during the bounce pass")
-    return Gather(seen, radiance, kept, weight)
+    return Gather(seen, radiance, kept, weight, nearest)
 
 
 def mean_seen(seen: np.ndarray, radiosity: np.ndarray, weight: np.ndarray | None = None) -> np.ndarray:
@@ -396,7 +422,7 @@ class BounceSolver:
     :meth:`add_indirect` is the core's Scene of the opaque occluders (the same triangles)."""
 
     def __init__(self, vertices, triangles, triangle_albedo, bounces: int, direct, threads=None,
-                 cache_nodes: int = CACHE_NODES, cache_rays: int = CACHE_RAYS, gather_rays: int = GATHER_RAYS,
+                 cache_nodes: int | None = None, cache_rays: int = CACHE_RAYS, gather_rays: int = GATHER_RAYS,
                  sparse: bool = False, refine_children: int = bounce_refinement.CHILDREN,
                  near_children: int = bounce_refinement.NEAR_CHILDREN, partial=()):
         if bounces < 1:
@@ -407,7 +433,8 @@ class BounceSolver:
         self.bounces = int(bounces)
         self.direct = direct
         self.threads = threads
-        self.cache_nodes, self.cache_rays, self.gather_rays = cache_nodes, cache_rays, gather_rays
+        self.cache_nodes = CACHE_NODES if cache_nodes is None else cache_nodes
+        self.cache_rays, self.gather_rays = cache_rays, gather_rays
         #: Gather the last bounce sparsely and interpolate (addon/bounce_interpolation.py).  Off for
         #: bakes: which points gather depends on the points of the call, so a farm's shards would
         #: not give the one-shot bake's bits; every point gathering itself does.
@@ -420,6 +447,9 @@ class BounceSolver:
         #: scene the gathers trace: the light of a hit behind one is times its transmittance.
         self.partial = tuple(partial)
         self.fine = None                            # (Refinement, its correction field) once solved
+        #: A bake's gathering points and their last bounce (:meth:`use_representatives`): every shade
+        #: point is then interpolated from them, whatever points a call holds.
+        self.spread: list[bounce_interpolation.Spread] | None = None
         extent = np.linalg.norm(self.vertices.max(axis=0) - self.vertices.min(axis=0)) if len(self.vertices) else 1.0
         self.offset = RAY_OFFSET * max(float(extent), float(np.abs(self.vertices).max(initial=0.0)), 1e-30)
         self.cache: SurfaceCache | None = None
@@ -536,6 +566,44 @@ class BounceSolver:
             close |= (hits["triangle"] >= 0) & (hits["distance"] <= reach)
         return close
 
+    def gather_spacing(self, scene) -> float:
+        """The cubes' side of a sparse gather: SPARSE_SPACING of the cache's spacing (solving it)."""
+        self.solve(scene)
+        return SPARSE_SPACING * self.cache.spacing
+
+    def use_representatives(self, scene, levels: list, shapes: dict, shade_points: int, progress=None) -> bool:
+        """Gather the last bounce at a bake's chosen points (``levels``: a
+        ``bounce_interpolation.Representatives`` per level, coarse to fine; of a finer level only
+        those its coarser ones do not cover) and interpolate every later call's points from them
+        (``shapes``: {output: per-point shape}); not where the coarsest would be more than
+        SPARSE_SHARE of the bake's ``shade_points`` (every point gathers itself then).  Returns
+        whether they are used; ``progress(done, total)`` returning False cancels."""
+        wanted = {o: shape for o, shape in shapes.items() if o in BOUNCED_OUTPUTS}
+        if not wanted or not levels or not len(levels[0]) or len(levels[0]) > SPARSE_SHARE * shade_points:
+            self.spread = None
+            return False
+        field = self.cache.smooth(self.solve(scene))
+        started = time.perf_counter()
+        spreads = []
+        with contextlib.ExitStack() as stack:
+            screens = self._screens(stack)
+            for chosen in levels:
+                keep = np.arange(len(chosen))
+                if spreads:
+                    uncovered = bounce_interpolation.combine(spreads, chosen.positions, chosen.normals)[1] > 0
+                    keep = np.flatnonzero(uncovered)
+                if not len(keep):
+                    continue
+                values = self._gather_at(scene, chosen.positions[keep], chosen.normals[keep], chosen.faces[keep],
+                                         {**wanted, REACH: ()}, field, progress, screens=screens)
+                reach = SPARSE_REACH * values.pop(REACH)
+                spreads.append(bounce_interpolation.Spread(chosen.grid, chosen.positions[keep], chosen.normals[keep],
+                                                           values, reach))
+                self.stats.gather_points += len(keep)
+        self.spread = spreads
+        self.stats.seconds["gather at representatives"] = time.perf_counter() - started
+        return True
+
     def add_indirect(self, scene, results: dict, points: SurfacePoints, progress=None) -> dict:
         """``results`` (the core's outputs at ``points``) with the bounced light added to
         :data:`BOUNCED_OUTPUTS` (new arrays; the others as they are).  The last bounce is gathered
@@ -549,9 +617,9 @@ class BounceSolver:
             return results
         radiosity = self.solve(scene, None if progress is None else lambda d, t: progress(d, 2 * t))
         started = time.perf_counter()
-        normals = _unit(points.normal)
-        faces = points.geometric_normal
-        faces = np.where(np.einsum("qj,qj->q", faces, faces)[:, None] > 0.5, faces, normals)
+        normals, faces = gather_frames(points)
+        if self.spread is not None:
+            return self._add_spread(scene, results, points, normals, faces, wanted, radiosity, progress, started)
         spread = None
         if self.sparse:
             spread = interpolation(points.surface_position, normals, SPARSE_SPACING * self.cache.spacing)
@@ -573,13 +641,33 @@ class BounceSolver:
             out[name] = np.asarray(results[name], np.float64) + indirect
         return out
 
+    def _add_spread(self, scene, results, points, normals, faces, wanted, radiosity, progress, started) -> dict:
+        """:meth:`add_indirect` from the bake's representatives (:attr:`spread`); the points with
+        none near gather themselves (with their footprint's strata)."""
+        indirect, own_share = bounce_interpolation.combine(self.spread, points.surface_position, normals)
+        rows = np.flatnonzero(own_share > 0)
+        if len(rows):
+            shapes = {o: np.asarray(results[o]).shape[1:] for o in wanted}
+            with contextlib.ExitStack() as stack:
+                own = self._gather_at(scene, points.surface_position[rows], normals[rows], faces[rows], shapes,
+                                      self.cache.smooth(radiosity), progress,
+                                      None if points.stratum is None else points.stratum[rows], points.strata,
+                                      self._screens(stack))
+            for name in wanted:
+                share = own_share[rows].reshape((-1,) + (1,) * (own[name].ndim - 1))
+                indirect[name][rows] = (1.0 - share) * indirect[name][rows] + share * own[name]
+        self.stats.gather_points += len(rows)
+        self.stats.shade_points += len(points)
+        self.stats.seconds["final gather"] = self.stats.seconds.get("final gather", 0.0) + time.perf_counter() - started
+        return {**results, **{name: np.asarray(results[name], np.float64) + indirect[name] for name in wanted}}
+
     def _gather_at(self, scene, origins, normals, faces, shapes: dict, field, progress, stratum=None,
                    strata: int = 1, screens=()) -> dict:
         """The last bounce's outputs (``shapes``: their per-point shapes) at points on surfaces;
         ``stratum`` (``SurfacePoints.stratum``): each point's share of ``strata`` interleaved ray sets
         of :func:`rays_per_point` rays (:func:`stratified_rays`), None or -1: the whole set of
         :attr:`gather_rays`."""
-        directional = any(o != "irradiance" for o in shapes)
+        directional = any(o not in ("irradiance", REACH) for o in shapes)
         count = len(origins)
         indirect = {o: np.zeros((count,) + shape) for o, shape in shapes.items()}
         share = np.full(count, -1, np.int64) if stratum is None else np.asarray(stratum, np.int64)
@@ -600,8 +688,9 @@ class BounceSolver:
     def _gather_rays_at(self, scene, origins, normals, faces, shapes: dict, field, local, progress,
                         screens=()) -> dict:
         """:meth:`_gather_at` along one ray set ``local`` (R, 3) about each point's normal;
-        ``progress(points_done)`` returning False cancels."""
-        directional = any(o != "irradiance" for o in shapes)
+        ``progress(points_done)`` returning False cancels.  A ``shapes`` entry :data:`REACH` (shape
+        ()) asks for each point's distance to the nearest hit of its rays (inf: none)."""
+        directional = any(o not in ("irradiance", REACH) for o in shapes)
         count = len(origins)
         step = max(1, CHUNK_RAYS // len(local))
         indirect = {o: np.zeros((count,) + shape) for o, shape in shapes.items()}
@@ -611,7 +700,9 @@ class BounceSolver:
                            local, self.offset, self.threads, keep_directions=directional, field=field,
                            fine=self.fine, screens=screens)
             radiance = found.radiance                            # (P, R, 3)
-            if not directional:
+            if REACH in indirect:
+                indirect[REACH][lo:hi] = found.nearest
+            if not directional and "irradiance" in indirect:
                 indirect["irradiance"][lo:hi] = radiance.mean(axis=1)
             else:
                 weight = 2.0 * math.pi / len(local)
@@ -629,6 +720,14 @@ class BounceSolver:
             if progress is not None and progress(hi) is False:
                 raise core.Cancelled("cancelled during the bounce pass")
         return indirect
+
+
+def gather_frames(points: SurfacePoints) -> tuple[np.ndarray, np.ndarray]:
+    """(unit shading normals, face normals) of ``points`` as the gather uses them (a point
+    without a usable face normal: its shading normal)."""
+    normals = _unit(points.normal)
+    faces = points.geometric_normal
+    return normals, np.where(np.einsum("qj,qj->q", faces, faces)[:, None] > 0.5, faces, normals)
 
 
 def _unit(v: np.ndarray) -> np.ndarray:

@@ -1150,8 +1150,11 @@ def build_bounce_courtyard(scene) -> None:
 def build_bounce_overhang(scene) -> None:
     """A model under an overhang: a 6 m Ground (albedo 0.5); just beyond its +Y edge a wall (4 x 0.2
     x 2.6 m) and a roof slab (4 x 2.6 x 0.15 m at 2.45 m) reaching 2.4 m out over the ground, albedo
-    0.8; under the roof a flat-shaded icosphere (R = 0.5, 80 triangles, albedo 0.8) 1 cm above the
-    ground. Uniform blue sky (0.35, 0.55, 1.0) and a sun of 3 W/m^2 at 55 degrees elevation from
+    0.8; under the roof a flat-shaded icosphere (R = 0.5, 80 triangles, albedo 0.8) sunk to its
+    equator in the ground (meant 1 cm above it, but ``_rest_on`` read ``matrix_world`` before it was
+    updated; the Cycles references were baked from this geometry, so it stays: a surface running into a
+    solid is a case of its own for the bounce cache). Uniform blue sky (0.35, 0.55, 1.0) and a sun
+    of 3 W/m^2 at 55 degrees elevation from
     behind the wall: the wall and the roof shade the ground under the roof and the model, which are
     lit by the sky and by what the sunny ground in front bounces."""
     _world_uniform(scene, BOUNCE_SKY)

@@ -59,7 +59,7 @@ def plan_lines(scene, settings, triangles: int) -> list[str]:
             f"K <= {bounce.CACHE_RESOLUTION}), {bounce.CACHE_RAYS} stratified closest-hit rays per patch and "
             f"{bounce.GATHER_RAYS} per shade point for the last bounce; expected about {seconds:.1f} s for the "
             f"cache's rays on {threads} threads plus {per_point * 1e3:.2f} ms per shade point (in the Expected "
-            f"time below); expected error {bounce.EXPECTED_ERROR}",
+            f"time below); expected error {bounce.EXPECTED_ERROR}; {bounce.SPARSE_ERROR}",
             "albedo from each occluder's materials (Cycles' Diffuse Color bake); grey "
             f"{bounce.DEFAULT_ALBEDO:g} where a material gives none"]
 

@@ -17,14 +17,21 @@ REPORT_NAME = "report.json"
 REPORT_FORMAT = 1
 
 
-def _expected_error(output: str, resolution: int, textured: bool, bounces: int = 0) -> dict:
+def _expected_error(output: str, resolution: int, textured: bool, bounces: int = 0,
+                    interpolated: bool = False) -> dict:
     """The presets' measured error that stands for ``output``'s (they were measured on AO and on
     irradiance under an HDRI; the other outputs share one of those integrals); with bounced light
-    in it, the bounce pass's (measured against Cycles' Direct + Indirect bakes)."""
+    in it, the bounce pass's (measured against Cycles' Direct + Indirect bakes), plus the
+    interpolation's where the last bounce was ``interpolated`` from representatives."""
     from .. import bounce, planning
     from ..outputs import REGISTRY
 
     if bounces and output in bounce.BOUNCED_OUTPUTS:
+        if interpolated:
+            return {"metric": "irradiance_relative_rmse",
+                    "value": bounce.EXPECTED_RELATIVE_RMSE + bounce.SPARSE_EXTRA_RMSE,
+                    "measured_for": f"bounced light ({bounces} bounces): {bounce.EXPECTED_ERROR}; "
+                                    f"{bounce.SPARSE_ERROR}"}
         return {"metric": "irradiance_relative_rmse", "value": bounce.EXPECTED_RELATIVE_RMSE,
                 "measured_for": f"bounced light ({bounces} bounces): {bounce.EXPECTED_ERROR}"}
     if not REGISTRY[output].radiance or not textured:
@@ -113,6 +120,7 @@ def build(run, request, settings, prepared, bake_report, progress, entries, reco
 
     plan = bake_report.plan
     textured = plan.textured
+    interpolated = getattr(prepared, "bounce", None) is not None and prepared.bounce.spread is not None
     out_dir, save_blend = request.out_dir, request.save_blend
     objects = []
     for index, (work, target) in enumerate(zip(prepared.works, plan.targets, strict=True)):
@@ -120,7 +128,7 @@ def build(run, request, settings, prepared, bake_report, progress, entries, reco
         for output in settings.outputs:
             item = {"output": output, "label": REGISTRY[output].label,
                     "expected_error": _expected_error(output, settings.core_resolution, textured,
-                                                      plan.bounces)}
+                                                      plan.bounces, interpolated)}
             if work.kind == "IMAGE":
                 mine = [e for e in entries.values() if e["output"] == output and work.object_name in e["objects"]]
                 _file_fields(item, mine, request, out_dir)
