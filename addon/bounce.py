@@ -118,6 +118,11 @@ RAYS_PER_SECOND = 1.3e6
 #: ray hits (bounce_room: 0.32 against 1.17 M/s).  The demo's bake (303,793 points, open) took 148 s,
 #: which 1.3 M/s for both had put at 75 s.
 GATHER_RAYS_PER_SECOND = 0.6e6
+#: Wall seconds per shade point of the last bounce where it is interpolated from representatives
+#: (SPARSE_MIN_POINTS or more): their gather, the spread (numpy) and the own gathers of points no
+#: representative covers.  The demo at 4096^2 on 2 threads under load 4-7: 8.3 + 420.7 s for
+#: 4,919,074 points (docs/production.md); every point gathering itself was 5x that.
+SPARSE_SECONDS_PER_POINT = 8.7e-5
 #: The bounce pass's expected error, as measured against Cycles (README, tests/test_bounce_cycles.py):
 #: its relative RMSE (report.json's figure) and the plan's words.
 EXPECTED_RELATIVE_RMSE = 0.015

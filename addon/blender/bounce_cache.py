@@ -58,8 +58,9 @@ def plan_lines(scene, settings, triangles: int) -> list[str]:
             f"{nodes:,} patches x 2 sides over every occluder (direct light integrated as the bake's own, at "
             f"K <= {bounce.CACHE_RESOLUTION}), {bounce.CACHE_RAYS} stratified closest-hit rays per patch and "
             f"{bounce.GATHER_RAYS} per shade point for the last bounce; expected about {seconds:.1f} s for the "
-            f"cache's rays on {threads} threads plus {per_point * 1e3:.2f} ms per shade point (in the Expected "
-            f"time below); expected error {bounce.EXPECTED_ERROR}; {bounce.SPARSE_ERROR}",
+            f"cache's rays on {threads} threads plus {per_point * 1e3:.2f} ms per shade point "
+            f"({bounce.SPARSE_SECONDS_PER_POINT * 1e3:.3f} ms where interpolated, in the Expected time below); "
+            f"expected error {bounce.EXPECTED_ERROR}; {bounce.SPARSE_ERROR}",
             "albedo from each occluder's materials (Cycles' Diffuse Color bake); grey "
             f"{bounce.DEFAULT_ALBEDO:g} where a material gives none"]
 
@@ -70,11 +71,15 @@ def expected_seconds(count: int, triangles: int, shade_points: float, settings) 
     refinement's are a few ten thousand of the core's points, small beside them: the demo's
     18,688 children, most of them 16 x finer where another surface hovers over a refined patch,
     took 5 s of its 340-460 s on loaded cores) and the final gather's, which cost more each
-    (every hit reads the smooth field; a footprint's strata trace as many rays as one point each)."""
+    (every hit reads the smooth field; a footprint's strata trace as many rays as one point each);
+    from ``bounce.SPARSE_MIN_POINTS`` shade points on, the last bounce interpolated from
+    representatives, at its measured cost per shade point."""
     if count <= 0 or not bounce.bounced(settings.outputs):
         return 0.0
     threads = settings.threads or planning.cpu_threads()
     rays = 2 * max(bounce.CACHE_NODES, triangles) * (bounce.CACHE_RAYS if count > 1 else 0)
+    if shade_points >= bounce.SPARSE_MIN_POINTS:
+        return rays / bounce.RAYS_PER_SECOND / threads + shade_points * bounce.SPARSE_SECONDS_PER_POINT
     return (rays / bounce.RAYS_PER_SECOND + shade_points * bounce.GATHER_RAYS / bounce.GATHER_RAYS_PER_SECOND) / threads
 
 
