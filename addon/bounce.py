@@ -402,6 +402,7 @@ class BounceStats:
     spacing: float = 0.0
     cache_rays: int = 0
     gather_rays: int = 0
+    footprint_rays: int = 0    # per point of a footprint finer than 2 x 2 (:func:`rays_per_point`; 0: none)
     bounces: int = 0
     refined: int = 0           # patches refined at edges of their direct light
     children: int = 0          # and the children they were cut into
@@ -416,8 +417,11 @@ class BounceStats:
                 f"{self.nodes} patches x 2 sides (spacing {self.spacing:.3g} m; {self.refined} refined into "
                 f"{self.children} at edges of their direct light; {self.hidden} sides shut inside solids), "
                 f"{self.cache_rays} rays per patch, "
-                f"{self.gather_rays} per gathering point ({self.gather_points:,} of {self.shade_points:,} shade "
-                f"points, interpolated between)" + (f" ({spent})" if spent else ""))
+                f"{self.gather_rays} per gathering point"
+                + (f" ({self.footprint_rays} per point of a finer texel footprint)" if self.footprint_rays else "")
+                + f" ({self.gather_points:,} of {self.shade_points:,} shade points"
+                + (", interpolated between)" if self.gather_points < self.shade_points else ")")
+                + (f" ({spent})" if spent else ""))
 
 
 class BounceSolver:
@@ -615,8 +619,9 @@ class BounceSolver:
         at every point, or with ``sparse`` at a sparse set of them and interpolated
         (``addon/bounce_interpolation.py``) where they are denser than the cubes."""
         self.stats.cache_rays = self.cache_rays
-        self.stats.gather_rays = self.gather_rays if points.stratum is None else rays_per_point(self.gather_rays,
-                                                                                                points.strata)
+        self.stats.gather_rays = self.gather_rays
+        if points.stratum is not None and rays_per_point(self.gather_rays, points.strata) < self.gather_rays:
+            self.stats.footprint_rays = rays_per_point(self.gather_rays, points.strata)
         wanted = [o for o in BOUNCED_OUTPUTS if o in results]
         if not wanted or not len(points):
             return results
