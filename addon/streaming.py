@@ -71,16 +71,11 @@ class Stream:
         self.kept = (tile, part)
 
     def make(self, tile: Tile, only=None) -> TilePoints:
-        """The points of ``tile`` (``only``: as ``TargetPoints.make``'s), placed (:attr:`place`)."""
+        """The points of ``tile`` (``only``: as ``TargetPoints.make``'s), placed (:attr:`place`); a
+        kept tile is handed over only to a make of all its points (with ``only`` it stays kept)."""
         if only is None and self.kept is not None and self.kept[0] == tile:
             part, self.kept = self.kept[1], None
             return part
-        part = self.targets[tile.target].make(tile, only)
-        return self.place(part) if self.place is not None else part
-
-    def make_again(self, tile: Tile, only) -> TilePoints:
-        """:meth:`make` of some of a tile's points (``only``) for a pass before the bake's (a kept
-        tile stays kept for it)."""
         part = self.targets[tile.target].make(tile, only)
         return self.place(part) if self.place is not None else part
 

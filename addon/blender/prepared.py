@@ -359,7 +359,7 @@ class PreparedBake:
         for tile in self.stream.tiles:
             if progress is not None and progress(0, total) is False:
                 raise core.Cancelled("cancelled before the first tile")
-            surface = self.stream.make_again(tile, only).surface
+            surface = self.stream.make(tile, only).surface
             frames = bounce.gather_frames(surface)
             for level in chosen:
                 level.add(surface.surface_position, *frames)
