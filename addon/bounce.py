@@ -180,42 +180,18 @@ class SurfaceCache:
         vertex's patches are :attr:`hidden` and some not, the mean of those that are not: where a
         surface runs into a solid (a model sunk into the ground), the patches shut inside it are
         dark and would darken the visible side of the line over a patch's width."""
-        total = np.zeros((2 * self.vertex_count, values.shape[1]))
-        uses = np.zeros(2 * self.vertex_count)
-        for side in (0, 1):
-            for k in range(3):
-                at = 2 * self.patch_vertices[:, k] + side
-                np.add.at(total, at, values[side::2])
-                np.add.at(uses, at, 1.0)
+        total, uses = grid.sums_at_vertices(self.patch_vertices, self.vertex_count, values)
         field = total / np.maximum(uses, 1.0)[:, None]
         if self.hidden is None or not self.hidden.any():
             return field
-        shown_total = np.zeros_like(total)
-        shown = np.zeros_like(uses)
-        for side in (0, 1):
-            visible = ~self.hidden[side::2]
-            for k in range(3):
-                at = 2 * self.patch_vertices[visible, k] + side
-                np.add.at(shown_total, at, values[side::2][visible])
-                np.add.at(shown, at, 1.0)
-        mixed = (shown > 0) & (shown < uses)
-        field[mixed] = shown_total[mixed] / shown[mixed, None]
-        return field
+        return grid.mean_of_visible(self.patch_vertices, self.vertex_count, values, self.hidden, field)
 
     def beside_hidden(self) -> np.ndarray:
         """(C,) bool: the patches with a grid vertex where :attr:`hidden` and visible patch sides
         meet (the line where a surface runs into a solid)."""
         if self.hidden is None or not self.hidden.any():
             return np.zeros(len(self), bool)
-        hidden = np.zeros(2 * self.vertex_count)
-        visible = np.zeros(2 * self.vertex_count)
-        for side in (0, 1):
-            for k in range(3):
-                at = 2 * self.patch_vertices[:, k] + side
-                np.add.at(hidden, at, self.hidden[side::2].astype(np.float64))
-                np.add.at(visible, at, (~self.hidden[side::2]).astype(np.float64))
-        mixed = ((hidden > 0) & (visible > 0)).reshape(-1, 2).any(axis=1)
-        return mixed[self.patch_vertices].any(axis=1)
+        return grid.meets_hidden(self.patch_vertices, self.vertex_count, self.hidden)
 
 
 def build_cache(vertices: np.ndarray, triangles: np.ndarray, triangle_albedo: np.ndarray | None,

@@ -97,3 +97,41 @@ def patch_vertices(n: int) -> np.ndarray:
     lower = np.column_stack([vertex_index(n, i, j), vertex_index(n, i + 1, j), vertex_index(n, i, j + 1)])
     top = np.column_stack([vertex_index(n, i + 1, j), vertex_index(n, i, j + 1), vertex_index(n, i + 1, j + 1)])
     return np.where(upper[:, None], top, lower).astype(np.int64)
+
+
+def sums_at_vertices(cell_vertices: np.ndarray, vertex_count: int, values: np.ndarray | None = None,
+                     keep: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Per grid vertex and side (2 * vertex + side): the sum of ``values`` (2C, c, cell-side order
+    2 * cell + side; None: sums of width 0) over the cell sides around it, and their count; only
+    cell sides where ``keep`` (2C,) bool is set count (None: all).  ``cell_vertices`` (C, 3)."""
+    total = np.zeros((2 * vertex_count, 0 if values is None else values.shape[1]))
+    count = np.zeros(2 * vertex_count)
+    for side in (0, 1):
+        rows = slice(None) if keep is None else keep[side::2]
+        for k in range(3):
+            at = 2 * cell_vertices[rows, k] + side
+            if values is not None:
+                np.add.at(total, at, values[side::2][rows])
+            np.add.at(count, at, 1.0)
+    return total, count
+
+
+def mean_of_visible(cell_vertices: np.ndarray, vertex_count: int, values: np.ndarray, hidden: np.ndarray,
+                    field: np.ndarray) -> np.ndarray:
+    """``field`` (the mean of ``values`` at each vertex side, :func:`sums_at_vertices`) with, where
+    ``hidden`` (2C,) cell sides (shut inside a solid) and visible ones meet, the mean of the visible
+    ones alone: the dark sides inside a solid would darken the visible surface beside it."""
+    shown_total, shown = sums_at_vertices(cell_vertices, vertex_count, values, ~hidden)
+    _, shut = sums_at_vertices(cell_vertices, vertex_count, keep=hidden)
+    mixed = (shown > 0) & (shut > 0)
+    field[mixed] = shown_total[mixed] / shown[mixed, None]
+    return field
+
+
+def meets_hidden(cell_vertices: np.ndarray, vertex_count: int, hidden: np.ndarray) -> np.ndarray:
+    """(C,) bool: the cells with a vertex where ``hidden`` (2C,) and visible cell sides meet (the
+    line where a surface runs into a solid)."""
+    _, shut = sums_at_vertices(cell_vertices, vertex_count, keep=hidden)
+    _, shown = sums_at_vertices(cell_vertices, vertex_count, keep=~hidden)
+    mixed = ((shut > 0) & (shown > 0)).reshape(-1, 2).any(axis=1)
+    return mixed[cell_vertices].any(axis=1)

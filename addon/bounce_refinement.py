@@ -77,26 +77,11 @@ class Refinement:
         2 * child + side) over the fine cells around it, 0 for cells not refined; where some of a
         vertex's children are ``hidden`` (2K,) bool, shut inside a solid, and some not, the mean
         of those that are not (as ``SurfaceCache.smooth``)."""
-        total = np.zeros((2 * self.vertex_count, delta.shape[1]))
-        for side in (0, 1):
-            for k in range(3):
-                np.add.at(total, 2 * self.child_vertices[:, k] + side, delta[side::2])
+        total, _ = grid.sums_at_vertices(self.child_vertices, self.vertex_count, delta)
         field = total / np.maximum(np.repeat(self.uses, 2), 1.0)[:, None]
         if hidden is None or not hidden.any():
             return field
-        shown_total = np.zeros_like(total)
-        shown = np.zeros(2 * self.vertex_count)
-        shut = np.zeros(2 * self.vertex_count)
-        for side in (0, 1):
-            visible = ~hidden[side::2]
-            for k in range(3):
-                at = 2 * self.child_vertices[:, k] + side
-                np.add.at(shown_total, at[visible], delta[side::2][visible])
-                np.add.at(shown, at[visible], 1.0)
-                np.add.at(shut, at[~visible], 1.0)
-        mixed = (shown > 0) & (shut > 0)
-        field[mixed] = shown_total[mixed] / shown[mixed, None]
-        return field
+        return grid.mean_of_visible(self.child_vertices, self.vertex_count, delta, hidden, field)
 
     def correction(self, triangle: np.ndarray, barycentric: np.ndarray, back: np.ndarray,
                    field: np.ndarray) -> np.ndarray:
