@@ -18,7 +18,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from addon import bounce, bounce_refinement
+from addon import bounce, bounce_rays, bounce_refinement
 from addon.core import Scene
 from addon.surface_integration import SurfacePoints
 
@@ -161,13 +161,13 @@ def test_footprint_strata_together_trace_the_finer_ray_set():
     gather (a plain mean over rays), less than half as far from Lambert's form factor as the strata."""
     rays, strata = 128, 4
     for uniform in (False, True):
-        parts = np.concatenate([bounce.stratified_rays(rays, j, strata, uniform) for j in range(strata)])
-        whole = (bounce.uniform_directions if uniform else bounce.cosine_directions)(rays * strata)
+        parts = np.concatenate([bounce_rays.stratified_rays(rays, j, strata, uniform) for j in range(strata)])
+        whole = (bounce_rays.uniform_directions if uniform else bounce_rays.cosine_directions)(rays * strata)
         np.testing.assert_array_equal(np.sort(parts.view([("", float)] * 3), axis=0),
                                       np.sort(whole.view([("", float)] * 3), axis=0))
-    np.testing.assert_array_equal(bounce.stratified_rays(rays, -1, strata), bounce.cosine_directions(rays))
+    np.testing.assert_array_equal(bounce_rays.stratified_rays(rays, -1, strata), bounce_rays.cosine_directions(rays))
     with pytest.raises(ValueError):
-        bounce.stratified_rays(rays, strata, strata)
+        bounce_rays.stratified_rays(rays, strata, strata)
     half, albedo = 1.0, 0.6
     vertices = np.array([[-half, -half, 0], [half, -half, 0], [half, half, 0], [-half, half, 0]], float)
     triangles = np.array([[0, 1, 2], [0, 2, 3]])
@@ -326,7 +326,7 @@ def test_near_field_children_resolve_the_ground_under_a_plate_that_hovers_over_i
         def direct(points, _progress):
             return scene.integrate(points.surface_position, points.normal, outputs=("irradiance",),
                                    resolution=128)["irradiance"]
-        local = bounce.cosine_directions(rays) * [1.0, 1.0, -1.0]
+        local = bounce_rays.cosine_directions(rays) * [1.0, 1.0, -1.0]
         origins = np.repeat(shade + 1e-7 * down, rays, axis=0)
         hits = scene.closest_hits(origins, np.tile(local, (len(shade), 1)))
         on_ground = (hits["triangle"] >= 0) & (hits["triangle"] < 2)
@@ -367,7 +367,7 @@ def test_patches_shut_inside_a_sunk_solid_do_not_darken_the_ground_beside_it(mon
         def direct(points, _progress):
             return scene.integrate(points.surface_position, points.normal, outputs=("irradiance",),
                                    resolution=128)["irradiance"]
-        local = bounce.cosine_directions(rays)[:, [2, 0, 1]]             # about +x
+        local = bounce_rays.cosine_directions(rays)[:, [2, 0, 1]]             # about +x
         origins = np.repeat(shade + 1e-7 * out, rays, axis=0)
         directions = np.tile(local, (len(shade), 1))
         hits = scene.closest_hits(origins, directions)

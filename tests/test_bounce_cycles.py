@@ -29,7 +29,7 @@ footprint with 4 x 4 points per texel (as lamp_spot's hard edges; the room's 2-d
 the window frame casts edges sharper than a texel: 2 x 2 points leave 0.53 % there, 4 x 4 0.29 %;
 the overhang's flat-shaded model's direct light, 0.74 % of the bounced mean in the high-frequency
 part at 2 x 2, 0.20 % at 4 x 4), margin 0.  The bounce gather's rays per texel are those of 2 x 2
-points either way (``bounce.rays_per_point``: 4 x 4 points of 128 rays each).
+points either way (``bounce_rays.rays_per_point``: 4 x 4 points of 128 rays each).
 """
 from __future__ import annotations
 

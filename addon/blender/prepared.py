@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .. import antialiasing, bounce, bounce_interpolation, core, output_files, planning
+from .. import antialiasing, bounce, bounce_interpolation, bounce_rays, core, output_files, planning
 from .. import surface_integration as surfaces
 from .. import tile_antialiasing
 from ..outputs import REGISTRY
@@ -360,7 +360,7 @@ class PreparedBake:
             if progress is not None and progress(0, total) is False:
                 raise core.Cancelled("cancelled before the first tile")
             surface = self.stream.make(tile, only).surface
-            frames = bounce.gather_frames(surface)
+            frames = bounce_rays.gather_frames(surface)
             for level in chosen:
                 level.add(surface.surface_position, *frames)
         shapes = {name: values.shape[1:] for name, values in empty_results(self.settings).items()}
