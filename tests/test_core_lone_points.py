@@ -157,3 +157,17 @@ def test_edges_within_rounding_of_isolines_the_anchor_line_and_the_horizon():
             assert (stats["cluster_points"] == 1).all()
             if resolution == K:  # the tetrahedra sit on these isolines (between those of 2 K)
                 assert (stats["crossings"] > 0).all() and (fast["ao"] < 1.0).all()
+
+
+@pytest.mark.parametrize("resolution", [4096, 8192])
+def test_scattered_points_at_the_finest_resolutions(lone, resolution):
+    """Where the single-precision strip tests round most (t reaches K + 1/2): leaves whose packed end
+    points lie within rounding of an isoline must still be kept."""
+    scene, points, normals = lone
+    subset = slice(0, 12)
+    fast = scene.integrate(points[subset], normals[subset], outputs=("ao", "bent_normal"), resolution=resolution,
+                           threads=2, return_stats=True)
+    slow = scene.integrate(points[subset], normals[subset], outputs=("ao", "bent_normal"), resolution=resolution,
+                           threads=1, contour_search="brute_force")
+    assert_same(fast, slow, ("ao", "bent_normal"))
+    assert (fast["stats"]["cluster_points"] == 1).all()

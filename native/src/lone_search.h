@@ -40,7 +40,8 @@ struct LonePoint {
 /// Work counters of one lone point's search.
 struct LoneSearchStats {
     int32_t nodes_visited = 0;  ///< dual BVH child nodes tested for this point (four per node read)
-    int32_t edges_tested = 0;   ///< leaf edges whose contour test ran for this point
+    int32_t edges_tested = 0;   ///< leaf edges that reached this point (most left out as quiet by their
+                                ///< packed end points, before their contour test)
 };
 
 /// Memory a lone search reuses from call to call.
@@ -52,9 +53,15 @@ struct LoneSearchScratch {
     struct LeafVisit {
         uint32_t first, count;
         uint64_t points;
+        float origin[3], radius;  ///< the leaf's bounding sphere (its end points' packing frame)
+    };
+    struct Survivor {
+        uint32_t edge;   ///< leaf edge
+        uint32_t point;  ///< the point it is not quiet at
     };
     std::vector<NodeVisit> queue;
     std::vector<LeafVisit> leaves;
+    std::vector<Survivor> survivors;  ///< leaf edges left for the exact tests
 };
 
 /// Whether the projected edge from a to b (frame coordinates of its end points relative to the
