@@ -78,7 +78,7 @@ inline bool packed_edge_is_quiet(const float a[3], const float b[3], float ball,
     return below | (one_side & one_half & (int(std::max(lo, 0.0f)) == int(hi)));
 }
 
-// Lanes of the packed test: a leaf holds at most this many edges.
+// Lanes of the packed test (the builder's leaves hold at most 6 edges; larger ones take several groups).
 constexpr int kLeafLanes = 8;
 
 // Which of a leaf's edges (kLeafLanes packed end points, those past its count ignored) are not
@@ -279,7 +279,8 @@ void DualBvh::find_lone_contours(const LonePoint* points, size_t count, bool tan
     // The exact tests of the edges not shown quiet, as the contour scan makes them (each point's in
     // leaf order), with the records, then the faces and end points, asked for ahead of their turn.
     for (size_t s = 0; s < survivors.size(); ++s) {
-        if (s + kSurvivorsAhead < survivors.size()) prefetch_bytes(&leaf_edges_[survivors[s + kSurvivorsAhead].edge], sizeof(LeafEdge));
+        if (s + kSurvivorsAhead < survivors.size())
+            prefetch_bytes(&leaf_edges_[survivors[s + kSurvivorsAhead].edge], sizeof(LeafEdge));
         if (s + kSurvivorsAhead / 2 < survivors.size()) {
             const LeafEdge& ahead = leaf_edges_[survivors[s + kSurvivorsAhead / 2].edge];
             prefetch_edge_data(ahead);
