@@ -12,6 +12,11 @@
 /// does. What it keeps is a superset of what the exact projection needs: where rounding could
 /// decide, an edge is kept, so results are bit-identical to a search that keeps every contour edge.
 ///
+/// At a leaf, most edges are shown quiet from a copy of their end points packed beside the tree
+/// (6 bytes each, in leaf order, eight edges at a time), before their faces and exact end points
+/// are loaded; only the rest take the exact contour and quiet tests, in a second pass that asks
+/// for their records ahead of their turn.
+///
 /// Up to kLonePacket points walk the tree together, breadth first: each node is read from memory
 /// once for all the points that reach it (a lone point's walk otherwise waits on a cache miss at
 /// nearly every node), and the children are asked for a few nodes ahead of their turn. Which points
