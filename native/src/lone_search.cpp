@@ -68,8 +68,9 @@ inline bool packed_edge_is_quiet(const float a[3], const float b[3], float ball,
     const float spread = 1.7321f * ball;
     const float la = std::fabs(a[0]) + std::fabs(a[1]) + std::fabs(a[2]);
     const float lb = std::fabs(b[0]) + std::fabs(b[1]) + std::fabs(b[2]);
-    // Positive denominators (a ball that reaches the origin cannot be shown quiet: clamped, and
-    // one_side fails for it, as |y| > ball).
+    // Positive denominators: where L - sqrt(3) r < r the width is clamped to 2.73, more than u's
+    // whole range [-1, 1], so such an end shows nothing quiet (and la, lb > 0 wherever one_side
+    // holds, as |y| > ball there).
     const float da = std::max(la - spread, ball), db = std::max(lb - spread, ball);
     const float ua = a[0] / la, ub = b[0] / lb;
     const float wa = 2.7321f * ball / da, wb = 2.7321f * ball / db;
