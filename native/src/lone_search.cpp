@@ -105,6 +105,22 @@ unsigned packed_survivors(const int8_t* __restrict packed, const float* __restri
     return mask;
 }
 
+// packed_survivors() of each of `count` lane groups (its lanes past the group's edges cleared).
+SB_INLINE
+void packed_survivors_of_groups(size_t count, const LoneSearchScratch::LaneGroup* __restrict groups,
+                                const int8_t* __restrict packed, bool tangent, float half_k, float margin,
+                                uint32_t* __restrict masks) {
+    for (size_t g = 0; g < count; ++g) {
+        const LoneSearchScratch::LaneGroup& group = groups[g];
+        const unsigned keep =
+            packed_survivors(packed + 6 * size_t(group.first), group.frame, group.ball, tangent, half_k, margin);
+        masks[g] = group.lanes < uint32_t(kLeafLanes) ? keep & ((1u << group.lanes) - 1) : keep;
+    }
+}
+
+// Lane groups tested in one call (a few cache lines of frames, their leaves' ends recently asked for).
+constexpr size_t kGroupBatch = 32;
+
 // Nodes asked for this many visits ahead of their turn in the breadth-first queue, and leaves' edges
 // this many leaves ahead.
 constexpr size_t kNodesAhead = 16;
@@ -241,6 +257,22 @@ void DualBvh::find_lone_contours(const LonePoint* points, size_t count, bool tan
         }
     }
     // The leaves' packed end points, those a few leaves ahead asked for while these are tested.
+    // Lane groups are tested a batch at a time (the kernel overlaps their chains of arithmetic),
+    // and each group's survivors kept in order.
+    std::vector<LoneSearchScratch::LaneGroup>& groups = scratch.groups;
+    std::vector<uint32_t>& masks = scratch.group_masks;
+    groups.clear();
+    auto test_groups = [&] {
+        masks.resize(groups.size());
+        const LoneSearchScratch::LaneGroup* batch = groups.data();
+        const int8_t* packed = &leaf_ends_[0].a[0];
+        simd::dispatch<packed_survivors_of_groups>(groups.size(), batch, packed, tangent, float(half_k),
+                                                   packet[0].strip_margin, masks.data());
+        for (size_t g = 0; g < groups.size(); ++g)
+            for (uint32_t keep = masks[g]; keep != 0; keep &= keep - 1)
+                survivors.push_back({groups[g].first + uint32_t(__builtin_ctz(keep)), groups[g].point});
+        groups.clear();
+    };
     for (size_t r = 0; r < leaves.size() && r < kLeavesAhead; ++r)
         prefetch_bytes(&leaf_ends_[leaves[r].first], leaves[r].count * sizeof(PackedEnds));
     for (size_t r = 0; r < leaves.size(); ++r) {
@@ -249,7 +281,6 @@ void DualBvh::find_lone_contours(const LonePoint* points, size_t count, bool tan
             prefetch_bytes(&leaf_ends_[ahead.first], ahead.count * sizeof(PackedEnds));
         }
         const LoneSearchScratch::LeafVisit leaf = leaves[r];
-        const PackedEnds* ends = &leaf_ends_[leaf.first];
         for (uint64_t mask = leaf.points; mask != 0; mask &= mask - 1) {
             const int i = __builtin_ctzll(mask);
             const PacketPoint& point = packet[i];
@@ -263,19 +294,22 @@ void DualBvh::find_lone_contours(const LonePoint* points, size_t count, bool tan
             const float cy = -(rows[3] * qx + rows[4] * qy + rows[5] * qz);
             const float cz = -(rows[6] * qx + rows[7] * qy + rows[8] * qz);
             const float step = leaf.radius / kEndStep;
-            float frame[12] = {cx, cy, cz};
-            for (int k = 0; k < 9; ++k) frame[3 + k] = step * rows[k];
-            const float ball =
+            LoneSearchScratch::LaneGroup group;
+            group.frame[0] = cx;
+            group.frame[1] = cy;
+            group.frame[2] = cz;
+            for (int k = 0; k < 9; ++k) group.frame[3 + k] = step * rows[k];
+            group.ball =
                 step + kFloatSlack * (std::fabs(qx) + std::fabs(qy) + std::fabs(qz) + point.magnitude + leaf.radius);
+            group.point = uint32_t(i);
             // A leaf's edges a lane group at a time (the builder's leaves fit one).
             for (uint32_t base = 0; base < leaf.count; base += kLeafLanes) {
-                unsigned keep = simd::dispatch<packed_survivors>(&ends[base].a[0], static_cast<const float*>(frame),
-                                                                 ball, tangent, point.half_k, point.strip_margin);
-                if (leaf.count - base < uint32_t(kLeafLanes)) keep &= (1u << (leaf.count - base)) - 1;
-                for (; keep != 0; keep &= keep - 1)
-                    survivors.push_back({leaf.first + base + uint32_t(__builtin_ctz(keep)), uint32_t(i)});
+                group.first = leaf.first + base;
+                group.lanes = std::min(leaf.count - base, uint32_t(kLeafLanes));
+                groups.push_back(group);
             }
         }
+        if (groups.size() >= kGroupBatch || r + 1 == leaves.size()) test_groups();
     }
     // The exact tests of the edges not shown quiet, as the contour scan makes them (each point's in
     // leaf order), with the records, then the faces and end points, asked for ahead of their turn.

@@ -64,8 +64,18 @@ struct LoneSearchScratch {
         uint32_t edge;   ///< leaf edge
         uint32_t point;  ///< the point it is not quiet at
     };
+    /// Up to eight edges of a leaf, to test at one point from their packed end points.
+    struct LaneGroup {
+        float frame[12];  ///< the leaf's origin in the point's frame, one packed step along each axis
+        float ball;       ///< how far an end point may lie from where it decodes to
+        uint32_t first;   ///< its first leaf edge
+        uint32_t lanes;   ///< edges in it
+        uint32_t point;
+    };
     std::vector<NodeVisit> queue;
     std::vector<LeafVisit> leaves;
+    std::vector<LaneGroup> groups;
+    std::vector<uint32_t> group_masks;
     std::vector<Survivor> survivors;  ///< leaf edges left for the exact tests
 };
 
