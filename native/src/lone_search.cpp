@@ -256,9 +256,9 @@ void DualBvh::find_lone_contours(const LonePoint* points, size_t count, bool tan
                                   {node.origin[0][c], node.origin[1][c], node.origin[2][c]}, node.radius[c]});
         }
     }
-    // The leaves' packed end points, those a few leaves ahead asked for while these are tested.
-    // Lane groups are tested a batch at a time (the kernel overlaps their chains of arithmetic),
-    // and each group's survivors kept in order.
+    // Each leaf's edges at each point that reached it are a lane group (or more, past kLeafLanes
+    // edges), tested from their packed end points a batch at a time (the kernel overlaps their
+    // chains of arithmetic); each group's survivors are kept in order.
     std::vector<LoneSearchScratch::LaneGroup>& groups = scratch.groups;
     std::vector<uint32_t>& masks = scratch.group_masks;
     groups.clear();
@@ -273,6 +273,7 @@ void DualBvh::find_lone_contours(const LonePoint* points, size_t count, bool tan
                 survivors.push_back({groups[g].first + uint32_t(__builtin_ctz(keep)), groups[g].point});
         groups.clear();
     };
+    // The leaves' packed end points, those a few leaves ahead asked for while these are grouped.
     for (size_t r = 0; r < leaves.size() && r < kLeavesAhead; ++r)
         prefetch_bytes(&leaf_ends_[leaves[r].first], leaves[r].count * sizeof(PackedEnds));
     for (size_t r = 0; r < leaves.size(); ++r) {
