@@ -161,8 +161,8 @@ def test_edges_within_rounding_of_isolines_the_anchor_line_and_the_horizon():
 
 @pytest.mark.parametrize("resolution", [4096, 8192])
 def test_scattered_points_at_the_finest_resolutions(lone, resolution):
-    """Where the single-precision strip tests round most (t reaches K + 1/2, and a strip is narrowest
-    against the packed end points' rounding): still the brute-force scan's bits."""
+    """Where the lone walk's single-precision strip tests round most (t reaches K + 1/2, where a strip
+    is narrowest against a float's rounding): still the brute-force scan's bits."""
     scene, points, normals = lone
     subset = slice(0, 12)
     fast = scene.integrate(points[subset], normals[subset], outputs=("ao", "bent_normal"), resolution=resolution,
