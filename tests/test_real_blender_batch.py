@@ -49,7 +49,7 @@ def _both(rb_scenes, tmp_path, scene_name, args):
     scene = rb_scenes / f"{scene_name}.blend"
     # Direct light at both ends: the bounce pass takes its albedo from each Blender's own Diffuse
     # Color bake, which Blender 4.3 and bpy 5.0 round differently (2.5e-5 in sh1, over TOLERANCE);
-    # the shard test below bakes bounced light within the one Blender.
+    # bounced light within one Blender is tests/test_farm.py's (shards) and the panel test's (4.3).
     args = [*args, "--bounces", "0"]
     runs = {}
     for end, run in (("real", _real), ("pip", _pip)):
@@ -219,9 +219,16 @@ def test_bad_argument_fails_alike_at_both_ends(rb_scenes, tmp_path):
 def test_shards_merged_in_the_real_blender_equal_its_one_shot_bake(rb_scenes, tmp_path):
     """--shard I/N and merge DIR through ``blender --background ... --python addon/batch.py --``
     (Python 3.13, numpy 2.2): the merged files equal that Blender's one-shot bake bit for bit;
-    an Environment Texture world, so the world-frame path is sharded too."""
+    an Environment Texture world, so the world-frame path is sharded too.
+
+    Direct light only (``--bounces 0``): what this test adds is the real Blender's shards and merge.
+    That bounced light survives sharding bit for bit is tests/test_farm.py's
+    test_image_shards_merged_equal_the_one_shot_bake (and its vertex test, on 1 and 2 threads), and
+    this Blender runs the bounce pass in tests/test_real_blender_panel.py (the cancelled bake starts
+    after its bounce cache). Each of the five processes here would otherwise build the whole scene's
+    bounce cache, most of the test's two minutes."""
     scene = rb_scenes / "suzanne_sunset.blend"
-    args = ["--outputs", "ao,irradiance,sh1", "--size", "64", "--resolution", "16"]
+    args = ["--outputs", "ao,irradiance,sh1", "--size", "64", "--resolution", "16", "--bounces", "0"]
     one = _real(scene, args, tmp_path / "one")
     assert one.returncode == 0, one.stderr[-4000:]
     for index in range(3):
