@@ -19,6 +19,12 @@ set(CMAKE_SYSTEM_PROCESSOR "${SB_ZIG_ARCH}")
 # The minimum OS (or glibc) version rides on the target (zig ignores -mmacosx-version-min), and the
 # CPU is the architecture's baseline, never the build machine's.
 set(CMAKE_CXX_COMPILER "${SB_ZIG}" c++ -target ${SB_ZIG_TARGET} -mcpu=baseline)
+# Naming the target to CMake too makes its compiler identification compile only ("-c --target=...",
+# CMakeDetermineCXXCompiler.cmake) instead of linking a program first: that link built a Debug
+# libc++ for zig's cache that nothing else uses (about two minutes per platform on 2 cores, in every
+# fresh checkout: zig's cache entries are tied to the path of the zig that built them). CMake then
+# also passes --target= with the same value to every compile and link: the same files, byte for byte.
+set(CMAKE_CXX_COMPILER_TARGET "${SB_ZIG_TARGET}")
 set(CMAKE_OSX_DEPLOYMENT_TARGET "")
 # No debug information in what zig links (its libc++ carries some, with the paths of this
 # machine's build folders in it): the files then do not depend on where they were built.
