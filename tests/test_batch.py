@@ -380,10 +380,14 @@ def test_report_json(image_run, scenes):
 
 
 def test_vertex_bake_saves_a_copy_with_the_engines_attributes(scenes, tmp_path):
+    """Direct light only (``--bounces 0``, and bounces=0 in the engine's bake): what this checks is the
+    saved copy and its attributes. Bounced light in vertex bakes, on different thread counts, is
+    tests/test_farm.py's test_vertex_shards_on_different_threads_merged_equal_the_one_shot_bake; the
+    two bounce caches were most of this test's time."""
     out = tmp_path / "out"
     before = hashlib.sha256(scenes["demo"].read_bytes()).hexdigest()
     args = ["--target", "vertex", "--objects", "Torus,Cube", "--outputs", "ao,vector_irradiance", "--resolution", "16",
-            "--threads", "1"]
+            "--threads", "1", "--bounces", "0"]
     result = cli(scenes["demo"], *args, "--out", out)
     assert result.returncode == 0, result.stderr
     assert sorted(p.name for p in out.iterdir()) == ["demo.baked.blend", "report.json"]
@@ -397,7 +401,7 @@ def test_vertex_bake_saves_a_copy_with_the_engines_attributes(scenes, tmp_path):
     found = saved_attributes(out / "demo.baked.blend", ["Torus", "Cube"])
     bpy.ops.wm.open_mainfile(filepath=str(scenes["demo"]), load_ui=False, use_scripts=False)
     engine.bake(bpy.context.scene, BakeSettings(outputs=("ao", "vector_irradiance"), quality="DRAFT",
-                                                target="ATTRIBUTE"), targets=["Torus", "Cube"])
+                                                target="ATTRIBUTE", bounces=0), targets=["Torus", "Cube"])
     expected = read_attributes(["Torus", "Cube"])
     assert len(expected) == 2 * 4
     assert_same_attributes(found, expected)
