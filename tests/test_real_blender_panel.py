@@ -51,7 +51,9 @@ TARGET = "Suzanne"  # demo.blend's selected, active object
 #: this speed however many cores it has; 640 x 640 since neighbouring texels share the core's
 #: search, which made 384 x 384 finish before the screenshot); the rest are the defaults.
 FIRST = {"use_ao": True, "width": 640, "height": 640, "threads": 1}
-#: The second bake, cancelled: long enough to press Esc while it runs.
+#: The second bake, cancelled: long enough to press Esc while it runs. Its default bounces make it
+#: the one bake in Blender 4.3 that runs the bounce pass (its albedo bake and cache) before it is
+#: cancelled: tests/test_real_blender_batch.py's shard test bakes direct light and counts on this.
 SECOND = {"use_irradiance": True, "width": 1024, "height": 1024, "write_exr": True}
 
 INSTALL = """
