@@ -340,7 +340,18 @@ def _import_own_package():
     return importlib.import_module(name + ".batch")
 
 
+def _one_blas_thread() -> None:
+    """One OpenBLAS thread in a bake process, unless the user chose a number.  The bake's numpy
+    work is elementwise or products with 3 x 3 matrices, memory-bound, and batched small
+    solves that call LAPACK once per matrix: OpenBLAS's threads do not speed those up, while they
+    cost a hand-over per call and spin after it on the cores the core's own threads integrate on.
+    OpenBLAS reads the variable once, when numpy loads, so this runs before anything imports
+    numpy (inside Blender numpy is loaded already and this changes nothing)."""
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+
 if __name__ == "__main__":
+    _one_blas_thread()
     if __package__:  # python3 -m addon.batch
         status = main()
     else:            # blender --python addon/batch.py, or python3 addon/batch.py

@@ -986,3 +986,18 @@ def test_real_blender_runs_the_installed_extensions_batch_script(scenes43, tmp_p
     assert "BATCH_MODULES ['bl_ext.user_default.silhouette_bake.batch']" in result.stdout
     pip = cli(scenes43 / "demo.blend", "--objects", "Cube", *SMALL, "--out", tmp_path / "pip")
     assert pip.returncode == 0 and assert_same_images(out, tmp_path / "pip", tolerance=1e-5) == 1
+
+
+def test_a_bake_process_runs_openblas_on_one_thread_unless_told_otherwise(monkeypatch):
+    """``python3 -m addon.batch`` sets OPENBLAS_NUM_THREADS=1 before numpy loads (its imports are
+    the standard library's: numpy reads the variable once, at its own import), and keeps a value
+    the user set."""
+    monkeypatch.delenv("OPENBLAS_NUM_THREADS", raising=False)
+    batch._one_blas_thread()
+    assert os.environ["OPENBLAS_NUM_THREADS"] == "1"
+    monkeypatch.setenv("OPENBLAS_NUM_THREADS", "3")
+    batch._one_blas_thread()
+    assert os.environ["OPENBLAS_NUM_THREADS"] == "3"
+    loaded = subprocess.run([sys.executable, "-c", "import sys, addon.batch; print('numpy' in sys.modules)"],
+                            cwd=ROOT, capture_output=True, text=True, check=True)
+    assert loaded.stdout.strip() == "False"
