@@ -488,7 +488,11 @@ def _prepare(scene, view_layer, depsgraph, settings, targets, sources=None, blen
         exr_directory=bpy.path.abspath(settings.exr_directory) if settings.write_exr else "",
         sources=[ob.name for ob in selection.sources], mapper=mapper, occluder_set=occluder_set,
         atlas_uvs=atlas_uvs, scene_build=scene_build)
-    bounce_cache.attach(prepared, scene, view_layer, occluders)
+    try:
+        bounce_cache.attach(prepared, scene, view_layer, occluders)
+    except BaseException:
+        prepared.close()  # the sources' mapper, the scene building
+        raise
     if settings.adaptive:
         # Its settings and tolerances: the refiners live in the tiles (TargetPoints.refiners,
         # TilePoints.refiner), which compute refines one by one (addon/tile_antialiasing.py).
