@@ -38,7 +38,6 @@ import numpy as np
 from .. import antialiasing, atlas, core, exr, memory, output_files, planning
 from ..outputs import REGISTRY
 from ..results import BakeReport, TargetWork
-from ..scene_build import SceneBuild
 from ..settings import BakeSettings
 from ..streaming import Stream
 from ..tiles import TargetPoints
@@ -405,27 +404,23 @@ PLAN_CHECKS_TRIANGLES = 2_000_000
 
 
 def prepare(context_or_scene=None, settings: BakeSettings | None = None, targets=None,
-            sources=None, blender_images: bool = True, build_scene: bool = True) -> PreparedBake:
+            sources=None, blender_images: bool = True) -> PreparedBake:
     """Step 1 (main thread): copy everything the core needs out of Blender.  The geometry is read
     with the scene at its render settings (modifier render levels, as Cycles bakes), which are
     restored before this returns.  ``blender_images`` False: the bake will write image targets
-    into files only (``PreparedBake.write``), so Blender's images do not count in its memory.
-    ``build_scene``: start the core's scene of the occluders as soon as they are read, on a thread
-    of its own while the rest is prepared (``addon/scene_build.py``; the compute step takes it);
-    False where the bake will not integrate (a farm's merge reads its shards' results)."""
+    into files only (``PreparedBake.write``), so Blender's images do not count in its memory."""
     started = time.perf_counter()
     try:
         core.library_version()  # loads the library
     except core.CoreLibraryError as error:
         raise BakeError(f"the Silhouette Bake core library is not built or cannot be loaded. {error}") from None
     with export.render_evaluation(_scene_of(context_or_scene)):
-        prepared = _prepare(*_resolve(context_or_scene), settings, targets, sources, blender_images, build_scene)
+        prepared = _prepare(*_resolve(context_or_scene), settings, targets, sources, blender_images)
     prepared.seconds["prepare"] = time.perf_counter() - started
     return prepared
 
 
-def _prepare(scene, view_layer, depsgraph, settings, targets, sources=None, blender_images=True,
-             build_scene=True) -> PreparedBake:
+def _prepare(scene, view_layer, depsgraph, settings, targets, sources=None, blender_images=True) -> PreparedBake:
     survey = _survey(scene, view_layer, depsgraph, settings, targets, sources, for_bake=True,
                      blender_images=blender_images)
     settings, the_plan, selection = survey.settings, survey.plan, survey.selection
@@ -449,16 +444,11 @@ def _prepare(scene, view_layer, depsgraph, settings, targets, sources=None, blen
     the_plan.materials = survey.normals.plan_lines() + survey.transparency.plan_lines()
     material_seconds = time.perf_counter() - t0
 
-    # The core's scene needs only the opaque occluders (PreparedBake.occluders): it builds while
-    # the sources and targets are read and checked below.
-    opaque = occluder_set if occluder_set is not None else occluders
-    scene_build = SceneBuild(opaque.vertices, opaque.triangles, settings.threads) if build_scene else None
     left_out = {(d.object_name, d.role): d for d in occluders.defects}
-    mapper = None
+    mapper = (SourceMapper(selection, settings, depsgraph, occluders.precision, left_out, the_plan.warnings)
+              if selection.sources else None)
     works, makers, atlas_uvs = [], [], {}
     try:
-        mapper = (SourceMapper(selection, settings, depsgraph, occluders.precision, left_out, the_plan.warnings)
-                  if selection.sources else None)
         for target in survey.targets:
             work, maker = _target_points(target, settings, depsgraph, mapper, survey, left_out, the_plan.warnings,
                                          atlas_uvs)
@@ -467,8 +457,6 @@ def _prepare(scene, view_layer, depsgraph, settings, targets, sources=None, blen
     except BaseException:
         if mapper is not None:
             mapper.close()
-        if scene_build is not None:
-            scene_build.close()
         raise
     stream = Stream(makers)
     # Expected counts (exact once the tiles are made), and the expected time for them.
@@ -487,11 +475,11 @@ def _prepare(scene, view_layer, depsgraph, settings, targets, sources=None, blen
         lights=list(survey.light_plan.lights) if survey.light_plan is not None else [],
         exr_directory=bpy.path.abspath(settings.exr_directory) if settings.write_exr else "",
         sources=[ob.name for ob in selection.sources], mapper=mapper, occluder_set=occluder_set,
-        atlas_uvs=atlas_uvs, scene_build=scene_build)
+        atlas_uvs=atlas_uvs)
     try:
         bounce_cache.attach(prepared, scene, view_layer, occluders)
     except BaseException:
-        prepared.close()  # the sources' mapper, the scene building
+        prepared.close()  # the sources' mapper
         raise
     if settings.adaptive:
         # Its settings and tolerances: the refiners live in the tiles (TargetPoints.refiners,

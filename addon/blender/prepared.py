@@ -72,9 +72,6 @@ class PreparedBake:
     tile_counts: object = None
     #: The bounced light's solver (``addon/bounce.py``; None: no bounce pass, direct light only).
     bounce: object = field(default=None, repr=False, compare=False)
-    #: The occluders' opaque scene, building since the preparation (``scene_build.SceneBuild``)
-    #: until the first core scene is made from it (None: made when first needed).
-    scene_build: object = field(default=None, repr=False, compare=False)
     _scene: object = None                        # the core's scene while core_scene() is open
     _lift_scene: object = None                   # one made to clear lifts outside core_scene()
 
@@ -170,9 +167,6 @@ class PreparedBake:
                 self._scene = None
 
     def _opaque_scene(self):
-        if self.scene_build is not None:
-            build, self.scene_build = self.scene_build, None
-            return build.take()
         opaque = self.occluders()
         return core.Scene(opaque.vertices, opaque.triangles, threads=self.settings.threads)
 
@@ -599,12 +593,8 @@ class PreparedBake:
         return report
 
     def close(self) -> None:
-        """Free what the tiles needed (the sources' scene, selected to active, a scene built early
-        and never used)."""
+        """Free what the tiles needed (the sources' scene, selected to active)."""
         self._drop_lift_scene()
-        if self.scene_build is not None:
-            self.scene_build.close()
-            self.scene_build = None
         if self.mapper is not None:
             self.mapper.close()
             self.mapper = None

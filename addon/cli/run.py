@@ -49,10 +49,6 @@ class Run:
     """One batch bake: open, choose, bake with the engine, stage, report, commit.  (Imports of
     bpy-side modules happen here, after :func:`_ensure_bpy`.)"""
 
-    #: Whether the bake integrates (so the engine builds the core's scene while it prepares the
-    #: rest: ``engine.prepare(build_scene=...)``); a farm's merge reads its shards' results instead.
-    integrates = True
-
     def __init__(self, options, argv: list[str], signals: Signals, stdout, stderr):
         self.options = options
         self.argv = argv
@@ -197,7 +193,7 @@ class Run:
         blender_images = request.save_blend is not None or bool(self.options.previews)
         try:
             prepared = engine.prepare(request.scene, settings, request.objects, request.sources,
-                                      blender_images=blender_images, build_scene=self.integrates)
+                                      blender_images=blender_images)
             try:
                 for line in prepared.plan.lines():
                     self.say("  " + line)

@@ -225,8 +225,6 @@ class ShardResults:
 class MergeRun(Run):
     """The bake of a request whose core results come from its shards (module docstring)."""
 
-    integrates = False
-
     def __init__(self, options, argv, signals, stdout, stderr):
         self.merge_options = options
         self.merge_argv = argv
