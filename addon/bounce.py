@@ -179,7 +179,7 @@ class SurfaceCache:
         field = total / np.maximum(uses, 1.0)[:, None]
         if self.hidden is None or not self.hidden.any():
             return field
-        return grid.mean_of_visible(self.patch_vertices, self.vertex_count, values, self.hidden, field)
+        return grid.mean_of_visible(self.patch_vertices, self.vertex_count, values, self.hidden, field, uses)
 
     def beside_hidden(self) -> np.ndarray:
         """(C,) bool: the patches with a grid vertex where :attr:`hidden` and visible patch sides
@@ -450,8 +450,10 @@ class BounceSolver:
         (``addon/bounce_interpolation.py``) where they are denser than the cubes."""
         self.stats.cache_rays = self.cache_rays
         self.stats.gather_rays = self.gather_rays
-        if points.stratum is not None and rays_per_point(self.gather_rays, points.strata) < self.gather_rays:
-            self.stats.footprint_rays = rays_per_point(self.gather_rays, points.strata)
+        if points.stratum is not None:
+            footprint_rays = rays_per_point(self.gather_rays, points.strata)
+            if footprint_rays < self.gather_rays:
+                self.stats.footprint_rays = footprint_rays
         wanted = [o for o in BOUNCED_OUTPUTS if o in results]
         if not wanted or not len(points):
             return results

@@ -117,13 +117,13 @@ def sums_at_vertices(cell_vertices: np.ndarray, vertex_count: int, values: np.nd
 
 
 def mean_of_visible(cell_vertices: np.ndarray, vertex_count: int, values: np.ndarray, hidden: np.ndarray,
-                    field: np.ndarray) -> np.ndarray:
-    """``field`` (the mean of ``values`` at each vertex side, :func:`sums_at_vertices`) with, where
-    ``hidden`` (2C,) cell sides (shut inside a solid) and visible ones meet, the mean of the visible
-    ones alone: the dark sides inside a solid would darken the visible surface beside it."""
+                    field: np.ndarray, count: np.ndarray) -> np.ndarray:
+    """``field`` (the mean of ``values`` at each vertex side, from :func:`sums_at_vertices`, whose
+    ``count`` of cell sides it takes too) with, where ``hidden`` (2C,) cell sides (shut inside a
+    solid) and visible ones meet, the mean of the visible ones alone: the dark sides inside a solid
+    would darken the visible surface beside it."""
     shown_total, shown = sums_at_vertices(cell_vertices, vertex_count, values, ~hidden)
-    _, shut = sums_at_vertices(cell_vertices, vertex_count, keep=hidden)
-    mixed = (shown > 0) & (shut > 0)
+    mixed = (shown > 0) & (shown < count)  # some sides visible, the rest (count - shown) hidden
     field[mixed] = shown_total[mixed] / shown[mixed, None]
     return field
 

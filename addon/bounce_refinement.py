@@ -77,11 +77,11 @@ class Refinement:
         2 * child + side) over the fine cells around it, 0 for cells not refined; where some of a
         vertex's children are ``hidden`` (2K,) bool, shut inside a solid, and some not, the mean
         of those that are not (as ``SurfaceCache.smooth``)."""
-        total, _ = grid.sums_at_vertices(self.child_vertices, self.vertex_count, delta)
+        total, children = grid.sums_at_vertices(self.child_vertices, self.vertex_count, delta)
         field = total / np.maximum(np.repeat(self.uses, 2), 1.0)[:, None]
         if hidden is None or not hidden.any():
             return field
-        return grid.mean_of_visible(self.child_vertices, self.vertex_count, delta, hidden, field)
+        return grid.mean_of_visible(self.child_vertices, self.vertex_count, delta, hidden, field, children)
 
     def correction(self, triangle: np.ndarray, barycentric: np.ndarray, back: np.ndarray,
                    field: np.ndarray) -> np.ndarray:
