@@ -323,7 +323,10 @@ class Scene:
         `contour_search` is "bvh" or "brute_force" (every edge tested; for benchmarks and tests).
         With `return_stats`, the result also has "stats": per-point work counters (dict of arrays)
         of the first pass (the bounded one, when there are two); "moved_off_face" is 0 for a point
-        off the surface, 1 for one moved off its face(s), 2 for one where two surfaces meet.
+        off the surface, 1 for one moved off its face(s), 2 for one where two surfaces meet. The
+        search's counters (nodes_visited, edges_tested, cluster_points, edges_projected) follow how
+        the call's points were cut into clusters, which depends on the call's size and thread count;
+        the outputs and the contour-edge counts do not.
 
         `lights`: None or a sequence of lamps of :mod:`addon.lights` (Sun, PointLight, SpotLight,
         AreaLight, EmissivePolygon); their light adds to irradiance, vector irradiance and SH (not
