@@ -60,12 +60,13 @@ DualBvh::DualBvh(const Mesh& mesh, std::vector<DualEdge> edges, ThreadPool& pool
 
 
     leaf_edges_.resize(count);
+    leaf_source_.resize(count);
     pool.parallel_for(0, int64_t(count), kBuildBlock, [&](int64_t begin, int64_t end, int) {
         for (int64_t i = begin; i < end; ++i) {
             const DualEdge& e = edges[order[size_t(i)]];
             // Note: a dual edge's faces run opposite ways along it (mesh.cpp), so sigma2 = -sigma1.
-            leaf_edges_[size_t(i)] = {e.edge, {mesh.edges[e.edge][0], mesh.edges[e.edge][1]},
-                                      e.f1.face | (e.f1.sigma < 0 ? kNegativeSigma : 0u), e.f2.face};
+            leaf_edges_[size_t(i)] = {e.f1.face | (e.f1.sigma < 0 ? kNegativeSigma : 0u), e.f2.face};
+            leaf_source_[size_t(i)] = e.edge;
         }
     });
     order = std::vector<uint32_t>();
@@ -85,10 +86,14 @@ DualBvh::DualBvh(const Mesh& mesh, std::vector<DualEdge> edges, ThreadPool& pool
     }
 
     // Bounds of binary node b in slot `slot` of a 4-wide node.
+    // (The mesh's edges are still numbered as build_mesh made them.)
+    auto vertices_of = [&](uint32_t leaf_edge) -> const std::array<uint32_t, 2>& {
+        return mesh.edges[leaf_source_[leaf_edge]];
+    };
     auto fill_child = [&](Node4& node, int slot, uint32_t b) {
         Box<3> primal;
         for (uint32_t i = first[b]; i < last[b]; ++i)
-            for (uint32_t v : leaf_edges_[i].vertex) primal.extend_point(mesh.positions[v]);
+            for (uint32_t v : vertices_of(i)) primal.extend_point(mesh.positions[v]);
         for (int k = 0; k < 3; ++k) node.origin[k][slot] = float(primal.center(k));
         const Vec3 o = {node.origin[0][slot], node.origin[1][slot], node.origin[2][slot]};
         Box<4> local;
@@ -98,7 +103,7 @@ DualBvh::DualBvh(const Mesh& mesh, std::vector<DualEdge> edges, ThreadPool& pool
             const double sigma = double(e.sigma1());  // = -sigma2
             for (const Vec4& d : {sigma * mesh.planes[e.face1()], sigma * mesh.planes[e.face2]})
                 local.extend_point(Vec4{d.x, d.y, d.z, d.w + d.x * o.x + d.y * o.y + d.z * o.z});
-            for (uint32_t v : e.vertex) radius = std::fmax(radius, length(mesh.positions[v] - o));
+            for (uint32_t v : vertices_of(i)) radius = std::fmax(radius, length(mesh.positions[v] - o));
         }
         node.radius[slot] = round_up_to_float(radius * (1 + 1e-12));
         double scale = 0;
@@ -220,7 +225,7 @@ inline void DualBvh::test_leaf_edge(uint32_t leaf_edge, Vec3 p, Vec3 normal, Hal
     const LeafEdge& e = leaf_edges_[leaf_edge];
     const int change = leaf_change(e, p);
     if (change == 0) return;
-    if (filter == HalfSpaceFilter::Exact && edge_below(e.edge, p, normal)) return;
+    if (filter == HalfSpaceFilter::Exact && edge_below(leaf_edge, p, normal)) return;
     out.push_back(leaf_contour(leaf_edge, change));
 }
 
@@ -464,21 +469,21 @@ void DualBvh::search_candidates(const PointBox& box, ContourCandidates& out, Con
     }
     // The leaves' edges, with the loads of those a few leaves ahead asked for while these are tested.
     constexpr size_t kPrefetchAhead = 8;
-    for (size_t r = 0; r < leaves.size() && r < kPrefetchAhead; ++r)
-        prefetch_range(&leaf_edges_[leaves[r].first], leaves[r].count * sizeof(LeafEdge));
+    auto prefetch_leaf = [&](const LeafRun& leaf) {
+        prefetch_range(&leaf_edges_[leaf.first], leaf.count * sizeof(LeafEdge));
+        prefetch_range(&mesh_.edges[leaf.first], leaf.count * sizeof(mesh_.edges[0]));
+    };
+    for (size_t r = 0; r < leaves.size() && r < kPrefetchAhead; ++r) prefetch_leaf(leaves[r]);
     for (size_t r = 0; r < leaves.size(); ++r) {
-        if (r + kPrefetchAhead < leaves.size()) {
-            const LeafRun& ahead = leaves[r + kPrefetchAhead];
-            prefetch_range(&leaf_edges_[ahead.first], ahead.count * sizeof(LeafEdge));
-        }
+        if (r + kPrefetchAhead < leaves.size()) prefetch_leaf(leaves[r + kPrefetchAhead]);
         // Half as far ahead (their edges have arrived by now), the faces' planes and the end points
         // (most edges a cluster's walk reaches are candidates, which need them).
         if (r + kPrefetchAhead / 2 < leaves.size()) {
             const LeafRun& ahead = leaves[r + kPrefetchAhead / 2];
             for (uint32_t e = ahead.first; e < ahead.first + ahead.count; ++e) {
                 prefetch_edge_data(leaf_edges_[e]);
-                prefetch(&mesh_.positions[leaf_edges_[e].vertex[0]]);
-                prefetch(&mesh_.positions[leaf_edges_[e].vertex[1]]);
+                prefetch(&mesh_.positions[leaf_vertices(e)[0]]);
+                prefetch(&mesh_.positions[leaf_vertices(e)[1]]);
             }
         }
         const LeafRun run = leaves[r];
@@ -492,7 +497,7 @@ void DualBvh::search_candidates(const PointBox& box, ContourCandidates& out, Con
             if (!unresolved && change == 0) continue;
             // Wholly below every point's horizon, or out of every point's reach: no point of the
             // box sees any of it.
-            const Vec3 a = mesh_.positions[e.vertex[0]], b = mesh_.positions[e.vertex[1]];
+            const Vec3 a = mesh_.positions[leaf_vertices(i)[0]], b = mesh_.positions[leaf_vertices(i)[1]];
             if (cull && below_every_plane(box, below_reach, a) && below_every_plane(box, below_reach, b)) continue;
             if (bounded && !segment_meets_ball(a, b, box.centre, ball_radius * (1 + 1e-9))) continue;
             if (unresolved) out.records.push_back(leaf_record(i));
@@ -595,21 +600,31 @@ std::vector<uint32_t> DualBvh::face_order() const {
 
 std::vector<uint32_t> DualBvh::vertex_order() const {
     return order_of_first_naming(mesh_.positions.size(), [&](auto&& name) {
-        for (const LeafEdge& e : leaf_edges_) {
-            name(e.vertex[0]);
-            name(e.vertex[1]);
+        for (uint32_t i = 0; i < leaf_edges_.size(); ++i) {
+            name(leaf_vertices(i)[0]);
+            name(leaf_vertices(i)[1]);
         }
     });
 }
 
-void DualBvh::renumber(const std::vector<uint32_t>& new_face, const std::vector<uint32_t>& new_vertex,
-                       ThreadPool& pool) {
+std::vector<uint32_t> DualBvh::take_edge_order(ThreadPool& pool) {
+    // Every edge of the mesh is a leaf edge or a special edge, once (build_mesh).
+    const size_t leaf_count = leaf_source_.size();
+    std::vector<uint32_t> new_edge(mesh_.edges.size());
+    pool.parallel_for(0, int64_t(leaf_count), kBuildBlock, [&](int64_t begin, int64_t end, int) {
+        for (int64_t i = begin; i < end; ++i) new_edge[leaf_source_[size_t(i)]] = uint32_t(i);
+    });
+    for (size_t s = 0; s < mesh_.special_edges.size(); ++s) new_edge[mesh_.special_edges[s]] = uint32_t(leaf_count + s);
+    leaf_source_ = std::vector<uint32_t>();
+    return new_edge;
+}
+
+void DualBvh::renumber(const std::vector<uint32_t>& new_face, ThreadPool& pool) {
     pool.parallel_for(0, int64_t(leaf_edges_.size()), kBuildBlock, [&](int64_t begin, int64_t end, int) {
         for (int64_t i = begin; i < end; ++i) {
             LeafEdge& e = leaf_edges_[size_t(i)];
             e.face1_and_sign = new_face[e.face1()] | (e.face1_and_sign & kNegativeSigma);
             e.face2 = new_face[e.face2];
-            for (uint32_t& v : e.vertex) v = new_vertex[v];
         }
     });
 }
@@ -620,8 +635,7 @@ int DualBvh::special_change(uint32_t index, Vec3 p) const {
 }
 
 ContourEdge DualBvh::leaf_contour(uint32_t leaf_edge, int change) const {
-    const LeafEdge& e = leaf_edges_[leaf_edge];
-    return {e.edge, change, mesh_.positions[e.vertex[0]], mesh_.positions[e.vertex[1]]};
+    return contour(leaf_edge, change);  // leaf edge i is the mesh's edge i
 }
 
 UnresolvedEdge DualBvh::leaf_record(uint32_t leaf_edge) const {
@@ -635,13 +649,14 @@ void DualBvh::find_contours_brute_force(Vec3 p, Vec3 normal, HalfSpaceFilter fil
     // Every edge, with depth_change() of mesh.h on its faces: nothing of the tree but the list of
     // edges. Edge by edge, the half-space filter is exact for both filter levels (there are no
     // nodes to cull).
-    for (const LeafEdge& e : leaf_edges_) {
+    for (uint32_t i = 0; i < leaf_edges_.size(); ++i) {
+        const LeafEdge& e = leaf_edges_[i];
         ++stats.edges_tested;
         const EdgeFace faces[2] = {{e.face1(), e.sigma1()}, {e.face2, -e.sigma1()}};
         const int change = depth_change(mesh_.planes, faces, 2, p);
         if (change == 0) continue;
-        if (filter != HalfSpaceFilter::None && edge_below(e.edge, p, normal)) continue;
-        out.push_back(contour(e.edge, change));
+        if (filter != HalfSpaceFilter::None && edge_below(i, p, normal)) continue;
+        out.push_back(contour(i, change));
     }
 }
 

@@ -6,6 +6,7 @@
 /// on the node (which keeps them thin), and a primal bounding sphere, so whole nodes below the
 /// tangent plane of p are skipped (the visible half-space filter).
 
+#include <array>
 #include <cmath>
 #include <cstdint>
 #include <vector>
@@ -127,9 +128,16 @@ inline void ensure_arrays(ContourCandidates& candidates) {
 class DualBvh {
 public:
     /// Builds the tree over `edges`, the mesh's manifold edges (Mesh::dual_edges, handed over: the
-    /// tree keeps them in its own form), on the threads of `pool`; the tree does not depend on their
-    /// number. The mesh must outlive this object.
+    /// tree keeps their faces in its own form), on the threads of `pool`; the tree does not depend on
+    /// their number. The mesh must outlive this object, and take on take_edge_order() before any
+    /// other call.
     DualBvh(const Mesh& mesh, std::vector<DualEdge> edges, ThreadPool& pool);
+
+    /// The new index of each of the mesh's edges when they are numbered as the leaves hold them:
+    /// leaf edge i becomes edge i, the special edges follow in their order. The mesh must take it on
+    /// (renumber_edges in mesh.h) before any search: the tree reads a leaf edge's end points from
+    /// Mesh::edges by its leaf index, and keeps no other record of them. Once, after construction.
+    std::vector<uint32_t> take_edge_order(ThreadPool& pool);
 
     /// Appends every contour edge of p (normalised coordinates): the manifold ones from the tree and
     /// the always-tested ones. `normal` is the half-space normal (unit length) unless filter is None.
@@ -172,12 +180,14 @@ public:
     /// Numberings of the mesh's faces and vertices in the order the tree's leaves first name them
     /// (the new index of each), so that a search reads the planes and end points of neighbouring
     /// edges from neighbouring memory; those of no manifold edge follow in their order.
+    /// vertex_order() reads the edges' end points: only once the mesh has taken on take_edge_order().
     std::vector<uint32_t> face_order() const;
     std::vector<uint32_t> vertex_order() const;
 
-    /// Takes on a renumbering of the mesh's faces and vertices (the new index of each old one)
-    /// that the mesh has taken on too (renumber_mesh in mesh.h), in blocks on `pool`.
-    void renumber(const std::vector<uint32_t>& new_face, const std::vector<uint32_t>& new_vertex, ThreadPool& pool);
+    /// Takes on a renumbering of the mesh's faces (the new index of each old one) that the mesh has
+    /// taken on too (renumber_mesh in mesh.h, which also renumbers the vertices the tree reads
+    /// through Mesh::edges), in blocks on `pool`.
+    void renumber(const std::vector<uint32_t>& new_face, ThreadPool& pool);
 
     /// Number of (4-wide) tree nodes.
     size_t node_count() const { return nodes_.size(); }
@@ -211,13 +221,11 @@ private:
 
     const Mesh& mesh_;
     std::vector<Node4> nodes_;
-    // A manifold edge as the tree holds it, in leaf order: the edge, its canonical end points
-    // (Mesh::positions) and its two faces (Mesh::planes, numbered in space so that neighbouring
-    // edges' planes lie together), the first face's orientation along the edge in bit 31 (set:
-    // sigma1 = -1; the second face runs the other way, sigma2 = -sigma1).
+    // A manifold edge as the tree holds it, in leaf order (leaf edge i is Mesh::edges[i], which
+    // holds its canonical end points): its two faces (Mesh::planes, numbered in space so that
+    // neighbouring edges' planes lie together), the first face's orientation along the edge in bit
+    // 31 (set: sigma1 = -1; the second face runs the other way, sigma2 = -sigma1).
     struct LeafEdge {
-        uint32_t edge;
-        uint32_t vertex[2];
         uint32_t face1_and_sign;
         uint32_t face2;
 
@@ -226,6 +234,12 @@ private:
     };
     static constexpr uint32_t kNegativeSigma = 0x80000000u;
     std::vector<LeafEdge> leaf_edges_;
+    // Until take_edge_order(): the mesh's index of each leaf edge (as build_mesh numbered them).
+    std::vector<uint32_t> leaf_source_;
+
+    // Canonical end points of leaf edge `leaf_edge` (Mesh::positions), once the mesh's edges are
+    // numbered in leaf order.
+    const std::array<uint32_t, 2>& leaf_vertices(uint32_t leaf_edge) const { return mesh_.edges[leaf_edge]; }
 
     // Asks for the planes of a leaf edge's faces (no effect on results).
     void prefetch_edge_data(const LeafEdge& e) const {

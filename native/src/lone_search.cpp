@@ -168,22 +168,21 @@ void DualBvh::find_lone_contours(const LonePoint* points, size_t count, bool tan
         }
     }
     // The leaves' edges, with those a few leaves ahead asked for while these are tested.
-    for (size_t r = 0; r < leaves.size() && r < kLeavesAhead; ++r)
-        prefetch_bytes(&leaf_edges_[leaves[r].first], leaves[r].count * sizeof(LeafEdge));
+    auto prefetch_leaf = [&](const LoneSearchScratch::LeafVisit& leaf) {
+        prefetch_bytes(&leaf_edges_[leaf.first], leaf.count * sizeof(LeafEdge));
+        prefetch_bytes(&mesh_.edges[leaf.first], leaf.count * sizeof(mesh_.edges[0]));
+    };
+    for (size_t r = 0; r < leaves.size() && r < kLeavesAhead; ++r) prefetch_leaf(leaves[r]);
     for (size_t r = 0; r < leaves.size(); ++r) {
-        if (r + kLeavesAhead < leaves.size()) {
-            const LoneSearchScratch::LeafVisit& ahead = leaves[r + kLeavesAhead];
-            prefetch_bytes(&leaf_edges_[ahead.first], ahead.count * sizeof(LeafEdge));
-        }
+        if (r + kLeavesAhead < leaves.size()) prefetch_leaf(leaves[r + kLeavesAhead]);
         // Half as far ahead (their edges have arrived by now), the faces' planes and end points
         // (a leaf a lone point reaches holds mostly its contour edges, whose ends it projects).
         if (r + kLeavesAhead / 2 < leaves.size()) {
             const LoneSearchScratch::LeafVisit& ahead = leaves[r + kLeavesAhead / 2];
             for (uint32_t e = ahead.first; e < ahead.first + ahead.count; ++e) {
-                const LeafEdge& edge = leaf_edges_[e];
-                prefetch_edge_data(edge);
-                prefetch_bytes(&mesh_.positions[edge.vertex[0]], sizeof(Vec3));
-                prefetch_bytes(&mesh_.positions[edge.vertex[1]], sizeof(Vec3));
+                prefetch_edge_data(leaf_edges_[e]);
+                prefetch_bytes(&mesh_.positions[leaf_vertices(e)[0]], sizeof(Vec3));
+                prefetch_bytes(&mesh_.positions[leaf_vertices(e)[1]], sizeof(Vec3));
             }
         }
         const LoneSearchScratch::LeafVisit leaf = leaves[r];
@@ -195,8 +194,8 @@ void DualBvh::find_lone_contours(const LonePoint* points, size_t count, bool tan
                 const LeafEdge& edge = leaf_edges_[e];
                 const int change = leaf_change(edge, lone.p);
                 if (change == 0) continue;
-                const Vec3 a = lone.frame.to_local(mesh_.positions[edge.vertex[0]] - lone.p);
-                const Vec3 b = lone.frame.to_local(mesh_.positions[edge.vertex[1]] - lone.p);
+                const Vec3 a = lone.frame.to_local(mesh_.positions[leaf_vertices(e)[0]] - lone.p);
+                const Vec3 b = lone.frame.to_local(mesh_.positions[leaf_vertices(e)[1]] - lone.p);
                 if (projected_edge_is_quiet(a, b, tangent, half_k)) continue;
                 out[i].push_back(leaf_contour(e, change));
             }

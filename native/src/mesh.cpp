@@ -112,6 +112,11 @@ void renumber_mesh(Mesh& mesh, const std::vector<uint32_t>& new_face, const std:
     });
 }
 
+void renumber_edges(Mesh& mesh, const std::vector<uint32_t>& new_edge) {
+    permute_in_place(mesh.edges, new_edge);
+    for (uint32_t& edge : mesh.special_edges) edge = new_edge[edge];
+}
+
 bool build_mesh(const double* vertices, int64_t vertex_count, const int64_t* triangles,
                 int64_t triangle_count, Mesh& mesh, std::string& error, ThreadPool& pool) {
     mesh = Mesh{};

@@ -82,8 +82,10 @@ struct Mesh {
     std::vector<uint32_t> face_input_index;      ///< kept face -> input triangle index
     std::vector<Vec4> planes;                    ///< unit-normal plane of each kept face (its winding)
     double max_plane_error = 0.0;                ///< largest plane_error() of the kept faces
-    std::vector<std::array<uint32_t, 2>> edges;  ///< canonical end points (lower, higher welded index as
-                                                 ///< build_mesh numbered them)
+    /// Canonical end points of every edge (lower, higher welded index as build_mesh numbered them).
+    /// Scene numbers the edges as its dual BVH's leaves hold them (renumber_edges): leaf edge i is
+    /// edge i, and the special edges follow in their order, so the tree keeps no copy of them.
+    std::vector<std::array<uint32_t, 2>> edges;
 
     std::vector<DualEdge> dual_edges;            ///< manifold, consistently wound edges (until the dual BVH takes them)
     std::vector<uint32_t> special_edges;         ///< boundary, non-manifold and mis-wound edges
@@ -102,6 +104,12 @@ struct Mesh {
 /// arrays are renumbered side by side on `pool`, each as one thread would.
 void renumber_mesh(Mesh& mesh, const std::vector<uint32_t>& new_face, const std::vector<uint32_t>& new_vertex,
                    ThreadPool& pool);
+
+/// Renumbers the edges: edge e becomes new_edge[e] (a permutation), in Mesh::edges (in place: a
+/// copy would set the scene's peak memory) and Mesh::special_edges. Each edge keeps its end points
+/// in their order (so its orientation, and every sign derived from it). One thread: Scene runs it
+/// beside other work.
+void renumber_edges(Mesh& mesh, const std::vector<uint32_t>& new_edge);
 
 /// Builds the mesh from world-space vertices (n x 3) and triangles (m x 3, indices into vertices).
 /// Returns false with a message when the input is unusable (indices out of range, non-finite).
