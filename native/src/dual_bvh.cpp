@@ -61,6 +61,7 @@ DualBvh::DualBvh(const Mesh& mesh, std::vector<DualEdge> edges, ThreadPool& pool
 
     leaf_edges_.resize(count);
     leaf_source_.resize(count);
+    leaf_ends_.resize(count + kEndPadding);  // the packed test reads whole lanes past a leaf's end
     pool.parallel_for(0, int64_t(count), kBuildBlock, [&](int64_t begin, int64_t end, int) {
         for (int64_t i = begin; i < end; ++i) {
             const DualEdge& e = edges[order[size_t(i)]];
@@ -106,6 +107,7 @@ DualBvh::DualBvh(const Mesh& mesh, std::vector<DualEdge> edges, ThreadPool& pool
             for (uint32_t v : vertices_of(i)) radius = std::fmax(radius, length(mesh.positions[v] - o));
         }
         node.radius[slot] = round_up_to_float(radius * (1 + 1e-12));
+        if (binary[b].is_leaf()) pack_leaf_ends(first[b], last[b], o, node.radius[slot]);
         double scale = 0;
         for (int k = 0; k < 4; ++k) {
             node.center[k][slot] = float(local.center(k));
@@ -194,6 +196,21 @@ DualBvh::DualBvh(const Mesh& mesh, std::vector<DualEdge> edges, ThreadPool& pool
             if (slot_binary[node][size_t(slot)] != kEmpty) fill_child(nodes_[node], slot, slot_binary[node][size_t(slot)]);
         }
     });
+}
+
+void DualBvh::pack_leaf_ends(uint32_t first, uint32_t last, Vec3 origin, float radius) {
+    // Steps per unit offset; |x - origin| <= radius, so every step count lies in [-127, 127].
+    const double steps = radius > 0.0f ? double(kEndStep) / double(radius) : 0.0;
+    auto pack = [&](uint32_t vertex, int8_t* out) {
+        const Vec3 offset = mesh_.positions[vertex] - origin;
+        for (int k = 0; k < 3; ++k) out[k] = int8_t(std::lround(min_of(127.0, max_of(-127.0, offset[k] * steps))));
+    };
+    for (uint32_t i = first; i < last; ++i) {
+        // (During construction: the mesh's edges are still numbered as build_mesh made them.)
+        const std::array<uint32_t, 2>& ends = mesh_.edges[leaf_source_[i]];
+        pack(ends[0], leaf_ends_[i].a);
+        pack(ends[1], leaf_ends_[i].b);
+    }
 }
 
 bool DualBvh::edge_below(uint32_t edge, Vec3 p, Vec3 n) const {

@@ -216,6 +216,8 @@ private:
     // The record a search hands on for leaf edge `leaf_edge` (its depth change unset).
     UnresolvedEdge leaf_record(uint32_t leaf_edge) const;
     void search_candidates(const PointBox& box, ContourCandidates& out, ContourSearchStats& stats) const;
+    // Fills leaf_ends_ for leaf edges [first, last) of a leaf with this origin and radius.
+    void pack_leaf_ends(uint32_t first, uint32_t last, Vec3 origin, float radius);
     struct PacketPoint;
     unsigned lone_children(const Node4& node, const PacketPoint& point) const;
 
@@ -234,6 +236,16 @@ private:
     };
     static constexpr uint32_t kNegativeSigma = 0x80000000u;
     std::vector<LeafEdge> leaf_edges_;
+    // The end points of each leaf edge (in leaf order) relative to its leaf's origin, in steps of
+    // the leaf's radius / kEndStep rounded to nearest: each lies within sqrt(3) / 2 steps of where
+    // it decodes to. 6 bytes per edge that a lone point's leaf loop reads in order, to leave out
+    // the edges that are quiet at the point without loading their faces and end points.
+    struct PackedEnds {
+        int8_t a[3], b[3];
+    };
+    static constexpr float kEndStep = 127.0f;
+    static constexpr size_t kEndPadding = 8;  // unused entries after the last, for lanes past a leaf (kLeafLanes)
+    std::vector<PackedEnds> leaf_ends_;
     // Until take_edge_order(): the mesh's index of each leaf edge (as build_mesh numbered them).
     std::vector<uint32_t> leaf_source_;
 

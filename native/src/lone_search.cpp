@@ -4,6 +4,7 @@
 #include <cmath>
 
 #include "dual_bvh.h"
+#include "simd.h"
 
 namespace sb {
 namespace {
@@ -29,10 +30,102 @@ inline void prefetch_bytes(const void* address, size_t bytes) {
 #endif
 }
 
+// Float rounding of t = (u + 1) K / 2 + 1/2 itself grows with K (t reaches K + 1/2): a few ulps of
+// it, in strips, per unit of K / 2 (about 1e-3 strips at K = 8192).
+constexpr float kStripRounding = 4e-6f;
+
+// Whether a ball (centre c in the point's frame, radius > 0) lies off the plane y = 0, and the
+// range [t_lo, t_hi] of t = (u + 1) K / 2 + 1/2 over it, widened by the margins; both are > 0, so
+// truncation floors them.
+struct BallStrips {
+    bool off_anchor;
+    float t_lo, t_hi;
+};
+inline BallStrips ball_strips(float cx, float cy, float cz, float radius, float half_k, float margin) {
+    const float acy = std::fabs(cy), acz = std::fabs(cz);
+    const float side_least = std::max(acy - radius, 0.0f) + std::max(acz - radius, 0.0f);
+    const float side_most = acy + acz + 2.0f * radius;
+    const float hx = cx + radius, lx = cx - radius;
+    // u is largest at x = hx with the least |y| + |z| when hx > 0, the most otherwise (and the
+    // reverse for the smallest at lx); both denominators are positive, as radius is.
+    const float top = std::fabs(hx) + (hx > 0.0f ? side_least : side_most);
+    const float bottom = std::fabs(lx) + (lx < 0.0f ? side_least : side_most);
+    return {acy > radius, (lx / bottom + 1.0f) * half_k + (0.5f - margin), (hx / top + 1.0f) * half_k + (0.5f + margin)};
+}
+
+// Whether the leaf edge from a to b (its packed end points decoded into the point's frame, each
+// within `ball` of the true end point) adds nothing to the sweep, shown with room for the
+// double-precision test's margins: then projected_edge_is_quiet() holds for it too (the same
+// conditions, each met with the margin of the node test). Branch free.
+//
+// Over a ball of radius r about x (|x|_1 = L > sqrt(3) r), u = x_1 / |x|_1 moves by at most
+// (1 + sqrt(3)) r / (L - sqrt(3) r), as |delta|_1 <= sqrt(3) |delta|.
+inline bool packed_edge_is_quiet(const float a[3], const float b[3], float ball, bool tangent, float half_k,
+                                 float margin) {
+    const bool below = tangent & (a[2] < -ball) & (b[2] < -ball);  // wholly below the horizon
+    const bool one_side = ((a[1] > ball) & (b[1] > ball)) | ((a[1] < -ball) & (b[1] < -ball));
+    const bool one_half = ((a[2] > ball) & (b[2] > ball)) | (!tangent & (a[2] < -ball) & (b[2] < -ball));
+    const float spread = 1.7321f * ball;
+    const float la = std::fabs(a[0]) + std::fabs(a[1]) + std::fabs(a[2]);
+    const float lb = std::fabs(b[0]) + std::fabs(b[1]) + std::fabs(b[2]);
+    // Positive denominators: where L - sqrt(3) r < r the width is clamped to 2.73, more than u's
+    // whole range [-1, 1], so such an end shows nothing quiet (and la, lb > 0 wherever one_side
+    // holds, as |y| > ball there).
+    const float da = std::max(la - spread, ball), db = std::max(lb - spread, ball);
+    const float ua = a[0] / la, ub = b[0] / lb;
+    const float wa = 2.7321f * ball / da, wb = 2.7321f * ball / db;
+    const float lo = (std::min(ua - wa, ub - wb) + 1.0f) * half_k + (0.5f - margin);
+    const float hi = (std::max(ua + wa, ub + wb) + 1.0f) * half_k + (0.5f + margin);
+    return below | (one_side & one_half & (int(std::max(lo, 0.0f)) == int(hi)));
+}
+
+// Lanes of the packed test (the builder's leaves hold at most 6 edges; larger ones take several groups).
+constexpr int kLeafLanes = 8;
+
+// Which of a leaf's edges (kLeafLanes packed end points, those past its count ignored) are not
+// shown quiet: bit e set for edge e. `frame` holds the leaf's origin in the point's frame (3) and
+// one packed step along each axis there (9).
+SB_INLINE
+unsigned packed_survivors(const int8_t* __restrict packed, const float* __restrict frame, float ball, bool tangent,
+                          float half_k, float margin) {
+    float ends[6][kLeafLanes];
+    for (int e = 0; e < kLeafLanes; ++e)
+        for (int k = 0; k < 6; ++k) ends[k][e] = float(packed[6 * e + k]);
+    int keep[kLeafLanes];
+    for (int e = 0; e < kLeafLanes; ++e) {
+        float a[3], b[3];
+        for (int k = 0; k < 3; ++k) {
+            a[k] = frame[k] + frame[3 + 3 * k] * ends[0][e] + frame[4 + 3 * k] * ends[1][e] + frame[5 + 3 * k] * ends[2][e];
+            b[k] = frame[k] + frame[3 + 3 * k] * ends[3][e] + frame[4 + 3 * k] * ends[4][e] + frame[5 + 3 * k] * ends[5][e];
+        }
+        keep[e] = !packed_edge_is_quiet(a, b, ball, tangent, half_k, margin);
+    }
+    unsigned mask = 0;
+    for (int e = 0; e < kLeafLanes; ++e) mask |= unsigned(keep[e]) << e;
+    return mask;
+}
+
+// packed_survivors() of each of `count` lane groups (its lanes past the group's edges cleared).
+SB_INLINE
+void packed_survivors_of_groups(size_t count, const LoneSearchScratch::LaneGroup* __restrict groups,
+                                const int8_t* __restrict packed, bool tangent, float half_k, float margin,
+                                uint32_t* __restrict masks) {
+    for (size_t g = 0; g < count; ++g) {
+        const LoneSearchScratch::LaneGroup& group = groups[g];
+        const unsigned keep =
+            packed_survivors(packed + 6 * size_t(group.first), group.frame, group.ball, tangent, half_k, margin);
+        masks[g] = group.lanes < uint32_t(kLeafLanes) ? keep & ((1u << group.lanes) - 1) : keep;
+    }
+}
+
+// Lane groups tested in one call (a few cache lines of frames, their leaves' ends recently asked for).
+constexpr size_t kGroupBatch = 32;
+
 // Nodes asked for this many visits ahead of their turn in the breadth-first queue, and leaves' edges
 // this many leaves ahead.
 constexpr size_t kNodesAhead = 16;
 constexpr size_t kLeavesAhead = 8;
+constexpr size_t kSurvivorsAhead = 16;
 
 }  // namespace
 
@@ -62,6 +155,7 @@ struct DualBvh::PacketPoint {
     float ball;      // max_distance rounded up (infinite: no test)
     float rows[9];   // the frame's rows
     float half_k;
+    float strip_margin;  // of the float strip tests, in strips
 };
 
 unsigned DualBvh::lone_children(const Node4& node, const PacketPoint& point) const {
@@ -92,18 +186,8 @@ unsigned DualBvh::lone_children(const Node4& node, const PacketPoint& point) con
         const float cx = -(r[0] * qx + r[1] * qy + r[2] * qz);
         const float cy = -(r[3] * qx + r[4] * qy + r[5] * qz);
         const float cz = -(r[6] * qx + r[7] * qy + r[8] * qz);
-        const float radius = node.radius[c] + sphere_slack;
-        const float acy = std::fabs(cy), acz = std::fabs(cz);
-        const float side_least = std::max(acy - radius, 0.0f) + std::max(acz - radius, 0.0f);
-        const float side_most = acy + acz + 2.0f * radius;
-        const float hx = cx + radius, lx = cx - radius;
-        // u is largest at x = hx with the least |y| + |z| when hx > 0, the most otherwise (and the
-        // reverse for the smallest at lx); both denominators are positive, as radius is.
-        const float top = std::fabs(hx) + (hx > 0.0f ? side_least : side_most);
-        const float bottom = std::fabs(lx) + (lx < 0.0f ? side_least : side_most);
-        const float t_lo = (lx / bottom + 1.0f) * half_k + (0.5f - kNodeStripMargin);  // > 0: truncation floors
-        const float t_hi = (hx / top + 1.0f) * half_k + (0.5f + kNodeStripMargin);
-        const bool quiet = (acy > radius) & (int(t_lo) == int(t_hi));
+        const BallStrips strips = ball_strips(cx, cy, cz, node.radius[c] + sphere_slack, half_k, point.strip_margin);
+        const bool quiet = strips.off_anchor & (int(strips.t_lo) == int(strips.t_hi));
         open[c] = contour & !quiet & (node.count[c] != kEmpty);
     }
     return unsigned(open[0]) | unsigned(open[1]) << 1 | unsigned(open[2]) << 2 | unsigned(open[3]) << 3;
@@ -128,6 +212,7 @@ void DualBvh::find_lone_contours(const LonePoint* points, size_t count, bool tan
         for (int k = 0; k < 3; ++k)
             for (int axis = 0; axis < 3; ++axis) point.rows[3 * k + axis] = float(rows[k][axis]);
         point.half_k = float(half_k);
+        point.strip_margin = kNodeStripMargin + kStripRounding * point.half_k;
         out[i].clear();
         stats[i] = LoneSearchStats{};
     }
@@ -148,8 +233,10 @@ void DualBvh::find_lone_contours(const LonePoint* points, size_t count, bool tan
     // Breadth first over (node, the points that reached it).
     std::vector<LoneSearchScratch::NodeVisit>& queue = scratch.queue;
     std::vector<LoneSearchScratch::LeafVisit>& leaves = scratch.leaves;
+    std::vector<LoneSearchScratch::Survivor>& survivors = scratch.survivors;
     queue.clear();
     leaves.clear();
+    survivors.clear();
     queue.push_back({0, count == 64 ? ~uint64_t(0) : (uint64_t(1) << count) - 1});
     for (size_t head = 0; head < queue.size(); ++head) {
         if (head + kNodesAhead < queue.size()) prefetch_bytes(&nodes_[queue[head + kNodesAhead].node], sizeof(Node4));
@@ -164,42 +251,90 @@ void DualBvh::find_lone_contours(const LonePoint* points, size_t count, bool tan
         for (int c = 0; c < 4; ++c) {
             if (reached[c] == 0) continue;
             if (node.count[c] == 0) queue.push_back({node.index[c], reached[c]});
-            else leaves.push_back({node.index[c], node.count[c], reached[c]});
+            else
+                leaves.push_back({node.index[c], node.count[c], reached[c],
+                                  {node.origin[0][c], node.origin[1][c], node.origin[2][c]}, node.radius[c]});
         }
     }
-    // The leaves' edges, with those a few leaves ahead asked for while these are tested.
-    auto prefetch_leaf = [&](const LoneSearchScratch::LeafVisit& leaf) {
-        prefetch_bytes(&leaf_edges_[leaf.first], leaf.count * sizeof(LeafEdge));
-        prefetch_bytes(&mesh_.edges[leaf.first], leaf.count * sizeof(mesh_.edges[0]));
+    // Each leaf's edges at each point that reached it are a lane group (or more, past kLeafLanes
+    // edges), tested from their packed end points a batch at a time (the kernel overlaps their
+    // chains of arithmetic); each group's survivors are kept in order.
+    std::vector<LoneSearchScratch::LaneGroup>& groups = scratch.groups;
+    std::vector<uint32_t>& masks = scratch.group_masks;
+    groups.clear();
+    auto test_groups = [&] {
+        masks.resize(groups.size());
+        const LoneSearchScratch::LaneGroup* batch = groups.data();
+        const int8_t* packed = &leaf_ends_[0].a[0];
+        simd::dispatch<packed_survivors_of_groups>(groups.size(), batch, packed, tangent, float(half_k),
+                                                   packet[0].strip_margin, masks.data());
+        for (size_t g = 0; g < groups.size(); ++g)
+            for (uint32_t keep = masks[g]; keep != 0; keep &= keep - 1)
+                survivors.push_back({groups[g].first + uint32_t(__builtin_ctz(keep)), groups[g].point});
+        groups.clear();
     };
-    for (size_t r = 0; r < leaves.size() && r < kLeavesAhead; ++r) prefetch_leaf(leaves[r]);
+    // The leaves' packed end points, those a few leaves ahead asked for while these are grouped.
+    for (size_t r = 0; r < leaves.size() && r < kLeavesAhead; ++r)
+        prefetch_bytes(&leaf_ends_[leaves[r].first], leaves[r].count * sizeof(PackedEnds));
     for (size_t r = 0; r < leaves.size(); ++r) {
-        if (r + kLeavesAhead < leaves.size()) prefetch_leaf(leaves[r + kLeavesAhead]);
-        // Half as far ahead (their edges have arrived by now), the faces' planes and end points
-        // (a leaf a lone point reaches holds mostly its contour edges, whose ends it projects).
-        if (r + kLeavesAhead / 2 < leaves.size()) {
-            const LoneSearchScratch::LeafVisit& ahead = leaves[r + kLeavesAhead / 2];
-            for (uint32_t e = ahead.first; e < ahead.first + ahead.count; ++e) {
-                prefetch_edge_data(leaf_edges_[e]);
-                prefetch_bytes(&mesh_.positions[leaf_vertices(e)[0]], sizeof(Vec3));
-                prefetch_bytes(&mesh_.positions[leaf_vertices(e)[1]], sizeof(Vec3));
-            }
+        if (r + kLeavesAhead < leaves.size()) {
+            const LoneSearchScratch::LeafVisit& ahead = leaves[r + kLeavesAhead];
+            prefetch_bytes(&leaf_ends_[ahead.first], ahead.count * sizeof(PackedEnds));
         }
         const LoneSearchScratch::LeafVisit leaf = leaves[r];
         for (uint64_t mask = leaf.points; mask != 0; mask &= mask - 1) {
             const int i = __builtin_ctzll(mask);
-            const LonePoint& lone = points[i];
+            const PacketPoint& point = packet[i];
             stats[i].edges_tested += int32_t(leaf.count);
-            for (uint32_t e = leaf.first; e < leaf.first + leaf.count; ++e) {
-                const LeafEdge& edge = leaf_edges_[e];
-                const int change = leaf_change(edge, lone.p);
-                if (change == 0) continue;
-                const Vec3 a = lone.frame.to_local(mesh_.positions[leaf_vertices(e)[0]] - lone.p);
-                const Vec3 b = lone.frame.to_local(mesh_.positions[leaf_vertices(e)[1]] - lone.p);
-                if (projected_edge_is_quiet(a, b, tangent, half_k)) continue;
-                out[i].push_back(leaf_contour(e, change));
+            // The leaf's origin in the point's frame, and there one packed step along each axis;
+            // an end point lies within `ball` of where it decodes to (sqrt(3) / 2 steps of
+            // packing, and the slack of the node tests for single precision).
+            const float qx = point.p[0] - leaf.origin[0], qy = point.p[1] - leaf.origin[1], qz = point.p[2] - leaf.origin[2];
+            const float* rows = point.rows;
+            const float cx = -(rows[0] * qx + rows[1] * qy + rows[2] * qz);
+            const float cy = -(rows[3] * qx + rows[4] * qy + rows[5] * qz);
+            const float cz = -(rows[6] * qx + rows[7] * qy + rows[8] * qz);
+            const float step = leaf.radius / kEndStep;
+            LoneSearchScratch::LaneGroup group;
+            group.frame[0] = cx;
+            group.frame[1] = cy;
+            group.frame[2] = cz;
+            for (int k = 0; k < 9; ++k) group.frame[3 + k] = step * rows[k];
+            group.ball =
+                step + kFloatSlack * (std::fabs(qx) + std::fabs(qy) + std::fabs(qz) + point.magnitude + leaf.radius);
+            group.point = uint32_t(i);
+            // A leaf's edges a lane group at a time (the builder's leaves fit one).
+            for (uint32_t base = 0; base < leaf.count; base += kLeafLanes) {
+                group.first = leaf.first + base;
+                group.lanes = std::min(leaf.count - base, uint32_t(kLeafLanes));
+                groups.push_back(group);
             }
         }
+        if (groups.size() >= kGroupBatch || r + 1 == leaves.size()) test_groups();
+    }
+    // The exact tests of the edges not shown quiet, as the contour scan makes them (each point's in
+    // leaf order), with the records, then the faces and end points, asked for ahead of their turn.
+    for (size_t s = 0; s < survivors.size(); ++s) {
+        if (s + kSurvivorsAhead < survivors.size()) {
+            const uint32_t ahead = survivors[s + kSurvivorsAhead].edge;
+            prefetch_bytes(&leaf_edges_[ahead], sizeof(LeafEdge));
+            prefetch_bytes(&mesh_.edges[ahead], sizeof(mesh_.edges[0]));
+        }
+        if (s + kSurvivorsAhead / 2 < survivors.size()) {
+            const uint32_t ahead = survivors[s + kSurvivorsAhead / 2].edge;
+            prefetch_edge_data(leaf_edges_[ahead]);
+            prefetch_bytes(&mesh_.positions[leaf_vertices(ahead)[0]], sizeof(Vec3));
+            prefetch_bytes(&mesh_.positions[leaf_vertices(ahead)[1]], sizeof(Vec3));
+        }
+        const uint32_t index = survivors[s].edge, i = survivors[s].point;
+        const LonePoint& lone = points[i];
+        const LeafEdge& leaf_edge = leaf_edges_[index];
+        const int change = leaf_change(leaf_edge, lone.p);
+        if (change == 0) continue;
+        const Vec3 da = lone.frame.to_local(mesh_.positions[leaf_vertices(index)[0]] - lone.p);
+        const Vec3 db = lone.frame.to_local(mesh_.positions[leaf_vertices(index)[1]] - lone.p);
+        if (projected_edge_is_quiet(da, db, tangent, half_k)) continue;
+        out[i].push_back(leaf_contour(index, change));
     }
 }
 

@@ -12,6 +12,11 @@
 /// does. What it keeps is a superset of what the exact projection needs: where rounding could
 /// decide, an edge is kept, so results are bit-identical to a search that keeps every contour edge.
 ///
+/// At a leaf, most edges are shown quiet from a copy of their end points packed beside the tree
+/// (6 bytes each, in leaf order, eight edges at a time), before their faces and exact end points
+/// are loaded; only the rest take the exact contour and quiet tests, in a second pass that asks
+/// for their records ahead of their turn.
+///
 /// Up to kLonePacket points walk the tree together, breadth first: each node is read from memory
 /// once for all the points that reach it (a lone point's walk otherwise waits on a cache miss at
 /// nearly every node), and the children are asked for a few nodes ahead of their turn. Which points
@@ -40,7 +45,8 @@ struct LonePoint {
 /// Work counters of one lone point's search.
 struct LoneSearchStats {
     int32_t nodes_visited = 0;  ///< dual BVH child nodes tested for this point (four per node read)
-    int32_t edges_tested = 0;   ///< leaf edges whose contour test ran for this point
+    int32_t edges_tested = 0;   ///< leaf edges that reached this point (most left out as quiet by their
+                                ///< packed end points, before their contour test)
 };
 
 /// Memory a lone search reuses from call to call.
@@ -52,9 +58,25 @@ struct LoneSearchScratch {
     struct LeafVisit {
         uint32_t first, count;
         uint64_t points;
+        float origin[3], radius;  ///< the leaf's bounding sphere (its end points' packing frame)
+    };
+    struct Survivor {
+        uint32_t edge;   ///< leaf edge
+        uint32_t point;  ///< the point it is not quiet at
+    };
+    /// Up to eight edges of a leaf, to test at one point from their packed end points.
+    struct LaneGroup {
+        float frame[12];  ///< the leaf's origin in the point's frame, one packed step along each axis
+        float ball;       ///< how far an end point may lie from where it decodes to
+        uint32_t first;   ///< its first leaf edge
+        uint32_t lanes;   ///< edges in it
+        uint32_t point;
     };
     std::vector<NodeVisit> queue;
     std::vector<LeafVisit> leaves;
+    std::vector<LaneGroup> groups;
+    std::vector<uint32_t> group_masks;
+    std::vector<Survivor> survivors;  ///< leaf edges left for the exact tests
 };
 
 /// Whether the projected edge from a to b (frame coordinates of its end points relative to the
