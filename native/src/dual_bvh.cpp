@@ -201,9 +201,15 @@ DualBvh::DualBvh(const Mesh& mesh, std::vector<DualEdge> edges, ThreadPool& pool
 void DualBvh::pack_leaf_ends(uint32_t first, uint32_t last, Vec3 origin, float radius) {
     // Steps per unit offset; |x - origin| <= radius, so every step count lies in [-127, 127].
     const double steps = radius > 0.0f ? double(kEndStep) / double(radius) : 0.0;
+    // To nearest, halves away from zero (std::lround's rule, without its library call: an edge end
+    // is packed six times per edge); x +- 0.5 may round up by an ulp, which the decoding's ball of a
+    // whole step covers.
     auto pack = [&](uint32_t vertex, int8_t* out) {
         const Vec3 offset = mesh_.positions[vertex] - origin;
-        for (int k = 0; k < 3; ++k) out[k] = int8_t(std::lround(min_of(127.0, max_of(-127.0, offset[k] * steps))));
+        for (int k = 0; k < 3; ++k) {
+            const double x = min_of(127.0, max_of(-127.0, offset[k] * steps));
+            out[k] = int8_t(int(x + (x >= 0.0 ? 0.5 : -0.5)));
+        }
     };
     for (uint32_t i = first; i < last; ++i) {
         // (During construction: the mesh's edges are still numbered as build_mesh made them.)

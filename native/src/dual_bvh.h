@@ -237,8 +237,8 @@ private:
     static constexpr uint32_t kNegativeSigma = 0x80000000u;
     std::vector<LeafEdge> leaf_edges_;
     // The end points of each leaf edge (in leaf order) relative to its leaf's origin, in steps of
-    // the leaf's radius / kEndStep rounded to nearest: each lies within sqrt(3) / 2 steps of where
-    // it decodes to. 6 bytes per edge that a lone point's leaf loop reads in order, to leave out
+    // the leaf's radius / kEndStep rounded to nearest: each lies within sqrt(3) / 2 steps (and
+    // an ulp) of where it decodes to. 6 bytes per edge that a lone point's leaf loop reads in order, to leave out
     // the edges that are quiet at the point without loading their faces and end points.
     struct PackedEnds {
         int8_t a[3], b[3];
