@@ -62,6 +62,10 @@ class SurfaceMesh:
     - ``triangle_vertices`` (T, 3) int64: ``loop_triangles[...].vertices``.
     - ``triangle_loops`` (T, 3) int64: ``loop_triangles[...].loops`` (corner indices).
     - ``loop_normals`` (L, 3) float64: corner (shading) normals, any length > 0.
+      Where every corner of a vertex has the same normal and no UVs are read (a sculpt as a
+      selected-to-active source, ``export.checked_surface_mesh(corners=False)``) the corners may
+      be the vertices: ``loop_normals`` (N, 3) per vertex and ``triangle_loops`` the same array as
+      ``triangle_vertices``.
     - ``loop_uvs`` (L, 2) float64 or None: the UV map the bake rasterises.
     - ``triangle_polygons`` (T,) int64 or None: ``loop_triangles[...].polygon_index``.
     - ``triangle_flat`` (T,) bool or None: triangles shaded with their own geometric normal
@@ -93,7 +97,10 @@ class SurfaceMesh:
         loop_normals = _as_float_array("loop_normals", self.loop_normals, (3,))
         n_vertices, n_loops = len(positions), len(loop_normals)
         triangle_vertices = _as_index_array("triangle_vertices", self.triangle_vertices, (3,), n_vertices)
-        triangle_loops = _as_index_array("triangle_loops", self.triangle_loops, (3,), n_loops)
+        if self.triangle_loops is self.triangle_vertices and n_loops == n_vertices:   # corners that are vertices
+            triangle_loops = triangle_vertices
+        else:
+            triangle_loops = _as_index_array("triangle_loops", self.triangle_loops, (3,), n_loops)
         if len(triangle_loops) != len(triangle_vertices):
             raise ValueError(
                 f"triangle_loops has {len(triangle_loops)} rows but triangle_vertices has {len(triangle_vertices)}")
@@ -230,8 +237,15 @@ def cycles_shading_normals(domain: str, loop_vertices, vertex_normals, corner_no
       its polygon normal.
 
     ``loop_vertices`` (L,), ``vertex_normals`` (N, 3) (``Mesh.vertex_normals``), ``corner_normals``
-    (L, 3), ``triangle_polygons`` (T,), ``sharp_faces`` (F,) bool or None.
+    (L, 3), ``triangle_polygons`` (T,), ``sharp_faces`` (F,) bool or None.  With ``loop_vertices``
+    None in the POINT domain the normals are returned per vertex (N, 3), for a SurfaceMesh whose
+    corners are its vertices (a sculpt as a selected-to-active source: the same normals at every
+    corner of a vertex, without an array of its millions of corners).
     """
+    if loop_vertices is None and domain == "POINT":
+        loop_normals = np.asarray(vertex_normals, dtype=np.float64)
+        flat = None if sharp_faces is None else np.asarray(sharp_faces, dtype=bool)[np.asarray(triangle_polygons)]
+        return loop_normals, flat
     loop_vertices = np.asarray(loop_vertices, dtype=np.int64)
     triangle_polygons = np.asarray(triangle_polygons, dtype=np.int64)
     if domain == "CORNER":
@@ -440,7 +454,8 @@ def _evaluate_points(mesh: SurfaceMesh, triangle: np.ndarray, barycentric: np.nd
         barycentric, surface_position = nudge_toward_centroid(
             barycentric, surface_position, corners.mean(axis=1), INTERIOR_NUDGE * nudge_distance(corners))
 
-    loops = mesh.triangle_loops[triangle]
+    # A surface whose corners are its vertices (SurfaceMesh's loop_normals) gathers its rows once.
+    loops = vertices if mesh.triangle_loops is mesh.triangle_vertices else mesh.triangle_loops[triangle]
     unit_loop_normals = _unit_rows(mesh.loop_normals[loops.ravel()]).reshape(len(loops), 3, 3)
     normal = _blend(barycentric, *(unit_loop_normals[:, k] for k in range(3)))
     length = _row_lengths(normal)

@@ -19,8 +19,10 @@ def checked_surface(obj, mesh, uv, terminator_offset: float, limit, left_out: di
     """``obj``'s SurfaceMesh (``export.checked_surface_mesh``) with the triangles it cannot bake
     marked and recorded in ``left_out`` ({(name, role): GeometryDefect}); where it holds the shade
     points (``notes`` not None) what bakes otherwise than in Cycles is noted there.  BakeError with
-    the one line to show when no triangle is left."""
-    surface, check = export.checked_surface_mesh(mesh, obj.matrix_world, uv, terminator_offset, limit)
+    the one line to show when no triangle is left.  A source's results go to its target, so its
+    surface needs no face corners of its own (``corners`` of ``export.checked_surface_mesh``)."""
+    surface, check = export.checked_surface_mesh(mesh, obj.matrix_world, uv, terminator_offset, limit,
+                                                 corners=role != "source")
     mesh_checks.merge_defect(left_out, obj.name, role, check)
     if notes is not None:
         notes.extend(shading_notes(obj.name, surface))

@@ -125,11 +125,33 @@ def sharp_edge_flags(mesh) -> np.ndarray:
     return _read(mesh.edges, "use_edge_sharp", len(mesh.edges), bool) if sharp is None else sharp
 
 
+def only_triangles(mesh) -> bool:
+    """Whether every face of ``mesh`` is a triangle (a sculpt, a scan): as many loop triangles as
+    faces (each face of n corners makes n - 2 of them), after ``calc_loop_triangles``."""
+    return len(mesh.polygons) == len(mesh.loop_triangles)
+
+
+def loop_triangle_corners(mesh) -> tuple[np.ndarray, np.ndarray]:
+    """(T, 3) int32 corners (``MeshLoopTriangle.loops``) and (T,) int32 faces (``polygon_index``)
+    of a mesh's loop triangles, after ``calc_loop_triangles``.  Where every face is a triangle,
+    Blender's loop triangle i is face i with its corners in order (its tessellation keeps a
+    triangle as it is, and faces' corners are consecutive from 0), so they are made here instead
+    of read one by one (a sculpt's millions: about 0.3 s)."""
+    n_t = len(mesh.loop_triangles)
+    if only_triangles(mesh):
+        return np.arange(3 * n_t, dtype=np.int32).reshape(-1, 3), np.arange(n_t, dtype=np.int32)
+    return (_read(mesh.loop_triangles, "loops", n_t, np.int32, 3),
+            _read(mesh.loop_triangles, "polygon_index", n_t, np.int32))
+
+
 def mesh_triangles(mesh) -> tuple[np.ndarray, np.ndarray]:
     """(N, 3) float32 object-space positions and (T, 3) int32 vertex indices of a mesh's loop
     triangles (computed here if the mesh has none yet)."""
     mesh.calc_loop_triangles()
-    tri = _read(mesh.loop_triangles, "vertices", len(mesh.loop_triangles), np.int32, 3)
+    if only_triangles(mesh):   # the corners' vertices in order (loop_triangle_corners)
+        tri = corner_vertices(mesh).reshape(-1, 3)
+    else:
+        tri = _read(mesh.loop_triangles, "vertices", len(mesh.loop_triangles), np.int32, 3)
     return vertex_positions(mesh), tri
 
 
@@ -356,16 +378,18 @@ def surface_mesh(mesh, matrix_world, uv_map: str | None = None, terminator_offse
 
 
 def checked_surface_mesh(mesh, matrix_world, uv_map: str | None = None, terminator_offset: float = 0.0,
-                         limit: mesh_checks.PrecisionLimit | None = None):
+                         limit: mesh_checks.PrecisionLimit | None = None, corners: bool = True):
     """(:class:`SurfaceMesh`, ``mesh_checks.TriangleCheck``): the surface of :func:`surface_mesh`,
     with the triangles that cannot hold shade points (non-finite corners, corners beyond the
     precision ``limit`` of the scene, no area in world space) marked unusable, their vertices
-    moved onto a usable one and non-finite normals zeroed (so nothing downstream meets a NaN)."""
+    moved onto a usable one and non-finite normals zeroed (so nothing downstream meets a NaN).
+    ``corners`` False: nothing is written to the mesh's corners (a selected-to-active source), so
+    where it shades with vertex normals and no UV map is read its corners are its vertices (see
+    SurfaceMesh's ``loop_normals``): the same normals without an array per corner."""
     mesh.calc_loop_triangles()
-    n_v, n_l, n_t = len(mesh.vertices), len(mesh.loops), len(mesh.loop_triangles)
+    n_v, n_l = len(mesh.vertices), len(mesh.loops)
     co = vertex_positions(mesh)
-    tri_l = _read(mesh.loop_triangles, "loops", n_t, np.int32, 3)
-    tri_p = _read(mesh.loop_triangles, "polygon_index", n_t, np.int32)
+    tri_l, tri_p = loop_triangle_corners(mesh)
     loop_v = corner_vertices(mesh)
     tri_v = loop_v[tri_l]   # what MeshLoopTriangle.vertices reads: its corners' vertices
     vertex_normals = _read(mesh.vertex_normals, "vector", n_v, np.float32, 3)
@@ -379,7 +403,11 @@ def checked_surface_mesh(mesh, matrix_world, uv_map: str | None = None, terminat
         domain = cycles_normal_domain(None, sharp_faces, sharp_edges)
     # Smooth meshes (a sculpt) shade with vertex normals: Blender then need not compute corner normals.
     corner_normals = None if domain == "POINT" else _read(mesh.corner_normals, "vector", n_l, np.float32, 3)
-    loop_normals, flat = cycles_shading_normals(domain, loop_v, vertex_normals, corner_normals, tri_p, sharp_faces)
+    per_vertex = not corners and domain == "POINT" and uv_map is None
+    if per_vertex:   # one int64 array for both, which SurfaceMesh keeps as one
+        tri_v = tri_l = tri_v.astype(np.int64)
+    loop_normals, flat = cycles_shading_normals(domain, None if per_vertex else loop_v, vertex_normals,
+                                                corner_normals, tri_p, sharp_faces)
     uvs = None
     if uv_map is not None:
         uvs = _read(mesh.uv_layers[uv_map].data, "uv", n_l, np.float32, 2)
