@@ -298,7 +298,8 @@ def cycles_source_footprint(sources: list[SurfaceMesh], hits: SourceHits, direct
     source_corners = np.empty((len(keep), 3, 3))
     for s, mesh in enumerate(sources):
         mine = hits.source[keep] == s
-        source_corners[mine] = mesh.positions[mesh.triangle_vertices[hits.triangle[keep][mine]]]
+        source_corners[mine] = np.take(mesh.positions, np.take(mesh.triangle_vertices, hits.triangle[keep][mine],
+                                                               axis=0), axis=0)   # as indexing, faster
     e1, e2 = source_corners[:, 1] - source_corners[:, 0], source_corners[:, 2] - source_corners[:, 0]
     normal = _unit(np.cross(e1, e2))
     ray = directions[keep]

@@ -446,8 +446,9 @@ _POINT_CHUNK = 1 << 15
 
 def _evaluate_points(mesh: SurfaceMesh, triangle: np.ndarray, barycentric: np.ndarray, interior_nudge: bool,
                      out: ShadePoints, part: slice) -> None:
-    vertices = mesh.triangle_vertices[triangle]
-    corners = mesh.positions[vertices]                                   # (q, 3, 3), this chunk's triangles
+    # np.take: the rows indexing gives, 2-3x faster from a sculpt's millions (random gathers).
+    vertices = np.take(mesh.triangle_vertices, triangle, axis=0)
+    corners = np.take(mesh.positions, vertices, axis=0)                  # (q, 3, 3), this chunk's triangles
     geometric = face_normals(corners, mesh.mirrored)
     surface_position = _blend(barycentric, *(corners[:, k] for k in range(3)))
     if interior_nudge:
@@ -455,8 +456,8 @@ def _evaluate_points(mesh: SurfaceMesh, triangle: np.ndarray, barycentric: np.nd
             barycentric, surface_position, corners.mean(axis=1), INTERIOR_NUDGE * nudge_distance(corners))
 
     # A surface whose corners are its vertices (SurfaceMesh's loop_normals) gathers its rows once.
-    loops = vertices if mesh.triangle_loops is mesh.triangle_vertices else mesh.triangle_loops[triangle]
-    unit_loop_normals = _unit_rows(mesh.loop_normals[loops.ravel()]).reshape(len(loops), 3, 3)
+    loops = vertices if mesh.triangle_loops is mesh.triangle_vertices else np.take(mesh.triangle_loops, triangle, axis=0)
+    unit_loop_normals = _unit_rows(np.take(mesh.loop_normals, loops.ravel(), axis=0)).reshape(len(loops), 3, 3)
     normal = _blend(barycentric, *(unit_loop_normals[:, k] for k in range(3)))
     length = _row_lengths(normal)
     degenerate = length <= 1e-12
