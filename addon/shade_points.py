@@ -444,33 +444,52 @@ class ShadePointBuilder:
 _POINT_CHUNK = 1 << 15
 
 
+#: Below this share of runs among a chunk's points (a run: consecutive points on one triangle) a
+#: triangle's corners, normals and nudge length are computed once per run, not once per point.
+_RUN_SHARE = 0.5
+
+
 def _evaluate_points(mesh: SurfaceMesh, triangle: np.ndarray, barycentric: np.ndarray, interior_nudge: bool,
                      out: ShadePoints, part: slice) -> None:
+    # A texel's footprint puts its points on the triangle its ray hit, one after another: what a
+    # point needs of its triangle is then computed once per run of them and repeated, row by row
+    # the same arithmetic, so the same bits as point by point.
+    first = np.flatnonzero(np.concatenate(([True], triangle[1:] != triangle[:-1])))
+    runs = np.diff(np.append(first, len(triangle))) if len(first) < _RUN_SHARE * len(triangle) else None
+    each = triangle if runs is None else triangle[first]
     # np.take: the rows indexing gives, 2-3x faster from a sculpt's millions (random gathers).
-    vertices = np.take(mesh.triangle_vertices, triangle, axis=0)
+    vertices = np.take(mesh.triangle_vertices, each, axis=0)
     corners = np.take(mesh.positions, vertices, axis=0)                  # (q, 3, 3), this chunk's triangles
     geometric = face_normals(corners, mesh.mirrored)
+    centroid = corners.mean(axis=1) if interior_nudge else None
+    nudge = INTERIOR_NUDGE * nudge_distance(corners) if interior_nudge else None
+    # A surface whose corners are its vertices (SurfaceMesh's loop_normals) gathers its rows once.
+    loops = vertices if mesh.triangle_loops is mesh.triangle_vertices else np.take(mesh.triangle_loops, each, axis=0)
+    unit_loop_normals = _unit_rows(np.take(mesh.loop_normals, loops.ravel(), axis=0)).reshape(len(loops), 3, 3)
+    flat = None if mesh.triangle_flat is None else mesh.triangle_flat[each]
+    if runs is not None:
+        corners, geometric, unit_loop_normals = (np.repeat(a, runs, axis=0) for a in (corners, geometric,
+                                                                                      unit_loop_normals))
+        centroid, nudge, flat = (None if a is None else np.repeat(a, runs, axis=0) for a in (centroid, nudge, flat))
     surface_position = _blend(barycentric, *(corners[:, k] for k in range(3)))
     if interior_nudge:
-        barycentric, surface_position = nudge_toward_centroid(
-            barycentric, surface_position, corners.mean(axis=1), INTERIOR_NUDGE * nudge_distance(corners))
+        barycentric, surface_position = nudge_toward_centroid(barycentric, surface_position, centroid, nudge)
 
-    # A surface whose corners are its vertices (SurfaceMesh's loop_normals) gathers its rows once.
-    loops = vertices if mesh.triangle_loops is mesh.triangle_vertices else np.take(mesh.triangle_loops, triangle, axis=0)
-    unit_loop_normals = _unit_rows(np.take(mesh.loop_normals, loops.ravel(), axis=0)).reshape(len(loops), 3, 3)
     normal = _blend(barycentric, *(unit_loop_normals[:, k] for k in range(3)))
     length = _row_lengths(normal)
     degenerate = length <= 1e-12
     normal = np.divide(normal, length[:, None], out=np.zeros_like(normal), where=~degenerate[:, None])
-    if mesh.triangle_flat is not None:
-        degenerate |= mesh.triangle_flat[triangle]
+    if flat is not None:
+        degenerate |= flat
     normal[degenerate] = geometric[degenerate]
 
     position = surface_position.copy()
     if mesh.terminator_offset > 0.0:
         # Smooth triangles whose normals lie on their front side: lift onto the smooth surface.
         smooth = ~degenerate & (np.einsum("qj,qj->q", geometric, normal) >= 0.0)
-        if np.any(smooth):
+        if smooth.all():   # a sculpt, as a rule: no copies of the points' rows
+            position += terminator_lift(corners, unit_loop_normals, barycentric, surface_position)[:, None] * normal
+        elif np.any(smooth):
             lift = terminator_lift(corners[smooth], unit_loop_normals[smooth], barycentric[smooth],
                                    surface_position[smooth])
             position[smooth] += lift[:, None] * normal[smooth]

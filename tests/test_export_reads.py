@@ -55,3 +55,61 @@ def test_attribute_reads_are_blenders_properties(blank):
         np.testing.assert_array_equal(export.sharp_edge_flags(mesh), _property(mesh.edges, "use_edge_sharp", bool))
     assert export.flat_shaded_faces(meshes[0]).all() and not export.flat_shaded_faces(meshes[1]).any()
     assert 0 < export.sharp_edge_flags(meshes[2]).sum() < len(meshes[2].edges)
+
+
+def _triangulated(mesh, quad_method="BEAUTY"):
+    import bmesh
+    work = bmesh.new()
+    work.from_mesh(mesh)
+    bmesh.ops.triangulate(work, faces=work.faces[:], quad_method=quad_method, ngon_method="BEAUTY")
+    out = bpy.data.meshes.new(f"{mesh.name}_triangulated")
+    work.to_mesh(out)
+    work.free()
+    return out
+
+
+def test_all_triangle_meshes_made_from_their_faces_are_blenders_loop_triangles(blank):
+    """Where every face is a triangle the loop triangles' corners and faces are made from the face
+    order (export.loop_triangle_corners), not read: they must be exactly Blender's."""
+    meshes = _meshes()
+    bpy.ops.mesh.primitive_ico_sphere_add(subdivisions=3)
+    meshes.append(bpy.context.active_object.data)                    # triangles as made
+    meshes += [_triangulated(m, method) for m, method in zip(meshes[:4], ("BEAUTY", "FIXED", "ALTERNATE", "FIXED"))]
+    seen = set()
+    for mesh in meshes:
+        mesh.calc_loop_triangles()
+        loops = _property(mesh.loop_triangles, "loops", np.int32, 3)
+        faces = _property(mesh.loop_triangles, "polygon_index", np.int32)
+        made_loops, made_faces = export.loop_triangle_corners(mesh)
+        assert made_loops.tobytes() == loops.tobytes() and made_faces.tobytes() == faces.tobytes()
+        vertices = export.mesh_triangles(mesh)[1]
+        assert vertices.tobytes() == _property(mesh.loop_triangles, "vertices", np.int32, 3).tobytes()
+        seen.add(export.only_triangles(mesh))
+    assert seen == {True, False}
+
+
+def test_a_source_surface_with_corners_at_its_vertices_shades_alike(blank):
+    """``checked_surface_mesh(corners=False)``: a smooth mesh's surface keeps its normals per vertex,
+    and every triangle corner's normal, the checks and the shade points are the per-corner surface's."""
+    from addon.shade_points import ShadePointBuilder
+    meshes = _meshes()
+    rng = np.random.default_rng(7)
+    per_vertex = 0
+    for mesh in meshes:
+        matrix = np.diag([1.5, -0.5, 2.0, 1.0])
+        matrix[:3, 3] = (0.25, -3.0, 1.0)
+        whole, whole_check = export.checked_surface_mesh(mesh, matrix, None, 0.1)
+        lean, lean_check = export.checked_surface_mesh(mesh, matrix, None, 0.1, corners=False)
+        if lean.triangle_loops is lean.triangle_vertices:
+            per_vertex += 1
+            assert len(lean.loop_normals) == len(mesh.vertices) < len(whole.loop_normals)
+        np.testing.assert_array_equal(lean_check.usable, whole_check.usable)
+        assert (lean.loop_normals[lean.triangle_loops].tobytes()
+                == whole.loop_normals[whole.triangle_loops].tobytes())
+        triangle = np.repeat(rng.integers(0, whole.triangle_count, 40), rng.integers(1, 6, 40))
+        barycentric = rng.dirichlet((1.0, 1.0, 1.0), len(triangle))
+        a = ShadePointBuilder(whole).points(triangle, barycentric, np.arange(len(triangle)))
+        b = ShadePointBuilder(lean).points(triangle, barycentric, np.arange(len(triangle)))
+        for field in ("position", "normal", "surface_position", "geometric_normal", "barycentric"):
+            assert getattr(a, field).tobytes() == getattr(b, field).tobytes(), field
+    assert per_vertex == 1   # the smooth sphere (POINT domain); the others shade per corner or face

@@ -723,3 +723,32 @@ def test_file_orientation_matches_blender(blender, tmp_path):
     back = np.empty(width * height * 4, np.float32)
     loaded.pixels.foreach_get(back)
     np.testing.assert_array_equal(back.reshape(height, width, 4), buffer)
+
+
+@pytest.mark.parametrize("mirrored", [False, True])
+def test_points_in_runs_on_one_triangle_are_the_points_made_one_by_one(mirrored):
+    """A footprint's points come in runs on one triangle, whose corners and normals are computed once
+    per run: every point must be the bits of the same point made on its own."""
+    from addon.shade_points import ShadePointBuilder
+    rng = np.random.default_rng(11)
+    positions = rng.normal(size=(60, 3)) * [3.0, 1.0, 0.01]
+    triangles = rng.integers(0, 60, (80, 3))
+    triangles[5] = (1, 1, 2)                                   # no area: no normal
+    normals = rng.normal(size=(240, 3))
+    normals[7] = 0.0                                           # a zero corner normal
+    flat = np.zeros(80, bool)
+    flat[::9] = True
+    matrix = np.diag([1.0, 1.0, -1.0 if mirrored else 1.0, 1.0])
+    mesh = SurfaceMesh.from_object_space(positions, triangles, np.arange(240).reshape(80, 3), normals, matrix,
+                                         triangle_flat=flat, terminator_offset=0.1)
+    triangle = np.repeat(rng.permutation(80), rng.integers(1, 20, 80))
+    barycentric = rng.dirichlet((1.0, 1.0, 1.0), len(triangle))
+    barycentric[::13, 1:] = 0.0, 0.0
+    barycentric[::13, 0] = 1.0                                 # on a vertex
+    builder = ShadePointBuilder(mesh)
+    for nudge in (True, False):
+        together = builder.points(triangle, barycentric, np.arange(len(triangle)), interior_nudge=nudge)
+        for i in range(0, len(triangle), 7):
+            alone = builder.points(triangle[i:i + 1], barycentric[i:i + 1], [i], interior_nudge=nudge)
+            for field in ("position", "normal", "surface_position", "geometric_normal", "barycentric"):
+                assert getattr(alone, field).tobytes() == getattr(together, field)[i:i + 1].tobytes(), (field, i)
