@@ -528,12 +528,20 @@ def udim_tiles(triangle_uvs, triangles=None) -> tuple[dict[int, np.ndarray], int
     last = np.where(hi > lo, np.ceil(hi) - 1.0, first)
     inside = (first[:, 0] >= 0) & (last[:, 0] < UDIM_COLUMNS) & (first[:, 1] >= 0) & (last[:, 1] < UDIM_ROWS)
     inside &= np.all(np.isfinite(uvs[order]), axis=(1, 2))
-    found: dict[int, list] = {}
-    for t, (u0, v0), (u1, v1) in zip(order[inside], first[inside].astype(int), last[inside].astype(int)):
-        for v in range(v0, v1 + 1):
-            for u in range(u0, u1 + 1):
-                found.setdefault(UDIM_FIRST + u + UDIM_COLUMNS * v, []).append(t)
-    return {tile: np.asarray(found[tile], np.int64) for tile in sorted(found)}, int(np.count_nonzero(~inside))
+    # Each triangle's tiles row by row (v, then u), then grouped by tile in triangle order.
+    (u0, v0), (u1, v1) = first[inside].astype(np.int64).T, last[inside].astype(np.int64).T
+    columns = u1 - u0 + 1
+    count = columns * (v1 - v0 + 1)
+    owner = np.repeat(np.arange(len(count)), count)
+    step = np.arange(len(owner)) - np.repeat(np.cumsum(count) - count, count)
+    tile = UDIM_FIRST + u0[owner] + step % columns[owner] + UDIM_COLUMNS * (v0[owner] + step // columns[owner])
+    ordered = np.argsort(tile, kind="stable")
+    tile, reached = tile[ordered], order[inside][owner[ordered]]
+    if not len(tile):
+        return {}, int(np.count_nonzero(~inside))
+    starts = np.flatnonzero(np.concatenate(([True], tile[1:] != tile[:-1])))
+    return ({int(tile[a]): reached[a:b] for a, b in zip(starts, np.append(starts[1:], len(tile)))},
+            int(np.count_nonzero(~inside)))
 
 
 def extend_margin(image: np.ndarray, mask: np.ndarray, margin: int) -> tuple[np.ndarray, np.ndarray]:

@@ -752,3 +752,32 @@ def test_points_in_runs_on_one_triangle_are_the_points_made_one_by_one(mirrored)
             alone = builder.points(triangle[i:i + 1], barycentric[i:i + 1], [i], interior_nudge=nudge)
             for field in ("position", "normal", "surface_position", "geometric_normal", "barycentric"):
                 assert getattr(alone, field).tobytes() == getattr(together, field)[i:i + 1].tobytes(), (field, i)
+
+
+def test_udim_tiles_match_a_loop_over_each_triangles_tiles():
+    """texels.udim_tiles against the rule applied triangle by triangle and tile by tile."""
+    from addon.texels import UDIM_FIRST, udim_tiles
+    rng = np.random.default_rng(5)
+    uvs = rng.uniform(-0.5, 3.5, (400, 3, 2))
+    uvs[:100] = rng.uniform(0.1, 0.9, (100, 1, 2)) + rng.uniform(-0.05, 0.05, (100, 3, 2))   # one tile each
+    uvs[150:160, :, 0] = [1.0, 2.0, 1.5]      # exactly on borders: the tile beyond is not reached
+    uvs[160, 0, 1] = np.nan
+    subset = rng.permutation(400)[:300]
+    for triangles in (None, subset):
+        order = np.arange(400) if triangles is None else subset
+        expected, outside = {}, 0
+        for t in order:
+            lo, hi = uvs[t].min(axis=0), uvs[t].max(axis=0)
+            first = np.floor(lo)
+            last = np.where(hi > lo, np.ceil(hi) - 1.0, first)
+            if not (np.all(np.isfinite(uvs[t])) and first.min() >= 0 and last[0] < 10 and last[1] < 100):
+                outside += 1
+                continue
+            for v in range(int(first[1]), int(last[1]) + 1):
+                for u in range(int(first[0]), int(last[0]) + 1):
+                    expected.setdefault(UDIM_FIRST + u + 10 * v, []).append(t)
+        found, found_outside = udim_tiles(uvs, triangles)
+        assert found_outside == outside and list(found) == sorted(expected)
+        for tile, rows in found.items():
+            assert rows.dtype == np.int64 and rows.tolist() == expected[tile]
+    assert udim_tiles(uvs[:1] - 5.0) == ({}, 1)
