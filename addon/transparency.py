@@ -71,8 +71,8 @@ class OccluderSet:
                     pieces_v.append(occluder.vertices)
                     pieces_t.append(occluder.triangles + offset)
                     offset += len(occluder.vertices)
-            if weight > 0.0:
-                out.append((weight, np.concatenate(pieces_v), np.concatenate(pieces_t)))
+            if weight > 0.0:   # the opaque set alone is the arrays themselves (a sculpt's: 58 MB a copy)
+                out.append((weight, *(np.concatenate(p) if len(p) > 1 else p[0] for p in (pieces_v, pieces_t))))
         return out
 
     @property
