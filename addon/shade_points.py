@@ -62,6 +62,10 @@ class SurfaceMesh:
     - ``triangle_vertices`` (T, 3) int64: ``loop_triangles[...].vertices``.
     - ``triangle_loops`` (T, 3) int64: ``loop_triangles[...].loops`` (corner indices).
     - ``loop_normals`` (L, 3) float64: corner (shading) normals, any length > 0.
+      Where every corner of a vertex has the same normal and no UVs are read (a sculpt as a
+      selected-to-active source, ``export.checked_surface_mesh(corners=False)``) the corners may
+      be the vertices: ``loop_normals`` (N, 3) per vertex and ``triangle_loops`` the same array as
+      ``triangle_vertices``.
     - ``loop_uvs`` (L, 2) float64 or None: the UV map the bake rasterises.
     - ``triangle_polygons`` (T,) int64 or None: ``loop_triangles[...].polygon_index``.
     - ``triangle_flat`` (T,) bool or None: triangles shaded with their own geometric normal
@@ -93,7 +97,10 @@ class SurfaceMesh:
         loop_normals = _as_float_array("loop_normals", self.loop_normals, (3,))
         n_vertices, n_loops = len(positions), len(loop_normals)
         triangle_vertices = _as_index_array("triangle_vertices", self.triangle_vertices, (3,), n_vertices)
-        triangle_loops = _as_index_array("triangle_loops", self.triangle_loops, (3,), n_loops)
+        if self.triangle_loops is self.triangle_vertices and n_loops == n_vertices:   # corners that are vertices
+            triangle_loops = triangle_vertices
+        else:
+            triangle_loops = _as_index_array("triangle_loops", self.triangle_loops, (3,), n_loops)
         if len(triangle_loops) != len(triangle_vertices):
             raise ValueError(
                 f"triangle_loops has {len(triangle_loops)} rows but triangle_vertices has {len(triangle_vertices)}")
@@ -230,8 +237,15 @@ def cycles_shading_normals(domain: str, loop_vertices, vertex_normals, corner_no
       its polygon normal.
 
     ``loop_vertices`` (L,), ``vertex_normals`` (N, 3) (``Mesh.vertex_normals``), ``corner_normals``
-    (L, 3), ``triangle_polygons`` (T,), ``sharp_faces`` (F,) bool or None.
+    (L, 3), ``triangle_polygons`` (T,), ``sharp_faces`` (F,) bool or None.  With ``loop_vertices``
+    None in the POINT domain the normals are returned per vertex (N, 3), for a SurfaceMesh whose
+    corners are its vertices (a sculpt as a selected-to-active source: the same normals at every
+    corner of a vertex, without an array of its millions of corners).
     """
+    if loop_vertices is None and domain == "POINT":
+        loop_normals = np.asarray(vertex_normals, dtype=np.float64)
+        flat = None if sharp_faces is None else np.asarray(sharp_faces, dtype=bool)[np.asarray(triangle_polygons)]
+        return loop_normals, flat
     loop_vertices = np.asarray(loop_vertices, dtype=np.int64)
     triangle_polygons = np.asarray(triangle_polygons, dtype=np.int64)
     if domain == "CORNER":
@@ -430,31 +444,52 @@ class ShadePointBuilder:
 _POINT_CHUNK = 1 << 15
 
 
+#: Below this share of runs among a chunk's points (a run: consecutive points on one triangle) a
+#: triangle's corners, normals and nudge length are computed once per run, not once per point.
+_RUN_SHARE = 0.5
+
+
 def _evaluate_points(mesh: SurfaceMesh, triangle: np.ndarray, barycentric: np.ndarray, interior_nudge: bool,
                      out: ShadePoints, part: slice) -> None:
-    vertices = mesh.triangle_vertices[triangle]
-    corners = mesh.positions[vertices]                                   # (q, 3, 3), this chunk's triangles
+    # A texel's footprint puts its points on the triangle its ray hit, one after another: what a
+    # point needs of its triangle is then computed once per run of them and repeated, row by row
+    # the same arithmetic, so the same bits as point by point.
+    first = np.flatnonzero(np.concatenate(([True], triangle[1:] != triangle[:-1])))
+    runs = np.diff(np.append(first, len(triangle))) if len(first) < _RUN_SHARE * len(triangle) else None
+    each = triangle if runs is None else triangle[first]
+    # np.take: the rows indexing gives, 2-3x faster from a sculpt's millions (random gathers).
+    vertices = np.take(mesh.triangle_vertices, each, axis=0)
+    corners = np.take(mesh.positions, vertices, axis=0)                  # (q, 3, 3), this chunk's triangles
     geometric = face_normals(corners, mesh.mirrored)
+    centroid = corners.mean(axis=1) if interior_nudge else None
+    nudge = INTERIOR_NUDGE * nudge_distance(corners) if interior_nudge else None
+    # A surface whose corners are its vertices (SurfaceMesh's loop_normals) gathers its rows once.
+    loops = vertices if mesh.triangle_loops is mesh.triangle_vertices else np.take(mesh.triangle_loops, each, axis=0)
+    unit_loop_normals = _unit_rows(np.take(mesh.loop_normals, loops.ravel(), axis=0)).reshape(len(loops), 3, 3)
+    flat = None if mesh.triangle_flat is None else mesh.triangle_flat[each]
+    if runs is not None:
+        corners, geometric, unit_loop_normals = (np.repeat(a, runs, axis=0) for a in (corners, geometric,
+                                                                                      unit_loop_normals))
+        centroid, nudge, flat = (None if a is None else np.repeat(a, runs, axis=0) for a in (centroid, nudge, flat))
     surface_position = _blend(barycentric, *(corners[:, k] for k in range(3)))
     if interior_nudge:
-        barycentric, surface_position = nudge_toward_centroid(
-            barycentric, surface_position, corners.mean(axis=1), INTERIOR_NUDGE * nudge_distance(corners))
+        barycentric, surface_position = nudge_toward_centroid(barycentric, surface_position, centroid, nudge)
 
-    loops = mesh.triangle_loops[triangle]
-    unit_loop_normals = _unit_rows(mesh.loop_normals[loops.ravel()]).reshape(len(loops), 3, 3)
     normal = _blend(barycentric, *(unit_loop_normals[:, k] for k in range(3)))
     length = _row_lengths(normal)
     degenerate = length <= 1e-12
     normal = np.divide(normal, length[:, None], out=np.zeros_like(normal), where=~degenerate[:, None])
-    if mesh.triangle_flat is not None:
-        degenerate |= mesh.triangle_flat[triangle]
+    if flat is not None:
+        degenerate |= flat
     normal[degenerate] = geometric[degenerate]
 
     position = surface_position.copy()
     if mesh.terminator_offset > 0.0:
         # Smooth triangles whose normals lie on their front side: lift onto the smooth surface.
         smooth = ~degenerate & (np.einsum("qj,qj->q", geometric, normal) >= 0.0)
-        if np.any(smooth):
+        if smooth.all():   # a sculpt, as a rule: no copies of the points' rows
+            position += terminator_lift(corners, unit_loop_normals, barycentric, surface_position)[:, None] * normal
+        elif np.any(smooth):
             lift = terminator_lift(corners[smooth], unit_loop_normals[smooth], barycentric[smooth],
                                    surface_position[smooth])
             position[smooth] += lift[:, None] * normal[smooth]
