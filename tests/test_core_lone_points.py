@@ -171,3 +171,62 @@ def test_scattered_points_at_the_finest_resolutions(lone, resolution):
                            threads=1, contour_search="brute_force")
     assert_same(fast, slow, ("ao", "bent_normal"))
     assert (fast["stats"]["cluster_points"] == 1).all()
+
+
+def dense_sheet_beside_a_far_ground(quads=120, bumps=0.2, frequency=9.0):
+    """A smooth bumpy sheet of 2 quads^2 triangles over [-1, 1]^2 (edges 2 / quads long) and a large
+    ground quad far below it, which makes the scene 20 units wide: in its normalised coordinates the
+    sheet's texels lie close enough together to be clustered, as a 512² map of a 1.6M-triangle
+    sculpt's are."""
+    x = np.linspace(-1.0, 1.0, quads + 1)
+    gx, gy = np.meshgrid(x, x, indexing="ij")
+    height = 0.15 * np.sin(2.1 * gx) * np.cos(1.7 * gy) + bumps * np.sin(frequency * gx + 3.1 * gy)
+    vertices = np.column_stack([gx.ravel(), gy.ravel(), height.ravel()])
+    index = np.arange((quads + 1) ** 2).reshape(quads + 1, quads + 1)
+    a, b = index[:-1, :-1].ravel(), index[1:, :-1].ravel()
+    c, d = index[1:, 1:].ravel(), index[:-1, 1:].ravel()
+    faces = np.concatenate([np.column_stack([a, b, c]), np.column_stack([a, c, d])])
+    ground = np.array([[-10.0, -10.0, -3.0], [10.0, -10.0, -3.0], [10.0, 10.0, -3.0], [-10.0, 10.0, -3.0]])
+    faces = np.concatenate([faces, len(vertices) + np.array([[0, 1, 2], [0, 2, 3]])])
+    vertices = np.concatenate([vertices, ground])
+
+    def texels(spacing, count):
+        # Runs of texels on a patch of the sheet, lifted along its normal as selected-to-active's are.
+        side = int(math.ceil(math.sqrt(count)))
+        u = -0.5 + spacing * np.arange(side)
+        px, py = (g.ravel()[:count] for g in np.meshgrid(u, u, indexing="ij"))
+        dzdx = 0.15 * 2.1 * np.cos(2.1 * px) * np.cos(1.7 * py) + bumps * frequency * np.cos(frequency * px + 3.1 * py)
+        dzdy = -0.15 * 1.7 * np.sin(2.1 * px) * np.sin(1.7 * py) + bumps * 3.1 * np.cos(frequency * px + 3.1 * py)
+        normals = np.column_stack([-dzdx, -dzdy, np.ones(count)])
+        normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+        pz = 0.15 * np.sin(2.1 * px) * np.cos(1.7 * py) + bumps * np.sin(frequency * px + 3.1 * py)
+        return np.column_stack([px, py, pz]) + 0.01 * normals, normals
+
+    return vertices, faces, texels
+
+
+def test_texels_a_few_edges_apart_on_a_dense_surface_are_searched_alone():
+    """Texels about three of the surface's edges apart share too little for a cluster's search: a
+    cluster whose box meets more than 6 faces per point is searched alone before any shared search
+    (native/src/integrator.cpp, kLoneFacesPerPoint). Texels half an edge apart still share one. Both
+    are the brute-force scan's bits, on one thread and two."""
+    vertices, faces, texels = dense_sheet_beside_a_far_ground()
+    edge = 2.0 / 120
+    with Scene(vertices, faces) as scene:
+        for spacing, alone in ((3.0 * edge, True), (0.5 * edge, False)):
+            points, normals = texels(spacing, 256)
+            for resolution in (8, 32):
+                fast = scene.integrate(points, normals, outputs=("ao", "bent_normal"), resolution=resolution,
+                                       threads=2, return_stats=True)
+                plain = scene.integrate(points, normals, outputs=("ao", "bent_normal"), resolution=resolution,
+                                        threads=1)
+                slow = scene.integrate(points, normals, outputs=("ao", "bent_normal"), resolution=resolution,
+                                       threads=1, contour_search="brute_force")
+                assert_same(fast, slow, ("ao", "bent_normal"))
+                assert_same(plain, slow, ("ao", "bent_normal"))
+                shared = fast["stats"]["cluster_points"]
+                if alone:
+                    assert (shared == 1).all()
+                else:
+                    assert shared.mean() > 8
+                assert fast["ao"].min() < 0.999  # the sheet's bumps occlude

@@ -127,6 +127,7 @@ struct Integrator::Scratch {
     // Points searched alone: their search, and per point what it kept and its counters.
     LoneSearchScratch lone;
     std::vector<LonePoint> lone_points;
+    std::vector<uint32_t> box_faces;          // too_sparse_to_share's
     std::vector<std::vector<ContourEdge>> lone_contours = std::vector<std::vector<ContourEdge>>(kLonePacket);
     std::vector<LoneSearchStats> lone_stats = std::vector<LoneSearchStats>(kLonePacket);
 };
@@ -221,6 +222,15 @@ constexpr size_t kFewestShared = 8;
 // on the models in ../shared/models at texel spacings of 1024^2 to 16^2 maps: at 32 the shared
 // search is as fast or faster wherever it is kept, the lone one wherever it is taken).
 constexpr double kLoneRatio = 32.0;
+// A cluster whose box meets more than this many of the scene's faces per point has its points
+// searched alone, before any shared search: a shared search leaves unresolved about every edge
+// whose faces' planes pass through its box, which on a dense smooth surface is far more than points
+// a few of its edges apart share. Counted on the clusters of a 1.6M-triangle sculpt's texels (faces
+// per point, median): 14.9 at 512² (2.4 edges apart; there the shared search took 2.8x the lone
+// one's time per point, K = 20, one thread), 4.0 at 1024² (1.1x), 1.3 at 2048² (0.77x); a vertex
+// bake of beast Loop x1 3.7 (at most 5.4 in nine clusters of ten; the shared search 0.7x), the
+// bench's bake-like texels 0.35 or none (ground).
+constexpr double kLoneFacesPerPoint = 6.0;
 
 // Cuts the curve order into clusters; returns the offsets of their first points (and the end).
 std::vector<uint32_t> cluster_offsets(const Mesh& mesh, const std::vector<uint32_t>& order, const double* points,
@@ -405,17 +415,24 @@ void Integrator::integrate_cluster(const uint32_t* indices, size_t count, const 
         integrate_points(kept_indices, 0, kept, nullptr, scratch, geometry_out, radiance_out, stats_out);
         return;
     }
-    // One contour search for the whole cluster, refined for smaller parts of it where that pays.
-    ContourSearchStats search;
-    const PointBox query = point_box(0, kept, scratch);
-    scene_.dual_bvh().find_candidates(query, scratch.root, search);
-    if (lone_search_applies() &&
-        double(scratch.root.unresolved.size()) > kLoneRatio * double(scratch.root.resolved.size() + 1)) {
-        // Too far apart to share much: every point searched alone, a packet at a time.
+    // Too far apart to share much: every point searched alone, a packet at a time.
+    auto search_alone = [&] {
         const std::vector<uint32_t> kept_points = scratch.cluster_indices;
         for (size_t begin = 0; begin < kept_points.size(); begin += kLonePacket)
             integrate_lone(kept_points.data() + begin, std::min(kLonePacket, kept_points.size() - begin), points, normals,
                            scratch, geometry_out, radiance_out, stats_out);
+    };
+    const PointBox query = point_box(0, kept, scratch);
+    if (lone_search_applies() && too_sparse_to_share(query, kept, scratch)) {
+        search_alone();
+        return;
+    }
+    // One contour search for the whole cluster, refined for smaller parts of it where that pays.
+    ContourSearchStats search;
+    scene_.dual_bvh().find_candidates(query, scratch.root, search);
+    if (lone_search_applies() &&
+        double(scratch.root.unresolved.size()) > kLoneRatio * double(scratch.root.resolved.size() + 1)) {
+        search_alone();
         return;
     }
     integrate_part(kept_indices, 0, kept, 0, scratch.root, search, scratch, geometry_out, radiance_out, stats_out);
@@ -434,6 +451,13 @@ void Integrator::integrate_lone(const uint32_t* indices, size_t count, const dou
     scene_.dual_bvh().find_lone_contours(scratch.lone_points.data(), kept, environment_ == nullptr, isolines_,
                                          scratch.lone, scratch.lone_contours.data(), scratch.lone_stats.data());
     integrate_points(scratch.cluster_indices.data(), 0, kept, nullptr, scratch, geometry_out, radiance_out, stats_out);
+}
+
+bool Integrator::too_sparse_to_share(const PointBox& query, size_t count, Scratch& scratch) const {
+    scratch.box_faces.clear();
+    scene_.ray_bvh().faces_in_box(query.centre - query.half_extent, query.centre + query.half_extent,
+                                  scratch.box_faces);
+    return double(scratch.box_faces.size()) > kLoneFacesPerPoint * double(count);
 }
 
 PointBox Integrator::point_box(size_t begin, size_t end, const Scratch& scratch) const {

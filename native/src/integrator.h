@@ -117,6 +117,9 @@ private:
     void integrate_lone(const uint32_t* indices, size_t count, const double* points, const double* normals,
                         Scratch& scratch, double* geometry_out, double* radiance_out, int32_t* stats_out) const;
     bool lone_search_applies() const;
+    // Whether the box of a cluster of `count` points meets so many faces per point that its points
+    // are better searched alone (kLoneFacesPerPoint).
+    bool too_sparse_to_share(const PointBox& query, size_t count, Scratch& scratch) const;
     PointBox point_box(size_t begin, size_t end, const Scratch& scratch) const;
     bool bounded_at(Vec3 p) const;
     void integrate_part(const uint32_t* indices, size_t begin, size_t end, int level, ContourCandidates& candidates,
