@@ -230,3 +230,11 @@ def test_texels_a_few_edges_apart_on_a_dense_surface_are_searched_alone():
                 else:
                     assert shared.mean() > 8
                 assert fast["ao"].min() < 0.999  # the sheet's bumps occlude
+            # The world frame (an environment map) and a distance bound take the same choice.
+            sky = ref.disc_environment(32, 64, [0.3, 0.2, 1.0], 0.4, [4.0, 3.0, 2.0], [0.2, 0.3, 0.5])
+            for extra in ({"environment": sky, "outputs": ("irradiance",)}, {"max_distance": 0.2, "outputs": ("ao",)}):
+                fast = scene.integrate(points[:96], normals[:96], resolution=32, threads=2, return_stats=True, **extra)
+                slow = scene.integrate(points[:96], normals[:96], resolution=32, threads=1,
+                                       contour_search="brute_force", **extra)
+                assert_same(fast, slow, extra["outputs"])
+                assert (fast["stats"]["cluster_points"] == 1).all() == alone
