@@ -1,5 +1,6 @@
 """The sculpt benchmark's measures (tests/benchmarks/sculpt_bake.py): a child's peak memory, its
-failure, and the error over covered texels only. The bake itself is too slow for the suite
+failure, the error over covered texels only, and that rewriting its docs section keeps the notes
+written by hand. The bake itself is too slow for the suite
 (`python3 build.py bench sculpt`)."""
 from __future__ import annotations
 
@@ -32,3 +33,15 @@ def test_error_counts_covered_texels_only():
     values = np.array([[0.1, -0.1], [5.0, 5.0]])
     covered = np.array([[True, True], [False, False]])
     assert rmse(values, reference, covered) == pytest.approx(0.1)
+
+
+def test_a_rewritten_section_keeps_its_hand_written_notes(tmp_path):
+    from tests.benchmarks.core_speed import write_part
+    page = tmp_path / "page.md"
+    page.write_text("intro\n\n## Sculpt\n\nold table\n\nWritten by hand, a day: a note.\n\nmore of it\n\n"
+                    "## Next\n\nkept\n")
+    write_part(page, "## Sculpt", "## Sculpt\n\nnew table\n")
+    assert page.read_text() == ("intro\n\n## Sculpt\n\nnew table\n\nWritten by hand, a day: a note.\n\nmore of it\n\n"
+                                "## Next\n\nkept\n")
+    write_part(page, "## Next", "## Next\n\nreplaced\n")
+    assert page.read_text().endswith("## Next\n\nreplaced\n")

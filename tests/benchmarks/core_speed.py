@@ -280,9 +280,14 @@ def estimates(rows) -> list[str]:
     return out
 
 
+HAND_WRITTEN = "Written by hand"
+
+
 def write_part(path: Path, heading: str | None, body: str) -> None:
     """Rewrite one part of a markdown file: the text before its first '## ' heading (heading None)
-    or the section under `heading`, keeping every other part as it was."""
+    or the section under `heading`, keeping every other part as it was. A section's notes from its
+    first paragraph that starts with HAND_WRITTEN on are kept after the new body: they record runs
+    and attempts that the generated table does not."""
     text = path.read_text() if path.is_file() else ""
     parts = text.split("\n## ")
     head, sections = parts[0], ["## " + p for p in parts[1:]]
@@ -294,6 +299,9 @@ def write_part(path: Path, heading: str | None, body: str) -> None:
         if index is None:
             sections.append(section)
         else:
+            notes = sections[index].find("\n" + HAND_WRITTEN)
+            if notes >= 0:
+                section += "\n\n" + sections[index][notes + 1:].rstrip("\n")
             sections[index] = section
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text("\n\n".join([head.rstrip("\n")] + [p.rstrip("\n") for p in sections]) + "\n")
