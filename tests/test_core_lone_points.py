@@ -117,11 +117,24 @@ def tetrahedron(centre, size, rng):
     return corners, faces
 
 
-def test_edges_within_rounding_of_isolines_the_anchor_line_and_the_horizon():
+def open_fan(centre, size, rng, sides=16):
+    """A tiny open disc about centre: a fan of `sides` triangles, its rim `sides` boundary edges
+    (special edges, consecutive in the mesh's order: at least one run of eight lies on one disc)."""
+    e1, e2 = np.linalg.qr(rng.normal(size=(3, 2)))[0].T
+    angles = 2.0 * np.pi * np.arange(sides) / sides
+    rim = centre + size * (np.outer(np.cos(angles), e1) + np.outer(np.sin(angles), e2))
+    faces = np.column_stack([np.zeros(sides, int), 1 + np.arange(sides), 1 + (np.arange(sides) + 1) % sides])
+    return np.vstack([centre, rim]), faces
+
+
+@pytest.mark.parametrize("open_parts", [False, True])
+def test_edges_within_rounding_of_isolines_the_anchor_line_and_the_horizon(open_parts):
     """Tiny closed tetrahedra centred exactly on isolines, on the line v = 0 and on the horizon of
     points far apart (so each is searched alone): their silhouettes cross those lines by anything
     from a rounding error to a millionth of a strip, where the node and edge tests must keep them
-    (an edge dropped there would leave W wrong along the rest of an isoline)."""
+    (an edge dropped there would leave W wrong along the rest of an isoline). Tiny open discs in
+    their place have boundary edges, special edges tested in runs of eight whose balls lie as
+    close to those lines (lone_search.h, SpecialEdgeRun)."""
     rng = np.random.default_rng(11)
     K = 16
     isolines = -1.0 + (np.arange(K) + 0.5) * 2.0 / K
@@ -141,12 +154,14 @@ def test_edges_within_rounding_of_isolines_the_anchor_line_and_the_horizon():
                 v = float(np.clip(v, -(1.0 - abs(u)), 1.0 - abs(u)))
                 direction = frame.T @ octahedral_direction(u, v)
                 centre = p + rng.uniform(0.5, 2.0) * direction / np.linalg.norm(direction)
-                parts.append(tetrahedron(centre, size * rng.uniform(0.5, 2.0), rng))
+                scale = size * rng.uniform(0.5, 2.0)
+                parts.append(open_fan(centre, scale, rng) if open_parts else tetrahedron(centre, scale, rng))
         points.append(p)
         normals.append(n)
     vertices, faces = ref.merge(*parts)
     points, normals = np.array(points), np.array(normals)
     with Scene(vertices, faces) as scene:
+        assert (scene.info["boundary_edges"] >= 3000) == open_parts
         for resolution in (K, 2 * K):
             fast = scene.integrate(points, normals, outputs=("ao", "bent_normal"), resolution=resolution, threads=2,
                                    return_stats=True)
@@ -238,3 +253,27 @@ def test_texels_a_few_edges_apart_on_a_dense_surface_are_searched_alone():
                                        contour_search="brute_force", **extra)
                 assert_same(fast, slow, extra["outputs"])
                 assert (fast["stats"]["cluster_points"] == 1).all() == alone
+
+
+def test_texels_beside_a_dense_open_sheets_boundary():
+    """Texels a few edges apart near the border of an open dense sheet: its 480 boundary edges are
+    special edges, which a lone point tests in runs of eight, skipping a run whose ball it sees
+    quiet (lone_search.h, SpecialEdgeRun). The runs near the points cross their isolines, v = 0
+    and the horizon; the results are the brute-force scan's bits, in the tangent and world frames
+    and within a distance."""
+    vertices, faces, texels = dense_sheet_beside_a_far_ground()
+    edge = 2.0 / 120
+    points, normals = texels(3.0 * edge, 400)
+    points[:, :2] += 0.45  # the patch [-0.05, 0.95]^2 reaches the sheet's border at 1
+    sky = ref.disc_environment(32, 64, [0.3, 0.2, 1.0], 0.4, [4.0, 3.0, 2.0], [0.2, 0.3, 0.5])
+    with Scene(vertices, faces) as scene:
+        assert scene.info["boundary_edges"] >= 480
+        for extra in ({"outputs": ("ao", "bent_normal"), "resolution": 8},
+                      {"outputs": ("ao", "bent_normal"), "resolution": 64},
+                      {"outputs": ("irradiance",), "resolution": 32, "environment": sky},
+                      {"outputs": ("ao",), "resolution": 32, "max_distance": 0.1}):
+            fast = scene.integrate(points, normals, threads=2, return_stats=True, **extra)
+            slow = scene.integrate(points, normals, threads=1, contour_search="brute_force", **extra)
+            assert_same(fast, slow, extra["outputs"])
+            assert (fast["stats"]["cluster_points"] == 1).mean() > 0.8
+            assert fast[extra["outputs"][0]].min() < 0.999 * fast[extra["outputs"][0]].max()

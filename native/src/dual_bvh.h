@@ -170,8 +170,10 @@ public:
     /// every contour edge of points[i] that may add anything to its sweep at K = isolines.K (less
     /// edges that lie wholly below its tangent plane, with `tangent`; otherwise in the world frame,
     /// where every loop is tracked), the non-manifold ones included, and stats[i] with its counters.
+    /// special_runs: special_edge_runs() of the mesh.
     void find_lone_contours(const LonePoint* points, size_t count, bool tangent, const IsolineTable& isolines,
-                            LoneSearchScratch& scratch, std::vector<ContourEdge>* out,
+                            const std::vector<SpecialEdgeRun>& special_runs, LoneSearchScratch& scratch,
+                            std::vector<ContourEdge>* out,
                             LoneSearchStats* stats) const;
 
     /// Depth change at p of special edge `index` (into Mesh::special_edges); 0: not a contour edge.

@@ -156,6 +156,7 @@ Integrator::Integrator(const Scene& scene, const IntegratorSettings& settings, T
         sh_ = std::make_unique<ShIsolineTable>(isolines_, settings.sh_bands, world_frame_);
         if (environment_) sh_environment_ = std::make_unique<ShEnvironmentTable>(*sh_, *environment_, pool);
     }
+    special_runs_ = special_edge_runs(scene.mesh());
     bounds_lo_ = {INFINITY, INFINITY, INFINITY};
     bounds_hi_ = -bounds_lo_;
     for (const Vec3& x : scene.mesh().positions)
@@ -449,7 +450,7 @@ void Integrator::integrate_lone(const uint32_t* indices, size_t count, const dou
         scratch.lone_points[k] = {point.p, point.n, point.frame, point.bounded ? settings_.max_distance : INFINITY};
     }
     scene_.dual_bvh().find_lone_contours(scratch.lone_points.data(), kept, environment_ == nullptr, isolines_,
-                                         scratch.lone, scratch.lone_contours.data(), scratch.lone_stats.data());
+                                         special_runs_, scratch.lone, scratch.lone_contours.data(), scratch.lone_stats.data());
     integrate_points(scratch.cluster_indices.data(), 0, kept, nullptr, scratch, geometry_out, radiance_out, stats_out);
 }
 

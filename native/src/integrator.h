@@ -149,6 +149,7 @@ private:
     Frame world_frame_;
     std::unique_ptr<EnvironmentTable> environment_;
     Vec3 bounds_lo_, bounds_hi_;  // of the mesh: a ball holding them all bounds nothing
+    std::vector<SpecialEdgeRun> special_runs_;  // the mesh's special edges' runs, for the lone search
     std::unique_ptr<LightIntegrator> lights_;  // null without lamps
     std::unique_ptr<ShIsolineTable> sh_;                 // null for sh_bands <= 2
     std::unique_ptr<ShEnvironmentTable> sh_environment_; // textured, with sh_

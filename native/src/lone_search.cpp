@@ -129,6 +129,34 @@ constexpr size_t kSurvivorsAhead = 16;
 
 }  // namespace
 
+std::vector<SpecialEdgeRun> special_edge_runs(const Mesh& mesh) {
+    std::vector<SpecialEdgeRun> runs;
+    const uint32_t special = uint32_t(mesh.special_edges.size());
+    for (uint32_t first = 0; first < special; first += kSpecialRunEdges) {
+        SpecialEdgeRun run;
+        run.first = first;
+        run.count = std::min(kSpecialRunEdges, special - first);
+        Vec3 lo = {INFINITY, INFINITY, INFINITY}, hi = -lo;
+        for (uint32_t s = first; s < first + run.count; ++s)
+            for (uint32_t v : mesh.edges[mesh.special_edges[s]])
+                for (int k = 0; k < 3; ++k) {
+                    lo[k] = min_of(lo[k], mesh.positions[v][k]);
+                    hi[k] = max_of(hi[k], mesh.positions[v][k]);
+                }
+        // The radius from the rounded origin, rounded up: a bound in exact arithmetic to a few ulps
+        // (the node tests' slack covers far more).
+        for (int k = 0; k < 3; ++k) run.origin[k] = float(0.5 * (lo[k] + hi[k]));
+        const Vec3 origin = {run.origin[0], run.origin[1], run.origin[2]};
+        double radius = 0.0;
+        for (uint32_t s = first; s < first + run.count; ++s)
+            for (uint32_t v : mesh.edges[mesh.special_edges[s]])
+                radius = max_of(radius, length(mesh.positions[v] - origin));
+        run.radius = round_up_to_float(radius * (1.0 + 1e-12));
+        runs.push_back(run);
+    }
+    return runs;
+}
+
 bool projected_edge_is_quiet(Vec3 a, Vec3 b, bool tangent, double half_k) {
     const double norm_a = std::fabs(a.x) + std::fabs(a.y) + std::fabs(a.z);
     const double norm_b = std::fabs(b.x) + std::fabs(b.y) + std::fabs(b.z);
@@ -194,7 +222,8 @@ unsigned DualBvh::lone_children(const Node4& node, const PacketPoint& point) con
 }
 
 void DualBvh::find_lone_contours(const LonePoint* points, size_t count, bool tangent, const IsolineTable& isolines,
-                                 LoneSearchScratch& scratch, std::vector<ContourEdge>* out,
+                                 const std::vector<SpecialEdgeRun>& special_runs, LoneSearchScratch& scratch,
+                                 std::vector<ContourEdge>* out,
                                  LoneSearchStats* stats) const {
     count = std::min(count, kLonePacket);
     const double half_k = isolines.half_k;
@@ -222,12 +251,26 @@ void DualBvh::find_lone_contours(const LonePoint* points, size_t count, bool tan
         const Vec3 a = lone.frame.to_local(edge.a - lone.p), b = lone.frame.to_local(edge.b - lone.p);
         if (!projected_edge_is_quiet(a, b, tangent, half_k)) out[i].push_back(edge);
     };
-    for (size_t i = 0; i < count; ++i)
-        for (size_t s = 0; s < mesh_.special_edges.size(); ++s) {
-            ++stats[i].edges_tested;
-            const int change = special_change(uint32_t(s), points[i].p);
-            if (change != 0) keep(i, contour(mesh_.special_edges[s], change));
+    // A run whose ball the point sees quiet (as a leaf's packed end points are shown quiet) adds
+    // nothing; the others' edges are tested one by one, in their order.
+    for (size_t i = 0; i < count; ++i) {
+        const PacketPoint& point = packet[i];
+        stats[i].edges_tested += int32_t(mesh_.special_edges.size());
+        for (const SpecialEdgeRun& run : special_runs) {
+            const float qx = point.p[0] - run.origin[0], qy = point.p[1] - run.origin[1], qz = point.p[2] - run.origin[2];
+            const float* rows = point.rows;
+            const float centre[3] = {-(rows[0] * qx + rows[1] * qy + rows[2] * qz),
+                                     -(rows[3] * qx + rows[4] * qy + rows[5] * qz),
+                                     -(rows[6] * qx + rows[7] * qy + rows[8] * qz)};
+            const float ball =
+                run.radius + kFloatSlack * (std::fabs(qx) + std::fabs(qy) + std::fabs(qz) + point.magnitude + run.radius);
+            if (packed_edge_is_quiet(centre, centre, ball, tangent, point.half_k, point.strip_margin)) continue;
+            for (uint32_t s = run.first; s < run.first + run.count; ++s) {
+                const int change = special_change(s, points[i].p);
+                if (change != 0) keep(i, contour(mesh_.special_edges[s], change));
+            }
         }
+    }
     if (nodes_.empty() || count == 0) return;
 
     // Breadth first over (node, the points that reached it).

@@ -42,11 +42,31 @@ struct LonePoint {
     double max_distance = INFINITY;  ///< geometry farther than this does not count (infinite: unbounded)
 };
 
+struct Mesh;
+
+/// A run of consecutive special edges (Mesh::special_edges: boundary, non-manifold and mis-wound
+/// edges, which every point tests) and a ball (single precision) about all their end points. A
+/// lone point that sees the ball quiet (projected_edge_is_quiet of any edge within it) skips the
+/// run's edges before their contour tests: on a sculpt's open boundary they are thousands, each
+/// an exact plane test at every point, and nearly all quiet.
+struct SpecialEdgeRun {
+    float origin[3];
+    float radius;  ///< every end point of the run lies within it of origin (rounded up)
+    uint32_t first, count;
+};
+
+/// Special edges in one run (consecutive in Mesh::special_edges, which keeps the mesh's edge order).
+constexpr uint32_t kSpecialRunEdges = 8;
+
+/// The runs of the mesh's special edges, in their order.
+std::vector<SpecialEdgeRun> special_edge_runs(const Mesh& mesh);
+
 /// Work counters of one lone point's search.
 struct LoneSearchStats {
     int32_t nodes_visited = 0;  ///< dual BVH child nodes tested for this point (four per node read)
     int32_t edges_tested = 0;   ///< leaf edges that reached this point (most left out as quiet by their
-                                ///< packed end points, before their contour test)
+                                ///< packed end points, before their contour test), and every special
+                                ///< edge (most left out with their run)
 };
 
 /// Memory a lone search reuses from call to call.
