@@ -243,17 +243,23 @@ def wound_against_normals(triangle_positions: np.ndarray, corner_normals: np.nda
     return _Shading.of_triangles(triangle_positions, corner_normals, smooth, mirrored).wound()
 
 
+def unit_normals(normals: np.ndarray) -> np.ndarray:
+    """``normals`` (..., 3) divided by their lengths row by row, zero rows left zero: each row's
+    bits are its own, so unit rows gathered are the same bits as the gathered rows made unit."""
+    lengths = np.linalg.norm(normals, axis=-1, keepdims=True)
+    return np.divide(normals, lengths, out=np.zeros_like(normals, dtype=np.float64), where=lengths > 0)
+
+
 class _Shading:
     """A mesh's triangles' windings and unit corner normals, computed once for the checks that read
     both (:func:`shading_notes` of a sculpt: millions of triangles)."""
 
-    def __init__(self, corners, corner_normals, smooth, mirrored: bool):
+    def __init__(self, corners, corner_normals, smooth, mirrored: bool, unit_corner_normals=None):
         p0, p1, p2 = corners   # (T, 3) float64 each: the triangles' first, second and third corners
         winding = np.cross(p1 - p0, p2 - p0)
         self.winding = -winding if mirrored else winding
-        lengths = np.linalg.norm(corner_normals, axis=2, keepdims=True)
-        self.unit = np.divide(corner_normals, lengths, out=np.zeros_like(corner_normals, dtype=np.float64),
-                              where=lengths > 0)
+        # ``unit_corner_normals``: the (T, 3, 3) corner normals already made unit (by unit_normals)
+        self.unit = unit_normals(corner_normals) if unit_corner_normals is None else unit_corner_normals
         self.smooth = np.asarray(smooth, bool)
         self._wound = None
 
@@ -370,11 +376,18 @@ def shading_notes(object_name: str, positions: np.ndarray, triangles: np.ndarray
     total = int(np.count_nonzero(smooth))
     positions = np.asarray(positions, dtype=np.float64)
     wound = leaning = 0
+    # Fewer normal rows than corners (a sculpt source's, per vertex, shared by about six corners
+    # each): each row is made unit once, not at every corner that reads it.
+    unit = unit_normals(normals) if len(normals) < np.size(corner_normals) else None
     for start in range(0, len(triangles), TRIANGLE_BLOCK):   # each triangle's flags are its own
         block = slice(start, start + TRIANGLE_BLOCK)
         corners = np.take(positions, triangles[block], axis=0)
         corners = (corners[:, 0], corners[:, 1], corners[:, 2])
-        shading = _Shading(corners, np.take(normals, corner_normals[block], axis=0), smooth[block], mirrored)
+        if unit is None:
+            shading = _Shading(corners, np.take(normals, corner_normals[block], axis=0), smooth[block], mirrored)
+        else:
+            shading = _Shading(corners, None, smooth[block], mirrored,
+                               unit_corner_normals=np.take(unit, corner_normals[block], axis=0))
         wound += int(np.count_nonzero(shading.wound()))
         leaning += int(np.count_nonzero(shading.leaning()))
     if wound:

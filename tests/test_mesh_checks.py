@@ -220,3 +220,38 @@ def test_leaning_normals_and_the_notes():
                              np.arange(9).reshape(3, 3), smooth)
     assert len(notes) == 2 and "'Fin': 1 of 2 smooth triangles have corner normals leaning" in notes[0]
     assert "'Fin': 3 triangles lie exactly on another" in notes[1]
+
+
+@pytest.mark.parametrize("mirrored", [False, True])
+def test_shading_notes_of_shared_normals_count_as_per_corner(mirrored):
+    """Normals per vertex (fewer rows than corners: made unit once, then gathered) give the notes
+    the same normals copied to every corner give, and the counts the per-triangle checks give:
+    with zero normals, normals of any length, triangles wound against them and leaning ones."""
+    rng = np.random.default_rng(11)
+    positions = rng.normal(size=(40, 3))
+    triangles = np.stack([rng.choice(40, 3, replace=False) for _ in range(300)])
+    normals = rng.normal(size=(40, 3)) * rng.uniform(1e-3, 1e3, size=(40, 1))
+    normals[::7] = 0.0
+    smooth = rng.random(300) < 0.8
+    corner_normals = normals[triangles]
+    wound = mc.wound_against_normals(positions[triangles], corner_normals, smooth, mirrored)
+    leaning = mc.leaning_normals(positions[triangles], corner_normals, smooth, mirrored)
+    assert 20 < wound.sum() < 280 and 20 < leaning.sum() < 280
+    shared = mc.shading_notes("Shared", positions, triangles, normals, triangles, smooth, mirrored)
+    per_corner = mc.shading_notes("Shared", positions, triangles, corner_normals.reshape(-1, 3),
+                                  np.arange(900).reshape(300, 3), smooth, mirrored)
+    assert shared == per_corner
+    total = int(smooth.sum())
+    assert shared[:2] == [mc.wound_note("Shared", int(wound.sum()), total),
+                          mc.leaning_note("Shared", int(leaning.sum()), total)]
+
+
+def testunit_normals_gathered_are_the_bits_of_gathered_normals_made_unit():
+    """Each row made unit on its own: the same bits before or after gathering, zero rows zero."""
+    rng = np.random.default_rng(12)
+    normals = rng.normal(size=(50, 3)) * rng.uniform(1e-30, 1e30, size=(50, 1))
+    normals[::9] = 0.0
+    corners = rng.integers(0, 50, size=(200, 3))
+    gathered = mc.unit_normals(normals)[corners]
+    assert np.array_equal(gathered.view(np.uint64), mc.unit_normals(normals[corners]).view(np.uint64))
+    assert not gathered[corners[:, 0] % 9 == 0, 0].any()
