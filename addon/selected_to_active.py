@@ -33,7 +33,7 @@ What Cycles does, read from Blender's ``bake.cc`` (``RE_bake_pixels_populate_fro
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -252,12 +252,21 @@ def source_shade_points(sources: list[SurfaceMesh], hits: SourceHits, targets: n
     keep = np.flatnonzero(hits.hit)
     count = len(keep)
     targets = np.asarray(targets, dtype=np.int64)
+    owners = hits.source[keep]
+    if count and len(sources) > owners[0] >= 0 and np.all(owners == owners[0]):
+        # Every hit on one source (a sculpt's, as a rule): its builder's points are the answer,
+        # without copying each array into place.
+        s = int(owners[0])
+        builder = builders[s] if builders is not None else ShadePointBuilder(sources[s])
+        triangle = hits.triangle[keep]
+        points = builder.points(triangle, hits.barycentric[keep], targets[keep])
+        return replace(points, triangle=triangle)
     out = ShadePoints(position=np.empty((count, 3)), normal=np.empty((count, 3)),
                       surface_position=np.empty((count, 3)), geometric_normal=np.empty((count, 3)),
                       triangle=hits.triangle[keep].copy(), barycentric=np.empty((count, 3)),
                       target=targets[keep].copy())
     for s, mesh in enumerate(sources):
-        mine = np.flatnonzero(hits.source[keep] == s)
+        mine = np.flatnonzero(owners == s)
         if not len(mine):
             continue
         rays = keep[mine]

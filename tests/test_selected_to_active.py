@@ -130,6 +130,31 @@ def test_the_closest_source_wins_and_misses_are_left_out():
         s2a.cast(Scene(vertices, triangles), first, origins, directions, max_ray_distance=-1.0)
 
 
+def test_shade_points_on_one_source_are_the_rows_of_those_on_several():
+    """Hits all on one source (taken straight from its builder) give the same bits, dtypes and
+    order as the same hits among others' (placed row by row), misses left out."""
+    rng = np.random.default_rng(3)
+    first = _surface(rng.normal(size=(30, 3)), rng.integers(0, 30, size=(40, 3)))
+    second = _surface(rng.normal(size=(30, 3)), rng.integers(0, 30, size=(40, 3)))
+    count = 200
+    source = rng.integers(0, 2, size=count)
+    source[::13] = -1
+    barycentric = rng.dirichlet([1.0, 1.0, 1.0], size=count)
+    triangle = np.where(source >= 0, rng.integers(0, 40, size=count), -1)
+    targets = rng.permutation(count) + 1000
+    mixed = s2a.source_shade_points([first, second], s2a.SourceHits(source, triangle, barycentric, np.ones(count)),
+                                    targets)
+    alone = np.where(source == 1, 1, -1)
+    single = s2a.source_shade_points([first, second], s2a.SourceHits(alone, triangle, barycentric, np.ones(count)),
+                                     targets)
+    rows = np.flatnonzero(source[source >= 0] == 1)
+    assert len(single) == len(rows) == np.count_nonzero(source == 1) > 50
+    for name in ("position", "normal", "surface_position", "geometric_normal", "triangle", "barycentric", "target"):
+        expected, got = getattr(mixed, name)[rows], getattr(single, name)
+        assert got.dtype == expected.dtype and got.shape == expected.shape
+        assert np.array_equal(got.view(np.uint8), expected.view(np.uint8)), name
+
+
 # --------------------------------------------------------------------------- Blender and Cycles
 
 bpy = pytest.importorskip("bpy")
