@@ -92,20 +92,31 @@ std::vector<BvhNode> build_bvh(std::vector<Box<Dim, T>> boxes, std::vector<uint3
         std::swap(order[a], order[b]);
     };
     // A box as 2 Dim minima: lo, then hi flipped (max - hi for integers, -hi for floats; both exact),
-    // padded with neutral lanes to whole 16-byte vectors.
+    // padded with neutral lanes to whole 16-byte vectors. Unsigned lanes are kept with their top bit
+    // flipped, as signed integers of the same order: x86's baseline (SSE2) has a vector minimum of
+    // signed 16-bit lanes but none of unsigned ones, which it emulates lane by lane.
     constexpr int kLaneCount = (2 * Dim * int(sizeof(T)) + 15) / 16 * 16 / int(sizeof(T));
     static_assert(std::is_floating_point<T>::value || std::is_unsigned<T>::value, "boxes of floats or unsigned integers");
-    constexpr T kNeutral = std::numeric_limits<T>::has_infinity ? std::numeric_limits<T>::infinity()
-                                                                 : std::numeric_limits<T>::max();
+    using Lane = typename std::conditional<std::is_integral<T>::value, std::make_signed<T>, std::common_type<T>>::type::type;
+    auto to_lane = [](T x) {
+        if constexpr (std::is_integral<T>::value) return Lane(T(x ^ (T(1) << (8 * sizeof(T) - 1))));
+        else return x;
+    };
+    auto from_lane = [](Lane x) {
+        if constexpr (std::is_integral<T>::value) return T(T(x) ^ (T(1) << (8 * sizeof(T) - 1)));
+        else return x;
+    };
+    constexpr Lane kNeutral = std::numeric_limits<Lane>::has_infinity ? std::numeric_limits<Lane>::infinity()
+                                                                       : std::numeric_limits<Lane>::max();
     auto flip = [](T x) {
         if constexpr (std::is_integral<T>::value) return T(std::numeric_limits<T>::max() - x);
         else return T(-x);
     };
     struct alignas(16) MinForm {
-        T lane[kLaneCount];
+        Lane lane[kLaneCount];
         static MinForm empty() {
             MinForm form;
-            for (T& x : form.lane) x = kNeutral;
+            for (Lane& x : form.lane) x = kNeutral;
             return form;
         }
         void include(const MinForm& other) {
@@ -115,8 +126,8 @@ std::vector<BvhNode> build_bvh(std::vector<Box<Dim, T>> boxes, std::vector<uint3
     auto to_min_form = [&](const Box<Dim, T>& box) {
         MinForm form = MinForm::empty();
         for (int k = 0; k < Dim; ++k) {
-            form.lane[k] = box.lo[k];
-            form.lane[Dim + k] = flip(box.hi[k]);
+            form.lane[k] = to_lane(box.lo[k]);
+            form.lane[Dim + k] = to_lane(flip(box.hi[k]));
         }
         return form;
     };
@@ -124,8 +135,8 @@ std::vector<BvhNode> build_bvh(std::vector<Box<Dim, T>> boxes, std::vector<uint3
         Box<Dim, T> box;
         if (form.lane[0] == kNeutral && form.lane[Dim] == kNeutral) return box;  // empty
         for (int k = 0; k < Dim; ++k) {
-            box.lo[k] = form.lane[k];
-            box.hi[k] = flip(form.lane[Dim + k]);
+            box.lo[k] = from_lane(form.lane[k]);
+            box.hi[k] = flip(from_lane(form.lane[Dim + k]));
         }
         return box;
     };

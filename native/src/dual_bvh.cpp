@@ -98,14 +98,20 @@ DualBvh::DualBvh(const Mesh& mesh, std::vector<DualEdge> edges, ThreadPool& pool
         for (int k = 0; k < 3; ++k) node.origin[k][slot] = float(primal.center(k));
         const Vec3 o = {node.origin[0][slot], node.origin[1][slot], node.origin[2][slot]};
         Box<4> local;
-        double radius = 0;
+        // The largest squared distance, then one root: a correctly rounded square root is monotonic,
+        // so this is the largest of the distances bit for bit.
+        double radius_squared = 0;
         for (uint32_t i = first[b]; i < last[b]; ++i) {
             const LeafEdge& e = leaf_edges_[i];
             const double sigma = double(e.sigma1());  // = -sigma2
             for (const Vec4& d : {sigma * mesh.planes[e.face1()], sigma * mesh.planes[e.face2]})
                 local.extend_point(Vec4{d.x, d.y, d.z, d.w + d.x * o.x + d.y * o.y + d.z * o.z});
-            for (uint32_t v : vertices_of(i)) radius = std::fmax(radius, length(mesh.positions[v] - o));
+            for (uint32_t v : vertices_of(i)) {
+                const Vec3 offset = mesh.positions[v] - o;
+                radius_squared = std::fmax(radius_squared, dot(offset, offset));
+            }
         }
+        const double radius = std::sqrt(radius_squared);
         node.radius[slot] = round_up_to_float(radius * (1 + 1e-12));
         if (binary[b].is_leaf()) pack_leaf_ends(first[b], last[b], o, node.radius[slot]);
         double scale = 0;
