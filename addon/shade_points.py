@@ -242,11 +242,6 @@ def cycles_shading_normals(domain: str, loop_vertices, vertex_normals, corner_no
     corners are its vertices (a sculpt as a selected-to-active source: the same normals at every
     corner of a vertex, without an array of its millions of corners).
     """
-    if loop_vertices is None and domain == "POINT":
-        loop_normals = np.asarray(vertex_normals, dtype=np.float64)
-        flat = None if sharp_faces is None else np.asarray(sharp_faces, dtype=bool)[np.asarray(triangle_polygons)]
-        return loop_normals, flat
-    loop_vertices = np.asarray(loop_vertices, dtype=np.int64)
     triangle_polygons = np.asarray(triangle_polygons, dtype=np.int64)
     if domain == "CORNER":
         return np.asarray(corner_normals, dtype=np.float64), None
@@ -254,7 +249,10 @@ def cycles_shading_normals(domain: str, loop_vertices, vertex_normals, corner_no
         return np.asarray(corner_normals, dtype=np.float64), np.ones(len(triangle_polygons), bool)
     if domain == "POINT":
         # Gathered as read (float32) and then widened: the same floats as widening first, half the traffic.
-        loop_normals = np.asarray(np.asarray(vertex_normals)[loop_vertices], dtype=np.float64)
+        gathered = np.asarray(vertex_normals)
+        if loop_vertices is not None:   # None: per vertex (see above)
+            gathered = gathered[np.asarray(loop_vertices, dtype=np.int64)]
+        loop_normals = np.asarray(gathered, dtype=np.float64)
         if sharp_faces is None:
             return loop_normals, None
         return loop_normals, np.asarray(sharp_faces, dtype=bool)[triangle_polygons]
