@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 
+#include "box.h"
 #include "dual_bvh.h"
 #include "simd.h"
 
@@ -136,16 +137,12 @@ std::vector<SpecialEdgeRun> special_edge_runs(const Mesh& mesh) {
         SpecialEdgeRun run;
         run.first = first;
         run.count = std::min(kSpecialRunEdges, special - first);
-        Vec3 lo = {INFINITY, INFINITY, INFINITY}, hi = -lo;
+        Box<3> box;
         for (uint32_t s = first; s < first + run.count; ++s)
-            for (uint32_t v : mesh.edges[mesh.special_edges[s]])
-                for (int k = 0; k < 3; ++k) {
-                    lo[k] = min_of(lo[k], mesh.positions[v][k]);
-                    hi[k] = max_of(hi[k], mesh.positions[v][k]);
-                }
+            for (uint32_t v : mesh.edges[mesh.special_edges[s]]) box.extend_point(mesh.positions[v]);
         // The radius from the rounded origin, rounded up: a bound in exact arithmetic to a few ulps
         // (the node tests' slack covers far more).
-        for (int k = 0; k < 3; ++k) run.origin[k] = float(0.5 * (lo[k] + hi[k]));
+        for (int k = 0; k < 3; ++k) run.origin[k] = float(box.center(k));
         const Vec3 origin = {run.origin[0], run.origin[1], run.origin[2]};
         double radius = 0.0;
         for (uint32_t s = first; s < first + run.count; ++s)
