@@ -309,7 +309,7 @@ class Scene:
                   contour_search: str = "bvh", return_stats: bool = False, lights=None,
                   light_lines: int | None = None, sh_bands: int = 2, roughness=None,
                   glossy_bands: int | None = None, sh_layout: str = "SLOAN", return_moments: bool = False,
-                  strip_rule: str = "exact") -> dict:
+                  strip_rule: str = "exact", return_contact: bool = False) -> dict:
         """Integrates the requested outputs at each shade point (see the module docstring).
 
         `max_distance` (world units; None or inf: unbounded) applies to "ao" and "bent_normal": a
@@ -326,7 +326,11 @@ class Scene:
         off the surface, 1 for one moved off its face(s), 2 for one where two surfaces meet. The
         search's counters (nodes_visited, edges_tested, cluster_points, edges_projected) follow how
         the call's points were cut into clusters, which depends on the call's size and thread count;
-        the outputs and the contour-edge counts do not.
+        the outputs and the contour-edge counts do not.  Asking for them costs time: the core then
+        counts every contour edge (a second search for each point searched alone).
+
+        With `return_contact`, the result also has "contact": (Q,) int32, each point's
+        "moved_off_face" (0, 1, 2 as above) without the counters or their cost.
 
         `lights`: None or a sequence of lamps of :mod:`addon.lights` (Sun, PointLight, SpotLight,
         AreaLight, EmissivePolygon); their light adds to irradiance, vector irradiance and SH (not
@@ -357,7 +361,7 @@ class Scene:
                         strip_rule=strip_rule)
         natives = _NativePasses(self, contour_search == "brute_force")
         try:
-            return self._integrate_job(job, natives, progress, return_stats, return_moments)
+            return self._integrate_job(job, natives, progress, return_stats, return_moments, return_contact)
         finally:
             natives.close()
 
@@ -366,7 +370,8 @@ class Scene:
                 points_within=None, sh_bands: int = 2, glossy_bands: int | None = None,
                 sh_layout: str = "SLOAN", strip_rule: str = "exact") -> Integration:
         """An integration set up once for many calls: ``session.integrate(points, normals,
-        progress=None, return_stats=False, return_moments=False, roughness=None)`` returns what
+        progress=None, return_stats=False, return_moments=False, roughness=None, return_contact=False)``
+        returns what
         ``integrate`` returns for those points, bit for bit, but the thread pool, the environment's
         tables and the lamps are made once (a bake streams its tiles through one session; a 1k x 2k
         map's tables take about 0.2 s).  Glossy's per-point `roughness` is given per call; each SH
@@ -391,7 +396,8 @@ class Scene:
                   glossy_bands, sh_layout, strip_rule=strip_rule)
         return Integration(self, arguments, lo, hi, corners, _NativePasses(self, False))
 
-    def _integrate_job(self, job, natives, progress, return_stats: bool, return_moments: bool = False) -> dict:
+    def _integrate_job(self, job, natives, progress, return_stats: bool, return_moments: bool = False,
+                       return_contact: bool = False) -> dict:
         """Integrates ``job``'s points through its passes' open native integrators (``natives``, a
         _NativePasses that opens each on first use and may be kept for later jobs)."""
         points, unit_normals, wanted, passes = job.points, job.unit_normals, job.wanted, job.passes
@@ -414,12 +420,14 @@ class Scene:
             lamp_moments = np.zeros((size, _LIGHT_MOMENTS), np.float64) if lamps.count else None
             sh = sh_moments.allocate(size, one.sh_bands, pass_outputs, textured, bool(lamps.count),
                                      pass_bound < math.inf, job.strip_rule)
-            # The first pass's counters (with glossy's orders, the first pass split over the points).
-            first = return_stats and (one.outputs, one.bound) == (passes[0].outputs, passes[0].bound)
-            stats = np.zeros((size, _POINT_STATS_FIELDS), np.int32) if first else None
+            # The first pass's counters and contact flags (with glossy's orders, the first pass split
+            # over the points).
+            first = (one.outputs, one.bound) == (passes[0].outputs, passes[0].bound)
+            stats = np.zeros((size, _POINT_STATS_FIELDS), np.int32) if first and return_stats else None
+            contact = np.zeros(size, np.int32) if first and return_contact else None
             natives.of(job, one).run(pass_points, pass_normals, geometry, radiance, stats,
                                      _pass_progress(progress, int(offsets[index]), int(offsets[-1])), lamp_moments,
-                                     sh)
+                                     sh, contact)
             pass_moments = self._moments(pass_outputs, pass_normals, geometry, radiance,
                                          env if kind == "uniform" else None, lamp_moments, sh, job, rows)
             derived = {name: registry.REGISTRY[name].derive(pass_moments) for name in pass_outputs}
@@ -442,8 +450,11 @@ class Scene:
                     result["stats"] = counters
                 else:
                     place_outputs(result.setdefault("stats", {}), counters, rows, count)
+            if contact is not None:
+                place_outputs(result, {"contact": contact}, rows, count)
         elapsed = time.perf_counter() - started
-        result = {name: result[name] for name in wanted} | ({"stats": result["stats"]} if "stats" in result else {})
+        result = {name: result[name] for name in wanted} | {name: result[name] for name in ("stats", "contact")
+                                                            if name in result}
         if return_moments:
             result["moments"] = {name: moments[name] for name in wanted}
         bound = passes[0].bound
@@ -657,7 +668,8 @@ class Integration:
         self.last_integration: dict = {}
 
     def integrate(self, points, normals, progress: Callable[[int, int], bool] | None = None,
-                  return_stats: bool = False, return_moments: bool = False, roughness=None) -> dict:
+                  return_stats: bool = False, return_moments: bool = False, roughness=None,
+                  return_contact: bool = False) -> dict:
         """What ``Scene.integrate`` with the session's arguments returns for these points."""
         if self.natives is None:
             raise ValueError("this Integration has been closed")
@@ -669,7 +681,8 @@ class Integration:
                               a["threads"], "bvh", progress, a["lights"], a["light_lines"], a["sh_bands"], roughness,
                               a["glossy_bands"], a["sh_layout"], plan_points=self.corners,
                               strip_rule=a["strip_rule"])
-        result = self.scene._integrate_job(job, self.natives, progress, return_stats, return_moments)
+        result = self.scene._integrate_job(job, self.natives, progress, return_stats, return_moments,
+                                           return_contact)
         self.last_integration = self.scene.last_integration
         return result
 

@@ -15,7 +15,7 @@ from . import platforms
 from .core_arguments import thread_count
 from .lights import SbLight
 
-ABI_VERSION = 11  # SB_ABI_VERSION of native/include/silhouette/silhouette.h this binding speaks
+ABI_VERSION = 12  # SB_ABI_VERSION of native/include/silhouette/silhouette.h this binding speaks
 
 
 class CoreLibraryError(ImportError):
@@ -106,7 +106,8 @@ def declare(lib) -> None:
         "sb_integrate_sh": ([vp, vp, ctypes.c_int64, c_double_p, c_double_p, c_double_p, c_double_p, c_double_p,
                              c_double_p, c_double_p, c_double_p, c_int32_p, status_p], ctypes.c_int32),
         "sb_integrate_exact": ([vp, vp, ctypes.c_int64, c_double_p, c_double_p, c_double_p, c_double_p, c_double_p,
-                                c_double_p, c_double_p, c_double_p, c_double_p, c_int32_p, status_p], ctypes.c_int32),
+                                c_double_p, c_double_p, c_double_p, c_double_p, c_int32_p, c_int32_p, status_p],
+                               ctypes.c_int32),
         "sb_margin_walk": ([c_uint8_p, c_int32_p, ctypes.c_int32, ctypes.c_int32, ctypes.c_int32, c_uint8_p,
                             status_p], ctypes.c_int32),
     }

@@ -56,9 +56,11 @@ class NativePass:
             self.close()
             raise
 
-    def run(self, points, normals, geometry, radiance, stats, progress, lamp_moments=None, sh=None) -> None:
+    def run(self, points, normals, geometry, radiance, stats, progress, lamp_moments=None, sh=None,
+            contact=None) -> None:
         """Integrates the points into the output arrays (their moments, counters; `sh`, a
-        sh_moments.ShArrays or None, the SH bands beyond 1)."""
+        sh_moments.ShArrays or None, the SH bands beyond 1; `contact`, (Q,) int32 or None, the
+        points' contact flags, which cost nothing more, unlike the counters)."""
         lib = self.lib
         count = points.shape[0]
         # Visit the points along a Morton curve, so each chunk holds neighbours: the core
@@ -68,6 +70,7 @@ class NativePass:
         out_geometry = np.empty_like(geometry)
         out_radiance = None if radiance is None else np.empty_like(radiance)
         out_stats = None if stats is None else np.empty_like(stats)
+        out_contact = None if contact is None else np.empty_like(contact)
         out_lamps = None if lamp_moments is None else np.empty_like(lamp_moments)
         out_sh = [None if a is None else np.empty_like(a) for a in
                   ((sh.geometry, sh.radiance, sh.lights, sh.exact) if sh is not None else (None,) * 4)]
@@ -88,7 +91,8 @@ class NativePass:
                          ptr(points[done:end], ctypes.c_double), ptr(normals[done:end], ctypes.c_double),
                          ptr(out_geometry[done:end], ctypes.c_double),
                          None if out_radiance is None else ptr(out_radiance[done:end], ctypes.c_double))
-            tail = (None if out_stats is None else ptr(out_stats[done:end], ctypes.c_int32), ctypes.byref(status))
+            tail = (None if out_contact is None else ptr(out_contact[done:end], ctypes.c_int32),
+                    None if out_stats is None else ptr(out_stats[done:end], ctypes.c_int32), ctypes.byref(status))
             lamps_out = None if out_lamps is None else ptr(out_lamps[done:end], ctypes.c_double)
             sh_out = [None if a is None else ptr(a[done:end], ctypes.c_double) for a in out_sh]
             lib.sb_integrate_exact(*arguments, lamps_out, *sh_out, *tail)
@@ -104,6 +108,8 @@ class NativePass:
             radiance[order] = out_radiance
         if stats is not None:
             stats[order] = out_stats
+        if contact is not None:
+            contact[order] = out_contact
         if lamp_moments is not None:
             lamp_moments[order] = out_lamps
         if sh is not None:

@@ -452,13 +452,14 @@ int32_t sb_integrate_sh(const sb_integrator* integrator, sb_pool* pool, int64_t 
                         double* sh_geometry_out, double* sh_radiance_out, double* sh_lights_out, int32_t* stats_out,
                         sb_status* status) {
     return sb_integrate_exact(integrator, pool, count, points, normals, geometry_out, radiance_out, lights_out,
-                              sh_geometry_out, sh_radiance_out, sh_lights_out, nullptr, stats_out, status);
+                              sh_geometry_out, sh_radiance_out, sh_lights_out, nullptr, nullptr, stats_out, status);
 }
 
 int32_t sb_integrate_exact(const sb_integrator* integrator, sb_pool* pool, int64_t count, const double* points,
                            const double* normals, double* geometry_out, double* radiance_out, double* lights_out,
                            double* sh_geometry_out, double* sh_radiance_out, double* sh_lights_out,
-                           double* exact_moments_out, int32_t* stats_out, sb_status* status) {
+                           double* exact_moments_out, int32_t* contact_out, int32_t* stats_out,
+                           sb_status* status) {
     const bool ok = guarded(status, [&] {
         if (exact_moments_out && integrator) {
             const sb::Integrator& core = *integrator->integrator;
@@ -484,7 +485,8 @@ int32_t sb_integrate_exact(const sb_integrator* integrator, sb_pool* pool, int64
         if (sh_radiance_out && bands > 2 && !integrator->integrator->textured())
             std::fill_n(sh_radiance_out, count * 3 * (bands * bands - 4), 0.0);
         integrator->integrator->integrate(*pool->pool, count, points, normals, geometry_out, radiance_out, stats_out,
-                                          lights_out, {sh_geometry_out, sh_radiance_out, sh_lights_out, exact_moments_out});
+                                          contact_out, lights_out,
+                                          {sh_geometry_out, sh_radiance_out, sh_lights_out, exact_moments_out});
     });
     return ok ? 0 : -1;
 }

@@ -124,6 +124,7 @@ struct Integrator::Scratch {
     std::vector<NodeSegment> node_segments;
     Moments exact_moments;                    // the point's bands 0 and 1 under it (frame axes)
     bool count_contours = false;              // stats are written: count every contour edge
+    int32_t* contact_out = nullptr;           // the call's contact flags (a SurfaceContact per point)
     // Points searched alone: their search, and per point what it kept and its counters.
     LoneSearchScratch lone;
     std::vector<LonePoint> lone_points;
@@ -338,8 +339,8 @@ void Integrator::clear_sh(const ShOutputs& out, int64_t i) const {
 }
 
 void Integrator::integrate(ThreadPool& pool, int64_t count, const double* points, const double* normals,
-                           double* geometry_out, double* radiance_out, int32_t* stats_out, double* lights_out,
-                           const ShOutputs& sh) const {
+                           double* geometry_out, double* radiance_out, int32_t* stats_out, int32_t* contact_out,
+                           double* lights_out, const ShOutputs& sh) const {
     const std::vector<uint32_t> order = coherent_order(scene_.mesh(), count, points);
     const std::vector<uint32_t> offsets = cluster_offsets(scene_.mesh(), order, points, pool.size());
     const std::vector<WorkUnit> units = work_units(offsets, lone_search_applies(), pool.size());
@@ -348,6 +349,7 @@ void Integrator::integrate(ThreadPool& pool, int64_t count, const double* points
         s.lamps_out = lights_ ? lights_out : nullptr;
         if (sh_) s.sh_out = {sh.geometry, environment_ ? sh.radiance : nullptr, lights_ ? sh.lights : nullptr};
         s.exact_out = environment_ ? nullptr : sh.exact_moments;
+        s.contact_out = contact_out;
     }
     pool.parallel_for(0, int64_t(units.size()), 1, [&](int64_t begin, int64_t end, int worker) {
         for (int64_t u = begin; u < end; ++u) {
@@ -388,6 +390,7 @@ size_t Integrator::place_points(const uint32_t* indices, size_t count, const dou
             if (scratch.lamps_out) std::fill_n(scratch.lamps_out + kLightMoments * i, kLightMoments, 0.0);
             if (scratch.exact_out) std::fill_n(scratch.exact_out + 4 * i, 4, 0.0);
             clear_sh(scratch.sh_out, i);
+            if (scratch.contact_out) scratch.contact_out[i] = int32_t(origin.contact);
             if (stats_out) {
                 PointStats stats;
                 stats.moved_off_face = int32_t(origin.contact);
@@ -591,6 +594,7 @@ void Integrator::integrate_points(const uint32_t* indices, size_t begin, size_t 
             clear_sh({scratch.sh_out.geometry, scratch.sh_out.radiance, nullptr}, i);
         }
         if (lamps) integrate_lamps(point, scratch, lamps);
+        if (scratch.contact_out) scratch.contact_out[i] = int32_t(point.contact);
         if (stats_out) write_stats(stats, stats_out + kPointStatsFields * i);
     }
 }

@@ -83,7 +83,9 @@ public:
     /// For each point (world space) and normal (any length > 0):
     /// geometry_out[4i..4i+3] = (integral of V H, integral of V H omega) in world axes;
     /// radiance_out[12i..] (textured only, may be null) = per channel (integral of L V H, of L V H omega);
-    /// stats_out[kPointStatsFields i..] (may be null) = PointStats fields;
+    /// stats_out[kPointStatsFields i..] (may be null) = PointStats fields (the search then counts
+    /// every contour edge, which for a point searched alone is a second search);
+    /// contact_out[i] (may be null) = its SurfaceContact, stats' moved_off_face without their cost;
     /// lights_out[12i..] (may be null) = the lamps' radiance moments, laid out as radiance_out's;
     /// sh (with sh_bands > 2): the bands [2, sh_bands) of the same integrals (sh_isolines.h);
     /// sh.exact_moments (uniform world, unbounded) turns on the exact strip rule for them and
@@ -93,7 +95,7 @@ public:
     /// one contour search; points without near neighbours are searched alone, a packet of them at
     /// a time (lone_search.h). Each point's result depends on none of this, only the time does.
     void integrate(ThreadPool& pool, int64_t count, const double* points, const double* normals,
-                   double* geometry_out, double* radiance_out, int32_t* stats_out,
+                   double* geometry_out, double* radiance_out, int32_t* stats_out, int32_t* contact_out = nullptr,
                    double* lights_out = nullptr, const ShOutputs& sh = {}) const;
 
 private:

@@ -56,7 +56,7 @@ typedef struct sb_scene_info {
 
 /// Version of this binary interface: raised whenever a function, struct or array layout changes,
 /// so a binding can refuse a library built from other sources.
-#define SB_ABI_VERSION 11
+#define SB_ABI_VERSION 12
 
 /// Kinds of lamp (sb_light.kind). Each covers a region of the sphere of directions around a shade
 /// point, or (with no extent) a single direction:
@@ -205,11 +205,15 @@ SB_API int32_t sb_integrate_sh(const sb_integrator* integrator, sb_pool* pool, i
 /// exact_moments_out then gets that rule's bands 0 and 1 as moments (integral of V H, of V H omega,
 /// world axes) and sh_geometry_out its bands [2, B); geometry_out, radiance_out and lights_out stay
 /// exactly what sb_integrate_sh writes (the default rule, bit for bit). NULL: sb_integrate_sh.
+/// contact_out (count, may be NULL) gets each point's contact flag, what stats_out's moved_off_face
+/// holds (0: no face touches it; 1: moved off its face(s) towards its normal; 2: two surfaces meet
+/// there, fully occluded), without the work counters' cost (stats_out makes the search count every
+/// contour edge); the other outputs do not depend on either.
 SB_API int32_t sb_integrate_exact(const sb_integrator* integrator, sb_pool* pool, int64_t count, const double* points,
                                   const double* normals, double* geometry_out, double* radiance_out,
                                   double* lights_out, double* sh_geometry_out, double* sh_radiance_out,
-                                  double* sh_lights_out, double* exact_moments_out, int32_t* stats_out,
-                                  sb_status* status);
+                                  double* sh_lights_out, double* exact_moments_out, int32_t* contact_out,
+                                  int32_t* stats_out, sb_status* status);
 
 /// The walk of Blender's Adjacent Faces bake margin over a UV image of width x height texels
 /// (row-major): `covered` (nonzero where a texel was baked) and `owner` (its polygon, < 0 for none)
