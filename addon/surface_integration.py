@@ -343,9 +343,8 @@ def integrate(occluders: OccluderSet, points: SurfacePoints, arguments: dict, pr
         return results
     extent = _extent(occluders)
     calls = plan_calls(points, outputs, extent, together)
-    # The contact flags (the core's per-point counters) only sort the points of a pass behind the
-    # faces; asking for counters makes the core count every contour edge (a second search for a
-    # point searched alone, 3.4x the time of a sculpt's texels), so only when that pass is planned.
+    # The contact flags only sort the points of a pass behind the faces: asked for alone (not the
+    # core's counters, for which it counts every contour edge) and only when that pass is planned.
     contact_needed = any(call.kind == "behind" for call in calls)
     count = len(points)
     total = len(sets) * sum(len(c.rows) for c in calls)
@@ -366,7 +365,7 @@ def integrate(occluders: OccluderSet, points: SurfacePoints, arguments: dict, pr
                     continue
                 origins = call.origins[np.searchsorted(call.rows, rows)]
                 each = {"progress": _offset(progress, done, total), "return_moments": True,
-                        "return_stats": contact_needed and call.kind != "behind",
+                        "return_contact": contact_needed and call.kind != "behind",
                         **_per_point(points, call.outputs, rows)}
                 if sessions is None:
                     result = scene.integrate(origins, points.normal[rows], outputs=call.outputs, **each, **options)
@@ -386,7 +385,7 @@ def integrate(occluders: OccluderSet, points: SurfacePoints, arguments: dict, pr
                         values[name][rows] += result[name]
                     continue
                 if contact_needed:
-                    contact[rows] = result["stats"]["moved_off_face"]
+                    contact[rows] = result["contact"]
                 for name in call.outputs:  # a call over some of the points fills in their rows
                     if name in VALUE_OUTPUTS:
                         value = np.asarray(result[name], np.float64)
