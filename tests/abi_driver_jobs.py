@@ -49,6 +49,7 @@ class Case:
     expected_irradiance: np.ndarray | None = None  # E / pi of channel 0, world and lamps together
     expected_radiance_solid_angle: np.ndarray | None = None  # the map's channel-0 moment of L V H
     expected_hit_distance: np.ndarray | None = None
+    expected_contact: np.ndarray | None = None  # per point 0 free, 1 on a face, 2 where two surfaces meet
     expected_scene_error: str | None = None   # a word the scene's error message must hold
     tolerance: float = 1e-12
 
@@ -170,7 +171,7 @@ def cases() -> list[Case]:
     points = rng.uniform(-1, 1, (24, 3))
     for threads in (1, 3):
         out.append(Case(f"open sky ({threads} threads)", *ground, points, normals, 64, threads,
-                        expected_ao=np.ones(24)))
+                        expected_ao=np.ones(24), expected_contact=np.zeros(24, np.int32)))
 
     # A sphere over a plane (closed form of the cap; 256 x 128 facets and K = 256: 3e-4).
     sphere = ref.uv_sphere(1.0, [0, 0, 2.0], segments=128, rings=64)
@@ -197,14 +198,17 @@ def cases() -> list[Case]:
                     tolerance=2e-3))
 
     # Contact: the bottom face of a box resting on a floor is fully dark (Cycles' convention), and
-    # points on the floor's edges, corners and the box's creases stay finite and in range.
+    # points on the floor's edges, corners and the box's creases stay finite and in range. The
+    # bottom face and its corner on the floor lie where two surfaces meet (contact 2), the rest on
+    # one surface (1).
     floor = ref.quad([-2, -2, 0], [4, 0, 0], [0, 4, 0])
     scene = ref.merge(floor, ref.box([-0.5, -0.5, 0], [0.5, 0.5, 1]))
     on_surface = np.array([[0.1, 0.2, 0.0], [0.5, 0.0, 0.5], [0.5, 0.5, 0.5], [0.5, 0.5, 0.0], [-2, -2, 0],
                            [2, 0, 0], [0.7, 0.0, 0.0]])
     normals = np.array([[0, 0, -1.0], [1, 0, 0], [1, 1, 0], [1, 1, 1], [0, 0, 1], [0, 0, 1], [0, 0, 1]])
     out.append(Case("contact, creases, edges and corners", *scene, on_surface, normals, 128,
-                    expected_ao=np.array([0.0, np.nan, np.nan, np.nan, np.nan, np.nan, np.nan]), tolerance=0.0))
+                    expected_ao=np.array([0.0, np.nan, np.nan, np.nan, np.nan, np.nan, np.nan]), tolerance=0.0,
+                    expected_contact=np.array([2, 1, 1, 2, 1, 1, 1], np.int32)))
 
     # Huge and tiny scales: the same scene moved far away and shrunk gives the same AO.
     base = ref.merge(ref.quad([-1, -1, 0.0], [2, 0, 0], [0, 2, 0]), ref.box([-0.3, -0.3, 0.2], [0.3, 0.3, 0.6]))

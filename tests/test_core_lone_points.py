@@ -34,11 +34,15 @@ def test_scattered_points_equal_the_brute_force_scan(lone, resolution):
     scene, points, normals = lone
     fast = scene.integrate(points, normals, outputs=OUTPUTS, resolution=resolution, threads=2, return_stats=True)
     plain = scene.integrate(points, normals, outputs=OUTPUTS, resolution=resolution, threads=1)
+    # The contact flags alone: no contour edge counted beyond the search's own, the same results.
+    flagged = scene.integrate(points, normals, outputs=OUTPUTS, resolution=resolution, threads=2, return_contact=True)
     slow = scene.integrate(points, normals, outputs=OUTPUTS, resolution=resolution, threads=1,
                            contour_search="brute_force")
     assert_same(fast, slow, OUTPUTS)
     assert_same(plain, slow, OUTPUTS)
+    assert_same(flagged, slow, OUTPUTS)
     stats = fast["stats"]
+    np.testing.assert_array_equal(flagged["contact"], stats["moved_off_face"])
     # The points were searched alone, and the search kept a small part of their contour edges.
     assert (stats["cluster_points"] == 1).mean() > 0.9
     assert (stats["edges_projected"] <= stats["contour_edges"]).all()

@@ -32,6 +32,7 @@ import numpy as np
 import pytest
 
 from addon.core import Scene
+from addon.lights import PointLight
 from tests import hard_reference as hr
 from tests import reference as ref
 
@@ -157,6 +158,46 @@ def test_edges_and_corners_of_a_resting_face_are_fully_occluded():
     outward = top + 1e-9 * (top - [0, 0, 1])
     expected = [ref.reference_ao(vertices, faces, p, n, STRATA) for p, n in zip(outward, normals)]
     hr.assert_close(top, normals, res["raw_ao"], expected, RAY_TOLERANCE)
+
+
+def test_contact_flags_alone_are_the_counters_moved_off_face():
+    """``return_contact`` gives each point's contact flag without the work counters (which make the
+    core count every contour edge): what the counters' moved_off_face says, and what the points
+    are by construction (2 on the cube's bottom and the floor under it, 1 on a face off the
+    contact, 0 off every face, inside the cube or above the floor), in any order; every output
+    bit for bit what the counters' call and a plain call give, uniform or textured, bounded (two
+    passes) or lit, on 1 and 2 threads, and through a session."""
+    (vertices, faces), contact, free = CONFIGURATIONS["cube on an open floor"]
+    rng = np.random.default_rng(11)
+    groups = [sample(rng, region, 8) for region in contact + free]
+    points = np.concatenate([p for p, _ in groups] + [rng.uniform([-4, -4, 0.05], [4, 4, 3], (12, 3))])
+    normals = tilted(rng, np.concatenate([n for _, n in groups] + [np.tile([0, 0, 1.0], (12, 1))]), 0.4)
+    expected = np.repeat([2, 2, 1, 1, 0], [8, 8, 8, 8, 12])
+    order = rng.permutation(len(points))
+    points, normals, expected = points[order], normals[order], expected[order]
+    scene = Scene(vertices, faces)
+    env = ref.disc_environment(16, 32, [0.2, 0.3, 1.0], 0.5, [6.0, 5.0, 4.0], [0.5, 0.6, 0.7])
+    settings = [{"outputs": ("ao", "bent_normal", "irradiance"), "max_distance": 1.5},
+                {"outputs": ("ao", "irradiance", "sh1"), "environment": env},
+                {"outputs": ("irradiance", "vector_irradiance"), "lights": [PointLight((0.5, 2.0, 3.0), 200.0)]}]
+    for kwargs in settings:
+        for threads in (1, 2):
+            counted = scene.integrate(points, normals, resolution=64, threads=threads, return_stats=True, **kwargs)
+            flagged = scene.integrate(points, normals, resolution=64, threads=threads, return_contact=True, **kwargs)
+            plain = scene.integrate(points, normals, resolution=64, threads=threads, **kwargs)
+            assert "stats" not in flagged and "contact" not in counted and "contact" not in plain
+            assert flagged["contact"].dtype == np.int32
+            np.testing.assert_array_equal(flagged["contact"], expected)
+            np.testing.assert_array_equal(counted["stats"]["moved_off_face"], expected)
+            for name in kwargs["outputs"]:
+                assert flagged[name].tobytes() == counted[name].tobytes() == plain[name].tobytes(), name
+    box = (np.array([-5.0, -5.0, -1.0]), np.array([10.0, 5.0, 4.0]))
+    with scene.session(outputs=("ao", "irradiance"), resolution=64, max_distance=1.5, points_within=box) as session:
+        cut = len(points) // 3
+        parts = [session.integrate(points[a:b], normals[a:b], return_contact=True)
+                 for a, b in ((0, cut), (cut, len(points)))]
+    np.testing.assert_array_equal(np.concatenate([p["contact"] for p in parts]), expected)
+
 
 
 GAPS = [1e-2, 1e-5, 1e-8, -1e-8, -1e-5, -1e-2]

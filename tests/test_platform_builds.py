@@ -132,6 +132,15 @@ def check_case(case: jobs.Case, result: dict) -> None:
     if case.expected_radiance_solid_angle is not None:
         np.testing.assert_allclose(result["radiance"].reshape(-1, 12)[:, 0], case.expected_radiance_solid_angle,
                                    rtol=case.tolerance)
+    # The contact flags alone (contact_out, no counters): the counters' moved_off_face, and the
+    # same moments bit for bit.
+    assert int(result["contact_status"][0]) == 0, result["contact_message"]
+    np.testing.assert_array_equal(result["contact"], result["stats"].reshape(-1, 10)[:, 6])
+    if case.expected_contact is not None:
+        np.testing.assert_array_equal(result["contact"], case.expected_contact)
+    for name in ("geometry", "radiance", "lights"):
+        if name in result:
+            assert result[f"contact_{name}"].tobytes() == result[name].tobytes(), (case.name, name)
 
 
 def check_all(results: list[dict]) -> None:

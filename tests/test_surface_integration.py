@@ -14,10 +14,10 @@ import math
 import numpy as np
 import pytest
 
-from addon import bump_shadowing, surface_integration
+from addon import bump_shadowing, core, surface_integration
 from addon.surface_integration import SurfacePoints
 from addon.transparency import OccluderSet, PartialOccluder, is_planar
-from tests.reference import merge, occluded, quad, reference_moments, stratified_hemisphere
+from tests.reference import box, merge, occluded, quad, reference_moments, stratified_hemisphere
 
 TILT = math.radians(45.0)
 TILTED = np.array([math.sin(TILT), 0.0, math.cos(TILT)])
@@ -241,3 +241,65 @@ def test_tiles_through_the_bake_sessions_integrate_as_the_whole_bake():
         np.testing.assert_array_equal(np.concatenate([p[name] for p in parts]), whole[name])
     assert tiled_count.behind_face == whole_count.behind_face > 0
     assert tiled_count.points == whole_count.points
+
+
+# --------------------------------------------------------------------------- contact flags
+
+def _spy(monkeypatch, through_counters: bool) -> list:
+    """Wraps core.Scene.integrate and core.Integration.integrate (a bake's sessions) and records
+    each call's return_contact.  With ``through_counters`` the flags are asked for as before
+    contact_out: through the counters (return_stats), taking their moved_off_face."""
+    asked = []
+
+    def wrap(integrate):
+        def spied(self, *args, return_contact=False, **kwargs):
+            assert not kwargs.get("return_stats"), "surface integration asked for the core's counters"
+            asked.append(return_contact)
+            if not through_counters:
+                return integrate(self, *args, return_contact=return_contact, **kwargs)
+            result = integrate(self, *args, return_stats=return_contact, **kwargs)
+            if return_contact:
+                result["contact"] = result.pop("stats")["moved_off_face"]
+            return result
+        return spied
+
+    monkeypatch.setattr(core.Scene, "integrate", wrap(core.Scene.integrate))
+    monkeypatch.setattr(core.Integration, "integrate", wrap(core.Integration.integrate))
+    return asked
+
+
+def test_contact_flags_sort_the_pass_behind_the_faces_as_the_counters_did(monkeypatch):
+    """Points with a leaning normal on a floor, some under a cube resting on it (two surfaces meet:
+    fully occluded, so no pass behind the face) and some beside it: the contact flags, asked for
+    alone, leave out of that pass exactly the points the counters' moved_off_face did, and every
+    output is bit for bit what that path gives, in one call and through a bake's sessions."""
+    v, t = merge(quad([-3, -3, 0.0], [6, 0, 0], [0, 6, 0]), box([-0.5, -0.5, 0.0], [0.5, 0.5, 1.0]))
+    under = [[x, y, 0.0] for x in (-0.3, 0.0, 0.35) for y in (-0.2, 0.25)]
+    beside = [[x, y, 0.0] for x in (-1.5, 0.9, 2.0) for y in (-0.8, 1.2)]
+    points = _points(under + beside, TILTED)
+    arguments = ARGS | {"resolution": 64}
+    box_within = (np.array([-3.0, -3.0, -0.1]), np.array([3.0, 3.0, 0.1]))
+
+    def bakes():
+        counts = [surface_integration.Integration() for _ in range(2)]
+        whole = surface_integration.integrate(OccluderSet(v, t), points, arguments, integration=counts[0])
+        with surface_integration.Sessions(OccluderSet(v, t), arguments, box_within) as sessions:
+            tiled = surface_integration.integrate(OccluderSet(v, t), points, arguments, integration=counts[1],
+                                                  sessions=sessions)
+        return (whole, tiled), counts
+
+    asked = _spy(monkeypatch, through_counters=False)
+    direct, direct_counts = bakes()
+    assert True in asked                                   # the pass behind the faces was planned
+    monkeypatch.undo()
+    _spy(monkeypatch, through_counters=True)
+    counted, counted_counts = bakes()
+    for new, old in zip(direct, counted):
+        for name in arguments["outputs"]:
+            assert new[name].tobytes() == old[name].tobytes(), name
+    for count in direct_counts + counted_counts:
+        assert count.behind_face == len(beside)            # those under the cube were left out
+    # Under the cube every output is 0 (the rule of native/src/surface_point.h); beside it the
+    # pass behind the face adds what the floor's own face hid: the open lune below it.
+    assert not np.any(direct[0]["ao"][:len(under)]) and not np.any(direct[0]["irradiance"][:len(under)])
+    assert direct[0]["ao"][len(under):].min() > 0.5

@@ -210,12 +210,27 @@ void integrate(const Record& job, const sb_scene* scene, sb_pool* pool, Record& 
     else
         sb_integrate(integrator, pool, count, points.data(), normals.data(), geometry.data(),
                      map ? radiance.data() : nullptr, stats.data(), &status);
-    sb_integrator_destroy(integrator);
     put_status(result, "integrate_", status);
     put(result, "geometry", geometry);
     if (map) put(result, "radiance", radiance);
     if (lit) put(result, "lights", lights);
     put(result, "stats", stats);
+
+    // Again with the contact flags alone (no counters): the flags are stats' moved_off_face, and
+    // the moments those of the call above, bit for bit.
+    std::vector<double> contact_geometry(geometry.size()), contact_radiance(radiance.size()),
+        contact_lights(lights.size());
+    std::vector<int32_t> contact(static_cast<size_t>(count));
+    status = sb_status{};
+    sb_integrate_exact(integrator, pool, count, points.data(), normals.data(), contact_geometry.data(),
+                       map ? contact_radiance.data() : nullptr, lit ? contact_lights.data() : nullptr, nullptr,
+                       nullptr, nullptr, nullptr, contact.data(), nullptr, &status);
+    sb_integrator_destroy(integrator);
+    put_status(result, "contact_", status);
+    put(result, "contact", contact);
+    put(result, "contact_geometry", contact_geometry);
+    if (map) put(result, "contact_radiance", contact_radiance);
+    if (lit) put(result, "contact_lights", contact_lights);
 }
 
 void closest_hits(const Record& job, const sb_scene* scene, sb_pool* pool, Record& result) {
