@@ -61,7 +61,7 @@ DualBvh::DualBvh(const Mesh& mesh, std::vector<DualEdge> edges, ThreadPool& pool
 
     leaf_edges_.resize(count);
     leaf_source_.resize(count);
-    leaf_ends_.resize(count + kEndPadding);  // the packed test reads whole lanes past a leaf's end
+    leaf_ends_.resize(6 * count + kEndPadding);  // the packed test reads whole planes past a block's end
     pool.parallel_for(0, int64_t(count), kBuildBlock, [&](int64_t begin, int64_t end, int) {
         for (int64_t i = begin; i < end; ++i) {
             const DualEdge& e = edges[order[size_t(i)]];
@@ -210,18 +210,23 @@ void DualBvh::pack_leaf_ends(uint32_t first, uint32_t last, Vec3 origin, float r
     // To nearest, halves away from zero (std::lround's rule, without its library call: an edge end
     // is packed six times per edge); x +- 0.5 may round up by an ulp, which the decoding's ball of a
     // whole step covers.
-    auto pack = [&](uint32_t vertex, int8_t* out) {
+    // Component k of the end point into its block's plane k (stride: the block's edge count).
+    auto pack = [&](uint32_t vertex, int8_t* out, size_t stride) {
         const Vec3 offset = mesh_.positions[vertex] - origin;
         for (int k = 0; k < 3; ++k) {
             const double x = min_of(127.0, max_of(-127.0, offset[k] * steps));
-            out[k] = int8_t(int(x + (x >= 0.0 ? 0.5 : -0.5)));
+            out[size_t(k) * stride] = int8_t(int(x + (x >= 0.0 ? 0.5 : -0.5)));
         }
     };
-    for (uint32_t i = first; i < last; ++i) {
-        // (During construction: the mesh's edges are still numbered as build_mesh made them.)
-        const std::array<uint32_t, 2>& ends = mesh_.edges[leaf_source_[i]];
-        pack(ends[0], leaf_ends_[i].a);
-        pack(ends[1], leaf_ends_[i].b);
+    for (uint32_t block = first; block < last; block += kEndBlock) {
+        const uint32_t edges = std::min(kEndBlock, last - block);
+        int8_t* planes = &leaf_ends_[6 * size_t(block)];
+        for (uint32_t j = 0; j < edges; ++j) {
+            // (During construction: the mesh's edges are still numbered as build_mesh made them.)
+            const std::array<uint32_t, 2>& ends = mesh_.edges[leaf_source_[block + j]];
+            pack(ends[0], planes + j, edges);
+            pack(ends[1], planes + 3 * size_t(edges) + j, edges);
+        }
     }
 }
 

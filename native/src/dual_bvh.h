@@ -220,8 +220,6 @@ private:
     void search_candidates(const PointBox& box, ContourCandidates& out, ContourSearchStats& stats) const;
     // Fills leaf_ends_ for leaf edges [first, last) of a leaf with this origin and radius.
     void pack_leaf_ends(uint32_t first, uint32_t last, Vec3 origin, float radius);
-    struct PacketPoint;
-    unsigned lone_children(const Node4& node, const PacketPoint& point) const;
 
     const Mesh& mesh_;
     std::vector<Node4> nodes_;
@@ -241,13 +239,15 @@ private:
     // The end points of each leaf edge (in leaf order) relative to its leaf's origin, in steps of
     // the leaf's radius / kEndStep rounded to nearest: each lies within sqrt(3) / 2 steps (and
     // an ulp) of where it decodes to. 6 bytes per edge that a lone point's leaf loop reads in order, to leave out
-    // the edges that are quiet at the point without loading their faces and end points.
-    struct PackedEnds {
-        int8_t a[3], b[3];
-    };
+    // the edges that are quiet at the point without loading their faces and end points. A leaf's
+    // edges come in blocks of kEndBlock (the last one shorter), each block stored as six planes
+    // (a.x, a.y, a.z, b.x, b.y, b.z) of its m edges: component k of the block's edge j at byte
+    // 6 first + k m + j, where first is the block's first edge, so that the packed test loads
+    // each plane of a lane group whole instead of gathering every lane's bytes.
     static constexpr float kEndStep = 127.0f;
-    static constexpr size_t kEndPadding = 8;  // unused entries after the last, for lanes past a leaf (kLeafLanes)
-    std::vector<PackedEnds> leaf_ends_;
+    static constexpr uint32_t kEndBlock = 8;   // edges per block (the packed test's lanes)
+    static constexpr size_t kEndPadding = 8;   // unused bytes after the last, for a short block's lanes past its end
+    std::vector<int8_t> leaf_ends_;
     // Until take_edge_order(): the mesh's index of each leaf edge (as build_mesh numbered them).
     std::vector<uint32_t> leaf_source_;
 

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 
 #include "box.h"
 #include "dual_bvh.h"
@@ -73,36 +74,65 @@ inline bool packed_edge_is_quiet(const float a[3], const float b[3], float ball,
     // whole range [-1, 1], so such an end shows nothing quiet (and la, lb > 0 wherever one_side
     // holds, as |y| > ball there).
     const float da = std::max(la - spread, ball), db = std::max(lb - spread, ball);
-    const float ua = a[0] / la, ub = b[0] / lb;
-    const float wa = 2.7321f * ball / da, wb = 2.7321f * ball / db;
-    const float lo = (std::min(ua - wa, ub - wb) + 1.0f) * half_k + (0.5f - margin);
-    const float hi = (std::max(ua + wa, ub + wb) + 1.0f) * half_k + (0.5f + margin);
-    return below | (one_side & one_half & (int(std::max(lo, 0.0f)) == int(hi)));
+    // u_a -/+ w_a = x_a / L_a -/+ 2.7321 r / D_a = (x_a D_a -/+ 2.7321 r L_a) / (L_a D_a): one
+    // division per end instead of two. Each of its five roundings is relative (2^-24) to a term
+    // at most (|u_a| + w_a) L_a D_a (|x_a| <= L_a), so the bounds are within 5 2^-24 (1 + w_a) <=
+    // 1.2e-6 of exact in u (w_a <= 2.74), 1.2e-6 K / 2 strips: inside kStripRounding's 4e-6 per
+    // unit of K / 2, as the two divisions' rounding was. Ends farther than 1e15 (L_a D_a would
+    // overflow past 1e19, a NaN bound) are never shown quiet.
+    const float width = 2.7321f * ball;
+    const float na = a[0] * da, nb = b[0] * db, wa = width * la, wb = width * lb;
+    const float ra = 1.0f / (la * da), rb = 1.0f / (lb * db);
+    const float lo = (std::min((na - wa) * ra, (nb - wb) * rb) + 1.0f) * half_k + (0.5f - margin);
+    const float hi = (std::max((na + wa) * ra, (nb + wb) * rb) + 1.0f) * half_k + (0.5f + margin);
+    const bool near = (la < 1e15f) & (lb < 1e15f);
+    return below | (one_side & one_half & near & (int(std::max(lo, 0.0f)) == int(hi)));
 }
 
 // Lanes of the packed test (the builder's leaves hold at most 6 edges; larger ones take several groups).
 constexpr int kLeafLanes = 8;
 
-// Which of a leaf's edges (kLeafLanes packed end points, those past its count ignored) are not
-// shown quiet: bit e set for edge e. `frame` holds the leaf's origin in the point's frame (3) and
-// one packed step along each axis there (9).
+// kLeafLanes packed coordinates as floats (exact: they are integers in [-127, 127]). GCC 12 turns
+// the plain loop into a load, a sign extension and a conversion per byte; the vector extension
+// gives one of each for all eight lanes.
+SB_INLINE void widen_plane(const int8_t* __restrict plane, float* __restrict out) {
+#if defined(__GNUC__) || defined(__clang__)
+    typedef int8_t Bytes __attribute__((vector_size(kLeafLanes)));
+    typedef int16_t Shorts __attribute__((vector_size(2 * kLeafLanes)));
+    typedef int32_t Ints __attribute__((vector_size(4 * kLeafLanes)));
+    typedef float Floats __attribute__((vector_size(4 * kLeafLanes)));
+    Bytes bytes;
+    std::memcpy(&bytes, plane, sizeof(bytes));
+    // Through 16- and 32-bit integers: GCC 12 widens bytes to floats, or to ints, one at a time.
+    const Shorts shorts = __builtin_convertvector(bytes, Shorts);
+    const Floats floats = __builtin_convertvector(__builtin_convertvector(shorts, Ints), Floats);
+    std::memcpy(out, &floats, sizeof(floats));
+#else
+    for (int e = 0; e < kLeafLanes; ++e) out[e] = float(plane[e]);
+#endif
+}
+
+// Which of a block's edges (its six planes of `stride` packed coordinates, kLeafLanes of each
+// read, those past its count ignored) are not shown quiet: bit e set for edge e. `frame` holds
+// the leaf's origin in the point's frame (3) and one packed step along each axis there (9).
 SB_INLINE
-unsigned packed_survivors(const int8_t* __restrict packed, const float* __restrict frame, float ball, bool tangent,
-                          float half_k, float margin) {
+unsigned packed_survivors(const int8_t* __restrict packed, size_t stride, const float* __restrict frame, float ball,
+                          bool tangent, float half_k, float margin) {
     float ends[6][kLeafLanes];
-    for (int e = 0; e < kLeafLanes; ++e)
-        for (int k = 0; k < 6; ++k) ends[k][e] = float(packed[6 * e + k]);
-    int keep[kLeafLanes];
+    for (int k = 0; k < 6; ++k) widen_plane(packed + size_t(k) * stride, ends[k]);
+    unsigned keep[kLeafLanes];
     for (int e = 0; e < kLeafLanes; ++e) {
         float a[3], b[3];
         for (int k = 0; k < 3; ++k) {
             a[k] = frame[k] + frame[3 + 3 * k] * ends[0][e] + frame[4 + 3 * k] * ends[1][e] + frame[5 + 3 * k] * ends[2][e];
             b[k] = frame[k] + frame[3 + 3 * k] * ends[3][e] + frame[4 + 3 * k] * ends[4][e] + frame[5 + 3 * k] * ends[5][e];
         }
-        keep[e] = !packed_edge_is_quiet(a, b, ball, tangent, half_k, margin);
+        // Each lane's own bit, so that the mask is an OR reduction (a variable shift of a 0/1
+        // lane made the compiler extract the lanes one by one).
+        keep[e] = packed_edge_is_quiet(a, b, ball, tangent, half_k, margin) ? 0u : 1u << e;
     }
     unsigned mask = 0;
-    for (int e = 0; e < kLeafLanes; ++e) mask |= unsigned(keep[e]) << e;
+    for (int e = 0; e < kLeafLanes; ++e) mask |= keep[e];
     return mask;
 }
 
@@ -113,8 +143,8 @@ void packed_survivors_of_groups(size_t count, const LoneSearchScratch::LaneGroup
                                 uint32_t* __restrict masks) {
     for (size_t g = 0; g < count; ++g) {
         const LoneSearchScratch::LaneGroup& group = groups[g];
-        const unsigned keep =
-            packed_survivors(packed + 6 * size_t(group.first), group.frame, group.ball, tangent, half_k, margin);
+        const unsigned keep = packed_survivors(packed + 6 * size_t(group.first), group.lanes, group.frame, group.ball,
+                                               tangent, half_k, margin);
         masks[g] = group.lanes < uint32_t(kLeafLanes) ? keep & ((1u << group.lanes) - 1) : keep;
     }
 }
@@ -127,6 +157,86 @@ constexpr size_t kGroupBatch = 32;
 constexpr size_t kNodesAhead = 16;
 constexpr size_t kLeavesAhead = 8;
 constexpr size_t kSurvivorsAhead = 16;
+
+// A lone point's values for the single-precision node tests.
+struct PacketPoint {
+    float p[3];
+    float n[3];      // zero without the half-space test
+    float magnitude; // |p|_1 + 1, for the rounding bounds
+    float ball;      // max_distance rounded up (infinite: no test)
+    float rows[9];   // the frame's rows
+    float half_k;
+    float strip_margin;  // of the float strip tests, in strips
+};
+
+// Which of a node's four children (bit c for child c) the point must open: the tests of
+// DualBvh::find_contours, less the children whose bounding sphere it sees quiet. Node is
+// DualBvh::Node4 (a template parameter only because that type is private to DualBvh).
+template <class Node>
+SB_INLINE unsigned lone_children(const Node& node, const PacketPoint& point, uint32_t empty) {
+    const float px = point.p[0], py = point.p[1], pz = point.p[2];
+    const float nx = point.n[0], ny = point.n[1], nz = point.n[2];
+    const float magnitude = point.magnitude, ball = point.ball, half_k = point.half_k;
+    const float* r = point.rows;
+    int open[4];
+    // All four children at once (a branch-free loop the compiler vectorises).
+    for (int c = 0; c < 4; ++c) {
+        // The tests of find_contours: the dual box meets the point's hyperplane, the bounding sphere
+        // reaches above its tangent plane and into its ball.
+        const float qx = px - node.origin[0][c], qy = py - node.origin[1][c], qz = pz - node.origin[2][c];
+        const float ax = std::fabs(qx), ay = std::fabs(qy), az = std::fabs(qz);
+        const float at_center = node.center[3][c] + qx * node.center[0][c] + qy * node.center[1][c] + qz * node.center[2][c];
+        const float support = node.half_extent[3][c] + ax * node.half_extent[0][c] + ay * node.half_extent[1][c] +
+                              az * node.half_extent[2][c];
+        const float slack = kFloatSlack * (ax + ay + az + magnitude) * node.scale[c];
+        const float depth = nx * qx + ny * qy + nz * qz;
+        const float sphere_slack = kFloatSlack * (ax + ay + az + magnitude + node.radius[c]);
+        const float distance2 = qx * qx + qy * qy + qz * qz;
+        const float reach = node.radius[c] + ball + sphere_slack;
+        const bool contour = (std::fabs(at_center) <= support + slack) & (depth <= node.radius[c] + sphere_slack) &
+                             (distance2 <= reach * reach);
+        // The bounding sphere in the point's frame (centre origin - p = -q), widened by the slack:
+        // quiet when it lies off the plane y = 0 and its octahedral u (octahedral_u_range of its
+        // box) stays inside one strip.
+        const float cx = -(r[0] * qx + r[1] * qy + r[2] * qz);
+        const float cy = -(r[3] * qx + r[4] * qy + r[5] * qz);
+        const float cz = -(r[6] * qx + r[7] * qy + r[8] * qz);
+        const BallStrips strips = ball_strips(cx, cy, cz, node.radius[c] + sphere_slack, half_k, point.strip_margin);
+        const bool quiet = strips.off_anchor & (int(strips.t_lo) == int(strips.t_hi));
+        open[c] = contour & !quiet & (node.count[c] != empty);
+    }
+    return unsigned(open[0]) | unsigned(open[1]) << 1 | unsigned(open[2]) << 2 | unsigned(open[3]) << 3;
+}
+
+// Breadth first over (node, the points that reached it) from the root (`queue` holds it): the
+// inner nodes reached go on `queue`, the leaves on `leaves`. A kernel (simd::dispatch) so that the
+// node test, inlined here, is compiled for AVX2 too (three-operand forms and broadcasts from
+// memory: about a fifth fewer instructions than the baseline's SSE2, the same arithmetic).
+template <class Node>
+SB_INLINE void walk_lone_nodes(const Node* __restrict nodes, const PacketPoint* __restrict packet, uint32_t empty,
+                               std::vector<LoneSearchScratch::NodeVisit>* queue_out,
+                               std::vector<LoneSearchScratch::LeafVisit>* leaves_out, LoneSearchStats* stats) {
+    std::vector<LoneSearchScratch::NodeVisit>& queue = *queue_out;
+    std::vector<LoneSearchScratch::LeafVisit>& leaves = *leaves_out;
+    for (size_t head = 0; head < queue.size(); ++head) {
+        if (head + kNodesAhead < queue.size()) prefetch_bytes(&nodes[queue[head + kNodesAhead].node], sizeof(Node));
+        const Node& node = nodes[queue[head].node];
+        uint64_t reached[4] = {0, 0, 0, 0};
+        for (uint64_t mask = queue[head].points; mask != 0; mask &= mask - 1) {
+            const int i = __builtin_ctzll(mask);
+            stats[i].nodes_visited += 4;
+            const unsigned open = lone_children(node, packet[i], empty);
+            for (int c = 0; c < 4; ++c) reached[c] |= uint64_t((open >> c) & 1u) << i;
+        }
+        for (int c = 0; c < 4; ++c) {
+            if (reached[c] == 0) continue;
+            if (node.count[c] == 0) queue.push_back({node.index[c], reached[c]});
+            else
+                leaves.push_back({node.index[c], node.count[c], reached[c],
+                                  {node.origin[0][c], node.origin[1][c], node.origin[2][c]}, node.radius[c]});
+        }
+    }
+}
 
 }  // namespace
 
@@ -172,56 +282,11 @@ bool projected_edge_is_quiet(Vec3 a, Vec3 b, bool tangent, double half_k) {
     return int64_t(min_of(ta, tb) - kEdgeStripMargin) == int64_t(max_of(ta, tb) + kEdgeStripMargin);
 }
 
-// A lone point's values for the single-precision node tests.
-struct DualBvh::PacketPoint {
-    float p[3];
-    float n[3];      // zero without the half-space test
-    float magnitude; // |p|_1 + 1, for the rounding bounds
-    float ball;      // max_distance rounded up (infinite: no test)
-    float rows[9];   // the frame's rows
-    float half_k;
-    float strip_margin;  // of the float strip tests, in strips
-};
-
-unsigned DualBvh::lone_children(const Node4& node, const PacketPoint& point) const {
-    const float px = point.p[0], py = point.p[1], pz = point.p[2];
-    const float nx = point.n[0], ny = point.n[1], nz = point.n[2];
-    const float magnitude = point.magnitude, ball = point.ball, half_k = point.half_k;
-    const float* r = point.rows;
-    int open[4];
-    // All four children at once (a branch-free loop the compiler vectorises).
-    for (int c = 0; c < 4; ++c) {
-        // The tests of find_contours: the dual box meets the point's hyperplane, the bounding sphere
-        // reaches above its tangent plane and into its ball.
-        const float qx = px - node.origin[0][c], qy = py - node.origin[1][c], qz = pz - node.origin[2][c];
-        const float ax = std::fabs(qx), ay = std::fabs(qy), az = std::fabs(qz);
-        const float at_center = node.center[3][c] + qx * node.center[0][c] + qy * node.center[1][c] + qz * node.center[2][c];
-        const float support = node.half_extent[3][c] + ax * node.half_extent[0][c] + ay * node.half_extent[1][c] +
-                              az * node.half_extent[2][c];
-        const float slack = kFloatSlack * (ax + ay + az + magnitude) * node.scale[c];
-        const float depth = nx * qx + ny * qy + nz * qz;
-        const float sphere_slack = kFloatSlack * (ax + ay + az + magnitude + node.radius[c]);
-        const float distance2 = qx * qx + qy * qy + qz * qz;
-        const float reach = node.radius[c] + ball + sphere_slack;
-        const bool contour = (std::fabs(at_center) <= support + slack) & (depth <= node.radius[c] + sphere_slack) &
-                             (distance2 <= reach * reach);
-        // The bounding sphere in the point's frame (centre origin - p = -q), widened by the slack:
-        // quiet when it lies off the plane y = 0 and its octahedral u (octahedral_u_range of its
-        // box) stays inside one strip.
-        const float cx = -(r[0] * qx + r[1] * qy + r[2] * qz);
-        const float cy = -(r[3] * qx + r[4] * qy + r[5] * qz);
-        const float cz = -(r[6] * qx + r[7] * qy + r[8] * qz);
-        const BallStrips strips = ball_strips(cx, cy, cz, node.radius[c] + sphere_slack, half_k, point.strip_margin);
-        const bool quiet = strips.off_anchor & (int(strips.t_lo) == int(strips.t_hi));
-        open[c] = contour & !quiet & (node.count[c] != kEmpty);
-    }
-    return unsigned(open[0]) | unsigned(open[1]) << 1 | unsigned(open[2]) << 2 | unsigned(open[3]) << 3;
-}
-
 void DualBvh::find_lone_contours(const LonePoint* points, size_t count, bool tangent, const IsolineTable& isolines,
                                  const std::vector<SpecialEdgeRun>& special_runs, LoneSearchScratch& scratch,
                                  std::vector<ContourEdge>* out,
                                  LoneSearchStats* stats) const {
+    static_assert(kLeafLanes == int(kEndBlock), "a lane group is one block of packed end points");
     count = std::min(count, kLonePacket);
     const double half_k = isolines.half_k;
     PacketPoint packet[kLonePacket];
@@ -278,24 +343,8 @@ void DualBvh::find_lone_contours(const LonePoint* points, size_t count, bool tan
     leaves.clear();
     survivors.clear();
     queue.push_back({0, count == 64 ? ~uint64_t(0) : (uint64_t(1) << count) - 1});
-    for (size_t head = 0; head < queue.size(); ++head) {
-        if (head + kNodesAhead < queue.size()) prefetch_bytes(&nodes_[queue[head + kNodesAhead].node], sizeof(Node4));
-        const Node4& node = nodes_[queue[head].node];
-        uint64_t reached[4] = {0, 0, 0, 0};
-        for (uint64_t mask = queue[head].points; mask != 0; mask &= mask - 1) {
-            const int i = __builtin_ctzll(mask);
-            stats[i].nodes_visited += 4;
-            const unsigned open = lone_children(node, packet[i]);
-            for (int c = 0; c < 4; ++c) reached[c] |= uint64_t((open >> c) & 1u) << i;
-        }
-        for (int c = 0; c < 4; ++c) {
-            if (reached[c] == 0) continue;
-            if (node.count[c] == 0) queue.push_back({node.index[c], reached[c]});
-            else
-                leaves.push_back({node.index[c], node.count[c], reached[c],
-                                  {node.origin[0][c], node.origin[1][c], node.origin[2][c]}, node.radius[c]});
-        }
-    }
+    simd::dispatch<walk_lone_nodes<Node4>>(nodes_.data(), static_cast<const PacketPoint*>(packet), kEmpty, &queue,
+                                           &leaves, stats);
     // Each leaf's edges at each point that reached it are a lane group (or more, past kLeafLanes
     // edges), tested from their packed end points a batch at a time (the kernel overlaps their
     // chains of arithmetic); each group's survivors are kept in order.
@@ -305,7 +354,7 @@ void DualBvh::find_lone_contours(const LonePoint* points, size_t count, bool tan
     auto test_groups = [&] {
         masks.resize(groups.size());
         const LoneSearchScratch::LaneGroup* batch = groups.data();
-        const int8_t* packed = &leaf_ends_[0].a[0];
+        const int8_t* packed = leaf_ends_.data();
         simd::dispatch<packed_survivors_of_groups>(groups.size(), batch, packed, tangent, float(half_k),
                                                    packet[0].strip_margin, masks.data());
         for (size_t g = 0; g < groups.size(); ++g)
@@ -315,11 +364,11 @@ void DualBvh::find_lone_contours(const LonePoint* points, size_t count, bool tan
     };
     // The leaves' packed end points, those a few leaves ahead asked for while these are grouped.
     for (size_t r = 0; r < leaves.size() && r < kLeavesAhead; ++r)
-        prefetch_bytes(&leaf_ends_[leaves[r].first], leaves[r].count * sizeof(PackedEnds));
+        prefetch_bytes(&leaf_ends_[6 * size_t(leaves[r].first)], 6 * size_t(leaves[r].count));
     for (size_t r = 0; r < leaves.size(); ++r) {
         if (r + kLeavesAhead < leaves.size()) {
             const LoneSearchScratch::LeafVisit& ahead = leaves[r + kLeavesAhead];
-            prefetch_bytes(&leaf_ends_[ahead.first], ahead.count * sizeof(PackedEnds));
+            prefetch_bytes(&leaf_ends_[6 * size_t(ahead.first)], 6 * size_t(ahead.count));
         }
         const LoneSearchScratch::LeafVisit leaf = leaves[r];
         for (uint64_t mask = leaf.points; mask != 0; mask &= mask - 1) {
