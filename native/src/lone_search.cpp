@@ -74,19 +74,11 @@ inline bool packed_edge_is_quiet(const float a[3], const float b[3], float ball,
     // whole range [-1, 1], so such an end shows nothing quiet (and la, lb > 0 wherever one_side
     // holds, as |y| > ball there).
     const float da = std::max(la - spread, ball), db = std::max(lb - spread, ball);
-    // u_a -/+ w_a = x_a / L_a -/+ 2.7321 r / D_a = (x_a D_a -/+ 2.7321 r L_a) / (L_a D_a): one
-    // division per end instead of two. Each of its five roundings is relative (2^-24) to a term
-    // at most (|u_a| + w_a) L_a D_a (|x_a| <= L_a), so the bounds are within 5 2^-24 (1 + w_a) <=
-    // 1.2e-6 of exact in u (w_a <= 2.74), 1.2e-6 K / 2 strips: inside kStripRounding's 4e-6 per
-    // unit of K / 2, as the two divisions' rounding was. Ends farther than 1e15 (L_a D_a would
-    // overflow past 1e19, a NaN bound) are never shown quiet.
-    const float width = 2.7321f * ball;
-    const float na = a[0] * da, nb = b[0] * db, wa = width * la, wb = width * lb;
-    const float ra = 1.0f / (la * da), rb = 1.0f / (lb * db);
-    const float lo = (std::min((na - wa) * ra, (nb - wb) * rb) + 1.0f) * half_k + (0.5f - margin);
-    const float hi = (std::max((na + wa) * ra, (nb + wb) * rb) + 1.0f) * half_k + (0.5f + margin);
-    const bool near = (la < 1e15f) & (lb < 1e15f);
-    return below | (one_side & one_half & near & (int(std::max(lo, 0.0f)) == int(hi)));
+    const float ua = a[0] / la, ub = b[0] / lb;
+    const float wa = 2.7321f * ball / da, wb = 2.7321f * ball / db;
+    const float lo = (std::min(ua - wa, ub - wb) + 1.0f) * half_k + (0.5f - margin);
+    const float hi = (std::max(ua + wa, ub + wb) + 1.0f) * half_k + (0.5f + margin);
+    return below | (one_side & one_half & (int(std::max(lo, 0.0f)) == int(hi)));
 }
 
 // Lanes of the packed test (the builder's leaves hold at most 6 edges; larger ones take several groups).
