@@ -119,8 +119,8 @@ unsigned packed_survivors(const int8_t* __restrict packed, size_t stride, const 
             a[k] = frame[k] + frame[3 + 3 * k] * ends[0][e] + frame[4 + 3 * k] * ends[1][e] + frame[5 + 3 * k] * ends[2][e];
             b[k] = frame[k] + frame[3 + 3 * k] * ends[3][e] + frame[4 + 3 * k] * ends[4][e] + frame[5 + 3 * k] * ends[5][e];
         }
-        // Each lane's own bit, so that the mask is an OR reduction (a variable shift of a 0/1
-        // lane made the compiler extract the lanes one by one).
+        // Each lane's own bit, so that the mask is an OR of the lanes (a 0/1 per lane cost a
+        // shift per lane after its extraction as well).
         keep[e] = packed_edge_is_quiet(a, b, ball, tangent, half_k, margin) ? 0u : 1u << e;
     }
     unsigned mask = 0;
@@ -203,7 +203,7 @@ SB_INLINE unsigned lone_children(const Node& node, const PacketPoint& point, uin
 // Breadth first over (node, the points that reached it) from the root (`queue` holds it): the
 // inner nodes reached go on `queue`, the leaves on `leaves`. A kernel (simd::dispatch) so that the
 // node test, inlined here, is compiled for AVX2 too (three-operand forms and broadcasts from
-// memory: about a fifth fewer instructions than the baseline's SSE2, the same arithmetic).
+// memory: 27 % fewer instructions in the walk than the baseline's SSE2, the same arithmetic).
 template <class Node>
 SB_INLINE void walk_lone_nodes(const Node* __restrict nodes, const PacketPoint* __restrict packet, uint32_t empty,
                                std::vector<LoneSearchScratch::NodeVisit>* queue_out,
