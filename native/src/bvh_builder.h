@@ -13,6 +13,10 @@
 #include <utility>
 #include <vector>
 
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
+
 #include "box.h"
 #include "thread_pool.h"
 
@@ -120,6 +124,22 @@ std::vector<BvhNode> build_bvh(std::vector<Box<Dim, T>> boxes, std::vector<uint3
             return form;
         }
         void include(const MinForm& other) {
+#if defined(__SSE2__)
+            // The compiler leaves the lane loop scalar (its key is built lane by lane), so SSE2's
+            // minima by hand: min_ps(a, b) is a < b ? a : b, the loop's own rule, lane for lane.
+            if constexpr (std::is_same<Lane, int16_t>::value) {
+                for (int j = 0; j < kLaneCount; j += 8) {
+                    const __m128i a = _mm_load_si128(reinterpret_cast<const __m128i*>(&other.lane[j]));
+                    const __m128i b = _mm_load_si128(reinterpret_cast<const __m128i*>(&lane[j]));
+                    _mm_store_si128(reinterpret_cast<__m128i*>(&lane[j]), _mm_min_epi16(a, b));
+                }
+                return;
+            } else if constexpr (std::is_same<Lane, float>::value) {
+                for (int j = 0; j < kLaneCount; j += 4)
+                    _mm_store_ps(&lane[j], _mm_min_ps(_mm_load_ps(&other.lane[j]), _mm_load_ps(&lane[j])));
+                return;
+            }
+#endif
             for (int j = 0; j < kLaneCount; ++j) lane[j] = other.lane[j] < lane[j] ? other.lane[j] : lane[j];
         }
     };
@@ -165,8 +185,20 @@ std::vector<BvhNode> build_bvh(std::vector<Box<Dim, T>> boxes, std::vector<uint3
         // rounds, but mostly computed by a reciprocal.
         double reciprocal[Dim];
         for (int k = 0; k < Dim; ++k) reciprocal[k] = extent[k] > 0 ? 1.0 / double(extent[k]) : 0.0;
+        // Keys of at most 16 bits: the quotient by one multiply and shift. With m = ceil(2^40 / extent)
+        // = (2^40 + e) / extent, 0 <= e < extent, the product scaled m / 2^40 exceeds scaled / extent
+        // by scaled e / (extent 2^40) < 1 / extent (scaled < 2^21, e < 2^17), too little to reach the
+        // next integer: its floor is the exact quotient. (scaled m < 2^61 fits.)
+        constexpr bool kMagicQuotient = std::is_integral<T>::value && sizeof(T) <= 2;
+        constexpr int kMagicShift = 40;
+        uint64_t magic[Dim];
+        for (int k = 0; k < Dim; ++k)
+            magic[k] = extent[k] > 0 ? ((uint64_t(1) << kMagicShift) + uint64_t(extent[k]) - 1) / uint64_t(extent[k]) : 0;
         auto bin_of = [&](Sum c, int axis) {
-            if constexpr (std::is_integral<T>::value) {
+            if constexpr (kMagicQuotient) {
+                const uint64_t q = (uint64_t(kBins * (c - lo[axis])) * magic[axis]) >> kMagicShift;
+                return int(q < kBins - 1 ? q : kBins - 1);
+            } else if constexpr (std::is_integral<T>::value) {
                 const Sum scaled = kBins * (c - lo[axis]);
                 Sum q = Sum(double(scaled) * reciprocal[axis]);
                 if ((q + 1) * extent[axis] <= scaled) ++q;
@@ -174,9 +206,10 @@ std::vector<BvhNode> build_bvh(std::vector<Box<Dim, T>> boxes, std::vector<uint3
                 return int(q < kBins - 1 ? q : kBins - 1);
             } else {
                 // By the reciprocal unless that lands within rounding of a bin's edge, where only the
-                // quotient itself tells (it is within a few 1e-16 of the product).
+                // quotient itself tells (it is within a few 1e-16 of the product). The product is
+                // in [0, kBins], so truncation is its floor (std::floor is a longer sequence on SSE2).
                 const double scaled = kBins * (c - lo[axis]), approximate = scaled * reciprocal[axis];
-                const double nearest = std::floor(approximate + 0.5);
+                const double nearest = double(int(approximate + 0.5));
                 const int q = std::fabs(approximate - nearest) > 1e-9 * (nearest + 1.0) ? int(approximate)
                                                                                        : int(scaled / extent[axis]);
                 return std::min(kBins - 1, q);
