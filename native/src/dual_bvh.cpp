@@ -636,16 +636,10 @@ std::vector<uint32_t> DualBvh::vertex_order() const {
     });
 }
 
-std::vector<uint32_t> DualBvh::take_edge_order(ThreadPool& pool) {
-    // Every edge of the mesh is a leaf edge or a special edge, once (build_mesh).
-    const size_t leaf_count = leaf_source_.size();
-    std::vector<uint32_t> new_edge(mesh_.edges.size());
-    pool.parallel_for(0, int64_t(leaf_count), kBuildBlock, [&](int64_t begin, int64_t end, int) {
-        for (int64_t i = begin; i < end; ++i) new_edge[leaf_source_[size_t(i)]] = uint32_t(i);
-    });
-    for (size_t s = 0; s < mesh_.special_edges.size(); ++s) new_edge[mesh_.special_edges[s]] = uint32_t(leaf_count + s);
-    leaf_source_ = std::vector<uint32_t>();
-    return new_edge;
+std::vector<uint32_t> DualBvh::take_leaf_sources() {
+    std::vector<uint32_t> sources;
+    sources.swap(leaf_source_);
+    return sources;
 }
 
 void DualBvh::renumber(const std::vector<uint32_t>& new_face, ThreadPool& pool) {

@@ -129,15 +129,15 @@ class DualBvh {
 public:
     /// Builds the tree over `edges`, the mesh's manifold edges (Mesh::dual_edges, handed over: the
     /// tree keeps their faces in its own form), on the threads of `pool`; the tree does not depend on
-    /// their number. The mesh must outlive this object, and take on take_edge_order() before any
+    /// their number. The mesh must outlive this object, and take on take_leaf_sources() before any
     /// other call.
     DualBvh(const Mesh& mesh, std::vector<DualEdge> edges, ThreadPool& pool);
 
-    /// The new index of each of the mesh's edges when they are numbered as the leaves hold them:
-    /// leaf edge i becomes edge i, the special edges follow in their order. The mesh must take it on
-    /// (renumber_edges in mesh.h) before any search: the tree reads a leaf edge's end points from
-    /// Mesh::edges by its leaf index, and keeps no other record of them. Once, after construction.
-    std::vector<uint32_t> take_edge_order(ThreadPool& pool);
+    /// The mesh's index of each leaf edge, in leaf order (handed over, once, after construction).
+    /// The mesh must number its edges so, leaf edge i as edge i and the special edges after them
+    /// (renumber_edges in mesh.h), before any search: the tree reads a leaf edge's end points from
+    /// Mesh::edges by its leaf index, and keeps no other record of them.
+    std::vector<uint32_t> take_leaf_sources();
 
     /// Appends every contour edge of p (normalised coordinates): the manifold ones from the tree and
     /// the always-tested ones. `normal` is the half-space normal (unit length) unless filter is None.
@@ -182,7 +182,7 @@ public:
     /// Numberings of the mesh's faces and vertices in the order the tree's leaves first name them
     /// (the new index of each), so that a search reads the planes and end points of neighbouring
     /// edges from neighbouring memory; those of no manifold edge follow in their order.
-    /// vertex_order() reads the edges' end points: only once the mesh has taken on take_edge_order().
+    /// vertex_order() reads the edges' end points: only once the mesh has taken on take_leaf_sources().
     std::vector<uint32_t> face_order() const;
     std::vector<uint32_t> vertex_order() const;
 
@@ -248,7 +248,7 @@ private:
     static constexpr float kEndStep = 127.0f;
     static constexpr size_t kEndPadding = 8;  // unused entries after the last, for lanes past a leaf (kLeafLanes)
     std::vector<PackedEnds> leaf_ends_;
-    // Until take_edge_order(): the mesh's index of each leaf edge (as build_mesh numbered them).
+    // Until take_leaf_sources(): the mesh's index of each leaf edge (as build_mesh numbered them).
     std::vector<uint32_t> leaf_source_;
 
     // Canonical end points of leaf edge `leaf_edge` (Mesh::positions), once the mesh's edges are

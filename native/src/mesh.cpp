@@ -61,39 +61,50 @@ struct FaceSide {
 
 namespace {
 
-// Moves values[i] to values[new_index[i]] in place, cycle by cycle (a copy of the largest arrays
-// would set the scene's peak memory).
+// Blocks of the renumbering's parallel passes.
+constexpr int64_t kRenumberBlock = 1 << 16;
+
+// Moves values[i] to values[new_index[i]] (a permutation) through a new array, on the pool: each
+// value is written once, to its own place, so the result does not depend on the threads. One array
+// at a time, so that the copy it holds on top of the scene is at most the largest of them.
+template <class T, class Map>
+void scatter(std::vector<T>& values, const std::vector<uint32_t>& new_index, Map map, ThreadPool& pool) {
+    std::vector<T> moved(values.size());
+    pool.parallel_for(0, int64_t(values.size()), kRenumberBlock, [&](int64_t begin, int64_t end, int) {
+        for (int64_t i = begin; i < end; ++i) moved[new_index[size_t(i)]] = map(values[size_t(i)]);
+    });
+    values.swap(moved);
+}
+
 template <class T>
-void permute_in_place(std::vector<T>& values, const std::vector<uint32_t>& new_index) {
-    std::vector<bool> placed(values.size(), false);
-    for (size_t start = 0; start < values.size(); ++start) {
-        if (placed[start]) continue;
-        T carried = values[start];
-        size_t at = start;
-        while (!placed[new_index[at]]) {
-            const size_t to = new_index[at];
-            std::swap(carried, values[to]);
-            placed[to] = true;
-            at = to;
-        }
-    }
+void scatter(std::vector<T>& values, const std::vector<uint32_t>& new_index, ThreadPool& pool) {
+    scatter(values, new_index, [](const T& value) { return value; }, pool);
 }
 
 }  // namespace
 
+Vec4 face_plane(Vec3 a, Vec3 b, Vec3 c) {
+    const Vec3 n = cross(b - a, c - a);
+    const Vec3 unit = n / std::sqrt(dot(n, n));
+    return {unit.x, unit.y, unit.z, -dot(unit, a)};
+}
+
 void renumber_mesh(Mesh& mesh, const std::vector<uint32_t>& new_face, const std::vector<uint32_t>& new_vertex,
                    ThreadPool& pool) {
-    // Each permutation follows its cycles on one thread (in place: a copy of the largest arrays
-    // would set the scene's peak memory); the five arrays are independent of each other.
-    pool.parallel_for(0, 5, 1, [&](int64_t begin, int64_t end, int) {
-        for (int64_t array = begin; array < end; ++array) {
-            switch (array) {
-                case 0: permute_in_place(mesh.faces, new_face); break;
-                case 1: permute_in_place(mesh.planes, new_face); break;
-                case 2: permute_in_place(mesh.face_input_index, new_face); break;
-                case 3: permute_in_place(mesh.positions, new_vertex); break;
-                default: permute_in_place(mesh.representative, new_vertex); break;
-            }
+    // The planes are computed again in the new order (from the same vertices in the same order, so
+    // bit for bit the same) rather than moved: the largest array then needs no second copy.
+    mesh.planes = std::vector<Vec4>();
+    scatter(mesh.positions, new_vertex, pool);
+    scatter(mesh.representative, new_vertex, pool);
+    scatter(mesh.faces, new_face, [&](const std::array<uint32_t, 3>& f) {
+        return std::array<uint32_t, 3>{new_vertex[f[0]], new_vertex[f[1]], new_vertex[f[2]]};
+    }, pool);
+    scatter(mesh.face_input_index, new_face, pool);
+    mesh.planes.resize(mesh.faces.size());
+    pool.parallel_for(0, int64_t(mesh.faces.size()), kRenumberBlock, [&](int64_t begin, int64_t end, int) {
+        for (int64_t f = begin; f < end; ++f) {
+            const std::array<uint32_t, 3>& face = mesh.faces[size_t(f)];
+            mesh.planes[size_t(f)] = face_plane(mesh.positions[face[0]], mesh.positions[face[1]], mesh.positions[face[2]]);
         }
     });
     for (EdgeFace& face : mesh.special_faces) face.face = new_face[face.face];
@@ -101,20 +112,23 @@ void renumber_mesh(Mesh& mesh, const std::vector<uint32_t>& new_face, const std:
         edge.f1.face = new_face[edge.f1.face];
         edge.f2.face = new_face[edge.f2.face];
     }
-    constexpr int64_t kRenumberBlock = 1 << 16;
-    pool.parallel_for(0, int64_t(mesh.faces.size()), kRenumberBlock, [&](int64_t begin, int64_t end, int) {
-        for (int64_t f = begin; f < end; ++f)
-            for (uint32_t& v : mesh.faces[size_t(f)]) v = new_vertex[v];
-    });
     pool.parallel_for(0, int64_t(mesh.edges.size()), kRenumberBlock, [&](int64_t begin, int64_t end, int) {
         for (int64_t e = begin; e < end; ++e)
             for (uint32_t& v : mesh.edges[size_t(e)]) v = new_vertex[v];
     });
 }
 
-void renumber_edges(Mesh& mesh, const std::vector<uint32_t>& new_edge) {
-    permute_in_place(mesh.edges, new_edge);
-    for (uint32_t& edge : mesh.special_edges) edge = new_edge[edge];
+void renumber_edges(Mesh& mesh, const std::vector<uint32_t>& leading_edges, ThreadPool& pool) {
+    const size_t leading = leading_edges.size();
+    std::vector<std::array<uint32_t, 2>> edges(mesh.edges.size());
+    pool.parallel_for(0, int64_t(leading), kRenumberBlock, [&](int64_t begin, int64_t end, int) {
+        for (int64_t i = begin; i < end; ++i) edges[size_t(i)] = mesh.edges[leading_edges[size_t(i)]];
+    });
+    for (size_t s = 0; s < mesh.special_edges.size(); ++s) {
+        edges[leading + s] = mesh.edges[mesh.special_edges[s]];
+        mesh.special_edges[s] = uint32_t(leading + s);
+    }
+    mesh.edges.swap(edges);
 }
 
 bool build_mesh(const double* vertices, int64_t vertex_count, const int64_t* triangles,
@@ -167,26 +181,23 @@ bool build_mesh(const double* vertices, int64_t vertex_count, const int64_t* tri
         return {welded[size_t(triangles[3 * t])], welded[size_t(triangles[3 * t + 1])],
                 welded[size_t(triangles[3 * t + 2])]};
     };
-    // The unit normal of triangle t, or false where it is degenerate.
-    auto unit_normal = [&](const std::array<uint32_t, 3>& f, Vec3& unit) {
+    // Whether triangle t keeps a normal (its plane is face_plane's).
+    auto kept_face = [&](const std::array<uint32_t, 3>& f) {
         if (f[0] == f[1] || f[1] == f[2] || f[2] == f[0]) return false;
         const Vec3 e1 = mesh.positions[f[1]] - mesh.positions[f[0]];
         const Vec3 e2 = mesh.positions[f[2]] - mesh.positions[f[0]];
         const Vec3 n = cross(e1, e2);
         const double n2 = dot(n, n);
         // sin(angle) below 1e-15: the three points are collinear up to rounding.
-        if (!(n2 > 1e-30 * dot(e1, e1) * dot(e2, e2))) return false;
-        unit = n / std::sqrt(n2);
-        return true;
+        return n2 > 1e-30 * dot(e1, e1) * dot(e2, e2);
     };
     constexpr int64_t kFaceBlock = 1 << 16;
     const int64_t block_count = (triangle_count + kFaceBlock - 1) / kFaceBlock;
     std::vector<size_t> block_start(size_t(block_count) + 1, 0);
     pool.parallel_for(0, block_count, 1, [&](int64_t block, int64_t, int) {
         size_t kept = 0;
-        Vec3 unit;
         for (int64_t t = block * kFaceBlock; t < std::min(triangle_count, (block + 1) * kFaceBlock); ++t)
-            kept += unit_normal(welded_face(t), unit);
+            kept += kept_face(welded_face(t));
         block_start[size_t(block) + 1] = kept;
     });
     for (size_t b = 0; b < size_t(block_count); ++b) block_start[b + 1] += block_start[b];
@@ -198,13 +209,12 @@ bool build_mesh(const double* vertices, int64_t vertex_count, const int64_t* tri
     pool.parallel_for(0, block_count, 1, [&](int64_t block, int64_t, int) {
         size_t at = block_start[size_t(block)];
         double worst = 0.0;
-        Vec3 unit;
         for (int64_t t = block * kFaceBlock; t < std::min(triangle_count, (block + 1) * kFaceBlock); ++t) {
             const std::array<uint32_t, 3> f = welded_face(t);
-            if (!unit_normal(f, unit)) continue;
+            if (!kept_face(f)) continue;
             mesh.faces[at] = f;
             mesh.face_input_index[at] = uint32_t(t);
-            mesh.planes[at] = {unit.x, unit.y, unit.z, -dot(unit, mesh.positions[f[0]])};
+            mesh.planes[at] = face_plane(mesh.positions[f[0]], mesh.positions[f[1]], mesh.positions[f[2]]);
             worst = std::max(worst, plane_error(mesh.positions[f[0]], mesh.positions[f[1]], mesh.positions[f[2]]));
             ++at;
         }

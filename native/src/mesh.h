@@ -98,18 +98,22 @@ struct Mesh {
     Vec3 to_local(Vec3 world) const { return (world - centre) / scale; }
 };
 
+/// The unit-normal plane of the face (a, b, c) in its winding: Mesh::planes holds these.
+Vec4 face_plane(Vec3 a, Vec3 b, Vec3 c);
+
 /// Renumbers the kept faces and the welded vertices: face f becomes new_face[f] and vertex v
 /// new_vertex[v] (permutations), in every array that names them. An edge keeps the order of its end
-/// points (so its orientation, and every sign derived from it, stays as build_mesh made it). The
-/// arrays are renumbered side by side on `pool`, each as one thread would.
+/// points (so its orientation, and every sign derived from it, stays as build_mesh made it). Each
+/// array is moved through a copy of itself in blocks on `pool`, one array at a time (the planes are
+/// computed again instead, the same bit for bit), so the result does not depend on the threads.
 void renumber_mesh(Mesh& mesh, const std::vector<uint32_t>& new_face, const std::vector<uint32_t>& new_vertex,
                    ThreadPool& pool);
 
-/// Renumbers the edges: edge e becomes new_edge[e] (a permutation), in Mesh::edges (in place: a
-/// copy would set the scene's peak memory) and Mesh::special_edges. Each edge keeps its end points
-/// in their order (so its orientation, and every sign derived from it). One thread: Scene runs it
-/// beside other work.
-void renumber_edges(Mesh& mesh, const std::vector<uint32_t>& new_edge);
+/// Renumbers the edges: `leading_edges` (old indices) become edges 0, 1, ..., and the special edges
+/// follow in their order, in Mesh::edges and Mesh::special_edges; together they must name every
+/// edge once. Each edge keeps its end points in their order (so its orientation, and every sign
+/// derived from it). Gathered into a copy in blocks on `pool`.
+void renumber_edges(Mesh& mesh, const std::vector<uint32_t>& leading_edges, ThreadPool& pool);
 
 /// Builds the mesh from world-space vertices (n x 3) and triangles (m x 3, indices into vertices).
 /// Returns false with a message when the input is unusable (indices out of range, non-finite).

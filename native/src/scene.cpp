@@ -12,18 +12,13 @@ std::unique_ptr<Scene> Scene::create(const double* vertices, int64_t vertex_coun
     scene->mesh_.dual_edges = std::vector<DualEdge>();
     // Edges numbered as the leaves hold them (the tree reads a leaf edge's end points from the
     // mesh by its leaf index), then faces and vertices as the leaves name them: a search reads the
-    // planes and end points of neighbouring edges together. The face numbering needs no end points:
-    // found beside the edges' renumbering, which the vertex numbering then reads.
-    std::vector<uint32_t> edge_order = scene->dual_bvh_->take_edge_order(pool);
+    // planes and end points of neighbouring edges together. The two namings are serial scans, side
+    // by side; the vertex numbering reads the renumbered edges.
+    renumber_edges(scene->mesh_, scene->dual_bvh_->take_leaf_sources(), pool);
     std::vector<uint32_t> face_order, vertex_order;
     pool.parallel_for(0, 2, 1, [&](int64_t which, int64_t, int) {
-        if (which == 0) {
-            face_order = scene->dual_bvh_->face_order();
-        } else {
-            renumber_edges(scene->mesh_, edge_order);
-            edge_order = std::vector<uint32_t>();
-            vertex_order = scene->dual_bvh_->vertex_order();
-        }
+        if (which == 0) face_order = scene->dual_bvh_->face_order();
+        else vertex_order = scene->dual_bvh_->vertex_order();
     });
     renumber_mesh(scene->mesh_, face_order, vertex_order, pool);
     scene->dual_bvh_->renumber(face_order, pool);
