@@ -1,5 +1,6 @@
 #include "dual_bvh.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 
@@ -86,46 +87,6 @@ DualBvh::DualBvh(const Mesh& mesh, std::vector<DualEdge> edges, ThreadPool& pool
         }
     }
 
-    // Bounds of binary node b in slot `slot` of a 4-wide node.
-    // (The mesh's edges are still numbered as build_mesh made them.)
-    auto vertices_of = [&](uint32_t leaf_edge) -> const std::array<uint32_t, 2>& {
-        return mesh.edges[leaf_source_[leaf_edge]];
-    };
-    auto fill_child = [&](Node4& node, int slot, uint32_t b) {
-        Box<3> primal;
-        for (uint32_t i = first[b]; i < last[b]; ++i)
-            for (uint32_t v : vertices_of(i)) primal.extend_point(mesh.positions[v]);
-        for (int k = 0; k < 3; ++k) node.origin[k][slot] = float(primal.center(k));
-        const Vec3 o = {node.origin[0][slot], node.origin[1][slot], node.origin[2][slot]};
-        Box<4> local;
-        // The largest squared distance, then one root: a correctly rounded square root is monotonic,
-        // so this is the largest of the distances bit for bit.
-        double radius_squared = 0;
-        for (uint32_t i = first[b]; i < last[b]; ++i) {
-            const LeafEdge& e = leaf_edges_[i];
-            const double sigma = double(e.sigma1());  // = -sigma2
-            for (const Vec4& d : {sigma * mesh.planes[e.face1()], sigma * mesh.planes[e.face2]})
-                local.extend_point(Vec4{d.x, d.y, d.z, d.w + d.x * o.x + d.y * o.y + d.z * o.z});
-            for (uint32_t v : vertices_of(i)) {
-                const Vec3 offset = mesh.positions[v] - o;
-                radius_squared = std::fmax(radius_squared, dot(offset, offset));
-            }
-        }
-        const double radius = std::sqrt(radius_squared);
-        node.radius[slot] = round_up_to_float(radius * (1 + 1e-12));
-        if (binary[b].is_leaf()) pack_leaf_ends(first[b], last[b], o, node.radius[slot]);
-        double scale = 0;
-        for (int k = 0; k < 4; ++k) {
-            node.center[k][slot] = float(local.center(k));
-            // Half extent about the rounded centre, covering both ends of the exact interval.
-            const double reach = std::fmax(local.hi[k] - double(node.center[k][slot]),
-                                           double(node.center[k][slot]) - local.lo[k]);
-            node.half_extent[k][slot] = round_up_to_float(reach * (1 + 1e-12));
-            scale = std::fmax(scale, std::fabs(double(node.center[k][slot])) + double(node.half_extent[k][slot]));
-        }
-        node.scale[slot] = round_up_to_float(scale);
-    };
-
     // Collapse the binary tree into a 4-wide one: a node takes its children's children until it
     // has four, opening the child with the most edges first.
     struct Pending { uint32_t binary_node, parent, slot; };
@@ -150,21 +111,15 @@ DualBvh::DualBvh(const Mesh& mesh, std::vector<DualEdge> edges, ThreadPool& pool
         }
         return children;
     };
-    // The binary node in each slot of each 4-wide node (kEmpty: none), so that the bounds, the
-    // costly part, are filled afterwards on the pool: a slot's bounds depend on its binary node
-    // alone, so the nodes are the same on any thread count.
-    std::vector<std::array<uint32_t, 4>> slot_binary;
     auto make_node = [&](uint32_t b) {
         const std::vector<uint32_t> children = children_of(b);
         const uint32_t index = uint32_t(nodes_.size());
         nodes_.emplace_back();
-        slot_binary.push_back({kEmpty, kEmpty, kEmpty, kEmpty});
         Node4& node = nodes_[index];
         std::memset(&node, 0, sizeof(Node4));
         for (int slot = 0; slot < 4; ++slot) node.count[slot] = kEmpty;
         for (int slot = 0; slot < int(children.size()); ++slot) {
             const uint32_t child = children[size_t(slot)];
-            slot_binary[index][size_t(slot)] = child;
             if (binary[child].is_leaf()) {
                 node.index[slot] = binary[child].index;
                 node.count[slot] = binary[child].count;
@@ -185,7 +140,6 @@ DualBvh::DualBvh(const Mesh& mesh, std::vector<DualEdge> edges, ThreadPool& pool
             if (!binary[child].is_leaf()) open.push_back(child);
     }
     nodes_.reserve(node_count);
-    slot_binary.reserve(node_count);
     make_node(0);
     while (!pending.empty()) {
         const Pending task = pending.back();
@@ -193,15 +147,43 @@ DualBvh::DualBvh(const Mesh& mesh, std::vector<DualEdge> edges, ThreadPool& pool
         const uint32_t child = make_node(task.binary_node);
         nodes_[task.parent].index[task.slot] = child;
     }
-    // One block per slot: the upper nodes' slots span most of the edges each, so finer blocks
-    // share them out best.
-    pool.parallel_for(0, int64_t(4 * nodes_.size()), 1, [&](int64_t begin, int64_t end, int) {
-        for (int64_t i = begin; i < end; ++i) {
-            const size_t node = size_t(i / 4);
-            const int slot = int(i % 4);
-            if (slot_binary[node][size_t(slot)] != kEmpty) fill_child(nodes_[node], slot, slot_binary[node][size_t(slot)]);
+}
+
+void DualBvh::fill_slot(Node4& node, int slot, uint32_t first, uint32_t last) {
+    // Reads the planes and end points by the numbering the scene gives them (renumber()), in which
+    // a slot's edges name neighbouring faces and vertices.
+    Box<3> primal;
+    for (uint32_t i = first; i < last; ++i)
+        for (uint32_t v : leaf_vertices(i)) primal.extend_point(mesh_.positions[v]);
+    for (int k = 0; k < 3; ++k) node.origin[k][slot] = float(primal.center(k));
+    const Vec3 o = {node.origin[0][slot], node.origin[1][slot], node.origin[2][slot]};
+    Box<4> local;
+    // The largest squared distance, then one root: a correctly rounded square root is monotonic,
+    // so this is the largest of the distances bit for bit.
+    double radius_squared = 0;
+    for (uint32_t i = first; i < last; ++i) {
+        const LeafEdge& e = leaf_edges_[i];
+        const double sigma = double(e.sigma1());  // = -sigma2
+        for (const Vec4& d : {sigma * mesh_.planes[e.face1()], sigma * mesh_.planes[e.face2]})
+            local.extend_point(Vec4{d.x, d.y, d.z, d.w + d.x * o.x + d.y * o.y + d.z * o.z});
+        for (uint32_t v : leaf_vertices(i)) {
+            const Vec3 offset = mesh_.positions[v] - o;
+            radius_squared = std::fmax(radius_squared, dot(offset, offset));
         }
-    });
+    }
+    const double radius = std::sqrt(radius_squared);
+    node.radius[slot] = round_up_to_float(radius * (1 + 1e-12));
+    if (node.count[slot] != 0) pack_leaf_ends(first, last, o, node.radius[slot]);
+    double scale = 0;
+    for (int k = 0; k < 4; ++k) {
+        node.center[k][slot] = float(local.center(k));
+        // Half extent about the rounded centre, covering both ends of the exact interval.
+        const double reach = std::fmax(local.hi[k] - double(node.center[k][slot]),
+                                       double(node.center[k][slot]) - local.lo[k]);
+        node.half_extent[k][slot] = round_up_to_float(reach * (1 + 1e-12));
+        scale = std::fmax(scale, std::fabs(double(node.center[k][slot])) + double(node.half_extent[k][slot]));
+    }
+    node.scale[slot] = round_up_to_float(scale);
 }
 
 void DualBvh::pack_leaf_ends(uint32_t first, uint32_t last, Vec3 origin, float radius) {
@@ -218,8 +200,7 @@ void DualBvh::pack_leaf_ends(uint32_t first, uint32_t last, Vec3 origin, float r
         }
     };
     for (uint32_t i = first; i < last; ++i) {
-        // (During construction: the mesh's edges are still numbered as build_mesh made them.)
-        const std::array<uint32_t, 2>& ends = mesh_.edges[leaf_source_[i]];
+        const std::array<uint32_t, 2>& ends = leaf_vertices(i);
         pack(ends[0], leaf_ends_[i].a);
         pack(ends[1], leaf_ends_[i].b);
     }
@@ -648,6 +629,33 @@ void DualBvh::renumber(const std::vector<uint32_t>& new_face, ThreadPool& pool) 
             LeafEdge& e = leaf_edges_[size_t(i)];
             e.face1_and_sign = new_face[e.face1()] | (e.face1_and_sign & kNegativeSigma);
             e.face2 = new_face[e.face2];
+        }
+    });
+    // The leaf edges under each node, [first, last): its slots' ranges together make one range (a
+    // binary subtree's), and children follow their parents, so walk backwards.
+    std::vector<std::array<uint32_t, 2>> node_edges(nodes_.size());
+    auto slot_edges = [&](const Node4& node, int slot) -> std::array<uint32_t, 2> {
+        if (node.count[slot] == 0) return node_edges[node.index[slot]];
+        return {node.index[slot], node.index[slot] + node.count[slot]};
+    };
+    for (size_t n = nodes_.size(); n-- > 0;) {
+        std::array<uint32_t, 2> range = slot_edges(nodes_[n], 0);
+        for (int slot = 1; slot < 4 && nodes_[n].count[slot] != kEmpty; ++slot) {
+            const std::array<uint32_t, 2> edges = slot_edges(nodes_[n], slot);
+            range = {std::min(range[0], edges[0]), std::max(range[1], edges[1])};
+        }
+        node_edges[n] = range;
+    }
+    // The bounds, the costly part, one block per slot: the upper nodes' slots span most of the
+    // edges each, so finer blocks share them out best. A slot's bounds depend on its edges alone,
+    // so the nodes are the same on any thread count.
+    pool.parallel_for(0, int64_t(4 * nodes_.size()), 1, [&](int64_t begin, int64_t end, int) {
+        for (int64_t i = begin; i < end; ++i) {
+            Node4& node = nodes_[size_t(i / 4)];
+            const int slot = int(i % 4);
+            if (node.count[slot] == kEmpty) continue;
+            const std::array<uint32_t, 2> edges = slot_edges(node, slot);
+            fill_slot(node, slot, edges[0], edges[1]);
         }
     });
 }

@@ -188,7 +188,9 @@ public:
 
     /// Takes on a renumbering of the mesh's faces (the new index of each old one) that the mesh has
     /// taken on too (renumber_mesh in mesh.h, which also renumbers the vertices the tree reads
-    /// through Mesh::edges), in blocks on `pool`.
+    /// through Mesh::edges), and then computes the nodes' bounds, which read the planes and end
+    /// points in that order (neighbouring edges' together), in blocks on `pool`. Once, after the
+    /// mesh has taken on take_leaf_sources(): the tree is searchable from then on.
     void renumber(const std::vector<uint32_t>& new_face, ThreadPool& pool);
 
     /// Number of (4-wide) tree nodes.
@@ -218,6 +220,9 @@ private:
     // The record a search hands on for leaf edge `leaf_edge` (its depth change unset).
     UnresolvedEdge leaf_record(uint32_t leaf_edge) const;
     void search_candidates(const PointBox& box, ContourCandidates& out, ContourSearchStats& stats) const;
+    // Fills the bounds of slot `slot` of `node` (and a leaf slot's leaf_ends_) from the leaf edges
+    // [first, last) under it, once the mesh is numbered in leaf order.
+    void fill_slot(Node4& node, int slot, uint32_t first, uint32_t last);
     // Fills leaf_ends_ for leaf edges [first, last) of a leaf with this origin and radius.
     void pack_leaf_ends(uint32_t first, uint32_t last, Vec3 origin, float radius);
     struct PacketPoint;
