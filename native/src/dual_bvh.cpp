@@ -32,7 +32,13 @@ DualBvh::DualBvh(const Mesh& mesh, std::vector<DualEdge> edges, ThreadPool& pool
     // quantised to 16 bits over [-1, 1] (normalised coordinates lie there): keys only shape the tree
     // (every bound a search tests is computed below from the exact planes), and a large mesh has
     // millions of them.
-    auto quantised = [](double x) { return uint16_t(std::lround((min_of(1.0, max_of(-1.0, x)) + 1.0) * 32767.5)); };
+    // To nearest, halves up (std::lround's rule on these non-negative values, without its library
+    // call, twelve per edge): the fraction x - trunc(x) is exact.
+    auto quantised = [](double x) {
+        const double scaled = (min_of(1.0, max_of(-1.0, x)) + 1.0) * 32767.5;
+        const int whole = int(scaled);
+        return uint16_t(whole + (scaled - double(whole) >= 0.5));
+    };
     std::vector<Box<6, uint16_t>> keys(count);
     pool.parallel_for(0, int64_t(count), kBuildBlock, [&](int64_t begin, int64_t end, int) {
         for (int64_t i = begin; i < end; ++i) {
