@@ -192,8 +192,10 @@ std::vector<BvhNode> build_bvh(std::vector<Box<Dim, T>> boxes, std::vector<uint3
         constexpr bool kMagicQuotient = std::is_integral<T>::value && sizeof(T) <= 2;
         constexpr int kMagicShift = 40;
         uint64_t magic[Dim];
-        for (int k = 0; k < Dim; ++k)
-            magic[k] = extent[k] > 0 ? ((uint64_t(1) << kMagicShift) + uint64_t(extent[k]) - 1) / uint64_t(extent[k]) : 0;
+        for (int k = 0; k < Dim; ++k) {
+            const uint64_t divisor = uint64_t(extent[k]);
+            magic[k] = extent[k] > 0 ? ((uint64_t(1) << kMagicShift) + divisor - 1) / divisor : 0;
+        }
         auto bin_of = [&](Sum c, int axis) {
             if constexpr (kMagicQuotient) {
                 const uint64_t q = (uint64_t(kBins * (c - lo[axis])) * magic[axis]) >> kMagicShift;

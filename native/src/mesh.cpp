@@ -104,7 +104,8 @@ void renumber_mesh(Mesh& mesh, const std::vector<uint32_t>& new_face, const std:
     pool.parallel_for(0, int64_t(mesh.faces.size()), kRenumberBlock, [&](int64_t begin, int64_t end, int) {
         for (int64_t f = begin; f < end; ++f) {
             const std::array<uint32_t, 3>& face = mesh.faces[size_t(f)];
-            mesh.planes[size_t(f)] = face_plane(mesh.positions[face[0]], mesh.positions[face[1]], mesh.positions[face[2]]);
+            const std::vector<Vec3>& x = mesh.positions;
+            mesh.planes[size_t(f)] = face_plane(x[face[0]], x[face[1]], x[face[2]]);
         }
     });
     for (EdgeFace& face : mesh.special_faces) face.face = new_face[face.face];
