@@ -129,15 +129,15 @@ class DualBvh {
 public:
     /// Builds the tree over `edges`, the mesh's manifold edges (Mesh::dual_edges, handed over: the
     /// tree keeps their faces in its own form), on the threads of `pool`; the tree does not depend on
-    /// their number. The mesh must outlive this object, and take on take_edge_order() before any
+    /// their number. The mesh must outlive this object, and take on take_leaf_sources() before any
     /// other call.
     DualBvh(const Mesh& mesh, std::vector<DualEdge> edges, ThreadPool& pool);
 
-    /// The new index of each of the mesh's edges when they are numbered as the leaves hold them:
-    /// leaf edge i becomes edge i, the special edges follow in their order. The mesh must take it on
-    /// (renumber_edges in mesh.h) before any search: the tree reads a leaf edge's end points from
-    /// Mesh::edges by its leaf index, and keeps no other record of them. Once, after construction.
-    std::vector<uint32_t> take_edge_order(ThreadPool& pool);
+    /// The mesh's index of each leaf edge, in leaf order (handed over, once, after construction).
+    /// The mesh must number its edges so, leaf edge i as edge i and the special edges after them
+    /// (renumber_edges in mesh.h), before any search: the tree reads a leaf edge's end points from
+    /// Mesh::edges by its leaf index, and keeps no other record of them.
+    std::vector<uint32_t> take_leaf_sources();
 
     /// Appends every contour edge of p (normalised coordinates): the manifold ones from the tree and
     /// the always-tested ones. `normal` is the half-space normal (unit length) unless filter is None.
@@ -182,13 +182,15 @@ public:
     /// Numberings of the mesh's faces and vertices in the order the tree's leaves first name them
     /// (the new index of each), so that a search reads the planes and end points of neighbouring
     /// edges from neighbouring memory; those of no manifold edge follow in their order.
-    /// vertex_order() reads the edges' end points: only once the mesh has taken on take_edge_order().
+    /// vertex_order() reads the edges' end points: only once the mesh has taken on take_leaf_sources().
     std::vector<uint32_t> face_order() const;
     std::vector<uint32_t> vertex_order() const;
 
     /// Takes on a renumbering of the mesh's faces (the new index of each old one) that the mesh has
     /// taken on too (renumber_mesh in mesh.h, which also renumbers the vertices the tree reads
-    /// through Mesh::edges), in blocks on `pool`.
+    /// through Mesh::edges), and then computes the nodes' bounds, which read the planes and end
+    /// points in that order (neighbouring edges' together), in blocks on `pool`. Once, after the
+    /// mesh has taken on take_leaf_sources(): the tree is searchable from then on.
     void renumber(const std::vector<uint32_t>& new_face, ThreadPool& pool);
 
     /// Number of (4-wide) tree nodes.
@@ -218,6 +220,9 @@ private:
     // The record a search hands on for leaf edge `leaf_edge` (its depth change unset).
     UnresolvedEdge leaf_record(uint32_t leaf_edge) const;
     void search_candidates(const PointBox& box, ContourCandidates& out, ContourSearchStats& stats) const;
+    // Fills the bounds of slot `slot` of `node` (and a leaf slot's leaf_ends_) from the leaf edges
+    // [first, last) under it, once the mesh is numbered in leaf order.
+    void fill_slot(Node4& node, int slot, uint32_t first, uint32_t last);
     // Fills leaf_ends_ for leaf edges [first, last) of a leaf with this origin and radius.
     void pack_leaf_ends(uint32_t first, uint32_t last, Vec3 origin, float radius);
 
@@ -248,7 +253,7 @@ private:
     static constexpr uint32_t kEndBlock = 8;   // edges per block (the packed test's lanes)
     static constexpr size_t kEndPadding = 8;   // unused bytes after the last, for a short block's lanes past its end
     std::vector<int8_t> leaf_ends_;
-    // Until take_edge_order(): the mesh's index of each leaf edge (as build_mesh numbered them).
+    // Until take_leaf_sources(): the mesh's index of each leaf edge (as build_mesh numbered them).
     std::vector<uint32_t> leaf_source_;
 
     // Canonical end points of leaf edge `leaf_edge` (Mesh::positions), once the mesh's edges are
